@@ -1,0 +1,2 @@
+//! The `sbcd` command-line program (placeholder).
+fn main() {}

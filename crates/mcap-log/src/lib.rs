@@ -1,0 +1,1 @@
+//! MCAP logging of solver iterations (placeholder).

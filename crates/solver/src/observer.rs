@@ -1,0 +1,90 @@
+//! The per-iteration hook: a small `Copy` record of figures plus read access
+//! to the current rollout. Nothing here allocates.
+
+use nalgebra::DVector;
+
+/// Where the time of one iteration went, in seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct IterationTimes {
+    /// Derivatives of every knot (knot-parallel).
+    pub linearize_s: f64,
+    /// Backward (Riccati) pass, including regularisation retries.
+    pub backward_s: f64,
+    /// Forward passes of the line search, including rejected trials.
+    pub forward_s: f64,
+}
+
+/// The figures of one solver iteration. Iteration 0 describes the initial
+/// guess (no step taken yet: step and decreases are zero).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct IterationInfo {
+    /// Iteration number (0 = initial guess).
+    pub iteration: usize,
+    /// Total cost including barrier terms, at the accepted iterate.
+    pub cost: f64,
+    /// Cost of the problem without barrier terms.
+    pub task_cost: f64,
+    /// Barrier terms' share of `cost`.
+    pub barrier_cost: f64,
+    /// Merit value (cost plus the weighted sum of gap norms) at the accepted iterate.
+    pub merit: f64,
+    /// Decrease the quadratic model predicted for the accepted step.
+    pub expected_decrease: f64,
+    /// Decrease actually obtained.
+    pub actual_decrease: f64,
+    /// Accepted line-search step length α in (0, 1], or 0 when no step was taken.
+    pub step: f64,
+    /// Regularisation added to the Hessians in the backward pass.
+    pub regularization: f64,
+    /// Largest dynamics gap ‖f(x_k, u_k) ⊖ x_{k+1}‖_∞ over the horizon.
+    pub max_gap: f64,
+    /// Smallest constraint value over all knots and rows (`+∞` without constraints).
+    pub min_constraint: f64,
+    /// Barrier weight in force at this iteration.
+    pub barrier_weight: f64,
+    /// Infinity norm of the feedforward input step (a stationarity measure).
+    pub feedforward_norm: f64,
+    /// Wall-clock split of the iteration.
+    pub times: IterationTimes,
+}
+
+/// Read access to the solver's current iterate.
+#[derive(Debug, Clone, Copy)]
+pub struct Rollout<'a> {
+    /// States `x_0 … x_N` (points).
+    pub states: &'a [DVector<f64>],
+    /// Inputs `u_0 … u_{N−1}`.
+    pub inputs: &'a [DVector<f64>],
+}
+
+/// What the observer asks of the solver after an iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObserverAction {
+    /// Go on iterating.
+    Continue,
+    /// Stop now; the solve ends with [`crate::Status::StoppedByObserver`].
+    Stop,
+}
+
+/// A hook called once for the initial guess and once after every iteration.
+pub trait Observer {
+    /// Record one iteration.
+    fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction;
+}
+
+/// The observer that does nothing (and costs nothing).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoObserver;
+
+impl Observer for NoObserver {
+    #[inline]
+    fn observe(&mut self, _info: &IterationInfo, _rollout: Rollout<'_>) -> ObserverAction {
+        ObserverAction::Continue
+    }
+}
+
+impl<F: FnMut(&IterationInfo, Rollout<'_>) -> ObserverAction> Observer for F {
+    fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
+        self(info, rollout)
+    }
+}

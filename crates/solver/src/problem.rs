@@ -1,0 +1,141 @@
+//! The optimal control problem as the solver sees it.
+//!
+//! A problem is a horizon of `N` intervals over states on a manifold:
+//! points `x_0 … x_N` (size `nx`), tangent vectors of size `ndx`, inputs
+//! `u_0 … u_{N−1}` (size `nu`). Every derivative is taken in tangent
+//! coordinates with left (world-frame) perturbations `x ⊕ δx`, and every
+//! method writes into buffers the caller owns, so evaluating a problem never
+//! allocates.
+//!
+//! Knot `k < N` carries the transition `x_{k+1} = f_k(x_k, u_k)`, a running
+//! cost `ℓ_k(x_k, u_k)` and constraints `g_k(x_k, u_k) ≥ 0`; knot `N` carries
+//! the terminal cost `ℓ_N(x_N)` and constraints `g_N(x_N) ≥ 0`. The solver
+//! turns constraints into relaxed log-barrier terms itself (see
+//! [`crate::barrier`]), so a problem only reports `g` and its Jacobians.
+//!
+//! Per-knot scratch lives in [`Problem::KnotData`], created once per knot by
+//! [`Problem::create_knot_data`] when the solver's workspace is built
+//! (Crocoddyl's model/data split): the problem itself stays immutable and can
+//! be shared across threads, while `linearize` may reuse what `step` cached.
+
+use nalgebra::{DMatrix, DVector};
+
+/// Derivatives of one knot, in tangent coordinates, written by
+/// [`Problem::linearize`].
+///
+/// Sizes are fixed when the workspace is built: `ndx × ndx` for `fx` and
+/// `cost_xx`, `ndx × nu` for `fu`, `nu × ndx` for `cost_ux`, `nc × ndx` and
+/// `nc × nu` for the constraint Jacobians, where `nc` is
+/// [`Problem::num_constraints`] of the knot. At the terminal knot `fu`,
+/// `cost_u`, `cost_uu`, `cost_ux` and `constraint_u` have `nu` columns/rows
+/// but are ignored (the problem may leave them untouched).
+#[derive(Debug, Clone)]
+pub struct KnotDerivatives {
+    /// ∂x_{k+1}/∂x_k (left perturbations on both sides).
+    pub fx: DMatrix<f64>,
+    /// ∂x_{k+1}/∂u_k.
+    pub fu: DMatrix<f64>,
+    /// Gradient of the cost with respect to the state's tangent.
+    pub cost_x: DVector<f64>,
+    /// Gradient of the cost with respect to the input.
+    pub cost_u: DVector<f64>,
+    /// Gauss-Newton Hessian block ∂²ℓ/∂x² (symmetric positive semidefinite).
+    pub cost_xx: DMatrix<f64>,
+    /// Gauss-Newton Hessian block ∂²ℓ/∂u².
+    pub cost_uu: DMatrix<f64>,
+    /// Gauss-Newton Hessian block ∂²ℓ/∂u∂x (`nu × ndx`).
+    pub cost_ux: DMatrix<f64>,
+    /// Constraint values `g ≥ 0` (filled by `linearize` as well as `constraints`).
+    pub constraint: DVector<f64>,
+    /// ∂g/∂x (`nc × ndx`).
+    pub constraint_x: DMatrix<f64>,
+    /// ∂g/∂u (`nc × nu`).
+    pub constraint_u: DMatrix<f64>,
+}
+
+impl KnotDerivatives {
+    /// Zeroed buffers for a knot with tangent size `ndx`, input size `nu` and
+    /// `nc` constraint rows.
+    pub fn zeros(ndx: usize, nu: usize, nc: usize) -> Self {
+        Self {
+            fx: DMatrix::zeros(ndx, ndx),
+            fu: DMatrix::zeros(ndx, nu),
+            cost_x: DVector::zeros(ndx),
+            cost_u: DVector::zeros(nu),
+            cost_xx: DMatrix::zeros(ndx, ndx),
+            cost_uu: DMatrix::zeros(nu, nu),
+            cost_ux: DMatrix::zeros(nu, ndx),
+            constraint: DVector::zeros(nc),
+            constraint_x: DMatrix::zeros(nc, ndx),
+            constraint_u: DMatrix::zeros(nc, nu),
+        }
+    }
+}
+
+/// An optimal control problem over a horizon, on a state manifold.
+///
+/// Implementations must be deterministic: the same inputs give bitwise the
+/// same outputs, whichever thread evaluates them (the solver relies on it for
+/// thread-count-independent results).
+pub trait Problem: Sync {
+    /// Per-knot scratch (caches shared between `step`, `cost` and `linearize`).
+    type KnotData: Send;
+
+    /// Number of intervals `N` (there are `N + 1` states).
+    fn horizon(&self) -> usize;
+    /// Size of a state point (e.g. 28 for SBCD with two ends: quaternions are 4 numbers).
+    fn state_size(&self) -> usize;
+    /// Size of a state tangent vector (e.g. 25 for SBCD with two ends).
+    fn tangent_size(&self) -> usize;
+    /// Size of an input.
+    fn input_size(&self) -> usize;
+    /// Number of constraint rows at knot `knot` (`0 ..= N`; the terminal knot is `N`).
+    fn num_constraints(&self, knot: usize) -> usize;
+    /// Scratch for knot `knot`, created once when a workspace is built.
+    fn create_knot_data(&self, knot: usize) -> Self::KnotData;
+
+    /// `out = x ⊕ dx`.
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>);
+    /// `out = x1 ⊖ x0`, the tangent vector at `x0` with `x0 ⊕ out = x1`.
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>);
+
+    /// The transition `x_next = f_k(x, u)` for `knot < N`. May fill `data`
+    /// with values that [`Problem::linearize`] reuses at the same `(x, u)`.
+    fn step(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut Self::KnotData,
+        x_next: &mut DVector<f64>,
+    );
+
+    /// The running cost `ℓ_k(x, u)` for `knot < N`, or the terminal cost
+    /// `ℓ_N(x)` for `knot == N` (then `u` is the last input and is ignored).
+    /// Excludes the barrier terms, which the solver adds.
+    fn cost(&self, knot: usize, x: &DVector<f64>, u: &DVector<f64>, data: &mut Self::KnotData)
+    -> f64;
+
+    /// Constraint values `g_k(x, u) ≥ 0` into `g` (length [`Problem::num_constraints`]).
+    fn constraints(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut Self::KnotData,
+        g: &mut DVector<f64>,
+    );
+
+    /// All derivatives of knot `knot` at `(x, u)`: transition Jacobians
+    /// (`knot < N` only), cost gradient and Gauss-Newton Hessian, constraint
+    /// values and Jacobians. Called after `step` at the same point when
+    /// `knot < N`.
+    fn linearize(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut Self::KnotData,
+        out: &mut KnotDerivatives,
+    );
+}

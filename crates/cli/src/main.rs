@@ -1,2 +1,92 @@
-//! The `sbcd` command-line program (placeholder).
-fn main() {}
+//! `sbcd`: plan legged-robot motions with Stiffness-Based Centroidal Dynamics.
+//!
+//! Subcommands (SPEC section 9): `solve`, `linearize`, `check-derivatives`,
+//! `bench`, `mpc`. Every subcommand takes `--json`, which makes stdout one
+//! JSON object (tables and progress go to stderr). Exit status: 0 success,
+//! 3 a result was produced but the solve did not converge, 2 bad input or
+//! usage, 1 anything else.
+
+mod check;
+mod error;
+mod input;
+mod linearize;
+mod solve;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::CliError;
+
+/// Command-line arguments.
+#[derive(Debug, Parser)]
+#[command(
+    name = "sbcd",
+    version,
+    about = "Trajectory optimisation for legged robots (SBCD + constrained iLQR)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Solve a task or problem file; write the solution, the problem, logs.
+    Solve(solve::SolveArgs),
+    /// Print F_x and F_u at one knot (tangent coordinates).
+    Linearize {
+        /// A task or problem file.
+        file: PathBuf,
+        /// Knot index (0 ≤ K < N).
+        #[arg(long)]
+        knot: usize,
+        /// Linearise at this solution's states and inputs instead of the initial guess.
+        #[arg(long)]
+        solution: Option<PathBuf>,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check every hand-derived derivative against finite differences.
+    CheckDerivatives {
+        /// Random points per block.
+        #[arg(long, default_value_t = 1000)]
+        samples: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn run(cli: Cli) -> Result<ExitCode, CliError> {
+    match cli.command {
+        Command::Solve(args) => solve::run(args),
+        Command::Linearize {
+            file,
+            knot,
+            solution,
+            json,
+        } => linearize::run(&file, knot, solution.as_deref(), json),
+        Command::CheckDerivatives {
+            samples,
+            seed,
+            json,
+        } => check::run(samples, seed, json),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {error}");
+            ExitCode::from(error.exit_code())
+        }
+    }
+}

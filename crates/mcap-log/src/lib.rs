@@ -1,1 +1,95 @@
-//! MCAP logging of solver iterations (placeholder).
+//! MCAP logging of SBCD solves, ready to open in Foxglove.
+//!
+//! [`McapObserver`] is a [`sbcd_solver::Observer`] that records every solver
+//! iteration (iteration 0 is the initial guess) to one MCAP file; the
+//! `i`-th iteration is logged at `i × 100 ms` ([`ITERATION_PERIOD_NS`]) on
+//! three topics, each message self-contained and JSON-encoded:
+//!
+//! - `/rollout/scene`, `foxglove.SceneUpdate`: the CoM path (line strip
+//!   through closed-form samples of each interval, see below), the CoM at
+//!   every knot (spheres), every end at every knot as an oriented box
+//!   (solid in the end's colour in contact, pale in swing), the contact
+//!   forces of the stance ends as arrows from their contact points
+//!   (length ∝ magnitude, [`SceneConfig::force_scale`]), the ground
+//!   surfaces as thin slabs, and a label with the iteration and cost.
+//!   Entity ids are fixed, so each message replaces the last.
+//! - `/solver/iteration`, `sbcd.SolverIteration`: every
+//!   [`sbcd_solver::IterationInfo`] figure.
+//! - `/rollout/state`, `sbcd.RolloutState`: flat per-knot and per-interval
+//!   number arrays (CoM, velocity, angular momentum, time, per end position,
+//!   force, moment, stiffness, CMP offset, contact) for the Plot panel's
+//!   index mode.
+//!
+//! The file also holds metadata records (`sbcd_log`, `solver_settings`,
+//! `problem_summary`), the problem file as the attachment `problem.json`,
+//! every schema (JSON Schema; the `foxglove.*` ones true to Foxglove's
+//! published schemas) and a summary section with statistics and chunk
+//! indexes. Each iteration is its own chunk, flushed to the OS before the
+//! solver continues, so a killed solve leaves all complete iterations
+//! readable without the summary.
+//!
+//! [`AnimationWriter`] writes the final plan in trajectory time at 50 Hz
+//! (`/animation/scene`, `/tf`, `/animation/state`).
+//!
+//! # The drawn quantities (SPEC sections 2 and 3)
+//!
+//! Contact force of end `l` over interval `k`, world frame, at the
+//! interval's start: `f_l = m λ_l² (p_k − p_{l,k} − r_l)`; moment
+//! `η_l = m λ_l² η̂_l`. The CoM between knots follows the closed form
+//! `p(Δ) = p_k + (S/λ̄) v_k + ((C − 1)/λ̄²) a₀` with `C = cosh(λ̄Δ)`,
+//! `S = sinh(λ̄Δ)`, `λ̄² = Σ λ_l² + ε²` and
+//! `a₀ = λ̄² p_k − Σ λ_l² (p_{l,k} + r_l) − g`, by series for small `λ̄Δ`.
+//!
+//! # Non-finite numbers
+//!
+//! JSON has no NaN or infinity, and none is ever written
+//! ([`NON_FINITE_POLICY`]): in `/solver/iteration` a non-finite figure is
+//! left out and its name listed in `non_finite` (so `min_constraint` is
+//! absent for a problem without constraints, where it is `+∞`); everywhere
+//! else (arrays, geometry) a non-finite number is written as `0`, and
+//! `/rollout/state.non_finite_values` counts the rollout's non-finite values.
+//!
+//! # Precision
+//!
+//! Scene geometry is rounded to 1e-6 (µm, µrad); `/rollout/state` arrays
+//! are written in single precision (about 7 significant digits, enough for
+//! plots); `/solver/iteration` and `/animation/state` figures in full
+//! double precision. Full-precision results belong in the solution file.
+//!
+//! # Cost
+//!
+//! Messages are written as text into reused buffers (no JSON trees); after
+//! the first iteration, logging one iteration allocates only what the MCAP
+//! writer itself does. With no log requested, nothing of this crate is built.
+
+mod animation;
+mod dynamics;
+mod error;
+mod file;
+mod json;
+mod observer;
+mod path;
+mod scene;
+
+pub use animation::{
+    ANIMATION_RATE_HZ, ANIMATION_SCENE_TOPIC, ANIMATION_STATE_TOPIC, ANIMATION_TF_TOPIC,
+    AnimationSummary, AnimationWriter, BASE_FRAME,
+};
+pub use error::McapLogError;
+pub use file::{
+    ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogCompression, LogInfo, LogOptions,
+    ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA, SOLVER_ITERATION_SCHEMA,
+};
+pub use observer::{
+    ITERATION_PERIOD_NS, LogSummary, McapObserver, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC,
+    ROLLOUT_STATE_TOPIC, SOLVER_ITERATION_TOPIC, StopFlag,
+};
+pub use path::check_output_path;
+pub use scene::{SceneConfig, Surface};
+
+/// The fixed frame every entity is drawn in.
+pub const WORLD_FRAME: &str = "world";
+
+/// How non-finite numbers are kept out of the JSON messages (also stored in
+/// the `sbcd_log` metadata record).
+pub const NON_FINITE_POLICY: &str = "never written: /solver/iteration leaves a non-finite figure out and lists its name in non_finite; arrays and geometry write 0 instead, counted in /rollout/state.non_finite_values";

@@ -155,7 +155,9 @@ pub struct StateView<'a> {
 impl<'a> StateView<'a> {
     /// Wraps a flat point (its length fixes the number of ends).
     pub fn new(x: &'a [f64]) -> Self {
-        debug_assert!(x.len() >= point::ENDS && (x.len() - point::ENDS) % point::PER_END == 0);
+        debug_assert!(
+            x.len() >= point::ENDS && (x.len() - point::ENDS).is_multiple_of(point::PER_END)
+        );
         Self { x }
     }
     /// Number of ends.
@@ -184,11 +186,17 @@ impl<'a> StateView<'a> {
     }
     /// Position of end `l`.
     pub fn end_position(&self, l: usize) -> Vector3<f64> {
-        read_vec3(self.x, point::ENDS + point::PER_END * l + point::END_POSITION)
+        read_vec3(
+            self.x,
+            point::ENDS + point::PER_END * l + point::END_POSITION,
+        )
     }
     /// Orientation of end `l`.
     pub fn end_orientation(&self, l: usize) -> UnitQuaternion<f64> {
-        read_quat(self.x, point::ENDS + point::PER_END * l + point::END_ORIENTATION)
+        read_quat(
+            self.x,
+            point::ENDS + point::PER_END * l + point::END_ORIENTATION,
+        )
     }
 }
 
@@ -201,7 +209,9 @@ pub struct InputView<'a> {
 impl<'a> InputView<'a> {
     /// Wraps a flat input (its length fixes the number of ends).
     pub fn new(u: &'a [f64]) -> Self {
-        debug_assert!(u.len() >= input::ENDS && (u.len() - input::ENDS) % input::PER_END == 0);
+        debug_assert!(
+            u.len() >= input::ENDS && (u.len() - input::ENDS).is_multiple_of(input::PER_END)
+        );
         Self { u }
     }
     /// Number of ends.
@@ -234,5 +244,50 @@ impl<'a> InputView<'a> {
     /// Scaled moment `η̂_l`.
     pub fn moment(&self, l: usize) -> Vector3<f64> {
         read_vec3(self.u, self.end(l, input::MOMENT))
+    }
+}
+
+impl Layout {
+    /// Named runs of the tangent: `(name, start, length)` in SPEC order
+    /// (`com`, `base`, `com_velocity`, `angular_momentum`, `time`, then
+    /// `ends[l].position`, `ends[l].orientation` per end).
+    pub fn tangent_fields(&self) -> Vec<(String, usize, usize)> {
+        let mut f = vec![
+            ("com".to_string(), tangent::COM, 3),
+            ("base".to_string(), tangent::BASE, 3),
+            ("com_velocity".to_string(), tangent::COM_VELOCITY, 3),
+            ("angular_momentum".to_string(), tangent::ANGULAR_MOMENTUM, 3),
+            ("time".to_string(), tangent::TIME, 1),
+        ];
+        for l in 0..self.n_ends {
+            let o = self.tangent_end(l);
+            f.push((format!("ends[{l}].position"), o + tangent::END_POSITION, 3));
+            f.push((
+                format!("ends[{l}].orientation"),
+                o + tangent::END_ORIENTATION,
+                3,
+            ));
+        }
+        f
+    }
+
+    /// Named runs of the input: `(name, start, length)` in SPEC order
+    /// (`duration`, then `ends[l].velocity`, `.angular_velocity`,
+    /// `.stiffness`, `.cmp_offset`, `.moment` per end).
+    pub fn input_fields(&self) -> Vec<(String, usize, usize)> {
+        let mut f = vec![("duration".to_string(), input::DURATION, 1)];
+        for l in 0..self.n_ends {
+            let o = self.input_end(l);
+            f.push((format!("ends[{l}].velocity"), o + input::VELOCITY, 3));
+            f.push((
+                format!("ends[{l}].angular_velocity"),
+                o + input::ANGULAR_VELOCITY,
+                3,
+            ));
+            f.push((format!("ends[{l}].stiffness"), o + input::STIFFNESS, 1));
+            f.push((format!("ends[{l}].cmp_offset"), o + input::CMP_OFFSET, 3));
+            f.push((format!("ends[{l}].moment"), o + input::MOMENT, 3));
+        }
+        f
     }
 }

@@ -1,7 +1,119 @@
-//! A constrained iLQR/DDP solver on manifolds (placeholder crate doc: the solver helper writes the maths here).
+//! A constrained iLQR/DDP solver on manifolds, with relaxed log barriers and
+//! multiple shooting. It knows nothing about robots: a problem implements
+//! [`Problem`] and the solver does the rest.
+//!
+//! # The optimal control problem
+//!
+//! Over `N` intervals, states `x_0 … x_N` on a manifold (`⊕` integrates a
+//! tangent vector, `⊖` takes differences; all derivatives are in tangent
+//! coordinates) and inputs `u_0 … u_{N−1}`, with `x_0` fixed:
+//!
+//! ```text
+//! min  Σ_{k<N} [ ℓ_k(x_k, u_k) + w_b Σ_i B(g_k,i(x_k, u_k)) ] + ℓ_N(x_N) + w_b Σ_i B(g_N,i(x_N))
+//! s.t. x_{k+1} = f_k(x_k, u_k)
+//! ```
+//!
+//! where the constraints `g ≥ 0` enter through the relaxed log barrier
+//! ([`barrier`]): `B(g) = −log g` for `g ≥ δ`, and the quadratic
+//! `½((g − 2δ)/δ)² − ½ − log δ` below, C² with `B″ > 0`, so that violated
+//! constraints keep a finite cost and a restoring gradient. Defaults
+//! `w_b = 1`, `δ = 1e-4`; [`BarrierContinuation`] optionally shrinks `w_b`
+//! over the solve.
+//!
+//! # Multiple shooting and the backward pass
+//!
+//! The iterate `(x, u)` need not satisfy the dynamics: the gaps
+//! `f̄_{k+1} = f_k(x_k, u_k) ⊖ x_{k+1}` are part of the linear model
+//! `δx_{k+1} = F_x δx_k + F_u δu_k + f̄_{k+1}` (Mastalli et al., "Crocoddyl:
+//! an efficient and versatile framework for multi-contact optimal control",
+//! ICRA 2020: the FDDP algorithm). Costs use Gauss-Newton Hessians (barrier
+//! terms add `w_b B′ ∇g` and `w_b B″ ∇g∇gᵀ`). With `V_N = ℓ_N`, the Riccati
+//! recursion (Mayne 1966; Jacobson & Mayne, "Differential Dynamic
+//! Programming", 1970) runs backwards:
+//!
+//! ```text
+//! v_{k+1}  = V_x,k+1 + V_xx,k+1 f̄_{k+1}                  (gap-corrected gradient)
+//! Q_x  = ℓ_x + F_xᵀ v_{k+1}           Q_u  = ℓ_u + F_uᵀ v_{k+1}
+//! Q_xx = ℓ_xx + F_xᵀ V_xx F_x         Q_ux = ℓ_ux + F_uᵀ V_xx F_x
+//! Q_uu = ℓ_uu + F_uᵀ V_xx F_u + ρ I   = L Lᵀ  (Cholesky)
+//! k = −Q_uu⁻¹ Q_u    K = −Q_uu⁻¹ Q_ux
+//! V_x = Q_x − Q_xu Q_uu⁻¹ Q_u          V_xx = Q_xx − Q_xu Q_uu⁻¹ Q_ux
+//! ```
+//!
+//! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric).
+//! The regularisation `ρ` adapts as in Tassa, Erez & Todorov, "Synthesis and
+//! stabilization of complex behaviors through online trajectory
+//! optimization", IROS 2012: a failed factorisation raises it (from 0 to
+//! `regularization_min`, then by `regularization_factor`), a full step
+//! lowers it (to 0 below the minimum), a tiny step raises it.
+//!
+//! # Forward pass, merit and line search
+//!
+//! A trial with step `α` is a nonlinear rollout that closes the gaps by the
+//! fraction `α`:
+//!
+//! ```text
+//! x̂_0 = x_0,  û_k = u_k + α k_k + K_k (x̂_k ⊖ x_k),  x̂_{k+1} = f_k(x̂_k, û_k) ⊕ (−(1 − α) f̄_{k+1})
+//! ```
+//!
+//! Along this path the linear model gives `δx(α) = α δx(1)`, so the cost
+//! model is `m(α) = α s + ½ α² c`, with slope `s` and curvature `c` measured
+//! by rolling the full step through the linearised dynamics. Steps are
+//! judged on the merit `φ = J + μ Σ_k ‖f̄_k‖₁`, whose predicted decrease is
+//! `−m(α) + μ α Σ‖f̄‖₁`; `μ` starts at `gap_merit_weight` and is raised when
+//! needed to `(s + ½ max(c, 0)) / ((1 − ρ_m) Σ‖f̄‖₁)` with `ρ_m = 0.1`, so that
+//! the step is a descent direction of the merit (Nocedal & Wright, Numerical
+//! Optimization, eq. 18.36). Backtracking halves `α` from 1 until the Armijo
+//! test `φ(α) ≤ φ(0) − c_A · predicted(α)` holds; a trial with any
+//! non-finite value (an overflowing transition) is rejected like a poor one.
+//! If no `α ≥ min_step` passes, the regularisation rises and the backward
+//! pass is repeated at the same point.
+//!
+//! # Stopping
+//!
+//! Converged when every gap is below `gap_tolerance` and the predicted cost
+//! decrease of the full step `|s + ½ c|` is below `decrease_tolerance` (or
+//! the feedforward `‖k‖∞` below `feedforward_tolerance`). The iteration cap,
+//! the deadline, the regularisation limit, a failed line search, a
+//! non-finite value at an accepted point or the observer end the solve with
+//! a [`Status`]; the kept iterate is always the best one found.
+//!
+//! # Performance
+//!
+//! [`Solver::new`] allocates everything; a solve then allocates nothing on
+//! one thread (a test counts). Linearisation and the initial evaluation run
+//! knot-parallel on a rayon pool when `threads > 1`, with sequential float
+//! reductions, so results are bitwise identical for any thread count. The
+//! small dense products use allocation-free kernels (nalgebra's `gemm`
+//! allocates packing buffers for dynamic sizes above 5).
+//!
+//! # Example
+//!
+//! ```
+//! use sbcd_solver::benchmarks::Unicycle;
+//! use sbcd_solver::{NoObserver, Settings, Solver, Status};
+//!
+//! let problem = Unicycle::benchmark(200);
+//! let (states, inputs) = problem.initial_guess();
+//! let mut solver = Solver::new(&problem, Settings::default()).unwrap();
+//! let report = solver.solve(&problem, &states, &inputs, &mut NoObserver).unwrap();
+//! assert_eq!(report.status, Status::Converged);
+//! assert!((report.cost - 250.1265198).abs() < 1e-6);
+//! ```
 
+pub mod barrier;
+pub mod benchmarks;
+mod dense;
 pub mod observer;
 pub mod problem;
+pub mod settings;
+mod solver;
+pub mod status;
+mod workspace;
 
+pub use barrier::RelaxedLogBarrier;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{KnotDerivatives, Problem};
+pub use settings::{BarrierContinuation, Settings, SettingsError};
+pub use solver::Solver;
+pub use status::{SolveReport, SolverError, Status};

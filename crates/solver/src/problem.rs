@@ -113,8 +113,13 @@ pub trait Problem: Sync {
     /// The running cost `ℓ_k(x, u)` for `knot < N`, or the terminal cost
     /// `ℓ_N(x)` for `knot == N` (then `u` is the last input and is ignored).
     /// Excludes the barrier terms, which the solver adds.
-    fn cost(&self, knot: usize, x: &DVector<f64>, u: &DVector<f64>, data: &mut Self::KnotData)
-    -> f64;
+    fn cost(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut Self::KnotData,
+    ) -> f64;
 
     /// Constraint values `g_k(x, u) ≥ 0` into `g` (length [`Problem::num_constraints`]).
     fn constraints(

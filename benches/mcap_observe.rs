@@ -1,0 +1,184 @@
+//! Cost of logging solver iterations to MCAP:
+//! - `mcap_observe_25_knots_2_ends/*`: one `observe` call for a 25-knot
+//!   (24-interval), two-end walking rollout, per chunk compression; the file
+//!   is written to the temp folder and replaced every batch;
+//! - `walk_solve/*`: the seed's walk solved with no observer and with an
+//!   [`McapObserver`] logging every iteration (the budget: at most
+//!   20 % more time).
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::{DVector, UnitQuaternion, Vector3};
+use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig, Surface};
+use sbcd::model::layout::{Layout, input, point, write_quat, write_vec3};
+use sbcd::model::ocp::SbcdProblem;
+use sbcd::model::task::{RobotFile, Task};
+use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Settings, Solver};
+
+const N: usize = 24;
+
+fn contacts() -> Vec<Vec<Option<usize>>> {
+    (0..N)
+        .map(|k| match k % 4 {
+            1 => vec![Some(0), None],
+            3 => vec![None, Some(0)],
+            _ => vec![Some(0), Some(0)],
+        })
+        .collect()
+}
+
+fn rollout() -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let layout = Layout::new(2);
+    let schedule = contacts();
+    let mut feet = [Vector3::new(0.0, -0.14, 0.0), Vector3::new(0.0, 0.14, 0.0)];
+    let (mut states, mut inputs) = (Vec::new(), Vec::new());
+    for k in 0..=N {
+        let mut x = DVector::zeros(layout.nx());
+        write_vec3(
+            x.as_mut_slice(),
+            point::COM,
+            &Vector3::new(0.1 * k as f64, 0.03 * (k as f64).sin(), 0.72),
+        );
+        write_quat(x.as_mut_slice(), point::BASE, &UnitQuaternion::identity());
+        write_vec3(
+            x.as_mut_slice(),
+            point::COM_VELOCITY,
+            &Vector3::new(0.1, 0.0, 0.0),
+        );
+        x[point::TIME] = k as f64;
+        for (l, foot) in feet.iter().enumerate() {
+            let o = layout.point_end(l);
+            write_vec3(x.as_mut_slice(), o + point::END_POSITION, foot);
+            write_quat(
+                x.as_mut_slice(),
+                o + point::END_ORIENTATION,
+                &UnitQuaternion::identity(),
+            );
+        }
+        states.push(x);
+        if k == N {
+            break;
+        }
+        let mut u = DVector::zeros(layout.nu());
+        u[input::DURATION] = 1.0;
+        for (l, foot) in feet.iter_mut().enumerate() {
+            let o = layout.input_end(l);
+            if schedule[k][l].is_some() {
+                u[o + input::STIFFNESS] = 2.6;
+            } else {
+                write_vec3(
+                    u.as_mut_slice(),
+                    o + input::VELOCITY,
+                    &Vector3::new(0.4, 0.0, 0.0),
+                );
+                *foot += Vector3::new(0.4, 0.0, 0.0);
+            }
+        }
+        inputs.push(u);
+    }
+    (states, inputs)
+}
+
+fn bench_observe(c: &mut Criterion) {
+    let (states, inputs) = rollout();
+    let scene = SceneConfig::new(
+        10.0,
+        9.81,
+        vec!["right_foot".into(), "left_foot".into()],
+        contacts(),
+        vec![Surface {
+            origin: Vector3::zeros(),
+            normal: Vector3::z(),
+        }],
+    );
+    let path = std::env::temp_dir().join(format!("sbcd-bench-observe-{}.mcap", std::process::id()));
+    let mut group = c.benchmark_group("mcap_observe_25_knots_2_ends");
+    for (name, compression) in [
+        ("lz4", LogCompression::Lz4),
+        ("none", LogCompression::None),
+        ("zstd", LogCompression::Zstd),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let options = LogOptions { compression };
+                let mut observer = McapObserver::create_with_options(
+                    &path,
+                    true,
+                    scene.clone(),
+                    &LogInfo::default(),
+                    options,
+                )
+                .unwrap();
+                let mut info = IterationInfo::default();
+                let mut elapsed = Duration::ZERO;
+                for i in 0..iters {
+                    info.iteration = i as usize;
+                    info.cost = 1.0 / (1.0 + i as f64);
+                    let start = Instant::now();
+                    black_box(observer.observe(
+                        black_box(&info),
+                        Rollout {
+                            states: &states,
+                            inputs: &inputs,
+                        },
+                    ));
+                    elapsed += start.elapsed();
+                }
+                observer.finish().unwrap();
+                elapsed
+            });
+        });
+    }
+    group.finish();
+    let _ = std::fs::remove_file(&path);
+}
+
+fn bench_walk_solve(c: &mut Criterion) {
+    let definition = Task::seed_walk(12)
+        .instantiate(&RobotFile::seed_biped())
+        .unwrap();
+    let scene = SceneConfig::from_definition(&definition);
+    let problem = SbcdProblem::new(definition).unwrap();
+    let d = problem.definition();
+    let mut states = d.reference_states.clone();
+    states[0] = d.initial_state.clone();
+    let inputs = d.reference_inputs.clone();
+    let mut solver = Solver::new(&problem, Settings::default()).unwrap();
+    let path = std::env::temp_dir().join(format!("sbcd-bench-walk-{}.mcap", std::process::id()));
+    let mut group = c.benchmark_group("walk_solve");
+    group.sample_size(10);
+    group.bench_function("no_log", |b| {
+        b.iter(|| {
+            black_box(
+                solver
+                    .solve(&problem, &states, &inputs, &mut NoObserver)
+                    .unwrap(),
+            )
+        });
+    });
+    group.bench_function("mcap_log", |b| {
+        b.iter(|| {
+            let mut observer =
+                McapObserver::create(&path, true, scene.clone(), &LogInfo::default()).unwrap();
+            let report = solver
+                .solve(&problem, &states, &inputs, &mut observer)
+                .unwrap();
+            observer.finish().unwrap();
+            black_box(report)
+        });
+    });
+    group.finish();
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    eprintln!(
+        "walk solve: {} iterations, status {:?}",
+        report.iterations, report.status
+    );
+    let _ = std::fs::remove_file(&path);
+}
+
+criterion_group!(benches, bench_observe, bench_walk_solve);
+criterion_main!(benches);

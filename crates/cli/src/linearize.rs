@@ -1,0 +1,63 @@
+//! `sbcd linearize`: F_x and F_u at one knot.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use nalgebra::DMatrix;
+use sbcd_solver::Problem;
+
+use crate::error::CliError;
+use crate::input::{load, load_solution};
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
+/// Runs `sbcd linearize`.
+pub fn run(
+    file: &Path,
+    knot: usize,
+    solution: Option<&Path>,
+    json: bool,
+) -> Result<ExitCode, CliError> {
+    let problem = load(file)?.problem;
+    let horizon = problem.horizon();
+    if knot >= horizon {
+        return Err(CliError::Input(format!(
+            "--knot {knot}: must be below the horizon N = {horizon}"
+        )));
+    }
+    let (states, inputs) = match solution {
+        Some(path) => load_solution(path, &problem)?,
+        None => problem.reference_guess(),
+    };
+    let layout = problem.layout();
+    let model = problem.model();
+    let mut data = model.create_data();
+    let mut next = vec![0.0; layout.nx()];
+    let mut fx = DMatrix::zeros(layout.ndx(), layout.ndx());
+    let mut fu = DMatrix::zeros(layout.ndx(), layout.nu());
+    let (x, u) = (states[knot].as_slice(), inputs[knot].as_slice());
+    model.step(x, u, &mut data, &mut next);
+    model.jacobians(x, u, &mut data, &mut fx, &mut fu);
+    if json {
+        let out = serde_json::json!({ "knot": knot, "F_x": rows(&fx), "F_u": rows(&fu) });
+        println!("{out}");
+    } else {
+        println!(
+            "F_x at knot {knot} ({} × {}, tangent order [p, θ, v, L, t, per end (p_l, θ_l)]):",
+            fx.nrows(),
+            fx.ncols()
+        );
+        println!("{fx:.6}");
+        println!(
+            "F_u at knot {knot} ({} × {}, input order [τ, per end (v_l, ω_l, λ_l, r_l, η̂_l)]):",
+            fu.nrows(),
+            fu.ncols()
+        );
+        println!("{fu:.6}");
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,389 @@
+//! `sbcd solve`: solve a task or problem file.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Args;
+use nalgebra::DVector;
+use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, McapObserver, SceneConfig, StopFlag};
+use sbcd_model::files::{
+    CostJson, InputJson, ProblemFile, SOLUTION_FORMAT, SolutionFile, StatePointJson, WrenchJson,
+    write_json,
+};
+use sbcd_model::ocp::{SbcdProblem, SolutionFigures};
+use sbcd_solver::{
+    IterationInfo, Observer, ObserverAction, Rollout, Settings, SolveReport, Solver,
+};
+
+use crate::error::CliError;
+use crate::input::load;
+
+/// Arguments of `sbcd solve`.
+#[derive(Debug, Args)]
+pub struct SolveArgs {
+    /// A task (`sbcd-task/1`) or problem (`sbcd-problem/1`) file.
+    pub file: PathBuf,
+    /// Write the solution here (`sbcd-solution/1`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the instantiated problem here (`sbcd-problem/1`).
+    #[arg(long)]
+    pub export_problem: Option<PathBuf>,
+    /// Record every iteration to this MCAP file.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
+    /// Write an MCAP animation of the final plan in trajectory time.
+    #[arg(long)]
+    pub animation: Option<PathBuf>,
+    /// Overwrite existing log files.
+    #[arg(long)]
+    pub force: bool,
+    /// Iteration cap.
+    #[arg(long)]
+    pub max_iter: Option<usize>,
+    /// Threads for the knot-parallel linearisation.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Prints one table row per iteration on stderr, feeds the MCAP log and
+/// honours Ctrl-C.
+struct Progress {
+    stop: StopFlag,
+    log: Option<McapObserver>,
+}
+
+impl Observer for Progress {
+    fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
+        if info.iteration == 0 {
+            eprintln!(
+                "{:>4} {:>13} {:>13} {:>10} {:>10} {:>8} {:>9} {:>9} {:>10}",
+                "iter", "cost", "merit", "expected", "actual", "step", "reg", "max gap", "min g"
+            );
+        }
+        eprintln!(
+            "{:>4} {:>13.6e} {:>13.6e} {:>10.3e} {:>10.3e} {:>8.2e} {:>9.2e} {:>9.2e} {:>10.3e}",
+            info.iteration,
+            info.cost,
+            info.merit,
+            info.expected_decrease,
+            info.actual_decrease,
+            info.step,
+            info.regularization,
+            info.max_gap,
+            info.min_constraint
+        );
+        if let Some(log) = self.log.as_mut() {
+            // The log never stops a solve; its first write error is reported at the end.
+            let _ = log.observe(info, rollout);
+        }
+        self.stop.action()
+    }
+}
+
+/// Solver settings for `problem`, from its barrier parameters and the flags.
+pub fn settings_for(problem: &SbcdProblem, max_iter: Option<usize>, threads: usize) -> Settings {
+    let mut settings = Settings {
+        threads,
+        ..problem.solver_settings()
+    };
+    if let Some(n) = max_iter {
+        settings.max_iterations = n;
+    }
+    settings
+}
+
+/// Log errors: a bad path is the user's input, anything else is not.
+fn log_error(error: McapLogError) -> CliError {
+    match error {
+        McapLogError::FileExists { .. }
+        | McapLogError::IsADirectory { .. }
+        | McapLogError::FolderMissing { .. }
+        | McapLogError::InvalidScene { .. } => CliError::Input(error.to_string()),
+        _ => CliError::Other(error.to_string()),
+    }
+}
+
+/// The solver settings as key/value text for the log's metadata: the main
+/// figures by name, and every field in `all`.
+fn settings_summary(settings: &Settings) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        (
+            "max_iterations".to_string(),
+            settings.max_iterations.to_string(),
+        ),
+        ("threads".to_string(), settings.threads.to_string()),
+        (
+            "barrier_weight".to_string(),
+            settings.barrier_weight.to_string(),
+        ),
+        (
+            "barrier_threshold".to_string(),
+            settings.barrier_threshold.to_string(),
+        ),
+        (
+            "decrease_tolerance".to_string(),
+            settings.decrease_tolerance.to_string(),
+        ),
+        (
+            "gap_tolerance".to_string(),
+            settings.gap_tolerance.to_string(),
+        ),
+        ("all".to_string(), format!("{settings:?}")),
+    ])
+}
+
+/// A few facts about the problem for the log's metadata.
+fn problem_summary(name: &str, problem: &SbcdProblem) -> BTreeMap<String, String> {
+    let d = problem.definition();
+    let layout = problem.layout();
+    BTreeMap::from([
+        ("name".to_string(), name.to_string()),
+        ("horizon".to_string(), d.contacts.len().to_string()),
+        (
+            "ends".to_string(),
+            d.ends
+                .iter()
+                .map(|e| e.name.as_str())
+                .collect::<Vec<_>>()
+                .join(","),
+        ),
+        ("state_size".to_string(), layout.nx().to_string()),
+        ("tangent_size".to_string(), layout.ndx().to_string()),
+        ("input_size".to_string(), layout.nu().to_string()),
+        ("mass_kg".to_string(), d.robot.mass.to_string()),
+    ])
+}
+
+fn check_writable(path: &Path, what: &str) -> Result<(), CliError> {
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !folder.is_dir() {
+        return Err(CliError::Input(format!(
+            "{what} {}: folder {} does not exist",
+            path.display(),
+            folder.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The solution file of a solve.
+pub fn solution_file(
+    problem: &SbcdProblem,
+    report: &SolveReport,
+    states: &[DVector<f64>],
+    inputs: &[DVector<f64>],
+    figures: &SolutionFigures,
+) -> SolutionFile {
+    let layout = problem.layout();
+    SolutionFile {
+        format: SOLUTION_FORMAT.into(),
+        status: report.status.name().into(),
+        iterations: report.iterations,
+        solve_time_s: report.solve_time_s,
+        cost: CostJson {
+            total: figures.cost.total,
+            task: figures.cost.task,
+            limit: figures.cost.limit,
+            complementarity: figures.cost.complementarity,
+        },
+        states: states
+            .iter()
+            .map(|x| StatePointJson::from_flat(&layout, x.as_slice()))
+            .collect(),
+        inputs: inputs
+            .iter()
+            .map(|u| InputJson::from_flat(&layout, u.as_slice()))
+            .collect(),
+        wrenches: figures
+            .wrenches
+            .iter()
+            .map(|ends| {
+                ends.iter()
+                    .map(|w| WrenchJson {
+                        force: w.force.into(),
+                        moment: w.moment.into(),
+                    })
+                    .collect()
+            })
+            .collect(),
+    }
+}
+
+/// Prints the per-interval table of forces (seed tables 4 and 7) on stderr.
+fn print_summary(problem: &SbcdProblem, inputs: &[DVector<f64>], figures: &SolutionFigures) {
+    let d = problem.definition();
+    let mut err = std::io::stderr().lock();
+    let names: Vec<&str> = d.ends.iter().map(|e| e.name.as_str()).collect();
+    let _ = write!(err, "{:>4} {:>6} {:>9}", "k", "τ [s]", "contacts");
+    for name in &names {
+        let _ = write!(err, " {:>30}", format!("{name} force [N]"));
+    }
+    let _ = writeln!(err, " {:>30}", "total force [N]");
+    for (k, ends) in figures.wrenches.iter().enumerate() {
+        let contacts: String = d.contacts.rows[k]
+            .iter()
+            .map(|c| match c {
+                Some(s) => char::from_digit(*s as u32 % 10, 10).unwrap_or('#'),
+                None => '-',
+            })
+            .collect();
+        let _ = write!(err, "{:>4} {:>6.3} {:>9}", k, inputs[k][0], contacts);
+        let mut total = nalgebra::Vector3::zeros();
+        for w in ends {
+            total += w.force;
+            let _ = write!(
+                err,
+                " ({:>8.3}, {:>8.3}, {:>8.3})",
+                w.force.x, w.force.y, w.force.z
+            );
+        }
+        let _ = writeln!(
+            err,
+            " ({:>8.3}, {:>8.3}, {:>8.3})",
+            total.x, total.y, total.z
+        );
+    }
+    let _ = writeln!(
+        err,
+        "cost J = {:.6} (task {:.6}, limit {:.6}, complementarity {:.6}); max gap {:.2e}; min constraint {:.3e}",
+        figures.cost.total,
+        figures.cost.task,
+        figures.cost.limit,
+        figures.cost.complementarity,
+        figures.max_gap,
+        figures.min_constraint
+    );
+}
+
+/// Runs `sbcd solve`.
+pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
+    let loaded = load(&args.file)?;
+    let problem = loaded.problem;
+    for (path, what) in [
+        (&args.out, "--out"),
+        (&args.export_problem, "--export-problem"),
+    ] {
+        if let Some(path) = path {
+            check_writable(path, what)?;
+        }
+    }
+    let settings = settings_for(&problem, args.max_iter, args.threads);
+    settings
+        .validate()
+        .map_err(|e| CliError::Input(format!("solver settings: {e}")))?;
+    if let Some(path) = &args.export_problem {
+        write_json(path, &ProblemFile::from_definition(problem.definition()))?;
+    }
+
+    // Open the logs before solving so that a bad path fails fast.
+    let scene = SceneConfig::from_definition(problem.definition());
+    let info = LogInfo {
+        solver_settings: settings_summary(&settings),
+        problem_summary: problem_summary(&loaded.name, &problem),
+        problem_json: Some(
+            serde_json::to_string(&ProblemFile::from_definition(problem.definition()))
+                .map_err(|e| CliError::Other(e.to_string()))?,
+        ),
+    };
+    let log = match &args.mcap {
+        Some(path) => {
+            Some(McapObserver::create(path, args.force, scene.clone(), &info).map_err(log_error)?)
+        }
+        None => None,
+    };
+    let animation = match &args.animation {
+        Some(path) => {
+            Some(AnimationWriter::create(path, args.force, scene, &info).map_err(log_error)?)
+        }
+        None => None,
+    };
+
+    let stop = StopFlag::new();
+    {
+        let stop = stop.clone();
+        let mut interrupted = false;
+        // A second Ctrl-C while the first is being honoured ends the process.
+        let _ = ctrlc::set_handler(move || {
+            if interrupted {
+                std::process::exit(130);
+            }
+            interrupted = true;
+            stop.request_stop();
+        });
+    }
+
+    let (states, inputs) = problem.reference_guess();
+    let mut solver = Solver::new(&problem, settings)
+        .map_err(|e| CliError::Input(format!("{}: {e}", args.file.display())))?;
+    let mut observer = Progress { stop, log };
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut observer)
+        .map_err(|e| CliError::Input(format!("{}: {e}", args.file.display())))?;
+    if let Some(log) = observer.log.take() {
+        let summary = log.finish().map_err(log_error)?;
+        eprintln!(
+            "wrote {} ({} iterations)",
+            summary.path.display(),
+            summary.iterations
+        );
+    }
+    if let Some(animation) = animation {
+        let summary = animation
+            .write_plan(Rollout {
+                states: solver.states(),
+                inputs: solver.inputs(),
+            })
+            .map_err(log_error)?;
+        eprintln!(
+            "wrote {} ({} frames, {:.2} s)",
+            summary.path.display(),
+            summary.frames,
+            summary.duration_s
+        );
+    }
+
+    let states = solver.states().to_vec();
+    let inputs = solver.inputs().to_vec();
+    let figures = problem.evaluate(&states, &inputs);
+    print_summary(&problem, &inputs, &figures);
+    eprintln!(
+        "{}: {} after {} iterations in {:.3} ms ({:.3} ms per iteration)",
+        loaded.name,
+        report.status.name(),
+        report.iterations,
+        report.solve_time_s * 1e3,
+        report.solve_time_s * 1e3 / report.iterations.max(1) as f64
+    );
+    if let Some(path) = &args.out {
+        write_json(
+            path,
+            &solution_file(&problem, &report, &states, &inputs, &figures),
+        )?;
+    }
+    if args.json {
+        let summary = serde_json::json!({
+            "status": report.status.name(),
+            "iterations": report.iterations,
+            "cost": figures.cost.total,
+            "solve_time_s": report.solve_time_s,
+            "time_per_iteration_s": report.solve_time_s / report.iterations.max(1) as f64,
+            "max_gap": figures.max_gap,
+            "min_constraint": figures.min_constraint,
+        });
+        println!("{summary}");
+    }
+    Ok(if report.status.is_converged() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(3)
+    })
+}

@@ -1,0 +1,401 @@
+//! The final plan as an animation in trajectory time.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{UnitQuaternion, Vector3};
+use sbcd_model::layout::{InputView, Layout, StateView};
+use sbcd_solver::Rollout;
+
+use crate::McapLogError;
+use crate::dynamics::{ComInterval, wrench};
+use crate::file::{
+    ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogInfo, LogOptions, McapWriter,
+    SCENE_UPDATE_SCHEMA, add_json_channel, finish_writer, open_writer, write_info, write_message,
+};
+use crate::json::JsonWriter;
+use crate::observer::check_rollout;
+use crate::scene::{Foot, Force, SceneConfig, SceneDraw, SceneFragments, write_scene_update};
+
+/// Frames per second of plan time.
+pub const ANIMATION_RATE_HZ: f64 = 50.0;
+/// Topic of the animated scene (`foxglove.SceneUpdate`).
+pub const ANIMATION_SCENE_TOPIC: &str = "/animation/scene";
+/// Topic of the base frame's pose (`foxglove.FrameTransform`, `world` → `base`).
+pub const ANIMATION_TF_TOPIC: &str = "/tf";
+/// Topic of the per-frame figures (`sbcd.AnimationState`).
+pub const ANIMATION_STATE_TOPIC: &str = "/animation/state";
+/// The CoM path drawn in every frame takes every 5th frame (10 Hz), which
+/// keeps each self-contained frame small.
+const PATH_STEP: usize = 5;
+/// Child frame of the `/tf` transforms: the base, at the CoM.
+pub const BASE_FRAME: &str = "base";
+
+/// What an animation file holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnimationSummary {
+    /// The file written.
+    pub path: PathBuf,
+    /// Frames written (each: one message per topic).
+    pub frames: u64,
+    /// Plan time covered (s).
+    pub duration_s: f64,
+}
+
+/// Writes the final plan to an MCAP file in trajectory time: log time is
+/// the plan's `t` (shifted to start at 0 if the plan starts before 0),
+/// one frame every 20 ms plus one at the final knot.
+///
+/// Each frame shows the CoM by the closed form of SPEC section 3 from the
+/// interval's start knot (so the motion is the model's, not a spline), the
+/// base as a box oriented by a slerp of the knots' base orientations, the
+/// ends interpolated linearly between knots (the model's own constant end
+/// velocity) with a swing end lifted on a parabolic arc of height
+/// [`SceneConfig::swing_height`] (drawing only: the model's swing end moves
+/// straight), orientations by slerp, and the contact forces
+/// `m λ_l² (p(t) − p_{l,k} − r_l)` of the stance ends.
+///
+/// Create it before solving ([`AnimationWriter::create`] checks the path),
+/// then hand it the plan with [`AnimationWriter::write_plan`].
+pub struct AnimationWriter {
+    writer: Option<McapWriter>,
+    path: PathBuf,
+    scene: SceneConfig,
+    scene_channel: u16,
+    tf_channel: u16,
+    state_channel: u16,
+}
+
+/// Where a frame sits in the plan.
+#[derive(Debug, Clone, Copy)]
+struct FrameAt {
+    t: f64,
+    interval: usize,
+    /// Fraction of the interval elapsed, in [0, 1].
+    s: f64,
+    com: Vector3<f64>,
+}
+
+impl AnimationWriter {
+    /// Creates the animation file with default options; fails like
+    /// [`crate::McapObserver::create`] on a bad path or scene.
+    pub fn create(
+        path: impl AsRef<Path>,
+        force: bool,
+        scene: SceneConfig,
+        info: &LogInfo,
+    ) -> Result<Self, McapLogError> {
+        Self::create_with_options(path, force, scene, info, LogOptions::default())
+    }
+
+    /// [`AnimationWriter::create`] with file options.
+    pub fn create_with_options(
+        path: impl AsRef<Path>,
+        force: bool,
+        scene: SceneConfig,
+        info: &LogInfo,
+        options: LogOptions,
+    ) -> Result<Self, McapLogError> {
+        let path = path.as_ref().to_path_buf();
+        scene.validate()?;
+        let mut writer = open_writer(
+            &path,
+            force,
+            &options,
+            Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE),
+        )?;
+        write_info(&mut writer, &path, "plan animation", info)?;
+        let scene_channel = add_json_channel(
+            &mut writer,
+            &path,
+            ANIMATION_SCENE_TOPIC,
+            "foxglove.SceneUpdate",
+            SCENE_UPDATE_SCHEMA,
+        )?;
+        let tf_channel = add_json_channel(
+            &mut writer,
+            &path,
+            ANIMATION_TF_TOPIC,
+            "foxglove.FrameTransform",
+            FRAME_TRANSFORM_SCHEMA,
+        )?;
+        let state_channel = add_json_channel(
+            &mut writer,
+            &path,
+            ANIMATION_STATE_TOPIC,
+            "sbcd.AnimationState",
+            ANIMATION_STATE_SCHEMA,
+        )?;
+        Ok(Self {
+            writer: Some(writer),
+            path,
+            scene,
+            scene_channel,
+            tf_channel,
+            state_channel,
+        })
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes every frame of `plan` and finishes the file.
+    pub fn write_plan(mut self, plan: Rollout<'_>) -> Result<AnimationSummary, McapLogError> {
+        let layout = Layout::new(self.scene.n_ends());
+        check_rollout(&self.scene, &layout, &plan)?;
+        let Some(mut writer) = self.writer.take() else {
+            unreachable!("the writer is only taken here and in drop")
+        };
+        let frames = plan_frames(&self.scene, &plan);
+        let scene = &self.scene;
+        let path = &self.path;
+        let n_ends = scene.n_ends();
+        let t_first = frames.first().map_or(0.0, |f| f.t);
+        let shift = if t_first < 0.0 { -t_first } else { 0.0 };
+
+        let fragments = SceneFragments::new(scene);
+        let mut draw = SceneDraw::default();
+        let mut json = JsonWriter::default();
+        for (j, frame) in frames.iter().enumerate() {
+            let log_time = ((frame.t + shift).max(0.0) * 1e9).round() as u64;
+            let sequence = j as u32;
+            let k = frame.interval;
+            let x0 = StateView::new(plan.states[k].as_slice());
+            let x1 = StateView::new(plan.states[(k + 1).min(plan.states.len() - 1)].as_slice());
+            let u = plan.inputs.get(k).map(|u| InputView::new(u.as_slice()));
+
+            draw.clear();
+            draw.com_path
+                .extend(frames.iter().step_by(PATH_STEP).map(|f| f.com));
+            if let Some(last) = frames.last() {
+                draw.com_path.push(last.com);
+            }
+            draw.com_points.push(frame.com);
+            let base = slerp(&x0.base(), &x1.base(), frame.s);
+            draw.body = Some((frame.com, base));
+            for l in 0..n_ends {
+                let contact = scene.contact(k, l);
+                let mut position = x0.end_position(l).lerp(&x1.end_position(l), frame.s);
+                if contact.is_none() {
+                    position.z += scene.swing_height * 4.0 * frame.s * (1.0 - frame.s);
+                }
+                draw.feet.push(Foot {
+                    end: l,
+                    position,
+                    orientation: slerp(&x0.end_orientation(l), &x1.end_orientation(l), frame.s),
+                    contact,
+                });
+                if let (Some(_), Some(u)) = (contact, &u) {
+                    let origin = x0.end_position(l);
+                    draw.forces.push(Force {
+                        end: l,
+                        origin,
+                        force: wrench(scene.mass, &frame.com, &origin, u, l).force,
+                    });
+                }
+            }
+            draw.label_at = frame.com + Vector3::new(0.0, 0.0, 0.45);
+            draw.label.push_str(&format!("t = {:.2} s", frame.t));
+
+            json.clear();
+            write_scene_update(&mut json, scene, &fragments, &draw, log_time);
+            write_message(
+                &mut writer,
+                path,
+                self.scene_channel,
+                sequence,
+                log_time,
+                &json.buf,
+            )?;
+
+            json.clear();
+            write_transform(&mut json, log_time, &frame.com, &base);
+            write_message(
+                &mut writer,
+                path,
+                self.tf_channel,
+                sequence,
+                log_time,
+                &json.buf,
+            )?;
+
+            json.clear();
+            write_animation_state(&mut json, scene, frame, &draw);
+            write_message(
+                &mut writer,
+                path,
+                self.state_channel,
+                sequence,
+                log_time,
+                &json.buf,
+            )?;
+        }
+        finish_writer(writer, path)?;
+        Ok(AnimationSummary {
+            path: self.path.clone(),
+            frames: frames.len() as u64,
+            duration_s: frames.last().map_or(0.0, |f| f.t) - t_first,
+        })
+    }
+}
+
+impl std::fmt::Debug for AnimationWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AnimationWriter")
+            .field("path", &self.path)
+            .field("open", &self.writer.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Drop for AnimationWriter {
+    fn drop(&mut self) {
+        if let Some(writer) = self.writer.take() {
+            let _ = finish_writer(writer, &self.path);
+        }
+    }
+}
+
+fn slerp(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuaternion<f64> {
+    // Opposite orientations have no unique path: hold the start.
+    a.try_slerp(b, s, 1e-9).unwrap_or(*a)
+}
+
+/// Frame times at [`ANIMATION_RATE_HZ`] from the first knot's time to the
+/// last's (which gets a frame of its own), with the CoM at each.
+fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
+    let n = plan.inputs.len();
+    let first = StateView::new(plan.states[0].as_slice());
+    let last = StateView::new(plan.states[n].as_slice());
+    let (t0, t_end) = (first.time(), last.time());
+    let mut frames = Vec::new();
+    if n == 0 || !(t0.is_finite() && t_end.is_finite()) || t_end <= t0 {
+        frames.push(FrameAt {
+            t: if t0.is_finite() { t0 } else { 0.0 },
+            interval: 0,
+            s: 0.0,
+            com: first.com(),
+        });
+        return frames;
+    }
+    let period = 1.0 / ANIMATION_RATE_HZ;
+    let mut k = 0;
+    let mut interval = ComInterval::new(
+        plan.states[0].as_slice(),
+        plan.inputs[0].as_slice(),
+        scene.gravity,
+        scene.epsilon,
+    );
+    let mut j = 0u64;
+    loop {
+        let t = t0 + j as f64 * period;
+        // Stop short of the end by a small fraction of a frame: the last knot gets its own frame.
+        if t >= t_end - 1e-3 * period {
+            break;
+        }
+        while k + 1 < n && t >= StateView::new(plan.states[k + 1].as_slice()).time() {
+            k += 1;
+            interval = ComInterval::new(
+                plan.states[k].as_slice(),
+                plan.inputs[k].as_slice(),
+                scene.gravity,
+                scene.epsilon,
+            );
+        }
+        let x = StateView::new(plan.states[k].as_slice());
+        let tau = InputView::new(plan.inputs[k].as_slice()).duration();
+        let delta = (t - x.time()).max(0.0);
+        let s = if tau > 0.0 {
+            (delta / tau).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        frames.push(FrameAt {
+            t,
+            interval: k,
+            s,
+            com: interval.com(delta.min(tau.max(0.0))),
+        });
+        j += 1;
+    }
+    frames.push(FrameAt {
+        t: t_end,
+        interval: n - 1,
+        s: 1.0,
+        com: last.com(),
+    });
+    frames
+}
+
+fn write_transform(
+    w: &mut JsonWriter,
+    stamp_ns: u64,
+    translation: &Vector3<f64>,
+    rotation: &UnitQuaternion<f64>,
+) {
+    w.begin_object();
+    w.key("timestamp");
+    w.begin_object();
+    w.field_uint("sec", stamp_ns / 1_000_000_000);
+    w.field_uint("nsec", stamp_ns % 1_000_000_000);
+    w.end_object();
+    w.field_str("parent_frame_id", crate::WORLD_FRAME);
+    w.field_str("child_frame_id", BASE_FRAME);
+    w.key("translation");
+    w.begin_object();
+    w.field_num("x", translation.x);
+    w.field_num("y", translation.y);
+    w.field_num("z", translation.z);
+    w.end_object();
+    w.key("rotation");
+    w.begin_object();
+    w.field_num("x", rotation.i);
+    w.field_num("y", rotation.j);
+    w.field_num("z", rotation.k);
+    w.field_num("w", rotation.w);
+    w.end_object();
+    w.end_object();
+}
+
+fn write_animation_state(
+    w: &mut JsonWriter,
+    scene: &SceneConfig,
+    frame: &FrameAt,
+    draw: &SceneDraw,
+) {
+    w.begin_object();
+    w.field_num("time", frame.t);
+    w.field_uint("interval", frame.interval as u64);
+    w.field_num("com_x", frame.com.x);
+    w.field_num("com_y", frame.com.y);
+    w.field_num("com_z", frame.com.z);
+    w.key("ends");
+    w.begin_array();
+    for (l, name) in scene.end_names.iter().enumerate() {
+        let foot = draw.feet.iter().find(|f| f.end == l);
+        let force = draw
+            .forces
+            .iter()
+            .find(|f| f.end == l)
+            .map_or(Vector3::zeros(), |f| f.force);
+        let position = foot.map_or(Vector3::zeros(), |f| f.position);
+        w.begin_object();
+        w.field_str("name", name);
+        w.field_num("position_x", position.x);
+        w.field_num("position_y", position.y);
+        w.field_num("position_z", position.z);
+        w.key("contact");
+        match foot.and_then(|f| f.contact) {
+            Some(i) => w.uint(i as u64),
+            None => w.int(-1),
+        }
+        w.field_num("force_x", force.x);
+        w.field_num("force_y", force.y);
+        w.field_num("force_z", force.z);
+        w.field_num("force_norm", force.norm());
+        w.end_object();
+    }
+    w.end_array();
+    w.end_object();
+}

@@ -1,0 +1,194 @@
+//! The MCAP file shared by the iteration log and the animation: options,
+//! schemas, metadata and attachment.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, WriteOptions, Writer};
+
+use crate::McapLogError;
+use crate::path::open_output;
+
+/// Schema text of `foxglove.SceneUpdate` (JSON Schema, true to Foxglove's).
+pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove.SceneUpdate.json");
+/// Schema text of `foxglove.FrameTransform` (JSON Schema, true to Foxglove's).
+pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransform.json");
+/// Schema text of `sbcd.SolverIteration` (topic `/solver/iteration`).
+pub const SOLVER_ITERATION_SCHEMA: &str = include_str!("../schemas/sbcd.SolverIteration.json");
+/// Schema text of `sbcd.RolloutState` (topic `/rollout/state`).
+pub const ROLLOUT_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.RolloutState.json");
+/// Schema text of `sbcd.AnimationState` (topic `/animation/state`).
+pub const ANIMATION_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.AnimationState.json");
+
+/// How chunks are compressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LogCompression {
+    /// No compression: least CPU per iteration (the default; a 25-knot
+    /// iteration is ~40 kB).
+    #[default]
+    None,
+    /// LZ4: several times smaller files for about 1.5× the logging time.
+    Lz4,
+    /// Zstandard: smallest files, a few times the CPU of LZ4.
+    Zstd,
+}
+
+/// File-level options.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LogOptions {
+    /// Chunk compression.
+    pub compression: LogCompression,
+}
+
+/// What the caller knows about the problem, stored in the file besides the
+/// messages: metadata records and the problem file as an attachment.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LogInfo {
+    /// Solver settings as key/value text (metadata record `solver_settings`).
+    pub solver_settings: BTreeMap<String, String>,
+    /// Problem summary as key/value text (metadata record `problem_summary`),
+    /// e.g. horizon, ends, mass, source file.
+    pub problem_summary: BTreeMap<String, String>,
+    /// The problem file's JSON text, attached as `problem.json` when present.
+    pub problem_json: Option<String>,
+}
+
+pub(crate) type McapWriter = Writer<BufWriter<File>>;
+
+pub(crate) fn mcap_error(path: &Path, source: mcap::McapError) -> McapLogError {
+    McapLogError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Opens a writer whose chunks are built in memory and written whole (a
+/// chunk larger than the small file buffer goes straight to the OS), so a
+/// killed writer never leaves a chunk with a placeholder header: the file
+/// ends in a truncated record that readers stop at.
+pub(crate) fn open_writer(
+    path: &Path,
+    force: bool,
+    options: &LogOptions,
+    chunk_size: Option<u64>,
+) -> Result<McapWriter, McapLogError> {
+    let file = open_output(path, force)?;
+    let compression = match options.compression {
+        LogCompression::None => None,
+        LogCompression::Lz4 => Some(mcap::Compression::Lz4),
+        LogCompression::Zstd => Some(mcap::Compression::Zstd),
+    };
+    WriteOptions::new()
+        .compression(compression)
+        .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
+        .chunk_size(chunk_size)
+        .disable_seeking(true)
+        // The solver owns the cores; compression runs on the calling thread.
+        .compression_threads(0)
+        .create(BufWriter::with_capacity(1 << 13, file))
+        .map_err(|e| mcap_error(path, e))
+}
+
+/// Writes the info records: `sbcd_log` (what this file is), the caller's
+/// metadata, and the problem attachment.
+pub(crate) fn write_info(
+    writer: &mut McapWriter,
+    path: &Path,
+    kind: &str,
+    info: &LogInfo,
+) -> Result<(), McapLogError> {
+    let about: BTreeMap<String, String> = [
+        ("format", "sbcd-mcap/1"),
+        ("content", kind),
+        ("library", concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION"))),
+        ("frame", crate::WORLD_FRAME),
+        ("non_finite_policy", crate::NON_FINITE_POLICY),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    for (name, map) in [
+        ("sbcd_log", &about),
+        ("solver_settings", &info.solver_settings),
+        ("problem_summary", &info.problem_summary),
+    ] {
+        writer
+            .write_metadata(&Metadata {
+                name: name.to_string(),
+                metadata: map.clone(),
+            })
+            .map_err(|e| mcap_error(path, e))?;
+    }
+    if let Some(text) = &info.problem_json {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        writer
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: now,
+                name: "problem.json".to_string(),
+                media_type: "application/json".to_string(),
+                data: Cow::Borrowed(text.as_bytes()),
+            })
+            .map_err(|e| mcap_error(path, e))?;
+    }
+    Ok(())
+}
+
+/// Registers a JSON channel with its JSON Schema, returning the channel id.
+pub(crate) fn add_json_channel(
+    writer: &mut McapWriter,
+    path: &Path,
+    topic: &str,
+    schema_name: &str,
+    schema: &str,
+) -> Result<u16, McapLogError> {
+    let schema_id = writer
+        .add_schema(schema_name, "jsonschema", schema.as_bytes())
+        .map_err(|e| mcap_error(path, e))?;
+    writer
+        .add_channel(schema_id, topic, "json", &BTreeMap::new())
+        .map_err(|e| mcap_error(path, e))
+}
+
+/// Writes one message with log and publish time `log_time_ns`.
+pub(crate) fn write_message(
+    writer: &mut McapWriter,
+    path: &Path,
+    channel_id: u16,
+    sequence: u32,
+    log_time_ns: u64,
+    data: &[u8],
+) -> Result<(), McapLogError> {
+    writer
+        .write_to_known_channel(
+            &MessageHeader {
+                channel_id,
+                sequence,
+                log_time: log_time_ns,
+                publish_time: log_time_ns,
+            },
+            data,
+        )
+        .map_err(|e| mcap_error(path, e))
+}
+
+/// Writes the summary section and flushes the file.
+pub(crate) fn finish_writer(
+    mut writer: McapWriter,
+    path: &Path,
+) -> Result<mcap::Summary, McapLogError> {
+    let summary = writer.finish().map_err(|e| mcap_error(path, e))?;
+    let mut inner = writer.into_inner();
+    std::io::Write::flush(&mut inner).map_err(|e| McapLogError::Io {
+        path: PathBuf::from(path),
+        source: e,
+    })?;
+    Ok(summary)
+}

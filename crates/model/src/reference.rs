@@ -1,0 +1,274 @@
+//! Reference generators (SPEC section 5; seed algorithms 1 and 2).
+//!
+//! A generator turns a gait description into a contact sequence, reference
+//! states `x_0^ref … x_N^ref` and inputs `u_0^ref … u_{N−1}^ref`:
+//! - the CoM reference at knot `k` is `(c_x, c_y, h)`, `c` the mean position
+//!   of the ends in contact during interval `k` (at knot `N`: of all ends),
+//!   so it sways toward the stance foot;
+//! - reference velocities are finite differences of the reference positions
+//!   over the phase duration (zero at knot `N`);
+//! - the stiffness reference solves `Σ s_l (p^ref − p_l^ref) = g` in the
+//!   least-squares sense (pseudo-inverse) over the ends in contact, with
+//!   `λ_l^ref = sqrt(max(s_l, 0))`; ends in the air get 0;
+//! - orientations are the identity, momentum, end angular velocities, CMP
+//!   offsets and moments zero, `t^ref = k τ^ref`.
+
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
+
+use crate::layout::{Layout, input, point, write_quat, write_vec3};
+use crate::ocp::ContactSequence;
+
+/// The motion a reference describes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Gait {
+    /// Stand still on every end (seed algorithm 1; the seed uses 4 intervals).
+    Still {
+        /// Number of intervals `N`.
+        intervals: usize,
+    },
+    /// Walk on two ends (end 0 right, end 1 left; seed algorithm 2): a
+    /// period of double support, right stance, double support, left stance;
+    /// each swing lands the swing foot `step_length` ahead of the stance foot.
+    Walk {
+        /// Number of swings (`N = 2 × steps`; the seed uses 12).
+        steps: usize,
+        /// Distance `d` the swing foot lands ahead of the stance foot (m).
+        step_length: f64,
+    },
+}
+
+/// Everything a generator needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceSpec {
+    /// The gait.
+    pub gait: Gait,
+    /// Reference phase duration `τ^ref` (s).
+    pub phase_duration: f64,
+    /// Reference CoM height `h` (m).
+    pub com_height: f64,
+    /// Initial end positions (m); their number is the number of ends.
+    pub end_positions: Vec<Vector3<f64>>,
+    /// Index of the surface the ends stand on.
+    pub surface: usize,
+    /// Gravity's magnitude (m/s²).
+    pub gravity: f64,
+}
+
+/// A generated reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// Contact state per interval and end.
+    pub contacts: ContactSequence,
+    /// `x_0^ref … x_N^ref`.
+    pub states: Vec<DVector<f64>>,
+    /// `u_0^ref … u_{N−1}^ref`.
+    pub inputs: Vec<DVector<f64>>,
+}
+
+impl Reference {
+    /// The initial state: the reference at knot 0, at rest.
+    pub fn initial_state(&self) -> DVector<f64> {
+        let mut x = self.states[0].clone();
+        for i in 0..3 {
+            x[point::COM_VELOCITY + i] = 0.0;
+        }
+        x
+    }
+}
+
+/// Why a reference cannot be generated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReferenceError {
+    /// A walk needs exactly two ends.
+    #[error("reference.gait = walk needs exactly 2 ends (right, left), got {0}")]
+    WalkNeedsTwoEnds(usize),
+    /// A parameter is out of range.
+    #[error("reference.{field} = {value}: {reason}")]
+    Invalid {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is wrong.
+        reason: &'static str,
+    },
+}
+
+/// End positions, per knot and end.
+type Footholds = Vec<Vec<Vector3<f64>>>;
+
+/// End positions at every knot and the contact sequence of a gait.
+fn plan_footholds(spec: &ReferenceSpec) -> Result<(ContactSequence, Footholds), ReferenceError> {
+    let n_ends = spec.end_positions.len();
+    let surface = Some(spec.surface);
+    match spec.gait {
+        Gait::Still { intervals } => {
+            if intervals == 0 {
+                return Err(ReferenceError::Invalid {
+                    field: "intervals",
+                    value: 0.0,
+                    reason: "must be at least 1",
+                });
+            }
+            let contacts = ContactSequence {
+                rows: vec![vec![surface; n_ends]; intervals],
+            };
+            Ok((contacts, vec![spec.end_positions.clone(); intervals + 1]))
+        }
+        Gait::Walk { steps, step_length } => {
+            if n_ends != 2 {
+                return Err(ReferenceError::WalkNeedsTwoEnds(n_ends));
+            }
+            if steps == 0 {
+                return Err(ReferenceError::Invalid {
+                    field: "steps",
+                    value: 0.0,
+                    reason: "must be at least 1",
+                });
+            }
+            if !step_length.is_finite() {
+                return Err(ReferenceError::Invalid {
+                    field: "step_length",
+                    value: step_length,
+                    reason: "must be finite",
+                });
+            }
+            const RIGHT: usize = 0;
+            const LEFT: usize = 1;
+            let intervals = 2 * steps;
+            let mut rows = Vec::with_capacity(intervals);
+            let mut positions = vec![spec.end_positions.clone()];
+            for k in 0..intervals {
+                let mut next = positions[k].clone();
+                let row = match k % 4 {
+                    // Right stance: the left foot lands ahead of the right.
+                    1 => {
+                        next[LEFT].x = next[RIGHT].x + step_length;
+                        vec![surface, None]
+                    }
+                    // Left stance: the right foot lands ahead of the left.
+                    3 => {
+                        next[RIGHT].x = next[LEFT].x + step_length;
+                        vec![None, surface]
+                    }
+                    _ => vec![surface, surface],
+                };
+                rows.push(row);
+                positions.push(next);
+            }
+            Ok((ContactSequence { rows }, positions))
+        }
+    }
+}
+
+/// Least-squares stiffness reference of the ends in contact (SPEC section 5).
+fn stiffness_reference(
+    com: &Vector3<f64>,
+    end_positions: &[Vector3<f64>],
+    in_contact: &[bool],
+    gravity: f64,
+) -> Vec<f64> {
+    let stance: Vec<usize> = (0..end_positions.len())
+        .filter(|&l| in_contact[l])
+        .collect();
+    let mut stiffness = vec![0.0; end_positions.len()];
+    if stance.is_empty() {
+        return stiffness;
+    }
+    let m = DMatrix::from_fn(3, stance.len(), |i, j| com[i] - end_positions[stance[j]][i]);
+    let g = DVector::from_column_slice(&[0.0, 0.0, gravity]);
+    // Minimum-norm least squares via the SVD (the system is overdetermined
+    // for one or two ends and may be rank deficient for coplanar ones).
+    let svd = m.svd(true, true);
+    let s = svd
+        .solve(&g, 1e-12)
+        .unwrap_or_else(|_| DVector::zeros(stance.len()));
+    for (j, &l) in stance.iter().enumerate() {
+        stiffness[l] = s[j].max(0.0).sqrt();
+    }
+    stiffness
+}
+
+/// Generates the reference of `spec`.
+pub fn generate(spec: &ReferenceSpec) -> Result<Reference, ReferenceError> {
+    if !(spec.phase_duration.is_finite() && spec.phase_duration > 0.0) {
+        return Err(ReferenceError::Invalid {
+            field: "phase_duration",
+            value: spec.phase_duration,
+            reason: "must be positive",
+        });
+    }
+    if !spec.com_height.is_finite() {
+        return Err(ReferenceError::Invalid {
+            field: "com_height",
+            value: spec.com_height,
+            reason: "must be finite",
+        });
+    }
+    let n_ends = spec.end_positions.len();
+    let layout = Layout::new(n_ends);
+    let (contacts, footholds) = plan_footholds(spec)?;
+    let horizon = contacts.len();
+    let tau = spec.phase_duration;
+
+    let com: Vec<Vector3<f64>> = (0..=horizon)
+        .map(|k| {
+            let ends: Vec<usize> = if k < horizon {
+                (0..n_ends).filter(|&l| contacts.in_contact(k, l)).collect()
+            } else {
+                (0..n_ends).collect()
+            };
+            let ends = if ends.is_empty() {
+                (0..n_ends).collect()
+            } else {
+                ends
+            };
+            let mean =
+                ends.iter().map(|&l| footholds[k][l]).sum::<Vector3<f64>>() / ends.len() as f64;
+            Vector3::new(mean.x, mean.y, spec.com_height)
+        })
+        .collect();
+
+    let identity = UnitQuaternion::identity();
+    let mut states = Vec::with_capacity(horizon + 1);
+    for k in 0..=horizon {
+        let mut x = DVector::zeros(layout.nx());
+        let velocity = if k < horizon {
+            (com[k + 1] - com[k]) / tau
+        } else {
+            Vector3::zeros()
+        };
+        let xs = x.as_mut_slice();
+        write_vec3(xs, point::COM, &com[k]);
+        write_quat(xs, point::BASE, &identity);
+        write_vec3(xs, point::COM_VELOCITY, &velocity);
+        xs[point::TIME] = k as f64 * tau;
+        for l in 0..n_ends {
+            let at = layout.point_end(l);
+            write_vec3(xs, at + point::END_POSITION, &footholds[k][l]);
+            write_quat(xs, at + point::END_ORIENTATION, &identity);
+        }
+        states.push(x);
+    }
+
+    let mut inputs = Vec::with_capacity(horizon);
+    for k in 0..horizon {
+        let mut u = DVector::zeros(layout.nu());
+        let in_contact: Vec<bool> = (0..n_ends).map(|l| contacts.in_contact(k, l)).collect();
+        let stiffness = stiffness_reference(&com[k], &footholds[k], &in_contact, spec.gravity);
+        let us = u.as_mut_slice();
+        us[input::DURATION] = tau;
+        for l in 0..n_ends {
+            let at = layout.input_end(l);
+            let velocity = (footholds[k + 1][l] - footholds[k][l]) / tau;
+            write_vec3(us, at + input::VELOCITY, &velocity);
+            us[at + input::STIFFNESS] = stiffness[l];
+        }
+        inputs.push(u);
+    }
+    Ok(Reference {
+        contacts,
+        states,
+        inputs,
+    })
+}

@@ -1,0 +1,195 @@
+//! Robot parameters, model parameters and the model's error type.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Bad input to the model: every variant names the offending field (as the
+/// path used in SPEC section 8 files, e.g. `robot.mass`, `ends[1].orientation`)
+/// and its value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    /// A parameter outside its valid range.
+    #[error("{field} = {value}: {requirement}")]
+    InvalidParameter {
+        /// Field path, e.g. `robot.mass`.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// What the value must satisfy.
+        requirement: &'static str,
+    },
+    /// The body inertia is not a finite, symmetric, positive definite matrix.
+    #[error("robot.inertia = {value:?} (rows): {reason}")]
+    Inertia {
+        /// The rejected matrix, row by row.
+        value: [[f64; 3]; 3],
+        /// Which requirement failed.
+        reason: &'static str,
+    },
+    /// A non-finite number (NaN or infinite) in a state, input or parameter.
+    #[error("{field} = {value}: not finite")]
+    NonFinite {
+        /// Field path, e.g. `ends[0].velocity[2]`.
+        field: String,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A quaternion whose norm is far from 1.
+    #[error("{field} has norm {norm}: not a unit quaternion (|norm − 1| must be ≤ {tolerance})")]
+    NotUnitQuaternion {
+        /// Field path, e.g. `base` or `ends[1].orientation`.
+        field: String,
+        /// Its norm.
+        norm: f64,
+        /// The accepted deviation from 1.
+        tolerance: f64,
+    },
+    /// A flat vector or a list of ends with the wrong length.
+    #[error("{field} has length {len}, expected {expected}")]
+    Length {
+        /// What was measured, e.g. `state` or `input.ends`.
+        field: String,
+        /// Its length.
+        len: usize,
+        /// The length the model needs.
+        expected: usize,
+    },
+}
+
+impl ModelError {
+    /// The field path this error names.
+    pub fn field(&self) -> &str {
+        match self {
+            Self::InvalidParameter { field, .. }
+            | Self::NonFinite { field, .. }
+            | Self::NotUnitQuaternion { field, .. }
+            | Self::Length { field, .. } => field,
+            Self::Inertia { .. } => "robot.inertia",
+        }
+    }
+}
+
+/// Checks that `value` is finite, naming `field` otherwise.
+pub(crate) fn check_finite(field: impl FnOnce() -> String, value: f64) -> Result<(), ModelError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(ModelError::NonFinite {
+            field: field(),
+            value,
+        })
+    }
+}
+
+/// Checks every component of a 3-vector, naming `field[i]` otherwise.
+pub(crate) fn check_finite_vec3(field: &str, v: &Vector3<f64>) -> Result<(), ModelError> {
+    for i in 0..3 {
+        check_finite(|| format!("{field}[{i}]"), v[i])?;
+    }
+    Ok(())
+}
+
+/// The physical robot as SBCD sees it: a single rigid body with a
+/// momentum offset.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Robot {
+    /// Total mass `m` (kg), finite and > 0.
+    pub mass: f64,
+    /// Body-frame inertia `I` about the CoM (kg m²), symmetric positive definite.
+    pub inertia: Matrix3<f64>,
+    /// Body-frame angular momentum offset `L̂` (kg m²/s), default 0.
+    pub momentum_offset: Vector3<f64>,
+    /// Gravity magnitude (m/s²); the gravity vector is `g = (0, 0, gravity)`
+    /// and the CoM obeys `m p̈ = Σ f_l − m g` (SPEC section 2).
+    pub gravity: f64,
+}
+
+impl Default for Robot {
+    /// The seed's robot (SPEC section 6): 10 kg, `I = diag(0.25, 0.25, 0.15)`,
+    /// no momentum offset, `g = 9.81`.
+    fn default() -> Self {
+        Self {
+            mass: 10.0,
+            inertia: Matrix3::from_diagonal(&Vector3::new(0.25, 0.25, 0.15)),
+            momentum_offset: Vector3::zeros(),
+            gravity: 9.81,
+        }
+    }
+}
+
+impl Robot {
+    /// Checks every field: mass finite and > 0; inertia finite, symmetric
+    /// (to 1e-9 of its largest entry) and positive definite; momentum offset
+    /// and gravity finite.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        if !(self.mass.is_finite() && self.mass > 0.0) {
+            return Err(ModelError::InvalidParameter {
+                field: "robot.mass".into(),
+                value: self.mass,
+                requirement: "must be finite and > 0",
+            });
+        }
+        let rows = [0, 1, 2].map(|r| [0, 1, 2].map(|c| self.inertia[(r, c)]));
+        let inertia_error = |reason| ModelError::Inertia {
+            value: rows,
+            reason,
+        };
+        if self.inertia.iter().any(|v| !v.is_finite()) {
+            return Err(inertia_error("entries must be finite"));
+        }
+        let scale = self.inertia.amax();
+        if (self.inertia - self.inertia.transpose()).amax() > 1e-9 * scale {
+            return Err(inertia_error("must be symmetric"));
+        }
+        if scale <= 0.0 || self.inertia.cholesky().is_none() {
+            return Err(inertia_error("must be positive definite"));
+        }
+        check_finite_vec3("robot.momentum_offset", &self.momentum_offset)?;
+        check_finite(|| "robot.gravity".into(), self.gravity)?;
+        Ok(())
+    }
+
+    /// The gravity vector `g = (0, 0, gravity)`.
+    pub fn gravity_vector(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, self.gravity)
+    }
+}
+
+/// Numerical parameters of the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelParams {
+    /// `ε` in `λ̄² = Σ λ_l² + ε²` (s⁻¹), finite and > 0, default 1e-6:
+    /// keeps `λ̄ > 0` in flight.
+    pub epsilon: f64,
+    /// Number of base-rotation sub-steps `n_div` per interval, ≥ 1, default 10.
+    pub rotation_substeps: usize,
+}
+
+impl Default for ModelParams {
+    fn default() -> Self {
+        Self {
+            epsilon: 1e-6,
+            rotation_substeps: 10,
+        }
+    }
+}
+
+impl ModelParams {
+    /// Checks `epsilon` (finite, > 0) and `rotation_substeps` (≥ 1).
+    pub fn validate(&self) -> Result<(), ModelError> {
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
+            return Err(ModelError::InvalidParameter {
+                field: "model.epsilon".into(),
+                value: self.epsilon,
+                requirement: "must be finite and > 0",
+            });
+        }
+        if self.rotation_substeps == 0 {
+            return Err(ModelError::InvalidParameter {
+                field: "model.rotation_substeps".into(),
+                value: 0.0,
+                requirement: "must be ≥ 1",
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,581 @@
+//! The closed-form SBCD transition `x_{k+1} = f(x_k, u_k)` (SPEC section 3)
+//! and its hand-derived Jacobians.
+//!
+//! # Derivative structure
+//!
+//! The CoM, momentum and base outputs depend on the state and input only
+//! through the intermediates `y = (p, v, L, a₀, r̄, η̄, λ̄², τ)` (and the base
+//! rotation `θ`). The derivative pass therefore builds `G = ∂(p', θ', v', L')/∂(θ, y)`
+//! (12 × 23, dense) and then chains it once through the sparse
+//! `∂y/∂(x, u)`:
+//!
+//! ```text
+//! ∂a₀/∂p = λ̄² I      ∂a₀/∂p_l = ∂a₀/∂r_l = −λ_l² I      ∂a₀/∂λ_l = 2λ_l (p − p_l − r_l)
+//! ∂λ̄²/∂λ_l = 2λ_l    ∂r̄/∂r_l = (λ_l²/λ̄²) I              ∂r̄/∂λ_l = 2λ_l (r_l − r̄)/λ̄²
+//! ∂η̄/∂p_l = λ_l² ([r_l×] − [r̄×])    ∂η̄/∂η̂_l = λ_l² I
+//! ∂η̄/∂r_l = (λ_l²/λ̄²) [P×] − λ_l² [p_l×]
+//! ∂η̄/∂λ_l = 2λ_l (p_l × (r̄ − r_l) + η̂_l) + [P×] ∂r̄/∂λ_l
+//! ```
+//!
+//! With `s₁ = S/λ̄`, `c₂ = (C − 1)/λ̄²` (functions of `λ̄²` and `Δ`), and
+//! `∂C/∂Δ = λ̄² s₁`, `∂s₁/∂Δ = C`, `∂c₂/∂Δ = s₁`, `∂C/∂λ̄² = Δ s₁/2`,
+//! `∂s₁/∂λ̄² = (Δ C − s₁)/(2λ̄²)`, `∂c₂/∂λ̄² = (Δ s₁/2 − c₂)/λ̄²` (series
+//! for small `λ̄²Δ²`), the rows of `G` for `p' = p + s₁ v + c₂ a₀`,
+//! `v' = C v + s₁ a₀` and `L' = L + m (Δv × r̄ + τ η̄)` follow directly; the
+//! explicit `λ̄²` columns are what carry `∂p/∂λ_l`, `∂v/∂λ_l` beyond `a₀`.
+//!
+//! The base rotation is differentiated forward through every sub-step. For a
+//! world-frame perturbation `δ_i` of `q'_i`:
+//!
+//! ```text
+//! δω_i     = (I_w⁻¹ [L_i×] − [ω_i×]) δ_i + I_w⁻¹ δL_i          I_w⁻¹ = R_i I⁻¹ R_iᵀ
+//! δ_{i+1}  = R(Exp(a_i)) δ_i + τ' J_l(a_i) δω_i + ω_i δτ'       a_i = ω_i τ'
+//! ```
+//!
+//! where `δL_i = ∂L(iτ')/∂y δy` (its `τ` column carries the factor `i/n`,
+//! since every sub-step time moves with `τ`), and `J_l(a_i) ω_i = ω_i`.
+//! `D_i = ∂δ_i/∂(θ, y)` is carried as a 3 × 23 matrix from `D_0 = [I 0]`.
+
+use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
+
+use crate::layout::{InputView, Layout, StateView, input, point, tangent, write_quat, write_vec3};
+use crate::robot::{ModelError, ModelParams, Robot};
+use crate::so3::{self, skew};
+use crate::state::{validate_flat_input, validate_flat_state};
+use crate::wrench::Aggregates;
+
+/// Columns of the intermediate Jacobians: base rotation, then `y`.
+mod col {
+    pub const THETA: usize = 0;
+    pub const P: usize = 3;
+    pub const V: usize = 6;
+    pub const L: usize = 9;
+    pub const A0: usize = 12;
+    pub const RBAR: usize = 15;
+    pub const ETA: usize = 18;
+    pub const LAMBDA_SQ: usize = 21;
+    pub const TAU: usize = 22;
+    pub const N: usize = 23;
+}
+
+/// Rows of `G`: the CoM/base part of the tangent (p, θ, v, L), in SPEC order.
+const NG: usize = 12;
+
+type SubstepJacobian = SMatrix<f64, 3, { col::N }>;
+type CentroidalJacobian = SMatrix<f64, NG, { col::N }>;
+
+/// Below this `z = λ̄² Δ²` the hyperbolic functions use their series.
+const SERIES_Z: f64 = 0.25;
+/// `1/n!` for `n = 0 … 20`.
+const INV_FACTORIAL: [f64; 21] = {
+    let mut t = [1.0; 21];
+    let mut n = 1;
+    while n < 21 {
+        t[n] = t[n - 1] / n as f64;
+        n += 1;
+    }
+    t
+};
+
+/// `C = cosh(λ̄Δ)`, `C − 1`, `s₁ = S/λ̄`, `c₂ = (C − 1)/λ̄²` and their
+/// derivatives with respect to `λ̄²`.
+#[derive(Debug, Clone, Copy)]
+struct Hyperbolic {
+    c: f64,
+    cm1: f64,
+    s1: f64,
+    c2: f64,
+    dc_dls: f64,
+    ds1_dls: f64,
+    dc2_dls: f64,
+}
+
+impl Hyperbolic {
+    #[inline]
+    fn new(lambda_sq: f64, delta: f64) -> Self {
+        let d2 = delta * delta;
+        let z = lambda_sq * d2;
+        if z < SERIES_Z {
+            // Series in z: z^9/19! < 1e-22 at z = 0.25, all sums converge fast.
+            let (mut s, mut c2, mut ds, mut dc2) = (0.0, 0.0, 0.0, 0.0);
+            let mut zk = 1.0;
+            for k in 0..9 {
+                let w = (k + 1) as f64;
+                s += zk * INV_FACTORIAL[2 * k + 1];
+                c2 += zk * INV_FACTORIAL[2 * k + 2];
+                ds += w * zk * INV_FACTORIAL[2 * k + 3];
+                dc2 += w * zk * INV_FACTORIAL[2 * k + 4];
+                zk *= z;
+            }
+            let cm1 = z * c2;
+            let s1 = delta * s;
+            Self {
+                c: 1.0 + cm1,
+                cm1,
+                s1,
+                c2: d2 * c2,
+                dc_dls: 0.5 * delta * s1,
+                ds1_dls: d2 * delta * ds,
+                dc2_dls: d2 * d2 * dc2,
+            }
+        } else {
+            let lambda = lambda_sq.sqrt();
+            let e = (lambda * delta).exp();
+            let ie = 1.0 / e;
+            let c = 0.5 * (e + ie);
+            let s1 = 0.5 * (e - ie) / lambda;
+            let cm1 = c - 1.0;
+            let c2 = cm1 / lambda_sq;
+            Self {
+                c,
+                cm1,
+                s1,
+                c2,
+                dc_dls: 0.5 * delta * s1,
+                ds1_dls: (delta * c - s1) / (2.0 * lambda_sq),
+                dc2_dls: (0.5 * delta * s1 - c2) / lambda_sq,
+            }
+        }
+    }
+}
+
+/// CoM position, velocity and angular momentum at some time in an interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Centroidal {
+    /// CoM position `p(Δ)`.
+    pub com: Vector3<f64>,
+    /// CoM velocity `v(Δ)`.
+    pub com_velocity: Vector3<f64>,
+    /// Angular momentum `L(Δ)`.
+    pub angular_momentum: Vector3<f64>,
+}
+
+/// What one rotation sub-step computed, kept for the derivative pass.
+#[derive(Debug, Clone, Copy)]
+struct Substep {
+    h: Hyperbolic,
+    dv: Vector3<f64>,
+    l: Vector3<f64>,
+    iw_inv: Matrix3<f64>,
+    omega: Vector3<f64>,
+    rotation: Vector3<f64>,
+    exp: UnitQuaternion<f64>,
+}
+
+/// Per-knot scratch of [`Sbcd`], created once by [`Sbcd::create_data`] and
+/// sized for its model; no method allocates afterwards.
+///
+/// It caches the forward pass of the last `(x, u)` evaluated, so that
+/// [`Sbcd::jacobians`] after [`Sbcd::step`] at the same (bitwise) point
+/// skips it; at any other point it recomputes, so the cache is never stale.
+#[derive(Debug, Clone)]
+pub struct TransitionData {
+    aggregates: Aggregates,
+    substep_orientations: Vec<UnitQuaternion<f64>>,
+    substeps: Vec<Substep>,
+    end: Hyperbolic,
+    x: Vec<f64>,
+    u: Vec<f64>,
+    valid: bool,
+}
+
+impl TransitionData {
+    /// The aggregates (`λ̄`, `r̄`, `η̄`, `a₀`, …) of the last evaluated `(x, u)`.
+    pub fn aggregates(&self) -> &Aggregates {
+        &self.aggregates
+    }
+    /// The base orientations `q'_0 … q'_{n_div}` at the sub-step boundaries
+    /// of the last evaluated `(x, u)` (for logging and animation).
+    pub fn substep_orientations(&self) -> &[UnitQuaternion<f64>] {
+        &self.substep_orientations
+    }
+    fn holds(&self, x: &[f64], u: &[f64]) -> bool {
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits());
+        self.valid && same(&self.x, x) && same(&self.u, u)
+    }
+}
+
+/// The SBCD model: immutable, shareable across threads.
+#[derive(Debug, Clone)]
+pub struct Sbcd {
+    robot: Robot,
+    params: ModelParams,
+    layout: Layout,
+    inertia_inv: Matrix3<f64>,
+}
+
+impl Sbcd {
+    /// A model with `n_ends` ends; validates the robot and the parameters.
+    pub fn new(robot: Robot, params: ModelParams, n_ends: usize) -> Result<Self, ModelError> {
+        robot.validate()?;
+        params.validate()?;
+        let inertia_inv = robot
+            .inertia
+            .try_inverse()
+            .ok_or_else(|| ModelError::Inertia {
+                value: [0, 1, 2].map(|r| [0, 1, 2].map(|c| robot.inertia[(r, c)])),
+                reason: "must be invertible",
+            })?;
+        Ok(Self {
+            robot,
+            params,
+            layout: Layout::new(n_ends),
+            inertia_inv,
+        })
+    }
+
+    /// Sizes and offsets of states, tangents and inputs.
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+    /// The numerical parameters.
+    pub fn params(&self) -> &ModelParams {
+        &self.params
+    }
+
+    /// Scratch for one knot, sized for this model.
+    pub fn create_data(&self) -> TransitionData {
+        let (x, u) = (vec![0.0; self.layout.nx()], vec![0.0; self.layout.nu()]);
+        let h = Hyperbolic::new(1.0, 0.0);
+        let substep = Substep {
+            h,
+            dv: Vector3::zeros(),
+            l: Vector3::zeros(),
+            iw_inv: Matrix3::zeros(),
+            omega: Vector3::zeros(),
+            rotation: Vector3::zeros(),
+            exp: UnitQuaternion::identity(),
+        };
+        let n = self.params.rotation_substeps;
+        TransitionData {
+            aggregates: Aggregates::new(&x, &u, self.params.epsilon, self.robot.gravity),
+            substep_orientations: vec![UnitQuaternion::identity(); n + 1],
+            substeps: vec![substep; n],
+            end: h,
+            x,
+            u,
+            valid: false,
+        }
+    }
+
+    /// Checks a flat state (length, finite, unit quaternions), naming the field.
+    pub fn validate_state(&self, x: &[f64]) -> Result<(), ModelError> {
+        validate_flat_state(x, self.layout.n_ends)
+    }
+    /// Checks a flat input (length, finite, duration ≥ 0), naming the field.
+    pub fn validate_input(&self, u: &[f64]) -> Result<(), ModelError> {
+        validate_flat_input(u, self.layout.n_ends)
+    }
+
+    /// The aggregates of SPEC section 2 at `(x, u)`.
+    pub fn aggregates(&self, x: &[f64], u: &[f64]) -> Aggregates {
+        Aggregates::new(x, u, self.params.epsilon, self.robot.gravity)
+    }
+
+    /// CoM position, velocity and angular momentum at time `delta` after
+    /// the start of the interval (closed form, any `delta`, not only `τ`).
+    pub fn centroidal_at(&self, x: &[f64], u: &[f64], delta: f64) -> Centroidal {
+        let agg = self.aggregates(x, u);
+        let xs = StateView::new(x);
+        let h = Hyperbolic::new(agg.stiffness_sq, delta);
+        let (p, v, l) = (xs.com(), xs.com_velocity(), xs.angular_momentum());
+        let a0 = agg.com_acceleration;
+        let dv = v * h.cm1 + a0 * h.s1;
+        Centroidal {
+            com: p + v * h.s1 + a0 * h.c2,
+            com_velocity: v + dv,
+            angular_momentum: l
+                + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass,
+        }
+    }
+
+    /// `x_next = f(x, u)`. Values are not validated here (see
+    /// [`Sbcd::validate_state`]).
+    ///
+    /// # Panics
+    /// If a slice or matrix does not have the layout's size (`nx`, `nu`,
+    /// `ndx`): a programming error, not bad data. The same holds for
+    /// [`Sbcd::jacobians`] and [`Sbcd::step_with_jacobians`].
+    pub fn step(&self, x: &[f64], u: &[f64], data: &mut TransitionData, x_next: &mut [f64]) {
+        self.forward(x, u, data);
+        self.write_next(x, u, data, x_next);
+    }
+
+    /// `F_x = ∂f/∂x` (`ndx × ndx`) and `F_u = ∂f/∂u` (`ndx × nu`) in tangent
+    /// coordinates (left perturbations on both sides), SPEC orderings;
+    /// both matrices are overwritten. Reuses the forward pass of a
+    /// [`Sbcd::step`] at the same `(x, u)` held in `data`, and recomputes it
+    /// otherwise, so any call order is correct.
+    pub fn jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        data: &mut TransitionData,
+        fx: &mut DMatrix<f64>,
+        fu: &mut DMatrix<f64>,
+    ) {
+        if !data.holds(x, u) {
+            self.forward(x, u, data);
+        }
+        self.derivatives(x, u, data, fx, fu);
+    }
+
+    /// [`Sbcd::step`] and [`Sbcd::jacobians`] in one pass.
+    pub fn step_with_jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        data: &mut TransitionData,
+        x_next: &mut [f64],
+        fx: &mut DMatrix<f64>,
+        fu: &mut DMatrix<f64>,
+    ) {
+        self.forward(x, u, data);
+        self.write_next(x, u, data, x_next);
+        self.derivatives(x, u, data, fx, fu);
+    }
+
+    /// Aggregates, every rotation sub-step and the end-of-interval
+    /// hyperbolic functions, into `data`.
+    fn forward(&self, x: &[f64], u: &[f64], data: &mut TransitionData) {
+        let layout = self.layout;
+        assert_eq!(x.len(), layout.nx(), "state length");
+        assert_eq!(u.len(), layout.nu(), "input length");
+        let xs = StateView::new(x);
+        let m = self.robot.mass;
+        let tau = InputView::new(u).duration();
+        let agg = self.aggregates(x, u);
+        data.aggregates = agg;
+        let (v, l0) = (xs.com_velocity(), xs.angular_momentum());
+        let (a0, rbar, etabar, ls) = (
+            agg.com_acceleration,
+            agg.cmp_offset,
+            agg.moment,
+            agg.stiffness_sq,
+        );
+        // Base rotation, sub-step by sub-step, R re-evaluated at each.
+        let n = self.params.rotation_substeps;
+        let inv_n = 1.0 / n as f64;
+        let tau_sub = tau * inv_n;
+        let lhat = self.robot.momentum_offset;
+        let mut q = xs.base();
+        data.substep_orientations[0] = q;
+        for i in 0..n {
+            let delta = tau * (i as f64 * inv_n);
+            let h = Hyperbolic::new(ls, delta);
+            let dv = v * h.cm1 + a0 * h.s1;
+            let l = l0 + (dv.cross(&rbar) + etabar * delta) * m;
+            let r = so3::rotation_matrix(&q);
+            let r_iinv = r * self.inertia_inv;
+            let iw_inv = r_iinv * r.transpose();
+            let omega = iw_inv * l - r_iinv * lhat;
+            let rotation = omega * tau_sub;
+            let exp = so3::exp(&rotation);
+            data.substeps[i] = Substep {
+                h,
+                dv,
+                l,
+                iw_inv,
+                omega,
+                rotation,
+                exp,
+            };
+            q = exp * q;
+            data.substep_orientations[i + 1] = q;
+        }
+        data.substep_orientations[n].renormalize_fast();
+        data.end = Hyperbolic::new(ls, tau);
+        data.x.copy_from_slice(x);
+        data.u.copy_from_slice(u);
+        data.valid = true;
+    }
+
+    /// `x_{k+1}` from the forward pass in `data`.
+    fn write_next(&self, x: &[f64], u: &[f64], data: &TransitionData, out: &mut [f64]) {
+        let layout = self.layout;
+        assert_eq!(out.len(), layout.nx(), "next-state length");
+        let (xs, us) = (StateView::new(x), InputView::new(u));
+        let (agg, h) = (&data.aggregates, &data.end);
+        let tau = us.duration();
+        let (p, v, a0) = (xs.com(), xs.com_velocity(), agg.com_acceleration);
+        let dv = v * h.cm1 + a0 * h.s1;
+        write_vec3(out, point::COM, &(p + v * h.s1 + a0 * h.c2));
+        write_quat(
+            out,
+            point::BASE,
+            &data.substep_orientations[self.params.rotation_substeps],
+        );
+        write_vec3(out, point::COM_VELOCITY, &(v + dv));
+        let l = xs.angular_momentum()
+            + (dv.cross(&agg.cmp_offset) + agg.moment * tau) * self.robot.mass;
+        write_vec3(out, point::ANGULAR_MOMENTUM, &l);
+        out[point::TIME] = xs.time() + tau;
+        for e in 0..layout.n_ends {
+            let o = layout.point_end(e);
+            let pe = xs.end_position(e) + us.end_velocity(e) * tau;
+            let qe = so3::exp(&(us.end_angular_velocity(e) * tau)) * xs.end_orientation(e);
+            write_vec3(out, o + point::END_POSITION, &pe);
+            write_quat(out, o + point::END_ORIENTATION, &qe);
+        }
+    }
+
+    /// `F_x`, `F_u` from the forward pass in `data` (which must hold `(x, u)`).
+    fn derivatives(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        data: &TransitionData,
+        fx: &mut DMatrix<f64>,
+        fu: &mut DMatrix<f64>,
+    ) {
+        let layout = self.layout;
+        assert_eq!(fx.shape(), (layout.ndx(), layout.ndx()), "F_x shape");
+        assert_eq!(fu.shape(), (layout.ndx(), layout.nu()), "F_u shape");
+        let (xs, us) = (StateView::new(x), InputView::new(u));
+        let m = self.robot.mass;
+        let tau = us.duration();
+        let agg = &data.aggregates;
+        let (p, v) = (xs.com(), xs.com_velocity());
+        let (a0, rbar, etabar, ls) = (
+            agg.com_acceleration,
+            agg.cmp_offset,
+            agg.moment,
+            agg.stiffness_sq,
+        );
+        let rbar_skew = skew(&rbar);
+        let n = self.params.rotation_substeps;
+        let inv_n = 1.0 / n as f64;
+        let tau_sub = tau * inv_n;
+
+        // D_i = ∂δ_i/∂(θ, y), forward through the sub-steps.
+        let mut d = SubstepJacobian::zeros();
+        d.fixed_view_mut::<3, 3>(0, col::THETA).fill_with_identity();
+        for (i, st) in data.substeps.iter().enumerate() {
+            let kappa = i as f64 * inv_n;
+            let delta = tau * kappa;
+            let h = &st.h;
+            let jl = so3::left_jacobian(&st.rotation);
+            let b = jl * st.iw_inv * tau_sub;
+            let amat = so3::rotation_matrix(&st.exp)
+                + jl * (st.iw_inv * skew(&st.l) - skew(&st.omega)) * tau_sub;
+            let mut dn = amat * d;
+            let br = b * rbar_skew * (-m);
+            let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
+            let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (kappa * m)
+                + st.omega * inv_n;
+            let mut add = |c: usize, blk: &Matrix3<f64>| {
+                let mut view = dn.fixed_view_mut::<3, 3>(0, c);
+                view += blk;
+            };
+            add(col::L, &b);
+            add(col::V, &(br * h.cm1));
+            add(col::A0, &(br * h.s1));
+            add(col::RBAR, &(b * skew(&st.dv) * m));
+            add(col::ETA, &(b * (m * delta)));
+            let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
+            c_ls += dl_dls;
+            let mut c_tau = dn.column_mut(col::TAU);
+            c_tau += dl_dtau;
+            d = dn;
+        }
+
+        // G = ∂(p', θ', v', L')/∂(θ, y).
+        let h = &data.end;
+        let dv = v * h.cm1 + a0 * h.s1;
+        let v_next = v + dv;
+        let mut g = CentroidalJacobian::zeros();
+        let eye = Matrix3::identity();
+        let (rp, rt, rv, rl) = (
+            tangent::COM,
+            tangent::BASE,
+            tangent::COM_VELOCITY,
+            tangent::ANGULAR_MOMENTUM,
+        );
+        let mut put =
+            |r: usize, c: usize, blk: &Matrix3<f64>| g.fixed_view_mut::<3, 3>(r, c).copy_from(blk);
+        put(rp, col::P, &eye);
+        put(rp, col::V, &(eye * h.s1));
+        put(rp, col::A0, &(eye * h.c2));
+        put(rv, col::V, &(eye * h.c));
+        put(rv, col::A0, &(eye * h.s1));
+        put(rl, col::L, &eye);
+        put(rl, col::V, &(rbar_skew * (-m * h.cm1)));
+        put(rl, col::A0, &(rbar_skew * (-m * h.s1)));
+        put(rl, col::RBAR, &(skew(&dv) * m));
+        put(rl, col::ETA, &(eye * (m * tau)));
+        let dv_dls = v * h.dc_dls + a0 * h.ds1_dls;
+        let dv_dtau = v * (ls * h.s1) + a0 * h.c;
+        let mut put_col =
+            |r: usize, c: usize, w: &Vector3<f64>| g.fixed_view_mut::<3, 1>(r, c).copy_from(w);
+        put_col(rp, col::LAMBDA_SQ, &(v * h.ds1_dls + a0 * h.dc2_dls));
+        put_col(rp, col::TAU, &v_next);
+        put_col(rv, col::LAMBDA_SQ, &dv_dls);
+        put_col(rv, col::TAU, &dv_dtau);
+        put_col(rl, col::LAMBDA_SQ, &(dv_dls.cross(&rbar) * m));
+        put_col(rl, col::TAU, &((dv_dtau.cross(&rbar) + etabar) * m));
+        g.fixed_view_mut::<3, { col::N }>(rt, 0).copy_from(&d);
+
+        // Chain through ∂y/∂(x, u), writing blocks of F_x, F_u.
+        // Through the slices: memset, where nalgebra's element iterator is slow.
+        fx.as_mut_slice().fill(0.0);
+        fu.as_mut_slice().fill(0.0);
+        let g_a = g.fixed_view::<NG, 3>(0, col::A0).into_owned();
+        let g_eta = g.fixed_view::<NG, 3>(0, col::ETA).into_owned();
+        let g_ls = g.fixed_view::<NG, 1>(0, col::LAMBDA_SQ).into_owned();
+        // r̄ enters directly and through η̄ = P × r̄ + …
+        let g_r = g.fixed_view::<NG, 3>(0, col::RBAR) + g_eta * skew(&agg.weighted_position);
+        fx.fixed_view_mut::<NG, 3>(0, tangent::COM)
+            .copy_from(&(g.fixed_view::<NG, 3>(0, col::P) + g_a * ls));
+        fx.fixed_view_mut::<NG, 3>(0, tangent::BASE)
+            .copy_from(&g.fixed_view::<NG, 3>(0, col::THETA));
+        fx.fixed_view_mut::<NG, 3>(0, tangent::COM_VELOCITY)
+            .copy_from(&g.fixed_view::<NG, 3>(0, col::V));
+        fx.fixed_view_mut::<NG, 3>(0, tangent::ANGULAR_MOMENTUM)
+            .copy_from(&g.fixed_view::<NG, 3>(0, col::L));
+        fu.fixed_view_mut::<NG, 1>(0, input::DURATION)
+            .copy_from(&g.fixed_view::<NG, 1>(0, col::TAU));
+        fx[(tangent::TIME, tangent::TIME)] = 1.0;
+        fu[(tangent::TIME, input::DURATION)] = 1.0;
+
+        for e in 0..layout.n_ends {
+            let (tx, iu) = (layout.tangent_end(e), layout.input_end(e));
+            let lam = us.stiffness(e);
+            let lsq = lam * lam;
+            let (pl, rl_, eta_l) = (xs.end_position(e), us.cmp_offset(e), us.moment(e));
+            // CoM/base rows.
+            fx.fixed_view_mut::<NG, 3>(0, tx + tangent::END_POSITION)
+                .copy_from(&((g_eta * (skew(&rl_) - rbar_skew) - g_a) * lsq));
+            let d_lambda = (g_a * (p - pl - rl_)
+                + g_ls
+                + g_r * ((rl_ - rbar) / ls)
+                + g_eta * (pl.cross(&(rbar - rl_)) + eta_l))
+                * (2.0 * lam);
+            fu.fixed_view_mut::<NG, 1>(0, iu + input::STIFFNESS)
+                .copy_from(&d_lambda);
+            fu.fixed_view_mut::<NG, 3>(0, iu + input::CMP_OFFSET)
+                .copy_from(&(g_r * (lsq / ls) - (g_a + g_eta * skew(&pl)) * lsq));
+            fu.fixed_view_mut::<NG, 3>(0, iu + input::MOMENT)
+                .copy_from(&(g_eta * lsq));
+            // End rows.
+            let (ve, we) = (us.end_velocity(e), us.end_angular_velocity(e));
+            let rp_l = tx + tangent::END_POSITION;
+            let rq_l = tx + tangent::END_ORIENTATION;
+            fx.fixed_view_mut::<3, 3>(rp_l, rp_l).fill_with_identity();
+            fu.fixed_view_mut::<3, 3>(rp_l, iu + input::VELOCITY)
+                .copy_from(&(eye * tau));
+            fu.fixed_view_mut::<3, 1>(rp_l, input::DURATION)
+                .copy_from(&ve);
+            let rot = we * tau;
+            fx.fixed_view_mut::<3, 3>(rq_l, rq_l)
+                .copy_from(&so3::rotation_matrix(&so3::exp(&rot)));
+            fu.fixed_view_mut::<3, 3>(rq_l, iu + input::ANGULAR_VELOCITY)
+                .copy_from(&(so3::left_jacobian(&rot) * tau));
+            fu.fixed_view_mut::<3, 1>(rq_l, input::DURATION)
+                .copy_from(&we);
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! Guards: the solved walk task (N = 24) is the seed's table 7: converged,
+//! weight carried by the stance feet, swing feet unloaded, every constraint
+//! satisfied, no dynamics gaps, the CoM walking forward and swaying toward
+//! each stance foot (SPEC section 7).
+
+use sbcd_model::layout::StateView;
+use sbcd_model::ocp::SbcdProblem;
+use sbcd_model::task::{RobotFile, Task};
+use sbcd_solver::{NoObserver, Problem, Solver};
+
+#[test]
+fn walk_task_reproduces_the_seed_forces() {
+    let problem = SbcdProblem::new(
+        Task::seed_walk(12)
+            .instantiate(&RobotFile::seed_biped())
+            .unwrap(),
+    )
+    .unwrap();
+    let (states, inputs) = problem.reference_guess();
+    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    assert!(
+        report.status.is_converged(),
+        "status {:?} after {} iterations",
+        report.status,
+        report.iterations
+    );
+
+    let weight = 10.0 * 9.81;
+    let contacts = &problem.definition().contacts;
+    let figures = problem.evaluate(solver.states(), solver.inputs());
+    assert!(figures.max_gap <= 1e-9, "max gap {:e}", figures.max_gap);
+    for (k, ends) in figures.wrenches.iter().enumerate() {
+        let total: f64 = ends.iter().map(|w| w.force.z).sum();
+        assert!(
+            (total / weight - 1.0).abs() <= 0.015,
+            "interval {k}: Σf_z = {total:.3} N"
+        );
+        let stance: Vec<usize> = (0..2).filter(|&l| contacts.in_contact(k, l)).collect();
+        for l in 0..2 {
+            if !contacts.in_contact(k, l) {
+                assert!(
+                    ends[l].force.norm() < 1e-3,
+                    "interval {k}: swing foot {l} carries {:e} N",
+                    ends[l].force.norm()
+                );
+            } else if stance.len() == 1 {
+                let f = ends[l].force.z;
+                assert!(
+                    (f / weight - 1.0).abs() <= 0.015,
+                    "interval {k}: stance foot {l} f_z = {f:.3} N"
+                );
+            }
+        }
+    }
+    // Every active constraint row holds at the solution.
+    let mut rows = nalgebra::DVector::zeros(problem.num_constraints(0));
+    let mut data = problem.create_knot_data(0);
+    for k in 0..problem.horizon() {
+        problem.constraints(
+            k,
+            &solver.states()[k],
+            &solver.inputs()[k],
+            &mut data,
+            &mut rows,
+        );
+        for r in 0..rows.len() {
+            if problem.constraint_row_active(k, r) {
+                assert!(rows[r] >= 0.0, "interval {k}, row {r}: g = {:e}", rows[r]);
+            }
+        }
+    }
+    // The CoM walks forward to near its reference end and sways toward the stance foot.
+    let com = |k: usize| StateView::new(solver.states()[k].as_slice()).com();
+    let reference_end = StateView::new(problem.definition().reference_states[24].as_slice()).com();
+    assert!(com(0).x.abs() < 1e-12);
+    for k in 0..24 {
+        assert!(
+            com(k + 1).x > com(k).x - 1e-3,
+            "CoM x goes back at knot {k}"
+        );
+    }
+    assert!(
+        (com(24).x - reference_end.x).abs() < 0.1,
+        "CoM ends at x = {:.3}, reference {:.3}",
+        com(24).x,
+        reference_end.x
+    );
+    for k in 0..24 {
+        // Knots starting a right (left) stance lie toward the right (left) foot.
+        match k % 4 {
+            1 => assert!(
+                com(k).y < -0.02,
+                "knot {k}: CoM y = {:.3} not toward the right foot",
+                com(k).y
+            ),
+            3 => assert!(
+                com(k).y > 0.02,
+                "knot {k}: CoM y = {:.3} not toward the left foot",
+                com(k).y
+            ),
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,1154 @@
+//! The solver: Gauss-Newton multiple-shooting iLQR (FDDP-style) with relaxed
+//! log barriers, adaptive regularisation and a merit line search. The maths
+//! is in the crate documentation.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+use crate::barrier::RelaxedLogBarrier;
+use crate::dense::{self, Part};
+use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction, Rollout};
+use crate::problem::{KnotDerivatives, Problem};
+use crate::settings::{Settings, SettingsError};
+use crate::status::{SolveReport, SolverError, Status};
+use crate::workspace::{KnotEval, KnotWork, Workspace};
+
+/// Accepted steps at least this long lower the regularisation.
+const STEP_LOWERS_REGULARIZATION: f64 = 0.5;
+/// Accepted steps at most this long raise it (the model is poor).
+const STEP_RAISES_REGULARIZATION: f64 = 0.01;
+/// Share of the gap reduction that the merit weight must leave as predicted
+/// merit decrease (Nocedal & Wright, eq. 18.36, ρ).
+const MERIT_WEIGHT_MARGIN: f64 = 0.1;
+
+/// A constrained iLQR solver for problems of type `P` and one set of sizes.
+///
+/// [`Solver::new`] allocates every buffer once; [`Solver::solve`] can then be
+/// called any number of times, with new problem instances of the same sizes
+/// (horizon, state, tangent and input sizes, constraint rows per knot),
+/// without allocating (with `threads == 1`; a rayon pool may allocate
+/// internally when it schedules work).
+pub struct Solver<P: Problem> {
+    settings: Settings,
+    ws: Workspace<P::KnotData>,
+    pool: Option<rayon::ThreadPool>,
+    report: Option<SolveReport>,
+}
+
+/// The figures of one evaluated rollout.
+#[derive(Clone, Copy, Debug)]
+struct Evaluation {
+    task_cost: f64,
+    barrier_cost: f64,
+    max_gap: f64,
+    gap_l1: f64,
+    min_constraint: f64,
+}
+
+impl Evaluation {
+    fn cost(&self) -> f64 {
+        self.task_cost + self.barrier_cost
+    }
+    fn merit(&self, gap_weight: f64) -> f64 {
+        self.cost() + gap_weight * self.gap_l1
+    }
+}
+
+/// The quadratic model along the search direction: the cost changes by
+/// `α slope + ½ α² curvature`.
+#[derive(Clone, Copy, Debug)]
+struct Model {
+    slope: f64,
+    curvature: f64,
+    feedforward_norm: f64,
+}
+
+enum BackwardFailure {
+    /// `Q_uu + ρI` is not positive definite at this knot.
+    Factorization,
+    /// The value function became non-finite at this knot.
+    NonFinite(usize),
+}
+
+fn build_pool(threads: usize) -> Result<Option<rayon::ThreadPool>, SolverError> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map(Some)
+        .map_err(|_| {
+            SolverError::InvalidSettings(SettingsError {
+                field: "threads",
+                value: threads as f64,
+                requirement: "a number of threads the system can start",
+            })
+        })
+}
+
+fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> {
+    let bad = |what, value| SolverError::InvalidProblem {
+        what,
+        value,
+        requirement: "at least 1",
+    };
+    if problem.horizon() == 0 {
+        return Err(bad("horizon", 0));
+    }
+    if problem.state_size() == 0 {
+        return Err(bad("state_size", 0));
+    }
+    if problem.tangent_size() == 0 {
+        return Err(bad("tangent_size", 0));
+    }
+    Ok(())
+}
+
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+fn derivatives_finite(d: &KnotDerivatives, terminal: bool) -> bool {
+    let common = all_finite(d.cost_x.as_slice())
+        && all_finite(d.cost_xx.as_slice())
+        && all_finite(d.constraint.as_slice())
+        && all_finite(d.constraint_x.as_slice());
+    if terminal {
+        common
+    } else {
+        common
+            && all_finite(d.fx.as_slice())
+            && all_finite(d.fu.as_slice())
+            && all_finite(d.cost_u.as_slice())
+            && all_finite(d.cost_uu.as_slice())
+            && all_finite(d.cost_ux.as_slice())
+            && all_finite(d.constraint_u.as_slice())
+    }
+}
+
+/// Step (for `knot < N`), cost and barrier of one knot at `(x, u)`.
+fn evaluate_knot<P: Problem>(
+    problem: &P,
+    knot: usize,
+    terminal: bool,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    kw: &mut KnotWork<P::KnotData>,
+    barrier: RelaxedLogBarrier,
+    weight: f64,
+) -> KnotEval {
+    let mut finite = true;
+    if !terminal {
+        problem.step(knot, x, u, &mut kw.data, &mut kw.x_next);
+        finite = all_finite(kw.x_next.as_slice());
+    }
+    let task_cost = problem.cost(knot, x, u, &mut kw.data);
+    let mut barrier_cost = 0.0;
+    let mut min_constraint = f64::INFINITY;
+    if kw.nc > 0 {
+        problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
+        for &g in kw.g.iter() {
+            barrier_cost += weight * barrier.value(g);
+            min_constraint = min_constraint.min(g);
+            // `min` ignores NaN: catch it here.
+            finite &= g.is_finite();
+        }
+    }
+    finite &= task_cost.is_finite() && barrier_cost.is_finite();
+    KnotEval {
+        task_cost,
+        barrier_cost,
+        min_constraint,
+        finite,
+    }
+}
+
+/// Derivatives of one knot plus the Gauss-Newton barrier terms.
+fn linearize_knot<P: Problem>(
+    problem: &P,
+    knot: usize,
+    terminal: bool,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    kw: &mut KnotWork<P::KnotData>,
+    barrier: RelaxedLogBarrier,
+    weight: f64,
+) -> bool {
+    problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
+    let nc = kw.nc;
+    if nc > 0 {
+        let d = &mut kw.derivs;
+        let ndx = d.cost_x.len();
+        let nu = d.cost_u.len();
+        for i in 0..nc {
+            let g = d.constraint[i];
+            kw.barrier_slope[i] = weight * barrier.first_derivative(g);
+            let curvature = weight * barrier.second_derivative(g);
+            for j in 0..ndx {
+                kw.scaled_gx[(i, j)] = curvature * d.constraint_x[(i, j)];
+            }
+            if !terminal {
+                for j in 0..nu {
+                    kw.scaled_gu[(i, j)] = curvature * d.constraint_u[(i, j)];
+                }
+            }
+        }
+        let gx = d.constraint_x.as_slice();
+        let sgx = kw.scaled_gx.as_slice();
+        dense::gemv_tn(
+            d.cost_x.as_mut_slice(),
+            1.0,
+            gx,
+            kw.barrier_slope.as_slice(),
+            1.0,
+        );
+        dense::gemm_tn(
+            d.cost_xx.as_mut_slice(),
+            ndx,
+            ndx,
+            nc,
+            1.0,
+            gx,
+            sgx,
+            1.0,
+            Part::Lower,
+        );
+        dense::mirror_lower(d.cost_xx.as_mut_slice(), ndx);
+        if !terminal {
+            let gu = d.constraint_u.as_slice();
+            let sgu = kw.scaled_gu.as_slice();
+            dense::gemv_tn(
+                d.cost_u.as_mut_slice(),
+                1.0,
+                gu,
+                kw.barrier_slope.as_slice(),
+                1.0,
+            );
+            dense::gemm_tn(
+                d.cost_uu.as_mut_slice(),
+                nu,
+                nu,
+                nc,
+                1.0,
+                gu,
+                sgu,
+                1.0,
+                Part::Lower,
+            );
+            dense::mirror_lower(d.cost_uu.as_mut_slice(), nu);
+            dense::gemm_tn(
+                d.cost_ux.as_mut_slice(),
+                nu,
+                ndx,
+                nc,
+                1.0,
+                gu,
+                sgx,
+                1.0,
+                Part::Full,
+            );
+        }
+    }
+    derivatives_finite(&kw.derivs, terminal)
+}
+
+/// Runs `f(knot, work)` for every knot, on the pool when there is one.
+/// Each call touches only its own knot, so the results do not depend on
+/// the thread count.
+fn for_each_knot<D: Send, F>(pool: Option<&rayon::ThreadPool>, knots: &mut [KnotWork<D>], f: F)
+where
+    F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
+{
+    match pool {
+        None => knots.iter_mut().enumerate().for_each(|(k, kw)| f(k, kw)),
+        Some(pool) => pool.install(|| {
+            knots
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(1)
+                .for_each(|(k, kw)| f(k, kw))
+        }),
+    }
+}
+
+fn seconds_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64()
+}
+
+impl<P: Problem> Solver<P> {
+    /// Builds a solver for problems of `problem`'s sizes: validates the
+    /// settings and allocates the whole workspace (and a thread pool when
+    /// `settings.threads > 1`).
+    pub fn new(problem: &P, settings: Settings) -> Result<Self, SolverError> {
+        settings.validate()?;
+        check_problem(problem)?;
+        let pool = build_pool(settings.threads)?;
+        Ok(Self {
+            settings,
+            ws: Workspace::new(problem),
+            pool,
+            report: None,
+        })
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Replaces the settings (validated; the thread pool is rebuilt, which
+    /// allocates, when the thread count changes).
+    pub fn set_settings(&mut self, settings: Settings) -> Result<(), SolverError> {
+        settings.validate()?;
+        if settings.threads != self.settings.threads {
+            self.pool = build_pool(settings.threads)?;
+        }
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// States `x_0 … x_N` of the kept iterate.
+    pub fn states(&self) -> &[DVector<f64>] {
+        &self.ws.states
+    }
+
+    /// Inputs `u_0 … u_{N−1}` of the kept iterate.
+    pub fn inputs(&self) -> &[DVector<f64>] {
+        &self.ws.inputs
+    }
+
+    /// Dynamics gaps `f(x_{k−1}, u_{k−1}) ⊖ x_k` of the kept iterate (entry 0 is zero).
+    pub fn gaps(&self) -> &[DVector<f64>] {
+        &self.ws.gaps
+    }
+
+    /// Feedforward terms `k_0 … k_{N−1}` of the last backward pass.
+    ///
+    /// After a converged solve the last backward pass ran at the kept
+    /// iterate, so `u_k + α k_k + K_k (x ⊖ x_k)` is its local policy.
+    pub fn feedforward(&self) -> &[DVector<f64>] {
+        &self.ws.feedforward
+    }
+
+    /// Feedback gains `K_0 … K_{N−1}` (`nu × ndx`) of the last backward pass:
+    /// an MPC applies `u_k + K_k (x ⊖ x_k)` to a measured state `x`.
+    pub fn feedback(&self) -> &[DMatrix<f64>] {
+        &self.ws.feedback
+    }
+
+    /// The report of the last solve, if any.
+    pub fn last_report(&self) -> Option<&SolveReport> {
+        self.report.as_ref()
+    }
+
+    fn check_sizes(&self, problem: &P) -> Result<(), SolverError> {
+        let ws = &self.ws;
+        let mismatch = |what, expected, got| SolverError::ProblemMismatch {
+            what,
+            expected,
+            got,
+        };
+        if problem.horizon() != ws.horizon {
+            return Err(mismatch("horizon", ws.horizon, problem.horizon()));
+        }
+        if problem.state_size() != ws.nx {
+            return Err(mismatch("state_size", ws.nx, problem.state_size()));
+        }
+        if problem.tangent_size() != ws.ndx {
+            return Err(mismatch("tangent_size", ws.ndx, problem.tangent_size()));
+        }
+        if problem.input_size() != ws.nu {
+            return Err(mismatch("input_size", ws.nu, problem.input_size()));
+        }
+        for (k, &nc) in ws.num_constraints.iter().enumerate() {
+            let got = problem.num_constraints(k);
+            if got != nc {
+                return Err(mismatch("num_constraints", nc, got));
+            }
+        }
+        Ok(())
+    }
+
+    fn check_guess(
+        &self,
+        states: &[DVector<f64>],
+        inputs: &[DVector<f64>],
+    ) -> Result<(), SolverError> {
+        let ws = &self.ws;
+        for (what, seq, len, size) in [
+            ("states", states, ws.horizon + 1, ws.nx),
+            ("inputs", inputs, ws.horizon, ws.nu),
+        ] {
+            if seq.len() != len {
+                return Err(SolverError::WrongLength {
+                    what,
+                    expected: len,
+                    got: seq.len(),
+                });
+            }
+            for (knot, v) in seq.iter().enumerate() {
+                if v.len() != size {
+                    return Err(SolverError::WrongDimension {
+                        what,
+                        knot,
+                        expected: size,
+                        got: v.len(),
+                    });
+                }
+                if let Some((entry, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                    return Err(SolverError::NonFiniteInput {
+                        what,
+                        knot,
+                        entry,
+                        value,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves the problem from the warm start `(states, inputs)`:
+    /// `states[0]` is the fixed initial state `x_0`, the rest (and `inputs`)
+    /// the initial guess, which may have dynamics gaps and violate
+    /// constraints. The observer sees the initial guess (iteration 0) and
+    /// every iteration after it.
+    ///
+    /// Returns `Err` only for bad input (sizes, non-finite entries); every
+    /// numerical outcome is a [`Status`] in the report, and the kept iterate
+    /// ([`Solver::states`], [`Solver::inputs`]) is the best one found.
+    pub fn solve(
+        &mut self,
+        problem: &P,
+        states: &[DVector<f64>],
+        inputs: &[DVector<f64>],
+        observer: &mut impl Observer,
+    ) -> Result<SolveReport, SolverError> {
+        let start = Instant::now();
+        self.check_sizes(problem)?;
+        self.check_guess(states, inputs)?;
+        for (dst, src) in self.ws.states.iter_mut().zip(states) {
+            dst.copy_from(src);
+        }
+        for (dst, src) in self.ws.inputs.iter_mut().zip(inputs) {
+            dst.copy_from(src);
+        }
+        let report = self.run(problem, observer, start);
+        self.report = Some(report);
+        Ok(report)
+    }
+
+    /// Evaluates the current iterate knot-parallel: transitions, gaps, costs.
+    /// Returns the figures or the first knot with a non-finite value.
+    fn evaluate_current(
+        &mut self,
+        problem: &P,
+        barrier: RelaxedLogBarrier,
+        weight: f64,
+    ) -> Result<Evaluation, usize> {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        let states = &ws.states;
+        let inputs = &ws.inputs;
+        for_each_knot(self.pool.as_ref(), &mut ws.knots, |k, kw| {
+            let u = &inputs[k.min(n - 1)];
+            kw.eval = evaluate_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
+        });
+        let mut e = Evaluation {
+            task_cost: 0.0,
+            barrier_cost: 0.0,
+            max_gap: 0.0,
+            gap_l1: 0.0,
+            min_constraint: f64::INFINITY,
+        };
+        ws.gaps[0].fill(0.0);
+        for k in 0..=n {
+            let kw = &ws.knots[k];
+            if !kw.eval.finite {
+                return Err(k);
+            }
+            e.task_cost += kw.eval.task_cost;
+            e.barrier_cost += kw.eval.barrier_cost;
+            e.min_constraint = e.min_constraint.min(kw.eval.min_constraint);
+            if k < n {
+                problem.difference(&ws.states[k + 1], &kw.x_next, &mut ws.gaps[k + 1]);
+                let gap = &ws.gaps[k + 1];
+                if !all_finite(gap.as_slice()) {
+                    return Err(k + 1);
+                }
+                e.max_gap = e.max_gap.max(gap.amax());
+                e.gap_l1 += gap.lp_norm(1);
+            }
+        }
+        Ok(e)
+    }
+
+    /// Linearises every knot (knot-parallel). Returns the first knot with a
+    /// non-finite derivative.
+    fn linearize(
+        &mut self,
+        problem: &P,
+        barrier: RelaxedLogBarrier,
+        weight: f64,
+    ) -> Result<(), usize> {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        let states = &ws.states;
+        let inputs = &ws.inputs;
+        for_each_knot(self.pool.as_ref(), &mut ws.knots, |k, kw| {
+            let u = &inputs[k.min(n - 1)];
+            kw.eval.finite = linearize_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
+        });
+        match ws.knots.iter().position(|kw| !kw.eval.finite) {
+            Some(k) => Err(k),
+            None => Ok(()),
+        }
+    }
+
+    /// The Riccati recursion with gaps, regularisation `reg` on `Q_uu`.
+    fn backward(&mut self, reg: f64) -> Result<(), BackwardFailure> {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        let (ndx, nu) = (ws.ndx, ws.nu);
+        {
+            let d = &ws.knots[n].derivs;
+            let vxx = &mut ws.vxx[n];
+            // Symmetrise: the recursion relies on V_xx = V_xxᵀ exactly.
+            for j in 0..ndx {
+                for i in j..ndx {
+                    let s = 0.5 * (d.cost_xx[(i, j)] + d.cost_xx[(j, i)]);
+                    vxx[(i, j)] = s;
+                    vxx[(j, i)] = s;
+                }
+            }
+            ws.vx[n].copy_from(&d.cost_x);
+            dense::gemv_acc(
+                ws.vx[n].as_mut_slice(),
+                1.0,
+                vxx.as_slice(),
+                ws.gaps[n].as_slice(),
+            );
+            if !all_finite(ws.vx[n].as_slice()) {
+                return Err(BackwardFailure::NonFinite(n));
+            }
+        }
+        for k in (0..n).rev() {
+            let d = &ws.knots[k].derivs;
+            let (vxx_now, vxx_rest) = ws.vxx.split_at_mut(k + 1);
+            let (vx_now, vx_rest) = ws.vx.split_at_mut(k + 1);
+            let vxx_next = vxx_rest[0].as_slice();
+            let vx_next = vx_rest[0].as_slice();
+            let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
+            // V'F (V' symmetric, so V'ᵀF = V'F).
+            dense::gemm_tn(
+                ws.vxx_fx.as_mut_slice(),
+                ndx,
+                ndx,
+                ndx,
+                1.0,
+                vxx_next,
+                fx,
+                0.0,
+                Part::Full,
+            );
+            dense::gemm_tn(
+                ws.vxx_fu.as_mut_slice(),
+                ndx,
+                nu,
+                ndx,
+                1.0,
+                vxx_next,
+                fu,
+                0.0,
+                Part::Full,
+            );
+            // Q blocks (lower triangles of the symmetric ones).
+            ws.qxx.copy_from(&d.cost_xx);
+            dense::gemm_tn(
+                ws.qxx.as_mut_slice(),
+                ndx,
+                ndx,
+                ndx,
+                1.0,
+                fx,
+                ws.vxx_fx.as_slice(),
+                1.0,
+                Part::Lower,
+            );
+            ws.qux.copy_from(&d.cost_ux);
+            dense::gemm_tn(
+                ws.qux.as_mut_slice(),
+                nu,
+                ndx,
+                ndx,
+                1.0,
+                fu,
+                ws.vxx_fx.as_slice(),
+                1.0,
+                Part::Full,
+            );
+            ws.quu.copy_from(&d.cost_uu);
+            dense::gemm_tn(
+                ws.quu.as_mut_slice(),
+                nu,
+                nu,
+                ndx,
+                1.0,
+                fu,
+                ws.vxx_fu.as_slice(),
+                1.0,
+                Part::Lower,
+            );
+            for i in 0..nu {
+                ws.quu[(i, i)] += reg;
+            }
+            ws.qx.copy_from(&d.cost_x);
+            dense::gemv_tn(ws.qx.as_mut_slice(), 1.0, fx, vx_next, 1.0);
+            ws.qu.copy_from(&d.cost_u);
+            dense::gemv_tn(ws.qu.as_mut_slice(), 1.0, fu, vx_next, 1.0);
+            if !dense::cholesky_in_place(ws.quu.as_mut_slice(), nu) {
+                return Err(BackwardFailure::Factorization);
+            }
+            let l = ws.quu.as_slice();
+            // L⁻¹ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux.
+            ws.quu_factor_inverse.fill_with_identity();
+            dense::solve_lower_in_place(l, nu, ws.quu_factor_inverse.as_mut_slice());
+            ws.scaled_qu.copy_from(&ws.qu);
+            dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
+            ws.scaled_qux.copy_from(&ws.qux);
+            dense::solve_lower_in_place(l, nu, ws.scaled_qux.as_mut_slice());
+            let y = ws.scaled_qu.as_slice();
+            let yy = ws.scaled_qux.as_slice();
+            // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
+            let vxx = &mut vxx_now[k];
+            vxx.copy_from(&ws.qxx);
+            dense::gemm_tn(
+                vxx.as_mut_slice(),
+                ndx,
+                ndx,
+                nu,
+                -1.0,
+                yy,
+                yy,
+                1.0,
+                Part::Lower,
+            );
+            dense::mirror_lower(vxx.as_mut_slice(), ndx);
+            let vx = &mut vx_now[k];
+            vx.copy_from(&ws.qx);
+            dense::gemv_tn(vx.as_mut_slice(), -1.0, yy, y, 1.0);
+            // k = −L⁻ᵀy, K = −L⁻ᵀY as products with the explicit L⁻¹ (dot
+            // products vectorise; a transposed substitution does not).
+            let ff = &mut ws.feedforward[k];
+            let fb = &mut ws.feedback[k];
+            let linv = ws.quu_factor_inverse.as_slice();
+            dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
+            dense::gemm_tn_lower_triangular(fb.as_mut_slice(), ndx, nu, -1.0, linv, yy);
+            if k > 0 {
+                dense::gemv_acc(
+                    vx.as_mut_slice(),
+                    1.0,
+                    vxx.as_slice(),
+                    ws.gaps[k].as_slice(),
+                );
+            }
+            if !all_finite(vx.as_slice()) || !all_finite(ff.as_slice()) {
+                return Err(BackwardFailure::NonFinite(k));
+            }
+        }
+        Ok(())
+    }
+
+    /// Rolls the full step through the linearised dynamics and measures the
+    /// quadratic cost model along it.
+    fn model_along_step(&mut self) -> Model {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        let mut slope = 0.0;
+        let mut curvature = 0.0;
+        let mut feedforward_norm: f64 = 0.0;
+        ws.dx.fill(0.0);
+        for k in 0..n {
+            let d = &ws.knots[k].derivs;
+            let dx = ws.dx.as_slice();
+            // du = k + K dx
+            ws.du.copy_from(&ws.feedforward[k]);
+            dense::gemv_acc(ws.du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
+            feedforward_norm = feedforward_norm.max(ws.feedforward[k].amax());
+            let du = ws.du.as_slice();
+            slope += dense::dot(d.cost_x.as_slice(), dx) + dense::dot(d.cost_u.as_slice(), du);
+            // dxᵀ l_xx dx + 2 duᵀ l_ux dx + duᵀ l_uu du
+            ws.tmp_x.fill(0.0);
+            dense::gemv_acc(ws.tmp_x.as_mut_slice(), 1.0, d.cost_xx.as_slice(), dx);
+            ws.tmp_u.fill(0.0);
+            dense::gemv_acc(ws.tmp_u.as_mut_slice(), 2.0, d.cost_ux.as_slice(), dx);
+            dense::gemv_acc(ws.tmp_u.as_mut_slice(), 1.0, d.cost_uu.as_slice(), du);
+            curvature += dense::dot(ws.tmp_x.as_slice(), dx) + dense::dot(ws.tmp_u.as_slice(), du);
+            // dx' = F_x dx + F_u du + gap
+            ws.dx_next.copy_from(&ws.gaps[k + 1]);
+            dense::gemv_acc(ws.dx_next.as_mut_slice(), 1.0, d.fx.as_slice(), dx);
+            dense::gemv_acc(ws.dx_next.as_mut_slice(), 1.0, d.fu.as_slice(), du);
+            std::mem::swap(&mut ws.dx, &mut ws.dx_next);
+        }
+        let d = &ws.knots[n].derivs;
+        let dx = ws.dx.as_slice();
+        slope += dense::dot(d.cost_x.as_slice(), dx);
+        ws.tmp_x.fill(0.0);
+        dense::gemv_acc(ws.tmp_x.as_mut_slice(), 1.0, d.cost_xx.as_slice(), dx);
+        curvature += dense::dot(ws.tmp_x.as_slice(), dx);
+        Model {
+            slope,
+            curvature,
+            feedforward_norm,
+        }
+    }
+
+    /// The nonlinear rollout of step `alpha` into the trial buffers. `Err`
+    /// when a non-finite value appears (the trial is then rejected).
+    fn trial_rollout(
+        &mut self,
+        problem: &P,
+        alpha: f64,
+        barrier: RelaxedLogBarrier,
+        weight: f64,
+    ) -> Result<Evaluation, ()> {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        let full_step = alpha >= 1.0;
+        let mut e = Evaluation {
+            task_cost: 0.0,
+            barrier_cost: 0.0,
+            max_gap: 0.0,
+            gap_l1: 0.0,
+            min_constraint: f64::INFINITY,
+        };
+        ws.trial_states[0].copy_from(&ws.states[0]);
+        ws.trial_gaps[0].fill(0.0);
+        for k in 0..n {
+            problem.difference(&ws.states[k], &ws.trial_states[k], &mut ws.dx);
+            let u = &mut ws.trial_inputs[k];
+            u.copy_from(&ws.inputs[k]);
+            u.axpy(alpha, &ws.feedforward[k], 1.0);
+            dense::gemv_acc(
+                u.as_mut_slice(),
+                1.0,
+                ws.feedback[k].as_slice(),
+                ws.dx.as_slice(),
+            );
+            let kw = &mut ws.knots[k];
+            let ev = evaluate_knot(
+                problem,
+                k,
+                false,
+                &ws.trial_states[k],
+                u,
+                kw,
+                barrier,
+                weight,
+            );
+            if !ev.finite {
+                return Err(());
+            }
+            e.task_cost += ev.task_cost;
+            e.barrier_cost += ev.barrier_cost;
+            e.min_constraint = e.min_constraint.min(ev.min_constraint);
+            let (_, after) = ws.trial_states.split_at_mut(k + 1);
+            let next = &mut after[0];
+            let gap = &ws.gaps[k + 1];
+            if full_step || gap.iter().all(|g| *g == 0.0) {
+                next.copy_from(&kw.x_next);
+                ws.trial_gaps[k + 1].fill(0.0);
+            } else {
+                // Keep the fraction (1 − α) of the gap: x̂' = f(x̂, û) ⊕ (−(1 − α) gap).
+                ws.dx_next.copy_from(gap);
+                ws.dx_next.scale_mut(alpha - 1.0);
+                problem.integrate(&kw.x_next, &ws.dx_next, next);
+                problem.difference(next, &kw.x_next, &mut ws.trial_gaps[k + 1]);
+                let tg = &ws.trial_gaps[k + 1];
+                if !all_finite(next.as_slice()) || !all_finite(tg.as_slice()) {
+                    return Err(());
+                }
+                e.max_gap = e.max_gap.max(tg.amax());
+                e.gap_l1 += tg.lp_norm(1);
+            }
+        }
+        let u_last = &ws.trial_inputs[n - 1];
+        let ev = evaluate_knot(
+            problem,
+            n,
+            true,
+            &ws.trial_states[n],
+            u_last,
+            &mut ws.knots[n],
+            barrier,
+            weight,
+        );
+        if !ev.finite {
+            return Err(());
+        }
+        e.task_cost += ev.task_cost;
+        e.barrier_cost += ev.barrier_cost;
+        e.min_constraint = e.min_constraint.min(ev.min_constraint);
+        Ok(e)
+    }
+
+    fn accept_trial(&mut self) {
+        let ws = &mut self.ws;
+        std::mem::swap(&mut ws.states, &mut ws.trial_states);
+        std::mem::swap(&mut ws.inputs, &mut ws.trial_inputs);
+        std::mem::swap(&mut ws.gaps, &mut ws.trial_gaps);
+    }
+
+    fn run(&mut self, problem: &P, observer: &mut impl Observer, start: Instant) -> SolveReport {
+        let s = self.settings;
+        let barrier = RelaxedLogBarrier::new(s.barrier_threshold);
+        let final_weight = s.final_barrier_weight();
+        let mut weight = s.initial_barrier_weight();
+        let mut reg = s.regularization_initial;
+        let mut gap_weight = s.gap_merit_weight;
+        let mut totals = IterationTimes::default();
+
+        let t0 = Instant::now();
+        let eval0 = self.evaluate_current(problem, barrier, weight);
+        totals.forward_s += seconds_since(t0);
+        let mut info = IterationInfo {
+            regularization: reg,
+            barrier_weight: weight,
+            ..IterationInfo::default()
+        };
+        let finish = |status: Status,
+                      iterations: usize,
+                      e: &Evaluation,
+                      info: IterationInfo,
+                      totals: IterationTimes,
+                      gap_weight: f64,
+                      weight: f64| SolveReport {
+            status,
+            iterations,
+            cost: e.cost(),
+            task_cost: e.task_cost,
+            barrier_cost: e.barrier_cost,
+            merit: e.merit(gap_weight),
+            max_gap: e.max_gap,
+            min_constraint: e.min_constraint,
+            barrier_weight: weight,
+            solve_time_s: seconds_since(start),
+            times: totals,
+            last: info,
+        };
+        let mut current = match eval0 {
+            Ok(e) => e,
+            Err(knot) => {
+                let nan = Evaluation {
+                    task_cost: f64::NAN,
+                    barrier_cost: f64::NAN,
+                    max_gap: f64::NAN,
+                    gap_l1: f64::NAN,
+                    min_constraint: f64::NAN,
+                };
+                return finish(
+                    Status::NonFinite { knot },
+                    0,
+                    &nan,
+                    info,
+                    totals,
+                    gap_weight,
+                    weight,
+                );
+            }
+        };
+        let fill = |info: &mut IterationInfo, e: &Evaluation, gap_weight: f64| {
+            info.cost = e.cost();
+            info.task_cost = e.task_cost;
+            info.barrier_cost = e.barrier_cost;
+            info.merit = e.merit(gap_weight);
+            info.max_gap = e.max_gap;
+            info.min_constraint = e.min_constraint;
+        };
+        fill(&mut info, &current, gap_weight);
+        if observer.observe(
+            &info,
+            Rollout {
+                states: &self.ws.states,
+                inputs: &self.ws.inputs,
+            },
+        ) == ObserverAction::Stop
+        {
+            return finish(
+                Status::StoppedByObserver,
+                0,
+                &current,
+                info,
+                totals,
+                gap_weight,
+                weight,
+            );
+        }
+
+        let mut iterations = 0;
+        let mut need_linearize = true;
+        loop {
+            if iterations >= s.max_iterations {
+                return finish(
+                    Status::IterationLimit,
+                    iterations,
+                    &current,
+                    info,
+                    totals,
+                    gap_weight,
+                    weight,
+                );
+            }
+            if s.deadline
+                .is_some_and(|deadline| start.elapsed() >= deadline)
+            {
+                return finish(
+                    Status::Deadline,
+                    iterations,
+                    &current,
+                    info,
+                    totals,
+                    gap_weight,
+                    weight,
+                );
+            }
+            iterations += 1;
+            let mut times = IterationTimes::default();
+
+            if need_linearize {
+                let t = Instant::now();
+                let lin = self.linearize(problem, barrier, weight);
+                times.linearize_s = seconds_since(t);
+                if let Err(knot) = lin {
+                    totals.linearize_s += times.linearize_s;
+                    return finish(
+                        Status::NonFinite { knot },
+                        iterations,
+                        &current,
+                        info,
+                        totals,
+                        gap_weight,
+                        weight,
+                    );
+                }
+                need_linearize = false;
+            }
+
+            let t = Instant::now();
+            let backward = loop {
+                match self.backward(reg) {
+                    Ok(()) => break Ok(()),
+                    Err(BackwardFailure::NonFinite(knot)) => break Err(Status::NonFinite { knot }),
+                    Err(BackwardFailure::Factorization) => {
+                        reg = if reg > 0.0 {
+                            reg * s.regularization_factor
+                        } else {
+                            s.regularization_min
+                        };
+                        if reg > s.regularization_max {
+                            break Err(Status::RegularizationLimit);
+                        }
+                    }
+                }
+            };
+            let model = self.model_along_step();
+            times.backward_s = seconds_since(t);
+            if let Err(status) = backward {
+                totals.linearize_s += times.linearize_s;
+                totals.backward_s += times.backward_s;
+                return finish(
+                    status, iterations, &current, info, totals, gap_weight, weight,
+                );
+            }
+
+            info = IterationInfo {
+                iteration: iterations,
+                regularization: reg,
+                barrier_weight: weight,
+                feedforward_norm: model.feedforward_norm,
+                ..IterationInfo::default()
+            };
+            fill(&mut info, &current, gap_weight);
+
+            // Stopping test on the full step's predicted cost decrease.
+            let predicted_cost_decrease = -(model.slope + 0.5 * model.curvature);
+            info.expected_decrease = predicted_cost_decrease;
+            let stationary = predicted_cost_decrease.abs() <= s.decrease_tolerance
+                || model.feedforward_norm <= s.feedforward_tolerance;
+            if stationary && current.max_gap <= s.gap_tolerance {
+                if weight > final_weight {
+                    // Next continuation stage: re-evaluate under the smaller weight.
+                    weight = (weight * s.barrier_continuation.map_or(1.0, |c| c.factor))
+                        .max(final_weight);
+                    let t = Instant::now();
+                    let e = self.evaluate_current(problem, barrier, weight);
+                    times.forward_s = seconds_since(t);
+                    match e {
+                        Ok(e) => current = e,
+                        Err(knot) => {
+                            totals.linearize_s += times.linearize_s;
+                            totals.backward_s += times.backward_s;
+                            totals.forward_s += times.forward_s;
+                            return finish(
+                                Status::NonFinite { knot },
+                                iterations,
+                                &current,
+                                info,
+                                totals,
+                                gap_weight,
+                                weight,
+                            );
+                        }
+                    }
+                    need_linearize = true;
+                    fill(&mut info, &current, gap_weight);
+                    info.barrier_weight = weight;
+                    info.times = times;
+                    totals.linearize_s += times.linearize_s;
+                    totals.backward_s += times.backward_s;
+                    totals.forward_s += times.forward_s;
+                    if observer.observe(
+                        &info,
+                        Rollout {
+                            states: &self.ws.states,
+                            inputs: &self.ws.inputs,
+                        },
+                    ) == ObserverAction::Stop
+                    {
+                        return finish(
+                            Status::StoppedByObserver,
+                            iterations,
+                            &current,
+                            info,
+                            totals,
+                            gap_weight,
+                            weight,
+                        );
+                    }
+                    continue;
+                }
+                info.expected_decrease = predicted_cost_decrease;
+                info.times = times;
+                totals.linearize_s += times.linearize_s;
+                totals.backward_s += times.backward_s;
+                let _ = observer.observe(
+                    &info,
+                    Rollout {
+                        states: &self.ws.states,
+                        inputs: &self.ws.inputs,
+                    },
+                );
+                return finish(
+                    Status::Converged,
+                    iterations,
+                    &current,
+                    info,
+                    totals,
+                    gap_weight,
+                    weight,
+                );
+            }
+
+            // Merit weight large enough for the step to be a descent direction
+            // of the merit (Nocedal & Wright 18.36).
+            if current.gap_l1 > 0.0 {
+                let needed = (model.slope + 0.5 * model.curvature.max(0.0))
+                    / ((1.0 - MERIT_WEIGHT_MARGIN) * current.gap_l1);
+                if needed > gap_weight {
+                    gap_weight = needed;
+                }
+            }
+            let merit = current.merit(gap_weight);
+            info.merit = merit;
+
+            // Backtracking line search on the merit.
+            let t = Instant::now();
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            while alpha >= s.min_step {
+                let predicted = -(alpha * model.slope + 0.5 * alpha * alpha * model.curvature)
+                    + gap_weight * alpha * current.gap_l1;
+                if let Ok(e) = self.trial_rollout(problem, alpha, barrier, weight) {
+                    let actual = merit - e.merit(gap_weight);
+                    if actual >= s.armijo * predicted.max(0.0) {
+                        accepted = Some((e, predicted, actual));
+                        break;
+                    }
+                }
+                alpha *= s.step_reduction;
+            }
+            times.forward_s = seconds_since(t);
+            totals.linearize_s += times.linearize_s;
+            totals.backward_s += times.backward_s;
+            totals.forward_s += times.forward_s;
+            info.times = times;
+
+            match accepted {
+                Some((e, predicted, actual)) => {
+                    self.accept_trial();
+                    current = e;
+                    need_linearize = true;
+                    fill(&mut info, &current, gap_weight);
+                    info.step = alpha;
+                    info.expected_decrease = predicted;
+                    info.actual_decrease = actual;
+                    if alpha >= STEP_LOWERS_REGULARIZATION {
+                        reg /= s.regularization_factor;
+                        if reg < s.regularization_min {
+                            reg = 0.0;
+                        }
+                    } else if alpha <= STEP_RAISES_REGULARIZATION {
+                        reg = (reg * s.regularization_factor).max(s.regularization_min);
+                    }
+                }
+                None => {
+                    info.step = 0.0;
+                    reg = if reg > 0.0 {
+                        reg * s.regularization_factor
+                    } else {
+                        s.regularization_min
+                    };
+                    if reg > s.regularization_max {
+                        let _ = observer.observe(
+                            &info,
+                            Rollout {
+                                states: &self.ws.states,
+                                inputs: &self.ws.inputs,
+                            },
+                        );
+                        return finish(
+                            Status::LineSearchFailed,
+                            iterations,
+                            &current,
+                            info,
+                            totals,
+                            gap_weight,
+                            weight,
+                        );
+                    }
+                }
+            }
+            if observer.observe(
+                &info,
+                Rollout {
+                    states: &self.ws.states,
+                    inputs: &self.ws.inputs,
+                },
+            ) == ObserverAction::Stop
+            {
+                return finish(
+                    Status::StoppedByObserver,
+                    iterations,
+                    &current,
+                    info,
+                    totals,
+                    gap_weight,
+                    weight,
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,142 @@
+//! Every buffer a solve needs, allocated once when the solver is built.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::problem::{KnotDerivatives, Problem};
+
+/// Per-knot buffers, grouped so that the knot-parallel phases can hand each
+/// worker one `&mut KnotWork` and nothing else mutable.
+pub(crate) struct KnotWork<D> {
+    /// The problem's scratch for this knot.
+    pub data: D,
+    /// Derivatives at the current iterate, barrier terms included.
+    pub derivs: KnotDerivatives,
+    /// Constraint rows of this knot.
+    pub nc: usize,
+    /// Constraint values at the last evaluated point.
+    pub g: DVector<f64>,
+    /// `w B′(g_i)` per row.
+    pub barrier_slope: DVector<f64>,
+    /// `diag(w B″(g)) ∂g/∂x`.
+    pub scaled_gx: DMatrix<f64>,
+    /// `diag(w B″(g)) ∂g/∂u`.
+    pub scaled_gu: DMatrix<f64>,
+    /// `f_k(x_k, u_k)` at the last evaluated point (unused at the terminal knot).
+    pub x_next: DVector<f64>,
+    /// Figures of the last evaluation: task cost, barrier cost, smallest
+    /// constraint value, and whether every number was finite.
+    pub eval: KnotEval,
+}
+
+/// What evaluating one knot produced.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct KnotEval {
+    pub task_cost: f64,
+    pub barrier_cost: f64,
+    pub min_constraint: f64,
+    pub finite: bool,
+}
+
+/// The solver's workspace: iterate, trial iterate, derivatives, value
+/// function, gains and scratch, sized for one problem shape.
+pub(crate) struct Workspace<D> {
+    pub horizon: usize,
+    pub nx: usize,
+    pub ndx: usize,
+    pub nu: usize,
+    pub num_constraints: Vec<usize>,
+    pub knots: Vec<KnotWork<D>>,
+    pub states: Vec<DVector<f64>>,
+    pub inputs: Vec<DVector<f64>>,
+    /// `gaps[k] = f(x_{k−1}, u_{k−1}) ⊖ x_k`; `gaps[0]` stays zero (x_0 is fixed).
+    pub gaps: Vec<DVector<f64>>,
+    pub trial_states: Vec<DVector<f64>>,
+    pub trial_inputs: Vec<DVector<f64>>,
+    pub trial_gaps: Vec<DVector<f64>>,
+    /// Gap-corrected value gradient `V_x + V_xx gap` per knot.
+    pub vx: Vec<DVector<f64>>,
+    pub vxx: Vec<DMatrix<f64>>,
+    pub feedforward: Vec<DVector<f64>>,
+    pub feedback: Vec<DMatrix<f64>>,
+    // Backward-pass scratch.
+    pub vxx_fx: DMatrix<f64>,
+    pub vxx_fu: DMatrix<f64>,
+    pub qx: DVector<f64>,
+    pub qu: DVector<f64>,
+    pub qxx: DMatrix<f64>,
+    pub qux: DMatrix<f64>,
+    pub quu: DMatrix<f64>,
+    /// `L⁻¹` of the Cholesky factor `Q_uu + ρI = L Lᵀ`.
+    pub quu_factor_inverse: DMatrix<f64>,
+    /// `L⁻¹ Q_ux`.
+    pub scaled_qux: DMatrix<f64>,
+    /// `L⁻¹ Q_u`.
+    pub scaled_qu: DVector<f64>,
+    // Forward-pass and model-rollout scratch.
+    pub dx: DVector<f64>,
+    pub dx_next: DVector<f64>,
+    pub du: DVector<f64>,
+    pub tmp_x: DVector<f64>,
+    pub tmp_u: DVector<f64>,
+}
+
+impl<D> Workspace<D> {
+    /// Allocates everything for `problem`'s sizes (sizes validated by the caller).
+    pub fn new<P: Problem<KnotData = D>>(problem: &P) -> Self {
+        let n = problem.horizon();
+        let nx = problem.state_size();
+        let ndx = problem.tangent_size();
+        let nu = problem.input_size();
+        let num_constraints: Vec<usize> = (0..=n).map(|k| problem.num_constraints(k)).collect();
+        let knots = (0..=n)
+            .map(|k| {
+                let nc = num_constraints[k];
+                KnotWork {
+                    data: problem.create_knot_data(k),
+                    derivs: KnotDerivatives::zeros(ndx, nu, nc),
+                    nc,
+                    g: DVector::zeros(nc),
+                    barrier_slope: DVector::zeros(nc),
+                    scaled_gx: DMatrix::zeros(nc, ndx),
+                    scaled_gu: DMatrix::zeros(nc, nu),
+                    x_next: DVector::zeros(nx),
+                    eval: KnotEval::default(),
+                }
+            })
+            .collect();
+        let vecs = |len: usize, size: usize| vec![DVector::zeros(size); len];
+        Self {
+            horizon: n,
+            nx,
+            ndx,
+            nu,
+            num_constraints,
+            knots,
+            states: vecs(n + 1, nx),
+            inputs: vecs(n, nu),
+            gaps: vecs(n + 1, ndx),
+            trial_states: vecs(n + 1, nx),
+            trial_inputs: vecs(n, nu),
+            trial_gaps: vecs(n + 1, ndx),
+            vx: vecs(n + 1, ndx),
+            vxx: vec![DMatrix::zeros(ndx, ndx); n + 1],
+            feedforward: vecs(n, nu),
+            feedback: vec![DMatrix::zeros(nu, ndx); n],
+            vxx_fx: DMatrix::zeros(ndx, ndx),
+            vxx_fu: DMatrix::zeros(ndx, nu),
+            qx: DVector::zeros(ndx),
+            qu: DVector::zeros(nu),
+            qxx: DMatrix::zeros(ndx, ndx),
+            qux: DMatrix::zeros(nu, ndx),
+            quu: DMatrix::zeros(nu, nu),
+            quu_factor_inverse: DMatrix::zeros(nu, nu),
+            scaled_qux: DMatrix::zeros(nu, ndx),
+            scaled_qu: DVector::zeros(nu),
+            dx: DVector::zeros(ndx),
+            dx_next: DVector::zeros(ndx),
+            du: DVector::zeros(nu),
+            tmp_x: DVector::zeros(ndx),
+            tmp_u: DVector::zeros(nu),
+        }
+    }
+}

@@ -1,0 +1,200 @@
+//! Test problems shared by the solver's integration tests.
+#![allow(dead_code)]
+
+use nalgebra::{DMatrix, DVector};
+use sbcd_solver::{KnotDerivatives, Problem};
+
+/// A double integrator `p' = p + dt v`, `v' = v + dt u` driven from rest at
+/// 0 to rest at `target`, with the input boxed `|u| ≤ u_max` (two rows per
+/// running knot, none at the terminal knot). The target is far enough that
+/// the unconstrained optimum violates the box, so the box is active.
+#[derive(Debug, Clone, Copy)]
+pub struct BoxedDoubleIntegrator {
+    pub horizon: usize,
+    pub dt: f64,
+    pub target: f64,
+    pub input_weight: f64,
+    pub terminal_weight: f64,
+    pub u_max: f64,
+}
+
+impl BoxedDoubleIntegrator {
+    pub fn standard() -> Self {
+        Self {
+            horizon: 20,
+            dt: 0.1,
+            target: 2.0,
+            input_weight: 0.01,
+            terminal_weight: 100.0,
+            u_max: 1.5,
+        }
+    }
+
+    /// Zero initial state; the guess holds `x_0` with inputs `u_guess`.
+    pub fn guess(&self, u_guess: f64) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+        (
+            vec![DVector::zeros(2); self.horizon + 1],
+            vec![DVector::from_element(1, u_guess); self.horizon],
+        )
+    }
+
+    /// Terminal state reached from rest at 0 with `inputs`.
+    pub fn simulate(&self, inputs: &[f64]) -> (f64, f64) {
+        let (mut p, mut v) = (0.0, 0.0);
+        for &u in inputs {
+            p += self.dt * v;
+            v += self.dt * u;
+        }
+        (p, v)
+    }
+}
+
+impl Problem for BoxedDoubleIntegrator {
+    type KnotData = ();
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn state_size(&self) -> usize {
+        2
+    }
+    fn tangent_size(&self) -> usize {
+        2
+    }
+    fn input_size(&self) -> usize {
+        1
+    }
+    fn num_constraints(&self, knot: usize) -> usize {
+        if knot < self.horizon { 2 } else { 0 }
+    }
+    fn create_knot_data(&self, _knot: usize) {}
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
+        out.copy_from(x);
+        *out += dx;
+    }
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
+        out.copy_from(x1);
+        *out -= x0;
+    }
+    fn step(
+        &self,
+        _k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _d: &mut (),
+        x_next: &mut DVector<f64>,
+    ) {
+        x_next[0] = x[0] + self.dt * x[1];
+        x_next[1] = x[1] + self.dt * u[0];
+    }
+    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, _d: &mut ()) -> f64 {
+        if k < self.horizon {
+            0.5 * self.input_weight * u[0] * u[0]
+        } else {
+            let e = x[0] - self.target;
+            0.5 * self.terminal_weight * (e * e + x[1] * x[1])
+        }
+    }
+    fn constraints(
+        &self,
+        _k: usize,
+        _x: &DVector<f64>,
+        u: &DVector<f64>,
+        _d: &mut (),
+        g: &mut DVector<f64>,
+    ) {
+        g[0] = self.u_max - u[0];
+        g[1] = self.u_max + u[0];
+    }
+    fn linearize(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut (),
+        out: &mut KnotDerivatives,
+    ) {
+        out.cost_xx.fill(0.0);
+        out.cost_x.fill(0.0);
+        if k < self.horizon {
+            out.fx.fill_with_identity();
+            out.fx[(0, 1)] = self.dt;
+            out.fu[(0, 0)] = 0.0;
+            out.fu[(1, 0)] = self.dt;
+            out.cost_u[0] = self.input_weight * u[0];
+            out.cost_uu[(0, 0)] = self.input_weight;
+            out.cost_ux.fill(0.0);
+            self.constraints(k, x, u, d, &mut out.constraint);
+            out.constraint_x.fill(0.0);
+            out.constraint_u[(0, 0)] = -1.0;
+            out.constraint_u[(1, 0)] = 1.0;
+        } else {
+            out.cost_x[0] = self.terminal_weight * (x[0] - self.target);
+            out.cost_x[1] = self.terminal_weight * x[1];
+            out.cost_xx[(0, 0)] = self.terminal_weight;
+            out.cost_xx[(1, 1)] = self.terminal_weight;
+        }
+    }
+}
+
+/// The relaxed-barrier objective of [`BoxedDoubleIntegrator`] as a function
+/// of the inputs alone (states eliminated by simulation), minimised by a
+/// damped dense Newton method: an optimum computed independently of the
+/// solver. Dynamics and constraints are linear, so the objective is convex
+/// and the Newton Hessian exact.
+pub fn dense_barrier_optimum(p: &BoxedDoubleIntegrator, weight: f64, threshold: f64) -> Vec<f64> {
+    let n = p.horizon;
+    let barrier = sbcd_solver::RelaxedLogBarrier::new(threshold);
+    // Terminal state is linear in u: p_N = Σ a_k u_k, v_N = Σ b_k u_k.
+    let a: Vec<f64> = (0..n).map(|k| p.dt * p.dt * (n - 1 - k) as f64).collect();
+    let b: Vec<f64> = vec![p.dt; n];
+    let objective = |u: &[f64]| -> f64 {
+        let (pn, vn) = p.simulate(u);
+        let mut j = 0.5 * p.terminal_weight * ((pn - p.target).powi(2) + vn * vn);
+        for &ui in u {
+            j += 0.5 * p.input_weight * ui * ui
+                + weight * (barrier.value(p.u_max - ui) + barrier.value(p.u_max + ui));
+        }
+        j
+    };
+    let mut u = vec![0.0; n];
+    for _ in 0..200 {
+        let (pn, vn) = p.simulate(&u);
+        let mut grad = DVector::zeros(n);
+        let mut hess = DMatrix::zeros(n, n);
+        for i in 0..n {
+            grad[i] = p.terminal_weight * ((pn - p.target) * a[i] + vn * b[i])
+                + p.input_weight * u[i]
+                - weight * barrier.first_derivative(p.u_max - u[i])
+                + weight * barrier.first_derivative(p.u_max + u[i]);
+            for j in 0..n {
+                hess[(i, j)] = p.terminal_weight * (a[i] * a[j] + b[i] * b[j]);
+            }
+            hess[(i, i)] += p.input_weight
+                + weight
+                    * (barrier.second_derivative(p.u_max - u[i])
+                        + barrier.second_derivative(p.u_max + u[i]));
+        }
+        if grad.amax() < 1e-13 {
+            break;
+        }
+        let step = hess
+            .lu()
+            .solve(&(-grad))
+            .expect("positive definite Hessian");
+        let j0 = objective(&u);
+        let mut t = 1.0;
+        loop {
+            let trial: Vec<f64> = u
+                .iter()
+                .zip(step.iter())
+                .map(|(ui, si)| ui + t * si)
+                .collect();
+            if objective(&trial) <= j0 || t < 1e-12 {
+                u = trial;
+                break;
+            }
+            t *= 0.5;
+        }
+    }
+    u
+}

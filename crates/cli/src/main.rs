@@ -6,10 +6,12 @@
 //! 3 a result was produced but the solve did not converge, 2 bad input or
 //! usage, 1 anything else.
 
+mod bench;
 mod check;
 mod error;
 mod input;
 mod linearize;
+mod mpc;
 mod solve;
 
 use std::path::PathBuf;
@@ -61,6 +63,10 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Time solver iterations (linearize / backward / forward) and count allocations.
+    Bench(bench::BenchArgs),
+    /// Closed-loop receding-horizon run of a task on a simulated robot.
+    Mpc(mpc::MpcArgs),
 }
 
 fn run(cli: Cli) -> Result<ExitCode, CliError> {
@@ -77,6 +83,8 @@ fn run(cli: Cli) -> Result<ExitCode, CliError> {
             seed,
             json,
         } => check::run(samples, seed, json),
+        Command::Bench(args) => bench::run(args),
+        Command::Mpc(args) => mpc::run(args),
     }
 }
 

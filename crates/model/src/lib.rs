@@ -103,6 +103,7 @@ pub mod files;
 pub mod layout;
 pub mod manifold;
 pub mod ocp;
+pub mod planner;
 pub mod reference;
 pub mod robot;
 pub mod so3;

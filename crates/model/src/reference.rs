@@ -272,3 +272,300 @@ pub fn generate(spec: &ReferenceSpec) -> Result<Reference, ReferenceError> {
         inputs,
     })
 }
+
+/// A reference without an end, for a receding horizon: the contact row,
+/// reference state and reference input of any global interval or knot
+/// index `j ≥ 0`, so a planner can slide its window forward forever.
+///
+/// It follows the rules of [`generate`] at every knot, with one difference:
+/// there is no last knot, so the CoM reference at knot `j` is always the mean
+/// of the ends in contact during interval `j`, with the velocity toward knot
+/// `j + 1` (where [`generate`] ends a finite walk at rest over both feet).
+/// For a window of `N` intervals starting at `j_0`, knots `j_0 … j_0 + N − 2`
+/// and intervals `j_0 … j_0 + N − 1` agree with [`generate`] of the same gait
+/// shifted by `j_0`.
+///
+/// A walk's footholds are closed-form: with `d` the step length and the
+/// right foot starting at `x_R`, the `s`-th swing (s = 1, 2, …) lands at
+/// `x_R + s d`; odd swings are the left foot's (intervals `4i + 1`), even
+/// swings the right foot's (intervals `4i + 3`). Every query is `O(1)` and
+/// allocation-free (the stiffness least-squares problem of one or two stance
+/// ends is solved with fixed-size matrices).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnboundedReference {
+    gait: UnboundedGait,
+    phase_duration: f64,
+    com_height: f64,
+    end_positions: Vec<Vector3<f64>>,
+    surface: usize,
+    gravity: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum UnboundedGait {
+    /// Every end in contact, the configuration held; the stiffness is the
+    /// same at every interval.
+    Still { stiffness: Vec<f64> },
+    /// Two ends, the walk's period of four phases.
+    Walk { step_length: f64 },
+}
+
+const RIGHT: usize = 0;
+const LEFT: usize = 1;
+
+/// Least-squares stiffness of at most two stance ends without allocating
+/// (the rules of [`stiffness_reference`]).
+fn stiffness_two_ends(
+    com: &Vector3<f64>,
+    end_positions: [Vector3<f64>; 2],
+    in_contact: [bool; 2],
+    gravity: f64,
+) -> [f64; 2] {
+    let g = Vector3::new(0.0, 0.0, gravity);
+    let mut out = [0.0; 2];
+    match in_contact {
+        [true, true] => {
+            let m = nalgebra::Matrix3x2::from_columns(&[
+                com - end_positions[0],
+                com - end_positions[1],
+            ]);
+            if let Ok(s) = m.svd(true, true).solve(&g, 1e-12) {
+                out = [s[0].max(0.0).sqrt(), s[1].max(0.0).sqrt()];
+            }
+        }
+        [true, false] | [false, true] => {
+            let l = usize::from(in_contact[1]);
+            let a = com - end_positions[l];
+            let norm_sq = a.norm_squared();
+            if norm_sq > 0.0 {
+                out[l] = (a.dot(&g) / norm_sq).max(0.0).sqrt();
+            }
+        }
+        [false, false] => {}
+    }
+    out
+}
+
+impl UnboundedReference {
+    /// The unbounded form of `spec`'s gait; the gait's own length
+    /// (`intervals`, `steps`) is ignored. Checks the same fields as
+    /// [`generate`].
+    pub fn new(spec: &ReferenceSpec) -> Result<Self, ReferenceError> {
+        if !(spec.phase_duration.is_finite() && spec.phase_duration > 0.0) {
+            return Err(ReferenceError::Invalid {
+                field: "phase_duration",
+                value: spec.phase_duration,
+                reason: "must be positive",
+            });
+        }
+        if !spec.com_height.is_finite() {
+            return Err(ReferenceError::Invalid {
+                field: "com_height",
+                value: spec.com_height,
+                reason: "must be finite",
+            });
+        }
+        let n_ends = spec.end_positions.len();
+        let gait = match spec.gait {
+            Gait::Still { .. } => {
+                let com = mean_com(&spec.end_positions, spec.com_height);
+                UnboundedGait::Still {
+                    stiffness: stiffness_reference(
+                        &com,
+                        &spec.end_positions,
+                        &vec![true; n_ends],
+                        spec.gravity,
+                    ),
+                }
+            }
+            Gait::Walk { step_length, .. } => {
+                if n_ends != 2 {
+                    return Err(ReferenceError::WalkNeedsTwoEnds(n_ends));
+                }
+                if !step_length.is_finite() {
+                    return Err(ReferenceError::Invalid {
+                        field: "step_length",
+                        value: step_length,
+                        reason: "must be finite",
+                    });
+                }
+                UnboundedGait::Walk { step_length }
+            }
+        };
+        Ok(Self {
+            gait,
+            phase_duration: spec.phase_duration,
+            com_height: spec.com_height,
+            end_positions: spec.end_positions.clone(),
+            surface: spec.surface,
+            gravity: spec.gravity,
+        })
+    }
+
+    /// Number of ends.
+    pub fn n_ends(&self) -> usize {
+        self.end_positions.len()
+    }
+
+    /// The flat layout of the states and inputs it writes.
+    pub fn layout(&self) -> Layout {
+        Layout::new(self.n_ends())
+    }
+
+    /// Reference phase duration `τ^ref` (s).
+    pub fn phase_duration(&self) -> f64 {
+        self.phase_duration
+    }
+
+    /// Reference CoM height `h` (m).
+    pub fn com_height(&self) -> f64 {
+        self.com_height
+    }
+
+    /// Surface of end `end` during global interval `interval` (`None`: swing).
+    pub fn surface(&self, interval: usize, end: usize) -> Option<usize> {
+        match self.gait {
+            UnboundedGait::Still { .. } => Some(self.surface),
+            UnboundedGait::Walk { .. } => match (interval % 4, end) {
+                (1, LEFT) | (3, RIGHT) => None,
+                _ => Some(self.surface),
+            },
+        }
+    }
+
+    /// Writes the contact row of global interval `interval` (one entry per end).
+    pub fn write_contacts(&self, interval: usize, row: &mut [Option<usize>]) {
+        for (end, entry) in row.iter_mut().enumerate() {
+            *entry = self.surface(interval, end);
+        }
+    }
+
+    /// Position of end `end` at global knot `knot` (m).
+    pub fn end_position(&self, knot: usize, end: usize) -> Vector3<f64> {
+        let mut p = self.end_positions[end];
+        if let UnboundedGait::Walk { step_length } = self.gait {
+            let origin = self.end_positions[RIGHT].x;
+            if end == LEFT {
+                // Left swings end intervals 1, 5, 9, …: swings 1, 3, 5, ….
+                let swings = (knot + 2) / 4;
+                if swings > 0 {
+                    p.x = origin + (2 * swings - 1) as f64 * step_length;
+                }
+            } else {
+                // Right swings end intervals 3, 7, …: swings 2, 4, ….
+                let swings = knot / 4;
+                if swings > 0 {
+                    p.x = origin + (2 * swings) as f64 * step_length;
+                }
+            }
+        }
+        p
+    }
+
+    /// CoM reference at global knot `knot`: the mean of the ends in contact
+    /// during interval `knot`, at the reference height.
+    pub fn com(&self, knot: usize) -> Vector3<f64> {
+        let mut sum = Vector3::zeros();
+        let mut count = 0usize;
+        for l in 0..self.n_ends() {
+            if self.surface(knot, l).is_some() {
+                sum += self.end_position(knot, l);
+                count += 1;
+            }
+        }
+        if count == 0 {
+            for l in 0..self.n_ends() {
+                sum += self.end_position(knot, l);
+            }
+            count = self.n_ends();
+        }
+        let mean = sum / count as f64;
+        Vector3::new(mean.x, mean.y, self.com_height)
+    }
+
+    /// Writes the reference state of global knot `knot` into `x` (length `nx`).
+    pub fn write_state(&self, knot: usize, x: &mut [f64]) {
+        let layout = self.layout();
+        let identity = UnitQuaternion::identity();
+        let com = self.com(knot);
+        let velocity = (self.com(knot + 1) - com) / self.phase_duration;
+        x.fill(0.0);
+        write_vec3(x, point::COM, &com);
+        write_quat(x, point::BASE, &identity);
+        write_vec3(x, point::COM_VELOCITY, &velocity);
+        x[point::TIME] = knot as f64 * self.phase_duration;
+        for l in 0..self.n_ends() {
+            let at = layout.point_end(l);
+            write_vec3(x, at + point::END_POSITION, &self.end_position(knot, l));
+            write_quat(x, at + point::END_ORIENTATION, &identity);
+        }
+    }
+
+    /// Writes the reference input of global interval `interval` into `u`
+    /// (length `nu`).
+    pub fn write_input(&self, interval: usize, u: &mut [f64]) {
+        let layout = self.layout();
+        let tau = self.phase_duration;
+        u.fill(0.0);
+        u[input::DURATION] = tau;
+        let stiffness_of = |l: usize| -> f64 {
+            match &self.gait {
+                UnboundedGait::Still { stiffness } => stiffness[l],
+                UnboundedGait::Walk { .. } => {
+                    let contact = [
+                        self.surface(interval, RIGHT).is_some(),
+                        self.surface(interval, LEFT).is_some(),
+                    ];
+                    let feet = [
+                        self.end_position(interval, RIGHT),
+                        self.end_position(interval, LEFT),
+                    ];
+                    stiffness_two_ends(&self.com(interval), feet, contact, self.gravity)[l]
+                }
+            }
+        };
+        for l in 0..self.n_ends() {
+            let at = layout.input_end(l);
+            let velocity =
+                (self.end_position(interval + 1, l) - self.end_position(interval, l)) / tau;
+            write_vec3(u, at + input::VELOCITY, &velocity);
+            u[at + input::STIFFNESS] = stiffness_of(l);
+        }
+    }
+
+    /// The window of `horizon` intervals starting at global interval `first`
+    /// as a [`Reference`] (allocates; a planner shifting its window uses the
+    /// `write_*` methods instead).
+    pub fn window(&self, first: usize, horizon: usize) -> Reference {
+        let layout = self.layout();
+        let n_ends = self.n_ends();
+        let rows = (first..first + horizon)
+            .map(|j| (0..n_ends).map(|l| self.surface(j, l)).collect())
+            .collect();
+        let states = (first..=first + horizon)
+            .map(|j| {
+                let mut x = DVector::zeros(layout.nx());
+                self.write_state(j, x.as_mut_slice());
+                x
+            })
+            .collect();
+        let inputs = (first..first + horizon)
+            .map(|j| {
+                let mut u = DVector::zeros(layout.nu());
+                self.write_input(j, u.as_mut_slice());
+                u
+            })
+            .collect();
+        Reference {
+            contacts: ContactSequence { rows },
+            states,
+            inputs,
+        }
+    }
+}
+
+/// Mean of `end_positions` at height `height`.
+fn mean_com(end_positions: &[Vector3<f64>], height: f64) -> Vector3<f64> {
+    let mean = end_positions.iter().sum::<Vector3<f64>>() / end_positions.len().max(1) as f64;
+    Vector3::new(mean.x, mean.y, height)
+}

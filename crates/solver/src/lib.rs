@@ -114,6 +114,6 @@ mod workspace;
 pub use barrier::RelaxedLogBarrier;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{KnotDerivatives, Problem};
-pub use settings::{BarrierContinuation, Settings, SettingsError};
+pub use settings::{BarrierContinuation, ForwardPass, Settings, SettingsError};
 pub use solver::Solver;
 pub use status::{SolveReport, SolverError, Status};

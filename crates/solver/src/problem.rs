@@ -143,4 +143,28 @@ pub trait Problem: Sync {
         data: &mut Self::KnotData,
         out: &mut KnotDerivatives,
     );
+
+    /// Adds curvature of the constraints to the cost Hessian blocks of
+    /// `out`: `Σ_i μ_i ∇²g_i` for the parts of `∇²g_i` the problem chooses
+    /// to report (default: none, which is plain Gauss-Newton).
+    ///
+    /// The solver calls this after [`Problem::linearize`] and after adding
+    /// its own Gauss-Newton barrier terms, with the barrier multipliers
+    /// `μ_i = w_b B′(g_i)`, which are negative (the barrier decreases). A
+    /// row's concave part (`∇²g_i ⪯ 0`, e.g. the `−sqrt(f_x² + f_y² + ς²)`
+    /// of a friction cone, whose curvature grows like `1/ς` at the apex)
+    /// therefore adds a positive semidefinite term and the Hessian stays
+    /// convex; leaving it out makes the quadratic model blind to exactly
+    /// the curvature that limits the step near a smoothed kink.
+    fn add_constraint_curvature(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut Self::KnotData,
+        multipliers: &[f64],
+        out: &mut KnotDerivatives,
+    ) {
+        let _ = (knot, x, u, data, multipliers, out);
+    }
 }

@@ -53,6 +53,27 @@ pub struct Settings {
     pub barrier_continuation: Option<BarrierContinuation>,
     /// Initial weight `μ` of the gap term `μ Σ_k ‖gap_k‖₁` in the merit (cost per state unit, ≥ 0); raised automatically when a step needs more.
     pub gap_merit_weight: f64,
+    /// How a trial step is applied (see [`ForwardPass`]).
+    pub forward_pass: ForwardPass,
+}
+
+/// How the line search applies a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForwardPass {
+    /// Nonlinear rollout with feedback (Mastalli et al.'s FDDP): the inputs
+    /// `û_k = u_k + α k_k + K_k (x̂_k ⊖ x_k)` drive the true dynamics and
+    /// only the fraction `1 − α` of each gap is kept. Exact on problems
+    /// whose dynamics are mildly nonlinear; the default.
+    #[default]
+    Nonlinear,
+    /// Multiple shooting: states and inputs move along the step of the
+    /// linearised dynamics, `x̂_k = x_k ⊕ α δx_k`, `û_k = u_k + α δu_k`, and
+    /// the gaps `f(x̂_k, û_k) ⊖ x̂_{k+1}` are whatever they become. A trial
+    /// then never propagates a model error through unstable dynamics (an
+    /// error of first order stays a gap of second order at one knot instead
+    /// of growing like `cosh(λ̄τ)` along the horizon), which is what stiff,
+    /// unstable problems need; the gaps close over the following iterations.
+    MultipleShooting,
 }
 
 impl Default for Settings {
@@ -77,6 +98,7 @@ impl Default for Settings {
     /// | `barrier_threshold` | 1e-4 |
     /// | `barrier_continuation` | `None` |
     /// | `gap_merit_weight` | 1 |
+    /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
     fn default() -> Self {
         Self {
             max_iterations: 100,
@@ -96,6 +118,7 @@ impl Default for Settings {
             barrier_threshold: 1e-4,
             barrier_continuation: None,
             gap_merit_weight: 1.0,
+            forward_pass: ForwardPass::Nonlinear,
         }
     }
 }

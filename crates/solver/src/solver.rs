@@ -11,7 +11,7 @@ use crate::barrier::RelaxedLogBarrier;
 use crate::dense::{self, Part};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction, Rollout};
 use crate::problem::{KnotDerivatives, Problem};
-use crate::settings::{Settings, SettingsError};
+use crate::settings::{ForwardPass, Settings, SettingsError};
 use crate::status::{SolveReport, SolverError, Status};
 use crate::workspace::{KnotEval, KnotWork, Workspace};
 
@@ -251,6 +251,14 @@ fn linearize_knot<P: Problem>(
                 Part::Full,
             );
         }
+        problem.add_constraint_curvature(
+            knot,
+            x,
+            u,
+            &mut kw.data,
+            kw.barrier_slope.as_slice(),
+            &mut kw.derivs,
+        );
     }
     derivatives_finite(&kw.derivs, terminal)
 }
@@ -795,6 +803,121 @@ impl<P: Problem> Solver<P> {
         Ok(e)
     }
 
+    /// The multiple-shooting trial of step `alpha` ([`ForwardPass::MultipleShooting`]):
+    /// states and inputs move along the linearised step and the gaps are
+    /// re-evaluated. `Err` when a non-finite value appears.
+    fn trial_step_linear(
+        &mut self,
+        problem: &P,
+        alpha: f64,
+        barrier: RelaxedLogBarrier,
+        weight: f64,
+    ) -> Result<Evaluation, ()> {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        let mut e = Evaluation {
+            task_cost: 0.0,
+            barrier_cost: 0.0,
+            max_gap: 0.0,
+            gap_l1: 0.0,
+            min_constraint: f64::INFINITY,
+        };
+        ws.trial_states[0].copy_from(&ws.states[0]);
+        ws.trial_gaps[0].fill(0.0);
+        ws.dx.fill(0.0);
+        for k in 0..n {
+            // δu = α k + K δx
+            ws.du.copy_from(&ws.feedforward[k]);
+            ws.du.scale_mut(alpha);
+            dense::gemv_acc(
+                ws.du.as_mut_slice(),
+                1.0,
+                ws.feedback[k].as_slice(),
+                ws.dx.as_slice(),
+            );
+            let u = &mut ws.trial_inputs[k];
+            u.copy_from(&ws.inputs[k]);
+            u.axpy(1.0, &ws.du, 1.0);
+            let ev = evaluate_knot(
+                problem,
+                k,
+                false,
+                &ws.trial_states[k],
+                u,
+                &mut ws.knots[k],
+                barrier,
+                weight,
+            );
+            if !ev.finite {
+                return Err(());
+            }
+            e.task_cost += ev.task_cost;
+            e.barrier_cost += ev.barrier_cost;
+            e.min_constraint = e.min_constraint.min(ev.min_constraint);
+            // δx' = F_x δx + F_u δu + α gap
+            let d = &ws.knots[k].derivs;
+            ws.dx_next.copy_from(&ws.gaps[k + 1]);
+            ws.dx_next.scale_mut(alpha);
+            dense::gemv_acc(
+                ws.dx_next.as_mut_slice(),
+                1.0,
+                d.fx.as_slice(),
+                ws.dx.as_slice(),
+            );
+            dense::gemv_acc(
+                ws.dx_next.as_mut_slice(),
+                1.0,
+                d.fu.as_slice(),
+                ws.du.as_slice(),
+            );
+            std::mem::swap(&mut ws.dx, &mut ws.dx_next);
+            let (_, after) = ws.trial_states.split_at_mut(k + 1);
+            let next = &mut after[0];
+            problem.integrate(&ws.states[k + 1], &ws.dx, next);
+            let gap = &mut ws.trial_gaps[k + 1];
+            problem.difference(next, &ws.knots[k].x_next, gap);
+            if !all_finite(next.as_slice()) || !all_finite(gap.as_slice()) {
+                return Err(());
+            }
+            e.max_gap = e.max_gap.max(gap.amax());
+            e.gap_l1 += gap.lp_norm(1);
+        }
+        let u_last = &ws.trial_inputs[n - 1];
+        let ev = evaluate_knot(
+            problem,
+            n,
+            true,
+            &ws.trial_states[n],
+            u_last,
+            &mut ws.knots[n],
+            barrier,
+            weight,
+        );
+        if !ev.finite {
+            return Err(());
+        }
+        e.task_cost += ev.task_cost;
+        e.barrier_cost += ev.barrier_cost;
+        e.min_constraint = e.min_constraint.min(ev.min_constraint);
+        Ok(e)
+    }
+
+    /// The trial of step `alpha` in the configured [`ForwardPass`].
+    fn trial(
+        &mut self,
+        problem: &P,
+        alpha: f64,
+        barrier: RelaxedLogBarrier,
+        weight: f64,
+    ) -> Result<Evaluation, ()> {
+        match self.settings.forward_pass {
+            ForwardPass::Nonlinear => self.trial_rollout(problem, alpha, barrier, weight),
+            ForwardPass::MultipleShooting => {
+                self.trial_step_linear(problem, alpha, barrier, weight)
+            }
+        }
+    }
+
     fn accept_trial(&mut self) {
         let ws = &mut self.ws;
         std::mem::swap(&mut ws.states, &mut ws.trial_states);
@@ -1071,7 +1194,7 @@ impl<P: Problem> Solver<P> {
             while alpha >= s.min_step {
                 let predicted = -(alpha * model.slope + 0.5 * alpha * alpha * model.curvature)
                     + gap_weight * alpha * current.gap_l1;
-                if let Ok(e) = self.trial_rollout(problem, alpha, barrier, weight) {
+                if let Ok(e) = self.trial(problem, alpha, barrier, weight) {
                     let actual = merit - e.merit(gap_weight);
                     if actual >= s.armijo * predicted.max(0.0) {
                         accepted = Some((e, predicted, actual));

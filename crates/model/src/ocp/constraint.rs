@@ -214,3 +214,115 @@ pub fn evaluate(
         }
     }
 }
+
+/// Adds the friction rows' concave curvature, `Σ_l μ_l ∇²(−ρ_l)` with
+/// `ρ = sqrt(f_x² + f_y² + ς²)` in the surface frame, to the cost Hessian
+/// blocks (`μ_l ≤ 0` are the barrier multipliers of the friction rows, so
+/// the added term is positive semidefinite).
+///
+/// `∂²ρ/∂f_t² = (I − f_t f_tᵀ/ρ²)/ρ` on the tangential components; it is
+/// ~`1/ς` at the apex, where the optimum of a standing robot sits (forces
+/// nearly normal), and a Gauss-Newton model without it overshoots there.
+/// The force's own curvature (`f` is quadratic in `λ`) is left out: it is
+/// small and of either sign.
+pub fn add_friction_curvature(
+    ctx: &ConstraintContext<'_>,
+    interval: usize,
+    x: &[f64],
+    u: &[f64],
+    multipliers: &[f64],
+    cost_xx: &mut DMatrix<f64>,
+    cost_uu: &mut DMatrix<f64>,
+    cost_ux: &mut DMatrix<f64>,
+) {
+    let layout = ctx.layout;
+    let state = StateView::new(x);
+    let inputs = InputView::new(u);
+    let com = state.com();
+    for l in 0..layout.n_ends {
+        let Some(surface) = ctx.contacts.surface(interval, l) else {
+            continue;
+        };
+        let weight = -multipliers[end_row(l) + FRICTION];
+        if weight <= 0.0 {
+            continue;
+        }
+        let frame = &ctx.surface_frames[surface];
+        let end_position = state.end_position(l);
+        let stiffness = inputs.stiffness(l);
+        let cmp_offset = inputs.cmp_offset(l);
+        let moment_hat = inputs.moment(l);
+        let wrench = end_wrench(
+            ctx.mass,
+            &com,
+            &end_position,
+            stiffness,
+            &cmp_offset,
+            &moment_hat,
+        );
+        let d = end_wrench_jacobians(
+            ctx.mass,
+            &com,
+            &end_position,
+            stiffness,
+            &cmp_offset,
+            &moment_hat,
+        );
+        let tangential = [frame.column(0).into_owned(), frame.column(1).into_owned()];
+        let ft = [
+            tangential[0].dot(&wrench.force),
+            tangential[1].dot(&wrench.force),
+        ];
+        let smoothing = ctx.limits.friction_smoothing;
+        let rho = (ft[0] * ft[0] + ft[1] * ft[1] + smoothing * smoothing).sqrt();
+        let rho3 = rho * rho * rho;
+        // weight · ∂²ρ/∂f_t², 2 × 2.
+        let h = [
+            [
+                weight * (1.0 / rho - ft[0] * ft[0] / rho3),
+                -weight * ft[0] * ft[1] / rho3,
+            ],
+            [
+                -weight * ft[0] * ft[1] / rho3,
+                weight * (1.0 / rho - ft[1] * ft[1] / rho3),
+            ],
+        ];
+        // Columns of ∂f_t/∂(x, u) as (index, value), with f_t = S₂ᵀ f.
+        let tg_end = layout.tangent_end(l) + tangent::END_POSITION;
+        let iu = layout.input_end(l);
+        let mut x_columns = [(0usize, [0.0f64; 2]); 6];
+        let mut u_columns = [(0usize, [0.0f64; 2]); 4];
+        for j in 0..3 {
+            let along = [
+                tangential[0][j] * d.force_position_gain,
+                tangential[1][j] * d.force_position_gain,
+            ];
+            x_columns[j] = (tangent::COM + j, along);
+            x_columns[3 + j] = (tg_end + j, [-along[0], -along[1]]);
+            u_columns[j] = (iu + input::CMP_OFFSET + j, [-along[0], -along[1]]);
+        }
+        u_columns[3] = (
+            iu + input::STIFFNESS,
+            [
+                tangential[0].dot(&d.force_stiffness),
+                tangential[1].dot(&d.force_stiffness),
+            ],
+        );
+        let quadratic = |a: &[f64; 2], b: &[f64; 2]| {
+            a[0] * (h[0][0] * b[0] + h[0][1] * b[1]) + a[1] * (h[1][0] * b[0] + h[1][1] * b[1])
+        };
+        for (i, a) in &x_columns {
+            for (j, b) in &x_columns {
+                cost_xx[(*i, *j)] += quadratic(a, b);
+            }
+        }
+        for (i, a) in &u_columns {
+            for (j, b) in &u_columns {
+                cost_uu[(*i, *j)] += quadratic(a, b);
+            }
+            for (j, b) in &x_columns {
+                cost_ux[(*i, *j)] += quadratic(a, b);
+            }
+        }
+    }
+}

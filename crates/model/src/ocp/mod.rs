@@ -28,11 +28,12 @@ pub mod constraint;
 pub mod contact;
 pub mod cost;
 mod problem;
+mod shift;
 mod solution;
 
 pub use contact::{ContactSequence, Surface};
 pub use problem::{
-    BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, SbcdKnotData, SbcdProblem,
-    Trajectory, Weights,
+    BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, SBCD_MAX_ITERATIONS, SbcdKnotData,
+    SbcdProblem, Trajectory, Weights,
 };
 pub use solution::{CostBreakdown, SolutionFigures};

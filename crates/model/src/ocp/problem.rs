@@ -1,7 +1,7 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
 use nalgebra::{DVector, Matrix3, Vector3};
-use sbcd_solver::{KnotDerivatives, Problem, Settings};
+use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
 
 use crate::layout::Layout;
 use crate::manifold;
@@ -11,6 +11,9 @@ use crate::ocp::cost::{self, CostDerivatives};
 use crate::robot::{ModelParams, Robot};
 use crate::state::validate_flat_state;
 use crate::transition::{Sbcd, TransitionData};
+
+/// The iteration cap of [`SbcdProblem::solver_settings`].
+pub const SBCD_MAX_ITERATIONS: usize = 3000;
 
 /// States `x_0 … x_N` and inputs `u_0 … u_{N−1}` of a candidate plan.
 pub type Trajectory = (Vec<DVector<f64>>, Vec<DVector<f64>>);
@@ -318,6 +321,12 @@ impl SbcdProblem {
         &self.definition
     }
 
+    /// Mutable access for the in-place horizon shift of `ocp::shift`, which
+    /// keeps the definition valid (sizes, surface indices, finite values).
+    pub(crate) fn definition_mut(&mut self) -> &mut OcpDefinition {
+        &mut self.definition
+    }
+
     /// The default initial guess: the reference states (with the fixed
     /// initial state first) and inputs. The states need not be consistent
     /// with the dynamics: the solver accepts gaps (multiple shooting).
@@ -328,12 +337,25 @@ impl SbcdProblem {
         (states, d.reference_inputs.clone())
     }
 
-    /// Solver settings for this problem: the defaults with the problem's
-    /// barrier weight and threshold.
+    /// Solver settings for this problem: the solver's defaults with the
+    /// problem's barrier weight and threshold, the multiple-shooting forward
+    /// pass and a cap of [`SBCD_MAX_ITERATIONS`] iterations.
+    ///
+    /// The closed form is exponentially unstable over an interval (a stance
+    /// interval multiplies a CoM error by `cosh(λ̄τ)` ≈ 20 at `τ = 1 s`), so
+    /// a nonlinear rollout turns the small model error of a trial step into
+    /// a large tracking error downstream and the line search stalls at tiny
+    /// steps; moving states and inputs along the linearised step and letting
+    /// gaps open keeps every trial's error local. Gauss-Newton then
+    /// converges linearly here (the optimum trades stiffness against CMP
+    /// offsets along the curved set `λ² (p − p_l − r) = const`), hence the
+    /// generous cap.
     pub fn solver_settings(&self) -> Settings {
         Settings {
             barrier_weight: self.definition.barrier.weight,
             barrier_threshold: self.definition.barrier.threshold,
+            forward_pass: ForwardPass::MultipleShooting,
+            max_iterations: SBCD_MAX_ITERATIONS,
             ..Settings::default()
         }
     }
@@ -571,5 +593,28 @@ impl Problem for SbcdProblem {
             &mut out.constraint,
             Some((&mut out.constraint_x, &mut out.constraint_u)),
         );
+    }
+
+    fn add_constraint_curvature(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _data: &mut SbcdKnotData,
+        multipliers: &[f64],
+        out: &mut KnotDerivatives,
+    ) {
+        if knot < self.horizon() {
+            constraint::add_friction_curvature(
+                &self.constraint_context(),
+                knot,
+                x.as_slice(),
+                u.as_slice(),
+                multipliers,
+                &mut out.cost_xx,
+                &mut out.cost_uu,
+                &mut out.cost_ux,
+            );
+        }
     }
 }

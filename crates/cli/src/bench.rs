@@ -1,0 +1,300 @@
+//! `sbcd bench`: what a solver iteration costs, split into linearisation,
+//! backward and forward passes, and how many heap allocations it makes.
+//!
+//! For each problem, horizon and thread count: one solver is built, solves
+//! once from the problem's initial guess (warm-up: first-touch page faults,
+//! the thread pool's start), then `R` more times from the same guess; each
+//! figure is the median over those `R` solves of the solve's total divided
+//! by its iterations. Allocations are counted by the counting global
+//! allocator installed below for the whole `sbcd` binary (the `stats_alloc`
+//! crate: a relaxed atomic add per allocation, negligible next to a solve).
+//!
+//! Problems: `lqr` is LQR(25, 27) (the SBCD tangent and input sizes), and
+//! `unicycle` the unicycle, both as in BENCHMARK-PROBLEMS (Crocoddyl's
+//! definitions); `still` and `walk` are the seed's tasks with `N` intervals
+//! (`walk` needs an even `N`: `N / 2` swings).
+
+use std::alloc::System;
+use std::process::ExitCode;
+
+use clap::{Args, ValueEnum};
+use nalgebra::DVector;
+use sbcd_model::ocp::SbcdProblem;
+use sbcd_model::task::{RobotFile, Task};
+use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
+use sbcd_solver::{NoObserver, Problem, Settings, Solver};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+
+use crate::error::CliError;
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+/// A benchmark problem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchProblem {
+    /// LQR(25, 27): nx = 25, nu = 27, default N = 24.
+    Lqr,
+    /// The unicycle, default N = 200.
+    Unicycle,
+    /// The seed's still task, default N = 4.
+    Still,
+    /// The seed's walk, default N = 24 (12 swings).
+    Walk,
+}
+
+impl BenchProblem {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Lqr => "lqr",
+            Self::Unicycle => "unicycle",
+            Self::Still => "still",
+            Self::Walk => "walk",
+        }
+    }
+    fn default_horizon(self) -> usize {
+        match self {
+            Self::Lqr | Self::Walk => 24,
+            Self::Unicycle => 200,
+            Self::Still => 4,
+        }
+    }
+}
+
+/// Arguments of `sbcd bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The problem (default: all four, each at its default horizon).
+    #[arg(long, value_enum)]
+    pub problem: Option<BenchProblem>,
+    /// Horizons N (comma-separated; default: the problem's own).
+    #[arg(long, value_delimiter = ',')]
+    pub horizon: Vec<usize>,
+    /// Thread counts (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    pub threads: Vec<usize>,
+    /// Measured solves per configuration (after one warm-up solve).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Iteration cap of each solve (default: the solver's, 100).
+    #[arg(long)]
+    pub max_iter: Option<usize>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The figures of one configuration.
+#[derive(Debug, Clone, serde::Serialize)]
+struct BenchResult {
+    problem: &'static str,
+    horizon: usize,
+    threads: usize,
+    status: &'static str,
+    iterations: usize,
+    cost: f64,
+    solve_time_s: f64,
+    time_per_iteration_s: f64,
+    linearize_s: f64,
+    backward_s: f64,
+    forward_s: f64,
+    allocations_per_iteration: f64,
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
+
+fn measure<P: Problem>(
+    name: &'static str,
+    problem: &P,
+    (states, inputs): (Vec<DVector<f64>>, Vec<DVector<f64>>),
+    settings: Settings,
+    repeats: usize,
+) -> Result<BenchResult, CliError> {
+    let mut solver =
+        Solver::new(problem, settings).map_err(|e| CliError::Input(format!("{name}: {e}")))?;
+    let bad = |e| CliError::Other(format!("{name}: {e}"));
+    solver
+        .solve(problem, &states, &inputs, &mut NoObserver)
+        .map_err(bad)?;
+    let mut per_iteration = [(); 4].map(|_| Vec::with_capacity(repeats));
+    let mut solve_times = Vec::with_capacity(repeats);
+    let (mut allocations, mut iterations) = (0usize, 0usize);
+    let mut last = None;
+    for _ in 0..repeats {
+        let region = Region::new(GLOBAL);
+        let report = solver
+            .solve(problem, &states, &inputs, &mut NoObserver)
+            .map_err(bad)?;
+        let stats = region.change();
+        allocations += stats.allocations + stats.reallocations;
+        iterations += report.iterations;
+        let n = report.iterations.max(1) as f64;
+        per_iteration[0].push(report.solve_time_s / n);
+        per_iteration[1].push(report.times.linearize_s / n);
+        per_iteration[2].push(report.times.backward_s / n);
+        per_iteration[3].push(report.times.forward_s / n);
+        solve_times.push(report.solve_time_s);
+        last = Some(report);
+    }
+    let last = last.expect("at least one repeat");
+    let [mut total, mut linearize, mut backward, mut forward] = per_iteration;
+    Ok(BenchResult {
+        problem: name,
+        horizon: problem.horizon(),
+        threads: settings.threads,
+        status: last.status.name(),
+        iterations: last.iterations,
+        cost: last.cost,
+        solve_time_s: median(&mut solve_times),
+        time_per_iteration_s: median(&mut total),
+        linearize_s: median(&mut linearize),
+        backward_s: median(&mut backward),
+        forward_s: median(&mut forward),
+        allocations_per_iteration: allocations as f64 / iterations.max(1) as f64,
+    })
+}
+
+/// The seed's still or walk task with `horizon` intervals.
+fn seed_problem(which: BenchProblem, horizon: usize) -> Result<SbcdProblem, CliError> {
+    let mut task = match which {
+        BenchProblem::Walk => {
+            if !horizon.is_multiple_of(2) || horizon == 0 {
+                return Err(CliError::Input(format!(
+                    "--horizon {horizon}: a walk needs an even N ≥ 2 (N = 2 × steps)"
+                )));
+            }
+            Task::seed_walk(horizon / 2)
+        }
+        _ => Task::seed_still(),
+    };
+    if which == BenchProblem::Still {
+        task.reference.intervals = Some(horizon);
+    }
+    let definition = task
+        .instantiate(&RobotFile::seed_biped())
+        .map_err(|e| CliError::Input(format!("{}: {e}", which.name())))?;
+    SbcdProblem::new(definition).map_err(|e| CliError::Input(format!("{}: {e}", which.name())))
+}
+
+fn bench_one(
+    which: BenchProblem,
+    horizon: usize,
+    threads: usize,
+    args: &BenchArgs,
+) -> Result<BenchResult, CliError> {
+    if horizon == 0 {
+        return Err(CliError::Input("--horizon 0: N must be at least 1".into()));
+    }
+    let cap = |mut s: Settings| {
+        s.threads = threads;
+        if let Some(n) = args.max_iter {
+            s.max_iterations = n;
+        }
+        s
+    };
+    let name = which.name();
+    match which {
+        BenchProblem::Lqr => {
+            let p = LqrProblem::benchmark(25, 27, horizon);
+            measure(
+                name,
+                &p,
+                p.initial_guess(),
+                cap(Settings::default()),
+                args.repeats,
+            )
+        }
+        BenchProblem::Unicycle => {
+            let p = Unicycle::benchmark(horizon);
+            measure(
+                name,
+                &p,
+                p.initial_guess(),
+                cap(Settings::default()),
+                args.repeats,
+            )
+        }
+        BenchProblem::Still | BenchProblem::Walk => {
+            let p = seed_problem(which, horizon)?;
+            let settings = cap(p.solver_settings());
+            measure(name, &p, p.reference_guess(), settings, args.repeats)
+        }
+    }
+}
+
+/// Runs `sbcd bench`.
+pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
+    if args.repeats == 0 {
+        return Err(CliError::Input("--repeats 0: must be at least 1".into()));
+    }
+    if let Some(t) = args.threads.iter().find(|&&t| t == 0) {
+        return Err(CliError::Input(format!(
+            "--threads {t}: must be at least 1"
+        )));
+    }
+    if args.max_iter == Some(0) {
+        return Err(CliError::Input("--max-iter 0: must be at least 1".into()));
+    }
+    let problems = match args.problem {
+        Some(p) => vec![p],
+        None => vec![
+            BenchProblem::Lqr,
+            BenchProblem::Unicycle,
+            BenchProblem::Still,
+            BenchProblem::Walk,
+        ],
+    };
+    eprintln!(
+        "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9}",
+        "problem",
+        "N",
+        "T",
+        "iter",
+        "cost",
+        "iter [ms]",
+        "lin [ms]",
+        "bwd [ms]",
+        "fwd [ms]",
+        "alloc/it"
+    );
+    let mut results = Vec::new();
+    for &which in &problems {
+        let horizons = if args.horizon.is_empty() {
+            vec![which.default_horizon()]
+        } else {
+            args.horizon.clone()
+        };
+        for &horizon in &horizons {
+            for &threads in &args.threads {
+                let r = bench_one(which, horizon, threads, &args)?;
+                eprintln!(
+                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9.2}",
+                    r.problem,
+                    r.horizon,
+                    r.threads,
+                    r.iterations,
+                    r.cost,
+                    r.time_per_iteration_s * 1e3,
+                    r.linearize_s * 1e3,
+                    r.backward_s * 1e3,
+                    r.forward_s * 1e3,
+                    r.allocations_per_iteration
+                );
+                results.push(r);
+            }
+        }
+    }
+    if args.json {
+        let json = serde_json::json!({ "results": results });
+        println!("{json}");
+    }
+    Ok(ExitCode::SUCCESS)
+}

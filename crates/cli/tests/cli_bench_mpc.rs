@@ -1,0 +1,165 @@
+//! Guards: `sbcd bench` and `sbcd mpc` print the JSON objects of SPEC
+//! section 9 (bench: one result per problem, horizon and thread count with
+//! zero allocations per iteration on one thread; mpc: one entry per replan,
+//! the median and the largest latency, the fall flag, and an MCAP
+//! animation of the closed loop when asked), and bad arguments exit with
+//! status 2 and a message naming the value, never a panic.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn data(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(path)
+}
+
+/// Runs `sbcd ARGS`; returns (exit code, stdout, stderr).
+fn sbcd(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        !stderr.contains("panicked"),
+        "sbcd {args:?} panicked:\n{stderr}"
+    );
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr,
+    )
+}
+
+#[test]
+fn bench_reports_every_configuration() {
+    let (code, out, err) = sbcd(&[
+        "bench",
+        "--problem",
+        "lqr",
+        "--horizon",
+        "4,8",
+        "--threads",
+        "1,2",
+        "--repeats",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let results = v["results"].as_array().unwrap();
+    assert_eq!(results.len(), 4);
+    for r in results {
+        for key in [
+            "problem",
+            "horizon",
+            "threads",
+            "iterations",
+            "cost",
+            "time_per_iteration_s",
+            "linearize_s",
+            "backward_s",
+            "forward_s",
+            "allocations_per_iteration",
+        ] {
+            assert!(!r[key].is_null(), "{key} missing in {r}");
+        }
+        assert_eq!(r["problem"], "lqr");
+        assert!(r["time_per_iteration_s"].as_f64().unwrap() > 0.0);
+        if r["threads"] == 1 {
+            assert_eq!(
+                r["allocations_per_iteration"],
+                serde_json::json!(0.0),
+                "{r}"
+            );
+        }
+    }
+    // LQR(25, 27), N = 4: one Newton step and a confirming iteration.
+    assert_eq!(results[0]["iterations"], 2);
+}
+
+#[test]
+fn bench_builds_walks_of_any_even_horizon() {
+    let (code, out, err) = sbcd(&[
+        "bench",
+        "--problem",
+        "walk",
+        "--horizon",
+        "8",
+        "--repeats",
+        "1",
+        "--max-iter",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["results"][0]["horizon"], 8);
+    let (code, _, err) = sbcd(&["bench", "--problem", "walk", "--horizon", "7"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("7") && err.contains("even"), "{err}");
+}
+
+#[test]
+fn mpc_reports_each_replan_and_writes_the_log() {
+    let log = std::env::temp_dir().join(format!("sbcd-mpc-{}.mcap", std::process::id()));
+    let (code, out, err) = sbcd(&[
+        "mpc",
+        data("tasks/still.json").to_str().unwrap(),
+        "--replans",
+        "2",
+        "--max-iter",
+        "3000",
+        "--decrease-tolerance",
+        "1e-9",
+        "--push",
+        "1.5,0,0.05",
+        "--mcap",
+        log.to_str().unwrap(),
+        "--force",
+        "--json",
+    ]);
+    assert!(code == 0 || code == 3, "exit {code}: {err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let replans = v["replans"].as_array().unwrap();
+    assert_eq!(replans.len(), 2);
+    for r in replans {
+        assert!(r["iterations"].as_u64().unwrap() >= 1);
+        assert!(r["latency_s"].as_f64().unwrap() > 0.0);
+        assert!(r["status"].is_string());
+    }
+    assert!(v["median_iterations"].as_f64().unwrap() >= 1.0);
+    assert!(v["max_latency_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["fell"], false, "{err}");
+    assert_eq!(
+        replans[1]["pushed"], true,
+        "the push at 1.5 s falls in the second interval"
+    );
+    assert!(std::fs::metadata(&log).unwrap().len() > 0);
+    let _ = std::fs::remove_file(&log);
+}
+
+#[test]
+fn bad_arguments_exit_with_status_2() {
+    let task = data("tasks/still.json");
+    let task = task.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["mpc", task, "--deadline-ms", "0"], "deadline"),
+        (vec!["mpc", task, "--deadline-ms", "-3"], "deadline"),
+        (vec!["mpc", task, "--push", "1,2"], "AT_S,VX,VY"),
+        (vec!["mpc", task, "--push", "1,x,0"], "VX"),
+        (vec!["mpc", task, "--replans", "0"], "replans"),
+        (vec!["mpc", "/nonexistent/task.json"], "nonexistent"),
+        (vec!["bench", "--repeats", "0"], "repeats"),
+        (vec!["bench", "--threads", "0"], "threads"),
+        (vec!["bench", "--problem", "hopper"], "hopper"),
+    ] {
+        let (code, _, err) = sbcd(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(
+            err.contains(needle),
+            "{args:?}: stderr lacks {needle:?}:\n{err}"
+        );
+    }
+}

@@ -1,0 +1,620 @@
+//! Receding-horizon replanning: the call a controller makes every cycle.
+//!
+//! A [`Planner`] owns an [`SbcdProblem`] of `N` intervals (a window of an
+//! [`UnboundedReference`], starting at global interval `j_0`), the solver
+//! with its workspace, and the last plan. [`Planner::replan`] takes the
+//! measured state and the time elapsed since the last replan and:
+//!
+//! 1. drops the intervals that have finished: with the plan's optimised
+//!    durations `τ_0, τ_1, …`, the largest `c` with `τ_0 + … + τ_{c−1} ≤`
+//!    the elapsed time (plus the remainder carried from earlier calls, so a
+//!    controller may call it more often than once per interval);
+//! 2. shifts the window by `c` ([`SbcdProblem::shift_window`]): `j_0 += c`,
+//!    `c` new intervals from the reference at the back, so a walk goes on
+//!    for ever;
+//! 3. sets `x_0` to the measured state and re-anchors the reference time
+//!    at its `t` ([`SbcdProblem::anchor_reference_time`]);
+//! 4. warm-starts from the shifted plan: `x_k ← x_{k+c}`, `u_k ← u_{k+c}`,
+//!    the new tail's inputs from the reference and its states as
+//!    [`TailGuess`] says (the solver accepts the gaps that the measured
+//!    `x_0` leaves: multiple shooting);
+//! 5. solves with an iteration cap and an optional wall-clock deadline.
+//!
+//! The solve's status is reported, never turned into an error: a replan
+//! that cannot converge keeps the best iterate found. Errors are for bad
+//! input only (a measured state of the wrong size, non-finite, or with a
+//! non-unit quaternion; a negative or non-finite elapsed time; settings out
+//! of range), and a failed call changes nothing.
+//!
+//! After the first solve every buffer is in place: a replan allocates
+//! nothing (with one thread; a rayon pool may allocate when it schedules
+//! work), which `tests/planner_no_allocation.rs` checks with a counting
+//! global allocator.
+//!
+//! [`plant`] holds a simulated robot for closed-loop runs.
+
+pub mod plant;
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use sbcd_solver::{
+    ForwardPass, NoObserver, Observer, Problem, Settings, Solver, SolverError, Status,
+};
+
+use crate::layout::input;
+use crate::layout::point;
+use crate::ocp::{ContactSequence, OcpDefinition, OcpError, SbcdKnotData, SbcdProblem};
+use crate::reference::{ReferenceError, ReferenceSpec, UnboundedReference};
+use crate::robot::ModelError;
+use crate::task::{RobotFile, Task};
+
+/// Durations within this of an interval's end count as having finished it
+/// (s): a controller that measures `τ_0` after rounding still drops it.
+const ELAPSED_TOLERANCE: f64 = 1e-9;
+
+/// Tunables of a [`Planner`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerSettings {
+    /// Iteration cap of a warm replan (≥ 1).
+    pub max_iterations: usize,
+    /// Wall-clock budget of a warm replan's solve, seconds (`None`: none;
+    /// else finite and > 0). Checked by the solver before each iteration.
+    pub deadline_s: Option<f64>,
+    /// Iteration cap of the cold solve [`Planner::solve_cold`] (`None`: the
+    /// problem's own, [`SbcdProblem::solver_settings`]; else ≥ 1).
+    pub cold_max_iterations: Option<usize>,
+    /// Threads for the knot-parallel linearisation (≥ 1).
+    pub threads: usize,
+    /// Stopping test of a warm replan: converged when the predicted cost
+    /// decrease of a full step is below this (cost units, ≥ 0). A
+    /// controller needs far less than the cold solve's 1e-9.
+    pub decrease_tolerance: f64,
+    /// Stopping test of a warm replan: every dynamics gap below this (≥ 0).
+    pub gap_tolerance: f64,
+    /// How the intervals appended at the back are guessed.
+    pub tail: TailGuess,
+    /// Forward pass of a warm replan (`None`: the problem's own, from
+    /// [`SbcdProblem::solver_settings`]).
+    pub forward_pass: Option<ForwardPass>,
+}
+
+/// The warm start of the intervals a shift appends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TailGuess {
+    /// Reference inputs and states, with the time made consistent with the
+    /// plan (the solver closes the remaining gaps). The default: the model
+    /// is open-loop unstable (`cosh(λ̄τ)` ≈ 20 over a 1 s stance), so a
+    /// rollout turns a millimetre at the plan's end into centimetres.
+    #[default]
+    Reference,
+    /// Reference inputs, states rolled out through the model from the
+    /// shifted plan's last state (no gaps, but see above).
+    Rollout,
+}
+
+impl Default for PlannerSettings {
+    /// `max_iterations` 10, no deadline, the problem's own cold iteration
+    /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
+    /// [`TailGuess::Reference`], the problem's own forward pass.
+    fn default() -> Self {
+        Self {
+            max_iterations: 10,
+            deadline_s: None,
+            cold_max_iterations: None,
+            threads: 1,
+            decrease_tolerance: 1e-6,
+            gap_tolerance: 1e-8,
+            tail: TailGuess::Reference,
+            forward_pass: None,
+        }
+    }
+}
+
+impl PlannerSettings {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        if self.max_iterations == 0 {
+            return Err(PlannerError::invalid(
+                "max_iterations",
+                0.0,
+                "must be at least 1",
+            ));
+        }
+        if self.cold_max_iterations == Some(0) {
+            return Err(PlannerError::invalid(
+                "cold_max_iterations",
+                0.0,
+                "must be at least 1",
+            ));
+        }
+        if self.threads == 0 {
+            return Err(PlannerError::invalid("threads", 0.0, "must be at least 1"));
+        }
+        for (field, value) in [
+            ("decrease_tolerance", self.decrease_tolerance),
+            ("gap_tolerance", self.gap_tolerance),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(PlannerError::invalid(
+                    field,
+                    value,
+                    "must be finite and ≥ 0",
+                ));
+            }
+        }
+        if let Some(d) = self.deadline_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(PlannerError::invalid(
+                "deadline_s",
+                d,
+                "must be finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Bad input to the planner. Numerical trouble is not an error: it is the
+/// [`ReplanReport::status`] of a returned plan.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlannerError {
+    /// The measured state has the wrong number of entries.
+    #[error("measured_state has {got} entries, expected {expected}")]
+    StateSize {
+        /// Entries required (`nx`).
+        expected: usize,
+        /// Entries given.
+        got: usize,
+    },
+    /// An entry of the measured state is NaN or infinite.
+    #[error("measured_state[{entry}] = {value} is not finite")]
+    NonFiniteState {
+        /// Index of the entry (flat state layout).
+        entry: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The measured state is otherwise unusable (a non-unit quaternion).
+    #[error("measured_state: {0}")]
+    InvalidState(OcpError),
+    /// The elapsed time is negative or not finite.
+    #[error("elapsed_time = {value} s: must be finite and ≥ 0")]
+    InvalidElapsedTime {
+        /// The value given.
+        value: f64,
+    },
+    /// A setting out of range.
+    #[error("planner setting {field} = {value}: {requirement}")]
+    InvalidSetting {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: &'static str,
+    },
+    /// The problem definition or the window shift was rejected.
+    #[error(transparent)]
+    Problem(#[from] OcpError),
+    /// The reference generator was rejected.
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
+    /// The robot or model parameters were rejected.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The solver rejected its input or settings.
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+}
+
+impl PlannerError {
+    pub(crate) fn invalid(field: &'static str, value: f64, requirement: &'static str) -> Self {
+        Self::InvalidSetting {
+            field,
+            value,
+            requirement,
+        }
+    }
+}
+
+/// The figures of one (re)plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplanReport {
+    /// How the solve ended; only [`Status::Converged`] passed the stopping test.
+    pub status: Status,
+    /// Solver iterations (backward passes), including a confirming one.
+    pub iterations: usize,
+    /// Wall-clock time of the whole call (shift, warm start, solve), seconds.
+    pub latency_s: f64,
+    /// Wall-clock time of the solve alone, seconds.
+    pub solve_time_s: f64,
+    /// Intervals dropped from the front of the window by this call.
+    pub dropped_intervals: usize,
+    /// Global index `j_0` of the window's first interval after this call.
+    pub first_interval: usize,
+    /// Time carried toward the next interval boundary (s): elapsed time
+    /// that did not complete an interval.
+    pub pending_time_s: f64,
+    /// Cost including barrier terms.
+    pub cost: f64,
+    /// Largest dynamics gap of the plan.
+    pub max_gap: f64,
+    /// Smallest constraint value of the plan (`≥ 0`: feasible).
+    pub min_constraint: f64,
+}
+
+/// A receding-horizon planner; see the [module documentation](self).
+pub struct Planner {
+    problem: SbcdProblem,
+    solver: Solver<SbcdProblem>,
+    reference: UnboundedReference,
+    settings: PlannerSettings,
+    warm: Settings,
+    cold: Settings,
+    first_interval: usize,
+    pending_time: f64,
+    guess_states: Vec<DVector<f64>>,
+    guess_inputs: Vec<DVector<f64>>,
+    tangent: DVector<f64>,
+    knot_data: SbcdKnotData,
+    has_plan: bool,
+    report: Option<ReplanReport>,
+}
+
+/// The unbounded reference of a task (its gait without the length).
+pub fn task_reference(task: &Task, robot: &RobotFile) -> Result<UnboundedReference, PlannerError> {
+    let spec = ReferenceSpec {
+        gait: task.gait()?,
+        phase_duration: task.reference.phase_duration,
+        com_height: task.reference.com_height,
+        end_positions: robot
+            .ends
+            .iter()
+            .map(|e| Vector3::from(e.position))
+            .collect(),
+        surface: task.reference.surface,
+        gravity: robot.gravity,
+    };
+    Ok(UnboundedReference::new(&spec)?)
+}
+
+impl Planner {
+    /// A planner over `definition`'s horizon, whose window is rewritten from
+    /// `reference` starting at global interval 0 (its initial state, robot,
+    /// limits and weights are kept). Builds the solver's workspace; solves
+    /// nothing yet.
+    pub fn new(
+        definition: OcpDefinition,
+        reference: UnboundedReference,
+        settings: PlannerSettings,
+    ) -> Result<Self, PlannerError> {
+        settings.validate()?;
+        let mut problem = SbcdProblem::new(definition)?;
+        problem.rewrite_window(0, &reference)?;
+        let base = problem.solver_settings();
+        let (warm, cold) = solver_settings(&base, &settings);
+        let solver = Solver::new(&problem, warm)?;
+        let (guess_states, guess_inputs) = problem.reference_guess();
+        let tangent = DVector::zeros(problem.layout().ndx());
+        let knot_data = problem.create_knot_data(0);
+        Ok(Self {
+            problem,
+            solver,
+            reference,
+            settings,
+            warm,
+            cold,
+            first_interval: 0,
+            pending_time: 0.0,
+            guess_states,
+            guess_inputs,
+            tangent,
+            knot_data,
+            has_plan: false,
+            report: None,
+        })
+    }
+
+    /// A planner for a task: its instantiated problem (horizon from the
+    /// task: `2 × steps` for a walk) over the task's unbounded reference.
+    pub fn from_task(
+        task: &Task,
+        robot: &RobotFile,
+        settings: PlannerSettings,
+    ) -> Result<Self, PlannerError> {
+        let definition = task.instantiate(robot)?;
+        Self::new(definition, task_reference(task, robot)?, settings)
+    }
+
+    /// Solves the current window from the reference guess (states from the
+    /// reference, `x_0` the problem's initial state) with
+    /// [`PlannerSettings::cold_max_iterations`], no deadline and the
+    /// problem's own tolerances. Call once
+    /// before the loop; later calls start over from the reference.
+    pub fn solve_cold(&mut self) -> Result<ReplanReport, PlannerError> {
+        self.solve_cold_with_observer(&mut NoObserver)
+    }
+
+    /// [`Planner::solve_cold`] with an observer of the solver's iterations.
+    pub fn solve_cold_with_observer(
+        &mut self,
+        observer: &mut impl Observer,
+    ) -> Result<ReplanReport, PlannerError> {
+        let start = Instant::now();
+        let t0 = self.problem.definition().initial_state[point::TIME];
+        self.problem.anchor_reference_time(t0);
+        let d = self.problem.definition();
+        for (g, r) in self.guess_states.iter_mut().zip(&d.reference_states) {
+            g.copy_from(r);
+        }
+        self.guess_states[0].copy_from(&d.initial_state);
+        for (g, r) in self.guess_inputs.iter_mut().zip(&d.reference_inputs) {
+            g.copy_from(r);
+        }
+        self.solver.set_settings(self.cold)?;
+        let result = self.solver.solve(
+            &self.problem,
+            &self.guess_states,
+            &self.guess_inputs,
+            observer,
+        );
+        self.solver.set_settings(self.warm)?;
+        let solve = result?;
+        self.has_plan = true;
+        let report = ReplanReport {
+            status: solve.status,
+            iterations: solve.iterations,
+            latency_s: start.elapsed().as_secs_f64(),
+            solve_time_s: solve.solve_time_s,
+            dropped_intervals: 0,
+            first_interval: self.first_interval,
+            pending_time_s: self.pending_time,
+            cost: solve.cost,
+            max_gap: solve.max_gap,
+            min_constraint: solve.min_constraint,
+        };
+        self.report = Some(report);
+        Ok(report)
+    }
+
+    /// Replans from `measured_state` (flat state, length `nx`) after
+    /// `elapsed_time` seconds since the last (re)plan; see the
+    /// [module documentation](self). Allocation-free once running.
+    pub fn replan(
+        &mut self,
+        measured_state: &[f64],
+        elapsed_time: f64,
+    ) -> Result<ReplanReport, PlannerError> {
+        self.replan_with_observer(measured_state, elapsed_time, &mut NoObserver)
+    }
+
+    /// [`Planner::replan`] with an observer of the solver's iterations.
+    pub fn replan_with_observer(
+        &mut self,
+        measured_state: &[f64],
+        elapsed_time: f64,
+        observer: &mut impl Observer,
+    ) -> Result<ReplanReport, PlannerError> {
+        let start = Instant::now();
+        self.check_measured_state(measured_state)?;
+        if !(elapsed_time.is_finite() && elapsed_time >= 0.0) {
+            return Err(PlannerError::InvalidElapsedTime {
+                value: elapsed_time,
+            });
+        }
+        let horizon = self.problem.horizon();
+
+        // 1. Finished intervals, by the plan's own durations.
+        let durations: &[DVector<f64>] = if self.has_plan {
+            self.solver.inputs()
+        } else {
+            &self.problem.definition().reference_inputs
+        };
+        let mut pending = self.pending_time + elapsed_time;
+        let mut count = 0;
+        while count < horizon && pending + ELAPSED_TOLERANCE >= durations[count][input::DURATION] {
+            pending -= durations[count][input::DURATION];
+            count += 1;
+        }
+        // Past the whole window the remainder has no plan to count against.
+        let pending = if count == horizon {
+            0.0
+        } else {
+            pending.max(0.0)
+        };
+
+        // 2–3. Shift the window and set x_0 (checked above, cannot fail now
+        // except for a reference naming an unknown surface, which then
+        // leaves the problem as it was).
+        self.problem
+            .shift_window(count, self.first_interval + count, &self.reference)?;
+        self.problem
+            .set_initial_state(measured_state)
+            .map_err(PlannerError::InvalidState)?;
+        self.first_interval += count;
+        self.pending_time = pending;
+
+        self.problem
+            .anchor_reference_time(measured_state[point::TIME]);
+
+        // 4. Warm start from the shifted plan; the tail from the reference.
+        let d = self.problem.definition();
+        let kept = if self.has_plan { horizon - count } else { 0 };
+        let (plan_states, plan_inputs) = (self.solver.states(), self.solver.inputs());
+        for k in 0..horizon {
+            let source = if k < kept {
+                &plan_inputs[k + count]
+            } else {
+                &d.reference_inputs[k]
+            };
+            self.guess_inputs[k].copy_from(source);
+        }
+        self.guess_states[0]
+            .as_mut_slice()
+            .copy_from_slice(measured_state);
+        for k in 1..=horizon {
+            if k <= kept {
+                self.guess_states[k].copy_from(&plan_states[k + count]);
+            } else if kept > 0 && self.settings.tail == TailGuess::Rollout {
+                let (done, rest) = self.guess_states.split_at_mut(k);
+                self.problem.step(
+                    k - 1,
+                    &done[k - 1],
+                    &self.guess_inputs[k - 1],
+                    &mut self.knot_data,
+                    &mut rest[0],
+                );
+            } else {
+                // Reference positions and velocities; time consistent with
+                // the previous knot, so the time row has no gap.
+                let t = self.guess_states[k - 1][point::TIME]
+                    + self.guess_inputs[k - 1][input::DURATION];
+                self.guess_states[k].copy_from(&d.reference_states[k]);
+                self.guess_states[k][point::TIME] = t;
+            }
+        }
+
+        // 5. Solve within the budget.
+        let solve = self.solver.solve(
+            &self.problem,
+            &self.guess_states,
+            &self.guess_inputs,
+            observer,
+        )?;
+        self.has_plan = true;
+        let report = ReplanReport {
+            status: solve.status,
+            iterations: solve.iterations,
+            latency_s: start.elapsed().as_secs_f64(),
+            solve_time_s: solve.solve_time_s,
+            dropped_intervals: count,
+            first_interval: self.first_interval,
+            pending_time_s: self.pending_time,
+            cost: solve.cost,
+            max_gap: solve.max_gap,
+            min_constraint: solve.min_constraint,
+        };
+        self.report = Some(report);
+        Ok(report)
+    }
+
+    fn check_measured_state(&self, x: &[f64]) -> Result<(), PlannerError> {
+        let nx = self.problem.layout().nx();
+        if x.len() != nx {
+            return Err(PlannerError::StateSize {
+                expected: nx,
+                got: x.len(),
+            });
+        }
+        if let Some(entry) = x.iter().position(|v| !v.is_finite()) {
+            return Err(PlannerError::NonFiniteState {
+                entry,
+                value: x[entry],
+            });
+        }
+        self.problem
+            .check_initial_state(x)
+            .map_err(PlannerError::InvalidState)
+    }
+
+    /// States `x_0 … x_N` of the current plan (`x_0` the measured state).
+    pub fn states(&self) -> &[DVector<f64>] {
+        self.solver.states()
+    }
+
+    /// Inputs `u_0 … u_{N−1}` of the current plan.
+    pub fn inputs(&self) -> &[DVector<f64>] {
+        self.solver.inputs()
+    }
+
+    /// The input to apply now: `u_0` of the plan (its `x_0` is the measured
+    /// state, so the feedback term is zero at the start of the interval).
+    pub fn input_now(&self) -> &DVector<f64> {
+        &self.solver.inputs()[0]
+    }
+
+    /// Feedback gains `K_0 … K_{N−1}` (`nu × ndx`) of the last backward pass.
+    pub fn feedback(&self) -> &[DMatrix<f64>] {
+        self.solver.feedback()
+    }
+
+    /// Feedforward terms `k_0 … k_{N−1}` of the last backward pass.
+    pub fn feedforward(&self) -> &[DVector<f64>] {
+        self.solver.feedforward()
+    }
+
+    /// The local policy at knot `knot < N`: `out = u_k + K_k (x ⊖ x_k)` for
+    /// a state `x` near the plan's `x_k` (e.g. measured between replans).
+    /// Allocation-free.
+    pub fn policy_input(&mut self, knot: usize, x: &DVector<f64>, out: &mut DVector<f64>) {
+        self.problem
+            .difference(&self.solver.states()[knot], x, &mut self.tangent);
+        out.copy_from(&self.solver.inputs()[knot]);
+        out.gemv(1.0, &self.solver.feedback()[knot], &self.tangent, 1.0);
+    }
+
+    /// The problem of the current window.
+    pub fn problem(&self) -> &SbcdProblem {
+        &self.problem
+    }
+
+    /// Contact rows of the current window (row 0 is the interval starting now).
+    pub fn contacts(&self) -> &ContactSequence {
+        &self.problem.definition().contacts
+    }
+
+    /// The reference the window slides along.
+    pub fn reference(&self) -> &UnboundedReference {
+        &self.reference
+    }
+
+    /// Global index `j_0` of the window's first interval.
+    pub fn first_interval(&self) -> usize {
+        self.first_interval
+    }
+
+    /// The report of the last (re)plan.
+    pub fn last_report(&self) -> Option<&ReplanReport> {
+        self.report.as_ref()
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &PlannerSettings {
+        &self.settings
+    }
+
+    /// Replaces the settings (the thread pool is rebuilt, which allocates,
+    /// when the thread count changes).
+    pub fn set_settings(&mut self, settings: PlannerSettings) -> Result<(), PlannerError> {
+        settings.validate()?;
+        let base = self.problem.solver_settings();
+        let (warm, cold) = solver_settings(&base, &settings);
+        self.solver.set_settings(warm)?;
+        self.settings = settings;
+        self.warm = warm;
+        self.cold = cold;
+        Ok(())
+    }
+}
+
+/// Warm and cold solver settings from the problem's and the planner's.
+fn solver_settings(base: &Settings, settings: &PlannerSettings) -> (Settings, Settings) {
+    let warm = Settings {
+        max_iterations: settings.max_iterations,
+        deadline: settings.deadline_s.map(Duration::from_secs_f64),
+        threads: settings.threads,
+        decrease_tolerance: settings.decrease_tolerance,
+        gap_tolerance: settings.gap_tolerance,
+        forward_pass: settings.forward_pass.unwrap_or(base.forward_pass),
+        ..*base
+    };
+    let cold = Settings {
+        max_iterations: settings.cold_max_iterations.unwrap_or(base.max_iterations),
+        deadline: None,
+        threads: settings.threads,
+        ..*base
+    };
+    (warm, cold)
+}

@@ -91,7 +91,7 @@ impl Walking {
         self.x.copy_from(&self.next);
         let height = StateView::new(self.x.as_slice()).com().z;
         let nominal = self.planner.reference().com_height();
-        if !((height - nominal).abs() <= 0.1) {
+        if (height - nominal).abs().is_nan() || (height - nominal).abs() > 0.1 {
             *self = Self::start();
             return self.replan();
         }

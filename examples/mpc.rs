@@ -42,16 +42,28 @@ fn main() {
         "{:>3} {:>7} {:>7} {:>7} {:>7} {:>5} {:>9} {:>8} {:>10}",
         "r", "t [s]", "com x", "com y", "com z", "iter", "lat [ms]", "status", "min g"
     );
+    let mut pushed = false;
     for r in 0..replans {
         u.copy_from(planner.input_now());
         let (t, tau) = (StateView::new(x.as_slice()).time(), u[input::DURATION]);
-        let kick = (push.0 >= t && push.0 < t + tau).then(|| Push {
+        // A push cuts the interval short and triggers an immediate replan.
+        let kick = (!pushed && push.0 >= t && push.0 < t + tau).then_some(Push {
             at: push.0 - t,
             velocity_change: push.1,
         });
+        if let Some(k) = kick {
+            u[input::DURATION] = k.at;
+            pushed = true;
+        }
         plant.simulate_interval(x.as_slice(), u.as_slice(), kick, next.as_mut_slice());
         x.copy_from(&next);
-        let report = planner.replan(x.as_slice(), tau).expect("finite state");
+        let report = match planner.replan(x.as_slice(), u[input::DURATION]) {
+            Ok(report) => report,
+            Err(e) => {
+                println!("stopping: {e}");
+                break;
+            }
+        };
         let s = StateView::new(x.as_slice());
         println!(
             "{:>3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>5} {:>9.3} {:>8} {:>10.3e}{}",

@@ -266,14 +266,20 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
         "alloc/it"
     );
     let mut results = Vec::new();
-    for &which in &problems {
-        let horizons = if args.horizon.is_empty() {
-            vec![which.default_horizon()]
-        } else {
-            args.horizon.clone()
-        };
-        for &horizon in &horizons {
-            for &threads in &args.threads {
+    // Thread counts outermost, fewest first: the allocation counter is
+    // global, and the worker threads of a dropped pool may still be
+    // exiting (and freeing) while the next configuration is measured.
+    let mut thread_counts = args.threads.clone();
+    thread_counts.sort_unstable();
+    thread_counts.dedup();
+    for &threads in &thread_counts {
+        for &which in &problems {
+            let horizons = if args.horizon.is_empty() {
+                vec![which.default_horizon()]
+            } else {
+                args.horizon.clone()
+            };
+            for &horizon in &horizons {
                 let r = bench_one(which, horizon, threads, &args)?;
                 eprintln!(
                     "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9.2}",

@@ -5,9 +5,11 @@
 //! ([`sbcd_model::planner::plant::Plant`]: the SBCD ODE in its sum form by
 //! 1 ms RK4, not the planner's closed form with 10 rotation sub-steps)
 //! applies the plan's first input `u_0` for its optimised duration `τ_0`,
-//! optionally with a push (a sudden CoM velocity change) at a given time,
 //! and the planner replans from the simulated state, warm-started from its
-//! shifted plan. The robot counts as fallen if its CoM height ever leaves
+//! shifted plan. An optional push (a sudden CoM velocity change at a given
+//! time) cuts its interval short: the planner replans at once from the
+//! pushed state (an event-triggered replan; the interval's remainder is
+//! re-optimised, not run open loop). The robot counts as fallen if its CoM height ever leaves
 //! the reference height by more than 10 cm.
 
 use std::collections::BTreeMap;
@@ -267,25 +269,35 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let mut executed_contacts = Vec::with_capacity(args.replans);
     let mut rows = Vec::with_capacity(args.replans);
     let (mut min_height, mut max_height) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut pending_push = args.push;
     for r in 0..args.replans {
         let u = planner.input_now().clone();
         let t = StateView::new(x.as_slice()).time();
         let tau = u[input::DURATION];
-        let push = args.push.and_then(|p| {
+        let push = pending_push.and_then(|p| {
             (p.at_s >= t && p.at_s < t + tau).then(|| Push {
                 at: p.at_s - t,
                 velocity_change: Vector3::new(p.velocity[0], p.velocity[1], 0.0),
             })
         });
         executed_contacts.push(planner.contacts().rows[0].clone());
+        // A push ends the interval early: the plant runs up to it, the
+        // velocity jumps, and the planner replans at once from there (the
+        // interval's remainder is re-planned, not run open loop).
+        let mut applied = u.clone();
+        if let Some(p) = push {
+            applied[input::DURATION] = p.at;
+            pending_push = None;
+        }
         let segment =
-            plant.simulate_interval(x.as_slice(), u.as_slice(), push, next.as_mut_slice());
+            plant.simulate_interval(x.as_slice(), applied.as_slice(), push, next.as_mut_slice());
         min_height = min_height.min(segment.min_com_height);
         max_height = max_height.max(segment.max_com_height);
         x.copy_from(&next);
-        executed_inputs.push(u);
+        let elapsed = applied[input::DURATION];
+        executed_inputs.push(applied);
         executed_states.push(x.clone());
-        let report = match planner.replan(x.as_slice(), tau) {
+        let report = match planner.replan(x.as_slice(), elapsed) {
             Ok(report) => report,
             // The plant diverged (non-finite state): stop the run, report it.
             Err(PlannerError::NonFiniteState { entry, value }) => {

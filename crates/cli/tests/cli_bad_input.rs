@@ -37,7 +37,7 @@ fn solve_edited(name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> (i32, 
         "solve",
         data("tasks/still.json").to_str().unwrap(),
         "--max-iter",
-        "0",
+        "1",
         "--export-problem",
         exported.to_str().unwrap(),
     ]);

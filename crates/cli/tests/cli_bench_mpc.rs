@@ -77,6 +77,10 @@ fn bench_reports_every_configuration() {
     }
     // LQR(25, 27), N = 4: one Newton step and a confirming iteration.
     assert_eq!(results[0]["iterations"], 2);
+    assert_eq!(
+        results[0]["threads"], 1,
+        "one-thread configurations run first"
+    );
 }
 
 #[test]

@@ -7,8 +7,9 @@
 //!
 //! 1. drops the intervals that have finished: with the plan's optimised
 //!    durations `τ_0, τ_1, …`, the largest `c` with `τ_0 + … + τ_{c−1} ≤`
-//!    the elapsed time (plus the remainder carried from earlier calls, so a
-//!    controller may call it more often than once per interval);
+//!    the elapsed time. A remainder (a replan inside interval `c`, e.g.
+//!    right after a push) is absorbed: interval `c` becomes interval 0 and
+//!    starts at the measured state, its duration re-optimised from there;
 //! 2. shifts the window by `c` ([`SbcdProblem::shift_window`]): `j_0 += c`,
 //!    `c` new intervals from the reference at the back, so a walk goes on
 //!    for ever;
@@ -234,9 +235,9 @@ pub struct ReplanReport {
     pub dropped_intervals: usize,
     /// Global index `j_0` of the window's first interval after this call.
     pub first_interval: usize,
-    /// Time carried toward the next interval boundary (s): elapsed time
-    /// that did not complete an interval.
-    pub pending_time_s: f64,
+    /// Elapsed time beyond the dropped intervals (s), absorbed into the
+    /// new first interval (0 when replanning once per interval).
+    pub time_into_interval_s: f64,
     /// Cost including barrier terms.
     pub cost: f64,
     /// Largest dynamics gap of the plan.
@@ -254,7 +255,6 @@ pub struct Planner {
     warm: Settings,
     cold: Settings,
     first_interval: usize,
-    pending_time: f64,
     guess_states: Vec<DVector<f64>>,
     guess_inputs: Vec<DVector<f64>>,
     tangent: DVector<f64>,
@@ -307,7 +307,6 @@ impl Planner {
             warm,
             cold,
             first_interval: 0,
-            pending_time: 0.0,
             guess_states,
             guess_inputs,
             tangent,
@@ -370,7 +369,7 @@ impl Planner {
             solve_time_s: solve.solve_time_s,
             dropped_intervals: 0,
             first_interval: self.first_interval,
-            pending_time_s: self.pending_time,
+            time_into_interval_s: 0.0,
             cost: solve.cost,
             max_gap: solve.max_gap,
             min_constraint: solve.min_constraint,
@@ -412,18 +411,14 @@ impl Planner {
         } else {
             &self.problem.definition().reference_inputs
         };
-        let mut pending = self.pending_time + elapsed_time;
+        let mut remainder = elapsed_time;
         let mut count = 0;
-        while count < horizon && pending + ELAPSED_TOLERANCE >= durations[count][input::DURATION] {
-            pending -= durations[count][input::DURATION];
+        while count < horizon && remainder + ELAPSED_TOLERANCE >= durations[count][input::DURATION]
+        {
+            remainder -= durations[count][input::DURATION];
             count += 1;
         }
-        // Past the whole window the remainder has no plan to count against.
-        let pending = if count == horizon {
-            0.0
-        } else {
-            pending.max(0.0)
-        };
+        let remainder = remainder.max(0.0);
 
         // 2–3. Shift the window and set x_0 (checked above, cannot fail now
         // except for a reference naming an unknown surface, which then
@@ -434,7 +429,6 @@ impl Planner {
             .set_initial_state(measured_state)
             .map_err(PlannerError::InvalidState)?;
         self.first_interval += count;
-        self.pending_time = pending;
 
         self.problem
             .anchor_reference_time(measured_state[point::TIME]);
@@ -491,7 +485,7 @@ impl Planner {
             solve_time_s: solve.solve_time_s,
             dropped_intervals: count,
             first_interval: self.first_interval,
-            pending_time_s: self.pending_time,
+            time_into_interval_s: remainder,
             cost: solve.cost,
             max_gap: solve.max_gap,
             min_constraint: solve.min_constraint,

@@ -1,0 +1,141 @@
+//! Guards: `sbcd solve --mcap` writes a finished log with one message per
+//! topic per iteration; Ctrl-C (SIGINT) stops the solve, still finishes the
+//! file and reports the stopped status (exit 3); bad log paths fail with
+//! exit 2 before any solving.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn data(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(path)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sbcd-cli-mcap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn message_counts(bytes: &[u8]) -> std::collections::BTreeMap<String, u64> {
+    let summary = mcap::Summary::read(bytes)
+        .unwrap()
+        .expect("the log has a summary");
+    let stats = summary.stats.expect("the summary has statistics");
+    summary
+        .channels
+        .values()
+        .map(|c| (c.topic.clone(), stats.channel_message_counts[&c.id]))
+        .collect()
+}
+
+#[test]
+fn solve_log_has_one_message_per_topic_per_iteration() {
+    let log = scratch("still.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
+        .args([
+            "solve",
+            data("tasks/still.json").to_str().unwrap(),
+            "--mcap",
+            log.to_str().unwrap(),
+            "--force",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let iterations = summary["iterations"].as_u64().unwrap();
+    let counts = message_counts(&std::fs::read(&log).unwrap());
+    for topic in ["/rollout/scene", "/solver/iteration", "/rollout/state"] {
+        assert_eq!(
+            counts.get(topic),
+            Some(&(iterations + 1)),
+            "{topic}: {counts:?}"
+        );
+    }
+}
+
+#[test]
+fn ctrl_c_stops_the_solve_and_finishes_the_log() {
+    let log = scratch("interrupted.mcap");
+    let child = Command::new(env!("CARGO_BIN_EXE_sbcd"))
+        .args([
+            "solve",
+            data("tasks/walk-100.json").to_str().unwrap(),
+            "--mcap",
+            log.to_str().unwrap(),
+            "--force",
+            "--json",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until a few iterations are on disk, then interrupt.
+    let start = Instant::now();
+    while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 200_000 {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the solve never logged"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["status"], "stopped_by_observer");
+    let iterations = summary["iterations"].as_u64().unwrap();
+    let counts = message_counts(&std::fs::read(&log).unwrap());
+    assert_eq!(
+        counts.get("/solver/iteration"),
+        Some(&(iterations + 1)),
+        "{counts:?}"
+    );
+}
+
+#[test]
+fn bad_log_paths_fail_before_solving() {
+    let task = data("tasks/still.json");
+    let existing = scratch("existing.mcap");
+    std::fs::write(&existing, b"keep me").unwrap();
+    for (path, needle) in [
+        (PathBuf::from("/no/such/folder/log.mcap"), "/no/such/folder"),
+        (existing.clone(), "existing.mcap"),
+    ] {
+        for flag in ["--mcap", "--animation"] {
+            let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
+                .args([
+                    "solve",
+                    task.to_str().unwrap(),
+                    flag,
+                    path.to_str().unwrap(),
+                ])
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{flag} {}: {stderr}",
+                path.display()
+            );
+            assert!(stderr.contains(needle), "{stderr}");
+            assert!(!stderr.contains("iter "), "solving started: {stderr}");
+        }
+    }
+    assert_eq!(std::fs::read(&existing).unwrap(), b"keep me");
+}

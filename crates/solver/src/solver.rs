@@ -166,6 +166,34 @@ fn evaluate_knot<P: Problem>(
     }
 }
 
+/// Adds the terminal knot of the trial iterate to `e`; `Err` if it is not finite.
+fn add_terminal_trial<P: Problem>(
+    problem: &P,
+    ws: &mut Workspace<P::KnotData>,
+    barrier: RelaxedLogBarrier,
+    weight: f64,
+    mut e: Evaluation,
+) -> Result<Evaluation, ()> {
+    let n = ws.horizon;
+    let ev = evaluate_knot(
+        problem,
+        n,
+        true,
+        &ws.trial_states[n],
+        &ws.trial_inputs[n - 1],
+        &mut ws.knots[n],
+        barrier,
+        weight,
+    );
+    if !ev.finite {
+        return Err(());
+    }
+    e.task_cost += ev.task_cost;
+    e.barrier_cost += ev.barrier_cost;
+    e.min_constraint = e.min_constraint.min(ev.min_constraint);
+    Ok(e)
+}
+
 /// Derivatives of one knot plus the Gauss-Newton barrier terms.
 fn linearize_knot<P: Problem>(
     problem: &P,
@@ -783,24 +811,7 @@ impl<P: Problem> Solver<P> {
                 e.gap_l1 += tg.lp_norm(1);
             }
         }
-        let u_last = &ws.trial_inputs[n - 1];
-        let ev = evaluate_knot(
-            problem,
-            n,
-            true,
-            &ws.trial_states[n],
-            u_last,
-            &mut ws.knots[n],
-            barrier,
-            weight,
-        );
-        if !ev.finite {
-            return Err(());
-        }
-        e.task_cost += ev.task_cost;
-        e.barrier_cost += ev.barrier_cost;
-        e.min_constraint = e.min_constraint.min(ev.min_constraint);
-        Ok(e)
+        add_terminal_trial(problem, ws, barrier, weight, e)
     }
 
     /// The multiple-shooting trial of step `alpha` ([`ForwardPass::MultipleShooting`]):
@@ -882,24 +893,7 @@ impl<P: Problem> Solver<P> {
             e.max_gap = e.max_gap.max(gap.amax());
             e.gap_l1 += gap.lp_norm(1);
         }
-        let u_last = &ws.trial_inputs[n - 1];
-        let ev = evaluate_knot(
-            problem,
-            n,
-            true,
-            &ws.trial_states[n],
-            u_last,
-            &mut ws.knots[n],
-            barrier,
-            weight,
-        );
-        if !ev.finite {
-            return Err(());
-        }
-        e.task_cost += ev.task_cost;
-        e.barrier_cost += ev.barrier_cost;
-        e.min_constraint = e.min_constraint.min(ev.min_constraint);
-        Ok(e)
+        add_terminal_trial(problem, ws, barrier, weight, e)
     }
 
     /// The trial of step `alpha` in the configured [`ForwardPass`].

@@ -26,7 +26,7 @@ use crate::layout::{InputView, Layout, StateView, input, tangent};
 use crate::ocp::contact::ContactSequence;
 use crate::ocp::problem::{EndLimits, Limits};
 use crate::so3;
-use crate::wrench::{end_wrench, end_wrench_jacobians};
+use crate::wrench::{Wrench, WrenchJacobians, end_wrench, end_wrench_jacobians};
 
 /// Rows for the duration range.
 pub const DURATION_ROWS: usize = 2;
@@ -146,16 +146,7 @@ pub fn evaluate(
         }
 
         // The wrench at the interval's start, in the surface frame.
-        let cmp_offset = inputs.cmp_offset(l);
-        let moment_hat = inputs.moment(l);
-        let wrench = end_wrench(
-            ctx.mass,
-            &com,
-            &end_position,
-            stiffness,
-            &cmp_offset,
-            &moment_hat,
-        );
+        let (wrench, d) = wrench_at_start(ctx.mass, &state, &inputs, l);
         let force = frame.transpose() * wrench.force;
         let moment = frame.transpose() * wrench.moment;
 
@@ -185,14 +176,6 @@ pub fn evaluate(
         }
 
         if let Some((gx, gu)) = jacobians.as_mut() {
-            let d = end_wrench_jacobians(
-                ctx.mass,
-                &com,
-                &end_position,
-                stiffness,
-                &cmp_offset,
-                &moment_hat,
-            );
             // ∂f/∂p = −∂f/∂p_l = −∂f/∂r = m λ² I and ∂η/∂η̂ = m λ² I.
             let mut put_force_row =
                 |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
@@ -213,6 +196,22 @@ pub fn evaluate(
             }
         }
     }
+}
+
+/// End `l`'s world-frame wrench at the interval's start and its partials.
+fn wrench_at_start(
+    mass: f64,
+    state: &StateView<'_>,
+    inputs: &InputView<'_>,
+    l: usize,
+) -> (Wrench, WrenchJacobians) {
+    let (com, end_position) = (state.com(), state.end_position(l));
+    let (stiffness, cmp_offset, moment) =
+        (inputs.stiffness(l), inputs.cmp_offset(l), inputs.moment(l));
+    (
+        end_wrench(mass, &com, &end_position, stiffness, &cmp_offset, &moment),
+        end_wrench_jacobians(mass, &com, &end_position, stiffness, &cmp_offset, &moment),
+    )
 }
 
 /// Adds the friction rows' concave curvature, `Σ_l μ_l ∇²(−ρ_l)` with
@@ -238,7 +237,6 @@ pub fn add_friction_curvature(
     let layout = ctx.layout;
     let state = StateView::new(x);
     let inputs = InputView::new(u);
-    let com = state.com();
     for l in 0..layout.n_ends {
         let Some(surface) = ctx.contacts.surface(interval, l) else {
             continue;
@@ -248,26 +246,7 @@ pub fn add_friction_curvature(
             continue;
         }
         let frame = &ctx.surface_frames[surface];
-        let end_position = state.end_position(l);
-        let stiffness = inputs.stiffness(l);
-        let cmp_offset = inputs.cmp_offset(l);
-        let moment_hat = inputs.moment(l);
-        let wrench = end_wrench(
-            ctx.mass,
-            &com,
-            &end_position,
-            stiffness,
-            &cmp_offset,
-            &moment_hat,
-        );
-        let d = end_wrench_jacobians(
-            ctx.mass,
-            &com,
-            &end_position,
-            stiffness,
-            &cmp_offset,
-            &moment_hat,
-        );
+        let (wrench, d) = wrench_at_start(ctx.mass, &state, &inputs, l);
         let tangential = [frame.column(0).into_owned(), frame.column(1).into_owned()];
         let ft = [
             tangential[0].dot(&wrench.force),

@@ -7,7 +7,10 @@ use std::process::ExitCode;
 
 use clap::Args;
 use nalgebra::DVector;
-use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, McapObserver, SceneConfig, StopFlag};
+use sbcd_mcap::{
+    AnimationWriter, LogCompression, LogInfo, LogOptions, McapLogError, McapObserver, SceneConfig,
+    StopFlag,
+};
 use sbcd_model::files::{
     CostJson, InputJson, ProblemFile, SOLUTION_FORMAT, SolutionFile, StatePointJson, WrenchJson,
     write_json,
@@ -40,6 +43,10 @@ pub struct SolveArgs {
     /// Overwrite existing log files.
     #[arg(long)]
     pub force: bool,
+    /// Chunk compression of the MCAP files (a walk log of every iteration is
+    /// ~60 MB uncompressed).
+    #[arg(long, value_enum, default_value_t = Compression::None)]
+    pub log_compression: Compression,
     /// Iteration cap.
     #[arg(long)]
     pub max_iter: Option<usize>,
@@ -49,6 +56,29 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Chunk compression of the MCAP files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Compression {
+    /// Uncompressed: least CPU per iteration.
+    None,
+    /// LZ4.
+    Lz4,
+    /// Zstandard: smallest files.
+    Zstd,
+}
+
+impl From<Compression> for LogOptions {
+    fn from(c: Compression) -> Self {
+        LogOptions {
+            compression: match c {
+                Compression::None => LogCompression::None,
+                Compression::Lz4 => LogCompression::Lz4,
+                Compression::Zstd => LogCompression::Zstd,
+            },
+        }
+    }
 }
 
 /// Prints one table row per iteration on stderr, feeds the MCAP log and
@@ -295,15 +325,29 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         ),
     };
     let log = match &args.mcap {
-        Some(path) => {
-            Some(McapObserver::create(path, args.force, scene.clone(), &info).map_err(log_error)?)
-        }
+        Some(path) => Some(
+            McapObserver::create_with_options(
+                path,
+                args.force,
+                scene.clone(),
+                &info,
+                args.log_compression.into(),
+            )
+            .map_err(log_error)?,
+        ),
         None => None,
     };
     let animation = match &args.animation {
-        Some(path) => {
-            Some(AnimationWriter::create(path, args.force, scene, &info).map_err(log_error)?)
-        }
+        Some(path) => Some(
+            AnimationWriter::create_with_options(
+                path,
+                args.force,
+                scene,
+                &info,
+                args.log_compression.into(),
+            )
+            .map_err(log_error)?,
+        ),
         None => None,
     };
 

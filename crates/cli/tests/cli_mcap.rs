@@ -33,32 +33,43 @@ fn message_counts(bytes: &[u8]) -> std::collections::BTreeMap<String, u64> {
 
 #[test]
 fn solve_log_has_one_message_per_topic_per_iteration() {
-    let log = scratch("still.mcap");
-    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args([
-            "solve",
-            data("tasks/still.json").to_str().unwrap(),
-            "--mcap",
-            log.to_str().unwrap(),
-            "--force",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let iterations = summary["iterations"].as_u64().unwrap();
-    let counts = message_counts(&std::fs::read(&log).unwrap());
-    for topic in ["/rollout/scene", "/solver/iteration", "/rollout/state"] {
+    for compression in ["none", "lz4", "zstd"] {
+        let log = scratch(&format!("still-{compression}.mcap"));
+        let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
+            .args([
+                "solve",
+                data("tasks/still.json").to_str().unwrap(),
+                "--mcap",
+                log.to_str().unwrap(),
+                "--log-compression",
+                compression,
+                "--force",
+                "--json",
+            ])
+            .output()
+            .unwrap();
         assert_eq!(
-            counts.get(topic),
-            Some(&(iterations + 1)),
-            "{topic}: {counts:?}"
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let iterations = summary["iterations"].as_u64().unwrap();
+        let bytes = std::fs::read(&log).unwrap();
+        let counts = message_counts(&bytes);
+        for topic in ["/rollout/scene", "/solver/iteration", "/rollout/state"] {
+            assert_eq!(
+                counts.get(topic),
+                Some(&(iterations + 1)),
+                "{compression}, {topic}: {counts:?}"
+            );
+        }
+        let messages = mcap::MessageStream::new(&bytes).unwrap().count();
+        assert_eq!(
+            messages as u64,
+            3 * (iterations + 1),
+            "{compression}: messages read back"
         );
     }
 }

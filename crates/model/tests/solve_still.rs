@@ -2,30 +2,14 @@
 //! carries half the weight, the total balances gravity, the robot stays at
 //! rest (SPEC section 7).
 
+mod common;
+
 use sbcd_model::layout::StateView;
-use sbcd_model::ocp::SbcdProblem;
-use sbcd_model::task::{RobotFile, Task};
-use sbcd_solver::{NoObserver, Solver};
+use sbcd_model::task::Task;
 
 #[test]
 fn still_task_splits_the_weight_between_the_feet() {
-    let problem = SbcdProblem::new(
-        Task::seed_still()
-            .instantiate(&RobotFile::seed_biped())
-            .unwrap(),
-    )
-    .unwrap();
-    let (states, inputs) = problem.reference_guess();
-    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-    let report = solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    assert!(
-        report.status.is_converged(),
-        "status {:?} after {} iterations",
-        report.status,
-        report.iterations
-    );
+    let (problem, solver) = common::solve_seed_task(&Task::seed_still());
 
     let weight = 10.0 * 9.81;
     let figures = problem.evaluate(solver.states(), solver.inputs());

@@ -4,30 +4,15 @@
 //! foot (SPEC section 7). The seed's force balance at every interval start
 //! is checked by an ignored test: the optimum of SPEC's problem misses it.
 
+mod common;
+
 use sbcd_model::layout::StateView;
 use sbcd_model::ocp::SbcdProblem;
-use sbcd_model::task::{RobotFile, Task};
-use sbcd_solver::{NoObserver, Problem, Solver};
+use sbcd_model::task::Task;
+use sbcd_solver::{Problem, Solver};
 
 fn solve_walk() -> (SbcdProblem, Solver<SbcdProblem>) {
-    let problem = SbcdProblem::new(
-        Task::seed_walk(12)
-            .instantiate(&RobotFile::seed_biped())
-            .unwrap(),
-    )
-    .unwrap();
-    let (states, inputs) = problem.reference_guess();
-    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-    let report = solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    assert!(
-        report.status.is_converged(),
-        "status {:?} after {} iterations",
-        report.status,
-        report.iterations
-    );
-    (problem, solver)
+    common::solve_seed_task(&Task::seed_walk(12))
 }
 
 #[test]

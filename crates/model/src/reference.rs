@@ -189,8 +189,8 @@ fn stiffness_reference(
     stiffness
 }
 
-/// Generates the reference of `spec`.
-pub fn generate(spec: &ReferenceSpec) -> Result<Reference, ReferenceError> {
+/// Checks the fields every generator uses: the phase duration and the CoM height.
+fn check_timing(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
     if !(spec.phase_duration.is_finite() && spec.phase_duration > 0.0) {
         return Err(ReferenceError::Invalid {
             field: "phase_duration",
@@ -205,6 +205,12 @@ pub fn generate(spec: &ReferenceSpec) -> Result<Reference, ReferenceError> {
             reason: "must be finite",
         });
     }
+    Ok(())
+}
+
+/// Generates the reference of `spec`.
+pub fn generate(spec: &ReferenceSpec) -> Result<Reference, ReferenceError> {
+    check_timing(spec)?;
     let n_ends = spec.end_positions.len();
     let layout = Layout::new(n_ends);
     let (contacts, footholds) = plan_footholds(spec)?;
@@ -351,20 +357,7 @@ impl UnboundedReference {
     /// (`intervals`, `steps`) is ignored. Checks the same fields as
     /// [`generate`].
     pub fn new(spec: &ReferenceSpec) -> Result<Self, ReferenceError> {
-        if !(spec.phase_duration.is_finite() && spec.phase_duration > 0.0) {
-            return Err(ReferenceError::Invalid {
-                field: "phase_duration",
-                value: spec.phase_duration,
-                reason: "must be positive",
-            });
-        }
-        if !spec.com_height.is_finite() {
-            return Err(ReferenceError::Invalid {
-                field: "com_height",
-                value: spec.com_height,
-                reason: "must be finite",
-            });
-        }
+        check_timing(spec)?;
         let n_ends = spec.end_positions.len();
         let gait = match spec.gait {
             Gait::Still { .. } => {

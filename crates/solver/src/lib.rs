@@ -69,6 +69,25 @@
 //! If no `α ≥ min_step` passes, the regularisation rises and the backward
 //! pass is repeated at the same point.
 //!
+//! With [`ForwardPass::MultipleShooting`] the trial moves states and inputs
+//! along the linear model, `x̂_k = x_k ⊕ α δx_k`, `û_k = u_k + α δu_k`, and
+//! its gaps `ĝ` are whatever the dynamics give: `(1 − α) f̄` plus a
+//! curvature error of order `α² ‖δ‖²`. On stiff, unstable dynamics that
+//! error rejects steps whose cost model is accurate, so a rejected trial
+//! whose gaps fall short of `(1 − α) f̄` gets up to
+//! `second_order_corrections` second-order corrections (Nocedal & Wright,
+//! §18.3; Wächter & Biegler 2006, §2.4): the residual
+//! `r_k = ĝ_k − (1 − α) f̄_k` (accumulated over the corrections) is fed to
+//! the same factorised subproblem as extra gaps without cost gradient,
+//!
+//! ```text
+//! v_N = V_xx,N r_N,   k^s_k = −Q_uu⁻¹ F_uᵀ v_{k+1},   v_k = F_xᵀ v_{k+1} + K_kᵀ F_uᵀ v_{k+1} + V_xx,k r_k
+//! δu_k = α k_k + k^s_k + K_k δx_k,   δx_{k+1} = F_x δx_k + F_u δu_k + α f̄_{k+1} + r_{k+1}
+//! ```
+//!
+//! and the corrected trial is judged on the same predicted decrease. A
+//! correction costs a few matrix-vector products per knot and one trial.
+//!
 //! # Stopping
 //!
 //! Converged when every gap is below `gap_tolerance` and the predicted cost

@@ -55,6 +55,16 @@ pub struct Settings {
     pub gap_merit_weight: f64,
     /// How a trial step is applied (see [`ForwardPass`]).
     pub forward_pass: ForwardPass,
+    /// Second-order corrections tried per rejected trial of the
+    /// multiple-shooting forward pass (0 disables; unused by the nonlinear
+    /// rollout, whose gaps close exactly). A correction re-solves the step's
+    /// linear-quadratic subproblem for the part of the trial's gaps that the
+    /// linearised dynamics did not predict and adds it to the step.
+    pub second_order_corrections: usize,
+    /// Corrections are tried only for trial steps `α` at least this long (in
+    /// (0, 1]): at shorter steps the curvature error is small and a
+    /// correction costs more trials than it saves.
+    pub second_order_correction_min_step: f64,
 }
 
 /// How the line search applies a step.
@@ -99,6 +109,8 @@ impl Default for Settings {
     /// | `barrier_continuation` | `None` |
     /// | `gap_merit_weight` | 1 |
     /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
+    /// | `second_order_corrections` | 2 |
+    /// | `second_order_correction_min_step` | 1/16 |
     fn default() -> Self {
         Self {
             max_iterations: 100,
@@ -119,6 +131,8 @@ impl Default for Settings {
             barrier_continuation: None,
             gap_merit_weight: 1.0,
             forward_pass: ForwardPass::Nonlinear,
+            second_order_corrections: 2,
+            second_order_correction_min_step: 1.0 / 16.0,
         }
     }
 }
@@ -234,6 +248,13 @@ impl Settings {
             "in (0, 1)",
         )?;
         check("armijo", self.armijo, unit_open(self.armijo), "in (0, 1)")?;
+        check(
+            "second_order_correction_min_step",
+            self.second_order_correction_min_step,
+            self.second_order_correction_min_step > 0.0
+                && self.second_order_correction_min_step <= 1.0,
+            "in (0, 1]",
+        )?;
         check(
             "barrier_weight",
             self.barrier_weight,

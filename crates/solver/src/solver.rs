@@ -656,6 +656,7 @@ impl<P: Problem> Solver<P> {
             dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
             ws.scaled_qux.copy_from(&ws.qux);
             dense::solve_lower_in_place(l, nu, ws.scaled_qux.as_mut_slice());
+            ws.factor_inverses[k].copy_from(&ws.quu_factor_inverse);
             let y = ws.scaled_qu.as_slice();
             let yy = ws.scaled_qux.as_slice();
             // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
@@ -696,6 +697,68 @@ impl<P: Problem> Solver<P> {
             }
         }
         Ok(())
+    }
+
+    /// The second-order correction's feedforward: the response of the last
+    /// backward pass's affine policy to extra gaps `soc_residual` (no cost
+    /// gradient), `k^s_k = −Q_uu⁻¹ F_uᵀ v_{k+1}` with
+    /// `v_k = F_xᵀ v_{k+1} + K_kᵀ F_uᵀ v_{k+1} + V_xx,k r_k`, `v_N = V_xx,N r_N`.
+    fn soc_backward(&mut self) {
+        let ws = &mut self.ws;
+        let n = ws.horizon;
+        ws.soc_v.fill(0.0);
+        dense::gemv_acc(
+            ws.soc_v.as_mut_slice(),
+            1.0,
+            ws.vxx[n].as_slice(),
+            ws.soc_residual[n].as_slice(),
+        );
+        for k in (0..n).rev() {
+            let d = &ws.knots[k].derivs;
+            let v = ws.soc_v.as_slice();
+            dense::gemv_tn(ws.soc_qu.as_mut_slice(), 1.0, d.fu.as_slice(), v, 0.0);
+            dense::gemv_tn(ws.soc_qx.as_mut_slice(), 1.0, d.fx.as_slice(), v, 0.0);
+            let linv = ws.factor_inverses[k].as_slice();
+            ws.soc_y.fill(0.0);
+            dense::gemv_acc(ws.soc_y.as_mut_slice(), 1.0, linv, ws.soc_qu.as_slice());
+            dense::gemv_tn(
+                ws.soc_feedforward[k].as_mut_slice(),
+                -1.0,
+                linv,
+                ws.soc_y.as_slice(),
+                0.0,
+            );
+            ws.soc_v.copy_from(&ws.soc_qx);
+            dense::gemv_tn(
+                ws.soc_v.as_mut_slice(),
+                1.0,
+                ws.feedback[k].as_slice(),
+                ws.soc_qu.as_slice(),
+                1.0,
+            );
+            if k > 0 {
+                dense::gemv_acc(
+                    ws.soc_v.as_mut_slice(),
+                    1.0,
+                    ws.vxx[k].as_slice(),
+                    ws.soc_residual[k].as_slice(),
+                );
+            }
+        }
+    }
+
+    /// Adds the excess of the trial's gaps over the linear model's,
+    /// `ĝ_k − (1 − α) g_k`, to the correction's residuals (`fresh`: set them).
+    fn accumulate_soc_residual(&mut self, alpha: f64, fresh: bool) {
+        let ws = &mut self.ws;
+        for k in 1..=ws.horizon {
+            let r = &mut ws.soc_residual[k];
+            if fresh {
+                r.fill(0.0);
+            }
+            r.axpy(1.0, &ws.trial_gaps[k], 1.0);
+            r.axpy(alpha - 1.0, &ws.gaps[k], 1.0);
+        }
     }
 
     /// Rolls the full step through the linearised dynamics and measures the
@@ -821,6 +884,7 @@ impl<P: Problem> Solver<P> {
         &mut self,
         problem: &P,
         alpha: f64,
+        corrected: bool,
         barrier: RelaxedLogBarrier,
         weight: f64,
     ) -> Result<Evaluation, ()> {
@@ -840,6 +904,9 @@ impl<P: Problem> Solver<P> {
             // δu = α k + K δx
             ws.du.copy_from(&ws.feedforward[k]);
             ws.du.scale_mut(alpha);
+            if corrected {
+                ws.du.axpy(1.0, &ws.soc_feedforward[k], 1.0);
+            }
             dense::gemv_acc(
                 ws.du.as_mut_slice(),
                 1.0,
@@ -869,6 +936,9 @@ impl<P: Problem> Solver<P> {
             let d = &ws.knots[k].derivs;
             ws.dx_next.copy_from(&ws.gaps[k + 1]);
             ws.dx_next.scale_mut(alpha);
+            if corrected {
+                ws.dx_next.axpy(1.0, &ws.soc_residual[k + 1], 1.0);
+            }
             dense::gemv_acc(
                 ws.dx_next.as_mut_slice(),
                 1.0,
@@ -907,7 +977,7 @@ impl<P: Problem> Solver<P> {
         match self.settings.forward_pass {
             ForwardPass::Nonlinear => self.trial_rollout(problem, alpha, barrier, weight),
             ForwardPass::MultipleShooting => {
-                self.trial_step_linear(problem, alpha, barrier, weight)
+                self.trial_step_linear(problem, alpha, false, barrier, weight)
             }
         }
     }
@@ -1188,12 +1258,32 @@ impl<P: Problem> Solver<P> {
             while alpha >= s.min_step {
                 let predicted = -(alpha * model.slope + 0.5 * alpha * alpha * model.curvature)
                     + gap_weight * alpha * current.gap_l1;
-                if let Ok(e) = self.trial(problem, alpha, barrier, weight) {
+                let mut trial = self.trial(problem, alpha, barrier, weight);
+                let mut corrections = 0;
+                while let Ok(e) = trial {
                     let actual = merit - e.merit(gap_weight);
                     if actual >= s.armijo * predicted.max(0.0) {
                         accepted = Some((e, predicted, actual));
                         break;
                     }
+                    // Rejected with the gaps short of their linear prediction:
+                    // correct for the curvature of the dynamics (multiple
+                    // shooting only; a nonlinear rollout closes gaps exactly).
+                    let short = e.gap_l1 > (1.0 - alpha) * current.gap_l1;
+                    if s.forward_pass != ForwardPass::MultipleShooting
+                        || corrections >= s.second_order_corrections
+                        || alpha < s.second_order_correction_min_step
+                        || !short
+                    {
+                        break;
+                    }
+                    self.accumulate_soc_residual(alpha, corrections == 0);
+                    self.soc_backward();
+                    corrections += 1;
+                    trial = self.trial_step_linear(problem, alpha, true, barrier, weight);
+                }
+                if accepted.is_some() {
+                    break;
                 }
                 alpha *= s.step_reduction;
             }

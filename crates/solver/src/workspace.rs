@@ -68,6 +68,17 @@ pub(crate) struct Workspace<D> {
     pub quu: DMatrix<f64>,
     /// `L⁻¹` of the Cholesky factor `Q_uu + ρI = L Lᵀ`.
     pub quu_factor_inverse: DMatrix<f64>,
+    /// `L⁻¹` of every knot, kept for the second-order corrections.
+    pub factor_inverses: Vec<DMatrix<f64>>,
+    /// Second-order correction: gap residuals per knot (index 0 unused).
+    pub soc_residual: Vec<DVector<f64>>,
+    /// Second-order correction: feedforward per knot.
+    pub soc_feedforward: Vec<DVector<f64>>,
+    /// Second-order correction scratch: value gradient, `F_xᵀ v`, `F_uᵀ v`, `L⁻¹ F_uᵀ v`.
+    pub soc_v: DVector<f64>,
+    pub soc_qx: DVector<f64>,
+    pub soc_qu: DVector<f64>,
+    pub soc_y: DVector<f64>,
     /// `L⁻¹ Q_ux`.
     pub scaled_qux: DMatrix<f64>,
     /// `L⁻¹ Q_u`.
@@ -130,6 +141,13 @@ impl<D> Workspace<D> {
             qux: DMatrix::zeros(nu, ndx),
             quu: DMatrix::zeros(nu, nu),
             quu_factor_inverse: DMatrix::zeros(nu, nu),
+            factor_inverses: vec![DMatrix::zeros(nu, nu); n],
+            soc_residual: vecs(n + 1, ndx),
+            soc_feedforward: vecs(n, nu),
+            soc_v: DVector::zeros(ndx),
+            soc_qx: DVector::zeros(ndx),
+            soc_qu: DVector::zeros(nu),
+            soc_y: DVector::zeros(nu),
             scaled_qux: DMatrix::zeros(nu, ndx),
             scaled_qu: DVector::zeros(nu),
             dx: DVector::zeros(ndx),

@@ -346,9 +346,13 @@ impl SbcdProblem {
     /// a nonlinear rollout turns the small model error of a trial step into
     /// a large tracking error downstream and the line search stalls at tiny
     /// steps; moving states and inputs along the linearised step and letting
-    /// gaps open keeps every trial's error local. Gauss-Newton then
-    /// converges linearly here (the optimum trades stiffness against CMP
-    /// offsets along the curved set `λ² (p − p_l − r) = const`), hence the
+    /// gaps open keeps every trial's error local. The gaps' curvature
+    /// error is then what rejects steps (the balance `λ² (p_z − r_z) ≈ g`
+    /// of a long stance is bilinear, and `sinh(λ̄τ)/λ̄` multiplies its
+    /// error), which the solver's second-order corrections repair: the
+    /// seed's walk takes about 230 iterations with them and 1440 without.
+    /// Gauss-Newton still converges only linearly here (the optimum trades
+    /// stiffness against CMP offsets along that curved set), hence the
     /// generous cap.
     pub fn solver_settings(&self) -> Settings {
         Settings {

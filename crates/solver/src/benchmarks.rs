@@ -223,17 +223,22 @@ impl Problem for LqrProblem {
         out: &mut KnotDerivatives,
     ) {
         let m = &self.model;
-        out.cost_x.copy_from(&m.q_lin);
+        // Slice copies: nalgebra's `copy_from` walks dynamic matrices entry by entry.
+        out.cost_x
+            .as_mut_slice()
+            .copy_from_slice(m.q_lin.as_slice());
         out.cost_x.gemv(1.0, &m.q, x, 1.0);
-        out.cost_xx.copy_from(&m.q);
+        out.cost_xx.as_mut_slice().copy_from_slice(m.q.as_slice());
         if knot < self.horizon {
-            out.fx.copy_from(&m.a);
-            out.fu.copy_from(&m.b);
+            out.fx.as_mut_slice().copy_from_slice(m.a.as_slice());
+            out.fu.as_mut_slice().copy_from_slice(m.b.as_slice());
             out.cost_x.gemv(1.0, &m.n, u, 1.0);
-            out.cost_u.copy_from(&m.r_lin);
+            out.cost_u
+                .as_mut_slice()
+                .copy_from_slice(m.r_lin.as_slice());
             out.cost_u.gemv(1.0, &m.r, u, 1.0);
             out.cost_u.gemv_tr(1.0, &m.n, x, 1.0);
-            out.cost_uu.copy_from(&m.r);
+            out.cost_uu.as_mut_slice().copy_from_slice(m.r.as_slice());
             m.n.transpose_to(&mut out.cost_ux);
         }
     }

@@ -4,11 +4,24 @@
 //! `matrixmultiply`, which allocates a packing buffer on every call, and its
 //! `gemm_tr` runs one unblocked dot product per entry. The backward pass
 //! needs allocation-free products of 10…60-sized matrices, so these kernels
-//! are written here: dot products with four independent accumulators (which
-//! the compiler turns into SIMD without reassociating anything, so results
-//! are deterministic) blocked 2 × 2 so that each loaded column feeds two
-//! products. Every kernel computes in a fixed order: results are bitwise
-//! reproducible.
+//! are written here.
+//!
+//! - [`gemm_nn`], the backward pass's kernel: `C = A B` as register-blocked
+//!   outer products (4 × 4 blocks of `C` in eight two-lane accumulators; per
+//!   step `p`, one column slice of `A` times four entries of `B`, packed
+//!   duplicated so that no shuffle is needed). `Aᵀ B` runs on an explicit
+//!   transpose of `A` (an n² copy against an n³ product).
+//! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
+//!   blocked 2 × 2; for the barrier terms and tiny backward passes.
+//!
+//! Two-lane vectors come from `wide` (SSE2 on baseline x86-64, no `unsafe`
+//! here): safe scalar code leaves the lane assignment to the compiler's
+//! vectoriser, which scrambled the outer-product blocks into shuffles.
+//! Every kernel computes in a fixed order (no fused multiply-adds, each
+//! entry summed from zero with `p` increasing): results are bitwise
+//! reproducible and do not depend on the block path taken.
+
+use wide::f64x2;
 
 /// Dot product of two equally long slices, four lanes at a time.
 #[inline(always)]
@@ -152,35 +165,408 @@ pub(crate) fn gemm_tn(
     }
 }
 
-/// `C = alpha·Lᵀ B` for a lower-triangular `L` (`k × k`) and `B` (`k × n`):
-/// like [`gemm_tn`] with `beta = 0`, skipping the zeros above the diagonal.
-pub(crate) fn gemm_tn_lower_triangular(
+/// Rows of `C` per register block of [`gemm_nn`]: two SSE2 vectors of
+/// doubles (one AVX vector), loaded as one contiguous slice of an `A` column.
+const BLOCK_ROWS: usize = 4;
+/// Columns of `C` per register block of [`gemm_nn`]: each broadcast entry of
+/// `B` feeds [`BLOCK_ROWS`] products. 4 × 4 accumulators plus the `A` slice
+/// and one broadcast fit in the 16 vector registers of x86-64.
+const BLOCK_COLS: usize = 4;
+
+/// Which entries of the `m × k` matrix `A` of [`gemm_nn`] may be nonzero.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Shape {
+    /// Every entry.
+    Dense,
+    /// On and below the diagonal (`A[i, p] = 0` for `p > i`): the
+    /// products with the zeros outside the diagonal blocks are skipped.
+    Lower,
+    /// On and above the diagonal (`A[i, p] = 0` for `p < i`).
+    Upper,
+}
+
+/// Length (in duplicated pairs) of the scratch [`gemm_nn`] needs for an
+/// inner dimension `k`.
+pub(crate) const fn gemm_nn_scratch_len(k: usize) -> usize {
+    (BLOCK_COLS + 1) * k
+}
+
+/// One `MR × NR` block `Σ_{p0 ≤ p < p1} A[i.., p] B[p, j..]` of [`gemm_nn`]
+/// with `MR = 2·H + ODD`, as an outer product per `p`: a contiguous slice of
+/// column `p` of `A` (as `H` row pairs and an odd row) times the `NR`
+/// duplicated entries of row `p` of the packed `B` block, summed in
+/// registers. No horizontal sums, and each loaded value feeds `NR` or `MR`
+/// products. Every entry is summed over `p` in increasing order from zero
+/// (deterministic).
+#[inline(always)]
+fn block_nn<const MR: usize, const H: usize, const ODD: bool, const NR: usize>(
+    a: &[f64],
+    lda: usize,
+    packed_b: &[f64x2],
+    i: usize,
+    p0: usize,
+    p1: usize,
+) -> ([[f64x2; H]; NR], [f64; NR]) {
+    debug_assert_eq!(MR, 2 * H + usize::from(ODD));
+    let mut pairs = [[f64x2::ZERO; H]; NR];
+    let mut odd = [0.0f64; NR];
+    if p0 < p1 {
+        let b_rows = packed_b[p0 * NR..p1 * NR].chunks_exact(NR);
+        // The A column slices by offset: a runtime-strided chunk iterator
+        // zipped with `b_rows` would divide by `lda` to count its chunks.
+        let last = (p1 - 1) * lda + i + MR;
+        assert!(last <= a.len(), "A has k columns of lda rows");
+        let mut offset = p0 * lda + i;
+        for b_row in b_rows {
+            let col = &a[offset..offset + MR];
+            offset += lda;
+            let (a_pairs, a_odd) = col.as_chunks::<2>();
+            let a_pairs: [f64x2; H] = std::array::from_fn(|h| f64x2::new(a_pairs[h]));
+            for ((acc, odd_acc), &b_pair) in pairs.iter_mut().zip(&mut odd).zip(b_row) {
+                for (acc_pair, &a_pair) in acc.iter_mut().zip(&a_pairs) {
+                    // Not mul_add: a fused product would round differently
+                    // on builds with FMA.
+                    *acc_pair += a_pair * b_pair;
+                }
+                if ODD {
+                    *odd_acc += a_odd[0] * b_pair.to_array()[0];
+                }
+            }
+        }
+    }
+    (pairs, odd)
+}
+
+/// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] from the packed
+/// `B` block and stores it.
+#[inline(always)]
+fn block_nn_store<const MR: usize, const H: usize, const ODD: bool, const NR: usize>(
     c: &mut [f64],
+    ldc: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    packed_b: &[f64x2],
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    i: usize,
+    j: usize,
+) {
+    // Range of p where some row of the block has a nonzero A[i, p].
+    let (p0, p1) = match shape {
+        Shape::Dense => (0, k),
+        Shape::Lower => (0, k.min(i + MR)),
+        Shape::Upper => (i.min(k), k),
+    };
+    let (pairs, odd) = block_nn::<MR, H, ODD, NR>(a, lda, packed_b, i, p0, p1);
+    let (alpha2, beta2) = (f64x2::splat(alpha), f64x2::splat(beta));
+    // Only blocks that cross the diagonal need the per-entry test.
+    let masked = part == Part::Lower && i + 1 < j + NR;
+    for jj in 0..NR {
+        let c_col = &mut c[i + (j + jj) * ldc..][..MR];
+        if masked {
+            for ii in 0..MR {
+                if i + ii < j + jj {
+                    continue;
+                }
+                let v = if ii < 2 * H {
+                    pairs[jj][ii / 2].to_array()[ii % 2]
+                } else {
+                    odd[jj]
+                };
+                let cij = &mut c_col[ii];
+                // beta == 0 must not read C (it may hold garbage such as NaN).
+                *cij = if beta == 0.0 {
+                    alpha * v
+                } else {
+                    beta * *cij + alpha * v
+                };
+            }
+            continue;
+        }
+        // Row pairs as vectors (the same operations as the scalar path).
+        let (c_pairs, c_odd) = c_col.as_chunks_mut::<2>();
+        for (c_pair, &v) in c_pairs.iter_mut().zip(&pairs[jj]) {
+            *c_pair = if beta == 0.0 {
+                alpha2 * v
+            } else {
+                beta2 * f64x2::new(*c_pair) + alpha2 * v
+            }
+            .to_array();
+        }
+        if ODD {
+            let cij = &mut c_odd[0];
+            *cij = if beta == 0.0 {
+                alpha * odd[jj]
+            } else {
+                beta * *cij + alpha * odd[jj]
+            };
+        }
+    }
+}
+
+/// One column block (`NR` columns from `j`) of [`gemm_nn`]: packs the block
+/// of `B` once, each entry duplicated into a pair, then runs the row blocks.
+fn column_block_nn<const NR: usize>(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    j: usize,
+    scratch: &mut [f64x2],
+) {
+    let packed_b = &mut scratch[..NR * k];
+    // Exact-length column views, so the packing loop has no bounds checks.
+    let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb..][..k]);
+    for (p, row) in packed_b.chunks_exact_mut(NR).enumerate() {
+        for (dst, b_col) in row.iter_mut().zip(&b_cols) {
+            *dst = f64x2::splat(b_col[p]);
+        }
+    }
+    let packed_b = &*packed_b;
+    // In lower mode the blocks whose last row lies above column j are empty.
+    let mut i = match part {
+        Part::Full => 0,
+        Part::Lower => j - j % BLOCK_ROWS,
+    };
+    while i + BLOCK_ROWS <= m {
+        if i + BLOCK_ROWS + 1 == m {
+            // One row left over: a 5-row last block instead of a 1-row one,
+            // whose loop would pay the loads and overhead of a full block.
+            block_nn_store::<{ BLOCK_ROWS + 1 }, { BLOCK_ROWS / 2 }, true, NR>(
+                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+            );
+            return;
+        }
+        block_nn_store::<BLOCK_ROWS, { BLOCK_ROWS / 2 }, false, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        );
+        i += BLOCK_ROWS;
+    }
+    match m.saturating_sub(i) {
+        0 => {}
+        1 => block_nn_store::<1, 0, true, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        ),
+        2 => block_nn_store::<2, 1, false, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        ),
+        _ => block_nn_store::<3, 1, true, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        ),
+    }
+}
+
+/// Products up to this many multiply-adds skip the packing and blocking of
+/// [`gemm_nn`], whose fixed costs would outweigh them (a unicycle's 3 × 3).
+const SMALL_PRODUCT: usize = 64;
+
+/// [`gemm_nn`] one entry at a time, for small sizes. Each entry is summed
+/// over `p` in increasing order from zero, as in the blocked path.
+#[inline]
+fn gemm_nn_small(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
     n: usize,
     k: usize,
     alpha: f64,
-    l: &[f64],
+    a: &[f64],
+    lda: usize,
     b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
 ) {
-    debug_assert_eq!(l.len(), k * k);
-    debug_assert_eq!(b.len(), k * n);
-    debug_assert_eq!(c.len(), k * n);
     for j in 0..n {
-        let bj = &b[j * k..(j + 1) * k];
-        let mut i = 0;
-        // Rows i and i+1 share the range i.. (L[i, i+1] is zero, adding nothing).
-        while i + 1 < k {
-            let l0 = &l[i * k + i..(i + 1) * k];
-            let l1 = &l[(i + 1) * k + i..(i + 2) * k];
-            let d = dot2x2(l0, l1, &bj[i..], &bj[i..]);
-            c[i + j * k] = alpha * d[0];
-            c[i + 1 + j * k] = alpha * d[1];
-            i += 2;
-        }
-        if i < k {
-            c[i + j * k] = alpha * l[i * k + i] * bj[i];
+        let i_start = match part {
+            Part::Full => 0,
+            Part::Lower => j,
+        };
+        for i in i_start..m {
+            let (p0, p1) = match shape {
+                Shape::Dense => (0, k),
+                Shape::Lower => (0, k.min(i + 1)),
+                Shape::Upper => (i.min(k), k),
+            };
+            let mut v = 0.0;
+            if p0 < p1 {
+                let a_row = a[i + p0 * lda..].iter().step_by(lda);
+                for (a_ip, b_pj) in a_row.zip(&b[p0 + j * ldb..p1 + j * ldb]) {
+                    v += a_ip * b_pj;
+                }
+            }
+            let cij = &mut c[i + j * ldc];
+            // beta == 0 must not read C (it may hold garbage such as NaN).
+            *cij = if beta == 0.0 {
+                alpha * v
+            } else {
+                beta * *cij + alpha * v
+            };
         }
     }
+}
+
+/// `C = beta·C + alpha·A B` for column-major `A` (`m × k`, leading
+/// dimension `lda`), `B` (`k × n`, `ldb`) and `C` (`m × n`, `ldc`); with
+/// `beta == 0` the old `C` is not read. With [`Part::Lower`] only
+/// `C[i, j]` with `i ≥ j` is written; `shape` says which triangle of `A`
+/// is nonzero, and the products with the other one are skipped, except
+/// within the blocks on the diagonal: there the zeros must be stored. `scratch` holds at least
+/// [`gemm_nn_scratch_len`]`(k)` pairs (a caller's buffer, so nothing
+/// allocates). Register-blocked outer products (see [`block_nn`]): the
+/// backward pass's kernel, where [`gemm_tn`]'s dot products would be bound
+/// by loads and horizontal sums.
+#[inline]
+pub(crate) fn gemm_nn(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    scratch: &mut [f64x2],
+) {
+    debug_assert!(lda >= m && ldb >= k && ldc >= m);
+    debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
+    debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
+    debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
+    debug_assert!(scratch.len() >= gemm_nn_scratch_len(k));
+    if m * n * k <= SMALL_PRODUCT {
+        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
+    } else {
+        gemm_nn_blocked(
+            c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape, scratch,
+        );
+    }
+}
+
+/// The register-blocked path of [`gemm_nn`]; out of line, so that the
+/// small-size path does not pay for its large stack frame.
+#[inline(never)]
+fn gemm_nn_blocked(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    scratch: &mut [f64x2],
+) {
+    let mut j = 0;
+    while j + BLOCK_COLS <= n {
+        if j + BLOCK_COLS + 1 == n {
+            // One column left over: a 5-column last block (as for the rows).
+            column_block_nn::<{ BLOCK_COLS + 1 }>(
+                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+            );
+            return;
+        }
+        column_block_nn::<BLOCK_COLS>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        );
+        j += BLOCK_COLS;
+    }
+    match n - j {
+        0 => {}
+        1 => column_block_nn::<1>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        ),
+        2 => column_block_nn::<2>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        ),
+        _ => column_block_nn::<3>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        ),
+    }
+}
+
+/// Whether the backward pass's sizes are so small (a unicycle's 3 states
+/// and 2 inputs) that [`gemm_tn`]'s dot products beat transposing for
+/// [`gemm_nn`]: the blocked kernel only pays off from a few blocks on.
+pub(crate) const fn is_small(ndx: usize, nu: usize) -> bool {
+    ndx < 2 * BLOCK_ROWS && nu < 2 * BLOCK_ROWS
+}
+
+/// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
+/// `C` (`m × n`): by [`gemm_tn`] when `small`, else by [`gemm_nn`] on `a_t`,
+/// the transpose of `A` the caller wrote (skipped when small), with
+/// nonzero pattern `shape`.
+pub(crate) fn gemm_tn_via_transpose(
+    small: bool,
+    c: &mut [f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    a_t: &[f64],
+    b: &[f64],
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    scratch: &mut [f64x2],
+) {
+    if small {
+        gemm_tn(c, m, n, k, alpha, a, b, beta, part);
+    } else {
+        gemm_nn(
+            c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape, scratch,
+        );
+    }
+}
+
+/// Writes the transpose of the column-major `rows × cols` matrix `a` into
+/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`].
+/// Writes run contiguously (reads are strided): strided stores cost more.
+pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
+    debug_assert_eq!(a.len(), rows * cols);
+    debug_assert_eq!(at.len(), rows * cols);
+    for (i, at_col) in at.chunks_exact_mut(cols).enumerate() {
+        for (v, a_col) in at_col.iter_mut().zip(a.chunks_exact(rows)) {
+            *v = a_col[i];
+        }
+    }
+}
+
+/// Whether every entry is finite, without a branch per entry: `x·0` is
+/// `±0` for finite `x` and NaN for an infinity or NaN, so four lanes of
+/// such products vectorise and one test at the end decides.
+pub(crate) fn all_finite(v: &[f64]) -> bool {
+    let (chunks, tail) = v.as_chunks::<4>();
+    let mut acc = [0.0f64; 4];
+    for c in chunks {
+        for l in 0..4 {
+            acc[l] += c[l] * 0.0;
+        }
+    }
+    let t = tail.iter().fold(0.0, |s, x| s + x * 0.0);
+    !(acc.iter().any(|a| a.is_nan()) || t.is_nan())
 }
 
 /// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`).
@@ -198,21 +584,47 @@ pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64
 }
 
 /// `y += alpha·A x` for column-major `A` (`m × k`), `y` of length `m`.
+/// Four columns per pass over `y`: each `y_i` still receives the terms in
+/// the order p = 0, 1, … (bitwise the same as one column at a time), with a
+/// quarter of the loads and stores of `y`.
 #[inline]
 pub(crate) fn gemv_acc(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64]) {
     let m = y.len();
-    for (p, &xp) in x.iter().enumerate() {
+    if x.len() < 4 {
+        // Too short to block (a unicycle's 2 inputs): one column at a time.
+        for (p, &xp) in x.iter().enumerate() {
+            let s = alpha * xp;
+            for (yi, ai) in y.iter_mut().zip(&a[p * m..(p + 1) * m]) {
+                *yi += ai * s;
+            }
+        }
+        return;
+    }
+    let a = &a[..m * x.len()];
+    let (x4, x_rest) = x.as_chunks::<4>();
+    let (a4, a_rest) = a.split_at(4 * m * x4.len());
+    for (xs, cols) in x4.iter().zip(a4.chunks_exact(4 * m)) {
+        let s = xs.map(|xp| alpha * xp);
+        let (c0, rest) = cols.split_at(m);
+        let (c1, rest) = rest.split_at(m);
+        let (c2, c3) = rest.split_at(m);
+        for ((((yi, a0), a1), a2), a3) in y.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+            *yi = (((*yi + a0 * s[0]) + a1 * s[1]) + a2 * s[2]) + a3 * s[3];
+        }
+    }
+    for (&xp, col) in x_rest.iter().zip(a_rest.chunks_exact(m.max(1))) {
         let s = alpha * xp;
-        for (yi, ai) in y.iter_mut().zip(&a[p * m..(p + 1) * m]) {
+        for (yi, ai) in y.iter_mut().zip(col) {
             *yi += ai * s;
         }
     }
 }
 
-/// Copies the lower triangle of the square `n × n` matrix onto its upper triangle.
+/// Copies the lower triangle of the square `n × n` matrix onto its upper
+/// triangle, column by column of the upper part (contiguous writes).
 pub(crate) fn mirror_lower(c: &mut [f64], n: usize) {
-    for j in 0..n {
-        for i in j + 1..n {
+    for i in 1..n {
+        for j in 0..i {
             c[j + i * n] = c[i + j * n];
         }
     }
@@ -225,12 +637,26 @@ pub(crate) fn mirror_lower(c: &mut [f64], n: usize) {
 /// definite); the contents are then unspecified.
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     debug_assert_eq!(a.len(), n * n);
-    for j in 0..n {
-        // Left-looking: column j minus the contributions of the finished columns.
-        let (done, rest) = a.split_at_mut(j * n);
-        let col_j = &mut rest[..n];
-        for p in 0..j {
-            let col_p = &done[p * n..(p + 1) * n];
+    // Right-looking: each finished column updates all later ones. Entry
+    // (i, j) still receives its updates in the order p = 0, 1, …, j − 1 (as
+    // left-looking would), but consecutive updates go to different columns,
+    // so they do not wait on each other through memory.
+    for p in 0..n {
+        let (done, rest) = a.split_at_mut((p + 1) * n);
+        let col_p = &mut done[p * n..];
+        let d = col_p[p];
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let s = d.sqrt();
+        col_p[p] = s;
+        let inv = 1.0 / s;
+        for v in &mut col_p[p + 1..] {
+            *v *= inv;
+        }
+        let col_p = &*col_p;
+        for (q, col_j) in rest.chunks_exact_mut(n).enumerate() {
+            let j = p + 1 + q;
             let ljp = col_p[j];
             if ljp != 0.0 {
                 for (cj, cp) in col_j[j..].iter_mut().zip(&col_p[j..]) {
@@ -238,18 +664,41 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
                 }
             }
         }
-        let d = col_j[j];
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let s = d.sqrt();
-        col_j[j] = s;
-        let inv = 1.0 / s;
-        for v in &mut col_j[j + 1..] {
-            *v *= inv;
-        }
     }
     true
+}
+
+/// Writes `L⁻¹` of the lower-triangular factor of [`cholesky_in_place`]
+/// into `inverse` (`n × n`, zeros above the diagonal), column by column by
+/// forward substitution on the identity. The `n` reciprocals of the
+/// diagonal go to `reciprocals` first, so the `n²/2` substitution steps
+/// multiply instead of divide (a division costs several multiplications).
+pub(crate) fn invert_lower(l: &[f64], n: usize, inverse: &mut [f64], reciprocals: &mut [f64]) {
+    debug_assert_eq!(l.len(), n * n);
+    debug_assert_eq!(inverse.len(), n * n);
+    debug_assert_eq!(reciprocals.len(), n);
+    for (p, r) in reciprocals.iter_mut().enumerate() {
+        *r = 1.0 / l[p * n + p];
+    }
+    inverse.fill(0.0);
+    for j in 0..n {
+        inverse[j * n + j] = 1.0;
+    }
+    // Step p of the substitution for every column at once: the columns are
+    // independent, so their steps overlap instead of each waiting on the
+    // previous one through memory. Each entry still receives its updates in
+    // the order p = j, j + 1, … (the same arithmetic as column by column).
+    for p in 0..n {
+        let r = reciprocals[p];
+        let l_col = &l[p * n + p + 1..(p + 1) * n];
+        for x in inverse.chunks_exact_mut(n).take(p + 1) {
+            let v = x[p] * r;
+            x[p] = v;
+            for (xi, li) in x[p + 1..].iter_mut().zip(l_col) {
+                *xi -= v * li;
+            }
+        }
+    }
 }
 
 /// Solves `L Y = B` in place (`B` is `n × ncols`, column-major) with the
@@ -356,20 +805,258 @@ mod tests {
         assert!((&a * x - b).amax() < 1e-10);
     }
 
+    /// `A` with zeros where `shape` says so.
+    fn shaped(a: DMatrix<f64>, shape: Shape) -> DMatrix<f64> {
+        DMatrix::from_fn(a.nrows(), a.ncols(), |i, p| match shape {
+            Shape::Dense => a[(i, p)],
+            Shape::Lower if p <= i => a[(i, p)],
+            Shape::Upper if p >= i => a[(i, p)],
+            _ => 0.0,
+        })
+    }
+
     #[test]
-    fn triangular_product_matches_the_dense_one() {
-        for &(k, n) in &[(1, 1), (5, 3), (27, 25), (26, 4)] {
-            let l = DMatrix::from_fn(k, k, |i, j| {
-                if i >= j {
-                    ((i * 3 + j) as f64).cos()
-                } else {
-                    0.0
+    fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
+        // Sizes cover every row and column remainder (0…3 and the 5-wide
+        // last blocks), the solver's 25/27 and a k shorter than a block.
+        let sizes = [
+            (1, 1, 1),
+            (2, 3, 2),
+            (3, 5, 4),
+            (5, 6, 3),
+            (6, 7, 9),
+            (7, 9, 1),
+            (9, 2, 8),
+            (25, 27, 25),
+            (27, 25, 27),
+            (25, 25, 27),
+            (27, 52, 25),
+            (1, 9, 8),
+            (9, 1, 9),
+            (3, 30, 3),
+            (13, 13, 13),
+        ];
+        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(60)];
+        for &(m, n, k) in &sizes {
+            for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
+                let a = shaped(test_matrix(m, k, 0.1), shape);
+                let b = test_matrix(k, n, 0.7);
+                let c0 = test_matrix(m, n, 1.3);
+                let mut c = c0.clone();
+                gemm_nn(
+                    c.as_mut_slice(),
+                    m,
+                    m,
+                    n,
+                    k,
+                    -2.0,
+                    a.as_slice(),
+                    m,
+                    b.as_slice(),
+                    k,
+                    0.5,
+                    Part::Full,
+                    shape,
+                    &mut scratch,
+                );
+                let expected = &c0 * 0.5 - &a * &b * 2.0;
+                assert!(
+                    (c - expected).amax() < 1e-12,
+                    "m {m} n {n} k {k} shape {}",
+                    shape as u8
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
+        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(30)];
+        for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
+            let a = test_matrix(n, k, 0.2);
+            let b = test_matrix(k, n, 0.5);
+            // beta = 0 must not read C: NaN there must not leak.
+            let mut c = DMatrix::from_element(n, n, f64::NAN);
+            gemm_nn(
+                c.as_mut_slice(),
+                n,
+                n,
+                n,
+                k,
+                1.0,
+                a.as_slice(),
+                n,
+                b.as_slice(),
+                k,
+                0.0,
+                Part::Lower,
+                Shape::Dense,
+                &mut scratch,
+            );
+            let expected = &a * &b;
+            for j in 0..n {
+                for i in 0..n {
+                    if i >= j {
+                        assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12, "n {n} k {k}");
+                    } else {
+                        assert!(c[(i, j)].is_nan());
+                    }
                 }
-            });
-            let b = test_matrix(k, n, 0.4);
-            let mut c = DMatrix::from_element(k, n, f64::NAN);
-            gemm_tn_lower_triangular(c.as_mut_slice(), n, k, -1.0, l.as_slice(), b.as_slice());
-            assert!((c + l.transpose() * &b).amax() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn gemm_nn_respects_leading_dimensions() {
+        // Sub-blocks of larger buffers: A rows 2.. of a 9-row buffer, B rows
+        // 1.. of an 8-row buffer, C rows 3.. of an 11-row buffer.
+        let (m, n, k) = (6, 5, 7);
+        let a_big = test_matrix(9, k, 0.3);
+        let b_big = test_matrix(8, n, 0.6);
+        let mut c_big = test_matrix(11, n, 0.9);
+        let c0 = c_big.clone();
+        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(k)];
+        gemm_nn(
+            &mut c_big.as_mut_slice()[3..],
+            11,
+            m,
+            n,
+            k,
+            1.0,
+            &a_big.as_slice()[2..],
+            9,
+            &b_big.as_slice()[1..],
+            8,
+            1.0,
+            Part::Full,
+            Shape::Dense,
+            &mut scratch,
+        );
+        let product = a_big.rows(2, m) * b_big.rows(1, k);
+        for j in 0..n {
+            for i in 0..11 {
+                let expected = if (3..3 + m).contains(&i) {
+                    c0[(i, j)] + product[(i - 3, j)]
+                } else {
+                    c0[(i, j)]
+                };
+                assert!((c_big[(i, j)] - expected).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn gemm_nn_is_bitwise_reproducible() {
+        let (m, n, k) = (25, 27, 25);
+        let a = test_matrix(m, k, 0.4);
+        let b = test_matrix(k, n, 0.8);
+        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(k)];
+        let mut run = || {
+            let mut c = DMatrix::zeros(m, n);
+            gemm_nn(
+                c.as_mut_slice(),
+                m,
+                m,
+                n,
+                k,
+                1.0,
+                a.as_slice(),
+                m,
+                b.as_slice(),
+                k,
+                0.0,
+                Part::Full,
+                Shape::Dense,
+                &mut scratch,
+            );
+            c
+        };
+        let first = run();
+        let second = run();
+        assert!(
+            first
+                .iter()
+                .zip(second.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        // The summation order is documented: from zero, p increasing (so
+        // the small-size path gives the same bits as the blocked one).
+        for j in 0..n {
+            for i in 0..m {
+                let mut v = 0.0;
+                for p in 0..k {
+                    v += a[(i, p)] * b[(p, j)];
+                }
+                assert_eq!(first[(i, j)].to_bits(), v.to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_and_mirror_match_nalgebra() {
+        for &(r, c) in &[(1, 1), (3, 5), (25, 27)] {
+            let a = test_matrix(r, c, 0.2);
+            let mut at = DMatrix::zeros(c, r);
+            transpose(at.as_mut_slice(), a.as_slice(), r, c);
+            assert_eq!(at, a.transpose());
+        }
+        let mut s = test_matrix(7, 7, 0.1);
+        mirror_lower(s.as_mut_slice(), 7);
+        assert_eq!(s, s.transpose());
+    }
+
+    #[test]
+    fn invert_lower_inverts_the_cholesky_factor() {
+        for n in [1, 2, 5, 27] {
+            let m = test_matrix(n, n, 0.3);
+            let a = &m * m.transpose() + DMatrix::identity(n, n);
+            let mut l = a.clone();
+            assert!(cholesky_in_place(l.as_mut_slice(), n));
+            let l_lower = l.lower_triangle();
+            let mut inverse = DMatrix::from_element(n, n, f64::NAN);
+            let mut reciprocals = vec![0.0; n];
+            invert_lower(l.as_slice(), n, inverse.as_mut_slice(), &mut reciprocals);
+            assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
+            assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn gemv_acc_sums_columns_in_order() {
+        for &(m, k) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9)] {
+            let a = test_matrix(m, k, 0.5);
+            let x = test_matrix(k, 1, 0.2);
+            let y0 = test_matrix(m, 1, 1.1);
+            let mut y = y0.clone();
+            gemv_acc(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice());
+            // One column at a time, the order the blocked loop must keep.
+            let mut expected = y0.clone();
+            for p in 0..k {
+                let s = -1.5 * x[p];
+                for i in 0..m {
+                    expected[i] += a[(i, p)] * s;
+                }
+            }
+            assert!(
+                y.iter()
+                    .zip(expected.iter())
+                    .all(|(u, v)| u.to_bits() == v.to_bits())
+            );
+            assert!((y - (&y0 - &a * &x * 1.5)).amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn all_finite_finds_any_infinity_or_nan() {
+        let mut v = vec![1.0; 11];
+        assert!(all_finite(&v));
+        assert!(all_finite(&[]));
+        for i in [0, 3, 7, 10] {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                v[i] = bad;
+                assert!(!all_finite(&v), "index {i}");
+                v[i] = -2.5;
+            }
         }
     }
 

@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use crate::barrier::RelaxedLogBarrier;
-use crate::dense::{self, Part};
+use crate::dense::{self, Part, Shape};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction, Rollout};
 use crate::problem::{KnotDerivatives, Problem};
 use crate::settings::{ForwardPass, Settings, SettingsError};
@@ -108,7 +108,7 @@ fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> {
 }
 
 fn all_finite(v: &[f64]) -> bool {
-    v.iter().all(|x| x.is_finite())
+    dense::all_finite(v)
 }
 
 fn derivatives_finite(d: &KnotDerivatives, terminal: bool) -> bool {
@@ -549,6 +549,9 @@ impl<P: Problem> Solver<P> {
         let ws = &mut self.ws;
         let n = ws.horizon;
         let (ndx, nu) = (ws.ndx, ws.nu);
+        use Part::{Full, Lower};
+        use Shape::Dense;
+        let small = dense::is_small(ndx, nu);
         {
             let d = &ws.knots[n].derivs;
             let vxx = &mut ws.vxx[n];
@@ -560,7 +563,7 @@ impl<P: Problem> Solver<P> {
                     vxx[(j, i)] = s;
                 }
             }
-            ws.vx[n].copy_from(&d.cost_x);
+            ws.vx[n].as_mut_slice().copy_from_slice(d.cost_x.as_slice());
             dense::gemv_acc(
                 ws.vx[n].as_mut_slice(),
                 1.0,
@@ -578,111 +581,174 @@ impl<P: Problem> Solver<P> {
             let vxx_next = vxx_rest[0].as_slice();
             let vx_next = vx_rest[0].as_slice();
             let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
-            // V'F (V' symmetric, so V'ᵀF = V'F).
-            dense::gemm_tn(
-                ws.vxx_fx.as_mut_slice(),
-                ndx,
-                ndx,
-                ndx,
-                1.0,
-                vxx_next,
-                fx,
-                0.0,
-                Part::Full,
-            );
-            dense::gemm_tn(
-                ws.vxx_fu.as_mut_slice(),
-                ndx,
-                nu,
-                ndx,
-                1.0,
-                vxx_next,
-                fu,
-                0.0,
-                Part::Full,
-            );
-            // Q blocks (lower triangles of the symmetric ones).
-            ws.qxx.copy_from(&d.cost_xx);
-            dense::gemm_tn(
+            // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
+            // own transpose for either kernel.
+            let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+            let scratch = &mut ws.gemm_scratch;
+            for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
+                dense::gemm_tn_via_transpose(
+                    small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense, scratch,
+                );
+            }
+            // Q blocks (lower triangles of the symmetric ones) as NN products
+            // with Fᵀ on explicit transposes (n² copies against n³ products).
+            let (fx_t, fu_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+            if !small {
+                dense::transpose(fx_t, fx, ndx, ndx);
+                dense::transpose(fu_t, fu, ndx, nu);
+            }
+            let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
+            ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
+            dense::gemm_tn_via_transpose(
+                small,
                 ws.qxx.as_mut_slice(),
                 ndx,
                 ndx,
                 ndx,
                 1.0,
                 fx,
-                ws.vxx_fx.as_slice(),
+                fx_t,
+                vxx_fx,
                 1.0,
-                Part::Lower,
+                Lower,
+                Dense,
+                &mut ws.gemm_scratch,
             );
-            ws.qux.copy_from(&d.cost_ux);
-            dense::gemm_tn(
+            ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
+            dense::gemm_tn_via_transpose(
+                small,
                 ws.qux.as_mut_slice(),
                 nu,
                 ndx,
                 ndx,
                 1.0,
                 fu,
-                ws.vxx_fx.as_slice(),
+                fu_t,
+                vxx_fx,
                 1.0,
-                Part::Full,
+                Full,
+                Dense,
+                &mut ws.gemm_scratch,
             );
-            ws.quu.copy_from(&d.cost_uu);
-            dense::gemm_tn(
+            ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
+            dense::gemm_tn_via_transpose(
+                small,
                 ws.quu.as_mut_slice(),
                 nu,
                 nu,
                 ndx,
                 1.0,
                 fu,
-                ws.vxx_fu.as_slice(),
+                fu_t,
+                vxx_fu,
                 1.0,
-                Part::Lower,
+                Lower,
+                Dense,
+                &mut ws.gemm_scratch,
             );
             for i in 0..nu {
                 ws.quu[(i, i)] += reg;
             }
-            ws.qx.copy_from(&d.cost_x);
+            ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
             dense::gemv_tn(ws.qx.as_mut_slice(), 1.0, fx, vx_next, 1.0);
-            ws.qu.copy_from(&d.cost_u);
+            ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
             dense::gemv_tn(ws.qu.as_mut_slice(), 1.0, fu, vx_next, 1.0);
             if !dense::cholesky_in_place(ws.quu.as_mut_slice(), nu) {
                 return Err(BackwardFailure::Factorization);
             }
             let l = ws.quu.as_slice();
-            // L⁻¹ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux.
-            ws.quu_factor_inverse.fill_with_identity();
-            dense::solve_lower_in_place(l, nu, ws.quu_factor_inverse.as_mut_slice());
-            ws.scaled_qu.copy_from(&ws.qu);
+            // L⁻¹ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux (a
+            // product with the explicit triangular L⁻¹: register-blocked,
+            // where a substitution reloads and stores Y per term; tiny
+            // sizes keep the substitution).
+            dense::invert_lower(
+                l,
+                nu,
+                ws.quu_factor_inverse.as_mut_slice(),
+                ws.quu_factor_reciprocals.as_mut_slice(),
+            );
+            ws.scaled_qu
+                .as_mut_slice()
+                .copy_from_slice(ws.qu.as_slice());
             dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
-            ws.scaled_qux.copy_from(&ws.qux);
-            dense::solve_lower_in_place(l, nu, ws.scaled_qux.as_mut_slice());
+            let linv = ws.quu_factor_inverse.as_slice();
+            if small {
+                ws.scaled_qux
+                    .as_mut_slice()
+                    .copy_from_slice(ws.qux.as_slice());
+                dense::solve_lower_in_place(l, nu, ws.scaled_qux.as_mut_slice());
+            } else {
+                dense::gemm_nn(
+                    ws.scaled_qux.as_mut_slice(),
+                    nu,
+                    nu,
+                    ndx,
+                    nu,
+                    1.0,
+                    linv,
+                    nu,
+                    ws.qux.as_slice(),
+                    nu,
+                    0.0,
+                    Full,
+                    Shape::Lower,
+                    &mut ws.gemm_scratch,
+                );
+            }
             let y = ws.scaled_qu.as_slice();
             let yy = ws.scaled_qux.as_slice();
+            let yy_t = ws.scaled_qux_t.as_mut_slice();
+            if !small {
+                dense::transpose(yy_t, yy, nu, ndx);
+            }
             // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
-            let vxx = &mut vxx_now[k];
-            vxx.copy_from(&ws.qxx);
-            dense::gemm_tn(
-                vxx.as_mut_slice(),
+            dense::gemm_tn_via_transpose(
+                small,
+                ws.qxx.as_mut_slice(),
                 ndx,
                 ndx,
                 nu,
                 -1.0,
                 yy,
+                yy_t,
                 yy,
                 1.0,
-                Part::Lower,
+                Lower,
+                Dense,
+                &mut ws.gemm_scratch,
             );
+            // Q_xx is not needed after this: swap it in as V_xx instead of copying.
+            std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
+            let vxx = &mut vxx_now[k];
             dense::mirror_lower(vxx.as_mut_slice(), ndx);
             let vx = &mut vx_now[k];
-            vx.copy_from(&ws.qx);
+            vx.as_mut_slice().copy_from_slice(ws.qx.as_slice());
             dense::gemv_tn(vx.as_mut_slice(), -1.0, yy, y, 1.0);
             // k = −L⁻ᵀy, K = −L⁻ᵀY as products with the explicit L⁻¹ (dot
-            // products vectorise; a transposed substitution does not).
+            // products and register blocks vectorise; a transposed
+            // substitution does not). L⁻ᵀ is upper triangular.
             let ff = &mut ws.feedforward[k];
             let fb = &mut ws.feedback[k];
-            let linv = ws.quu_factor_inverse.as_slice();
+            let linv_t = ws.quu_factor_inverse_t.as_mut_slice();
+            if !small {
+                dense::transpose(linv_t, linv, nu, nu);
+            }
             dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
-            dense::gemm_tn_lower_triangular(fb.as_mut_slice(), ndx, nu, -1.0, linv, yy);
+            dense::gemm_tn_via_transpose(
+                small,
+                fb.as_mut_slice(),
+                nu,
+                ndx,
+                nu,
+                -1.0,
+                linv,
+                linv_t,
+                yy,
+                0.0,
+                Full,
+                Shape::Upper,
+                &mut ws.gemm_scratch,
+            );
             if k > 0 {
                 dense::gemv_acc(
                     vx.as_mut_slice(),

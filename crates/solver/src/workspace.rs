@@ -61,6 +61,9 @@ pub(crate) struct Workspace<D> {
     // Backward-pass scratch.
     pub vxx_fx: DMatrix<f64>,
     pub vxx_fu: DMatrix<f64>,
+    /// `F_xᵀ` and `F_uᵀ`: explicit transposes so that `Fᵀ(V'F)` runs as an NN product.
+    pub fx_t: DMatrix<f64>,
+    pub fu_t: DMatrix<f64>,
     pub qx: DVector<f64>,
     pub qu: DVector<f64>,
     pub qxx: DMatrix<f64>,
@@ -70,6 +73,14 @@ pub(crate) struct Workspace<D> {
     pub quu_factor_inverse: DMatrix<f64>,
     /// `L⁻¹ Q_ux`.
     pub scaled_qux: DMatrix<f64>,
+    /// Packing scratch of [`crate::dense::gemm_nn`].
+    pub gemm_scratch: Vec<wide::f64x2>,
+    /// `(L⁻¹ Q_ux)ᵀ`, the left factor of `YᵀY` as an NN product.
+    pub scaled_qux_t: DMatrix<f64>,
+    /// `L⁻ᵀ`, the left factor of the feedback `−L⁻ᵀ Y` as an NN product.
+    pub quu_factor_inverse_t: DMatrix<f64>,
+    /// Reciprocals of the diagonal of `L`.
+    pub quu_factor_reciprocals: DVector<f64>,
     /// `L⁻¹ Q_u`.
     pub scaled_qu: DVector<f64>,
     // Forward-pass and model-rollout scratch.
@@ -124,6 +135,8 @@ impl<D> Workspace<D> {
             feedback: vec![DMatrix::zeros(nu, ndx); n],
             vxx_fx: DMatrix::zeros(ndx, ndx),
             vxx_fu: DMatrix::zeros(ndx, nu),
+            fx_t: DMatrix::zeros(ndx, ndx),
+            fu_t: DMatrix::zeros(nu, ndx),
             qx: DVector::zeros(ndx),
             qu: DVector::zeros(nu),
             qxx: DMatrix::zeros(ndx, ndx),
@@ -131,6 +144,10 @@ impl<D> Workspace<D> {
             quu: DMatrix::zeros(nu, nu),
             quu_factor_inverse: DMatrix::zeros(nu, nu),
             scaled_qux: DMatrix::zeros(nu, ndx),
+            gemm_scratch: vec![wide::f64x2::ZERO; crate::dense::gemm_nn_scratch_len(ndx.max(nu))],
+            scaled_qux_t: DMatrix::zeros(ndx, nu),
+            quu_factor_inverse_t: DMatrix::zeros(nu, nu),
+            quu_factor_reciprocals: DVector::zeros(nu),
             scaled_qu: DVector::zeros(nu),
             dx: DVector::zeros(ndx),
             dx_next: DVector::zeros(ndx),

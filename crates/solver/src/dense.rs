@@ -620,6 +620,50 @@ pub(crate) fn gemv_acc(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64]) {
     }
 }
 
+/// Writes to `out` (cleared first) the indices of the columns of the
+/// column-major matrix `a` with `rows` rows that hold a non-zero entry.
+/// Nothing allocates while `out` has capacity for every column.
+pub(crate) fn nonzero_columns(a: &[f64], rows: usize, out: &mut Vec<usize>) {
+    out.clear();
+    if rows == 0 {
+        return;
+    }
+    for (j, column) in a.chunks_exact(rows).enumerate() {
+        if column.iter().any(|v| *v != 0.0) {
+            out.push(j);
+        }
+    }
+}
+
+/// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and `j` in
+/// `b_columns` (with `lower_only`, for `i ≥ j` only), where `A` and `B` are
+/// column-major with `k` rows and `C` has `m` rows. The product `Aᵀ B`
+/// restricted to the listed columns: with the zero columns of sparse
+/// constraint Jacobians left out, it adds exactly what the dense product
+/// would (up to the sign of zeros) at a fraction of the work.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_tn_on_columns(
+    c: &mut [f64],
+    m: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    a_columns: &[usize],
+    b: &[f64],
+    b_columns: &[usize],
+    lower_only: bool,
+) {
+    for &j in b_columns {
+        let bj = &b[j * k..(j + 1) * k];
+        for &i in a_columns {
+            if lower_only && i < j {
+                continue;
+            }
+            c[i + j * m] += alpha * dot(&a[i * k..(i + 1) * k], bj);
+        }
+    }
+}
+
 /// Copies the lower triangle of the square `n × n` matrix onto its upper
 /// triangle, column by column of the upper part (contiguous writes).
 pub(crate) fn mirror_lower(c: &mut [f64], n: usize) {
@@ -738,6 +782,61 @@ mod tests {
 
     fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
         DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 13) as f64 * 0.37 + seed).sin())
+    }
+
+    #[test]
+    fn products_on_nonzero_columns_equal_the_dense_products() {
+        // Jacobian-like A (k × m) and B (k × n) with zeroed columns.
+        let (k, m, n) = (32, 25, 27);
+        let mut a = test_matrix(k, m, 0.3);
+        let mut b = test_matrix(k, n, 1.1);
+        for j in [0, 4, 5, 6, 11, 17, 18, 24] {
+            a.column_mut(j).fill(0.0);
+        }
+        for j in [1, 2, 3, 9, 20, 26] {
+            b.column_mut(j).fill(0.0);
+        }
+        let (mut a_cols, mut b_cols) = (Vec::with_capacity(m), Vec::with_capacity(n));
+        nonzero_columns(a.as_slice(), k, &mut a_cols);
+        nonzero_columns(b.as_slice(), k, &mut b_cols);
+        assert_eq!(a_cols.len(), m - 8);
+        assert!(!b_cols.contains(&9) && b_cols.contains(&10));
+        let start = test_matrix(m, n, 2.0);
+        let mut c = start.clone();
+        gemm_tn_on_columns(
+            c.as_mut_slice(),
+            m,
+            k,
+            0.5,
+            a.as_slice(),
+            &a_cols,
+            b.as_slice(),
+            &b_cols,
+            false,
+        );
+        let expected = &start + a.transpose() * &b * 0.5;
+        assert!((c - &expected).amax() < 1e-12);
+        // Lower-only on a square product leaves the strict upper triangle alone.
+        let aa = test_matrix(m, m, 0.0);
+        let mut lower = aa.clone();
+        gemm_tn_on_columns(
+            lower.as_mut_slice(),
+            m,
+            k,
+            1.0,
+            a.as_slice(),
+            &a_cols,
+            a.as_slice(),
+            &a_cols,
+            true,
+        );
+        let full = &aa + a.transpose() * &a;
+        for j in 0..m {
+            for i in 0..m {
+                let want = if i >= j { full[(i, j)] } else { aa[(i, j)] };
+                assert!((lower[(i, j)] - want).abs() < 1e-12, "({i}, {j})");
+            }
+        }
     }
 
     #[test]

@@ -214,69 +214,71 @@ fn linearize_knot<P: Problem>(
         for i in 0..nc {
             let g = d.constraint[i];
             kw.barrier_slope[i] = weight * barrier.first_derivative(g);
-            let curvature = weight * barrier.second_derivative(g);
-            for j in 0..ndx {
-                kw.scaled_gx[(i, j)] = curvature * d.constraint_x[(i, j)];
-            }
-            if !terminal {
-                for j in 0..nu {
-                    kw.scaled_gu[(i, j)] = curvature * d.constraint_u[(i, j)];
+            kw.barrier_curvature[i] = weight * barrier.second_derivative(g);
+        }
+        // Gauss-Newton barrier terms `∇gᵀ diag(w B′)` and `∇gᵀ diag(w B″) ∇g`
+        // over the Jacobians' non-zero columns only: a constraint row
+        // usually involves a few of the variables, and a row of an
+        // inactive constraint none.
+        let curvature = kw.barrier_curvature.as_slice();
+        let slope = kw.barrier_slope.as_slice();
+        let scale_columns = |g: &[f64], scaled: &mut [f64], columns: &[usize]| {
+            for &j in columns {
+                let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
+                for ((o, v), c) in out.iter_mut().zip(column).zip(curvature) {
+                    *o = c * v;
                 }
             }
-        }
+        };
         let gx = d.constraint_x.as_slice();
+        dense::nonzero_columns(gx, nc, &mut kw.gx_columns);
+        scale_columns(gx, kw.scaled_gx.as_mut_slice(), &kw.gx_columns);
         let sgx = kw.scaled_gx.as_slice();
-        dense::gemv_tn(
-            d.cost_x.as_mut_slice(),
-            1.0,
-            gx,
-            kw.barrier_slope.as_slice(),
-            1.0,
-        );
-        dense::gemm_tn(
+        for &i in &kw.gx_columns {
+            d.cost_x[i] += dense::dot(&gx[i * nc..(i + 1) * nc], slope);
+        }
+        dense::gemm_tn_on_columns(
             d.cost_xx.as_mut_slice(),
-            ndx,
             ndx,
             nc,
             1.0,
             gx,
+            &kw.gx_columns,
             sgx,
-            1.0,
-            Part::Lower,
+            &kw.gx_columns,
+            true,
         );
         dense::mirror_lower(d.cost_xx.as_mut_slice(), ndx);
         if !terminal {
             let gu = d.constraint_u.as_slice();
+            dense::nonzero_columns(gu, nc, &mut kw.gu_columns);
+            scale_columns(gu, kw.scaled_gu.as_mut_slice(), &kw.gu_columns);
             let sgu = kw.scaled_gu.as_slice();
-            dense::gemv_tn(
-                d.cost_u.as_mut_slice(),
-                1.0,
-                gu,
-                kw.barrier_slope.as_slice(),
-                1.0,
-            );
-            dense::gemm_tn(
+            for &i in &kw.gu_columns {
+                d.cost_u[i] += dense::dot(&gu[i * nc..(i + 1) * nc], slope);
+            }
+            dense::gemm_tn_on_columns(
                 d.cost_uu.as_mut_slice(),
                 nu,
-                nu,
                 nc,
                 1.0,
                 gu,
+                &kw.gu_columns,
                 sgu,
-                1.0,
-                Part::Lower,
+                &kw.gu_columns,
+                true,
             );
             dense::mirror_lower(d.cost_uu.as_mut_slice(), nu);
-            dense::gemm_tn(
+            dense::gemm_tn_on_columns(
                 d.cost_ux.as_mut_slice(),
                 nu,
-                ndx,
                 nc,
                 1.0,
                 gu,
+                &kw.gu_columns,
                 sgx,
-                1.0,
-                Part::Full,
+                &kw.gx_columns,
+                false,
             );
         }
         problem.add_constraint_curvature(

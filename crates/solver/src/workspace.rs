@@ -17,6 +17,12 @@ pub(crate) struct KnotWork<D> {
     pub g: DVector<f64>,
     /// `w B′(g_i)` per row.
     pub barrier_slope: DVector<f64>,
+    /// `w B″(g_i)` per row.
+    pub barrier_curvature: DVector<f64>,
+    /// Columns of `∂g/∂x` with a non-zero entry (capacity `ndx`).
+    pub gx_columns: Vec<usize>,
+    /// Columns of `∂g/∂u` with a non-zero entry (capacity `nu`).
+    pub gu_columns: Vec<usize>,
     /// `diag(w B″(g)) ∂g/∂x`.
     pub scaled_gx: DMatrix<f64>,
     /// `diag(w B″(g)) ∂g/∂u`.
@@ -119,6 +125,9 @@ impl<D> Workspace<D> {
                     nc,
                     g: DVector::zeros(nc),
                     barrier_slope: DVector::zeros(nc),
+                    barrier_curvature: DVector::zeros(nc),
+                    gx_columns: Vec::with_capacity(ndx),
+                    gu_columns: Vec::with_capacity(nu),
                     scaled_gx: DMatrix::zeros(nc, ndx),
                     scaled_gu: DMatrix::zeros(nc, nu),
                     x_next: DVector::zeros(nx),

@@ -89,11 +89,11 @@ fn walk_task_converges_to_a_feasible_walk() {
 /// (Σf_z and a single stance foot within 1.5 % of m g). The optimum of
 /// SPEC's problem does not: the CoM height oscillates by a few millimetres
 /// inside each interval (only knots are tracked), so the interval-start
-/// vertical force runs from about 92.5 N (single support) to 107.7 N
+/// vertical force runs from about 89.0 N (single support) to 108.9 N
 /// (double support). Kept as a record of that finding; run with
 /// `cargo test -- --ignored`.
 #[test]
-#[ignore = "the optimum of SPEC's walk problem misses the seed's 1.5 % force balance (92.5–107.7 N)"]
+#[ignore = "the optimum of SPEC's walk problem misses the seed's 1.5 % force balance (89.0–108.9 N)"]
 fn walk_task_balances_gravity_at_every_interval_start() {
     let (problem, solver) = solve_walk();
     let weight = 10.0 * 9.81;

@@ -166,6 +166,16 @@ fn evaluate_knot<P: Problem>(
     }
 }
 
+/// Adds a trial knot's gap to `e`; `Err` if the knot's state or gap is not finite.
+fn add_trial_gap(e: &mut Evaluation, state: &DVector<f64>, gap: &DVector<f64>) -> Result<(), ()> {
+    if !all_finite(state.as_slice()) || !all_finite(gap.as_slice()) {
+        return Err(());
+    }
+    e.max_gap = e.max_gap.max(gap.amax());
+    e.gap_l1 += gap.lp_norm(1);
+    Ok(())
+}
+
 /// Adds the terminal knot of the trial iterate to `e`; `Err` if it is not finite.
 fn add_terminal_trial<P: Problem>(
     problem: &P,
@@ -937,12 +947,7 @@ impl<P: Problem> Solver<P> {
                 ws.dx_next.scale_mut(alpha - 1.0);
                 problem.integrate(&kw.x_next, &ws.dx_next, next);
                 problem.difference(next, &kw.x_next, &mut ws.trial_gaps[k + 1]);
-                let tg = &ws.trial_gaps[k + 1];
-                if !all_finite(next.as_slice()) || !all_finite(tg.as_slice()) {
-                    return Err(());
-                }
-                e.max_gap = e.max_gap.max(tg.amax());
-                e.gap_l1 += tg.lp_norm(1);
+                add_trial_gap(&mut e, next, &ws.trial_gaps[k + 1])?;
             }
         }
         add_terminal_trial(problem, ws, barrier, weight, e)
@@ -1026,13 +1031,8 @@ impl<P: Problem> Solver<P> {
             let (_, after) = ws.trial_states.split_at_mut(k + 1);
             let next = &mut after[0];
             problem.integrate(&ws.states[k + 1], &ws.dx, next);
-            let gap = &mut ws.trial_gaps[k + 1];
-            problem.difference(next, &ws.knots[k].x_next, gap);
-            if !all_finite(next.as_slice()) || !all_finite(gap.as_slice()) {
-                return Err(());
-            }
-            e.max_gap = e.max_gap.max(gap.amax());
-            e.gap_l1 += gap.lp_norm(1);
+            problem.difference(next, &ws.knots[k].x_next, &mut ws.trial_gaps[k + 1]);
+            add_trial_gap(&mut e, next, &ws.trial_gaps[k + 1])?;
         }
         add_terminal_trial(problem, ws, barrier, weight, e)
     }

@@ -1053,6 +1053,17 @@ impl<P: Problem> Solver<P> {
         }
     }
 
+    /// Hands `info` and read access to the current iterate to the observer.
+    fn observe(&self, observer: &mut impl Observer, info: &IterationInfo) -> ObserverAction {
+        observer.observe(
+            info,
+            Rollout {
+                states: &self.ws.states,
+                inputs: &self.ws.inputs,
+            },
+        )
+    }
+
     fn accept_trial(&mut self) {
         let ws = &mut self.ws;
         std::mem::swap(&mut ws.states, &mut ws.trial_states);
@@ -1127,14 +1138,7 @@ impl<P: Problem> Solver<P> {
             info.min_constraint = e.min_constraint;
         };
         fill(&mut info, &current, gap_weight);
-        if observer.observe(
-            &info,
-            Rollout {
-                states: &self.ws.states,
-                inputs: &self.ws.inputs,
-            },
-        ) == ObserverAction::Stop
-        {
+        if self.observe(observer, &info) == ObserverAction::Stop {
             return finish(
                 Status::StoppedByObserver,
                 0,
@@ -1268,14 +1272,7 @@ impl<P: Problem> Solver<P> {
                     totals.linearize_s += times.linearize_s;
                     totals.backward_s += times.backward_s;
                     totals.forward_s += times.forward_s;
-                    if observer.observe(
-                        &info,
-                        Rollout {
-                            states: &self.ws.states,
-                            inputs: &self.ws.inputs,
-                        },
-                    ) == ObserverAction::Stop
-                    {
+                    if self.observe(observer, &info) == ObserverAction::Stop {
                         return finish(
                             Status::StoppedByObserver,
                             iterations,
@@ -1292,13 +1289,7 @@ impl<P: Problem> Solver<P> {
                 info.times = times;
                 totals.linearize_s += times.linearize_s;
                 totals.backward_s += times.backward_s;
-                let _ = observer.observe(
-                    &info,
-                    Rollout {
-                        states: &self.ws.states,
-                        inputs: &self.ws.inputs,
-                    },
-                );
+                let _ = self.observe(observer, &info);
                 return finish(
                     Status::Converged,
                     iterations,
@@ -1390,13 +1381,7 @@ impl<P: Problem> Solver<P> {
                         s.regularization_min
                     };
                     if reg > s.regularization_max {
-                        let _ = observer.observe(
-                            &info,
-                            Rollout {
-                                states: &self.ws.states,
-                                inputs: &self.ws.inputs,
-                            },
-                        );
+                        let _ = self.observe(observer, &info);
                         return finish(
                             Status::LineSearchFailed,
                             iterations,
@@ -1409,14 +1394,7 @@ impl<P: Problem> Solver<P> {
                     }
                 }
             }
-            if observer.observe(
-                &info,
-                Rollout {
-                    states: &self.ws.states,
-                    inputs: &self.ws.inputs,
-                },
-            ) == ObserverAction::Stop
-            {
+            if self.observe(observer, &info) == ObserverAction::Stop {
                 return finish(
                     Status::StoppedByObserver,
                     iterations,

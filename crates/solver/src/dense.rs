@@ -7,39 +7,30 @@
 //! are written here.
 //!
 //! - [`gemm_nn`], the backward pass's kernel: `C = A B` as register-blocked
-//!   outer products (4 × 4 blocks of `C` in eight two-lane accumulators; per
-//!   step `p`, one column slice of `A` times four entries of `B`, packed
-//!   duplicated so that no shuffle is needed). `Aᵀ B` runs on an explicit
-//!   transpose of `A` (an n² copy against an n³ product).
+//!   outer products (blocks of 4 × 4 entries of `C`, 8 × 4 when the build
+//!   enables AVX; per step `p`, one column slice of `A` times four entries
+//!   of `B`, packed broadcast so that no shuffle is needed). `Aᵀ B` runs on
+//!   an explicit transpose of `A` (an n² copy against an n³ product).
 //! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
 //!   blocked 2 × 2; for the barrier terms and tiny backward passes.
 //!
-//! Two-lane vectors come from `wide` (SSE2 on baseline x86-64, no `unsafe`
-//! here): safe scalar code leaves the lane assignment to the compiler's
-//! vectoriser, which scrambled the outer-product blocks into shuffles.
-//! Every kernel computes in a fixed order (no fused multiply-adds, each
-//! entry summed from zero with `p` increasing): results are bitwise
-//! reproducible and do not depend on the block path taken.
+//! Vectors come from `wide` (no `unsafe` here), which picks SSE2 on
+//! baseline x86-64 and AVX/FMA when the build enables them (the workspace's
+//! `.cargo/config.toml` builds for the host CPU): safe scalar code leaves
+//! the lane assignment to the compiler's vectoriser, which scrambled the
+//! outer-product blocks into shuffles. Every kernel computes in a fixed
+//! order (each entry summed from zero with `p` increasing; in [`gemm_nn`]
+//! by fused multiply-adds where the build has FMA, on every path): results
+//! are bitwise reproducible within a build and do not depend on the block
+//! path taken.
 
-use wide::f64x2;
+use wide::{f64x2, f64x4};
 
-/// Dot product of two equally long slices, four lanes at a time.
+/// Dot product of two equally long slices, four lanes at a time (see
+/// [`dots`]).
 #[inline(always)]
 pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
-    debug_assert_eq!(x.len(), y.len());
-    let (xc, xt) = x.as_chunks::<4>();
-    let (yc, yt) = y.as_chunks::<4>();
-    let mut acc = [0.0f64; 4];
-    for (a, b) in xc.iter().zip(yc) {
-        for l in 0..4 {
-            acc[l] += a[l] * b[l];
-        }
-    }
-    let mut tail = 0.0;
-    for (a, b) in xt.iter().zip(yt) {
-        tail += a * b;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    dots::<1>([x], y)[0]
 }
 
 /// Lanes per accumulator: one vector register of doubles (two on baseline
@@ -165,11 +156,34 @@ pub(crate) fn gemm_tn(
     }
 }
 
-/// Rows of `C` per register block of [`gemm_nn`]: two SSE2 vectors of
-/// doubles (one AVX vector), loaded as one contiguous slice of an `A` column.
+/// `acc + a·b`, fused (one rounding) where the build has FMA, as the vector
+/// lanes of [`gemm_nn`] are: every path of the kernel then sums in the same
+/// arithmetic. Without FMA a product then a sum (a software fused
+/// multiply-add would be slow).
+#[inline(always)]
+fn mul_add(a: f64, b: f64, acc: f64) -> f64 {
+    #[cfg(target_feature = "fma")]
+    {
+        a.mul_add(b, acc)
+    }
+    #[cfg(not(target_feature = "fma"))]
+    {
+        acc + a * b
+    }
+}
+
+/// Rows of `C` per register block of [`gemm_nn`], loaded as one contiguous
+/// slice of an `A` column in four-lane vectors: one of them (two SSE2
+/// registers) on baseline x86-64; two (one AVX register each) when the build
+/// enables AVX, whose registers are twice as wide.
+#[cfg(not(target_feature = "avx"))]
 const BLOCK_ROWS: usize = 4;
+#[cfg(target_feature = "avx")]
+const BLOCK_ROWS: usize = 8;
+/// Four-lane vectors per column of a full register block.
+const BLOCK_QUADS: usize = BLOCK_ROWS / 4;
 /// Columns of `C` per register block of [`gemm_nn`]: each broadcast entry of
-/// `B` feeds [`BLOCK_ROWS`] products. 4 × 4 accumulators plus the `A` slice
+/// `B` feeds [`BLOCK_ROWS`] products. The accumulators plus the `A` slice
 /// and one broadcast fit in the 16 vector registers of x86-64.
 const BLOCK_COLS: usize = 4;
 
@@ -185,30 +199,35 @@ pub(crate) enum Shape {
     Upper,
 }
 
-/// Length (in duplicated pairs) of the scratch [`gemm_nn`] needs for an
-/// inner dimension `k`.
+/// Length (in broadcast four-lane vectors) of the scratch [`gemm_nn`] needs
+/// for an inner dimension `k`.
 pub(crate) const fn gemm_nn_scratch_len(k: usize) -> usize {
     (BLOCK_COLS + 1) * k
 }
 
+/// The accumulators of one `MR × NR` register block: per column, `Q`
+/// four-lane vectors, then a pair and an odd row where `MR` asks for them.
+type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR], [f64; NR]);
+
 /// One `MR × NR` block `Σ_{p0 ≤ p < p1} A[i.., p] B[p, j..]` of [`gemm_nn`]
-/// with `MR = 2·H + ODD`, as an outer product per `p`: a contiguous slice of
-/// column `p` of `A` (as `H` row pairs and an odd row) times the `NR`
-/// duplicated entries of row `p` of the packed `B` block, summed in
-/// registers. No horizontal sums, and each loaded value feeds `NR` or `MR`
-/// products. Every entry is summed over `p` in increasing order from zero
-/// (deterministic).
+/// with `MR = 4·Q + 2·PAIR + ODD`, as an outer product per `p`: a contiguous
+/// slice of column `p` of `A` (as `Q` four-lane vectors, a pair and an odd
+/// row) times the `NR` broadcast entries of row `p` of the packed `B` block,
+/// summed in registers. No horizontal sums, and each loaded value feeds `NR`
+/// or `MR` products. Every entry is summed over `p` in increasing order from
+/// zero (deterministic).
 #[inline(always)]
-fn block_nn<const MR: usize, const H: usize, const ODD: bool, const NR: usize>(
+fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, const NR: usize>(
     a: &[f64],
     lda: usize,
-    packed_b: &[f64x2],
+    packed_b: &[f64x4],
     i: usize,
     p0: usize,
     p1: usize,
-) -> ([[f64x2; H]; NR], [f64; NR]) {
-    debug_assert_eq!(MR, 2 * H + usize::from(ODD));
-    let mut pairs = [[f64x2::ZERO; H]; NR];
+) -> BlockSums<Q, NR> {
+    debug_assert_eq!(MR, 4 * Q + 2 * usize::from(PAIR) + usize::from(ODD));
+    let mut quads = [[f64x4::ZERO; Q]; NR];
+    let mut pairs = [f64x2::ZERO; NR];
     let mut odd = [0.0f64; NR];
     if p0 < p1 {
         let b_rows = packed_b[p0 * NR..p1 * NR].chunks_exact(NR);
@@ -220,34 +239,52 @@ fn block_nn<const MR: usize, const H: usize, const ODD: bool, const NR: usize>(
         for b_row in b_rows {
             let col = &a[offset..offset + MR];
             offset += lda;
-            let (a_pairs, a_odd) = col.as_chunks::<2>();
-            let a_pairs: [f64x2; H] = std::array::from_fn(|h| f64x2::new(a_pairs[h]));
-            for ((acc, odd_acc), &b_pair) in pairs.iter_mut().zip(&mut odd).zip(b_row) {
-                for (acc_pair, &a_pair) in acc.iter_mut().zip(&a_pairs) {
-                    // Not mul_add: a fused product would round differently
-                    // on builds with FMA.
-                    *acc_pair += a_pair * b_pair;
+            let (a_quads, rest) = col.as_chunks::<4>();
+            let a_quads: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(a_quads[q]));
+            let a_pair = if PAIR {
+                f64x2::new([rest[0], rest[1]])
+            } else {
+                f64x2::ZERO
+            };
+            let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
+            for (((acc, pair_acc), odd_acc), b) in
+                quads.iter_mut().zip(&mut pairs).zip(&mut odd).zip(b_row)
+            {
+                // A fused multiply-add where the build has FMA, else a
+                // product then a sum: either way one fixed order.
+                for (acc_quad, &a_quad) in acc.iter_mut().zip(&a_quads) {
+                    *acc_quad = a_quad.mul_add(*b, *acc_quad);
+                }
+                let b = b.as_array();
+                if PAIR {
+                    *pair_acc = a_pair.mul_add(f64x2::new([b[0], b[1]]), *pair_acc);
                 }
                 if ODD {
-                    *odd_acc += a_odd[0] * b_pair.to_array()[0];
+                    *odd_acc = mul_add(a_odd, b[0], *odd_acc);
                 }
             }
         }
     }
-    (pairs, odd)
+    (quads, pairs, odd)
 }
 
 /// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] from the packed
 /// `B` block and stores it.
 #[inline(always)]
-fn block_nn_store<const MR: usize, const H: usize, const ODD: bool, const NR: usize>(
+fn block_nn_store<
+    const MR: usize,
+    const Q: usize,
+    const PAIR: bool,
+    const ODD: bool,
+    const NR: usize,
+>(
     c: &mut [f64],
     ldc: usize,
     k: usize,
     alpha: f64,
     a: &[f64],
     lda: usize,
-    packed_b: &[f64x2],
+    packed_b: &[f64x4],
     beta: f64,
     part: Part,
     shape: Shape,
@@ -260,23 +297,23 @@ fn block_nn_store<const MR: usize, const H: usize, const ODD: bool, const NR: us
         Shape::Lower => (0, k.min(i + MR)),
         Shape::Upper => (i.min(k), k),
     };
-    let (pairs, odd) = block_nn::<MR, H, ODD, NR>(a, lda, packed_b, i, p0, p1);
-    let (alpha2, beta2) = (f64x2::splat(alpha), f64x2::splat(beta));
+    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, packed_b, i, p0, p1);
     // Only blocks that cross the diagonal need the per-entry test.
     let masked = part == Part::Lower && i + 1 < j + NR;
     for jj in 0..NR {
         let c_col = &mut c[i + (j + jj) * ldc..][..MR];
         if masked {
-            for ii in 0..MR {
+            for (ii, cij) in c_col.iter_mut().enumerate() {
                 if i + ii < j + jj {
                     continue;
                 }
-                let v = if ii < 2 * H {
-                    pairs[jj][ii / 2].to_array()[ii % 2]
+                let v = if ii < 4 * Q {
+                    quads[jj][ii / 4].as_array()[ii % 4]
+                } else if PAIR && ii < 4 * Q + 2 {
+                    pairs[jj].as_array()[ii - 4 * Q]
                 } else {
                     odd[jj]
                 };
-                let cij = &mut c_col[ii];
                 // beta == 0 must not read C (it may hold garbage such as NaN).
                 *cij = if beta == 0.0 {
                     alpha * v
@@ -286,15 +323,28 @@ fn block_nn_store<const MR: usize, const H: usize, const ODD: bool, const NR: us
             }
             continue;
         }
-        // Row pairs as vectors (the same operations as the scalar path).
-        let (c_pairs, c_odd) = c_col.as_chunks_mut::<2>();
-        for (c_pair, &v) in c_pairs.iter_mut().zip(&pairs[jj]) {
-            *c_pair = if beta == 0.0 {
-                alpha2 * v
+        // Lanes as vectors (the same operations as the scalar path).
+        let (c_quads, rest) = c_col.as_chunks_mut::<4>();
+        let (alpha4, beta4) = (f64x4::splat(alpha), f64x4::splat(beta));
+        for (c_quad, &v) in c_quads.iter_mut().zip(&quads[jj]) {
+            *c_quad = if beta == 0.0 {
+                alpha4 * v
             } else {
-                beta2 * f64x2::new(*c_pair) + alpha2 * v
+                beta4 * f64x4::new(*c_quad) + alpha4 * v
             }
             .to_array();
+        }
+        let (c_pair, c_odd) = rest.split_at_mut(2 * usize::from(PAIR));
+        if PAIR {
+            let (alpha2, beta2) = (f64x2::splat(alpha), f64x2::splat(beta));
+            let v = pairs[jj];
+            let old = f64x2::new([c_pair[0], c_pair[1]]);
+            let new = if beta == 0.0 {
+                alpha2 * v
+            } else {
+                beta2 * old + alpha2 * v
+            };
+            c_pair.copy_from_slice(new.as_array());
         }
         if ODD {
             let cij = &mut c_odd[0];
@@ -308,7 +358,8 @@ fn block_nn_store<const MR: usize, const H: usize, const ODD: bool, const NR: us
 }
 
 /// One column block (`NR` columns from `j`) of [`gemm_nn`]: packs the block
-/// of `B` once, each entry duplicated into a pair, then runs the row blocks.
+/// of `B` once, each entry broadcast into a four-lane vector, then runs the
+/// row blocks.
 fn column_block_nn<const NR: usize>(
     c: &mut [f64],
     ldc: usize,
@@ -323,14 +374,14 @@ fn column_block_nn<const NR: usize>(
     part: Part,
     shape: Shape,
     j: usize,
-    scratch: &mut [f64x2],
+    scratch: &mut [f64x4],
 ) {
     let packed_b = &mut scratch[..NR * k];
     // Exact-length column views, so the packing loop has no bounds checks.
     let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb..][..k]);
     for (p, row) in packed_b.chunks_exact_mut(NR).enumerate() {
         for (dst, b_col) in row.iter_mut().zip(&b_cols) {
-            *dst = f64x2::splat(b_col[p]);
+            *dst = f64x4::splat(b_col[p]);
         }
     }
     let packed_b = &*packed_b;
@@ -341,29 +392,45 @@ fn column_block_nn<const NR: usize>(
     };
     while i + BLOCK_ROWS <= m {
         if i + BLOCK_ROWS + 1 == m {
-            // One row left over: a 5-row last block instead of a 1-row one,
+            // One row left over: a taller last block instead of a 1-row one,
             // whose loop would pay the loads and overhead of a full block.
-            block_nn_store::<{ BLOCK_ROWS + 1 }, { BLOCK_ROWS / 2 }, true, NR>(
+            block_nn_store::<{ BLOCK_ROWS + 1 }, BLOCK_QUADS, false, true, NR>(
                 c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
             );
             return;
         }
-        block_nn_store::<BLOCK_ROWS, { BLOCK_ROWS / 2 }, false, NR>(
+        block_nn_store::<BLOCK_ROWS, BLOCK_QUADS, false, false, NR>(
             c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
         );
         i += BLOCK_ROWS;
     }
-    match m.saturating_sub(i) {
+    // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.
+    match m - i {
         0 => {}
-        1 => block_nn_store::<1, 0, true, NR>(
+        1 => block_nn_store::<1, 0, false, true, NR>(
             c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
         ),
-        2 => block_nn_store::<2, 1, false, NR>(
+        2 => block_nn_store::<2, 0, true, false, NR>(
             c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
         ),
-        _ => block_nn_store::<3, 1, true, NR>(
+        3 => block_nn_store::<3, 0, true, true, NR>(
             c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
         ),
+        4 => block_nn_store::<4, 1, false, false, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        ),
+        5 => block_nn_store::<5, 1, false, true, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        ),
+        6 => block_nn_store::<6, 1, true, false, NR>(
+            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+        ),
+        rows => {
+            debug_assert_eq!(rows, 7, "fewer than BLOCK_ROWS rows are left");
+            block_nn_store::<7, 1, true, true, NR>(
+                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+            )
+        }
     }
 }
 
@@ -404,7 +471,7 @@ fn gemm_nn_small(
             if p0 < p1 {
                 let a_row = a[i + p0 * lda..].iter().step_by(lda);
                 for (a_ip, b_pj) in a_row.zip(&b[p0 + j * ldb..p1 + j * ldb]) {
-                    v += a_ip * b_pj;
+                    v = mul_add(*a_ip, *b_pj, v);
                 }
             }
             let cij = &mut c[i + j * ldc];
@@ -443,7 +510,7 @@ pub(crate) fn gemm_nn(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x2],
+    scratch: &mut [f64x4],
 ) {
     debug_assert!(lda >= m && ldb >= k && ldc >= m);
     debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
@@ -476,7 +543,7 @@ fn gemm_nn_blocked(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x2],
+    scratch: &mut [f64x4],
 ) {
     let mut j = 0;
     while j + BLOCK_COLS <= n {
@@ -506,11 +573,17 @@ fn gemm_nn_blocked(
     }
 }
 
-/// Whether the backward pass's sizes are so small (a unicycle's 3 states
+/// Sizes below which the backward pass is so small (a unicycle's 3 states
 /// and 2 inputs) that [`gemm_tn`]'s dot products beat transposing for
 /// [`gemm_nn`]: the blocked kernel only pays off from a few blocks on.
+/// Fixed, not tied to the block height, so the path does not depend on the
+/// build's vector width.
+const SMALL_SIZE: usize = 8;
+
+/// Whether [`gemm_tn`] or [`gemm_nn`] on a transpose serves the backward
+/// pass (see [`SMALL_SIZE`]).
 pub(crate) const fn is_small(ndx: usize, nu: usize) -> bool {
-    ndx < 2 * BLOCK_ROWS && nu < 2 * BLOCK_ROWS
+    ndx < SMALL_SIZE && nu < SMALL_SIZE
 }
 
 /// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
@@ -530,7 +603,7 @@ pub(crate) fn gemm_tn_via_transpose(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x2],
+    scratch: &mut [f64x4],
 ) {
     if small {
         gemm_tn(c, m, n, k, alpha, a, b, beta, part);
@@ -569,17 +642,65 @@ pub(crate) fn all_finite(v: &[f64]) -> bool {
     !(acc.iter().any(|a| a.is_nan()) || t.is_nan())
 }
 
-/// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`).
+/// The dot products of `R` equally long columns with `x`, sharing the loads
+/// of `x` and running `R` independent chains (one dot product at a time is
+/// bound by the latency of its single chain). Each is summed in four lanes
+/// (lane `l` over `p ≡ l mod 4`, `p` increasing, by [`mul_add`]'s
+/// arithmetic), then `(l0 + l1) + (l2 + l3) + tail`: the same bits for any
+/// `R`.
+#[inline(always)]
+fn dots<const R: usize>(cols: [&[f64]; R], x: &[f64]) -> [f64; R] {
+    let (x_quads, x_tail) = x.as_chunks::<4>();
+    let col_quads: [&[[f64; 4]]; R] = std::array::from_fn(|r| {
+        assert_eq!(cols[r].len(), x.len(), "columns as long as x");
+        cols[r].as_chunks::<4>().0
+    });
+    let mut acc = [f64x4::ZERO; R];
+    for (p, &x_quad) in x_quads.iter().enumerate() {
+        let x_quad = f64x4::new(x_quad);
+        for (acc_r, col) in acc.iter_mut().zip(&col_quads) {
+            *acc_r = f64x4::new(col[p]).mul_add(x_quad, *acc_r);
+        }
+    }
+    let tail_start = 4 * x_quads.len();
+    std::array::from_fn(|r| {
+        let mut tail = 0.0;
+        for (a, b) in cols[r][tail_start..].iter().zip(x_tail) {
+            tail = mul_add(*a, *b, tail);
+        }
+        let l = acc[r].as_array();
+        (l[0] + l[1]) + (l[2] + l[3]) + tail
+    })
+}
+
+/// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`): four columns'
+/// dot products at a time (see [`dots`]).
 #[inline]
 pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
     let k = x.len();
-    for (i, yi) in y.iter_mut().enumerate() {
-        let v = dot(&a[i * k..(i + 1) * k], x);
+    let store = |yi: &mut f64, v: f64| {
+        // beta == 0 must not read y (it may hold garbage such as NaN).
         *yi = if beta == 0.0 {
             alpha * v
         } else {
             beta * *yi + alpha * v
         };
+    };
+    if k == 0 {
+        y.iter_mut().for_each(|yi| store(yi, 0.0));
+        return;
+    }
+    let a = &a[..k * y.len()];
+    let (y_quads, y_rest) = y.as_chunks_mut::<4>();
+    let (a_quads, a_rest) = a.split_at(4 * k * y_quads.len());
+    for (ys, cols) in y_quads.iter_mut().zip(a_quads.chunks_exact(4 * k)) {
+        let d = dots::<4>(std::array::from_fn(|r| &cols[r * k..(r + 1) * k]), x);
+        for (yi, v) in ys.iter_mut().zip(d) {
+            store(yi, v);
+        }
+    }
+    for (yi, col) in y_rest.iter_mut().zip(a_rest.chunks_exact(k)) {
+        store(yi, dots::<1>([col], x)[0]);
     }
 }
 
@@ -916,8 +1037,9 @@ mod tests {
 
     #[test]
     fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
-        // Sizes cover every row and column remainder (0…3 and the 5-wide
-        // last blocks), the solver's 25/27 and a k shorter than a block.
+        // Sizes cover every row remainder of either block height (0…7 and
+        // the taller last blocks), every column remainder, the solver's
+        // 25/27 and a k shorter than a block.
         let sizes = [
             (1, 1, 1),
             (2, 3, 2),
@@ -934,8 +1056,13 @@ mod tests {
             (9, 1, 9),
             (3, 30, 3),
             (13, 13, 13),
+            (12, 5, 7),
+            (20, 11, 6),
+            (15, 4, 10),
+            (17, 9, 12),
+            (14, 6, 5),
         ];
-        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(60)];
+        let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(60)];
         for &(m, n, k) in &sizes {
             for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
                 let a = shaped(test_matrix(m, k, 0.1), shape);
@@ -970,7 +1097,7 @@ mod tests {
 
     #[test]
     fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
-        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(30)];
+        let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(30)];
         for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
             let a = test_matrix(n, k, 0.2);
             let b = test_matrix(k, n, 0.5);
@@ -1014,7 +1141,7 @@ mod tests {
         let b_big = test_matrix(8, n, 0.6);
         let mut c_big = test_matrix(11, n, 0.9);
         let c0 = c_big.clone();
-        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(k)];
+        let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
         gemm_nn(
             &mut c_big.as_mut_slice()[3..],
             11,
@@ -1049,7 +1176,7 @@ mod tests {
         let (m, n, k) = (25, 27, 25);
         let a = test_matrix(m, k, 0.4);
         let b = test_matrix(k, n, 0.8);
-        let mut scratch = vec![f64x2::ZERO; gemm_nn_scratch_len(k)];
+        let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
         let mut run = || {
             let mut c = DMatrix::zeros(m, n);
             gemm_nn(
@@ -1079,12 +1206,13 @@ mod tests {
                 .all(|(x, y)| x.to_bits() == y.to_bits())
         );
         // The summation order is documented: from zero, p increasing (so
-        // the small-size path gives the same bits as the blocked one).
+        // the small-size path gives the same bits as the blocked one), in
+        // the build's one multiply-add.
         for j in 0..n {
             for i in 0..m {
                 let mut v = 0.0;
                 for p in 0..k {
-                    v += a[(i, p)] * b[(p, j)];
+                    v = mul_add(a[(i, p)], b[(p, j)], v);
                 }
                 assert_eq!(first[(i, j)].to_bits(), v.to_bits());
             }
@@ -1142,6 +1270,28 @@ mod tests {
                     .all(|(u, v)| u.to_bits() == v.to_bits())
             );
             assert!((y - (&y0 - &a * &x * 1.5)).amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn gemv_tn_matches_nalgebra_and_sums_every_row_alike() {
+        for &(k, m) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9), (0, 3), (8, 5)] {
+            let a = test_matrix(k, m, 0.3);
+            let x = test_matrix(k, 1, 0.9);
+            let y0 = test_matrix(m, 1, 1.7);
+            let mut y = y0.clone();
+            gemv_tn(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice(), 0.5);
+            assert!((&y - (&y0 * 0.5 - a.transpose() * &x * 1.5)).amax() < 1e-12);
+            // A row computed in a block of four has the bits of the same
+            // row computed alone.
+            for i in 0..m {
+                let alone = dots::<1>([&a.as_slice()[i * k..(i + 1) * k]], x.as_slice())[0];
+                assert_eq!(y[i].to_bits(), (0.5 * y0[i] + -1.5 * alone).to_bits());
+            }
+            // beta = 0 ignores a NaN in y.
+            let mut y = DMatrix::from_element(m, 1, f64::NAN);
+            gemv_tn(y.as_mut_slice(), 1.0, a.as_slice(), x.as_slice(), 0.0);
+            assert!((y - a.transpose() * &x).amax() < 1e-12);
         }
     }
 

@@ -45,7 +45,10 @@
 //! stabilization of complex behaviors through online trajectory
 //! optimization", IROS 2012: a failed factorisation raises it (from 0 to
 //! `regularization_min`, then by `regularization_factor`), a full step
-//! lowers it (to 0 below the minimum), a tiny step raises it.
+//! lowers it (to 0 below the minimum), a tiny step (`α ≤ 0.01`) raises it,
+//! and so does an accepted step whose actual merit decrease is below 25 % of
+//! the predicted one (a trust-region ratio test: the model overrates the
+//! step, so the next one should be more conservative).
 //!
 //! # Forward pass, merit and line search
 //!

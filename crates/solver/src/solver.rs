@@ -19,6 +19,13 @@ use crate::workspace::{KnotEval, KnotWork, Workspace};
 const STEP_LOWERS_REGULARIZATION: f64 = 0.5;
 /// Accepted steps at most this long raise it (the model is poor).
 const STEP_RAISES_REGULARIZATION: f64 = 0.01;
+/// Accepted steps whose actual merit decrease is below this share of the
+/// predicted one raise it too (the trust-region ratio test, Nocedal &
+/// Wright Algorithm 4.1): else a step the model overrates by 20× is cut to
+/// the same short length iteration after iteration (one walk spent 350
+/// iterations at α = 1/64 so). Over 45 walk variants this removed the
+/// failures at no cost in iterations; 0.05 and 0.5 did worse.
+const DECREASE_SHARE_RAISES_REGULARIZATION: f64 = 0.25;
 /// Share of the gap reduction that the merit weight must leave as predicted
 /// merit decrease (Nocedal & Wright, eq. 18.36, ρ).
 const MERIT_WEIGHT_MARGIN: f64 = 0.1;
@@ -1369,7 +1376,9 @@ impl<P: Problem> Solver<P> {
                         if reg < s.regularization_min {
                             reg = 0.0;
                         }
-                    } else if alpha <= STEP_RAISES_REGULARIZATION {
+                    } else if alpha <= STEP_RAISES_REGULARIZATION
+                        || actual < DECREASE_SHARE_RAISES_REGULARIZATION * predicted
+                    {
                         reg = (reg * s.regularization_factor).max(s.regularization_min);
                     }
                 }

@@ -91,7 +91,7 @@ pub(crate) struct Workspace<D> {
     /// `L⁻¹ Q_ux`.
     pub scaled_qux: DMatrix<f64>,
     /// Packing scratch of [`crate::dense::gemm_nn`].
-    pub gemm_scratch: Vec<wide::f64x2>,
+    pub gemm_scratch: Vec<wide::f64x4>,
     /// `(L⁻¹ Q_ux)ᵀ`, the left factor of `YᵀY` as an NN product.
     pub scaled_qux_t: DMatrix<f64>,
     /// `L⁻ᵀ`, the left factor of the feedback `−L⁻ᵀ Y` as an NN product.
@@ -171,7 +171,7 @@ impl<D> Workspace<D> {
             soc_qu: DVector::zeros(nu),
             soc_y: DVector::zeros(nu),
             scaled_qux: DMatrix::zeros(nu, ndx),
-            gemm_scratch: vec![wide::f64x2::ZERO; crate::dense::gemm_nn_scratch_len(ndx.max(nu))],
+            gemm_scratch: vec![wide::f64x4::ZERO; crate::dense::gemm_nn_scratch_len(ndx.max(nu))],
             scaled_qux_t: DMatrix::zeros(ndx, nu),
             quu_factor_inverse_t: DMatrix::zeros(nu, nu),
             quu_factor_reciprocals: DVector::zeros(nu),

@@ -104,8 +104,10 @@
 //!
 //! [`Solver::new`] allocates everything; a solve then allocates nothing on
 //! one thread (a test counts). Linearisation and the initial evaluation run
-//! knot-parallel on a rayon pool when `threads > 1`, with sequential float
-//! reductions, so results are bitwise identical for any thread count. The
+//! knot-parallel when `threads > 1`, in one contiguous share of knots per
+//! thread: the calling thread runs the first, a rayon pool of `threads − 1`
+//! workers the others. Float reductions stay sequential, so results are
+//! bitwise identical for any thread count. The
 //! small dense products use allocation-free kernels (nalgebra's `gemm`
 //! allocates packing buffers for dynamic sizes above 5).
 //!

@@ -5,7 +5,6 @@
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
-use rayon::prelude::*;
 
 use crate::barrier::RelaxedLogBarrier;
 use crate::dense::{self, Part, Shape};
@@ -83,8 +82,10 @@ fn build_pool(threads: usize) -> Result<Option<rayon::ThreadPool>, SolverError> 
     if threads <= 1 {
         return Ok(None);
     }
+    // The calling thread takes one share of the knots (see `for_each_knot`),
+    // so the pool holds the other `threads − 1`.
     rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
+        .num_threads(threads - 1)
         .build()
         .map(Some)
         .map_err(|_| {
@@ -313,19 +314,39 @@ fn linearize_knot<P: Problem>(
 /// Runs `f(knot, work)` for every knot, on the pool when there is one.
 /// Each call touches only its own knot, so the results do not depend on
 /// the thread count.
+///
+/// With a pool, the knots are cut into one contiguous share per thread:
+/// the pool's workers take all shares but the first, which the calling
+/// thread runs itself. So no more threads are runnable than there are
+/// shares: with `install` the caller would sleep while the pool worked and
+/// then wait to be woken on a core its idle, still spinning workers hold
+/// (measured: on two cores the linearisation then took 0.65–3.2 ms where
+/// one thread took 1.2 ms).
 fn for_each_knot<D: Send, F>(pool: Option<&rayon::ThreadPool>, knots: &mut [KnotWork<D>], f: F)
 where
     F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
 {
+    let run = |first: usize, share: &mut [KnotWork<D>]| {
+        for (i, kw) in share.iter_mut().enumerate() {
+            f(first + i, kw);
+        }
+    };
     match pool {
-        None => knots.iter_mut().enumerate().for_each(|(k, kw)| f(k, kw)),
-        Some(pool) => pool.install(|| {
-            knots
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(1)
-                .for_each(|(k, kw)| f(k, kw))
-        }),
+        None => run(0, knots),
+        Some(pool) => {
+            let share = knots.len().div_ceil(pool.current_num_threads() + 1).max(1);
+            let run = &run;
+            pool.in_place_scope(|scope| {
+                let mut shares = knots.chunks_mut(share).enumerate();
+                let own = shares.next();
+                for (c, part) in shares {
+                    scope.spawn(move |_| run(c * share, part));
+                }
+                if let Some((_, part)) = own {
+                    run(0, part);
+                }
+            });
+        }
     }
 }
 

@@ -106,8 +106,10 @@
 //! one thread (a test counts). Linearisation and the initial evaluation run
 //! knot-parallel when `threads > 1`, in one contiguous share of knots per
 //! thread: the calling thread runs the first, a rayon pool of `threads − 1`
-//! workers the others. Float reductions stay sequential, so results are
-//! bitwise identical for any thread count. The
+//! workers the others. Each phase is timed both ways and runs on the
+//! calling thread alone where that is faster (a unicycle's knots take
+//! microseconds, less than waking a worker). Float reductions stay
+//! sequential, so results are bitwise identical for any thread count. The
 //! small dense products use allocation-free kernels (nalgebra's `gemm`
 //! allocates packing buffers for dynamic sizes above 5).
 //!
@@ -129,6 +131,7 @@ pub mod barrier;
 pub mod benchmarks;
 mod dense;
 pub mod observer;
+mod parallel;
 pub mod problem;
 pub mod settings;
 mod solver;

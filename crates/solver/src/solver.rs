@@ -9,8 +9,9 @@ use nalgebra::{DMatrix, DVector};
 use crate::barrier::RelaxedLogBarrier;
 use crate::dense::{self, Part, Shape};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction, Rollout};
+use crate::parallel::{KnotParallelism, Phase};
 use crate::problem::{KnotDerivatives, Problem};
-use crate::settings::{ForwardPass, Settings, SettingsError};
+use crate::settings::{ForwardPass, Settings};
 use crate::status::{SolveReport, SolverError, Status};
 use crate::workspace::{KnotEval, KnotWork, Workspace};
 
@@ -39,7 +40,7 @@ const MERIT_WEIGHT_MARGIN: f64 = 0.1;
 pub struct Solver<P: Problem> {
     settings: Settings,
     ws: Workspace<P::KnotData>,
-    pool: Option<rayon::ThreadPool>,
+    parallel: KnotParallelism,
     report: Option<SolveReport>,
 }
 
@@ -76,25 +77,6 @@ enum BackwardFailure {
     Factorization,
     /// The value function became non-finite at this knot.
     NonFinite(usize),
-}
-
-fn build_pool(threads: usize) -> Result<Option<rayon::ThreadPool>, SolverError> {
-    if threads <= 1 {
-        return Ok(None);
-    }
-    // The calling thread takes one share of the knots (see `for_each_knot`),
-    // so the pool holds the other `threads − 1`.
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads - 1)
-        .build()
-        .map(Some)
-        .map_err(|_| {
-            SolverError::InvalidSettings(SettingsError {
-                field: "threads",
-                value: threads as f64,
-                requirement: "a number of threads the system can start",
-            })
-        })
 }
 
 fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> {
@@ -311,45 +293,6 @@ fn linearize_knot<P: Problem>(
     derivatives_finite(&kw.derivs, terminal)
 }
 
-/// Runs `f(knot, work)` for every knot, on the pool when there is one.
-/// Each call touches only its own knot, so the results do not depend on
-/// the thread count.
-///
-/// With a pool, the knots are cut into one contiguous share per thread:
-/// the pool's workers take all shares but the first, which the calling
-/// thread runs itself. So no more threads are runnable than there are
-/// shares: with `install` the caller would sleep while the pool worked and
-/// then wait to be woken on a core its idle, still spinning workers hold
-/// (measured: on two cores the linearisation then took 0.65–3.2 ms where
-/// one thread took 1.2 ms).
-fn for_each_knot<D: Send, F>(pool: Option<&rayon::ThreadPool>, knots: &mut [KnotWork<D>], f: F)
-where
-    F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
-{
-    let run = |first: usize, share: &mut [KnotWork<D>]| {
-        for (i, kw) in share.iter_mut().enumerate() {
-            f(first + i, kw);
-        }
-    };
-    match pool {
-        None => run(0, knots),
-        Some(pool) => {
-            let share = knots.len().div_ceil(pool.current_num_threads() + 1).max(1);
-            let run = &run;
-            pool.in_place_scope(|scope| {
-                let mut shares = knots.chunks_mut(share).enumerate();
-                let own = shares.next();
-                for (c, part) in shares {
-                    scope.spawn(move |_| run(c * share, part));
-                }
-                if let Some((_, part)) = own {
-                    run(0, part);
-                }
-            });
-        }
-    }
-}
-
 fn seconds_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64()
 }
@@ -361,11 +304,11 @@ impl<P: Problem> Solver<P> {
     pub fn new(problem: &P, settings: Settings) -> Result<Self, SolverError> {
         settings.validate()?;
         check_problem(problem)?;
-        let pool = build_pool(settings.threads)?;
+        let parallel = KnotParallelism::new(settings.threads)?;
         Ok(Self {
             settings,
             ws: Workspace::new(problem),
-            pool,
+            parallel,
             report: None,
         })
     }
@@ -380,7 +323,7 @@ impl<P: Problem> Solver<P> {
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SolverError> {
         settings.validate()?;
         if settings.threads != self.settings.threads {
-            self.pool = build_pool(settings.threads)?;
+            self.parallel = KnotParallelism::new(settings.threads)?;
         }
         self.settings = settings;
         Ok(())
@@ -529,10 +472,11 @@ impl<P: Problem> Solver<P> {
         let n = ws.horizon;
         let states = &ws.states;
         let inputs = &ws.inputs;
-        for_each_knot(self.pool.as_ref(), &mut ws.knots, |k, kw| {
-            let u = &inputs[k.min(n - 1)];
-            kw.eval = evaluate_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
-        });
+        self.parallel
+            .for_each_knot(Phase::Evaluate, &mut ws.knots, |k, kw| {
+                let u = &inputs[k.min(n - 1)];
+                kw.eval = evaluate_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
+            });
         let mut e = Evaluation {
             task_cost: 0.0,
             barrier_cost: 0.0,
@@ -574,10 +518,12 @@ impl<P: Problem> Solver<P> {
         let n = ws.horizon;
         let states = &ws.states;
         let inputs = &ws.inputs;
-        for_each_knot(self.pool.as_ref(), &mut ws.knots, |k, kw| {
-            let u = &inputs[k.min(n - 1)];
-            kw.eval.finite = linearize_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
-        });
+        self.parallel
+            .for_each_knot(Phase::Linearize, &mut ws.knots, |k, kw| {
+                let u = &inputs[k.min(n - 1)];
+                kw.eval.finite =
+                    linearize_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
+            });
         match ws.knots.iter().position(|kw| !kw.eval.finite) {
             Some(k) => Err(k),
             None => Ok(()),

@@ -390,46 +390,36 @@ fn column_block_nn<const NR: usize>(
         Part::Full => 0,
         Part::Lower => j - j % BLOCK_ROWS,
     };
+    // One block of MR = 4·Q + 2·PAIR + ODD rows at the current i.
+    macro_rules! block {
+        ($mr:expr, $q:expr, $pair:expr, $odd:expr) => {
+            block_nn_store::<{ $mr }, { $q }, $pair, $odd, NR>(
+                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+            )
+        };
+    }
     while i + BLOCK_ROWS <= m {
         if i + BLOCK_ROWS + 1 == m {
             // One row left over: a taller last block instead of a 1-row one,
             // whose loop would pay the loads and overhead of a full block.
-            block_nn_store::<{ BLOCK_ROWS + 1 }, BLOCK_QUADS, false, true, NR>(
-                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-            );
+            block!(BLOCK_ROWS + 1, BLOCK_QUADS, false, true);
             return;
         }
-        block_nn_store::<BLOCK_ROWS, BLOCK_QUADS, false, false, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        );
+        block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
         i += BLOCK_ROWS;
     }
     // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.
     match m - i {
         0 => {}
-        1 => block_nn_store::<1, 0, false, true, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        ),
-        2 => block_nn_store::<2, 0, true, false, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        ),
-        3 => block_nn_store::<3, 0, true, true, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        ),
-        4 => block_nn_store::<4, 1, false, false, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        ),
-        5 => block_nn_store::<5, 1, false, true, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        ),
-        6 => block_nn_store::<6, 1, true, false, NR>(
-            c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-        ),
+        1 => block!(1, 0, false, true),
+        2 => block!(2, 0, true, false),
+        3 => block!(3, 0, true, true),
+        4 => block!(4, 1, false, false),
+        5 => block!(5, 1, false, true),
+        6 => block!(6, 1, true, false),
         rows => {
             debug_assert_eq!(rows, 7, "fewer than BLOCK_ROWS rows are left");
-            block_nn_store::<7, 1, true, true, NR>(
-                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
-            )
+            block!(7, 1, true, true)
         }
     }
 }

@@ -1,19 +1,34 @@
-"""Times Crocoddyl's FDDP on the two benchmark problems, for a side-by-side
-comparison with `sbcd bench` on the same machine (one thread).
+"""Times Crocoddyl's FDDP on the two benchmark problems, side by side with
+`sbcd bench` on the same machine (one thread), in alternating rounds.
 
     pip install crocoddyl==3.2.1
-    python3 benches/crocoddyl_side_by_side.py
+    cargo build --release -p sbcd-cli
+    python3 benches/crocoddyl_side_by_side.py [--rounds R] [--sbcd PATH ...]
 
-Prints the median solve time of 30 solves and Crocoddyl's iteration count.
+Each round times, per problem, 30 Crocoddyl solves (10 at N = 384) and then
+the same number of solves of each given `sbcd` binary (default
+target/release/sbcd; give a second one, e.g. a baseline x86-64 build made
+with `RUSTFLAGS= cargo build --release`, to compare builds). A round's
+figure is the median solve; the ratio is ours over Crocoddyl's in the same
+round, and the summary gives the median and range of the rounds' ratios,
+which a busy machine shifts much less than the absolute times.
+
 Crocoddyl reports 1 iteration for the LQR but runs two backward passes (the
 second one confirms convergence), which `sbcd` counts as 2 iterations: the
-per-iteration figure to compare with `sbcd bench` is the solve time / 2.
+LQR figures are per backward pass (a solve over two); the unicycle's are per
+solve.
 """
 
+import argparse
+import os
+import statistics
+import subprocess
 import time
 
 import numpy as np
 import crocoddyl
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def lqr(nx, nu, horizon):
@@ -33,7 +48,8 @@ def unicycle(horizon):
     return problem, [x0] * (horizon + 1), [np.zeros(2)] * horizon
 
 
-def bench(name, make, repeats=30):
+def crocoddyl_ms(make, repeats):
+    """Median solve time in ms, iterations, cost."""
     problem, xs, us = make()
     times = []
     for _ in range(repeats):
@@ -41,14 +57,56 @@ def bench(name, make, repeats=30):
         start = time.perf_counter()
         solver.solve(xs, us, 100, False)
         times.append(time.perf_counter() - start)
-    times.sort()
-    median = times[len(times) // 2]
-    print(f"{name}: {solver.iter} iterations, J = {solver.cost:.7f}, "
-          f"median solve {median * 1e3:.4f} ms")
+    return statistics.median(times) * 1e3, solver.iter, solver.cost
+
+
+def sbcd_ms(binary, problem, horizon, repeats):
+    """Median time per iteration in ms and iterations, from `sbcd bench`."""
+    out = subprocess.run(
+        [binary, "bench", "--problem", problem, "--horizon", str(horizon),
+         "--repeats", str(repeats)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, check=True)
+    row = out.stdout.strip().splitlines()[-1].split()
+    return float(row[5]), int(row[3])
+
+
+CASES = [
+    ("lqr(25, 27) N = 24", "lqr", 24, lambda: lqr(25, 27, 24), 30),
+    ("lqr(25, 27) N = 100", "lqr", 100, lambda: lqr(25, 27, 100), 30),
+    ("lqr(25, 27) N = 384", "lqr", 384, lambda: lqr(25, 27, 384), 10),
+    ("unicycle N = 200", "unicycle", 200, lambda: unicycle(200), 30),
+]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=10)
+    parser.add_argument("--sbcd", nargs="*",
+                        default=[os.path.join(ROOT, "target", "release", "sbcd")])
+    args = parser.parse_args()
+    figures = {}
+    for _ in range(args.rounds):
+        for name, problem, horizon, make, repeats in CASES:
+            croc, iterations, cost = crocoddyl_ms(make, repeats)
+            # Per backward pass for the LQR, per solve for the unicycle.
+            croc = croc / 2 if problem == "lqr" else croc
+            row = figures.setdefault(name, {"crocoddyl": [], "cost": cost,
+                                            "iterations": iterations})
+            row["crocoddyl"].append(croc)
+            for binary in args.sbcd:
+                per_iteration, ours_iterations = sbcd_ms(binary, problem, horizon, repeats)
+                ours = per_iteration if problem == "lqr" else per_iteration * ours_iterations
+                row.setdefault(binary, []).append(ours)
+    for name, row in figures.items():
+        croc = row["crocoddyl"]
+        print(f"{name}: Crocoddyl {statistics.median(croc):.3f} ms "
+              f"({row['iterations']} iterations, J = {row['cost']:.7f})")
+        for binary in args.sbcd:
+            ours = row[binary]
+            ratios = [o / c for o, c in zip(ours, croc)]
+            print(f"  {binary}: {statistics.median(ours):.3f} ms, ratio "
+                  f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})")
 
 
 if __name__ == "__main__":
-    bench("lqr(25, 27) N = 24", lambda: lqr(25, 27, 24))
-    bench("lqr(25, 27) N = 100", lambda: lqr(25, 27, 100))
-    bench("lqr(25, 27) N = 384", lambda: lqr(25, 27, 384))
-    bench("unicycle N = 200", lambda: unicycle(200))
+    main()

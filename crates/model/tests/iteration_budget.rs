@@ -1,9 +1,10 @@
 //! Guards: the seed's tasks converge within an iteration budget from their
 //! reference guesses with the problem's own settings. When this was written
 //! the walk took 218 iterations (1436 before the solver's second-order
-//! corrections) and the still task 50 (86); the budgets leave room for the
-//! path changes that a different summation order brings, not for losing the
-//! corrections.
+//! corrections) and the still task 50 (86); with fused multiply-adds and the
+//! ratio test that raises the regularisation, 247 and 42. The budgets leave
+//! room for the path changes that a different rounding brings, not for
+//! losing the corrections.
 
 mod common;
 

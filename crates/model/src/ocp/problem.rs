@@ -350,7 +350,7 @@ impl SbcdProblem {
     /// error is then what rejects steps (the balance `λ² (p_z − r_z) ≈ g`
     /// of a long stance is bilinear, and `sinh(λ̄τ)/λ̄` multiplies its
     /// error), which the solver's second-order corrections repair: the
-    /// seed's walk takes about 220 iterations with them and 1440 without.
+    /// seed's walk takes about 250 iterations with them and 1440 without.
     /// Gauss-Newton still converges only linearly here (the optimum trades
     /// stiffness against CMP offsets along that curved set), hence the
     /// generous cap.

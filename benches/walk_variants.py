@@ -46,8 +46,10 @@ def main():
                         [sbcd, "solve", path, "--max-iter", "1500",
                          "--out", os.path.join(tmp, "solution.json"), "--force"],
                         capture_output=True, text=True)
-                    last = run.stderr.strip().splitlines()[-1]
-                    match = re.search(r": (\w+) after (\d+) iterations", last)
+                    lines = run.stderr.strip().splitlines()
+                    match = re.search(r": (\w+) after (\d+) iterations", lines[-1] if lines else "")
+                    if match is None:
+                        sys.exit(f"{name}: sbcd exited with {run.returncode}: {run.stderr.strip()}")
                     status, iterations = match.group(1), int(match.group(2))
                     print(f"{name}: {status}, {iterations} iterations", flush=True)
                     counts.append(iterations)

@@ -18,11 +18,12 @@
 //! baseline x86-64 and AVX/FMA when the build enables them (the workspace's
 //! `.cargo/config.toml` builds for the host CPU): safe scalar code leaves
 //! the lane assignment to the compiler's vectoriser, which scrambled the
-//! outer-product blocks into shuffles. Every kernel computes in a fixed
-//! order (each entry summed from zero with `p` increasing; in [`gemm_nn`]
-//! by fused multiply-adds where the build has FMA, on every path): results
-//! are bitwise reproducible within a build and do not depend on the block
-//! path taken.
+//! outer-product blocks into shuffles. Every kernel computes in an order
+//! fixed by the sizes alone, so results are bitwise reproducible within a
+//! build. [`gemm_nn`] sums each entry from zero with `p` increasing, by
+//! fused multiply-adds where the build has FMA, on every block path, so its
+//! results do not depend on the path taken; [`gemm_tn`]'s 2 × 2 blocks and
+//! its leftover rows sum their lanes in different orders.
 
 use wide::{f64x2, f64x4};
 

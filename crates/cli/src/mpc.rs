@@ -68,6 +68,8 @@ fn parse_push(text: &str) -> Result<PushArg, String> {
 /// The `--tail` choices ([`TailGuess`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum TailArg {
+    /// The plan one gait period earlier, moved along by the stride.
+    Periodic,
     /// States rolled out through the model with the reference inputs.
     Rollout,
     /// Reference states (time made consistent).
@@ -181,6 +183,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         threads: args.threads,
         decrease_tolerance: args.decrease_tolerance,
         tail: match args.tail {
+            TailArg::Periodic => TailGuess::Periodic,
             TailArg::Rollout => TailGuess::Rollout,
             TailArg::Reference => TailGuess::Reference,
         },

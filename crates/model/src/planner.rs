@@ -83,6 +83,20 @@ pub struct PlannerSettings {
 /// The warm start of the intervals a shift appends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TailGuess {
+    /// The plan one gait period earlier ([`UnboundedReference::period`]
+    /// intervals), states and inputs moved along by the reference's change
+    /// over that period (the stride), the time made consistent with the
+    /// plan: `x_k = x_{k−P} ⊕ (x_k^ref ⊖ x_{k−P}^ref)`,
+    /// `u_{k−1} = u_{k−1−P} + (u_{k−1}^ref − u_{k−1−P}^ref)`. This covers the
+    /// appended knots and the last `P − 1` kept ones, which carry the old
+    /// horizon's end effects (its terminal CoM lags the gait by centimetres,
+    /// and a periodic input appended to that state leaves a gap of metres
+    /// per second after a 1 s stance). A steady gait's optimum is nearly
+    /// periodic, so the tail starts close to it where the reference inputs
+    /// (no CMP offsets) start far away. Knots closer than a period to `x_0`
+    /// fall back to [`TailGuess::Reference`]. A replan inside an interval
+    /// (nothing dropped) keeps the plan as it is.
+    Periodic,
     /// Reference inputs and states, with the time made consistent with the
     /// plan (the solver closes the remaining gaps). The default: the model
     /// is open-loop unstable (`cosh(λ̄τ)` ≈ 20 over a 1 s stance), so a
@@ -448,9 +462,36 @@ impl Planner {
         self.guess_states[0]
             .as_mut_slice()
             .copy_from_slice(measured_state);
+        // Periodic tail: the last `period − 1` kept knots carry the old
+        // horizon's end effects, so they are rebuilt along with the new ones.
+        let period = self.reference.period();
+        let periodic_from = if self.settings.tail == TailGuess::Periodic && count > 0 {
+            kept.saturating_sub(period - 1) + 1
+        } else {
+            usize::MAX
+        };
         for k in 1..=horizon {
-            if k <= kept {
+            let periodic = kept > 0 && k >= periodic_from && k > period;
+            if k <= kept && !periodic {
                 self.guess_states[k].copy_from(&plan_states[k + count]);
+            } else if periodic {
+                // The plan one gait period earlier, moved along by the
+                // reference's stride: x_k = x_{k−P} ⊕ (x_k^ref ⊖ x_{k−P}^ref),
+                // u_{k−1} = u_{k−1−P} + (u_{k−1}^ref − u_{k−1−P}^ref).
+                self.problem.difference(
+                    &d.reference_states[k - period],
+                    &d.reference_states[k],
+                    &mut self.tangent,
+                );
+                let (done, rest) = self.guess_states.split_at_mut(k);
+                self.problem
+                    .integrate(&done[k - period], &self.tangent, &mut rest[0]);
+                let (earlier, later) = self.guess_inputs.split_at_mut(k - 1);
+                let u = &mut later[0];
+                u.copy_from(&earlier[k - 1 - period]);
+                u.axpy(1.0, &d.reference_inputs[k - 1], 1.0);
+                u.axpy(-1.0, &d.reference_inputs[k - 1 - period], 1.0);
+                rest[0][point::TIME] = done[k - 1][point::TIME] + u[input::DURATION];
             } else if kept > 0 && self.settings.tail == TailGuess::Rollout {
                 let (done, rest) = self.guess_states.split_at_mut(k);
                 self.problem.step(

@@ -405,6 +405,17 @@ impl UnboundedReference {
         Layout::new(self.n_ends())
     }
 
+    /// Number of intervals after which the contact pattern repeats: 1 for
+    /// the still gait, 4 for the walk (double support, right stance, double
+    /// support, left stance). Interval `j + period` is interval `j` moved
+    /// along by the gait's stride.
+    pub fn period(&self) -> usize {
+        match self.gait {
+            UnboundedGait::Still { .. } => 1,
+            UnboundedGait::Walk { .. } => 4,
+        }
+    }
+
     /// Reference phase duration `τ^ref` (s).
     pub fn phase_duration(&self) -> f64 {
         self.phase_duration

@@ -98,6 +98,14 @@ struct BenchResult {
     linearize_s: f64,
     backward_s: f64,
     forward_s: f64,
+    /// Backward passes per iteration (regularisation retries included).
+    backward_passes_per_iteration: f64,
+    /// Line-search trial points per iteration (corrections included).
+    trials_per_iteration: f64,
+    /// Backward time per backward pass: the Riccati recursion's cost alone.
+    backward_per_pass_s: f64,
+    /// Forward time per trial point: one evaluation of every knot.
+    forward_per_trial_s: f64,
     allocations_per_iteration: f64,
 }
 
@@ -125,6 +133,7 @@ fn measure<P: Problem>(
         .solve(problem, &states, &inputs, &mut NoObserver)
         .map_err(bad)?;
     let mut per_iteration = [(); 4].map(|_| Vec::with_capacity(repeats));
+    let mut per_unit = [(); 4].map(|_| Vec::with_capacity(repeats));
     let mut solve_times = Vec::with_capacity(repeats);
     let (mut allocations, mut iterations) = (0usize, 0usize);
     let mut last = None;
@@ -141,11 +150,16 @@ fn measure<P: Problem>(
         per_iteration[1].push(report.times.linearize_s / n);
         per_iteration[2].push(report.times.backward_s / n);
         per_iteration[3].push(report.times.forward_s / n);
+        per_unit[0].push(report.backward_passes as f64 / n);
+        per_unit[1].push(report.trials as f64 / n);
+        per_unit[2].push(report.times.backward_s / report.backward_passes.max(1) as f64);
+        per_unit[3].push(report.times.forward_s / report.trials.max(1) as f64);
         solve_times.push(report.solve_time_s);
         last = Some(report);
     }
     let last = last.expect("at least one repeat");
     let [mut total, mut linearize, mut backward, mut forward] = per_iteration;
+    let [mut passes, mut trials, mut per_pass, mut per_trial] = per_unit;
     Ok(BenchResult {
         problem: name,
         horizon: problem.horizon(),
@@ -158,6 +172,10 @@ fn measure<P: Problem>(
         linearize_s: median(&mut linearize),
         backward_s: median(&mut backward),
         forward_s: median(&mut forward),
+        backward_passes_per_iteration: median(&mut passes),
+        trials_per_iteration: median(&mut trials),
+        backward_per_pass_s: median(&mut per_pass),
+        forward_per_trial_s: median(&mut per_trial),
         allocations_per_iteration: allocations as f64 / iterations.max(1) as f64,
     })
 }
@@ -253,7 +271,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
         ],
     };
     eprintln!(
-        "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9}",
+        "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9} {:>8} {:>13} {:>14}",
         "problem",
         "N",
         "T",
@@ -263,7 +281,10 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
         "lin [ms]",
         "bwd [ms]",
         "fwd [ms]",
-        "alloc/it"
+        "alloc/it",
+        "trials",
+        "bwd/pass [ms]",
+        "fwd/trial [ms]"
     );
     let mut results = Vec::new();
     // Thread counts outermost, fewest first: the allocation counter is
@@ -282,7 +303,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
             for &horizon in &horizons {
                 let r = bench_one(which, horizon, threads, &args)?;
                 eprintln!(
-                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9.2}",
+                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9.2} {:>8.2} {:>13.4} {:>14.4}",
                     r.problem,
                     r.horizon,
                     r.threads,
@@ -292,7 +313,10 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
                     r.linearize_s * 1e3,
                     r.backward_s * 1e3,
                     r.forward_s * 1e3,
-                    r.allocations_per_iteration
+                    r.allocations_per_iteration,
+                    r.trials_per_iteration,
+                    r.backward_per_pass_s * 1e3,
+                    r.forward_per_trial_s * 1e3
                 );
                 results.push(r);
             }

@@ -61,6 +61,10 @@ fn bench_reports_every_configuration() {
             "linearize_s",
             "backward_s",
             "forward_s",
+            "backward_passes_per_iteration",
+            "trials_per_iteration",
+            "backward_per_pass_s",
+            "forward_per_trial_s",
             "allocations_per_iteration",
         ] {
             assert!(!r[key].is_null(), "{key} missing in {r}");

@@ -440,6 +440,8 @@ fn write_iteration_json(w: &mut JsonWriter, info: &IterationInfo) {
     ];
     w.begin_object();
     w.field_uint("iteration", info.iteration as u64);
+    w.field_uint("backward_passes", info.backward_passes as u64);
+    w.field_uint("trials", info.trials as u64);
     for (name, value) in figures {
         if value.is_finite() {
             w.field_num(name, value);

@@ -44,6 +44,11 @@ pub struct IterationInfo {
     pub barrier_weight: f64,
     /// Infinity norm of the feedforward input step (a stationarity measure).
     pub feedforward_norm: f64,
+    /// Backward passes run, one plus a retry per failed factorisation.
+    pub backward_passes: usize,
+    /// Trial points the line search evaluated, second-order corrections
+    /// included (each one evaluates every knot).
+    pub trials: usize,
     /// Wall-clock split of the iteration.
     pub times: IterationTimes,
 }

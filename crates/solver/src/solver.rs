@@ -42,6 +42,33 @@ pub struct Solver<P: Problem> {
     ws: Workspace<P::KnotData>,
     parallel: KnotParallelism,
     report: Option<SolveReport>,
+    work: WorkCounts,
+}
+
+/// Backward passes and trial points of the current solve, and their values
+/// when the current iteration began.
+#[derive(Clone, Copy, Debug, Default)]
+struct WorkCounts {
+    backward_passes: usize,
+    trials: usize,
+    backward_passes_before: usize,
+    trials_before: usize,
+}
+
+impl WorkCounts {
+    fn begin_iteration(&mut self) {
+        self.backward_passes_before = self.backward_passes;
+        self.trials_before = self.trials;
+    }
+
+    /// `info` with this iteration's counts.
+    fn fill(&self, info: &IterationInfo) -> IterationInfo {
+        IterationInfo {
+            backward_passes: self.backward_passes - self.backward_passes_before,
+            trials: self.trials - self.trials_before,
+            ..*info
+        }
+    }
 }
 
 /// The figures of one evaluated rollout.
@@ -310,6 +337,7 @@ impl<P: Problem> Solver<P> {
             ws: Workspace::new(problem),
             parallel,
             report: None,
+            work: WorkCounts::default(),
         })
     }
 
@@ -455,7 +483,11 @@ impl<P: Problem> Solver<P> {
         for (dst, src) in self.ws.inputs.iter_mut().zip(inputs) {
             dst.copy_from(src);
         }
-        let report = self.run(problem, observer, start);
+        self.work = WorkCounts::default();
+        let mut report = self.run(problem, observer, start);
+        report.backward_passes = self.work.backward_passes;
+        report.trials = self.work.trials;
+        report.last = self.work.fill(&report.last);
         self.report = Some(report);
         Ok(report)
     }
@@ -532,6 +564,7 @@ impl<P: Problem> Solver<P> {
 
     /// The Riccati recursion with gaps, regularisation `reg` on `Q_uu`.
     fn backward(&mut self, reg: f64) -> Result<(), BackwardFailure> {
+        self.work.backward_passes += 1;
         let ws = &mut self.ws;
         let n = ws.horizon;
         let (ndx, nu) = (ws.ndx, ws.nu);
@@ -869,6 +902,7 @@ impl<P: Problem> Solver<P> {
         barrier: RelaxedLogBarrier,
         weight: f64,
     ) -> Result<Evaluation, ()> {
+        self.work.trials += 1;
         let ws = &mut self.ws;
         let n = ws.horizon;
         let full_step = alpha >= 1.0;
@@ -938,6 +972,7 @@ impl<P: Problem> Solver<P> {
         barrier: RelaxedLogBarrier,
         weight: f64,
     ) -> Result<Evaluation, ()> {
+        self.work.trials += 1;
         let ws = &mut self.ws;
         let n = ws.horizon;
         let mut e = Evaluation {
@@ -1030,7 +1065,7 @@ impl<P: Problem> Solver<P> {
     /// Hands `info` and read access to the current iterate to the observer.
     fn observe(&self, observer: &mut impl Observer, info: &IterationInfo) -> ObserverAction {
         observer.observe(
-            info,
+            &self.work.fill(info),
             Rollout {
                 states: &self.ws.states,
                 inputs: &self.ws.inputs,
@@ -1080,6 +1115,8 @@ impl<P: Problem> Solver<P> {
             barrier_weight: weight,
             solve_time_s: seconds_since(start),
             times: totals,
+            backward_passes: 0,
+            trials: 0,
             last: info,
         };
         let mut current = match eval0 {
@@ -1152,6 +1189,7 @@ impl<P: Problem> Solver<P> {
                 );
             }
             iterations += 1;
+            self.work.begin_iteration();
             let mut times = IterationTimes::default();
 
             if need_linearize {

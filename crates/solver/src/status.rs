@@ -84,6 +84,10 @@ pub struct SolveReport {
     pub solve_time_s: f64,
     /// Time summed over all iterations, split into linearize / backward / forward, seconds.
     pub times: IterationTimes,
+    /// Backward passes over all iterations (regularisation retries included).
+    pub backward_passes: usize,
+    /// Line-search trial points over all iterations (corrections included).
+    pub trials: usize,
     /// Figures of the last iteration reported to the observer.
     pub last: IterationInfo,
 }

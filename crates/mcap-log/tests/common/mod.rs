@@ -150,6 +150,8 @@ pub fn iteration_info(i: usize) -> IterationInfo {
         min_constraint: 0.01,
         barrier_weight: 1.0,
         feedforward_norm: 0.1,
+        backward_passes: 1,
+        trials: if i == 0 { 0 } else { 2 },
         times: IterationTimes {
             linearize_s: 1e-3,
             backward_s: 5e-4,

@@ -359,7 +359,7 @@ impl Problem for Unicycle {
         } else {
             self.terminal_weight * self.terminal_weight
         };
-        out.cost_xx.fill(0.0);
+        out.cost_xx.as_mut_slice().fill(0.0);
         for i in 0..3 {
             out.cost_x[i] = wx * x[i];
             out.cost_xx[(i, i)] = wx;
@@ -371,16 +371,16 @@ impl Problem for Unicycle {
             out.fx.fill_with_identity();
             out.fx[(0, 2)] = -s * u[0] * dt;
             out.fx[(1, 2)] = c * u[0] * dt;
-            out.fu.fill(0.0);
+            out.fu.as_mut_slice().fill(0.0);
             out.fu[(0, 0)] = c * dt;
             out.fu[(1, 0)] = s * dt;
             out.fu[(2, 1)] = dt;
-            out.cost_uu.fill(0.0);
+            out.cost_uu.as_mut_slice().fill(0.0);
             for i in 0..2 {
                 out.cost_u[i] = wu * u[i];
                 out.cost_uu[(i, i)] = wu;
             }
-            out.cost_ux.fill(0.0);
+            out.cost_ux.as_mut_slice().fill(0.0);
         }
     }
 }

@@ -903,10 +903,10 @@ mod tests {
         let mut a = test_matrix(k, m, 0.3);
         let mut b = test_matrix(k, n, 1.1);
         for j in [0, 4, 5, 6, 11, 17, 18, 24] {
-            a.column_mut(j).fill(0.0);
+            a.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
         }
         for j in [1, 2, 3, 9, 20, 26] {
-            b.column_mut(j).fill(0.0);
+            b.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
         }
         let (mut a_cols, mut b_cols) = (Vec::with_capacity(m), Vec::with_capacity(n));
         nonzero_columns(a.as_slice(), k, &mut a_cols);

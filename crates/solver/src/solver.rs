@@ -516,7 +516,7 @@ impl<P: Problem> Solver<P> {
             gap_l1: 0.0,
             min_constraint: f64::INFINITY,
         };
-        ws.gaps[0].fill(0.0);
+        ws.gaps[0].as_mut_slice().fill(0.0);
         for k in 0..=n {
             let kw = &ws.knots[k];
             if !kw.eval.finite {
@@ -794,7 +794,7 @@ impl<P: Problem> Solver<P> {
     fn soc_backward(&mut self) {
         let ws = &mut self.ws;
         let n = ws.horizon;
-        ws.soc_v.fill(0.0);
+        ws.soc_v.as_mut_slice().fill(0.0);
         dense::gemv_acc(
             ws.soc_v.as_mut_slice(),
             1.0,
@@ -807,7 +807,7 @@ impl<P: Problem> Solver<P> {
             dense::gemv_tn(ws.soc_qu.as_mut_slice(), 1.0, d.fu.as_slice(), v, 0.0);
             dense::gemv_tn(ws.soc_qx.as_mut_slice(), 1.0, d.fx.as_slice(), v, 0.0);
             let linv = ws.factor_inverses[k].as_slice();
-            ws.soc_y.fill(0.0);
+            ws.soc_y.as_mut_slice().fill(0.0);
             dense::gemv_acc(ws.soc_y.as_mut_slice(), 1.0, linv, ws.soc_qu.as_slice());
             dense::gemv_tn(
                 ws.soc_feedforward[k].as_mut_slice(),
@@ -833,6 +833,22 @@ impl<P: Problem> Solver<P> {
                 );
             }
         }
+        // The correction's own step through the linearised dynamics, once,
+        // so that each corrected trial only adds it:
+        // δu^s_k = k^s_k + K_k δx^s_k, δx^s_{k+1} = F_x δx^s_k + F_u δu^s_k + r_{k+1}.
+        ws.soc_dx[0].as_mut_slice().fill(0.0);
+        for k in 0..n {
+            let d = &ws.knots[k].derivs;
+            let (done, rest) = ws.soc_dx.split_at_mut(k + 1);
+            let dx = done[k].as_slice();
+            let du = &mut ws.soc_du[k];
+            du.copy_from(&ws.soc_feedforward[k]);
+            dense::gemv_acc(du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
+            let next = &mut rest[0];
+            next.copy_from(&ws.soc_residual[k + 1]);
+            dense::gemv_acc(next.as_mut_slice(), 1.0, d.fx.as_slice(), dx);
+            dense::gemv_acc(next.as_mut_slice(), 1.0, d.fu.as_slice(), du.as_slice());
+        }
     }
 
     /// Adds the excess of the trial's gaps over the linear model's,
@@ -842,7 +858,7 @@ impl<P: Problem> Solver<P> {
         for k in 1..=ws.horizon {
             let r = &mut ws.soc_residual[k];
             if fresh {
-                r.fill(0.0);
+                r.as_mut_slice().fill(0.0);
             }
             r.axpy(1.0, &ws.trial_gaps[k], 1.0);
             r.axpy(alpha - 1.0, &ws.gaps[k], 1.0);
@@ -857,7 +873,7 @@ impl<P: Problem> Solver<P> {
         let mut slope = 0.0;
         let mut curvature = 0.0;
         let mut feedforward_norm: f64 = 0.0;
-        ws.dx.fill(0.0);
+        ws.dx.as_mut_slice().fill(0.0);
         for k in 0..n {
             let d = &ws.knots[k].derivs;
             let dx = ws.dx.as_slice();
@@ -865,12 +881,14 @@ impl<P: Problem> Solver<P> {
             ws.du.copy_from(&ws.feedforward[k]);
             dense::gemv_acc(ws.du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
             feedforward_norm = feedforward_norm.max(ws.feedforward[k].amax());
+            ws.step_dx[k].copy_from(&ws.dx);
+            ws.step_du[k].copy_from(&ws.du);
             let du = ws.du.as_slice();
             slope += dense::dot(d.cost_x.as_slice(), dx) + dense::dot(d.cost_u.as_slice(), du);
             // dxᵀ l_xx dx + 2 duᵀ l_ux dx + duᵀ l_uu du
-            ws.tmp_x.fill(0.0);
+            ws.tmp_x.as_mut_slice().fill(0.0);
             dense::gemv_acc(ws.tmp_x.as_mut_slice(), 1.0, d.cost_xx.as_slice(), dx);
-            ws.tmp_u.fill(0.0);
+            ws.tmp_u.as_mut_slice().fill(0.0);
             dense::gemv_acc(ws.tmp_u.as_mut_slice(), 2.0, d.cost_ux.as_slice(), dx);
             dense::gemv_acc(ws.tmp_u.as_mut_slice(), 1.0, d.cost_uu.as_slice(), du);
             curvature += dense::dot(ws.tmp_x.as_slice(), dx) + dense::dot(ws.tmp_u.as_slice(), du);
@@ -880,10 +898,11 @@ impl<P: Problem> Solver<P> {
             dense::gemv_acc(ws.dx_next.as_mut_slice(), 1.0, d.fu.as_slice(), du);
             std::mem::swap(&mut ws.dx, &mut ws.dx_next);
         }
+        ws.step_dx[n].copy_from(&ws.dx);
         let d = &ws.knots[n].derivs;
         let dx = ws.dx.as_slice();
         slope += dense::dot(d.cost_x.as_slice(), dx);
-        ws.tmp_x.fill(0.0);
+        ws.tmp_x.as_mut_slice().fill(0.0);
         dense::gemv_acc(ws.tmp_x.as_mut_slice(), 1.0, d.cost_xx.as_slice(), dx);
         curvature += dense::dot(ws.tmp_x.as_slice(), dx);
         Model {
@@ -914,7 +933,7 @@ impl<P: Problem> Solver<P> {
             min_constraint: f64::INFINITY,
         };
         ws.trial_states[0].copy_from(&ws.states[0]);
-        ws.trial_gaps[0].fill(0.0);
+        ws.trial_gaps[0].as_mut_slice().fill(0.0);
         for k in 0..n {
             problem.difference(&ws.states[k], &ws.trial_states[k], &mut ws.dx);
             let u = &mut ws.trial_inputs[k];
@@ -948,7 +967,7 @@ impl<P: Problem> Solver<P> {
             let gap = &ws.gaps[k + 1];
             if full_step || gap.iter().all(|g| *g == 0.0) {
                 next.copy_from(&kw.x_next);
-                ws.trial_gaps[k + 1].fill(0.0);
+                ws.trial_gaps[k + 1].as_mut_slice().fill(0.0);
             } else {
                 // Keep the fraction (1 − α) of the gap: x̂' = f(x̂, û) ⊕ (−(1 − α) gap).
                 ws.dx_next.copy_from(gap);
@@ -963,7 +982,10 @@ impl<P: Problem> Solver<P> {
 
     /// The multiple-shooting trial of step `alpha` ([`ForwardPass::MultipleShooting`]):
     /// states and inputs move along the linearised step and the gaps are
-    /// re-evaluated. `Err` when a non-finite value appears.
+    /// re-evaluated. The step is linear in `alpha` (`δx_0 = 0`), so the trial
+    /// scales the full step that [`Self::model_along_step`] stored and adds
+    /// the correction's step when `corrected`. `Err` when a non-finite value
+    /// appears.
     fn trial_step_linear(
         &mut self,
         problem: &P,
@@ -983,24 +1005,15 @@ impl<P: Problem> Solver<P> {
             min_constraint: f64::INFINITY,
         };
         ws.trial_states[0].copy_from(&ws.states[0]);
-        ws.trial_gaps[0].fill(0.0);
-        ws.dx.fill(0.0);
+        ws.trial_gaps[0].as_mut_slice().fill(0.0);
         for k in 0..n {
-            // δu = α k + K δx
-            ws.du.copy_from(&ws.feedforward[k]);
-            ws.du.scale_mut(alpha);
-            if corrected {
-                ws.du.axpy(1.0, &ws.soc_feedforward[k], 1.0);
-            }
-            dense::gemv_acc(
-                ws.du.as_mut_slice(),
-                1.0,
-                ws.feedback[k].as_slice(),
-                ws.dx.as_slice(),
-            );
+            // û = u + α δu (+ δu^s)
             let u = &mut ws.trial_inputs[k];
             u.copy_from(&ws.inputs[k]);
-            u.axpy(1.0, &ws.du, 1.0);
+            u.axpy(alpha, &ws.step_du[k], 1.0);
+            if corrected {
+                u.axpy(1.0, &ws.soc_du[k], 1.0);
+            }
             let ev = evaluate_knot(
                 problem,
                 k,
@@ -1017,26 +1030,12 @@ impl<P: Problem> Solver<P> {
             e.task_cost += ev.task_cost;
             e.barrier_cost += ev.barrier_cost;
             e.min_constraint = e.min_constraint.min(ev.min_constraint);
-            // δx' = F_x δx + F_u δu + α gap
-            let d = &ws.knots[k].derivs;
-            ws.dx_next.copy_from(&ws.gaps[k + 1]);
-            ws.dx_next.scale_mut(alpha);
+            // x̂' = x' ⊕ (α δx' (+ δx'^s))
+            ws.dx.copy_from(&ws.step_dx[k + 1]);
+            ws.dx.scale_mut(alpha);
             if corrected {
-                ws.dx_next.axpy(1.0, &ws.soc_residual[k + 1], 1.0);
+                ws.dx.axpy(1.0, &ws.soc_dx[k + 1], 1.0);
             }
-            dense::gemv_acc(
-                ws.dx_next.as_mut_slice(),
-                1.0,
-                d.fx.as_slice(),
-                ws.dx.as_slice(),
-            );
-            dense::gemv_acc(
-                ws.dx_next.as_mut_slice(),
-                1.0,
-                d.fu.as_slice(),
-                ws.du.as_slice(),
-            );
-            std::mem::swap(&mut ws.dx, &mut ws.dx_next);
             let (_, after) = ws.trial_states.split_at_mut(k + 1);
             let next = &mut after[0];
             problem.integrate(&ws.states[k + 1], &ws.dx, next);

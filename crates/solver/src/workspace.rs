@@ -83,6 +83,15 @@ pub(crate) struct Workspace<D> {
     pub soc_residual: Vec<DVector<f64>>,
     /// Second-order correction: feedforward per knot.
     pub soc_feedforward: Vec<DVector<f64>>,
+    /// The full step of the linearised dynamics per knot, `δx_k` (index 0
+    /// zero) and `δu_k = k_k + K_k δx_k`: a multiple-shooting trial of step
+    /// `α` is `α` times it, since the step is linear in `α`.
+    pub step_dx: Vec<DVector<f64>>,
+    pub step_du: Vec<DVector<f64>>,
+    /// The second-order correction's own step through the linearised
+    /// dynamics (feedforward `k^s`, residuals `r`), added to `α` times the full step.
+    pub soc_dx: Vec<DVector<f64>>,
+    pub soc_du: Vec<DVector<f64>>,
     /// Second-order correction scratch: value gradient, `F_xᵀ v`, `F_uᵀ v`, `L⁻¹ F_uᵀ v`.
     pub soc_v: DVector<f64>,
     pub soc_qx: DVector<f64>,
@@ -166,6 +175,10 @@ impl<D> Workspace<D> {
             factor_inverses: vec![DMatrix::zeros(nu, nu); n],
             soc_residual: vecs(n + 1, ndx),
             soc_feedforward: vecs(n, nu),
+            step_dx: vecs(n + 1, ndx),
+            step_du: vecs(n, nu),
+            soc_dx: vecs(n + 1, ndx),
+            soc_du: vecs(n, nu),
             soc_v: DVector::zeros(ndx),
             soc_qx: DVector::zeros(ndx),
             soc_qu: DVector::zeros(nu),

@@ -75,9 +75,9 @@ impl Problem for CurvedScalar {
         _d: &mut (),
         out: &mut KnotDerivatives,
     ) {
-        out.cost_ux.fill(0.0);
-        out.cost_xx.fill(0.0);
-        out.cost_x.fill(0.0);
+        out.cost_ux.as_mut_slice().fill(0.0);
+        out.cost_xx.as_mut_slice().fill(0.0);
+        out.cost_x.as_mut_slice().fill(0.0);
         if k < self.horizon {
             out.fx[(0, 0)] = 1.0;
             out.fu[(0, 0)] = 1.0 + 2.0 * self.curvature * u[0];

@@ -82,8 +82,8 @@ pub fn evaluate(
     let state = StateView::new(x);
     let inputs = InputView::new(u);
     if let Some((gx, gu)) = jacobians.as_mut() {
-        gx.fill(0.0);
-        gu.fill(0.0);
+        gx.as_mut_slice().fill(0.0);
+        gu.as_mut_slice().fill(0.0);
     }
 
     let tau = inputs.duration();

@@ -539,8 +539,8 @@ impl Problem for SbcdProblem {
     ) {
         let d = &self.definition;
         let layout = self.layout();
-        out.cost_x.fill(0.0);
-        out.cost_xx.fill(0.0);
+        out.cost_x.as_mut_slice().fill(0.0);
+        out.cost_xx.as_mut_slice().fill(0.0);
         if knot == self.horizon() {
             cost::state_tracking(
                 &layout,
@@ -558,9 +558,9 @@ impl Problem for SbcdProblem {
             &mut out.fx,
             &mut out.fu,
         );
-        out.cost_u.fill(0.0);
-        out.cost_uu.fill(0.0);
-        out.cost_ux.fill(0.0);
+        out.cost_u.as_mut_slice().fill(0.0);
+        out.cost_uu.as_mut_slice().fill(0.0);
+        out.cost_ux.as_mut_slice().fill(0.0);
         cost::state_tracking(
             &layout,
             x.as_slice(),

@@ -113,8 +113,8 @@ impl Problem for BoxedDoubleIntegrator {
         d: &mut (),
         out: &mut KnotDerivatives,
     ) {
-        out.cost_xx.fill(0.0);
-        out.cost_x.fill(0.0);
+        out.cost_xx.as_mut_slice().fill(0.0);
+        out.cost_x.as_mut_slice().fill(0.0);
         if k < self.horizon {
             out.fx.fill_with_identity();
             out.fx[(0, 1)] = self.dt;
@@ -122,9 +122,9 @@ impl Problem for BoxedDoubleIntegrator {
             out.fu[(1, 0)] = self.dt;
             out.cost_u[0] = self.input_weight * u[0];
             out.cost_uu[(0, 0)] = self.input_weight;
-            out.cost_ux.fill(0.0);
+            out.cost_ux.as_mut_slice().fill(0.0);
             self.constraints(k, x, u, d, &mut out.constraint);
-            out.constraint_x.fill(0.0);
+            out.constraint_x.as_mut_slice().fill(0.0);
             out.constraint_u[(0, 0)] = -1.0;
             out.constraint_u[(1, 0)] = 1.0;
         } else {

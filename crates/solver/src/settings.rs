@@ -43,6 +43,13 @@ pub struct Settings {
     pub min_step: f64,
     /// Factor by which the line search shrinks α after a rejected trial (in (0, 1)).
     pub step_reduction: f64,
+    /// Each line search after a solve's first starts at
+    /// `min(1, step_growth · α)`, `α` the last accepted step (`None`: at 1
+    /// every time). Where the accepted steps stay short, as on the walk
+    /// (mostly 1/4 and 1/8), starting at 1 spends trial points that are
+    /// rejected; growth 2 lets the steps lengthen again one halving per
+    /// iteration (value > 1).
+    pub step_growth: Option<f64>,
     /// Armijo constant: a step must achieve this fraction of the predicted merit decrease (in (0, 1)).
     pub armijo: f64,
     /// Weight `w_b` of the barrier terms `w_b B(g)` (dimensionless, > 0).
@@ -103,6 +110,7 @@ impl Default for Settings {
     /// | `regularization_factor` | 10 |
     /// | `min_step` | 2⁻¹⁰ ≈ 9.8e-4 |
     /// | `step_reduction` | 0.5 |
+    /// | `step_growth` | 2 |
     /// | `armijo` | 1e-4 |
     /// | `barrier_weight` | 1 |
     /// | `barrier_threshold` | 1e-4 |
@@ -125,6 +133,7 @@ impl Default for Settings {
             regularization_factor: 10.0,
             min_step: 1.0 / 1024.0,
             step_reduction: 0.5,
+            step_growth: Some(2.0),
             armijo: 1e-4,
             barrier_weight: 1.0,
             barrier_threshold: 1e-4,
@@ -247,6 +256,14 @@ impl Settings {
             unit_open(self.step_reduction),
             "in (0, 1)",
         )?;
+        if let Some(growth) = self.step_growth {
+            check(
+                "step_growth",
+                growth,
+                growth > 1.0 && growth.is_finite(),
+                "finite and > 1",
+            )?;
+        }
         check("armijo", self.armijo, unit_open(self.armijo), "in (0, 1)")?;
         check(
             "second_order_correction_min_step",

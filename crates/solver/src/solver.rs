@@ -26,6 +26,13 @@ const STEP_RAISES_REGULARIZATION: f64 = 0.01;
 /// iterations at α = 1/64 so). Over 45 walk variants this removed the
 /// failures at no cost in iterations; 0.05 and 0.5 did worse.
 const DECREASE_SHARE_RAISES_REGULARIZATION: f64 = 0.25;
+/// An accepted step whose actual merit decrease is at least this share of
+/// the predicted one is very successful (the trust-region ratio test's
+/// expansion threshold, Nocedal & Wright Algorithm 4.1): the model is
+/// trusted and the next line search starts at the full step whatever
+/// [`Settings::step_growth`] says, so that Newton's quadratic convergence
+/// near a solution is kept.
+const VERY_SUCCESSFUL_DECREASE_SHARE: f64 = 0.75;
 /// Share of the gap reduction that the merit weight must leave as predicted
 /// merit decrease (Nocedal & Wright, eq. 18.36, ρ).
 const MERIT_WEIGHT_MARGIN: f64 = 0.1;
@@ -1162,6 +1169,9 @@ impl<P: Problem> Solver<P> {
 
         let mut iterations = 0;
         let mut need_linearize = true;
+        // The last accepted step, where the next line search starts from.
+        let mut last_alpha: f64 = 1.0;
+        let mut last_step_very_successful = true;
         loop {
             if iterations >= s.max_iterations {
                 return finish(
@@ -1326,7 +1336,10 @@ impl<P: Problem> Solver<P> {
 
             // Backtracking line search on the merit.
             let t = Instant::now();
-            let mut alpha = 1.0;
+            let mut alpha = match s.step_growth {
+                Some(growth) if !last_step_very_successful => (growth * last_alpha).min(1.0),
+                _ => 1.0,
+            };
             let mut accepted = None;
             while alpha >= s.min_step {
                 let predicted = -(alpha * model.slope + 0.5 * alpha * alpha * model.curvature)
@@ -1373,6 +1386,9 @@ impl<P: Problem> Solver<P> {
                     need_linearize = true;
                     fill(&mut info, &current, gap_weight);
                     info.step = alpha;
+                    last_alpha = alpha;
+                    last_step_very_successful =
+                        actual >= VERY_SUCCESSFUL_DECREASE_SHARE * predicted;
                     info.expected_decrease = predicted;
                     info.actual_decrease = actual;
                     if alpha >= STEP_LOWERS_REGULARIZATION {

@@ -17,11 +17,8 @@ fn main() {
         .map(|s| s.parse().expect("REPLANS must be a number"))
         .unwrap_or(24);
     let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
-    let settings = PlannerSettings {
-        max_iterations: 10,
-        deadline_s: Some(0.05),
-        ..PlannerSettings::default()
-    };
+    // The defaults: up to 200 iterations per replan, the periodic tail.
+    let settings = PlannerSettings::default();
     let mut planner = Planner::from_task(&task, &robot, settings).expect("valid task");
     let cold = planner.solve_cold().expect("valid start");
     println!(

@@ -95,13 +95,15 @@ pub enum TailGuess {
     /// periodic, so the tail starts close to it where the reference inputs
     /// (no CMP offsets) start far away. Knots closer than a period to `x_0`
     /// fall back to [`TailGuess::Reference`]. A replan inside an interval
-    /// (nothing dropped) keeps the plan as it is.
+    /// (nothing dropped) keeps the plan as it is. The default: on the seed's
+    /// walk a steady replan takes about half the iterations of
+    /// [`TailGuess::Reference`].
+    #[default]
     Periodic,
     /// Reference inputs and states, with the time made consistent with the
-    /// plan (the solver closes the remaining gaps). The default: the model
+    /// plan (the solver closes the remaining gaps). Not a rollout: the model
     /// is open-loop unstable (`cosh(λ̄τ)` ≈ 20 over a 1 s stance), so a
     /// rollout turns a millimetre at the plan's end into centimetres.
-    #[default]
     Reference,
     /// Reference inputs, states rolled out through the model from the
     /// shifted plan's last state (no gaps, but see above).
@@ -109,18 +111,23 @@ pub enum TailGuess {
 }
 
 impl Default for PlannerSettings {
-    /// `max_iterations` 10, no deadline, the problem's own cold iteration
+    /// `max_iterations` 200, no deadline, the problem's own cold iteration
     /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
-    /// [`TailGuess::Reference`], the problem's own forward pass.
+    /// [`TailGuess::Periodic`], the problem's own forward pass.
+    ///
+    /// The cap is the seed walk's: its replans need 20–25 iterations in
+    /// steady walking and up to about 150 after a push, and a replan cut off
+    /// far from convergence (caps of 10–50) hands the plant inputs that
+    /// make the robot fall within a few intervals.
     fn default() -> Self {
         Self {
-            max_iterations: 10,
+            max_iterations: 200,
             deadline_s: None,
             cold_max_iterations: None,
             threads: 1,
             decrease_tolerance: 1e-6,
             gap_tolerance: 1e-8,
-            tail: TailGuess::Reference,
+            tail: TailGuess::Periodic,
             forward_pass: None,
         }
     }

@@ -618,6 +618,79 @@ pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     }
 }
 
+/// A column-major matrix with its zero entries dropped (compressed sparse
+/// columns), rebuilt in place without allocating once it has capacity for
+/// every entry. Dynamics Jacobians often are mostly zero: the rows of states
+/// that only integrate their inputs are identity or zero (the SBCD walk's
+/// `F_x` holds 40–46 of 625 entries, the LQR benchmark's `A = I`).
+#[derive(Debug, Clone)]
+pub(crate) struct SparseColumns {
+    rows: usize,
+    /// Column `j`'s entries are `start[j]..start[j + 1]`.
+    start: Vec<usize>,
+    row_index: Vec<usize>,
+    value: Vec<f64>,
+}
+
+impl SparseColumns {
+    /// Room for a `rows × cols` matrix without a zero entry.
+    pub(crate) fn with_capacity(rows: usize, cols: usize) -> Self {
+        Self {
+            rows,
+            start: Vec::with_capacity(cols + 1),
+            row_index: vec![0; rows * cols],
+            value: vec![0.0; rows * cols],
+        }
+    }
+
+    /// Takes the non-zero entries of column-major `f` (`rows × cols`, the
+    /// shape given at construction) without a branch per entry: each entry
+    /// is written and the count moves on only past a non-zero one, so a
+    /// pattern the branch predictor cannot learn costs nothing extra.
+    pub(crate) fn compress(&mut self, f: &[f64]) {
+        debug_assert_eq!(f.len(), self.row_index.len());
+        self.start.clear();
+        self.start.push(0);
+        let mut count = 0;
+        if self.rows > 0 {
+            for column in f.chunks_exact(self.rows) {
+                for (i, &v) in column.iter().enumerate() {
+                    self.row_index[count] = i;
+                    self.value[count] = v;
+                    count += usize::from(v != 0.0);
+                }
+                self.start.push(count);
+            }
+        }
+    }
+
+    /// Stored (non-zero) entries.
+    pub(crate) fn nonzeros(&self) -> usize {
+        self.start.last().copied().unwrap_or(0)
+    }
+}
+
+/// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
+/// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
+/// `j` of `C` gains `F_ij` times column `i` of `A`, a contiguous axpy, so
+/// the cost is `m · nnz(F)` instead of `m · k · n`.
+pub(crate) fn gemm_acc_sparse_right(c: &mut [f64], m: usize, a: &[f64], f: &SparseColumns) {
+    debug_assert_eq!(a.len(), m * f.rows);
+    debug_assert_eq!(c.len(), m * (f.start.len() - 1));
+    if m == 0 {
+        return;
+    }
+    for (c_col, range) in c.chunks_exact_mut(m).zip(f.start.windows(2)) {
+        let entries = range[0]..range[1];
+        for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
+            let a_col = &a[i * m..(i + 1) * m];
+            for (ci, ai) in c_col.iter_mut().zip(a_col) {
+                *ci += fij * ai;
+            }
+        }
+    }
+}
+
 /// Whether every entry is finite, without a branch per entry: `x·0` is
 /// `±0` for finite `x` and NaN for an infinity or NaN, so four lanes of
 /// such products vectorise and one test at the end decides.
@@ -894,6 +967,37 @@ mod tests {
 
     fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
         DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 13) as f64 * 0.37 + seed).sin())
+    }
+
+    #[test]
+    fn sparse_right_products_equal_the_dense_products() {
+        // F with a dynamics Jacobian's pattern: a dense top block with
+        // holes, identity and zero rows below; A dense. C += A F must match
+        // the dense product, and compressing again reuses the buffers.
+        let (m, k, n) = (27, 25, 25);
+        let a = test_matrix(m, k, 0.7);
+        let mut f = DMatrix::<f64>::zeros(k, n);
+        for j in 0..n {
+            for i in 0..12 {
+                if (i + j) % 3 == 0 {
+                    f[(i, j)] = ((i * 5 + j) as f64 * 0.11).cos();
+                }
+            }
+            if j >= 12 {
+                f[(j, j)] = 1.0;
+            }
+        }
+        let mut sparse = SparseColumns::with_capacity(k, n);
+        sparse.compress(DMatrix::<f64>::from_element(k, n, 1.0).as_slice());
+        assert_eq!(sparse.nonzeros(), k * n);
+        sparse.compress(f.as_slice());
+        assert_eq!(sparse.nonzeros(), f.iter().filter(|v| **v != 0.0).count());
+        assert!(sparse.nonzeros() < k * n / 4);
+        let c0 = test_matrix(m, n, 2.3);
+        let mut c = c0.clone();
+        gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse);
+        let expected = &c0 + &a * &f;
+        assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
     }
 
     #[test]

@@ -33,6 +33,10 @@ const DECREASE_SHARE_RAISES_REGULARIZATION: f64 = 0.25;
 /// [`Settings::step_growth`] says, so that Newton's quadratic convergence
 /// near a solution is kept.
 const VERY_SUCCESSFUL_DECREASE_SHARE: f64 = 0.75;
+/// The backward pass takes a knot's Jacobians as sparse when at most one
+/// entry in this many is non-zero (both `F_x` and `F_u`): then the axpys
+/// over the non-zeros beat the register-blocked dense products.
+const SPARSE_SHARE: usize = 4;
 /// Share of the gap reduction that the merit weight must leave as predicted
 /// merit decrease (Nocedal & Wright, eq. 18.36, ρ).
 const MERIT_WEIGHT_MARGIN: f64 = 0.1;
@@ -607,71 +611,102 @@ impl<P: Problem> Solver<P> {
             let vxx_next = vxx_rest[0].as_slice();
             let vx_next = vx_rest[0].as_slice();
             let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
-            // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
-            // own transpose for either kernel.
-            let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-            let scratch = &mut ws.gemm_scratch;
-            for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
+            // A Jacobian pair that is mostly zero (identity and zero rows of
+            // states that only integrate their inputs) runs the four F
+            // products over its non-zeros: M = V'F_x and N = V'F_u as
+            // column axpys, then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on
+            // the transposes of M and N (V' symmetric, so Mᵀ = F_xᵀV').
+            let sparse = !small && {
+                ws.fx_sparse.compress(fx);
+                ws.fu_sparse.compress(fu);
+                SPARSE_SHARE * ws.fx_sparse.nonzeros() <= ndx * ndx
+                    && SPARSE_SHARE * ws.fu_sparse.nonzeros() <= ndx * nu
+            };
+            if sparse {
+                let (sfx, sfu) = (&ws.fx_sparse, &ws.fu_sparse);
+                let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+                m.fill(0.0);
+                dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx);
+                nn.fill(0.0);
+                dense::gemm_acc_sparse_right(nn, ndx, vxx_next, sfu);
+                // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
+                let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+                dense::transpose(m_t, m, ndx, ndx);
+                dense::transpose(n_t, nn, ndx, nu);
+                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
+                dense::gemm_acc_sparse_right(ws.qxx.as_mut_slice(), ndx, m_t, sfx);
+                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
+                dense::gemm_acc_sparse_right(ws.qux.as_mut_slice(), nu, n_t, sfx);
+                ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
+                dense::gemm_acc_sparse_right(ws.quu.as_mut_slice(), nu, n_t, sfu);
+            } else {
+                // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
+                // own transpose for either kernel.
+                let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+                let scratch = &mut ws.gemm_scratch;
+                for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
+                    dense::gemm_tn_via_transpose(
+                        small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense,
+                        scratch,
+                    );
+                }
+                // Q blocks (lower triangles of the symmetric ones) as NN products
+                // with Fᵀ on explicit transposes (n² copies against n³ products).
+                let (fx_t, fu_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+                if !small {
+                    dense::transpose(fx_t, fx, ndx, ndx);
+                    dense::transpose(fu_t, fu, ndx, nu);
+                }
+                let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
+                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
                 dense::gemm_tn_via_transpose(
-                    small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense, scratch,
+                    small,
+                    ws.qxx.as_mut_slice(),
+                    ndx,
+                    ndx,
+                    ndx,
+                    1.0,
+                    fx,
+                    fx_t,
+                    vxx_fx,
+                    1.0,
+                    Lower,
+                    Dense,
+                    &mut ws.gemm_scratch,
+                );
+                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
+                dense::gemm_tn_via_transpose(
+                    small,
+                    ws.qux.as_mut_slice(),
+                    nu,
+                    ndx,
+                    ndx,
+                    1.0,
+                    fu,
+                    fu_t,
+                    vxx_fx,
+                    1.0,
+                    Full,
+                    Dense,
+                    &mut ws.gemm_scratch,
+                );
+                ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
+                dense::gemm_tn_via_transpose(
+                    small,
+                    ws.quu.as_mut_slice(),
+                    nu,
+                    nu,
+                    ndx,
+                    1.0,
+                    fu,
+                    fu_t,
+                    vxx_fu,
+                    1.0,
+                    Lower,
+                    Dense,
+                    &mut ws.gemm_scratch,
                 );
             }
-            // Q blocks (lower triangles of the symmetric ones) as NN products
-            // with Fᵀ on explicit transposes (n² copies against n³ products).
-            let (fx_t, fu_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
-            if !small {
-                dense::transpose(fx_t, fx, ndx, ndx);
-                dense::transpose(fu_t, fu, ndx, nu);
-            }
-            let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
-            ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
-            dense::gemm_tn_via_transpose(
-                small,
-                ws.qxx.as_mut_slice(),
-                ndx,
-                ndx,
-                ndx,
-                1.0,
-                fx,
-                fx_t,
-                vxx_fx,
-                1.0,
-                Lower,
-                Dense,
-                &mut ws.gemm_scratch,
-            );
-            ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
-            dense::gemm_tn_via_transpose(
-                small,
-                ws.qux.as_mut_slice(),
-                nu,
-                ndx,
-                ndx,
-                1.0,
-                fu,
-                fu_t,
-                vxx_fx,
-                1.0,
-                Full,
-                Dense,
-                &mut ws.gemm_scratch,
-            );
-            ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
-            dense::gemm_tn_via_transpose(
-                small,
-                ws.quu.as_mut_slice(),
-                nu,
-                nu,
-                ndx,
-                1.0,
-                fu,
-                fu_t,
-                vxx_fu,
-                1.0,
-                Lower,
-                Dense,
-                &mut ws.gemm_scratch,
-            );
             for i in 0..nu {
                 ws.quu[(i, i)] += reg;
             }

@@ -70,6 +70,10 @@ pub(crate) struct Workspace<D> {
     /// `F_xᵀ` and `F_uᵀ`: explicit transposes so that `Fᵀ(V'F)` runs as an NN product.
     pub fx_t: DMatrix<f64>,
     pub fu_t: DMatrix<f64>,
+    /// `F_x` and `F_u` of the knot in hand without their zeros, for the
+    /// backward pass's sparse products.
+    pub fx_sparse: crate::dense::SparseColumns,
+    pub fu_sparse: crate::dense::SparseColumns,
     pub qx: DVector<f64>,
     pub qu: DVector<f64>,
     pub qxx: DMatrix<f64>,
@@ -166,6 +170,8 @@ impl<D> Workspace<D> {
             vxx_fu: DMatrix::zeros(ndx, nu),
             fx_t: DMatrix::zeros(ndx, ndx),
             fu_t: DMatrix::zeros(nu, ndx),
+            fx_sparse: crate::dense::SparseColumns::with_capacity(ndx, ndx),
+            fu_sparse: crate::dense::SparseColumns::with_capacity(ndx, nu),
             qx: DVector::zeros(ndx),
             qu: DVector::zeros(nu),
             qxx: DMatrix::zeros(ndx, ndx),

@@ -277,6 +277,12 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         let u = planner.input_now().clone();
         let t = StateView::new(x.as_slice()).time();
         let tau = u[input::DURATION];
+        // A plan far outside its limits (after a fall) can ask for a
+        // duration the plant cannot run: stop the run and report it.
+        if !(tau.is_finite() && tau > 0.0) {
+            eprintln!("replan {r}: the plan's first duration is {tau} s, not positive: stopping");
+            break;
+        }
         let push = pending_push.and_then(|p| {
             (p.at_s >= t && p.at_s < t + tau).then(|| Push {
                 at: p.at_s - t,

@@ -17,7 +17,7 @@ fn main() {
         .map(|s| s.parse().expect("REPLANS must be a number"))
         .unwrap_or(24);
     let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
-    // The defaults: up to 200 iterations per replan, the periodic tail.
+    // The defaults: up to 200 iterations per replan, the reference tail.
     let settings = PlannerSettings::default();
     let mut planner = Planner::from_task(&task, &robot, settings).expect("valid task");
     let cold = planner.solve_cold().expect("valid start");

@@ -95,15 +95,20 @@ pub enum TailGuess {
     /// periodic, so the tail starts close to it where the reference inputs
     /// (no CMP offsets) start far away. Knots closer than a period to `x_0`
     /// fall back to [`TailGuess::Reference`]. A replan inside an interval
-    /// (nothing dropped) keeps the plan as it is. The default: on the seed's
-    /// walk a steady replan takes about half the iterations of
-    /// [`TailGuess::Reference`].
-    #[default]
+    /// (nothing dropped) keeps the plan as it is. On the seed's walk a
+    /// steady replan takes about half the iterations of
+    /// [`TailGuess::Reference`]; which of the two survives a given push
+    /// changes with the last bits of the solver's arithmetic (each keeps
+    /// walking after 3 of the 6 pushes of `benches/mpc_pushes.py`).
     Periodic,
     /// Reference inputs and states, with the time made consistent with the
     /// plan (the solver closes the remaining gaps). Not a rollout: the model
     /// is open-loop unstable (`cosh(λ̄τ)` ≈ 20 over a 1 s stance), so a
-    /// rollout turns a millimetre at the plan's end into centimetres.
+    /// rollout turns a millimetre at the plan's end into centimetres. The
+    /// default: the seed walk keeps walking through the 0.3 m/s lateral push
+    /// at 6 s with it, which it does not with [`TailGuess::Periodic`] in
+    /// this build.
+    #[default]
     Reference,
     /// Reference inputs, states rolled out through the model from the
     /// shifted plan's last state (no gaps, but see above).
@@ -113,11 +118,11 @@ pub enum TailGuess {
 impl Default for PlannerSettings {
     /// `max_iterations` 200, no deadline, the problem's own cold iteration
     /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
-    /// [`TailGuess::Periodic`], the problem's own forward pass.
+    /// [`TailGuess::Reference`], the problem's own forward pass.
     ///
-    /// The cap is the seed walk's: its replans need 20–25 iterations in
-    /// steady walking and up to about 150 after a push, and a replan cut off
-    /// far from convergence (caps of 10–50) hands the plant inputs that
+    /// The cap is the seed walk's: its replans need a median of about 40
+    /// iterations in steady walking and up to about 160, and a replan cut
+    /// off far from convergence (caps of 10–50) hands the plant inputs that
     /// make the robot fall within a few intervals.
     fn default() -> Self {
         Self {
@@ -127,7 +132,7 @@ impl Default for PlannerSettings {
             threads: 1,
             decrease_tolerance: 1e-6,
             gap_tolerance: 1e-8,
-            tail: TailGuess::Periodic,
+            tail: TailGuess::Reference,
             forward_pass: None,
         }
     }

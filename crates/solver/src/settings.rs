@@ -44,11 +44,14 @@ pub struct Settings {
     /// Factor by which the line search shrinks α after a rejected trial (in (0, 1)).
     pub step_reduction: f64,
     /// Each line search after a solve's first starts at
-    /// `min(1, step_growth · α)`, `α` the last accepted step (`None`: at 1
-    /// every time). Where the accepted steps stay short, as on the walk
-    /// (mostly 1/4 and 1/8), starting at 1 spends trial points that are
-    /// rejected; growth 2 lets the steps lengthen again one halving per
-    /// iteration (value > 1).
+    /// `min(1, step_growth · α)`, `α` the last accepted step, unless that
+    /// step was very successful (`None`: at 1 every time). Where accepted
+    /// steps stay short, starting lower skips trial points that would be
+    /// rejected, but the iterates then differ and so does the iteration
+    /// count: on 54 SBCD walks (8–100 steps) growth 2 cut the trial points
+    /// by a third, yet the total time was 17 % longer (one 100-step walk
+    /// took 842 iterations instead of 258), and growth 4 failed one walk.
+    /// Hence off by default (value > 1).
     pub step_growth: Option<f64>,
     /// Armijo constant: a step must achieve this fraction of the predicted merit decrease (in (0, 1)).
     pub armijo: f64,
@@ -110,7 +113,7 @@ impl Default for Settings {
     /// | `regularization_factor` | 10 |
     /// | `min_step` | 2⁻¹⁰ ≈ 9.8e-4 |
     /// | `step_reduction` | 0.5 |
-    /// | `step_growth` | 2 |
+    /// | `step_growth` | `None` |
     /// | `armijo` | 1e-4 |
     /// | `barrier_weight` | 1 |
     /// | `barrier_threshold` | 1e-4 |
@@ -133,7 +136,7 @@ impl Default for Settings {
             regularization_factor: 10.0,
             min_step: 1.0 / 1024.0,
             step_reduction: 0.5,
-            step_growth: Some(2.0),
+            step_growth: None,
             armijo: 1e-4,
             barrier_weight: 1.0,
             barrier_threshold: 1e-4,

@@ -69,7 +69,9 @@ pub struct Settings {
     /// multiple-shooting forward pass (0 disables; unused by the nonlinear
     /// rollout, whose gaps close exactly). A correction re-solves the step's
     /// linear-quadratic subproblem for the part of the trial's gaps that the
-    /// linearised dynamics did not predict and adds it to the step.
+    /// linearised dynamics did not predict and adds it to the step. Three:
+    /// on 54 SBCD walks (8–100 steps) they took 9–12 % less time than two
+    /// (the longest solve 449 iterations instead of 981), four took longer.
     pub second_order_corrections: usize,
     /// Corrections are tried only for trial steps `α` at least this long (in
     /// (0, 1]): at shorter steps the curvature error is small and a
@@ -120,7 +122,7 @@ impl Default for Settings {
     /// | `barrier_continuation` | `None` |
     /// | `gap_merit_weight` | 1 |
     /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
-    /// | `second_order_corrections` | 2 |
+    /// | `second_order_corrections` | 3 |
     /// | `second_order_correction_min_step` | 1/16 |
     fn default() -> Self {
         Self {
@@ -143,7 +145,7 @@ impl Default for Settings {
             barrier_continuation: None,
             gap_merit_weight: 1.0,
             forward_pass: ForwardPass::Nonlinear,
-            second_order_corrections: 2,
+            second_order_corrections: 3,
             second_order_correction_min_step: 1.0 / 16.0,
         }
     }

@@ -658,54 +658,32 @@ impl<P: Problem> Solver<P> {
                     dense::transpose(fu_t, fu, ndx, nu);
                 }
                 let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
-                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
-                dense::gemm_tn_via_transpose(
-                    small,
-                    ws.qxx.as_mut_slice(),
-                    ndx,
-                    ndx,
-                    ndx,
-                    1.0,
-                    fx,
-                    fx_t,
-                    vxx_fx,
-                    1.0,
-                    Lower,
-                    Dense,
-                    &mut ws.gemm_scratch,
-                );
-                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
-                dense::gemm_tn_via_transpose(
-                    small,
-                    ws.qux.as_mut_slice(),
-                    nu,
-                    ndx,
-                    ndx,
-                    1.0,
-                    fu,
-                    fu_t,
-                    vxx_fx,
-                    1.0,
-                    Full,
-                    Dense,
-                    &mut ws.gemm_scratch,
-                );
-                ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
-                dense::gemm_tn_via_transpose(
-                    small,
-                    ws.quu.as_mut_slice(),
-                    nu,
-                    nu,
-                    ndx,
-                    1.0,
-                    fu,
-                    fu_t,
-                    vxx_fu,
-                    1.0,
-                    Lower,
-                    Dense,
-                    &mut ws.gemm_scratch,
-                );
+                let (fx_t, fu_t) = (ws.fx_t.as_slice(), ws.fu_t.as_slice());
+                // Q_xx = l_xx + F_xᵀ(V'F_x), Q_ux = l_ux + F_uᵀ(V'F_x), Q_uu = l_uu + F_uᵀ(V'F_u).
+                #[rustfmt::skip]
+                let blocks = [
+                    (ws.qxx.as_mut_slice(), d.cost_xx.as_slice(), ndx, ndx, fx, fx_t, vxx_fx, Lower),
+                    (ws.qux.as_mut_slice(), d.cost_ux.as_slice(), nu, ndx, fu, fu_t, vxx_fx, Full),
+                    (ws.quu.as_mut_slice(), d.cost_uu.as_slice(), nu, nu, fu, fu_t, vxx_fu, Lower),
+                ];
+                for (q, cost, rows, cols, f, f_t, v_f, part) in blocks {
+                    q.copy_from_slice(cost);
+                    dense::gemm_tn_via_transpose(
+                        small,
+                        q,
+                        rows,
+                        cols,
+                        ndx,
+                        1.0,
+                        f,
+                        f_t,
+                        v_f,
+                        1.0,
+                        part,
+                        Dense,
+                        &mut ws.gemm_scratch,
+                    );
+                }
             }
             for i in 0..nu {
                 ws.quu[(i, i)] += reg;

@@ -126,6 +126,23 @@ fn invalid_settings_name_the_field_and_value() {
     .unwrap_err();
     assert_eq!((err.field, err.value), ("barrier_threshold", -1.0));
     assert!(err.to_string().contains("barrier_threshold"));
+    for growth in [1.0, 0.5, f64::INFINITY, f64::NAN] {
+        let err = Settings {
+            step_growth: Some(growth),
+            ..Settings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(err.field, "step_growth", "{growth}");
+    }
+    assert!(
+        Settings {
+            step_growth: Some(2.0),
+            ..Settings::default()
+        }
+        .validate()
+        .is_ok()
+    );
     assert!(Settings::default().validate().is_ok());
 }
 

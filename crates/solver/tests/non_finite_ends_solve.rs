@@ -2,6 +2,9 @@
 //! iterate ends the solve with `NonFinite { knot }` (never `Converged`),
 //! while a non-finite trial step only shrinks the line search.
 
+mod common;
+
+use common::OVERFLOWING;
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrKnotData, LqrProblem};
 use sbcd_solver::{
@@ -119,88 +122,9 @@ fn nan_derivative_reports_its_knot() {
     assert_eq!(solve(&terminal), Status::NonFinite { knot: 8 });
 }
 
-/// `x₁ = u³` with cost `½(x₁ − 1)² + ½·10⁻³u²`, and a transition that
-/// "overflows" (returns NaN) when `|x₁| > 100`, as cosh does in a stiff
-/// problem. From u = 0.1 the Gauss-Newton step overshoots to u ≈ 33.
-struct Overflowing;
-
-impl Problem for Overflowing {
-    type KnotData = ();
-    fn horizon(&self) -> usize {
-        1
-    }
-    fn state_size(&self) -> usize {
-        1
-    }
-    fn tangent_size(&self) -> usize {
-        1
-    }
-    fn input_size(&self) -> usize {
-        1
-    }
-    fn num_constraints(&self, _: usize) -> usize {
-        0
-    }
-    fn create_knot_data(&self, _: usize) {}
-    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
-        out[0] = x[0] + dx[0];
-    }
-    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
-        out[0] = x1[0] - x0[0];
-    }
-    fn step(
-        &self,
-        _: usize,
-        _x: &DVector<f64>,
-        u: &DVector<f64>,
-        _: &mut (),
-        xn: &mut DVector<f64>,
-    ) {
-        let v = u[0].powi(3);
-        xn[0] = if v.abs() > 100.0 { f64::NAN } else { v };
-    }
-    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, _: &mut ()) -> f64 {
-        if k == 0 {
-            0.5e-3 * u[0] * u[0]
-        } else {
-            0.5 * (x[0] - 1.0).powi(2)
-        }
-    }
-    fn constraints(
-        &self,
-        _: usize,
-        _: &DVector<f64>,
-        _: &DVector<f64>,
-        _: &mut (),
-        _: &mut DVector<f64>,
-    ) {
-    }
-    fn linearize(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        _: &mut (),
-        out: &mut KnotDerivatives,
-    ) {
-        if k == 0 {
-            out.fx[(0, 0)] = 0.0;
-            out.fu[(0, 0)] = 3.0 * u[0] * u[0];
-            out.cost_x[0] = 0.0;
-            out.cost_xx[(0, 0)] = 0.0;
-            out.cost_u[0] = 1e-3 * u[0];
-            out.cost_uu[(0, 0)] = 1e-3;
-            out.cost_ux[(0, 0)] = 0.0;
-        } else {
-            out.cost_x[0] = x[0] - 1.0;
-            out.cost_xx[(0, 0)] = 1.0;
-        }
-    }
-}
-
 #[test]
 fn a_non_finite_trial_step_is_rejected_and_the_solve_converges() {
-    let problem = Overflowing;
+    let problem = OVERFLOWING;
     let xs = vec![
         DVector::from_element(1, 0.0),
         DVector::from_element(1, 1e-3),

@@ -5,95 +5,19 @@
 //! gaps, in fewer iterations; with corrections disabled the solver behaves
 //! as before (no correction is ever tried).
 
+mod common;
+
+use common::ScalarProblem;
 use nalgebra::DVector;
-use sbcd_solver::{ForwardPass, KnotDerivatives, NoObserver, Problem, Settings, Solver, Status};
-
-/// `x_{k+1} = x_k + u_k + c u_k²`, cost `Σ ½ w_u u_k² + ½ w_T (x_N − target)²`.
-struct CurvedScalar {
-    horizon: usize,
-    curvature: f64,
-    input_weight: f64,
-    terminal_weight: f64,
-    target: f64,
-}
-
-impl Problem for CurvedScalar {
-    type KnotData = ();
-    fn horizon(&self) -> usize {
-        self.horizon
-    }
-    fn state_size(&self) -> usize {
-        1
-    }
-    fn tangent_size(&self) -> usize {
-        1
-    }
-    fn input_size(&self) -> usize {
-        1
-    }
-    fn num_constraints(&self, _knot: usize) -> usize {
-        0
-    }
-    fn create_knot_data(&self, _knot: usize) {}
-    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
-        out[0] = x[0] + dx[0];
-    }
-    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
-        out[0] = x1[0] - x0[0];
-    }
-    fn step(
-        &self,
-        _k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        _d: &mut (),
-        next: &mut DVector<f64>,
-    ) {
-        next[0] = x[0] + u[0] + self.curvature * u[0] * u[0];
-    }
-    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, _d: &mut ()) -> f64 {
-        if k < self.horizon {
-            0.5 * self.input_weight * u[0] * u[0]
-        } else {
-            0.5 * self.terminal_weight * (x[0] - self.target).powi(2)
-        }
-    }
-    fn constraints(
-        &self,
-        _k: usize,
-        _x: &DVector<f64>,
-        _u: &DVector<f64>,
-        _d: &mut (),
-        _g: &mut DVector<f64>,
-    ) {
-    }
-    fn linearize(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        _d: &mut (),
-        out: &mut KnotDerivatives,
-    ) {
-        out.cost_ux.as_mut_slice().fill(0.0);
-        out.cost_xx.as_mut_slice().fill(0.0);
-        out.cost_x.as_mut_slice().fill(0.0);
-        if k < self.horizon {
-            out.fx[(0, 0)] = 1.0;
-            out.fu[(0, 0)] = 1.0 + 2.0 * self.curvature * u[0];
-            out.cost_u[0] = self.input_weight * u[0];
-            out.cost_uu[(0, 0)] = self.input_weight;
-        } else {
-            out.cost_x[0] = self.terminal_weight * (x[0] - self.target);
-            out.cost_xx[(0, 0)] = self.terminal_weight;
-        }
-    }
-}
+use sbcd_solver::{ForwardPass, NoObserver, Settings, Solver, Status};
 
 fn solve(corrections: usize) -> (sbcd_solver::SolveReport, f64) {
-    let problem = CurvedScalar {
+    // x' = x + u + ½u².
+    let problem = ScalarProblem {
         horizon: 10,
-        curvature: 0.5,
+        carry: 1.0,
+        f: |u| u + 0.5 * u * u,
+        df: |u| 1.0 + u,
         input_weight: 1.0,
         terminal_weight: 100.0,
         target: 4.0,

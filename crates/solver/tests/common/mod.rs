@@ -198,3 +198,119 @@ pub fn dense_barrier_optimum(p: &BoxedDoubleIntegrator, weight: f64, threshold: 
     }
     u
 }
+
+/// A scalar system `x_{k+1} = carry·x_k + f(u_k)` (NaN where `f`
+/// "overflows") with cost `Σ ½ w_u u_k² + ½ w_T (x_N − target)²`: small
+/// problems for the line search and its corrections.
+#[derive(Clone, Copy)]
+pub struct ScalarProblem {
+    pub horizon: usize,
+    /// 1: `x` carries over; 0: `x_{k+1} = f(u_k)`.
+    pub carry: f64,
+    /// The input's effect and its derivative.
+    pub f: fn(f64) -> f64,
+    pub df: fn(f64) -> f64,
+    pub input_weight: f64,
+    pub terminal_weight: f64,
+    pub target: f64,
+}
+
+/// `x₁ = u³` with cost `½(x₁ − 1)² + ½·10⁻³u²`, and a transition that
+/// "overflows" (returns NaN) when `|x₁| > 100`, as cosh does in a stiff
+/// problem. From u = 0.1 the Gauss-Newton step overshoots to u ≈ 33.
+pub const OVERFLOWING: ScalarProblem = ScalarProblem {
+    horizon: 1,
+    carry: 0.0,
+    f: |u| {
+        let v = u.powi(3);
+        if v.abs() > 100.0 { f64::NAN } else { v }
+    },
+    df: |u| 3.0 * u * u,
+    input_weight: 1e-3,
+    terminal_weight: 1.0,
+    target: 1.0,
+};
+
+/// `x₁ = sin u` aimed at the unreachable 2: the optimum keeps a residual of
+/// about 1, whose curvature (`−(sin u − 2) sin u ≈ 1`) Gauss-Newton leaves
+/// out while its own (`cos² u`) vanishes there, so its model overrates
+/// steps near the optimum.
+pub const UNREACHABLE_SINE: ScalarProblem = ScalarProblem {
+    f: f64::sin,
+    df: f64::cos,
+    target: 2.0,
+    ..OVERFLOWING
+};
+
+impl Problem for ScalarProblem {
+    type KnotData = ();
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn state_size(&self) -> usize {
+        1
+    }
+    fn tangent_size(&self) -> usize {
+        1
+    }
+    fn input_size(&self) -> usize {
+        1
+    }
+    fn num_constraints(&self, _: usize) -> usize {
+        0
+    }
+    fn create_knot_data(&self, _: usize) {}
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
+        out[0] = x[0] + dx[0];
+    }
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
+        out[0] = x1[0] - x0[0];
+    }
+    fn step(
+        &self,
+        _: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _: &mut (),
+        xn: &mut DVector<f64>,
+    ) {
+        xn[0] = self.carry * x[0] + (self.f)(u[0]);
+    }
+    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, _: &mut ()) -> f64 {
+        if k < self.horizon {
+            0.5 * self.input_weight * u[0] * u[0]
+        } else {
+            0.5 * self.terminal_weight * (x[0] - self.target).powi(2)
+        }
+    }
+    fn constraints(
+        &self,
+        _: usize,
+        _: &DVector<f64>,
+        _: &DVector<f64>,
+        _: &mut (),
+        _: &mut DVector<f64>,
+    ) {
+    }
+    fn linearize(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _: &mut (),
+        out: &mut KnotDerivatives,
+    ) {
+        out.cost_x[0] = 0.0;
+        out.cost_xx[(0, 0)] = 0.0;
+        if k < self.horizon {
+            out.fx[(0, 0)] = self.carry;
+            out.fu[(0, 0)] = (self.df)(u[0]);
+            out.cost_u[0] = self.input_weight * u[0];
+            out.cost_uu[(0, 0)] = self.input_weight;
+            out.cost_ux[(0, 0)] = 0.0;
+        } else {
+            out.cost_x[0] = self.terminal_weight * (x[0] - self.target);
+            out.cost_xx[(0, 0)] = self.terminal_weight;
+        }
+    }
+}

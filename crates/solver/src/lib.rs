@@ -40,7 +40,11 @@
 //! V_x = Q_x − Q_xu Q_uu⁻¹ Q_u          V_xx = Q_xx − Q_xu Q_uu⁻¹ Q_ux
 //! ```
 //!
-//! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric).
+//! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric;
+//! when `F_x` and `F_u` are at most a quarter non-zero, as the identity and
+//! zero rows of integrator states make them, the four products with `F` run
+//! over the non-zeros: `M = V_xx F_x`, `N = V_xx F_u`, then `Q_xx = MᵀF_x`,
+//! `Q_ux = NᵀF_x`, `Q_uu = NᵀF_u`).
 //! The regularisation `ρ` adapts as in Tassa, Erez & Todorov, "Synthesis and
 //! stabilization of complex behaviors through online trajectory
 //! optimization", IROS 2012: a failed factorisation raises it (from 0 to
@@ -90,6 +94,10 @@
 //!
 //! and the corrected trial is judged on the same predicted decrease. A
 //! correction costs a few matrix-vector products per knot and one trial.
+//! Without corrections the step is linear in `α` (`δx_0 = 0`), so the full
+//! step, rolled out once per iteration with the cost model, is stored and
+//! every trial scales it; a correction's own step (`k^s`, `r`) is rolled
+//! out once and added.
 //!
 //! # Stopping
 //!

@@ -120,8 +120,8 @@ impl Default for PlannerSettings {
     /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
     /// [`TailGuess::Reference`], the problem's own forward pass.
     ///
-    /// The cap is the seed walk's: its replans need a median of about 40
-    /// iterations in steady walking and up to about 160, and a replan cut
+    /// The cap is the seed walk's: its replans need a median of about 50
+    /// iterations in steady walking and up to about 150, and a replan cut
     /// off far from convergence (caps of 10–50) hands the plant inputs that
     /// make the robot fall within a few intervals.
     fn default() -> Self {

@@ -628,13 +628,25 @@ pub(crate) struct SparseColumns {
     rows: usize,
     /// Column `j`'s entries are `start[j]..start[j + 1]`.
     start: Vec<usize>,
-    row_index: Vec<usize>,
+    /// Row of each entry (u32: a third less to read than `usize` with the value).
+    row_index: Vec<u32>,
     value: Vec<f64>,
 }
+
+/// One-hot lane selectors of [`SparseColumns::gemv_tn`]: lanes 0–3 of the
+/// quads, and (all zero) the tail.
+const LANE_SELECTORS: [[f64; 4]; 5] = [
+    [1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0],
+    [0.0, 0.0, 0.0, 0.0],
+];
 
 impl SparseColumns {
     /// Room for a `rows × cols` matrix without a zero entry.
     pub(crate) fn with_capacity(rows: usize, cols: usize) -> Self {
+        assert!(u32::try_from(rows).is_ok(), "rows fit in u32");
         Self {
             rows,
             start: Vec::with_capacity(cols + 1),
@@ -644,18 +656,20 @@ impl SparseColumns {
     }
 
     /// Takes the non-zero entries of column-major `f` (`rows × cols`, the
-    /// shape given at construction) without a branch per entry: each entry
-    /// is written and the count moves on only past a non-zero one, so a
-    /// pattern the branch predictor cannot learn costs nothing extra.
+    /// shape given at construction), rows increasing within each column,
+    /// without a branch per entry: each entry is written to a small stack
+    /// buffer and the count moves on only past a non-zero one (a pattern the
+    /// branch predictor cannot learn then costs nothing), and only the
+    /// non-zeros reach the stored arrays, which may be far from the cache.
     pub(crate) fn compress(&mut self, f: &[f64]) {
-        debug_assert_eq!(f.len(), self.row_index.len());
+        debug_assert_eq!(f.len(), self.value.len());
         self.start.clear();
         self.start.push(0);
         let mut count = 0;
         if self.rows > 0 {
             for column in f.chunks_exact(self.rows) {
                 for (i, &v) in column.iter().enumerate() {
-                    self.row_index[count] = i;
+                    self.row_index[count] = i as u32;
                     self.value[count] = v;
                     count += usize::from(v != 0.0);
                 }
@@ -665,9 +679,70 @@ impl SparseColumns {
     }
 
     /// Stored (non-zero) entries.
+    #[cfg(test)]
     pub(crate) fn nonzeros(&self) -> usize {
         self.start.last().copied().unwrap_or(0)
     }
+
+    /// `y += alpha·F x`, bitwise as [`gemv_acc`] on the dense matrix (up to
+    /// the sign of zeros): each `y_i` receives its products in the same
+    /// order of columns, less the zero ones, which add nothing.
+    pub(crate) fn gemv_acc(&self, y: &mut [f64], alpha: f64, x: &[f64]) {
+        debug_assert_eq!(y.len(), self.rows);
+        debug_assert_eq!(x.len(), self.start.len() - 1);
+        for (&xp, range) in x.iter().zip(self.start.windows(2)) {
+            let s = alpha * xp;
+            let entries = range[0]..range[1];
+            for (&i, &v) in self.row_index[entries.clone()]
+                .iter()
+                .zip(&self.value[entries])
+            {
+                y[i as usize] += v * s;
+            }
+        }
+    }
+
+    /// `y = beta·y + alpha·Fᵀ x`, bitwise as [`gemv_tn`] on the dense matrix
+    /// (up to the sign of zeros). [`dots`] sums row `p`'s term in lane
+    /// `p mod 4` (in the tail past the last whole quad), `p` increasing, by
+    /// [`mul_add`]: here every entry is one four-lane fused multiply-add
+    /// whose multiplier is zero in all lanes but its own (adding an exact
+    /// zero to the others), plus one into the tail, so that no lane is
+    /// chosen by an index or a branch.
+    pub(crate) fn gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
+        debug_assert_eq!(x.len(), self.rows);
+        debug_assert_eq!(y.len(), self.start.len() - 1);
+        let tail_start = 4 * (self.rows / 4);
+        for (yj, range) in y.iter_mut().zip(self.start.windows(2)) {
+            let (mut lanes, mut tail) = (f64x4::ZERO, 0.0);
+            let entries = range[0]..range[1];
+            for (&i, &v) in self.row_index[entries.clone()]
+                .iter()
+                .zip(&self.value[entries])
+            {
+                let i = i as usize;
+                let in_tail = usize::from(i >= tail_start);
+                let lane = (i & 3) * (1 - in_tail) + 4 * in_tail;
+                let selector = f64x4::new(LANE_SELECTORS[lane]);
+                let xi = x[i];
+                lanes = (selector * f64x4::splat(v)).mul_add(f64x4::splat(xi), lanes);
+                tail = mul_add(v * in_tail as f64, xi, tail);
+            }
+            let l = lanes.as_array();
+            let dot = (l[0] + l[1]) + (l[2] + l[3]) + tail;
+            // beta == 0 must not read y (it may hold garbage such as NaN).
+            *yj = if beta == 0.0 {
+                alpha * dot
+            } else {
+                beta * *yj + alpha * dot
+            };
+        }
+    }
+}
+
+/// Number of non-zero entries of `a`, without a branch per entry.
+pub(crate) fn count_nonzeros(a: &[f64]) -> usize {
+    a.iter().map(|v| usize::from(*v != 0.0)).sum()
 }
 
 /// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
@@ -683,6 +758,7 @@ pub(crate) fn gemm_acc_sparse_right(c: &mut [f64], m: usize, a: &[f64], f: &Spar
     for (c_col, range) in c.chunks_exact_mut(m).zip(f.start.windows(2)) {
         let entries = range[0]..range[1];
         for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
+            let i = i as usize;
             let a_col = &a[i * m..(i + 1) * m];
             for (ci, ai) in c_col.iter_mut().zip(a_col) {
                 *ci += fij * ai;
@@ -998,6 +1074,44 @@ mod tests {
         gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse);
         let expected = &c0 + &a * &f;
         assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
+    }
+
+    #[test]
+    fn sparse_matrix_vector_products_equal_the_dense_ones_bitwise() {
+        // The solver's iterates must not depend on whether a knot's F ran
+        // sparse or dense, so the sparse products must reproduce the dense
+        // kernels' bits, at sizes with and without a tail past the quads.
+        for (rows, cols) in [(25, 25), (25, 27), (24, 7), (5, 3), (3, 5)] {
+            let mut f = test_matrix(rows, cols, 0.4);
+            for (idx, v) in f.iter_mut().enumerate() {
+                if (idx * 7) % 5 != 0 {
+                    *v = 0.0;
+                }
+            }
+            let mut sparse = SparseColumns::with_capacity(rows, cols);
+            sparse.compress(f.as_slice());
+            assert_eq!(sparse.nonzeros(), count_nonzeros(f.as_slice()));
+            let x = test_matrix(cols, 1, 1.9);
+            let y0 = test_matrix(rows, 1, 0.2);
+            let (mut dense_y, mut sparse_y) = (y0.clone(), y0.clone());
+            gemv_acc(dense_y.as_mut_slice(), 0.7, f.as_slice(), x.as_slice());
+            sparse.gemv_acc(sparse_y.as_mut_slice(), 0.7, x.as_slice());
+            assert_eq!(dense_y, sparse_y, "F x at {rows} × {cols}");
+            let v = test_matrix(rows, 1, 2.6);
+            let w0 = test_matrix(cols, 1, 0.8);
+            for beta in [0.0, 1.0] {
+                let (mut dense_w, mut sparse_w) = (w0.clone(), w0.clone());
+                gemv_tn(
+                    dense_w.as_mut_slice(),
+                    -1.3,
+                    f.as_slice(),
+                    v.as_slice(),
+                    beta,
+                );
+                sparse.gemv_tn(sparse_w.as_mut_slice(), -1.3, v.as_slice(), beta);
+                assert_eq!(dense_w, sparse_w, "Fᵀ v at {rows} × {cols}, beta {beta}");
+            }
+        }
     }
 
     #[test]

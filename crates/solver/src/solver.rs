@@ -244,6 +244,22 @@ fn linearize_knot<P: Problem>(
     weight: f64,
 ) -> bool {
     problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
+    // A Jacobian pair that is mostly zero (identity and zero rows of states
+    // that only integrate their inputs) is stored without its zeros once
+    // here, for every product with F until the next linearisation.
+    kw.sparse_dynamics = false;
+    if !terminal {
+        let (fx, fu) = (kw.derivs.fx.as_slice(), kw.derivs.fu.as_slice());
+        let (ndx, nu) = (kw.derivs.cost_x.len(), kw.derivs.cost_u.len());
+        if !dense::is_small(ndx, nu)
+            && SPARSE_SHARE * dense::count_nonzeros(fx) <= ndx * ndx
+            && SPARSE_SHARE * dense::count_nonzeros(fu) <= ndx * nu
+        {
+            kw.fx_sparse.compress(fx);
+            kw.fu_sparse.compress(fu);
+            kw.sparse_dynamics = true;
+        }
+    }
     let nc = kw.nc;
     if nc > 0 {
         let d = &mut kw.derivs;
@@ -605,25 +621,19 @@ impl<P: Problem> Solver<P> {
             }
         }
         for k in (0..n).rev() {
-            let d = &ws.knots[k].derivs;
+            let kw = &ws.knots[k];
+            let d = &kw.derivs;
             let (vxx_now, vxx_rest) = ws.vxx.split_at_mut(k + 1);
             let (vx_now, vx_rest) = ws.vx.split_at_mut(k + 1);
             let vxx_next = vxx_rest[0].as_slice();
             let vx_next = vx_rest[0].as_slice();
             let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
-            // A Jacobian pair that is mostly zero (identity and zero rows of
-            // states that only integrate their inputs) runs the four F
-            // products over its non-zeros: M = V'F_x and N = V'F_u as
-            // column axpys, then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on
-            // the transposes of M and N (V' symmetric, so Mᵀ = F_xᵀV').
-            let sparse = !small && {
-                ws.fx_sparse.compress(fx);
-                ws.fu_sparse.compress(fu);
-                SPARSE_SHARE * ws.fx_sparse.nonzeros() <= ndx * ndx
-                    && SPARSE_SHARE * ws.fu_sparse.nonzeros() <= ndx * nu
-            };
-            if sparse {
-                let (sfx, sfu) = (&ws.fx_sparse, &ws.fu_sparse);
+            // Mostly-zero F (see `linearize_knot`) runs the four F products
+            // over its non-zeros: M = V'F_x and N = V'F_u as column axpys,
+            // then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on the
+            // transposes of M and N (V' symmetric, so Mᵀ = F_xᵀV').
+            if kw.sparse_dynamics {
+                let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
                 let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
                 m.fill(0.0);
                 dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx);
@@ -689,9 +699,9 @@ impl<P: Problem> Solver<P> {
                 ws.quu[(i, i)] += reg;
             }
             ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
-            dense::gemv_tn(ws.qx.as_mut_slice(), 1.0, fx, vx_next, 1.0);
+            kw.fx_gemv_tn(ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
             ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
-            dense::gemv_tn(ws.qu.as_mut_slice(), 1.0, fu, vx_next, 1.0);
+            kw.fu_gemv_tn(ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
             if !dense::cholesky_in_place(ws.quu.as_mut_slice(), nu) {
                 return Err(BackwardFailure::Factorization);
             }
@@ -822,10 +832,10 @@ impl<P: Problem> Solver<P> {
             ws.soc_residual[n].as_slice(),
         );
         for k in (0..n).rev() {
-            let d = &ws.knots[k].derivs;
+            let kw = &ws.knots[k];
             let v = ws.soc_v.as_slice();
-            dense::gemv_tn(ws.soc_qu.as_mut_slice(), 1.0, d.fu.as_slice(), v, 0.0);
-            dense::gemv_tn(ws.soc_qx.as_mut_slice(), 1.0, d.fx.as_slice(), v, 0.0);
+            kw.fu_gemv_tn(ws.soc_qu.as_mut_slice(), 1.0, v, 0.0);
+            kw.fx_gemv_tn(ws.soc_qx.as_mut_slice(), 1.0, v, 0.0);
             let linv = ws.factor_inverses[k].as_slice();
             ws.soc_y.as_mut_slice().fill(0.0);
             dense::gemv_acc(ws.soc_y.as_mut_slice(), 1.0, linv, ws.soc_qu.as_slice());
@@ -858,7 +868,7 @@ impl<P: Problem> Solver<P> {
         // δu^s_k = k^s_k + K_k δx^s_k, δx^s_{k+1} = F_x δx^s_k + F_u δu^s_k + r_{k+1}.
         ws.soc_dx[0].as_mut_slice().fill(0.0);
         for k in 0..n {
-            let d = &ws.knots[k].derivs;
+            let kw = &ws.knots[k];
             let (done, rest) = ws.soc_dx.split_at_mut(k + 1);
             let dx = done[k].as_slice();
             let du = &mut ws.soc_du[k];
@@ -866,8 +876,8 @@ impl<P: Problem> Solver<P> {
             dense::gemv_acc(du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
             let next = &mut rest[0];
             next.copy_from(&ws.soc_residual[k + 1]);
-            dense::gemv_acc(next.as_mut_slice(), 1.0, d.fx.as_slice(), dx);
-            dense::gemv_acc(next.as_mut_slice(), 1.0, d.fu.as_slice(), du.as_slice());
+            kw.fx_gemv_acc(next.as_mut_slice(), 1.0, dx);
+            kw.fu_gemv_acc(next.as_mut_slice(), 1.0, du.as_slice());
         }
     }
 
@@ -895,7 +905,8 @@ impl<P: Problem> Solver<P> {
         let mut feedforward_norm: f64 = 0.0;
         ws.dx.as_mut_slice().fill(0.0);
         for k in 0..n {
-            let d = &ws.knots[k].derivs;
+            let kw = &ws.knots[k];
+            let d = &kw.derivs;
             let dx = ws.dx.as_slice();
             // du = k + K dx
             ws.du.copy_from(&ws.feedforward[k]);
@@ -914,8 +925,8 @@ impl<P: Problem> Solver<P> {
             curvature += dense::dot(ws.tmp_x.as_slice(), dx) + dense::dot(ws.tmp_u.as_slice(), du);
             // dx' = F_x dx + F_u du + gap
             ws.dx_next.copy_from(&ws.gaps[k + 1]);
-            dense::gemv_acc(ws.dx_next.as_mut_slice(), 1.0, d.fx.as_slice(), dx);
-            dense::gemv_acc(ws.dx_next.as_mut_slice(), 1.0, d.fu.as_slice(), du);
+            kw.fx_gemv_acc(ws.dx_next.as_mut_slice(), 1.0, dx);
+            kw.fu_gemv_acc(ws.dx_next.as_mut_slice(), 1.0, du);
             std::mem::swap(&mut ws.dx, &mut ws.dx_next);
         }
         ws.step_dx[n].copy_from(&ws.dx);

@@ -2,6 +2,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::dense::{self, SparseColumns};
 use crate::problem::{KnotDerivatives, Problem};
 
 /// Per-knot buffers, grouped so that the knot-parallel phases can hand each
@@ -29,9 +30,56 @@ pub(crate) struct KnotWork<D> {
     pub scaled_gu: DMatrix<f64>,
     /// `f_k(x_k, u_k)` at the last evaluated point (unused at the terminal knot).
     pub x_next: DVector<f64>,
+    /// Whether `F_x` and `F_u` are mostly zero and their products run on
+    /// [`KnotWork::fx_sparse`] and [`KnotWork::fu_sparse`] (set by the
+    /// linearisation; never at the terminal knot).
+    pub sparse_dynamics: bool,
+    /// `F_x` without its zeros, when `sparse_dynamics`.
+    pub fx_sparse: SparseColumns,
+    /// `F_u` without its zeros, when `sparse_dynamics`.
+    pub fu_sparse: SparseColumns,
     /// Figures of the last evaluation: task cost, barrier cost, smallest
     /// constraint value, and whether every number was finite.
     pub eval: KnotEval,
+}
+
+impl<D> KnotWork<D> {
+    /// `y += alpha·F_x x`, on the stored non-zeros when `sparse_dynamics`
+    /// (bitwise the same either way).
+    pub fn fx_gemv_acc(&self, y: &mut [f64], alpha: f64, x: &[f64]) {
+        if self.sparse_dynamics {
+            self.fx_sparse.gemv_acc(y, alpha, x);
+        } else {
+            dense::gemv_acc(y, alpha, self.derivs.fx.as_slice(), x);
+        }
+    }
+
+    /// `y += alpha·F_u x`, as [`KnotWork::fx_gemv_acc`].
+    pub fn fu_gemv_acc(&self, y: &mut [f64], alpha: f64, x: &[f64]) {
+        if self.sparse_dynamics {
+            self.fu_sparse.gemv_acc(y, alpha, x);
+        } else {
+            dense::gemv_acc(y, alpha, self.derivs.fu.as_slice(), x);
+        }
+    }
+
+    /// `y = beta·y + alpha·F_xᵀ x`, as [`KnotWork::fx_gemv_acc`].
+    pub fn fx_gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
+        if self.sparse_dynamics {
+            self.fx_sparse.gemv_tn(y, alpha, x, beta);
+        } else {
+            dense::gemv_tn(y, alpha, self.derivs.fx.as_slice(), x, beta);
+        }
+    }
+
+    /// `y = beta·y + alpha·F_uᵀ x`, as [`KnotWork::fx_gemv_acc`].
+    pub fn fu_gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
+        if self.sparse_dynamics {
+            self.fu_sparse.gemv_tn(y, alpha, x, beta);
+        } else {
+            dense::gemv_tn(y, alpha, self.derivs.fu.as_slice(), x, beta);
+        }
+    }
 }
 
 /// What evaluating one knot produced.
@@ -72,8 +120,6 @@ pub(crate) struct Workspace<D> {
     pub fu_t: DMatrix<f64>,
     /// `F_x` and `F_u` of the knot in hand without their zeros, for the
     /// backward pass's sparse products.
-    pub fx_sparse: crate::dense::SparseColumns,
-    pub fu_sparse: crate::dense::SparseColumns,
     pub qx: DVector<f64>,
     pub qu: DVector<f64>,
     pub qxx: DMatrix<f64>,
@@ -144,6 +190,10 @@ impl<D> Workspace<D> {
                     scaled_gx: DMatrix::zeros(nc, ndx),
                     scaled_gu: DMatrix::zeros(nc, nu),
                     x_next: DVector::zeros(nx),
+                    sparse_dynamics: false,
+                    // Only a running knot has dynamics to compress.
+                    fx_sparse: SparseColumns::with_capacity(ndx, if k < n { ndx } else { 0 }),
+                    fu_sparse: SparseColumns::with_capacity(ndx, if k < n { nu } else { 0 }),
                     eval: KnotEval::default(),
                 }
             })
@@ -170,8 +220,6 @@ impl<D> Workspace<D> {
             vxx_fu: DMatrix::zeros(ndx, nu),
             fx_t: DMatrix::zeros(ndx, ndx),
             fu_t: DMatrix::zeros(nu, ndx),
-            fx_sparse: crate::dense::SparseColumns::with_capacity(ndx, ndx),
-            fu_sparse: crate::dense::SparseColumns::with_capacity(ndx, nu),
             qx: DVector::zeros(ndx),
             qu: DVector::zeros(nu),
             qxx: DMatrix::zeros(ndx, ndx),

@@ -42,9 +42,12 @@
 //!
 //! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric;
 //! when `F_x` and `F_u` are at most a quarter non-zero, as the identity and
-//! zero rows of integrator states make them, the four products with `F` run
-//! over the non-zeros: `M = V_xx F_x`, `N = V_xx F_u`, then `Q_xx = MᵀF_x`,
-//! `Q_ux = NᵀF_x`, `Q_uu = NᵀF_u`).
+//! zero rows of integrator states make them, the linearisation stores them
+//! without their zeros, and the four products with `F` run over the
+//! non-zeros: `M = V_xx F_x`, `N = V_xx F_u`, then `Q_xx = MᵀF_x`,
+//! `Q_ux = NᵀF_x`, `Q_uu = NᵀF_u`; so do the matrix-vector products of the
+//! backward pass, the model along the step and the corrections, which sum in
+//! the dense kernels' order and give the same bits).
 //! The regularisation `ρ` adapts as in Tassa, Erez & Todorov, "Synthesis and
 //! stabilization of complex behaviors through online trajectory
 //! optimization", IROS 2012: a failed factorisation raises it (from 0 to
@@ -117,9 +120,15 @@
 //! workers the others. Each phase is timed both ways and runs on the
 //! calling thread alone where that is faster (a unicycle's knots take
 //! microseconds, less than waking a worker). Float reductions stay
-//! sequential, so results are bitwise identical for any thread count. The
-//! small dense products use allocation-free kernels (nalgebra's `gemm`
-//! allocates packing buffers for dynamic sizes above 5).
+//! sequential, so results are bitwise identical for any thread count. Each
+//! thread linearises into its own scratch (the problem's derivatives with
+//! the constraint Jacobians, which only the barrier terms read) and copies
+//! to the knot only what later phases read: the cost derivatives and `F`,
+//! compressed where it is sparse. At long horizons, whose knots do not fit
+//! in the cache, this cuts what a linearisation writes per knot to a third
+//! (the walk's: from about 54 to 18 kB). The small dense products use
+//! allocation-free kernels (nalgebra's `gemm` allocates packing buffers for
+//! dynamic sizes above 5).
 //!
 //! # Example
 //!

@@ -108,49 +108,79 @@ impl KnotParallelism {
     where
         F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
     {
+        // One zero-sized scratch per thread: a `Vec<()>` never allocates.
+        let mut units = vec![(); self.threads()];
+        self.for_each_knot_with(phase, knots, &mut units, |k, kw, _| f(k, kw));
+    }
+
+    /// Threads a phase may use: the calling thread plus the pool's.
+    pub fn threads(&self) -> usize {
+        1 + self.pool.as_ref().map_or(0, |p| p.current_num_threads())
+    }
+
+    /// [`KnotParallelism::for_each_knot`] with one scratch per thread
+    /// (`scratch.len() ≥ threads()`): the share of knots run by one thread
+    /// gets one scratch, always the same for the same share.
+    pub fn for_each_knot_with<D: Send, S: Send, F>(
+        &mut self,
+        phase: Phase,
+        knots: &mut [KnotWork<D>],
+        scratch: &mut [S],
+        f: F,
+    ) where
+        F: Fn(usize, &mut KnotWork<D>, &mut S) + Sync + Send,
+    {
         let Some(pool) = self.pool.as_ref() else {
-            run_shares(None, knots, f);
+            run_shares(None, knots, scratch, f);
             return;
         };
         let timings = &mut self.timings[phase as usize];
         let pooled = timings.use_pool();
         let start = Instant::now();
-        run_shares(pooled.then_some(pool), knots, f);
+        run_shares(pooled.then_some(pool), knots, scratch, f);
         timings.record(pooled, start.elapsed().as_secs_f64());
     }
 }
 
-/// Runs `f(knot, work)` for every knot, on `pool` when given.
+/// Runs `f(knot, work, scratch)` for every knot, on `pool` when given.
 ///
 /// With a pool, the knots are cut into one contiguous share per thread:
 /// the pool's workers take all shares but the first, which the calling
-/// thread runs itself. So no more threads are runnable than there are
-/// shares: with `install` the caller would sleep while the pool worked and
-/// then wait to be woken on a core its idle, still spinning workers hold
-/// (measured: on two cores the linearisation then took 0.65–3.2 ms where
-/// one thread took 1.2 ms).
-fn run_shares<D: Send, F>(pool: Option<&rayon::ThreadPool>, knots: &mut [KnotWork<D>], f: F)
-where
-    F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
+/// thread runs itself, each share with its own scratch. So no more threads
+/// are runnable than there are shares: with `install` the caller would
+/// sleep while the pool worked and then wait to be woken on a core its
+/// idle, still spinning workers hold (measured: on two cores the
+/// linearisation then took 0.65–3.2 ms where one thread took 1.2 ms).
+fn run_shares<D: Send, S: Send, F>(
+    pool: Option<&rayon::ThreadPool>,
+    knots: &mut [KnotWork<D>],
+    scratch: &mut [S],
+    f: F,
+) where
+    F: Fn(usize, &mut KnotWork<D>, &mut S) + Sync + Send,
 {
-    let run = |first: usize, share: &mut [KnotWork<D>]| {
+    let run = |first: usize, share: &mut [KnotWork<D>], s: &mut S| {
         for (i, kw) in share.iter_mut().enumerate() {
-            f(first + i, kw);
+            f(first + i, kw, s);
         }
     };
     match pool {
-        None => run(0, knots),
+        None => run(0, knots, &mut scratch[0]),
         Some(pool) => {
             let share = knots.len().div_ceil(pool.current_num_threads() + 1).max(1);
+            assert!(
+                scratch.len() > knots.len().div_ceil(share) - 1,
+                "a scratch per share"
+            );
             let run = &run;
             pool.in_place_scope(|scope| {
-                let mut shares = knots.chunks_mut(share).enumerate();
+                let mut shares = knots.chunks_mut(share).zip(scratch.iter_mut()).enumerate();
                 let own = shares.next();
-                for (c, part) in shares {
-                    scope.spawn(move |_| run(c * share, part));
+                for (c, (part, s)) in shares {
+                    scope.spawn(move |_| run(c * share, part, s));
                 }
-                if let Some((_, part)) = own {
-                    run(0, part);
+                if let Some((_, (part, s))) = own {
+                    run(0, part, s);
                 }
             });
         }

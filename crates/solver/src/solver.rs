@@ -13,7 +13,7 @@ use crate::parallel::{KnotParallelism, Phase};
 use crate::problem::{KnotDerivatives, Problem};
 use crate::settings::{ForwardPass, Settings};
 use crate::status::{SolveReport, SolverError, Status};
-use crate::workspace::{KnotEval, KnotWork, Workspace};
+use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, Workspace};
 
 /// Accepted steps at least this long lower the regularisation.
 const STEP_LOWERS_REGULARIZATION: f64 = 0.5;
@@ -232,7 +232,9 @@ fn add_terminal_trial<P: Problem>(
     Ok(e)
 }
 
-/// Derivatives of one knot plus the Gauss-Newton barrier terms.
+/// Derivatives of one knot plus the Gauss-Newton barrier terms, computed in
+/// the thread's `scratch`; the knot keeps what later phases read.
+#[allow(clippy::too_many_arguments)]
 fn linearize_knot<P: Problem>(
     problem: &P,
     knot: usize,
@@ -240,42 +242,39 @@ fn linearize_knot<P: Problem>(
     x: &DVector<f64>,
     u: &DVector<f64>,
     kw: &mut KnotWork<P::KnotData>,
+    scratch: &mut LinearizeScratch,
     barrier: RelaxedLogBarrier,
     weight: f64,
 ) -> bool {
-    problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
-    // A Jacobian pair that is mostly zero (identity and zero rows of states
-    // that only integrate their inputs) is stored without its zeros once
-    // here, for every product with F until the next linearisation.
-    kw.sparse_dynamics = false;
-    if !terminal {
-        let (fx, fu) = (kw.derivs.fx.as_slice(), kw.derivs.fu.as_slice());
-        let (ndx, nu) = (kw.derivs.cost_x.len(), kw.derivs.cost_u.len());
-        if !dense::is_small(ndx, nu)
-            && SPARSE_SHARE * dense::count_nonzeros(fx) <= ndx * ndx
-            && SPARSE_SHARE * dense::count_nonzeros(fu) <= ndx * nu
-        {
-            kw.fx_sparse.compress(fx);
-            kw.fu_sparse.compress(fu);
-            kw.sparse_dynamics = true;
-        }
-    }
     let nc = kw.nc;
+    let LinearizeScratch {
+        by_rows,
+        barrier_slope,
+        barrier_curvature,
+        gx_columns,
+        gu_columns,
+    } = scratch;
+    let rows = by_rows
+        .iter_mut()
+        .find(|r| r.nc == nc)
+        .expect("a scratch for every row count of the horizon");
+    let d = &mut rows.derivs;
+    problem.linearize(knot, x, u, &mut kw.data, d);
+    let ndx = d.cost_x.len();
+    let nu = d.cost_u.len();
     if nc > 0 {
-        let d = &mut kw.derivs;
-        let ndx = d.cost_x.len();
-        let nu = d.cost_u.len();
+        let slope = &mut barrier_slope[..nc];
+        let curvature = &mut barrier_curvature[..nc];
         for i in 0..nc {
             let g = d.constraint[i];
-            kw.barrier_slope[i] = weight * barrier.first_derivative(g);
-            kw.barrier_curvature[i] = weight * barrier.second_derivative(g);
+            slope[i] = weight * barrier.first_derivative(g);
+            curvature[i] = weight * barrier.second_derivative(g);
         }
         // Gauss-Newton barrier terms `∇gᵀ diag(w B′)` and `∇gᵀ diag(w B″) ∇g`
         // over the Jacobians' non-zero columns only: a constraint row
         // usually involves a few of the variables, and a row of an
         // inactive constraint none.
-        let curvature = kw.barrier_curvature.as_slice();
-        let slope = kw.barrier_slope.as_slice();
+        let (slope, curvature) = (&*slope, &*curvature);
         let scale_columns = |g: &[f64], scaled: &mut [f64], columns: &[usize]| {
             for &j in columns {
                 let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
@@ -285,10 +284,10 @@ fn linearize_knot<P: Problem>(
             }
         };
         let gx = d.constraint_x.as_slice();
-        dense::nonzero_columns(gx, nc, &mut kw.gx_columns);
-        scale_columns(gx, kw.scaled_gx.as_mut_slice(), &kw.gx_columns);
-        let sgx = kw.scaled_gx.as_slice();
-        for &i in &kw.gx_columns {
+        dense::nonzero_columns(gx, nc, gx_columns);
+        scale_columns(gx, rows.scaled_gx.as_mut_slice(), gx_columns);
+        let sgx = rows.scaled_gx.as_slice();
+        for &i in gx_columns.iter() {
             d.cost_x[i] += dense::dot(&gx[i * nc..(i + 1) * nc], slope);
         }
         dense::gemm_tn_on_columns(
@@ -297,18 +296,18 @@ fn linearize_knot<P: Problem>(
             nc,
             1.0,
             gx,
-            &kw.gx_columns,
+            gx_columns,
             sgx,
-            &kw.gx_columns,
+            gx_columns,
             true,
         );
         dense::mirror_lower(d.cost_xx.as_mut_slice(), ndx);
         if !terminal {
             let gu = d.constraint_u.as_slice();
-            dense::nonzero_columns(gu, nc, &mut kw.gu_columns);
-            scale_columns(gu, kw.scaled_gu.as_mut_slice(), &kw.gu_columns);
-            let sgu = kw.scaled_gu.as_slice();
-            for &i in &kw.gu_columns {
+            dense::nonzero_columns(gu, nc, gu_columns);
+            scale_columns(gu, rows.scaled_gu.as_mut_slice(), gu_columns);
+            let sgu = rows.scaled_gu.as_slice();
+            for &i in gu_columns.iter() {
                 d.cost_u[i] += dense::dot(&gu[i * nc..(i + 1) * nc], slope);
             }
             dense::gemm_tn_on_columns(
@@ -317,9 +316,9 @@ fn linearize_knot<P: Problem>(
                 nc,
                 1.0,
                 gu,
-                &kw.gu_columns,
+                gu_columns,
                 sgu,
-                &kw.gu_columns,
+                gu_columns,
                 true,
             );
             dense::mirror_lower(d.cost_uu.as_mut_slice(), nu);
@@ -329,22 +328,43 @@ fn linearize_knot<P: Problem>(
                 nc,
                 1.0,
                 gu,
-                &kw.gu_columns,
+                gu_columns,
                 sgx,
-                &kw.gx_columns,
+                gx_columns,
                 false,
             );
         }
-        problem.add_constraint_curvature(
-            knot,
-            x,
-            u,
-            &mut kw.data,
-            kw.barrier_slope.as_slice(),
-            &mut kw.derivs,
-        );
+        problem.add_constraint_curvature(knot, x, u, &mut kw.data, slope, d);
     }
-    derivatives_finite(&kw.derivs, terminal)
+    if !derivatives_finite(d, terminal) {
+        return false;
+    }
+    // Keep what the backward pass, the model along the step and the
+    // corrections read. A Jacobian pair that is mostly zero (identity and
+    // zero rows of states that only integrate their inputs) is kept without
+    // its zeros, for every product with F until the next linearisation.
+    let kept = &mut kw.derivs;
+    kept.cost_x.copy_from(&d.cost_x);
+    kept.cost_xx.copy_from(&d.cost_xx);
+    kw.sparse_dynamics = false;
+    if !terminal {
+        kept.cost_u.copy_from(&d.cost_u);
+        kept.cost_uu.copy_from(&d.cost_uu);
+        kept.cost_ux.copy_from(&d.cost_ux);
+        let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
+        if !dense::is_small(ndx, nu)
+            && SPARSE_SHARE * dense::count_nonzeros(fx) <= ndx * ndx
+            && SPARSE_SHARE * dense::count_nonzeros(fu) <= ndx * nu
+        {
+            kw.fx_sparse.compress(fx);
+            kw.fu_sparse.compress(fu);
+            kw.sparse_dynamics = true;
+        } else {
+            kept.fx.copy_from(&d.fx);
+            kept.fu.copy_from(&d.fu);
+        }
+    }
+    true
 }
 
 fn seconds_since(t: Instant) -> f64 {
@@ -361,7 +381,7 @@ impl<P: Problem> Solver<P> {
         let parallel = KnotParallelism::new(settings.threads)?;
         Ok(Self {
             settings,
-            ws: Workspace::new(problem),
+            ws: Workspace::new(problem, settings.threads),
             parallel,
             report: None,
             work: WorkCounts::default(),
@@ -379,6 +399,10 @@ impl<P: Problem> Solver<P> {
         settings.validate()?;
         if settings.threads != self.settings.threads {
             self.parallel = KnotParallelism::new(settings.threads)?;
+            let ws = &mut self.ws;
+            let fresh = || LinearizeScratch::new(ws.ndx, ws.nu, &ws.num_constraints);
+            let scratch = (0..settings.threads).map(|_| fresh()).collect();
+            ws.linearize_scratch = scratch;
         }
         self.settings = settings;
         Ok(())
@@ -577,12 +601,25 @@ impl<P: Problem> Solver<P> {
         let n = ws.horizon;
         let states = &ws.states;
         let inputs = &ws.inputs;
-        self.parallel
-            .for_each_knot(Phase::Linearize, &mut ws.knots, |k, kw| {
+        self.parallel.for_each_knot_with(
+            Phase::Linearize,
+            &mut ws.knots,
+            &mut ws.linearize_scratch,
+            |k, kw, scratch| {
                 let u = &inputs[k.min(n - 1)];
-                kw.eval.finite =
-                    linearize_knot(problem, k, k == n, &states[k], u, kw, barrier, weight);
-            });
+                kw.eval.finite = linearize_knot(
+                    problem,
+                    k,
+                    k == n,
+                    &states[k],
+                    u,
+                    kw,
+                    scratch,
+                    barrier,
+                    weight,
+                );
+            },
+        );
         match ws.knots.iter().position(|kw| !kw.eval.finite) {
             Some(k) => Err(k),
             None => Ok(()),

@@ -10,24 +10,15 @@ use crate::problem::{KnotDerivatives, Problem};
 pub(crate) struct KnotWork<D> {
     /// The problem's scratch for this knot.
     pub data: D,
-    /// Derivatives at the current iterate, barrier terms included.
+    /// Derivatives at the current iterate, barrier terms included, without
+    /// the constraint rows (which only the linearisation reads, in
+    /// [`LinearizeScratch`]); `fx` and `fu` are left stale when
+    /// `sparse_dynamics`.
     pub derivs: KnotDerivatives,
     /// Constraint rows of this knot.
     pub nc: usize,
     /// Constraint values at the last evaluated point.
     pub g: DVector<f64>,
-    /// `w B′(g_i)` per row.
-    pub barrier_slope: DVector<f64>,
-    /// `w B″(g_i)` per row.
-    pub barrier_curvature: DVector<f64>,
-    /// Columns of `∂g/∂x` with a non-zero entry (capacity `ndx`).
-    pub gx_columns: Vec<usize>,
-    /// Columns of `∂g/∂u` with a non-zero entry (capacity `nu`).
-    pub gu_columns: Vec<usize>,
-    /// `diag(w B″(g)) ∂g/∂x`.
-    pub scaled_gx: DMatrix<f64>,
-    /// `diag(w B″(g)) ∂g/∂u`.
-    pub scaled_gu: DMatrix<f64>,
     /// `f_k(x_k, u_k)` at the last evaluated point (unused at the terminal knot).
     pub x_next: DVector<f64>,
     /// Whether `F_x` and `F_u` are mostly zero and their products run on
@@ -82,6 +73,61 @@ impl<D> KnotWork<D> {
     }
 }
 
+/// One thread's buffers for linearising a knot: the problem writes its
+/// derivatives here, the barrier terms are added, and only what later
+/// phases read is copied to the knot (the constraint Jacobians, and a dense
+/// `F` that is stored compressed, never leave the cache).
+pub(crate) struct LinearizeScratch {
+    /// One set per distinct row count of the horizon's knots.
+    pub by_rows: Vec<RowsScratch>,
+    /// `w B′(g_i)` per row (capacity: the most rows of any knot).
+    pub barrier_slope: Vec<f64>,
+    /// `w B″(g_i)` per row.
+    pub barrier_curvature: Vec<f64>,
+    /// Columns of `∂g/∂x` with a non-zero entry (capacity `ndx`).
+    pub gx_columns: Vec<usize>,
+    /// Columns of `∂g/∂u` with a non-zero entry (capacity `nu`).
+    pub gu_columns: Vec<usize>,
+}
+
+/// The buffers of [`LinearizeScratch`] whose shape depends on the number of
+/// constraint rows.
+pub(crate) struct RowsScratch {
+    /// Constraint rows these buffers have.
+    pub nc: usize,
+    /// The problem's derivatives, constraint rows included.
+    pub derivs: KnotDerivatives,
+    /// `diag(w B″(g)) ∂g/∂x`.
+    pub scaled_gx: DMatrix<f64>,
+    /// `diag(w B″(g)) ∂g/∂u`.
+    pub scaled_gu: DMatrix<f64>,
+}
+
+impl LinearizeScratch {
+    /// Buffers for knots with the given row counts.
+    pub fn new(ndx: usize, nu: usize, num_constraints: &[usize]) -> Self {
+        let mut counts: Vec<usize> = num_constraints.to_vec();
+        counts.sort_unstable();
+        counts.dedup();
+        let most = counts.last().copied().unwrap_or(0);
+        Self {
+            by_rows: counts
+                .into_iter()
+                .map(|nc| RowsScratch {
+                    nc,
+                    derivs: KnotDerivatives::zeros(ndx, nu, nc),
+                    scaled_gx: DMatrix::zeros(nc, ndx),
+                    scaled_gu: DMatrix::zeros(nc, nu),
+                })
+                .collect(),
+            barrier_slope: vec![0.0; most],
+            barrier_curvature: vec![0.0; most],
+            gx_columns: Vec::with_capacity(ndx),
+            gu_columns: Vec::with_capacity(nu),
+        }
+    }
+}
+
 /// What evaluating one knot produced.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct KnotEval {
@@ -100,6 +146,8 @@ pub(crate) struct Workspace<D> {
     pub nu: usize,
     pub num_constraints: Vec<usize>,
     pub knots: Vec<KnotWork<D>>,
+    /// One linearisation scratch per thread.
+    pub linearize_scratch: Vec<LinearizeScratch>,
     pub states: Vec<DVector<f64>>,
     pub inputs: Vec<DVector<f64>>,
     /// `gaps[k] = f(x_{k−1}, u_{k−1}) ⊖ x_k`; `gaps[0]` stays zero (x_0 is fixed).
@@ -169,7 +217,7 @@ pub(crate) struct Workspace<D> {
 
 impl<D> Workspace<D> {
     /// Allocates everything for `problem`'s sizes (sizes validated by the caller).
-    pub fn new<P: Problem<KnotData = D>>(problem: &P) -> Self {
+    pub fn new<P: Problem<KnotData = D>>(problem: &P, threads: usize) -> Self {
         let n = problem.horizon();
         let nx = problem.state_size();
         let ndx = problem.tangent_size();
@@ -180,15 +228,9 @@ impl<D> Workspace<D> {
                 let nc = num_constraints[k];
                 KnotWork {
                     data: problem.create_knot_data(k),
-                    derivs: KnotDerivatives::zeros(ndx, nu, nc),
+                    derivs: KnotDerivatives::zeros(ndx, nu, 0),
                     nc,
                     g: DVector::zeros(nc),
-                    barrier_slope: DVector::zeros(nc),
-                    barrier_curvature: DVector::zeros(nc),
-                    gx_columns: Vec::with_capacity(ndx),
-                    gu_columns: Vec::with_capacity(nu),
-                    scaled_gx: DMatrix::zeros(nc, ndx),
-                    scaled_gu: DMatrix::zeros(nc, nu),
                     x_next: DVector::zeros(nx),
                     sparse_dynamics: false,
                     // Only a running knot has dynamics to compress.
@@ -198,6 +240,9 @@ impl<D> Workspace<D> {
                 }
             })
             .collect();
+        let linearize_scratch = (0..threads.max(1))
+            .map(|_| LinearizeScratch::new(ndx, nu, &num_constraints))
+            .collect();
         let vecs = |len: usize, size: usize| vec![DVector::zeros(size); len];
         Self {
             horizon: n,
@@ -206,6 +251,7 @@ impl<D> Workspace<D> {
             nu,
             num_constraints,
             knots,
+            linearize_scratch,
             states: vecs(n + 1, nx),
             inputs: vecs(n, nu),
             gaps: vecs(n + 1, ndx),

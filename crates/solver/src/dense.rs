@@ -740,9 +740,18 @@ impl SparseColumns {
     }
 }
 
-/// Number of non-zero entries of `a`, without a branch per entry.
-pub(crate) fn count_nonzeros(a: &[f64]) -> usize {
-    a.iter().map(|v| usize::from(*v != 0.0)).sum()
+/// Whether `a` has at most `limit` non-zero entries: counted without a
+/// branch per entry, in chunks, stopping at the first chunk past the limit
+/// (a dense matrix is recognised after a few of them).
+pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
+    let mut count = 0;
+    for chunk in a.chunks(64) {
+        count += chunk.iter().map(|v| usize::from(*v != 0.0)).sum::<usize>();
+        if count > limit {
+            return false;
+        }
+    }
+    true
 }
 
 /// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
@@ -1090,7 +1099,10 @@ mod tests {
             }
             let mut sparse = SparseColumns::with_capacity(rows, cols);
             sparse.compress(f.as_slice());
-            assert_eq!(sparse.nonzeros(), count_nonzeros(f.as_slice()));
+            let nonzeros = f.iter().filter(|v| **v != 0.0).count();
+            assert_eq!(sparse.nonzeros(), nonzeros);
+            assert!(at_most_nonzeros(f.as_slice(), nonzeros));
+            assert!(!at_most_nonzeros(f.as_slice(), nonzeros - 1));
             let x = test_matrix(cols, 1, 1.9);
             let y0 = test_matrix(rows, 1, 0.2);
             let (mut dense_y, mut sparse_y) = (y0.clone(), y0.clone());

@@ -7,7 +7,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector};
 
 use crate::barrier::RelaxedLogBarrier;
-use crate::dense::{self, Part, Shape};
+use crate::dense::{self, Part, Shape, SparseColumns};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction, Rollout};
 use crate::parallel::{KnotParallelism, Phase};
 use crate::problem::{KnotDerivatives, Problem};
@@ -247,6 +247,22 @@ fn linearize_knot<P: Problem>(
     weight: f64,
 ) -> bool {
     let nc = kw.nc;
+    if nc == 0 {
+        // Without constraint rows the knot's own buffers have the problem's
+        // shape: no scratch and no copy.
+        problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
+        if !derivatives_finite(&kw.derivs, terminal) {
+            return false;
+        }
+        kw.sparse_dynamics = !terminal
+            && compress_if_sparse(
+                &kw.derivs.fx,
+                &kw.derivs.fu,
+                &mut kw.fx_sparse,
+                &mut kw.fu_sparse,
+            );
+        return true;
+    }
     let LinearizeScratch {
         by_rows,
         barrier_slope,
@@ -262,7 +278,7 @@ fn linearize_knot<P: Problem>(
     problem.linearize(knot, x, u, &mut kw.data, d);
     let ndx = d.cost_x.len();
     let nu = d.cost_u.len();
-    if nc > 0 {
+    {
         let slope = &mut barrier_slope[..nc];
         let curvature = &mut barrier_curvature[..nc];
         for i in 0..nc {
@@ -340,31 +356,50 @@ fn linearize_knot<P: Problem>(
         return false;
     }
     // Keep what the backward pass, the model along the step and the
-    // corrections read. A Jacobian pair that is mostly zero (identity and
-    // zero rows of states that only integrate their inputs) is kept without
-    // its zeros, for every product with F until the next linearisation.
+    // corrections read (slice copies: nalgebra's `copy_from` walks dynamic
+    // matrices entry by entry).
     let kept = &mut kw.derivs;
-    kept.cost_x.copy_from(&d.cost_x);
-    kept.cost_xx.copy_from(&d.cost_xx);
+    let copy = |to: &mut DMatrix<f64>, from: &DMatrix<f64>| {
+        to.as_mut_slice().copy_from_slice(from.as_slice());
+    };
+    kept.cost_x
+        .as_mut_slice()
+        .copy_from_slice(d.cost_x.as_slice());
+    copy(&mut kept.cost_xx, &d.cost_xx);
     kw.sparse_dynamics = false;
     if !terminal {
-        kept.cost_u.copy_from(&d.cost_u);
-        kept.cost_uu.copy_from(&d.cost_uu);
-        kept.cost_ux.copy_from(&d.cost_ux);
-        let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
-        if !dense::is_small(ndx, nu)
-            && SPARSE_SHARE * dense::count_nonzeros(fx) <= ndx * ndx
-            && SPARSE_SHARE * dense::count_nonzeros(fu) <= ndx * nu
-        {
-            kw.fx_sparse.compress(fx);
-            kw.fu_sparse.compress(fu);
-            kw.sparse_dynamics = true;
-        } else {
-            kept.fx.copy_from(&d.fx);
-            kept.fu.copy_from(&d.fu);
+        kept.cost_u
+            .as_mut_slice()
+            .copy_from_slice(d.cost_u.as_slice());
+        copy(&mut kept.cost_uu, &d.cost_uu);
+        copy(&mut kept.cost_ux, &d.cost_ux);
+        kw.sparse_dynamics = compress_if_sparse(&d.fx, &d.fu, &mut kw.fx_sparse, &mut kw.fu_sparse);
+        if !kw.sparse_dynamics {
+            copy(&mut kept.fx, &d.fx);
+            copy(&mut kept.fu, &d.fu);
         }
     }
     true
+}
+
+/// Stores `F_x` and `F_u` without their zeros when both are mostly zero
+/// (identity and zero rows of states that only integrate their inputs), for
+/// every product with F until the next linearisation; returns whether it did.
+fn compress_if_sparse(
+    fx: &DMatrix<f64>,
+    fu: &DMatrix<f64>,
+    fx_sparse: &mut SparseColumns,
+    fu_sparse: &mut SparseColumns,
+) -> bool {
+    let (ndx, nu) = (fx.nrows(), fu.ncols());
+    let sparse = !dense::is_small(ndx, nu)
+        && dense::at_most_nonzeros(fx.as_slice(), ndx * ndx / SPARSE_SHARE)
+        && dense::at_most_nonzeros(fu.as_slice(), ndx * nu / SPARSE_SHARE);
+    if sparse {
+        fx_sparse.compress(fx.as_slice());
+        fu_sparse.compress(fu.as_slice());
+    }
+    sparse
 }
 
 fn seconds_since(t: Instant) -> f64 {

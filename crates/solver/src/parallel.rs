@@ -169,7 +169,7 @@ fn run_shares<D: Send, S: Send, F>(
         Some(pool) => {
             let share = knots.len().div_ceil(pool.current_num_threads() + 1).max(1);
             assert!(
-                scratch.len() > knots.len().div_ceil(share) - 1,
+                scratch.len() >= knots.len().div_ceil(share),
                 "a scratch per share"
             );
             let run = &run;

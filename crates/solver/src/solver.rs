@@ -13,7 +13,7 @@ use crate::parallel::{KnotParallelism, Phase};
 use crate::problem::{KnotDerivatives, Problem};
 use crate::settings::{ForwardPass, Settings};
 use crate::status::{SolveReport, SolverError, Status};
-use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, Workspace};
+use crate::workspace::{Jacobian, KnotEval, KnotWork, LinearizeScratch, Workspace};
 
 /// Accepted steps at least this long lower the regularisation.
 const STEP_LOWERS_REGULARIZATION: f64 = 0.5;
@@ -435,9 +435,8 @@ impl<P: Problem> Solver<P> {
         if settings.threads != self.settings.threads {
             self.parallel = KnotParallelism::new(settings.threads)?;
             let ws = &mut self.ws;
-            let fresh = || LinearizeScratch::new(ws.ndx, ws.nu, &ws.num_constraints);
-            let scratch = (0..settings.threads).map(|_| fresh()).collect();
-            ws.linearize_scratch = scratch;
+            ws.linearize_scratch =
+                LinearizeScratch::per_thread(settings.threads, ws.ndx, ws.nu, &ws.num_constraints);
         }
         self.settings = settings;
         Ok(())
@@ -771,9 +770,9 @@ impl<P: Problem> Solver<P> {
                 ws.quu[(i, i)] += reg;
             }
             ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
-            kw.fx_gemv_tn(ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
+            kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
             ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
-            kw.fu_gemv_tn(ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
+            kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
             if !dense::cholesky_in_place(ws.quu.as_mut_slice(), nu) {
                 return Err(BackwardFailure::Factorization);
             }
@@ -906,8 +905,8 @@ impl<P: Problem> Solver<P> {
         for k in (0..n).rev() {
             let kw = &ws.knots[k];
             let v = ws.soc_v.as_slice();
-            kw.fu_gemv_tn(ws.soc_qu.as_mut_slice(), 1.0, v, 0.0);
-            kw.fx_gemv_tn(ws.soc_qx.as_mut_slice(), 1.0, v, 0.0);
+            kw.f_gemv_tn(Jacobian::Input, ws.soc_qu.as_mut_slice(), 1.0, v, 0.0);
+            kw.f_gemv_tn(Jacobian::State, ws.soc_qx.as_mut_slice(), 1.0, v, 0.0);
             let linv = ws.factor_inverses[k].as_slice();
             ws.soc_y.as_mut_slice().fill(0.0);
             dense::gemv_acc(ws.soc_y.as_mut_slice(), 1.0, linv, ws.soc_qu.as_slice());
@@ -948,8 +947,8 @@ impl<P: Problem> Solver<P> {
             dense::gemv_acc(du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
             let next = &mut rest[0];
             next.copy_from(&ws.soc_residual[k + 1]);
-            kw.fx_gemv_acc(next.as_mut_slice(), 1.0, dx);
-            kw.fu_gemv_acc(next.as_mut_slice(), 1.0, du.as_slice());
+            kw.f_gemv_acc(Jacobian::State, next.as_mut_slice(), 1.0, dx);
+            kw.f_gemv_acc(Jacobian::Input, next.as_mut_slice(), 1.0, du.as_slice());
         }
     }
 
@@ -997,8 +996,8 @@ impl<P: Problem> Solver<P> {
             curvature += dense::dot(ws.tmp_x.as_slice(), dx) + dense::dot(ws.tmp_u.as_slice(), du);
             // dx' = F_x dx + F_u du + gap
             ws.dx_next.copy_from(&ws.gaps[k + 1]);
-            kw.fx_gemv_acc(ws.dx_next.as_mut_slice(), 1.0, dx);
-            kw.fu_gemv_acc(ws.dx_next.as_mut_slice(), 1.0, du);
+            kw.f_gemv_acc(Jacobian::State, ws.dx_next.as_mut_slice(), 1.0, dx);
+            kw.f_gemv_acc(Jacobian::Input, ws.dx_next.as_mut_slice(), 1.0, du);
             std::mem::swap(&mut ws.dx, &mut ws.dx_next);
         }
         ws.step_dx[n].copy_from(&ws.dx);

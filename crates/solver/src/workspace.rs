@@ -34,41 +34,40 @@ pub(crate) struct KnotWork<D> {
     pub eval: KnotEval,
 }
 
+/// Which of a knot's dynamics Jacobians a product uses.
+#[derive(Clone, Copy)]
+pub(crate) enum Jacobian {
+    /// `F_x`.
+    State,
+    /// `F_u`.
+    Input,
+}
+
 impl<D> KnotWork<D> {
-    /// `y += alpha·F_x x`, on the stored non-zeros when `sparse_dynamics`
-    /// (bitwise the same either way).
-    pub fn fx_gemv_acc(&self, y: &mut [f64], alpha: f64, x: &[f64]) {
-        if self.sparse_dynamics {
-            self.fx_sparse.gemv_acc(y, alpha, x);
-        } else {
-            dense::gemv_acc(y, alpha, self.derivs.fx.as_slice(), x);
+    /// The stored non-zeros of `which` when `sparse_dynamics`, else the dense matrix.
+    fn jacobian(&self, which: Jacobian) -> Result<&SparseColumns, &[f64]> {
+        match (self.sparse_dynamics, which) {
+            (true, Jacobian::State) => Ok(&self.fx_sparse),
+            (true, Jacobian::Input) => Ok(&self.fu_sparse),
+            (false, Jacobian::State) => Err(self.derivs.fx.as_slice()),
+            (false, Jacobian::Input) => Err(self.derivs.fu.as_slice()),
         }
     }
 
-    /// `y += alpha·F_u x`, as [`KnotWork::fx_gemv_acc`].
-    pub fn fu_gemv_acc(&self, y: &mut [f64], alpha: f64, x: &[f64]) {
-        if self.sparse_dynamics {
-            self.fu_sparse.gemv_acc(y, alpha, x);
-        } else {
-            dense::gemv_acc(y, alpha, self.derivs.fu.as_slice(), x);
+    /// `y += alpha·F x` for `F` = `which`, on the stored non-zeros when
+    /// `sparse_dynamics` (bitwise the same either way).
+    pub fn f_gemv_acc(&self, which: Jacobian, y: &mut [f64], alpha: f64, x: &[f64]) {
+        match self.jacobian(which) {
+            Ok(sparse) => sparse.gemv_acc(y, alpha, x),
+            Err(f) => dense::gemv_acc(y, alpha, f, x),
         }
     }
 
-    /// `y = beta·y + alpha·F_xᵀ x`, as [`KnotWork::fx_gemv_acc`].
-    pub fn fx_gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
-        if self.sparse_dynamics {
-            self.fx_sparse.gemv_tn(y, alpha, x, beta);
-        } else {
-            dense::gemv_tn(y, alpha, self.derivs.fx.as_slice(), x, beta);
-        }
-    }
-
-    /// `y = beta·y + alpha·F_uᵀ x`, as [`KnotWork::fx_gemv_acc`].
-    pub fn fu_gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
-        if self.sparse_dynamics {
-            self.fu_sparse.gemv_tn(y, alpha, x, beta);
-        } else {
-            dense::gemv_tn(y, alpha, self.derivs.fu.as_slice(), x, beta);
+    /// `y = beta·y + alpha·Fᵀ x` for `F` = `which`, as [`KnotWork::f_gemv_acc`].
+    pub fn f_gemv_tn(&self, which: Jacobian, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
+        match self.jacobian(which) {
+            Ok(sparse) => sparse.gemv_tn(y, alpha, x, beta),
+            Err(f) => dense::gemv_tn(y, alpha, f, x, beta),
         }
     }
 }
@@ -104,9 +103,26 @@ pub(crate) struct RowsScratch {
 }
 
 impl LinearizeScratch {
-    /// Buffers for knots with the given row counts.
-    pub fn new(ndx: usize, nu: usize, num_constraints: &[usize]) -> Self {
-        let mut counts: Vec<usize> = num_constraints.to_vec();
+    /// One scratch per thread for knots with the given row counts.
+    pub fn per_thread(
+        threads: usize,
+        ndx: usize,
+        nu: usize,
+        num_constraints: &[usize],
+    ) -> Vec<Self> {
+        (0..threads.max(1))
+            .map(|_| Self::new(ndx, nu, num_constraints))
+            .collect()
+    }
+
+    /// Buffers for knots with the given row counts (knots without rows
+    /// linearise in place and need none).
+    fn new(ndx: usize, nu: usize, num_constraints: &[usize]) -> Self {
+        let mut counts: Vec<usize> = num_constraints
+            .iter()
+            .copied()
+            .filter(|&nc| nc > 0)
+            .collect();
         counts.sort_unstable();
         counts.dedup();
         let most = counts.last().copied().unwrap_or(0);
@@ -240,9 +256,7 @@ impl<D> Workspace<D> {
                 }
             })
             .collect();
-        let linearize_scratch = (0..threads.max(1))
-            .map(|_| LinearizeScratch::new(ndx, nu, &num_constraints))
-            .collect();
+        let linearize_scratch = LinearizeScratch::per_thread(threads, ndx, nu, &num_constraints);
         let vecs = |len: usize, size: usize| vec![DVector::zeros(size); len];
         Self {
             horizon: n,

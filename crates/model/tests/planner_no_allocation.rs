@@ -46,9 +46,13 @@ fn counted_replans(task: &Task, settings: PlannerSettings, use_plant: bool) -> (
     (allocations, iterations)
 }
 
-// One test function: the allocator counts are global, and parallel test
-// threads would see each other's allocations.
-#[test]
+// No test harness (`harness = false`): the allocator counts are global, and
+// the harness's own thread allocates while a test runs (seen under load).
+fn main() {
+    warm_replans_allocate_nothing();
+    println!("warm_replans_allocate_nothing: ok");
+}
+
 fn warm_replans_allocate_nothing() {
     for tail in [TailGuess::Reference, TailGuess::Rollout] {
         let settings = PlannerSettings {

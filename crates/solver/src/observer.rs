@@ -72,7 +72,10 @@ pub enum ObserverAction {
 }
 
 /// A hook called once for the initial guess and once after every iteration.
-pub trait Observer {
+///
+/// `Send` because a solve with more than one thread runs on a worker of
+/// the solver's pool, and the observer is called there.
+pub trait Observer: Send {
     /// Record one iteration.
     fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction;
 }
@@ -88,7 +91,7 @@ impl Observer for NoObserver {
     }
 }
 
-impl<F: FnMut(&IterationInfo, Rollout<'_>) -> ObserverAction> Observer for F {
+impl<F: FnMut(&IterationInfo, Rollout<'_>) -> ObserverAction + Send> Observer for F {
     fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
         self(info, rollout)
     }

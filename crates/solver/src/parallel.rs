@@ -1,11 +1,15 @@
-//! Knot-parallel work: one contiguous share of knots per thread, and a
-//! measured choice between the pool and the calling thread alone.
+//! Knot-parallel work: chunks of consecutive knots shared by the threads of
+//! a pool that the whole solve runs in, and a measured choice between the
+//! pool and the solving thread alone.
 //!
 //! Each call of the per-knot function touches only its own knot, so the
 //! results are bitwise the same whichever way a phase runs; the choice only
 //! moves time.
 
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
+
+use rayon::prelude::*;
 
 use crate::settings::SettingsError;
 use crate::status::SolverError;
@@ -17,6 +21,10 @@ use crate::workspace::KnotWork;
 const PROBES: u32 = 2;
 /// Calls between two timings of the slower way, once both are known.
 const PROBE_PERIOD: u32 = 32;
+/// Chunks of knots per thread in a pooled phase: finer than one share per
+/// thread, so that the chunks a late worker does not take are run by the
+/// thread that is already busy.
+const CHUNKS_PER_THREAD: usize = 4;
 
 /// A knot-parallel phase of an iteration; each keeps its own timings.
 #[derive(Clone, Copy)]
@@ -73,19 +81,20 @@ impl Timings {
 /// The threads of the knot-parallel phases and, per phase, the running
 /// choice between them and the calling thread alone.
 pub(crate) struct KnotParallelism {
-    /// `threads − 1` workers; the calling thread takes the first share.
-    pool: Option<rayon::ThreadPool>,
+    /// `threads` workers; a solve runs on one of them (see
+    /// [`KnotParallelism::install`]), which takes part in every phase.
+    pool: Option<Arc<rayon::ThreadPool>>,
     timings: [Timings; 2],
 }
 
 impl KnotParallelism {
-    /// A pool of `threads − 1` workers (none for `threads ≤ 1`).
+    /// A pool of `threads` workers (none for `threads ≤ 1`).
     pub fn new(threads: usize) -> Result<Self, SolverError> {
         let pool = if threads <= 1 {
             None
         } else {
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads - 1)
+                .num_threads(threads)
                 .build()
                 .map_err(|_| {
                     SolverError::InvalidSettings(SettingsError {
@@ -94,7 +103,11 @@ impl KnotParallelism {
                         requirement: "a number of threads the system can start",
                     })
                 })?;
-            Some(pool)
+            // Start every worker now: a worker allocates its queues when it
+            // starts and its epoch record when it first looks for work,
+            // which must not fall in a solve.
+            pool.broadcast(|_| ());
+            Some(Arc::new(pool))
         };
         Ok(Self {
             pool,
@@ -102,88 +115,89 @@ impl KnotParallelism {
         })
     }
 
-    /// Runs `f(knot, work)` for every knot (see [`run_shares`]), on the pool
-    /// or alone as measured so far for `phase`, and times the call.
+    /// The pool a whole solve runs in, if any: `pool.install(solve)`.
+    ///
+    /// Inside the pool the phases split their knots with `join`, whose jobs
+    /// live on the stack: no allocation per phase, where a scope's spawned
+    /// jobs are boxed. The caller sleeps once per solve instead of once per
+    /// phase, and a worker that wakes late only takes the chunks that are
+    /// left, so a phase is never much slower than the solving thread alone.
+    /// Entering the pool queues one job in rayon's injector, which allocates
+    /// a block of 63 slots every 63 jobs: about 24 bytes per solve, none
+    /// per iteration.
+    pub fn install_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        self.pool.clone()
+    }
+
+    /// Runs `f(knot, work)` for every knot, on the pool or alone as measured
+    /// so far for `phase`, and times the call.
     pub fn for_each_knot<D: Send, F>(&mut self, phase: Phase, knots: &mut [KnotWork<D>], f: F)
     where
         F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
     {
-        // One zero-sized scratch per thread: a `Vec<()>` never allocates.
-        let mut units = vec![(); self.threads()];
-        self.for_each_knot_with(phase, knots, &mut units, |k, kw, _| f(k, kw));
-    }
-
-    /// Threads a phase may use: the calling thread plus the pool's.
-    pub fn threads(&self) -> usize {
-        1 + self.pool.as_ref().map_or(0, |p| p.current_num_threads())
+        self.for_each_chunk(phase, knots, |first, chunk| {
+            for (i, kw) in chunk.iter_mut().enumerate() {
+                f(first + i, kw);
+            }
+        });
     }
 
     /// [`KnotParallelism::for_each_knot`] with one scratch per thread
-    /// (`scratch.len() ≥ threads()`): the share of knots run by one thread
-    /// gets one scratch, always the same for the same share.
+    /// (`scratch.len() ≥ threads`): a chunk of knots takes the scratch of
+    /// the thread that runs it. `f` must not let the scratch's contents
+    /// reach its results (every knot overwrites what it reads), so results
+    /// do not depend on which thread ran a knot.
     pub fn for_each_knot_with<D: Send, S: Send, F>(
         &mut self,
         phase: Phase,
         knots: &mut [KnotWork<D>],
-        scratch: &mut [S],
+        scratch: &[Mutex<S>],
         f: F,
     ) where
         F: Fn(usize, &mut KnotWork<D>, &mut S) + Sync + Send,
     {
-        let Some(pool) = self.pool.as_ref() else {
-            run_shares(None, knots, scratch, f);
+        self.for_each_chunk(phase, knots, |first, chunk| {
+            // Only this thread takes this lock: it never waits.
+            let mut s = scratch[rayon::current_thread_index().unwrap_or(0)]
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner);
+            for (i, kw) in chunk.iter_mut().enumerate() {
+                f(first + i, kw, &mut s);
+            }
+        });
+    }
+
+    /// Runs `f(first, chunk)` over consecutive chunks of `knots`, on the
+    /// pool (when the caller is one of its workers and the pool has been
+    /// the faster for `phase`) or alone, and times the call.
+    fn for_each_chunk<D: Send, F>(&mut self, phase: Phase, knots: &mut [KnotWork<D>], f: F)
+    where
+        F: Fn(usize, &mut [KnotWork<D>]) + Sync + Send,
+    {
+        let Some(pool) = self
+            .pool
+            .as_deref()
+            .filter(|p| p.current_thread_index().is_some())
+        else {
+            f(0, knots);
             return;
         };
         let timings = &mut self.timings[phase as usize];
         let pooled = timings.use_pool();
         let start = Instant::now();
-        run_shares(pooled.then_some(pool), knots, scratch, f);
+        if pooled {
+            let chunk = knots
+                .len()
+                .div_ceil(pool.current_num_threads() * CHUNKS_PER_THREAD)
+                .max(1);
+            knots
+                .par_chunks_mut(chunk)
+                .enumerate()
+                .for_each(|(c, part)| f(c * chunk, part));
+        } else {
+            f(0, knots);
+        }
         timings.record(pooled, start.elapsed().as_secs_f64());
-    }
-}
-
-/// Runs `f(knot, work, scratch)` for every knot, on `pool` when given.
-///
-/// With a pool, the knots are cut into one contiguous share per thread:
-/// the pool's workers take all shares but the first, which the calling
-/// thread runs itself, each share with its own scratch. So no more threads
-/// are runnable than there are shares: with `install` the caller would
-/// sleep while the pool worked and then wait to be woken on a core its
-/// idle, still spinning workers hold (measured: on two cores the
-/// linearisation then took 0.65–3.2 ms where one thread took 1.2 ms).
-fn run_shares<D: Send, S: Send, F>(
-    pool: Option<&rayon::ThreadPool>,
-    knots: &mut [KnotWork<D>],
-    scratch: &mut [S],
-    f: F,
-) where
-    F: Fn(usize, &mut KnotWork<D>, &mut S) + Sync + Send,
-{
-    let run = |first: usize, share: &mut [KnotWork<D>], s: &mut S| {
-        for (i, kw) in share.iter_mut().enumerate() {
-            f(first + i, kw, s);
-        }
-    };
-    match pool {
-        None => run(0, knots, &mut scratch[0]),
-        Some(pool) => {
-            let share = knots.len().div_ceil(pool.current_num_threads() + 1).max(1);
-            assert!(
-                scratch.len() >= knots.len().div_ceil(share),
-                "a scratch per share"
-            );
-            let run = &run;
-            pool.in_place_scope(|scope| {
-                let mut shares = knots.chunks_mut(share).zip(scratch.iter_mut()).enumerate();
-                let own = shares.next();
-                for (c, (part, s)) in shares {
-                    scope.spawn(move |_| run(c * share, part, s));
-                }
-                if let Some((_, (part, s))) = own {
-                    run(0, part, s);
-                }
-            });
-        }
     }
 }
 

@@ -46,8 +46,9 @@ const MERIT_WEIGHT_MARGIN: f64 = 0.1;
 /// [`Solver::new`] allocates every buffer once; [`Solver::solve`] can then be
 /// called any number of times, with new problem instances of the same sizes
 /// (horizon, state, tangent and input sizes, constraint rows per knot),
-/// without allocating (with `threads == 1`; a rayon pool may allocate
-/// internally when it schedules work).
+/// without allocating (with `threads > 1`, entering the pool allocates one
+/// small block every 63 solves; iterations never allocate: the
+/// knot-parallel phases split with `join`, whose jobs live on the stack).
 pub struct Solver<P: Problem> {
     settings: Settings,
     ws: Workspace<P::KnotData>,
@@ -569,7 +570,13 @@ impl<P: Problem> Solver<P> {
             dst.copy_from(src);
         }
         self.work = WorkCounts::default();
-        let mut report = self.run(problem, observer, start);
+        // With a pool the whole solve runs on one of its workers, so that
+        // the knot-parallel phases split with stack-allocated `join` jobs
+        // (see `KnotParallelism::install_pool`).
+        let mut report = match self.parallel.install_pool() {
+            Some(pool) => pool.install(|| self.run(problem, observer, start)),
+            None => self.run(problem, observer, start),
+        };
         report.backward_passes = self.work.backward_passes;
         report.trials = self.work.trials;
         report.last = self.work.fill(&report.last);
@@ -638,7 +645,7 @@ impl<P: Problem> Solver<P> {
         self.parallel.for_each_knot_with(
             Phase::Linearize,
             &mut ws.knots,
-            &mut ws.linearize_scratch,
+            &ws.linearize_scratch,
             |k, kw, scratch| {
                 let u = &inputs[k.min(n - 1)];
                 kw.eval.finite = linearize_knot(

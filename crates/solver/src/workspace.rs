@@ -1,5 +1,7 @@
 //! Every buffer a solve needs, allocated once when the solver is built.
 
+use std::sync::Mutex;
+
 use nalgebra::{DMatrix, DVector};
 
 use crate::dense::{self, SparseColumns};
@@ -109,9 +111,9 @@ impl LinearizeScratch {
         ndx: usize,
         nu: usize,
         num_constraints: &[usize],
-    ) -> Vec<Self> {
+    ) -> Vec<Mutex<Self>> {
         (0..threads.max(1))
-            .map(|_| Self::new(ndx, nu, num_constraints))
+            .map(|_| Mutex::new(Self::new(ndx, nu, num_constraints)))
             .collect()
     }
 
@@ -162,8 +164,8 @@ pub(crate) struct Workspace<D> {
     pub nu: usize,
     pub num_constraints: Vec<usize>,
     pub knots: Vec<KnotWork<D>>,
-    /// One linearisation scratch per thread.
-    pub linearize_scratch: Vec<LinearizeScratch>,
+    /// One linearisation scratch per thread (each locked only by its thread).
+    pub linearize_scratch: Vec<Mutex<LinearizeScratch>>,
     pub states: Vec<DVector<f64>>,
     pub inputs: Vec<DVector<f64>>,
     /// `gaps[k] = f(x_{k−1}, u_{k−1}) ⊖ x_k`; `gaps[0]` stays zero (x_0 is fixed).

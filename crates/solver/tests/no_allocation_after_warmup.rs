@@ -1,13 +1,16 @@
 //! After a first solve, a second solve with the same solver allocates
 //! nothing at all (counted by an instrumented global allocator), for an
-//! unconstrained benchmark and a constrained problem, on one thread.
+//! unconstrained benchmark and a constrained problem, on one thread and on
+//! two (where the knot-parallel phases run on the pool).
 
 mod common;
 
 use common::BoxedDoubleIntegrator;
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
-use sbcd_solver::{NoObserver, Problem, Settings, Solver, Status};
+use sbcd_solver::{
+    IterationInfo, NoObserver, ObserverAction, Problem, Rollout, Settings, Solver, Status,
+};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use std::alloc::System;
 
@@ -32,9 +35,13 @@ fn warm_resolve_allocations<P: Problem>(
     stats.allocations + stats.reallocations
 }
 
-// One test function: the allocator counts are global, and parallel test
-// threads would see each other's allocations.
-#[test]
+// No test harness (`harness = false`): the allocator counts are global, and
+// the harness's own thread allocates while a test runs (seen under load).
+fn main() {
+    warm_resolves_allocate_nothing();
+    println!("warm_resolves_allocate_nothing: ok");
+}
+
 fn warm_resolves_allocate_nothing() {
     let lqr = LqrProblem::benchmark(25, 27, 24);
     let (xs, us) = lqr.initial_guess();
@@ -57,4 +64,42 @@ fn warm_resolves_allocate_nothing() {
         ..Settings::default()
     };
     assert_eq!(warm_resolve_allocations(&boxed, &xs, &us, settings), 0);
+
+    // Two threads: every iteration of a warm solve, counted from the
+    // observer (called on the pool's worker that runs the solve).
+    // Entering the pool once per solve may allocate (rayon's injector takes
+    // a block every 63 jobs), so only the iterations are counted, over
+    // enough solves that the pool took some phases whichever way the
+    // timings fell (the slower way is still timed once every 32 calls).
+    let settings = Settings {
+        threads: 2,
+        ..settings
+    };
+    let mut solver = Solver::new(&boxed, settings).unwrap();
+    assert_eq!(
+        solver
+            .solve(&boxed, &xs, &us, &mut NoObserver)
+            .unwrap()
+            .status,
+        Status::Converged
+    );
+    let mut iterations = 0;
+    let mut allocated = 0;
+    while iterations < 200 {
+        // Counted from the observer's call on the guess onwards.
+        let mut last = None;
+        let mut observer = |_: &IterationInfo, _: Rollout<'_>| {
+            let stats = GLOBAL.stats();
+            let count = stats.allocations + stats.reallocations;
+            if let Some(previous) = last {
+                allocated += count - previous;
+            }
+            last = Some(count);
+            ObserverAction::Continue
+        };
+        let again = solver.solve(&boxed, &xs, &us, &mut observer).unwrap();
+        assert_eq!(again.status, Status::Converged);
+        iterations += again.iterations;
+    }
+    assert_eq!(allocated, 0);
 }

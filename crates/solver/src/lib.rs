@@ -113,14 +113,18 @@
 //!
 //! # Performance
 //!
-//! [`Solver::new`] allocates everything; a solve then allocates nothing on
-//! one thread (a test counts). Linearisation and the initial evaluation run
-//! knot-parallel when `threads > 1`, in one contiguous share of knots per
-//! thread: the calling thread runs the first, a rayon pool of `threads − 1`
-//! workers the others. Each phase is timed both ways and runs on the
-//! calling thread alone where that is faster (a unicycle's knots take
-//! microseconds, less than waking a worker). Float reductions stay
-//! sequential, so results are bitwise identical for any thread count. Each
+//! [`Solver::new`] allocates everything; an iteration then allocates
+//! nothing, on any number of threads (tests count). With `threads > 1` the
+//! whole solve runs on a worker of the solver's rayon pool of `threads`
+//! workers (so an [`Observer`] is `Send`), and linearisation and the
+//! initial evaluation split their knots into chunks with `join`, whose jobs
+//! live on the stack; a late worker takes only the chunks still left.
+//! Entering the pool once per solve queues one job in rayon's injector,
+//! which allocates a small block every 63 solves. Each phase is timed both
+//! ways and runs on the solving thread alone where that is faster (a
+//! unicycle's knots take microseconds, less than waking a worker). Float
+//! reductions stay sequential, so results are bitwise identical for any
+//! thread count. Each
 //! thread linearises into its own scratch (the problem's derivatives with
 //! the constraint Jacobians, which only the barrier terms read) and copies
 //! to the knot only what later phases read: the cost derivatives and `F`,

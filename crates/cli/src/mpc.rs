@@ -260,8 +260,18 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         cold.max_gap
     );
     eprintln!(
-        "{:>4} {:>8} {:>8} {:>8} {:>8} {:>5} {:>10} {:>20} {:>11} {:>9}",
-        "r", "t [s]", "com x", "com y", "com z", "iter", "lat [ms]", "status", "min g", "max gap"
+        "{:>4} {:>8} {:>8} {:>8} {:>8} {:>5} {:>10} {:>20} {:>11} {:>11} {:>9}",
+        "r",
+        "t [s]",
+        "com x",
+        "com y",
+        "com z",
+        "iter",
+        "lat [ms]",
+        "status",
+        "min g plan",
+        "min g x0",
+        "max gap"
     );
 
     let nominal_height = planner.reference().com_height();
@@ -319,7 +329,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         };
         let s = StateView::new(x.as_slice());
         eprintln!(
-            "{:>4} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>5} {:>10.3} {:>20} {:>11.3e} {:>9.2e}{}",
+            "{:>4} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>5} {:>10.3} {:>20} {:>11.3e} {:>11.3e} {:>9.2e}{}",
             r,
             s.time(),
             s.com().x,
@@ -328,7 +338,8 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             report.iterations,
             report.latency_s * 1e3,
             report.status.name(),
-            report.min_constraint,
+            report.min_plan_constraint,
+            report.min_measured_constraint,
             report.max_gap,
             if push.is_some() { "  pushed" } else { "" }
         );
@@ -369,10 +380,14 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let fell = rows.len() < args.replans
         || !(min_height >= nominal_height - FALL_MARGIN
             && max_height <= nominal_height + FALL_MARGIN);
-    let min_constraint = rows
-        .iter()
-        .map(|r| r.report.min_constraint)
-        .fold(f64::INFINITY, f64::min);
+    let smallest = |of: fn(&ReplanReport) -> f64| {
+        rows.iter()
+            .map(|r| of(&r.report))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let min_constraint = smallest(|r| r.min_constraint);
+    let min_plan_constraint = smallest(|r| r.min_plan_constraint);
+    let min_measured_constraint = smallest(|r| r.min_measured_constraint);
     let max_gap = rows.iter().map(|r| r.report.max_gap).fold(0.0, f64::max);
     let push_index = rows.iter().position(|r| r.pushed);
     let max_iterations_after_push = push_index.map(|i| {
@@ -403,6 +418,8 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
                     "time_s": r.time_s,
                     "com": [r.com.x, r.com.y, r.com.z],
                     "min_constraint": finite_or_null(r.report.min_constraint),
+                    "min_plan_constraint": finite_or_null(r.report.min_plan_constraint),
+                    "min_measured_constraint": finite_or_null(r.report.min_measured_constraint),
                     "max_gap": r.report.max_gap,
                     "dropped_intervals": r.report.dropped_intervals,
                     "pushed": r.pushed,
@@ -424,7 +441,11 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             "nominal_com_height": nominal_height,
             "fell": fell,
             "min_constraint": finite_or_null(min_constraint),
-            "feasible": min_constraint >= 0.0,
+            "min_plan_constraint": finite_or_null(min_plan_constraint),
+            "min_measured_constraint": finite_or_null(min_measured_constraint),
+            // The plans are feasible when every row they can change is:
+            // the boxes at knot 0 hold the measured state (reported apart).
+            "feasible": min_plan_constraint >= 0.0,
             "max_gap": max_gap,
             "max_iterations_after_push": max_iterations_after_push,
             "distance_x": x[point::COM] - start_x,

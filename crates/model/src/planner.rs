@@ -45,7 +45,7 @@ use sbcd_solver::{
 
 use crate::layout::input;
 use crate::layout::point;
-use crate::ocp::{ContactSequence, OcpDefinition, OcpError, SbcdKnotData, SbcdProblem};
+use crate::ocp::{ContactSequence, OcpDefinition, OcpError, SbcdKnotData, SbcdProblem, constraint};
 use crate::reference::{ReferenceError, ReferenceSpec, UnboundedReference};
 use crate::robot::ModelError;
 use crate::task::{RobotFile, Task};
@@ -268,8 +268,17 @@ pub struct ReplanReport {
     pub cost: f64,
     /// Largest dynamics gap of the plan.
     pub max_gap: f64,
-    /// Smallest constraint value of the plan (`≥ 0`: feasible).
+    /// Smallest constraint value over every row of the horizon, as the
+    /// solver reports it.
     pub min_constraint: f64,
+    /// Smallest constraint value over the rows the plan can change: all
+    /// but the kinematic boxes at knot 0, which depend on the measured
+    /// state alone (`≥ 0`: the plan is feasible).
+    pub min_plan_constraint: f64,
+    /// Smallest kinematic-box row at knot 0: the measured feet against the
+    /// measured base, which no input can change (negative when the plant
+    /// has left the model's boxes).
+    pub min_measured_constraint: f64,
 }
 
 /// A receding-horizon planner; see the [module documentation](self).
@@ -285,6 +294,9 @@ pub struct Planner {
     guess_inputs: Vec<DVector<f64>>,
     tangent: DVector<f64>,
     knot_data: SbcdKnotData,
+    /// Constraint values of one running knot, then of the terminal knot.
+    rows: DVector<f64>,
+    terminal_rows: DVector<f64>,
     has_plan: bool,
     report: Option<ReplanReport>,
 }
@@ -325,6 +337,8 @@ impl Planner {
         let (guess_states, guess_inputs) = problem.reference_guess();
         let tangent = DVector::zeros(problem.layout().ndx());
         let knot_data = problem.create_knot_data(0);
+        let rows = DVector::zeros(problem.num_constraints(0));
+        let terminal_rows = DVector::zeros(problem.num_constraints(problem.horizon()));
         Ok(Self {
             problem,
             solver,
@@ -337,6 +351,8 @@ impl Planner {
             guess_inputs,
             tangent,
             knot_data,
+            rows,
+            terminal_rows,
             has_plan: false,
             report: None,
         })
@@ -388,6 +404,7 @@ impl Planner {
         self.solver.set_settings(self.warm)?;
         let solve = result?;
         self.has_plan = true;
+        let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let report = ReplanReport {
             status: solve.status,
             iterations: solve.iterations,
@@ -399,6 +416,8 @@ impl Planner {
             cost: solve.cost,
             max_gap: solve.max_gap,
             min_constraint: solve.min_constraint,
+            min_plan_constraint,
+            min_measured_constraint,
         };
         self.report = Some(report);
         Ok(report)
@@ -531,6 +550,7 @@ impl Planner {
             observer,
         )?;
         self.has_plan = true;
+        let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let report = ReplanReport {
             status: solve.status,
             iterations: solve.iterations,
@@ -542,9 +562,47 @@ impl Planner {
             cost: solve.cost,
             max_gap: solve.max_gap,
             min_constraint: solve.min_constraint,
+            min_plan_constraint,
+            min_measured_constraint,
         };
         self.report = Some(report);
         Ok(report)
+    }
+
+    /// The plan's smallest constraint values: over the rows it can change,
+    /// and over the kinematic boxes at knot 0, which the measured state
+    /// fixes (see [`ReplanReport::min_plan_constraint`]). Evaluates every
+    /// knot into buffers of its own: no allocation.
+    fn constraint_split(&mut self) -> (f64, f64) {
+        let n = self.problem.horizon();
+        let ends = self.problem.layout().n_ends;
+        let (states, inputs) = (self.solver.states(), self.solver.inputs());
+        let (mut plan, mut measured) = (f64::INFINITY, f64::INFINITY);
+        for k in 0..=n {
+            let g = if k < n {
+                &mut self.rows
+            } else {
+                &mut self.terminal_rows
+            };
+            if g.is_empty() {
+                continue;
+            }
+            self.problem
+                .constraints(k, &states[k], &inputs[k.min(n - 1)], &mut self.knot_data, g);
+            for (i, &v) in g.iter().enumerate() {
+                let fixed_by_measurement = k == 0
+                    && (0..ends).any(|l| {
+                        let first = constraint::end_row(l) + constraint::BOX;
+                        (first..first + 6).contains(&i)
+                    });
+                if fixed_by_measurement {
+                    measured = measured.min(v);
+                } else {
+                    plan = plan.min(v);
+                }
+            }
+        }
+        (plan, measured)
     }
 
     fn check_measured_state(&self, x: &[f64]) -> Result<(), PlannerError> {

@@ -82,7 +82,7 @@ impl Timings {
 /// choice between them and the calling thread alone.
 pub(crate) struct KnotParallelism {
     /// `threads` workers; a solve runs on one of them (see
-    /// [`KnotParallelism::install`]), which takes part in every phase.
+    /// [`KnotParallelism::install_pool`]), which takes part in every phase.
     pool: Option<Arc<rayon::ThreadPool>>,
     timings: [Timings; 2],
 }
@@ -135,7 +135,7 @@ impl KnotParallelism {
     where
         F: Fn(usize, &mut KnotWork<D>) + Sync + Send,
     {
-        self.for_each_chunk(phase, knots, |first, chunk| {
+        self.for_each_chunk(phase, knots, |_, first, chunk| {
             for (i, kw) in chunk.iter_mut().enumerate() {
                 f(first + i, kw);
             }
@@ -156,30 +156,32 @@ impl KnotParallelism {
     ) where
         F: Fn(usize, &mut KnotWork<D>, &mut S) + Sync + Send,
     {
-        self.for_each_chunk(phase, knots, |first, chunk| {
+        self.for_each_chunk(phase, knots, |slot, first, chunk| {
             // Only this thread takes this lock: it never waits.
-            let mut s = scratch[rayon::current_thread_index().unwrap_or(0)]
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner);
+            let mut s = scratch[slot].lock().unwrap_or_else(PoisonError::into_inner);
             for (i, kw) in chunk.iter_mut().enumerate() {
                 f(first + i, kw, &mut s);
             }
         });
     }
 
-    /// Runs `f(first, chunk)` over consecutive chunks of `knots`, on the
-    /// pool (when the caller is one of its workers and the pool has been
-    /// the faster for `phase`) or alone, and times the call.
+    /// Runs `f(slot, first, chunk)` over consecutive chunks of `knots`, on
+    /// the pool (when the caller is one of its workers and the pool has
+    /// been the faster for `phase`) or alone, and times the call. `slot` is
+    /// the running thread's index in the pool, 0 alone: no two chunks that
+    /// run at the same time share one (an index of whatever pool the
+    /// caller itself runs in would not do: it can exceed the solver's
+    /// thread count).
     fn for_each_chunk<D: Send, F>(&mut self, phase: Phase, knots: &mut [KnotWork<D>], f: F)
     where
-        F: Fn(usize, &mut [KnotWork<D>]) + Sync + Send,
+        F: Fn(usize, usize, &mut [KnotWork<D>]) + Sync + Send,
     {
         let Some(pool) = self
             .pool
             .as_deref()
             .filter(|p| p.current_thread_index().is_some())
         else {
-            f(0, knots);
+            f(0, 0, knots);
             return;
         };
         let timings = &mut self.timings[phase as usize];
@@ -193,9 +195,14 @@ impl KnotParallelism {
             knots
                 .par_chunks_mut(chunk)
                 .enumerate()
-                .for_each(|(c, part)| f(c * chunk, part));
+                .for_each(|(c, part)| {
+                    let slot = pool
+                        .current_thread_index()
+                        .expect("the pool's own workers run its chunks");
+                    f(slot, c * chunk, part);
+                });
         } else {
-            f(0, knots);
+            f(0, 0, knots);
         }
         timings.record(pooled, start.elapsed().as_secs_f64());
     }

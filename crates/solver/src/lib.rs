@@ -114,17 +114,20 @@
 //! # Performance
 //!
 //! [`Solver::new`] allocates everything; an iteration then allocates
-//! nothing, on any number of threads (tests count). With `threads > 1` the
-//! whole solve runs on a worker of the solver's rayon pool of `threads`
-//! workers (so an [`Observer`] is `Send`), and linearisation and the
-//! initial evaluation split their knots into chunks with `join`, whose jobs
-//! live on the stack; a late worker takes only the chunks still left.
-//! Entering the pool once per solve queues one job in rayon's injector,
-//! which allocates a small block every 63 solves. Each phase is timed both
-//! ways and runs on the solving thread alone where that is faster (a
-//! unicycle's knots take microseconds, less than waking a worker). Float
-//! reductions stay sequential, so results are bitwise identical for any
-//! thread count. Each
+//! nothing, on any number of threads (tests count). With `threads > 1`
+//! linearisation and the initial evaluation split their knots into chunks
+//! with `join` on the solver's rayon pool of `threads` workers, whose jobs
+//! live on the stack; a late worker takes only the chunks still left. For
+//! that the whole solve runs on a worker of the pool (so an [`Observer`]
+//! is `Send`). Entering the pool costs two wake-ups (0.1–0.3 ms on the
+//! VM we measure on) and queues one job in rayon's injector, which
+//! allocates a small block every 63 solves. Each phase is timed both ways
+//! and runs on the solving thread alone where that is faster (a unicycle's
+//! knots take microseconds, less than waking a worker), and a solve enters
+//! the pool only while its phases are being timed or when the pool saved
+//! them more over the last solve than entering costs. Float reductions
+//! stay sequential, so results are bitwise identical for any thread count.
+//! Each
 //! thread linearises into its own scratch (the problem's derivatives with
 //! the constraint Jacobians, which only the barrier terms read) and copies
 //! to the knot only what later phases read: the cost derivatives and `F`,

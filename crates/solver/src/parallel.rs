@@ -44,6 +44,12 @@ struct Timings {
     pooled_probes: u32,
     alone_probes: u32,
     calls: u32,
+    /// Run the next call on the pool whatever the timings say (set for a
+    /// periodic re-probe of a phase that runs alone).
+    force_probe: bool,
+    /// Calls in the solve under way, and in the one before.
+    calls_this_solve: u32,
+    calls_last_solve: u32,
 }
 
 impl Timings {
@@ -53,11 +59,33 @@ impl Timings {
         pooled_probes: 0,
         alone_probes: 0,
         calls: 0,
+        force_probe: false,
+        calls_this_solve: 0,
+        calls_last_solve: 0,
     };
+
+    /// Whether both ways still need timing.
+    fn probing(&self) -> bool {
+        self.pooled_probes < PROBES || self.alone_probes < PROBES
+    }
+
+    /// What the pool saved this phase over the last solve, at the fastest
+    /// timings of each way (0 where it is the slower).
+    fn saving_per_solve(&self) -> f64 {
+        let per_call = self.fastest_alone_s - self.fastest_pooled_s;
+        if per_call.is_finite() && per_call > 0.0 {
+            per_call * f64::from(self.calls_last_solve)
+        } else {
+            0.0
+        }
+    }
 
     /// Whether the next call should use the pool.
     fn use_pool(&self) -> bool {
-        if self.pooled_probes < PROBES || self.alone_probes < PROBES {
+        if self.force_probe {
+            return true;
+        }
+        if self.probing() {
             // Alternate while probing, the pool first.
             return self.pooled_probes <= self.alone_probes;
         }
@@ -69,6 +97,7 @@ impl Timings {
     fn record(&mut self, pooled: bool, seconds: f64) {
         self.calls = self.calls.wrapping_add(1);
         if pooled {
+            self.force_probe = false;
             self.pooled_probes = self.pooled_probes.saturating_add(1);
             self.fastest_pooled_s = self.fastest_pooled_s.min(seconds);
         } else {
@@ -85,6 +114,11 @@ pub(crate) struct KnotParallelism {
     /// [`KnotParallelism::install_pool`]), which takes part in every phase.
     pool: Option<Arc<rayon::ThreadPool>>,
     timings: [Timings; 2],
+    /// Solves started with a pool, for the periodic re-probe.
+    solves: u32,
+    /// Fastest wall-clock cost seen of entering and leaving the pool for a
+    /// solve (the worker's wake-up and then the caller's), seconds.
+    entry_cost_s: f64,
 }
 
 impl KnotParallelism {
@@ -112,21 +146,52 @@ impl KnotParallelism {
         Ok(Self {
             pool,
             timings: [Timings::NONE; 2],
+            solves: 0,
+            entry_cost_s: f64::INFINITY,
         })
     }
 
-    /// The pool a whole solve runs in, if any: `pool.install(solve)`.
+    /// The pool the next solve runs in, if any: `pool.install(solve)`,
+    /// with the cost of entering it reported by
+    /// [`KnotParallelism::record_entry`].
     ///
     /// Inside the pool the phases split their knots with `join`, whose jobs
     /// live on the stack: no allocation per phase, where a scope's spawned
-    /// jobs are boxed. The caller sleeps once per solve instead of once per
-    /// phase, and a worker that wakes late only takes the chunks that are
-    /// left, so a phase is never much slower than the solving thread alone.
-    /// Entering the pool queues one job in rayon's injector, which allocates
-    /// a block of 63 slots every 63 jobs: about 24 bytes per solve, none
-    /// per iteration.
-    pub fn install_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
-        self.pool.clone()
+    /// jobs are boxed. A worker that wakes late only takes the chunks that
+    /// are left, so a phase is never much slower than the solving thread
+    /// alone. Entering the pool costs two wake-ups (the worker's, then the
+    /// caller's: 0.1–0.3 ms on this machine's VM) and queues one job in
+    /// rayon's injector, which allocates a block every 63 jobs, none per
+    /// iteration. So a solve enters the pool while its phases are being
+    /// timed, and after that only when what the pool saved them over the
+    /// last solve exceeds the cost of entering; otherwise it runs on the
+    /// caller's thread. One solve in [`PROBE_PERIOD`] still enters and
+    /// times each phase on the pool once, in case the work grew.
+    pub fn install_pool(&mut self) -> Option<Arc<rayon::ThreadPool>> {
+        let pool = self.pool.as_ref()?;
+        self.solves = self.solves.wrapping_add(1);
+        for t in &mut self.timings {
+            t.calls_last_solve = std::mem::take(&mut t.calls_this_solve);
+        }
+        let probing = self.timings.iter().any(Timings::probing);
+        let saving: f64 = self.timings.iter().map(Timings::saving_per_solve).sum();
+        if probing || saving > self.entry_cost_s {
+            return Some(Arc::clone(pool));
+        }
+        if self.solves.is_multiple_of(PROBE_PERIOD) {
+            for t in &mut self.timings {
+                t.force_probe = true;
+            }
+            return Some(Arc::clone(pool));
+        }
+        None
+    }
+
+    /// Records what entering and leaving the pool took for one solve:
+    /// from the caller's request to the solve's start on a worker, plus
+    /// from its end to the caller's return.
+    pub fn record_entry(&mut self, seconds: f64) {
+        self.entry_cost_s = self.entry_cost_s.min(seconds);
     }
 
     /// Runs `f(knot, work)` for every knot, on the pool or alone as measured
@@ -167,7 +232,8 @@ impl KnotParallelism {
 
     /// Runs `f(slot, first, chunk)` over consecutive chunks of `knots`, on
     /// the pool (when the caller is one of its workers and the pool has
-    /// been the faster for `phase`) or alone, and times the call. `slot` is
+    /// been the faster for `phase`) or alone, and times the call (only
+    /// inside the pool, where both ways are open). `slot` is
     /// the running thread's index in the pool, 0 alone: no two chunks that
     /// run at the same time share one (an index of whatever pool the
     /// caller itself runs in would not do: it can exceed the solver's
@@ -176,6 +242,8 @@ impl KnotParallelism {
     where
         F: Fn(usize, usize, &mut [KnotWork<D>]) + Sync + Send,
     {
+        let timings = &mut self.timings[phase as usize];
+        timings.calls_this_solve = timings.calls_this_solve.saturating_add(1);
         let Some(pool) = self
             .pool
             .as_deref()
@@ -237,5 +305,44 @@ mod tests {
         t2.fastest_pooled_s = 0.5e-3;
         t2.calls = 1;
         assert!(t2.use_pool());
+    }
+
+    #[test]
+    fn solves_enter_the_pool_only_while_it_pays() {
+        let mut p = KnotParallelism::new(2).unwrap();
+        // Untimed phases: the solve enters the pool.
+        assert!(p.install_pool().is_some());
+        p.record_entry(1e-3);
+        // Both phases timed faster alone: solves stay on the caller's
+        // thread, except one in PROBE_PERIOD, which times each phase on
+        // the pool once.
+        for t in &mut p.timings {
+            while t.probing() {
+                let pooled = t.use_pool();
+                t.record(pooled, if pooled { 2e-3 } else { 1e-3 });
+            }
+        }
+        let mut entered = 0;
+        for _ in 0..2 * PROBE_PERIOD {
+            if p.install_pool().is_some() {
+                entered += 1;
+                for t in &mut p.timings {
+                    assert!(t.force_probe && t.use_pool());
+                    t.record(true, 2e-3);
+                    assert!(!t.use_pool());
+                }
+            }
+        }
+        assert_eq!(entered, 2);
+        // The pool saves 0.5 ms a call: worth entering (1 ms) for a solve
+        // of three calls, not for one.
+        p.timings[1].fastest_pooled_s = 0.5e-3;
+        p.timings[1].calls_this_solve = 3;
+        assert!(p.install_pool().is_some());
+        p.timings[1].calls_this_solve = 1;
+        let solves = p.solves;
+        assert!(p.install_pool().is_none() || (solves + 1).is_multiple_of(PROBE_PERIOD));
+        // No pool with one thread.
+        assert!(KnotParallelism::new(1).unwrap().install_pool().is_none());
     }
 }

@@ -46,8 +46,8 @@ const MERIT_WEIGHT_MARGIN: f64 = 0.1;
 /// [`Solver::new`] allocates every buffer once; [`Solver::solve`] can then be
 /// called any number of times, with new problem instances of the same sizes
 /// (horizon, state, tangent and input sizes, constraint rows per knot),
-/// without allocating (with `threads > 1`, entering the pool allocates one
-/// small block every 63 solves; iterations never allocate: the
+/// without allocating (with `threads > 1`, a solve that enters the pool
+/// allocates one small block in 63; iterations never allocate: the
 /// knot-parallel phases split with `join`, whose jobs live on the stack).
 pub struct Solver<P: Problem> {
     settings: Settings,
@@ -570,11 +570,20 @@ impl<P: Problem> Solver<P> {
             dst.copy_from(src);
         }
         self.work = WorkCounts::default();
-        // With a pool the whole solve runs on one of its workers, so that
-        // the knot-parallel phases split with stack-allocated `join` jobs
-        // (see `KnotParallelism::install_pool`).
+        // While a phase has use for the pool, the whole solve runs on one of
+        // its workers, so that the knot-parallel phases split with
+        // stack-allocated `join` jobs (see `KnotParallelism::install_pool`).
         let mut report = match self.parallel.install_pool() {
-            Some(pool) => pool.install(|| self.run(problem, observer, start)),
+            Some(pool) => {
+                let asked = Instant::now();
+                let (report, entered_s, left) = pool.install(|| {
+                    let entered_s = seconds_since(asked);
+                    let report = self.run(problem, observer, start);
+                    (report, entered_s, Instant::now())
+                });
+                self.parallel.record_entry(entered_s + seconds_since(left));
+                report
+            }
             None => self.run(problem, observer, start),
         };
         report.backward_passes = self.work.backward_passes;

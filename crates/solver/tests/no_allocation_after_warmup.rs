@@ -69,8 +69,9 @@ fn warm_resolves_allocate_nothing() {
     // observer (called on the pool's worker that runs the solve).
     // Entering the pool once per solve may allocate (rayon's injector takes
     // a block every 63 jobs), so only the iterations are counted, over
-    // enough solves that the pool took some phases whichever way the
-    // timings fell (the slower way is still timed once every 32 calls).
+    // enough solves (70) that the pool took some phases whichever way the
+    // timings fell (a phase that runs alone is still timed on the pool
+    // in one solve of 32).
     let settings = Settings {
         threads: 2,
         ..settings
@@ -83,9 +84,8 @@ fn warm_resolves_allocate_nothing() {
             .status,
         Status::Converged
     );
-    let mut iterations = 0;
-    let mut allocated = 0;
-    while iterations < 200 {
+    let (mut iterations, mut allocated) = (0, 0);
+    for _ in 0..70 {
         // Counted from the observer's call on the guess onwards.
         let mut last = None;
         let mut observer = |_: &IterationInfo, _: Rollout<'_>| {
@@ -101,5 +101,6 @@ fn warm_resolves_allocate_nothing() {
         assert_eq!(again.status, Status::Converged);
         iterations += again.iterations;
     }
+    assert!(iterations >= 140, "the re-solves must iterate");
     assert_eq!(allocated, 0);
 }

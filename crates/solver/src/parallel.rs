@@ -340,8 +340,8 @@ mod tests {
         p.timings[1].calls_this_solve = 3;
         assert!(p.install_pool().is_some());
         p.timings[1].calls_this_solve = 1;
-        let solves = p.solves;
-        assert!(p.install_pool().is_none() || (solves + 1).is_multiple_of(PROBE_PERIOD));
+        let periodic = (p.solves + 1).is_multiple_of(PROBE_PERIOD);
+        assert_eq!(p.install_pool().is_some(), periodic);
         // No pool with one thread.
         assert!(KnotParallelism::new(1).unwrap().install_pool().is_none());
     }

@@ -66,9 +66,9 @@ fn warm_resolves_allocate_nothing() {
     assert_eq!(warm_resolve_allocations(&boxed, &xs, &us, settings), 0);
 
     // Two threads: every iteration of a warm solve, counted from the
-    // observer (called on the pool's worker that runs the solve).
-    // Entering the pool once per solve may allocate (rayon's injector takes
-    // a block every 63 jobs), so only the iterations are counted, over
+    // observer (called on whichever thread runs the solve). A solve that
+    // enters the pool may allocate there (rayon's injector takes a block
+    // every 63 jobs), so only the iterations are counted, over
     // enough solves (70) that the pool took some phases whichever way the
     // timings fell (a phase that runs alone is still timed on the pool
     // in one solve of 32).

@@ -3,17 +3,21 @@ tail guess, and prints which runs keep walking: a robustness check of the
 replanning over where, when and which way the robot is pushed.
 
     cargo build --release -p sbcd-cli
-    python3 benches/mpc_pushes.py [path/to/sbcd]
+    python3 benches/mpc_pushes.py [--max-iter N] [path/to/sbcd]
 
-Each run is `sbcd mpc data/tasks/walk.json --replans 24 --max-iter 3000
+Each run is `sbcd mpc data/tasks/walk.json --replans 24 --max-iter N
 --push AT_S,VX,VY --tail TAIL --json`: 24 replans, each solved to
-convergence (or to its failure status). A run keeps walking when the CoM
-height stays within 10 cm of nominal over the whole run. Pushes land in
-double support, in single support and between them, lateral both ways and
-forward; a push at time t lands inside the interval running at t, whose
-replan then starts from the pushed state.
+convergence (or to its failure status) within N iterations (default 3000;
+`sbcd mpc`'s own cap is 200). A run keeps walking when the CoM
+height stays within 10 cm of nominal over the whole run. The pushes, 0.3 m/s
+lateral both ways and forward at 12 times from 5 to 14.2 s, land in double
+support, in single support, early and late in an interval; a push at time
+t lands inside the interval running at t, whose replan then starts from the
+pushed state. Two runs go at a time (the outcomes do not depend on timing:
+no deadline is set).
 """
 
+import concurrent.futures
 import json
 import os
 import statistics
@@ -21,14 +25,15 @@ import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PUSHES = ["6,0,0.3", "6,0,-0.3", "8.5,0,0.3", "11.3,0,-0.3", "9,0.3,0", "14.2,0,0.3"]
+TIMES = [5.0, 6.0, 6.37, 7.74, 8.0, 8.5, 9.37, 10.74, 11.3, 12.37, 13.74, 14.2]
+PUSHES = [f"{t:g},{vx:g},{vy:g}" for t in TIMES for (vx, vy) in ((0, 0.3), (0, -0.3), (0.3, 0))]
 TAILS = ["reference", "periodic"]
 
 
-def run(sbcd, push, tail):
+def run(sbcd, push, tail, max_iter):
     task = os.path.join(ROOT, "data", "tasks", "walk.json")
     result = subprocess.run(
-        [sbcd, "mpc", task, "--replans", "24", "--max-iter", "3000",
+        [sbcd, "mpc", task, "--replans", "24", "--max-iter", str(max_iter),
          "--push", push, "--tail", tail, "--json"],
         capture_output=True, text=True)
     if result.returncode != 0 and not result.stdout.strip():
@@ -38,13 +43,22 @@ def run(sbcd, push, tail):
 
 
 def main():
-    sbcd = sys.argv[1] if len(sys.argv) > 1 else os.path.join(ROOT, "target", "release", "sbcd")
+    args = sys.argv[1:]
+    max_iter = 3000
+    if "--max-iter" in args:
+        i = args.index("--max-iter")
+        max_iter = int(args[i + 1])
+        del args[i:i + 2]
+    sbcd = args[0] if args else os.path.join(ROOT, "target", "release", "sbcd")
     kept = {tail: 0 for tail in TAILS}
     medians = {tail: [] for tail in TAILS}
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
+        results = {(push, tail): pool.submit(run, sbcd, push, tail, max_iter)
+                   for push in PUSHES for tail in TAILS}
     for push in PUSHES:
         cells = []
         for tail in TAILS:
-            summary, error = run(sbcd, push, tail)
+            summary, error = results[(push, tail)].result()
             if summary is None:
                 cells.append(f"{tail}: no summary ({error})")
                 continue

@@ -112,7 +112,7 @@ pub struct MpcArgs {
     #[arg(long, default_value_t = PlannerSettings::default().decrease_tolerance)]
     pub decrease_tolerance: f64,
     /// Warm start of the intervals appended at the back of the window.
-    #[arg(long, value_enum, default_value_t = TailArg::Reference)]
+    #[arg(long, value_enum, default_value_t = TailArg::Periodic)]
     pub tail: TailArg,
     /// Forward pass of the warm replans (default: the problem's own).
     #[arg(long, value_enum)]

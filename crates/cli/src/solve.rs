@@ -17,7 +17,8 @@ use sbcd_model::files::{
 };
 use sbcd_model::ocp::{SbcdProblem, SolutionFigures};
 use sbcd_solver::{
-    IterationInfo, Observer, ObserverAction, Rollout, Settings, SolveReport, Solver,
+    IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Settings, SolveReport,
+    Solver, second_order_check,
 };
 
 use crate::error::CliError;
@@ -56,6 +57,12 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// After the solve, check that the plan is a strict local minimum: the
+    /// exact Hessians of the Lagrangian (central differences of the
+    /// analytic gradients) must make every `Q_uu` of the Riccati
+    /// recursion positive definite.
+    #[arg(long)]
+    pub second_order: bool,
 }
 
 /// Chunk compression of the MCAP files.
@@ -294,6 +301,48 @@ fn print_summary(problem: &SbcdProblem, inputs: &[DVector<f64>], figures: &Solut
     );
 }
 
+/// One line on what [`second_order_check`] found.
+fn second_order_line(check: &SecondOrderReport, converged: bool) -> String {
+    let (knot, eigenvalue) = check.min_eigenvalue();
+    let (gn_knot, gn_eigenvalue) = check.min_eigenvalue_gauss_newton();
+    let left_out = check
+        .knots
+        .iter()
+        .map(|k| k.curvature_left_out)
+        .fold(0.0, f64::max);
+    let verdict = match (check.positive_definite(), converged) {
+        (true, true) => "a strict local minimum",
+        (true, false) => "positive definite, but the solve did not converge",
+        (false, _) => "NOT a strict local minimum",
+    };
+    format!(
+        "second-order check: {verdict}: smallest exact Q_uu eigenvalue {eigenvalue:.4e} at knot {knot} \
+         (Gauss-Newton {gn_eigenvalue:.4e} at knot {gn_knot}); curvature the Gauss-Newton model leaves \
+         out up to {left_out:.2e}; stationarity {:.2e}; max gap {:.2e}; costates up to {:.2e}",
+        check.stationarity, check.max_gap, check.max_costate
+    )
+}
+
+/// The check as JSON (per-knot figures included).
+fn second_order_json(check: &SecondOrderReport) -> serde_json::Value {
+    let (knot, eigenvalue) = check.min_eigenvalue();
+    serde_json::json!({
+        "positive_definite": check.positive_definite(),
+        "min_eigenvalue": eigenvalue,
+        "min_eigenvalue_knot": knot,
+        "min_eigenvalue_gauss_newton": check.min_eigenvalue_gauss_newton().1,
+        "stationarity": check.stationarity,
+        "max_gap": check.max_gap,
+        "max_costate": check.max_costate,
+        "knots": check.knots.iter().map(|k| serde_json::json!({
+            "min_eigenvalue": k.min_eigenvalue,
+            "min_eigenvalue_gauss_newton": k.min_eigenvalue_gauss_newton,
+            "min_eigenvalue_knot_block": k.min_eigenvalue_knot_block,
+            "curvature_left_out": k.curvature_left_out,
+        })).collect::<Vec<_>>(),
+    })
+}
+
 /// Runs `sbcd solve`.
 pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let loaded = load(&args.file)?;
@@ -413,8 +462,19 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
             &solution_file(&problem, &report, &states, &inputs, &figures),
         )?;
     }
+    let second_order = if args.second_order {
+        let check = second_order_check(&problem, &settings, &states, &inputs)
+            .map_err(|e| CliError::Other(format!("second-order check: {e}")))?;
+        eprintln!(
+            "{}",
+            second_order_line(&check, report.status.is_converged())
+        );
+        Some(second_order_json(&check))
+    } else {
+        None
+    };
     if args.json {
-        let summary = serde_json::json!({
+        let mut summary = serde_json::json!({
             "status": report.status.name(),
             "iterations": report.iterations,
             "cost": figures.cost.total,
@@ -423,6 +483,9 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
             "max_gap": figures.max_gap,
             "min_constraint": figures.min_constraint,
         });
+        if let Some(check) = second_order {
+            summary["second_order"] = check;
+        }
         println!("{summary}");
     }
     Ok(if report.status.is_converged() {

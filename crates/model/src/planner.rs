@@ -9,7 +9,11 @@
 //!    durations `τ_0, τ_1, …`, the largest `c` with `τ_0 + … + τ_{c−1} ≤`
 //!    the elapsed time. A remainder (a replan inside interval `c`, e.g.
 //!    right after a push) is absorbed: interval `c` becomes interval 0 and
-//!    starts at the measured state, its duration re-optimised from there;
+//!    starts at the measured state, its duration re-optimised from there,
+//!    and its warm start moves the CMP offsets by the CoM's displacement
+//!    since the interval began, so that it starts with the forces the old
+//!    plan had at the interval's start (the constraint rows hold there,
+//!    not inside an interval);
 //! 2. shifts the window by `c` ([`SbcdProblem::shift_window`]): `j_0 += c`,
 //!    `c` new intervals from the reference at the back, so a walk goes on
 //!    for ever;
@@ -95,20 +99,17 @@ pub enum TailGuess {
     /// periodic, so the tail starts close to it where the reference inputs
     /// (no CMP offsets) start far away. Knots closer than a period to `x_0`
     /// fall back to [`TailGuess::Reference`]. A replan inside an interval
-    /// (nothing dropped) keeps the plan as it is. On the seed's walk a
-    /// steady replan takes about half the iterations of
-    /// [`TailGuess::Reference`]; which of the two survives a given push
-    /// changes with the last bits of the solver's arithmetic (each keeps
-    /// walking after 3 of the 6 pushes of `benches/mpc_pushes.py`).
+    /// (nothing dropped) keeps the plan as it is. The default: on the seed's
+    /// walk a steady replan takes about 20 iterations against about 50 with
+    /// [`TailGuess::Reference`], and the walk keeps going after 31 of the 36
+    /// pushes of `benches/mpc_pushes.py` (0.3 m/s, lateral both ways and
+    /// forward, at 12 times), against 27 of 36.
+    #[default]
     Periodic,
     /// Reference inputs and states, with the time made consistent with the
     /// plan (the solver closes the remaining gaps). Not a rollout: the model
     /// is open-loop unstable (`cosh(λ̄τ)` ≈ 20 over a 1 s stance), so a
-    /// rollout turns a millimetre at the plan's end into centimetres. The
-    /// default: the seed walk keeps walking through the 0.3 m/s lateral push
-    /// at 6 s with it, which it does not with [`TailGuess::Periodic`] in
-    /// this build.
-    #[default]
+    /// rollout turns a millimetre at the plan's end into centimetres.
     Reference,
     /// Reference inputs, states rolled out through the model from the
     /// shifted plan's last state (no gaps, but see above).
@@ -118,12 +119,14 @@ pub enum TailGuess {
 impl Default for PlannerSettings {
     /// `max_iterations` 200, no deadline, the problem's own cold iteration
     /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
-    /// [`TailGuess::Reference`], the problem's own forward pass.
+    /// [`TailGuess::Periodic`], the problem's own forward pass.
     ///
-    /// The cap is the seed walk's: its replans need a median of about 50
-    /// iterations in steady walking and up to about 150, and a replan cut
-    /// off far from convergence (caps of 10–50) hands the plant inputs that
-    /// make the robot fall within a few intervals.
+    /// The cap is the seed walk's: its steady replans need a median of about
+    /// 20 iterations and at most about 150, and a replan cut off far from
+    /// convergence (caps of 10–50) hands the plant inputs that make the
+    /// robot fall within a few intervals. The replan right after a push
+    /// often needs hundreds; at this cap the walk goes on after 28 of the
+    /// 36 pushes of `benches/mpc_pushes.py`, with no cap 31.
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -132,7 +135,7 @@ impl Default for PlannerSettings {
             threads: 1,
             decrease_tolerance: 1e-6,
             gap_tolerance: 1e-8,
-            tail: TailGuess::Reference,
+            tail: TailGuess::Periodic,
             forward_pass: None,
         }
     }
@@ -489,6 +492,25 @@ impl Planner {
                 &d.reference_inputs[k]
             };
             self.guess_inputs[k].copy_from(source);
+        }
+        if kept > 0 && remainder > 0.0 {
+            // Replanning inside an interval: the CoM has moved by Δp since
+            // the interval began, and with the same CMP offsets the spring
+            // forces at the new start, m λ² (p − p_l − r), are the old
+            // plan's mid-interval forces, which its constraint rows never
+            // checked (they hold at interval starts) and which can leave
+            // the friction cone by tens of newtons. Moving the offsets by Δp
+            // starts the re-planned interval with the forces the old plan
+            // had at its start, which satisfied every row.
+            let interval_start = &plan_states[count];
+            let u = &mut self.guess_inputs[0];
+            for l in 0..self.problem.layout().n_ends {
+                let offset = input::ENDS + l * input::PER_END + input::CMP_OFFSET;
+                for axis in 0..3 {
+                    u[offset + axis] +=
+                        measured_state[point::COM + axis] - interval_start[point::COM + axis];
+                }
+            }
         }
         self.guess_states[0]
             .as_mut_slice()

@@ -1,7 +1,7 @@
 //! Guards: once running, a warm replan (shift, warm start, solve) and a
 //! simulated plant interval allocate nothing on the heap (one thread),
 //! counted by an instrumented global allocator: standing still in closed
-//! loop with both tail guesses, and walking (contact rows shifting) with
+//! loop with every tail guess, and walking (the default periodic tail) (contact rows shifting) with
 //! the plan's own next state as the measurement.
 
 use nalgebra::DVector;
@@ -54,7 +54,11 @@ fn main() {
 }
 
 fn warm_replans_allocate_nothing() {
-    for tail in [TailGuess::Reference, TailGuess::Rollout] {
+    for tail in [
+        TailGuess::Periodic,
+        TailGuess::Reference,
+        TailGuess::Rollout,
+    ] {
         let settings = PlannerSettings {
             max_iterations: 3000,
             decrease_tolerance: 1e-9,

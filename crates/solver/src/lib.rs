@@ -111,6 +111,18 @@
 //! non-finite value at an accepted point or the observer end the solve with
 //! a [`Status`]; the kept iterate is always the best one found.
 //!
+//! # Second-order check
+//!
+//! The Gauss-Newton model cannot tell a minimum from a stationary point
+//! where the costates times the transitions' curvature make the true
+//! Hessian indefinite. [`second_order_check`] computes the exact Hessian
+//! blocks of the Lagrangian by central differences of the analytic
+//! gradients and runs the Riccati recursion with them: at a point with
+//! zero gaps and `Q_u ≈ 0`, every `Q_uu` positive definite means a strict
+//! local minimum (the second-order sufficient condition on the tangent
+//! space of the dynamics). A diagnostic: it allocates and costs
+//! `2 (n_dx + n_u)` linearisations per knot.
+//!
 //! # Performance
 //!
 //! [`Solver::new`] allocates everything; an iteration then allocates
@@ -157,6 +169,7 @@ mod dense;
 pub mod observer;
 mod parallel;
 pub mod problem;
+pub mod second_order;
 pub mod settings;
 mod solver;
 pub mod status;
@@ -165,6 +178,7 @@ mod workspace;
 pub use barrier::RelaxedLogBarrier;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{KnotDerivatives, Problem};
+pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
 pub use settings::{BarrierContinuation, ForwardPass, Settings, SettingsError};
 pub use solver::Solver;
 pub use status::{SolveReport, SolverError, Status};

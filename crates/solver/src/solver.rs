@@ -403,6 +403,49 @@ fn compress_if_sparse(
     sparse
 }
 
+/// Checks that `states` (`horizon + 1` points of size `nx`) and `inputs`
+/// (`horizon` vectors of size `nu`) have the problem's sizes and finite
+/// entries.
+pub(crate) fn check_sequences(
+    states: &[DVector<f64>],
+    inputs: &[DVector<f64>],
+    horizon: usize,
+    nx: usize,
+    nu: usize,
+) -> Result<(), SolverError> {
+    for (what, seq, len, size) in [
+        ("states", states, horizon + 1, nx),
+        ("inputs", inputs, horizon, nu),
+    ] {
+        if seq.len() != len {
+            return Err(SolverError::WrongLength {
+                what,
+                expected: len,
+                got: seq.len(),
+            });
+        }
+        for (knot, v) in seq.iter().enumerate() {
+            if v.len() != size {
+                return Err(SolverError::WrongDimension {
+                    what,
+                    knot,
+                    expected: size,
+                    got: v.len(),
+                });
+            }
+            if let Some((entry, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(SolverError::NonFiniteInput {
+                    what,
+                    knot,
+                    entry,
+                    value,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 fn seconds_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64()
 }
@@ -505,45 +548,6 @@ impl<P: Problem> Solver<P> {
         Ok(())
     }
 
-    fn check_guess(
-        &self,
-        states: &[DVector<f64>],
-        inputs: &[DVector<f64>],
-    ) -> Result<(), SolverError> {
-        let ws = &self.ws;
-        for (what, seq, len, size) in [
-            ("states", states, ws.horizon + 1, ws.nx),
-            ("inputs", inputs, ws.horizon, ws.nu),
-        ] {
-            if seq.len() != len {
-                return Err(SolverError::WrongLength {
-                    what,
-                    expected: len,
-                    got: seq.len(),
-                });
-            }
-            for (knot, v) in seq.iter().enumerate() {
-                if v.len() != size {
-                    return Err(SolverError::WrongDimension {
-                        what,
-                        knot,
-                        expected: size,
-                        got: v.len(),
-                    });
-                }
-                if let Some((entry, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-                    return Err(SolverError::NonFiniteInput {
-                        what,
-                        knot,
-                        entry,
-                        value,
-                    });
-                }
-            }
-        }
-        Ok(())
-    }
-
     /// Solves the problem from the warm start `(states, inputs)`:
     /// `states[0]` is the fixed initial state `x_0`, the rest (and `inputs`)
     /// the initial guess, which may have dynamics gaps and violate
@@ -562,7 +566,7 @@ impl<P: Problem> Solver<P> {
     ) -> Result<SolveReport, SolverError> {
         let start = Instant::now();
         self.check_sizes(problem)?;
-        self.check_guess(states, inputs)?;
+        check_sequences(states, inputs, self.ws.horizon, self.ws.nx, self.ws.nu)?;
         for (dst, src) in self.ws.states.iter_mut().zip(states) {
             dst.copy_from(src);
         }

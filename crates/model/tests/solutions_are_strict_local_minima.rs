@@ -1,0 +1,65 @@
+//! Guards: the solved seed tasks are strict local minima of SPEC's problem
+//! (the exact Hessians of the Lagrangian make every `Q_uu` of the Riccati
+//! recursion positive definite), and on the walk the Gauss-Newton model
+//! leaves out per-knot curvature four orders of magnitude above the
+//! smallest pivots, which is why its steps are too long near the optimum.
+
+mod common;
+
+use sbcd_model::task::Task;
+use sbcd_solver::second_order_check;
+
+#[test]
+fn solved_walk_is_a_strict_local_minimum() {
+    let (problem, solver) = common::solve_seed_task(&Task::seed_walk(12));
+    let check = second_order_check(
+        &problem,
+        &problem.solver_settings(),
+        solver.states(),
+        solver.inputs(),
+    )
+    .unwrap();
+    assert!(check.max_gap < 1e-9, "gap {}", check.max_gap);
+    assert!(
+        check.stationarity < 1e-6,
+        "stationarity {}",
+        check.stationarity
+    );
+    assert!(check.positive_definite(), "{:?}", check.min_eigenvalue());
+    let (_, smallest) = check.min_eigenvalue();
+    let left_out = check
+        .knots
+        .iter()
+        .map(|k| k.curvature_left_out)
+        .fold(0.0, f64::max);
+    assert!(
+        left_out > 1e4 * smallest,
+        "left out {left_out:e}, smallest pivot {smallest:e}"
+    );
+    // The knots' own input blocks are indefinite: the cost-to-go's
+    // `F_uᵀ V_xx F_u` is what makes the pivots positive.
+    assert!(
+        check
+            .knots
+            .iter()
+            .any(|k| k.min_eigenvalue_knot_block < 0.0)
+    );
+}
+
+#[test]
+fn solved_still_is_a_strict_local_minimum() {
+    let (problem, solver) = common::solve_seed_task(&Task::seed_still());
+    let check = second_order_check(
+        &problem,
+        &problem.solver_settings(),
+        solver.states(),
+        solver.inputs(),
+    )
+    .unwrap();
+    assert!(check.positive_definite(), "{:?}", check.min_eigenvalue());
+    assert!(
+        check.stationarity < 1e-9,
+        "stationarity {}",
+        check.stationarity
+    );
+}

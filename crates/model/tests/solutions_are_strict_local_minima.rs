@@ -7,18 +7,23 @@
 mod common;
 
 use sbcd_model::task::Task;
-use sbcd_solver::second_order_check;
+use sbcd_solver::{SecondOrderReport, second_order_check};
 
-#[test]
-fn solved_walk_is_a_strict_local_minimum() {
-    let (problem, solver) = common::solve_seed_task(&Task::seed_walk(12));
-    let check = second_order_check(
+/// Solves `task` and checks its plan.
+fn solve_and_check(task: &Task) -> SecondOrderReport {
+    let (problem, solver) = common::solve_seed_task(task);
+    second_order_check(
         &problem,
         &problem.solver_settings(),
         solver.states(),
         solver.inputs(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn solved_walk_is_a_strict_local_minimum() {
+    let check = solve_and_check(&Task::seed_walk(12));
     assert!(check.max_gap < 1e-9, "gap {}", check.max_gap);
     assert!(
         check.stationarity < 1e-6,
@@ -48,14 +53,7 @@ fn solved_walk_is_a_strict_local_minimum() {
 
 #[test]
 fn solved_still_is_a_strict_local_minimum() {
-    let (problem, solver) = common::solve_seed_task(&Task::seed_still());
-    let check = second_order_check(
-        &problem,
-        &problem.solver_settings(),
-        solver.states(),
-        solver.inputs(),
-    )
-    .unwrap();
+    let check = solve_and_check(&Task::seed_still());
     assert!(check.positive_definite(), "{:?}", check.min_eigenvalue());
     assert!(
         check.stationarity < 1e-9,

@@ -4,11 +4,12 @@
 //! transition curves against its costate it finds the negative curvature
 //! that the solver, converged there, cannot see.
 
-use nalgebra::{DMatrix, DVector};
+mod common;
+
+use common::ScalarProblem;
+use nalgebra::DVector;
 use sbcd_solver::benchmarks::LqrProblem;
-use sbcd_solver::{
-    KnotDerivatives, NoObserver, Problem, Settings, Solver, Status, second_order_check,
-};
+use sbcd_solver::{NoObserver, Settings, Solver, Status, second_order_check};
 
 #[test]
 fn lqr_optimum_is_a_strict_minimum_with_gauss_newton_curvature() {
@@ -35,98 +36,25 @@ fn lqr_optimum_is_a_strict_minimum_with_gauss_newton_curvature() {
     }
 }
 
-/// `x_{k+1} = x_k + u_k²`, `ℓ_k = ½ ε u_k²`, `ℓ_N = −a x_N`: every `u = 0`
-/// is stationary (`∂J/∂u_k = (ε + 2λ) u_k` with costate `λ = −a`), the
-/// Gauss-Newton curvature is `ε > 0`, the true one `ε − 2a < 0` for
-/// `a > ε/2`: a maximum in each input, not a minimum.
-struct CurvedIntegrator {
-    horizon: usize,
-    input_weight: f64,
-    terminal_reward: f64,
-}
-
-impl Problem for CurvedIntegrator {
-    type KnotData = ();
-
-    fn horizon(&self) -> usize {
-        self.horizon
-    }
-    fn state_size(&self) -> usize {
-        1
-    }
-    fn tangent_size(&self) -> usize {
-        1
-    }
-    fn input_size(&self) -> usize {
-        1
-    }
-    fn num_constraints(&self, _knot: usize) -> usize {
-        0
-    }
-    fn create_knot_data(&self, _knot: usize) {}
-    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
-        out.copy_from(&(x + dx));
-    }
-    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
-        out.copy_from(&(x1 - x0));
-    }
-    fn step(
-        &self,
-        _k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        _d: &mut (),
-        out: &mut DVector<f64>,
-    ) {
-        out[0] = x[0] + u[0] * u[0];
-    }
-    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, _d: &mut ()) -> f64 {
-        if k == self.horizon {
-            -self.terminal_reward * x[0]
-        } else {
-            0.5 * self.input_weight * u[0] * u[0]
-        }
-    }
-    fn constraints(
-        &self,
-        _k: usize,
-        _x: &DVector<f64>,
-        _u: &DVector<f64>,
-        _d: &mut (),
-        _g: &mut DVector<f64>,
-    ) {
-    }
-    fn linearize(
-        &self,
-        k: usize,
-        _x: &DVector<f64>,
-        u: &DVector<f64>,
-        _d: &mut (),
-        out: &mut KnotDerivatives,
-    ) {
-        out.fx = DMatrix::from_element(1, 1, 1.0);
-        out.fu = DMatrix::from_element(1, 1, 2.0 * u[0]);
-        out.cost_xx.as_mut_slice().fill(0.0);
-        out.cost_ux.as_mut_slice().fill(0.0);
-        if k == self.horizon {
-            out.cost_x[0] = -self.terminal_reward;
-            out.cost_u[0] = 0.0;
-            out.cost_uu.as_mut_slice().fill(0.0);
-        } else {
-            out.cost_x[0] = 0.0;
-            out.cost_u[0] = self.input_weight * u[0];
-            out.cost_uu[(0, 0)] = self.input_weight;
-        }
+/// `x_{k+1} = x_k + u_k²`, `ℓ_k = ½ ε u_k²`, `ℓ_N = ½ (x_N − a)²`: every
+/// `u = 0` is stationary (`∂J/∂u_k = (ε + 2λ) u_k` with costate
+/// `λ = x_N − a = −a`), the Gauss-Newton curvature is `ε > 0`, the true one
+/// `ε − 2a < 0` for `a > ε/2`: a maximum in each input, not a minimum.
+fn curved_integrator(reward: f64) -> ScalarProblem {
+    ScalarProblem {
+        horizon: 3,
+        carry: 1.0,
+        f: |u| u * u,
+        df: |u| 2.0 * u,
+        input_weight: 1.0,
+        terminal_weight: 1.0,
+        target: reward,
     }
 }
 
 #[test]
 fn a_gauss_newton_stationary_point_with_negative_curvature_is_not_a_minimum() {
-    let problem = CurvedIntegrator {
-        horizon: 3,
-        input_weight: 1.0,
-        terminal_reward: 2.0,
-    };
+    let problem = curved_integrator(2.0);
     let settings = Settings::default();
     let states = vec![DVector::zeros(1); 4];
     let inputs = vec![DVector::zeros(1); 3];
@@ -165,10 +93,7 @@ fn a_gauss_newton_stationary_point_with_negative_curvature_is_not_a_minimum() {
         check.knots[knot].min_eigenvalue.to_bits()
     );
     // With a small reward the curvature stays positive: a strict minimum.
-    let mild = CurvedIntegrator {
-        terminal_reward: 0.25,
-        ..problem
-    };
+    let mild = curved_integrator(0.25);
     let check = second_order_check(&mild, &settings, &states, &inputs).unwrap();
     assert!(check.positive_definite());
     assert!((check.min_eigenvalue().1 - 0.5).abs() < 1e-6);

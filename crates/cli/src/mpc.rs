@@ -111,6 +111,9 @@ pub struct MpcArgs {
     /// Stopping test of a warm replan: predicted cost decrease below this.
     #[arg(long, default_value_t = PlannerSettings::default().decrease_tolerance)]
     pub decrease_tolerance: f64,
+    /// Stopping test of a warm replan: every dynamics gap below this.
+    #[arg(long, default_value_t = PlannerSettings::default().gap_tolerance)]
+    pub gap_tolerance: f64,
     /// Warm start of the intervals appended at the back of the window.
     #[arg(long, value_enum, default_value_t = TailArg::Periodic)]
     pub tail: TailArg,
@@ -182,6 +185,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         cold_max_iterations: args.cold_max_iter,
         threads: args.threads,
         decrease_tolerance: args.decrease_tolerance,
+        gap_tolerance: args.gap_tolerance,
         tail: match args.tail {
             TailArg::Periodic => TailGuess::Periodic,
             TailArg::Rollout => TailGuess::Rollout,

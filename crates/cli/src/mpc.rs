@@ -109,10 +109,10 @@ pub struct MpcArgs {
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
     /// Stopping test of a warm replan: predicted cost decrease below this.
-    #[arg(long, default_value_t = PlannerSettings::default().decrease_tolerance)]
+    #[arg(long, default_value_t = PlannerSettings::default().decrease_tolerance, allow_hyphen_values = true)]
     pub decrease_tolerance: f64,
     /// Stopping test of a warm replan: every dynamics gap below this.
-    #[arg(long, default_value_t = PlannerSettings::default().gap_tolerance)]
+    #[arg(long, default_value_t = PlannerSettings::default().gap_tolerance, allow_hyphen_values = true)]
     pub gap_tolerance: f64,
     /// Warm start of the intervals appended at the back of the window.
     #[arg(long, value_enum, default_value_t = TailArg::Periodic)]
@@ -195,7 +195,6 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             ForwardArg::Nonlinear => ForwardPass::Nonlinear,
             ForwardArg::MultipleShooting => ForwardPass::MultipleShooting,
         }),
-        ..PlannerSettings::default()
     };
     if let Some(ms) = args.deadline_ms
         && !(ms.is_finite() && ms > 0.0)

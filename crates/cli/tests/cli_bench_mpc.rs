@@ -158,6 +158,11 @@ fn bad_arguments_exit_with_status_2() {
         (vec!["mpc", task, "--push", "1,2"], "AT_S,VX,VY"),
         (vec!["mpc", task, "--push", "1,x,0"], "VX"),
         (vec!["mpc", task, "--replans", "0"], "replans"),
+        (vec!["mpc", task, "--gap-tolerance", "-1"], "gap_tolerance"),
+        (
+            vec!["mpc", task, "--decrease-tolerance", "nan"],
+            "decrease_tolerance",
+        ),
         (vec!["mpc", "/nonexistent/task.json"], "nonexistent"),
         (vec!["bench", "--repeats", "0"], "repeats"),
         (vec!["bench", "--threads", "0"], "threads"),

@@ -1,6 +1,6 @@
 //! Guards: `sbcd linearize`, `sbcd check-derivatives` and `sbcd solve --json`
-//! print the JSON objects SPEC section 9 defines, with the documented shapes
-//! and exit codes.
+//! (with `--second-order`) print the JSON objects SPEC section 9 defines (and
+//! the check's), with the documented shapes and exit codes.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -110,4 +110,32 @@ fn solve_json_summary_and_solution_file() {
     assert_eq!(solution["wrenches"].as_array().unwrap().len(), 4);
     let total = solution["cost"]["total"].as_f64().unwrap();
     assert!((total - v["cost"].as_f64().unwrap()).abs() < 1e-9);
+}
+
+#[test]
+fn solve_second_order_reports_a_strict_minimum() {
+    let (code, v) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--second-order",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{v}");
+    let check = &v["second_order"];
+    assert_eq!(check["positive_definite"], true, "{check}");
+    assert!(check["min_eigenvalue"].as_f64().unwrap() > 0.0);
+    assert!(check["stationarity"].as_f64().unwrap() < 1e-9);
+    let knots = check["knots"].as_array().unwrap();
+    assert_eq!(knots.len(), 4);
+    for k in knots {
+        assert!(k["min_eigenvalue"].as_f64().unwrap() > 0.0, "{k}");
+        assert!(k["curvature_left_out"].as_f64().unwrap() > 0.0, "{k}");
+    }
+    // Without the flag there is no check.
+    let (_, plain) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(plain.get("second_order").is_none());
 }

@@ -43,7 +43,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::barrier::RelaxedLogBarrier;
 use crate::problem::{KnotDerivatives, Problem};
 use crate::settings::Settings;
-use crate::solver::check_sequences;
+use crate::solver::{check_problem, check_sequences};
 use crate::status::SolverError;
 
 /// Step of the central differences, relative to `max(1, |entry|)` for the
@@ -268,7 +268,8 @@ fn riccati_step(
 /// Gauss-Newton recursion, and the Riccati recursion with either set of
 /// blocks. `settings` gives the barrier (threshold and final weight).
 ///
-/// Errors are for bad input only (sizes, non-finite entries, settings).
+/// Errors are for bad input only (an empty horizon or state, sizes,
+/// non-finite entries, settings).
 pub fn second_order_check<P: Problem>(
     problem: &P,
     settings: &Settings,
@@ -276,6 +277,7 @@ pub fn second_order_check<P: Problem>(
     inputs: &[DVector<f64>],
 ) -> Result<SecondOrderReport, SolverError> {
     settings.validate()?;
+    check_problem(problem)?;
     let n = problem.horizon();
     let (nx, ndx, nu) = (
         problem.state_size(),

@@ -118,7 +118,8 @@ enum BackwardFailure {
     NonFinite(usize),
 }
 
-fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> {
+/// Checks the problem's sizes: a horizon and a state of at least one.
+pub(crate) fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> {
     let bad = |what, value| SolverError::InvalidProblem {
         what,
         value,

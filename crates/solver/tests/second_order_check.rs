@@ -108,4 +108,11 @@ fn bad_sequences_are_errors() {
     let mut bad = us.clone();
     bad[2][1] = f64::NAN;
     assert!(second_order_check(&problem, &settings, &xs, &bad).is_err());
+    // An empty horizon is the problem's error, not a panic.
+    let empty = ScalarProblem {
+        horizon: 0,
+        ..curved_integrator(1.0)
+    };
+    let one = vec![DVector::zeros(1)];
+    assert!(second_order_check(&empty, &settings, &one, &[]).is_err());
 }

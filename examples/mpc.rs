@@ -1,9 +1,9 @@
 //! Closed-loop walking through the library API: a receding-horizon planner
 //! (the seed's walk, N = 24, warm-started every interval) drives a simulated
-//! robot (the SBCD ODE by 1 ms RK4), which is pushed sideways (towards −y)
-//! by 0.3 m/s after 6 s. Prints one line per replan. With the defaults the
-//! walk goes on after 28 of the 36 pushes of `benches/mpc_pushes.py`; the
-//! same push towards +y is one of the 8 it does not survive.
+//! robot (the SBCD ODE by 1 ms RK4), which is pushed sideways by 0.3 m/s
+//! after 6 s. Prints one line per replan. With the defaults the walk goes
+//! on after 32 of the 36 pushes of `benches/mpc_pushes.py`, this one
+//! included.
 //!
 //! `cargo run --release --example mpc [REPLANS]`
 
@@ -19,7 +19,8 @@ fn main() {
         .map(|s| s.parse().expect("REPLANS must be a number"))
         .unwrap_or(24);
     let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
-    // The defaults: up to 200 iterations per replan, the periodic tail.
+    // The defaults: up to 200 iterations per replan, the periodic tail, one
+    // retry of a failed replan.
     let settings = PlannerSettings::default();
     let mut planner = Planner::from_task(&task, &robot, settings).expect("valid task");
     let cold = planner.solve_cold().expect("valid start");
@@ -33,7 +34,7 @@ fn main() {
     let definition = planner.problem().definition();
     let plant =
         Plant::new(definition.robot, definition.params.epsilon, 2, 1e-3).expect("valid robot");
-    let push = (6.0, Vector3::new(0.0, -0.3, 0.0));
+    let push = (6.0, Vector3::new(0.0, 0.3, 0.0));
     let mut x = definition.initial_state.clone();
     let mut next = DVector::zeros(x.len());
     let mut u = DVector::zeros(planner.input_now().len());

@@ -114,6 +114,13 @@ pub struct MpcArgs {
     /// Stopping test of a warm replan: every dynamics gap below this.
     #[arg(long, default_value_t = PlannerSettings::default().gap_tolerance, allow_hyphen_values = true)]
     pub gap_tolerance: f64,
+    /// Initial regularisation of the one retry of a replan whose solve
+    /// failed (line search, regularisation limit, non-finite value).
+    #[arg(long, default_value_t = 1e2, allow_hyphen_values = true)]
+    pub retry_regularization: f64,
+    /// Do not retry a failed replan.
+    #[arg(long)]
+    pub no_retry: bool,
     /// Warm start of the intervals appended at the back of the window.
     #[arg(long, value_enum, default_value_t = TailArg::Periodic)]
     pub tail: TailArg,
@@ -195,6 +202,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             ForwardArg::Nonlinear => ForwardPass::Nonlinear,
             ForwardArg::MultipleShooting => ForwardPass::MultipleShooting,
         }),
+        retry_regularization: (!args.no_retry).then_some(args.retry_regularization),
     };
     if let Some(ms) = args.deadline_ms
         && !(ms.is_finite() && ms > 0.0)
@@ -344,7 +352,12 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             report.min_plan_constraint,
             report.min_measured_constraint,
             report.max_gap,
-            if push.is_some() { "  pushed" } else { "" }
+            match (push.is_some(), report.retried) {
+                (true, true) => "  pushed, retried",
+                (true, false) => "  pushed",
+                (false, true) => "  retried",
+                (false, false) => "",
+            }
         );
         rows.push(ReplanRow {
             report,
@@ -426,6 +439,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
                     "max_gap": r.report.max_gap,
                     "dropped_intervals": r.report.dropped_intervals,
                     "pushed": r.pushed,
+                    "retried": r.report.retried,
                 })
             })
             .collect();
@@ -435,6 +449,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             "max_latency_s": max_latency,
             "median_latency_s": median_latency,
             "converged_replans": converged,
+            "retried_replans": rows.iter().filter(|r| r.report.retried).count(),
             "cold_solve": {
                 "status": cold.status.name(),
                 "iterations": cold.iterations,

@@ -82,6 +82,15 @@ pub struct PlannerSettings {
     /// Forward pass of a warm replan (`None`: the problem's own, from
     /// [`SbcdProblem::solver_settings`]).
     pub forward_pass: Option<ForwardPass>,
+    /// A warm replan whose solve fails (line search, regularisation limit,
+    /// non-finite value) is solved once more from the same warm start with
+    /// this initial regularisation of `Q_uu`, within what is left of the
+    /// deadline and with its own iteration cap (`None`: no retry; else
+    /// finite and > 0; capped at the solver's `regularization_max`). Large
+    /// values start with short, gradient-like steps where the failed
+    /// solve's Gauss-Newton steps were rejected. An observer sees both
+    /// solves, the retry's iterations numbered from 0 again.
+    pub retry_regularization: Option<f64>,
 }
 
 /// The warm start of the intervals a shift appends.
@@ -101,9 +110,9 @@ pub enum TailGuess {
     /// fall back to [`TailGuess::Reference`]. A replan inside an interval
     /// (nothing dropped) keeps the plan as it is. The default: on the seed's
     /// walk a steady replan takes about 20 iterations against about 50 with
-    /// [`TailGuess::Reference`], and the walk keeps going after 31 of the 36
+    /// [`TailGuess::Reference`], and the walk keeps going after 32 of the 36
     /// pushes of `benches/mpc_pushes.py` (0.3 m/s, lateral both ways and
-    /// forward, at 12 times), against 27 of 36.
+    /// forward, at 12 times), against 31 of 36 (33 and 30 uncapped).
     #[default]
     Periodic,
     /// Reference inputs and states, with the time made consistent with the
@@ -121,6 +130,11 @@ impl Default for PlannerSettings {
     /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
     /// [`TailGuess::Periodic`], the problem's own forward pass.
     ///
+    /// A failed replan is retried once with `retry_regularization` 1e2: on
+    /// the 36 pushes of `benches/mpc_pushes.py` the walk goes on after 32
+    /// of them with the retry and 28 without (1e1: 30; 1e2–1e4: 31–32),
+    /// at this cap.
+    ///
     /// The cap is the seed walk's: its steady replans need a median of about
     /// 20 iterations and at most about 150, and a replan cut off far from
     /// convergence (caps of 10–50) hands the plant inputs that make the
@@ -137,6 +151,7 @@ impl Default for PlannerSettings {
             gap_tolerance: 1e-8,
             tail: TailGuess::Periodic,
             forward_pass: None,
+            retry_regularization: Some(1e2),
         }
     }
 }
@@ -173,14 +188,15 @@ impl PlannerSettings {
                 ));
             }
         }
-        if let Some(d) = self.deadline_s
-            && !(d.is_finite() && d > 0.0)
-        {
-            return Err(PlannerError::invalid(
-                "deadline_s",
-                d,
-                "must be finite and > 0",
-            ));
+        for (field, value) in [
+            ("deadline_s", self.deadline_s),
+            ("retry_regularization", self.retry_regularization),
+        ] {
+            if let Some(v) = value
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(PlannerError::invalid(field, v, "must be finite and > 0"));
+            }
         }
         Ok(())
     }
@@ -254,8 +270,12 @@ impl PlannerError {
 pub struct ReplanReport {
     /// How the solve ended; only [`Status::Converged`] passed the stopping test.
     pub status: Status,
-    /// Solver iterations (backward passes), including a confirming one.
+    /// Solver iterations (backward passes), including a confirming one, and
+    /// those of a retry.
     pub iterations: usize,
+    /// Whether the first solve failed and was retried
+    /// ([`PlannerSettings::retry_regularization`]); `status` is the retry's.
+    pub retried: bool,
     /// Wall-clock time of the whole call (shift, warm start, solve), seconds.
     pub latency_s: f64,
     /// Wall-clock time of the solve alone, seconds.
@@ -411,6 +431,7 @@ impl Planner {
         let report = ReplanReport {
             status: solve.status,
             iterations: solve.iterations,
+            retried: false,
             latency_s: start.elapsed().as_secs_f64(),
             solve_time_s: solve.solve_time_s,
             dropped_intervals: 0,
@@ -564,20 +585,52 @@ impl Planner {
             }
         }
 
-        // 5. Solve within the budget.
-        let solve = self.solver.solve(
+        // 5. Solve within the budget, and once more if that failed.
+        let mut solve = self.solver.solve(
             &self.problem,
             &self.guess_states,
             &self.guess_inputs,
             observer,
         )?;
+        let (mut iterations, mut solve_time_s, mut retried) =
+            (solve.iterations, solve.solve_time_s, false);
+        let failed = matches!(
+            solve.status,
+            Status::LineSearchFailed | Status::RegularizationLimit | Status::NonFinite { .. }
+        );
+        let time_left = self
+            .warm
+            .deadline
+            .map(|d| d.saturating_sub(start.elapsed()));
+        if let Some(regularization) = self.settings.retry_regularization
+            && failed
+            && time_left.is_none_or(|t| !t.is_zero())
+        {
+            self.solver.set_settings(Settings {
+                regularization_initial: regularization.min(self.warm.regularization_max),
+                deadline: time_left,
+                ..self.warm
+            })?;
+            let retry = self.solver.solve(
+                &self.problem,
+                &self.guess_states,
+                &self.guess_inputs,
+                observer,
+            );
+            self.solver.set_settings(self.warm)?;
+            solve = retry?;
+            iterations += solve.iterations;
+            solve_time_s += solve.solve_time_s;
+            retried = true;
+        }
         self.has_plan = true;
         let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let report = ReplanReport {
             status: solve.status,
-            iterations: solve.iterations,
+            iterations,
+            retried,
             latency_s: start.elapsed().as_secs_f64(),
-            solve_time_s: solve.solve_time_s,
+            solve_time_s,
             dropped_intervals: count,
             first_interval: self.first_interval,
             time_into_interval_s: remainder,

@@ -23,7 +23,11 @@
 //!    the new tail's inputs from the reference and its states as
 //!    [`TailGuess`] says (the solver accepts the gaps that the measured
 //!    `x_0` leaves: multiple shooting);
-//! 5. solves with an iteration cap and an optional wall-clock deadline.
+//! 5. solves with an iteration cap and an optional wall-clock deadline; a
+//!    solve that fails (line search, regularisation limit, non-finite
+//!    value) is solved once more from the same warm start with a large
+//!    initial regularisation, within what is left of the deadline
+//!    ([`PlannerSettings::retry_regularization`]).
 //!
 //! The solve's status is reported, never turned into an error: a replan
 //! that cannot converge keeps the best iterate found. Errors are for bad

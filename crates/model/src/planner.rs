@@ -48,7 +48,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use sbcd_solver::{
-    ForwardPass, NoObserver, Observer, Problem, Settings, Solver, SolverError, Status,
+    ForwardPass, NoObserver, Observer, Problem, Settings, SolveReport, Solver, SolverError, Status,
 };
 
 use crate::layout::input;
@@ -421,15 +421,7 @@ impl Planner {
         for (g, r) in self.guess_inputs.iter_mut().zip(&d.reference_inputs) {
             g.copy_from(r);
         }
-        self.solver.set_settings(self.cold)?;
-        let result = self.solver.solve(
-            &self.problem,
-            &self.guess_states,
-            &self.guess_inputs,
-            observer,
-        );
-        self.solver.set_settings(self.warm)?;
-        let solve = result?;
+        let solve = self.solve_guess_with(self.cold, observer)?;
         self.has_plan = true;
         let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let report = ReplanReport {
@@ -610,19 +602,12 @@ impl Planner {
             && failed
             && time_left.is_none_or(|t| !t.is_zero())
         {
-            self.solver.set_settings(Settings {
+            let retry = Settings {
                 regularization_initial: regularization.min(self.warm.regularization_max),
                 deadline: time_left,
                 ..self.warm
-            })?;
-            let retry = self.solver.solve(
-                &self.problem,
-                &self.guess_states,
-                &self.guess_inputs,
-                observer,
-            );
-            self.solver.set_settings(self.warm)?;
-            solve = retry?;
+            };
+            solve = self.solve_guess_with(retry, observer)?;
             iterations += solve.iterations;
             solve_time_s += solve.solve_time_s;
             retried = true;
@@ -646,6 +631,24 @@ impl Planner {
         };
         self.report = Some(report);
         Ok(report)
+    }
+
+    /// Solves from the guess with `settings` instead of the warm ones, which
+    /// are restored after.
+    fn solve_guess_with(
+        &mut self,
+        settings: Settings,
+        observer: &mut impl Observer,
+    ) -> Result<SolveReport, PlannerError> {
+        self.solver.set_settings(settings)?;
+        let result = self.solver.solve(
+            &self.problem,
+            &self.guess_states,
+            &self.guess_inputs,
+            observer,
+        );
+        self.solver.set_settings(self.warm)?;
+        Ok(result?)
     }
 
     /// The plan's smallest constraint values: over the rows it can change,

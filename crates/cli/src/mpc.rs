@@ -21,7 +21,9 @@ use nalgebra::{DVector, Vector3};
 use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig};
 use sbcd_model::layout::{StateView, input, point};
 use sbcd_model::planner::plant::{Plant, Push};
-use sbcd_model::planner::{Planner, PlannerError, PlannerSettings, ReplanReport, TailGuess};
+use sbcd_model::planner::{
+    DEFAULT_RETRY_REGULARIZATION, Planner, PlannerError, PlannerSettings, ReplanReport, TailGuess,
+};
 use sbcd_model::task::{Task, is_task};
 use sbcd_solver::{ForwardPass, Rollout};
 
@@ -116,7 +118,7 @@ pub struct MpcArgs {
     pub gap_tolerance: f64,
     /// Initial regularisation of the one retry of a replan whose solve
     /// failed (line search, regularisation limit, non-finite value).
-    #[arg(long, default_value_t = 1e2, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = DEFAULT_RETRY_REGULARIZATION, allow_hyphen_values = true)]
     pub retry_regularization: f64,
     /// Do not retry a failed replan.
     #[arg(long)]

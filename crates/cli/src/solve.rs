@@ -305,11 +305,7 @@ fn print_summary(problem: &SbcdProblem, inputs: &[DVector<f64>], figures: &Solut
 fn second_order_line(check: &SecondOrderReport, converged: bool) -> String {
     let (knot, eigenvalue) = check.min_eigenvalue();
     let (gn_knot, gn_eigenvalue) = check.min_eigenvalue_gauss_newton();
-    let left_out = check
-        .knots
-        .iter()
-        .map(|k| k.curvature_left_out)
-        .fold(0.0, f64::max);
+    let left_out = check.max_curvature_left_out();
     let verdict = match (check.positive_definite(), converged) {
         (true, true) => "a strict local minimum",
         (true, false) => "positive definite, but the solve did not converge",

@@ -62,6 +62,9 @@ use crate::task::{RobotFile, Task};
 /// (s): a controller that measures `τ_0` after rounding still drops it.
 const ELAPSED_TOLERANCE: f64 = 1e-9;
 
+/// The default [`PlannerSettings::retry_regularization`].
+pub const DEFAULT_RETRY_REGULARIZATION: f64 = 1e2;
+
 /// Tunables of a [`Planner`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerSettings {
@@ -143,8 +146,8 @@ impl Default for PlannerSettings {
     /// 20 iterations and at most about 150, and a replan cut off far from
     /// convergence (caps of 10–50) hands the plant inputs that make the
     /// robot fall within a few intervals. The replan right after a push
-    /// often needs hundreds; at this cap the walk goes on after 28 of the
-    /// 36 pushes of `benches/mpc_pushes.py`, with no cap 31.
+    /// often needs hundreds; at this cap the walk goes on after 32 of the
+    /// 36 pushes of `benches/mpc_pushes.py`, with no cap 33.
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -155,7 +158,7 @@ impl Default for PlannerSettings {
             gap_tolerance: 1e-8,
             tail: TailGuess::Periodic,
             forward_pass: None,
-            retry_regularization: Some(1e2),
+            retry_regularization: Some(DEFAULT_RETRY_REGULARIZATION),
         }
     }
 }
@@ -516,7 +519,8 @@ impl Planner {
             // forces at the new start, m λ² (p − p_l − r), are the old
             // plan's mid-interval forces, which its constraint rows never
             // checked (they hold at interval starts) and which can leave
-            // the friction cone by tens of newtons. Moving the offsets by Δp
+            // the friction cone (by 5 N after the seed walk's push at 8.5 s,
+            // which failed its replan). Moving the offsets by Δp
             // starts the re-planned interval with the forces the old plan
             // had at its start, which satisfied every row.
             let interval_start = &plan_states[count];

@@ -32,11 +32,7 @@ fn solved_walk_is_a_strict_local_minimum() {
     );
     assert!(check.positive_definite(), "{:?}", check.min_eigenvalue());
     let (_, smallest) = check.min_eigenvalue();
-    let left_out = check
-        .knots
-        .iter()
-        .map(|k| k.curvature_left_out)
-        .fold(0.0, f64::max);
+    let left_out = check.max_curvature_left_out();
     assert!(
         left_out > 1e4 * smallest,
         "left out {left_out:e}, smallest pivot {smallest:e}"

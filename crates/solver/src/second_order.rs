@@ -96,6 +96,15 @@ impl SecondOrderReport {
         Self::smallest(self.knots.iter().map(|k| k.min_eigenvalue_gauss_newton))
     }
 
+    /// The largest entry of `|H_k − H_k^GN|` over the knots: the most
+    /// curvature the Gauss-Newton model leaves out anywhere.
+    pub fn max_curvature_left_out(&self) -> f64 {
+        self.knots
+            .iter()
+            .map(|k| k.curvature_left_out)
+            .fold(0.0, f64::max)
+    }
+
     /// Whether every exact `Q_uu,k` is positive definite: with zero gaps
     /// and stationarity, the point is a strict local minimum.
     pub fn positive_definite(&self) -> bool {

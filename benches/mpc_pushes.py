@@ -3,10 +3,12 @@ tail guess, and prints which runs keep walking: a robustness check of the
 replanning over where, when and which way the robot is pushed.
 
     cargo build --release -p sbcd-cli
-    python3 benches/mpc_pushes.py [--max-iter N] [path/to/sbcd]
+    python3 benches/mpc_pushes.py [--max-iter N] [--task TASK] [path/to/sbcd]
 
-Each run is `sbcd mpc data/tasks/walk.json --replans 24 --max-iter N
---push AT_S,VX,VY --tail TAIL --json`: 24 replans, each solved to
+Each run is `sbcd mpc TASK --replans 24 --max-iter N
+--push AT_S,VX,VY --tail TAIL --json` (TASK by default
+data/tasks/walk.json; data/tasks/walk-bounded.json is the same walk with the
+barrier saturated): 24 replans, each solved to
 convergence (or to its failure status) within N iterations (default 3000;
 `sbcd mpc`'s own cap is 200). A run keeps walking when the CoM
 height stays within 10 cm of nominal over the whole run. The pushes, 0.3 m/s
@@ -30,8 +32,7 @@ PUSHES = [f"{t:g},{vx:g},{vy:g}" for t in TIMES for (vx, vy) in ((0, 0.3), (0, -
 TAILS = ["reference", "periodic"]
 
 
-def run(sbcd, push, tail, max_iter):
-    task = os.path.join(ROOT, "data", "tasks", "walk.json")
+def run(sbcd, task, push, tail, max_iter):
     result = subprocess.run(
         [sbcd, "mpc", task, "--replans", "24", "--max-iter", str(max_iter),
          "--push", push, "--tail", tail, "--json"],
@@ -49,11 +50,16 @@ def main():
         i = args.index("--max-iter")
         max_iter = int(args[i + 1])
         del args[i:i + 2]
+    task = os.path.join(ROOT, "data", "tasks", "walk.json")
+    if "--task" in args:
+        i = args.index("--task")
+        task = os.path.abspath(args[i + 1])
+        del args[i:i + 2]
     sbcd = args[0] if args else os.path.join(ROOT, "target", "release", "sbcd")
     kept = {tail: 0 for tail in TAILS}
     medians = {tail: [] for tail in TAILS}
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        results = {(push, tail): pool.submit(run, sbcd, push, tail, max_iter)
+        results = {(push, tail): pool.submit(run, sbcd, task, push, tail, max_iter)
                    for push in PUSHES for tail in TAILS}
     for push in PUSHES:
         cells = []

@@ -3,11 +3,11 @@ the total solve time: a robustness check of the solver over small changes
 of the task.
 
     cargo build --release -p sbcd-cli
-    python3 benches/walk_variants.py [--long] [path/to/sbcd]
+    python3 benches/walk_variants.py [--long] [--task TASK] [path/to/sbcd]
 
 The variants cross rotation_substeps (10, 11, 13, 16, 20), the number of
-steps (8, 12, 16) and the step length (0.15, 0.2, 0.25 m) of
-data/tasks/walk.json (45 walks); `--long` adds 8 walks of 50 and 100 steps
+steps (8, 12, 16) and the step length (0.15, 0.2, 0.25 m) of TASK (default
+data/tasks/walk.json; 45 walks); `--long` adds 8 walks of 50 and 100 steps
 (rotation_substeps 10 and 13, step length 0.15 and 0.2 m). Each is solved
 from its default initial guess with an iteration cap of 1500. Which local
 optimum a walk reaches, and in how many iterations, changes chaotically
@@ -42,8 +42,13 @@ def main():
     args = sys.argv[1:]
     long = "--long" in args
     args = [a for a in args if a != "--long"]
+    task_file = os.path.join(ROOT, "data", "tasks", "walk.json")
+    if "--task" in args:
+        i = args.index("--task")
+        task_file = os.path.abspath(args[i + 1])
+        del args[i:i + 2]
     sbcd = args[0] if args else os.path.join(ROOT, "target", "release", "sbcd")
-    with open(os.path.join(ROOT, "data", "tasks", "walk.json")) as f:
+    with open(task_file) as f:
         base = json.load(f)
     base["robot"] = os.path.join(ROOT, "data", "robots", "seed-biped.json")
     counts, failures, seconds = [], [], 0.0

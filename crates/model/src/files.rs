@@ -259,6 +259,10 @@ pub struct BarrierJson {
     pub weight: f64,
     /// `δ`.
     pub threshold: f64,
+    /// `g_s`, the slack beyond which a row costs nothing (absent: SPEC's
+    /// unbounded barrier).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturation: Option<f64>,
 }
 
 /// One end of a state (`R` is `[f64; 4]` for points, `[f64; 3]` for weights).
@@ -551,6 +555,7 @@ impl ProblemFile {
             barrier: BarrierJson {
                 weight: d.barrier.weight,
                 threshold: d.barrier.threshold,
+                saturation: d.barrier.saturation,
             },
             complementarity_weight: d.complementarity_weight,
             contacts: d.contacts.rows.clone(),
@@ -601,6 +606,7 @@ impl ProblemFile {
             barrier: BarrierParams {
                 weight: self.barrier.weight,
                 threshold: self.barrier.threshold,
+                saturation: self.barrier.saturation,
             },
             complementarity_weight: self.complementarity_weight,
             contacts: ContactSequence {

@@ -252,6 +252,7 @@ impl Task {
             barrier: BarrierJson {
                 weight: 1.0,
                 threshold: 1e-4,
+                saturation: None,
             },
             complementarity_weight: 1000.0,
             weights: seed_weights(2, com_velocity_weight),
@@ -389,6 +390,7 @@ impl Task {
             barrier: BarrierParams {
                 weight: self.barrier.weight,
                 threshold: self.barrier.threshold,
+                saturation: self.barrier.saturation,
             },
             complementarity_weight: self.complementarity_weight,
             initial_state: reference.initial_state(),

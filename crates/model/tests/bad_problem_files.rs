@@ -79,6 +79,17 @@ fn inconsistent_values_name_the_field_and_value() {
     assert!(e.contains("mass"), "{e}");
     let e = edited(|v| v["format"] = "sbcd-problem/9".into());
     assert!(e.contains("format"), "{e}");
+    // A saturation must lie above the threshold: at or below it the
+    // barrier would have no log branch.
+    for (bad, shown) in [(1e-5, "1e-5"), (1e-4, "0.0001"), (-1.0, "-1")] {
+        let e = edited(|v| v["barrier"]["saturation"] = bad.into());
+        assert!(e.contains("barrier.saturation") && e.contains(shown), "{e}");
+    }
+    let e = edited(|v| v["barrier"]["saturation"] = "wide".into());
+    assert!(
+        e.contains("barrier.saturation") && e.contains("\"wide\""),
+        "{e}"
+    );
 }
 
 #[test]

@@ -9,7 +9,7 @@ mod common;
 use sbcd_model::layout::StateView;
 use sbcd_model::ocp::SbcdProblem;
 use sbcd_model::task::Task;
-use sbcd_solver::{Problem, Solver};
+use sbcd_solver::Solver;
 
 fn solve_walk() -> (SbcdProblem, Solver<SbcdProblem>) {
     common::solve_seed_task(&Task::seed_walk(12))
@@ -18,37 +18,7 @@ fn solve_walk() -> (SbcdProblem, Solver<SbcdProblem>) {
 #[test]
 fn walk_task_converges_to_a_feasible_walk() {
     let (problem, solver) = solve_walk();
-    let contacts = &problem.definition().contacts;
-    let figures = problem.evaluate(solver.states(), solver.inputs());
-    assert!(figures.max_gap <= 1e-9, "max gap {:e}", figures.max_gap);
-    for (k, ends) in figures.wrenches.iter().enumerate() {
-        for l in 0..2 {
-            if !contacts.in_contact(k, l) {
-                assert!(
-                    ends[l].force.norm() < 1e-3,
-                    "interval {k}: swing foot {l} carries {:e} N",
-                    ends[l].force.norm()
-                );
-            }
-        }
-    }
-    // Every active constraint row holds at the solution.
-    let mut rows = nalgebra::DVector::zeros(problem.num_constraints(0));
-    let mut data = problem.create_knot_data(0);
-    for k in 0..problem.horizon() {
-        problem.constraints(
-            k,
-            &solver.states()[k],
-            &solver.inputs()[k],
-            &mut data,
-            &mut rows,
-        );
-        for r in 0..rows.len() {
-            if problem.constraint_row_active(k, r) {
-                assert!(rows[r] >= 0.0, "interval {k}, row {r}: g = {:e}", rows[r]);
-            }
-        }
-    }
+    common::assert_feasible_plan(&problem, &solver);
     // The CoM walks forward to near its reference end and sways toward the stance foot.
     let com = |k: usize| StateView::new(solver.states()[k].as_slice()).com();
     let reference_end = StateView::new(problem.definition().reference_states[24].as_slice()).com();
@@ -87,31 +57,16 @@ fn walk_task_converges_to_a_feasible_walk() {
 
 /// The seed's table 7 balances gravity at the start of every interval
 /// (Σf_z and a single stance foot within 1.5 % of m g). The optimum of
-/// SPEC's problem does not: the CoM height oscillates by a few millimetres
-/// inside each interval (only knots are tracked), so the interval-start
-/// vertical force runs from about 89.0 N (single support) to 108.9 N
-/// (double support). Kept as a record of that finding; run with
-/// `cargo test -- --ignored`.
+/// SPEC's problem does not: the unbounded log barrier rewards the slack of
+/// the force rows, which grows with the normal force where the rows are
+/// checked, so the CoM bounces inside the intervals (only knots are
+/// tracked) and the interval-start vertical force runs from about 89.0 N
+/// (single support) to 108.9 N (double support). With the barrier
+/// saturated the balance holds (`bounded_barrier_walk.rs`). Kept as a
+/// record of that finding; run with `cargo test -- --ignored`.
 #[test]
 #[ignore = "the optimum of SPEC's walk problem misses the seed's 1.5 % force balance (89.0–108.9 N)"]
 fn walk_task_balances_gravity_at_every_interval_start() {
     let (problem, solver) = solve_walk();
-    let weight = 10.0 * 9.81;
-    let contacts = &problem.definition().contacts;
-    let figures = problem.evaluate(solver.states(), solver.inputs());
-    for (k, ends) in figures.wrenches.iter().enumerate() {
-        let total: f64 = ends.iter().map(|w| w.force.z).sum();
-        assert!(
-            (total / weight - 1.0).abs() <= 0.015,
-            "interval {k}: Σf_z = {total:.3} N"
-        );
-        let stance: Vec<usize> = (0..2).filter(|&l| contacts.in_contact(k, l)).collect();
-        if let [l] = stance[..] {
-            let f = ends[l].force.z;
-            assert!(
-                (f / weight - 1.0).abs() <= 0.015,
-                "interval {k}: stance foot {l} f_z = {f:.3} N"
-            );
-        }
-    }
+    common::assert_force_balance(&problem, &solver, 0.015);
 }

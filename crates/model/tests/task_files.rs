@@ -23,6 +23,12 @@ fn shipped_files_hold_the_seed_parameters() {
     assert_eq!(walk, Task::seed_walk(12));
     let (walk100, _) = Task::load(&data("tasks/walk-100.json")).unwrap();
     assert_eq!(walk100.reference.steps, Some(100));
+    // The seed walk with SPEC's barrier saturated (README, limitations).
+    let (bounded, _) = Task::load(&data("tasks/walk-bounded.json")).unwrap();
+    let mut expected = Task::seed_walk(12);
+    expected.name = "walk-bounded".into();
+    expected.barrier.saturation = Some(0.3);
+    assert_eq!(bounded, expected);
 }
 
 #[test]
@@ -38,7 +44,13 @@ fn walk_task_instantiates_the_seed_problem() {
 
 #[test]
 fn problem_files_round_trip() {
-    let (task, robot) = Task::load(&data("tasks/walk.json")).unwrap();
+    for name in ["tasks/walk.json", "tasks/walk-bounded.json"] {
+        round_trip(name);
+    }
+}
+
+fn round_trip(task_file: &str) {
+    let (task, robot) = Task::load(&data(task_file)).unwrap();
     let definition = task.instantiate(&robot).unwrap();
     let file = ProblemFile::from_definition(&definition);
     let text = serde_json::to_string(&file).unwrap();
@@ -53,4 +65,5 @@ fn problem_files_round_trip() {
     assert_eq!(back.weights, definition.weights);
     assert_eq!(back.contacts, definition.contacts);
     assert_eq!(back.initial_state, definition.initial_state);
+    assert_eq!(back.barrier, definition.barrier);
 }

@@ -18,7 +18,9 @@
 //! `½((g − 2δ)/δ)² − ½ − log δ` below, C² with `B″ > 0`, so that violated
 //! constraints keep a finite cost and a restoring gradient. Defaults
 //! `w_b = 1`, `δ = 1e-4`; [`BarrierContinuation`] optionally shrinks `w_b`
-//! over the solve.
+//! over the solve, and [`Settings::barrier_saturation`] optionally bounds
+//! the reward `−log g` pays for slack (a row with more than `g_s` of slack
+//! then costs nothing).
 //!
 //! # Multiple shooting and the backward pass
 //!

@@ -294,7 +294,8 @@ pub fn second_order_check<P: Problem>(
         problem.input_size(),
     );
     check_sequences(states, inputs, n, nx, nu)?;
-    let barrier = RelaxedLogBarrier::new(settings.barrier_threshold);
+    let barrier =
+        RelaxedLogBarrier::with_saturation(settings.barrier_threshold, settings.barrier_saturation);
     let weight = settings.final_barrier_weight();
     let input_at = |k: usize| &inputs[k.min(n - 1)];
     let mut data: Vec<P::KnotData> = (0..=n).map(|k| problem.create_knot_data(k)).collect();

@@ -59,6 +59,10 @@ pub struct Settings {
     pub barrier_weight: f64,
     /// Threshold `δ` below which the barrier is quadratic (constraint units, > 0).
     pub barrier_threshold: f64,
+    /// Slack `g_s` beyond which a constraint row costs nothing (see
+    /// [`crate::barrier`]; `None`: SPEC's unbounded `−log g`; else finite
+    /// and > `barrier_threshold`, in each row's own units).
+    pub barrier_saturation: Option<f64>,
     /// Optional barrier weight continuation (`None`: the weight is `barrier_weight` throughout).
     pub barrier_continuation: Option<BarrierContinuation>,
     /// Initial weight `μ` of the gap term `μ Σ_k ‖gap_k‖₁` in the merit (cost per state unit, ≥ 0); raised automatically when a step needs more.
@@ -119,6 +123,7 @@ impl Default for Settings {
     /// | `armijo` | 1e-4 |
     /// | `barrier_weight` | 1 |
     /// | `barrier_threshold` | 1e-4 |
+    /// | `barrier_saturation` | `None` |
     /// | `barrier_continuation` | `None` |
     /// | `gap_merit_weight` | 1 |
     /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
@@ -142,6 +147,7 @@ impl Default for Settings {
             armijo: 1e-4,
             barrier_weight: 1.0,
             barrier_threshold: 1e-4,
+            barrier_saturation: None,
             barrier_continuation: None,
             gap_merit_weight: 1.0,
             forward_pass: ForwardPass::Nonlinear,
@@ -289,6 +295,14 @@ impl Settings {
             pos(self.barrier_threshold),
             "finite and > 0",
         )?;
+        if let Some(saturation) = self.barrier_saturation {
+            check(
+                "barrier_saturation",
+                saturation,
+                saturation.is_finite() && saturation > self.barrier_threshold,
+                "finite and > barrier_threshold",
+            )?;
+        }
         check(
             "gap_merit_weight",
             self.gap_merit_weight,

@@ -1204,7 +1204,7 @@ impl<P: Problem> Solver<P> {
 
     fn run(&mut self, problem: &P, observer: &mut impl Observer, start: Instant) -> SolveReport {
         let s = self.settings;
-        let barrier = RelaxedLogBarrier::new(s.barrier_threshold);
+        let barrier = RelaxedLogBarrier::with_saturation(s.barrier_threshold, s.barrier_saturation);
         let final_weight = s.final_barrier_weight();
         let mut weight = s.initial_barrier_weight();
         let mut reg = s.regularization_initial;

@@ -126,6 +126,15 @@ fn invalid_settings_name_the_field_and_value() {
     .unwrap_err();
     assert_eq!((err.field, err.value), ("barrier_threshold", -1.0));
     assert!(err.to_string().contains("barrier_threshold"));
+    for saturation in [1e-4, 0.0, f64::INFINITY, f64::NAN] {
+        let err = Settings {
+            barrier_saturation: Some(saturation),
+            ..Settings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(err.field, "barrier_saturation", "saturation {saturation}");
+    }
     for growth in [1.0, 0.5, f64::INFINITY, f64::NAN] {
         let err = Settings {
             step_growth: Some(growth),

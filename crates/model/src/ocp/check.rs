@@ -82,6 +82,7 @@ fn random_problem(
         barrier: BarrierParams {
             weight: 1.0,
             threshold: 1e-4,
+            saturation: None,
         },
         complementarity_weight: rng.random_range(1.0..30.0),
         contacts,

@@ -55,6 +55,9 @@ pub struct BarrierParams {
     pub weight: f64,
     /// Threshold `δ` below which the barrier is quadratic.
     pub threshold: f64,
+    /// Slack beyond which a row costs nothing (`None`: SPEC's unbounded
+    /// `−log g`; see [`sbcd_solver::barrier`]).
+    pub saturation: Option<f64>,
 }
 
 /// Diagonal tracking weights (they multiply the error).
@@ -234,6 +237,15 @@ impl SbcdProblem {
         }
         check_positive("barrier.weight", d.barrier.weight)?;
         check_positive("barrier.threshold", d.barrier.threshold)?;
+        if let Some(saturation) = d.barrier.saturation
+            && !(saturation.is_finite() && saturation > d.barrier.threshold)
+        {
+            return Err(OcpError::new(
+                "barrier.saturation",
+                saturation,
+                "must be finite and above barrier.threshold",
+            ));
+        }
         if !(d.complementarity_weight.is_finite() && d.complementarity_weight >= 0.0) {
             return Err(OcpError::new(
                 "complementarity_weight",
@@ -358,6 +370,7 @@ impl SbcdProblem {
         Settings {
             barrier_weight: self.definition.barrier.weight,
             barrier_threshold: self.definition.barrier.threshold,
+            barrier_saturation: self.definition.barrier.saturation,
             forward_pass: ForwardPass::MultipleShooting,
             max_iterations: SBCD_MAX_ITERATIONS,
             ..Settings::default()

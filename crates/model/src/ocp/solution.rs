@@ -42,7 +42,10 @@ impl SbcdProblem {
         let horizon = self.horizon();
         let layout = self.layout();
         let definition = self.definition();
-        let barrier = RelaxedLogBarrier::new(definition.barrier.threshold);
+        let barrier = RelaxedLogBarrier::with_saturation(
+            definition.barrier.threshold,
+            definition.barrier.saturation,
+        );
         let mut data = self.create_knot_data(0);
         let mut next = DVector::zeros(layout.nx());
         let mut gap = DVector::zeros(layout.ndx());

@@ -21,8 +21,9 @@ The nonlinear program is the same one our solver minimises (SPEC sections
   quaternions, so every feasible point has unit quaternions;
 - objective: task tracking (orientations through Log(q ⊗ q_ref⁻¹)) +
   complementarity + w_b Σ B(g_i) with the relaxed log barrier B of
-  crates/solver/src/barrier.rs (threshold δ of the problem file), over the
-  active constraint rows of crates/model/src/ocp/constraint.rs. The barrier
+  crates/solver/src/barrier.rs (threshold δ and optional saturation g_s of
+  the problem file), over the active constraint rows of
+  crates/model/src/ocp/constraint.rs. The barrier
   is part of the objective: IPOPT sees no inequality constraints at all.
 
 Every function that our code switches to a series near a singular point
@@ -254,6 +255,7 @@ class Model:
         self.smoothing = lim["friction_smoothing"]
         self.barrier_weight = problem["barrier"]["weight"]
         self.barrier_threshold = problem["barrier"]["threshold"]
+        self.barrier_saturation = problem["barrier"].get("saturation")
         self.wc = problem["complementarity_weight"]
         self.contacts = problem["contacts"]
         self.N = len(self.contacts)
@@ -434,10 +436,23 @@ class Model:
         return rows
 
     def barrier(self, g):
-        """The relaxed log barrier (barrier.rs), C², smooth for IPOPT."""
+        """The relaxed log barrier (barrier.rs), C², smooth for IPOPT; with
+        the problem's optional saturation g_s, −log s + (s − 1) − ½(s − 1)²
+        (s = g/g_s) below g_s and 0 above, continued quadratically below δ."""
         d = self.barrier_threshold
-        s = (g - 2 * d) / d
-        return ca.if_else(g >= d, -ca.log(ca.fmax(g, d)), 0.5 * s * s - 0.5 - math.log(d))
+        gs = self.barrier_saturation
+        if gs is None:
+            s = (g - 2 * d) / d
+            return ca.if_else(g >= d, -ca.log(ca.fmax(g, d)), 0.5 * s * s - 0.5 - math.log(d))
+        sd = d / gs
+        value_d = -math.log(sd) + (sd - 1) - 0.5 * (sd - 1) ** 2
+        slope_d = -((sd - 1) ** 2) / (sd * gs)
+        curvature_d = (1 / sd ** 2 - 1) / gs ** 2
+        s = ca.fmin(ca.fmax(g, d), gs) / gs
+        middle = -ca.log(s) + (s - 1) - 0.5 * (s - 1) ** 2
+        h = g - d
+        below = value_d + h * (slope_d + 0.5 * h * curvature_d)
+        return ca.if_else(g >= gs, 0, ca.if_else(g >= d, middle, below))
 
     def cost_parts(self, xs, us):
         """(task, limit, complementarity) for states xs[0..N], inputs us[0..N-1]."""

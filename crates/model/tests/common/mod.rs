@@ -1,5 +1,5 @@
 //! Shared by the solve tests: solve a seed task from its reference guess,
-//! and check a walk's force balance.
+//! and check a plan's feasibility and a walk's force balance.
 
 #![allow(dead_code)] // each test file uses its share
 

@@ -156,12 +156,20 @@ fn settings_summary(settings: &Settings) -> BTreeMap<String, String> {
         ),
         ("threads".to_string(), settings.threads.to_string()),
         (
+            "barrier_mode".to_string(),
+            sbcd_model::files::barrier_mode_name(settings.barrier.mode).to_string(),
+        ),
+        (
             "barrier_weight".to_string(),
-            settings.barrier_weight.to_string(),
+            settings.barrier.weight.to_string(),
+        ),
+        (
+            "barrier_final_weight".to_string(),
+            settings.barrier.final_weight.to_string(),
         ),
         (
             "barrier_threshold".to_string(),
-            settings.barrier_threshold.to_string(),
+            settings.barrier.threshold.to_string(),
         ),
         (
             "decrease_tolerance".to_string(),
@@ -229,7 +237,8 @@ pub fn solution_file(
         cost: CostJson {
             total: figures.cost.total,
             task: figures.cost.task,
-            limit: figures.cost.limit,
+            // The barrier terms as the solve ended (the weight in force then).
+            limit: report.barrier_cost,
             complementarity: figures.cost.complementarity,
         },
         states: states

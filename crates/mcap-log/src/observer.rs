@@ -423,7 +423,7 @@ fn fill_iteration_draw(
 fn write_iteration_json(w: &mut JsonWriter, info: &IterationInfo) {
     let figures: [(&'static str, f64); 15] = [
         ("cost", info.cost),
-        ("task_cost", info.task_cost),
+        ("problem_cost", info.problem_cost),
         ("barrier_cost", info.barrier_cost),
         ("merit", info.merit),
         ("expected_decrease", info.expected_decrease),

@@ -9,16 +9,34 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::layout::{Layout, input, point, tangent};
+use sbcd_solver::BarrierMode;
+
 use crate::ocp::{
     BarrierParams, ContactSequence, EndLimits, Limits, OcpDefinition, OcpError, Surface,
     Trajectory, Weights,
 };
 use crate::robot::{ModelParams, Robot};
 
-/// The `format` tag of a problem file.
-pub const PROBLEM_FORMAT: &str = "sbcd-problem/1";
-/// The `format` tag of a solution file.
-pub const SOLUTION_FORMAT: &str = "sbcd-solution/1";
+/// The `format` tag of a problem file this program writes.
+pub const PROBLEM_FORMAT: &str = "sbcd-problem/2";
+/// The `format` tag of a solution file this program writes.
+pub const SOLUTION_FORMAT: &str = "sbcd-solution/2";
+/// The problem-file tag of format version 1, still read: its weights
+/// multiplied the error (`½ ‖W e‖²`) and are squared on reading, and its
+/// barrier is the fixed mode.
+pub const PROBLEM_FORMAT_V1: &str = "sbcd-problem/1";
+/// The solution-file tag of format version 1, still read.
+pub const SOLUTION_FORMAT_V1: &str = "sbcd-solution/1";
+
+/// A file format's version: which weights and barrier its fields mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FormatVersion {
+    /// Weights multiply the error (`½ ‖W e‖²`); the barrier is fixed.
+    V1,
+    /// Weights are the diagonal of the quadratic form (`½ eᵀ diag(w) e`);
+    /// the barrier has a mode.
+    V2,
+}
 
 /// A file that cannot be used, with where and why.
 #[derive(Debug, thiserror::Error)]
@@ -251,18 +269,121 @@ impl From<Limits> for LimitsJson {
     }
 }
 
-/// Barrier parameters as written in files.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Barrier parameters as written in files. Version 2 has `mode`,
+/// `weight`, `final_weight` and `threshold`; version 1 had `weight` and
+/// `threshold` (a fixed barrier) and optionally `saturation`, which this
+/// program no longer implements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BarrierJson {
-    /// `w_b`.
-    pub weight: f64,
-    /// `δ`.
-    pub threshold: f64,
-    /// `g_s`, the slack beyond which a row costs nothing (absent: SPEC's
-    /// unbounded barrier).
+    /// `interior-point` (the default) or `fixed` (version 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<String>,
+    /// `w_b`: the first stage's weight, or the fixed weight.
+    pub weight: f64,
+    /// The last stage's weight (version 2, interior point; default 1e-8).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_weight: Option<f64>,
+    /// `δ` at `weight`.
+    pub threshold: f64,
+    /// Version 1's bounded barrier, no longer implemented: rejected.
+    #[serde(default, skip_serializing)]
     pub saturation: Option<f64>,
+}
+
+impl BarrierJson {
+    /// The file form of version 2.
+    pub fn from_params(b: &BarrierParams) -> Self {
+        Self {
+            mode: Some(barrier_mode_name(b.mode).into()),
+            weight: b.weight,
+            final_weight: Some(b.final_weight),
+            threshold: b.threshold,
+            saturation: None,
+        }
+    }
+
+    /// The in-memory parameters of a file of `version` (values are checked
+    /// by [`crate::ocp::SbcdProblem::new`]).
+    pub fn to_params(&self, version: FormatVersion) -> Result<BarrierParams, OcpError> {
+        let unsupported = |field: &str, value: String, reason: &str| OcpError {
+            field: format!("barrier.{field}"),
+            value,
+            reason: reason.into(),
+        };
+        if let Some(saturation) = self.saturation {
+            return Err(unsupported(
+                "saturation",
+                saturation.to_string(),
+                "the bounded barrier of format version 1 is no longer supported: remove the field",
+            ));
+        }
+        match version {
+            FormatVersion::V1 => {
+                if let Some(mode) = &self.mode {
+                    return Err(unsupported(
+                        "mode",
+                        format!("{mode:?}"),
+                        "is a field of format version 2 (version 1 has a fixed barrier)",
+                    ));
+                }
+                if let Some(w) = self.final_weight {
+                    return Err(unsupported(
+                        "final_weight",
+                        w.to_string(),
+                        "is a field of format version 2 (version 1 has a fixed barrier)",
+                    ));
+                }
+                Ok(BarrierParams::fixed(self.weight, self.threshold))
+            }
+            FormatVersion::V2 => {
+                let mode = match self.mode.as_deref() {
+                    None | Some("interior-point") => BarrierMode::InteriorPoint,
+                    Some("fixed") => BarrierMode::Fixed,
+                    Some(other) => {
+                        return Err(unsupported(
+                            "mode",
+                            format!("{other:?}"),
+                            "expected \"interior-point\" or \"fixed\"",
+                        ));
+                    }
+                };
+                let final_weight = match mode {
+                    BarrierMode::Fixed => self.final_weight.unwrap_or(self.weight),
+                    _ => self
+                        .final_weight
+                        .unwrap_or(BarrierParams::default().final_weight),
+                };
+                Ok(BarrierParams {
+                    mode,
+                    weight: self.weight,
+                    final_weight,
+                    threshold: self.threshold,
+                })
+            }
+        }
+    }
+}
+
+/// The file name of a barrier mode.
+pub fn barrier_mode_name(mode: BarrierMode) -> &'static str {
+    match mode {
+        BarrierMode::Fixed => "fixed",
+        _ => "interior-point",
+    }
+}
+
+/// Version 1's weights multiplied the error: the same problem has each
+/// weight squared in version 2.
+pub fn square_weights(w: &mut Weights) {
+    for v in w
+        .state
+        .iter_mut()
+        .chain(w.input.iter_mut())
+        .chain(w.terminal_state.iter_mut())
+    {
+        *v *= *v;
+    }
 }
 
 /// One end of a state (`R` is `[f64; 4]` for points, `[f64; 3]` for weights).
@@ -552,11 +673,7 @@ impl ProblemFile {
                 .collect(),
             ends: d.ends.iter().map(EndJson::from_limits).collect(),
             limits: d.limits.into(),
-            barrier: BarrierJson {
-                weight: d.barrier.weight,
-                threshold: d.barrier.threshold,
-                saturation: d.barrier.saturation,
-            },
+            barrier: BarrierJson::from_params(&d.barrier),
             complementarity_weight: d.complementarity_weight,
             contacts: d.contacts.rows.clone(),
             initial_state: StatePointJson::from_flat(&layout, d.initial_state.as_slice()),
@@ -576,17 +693,29 @@ impl ProblemFile {
         }
     }
 
-    /// The in-memory definition (sizes checked here; values by
-    /// [`crate::ocp::SbcdProblem::new`]).
-    pub fn to_definition(&self) -> Result<OcpDefinition, OcpError> {
-        if self.format != PROBLEM_FORMAT {
-            return Err(OcpError {
+    /// The format version of this file.
+    pub fn version(&self) -> Result<FormatVersion, OcpError> {
+        match self.format.as_str() {
+            PROBLEM_FORMAT => Ok(FormatVersion::V2),
+            PROBLEM_FORMAT_V1 => Ok(FormatVersion::V1),
+            other => Err(OcpError {
                 field: "format".into(),
-                value: format!("{:?}", self.format),
-                reason: format!("expected {PROBLEM_FORMAT:?}"),
-            });
+                value: format!("{other:?}"),
+                reason: format!("expected {PROBLEM_FORMAT:?} (or {PROBLEM_FORMAT_V1:?})"),
+            }),
         }
+    }
+
+    /// The in-memory definition (sizes checked here; values by
+    /// [`crate::ocp::SbcdProblem::new`]). A version-1 file becomes the
+    /// problem it defined: weights squared, fixed barrier.
+    pub fn to_definition(&self) -> Result<OcpDefinition, OcpError> {
+        let version = self.version()?;
         let layout = Layout::new(self.ends.len());
+        let mut weights = self.weights.to_weights(&layout)?;
+        if version == FormatVersion::V1 {
+            square_weights(&mut weights);
+        }
         Ok(OcpDefinition {
             robot: self.robot.to_robot(),
             params: ModelParams {
@@ -603,11 +732,7 @@ impl ProblemFile {
                 .collect(),
             ends: self.ends.iter().map(EndJson::to_limits).collect(),
             limits: self.limits.into(),
-            barrier: BarrierParams {
-                weight: self.barrier.weight,
-                threshold: self.barrier.threshold,
-                saturation: self.barrier.saturation,
-            },
+            barrier: self.barrier.to_params(version)?,
             complementarity_weight: self.complementarity_weight,
             contacts: ContactSequence {
                 rows: self.contacts.clone(),
@@ -627,20 +752,20 @@ impl ProblemFile {
                 .enumerate()
                 .map(|(k, u)| u.to_flat(&layout, &format!("reference.inputs[{k}]")))
                 .collect::<Result<_, _>>()?,
-            weights: self.weights.to_weights(&layout)?,
+            weights,
         })
     }
 }
 
-/// The cost of a solution, split as in SPEC section 4.
+/// The cost of a solution and its parts.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CostJson {
-    /// `J`.
+    /// `J`: task + complementarity, plus limit in the fixed barrier mode.
     pub total: f64,
     /// Σ task-tracking terms.
     pub task: f64,
-    /// Σ barrier terms.
+    /// Σ barrier terms as the solve ended (for information in the interior-point mode).
     pub limit: f64,
     /// Σ complementarity terms.
     pub complementarity: f64,
@@ -679,8 +804,16 @@ pub struct SolutionFile {
 }
 
 impl SolutionFile {
-    /// The flat states and inputs of this solution for `layout`.
+    /// The flat states and inputs of this solution for `layout` (either
+    /// format version: states and inputs mean the same in both).
     pub fn to_flat(&self, layout: &Layout) -> Result<Trajectory, OcpError> {
+        if self.format != SOLUTION_FORMAT && self.format != SOLUTION_FORMAT_V1 {
+            return Err(OcpError {
+                field: "format".into(),
+                value: format!("{:?}", self.format),
+                reason: format!("expected {SOLUTION_FORMAT:?} (or {SOLUTION_FORMAT_V1:?})"),
+            });
+        }
         let states = self
             .states
             .iter()

@@ -12,16 +12,20 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::files::{
-    BarrierJson, EndInputJson, EndStateJson, FileError, InputJson, LimitsJson, ModelJson,
-    RobotJson, StateWeightsJson, SurfaceJson, WeightsJson, parse_json, read_text,
+    BarrierJson, EndInputJson, EndStateJson, FileError, FormatVersion, InputJson, LimitsJson,
+    ModelJson, RobotJson, StateWeightsJson, SurfaceJson, WeightsJson, parse_json, read_text,
+    square_weights,
 };
 use crate::layout::Layout;
 use crate::ocp::{BarrierParams, EndLimits, OcpDefinition, OcpError, Surface};
 use crate::reference::{Gait, ReferenceSpec, generate};
 use crate::robot::ModelParams;
 
-/// The `format` tag of a task file.
-pub const TASK_FORMAT: &str = "sbcd-task/1";
+/// The `format` tag of a task file this program writes.
+pub const TASK_FORMAT: &str = "sbcd-task/2";
+/// The task-file tag of format version 1, still read (weights squared,
+/// fixed barrier; see [`FormatVersion`]).
+pub const TASK_FORMAT_V1: &str = "sbcd-task/1";
 /// The `format` tag of a robot file.
 pub const ROBOT_FORMAT: &str = "sbcd-robot/1";
 
@@ -137,8 +141,7 @@ pub fn is_task(text: &str) -> bool {
     serde_json::from_str::<Format>(text)
         .ok()
         .and_then(|f| f.format)
-        .as_deref()
-        == Some(TASK_FORMAT)
+        .is_some_and(|f| f == TASK_FORMAT || f == TASK_FORMAT_V1)
 }
 
 impl RobotFile {
@@ -249,11 +252,7 @@ impl Task {
                 torsion: 0.6,
                 friction_smoothing: 1e-3,
             },
-            barrier: BarrierJson {
-                weight: 1.0,
-                threshold: 1e-4,
-                saturation: None,
-            },
+            barrier: BarrierJson::from_params(&BarrierParams::default()),
             complementarity_weight: 1000.0,
             weights: seed_weights(2, com_velocity_weight),
             reference,
@@ -297,16 +296,7 @@ impl Task {
     /// Reads a task file and the robot file it names.
     pub fn load(file: &Path) -> Result<(Self, RobotFile), FileError> {
         let task: Task = parse_json(file, &read_text(file)?)?;
-        if task.format != TASK_FORMAT {
-            return Err(FileError::invalid(
-                file,
-                OcpError {
-                    field: "format".into(),
-                    value: format!("{:?}", task.format),
-                    reason: format!("expected {TASK_FORMAT:?}"),
-                },
-            ));
-        }
+        task.version().map_err(|e| FileError::invalid(file, e))?;
         let robot = RobotFile::load(&task.robot_path(file))?;
         Ok((task, robot))
     }
@@ -343,9 +333,24 @@ impl Task {
         }
     }
 
+    /// The format version of this task.
+    pub fn version(&self) -> Result<FormatVersion, OcpError> {
+        match self.format.as_str() {
+            TASK_FORMAT => Ok(FormatVersion::V2),
+            TASK_FORMAT_V1 => Ok(FormatVersion::V1),
+            other => Err(OcpError {
+                field: "format".into(),
+                value: format!("{other:?}"),
+                reason: format!("expected {TASK_FORMAT:?} (or {TASK_FORMAT_V1:?})"),
+            }),
+        }
+    }
+
     /// Instantiates the problem: generates the reference and the initial
-    /// state (the reference at knot 0, at rest).
+    /// state (the reference at knot 0, at rest). A version-1 task becomes
+    /// the problem it defined (weights squared, fixed barrier).
     pub fn instantiate(&self, robot: &RobotFile) -> Result<OcpDefinition, OcpError> {
+        let version = self.version()?;
         let layout = Layout::new(robot.ends.len());
         if self.reference.surface >= self.surfaces.len() {
             return Err(OcpError {
@@ -366,6 +371,10 @@ impl Task {
             surface: self.reference.surface,
             gravity: robot.gravity,
         };
+        let mut weights = self.weights.to_weights(&layout)?;
+        if version == FormatVersion::V1 {
+            square_weights(&mut weights);
+        }
         let reference = generate(&spec).map_err(|e| OcpError {
             field: "reference".into(),
             value: String::new(),
@@ -387,17 +396,13 @@ impl Task {
                 .collect(),
             ends: robot.ends.iter().map(RobotEndJson::limits).collect(),
             limits: self.limits.into(),
-            barrier: BarrierParams {
-                weight: self.barrier.weight,
-                threshold: self.barrier.threshold,
-                saturation: self.barrier.saturation,
-            },
+            barrier: self.barrier.to_params(version)?,
             complementarity_weight: self.complementarity_weight,
             initial_state: reference.initial_state(),
             contacts: reference.contacts,
             reference_states: reference.states,
             reference_inputs: reference.inputs,
-            weights: self.weights.to_weights(&layout)?,
+            weights,
         })
     }
 }

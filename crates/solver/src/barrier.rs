@@ -1,126 +1,128 @@
-//! The relaxed log barrier that turns a constraint `g ≥ 0` into a cost.
+//! The relaxed log barrier that turns a constraint `g ≥ 0` into a cost, and
+//! the primal-dual curvature and multiplier update of the interior-point mode.
 //!
-//! With threshold `δ > 0` (SPEC section 4):
+//! With weight `w > 0` and threshold `δ > 0`, a row costs `w B_δ(g)`:
 //!
 //! ```text
-//! B(g) = −log g                              g ≥ δ
-//! B(g) = ½ ((g − 2δ)/δ)² − ½ − log δ         g < δ
+//! B_δ(g) = −log g                              g ≥ δ
+//! B_δ(g) = ½ ((g − 2δ)/δ)² − ½ − log δ         g < δ
 //! ```
 //!
 //! The quadratic branch matches value, slope and curvature of `−log` at
-//! `g = δ`, so `B` is C² with `B″ > 0` everywhere: a violated constraint
+//! `g = δ`, so `B_δ` is C² with `B_δ″ > 0` everywhere: a violated row
 //! (`g ≤ 0`) still has a finite cost and a restoring gradient, which lets the
-//! solver start from infeasible guesses. The solver adds `w_b Σ_i B(g_i)` to
-//! the cost and Gauss-Newton terms `w_b B′ ∇g` and `w_b B″ ∇g ∇gᵀ` to its
-//! derivatives (the term `B′ ∇²g` is dropped, as in every Gauss-Newton
-//! treatment of a composite cost).
+//! solver start from infeasible guesses. The solver adds the gradient
+//! `w B′ ∇g` to the cost's, and a curvature `σ ∇g ∇gᵀ`; the term `B′ ∇²g`
+//! is the problem's to add ([`crate::Problem::add_constraint_curvature`]).
 //!
-//! `−log g` has no lower bound: with a fixed weight it rewards slack without
-//! limit, and rows that grow with a contact force (friction, centre of
-//! pressure) then pay the optimiser for larger forces at the instants the
-//! rows are checked. An optional saturation `g_s > δ` bounds the reward:
+//! In the fixed mode `σ = w B″(g)`, the Gauss-Newton curvature of the
+//! barrier. In the interior-point mode each row keeps a multiplier
+//! estimate `z ≥ 0` and `σ = max(z / max(g, δ), w B″(g))`: the primal-dual
+//! curvature of IPOPT (Wächter & Biegler 2006, eq. 13), which after the
+//! weight is lowered keeps the curvature the active rows had rather than
+//! the new weight's much smaller `w/g²`, so the first steps under a new
+//! weight are not overrated. After a step `α` that moved the row from `g₀`
+//! to `g₁`, its multiplier follows the linearised complementarity
+//! `z g = w (−g B′(g))` of the step's own weight:
 //!
 //! ```text
-//! B(g) = −log s + (s − 1) − ½ (s − 1)²,  s = g / g_s      δ ≤ g < g_s
-//! B(g) = 0                                               g ≥ g_s
+//! z₁ = z₀ + α (w₀ (−B′(g₀)) − z₀) − σ₀ (g₁ − g₀)
 //! ```
 //!
-//! with the same quadratic continuation below `δ` (value, slope and
-//! curvature of the middle branch at `δ`). It differs from `−log g` by a
-//! term that is smooth at 0 (`−log s = −log g + log g_s`), so near a bound
-//! it acts like the plain barrier; `B′ = −(s − 1)² / (s g_s) ≤ 0` and
-//! `B″ = (1/s² − 1) / g_s² ≥ 0` both vanish at `g_s`, so `B` stays C²,
-//! convex and non-increasing, and a row with more than `g_s` of slack costs
-//! nothing. Without a saturation the barrier is SPEC's, computed as above.
+//! kept above `(1 − τ) z₀` (fraction to the boundary, τ = 0.99) and within a
+//! factor `κ_σ = 1e10` of the primal estimate `w (−B′(g₁))`, as IPOPT keeps
+//! its bound multipliers (eq. 16).
 
-/// The relaxed log barrier with threshold `δ` and an optional saturation `g_s`.
+/// Fraction to the boundary of the multiplier update: a multiplier keeps at
+/// least `1 − τ` of its value over one step.
+const FRACTION_TO_BOUNDARY: f64 = 0.99;
+/// Multipliers stay within this factor of the primal estimate `w (−B′(g))`.
+const MULTIPLIER_SPREAD: f64 = 1e10;
+
+/// The relaxed log barrier `w B_δ` of one weight `w` and threshold `δ`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelaxedLogBarrier {
-    /// Below this constraint value the barrier is quadratic (δ > 0).
+    /// Weight `w` of every row's term (> 0).
+    pub weight: f64,
+    /// Below this row value the barrier is quadratic (δ > 0, in row units).
     pub threshold: f64,
-    /// Slack beyond which a row costs nothing (`None`: SPEC's unbounded
-    /// `−log g`; else `g_s > δ`, in the row's own units).
-    pub saturation: Option<f64>,
 }
 
 impl RelaxedLogBarrier {
-    /// SPEC's barrier with threshold `threshold` (must be positive and
-    /// finite; [`crate::Settings::validate`] checks the solver's).
-    pub fn new(threshold: f64) -> Self {
-        Self {
-            threshold,
-            saturation: None,
-        }
+    /// The barrier `weight · B_threshold` (both must be positive and finite;
+    /// [`crate::Settings::validate`] checks the solver's).
+    pub fn new(weight: f64, threshold: f64) -> Self {
+        Self { weight, threshold }
     }
 
-    /// The barrier with threshold `threshold` and saturation `saturation`
-    /// (`None`: as [`RelaxedLogBarrier::new`]; else finite and above the
-    /// threshold).
-    pub fn with_saturation(threshold: f64, saturation: Option<f64>) -> Self {
-        Self {
-            threshold,
-            saturation,
-        }
-    }
-
-    /// The saturated branch at `g` (`δ ≤ g`): value, slope and curvature.
+    /// `B_δ(g)`, without the weight.
     #[inline]
-    fn saturated(g: f64, saturation: f64) -> (f64, f64, f64) {
-        if g >= saturation {
-            return (0.0, 0.0, 0.0);
+    pub fn unweighted(&self, g: f64) -> f64 {
+        let d = self.threshold;
+        if g >= d {
+            -g.ln()
+        } else {
+            let s = (g - 2.0 * d) / d;
+            0.5 * s * s - 0.5 - d.ln()
         }
-        let s = g / saturation;
-        let e = s - 1.0;
-        (
-            -s.ln() + e - 0.5 * e * e,
-            -e * e / (s * saturation),
-            (1.0 / (s * s) - 1.0) / (saturation * saturation),
-        )
     }
 
-    /// `B(g)`.
+    /// `w B_δ(g)`.
     #[inline]
     pub fn value(&self, g: f64) -> f64 {
-        let d = self.threshold;
-        match self.saturation {
-            None if g >= d => -g.ln(),
-            None => {
-                let s = (g - 2.0 * d) / d;
-                0.5 * s * s - 0.5 - d.ln()
-            }
-            Some(gs) if g >= d => Self::saturated(g, gs).0,
-            Some(gs) => {
-                let (v, d1, d2) = Self::saturated(d, gs);
-                let h = g - d;
-                v + h * (d1 + 0.5 * h * d2)
-            }
-        }
+        self.weight * self.unweighted(g)
     }
 
-    /// `B′(g)`.
+    /// `w B_δ′(g)` (negative: the barrier falls as the slack grows).
     #[inline]
     pub fn first_derivative(&self, g: f64) -> f64 {
         let d = self.threshold;
-        match self.saturation {
-            None if g >= d => -1.0 / g,
-            None => (g - 2.0 * d) / (d * d),
-            Some(gs) if g >= d => Self::saturated(g, gs).1,
-            Some(gs) => {
-                let (_, d1, d2) = Self::saturated(d, gs);
-                d1 + (g - d) * d2
-            }
-        }
+        let unweighted = if g >= d {
+            -1.0 / g
+        } else {
+            (g - 2.0 * d) / (d * d)
+        };
+        self.weight * unweighted
     }
 
-    /// `B″(g)` (positive below the saturation, 0 at and above it).
+    /// `w B_δ″(g)` (positive).
     #[inline]
     pub fn second_derivative(&self, g: f64) -> f64 {
-        let d = self.threshold;
-        match self.saturation {
-            None if g >= d => 1.0 / (g * g),
-            None => 1.0 / (d * d),
-            Some(gs) => Self::saturated(g.max(d), gs).2,
-        }
+        let d = g.max(self.threshold);
+        self.weight * (1.0 / (d * d))
+    }
+
+    /// The multiplier the barrier's own gradient implies, `w (−B_δ′(g))`.
+    #[inline]
+    pub fn primal_multiplier(&self, g: f64) -> f64 {
+        -self.first_derivative(g)
+    }
+
+    /// The primal-dual curvature `max(z / max(g, δ), w B_δ″(g))` of a row
+    /// with multiplier `z` (see the module docs).
+    #[inline]
+    pub fn primal_dual_curvature(&self, g: f64, z: f64) -> f64 {
+        (z / g.max(self.threshold)).max(self.second_derivative(g))
+    }
+
+    /// The multiplier after a step `alpha` of this (the step's) barrier
+    /// moved the row from `g0` to `g1`; `after` is the barrier in force at
+    /// `g1` (see the module docs).
+    #[inline]
+    pub fn updated_multiplier(
+        &self,
+        g0: f64,
+        z0: f64,
+        alpha: f64,
+        g1: f64,
+        after: &RelaxedLogBarrier,
+    ) -> f64 {
+        let sigma = self.primal_dual_curvature(g0, z0);
+        let newton = z0 + alpha * (self.primal_multiplier(g0) - z0) - sigma * (g1 - g0);
+        let primal = after.primal_multiplier(g1);
+        newton
+            .max((1.0 - FRACTION_TO_BOUNDARY) * z0)
+            .clamp(primal / MULTIPLIER_SPREAD, primal * MULTIPLIER_SPREAD)
     }
 }
 
@@ -130,8 +132,8 @@ mod tests {
 
     #[test]
     fn branches_meet_with_equal_value_slope_and_curvature() {
-        let b = RelaxedLogBarrier::new(1e-4);
         let d = 1e-4;
+        let b = RelaxedLogBarrier::new(1.0, d);
         let below = d * (1.0 - 1e-12);
         assert!((b.value(d) - b.value(below)).abs() < 1e-9);
         assert!((b.first_derivative(d) - b.first_derivative(below)).abs() / 1e4 < 1e-9);
@@ -140,7 +142,7 @@ mod tests {
 
     #[test]
     fn derivatives_match_finite_differences_on_both_branches() {
-        let b = RelaxedLogBarrier::new(0.1);
+        let b = RelaxedLogBarrier::new(0.3, 0.1);
         for &g in &[-0.5, 0.0, 0.05, 0.3, 2.0] {
             let h = 1e-6;
             let fd1 = (b.value(g + h) - b.value(g - h)) / (2.0 * h);
@@ -158,86 +160,37 @@ mod tests {
 
     #[test]
     fn violated_constraints_keep_a_restoring_gradient() {
-        let b = RelaxedLogBarrier::new(1e-4);
+        let b = RelaxedLogBarrier::new(1.0, 1e-4);
         assert!(b.value(-1.0).is_finite());
         assert!(b.first_derivative(-1.0) < 0.0);
         assert!(b.second_derivative(-1.0) > 0.0);
     }
 
     #[test]
-    fn saturated_branches_meet_with_equal_value_slope_and_curvature() {
-        let (d, gs) = (1e-2, 0.5);
-        let b = RelaxedLogBarrier::with_saturation(d, Some(gs));
-        for &(at, scale) in &[(d, 1.0 / (d * d)), (gs, 1.0)] {
-            let (below, above) = (at * (1.0 - 1e-12), at * (1.0 + 1e-12));
-            assert!((b.value(above) - b.value(below)).abs() < 1e-9, "at {at}");
-            assert!(
-                (b.first_derivative(above) - b.first_derivative(below)).abs() / scale.sqrt() < 1e-9,
-                "at {at}"
-            );
-            assert!(
-                (b.second_derivative(above) - b.second_derivative(below)).abs() / scale < 1e-9,
-                "at {at}"
-            );
+    fn primal_dual_curvature_is_the_barrier_curvature_at_the_primal_multiplier() {
+        let b = RelaxedLogBarrier::new(1e-3, 1e-4);
+        for &g in &[1e-4, 0.01, 3.0] {
+            let z = b.primal_multiplier(g);
+            let rel = (b.primal_dual_curvature(g, z) / b.second_derivative(g) - 1.0).abs();
+            assert!(rel < 1e-12, "g={g}");
         }
-        assert_eq!(b.value(gs).to_bits(), 0.0_f64.to_bits());
-        assert_eq!(b.value(10.0).to_bits(), 0.0_f64.to_bits());
+        // A multiplier larger than the primal estimate (the weight was lowered) keeps the curvature.
+        assert!(b.primal_dual_curvature(0.01, 2.0) > 10.0 * b.second_derivative(0.01));
     }
 
     #[test]
-    fn saturated_derivatives_match_finite_differences_on_every_branch() {
-        let b = RelaxedLogBarrier::with_saturation(0.1, Some(2.0));
-        for &g in &[-0.5, 0.0, 0.05, 0.3, 1.0, 1.9, 2.5, 40.0] {
-            let h = 1e-6;
-            let fd1 = (b.value(g + h) - b.value(g - h)) / (2.0 * h);
-            let fd2 = (b.first_derivative(g + h) - b.first_derivative(g - h)) / (2.0 * h);
-            assert!(
-                (fd1 - b.first_derivative(g)).abs() < 1e-5 * (1.0 + fd1.abs()),
-                "g={g}: {fd1} against {}",
-                b.first_derivative(g)
-            );
-            assert!(
-                (fd2 - b.second_derivative(g)).abs() < 1e-4 * (1.0 + fd2.abs()),
-                "g={g}: {fd2} against {}",
-                b.second_derivative(g)
-            );
-        }
-    }
-
-    #[test]
-    fn saturated_barrier_is_convex_non_increasing_and_bounded_below() {
-        let b = RelaxedLogBarrier::with_saturation(1e-4, Some(0.3));
-        let mut last = f64::INFINITY;
-        for i in 0..2000 {
-            let g = -0.1 + 0.0005 * f64::from(i);
-            let v = b.value(g);
-            assert!(v <= last && v >= 0.0, "g={g}");
-            assert!(
-                b.first_derivative(g) <= 0.0 && b.second_derivative(g) >= 0.0,
-                "g={g}"
-            );
-            last = v;
-        }
-        // Near a bound it is SPEC's barrier plus a constant and a smooth term.
-        let plain = RelaxedLogBarrier::new(1e-4);
-        let offset = b.value(1e-3) - plain.value(1e-3);
-        assert!((offset - (0.3_f64.ln() - 1.0 - 0.5)).abs() < 1e-2);
-    }
-
-    #[test]
-    fn no_saturation_is_the_plain_barrier_to_the_bit() {
-        let plain = RelaxedLogBarrier::new(1e-4);
-        let none = RelaxedLogBarrier::with_saturation(1e-4, None);
-        for &g in &[-1.0, 0.0, 5e-5, 1e-4, 0.3, 50.0] {
-            assert_eq!(plain.value(g).to_bits(), none.value(g).to_bits());
-            assert_eq!(
-                plain.first_derivative(g).to_bits(),
-                none.first_derivative(g).to_bits()
-            );
-            assert_eq!(
-                plain.second_derivative(g).to_bits(),
-                none.second_derivative(g).to_bits()
-            );
-        }
+    fn a_multiplier_at_the_barrier_optimum_stays_there() {
+        // A step of zero length that leaves g alone leaves the primal multiplier alone.
+        let b = RelaxedLogBarrier::new(1e-3, 1e-4);
+        let g = 0.02;
+        let z = b.primal_multiplier(g);
+        assert!((b.updated_multiplier(g, z, 1.0, g, &b) - z).abs() < 1e-15);
+        // A full step to a new weight moves z to the new weight's estimate at the old g.
+        let lower = RelaxedLogBarrier::new(1e-4, 1e-5);
+        let z1 = lower.updated_multiplier(g, z, 1.0, g, &lower);
+        assert!((z1 - lower.primal_multiplier(g)).abs() < 1e-15);
+        // A row that opens releases its multiplier, but by at most the fraction to the boundary.
+        let z2 = b.updated_multiplier(g, z, 1.0, 10.0 * g, &b);
+        assert!(z2 < z && z2 >= (1.0 - FRACTION_TO_BOUNDARY) * z);
     }
 }

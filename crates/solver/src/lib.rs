@@ -168,19 +168,23 @@
 pub mod barrier;
 pub mod benchmarks;
 mod dense;
+mod knot;
 pub mod observer;
 mod parallel;
 pub mod problem;
+mod riccati;
+mod run;
 pub mod second_order;
 pub mod settings;
 mod solver;
 pub mod status;
+mod trial;
 mod workspace;
 
 pub use barrier::RelaxedLogBarrier;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{KnotDerivatives, Problem};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
-pub use settings::{BarrierContinuation, ForwardPass, Settings, SettingsError};
+pub use settings::{BarrierMode, BarrierSettings, ForwardPass, Settings, SettingsError};
 pub use solver::Solver;
 pub use status::{SolveReport, SolverError, Status};

@@ -20,13 +20,13 @@ pub struct IterationTimes {
 pub struct IterationInfo {
     /// Iteration number (0 = initial guess).
     pub iteration: usize,
-    /// Total cost including barrier terms, at the accepted iterate.
+    /// The cost `J` of the barrier mode at the accepted iterate (see [`crate::SolveReport::cost`]).
     pub cost: f64,
-    /// Cost of the problem without barrier terms.
-    pub task_cost: f64,
-    /// Barrier terms' share of `cost`.
+    /// The problem's cost, without barrier terms.
+    pub problem_cost: f64,
+    /// The barrier terms at the weight in force.
     pub barrier_cost: f64,
-    /// Merit value (cost plus the weighted sum of gap norms) at the accepted iterate.
+    /// Merit value (problem cost, barrier terms and the weighted sum of gap norms) at the accepted iterate.
     pub merit: f64,
     /// Decrease the quadratic model predicted for the accepted step.
     pub expected_decrease: f64,

@@ -28,6 +28,13 @@
 //! (for a rotation, half the cross product of the rotation's Jacobian with
 //! itself), so it is differenced too rather than assumed.
 //!
+//! The barrier's share is split by the product rule,
+//! `∇²(w B(g)) = w B″ ∇g ∇gᵀ + w B′ ∇²g`: the first term is added as it
+//! stands, and only the second is differenced, with the multipliers
+//! `w B′(g)` held at the point's. Differencing `w B′(g)` itself would not
+//! do near the interior-point optimum, where an active row's `g` is ~1e-10
+//! and a step of [`DIFFERENCE_STEP`] crosses its threshold.
+//!
 //! The costates are the Gauss-Newton recursion's
 //! `λ_k = Q_x − Q_uxᵀ Q_uu⁻¹ Q_u` (with the gap term `V_xx f̄` as in the
 //! solver), which relies on stationarity in `u`: the plain adjoint
@@ -127,7 +134,8 @@ impl SecondOrderReport {
     }
 }
 
-/// A knot's first and Gauss-Newton second derivatives, barrier included.
+/// A knot's first and Gauss-Newton second derivatives, barrier included,
+/// and the barrier's own share of the Hessian.
 struct KnotModel {
     gradient_x: DVector<f64>,
     gradient_u: DVector<f64>,
@@ -136,6 +144,10 @@ struct KnotModel {
     hxx: DMatrix<f64>,
     huu: DMatrix<f64>,
     hux: DMatrix<f64>,
+    /// The barrier's multipliers `w B′(g_i)` at the point.
+    multipliers: Vec<f64>,
+    /// `Σ_i w B″(g_i) ∇g_i ∇g_iᵀ` over `(x, u)`.
+    barrier_hessian: DMatrix<f64>,
 }
 
 /// Evaluates a knot's derivatives with the barrier terms of the solver's
@@ -147,7 +159,6 @@ fn knot_model<P: Problem>(
     u: &DVector<f64>,
     data: &mut P::KnotData,
     barrier: RelaxedLogBarrier,
-    weight: f64,
 ) -> KnotModel {
     let (ndx, nu, nc) = (
         problem.tangent_size(),
@@ -159,16 +170,18 @@ fn knot_model<P: Problem>(
     let slope: Vec<f64> = d
         .constraint
         .iter()
-        .map(|&g| weight * barrier.first_derivative(g))
+        .map(|&g| barrier.first_derivative(g))
         .collect();
     let curvature = DMatrix::from_diagonal(&DVector::from_iterator(
         nc,
-        d.constraint
-            .iter()
-            .map(|&g| weight * barrier.second_derivative(g)),
+        d.constraint.iter().map(|&g| barrier.second_derivative(g)),
     ));
     let s = DVector::from_column_slice(&slope);
     let (gx, gu) = (&d.constraint_x, &d.constraint_u);
+    let mut jacobian = DMatrix::zeros(nc, ndx + nu);
+    jacobian.columns_mut(0, ndx).copy_from(gx);
+    jacobian.columns_mut(ndx, nu).copy_from(gu);
+    let barrier_hessian = jacobian.transpose() * &curvature * &jacobian;
     let mut out = d.clone();
     out.cost_x += gx.transpose() * &s;
     out.cost_u += gu.transpose() * &s;
@@ -184,10 +197,13 @@ fn knot_model<P: Problem>(
         hxx: out.cost_xx,
         huu: out.cost_uu,
         hux: out.cost_ux,
+        multipliers: slope,
+        barrier_hessian,
     }
 }
 
-/// `∇φ_k + G_kᵀ λ` at `(x, u)`, `G_k = D F` with `D` the derivative of
+/// `∇ℓ_k + ∇g_kᵀ μ + G_kᵀ λ` at `(x, u)` with the multipliers `μ` held
+/// (the base point's), `G_k = D F` with `D` the derivative of
 /// `y ↦ y ⊖ x_next` at `y = f_k(x, u)`, by central differences of `⊖`
 /// (running knots; the terminal knot has no `λ`).
 #[allow(clippy::too_many_arguments)]
@@ -198,13 +214,20 @@ fn lagrangian_gradient<P: Problem>(
     u: &DVector<f64>,
     next: Option<(&DVector<f64>, &DVector<f64>)>,
     data: &mut P::KnotData,
-    barrier: RelaxedLogBarrier,
-    weight: f64,
+    multipliers: &[f64],
 ) -> DVector<f64> {
-    let ndx = problem.tangent_size();
-    let m = knot_model(problem, knot, x, u, data, barrier, weight);
+    let (ndx, nu, nc) = (
+        problem.tangent_size(),
+        problem.input_size(),
+        problem.num_constraints(knot),
+    );
+    let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+    problem.linearize(knot, x, u, data, &mut d);
+    let mu = DVector::from_column_slice(multipliers);
+    let gradient_x = &d.cost_x + d.constraint_x.transpose() * &mu;
+    let gradient_u = &d.cost_u + d.constraint_u.transpose() * &mu;
     let Some((x_next, costate)) = next else {
-        return m.gradient_x;
+        return gradient_x;
     };
     // Dᵀλ, column by column of D.
     let mut y = DVector::zeros(problem.state_size());
@@ -227,11 +250,11 @@ fn lagrangian_gradient<P: Problem>(
         }
         dt_lambda[i] = column / (2.0 * h);
     }
-    let mut g = DVector::zeros(ndx + problem.input_size());
+    let mut g = DVector::zeros(ndx + nu);
     g.rows_mut(0, ndx)
-        .copy_from(&(&m.gradient_x + m.fx.transpose() * &dt_lambda));
-    g.rows_mut(ndx, problem.input_size())
-        .copy_from(&(&m.gradient_u + m.fu.transpose() * &dt_lambda));
+        .copy_from(&(gradient_x + d.fx.transpose() * &dt_lambda));
+    g.rows_mut(ndx, nu)
+        .copy_from(&(gradient_u + d.fu.transpose() * &dt_lambda));
     g
 }
 
@@ -294,25 +317,13 @@ pub fn second_order_check<P: Problem>(
         problem.input_size(),
     );
     check_sequences(states, inputs, n, nx, nu)?;
-    let barrier =
-        RelaxedLogBarrier::with_saturation(settings.barrier_threshold, settings.barrier_saturation);
-    let weight = settings.final_barrier_weight();
+    let barrier = settings.barrier.last();
     let input_at = |k: usize| &inputs[k.min(n - 1)];
     let mut data: Vec<P::KnotData> = (0..=n).map(|k| problem.create_knot_data(k)).collect();
 
     // The Gauss-Newton model and the gaps.
     let models: Vec<KnotModel> = (0..=n)
-        .map(|k| {
-            knot_model(
-                problem,
-                k,
-                &states[k],
-                input_at(k),
-                &mut data[k],
-                barrier,
-                weight,
-            )
-        })
+        .map(|k| knot_model(problem, k, &states[k], input_at(k), &mut data[k], barrier))
         .collect();
     let mut gaps = vec![DVector::zeros(ndx); n + 1];
     let mut max_gap: f64 = 0.0;
@@ -379,20 +390,14 @@ pub fn second_order_check<P: Problem>(
                         up.copy_from(input_at(k));
                         up[j - ndx] += sign * h;
                     }
-                    let g = lagrangian_gradient(
-                        problem,
-                        k,
-                        &xp,
-                        &up,
-                        next,
-                        &mut data[k],
-                        barrier,
-                        weight,
-                    );
+                    let multipliers = &models[k].multipliers;
+                    let g =
+                        lagrangian_gradient(problem, k, &xp, &up, next, &mut data[k], multipliers);
                     hessian.column_mut(j).axpy(sign / (2.0 * h), &g, 1.0);
                 }
             }
-            (&hessian + hessian.transpose()) * 0.5
+            let barrier_part = models[k].barrier_hessian.view((0, 0), (size, size));
+            (&hessian + hessian.transpose()) * 0.5 + barrier_part
         })
         .collect();
 

@@ -2,17 +2,116 @@
 
 use std::time::Duration;
 
-/// Barrier weight continuation: solve with a large weight first, then shrink
-/// it geometrically each time the stopping test passes, until the final
-/// weight is reached (only then can the solve end as converged).
+/// How the barrier weight behaves over a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum BarrierMode {
+    /// The weight and the threshold are held; the solve minimises the
+    /// penalised cost `J + w Σ B(g)`, whose optimum keeps slack on every row.
+    Fixed,
+    /// The weight is a continuation parameter lowered from
+    /// [`BarrierSettings::weight`] to [`BarrierSettings::final_weight`], the
+    /// threshold shrinking in proportion, with primal-dual curvature and
+    /// multiplier estimates (see [`crate::barrier`]): the solve approaches
+    /// the constrained optimum `min J s.t. g ≥ 0`.
+    #[default]
+    InteriorPoint,
+}
+
+/// The barrier that turns the constraint rows into costs.
+///
+/// In the interior-point mode a stage at weight `w` ends when the step just
+/// accepted was full and predicted a decrease below `stage_tolerance · w`
+/// with every gap below `max(gap_tolerance, stage_tolerance · w)` (or when
+/// a backward pass finds the same); the next weight is
+/// `max(final_weight, min(weight_reduction · w, w^weight_exponent))`, the
+/// superlinear rule of IPOPT (Wächter & Biegler 2006, eq. 7).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BarrierContinuation {
-    /// Barrier weight of the first stage (dimensionless, > 0).
-    pub initial_weight: f64,
-    /// Factor applied to the weight after each converged stage (in (0, 1)).
-    pub factor: f64,
-    /// Weight of the last stage (> 0, ≤ `initial_weight`); replaces [`Settings::barrier_weight`].
+pub struct BarrierSettings {
+    /// Fixed or interior point.
+    pub mode: BarrierMode,
+    /// Weight `w` of the barrier terms `w B_δ(g)`: held in the fixed mode, the first stage's in the interior-point mode (> 0).
+    pub weight: f64,
+    /// Threshold `δ` at `weight`, below which the barrier is quadratic (row units, > 0); scaled by `w / weight` in the interior-point mode.
+    pub threshold: f64,
+    /// Weight of the last interior-point stage (> 0, ≤ `weight`; unused in the fixed mode).
     pub final_weight: f64,
+    /// Largest factor between two stages' weights (in (0, 1)).
+    pub weight_reduction: f64,
+    /// Superlinear exponent of the stage update (in (1, 2)).
+    pub weight_exponent: f64,
+    /// A stage ends when the predicted decrease is below this times its weight (> 0).
+    pub stage_tolerance: f64,
+    /// An interior-point solve converges only if every row is at least `−max_violation` (row units, ≥ 0; rows that the fixed initial state alone sets are exempt).
+    pub max_violation: f64,
+}
+
+impl Default for BarrierSettings {
+    /// Interior point from 1e-2 to 1e-8, threshold 1e-4, reduction 0.2,
+    /// exponent 1.5, stage tolerance 10, largest violation 1e-6.
+    fn default() -> Self {
+        Self {
+            mode: BarrierMode::InteriorPoint,
+            weight: 1e-2,
+            threshold: 1e-4,
+            final_weight: 1e-8,
+            weight_reduction: 0.2,
+            weight_exponent: 1.5,
+            stage_tolerance: 10.0,
+            max_violation: 1e-6,
+        }
+    }
+}
+
+impl BarrierSettings {
+    /// A fixed barrier of weight `weight` and threshold `threshold`.
+    pub fn fixed(weight: f64, threshold: f64) -> Self {
+        Self {
+            mode: BarrierMode::Fixed,
+            weight,
+            threshold,
+            final_weight: weight,
+            ..Self::default()
+        }
+    }
+
+    /// The barrier of the first stage (the only one in the fixed mode).
+    pub fn initial(&self) -> crate::RelaxedLogBarrier {
+        crate::RelaxedLogBarrier::new(self.weight, self.threshold)
+    }
+
+    /// The barrier of the last stage.
+    pub fn last(&self) -> crate::RelaxedLogBarrier {
+        match self.mode {
+            BarrierMode::Fixed => self.initial(),
+            BarrierMode::InteriorPoint => self.at_weight(self.final_weight),
+        }
+    }
+
+    /// The barrier of weight `w` with its threshold scaled from `threshold` at `weight`.
+    fn at_weight(&self, w: f64) -> crate::RelaxedLogBarrier {
+        crate::RelaxedLogBarrier::new(w, self.threshold * (w / self.weight))
+    }
+
+    /// The stage after `current`, or `None` at the last one (and always in the fixed mode).
+    pub fn next_stage(
+        &self,
+        current: &crate::RelaxedLogBarrier,
+    ) -> Option<crate::RelaxedLogBarrier> {
+        if self.mode == BarrierMode::Fixed || current.weight <= self.final_weight {
+            return None;
+        }
+        let w = current.weight;
+        let next = (self.weight_reduction * w)
+            .min(w.powf(self.weight_exponent))
+            .max(self.final_weight);
+        Some(self.at_weight(next))
+    }
+
+    /// Whether this is the interior-point mode.
+    pub fn is_interior_point(&self) -> bool {
+        self.mode == BarrierMode::InteriorPoint
+    }
 }
 
 /// Every tunable of the solver. Build with `Settings::default()` and override
@@ -45,26 +144,14 @@ pub struct Settings {
     pub step_reduction: f64,
     /// Each line search after a solve's first starts at
     /// `min(1, step_growth · α)`, `α` the last accepted step, unless that
-    /// step was very successful (`None`: at 1 every time). Where accepted
-    /// steps stay short, starting lower skips trial points that would be
-    /// rejected, but the iterates then differ and so does the iteration
-    /// count: on 54 SBCD walks (8–100 steps) growth 2 cut the trial points
-    /// by a third, yet the total time was 17 % longer (one 100-step walk
-    /// took 842 iterations instead of 258), and growth 4 failed one walk.
-    /// Hence off by default (value > 1).
+    /// step was very successful (`None`: at 1 every time; else > 1). Off by
+    /// default: it saves trial points but changes the iterates, and on long
+    /// walks it cost more iterations than it saved.
     pub step_growth: Option<f64>,
     /// Armijo constant: a step must achieve this fraction of the predicted merit decrease (in (0, 1)).
     pub armijo: f64,
-    /// Weight `w_b` of the barrier terms `w_b B(g)` (dimensionless, > 0).
-    pub barrier_weight: f64,
-    /// Threshold `δ` below which the barrier is quadratic (constraint units, > 0).
-    pub barrier_threshold: f64,
-    /// Slack `g_s` beyond which a constraint row costs nothing (see
-    /// [`crate::barrier`]; `None`: SPEC's unbounded `−log g`; else finite
-    /// and > `barrier_threshold`, in each row's own units).
-    pub barrier_saturation: Option<f64>,
-    /// Optional barrier weight continuation (`None`: the weight is `barrier_weight` throughout).
-    pub barrier_continuation: Option<BarrierContinuation>,
+    /// The barrier on the constraint rows.
+    pub barrier: BarrierSettings,
     /// Initial weight `μ` of the gap term `μ Σ_k ‖gap_k‖₁` in the merit (cost per state unit, ≥ 0); raised automatically when a step needs more.
     pub gap_merit_weight: f64,
     /// How a trial step is applied (see [`ForwardPass`]).
@@ -73,9 +160,7 @@ pub struct Settings {
     /// multiple-shooting forward pass (0 disables; unused by the nonlinear
     /// rollout, whose gaps close exactly). A correction re-solves the step's
     /// linear-quadratic subproblem for the part of the trial's gaps that the
-    /// linearised dynamics did not predict and adds it to the step. Three:
-    /// on 54 SBCD walks (8–100 steps) they took 9–12 % less time than two
-    /// (the longest solve 449 iterations instead of 981), four took longer.
+    /// linearised dynamics did not predict and adds it to the step.
     pub second_order_corrections: usize,
     /// Corrections are tried only for trial steps `α` at least this long (in
     /// (0, 1]): at shorter steps the curvature error is small and a
@@ -121,10 +206,7 @@ impl Default for Settings {
     /// | `step_reduction` | 0.5 |
     /// | `step_growth` | `None` |
     /// | `armijo` | 1e-4 |
-    /// | `barrier_weight` | 1 |
-    /// | `barrier_threshold` | 1e-4 |
-    /// | `barrier_saturation` | `None` |
-    /// | `barrier_continuation` | `None` |
+    /// | `barrier` | [`BarrierSettings::default`] (interior point) |
     /// | `gap_merit_weight` | 1 |
     /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
     /// | `second_order_corrections` | 3 |
@@ -145,10 +227,7 @@ impl Default for Settings {
             step_reduction: 0.5,
             step_growth: None,
             armijo: 1e-4,
-            barrier_weight: 1.0,
-            barrier_threshold: 1e-4,
-            barrier_saturation: None,
-            barrier_continuation: None,
+            barrier: BarrierSettings::default(),
             gap_merit_weight: 1.0,
             forward_pass: ForwardPass::Nonlinear,
             second_order_corrections: 3,
@@ -161,7 +240,7 @@ impl Default for Settings {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("invalid setting `{field}` = {value}: must be {requirement}")]
 pub struct SettingsError {
-    /// Name of the offending field (e.g. `"armijo"` or `"barrier_continuation.factor"`).
+    /// Name of the offending field (e.g. `"armijo"` or `"barrier.final_weight"`).
     pub field: &'static str,
     /// Its value.
     pub value: f64,
@@ -283,64 +362,76 @@ impl Settings {
                 && self.second_order_correction_min_step <= 1.0,
             "in (0, 1]",
         )?;
-        check(
-            "barrier_weight",
-            self.barrier_weight,
-            pos(self.barrier_weight),
-            "finite and > 0",
-        )?;
-        check(
-            "barrier_threshold",
-            self.barrier_threshold,
-            pos(self.barrier_threshold),
-            "finite and > 0",
-        )?;
-        if let Some(saturation) = self.barrier_saturation {
-            check(
-                "barrier_saturation",
-                saturation,
-                saturation.is_finite() && saturation > self.barrier_threshold,
-                "finite and > barrier_threshold",
-            )?;
-        }
+        self.barrier.validate()?;
         check(
             "gap_merit_weight",
             self.gap_merit_weight,
             nonneg(self.gap_merit_weight),
             "finite and ≥ 0",
         )?;
-        if let Some(c) = self.barrier_continuation {
-            check(
-                "barrier_continuation.initial_weight",
-                c.initial_weight,
-                pos(c.initial_weight),
-                "finite and > 0",
-            )?;
-            check(
-                "barrier_continuation.factor",
-                c.factor,
-                unit_open(c.factor),
-                "in (0, 1)",
-            )?;
-            check(
-                "barrier_continuation.final_weight",
-                c.final_weight,
-                pos(c.final_weight) && c.final_weight <= c.initial_weight,
-                "finite, > 0 and ≤ initial_weight",
-            )?;
-        }
         Ok(())
     }
+}
 
-    /// The barrier weight of the first (or only) stage.
-    pub(crate) fn initial_barrier_weight(&self) -> f64 {
-        self.barrier_continuation
-            .map_or(self.barrier_weight, |c| c.initial_weight)
-    }
-
-    /// The barrier weight of the last stage.
-    pub(crate) fn final_barrier_weight(&self) -> f64 {
-        self.barrier_continuation
-            .map_or(self.barrier_weight, |c| c.final_weight)
+impl BarrierSettings {
+    /// Checks every field; the first bad one is reported (as `barrier.FIELD`).
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let check = |field: &'static str, value: f64, ok: bool, requirement: &'static str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(SettingsError {
+                    field,
+                    value,
+                    requirement,
+                })
+            }
+        };
+        let pos = |v: f64| v > 0.0 && v.is_finite();
+        check(
+            "barrier.weight",
+            self.weight,
+            pos(self.weight),
+            "finite and > 0",
+        )?;
+        check(
+            "barrier.threshold",
+            self.threshold,
+            pos(self.threshold),
+            "finite and > 0",
+        )?;
+        if self.mode == BarrierMode::Fixed {
+            return Ok(());
+        }
+        check(
+            "barrier.final_weight",
+            self.final_weight,
+            pos(self.final_weight) && self.final_weight <= self.weight,
+            "finite, > 0 and ≤ barrier.weight",
+        )?;
+        check(
+            "barrier.weight_reduction",
+            self.weight_reduction,
+            self.weight_reduction > 0.0 && self.weight_reduction < 1.0,
+            "in (0, 1)",
+        )?;
+        check(
+            "barrier.weight_exponent",
+            self.weight_exponent,
+            self.weight_exponent > 1.0 && self.weight_exponent < 2.0,
+            "in (1, 2)",
+        )?;
+        check(
+            "barrier.stage_tolerance",
+            self.stage_tolerance,
+            pos(self.stage_tolerance),
+            "finite and > 0",
+        )?;
+        check(
+            "barrier.max_violation",
+            self.max_violation,
+            self.max_violation >= 0.0 && self.max_violation.is_finite(),
+            "finite and ≥ 0",
+        )
     }
 }

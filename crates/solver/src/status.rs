@@ -7,6 +7,7 @@ use crate::settings::SettingsError;
 /// accepted iterates decrease the merit monotonically, so the last accepted
 /// one is the best); only [`Status::Converged`] means the stopping test passed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Status {
     /// The stopping test passed: gaps closed and no further decrease predicted.
     Converged,
@@ -28,6 +29,11 @@ pub enum Status {
     },
     /// The observer returned [`crate::ObserverAction::Stop`].
     StoppedByObserver,
+    /// The interior-point solve is stationary at the final barrier weight
+    /// with its gaps closed, but a row is below
+    /// `−`[`crate::BarrierSettings::max_violation`]: the relaxed barrier's
+    /// optimum leaves the constraints (they may have no feasible point).
+    ConstraintsViolated,
 }
 
 impl Status {
@@ -46,6 +52,7 @@ impl Status {
             Status::RegularizationLimit => "regularization_limit",
             Status::NonFinite { .. } => "non_finite",
             Status::StoppedByObserver => "stopped_by_observer",
+            Status::ConstraintsViolated => "constraints_violated",
         }
     }
 }
@@ -66,13 +73,14 @@ pub struct SolveReport {
     pub status: Status,
     /// Iterations (backward passes) performed, including one that confirmed convergence.
     pub iterations: usize,
-    /// Total cost including barrier terms.
+    /// The cost `J` of the barrier mode: the problem's own in the
+    /// interior-point mode, plus the barrier terms in the fixed mode.
     pub cost: f64,
-    /// Cost without barrier terms.
-    pub task_cost: f64,
-    /// Barrier terms' share of `cost`.
+    /// The problem's cost, without barrier terms.
+    pub problem_cost: f64,
+    /// The barrier terms at the weight in force when the solve ended.
     pub barrier_cost: f64,
-    /// Merit value (cost plus weighted gap norms).
+    /// Merit value (problem cost, barrier terms and weighted gap norms).
     pub merit: f64,
     /// Largest dynamics gap `‖f(x_k, u_k) ⊖ x_{k+1}‖∞`.
     pub max_gap: f64,

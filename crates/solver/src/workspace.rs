@@ -5,6 +5,7 @@ use std::sync::Mutex;
 use nalgebra::{DMatrix, DVector};
 
 use crate::dense::{self, SparseColumns};
+use crate::knot::KnotEval;
 use crate::problem::{KnotDerivatives, Problem};
 
 /// Per-knot buffers, grouped so that the knot-parallel phases can hand each
@@ -19,8 +20,14 @@ pub(crate) struct KnotWork<D> {
     pub derivs: KnotDerivatives,
     /// Constraint rows of this knot.
     pub nc: usize,
-    /// Constraint values at the last evaluated point.
+    /// Constraint values at the last evaluated point (a trial's, during a line search).
     pub g: DVector<f64>,
+    /// Constraint values at the last linearisation point (the current iterate).
+    pub linearized_g: DVector<f64>,
+    /// Multiplier estimates `z ≥ 0` of the rows (interior-point mode).
+    pub multipliers: DVector<f64>,
+    /// Rows whose input Jacobian was zero at the last linearisation (read at knot 0 only).
+    pub fixed_rows: Vec<bool>,
     /// `f_k(x_k, u_k)` at the last evaluated point (unused at the terminal knot).
     pub x_next: DVector<f64>,
     /// Whether `F_x` and `F_u` are mostly zero and their products run on
@@ -146,15 +153,6 @@ impl LinearizeScratch {
     }
 }
 
-/// What evaluating one knot produced.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct KnotEval {
-    pub task_cost: f64,
-    pub barrier_cost: f64,
-    pub min_constraint: f64,
-    pub finite: bool,
-}
-
 /// The solver's workspace: iterate, trial iterate, derivatives, value
 /// function, gains and scratch, sized for one problem shape.
 pub(crate) struct Workspace<D> {
@@ -249,6 +247,9 @@ impl<D> Workspace<D> {
                     derivs: KnotDerivatives::zeros(ndx, nu, 0),
                     nc,
                     g: DVector::zeros(nc),
+                    linearized_g: DVector::zeros(nc),
+                    multipliers: DVector::zeros(nc),
+                    fixed_rows: vec![false; nc],
                     x_next: DVector::zeros(nx),
                     sparse_dynamics: false,
                     // Only a running knot has dynamics to compress.

@@ -11,6 +11,12 @@
 //! are linear to second order at `q = q_ref`, so Hessians are compared with
 //! the finite-difference Jacobian of the analytic gradient at a point whose
 //! orientations equal the reference's.
+//!
+//! The orientation error `Log(q q_ref⁻¹)` flips sign where the rotation
+//! between `q` and `q_ref` passes π, so the tracking cost has a ridge there
+//! (its gradient jumps; the value is continuous). The check's domain keeps
+//! every orientation error at most [`MAX_ORIENTATION_ERROR`] from the
+//! reference: references are redrawn until they are.
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use rand::rngs::StdRng;
@@ -23,14 +29,36 @@ use crate::ocp::{
     BarrierParams, ContactSequence, EndLimits, Limits, OcpDefinition, SbcdProblem, Surface, Weights,
 };
 
+/// Largest rotation angle between a sampled orientation and its reference
+/// (rad): the cost is not differentiable at π (see the module docs).
+pub const MAX_ORIENTATION_ERROR: f64 = std::f64::consts::PI - 0.01;
+
+/// Whether every orientation of `x` is within [`MAX_ORIENTATION_ERROR`] of `reference`'s.
+fn orientations_near(layout: &Layout, x: &[f64], reference: &[f64]) -> bool {
+    let angle = |at: usize| {
+        let q = crate::layout::read_quat(x, at);
+        let r = crate::layout::read_quat(reference, at);
+        crate::so3::log(&(q * r.inverse())).norm()
+    };
+    std::iter::once(point::BASE)
+        .chain((0..layout.n_ends).map(|l| layout.point_end(l) + point::END_ORIENTATION))
+        .all(|at| angle(at) <= MAX_ORIENTATION_ERROR)
+}
+
 fn random_problem(
     rng: &mut StdRng,
     sampler: &mut TransitionSampler,
     layout: &Layout,
 ) -> (SbcdProblem, DVector<f64>, DVector<f64>) {
     let at = sampler.next_sample();
-    let reference = sampler.next_sample();
-    let terminal = sampler.next_sample();
+    let mut draw_reference = || loop {
+        let r = sampler.next_sample();
+        if orientations_near(layout, &at.x, &r.x) {
+            return r;
+        }
+    };
+    let reference = draw_reference();
+    let terminal = draw_reference();
     let normal = Vector3::new(
         rng.random_range(-0.5..0.5),
         rng.random_range(-0.5..0.5),
@@ -79,11 +107,7 @@ fn random_problem(
             torsion: 0.6,
             friction_smoothing: 1e-3,
         },
-        barrier: BarrierParams {
-            weight: 1.0,
-            threshold: 1e-4,
-            saturation: None,
-        },
+        barrier: BarrierParams::fixed(1.0, 1e-4),
         complementarity_weight: rng.random_range(1.0..30.0),
         contacts,
         initial_state: DVector::from_column_slice(&at.x),

@@ -4,9 +4,9 @@
 //! The state error is `e = x ⊖ x^ref`. On a linear block `∂e/∂δx = I`; on an
 //! orientation block `e = Log(q ⊗ q_ref⁻¹)` and a left perturbation
 //! `q → Exp(δ) ⊗ q` moves it by `J_l⁻¹(e) δ` to first order, where `J_l` is
-//! the left Jacobian of SO(3). With a diagonal weight `w`, the cost
-//! `½ Σ (w_i e_i)²` has gradient `Jᵀ (w² ∘ e)` and Gauss-Newton Hessian
-//! `Jᵀ diag(w²) J`.
+//! the left Jacobian of SO(3). The weights are the diagonal of the
+//! quadratic form: the cost `½ Σ w_i e_i²` has gradient `Jᵀ (w ∘ e)` and
+//! Gauss-Newton Hessian `Jᵀ diag(w) J`.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -35,7 +35,7 @@ const LINEAR_BLOCKS: [(usize, usize, usize); 4] = [
     (point::TIME, tangent::TIME, 1),
 ];
 
-/// `½‖diag(w) (x ⊖ x_ref)‖²`, adding its gradient and Gauss-Newton Hessian
+/// `½ (x ⊖ x_ref)ᵀ diag(w) (x ⊖ x_ref)`, adding its gradient and Gauss-Newton Hessian
 /// into `derivatives` when given.
 pub fn state_tracking(
     layout: &Layout,
@@ -48,11 +48,11 @@ pub fn state_tracking(
     let mut linear = |pt: usize, tg: usize, len: usize, value: &mut f64| {
         for i in 0..len {
             let e = x[pt + i] - x_ref[pt + i];
-            let w2 = w[tg + i] * w[tg + i];
-            *value += 0.5 * w2 * e * e;
+            let wi = w[tg + i];
+            *value += 0.5 * wi * e * e;
             if let Some((g, h)) = derivatives.as_mut() {
-                g[tg + i] += w2 * e;
-                h[(tg + i, tg + i)] += w2;
+                g[tg + i] += wi * e;
+                h[(tg + i, tg + i)] += wi;
             }
         }
     };
@@ -68,13 +68,13 @@ pub fn state_tracking(
         let q = read_quat(x, pt);
         let q_ref = read_quat(x_ref, pt);
         let e = so3::log(&(q * q_ref.inverse()));
-        let w2 = Vector3::new(w[tg] * w[tg], w[tg + 1] * w[tg + 1], w[tg + 2] * w[tg + 2]);
-        let weighted = w2.component_mul(&e);
+        let w3 = Vector3::new(w[tg], w[tg + 1], w[tg + 2]);
+        let weighted = w3.component_mul(&e);
         *value += 0.5 * e.dot(&weighted);
         if let Some((g, h)) = derivatives.as_mut() {
             let jacobian = so3::left_jacobian_inverse(&e);
             let grad = jacobian.transpose() * weighted;
-            let hess = jacobian.transpose() * Matrix3::from_diagonal(&w2) * jacobian;
+            let hess = jacobian.transpose() * Matrix3::from_diagonal(&w3) * jacobian;
             for i in 0..3 {
                 g[tg + i] += grad[i];
                 for j in 0..3 {
@@ -94,7 +94,7 @@ pub fn state_tracking(
     value
 }
 
-/// `½‖diag(w) (u − u_ref)‖²`, adding its gradient and Hessian when given.
+/// `½ (u − u_ref)ᵀ diag(w) (u − u_ref)`, adding its gradient and Hessian when given.
 pub fn input_tracking(
     u: &[f64],
     u_ref: &[f64],
@@ -106,16 +106,15 @@ pub fn input_tracking(
         Some((g, h)) => {
             for i in 0..u.len() {
                 let e = u[i] - u_ref[i];
-                let w2 = w[i] * w[i];
-                value += 0.5 * w2 * e * e;
-                g[i] += w2 * e;
-                h[(i, i)] += w2;
+                value += 0.5 * w[i] * e * e;
+                g[i] += w[i] * e;
+                h[(i, i)] += w[i];
             }
         }
         None => {
             for i in 0..u.len() {
-                let e = (u[i] - u_ref[i]) * w[i];
-                value += 0.5 * e * e;
+                let e = u[i] - u_ref[i];
+                value += 0.5 * w[i] * e * e;
             }
         }
     }

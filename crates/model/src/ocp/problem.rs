@@ -1,7 +1,7 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
 use nalgebra::{DVector, Matrix3, Vector3};
-use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
+use sbcd_solver::{BarrierMode, BarrierSettings, ForwardPass, KnotDerivatives, Problem, Settings};
 
 use crate::layout::Layout;
 use crate::manifold;
@@ -48,19 +48,58 @@ pub struct Limits {
     pub friction_smoothing: f64,
 }
 
-/// Relaxed log-barrier parameters (applied by the solver).
+/// Relaxed log-barrier parameters (applied by the solver, see
+/// [`sbcd_solver::barrier`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BarrierParams {
-    /// Weight `w_b` of every barrier term.
+    /// Interior point (the constrained optimum) or a fixed penalty.
+    pub mode: BarrierMode,
+    /// Weight `w_b` of every barrier term: the first stage's in the
+    /// interior-point mode, held in the fixed mode.
     pub weight: f64,
-    /// Threshold `δ` below which the barrier is quadratic.
+    /// The last stage's weight (interior point only).
+    pub final_weight: f64,
+    /// Threshold `δ` below which the barrier is quadratic, at `weight`.
     pub threshold: f64,
-    /// Slack beyond which a row costs nothing (`None`: SPEC's unbounded
-    /// `−log g`; see [`sbcd_solver::barrier`]).
-    pub saturation: Option<f64>,
 }
 
-/// Diagonal tracking weights (they multiply the error).
+impl Default for BarrierParams {
+    /// Interior point from 1e-2 to 1e-8 with threshold 1e-4.
+    fn default() -> Self {
+        let b = BarrierSettings::default();
+        Self {
+            mode: b.mode,
+            weight: b.weight,
+            final_weight: b.final_weight,
+            threshold: b.threshold,
+        }
+    }
+}
+
+impl BarrierParams {
+    /// A fixed barrier of weight `weight` and threshold `threshold`.
+    pub fn fixed(weight: f64, threshold: f64) -> Self {
+        Self {
+            mode: BarrierMode::Fixed,
+            weight,
+            final_weight: weight,
+            threshold,
+        }
+    }
+
+    /// The solver's barrier settings (its defaults for the stage schedule).
+    pub fn settings(&self) -> BarrierSettings {
+        BarrierSettings {
+            mode: self.mode,
+            weight: self.weight,
+            final_weight: self.final_weight,
+            threshold: self.threshold,
+            ..BarrierSettings::default()
+        }
+    }
+}
+
+/// Diagonal tracking weights: the diagonal of each quadratic form `½ eᵀ diag(w) e`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Weights {
     /// Running state weights, tangent ordering (`ndx`).
@@ -235,17 +274,10 @@ impl SbcdProblem {
                 "must be non-negative",
             ));
         }
-        check_positive("barrier.weight", d.barrier.weight)?;
-        check_positive("barrier.threshold", d.barrier.threshold)?;
-        if let Some(saturation) = d.barrier.saturation
-            && !(saturation.is_finite() && saturation > d.barrier.threshold)
-        {
-            return Err(OcpError::new(
-                "barrier.saturation",
-                saturation,
-                "must be finite and above barrier.threshold",
-            ));
-        }
+        d.barrier
+            .settings()
+            .validate()
+            .map_err(|e| OcpError::new(e.field, e.value, format!("must be {}", e.requirement)))?;
         if !(d.complementarity_weight.is_finite() && d.complementarity_weight >= 0.0) {
             return Err(OcpError::new(
                 "complementarity_weight",
@@ -350,27 +382,18 @@ impl SbcdProblem {
     }
 
     /// Solver settings for this problem: the solver's defaults with the
-    /// problem's barrier weight and threshold, the multiple-shooting forward
-    /// pass and a cap of [`SBCD_MAX_ITERATIONS`] iterations.
+    /// problem's barrier, the multiple-shooting forward pass and a cap of
+    /// [`SBCD_MAX_ITERATIONS`] iterations.
     ///
     /// The closed form is exponentially unstable over an interval (a stance
     /// interval multiplies a CoM error by `cosh(λ̄τ)` ≈ 20 at `τ = 1 s`), so
     /// a nonlinear rollout turns the small model error of a trial step into
-    /// a large tracking error downstream and the line search stalls at tiny
-    /// steps; moving states and inputs along the linearised step and letting
-    /// gaps open keeps every trial's error local. The gaps' curvature
-    /// error is then what rejects steps (the balance `λ² (p_z − r_z) ≈ g`
-    /// of a long stance is bilinear, and `sinh(λ̄τ)/λ̄` multiplies its
-    /// error), which the solver's second-order corrections repair: the
-    /// seed's walk takes about 250 iterations with them and 1440 without.
-    /// Gauss-Newton still converges only linearly here (the optimum trades
-    /// stiffness against CMP offsets along that curved set), hence the
-    /// generous cap.
+    /// a large tracking error downstream; moving states and inputs along the
+    /// linearised step and letting gaps open keeps every trial's error local,
+    /// and the second-order corrections repair the gaps' curvature error.
     pub fn solver_settings(&self) -> Settings {
         Settings {
-            barrier_weight: self.definition.barrier.weight,
-            barrier_threshold: self.definition.barrier.threshold,
-            barrier_saturation: self.definition.barrier.saturation,
+            barrier: self.definition.barrier.settings(),
             forward_pass: ForwardPass::MultipleShooting,
             max_iterations: SBCD_MAX_ITERATIONS,
             ..Settings::default()

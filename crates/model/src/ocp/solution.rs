@@ -1,23 +1,24 @@
 //! Figures of a candidate solution, computed from its states and inputs
-//! alone: the cost split of SPEC section 4, the dynamics gaps, the smallest
+//! alone: the cost split, the dynamics gaps, the smallest
 //! constraint value and the contact wrenches.
 
 use nalgebra::DVector;
 use sbcd_solver::Problem;
-use sbcd_solver::barrier::RelaxedLogBarrier;
 
 use crate::ocp::SbcdProblem;
 use crate::ocp::constraint;
 use crate::wrench::{Wrench, end_wrenches};
 
-/// The cost `J` of SPEC section 4 and its parts.
+/// The cost `J` and its parts.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CostBreakdown {
-    /// `J` = task + limit + complementarity.
+    /// `J` = task + complementarity (+ limit in the fixed barrier mode).
     pub total: f64,
     /// Σ task-tracking terms (running and terminal).
     pub task: f64,
-    /// Σ `w_b B(g_i)` over every active constraint row.
+    /// Σ `w_b B(g_i)` over every active constraint row, at the last
+    /// barrier stage's weight and threshold (for information in the
+    /// interior-point mode).
     pub limit: f64,
     /// Σ complementarity terms.
     pub complementarity: f64,
@@ -42,10 +43,8 @@ impl SbcdProblem {
         let horizon = self.horizon();
         let layout = self.layout();
         let definition = self.definition();
-        let barrier = RelaxedLogBarrier::with_saturation(
-            definition.barrier.threshold,
-            definition.barrier.saturation,
-        );
+        let settings = definition.barrier.settings();
+        let barrier = settings.last();
         let mut data = self.create_knot_data(0);
         let mut next = DVector::zeros(layout.nx());
         let mut gap = DVector::zeros(layout.ndx());
@@ -66,7 +65,7 @@ impl SbcdProblem {
             constraint::evaluate(&ctx, k, x, u, &mut rows, None);
             for r in 0..rows.len() {
                 if self.constraint_row_active(k, r) {
-                    cost.limit += definition.barrier.weight * barrier.value(rows[r]);
+                    cost.limit += barrier.value(rows[r]);
                     min_constraint = min_constraint.min(rows[r]);
                 }
             }
@@ -83,7 +82,10 @@ impl SbcdProblem {
             end_wrenches(definition.robot.mass, x, u, &mut per_end);
             wrenches.push(per_end);
         }
-        cost.total = cost.task + cost.limit + cost.complementarity;
+        cost.total = cost.task + cost.complementarity;
+        if !settings.is_interior_point() {
+            cost.total += cost.limit;
+        }
         SolutionFigures {
             cost,
             max_gap,

@@ -1,0 +1,141 @@
+//! Guards: `sbcd linearize`, `sbcd check-derivatives` and `sbcd solve --json`
+//! (with `--second-order`) print the JSON objects SPEC section 9 defines (and
+//! the check's), with the documented shapes and exit codes.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn data(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(path)
+}
+
+fn sbcd_json(args: &[&str]) -> (i32, serde_json::Value) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
+        .args(args)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
+        panic!(
+            "stdout of {args:?} is not one JSON object ({e}):\n{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (out.status.code().unwrap_or(-1), value)
+}
+
+#[test]
+fn linearize_prints_tangent_jacobians() {
+    let (code, v) = sbcd_json(&[
+        "linearize",
+        data("tasks/walk.json").to_str().unwrap(),
+        "--knot",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(code, 0);
+    assert_eq!(v["knot"], 3);
+    let fx = v["F_x"].as_array().unwrap();
+    let fu = v["F_u"].as_array().unwrap();
+    assert_eq!(fx.len(), 25);
+    assert_eq!(fu.len(), 25);
+    assert!(fx.iter().all(|r| r.as_array().unwrap().len() == 25));
+    assert!(fu.iter().all(|r| r.as_array().unwrap().len() == 27));
+    // The time row: t_{k+1} = t_k + τ.
+    assert_eq!(fx[12][12], 1.0);
+    assert_eq!(fu[12][0], 1.0);
+}
+
+#[test]
+fn check_derivatives_reports_every_block() {
+    let (code, v) = sbcd_json(&[
+        "check-derivatives",
+        "--samples",
+        "40",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{v}");
+    assert!(v["samples"].as_u64().unwrap() >= 40);
+    let max = v["max_rel_error"].as_f64().unwrap();
+    assert!(max <= 1e-6, "max error {max:e}");
+    let blocks = v["blocks"].as_object().unwrap();
+    for prefix in [
+        "F_x[",
+        "F_u[",
+        "cost_x[",
+        "cost_uu[",
+        "constraint_x[",
+        "constraint_u[",
+    ] {
+        assert!(
+            blocks.keys().any(|k| k.starts_with(prefix)),
+            "no {prefix} block"
+        );
+    }
+}
+
+#[test]
+fn solve_json_summary_and_solution_file() {
+    let dir = std::env::temp_dir().join(format!("sbcd-cli-solve-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("still-solution.json");
+    let (code, v) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{v}");
+    assert_eq!(v["status"], "converged");
+    for key in [
+        "iterations",
+        "cost",
+        "solve_time_s",
+        "time_per_iteration_s",
+        "max_gap",
+        "min_constraint",
+    ] {
+        assert!(v[key].is_number(), "{key} missing in {v}");
+    }
+    assert!(v["max_gap"].as_f64().unwrap() <= 1e-9);
+    let solution: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(solution["format"], "sbcd-solution/2");
+    assert_eq!(solution["states"].as_array().unwrap().len(), 5);
+    assert_eq!(solution["wrenches"].as_array().unwrap().len(), 4);
+    let total = solution["cost"]["total"].as_f64().unwrap();
+    assert!((total - v["cost"].as_f64().unwrap()).abs() < 1e-9);
+}
+
+#[test]
+fn solve_second_order_reports_a_strict_minimum() {
+    let (code, v) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--second-order",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{v}");
+    let check = &v["second_order"];
+    assert_eq!(check["positive_definite"], true, "{check}");
+    assert!(check["min_eigenvalue"].as_f64().unwrap() > 0.0);
+    assert!(check["stationarity"].as_f64().unwrap() < 1e-9);
+    let knots = check["knots"].as_array().unwrap();
+    assert_eq!(knots.len(), 4);
+    for k in knots {
+        assert!(k["min_eigenvalue"].as_f64().unwrap() > 0.0, "{k}");
+        assert!(k["curvature_left_out"].as_f64().unwrap() > 0.0, "{k}");
+    }
+    // Without the flag there is no check.
+    let (_, plain) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(plain.get("second_order").is_none());
+}

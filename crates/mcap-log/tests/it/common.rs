@@ -1,0 +1,310 @@
+//! Shared helpers: a synthetic two-end walking rollout built through the
+//! model's layout, readers for the written files, and a validator for the
+//! subset of JSON Schema the crate's schemas use.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{DVector, UnitQuaternion, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use sbcd_mcap::{LogInfo, SceneConfig, Surface};
+use sbcd_model::layout::{Layout, input, point, write_quat, write_vec3};
+use sbcd_solver::{IterationInfo, IterationTimes};
+use serde_json::Value;
+
+pub const MASS: f64 = 10.0;
+pub const GRAVITY: f64 = 9.81;
+
+/// A fresh, empty scratch folder for one test.
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sbcd-mcap-tests-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Walk-like contact schedule over `n` intervals: double support, right
+/// stance (left swing), double support, left stance.
+pub fn walk_contacts(n: usize) -> Vec<Vec<Option<usize>>> {
+    (0..n)
+        .map(|k| match k % 4 {
+            1 => vec![Some(0), None],
+            3 => vec![None, Some(0)],
+            _ => vec![Some(0), Some(0)],
+        })
+        .collect()
+}
+
+pub fn scene(n: usize) -> SceneConfig {
+    SceneConfig::new(
+        MASS,
+        GRAVITY,
+        vec!["right_foot".into(), "left_foot".into()],
+        walk_contacts(n),
+        vec![Surface {
+            origin: Vector3::zeros(),
+            normal: Vector3::z(),
+        }],
+    )
+}
+
+pub fn info() -> LogInfo {
+    LogInfo {
+        solver_settings: BTreeMap::from([("max_iterations".into(), "100".into())]),
+        problem_summary: BTreeMap::from([("horizon".into(), "24".into())]),
+        problem_json: Some(r#"{"format": "sbcd-problem/1"}"#.into()),
+    }
+}
+
+/// A plausible rollout of `n` intervals of duration `tau`: the CoM at
+/// 0.72 m drifting forward, feet stepping 0.2 m, stiffness carrying the
+/// weight, plus seeded noise of size `noise` so iterations differ.
+pub fn rollout(
+    n: usize,
+    tau: f64,
+    noise: f64,
+    seed: u64,
+) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let layout = Layout::new(2);
+    let mut rng = StdRng::seed_from_u64(seed);
+    let contacts = walk_contacts(n);
+    let mut feet = [Vector3::new(0.0, -0.14, 0.0), Vector3::new(0.0, 0.14, 0.0)];
+    let mut states = Vec::with_capacity(n + 1);
+    let mut inputs = Vec::with_capacity(n);
+    let lambda_single = (GRAVITY / 0.72).sqrt();
+    for k in 0..=n {
+        let mut x = DVector::zeros(layout.nx());
+        let com = Vector3::new(0.1 * k as f64 * tau, 0.03 * (k as f64).sin(), 0.72)
+            + Vector3::from_fn(|_, _| noise * rng.random_range(-1.0..1.0));
+        write_vec3(x.as_mut_slice(), point::COM, &com);
+        write_quat(
+            x.as_mut_slice(),
+            point::BASE,
+            &UnitQuaternion::from_euler_angles(0.0, 0.0, 0.05 * noise),
+        );
+        write_vec3(
+            x.as_mut_slice(),
+            point::COM_VELOCITY,
+            &Vector3::new(0.1, 0.0, 0.0),
+        );
+        write_vec3(
+            x.as_mut_slice(),
+            point::ANGULAR_MOMENTUM,
+            &Vector3::new(0.0, 0.01, 0.0),
+        );
+        x[point::TIME] = k as f64 * tau;
+        for l in 0..2 {
+            let o = layout.point_end(l);
+            write_vec3(x.as_mut_slice(), o + point::END_POSITION, &feet[l]);
+            write_quat(
+                x.as_mut_slice(),
+                o + point::END_ORIENTATION,
+                &UnitQuaternion::identity(),
+            );
+        }
+        states.push(x);
+        if k == n {
+            break;
+        }
+        let mut u = DVector::zeros(layout.nu());
+        u[input::DURATION] = tau;
+        let stance = contacts[k].iter().filter(|c| c.is_some()).count() as f64;
+        for l in 0..2 {
+            let o = layout.input_end(l);
+            let step = if contacts[k][l].is_none() {
+                Vector3::new(0.4, 0.0, 0.0)
+            } else {
+                Vector3::zeros()
+            };
+            write_vec3(u.as_mut_slice(), o + input::VELOCITY, &(step / tau));
+            if contacts[k][l].is_some() {
+                u[o + input::STIFFNESS] =
+                    lambda_single / stance.sqrt() + noise * rng.random_range(0.0..1.0);
+            }
+            write_vec3(
+                u.as_mut_slice(),
+                o + input::MOMENT,
+                &Vector3::new(0.0, 0.001, 0.0),
+            );
+            feet[l] += step;
+        }
+        inputs.push(u);
+    }
+    (states, inputs)
+}
+
+pub fn iteration_info(i: usize) -> IterationInfo {
+    IterationInfo {
+        iteration: i,
+        cost: 1000.0 / (1.0 + i as f64),
+        problem_cost: 900.0 / (1.0 + i as f64),
+        barrier_cost: 100.0 / (1.0 + i as f64),
+        merit: 1000.0 / (1.0 + i as f64),
+        expected_decrease: if i == 0 { 0.0 } else { 10.0 },
+        actual_decrease: if i == 0 { 0.0 } else { 9.0 },
+        step: if i == 0 { 0.0 } else { 1.0 },
+        regularization: 1e-8,
+        max_gap: 1e-3 / (1.0 + i as f64),
+        min_constraint: 0.01,
+        barrier_weight: 1.0,
+        feedforward_norm: 0.1,
+        backward_passes: 1,
+        trials: if i == 0 { 0 } else { 2 },
+        times: IterationTimes {
+            linearize_s: 1e-3,
+            backward_s: 5e-4,
+            forward_s: 2e-4,
+        },
+    }
+}
+
+/// Every message of a file as (topic, schema name, schema text, log time, JSON text).
+pub struct ReadMessage {
+    pub topic: String,
+    pub schema_name: String,
+    pub schema: String,
+    pub log_time: u64,
+    pub sequence: u32,
+    pub data: String,
+}
+
+/// Reads messages linearly; stops at the first unreadable record (a
+/// truncated file) and says whether the whole file was readable.
+pub fn read_messages(bytes: &[u8]) -> (Vec<ReadMessage>, bool) {
+    let mut out = Vec::new();
+    let stream = match mcap::MessageStream::new(bytes) {
+        Ok(s) => s,
+        Err(_) => return (out, false),
+    };
+    for m in stream {
+        match m {
+            Ok(m) => {
+                let schema = m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .expect("every channel has a schema");
+                out.push(ReadMessage {
+                    topic: m.channel.topic.clone(),
+                    schema_name: schema.name.clone(),
+                    schema: String::from_utf8(schema.data.to_vec()).unwrap(),
+                    log_time: m.log_time,
+                    sequence: m.sequence,
+                    data: String::from_utf8(m.data.to_vec()).expect("messages are UTF-8"),
+                });
+            }
+            Err(_) => return (out, false),
+        }
+    }
+    (out, true)
+}
+
+pub fn read_file(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap()
+}
+
+/// Validates `value` against `schema` for the keywords the crate's schemas
+/// use (type, properties, required, items, enum, const, oneOf, minimum,
+/// maximum). Strict: an unknown keyword is an error, and so is a property
+/// the schema does not declare (a misnamed field would be silently ignored
+/// by a viewer).
+pub fn validate(schema: &Value, value: &Value, at: &str) -> Result<(), String> {
+    let s = schema
+        .as_object()
+        .ok_or_else(|| format!("{at}: schema is not an object"))?;
+    for key in s.keys() {
+        if !matches!(
+            key.as_str(),
+            "title"
+                | "description"
+                | "$comment"
+                | "type"
+                | "properties"
+                | "required"
+                | "items"
+                | "enum"
+                | "const"
+                | "oneOf"
+                | "minimum"
+                | "maximum"
+                | "contentEncoding"
+        ) {
+            return Err(format!("{at}: unsupported schema keyword {key}"));
+        }
+    }
+    if let Some(t) = s.get("type") {
+        let ok = match t
+            .as_str()
+            .ok_or_else(|| format!("{at}: type is not a string"))?
+        {
+            "object" => value.is_object(),
+            "array" => value.is_array(),
+            "number" => value.is_number(),
+            "integer" => value.is_i64() || value.is_u64(),
+            "string" => value.is_string(),
+            "boolean" => value.is_boolean(),
+            other => return Err(format!("{at}: unsupported type {other}")),
+        };
+        if !ok {
+            return Err(format!("{at}: {value} is not of type {t}"));
+        }
+    }
+    if let Some(c) = s.get("const")
+        && c != value
+    {
+        return Err(format!("{at}: {value} is not {c}"));
+    }
+    if let Some(e) = s.get("enum")
+        && !e.as_array().unwrap().contains(value)
+    {
+        return Err(format!("{at}: {value} not in {e}"));
+    }
+    if let Some(one_of) = s.get("oneOf") {
+        let matching = one_of
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|alt| validate(alt, value, at).is_ok())
+            .count();
+        if matching != 1 {
+            return Err(format!(
+                "{at}: {value} matches {matching} alternatives of oneOf"
+            ));
+        }
+    }
+    if let Some(min) = s.get("minimum").and_then(Value::as_f64)
+        && value.as_f64().is_some_and(|v| v < min)
+    {
+        return Err(format!("{at}: {value} < {min}"));
+    }
+    if let Some(max) = s.get("maximum").and_then(Value::as_f64)
+        && value.as_f64().is_some_and(|v| v > max)
+    {
+        return Err(format!("{at}: {value} > {max}"));
+    }
+    if let Some(obj) = value.as_object() {
+        let props = s.get("properties").and_then(Value::as_object);
+        if let Some(required) = s.get("required") {
+            for r in required.as_array().unwrap() {
+                let r = r.as_str().unwrap();
+                if !obj.contains_key(r) {
+                    return Err(format!("{at}: missing required field {r}"));
+                }
+            }
+        }
+        for (k, v) in obj {
+            let sub = props
+                .and_then(|p| p.get(k))
+                .ok_or_else(|| format!("{at}: field {k} is not in the schema"))?;
+            validate(sub, v, &format!("{at}.{k}"))?;
+        }
+    }
+    if let (Some(items), Some(arr)) = (s.get("items"), value.as_array()) {
+        for (i, v) in arr.iter().enumerate() {
+            validate(items, v, &format!("{at}[{i}]"))?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,70 @@
+//! Non-finite numbers never reach the JSON: a non-finite iteration figure
+//! is left out and named in `non_finite`, a non-finite rollout value is
+//! written as 0 and counted in `non_finite_values`.
+
+use crate::common;
+use sbcd_mcap::McapObserver;
+use sbcd_solver::{Observer, Rollout};
+use serde_json::Value;
+
+#[test]
+fn non_finite_values_are_never_written() {
+    let n = 4;
+    let dir = common::scratch_dir("non-finite");
+    let path = dir.join("solve.mcap");
+    let mut observer =
+        McapObserver::create(&path, false, common::scene(n), &common::info()).unwrap();
+    let (mut states, mut inputs) = common::rollout(n, 0.5, 0.0, 7);
+    states[2][0] = f64::NAN;
+    inputs[1][0] = f64::INFINITY;
+    let mut info = common::iteration_info(0);
+    info.min_constraint = f64::INFINITY; // a problem without constraints
+    info.merit = f64::NAN;
+    observer.observe(
+        &info,
+        Rollout {
+            states: &states,
+            inputs: &inputs,
+        },
+    );
+    observer.finish().unwrap();
+
+    let bytes = common::read_file(&path);
+    let (messages, complete) = common::read_messages(&bytes);
+    assert!(complete);
+    assert_eq!(messages.len(), 3);
+    for m in &messages {
+        for word in ["NaN", "nan", "inf", "Infinity", "null"] {
+            assert!(!m.data.contains(word), "{} contains {word}", m.topic);
+        }
+        serde_json::from_str::<Value>(&m.data).unwrap();
+    }
+    let iteration: Value = serde_json::from_str(
+        &messages
+            .iter()
+            .find(|m| m.topic == "/solver/iteration")
+            .unwrap()
+            .data,
+    )
+    .unwrap();
+    assert!(iteration.get("min_constraint").is_none());
+    assert!(iteration.get("merit").is_none());
+    assert_eq!(
+        iteration["non_finite"],
+        serde_json::json!(["merit", "min_constraint"])
+    );
+    assert_eq!(iteration["cost"], 1000.0);
+
+    let state: Value = serde_json::from_str(
+        &messages
+            .iter()
+            .find(|m| m.topic == "/rollout/state")
+            .unwrap()
+            .data,
+    )
+    .unwrap();
+    assert_eq!(state["non_finite_values"], 2);
+    assert_eq!(state["com_x"][2], 0.0);
+    assert_eq!(state["duration"][1], 0.0);
+    std::fs::remove_dir_all(dir).unwrap();
+}

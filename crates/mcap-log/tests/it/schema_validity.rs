@@ -1,0 +1,196 @@
+//! Every message of the iteration log and of the animation is valid JSON
+//! that validates (strictly: no undeclared fields) against the schema
+//! embedded in the file, and every embedded schema is of the shape viewers
+//! accept: a root object, typed fields, no arrays of arrays, no nulls.
+
+use crate::common;
+use sbcd_mcap::{AnimationWriter, McapObserver};
+use sbcd_solver::{Observer, Rollout};
+use serde_json::Value;
+
+/// Checks the schema's shape, returning how many array nodes it has.
+fn check_schema_shape(schema: &Value, at: &str) -> usize {
+    let s = schema
+        .as_object()
+        .unwrap_or_else(|| panic!("{at}: not an object"));
+    assert!(!schema.to_string().contains("null"), "{at}: mentions null");
+    let mut arrays = 0;
+    match s.get("type").and_then(Value::as_str) {
+        Some("object") => {
+            for (k, v) in s["properties"]
+                .as_object()
+                .unwrap_or_else(|| panic!("{at}: object without properties"))
+            {
+                arrays += check_schema_shape(v, &format!("{at}.{k}"));
+            }
+        }
+        Some("array") => {
+            arrays += 1;
+            let items = &s["items"];
+            assert_ne!(items["type"], "array", "{at}: array of arrays");
+            arrays += check_schema_shape(items, &format!("{at}[]"));
+        }
+        Some("number" | "integer" | "string" | "boolean") => {}
+        // Integer enums are oneOf of integer constants.
+        None => {
+            for alt in s["oneOf"]
+                .as_array()
+                .unwrap_or_else(|| panic!("{at}: untyped"))
+            {
+                assert!(
+                    alt["const"].is_u64(),
+                    "{at}: enum value {alt} is not an integer"
+                );
+            }
+        }
+        Some(other) => panic!("{at}: unexpected type {other}"),
+    }
+    arrays
+}
+
+fn check_file(bytes: &[u8], expected_topics: &[(&str, &str)]) -> usize {
+    let (messages, complete) = common::read_messages(bytes);
+    assert!(complete);
+    assert!(!messages.is_empty());
+    for (topic, schema_name) in expected_topics {
+        assert!(
+            messages
+                .iter()
+                .any(|m| m.topic == *topic && m.schema_name == *schema_name),
+            "no {topic} message with schema {schema_name}"
+        );
+    }
+    for m in &messages {
+        let schema: Value = serde_json::from_str(&m.schema).unwrap();
+        assert_eq!(
+            schema["type"], "object",
+            "{}: root is not an object",
+            m.schema_name
+        );
+        assert_eq!(schema["title"], m.schema_name.as_str());
+        check_schema_shape(&schema, &m.schema_name);
+        let value: Value = serde_json::from_str(&m.data)
+            .unwrap_or_else(|e| panic!("{} at {}: invalid JSON: {e}", m.topic, m.log_time));
+        common::validate(&schema, &value, &m.topic).unwrap_or_else(|e| panic!("{e}"));
+    }
+    messages.len()
+}
+
+#[test]
+fn iteration_log_messages_validate_against_their_schemas() {
+    let n = 6;
+    let dir = common::scratch_dir("schema-log");
+    let path = dir.join("solve.mcap");
+    let mut observer =
+        McapObserver::create(&path, false, common::scene(n), &common::info()).unwrap();
+    for i in 0..3 {
+        let (states, inputs) = common::rollout(n, 0.5, 0.02, i);
+        observer.observe(
+            &common::iteration_info(i as usize),
+            Rollout {
+                states: &states,
+                inputs: &inputs,
+            },
+        );
+    }
+    observer.finish().unwrap();
+    let count = check_file(
+        &common::read_file(&path),
+        &[
+            ("/rollout/scene", "foxglove.SceneUpdate"),
+            ("/solver/iteration", "sbcd.SolverIteration"),
+            ("/rollout/state", "sbcd.RolloutState"),
+        ],
+    );
+    assert_eq!(count, 9);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn animation_messages_validate_against_their_schemas() {
+    let n = 4;
+    let dir = common::scratch_dir("schema-anim");
+    let path = dir.join("plan.mcap");
+    let (states, inputs) = common::rollout(n, 0.5, 0.0, 1);
+    let writer = AnimationWriter::create(&path, false, common::scene(n), &common::info()).unwrap();
+    writer
+        .write_plan(Rollout {
+            states: &states,
+            inputs: &inputs,
+        })
+        .unwrap();
+    check_file(
+        &common::read_file(&path),
+        &[
+            ("/animation/scene", "foxglove.SceneUpdate"),
+            ("/tf", "foxglove.FrameTransform"),
+            ("/animation/state", "sbcd.AnimationState"),
+        ],
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn scene_update_draws_every_part_of_the_rollout() {
+    let n = 8;
+    let dir = common::scratch_dir("schema-scene");
+    let path = dir.join("solve.mcap");
+    let mut observer =
+        McapObserver::create(&path, false, common::scene(n), &common::info()).unwrap();
+    let (states, inputs) = common::rollout(n, 0.5, 0.0, 3);
+    observer.observe(
+        &common::iteration_info(0),
+        Rollout {
+            states: &states,
+            inputs: &inputs,
+        },
+    );
+    observer.finish().unwrap();
+    let (messages, _) = common::read_messages(&common::read_file(&path));
+    let scene: Value = serde_json::from_str(
+        &messages
+            .iter()
+            .find(|m| m.topic == "/rollout/scene")
+            .unwrap()
+            .data,
+    )
+    .unwrap();
+    let entity = |id: &str| -> Value {
+        scene["entities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["id"] == id)
+            .unwrap_or_else(|| panic!("no entity {id}"))
+            .clone()
+    };
+    assert_eq!(entity("com")["spheres"].as_array().unwrap().len(), n + 1);
+    let path_points = entity("com_path")["lines"][0]["points"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert_eq!(path_points, n * sbcd_mcap::PATH_SAMPLES_PER_INTERVAL + 1);
+    assert_eq!(
+        entity("feet/right_foot")["cubes"].as_array().unwrap().len(),
+        n + 1
+    );
+    // The right foot is in stance in 3 of every 4 intervals, so 6 arrows over 8.
+    let arrows = entity("forces/right_foot")["arrows"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(arrows.len(), 6);
+    for a in &arrows {
+        // Forces push up through the CoM: the arrow's length is force × scale.
+        let len = a["shaft_length"].as_f64().unwrap() + a["head_length"].as_f64().unwrap();
+        assert!(len > 0.1 && len < 1.0, "arrow length {len}");
+    }
+    assert_eq!(entity("surfaces")["cubes"].as_array().unwrap().len(), 1);
+    // In contact and in swing, the same foot has different colours.
+    let cubes = entity("feet/left_foot")["cubes"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_ne!(cubes[0]["color"], cubes[1]["color"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}

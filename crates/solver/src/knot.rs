@@ -1,0 +1,324 @@
+//! What the solver does at one knot: evaluate it (transition, cost, barrier)
+//! and linearise it (the problem's derivatives plus the barrier terms).
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::barrier::RelaxedLogBarrier;
+use crate::dense::{self, SparseColumns};
+use crate::problem::{KnotDerivatives, Problem};
+use crate::workspace::{KnotWork, LinearizeScratch};
+
+/// The backward pass takes a knot's Jacobians as sparse when at most one
+/// entry in this many is non-zero (both `F_x` and `F_u`): then the axpys
+/// over the non-zeros beat the register-blocked dense products.
+const SPARSE_SHARE: usize = 4;
+
+/// What evaluating one knot produced.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct KnotEval {
+    /// The problem's cost at the knot (no barrier).
+    pub problem_cost: f64,
+    /// The barrier terms of the knot's rows.
+    pub barrier_cost: f64,
+    /// The smallest row value (`+∞` without rows).
+    pub min_constraint: f64,
+    /// Whether every number was finite.
+    pub finite: bool,
+}
+
+/// How the linearisation curves the barrier terms and keeps multipliers.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum BarrierCurvature {
+    /// `w B″(g)` (the fixed mode).
+    GaussNewton,
+    /// `max(z / max(g, δ), w B″(g))` with per-row multipliers `z`, which
+    /// are first set from the barrier (`step: None`) and afterwards updated
+    /// for the step that led to the point (see [`crate::barrier`]).
+    PrimalDual {
+        /// The step since the last linearisation: its barrier and length.
+        step: Option<(RelaxedLogBarrier, f64)>,
+    },
+}
+
+pub(crate) fn all_finite(v: &[f64]) -> bool {
+    dense::all_finite(v)
+}
+
+fn derivatives_finite(d: &KnotDerivatives, terminal: bool) -> bool {
+    let common = all_finite(d.cost_x.as_slice())
+        && all_finite(d.cost_xx.as_slice())
+        && all_finite(d.constraint.as_slice())
+        && all_finite(d.constraint_x.as_slice());
+    if terminal {
+        common
+    } else {
+        common
+            && all_finite(d.fx.as_slice())
+            && all_finite(d.fu.as_slice())
+            && all_finite(d.cost_u.as_slice())
+            && all_finite(d.cost_uu.as_slice())
+            && all_finite(d.cost_ux.as_slice())
+            && all_finite(d.constraint_u.as_slice())
+    }
+}
+
+/// Step (for `knot < N`), cost and barrier of one knot at `(x, u)`.
+pub(crate) fn evaluate_knot<P: Problem>(
+    problem: &P,
+    knot: usize,
+    terminal: bool,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    kw: &mut KnotWork<P::KnotData>,
+    barrier: &RelaxedLogBarrier,
+) -> KnotEval {
+    let mut finite = true;
+    if !terminal {
+        problem.step(knot, x, u, &mut kw.data, &mut kw.x_next);
+        finite = all_finite(kw.x_next.as_slice());
+    }
+    let problem_cost = problem.cost(knot, x, u, &mut kw.data);
+    let mut barrier_cost = 0.0;
+    let mut min_constraint = f64::INFINITY;
+    if kw.nc > 0 {
+        problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
+        for &g in kw.g.iter() {
+            barrier_cost += barrier.value(g);
+            min_constraint = min_constraint.min(g);
+            // `min` ignores NaN: catch it here.
+            finite &= g.is_finite();
+        }
+    }
+    finite &= problem_cost.is_finite() && barrier_cost.is_finite();
+    KnotEval {
+        problem_cost,
+        barrier_cost,
+        min_constraint,
+        finite,
+    }
+}
+
+/// Per-row barrier slope `w B′(g)` and curvature into the scratch, the
+/// multipliers and row values kept in the knot; the slope buffer ends up
+/// holding the multipliers `−z` (primal-dual) or `w B′` for the problem's
+/// constraint curvature.
+fn barrier_rows(
+    d: &KnotDerivatives,
+    kw: &mut KnotWork<impl Sized>,
+    slope: &mut [f64],
+    curvature: &mut [f64],
+    barrier: &RelaxedLogBarrier,
+    mode: BarrierCurvature,
+) {
+    for i in 0..kw.nc {
+        let g = d.constraint[i];
+        slope[i] = barrier.first_derivative(g);
+        curvature[i] = match mode {
+            BarrierCurvature::GaussNewton => barrier.second_derivative(g),
+            BarrierCurvature::PrimalDual { step } => {
+                let z = match step {
+                    None => barrier.primal_multiplier(g),
+                    Some((step_barrier, alpha)) => step_barrier.updated_multiplier(
+                        kw.linearized_g[i],
+                        kw.multipliers[i],
+                        alpha,
+                        g,
+                        barrier,
+                    ),
+                };
+                kw.multipliers[i] = z;
+                barrier.primal_dual_curvature(g, z)
+            }
+        };
+        kw.linearized_g[i] = g;
+    }
+}
+
+/// Marks the rows of a knot whose input Jacobian is zero: at knot 0, where
+/// the state is fixed, nothing the solver does can move them.
+fn mark_fixed_rows(gu: &DMatrix<f64>, fixed: &mut [bool]) {
+    let nc = gu.nrows();
+    for (i, f) in fixed.iter_mut().enumerate() {
+        *f = (0..gu.ncols()).all(|j| gu[(i, j)] == 0.0);
+    }
+    debug_assert_eq!(fixed.len(), nc);
+}
+
+/// Derivatives of one knot plus the barrier terms, computed in the
+/// thread's `scratch`; the knot keeps what later phases read. Returns
+/// whether every derivative is finite.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn linearize_knot<P: Problem>(
+    problem: &P,
+    knot: usize,
+    terminal: bool,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    kw: &mut KnotWork<P::KnotData>,
+    scratch: &mut LinearizeScratch,
+    barrier: &RelaxedLogBarrier,
+    mode: BarrierCurvature,
+) -> bool {
+    let nc = kw.nc;
+    if nc == 0 {
+        // Without constraint rows the knot's own buffers have the problem's
+        // shape: no scratch and no copy.
+        problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
+        if !derivatives_finite(&kw.derivs, terminal) {
+            return false;
+        }
+        kw.sparse_dynamics = !terminal
+            && compress_if_sparse(
+                &kw.derivs.fx,
+                &kw.derivs.fu,
+                &mut kw.fx_sparse,
+                &mut kw.fu_sparse,
+            );
+        return true;
+    }
+    let LinearizeScratch {
+        by_rows,
+        barrier_slope,
+        barrier_curvature,
+        gx_columns,
+        gu_columns,
+    } = scratch;
+    let rows = by_rows
+        .iter_mut()
+        .find(|r| r.nc == nc)
+        .expect("a scratch for every row count of the horizon");
+    let d = &mut rows.derivs;
+    problem.linearize(knot, x, u, &mut kw.data, d);
+    if knot == 0 && !terminal {
+        mark_fixed_rows(&d.constraint_u, &mut kw.fixed_rows);
+    }
+    let ndx = d.cost_x.len();
+    let nu = d.cost_u.len();
+    let slope = &mut barrier_slope[..nc];
+    let curvature = &mut barrier_curvature[..nc];
+    barrier_rows(d, kw, slope, curvature, barrier, mode);
+    {
+        // Barrier terms `∇gᵀ w B′` and `∇gᵀ diag(σ) ∇g` over the Jacobians'
+        // non-zero columns only: a constraint row usually involves a few of
+        // the variables, and a row of an inactive constraint none.
+        let (slope, curvature) = (&*slope, &*curvature);
+        let scale_columns = |g: &[f64], scaled: &mut [f64], columns: &[usize]| {
+            for &j in columns {
+                let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
+                for ((o, v), c) in out.iter_mut().zip(column).zip(curvature) {
+                    *o = c * v;
+                }
+            }
+        };
+        let gx = d.constraint_x.as_slice();
+        dense::nonzero_columns(gx, nc, gx_columns);
+        scale_columns(gx, rows.scaled_gx.as_mut_slice(), gx_columns);
+        let sgx = rows.scaled_gx.as_slice();
+        for &i in gx_columns.iter() {
+            d.cost_x[i] += dense::dot(&gx[i * nc..(i + 1) * nc], slope);
+        }
+        dense::gemm_tn_on_columns(
+            d.cost_xx.as_mut_slice(),
+            ndx,
+            nc,
+            1.0,
+            gx,
+            gx_columns,
+            sgx,
+            gx_columns,
+            true,
+        );
+        dense::mirror_lower(d.cost_xx.as_mut_slice(), ndx);
+        if !terminal {
+            let gu = d.constraint_u.as_slice();
+            dense::nonzero_columns(gu, nc, gu_columns);
+            scale_columns(gu, rows.scaled_gu.as_mut_slice(), gu_columns);
+            let sgu = rows.scaled_gu.as_slice();
+            for &i in gu_columns.iter() {
+                d.cost_u[i] += dense::dot(&gu[i * nc..(i + 1) * nc], slope);
+            }
+            dense::gemm_tn_on_columns(
+                d.cost_uu.as_mut_slice(),
+                nu,
+                nc,
+                1.0,
+                gu,
+                gu_columns,
+                sgu,
+                gu_columns,
+                true,
+            );
+            dense::mirror_lower(d.cost_uu.as_mut_slice(), nu);
+            dense::gemm_tn_on_columns(
+                d.cost_ux.as_mut_slice(),
+                nu,
+                nc,
+                1.0,
+                gu,
+                gu_columns,
+                sgx,
+                gx_columns,
+                false,
+            );
+        }
+    }
+    // The rows' own curvature, weighted by their multipliers.
+    if let BarrierCurvature::PrimalDual { .. } = mode {
+        for (s, z) in slope.iter_mut().zip(kw.multipliers.iter()) {
+            *s = -z;
+        }
+    }
+    problem.add_constraint_curvature(knot, x, u, &mut kw.data, slope, d);
+    if !derivatives_finite(d, terminal) {
+        return false;
+    }
+    keep_derivatives(d, kw, terminal);
+    true
+}
+
+/// Copies what the backward pass, the model along the step and the
+/// corrections read into the knot (slice copies: nalgebra's `copy_from`
+/// walks dynamic matrices entry by entry).
+fn keep_derivatives<D>(d: &KnotDerivatives, kw: &mut KnotWork<D>, terminal: bool) {
+    let kept = &mut kw.derivs;
+    let copy = |to: &mut DMatrix<f64>, from: &DMatrix<f64>| {
+        to.as_mut_slice().copy_from_slice(from.as_slice());
+    };
+    kept.cost_x
+        .as_mut_slice()
+        .copy_from_slice(d.cost_x.as_slice());
+    copy(&mut kept.cost_xx, &d.cost_xx);
+    kw.sparse_dynamics = false;
+    if !terminal {
+        kept.cost_u
+            .as_mut_slice()
+            .copy_from_slice(d.cost_u.as_slice());
+        copy(&mut kept.cost_uu, &d.cost_uu);
+        copy(&mut kept.cost_ux, &d.cost_ux);
+        kw.sparse_dynamics = compress_if_sparse(&d.fx, &d.fu, &mut kw.fx_sparse, &mut kw.fu_sparse);
+        if !kw.sparse_dynamics {
+            copy(&mut kept.fx, &d.fx);
+            copy(&mut kept.fu, &d.fu);
+        }
+    }
+}
+
+/// Stores `F_x` and `F_u` without their zeros when both are mostly zero
+/// (identity and zero rows of states that only integrate their inputs), for
+/// every product with F until the next linearisation; returns whether it did.
+fn compress_if_sparse(
+    fx: &DMatrix<f64>,
+    fu: &DMatrix<f64>,
+    fx_sparse: &mut SparseColumns,
+    fu_sparse: &mut SparseColumns,
+) -> bool {
+    let (ndx, nu) = (fx.nrows(), fu.ncols());
+    let sparse = !dense::is_small(ndx, nu)
+        && dense::at_most_nonzeros(fx.as_slice(), ndx * ndx / SPARSE_SHARE)
+        && dense::at_most_nonzeros(fu.as_slice(), ndx * nu / SPARSE_SHARE);
+    if sparse {
+        fx_sparse.compress(fx.as_slice());
+        fu_sparse.compress(fu.as_slice());
+    }
+    sparse
+}

@@ -1,0 +1,386 @@
+//! The Riccati recursion with gaps, the second-order correction's
+//! recursion, and the quadratic model along the full step (the maths is in
+//! the crate documentation).
+
+use crate::dense::{self, Part, Shape};
+use crate::knot::all_finite;
+use crate::workspace::{Jacobian, Workspace};
+
+/// The quadratic model along the search direction: the cost changes by
+/// `α slope + ½ α² curvature`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Model {
+    pub slope: f64,
+    pub curvature: f64,
+    pub feedforward_norm: f64,
+}
+
+impl Model {
+    /// The decrease the model predicts for the full step.
+    pub fn full_step_decrease(&self) -> f64 {
+        -(self.slope + 0.5 * self.curvature)
+    }
+}
+
+/// Why a backward pass stopped.
+pub(crate) enum BackwardFailure {
+    /// `Q_uu + ρI` is not positive definite at this knot.
+    Factorization,
+    /// The value function became non-finite at this knot.
+    NonFinite(usize),
+}
+
+impl<D> Workspace<D> {
+    /// The Riccati recursion with gaps, regularisation `reg` on `Q_uu`.
+    pub(crate) fn backward(&mut self, reg: f64) -> Result<(), BackwardFailure> {
+        let ws = self;
+        let n = ws.horizon;
+        let (ndx, nu) = (ws.ndx, ws.nu);
+        use Part::{Full, Lower};
+        use Shape::Dense;
+        let small = dense::is_small(ndx, nu);
+        {
+            let d = &ws.knots[n].derivs;
+            let vxx = &mut ws.vxx[n];
+            // Symmetrise: the recursion relies on V_xx = V_xxᵀ exactly.
+            for j in 0..ndx {
+                for i in j..ndx {
+                    let s = 0.5 * (d.cost_xx[(i, j)] + d.cost_xx[(j, i)]);
+                    vxx[(i, j)] = s;
+                    vxx[(j, i)] = s;
+                }
+            }
+            ws.vx[n].as_mut_slice().copy_from_slice(d.cost_x.as_slice());
+            dense::gemv_acc(
+                ws.vx[n].as_mut_slice(),
+                1.0,
+                vxx.as_slice(),
+                ws.gaps[n].as_slice(),
+            );
+            if !all_finite(ws.vx[n].as_slice()) {
+                return Err(BackwardFailure::NonFinite(n));
+            }
+        }
+        for k in (0..n).rev() {
+            let kw = &ws.knots[k];
+            let d = &kw.derivs;
+            let (vxx_now, vxx_rest) = ws.vxx.split_at_mut(k + 1);
+            let (vx_now, vx_rest) = ws.vx.split_at_mut(k + 1);
+            let vxx_next = vxx_rest[0].as_slice();
+            let vx_next = vx_rest[0].as_slice();
+            let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
+            // Mostly-zero F (see `linearize_knot`) runs the four F products
+            // over its non-zeros: M = V'F_x and N = V'F_u as column axpys,
+            // then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on the
+            // transposes of M and N (V' symmetric, so Mᵀ = F_xᵀV').
+            if kw.sparse_dynamics {
+                let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
+                let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+                m.fill(0.0);
+                dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx);
+                nn.fill(0.0);
+                dense::gemm_acc_sparse_right(nn, ndx, vxx_next, sfu);
+                // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
+                let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+                dense::transpose(m_t, m, ndx, ndx);
+                dense::transpose(n_t, nn, ndx, nu);
+                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
+                dense::gemm_acc_sparse_right(ws.qxx.as_mut_slice(), ndx, m_t, sfx);
+                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
+                dense::gemm_acc_sparse_right(ws.qux.as_mut_slice(), nu, n_t, sfx);
+                ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
+                dense::gemm_acc_sparse_right(ws.quu.as_mut_slice(), nu, n_t, sfu);
+            } else {
+                // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
+                // own transpose for either kernel.
+                let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+                let scratch = &mut ws.gemm_scratch;
+                for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
+                    dense::gemm_tn_via_transpose(
+                        small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense,
+                        scratch,
+                    );
+                }
+                // Q blocks (lower triangles of the symmetric ones) as NN products
+                // with Fᵀ on explicit transposes (n² copies against n³ products).
+                let (fx_t, fu_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+                if !small {
+                    dense::transpose(fx_t, fx, ndx, ndx);
+                    dense::transpose(fu_t, fu, ndx, nu);
+                }
+                let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
+                let (fx_t, fu_t) = (ws.fx_t.as_slice(), ws.fu_t.as_slice());
+                // Q_xx = l_xx + F_xᵀ(V'F_x), Q_ux = l_ux + F_uᵀ(V'F_x), Q_uu = l_uu + F_uᵀ(V'F_u).
+                #[rustfmt::skip]
+                let blocks = [
+                    (ws.qxx.as_mut_slice(), d.cost_xx.as_slice(), ndx, ndx, fx, fx_t, vxx_fx, Lower),
+                    (ws.qux.as_mut_slice(), d.cost_ux.as_slice(), nu, ndx, fu, fu_t, vxx_fx, Full),
+                    (ws.quu.as_mut_slice(), d.cost_uu.as_slice(), nu, nu, fu, fu_t, vxx_fu, Lower),
+                ];
+                for (q, cost, rows, cols, f, f_t, v_f, part) in blocks {
+                    q.copy_from_slice(cost);
+                    dense::gemm_tn_via_transpose(
+                        small,
+                        q,
+                        rows,
+                        cols,
+                        ndx,
+                        1.0,
+                        f,
+                        f_t,
+                        v_f,
+                        1.0,
+                        part,
+                        Dense,
+                        &mut ws.gemm_scratch,
+                    );
+                }
+            }
+            for i in 0..nu {
+                ws.quu[(i, i)] += reg;
+            }
+            ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
+            kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
+            ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
+            kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
+            if !dense::cholesky_in_place(ws.quu.as_mut_slice(), nu) {
+                return Err(BackwardFailure::Factorization);
+            }
+            let l = ws.quu.as_slice();
+            // L⁻¹ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux (a
+            // product with the explicit triangular L⁻¹: register-blocked,
+            // where a substitution reloads and stores Y per term; tiny
+            // sizes keep the substitution).
+            dense::invert_lower(
+                l,
+                nu,
+                ws.quu_factor_inverse.as_mut_slice(),
+                ws.quu_factor_reciprocals.as_mut_slice(),
+            );
+            ws.scaled_qu
+                .as_mut_slice()
+                .copy_from_slice(ws.qu.as_slice());
+            dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
+            let linv = ws.quu_factor_inverse.as_slice();
+            if small {
+                ws.scaled_qux
+                    .as_mut_slice()
+                    .copy_from_slice(ws.qux.as_slice());
+                dense::solve_lower_in_place(l, nu, ws.scaled_qux.as_mut_slice());
+            } else {
+                dense::gemm_nn(
+                    ws.scaled_qux.as_mut_slice(),
+                    nu,
+                    nu,
+                    ndx,
+                    nu,
+                    1.0,
+                    linv,
+                    nu,
+                    ws.qux.as_slice(),
+                    nu,
+                    0.0,
+                    Full,
+                    Shape::Lower,
+                    &mut ws.gemm_scratch,
+                );
+            }
+            // Kept per knot for the second-order corrections.
+            ws.factor_inverses[k]
+                .as_mut_slice()
+                .copy_from_slice(ws.quu_factor_inverse.as_slice());
+            let y = ws.scaled_qu.as_slice();
+            let yy = ws.scaled_qux.as_slice();
+            let yy_t = ws.scaled_qux_t.as_mut_slice();
+            if !small {
+                dense::transpose(yy_t, yy, nu, ndx);
+            }
+            // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
+            dense::gemm_tn_via_transpose(
+                small,
+                ws.qxx.as_mut_slice(),
+                ndx,
+                ndx,
+                nu,
+                -1.0,
+                yy,
+                yy_t,
+                yy,
+                1.0,
+                Lower,
+                Dense,
+                &mut ws.gemm_scratch,
+            );
+            // Q_xx is not needed after this: swap it in as V_xx instead of copying.
+            std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
+            let vxx = &mut vxx_now[k];
+            dense::mirror_lower(vxx.as_mut_slice(), ndx);
+            let vx = &mut vx_now[k];
+            vx.as_mut_slice().copy_from_slice(ws.qx.as_slice());
+            dense::gemv_tn(vx.as_mut_slice(), -1.0, yy, y, 1.0);
+            // k = −L⁻ᵀy, K = −L⁻ᵀY as products with the explicit L⁻¹ (dot
+            // products and register blocks vectorise; a transposed
+            // substitution does not). L⁻ᵀ is upper triangular.
+            let ff = &mut ws.feedforward[k];
+            let fb = &mut ws.feedback[k];
+            let linv_t = ws.quu_factor_inverse_t.as_mut_slice();
+            if !small {
+                dense::transpose(linv_t, linv, nu, nu);
+            }
+            dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
+            dense::gemm_tn_via_transpose(
+                small,
+                fb.as_mut_slice(),
+                nu,
+                ndx,
+                nu,
+                -1.0,
+                linv,
+                linv_t,
+                yy,
+                0.0,
+                Full,
+                Shape::Upper,
+                &mut ws.gemm_scratch,
+            );
+            if k > 0 {
+                dense::gemv_acc(
+                    vx.as_mut_slice(),
+                    1.0,
+                    vxx.as_slice(),
+                    ws.gaps[k].as_slice(),
+                );
+            }
+            if !all_finite(vx.as_slice()) || !all_finite(ff.as_slice()) {
+                return Err(BackwardFailure::NonFinite(k));
+            }
+        }
+        Ok(())
+    }
+
+    /// The second-order correction's feedforward: the response of the last
+    /// backward pass's affine policy to extra gaps `soc_residual` (no cost
+    /// gradient), `k^s_k = −Q_uu⁻¹ F_uᵀ v_{k+1}` with
+    /// `v_k = F_xᵀ v_{k+1} + K_kᵀ F_uᵀ v_{k+1} + V_xx,k r_k`, `v_N = V_xx,N r_N`.
+    pub(crate) fn soc_backward(&mut self) {
+        let ws = self;
+        let n = ws.horizon;
+        ws.soc_v.as_mut_slice().fill(0.0);
+        dense::gemv_acc(
+            ws.soc_v.as_mut_slice(),
+            1.0,
+            ws.vxx[n].as_slice(),
+            ws.soc_residual[n].as_slice(),
+        );
+        for k in (0..n).rev() {
+            let kw = &ws.knots[k];
+            let v = ws.soc_v.as_slice();
+            kw.f_gemv_tn(Jacobian::Input, ws.soc_qu.as_mut_slice(), 1.0, v, 0.0);
+            kw.f_gemv_tn(Jacobian::State, ws.soc_qx.as_mut_slice(), 1.0, v, 0.0);
+            let linv = ws.factor_inverses[k].as_slice();
+            ws.soc_y.as_mut_slice().fill(0.0);
+            dense::gemv_acc(ws.soc_y.as_mut_slice(), 1.0, linv, ws.soc_qu.as_slice());
+            dense::gemv_tn(
+                ws.soc_feedforward[k].as_mut_slice(),
+                -1.0,
+                linv,
+                ws.soc_y.as_slice(),
+                0.0,
+            );
+            ws.soc_v.copy_from(&ws.soc_qx);
+            dense::gemv_tn(
+                ws.soc_v.as_mut_slice(),
+                1.0,
+                ws.feedback[k].as_slice(),
+                ws.soc_qu.as_slice(),
+                1.0,
+            );
+            if k > 0 {
+                dense::gemv_acc(
+                    ws.soc_v.as_mut_slice(),
+                    1.0,
+                    ws.vxx[k].as_slice(),
+                    ws.soc_residual[k].as_slice(),
+                );
+            }
+        }
+        // The correction's own step through the linearised dynamics, once,
+        // so that each corrected trial only adds it:
+        // δu^s_k = k^s_k + K_k δx^s_k, δx^s_{k+1} = F_x δx^s_k + F_u δu^s_k + r_{k+1}.
+        ws.soc_dx[0].as_mut_slice().fill(0.0);
+        for k in 0..n {
+            let kw = &ws.knots[k];
+            let (done, rest) = ws.soc_dx.split_at_mut(k + 1);
+            let dx = done[k].as_slice();
+            let du = &mut ws.soc_du[k];
+            du.copy_from(&ws.soc_feedforward[k]);
+            dense::gemv_acc(du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
+            let next = &mut rest[0];
+            next.copy_from(&ws.soc_residual[k + 1]);
+            kw.f_gemv_acc(Jacobian::State, next.as_mut_slice(), 1.0, dx);
+            kw.f_gemv_acc(Jacobian::Input, next.as_mut_slice(), 1.0, du.as_slice());
+        }
+    }
+
+    /// Adds the excess of the trial's gaps over the linear model's,
+    /// `ĝ_k − (1 − α) g_k`, to the correction's residuals (`fresh`: set them).
+    pub(crate) fn accumulate_soc_residual(&mut self, alpha: f64, fresh: bool) {
+        let ws = self;
+        for k in 1..=ws.horizon {
+            let r = &mut ws.soc_residual[k];
+            if fresh {
+                r.as_mut_slice().fill(0.0);
+            }
+            r.axpy(1.0, &ws.trial_gaps[k], 1.0);
+            r.axpy(alpha - 1.0, &ws.gaps[k], 1.0);
+        }
+    }
+
+    /// Rolls the full step through the linearised dynamics and measures the
+    /// quadratic cost model along it.
+    pub(crate) fn model_along_step(&mut self) -> Model {
+        let ws = self;
+        let n = ws.horizon;
+        let mut slope = 0.0;
+        let mut curvature = 0.0;
+        let mut feedforward_norm: f64 = 0.0;
+        ws.dx.as_mut_slice().fill(0.0);
+        for k in 0..n {
+            let kw = &ws.knots[k];
+            let d = &kw.derivs;
+            let dx = ws.dx.as_slice();
+            // du = k + K dx
+            ws.du.copy_from(&ws.feedforward[k]);
+            dense::gemv_acc(ws.du.as_mut_slice(), 1.0, ws.feedback[k].as_slice(), dx);
+            feedforward_norm = feedforward_norm.max(ws.feedforward[k].amax());
+            ws.step_dx[k].copy_from(&ws.dx);
+            ws.step_du[k].copy_from(&ws.du);
+            let du = ws.du.as_slice();
+            slope += dense::dot(d.cost_x.as_slice(), dx) + dense::dot(d.cost_u.as_slice(), du);
+            // dxᵀ l_xx dx + 2 duᵀ l_ux dx + duᵀ l_uu du
+            ws.tmp_x.as_mut_slice().fill(0.0);
+            dense::gemv_acc(ws.tmp_x.as_mut_slice(), 1.0, d.cost_xx.as_slice(), dx);
+            ws.tmp_u.as_mut_slice().fill(0.0);
+            dense::gemv_acc(ws.tmp_u.as_mut_slice(), 2.0, d.cost_ux.as_slice(), dx);
+            dense::gemv_acc(ws.tmp_u.as_mut_slice(), 1.0, d.cost_uu.as_slice(), du);
+            curvature += dense::dot(ws.tmp_x.as_slice(), dx) + dense::dot(ws.tmp_u.as_slice(), du);
+            // dx' = F_x dx + F_u du + gap
+            ws.dx_next.copy_from(&ws.gaps[k + 1]);
+            kw.f_gemv_acc(Jacobian::State, ws.dx_next.as_mut_slice(), 1.0, dx);
+            kw.f_gemv_acc(Jacobian::Input, ws.dx_next.as_mut_slice(), 1.0, du);
+            std::mem::swap(&mut ws.dx, &mut ws.dx_next);
+        }
+        ws.step_dx[n].copy_from(&ws.dx);
+        let d = &ws.knots[n].derivs;
+        let dx = ws.dx.as_slice();
+        slope += dense::dot(d.cost_x.as_slice(), dx);
+        ws.tmp_x.as_mut_slice().fill(0.0);
+        dense::gemv_acc(ws.tmp_x.as_mut_slice(), 1.0, d.cost_xx.as_slice(), dx);
+        curvature += dense::dot(ws.tmp_x.as_slice(), dx);
+        Model {
+            slope,
+            curvature,
+            feedforward_norm,
+        }
+    }
+}

@@ -1,0 +1,89 @@
+//! A double integrator whose input box is active at the optimum: the fixed
+//! barrier reaches the relaxed-barrier problem's own optimum (a dense Newton
+//! method on the inputs), and the interior-point mode the constrained
+//! optimum (an active-set method), with the box satisfied.
+
+use crate::common::{BoxedDoubleIntegrator, box_constrained_optimum, dense_barrier_optimum};
+use sbcd_solver::{BarrierSettings, NoObserver, Settings, Solver, Status};
+
+#[test]
+fn boxed_double_integrator_reaches_the_barrier_optimum_with_the_box_active() {
+    let problem = BoxedDoubleIntegrator::standard();
+    let weight = 1e-3;
+    let settings = Settings {
+        barrier: BarrierSettings::fixed(weight, 1e-4),
+        decrease_tolerance: 1e-13,
+        ..Settings::default()
+    };
+    let (xs, us) = problem.guess(0.0);
+    let mut solver = Solver::new(&problem, settings).unwrap();
+    let r = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();
+    assert_eq!(r.status, Status::Converged);
+
+    let expected = dense_barrier_optimum(&problem, weight, settings.barrier.threshold);
+    for (k, u) in solver.inputs().iter().enumerate() {
+        assert!(
+            (u[0] - expected[k]).abs() < 1e-7,
+            "u[{k}] = {} vs {}",
+            u[0],
+            expected[k]
+        );
+    }
+    // Satisfied, and active: the first inputs sit within 1e-2 of the bound.
+    assert!(
+        r.min_constraint > 0.0,
+        "min constraint {}",
+        r.min_constraint
+    );
+    assert!(
+        r.min_constraint < 1e-2,
+        "box not active: min constraint {}",
+        r.min_constraint
+    );
+    assert!((solver.inputs()[0][0] - problem.u_max).abs() < 1e-2);
+}
+
+#[test]
+fn interior_point_reaches_the_constrained_optimum() {
+    let problem = BoxedDoubleIntegrator::standard();
+    let settings = Settings::default();
+    let (xs, us) = problem.guess(0.0);
+    let mut solver = Solver::new(&problem, settings).unwrap();
+    let r = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();
+    assert_eq!(r.status, Status::Converged);
+    assert_eq!(
+        r.barrier_weight.to_bits(),
+        settings.barrier.final_weight.to_bits()
+    );
+    assert!(r.min_constraint >= -1e-6, "row {}", r.min_constraint);
+    let expected = box_constrained_optimum(&problem);
+    assert!(
+        expected
+            .iter()
+            .any(|u| (u.abs() - problem.u_max).abs() < 1e-12),
+        "the box must be active at the optimum"
+    );
+    for (k, u) in solver.inputs().iter().enumerate() {
+        assert!(
+            (u[0] - expected[k]).abs() < 1e-6,
+            "u[{k}] = {} vs {}",
+            u[0],
+            expected[k]
+        );
+    }
+    // J excludes the barrier in this mode, and is within the barrier's
+    // duality gap (rows × final weight) of the optimum's.
+    let (pn, vn) = problem.simulate(&expected);
+    let j = 0.5 * problem.terminal_weight * ((pn - problem.target).powi(2) + vn * vn)
+        + expected
+            .iter()
+            .map(|u| 0.5 * problem.input_weight * u * u)
+            .sum::<f64>();
+    let rows = 2.0 * problem.horizon as f64;
+    assert!(
+        (r.cost - j).abs() <= rows * settings.barrier.final_weight,
+        "J {} vs {j}",
+        r.cost
+    );
+    assert_eq!(r.cost.to_bits(), r.problem_cost.to_bits());
+}

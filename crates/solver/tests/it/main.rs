@@ -1,0 +1,18 @@
+//! Integration tests of the solver crate: one binary, one module per behaviour.
+
+mod bad_input_errors;
+mod box_constrained_optimum;
+mod common;
+mod infeasible_start_recovers;
+mod lqr_benchmark_optimum;
+mod lqr_one_newton_step;
+mod multiple_shooting_forward_pass;
+mod non_finite_ends_solve;
+mod resolve_from_optimum;
+mod second_order_check;
+mod second_order_correction;
+mod solve_inside_a_rayon_pool;
+mod step_growth;
+mod thread_count_determinism;
+mod unicycle_benchmark_optimum;
+mod work_counts;

@@ -1,16 +1,18 @@
-"""Solves an instantiated SBCD problem (SPEC section 8, `sbcd-problem/1`) with
-CasADi + IPOPT, the seed's own method, as a reference for our iLQR/DDP solver.
+"""Solves an instantiated SBCD problem (SPEC section 8: `sbcd-problem/2`, or
+`sbcd-problem/1`) with CasADi + IPOPT, the seed's own method, as a reference
+for our iLQR/DDP solver.
 
     pip install casadi            # tested with casadi 3.8.2
     cargo build --release -p sbcd-cli
     ./target/release/sbcd solve data/tasks/walk.json \
         --export-problem /tmp/walk-problem.json --out /tmp/walk-solution.json --force
     python3 benches/ipopt_reference.py /tmp/walk-problem.json \
-        [--solution /tmp/walk-solution.json] [--hessian exact|limited-memory] \
-        [--init reference|solution|ITERATE.json] [--interior] [--log FILE] [--max-iter N]
+        [--solution /tmp/walk-solution.json] [--rows hard|barrier] \
+        [--init reference|solution|ITERATE.json] [--hessian exact|limited-memory] \
+        [--json] [--log FILE] [--max-iter N] [--ipopt-option KEY=VALUE ...]
 
-The nonlinear program is the same one our solver minimises (SPEC sections
-1-4, with crates/model and crates/solver as the ground truth):
+The nonlinear program is the problem of the file (SPEC sections 1-4,
+version 2, with crates/model and crates/solver as the ground truth):
 
 - decision variables: the states x_1 ... x_N (x_0 is the problem's fixed
   initial state) and the inputs u_0 ... u_{N-1}, in the flat point layout of
@@ -19,46 +21,108 @@ The nonlinear program is the same one our solver minimises (SPEC sections
   closed-form transition of crates/model/src/transition.rs, including the
   n_div base-rotation sub-steps; the quaternion updates are products of unit
   quaternions, so every feasible point has unit quaternions;
-- objective: task tracking (orientations through Log(q ⊗ q_ref⁻¹)) +
-  complementarity + w_b Σ B(g_i) with the relaxed log barrier B of
-  crates/solver/src/barrier.rs (threshold δ and optional saturation g_s of
-  the problem file), over the active constraint rows of
-  crates/model/src/ocp/constraint.rs. The barrier
-  is part of the objective: IPOPT sees no inequality constraints at all.
+- objective J = task + complementarity (crates/model/src/ocp/cost.rs): task
+  tracking ½ Σ_i w_x,i e_i² + ½ Σ_j w_u,j (u_k − u_ref)_j² with the file's
+  weights as the diagonal of the quadratic form (orientation errors
+  e = Log(q ⊗ q_ref⁻¹)), and complementarity w_c² Σ (...) with no ½;
+- the active constraint rows g_i(x_k, u_k) ≥ 0 of
+  crates/model/src/ocp/constraint.rs: the placeholder rows of an end in the
+  air (g = 1) are left out, as in `constraint_row_active`
+  (crates/model/src/ocp/solution.rs). --rows chooses how they enter:
+  - hard (the default for `"mode": "interior-point"` files): as NLP
+    inequalities g_i ≥ 0, with no barrier in the objective. This is the
+    version-2 interior-point problem, min J subject to the dynamics and the
+    rows, which our solver approaches by a log-barrier continuation down to
+    final_weight. The rows of knot 0 that depend on x_0 alone (the
+    kinematic box) are constants: they are left out of the NLP and counted
+    only in the smallest row.
+  - barrier (the default for fixed-mode files, so for every
+    `sbcd-problem/1` file): no inequalities; the objective is
+    J + w_b Σ B_δ(g_i) with the relaxed log barrier of
+    crates/solver/src/barrier.rs, B_δ(g) = −log g for g ≥ δ and
+    ½((g − 2δ)/δ)² − ½ − log δ below. w_b and δ are the file's weight and
+    threshold for a fixed barrier; for an interior-point file they are our
+    last stage's, final_weight and threshold · final_weight / weight (the
+    barrier that `cost.limit` of our solution file reports).
+
+An `sbcd-problem/1` file is read as the problem it defined: its weights
+multiplied the error (½‖W e‖²), so they are squared, and its barrier is
+fixed with its weight and threshold. A `barrier.saturation` field (version
+1's bounded barrier) is rejected, as by our reader.
 
 Every function that our code switches to a series near a singular point
 (S/λ̄, (C − 1)/λ̄², Exp, Log) is written here as a smooth `if_else` of a
 series and a guarded closed form, so that exact Hessians exist at flight
 (λ̄ → ε) and at zero rotations.
 
-Before solving, the script checks the model against a solution file of
-ours when one is given (--solution): the gaps of the CasADi transition at
-our knots (should be ~1e-12) and the objective at our solution against the
-cost our solver reports (should agree to ~1e-9 relative). Then it runs
-IPOPT from our solver's default initial guess (`reference_guess` in
-crates/model/src/ocp/problem.rs: the reference states with x_0 replaced by
-the initial state, and the reference inputs), or from our solution
-(--init solution: IPOPT should stop within a few iterations at our cost),
-or from any solution-format file (--init FILE, e.g. an unconverged iterate
-written by `sbcd solve --max-iter K --out FILE`), and prints status,
-iterations, IPOPT's wall time, the objective, the largest dynamics gap and a
-comparison with our solution. With --init other than reference, IPOPT's
-least-squares multiplier estimate is kept (constr_mult_init_max = 1e8; by
-default it is dropped above 1000); every other IPOPT option is its default
-except tol = 1e-8, max_iter (3000) and the Hessian choice.
+With --solution (an `sbcd-solution/2` or `/1` file of ours), the script
+first checks the model against it: the gaps of the CasADi transition at
+our knots (should be ~1e-12), J at our solution against our cost.total
+(should agree to ~1e-9 relative; in the fixed mode cost.total includes the
+barrier) and the last stage's barrier against cost.limit.
 
---interior (not the default) is a reformulation with the same optimum: the
-barrier's arguments become slack variables s ≥ 0 (see Nlp).
+The start (--init):
+- reference (the default): our solver's default initial guess
+  (`reference_guess` in crates/model/src/ocp/problem.rs: the reference
+  states with x_0 replaced by the initial state, and the reference
+  inputs), with IPOPT's own initialisation (multipliers by least squares,
+  μ = 0.1).
+- solution (the --solution file) or the path of any solution-format file
+  (e.g. an unconverged iterate written by `sbcd solve --max-iter K --out
+  FILE`): IPOPT is warm-started (warm_start_init_point yes) with multiplier
+  estimates. The row multipliers (hard rows) are the primal estimates
+  z_i = w (−B_δ′(g_i)) of our last stage's barrier (w = final_weight for an
+  interior-point file, ~w/g_i); the dynamics multipliers are the costates
+  of the backward recursion λ_k = ∇_{x_{k+1}}Φ + F_x(x_{k+1}, u_{k+1})ᵀ
+  λ_{k+1} (λ_N = 0) of Φ = objective − Σ z_i g_i, and the largest
+  |∇_{u_k}Φ + F_u(x_k, u_k)ᵀ λ_k| that leaves is reported as the
+  stationarity of the start. With hard rows IPOPT starts at μ = w
+  (mu_init) and the warm-start pushes of variables, slacks and multipliers
+  are 1e-10, so that rows of ~1e-7 and their multipliers stay where they
+  are.
+Every other IPOPT option is its default except tol = 1e-8, max_iter (3000),
+the Hessian (exact by default) and any --ipopt-option.
+
+The human-readable report goes to stderr, and so does IPOPT's own log (the
+script points its stdout, where IPOPT prints, at stderr; --log FILE writes
+the log to FILE instead). With --json, one JSON object goes to stdout:
+sizes and options; `check` (with --solution: max_gap, J and rel_difference
+at our solution, barrier and limit); `ipopt` (status, success, iterations,
+t_wall_s and t_proc_s: CasADi's wall and CPU time of the solve, IPOPT and
+the callbacks); J, task, complementarity, barrier (barrier rows; null with
+hard rows), objective (J + barrier: what IPOPT minimised), max_gap (the
+largest ‖f(x_k, u_k) ⊖ x_{k+1}‖_∞ in tangent coordinates), min_row and
+min_row_at (the smallest active row, constants included); `start`
+(the stationarity of a warm start); and with --solution `ours`: J
+(task + complementarity of our solution file, its cost.total for an
+interior-point file), total (cost.total), rel_J_difference
+(J − J_ours)/max(1, |J_ours|), rel_objective_difference (the same for the
+objective against ours, cost.total in the rows' own mode), max_state_difference
+(tangent ∞-norm over the knots), max_input_difference and
+max_force_difference (the ends' forces at the intervals' starts, N).
+Non-finite numbers are written as null.
 """
 
 import argparse
 import json
 import math
+import os
 import sys
 import time
 
 import casadi as ca
 import numpy as np
+
+PROBLEM_V2, PROBLEM_V1 = "sbcd-problem/2", "sbcd-problem/1"
+SOLUTION_FORMATS = ("sbcd-solution/2", "sbcd-solution/1")
+BARRIER_FIELDS = {"mode", "weight", "final_weight", "threshold"}
+DEFAULT_FINAL_WEIGHT = 1e-8  # BarrierSettings::default().final_weight
+
+
+def say(*args):
+    """Human-readable output: stderr."""
+    print(*args, file=sys.stderr)
+
 
 # --------------------------------------------------------------------------
 # Flat layouts (crates/model/src/layout.rs)
@@ -224,18 +288,44 @@ def hyperbolic(lambda_sq, delta):
     return 1 + cm1, cm1, s1, c2
 
 
+
+
+def read_barrier(b, version):
+    """(mode, weight, final_weight, threshold) as files.rs reads them."""
+    if "saturation" in b:
+        sys.exit("barrier.saturation: the bounded barrier of format version 1 is no longer "
+                 "supported: remove the field")
+    unknown = set(b) - BARRIER_FIELDS
+    if unknown:
+        sys.exit(f"barrier: unknown field(s) {sorted(unknown)}")
+    weight, threshold = float(b["weight"]), float(b["threshold"])
+    if version == PROBLEM_V1:
+        for field in ("mode", "final_weight"):
+            if field in b:
+                sys.exit(f"barrier.{field} is a field of format version 2 "
+                         "(version 1 has a fixed barrier)")
+        return "fixed", weight, weight, threshold
+    mode = b.get("mode", "interior-point")
+    if mode not in ("interior-point", "fixed"):
+        sys.exit(f'barrier.mode = {mode!r}: expected "interior-point" or "fixed"')
+    default_final = weight if mode == "fixed" else DEFAULT_FINAL_WEIGHT
+    return mode, weight, float(b.get("final_weight", default_final)), threshold
+
+
 class Model:
     """The problem's numbers and the CasADi functions built from them."""
 
     def __init__(self, problem):
-        if problem.get("format") != "sbcd-problem/1":
-            sys.exit(f"not an sbcd-problem/1 file (format = {problem.get('format')!r})")
+        self.version = problem.get("format")
+        if self.version not in (PROBLEM_V2, PROBLEM_V1):
+            sys.exit(f"not an {PROBLEM_V2} (or {PROBLEM_V1}) file "
+                     f"(format = {self.version!r})")
         self.problem = problem
         robot = problem["robot"]
         self.mass = float(robot["mass"])
         self.inertia = np.array(robot["inertia"], dtype=float)
         self.inertia_inv = np.linalg.inv(self.inertia)
-        self.lhat = np.array(robot["momentum_offset"], dtype=float)
+        self.lhat = np.array(robot.get("momentum_offset", [0.0, 0.0, 0.0]), dtype=float)
         self.gravity = float(robot.get("gravity", 9.81))
         self.epsilon = float(problem["model"]["epsilon"])
         self.n_div = int(problem["model"]["rotation_substeps"])
@@ -253,9 +343,16 @@ class Model:
         self.mu = lim["friction"]
         self.mu_z = lim["torsion"]
         self.smoothing = lim["friction_smoothing"]
-        self.barrier_weight = problem["barrier"]["weight"]
-        self.barrier_threshold = problem["barrier"]["threshold"]
-        self.barrier_saturation = problem["barrier"].get("saturation")
+        (self.barrier_mode, self.barrier_weight, self.barrier_final_weight,
+         self.barrier_threshold) = read_barrier(problem["barrier"], self.version)
+        # The last stage's barrier (BarrierSettings::last): the fixed one, or
+        # final_weight with the threshold scaled in proportion.
+        if self.barrier_mode == "fixed":
+            self.last_weight, self.last_threshold = self.barrier_weight, self.barrier_threshold
+        else:
+            self.last_weight = self.barrier_final_weight
+            self.last_threshold = self.barrier_threshold * (
+                self.barrier_final_weight / self.barrier_weight)
         self.wc = problem["complementarity_weight"]
         self.contacts = problem["contacts"]
         self.N = len(self.contacts)
@@ -263,15 +360,21 @@ class Model:
         self.x_ref = [flat_state(s) for s in problem["reference"]["states"]]
         self.u_ref = [flat_input(u) for u in problem["reference"]["inputs"]]
         w = problem["weights"]
-        self.w_state = flat_state_weights(w["state"])
-        self.w_input = flat_input(w["input"])
-        self.w_terminal = flat_state_weights(w["terminal_state"])
+        # The diagonal of the quadratic forms; version 1's multiplied the error.
+        square = 2 if self.version == PROBLEM_V1 else 1
+        self.w_state = flat_state_weights(w["state"]) ** square
+        self.w_input = flat_input(w["input"]) ** square
+        self.w_terminal = flat_state_weights(w["terminal_state"]) ** square
         assert len(self.x_ref) == self.N + 1 and len(self.u_ref) == self.N
         assert len(self.w_state) == self.ndx and len(self.w_input) == self.nu
 
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu)
         self.f = ca.Function("f", [x, u], [self.transition(x, u)])
+        lam = ca.SX.sym("lam", self.nx)
+        # [F_xᵀ λ; F_uᵀ λ] in the point coordinates of the NLP.
+        self.f_vjp = ca.Function(
+            "f_vjp", [x, u, lam], [ca.jtimes(self.transition(x, u), ca.vertcat(x, u), lam, True)])
 
     @staticmethod
     def surface_frame(normal):
@@ -355,23 +458,25 @@ class Model:
         out += [(p_end(l), t_end(l), 3) for l in range(self.n_ends)]
         return out
 
+
     def state_tracking(self, x, x_ref, w):
-        """½‖diag(w) (x ⊖ x_ref)‖² (cost.rs::state_tracking)."""
+        """½ Σ w_i e_i², e = x ⊖ x_ref (cost.rs::state_tracking)."""
         value = 0
         for po, to, n in self.linear_offsets():
             for i in range(n):
-                value = value + 0.5 * (w[to + i] * (x[po + i] - x_ref[po + i])) ** 2
+                value = value + 0.5 * w[to + i] * (x[po + i] - x_ref[po + i]) ** 2
         for po, to in self.orientation_offsets():
             q_ref = ca.DM(x_ref[po:po + 4])
             e = quat_log(qmul(x[po:po + 4], qconj(q_ref)))
             for i in range(3):
-                value = value + 0.5 * w[to + i] ** 2 * e[i] ** 2
+                value = value + 0.5 * w[to + i] * e[i] ** 2
         return value
 
     def input_tracking(self, u, u_ref, w):
+        """½ Σ w_j (u − u_ref)_j² (cost.rs::input_tracking)."""
         value = 0
         for i in range(self.nu):
-            value = value + 0.5 * (w[i] * (u[i] - u_ref[i])) ** 2
+            value = value + 0.5 * w[i] * (u[i] - u_ref[i]) ** 2
         return value
 
     def complementarity(self, k, x, u):
@@ -393,22 +498,23 @@ class Model:
         return value
 
     def constraint_rows(self, k, x, u):
-        """The active rows g ≥ 0 of interval k (constraint.rs::evaluate;
-        the placeholder rows of an end in the air are left out, they are
-        g = 1 and B(1) = 0)."""
+        """[(label, g)] of the active rows g ≥ 0 of interval k, in the order
+        of constraint.rs::evaluate; the placeholder rows of an end in the
+        air (g = 1) are left out, as in constraint_row_active."""
         rows = []
         tau = u[U_TAU]
-        rows += [tau - self.duration[0], self.duration[1] - tau]
+        rows += [("duration min", tau - self.duration[0]), ("duration max", self.duration[1] - tau)]
         p = x[P_COM:P_COM + 3]
         R = rotation_matrix(x[P_BASE:P_BASE + 4])
         m = self.mass
         for l, end in enumerate(self.ends):
+            name = end.get("name", str(l))
             pl = x[p_end(l):p_end(l) + 3]
             local = ca.mtimes(R.T, pl - p)
             for i in range(3):
-                rows.append(local[i] - end["box_min"][i])
+                rows.append((f"{name} box min {'xyz'[i]}", local[i] - end["box_min"][i]))
             for i in range(3):
-                rows.append(end["box_max"][i] - local[i])
+                rows.append((f"{name} box max {'xyz'[i]}", end["box_max"][i] - local[i]))
             s = self.contacts[k][l]
             if s is None:
                 continue
@@ -416,57 +522,74 @@ class Model:
             lam = u[iu + U_LAMBDA]
             rl = u[iu + U_CMP:iu + U_CMP + 3]
             eta_hat = u[iu + U_MOMENT:iu + U_MOMENT + 3]
-            rows += [lam, self.stiffness_max - lam]
+            rows += [(f"{name} stiffness min", lam),
+                     (f"{name} stiffness max", self.stiffness_max - lam)]
             gain = m * lam * lam
             frame = ca.DM(self.frames[s])
             f = ca.mtimes(frame.T, (p - pl - rl) * gain)
             eta = ca.mtimes(frame.T, eta_hat * gain)
             radius = ca.sqrt(f[0] ** 2 + f[1] ** 2 + self.smoothing**2)
-            rows.append(self.mu * f[2] - radius)
+            rows.append((f"{name} friction", self.mu * f[2] - radius))
             cx_min, cx_max = end["cop_x"]
             cy_min, cy_max = end["cop_y"]
             rows += [
-                eta[0] - cy_min * f[2],
-                cy_max * f[2] - eta[0],
-                eta[1] + cx_max * f[2],
-                -cx_min * f[2] - eta[1],
-                eta[2] + self.mu_z * f[2],
-                self.mu_z * f[2] - eta[2],
+                (f"{name} cop y min", eta[0] - cy_min * f[2]),
+                (f"{name} cop y max", cy_max * f[2] - eta[0]),
+                (f"{name} cop x max", eta[1] + cx_max * f[2]),
+                (f"{name} cop x min", -cx_min * f[2] - eta[1]),
+                (f"{name} torsion min", eta[2] + self.mu_z * f[2]),
+                (f"{name} torsion max", self.mu_z * f[2] - eta[2]),
             ]
         return rows
 
-    def barrier(self, g):
-        """The relaxed log barrier (barrier.rs), C², smooth for IPOPT; with
-        the problem's optional saturation g_s, −log s + (s − 1) − ½(s − 1)²
-        (s = g/g_s) below g_s and 0 above, continued quadratically below δ."""
-        d = self.barrier_threshold
-        gs = self.barrier_saturation
-        if gs is None:
-            s = (g - 2 * d) / d
-            return ca.if_else(g >= d, -ca.log(ca.fmax(g, d)), 0.5 * s * s - 0.5 - math.log(d))
-        sd = d / gs
-        value_d = -math.log(sd) + (sd - 1) - 0.5 * (sd - 1) ** 2
-        slope_d = -((sd - 1) ** 2) / (sd * gs)
-        curvature_d = (1 / sd ** 2 - 1) / gs ** 2
-        s = ca.fmin(ca.fmax(g, d), gs) / gs
-        middle = -ca.log(s) + (s - 1) - 0.5 * (s - 1) ** 2
-        h = g - d
-        below = value_d + h * (slope_d + 0.5 * h * curvature_d)
-        return ca.if_else(g >= gs, 0, ca.if_else(g >= d, middle, below))
+    @staticmethod
+    def barrier(g, d):
+        """The relaxed log barrier B_δ (barrier.rs), C², smooth for IPOPT."""
+        s = (g - 2 * d) / d
+        return ca.if_else(g >= d, -ca.log(ca.fmax(g, d)), 0.5 * s * s - 0.5 - math.log(d))
+
+    def barrier_multiplier(self, g):
+        """w (−B_δ′(g)) of the last stage's barrier, numerically."""
+        w, d = self.last_weight, self.last_threshold
+        return w / g if g >= d else -w * (g - 2 * d) / (d * d)
 
     def cost_parts(self, xs, us):
-        """(task, limit, complementarity) for states xs[0..N], inputs us[0..N-1]."""
-        task, limit, compl = 0, 0, 0
+        """(task, complementarity) for states xs[0..N], inputs us[0..N-1]."""
+        task, compl = 0, 0
         for k in range(self.N):
             task = task + self.state_tracking(xs[k], self.x_ref[k], self.w_state)
             task = task + self.input_tracking(us[k], self.u_ref[k], self.w_input)
             compl = compl + self.complementarity(k, xs[k], us[k])
-            for g in self.constraint_rows(k, xs[k], us[k]):
-                limit = limit + self.barrier_weight * self.barrier(g)
         task = task + self.state_tracking(xs[self.N], self.x_ref[self.N], self.w_terminal)
-        return task, limit, compl
+        return task, compl
+
+    def forces(self, xs, us):
+        """Per interval, per end: the world force m λ² (p − p_l − r) at the
+        interval's start (wrench.rs::end_wrench), numerically."""
+        out = []
+        for k in range(self.N):
+            x, u = xs[k], us[k]
+            per_end = []
+            for l in range(self.n_ends):
+                iu = u_end(l)
+                lam = u[iu + U_LAMBDA]
+                rl = u[iu + U_CMP:iu + U_CMP + 3]
+                pl = x[p_end(l):p_end(l) + 3]
+                per_end.append(self.mass * lam * lam * (x[P_COM:P_COM + 3] - pl - rl))
+            out.append(per_end)
+        return out
 
     # -- numeric helpers -----------------------------------------------------
+    def state_difference(self, a, b):
+        """‖a ⊖ b‖_∞ in tangent coordinates."""
+        worst = 0.0
+        for po, _, n in self.linear_offsets():
+            worst = max(worst, np.max(np.abs(a[po:po + n] - b[po:po + n])))
+        for po, _ in self.orientation_offsets():
+            e = quat_log_np(quat_mul_np(a[po:po + 4], quat_conj_np(b[po:po + 4])))
+            worst = max(worst, np.max(np.abs(e)))
+        return worst
+
     def gaps(self, xs, us):
         """max_k ‖f(x_k, u_k) ⊖ x_{k+1}‖_∞ in tangent coordinates, numerically."""
         worst = 0.0
@@ -498,71 +621,104 @@ def quat_log_np(q):
     return v * (2 / w * (1 - s * s / (3 * w * w)) if s < 1e-8 else 2 * math.atan2(s, w) / s)
 
 
+
+
 # --------------------------------------------------------------------------
 # The NLP
 # --------------------------------------------------------------------------
 class Nlp:
-    """Variables w = (u_0, x_1, u_1, x_2, ..., u_{N-1}, x_N); objective J(w);
-    equality constraints f(x_k, u_k) − x_{k+1} = 0.
+    """Variables w = (u_0, x_1, u_1, x_2, ..., u_{N-1}, x_N); equality
+    constraints f(x_k, u_k) − x_{k+1} = 0; with rows = "hard" the active
+    rows that depend on w as inequalities g ≥ 0 and the objective J, with
+    rows = "barrier" no inequalities and the objective J + w Σ B_δ(g)
+    (w, δ: the last stage's barrier)."""
 
-    With interior=True (--interior, not the default) the barrier rows get
-    slack variables s (bounds s ≥ 0, equalities g(w) − s = 0) and the
-    objective uses B(s) in place of B(g(w)): the same function on the
-    feasible set, so the same optimum, but IPOPT's fraction-to-boundary rule
-    then keeps the barrier's arguments positive during the iterations.
-    """
-
-    def __init__(self, model, interior=False):
-        self.model, self.interior = model, interior
+    def __init__(self, model, rows):
+        self.model, self.rows_mode = model, rows
         N, nx, nu = model.N, model.nx, model.nu
         self.X = [ca.SX.sym(f"x{k}", nx) for k in range(1, N + 1)]
         self.U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
         xs = [ca.DM(model.x0)] + self.X
         # Variables interleaved per knot (u_k, x_{k+1}): a banded KKT system.
         self.w = ca.vertcat(*[ca.vertcat(self.U[k], self.X[k]) for k in range(N)])
-        task, limit, compl = model.cost_parts(xs, self.U)
-        self.objective = task + limit + compl
-        self.parts = ca.Function("parts", [self.w], [task, limit, compl])
-        self.dynamics = ca.vertcat(*[model.f(xs[k], self.U[k]) - self.X[k] for k in range(N)])
-        rows = ca.vertcat(*[ca.vertcat(*model.constraint_rows(k, xs[k], self.U[k])) for k in range(N)])
-        self.rows = ca.Function("rows", [self.w], [rows])
-        if interior:
-            self.s = ca.SX.sym("s", rows.numel())
-            barrier = 0
-            for i in range(rows.numel()):
-                barrier = barrier + model.barrier_weight * model.barrier(self.s[i])
-            self.x = ca.vertcat(self.w, self.s)
-            self.f = task + compl + barrier
-            self.g = ca.vertcat(self.dynamics, rows - self.s)
+        task, compl = model.cost_parts(xs, self.U)
+        row_exprs, self.row_labels = [], []
+        for k in range(N):
+            for label, g in model.constraint_rows(k, xs[k], self.U[k]):
+                row_exprs.append(ca.SX(g))
+                self.row_labels.append(f"k={k} {label}")
+        all_rows = ca.vertcat(*row_exprs)
+        self.rows = ca.Function("rows", [self.w], [all_rows])
+        # Rows that depend on x_0 alone are constants (knot 0's box).
+        self.free = [i for i, g in enumerate(row_exprs) if ca.depends_on(g, self.w)]
+        free_rows = all_rows[self.free]
+        barrier = 0
+        for g in row_exprs:
+            barrier = barrier + model.last_weight * model.barrier(g, model.last_threshold)
+        self.parts = ca.Function("parts", [self.w], [task, compl, barrier])
+        self.n_dyn = N * nx
+        dynamics = ca.vertcat(*[model.f(xs[k], self.U[k]) - self.X[k] for k in range(N)])
+        if rows == "hard":
+            self.f = task + compl
+            self.g = ca.vertcat(dynamics, free_rows)
+            self.row_multipliers = ca.SX.sym("z", len(self.free))
+            # Φ = objective − Σ z_i g_i (the row part of the Lagrangian).
+            phi = self.f - ca.dot(self.row_multipliers, free_rows)
         else:
-            self.x, self.f, self.g = self.w, self.objective, self.dynamics
+            self.f = task + compl + barrier
+            self.g = dynamics
+            self.row_multipliers = ca.SX.sym("z", 0)
+            phi = self.f
+        self.grad_phi = ca.Function(
+            "grad_phi", [self.w, self.row_multipliers], [ca.gradient(phi, self.w)])
 
     def pack(self, states, inputs):
-        w = np.concatenate([np.concatenate([inputs[k], states[k + 1]]) for k in range(self.model.N)])
-        if self.interior:
-            w = np.concatenate([w, np.array(self.rows(w)).ravel()])
-        return w
+        return np.concatenate([np.concatenate([inputs[k], states[k + 1]])
+                               for k in range(self.model.N)])
 
-    def unpack(self, x):
-        x = np.asarray(x).ravel()
+    def unpack(self, w):
+        w = np.asarray(w).ravel()
         m = self.model
         step = m.nu + m.nx
-        inputs = [x[k * step:k * step + m.nu] for k in range(m.N)]
-        states = [m.x0] + [x[k * step + m.nu:(k + 1) * step] for k in range(m.N)]
+        inputs = [w[k * step:k * step + m.nu] for k in range(m.N)]
+        states = [m.x0] + [w[k * step + m.nu:(k + 1) * step] for k in range(m.N)]
         return states, inputs
 
-    def w_of(self, x):
-        return np.asarray(x).ravel()[: self.w.numel()]
-
     def bounds(self):
-        """Bounds of x and g: s ≥ 0 with --interior, every equality = 0."""
-        n_w = self.w.numel()
-        n_x, n_g = self.x.numel(), self.g.numel()
-        lbx = np.full(n_x, -np.inf)
-        lbx[n_w:] = 0.0
-        return {"lbx": lbx, "ubx": np.full(n_x, np.inf), "lbg": np.zeros(n_g), "ubg": np.zeros(n_g)}
+        """Unbounded variables; dynamics = 0; hard rows in [0, ∞)."""
+        n_x, n_g = self.w.numel(), self.g.numel()
+        ubg = np.zeros(n_g)
+        ubg[self.n_dyn:] = np.inf
+        return {"lbx": np.full(n_x, -np.inf), "ubx": np.full(n_x, np.inf),
+                "lbg": np.zeros(n_g), "ubg": ubg}
 
-    def solver(self, hessian, log_file, max_iter, extra=None):
+    def multiplier_estimate(self, w):
+        """(lam_g0 in CasADi's sign convention, L = f + lam_gᵀ g, and the
+        largest |∇_u Φ + F_uᵀ λ|) at the point w: the hard rows' z_i of the
+        last stage's barrier, the dynamics' costates by the backward
+        recursion λ_k = ∇_{x_{k+1}} Φ + F_x(x_{k+1}, u_{k+1})ᵀ λ_{k+1}."""
+        m = self.model
+        if self.rows_mode == "hard":
+            g = np.array(self.rows(w)).ravel()[self.free]
+            z = np.array([m.barrier_multiplier(v) for v in g])
+        else:
+            z = np.zeros(0)
+        r = np.array(self.grad_phi(w, z)).ravel()
+        states, inputs = self.unpack(w)
+        step, nu = m.nu + m.nx, m.nu
+        lam = [None] * m.N
+        nxt = np.zeros(m.nx)
+        for k in range(m.N - 1, -1, -1):
+            lam[k] = r[k * step + nu:(k + 1) * step] + nxt
+            vjp = np.array(m.f_vjp(states[k], inputs[k], lam[k])).ravel()
+            nxt = vjp[:m.nx]  # F_x(x_k, u_k)ᵀ λ_k, for λ_{k-1}
+            res_u = r[k * step:k * step + nu] + vjp[m.nx:]
+            lam[k] = (lam[k], np.max(np.abs(res_u)))
+        stationarity = max(v for _, v in lam)
+        lam_g = np.concatenate([v for v, _ in lam] + [-z])
+        return lam_g, stationarity
+
+    def solver(self, hessian, log_file, max_iter, extra):
         opts = {
             "ipopt.tol": 1e-8,
             "ipopt.max_iter": max_iter,
@@ -574,16 +730,15 @@ class Nlp:
             opts["ipopt.output_file"] = log_file
             opts["ipopt.file_print_level"] = 5
             opts["ipopt.print_level"] = 0
-        if extra:
-            opts.update({"ipopt." + k: v for k, v in extra.items()})
-        nlp = {"x": self.x, "f": self.f, "g": self.g}
+        opts.update({"ipopt." + k: v for k, v in extra.items()})
+        nlp = {"x": self.w, "f": self.f, "g": self.g}
         return ca.nlpsol("ipopt_sbcd", "ipopt", nlp, opts)
 
 
 def load_solution(path, model):
     sol = json.load(open(path))
-    if sol.get("format") != "sbcd-solution/1":
-        sys.exit(f"{path}: not an sbcd-solution/1 file")
+    if sol.get("format") not in SOLUTION_FORMATS:
+        sys.exit(f"{path}: not an {' or '.join(SOLUTION_FORMATS)} file")
     states = [flat_state(s) for s in sol["states"]]
     inputs = [flat_input(u) for u in sol["inputs"]]
     if len(states) != model.N + 1 or len(inputs) != model.N:
@@ -602,63 +757,137 @@ def min_abs_w(model, states):
     return worst
 
 
-def compare(model, ours, states, inputs):
-    """Largest differences between our solution and IPOPT's."""
-    _, s_ours, u_ours = ours
-    com = max(np.max(np.abs(a[P_COM:P_COM + 3] - b[P_COM:P_COM + 3])) for a, b in zip(s_ours, states))
-    tau = max(abs(a[U_TAU] - b[U_TAU]) for a, b in zip(u_ours, inputs))
-    lam = max(
-        abs(a[u_end(l) + U_LAMBDA] - b[u_end(l) + U_LAMBDA])
-        for a, b in zip(u_ours, inputs)
-        for l in range(model.n_ends)
-    )
-    return com, tau, lam
+def figures(nlp, w):
+    """J's parts, the largest gap and the smallest active row at the point w."""
+    model = nlp.model
+    task, compl, barrier = (float(v) for v in nlp.parts(w))
+    states, inputs = nlp.unpack(w)
+    rows = np.array(nlp.rows(w)).ravel()
+    i = int(np.argmin(rows)) if rows.size else None
+    out = {
+        "J": task + compl,
+        "task": task,
+        "complementarity": compl,
+        "barrier": barrier if nlp.rows_mode == "barrier" else None,
+        "objective": task + compl + (barrier if nlp.rows_mode == "barrier" else 0.0),
+        "max_gap": model.gaps(states, inputs),
+        "min_row": float(rows[i]) if i is not None else math.inf,
+        "min_row_at": nlp.row_labels[i] if i is not None else None,
+    }
+    return out, barrier
+
+
+def finite(v):
+    """JSON without NaN/Infinity: non-finite numbers become null."""
+    if isinstance(v, dict):
+        return {k: finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [finite(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def ipopt_value(text):
+    """An --ipopt-option value: int, float or string."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("problem")
-    ap.add_argument("--solution", help="our solution file (sbcd-solution/1) to check against")
+    ap.add_argument("problem", help="sbcd-problem/2 (or /1) file")
+    ap.add_argument("--solution", help="our solution file (sbcd-solution/2 or /1) to check against")
+    ap.add_argument(
+        "--rows", choices=["hard", "barrier"],
+        help="hard: the active rows as NLP inequalities g >= 0, no barrier (the default for "
+        "interior-point files); barrier: no inequalities, the last stage's barrier in the "
+        "objective (the default for fixed-mode and sbcd-problem/1 files)")
     ap.add_argument("--hessian", choices=["exact", "limited-memory"], default="exact")
     ap.add_argument(
         "--init", default="reference",
         help="reference (our solver's default guess), solution (the --solution file), "
-        "or the path of any sbcd-solution/1 file, e.g. an unconverged iterate of "
-        "`sbcd solve --max-iter K`")
-    ap.add_argument("--log", help="write IPOPT's iteration log here instead of stdout")
+        "or the path of any solution-format file, e.g. an unconverged iterate of "
+        "`sbcd solve --max-iter K`; other than reference, IPOPT is warm-started "
+        "with multiplier estimates")
+    ap.add_argument("--json", action="store_true", help="one JSON object of the figures on stdout")
+    ap.add_argument("--log", help="write IPOPT's iteration log here instead of stderr")
     ap.add_argument("--max-iter", type=int, default=3000)
-    ap.add_argument(
-        "--interior", action="store_true",
-        help="not the default: give every barrier row a slack s ≥ 0 (g(w) − s = 0) and "
-        "put B(s) in the objective. Same function on the feasible set, same optimum "
-        "(the rows are ≥ 0.1 there); IPOPT's fraction-to-boundary rule then keeps the "
-        "barrier's arguments positive instead of stepping into the relaxed branch")
+    ap.add_argument("--ipopt-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="any further IPOPT option (repeatable), applied last")
     args = ap.parse_args()
+
+    # IPOPT and CasADi print to stdout: point it at stderr, keep stdout for the JSON.
+    sys.stdout.flush()
+    json_fd = os.dup(1)
+    os.dup2(2, 1)
 
     t0 = time.perf_counter()
     model = Model(json.load(open(args.problem)))
-    nlp = Nlp(model, args.interior)
-    print(f"problem {args.problem}: N = {model.N}, {model.n_ends} ends, "
-          f"{nlp.x.numel()} variables, {nlp.g.numel()} equality constraints "
-          f"(built in {time.perf_counter() - t0:.1f} s)")
+    rows_mode = args.rows or ("hard" if model.barrier_mode == "interior-point" else "barrier")
+    nlp = Nlp(model, rows_mode)
+    n_constant = len(nlp.row_labels) - len(nlp.free)
+    say(f"problem {args.problem} ({model.version}, {model.barrier_mode} barrier): N = {model.N}, "
+        f"{model.n_ends} ends, {nlp.w.numel()} variables, {nlp.n_dyn} dynamics equalities, "
+        f"{len(nlp.row_labels)} active rows (built in {time.perf_counter() - t0:.1f} s)")
+    if rows_mode == "hard":
+        say(f"rows hard: {len(nlp.free)} inequalities g >= 0 ({n_constant} constant rows of "
+            f"x_0 left out), no barrier in the objective")
+    else:
+        say(f"rows barrier: objective J + {model.last_weight:g} Σ B_δ(g), δ = {model.last_threshold:g}")
+    out = {
+        "problem": args.problem,
+        "format": model.version,
+        "barrier_mode": model.barrier_mode,
+        "rows": rows_mode,
+        "init": args.init,
+        "hessian": args.hessian,
+        "N": model.N,
+        "variables": nlp.w.numel(),
+        "equalities": nlp.n_dyn,
+        "inequalities": nlp.g.numel() - nlp.n_dyn,
+        "barrier_weight": model.last_weight if rows_mode == "barrier" else None,
+        "barrier_threshold": model.last_threshold if rows_mode == "barrier" else None,
+    }
 
     ours = None
     if args.solution:
         ours = load_solution(args.solution, model)
         sol, s_ours, u_ours = ours
-        print(f"\n== model check at our solution ({args.solution}, {sol['status']}, "
-              f"{sol['iterations']} iterations)")
-        print(f"  max dynamics gap of the CasADi transition at our knots: {model.gaps(s_ours, u_ours):.3e}")
         w_ours = nlp.pack(s_ours, u_ours)
-        parts = [float(v) for v in nlp.parts(nlp.w_of(w_ours))]
-        total = sum(parts)
+        at_ours, barrier_ours = figures(nlp, w_ours)
         c = sol["cost"]
-        rel = abs(total - c["total"]) / max(1.0, abs(c["total"]))
-        print(f"  objective at our solution: {total:.12f}   (task {parts[0]:.12f}, "
-              f"limit {parts[1]:.12f}, complementarity {parts[2]:.12f})")
-        print(f"  our reported cost:         {c['total']:.12f}   (task {c['task']:.12f}, "
-              f"limit {c['limit']:.12f}, complementarity {c['complementarity']:.12f})")
-        print(f"  relative difference: {rel:.2e}")
+        total = at_ours["J"] + (barrier_ours if model.barrier_mode == "fixed" else 0.0)
+        rel = (total - c["total"]) / max(1.0, abs(c["total"]))
+        say(f"\n== model check at our solution ({args.solution}, {sol['status']}, "
+            f"{sol['iterations']} iterations)")
+        say(f"  max dynamics gap of the CasADi transition at our knots: {at_ours['max_gap']:.3e}")
+        say(f"  J at our solution:  {total:.12f}   (task {at_ours['task']:.12f}, "
+            f"complementarity {at_ours['complementarity']:.12f}"
+            f"{f', barrier {barrier_ours:.12f}' if model.barrier_mode == 'fixed' else ''})")
+        say(f"  our cost.total:     {c['total']:.12f}   (task {c['task']:.12f}, "
+            f"complementarity {c['complementarity']:.12f})")
+        say(f"  relative difference: {rel:.2e}")
+        say(f"  last stage's barrier {barrier_ours:.12e} (w = {model.last_weight:g}, "
+            f"δ = {model.last_threshold:g}), our cost.limit {c['limit']:.12e}")
+        say(f"  smallest active row {at_ours['min_row']:.3e} ({at_ours['min_row_at']})")
+        out["check"] = {
+            "max_gap": at_ours["max_gap"],
+            "J": total,
+            "total_ours": c["total"],
+            "rel_difference": rel,
+            "barrier": barrier_ours,
+            "limit_ours": c["limit"],
+            "min_row": at_ours["min_row"],
+        }
 
     if args.init == "solution":
         if ours is None:
@@ -667,47 +896,100 @@ def main():
     elif args.init != "reference":
         start = load_solution(args.init, model)
         s_init, u_init = start[1], start[2]
-        print(f"\n== start: {args.init} ({start[0]['status']}, {start[0]['iterations']} iterations "
-              f"of ours, cost {start[0]['cost']['total']:.9f}, max gap {model.gaps(s_init, u_init):.2e})")
+        say(f"\n== start: {args.init} ({start[0]['status']}, {start[0]['iterations']} iterations "
+            f"of ours, cost {start[0]['cost']['total']:.9f}, max gap {model.gaps(s_init, u_init):.2e})")
     else:
         # reference_guess (problem.rs): reference states, x_0 = initial state.
         s_init = [model.x0] + model.x_ref[1:]
         u_init = model.u_ref
     w_init = nlp.pack(s_init, u_init)
 
-    extra = {}
+    extra, start_args = {}, {}
     if args.init != "reference":
-        # IPOPT's least-squares multiplier estimate is discarded above 1000
-        # in magnitude by default; the dynamics multipliers here are larger.
-        extra["constr_mult_init_max"] = 1e8
+        lam_g, stationarity = nlp.multiplier_estimate(w_init)
+        start_args["lam_g0"] = lam_g
+        extra["warm_start_init_point"] = "yes"
+        if rows_mode == "hard":
+            extra["mu_init"] = model.last_weight
+            for key in ("bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac",
+                        "mult_bound_push"):
+                extra["warm_start_" + key] = 1e-10
+        z = -lam_g[nlp.n_dyn:]
+        say(f"\n== start multipliers: dynamics costates (max |λ| {np.max(np.abs(lam_g[:nlp.n_dyn])):.3e})"
+            + (f", rows z = w (−B′(g)) in [{z.min():.3e}, {z.max():.3e}]" if z.size else "")
+            + f"; stationarity max |∇_u Φ + F_uᵀ λ| = {stationarity:.3e}")
+        out["start"] = {"stationarity": stationarity}
+    for item in args.ipopt_option:
+        key, _, value = item.partition("=")
+        extra[key] = ipopt_value(value)
+    out["ipopt_options"] = extra
+
     t1 = time.perf_counter()
     solver = nlp.solver(args.hessian, args.log, args.max_iter, extra)
-    print(f"\n== IPOPT ({args.hessian} Hessian, from the {args.init} guess"
-          f"{', barrier rows as slacks s >= 0' if args.interior else ''}{', ' + str(extra) if extra else ''}); "
-          f"solver built in {time.perf_counter() - t1:.1f} s")
-    res = solver(x0=w_init, **nlp.bounds())
+    say(f"\n== IPOPT ({args.hessian} Hessian, rows {rows_mode}, from the {args.init} guess"
+        f"{', ' + str(extra) if extra else ''}); solver built in {time.perf_counter() - t1:.1f} s")
+    res = solver(x0=w_init, **nlp.bounds(), **start_args)
+    sys.stdout.flush()
     stats = solver.stats()
-    states, inputs = nlp.unpack(res["x"])
-    w_final = nlp.w_of(res["x"])
-    parts = [float(v) for v in nlp.parts(w_final)]
-    print(f"  status:      {stats['return_status']} (success = {stats['success']})")
-    print(f"  iterations:  {stats['iter_count']}")
-    print(f"  time:        {stats['t_wall_total']:.3f} s wall in IPOPT "
-          f"(callbacks: f {stats.get('t_wall_nlp_f', 0):.3f}, g {stats.get('t_wall_nlp_g', 0):.3f}, "
-          f"grad_f {stats.get('t_wall_nlp_grad_f', 0):.3f}, jac_g {stats.get('t_wall_nlp_jac_g', 0):.3f}, "
-          f"hess_l {stats.get('t_wall_nlp_hess_l', 0):.3f})")
-    print(f"  objective:   {float(res['f']):.12f}, J at IPOPT's states/inputs {sum(parts):.12f}   (task {parts[0]:.9f}, limit {parts[1]:.9f}, "
-          f"complementarity {parts[2]:.9f})")
-    print(f"  max dynamics gap (tangent, ∞-norm): {model.gaps(states, inputs):.3e}")
-    print(f"  smallest |w| of q ⊗ q_ref⁻¹ (0 = a 180° orientation error): {min_abs_w(model, states):.6f}")
+    w_final = np.array(res["x"]).ravel()
+    states, inputs = nlp.unpack(w_final)
+    fig, _ = figures(nlp, w_final)
+    ip = {
+        "status": stats["return_status"],
+        "success": bool(stats["success"]),
+        "iterations": int(stats["iter_count"]),
+        "t_wall_s": stats.get("t_wall_total"),
+        "t_proc_s": stats.get("t_proc_total"),
+    }
+    out["ipopt"] = ip
+    out.update(fig)
+    say(f"  status:      {ip['status']} (success = {ip['success']})")
+    say(f"  iterations:  {ip['iterations']}")
+    say(f"  time:        {ip['t_wall_s']:.3f} s wall, {ip['t_proc_s']:.3f} s CPU in the solve "
+        f"(callbacks, wall: f {stats.get('t_wall_nlp_f', 0):.3f}, g {stats.get('t_wall_nlp_g', 0):.3f}, "
+        f"grad_f {stats.get('t_wall_nlp_grad_f', 0):.3f}, jac_g {stats.get('t_wall_nlp_jac_g', 0):.3f}, "
+        f"hess_l {stats.get('t_wall_nlp_hess_l', 0):.3f})")
+    say(f"  J = task + complementarity: {fig['J']:.12f}   (task {fig['task']:.9f}, "
+        f"complementarity {fig['complementarity']:.9f})")
+    if rows_mode == "barrier":
+        say(f"  barrier {fig['barrier']:.12f}, objective {fig['objective']:.12f}")
+    say(f"  IPOPT's objective value: {float(res['f']):.12f}")
+    say(f"  max dynamics gap (tangent, ∞-norm): {fig['max_gap']:.3e}")
+    say(f"  smallest active row: {fig['min_row']:.3e} ({fig['min_row_at']})")
+    say(f"  smallest |w| of q ⊗ q_ref⁻¹ (0 = a 180° orientation error): {min_abs_w(model, states):.6f}")
+    forces = model.forces(states, inputs)
+    say("  forces at the interval starts [N]: "
+        + "; ".join(f"k={k} " + " ".join("(" + ", ".join(f"{v:.3f}" for v in f) + ")" for f in fk)
+                    for k, fk in enumerate(forces[:2])) + (" ..." if model.N > 2 else ""))
     if ours is not None:
-        c = ours[0]["cost"]["total"]
-        com, tau, lam = compare(model, ours, states, inputs)
-        print(f"\n== against our solution")
-        print(f"  our cost {c:.12f}, IPOPT's {float(res['f']):.12f}, IPOPT − ours = {float(res['f']) - c:.3e}")
-        print(f"  max |Δ CoM| {com:.3e} m, max |Δ τ| {tau:.3e} s, max |Δ λ| {lam:.3e} 1/s")
-        print("  durations  ours:  " + " ".join(f"{u[U_TAU]:.4f}" for u in ours[2]))
-        print("  durations  IPOPT: " + " ".join(f"{u[U_TAU]:.4f}" for u in inputs))
+        sol, s_ours, u_ours = ours
+        c = sol["cost"]
+        j_ours = c["task"] + c["complementarity"]
+        obj_ours = j_ours + (c["limit"] if rows_mode == "barrier" else 0.0)
+        f_ours = model.forces(s_ours, u_ours)
+        cmp = {
+            "J": j_ours,
+            "total": c["total"],
+            "rel_J_difference": (fig["J"] - j_ours) / max(1.0, abs(j_ours)),
+            "rel_objective_difference": (fig["objective"] - obj_ours) / max(1.0, abs(obj_ours)),
+            "max_state_difference": max(model.state_difference(a, b) for a, b in zip(states, s_ours)),
+            "max_input_difference": max(float(np.max(np.abs(a - b))) for a, b in zip(inputs, u_ours)),
+            "max_force_difference": max(float(np.max(np.abs(a - b)))
+                                        for fa, fb in zip(forces, f_ours) for a, b in zip(fa, fb)),
+        }
+        out["ours"] = cmp
+        say("\n== against our solution")
+        say(f"  our J {j_ours:.12f} (cost.total {c['total']:.12f}), IPOPT's {fig['J']:.12f}, "
+            f"relative difference {cmp['rel_J_difference']:.3e}")
+        if rows_mode == "barrier":
+            say(f"  objective: ours {obj_ours:.12f}, IPOPT's {fig['objective']:.12f}, "
+                f"relative difference {cmp['rel_objective_difference']:.3e}")
+        say(f"  max |Δx| (tangent) {cmp['max_state_difference']:.3e}, max |Δu| "
+            f"{cmp['max_input_difference']:.3e}, max |Δf| {cmp['max_force_difference']:.3e} N")
+        say("  durations  ours:  " + " ".join(f"{u[U_TAU]:.4f}" for u in u_ours))
+        say("  durations  IPOPT: " + " ".join(f"{u[U_TAU]:.4f}" for u in inputs))
+    if args.json:
+        os.write(json_fd, (json.dumps(finite(out)) + "\n").encode())
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ def main():
     with open(task_file) as f:
         base = json.load(f)
     base["robot"] = os.path.join(ROOT, "data", "robots", "seed-biped.json")
-    counts, failures, seconds = [], [], 0.0
+    counts, failures, seconds, trials = [], [], 0.0, 0
     with tempfile.TemporaryDirectory() as tmp:
         for substeps, steps, length in variants(long):
             task = json.loads(json.dumps(base))
@@ -73,12 +73,14 @@ def main():
                 sys.exit(f"{name}: sbcd exited with {run.returncode}: {run.stderr.strip()}")
             status, iterations = result["status"], result["iterations"]
             seconds += result["solve_time_s"]
+            trials += result["trials"]
             print(f"{name}: {status}, {iterations} iterations", flush=True)
             counts.append(iterations)
             if status != "converged":
                 failures.append(name)
     print(f"{len(counts)} variants, {len(counts) - len(failures)} converged; iterations "
           f"median {statistics.median(counts):.0f}, min {min(counts)}, max {max(counts)}; "
+          f"trial points per iteration {trials / sum(counts):.2f}; "
           f"solve time {seconds:.1f} s in all")
     if failures:
         print("not converged: " + ", ".join(failures))

@@ -487,6 +487,9 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
             "time_per_iteration_s": report.solve_time_s / report.iterations.max(1) as f64,
             "max_gap": figures.max_gap,
             "min_constraint": figures.min_constraint,
+            "trials": report.trials,
+            "backward_passes": report.backward_passes,
+            "barrier_weight": report.barrier_weight,
         });
         if let Some(check) = second_order {
             summary["second_order"] = check;

@@ -16,11 +16,27 @@
 //! where the constraints `g ≥ 0` enter through the relaxed log barrier
 //! ([`barrier`]): `B(g) = −log g` for `g ≥ δ`, and the quadratic
 //! `½((g − 2δ)/δ)² − ½ − log δ` below, C² with `B″ > 0`, so that violated
-//! constraints keep a finite cost and a restoring gradient. Defaults
-//! `w_b = 1`, `δ = 1e-4`; [`BarrierContinuation`] optionally shrinks `w_b`
-//! over the solve, and [`Settings::barrier_saturation`] optionally bounds
-//! the reward `−log g` pays for slack (a row with more than `g_s` of slack
-//! then costs nothing).
+//! constraints keep a finite cost and a restoring gradient.
+//!
+//! # Barrier modes
+//!
+//! [`BarrierMode::Fixed`] holds `w_b` and `δ`: the solve minimises the
+//! penalised cost above, whose optimum keeps slack on every row.
+//! [`BarrierMode::InteriorPoint`] (the default) approaches the constrained
+//! problem `min Σ ℓ_k + ℓ_N s.t. x_{k+1} = f_k(x_k, u_k), g ≥ 0`: the
+//! weight is lowered in stages from [`BarrierSettings::weight`] to
+//! [`BarrierSettings::final_weight`] by IPOPT's superlinear rule
+//! `w ← max(w_final, min(κ w, w^θ))`, the threshold shrinks with it
+//! (`δ = δ_0 w / w_0`, so that an active row, which sits at
+//! `g ≈ w / z` for its multiplier `z`, stays on the log branch), and the
+//! barrier's curvature is the primal-dual `z / g` of per-row multiplier
+//! estimates rather than `w / g²`, so that the steps after a weight
+//! change are not overrated ([`barrier`] gives the multiplier update). A
+//! stage ends when a full step predicted a decrease below
+//! `stage_tolerance · w` with gaps as small, and the next iteration
+//! linearises under the new weight; the iterate and the multipliers carry
+//! over. The reported cost `J` is the problem's alone; the barrier's value
+//! is reported apart.
 //!
 //! # Multiple shooting and the backward pass
 //!
@@ -106,12 +122,18 @@
 //!
 //! # Stopping
 //!
-//! Converged when every gap is below `gap_tolerance` and the predicted cost
-//! decrease of the full step `|s + ½ c|` is below `decrease_tolerance` (or
-//! the feedforward `‖k‖∞` below `feedforward_tolerance`). The iteration cap,
-//! the deadline, the regularisation limit, a failed line search, a
-//! non-finite value at an accepted point or the observer end the solve with
-//! a [`Status`]; the kept iterate is always the best one found.
+//! The stationarity measure is the decrease the quadratic model predicts
+//! for the full step, `|s + ½ c|` (half the squared Newton decrement of
+//! the barrier problem in the metric of the backward pass), or the
+//! feedforward `‖k‖∞` (below `feedforward_tolerance`). Converged when,
+//! at the last barrier stage, it is below `decrease_tolerance` and every gap
+//! is below `gap_tolerance`; in the interior-point mode also every row
+//! must be at least `−max_violation` (rows of knot 0 that no input moves,
+//! which the fixed initial state sets, are exempt), else the status is
+//! [`Status::ConstraintsViolated`]. The iteration cap, the deadline, the
+//! regularisation limit, a failed line search, a non-finite value at an
+//! accepted point or the observer end the solve with a [`Status`]; the
+//! kept iterate is always the best one found.
 //!
 //! # Second-order check
 //!
@@ -129,27 +151,16 @@
 //!
 //! [`Solver::new`] allocates everything; an iteration then allocates
 //! nothing, on any number of threads (tests count). With `threads > 1`
-//! linearisation and the initial evaluation split their knots into chunks
-//! with `join` on the solver's rayon pool of `threads` workers, whose jobs
-//! live on the stack; a late worker takes only the chunks still left. For
-//! that the whole solve runs on a worker of the pool (so an [`Observer`]
-//! is `Send`). Entering the pool costs two wake-ups (0.1–0.3 ms on the
-//! VM we measure on) and queues one job in rayon's injector, which
-//! allocates a small block every 63 solves. Each phase is timed both ways
-//! and runs on the solving thread alone where that is faster (a unicycle's
-//! knots take microseconds, less than waking a worker), and a solve enters
-//! the pool only while its phases are being timed or when the pool saved
-//! them more over the last solve than entering costs. Float reductions
-//! stay sequential, so results are bitwise identical for any thread count.
-//! Each
-//! thread linearises into its own scratch (the problem's derivatives with
-//! the constraint Jacobians, which only the barrier terms read) and copies
-//! to the knot only what later phases read: the cost derivatives and `F`,
-//! compressed where it is sparse. At long horizons, whose knots do not fit
-//! in the cache, this cuts what a linearisation writes per knot to a third
-//! (the walk's: from about 54 to 18 kB). The small dense products use
-//! allocation-free kernels (nalgebra's `gemm` allocates packing buffers for
-//! dynamic sizes above 5).
+//! linearisation and evaluation split their knots into chunks with `join`
+//! on the solver's rayon pool, whose jobs live on the stack; the whole solve
+//! runs on a worker of the pool (so an [`Observer`] is `Send`), and each
+//! phase runs on the solving thread alone where that measured faster.
+//! Float reductions stay sequential, so results are bitwise identical for
+//! any thread count. Each thread linearises into its own scratch and keeps
+//! per knot only what later phases read (the cost derivatives and `F`,
+//! compressed where it is sparse). The small dense products use
+//! allocation-free kernels (nalgebra's `gemm` allocates packing buffers
+//! for dynamic sizes above 5).
 //!
 //! # Example
 //!

@@ -160,7 +160,9 @@ pub struct Settings {
     /// multiple-shooting forward pass (0 disables; unused by the nonlinear
     /// rollout, whose gaps close exactly). A correction re-solves the step's
     /// linear-quadratic subproblem for the part of the trial's gaps that the
-    /// linearised dynamics did not predict and adds it to the step.
+    /// linearised dynamics did not predict and adds it to the step. One by
+    /// default: on the 53 walks of `benches/walk_variants.py --long` more
+    /// took the same iterations and more trial points.
     pub second_order_corrections: usize,
     /// Corrections are tried only for trial steps `α` at least this long (in
     /// (0, 1]): at shorter steps the curvature error is small and a
@@ -209,7 +211,7 @@ impl Default for Settings {
     /// | `barrier` | [`BarrierSettings::default`] (interior point) |
     /// | `gap_merit_weight` | 1 |
     /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
-    /// | `second_order_corrections` | 3 |
+    /// | `second_order_corrections` | 1 |
     /// | `second_order_correction_min_step` | 1/16 |
     fn default() -> Self {
         Self {
@@ -230,7 +232,7 @@ impl Default for Settings {
             barrier: BarrierSettings::default(),
             gap_merit_weight: 1.0,
             forward_pass: ForwardPass::Nonlinear,
-            second_order_corrections: 3,
+            second_order_corrections: 1,
             second_order_correction_min_step: 1.0 / 16.0,
         }
     }

@@ -229,7 +229,7 @@ impl<P: Problem> Solver<P> {
     /// every iteration after it.
     ///
     /// Returns `Err` only for bad input (sizes, non-finite entries); every
-    /// numerical outcome is a [`Status`] in the report, and the kept iterate
+    /// numerical outcome is a [`crate::Status`] in the report, and the kept iterate
     /// ([`Solver::states`], [`Solver::inputs`]) is the best one found.
     pub fn solve(
         &mut self,

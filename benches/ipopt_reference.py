@@ -72,14 +72,13 @@ The start (--init):
   FILE`): IPOPT is warm-started (warm_start_init_point yes) with multiplier
   estimates. The row multipliers (hard rows) are the primal estimates
   z_i = w (−B_δ′(g_i)) of our last stage's barrier (w = final_weight for an
-  interior-point file, ~w/g_i); the dynamics multipliers are the costates
-  of the backward recursion λ_k = ∇_{x_{k+1}}Φ + F_x(x_{k+1}, u_{k+1})ᵀ
-  λ_{k+1} (λ_N = 0) of Φ = objective − Σ z_i g_i, and the largest
-  |∇_{u_k}Φ + F_u(x_k, u_k)ᵀ λ_k| that leaves is reported as the
-  stationarity of the start. With hard rows IPOPT starts at μ = w
-  (mu_init) and the warm-start pushes of variables, slacks and multipliers
-  are 1e-10, so that rows of ~1e-7 and their multipliers stay where they
-  are.
+  interior-point file, so z_i ≈ w/g_i); the dynamics multipliers are the
+  least-squares λ = argmin ‖∇Φ + J_dynᵀ λ‖ of Φ = objective − Σ z_i g_i
+  (a sparse QR factorisation of the augmented system), and the largest
+  |∇Φ + J_dynᵀ λ| that remains is reported as the stationarity of the
+  start. With hard rows IPOPT starts at μ = w (mu_init) and the warm-start
+  pushes of variables, slacks and multipliers are 1e-10, so that rows of
+  ~1e-7 and their multipliers stay where they are.
 Every other IPOPT option is its default except tol = 1e-8, max_iter (3000),
 the Hessian (exact by default) and any --ipopt-option.
 
@@ -97,8 +96,8 @@ min_row_at (the smallest active row, constants included); `start`
 (task + complementarity of our solution file, its cost.total for an
 interior-point file), total (cost.total), rel_J_difference
 (J − J_ours)/max(1, |J_ours|), rel_objective_difference (the same for the
-objective against ours, cost.total in the rows' own mode), max_state_difference
-(tangent ∞-norm over the knots), max_input_difference and
+objective against J_ours, plus cost.limit with barrier rows),
+max_state_difference (tangent ∞-norm over the knots), max_input_difference and
 max_force_difference (the ends' forces at the intervals' starts, N).
 Non-finite numbers are written as null.
 """
@@ -371,10 +370,6 @@ class Model:
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu)
         self.f = ca.Function("f", [x, u], [self.transition(x, u)])
-        lam = ca.SX.sym("lam", self.nx)
-        # [F_xᵀ λ; F_uᵀ λ] in the point coordinates of the NLP.
-        self.f_vjp = ca.Function(
-            "f_vjp", [x, u, lam], [ca.jtimes(self.transition(x, u), ca.vertcat(x, u), lam, True)])
 
     @staticmethod
     def surface_frame(normal):
@@ -657,16 +652,16 @@ class Nlp:
             barrier = barrier + model.last_weight * model.barrier(g, model.last_threshold)
         self.parts = ca.Function("parts", [self.w], [task, compl, barrier])
         self.n_dyn = N * nx
-        dynamics = ca.vertcat(*[model.f(xs[k], self.U[k]) - self.X[k] for k in range(N)])
+        self.dynamics = ca.vertcat(*[model.f(xs[k], self.U[k]) - self.X[k] for k in range(N)])
         if rows == "hard":
             self.f = task + compl
-            self.g = ca.vertcat(dynamics, free_rows)
+            self.g = ca.vertcat(self.dynamics, free_rows)
             self.row_multipliers = ca.SX.sym("z", len(self.free))
             # Φ = objective − Σ z_i g_i (the row part of the Lagrangian).
             phi = self.f - ca.dot(self.row_multipliers, free_rows)
         else:
             self.f = task + compl + barrier
-            self.g = dynamics
+            self.g = self.dynamics
             self.row_multipliers = ca.SX.sym("z", 0)
             phi = self.f
         self.grad_phi = ca.Function(
@@ -694,29 +689,28 @@ class Nlp:
 
     def multiplier_estimate(self, w):
         """(lam_g0 in CasADi's sign convention, L = f + lam_gᵀ g, and the
-        largest |∇_u Φ + F_uᵀ λ|) at the point w: the hard rows' z_i of the
-        last stage's barrier, the dynamics' costates by the backward
-        recursion λ_k = ∇_{x_{k+1}} Φ + F_x(x_{k+1}, u_{k+1})ᵀ λ_{k+1}."""
+        largest |∇Φ + J_dynᵀ λ| that remains) at the point w: the hard
+        rows' z_i of the last stage's barrier, and the dynamics multipliers
+        λ = argmin ‖∇Φ + J_dynᵀ λ‖₂ by a sparse QR factorisation of the
+        augmented system [I J_dynᵀ; J_dyn 0]. (The backward recursion
+        λ_k = ∇_{x_{k+1}} Φ + F_xᵀ λ_{k+1} alone is exact in exact arithmetic
+        but amplifies rounding by the transition's growth, ~40 per stance
+        interval.)"""
         m = self.model
         if self.rows_mode == "hard":
             g = np.array(self.rows(w)).ravel()[self.free]
             z = np.array([m.barrier_multiplier(v) for v in g])
         else:
             z = np.zeros(0)
-        r = np.array(self.grad_phi(w, z)).ravel()
-        states, inputs = self.unpack(w)
-        step, nu = m.nu + m.nx, m.nu
-        lam = [None] * m.N
-        nxt = np.zeros(m.nx)
-        for k in range(m.N - 1, -1, -1):
-            lam[k] = r[k * step + nu:(k + 1) * step] + nxt
-            vjp = np.array(m.f_vjp(states[k], inputs[k], lam[k])).ravel()
-            nxt = vjp[:m.nx]  # F_x(x_k, u_k)ᵀ λ_k, for λ_{k-1}
-            res_u = r[k * step:k * step + nu] + vjp[m.nx:]
-            lam[k] = (lam[k], np.max(np.abs(res_u)))
-        stationarity = max(v for _, v in lam)
-        lam_g = np.concatenate([v for v, _ in lam] + [-z])
-        return lam_g, stationarity
+        r = ca.DM(self.grad_phi(w, z))
+        jac = ca.Function("jac_dyn", [self.w], [ca.jacobian(self.dynamics, self.w)])(w)
+        n_w = self.w.numel()
+        aug = ca.blockcat([[ca.DM.eye(n_w), jac.T],
+                           [jac, ca.DM(self.n_dyn, self.n_dyn)]])
+        sol = ca.solve(aug, ca.vertcat(-r, ca.DM.zeros(self.n_dyn)), "qr")
+        lam = np.array(sol[n_w:]).ravel()
+        residual = np.array(r + ca.mtimes(jac.T, ca.DM(lam))).ravel()
+        return np.concatenate([lam, -z]), float(np.max(np.abs(residual)))
 
     def solver(self, hessian, log_file, max_iter, extra):
         opts = {

@@ -11,10 +11,10 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
+use sbcd::io::task::{RobotFile, Task};
 use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig, Surface};
 use sbcd::model::layout::{Layout, input, point, write_quat, write_vec3};
-use sbcd::model::ocp::SbcdProblem;
-use sbcd::model::task::{RobotFile, Task};
+use sbcd::ocp::SbcdProblem;
 use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Settings, Solver};
 
 const N: usize = 24;

@@ -17,11 +17,11 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::DVector;
+use sbcd::io::task::{RobotFile, Task};
 use sbcd::model::layout::{StateView, input};
-use sbcd::model::ocp::SbcdProblem;
-use sbcd::model::planner::plant::Plant;
-use sbcd::model::planner::{Planner, PlannerSettings};
-use sbcd::model::task::{RobotFile, Task};
+use sbcd::ocp::SbcdProblem;
+use sbcd::planner::plant::Plant;
+use sbcd::planner::{Planner, PlannerSettings};
 use sbcd::solver::{NoObserver, Solver};
 
 fn cold(c: &mut Criterion) {
@@ -59,12 +59,10 @@ struct Walking {
 
 impl Walking {
     fn start() -> Self {
-        let mut planner = Planner::from_task(
-            &Task::seed_walk(12),
-            &RobotFile::seed_biped(),
-            PlannerSettings::default(),
-        )
-        .unwrap();
+        let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
+        let definition = task.instantiate(&robot).unwrap();
+        let reference = task.unbounded_reference(&robot).unwrap();
+        let mut planner = Planner::new(definition, reference, PlannerSettings::default()).unwrap();
         planner.solve_cold().unwrap();
         let d = planner.problem().definition();
         let plant = Plant::new(d.robot, d.params.epsilon, 2, 1e-3).unwrap();

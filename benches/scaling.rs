@@ -16,8 +16,8 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::DVector;
-use sbcd::model::ocp::SbcdProblem;
-use sbcd::model::task::{RobotFile, Task};
+use sbcd::io::task::{RobotFile, Task};
+use sbcd::ocp::SbcdProblem;
 use sbcd::solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd::solver::{IterationTimes, NoObserver, Problem, Settings, Solver};
 

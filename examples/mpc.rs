@@ -8,10 +8,10 @@
 //! `cargo run --release --example mpc [REPLANS]`
 
 use nalgebra::{DVector, Vector3};
+use sbcd::io::task::{RobotFile, Task};
 use sbcd::model::layout::{StateView, input};
-use sbcd::model::planner::plant::{Plant, Push};
-use sbcd::model::planner::{Planner, PlannerSettings};
-use sbcd::model::task::{RobotFile, Task};
+use sbcd::planner::plant::{Plant, Push};
+use sbcd::planner::{Planner, PlannerSettings};
 
 fn main() {
     let replans: usize = std::env::args()
@@ -22,7 +22,9 @@ fn main() {
     // The defaults: up to 200 iterations per replan, the periodic tail, one
     // retry of a failed replan.
     let settings = PlannerSettings::default();
-    let mut planner = Planner::from_task(&task, &robot, settings).expect("valid task");
+    let definition = task.instantiate(&robot).expect("valid task");
+    let reference = task.unbounded_reference(&robot).expect("valid gait");
+    let mut planner = Planner::new(definition, reference, settings).expect("valid planner");
     let cold = planner.solve_cold().expect("valid start");
     println!(
         "cold solve: {} after {} iterations, {:.1} ms",

@@ -4,8 +4,8 @@
 //! Run with `cargo run --release --example walk [STEPS]` (default 12 swings).
 
 use nalgebra::Vector3;
-use sbcd::model::ocp::SbcdProblem;
-use sbcd::model::task::{RobotFile, Task};
+use sbcd::io::task::{RobotFile, Task};
+use sbcd::ocp::SbcdProblem;
 use sbcd::solver::{NoObserver, Problem, Solver};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -19,8 +19,8 @@ use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 use nalgebra::DVector;
-use sbcd_model::ocp::SbcdProblem;
-use sbcd_model::task::{RobotFile, Task};
+use sbcd_io::task::{RobotFile, Task};
+use sbcd_ocp::SbcdProblem;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd_solver::{NoObserver, Problem, Settings, Solver};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};

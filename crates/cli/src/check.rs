@@ -4,7 +4,7 @@
 use std::process::ExitCode;
 
 use sbcd_model::check::{DerivativeReport, check_all};
-use sbcd_model::ocp::check::check_ocp;
+use sbcd_ocp::check::check_ocp;
 
 use crate::error::CliError;
 

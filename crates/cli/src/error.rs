@@ -1,6 +1,6 @@
 //! Errors of the command line and their exit codes.
 
-use sbcd_model::files::FileError;
+use sbcd_io::files::FileError;
 
 /// Why a command failed.
 #[derive(Debug, thiserror::Error)]

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use sbcd_model::files::{FileError, ProblemFile, SolutionFile, parse_json, read_text};
-use sbcd_model::ocp::{SbcdProblem, Trajectory};
-use sbcd_model::task::{Task, is_task};
+use sbcd_io::files::{FileError, ProblemFile, SolutionFile, parse_json, read_text};
+use sbcd_io::task::{Task, is_task};
+use sbcd_ocp::{SbcdProblem, Trajectory};
 
 use crate::error::CliError;
 

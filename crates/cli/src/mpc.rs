@@ -1,8 +1,8 @@
 //! `sbcd mpc`: a closed-loop receding-horizon run on a task.
 //!
-//! The planner ([`sbcd_model::planner::Planner`]) solves the task's window
+//! The planner ([`sbcd_planner::Planner`]) solves the task's window
 //! cold once, then, every interval, the plant
-//! ([`sbcd_model::planner::plant::Plant`]: the SBCD ODE in its sum form by
+//! ([`sbcd_planner::plant::Plant`]: the SBCD ODE in its sum form by
 //! 1 ms RK4, not the planner's closed form with 10 rotation sub-steps)
 //! applies the plan's first input `u_0` for its optimised duration `τ_0`,
 //! and the planner replans from the simulated state, warm-started from its
@@ -18,13 +18,13 @@ use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 use nalgebra::{DVector, Vector3};
+use sbcd_io::task::{Task, is_task};
 use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig};
 use sbcd_model::layout::{StateView, input, point};
-use sbcd_model::planner::plant::{Plant, Push};
-use sbcd_model::planner::{
+use sbcd_planner::plant::{Plant, Push};
+use sbcd_planner::{
     DEFAULT_RETRY_REGULARIZATION, Planner, PlannerError, PlannerSettings, ReplanReport, TailGuess,
 };
-use sbcd_model::task::{Task, is_task};
 use sbcd_solver::{ForwardPass, Rollout};
 
 use crate::error::CliError;
@@ -177,7 +177,7 @@ fn median(values: &mut [f64]) -> f64 {
 
 /// Runs `sbcd mpc`.
 pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
-    let text = sbcd_model::files::read_text(&args.task)?;
+    let text = sbcd_io::files::read_text(&args.task)?;
     if !is_task(&text) {
         return Err(CliError::Input(format!(
             "{}: format: sbcd mpc needs a task file (\"format\": \"sbcd-task/1\"): the planner extends the task's reference generator",
@@ -213,7 +213,11 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             "--deadline-ms = {ms}: must be finite and > 0"
         )));
     }
-    let mut planner = Planner::from_task(&task, &robot, settings).map_err(|e| match e {
+    let bad_task =
+        |e: &dyn std::fmt::Display| CliError::Input(format!("{}: {e}", args.task.display()));
+    let definition = task.instantiate(&robot).map_err(|e| bad_task(&e))?;
+    let reference = task.unbounded_reference(&robot).map_err(|e| bad_task(&e))?;
+    let mut planner = Planner::new(definition, reference, settings).map_err(|e| match e {
         PlannerError::InvalidSetting {
             field,
             value,

@@ -7,15 +7,15 @@ use std::process::ExitCode;
 
 use clap::Args;
 use nalgebra::DVector;
+use sbcd_io::files::{
+    CostJson, InputJson, ProblemFile, SOLUTION_FORMAT, SolutionFile, StatePointJson, WrenchJson,
+    write_json,
+};
 use sbcd_mcap::{
     AnimationWriter, LogCompression, LogInfo, LogOptions, McapLogError, McapObserver, SceneConfig,
     StopFlag,
 };
-use sbcd_model::files::{
-    CostJson, InputJson, ProblemFile, SOLUTION_FORMAT, SolutionFile, StatePointJson, WrenchJson,
-    write_json,
-};
-use sbcd_model::ocp::{SbcdProblem, SolutionFigures};
+use sbcd_ocp::{SbcdProblem, SolutionFigures};
 use sbcd_solver::{
     IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Settings, SolveReport,
     Solver, second_order_check,
@@ -157,7 +157,7 @@ fn settings_summary(settings: &Settings) -> BTreeMap<String, String> {
         ("threads".to_string(), settings.threads.to_string()),
         (
             "barrier_mode".to_string(),
-            sbcd_model::files::barrier_mode_name(settings.barrier.mode).to_string(),
+            sbcd_io::files::barrier_mode_name(settings.barrier.mode).to_string(),
         ),
         (
             "barrier_weight".to_string(),

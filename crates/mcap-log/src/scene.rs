@@ -66,7 +66,7 @@ impl SceneConfig {
     /// The scene of an instantiated problem: its robot's mass and gravity,
     /// `ε`, end names, contact schedule and surfaces; the foot box spans the
     /// widest centre-of-pressure ranges of the ends (3 cm high).
-    pub fn from_definition(definition: &sbcd_model::ocp::OcpDefinition) -> Self {
+    pub fn from_definition(definition: &sbcd_ocp::OcpDefinition) -> Self {
         let mut scene = Self::new(
             definition.robot.mass,
             definition.robot.gravity,

@@ -99,16 +99,11 @@
 //! ```
 
 pub mod check;
-pub mod files;
 pub mod layout;
 pub mod manifold;
-pub mod ocp;
-pub mod planner;
-pub mod reference;
 pub mod robot;
 pub mod so3;
 pub mod state;
-pub mod task;
 pub mod transition;
 pub mod wrench;
 

@@ -6,25 +6,12 @@ use nalgebra::{DMatrix, DVector};
 use crate::barrier::RelaxedLogBarrier;
 use crate::dense::{self, SparseColumns};
 use crate::problem::{KnotDerivatives, Problem};
-use crate::workspace::{KnotWork, LinearizeScratch};
+use crate::workspace::{KnotEval, KnotWork, LinearizeScratch};
 
 /// The backward pass takes a knot's Jacobians as sparse when at most one
 /// entry in this many is non-zero (both `F_x` and `F_u`): then the axpys
 /// over the non-zeros beat the register-blocked dense products.
 const SPARSE_SHARE: usize = 4;
-
-/// What evaluating one knot produced.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct KnotEval {
-    /// The problem's cost at the knot (no barrier).
-    pub problem_cost: f64,
-    /// The barrier terms of the knot's rows.
-    pub barrier_cost: f64,
-    /// The smallest row value (`+∞` without rows).
-    pub min_constraint: f64,
-    /// Whether every number was finite.
-    pub finite: bool,
-}
 
 /// How the linearisation curves the barrier terms and keeps multipliers.
 #[derive(Clone, Copy, Debug)]

@@ -5,10 +5,10 @@ use nalgebra::DVector;
 
 use crate::barrier::RelaxedLogBarrier;
 use crate::dense;
-use crate::knot::{KnotEval, all_finite, evaluate_knot};
+use crate::knot::{all_finite, evaluate_knot};
 use crate::problem::Problem;
 use crate::settings::ForwardPass;
-use crate::workspace::Workspace;
+use crate::workspace::{KnotEval, Workspace};
 
 /// The figures of one evaluated iterate.
 #[derive(Clone, Copy, Debug)]

@@ -5,7 +5,6 @@ use std::sync::Mutex;
 use nalgebra::{DMatrix, DVector};
 
 use crate::dense::{self, SparseColumns};
-use crate::knot::KnotEval;
 use crate::problem::{KnotDerivatives, Problem};
 
 /// Per-knot buffers, grouped so that the knot-parallel phases can hand each
@@ -151,6 +150,19 @@ impl LinearizeScratch {
             gu_columns: Vec::with_capacity(nu),
         }
     }
+}
+
+/// What evaluating one knot produced.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct KnotEval {
+    /// The problem's cost at the knot (no barrier).
+    pub problem_cost: f64,
+    /// The barrier terms of the knot's rows.
+    pub barrier_cost: f64,
+    /// The smallest row value (`+∞` without rows).
+    pub min_constraint: f64,
+    /// Whether every number was finite.
+    pub finite: bool,
 }
 
 /// The solver's workspace: iterate, trial iterate, derivatives, value

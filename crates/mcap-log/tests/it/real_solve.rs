@@ -3,9 +3,9 @@
 //! iteration the solver reports, and its last `/solver/iteration` matches
 //! the report's final cost.
 
+use sbcd_io::task::{RobotFile, Task};
 use sbcd_mcap::{McapObserver, SOLVER_ITERATION_TOPIC, SceneConfig};
-use sbcd_model::ocp::SbcdProblem;
-use sbcd_model::task::{RobotFile, Task};
+use sbcd_ocp::SbcdProblem;
 use sbcd_solver::{Settings, Solver};
 
 #[test]

@@ -1,34 +1,13 @@
-//! Integration tests of the model crate: one binary, one module per behaviour.
+//! Integration tests of the SBCD dynamics: one binary, one module per behaviour.
 
 mod bad_input;
-mod bad_problem_files;
-mod barrier_modes;
 mod base_rotation_convergence;
 mod closed_form_vs_rk4;
-mod common;
 mod flight_ballistic;
 mod four_ends;
-mod friction_curvature;
-mod iteration_budget;
 mod jacobian_cache;
 mod manifold_inverse;
-mod ocp_derivatives;
-mod planner_bad_input;
-mod planner_closed_loop_still;
-mod planner_constraint_split;
-mod planner_mid_interval_warm_start;
-mod planner_never_panics;
-mod planner_periodic_tail;
-mod planner_plant;
-mod planner_retry;
-mod planner_shift_window;
-mod planner_unbounded_reference;
-mod reference_walk;
 mod so3_maps;
-mod solutions_are_strict_local_minima;
-mod solve_still;
-mod solve_walk;
 mod state_flat_roundtrip;
-mod task_files;
 mod transition_jacobians_fd;
 mod wrench_aggregates;

@@ -1,0 +1,831 @@
+//! JSON files: the instantiated problem and the solution (SPEC section 8),
+//! read strictly (unknown fields are rejected) with errors that name the
+//! file, the path of the field and the value.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{DVector, Matrix3, Vector3};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use sbcd_model::layout::{Layout, input, point, tangent};
+use sbcd_solver::BarrierMode;
+
+use sbcd_model::robot::{ModelParams, Robot};
+use sbcd_ocp::{
+    BarrierParams, ContactSequence, EndLimits, Limits, OcpDefinition, OcpError, Surface,
+    Trajectory, Weights,
+};
+
+/// The `format` tag of a problem file this program writes.
+pub const PROBLEM_FORMAT: &str = "sbcd-problem/2";
+/// The `format` tag of a solution file this program writes.
+pub const SOLUTION_FORMAT: &str = "sbcd-solution/2";
+/// The problem-file tag of format version 1, still read: its weights
+/// multiplied the error (`½ ‖W e‖²`) and are squared on reading, and its
+/// barrier is the fixed mode.
+pub const PROBLEM_FORMAT_V1: &str = "sbcd-problem/1";
+/// The solution-file tag of format version 1, still read.
+pub const SOLUTION_FORMAT_V1: &str = "sbcd-solution/1";
+
+/// A file format's version: which weights and barrier its fields mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FormatVersion {
+    /// Weights multiply the error (`½ ‖W e‖²`); the barrier is fixed.
+    V1,
+    /// Weights are the diagonal of the quadratic form (`½ eᵀ diag(w) e`);
+    /// the barrier has a mode.
+    V2,
+}
+
+/// A file that cannot be used, with where and why.
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    /// The file cannot be read or written.
+    #[error("{}: {action}: {source}", file.display())]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// What was attempted.
+        action: &'static str,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The file is not valid JSON of the expected shape.
+    #[error("{}: at `{field}`: {message}", file.display())]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// Path of the field where parsing failed (`.` for the root).
+        field: String,
+        /// The parser's message (it names the value and what was expected).
+        message: String,
+    },
+    /// A value is well formed but not acceptable.
+    #[error("{}: {error}", file.display())]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// Which field, which value, why.
+        error: OcpError,
+    },
+}
+
+impl FileError {
+    /// Wraps a validation error with the file it came from.
+    pub fn invalid(file: &Path, error: OcpError) -> Self {
+        Self::Invalid {
+            file: file.to_path_buf(),
+            error,
+        }
+    }
+}
+
+/// Reads a file as text.
+pub fn read_text(file: &Path) -> Result<String, FileError> {
+    std::fs::read_to_string(file).map_err(|source| FileError::Io {
+        file: file.to_path_buf(),
+        action: "cannot read",
+        source,
+    })
+}
+
+/// Parses JSON text into `T`, naming the path of the field that fails.
+pub fn parse_json<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, FileError> {
+    let mut deserializer = serde_json::Deserializer::from_str(text);
+    let value: T = serde_path_to_error::deserialize(&mut deserializer).map_err(|e| {
+        let field = e.path().to_string();
+        FileError::Parse {
+            file: file.to_path_buf(),
+            field,
+            message: e.into_inner().to_string(),
+        }
+    })?;
+    deserializer.end().map_err(|e| FileError::Parse {
+        file: file.to_path_buf(),
+        field: ".".into(),
+        message: e.to_string(),
+    })?;
+    Ok(value)
+}
+
+/// Writes `value` as pretty JSON.
+pub fn write_json<T: Serialize>(file: &Path, value: &T) -> Result<(), FileError> {
+    let text = serde_json::to_string_pretty(value).expect("serialising plain data cannot fail");
+    std::fs::write(file, text + "\n").map_err(|source| FileError::Io {
+        file: file.to_path_buf(),
+        action: "cannot write",
+        source,
+    })
+}
+
+/// Robot parameters as written in files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotJson {
+    /// Mass (kg).
+    pub mass: f64,
+    /// Body-frame inertia, rows (kg m²).
+    pub inertia: [[f64; 3]; 3],
+    /// Body-frame momentum offset `L̂` (kg m²/s).
+    #[serde(default)]
+    pub momentum_offset: [f64; 3],
+    /// Gravity's magnitude (m/s²).
+    #[serde(default = "default_gravity")]
+    pub gravity: f64,
+}
+
+fn default_gravity() -> f64 {
+    9.81
+}
+
+impl RobotJson {
+    /// The robot (validated by the model when it is built).
+    pub fn to_robot(&self) -> Robot {
+        Robot {
+            mass: self.mass,
+            inertia: Matrix3::from_fn(|i, j| self.inertia[i][j]),
+            momentum_offset: Vector3::from(self.momentum_offset),
+            gravity: self.gravity,
+        }
+    }
+    /// The file form of `robot`.
+    pub fn from_robot(robot: &Robot) -> Self {
+        Self {
+            mass: robot.mass,
+            inertia: std::array::from_fn(|i| std::array::from_fn(|j| robot.inertia[(i, j)])),
+            momentum_offset: robot.momentum_offset.into(),
+            gravity: robot.gravity,
+        }
+    }
+}
+
+/// Model parameters as written in files.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelJson {
+    /// `ε` of `λ̄² = Σ λ_l² + ε²`.
+    pub epsilon: f64,
+    /// Base-rotation sub-steps per interval.
+    pub rotation_substeps: usize,
+}
+
+impl Default for ModelJson {
+    fn default() -> Self {
+        let p = ModelParams::default();
+        Self {
+            epsilon: p.epsilon,
+            rotation_substeps: p.rotation_substeps,
+        }
+    }
+}
+
+/// A contact surface as written in files.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceJson {
+    /// A point of the plane (m).
+    pub origin: [f64; 3],
+    /// Unit normal.
+    pub normal: [f64; 3],
+}
+
+/// An end's limits as written in files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndJson {
+    /// Name.
+    pub name: String,
+    /// Kinematic box lower corner (base frame, m).
+    pub box_min: [f64; 3],
+    /// Kinematic box upper corner (m).
+    pub box_max: [f64; 3],
+    /// Sole CoP range fore/aft `[min, max]` (m).
+    pub cop_x: [f64; 2],
+    /// Sole CoP range lateral `[min, max]` (m).
+    pub cop_y: [f64; 2],
+}
+
+impl EndJson {
+    /// In-memory form.
+    pub fn to_limits(&self) -> EndLimits {
+        EndLimits {
+            name: self.name.clone(),
+            box_min: self.box_min.into(),
+            box_max: self.box_max.into(),
+            cop_x: self.cop_x,
+            cop_y: self.cop_y,
+        }
+    }
+    /// File form.
+    pub fn from_limits(e: &EndLimits) -> Self {
+        Self {
+            name: e.name.clone(),
+            box_min: e.box_min.into(),
+            box_max: e.box_max.into(),
+            cop_x: e.cop_x,
+            cop_y: e.cop_y,
+        }
+    }
+}
+
+/// Limits as written in files.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsJson {
+    /// `[τ_min, τ_max]` (s).
+    pub duration: [f64; 2],
+    /// `λ_max` (1/s).
+    pub stiffness_max: f64,
+    /// `μ`.
+    pub friction: f64,
+    /// `μ_z` (m).
+    pub torsion: f64,
+    /// `ς` (N).
+    pub friction_smoothing: f64,
+}
+
+impl From<LimitsJson> for Limits {
+    fn from(l: LimitsJson) -> Self {
+        Limits {
+            duration: l.duration,
+            stiffness_max: l.stiffness_max,
+            friction: l.friction,
+            torsion: l.torsion,
+            friction_smoothing: l.friction_smoothing,
+        }
+    }
+}
+
+impl From<Limits> for LimitsJson {
+    fn from(l: Limits) -> Self {
+        LimitsJson {
+            duration: l.duration,
+            stiffness_max: l.stiffness_max,
+            friction: l.friction,
+            torsion: l.torsion,
+            friction_smoothing: l.friction_smoothing,
+        }
+    }
+}
+
+/// Barrier parameters as written in files. Version 2 has `mode`,
+/// `weight`, `final_weight` and `threshold`; version 1 had `weight` and
+/// `threshold` (a fixed barrier) and optionally `saturation`, which this
+/// program no longer implements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BarrierJson {
+    /// `interior-point` (the default) or `fixed` (version 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<String>,
+    /// `w_b`: the first stage's weight, or the fixed weight.
+    pub weight: f64,
+    /// The last stage's weight (version 2, interior point; default 1e-8).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_weight: Option<f64>,
+    /// `δ` at `weight`.
+    pub threshold: f64,
+    /// Version 1's bounded barrier, no longer implemented: rejected.
+    #[serde(default, skip_serializing)]
+    pub saturation: Option<f64>,
+}
+
+impl BarrierJson {
+    /// The file form of version 2.
+    pub fn from_params(b: &BarrierParams) -> Self {
+        Self {
+            mode: Some(barrier_mode_name(b.mode).into()),
+            weight: b.weight,
+            final_weight: Some(b.final_weight),
+            threshold: b.threshold,
+            saturation: None,
+        }
+    }
+
+    /// The in-memory parameters of a file of `version` (values are checked
+    /// by [`sbcd_ocp::SbcdProblem::new`]).
+    pub fn to_params(&self, version: FormatVersion) -> Result<BarrierParams, OcpError> {
+        let unsupported = |field: &str, value: String, reason: &str| OcpError {
+            field: format!("barrier.{field}"),
+            value,
+            reason: reason.into(),
+        };
+        if let Some(saturation) = self.saturation {
+            return Err(unsupported(
+                "saturation",
+                saturation.to_string(),
+                "the bounded barrier of format version 1 is no longer supported: remove the field",
+            ));
+        }
+        match version {
+            FormatVersion::V1 => {
+                if let Some(mode) = &self.mode {
+                    return Err(unsupported(
+                        "mode",
+                        format!("{mode:?}"),
+                        "is a field of format version 2 (version 1 has a fixed barrier)",
+                    ));
+                }
+                if let Some(w) = self.final_weight {
+                    return Err(unsupported(
+                        "final_weight",
+                        w.to_string(),
+                        "is a field of format version 2 (version 1 has a fixed barrier)",
+                    ));
+                }
+                Ok(BarrierParams::fixed(self.weight, self.threshold))
+            }
+            FormatVersion::V2 => {
+                let mode = match self.mode.as_deref() {
+                    None | Some("interior-point") => BarrierMode::InteriorPoint,
+                    Some("fixed") => BarrierMode::Fixed,
+                    Some(other) => {
+                        return Err(unsupported(
+                            "mode",
+                            format!("{other:?}"),
+                            "expected \"interior-point\" or \"fixed\"",
+                        ));
+                    }
+                };
+                let final_weight = match mode {
+                    BarrierMode::Fixed => self.final_weight.unwrap_or(self.weight),
+                    _ => self
+                        .final_weight
+                        .unwrap_or(BarrierParams::default().final_weight),
+                };
+                Ok(BarrierParams {
+                    mode,
+                    weight: self.weight,
+                    final_weight,
+                    threshold: self.threshold,
+                })
+            }
+        }
+    }
+}
+
+/// The file name of a barrier mode.
+pub fn barrier_mode_name(mode: BarrierMode) -> &'static str {
+    match mode {
+        BarrierMode::Fixed => "fixed",
+        _ => "interior-point",
+    }
+}
+
+/// Version 1's weights multiplied the error: the same problem has each
+/// weight squared in version 2.
+pub fn square_weights(w: &mut Weights) {
+    for v in w
+        .state
+        .iter_mut()
+        .chain(w.input.iter_mut())
+        .chain(w.terminal_state.iter_mut())
+    {
+        *v *= *v;
+    }
+}
+
+/// One end of a state (`R` is `[f64; 4]` for points, `[f64; 3]` for weights).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndStateJson<R> {
+    /// Position (m).
+    pub position: [f64; 3],
+    /// Orientation `[w, x, y, z]` (or a tangent 3-vector for weights).
+    pub orientation: R,
+}
+
+/// A state as written in files (`R = [f64; 4]`) or its weights (`R = [f64; 3]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateJson<R> {
+    /// CoM position (m).
+    pub com: [f64; 3],
+    /// Base orientation `[w, x, y, z]` (or a tangent 3-vector for weights).
+    pub base: R,
+    /// CoM velocity (m/s).
+    pub com_velocity: [f64; 3],
+    /// Angular momentum about the CoM (kg m²/s).
+    pub angular_momentum: [f64; 3],
+    /// Time (s).
+    pub time: f64,
+    /// Per end.
+    pub ends: Vec<EndStateJson<R>>,
+}
+
+/// A state point in files.
+pub type StatePointJson = StateJson<[f64; 4]>;
+/// State weights in files (orientations as tangent 3-vectors).
+pub type StateWeightsJson = StateJson<[f64; 3]>;
+
+fn slice3(v: &[f64], at: usize) -> [f64; 3] {
+    [v[at], v[at + 1], v[at + 2]]
+}
+fn slice4(v: &[f64], at: usize) -> [f64; 4] {
+    [v[at], v[at + 1], v[at + 2], v[at + 3]]
+}
+
+impl StatePointJson {
+    /// File form of a flat state point.
+    pub fn from_flat(layout: &Layout, x: &[f64]) -> Self {
+        Self {
+            com: slice3(x, point::COM),
+            base: slice4(x, point::BASE),
+            com_velocity: slice3(x, point::COM_VELOCITY),
+            angular_momentum: slice3(x, point::ANGULAR_MOMENTUM),
+            time: x[point::TIME],
+            ends: (0..layout.n_ends)
+                .map(|l| EndStateJson {
+                    position: slice3(x, layout.point_end(l) + point::END_POSITION),
+                    orientation: slice4(x, layout.point_end(l) + point::END_ORIENTATION),
+                })
+                .collect(),
+        }
+    }
+    /// The flat point; `field` names this state in errors.
+    pub fn to_flat(&self, layout: &Layout, field: &str) -> Result<DVector<f64>, OcpError> {
+        check_ends(field, self.ends.len(), layout)?;
+        let mut x = DVector::zeros(layout.nx());
+        let xs = x.as_mut_slice();
+        xs[point::COM..point::COM + 3].copy_from_slice(&self.com);
+        xs[point::BASE..point::BASE + 4].copy_from_slice(&self.base);
+        xs[point::COM_VELOCITY..point::COM_VELOCITY + 3].copy_from_slice(&self.com_velocity);
+        xs[point::ANGULAR_MOMENTUM..point::ANGULAR_MOMENTUM + 3]
+            .copy_from_slice(&self.angular_momentum);
+        xs[point::TIME] = self.time;
+        for (l, e) in self.ends.iter().enumerate() {
+            let at = layout.point_end(l);
+            xs[at + point::END_POSITION..at + point::END_POSITION + 3].copy_from_slice(&e.position);
+            xs[at + point::END_ORIENTATION..at + point::END_ORIENTATION + 4]
+                .copy_from_slice(&e.orientation);
+        }
+        Ok(x)
+    }
+}
+
+impl StateWeightsJson {
+    /// File form of flat tangent weights.
+    pub fn from_flat(layout: &Layout, w: &[f64]) -> Self {
+        Self {
+            com: slice3(w, tangent::COM),
+            base: slice3(w, tangent::BASE),
+            com_velocity: slice3(w, tangent::COM_VELOCITY),
+            angular_momentum: slice3(w, tangent::ANGULAR_MOMENTUM),
+            time: w[tangent::TIME],
+            ends: (0..layout.n_ends)
+                .map(|l| EndStateJson {
+                    position: slice3(w, layout.tangent_end(l) + tangent::END_POSITION),
+                    orientation: slice3(w, layout.tangent_end(l) + tangent::END_ORIENTATION),
+                })
+                .collect(),
+        }
+    }
+    /// Flat tangent weights; `field` names them in errors.
+    pub fn to_flat(&self, layout: &Layout, field: &str) -> Result<DVector<f64>, OcpError> {
+        check_ends(field, self.ends.len(), layout)?;
+        let mut w = DVector::zeros(layout.ndx());
+        let ws = w.as_mut_slice();
+        ws[tangent::COM..tangent::COM + 3].copy_from_slice(&self.com);
+        ws[tangent::BASE..tangent::BASE + 3].copy_from_slice(&self.base);
+        ws[tangent::COM_VELOCITY..tangent::COM_VELOCITY + 3].copy_from_slice(&self.com_velocity);
+        ws[tangent::ANGULAR_MOMENTUM..tangent::ANGULAR_MOMENTUM + 3]
+            .copy_from_slice(&self.angular_momentum);
+        ws[tangent::TIME] = self.time;
+        for (l, e) in self.ends.iter().enumerate() {
+            let at = layout.tangent_end(l);
+            ws[at + tangent::END_POSITION..at + tangent::END_POSITION + 3]
+                .copy_from_slice(&e.position);
+            ws[at + tangent::END_ORIENTATION..at + tangent::END_ORIENTATION + 3]
+                .copy_from_slice(&e.orientation);
+        }
+        Ok(w)
+    }
+}
+
+fn check_ends(field: &str, got: usize, layout: &Layout) -> Result<(), OcpError> {
+    if got != layout.n_ends {
+        return Err(OcpError {
+            field: format!("{field}.ends"),
+            value: got.to_string(),
+            reason: format!("must have one entry per end ({})", layout.n_ends),
+        });
+    }
+    Ok(())
+}
+
+/// One end of an input in files.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndInputJson {
+    /// Linear velocity (m/s).
+    pub velocity: [f64; 3],
+    /// Angular velocity, world frame (rad/s).
+    pub angular_velocity: [f64; 3],
+    /// Stiffness `λ` (1/s).
+    pub stiffness: f64,
+    /// CMP offset `r` (m).
+    pub cmp_offset: [f64; 3],
+    /// Scaled moment `η̂` (m).
+    pub moment: [f64; 3],
+}
+
+/// An input (or its weights) in files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputJson {
+    /// Phase duration `τ` (s).
+    pub duration: f64,
+    /// Per end.
+    pub ends: Vec<EndInputJson>,
+}
+
+impl InputJson {
+    /// File form of a flat input.
+    pub fn from_flat(layout: &Layout, u: &[f64]) -> Self {
+        Self {
+            duration: u[input::DURATION],
+            ends: (0..layout.n_ends)
+                .map(|l| {
+                    let at = layout.input_end(l);
+                    EndInputJson {
+                        velocity: slice3(u, at + input::VELOCITY),
+                        angular_velocity: slice3(u, at + input::ANGULAR_VELOCITY),
+                        stiffness: u[at + input::STIFFNESS],
+                        cmp_offset: slice3(u, at + input::CMP_OFFSET),
+                        moment: slice3(u, at + input::MOMENT),
+                    }
+                })
+                .collect(),
+        }
+    }
+    /// The flat input; `field` names it in errors.
+    pub fn to_flat(&self, layout: &Layout, field: &str) -> Result<DVector<f64>, OcpError> {
+        check_ends(field, self.ends.len(), layout)?;
+        let mut u = DVector::zeros(layout.nu());
+        let us = u.as_mut_slice();
+        us[input::DURATION] = self.duration;
+        for (l, e) in self.ends.iter().enumerate() {
+            let at = layout.input_end(l);
+            us[at + input::VELOCITY..at + input::VELOCITY + 3].copy_from_slice(&e.velocity);
+            us[at + input::ANGULAR_VELOCITY..at + input::ANGULAR_VELOCITY + 3]
+                .copy_from_slice(&e.angular_velocity);
+            us[at + input::STIFFNESS] = e.stiffness;
+            us[at + input::CMP_OFFSET..at + input::CMP_OFFSET + 3].copy_from_slice(&e.cmp_offset);
+            us[at + input::MOMENT..at + input::MOMENT + 3].copy_from_slice(&e.moment);
+        }
+        Ok(u)
+    }
+}
+
+/// Reference trajectories in a problem file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceJson {
+    /// `N + 1` states.
+    pub states: Vec<StatePointJson>,
+    /// `N` inputs.
+    pub inputs: Vec<InputJson>,
+}
+
+/// Weights in a problem or task file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightsJson {
+    /// Running state weights.
+    pub state: StateWeightsJson,
+    /// Input weights.
+    pub input: InputJson,
+    /// Terminal state weights.
+    pub terminal_state: StateWeightsJson,
+}
+
+impl WeightsJson {
+    /// Flat weights.
+    pub fn to_weights(&self, layout: &Layout) -> Result<Weights, OcpError> {
+        Ok(Weights {
+            state: self.state.to_flat(layout, "weights.state")?,
+            input: self.input.to_flat(layout, "weights.input")?,
+            terminal_state: self
+                .terminal_state
+                .to_flat(layout, "weights.terminal_state")?,
+        })
+    }
+    /// File form.
+    pub fn from_weights(layout: &Layout, w: &Weights) -> Self {
+        Self {
+            state: StateWeightsJson::from_flat(layout, w.state.as_slice()),
+            input: InputJson::from_flat(layout, w.input.as_slice()),
+            terminal_state: StateWeightsJson::from_flat(layout, w.terminal_state.as_slice()),
+        }
+    }
+}
+
+/// The problem file (SPEC section 8): a fully instantiated OCP that any
+/// solver can be run on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProblemFile {
+    /// Always [`PROBLEM_FORMAT`].
+    pub format: String,
+    /// Robot.
+    pub robot: RobotJson,
+    /// Model parameters.
+    pub model: ModelJson,
+    /// Contact surfaces.
+    pub surfaces: Vec<SurfaceJson>,
+    /// Ends.
+    pub ends: Vec<EndJson>,
+    /// Limits.
+    pub limits: LimitsJson,
+    /// Barrier.
+    pub barrier: BarrierJson,
+    /// `w_c`.
+    pub complementarity_weight: f64,
+    /// Surface index or null, per interval and end.
+    pub contacts: Vec<Vec<Option<usize>>>,
+    /// `x_0`.
+    pub initial_state: StatePointJson,
+    /// References.
+    pub reference: ReferenceJson,
+    /// Weights.
+    pub weights: WeightsJson,
+}
+
+impl ProblemFile {
+    /// The file form of a definition.
+    pub fn from_definition(d: &OcpDefinition) -> Self {
+        let layout = Layout::new(d.ends.len());
+        Self {
+            format: PROBLEM_FORMAT.into(),
+            robot: RobotJson::from_robot(&d.robot),
+            model: ModelJson {
+                epsilon: d.params.epsilon,
+                rotation_substeps: d.params.rotation_substeps,
+            },
+            surfaces: d
+                .surfaces
+                .iter()
+                .map(|s| SurfaceJson {
+                    origin: s.origin.into(),
+                    normal: s.normal.into(),
+                })
+                .collect(),
+            ends: d.ends.iter().map(EndJson::from_limits).collect(),
+            limits: d.limits.into(),
+            barrier: BarrierJson::from_params(&d.barrier),
+            complementarity_weight: d.complementarity_weight,
+            contacts: d.contacts.rows.clone(),
+            initial_state: StatePointJson::from_flat(&layout, d.initial_state.as_slice()),
+            reference: ReferenceJson {
+                states: d
+                    .reference_states
+                    .iter()
+                    .map(|x| StatePointJson::from_flat(&layout, x.as_slice()))
+                    .collect(),
+                inputs: d
+                    .reference_inputs
+                    .iter()
+                    .map(|u| InputJson::from_flat(&layout, u.as_slice()))
+                    .collect(),
+            },
+            weights: WeightsJson::from_weights(&layout, &d.weights),
+        }
+    }
+
+    /// The format version of this file.
+    pub fn version(&self) -> Result<FormatVersion, OcpError> {
+        match self.format.as_str() {
+            PROBLEM_FORMAT => Ok(FormatVersion::V2),
+            PROBLEM_FORMAT_V1 => Ok(FormatVersion::V1),
+            other => Err(OcpError {
+                field: "format".into(),
+                value: format!("{other:?}"),
+                reason: format!("expected {PROBLEM_FORMAT:?} (or {PROBLEM_FORMAT_V1:?})"),
+            }),
+        }
+    }
+
+    /// The in-memory definition (sizes checked here; values by
+    /// [`sbcd_ocp::SbcdProblem::new`]). A version-1 file becomes the
+    /// problem it defined: weights squared, fixed barrier.
+    pub fn to_definition(&self) -> Result<OcpDefinition, OcpError> {
+        let version = self.version()?;
+        let layout = Layout::new(self.ends.len());
+        let mut weights = self.weights.to_weights(&layout)?;
+        if version == FormatVersion::V1 {
+            square_weights(&mut weights);
+        }
+        Ok(OcpDefinition {
+            robot: self.robot.to_robot(),
+            params: ModelParams {
+                epsilon: self.model.epsilon,
+                rotation_substeps: self.model.rotation_substeps,
+            },
+            surfaces: self
+                .surfaces
+                .iter()
+                .map(|s| Surface {
+                    origin: s.origin.into(),
+                    normal: s.normal.into(),
+                })
+                .collect(),
+            ends: self.ends.iter().map(EndJson::to_limits).collect(),
+            limits: self.limits.into(),
+            barrier: self.barrier.to_params(version)?,
+            complementarity_weight: self.complementarity_weight,
+            contacts: ContactSequence {
+                rows: self.contacts.clone(),
+            },
+            initial_state: self.initial_state.to_flat(&layout, "initial_state")?,
+            reference_states: self
+                .reference
+                .states
+                .iter()
+                .enumerate()
+                .map(|(k, x)| x.to_flat(&layout, &format!("reference.states[{k}]")))
+                .collect::<Result<_, _>>()?,
+            reference_inputs: self
+                .reference
+                .inputs
+                .iter()
+                .enumerate()
+                .map(|(k, u)| u.to_flat(&layout, &format!("reference.inputs[{k}]")))
+                .collect::<Result<_, _>>()?,
+            weights,
+        })
+    }
+}
+
+/// The cost of a solution and its parts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CostJson {
+    /// `J`: task + complementarity, plus limit in the fixed barrier mode.
+    pub total: f64,
+    /// Σ task-tracking terms.
+    pub task: f64,
+    /// Σ barrier terms as the solve ended (for information in the interior-point mode).
+    pub limit: f64,
+    /// Σ complementarity terms.
+    pub complementarity: f64,
+}
+
+/// One end's wrench in a solution (world frame, at the interval's start).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WrenchJson {
+    /// Force `f_l` (N).
+    pub force: [f64; 3],
+    /// Moment `η_l` (N m).
+    pub moment: [f64; 3],
+}
+
+/// The solution file (SPEC section 8).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolutionFile {
+    /// Always [`SOLUTION_FORMAT`].
+    pub format: String,
+    /// Solver status, e.g. `converged`.
+    pub status: String,
+    /// Iterations taken.
+    pub iterations: usize,
+    /// Wall-clock solve time (s).
+    pub solve_time_s: f64,
+    /// `J` and its parts.
+    pub cost: CostJson,
+    /// `N + 1` states.
+    pub states: Vec<StatePointJson>,
+    /// `N` inputs.
+    pub inputs: Vec<InputJson>,
+    /// Per interval, per end.
+    pub wrenches: Vec<Vec<WrenchJson>>,
+}
+
+impl SolutionFile {
+    /// The flat states and inputs of this solution for `layout` (either
+    /// format version: states and inputs mean the same in both).
+    pub fn to_flat(&self, layout: &Layout) -> Result<Trajectory, OcpError> {
+        if self.format != SOLUTION_FORMAT && self.format != SOLUTION_FORMAT_V1 {
+            return Err(OcpError {
+                field: "format".into(),
+                value: format!("{:?}", self.format),
+                reason: format!("expected {SOLUTION_FORMAT:?} (or {SOLUTION_FORMAT_V1:?})"),
+            });
+        }
+        let states = self
+            .states
+            .iter()
+            .enumerate()
+            .map(|(k, x)| x.to_flat(layout, &format!("states[{k}]")))
+            .collect::<Result<_, _>>()?;
+        let inputs = self
+            .inputs
+            .iter()
+            .enumerate()
+            .map(|(k, u)| u.to_flat(layout, &format!("inputs[{k}]")))
+            .collect::<Result<_, _>>()?;
+        Ok((states, inputs))
+    }
+}

@@ -1,0 +1,15 @@
+//! The project's file formats, read strictly (unknown fields are rejected)
+//! with errors that name the file, the path of the field and the value:
+//!
+//! - [`task`]: a robot file (`sbcd-robot/1`) and a task (`sbcd-task/2`): the
+//!   robot, the problem's parameters and a reference generator, turned into
+//!   an instantiated problem;
+//! - [`files`]: the instantiated problem (`sbcd-problem/2`) that any other
+//!   solver can be run on, and a solution (`sbcd-solution/2`).
+//!
+//! Version-1 task and problem files are still read: their weights
+//! multiplied the error, `½ ‖W e‖²`, so each is squared on reading, and
+//! their barrier is the fixed mode.
+
+pub mod files;
+pub mod task;

@@ -1,0 +1,114 @@
+//! Guards: a version-1 file is read as the problem it defined (weights
+//! squared, fixed barrier), the same problem as its version-2 twin; and the
+//! fixed mode reproduces version 1's plan of the seed walk (J and the
+//! iteration count of the build that wrote version 1).
+
+use std::path::{Path, PathBuf};
+
+use sbcd_io::files::{ProblemFile, parse_json};
+use sbcd_io::task::{RobotFile, Task};
+use sbcd_ocp::{OcpDefinition, SbcdProblem};
+use sbcd_solver::{BarrierMode, NoObserver, Settings, Solver, Status};
+
+/// The seed walk as version 1 wrote it (`data/tasks/walk.json` before version 2).
+fn walk_v1() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/walk-v1.json")
+}
+
+fn definition_of(task: &Task) -> OcpDefinition {
+    task.instantiate(&RobotFile::seed_biped()).unwrap()
+}
+
+fn assert_same_problem(a: &OcpDefinition, b: &OcpDefinition) {
+    assert_eq!(a.weights, b.weights);
+    assert_eq!(a.barrier, b.barrier);
+    assert_eq!(a.reference_states, b.reference_states);
+    assert_eq!(a.reference_inputs, b.reference_inputs);
+    assert_eq!(a.contacts, b.contacts);
+    assert_eq!(a.initial_state, b.initial_state);
+    assert_eq!(
+        a.complementarity_weight.to_bits(),
+        b.complementarity_weight.to_bits()
+    );
+}
+
+#[test]
+fn a_version_1_task_is_its_version_2_twin() {
+    let (v1, _) = Task::load(&walk_v1()).unwrap();
+    let mut twin = serde_json::to_value(&v1).unwrap();
+    twin["format"] = "sbcd-task/2".into();
+    twin["barrier"] = serde_json::json!({"mode": "fixed", "weight": 1.0, "threshold": 1e-4});
+    for group in ["state", "terminal_state", "input"] {
+        square_all(&mut twin["weights"][group]);
+    }
+    let twin: Task = serde_json::from_value(twin).unwrap();
+    let (a, b) = (definition_of(&v1), definition_of(&twin));
+    assert_same_problem(&a, &b);
+    assert_eq!(a.barrier.mode, BarrierMode::Fixed);
+    // 500 in version 1 is 250 000 in version 2.
+    assert_eq!(a.weights.state[1].to_bits(), 250_000.0_f64.to_bits());
+}
+
+#[test]
+fn a_version_1_problem_file_is_its_version_2_twin() {
+    let (v1, _) = Task::load(&walk_v1()).unwrap();
+    let definition = definition_of(&v1);
+    let v2 = serde_json::to_value(ProblemFile::from_definition(&definition)).unwrap();
+    assert_eq!(v2["format"], "sbcd-problem/2");
+    let mut old = v2.clone();
+    old["format"] = "sbcd-problem/1".into();
+    old["barrier"] = serde_json::json!({"weight": 1.0, "threshold": 1e-4});
+    for group in ["state", "terminal_state", "input"] {
+        sqrt_all(&mut old["weights"][group]);
+    }
+    let read = |v: &serde_json::Value| {
+        parse_json::<ProblemFile>(Path::new("memory.json"), &v.to_string())
+            .unwrap()
+            .to_definition()
+            .unwrap()
+    };
+    assert_same_problem(&read(&old), &read(&v2));
+    assert_same_problem(&read(&v2), &definition);
+}
+
+#[test]
+fn the_fixed_mode_reproduces_the_version_1_walk() {
+    let (task, robot) = Task::load(&walk_v1()).unwrap();
+    let problem = SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap();
+    let (states, inputs) = problem.reference_guess();
+    // Version 1's build ran three second-order corrections per rejected trial.
+    let settings = Settings {
+        second_order_corrections: 3,
+        ..problem.solver_settings()
+    };
+    let mut solver = Solver::new(&problem, settings).unwrap();
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    assert_eq!(report.status, Status::Converged);
+    // Version 1's build: 228 iterations, J = −297.24483776111697.
+    assert_eq!(report.iterations, 228);
+    let j = -297.244_837_761_116_97;
+    assert!(
+        (report.cost - j).abs() < 1e-9 * j.abs(),
+        "J = {}",
+        report.cost
+    );
+}
+
+fn square_all(v: &mut serde_json::Value) {
+    map_numbers(v, &|x| x * x);
+}
+
+fn sqrt_all(v: &mut serde_json::Value) {
+    map_numbers(v, &f64::sqrt);
+}
+
+fn map_numbers(v: &mut serde_json::Value, f: &dyn Fn(f64) -> f64) {
+    match v {
+        serde_json::Value::Number(n) => *v = f(n.as_f64().unwrap()).into(),
+        serde_json::Value::Array(a) => a.iter_mut().for_each(|x| map_numbers(x, f)),
+        serde_json::Value::Object(o) => o.values_mut().for_each(|x| map_numbers(x, f)),
+        _ => {}
+    }
+}

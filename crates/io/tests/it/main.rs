@@ -1,0 +1,5 @@
+//! Integration tests of the file formats: one binary, one module per behaviour.
+
+mod bad_problem_files;
+mod barrier_modes;
+mod task_files;

@@ -1,0 +1,319 @@
+//! Finite-difference checks of the OCP's hand-derived derivatives: the cost
+//! gradients and Gauss-Newton Hessians, and the constraint Jacobians.
+//!
+//! Each sample builds a one-interval problem with a random surface (any
+//! normal), random contacts per end, random references and weights, and
+//! evaluates it at a point of [`TransitionSampler`] (flight, one and two
+//! ends loaded, any orientations). Gradients and constraint Jacobians are
+//! compared with [`fd_jacobian`] of the values, perturbing states on the
+//! manifold. The Gauss-Newton Hessian is exact where every residual is
+//! linear in the perturbation; the orientation residuals `Log(q q_ref⁻¹)`
+//! are linear to second order at `q = q_ref`, so Hessians are compared with
+//! the finite-difference Jacobian of the analytic gradient at a point whose
+//! orientations equal the reference's.
+//!
+//! The orientation error `Log(q q_ref⁻¹)` flips sign where the rotation
+//! between `q` and `q_ref` passes π, so the tracking cost has a ridge there
+//! (its gradient jumps; the value is continuous). The check's domain keeps
+//! every orientation error at most [`MAX_ORIENTATION_ERROR`] from the
+//! reference: references are redrawn until they are.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use sbcd_solver::{KnotDerivatives, Problem};
+
+use crate::{
+    BarrierParams, ContactSequence, EndLimits, Limits, OcpDefinition, SbcdProblem, Surface, Weights,
+};
+use sbcd_model::check::{DEFAULT_STEP, DerivativeReport, TransitionSampler, fd_jacobian};
+use sbcd_model::layout::{Layout, point};
+
+/// Largest rotation angle between a sampled orientation and its reference
+/// (rad): the cost is not differentiable at π (see the module docs).
+pub const MAX_ORIENTATION_ERROR: f64 = std::f64::consts::PI - 0.01;
+
+/// Whether every orientation of `x` is within [`MAX_ORIENTATION_ERROR`] of `reference`'s.
+fn orientations_near(layout: &Layout, x: &[f64], reference: &[f64]) -> bool {
+    let angle = |at: usize| {
+        let q = sbcd_model::layout::read_quat(x, at);
+        let r = sbcd_model::layout::read_quat(reference, at);
+        sbcd_model::so3::log(&(q * r.inverse())).norm()
+    };
+    std::iter::once(point::BASE)
+        .chain((0..layout.n_ends).map(|l| layout.point_end(l) + point::END_ORIENTATION))
+        .all(|at| angle(at) <= MAX_ORIENTATION_ERROR)
+}
+
+fn random_problem(
+    rng: &mut StdRng,
+    sampler: &mut TransitionSampler,
+    layout: &Layout,
+) -> (SbcdProblem, DVector<f64>, DVector<f64>) {
+    let at = sampler.next_sample();
+    let mut draw_reference = || loop {
+        let r = sampler.next_sample();
+        if orientations_near(layout, &at.x, &r.x) {
+            return r;
+        }
+    };
+    let reference = draw_reference();
+    let terminal = draw_reference();
+    let normal = Vector3::new(
+        rng.random_range(-0.5..0.5),
+        rng.random_range(-0.5..0.5),
+        1.0,
+    )
+    .normalize();
+    let surface = Surface {
+        origin: Vector3::new(
+            rng.random_range(-0.2..0.2),
+            rng.random_range(-0.2..0.2),
+            rng.random_range(-0.2..0.2),
+        ),
+        normal,
+    };
+    let contacts = ContactSequence {
+        rows: vec![
+            (0..layout.n_ends)
+                .map(|_| rng.random_bool(0.6).then_some(0))
+                .collect(),
+        ],
+    };
+    let ends = (0..layout.n_ends)
+        .map(|l| EndLimits {
+            name: format!("end{l}"),
+            box_min: Vector3::new(-0.4, -0.35, -0.9),
+            box_max: Vector3::new(0.4, 0.35, -0.5),
+            cop_x: [-0.1, 0.1],
+            cop_y: [-0.05, 0.05],
+        })
+        .collect();
+    let mut random_weights = |n: usize| DVector::from_fn(n, |_, _| rng.random_range(0.1..10.0));
+    let weights = Weights {
+        state: random_weights(layout.ndx()),
+        input: random_weights(layout.nu()),
+        terminal_state: random_weights(layout.ndx()),
+    };
+    let definition = OcpDefinition {
+        robot: at.robot,
+        params: at.params,
+        surfaces: vec![surface],
+        ends,
+        limits: Limits {
+            duration: [0.4, 10.0],
+            stiffness_max: 50.0,
+            friction: rng.random_range(0.3..1.0),
+            torsion: 0.6,
+            friction_smoothing: 1e-3,
+        },
+        barrier: BarrierParams::fixed(1.0, 1e-4),
+        complementarity_weight: rng.random_range(1.0..30.0),
+        contacts,
+        initial_state: DVector::from_column_slice(&at.x),
+        reference_states: vec![
+            DVector::from_column_slice(&reference.x),
+            DVector::from_column_slice(&terminal.x),
+        ],
+        reference_inputs: vec![DVector::from_column_slice(&reference.u)],
+        weights,
+    };
+    let problem = SbcdProblem::new(definition).expect("sampled problems are valid");
+    (
+        problem,
+        DVector::from_column_slice(&at.x),
+        DVector::from_column_slice(&at.u),
+    )
+}
+
+/// Copies the orientations of `from` into `x` (so orientation errors vanish).
+fn copy_orientations(layout: &Layout, from: &DVector<f64>, x: &mut DVector<f64>) {
+    let mut copy = |at: usize| {
+        for i in 0..4 {
+            x[at + i] = from[at + i];
+        }
+    };
+    copy(point::BASE);
+    for l in 0..layout.n_ends {
+        copy(layout.point_end(l) + point::END_ORIENTATION);
+    }
+}
+
+/// Base finite-difference step of the friction rows.
+const FRICTION_STEP: f64 = 1e-5;
+
+/// Named runs of constraint rows: `(name, first row, count)`.
+pub fn constraint_fields(n_ends: usize) -> Vec<(String, usize, usize)> {
+    use crate::constraint::{
+        BOX, DURATION_ROWS, FRICTION, MOMENT, ROWS_PER_END, STIFFNESS, end_row,
+    };
+    let mut fields = vec![("duration".to_string(), 0, DURATION_ROWS)];
+    for l in 0..n_ends {
+        let at = end_row(l);
+        fields.push((format!("ends[{l}].box"), at + BOX, STIFFNESS - BOX));
+        fields.push((
+            format!("ends[{l}].stiffness"),
+            at + STIFFNESS,
+            FRICTION - STIFFNESS,
+        ));
+        fields.push((
+            format!("ends[{l}].friction"),
+            at + FRICTION,
+            MOMENT - FRICTION,
+        ));
+        fields.push((
+            format!("ends[{l}].moment"),
+            at + MOMENT,
+            ROWS_PER_END - MOMENT,
+        ));
+    }
+    fields
+}
+
+/// Checks the OCP's derivatives at `samples` random points drawn from `seed`.
+pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
+    let layout = Layout::new(2);
+    let (nx, ndx, nu) = (layout.nx(), layout.ndx(), layout.nu());
+    let nc = crate::constraint::rows(layout.n_ends);
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x05bc_d0c9);
+    let mut sampler = TransitionSampler::new(seed.wrapping_add(17), layout.n_ends);
+    let mut report = DerivativeReport::default();
+    let tangent_fields = layout.tangent_fields();
+    let input_fields = layout.input_fields();
+    let value_field = vec![("value".to_string(), 0, 1)];
+    let row_fields = constraint_fields(layout.n_ends);
+    let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+    let mut d_terminal = KnotDerivatives::zeros(ndx, nu, 0);
+    let mut xp = DVector::zeros(nx);
+    let mut up = DVector::zeros(nu);
+    let mut g = DVector::zeros(nc);
+    for _ in 0..samples {
+        let (problem, x, u) = random_problem(&mut rng, &mut sampler, &layout);
+        let mut data = problem.create_knot_data(0);
+        let mut next = DVector::zeros(nx);
+        problem.step(0, &x, &u, &mut data, &mut next);
+        problem.linearize(0, &x, &u, &mut data, &mut d);
+
+        // Gradients.
+        let mut fd = DMatrix::zeros(1, ndx);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; ndx],
+            |delta, out| {
+                problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
+                out[0] = problem.cost(0, &xp, &u, &mut data);
+            },
+            &mut fd,
+        );
+        let analytic = DMatrix::from_row_slice(1, ndx, d.cost_x.as_slice());
+        report.record_blocks("cost_x", &analytic, &fd, &value_field, &tangent_fields);
+        let mut fd = DMatrix::zeros(1, nu);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; nu],
+            |delta, out| {
+                for i in 0..nu {
+                    up[i] = u[i] + delta[i];
+                }
+                out[0] = problem.cost(0, &x, &up, &mut data);
+            },
+            &mut fd,
+        );
+        let analytic = DMatrix::from_row_slice(1, nu, d.cost_u.as_slice());
+        report.record_blocks("cost_u", &analytic, &fd, &value_field, &input_fields);
+
+        // Constraint Jacobians, one group of rows at a time so that each
+        // group's step adapts to its own gain. The friction cone's apex is
+        // rounded over only ς = 1e-3 N: its step moves forces by far less.
+        for (name, first, count) in &row_fields {
+            let step = if name.ends_with("friction") {
+                FRICTION_STEP
+            } else {
+                DEFAULT_STEP
+            };
+            let rows = *first..first + count;
+            let group = vec![(name.clone(), 0, *count)];
+            let mut fd = DMatrix::zeros(*count, ndx);
+            fd_jacobian(
+                &vec![step; ndx],
+                |delta, out| {
+                    problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
+                    problem.constraints(0, &xp, &u, &mut data, &mut g);
+                    out.copy_from_slice(&g.as_slice()[rows.clone()]);
+                },
+                &mut fd,
+            );
+            let analytic = d.constraint_x.rows(*first, *count).into_owned();
+            report.record_blocks("constraint_x", &analytic, &fd, &group, &tangent_fields);
+            let mut fd = DMatrix::zeros(*count, nu);
+            fd_jacobian(
+                &vec![step; nu],
+                |delta, out| {
+                    for i in 0..nu {
+                        up[i] = u[i] + delta[i];
+                    }
+                    problem.constraints(0, &x, &up, &mut data, &mut g);
+                    out.copy_from_slice(&g.as_slice()[rows.clone()]);
+                },
+                &mut fd,
+            );
+            let analytic = d.constraint_u.rows(*first, *count).into_owned();
+            report.record_blocks("constraint_u", &analytic, &fd, &group, &input_fields);
+        }
+
+        // Gauss-Newton Hessians, where they are exact.
+        let mut x_aligned = x.clone();
+        copy_orientations(
+            &layout,
+            &problem.definition().reference_states[0],
+            &mut x_aligned,
+        );
+        problem.linearize(0, &x_aligned, &u, &mut data, &mut d);
+        let mut gradient = KnotDerivatives::zeros(ndx, nu, nc);
+        let mut fd = DMatrix::zeros(ndx, ndx);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; ndx],
+            |delta, out| {
+                problem.integrate(&x_aligned, &DVector::from_column_slice(delta), &mut xp);
+                problem.linearize(0, &xp, &u, &mut data, &mut gradient);
+                out.copy_from_slice(gradient.cost_x.as_slice());
+            },
+            &mut fd,
+        );
+        report.record_blocks("cost_xx", &d.cost_xx, &fd, &tangent_fields, &tangent_fields);
+        let mut fd = DMatrix::zeros(nu, nu);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; nu],
+            |delta, out| {
+                for i in 0..nu {
+                    up[i] = u[i] + delta[i];
+                }
+                problem.linearize(0, &x_aligned, &up, &mut data, &mut gradient);
+                out.copy_from_slice(gradient.cost_u.as_slice());
+            },
+            &mut fd,
+        );
+        report.record_blocks("cost_uu", &d.cost_uu, &fd, &input_fields, &input_fields);
+
+        // Terminal cost gradient.
+        let knot = problem.horizon();
+        problem.linearize(knot, &x, &u, &mut data, &mut d_terminal);
+        let mut fd = DMatrix::zeros(1, ndx);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; ndx],
+            |delta, out| {
+                problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
+                out[0] = problem.cost(knot, &xp, &u, &mut data);
+            },
+            &mut fd,
+        );
+        let analytic = DMatrix::from_row_slice(1, ndx, d_terminal.cost_x.as_slice());
+        report.record_blocks(
+            "terminal_cost_x",
+            &analytic,
+            &fd,
+            &value_field,
+            &tangent_fields,
+        );
+        report.samples += 1;
+    }
+    report
+}

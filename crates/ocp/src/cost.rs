@@ -1,0 +1,178 @@
+//! Task-tracking and complementarity costs with gradients and Gauss-Newton
+//! Hessians in tangent coordinates.
+//!
+//! The state error is `e = x ⊖ x^ref`. On a linear block `∂e/∂δx = I`; on an
+//! orientation block `e = Log(q ⊗ q_ref⁻¹)` and a left perturbation
+//! `q → Exp(δ) ⊗ q` moves it by `J_l⁻¹(e) δ` to first order, where `J_l` is
+//! the left Jacobian of SO(3). The weights are the diagonal of the
+//! quadratic form: the cost `½ Σ w_i e_i²` has gradient `Jᵀ (w ∘ e)` and
+//! Gauss-Newton Hessian `Jᵀ diag(w) J`.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+use crate::contact::{ContactSequence, Surface};
+use sbcd_model::layout::{Layout, input, point, read_quat, read_vec3, tangent};
+use sbcd_model::so3;
+
+/// Gradient and Gauss-Newton Hessian accumulators of one knot.
+pub struct CostDerivatives<'a> {
+    /// Gradient with respect to the state tangent (added to).
+    pub x: &'a mut DVector<f64>,
+    /// Gradient with respect to the input (added to).
+    pub u: &'a mut DVector<f64>,
+    /// Hessian block `∂²/∂x²` (added to).
+    pub xx: &'a mut DMatrix<f64>,
+    /// Hessian block `∂²/∂u²` (added to).
+    pub uu: &'a mut DMatrix<f64>,
+}
+
+/// The linear (vector-space) blocks of the state: (point offset, tangent
+/// offset, length) before the ends.
+const LINEAR_BLOCKS: [(usize, usize, usize); 4] = [
+    (point::COM, tangent::COM, 3),
+    (point::COM_VELOCITY, tangent::COM_VELOCITY, 3),
+    (point::ANGULAR_MOMENTUM, tangent::ANGULAR_MOMENTUM, 3),
+    (point::TIME, tangent::TIME, 1),
+];
+
+/// `½ (x ⊖ x_ref)ᵀ diag(w) (x ⊖ x_ref)`, adding its gradient and Gauss-Newton Hessian
+/// into `derivatives` when given.
+pub fn state_tracking(
+    layout: &Layout,
+    x: &[f64],
+    x_ref: &[f64],
+    w: &[f64],
+    mut derivatives: Option<(&mut DVector<f64>, &mut DMatrix<f64>)>,
+) -> f64 {
+    let mut value = 0.0;
+    let mut linear = |pt: usize, tg: usize, len: usize, value: &mut f64| {
+        for i in 0..len {
+            let e = x[pt + i] - x_ref[pt + i];
+            let wi = w[tg + i];
+            *value += 0.5 * wi * e * e;
+            if let Some((g, h)) = derivatives.as_mut() {
+                g[tg + i] += wi * e;
+                h[(tg + i, tg + i)] += wi;
+            }
+        }
+    };
+    for (pt, tg, len) in LINEAR_BLOCKS {
+        linear(pt, tg, len, &mut value);
+    }
+    for l in 0..layout.n_ends {
+        let pt = layout.point_end(l) + point::END_POSITION;
+        let tg = layout.tangent_end(l) + tangent::END_POSITION;
+        linear(pt, tg, 3, &mut value);
+    }
+    let mut rotations = |pt: usize, tg: usize, value: &mut f64| {
+        let q = read_quat(x, pt);
+        let q_ref = read_quat(x_ref, pt);
+        let e = so3::log(&(q * q_ref.inverse()));
+        let w3 = Vector3::new(w[tg], w[tg + 1], w[tg + 2]);
+        let weighted = w3.component_mul(&e);
+        *value += 0.5 * e.dot(&weighted);
+        if let Some((g, h)) = derivatives.as_mut() {
+            let jacobian = so3::left_jacobian_inverse(&e);
+            let grad = jacobian.transpose() * weighted;
+            let hess = jacobian.transpose() * Matrix3::from_diagonal(&w3) * jacobian;
+            for i in 0..3 {
+                g[tg + i] += grad[i];
+                for j in 0..3 {
+                    h[(tg + i, tg + j)] += hess[(i, j)];
+                }
+            }
+        }
+    };
+    rotations(point::BASE, tangent::BASE, &mut value);
+    for l in 0..layout.n_ends {
+        rotations(
+            layout.point_end(l) + point::END_ORIENTATION,
+            layout.tangent_end(l) + tangent::END_ORIENTATION,
+            &mut value,
+        );
+    }
+    value
+}
+
+/// `½ (u − u_ref)ᵀ diag(w) (u − u_ref)`, adding its gradient and Hessian when given.
+pub fn input_tracking(
+    u: &[f64],
+    u_ref: &[f64],
+    w: &[f64],
+    derivatives: Option<(&mut DVector<f64>, &mut DMatrix<f64>)>,
+) -> f64 {
+    let mut value = 0.0;
+    match derivatives {
+        Some((g, h)) => {
+            for i in 0..u.len() {
+                let e = u[i] - u_ref[i];
+                value += 0.5 * w[i] * e * e;
+                g[i] += w[i] * e;
+                h[(i, i)] += w[i];
+            }
+        }
+        None => {
+            for i in 0..u.len() {
+                let e = u[i] - u_ref[i];
+                value += 0.5 * w[i] * e * e;
+            }
+        }
+    }
+    value
+}
+
+/// The contact-complementarity cost of interval `interval` (SPEC section 4,
+/// no ½): an end on surface `i` is pulled onto its plane and held still; an
+/// end in the air has its stiffness driven to zero.
+pub fn complementarity(
+    layout: &Layout,
+    contacts: &ContactSequence,
+    surfaces: &[Surface],
+    weight: f64,
+    interval: usize,
+    x: &[f64],
+    u: &[f64],
+    mut derivatives: Option<CostDerivatives<'_>>,
+) -> f64 {
+    let w2 = weight * weight;
+    let mut value = 0.0;
+    for l in 0..layout.n_ends {
+        let iu = layout.input_end(l);
+        match contacts.surface(interval, l) {
+            Some(surface_index) => {
+                let surface = &surfaces[surface_index];
+                let tg = layout.tangent_end(l) + tangent::END_POSITION;
+                let end_position = read_vec3(x, layout.point_end(l) + point::END_POSITION);
+                let distance = surface.distance(&end_position);
+                value += w2 * distance * distance;
+                // Linear and angular end velocity: six consecutive inputs.
+                let velocities = iu + input::VELOCITY;
+                for i in 0..6 {
+                    value += w2 * u[velocities + i] * u[velocities + i];
+                }
+                if let Some(d) = derivatives.as_mut() {
+                    let n = surface.normal;
+                    for i in 0..3 {
+                        d.x[tg + i] += 2.0 * w2 * distance * n[i];
+                        for j in 0..3 {
+                            d.xx[(tg + i, tg + j)] += 2.0 * w2 * n[i] * n[j];
+                        }
+                    }
+                    for i in 0..6 {
+                        d.u[velocities + i] += 2.0 * w2 * u[velocities + i];
+                        d.uu[(velocities + i, velocities + i)] += 2.0 * w2;
+                    }
+                }
+            }
+            None => {
+                let s = iu + input::STIFFNESS;
+                value += w2 * u[s] * u[s];
+                if let Some(d) = derivatives.as_mut() {
+                    d.u[s] += 2.0 * w2 * u[s];
+                    d.uu[(s, s)] += 2.0 * w2;
+                }
+            }
+        }
+    }
+    value
+}

@@ -1,0 +1,508 @@
+//! The instantiated problem and its [`Problem`] implementation.
+
+use nalgebra::{DVector, Matrix3};
+use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
+
+use crate::constraint::{self, ConstraintContext};
+use crate::contact::Surface;
+use crate::cost::{self, CostDerivatives};
+use crate::definition::{OcpDefinition, OcpError, Trajectory};
+use sbcd_model::layout::Layout;
+use sbcd_model::manifold;
+use sbcd_model::state::validate_flat_state;
+use sbcd_model::transition::{Sbcd, TransitionData};
+
+/// The iteration cap of [`SbcdProblem::solver_settings`].
+pub const SBCD_MAX_ITERATIONS: usize = 3000;
+
+/// Per-knot scratch of the SBCD problem.
+pub struct SbcdKnotData {
+    transition: TransitionData,
+}
+
+/// The SBCD optimal control problem, validated and ready for the solver.
+#[derive(Debug, Clone)]
+pub struct SbcdProblem {
+    definition: OcpDefinition,
+    model: Sbcd,
+    surface_frames: Vec<Matrix3<f64>>,
+}
+
+fn check_finite(field: &str, values: &[f64]) -> Result<(), OcpError> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(OcpError::new(
+            format!("{field}[{i}]"),
+            values[i],
+            "must be finite",
+        )),
+        None => Ok(()),
+    }
+}
+
+fn check_range(field: &str, range: [f64; 2], strictly_positive_min: bool) -> Result<(), OcpError> {
+    check_finite(field, &range)?;
+    if range[0] > range[1] {
+        return Err(OcpError::new(field, range, "min must not exceed max"));
+    }
+    if strictly_positive_min && range[0] <= 0.0 {
+        return Err(OcpError::new(field, range, "min must be positive"));
+    }
+    Ok(())
+}
+
+fn check_positive(field: &str, value: f64) -> Result<(), OcpError> {
+    if !(value.is_finite() && value > 0.0) {
+        return Err(OcpError::new(field, value, "must be positive and finite"));
+    }
+    Ok(())
+}
+
+fn check_weights(field: &str, w: &DVector<f64>, len: usize) -> Result<(), OcpError> {
+    if w.len() != len {
+        return Err(OcpError::new(
+            field,
+            w.len(),
+            format!("must have {len} entries"),
+        ));
+    }
+    for (i, &v) in w.iter().enumerate() {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(OcpError::new(
+                format!("{field}[{i}]"),
+                v,
+                "must be non-negative and finite",
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl SbcdProblem {
+    /// Validates a definition and builds the problem.
+    pub fn new(definition: OcpDefinition) -> Result<Self, OcpError> {
+        let n_ends = definition.ends.len();
+        if n_ends == 0 {
+            return Err(OcpError::new("ends", 0, "at least one end is needed"));
+        }
+        let model = Sbcd::new(definition.robot, definition.params, n_ends)
+            .map_err(|e| OcpError::new("robot", "", e.to_string()))?;
+        let layout = model.layout();
+        let d = &definition;
+
+        for (i, s) in d.surfaces.iter().enumerate() {
+            check_finite(&format!("surfaces[{i}].origin"), s.origin.as_slice())?;
+            check_finite(&format!("surfaces[{i}].normal"), s.normal.as_slice())?;
+            if (s.normal.norm() - 1.0).abs() > 1e-6 {
+                return Err(OcpError::new(
+                    format!("surfaces[{i}].normal"),
+                    s.normal.as_slice(),
+                    "must be a unit vector",
+                ));
+            }
+        }
+        for (l, e) in d.ends.iter().enumerate() {
+            for i in 0..3 {
+                check_range(
+                    &format!("ends[{l}].box[{i}]"),
+                    [e.box_min[i], e.box_max[i]],
+                    false,
+                )?;
+            }
+            check_range(&format!("ends[{l}].cop_x"), e.cop_x, false)?;
+            check_range(&format!("ends[{l}].cop_y"), e.cop_y, false)?;
+        }
+        check_range("limits.duration", d.limits.duration, true)?;
+        check_positive("limits.stiffness_max", d.limits.stiffness_max)?;
+        check_positive("limits.friction", d.limits.friction)?;
+        check_positive("limits.friction_smoothing", d.limits.friction_smoothing)?;
+        if !(d.limits.torsion.is_finite() && d.limits.torsion >= 0.0) {
+            return Err(OcpError::new(
+                "limits.torsion",
+                d.limits.torsion,
+                "must be non-negative",
+            ));
+        }
+        d.barrier
+            .settings()
+            .validate()
+            .map_err(|e| OcpError::new(e.field, e.value, format!("must be {}", e.requirement)))?;
+        if !(d.complementarity_weight.is_finite() && d.complementarity_weight >= 0.0) {
+            return Err(OcpError::new(
+                "complementarity_weight",
+                d.complementarity_weight,
+                "must be non-negative",
+            ));
+        }
+
+        let horizon = d.contacts.len();
+        if horizon == 0 {
+            return Err(OcpError::new(
+                "contacts",
+                0,
+                "the horizon needs at least one interval",
+            ));
+        }
+        for (k, row) in d.contacts.rows.iter().enumerate() {
+            if row.len() != n_ends {
+                return Err(OcpError::new(
+                    format!("contacts[{k}]"),
+                    row,
+                    format!("must have one entry per end ({n_ends})"),
+                ));
+            }
+            for (l, s) in row.iter().enumerate() {
+                if let Some(s) = s
+                    && *s >= d.surfaces.len()
+                {
+                    return Err(OcpError::new(
+                        format!("contacts[{k}][{l}]"),
+                        s,
+                        format!("unknown surface (there are {})", d.surfaces.len()),
+                    ));
+                }
+            }
+        }
+        if d.reference_states.len() != horizon + 1 {
+            return Err(OcpError::new(
+                "reference.states",
+                d.reference_states.len(),
+                format!("must hold N + 1 = {} states (N from contacts)", horizon + 1),
+            ));
+        }
+        if d.reference_inputs.len() != horizon {
+            return Err(OcpError::new(
+                "reference.inputs",
+                d.reference_inputs.len(),
+                format!("must hold N = {horizon} inputs (N from contacts)"),
+            ));
+        }
+        validate_flat_state(d.initial_state.as_slice(), n_ends)
+            .map_err(|e| OcpError::new("initial_state", "", e.to_string()))?;
+        for (k, x) in d.reference_states.iter().enumerate() {
+            validate_flat_state(x.as_slice(), n_ends)
+                .map_err(|e| OcpError::new(format!("reference.states[{k}]"), "", e.to_string()))?;
+        }
+        for (k, u) in d.reference_inputs.iter().enumerate() {
+            if u.len() != layout.nu() {
+                return Err(OcpError::new(
+                    format!("reference.inputs[{k}]"),
+                    u.len(),
+                    format!("must have {} entries", layout.nu()),
+                ));
+            }
+            check_finite(&format!("reference.inputs[{k}]"), u.as_slice())?;
+        }
+        check_weights("weights.state", &d.weights.state, layout.ndx())?;
+        check_weights("weights.input", &d.weights.input, layout.nu())?;
+        check_weights(
+            "weights.terminal_state",
+            &d.weights.terminal_state,
+            layout.ndx(),
+        )?;
+
+        let surface_frames = d.surfaces.iter().map(Surface::frame).collect();
+        Ok(Self {
+            definition,
+            model,
+            surface_frames,
+        })
+    }
+
+    /// The definition this problem was built from.
+    pub fn definition(&self) -> &OcpDefinition {
+        &self.definition
+    }
+
+    /// Mutable access for the in-place horizon shift of `ocp::shift`, which
+    /// keeps the definition valid (sizes, surface indices, finite values).
+    pub(crate) fn definition_mut(&mut self) -> &mut OcpDefinition {
+        &mut self.definition
+    }
+
+    /// The default initial guess: the reference states (with the fixed
+    /// initial state first) and inputs. The states need not be consistent
+    /// with the dynamics: the solver accepts gaps (multiple shooting).
+    pub fn reference_guess(&self) -> Trajectory {
+        let d = &self.definition;
+        let mut states = d.reference_states.clone();
+        states[0] = d.initial_state.clone();
+        (states, d.reference_inputs.clone())
+    }
+
+    /// Solver settings for this problem: the solver's defaults with the
+    /// problem's barrier, the multiple-shooting forward pass and a cap of
+    /// [`SBCD_MAX_ITERATIONS`] iterations.
+    ///
+    /// The closed form is exponentially unstable over an interval (a stance
+    /// interval multiplies a CoM error by `cosh(λ̄τ)` ≈ 20 at `τ = 1 s`), so
+    /// a nonlinear rollout turns the small model error of a trial step into
+    /// a large tracking error downstream; moving states and inputs along the
+    /// linearised step and letting gaps open keeps every trial's error local,
+    /// and the second-order corrections repair the gaps' curvature error.
+    pub fn solver_settings(&self) -> Settings {
+        Settings {
+            barrier: self.definition.barrier.settings(),
+            forward_pass: ForwardPass::MultipleShooting,
+            max_iterations: SBCD_MAX_ITERATIONS,
+            ..Settings::default()
+        }
+    }
+
+    /// The transition model.
+    pub fn model(&self) -> &Sbcd {
+        &self.model
+    }
+
+    /// The flat layout.
+    pub fn layout(&self) -> Layout {
+        self.model.layout()
+    }
+
+    /// Contact surfaces' frames (columns: tangent x, tangent y, normal).
+    pub fn surface_frames(&self) -> &[Matrix3<f64>] {
+        &self.surface_frames
+    }
+
+    /// The fixed data of the constraint rows.
+    pub fn constraint_context(&self) -> ConstraintContext<'_> {
+        ConstraintContext {
+            layout: self.layout(),
+            mass: self.definition.robot.mass,
+            ends: &self.definition.ends,
+            limits: &self.definition.limits,
+            contacts: &self.definition.contacts,
+            surface_frames: &self.surface_frames,
+        }
+    }
+
+    /// Task-tracking cost of knot `knot` (running for `knot < N`, terminal at `N`).
+    pub fn task_cost(&self, knot: usize, x: &[f64], u: &[f64]) -> f64 {
+        let d = &self.definition;
+        let layout = self.layout();
+        if knot == self.horizon() {
+            return cost::state_tracking(
+                &layout,
+                x,
+                d.reference_states[knot].as_slice(),
+                d.weights.terminal_state.as_slice(),
+                None,
+            );
+        }
+        cost::state_tracking(
+            &layout,
+            x,
+            d.reference_states[knot].as_slice(),
+            d.weights.state.as_slice(),
+            None,
+        ) + cost::input_tracking(
+            u,
+            d.reference_inputs[knot].as_slice(),
+            d.weights.input.as_slice(),
+            None,
+        )
+    }
+
+    /// Complementarity cost of interval `knot < N` (zero at `N`).
+    pub fn complementarity_cost(&self, knot: usize, x: &[f64], u: &[f64]) -> f64 {
+        if knot == self.horizon() {
+            return 0.0;
+        }
+        let d = &self.definition;
+        cost::complementarity(
+            &self.layout(),
+            &d.contacts,
+            &d.surfaces,
+            d.complementarity_weight,
+            knot,
+            x,
+            u,
+            None,
+        )
+    }
+}
+
+impl Problem for SbcdProblem {
+    type KnotData = SbcdKnotData;
+
+    fn horizon(&self) -> usize {
+        self.definition.contacts.len()
+    }
+    fn state_size(&self) -> usize {
+        self.layout().nx()
+    }
+    fn tangent_size(&self) -> usize {
+        self.layout().ndx()
+    }
+    fn input_size(&self) -> usize {
+        self.layout().nu()
+    }
+    fn num_constraints(&self, knot: usize) -> usize {
+        if knot < self.horizon() {
+            constraint::rows(self.layout().n_ends)
+        } else {
+            0
+        }
+    }
+    fn create_knot_data(&self, _knot: usize) -> SbcdKnotData {
+        SbcdKnotData {
+            transition: self.model.create_data(),
+        }
+    }
+
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
+        manifold::integrate(
+            &self.layout(),
+            x.as_slice(),
+            dx.as_slice(),
+            out.as_mut_slice(),
+        );
+    }
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
+        manifold::difference(
+            &self.layout(),
+            x0.as_slice(),
+            x1.as_slice(),
+            out.as_mut_slice(),
+        );
+    }
+
+    fn step(
+        &self,
+        _knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut SbcdKnotData,
+        x_next: &mut DVector<f64>,
+    ) {
+        self.model.step(
+            x.as_slice(),
+            u.as_slice(),
+            &mut data.transition,
+            x_next.as_mut_slice(),
+        );
+    }
+
+    fn cost(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _data: &mut SbcdKnotData,
+    ) -> f64 {
+        self.task_cost(knot, x.as_slice(), u.as_slice())
+            + self.complementarity_cost(knot, x.as_slice(), u.as_slice())
+    }
+
+    fn constraints(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _data: &mut SbcdKnotData,
+        g: &mut DVector<f64>,
+    ) {
+        if knot < self.horizon() {
+            constraint::evaluate(
+                &self.constraint_context(),
+                knot,
+                x.as_slice(),
+                u.as_slice(),
+                g,
+                None,
+            );
+        }
+    }
+
+    fn linearize(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &mut SbcdKnotData,
+        out: &mut KnotDerivatives,
+    ) {
+        let d = &self.definition;
+        let layout = self.layout();
+        out.cost_x.as_mut_slice().fill(0.0);
+        out.cost_xx.as_mut_slice().fill(0.0);
+        if knot == self.horizon() {
+            cost::state_tracking(
+                &layout,
+                x.as_slice(),
+                d.reference_states[knot].as_slice(),
+                d.weights.terminal_state.as_slice(),
+                Some((&mut out.cost_x, &mut out.cost_xx)),
+            );
+            return;
+        }
+        self.model.jacobians(
+            x.as_slice(),
+            u.as_slice(),
+            &mut data.transition,
+            &mut out.fx,
+            &mut out.fu,
+        );
+        out.cost_u.as_mut_slice().fill(0.0);
+        out.cost_uu.as_mut_slice().fill(0.0);
+        out.cost_ux.as_mut_slice().fill(0.0);
+        cost::state_tracking(
+            &layout,
+            x.as_slice(),
+            d.reference_states[knot].as_slice(),
+            d.weights.state.as_slice(),
+            Some((&mut out.cost_x, &mut out.cost_xx)),
+        );
+        cost::input_tracking(
+            u.as_slice(),
+            d.reference_inputs[knot].as_slice(),
+            d.weights.input.as_slice(),
+            Some((&mut out.cost_u, &mut out.cost_uu)),
+        );
+        cost::complementarity(
+            &layout,
+            &d.contacts,
+            &d.surfaces,
+            d.complementarity_weight,
+            knot,
+            x.as_slice(),
+            u.as_slice(),
+            Some(CostDerivatives {
+                x: &mut out.cost_x,
+                u: &mut out.cost_u,
+                xx: &mut out.cost_xx,
+                uu: &mut out.cost_uu,
+            }),
+        );
+        constraint::evaluate(
+            &self.constraint_context(),
+            knot,
+            x.as_slice(),
+            u.as_slice(),
+            &mut out.constraint,
+            Some((&mut out.constraint_x, &mut out.constraint_u)),
+        );
+    }
+
+    fn add_constraint_curvature(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _data: &mut SbcdKnotData,
+        multipliers: &[f64],
+        out: &mut KnotDerivatives,
+    ) {
+        if knot < self.horizon() {
+            constraint::add_friction_curvature(
+                &self.constraint_context(),
+                knot,
+                x.as_slice(),
+                u.as_slice(),
+                multipliers,
+                &mut out.cost_xx,
+                &mut out.cost_uu,
+                &mut out.cost_ux,
+            );
+        }
+    }
+}

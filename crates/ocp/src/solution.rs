@@ -1,0 +1,107 @@
+//! Figures of a candidate solution, computed from its states and inputs
+//! alone: the cost split, the dynamics gaps, the smallest
+//! constraint value and the contact wrenches.
+
+use nalgebra::DVector;
+use sbcd_solver::Problem;
+
+use crate::SbcdProblem;
+use crate::constraint;
+use sbcd_model::wrench::{Wrench, end_wrenches};
+
+/// The cost `J` and its parts.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CostBreakdown {
+    /// `J` = task + complementarity (+ limit in the fixed barrier mode).
+    pub total: f64,
+    /// Σ task-tracking terms (running and terminal).
+    pub task: f64,
+    /// Σ `w_b B(g_i)` over every active constraint row, at the last
+    /// barrier stage's weight and threshold (for information in the
+    /// interior-point mode).
+    pub limit: f64,
+    /// Σ complementarity terms.
+    pub complementarity: f64,
+}
+
+/// Everything a solution file and a summary table report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolutionFigures {
+    /// The cost and its parts.
+    pub cost: CostBreakdown,
+    /// Largest `‖f(x_k, u_k) ⊖ x_{k+1}‖_∞`.
+    pub max_gap: f64,
+    /// Smallest active constraint value (`+∞` if there is none).
+    pub min_constraint: f64,
+    /// Per interval, per end: the world-frame wrench at the interval's start.
+    pub wrenches: Vec<Vec<Wrench>>,
+}
+
+impl SbcdProblem {
+    /// Evaluates a candidate solution (`N + 1` states, `N` inputs).
+    pub fn evaluate(&self, states: &[DVector<f64>], inputs: &[DVector<f64>]) -> SolutionFigures {
+        let horizon = self.horizon();
+        let layout = self.layout();
+        let definition = self.definition();
+        let settings = definition.barrier.settings();
+        let barrier = settings.last();
+        let mut data = self.create_knot_data(0);
+        let mut next = DVector::zeros(layout.nx());
+        let mut gap = DVector::zeros(layout.ndx());
+        let mut rows = DVector::zeros(self.num_constraints(0));
+        let ctx = self.constraint_context();
+        let mut cost = CostBreakdown::default();
+        let mut max_gap: f64 = 0.0;
+        let mut min_constraint = f64::INFINITY;
+        let mut wrenches = Vec::with_capacity(horizon);
+        for k in 0..=horizon {
+            let x = states[k].as_slice();
+            let u = inputs[k.min(horizon - 1)].as_slice();
+            cost.task += self.task_cost(k, x, u);
+            if k == horizon {
+                break;
+            }
+            cost.complementarity += self.complementarity_cost(k, x, u);
+            constraint::evaluate(&ctx, k, x, u, &mut rows, None);
+            for r in 0..rows.len() {
+                if self.constraint_row_active(k, r) {
+                    cost.limit += barrier.value(rows[r]);
+                    min_constraint = min_constraint.min(rows[r]);
+                }
+            }
+            self.step(k, &states[k], &inputs[k], &mut data, &mut next);
+            self.difference(&states[k + 1], &next, &mut gap);
+            max_gap = max_gap.max(gap.amax());
+            let mut per_end = vec![
+                Wrench {
+                    force: Default::default(),
+                    moment: Default::default()
+                };
+                layout.n_ends
+            ];
+            end_wrenches(definition.robot.mass, x, u, &mut per_end);
+            wrenches.push(per_end);
+        }
+        cost.total = cost.task + cost.complementarity;
+        if !settings.is_interior_point() {
+            cost.total += cost.limit;
+        }
+        SolutionFigures {
+            cost,
+            max_gap,
+            min_constraint,
+            wrenches,
+        }
+    }
+
+    /// Whether constraint row `row` of interval `knot` is active (not a
+    /// placeholder of an end in the air).
+    pub fn constraint_row_active(&self, knot: usize, row: usize) -> bool {
+        if row < constraint::DURATION_ROWS {
+            return true;
+        }
+        let end = (row - constraint::DURATION_ROWS) / constraint::ROWS_PER_END;
+        let within = (row - constraint::DURATION_ROWS) % constraint::ROWS_PER_END;
+        within < constraint::STIFFNESS || self.definition().contacts.in_contact(knot, end)
+    }
+}

@@ -1,0 +1,3 @@
+//! Integration tests of the optimal control problem: one binary, one module per behaviour.
+
+mod ocp_derivatives;

@@ -1,0 +1,12 @@
+//! Integration tests of the receding-horizon planner: one binary, one module per behaviour.
+
+mod bad_input;
+mod closed_loop_still;
+mod common;
+mod constraint_split;
+mod mid_interval_warm_start;
+mod never_panics;
+mod periodic_tail;
+mod plant;
+mod retry;
+mod shift_window;

@@ -1,0 +1,4 @@
+//! Integration tests of the reference generators: one binary, one module per behaviour.
+
+mod reference_walk;
+mod unbounded_reference;

@@ -1,0 +1,8 @@
+//! Integration tests of the whole pipeline (task files to solved plans): one binary, one module per behaviour.
+
+mod common;
+mod friction_curvature;
+mod iteration_budget;
+mod solutions_are_strict_local_minima;
+mod solve_still;
+mod solve_walk;

@@ -5,16 +5,16 @@
 //! once from the problem's initial guess (warm-up: first-touch page faults,
 //! the thread pool's start), then `R` more times from the same guess; each
 //! figure is the median over those `R` solves of the solve's total divided
-//! by its iterations. Allocations are counted by the counting global
-//! allocator installed below for the whole `sbcd` binary (the `stats_alloc`
-//! crate: a relaxed atomic add per allocation, negligible next to a solve).
+//! by its iterations. Allocations are counted when the binary is built with
+//! the `count-allocations` feature, which installs a counting global
+//! allocator (the `stats_alloc` crate: a relaxed atomic add per allocation);
+//! otherwise the figure is absent (`null`).
 //!
 //! Problems: `lqr` is LQR(25, 27) (the SBCD tangent and input sizes), and
-//! `unicycle` the unicycle, both as in BENCHMARK-PROBLEMS (Crocoddyl's
-//! definitions); `still` and `walk` are the seed's tasks with `N` intervals
+//! `unicycle` the unicycle, both with Crocoddyl's definitions (see
+//! `sbcd_solver::benchmarks`); `still` and `walk` are the seed's tasks with `N` intervals
 //! (`walk` needs an even `N`: `N / 2` swings).
 
-use std::alloc::System;
 use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
@@ -23,12 +23,34 @@ use sbcd_io::task::{RobotFile, Task};
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd_solver::{NoObserver, Problem, Settings, Solver};
-use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
 use crate::error::CliError;
 
-#[global_allocator]
-static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+/// Heap allocations counted by the counting global allocator.
+#[cfg(feature = "count-allocations")]
+mod counting {
+    use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+    use std::alloc::System;
+
+    #[global_allocator]
+    static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+    /// `f`'s result and the allocations (and reallocations) it made.
+    pub fn allocations_in<T>(f: impl FnOnce() -> T) -> (T, Option<usize>) {
+        let region = Region::new(GLOBAL);
+        let value = f();
+        let stats = region.change();
+        (value, Some(stats.allocations + stats.reallocations))
+    }
+}
+
+/// Without the counting allocator: `f`'s result, no count.
+#[cfg(not(feature = "count-allocations"))]
+mod counting {
+    pub fn allocations_in<T>(f: impl FnOnce() -> T) -> (T, Option<usize>) {
+        (f(), None)
+    }
+}
 
 /// A benchmark problem.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -106,7 +128,7 @@ struct BenchResult {
     backward_per_pass_s: f64,
     /// Forward time per trial point: one evaluation of every knot.
     forward_per_trial_s: f64,
-    allocations_per_iteration: f64,
+    allocations_per_iteration: Option<f64>,
 }
 
 fn median(values: &mut [f64]) -> f64 {
@@ -135,15 +157,13 @@ fn measure<P: Problem>(
     let mut per_iteration = [(); 4].map(|_| Vec::with_capacity(repeats));
     let mut per_unit = [(); 4].map(|_| Vec::with_capacity(repeats));
     let mut solve_times = Vec::with_capacity(repeats);
-    let (mut allocations, mut iterations) = (0usize, 0usize);
+    let (mut allocations, mut iterations) = (Some(0usize), 0usize);
     let mut last = None;
     for _ in 0..repeats {
-        let region = Region::new(GLOBAL);
-        let report = solver
-            .solve(problem, &states, &inputs, &mut NoObserver)
-            .map_err(bad)?;
-        let stats = region.change();
-        allocations += stats.allocations + stats.reallocations;
+        let (report, counted) =
+            counting::allocations_in(|| solver.solve(problem, &states, &inputs, &mut NoObserver));
+        let report = report.map_err(bad)?;
+        allocations = allocations.zip(counted).map(|(a, c)| a + c);
         iterations += report.iterations;
         let n = report.iterations.max(1) as f64;
         per_iteration[0].push(report.solve_time_s / n);
@@ -176,7 +196,7 @@ fn measure<P: Problem>(
         trials_per_iteration: median(&mut trials),
         backward_per_pass_s: median(&mut per_pass),
         forward_per_trial_s: median(&mut per_trial),
-        allocations_per_iteration: allocations as f64 / iterations.max(1) as f64,
+        allocations_per_iteration: allocations.map(|a| a as f64 / iterations.max(1) as f64),
     })
 }
 
@@ -303,7 +323,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
             for &horizon in &horizons {
                 let r = bench_one(which, horizon, threads, &args)?;
                 eprintln!(
-                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9.2} {:>8.2} {:>13.4} {:>14.4}",
+                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9} {:>8.2} {:>13.4} {:>14.4}",
                     r.problem,
                     r.horizon,
                     r.threads,
@@ -313,7 +333,8 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
                     r.linearize_s * 1e3,
                     r.backward_s * 1e3,
                     r.forward_s * 1e3,
-                    r.allocations_per_iteration,
+                    r.allocations_per_iteration
+                        .map_or("-".to_string(), |a| format!("{a:.2}")),
                     r.trials_per_iteration,
                     r.backward_per_pass_s * 1e3,
                     r.forward_per_trial_s * 1e3

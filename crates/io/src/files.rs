@@ -30,6 +30,7 @@ pub const SOLUTION_FORMAT_V1: &str = "sbcd-solution/1";
 
 /// A file format's version: which weights and barrier its fields mean.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum FormatVersion {
     /// Weights multiply the error (`½ ‖W e‖²`); the barrier is fixed.
     V1,
@@ -40,6 +41,7 @@ pub enum FormatVersion {
 
 /// A file that cannot be used, with where and why.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum FileError {
     /// The file cannot be read or written.
     #[error("{}: {action}: {source}", file.display())]

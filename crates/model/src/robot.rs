@@ -6,6 +6,7 @@ use nalgebra::{Matrix3, Vector3};
 /// path used in SPEC section 8 files, e.g. `robot.mass`, `ends[1].orientation`)
 /// and its value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ModelError {
     /// A parameter outside its valid range.
     #[error("{field} = {value}: {requirement}")]

@@ -21,6 +21,7 @@
 //! `η_x = c_y f_z` and `η_y = −c_x f_z`.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use sbcd_solver::KnotDerivatives;
 
 use crate::contact::ContactSequence;
 use crate::definition::{EndLimits, Limits};
@@ -230,10 +231,9 @@ pub fn add_friction_curvature(
     x: &[f64],
     u: &[f64],
     multipliers: &[f64],
-    cost_xx: &mut DMatrix<f64>,
-    cost_uu: &mut DMatrix<f64>,
-    cost_ux: &mut DMatrix<f64>,
+    out: &mut KnotDerivatives,
 ) {
+    let (cost_xx, cost_uu, cost_ux) = (&mut out.cost_xx, &mut out.cost_uu, &mut out.cost_ux);
     let layout = ctx.layout;
     let state = StateView::new(x);
     let inputs = InputView::new(u);

@@ -121,19 +121,36 @@ pub fn input_tracking(
     value
 }
 
-/// The contact-complementarity cost of interval `interval` (SPEC section 4,
-/// no ½): an end on surface `i` is pulled onto its plane and held still; an
-/// end in the air has its stiffness driven to zero.
+/// The contact-complementarity term of a problem: its contacts, surfaces
+/// and weight `w_c`.
+#[derive(Clone, Copy)]
+pub struct Complementarity<'a> {
+    /// The flat layout.
+    pub layout: &'a Layout,
+    /// Contact state per interval and end.
+    pub contacts: &'a ContactSequence,
+    /// The surfaces the contacts name.
+    pub surfaces: &'a [Surface],
+    /// `w_c` (the term is scaled by `w_c²`).
+    pub weight: f64,
+}
+
+/// The contact-complementarity cost of interval `interval` (no ½): an end
+/// on surface `i` is pulled onto its plane and held still; an end in the
+/// air has its stiffness driven to zero.
 pub fn complementarity(
-    layout: &Layout,
-    contacts: &ContactSequence,
-    surfaces: &[Surface],
-    weight: f64,
+    term: Complementarity<'_>,
     interval: usize,
     x: &[f64],
     u: &[f64],
     mut derivatives: Option<CostDerivatives<'_>>,
 ) -> f64 {
+    let Complementarity {
+        layout,
+        contacts,
+        surfaces,
+        weight,
+    } = term;
     let w2 = weight * weight;
     let mut value = 0.0;
     for l in 0..layout.n_ends {

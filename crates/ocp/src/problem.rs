@@ -302,22 +302,23 @@ impl SbcdProblem {
         )
     }
 
+    /// The complementarity term of this problem over `layout` (its own).
+    fn complementarity_term<'a>(&'a self, layout: &'a Layout) -> cost::Complementarity<'a> {
+        let d = &self.definition;
+        cost::Complementarity {
+            layout,
+            contacts: &d.contacts,
+            surfaces: &d.surfaces,
+            weight: d.complementarity_weight,
+        }
+    }
+
     /// Complementarity cost of interval `knot < N` (zero at `N`).
     pub fn complementarity_cost(&self, knot: usize, x: &[f64], u: &[f64]) -> f64 {
         if knot == self.horizon() {
             return 0.0;
         }
-        let d = &self.definition;
-        cost::complementarity(
-            &self.layout(),
-            &d.contacts,
-            &d.surfaces,
-            d.complementarity_weight,
-            knot,
-            x,
-            u,
-            None,
-        )
+        cost::complementarity(self.complementarity_term(&self.layout()), knot, x, u, None)
     }
 }
 
@@ -459,10 +460,7 @@ impl Problem for SbcdProblem {
             Some((&mut out.cost_u, &mut out.cost_uu)),
         );
         cost::complementarity(
-            &layout,
-            &d.contacts,
-            &d.surfaces,
-            d.complementarity_weight,
+            self.complementarity_term(&layout),
             knot,
             x.as_slice(),
             u.as_slice(),
@@ -499,9 +497,7 @@ impl Problem for SbcdProblem {
                 x.as_slice(),
                 u.as_slice(),
                 multipliers,
-                &mut out.cost_xx,
-                &mut out.cost_uu,
-                &mut out.cost_ux,
+                out,
             );
         }
     }

@@ -101,6 +101,7 @@ pub struct PlannerSettings {
 
 /// The warm start of the intervals a shift appends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum TailGuess {
     /// The plan one gait period earlier ([`UnboundedReference::period`]
     /// intervals), states and inputs moved along by the reference's change
@@ -211,6 +212,7 @@ impl PlannerSettings {
 /// Bad input to the planner. Numerical trouble is not an error: it is the
 /// [`ReplanReport::status`] of a returned plan.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum PlannerError {
     /// The measured state has the wrong number of entries.
     #[error("measured_state has {got} entries, expected {expected}")]

@@ -20,6 +20,7 @@ use sbcd_ocp::ContactSequence;
 
 /// The motion a reference describes.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub enum Gait {
     /// Stand still on every end (seed algorithm 1; the seed uses 4 intervals).
     Still {
@@ -78,6 +79,7 @@ impl Reference {
 
 /// Why a reference cannot be generated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ReferenceError {
     /// A walk needs exactly two ends.
     #[error("reference.gait = walk needs exactly 2 ends (right, left), got {0}")]

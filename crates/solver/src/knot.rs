@@ -134,7 +134,10 @@ fn mark_fixed_rows(gu: &DMatrix<f64>, fixed: &mut [bool]) {
 /// Derivatives of one knot plus the barrier terms, computed in the
 /// thread's `scratch`; the knot keeps what later phases read. Returns
 /// whether every derivative is finite.
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the knot's point, its buffers, the thread's scratch and the barrier"
+)]
 pub(crate) fn linearize_knot<P: Problem>(
     problem: &P,
     knot: usize,

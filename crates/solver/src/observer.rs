@@ -64,6 +64,7 @@ pub struct Rollout<'a> {
 
 /// What the observer asks of the solver after an iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum ObserverAction {
     /// Go on iterating.
     Continue,

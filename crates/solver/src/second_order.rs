@@ -206,7 +206,10 @@ fn knot_model<P: Problem>(
 /// (the base point's), `G_k = D F` with `D` the derivative of
 /// `y ↦ y ⊖ x_next` at `y = f_k(x, u)`, by central differences of `⊖`
 /// (running knots; the terminal knot has no `λ`).
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the knot's point, its successor and costate, and the held multipliers"
+)]
 fn lagrangian_gradient<P: Problem>(
     problem: &P,
     knot: usize,

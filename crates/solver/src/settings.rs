@@ -172,6 +172,7 @@ pub struct Settings {
 
 /// How the line search applies a step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum ForwardPass {
     /// Nonlinear rollout with feedback (Mastalli et al.'s FDDP): the inputs
     /// `û_k = u_k + α k_k + K_k (x̂_k ⊖ x_k)` drive the true dynamics and

@@ -103,6 +103,7 @@ pub struct SolveReport {
 /// Bad input to the solver. Numerical trouble during a solve is not an
 /// error: it ends the solve with a [`Status`].
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum SolverError {
     /// A sequence (`"states"` or `"inputs"`) has the wrong number of entries.
     #[error("`{what}` has {got} entries, expected {expected}")]

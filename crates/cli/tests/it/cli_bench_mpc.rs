@@ -65,13 +65,16 @@ fn bench_reports_every_configuration() {
             "trials_per_iteration",
             "backward_per_pass_s",
             "forward_per_trial_s",
-            "allocations_per_iteration",
         ] {
             assert!(!r[key].is_null(), "{key} missing in {r}");
         }
+        // Counted only by a build with the counting allocator.
+        assert!(r.get("allocations_per_iteration").is_some(), "{r}");
         assert_eq!(r["problem"], "lqr");
         assert!(r["time_per_iteration_s"].as_f64().unwrap() > 0.0);
-        if r["threads"] == 1 {
+        if !cfg!(feature = "count-allocations") {
+            assert!(r["allocations_per_iteration"].is_null(), "{r}");
+        } else if r["threads"] == 1 {
             assert_eq!(
                 r["allocations_per_iteration"],
                 serde_json::json!(0.0),

@@ -1,0 +1,627 @@
+//! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
+//! outer products, transposes and symmetric completion.
+
+use wide::{f64x2, f64x4};
+
+use super::vector::dot;
+use super::{LANES, mul_add};
+
+/// The four dot products `[x0·y0, x1·y0, x0·y1, x1·y1]` sharing loads.
+#[inline(always)]
+fn dot2x2(x0: &[f64], x1: &[f64], y0: &[f64], y1: &[f64]) -> [f64; 4] {
+    let n = x0.len();
+    debug_assert!(x1.len() == n && y0.len() == n && y1.len() == n);
+    let (x0c, x0t) = x0.as_chunks::<LANES>();
+    let (x1c, x1t) = x1.as_chunks::<LANES>();
+    let (y0c, y0t) = y0.as_chunks::<LANES>();
+    let (y1c, y1t) = y1.as_chunks::<LANES>();
+    let mut a00 = [0.0f64; LANES];
+    let mut a10 = [0.0f64; LANES];
+    let mut a01 = [0.0f64; LANES];
+    let mut a11 = [0.0f64; LANES];
+    for (((p0, p1), q0), q1) in x0c.iter().zip(x1c).zip(y0c).zip(y1c) {
+        for l in 0..LANES {
+            a00[l] += p0[l] * q0[l];
+        }
+        for l in 0..LANES {
+            a10[l] += p1[l] * q0[l];
+        }
+        for l in 0..LANES {
+            a01[l] += p0[l] * q1[l];
+        }
+        for l in 0..LANES {
+            a11[l] += p1[l] * q1[l];
+        }
+    }
+    let mut t = [0.0f64; 4];
+    for (((p0, p1), q0), q1) in x0t.iter().zip(x1t).zip(y0t).zip(y1t) {
+        t[0] += p0 * q0;
+        t[1] += p1 * q0;
+        t[2] += p0 * q1;
+        t[3] += p1 * q1;
+    }
+    let s = |a: [f64; LANES], t: f64| a.iter().sum::<f64>() + t;
+    [s(a00, t[0]), s(a10, t[1]), s(a01, t[2]), s(a11, t[3])]
+}
+
+/// Which part of `C = Aᵀ B` to compute.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Part {
+    /// Every entry.
+    Full,
+    /// Entries on and below the diagonal only (for symmetric results).
+    Lower,
+}
+
+/// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
+/// `C` (`m × n`); with `beta == 0` the old `C` is not read. With
+/// [`Part::Lower`] only `C[i, j]` with `i ≥ j` is written.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+pub(crate) fn gemm_tn(
+    c: &mut [f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    b: &[f64],
+    beta: f64,
+    part: Part,
+) {
+    debug_assert_eq!(a.len(), k * m);
+    debug_assert_eq!(b.len(), k * n);
+    debug_assert_eq!(c.len(), m * n);
+    let store = |c: &mut f64, v: f64| {
+        // beta == 0 must not read C (it may hold garbage such as NaN).
+        *c = if beta == 0.0 {
+            alpha * v
+        } else {
+            beta * *c + alpha * v
+        };
+    };
+    let mut j = 0;
+    while j < n {
+        let two_cols = j + 1 < n;
+        let b0 = &b[j * k..(j + 1) * k];
+        let i_start = match part {
+            Part::Full => 0,
+            Part::Lower => j,
+        };
+        let mut i = i_start;
+        if two_cols {
+            let b1 = &b[(j + 1) * k..(j + 2) * k];
+            while i + 1 < m {
+                let a0 = &a[i * k..(i + 1) * k];
+                let a1 = &a[(i + 1) * k..(i + 2) * k];
+                let d = dot2x2(a0, a1, b0, b1);
+                store(&mut c[i + j * m], d[0]);
+                store(&mut c[i + 1 + j * m], d[1]);
+                // In lower mode the entry (i, j+1) with i = j lies above the diagonal.
+                if !(part == Part::Lower && i < j + 1) {
+                    store(&mut c[i + (j + 1) * m], d[2]);
+                }
+                store(&mut c[i + 1 + (j + 1) * m], d[3]);
+                i += 2;
+            }
+            if i < m {
+                let a0 = &a[i * k..(i + 1) * k];
+                store(&mut c[i + j * m], dot(a0, b0));
+                if !(part == Part::Lower && i < j + 1) {
+                    store(&mut c[i + (j + 1) * m], dot(a0, b1));
+                }
+            }
+            j += 2;
+        } else {
+            while i < m {
+                let a0 = &a[i * k..(i + 1) * k];
+                store(&mut c[i + j * m], dot(a0, b0));
+                i += 1;
+            }
+            j += 1;
+        }
+    }
+}
+
+/// Rows of `C` per register block of [`gemm_nn`], loaded as one contiguous
+/// slice of an `A` column in four-lane vectors: one of them (two SSE2
+/// registers) on baseline x86-64; two (one AVX register each) when the build
+/// enables AVX, whose registers are twice as wide.
+#[cfg(not(target_feature = "avx"))]
+const BLOCK_ROWS: usize = 4;
+#[cfg(target_feature = "avx")]
+const BLOCK_ROWS: usize = 8;
+/// Four-lane vectors per column of a full register block.
+const BLOCK_QUADS: usize = BLOCK_ROWS / 4;
+/// Columns of `C` per register block of [`gemm_nn`]: each broadcast entry of
+/// `B` feeds [`BLOCK_ROWS`] products. The accumulators plus the `A` slice
+/// and one broadcast fit in the 16 vector registers of x86-64.
+const BLOCK_COLS: usize = 4;
+
+/// Which entries of the `m × k` matrix `A` of [`gemm_nn`] may be nonzero.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Shape {
+    /// Every entry.
+    Dense,
+    /// On and below the diagonal (`A[i, p] = 0` for `p > i`): the
+    /// products with the zeros outside the diagonal blocks are skipped.
+    Lower,
+    /// On and above the diagonal (`A[i, p] = 0` for `p < i`).
+    Upper,
+}
+
+/// Length (in broadcast four-lane vectors) of the scratch [`gemm_nn`] needs
+/// for an inner dimension `k`.
+pub(crate) const fn gemm_nn_scratch_len(k: usize) -> usize {
+    (BLOCK_COLS + 1) * k
+}
+
+/// The accumulators of one `MR × NR` register block: per column, `Q`
+/// four-lane vectors, then a pair and an odd row where `MR` asks for them.
+type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR], [f64; NR]);
+
+/// One `MR × NR` block `Σ_{p0 ≤ p < p1} A[i.., p] B[p, j..]` of [`gemm_nn`]
+/// with `MR = 4·Q + 2·PAIR + ODD`, as an outer product per `p`: a contiguous
+/// slice of column `p` of `A` (as `Q` four-lane vectors, a pair and an odd
+/// row) times the `NR` broadcast entries of row `p` of the packed `B` block,
+/// summed in registers. No horizontal sums, and each loaded value feeds `NR`
+/// or `MR` products. Every entry is summed over `p` in increasing order from
+/// zero (deterministic).
+#[inline(always)]
+fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, const NR: usize>(
+    a: &[f64],
+    lda: usize,
+    packed_b: &[f64x4],
+    i: usize,
+    p0: usize,
+    p1: usize,
+) -> BlockSums<Q, NR> {
+    debug_assert_eq!(MR, 4 * Q + 2 * usize::from(PAIR) + usize::from(ODD));
+    let mut quads = [[f64x4::ZERO; Q]; NR];
+    let mut pairs = [f64x2::ZERO; NR];
+    let mut odd = [0.0f64; NR];
+    if p0 < p1 {
+        let b_rows = packed_b[p0 * NR..p1 * NR].chunks_exact(NR);
+        // The A column slices by offset: a runtime-strided chunk iterator
+        // zipped with `b_rows` would divide by `lda` to count its chunks.
+        let last = (p1 - 1) * lda + i + MR;
+        assert!(last <= a.len(), "A has k columns of lda rows");
+        let mut offset = p0 * lda + i;
+        for b_row in b_rows {
+            let col = &a[offset..offset + MR];
+            offset += lda;
+            let (a_quads, rest) = col.as_chunks::<4>();
+            let a_quads: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(a_quads[q]));
+            let a_pair = if PAIR {
+                f64x2::new([rest[0], rest[1]])
+            } else {
+                f64x2::ZERO
+            };
+            let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
+            for (((acc, pair_acc), odd_acc), b) in
+                quads.iter_mut().zip(&mut pairs).zip(&mut odd).zip(b_row)
+            {
+                // A fused multiply-add where the build has FMA, else a
+                // product then a sum: either way one fixed order.
+                for (acc_quad, &a_quad) in acc.iter_mut().zip(&a_quads) {
+                    *acc_quad = a_quad.mul_add(*b, *acc_quad);
+                }
+                let b = b.as_array();
+                if PAIR {
+                    *pair_acc = a_pair.mul_add(f64x2::new([b[0], b[1]]), *pair_acc);
+                }
+                if ODD {
+                    *odd_acc = mul_add(a_odd, b[0], *odd_acc);
+                }
+            }
+        }
+    }
+    (quads, pairs, odd)
+}
+
+/// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] from the packed
+/// `B` block and stores it.
+#[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn block_nn_store<
+    const MR: usize,
+    const Q: usize,
+    const PAIR: bool,
+    const ODD: bool,
+    const NR: usize,
+>(
+    c: &mut [f64],
+    ldc: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    packed_b: &[f64x4],
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    i: usize,
+    j: usize,
+) {
+    // Range of p where some row of the block has a nonzero A[i, p].
+    let (p0, p1) = match shape {
+        Shape::Dense => (0, k),
+        Shape::Lower => (0, k.min(i + MR)),
+        Shape::Upper => (i.min(k), k),
+    };
+    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, packed_b, i, p0, p1);
+    // Only blocks that cross the diagonal need the per-entry test.
+    let masked = part == Part::Lower && i + 1 < j + NR;
+    for jj in 0..NR {
+        let c_col = &mut c[i + (j + jj) * ldc..][..MR];
+        if masked {
+            for (ii, cij) in c_col.iter_mut().enumerate() {
+                if i + ii < j + jj {
+                    continue;
+                }
+                let v = if ii < 4 * Q {
+                    quads[jj][ii / 4].as_array()[ii % 4]
+                } else if PAIR && ii < 4 * Q + 2 {
+                    pairs[jj].as_array()[ii - 4 * Q]
+                } else {
+                    odd[jj]
+                };
+                // beta == 0 must not read C (it may hold garbage such as NaN).
+                *cij = if beta == 0.0 {
+                    alpha * v
+                } else {
+                    beta * *cij + alpha * v
+                };
+            }
+            continue;
+        }
+        // Lanes as vectors (the same operations as the scalar path).
+        let (c_quads, rest) = c_col.as_chunks_mut::<4>();
+        let (alpha4, beta4) = (f64x4::splat(alpha), f64x4::splat(beta));
+        for (c_quad, &v) in c_quads.iter_mut().zip(&quads[jj]) {
+            *c_quad = if beta == 0.0 {
+                alpha4 * v
+            } else {
+                beta4 * f64x4::new(*c_quad) + alpha4 * v
+            }
+            .to_array();
+        }
+        let (c_pair, c_odd) = rest.split_at_mut(2 * usize::from(PAIR));
+        if PAIR {
+            let (alpha2, beta2) = (f64x2::splat(alpha), f64x2::splat(beta));
+            let v = pairs[jj];
+            let old = f64x2::new([c_pair[0], c_pair[1]]);
+            let new = if beta == 0.0 {
+                alpha2 * v
+            } else {
+                beta2 * old + alpha2 * v
+            };
+            c_pair.copy_from_slice(new.as_array());
+        }
+        if ODD {
+            let cij = &mut c_odd[0];
+            *cij = if beta == 0.0 {
+                alpha * odd[jj]
+            } else {
+                beta * *cij + alpha * odd[jj]
+            };
+        }
+    }
+}
+
+/// One column block (`NR` columns from `j`) of [`gemm_nn`]: packs the block
+/// of `B` once, each entry broadcast into a four-lane vector, then runs the
+/// row blocks.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn column_block_nn<const NR: usize>(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    j: usize,
+    scratch: &mut [f64x4],
+) {
+    let packed_b = &mut scratch[..NR * k];
+    // Exact-length column views, so the packing loop has no bounds checks.
+    let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb..][..k]);
+    for (p, row) in packed_b.chunks_exact_mut(NR).enumerate() {
+        for (dst, b_col) in row.iter_mut().zip(&b_cols) {
+            *dst = f64x4::splat(b_col[p]);
+        }
+    }
+    let packed_b = &*packed_b;
+    // In lower mode the blocks whose last row lies above column j are empty.
+    let mut i = match part {
+        Part::Full => 0,
+        Part::Lower => j - j % BLOCK_ROWS,
+    };
+    // One block of MR = 4·Q + 2·PAIR + ODD rows at the current i.
+    macro_rules! block {
+        ($mr:expr, $q:expr, $pair:expr, $odd:expr) => {
+            block_nn_store::<{ $mr }, { $q }, $pair, $odd, NR>(
+                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+            )
+        };
+    }
+    while i + BLOCK_ROWS <= m {
+        if i + BLOCK_ROWS + 1 == m {
+            // One row left over: a taller last block instead of a 1-row one,
+            // whose loop would pay the loads and overhead of a full block.
+            block!(BLOCK_ROWS + 1, BLOCK_QUADS, false, true);
+            return;
+        }
+        block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
+        i += BLOCK_ROWS;
+    }
+    // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.
+    match m - i {
+        0 => {}
+        1 => block!(1, 0, false, true),
+        2 => block!(2, 0, true, false),
+        3 => block!(3, 0, true, true),
+        4 => block!(4, 1, false, false),
+        5 => block!(5, 1, false, true),
+        6 => block!(6, 1, true, false),
+        rows => {
+            debug_assert_eq!(rows, 7, "fewer than BLOCK_ROWS rows are left");
+            block!(7, 1, true, true)
+        }
+    }
+}
+
+/// Products up to this many multiply-adds skip the packing and blocking of
+/// [`gemm_nn`], whose fixed costs would outweigh them (a unicycle's 3 × 3).
+const SMALL_PRODUCT: usize = 64;
+
+/// [`gemm_nn`] one entry at a time, for small sizes. Each entry is summed
+/// over `p` in increasing order from zero, as in the blocked path.
+#[inline]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn gemm_nn_small(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+) {
+    for j in 0..n {
+        let i_start = match part {
+            Part::Full => 0,
+            Part::Lower => j,
+        };
+        for i in i_start..m {
+            let (p0, p1) = match shape {
+                Shape::Dense => (0, k),
+                Shape::Lower => (0, k.min(i + 1)),
+                Shape::Upper => (i.min(k), k),
+            };
+            let mut v = 0.0;
+            if p0 < p1 {
+                let a_row = a[i + p0 * lda..].iter().step_by(lda);
+                for (a_ip, b_pj) in a_row.zip(&b[p0 + j * ldb..p1 + j * ldb]) {
+                    v = mul_add(*a_ip, *b_pj, v);
+                }
+            }
+            let cij = &mut c[i + j * ldc];
+            // beta == 0 must not read C (it may hold garbage such as NaN).
+            *cij = if beta == 0.0 {
+                alpha * v
+            } else {
+                beta * *cij + alpha * v
+            };
+        }
+    }
+}
+
+/// `C = beta·C + alpha·A B` for column-major `A` (`m × k`, leading
+/// dimension `lda`), `B` (`k × n`, `ldb`) and `C` (`m × n`, `ldc`); with
+/// `beta == 0` the old `C` is not read. With [`Part::Lower`] only
+/// `C[i, j]` with `i ≥ j` is written; `shape` says which triangle of `A`
+/// is nonzero, and the products with the other one are skipped, except
+/// within the blocks on the diagonal: there the zeros must be stored. `scratch` holds at least
+/// [`gemm_nn_scratch_len`]`(k)` pairs (a caller's buffer, so nothing
+/// allocates). Register-blocked outer products (see [`block_nn`]): the
+/// backward pass's kernel, where [`gemm_tn`]'s dot products would be bound
+/// by loads and horizontal sums.
+#[inline]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+pub(crate) fn gemm_nn(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    scratch: &mut [f64x4],
+) {
+    debug_assert!(lda >= m && ldb >= k && ldc >= m);
+    debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
+    debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
+    debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
+    debug_assert!(scratch.len() >= gemm_nn_scratch_len(k));
+    if m * n * k <= SMALL_PRODUCT {
+        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
+    } else {
+        gemm_nn_blocked(
+            c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape, scratch,
+        );
+    }
+}
+
+/// The register-blocked path of [`gemm_nn`]; out of line, so that the
+/// small-size path does not pay for its large stack frame.
+#[inline(never)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn gemm_nn_blocked(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    scratch: &mut [f64x4],
+) {
+    let mut j = 0;
+    while j + BLOCK_COLS <= n {
+        if j + BLOCK_COLS + 1 == n {
+            // One column left over: a 5-column last block (as for the rows).
+            column_block_nn::<{ BLOCK_COLS + 1 }>(
+                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+            );
+            return;
+        }
+        column_block_nn::<BLOCK_COLS>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        );
+        j += BLOCK_COLS;
+    }
+    match n - j {
+        0 => {}
+        1 => column_block_nn::<1>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        ),
+        2 => column_block_nn::<2>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        ),
+        _ => column_block_nn::<3>(
+            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+        ),
+    }
+}
+
+/// Sizes below which the backward pass is so small (a unicycle's 3 states
+/// and 2 inputs) that [`gemm_tn`]'s dot products beat transposing for
+/// [`gemm_nn`]: the blocked kernel only pays off from a few blocks on.
+/// Fixed, not tied to the block height, so the path does not depend on the
+/// build's vector width.
+const SMALL_SIZE: usize = 8;
+
+/// Whether [`gemm_tn`] or [`gemm_nn`] on a transpose serves the backward
+/// pass (see [`SMALL_SIZE`]).
+pub(crate) const fn is_small(ndx: usize, nu: usize) -> bool {
+    ndx < SMALL_SIZE && nu < SMALL_SIZE
+}
+
+/// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
+/// `C` (`m × n`): by [`gemm_tn`] when `small`, else by [`gemm_nn`] on `a_t`,
+/// the transpose of `A` the caller wrote (skipped when small), with
+/// nonzero pattern `shape`.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+pub(crate) fn gemm_tn_via_transpose(
+    small: bool,
+    c: &mut [f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    a_t: &[f64],
+    b: &[f64],
+    beta: f64,
+    part: Part,
+    shape: Shape,
+    scratch: &mut [f64x4],
+) {
+    if small {
+        gemm_tn(c, m, n, k, alpha, a, b, beta, part);
+    } else {
+        gemm_nn(
+            c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape, scratch,
+        );
+    }
+}
+
+/// Writes the transpose of the column-major `rows × cols` matrix `a` into
+/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`].
+/// Writes run contiguously (reads are strided): strided stores cost more.
+pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
+    debug_assert_eq!(a.len(), rows * cols);
+    debug_assert_eq!(at.len(), rows * cols);
+    for (i, at_col) in at.chunks_exact_mut(cols).enumerate() {
+        for (v, a_col) in at_col.iter_mut().zip(a.chunks_exact(rows)) {
+            *v = a_col[i];
+        }
+    }
+}
+
+/// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and `j` in
+/// `b_columns` (with `lower_only`, for `i ≥ j` only), where `A` and `B` are
+/// column-major with `k` rows and `C` has `m` rows. The product `Aᵀ B`
+/// restricted to the listed columns: with the zero columns of sparse
+/// constraint Jacobians left out, it adds exactly what the dense product
+/// would (up to the sign of zeros) at a fraction of the work.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+pub(crate) fn gemm_tn_on_columns(
+    c: &mut [f64],
+    m: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    a_columns: &[usize],
+    b: &[f64],
+    b_columns: &[usize],
+    lower_only: bool,
+) {
+    for &j in b_columns {
+        let bj = &b[j * k..(j + 1) * k];
+        for &i in a_columns {
+            if lower_only && i < j {
+                continue;
+            }
+            c[i + j * m] += alpha * dot(&a[i * k..(i + 1) * k], bj);
+        }
+    }
+}

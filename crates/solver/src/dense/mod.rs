@@ -1,0 +1,62 @@
+//! Small dense kernels on column-major slices that never allocate.
+//!
+//! nalgebra's `gemm` hands dynamic matrices larger than 5 × 5 to
+//! `matrixmultiply`, which allocates a packing buffer on every call, and its
+//! `gemm_tr` runs one unblocked dot product per entry. The backward pass
+//! needs allocation-free products of 10…60-sized matrices, so these kernels
+//! are written here.
+//!
+//! - [`gemm_nn`], the backward pass's kernel: `C = A B` as register-blocked
+//!   outer products (blocks of 4 × 4 entries of `C`, 8 × 4 when the build
+//!   enables AVX; per step `p`, one column slice of `A` times four entries
+//!   of `B`, packed broadcast so that no shuffle is needed). `Aᵀ B` runs on
+//!   an explicit transpose of `A` (an n² copy against an n³ product).
+//! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
+//!   blocked 2 × 2; for the barrier terms and tiny backward passes.
+//!
+//! Vectors come from `wide` (no `unsafe` here), which picks SSE2 on
+//! baseline x86-64 and AVX/FMA when the build enables them (the workspace's
+//! `.cargo/config.toml` builds for the host CPU): safe scalar code leaves
+//! the lane assignment to the compiler's vectoriser, which scrambled the
+//! outer-product blocks into shuffles. Every kernel computes in an order
+//! fixed by the sizes alone, so results are bitwise reproducible within a
+//! build. [`gemm_nn`] sums each entry from zero with `p` increasing, by
+//! fused multiply-adds where the build has FMA, on every block path, so its
+//! results do not depend on the path taken; [`gemm_tn`]'s 2 × 2 blocks and
+//! its leftover rows sum their lanes in different orders.
+
+mod gemm;
+mod sparse;
+#[cfg(test)]
+mod tests;
+mod triangular;
+mod vector;
+
+pub(crate) use gemm::*;
+pub(crate) use sparse::*;
+pub(crate) use triangular::*;
+pub(crate) use vector::*;
+
+/// Lanes per accumulator: one vector register of doubles (two on baseline
+/// x86-64 SSE2, four when the build enables AVX), so the compiler maps each
+/// accumulator to one register without shuffles.
+#[cfg(not(target_feature = "avx"))]
+const LANES: usize = 2;
+#[cfg(target_feature = "avx")]
+const LANES: usize = 4;
+
+/// `acc + a·b`, fused (one rounding) where the build has FMA, as the vector
+/// lanes of [`gemm_nn`] are: every path of the kernel then sums in the same
+/// arithmetic. Without FMA a product then a sum (a software fused
+/// multiply-add would be slow).
+#[inline(always)]
+pub(super) fn mul_add(a: f64, b: f64, acc: f64) -> f64 {
+    #[cfg(target_feature = "fma")]
+    {
+        a.mul_add(b, acc)
+    }
+    #[cfg(not(target_feature = "fma"))]
+    {
+        acc + a * b
+    }
+}

@@ -1,0 +1,163 @@
+//! Matrices stored without their zeros, column by column, and their products.
+
+use wide::f64x4;
+
+use super::mul_add;
+
+/// A column-major matrix with its zero entries dropped (compressed sparse
+/// columns), rebuilt in place without allocating once it has capacity for
+/// every entry. Dynamics Jacobians often are mostly zero: the rows of states
+/// that only integrate their inputs are identity or zero (the SBCD walk's
+/// `F_x` holds 40–46 of 625 entries, the LQR benchmark's `A = I`).
+#[derive(Debug, Clone)]
+pub(crate) struct SparseColumns {
+    rows: usize,
+    /// Column `j`'s entries are `start[j]..start[j + 1]`.
+    start: Vec<usize>,
+    /// Row of each entry (u32: a third less to read than `usize` with the value).
+    row_index: Vec<u32>,
+    value: Vec<f64>,
+}
+
+/// One-hot lane selectors of [`SparseColumns::gemv_tn`]: lanes 0–3 of the
+/// quads, and (all zero) the tail.
+const LANE_SELECTORS: [[f64; 4]; 5] = [
+    [1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0],
+    [0.0, 0.0, 0.0, 0.0],
+];
+
+impl SparseColumns {
+    /// Room for a `rows × cols` matrix without a zero entry.
+    pub(crate) fn with_capacity(rows: usize, cols: usize) -> Self {
+        assert!(u32::try_from(rows).is_ok(), "rows fit in u32");
+        Self {
+            rows,
+            start: Vec::with_capacity(cols + 1),
+            row_index: vec![0; rows * cols],
+            value: vec![0.0; rows * cols],
+        }
+    }
+
+    /// Takes the non-zero entries of column-major `f` (`rows × cols`, the
+    /// shape given at construction), rows increasing within each column,
+    /// without a branch per entry: each entry is written to a small stack
+    /// buffer and the count moves on only past a non-zero one (a pattern the
+    /// branch predictor cannot learn then costs nothing), and only the
+    /// non-zeros reach the stored arrays, which may be far from the cache.
+    pub(crate) fn compress(&mut self, f: &[f64]) {
+        debug_assert_eq!(f.len(), self.value.len());
+        self.start.clear();
+        self.start.push(0);
+        let mut count = 0;
+        if self.rows > 0 {
+            for column in f.chunks_exact(self.rows) {
+                for (i, &v) in column.iter().enumerate() {
+                    self.row_index[count] = i as u32;
+                    self.value[count] = v;
+                    count += usize::from(v != 0.0);
+                }
+                self.start.push(count);
+            }
+        }
+    }
+
+    /// Stored (non-zero) entries.
+    #[cfg(test)]
+    pub(crate) fn nonzeros(&self) -> usize {
+        self.start.last().copied().unwrap_or(0)
+    }
+
+    /// `y += alpha·F x`, bitwise as [`gemv_acc`] on the dense matrix (up to
+    /// the sign of zeros): each `y_i` receives its products in the same
+    /// order of columns, less the zero ones, which add nothing.
+    pub(crate) fn gemv_acc(&self, y: &mut [f64], alpha: f64, x: &[f64]) {
+        debug_assert_eq!(y.len(), self.rows);
+        debug_assert_eq!(x.len(), self.start.len() - 1);
+        for (&xp, range) in x.iter().zip(self.start.windows(2)) {
+            let s = alpha * xp;
+            let entries = range[0]..range[1];
+            for (&i, &v) in self.row_index[entries.clone()]
+                .iter()
+                .zip(&self.value[entries])
+            {
+                y[i as usize] += v * s;
+            }
+        }
+    }
+
+    /// `y = beta·y + alpha·Fᵀ x`, bitwise as [`gemv_tn`] on the dense matrix
+    /// (up to the sign of zeros). [`dots`] sums row `p`'s term in lane
+    /// `p mod 4` (in the tail past the last whole quad), `p` increasing, by
+    /// [`mul_add`]: here every entry is one four-lane fused multiply-add
+    /// whose multiplier is zero in all lanes but its own (adding an exact
+    /// zero to the others), plus one into the tail, so that no lane is
+    /// chosen by an index or a branch.
+    pub(crate) fn gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
+        debug_assert_eq!(x.len(), self.rows);
+        debug_assert_eq!(y.len(), self.start.len() - 1);
+        let tail_start = 4 * (self.rows / 4);
+        for (yj, range) in y.iter_mut().zip(self.start.windows(2)) {
+            let (mut lanes, mut tail) = (f64x4::ZERO, 0.0);
+            let entries = range[0]..range[1];
+            for (&i, &v) in self.row_index[entries.clone()]
+                .iter()
+                .zip(&self.value[entries])
+            {
+                let i = i as usize;
+                let in_tail = usize::from(i >= tail_start);
+                let lane = (i & 3) * (1 - in_tail) + 4 * in_tail;
+                let selector = f64x4::new(LANE_SELECTORS[lane]);
+                let xi = x[i];
+                lanes = (selector * f64x4::splat(v)).mul_add(f64x4::splat(xi), lanes);
+                tail = mul_add(v * in_tail as f64, xi, tail);
+            }
+            let l = lanes.as_array();
+            let dot = (l[0] + l[1]) + (l[2] + l[3]) + tail;
+            // beta == 0 must not read y (it may hold garbage such as NaN).
+            *yj = if beta == 0.0 {
+                alpha * dot
+            } else {
+                beta * *yj + alpha * dot
+            };
+        }
+    }
+}
+
+/// Whether `a` has at most `limit` non-zero entries: counted without a
+/// branch per entry, in chunks, stopping at the first chunk past the limit
+/// (a dense matrix is recognised after a few of them).
+pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
+    let mut count = 0;
+    for chunk in a.chunks(64) {
+        count += chunk.iter().map(|v| usize::from(*v != 0.0)).sum::<usize>();
+        if count > limit {
+            return false;
+        }
+    }
+    true
+}
+
+/// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
+/// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
+/// `j` of `C` gains `F_ij` times column `i` of `A`, a contiguous axpy, so
+/// the cost is `m · nnz(F)` instead of `m · k · n`.
+pub(crate) fn gemm_acc_sparse_right(c: &mut [f64], m: usize, a: &[f64], f: &SparseColumns) {
+    debug_assert_eq!(a.len(), m * f.rows);
+    debug_assert_eq!(c.len(), m * (f.start.len() - 1));
+    if m == 0 {
+        return;
+    }
+    for (c_col, range) in c.chunks_exact_mut(m).zip(f.start.windows(2)) {
+        let entries = range[0]..range[1];
+        for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
+            let i = i as usize;
+            let a_col = &a[i * m..(i + 1) * m];
+            for (ci, ai) in c_col.iter_mut().zip(a_col) {
+                *ci += fij * ai;
+            }
+        }
+    }
+}

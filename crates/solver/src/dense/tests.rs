@@ -1,0 +1,492 @@
+//! Each kernel against nalgebra's products and factorisations.
+
+use super::vector::dots;
+use super::*;
+use nalgebra::DMatrix;
+use wide::f64x4;
+
+fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 13) as f64 * 0.37 + seed).sin())
+}
+
+#[test]
+fn sparse_right_products_equal_the_dense_products() {
+    // F with a dynamics Jacobian's pattern: a dense top block with
+    // holes, identity and zero rows below; A dense. C += A F must match
+    // the dense product, and compressing again reuses the buffers.
+    let (m, k, n) = (27, 25, 25);
+    let a = test_matrix(m, k, 0.7);
+    let mut f = DMatrix::<f64>::zeros(k, n);
+    for j in 0..n {
+        for i in 0..12 {
+            if (i + j) % 3 == 0 {
+                f[(i, j)] = ((i * 5 + j) as f64 * 0.11).cos();
+            }
+        }
+        if j >= 12 {
+            f[(j, j)] = 1.0;
+        }
+    }
+    let mut sparse = SparseColumns::with_capacity(k, n);
+    sparse.compress(DMatrix::<f64>::from_element(k, n, 1.0).as_slice());
+    assert_eq!(sparse.nonzeros(), k * n);
+    sparse.compress(f.as_slice());
+    assert_eq!(sparse.nonzeros(), f.iter().filter(|v| **v != 0.0).count());
+    assert!(sparse.nonzeros() < k * n / 4);
+    let c0 = test_matrix(m, n, 2.3);
+    let mut c = c0.clone();
+    gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse);
+    let expected = &c0 + &a * &f;
+    assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
+}
+
+#[test]
+fn sparse_matrix_vector_products_equal_the_dense_ones_bitwise() {
+    // The solver's iterates must not depend on whether a knot's F ran
+    // sparse or dense, so the sparse products must reproduce the dense
+    // kernels' bits, at sizes with and without a tail past the quads.
+    for (rows, cols) in [(25, 25), (25, 27), (24, 7), (5, 3), (3, 5)] {
+        let mut f = test_matrix(rows, cols, 0.4);
+        for (idx, v) in f.iter_mut().enumerate() {
+            if (idx * 7) % 5 != 0 {
+                *v = 0.0;
+            }
+        }
+        let mut sparse = SparseColumns::with_capacity(rows, cols);
+        sparse.compress(f.as_slice());
+        let nonzeros = f.iter().filter(|v| **v != 0.0).count();
+        assert_eq!(sparse.nonzeros(), nonzeros);
+        assert!(at_most_nonzeros(f.as_slice(), nonzeros));
+        assert!(!at_most_nonzeros(f.as_slice(), nonzeros - 1));
+        let x = test_matrix(cols, 1, 1.9);
+        let y0 = test_matrix(rows, 1, 0.2);
+        let (mut dense_y, mut sparse_y) = (y0.clone(), y0.clone());
+        gemv_acc(dense_y.as_mut_slice(), 0.7, f.as_slice(), x.as_slice());
+        sparse.gemv_acc(sparse_y.as_mut_slice(), 0.7, x.as_slice());
+        assert_eq!(dense_y, sparse_y, "F x at {rows} × {cols}");
+        let v = test_matrix(rows, 1, 2.6);
+        let w0 = test_matrix(cols, 1, 0.8);
+        for beta in [0.0, 1.0] {
+            let (mut dense_w, mut sparse_w) = (w0.clone(), w0.clone());
+            gemv_tn(
+                dense_w.as_mut_slice(),
+                -1.3,
+                f.as_slice(),
+                v.as_slice(),
+                beta,
+            );
+            sparse.gemv_tn(sparse_w.as_mut_slice(), -1.3, v.as_slice(), beta);
+            assert_eq!(dense_w, sparse_w, "Fᵀ v at {rows} × {cols}, beta {beta}");
+        }
+    }
+}
+
+#[test]
+fn products_on_nonzero_columns_equal_the_dense_products() {
+    // Jacobian-like A (k × m) and B (k × n) with zeroed columns.
+    let (k, m, n) = (32, 25, 27);
+    let mut a = test_matrix(k, m, 0.3);
+    let mut b = test_matrix(k, n, 1.1);
+    for j in [0, 4, 5, 6, 11, 17, 18, 24] {
+        a.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
+    }
+    for j in [1, 2, 3, 9, 20, 26] {
+        b.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
+    }
+    let (mut a_cols, mut b_cols) = (Vec::with_capacity(m), Vec::with_capacity(n));
+    nonzero_columns(a.as_slice(), k, &mut a_cols);
+    nonzero_columns(b.as_slice(), k, &mut b_cols);
+    assert_eq!(a_cols.len(), m - 8);
+    assert!(!b_cols.contains(&9) && b_cols.contains(&10));
+    let start = test_matrix(m, n, 2.0);
+    let mut c = start.clone();
+    gemm_tn_on_columns(
+        c.as_mut_slice(),
+        m,
+        k,
+        0.5,
+        a.as_slice(),
+        &a_cols,
+        b.as_slice(),
+        &b_cols,
+        false,
+    );
+    let expected = &start + a.transpose() * &b * 0.5;
+    assert!((c - &expected).amax() < 1e-12);
+    // Lower-only on a square product leaves the strict upper triangle alone.
+    let aa = test_matrix(m, m, 0.0);
+    let mut lower = aa.clone();
+    gemm_tn_on_columns(
+        lower.as_mut_slice(),
+        m,
+        k,
+        1.0,
+        a.as_slice(),
+        &a_cols,
+        a.as_slice(),
+        &a_cols,
+        true,
+    );
+    let full = &aa + a.transpose() * &a;
+    for j in 0..m {
+        for i in 0..m {
+            let want = if i >= j { full[(i, j)] } else { aa[(i, j)] };
+            assert!((lower[(i, j)] - want).abs() < 1e-12, "({i}, {j})");
+        }
+    }
+}
+
+#[test]
+fn gemm_tn_matches_nalgebra_for_odd_and_even_sizes() {
+    for &(m, n, k) in &[(1, 1, 1), (3, 2, 5), (25, 27, 25), (27, 25, 26), (4, 7, 9)] {
+        let a = test_matrix(k, m, 0.1);
+        let b = test_matrix(k, n, 0.7);
+        let c0 = test_matrix(m, n, 1.3);
+        let mut c = c0.clone();
+        gemm_tn(
+            c.as_mut_slice(),
+            m,
+            n,
+            k,
+            -2.0,
+            a.as_slice(),
+            b.as_slice(),
+            0.5,
+            Part::Full,
+        );
+        let expected = &c0 * 0.5 - a.transpose() * &b * 2.0;
+        assert!((c - expected).amax() < 1e-12);
+    }
+}
+
+#[test]
+fn gemm_tn_lower_writes_only_the_lower_triangle() {
+    let n = 7;
+    let a = test_matrix(5, n, 0.2);
+    let mut c = DMatrix::from_element(n, n, f64::NAN);
+    gemm_tn(
+        c.as_mut_slice(),
+        n,
+        n,
+        5,
+        1.0,
+        a.as_slice(),
+        a.as_slice(),
+        0.0,
+        Part::Lower,
+    );
+    let expected = a.transpose() * &a;
+    for j in 0..n {
+        for i in 0..n {
+            if i >= j {
+                assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12);
+            } else {
+                assert!(c[(i, j)].is_nan());
+            }
+        }
+    }
+}
+
+#[test]
+fn cholesky_and_solves_invert_a_positive_definite_matrix() {
+    let n = 9;
+    let m = test_matrix(n, n, 0.3);
+    let a = &m * m.transpose() + DMatrix::identity(n, n);
+    let mut l = a.clone();
+    assert!(cholesky_in_place(l.as_mut_slice(), n));
+    let b = test_matrix(n, 4, 0.9);
+    let mut x = b.clone();
+    solve_lower_in_place(l.as_slice(), n, x.as_mut_slice());
+    solve_lower_transposed_in_place(l.as_slice(), n, x.as_mut_slice());
+    assert!((&a * x - b).amax() < 1e-10);
+}
+
+/// `A` with zeros where `shape` says so.
+fn shaped(a: DMatrix<f64>, shape: Shape) -> DMatrix<f64> {
+    DMatrix::from_fn(a.nrows(), a.ncols(), |i, p| match shape {
+        Shape::Dense => a[(i, p)],
+        Shape::Lower if p <= i => a[(i, p)],
+        Shape::Upper if p >= i => a[(i, p)],
+        _ => 0.0,
+    })
+}
+
+#[test]
+fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
+    // Sizes cover every row remainder of either block height (0…7 and
+    // the taller last blocks), every column remainder, the solver's
+    // 25/27 and a k shorter than a block.
+    let sizes = [
+        (1, 1, 1),
+        (2, 3, 2),
+        (3, 5, 4),
+        (5, 6, 3),
+        (6, 7, 9),
+        (7, 9, 1),
+        (9, 2, 8),
+        (25, 27, 25),
+        (27, 25, 27),
+        (25, 25, 27),
+        (27, 52, 25),
+        (1, 9, 8),
+        (9, 1, 9),
+        (3, 30, 3),
+        (13, 13, 13),
+        (12, 5, 7),
+        (20, 11, 6),
+        (15, 4, 10),
+        (17, 9, 12),
+        (14, 6, 5),
+    ];
+    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(60)];
+    for &(m, n, k) in &sizes {
+        for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
+            let a = shaped(test_matrix(m, k, 0.1), shape);
+            let b = test_matrix(k, n, 0.7);
+            let c0 = test_matrix(m, n, 1.3);
+            let mut c = c0.clone();
+            gemm_nn(
+                c.as_mut_slice(),
+                m,
+                m,
+                n,
+                k,
+                -2.0,
+                a.as_slice(),
+                m,
+                b.as_slice(),
+                k,
+                0.5,
+                Part::Full,
+                shape,
+                &mut scratch,
+            );
+            let expected = &c0 * 0.5 - &a * &b * 2.0;
+            assert!(
+                (c - expected).amax() < 1e-12,
+                "m {m} n {n} k {k} shape {}",
+                shape as u8
+            );
+        }
+    }
+}
+
+#[test]
+fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
+    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(30)];
+    for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
+        let a = test_matrix(n, k, 0.2);
+        let b = test_matrix(k, n, 0.5);
+        // beta = 0 must not read C: NaN there must not leak.
+        let mut c = DMatrix::from_element(n, n, f64::NAN);
+        gemm_nn(
+            c.as_mut_slice(),
+            n,
+            n,
+            n,
+            k,
+            1.0,
+            a.as_slice(),
+            n,
+            b.as_slice(),
+            k,
+            0.0,
+            Part::Lower,
+            Shape::Dense,
+            &mut scratch,
+        );
+        let expected = &a * &b;
+        for j in 0..n {
+            for i in 0..n {
+                if i >= j {
+                    assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12, "n {n} k {k}");
+                } else {
+                    assert!(c[(i, j)].is_nan());
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn gemm_nn_respects_leading_dimensions() {
+    // Sub-blocks of larger buffers: A rows 2.. of a 9-row buffer, B rows
+    // 1.. of an 8-row buffer, C rows 3.. of an 11-row buffer.
+    let (m, n, k) = (6, 5, 7);
+    let a_big = test_matrix(9, k, 0.3);
+    let b_big = test_matrix(8, n, 0.6);
+    let mut c_big = test_matrix(11, n, 0.9);
+    let c0 = c_big.clone();
+    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
+    gemm_nn(
+        &mut c_big.as_mut_slice()[3..],
+        11,
+        m,
+        n,
+        k,
+        1.0,
+        &a_big.as_slice()[2..],
+        9,
+        &b_big.as_slice()[1..],
+        8,
+        1.0,
+        Part::Full,
+        Shape::Dense,
+        &mut scratch,
+    );
+    let product = a_big.rows(2, m) * b_big.rows(1, k);
+    for j in 0..n {
+        for i in 0..11 {
+            let expected = if (3..3 + m).contains(&i) {
+                c0[(i, j)] + product[(i - 3, j)]
+            } else {
+                c0[(i, j)]
+            };
+            assert!((c_big[(i, j)] - expected).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn gemm_nn_is_bitwise_reproducible() {
+    let (m, n, k) = (25, 27, 25);
+    let a = test_matrix(m, k, 0.4);
+    let b = test_matrix(k, n, 0.8);
+    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
+    let mut run = || {
+        let mut c = DMatrix::zeros(m, n);
+        gemm_nn(
+            c.as_mut_slice(),
+            m,
+            m,
+            n,
+            k,
+            1.0,
+            a.as_slice(),
+            m,
+            b.as_slice(),
+            k,
+            0.0,
+            Part::Full,
+            Shape::Dense,
+            &mut scratch,
+        );
+        c
+    };
+    let first = run();
+    let second = run();
+    assert!(
+        first
+            .iter()
+            .zip(second.iter())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
+    // The summation order is documented: from zero, p increasing (so
+    // the small-size path gives the same bits as the blocked one), in
+    // the build's one multiply-add.
+    for j in 0..n {
+        for i in 0..m {
+            let mut v = 0.0;
+            for p in 0..k {
+                v = mul_add(a[(i, p)], b[(p, j)], v);
+            }
+            assert_eq!(first[(i, j)].to_bits(), v.to_bits());
+        }
+    }
+}
+
+#[test]
+fn transpose_and_mirror_match_nalgebra() {
+    for &(r, c) in &[(1, 1), (3, 5), (25, 27)] {
+        let a = test_matrix(r, c, 0.2);
+        let mut at = DMatrix::zeros(c, r);
+        transpose(at.as_mut_slice(), a.as_slice(), r, c);
+        assert_eq!(at, a.transpose());
+    }
+    let mut s = test_matrix(7, 7, 0.1);
+    mirror_lower(s.as_mut_slice(), 7);
+    assert_eq!(s, s.transpose());
+}
+
+#[test]
+fn invert_lower_inverts_the_cholesky_factor() {
+    for n in [1, 2, 5, 27] {
+        let m = test_matrix(n, n, 0.3);
+        let a = &m * m.transpose() + DMatrix::identity(n, n);
+        let mut l = a.clone();
+        assert!(cholesky_in_place(l.as_mut_slice(), n));
+        let l_lower = l.lower_triangle();
+        let mut inverse = DMatrix::from_element(n, n, f64::NAN);
+        let mut reciprocals = vec![0.0; n];
+        invert_lower(l.as_slice(), n, inverse.as_mut_slice(), &mut reciprocals);
+        assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
+        assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
+    }
+}
+
+#[test]
+fn gemv_acc_sums_columns_in_order() {
+    for &(m, k) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9)] {
+        let a = test_matrix(m, k, 0.5);
+        let x = test_matrix(k, 1, 0.2);
+        let y0 = test_matrix(m, 1, 1.1);
+        let mut y = y0.clone();
+        gemv_acc(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice());
+        // One column at a time, the order the blocked loop must keep.
+        let mut expected = y0.clone();
+        for p in 0..k {
+            let s = -1.5 * x[p];
+            for i in 0..m {
+                expected[i] += a[(i, p)] * s;
+            }
+        }
+        assert!(
+            y.iter()
+                .zip(expected.iter())
+                .all(|(u, v)| u.to_bits() == v.to_bits())
+        );
+        assert!((y - (&y0 - &a * &x * 1.5)).amax() < 1e-12);
+    }
+}
+
+#[test]
+fn gemv_tn_matches_nalgebra_and_sums_every_row_alike() {
+    for &(k, m) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9), (0, 3), (8, 5)] {
+        let a = test_matrix(k, m, 0.3);
+        let x = test_matrix(k, 1, 0.9);
+        let y0 = test_matrix(m, 1, 1.7);
+        let mut y = y0.clone();
+        gemv_tn(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice(), 0.5);
+        assert!((&y - (&y0 * 0.5 - a.transpose() * &x * 1.5)).amax() < 1e-12);
+        // A row computed in a block of four has the bits of the same
+        // row computed alone.
+        for i in 0..m {
+            let alone = dots::<1>([&a.as_slice()[i * k..(i + 1) * k]], x.as_slice())[0];
+            assert_eq!(y[i].to_bits(), (0.5 * y0[i] + -1.5 * alone).to_bits());
+        }
+        // beta = 0 ignores a NaN in y.
+        let mut y = DMatrix::from_element(m, 1, f64::NAN);
+        gemv_tn(y.as_mut_slice(), 1.0, a.as_slice(), x.as_slice(), 0.0);
+        assert!((y - a.transpose() * &x).amax() < 1e-12);
+    }
+}
+
+#[test]
+fn all_finite_finds_any_infinity_or_nan() {
+    let mut v = vec![1.0; 11];
+    assert!(all_finite(&v));
+    assert!(all_finite(&[]));
+    for i in [0, 3, 7, 10] {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            v[i] = bad;
+            assert!(!all_finite(&v), "index {i}");
+            v[i] = -2.5;
+        }
+    }
+}
+
+#[test]
+fn cholesky_rejects_an_indefinite_matrix() {
+    let mut a = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+    assert!(!cholesky_in_place(a.as_mut_slice(), 2));
+}

@@ -1,0 +1,152 @@
+//! Vector kernels: dot products, matrix-vector products, finiteness and
+//! non-zero scans.
+
+use wide::f64x4;
+
+use super::mul_add;
+
+/// Dot product of two equally long slices, four lanes at a time (see
+/// [`dots`]).
+#[inline(always)]
+pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
+    dots::<1>([x], y)[0]
+}
+
+/// Whether every entry is finite, without a branch per entry: `x·0` is
+/// `±0` for finite `x` and NaN for an infinity or NaN, so four lanes of
+/// such products vectorise and one test at the end decides.
+pub(crate) fn all_finite(v: &[f64]) -> bool {
+    let (chunks, tail) = v.as_chunks::<4>();
+    let mut acc = [0.0f64; 4];
+    for c in chunks {
+        for l in 0..4 {
+            acc[l] += c[l] * 0.0;
+        }
+    }
+    let t = tail.iter().fold(0.0, |s, x| s + x * 0.0);
+    !(acc.iter().any(|a| a.is_nan()) || t.is_nan())
+}
+
+/// The dot products of `R` equally long columns with `x`, sharing the loads
+/// of `x` and running `R` independent chains (one dot product at a time is
+/// bound by the latency of its single chain). Each is summed in four lanes
+/// (lane `l` over `p ≡ l mod 4`, `p` increasing, by [`mul_add`]'s
+/// arithmetic), then `(l0 + l1) + (l2 + l3) + tail`: the same bits for any
+/// `R`.
+#[inline(always)]
+pub(super) fn dots<const R: usize>(cols: [&[f64]; R], x: &[f64]) -> [f64; R] {
+    let (x_quads, x_tail) = x.as_chunks::<4>();
+    let col_quads: [&[[f64; 4]]; R] = std::array::from_fn(|r| {
+        assert_eq!(cols[r].len(), x.len(), "columns as long as x");
+        cols[r].as_chunks::<4>().0
+    });
+    let mut acc = [f64x4::ZERO; R];
+    for (p, &x_quad) in x_quads.iter().enumerate() {
+        let x_quad = f64x4::new(x_quad);
+        for (acc_r, col) in acc.iter_mut().zip(&col_quads) {
+            *acc_r = f64x4::new(col[p]).mul_add(x_quad, *acc_r);
+        }
+    }
+    let tail_start = 4 * x_quads.len();
+    std::array::from_fn(|r| {
+        let mut tail = 0.0;
+        for (a, b) in cols[r][tail_start..].iter().zip(x_tail) {
+            tail = mul_add(*a, *b, tail);
+        }
+        let l = acc[r].as_array();
+        (l[0] + l[1]) + (l[2] + l[3]) + tail
+    })
+}
+
+/// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`): four columns'
+/// dot products at a time (see [`dots`]).
+#[inline]
+pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
+    let k = x.len();
+    let store = |yi: &mut f64, v: f64| {
+        // beta == 0 must not read y (it may hold garbage such as NaN).
+        *yi = if beta == 0.0 {
+            alpha * v
+        } else {
+            beta * *yi + alpha * v
+        };
+    };
+    if k == 0 {
+        y.iter_mut().for_each(|yi| store(yi, 0.0));
+        return;
+    }
+    let a = &a[..k * y.len()];
+    let (y_quads, y_rest) = y.as_chunks_mut::<4>();
+    let (a_quads, a_rest) = a.split_at(4 * k * y_quads.len());
+    for (ys, cols) in y_quads.iter_mut().zip(a_quads.chunks_exact(4 * k)) {
+        let d = dots::<4>(std::array::from_fn(|r| &cols[r * k..(r + 1) * k]), x);
+        for (yi, v) in ys.iter_mut().zip(d) {
+            store(yi, v);
+        }
+    }
+    for (yi, col) in y_rest.iter_mut().zip(a_rest.chunks_exact(k)) {
+        store(yi, dots::<1>([col], x)[0]);
+    }
+}
+
+/// `y += alpha·A x` for column-major `A` (`m × k`), `y` of length `m`.
+/// Four columns per pass over `y`: each `y_i` still receives the terms in
+/// the order p = 0, 1, … (bitwise the same as one column at a time), with a
+/// quarter of the loads and stores of `y`.
+#[inline]
+pub(crate) fn gemv_acc(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64]) {
+    let m = y.len();
+    if x.len() < 4 {
+        // Too short to block (a unicycle's 2 inputs): one column at a time.
+        for (p, &xp) in x.iter().enumerate() {
+            let s = alpha * xp;
+            for (yi, ai) in y.iter_mut().zip(&a[p * m..(p + 1) * m]) {
+                *yi += ai * s;
+            }
+        }
+        return;
+    }
+    let a = &a[..m * x.len()];
+    let (x4, x_rest) = x.as_chunks::<4>();
+    let (a4, a_rest) = a.split_at(4 * m * x4.len());
+    for (xs, cols) in x4.iter().zip(a4.chunks_exact(4 * m)) {
+        let s = xs.map(|xp| alpha * xp);
+        let (c0, rest) = cols.split_at(m);
+        let (c1, rest) = rest.split_at(m);
+        let (c2, c3) = rest.split_at(m);
+        for ((((yi, a0), a1), a2), a3) in y.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+            *yi = (((*yi + a0 * s[0]) + a1 * s[1]) + a2 * s[2]) + a3 * s[3];
+        }
+    }
+    for (&xp, col) in x_rest.iter().zip(a_rest.chunks_exact(m.max(1))) {
+        let s = alpha * xp;
+        for (yi, ai) in y.iter_mut().zip(col) {
+            *yi += ai * s;
+        }
+    }
+}
+
+/// Writes to `out` (cleared first) the indices of the columns of the
+/// column-major matrix `a` with `rows` rows that hold a non-zero entry.
+/// Nothing allocates while `out` has capacity for every column.
+pub(crate) fn nonzero_columns(a: &[f64], rows: usize, out: &mut Vec<usize>) {
+    out.clear();
+    if rows == 0 {
+        return;
+    }
+    for (j, column) in a.chunks_exact(rows).enumerate() {
+        if column.iter().any(|v| *v != 0.0) {
+            out.push(j);
+        }
+    }
+}
+
+/// Copies the lower triangle of the square `n × n` matrix onto its upper
+/// triangle, column by column of the upper part (contiguous writes).
+pub(crate) fn mirror_lower(c: &mut [f64], n: usize) {
+    for i in 1..n {
+        for j in 0..i {
+            c[j + i * n] = c[i + j * n];
+        }
+    }
+}

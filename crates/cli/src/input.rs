@@ -16,7 +16,7 @@ pub struct Loaded {
     pub name: String,
 }
 
-/// Reads `file` as a task (`sbcd-task/1`) or a problem (`sbcd-problem/1`).
+/// Reads `file` as a task (`sbcd-task/2` or `/1`) or a problem (`sbcd-problem/2` or `/1`).
 pub fn load(file: &Path) -> Result<Loaded, CliError> {
     let text = read_text(file)?;
     let (definition, name) = if is_task(&text) {

@@ -1,6 +1,6 @@
 //! `sbcd`: plan legged-robot motions with Stiffness-Based Centroidal Dynamics.
 //!
-//! Subcommands (SPEC section 9): `solve`, `linearize`, `check-derivatives`,
+//! Subcommands (docs/problem.md, section 9): `solve`, `linearize`, `check-derivatives`,
 //! `bench`, `mpc`. Every subcommand takes `--json`, which makes stdout one
 //! JSON object (tables and progress go to stderr). Exit status: 0 success,
 //! 3 a result was produced but the solve did not converge, 2 bad input or

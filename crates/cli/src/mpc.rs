@@ -90,7 +90,7 @@ pub enum ForwardArg {
 /// Arguments of `sbcd mpc`.
 #[derive(Debug, Args)]
 pub struct MpcArgs {
-    /// A task file (`sbcd-task/1`): its horizon is the planner's window.
+    /// A task file (`sbcd-task/2`): its horizon is the planner's window.
     pub task: PathBuf,
     /// Number of warm replans (one per interval).
     #[arg(long, default_value_t = 24)]
@@ -180,7 +180,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let text = sbcd_io::files::read_text(&args.task)?;
     if !is_task(&text) {
         return Err(CliError::Input(format!(
-            "{}: format: sbcd mpc needs a task file (\"format\": \"sbcd-task/1\"): the planner extends the task's reference generator",
+            "{}: format: sbcd mpc needs a task file (\"format\": \"sbcd-task/2\"): the planner extends the task's reference generator",
             args.task.display()
         )));
     }

@@ -27,12 +27,12 @@ use crate::input::load;
 /// Arguments of `sbcd solve`.
 #[derive(Debug, Args)]
 pub struct SolveArgs {
-    /// A task (`sbcd-task/1`) or problem (`sbcd-problem/1`) file.
+    /// A task (`sbcd-task/2`) or problem (`sbcd-problem/2`) file; version 1 is read too.
     pub file: PathBuf,
-    /// Write the solution here (`sbcd-solution/1`).
+    /// Write the solution here (`sbcd-solution/2`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Write the instantiated problem here (`sbcd-problem/1`).
+    /// Write the instantiated problem here (`sbcd-problem/2`).
     #[arg(long)]
     pub export_problem: Option<PathBuf>,
     /// Record every iteration to this MCAP file.

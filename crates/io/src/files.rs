@@ -1,4 +1,4 @@
-//! JSON files: the instantiated problem and the solution (SPEC section 8),
+//! JSON files: the instantiated problem and the solution (docs/problem.md, section 8),
 //! read strictly (unknown fields are rejected) with errors that name the
 //! file, the path of the field and the value.
 
@@ -528,7 +528,7 @@ pub struct EndInputJson {
     pub stiffness: f64,
     /// CMP offset `r` (m).
     pub cmp_offset: [f64; 3],
-    /// Scaled moment `η̂` (m).
+    /// Scaled moment `η̂` (m²; the moment is `m λ² η̂`).
     pub moment: [f64; 3],
 }
 
@@ -623,7 +623,7 @@ impl WeightsJson {
     }
 }
 
-/// The problem file (SPEC section 8): a fully instantiated OCP that any
+/// The problem file (docs/problem.md, section 8): a fully instantiated OCP that any
 /// solver can be run on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -783,7 +783,7 @@ pub struct WrenchJson {
     pub moment: [f64; 3],
 }
 
-/// The solution file (SPEC section 8).
+/// The solution file (docs/problem.md, section 8).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolutionFile {

@@ -1,9 +1,9 @@
 //! Tasks: a robot, the OCP's parameters and a reference generator, turned
 //! into an instantiated problem ([`OcpDefinition`]).
 //!
-//! Files: a task (`sbcd-task/1`) names its robot file (`sbcd-robot/1`) by a
-//! path relative to the task file. The seed's robot and tasks (SPEC section
-//! 6) are also available in code: [`RobotFile::seed_biped`],
+//! Files: a task (`sbcd-task/2`) names its robot file (`sbcd-robot/1`) by a
+//! path relative to the task file. The seed's robot and tasks
+//! (docs/problem.md, section 7) are also available in code: [`RobotFile::seed_biped`],
 //! [`Task::seed_still`], [`Task::seed_walk`].
 
 use std::path::{Path, PathBuf};
@@ -183,7 +183,7 @@ impl RobotFile {
         Ok(robot)
     }
 
-    /// The seed's biped (SPEC section 6): 10 kg, I = diag(0.25, 0.25, 0.15),
+    /// The seed's biped (docs/problem.md, section 7): 10 kg, I = diag(0.25, 0.25, 0.15),
     /// right foot at (0, −0.14, 0), left foot at (0, 0.14, 0).
     pub fn seed_biped() -> Self {
         let foot = |name: &str, y: f64, y_box: [f64; 2]| RobotEndJson {
@@ -209,7 +209,7 @@ impl RobotFile {
     }
 }
 
-/// Seed weights (SPEC section 6, seed table 1): `p_y`, `p_z` 500, `v` as
+/// Seed weights (docs/problem.md, section 7, seed table 1): `p_y`, `p_z` 500, `v` as
 /// given, `p_l` 100, `q_l` 1e-4, every other entry 1.
 fn seed_weights(n_ends: usize, com_velocity: f64) -> WeightsJson {
     let state = StateWeightsJson {

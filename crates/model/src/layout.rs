@@ -1,7 +1,7 @@
 //! Flat layouts of the SBCD state point, its tangent and the input.
 //!
 //! The solver works on flat vectors; these offsets give every number a name.
-//! Orderings follow SPEC section 1:
+//! Orderings follow docs/problem.md, section 2:
 //! - point `x = [p(3), q(4: w,x,y,z), v(3), L(3), t(1), per end (p_l(3), q_l(4))]`,
 //!   size `14 + 7 n_e`;
 //! - tangent `dx = [p, θ, v, L, t, per end (p_l, θ_l)]`, size `13 + 6 n_e`;
@@ -248,7 +248,7 @@ impl<'a> InputView<'a> {
 }
 
 impl Layout {
-    /// Named runs of the tangent: `(name, start, length)` in SPEC order
+    /// Named runs of the tangent: `(name, start, length)` in the flat ordering
     /// (`com`, `base`, `com_velocity`, `angular_momentum`, `time`, then
     /// `ends[l].position`, `ends[l].orientation` per end).
     pub fn tangent_fields(&self) -> Vec<(String, usize, usize)> {
@@ -271,7 +271,7 @@ impl Layout {
         f
     }
 
-    /// Named runs of the input: `(name, start, length)` in SPEC order
+    /// Named runs of the input: `(name, start, length)` in the flat ordering
     /// (`duration`, then `ends[l].velocity`, `.angular_velocity`,
     /// `.stiffness`, `.cmp_offset`, `.moment` per end).
     pub fn input_fields(&self) -> Vec<(String, usize, usize)> {

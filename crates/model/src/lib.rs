@@ -1,8 +1,8 @@
 //! Stiffness-Based Centroidal Dynamics (SBCD): the closed-form transition of
 //! Tazaki, "Trajectory generation for legged robots based on a closed-form
 //! solution of centroidal dynamics", IEEE RA-L 2024, with hand-derived
-//! Jacobians. The project's SPEC (sections 1–3) is the contract this crate
-//! implements; the maths is restated here.
+//! Jacobians. `docs/problem.md` (sections 2–4) defines what this crate implements;
+//! the maths is restated here.
 //!
 //! # State, input, tangent space
 //!

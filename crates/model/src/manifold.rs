@@ -2,7 +2,7 @@
 //!
 //! Vector parts (CoM, velocities, momentum, time, end positions) are
 //! Euclidean. Each orientation uses world-frame (left) perturbations
-//! (SPEC section 1):
+//! (docs/problem.md, section 2):
 //!
 //! ```text
 //! q ⊕ δθ  = Exp(δθ) ⊗ q              ∂/∂q = R(Exp(δθ)),  ∂/∂δθ = J_l(δθ)
@@ -128,7 +128,7 @@ pub fn difference_jacobians(
     }
 }
 
-/// `∂(x1 ⊖ x0)/∂x1` only, the Jacobian a tracking cost `½‖W (x ⊖ x_ref)‖²`
+/// `∂(x1 ⊖ x0)/∂x1` only, the Jacobian a tracking cost `½ (x ⊖ x_ref)ᵀ W (x ⊖ x_ref)`
 /// needs; block diagonal, written into `j1` (`ndx × ndx`, overwritten).
 pub fn difference_jacobian_x1(layout: &Layout, x0: &[f64], x1: &[f64], j1: &mut DMatrix<f64>) {
     set_scaled_identity(j1, 1.0);

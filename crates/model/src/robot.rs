@@ -3,7 +3,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 /// Bad input to the model: every variant names the offending field (as the
-/// path used in SPEC section 8 files, e.g. `robot.mass`, `ends[1].orientation`)
+/// path used in docs/problem.md, section 8 files, e.g. `robot.mass`, `ends[1].orientation`)
 /// and its value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -100,12 +100,12 @@ pub struct Robot {
     /// Body-frame angular momentum offset `L̂` (kg m²/s), default 0.
     pub momentum_offset: Vector3<f64>,
     /// Gravity magnitude (m/s²); the gravity vector is `g = (0, 0, gravity)`
-    /// and the CoM obeys `m p̈ = Σ f_l − m g` (SPEC section 2).
+    /// and the CoM obeys `m p̈ = Σ f_l − m g` (docs/problem.md, section 3).
     pub gravity: f64,
 }
 
 impl Default for Robot {
-    /// The seed's robot (SPEC section 6): 10 kg, `I = diag(0.25, 0.25, 0.15)`,
+    /// The seed's robot (docs/problem.md, section 7): 10 kg, `I = diag(0.25, 0.25, 0.15)`,
     /// no momentum offset, `g = 9.81`.
     fn default() -> Self {
         Self {

@@ -1,7 +1,7 @@
 //! The rotation group SO(3) on unit quaternions: `Exp`, `Log`, the skew
 //! matrix and the left and right Jacobians with their inverses.
 //!
-//! Conventions (SPEC section 1): Hamilton quaternions, scalar first; `Exp(θ)`
+//! Conventions (docs/problem.md, section 2): Hamilton quaternions, scalar first; `Exp(θ)`
 //! is the unit quaternion of rotation vector `θ` (angle `|θ|` about `θ/|θ|`);
 //! `Log` is its inverse with angle in `[0, π]`. With `φ = |θ|`:
 //!
@@ -164,8 +164,8 @@ pub fn right_jacobian_inverse(theta: &Vector3<f64>) -> Matrix3<f64> {
 /// Jacobian with respect to a world-frame perturbation of `q`:
 /// `∂ Log(Exp(δ) ⊗ q ⊗ q_ref⁻¹)/∂δ` at `δ = 0`, which is `J_l⁻¹(e)`.
 ///
-/// This is what an orientation tracking cost `½‖W e‖²` needs: gradient
-/// `J_l⁻¹(e)ᵀ Wᵀ W e`, Gauss-Newton Hessian `J_l⁻¹(e)ᵀ Wᵀ W J_l⁻¹(e)`.
+/// This is what an orientation tracking cost `½ eᵀ W e` needs: gradient
+/// `J_l⁻¹(e)ᵀ W e`, Gauss-Newton Hessian `J_l⁻¹(e)ᵀ W J_l⁻¹(e)`.
 #[inline]
 pub fn orientation_error(
     q: &UnitQuaternion<f64>,

@@ -6,8 +6,9 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use crate::layout::{Layout, input, point, read_vec3, write_quat, write_vec3};
 use crate::robot::{ModelError, check_finite, check_finite_vec3};
 
-/// Largest accepted `|‖q‖ − 1|` for a quaternion read from outside; closer
-/// quaternions are renormalised, farther ones are rejected.
+/// Largest accepted `|‖q‖ − 1|` for a quaternion read from outside; farther
+/// ones are rejected (the named types renormalise what they accept; flat
+/// states are used as written).
 pub const UNIT_TOLERANCE: f64 = 1e-3;
 
 /// The state of one end (foot, hand).
@@ -19,7 +20,7 @@ pub struct EndState {
     pub orientation: UnitQuaternion<f64>,
 }
 
-/// A state point `x_k` (SPEC section 1).
+/// A state point `x_k` (docs/problem.md, section 2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct State {
     /// CoM position `p` (world, m).
@@ -47,11 +48,11 @@ pub struct EndInput {
     pub stiffness: f64,
     /// CMP offset `r_l` (m).
     pub cmp_offset: Vector3<f64>,
-    /// Scaled moment `η̂_l` (m²/s²; the moment is `m λ_l² η̂_l`).
+    /// Scaled moment `η̂_l` (m²; the moment is `m λ_l² η̂_l`).
     pub moment: Vector3<f64>,
 }
 
-/// An input `u_k` (SPEC section 1).
+/// An input `u_k` (docs/problem.md, section 2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Input {
     /// Phase duration `τ` (s).
@@ -102,7 +103,7 @@ fn check_unit(field: &str, q: &Quaternion<f64>) -> Result<(), ModelError> {
 
 fn check_quat(field: &str, q: &UnitQuaternion<f64>) -> Result<(), ModelError> {
     for (i, c) in q.coords.iter().enumerate() {
-        // coords are [x, y, z, w]; report the scalar-first index of SPEC.
+        // coords are [x, y, z, w]; report the scalar-first index of the flat layout.
         check_finite(|| format!("{field}[{}]", (i + 1) % 4), *c)?;
     }
     check_unit(field, q.quaternion())
@@ -147,7 +148,7 @@ impl State {
         Ok(())
     }
 
-    /// Writes the flat point (SPEC ordering) into `x`, which must have
+    /// Writes the flat point (the flat ordering of [`crate::layout`]) into `x`, which must have
     /// length `14 + 7 n_e`.
     pub fn write_to(&self, x: &mut [f64]) -> Result<(), ModelError> {
         let layout = self.layout();
@@ -165,7 +166,7 @@ impl State {
         Ok(())
     }
 
-    /// The flat point (SPEC ordering).
+    /// The flat point (the flat ordering of [`crate::layout`]).
     pub fn to_flat(&self) -> Vec<f64> {
         let mut x = vec![0.0; self.layout().nx()];
         self.write_to(&mut x)
@@ -260,7 +261,7 @@ impl Input {
         Ok(())
     }
 
-    /// Writes the flat input (SPEC ordering) into `u`, which must have
+    /// Writes the flat input (the flat ordering of [`crate::layout`]) into `u`, which must have
     /// length `1 + 13 n_e`.
     pub fn write_to(&self, u: &mut [f64]) -> Result<(), ModelError> {
         let layout = self.layout();
@@ -277,7 +278,7 @@ impl Input {
         Ok(())
     }
 
-    /// The flat input (SPEC ordering).
+    /// The flat input (the flat ordering of [`crate::layout`]).
     pub fn to_flat(&self) -> Vec<f64> {
         let mut u = vec![0.0; self.layout().nu()];
         self.write_to(&mut u)

@@ -1,4 +1,4 @@
-//! The closed-form SBCD transition `x_{k+1} = f(x_k, u_k)` (SPEC section 3)
+//! The closed-form SBCD transition `x_{k+1} = f(x_k, u_k)` (docs/problem.md, section 4)
 //! and its hand-derived Jacobians.
 //!
 //! # Derivative structure
@@ -58,7 +58,7 @@ mod col {
     pub const N: usize = 23;
 }
 
-/// Rows of `G`: the CoM/base part of the tangent (p, θ, v, L), in SPEC order.
+/// Rows of `G`: the CoM/base part of the tangent (p, θ, v, L), in the flat ordering.
 const NG: usize = 12;
 
 type SubstepJacobian = SMatrix<f64, 3, { col::N }>;
@@ -271,7 +271,7 @@ impl Sbcd {
         validate_flat_input(u, self.layout.n_ends)
     }
 
-    /// The aggregates of SPEC section 2 at `(x, u)`.
+    /// The aggregates of docs/problem.md, section 3 at `(x, u)`.
     pub fn aggregates(&self, x: &[f64], u: &[f64]) -> Aggregates {
         Aggregates::new(x, u, self.params.epsilon, self.robot.gravity)
     }
@@ -306,7 +306,7 @@ impl Sbcd {
     }
 
     /// `F_x = ∂f/∂x` (`ndx × ndx`) and `F_u = ∂f/∂u` (`ndx × nu`) in tangent
-    /// coordinates (left perturbations on both sides), SPEC orderings;
+    /// coordinates (left perturbations on both sides), the flat orderings;
     /// both matrices are overwritten. Reuses the forward pass of a
     /// [`Sbcd::step`] at the same `(x, u)` held in `data`, and recomputes it
     /// otherwise, so any call order is correct.

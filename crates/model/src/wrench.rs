@@ -1,5 +1,5 @@
 //! Per-end wrenches and the aggregates of the stiffness parametrisation
-//! (SPEC section 2).
+//! (docs/problem.md, section 3).
 //!
 //! ```text
 //! f_l = m λ_l² (p − p_l − r_l)          η_l = m λ_l² η̂_l
@@ -28,7 +28,7 @@ pub struct Wrench {
 /// The wrench of one end: `f_l = m λ_l² (p − p_l − r_l)`, `η_l = m λ_l² η̂_l`.
 ///
 /// `com` is `p`, `end_position` is `p_l` (held over the interval: this is
-/// the wrench at the interval's start, SPEC section 4).
+/// the wrench at the interval's start, docs/problem.md, section 5).
 #[inline]
 pub fn end_wrench(
     mass: f64,
@@ -94,7 +94,7 @@ pub fn end_wrenches(mass: f64, x: &[f64], u: &[f64], out: &mut [Wrench]) {
     }
 }
 
-/// The aggregates of SPEC section 2 over one interval.
+/// The aggregates of docs/problem.md, section 3 over one interval.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aggregates {
     /// `λ̄² = Σ λ_l² + ε²` (s⁻²).

@@ -1,5 +1,5 @@
-//! The inequality constraints `g(x_k, u_k) ≥ 0` of one interval (SPEC
-//! section 4) and their Jacobians.
+//! The inequality constraints `g(x_k, u_k) ≥ 0` of one interval (docs/problem.md,
+//! section 5) and their Jacobians.
 //!
 //! Rows, in order: the duration range (2), then per end the kinematic box in
 //! the base frame (6), the stiffness range (2), the friction cone (1) and the

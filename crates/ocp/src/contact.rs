@@ -32,7 +32,7 @@ impl Surface {
     /// Friction and moment rows are measured in this frame rather than in
     /// the foot's: the feet's orientation has almost no weight, and a frame
     /// that tilts with the foot would let the optimiser tilt the feet to
-    /// loosen the rows (SPEC section 4).
+    /// loosen the rows (docs/problem.md, section 5).
     pub fn frame(&self) -> Matrix3<f64> {
         let z = self.normal;
         let reference = if (Vector3::x() - z * z.x).norm() > 1e-6 {

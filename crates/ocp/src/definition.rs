@@ -102,7 +102,7 @@ pub struct Weights {
     pub terminal_state: DVector<f64>,
 }
 
-/// A fully instantiated SBCD optimal control problem (SPEC section 8's
+/// A fully instantiated SBCD optimal control problem (docs/problem.md section 8's
 /// problem file, in memory). States and inputs are flat vectors in the
 /// orderings of [`sbcd_model::layout`].
 #[derive(Debug, Clone)]

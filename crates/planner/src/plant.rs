@@ -2,7 +2,7 @@
 //! by fixed-step RK4, independently of the closed form the planner uses.
 //!
 //! Over one interval the inputs and the end positions `p_l = p_{l,k}` are
-//! held (zero-order hold, SPEC section 2) and the state `(p, v, L, q)` obeys
+//! held (zero-order hold, docs/problem.md, section 3) and the state `(p, v, L, q)` obeys
 //!
 //! ```text
 //! ṗ = v

@@ -1,4 +1,4 @@
-//! Reference generators (SPEC section 5; seed algorithms 1 and 2).
+//! Reference generators (docs/problem.md, section 7; seed algorithms 1 and 2).
 //!
 //! A generator turns a gait description into a contact sequence, reference
 //! states `x_0^ref … x_N^ref` and inputs `u_0^ref … u_{N−1}^ref`:
@@ -163,7 +163,7 @@ fn plan_footholds(spec: &ReferenceSpec) -> Result<(ContactSequence, Footholds), 
     }
 }
 
-/// Least-squares stiffness reference of the ends in contact (SPEC section 5).
+/// Least-squares stiffness reference of the ends in contact (docs/problem.md, section 7).
 fn stiffness_reference(
     com: &Vector3<f64>,
     end_positions: &[Vector3<f64>],

@@ -1,5 +1,5 @@
-//! Guards: `sbcd bench` and `sbcd mpc` print the JSON objects of SPEC
-//! section 9 (bench: one result per problem, horizon and thread count with
+//! Guards: `sbcd bench` and `sbcd mpc` print the JSON objects of
+//! docs/problem.md, section 9 (bench: one result per problem, horizon and thread count with
 //! zero allocations per iteration on one thread; mpc: one entry per replan,
 //! the median and the largest latency, the fall flag, and an MCAP
 //! animation of the closed loop when asked), and bad arguments exit with

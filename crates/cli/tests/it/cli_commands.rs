@@ -1,5 +1,5 @@
 //! Guards: `sbcd linearize`, `sbcd check-derivatives` and `sbcd solve --json`
-//! (with `--second-order`) print the JSON objects SPEC section 9 defines (and
+//! (with `--second-order`) print the JSON objects docs/problem.md, section 9 defines (and
 //! the check's), with the documented shapes and exit codes.
 
 use std::path::PathBuf;

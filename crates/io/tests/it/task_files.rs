@@ -1,4 +1,4 @@
-//! Guards: the shipped task and robot files are the seed's (SPEC section 6),
+//! Guards: the shipped task and robot files are the seed's (docs/problem.md, section 7),
 //! and a task instantiates into a problem that round-trips through the
 //! problem file format unchanged.
 

@@ -1,4 +1,4 @@
-//! Named states and inputs convert to the flat SPEC layout and back
+//! Named states and inputs convert to the flat layout and back
 //! unchanged, with every field at the offset layout.rs names.
 
 use nalgebra::{UnitQuaternion, Vector3};

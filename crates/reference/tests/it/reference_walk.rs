@@ -1,4 +1,4 @@
-//! Guards: the walk and still references follow SPEC section 5 (contact
+//! Guards: the walk and still references follow docs/problem.md, section 7 (contact
 //! pattern, landing spots, CoM sway toward the stance foot, stiffness by
 //! pseudo-inverse, velocities by differences, time stamps).
 

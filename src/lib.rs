@@ -17,3 +17,8 @@ pub use sbcd_ocp as ocp;
 pub use sbcd_planner as planner;
 pub use sbcd_reference as reference;
 pub use sbcd_solver as solver;
+
+/// The README's Rust example, compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

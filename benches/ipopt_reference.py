@@ -1,4 +1,4 @@
-"""Solves an instantiated SBCD problem (SPEC section 8: `sbcd-problem/2`, or
+"""Solves an instantiated SBCD problem (docs/problem.md, section 8: `sbcd-problem/2`, or
 `sbcd-problem/1`) with CasADi + IPOPT, the seed's own method, as a reference
 for our iLQR/DDP solver.
 
@@ -11,8 +11,9 @@ for our iLQR/DDP solver.
         [--init reference|solution|ITERATE.json] [--hessian exact|limited-memory] \
         [--json] [--log FILE] [--max-iter N] [--ipopt-option KEY=VALUE ...]
 
-The nonlinear program is the problem of the file (SPEC sections 1-4,
-version 2, with crates/model and crates/solver as the ground truth):
+The nonlinear program is the problem of the file (docs/problem.md,
+sections 2–5, version 2, with crates/model, crates/ocp and crates/solver as
+the ground truth):
 
 - decision variables: the states x_1 ... x_N (x_0 is the problem's fixed
   initial state) and the inputs u_0 ... u_{N-1}, in the flat point layout of
@@ -21,14 +22,14 @@ version 2, with crates/model and crates/solver as the ground truth):
   closed-form transition of crates/model/src/transition.rs, including the
   n_div base-rotation sub-steps; the quaternion updates are products of unit
   quaternions, so every feasible point has unit quaternions;
-- objective J = task + complementarity (crates/model/src/ocp/cost.rs): task
+- objective J = task + complementarity (crates/ocp/src/cost.rs): task
   tracking ½ Σ_i w_x,i e_i² + ½ Σ_j w_u,j (u_k − u_ref)_j² with the file's
   weights as the diagonal of the quadratic form (orientation errors
   e = Log(q ⊗ q_ref⁻¹)), and complementarity w_c² Σ (...) with no ½;
 - the active constraint rows g_i(x_k, u_k) ≥ 0 of
-  crates/model/src/ocp/constraint.rs: the placeholder rows of an end in the
+  crates/ocp/src/constraint.rs: the placeholder rows of an end in the
   air (g = 1) are left out, as in `constraint_row_active`
-  (crates/model/src/ocp/solution.rs). --rows chooses how they enter:
+  (crates/ocp/src/solution.rs). --rows chooses how they enter:
   - hard (the default for `"mode": "interior-point"` files): as NLP
     inequalities g_i ≥ 0, with no barrier in the objective. This is the
     version-2 interior-point problem, min J subject to the dynamics and the
@@ -63,7 +64,7 @@ barrier) and the last stage's barrier against cost.limit.
 
 The start (--init):
 - reference (the default): our solver's default initial guess
-  (`reference_guess` in crates/model/src/ocp/problem.rs: the reference
+  (`reference_guess` in crates/ocp/src/problem.rs: the reference
   states with x_0 replaced by the initial state, and the reference
   inputs), with IPOPT's own initialisation (multipliers by least squares,
   μ = 0.1).
@@ -475,7 +476,7 @@ class Model:
         return value
 
     def complementarity(self, k, x, u):
-        """SPEC section 4 / cost.rs::complementarity (no ½)."""
+        """docs/problem.md, section 5 / cost.rs::complementarity (no ½)."""
         w2 = self.wc**2
         value = 0
         for l in range(self.n_ends):
@@ -909,9 +910,10 @@ def main():
                         "mult_bound_push"):
                 extra["warm_start_" + key] = 1e-10
         z = -lam_g[nlp.n_dyn:]
-        say(f"\n== start multipliers: dynamics costates (max |λ| {np.max(np.abs(lam_g[:nlp.n_dyn])):.3e})"
+        say(f"\n== start multipliers: dynamics by least squares (max |λ| "
+            f"{np.max(np.abs(lam_g[:nlp.n_dyn])):.3e})"
             + (f", rows z = w (−B′(g)) in [{z.min():.3e}, {z.max():.3e}]" if z.size else "")
-            + f"; stationarity max |∇_u Φ + F_uᵀ λ| = {stationarity:.3e}")
+            + f"; stationarity max |∇Φ + J_dynᵀ λ| = {stationarity:.3e}")
         out["start"] = {"stationarity": stationarity}
     for item in args.ipopt_option:
         key, _, value = item.partition("=")

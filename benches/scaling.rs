@@ -65,7 +65,7 @@ fn seed_problem(walk: bool, horizon: usize) -> SbcdProblem {
         Task::seed_walk(horizon / 2)
     } else {
         let mut t = Task::seed_still();
-        t.reference.intervals = Some(horizon);
+        t.reference.phase_count = Some(horizon);
         t
     };
     SbcdProblem::new(

@@ -6,8 +6,9 @@ of the task.
     python3 benches/walk_variants.py [--long] [--task TASK] [path/to/sbcd]
 
 The variants cross rotation_substeps (10, 11, 13, 16, 20), the number of
-steps (8, 12, 16) and the step length (0.15, 0.2, 0.25 m) of TASK (default
-data/tasks/walk.json; 45 walks); `--long` adds 8 walks of 50 and 100 steps
+steps (8, 12, 16: twice as many phases) and the step length (0.15, 0.2,
+0.25 m: the landing spots and the cycle's stride scaled from the shipped
+0.2 m) of TASK (default data/tasks/walk.json; 45 walks); `--long` adds 8 walks of 50 and 100 steps
 (rotation_substeps 10 and 13, step length 0.15 and 0.2 m). Each is solved
 from its default initial guess with an iteration cap of 1500. Which local
 optimum a walk reaches, and in how many iterations, changes chaotically
@@ -58,8 +59,15 @@ def main():
             name = f"walk_{substeps}_{steps}_{length}"
             task["name"] = name
             task["model"]["rotation_substeps"] = substeps
-            task["reference"]["steps"] = steps
-            task["reference"]["step_length"] = length
+            reference = task["reference"]
+            reference["phase_count"] = 2 * steps
+            # The shipped walk's spots are multiples of its 0.2 m step.
+            scale = length / 0.2
+            for phase in reference["phases"]:
+                for spot in phase.get("landing") or []:
+                    if spot is not None:
+                        spot[0] *= scale
+            reference["cycle"]["stride"][0] *= scale
             path = os.path.join(tmp, name + ".json")
             with open(path, "w") as f:
                 json.dump(task, f)

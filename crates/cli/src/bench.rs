@@ -214,7 +214,7 @@ fn seed_problem(which: BenchProblem, horizon: usize) -> Result<SbcdProblem, CliE
         _ => Task::seed_still(),
     };
     if which == BenchProblem::Still {
-        task.reference.intervals = Some(horizon);
+        task.reference.phase_count = Some(horizon);
     }
     let definition = task
         .instantiate(&RobotFile::seed_biped())

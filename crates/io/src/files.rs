@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{DVector, Matrix3, Vector3};
+use nalgebra::{DVector, Matrix3, Vector2, Vector3};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
@@ -13,7 +13,7 @@ use sbcd_solver::BarrierMode;
 
 use sbcd_model::robot::{ModelParams, Robot};
 use sbcd_ocp::{
-    BarrierParams, ContactSequence, EndLimits, Limits, OcpDefinition, OcpError, Surface,
+    BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, OcpError, Surface,
     Trajectory, Weights,
 };
 
@@ -37,6 +37,39 @@ pub enum FormatVersion {
     /// Weights are the diagonal of the quadratic form (`½ eᵀ diag(w) e`);
     /// the barrier has a mode.
     V2,
+}
+
+/// The `format` tag of a JSON text, found without parsing the rest (so that
+/// a truncated or otherwise broken file is still reported as what it says
+/// it is): the first `"format": "…"` pair of the text's top level.
+pub fn sniff_format(text: &str) -> Option<String> {
+    let bytes = text.as_bytes();
+    let mut depth = 0usize;
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'{' | b'[' => depth += 1,
+            b'}' | b']' => depth = depth.saturating_sub(1),
+            b'"' => {
+                let start = i + 1;
+                let mut j = start;
+                while j < bytes.len() && bytes[j] != b'"' {
+                    j += if bytes[j] == b'\\' { 2 } else { 1 };
+                }
+                let key = text.get(start..j.min(bytes.len()))?;
+                i = j;
+                if depth == 1 && key == "format" {
+                    let rest = text.get(j + 1..)?.trim_start();
+                    let rest = rest.strip_prefix(':')?.trim_start();
+                    let rest = rest.strip_prefix('"')?;
+                    return rest.split('"').next().map(str::to_owned);
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    None
 }
 
 /// A file that cannot be used, with where and why.
@@ -183,13 +216,51 @@ impl Default for ModelJson {
 }
 
 /// A contact surface as written in files.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SurfaceJson {
     /// A point of the plane (m).
     pub origin: [f64; 3],
     /// Unit normal.
     pub normal: [f64; 3],
+    /// Where an end may stand: a convex polygon, counter-clockwise, in the
+    /// surface frame's `(x, y)` relative to the origin (absent: anywhere).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extent: Option<Vec<[f64; 2]>>,
+    /// Distance an end in contact keeps inside every edge of the extent (m).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub margin: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    v.abs() <= 0.0
+}
+
+impl SurfaceJson {
+    /// The in-memory surface.
+    pub fn to_surface(&self) -> Surface {
+        Surface {
+            origin: self.origin.into(),
+            normal: self.normal.into(),
+            extent: self.extent.as_ref().map(|v| Extent {
+                vertices: v.iter().map(|&[x, y]| Vector2::new(x, y)).collect(),
+                margin: self.margin,
+            }),
+        }
+    }
+
+    /// The file form of a surface.
+    pub fn from_surface(s: &Surface) -> Self {
+        Self {
+            origin: s.origin.into(),
+            normal: s.normal.into(),
+            extent: s
+                .extent
+                .as_ref()
+                .map(|e| e.vertices.iter().map(|v| [v.x, v.y]).collect()),
+            margin: s.extent.as_ref().map_or(0.0, |e| e.margin),
+        }
+    }
 }
 
 /// An end's limits as written in files.
@@ -603,6 +674,45 @@ pub struct WeightsJson {
 }
 
 impl WeightsJson {
+    /// Every weight squared: version 1's weights multiplied the error.
+    pub fn squared(&self) -> Self {
+        let sq3 = |v: [f64; 3]| v.map(|x| x * x);
+        let state = |w: &StateWeightsJson| StateWeightsJson {
+            com: sq3(w.com),
+            base: sq3(w.base),
+            com_velocity: sq3(w.com_velocity),
+            angular_momentum: sq3(w.angular_momentum),
+            time: w.time * w.time,
+            ends: w
+                .ends
+                .iter()
+                .map(|e| EndStateJson {
+                    position: sq3(e.position),
+                    orientation: sq3(e.orientation),
+                })
+                .collect(),
+        };
+        Self {
+            state: state(&self.state),
+            terminal_state: state(&self.terminal_state),
+            input: InputJson {
+                duration: self.input.duration * self.input.duration,
+                ends: self
+                    .input
+                    .ends
+                    .iter()
+                    .map(|e| EndInputJson {
+                        velocity: sq3(e.velocity),
+                        angular_velocity: sq3(e.angular_velocity),
+                        stiffness: e.stiffness * e.stiffness,
+                        cmp_offset: sq3(e.cmp_offset),
+                        moment: sq3(e.moment),
+                    })
+                    .collect(),
+            },
+        }
+    }
+
     /// Flat weights.
     pub fn to_weights(&self, layout: &Layout) -> Result<Weights, OcpError> {
         Ok(Weights {
@@ -665,14 +775,7 @@ impl ProblemFile {
                 epsilon: d.params.epsilon,
                 rotation_substeps: d.params.rotation_substeps,
             },
-            surfaces: d
-                .surfaces
-                .iter()
-                .map(|s| SurfaceJson {
-                    origin: s.origin.into(),
-                    normal: s.normal.into(),
-                })
-                .collect(),
+            surfaces: d.surfaces.iter().map(SurfaceJson::from_surface).collect(),
             ends: d.ends.iter().map(EndJson::from_limits).collect(),
             limits: d.limits.into(),
             barrier: BarrierJson::from_params(&d.barrier),
@@ -724,14 +827,7 @@ impl ProblemFile {
                 epsilon: self.model.epsilon,
                 rotation_substeps: self.model.rotation_substeps,
             },
-            surfaces: self
-                .surfaces
-                .iter()
-                .map(|s| Surface {
-                    origin: s.origin.into(),
-                    normal: s.normal.into(),
-                })
-                .collect(),
+            surfaces: self.surfaces.iter().map(SurfaceJson::to_surface).collect(),
             ends: self.ends.iter().map(EndJson::to_limits).collect(),
             limits: self.limits.into(),
             barrier: self.barrier.to_params(version)?,

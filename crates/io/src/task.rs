@@ -12,14 +12,15 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::files::{
-    BarrierJson, EndInputJson, EndStateJson, FileError, FormatVersion, InputJson, LimitsJson,
-    ModelJson, RobotJson, StateWeightsJson, SurfaceJson, WeightsJson, parse_json, read_text,
-    square_weights,
+    BarrierJson, FileError, FormatVersion, LimitsJson, ModelJson, RobotJson, SurfaceJson,
+    WeightsJson, parse_json, read_text,
 };
 use sbcd_model::layout::Layout;
 use sbcd_model::robot::ModelParams;
-use sbcd_ocp::{BarrierParams, EndLimits, OcpDefinition, OcpError, Surface};
-use sbcd_reference::{Gait, ReferenceError, ReferenceSpec, UnboundedReference, generate};
+use sbcd_ocp::{EndLimits, OcpDefinition, OcpError};
+use sbcd_reference::{
+    BaseAngles, Cycle, Phase, ReferenceError, ReferenceSpec, UnboundedReference, generate,
+};
 
 /// The `format` tag of a task file this program writes.
 pub const TASK_FORMAT: &str = "sbcd-task/2";
@@ -45,6 +46,18 @@ pub struct RobotEndJson {
     pub cop_x: [f64; 2],
     /// Sole CoP range lateral `[min, max]` (m).
     pub cop_y: [f64; 2],
+    /// Whether the end supports the CoM reference when in contact (a foot;
+    /// `false` for a hand).
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub support: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(v: &bool) -> bool {
+    *v
 }
 
 impl RobotEndJson {
@@ -81,28 +94,69 @@ pub struct RobotFile {
     pub ends: Vec<RobotEndJson>,
 }
 
-/// The reference generator of a task.
+/// One phase of a task's contact sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseJson {
+    /// Duration (s).
+    pub duration: f64,
+    /// Intervals the phase is split into.
+    #[serde(default = "one")]
+    pub intervals: usize,
+    /// Surface index of each end during the phase, or `null` (in the air).
+    pub contacts: Vec<Option<usize>>,
+    /// Where each end is at the phase's end, or `null` (absent: every `null`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub landing: Option<Vec<Option<[f64; 3]>>>,
+    /// CoM waypoint at the phase's end (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub com: Option<[f64; 3]>,
+    /// Base angles at the phase's end (rad).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<BaseJson>,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Base angles in a task file (rad): `q = R_z(yaw) R_y(pitch)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseJson {
+    /// Rotation about world z.
+    #[serde(default)]
+    pub yaw: f64,
+    /// Rotation about the yawed y axis.
+    #[serde(default)]
+    pub pitch: f64,
+}
+
+/// How a task's phases repeat past its list.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CycleJson {
+    /// First phase of the repeated part.
+    pub from: usize,
+    /// Displacement per repetition (m).
+    pub stride: [f64; 3],
+}
+
+/// A task's reference: its contact sequence as phases.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceJson {
-    /// `still` or `walk`.
-    pub gait: String,
-    /// Intervals of a `still` task.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub intervals: Option<usize>,
-    /// Swings of a `walk` task (`N = 2 × steps`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub steps: Option<usize>,
-    /// How far ahead of the stance foot a swing foot lands (m).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub step_length: Option<f64>,
-    /// Reference phase duration (s).
-    pub phase_duration: f64,
-    /// Reference CoM height (m).
+    /// Height of the CoM reference above its support ends (m).
     pub com_height: f64,
-    /// Index of the surface the robot stands on.
-    #[serde(default)]
-    pub surface: usize,
+    /// The phases.
+    pub phases: Vec<PhaseJson>,
+    /// How the phases continue past the list (a task longer than its list,
+    /// and a receding horizon's reference without end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle: Option<CycleJson>,
+    /// Phases of the task (absent: the listed ones).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase_count: Option<usize>,
 }
 
 /// A task file (or a task built in code).
@@ -193,6 +247,7 @@ impl RobotFile {
             box_max: [0.4, y_box[1], -0.5],
             cop_x: [-0.1, 0.1],
             cop_y: [-0.05, 0.05],
+            support: true,
         };
         Self {
             format: ROBOT_FORMAT.into(),
@@ -209,134 +264,125 @@ impl RobotFile {
     }
 }
 
-/// Seed weights (docs/problem.md, section 7, seed table 1): `p_y`, `p_z` 500, `v` as
-/// given, `p_l` 100, `q_l` 1e-4, every other entry 1.
-fn seed_weights(n_ends: usize, com_velocity: f64) -> WeightsJson {
-    let state = StateWeightsJson {
-        com: [1.0, 500.0, 500.0],
-        base: [1.0; 3],
-        com_velocity: [com_velocity; 3],
-        angular_momentum: [1.0; 3],
-        time: 1.0,
-        ends: vec![
-            EndStateJson {
-                position: [100.0; 3],
-                orientation: [1e-4; 3]
-            };
-            n_ends
-        ],
-    };
-    let input = InputJson {
-        duration: 1.0,
-        ends: vec![
-            EndInputJson {
-                velocity: [1.0; 3],
-                angular_velocity: [1.0; 3],
-                stiffness: 1.0,
-                cmp_offset: [1.0; 3],
-                moment: [1.0; 3],
-            };
-            n_ends
-        ],
-    };
-    WeightsJson {
-        terminal_state: state.clone(),
-        state,
-        input,
-    }
+/// The shipped still task (`data/tasks/still.json`), embedded.
+const STILL_JSON: &str = include_str!("../../../data/tasks/still.json");
+/// The shipped walk task (`data/tasks/walk.json`), embedded.
+const WALK_JSON: &str = include_str!("../../../data/tasks/walk.json");
+
+/// A version-1 task file: its reference was a named gait.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TaskV1 {
+    format: String,
+    name: String,
+    robot: String,
+    #[serde(default)]
+    model: ModelJson,
+    surfaces: Vec<SurfaceJson>,
+    limits: LimitsJson,
+    barrier: BarrierJson,
+    complementarity_weight: f64,
+    weights: WeightsJson,
+    reference: GaitJson,
 }
 
-impl Task {
-    fn seed(name: &str, com_velocity_weight: f64, reference: ReferenceJson) -> Self {
-        Self {
-            format: TASK_FORMAT.into(),
-            name: name.into(),
-            robot: "../robots/seed-biped.json".into(),
-            model: ModelJson::default(),
-            surfaces: vec![SurfaceJson {
-                origin: [0.0; 3],
-                normal: [0.0, 0.0, 1.0],
-            }],
-            limits: LimitsJson {
-                duration: [0.4, 10.0],
-                stiffness_max: 50.0,
-                friction: 0.5,
-                torsion: 0.6,
-                friction_smoothing: 1e-3,
-            },
-            barrier: BarrierJson::from_params(&BarrierParams::default()),
-            complementarity_weight: 1000.0,
-            weights: seed_weights(2, com_velocity_weight),
-            reference,
-        }
-    }
+/// Version 1's reference: `still` (every end on one surface) or `walk`
+/// (two ends: double support, right stance, double support, left stance;
+/// each swing lands `step_length` ahead of the stance foot).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GaitJson {
+    gait: String,
+    #[serde(default)]
+    intervals: Option<usize>,
+    #[serde(default)]
+    steps: Option<usize>,
+    #[serde(default)]
+    step_length: Option<f64>,
+    phase_duration: f64,
+    com_height: f64,
+    #[serde(default)]
+    surface: usize,
+}
 
-    /// The seed's still task: 4 intervals on both feet (seed algorithm 1).
-    pub fn seed_still() -> Self {
-        Self::seed(
-            "still",
-            100.0,
-            ReferenceJson {
-                gait: "still".into(),
-                intervals: Some(4),
-                steps: None,
-                step_length: None,
-                phase_duration: 1.0,
-                com_height: 0.72,
-                surface: 0,
-            },
-        )
-    }
-
-    /// The seed's walking task with `steps` swings (the seed: 12, N = 24).
-    pub fn seed_walk(steps: usize) -> Self {
-        Self::seed(
-            "walk",
-            1.0,
-            ReferenceJson {
-                gait: "walk".into(),
-                intervals: None,
-                steps: Some(steps),
-                step_length: Some(0.2),
-                phase_duration: 1.0,
-                com_height: 0.72,
-                surface: 0,
-            },
-        )
-    }
-
-    /// Reads a task file and the robot file it names.
-    pub fn load(file: &Path) -> Result<(Self, RobotFile), FileError> {
-        let task: Task = parse_json(file, &read_text(file)?)?;
-        task.version().map_err(|e| FileError::invalid(file, e))?;
-        let robot = RobotFile::load(&task.robot_path(file))?;
-        Ok((task, robot))
-    }
-
-    /// The robot file's path, resolved against the task file's folder.
-    pub fn robot_path(&self, task_file: &Path) -> PathBuf {
-        task_file
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(&self.robot)
-    }
-
-    /// The gait of the reference generator.
-    pub fn gait(&self) -> Result<Gait, OcpError> {
-        let r = &self.reference;
+impl GaitJson {
+    /// The phases version 1's generator described, for `robot`.
+    fn to_reference(&self, robot: &RobotFile) -> Result<ReferenceJson, OcpError> {
         let missing = |field: &str| OcpError {
             field: format!("reference.{field}"),
             value: "missing".into(),
-            reason: format!("required for gait {:?}", r.gait),
+            reason: format!("required for gait {:?}", self.gait),
         };
-        match r.gait.as_str() {
-            "still" => Ok(Gait::Still {
-                intervals: r.intervals.ok_or_else(|| missing("intervals"))?,
+        let n_ends = robot.ends.len();
+        let on = Some(self.surface);
+        let phase =
+            |contacts: Vec<Option<usize>>, landing: Option<Vec<Option<[f64; 3]>>>| PhaseJson {
+                duration: self.phase_duration,
+                intervals: 1,
+                contacts,
+                landing,
+                com: None,
+                base: None,
+            };
+        match self.gait.as_str() {
+            "still" => Ok(ReferenceJson {
+                com_height: self.com_height,
+                phases: vec![phase(vec![on; n_ends], None)],
+                cycle: Some(CycleJson {
+                    from: 0,
+                    stride: [0.0; 3],
+                }),
+                phase_count: Some(self.intervals.ok_or_else(|| missing("intervals"))?),
             }),
-            "walk" => Ok(Gait::Walk {
-                steps: r.steps.ok_or_else(|| missing("steps"))?,
-                step_length: r.step_length.ok_or_else(|| missing("step_length"))?,
-            }),
+            "walk" => {
+                let steps = self.steps.ok_or_else(|| missing("steps"))?;
+                let d = self.step_length.ok_or_else(|| missing("step_length"))?;
+                if n_ends != 2 {
+                    return Err(OcpError {
+                        field: "reference.gait".into(),
+                        value: "\"walk\"".into(),
+                        reason: format!(
+                            "needs exactly 2 ends (right, left), the robot has {n_ends}"
+                        ),
+                    });
+                }
+                // Every phase listed, the landing spots accumulated as version 1
+                // did (each swing lands d ahead of the other foot), so that its
+                // problems come back to the last bit; the cycle continues them.
+                let (mut feet, mut phases) =
+                    ([robot.ends[0].position, robot.ends[1].position], Vec::new());
+                // Whole gait periods (4 phases) after the first two phases, at
+                // least one, so that the last period can be the cycle.
+                let listed = 2 + 4 * (2 * steps).saturating_sub(2).div_ceil(4).max(1);
+                for k in 0..listed {
+                    let landing = match k % 4 {
+                        1 => {
+                            feet[1][0] = feet[0][0] + d;
+                            Some(vec![None, Some(feet[1])])
+                        }
+                        3 => {
+                            feet[0][0] = feet[1][0] + d;
+                            Some(vec![Some(feet[0]), None])
+                        }
+                        _ => None,
+                    };
+                    let contacts = match k % 4 {
+                        1 => vec![on, None],
+                        3 => vec![None, on],
+                        _ => vec![on, on],
+                    };
+                    phases.push(phase(contacts, landing));
+                }
+                Ok(ReferenceJson {
+                    com_height: self.com_height,
+                    phases,
+                    cycle: Some(CycleJson {
+                        from: listed - 4,
+                        stride: [2.0 * d, 0.0, 0.0],
+                    }),
+                    phase_count: Some(2 * steps),
+                })
+            }
             other => Err(OcpError {
                 field: "reference.gait".into(),
                 value: format!("{other:?}"),
@@ -344,32 +390,153 @@ impl Task {
             }),
         }
     }
+}
 
-    /// The format version of this task.
+impl TaskV1 {
+    /// The version-2 task of the problem this file defined: weights squared
+    /// (they multiplied the error), the fixed barrier, the gait as phases.
+    fn upgrade(self, robot: &RobotFile) -> Result<Task, OcpError> {
+        let barrier = self.barrier.to_params(FormatVersion::V1)?;
+        Ok(Task {
+            format: TASK_FORMAT.into(),
+            name: self.name,
+            robot: self.robot,
+            model: self.model,
+            surfaces: self.surfaces,
+            limits: self.limits,
+            barrier: BarrierJson::from_params(&barrier),
+            complementarity_weight: self.complementarity_weight,
+            weights: self.weights.squared(),
+            reference: self.reference.to_reference(robot)?,
+        })
+    }
+}
+
+impl Task {
+    /// The seed's still task: 4 intervals on both feet (the shipped
+    /// `data/tasks/still.json`).
+    pub fn seed_still() -> Self {
+        serde_json::from_str(STILL_JSON).expect("the shipped still task parses")
+    }
+
+    /// The seed's walk with `steps` swings (`N = 2 × steps`; the shipped
+    /// `data/tasks/walk.json` has 12).
+    pub fn seed_walk(steps: usize) -> Self {
+        let mut task: Self = serde_json::from_str(WALK_JSON).expect("the shipped walk task parses");
+        task.reference.phase_count = Some(2 * steps);
+        task
+    }
+
+    /// Reads a task file and the robot file it names.
+    /// A version-1 file is read as the version-2 task of the problem it
+    /// defined (see [`FormatVersion`]).
+    pub fn load(file: &Path) -> Result<(Self, RobotFile), FileError> {
+        let text = read_text(file)?;
+        match crate::files::sniff_format(&text).as_deref() {
+            Some(TASK_FORMAT_V1) => {
+                let old: TaskV1 = parse_json(file, &text)?;
+                let robot = RobotFile::load(&robot_path(file, &old.robot))?;
+                let task = old
+                    .upgrade(&robot)
+                    .map_err(|e| FileError::invalid(file, e))?;
+                Ok((task, robot))
+            }
+            _ => {
+                let task: Task = parse_json(file, &text)?;
+                task.version().map_err(|e| FileError::invalid(file, e))?;
+                let robot = RobotFile::load(&task.robot_path(file))?;
+                Ok((task, robot))
+            }
+        }
+    }
+
+    /// The robot file's path, resolved against the task file's folder.
+    pub fn robot_path(&self, task_file: &Path) -> PathBuf {
+        robot_path(task_file, &self.robot)
+    }
+
+    /// The format version of this task: always 2 in memory (a version-1
+    /// file is upgraded when it is loaded).
     pub fn version(&self) -> Result<FormatVersion, OcpError> {
         match self.format.as_str() {
             TASK_FORMAT => Ok(FormatVersion::V2),
-            TASK_FORMAT_V1 => Ok(FormatVersion::V1),
             other => Err(OcpError {
                 field: "format".into(),
                 value: format!("{other:?}"),
-                reason: format!("expected {TASK_FORMAT:?} (or {TASK_FORMAT_V1:?})"),
+                reason: format!(
+                    "expected {TASK_FORMAT:?} ({TASK_FORMAT_V1:?} files are upgraded by Task::load)"
+                ),
             }),
         }
     }
 
-    /// The reference generator's description for `robot`.
+    /// The reference generator's description for `robot` (surface indices
+    /// and per-end lists checked here, values by the generator).
     pub fn reference_spec(&self, robot: &RobotFile) -> Result<ReferenceSpec, OcpError> {
+        let r = &self.reference;
+        let n_ends = robot.ends.len();
+        let bad = |field: String, value: String, reason: String| OcpError {
+            field,
+            value,
+            reason,
+        };
+        let mut phases = Vec::with_capacity(r.phases.len());
+        for (i, p) in r.phases.iter().enumerate() {
+            if p.contacts.len() != n_ends {
+                return Err(bad(
+                    format!("reference.phases[{i}].contacts"),
+                    format!("{:?}", p.contacts),
+                    format!("must have one entry per end ({n_ends})"),
+                ));
+            }
+            for (l, c) in p.contacts.iter().enumerate() {
+                if let Some(s) = c
+                    && *s >= self.surfaces.len()
+                {
+                    return Err(bad(
+                        format!("reference.phases[{i}].contacts[{l}]"),
+                        s.to_string(),
+                        format!("unknown surface (there are {})", self.surfaces.len()),
+                    ));
+                }
+            }
+            let landing = match &p.landing {
+                None => vec![None; n_ends],
+                Some(l) if l.len() == n_ends => l.iter().map(|s| s.map(Vector3::from)).collect(),
+                Some(l) => {
+                    return Err(bad(
+                        format!("reference.phases[{i}].landing"),
+                        l.len().to_string(),
+                        format!("must have one entry per end ({n_ends})"),
+                    ));
+                }
+            };
+            phases.push(Phase {
+                duration: p.duration,
+                intervals: p.intervals,
+                contacts: p.contacts.clone(),
+                landing,
+                com: p.com.map(Vector3::from),
+                base: p.base.map(|b| BaseAngles {
+                    yaw: b.yaw,
+                    pitch: b.pitch,
+                }),
+            });
+        }
         Ok(ReferenceSpec {
-            gait: self.gait()?,
-            phase_duration: self.reference.phase_duration,
-            com_height: self.reference.com_height,
+            phases,
+            cycle: r.cycle.map(|c| Cycle {
+                from: c.from,
+                stride: c.stride.into(),
+            }),
+            phase_count: r.phase_count.unwrap_or(r.phases.len()),
+            com_height: r.com_height,
             end_positions: robot
                 .ends
                 .iter()
                 .map(|e| Vector3::from(e.position))
                 .collect(),
-            surface: self.reference.surface,
+            support: robot.ends.iter().map(|e| e.support).collect(),
             gravity: robot.gravity,
         })
     }
@@ -386,22 +553,12 @@ impl Task {
     pub fn instantiate(&self, robot: &RobotFile) -> Result<OcpDefinition, OcpError> {
         let version = self.version()?;
         let layout = Layout::new(robot.ends.len());
-        if self.reference.surface >= self.surfaces.len() {
-            return Err(OcpError {
-                field: "reference.surface".into(),
-                value: self.reference.surface.to_string(),
-                reason: format!("unknown surface (there are {})", self.surfaces.len()),
-            });
-        }
         let spec = self.reference_spec(robot)?;
-        let mut weights = self.weights.to_weights(&layout)?;
-        if version == FormatVersion::V1 {
-            square_weights(&mut weights);
-        }
+        let weights = self.weights.to_weights(&layout)?;
         let reference = generate(&spec).map_err(|e| OcpError {
-            field: "reference".into(),
-            value: String::new(),
-            reason: e.to_string(),
+            field: format!("reference.{}", e.field),
+            value: e.value,
+            reason: e.reason,
         })?;
         Ok(OcpDefinition {
             robot: robot.robot_json().to_robot(),
@@ -409,14 +566,7 @@ impl Task {
                 epsilon: self.model.epsilon,
                 rotation_substeps: self.model.rotation_substeps,
             },
-            surfaces: self
-                .surfaces
-                .iter()
-                .map(|s| Surface {
-                    origin: s.origin.into(),
-                    normal: s.normal.into(),
-                })
-                .collect(),
+            surfaces: self.surfaces.iter().map(SurfaceJson::to_surface).collect(),
             ends: robot.ends.iter().map(RobotEndJson::limits).collect(),
             limits: self.limits.into(),
             barrier: self.barrier.to_params(version)?,
@@ -428,4 +578,9 @@ impl Task {
             weights,
         })
     }
+}
+
+/// `robot`'s path resolved against the task file's folder.
+fn robot_path(task_file: &Path, robot: &str) -> PathBuf {
+    task_file.parent().unwrap_or(Path::new(".")).join(robot)
 }

@@ -18,13 +18,14 @@
 //! every orientation error at most [`MAX_ORIENTATION_ERROR`] from the
 //! reference: references are redrawn until they are.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use sbcd_solver::{KnotDerivatives, Problem};
 
 use crate::{
-    BarrierParams, ContactSequence, EndLimits, Limits, OcpDefinition, SbcdProblem, Surface, Weights,
+    BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, SbcdProblem, Surface,
+    Weights,
 };
 use sbcd_model::check::{DEFAULT_STEP, DerivativeReport, TransitionSampler, fd_jacobian};
 use sbcd_model::layout::{Layout, point};
@@ -65,6 +66,18 @@ fn random_problem(
         1.0,
     )
     .normalize();
+    // A rectangle around the origin, most of the time, so that the extent
+    // rows are checked too.
+    let (half_x, half_y) = (rng.random_range(0.1..2.0), rng.random_range(0.1..2.0));
+    let extent = rng.random_bool(0.8).then(|| Extent {
+        vertices: vec![
+            Vector2::new(-half_x, -half_y),
+            Vector2::new(half_x, -half_y),
+            Vector2::new(half_x, half_y),
+            Vector2::new(-half_x, half_y),
+        ],
+        margin: rng.random_range(0.0..0.05),
+    });
     let surface = Surface {
         origin: Vector3::new(
             rng.random_range(-0.2..0.2),
@@ -72,6 +85,7 @@ fn random_problem(
             rng.random_range(-0.2..0.2),
         ),
         normal,
+        extent,
     };
     let contacts = ContactSequence {
         rows: vec![
@@ -142,8 +156,12 @@ fn copy_orientations(layout: &Layout, from: &DVector<f64>, x: &mut DVector<f64>)
 /// Base finite-difference step of the friction rows.
 const FRICTION_STEP: f64 = 1e-5;
 
-/// Named runs of constraint rows: `(name, first row, count)`.
-pub fn constraint_fields(n_ends: usize) -> Vec<(String, usize, usize)> {
+/// Extent rows per end of the sampled problems (rectangles).
+const SAMPLED_EXTENT_ROWS: usize = 4;
+
+/// Named runs of constraint rows: `(name, first row, count)`, with
+/// `extent_rows` extent rows per end.
+pub fn constraint_fields(n_ends: usize, extent_rows: usize) -> Vec<(String, usize, usize)> {
     use crate::constraint::{
         BOX, DURATION_ROWS, FRICTION, MOMENT, ROWS_PER_END, STIFFNESS, end_row,
     };
@@ -167,6 +185,15 @@ pub fn constraint_fields(n_ends: usize) -> Vec<(String, usize, usize)> {
             ROWS_PER_END - MOMENT,
         ));
     }
+    if extent_rows > 0 {
+        for l in 0..n_ends {
+            fields.push((
+                format!("ends[{l}].extent"),
+                crate::constraint::extent_row(n_ends, extent_rows, l),
+                extent_rows,
+            ));
+        }
+    }
     fields
 }
 
@@ -174,14 +201,14 @@ pub fn constraint_fields(n_ends: usize) -> Vec<(String, usize, usize)> {
 pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
     let layout = Layout::new(2);
     let (nx, ndx, nu) = (layout.nx(), layout.ndx(), layout.nu());
-    let nc = crate::constraint::rows(layout.n_ends);
+    let nc = crate::constraint::rows(layout.n_ends, SAMPLED_EXTENT_ROWS);
     let mut rng = StdRng::seed_from_u64(seed ^ 0x05bc_d0c9);
     let mut sampler = TransitionSampler::new(seed.wrapping_add(17), layout.n_ends);
     let mut report = DerivativeReport::default();
     let tangent_fields = layout.tangent_fields();
     let input_fields = layout.input_fields();
     let value_field = vec![("value".to_string(), 0, 1)];
-    let row_fields = constraint_fields(layout.n_ends);
+    let row_fields = constraint_fields(layout.n_ends, SAMPLED_EXTENT_ROWS);
     let mut d = KnotDerivatives::zeros(ndx, nu, nc);
     let mut d_terminal = KnotDerivatives::zeros(ndx, nu, 0);
     let mut xp = DVector::zeros(nx);

@@ -3,8 +3,15 @@
 //!
 //! Rows, in order: the duration range (2), then per end the kinematic box in
 //! the base frame (6), the stiffness range (2), the friction cone (1) and the
-//! sole's moment bounds (6). The last three groups concern an end in contact;
-//! for an end in the air they are inactive (`g = 1`, zero Jacobian).
+//! sole's moment bounds (6); then, when a surface has an extent, per end `E`
+//! extent rows (`E` the most edges of any surface). All but the box concern
+//! an end in contact; for an end in the air they are inactive (`g = 1`, zero
+//! Jacobian), and so are the extent rows beyond its surface's edges.
+//!
+//! An extent row keeps the end inside edge `i` of its surface's polygon:
+//! with `q = (x̂ᵀ(p_l − o), ŷᵀ(p_l − o))` the end in the surface frame, `n_i`
+//! the edge's inward normal and `a_i` its first vertex,
+//! `g = n_iᵀ (q − a_i) − margin ≥ 0`.
 //!
 //! Wrench rows use the world-frame wrench of end `l` at the interval's start,
 //! `f = m λ² (p − p_l − r)`, `η = m λ² η̂`, expressed in the contact
@@ -23,7 +30,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use sbcd_solver::KnotDerivatives;
 
-use crate::contact::ContactSequence;
+use crate::contact::{ContactSequence, Surface};
 use crate::definition::{EndLimits, Limits};
 use sbcd_model::layout::{InputView, Layout, StateView, input, tangent};
 use sbcd_model::so3;
@@ -42,9 +49,15 @@ pub const FRICTION: usize = 8;
 /// First moment row within an end's block.
 pub const MOMENT: usize = 9;
 
-/// Number of rows of an interval with `n_ends` ends.
-pub const fn rows(n_ends: usize) -> usize {
-    DURATION_ROWS + ROWS_PER_END * n_ends
+/// Number of rows of an interval with `n_ends` ends and `extent_rows`
+/// extent rows per end.
+pub const fn rows(n_ends: usize, extent_rows: usize) -> usize {
+    DURATION_ROWS + (ROWS_PER_END + extent_rows) * n_ends
+}
+
+/// First extent row of end `l` (after every end's block).
+pub const fn extent_row(n_ends: usize, extent_rows: usize, l: usize) -> usize {
+    DURATION_ROWS + ROWS_PER_END * n_ends + extent_rows * l
 }
 
 /// First row of end `l`'s block.
@@ -66,6 +79,17 @@ pub struct ConstraintContext<'a> {
     pub contacts: &'a ContactSequence,
     /// Each surface's frame (columns: tangent x, tangent y, normal).
     pub surface_frames: &'a [Matrix3<f64>],
+    /// The surfaces (their extents).
+    pub surfaces: &'a [Surface],
+    /// Extent rows per end: the most edges of any surface.
+    pub extent_rows: usize,
+}
+
+impl ConstraintContext<'_> {
+    /// Rows of one interval.
+    pub fn rows(&self) -> usize {
+        rows(self.layout.n_ends, self.extent_rows)
+    }
 }
 
 /// Writes the rows of interval `interval` into `g` and, when given, their
@@ -128,6 +152,14 @@ pub fn evaluate(
             }
         }
 
+        extent_rows(
+            ctx,
+            interval,
+            l,
+            &end_position,
+            g,
+            jacobians.as_mut().map(|(gx, _)| &mut **gx),
+        );
         let Some(surface) = ctx.contacts.surface(interval, l) else {
             for i in STIFFNESS..ROWS_PER_END {
                 g[row + i] = 1.0;
@@ -194,6 +226,46 @@ pub fn evaluate(
             let normal = frame.column(2).into_owned();
             for (i, (a, b)) in moment_rows.iter().enumerate() {
                 put_force_row(row + MOMENT + i, normal * *b, frame * a);
+            }
+        }
+    }
+}
+
+/// The extent rows of end `l` (inactive in the air, or beyond its surface's edges).
+fn extent_rows(
+    ctx: &ConstraintContext<'_>,
+    interval: usize,
+    l: usize,
+    end_position: &Vector3<f64>,
+    g: &mut DVector<f64>,
+    gx: Option<&mut DMatrix<f64>>,
+) {
+    if ctx.extent_rows == 0 {
+        return;
+    }
+    let first = extent_row(ctx.layout.n_ends, ctx.extent_rows, l);
+    for i in 0..ctx.extent_rows {
+        g[first + i] = 1.0;
+    }
+    let Some(s) = ctx.contacts.surface(interval, l) else {
+        return;
+    };
+    let Some(extent) = &ctx.surfaces[s].extent else {
+        return;
+    };
+    let frame = &ctx.surface_frames[s];
+    let (x_axis, y_axis) = (frame.column(0), frame.column(1));
+    let relative = end_position - ctx.surfaces[s].origin;
+    let local = nalgebra::Vector2::new(x_axis.dot(&relative), y_axis.dot(&relative));
+    let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
+    let mut gx = gx;
+    for i in 0..extent.vertices.len() {
+        let (normal, point) = extent.edge(i);
+        g[first + i] = normal.dot(&(local - point)) - extent.margin;
+        if let Some(gx) = gx.as_deref_mut() {
+            let gradient = x_axis * normal.x + y_axis * normal.y;
+            for j in 0..3 {
+                gx[(first + i, tg_end + j)] = gradient[j];
             }
         }
     }

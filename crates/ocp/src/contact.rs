@@ -1,23 +1,68 @@
 //! Contact surfaces and contact sequences.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 
-/// A contact surface: the plane through `origin` with unit normal `normal`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A contact surface: the plane through `origin` with unit normal `normal`,
+/// unbounded or limited to a convex polygon.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Surface {
     /// A point of the plane (world frame, m).
     pub origin: Vector3<f64>,
     /// Unit normal, pointing out of the ground.
     pub normal: Vector3<f64>,
+    /// Where on the plane an end may stand (`None`: anywhere).
+    pub extent: Option<Extent>,
+}
+
+/// A convex polygon in a surface's plane: vertices counter-clockwise in the
+/// surface frame's `(x, y)` (see [`Surface::frame`]), relative to the
+/// origin, and the margin an end in contact keeps from every edge.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Extent {
+    /// Vertices, counter-clockwise seen from the normal's side (m).
+    pub vertices: Vec<Vector2<f64>>,
+    /// Distance an end keeps inside every edge (m, ≥ 0).
+    pub margin: f64,
+}
+
+impl Extent {
+    /// Whether the vertices form a convex polygon, counter-clockwise, with
+    /// at least three vertices and no repeated or collinear corners.
+    pub fn is_convex_counter_clockwise(&self) -> bool {
+        let v = &self.vertices;
+        let n = v.len();
+        n >= 3
+            && (0..n).all(|i| {
+                let (a, b, c) = (v[i], v[(i + 1) % n], v[(i + 2) % n]);
+                let (e, f) = (b - a, c - b);
+                e.x * f.y - e.y * f.x > 1e-12
+            })
+    }
+
+    /// Inward unit normal and a point of edge `i` (from vertex `i` to `i + 1`).
+    pub fn edge(&self, i: usize) -> (Vector2<f64>, Vector2<f64>) {
+        let (a, b) = (
+            self.vertices[i],
+            self.vertices[(i + 1) % self.vertices.len()],
+        );
+        let e = b - a;
+        (Vector2::new(-e.y, e.x) / e.norm(), a)
+    }
 }
 
 impl Surface {
-    /// The horizontal ground `z = 0`.
+    /// The horizontal ground `z = 0`, unbounded.
     pub fn ground() -> Self {
         Self {
             origin: Vector3::zeros(),
             normal: Vector3::z(),
+            extent: None,
         }
+    }
+
+    /// Number of edges of its extent (0 when unbounded).
+    pub fn edges(&self) -> usize {
+        self.extent.as_ref().map_or(0, |e| e.vertices.len())
     }
 
     /// Signed distance of `point` above the plane.

@@ -37,7 +37,7 @@ mod problem;
 mod solution;
 mod window;
 
-pub use contact::{ContactSequence, Surface};
+pub use contact::{ContactSequence, Extent, Surface};
 pub use definition::{
     BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, Trajectory, Weights,
 };

@@ -99,6 +99,24 @@ impl SbcdProblem {
                     "must be a unit vector",
                 ));
             }
+            if let Some(e) = &s.extent {
+                let vertices: Vec<f64> = e.vertices.iter().flat_map(|v| [v.x, v.y]).collect();
+                check_finite(&format!("surfaces[{i}].extent"), &vertices)?;
+                if !e.is_convex_counter_clockwise() {
+                    return Err(OcpError::new(
+                        format!("surfaces[{i}].extent"),
+                        &e.vertices,
+                        "must be a convex polygon of at least 3 vertices, counter-clockwise",
+                    ));
+                }
+                if !(e.margin.is_finite() && e.margin >= 0.0) {
+                    return Err(OcpError::new(
+                        format!("surfaces[{i}].margin"),
+                        e.margin,
+                        "must be finite and ≥ 0",
+                    ));
+                }
+            }
         }
         for (l, e) in d.ends.iter().enumerate() {
             for i in 0..3 {
@@ -272,7 +290,19 @@ impl SbcdProblem {
             limits: &self.definition.limits,
             contacts: &self.definition.contacts,
             surface_frames: &self.surface_frames,
+            surfaces: &self.definition.surfaces,
+            extent_rows: self.extent_rows(),
         }
+    }
+
+    /// Extent rows per end: the most edges of any surface (0 without extents).
+    pub fn extent_rows(&self) -> usize {
+        self.definition
+            .surfaces
+            .iter()
+            .map(Surface::edges)
+            .max()
+            .unwrap_or(0)
     }
 
     /// Task-tracking cost of knot `knot` (running for `knot < N`, terminal at `N`).
@@ -339,7 +369,7 @@ impl Problem for SbcdProblem {
     }
     fn num_constraints(&self, knot: usize) -> usize {
         if knot < self.horizon() {
-            constraint::rows(self.layout().n_ends)
+            constraint::rows(self.layout().n_ends, self.extent_rows())
         } else {
             0
         }

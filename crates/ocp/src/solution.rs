@@ -100,6 +100,18 @@ impl SbcdProblem {
         if row < constraint::DURATION_ROWS {
             return true;
         }
+        let n_ends = self.layout().n_ends;
+        let extent_rows = self.extent_rows();
+        let first_extent = constraint::extent_row(n_ends, extent_rows, 0);
+        if row >= first_extent {
+            let end = (row - first_extent) / extent_rows;
+            let edge = (row - first_extent) % extent_rows;
+            return self
+                .definition()
+                .contacts
+                .surface(knot, end)
+                .is_some_and(|s| edge < self.definition().surfaces[s].edges());
+        }
         let end = (row - constraint::DURATION_ROWS) / constraint::ROWS_PER_END;
         let within = (row - constraint::DURATION_ROWS) % constraint::ROWS_PER_END;
         within < constraint::STIFFNESS || self.definition().contacts.in_contact(knot, end)

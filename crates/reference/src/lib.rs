@@ -1,56 +1,93 @@
-//! Reference generators (docs/problem.md, section 7; seed algorithms 1 and 2).
+//! References from a contact sequence: a list of phases, each with its
+//! duration, the surface each end touches (or none), and optional landing
+//! spots, CoM waypoints and base angles, turned into the contact rows,
+//! reference states `x_0^ref … x_N^ref` and inputs `u_0^ref … u_{N−1}^ref`
+//! of the problem (docs/problem.md, section 7).
 //!
-//! A generator turns a gait description into a contact sequence, reference
-//! states `x_0^ref … x_N^ref` and inputs `u_0^ref … u_{N−1}^ref`:
-//! - the CoM reference at knot `k` is `(c_x, c_y, h)`, `c` the mean position
-//!   of the ends in contact during interval `k` (at knot `N`: of all ends),
-//!   so it sways toward the stance foot;
-//! - reference velocities are finite differences of the reference positions
-//!   over the phase duration (zero at knot `N`);
-//! - the stiffness reference solves `Σ s_l (p^ref − p_l^ref) = g` in the
-//!   least-squares sense (pseudo-inverse) over the ends in contact, with
-//!   `λ_l^ref = sqrt(max(s_l, 0))`; ends in the air get 0;
-//! - orientations are the identity, momentum, end angular velocities, CMP
-//!   offsets and moments zero, `t^ref = k τ^ref`.
+//! A phase of `n` intervals is split into `n` equal intervals of
+//! `τ^ref = duration / n`, all with the phase's contacts. Per knot:
+//!
+//! - **ends**: an end in contact keeps its position; an end in the air
+//!   moves linearly in time from where it lifted off to where it lands (its
+//!   landing spot, given at the end of the phase it lands in; without one it
+//!   lands where it lifted off);
+//! - **CoM**: a phase's waypoint (at its end knot) where given; else, at knot
+//!   `k`, the mean of the support ends (the robot's feet) in contact during
+//!   interval `k` (all ends in contact if no foot is), at `com_height`
+//!   above their mean height (at a take-off knot, those of the interval that
+//!   ends there); at the last knot the mean of all support ends. Knots with
+//!   neither (inside a flight) lie between their neighbours: linear in time
+//!   across, and on the ballistic parabola of the gravity vertically;
+//! - **base**: yaw and pitch waypoints at phase ends, linear in time between
+//!   them (zero before the first), `q = R_z(yaw) R_y(pitch)`; end
+//!   orientations are the identity;
+//! - **velocities** are differences over `τ^ref` (zero at the last knot),
+//!   momentum zero, `t^ref` the sum of the durations;
+//! - **stiffness**: over the ends in contact, the minimum-norm least-squares
+//!   `s` of `Σ s_l (p^ref − p_l^ref) = g`, `λ_l^ref = sqrt(max(s_l, 0))`;
+//!   ends in the air get 0; CMP offsets and moments are zero.
+//!
+//! A [`Cycle`] repeats the phases from one index on, shifted by a stride per
+//! repetition: it fills a task longer than its listed phases and gives a
+//! receding horizon its reference without end ([`UnboundedReference`]).
 
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
 use sbcd_model::layout::{Layout, input, point, write_quat, write_vec3};
 use sbcd_ocp::ContactSequence;
 
-/// The motion a reference describes.
+/// Base angles at a phase's end (rad): `q = R_z(yaw) R_y(pitch)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BaseAngles {
+    /// Rotation about world z (rad).
+    pub yaw: f64,
+    /// Rotation about the yawed y axis (rad; any value, e.g. −2π for a backflip).
+    pub pitch: f64,
+}
+
+/// One phase of the contact sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Phase {
+    /// Duration (s, > 0).
+    pub duration: f64,
+    /// Intervals the phase is split into (≥ 1).
+    pub intervals: usize,
+    /// Surface of each end during the phase (`None`: in the air).
+    pub contacts: Vec<Option<usize>>,
+    /// Where each end is at the phase's end (`None`: where it was, or, for
+    /// an end in the air, where it lands later).
+    pub landing: Vec<Option<Vector3<f64>>>,
+    /// CoM waypoint at the phase's end (`None`: the rule of the module docs).
+    pub com: Option<Vector3<f64>>,
+    /// Base angles at the phase's end (`None`: interpolated).
+    pub base: Option<BaseAngles>,
+}
+
+/// The phases from `from` on repeat without end, each repetition shifted by
+/// `stride` (landing spots and CoM waypoints).
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[non_exhaustive]
-pub enum Gait {
-    /// Stand still on every end (seed algorithm 1; the seed uses 4 intervals).
-    Still {
-        /// Number of intervals `N`.
-        intervals: usize,
-    },
-    /// Walk on two ends (end 0 right, end 1 left; seed algorithm 2): a
-    /// period of double support, right stance, double support, left stance;
-    /// each swing lands the swing foot `step_length` ahead of the stance foot.
-    Walk {
-        /// Number of swings (`N = 2 × steps`; the seed uses 12).
-        steps: usize,
-        /// Distance `d` the swing foot lands ahead of the stance foot (m).
-        step_length: f64,
-    },
+pub struct Cycle {
+    /// First phase of the repeated part.
+    pub from: usize,
+    /// Displacement per repetition (m).
+    pub stride: Vector3<f64>,
 }
 
 /// Everything a generator needs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceSpec {
-    /// The gait.
-    pub gait: Gait,
-    /// Reference phase duration `τ^ref` (s).
-    pub phase_duration: f64,
-    /// Reference CoM height `h` (m).
+    /// The listed phases.
+    pub phases: Vec<Phase>,
+    /// How the phases continue past the list (`None`: they do not).
+    pub cycle: Option<Cycle>,
+    /// Phases of the finite problem: the listed ones, then the cycle's.
+    pub phase_count: usize,
+    /// Height of the CoM reference above its support ends (m).
     pub com_height: f64,
-    /// Initial end positions (m); their number is the number of ends.
+    /// End positions at the start (m); their number is the number of ends.
     pub end_positions: Vec<Vector3<f64>>,
-    /// Index of the surface the ends stand on.
-    pub surface: usize,
+    /// Which ends set the CoM reference when in contact (feet, not hands).
+    pub support: Vec<bool>,
     /// Gravity's magnitude (m/s²).
     pub gravity: f64,
 }
@@ -77,93 +114,482 @@ impl Reference {
     }
 }
 
-/// Why a reference cannot be generated.
+/// Why a reference cannot be generated: the field (a path below
+/// `reference`), its value and what is wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum ReferenceError {
-    /// A walk needs exactly two ends.
-    #[error("reference.gait = walk needs exactly 2 ends (right, left), got {0}")]
-    WalkNeedsTwoEnds(usize),
-    /// A parameter is out of range.
-    #[error("reference.{field} = {value}: {reason}")]
-    Invalid {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-        /// What is wrong.
-        reason: &'static str,
-    },
+#[error("reference.{field} = {value}: {reason}")]
+pub struct ReferenceError {
+    /// Path of the field, e.g. `phases[3].duration`.
+    pub field: String,
+    /// The value, as written.
+    pub value: String,
+    /// What is wrong.
+    pub reason: String,
 }
 
-/// End positions, per knot and end.
-type Footholds = Vec<Vec<Vector3<f64>>>;
+fn invalid(
+    field: impl Into<String>,
+    value: impl std::fmt::Display,
+    reason: impl Into<String>,
+) -> ReferenceError {
+    ReferenceError {
+        field: field.into(),
+        value: value.to_string(),
+        reason: reason.into(),
+    }
+}
 
-/// End positions at every knot and the contact sequence of a gait.
-fn plan_footholds(spec: &ReferenceSpec) -> Result<(ContactSequence, Footholds), ReferenceError> {
+/// Largest number of intervals a reference may have: a guard against a
+/// typo allocating gigabytes (each interval holds a few kB of workspace).
+pub const MAX_INTERVALS: usize = 100_000;
+
+fn check_spec(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
     let n_ends = spec.end_positions.len();
-    let surface = Some(spec.surface);
-    match spec.gait {
-        Gait::Still { intervals } => {
-            if intervals == 0 {
-                return Err(ReferenceError::Invalid {
-                    field: "intervals",
-                    value: 0.0,
-                    reason: "must be at least 1",
-                });
-            }
-            let contacts = ContactSequence {
-                rows: vec![vec![surface; n_ends]; intervals],
-            };
-            Ok((contacts, vec![spec.end_positions.clone(); intervals + 1]))
+    if n_ends == 0 {
+        return Err(invalid("ends", 0, "the robot needs at least one end"));
+    }
+    if spec.support.len() != n_ends {
+        return Err(invalid(
+            "support",
+            spec.support.len(),
+            format!("must have one entry per end ({n_ends})"),
+        ));
+    }
+    if !(spec.com_height.is_finite() && spec.com_height.abs() < 1e3) {
+        return Err(invalid(
+            "com_height",
+            spec.com_height,
+            "must be finite and below 1 km",
+        ));
+    }
+    if !(spec.gravity.is_finite() && spec.gravity > 0.0) {
+        return Err(invalid(
+            "gravity",
+            spec.gravity,
+            "must be positive and finite",
+        ));
+    }
+    for (l, p) in spec.end_positions.iter().enumerate() {
+        if !p.iter().all(|v| v.is_finite() && v.abs() < 1e6) {
+            return Err(invalid(
+                format!("ends[{l}].position"),
+                format!("{:?}", p.as_slice()),
+                "must be finite and within 1000 km",
+            ));
         }
-        Gait::Walk { steps, step_length } => {
-            if n_ends != 2 {
-                return Err(ReferenceError::WalkNeedsTwoEnds(n_ends));
+    }
+    if spec.phases.is_empty() {
+        return Err(invalid("phases", "[]", "at least one phase is needed"));
+    }
+    let mut intervals = 0usize;
+    for (i, phase) in spec.phases.iter().enumerate() {
+        let at = |f: &str| format!("phases[{i}].{f}");
+        if !(phase.duration.is_finite() && phase.duration > 0.0) {
+            return Err(invalid(
+                at("duration"),
+                phase.duration,
+                "must be positive and finite",
+            ));
+        }
+        if phase.intervals == 0 || phase.intervals > MAX_INTERVALS {
+            return Err(invalid(
+                at("intervals"),
+                phase.intervals,
+                format!("must be in 1 ..= {MAX_INTERVALS}"),
+            ));
+        }
+        intervals = intervals.saturating_add(phase.intervals);
+        if phase.contacts.len() != n_ends {
+            return Err(invalid(
+                at("contacts"),
+                phase.contacts.len(),
+                format!("must have one entry per end ({n_ends})"),
+            ));
+        }
+        if phase.landing.len() != n_ends {
+            return Err(invalid(
+                at("landing"),
+                phase.landing.len(),
+                format!("must have one entry per end ({n_ends})"),
+            ));
+        }
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite() && x.abs() < 1e6);
+        for (l, p) in phase.landing.iter().enumerate() {
+            if let Some(p) = p
+                && !finite(p)
+            {
+                return Err(invalid(
+                    format!("phases[{i}].landing[{l}]"),
+                    format!("{:?}", p.as_slice()),
+                    "must be finite and within 1000 km",
+                ));
             }
-            if steps == 0 {
-                return Err(ReferenceError::Invalid {
-                    field: "steps",
-                    value: 0.0,
-                    reason: "must be at least 1",
-                });
+        }
+        if let Some(c) = &phase.com
+            && !finite(c)
+        {
+            return Err(invalid(
+                at("com"),
+                format!("{:?}", c.as_slice()),
+                "must be finite and within 1000 km",
+            ));
+        }
+        if let Some(b) = phase.base
+            && !(b.yaw.is_finite()
+                && b.pitch.is_finite()
+                && b.yaw.abs() < 1e3
+                && b.pitch.abs() < 1e3)
+        {
+            return Err(invalid(
+                at("base"),
+                format!("yaw {} pitch {}", b.yaw, b.pitch),
+                "angles must be finite (rad)",
+            ));
+        }
+    }
+    if let Some(cycle) = spec.cycle {
+        if cycle.from >= spec.phases.len() {
+            return Err(invalid(
+                "cycle.from",
+                cycle.from,
+                format!("must name a listed phase (there are {})", spec.phases.len()),
+            ));
+        }
+        if !cycle.stride.iter().all(|v| v.is_finite() && v.abs() < 1e3) {
+            return Err(invalid(
+                "cycle.stride",
+                format!("{:?}", cycle.stride.as_slice()),
+                "must be finite and below 1 km",
+            ));
+        }
+    }
+    if spec.phase_count == 0 {
+        return Err(invalid("phase_count", 0, "must be at least 1"));
+    }
+    if spec.phase_count > spec.phases.len() {
+        let Some(cycle) = spec.cycle else {
+            return Err(invalid(
+                "phase_count",
+                spec.phase_count,
+                format!(
+                    "exceeds the {} listed phases and there is no cycle",
+                    spec.phases.len()
+                ),
+            ));
+        };
+        let per_cycle: usize = spec.phases[cycle.from..].iter().map(|p| p.intervals).sum();
+        let repeats =
+            (spec.phase_count - spec.phases.len()).div_ceil(spec.phases.len() - cycle.from);
+        intervals = intervals.saturating_add(per_cycle.saturating_mul(repeats));
+    } else {
+        intervals = spec.phases[..spec.phase_count]
+            .iter()
+            .map(|p| p.intervals)
+            .sum();
+    }
+    if intervals > MAX_INTERVALS {
+        return Err(invalid(
+            "phase_count",
+            spec.phase_count,
+            format!("gives {intervals} intervals, more than {MAX_INTERVALS}"),
+        ));
+    }
+    Ok(())
+}
+
+/// The phase at global index `p`: a listed one, or the cycle's repetition
+/// with its spots shifted.
+fn phase_at(spec: &ReferenceSpec, p: usize) -> (Phase, Vector3<f64>) {
+    if p < spec.phases.len() {
+        return (spec.phases[p].clone(), Vector3::zeros());
+    }
+    let cycle = spec.cycle.expect("phases past the list need a cycle");
+    let length = spec.phases.len() - cycle.from;
+    let offset = p - cycle.from;
+    let shift = cycle.stride * (offset / length) as f64;
+    let mut phase = spec.phases[cycle.from + offset % length].clone();
+    for spot in phase.landing.iter_mut().flatten() {
+        *spot += shift;
+    }
+    if let Some(c) = &mut phase.com {
+        *c += shift;
+    }
+    (phase, shift)
+}
+
+/// Per-interval and per-knot quantities of `phase_count` phases.
+#[derive(Debug, Clone, PartialEq)]
+struct Expansion {
+    /// Per interval: contacts, duration.
+    contacts: Vec<Vec<Option<usize>>>,
+    tau: Vec<f64>,
+    /// Per knot: end positions, CoM, base angles, time.
+    ends: Vec<Vec<Vector3<f64>>>,
+    com: Vec<Vector3<f64>>,
+    base: Vec<BaseAngles>,
+    time: Vec<f64>,
+    /// First interval of each phase (and the total at the end).
+    phase_start: Vec<usize>,
+}
+
+impl Expansion {
+    fn new(spec: &ReferenceSpec, phase_count: usize, finite: bool) -> Self {
+        let n_ends = spec.end_positions.len();
+        let mut contacts = Vec::new();
+        let mut tau = Vec::new();
+        let mut phase_start = Vec::with_capacity(phase_count + 1);
+        // Knot index → landing spots, CoM waypoint, base waypoint.
+        let mut landing_at: Vec<(usize, usize, Vector3<f64>)> = Vec::new();
+        let mut com_at: Vec<(usize, Vector3<f64>)> = Vec::new();
+        let mut base_at: Vec<(usize, BaseAngles)> = Vec::new();
+        for p in 0..phase_count {
+            let (phase, _) = phase_at(spec, p);
+            phase_start.push(contacts.len());
+            for _ in 0..phase.intervals {
+                contacts.push(phase.contacts.clone());
+                tau.push(phase.duration / phase.intervals as f64);
             }
-            if !step_length.is_finite() {
-                return Err(ReferenceError::Invalid {
-                    field: "step_length",
-                    value: step_length,
-                    reason: "must be finite",
-                });
+            let end_knot = contacts.len();
+            for (l, spot) in phase.landing.iter().enumerate() {
+                if let Some(s) = spot {
+                    landing_at.push((end_knot, l, *s));
+                }
             }
-            const RIGHT: usize = 0;
-            const LEFT: usize = 1;
-            let intervals = 2 * steps;
-            let mut rows = Vec::with_capacity(intervals);
-            let mut positions = vec![spec.end_positions.clone()];
-            for k in 0..intervals {
-                let mut next = positions[k].clone();
-                let row = match k % 4 {
-                    // Right stance: the left foot lands ahead of the right.
-                    1 => {
-                        next[LEFT].x = next[RIGHT].x + step_length;
-                        vec![surface, None]
-                    }
-                    // Left stance: the right foot lands ahead of the left.
-                    3 => {
-                        next[RIGHT].x = next[LEFT].x + step_length;
-                        vec![None, surface]
-                    }
-                    _ => vec![surface, surface],
-                };
-                rows.push(row);
-                positions.push(next);
+            if let Some(c) = phase.com {
+                com_at.push((end_knot, c));
             }
-            Ok((ContactSequence { rows }, positions))
+            if let Some(b) = phase.base {
+                base_at.push((end_knot, b));
+            }
+        }
+        phase_start.push(contacts.len());
+        let n = contacts.len();
+        let mut time = Vec::with_capacity(n + 1);
+        time.push(0.0);
+        for k in 0..n {
+            time.push(time[k] + tau[k]);
+        }
+        let ends = end_positions(spec, &contacts, &time, &landing_at);
+        let com = com_reference(spec, &contacts, &ends, &time, &com_at, finite);
+        let base = base_reference(&time, &base_at);
+        let _ = n_ends;
+        Self {
+            contacts,
+            tau,
+            ends,
+            com,
+            base,
+            time,
+            phase_start,
+        }
+    }
+
+    fn horizon(&self) -> usize {
+        self.contacts.len()
+    }
+
+    /// The reference state of knot `k` (velocity toward knot `k + 1`, zero at the last).
+    fn write_state(&self, k: usize, shift: &Vector3<f64>, time_shift: f64, x: &mut [f64]) {
+        let n = self.horizon();
+        let velocity = if k < n {
+            (self.com[k + 1] - self.com[k]) / self.tau[k]
+        } else {
+            Vector3::zeros()
+        };
+        x.fill(0.0);
+        write_vec3(x, point::COM, &(self.com[k] + shift));
+        write_quat(x, point::BASE, &base_quaternion(self.base[k]));
+        write_vec3(x, point::COM_VELOCITY, &velocity);
+        x[point::TIME] = self.time[k] + time_shift;
+        let layout = Layout::new(self.ends[k].len());
+        for (l, p) in self.ends[k].iter().enumerate() {
+            let at = layout.point_end(l);
+            write_vec3(x, at + point::END_POSITION, &(p + shift));
+            write_quat(x, at + point::END_ORIENTATION, &UnitQuaternion::identity());
+        }
+    }
+
+    /// The reference input of interval `k`.
+    fn write_input(&self, k: usize, gravity: f64, u: &mut [f64]) {
+        let n_ends = self.ends[k].len();
+        let layout = Layout::new(n_ends);
+        let tau = self.tau[k];
+        u.fill(0.0);
+        u[input::DURATION] = tau;
+        let in_contact: Vec<bool> = self.contacts[k].iter().map(Option::is_some).collect();
+        let stiffness = stiffness_reference(&self.com[k], &self.ends[k], &in_contact, gravity);
+        for l in 0..n_ends {
+            let at = layout.input_end(l);
+            let velocity = (self.ends[k + 1][l] - self.ends[k][l]) / tau;
+            write_vec3(u, at + input::VELOCITY, &velocity);
+            u[at + input::STIFFNESS] = stiffness[l];
         }
     }
 }
 
-/// Least-squares stiffness reference of the ends in contact (docs/problem.md, section 7).
+/// `R_z(yaw) R_y(pitch)`.
+fn base_quaternion(b: BaseAngles) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), b.yaw)
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), b.pitch)
+}
+
+/// End positions at every knot: held in contact, linear in time through the air.
+fn end_positions(
+    spec: &ReferenceSpec,
+    contacts: &[Vec<Option<usize>>],
+    time: &[f64],
+    landing_at: &[(usize, usize, Vector3<f64>)],
+) -> Vec<Vec<Vector3<f64>>> {
+    let n = contacts.len();
+    let n_ends = spec.end_positions.len();
+    let mut ends = vec![spec.end_positions.clone(); n + 1];
+    for l in 0..n_ends {
+        let landing = |knot: usize| {
+            landing_at
+                .iter()
+                .rev()
+                .find(|(k, e, _)| *k == knot && *e == l)
+                .map(|(_, _, p)| *p)
+        };
+        let mut k = 0;
+        while k < n {
+            let from = ends[k][l];
+            if contacts[k][l].is_some() {
+                ends[k + 1][l] = landing(k + 1).unwrap_or(from);
+                k += 1;
+                continue;
+            }
+            // An airborne run of intervals k .. m, landing at knot m.
+            let mut m = k + 1;
+            while m < n && contacts[m][l].is_none() && landing(m).is_none() {
+                m += 1;
+            }
+            let to = landing(m).unwrap_or(from);
+            let span = time[m] - time[k];
+            for j in k + 1..=m {
+                let s = (time[j] - time[k]) / span;
+                ends[j][l] = from + (to - from) * s;
+            }
+            k = m;
+        }
+    }
+    ends
+}
+
+/// CoM reference at every knot (see the module docs).
+fn com_reference(
+    spec: &ReferenceSpec,
+    contacts: &[Vec<Option<usize>>],
+    ends: &[Vec<Vector3<f64>>],
+    time: &[f64],
+    com_at: &[(usize, Vector3<f64>)],
+    finite: bool,
+) -> Vec<Vector3<f64>> {
+    let n = contacts.len();
+    let n_ends = spec.end_positions.len();
+    let over = |knot: usize, chosen: &[usize]| -> Vector3<f64> {
+        let mean =
+            chosen.iter().map(|&l| ends[knot][l]).sum::<Vector3<f64>>() / chosen.len() as f64;
+        Vector3::new(mean.x, mean.y, mean.z + spec.com_height)
+    };
+    let mut defined: Vec<Option<Vector3<f64>>> = (0..=n)
+        .map(|k| {
+            if let Some((_, c)) = com_at.iter().rev().find(|(j, _)| *j == k) {
+                return Some(*c);
+            }
+            if k == n && finite {
+                let support: Vec<usize> = (0..n_ends).filter(|&l| spec.support[l]).collect();
+                let chosen = if support.is_empty() {
+                    (0..n_ends).collect()
+                } else {
+                    support
+                };
+                return Some(over(k, &chosen));
+            }
+            if k == n {
+                return None;
+            }
+            // A take-off knot (interval k in the air) stands on the ends of the
+            // interval that ends there.
+            let stance = if contacts[k].iter().any(Option::is_some) || k == 0 {
+                k
+            } else {
+                k - 1
+            };
+            let touching: Vec<usize> = (0..n_ends)
+                .filter(|&l| contacts[stance][l].is_some())
+                .collect();
+            let feet: Vec<usize> = touching
+                .iter()
+                .copied()
+                .filter(|&l| spec.support[l])
+                .collect();
+            let chosen = if feet.is_empty() { touching } else { feet };
+            (!chosen.is_empty()).then(|| over(k, &chosen))
+        })
+        .collect();
+    // Knot 0 always has a value: its own rule or, in the air, its ends' mean.
+    if defined[0].is_none() {
+        defined[0] = Some(over(0, &(0..n_ends).collect::<Vec<_>>()));
+    }
+    let mut com = Vec::with_capacity(n + 1);
+    for k in 0..=n {
+        if let Some(c) = defined[k] {
+            com.push(c);
+            continue;
+        }
+        let a = (0..k)
+            .rev()
+            .find(|&j| defined[j].is_some())
+            .expect("knot 0 is defined");
+        let b = (k + 1..=n).find(|&j| defined[j].is_some());
+        let ca = defined[a].expect("defined");
+        let Some(b) = b else {
+            com.push(ca);
+            continue;
+        };
+        let cb = defined[b].expect("defined");
+        let (t, ta, tb) = (time[k], time[a], time[b]);
+        let s = (t - ta) / (tb - ta);
+        let mut c = ca + (cb - ca) * s;
+        c.z += 0.5 * spec.gravity * (t - ta) * (tb - t);
+        com.push(c);
+    }
+    com
+}
+
+/// Base angles at every knot: waypoints, linear in time between them.
+fn base_reference(time: &[f64], base_at: &[(usize, BaseAngles)]) -> Vec<BaseAngles> {
+    let mut anchors: Vec<(usize, BaseAngles)> = vec![(0, BaseAngles::default())];
+    for &(k, b) in base_at {
+        if k == 0 {
+            anchors[0].1 = b;
+        } else {
+            anchors.push((k, b));
+        }
+    }
+    (0..time.len())
+        .map(|k| {
+            let before = anchors
+                .iter()
+                .rev()
+                .find(|(j, _)| *j <= k)
+                .expect("knot 0 anchors");
+            match anchors.iter().find(|(j, _)| *j > k) {
+                None => before.1,
+                Some(after) => {
+                    let s = (time[k] - time[before.0]) / (time[after.0] - time[before.0]);
+                    BaseAngles {
+                        yaw: before.1.yaw + (after.1.yaw - before.1.yaw) * s,
+                        pitch: before.1.pitch + (after.1.pitch - before.1.pitch) * s,
+                    }
+                }
+            }
+        })
+        .collect()
+}
+
+/// Least-squares stiffness reference of the ends in contact.
 fn stiffness_reference(
     com: &Vector3<f64>,
     end_positions: &[Vector3<f64>],
@@ -179,227 +605,146 @@ fn stiffness_reference(
     }
     let m = DMatrix::from_fn(3, stance.len(), |i, j| com[i] - end_positions[stance[j]][i]);
     let g = DVector::from_column_slice(&[0.0, 0.0, gravity]);
-    // Minimum-norm least squares via the SVD (the system is overdetermined
-    // for one or two ends and may be rank deficient for coplanar ones).
+    // Minimum-norm least squares via the SVD (overdetermined for one or two
+    // ends, possibly rank deficient for coplanar ones).
     let svd = m.svd(true, true);
     let s = svd
         .solve(&g, 1e-12)
         .unwrap_or_else(|_| DVector::zeros(stance.len()));
     for (j, &l) in stance.iter().enumerate() {
-        stiffness[l] = s[j].max(0.0).sqrt();
+        stiffness[l] = if s[j].is_finite() {
+            s[j].max(0.0).sqrt()
+        } else {
+            0.0
+        };
     }
     stiffness
 }
 
-/// Checks the fields every generator uses: the phase duration and the CoM height.
-fn check_timing(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
-    if !(spec.phase_duration.is_finite() && spec.phase_duration > 0.0) {
-        return Err(ReferenceError::Invalid {
-            field: "phase_duration",
-            value: spec.phase_duration,
-            reason: "must be positive",
-        });
-    }
-    if !spec.com_height.is_finite() {
-        return Err(ReferenceError::Invalid {
-            field: "com_height",
-            value: spec.com_height,
-            reason: "must be finite",
-        });
-    }
-    Ok(())
-}
-
-/// Generates the reference of `spec`.
+/// Generates the reference of `spec`'s `phase_count` phases.
 pub fn generate(spec: &ReferenceSpec) -> Result<Reference, ReferenceError> {
-    check_timing(spec)?;
-    let n_ends = spec.end_positions.len();
-    let layout = Layout::new(n_ends);
-    let (contacts, footholds) = plan_footholds(spec)?;
-    let horizon = contacts.len();
-    let tau = spec.phase_duration;
-
-    let com: Vec<Vector3<f64>> = (0..=horizon)
+    check_spec(spec)?;
+    let e = Expansion::new(spec, spec.phase_count, true);
+    let layout = Layout::new(spec.end_positions.len());
+    let n = e.horizon();
+    let states = (0..=n)
         .map(|k| {
-            let ends: Vec<usize> = if k < horizon {
-                (0..n_ends).filter(|&l| contacts.in_contact(k, l)).collect()
-            } else {
-                (0..n_ends).collect()
-            };
-            let ends = if ends.is_empty() {
-                (0..n_ends).collect()
-            } else {
-                ends
-            };
-            let mean =
-                ends.iter().map(|&l| footholds[k][l]).sum::<Vector3<f64>>() / ends.len() as f64;
-            Vector3::new(mean.x, mean.y, spec.com_height)
+            let mut x = DVector::zeros(layout.nx());
+            e.write_state(k, &Vector3::zeros(), 0.0, x.as_mut_slice());
+            x
         })
         .collect();
-
-    let identity = UnitQuaternion::identity();
-    let mut states = Vec::with_capacity(horizon + 1);
-    for k in 0..=horizon {
-        let mut x = DVector::zeros(layout.nx());
-        let velocity = if k < horizon {
-            (com[k + 1] - com[k]) / tau
-        } else {
-            Vector3::zeros()
-        };
-        let xs = x.as_mut_slice();
-        write_vec3(xs, point::COM, &com[k]);
-        write_quat(xs, point::BASE, &identity);
-        write_vec3(xs, point::COM_VELOCITY, &velocity);
-        xs[point::TIME] = k as f64 * tau;
-        for l in 0..n_ends {
-            let at = layout.point_end(l);
-            write_vec3(xs, at + point::END_POSITION, &footholds[k][l]);
-            write_quat(xs, at + point::END_ORIENTATION, &identity);
-        }
-        states.push(x);
-    }
-
-    let mut inputs = Vec::with_capacity(horizon);
-    for k in 0..horizon {
-        let mut u = DVector::zeros(layout.nu());
-        let in_contact: Vec<bool> = (0..n_ends).map(|l| contacts.in_contact(k, l)).collect();
-        let stiffness = stiffness_reference(&com[k], &footholds[k], &in_contact, spec.gravity);
-        let us = u.as_mut_slice();
-        us[input::DURATION] = tau;
-        for l in 0..n_ends {
-            let at = layout.input_end(l);
-            let velocity = (footholds[k + 1][l] - footholds[k][l]) / tau;
-            write_vec3(us, at + input::VELOCITY, &velocity);
-            us[at + input::STIFFNESS] = stiffness[l];
-        }
-        inputs.push(u);
-    }
+    let inputs = (0..n)
+        .map(|k| {
+            let mut u = DVector::zeros(layout.nu());
+            e.write_input(k, spec.gravity, u.as_mut_slice());
+            u
+        })
+        .collect();
     Ok(Reference {
-        contacts,
+        contacts: ContactSequence {
+            rows: e.contacts.clone(),
+        },
         states,
         inputs,
     })
 }
 
 /// A reference without an end, for a receding horizon: the contact row,
-/// reference state and reference input of any global interval or knot
-/// index `j ≥ 0`, so a planner can slide its window forward forever.
+/// reference state and input of any global interval or knot `j ≥ 0`, so a
+/// planner can slide its window forward for ever.
 ///
-/// It follows the rules of [`generate`] at every knot, with one difference:
-/// there is no last knot, so the CoM reference at knot `j` is always the mean
-/// of the ends in contact during interval `j`, with the velocity toward knot
-/// `j + 1` (where [`generate`] ends a finite walk at rest over both feet).
-/// For a window of `N` intervals starting at `j_0`, knots `j_0 … j_0 + N − 2`
-/// and intervals `j_0 … j_0 + N − 1` agree with [`generate`] of the same gait
-/// shifted by `j_0`.
-///
-/// A walk's footholds are closed-form: with `d` the step length and the
-/// right foot starting at `x_R`, the `s`-th swing (s = 1, 2, …) lands at
-/// `x_R + s d`; odd swings are the left foot's (intervals `4i + 1`), even
-/// swings the right foot's (intervals `4i + 3`). Every query is `O(1)` and
-/// allocation-free (the stiffness least-squares problem of one or two stance
-/// ends is solved with fixed-size matrices).
+/// It follows the rules of [`generate`] at every knot, except that there is
+/// no last knot: knot `j`'s CoM follows interval `j`'s contacts and its
+/// velocity points to knot `j + 1` (where [`generate`] ends a task at rest
+/// over its support ends). It needs a [`Cycle`]. The listed phases and three
+/// repetitions of the cycle are expanded once; a later index maps onto the
+/// middle repetition, shifted by the stride, so every query is `O(1)` and
+/// allocation-free.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UnboundedReference {
-    gait: UnboundedGait,
-    phase_duration: f64,
+    expansion: Expansion,
+    stride: Vector3<f64>,
+    /// First interval of the middle repetition, and intervals per repetition.
+    middle: usize,
+    period: usize,
+    /// Duration of one repetition (s).
+    period_time: f64,
+    /// Reference inputs of the expansion's intervals (stiffness solved once).
+    inputs: Vec<DVector<f64>>,
+    gravity: f64,
     com_height: f64,
-    end_positions: Vec<Vector3<f64>>,
-    surface: usize,
-    gravity: f64,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-enum UnboundedGait {
-    /// Every end in contact, the configuration held; the stiffness is the
-    /// same at every interval.
-    Still { stiffness: Vec<f64> },
-    /// Two ends, the walk's period of four phases.
-    Walk { step_length: f64 },
-}
-
-const RIGHT: usize = 0;
-const LEFT: usize = 1;
-
-/// Least-squares stiffness of at most two stance ends without allocating
-/// (the rules of [`stiffness_reference`]).
-fn stiffness_two_ends(
-    com: &Vector3<f64>,
-    end_positions: [Vector3<f64>; 2],
-    in_contact: [bool; 2],
-    gravity: f64,
-) -> [f64; 2] {
-    let g = Vector3::new(0.0, 0.0, gravity);
-    let mut out = [0.0; 2];
-    match in_contact {
-        [true, true] => {
-            let m = nalgebra::Matrix3x2::from_columns(&[
-                com - end_positions[0],
-                com - end_positions[1],
-            ]);
-            if let Ok(s) = m.svd(true, true).solve(&g, 1e-12) {
-                out = [s[0].max(0.0).sqrt(), s[1].max(0.0).sqrt()];
-            }
-        }
-        [true, false] | [false, true] => {
-            let l = usize::from(in_contact[1]);
-            let a = com - end_positions[l];
-            let norm_sq = a.norm_squared();
-            if norm_sq > 0.0 {
-                out[l] = (a.dot(&g) / norm_sq).max(0.0).sqrt();
-            }
-        }
-        [false, false] => {}
-    }
-    out
 }
 
 impl UnboundedReference {
-    /// The unbounded form of `spec`'s gait; the gait's own length
-    /// (`intervals`, `steps`) is ignored. Checks the same fields as
-    /// [`generate`].
+    /// The reference without end of `spec` (its `phase_count` is ignored).
     pub fn new(spec: &ReferenceSpec) -> Result<Self, ReferenceError> {
-        check_timing(spec)?;
-        let n_ends = spec.end_positions.len();
-        let gait = match spec.gait {
-            Gait::Still { .. } => {
-                let com = mean_com(&spec.end_positions, spec.com_height);
-                UnboundedGait::Still {
-                    stiffness: stiffness_reference(
-                        &com,
-                        &spec.end_positions,
-                        &vec![true; n_ends],
-                        spec.gravity,
-                    ),
-                }
-            }
-            Gait::Walk { step_length, .. } => {
-                if n_ends != 2 {
-                    return Err(ReferenceError::WalkNeedsTwoEnds(n_ends));
-                }
-                if !step_length.is_finite() {
-                    return Err(ReferenceError::Invalid {
-                        field: "step_length",
-                        value: step_length,
-                        reason: "must be finite",
-                    });
-                }
-                UnboundedGait::Walk { step_length }
-            }
+        let mut checked = spec.clone();
+        checked.phase_count = spec.phases.len();
+        check_spec(&checked)?;
+        let Some(cycle) = spec.cycle else {
+            return Err(invalid(
+                "cycle",
+                "none",
+                "a reference without end needs a cycle",
+            ));
         };
+        let length = spec.phases.len() - cycle.from;
+        let expansion = Expansion::new(spec, cycle.from + 3 * length, false);
+        let middle = expansion.phase_start[cycle.from + length];
+        let period = expansion.phase_start[cycle.from + 2 * length] - middle;
+        let period_time = expansion.time[middle + period] - expansion.time[middle];
+        // The cycle must close: its ends return shifted by the stride.
+        let first = expansion.phase_start[cycle.from];
+        for (l, (a, b)) in expansion.ends[first]
+            .iter()
+            .zip(&expansion.ends[first + period])
+            .enumerate()
+        {
+            if (b - a - cycle.stride).norm() > 1e-9 {
+                return Err(invalid(
+                    "cycle.stride",
+                    format!("{:?}", cycle.stride.as_slice()),
+                    format!(
+                        "end {l} moves by {:?} over one cycle, not by the stride",
+                        (b - a).as_slice()
+                    ),
+                ));
+            }
+        }
+        let layout = Layout::new(spec.end_positions.len());
+        let inputs = (0..expansion.horizon())
+            .map(|k| {
+                let mut u = DVector::zeros(layout.nu());
+                expansion.write_input(k, spec.gravity, u.as_mut_slice());
+                u
+            })
+            .collect();
         Ok(Self {
-            gait,
-            phase_duration: spec.phase_duration,
-            com_height: spec.com_height,
-            end_positions: spec.end_positions.clone(),
-            surface: spec.surface,
+            expansion,
+            stride: cycle.stride,
+            middle,
+            period,
+            period_time,
+            inputs,
             gravity: spec.gravity,
+            com_height: spec.com_height,
         })
+    }
+
+    /// Maps a global index onto the expansion: (index, repetitions added).
+    fn map(&self, j: usize) -> (usize, usize) {
+        let end = self.middle + self.period;
+        if j < end {
+            return (j, 0);
+        }
+        let repetitions = (j - self.middle) / self.period;
+        (j - repetitions * self.period, repetitions)
     }
 
     /// Number of ends.
     pub fn n_ends(&self) -> usize {
-        self.end_positions.len()
+        self.expansion.ends[0].len()
     }
 
     /// The flat layout of the states and inputs it writes.
@@ -407,36 +752,26 @@ impl UnboundedReference {
         Layout::new(self.n_ends())
     }
 
-    /// Number of intervals after which the contact pattern repeats: 1 for
-    /// the still gait, 4 for the walk (double support, right stance, double
-    /// support, left stance). Interval `j + period` is interval `j` moved
-    /// along by the gait's stride.
+    /// Intervals after which the contact pattern repeats (one cycle):
+    /// interval `j + period` is interval `j` moved along by the stride.
     pub fn period(&self) -> usize {
-        match self.gait {
-            UnboundedGait::Still { .. } => 1,
-            UnboundedGait::Walk { .. } => 4,
-        }
+        self.period
     }
 
-    /// Reference phase duration `τ^ref` (s).
-    pub fn phase_duration(&self) -> f64 {
-        self.phase_duration
-    }
-
-    /// Reference CoM height `h` (m).
+    /// Height of the CoM reference above its support ends (m).
     pub fn com_height(&self) -> f64 {
         self.com_height
     }
 
-    /// Surface of end `end` during global interval `interval` (`None`: swing).
+    /// Gravity's magnitude the stiffness reference balances (m/s²).
+    pub fn gravity(&self) -> f64 {
+        self.gravity
+    }
+
+    /// Surface of end `end` during global interval `interval` (`None`: in the air).
     pub fn surface(&self, interval: usize, end: usize) -> Option<usize> {
-        match self.gait {
-            UnboundedGait::Still { .. } => Some(self.surface),
-            UnboundedGait::Walk { .. } => match (interval % 4, end) {
-                (1, LEFT) | (3, RIGHT) => None,
-                _ => Some(self.surface),
-            },
-        }
+        let (k, _) = self.map(interval);
+        self.expansion.contacts[k][end]
     }
 
     /// Writes the contact row of global interval `interval` (one entry per end).
@@ -448,95 +783,29 @@ impl UnboundedReference {
 
     /// Position of end `end` at global knot `knot` (m).
     pub fn end_position(&self, knot: usize, end: usize) -> Vector3<f64> {
-        let mut p = self.end_positions[end];
-        if let UnboundedGait::Walk { step_length } = self.gait {
-            let origin = self.end_positions[RIGHT].x;
-            if end == LEFT {
-                // Left swings end intervals 1, 5, 9, …: swings 1, 3, 5, ….
-                let swings = (knot + 2) / 4;
-                if swings > 0 {
-                    p.x = origin + (2 * swings - 1) as f64 * step_length;
-                }
-            } else {
-                // Right swings end intervals 3, 7, …: swings 2, 4, ….
-                let swings = knot / 4;
-                if swings > 0 {
-                    p.x = origin + (2 * swings) as f64 * step_length;
-                }
-            }
-        }
-        p
+        let (k, r) = self.map(knot);
+        self.expansion.ends[k][end] + self.stride * r as f64
     }
 
-    /// CoM reference at global knot `knot`: the mean of the ends in contact
-    /// during interval `knot`, at the reference height.
+    /// CoM reference at global knot `knot` (m).
     pub fn com(&self, knot: usize) -> Vector3<f64> {
-        let mut sum = Vector3::zeros();
-        let mut count = 0usize;
-        for l in 0..self.n_ends() {
-            if self.surface(knot, l).is_some() {
-                sum += self.end_position(knot, l);
-                count += 1;
-            }
-        }
-        if count == 0 {
-            for l in 0..self.n_ends() {
-                sum += self.end_position(knot, l);
-            }
-            count = self.n_ends();
-        }
-        let mean = sum / count as f64;
-        Vector3::new(mean.x, mean.y, self.com_height)
+        let (k, r) = self.map(knot);
+        self.expansion.com[k] + self.stride * r as f64
     }
 
     /// Writes the reference state of global knot `knot` into `x` (length `nx`).
     pub fn write_state(&self, knot: usize, x: &mut [f64]) {
-        let layout = self.layout();
-        let identity = UnitQuaternion::identity();
-        let com = self.com(knot);
-        let velocity = (self.com(knot + 1) - com) / self.phase_duration;
-        x.fill(0.0);
-        write_vec3(x, point::COM, &com);
-        write_quat(x, point::BASE, &identity);
-        write_vec3(x, point::COM_VELOCITY, &velocity);
-        x[point::TIME] = knot as f64 * self.phase_duration;
-        for l in 0..self.n_ends() {
-            let at = layout.point_end(l);
-            write_vec3(x, at + point::END_POSITION, &self.end_position(knot, l));
-            write_quat(x, at + point::END_ORIENTATION, &identity);
-        }
+        let (k, r) = self.map(knot);
+        let shift = self.stride * r as f64;
+        self.expansion
+            .write_state(k, &shift, self.period_time * r as f64, x);
     }
 
     /// Writes the reference input of global interval `interval` into `u`
     /// (length `nu`).
     pub fn write_input(&self, interval: usize, u: &mut [f64]) {
-        let layout = self.layout();
-        let tau = self.phase_duration;
-        u.fill(0.0);
-        u[input::DURATION] = tau;
-        let stiffness_of = |l: usize| -> f64 {
-            match &self.gait {
-                UnboundedGait::Still { stiffness } => stiffness[l],
-                UnboundedGait::Walk { .. } => {
-                    let contact = [
-                        self.surface(interval, RIGHT).is_some(),
-                        self.surface(interval, LEFT).is_some(),
-                    ];
-                    let feet = [
-                        self.end_position(interval, RIGHT),
-                        self.end_position(interval, LEFT),
-                    ];
-                    stiffness_two_ends(&self.com(interval), feet, contact, self.gravity)[l]
-                }
-            }
-        };
-        for l in 0..self.n_ends() {
-            let at = layout.input_end(l);
-            let velocity =
-                (self.end_position(interval + 1, l) - self.end_position(interval, l)) / tau;
-            write_vec3(u, at + input::VELOCITY, &velocity);
-            u[at + input::STIFFNESS] = stiffness_of(l);
-        }
+        let (k, _) = self.map(interval);
+        u.copy_from_slice(self.inputs[k].as_slice());
     }
 
     /// The window of `horizon` intervals starting at global interval `first`
@@ -568,12 +837,6 @@ impl UnboundedReference {
             inputs,
         }
     }
-}
-
-/// Mean of `end_positions` at height `height`.
-fn mean_com(end_positions: &[Vector3<f64>], height: f64) -> Vector3<f64> {
-    let mean = end_positions.iter().sum::<Vector3<f64>>() / end_positions.len().max(1) as f64;
-    Vector3::new(mean.x, mean.y, height)
 }
 
 impl sbcd_ocp::WindowSource for UnboundedReference {

@@ -101,12 +101,16 @@ fn wrong_types_and_bad_values_name_the_field() {
 fn bad_task_fields_and_flags() {
     let mut task: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(data("tasks/walk.json")).unwrap()).unwrap();
-    task["reference"]["steps"] = (-3).into();
+    task["reference"]["phase_count"] = (-3).into();
     task["robot"] = data("robots/seed-biped.json").to_str().unwrap().into();
-    let path = scratch("bad-steps.json");
+    let path = scratch("bad-phase-count.json");
     std::fs::write(&path, task.to_string()).unwrap();
     let (code, err) = sbcd(&["solve", path.to_str().unwrap()]);
-    assert_names(code, &err, &["bad-steps.json", "reference.steps", "-3"]);
+    assert_names(
+        code,
+        &err,
+        &["bad-phase-count.json", "reference.phase_count", "-3"],
+    );
 
     let (code, err) = sbcd(&[
         "solve",

@@ -89,7 +89,7 @@ fn inconsistent_values_name_the_field_and_value() {
 }
 
 #[test]
-fn task_files_report_missing_robot_and_bad_gait() {
+fn task_files_report_missing_robot_and_bad_phases() {
     let dir = std::env::temp_dir().join(format!("sbcd-bad-task-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut task = serde_json::to_value(Task::seed_walk(2)).unwrap();
@@ -99,12 +99,24 @@ fn task_files_report_missing_robot_and_bad_gait() {
     let e = Task::load(&path).unwrap_err().to_string();
     assert!(e.contains("missing-robot.json"), "{e}");
 
+    let robot = sbcd_io::task::RobotFile::seed_biped();
     let mut task = Task::seed_walk(2);
-    task.reference.gait = "run".into();
-    let e = task
-        .instantiate(&sbcd_io::task::RobotFile::seed_biped())
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("reference.gait") && e.contains("run"), "{e}");
+    task.reference.phases[1].contacts[0] = Some(3);
+    let e = task.instantiate(&robot).unwrap_err().to_string();
+    assert!(
+        e.contains("reference.phases[1].contacts[0]") && e.contains('3'),
+        "{e}"
+    );
+    let mut task = Task::seed_walk(2);
+    task.reference.phases[2].duration = -1.0;
+    let e = task.instantiate(&robot).unwrap_err().to_string();
+    assert!(
+        e.contains("reference.phases[2].duration") && e.contains("-1"),
+        "{e}"
+    );
+    let mut task = Task::seed_walk(2);
+    task.reference.phase_count = Some(1_000_000_000);
+    let e = task.instantiate(&robot).unwrap_err().to_string();
+    assert!(e.contains("reference.phase_count"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -22,10 +22,14 @@ fn definition_of(task: &Task) -> OcpDefinition {
 fn assert_same_problem(a: &OcpDefinition, b: &OcpDefinition) {
     assert_eq!(a.weights, b.weights);
     assert_eq!(a.barrier, b.barrier);
-    assert_eq!(a.reference_states, b.reference_states);
-    assert_eq!(a.reference_inputs, b.reference_inputs);
+    // References to rounding: a spot written as 0.6 or summed as 0.2 + 0.2 + 0.2.
+    let close = |x: &[nalgebra::DVector<f64>], y: &[nalgebra::DVector<f64>]| {
+        x.len() == y.len() && x.iter().zip(y).all(|(p, q)| (p - q).amax() < 1e-12)
+    };
+    assert!(close(&a.reference_states, &b.reference_states));
+    assert!(close(&a.reference_inputs, &b.reference_inputs));
     assert_eq!(a.contacts, b.contacts);
-    assert_eq!(a.initial_state, b.initial_state);
+    assert!((&a.initial_state - &b.initial_state).amax() < 1e-12);
     assert_eq!(
         a.complementarity_weight.to_bits(),
         b.complementarity_weight.to_bits()
@@ -34,15 +38,22 @@ fn assert_same_problem(a: &OcpDefinition, b: &OcpDefinition) {
 
 #[test]
 fn a_version_1_task_is_its_version_2_twin() {
-    let (v1, _) = Task::load(&walk_v1()).unwrap();
-    let mut twin = serde_json::to_value(&v1).unwrap();
-    twin["format"] = "sbcd-task/2".into();
+    // Version 1's walk (a named gait, weights multiplying the error, a fixed
+    // barrier of weight 1) against the shipped version-2 walk (phases) with
+    // its weights squared and that barrier.
+    let (v1, robot) = Task::load(&walk_v1()).unwrap();
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/tasks/walk.json");
+    let (v2, _) = Task::load(&shipped).unwrap();
+    let mut twin = serde_json::to_value(&v2).unwrap();
     twin["barrier"] = serde_json::json!({"mode": "fixed", "weight": 1.0, "threshold": 1e-4});
     for group in ["state", "terminal_state", "input"] {
         square_all(&mut twin["weights"][group]);
     }
     let twin: Task = serde_json::from_value(twin).unwrap();
-    let (a, b) = (definition_of(&v1), definition_of(&twin));
+    let (a, b) = (
+        v1.instantiate(&robot).unwrap(),
+        twin.instantiate(&robot).unwrap(),
+    );
     assert_same_problem(&a, &b);
     assert_eq!(a.barrier.mode, BarrierMode::Fixed);
     // 500 in version 1 is 250 000 in version 2.

@@ -1,4 +1,6 @@
-//! Guards: the shipped task and robot files are the seed's (docs/problem.md, section 7),
+//! Guards: the shipped task and robot files are the seed's (docs/problem.md,
+//! section 7); the shipped still and walk, written as phases, give exactly
+//! the problems of the earlier named-gait generator (frozen problem files);
 //! and a task instantiates into a problem that round-trips through the
 //! problem file format unchanged.
 
@@ -22,7 +24,7 @@ fn shipped_files_hold_the_seed_parameters() {
     let (walk, _) = Task::load(&data("tasks/walk.json")).unwrap();
     assert_eq!(walk, Task::seed_walk(12));
     let (walk100, _) = Task::load(&data("tasks/walk-100.json")).unwrap();
-    assert_eq!(walk100.reference.steps, Some(100));
+    assert_eq!(walk100.reference.phase_count, Some(200));
 }
 
 #[test]
@@ -60,4 +62,50 @@ fn round_trip(task_file: &str) {
     assert_eq!(back.contacts, definition.contacts);
     assert_eq!(back.initial_state, definition.initial_state);
     assert_eq!(back.barrier, definition.barrier);
+}
+
+/// The problem a task instantiates, against a frozen problem file written
+/// by the named-gait generator the phases replaced (every number to 1e-12).
+fn assert_gives_frozen_problem(task_file: &str, frozen: &str) {
+    let (task, robot) = Task::load(&data(task_file)).unwrap();
+    let ours = ProblemFile::from_definition(&task.instantiate(&robot).unwrap());
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(frozen);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let frozen: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let ours = serde_json::to_value(&ours).unwrap();
+    assert_close(&ours, &frozen, "");
+}
+
+fn assert_close(a: &serde_json::Value, b: &serde_json::Value, at: &str) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}: fields");
+            for (k, v) in x {
+                assert_close(v, &y[k], &format!("{at}.{k}"));
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}: length");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_close(p, q, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(1.0),
+                "{at}: {x} vs {y}"
+            );
+        }
+        _ => assert_eq!(a, b, "{at}"),
+    }
+}
+
+#[test]
+fn shipped_walk_and_still_give_the_named_gait_problems() {
+    assert_gives_frozen_problem("tasks/walk.json", "walk-problem.json");
+    assert_gives_frozen_problem("tasks/still.json", "still-problem.json");
 }

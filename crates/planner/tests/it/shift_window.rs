@@ -88,22 +88,29 @@ fn rejected_shifts_change_nothing() {
     let e = p.shift_window(horizon + 1, 1, &reference).unwrap_err();
     assert!(e.field.contains("count"), "{e}");
     // A reference with another number of ends.
-    let still = sbcd_reference::UnboundedReference::new(&sbcd_reference::ReferenceSpec {
-        gait: sbcd_reference::Gait::Still { intervals: 1 },
-        phase_duration: 1.0,
+    let standing = |n_ends: usize, surface: usize| sbcd_reference::ReferenceSpec {
+        phases: vec![sbcd_reference::Phase {
+            duration: 1.0,
+            intervals: 1,
+            contacts: vec![Some(surface); n_ends],
+            landing: vec![None; n_ends],
+            com: None,
+            base: None,
+        }],
+        cycle: Some(sbcd_reference::Cycle {
+            from: 0,
+            stride: Vector3::zeros(),
+        }),
+        phase_count: 1,
         com_height: 0.72,
-        end_positions: vec![Vector3::zeros(); 3],
-        surface: 0,
+        end_positions: vec![Vector3::zeros(); n_ends],
+        support: vec![true; n_ends],
         gravity: 9.81,
-    })
-    .unwrap();
+    };
+    let still = sbcd_reference::UnboundedReference::new(&standing(3, 0)).unwrap();
     assert!(p.shift_window(1, 1, &still).is_err());
     // A reference on a surface the problem does not have.
-    let mut spec_task = Task::seed_walk(6);
-    spec_task.reference.surface = 4;
-    let far = spec_task
-        .unbounded_reference(&RobotFile::seed_biped())
-        .unwrap();
+    let far = sbcd_reference::UnboundedReference::new(&standing(2, 4)).unwrap();
     let e = p.shift_window(1, 1, &far).unwrap_err();
     assert!(e.reason.contains("unknown surface"), "{e}");
     // A bad initial state.

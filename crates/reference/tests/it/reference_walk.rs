@@ -1,29 +1,16 @@
-//! Guards: the walk and still references follow docs/problem.md, section 7 (contact
-//! pattern, landing spots, CoM sway toward the stance foot, stiffness by
-//! pseudo-inverse, velocities by differences, time stamps).
+//! Guards: the seed's walk and still, written as phases, give the
+//! references of docs/problem.md, section 7 (contact pattern, landing spots,
+//! CoM sway toward the stance foot, stiffness by pseudo-inverse, velocities
+//! by differences, time stamps).
 
+use crate::common::{still, walk};
 use nalgebra::Vector3;
 use sbcd_model::layout::{InputView, StateView};
-use sbcd_reference::{Gait, ReferenceSpec, generate};
-
-fn spec(gait: Gait) -> ReferenceSpec {
-    ReferenceSpec {
-        gait,
-        phase_duration: 1.0,
-        com_height: 0.72,
-        end_positions: vec![Vector3::new(0.0, -0.14, 0.0), Vector3::new(0.0, 0.14, 0.0)],
-        surface: 0,
-        gravity: 9.81,
-    }
-}
+use sbcd_reference::generate;
 
 #[test]
 fn walk_contact_pattern_and_footholds() {
-    let r = generate(&spec(Gait::Walk {
-        steps: 12,
-        step_length: 0.2,
-    }))
-    .unwrap();
+    let r = generate(&walk(12, 0.2)).unwrap();
     assert_eq!(r.contacts.len(), 24);
     assert_eq!(r.states.len(), 25);
     assert_eq!(r.inputs.len(), 24);
@@ -53,11 +40,7 @@ fn walk_contact_pattern_and_footholds() {
 
 #[test]
 fn walk_com_sways_toward_the_stance_foot() {
-    let r = generate(&spec(Gait::Walk {
-        steps: 12,
-        step_length: 0.2,
-    }))
-    .unwrap();
+    let r = generate(&walk(12, 0.2)).unwrap();
     let com = |k: usize| StateView::new(r.states[k].as_slice()).com();
     assert!((com(0) - Vector3::new(0.0, 0.0, 0.72)).norm() < 1e-12);
     // Knot 1 starts the right stance: the CoM is over the right foot.
@@ -88,11 +71,7 @@ fn walk_com_sways_toward_the_stance_foot() {
 
 #[test]
 fn stiffness_reference_balances_gravity() {
-    let r = generate(&spec(Gait::Walk {
-        steps: 2,
-        step_length: 0.2,
-    }))
-    .unwrap();
+    let r = generate(&walk(2, 0.2)).unwrap();
     // Double support, symmetric: 2 s · 0.72 = 9.81.
     let u0 = InputView::new(r.inputs[0].as_slice());
     let s: f64 = 9.81 / (2.0 * 0.72);
@@ -110,7 +89,7 @@ fn stiffness_reference_balances_gravity() {
 
 #[test]
 fn still_holds_the_initial_configuration() {
-    let r = generate(&spec(Gait::Still { intervals: 4 })).unwrap();
+    let r = generate(&still(4)).unwrap();
     assert_eq!(r.contacts.len(), 4);
     for k in 0..=4 {
         let x = StateView::new(r.states[k].as_slice());
@@ -124,15 +103,14 @@ fn still_holds_the_initial_configuration() {
 }
 
 #[test]
-fn a_walk_needs_two_ends_and_positive_durations() {
-    let mut s = spec(Gait::Walk {
-        steps: 2,
-        step_length: 0.2,
-    });
+fn every_phase_needs_one_entry_per_end_and_a_positive_duration() {
+    let mut s = walk(2, 0.2);
     s.end_positions.push(Vector3::zeros());
-    assert!(generate(&s).is_err());
-    let mut s = spec(Gait::Still { intervals: 4 });
-    s.phase_duration = 0.0;
+    s.support.push(true);
     let e = generate(&s).unwrap_err().to_string();
-    assert!(e.contains("phase_duration"), "{e}");
+    assert!(e.contains("phases[0].contacts"), "{e}");
+    let mut s = still(4);
+    s.phases[0].duration = 0.0;
+    let e = generate(&s).unwrap_err().to_string();
+    assert!(e.contains("phases[0].duration") && e.contains('0'), "{e}");
 }

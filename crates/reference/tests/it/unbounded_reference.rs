@@ -3,20 +3,10 @@
 //! (where `generate` brings the walk to rest), at any window start, and the
 //! walk's footholds keep advancing by one step length per swing for ever.
 
+use crate::common::{still, walk};
 use nalgebra::Vector3;
 use sbcd_model::layout::StateView;
-use sbcd_reference::{Gait, ReferenceSpec, UnboundedReference, generate};
-
-fn spec(gait: Gait) -> ReferenceSpec {
-    ReferenceSpec {
-        gait,
-        phase_duration: 1.0,
-        com_height: 0.72,
-        end_positions: vec![Vector3::new(0.0, -0.14, 0.0), Vector3::new(0.0, 0.14, 0.0)],
-        surface: 0,
-        gravity: 9.81,
-    }
-}
+use sbcd_reference::{UnboundedReference, generate};
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
@@ -28,10 +18,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 #[test]
 fn unbounded_walk_matches_generate_inside_the_window() {
     for steps in [1, 2, 5, 12] {
-        let s = spec(Gait::Walk {
-            steps,
-            step_length: 0.2,
-        });
+        let s = walk(steps, 0.2);
         let finite = generate(&s).unwrap();
         let unbounded = UnboundedReference::new(&s).unwrap();
         let window = unbounded.window(0, 2 * steps);
@@ -51,10 +38,7 @@ fn unbounded_walk_matches_generate_inside_the_window() {
 fn a_window_anywhere_is_the_finite_walk_from_there() {
     // A window starting at global interval j0 equals the long finite walk's
     // intervals j0 … j0 + N − 1.
-    let s = spec(Gait::Walk {
-        steps: 40,
-        step_length: 0.2,
-    });
+    let s = walk(40, 0.2);
     let finite = generate(&s).unwrap();
     let unbounded = UnboundedReference::new(&s).unwrap();
     for j0 in [1, 2, 3, 7, 30] {
@@ -78,11 +62,7 @@ fn a_window_anywhere_is_the_finite_walk_from_there() {
 #[test]
 fn the_walk_goes_on_for_ever() {
     let d = 0.2;
-    let unbounded = UnboundedReference::new(&spec(Gait::Walk {
-        steps: 1,
-        step_length: d,
-    }))
-    .unwrap();
+    let unbounded = UnboundedReference::new(&walk(1, d)).unwrap();
     let mut x = vec![0.0; unbounded.layout().nx()];
     // Far beyond any task's horizon: swing s lands at s d.
     for period in [100usize, 10_000] {
@@ -103,7 +83,7 @@ fn the_walk_goes_on_for_ever() {
 
 #[test]
 fn unbounded_still_matches_generate() {
-    let s = spec(Gait::Still { intervals: 4 });
+    let s = still(4);
     let finite = generate(&s).unwrap();
     let window = UnboundedReference::new(&s).unwrap().window(0, 4);
     assert_eq!(window.contacts, finite.contacts);
@@ -117,14 +97,23 @@ fn unbounded_still_matches_generate() {
 
 #[test]
 fn bad_specs_are_rejected_like_generate() {
-    let mut s = spec(Gait::Walk {
-        steps: 2,
-        step_length: 0.2,
-    });
+    let mut s = walk(2, 0.2);
     s.end_positions.push(Vector3::zeros());
+    s.support.push(true);
     assert!(UnboundedReference::new(&s).is_err());
-    let mut s = spec(Gait::Still { intervals: 4 });
-    s.phase_duration = -1.0;
+    let mut s = still(4);
+    s.phases[0].duration = -1.0;
     let e = UnboundedReference::new(&s).unwrap_err().to_string();
-    assert!(e.contains("phase_duration"), "{e}");
+    assert!(e.contains("phases[0].duration"), "{e}");
+    // Without a cycle there is no reference without end.
+    let mut s = walk(2, 0.2);
+    s.cycle = None;
+    s.phase_count = 4;
+    let e = UnboundedReference::new(&s).unwrap_err().to_string();
+    assert!(e.contains("cycle"), "{e}");
+    // A cycle whose ends do not come back shifted by the stride is refused.
+    let mut s = walk(2, 0.2);
+    s.cycle.as_mut().unwrap().stride.x = 0.3;
+    let e = UnboundedReference::new(&s).unwrap_err().to_string();
+    assert!(e.contains("cycle.stride"), "{e}");
 }

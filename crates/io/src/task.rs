@@ -50,6 +50,14 @@ pub struct RobotEndJson {
     /// `false` for a hand).
     #[serde(default = "yes", skip_serializing_if = "is_true")]
     pub support: bool,
+    /// Reference CMP offset when in contact, in the yawed base frame (m;
+    /// e.g. minus a quadruped's hip offset, for vertical stance forces).
+    #[serde(default, skip_serializing_if = "is_origin")]
+    pub cmp_offset: [f64; 3],
+}
+
+fn is_origin(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| x.abs() <= 0.0)
 }
 
 fn yes() -> bool {
@@ -248,6 +256,7 @@ impl RobotFile {
             cop_x: [-0.1, 0.1],
             cop_y: [-0.05, 0.05],
             support: true,
+            cmp_offset: [0.0; 3],
         };
         Self {
             format: ROBOT_FORMAT.into(),
@@ -537,6 +546,11 @@ impl Task {
                 .map(|e| Vector3::from(e.position))
                 .collect(),
             support: robot.ends.iter().map(|e| e.support).collect(),
+            cmp_offsets: robot
+                .ends
+                .iter()
+                .map(|e| Vector3::from(e.cmp_offset))
+                .collect(),
             gravity: robot.gravity,
         })
     }

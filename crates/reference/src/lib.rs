@@ -24,8 +24,10 @@
 //! - **velocities** are differences over `τ^ref` (zero at the last knot),
 //!   momentum zero, `t^ref` the sum of the durations;
 //! - **stiffness**: over the ends in contact, the minimum-norm least-squares
-//!   `s` of `Σ s_l (p^ref − p_l^ref) = g`, `λ_l^ref = sqrt(max(s_l, 0))`;
-//!   ends in the air get 0; CMP offsets and moments are zero.
+//!   `s` of `Σ s_l (p^ref − p_l^ref − r_l^ref) = g`,
+//!   `λ_l^ref = sqrt(max(s_l, 0))`; ends in the air get 0. The CMP offset
+//!   reference `r_l^ref` of an end in contact is the robot's, rotated by the
+//!   base yaw (zero for the seed's biped), 0 in the air; moments are zero.
 //!
 //! A [`Cycle`] repeats the phases from one index on, shifted by a stride per
 //! repetition: it fills a task longer than its listed phases and gives a
@@ -88,6 +90,9 @@ pub struct ReferenceSpec {
     pub end_positions: Vec<Vector3<f64>>,
     /// Which ends set the CoM reference when in contact (feet, not hands).
     pub support: Vec<bool>,
+    /// Reference CMP offset of each end in contact, in the yawed base frame
+    /// (m; a quadruped's `−(hip offset)` makes its stance forces vertical).
+    pub cmp_offsets: Vec<Vector3<f64>>,
     /// Gravity's magnitude (m/s²).
     pub gravity: f64,
 }
@@ -328,6 +333,8 @@ struct Expansion {
     com: Vec<Vector3<f64>>,
     base: Vec<BaseAngles>,
     time: Vec<f64>,
+    /// Per interval and end: the reference CMP offset (world frame).
+    cmp: Vec<Vec<Vector3<f64>>>,
     /// First interval of each phase (and the total at the end).
     phase_start: Vec<usize>,
 }
@@ -372,7 +379,17 @@ impl Expansion {
         let ends = end_positions(spec, &contacts, &time, &landing_at);
         let com = com_reference(spec, &contacts, &ends, &time, &com_at, finite);
         let base = base_reference(&time, &base_at);
-        let _ = n_ends;
+        let cmp = (0..n)
+            .map(|k| {
+                let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), base[k].yaw);
+                (0..n_ends)
+                    .map(|l| match contacts[k][l] {
+                        Some(_) => yaw * spec.cmp_offsets[l],
+                        None => Vector3::zeros(),
+                    })
+                    .collect()
+            })
+            .collect();
         Self {
             contacts,
             tau,
@@ -380,6 +397,7 @@ impl Expansion {
             com,
             base,
             time,
+            cmp,
             phase_start,
         }
     }
@@ -417,12 +435,16 @@ impl Expansion {
         u.fill(0.0);
         u[input::DURATION] = tau;
         let in_contact: Vec<bool> = self.contacts[k].iter().map(Option::is_some).collect();
-        let stiffness = stiffness_reference(&self.com[k], &self.ends[k], &in_contact, gravity);
+        let anchors: Vec<Vector3<f64>> = (0..n_ends)
+            .map(|l| self.ends[k][l] + self.cmp[k][l])
+            .collect();
+        let stiffness = stiffness_reference(&self.com[k], &anchors, &in_contact, gravity);
         for l in 0..n_ends {
             let at = layout.input_end(l);
             let velocity = (self.ends[k + 1][l] - self.ends[k][l]) / tau;
             write_vec3(u, at + input::VELOCITY, &velocity);
             u[at + input::STIFFNESS] = stiffness[l];
+            write_vec3(u, at + input::CMP_OFFSET, &self.cmp[k][l]);
         }
     }
 }
@@ -589,7 +611,8 @@ fn base_reference(time: &[f64], base_at: &[(usize, BaseAngles)]) -> Vec<BaseAngl
         .collect()
 }
 
-/// Least-squares stiffness reference of the ends in contact.
+/// Least-squares stiffness reference of the ends in contact, each pulling
+/// from its anchor `p_l + r_l`.
 fn stiffness_reference(
     com: &Vector3<f64>,
     end_positions: &[Vector3<f64>],

@@ -105,6 +105,7 @@ fn rejected_shifts_change_nothing() {
         com_height: 0.72,
         end_positions: vec![Vector3::zeros(); n_ends],
         support: vec![true; n_ends],
+        cmp_offsets: vec![Vector3::zeros(); n_ends],
         gravity: 9.81,
     };
     let still = sbcd_reference::UnboundedReference::new(&standing(3, 0)).unwrap();

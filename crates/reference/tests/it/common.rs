@@ -38,6 +38,7 @@ pub fn walk(steps: usize, d: f64) -> ReferenceSpec {
         com_height: 0.72,
         end_positions: vec![Vector3::new(0.0, -0.14, 0.0), Vector3::new(0.0, 0.14, 0.0)],
         support: vec![true, true],
+        cmp_offsets: vec![Vector3::zeros(); 2],
         gravity: 9.81,
     }
 }

@@ -18,6 +18,7 @@ fn spec(phases: Vec<Phase>) -> ReferenceSpec {
         com_height: 0.7,
         end_positions: vec![Vector3::new(0.0, -0.1, 0.0), Vector3::new(0.0, 0.1, 0.0)],
         support: vec![true, true],
+        cmp_offsets: vec![Vector3::zeros(); 2],
         gravity: G,
     }
 }
@@ -106,6 +107,7 @@ fn hands_do_not_set_the_com_height() {
     let mut s = finite(spec(vec![phase(1.0, 1, [Some(0), Some(1)])]));
     s.end_positions[1] = Vector3::new(0.2, 0.3, 0.5);
     s.support = vec![true, false];
+    s.cmp_offsets = vec![Vector3::zeros(); 2];
     let r = generate(&s).unwrap();
     let c = StateView::new(r.states[0].as_slice()).com();
     // Over the foot (at 0), not over the foot-hand mean.

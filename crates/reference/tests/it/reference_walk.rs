@@ -107,6 +107,7 @@ fn every_phase_needs_one_entry_per_end_and_a_positive_duration() {
     let mut s = walk(2, 0.2);
     s.end_positions.push(Vector3::zeros());
     s.support.push(true);
+    s.cmp_offsets.push(Vector3::zeros());
     let e = generate(&s).unwrap_err().to_string();
     assert!(e.contains("phases[0].contacts"), "{e}");
     let mut s = still(4);

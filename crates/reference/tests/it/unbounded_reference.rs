@@ -100,6 +100,7 @@ fn bad_specs_are_rejected_like_generate() {
     let mut s = walk(2, 0.2);
     s.end_positions.push(Vector3::zeros());
     s.support.push(true);
+    s.cmp_offsets.push(Vector3::zeros());
     assert!(UnboundedReference::new(&s).is_err());
     let mut s = still(4);
     s.phases[0].duration = -1.0;

@@ -10,7 +10,9 @@
 //! - **ends**: an end in contact keeps its position; an end in the air
 //!   moves linearly in time from where it lifted off to where it lands (its
 //!   landing spot, given at the end of the phase it lands in; without one it
-//!   lands where it lifted off);
+//!   lands where it lifted off); an end in the air that never lands again
+//!   (a hand that does not grasp) keeps its lift-off offset from the CoM,
+//!   turned with the base yaw;
 //! - **CoM**: a phase's waypoint (at its end knot) where given; else, at knot
 //!   `k`, the mean of the support ends (the robot's feet) in contact during
 //!   interval `k` (all ends in contact if no foot is), at `com_height`
@@ -376,9 +378,10 @@ impl Expansion {
         for k in 0..n {
             time.push(time[k] + tau[k]);
         }
-        let ends = end_positions(spec, &contacts, &time, &landing_at);
+        let (mut ends, free) = end_positions(spec, &contacts, &time, &landing_at);
         let com = com_reference(spec, &contacts, &ends, &time, &com_at, finite);
         let base = base_reference(&time, &base_at);
+        carry_free_ends(&mut ends, &free, &com, &base);
         let cmp = (0..n)
             .map(|k| {
                 let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), base[k].yaw);
@@ -455,16 +458,21 @@ fn base_quaternion(b: BaseAngles) -> UnitQuaternion<f64> {
         * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), b.pitch)
 }
 
-/// End positions at every knot: held in contact, linear in time through the air.
+/// End positions at every knot: held in contact, linear in time through the
+/// air to a landing spot. An end in the air with nowhere to land (a hand
+/// that never grasps, or the end of the horizon) is marked free: it keeps
+/// its lift-off offset from the CoM ([`carry_free_ends`]).
 fn end_positions(
     spec: &ReferenceSpec,
     contacts: &[Vec<Option<usize>>],
     time: &[f64],
     landing_at: &[(usize, usize, Vector3<f64>)],
-) -> Vec<Vec<Vector3<f64>>> {
+) -> (Vec<Vec<Vector3<f64>>>, Vec<Vec<Option<usize>>>) {
     let n = contacts.len();
     let n_ends = spec.end_positions.len();
     let mut ends = vec![spec.end_positions.clone(); n + 1];
+    // free[j][l]: the lift-off knot of a free end at knot j.
+    let mut free = vec![vec![None; n_ends]; n + 1];
     for l in 0..n_ends {
         let landing = |knot: usize| {
             landing_at
@@ -486,16 +494,49 @@ fn end_positions(
             while m < n && contacts[m][l].is_none() && landing(m).is_none() {
                 m += 1;
             }
-            let to = landing(m).unwrap_or(from);
-            let span = time[m] - time[k];
-            for j in k + 1..=m {
-                let s = (time[j] - time[k]) / span;
-                ends[j][l] = from + (to - from) * s;
+            match landing(m) {
+                Some(to) => {
+                    let span = time[m] - time[k];
+                    for j in k + 1..=m {
+                        let s = (time[j] - time[k]) / span;
+                        ends[j][l] = from + (to - from) * s;
+                    }
+                }
+                None if m == n || contacts[m][l].is_none() => {
+                    for row in &mut free[k + 1..=m] {
+                        row[l] = Some(k);
+                    }
+                }
+                None => {
+                    for row in &mut ends[k + 1..=m] {
+                        row[l] = from;
+                    }
+                }
             }
             k = m;
         }
     }
-    ends
+    (ends, free)
+}
+
+/// Moves each free end with the CoM and the base yaw: at knot `j` it keeps
+/// the offset it had from the CoM at its lift-off knot, turned by the yaw
+/// since.
+fn carry_free_ends(
+    ends: &mut [Vec<Vector3<f64>>],
+    free: &[Vec<Option<usize>>],
+    com: &[Vector3<f64>],
+    base: &[BaseAngles],
+) {
+    for j in 0..ends.len() {
+        for l in 0..ends[j].len() {
+            if let Some(k) = free[j][l] {
+                let turn =
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), base[j].yaw - base[k].yaw);
+                ends[j][l] = com[j] + turn * (ends[k][l] - com[k]);
+            }
+        }
+    }
 }
 
 /// CoM reference at every knot (see the module docs).

@@ -3,7 +3,7 @@ the total solve time: a robustness check of the solver over small changes
 of the task.
 
     cargo build --release -p sbcd-cli
-    python3 benches/walk_variants.py [--long] [--task TASK] [path/to/sbcd]
+    python3 benches/walk_variants.py [--long] [--json] [--task TASK] [path/to/sbcd]
 
 The variants cross rotation_substeps (10, 11, 13, 16, 20), the number of
 steps (8, 12, 16: twice as many phases) and the step length (0.15, 0.2,
@@ -42,7 +42,8 @@ def variants(long):
 def main():
     args = sys.argv[1:]
     long = "--long" in args
-    args = [a for a in args if a != "--long"]
+    as_json = "--json" in args
+    args = [a for a in args if a not in ("--long", "--json")]
     task_file = os.path.join(ROOT, "data", "tasks", "walk.json")
     if "--task" in args:
         i = args.index("--task")
@@ -82,10 +83,18 @@ def main():
             status, iterations = result["status"], result["iterations"]
             seconds += result["solve_time_s"]
             trials += result["trials"]
-            print(f"{name}: {status}, {iterations} iterations", flush=True)
+            print(f"{name}: {status}, {iterations} iterations", flush=True,
+                  file=sys.stderr if as_json else sys.stdout)
             counts.append(iterations)
             if status != "converged":
                 failures.append(name)
+    if as_json:
+        print(json.dumps({
+            "variants": len(counts), "converged": len(counts) - len(failures),
+            "median_iterations": statistics.median(counts), "min_iterations": min(counts),
+            "max_iterations": max(counts), "trials_per_iteration": trials / sum(counts),
+            "solve_time_s": seconds, "not_converged": failures}))
+        return
     print(f"{len(counts)} variants, {len(counts) - len(failures)} converged; iterations "
           f"median {statistics.median(counts):.0f}, min {min(counts)}, max {max(counts)}; "
           f"trial points per iteration {trials / sum(counts):.2f}; "

@@ -1,0 +1,252 @@
+"""Measures the project's benchmark figures and writes docs/benchmarks.md.
+
+    cargo build --release -p sbcd-cli --features count-allocations
+    python3 benches/report.py [--quick] [--out docs/benchmarks.md] [--section NAME ...]
+
+Every figure comes from a command of this repository run here, and the page
+gives, per figure, the command that measured it, with the date, the CPU,
+the commit and the toolchain in its header. Sections (all by default):
+
+- solves: cold solves of every task in data/tasks (iterations, time, trial
+  points per iteration; the median of 5 solves, 1 with --quick);
+- iteration: `sbcd bench` on the benchmark problems and the seed tasks
+  (time per iteration split into linearisation, backward and forward
+  passes; allocations per iteration when built with count-allocations);
+- variants: benches/walk_variants.py --long;
+- ipopt: benches/ipopt_reference.py on the exported still and walk
+  problems (rows as hard inequalities) from our default guess (IPOPT's
+  default options, and its adaptive barrier update) and from our plan,
+  beside our solve of the same file (needs `pip install casadi`);
+- crocoddyl: benches/crocoddyl_side_by_side.py (needs `pip install
+  crocoddyl`; skipped with a note when it cannot be imported);
+- scaling: `sbcd bench --problem walk` at N = 24, 96, 768 with one and two
+  threads.
+
+A shared machine's timings swing: the comparisons with IPOPT and Crocoddyl
+are measured side by side in the same run, and their ratios are the figures
+to read.
+"""
+
+import argparse
+import datetime
+import glob
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SBCD = os.path.join(ROOT, "target", "release", "sbcd")
+
+
+def run(args, check=True):
+    """Runs a command from the repository root; its stdout as text."""
+    done = subprocess.run(args, cwd=ROOT, capture_output=True, text=True)
+    if check and done.returncode not in (0, 3):
+        sys.exit(f"{' '.join(args)} exited with {done.returncode}: {done.stderr.strip()[-500:]}")
+    return done.stdout
+
+
+def sbcd_json(*args):
+    return json.loads(run([SBCD, *args, "--json"]))
+
+
+def machine():
+    cpu = "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    cores = os.cpu_count()
+    commit = run(["git", "rev-parse", "--short", "HEAD"]).strip()
+    dirty = run(["git", "status", "--porcelain", "--untracked-files=no"]).strip()
+    rustc = run(["rustc", "--version"]).strip()
+    return {
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "cpu": f"{cpu}, {cores} cores",
+        "commit": commit + (" (with uncommitted changes)" if dirty else ""),
+        "rustc": rustc,
+        "os": platform.platform(),
+    }
+
+
+def table(header, rows):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def ms(seconds):
+    return f"{seconds * 1e3:.2f}"
+
+
+def section_solves(quick):
+    repeats = 1 if quick else 5
+    rows = []
+    for path in sorted(glob.glob(os.path.join(ROOT, "data", "tasks", "*.json"))):
+        name = os.path.relpath(path, ROOT)
+        runs = [sbcd_json("solve", name) for _ in range(repeats)]
+        r = runs[0]
+        times = [x["solve_time_s"] for x in runs]
+        rows.append([
+            f"`{name}`", r["status"], r["iterations"], ms(statistics.median(times)),
+            ms(statistics.median(times) / max(r["iterations"], 1)),
+            f"{r['trials'] / max(r['iterations'], 1):.2f}", f"{r['cost']:.6g}",
+            f"{r['max_gap']:.1e}", f"{r['min_constraint']:.1e}",
+        ])
+    text = ("Cold solves from each task's default guess (the reference, with its "
+            "initial state), interior-point mode unless the task says otherwise; "
+            f"time is the median of {repeats} solve(s). Command: "
+            "`sbcd solve TASK --json`.\n\n")
+    return text + table(
+        ["task", "status", "iterations", "solve [ms]", "per iteration [ms]",
+         "trial points per iteration", "J", "largest gap", "smallest row"], rows)
+
+
+def section_iteration(quick):
+    repeats = "3" if quick else "10"
+    results = sbcd_json("bench", "--repeats", repeats)["results"]
+    rows = []
+    for r in results:
+        alloc = r.get("allocations_per_iteration")
+        rows.append([
+            r["problem"], r["horizon"], r["iterations"], ms(r["time_per_iteration_s"]),
+            ms(r["linearize_s"]), ms(r["backward_s"]), ms(r["forward_s"]),
+            f"{r['trials_per_iteration']:.2f}",
+            "not counted" if alloc is None else f"{alloc:.2f}",
+        ])
+    text = ("Time per iteration, one thread, the median over "
+            f"{repeats} solves after a warm-up solve. Command: "
+            f"`sbcd bench --repeats {repeats} --json` (allocations are counted by a "
+            "build with `--features count-allocations`).\n\n")
+    return text + table(
+        ["problem", "N", "iterations", "per iteration [ms]", "linearise [ms]",
+         "backward [ms]", "forward [ms]", "trial points", "allocations"], rows)
+
+
+def section_variants(quick):
+    args = [sys.executable, "benches/walk_variants.py", "--json"]
+    if not quick:
+        args.insert(2, "--long")
+    r = json.loads(run(args))
+    text = ("Walk variants: rotation sub-steps 10–20, 8–16 steps, step lengths "
+            "0.15–0.25 m" + ("" if quick else ", and 8 walks of 50 and 100 steps") +
+            f". Command: `python3 {' '.join(args[1:])}`.\n\n")
+    return text + table(
+        ["variants", "converged", "median iterations", "min", "max",
+         "trial points per iteration", "total solve time [s]"],
+        [[r["variants"], r["converged"], r["median_iterations"], r["min_iterations"],
+          r["max_iterations"], f"{r['trials_per_iteration']:.2f}", f"{r['solve_time_s']:.2f}"]])
+
+
+def section_ipopt(quick):
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return "Skipped: `casadi` is not installed (`pip install casadi`)."
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for task in ("still", "walk"):
+            problem = os.path.join(tmp, f"{task}-problem.json")
+            solution = os.path.join(tmp, f"{task}-solution.json")
+            sbcd_json("solve", f"data/tasks/{task}.json", "--export-problem", problem,
+                      "--out", solution, "--force")
+            # Our solve of the exported file, the same problem IPOPT gets.
+            again = sbcd_json("solve", problem)
+            runs = [("reference", []), ("reference", ["--ipopt-option", "mu_strategy=adaptive"]),
+                    ("solution", [])]
+            for init, options in runs:
+                r = json.loads(run([sys.executable, "benches/ipopt_reference.py", problem,
+                                    "--solution", solution, "--init", init, "--json", *options]))
+                ipopt = r["ipopt"]
+                wall = ipopt["t_wall_s"]
+                relative = (again["cost"] - r["J"]) / max(abs(r["J"]), 1e-12)
+                rows.append([
+                    task, init + (" (adaptive μ)" if options else ""), ipopt["status"],
+                    ipopt["iterations"], ms(wall), f"{r['J']:.8g}",
+                    f"{again['iterations']} its, {ms(again['solve_time_s'])} ms",
+                    f"{again['cost']:.8g}", f"{relative:+.1e}",
+                    f"{wall / again['solve_time_s']:.0f}×" if init == "reference" else "—",
+                ])
+    text = ("CasADi + IPOPT (exact Hessians, the constrained problem with the rows "
+            "as hard inequalities) on the exported problem file, beside our solve "
+            "of the same file in the same run. Commands: `sbcd solve data/tasks/TASK.json "
+            "--export-problem P --out S`, `python3 benches/ipopt_reference.py P "
+            "--solution S --init reference|solution --json`, `sbcd solve P --json`.\n\n")
+    return text + table(
+        ["task", "IPOPT start", "IPOPT status", "IPOPT iterations", "IPOPT wall [ms]",
+         "IPOPT J", "ours (same file)", "our J", "our J − IPOPT's (relative)",
+         "IPOPT / ours (time)"], rows)
+
+
+def section_crocoddyl(quick):
+    try:
+        import crocoddyl  # noqa: F401
+    except ImportError:
+        return "Skipped: `crocoddyl` is not installed (`pip install crocoddyl`)."
+    args = [sys.executable, "benches/crocoddyl_side_by_side.py", "--rounds", "3" if quick else "10"]
+    out = run(args)
+    return (f"Command: `python3 {' '.join(args[1:])}` (its own output, verbatim).\n\n"
+            "```text\n" + out.strip() + "\n```")
+
+
+def section_scaling(quick):
+    horizons = "24,96,768"
+    results = sbcd_json("bench", "--problem", "walk", "--horizon", horizons, "--threads", "1,2",
+                        "--repeats", "3", "--max-iter", "5")["results"]
+    base = {r["threads"]: r for r in results if r["horizon"] == 24}
+    rows = []
+    for r in results:
+        rows.append([r["horizon"], r["threads"], ms(r["time_per_iteration_s"]),
+                     ms(r["linearize_s"]), ms(r["backward_s"]), ms(r["forward_s"]),
+                     f"{r['time_per_iteration_s'] / base[r['threads']]['time_per_iteration_s']:.1f}"])
+    text = ("The walk's iteration at longer horizons (5 iterations per solve, median "
+            "of 3 solves). Command: `sbcd bench --problem walk --horizon 24,96,768 "
+            "--threads 1,2 --repeats 3 --max-iter 5 --json`.\n\n")
+    return text + table(["N", "threads", "per iteration [ms]", "linearise [ms]",
+                         "backward [ms]", "forward [ms]", "t(N) / t(24)"], rows)
+
+
+SECTIONS = {
+    "solves": ("Cold solves", section_solves),
+    "iteration": ("Where an iteration's time goes", section_iteration),
+    "variants": ("Robustness over walk variants", section_variants),
+    "ipopt": ("Against IPOPT", section_ipopt),
+    "crocoddyl": ("Against Crocoddyl", section_crocoddyl),
+    "scaling": ("Horizon and threads", section_scaling),
+}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--out", default=os.path.join(ROOT, "docs", "benchmarks.md"))
+    parser.add_argument("--section", action="append", choices=sorted(SECTIONS))
+    args = parser.parse_args()
+    if not os.path.exists(SBCD):
+        sys.exit(f"{SBCD} is missing: cargo build --release -p sbcd-cli --features count-allocations")
+    m = machine()
+    parts = [
+        "# Benchmarks\n",
+        "Written by `python3 benches/report.py`; do not edit by hand.\n",
+        table(["date", "CPU", "commit", "toolchain"],
+              [[m["date"], m["cpu"], m["commit"], m["rustc"]]]) + "\n",
+    ]
+    for key in args.section or SECTIONS:
+        title, build = SECTIONS[key]
+        print(f"measuring {key} …", file=sys.stderr, flush=True)
+        parts.append(f"## {title}\n\n{build(args.quick)}\n")
+    with open(args.out, "w") as f:
+        f.write("\n".join(parts))
+    print(f"wrote {os.path.relpath(args.out, ROOT)}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

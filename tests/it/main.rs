@@ -3,6 +3,7 @@
 mod common;
 mod friction_curvature;
 mod iteration_budget;
+mod scale_invariance;
 mod scenes;
 mod solutions_are_strict_local_minima;
 mod solve_still;

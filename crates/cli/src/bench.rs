@@ -228,8 +228,11 @@ fn bench_one(
     threads: usize,
     args: &BenchArgs,
 ) -> Result<BenchResult, CliError> {
-    if horizon == 0 {
-        return Err(CliError::Input("--horizon 0: N must be at least 1".into()));
+    if horizon == 0 || horizon > sbcd_ocp::MAX_INTERVALS {
+        return Err(CliError::Input(format!(
+            "--horizon {horizon}: N must be in 1 ..= {}",
+            sbcd_ocp::MAX_INTERVALS
+        )));
     }
     let cap = |mut s: Settings| {
         s.threads = threads;

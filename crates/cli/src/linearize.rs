@@ -42,6 +42,14 @@ pub fn run(
     let (x, u) = (states[knot].as_slice(), inputs[knot].as_slice());
     model.step(x, u, &mut data, &mut next);
     model.jacobians(x, u, &mut data, &mut fx, &mut fu);
+    // A state far outside the model's range overflows the closed form.
+    if let Some(i) = fx.iter().chain(fu.iter()).position(|v| !v.is_finite()) {
+        return Err(CliError::Input(format!(
+            "{}: knot {knot}: the transition's derivatives are not finite (entry {i}): \
+             the state or input is outside the model's range",
+            solution.unwrap_or(file).display()
+        )));
+    }
     if json {
         let out = serde_json::json!({ "knot": knot, "F_x": rows(&fx), "F_u": rows(&fu) });
         println!("{out}");

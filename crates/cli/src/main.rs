@@ -12,6 +12,7 @@ mod error;
 mod input;
 mod linearize;
 mod mpc;
+mod output;
 mod solve;
 
 use std::path::PathBuf;

@@ -9,7 +9,6 @@ use clap::Args;
 use nalgebra::DVector;
 use sbcd_io::files::{
     CostJson, InputJson, ProblemFile, SOLUTION_FORMAT, SolutionFile, StatePointJson, WrenchJson,
-    write_json,
 };
 use sbcd_mcap::{
     AnimationWriter, LogCompression, LogInfo, LogOptions, McapLogError, McapObserver, SceneConfig,
@@ -23,6 +22,7 @@ use sbcd_solver::{
 
 use crate::error::CliError;
 use crate::input::load;
+use crate::output::{Output, check_outputs, write_json_atomically};
 
 /// Arguments of `sbcd solve`.
 #[derive(Debug, Args)]
@@ -41,7 +41,7 @@ pub struct SolveArgs {
     /// Write an MCAP animation of the final plan in trajectory time.
     #[arg(long)]
     pub animation: Option<PathBuf>,
-    /// Overwrite existing log files.
+    /// Replace existing output files (never an input, nor one output by another).
     #[arg(long)]
     pub force: bool,
     /// Chunk compression of the MCAP files (a walk log of every iteration is
@@ -205,21 +205,6 @@ fn problem_summary(name: &str, problem: &SbcdProblem) -> BTreeMap<String, String
     ])
 }
 
-fn check_writable(path: &Path, what: &str) -> Result<(), CliError> {
-    let folder = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if !folder.is_dir() {
-        return Err(CliError::Input(format!(
-            "{what} {}: folder {} does not exist",
-            path.display(),
-            folder.display()
-        )));
-    }
-    Ok(())
-}
-
 /// The solution file of a solve.
 pub fn solution_file(
     problem: &SbcdProblem,
@@ -352,20 +337,23 @@ fn second_order_json(check: &SecondOrderReport) -> serde_json::Value {
 pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let loaded = load(&args.file)?;
     let problem = loaded.problem;
-    for (path, what) in [
-        (&args.out, "--out"),
-        (&args.export_problem, "--export-problem"),
-    ] {
-        if let Some(path) = path {
-            check_writable(path, what)?;
-        }
-    }
+    let outputs: Vec<Output<'_>> = [
+        ("--out", &args.out),
+        ("--export-problem", &args.export_problem),
+        ("--mcap", &args.mcap),
+        ("--animation", &args.animation),
+    ]
+    .into_iter()
+    .filter_map(|(flag, path)| path.as_deref().map(|path| Output { flag, path }))
+    .collect();
+    let inputs: Vec<&Path> = loaded.inputs.iter().map(PathBuf::as_path).collect();
+    check_outputs(&inputs, &outputs, args.force)?;
     let settings = settings_for(&problem, args.max_iter, args.threads);
     settings
         .validate()
         .map_err(|e| CliError::Input(format!("solver settings: {e}")))?;
     if let Some(path) = &args.export_problem {
-        write_json(path, &ProblemFile::from_definition(problem.definition()))?;
+        write_json_atomically(path, &ProblemFile::from_definition(problem.definition()))?;
     }
 
     // Open the logs before solving so that a bad path fails fast.
@@ -408,15 +396,10 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let stop = StopFlag::new();
     {
         let stop = stop.clone();
-        let mut interrupted = false;
-        // A second Ctrl-C while the first is being honoured ends the process.
-        let _ = ctrlc::set_handler(move || {
-            if interrupted {
-                std::process::exit(130);
-            }
-            interrupted = true;
-            stop.request_stop();
-        });
+        // SIGINT, SIGTERM and SIGHUP end the solve at the next iteration;
+        // the log, the solution and the JSON are still written (a repeated
+        // signal does not skip them).
+        let _ = ctrlc::set_handler(move || stop.request_stop());
     }
 
     let (states, inputs) = problem.reference_guess();
@@ -462,7 +445,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         report.solve_time_s * 1e3 / report.iterations.max(1) as f64
     );
     if let Some(path) = &args.out {
-        write_json(
+        write_json_atomically(
             path,
             &solution_file(&problem, &report, &states, &inputs, &figures),
         )?;

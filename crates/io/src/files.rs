@@ -116,13 +116,88 @@ impl FileError {
     }
 }
 
-/// Reads a file as text.
+/// Largest input file read (bytes): a 10 000-interval problem file is
+/// about 25 MB.
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a file as text, at most [`MAX_FILE_BYTES`] of it (a larger file,
+/// or an endless one such as `/dev/zero`, is an error).
 pub fn read_text(file: &Path) -> Result<String, FileError> {
-    std::fs::read_to_string(file).map_err(|source| FileError::Io {
+    use std::io::Read;
+    let io = |action: &'static str, source| FileError::Io {
         file: file.to_path_buf(),
-        action: "cannot read",
+        action,
         source,
+    };
+    let handle = std::fs::File::open(file).map_err(|e| io("cannot read", e))?;
+    let mut bytes = Vec::new();
+    handle
+        .take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io("cannot read", e))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(io(
+            "cannot read",
+            std::io::Error::other(format!(
+                "larger than the {} MiB input limit",
+                MAX_FILE_BYTES >> 20
+            )),
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        io(
+            "cannot read",
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("not UTF-8 text: {e}"),
+            ),
+        )
     })
+}
+
+/// What a JSON file says it is, by its `format` tag ([`sniff_format`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum FileKind {
+    /// A task file (`sbcd-task/2` or `/1`).
+    Task,
+    /// A problem file (`sbcd-problem/2` or `/1`).
+    Problem,
+    /// A solution file (`sbcd-solution/2` or `/1`).
+    Solution,
+    /// A robot file (`sbcd-robot/1`).
+    Robot,
+}
+
+impl FileKind {
+    /// The kind `text` declares; an error names the file and the tag it
+    /// found (or that it found none).
+    pub fn of(file: &Path, text: &str) -> Result<Self, FileError> {
+        let tag = sniff_format(text);
+        let kind = match tag.as_deref() {
+            Some(crate::task::TASK_FORMAT | crate::task::TASK_FORMAT_V1) => Self::Task,
+            Some(PROBLEM_FORMAT | PROBLEM_FORMAT_V1) => Self::Problem,
+            Some(SOLUTION_FORMAT | SOLUTION_FORMAT_V1) => Self::Solution,
+            Some(crate::task::ROBOT_FORMAT) => Self::Robot,
+            _ => {
+                return Err(FileError::invalid(
+                    file,
+                    OcpError {
+                        field: "format".into(),
+                        value: tag.map_or("missing".into(), |t| format!("{t:?}")),
+                        reason: format!(
+                            "expected one of {:?}, {:?}, {:?}, {:?} (or a version-1 tag)",
+                            crate::task::TASK_FORMAT,
+                            PROBLEM_FORMAT,
+                            SOLUTION_FORMAT,
+                            crate::task::ROBOT_FORMAT
+                        ),
+                    },
+                ));
+            }
+        };
+        Ok(kind)
+    }
 }
 
 /// Parses JSON text into `T`, naming the path of the field that fails.

@@ -489,6 +489,13 @@ impl Task {
             value,
             reason,
         };
+        if !(robot.gravity.is_finite() && robot.gravity > 0.0) {
+            return Err(bad(
+                "robot.gravity".into(),
+                robot.gravity.to_string(),
+                "must be finite and > 0 (its magnitude: the gravity vector points up)".into(),
+            ));
+        }
         let mut phases = Vec::with_capacity(r.phases.len());
         for (i, p) in r.phases.iter().enumerate() {
             if p.contacts.len() != n_ends {

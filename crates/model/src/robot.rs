@@ -120,7 +120,7 @@ impl Default for Robot {
 impl Robot {
     /// Checks every field: mass finite and > 0; inertia finite, symmetric
     /// (to 1e-9 of its largest entry) and positive definite; momentum offset
-    /// and gravity finite.
+    /// finite; gravity's magnitude finite and > 0.
     pub fn validate(&self) -> Result<(), ModelError> {
         if !(self.mass.is_finite() && self.mass > 0.0) {
             return Err(ModelError::InvalidParameter {
@@ -145,7 +145,13 @@ impl Robot {
             return Err(inertia_error("must be positive definite"));
         }
         check_finite_vec3("robot.momentum_offset", &self.momentum_offset)?;
-        check_finite(|| "robot.gravity".into(), self.gravity)?;
+        if !(self.gravity.is_finite() && self.gravity > 0.0) {
+            return Err(ModelError::InvalidParameter {
+                field: "robot.gravity".into(),
+                value: self.gravity,
+                requirement: "must be finite and > 0 (its magnitude: the gravity vector points up)",
+            });
+        }
         Ok(())
     }
 
@@ -154,6 +160,10 @@ impl Robot {
         Vector3::new(0.0, 0.0, self.gravity)
     }
 }
+
+/// Most base-rotation sub-steps per interval: each costs a rotation and its
+/// Jacobian per evaluation, and the model's scratch holds one orientation each.
+pub const MAX_ROTATION_SUBSTEPS: usize = 10_000;
 
 /// Numerical parameters of the model.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -175,7 +185,8 @@ impl Default for ModelParams {
 }
 
 impl ModelParams {
-    /// Checks `epsilon` (finite, > 0) and `rotation_substeps` (≥ 1).
+    /// Checks `epsilon` (finite, > 0) and `rotation_substeps` (in 1 ..=
+    /// [`MAX_ROTATION_SUBSTEPS`]).
     pub fn validate(&self) -> Result<(), ModelError> {
         if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
             return Err(ModelError::InvalidParameter {
@@ -184,11 +195,11 @@ impl ModelParams {
                 requirement: "must be finite and > 0",
             });
         }
-        if self.rotation_substeps == 0 {
+        if self.rotation_substeps == 0 || self.rotation_substeps > MAX_ROTATION_SUBSTEPS {
             return Err(ModelError::InvalidParameter {
                 field: "model.rotation_substeps".into(),
-                value: 0.0,
-                requirement: "must be ≥ 1",
+                value: self.rotation_substeps as f64,
+                requirement: "must be in 1 ..= 10000",
             });
         }
         Ok(())

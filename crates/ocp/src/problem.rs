@@ -12,6 +12,14 @@ use sbcd_model::manifold;
 use sbcd_model::state::validate_flat_state;
 use sbcd_model::transition::{Sbcd, TransitionData};
 
+/// Most intervals a problem may have: the solver's workspace holds about
+/// 50 kB per knot for two ends, so 10 000 knots take about 0.5 GB.
+pub const MAX_INTERVALS: usize = 10_000;
+
+/// Most ends a robot may have: the workspace grows with the square of the
+/// tangent size `13 + 6 n_e`.
+pub const MAX_ENDS: usize = 16;
+
 /// The iteration cap of [`SbcdProblem::solver_settings`].
 pub const SBCD_MAX_ITERATIONS: usize = 3000;
 
@@ -81,8 +89,19 @@ impl SbcdProblem {
     /// Validates a definition and builds the problem.
     pub fn new(definition: OcpDefinition) -> Result<Self, OcpError> {
         let n_ends = definition.ends.len();
-        if n_ends == 0 {
-            return Err(OcpError::new("ends", 0, "at least one end is needed"));
+        if n_ends == 0 || n_ends > MAX_ENDS {
+            return Err(OcpError::new(
+                "ends",
+                n_ends,
+                format!("the robot needs 1 ..= {MAX_ENDS} ends"),
+            ));
+        }
+        if definition.contacts.len() > MAX_INTERVALS {
+            return Err(OcpError::new(
+                "contacts",
+                definition.contacts.len(),
+                format!("at most {MAX_INTERVALS} intervals"),
+            ));
         }
         let model = Sbcd::new(definition.robot, definition.params, n_ends)
             .map_err(|e| OcpError::new("robot", "", e.to_string()))?;

@@ -146,14 +146,17 @@ fn invalid(
     }
 }
 
-/// Largest number of intervals a reference may have: a guard against a
-/// typo allocating gigabytes (each interval holds a few kB of workspace).
-pub const MAX_INTERVALS: usize = 100_000;
+/// Largest number of intervals a reference may have (the problem's own limit).
+pub use sbcd_ocp::MAX_INTERVALS;
 
 fn check_spec(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
     let n_ends = spec.end_positions.len();
-    if n_ends == 0 {
-        return Err(invalid("ends", 0, "the robot needs at least one end"));
+    if n_ends == 0 || n_ends > sbcd_ocp::MAX_ENDS {
+        return Err(invalid(
+            "ends",
+            n_ends,
+            format!("the robot needs 1 ..= {} ends", sbcd_ocp::MAX_ENDS),
+        ));
     }
     if spec.support.len() != n_ends {
         return Err(invalid(
@@ -458,6 +461,9 @@ fn base_quaternion(b: BaseAngles) -> UnitQuaternion<f64> {
         * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), b.pitch)
 }
 
+/// Per knot and end: the lift-off knot of an end in the air with nowhere to land.
+type FreeEnds = Vec<Vec<Option<usize>>>;
+
 /// End positions at every knot: held in contact, linear in time through the
 /// air to a landing spot. An end in the air with nowhere to land (a hand
 /// that never grasps, or the end of the horizon) is marked free: it keeps
@@ -467,7 +473,7 @@ fn end_positions(
     contacts: &[Vec<Option<usize>>],
     time: &[f64],
     landing_at: &[(usize, usize, Vector3<f64>)],
-) -> (Vec<Vec<Vector3<f64>>>, Vec<Vec<Option<usize>>>) {
+) -> (Vec<Vec<Vector3<f64>>>, FreeEnds) {
     let n = contacts.len();
     let n_ends = spec.end_positions.len();
     let mut ends = vec![spec.end_positions.clone(); n + 1];

@@ -196,6 +196,8 @@ pub use barrier::RelaxedLogBarrier;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{KnotDerivatives, Problem};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
-pub use settings::{BarrierMode, BarrierSettings, ForwardPass, Settings, SettingsError};
+pub use settings::{
+    BarrierMode, BarrierSettings, ForwardPass, MAX_THREADS, Settings, SettingsError,
+};
 pub use solver::Solver;
 pub use status::{SolveReport, SolverError, Status};

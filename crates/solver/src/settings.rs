@@ -114,6 +114,9 @@ impl BarrierSettings {
     }
 }
 
+/// Most threads a solver may use (its pool starts them all at construction).
+pub const MAX_THREADS: usize = 256;
+
 /// Every tunable of the solver. Build with `Settings::default()` and override
 /// fields; [`Settings::validate`] (called by the solver) rejects bad values.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -282,8 +285,8 @@ impl Settings {
         check(
             "threads",
             self.threads as f64,
-            self.threads >= 1,
-            "at least 1",
+            (1..=MAX_THREADS).contains(&self.threads),
+            "in 1 ..= 256",
         )?;
         if let Some(d) = self.deadline {
             check(

@@ -4,3 +4,4 @@ mod cli_bad_input;
 mod cli_bench_mpc;
 mod cli_commands;
 mod cli_mcap;
+mod outputs_and_signals;

@@ -2,4 +2,5 @@
 
 mod bad_problem_files;
 mod barrier_modes;
+mod fuzzed_files;
 mod task_files;

@@ -1,7 +1,7 @@
 //! `sbcd`: plan legged-robot motions with Stiffness-Based Centroidal Dynamics.
 //!
 //! Subcommands (docs/problem.md, section 9): `solve`, `linearize`, `check-derivatives`,
-//! `bench`, `mpc`. Every subcommand takes `--json`, which makes stdout one
+//! `bench`, `mpc`, `recover`. Every subcommand takes `--json`, which makes stdout one
 //! JSON object (tables and progress go to stderr). Exit status: 0 success,
 //! 3 a result was produced but the solve did not converge, 2 bad input or
 //! usage, 1 anything else.
@@ -13,6 +13,7 @@ mod input;
 mod linearize;
 mod mpc;
 mod output;
+mod recover;
 mod solve;
 
 use std::path::PathBuf;
@@ -68,6 +69,21 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Closed-loop receding-horizon run of a task on a simulated robot.
     Mpc(mpc::MpcArgs),
+    /// Rewrite an MCAP log cut short (a killed solve) as a complete file
+    /// with a summary, keeping every complete record.
+    Recover {
+        /// The log to read (never written).
+        log: PathBuf,
+        /// Where to write the copy (default: LOG with `.recovered.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an existing copy.
+        #[arg(long)]
+        force: bool,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn run(cli: Cli) -> Result<ExitCode, CliError> {
@@ -86,6 +102,12 @@ fn run(cli: Cli) -> Result<ExitCode, CliError> {
         } => check::run(samples, seed, json),
         Command::Bench(args) => bench::run(args),
         Command::Mpc(args) => mpc::run(args),
+        Command::Recover {
+            log,
+            out,
+            force,
+            json,
+        } => recover::run(&log, out.as_deref(), force, json),
     }
 }
 

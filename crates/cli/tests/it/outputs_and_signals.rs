@@ -327,3 +327,52 @@ fn solution_files_are_checked() {
         &["huge.json", "knot 1"],
     );
 }
+
+#[test]
+fn a_log_cut_short_is_recovered_with_a_summary() {
+    let log = scratch("cut.mcap");
+    let out = sbcd(&[
+        "solve",
+        s(&data("tasks/walk.json")),
+        "--mcap",
+        s(&log),
+        "--force",
+        "--max-iter",
+        "5",
+    ]);
+    assert_eq!(out.status.code(), Some(3));
+    let whole = std::fs::read(&log).unwrap();
+    let cut = scratch("cut-short.mcap");
+    std::fs::write(&cut, &whole[..whole.len() * 2 / 3]).unwrap();
+    assert!(mcap::Summary::read(&std::fs::read(&cut).unwrap()).map_or(true, |s| s.is_none()));
+    // The copy never replaces the log.
+    refused(
+        &sbcd(&["recover", s(&cut), "--out", s(&cut), "--force"]),
+        &["is the input"],
+    );
+    let copy = scratch("cut-short.recovered.mcap");
+    let _ = std::fs::remove_file(&copy);
+    let out = sbcd(&["recover", s(&cut), "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let messages = report["recovered"]["messages"].as_u64().unwrap();
+    assert!(messages > 0);
+    let bytes = std::fs::read(&copy).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("the copy has a summary");
+    assert_eq!(summary.stats.unwrap().message_count, messages);
+    // Every message of the copy is one the whole log has.
+    let all: Vec<u64> = mcap::MessageStream::new(&whole)
+        .unwrap()
+        .map(|m| m.unwrap().log_time)
+        .collect();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        assert!(all.contains(&m.unwrap().log_time));
+    }
+}

@@ -7,17 +7,15 @@ use std::process::ExitCode;
 
 use clap::Args;
 use nalgebra::DVector;
-use sbcd_io::files::{
-    CostJson, InputJson, ProblemFile, SOLUTION_FORMAT, SolutionFile, StatePointJson, WrenchJson,
-};
+use sbcd_io::files::{ProblemFile, SolutionFile};
 use sbcd_mcap::{
     AnimationWriter, LogCompression, LogInfo, LogOptions, McapLogError, McapObserver, SceneConfig,
     StopFlag,
 };
 use sbcd_ocp::{SbcdProblem, SolutionFigures};
 use sbcd_solver::{
-    IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Settings, SolveReport,
-    Solver, second_order_check,
+    IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Settings, Solver,
+    second_order_check,
 };
 
 use crate::error::CliError;
@@ -203,50 +201,6 @@ fn problem_summary(name: &str, problem: &SbcdProblem) -> BTreeMap<String, String
         ("input_size".to_string(), layout.nu().to_string()),
         ("mass_kg".to_string(), d.robot.mass.to_string()),
     ])
-}
-
-/// The solution file of a solve.
-pub fn solution_file(
-    problem: &SbcdProblem,
-    report: &SolveReport,
-    states: &[DVector<f64>],
-    inputs: &[DVector<f64>],
-    figures: &SolutionFigures,
-) -> SolutionFile {
-    let layout = problem.layout();
-    SolutionFile {
-        format: SOLUTION_FORMAT.into(),
-        status: report.status.name().into(),
-        iterations: report.iterations,
-        solve_time_s: report.solve_time_s,
-        cost: CostJson {
-            total: figures.cost.total,
-            task: figures.cost.task,
-            // The barrier terms as the solve ended (the weight in force then).
-            limit: report.barrier_cost,
-            complementarity: figures.cost.complementarity,
-        },
-        states: states
-            .iter()
-            .map(|x| StatePointJson::from_flat(&layout, x.as_slice()))
-            .collect(),
-        inputs: inputs
-            .iter()
-            .map(|u| InputJson::from_flat(&layout, u.as_slice()))
-            .collect(),
-        wrenches: figures
-            .wrenches
-            .iter()
-            .map(|ends| {
-                ends.iter()
-                    .map(|w| WrenchJson {
-                        force: w.force.into(),
-                        moment: w.moment.into(),
-                    })
-                    .collect()
-            })
-            .collect(),
-    }
 }
 
 /// Prints the per-interval table of forces (seed tables 4 and 7) on stderr.
@@ -447,7 +401,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     if let Some(path) = &args.out {
         write_json_atomically(
             path,
-            &solution_file(&problem, &report, &states, &inputs, &figures),
+            &SolutionFile::of_solve(problem.layout(), &report, &states, &inputs, &figures),
         )?;
     }
     let second_order = if args.second_order {

@@ -977,6 +977,50 @@ pub struct SolutionFile {
 }
 
 impl SolutionFile {
+    /// The solution file of a solve: its status and counts from `report`,
+    /// the cost and wrenches from `figures` (of `states` and `inputs`), the
+    /// barrier terms as the solve ended.
+    pub fn of_solve(
+        layout: Layout,
+        report: &sbcd_solver::SolveReport,
+        states: &[DVector<f64>],
+        inputs: &[DVector<f64>],
+        figures: &sbcd_ocp::SolutionFigures,
+    ) -> Self {
+        Self {
+            format: SOLUTION_FORMAT.into(),
+            status: report.status.name().into(),
+            iterations: report.iterations,
+            solve_time_s: report.solve_time_s,
+            cost: CostJson {
+                total: figures.cost.total,
+                task: figures.cost.task,
+                limit: report.barrier_cost,
+                complementarity: figures.cost.complementarity,
+            },
+            states: states
+                .iter()
+                .map(|x| StatePointJson::from_flat(&layout, x.as_slice()))
+                .collect(),
+            inputs: inputs
+                .iter()
+                .map(|u| InputJson::from_flat(&layout, u.as_slice()))
+                .collect(),
+            wrenches: figures
+                .wrenches
+                .iter()
+                .map(|ends| {
+                    ends.iter()
+                        .map(|w| WrenchJson {
+                            force: w.force.into(),
+                            moment: w.moment.into(),
+                        })
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
     /// The flat states and inputs of this solution for `layout` (either
     /// format version: states and inputs mean the same in both).
     pub fn to_flat(&self, layout: &Layout) -> Result<Trajectory, OcpError> {

@@ -5,7 +5,7 @@
 //! - [`solver`]: a constrained iLQR/DDP solver that knows nothing about robots;
 //! - [`model`]: the SBCD dynamics: state layout, closed-form transition, Jacobians;
 //! - [`ocp`]: the optimal control problem over the model (costs, rows, windows);
-//! - [`reference`]: gaits turned into contact sequences and references;
+//! - [`reference`](mod@reference): gaits turned into contact sequences and references;
 //! - [`io`]: robot, task, problem and solution files;
 //! - [`planner`]: receding-horizon replanning and a simulated plant;
 //! - [`mcap`]: an observer that records every solver iteration to a Foxglove-ready MCAP file.

@@ -7,7 +7,7 @@ use nalgebra::DMatrix;
 use sbcd_solver::Problem;
 
 use crate::error::CliError;
-use crate::input::{load, load_solution};
+use sbcd_io::load::{load_problem, load_solution};
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
@@ -22,7 +22,7 @@ pub fn run(
     solution: Option<&Path>,
     json: bool,
 ) -> Result<ExitCode, CliError> {
-    let problem = load(file)?.problem;
+    let problem = load_problem(file)?.problem;
     let horizon = problem.horizon();
     if knot >= horizon {
         return Err(CliError::Input(format!(
@@ -33,23 +33,14 @@ pub fn run(
         Some(path) => load_solution(path, &problem)?,
         None => problem.reference_guess(),
     };
-    let layout = problem.layout();
-    let model = problem.model();
-    let mut data = model.create_data();
-    let mut next = vec![0.0; layout.nx()];
-    let mut fx = DMatrix::zeros(layout.ndx(), layout.ndx());
-    let mut fu = DMatrix::zeros(layout.ndx(), layout.nu());
     let (x, u) = (states[knot].as_slice(), inputs[knot].as_slice());
-    model.step(x, u, &mut data, &mut next);
-    model.jacobians(x, u, &mut data, &mut fx, &mut fu);
-    // A state far outside the model's range overflows the closed form.
-    if let Some(i) = fx.iter().chain(fu.iter()).position(|v| !v.is_finite()) {
-        return Err(CliError::Input(format!(
-            "{}: knot {knot}: the transition's derivatives are not finite (entry {i}): \
+    let (fx, fu) = problem.transition_jacobians(x, u).ok_or_else(|| {
+        CliError::Input(format!(
+            "{}: knot {knot}: the transition's derivatives are not finite: \
              the state or input is outside the model's range",
             solution.unwrap_or(file).display()
-        )));
-    }
+        ))
+    })?;
     if json {
         let out = serde_json::json!({ "knot": knot, "F_x": rows(&fx), "F_u": rows(&fu) });
         println!("{out}");

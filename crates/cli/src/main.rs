@@ -9,7 +9,6 @@
 mod bench;
 mod check;
 mod error;
-mod input;
 mod linearize;
 mod mpc;
 mod output;

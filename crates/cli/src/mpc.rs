@@ -31,8 +31,6 @@ use crate::error::CliError;
 
 /// A CoM height further than this from the reference height is a fall (m).
 const FALL_MARGIN: f64 = 0.1;
-/// Longest RK4 step of the plant (s).
-const PLANT_STEP: f64 = 1e-3;
 
 /// A push given as `AT_S,VX,VY`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -226,13 +224,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         e => planner_error(&args.task, e),
     })?;
     let definition = planner.problem().definition().clone();
-    let plant = Plant::new(
-        definition.robot,
-        definition.params.epsilon,
-        definition.ends.len(),
-        PLANT_STEP,
-    )
-    .map_err(|e| planner_error(&args.task, e))?;
+    let plant = Plant::of_problem(&definition).map_err(|e| planner_error(&args.task, e))?;
 
     // Open the log before running so that a bad path fails fast.
     let animation = match &args.mcap {

@@ -19,8 +19,8 @@ use sbcd_solver::{
 };
 
 use crate::error::CliError;
-use crate::input::load;
 use crate::output::{Output, check_outputs, write_json_atomically};
+use sbcd_io::load::load_problem;
 
 /// Arguments of `sbcd solve`.
 #[derive(Debug, Args)]
@@ -119,18 +119,6 @@ impl Observer for Progress {
         }
         self.stop.action()
     }
-}
-
-/// Solver settings for `problem`, from its barrier parameters and the flags.
-pub fn settings_for(problem: &SbcdProblem, max_iter: Option<usize>, threads: usize) -> Settings {
-    let mut settings = Settings {
-        threads,
-        ..problem.solver_settings()
-    };
-    if let Some(n) = max_iter {
-        settings.max_iterations = n;
-    }
-    settings
 }
 
 /// Log errors: a bad path is the user's input, anything else is not.
@@ -289,7 +277,7 @@ fn second_order_json(check: &SecondOrderReport) -> serde_json::Value {
 
 /// Runs `sbcd solve`.
 pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
-    let loaded = load(&args.file)?;
+    let loaded = load_problem(&args.file)?;
     let problem = loaded.problem;
     let outputs: Vec<Output<'_>> = [
         ("--out", &args.out),
@@ -302,7 +290,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     .collect();
     let inputs: Vec<&Path> = loaded.inputs.iter().map(PathBuf::as_path).collect();
     check_outputs(&inputs, &outputs, args.force)?;
-    let settings = settings_for(&problem, args.max_iter, args.threads);
+    let settings = problem.solver_settings_with(args.max_iter, args.threads);
     settings
         .validate()
         .map_err(|e| CliError::Input(format!("solver settings: {e}")))?;

@@ -96,6 +96,16 @@ pub enum FileError {
         /// The parser's message (it names the value and what was expected).
         message: String,
     },
+    /// The file is of another kind than the one needed.
+    #[error("{}: format: a {found:?} file; expected {expected}", file.display())]
+    WrongKind {
+        /// The file.
+        file: PathBuf,
+        /// What its `format` tag says it is.
+        found: FileKind,
+        /// What was needed.
+        expected: &'static str,
+    },
     /// A value is well formed but not acceptable.
     #[error("{}: {error}", file.display())]
     Invalid {

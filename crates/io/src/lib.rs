@@ -5,11 +5,14 @@
 //!   robot, the problem's parameters and a reference generator, turned into
 //!   an instantiated problem;
 //! - [`files`]: the instantiated problem (`sbcd-problem/2`) that any other
-//!   solver can be run on, and a solution (`sbcd-solution/2`).
+//!   solver can be run on, and a solution (`sbcd-solution/2`);
+//! - [`load`]: a task or problem file into a validated problem, and a
+//!   solution file's plan for one.
 //!
 //! Version-1 task and problem files are still read: their weights
 //! multiplied the error, `½ ‖W e‖²`, so each is squared on reading, and
 //! their barrier is the fixed mode.
 
 pub mod files;
+pub mod load;
 pub mod task;

@@ -1,6 +1,6 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
-use nalgebra::{DVector, Matrix3};
+use nalgebra::{DMatrix, DVector, Matrix3};
 use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
 
 use crate::constraint::{self, ConstraintContext};
@@ -283,6 +283,39 @@ impl SbcdProblem {
             max_iterations: SBCD_MAX_ITERATIONS,
             ..Settings::default()
         }
+    }
+
+    /// [`SbcdProblem::solver_settings`] on `threads` threads, with an
+    /// iteration cap in place of the default one when given.
+    pub fn solver_settings_with(&self, max_iterations: Option<usize>, threads: usize) -> Settings {
+        let mut settings = Settings {
+            threads,
+            ..self.solver_settings()
+        };
+        if let Some(n) = max_iterations {
+            settings.max_iterations = n;
+        }
+        settings
+    }
+
+    /// `F_x` `(ndx × ndx)` and `F_u` `(ndx × nu)` of the transition from
+    /// `x` under `u` (allocates; for inspection, not for the solver). `None`
+    /// when an entry is not finite: a state or input far outside the
+    /// model's range overflows the closed form.
+    pub fn transition_jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+        let layout = self.layout();
+        let mut data = self.model.create_data();
+        let mut next = vec![0.0; layout.nx()];
+        let mut fx = DMatrix::zeros(layout.ndx(), layout.ndx());
+        let mut fu = DMatrix::zeros(layout.ndx(), layout.nu());
+        self.model.step(x, u, &mut data, &mut next);
+        self.model.jacobians(x, u, &mut data, &mut fx, &mut fu);
+        let finite = fx.iter().chain(fu.iter()).all(|v| v.is_finite());
+        finite.then_some((fx, fu))
     }
 
     /// The transition model.

@@ -26,9 +26,13 @@ use sbcd_model::layout::{
 };
 use sbcd_model::robot::Robot;
 use sbcd_model::so3;
+use sbcd_ocp::OcpDefinition;
 
 /// Largest number of ends the plant supports (its scratch is on the stack).
 pub const MAX_PLANT_ENDS: usize = 8;
+
+/// The RK4 step of [`Plant::of_problem`] (s): 1 ms.
+pub const DEFAULT_PLANT_STEP: f64 = 1e-3;
 
 /// A sudden change of the CoM velocity.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -113,6 +117,17 @@ impl Plant {
             inertia_inv,
             max_step,
         })
+    }
+
+    /// A plant for a problem's robot, regulariser and ends, with RK4 steps
+    /// of at most [`DEFAULT_PLANT_STEP`].
+    pub fn of_problem(definition: &OcpDefinition) -> Result<Self, PlannerError> {
+        Self::new(
+            definition.robot,
+            definition.params.epsilon,
+            definition.ends.len(),
+            DEFAULT_PLANT_STEP,
+        )
     }
 
     /// The flat layout of the states and inputs it takes.

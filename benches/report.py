@@ -20,7 +20,14 @@ the commit and the toolchain in its header. Sections (all by default):
 - crocoddyl: benches/crocoddyl_side_by_side.py (needs `pip install
   crocoddyl`; skipped with a note when it cannot be imported);
 - scaling: `sbcd bench --problem walk` at N = 24, 96, 768 with one and two
-  threads.
+  threads;
+- python: benches/python_bench.py (the Python overhead of a warm replan,
+  solve_many on 1 and 2 threads, Ray's overhead; needs `pip install
+  ./crates/python [ray]`, skipped with a note when `sbcd` cannot be imported).
+
+With --section, only the named sections of the existing page are replaced.
+The solves section also rewrites the scenes table of README.md (between its
+`scenes:begin` and `scenes:end` markers).
 
 A shared machine's timings swing: the comparisons with IPOPT and Crocoddyl
 are measured side by side in the same run, and their ratios are the figures
@@ -87,27 +94,62 @@ def ms(seconds):
     return f"{seconds * 1e3:.2f}"
 
 
+SCENE_TARGETS = {"backflip": (150, None)}  # iterations, ms; the others: 60, 50
+README = os.path.join(ROOT, "README.md")
+
+
 def section_solves(quick):
     repeats = 1 if quick else 5
-    rows = []
+    rows, scenes = [], []
     for path in sorted(glob.glob(os.path.join(ROOT, "data", "tasks", "*.json"))):
         name = os.path.relpath(path, ROOT)
         runs = [sbcd_json("solve", name) for _ in range(repeats)]
         r = runs[0]
-        times = [x["solve_time_s"] for x in runs]
+        solve = statistics.median(x["solve_time_s"] for x in runs)
         rows.append([
-            f"`{name}`", r["status"], r["iterations"], ms(statistics.median(times)),
-            ms(statistics.median(times) / max(r["iterations"], 1)),
+            f"`{name}`", r["status"], r["iterations"], ms(solve),
+            ms(solve / max(r["iterations"], 1)),
             f"{r['trials'] / max(r['iterations'], 1):.2f}", f"{r['cost']:.6g}",
             f"{r['max_gap']:.1e}", f"{r['min_constraint']:.1e}",
         ])
+        scenes.append((name, r, solve))
+    write_readme_scenes(scenes, repeats)
     text = ("Cold solves from each task's default guess (the reference, with its "
-            "initial state), interior-point mode unless the task says otherwise; "
-            f"time is the median of {repeats} solve(s). Command: "
+            "initial state), interior-point mode unless the task says otherwise, one "
+            f"thread; time is the median of {repeats} solve(s). Command: "
             "`sbcd solve TASK --json`.\n\n")
     return text + table(
         ["task", "status", "iterations", "solve [ms]", "per iteration [ms]",
          "trial points per iteration", "J", "largest gap", "smallest row"], rows)
+
+
+def write_readme_scenes(scenes, repeats):
+    """Rewrites README.md's scenes table (between its markers) from this run."""
+    with open(README) as f:
+        text = f.read()
+    begin, end = "<!-- scenes:begin -->", "<!-- scenes:end -->"
+    if begin not in text or end not in text:
+        return
+    rows = []
+    for name, r, solve in scenes:
+        stem = os.path.splitext(os.path.basename(name))[0]
+        with open(os.path.join(ROOT, name)) as f:
+            robot = os.path.splitext(os.path.basename(json.load(f)["robot"]))[0]
+        picture = f"docs/pictures/{stem}.png"
+        shown = f"![{stem}]({picture})" if os.path.exists(os.path.join(ROOT, picture)) else ""
+        max_its, max_ms = SCENE_TARGETS.get(stem, (60, 50))
+        target = f"≤ {max_its}" + (f", ≤ {max_ms} ms" if max_ms else "")
+        rows.append([f"`{stem}`", robot, r["status"], r["iterations"], ms(solve), target, shown])
+    m = machine()
+    body = (f"\nMeasured {m['date']} on {m['cpu']}, one thread, the median of {repeats} "
+            "solves, by `python3 benches/report.py --section solves` "
+            "(each row is `sbcd solve data/tasks/SCENE.json --json`).\n\n"
+            + table(["scene", "robot", "status", "iterations", "solve [ms]", "target", "plan"],
+                    rows) + "\n")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    with open(README, "w") as f:
+        f.write(head + begin + body + end + tail)
 
 
 def section_iteration(quick):
@@ -214,6 +256,34 @@ def section_scaling(quick):
                          "backward [ms]", "forward [ms]", "t(N) / t(24)"], rows)
 
 
+def section_python(quick):
+    try:
+        import sbcd  # noqa: F401
+    except ImportError:
+        return "Skipped: the `sbcd` package is not installed (`pip install ./crates/python`)."
+    args = [sys.executable, "benches/python_bench.py", "--json", "--repeats", "1" if quick else "3"]
+    r = json.loads(run(args))
+    replan, batch, ray = r["replan"], r["solve_many"], r["ray"]
+    rows = [
+        ["warm replan, Python over Rust (median, p90)",
+         f"{replan['overhead_median_us']:.1f} µs, {replan['overhead_p90_us']:.1f} µs",
+         f"over {replan['rust_latency_median_ms']:.2f} ms in Rust, {replan['replans']} replans; "
+         f"`input_now` {replan['input_now_median_us']:.1f} µs"],
+        [f"solve_many, {batch['plans']} walk variants, 1 → 2 threads",
+         f"×{batch['speed_up']:.2f}",
+         f"{batch['one_thread_s']:.3f} s → {batch['two_threads_s']:.3f} s, "
+         f"{batch['converged']} converged, median {batch['iterations_median']} iterations"],
+    ]
+    if "skipped" in ray:
+        rows.append(["Ray, 2 local CPUs", "skipped", ray["skipped"]])
+    else:
+        rows.append(["Ray, 2 local CPUs, over solve_many on 2 threads",
+                     f"{ray['overhead_per_plan_ms']:.2f} ms per plan",
+                     f"{ray['wall_s']:.3f} s for {ray['plans']} plans; start-up {ray['start_up_s']:.1f} s"])
+    return (f"Command: `python3 {' '.join(args[1:])}`.\n\n"
+            + table(["what", "figure", "details"], rows))
+
+
 SECTIONS = {
     "solves": ("Cold solves", section_solves),
     "iteration": ("Where an iteration's time goes", section_iteration),
@@ -221,7 +291,17 @@ SECTIONS = {
     "ipopt": ("Against IPOPT", section_ipopt),
     "crocoddyl": ("Against Crocoddyl", section_crocoddyl),
     "scaling": ("Horizon and threads", section_scaling),
+    "python": ("The Python package", section_python),
 }
+
+
+def existing_sections(path):
+    """The `## ` sections of an existing page by title, each as written."""
+    if not os.path.exists(path):
+        return {}
+    with open(path) as f:
+        chunks = f.read().split("\n## ")[1:]
+    return {c.split("\n", 1)[0]: "## " + c.rstrip("\n") + "\n" for c in chunks}
 
 
 def main():
@@ -235,14 +315,20 @@ def main():
     m = machine()
     parts = [
         "# Benchmarks\n",
-        "Written by `python3 benches/report.py`; do not edit by hand.\n",
-        table(["date", "CPU", "commit", "toolchain"],
-              [[m["date"], m["cpu"], m["commit"], m["rustc"]]]) + "\n",
+        "Written by `python3 benches/report.py`; do not edit by hand. Each section "
+        "says when, on which CPU and at which commit it was measured.\n",
     ]
-    for key in args.section or SECTIONS:
+    stamp = table(["date", "CPU", "commit", "toolchain"],
+                  [[m["date"], m["cpu"], m["commit"], m["rustc"]]])
+    kept = existing_sections(args.out) if args.section else {}
+    for key in SECTIONS:
         title, build = SECTIONS[key]
+        if args.section and key not in args.section:
+            if title in kept:
+                parts.append(kept[title])
+            continue
         print(f"measuring {key} …", file=sys.stderr, flush=True)
-        parts.append(f"## {title}\n\n{build(args.quick)}\n")
+        parts.append(f"## {title}\n\n{stamp}\n\n{build(args.quick)}\n")
     with open(args.out, "w") as f:
         f.write("\n".join(parts))
     print(f"wrote {os.path.relpath(args.out, ROOT)}", file=sys.stderr)

@@ -36,7 +36,12 @@
 //! `stage_tolerance · w` with gaps as small, and the next iteration
 //! linearises under the new weight; the iterate and the multipliers carry
 //! over. The reported cost `J` is the problem's alone; the barrier's value
-//! is reported apart.
+//! is reported apart. [`Solver::solve_warm`] starts at the last stage with
+//! multipliers it is given (a receding horizon's shifted ones), which the
+//! first linearisation takes as a step of length zero; after a solve,
+//! [`Solver::multipliers`] and [`Solver::value_function`] (the backward
+//! pass's quadratic model of the cost-to-go at each knot) are what the next
+//! window can start from.
 //!
 //! # Multiple shooting and the backward pass
 //!
@@ -130,7 +135,8 @@
 //! is below `gap_tolerance`; in the interior-point mode also every row
 //! must be at least `−max_violation` (rows of knot 0 that no input moves,
 //! which the fixed initial state sets, are exempt), else the status is
-//! [`Status::ConstraintsViolated`]. The iteration cap, the deadline, the
+//! [`Status::ConstraintsViolated`]. The iteration cap, the cap on accepted
+//! steps ([`Settings::max_steps`]: one is a real-time iteration), the deadline, the
 //! regularisation limit, a failed line search, a non-finite value at an
 //! accepted point or the observer end the solve with a [`Status`]; the
 //! kept iterate is always the best one found.
@@ -197,5 +203,5 @@ pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, Observer
 pub use problem::{KnotDerivatives, Problem};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
 pub use settings::{BarrierMode, BarrierSettings, ForwardPass, Settings, SettingsError};
-pub use solver::Solver;
+pub use solver::{Solver, ValueFunction};
 pub use status::{SolveReport, SolverError, Status};

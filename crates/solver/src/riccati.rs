@@ -51,6 +51,9 @@ impl<D> Workspace<D> {
                 }
             }
             ws.vx[n].as_mut_slice().copy_from_slice(d.cost_x.as_slice());
+            ws.value_gradient[n]
+                .as_mut_slice()
+                .copy_from_slice(d.cost_x.as_slice());
             dense::gemv_acc(
                 ws.vx[n].as_mut_slice(),
                 1.0,
@@ -243,6 +246,9 @@ impl<D> Workspace<D> {
                 Shape::Upper,
                 &mut ws.gemm_scratch,
             );
+            ws.value_gradient[k]
+                .as_mut_slice()
+                .copy_from_slice(vx.as_slice());
             if k > 0 {
                 dense::gemv_acc(
                     vx.as_mut_slice(),

@@ -56,6 +56,8 @@ struct SolveState {
     /// The last accepted step, where the next line search may start.
     last_alpha: f64,
     last_step_very_successful: bool,
+    /// Steps accepted so far.
+    steps: usize,
 }
 
 /// What an iteration asks of the loop once its times are booked.
@@ -88,10 +90,11 @@ impl IterationEnd {
 }
 
 impl SolveState {
-    /// The state at the start of a solve; a problem without rows starts at
-    /// the last barrier stage (the stages would change nothing).
-    fn new(settings: Settings, start: Instant, has_rows: bool) -> Self {
-        let barrier = if has_rows {
+    /// The state at the start of a solve; a problem without rows, and a
+    /// warm start (multipliers given), start at the last barrier stage (the
+    /// stages would change nothing, or have been passed already).
+    fn new(settings: Settings, start: Instant, has_rows: bool, warm: bool) -> Self {
+        let barrier = if has_rows && !warm {
             settings.barrier.initial()
         } else {
             settings.barrier.last()
@@ -101,7 +104,7 @@ impl SolveState {
             start,
             barrier,
             dual_step: None,
-            multipliers_set: false,
+            multipliers_set: warm,
             regularization: settings.regularization_initial,
             gap_weight: settings.gap_merit_weight,
             current: Evaluation::NAN,
@@ -115,6 +118,7 @@ impl SolveState {
             need_linearize: true,
             last_alpha: 1.0,
             last_step_very_successful: true,
+            steps: 0,
         }
     }
 
@@ -206,21 +210,30 @@ impl SolveState {
 }
 
 impl<P: Problem> Solver<P> {
-    /// Runs one solve from the iterate in the workspace.
+    /// Runs one solve from the iterate in the workspace; `warm`: from the
+    /// multipliers in the workspace, at the last barrier stage.
     pub(crate) fn run(
         &mut self,
         problem: &P,
         observer: &mut impl Observer,
         start: Instant,
+        warm: bool,
     ) -> SolveReport {
         let has_rows = self.ws.num_constraints.iter().any(|&nc| nc > 0);
-        let mut st = SolveState::new(self.settings, start, has_rows);
+        let mut st = SolveState::new(self.settings, start, has_rows, warm);
         let t = Instant::now();
         let first = self.evaluate_current(problem, &st.barrier);
         st.totals.forward_s += seconds_since(t);
         match first {
             Ok(e) => st.current = e,
             Err(knot) => return st.finish(Status::NonFinite { knot }),
+        }
+        if warm {
+            // The given multipliers hold at the guess: the first
+            // linearisation takes them as a step of length zero from here.
+            for kw in &mut self.ws.knots {
+                kw.linearized_g.copy_from(&kw.g);
+            }
         }
         st.fill_info();
         if self.observe(observer, &st.info) == ObserverAction::Stop {
@@ -425,6 +438,10 @@ impl<P: Problem> Solver<P> {
             && let Err(status) = self.lower_barrier(problem, st, next, times)
         {
             return IterationEnd::abort(status);
+        }
+        st.steps += 1;
+        if s.max_steps.is_some_and(|m| st.steps >= m) {
+            return IterationEnd::finish(Status::StepLimit);
         }
         IterationEnd::CONTINUE
     }

@@ -120,6 +120,11 @@ impl BarrierSettings {
 pub struct Settings {
     /// Maximum number of iterations (backward passes) per solve, including the one that confirms convergence.
     pub max_iterations: usize,
+    /// The solve ends after this many accepted steps, with
+    /// [`crate::Status::StepLimit`] (`None`: no limit; else ≥ 1). One step
+    /// is a real-time iteration: an iteration whose line search fails (and
+    /// raises the regularisation) does not count.
+    pub max_steps: Option<usize>,
     /// Wall-clock budget of one solve, checked before each iteration (`None`: unlimited).
     pub deadline: Option<Duration>,
     /// Threads for the knot-parallel linearisation; 1 runs on the calling thread without a pool.
@@ -196,6 +201,7 @@ impl Default for Settings {
     /// | field | default |
     /// |---|---|
     /// | `max_iterations` | 100 |
+    /// | `max_steps` | `None` |
     /// | `deadline` | `None` |
     /// | `threads` | 1 |
     /// | `decrease_tolerance` | 1e-9 |
@@ -217,6 +223,7 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             max_iterations: 100,
+            max_steps: None,
             deadline: None,
             threads: 1,
             decrease_tolerance: 1e-9,
@@ -279,6 +286,9 @@ impl Settings {
             self.max_iterations >= 1,
             "at least 1",
         )?;
+        if let Some(m) = self.max_steps {
+            check("max_steps", m as f64, m >= 1, "at least 1")?;
+        }
         check(
             "threads",
             self.threads as f64,

@@ -32,6 +32,17 @@ pub struct Solver<P: Problem> {
     pub(crate) work: WorkCounts,
 }
 
+/// A quadratic model of the cost-to-go at one knot ([`Solver::value_function`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ValueFunction<'a> {
+    /// The state `x̄` the model is taken about (the last linearisation point).
+    pub point: &'a DVector<f64>,
+    /// `V_x` at `x̄` (tangent, `ndx`).
+    pub gradient: &'a DVector<f64>,
+    /// `V_xx` (`ndx × ndx`, symmetric).
+    pub hessian: &'a DMatrix<f64>,
+}
+
 /// Backward passes and trial points of the current solve, and their values
 /// when the current iteration began.
 #[derive(Clone, Copy, Debug, Default)]
@@ -238,9 +249,75 @@ impl<P: Problem> Solver<P> {
         inputs: &[DVector<f64>],
         observer: &mut impl Observer,
     ) -> Result<SolveReport, SolverError> {
+        self.solve_from(problem, states, inputs, None, observer)
+    }
+
+    /// [`Solver::solve`] warm-started in the barrier too: the
+    /// interior-point mode starts at its last stage
+    /// ([`crate::BarrierSettings::final_weight`]) with the given per-row
+    /// multipliers (`multipliers[k]` has [`Problem::num_constraints`]`(k)`
+    /// entries, finite and ≥ 0) instead of the whole schedule from
+    /// [`crate::BarrierSettings::weight`], as a receding horizon re-solving
+    /// a shifted optimum wants. The fixed mode ignores the multipliers.
+    /// Allocation-free like [`Solver::solve`].
+    pub fn solve_warm(
+        &mut self,
+        problem: &P,
+        states: &[DVector<f64>],
+        inputs: &[DVector<f64>],
+        multipliers: &[DVector<f64>],
+        observer: &mut impl Observer,
+    ) -> Result<SolveReport, SolverError> {
+        self.solve_from(problem, states, inputs, Some(multipliers), observer)
+    }
+
+    fn check_multipliers(&self, multipliers: &[DVector<f64>]) -> Result<(), SolverError> {
+        let what = "multipliers";
+        if multipliers.len() != self.ws.horizon + 1 {
+            return Err(SolverError::WrongLength {
+                what,
+                expected: self.ws.horizon + 1,
+                got: multipliers.len(),
+            });
+        }
+        for (knot, (z, &nc)) in multipliers.iter().zip(&self.ws.num_constraints).enumerate() {
+            if z.len() != nc {
+                return Err(SolverError::WrongDimension {
+                    what,
+                    knot,
+                    expected: nc,
+                    got: z.len(),
+                });
+            }
+            if let Some((entry, &value)) = z
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+            {
+                return Err(SolverError::InvalidMultiplier { knot, entry, value });
+            }
+        }
+        Ok(())
+    }
+
+    fn solve_from(
+        &mut self,
+        problem: &P,
+        states: &[DVector<f64>],
+        inputs: &[DVector<f64>],
+        multipliers: Option<&[DVector<f64>]>,
+        observer: &mut impl Observer,
+    ) -> Result<SolveReport, SolverError> {
         let start = Instant::now();
         self.check_sizes(problem)?;
         check_sequences(states, inputs, self.ws.horizon, self.ws.nx, self.ws.nu)?;
+        if let Some(z) = multipliers {
+            self.check_multipliers(z)?;
+            for (kw, z) in self.ws.knots.iter_mut().zip(z) {
+                kw.multipliers.as_mut_slice().copy_from_slice(z.as_slice());
+            }
+        }
+        let warm = multipliers.is_some();
         for (dst, src) in self.ws.states.iter_mut().zip(states) {
             dst.copy_from(src);
         }
@@ -256,19 +333,39 @@ impl<P: Problem> Solver<P> {
                 let asked = Instant::now();
                 let (report, entered_s, left) = pool.install(|| {
                     let entered_s = seconds_since(asked);
-                    let report = self.run(problem, observer, start);
+                    let report = self.run(problem, observer, start, warm);
                     (report, entered_s, Instant::now())
                 });
                 self.parallel.record_entry(entered_s + seconds_since(left));
                 report
             }
-            None => self.run(problem, observer, start),
+            None => self.run(problem, observer, start, warm),
         };
         report.backward_passes = self.work.backward_passes;
         report.trials = self.work.trials;
         report.last = self.work.fill(&report.last);
         self.report = Some(report);
         Ok(report)
+    }
+
+    /// Multiplier estimates `z ≥ 0` of knot `knot`'s rows at the kept
+    /// iterate (interior-point mode; one per row, empty without rows): what
+    /// [`Solver::solve_warm`] takes back, shifted with the window.
+    pub fn multipliers(&self, knot: usize) -> &DVector<f64> {
+        &self.ws.knots[knot].multipliers
+    }
+
+    /// The last backward pass's quadratic model of the cost-to-go from
+    /// knot `knot` (`0 ..= N`), barrier terms included:
+    /// `V(x) ≈ V_x·(x ⊖ x̄) + ½ (x ⊖ x̄)ᵀ V_xx (x ⊖ x̄)` about the point
+    /// `x̄` it linearised at (a constant left out). A receding horizon can
+    /// make it the terminal cost of the next window.
+    pub fn value_function(&self, knot: usize) -> ValueFunction<'_> {
+        ValueFunction {
+            point: &self.ws.linearized_states[knot],
+            gradient: &self.ws.value_gradient[knot],
+            hessian: &self.ws.vxx[knot],
+        }
     }
 
     /// Evaluates the current iterate knot-parallel under `barrier`:
@@ -319,6 +416,9 @@ impl<P: Problem> Solver<P> {
     ) -> Result<(), usize> {
         let ws = &mut self.ws;
         let n = ws.horizon;
+        for (kept, x) in ws.linearized_states.iter_mut().zip(&ws.states) {
+            kept.as_mut_slice().copy_from_slice(x.as_slice());
+        }
         let states = &ws.states;
         let inputs = &ws.inputs;
         self.parallel.for_each_knot_with(

@@ -13,6 +13,8 @@ pub enum Status {
     Converged,
     /// [`crate::Settings::max_iterations`] iterations ran without convergence.
     IterationLimit,
+    /// [`crate::Settings::max_steps`] steps were accepted without convergence.
+    StepLimit,
     /// [`crate::Settings::deadline`] passed before convergence.
     Deadline,
     /// No step length down to [`crate::Settings::min_step`] decreased the
@@ -47,6 +49,7 @@ impl Status {
         match self {
             Status::Converged => "converged",
             Status::IterationLimit => "iteration_limit",
+            Status::StepLimit => "step_limit",
             Status::Deadline => "deadline",
             Status::LineSearchFailed => "line_search_failed",
             Status::RegularizationLimit => "regularization_limit",
@@ -105,7 +108,7 @@ pub struct SolveReport {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum SolverError {
-    /// A sequence (`"states"` or `"inputs"`) has the wrong number of entries.
+    /// A sequence (`"states"`, `"inputs"` or `"multipliers"`) has the wrong number of entries.
     #[error("`{what}` has {got} entries, expected {expected}")]
     WrongLength {
         /// Which sequence.
@@ -118,7 +121,7 @@ pub enum SolverError {
     /// A vector of a sequence has the wrong size.
     #[error("`{what}[{knot}]` has size {got}, expected {expected}")]
     WrongDimension {
-        /// Which sequence (`"states"` or `"inputs"`).
+        /// Which sequence (`"states"`, `"inputs"` or `"multipliers"`).
         what: &'static str,
         /// Its index.
         knot: usize,
@@ -135,6 +138,16 @@ pub enum SolverError {
         /// Index in the sequence.
         knot: usize,
         /// Entry within the vector.
+        entry: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A warm-start multiplier ([`crate::Solver::solve_warm`]) is negative or not finite.
+    #[error("`multipliers[{knot}][{entry}]` = {value}: must be finite and ≥ 0")]
+    InvalidMultiplier {
+        /// Knot of the row.
+        knot: usize,
+        /// Row within the knot.
         entry: usize,
         /// The value.
         value: f64,

@@ -185,6 +185,10 @@ pub(crate) struct Workspace<D> {
     pub trial_gaps: Vec<DVector<f64>>,
     /// Gap-corrected value gradient `V_x + V_xx gap` per knot.
     pub vx: Vec<DVector<f64>>,
+    /// The value gradient `V_x` per knot, without the gap correction.
+    pub value_gradient: Vec<DVector<f64>>,
+    /// The states of the last linearisation (where `V_x` and `V_xx` hold).
+    pub linearized_states: Vec<DVector<f64>>,
     pub vxx: Vec<DMatrix<f64>>,
     pub feedforward: Vec<DVector<f64>>,
     pub feedback: Vec<DMatrix<f64>>,
@@ -288,6 +292,8 @@ impl<D> Workspace<D> {
             trial_inputs: vecs(n, nu),
             trial_gaps: vecs(n + 1, ndx),
             vx: vecs(n + 1, ndx),
+            value_gradient: vecs(n + 1, ndx),
+            linearized_states: vecs(n + 1, nx),
             vxx: vec![DMatrix::zeros(ndx, ndx); n + 1],
             feedforward: vecs(n, nu),
             feedback: vec![DMatrix::zeros(nu, ndx); n],

@@ -139,6 +139,21 @@ fn copy_orientations(layout: &Layout, from: &DVector<f64>, x: &mut DVector<f64>)
     }
 }
 
+/// A random terminal value: the centre's offset from the reference
+/// (rotations up to 0.5 rad), a gradient, and a symmetric positive
+/// definite Hessian `A Aᵀ / ndx + 0.1 I`.
+fn random_terminal_value(
+    rng: &mut StdRng,
+    layout: &Layout,
+) -> (DVector<f64>, DVector<f64>, DMatrix<f64>) {
+    let ndx = layout.ndx();
+    let offset = DVector::from_fn(ndx, |_, _| rng.random_range(-0.3..0.3));
+    let gradient = DVector::from_fn(ndx, |_, _| rng.random_range(-2.0..2.0));
+    let a = DMatrix::from_fn(ndx, ndx, |_, _| rng.random_range(-1.0..1.0));
+    let hessian = &a * a.transpose() / ndx as f64 + DMatrix::identity(ndx, ndx) * 0.1;
+    (offset, gradient, hessian)
+}
+
 /// Base finite-difference step of the friction rows.
 const FRICTION_STEP: f64 = 1e-5;
 
@@ -311,6 +326,66 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             &analytic,
             &fd,
             &value_field,
+            &tangent_fields,
+        );
+
+        // The terminal value (a quadratic model of a cost-to-go) in place
+        // of the terminal tracking: its gradient and Gauss-Newton Hessian
+        // at the sample.
+        let mut problem = problem;
+        let hessian = loop {
+            // Redrawn until the centre's orientations are near the sample's
+            // (the cost has a ridge at π, see the module docs).
+            let (offset, gradient, hessian) = random_terminal_value(&mut rng, &layout);
+            problem
+                .set_terminal_value(offset.as_slice(), gradient.as_slice(), &hessian)
+                .expect("sampled terminal values are valid");
+            let center = problem.terminal_value_center().expect("set");
+            if orientations_near(&layout, x.as_slice(), center.as_slice()) {
+                break hessian;
+            }
+        };
+        problem.linearize(knot, &x, &u, &mut data, &mut d_terminal);
+        let mut fd = DMatrix::zeros(1, ndx);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; ndx],
+            |delta, out| {
+                problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
+                out[0] = problem.cost(knot, &xp, &u, &mut data);
+            },
+            &mut fd,
+        );
+        let analytic = DMatrix::from_row_slice(1, ndx, d_terminal.cost_x.as_slice());
+        report.record_blocks(
+            "terminal_value_x",
+            &analytic,
+            &fd,
+            &value_field,
+            &tangent_fields,
+        );
+        // Its Gauss-Newton Hessian is `Jᵀ H J` with `J = ∂e/∂δx`, `e = x ⊖ centre`:
+        // compared with `J` from finite differences of `e`.
+        let center = problem
+            .terminal_value_center()
+            .expect("a terminal value is set")
+            .clone();
+        let mut error = DVector::zeros(ndx);
+        let mut error_jacobian = DMatrix::zeros(ndx, ndx);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; ndx],
+            |delta, out| {
+                problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
+                problem.difference(&center, &xp, &mut error);
+                out.copy_from_slice(error.as_slice());
+            },
+            &mut error_jacobian,
+        );
+        let fd = error_jacobian.transpose() * &hessian * &error_jacobian;
+        report.record_blocks(
+            "terminal_value_xx",
+            &d_terminal.cost_xx,
+            &fd,
+            &tangent_fields,
             &tangent_fields,
         );
         report.samples += 1;

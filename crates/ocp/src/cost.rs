@@ -193,3 +193,79 @@ pub fn complementarity(
     }
     value
 }
+
+/// The blocks of the error Jacobian `∂e/∂δx` (block diagonal): `(tangent
+/// offset, length, orientation's point offset)`, the orientation blocks
+/// being `J_l⁻¹(e)` and the others 1×1 identities.
+fn error_blocks(layout: &Layout) -> impl Iterator<Item = (usize, usize, Option<usize>)> + Clone {
+    let linear = LINEAR_BLOCKS
+        .into_iter()
+        .map(|(_, tg, len)| (tg, len))
+        .chain((0..layout.n_ends).map(|l| (layout.tangent_end(l) + tangent::END_POSITION, 3)))
+        .flat_map(|(tg, len)| (tg..tg + len).map(|i| (i, 1, None)));
+    let rotations =
+        std::iter::once((tangent::BASE, point::BASE)).chain((0..layout.n_ends).map(|l| {
+            (
+                layout.tangent_end(l) + tangent::END_ORIENTATION,
+                layout.point_end(l) + point::END_ORIENTATION,
+            )
+        }));
+    linear.chain(rotations.map(|(tg, pt)| (tg, 3, Some(pt))))
+}
+
+/// The Jacobian block of `e` at `(tangent offset, length, orientation)`.
+fn error_block_jacobian(e: &[f64], tg: usize, rotation: Option<usize>) -> Matrix3<f64> {
+    match rotation {
+        Some(_) => so3::left_jacobian_inverse(&Vector3::new(e[tg], e[tg + 1], e[tg + 2])),
+        None => Matrix3::identity(),
+    }
+}
+
+/// A quadratic model of a cost-to-go, `gᵀe + ½ eᵀ H e` with
+/// `e = x ⊖ center` (`g`: `ndx`, `H`: `ndx × ndx` symmetric), adding its
+/// gradient `Jᵀ (g + H e)` and Gauss-Newton Hessian `Jᵀ H J` (`J = ∂e/∂δx`,
+/// `J_l⁻¹(e)` on orientation blocks) into `derivatives` when given. `error`
+/// (`ndx`) is scratch and ends holding `e`.
+pub fn quadratic_value(
+    layout: &Layout,
+    x: &[f64],
+    center: &[f64],
+    gradient: &[f64],
+    hessian: &DMatrix<f64>,
+    error: &mut [f64],
+    derivatives: Option<(&mut DVector<f64>, &mut DMatrix<f64>)>,
+) -> f64 {
+    let ndx = layout.ndx();
+    sbcd_model::manifold::difference(layout, center, x, error);
+    let e = &*error;
+    // (g + H e)_i, the gradient with respect to e.
+    let slope = |i: usize| gradient[i] + (0..ndx).map(|j| hessian[(i, j)] * e[j]).sum::<f64>();
+    let value: f64 = (0..ndx)
+        .map(|i| e[i] * (gradient[i] + 0.5 * (0..ndx).map(|j| hessian[(i, j)] * e[j]).sum::<f64>()))
+        .sum();
+    let Some((g, h)) = derivatives else {
+        return value;
+    };
+    let blocks = error_blocks(layout);
+    for (ta, na, ra) in blocks.clone() {
+        let ja = error_block_jacobian(e, ta, ra);
+        for a in 0..na {
+            g[ta + a] += (0..na).map(|i| ja[(i, a)] * slope(ta + i)).sum::<f64>();
+        }
+        for (tb, nb, rb) in blocks.clone() {
+            let jb = error_block_jacobian(e, tb, rb);
+            for a in 0..na {
+                for b in 0..nb {
+                    let mut s = 0.0;
+                    for i in 0..na {
+                        for j in 0..nb {
+                            s += ja[(i, a)] * hessian[(ta + i, tb + j)] * jb[(j, b)];
+                        }
+                    }
+                    h[(ta + a, tb + b)] += s;
+                }
+            }
+        }
+    }
+    value
+}

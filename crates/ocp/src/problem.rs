@@ -1,6 +1,6 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
-use nalgebra::{DVector, Matrix3};
+use nalgebra::{DMatrix, DVector, Matrix3};
 use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
 
 use crate::constraint::{self, ConstraintContext};
@@ -18,6 +18,8 @@ pub const SBCD_MAX_ITERATIONS: usize = 3000;
 /// Per-knot scratch of the SBCD problem.
 pub struct SbcdKnotData {
     transition: TransitionData,
+    /// A tangent vector (the terminal value's state error).
+    error: DVector<f64>,
 }
 
 /// The SBCD optimal control problem, validated and ready for the solver.
@@ -26,6 +28,24 @@ pub struct SbcdProblem {
     definition: OcpDefinition,
     model: Sbcd,
     surface_frames: Vec<Matrix3<f64>>,
+    terminal_value: TerminalValue,
+}
+
+/// A quadratic terminal cost `gᵀe + ½ eᵀ H e`, `e = x_N ⊖ (x_N^ref ⊕ d)`,
+/// that replaces the terminal tracking term while `active`
+/// ([`SbcdProblem::set_terminal_value`]). Its buffers are allocated with
+/// the problem, so that a receding horizon can set it every replan.
+#[derive(Debug, Clone)]
+struct TerminalValue {
+    active: bool,
+    /// `d`, the centre's offset from the terminal reference (tangent).
+    offset: DVector<f64>,
+    /// `g` (tangent).
+    gradient: DVector<f64>,
+    /// `H` (symmetric).
+    hessian: DMatrix<f64>,
+    /// `x_N^ref ⊕ d`, kept up to date with the reference.
+    center: DVector<f64>,
 }
 
 fn check_finite(field: &str, values: &[f64]) -> Result<(), OcpError> {
@@ -201,11 +221,124 @@ impl SbcdProblem {
         )?;
 
         let surface_frames = d.surfaces.iter().map(Surface::frame).collect();
+        let (nx, ndx) = (layout.nx(), layout.ndx());
+        let terminal_value = TerminalValue {
+            active: false,
+            offset: DVector::zeros(ndx),
+            gradient: DVector::zeros(ndx),
+            hessian: DMatrix::zeros(ndx, ndx),
+            center: DVector::zeros(nx),
+        };
         Ok(Self {
             definition,
             model,
             surface_frames,
+            terminal_value,
         })
+    }
+
+    /// Replaces the terminal tracking term by the quadratic
+    /// `gᵀe + ½ eᵀ H e` with `e = x_N ⊖ (x_N^ref ⊕ offset)` (`offset`,
+    /// `gradient`: tangent vectors; `hessian`: `ndx × ndx`, symmetrised
+    /// here), e.g. a previous solve's value function (see docs/problem.md,
+    /// section 5). The centre follows the terminal reference when the
+    /// window shifts or its time is re-anchored. Allocation-free; fails,
+    /// changing nothing, on wrong sizes or non-finite entries.
+    pub fn set_terminal_value(
+        &mut self,
+        offset: &[f64],
+        gradient: &[f64],
+        hessian: &DMatrix<f64>,
+    ) -> Result<(), OcpError> {
+        let ndx = self.layout().ndx();
+        for (field, values, len) in [
+            ("terminal_value.offset", offset, ndx),
+            ("terminal_value.gradient", gradient, ndx),
+            ("terminal_value.hessian", hessian.as_slice(), ndx * ndx),
+        ] {
+            if values.len() != len {
+                return Err(OcpError::new(
+                    field,
+                    values.len(),
+                    format!("must have {len} entries"),
+                ));
+            }
+            check_finite(field, values)?;
+        }
+        if hessian.nrows() != ndx {
+            return Err(OcpError::new(
+                "terminal_value.hessian",
+                hessian.nrows(),
+                format!("must have {ndx} rows"),
+            ));
+        }
+        let t = &mut self.terminal_value;
+        t.offset.as_mut_slice().copy_from_slice(offset);
+        t.gradient.as_mut_slice().copy_from_slice(gradient);
+        for j in 0..ndx {
+            for i in 0..ndx {
+                t.hessian[(i, j)] = 0.5 * (hessian[(i, j)] + hessian[(j, i)]);
+            }
+        }
+        t.active = true;
+        self.update_terminal_center();
+        Ok(())
+    }
+
+    /// Restores the terminal tracking term of the definition's weights.
+    pub fn clear_terminal_value(&mut self) {
+        self.terminal_value.active = false;
+    }
+
+    /// The centre `x_N^ref ⊕ offset` of the terminal value, while one is set.
+    pub fn terminal_value_center(&self) -> Option<&DVector<f64>> {
+        self.terminal_value
+            .active
+            .then_some(&self.terminal_value.center)
+    }
+
+    /// Recomputes the terminal value's centre from the terminal reference.
+    pub(crate) fn update_terminal_center(&mut self) {
+        let layout = self.layout();
+        let reference = &self.definition.reference_states[self.horizon()];
+        let t = &mut self.terminal_value;
+        manifold::integrate(
+            &layout,
+            reference.as_slice(),
+            t.offset.as_slice(),
+            t.center.as_mut_slice(),
+        );
+    }
+
+    /// The terminal cost at `x` (tracking, or the terminal value), with its
+    /// derivatives when given; `error` is a tangent scratch.
+    fn terminal_cost(
+        &self,
+        x: &[f64],
+        error: &mut [f64],
+        derivatives: Option<(&mut DVector<f64>, &mut DMatrix<f64>)>,
+    ) -> f64 {
+        let d = &self.definition;
+        let t = &self.terminal_value;
+        if t.active {
+            cost::quadratic_value(
+                &self.layout(),
+                x,
+                t.center.as_slice(),
+                t.gradient.as_slice(),
+                &t.hessian,
+                error,
+                derivatives,
+            )
+        } else {
+            cost::state_tracking(
+                &self.layout(),
+                x,
+                d.reference_states[self.horizon()].as_slice(),
+                d.weights.terminal_state.as_slice(),
+                derivatives,
+            )
+        }
     }
 
     /// The definition this problem was built from.
@@ -275,18 +408,15 @@ impl SbcdProblem {
         }
     }
 
-    /// Task-tracking cost of knot `knot` (running for `knot < N`, terminal at `N`).
+    /// Task-tracking cost of knot `knot` (running for `knot < N`, terminal
+    /// at `N`: the terminal value when one is set, which this call then
+    /// evaluates in a buffer of its own; the solver's calls allocate nothing).
     pub fn task_cost(&self, knot: usize, x: &[f64], u: &[f64]) -> f64 {
         let d = &self.definition;
         let layout = self.layout();
         if knot == self.horizon() {
-            return cost::state_tracking(
-                &layout,
-                x,
-                d.reference_states[knot].as_slice(),
-                d.weights.terminal_state.as_slice(),
-                None,
-            );
+            let mut error = vec![0.0; layout.ndx()];
+            return self.terminal_cost(x, &mut error, None);
         }
         cost::state_tracking(
             &layout,
@@ -347,6 +477,7 @@ impl Problem for SbcdProblem {
     fn create_knot_data(&self, _knot: usize) -> SbcdKnotData {
         SbcdKnotData {
             transition: self.model.create_data(),
+            error: DVector::zeros(self.layout().ndx()),
         }
     }
 
@@ -388,8 +519,11 @@ impl Problem for SbcdProblem {
         knot: usize,
         x: &DVector<f64>,
         u: &DVector<f64>,
-        _data: &mut SbcdKnotData,
+        data: &mut SbcdKnotData,
     ) -> f64 {
+        if knot == self.horizon() {
+            return self.terminal_cost(x.as_slice(), data.error.as_mut_slice(), None);
+        }
         self.task_cost(knot, x.as_slice(), u.as_slice())
             + self.complementarity_cost(knot, x.as_slice(), u.as_slice())
     }
@@ -427,11 +561,9 @@ impl Problem for SbcdProblem {
         out.cost_x.as_mut_slice().fill(0.0);
         out.cost_xx.as_mut_slice().fill(0.0);
         if knot == self.horizon() {
-            cost::state_tracking(
-                &layout,
+            self.terminal_cost(
                 x.as_slice(),
-                d.reference_states[knot].as_slice(),
-                d.weights.terminal_state.as_slice(),
+                data.error.as_mut_slice(),
                 Some((&mut out.cost_x, &mut out.cost_xx)),
             );
             return;

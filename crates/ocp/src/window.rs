@@ -98,6 +98,7 @@ impl SbcdProblem {
                 t += u[sbcd_model::layout::input::DURATION];
             }
         }
+        self.update_terminal_center();
     }
 
     /// Drops the first `count` intervals and appends `count` new ones from
@@ -143,6 +144,7 @@ impl SbcdProblem {
         for k in horizon - count..=horizon {
             reference.write_state(first_interval + k, d.reference_states[k].as_mut_slice());
         }
+        self.update_terminal_center();
         Ok(())
     }
 
@@ -166,6 +168,7 @@ impl SbcdProblem {
         for k in 0..=horizon {
             reference.write_state(first_interval + k, d.reference_states[k].as_mut_slice());
         }
+        self.update_terminal_center();
         Ok(())
     }
 

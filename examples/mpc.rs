@@ -1,9 +1,7 @@
 //! Closed-loop walking through the library API: a receding-horizon planner
 //! (the seed's walk, N = 24, warm-started every interval) drives a simulated
 //! robot (the SBCD ODE by 1 ms RK4), which is pushed sideways by 0.3 m/s
-//! after 6 s. Prints one line per replan. With the defaults the walk goes
-//! on after 32 of the 36 pushes of `benches/mpc_pushes.py`, this one
-//! included.
+//! after 6 s. Prints one line per replan.
 //!
 //! `cargo run --release --example mpc [REPLANS]`
 
@@ -19,8 +17,9 @@ fn main() {
         .map(|s| s.parse().expect("REPLANS must be a number"))
         .unwrap_or(24);
     let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
-    // The defaults: up to 200 iterations per replan, the periodic tail, one
-    // retry of a failed replan.
+    // The defaults: warm interior-point replans with the previous plan's
+    // value function as terminal cost, up to 200 iterations, the periodic
+    // tail, one retry of a failed replan with the whole barrier schedule.
     let settings = PlannerSettings::default();
     let definition = task.instantiate(&robot).expect("valid task");
     let reference = task.unbounded_reference(&robot).expect("valid gait");

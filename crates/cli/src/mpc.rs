@@ -20,15 +20,19 @@ use clap::{Args, ValueEnum};
 use nalgebra::{DVector, Vector3};
 use sbcd_io::task::{Task, is_task};
 use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig};
+use sbcd_model::layout::tangent;
 use sbcd_model::layout::{StateView, input, point};
 use sbcd_planner::plant::{Plant, Push};
 use sbcd_planner::{
-    DEFAULT_RETRY_REGULARIZATION, Planner, PlannerError, PlannerSettings, ReplanReport, TailGuess,
+    DEFAULT_RETRY_REGULARIZATION, Planner, PlannerError, PlannerSettings, ReplanBarrier,
+    ReplanReport, TailGuess, TerminalCost,
 };
-use sbcd_solver::{ForwardPass, Rollout};
+use sbcd_solver::{ForwardPass, Problem, Rollout};
 
 use crate::error::CliError;
 
+/// The default weight of `--barrier fixed`.
+const DEFAULT_FIXED_WEIGHT: f64 = 1e-5;
 /// A CoM height further than this from the reference height is a fall (m).
 const FALL_MARGIN: f64 = 0.1;
 /// Longest RK4 step of the plant (s).
@@ -87,6 +91,26 @@ pub enum ForwardArg {
     MultipleShooting,
 }
 
+/// The `--barrier` choices ([`ReplanBarrier`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BarrierArg {
+    /// Interior point from the final weight with the shifted multipliers.
+    Warm,
+    /// The problem's whole interior-point schedule at every replan.
+    Schedule,
+    /// A fixed barrier (`--barrier-weight`, `--barrier-threshold`).
+    Fixed,
+}
+
+/// The `--terminal` choices ([`TerminalCost`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TerminalArg {
+    /// The previous solve's value function one gait period back.
+    ValueFunction,
+    /// The task's terminal tracking term.
+    Tracking,
+}
+
 /// Arguments of `sbcd mpc`.
 #[derive(Debug, Args)]
 pub struct MpcArgs {
@@ -126,9 +150,27 @@ pub struct MpcArgs {
     /// Warm start of the intervals appended at the back of the window.
     #[arg(long, value_enum, default_value_t = TailArg::Periodic)]
     pub tail: TailArg,
-    /// Forward pass of the warm replans (default: the problem's own).
+    /// Forward pass of the warm replans (default: the planner's, nonlinear).
     #[arg(long, value_enum)]
     pub forward_pass: Option<ForwardArg>,
+    /// Barrier of the warm replans (default: warm, or fixed with `--rti`).
+    #[arg(long, value_enum)]
+    pub barrier: Option<BarrierArg>,
+    /// Weight of `--barrier fixed`.
+    #[arg(long, default_value_t = DEFAULT_FIXED_WEIGHT, allow_hyphen_values = true)]
+    pub barrier_weight: f64,
+    /// Threshold of `--barrier fixed` (default: the weight / 100).
+    #[arg(long, allow_hyphen_values = true)]
+    pub barrier_threshold: Option<f64>,
+    /// Terminal cost of a shifted window.
+    #[arg(long, value_enum, default_value_t = TerminalArg::ValueFunction)]
+    pub terminal: TerminalArg,
+    /// Real-time iteration: one accepted step per replan.
+    #[arg(long)]
+    pub rti: bool,
+    /// Re-solves of the cold window with its own value function as terminal cost.
+    #[arg(long, default_value_t = PlannerSettings::default().cold_terminal_rounds)]
+    pub cold_terminal_rounds: usize,
     /// Write an MCAP animation of the executed closed-loop trajectory.
     #[arg(long)]
     pub mcap: Option<PathBuf>,
@@ -160,6 +202,42 @@ struct ReplanRow {
     time_s: f64,
     com: Vector3<f64>,
     pushed: bool,
+    prediction: Option<PredictionError>,
+}
+
+/// How far the plant's state at the end of an interval is from the
+/// planner's model, `f(x, u)` from the same state and input (tangent norms).
+#[derive(Debug, Clone, Copy)]
+struct PredictionError {
+    /// Base orientation, `‖Log(q_plant q_model⁻¹)‖` (rad).
+    base_rad: f64,
+    /// CoM position (m).
+    com_m: f64,
+    /// CoM velocity (m/s).
+    com_velocity: f64,
+    /// Angular momentum (kg m²/s).
+    angular_momentum: f64,
+}
+
+impl PredictionError {
+    fn of(tangent_error: &DVector<f64>) -> Self {
+        let norm = |at: usize| tangent_error.fixed_rows::<3>(at).norm();
+        Self {
+            base_rad: norm(tangent::BASE),
+            com_m: norm(tangent::COM),
+            com_velocity: norm(tangent::COM_VELOCITY),
+            angular_momentum: norm(tangent::ANGULAR_MOMENTUM),
+        }
+    }
+
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "base_rad": self.base_rad,
+            "com_m": self.com_m,
+            "com_velocity": self.com_velocity,
+            "angular_momentum": self.angular_momentum,
+        })
+    }
 }
 
 fn median(values: &mut [f64]) -> f64 {
@@ -200,11 +278,34 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             TailArg::Rollout => TailGuess::Rollout,
             TailArg::Reference => TailGuess::Reference,
         },
-        forward_pass: args.forward_pass.map(|f| match f {
-            ForwardArg::Nonlinear => ForwardPass::Nonlinear,
-            ForwardArg::MultipleShooting => ForwardPass::MultipleShooting,
-        }),
+        forward_pass: args
+            .forward_pass
+            .map(|f| match f {
+                ForwardArg::Nonlinear => ForwardPass::Nonlinear,
+                ForwardArg::MultipleShooting => ForwardPass::MultipleShooting,
+            })
+            .or(PlannerSettings::default().forward_pass),
         retry_regularization: (!args.no_retry).then_some(args.retry_regularization),
+        barrier: match args.barrier.unwrap_or(if args.rti {
+            BarrierArg::Fixed
+        } else {
+            BarrierArg::Warm
+        }) {
+            BarrierArg::Warm => ReplanBarrier::WarmInteriorPoint,
+            BarrierArg::Schedule => ReplanBarrier::Schedule,
+            BarrierArg::Fixed => ReplanBarrier::Fixed {
+                weight: args.barrier_weight,
+                threshold: args
+                    .barrier_threshold
+                    .unwrap_or(args.barrier_weight / 100.0),
+            },
+        },
+        terminal: match args.terminal {
+            TerminalArg::ValueFunction => TerminalCost::ValueFunction,
+            TerminalArg::Tracking => TerminalCost::Tracking,
+        },
+        real_time_iteration: args.rti,
+        cold_terminal_rounds: args.cold_terminal_rounds,
     };
     if let Some(ms) = args.deadline_ms
         && !(ms.is_finite() && ms > 0.0)
@@ -300,6 +401,9 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let mut rows = Vec::with_capacity(args.replans);
     let (mut min_height, mut max_height) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut pending_push = args.push;
+    let mut model_next = DVector::zeros(x.len());
+    let mut model_data = planner.problem().create_knot_data(0);
+    let mut tangent_error = DVector::zeros(planner.problem().tangent_size());
     for r in 0..args.replans {
         let u = planner.input_now().clone();
         let t = StateView::new(x.as_slice()).time();
@@ -329,6 +433,13 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             plant.simulate_interval(x.as_slice(), applied.as_slice(), push, next.as_mut_slice());
         min_height = min_height.min(segment.min_com_height);
         max_height = max_height.max(segment.max_com_height);
+        // The model's prediction over the same interval (full intervals only).
+        let prediction = push.is_none().then(|| {
+            let problem = planner.problem();
+            problem.step(0, &x, &u, &mut model_data, &mut model_next);
+            problem.difference(&model_next, &next, &mut tangent_error);
+            PredictionError::of(&tangent_error)
+        });
         x.copy_from(&next);
         let elapsed = applied[input::DURATION];
         executed_inputs.push(applied);
@@ -370,6 +481,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             time_s: s.time(),
             com: s.com(),
             pushed: push.is_some(),
+            prediction,
         });
     }
 
@@ -411,6 +523,15 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let min_plan_constraint = smallest(|r| r.min_plan_constraint);
     let min_measured_constraint = smallest(|r| r.min_measured_constraint);
     let max_gap = rows.iter().map(|r| r.report.max_gap).fold(0.0, f64::max);
+    let max_prediction = rows
+        .iter()
+        .filter_map(|r| r.prediction)
+        .reduce(|a, b| PredictionError {
+            base_rad: a.base_rad.max(b.base_rad),
+            com_m: a.com_m.max(b.com_m),
+            com_velocity: a.com_velocity.max(b.com_velocity),
+            angular_momentum: a.angular_momentum.max(b.angular_momentum),
+        });
     let push_index = rows.iter().position(|r| r.pushed);
     let max_iterations_after_push = push_index.map(|i| {
         rows[i..]
@@ -446,6 +567,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
                     "dropped_intervals": r.report.dropped_intervals,
                     "pushed": r.pushed,
                     "retried": r.report.retried,
+                    "prediction_error": r.prediction.map(|p| p.json()),
                 })
             })
             .collect();
@@ -467,10 +589,13 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             "min_constraint": finite_or_null(min_constraint),
             "min_plan_constraint": finite_or_null(min_plan_constraint),
             "min_measured_constraint": finite_or_null(min_measured_constraint),
-            // The plans are feasible when every row they can change is:
-            // the boxes at knot 0 hold the measured state (reported apart).
-            "feasible": min_plan_constraint >= 0.0,
+            // The plans are feasible when every row they can change is, to
+            // the interior point's tolerance (its active rows end within
+            // `max_violation` of 0): the boxes at knot 0 hold the measured
+            // state (reported apart).
+            "feasible": min_plan_constraint >= -planner.problem().solver_settings().barrier.max_violation,
             "max_gap": max_gap,
+            "max_prediction_error": max_prediction.map(|p| p.json()),
             "max_iterations_after_push": max_iterations_after_push,
             "distance_x": x[point::COM] - start_x,
         });

@@ -9,24 +9,30 @@
 //!    durations `τ_0, τ_1, …`, the largest `c` with `τ_0 + … + τ_{c−1} ≤`
 //!    the elapsed time. A remainder (a replan inside interval `c`, e.g.
 //!    right after a push) is absorbed: interval `c` becomes interval 0 and
-//!    starts at the measured state, its duration re-optimised from there,
-//!    and its warm start moves the CMP offsets by the CoM's displacement
-//!    since the interval began, so that it starts with the forces the old
-//!    plan had at the interval's start (the constraint rows hold there,
-//!    not inside an interval);
+//!    starts at the measured state with what is left of its duration,
+//!    re-optimised from there, and its warm start moves the CMP offsets by
+//!    the CoM's displacement since the interval began, so that it starts
+//!    with the forces the old plan had at the interval's start (the
+//!    constraint rows hold there, not inside an interval). With less than
+//!    the shortest duration left (a push late in the interval), interval
+//!    `c` counts as finished and the next one starts at the measured state;
 //! 2. shifts the window by `c` ([`SbcdProblem::shift_window`]): `j_0 += c`,
 //!    `c` new intervals from the reference at the back, so a walk goes on
-//!    for ever;
+//!    for ever, and makes the previous solve's value function one gait
+//!    period before the new terminal knot the window's terminal cost
+//!    ([`TerminalCost::ValueFunction`]);
 //! 3. sets `x_0` to the measured state and re-anchors the reference time
 //!    at its `t` ([`SbcdProblem::anchor_reference_time`]);
 //! 4. warm-starts from the shifted plan: `x_k ← x_{k+c}`, `u_k ← u_{k+c}`,
-//!    the new tail's inputs from the reference and its states as
-//!    [`TailGuess`] says (the solver accepts the gaps that the measured
-//!    `x_0` leaves: multiple shooting);
-//! 5. solves with an iteration cap and an optional wall-clock deadline; a
+//!    the new tail as [`TailGuess`] says (the solver accepts the gaps that
+//!    the measured `x_0` leaves: multiple shooting), and the barrier's
+//!    multipliers shifted the same way ([`ReplanBarrier`]);
+//! 5. solves with an iteration cap and an optional wall-clock deadline (one
+//!    accepted step in [`PlannerSettings::real_time_iteration`] mode); a
 //!    solve that fails (line search, regularisation limit, non-finite
-//!    value) is solved once more from the same warm start with a large
-//!    initial regularisation, within what is left of the deadline
+//!    value, or the cap of a warm-barrier solve) is solved once more from
+//!    the same warm start with the problem's own barrier schedule and
+//!    forward pass, within what is left of the deadline
 //!    ([`PlannerSettings::retry_regularization`]).
 //!
 //! The solve's status is reported, never turned into an error: a replan
@@ -48,11 +54,12 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector};
 use sbcd_solver::{
-    ForwardPass, NoObserver, Observer, Problem, Settings, SolveReport, Solver, SolverError, Status,
+    BarrierSettings, ForwardPass, NoObserver, Observer, Problem, Settings, SolveReport, Solver,
+    SolverError, Status,
 };
 
 use sbcd_model::layout::input;
-use sbcd_model::layout::point;
+use sbcd_model::layout::{point, tangent};
 use sbcd_model::robot::ModelError;
 use sbcd_ocp::{ContactSequence, OcpDefinition, OcpError, SbcdKnotData, SbcdProblem, constraint};
 use sbcd_reference::{ReferenceError, UnboundedReference};
@@ -61,13 +68,15 @@ use sbcd_reference::{ReferenceError, UnboundedReference};
 /// (s): a controller that measures `τ_0` after rounding still drops it.
 const ELAPSED_TOLERANCE: f64 = 1e-9;
 
-/// The default [`PlannerSettings::retry_regularization`].
-pub const DEFAULT_RETRY_REGULARIZATION: f64 = 1e2;
+/// The default [`PlannerSettings::retry_regularization`]: none beyond the
+/// solver's own adaptation; the retry's barrier schedule and multiple-shooting
+/// forward pass are what differ from a failed warm replan.
+pub const DEFAULT_RETRY_REGULARIZATION: f64 = 0.0;
 
 /// Tunables of a [`Planner`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerSettings {
-    /// Iteration cap of a warm replan (≥ 1).
+    /// Iteration cap of a warm replan's solve, and of its retry (≥ 1).
     pub max_iterations: usize,
     /// Wall-clock budget of a warm replan's solve, seconds (`None`: none;
     /// else finite and > 0). Checked by the solver before each iteration.
@@ -89,14 +98,82 @@ pub struct PlannerSettings {
     /// [`SbcdProblem::solver_settings`]).
     pub forward_pass: Option<ForwardPass>,
     /// A warm replan whose solve fails (line search, regularisation limit,
-    /// non-finite value) is solved once more from the same warm start with
+    /// non-finite value, or the iteration cap when its barrier or forward
+    /// pass are not the problem's own) is solved once more from the same
+    /// warm start with the problem's own barrier schedule and forward pass
+    /// ([`SbcdProblem::solver_settings`]: the cold solve's robust path) and
     /// this initial regularisation of `Q_uu`, within what is left of the
-    /// deadline and with its own iteration cap (`None`: no retry; else
-    /// finite and > 0; capped at the solver's `regularization_max`). Large
-    /// values start with short, gradient-like steps where the failed
-    /// solve's Gauss-Newton steps were rejected. An observer sees both
-    /// solves, the retry's iterations numbered from 0 again.
+    /// deadline and with the same iteration cap (`None`: no retry; else
+    /// finite and ≥ 0; capped at the solver's `regularization_max`). An
+    /// observer sees both solves, the retry's iterations numbered from 0.
     pub retry_regularization: Option<f64>,
+    /// How a warm replan treats the barrier.
+    pub barrier: ReplanBarrier,
+    /// The terminal cost of a shifted window.
+    pub terminal: TerminalCost,
+    /// With [`TerminalCost::ValueFunction`], the cold solve is followed by
+    /// this many re-solves of the same window, each with the window's own
+    /// value function one gait period before its end as its terminal cost
+    /// (from the interior-point final stage, warm), so that the first
+    /// replans start from a window that already looks as far ahead as
+    /// later ones. Stops early at a re-solve that does not converge.
+    pub cold_terminal_rounds: usize,
+    /// Real-time iteration: one accepted step per replan (linearise at the
+    /// shifted plan, a backward pass, a line search; repeated with more
+    /// regularisation only if no step passed), as OCS2 and acados run MPC.
+    /// The replan's status is then `step_limit` unless its first backward
+    /// pass found the plan converged; a failed one is retried like any
+    /// other. A replan inside an interval (event-triggered, e.g. by a push)
+    /// is solved to convergence: one step cannot absorb a disturbance that
+    /// the plant then runs open loop for an interval. Needs a barrier other
+    /// than [`ReplanBarrier::Schedule`], whose first stages solve another
+    /// problem.
+    pub real_time_iteration: bool,
+}
+
+/// How a warm replan treats the barrier of the problem's rows.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[non_exhaustive]
+pub enum ReplanBarrier {
+    /// The problem's own barrier settings: in the interior-point mode every
+    /// replan runs the whole schedule again from its first weight.
+    Schedule,
+    /// Interior point from the problem's final weight, warm-started with
+    /// the previous plan's multipliers shifted with the window
+    /// ([`Solver::solve_warm`]); knots whose warm start is rebuilt (the new
+    /// tail) take the barrier's primal estimate `w (−B′(g))` at their guess.
+    /// The problem is the same constrained one as the cold solve's.
+    #[default]
+    WarmInteriorPoint,
+    /// A fixed barrier of this weight and threshold (the relaxed barrier of
+    /// OCS2's MPC): each replan minimises the penalised cost `J + w Σ B(g)`.
+    Fixed {
+        /// Barrier weight (> 0).
+        weight: f64,
+        /// Threshold below which the barrier is quadratic (> 0).
+        threshold: f64,
+    },
+}
+
+/// The terminal cost of a window after a shift.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum TerminalCost {
+    /// The task's terminal tracking term, whatever the shift.
+    Tracking,
+    /// The previous solve's value function (its quadratic model, barrier
+    /// terms included) at the knot one gait period before the new terminal
+    /// knot (at least one interval back; [`UnboundedReference::period`]),
+    /// moved along with the reference: its centre is the new terminal
+    /// reference plus that knot's offset from its own reference. A window
+    /// whose terminal cost is the cost-to-go of the gait beyond it is
+    /// shift-consistent: its optimum shifted by the period is the next
+    /// window's (Tazaki's MPC takes its terminal cost from a value
+    /// function too, `useQuadWeight` in ytazz/dymp). The cold solve, and a
+    /// replan whose source is missing or non-finite or whose reference
+    /// rotates between the two knots, use [`TerminalCost::Tracking`].
+    #[default]
+    ValueFunction,
 }
 
 /// The warm start of the intervals a shift appends.
@@ -115,11 +192,7 @@ pub enum TailGuess {
     /// periodic, so the tail starts close to it where the reference inputs
     /// (no CMP offsets) start far away. Knots closer than a period to `x_0`
     /// fall back to [`TailGuess::Reference`]. A replan inside an interval
-    /// (nothing dropped) keeps the plan as it is. The default: on the seed's
-    /// walk a steady replan takes about 20 iterations against about 50 with
-    /// [`TailGuess::Reference`], and the walk keeps going after 32 of the 36
-    /// pushes of `benches/mpc_pushes.py` (0.3 m/s, lateral both ways and
-    /// forward, at 12 times), against 31 of 36 (33 and 30 uncapped).
+    /// (nothing dropped) keeps the plan as it is. The default.
     #[default]
     Periodic,
     /// Reference inputs and states, with the time made consistent with the
@@ -133,21 +206,21 @@ pub enum TailGuess {
 }
 
 impl Default for PlannerSettings {
-    /// `max_iterations` 200, no deadline, the problem's own cold iteration
-    /// cap, one thread, `decrease_tolerance` 1e-6, `gap_tolerance` 1e-8,
-    /// [`TailGuess::Periodic`], the problem's own forward pass.
-    ///
-    /// A failed replan is retried once with `retry_regularization` 1e2: on
-    /// the 36 pushes of `benches/mpc_pushes.py` the walk goes on after 32
-    /// of them with the retry and 28 without (1e1: 30; 1e2–1e4: 31–32),
-    /// at this cap.
-    ///
-    /// The cap is the seed walk's: its steady replans need a median of about
-    /// 20 iterations and at most about 150, and a replan cut off far from
-    /// convergence (caps of 10–50) hands the plant inputs that make the
-    /// robot fall within a few intervals. The replan right after a push
-    /// often needs hundreds; at this cap the walk goes on after 32 of the
-    /// 36 pushes of `benches/mpc_pushes.py`, with no cap 33.
+    /// | field | default |
+    /// |---|---|
+    /// | `max_iterations` | 200 |
+    /// | `deadline_s` | `None` |
+    /// | `cold_max_iterations` | `None` (the problem's own) |
+    /// | `threads` | 1 |
+    /// | `decrease_tolerance` | 1e-6 |
+    /// | `gap_tolerance` | 1e-8 |
+    /// | `tail` | [`TailGuess::Periodic`] |
+    /// | `forward_pass` | [`ForwardPass::Nonlinear`] (the closed-loop rollout closes the gap the measured state leaves in one step) |
+    /// | `retry_regularization` | [`DEFAULT_RETRY_REGULARIZATION`] |
+    /// | `barrier` | [`ReplanBarrier::WarmInteriorPoint`] |
+    /// | `terminal` | [`TerminalCost::ValueFunction`] |
+    /// | `cold_terminal_rounds` | 3 |
+    /// | `real_time_iteration` | false |
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -157,8 +230,12 @@ impl Default for PlannerSettings {
             decrease_tolerance: 1e-6,
             gap_tolerance: 1e-8,
             tail: TailGuess::Periodic,
-            forward_pass: None,
+            forward_pass: Some(ForwardPass::Nonlinear),
             retry_regularization: Some(DEFAULT_RETRY_REGULARIZATION),
+            barrier: ReplanBarrier::WarmInteriorPoint,
+            terminal: TerminalCost::ValueFunction,
+            cold_terminal_rounds: 3,
+            real_time_iteration: false,
         }
     }
 }
@@ -195,15 +272,35 @@ impl PlannerSettings {
                 ));
             }
         }
-        for (field, value) in [
-            ("deadline_s", self.deadline_s),
-            ("retry_regularization", self.retry_regularization),
-        ] {
-            if let Some(v) = value
-                && !(v.is_finite() && v > 0.0)
-            {
-                return Err(PlannerError::invalid(field, v, "must be finite and > 0"));
-            }
+        if let Some(v) = self.deadline_s
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(PlannerError::invalid(
+                "deadline_s",
+                v,
+                "must be finite and > 0",
+            ));
+        }
+        if let Some(v) = self.retry_regularization
+            && !(v.is_finite() && v >= 0.0)
+        {
+            return Err(PlannerError::invalid(
+                "retry_regularization",
+                v,
+                "must be finite and ≥ 0",
+            ));
+        }
+        if let ReplanBarrier::Fixed { weight, threshold } = self.barrier {
+            BarrierSettings::fixed(weight, threshold)
+                .validate()
+                .map_err(|e| PlannerError::invalid(e.field, e.value, e.requirement))?;
+        }
+        if self.real_time_iteration && self.barrier == ReplanBarrier::Schedule {
+            return Err(PlannerError::invalid(
+                "real_time_iteration",
+                1.0,
+                "needs a barrier other than ReplanBarrier::Schedule",
+            ));
         }
         Ok(())
     }
@@ -328,6 +425,13 @@ pub struct Planner {
     /// Constraint values of one running knot, then of the terminal knot.
     rows: DVector<f64>,
     terminal_rows: DVector<f64>,
+    /// Per-knot multipliers handed to the warm interior-point solve.
+    multipliers: Vec<DVector<f64>>,
+    /// The terminal value taken from the previous plan: the source knot's
+    /// offset from its reference, `V_x` and `V_xx`.
+    terminal_offset: DVector<f64>,
+    terminal_gradient: DVector<f64>,
+    terminal_hessian: DMatrix<f64>,
     has_plan: bool,
     report: Option<ReplanReport>,
 }
@@ -353,6 +457,10 @@ impl Planner {
         let knot_data = problem.create_knot_data(0);
         let rows = DVector::zeros(problem.num_constraints(0));
         let terminal_rows = DVector::zeros(problem.num_constraints(problem.horizon()));
+        let multipliers = (0..=problem.horizon())
+            .map(|k| DVector::zeros(problem.num_constraints(k)))
+            .collect();
+        let ndx = problem.layout().ndx();
         Ok(Self {
             problem,
             solver,
@@ -367,6 +475,10 @@ impl Planner {
             knot_data,
             rows,
             terminal_rows,
+            multipliers,
+            terminal_offset: DVector::zeros(ndx),
+            terminal_gradient: DVector::zeros(ndx),
+            terminal_hessian: DMatrix::zeros(ndx, ndx),
             has_plan: false,
             report: None,
         })
@@ -388,6 +500,7 @@ impl Planner {
     ) -> Result<ReplanReport, PlannerError> {
         let start = Instant::now();
         let t0 = self.problem.definition().initial_state[point::TIME];
+        self.problem.clear_terminal_value();
         self.problem.anchor_reference_time(t0);
         let d = self.problem.definition();
         for (g, r) in self.guess_states.iter_mut().zip(&d.reference_states) {
@@ -397,12 +510,39 @@ impl Planner {
         for (g, r) in self.guess_inputs.iter_mut().zip(&d.reference_inputs) {
             g.copy_from(r);
         }
-        let solve = self.solve_guess_with(self.cold, observer)?;
+        let mut solve = self.solve_guess_with(self.cold, false, observer)?;
         self.has_plan = true;
+        let mut iterations = solve.iterations;
+        // Terminal rounds: the window's own value function one period
+        // before its end becomes its terminal cost, as a replan's would.
+        for _ in 0..self.settings.cold_terminal_rounds {
+            let (horizon, period) = (self.problem.horizon(), self.reference.period());
+            if self.settings.terminal != TerminalCost::ValueFunction
+                || !solve.status.is_converged()
+                || period > horizon
+            {
+                break;
+            }
+            let src = horizon - period;
+            if !(self.capture_terminal_value(src) && self.set_terminal_value(src)) {
+                break;
+            }
+            for (g, x) in self.guess_states.iter_mut().zip(self.solver.states()) {
+                g.copy_from(x);
+            }
+            for (g, u) in self.guess_inputs.iter_mut().zip(self.solver.inputs()) {
+                g.copy_from(u);
+            }
+            for (k, z) in self.multipliers.iter_mut().enumerate() {
+                z.copy_from(self.solver.multipliers(k));
+            }
+            solve = self.solve_guess_with(self.cold, true, observer)?;
+            iterations += solve.iterations;
+        }
         let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let report = ReplanReport {
             status: solve.status,
-            iterations: solve.iterations,
+            iterations,
             retried: false,
             latency_s: start.elapsed().as_secs_f64(),
             solve_time_s: solve.solve_time_s,
@@ -459,7 +599,27 @@ impl Planner {
             remainder -= durations[count][input::DURATION];
             count += 1;
         }
-        let remainder = remainder.max(0.0);
+        let mut remainder = remainder.max(0.0);
+        let inside_interval = remainder > 0.0;
+        // Less than the shortest duration left of the running interval (a
+        // push late in it): it counts as finished, and the next starts now.
+        let shortest = self.problem.definition().limits.duration[0];
+        if remainder > 0.0
+            && count < horizon
+            && durations[count][input::DURATION] - remainder < shortest
+        {
+            count += 1;
+            remainder = 0.0;
+        }
+
+        // The terminal value's source in the previous plan, read before the
+        // shift rewrites the reference.
+        let source = if self.settings.terminal == TerminalCost::ValueFunction {
+            self.terminal_source(count)
+                .filter(|&src| self.capture_terminal_value(src))
+        } else {
+            None
+        };
 
         // 2–3. Shift the window and set x_0 (checked above, cannot fail now
         // except for a reference naming an unknown surface, which then
@@ -473,6 +633,10 @@ impl Planner {
 
         self.problem
             .anchor_reference_time(measured_state[point::TIME]);
+        // Without a shift the terminal knot is the same: its cost stays.
+        if count > 0 && !source.is_some_and(|src| self.set_terminal_value(src - count)) {
+            self.problem.clear_terminal_value();
+        }
 
         // 4. Warm start from the shifted plan; the tail from the reference.
         let d = self.problem.definition();
@@ -498,6 +662,8 @@ impl Planner {
             // had at its start, which satisfied every row.
             let interval_start = &plan_states[count];
             let u = &mut self.guess_inputs[0];
+            // What is left of the interval (at least the shortest duration, above).
+            u[input::DURATION] -= remainder;
             for l in 0..self.problem.layout().n_ends {
                 let offset = input::ENDS + l * input::PER_END + input::CMP_OFFSET;
                 for axis in 0..3 {
@@ -558,19 +724,38 @@ impl Planner {
             }
         }
 
+        let warm_barrier = self.settings.barrier == ReplanBarrier::WarmInteriorPoint;
+        if warm_barrier {
+            self.warm_multipliers(count);
+        }
+
         // 5. Solve within the budget, and once more if that failed.
-        let mut solve = self.solver.solve(
-            &self.problem,
-            &self.guess_states,
-            &self.guess_inputs,
-            observer,
-        )?;
+        // An event-triggered replan (inside an interval, e.g. after a push)
+        // converges even in real-time-iteration mode.
+        let first = if inside_interval {
+            Settings {
+                max_steps: None,
+                ..self.warm
+            }
+        } else {
+            self.warm
+        };
+        let mut solve = self.solve_guess_with(first, warm_barrier, observer)?;
         let (mut iterations, mut solve_time_s, mut retried) =
             (solve.iterations, solve.solve_time_s, false);
-        let failed = matches!(
-            solve.status,
-            Status::LineSearchFailed | Status::RegularizationLimit | Status::NonFinite { .. }
-        );
+        let base = self.problem.solver_settings();
+        let robust = Settings {
+            barrier: base.barrier,
+            forward_pass: base.forward_pass,
+            ..self.warm
+        };
+        let failed = match solve.status {
+            Status::LineSearchFailed | Status::RegularizationLimit | Status::NonFinite { .. } => {
+                true
+            }
+            Status::IterationLimit => robust != self.warm,
+            _ => false,
+        };
         let time_left = self
             .warm
             .deadline
@@ -582,9 +767,9 @@ impl Planner {
             let retry = Settings {
                 regularization_initial: regularization.min(self.warm.regularization_max),
                 deadline: time_left,
-                ..self.warm
+                ..robust
             };
-            solve = self.solve_guess_with(retry, observer)?;
+            solve = self.solve_guess_with(retry, false, observer)?;
             iterations += solve.iterations;
             solve_time_s += solve.solve_time_s;
             retried = true;
@@ -610,22 +795,136 @@ impl Planner {
         Ok(report)
     }
 
-    /// Solves from the guess with `settings` instead of the warm ones, which
-    /// are restored after.
+    /// Solves from the guess with `settings` (the warm ones restored
+    /// after), from the multipliers in hand when `warm_barrier`.
     fn solve_guess_with(
         &mut self,
         settings: Settings,
+        warm_barrier: bool,
         observer: &mut impl Observer,
     ) -> Result<SolveReport, PlannerError> {
-        self.solver.set_settings(settings)?;
-        let result = self.solver.solve(
-            &self.problem,
-            &self.guess_states,
-            &self.guess_inputs,
-            observer,
-        );
-        self.solver.set_settings(self.warm)?;
+        if settings != self.warm {
+            self.solver.set_settings(settings)?;
+        }
+        let (problem, states, inputs) = (&self.problem, &self.guess_states, &self.guess_inputs);
+        let result = if warm_barrier {
+            self.solver
+                .solve_warm(problem, states, inputs, &self.multipliers, observer)
+        } else {
+            self.solver.solve(problem, states, inputs, observer)
+        };
+        if settings != self.warm {
+            self.solver.set_settings(self.warm)?;
+        }
         Ok(result?)
+    }
+
+    /// The knot of the last plan whose value function becomes the terminal
+    /// cost after dropping `count` intervals: one gait period (at least one
+    /// interval) before the new terminal knot, `N + c − P (⌊c/P⌋ + 1)` in
+    /// the old window, if that knot is still in the new window.
+    fn terminal_source(&self, count: usize) -> Option<usize> {
+        let (horizon, period) = (self.problem.horizon(), self.reference.period());
+        let back = period * (count / period + 1);
+        let usable = self.has_plan && count > 0 && back <= horizon;
+        let report = self.solver.last_report()?;
+        // The last solve's backward pass must have run to knot 0.
+        let complete = report.backward_passes > 0
+            && !matches!(
+                report.status,
+                Status::RegularizationLimit | Status::NonFinite { .. }
+            );
+        (usable && complete).then(|| horizon + count - back)
+    }
+
+    /// Copies the last plan's value function at old knot `src` and its
+    /// offset from that knot's reference; false if it is not finite.
+    fn capture_terminal_value(&mut self, src: usize) -> bool {
+        let v = self.solver.value_function(src);
+        let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
+        if !(finite(v.point.as_slice())
+            && finite(v.gradient.as_slice())
+            && finite(v.hessian.as_slice()))
+        {
+            return false;
+        }
+        self.problem.difference(
+            &self.problem.definition().reference_states[src],
+            v.point,
+            &mut self.terminal_offset,
+        );
+        self.terminal_gradient.copy_from(v.gradient);
+        self.terminal_hessian.copy_from(v.hessian);
+        true
+    }
+
+    /// Makes the captured value function the terminal cost, its source now
+    /// at knot `at` of the shifted window; false (nothing set) if the
+    /// reference rotates between `at` and the terminal knot, where the
+    /// value function's tangent coordinates would not carry over.
+    fn set_terminal_value(&mut self, at: usize) -> bool {
+        let d = self.problem.definition();
+        let horizon = self.problem.horizon();
+        self.problem.difference(
+            &d.reference_states[at],
+            &d.reference_states[horizon],
+            &mut self.tangent,
+        );
+        let ends = self.problem.layout().n_ends;
+        let rotates = std::iter::once(tangent::BASE)
+            .chain(
+                (0..ends).map(|l| tangent::ENDS + l * tangent::PER_END + tangent::END_ORIENTATION),
+            )
+            .any(|at| (0..3).any(|i| self.tangent[at + i] != 0.0));
+        !rotates
+            && self
+                .problem
+                .set_terminal_value(
+                    self.terminal_offset.as_slice(),
+                    self.terminal_gradient.as_slice(),
+                    &self.terminal_hessian,
+                )
+                .is_ok()
+    }
+
+    /// Multipliers for the warm interior-point solve after dropping `count`
+    /// intervals: a knot whose warm start is the last plan's (knot 0 with
+    /// the measured state included) keeps that knot's multipliers; the
+    /// rebuilt ones take the final barrier's primal estimate at their guess.
+    fn warm_multipliers(&mut self, count: usize) {
+        let horizon = self.problem.horizon();
+        let barrier = self.warm.barrier.last();
+        let (plan_states, plan_inputs) = (self.solver.states(), self.solver.inputs());
+        for k in 0..=horizon {
+            if self.multipliers[k].is_empty() {
+                continue;
+            }
+            let old = k + count;
+            let copied = self.has_plan
+                && old < horizon
+                && (k == 0
+                    || (self.guess_states[k] == plan_states[old]
+                        && self.guess_inputs[k] == plan_inputs[old]));
+            let z = &mut self.multipliers[k];
+            if copied {
+                let kept = self.solver.multipliers(old);
+                if kept.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                    z.copy_from(kept);
+                    continue;
+                }
+            }
+            let g = if k < horizon {
+                &mut self.rows
+            } else {
+                &mut self.terminal_rows
+            };
+            let u = &self.guess_inputs[k.min(horizon - 1)];
+            self.problem
+                .constraints(k, &self.guess_states[k], u, &mut self.knot_data, g);
+            for (z, &g) in z.iter_mut().zip(g.iter()) {
+                *z = barrier.primal_multiplier(g);
+            }
+        }
     }
 
     /// The plan's smallest constraint values: over the rows it can change,
@@ -765,8 +1064,14 @@ impl Planner {
 
 /// Warm and cold solver settings from the problem's and the planner's.
 fn solver_settings(base: &Settings, settings: &PlannerSettings) -> (Settings, Settings) {
+    let barrier = match settings.barrier {
+        ReplanBarrier::Schedule | ReplanBarrier::WarmInteriorPoint => base.barrier,
+        ReplanBarrier::Fixed { weight, threshold } => BarrierSettings::fixed(weight, threshold),
+    };
     let warm = Settings {
         max_iterations: settings.max_iterations,
+        max_steps: settings.real_time_iteration.then_some(1),
+        barrier,
         deadline: settings.deadline_s.map(Duration::from_secs_f64),
         threads: settings.threads,
         decrease_tolerance: settings.decrease_tolerance,

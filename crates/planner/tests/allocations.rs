@@ -1,14 +1,16 @@
-//! Guards: once running, a warm replan (shift, warm start, solve) and a
-//! simulated plant interval allocate nothing on the heap (one thread),
-//! counted by an instrumented global allocator: standing still in closed
-//! loop with every tail guess, and walking (the default periodic tail) (contact rows shifting) with
-//! the plan's own next state as the measurement.
+//! Guards: once running, a warm replan (shift, warm start, multipliers,
+//! terminal value, solve, retry) and a simulated plant interval allocate
+//! nothing on the heap (one thread), counted by an instrumented global
+//! allocator: standing still in closed loop with every tail guess, and
+//! walking (contact rows shifting) with the plan's own next state as the
+//! measurement, with each replan barrier (warm interior point, the whole
+//! schedule, fixed), each terminal cost, and in real-time-iteration mode.
 
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::input;
 use sbcd_planner::plant::Plant;
-use sbcd_planner::{Planner, PlannerSettings, TailGuess};
+use sbcd_planner::{Planner, PlannerSettings, ReplanBarrier, TailGuess, TerminalCost};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use std::alloc::System;
 
@@ -75,12 +77,33 @@ fn warm_replans_allocate_nothing() {
             "still, {tail:?}: allocations in 4 warm replans"
         );
     }
-    let settings = PlannerSettings {
-        max_iterations: 3,
-        deadline_s: Some(10.0),
-        ..PlannerSettings::default()
+    let fixed = ReplanBarrier::Fixed {
+        weight: 1e-5,
+        threshold: 1e-7,
     };
-    let (allocations, iterations) = counted_replans(&Task::seed_walk(2), settings, false);
-    assert!(iterations >= 4, "the counted replans must iterate");
-    assert_eq!(allocations, 0, "walk: allocations in 4 warm replans");
+    for (barrier, terminal, real_time_iteration) in [
+        (
+            ReplanBarrier::WarmInteriorPoint,
+            TerminalCost::ValueFunction,
+            false,
+        ),
+        (ReplanBarrier::Schedule, TerminalCost::Tracking, false),
+        (fixed, TerminalCost::ValueFunction, false),
+        (fixed, TerminalCost::ValueFunction, true),
+    ] {
+        let settings = PlannerSettings {
+            max_iterations: 3,
+            deadline_s: Some(10.0),
+            barrier,
+            terminal,
+            real_time_iteration,
+            ..PlannerSettings::default()
+        };
+        let (allocations, iterations) = counted_replans(&Task::seed_walk(2), settings, false);
+        assert!(iterations >= 4, "the counted replans must iterate");
+        assert_eq!(
+            allocations, 0,
+            "walk, {barrier:?}, {terminal:?}, real-time {real_time_iteration}: allocations in 4 warm replans"
+        );
+    }
 }

@@ -1,9 +1,10 @@
 //! Guards: `sbcd bench` and `sbcd mpc` print the JSON objects of
 //! docs/problem.md, section 9 (bench: one result per problem, horizon and thread count with
 //! zero allocations per iteration on one thread; mpc: one entry per replan,
-//! the median and the largest latency, the fall flag, and an MCAP
-//! animation of the closed loop when asked), and bad arguments exit with
-//! status 2 and a message naming the value, never a panic.
+//! the median and the largest latency, the fall flag, the plant's
+//! prediction error, and an MCAP animation of the closed loop when asked;
+//! with `--rti` one step per replan), and bad arguments exit with status 2
+//! and a message naming the value, never a panic.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -152,6 +153,31 @@ fn mpc_reports_each_replan_and_writes_the_log() {
 }
 
 #[test]
+fn mpc_real_time_iteration_takes_one_step_per_replan() {
+    let (code, out, err) = sbcd(&[
+        "mpc",
+        data("tasks/walk.json").to_str().unwrap(),
+        "--replans",
+        "3",
+        "--rti",
+        "--json",
+    ]);
+    // Not converged by design: step_limit exits with 3.
+    assert!(code == 0 || code == 3, "exit {code}: {err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["fell"], false, "{err}");
+    for r in v["replans"].as_array().unwrap() {
+        assert!(
+            ["step_limit", "converged"].contains(&r["status"].as_str().unwrap()),
+            "{r}"
+        );
+        // The plant ran the full interval: its end state against the model's.
+        let base = r["prediction_error"]["base_rad"].as_f64().unwrap();
+        assert!(base.is_finite() && base >= 0.0, "{r}");
+    }
+}
+
+#[test]
 fn bad_arguments_exit_with_status_2() {
     let task = data("tasks/still.json");
     let task = task.to_str().unwrap();
@@ -167,6 +193,18 @@ fn bad_arguments_exit_with_status_2() {
             "decrease_tolerance",
         ),
         (vec!["mpc", "/nonexistent/task.json"], "nonexistent"),
+        (
+            vec!["mpc", task, "--barrier", "fixed", "--barrier-weight", "-1"],
+            "barrier.weight",
+        ),
+        (
+            vec!["mpc", task, "--retry-regularization", "-1"],
+            "retry_regularization",
+        ),
+        (
+            vec!["mpc", task, "--rti", "--barrier", "schedule"],
+            "real_time_iteration",
+        ),
         (vec!["bench", "--repeats", "0"], "repeats"),
         (vec!["bench", "--threads", "0"], "threads"),
         (vec!["bench", "--problem", "hopper"], "hopper"),

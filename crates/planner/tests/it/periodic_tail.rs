@@ -2,7 +2,8 @@
 //! starts the knots it rebuilds (the appended one and the last `P − 1` kept
 //! ones) from the plan one gait period earlier, moved along by the
 //! reference's stride, with the time consistent; every other knot is the
-//! shifted plan; and a replan inside an interval keeps the plan unchanged.
+//! shifted plan; and a replan inside an interval keeps the plan unchanged
+//! but for what is left of the first interval's duration.
 
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
@@ -105,5 +106,10 @@ fn a_replan_inside_an_interval_keeps_the_plan() {
         .unwrap();
     assert_eq!(planner.first_interval(), 0, "nothing dropped");
     assert_eq!(first.states[1..], old_states[1..]);
-    assert_eq!(first.inputs, old_inputs);
+    assert_eq!(first.inputs[1..], old_inputs[1..]);
+    // The first interval keeps what is left of its duration (the CoM has
+    // not moved, so neither have its CMP offsets).
+    let mut left = old_inputs[0].clone();
+    left[input::DURATION] -= elapsed;
+    assert_eq!(first.inputs[0], left);
 }

@@ -3,7 +3,8 @@ tail guess, and prints which runs keep walking: a robustness check of the
 replanning over where, when and which way the robot is pushed.
 
     cargo build --release -p sbcd-cli
-    python3 benches/mpc_pushes.py [--max-iter N] [--task TASK] [path/to/sbcd]
+    python3 benches/mpc_pushes.py [--max-iter N] [--task TASK] [--speed V]
+                                  [--tails T1,T2] [--mpc-args "ARGS"] [path/to/sbcd]
 
 Each run is `sbcd mpc TASK --replans 24 --max-iter N
 --push AT_S,VX,VY --tail TAIL --json` (TASK by default
@@ -11,12 +12,14 @@ data/tasks/walk.json; data/tasks/walk-bounded.json is the same walk with the
 barrier saturated): 24 replans, each solved to
 convergence (or to its failure status) within N iterations (default 3000;
 `sbcd mpc`'s own cap is 200). A run keeps walking when the CoM
-height stays within 10 cm of nominal over the whole run. The pushes, 0.3 m/s
-lateral both ways and forward at 12 times from 5 to 14.2 s, land in double
-support, in single support, early and late in an interval; a push at time
-t lands inside the interval running at t, whose replan then starts from the
-pushed state. Two runs go at a time (the outcomes do not depend on timing:
-no deadline is set).
+height stays within 10 cm of nominal over the whole run. The pushes, V m/s
+(default 0.3) lateral both ways and forward at 12 times from 5 to 14.2 s,
+land in double support, in single support, early and late in an interval; a
+push at time t lands inside the interval running at t, whose replan then
+starts from the pushed state. `--tails` picks the tail guesses (default
+reference,periodic); `--mpc-args` adds arguments to every run (e.g.
+"--rti" or "--barrier schedule"). Two runs go at a time (the outcomes do
+not depend on timing: no deadline is set).
 """
 
 import concurrent.futures
@@ -28,14 +31,17 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMES = [5.0, 6.0, 6.37, 7.74, 8.0, 8.5, 9.37, 10.74, 11.3, 12.37, 13.74, 14.2]
-PUSHES = [f"{t:g},{vx:g},{vy:g}" for t in TIMES for (vx, vy) in ((0, 0.3), (0, -0.3), (0.3, 0))]
-TAILS = ["reference", "periodic"]
 
 
-def run(sbcd, task, push, tail, max_iter):
+def pushes(speed):
+    return [f"{t:g},{vx:g},{vy:g}" for t in TIMES
+            for (vx, vy) in ((0, speed), (0, -speed), (speed, 0))]
+
+
+def run(sbcd, task, push, tail, max_iter, extra):
     result = subprocess.run(
         [sbcd, "mpc", task, "--replans", "24", "--max-iter", str(max_iter),
-         "--push", push, "--tail", tail, "--json"],
+         "--push", push, "--tail", tail, "--json"] + extra,
         capture_output=True, text=True)
     if result.returncode != 0 and not result.stdout.strip():
         # A run whose simulated state stops being finite still prints its summary.
@@ -55,15 +61,31 @@ def main():
         i = args.index("--task")
         task = os.path.abspath(args[i + 1])
         del args[i:i + 2]
+    speed = 0.3
+    if "--speed" in args:
+        i = args.index("--speed")
+        speed = float(args[i + 1])
+        del args[i:i + 2]
+    tails = ["reference", "periodic"]
+    if "--tails" in args:
+        i = args.index("--tails")
+        tails = args[i + 1].split(",")
+        del args[i:i + 2]
+    extra = []
+    if "--mpc-args" in args:
+        i = args.index("--mpc-args")
+        extra = args[i + 1].split()
+        del args[i:i + 2]
     sbcd = args[0] if args else os.path.join(ROOT, "target", "release", "sbcd")
-    kept = {tail: 0 for tail in TAILS}
-    medians = {tail: [] for tail in TAILS}
+    runs = pushes(speed)
+    kept = {tail: 0 for tail in tails}
+    medians = {tail: [] for tail in tails}
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        results = {(push, tail): pool.submit(run, sbcd, task, push, tail, max_iter)
-                   for push in PUSHES for tail in TAILS}
-    for push in PUSHES:
+        results = {(push, tail): pool.submit(run, sbcd, task, push, tail, max_iter, extra)
+                   for push in runs for tail in tails}
+    for push in runs:
         cells = []
-        for tail in TAILS:
+        for tail in tails:
             summary, error = results[(push, tail)].result()
             if summary is None:
                 cells.append(f"{tail}: no summary ({error})")
@@ -77,9 +99,9 @@ def main():
                 f"{summary['converged_replans']}/{len(summary['replans'])} converged, "
                 f"median {summary['median_iterations']:g} iterations, CoM height {low:.3f}-{high:.3f} m")
         print(f"push {push}: " + "; ".join(cells), flush=True)
-    for tail in TAILS:
+    for tail in tails:
         spread = medians[tail]
-        print(f"{tail}: kept walking in {kept[tail]} of {len(PUSHES)} runs; median iterations per run "
+        print(f"{tail}: kept walking in {kept[tail]} of {len(runs)} runs; median iterations per run "
               f"{min(spread):g}-{max(spread):g} (median {statistics.median(spread):g})")
 
 

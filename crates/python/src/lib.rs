@@ -21,7 +21,7 @@ use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::{Layout, input, point};
 use sbcd_ocp::{SbcdProblem, SolutionFigures, Trajectory};
 use sbcd_planner::plant::{Plant, Push};
-use sbcd_planner::{Planner, PlannerSettings, TailGuess};
+use sbcd_planner::{Planner, PlannerSettings, ReplanBarrier, TailGuess, TerminalCost};
 use sbcd_solver::{NoObserver, SolveReport, Solver};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -530,9 +530,9 @@ struct PyPlanner {
 }
 
 /// Planner settings from keyword arguments (unknown keys are an error).
-fn planner_settings(d: Option<&Bound<'_, PyDict>>) -> PyResult<PlannerSettings> {
+fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
     let mut s = PlannerSettings::default();
-    let Some(d) = d else { return Ok(s) };
+    let (mut barrier, mut barrier_weight, mut barrier_threshold) = (None::<String>, None, None);
     for (key, value) in d.iter() {
         let key: String = key.extract()?;
         match key.as_str() {
@@ -543,24 +543,66 @@ fn planner_settings(d: Option<&Bound<'_, PyDict>>) -> PyResult<PlannerSettings> 
             "decrease_tolerance" => s.decrease_tolerance = value.extract()?,
             "gap_tolerance" => s.gap_tolerance = value.extract()?,
             "retry_regularization" => s.retry_regularization = value.extract()?,
+            "real_time_iteration" => s.real_time_iteration = value.extract()?,
+            "cold_terminal_rounds" => s.cold_terminal_rounds = value.extract()?,
+            "barrier" => barrier = Some(value.extract()?),
+            "barrier_weight" => barrier_weight = Some(value.extract()?),
+            "barrier_threshold" => barrier_threshold = Some(value.extract()?),
             "tail" => {
-                let tail: String = value.extract()?;
-                s.tail = match tail.as_str() {
+                s.tail = match value.extract::<String>()?.as_str() {
                     "periodic" => TailGuess::Periodic,
                     "reference" => TailGuess::Reference,
                     "rollout" => TailGuess::Rollout,
                     other => {
-                        return Err(value_error(format!(
-                            "planner setting tail = {other:?}: expected \"periodic\", \"reference\" or \"rollout\""
-                        )));
+                        return Err(choice_error(
+                            "tail",
+                            other,
+                            "\"periodic\", \"reference\" or \"rollout\"",
+                        ));
+                    }
+                };
+            }
+            "terminal" => {
+                s.terminal = match value.extract::<String>()?.as_str() {
+                    "value-function" => TerminalCost::ValueFunction,
+                    "tracking" => TerminalCost::Tracking,
+                    other => {
+                        return Err(choice_error(
+                            "terminal",
+                            other,
+                            "\"value-function\" or \"tracking\"",
+                        ));
                     }
                 };
             }
             other => return Err(value_error(format!("unknown planner setting {other:?}"))),
         }
     }
+    s.barrier = match barrier.as_deref() {
+        None if barrier_weight.is_none() => ReplanBarrier::default_for(s.real_time_iteration),
+        None | Some("fixed") => ReplanBarrier::fixed(
+            barrier_weight.unwrap_or(ReplanBarrier::DEFAULT_FIXED_WEIGHT),
+            barrier_threshold,
+        ),
+        Some("warm") => ReplanBarrier::WarmInteriorPoint,
+        Some("schedule") => ReplanBarrier::Schedule,
+        Some(other) => {
+            return Err(choice_error(
+                "barrier",
+                other,
+                "\"warm\", \"schedule\" or \"fixed\"",
+            ));
+        }
+    };
     s.validate().map_err(value_error)?;
     Ok(s)
+}
+
+/// A setting that is not one of its choices.
+fn choice_error(name: &str, value: &str, choices: &str) -> PyErr {
+    value_error(format!(
+        "planner setting {name} = {value:?}: expected {choices}"
+    ))
 }
 
 /// A replan's report as a dict.
@@ -585,10 +627,14 @@ fn report_dict<'py>(
 #[pymethods]
 impl PyPlanner {
     /// A planner for `task`: its problem's window over its reference
-    /// without end. `settings` (a dict) and keywords name `PlannerSettings`
-    /// fields: `max_iterations`, `deadline_s`, `cold_max_iterations`,
+    /// without end. `settings` (a dict) and keywords name planner
+    /// settings: `max_iterations`, `deadline_s`, `cold_max_iterations`,
     /// `threads`, `decrease_tolerance`, `gap_tolerance`,
-    /// `retry_regularization`, `tail`.
+    /// `retry_regularization`, `tail` (`"periodic"`, `"reference"`,
+    /// `"rollout"`), `terminal` (`"value-function"`, `"tracking"`),
+    /// `barrier` (`"warm"`, `"schedule"`, `"fixed"`), `barrier_weight`,
+    /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`;
+    /// the defaults are `sbcd mpc`'s.
     #[new]
     #[pyo3(signature = (task, settings = None, **keywords))]
     fn new(
@@ -601,7 +647,7 @@ impl PyPlanner {
         for d in [settings, keywords].into_iter().flatten() {
             merged.update(d.as_mapping())?;
         }
-        let settings = planner_settings(Some(&merged))?;
+        let settings = planner_settings(&merged)?;
         let definition = task.problem.definition().clone();
         let reference = task
             .task

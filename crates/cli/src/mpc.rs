@@ -298,10 +298,10 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         cold_terminal_rounds: args.cold_terminal_rounds,
     };
     if let Some(ms) = args.deadline_ms
-        && !(ms.is_finite() && ms > 0.0)
+        && !(ms.is_finite() && ms >= 1e-6)
     {
         return Err(CliError::Input(format!(
-            "--deadline-ms = {ms}: must be finite and > 0"
+            "--deadline-ms = {ms}: must be finite and ≥ 1e-6 (a nanosecond)"
         )));
     }
     let bad_task =
@@ -318,6 +318,15 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     })?;
     let definition = planner.problem().definition().clone();
     let plant = Plant::of_problem(&definition).map_err(|e| planner_error(&args.task, e))?;
+    if let Some(p) = args.push {
+        let end = reference_run_time(&planner, args.replans);
+        if p.at_s >= end {
+            return Err(CliError::Input(format!(
+                "--push AT_S = {} s: after the run's end ({end:.2} s of reference time for {} replans)",
+                p.at_s, args.replans
+            )));
+        }
+    }
 
     // Open the log before running so that a bad path fails fast.
     let animation = match &args.mcap {
@@ -385,6 +394,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let mut rows = Vec::with_capacity(args.replans);
     let (mut min_height, mut max_height) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut pending_push = args.push;
+    let mut fell_at = None;
     let mut model_next = DVector::zeros(x.len());
     let mut model_data = planner.problem().create_knot_data(0);
     let mut tangent_error = DVector::zeros(planner.problem().tangent_size());
@@ -415,6 +425,19 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         }
         let segment =
             plant.simulate_interval(x.as_slice(), applied.as_slice(), push, next.as_mut_slice());
+        // The robot falls when its CoM leaves the band around the nominal
+        // height: the run stops, and its height range is the one before.
+        if !(segment.min_com_height >= nominal_height - FALL_MARGIN
+            && segment.max_com_height <= nominal_height + FALL_MARGIN)
+        {
+            eprintln!(
+                "replan {r}: the CoM height left [{:.3}, {:.3}] m during the interval from {t:.3} s: fell, stopping",
+                nominal_height - FALL_MARGIN,
+                nominal_height + FALL_MARGIN
+            );
+            fell_at = Some(t);
+            break;
+        }
         min_height = min_height.min(segment.min_com_height);
         max_height = max_height.max(segment.max_com_height);
         // The model's prediction over the same interval (full intervals only).
@@ -495,9 +518,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         .iter()
         .filter(|r| r.report.status.is_converged())
         .count();
-    let fell = rows.len() < args.replans
-        || !(min_height >= nominal_height - FALL_MARGIN
-            && max_height <= nominal_height + FALL_MARGIN);
+    let fell = fell_at.is_some() || rows.len() < args.replans;
     let smallest = |of: fn(&ReplanReport) -> f64| {
         rows.iter()
             .map(|r| of(&r.report))
@@ -567,7 +588,9 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
                 "iterations": cold.iterations,
                 "solve_time_s": cold.solve_time_s,
             },
-            "com_height_range": [min_height, max_height],
+            "com_height_range": [finite_or_null(min_height), finite_or_null(max_height)],
+            "fell_at_s": fell_at,
+            "push_applied": args.push.map(|_| pending_push.is_none()),
             "nominal_com_height": nominal_height,
             "fell": fell,
             "min_constraint": finite_or_null(min_constraint),
@@ -585,11 +608,36 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         });
         println!("{summary}");
     }
-    Ok(if converged == rows.len() && !fell {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(3)
-    })
+    if let Some(p) = pending_push
+        && !fell
+    {
+        eprintln!(
+            "the push at {} s was not applied: the run ended at {:.3} s",
+            p.at_s,
+            StateView::new(x.as_slice()).time()
+        );
+    }
+    Ok(
+        if converged == rows.len() && !fell && pending_push.is_none() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(3)
+        },
+    )
+}
+
+/// The reference's time after `replans` intervals: how long the run lasts
+/// if the plans keep the reference durations.
+fn reference_run_time(planner: &Planner, replans: usize) -> f64 {
+    let mut u = vec![0.0; planner.problem().layout().nu()];
+    let start = StateView::new(planner.problem().definition().initial_state.as_slice()).time();
+    start
+        + (0..replans)
+            .map(|k| {
+                planner.reference().write_input(k, &mut u);
+                u[input::DURATION]
+            })
+            .sum::<f64>()
 }
 
 fn finite_or_null(x: f64) -> serde_json::Value {

@@ -296,13 +296,14 @@ impl PlannerSettings {
                 ));
             }
         }
+        // A `Duration` counts whole nanoseconds: a shorter deadline is zero.
         if let Some(v) = self.deadline_s
-            && !(v.is_finite() && v > 0.0)
+            && !(v.is_finite() && v >= 1e-9)
         {
             return Err(PlannerError::invalid(
                 "deadline_s",
                 v,
-                "must be finite and > 0",
+                "must be finite and ≥ 1e-9 (a nanosecond)",
             ));
         }
         if let Some(v) = self.retry_regularization

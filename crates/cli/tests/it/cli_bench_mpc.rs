@@ -184,6 +184,12 @@ fn bad_arguments_exit_with_status_2() {
     for (args, needle) in [
         (vec!["mpc", task, "--deadline-ms", "0"], "deadline"),
         (vec!["mpc", task, "--deadline-ms", "-3"], "deadline"),
+        // Shorter than a nanosecond, a deadline would be zero: the flag is named.
+        (vec!["mpc", task, "--deadline-ms", "1e-9"], "--deadline-ms"),
+        (
+            vec!["mpc", task, "--replans", "3", "--push", "1000,0,0.8"],
+            "after the run's end",
+        ),
         (vec!["mpc", task, "--push", "1,2"], "AT_S,VX,VY"),
         (vec!["mpc", task, "--push", "1,x,0"], "VX"),
         (vec!["mpc", task, "--replans", "0"], "replans"),
@@ -216,4 +222,32 @@ fn bad_arguments_exit_with_status_2() {
             "{args:?}: stderr lacks {needle:?}:\n{err}"
         );
     }
+}
+
+/// A fall stops the run: the height range is the one before it (finite,
+/// inside the band) and the output says when it fell.
+#[test]
+fn a_fall_is_reported_up_to_the_fall() {
+    let task = data("tasks/walk.json");
+    let (code, out, err) = sbcd(&[
+        "mpc",
+        task.to_str().unwrap(),
+        "--replans",
+        "12",
+        "--push",
+        "3,0,3",
+        "--json",
+    ]);
+    assert_eq!(code, 3, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(r["fell"], true, "{r}");
+    assert!(r["fell_at_s"].as_f64().unwrap() >= 3.0, "{r}");
+    let range: Vec<f64> = r["com_height_range"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(range[0] >= 0.62 && range[1] <= 0.82, "{r}");
+    assert_eq!(r["push_applied"], true, "{r}");
 }

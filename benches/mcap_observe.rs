@@ -12,9 +12,11 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use sbcd::io::task::{RobotFile, Task};
-use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig, Surface};
+use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig};
 use sbcd::model::layout::{Layout, input, point, write_quat, write_vec3};
+use sbcd::model::{ModelParams, Robot, Sbcd};
 use sbcd::ocp::SbcdProblem;
+use sbcd::ocp::{ContactSequence, Surface};
 use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Settings, Solver};
 
 const N: usize = 24;
@@ -84,14 +86,10 @@ fn rollout() -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
 fn bench_observe(c: &mut Criterion) {
     let (states, inputs) = rollout();
     let scene = SceneConfig::new(
-        10.0,
-        9.81,
+        Sbcd::new(Robot::default(), ModelParams::default(), 2).unwrap(),
         vec!["right_foot".into(), "left_foot".into()],
-        contacts(),
-        vec![Surface {
-            origin: Vector3::zeros(),
-            normal: Vector3::z(),
-        }],
+        ContactSequence { rows: contacts() },
+        vec![Surface::ground()],
     );
     let path = std::env::temp_dir().join(format!("sbcd-bench-observe-{}.mcap", std::process::id()));
     let mut group = c.benchmark_group("mcap_observe_25_knots_2_ends");
@@ -139,8 +137,8 @@ fn bench_walk_solve(c: &mut Criterion) {
     let definition = Task::seed_walk(12)
         .instantiate(&RobotFile::seed_biped())
         .unwrap();
-    let scene = SceneConfig::from_definition(&definition);
     let problem = SbcdProblem::new(definition).unwrap();
+    let scene = SceneConfig::from_problem(&problem);
     let d = problem.definition();
     let mut states = d.reference_states.clone();
     states[0] = d.initial_state.clone();

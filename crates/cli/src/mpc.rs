@@ -256,7 +256,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
                 ..LogInfo::default()
             };
             // The scene's contacts are replaced by the executed ones at the end.
-            let scene = SceneConfig::from_definition(&definition);
+            let scene = SceneConfig::from_problem(planner.problem());
             Some((path.clone(), info, scene))
         }
         None => None,
@@ -374,7 +374,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     }
 
     if let Some((path, info, mut scene)) = animation {
-        scene.contacts = executed_contacts[..executed_inputs.len()].to_vec();
+        scene.contacts.rows = executed_contacts[..executed_inputs.len()].to_vec();
         let writer = AnimationWriter::create(&path, args.force, scene, &info).map_err(log_error)?;
         let summary = writer
             .write_plan(Rollout {

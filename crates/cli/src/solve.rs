@@ -369,7 +369,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     }
 
     // Open the logs before solving so that a bad path fails fast.
-    let scene = SceneConfig::from_definition(problem.definition());
+    let scene = SceneConfig::from_problem(&problem);
     let info = LogInfo {
         solver_settings: settings_summary(&settings),
         problem_summary: problem_summary(&loaded.name, &problem),

@@ -3,11 +3,11 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
+use sbcd_model::end_wrench;
 use sbcd_model::layout::{InputView, Layout, StateView};
 use sbcd_solver::Rollout;
 
 use crate::McapLogError;
-use crate::dynamics::{ComInterval, wrench};
 use crate::file::{
     ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogInfo, LogOptions, McapWriter,
     SCENE_UPDATE_SCHEMA, add_json_channel, finish_writer, open_writer, write_info, write_message,
@@ -73,6 +73,8 @@ struct FrameAt {
     /// Fraction of the interval elapsed, in [0, 1].
     s: f64,
     com: Vector3<f64>,
+    /// Base orientation: the model's rotation sub-steps, slerped between them.
+    base: UnitQuaternion<f64>,
 }
 
 impl AnimationWriter {
@@ -172,7 +174,7 @@ impl AnimationWriter {
                 draw.com_path.push(last.com);
             }
             draw.com_points.push(frame.com);
-            let base = slerp(&x0.base(), &x1.base(), frame.s);
+            let base = frame.base;
             draw.body = Some((frame.com, base));
             for l in 0..n_ends {
                 let contact = scene.contact(k, l);
@@ -188,10 +190,18 @@ impl AnimationWriter {
                 });
                 if let (Some(_), Some(u)) = (contact, &u) {
                     let origin = x0.end_position(l);
+                    let wrench = end_wrench(
+                        scene.model.robot().mass,
+                        &frame.com,
+                        &origin,
+                        u.stiffness(l),
+                        &u.cmp_offset(l),
+                        &u.moment(l),
+                    );
                     draw.forces.push(Force {
                         end: l,
                         origin,
-                        force: wrench(scene.mass, &frame.com, &origin, u, l).force,
+                        force: wrench.force,
                     });
                 }
             }
@@ -263,7 +273,9 @@ fn slerp(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuater
 }
 
 /// Frame times at [`ANIMATION_RATE_HZ`] from the first knot's time to the
-/// last's (which gets a frame of its own), with the CoM at each.
+/// last's (which gets a frame of its own), with the CoM by the model's
+/// closed form ([`sbcd_model::Sbcd::centroidal_at`]) and the base
+/// orientation by the model's rotation sub-steps.
 fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
     let n = plan.inputs.len();
     let first = StateView::new(plan.states[0].as_slice());
@@ -276,16 +288,20 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
             interval: 0,
             s: 0.0,
             com: first.com(),
+            base: first.base(),
         });
         return frames;
     }
+    let model = &scene.model;
+    let mut data = model.create_data();
+    let mut next = vec![0.0; plan.states[0].len()];
     let period = 1.0 / ANIMATION_RATE_HZ;
     let mut k = 0;
-    let mut interval = ComInterval::new(
+    model.step(
         plan.states[0].as_slice(),
         plan.inputs[0].as_slice(),
-        scene.gravity,
-        scene.epsilon,
+        &mut data,
+        &mut next,
     );
     let mut j = 0u64;
     loop {
@@ -296,16 +312,16 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
         }
         while k + 1 < n && t >= StateView::new(plan.states[k + 1].as_slice()).time() {
             k += 1;
-            interval = ComInterval::new(
+            model.step(
                 plan.states[k].as_slice(),
                 plan.inputs[k].as_slice(),
-                scene.gravity,
-                scene.epsilon,
+                &mut data,
+                &mut next,
             );
         }
-        let x = StateView::new(plan.states[k].as_slice());
-        let tau = InputView::new(plan.inputs[k].as_slice()).duration();
-        let delta = (t - x.time()).max(0.0);
+        let (x, u) = (plan.states[k].as_slice(), plan.inputs[k].as_slice());
+        let tau = InputView::new(u).duration();
+        let delta = (t - StateView::new(x).time()).max(0.0);
         let s = if tau > 0.0 {
             (delta / tau).clamp(0.0, 1.0)
         } else {
@@ -315,7 +331,8 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
             t,
             interval: k,
             s,
-            com: interval.com(delta.min(tau.max(0.0))),
+            com: model.centroidal_at(x, u, delta.min(tau.max(0.0))).com,
+            base: substep_orientation(data.substep_orientations(), s),
         });
         j += 1;
     }
@@ -324,8 +341,21 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
         interval: n - 1,
         s: 1.0,
         com: last.com(),
+        base: last.base(),
     });
     frames
+}
+
+/// The base orientation a fraction `s` into an interval whose sub-step
+/// boundaries hold `boundaries` (`q'_0 … q'_{n_div}`, equally spaced in time).
+fn substep_orientation(boundaries: &[UnitQuaternion<f64>], s: f64) -> UnitQuaternion<f64> {
+    let steps = boundaries.len().saturating_sub(1);
+    if steps == 0 {
+        return boundaries.first().copied().unwrap_or_default();
+    }
+    let at = s * steps as f64;
+    let i = (at.floor() as usize).min(steps - 1);
+    slerp(&boundaries[i], &boundaries[i + 1], at - i as f64)
 }
 
 fn write_transform(

@@ -31,14 +31,14 @@
 //! [`AnimationWriter`] writes the final plan in trajectory time at 50 Hz
 //! (`/animation/scene`, `/tf`, `/animation/state`).
 //!
-//! # The drawn quantities (SPEC sections 2 and 3)
+//! # The drawn quantities
 //!
-//! Contact force of end `l` over interval `k`, world frame, at the
-//! interval's start: `f_l = m λ_l² (p_k − p_{l,k} − r_l)`; moment
-//! `η_l = m λ_l² η̂_l`. The CoM between knots follows the closed form
-//! `p(Δ) = p_k + (S/λ̄) v_k + ((C − 1)/λ̄²) a₀` with `C = cosh(λ̄Δ)`,
-//! `S = sinh(λ̄Δ)`, `λ̄² = Σ λ_l² + ε²` and
-//! `a₀ = λ̄² p_k − Σ λ_l² (p_{l,k} + r_l) − g`, by series for small `λ̄Δ`.
+//! Everything is computed by `sbcd_model`, so the drawing is the
+//! optimiser's own physics: the contact force of end `l` over interval `k`
+//! at the interval's start, `f_l = m λ_l² (p_k − p_{l,k} − r_l)` with moment
+//! `η_l = m λ_l² η̂_l` ([`sbcd_model::wrench::end_wrenches`]); the CoM between
+//! knots by the closed form ([`sbcd_model::Sbcd::centroidal_at`]); in the
+//! animation the base orientation by the model's rotation sub-steps.
 //!
 //! # Non-finite numbers
 //!
@@ -63,7 +63,6 @@
 //! writer itself does. With no log requested, nothing of this crate is built.
 
 mod animation;
-mod dynamics;
 mod error;
 mod file;
 mod json;
@@ -85,7 +84,7 @@ pub use observer::{
     ROLLOUT_STATE_TOPIC, SOLVER_ITERATION_TOPIC, StopFlag,
 };
 pub use path::check_output_path;
-pub use scene::{SceneConfig, Surface};
+pub use scene::SceneConfig;
 
 /// The fixed frame every entity is drawn in.
 pub const WORLD_FRAME: &str = "world";

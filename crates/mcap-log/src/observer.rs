@@ -6,12 +6,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::{DVector, Vector3};
-use sbcd_model::layout::{InputView, Layout, StateView, input, point};
-use sbcd_model::wrench::Wrench;
+use sbcd_model::layout::{Layout, StateView, input, point};
+use sbcd_model::wrench::{Wrench, end_wrenches};
 use sbcd_solver::{IterationInfo, Observer, ObserverAction, Rollout};
 
 use crate::McapLogError;
-use crate::dynamics::{ComInterval, wrench};
 use crate::file::{
     LogInfo, LogOptions, McapWriter, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
     SOLVER_ITERATION_SCHEMA, add_json_channel, finish_writer, mcap_error, open_writer, write_info,
@@ -320,50 +319,67 @@ impl Drop for McapObserver {
 }
 
 /// Checks the rollout's sizes against the scene: `N = contacts.len()`
-/// inputs, `N + 1` states, point and input sizes of the scene's ends.
+/// inputs, `N + 1` states, point and input sizes of the scene's ends. Names
+/// the field only on a mismatch, so a matching rollout allocates nothing.
 pub(crate) fn check_rollout(
     scene: &SceneConfig,
     layout: &Layout,
     rollout: &Rollout<'_>,
 ) -> Result<(), McapLogError> {
-    let mismatch = |field: String, expected: usize, found: usize| {
-        if expected == found {
-            Ok(())
-        } else {
-            Err(McapLogError::RolloutMismatch {
-                field,
-                expected,
-                found,
-            })
-        }
+    let mismatch = |field: String, expected: usize, found: usize| McapLogError::RolloutMismatch {
+        field,
+        expected,
+        found,
     };
     let n = scene.contacts.len();
-    mismatch(
-        "inputs.len() (= contacts.len())".into(),
-        n,
-        rollout.inputs.len(),
-    )?;
-    mismatch("states.len()".into(), n + 1, rollout.states.len())?;
-    for (k, x) in rollout.states.iter().enumerate() {
-        mismatch(format!("states[{k}].len()"), layout.nx(), x.len())?;
+    if rollout.inputs.len() != n {
+        return Err(mismatch(
+            "inputs.len() (= contacts.len())".into(),
+            n,
+            rollout.inputs.len(),
+        ));
     }
-    for (k, u) in rollout.inputs.iter().enumerate() {
-        mismatch(format!("inputs[{k}].len()"), layout.nu(), u.len())?;
+    if rollout.states.len() != n + 1 {
+        return Err(mismatch("states.len()".into(), n + 1, rollout.states.len()));
+    }
+    if let Some((k, x)) = rollout
+        .states
+        .iter()
+        .enumerate()
+        .find(|(_, x)| x.len() != layout.nx())
+    {
+        return Err(mismatch(format!("states[{k}].len()"), layout.nx(), x.len()));
+    }
+    if let Some((k, u)) = rollout
+        .inputs
+        .iter()
+        .enumerate()
+        .find(|(_, u)| u.len() != layout.nu())
+    {
+        return Err(mismatch(format!("inputs[{k}].len()"), layout.nu(), u.len()));
     }
     Ok(())
 }
 
 /// Wrenches `f_l = m λ_l² (p_k − p_{l,k} − r_l)`, `η_l = m λ_l² η̂_l` of every
-/// interval and end at the interval's start, row-major.
+/// interval and end at the interval's start, row-major (the model's
+/// [`end_wrenches`]).
 fn fill_forces(forces: &mut Vec<Wrench>, scene: &SceneConfig, rollout: &Rollout<'_>) {
+    let n_ends = scene.n_ends();
+    let zero = Wrench {
+        force: Vector3::zeros(),
+        moment: Vector3::zeros(),
+    };
     forces.clear();
-    for (x, u) in rollout.states.iter().zip(rollout.inputs) {
-        let x = StateView::new(x.as_slice());
-        let u = InputView::new(u.as_slice());
-        let com = x.com();
-        for l in 0..scene.n_ends() {
-            forces.push(wrench(scene.mass, &com, &x.end_position(l), &u, l));
-        }
+    forces.resize(rollout.inputs.len() * n_ends, zero);
+    let mass = scene.model.robot().mass;
+    for ((x, u), row) in rollout
+        .states
+        .iter()
+        .zip(rollout.inputs)
+        .zip(forces.chunks_mut(n_ends.max(1)))
+    {
+        end_wrenches(mass, x.as_slice(), u.as_slice(), row);
     }
 }
 
@@ -377,14 +393,13 @@ fn fill_iteration_draw(
     draw.clear();
     let n_ends = scene.n_ends();
     for (k, (x, u)) in rollout.states.iter().zip(rollout.inputs).enumerate() {
-        let interval = ComInterval::new(x.as_slice(), u.as_slice(), scene.gravity, scene.epsilon);
-        let x = StateView::new(x.as_slice());
-        let u = InputView::new(u.as_slice());
-        let tau = u.duration();
+        let tau = u[input::DURATION];
         for s in 0..PATH_SAMPLES_PER_INTERVAL {
-            draw.com_path
-                .push(interval.com(tau * s as f64 / PATH_SAMPLES_PER_INTERVAL as f64));
+            let delta = tau * s as f64 / PATH_SAMPLES_PER_INTERVAL as f64;
+            let at = scene.model.centroidal_at(x.as_slice(), u.as_slice(), delta);
+            draw.com_path.push(at.com);
         }
+        let x = StateView::new(x.as_slice());
         for l in 0..n_ends {
             if scene.contact(k, l).is_some() {
                 draw.forces.push(Force {

@@ -1,33 +1,24 @@
 //! What a scene shows and how it is written as a `foxglove.SceneUpdate`.
 
 use nalgebra::{UnitQuaternion, Vector3};
+use sbcd_model::Sbcd;
+use sbcd_ocp::{ContactSequence, SbcdProblem, Surface};
 
 use crate::McapLogError;
 use crate::json::JsonWriter;
 
-/// A contact plane: origin and normal (normalised when drawn).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Surface {
-    /// A point of the plane (m, world frame).
-    pub origin: Vector3<f64>,
-    /// The plane's normal (world frame, pointing out of the ground).
-    pub normal: Vector3<f64>,
-}
-
-/// Everything the drawings need besides the rollout: the robot's figures,
-/// the contact schedule and the ground, as plain data from the caller.
-#[derive(Debug, Clone, PartialEq)]
+/// Everything the drawings need besides the rollout: the model (its closed
+/// form and its robot's mass), the ends, the contact schedule and the
+/// surfaces, as plain data from the caller.
+#[derive(Debug, Clone)]
 pub struct SceneConfig {
-    /// Robot mass `m` (kg), for the contact forces `f_l = m λ_l² (p − p_l − r_l)`.
-    pub mass: f64,
-    /// Gravity magnitude (m/s², along −z), for the CoM closed form.
-    pub gravity: f64,
-    /// Regulariser `ε` of `λ̄² = Σ λ_l² + ε²` (SPEC default 1e-6).
-    pub epsilon: f64,
+    /// The model whose closed form draws the CoM between knots and whose
+    /// robot's mass gives the contact forces `f_l = m λ_l² (p − p_l − r_l)`.
+    pub model: Sbcd,
     /// Names of the ends, in layout order (e.g. `right_foot`, `left_foot`).
     pub end_names: Vec<String>,
     /// Contact schedule: per interval, per end, the surface index or `None` (swing).
-    pub contacts: Vec<Vec<Option<usize>>>,
+    pub contacts: ContactSequence,
     /// Contact surfaces, indexed by `contacts`.
     pub surfaces: Vec<Surface>,
     /// Size of the box drawn for each end (m): fore/aft, lateral, height in
@@ -42,18 +33,15 @@ pub struct SceneConfig {
 impl SceneConfig {
     /// A scene with the default look: a 0.2 × 0.1 × 0.03 m sole (the seed
     /// robot's centre-of-pressure range), 4 mm per newton of force
-    /// (m g ≈ 0.4 m for 10 kg), 5 cm swing arcs and `ε = 1e-6`.
+    /// (m g ≈ 0.4 m for 10 kg) and 5 cm swing arcs.
     pub fn new(
-        mass: f64,
-        gravity: f64,
+        model: Sbcd,
         end_names: Vec<String>,
-        contacts: Vec<Vec<Option<usize>>>,
+        contacts: ContactSequence,
         surfaces: Vec<Surface>,
     ) -> Self {
         Self {
-            mass,
-            gravity,
-            epsilon: 1e-6,
+            model,
             end_names,
             contacts,
             surfaces,
@@ -63,25 +51,17 @@ impl SceneConfig {
         }
     }
 
-    /// The scene of an instantiated problem: its robot's mass and gravity,
-    /// `ε`, end names, contact schedule and surfaces; the foot box spans the
-    /// widest centre-of-pressure ranges of the ends (3 cm high).
-    pub fn from_definition(definition: &sbcd_ocp::OcpDefinition) -> Self {
+    /// The scene of a problem: its model, end names, contact schedule and
+    /// surfaces; the foot box spans the widest centre-of-pressure ranges of
+    /// the ends (3 cm high).
+    pub fn from_problem(problem: &SbcdProblem) -> Self {
+        let definition = problem.definition();
         let mut scene = Self::new(
-            definition.robot.mass,
-            definition.robot.gravity,
+            problem.model().clone(),
             definition.ends.iter().map(|e| e.name.clone()).collect(),
-            definition.contacts.rows.clone(),
-            definition
-                .surfaces
-                .iter()
-                .map(|s| Surface {
-                    origin: s.origin,
-                    normal: s.normal,
-                })
-                .collect(),
+            definition.contacts.clone(),
+            definition.surfaces.clone(),
         );
-        scene.epsilon = definition.params.epsilon;
         let (mut length, mut width) = (0.0f64, 0.0f64);
         for e in &definition.ends {
             length = length.max(e.cop_x[1] - e.cop_x[0]);
@@ -111,23 +91,17 @@ impl SceneConfig {
                 reason,
             }
         }
-        if !(self.mass.is_finite() && self.mass > 0.0) {
-            return Err(bad("mass", self.mass, "must be finite and positive"));
-        }
-        if !self.gravity.is_finite() {
-            return Err(bad("gravity", self.gravity, "must be finite"));
-        }
-        if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
+        if self.end_names.len() != self.model.layout().n_ends {
             return Err(bad(
-                "epsilon",
-                self.epsilon,
-                "must be finite and non-negative",
+                "end_names",
+                format!("{} names", self.end_names.len()),
+                "needs one name per end of the model",
             ));
         }
         if self.end_names.is_empty() {
             return Err(bad("end_names", "[]", "needs at least one end"));
         }
-        for (k, row) in self.contacts.iter().enumerate() {
+        for (k, row) in self.contacts.rows.iter().enumerate() {
             if row.len() != self.end_names.len() {
                 return Err(bad(
                     format!("contacts[{k}]"),
@@ -191,7 +165,8 @@ impl SceneConfig {
     /// Contact of end `l` during interval `k` (the last interval's for the
     /// terminal knot; `None` when there is no interval at all).
     pub(crate) fn contact(&self, k: usize, l: usize) -> Option<usize> {
-        let row = self.contacts.get(k).or_else(|| self.contacts.last())?;
+        let rows = &self.contacts.rows;
+        let row = rows.get(k).or_else(|| rows.last())?;
         row.get(l).copied().flatten()
     }
 }

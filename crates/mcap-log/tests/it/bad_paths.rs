@@ -75,7 +75,7 @@ fn bad_paths_give_typed_errors() {
     }
 
     let mut bad_scene = scene.clone();
-    bad_scene.contacts[2][1] = Some(5);
+    bad_scene.contacts.rows[2][1] = Some(5);
     let err = McapObserver::create(dir.join("scene.mcap"), false, bad_scene, &info).unwrap_err();
     assert!(
         matches!(err, McapLogError::InvalidScene { ref field, .. } if field == "contacts[2][1]"),

@@ -9,8 +9,10 @@ use std::path::{Path, PathBuf};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use sbcd_mcap::{LogInfo, SceneConfig, Surface};
+use sbcd_mcap::{LogInfo, SceneConfig};
 use sbcd_model::layout::{Layout, input, point, write_quat, write_vec3};
+use sbcd_model::{ModelParams, Robot, Sbcd};
+use sbcd_ocp::{ContactSequence, Surface};
 use sbcd_solver::{IterationInfo, IterationTimes};
 use serde_json::Value;
 
@@ -37,16 +39,21 @@ pub fn walk_contacts(n: usize) -> Vec<Vec<Option<usize>>> {
         .collect()
 }
 
+/// The seed robot (10 kg, g = 9.81) with two ends on the ground plane,
+/// walking by [`walk_contacts`].
 pub fn scene(n: usize) -> SceneConfig {
+    let robot = Robot {
+        mass: MASS,
+        gravity: GRAVITY,
+        ..Robot::default()
+    };
     SceneConfig::new(
-        MASS,
-        GRAVITY,
+        Sbcd::new(robot, ModelParams::default(), 2).unwrap(),
         vec!["right_foot".into(), "left_foot".into()],
-        walk_contacts(n),
-        vec![Surface {
-            origin: Vector3::zeros(),
-            normal: Vector3::z(),
-        }],
+        ContactSequence {
+            rows: walk_contacts(n),
+        },
+        vec![Surface::ground()],
     )
 }
 

@@ -13,8 +13,8 @@ fn real_solve_logs_every_iteration() {
     let definition = Task::seed_still()
         .instantiate(&RobotFile::seed_biped())
         .unwrap();
-    let scene = SceneConfig::from_definition(&definition);
     let problem = SbcdProblem::new(definition).unwrap();
+    let scene = SceneConfig::from_problem(&problem);
     let d = problem.definition();
     let mut states = d.reference_states.clone();
     states[0] = d.initial_state.clone();

@@ -2,6 +2,9 @@
 //!
 //! Messages are written directly as text (no `serde_json::Value` trees), so a
 //! logged iteration allocates nothing once the buffers have grown to size.
+//! Not `#[derive(Serialize)]`: serde writes and escapes every key and
+//! bracket separately, which makes the same scene message several times
+//! slower to write.
 //! Numbers go through `serde_json`'s formatter (shortest round-trip form,
 //! in double or single precision) or a fixed-point writer for geometry; a
 //! non-finite number is never written: the writers put `0` instead and

@@ -1,10 +1,14 @@
-//! Cost of logging solver iterations to MCAP:
-//! - `mcap_observe_25_knots_2_ends/*`: one `observe` call for a 25-knot
-//!   (24-interval), two-end walking rollout, per chunk compression; the file
-//!   is written to the temp folder and replaced every batch;
-//! - `walk_solve/*`: the seed's walk solved with no observer and with an
-//!   [`McapObserver`] logging every iteration (the budget: at most
-//!   20 % more time).
+//! Cost of logging solver iterations to MCAP, for a 25-knot (24-interval),
+//! two-end walking rollout; the file goes to the temp folder:
+//! - `mcap_observe_25_knots_2_ends/inline_*`: one `observe` call writing
+//!   inline, per chunk compression: the CPU an iteration's log takes;
+//! - printed after them: `observe` with the writer thread (zstd), calls
+//!   1.5 ms apart (a walk iteration's time, spent spinning), median and
+//!   99th percentile over 400 calls: what a solver iteration waits for
+//!   (criterion cannot pace calls);
+//! - `walk_solve/*`: the seed's walk solved (with the settings `sbcd solve`
+//!   uses) with no observer and with an [`McapObserver`] (default options)
+//!   logging every iteration.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -17,9 +21,11 @@ use sbcd::model::layout::{Layout, input, point, write_quat, write_vec3};
 use sbcd::model::{ModelParams, Robot, Sbcd};
 use sbcd::ocp::SbcdProblem;
 use sbcd::ocp::{ContactSequence, Surface};
-use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Settings, Solver};
+use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Solver};
 
 const N: usize = 24;
+/// Time between two `observe` calls in the writer-thread case.
+const SOLVER_ITERATION: Duration = Duration::from_micros(1500);
 
 fn contacts() -> Vec<Vec<Option<usize>>> {
     (0..N)
@@ -94,13 +100,16 @@ fn bench_observe(c: &mut Criterion) {
     let path = std::env::temp_dir().join(format!("sbcd-bench-observe-{}.mcap", std::process::id()));
     let mut group = c.benchmark_group("mcap_observe_25_knots_2_ends");
     for (name, compression) in [
-        ("lz4", LogCompression::Lz4),
-        ("none", LogCompression::None),
-        ("zstd", LogCompression::Zstd),
+        ("inline_none", LogCompression::None),
+        ("inline_lz4", LogCompression::Lz4),
+        ("inline_zstd", LogCompression::Zstd),
     ] {
         group.bench_function(name, |b| {
             b.iter_custom(|iters| {
-                let options = LogOptions { compression };
+                let options = LogOptions {
+                    compression,
+                    writer_thread: false,
+                };
                 let mut observer = McapObserver::create_with_options(
                     &path,
                     true,
@@ -130,6 +139,37 @@ fn bench_observe(c: &mut Criterion) {
         });
     }
     group.finish();
+
+    let mut observer =
+        McapObserver::create(&path, true, scene.clone(), &LogInfo::default()).unwrap();
+    let mut waits = Vec::new();
+    for i in 0..400 {
+        let until = Instant::now() + SOLVER_ITERATION;
+        while Instant::now() < until {
+            std::hint::spin_loop();
+        }
+        let info = IterationInfo {
+            iteration: i,
+            ..IterationInfo::default()
+        };
+        let start = Instant::now();
+        black_box(observer.observe(
+            &info,
+            Rollout {
+                states: &states,
+                inputs: &inputs,
+            },
+        ));
+        waits.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    observer.finish().unwrap();
+    waits.sort_by(f64::total_cmp);
+    eprintln!(
+        "observe with the writer thread (zstd), calls {} ms apart: median {:.1} µs, 99th percentile {:.1} µs",
+        SOLVER_ITERATION.as_secs_f64() * 1e3,
+        waits[200],
+        waits[396]
+    );
     let _ = std::fs::remove_file(&path);
 }
 
@@ -143,7 +183,7 @@ fn bench_walk_solve(c: &mut Criterion) {
     let mut states = d.reference_states.clone();
     states[0] = d.initial_state.clone();
     let inputs = d.reference_inputs.clone();
-    let mut solver = Solver::new(&problem, Settings::default()).unwrap();
+    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
     let path = std::env::temp_dir().join(format!("sbcd-bench-walk-{}.mcap", std::process::id()));
     let mut group = c.benchmark_group("walk_solve");
     group.sample_size(10);

@@ -44,10 +44,10 @@ pub struct SolveArgs {
     /// Overwrite existing log files.
     #[arg(long)]
     pub force: bool,
-    /// Chunk compression of the MCAP files (a walk log of every iteration is
-    /// ~60 MB uncompressed).
-    #[arg(long, value_enum, default_value_t = Compression::None)]
-    pub log_compression: Compression,
+    /// Chunk compression of the MCAP files (default zstd: a walk iteration's
+    /// 44 kB of JSON take about 9 kB).
+    #[arg(long, value_enum)]
+    pub log_compression: Option<Compression>,
     /// Iteration cap.
     #[arg(long)]
     pub max_iter: Option<usize>,
@@ -68,7 +68,7 @@ pub struct SolveArgs {
 /// Chunk compression of the MCAP files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Compression {
-    /// Uncompressed: least CPU per iteration.
+    /// Uncompressed.
     None,
     /// LZ4.
     Lz4,
@@ -76,16 +76,17 @@ pub enum Compression {
     Zstd,
 }
 
-impl From<Compression> for LogOptions {
-    fn from(c: Compression) -> Self {
-        LogOptions {
-            compression: match c {
-                Compression::None => LogCompression::None,
-                Compression::Lz4 => LogCompression::Lz4,
-                Compression::Zstd => LogCompression::Zstd,
-            },
-        }
+/// Log options with the chosen compression, if any.
+pub fn log_options(compression: Option<Compression>) -> LogOptions {
+    let mut options = LogOptions::default();
+    if let Some(c) = compression {
+        options.compression = match c {
+            Compression::None => LogCompression::None,
+            Compression::Lz4 => LogCompression::Lz4,
+            Compression::Zstd => LogCompression::Zstd,
+        };
     }
+    options
 }
 
 /// Prints one table row per iteration on stderr, feeds the MCAP log and
@@ -385,7 +386,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 args.force,
                 scene.clone(),
                 &info,
-                args.log_compression.into(),
+                log_options(args.log_compression),
             )
             .map_err(log_error)?,
         ),
@@ -398,7 +399,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 args.force,
                 scene,
                 &info,
-                args.log_compression.into(),
+                log_options(args.log_compression),
             )
             .map_err(log_error)?,
         ),
@@ -427,7 +428,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         .solve(&problem, &states, &inputs, &mut observer)
         .map_err(|e| CliError::Input(format!("{}: {e}", args.file.display())))?;
     if let Some(log) = observer.log.take() {
-        let summary = log.finish().map_err(log_error)?;
+        let summary = log.finish_with_report(&report).map_err(log_error)?;
         eprintln!(
             "wrote {} ({} iterations)",
             summary.path.display(),

@@ -1,5 +1,6 @@
 //! The final plan as an animation in trajectory time.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -14,19 +15,23 @@ use crate::file::{
 };
 use crate::json::JsonWriter;
 use crate::observer::check_rollout;
-use crate::scene::{Foot, Force, SceneConfig, SceneDraw, SceneFragments, write_scene_update};
+use crate::scene::{
+    Foot, Force, SceneConfig, SceneDraw, SceneFragments, surface_patches, write_scene_update,
+};
 
 /// Frames per second of plan time.
 pub const ANIMATION_RATE_HZ: f64 = 50.0;
-/// Topic of the animated scene (`foxglove.SceneUpdate`).
+/// Topic of the animated scene (`foxglove.SceneUpdate`): base, CoM, ends,
+/// forces and the time label at each frame.
 pub const ANIMATION_SCENE_TOPIC: &str = "/animation/scene";
+/// Topic of what does not move (`foxglove.SceneUpdate`, one message at the
+/// first frame): the surfaces and the plan's whole CoM path. A viewer that
+/// seeks replays the last message of each topic, so it is always shown.
+pub const ANIMATION_PLAN_TOPIC: &str = "/animation/plan";
 /// Topic of the base frame's pose (`foxglove.FrameTransform`, `world` → `base`).
 pub const ANIMATION_TF_TOPIC: &str = "/tf";
 /// Topic of the per-frame figures (`sbcd.AnimationState`).
 pub const ANIMATION_STATE_TOPIC: &str = "/animation/state";
-/// The CoM path drawn in every frame takes every 5th frame (10 Hz), which
-/// keeps each self-contained frame small.
-const PATH_STEP: usize = 5;
 /// Child frame of the `/tf` transforms: the base, at the CoM.
 pub const BASE_FRAME: &str = "base";
 
@@ -45,9 +50,9 @@ pub struct AnimationSummary {
 /// the plan's `t` (shifted to start at 0 if the plan starts before 0),
 /// one frame every 20 ms plus one at the final knot.
 ///
-/// Each frame shows the CoM by the closed form of SPEC section 3 from the
-/// interval's start knot (so the motion is the model's, not a spline), the
-/// base as a box oriented by a slerp of the knots' base orientations, the
+/// Each frame shows the CoM by the model's closed form from the interval's
+/// start knot (so the motion is the model's, not a spline), the base as a
+/// box oriented by the model's rotation sub-steps, the
 /// ends interpolated linearly between knots (the model's own constant end
 /// velocity) with a swing end lifted on a parabolic arc of height
 /// [`SceneConfig::swing_height`] (drawing only: the model's swing end moves
@@ -60,6 +65,7 @@ pub struct AnimationWriter {
     writer: Option<McapWriter>,
     path: PathBuf,
     scene: SceneConfig,
+    plan_channel: u16,
     scene_channel: u16,
     tf_channel: u16,
     state_channel: u16,
@@ -106,6 +112,13 @@ impl AnimationWriter {
             Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE),
         )?;
         write_info(&mut writer, &path, "plan animation", info)?;
+        let plan_channel = add_json_channel(
+            &mut writer,
+            &path,
+            ANIMATION_PLAN_TOPIC,
+            "foxglove.SceneUpdate",
+            SCENE_UPDATE_SCHEMA,
+        )?;
         let scene_channel = add_json_channel(
             &mut writer,
             &path,
@@ -131,6 +144,7 @@ impl AnimationWriter {
             writer: Some(writer),
             path,
             scene,
+            plan_channel,
             scene_channel,
             tf_channel,
             state_channel,
@@ -145,7 +159,7 @@ impl AnimationWriter {
     /// Writes every frame of `plan` and finishes the file.
     pub fn write_plan(mut self, plan: Rollout<'_>) -> Result<AnimationSummary, McapLogError> {
         let layout = Layout::new(self.scene.n_ends());
-        check_rollout(&self.scene, &layout, &plan)?;
+        check_rollout(self.scene.contacts.len(), &layout, &plan)?;
         let Some(mut writer) = self.writer.take() else {
             unreachable!("the writer is only taken here and in drop")
         };
@@ -159,8 +173,17 @@ impl AnimationWriter {
         let fragments = SceneFragments::new(scene);
         let mut draw = SceneDraw::default();
         let mut json = JsonWriter::default();
+        let log_time_of = |t: f64| ((t + shift).max(0.0) * 1e9).round() as u64;
+
+        draw.com_path.extend(frames.iter().map(|f| f.com));
+        let patches = surface_patches(scene, plan.states);
+        let start = log_time_of(t_first);
+        write_scene_update(&mut json, scene, &fragments, Some(&patches), &draw, start);
+        write_message(&mut writer, path, self.plan_channel, 0, start, &json.buf)?;
+
+        let mut label = String::new();
         for (j, frame) in frames.iter().enumerate() {
-            let log_time = ((frame.t + shift).max(0.0) * 1e9).round() as u64;
+            let log_time = log_time_of(frame.t);
             let sequence = j as u32;
             let k = frame.interval;
             let x0 = StateView::new(plan.states[k].as_slice());
@@ -168,11 +191,6 @@ impl AnimationWriter {
             let u = plan.inputs.get(k).map(|u| InputView::new(u.as_slice()));
 
             draw.clear();
-            draw.com_path
-                .extend(frames.iter().step_by(PATH_STEP).map(|f| f.com));
-            if let Some(last) = frames.last() {
-                draw.com_path.push(last.com);
-            }
             draw.com_points.push(frame.com);
             let base = frame.base;
             draw.body = Some((frame.com, base));
@@ -205,11 +223,21 @@ impl AnimationWriter {
                     });
                 }
             }
-            draw.label_at = frame.com + Vector3::new(0.0, 0.0, 0.45);
-            draw.label.push_str(&format!("t = {:.2} s", frame.t));
+            // Above the base box (0.2 m up), beside the viewer's own frame axes.
+            draw.label_at = frame.com + Vector3::new(0.0, 0.0, 0.35);
+            label.clear();
+            // Writing into a String cannot fail.
+            let _ = write!(
+                label,
+                "t = {:.2} s\ninterval {} of {}",
+                frame.t,
+                k + 1,
+                plan.inputs.len()
+            );
+            draw.label.push_str(&label);
 
             json.clear();
-            write_scene_update(&mut json, scene, &fragments, &draw, log_time);
+            write_scene_update(&mut json, scene, &fragments, None, &draw, log_time);
             write_message(
                 &mut writer,
                 path,

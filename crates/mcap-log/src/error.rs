@@ -43,6 +43,12 @@ pub enum McapLogError {
         #[source]
         source: mcap::McapError,
     },
+    /// The thread writing the log stopped (it panicked or could not start).
+    #[error("the thread writing {path} stopped")]
+    WriterThread {
+        /// The output path.
+        path: PathBuf,
+    },
     /// A field of the scene configuration is unusable.
     #[error("scene configuration: {field} = {value}: {reason}")]
     InvalidScene {

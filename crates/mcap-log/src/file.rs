@@ -17,6 +17,10 @@ use crate::path::open_output;
 pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove.SceneUpdate.json");
 /// Schema text of `foxglove.FrameTransform` (JSON Schema, true to Foxglove's).
 pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransform.json");
+/// Schema text of `foxglove.FrameTransforms` (Foxglove's published schema).
+pub const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransforms.json");
+/// Schema text of `foxglove.Log` (Foxglove's published schema).
+pub const LOG_SCHEMA: &str = include_str!("../schemas/foxglove.Log.json");
 /// Schema text of `sbcd.SolverIteration` (topic `/solver/iteration`).
 pub const SOLVER_ITERATION_SCHEMA: &str = include_str!("../schemas/sbcd.SolverIteration.json");
 /// Schema text of `sbcd.RolloutState` (topic `/rollout/state`).
@@ -27,21 +31,35 @@ pub const ANIMATION_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.Animation
 /// How chunks are compressed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LogCompression {
-    /// No compression: least CPU per iteration (the default; a 25-knot
-    /// iteration is ~40 kB).
-    #[default]
+    /// No compression.
     None,
-    /// LZ4: several times smaller files for about 1.5× the logging time.
+    /// LZ4: about a third of the size.
     Lz4,
-    /// Zstandard: smallest files, a few times the CPU of LZ4.
+    /// Zstandard: the smallest files (a walk iteration: 44 kB of JSON in
+    /// about 9 kB), for the most CPU; the default.
+    #[default]
     Zstd,
 }
 
 /// File-level options.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LogOptions {
     /// Chunk compression.
     pub compression: LogCompression,
+    /// Whether [`crate::McapObserver`] writes on a thread of its own
+    /// (default), so that a solver iteration pays only for a copy of the
+    /// iterate; `false` writes inside `observe`. The animation is written
+    /// after the solve and ignores it.
+    pub writer_thread: bool,
+}
+
+impl Default for LogOptions {
+    fn default() -> Self {
+        Self {
+            compression: LogCompression::Zstd,
+            writer_thread: true,
+        }
+    }
 }
 
 /// What the caller knows about the problem, stored in the file besides the
@@ -84,10 +102,11 @@ pub(crate) fn open_writer(
     };
     WriteOptions::new()
         .compression(compression)
+        .compression_level(1)
         .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
         .chunk_size(chunk_size)
         .disable_seeking(true)
-        // The solver owns the cores; compression runs on the calling thread.
+        // Compression runs on the thread that writes (zstd's own workers off).
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 13, file))
         .map_err(|e| mcap_error(path, e))

@@ -2,34 +2,41 @@
 //!
 //! [`McapObserver`] is a [`sbcd_solver::Observer`] that records every solver
 //! iteration (iteration 0 is the initial guess) to one MCAP file; the
-//! `i`-th iteration is logged at `i × 100 ms` ([`ITERATION_PERIOD_NS`]) on
-//! three topics, each message self-contained and JSON-encoded:
+//! `i`-th iteration is logged at `i × 100 ms` ([`ITERATION_PERIOD_NS`]),
+//! each message self-contained and JSON-encoded:
 //!
-//! - `/rollout/scene`, `foxglove.SceneUpdate`: the CoM path (line strip
-//!   through closed-form samples of each interval, see below), the CoM at
-//!   every knot (spheres), every end at every knot as an oriented box
-//!   (solid in the end's colour in contact, pale in swing), the contact
-//!   forces of the stance ends as arrows from their contact points
-//!   (length ∝ magnitude, [`SceneConfig::force_scale`]), the ground
-//!   surfaces as thin slabs, and a label with the iteration and cost.
-//!   Entity ids are fixed, so each message replaces the last.
+//! - `/rollout/scene`, `foxglove.SceneUpdate`: the ground surfaces as slabs
+//!   (fixed by the first iteration), the CoM path (closed-form samples of
+//!   each interval) and the CoM at every knot, every end's box where it
+//!   changes (its hue on the ground, pale in the air, all opaque), the
+//!   swing paths, the stance forces as arrows from the contact points
+//!   (length ∝ magnitude, [`SceneConfig::force_scale`]), and the solver's
+//!   status as text. Each message first deletes the topic's entities, so it
+//!   replaces the whole scene.
 //! - `/solver/iteration`, `sbcd.SolverIteration`: every
 //!   [`sbcd_solver::IterationInfo`] figure.
 //! - `/rollout/state`, `sbcd.RolloutState`: flat per-knot and per-interval
 //!   number arrays (CoM, velocity, angular momentum, time, per end position,
 //!   force, moment, stiffness, CMP offset, contact) for the Plot panel's
 //!   index mode.
+//! - `/tf`, `foxglove.FrameTransforms`: the base pose at every knot as the
+//!   chain `world` → `knot_0` → `knot_1` → … ([`knot_frame`]).
+//! - `/solver/log`, `foxglove.Log`: the initial figures, barrier stages,
+//!   regularisation retries, violated limits and non-finite figures as they
+//!   happen, and why the solve stopped ([`McapObserver::finish_with_report`]).
 //!
 //! The file also holds metadata records (`sbcd_log`, `solver_settings`,
 //! `problem_summary`), the problem file as the attachment `problem.json`,
 //! every schema (JSON Schema; the `foxglove.*` ones true to Foxglove's
 //! published schemas) and a summary section with statistics and chunk
-//! indexes. Each iteration is its own chunk, flushed to the OS before the
-//! solver continues, so a killed solve leaves all complete iterations
-//! readable without the summary.
+//! indexes. By default a thread of the observer's own writes the file
+//! ([`LogOptions::writer_thread`]); each iteration is its own chunk, flushed
+//! as soon as it is written, so a killed solve leaves every iteration
+//! written so far readable without the summary.
 //!
 //! [`AnimationWriter`] writes the final plan in trajectory time at 50 Hz
-//! (`/animation/scene`, `/tf`, `/animation/state`).
+//! (`/animation/scene`, `/tf`, `/animation/state`, and what does not move
+//! once on `/animation/plan`).
 //!
 //! # The drawn quantities
 //!
@@ -60,28 +67,33 @@
 //!
 //! Messages are written as text into reused buffers (no JSON trees); after
 //! the first iteration, logging one iteration allocates only what the MCAP
-//! writer itself does. With no log requested, nothing of this crate is built.
+//! writer itself does, on the writer thread; the solver's thread copies the
+//! iterate into a buffer made at creation. With no log requested, nothing
+//! of this crate is built.
 
 mod animation;
 mod error;
 mod file;
+mod iteration;
 mod json;
 mod observer;
 mod path;
 mod scene;
 
 pub use animation::{
-    ANIMATION_RATE_HZ, ANIMATION_SCENE_TOPIC, ANIMATION_STATE_TOPIC, ANIMATION_TF_TOPIC,
-    AnimationSummary, AnimationWriter, BASE_FRAME,
+    ANIMATION_PLAN_TOPIC, ANIMATION_RATE_HZ, ANIMATION_SCENE_TOPIC, ANIMATION_STATE_TOPIC,
+    ANIMATION_TF_TOPIC, AnimationSummary, AnimationWriter, BASE_FRAME,
 };
 pub use error::McapLogError;
 pub use file::{
-    ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogCompression, LogInfo, LogOptions,
-    ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA, SOLVER_ITERATION_SCHEMA,
+    ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, FRAME_TRANSFORMS_SCHEMA, LOG_SCHEMA,
+    LogCompression, LogInfo, LogOptions, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
+    SOLVER_ITERATION_SCHEMA,
 };
 pub use observer::{
     ITERATION_PERIOD_NS, LogSummary, McapObserver, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC,
-    ROLLOUT_STATE_TOPIC, SOLVER_ITERATION_TOPIC, StopFlag,
+    ROLLOUT_STATE_TOPIC, ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, StopFlag,
+    knot_frame,
 };
 pub use path::check_output_path;
 pub use scene::SceneConfig;

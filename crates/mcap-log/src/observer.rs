@@ -1,23 +1,19 @@
 //! The solver observer that records every iteration.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
 
-use nalgebra::{DVector, Vector3};
-use sbcd_model::layout::{Layout, StateView, input, point};
-use sbcd_model::wrench::{Wrench, end_wrenches};
-use sbcd_solver::{IterationInfo, Observer, ObserverAction, Rollout};
+use nalgebra::DVector;
+use sbcd_model::layout::Layout;
+use sbcd_solver::{IterationInfo, Observer, ObserverAction, Rollout, SolveReport};
 
 use crate::McapLogError;
-use crate::file::{
-    LogInfo, LogOptions, McapWriter, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
-    SOLVER_ITERATION_SCHEMA, add_json_channel, finish_writer, mcap_error, open_writer, write_info,
-    write_message,
-};
-use crate::json::JsonWriter;
-use crate::scene::{Foot, Force, SceneConfig, SceneDraw, SceneFragments, write_scene_update};
+use crate::file::{LogInfo, LogOptions, mcap_error, open_writer, write_info};
+use crate::iteration::IterationWriter;
+use crate::scene::SceneConfig;
 
 /// Log-time spacing of iterations: iteration `i` is logged at `i × 100 ms`,
 /// so one arrow-key step in a viewer is one iteration.
@@ -32,6 +28,21 @@ pub const ROLLOUT_SCENE_TOPIC: &str = "/rollout/scene";
 pub const SOLVER_ITERATION_TOPIC: &str = "/solver/iteration";
 /// Topic of the per-iteration flat rollout arrays (`sbcd.RolloutState`).
 pub const ROLLOUT_STATE_TOPIC: &str = "/rollout/state";
+/// Topic of the per-iteration knot frames (`foxglove.FrameTransforms`: the
+/// chain `world` → [`knot_frame`]`(0)` → `knot_frame(1)` → …).
+pub const ROLLOUT_TF_TOPIC: &str = "/tf";
+/// Topic of the solver's notes and outcome (`foxglove.Log`).
+pub const SOLVER_LOG_TOPIC: &str = "/solver/log";
+
+/// The frame of knot `k` in the iteration log's `/tf`: the base at the
+/// knot's CoM position and base orientation.
+pub fn knot_frame(k: usize) -> String {
+    format!("knot_{k}")
+}
+
+/// Iterates handed to the writer thread and not yet written, at most; a
+/// solve that outpaces the writer waits for it.
+const QUEUED_ITERATIONS: usize = 8;
 
 /// A cheap shared flag asking a solve to stop (e.g. set by a Ctrl-C handler).
 ///
@@ -77,34 +88,120 @@ pub struct LogSummary {
 
 /// An [`Observer`] writing one MCAP file per solve: per iteration, with the
 /// same log time `i × 100 ms`, a `/rollout/scene` `foxglove.SceneUpdate`,
-/// a `/solver/iteration` figures message and a `/rollout/state` arrays
-/// message, all JSON. Each iteration is written and flushed as its own
-/// chunk, so a killed solve leaves every complete iteration readable.
+/// a `/solver/iteration` figures message, a `/rollout/state` arrays
+/// message, the knot frames on `/tf`, and notes on `/solver/log`, all JSON.
+/// Each iteration is written and flushed as its own chunk, so a killed
+/// solve leaves every iteration written so far readable.
+///
+/// By default ([`LogOptions::writer_thread`]) the file is written on a
+/// thread of its own: `observe` only copies the iterate into one of eight
+/// buffers made at creation (no allocation) and returns; it waits only when
+/// the writer is that far behind.
 ///
 /// Log time counts the calls to `observe` (the `i`-th call is logged at
 /// `i × 100 ms`), so it increases even if a caller restarts the solver's
 /// iteration numbering; messages carry the solver's own `iteration`.
 ///
-/// Writing never interrupts the solve: an I/O error is kept, later
-/// iterations are not written, and [`McapObserver::finish`] returns it.
-/// The file is finished (summary section written) by `finish`, or on drop.
+/// Writing never interrupts the solve: an error is kept, later iterations
+/// are not written, and [`McapObserver::finish`] returns it. The file is
+/// finished (summary section written) by `finish` or
+/// [`McapObserver::finish_with_report`], or on drop.
 pub struct McapObserver {
-    writer: Option<McapWriter>,
     path: PathBuf,
-    scene: SceneConfig,
     layout: Layout,
-    scene_channel: u16,
-    iteration_channel: u16,
-    state_channel: u16,
-    json: JsonWriter,
-    fragments: SceneFragments,
-    draw: SceneDraw,
-    /// Per interval and end, the world-frame force at the interval's start.
-    forces: Vec<Wrench>,
-    written: u64,
-    messages: u64,
+    /// Intervals of the scene (`N`).
+    intervals: usize,
+    sink: Sink,
+    observed: u64,
     stop: StopFlag,
     error: Option<McapLogError>,
+}
+
+/// Where iterations go.
+enum Sink {
+    /// Written by `observe` itself.
+    Inline(Box<IterationWriter>),
+    /// Handed to the writer thread.
+    Thread(Worker),
+    /// Closed (finished, or the writer thread is gone).
+    Closed,
+}
+
+/// A copy of one iterate for the writer thread.
+struct Snapshot {
+    info: IterationInfo,
+    states: Vec<DVector<f64>>,
+    inputs: Vec<DVector<f64>>,
+}
+
+enum Job {
+    Iteration(Box<Snapshot>),
+    Outcome(Box<SolveReport>),
+}
+
+/// The writer thread and its two queues: jobs to it, emptied snapshots back.
+struct Worker {
+    jobs: SyncSender<Job>,
+    free: Receiver<Box<Snapshot>>,
+    thread: JoinHandle<Result<(u64, u64), McapLogError>>,
+}
+
+impl Worker {
+    fn spawn(
+        writer: IterationWriter,
+        layout: Layout,
+        intervals: usize,
+    ) -> Result<Self, std::io::Error> {
+        let (jobs, queue) = sync_channel::<Job>(QUEUED_ITERATIONS + 1);
+        let (give_back, free) = sync_channel(QUEUED_ITERATIONS);
+        for _ in 0..QUEUED_ITERATIONS {
+            let snapshot = Snapshot {
+                info: IterationInfo::default(),
+                states: vec![DVector::zeros(layout.nx()); intervals + 1],
+                inputs: vec![DVector::zeros(layout.nu()); intervals],
+            };
+            // The queue has room for every snapshot.
+            let _ = give_back.send(Box::new(snapshot));
+        }
+        let thread = std::thread::Builder::new()
+            .name("sbcd-mcap-writer".into())
+            .spawn(move || run_writer(writer, queue, give_back))?;
+        Ok(Self { jobs, free, thread })
+    }
+}
+
+/// The writer thread: writes every job in order; after an error it only
+/// hands the snapshots back, so the solve never waits on a dead writer.
+fn run_writer(
+    mut writer: IterationWriter,
+    queue: Receiver<Job>,
+    give_back: SyncSender<Box<Snapshot>>,
+) -> Result<(u64, u64), McapLogError> {
+    let mut error = None;
+    for job in queue {
+        match job {
+            Job::Iteration(snapshot) => {
+                if error.is_none() {
+                    let rollout = Rollout {
+                        states: &snapshot.states,
+                        inputs: &snapshot.inputs,
+                    };
+                    error = writer.write(&snapshot.info, rollout).err();
+                }
+                let _ = give_back.send(snapshot);
+            }
+            Job::Outcome(report) => {
+                if error.is_none() {
+                    error = writer.write_outcome(&report).err();
+                }
+            }
+        }
+    }
+    let totals = (writer.written(), writer.messages());
+    match error {
+        Some(e) => Err(e),
+        None => writer.finish().map(|()| totals),
+    }
 }
 
 impl McapObserver {
@@ -121,7 +218,7 @@ impl McapObserver {
         Self::create_with_options(path, force, scene, info, LogOptions::default())
     }
 
-    /// [`McapObserver::create`] with file options (compression).
+    /// [`McapObserver::create`] with file options (compression, writer thread).
     pub fn create_with_options(
         path: impl AsRef<Path>,
         force: bool,
@@ -137,43 +234,25 @@ impl McapObserver {
         // Header and info reach the OS now; the schema and channel records
         // then go into the first iteration's chunk (no message-less chunk).
         writer.flush().map_err(|e| mcap_error(&path, e))?;
-        let scene_channel = add_json_channel(
-            &mut writer,
-            &path,
-            ROLLOUT_SCENE_TOPIC,
-            "foxglove.SceneUpdate",
-            SCENE_UPDATE_SCHEMA,
-        )?;
-        let iteration_channel = add_json_channel(
-            &mut writer,
-            &path,
-            SOLVER_ITERATION_TOPIC,
-            "sbcd.SolverIteration",
-            SOLVER_ITERATION_SCHEMA,
-        )?;
-        let state_channel = add_json_channel(
-            &mut writer,
-            &path,
-            ROLLOUT_STATE_TOPIC,
-            "sbcd.RolloutState",
-            ROLLOUT_STATE_SCHEMA,
-        )?;
         let layout = Layout::new(scene.n_ends());
-        let fragments = SceneFragments::new(&scene);
+        let intervals = scene.contacts.len();
+        let writer = IterationWriter::new(writer, &path, scene)?;
+        let sink = if options.writer_thread {
+            Sink::Thread(Worker::spawn(writer, layout, intervals).map_err(|source| {
+                McapLogError::Io {
+                    path: path.clone(),
+                    source,
+                }
+            })?)
+        } else {
+            Sink::Inline(Box::new(writer))
+        };
         Ok(Self {
-            writer: Some(writer),
             path,
-            scene,
             layout,
-            scene_channel,
-            iteration_channel,
-            state_channel,
-            json: JsonWriter::default(),
-            fragments,
-            draw: SceneDraw::default(),
-            forces: Vec::new(),
-            written: 0,
-            messages: 0,
+            intervals,
+            sink,
+            observed: 0,
             stop: StopFlag::new(),
             error: None,
         })
@@ -195,31 +274,68 @@ impl McapObserver {
         &self.path
     }
 
-    /// Iterations written so far.
+    /// Iterations accepted so far (written, or queued for the writer thread).
     pub fn iterations_written(&self) -> u64 {
-        self.written
+        self.observed
     }
 
-    /// The first write error, if any (later iterations are then not written).
+    /// The first error seen by `observe` (a rollout that does not match the
+    /// scene, or, inline, a write error); the writer thread's own errors
+    /// come from [`McapObserver::finish`].
     pub fn error(&self) -> Option<&McapLogError> {
         self.error.as_ref()
     }
 
     /// Writes the summary section and closes the file. Returns the first
     /// error met while logging, if any.
-    pub fn finish(mut self) -> Result<LogSummary, McapLogError> {
-        let writer = self.writer.take();
-        if let Some(e) = self.error.take() {
-            drop(writer);
-            return Err(e);
-        }
-        if let Some(writer) = writer {
-            finish_writer(writer, &self.path)?;
-        }
+    pub fn finish(self) -> Result<LogSummary, McapLogError> {
+        self.close(None)
+    }
+
+    /// Logs on `/solver/log` why the solve stopped (status and final
+    /// figures of `report`), then finishes the file like [`McapObserver::finish`].
+    pub fn finish_with_report(self, report: &SolveReport) -> Result<LogSummary, McapLogError> {
+        self.close(Some(report))
+    }
+
+    fn close(mut self, report: Option<&SolveReport>) -> Result<LogSummary, McapLogError> {
+        let sink = std::mem::replace(&mut self.sink, Sink::Closed);
+        let written = match sink {
+            Sink::Inline(mut writer) => {
+                if let (None, Some(report)) = (&self.error, report) {
+                    self.error = writer.write_outcome(report).err();
+                }
+                let totals = (writer.written(), writer.messages());
+                match self.error.take() {
+                    Some(e) => Err(e),
+                    None => writer.finish().map(|()| totals),
+                }
+            }
+            Sink::Thread(worker) => {
+                if let Some(report) = report {
+                    let _ = worker.jobs.send(Job::Outcome(Box::new(*report)));
+                }
+                drop(worker.jobs);
+                let result = worker.thread.join().unwrap_or_else(|_| {
+                    Err(McapLogError::WriterThread {
+                        path: self.path.clone(),
+                    })
+                });
+                match self.error.take() {
+                    Some(e) => Err(e),
+                    None => result,
+                }
+            }
+            Sink::Closed => match self.error.take() {
+                Some(e) => Err(e),
+                None => Ok((self.observed, 0)),
+            },
+        };
+        let (iterations, messages) = written?;
         Ok(LogSummary {
             path: self.path.clone(),
-            iterations: self.written,
-            messages: self.messages,
+            iterations,
+            messages,
         })
     }
 
@@ -228,61 +344,31 @@ impl McapObserver {
         info: &IterationInfo,
         rollout: &Rollout<'_>,
     ) -> Result<(), McapLogError> {
-        check_rollout(&self.scene, &self.layout, rollout)?;
-        let Some(writer) = self.writer.as_mut() else {
-            return Ok(());
-        };
-        let log_time = self.written * ITERATION_PERIOD_NS;
-        let sequence = self.written as u32;
-        let scene = &self.scene;
-        let n_ends = scene.n_ends();
-
-        fill_forces(&mut self.forces, scene, rollout);
-        fill_iteration_draw(&mut self.draw, scene, rollout, &self.forces, info);
-        self.json.clear();
-        write_scene_update(&mut self.json, scene, &self.fragments, &self.draw, log_time);
-        write_message(
-            writer,
-            &self.path,
-            self.scene_channel,
-            sequence,
-            log_time,
-            &self.json.buf,
-        )?;
-
-        self.json.clear();
-        write_iteration_json(&mut self.json, info);
-        write_message(
-            writer,
-            &self.path,
-            self.iteration_channel,
-            sequence,
-            log_time,
-            &self.json.buf,
-        )?;
-
-        self.json.clear();
-        write_state_json(
-            &mut self.json,
-            scene,
-            rollout,
-            &self.forces,
-            n_ends,
-            info.iteration,
-        );
-        write_message(
-            writer,
-            &self.path,
-            self.state_channel,
-            sequence,
-            log_time,
-            &self.json.buf,
-        )?;
-
-        // Ends the chunk and hands it to the OS: this iteration survives a kill.
-        writer.flush().map_err(|e| mcap_error(&self.path, e))?;
-        self.written += 1;
-        self.messages += 3;
+        check_rollout(self.intervals, &self.layout, rollout)?;
+        match &mut self.sink {
+            Sink::Inline(writer) => writer.write(info, *rollout)?,
+            Sink::Thread(worker) => {
+                let Ok(mut snapshot) = worker.free.recv() else {
+                    return Err(McapLogError::WriterThread {
+                        path: self.path.clone(),
+                    });
+                };
+                snapshot.info = *info;
+                for (to, from) in snapshot.states.iter_mut().zip(rollout.states) {
+                    to.copy_from(from);
+                }
+                for (to, from) in snapshot.inputs.iter_mut().zip(rollout.inputs) {
+                    to.copy_from(from);
+                }
+                if worker.jobs.send(Job::Iteration(snapshot)).is_err() {
+                    return Err(McapLogError::WriterThread {
+                        path: self.path.clone(),
+                    });
+                }
+            }
+            Sink::Closed => return Ok(()),
+        }
+        self.observed += 1;
         Ok(())
     }
 }
@@ -291,8 +377,8 @@ impl std::fmt::Debug for McapObserver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("McapObserver")
             .field("path", &self.path)
-            .field("open", &self.writer.is_some())
-            .field("iterations_written", &self.written)
+            .field("open", &!matches!(self.sink, Sink::Closed))
+            .field("iterations_written", &self.observed)
             .field("error", &self.error)
             .finish_non_exhaustive()
     }
@@ -311,18 +397,20 @@ impl Observer for McapObserver {
 
 impl Drop for McapObserver {
     fn drop(&mut self) {
-        if let Some(writer) = self.writer.take() {
-            // Errors were already recorded or cannot be reported from drop.
-            let _ = finish_writer(writer, &self.path);
+        // Errors were already recorded or cannot be reported from drop; an
+        // inline writer finishes its file when dropped.
+        if let Sink::Thread(worker) = std::mem::replace(&mut self.sink, Sink::Closed) {
+            drop(worker.jobs);
+            let _ = worker.thread.join();
         }
     }
 }
 
-/// Checks the rollout's sizes against the scene: `N = contacts.len()`
+/// Checks the rollout's sizes against the scene: `N = intervals`
 /// inputs, `N + 1` states, point and input sizes of the scene's ends. Names
 /// the field only on a mismatch, so a matching rollout allocates nothing.
 pub(crate) fn check_rollout(
-    scene: &SceneConfig,
+    intervals: usize,
     layout: &Layout,
     rollout: &Rollout<'_>,
 ) -> Result<(), McapLogError> {
@@ -331,7 +419,7 @@ pub(crate) fn check_rollout(
         expected,
         found,
     };
-    let n = scene.contacts.len();
+    let n = intervals;
     if rollout.inputs.len() != n {
         return Err(mismatch(
             "inputs.len() (= contacts.len())".into(),
@@ -359,206 +447,4 @@ pub(crate) fn check_rollout(
         return Err(mismatch(format!("inputs[{k}].len()"), layout.nu(), u.len()));
     }
     Ok(())
-}
-
-/// Wrenches `f_l = m λ_l² (p_k − p_{l,k} − r_l)`, `η_l = m λ_l² η̂_l` of every
-/// interval and end at the interval's start, row-major (the model's
-/// [`end_wrenches`]).
-fn fill_forces(forces: &mut Vec<Wrench>, scene: &SceneConfig, rollout: &Rollout<'_>) {
-    let n_ends = scene.n_ends();
-    let zero = Wrench {
-        force: Vector3::zeros(),
-        moment: Vector3::zeros(),
-    };
-    forces.clear();
-    forces.resize(rollout.inputs.len() * n_ends, zero);
-    let mass = scene.model.robot().mass;
-    for ((x, u), row) in rollout
-        .states
-        .iter()
-        .zip(rollout.inputs)
-        .zip(forces.chunks_mut(n_ends.max(1)))
-    {
-        end_wrenches(mass, x.as_slice(), u.as_slice(), row);
-    }
-}
-
-fn fill_iteration_draw(
-    draw: &mut SceneDraw,
-    scene: &SceneConfig,
-    rollout: &Rollout<'_>,
-    forces: &[Wrench],
-    info: &IterationInfo,
-) {
-    draw.clear();
-    let n_ends = scene.n_ends();
-    for (k, (x, u)) in rollout.states.iter().zip(rollout.inputs).enumerate() {
-        let tau = u[input::DURATION];
-        for s in 0..PATH_SAMPLES_PER_INTERVAL {
-            let delta = tau * s as f64 / PATH_SAMPLES_PER_INTERVAL as f64;
-            let at = scene.model.centroidal_at(x.as_slice(), u.as_slice(), delta);
-            draw.com_path.push(at.com);
-        }
-        let x = StateView::new(x.as_slice());
-        for l in 0..n_ends {
-            if scene.contact(k, l).is_some() {
-                draw.forces.push(Force {
-                    end: l,
-                    origin: x.end_position(l),
-                    force: forces[k * n_ends + l].force,
-                });
-            }
-        }
-    }
-    for (k, x) in rollout.states.iter().enumerate() {
-        let x = StateView::new(x.as_slice());
-        draw.com_points.push(x.com());
-        for l in 0..n_ends {
-            draw.feet.push(Foot {
-                end: l,
-                position: x.end_position(l),
-                orientation: x.end_orientation(l),
-                contact: scene.contact(k, l),
-            });
-        }
-    }
-    if let Some(last) = draw.com_points.last().copied() {
-        draw.com_path.push(last);
-    }
-    draw.label_at =
-        draw.com_points.first().copied().unwrap_or_default() + Vector3::new(0.0, 0.0, 0.35);
-    // Writing into a String cannot fail.
-    let _ = write!(
-        draw.label,
-        "iteration {}  cost {:.6e}",
-        info.iteration, info.cost
-    );
-}
-
-fn write_iteration_json(w: &mut JsonWriter, info: &IterationInfo) {
-    let figures: [(&'static str, f64); 15] = [
-        ("cost", info.cost),
-        ("problem_cost", info.problem_cost),
-        ("barrier_cost", info.barrier_cost),
-        ("merit", info.merit),
-        ("expected_decrease", info.expected_decrease),
-        ("actual_decrease", info.actual_decrease),
-        ("step", info.step),
-        ("regularization", info.regularization),
-        ("max_gap", info.max_gap),
-        ("min_constraint", info.min_constraint),
-        ("barrier_weight", info.barrier_weight),
-        ("feedforward_norm", info.feedforward_norm),
-        ("linearize_s", info.times.linearize_s),
-        ("backward_s", info.times.backward_s),
-        ("forward_s", info.times.forward_s),
-    ];
-    w.begin_object();
-    w.field_uint("iteration", info.iteration as u64);
-    w.field_uint("backward_passes", info.backward_passes as u64);
-    w.field_uint("trials", info.trials as u64);
-    for (name, value) in figures {
-        if value.is_finite() {
-            w.field_num(name, value);
-        }
-    }
-    w.key("non_finite");
-    w.begin_array();
-    for (name, value) in figures {
-        if !value.is_finite() {
-            w.string(name);
-        }
-    }
-    w.end_array();
-    w.end_object();
-}
-
-fn count_non_finite(vectors: &[DVector<f64>]) -> u64 {
-    vectors
-        .iter()
-        .map(|v| v.iter().filter(|x| !x.is_finite()).count() as u64)
-        .sum()
-}
-
-fn write_state_json(
-    w: &mut JsonWriter,
-    scene: &SceneConfig,
-    rollout: &Rollout<'_>,
-    forces: &[Wrench],
-    n_ends: usize,
-    iteration: usize,
-) {
-    let states = rollout.states;
-    let inputs = rollout.inputs;
-    let layout = Layout::new(n_ends);
-    let at = |offset: usize| states.iter().map(move |x| x[offset]);
-    let input_at = |offset: usize| inputs.iter().map(move |u| u[offset]);
-    w.begin_object();
-    w.field_uint("iteration", iteration as u64);
-    w.field_uint("knots", states.len() as u64);
-    w.field_uint(
-        "non_finite_values",
-        count_non_finite(states) + count_non_finite(inputs),
-    );
-    w.field_nums32("time", at(point::TIME));
-    w.field_nums32("com_x", at(point::COM));
-    w.field_nums32("com_y", at(point::COM + 1));
-    w.field_nums32("com_z", at(point::COM + 2));
-    w.field_nums32("com_velocity_x", at(point::COM_VELOCITY));
-    w.field_nums32("com_velocity_y", at(point::COM_VELOCITY + 1));
-    w.field_nums32("com_velocity_z", at(point::COM_VELOCITY + 2));
-    w.field_nums32("angular_momentum_x", at(point::ANGULAR_MOMENTUM));
-    w.field_nums32("angular_momentum_y", at(point::ANGULAR_MOMENTUM + 1));
-    w.field_nums32("angular_momentum_z", at(point::ANGULAR_MOMENTUM + 2));
-    w.field_nums32(
-        "interval_start_time",
-        states.iter().take(inputs.len()).map(|x| x[point::TIME]),
-    );
-    w.field_nums32("duration", input_at(input::DURATION));
-    for (axis, key) in ["total_force_x", "total_force_y", "total_force_z"]
-        .into_iter()
-        .enumerate()
-    {
-        w.field_nums32(
-            key,
-            forces
-                .chunks(n_ends.max(1))
-                .map(|row| row.iter().map(|w| w.force[axis]).sum()),
-        );
-    }
-    w.key("ends");
-    w.begin_array();
-    for (l, name) in scene.end_names.iter().enumerate() {
-        let p = layout.point_end(l) + point::END_POSITION;
-        let e = layout.input_end(l);
-        let end_forces = || forces.iter().skip(l).step_by(n_ends.max(1));
-        w.begin_object();
-        w.field_str("name", name);
-        w.field_nums32("position_x", at(p));
-        w.field_nums32("position_y", at(p + 1));
-        w.field_nums32("position_z", at(p + 2));
-        w.key("contact");
-        w.begin_array();
-        for k in 0..inputs.len() {
-            match scene.contact(k, l) {
-                Some(i) => w.uint(i as u64),
-                None => w.int(-1),
-            }
-        }
-        w.end_array();
-        w.field_nums32("force_x", end_forces().map(|w| w.force.x));
-        w.field_nums32("force_y", end_forces().map(|w| w.force.y));
-        w.field_nums32("force_z", end_forces().map(|w| w.force.z));
-        w.field_nums32("force_norm", end_forces().map(|w| w.force.norm()));
-        w.field_nums32("moment_x", end_forces().map(|w| w.moment.x));
-        w.field_nums32("moment_y", end_forces().map(|w| w.moment.y));
-        w.field_nums32("moment_z", end_forces().map(|w| w.moment.z));
-        w.field_nums32("stiffness", input_at(e + input::STIFFNESS));
-        w.field_nums32("cmp_offset_x", input_at(e + input::CMP_OFFSET));
-        w.field_nums32("cmp_offset_y", input_at(e + input::CMP_OFFSET + 1));
-        w.field_nums32("cmp_offset_z", input_at(e + input::CMP_OFFSET + 2));
-        w.end_object();
-    }
-    w.end_array();
-    w.end_object();
 }

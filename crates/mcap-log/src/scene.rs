@@ -1,7 +1,8 @@
 //! What a scene shows and how it is written as a `foxglove.SceneUpdate`.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use sbcd_model::Sbcd;
+use sbcd_model::layout::StateView;
 use sbcd_ocp::{ContactSequence, SbcdProblem, Surface};
 
 use crate::McapLogError;
@@ -169,6 +170,77 @@ impl SceneConfig {
         let row = rows.get(k).or_else(|| rows.last())?;
         row.get(l).copied().flatten()
     }
+
+    /// The surface end `l` touches at knot `k`: interval `k`'s, else interval
+    /// `k − 1`'s (a knot where a swing starts or ends is on the ground).
+    pub(crate) fn touching(&self, k: usize, l: usize) -> Option<usize> {
+        let during = |i: usize| {
+            self.contacts
+                .rows
+                .get(i)
+                .and_then(|row| row.get(l).copied().flatten())
+        };
+        during(k).or_else(|| k.checked_sub(1).and_then(during))
+    }
+}
+
+/// The drawn part of a surface: a rectangle in its plane, in the surface
+/// frame's x and y ([`Surface::frame`]) around its origin (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SurfacePatch {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+}
+
+/// How far a patch reaches beyond the outermost contact point (m).
+const PATCH_MARGIN: f64 = 0.3;
+/// Side of the patch of a surface that nothing touches (m).
+const LONE_PATCH: f64 = 1.0;
+
+/// One patch per surface covering every contact of `states` with it
+/// (both knots of each stance interval), fixed for a whole file so the
+/// ground does not move.
+pub(crate) fn surface_patches(
+    config: &SceneConfig,
+    states: &[nalgebra::DVector<f64>],
+) -> Vec<SurfacePatch> {
+    let frames: Vec<_> = config.surfaces.iter().map(|s| s.frame()).collect();
+    let mut bounds = vec![[[f64::INFINITY; 2], [f64::NEG_INFINITY; 2]]; config.surfaces.len()];
+    for (k, x) in states.iter().enumerate() {
+        let x = StateView::new(x.as_slice());
+        for l in 0..config.n_ends() {
+            let Some(i) = config.touching(k, l) else {
+                continue;
+            };
+            let local = frames[i].transpose() * (x.end_position(l) - config.surfaces[i].origin);
+            if !(local.x.is_finite() && local.y.is_finite()) {
+                continue;
+            }
+            let [lo, hi] = &mut bounds[i];
+            for a in 0..2 {
+                lo[a] = lo[a].min(local[a]);
+                hi[a] = hi[a].max(local[a]);
+            }
+        }
+    }
+    let reach = PATCH_MARGIN + 0.5 * config.foot_size.x.max(config.foot_size.y);
+    bounds
+        .into_iter()
+        .map(|[lo, hi]| {
+            if lo[0] <= hi[0] {
+                SurfacePatch {
+                    min: [lo[0] - reach, lo[1] - reach],
+                    max: [hi[0] + reach, hi[1] + reach],
+                }
+            } else {
+                let h = 0.5 * LONE_PATCH;
+                SurfacePatch {
+                    min: [-h, -h],
+                    max: [h, h],
+                }
+            }
+        })
+        .collect()
 }
 
 /// RGBA, each in [0, 1].
@@ -183,20 +255,20 @@ const END_COLOURS: [[f64; 3]; 6] = [
     [0.2, 0.7, 0.7],
 ];
 const COM_COLOUR: Rgba = [1.0, 0.55, 0.0, 1.0];
-const FORCE_COLOUR: Rgba = [0.95, 0.85, 0.1, 0.95];
-const SURFACE_COLOUR: Rgba = [0.55, 0.55, 0.55, 0.6];
+/// Light grey: unlike the ends' hues, the viewer's frame axes (red, green,
+/// blue) and its frame links (yellow).
+const FORCE_COLOUR: Rgba = [0.9, 0.9, 0.92, 1.0];
+const SURFACE_COLOUR: Rgba = [0.42, 0.42, 0.45, 1.0];
 const BODY_COLOUR: Rgba = [0.7, 0.7, 0.75, 0.5];
 const TEXT_COLOUR: Rgba = [1.0, 1.0, 1.0, 1.0];
 
-/// Colour of end `l`'s box: the end's own hue, solid in contact, pale and
-/// translucent in swing.
-pub(crate) fn foot_colour(l: usize, in_contact: bool) -> Rgba {
+/// Colours of end `l`: its box on the ground (its own hue), its box in the
+/// air and its swing path (pale). Opaque, as Foxglove draws translucent
+/// shapes in an unstable order.
+pub(crate) fn end_colours(l: usize) -> [Rgba; 2] {
     let [r, g, b] = END_COLOURS[l % END_COLOURS.len()];
-    if in_contact {
-        [r, g, b, 0.95]
-    } else {
-        [0.6 + 0.4 * r, 0.6 + 0.4 * g, 0.6 + 0.4 * b, 0.35]
-    }
+    let pale = |c: f64| 0.55 + 0.45 * c;
+    [[r, g, b, 1.0], [pale(r), pale(g), pale(b), 1.0]]
 }
 
 /// One end's box.
@@ -205,7 +277,7 @@ pub(crate) struct Foot {
     pub end: usize,
     pub position: Vector3<f64>,
     pub orientation: UnitQuaternion<f64>,
-    /// The surface the end touches, or `None` in swing.
+    /// The surface the end touches, or `None` in the air.
     pub contact: Option<usize>,
 }
 
@@ -217,7 +289,8 @@ pub(crate) struct Force {
     pub force: Vector3<f64>,
 }
 
-/// The shapes of one scene, in buffers reused from message to message.
+/// The shapes of one scene, in buffers reused from message to message; an
+/// empty part is left out of the message.
 #[derive(Debug, Default)]
 pub(crate) struct SceneDraw {
     /// CoM path (line strip).
@@ -227,8 +300,10 @@ pub(crate) struct SceneDraw {
     /// Base box (animation only): CoM position and base orientation.
     pub body: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     pub feet: Vec<Foot>,
+    /// Swing paths: end and the straight segment it moves along.
+    pub swings: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
     pub forces: Vec<Force>,
-    /// Label text and its anchor.
+    /// Label text (lines separated by `\n`) and its anchor.
     pub label: String,
     pub label_at: Vector3<f64>,
 }
@@ -239,19 +314,39 @@ impl SceneDraw {
         self.com_points.clear();
         self.body = None;
         self.feet.clear();
+        self.swings.clear();
         self.forces.clear();
         self.label.clear();
         self.label_at = Vector3::zeros();
+    }
+
+    /// Adds end `l`'s box unless it repeats the end's previous box (same
+    /// pose and contact): a foot standing still is drawn once.
+    pub fn push_foot(&mut self, foot: Foot) {
+        let repeat = self
+            .feet
+            .iter()
+            .rev()
+            .find(|f| f.end == foot.end)
+            .is_some_and(|f| {
+                f.contact == foot.contact
+                    && (f.position - foot.position).amax() < 1e-6
+                    && f.orientation.angle_to(&foot.orientation) < 1e-6
+            });
+        if !repeat {
+            self.feet.push(foot);
+        }
     }
 }
 
 /// Cached JSON fragments of a scene: colours, escaped entity ids.
 #[derive(Debug, Default)]
 pub(crate) struct SceneFragments {
-    /// Per end: colour in contact, colour in swing.
-    foot_colours: Vec<(String, String)>,
-    /// Per end: `feet/<name>` and `forces/<name>`, JSON-escaped with quotes.
-    end_ids: Vec<(String, String)>,
+    /// Per end: colour on the ground, in the air.
+    end_colours: Vec<[String; 2]>,
+    /// Per end: `feet/<name>`, `swings/<name>` and `forces/<name>`,
+    /// JSON-escaped with quotes.
+    end_ids: Vec<[String; 3]>,
     com: String,
     force: String,
     surface: String,
@@ -280,18 +375,13 @@ fn quoted(s: &str) -> String {
 impl SceneFragments {
     pub fn new(config: &SceneConfig) -> Self {
         Self {
-            foot_colours: (0..config.n_ends())
-                .map(|l| {
-                    (
-                        colour_literal(&foot_colour(l, true)),
-                        colour_literal(&foot_colour(l, false)),
-                    )
-                })
+            end_colours: (0..config.n_ends())
+                .map(|l| end_colours(l).map(|c| colour_literal(&c)))
                 .collect(),
             end_ids: config
                 .end_names
                 .iter()
-                .map(|n| (quoted(&format!("feet/{n}")), quoted(&format!("forces/{n}"))))
+                .map(|n| ["feet", "swings", "forces"].map(|kind| quoted(&format!("{kind}/{n}"))))
                 .collect(),
             com: colour_literal(&COM_COLOUR),
             force: colour_literal(&FORCE_COLOUR),
@@ -340,40 +430,58 @@ fn pose(w: &mut JsonWriter, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
 
 const IDENTITY_POSE: &str = "\"pose\":{\"position\":{\"x\":0,\"y\":0,\"z\":0},\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}}";
 
-/// Opens an entity (`id` already quoted) and writes its non-primitive
-/// fields; zero lifetime keeps it until the next message replaces it.
-fn begin_entity(w: &mut JsonWriter, first: bool, quoted_id: &str, stamp_ns: u64) {
-    if !first {
-        w.raw(",");
-    }
-    w.raw("{\"timestamp\":{\"sec\":");
+fn stamp(w: &mut JsonWriter, stamp_ns: u64) {
+    w.raw("{\"sec\":");
     w.uint(stamp_ns / 1_000_000_000);
     w.raw(",\"nsec\":");
     w.uint(stamp_ns % 1_000_000_000);
-    w.raw("},\"frame_id\":\"");
-    w.raw(crate::WORLD_FRAME);
-    w.raw("\",\"id\":");
-    w.raw(quoted_id);
-    w.raw(",\"lifetime\":{\"sec\":0,\"nsec\":0},\"frame_locked\":false,\"metadata\":[],\"");
-}
-
-/// Writes empty arrays for the primitive kinds other than `used` and closes
-/// the entity (the `used` array was opened by [`begin_entity`]'s caller).
-fn end_entity(w: &mut JsonWriter, used: &str) {
-    w.raw("]");
-    for kind in PRIMITIVES {
-        if kind != used {
-            w.raw(",\"");
-            w.raw(kind);
-            w.raw("\":[]");
-        }
-    }
     w.raw("}");
 }
 
-fn open_primitives(w: &mut JsonWriter, kind: &str) {
-    w.raw(kind);
-    w.raw("\":[");
+/// Writes entities into an open `entities` array, with the commas.
+struct Entities<'w> {
+    w: &'w mut JsonWriter,
+    stamp_ns: u64,
+    first: bool,
+}
+
+impl Entities<'_> {
+    /// Opens an entity (`id` already quoted) in frame `world` with its
+    /// `kind` array open; zero lifetime keeps it until the next message
+    /// deletes it.
+    fn begin(&mut self, quoted_id: &str, kind: &str) -> &mut JsonWriter {
+        let w = &mut *self.w;
+        w.raw(if self.first {
+            "{\"timestamp\":"
+        } else {
+            ",{\"timestamp\":"
+        });
+        self.first = false;
+        stamp(w, self.stamp_ns);
+        w.raw(",\"frame_id\":\"");
+        w.raw(crate::WORLD_FRAME);
+        w.raw("\",\"id\":");
+        w.raw(quoted_id);
+        w.raw(",\"lifetime\":{\"sec\":0,\"nsec\":0},\"frame_locked\":false,\"metadata\":[],\"");
+        w.raw(kind);
+        w.raw("\":[");
+        w
+    }
+
+    /// Closes the entity opened by [`Entities::begin`] with `kind`: the
+    /// other primitive kinds as empty arrays.
+    fn end(&mut self, kind: &str) {
+        let w = &mut *self.w;
+        w.raw("]");
+        for other in PRIMITIVES {
+            if other != kind {
+                w.raw(",\"");
+                w.raw(other);
+                w.raw("\":[]");
+            }
+        }
+        w.raw("}");
+    }
 }
 
 fn cube(
@@ -413,150 +521,172 @@ fn rotation_onto(
 
 /// Forces below this magnitude get no arrow (N).
 const MIN_ARROW_FORCE: f64 = 1e-3;
+/// Thickness of the ground slabs (m), below the plane.
+const SLAB_THICKNESS: f64 = 0.02;
 
-/// Writes a whole `foxglove.SceneUpdate` for `draw`; entity ids are fixed
-/// (`surfaces`, `com_path`, `com`, `body`, `feet/<end>`, `forces/<end>`,
-/// `label`), so each message replaces the previous one's entities.
+/// Writes a whole `foxglove.SceneUpdate`: it first deletes every entity of
+/// its topic, then draws the surfaces over `patches` (if given) and the
+/// non-empty parts of `draw` as the entities `surfaces`, `com_path`, `com`,
+/// `body`, `feet/<end>`, `swings/<end>`, `forces/<end>` and `label`.
 /// Geometry is rounded to 1e-6 (µm, µrad).
 pub(crate) fn write_scene_update(
     w: &mut JsonWriter,
     config: &SceneConfig,
     fragments: &SceneFragments,
+    patches: Option<&[SurfacePatch]>,
     draw: &SceneDraw,
     stamp_ns: u64,
 ) {
-    w.raw("{\"deletions\":[],\"entities\":[");
+    w.raw("{\"deletions\":[{\"timestamp\":");
+    stamp(w, stamp_ns);
+    w.raw(",\"type\":1,\"id\":\"\"}],\"entities\":[");
+    let mut e = Entities {
+        w,
+        stamp_ns,
+        first: true,
+    };
 
-    // Ground: a thin slab per surface, top face on the plane, under the ends touching it.
-    begin_entity(w, true, "\"surfaces\"", stamp_ns);
-    open_primitives(w, "cubes");
-    for (i, s) in config.surfaces.iter().enumerate() {
-        let n = s.normal.normalize();
-        let (mut lo, mut hi) = (
-            Vector3::repeat(f64::INFINITY),
-            Vector3::repeat(f64::NEG_INFINITY),
-        );
-        let touching = draw.feet.iter().any(|f| f.contact == Some(i));
-        for f in draw
-            .feet
-            .iter()
-            .filter(|f| !touching || f.contact == Some(i))
-        {
-            lo = lo.inf(&f.position);
-            hi = hi.sup(&f.position);
+    if let Some(patches) = patches {
+        // A slab per surface, its top face on the plane over the patch.
+        let w = e.begin("\"surfaces\"", "cubes");
+        for (i, (s, patch)) in config.surfaces.iter().zip(patches).enumerate() {
+            let frame = s.frame();
+            let centre = Vector3::new(
+                0.5 * (patch.min[0] + patch.max[0]),
+                0.5 * (patch.min[1] + patch.max[1]),
+                -0.5 * SLAB_THICKNESS,
+            );
+            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(frame));
+            let size = Vector3::new(
+                patch.max[0] - patch.min[0],
+                patch.max[1] - patch.min[1],
+                SLAB_THICKNESS,
+            );
+            cube(
+                w,
+                i == 0,
+                &(s.origin + frame * centre),
+                &q,
+                &size,
+                &fragments.surface,
+            );
         }
-        let (centre, extent) = if lo.iter().chain(hi.iter()).all(|x| x.is_finite()) {
-            ((lo + hi) * 0.5, (hi - lo).max())
-        } else {
-            (s.origin, 0.0)
-        };
-        let on_plane = centre - n * n.dot(&(centre - s.origin));
-        let side = extent + 1.0;
-        let thickness = 0.01;
-        let q = rotation_onto(&Vector3::z(), &n, &Vector3::x());
-        cube(
-            w,
-            i == 0,
-            &(on_plane - n * (0.5 * thickness)),
-            &q,
-            &Vector3::new(side, side, thickness),
-            &fragments.surface,
-        );
+        e.end("cubes");
     }
-    end_entity(w, "cubes");
 
-    begin_entity(w, false, "\"com_path\"", stamp_ns);
-    open_primitives(w, "lines");
-    w.raw("{\"type\":0,"); // LINE_STRIP
-    w.raw(IDENTITY_POSE);
-    w.raw(",\"thickness\":0.01,\"scale_invariant\":false,\"points\":[");
-    for (j, p) in draw.com_path.iter().enumerate() {
-        if j > 0 {
-            w.raw(",");
+    if !draw.com_path.is_empty() {
+        let w = e.begin("\"com_path\"", "lines");
+        w.raw("{\"type\":0,"); // LINE_STRIP
+        w.raw(IDENTITY_POSE);
+        w.raw(",\"thickness\":0.01,\"scale_invariant\":false,\"points\":[");
+        for (j, p) in draw.com_path.iter().enumerate() {
+            if j > 0 {
+                w.raw(",");
+            }
+            vec3_fields(w, p);
         }
-        vec3_fields(w, p);
-    }
-    w.raw("],");
-    w.raw(&fragments.com);
-    w.raw(",\"colors\":[],\"indices\":[]}");
-    end_entity(w, "lines");
-
-    begin_entity(w, false, "\"com\"", stamp_ns);
-    open_primitives(w, "spheres");
-    for (j, p) in draw.com_points.iter().enumerate() {
-        w.raw(if j == 0 {
-            "{\"pose\":{\"position\":"
-        } else {
-            ",{\"pose\":{\"position\":"
-        });
-        vec3_fields(w, p);
-        w.raw(",\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}},\"size\":{\"x\":0.035,\"y\":0.035,\"z\":0.035},");
+        w.raw("],");
         w.raw(&fragments.com);
-        w.raw("}");
+        w.raw(",\"colors\":[],\"indices\":[]}");
+        e.end("lines");
     }
-    end_entity(w, "spheres");
+
+    if !draw.com_points.is_empty() {
+        let w = e.begin("\"com\"", "spheres");
+        for (j, p) in draw.com_points.iter().enumerate() {
+            w.raw(if j == 0 {
+                "{\"pose\":{\"position\":"
+            } else {
+                ",{\"pose\":{\"position\":"
+            });
+            vec3_fields(w, p);
+            w.raw(",\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}},\"size\":{\"x\":0.035,\"y\":0.035,\"z\":0.035},");
+            w.raw(&fragments.com);
+            w.raw("}");
+        }
+        e.end("spheres");
+    }
 
     if let Some((p, q)) = &draw.body {
-        begin_entity(w, false, "\"body\"", stamp_ns);
-        open_primitives(w, "cubes");
+        let w = e.begin("\"body\"", "cubes");
         cube(w, true, p, q, &Vector3::new(0.2, 0.3, 0.4), &fragments.body);
-        end_entity(w, "cubes");
+        e.end("cubes");
     }
 
     let half_up = Vector3::new(0.0, 0.0, 0.5 * config.foot_size.z);
-    for (l, (feet_id, forces_id)) in fragments.end_ids.iter().enumerate() {
-        begin_entity(w, false, feet_id, stamp_ns);
-        open_primitives(w, "cubes");
-        let (stance, swing) = &fragments.foot_colours[l];
-        for (j, f) in draw.feet.iter().filter(|f| f.end == l).enumerate() {
-            let centre = f.position + f.orientation * half_up;
-            let colour = if f.contact.is_some() { stance } else { swing };
-            cube(
-                w,
-                j == 0,
-                &centre,
-                &f.orientation,
-                &config.foot_size,
-                colour,
-            );
-        }
-        end_entity(w, "cubes");
-
-        begin_entity(w, false, forces_id, stamp_ns);
-        open_primitives(w, "arrows");
-        let mut first = true;
-        for f in draw.forces.iter().filter(|f| f.end == l) {
-            let magnitude = f.force.norm();
-            if !(magnitude.is_finite() && magnitude > MIN_ARROW_FORCE) {
-                continue;
+    for (l, [feet_id, swings_id, forces_id]) in fragments.end_ids.iter().enumerate() {
+        let [ground, air] = &fragments.end_colours[l];
+        if draw.feet.iter().any(|f| f.end == l) {
+            let w = e.begin(feet_id, "cubes");
+            for (j, f) in draw.feet.iter().filter(|f| f.end == l).enumerate() {
+                let centre = f.position + f.orientation * half_up;
+                let colour = if f.contact.is_some() { ground } else { air };
+                cube(
+                    w,
+                    j == 0,
+                    &centre,
+                    &f.orientation,
+                    &config.foot_size,
+                    colour,
+                );
             }
-            let length = magnitude * config.force_scale;
-            let head = (0.3 * length).min(0.05);
-            let q = rotation_onto(&Vector3::x(), &f.force, &Vector3::z());
-            w.raw(if first { "{" } else { ",{" });
-            first = false;
-            pose(w, &f.origin, &q);
-            w.raw(",\"shaft_length\":");
-            w.fixed6(length - head);
-            w.raw(",\"shaft_diameter\":0.012,\"head_length\":");
-            w.fixed6(head);
-            w.raw(",\"head_diameter\":0.03,");
-            w.raw(&fragments.force);
-            w.raw("}");
+            e.end("cubes");
         }
-        end_entity(w, "arrows");
+
+        if draw.swings.iter().any(|s| s.0 == l) {
+            let w = e.begin(swings_id, "lines");
+            w.raw("{\"type\":2,"); // LINE_LIST
+            w.raw(IDENTITY_POSE);
+            w.raw(",\"thickness\":0.008,\"scale_invariant\":false,\"points\":[");
+            for (j, (_, from, to)) in draw.swings.iter().filter(|s| s.0 == l).enumerate() {
+                if j > 0 {
+                    w.raw(",");
+                }
+                vec3_fields(w, &(from + half_up));
+                w.raw(",");
+                vec3_fields(w, &(to + half_up));
+            }
+            w.raw("],");
+            w.raw(air);
+            w.raw(",\"colors\":[],\"indices\":[]}");
+            e.end("lines");
+        }
+
+        let drawn = |f: &&Force| {
+            let magnitude = f.force.norm();
+            f.end == l && magnitude.is_finite() && magnitude > MIN_ARROW_FORCE
+        };
+        if draw.forces.iter().any(|f| drawn(&f)) {
+            let w = e.begin(forces_id, "arrows");
+            for (j, f) in draw.forces.iter().filter(drawn).enumerate() {
+                let length = f.force.norm() * config.force_scale;
+                let head = (0.3 * length).min(0.05);
+                let q = rotation_onto(&Vector3::x(), &f.force, &Vector3::z());
+                w.raw(if j == 0 { "{" } else { ",{" });
+                pose(w, &f.origin, &q);
+                w.raw(",\"shaft_length\":");
+                w.fixed6(length - head);
+                w.raw(",\"shaft_diameter\":0.012,\"head_length\":");
+                w.fixed6(head);
+                w.raw(",\"head_diameter\":0.03,");
+                w.raw(&fragments.force);
+                w.raw("}");
+            }
+            e.end("arrows");
+        }
     }
 
-    begin_entity(w, false, "\"label\"", stamp_ns);
-    open_primitives(w, "texts");
-    w.raw("{");
-    pose(w, &draw.label_at, &UnitQuaternion::identity());
-    w.raw(",\"billboard\":true,\"font_size\":14,\"scale_invariant\":true,");
-    w.raw(&fragments.text);
-    w.raw(",\"text\":");
-    w.string(&draw.label);
-    w.raw("}");
-    end_entity(w, "texts");
+    if !draw.label.is_empty() {
+        let w = e.begin("\"label\"", "texts");
+        w.raw("{");
+        pose(w, &draw.label_at, &UnitQuaternion::identity());
+        w.raw(",\"billboard\":true,\"font_size\":14,\"scale_invariant\":true,");
+        w.raw(&fragments.text);
+        w.raw(",\"text\":");
+        w.string(&draw.label);
+        w.raw("}");
+        e.end("texts");
+    }
 
-    w.raw("]}");
+    e.w.raw("]}");
 }

@@ -1,7 +1,9 @@
 //! Logging an iteration allocates nothing of its own: after warm-up, the
-//! observer makes exactly the allocations of a bare `mcap::Writer` that
-//! writes the same messages as one chunk per iteration (the MCAP crate's
-//! own per-chunk bookkeeping), for every compression.
+//! observer writing inline makes exactly the allocations of a bare
+//! `mcap::Writer` that writes the same messages as one chunk per iteration
+//! (the MCAP crate's own per-chunk bookkeeping), for every compression; and
+//! handing iterations to the writer thread adds none per iteration (a whole
+//! threaded log costs the inline log's allocations plus a constant).
 //!
 //! No test harness (`harness = false`): the allocator counts are global,
 //! and the harness's own thread allocates while a test runs.
@@ -27,6 +29,8 @@ const COUNTED: usize = 50;
 fn main() {
     observer_allocates_only_what_the_mcap_writer_does();
     println!("observer_allocates_only_what_the_mcap_writer_does: ok");
+    writer_thread_adds_no_allocation_per_iteration();
+    println!("writer_thread_adds_no_allocation_per_iteration: ok");
 }
 
 /// Allocations plus reallocations made by `f`.
@@ -45,7 +49,10 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
         (LogCompression::Zstd, Some(mcap::Compression::Zstd)),
     ] {
         let path = dir.join("observer.mcap");
-        let options = LogOptions { compression };
+        let options = LogOptions {
+            compression,
+            writer_thread: false,
+        };
         let mut observer = McapObserver::create_with_options(
             &path,
             true,
@@ -88,9 +95,10 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
                 .unwrap();
             channels.insert(*topic, channel);
         }
-        let per_iteration = messages.len() / (WARM_UP + COUNTED);
+        // One chunk per iteration: the messages of one log time.
         let mut write = |i: usize| {
-            for m in &messages[i * per_iteration..(i + 1) * per_iteration] {
+            let log_time = i as u64 * sbcd_mcap::ITERATION_PERIOD_NS;
+            for m in messages.iter().filter(|m| m.log_time == log_time) {
                 let header = mcap::records::MessageHeader {
                     channel_id: channels[m.topic.as_str()],
                     sequence: m.sequence,
@@ -113,5 +121,49 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
         );
         assert_eq!(logged, bare, "{compression:?}");
     }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Allocations of a whole log (create, `iterations` observed as fast as
+/// possible, finish) with or without the writer thread.
+fn whole_log(path: &std::path::Path, iterations: usize, writer_thread: bool) -> usize {
+    let rollouts: Vec<_> = (0..iterations)
+        .map(|i| common::rollout(N, 0.5, 0.01, i as u64))
+        .collect();
+    let infos: Vec<_> = (0..iterations).map(common::iteration_info).collect();
+    let (scene, info) = (common::scene(N), common::info());
+    count(|| {
+        let options = LogOptions {
+            writer_thread,
+            ..LogOptions::default()
+        };
+        let mut observer =
+            McapObserver::create_with_options(path, true, scene, &info, options).unwrap();
+        for ((states, inputs), info) in rollouts.iter().zip(&infos) {
+            observer.observe(info, Rollout { states, inputs });
+        }
+        observer.finish().unwrap();
+    })
+}
+
+fn writer_thread_adds_no_allocation_per_iteration() {
+    let dir = common::scratch_dir("allocations-thread");
+    let path = dir.join("log.mcap");
+    // Enough iterations that the solve outpaces the writer and waits for it
+    // in both runs (the first wait allocates the channel's waiting context).
+    let (few, many) = (30, 90);
+    let inline = [few, many].map(|n| whole_log(&path, n, false));
+    let threaded = [few, many].map(|n| whole_log(&path, n, true));
+    println!(
+        "whole logs of {few} and {many} iterations: inline {inline:?}, threaded {threaded:?} allocations"
+    );
+    // The writer thread's first wait on an empty queue allocates the
+    // channel's waiting context (two allocations), and whether it ever
+    // waits depends on timing; anything per iteration would be 60 or more.
+    let extra = (threaded[1] - threaded[0]).abs_diff(inline[1] - inline[0]);
+    assert!(
+        extra <= 4,
+        "the writer thread allocates per iteration: {extra} more"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,7 +1,8 @@
 //! Guards: `sbcd solve --mcap` writes a finished log with one message per
-//! topic per iteration; Ctrl-C (SIGINT) stops the solve, still finishes the
-//! file and reports the stopped status (exit 3); bad log paths fail with
-//! exit 2 before any solving.
+//! per-iteration topic per iteration and ends `/solver/log` with the stop
+//! reason; Ctrl-C (SIGINT) stops the solve, still finishes the file and
+//! reports the stopped status (exit 3), in the log too; bad log paths fail
+//! with exit 2 before any solving.
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -31,6 +32,18 @@ fn message_counts(bytes: &[u8]) -> std::collections::BTreeMap<String, u64> {
         .collect()
 }
 
+/// The text of the last `/solver/log` message.
+fn last_note(bytes: &[u8]) -> String {
+    let note = mcap::MessageStream::new(bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == "/solver/log")
+        .last()
+        .expect("a solver log");
+    let note: serde_json::Value = serde_json::from_slice(&note.data).unwrap();
+    note["message"].as_str().unwrap().to_string()
+}
+
 #[test]
 fn solve_log_has_one_message_per_topic_per_iteration() {
     for compression in ["none", "lz4", "zstd"] {
@@ -58,7 +71,12 @@ fn solve_log_has_one_message_per_topic_per_iteration() {
         let iterations = summary["iterations"].as_u64().unwrap();
         let bytes = std::fs::read(&log).unwrap();
         let counts = message_counts(&bytes);
-        for topic in ["/rollout/scene", "/solver/iteration", "/rollout/state"] {
+        for topic in [
+            "/rollout/scene",
+            "/solver/iteration",
+            "/rollout/state",
+            "/tf",
+        ] {
             assert_eq!(
                 counts.get(topic),
                 Some(&(iterations + 1)),
@@ -68,8 +86,12 @@ fn solve_log_has_one_message_per_topic_per_iteration() {
         let messages = mcap::MessageStream::new(&bytes).unwrap().count();
         assert_eq!(
             messages as u64,
-            3 * (iterations + 1),
+            counts.values().sum::<u64>(),
             "{compression}: messages read back"
+        );
+        assert!(
+            last_note(&bytes).starts_with(&format!("converged after {iterations} iterations")),
+            "{compression}"
         );
     }
 }
@@ -110,12 +132,15 @@ fn ctrl_c_stops_the_solve_and_finishes_the_log() {
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["status"], "stopped_by_observer");
     let iterations = summary["iterations"].as_u64().unwrap();
-    let counts = message_counts(&std::fs::read(&log).unwrap());
+    let bytes = std::fs::read(&log).unwrap();
+    let counts = message_counts(&bytes);
     assert_eq!(
         counts.get("/solver/iteration"),
         Some(&(iterations + 1)),
         "{counts:?}"
     );
+    let note = last_note(&bytes);
+    assert!(note.starts_with("stopped_by_observer after"), "{note}");
 }
 
 #[test]

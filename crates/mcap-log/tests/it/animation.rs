@@ -2,6 +2,9 @@
 //! plan time (log time = t) plus one at the last knot, the CoM starts and
 //! ends at the knots' CoM, stance feet stay put while swing feet move
 //! between their knot positions on a lifted arc, and stance ends show forces.
+//! What does not move (the surfaces, the whole CoM path) is one message on
+//! `/animation/plan` at the first frame; the frames themselves never draw
+//! the ground. The file is zstd-compressed by default.
 
 use crate::common;
 use sbcd_mcap::{ANIMATION_RATE_HZ, AnimationWriter};
@@ -56,6 +59,32 @@ fn animation_plays_the_plan_in_real_time() {
         messages.iter().filter(|m| m.topic == "/tf").count() as u64,
         expected_frames
     );
+    let plan: Vec<_> = messages
+        .iter()
+        .filter(|m| m.topic == "/animation/plan")
+        .collect();
+    assert_eq!(plan.len(), 1);
+    assert_eq!(plan[0].log_time, 0);
+    let plan: Value = serde_json::from_str(&plan[0].data).unwrap();
+    let ids: Vec<&str> = plan["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["surfaces", "com_path"]);
+    assert_eq!(
+        plan["entities"][1]["lines"][0]["points"]
+            .as_array()
+            .unwrap()
+            .len() as u64,
+        expected_frames
+    );
+    for m in messages.iter().filter(|m| m.topic == "/animation/scene") {
+        assert!(!m.data.contains("\"surfaces\""), "a frame draws the ground");
+    }
+    let chunks = mcap::Summary::read(&bytes).unwrap().unwrap().chunk_indexes;
+    assert!(chunks.iter().all(|c| c.compression == "zstd"));
     for (j, (t, f)) in times.iter().zip(&frames).enumerate() {
         let plan_t = f["time"].as_f64().unwrap();
         assert_eq!(*t, (plan_t * 1e9).round() as u64, "log time is plan time");

@@ -1,7 +1,8 @@
 //! A solve killed mid-way leaves a file whose complete iterations a reader
-//! recovers without the summary: each iteration is its own flushed chunk.
-//! The test re-runs its own binary as a child that logs forever, kills it
-//! with SIGKILL, and reads the truncated file.
+//! recovers without the summary: each iteration is its own chunk, flushed
+//! by the writer thread as soon as it is written. The test re-runs its own
+//! binary as a child that logs forever, kills it with SIGKILL, and reads
+//! the truncated file.
 
 use crate::common;
 use std::process::{Command, Stdio};
@@ -55,7 +56,7 @@ fn killed_writer_leaves_complete_iterations_readable() {
     loop {
         let bytes = std::fs::read(&path).unwrap_or_default();
         let (messages, _) = common::read_messages(&bytes);
-        if messages.len() >= 3 * 10 {
+        if messages.iter().filter(|m| m.topic == "/tf").count() >= 10 {
             break;
         }
         assert!(
@@ -71,22 +72,33 @@ fn killed_writer_leaves_complete_iterations_readable() {
     let bytes = common::read_file(&path);
     assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
     let (messages, _) = common::read_messages(&bytes);
-    // Whole iterations: three topics per log time 0, 100 ms, …; only the
-    // last iteration may be partial (a kill inside its chunk's write).
-    let complete = messages.len() / 3;
-    assert!(complete >= 10);
-    for (i, triple) in messages.chunks(3).enumerate() {
-        let mut topics: Vec<&str> = triple.iter().map(|m| m.topic.as_str()).collect();
+    // Whole iterations: four per-iteration topics (and notes) per log time
+    // 0, 100 ms, …, in order; only the last iteration may be partial (a kill
+    // inside its chunk's write).
+    let mut iterations: Vec<(u64, Vec<&str>)> = Vec::new();
+    for m in &messages {
+        serde_json::from_str::<serde_json::Value>(&m.data).unwrap();
+        match iterations.last_mut() {
+            Some((t, topics)) if *t == m.log_time => topics.push(&m.topic),
+            _ => iterations.push((m.log_time, vec![&m.topic])),
+        }
+    }
+    assert!(iterations.len() >= 10);
+    let complete = iterations.len() - 1;
+    for (i, (t, topics)) in iterations.iter_mut().enumerate() {
+        assert_eq!(*t, i as u64 * ITERATION_PERIOD_NS);
         topics.sort();
+        topics.retain(|t| *t != "/solver/log");
         if i < complete {
             assert_eq!(
-                topics,
-                ["/rollout/scene", "/rollout/state", "/solver/iteration"]
+                *topics,
+                [
+                    "/rollout/scene",
+                    "/rollout/state",
+                    "/solver/iteration",
+                    "/tf"
+                ]
             );
-        }
-        for m in triple {
-            assert_eq!(m.log_time, i as u64 * ITERATION_PERIOD_NS);
-            serde_json::from_str::<serde_json::Value>(&m.data).unwrap();
         }
     }
 
@@ -109,6 +121,6 @@ fn killed_writer_leaves_complete_iterations_readable() {
         }
         last = recovered.len();
     }
-    assert!(last + 3 >= messages.len());
+    assert!(last + 5 >= messages.len());
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,16 +1,18 @@
 //! A finished iteration log has a summary (statistics, chunk indexes), one
-//! message per topic per iteration (iterations + 1 with the initial guess),
-//! shared and strictly increasing log times at 100 ms steps, the metadata
-//! records and the problem attachment.
+//! message per iteration on each per-iteration topic (iterations + 1 with
+//! the initial guess) at shared, strictly increasing log times 100 ms apart,
+//! notes on `/solver/log` at iteration times, the knot frames on `/tf`, the
+//! metadata records and the problem attachment.
 
 use crate::common;
 use std::collections::BTreeMap;
 
 use sbcd_mcap::{
-    ITERATION_PERIOD_NS, McapObserver, ROLLOUT_SCENE_TOPIC, ROLLOUT_STATE_TOPIC,
-    SOLVER_ITERATION_TOPIC,
+    ITERATION_PERIOD_NS, McapObserver, ROLLOUT_SCENE_TOPIC, ROLLOUT_STATE_TOPIC, ROLLOUT_TF_TOPIC,
+    SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, knot_frame,
 };
 use sbcd_solver::{Observer, ObserverAction, Rollout};
+use serde_json::Value;
 
 #[test]
 fn finished_log_has_summary_counts_and_increasing_times() {
@@ -22,8 +24,11 @@ fn finished_log_has_summary_counts_and_increasing_times() {
         McapObserver::create(&path, false, common::scene(n), &common::info()).unwrap();
     for i in 0..=iterations {
         let (states, inputs) = common::rollout(n, 0.5, 0.01, i as u64);
+        let mut info = common::iteration_info(i);
+        // A barrier stage at iteration 3: the log notes it.
+        info.barrier_weight = if i < 3 { 1.0 } else { 0.1 };
         let action = observer.observe(
-            &common::iteration_info(i),
+            &info,
             Rollout {
                 states: &states,
                 inputs: &inputs,
@@ -33,15 +38,14 @@ fn finished_log_has_summary_counts_and_increasing_times() {
     }
     let summary = observer.finish().unwrap();
     assert_eq!(summary.iterations, iterations as u64 + 1);
-    assert_eq!(summary.messages, 3 * (iterations as u64 + 1));
 
     let bytes = common::read_file(&path);
     let file_summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("summary section present");
     let stats = file_summary.stats.as_ref().expect("statistics present");
-    assert_eq!(stats.message_count, 3 * (iterations as u64 + 1));
-    assert_eq!(stats.channel_count, 3);
+    assert_eq!(stats.message_count, summary.messages);
+    assert_eq!(stats.channel_count, 5);
     assert_eq!(stats.attachment_count, 1);
     assert_eq!(stats.metadata_count, 3);
     // One chunk per iteration, each indexed.
@@ -67,17 +71,44 @@ fn finished_log_has_summary_counts_and_increasing_times() {
         ROLLOUT_SCENE_TOPIC,
         SOLVER_ITERATION_TOPIC,
         ROLLOUT_STATE_TOPIC,
+        ROLLOUT_TF_TOPIC,
     ] {
         assert_eq!(by_topic[topic], expected, "log times of {topic}");
     }
-    assert_eq!(by_topic.len(), 3);
+    // The start note at iteration 0 and the barrier stage at iteration 3.
+    assert_eq!(
+        by_topic[SOLVER_LOG_TOPIC],
+        [0, 3 * ITERATION_PERIOD_NS],
+        "log times of {SOLVER_LOG_TOPIC}"
+    );
+    assert_eq!(by_topic.len(), 5);
+    assert_eq!(messages.len() as u64, summary.messages);
+    let notes: Vec<Value> = messages
+        .iter()
+        .filter(|m| m.topic == SOLVER_LOG_TOPIC)
+        .map(|m| serde_json::from_str(&m.data).unwrap())
+        .collect();
+    assert!(
+        notes[0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("initial guess")
+    );
+    assert!(
+        notes[1]["message"]
+            .as_str()
+            .unwrap()
+            .contains("barrier weight 1.000e0 -> 1.000e-1"),
+        "{}",
+        notes[1]
+    );
 
     // The solver's iteration number travels in the messages.
     let iteration_numbers: Vec<u64> = messages
         .iter()
         .filter(|m| m.topic == SOLVER_ITERATION_TOPIC)
         .map(|m| {
-            serde_json::from_str::<serde_json::Value>(&m.data).unwrap()["iteration"]
+            serde_json::from_str::<Value>(&m.data).unwrap()["iteration"]
                 .as_u64()
                 .unwrap()
         })
@@ -86,6 +117,44 @@ fn finished_log_has_summary_counts_and_increasing_times() {
         iteration_numbers,
         (0..=iterations as u64).collect::<Vec<_>>()
     );
+
+    // Every knot has its frame, chained from the world, at the knot's CoM
+    // (the base orientations are identity up to 0.05 × noise about z).
+    let (states, _) = common::rollout(n, 0.5, 0.01, iterations as u64);
+    let last_tf: Value = serde_json::from_str(
+        &messages
+            .iter()
+            .rfind(|m| m.topic == ROLLOUT_TF_TOPIC)
+            .unwrap()
+            .data,
+    )
+    .unwrap();
+    let transforms = last_tf["transforms"].as_array().unwrap();
+    assert_eq!(transforms.len(), n + 1);
+    let mut pose = nalgebra::Isometry3::identity();
+    for (k, t) in transforms.iter().enumerate() {
+        let parent = if k == 0 {
+            "world".into()
+        } else {
+            knot_frame(k - 1)
+        };
+        assert_eq!(t["parent_frame_id"], parent.as_str());
+        assert_eq!(t["child_frame_id"], knot_frame(k).as_str());
+        let v = |o: &Value, key: &str| o[key].as_f64().unwrap();
+        let (tr, r) = (&t["translation"], &t["rotation"]);
+        pose *= nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(v(tr, "x"), v(tr, "y"), v(tr, "z")),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                v(r, "w"),
+                v(r, "x"),
+                v(r, "y"),
+                v(r, "z"),
+            )),
+        );
+        let com = nalgebra::Vector3::new(states[k][0], states[k][1], states[k][2]);
+        let error = (pose.translation.vector - com).amax();
+        assert!(error < 1e-5, "knot {k}: {error}");
+    }
 
     let names: Vec<&str> = file_summary
         .metadata_indexes

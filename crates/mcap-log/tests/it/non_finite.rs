@@ -1,6 +1,8 @@
 //! Non-finite numbers never reach the JSON: a non-finite iteration figure
 //! is left out and named in `non_finite`, a non-finite rollout value is
-//! written as 0 and counted in `non_finite_values`.
+//! written as 0 and counted in `non_finite_values`; the log's and the
+//! scene's text say `non-finite` (and `none` for a problem without
+//! constraints) instead of printing NaN or infinity, and the log warns.
 
 use crate::common;
 use sbcd_mcap::McapObserver;
@@ -32,7 +34,8 @@ fn non_finite_values_are_never_written() {
     let bytes = common::read_file(&path);
     let (messages, complete) = common::read_messages(&bytes);
     assert!(complete);
-    assert_eq!(messages.len(), 3);
+    // Scene, figures, arrays, frames; the start note and the warning.
+    assert_eq!(messages.len(), 6);
     for m in &messages {
         for word in ["NaN", "nan", "inf", "Infinity", "null"] {
             assert!(!m.data.contains(word), "{} contains {word}", m.topic);
@@ -54,6 +57,25 @@ fn non_finite_values_are_never_written() {
         serde_json::json!(["merit", "min_constraint"])
     );
     assert_eq!(iteration["cost"], 1000.0);
+
+    let notes: Vec<Value> = messages
+        .iter()
+        .filter(|m| m.topic == "/solver/log")
+        .map(|m| serde_json::from_str(&m.data).unwrap())
+        .collect();
+    assert!(
+        notes[0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("smallest constraint value none"),
+        "{}",
+        notes[0]
+    );
+    assert_eq!(notes[1]["level"], 3);
+    assert_eq!(
+        notes[1]["message"],
+        "iteration 0: non-finite figures: merit"
+    );
 
     let state: Value = serde_json::from_str(
         &messages

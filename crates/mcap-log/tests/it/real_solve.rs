@@ -1,10 +1,13 @@
 //! Driven by the real solver on the seed's still task (N = 4), the log holds
-//! exactly one message per topic for the initial guess and for each
-//! iteration the solver reports, and its last `/solver/iteration` matches
-//! the report's final cost.
+//! exactly one message per per-iteration topic for the initial guess and for
+//! each iteration the solver reports, its last `/solver/iteration` matches
+//! the report's final cost, and `finish_with_report` ends `/solver/log` with
+//! the stop reason at the last iteration's time.
 
 use sbcd_io::task::{RobotFile, Task};
-use sbcd_mcap::{McapObserver, SOLVER_ITERATION_TOPIC, SceneConfig};
+use sbcd_mcap::{
+    ITERATION_PERIOD_NS, McapObserver, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, SceneConfig,
+};
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::{Settings, Solver};
 
@@ -28,18 +31,31 @@ fn real_solve_logs_every_iteration() {
     let report = solver
         .solve(&problem, &states, &inputs, &mut observer)
         .unwrap();
-    let summary = observer.finish().unwrap();
+    let summary = observer.finish_with_report(&report).unwrap();
     assert!(report.iterations >= 1);
     assert_eq!(summary.iterations, report.iterations as u64 + 1);
 
     let bytes = std::fs::read(&path).unwrap();
-    let stats = mcap::Summary::read(&bytes).unwrap().unwrap().stats.unwrap();
-    assert_eq!(stats.message_count, 3 * (report.iterations as u64 + 1));
-    let last = mcap::MessageStream::new(&bytes)
+    let file_summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let stats = file_summary.stats.unwrap();
+    assert_eq!(stats.message_count, summary.messages);
+    for channel in file_summary.channels.values() {
+        if channel.topic != SOLVER_LOG_TOPIC {
+            assert_eq!(
+                stats.channel_message_counts[&channel.id],
+                report.iterations as u64 + 1,
+                "{}",
+                channel.topic
+            );
+        }
+    }
+    let messages: Vec<_> = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(Result::unwrap)
-        .filter(|m| m.channel.topic == SOLVER_ITERATION_TOPIC)
-        .last()
+        .collect();
+    let last = messages
+        .iter()
+        .rfind(|m| m.channel.topic == SOLVER_ITERATION_TOPIC)
         .unwrap();
     let figures: serde_json::Value = serde_json::from_slice(&last.data).unwrap();
     assert_eq!(figures["iteration"], report.iterations);
@@ -49,5 +65,26 @@ fn real_solve_logs_every_iteration() {
         "{cost} vs {}",
         report.cost
     );
+
+    let outcome = messages
+        .iter()
+        .rfind(|m| m.channel.topic == SOLVER_LOG_TOPIC)
+        .unwrap();
+    assert_eq!(outcome.log_time, last.log_time);
+    assert_eq!(
+        outcome.log_time,
+        report.iterations as u64 * ITERATION_PERIOD_NS
+    );
+    let note: serde_json::Value = serde_json::from_slice(&outcome.data).unwrap();
+    let text = note["message"].as_str().unwrap();
+    assert!(
+        text.starts_with(&format!(
+            "{} after {} iterations",
+            report.status, report.iterations
+        )),
+        "{text}"
+    );
+    let level = if report.status.is_converged() { 2 } else { 3 };
+    assert!(note["level"].as_u64().unwrap() >= level, "{note}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -100,9 +100,12 @@ fn iteration_log_messages_validate_against_their_schemas() {
             ("/rollout/scene", "foxglove.SceneUpdate"),
             ("/solver/iteration", "sbcd.SolverIteration"),
             ("/rollout/state", "sbcd.RolloutState"),
+            ("/tf", "foxglove.FrameTransforms"),
+            ("/solver/log", "foxglove.Log"),
         ],
     );
-    assert_eq!(count, 9);
+    // Four per-iteration topics and the start note.
+    assert_eq!(count, 3 * 4 + 1);
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -122,6 +125,7 @@ fn animation_messages_validate_against_their_schemas() {
     check_file(
         &common::read_file(&path),
         &[
+            ("/animation/plan", "foxglove.SceneUpdate"),
             ("/animation/scene", "foxglove.SceneUpdate"),
             ("/tf", "foxglove.FrameTransform"),
             ("/animation/state", "sbcd.AnimationState"),
@@ -135,8 +139,10 @@ fn scene_update_draws_every_part_of_the_rollout() {
     let n = 8;
     let dir = common::scratch_dir("schema-scene");
     let path = dir.join("solve.mcap");
-    let mut observer =
-        McapObserver::create(&path, false, common::scene(n), &common::info()).unwrap();
+    let mut scene = common::scene(n);
+    // The left foot swings over intervals 1 and 2: in the air at knot 2.
+    scene.contacts.rows[2][1] = None;
+    let mut observer = McapObserver::create(&path, false, scene, &common::info()).unwrap();
     let (states, inputs) = common::rollout(n, 0.5, 0.0, 3);
     observer.observe(
         &common::iteration_info(0),
@@ -155,6 +161,8 @@ fn scene_update_draws_every_part_of_the_rollout() {
             .data,
     )
     .unwrap();
+    // Each message replaces the whole scene.
+    assert_eq!(scene["deletions"][0]["type"], 1);
     let entity = |id: &str| -> Value {
         scene["entities"]
             .as_array()
@@ -170,9 +178,38 @@ fn scene_update_draws_every_part_of_the_rollout() {
         .unwrap()
         .len();
     assert_eq!(path_points, n * sbcd_mcap::PATH_SAMPLES_PER_INTERVAL + 1);
+    // A foot standing still is one box: the right foot stands at x = 0,
+    // 0.4 and 0.8 (it swings in intervals 3 and 7).
+    let right = entity("feet/right_foot")["cubes"]
+        .as_array()
+        .unwrap()
+        .clone();
+    let xs: Vec<f64> = right
+        .iter()
+        .map(|c| c["pose"]["position"]["x"].as_f64().unwrap())
+        .collect();
+    assert_eq!(xs, [0.0, 0.4, 0.8]);
+    assert!(right.iter().all(|c| c["color"]["a"] == 1.0), "opaque boxes");
+    // The left foot: on the ground at x = 0, in the air at knot 2 (pale),
+    // landed at knot 3, and on to 0.8.
+    let left = entity("feet/left_foot")["cubes"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(left.len(), 4);
+    assert_ne!(
+        left[0]["color"], right[0]["color"],
+        "each end has its colour"
+    );
+    assert_ne!(left[1]["color"], left[0]["color"], "in the air: pale");
+    assert_eq!(left[2]["color"], left[0]["color"]);
+    // Swing paths: the right foot's two swings as a line list.
     assert_eq!(
-        entity("feet/right_foot")["cubes"].as_array().unwrap().len(),
-        n + 1
+        entity("swings/right_foot")["lines"][0]["points"]
+            .as_array()
+            .unwrap()
+            .len(),
+        4
     );
     // The right foot is in stance in 3 of every 4 intervals, so 6 arrows over 8.
     let arrows = entity("forces/right_foot")["arrows"]
@@ -184,13 +221,16 @@ fn scene_update_draws_every_part_of_the_rollout() {
         // Forces push up through the CoM: the arrow's length is force × scale.
         let len = a["shaft_length"].as_f64().unwrap() + a["head_length"].as_f64().unwrap();
         assert!(len > 0.1 && len < 1.0, "arrow length {len}");
+        assert_ne!(a["color"], right[0]["color"], "arrows are not feet");
     }
     assert_eq!(entity("surfaces")["cubes"].as_array().unwrap().len(), 1);
-    // In contact and in swing, the same foot has different colours.
-    let cubes = entity("feet/left_foot")["cubes"]
-        .as_array()
+    let status = entity("label")["texts"][0]["text"]
+        .as_str()
         .unwrap()
-        .clone();
-    assert_ne!(cubes[0]["color"], cubes[1]["color"]);
+        .to_string();
+    assert!(
+        status.starts_with("iteration 0: initial guess\ncost 1.000000e3"),
+        "{status}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -41,7 +41,8 @@ fn stop_flag_stops_and_drop_finishes_the_file() {
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("drop wrote the summary");
-    assert_eq!(summary.stats.unwrap().message_count, 9);
+    // Four per-iteration topics and the start note.
+    assert_eq!(summary.stats.unwrap().message_count, 3 * 4 + 1);
 
     // Without a log the flag alone is the observer.
     let stop = StopFlag::new();

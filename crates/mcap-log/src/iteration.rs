@@ -1,0 +1,712 @@
+//! The messages of one logged iteration, and of the solve's outcome.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{DVector, UnitQuaternion, Vector3};
+use sbcd_model::layout::{Layout, StateView, input, point};
+use sbcd_model::wrench::{Wrench, end_wrenches};
+use sbcd_solver::{IterationInfo, Rollout, SolveReport, Status};
+
+use crate::McapLogError;
+use crate::file::{
+    FRAME_TRANSFORMS_SCHEMA, LOG_SCHEMA, McapWriter, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
+    SOLVER_ITERATION_SCHEMA, add_json_channel, finish_writer, mcap_error, write_message,
+};
+use crate::json::JsonWriter;
+use crate::observer::{
+    ITERATION_PERIOD_NS, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC, ROLLOUT_STATE_TOPIC,
+    ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, knot_frame,
+};
+use crate::scene::{
+    Foot, Force, SceneConfig, SceneDraw, SceneFragments, SurfacePatch, surface_patches,
+    write_scene_update,
+};
+
+/// `foxglove.Log` levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Level {
+    Info = 2,
+    Warning = 3,
+    Error = 4,
+}
+
+/// Writes the iterations of one solve to an open MCAP file, one chunk per
+/// iteration; owns every buffer, so an iteration allocates nothing of its own.
+pub(crate) struct IterationWriter {
+    writer: Option<McapWriter>,
+    path: PathBuf,
+    scene: SceneConfig,
+    layout: Layout,
+    channels: Channels,
+    json: JsonWriter,
+    fragments: SceneFragments,
+    /// Quoted `knot_<k>` frame ids.
+    frames: Vec<String>,
+    /// Drawn surfaces, fixed by the first iteration.
+    patches: Vec<SurfacePatch>,
+    draw: SceneDraw,
+    /// Per interval and end, the world-frame wrench at the interval's start.
+    forces: Vec<Wrench>,
+    /// The text of the log message being written.
+    note: String,
+    /// The previous iteration's figures (for the log's notes).
+    previous: Option<IterationInfo>,
+    /// Log messages written (their sequence numbers).
+    notes: u32,
+    written: u64,
+    messages: u64,
+}
+
+struct Channels {
+    scene: u16,
+    iteration: u16,
+    state: u16,
+    tf: u16,
+    log: u16,
+}
+
+impl IterationWriter {
+    /// Registers the iteration log's channels on `writer`.
+    pub fn new(
+        mut writer: McapWriter,
+        path: &Path,
+        scene: SceneConfig,
+    ) -> Result<Self, McapLogError> {
+        let mut channel = |topic, schema_name, schema| {
+            add_json_channel(&mut writer, path, topic, schema_name, schema)
+        };
+        let channels = Channels {
+            scene: channel(
+                ROLLOUT_SCENE_TOPIC,
+                "foxglove.SceneUpdate",
+                SCENE_UPDATE_SCHEMA,
+            )?,
+            iteration: channel(
+                SOLVER_ITERATION_TOPIC,
+                "sbcd.SolverIteration",
+                SOLVER_ITERATION_SCHEMA,
+            )?,
+            state: channel(
+                ROLLOUT_STATE_TOPIC,
+                "sbcd.RolloutState",
+                ROLLOUT_STATE_SCHEMA,
+            )?,
+            tf: channel(
+                ROLLOUT_TF_TOPIC,
+                "foxglove.FrameTransforms",
+                FRAME_TRANSFORMS_SCHEMA,
+            )?,
+            log: channel(SOLVER_LOG_TOPIC, "foxglove.Log", LOG_SCHEMA)?,
+        };
+        let layout = Layout::new(scene.n_ends());
+        let fragments = SceneFragments::new(&scene);
+        let frames = (0..=scene.contacts.len())
+            .map(|k| format!("\"{}\"", knot_frame(k)))
+            .collect();
+        Ok(Self {
+            writer: Some(writer),
+            path: path.to_path_buf(),
+            scene,
+            layout,
+            channels,
+            json: JsonWriter::default(),
+            fragments,
+            frames,
+            patches: Vec::new(),
+            draw: SceneDraw::default(),
+            forces: Vec::new(),
+            note: String::new(),
+            previous: None,
+            notes: 0,
+            written: 0,
+            messages: 0,
+        })
+    }
+
+    /// Iterations written.
+    pub fn written(&self) -> u64 {
+        self.written
+    }
+
+    /// Messages written.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    fn message(&mut self, channel: u16, sequence: u32, log_time: u64) -> Result<(), McapLogError> {
+        let writer = self.writer.as_mut().expect("open until finished");
+        write_message(
+            writer,
+            &self.path,
+            channel,
+            sequence,
+            log_time,
+            &self.json.buf,
+        )?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// Writes `self.note` as a `/solver/log` message.
+    fn write_log(&mut self, log_time: u64, level: Level) -> Result<(), McapLogError> {
+        self.json.clear();
+        write_log_json(&mut self.json, log_time, level, &self.note);
+        self.message(self.channels.log, self.notes, log_time)?;
+        self.notes += 1;
+        Ok(())
+    }
+
+    /// Writes one iteration (its rollout's sizes already checked) at log
+    /// time `written × 100 ms` and flushes it as one chunk.
+    pub fn write(
+        &mut self,
+        info: &IterationInfo,
+        rollout: Rollout<'_>,
+    ) -> Result<(), McapLogError> {
+        let log_time = self.written * ITERATION_PERIOD_NS;
+        let sequence = self.written as u32;
+        if self.patches.is_empty() {
+            self.patches = surface_patches(&self.scene, rollout.states);
+        }
+        let scene = &self.scene;
+
+        fill_forces(&mut self.forces, scene, &rollout);
+        fill_iteration_draw(&mut self.draw, scene, &rollout, &self.forces, info);
+        self.json.clear();
+        write_scene_update(
+            &mut self.json,
+            scene,
+            &self.fragments,
+            Some(&self.patches),
+            &self.draw,
+            log_time,
+        );
+        self.message(self.channels.scene, sequence, log_time)?;
+
+        self.json.clear();
+        write_iteration_json(&mut self.json, info);
+        self.message(self.channels.iteration, sequence, log_time)?;
+
+        self.json.clear();
+        write_state_json(
+            &mut self.json,
+            &self.scene,
+            &self.layout,
+            &rollout,
+            &self.forces,
+            info.iteration,
+        );
+        self.message(self.channels.state, sequence, log_time)?;
+
+        self.json.clear();
+        write_knot_frames(&mut self.json, &self.frames, &rollout, log_time);
+        self.message(self.channels.tf, sequence, log_time)?;
+
+        let previous = self.previous.replace(*info);
+        for note in Note::ALL {
+            self.note.clear();
+            if let Some(level) = note.describe(previous.as_ref(), info, &mut self.note) {
+                self.write_log(log_time, level)?;
+            }
+        }
+
+        // Ends the chunk and hands it to the OS: this iteration survives a kill.
+        let writer = self.writer.as_mut().expect("open until finished");
+        writer.flush().map_err(|e| mcap_error(&self.path, e))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Logs why the solve stopped, at the last iteration's log time.
+    pub fn write_outcome(&mut self, report: &SolveReport) -> Result<(), McapLogError> {
+        let log_time = self.written.saturating_sub(1) * ITERATION_PERIOD_NS;
+        self.note.clear();
+        let level = describe_outcome(report, &mut self.note);
+        self.write_log(log_time, level)?;
+        let writer = self.writer.as_mut().expect("open until finished");
+        writer.flush().map_err(|e| mcap_error(&self.path, e))
+    }
+
+    /// Writes the summary section and closes the file.
+    pub fn finish(mut self) -> Result<(), McapLogError> {
+        match self.writer.take() {
+            Some(writer) => finish_writer(writer, &self.path).map(drop),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for IterationWriter {
+    fn drop(&mut self) {
+        if let Some(writer) = self.writer.take() {
+            // Errors were already recorded or cannot be reported from drop.
+            let _ = finish_writer(writer, &self.path);
+        }
+    }
+}
+
+/// What an iteration's figures can tell a reader of the log, beyond the plots.
+#[derive(Debug, Clone, Copy)]
+enum Note {
+    Start,
+    Barrier,
+    Regularisation,
+    Violation,
+    NonFinite,
+}
+
+impl Note {
+    const ALL: [Note; 5] = [
+        Note::Start,
+        Note::Barrier,
+        Note::Regularisation,
+        Note::Violation,
+        Note::NonFinite,
+    ];
+
+    /// Writes the note into `text` and returns its level, if `info` (after
+    /// `previous`) has something to say.
+    fn describe(
+        self,
+        previous: Option<&IterationInfo>,
+        info: &IterationInfo,
+        text: &mut String,
+    ) -> Option<Level> {
+        let i = info.iteration;
+        // Writing into a String cannot fail.
+        match self {
+            Note::Start if previous.is_none() => {
+                let _ = write!(
+                    text,
+                    "iteration {i} (initial guess): cost {:.6e}, largest gap {:.3e}, smallest constraint value {:.3e}, barrier weight {:.3e}",
+                    Sci(info.cost),
+                    Sci(info.max_gap),
+                    Sci(info.min_constraint),
+                    Sci(info.barrier_weight)
+                );
+                Some(Level::Info)
+            }
+            Note::Barrier => {
+                let before = previous?.barrier_weight;
+                let changed = before.to_bits() != info.barrier_weight.to_bits();
+                (changed && before.is_finite()).then(|| {
+                    let _ = write!(
+                        text,
+                        "iteration {i}: barrier weight {:.3e} -> {:.3e} (the previous stage is solved)",
+                        Sci(before),
+                        Sci(info.barrier_weight)
+                    );
+                    Level::Info
+                })
+            }
+            Note::Regularisation => (info.backward_passes > 1).then(|| {
+                let _ = write!(
+                    text,
+                    "iteration {i}: Q_uu was not positive definite, {} backward passes; regularisation raised to {:.3e}",
+                    info.backward_passes,
+                    Sci(info.regularization)
+                );
+                Level::Warning
+            }),
+            Note::Violation => {
+                let violated = |x: &IterationInfo| x.min_constraint < 0.0;
+                let was = previous.is_some_and(violated);
+                if violated(info) && !was {
+                    let _ = write!(
+                        text,
+                        "iteration {i}: a limit is violated (smallest constraint value {:.3e})",
+                        Sci(info.min_constraint)
+                    );
+                    Some(Level::Warning)
+                } else if was && !violated(info) {
+                    let _ = write!(
+                        text,
+                        "iteration {i}: every limit holds again (smallest constraint value {:.3e})",
+                        Sci(info.min_constraint)
+                    );
+                    Some(Level::Info)
+                } else {
+                    None
+                }
+            }
+            Note::NonFinite => {
+                let figures = iteration_figures(info);
+                // A problem without constraints reports +∞ as its smallest value.
+                let bad = |(name, x): &(&str, f64)| {
+                    let unconstrained = *name == "min_constraint" && *x > f64::MAX;
+                    !x.is_finite() && !unconstrained
+                };
+                if !figures.iter().any(bad) {
+                    return None;
+                }
+                let _ = write!(text, "iteration {i}: non-finite figures:");
+                for (name, _) in figures.iter().filter(|f| bad(f)) {
+                    let _ = write!(text, " {name}");
+                }
+                Some(Level::Warning)
+            }
+            Note::Start => None,
+        }
+    }
+}
+
+/// A figure in the log's and the scene's text: scientific notation with the
+/// precision asked for, `none` for `+∞` (a problem without constraints has
+/// no smallest constraint value), `non-finite` otherwise.
+struct Sci(f64);
+
+impl std::fmt::LowerExp for Sci {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            x if x.is_finite() => std::fmt::LowerExp::fmt(&x, f),
+            x if x > 0.0 => f.write_str("none"),
+            _ => f.write_str("non-finite"),
+        }
+    }
+}
+
+/// Why the solve stopped, with its final figures; the level says how
+/// much it matters (a converged solve is information).
+fn describe_outcome(report: &SolveReport, text: &mut String) -> Level {
+    let (level, why) = match report.status {
+        Status::Converged => (Level::Info, "the stopping test passed"),
+        Status::IterationLimit => (Level::Warning, "the iteration limit was reached"),
+        Status::Deadline => (Level::Warning, "the deadline passed"),
+        Status::StoppedByObserver => (Level::Warning, "the solve was stopped (Ctrl-C or observer)"),
+        Status::LineSearchFailed => (
+            Level::Error,
+            "no step length decreased the merit, even at the largest regularisation",
+        ),
+        Status::RegularizationLimit => (
+            Level::Error,
+            "Q_uu could not be factorised below the regularisation limit",
+        ),
+        Status::NonFinite { .. } => (Level::Error, "a value became non-finite"),
+        Status::ConstraintsViolated => (
+            Level::Error,
+            "stationary at the final barrier weight, but a limit is violated",
+        ),
+        _ => (Level::Warning, "see the status"),
+    };
+    // Writing into a String cannot fail.
+    let _ = write!(
+        text,
+        "{} after {} iterations: {why}. Cost {:.6e}, largest gap {:.3e}, smallest constraint value {:.3e}, barrier weight {:.3e}; {} backward passes, {} trial points, {:.1} ms",
+        report.status,
+        report.iterations,
+        Sci(report.cost),
+        Sci(report.max_gap),
+        Sci(report.min_constraint),
+        Sci(report.barrier_weight),
+        report.backward_passes,
+        report.trials,
+        report.solve_time_s * 1e3
+    );
+    level
+}
+
+/// Wrenches `f_l = m λ_l² (p_k − p_{l,k} − r_l)`, `η_l = m λ_l² η̂_l` of every
+/// interval and end at the interval's start, row-major (the model's
+/// [`end_wrenches`]).
+fn fill_forces(forces: &mut Vec<Wrench>, scene: &SceneConfig, rollout: &Rollout<'_>) {
+    let n_ends = scene.n_ends();
+    let zero = Wrench {
+        force: Vector3::zeros(),
+        moment: Vector3::zeros(),
+    };
+    forces.clear();
+    forces.resize(rollout.inputs.len() * n_ends, zero);
+    let mass = scene.model.robot().mass;
+    for ((x, u), row) in rollout
+        .states
+        .iter()
+        .zip(rollout.inputs)
+        .zip(forces.chunks_mut(n_ends.max(1)))
+    {
+        end_wrenches(mass, x.as_slice(), u.as_slice(), row);
+    }
+}
+
+/// The scene of one iterate: the CoM path by the model's closed form from
+/// each knot, the CoM at the knots, every end's box where it changes (on
+/// the ground at a knot that starts or ends one of its stance intervals),
+/// the swing paths, the stance forces and the solver's status.
+fn fill_iteration_draw(
+    draw: &mut SceneDraw,
+    scene: &SceneConfig,
+    rollout: &Rollout<'_>,
+    forces: &[Wrench],
+    info: &IterationInfo,
+) {
+    draw.clear();
+    let n_ends = scene.n_ends();
+    for (k, (x, u)) in rollout.states.iter().zip(rollout.inputs).enumerate() {
+        let tau = u[input::DURATION];
+        for s in 0..PATH_SAMPLES_PER_INTERVAL {
+            let delta = tau * s as f64 / PATH_SAMPLES_PER_INTERVAL as f64;
+            let at = scene.model.centroidal_at(x.as_slice(), u.as_slice(), delta);
+            draw.com_path.push(at.com);
+        }
+        let here = StateView::new(x.as_slice());
+        let next = StateView::new(rollout.states[k + 1].as_slice());
+        for l in 0..n_ends {
+            if scene.contact(k, l).is_some() {
+                draw.forces.push(Force {
+                    end: l,
+                    origin: here.end_position(l),
+                    force: forces[k * n_ends + l].force,
+                });
+            } else {
+                draw.swings
+                    .push((l, here.end_position(l), next.end_position(l)));
+            }
+        }
+    }
+    for (k, x) in rollout.states.iter().enumerate() {
+        let x = StateView::new(x.as_slice());
+        draw.com_points.push(x.com());
+        for l in 0..n_ends {
+            draw.push_foot(Foot {
+                end: l,
+                position: x.end_position(l),
+                orientation: x.end_orientation(l),
+                contact: scene.touching(k, l),
+            });
+        }
+    }
+    if let Some(last) = draw.com_points.last().copied() {
+        draw.com_path.push(last);
+    }
+    draw.label_at =
+        draw.com_points.first().copied().unwrap_or_default() + Vector3::new(0.0, 0.0, 0.55);
+    write_status(&mut draw.label, info);
+}
+
+/// The solver's status at an iteration, as the scene's text.
+fn write_status(text: &mut String, info: &IterationInfo) {
+    let i = info.iteration;
+    // Writing into a String cannot fail.
+    let _ = if i == 0 {
+        write!(text, "iteration 0: initial guess")
+    } else if info.step > 0.0 {
+        write!(text, "iteration {i}: step {:.3}", info.step)
+    } else {
+        write!(
+            text,
+            "iteration {i}: no step (barrier stage or stopping test)"
+        )
+    };
+    let _ = write!(
+        text,
+        "\ncost {:.6e} (barrier {:.2e})\nlargest gap {:.2e}\nsmallest constraint {:.2e}\nregularisation {:.1e}, barrier weight {:.1e}",
+        Sci(info.cost),
+        Sci(info.barrier_cost),
+        Sci(info.max_gap),
+        Sci(info.min_constraint),
+        Sci(info.regularization),
+        Sci(info.barrier_weight)
+    );
+}
+
+/// The figures of an iteration that are numbers, by their message names.
+fn iteration_figures(info: &IterationInfo) -> [(&'static str, f64); 15] {
+    [
+        ("cost", info.cost),
+        ("problem_cost", info.problem_cost),
+        ("barrier_cost", info.barrier_cost),
+        ("merit", info.merit),
+        ("expected_decrease", info.expected_decrease),
+        ("actual_decrease", info.actual_decrease),
+        ("step", info.step),
+        ("regularization", info.regularization),
+        ("max_gap", info.max_gap),
+        ("min_constraint", info.min_constraint),
+        ("barrier_weight", info.barrier_weight),
+        ("feedforward_norm", info.feedforward_norm),
+        ("linearize_s", info.times.linearize_s),
+        ("backward_s", info.times.backward_s),
+        ("forward_s", info.times.forward_s),
+    ]
+}
+
+fn write_iteration_json(w: &mut JsonWriter, info: &IterationInfo) {
+    let figures = iteration_figures(info);
+    w.begin_object();
+    w.field_uint("iteration", info.iteration as u64);
+    w.field_uint("backward_passes", info.backward_passes as u64);
+    w.field_uint("trials", info.trials as u64);
+    for (name, value) in figures {
+        if value.is_finite() {
+            w.field_num(name, value);
+        }
+    }
+    w.key("non_finite");
+    w.begin_array();
+    for (name, value) in figures {
+        if !value.is_finite() {
+            w.string(name);
+        }
+    }
+    w.end_array();
+    w.end_object();
+}
+
+/// `foxglove.FrameTransforms`: the base pose (CoM, base orientation) of
+/// every knot as a chain `world → knot_0 → knot_1 → …`, each knot relative
+/// to the one before (what the interval did to the base), so that a
+/// viewer's frame links run along the path rather than fanning out from
+/// the origin.
+fn write_knot_frames(w: &mut JsonWriter, frames: &[String], rollout: &Rollout<'_>, stamp_ns: u64) {
+    w.raw("{\"transforms\":[");
+    let mut parent: Option<(Vector3<f64>, UnitQuaternion<f64>)> = None;
+    for (k, (x, frame)) in rollout.states.iter().zip(frames).enumerate() {
+        let x = StateView::new(x.as_slice());
+        let (p, q) = (x.com(), x.base());
+        let (translation, rotation) = match parent {
+            None => (p, q),
+            Some((p0, q0)) => (q0.inverse_transform_vector(&(p - p0)), q0.inverse() * q),
+        };
+        w.raw(if k == 0 {
+            "{\"timestamp\":{\"sec\":"
+        } else {
+            ",{\"timestamp\":{\"sec\":"
+        });
+        w.uint(stamp_ns / 1_000_000_000);
+        w.raw(",\"nsec\":");
+        w.uint(stamp_ns % 1_000_000_000);
+        w.raw("},\"parent_frame_id\":");
+        match k {
+            0 => {
+                w.raw("\"");
+                w.raw(crate::WORLD_FRAME);
+                w.raw("\"");
+            }
+            _ => w.raw(&frames[k - 1]),
+        }
+        w.raw(",\"child_frame_id\":");
+        w.raw(frame);
+        w.raw(",\"translation\":{\"x\":");
+        w.fixed6(translation.x);
+        w.raw(",\"y\":");
+        w.fixed6(translation.y);
+        w.raw(",\"z\":");
+        w.fixed6(translation.z);
+        w.raw("},\"rotation\":{\"x\":");
+        w.fixed6(rotation.i);
+        w.raw(",\"y\":");
+        w.fixed6(rotation.j);
+        w.raw(",\"z\":");
+        w.fixed6(rotation.k);
+        w.raw(",\"w\":");
+        w.fixed6(rotation.w);
+        w.raw("}}");
+        parent = Some((p, q));
+    }
+    w.raw("]}");
+}
+
+/// `foxglove.Log` from the solver (`name` `sbcd`).
+fn write_log_json(w: &mut JsonWriter, stamp_ns: u64, level: Level, text: &str) {
+    w.begin_object();
+    w.key("timestamp");
+    w.begin_object();
+    w.field_uint("sec", stamp_ns / 1_000_000_000);
+    w.field_uint("nsec", stamp_ns % 1_000_000_000);
+    w.end_object();
+    w.field_uint("level", level as u64);
+    w.field_str("message", text);
+    w.field_str("name", "sbcd");
+    w.field_str("file", "");
+    w.field_uint("line", 0);
+    w.end_object();
+}
+
+fn count_non_finite(vectors: &[DVector<f64>]) -> u64 {
+    vectors
+        .iter()
+        .map(|v| v.iter().filter(|x| !x.is_finite()).count() as u64)
+        .sum()
+}
+
+fn write_state_json(
+    w: &mut JsonWriter,
+    scene: &SceneConfig,
+    layout: &Layout,
+    rollout: &Rollout<'_>,
+    forces: &[Wrench],
+    iteration: usize,
+) {
+    let (states, inputs) = (rollout.states, rollout.inputs);
+    let n_ends = scene.n_ends();
+    let at = |offset: usize| states.iter().map(move |x| x[offset]);
+    let input_at = |offset: usize| inputs.iter().map(move |u| u[offset]);
+    w.begin_object();
+    w.field_uint("iteration", iteration as u64);
+    w.field_uint("knots", states.len() as u64);
+    w.field_uint(
+        "non_finite_values",
+        count_non_finite(states) + count_non_finite(inputs),
+    );
+    w.field_nums32("time", at(point::TIME));
+    w.field_nums32("com_x", at(point::COM));
+    w.field_nums32("com_y", at(point::COM + 1));
+    w.field_nums32("com_z", at(point::COM + 2));
+    w.field_nums32("com_velocity_x", at(point::COM_VELOCITY));
+    w.field_nums32("com_velocity_y", at(point::COM_VELOCITY + 1));
+    w.field_nums32("com_velocity_z", at(point::COM_VELOCITY + 2));
+    w.field_nums32("angular_momentum_x", at(point::ANGULAR_MOMENTUM));
+    w.field_nums32("angular_momentum_y", at(point::ANGULAR_MOMENTUM + 1));
+    w.field_nums32("angular_momentum_z", at(point::ANGULAR_MOMENTUM + 2));
+    w.field_nums32(
+        "interval_start_time",
+        states.iter().take(inputs.len()).map(|x| x[point::TIME]),
+    );
+    w.field_nums32("duration", input_at(input::DURATION));
+    for (axis, key) in ["total_force_x", "total_force_y", "total_force_z"]
+        .into_iter()
+        .enumerate()
+    {
+        w.field_nums32(
+            key,
+            forces
+                .chunks(n_ends.max(1))
+                .map(|row| row.iter().map(|w| w.force[axis]).sum()),
+        );
+    }
+    w.key("ends");
+    w.begin_array();
+    for (l, name) in scene.end_names.iter().enumerate() {
+        let p = layout.point_end(l) + point::END_POSITION;
+        let e = layout.input_end(l);
+        let end_forces = || forces.iter().skip(l).step_by(n_ends.max(1));
+        w.begin_object();
+        w.field_str("name", name);
+        w.field_nums32("position_x", at(p));
+        w.field_nums32("position_y", at(p + 1));
+        w.field_nums32("position_z", at(p + 2));
+        w.key("contact");
+        w.begin_array();
+        for k in 0..inputs.len() {
+            match scene.contact(k, l) {
+                Some(i) => w.uint(i as u64),
+                None => w.int(-1),
+            }
+        }
+        w.end_array();
+        w.field_nums32("force_x", end_forces().map(|w| w.force.x));
+        w.field_nums32("force_y", end_forces().map(|w| w.force.y));
+        w.field_nums32("force_z", end_forces().map(|w| w.force.z));
+        w.field_nums32("force_norm", end_forces().map(|w| w.force.norm()));
+        w.field_nums32("moment_x", end_forces().map(|w| w.moment.x));
+        w.field_nums32("moment_y", end_forces().map(|w| w.moment.y));
+        w.field_nums32("moment_z", end_forces().map(|w| w.moment.z));
+        w.field_nums32("stiffness", input_at(e + input::STIFFNESS));
+        w.field_nums32("cmp_offset_x", input_at(e + input::CMP_OFFSET));
+        w.field_nums32("cmp_offset_y", input_at(e + input::CMP_OFFSET + 1));
+        w.field_nums32("cmp_offset_z", input_at(e + input::CMP_OFFSET + 2));
+        w.end_object();
+    }
+    w.end_array();
+    w.end_object();
+}

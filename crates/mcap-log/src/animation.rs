@@ -227,13 +227,10 @@ impl AnimationWriter {
             draw.label_at = frame.com + Vector3::new(0.0, 0.0, 0.35);
             label.clear();
             // Writing into a String cannot fail.
-            let _ = write!(
-                label,
-                "t = {:.2} s\ninterval {} of {}",
-                frame.t,
-                k + 1,
-                plan.inputs.len()
-            );
+            let _ = write!(label, "t = {:.2} s", frame.t);
+            if !plan.inputs.is_empty() {
+                let _ = write!(label, "\ninterval {} of {}", k + 1, plan.inputs.len());
+            }
             draw.label.push_str(&label);
 
             json.clear();

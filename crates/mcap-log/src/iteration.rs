@@ -431,7 +431,8 @@ fn fill_forces(forces: &mut Vec<Wrench>, scene: &SceneConfig, rollout: &Rollout<
 /// The scene of one iterate: the CoM path by the model's closed form from
 /// each knot, the CoM at the knots, every end's box where it changes (on
 /// the ground at a knot that starts or ends one of its stance intervals),
-/// the swing paths, the stance forces and the solver's status.
+/// the swing paths, the stance forces and the solver's status above the
+/// middle of the path.
 fn fill_iteration_draw(
     draw: &mut SceneDraw,
     scene: &SceneConfig,
@@ -478,8 +479,12 @@ fn fill_iteration_draw(
     if let Some(last) = draw.com_points.last().copied() {
         draw.com_path.push(last);
     }
-    draw.label_at =
-        draw.com_points.first().copied().unwrap_or_default() + Vector3::new(0.0, 0.0, 0.55);
+    // Above the middle of the path, where a camera on the whole walk looks.
+    let (first, last) = (draw.com_points.first(), draw.com_points.last());
+    let middle = first
+        .zip(last)
+        .map_or(Vector3::zeros(), |(a, b)| (a + b) * 0.5);
+    draw.label_at = middle + Vector3::new(0.0, 0.0, 0.6);
     write_status(&mut draw.label, info);
 }
 

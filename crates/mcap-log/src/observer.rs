@@ -40,9 +40,12 @@ pub fn knot_frame(k: usize) -> String {
     format!("knot_{k}")
 }
 
-/// Iterates handed to the writer thread and not yet written, at most; a
-/// solve that outpaces the writer waits for it.
-const QUEUED_ITERATIONS: usize = 8;
+/// Iterates handed to the writer thread and not yet written, at most: a
+/// short solve never waits for a writer that is slow or gets no core, and
+/// the copies stay within [`QUEUE_BYTES`] (but at least two).
+const QUEUED_ITERATIONS: usize = 32;
+/// Memory the queued copies may take (bytes).
+const QUEUE_BYTES: usize = 8 << 20;
 
 /// A cheap shared flag asking a solve to stop (e.g. set by a Ctrl-C handler).
 ///
@@ -94,9 +97,9 @@ pub struct LogSummary {
 /// solve leaves every iteration written so far readable.
 ///
 /// By default ([`LogOptions::writer_thread`]) the file is written on a
-/// thread of its own: `observe` only copies the iterate into one of eight
-/// buffers made at creation (no allocation) and returns; it waits only when
-/// the writer is that far behind.
+/// thread of its own: `observe` only copies the iterate into one of up to
+/// 32 buffers made at creation (no allocation) and returns; it waits only
+/// when the writer is that far behind.
 ///
 /// Log time counts the calls to `observe` (the `i`-th call is logged at
 /// `i × 100 ms`), so it increases even if a caller restarts the solver's
@@ -152,9 +155,11 @@ impl Worker {
         layout: Layout,
         intervals: usize,
     ) -> Result<Self, std::io::Error> {
-        let (jobs, queue) = sync_channel::<Job>(QUEUED_ITERATIONS + 1);
-        let (give_back, free) = sync_channel(QUEUED_ITERATIONS);
-        for _ in 0..QUEUED_ITERATIONS {
+        let copy_bytes = 8 * ((intervals + 1) * layout.nx() + intervals * layout.nu());
+        let queued = (QUEUE_BYTES / copy_bytes.max(1)).clamp(2, QUEUED_ITERATIONS);
+        let (jobs, queue) = sync_channel::<Job>(queued + 1);
+        let (give_back, free) = sync_channel(queued);
+        for _ in 0..queued {
             let snapshot = Snapshot {
                 info: IterationInfo::default(),
                 states: vec![DVector::zeros(layout.nx()); intervals + 1],

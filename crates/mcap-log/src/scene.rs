@@ -130,12 +130,13 @@ impl SceneConfig {
                     "must be finite",
                 ));
             }
+            // As sbcd_ocp::SbcdProblem requires: the surface frame assumes it.
             let n = s.normal.norm();
-            if !(n.is_finite() && n > 1e-12) {
+            if !(n.is_finite() && (n - 1.0).abs() <= 1e-6) {
                 return Err(bad(
                     format!("surfaces[{i}].normal"),
                     s.normal.transpose(),
-                    "must be finite and non-zero",
+                    "must be a unit vector",
                 ));
             }
         }

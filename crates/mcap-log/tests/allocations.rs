@@ -151,7 +151,7 @@ fn writer_thread_adds_no_allocation_per_iteration() {
     let path = dir.join("log.mcap");
     // Enough iterations that the solve outpaces the writer and waits for it
     // in both runs (the first wait allocates the channel's waiting context).
-    let (few, many) = (30, 90);
+    let (few, many) = (40, 120);
     let inline = [few, many].map(|n| whole_log(&path, n, false));
     let threaded = [few, many].map(|n| whole_log(&path, n, true));
     println!(
@@ -159,7 +159,7 @@ fn writer_thread_adds_no_allocation_per_iteration() {
     );
     // The writer thread's first wait on an empty queue allocates the
     // channel's waiting context (two allocations), and whether it ever
-    // waits depends on timing; anything per iteration would be 60 or more.
+    // waits depends on timing; anything per iteration would be 80 or more.
     let extra = (threaded[1] - threaded[0]).abs_diff(inline[1] - inline[0]);
     assert!(
         extra <= 4,

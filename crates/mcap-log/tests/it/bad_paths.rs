@@ -1,7 +1,8 @@
 //! Unusable output paths give a typed error before anything is solved: a
 //! missing folder, a folder that is a file, a directory as the output, an
 //! existing file without `force` (which `force` then overwrites), and an
-//! invalid scene; the checks leave nothing behind.
+//! invalid scene (a contact on a missing surface, a normal that is not a
+//! unit vector); the checks leave nothing behind.
 
 use crate::common;
 use sbcd_mcap::{AnimationWriter, McapLogError, McapObserver, check_output_path};
@@ -82,5 +83,12 @@ fn bad_paths_give_typed_errors() {
         "{err}"
     );
     assert!(!dir.join("scene.mcap").exists());
+    let mut tilted = scene.clone();
+    tilted.surfaces[0].normal *= 2.0;
+    let err = AnimationWriter::create(dir.join("scene.mcap"), false, tilted, &info).unwrap_err();
+    assert!(
+        matches!(err, McapLogError::InvalidScene { ref field, .. } if field == "surfaces[0].normal"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -8,7 +8,11 @@
 //!   (criterion cannot pace calls);
 //! - `walk_solve/*`: the seed's walk solved (with the settings `sbcd solve`
 //!   uses) with no observer and with an [`McapObserver`] (default options)
-//!   logging every iteration.
+//!   logging every iteration; printed after them, for each kind of log
+//!   (writer thread or inline, zstd or none), medians over 41 paired
+//!   rounds: its solve time over the same round's unlogged solve, the time
+//!   inside one `observe` call, and the solver's own work time over the
+//!   unlogged solve's.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -21,9 +25,13 @@ use sbcd::model::layout::{Layout, input, point, write_quat, write_vec3};
 use sbcd::model::{ModelParams, Robot, Sbcd};
 use sbcd::ocp::SbcdProblem;
 use sbcd::ocp::{ContactSequence, Surface};
-use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Solver};
+use sbcd::solver::{
+    IterationInfo, NoObserver, Observer, ObserverAction, Rollout, SolveReport, Solver,
+};
 
 const N: usize = 24;
+/// Rounds of the paired walk solves.
+const PAIRED_ROUNDS: usize = 41;
 /// Time between two `observe` calls in the writer-thread case.
 const SOLVER_ITERATION: Duration = Duration::from_micros(1500);
 
@@ -215,7 +223,92 @@ fn bench_walk_solve(c: &mut Criterion) {
         "walk solve: {} iterations, status {:?}",
         report.iterations, report.status
     );
+
+    // Paired: each round solves without a log and with each kind of log, in
+    // a rotating order; the overhead of a kind is the median over rounds of
+    // its solve time over the round's solve without a log (solve_time_s,
+    // which includes the observer; creating and finishing the file do not
+    // count). Besides: the time spent inside `observe`, and the solver's
+    // own work (linearize, backward, forward), which a writer competing for
+    // the core or the cache slows down.
+    let kinds = [
+        ("thread, zstd", LogCompression::Zstd, true),
+        ("thread, none", LogCompression::None, true),
+        ("inline, zstd", LogCompression::Zstd, false),
+        ("inline, none", LogCompression::None, false),
+    ];
+    let work = |r: &SolveReport| r.times.linearize_s + r.times.backward_s + r.times.forward_s;
+    let mut figures = vec![[Vec::new(), Vec::new(), Vec::new()]; kinds.len()];
+    for round in 0..PAIRED_ROUNDS {
+        let mut plain = (0.0, 0.0);
+        let mut logged = [(0.0, 0.0, 0.0); 4];
+        for j in 0..=kinds.len() {
+            let which = (round + j) % (kinds.len() + 1);
+            if which == 0 {
+                let r = solver
+                    .solve(&problem, &states, &inputs, &mut NoObserver)
+                    .unwrap();
+                plain = (r.solve_time_s, work(&r));
+                continue;
+            }
+            let (_, compression, writer_thread) = kinds[which - 1];
+            let options = LogOptions {
+                compression,
+                writer_thread,
+            };
+            let observer = McapObserver::create_with_options(
+                &path,
+                true,
+                scene.clone(),
+                &LogInfo::default(),
+                options,
+            )
+            .unwrap();
+            let mut timed = Timed {
+                observer,
+                seconds: 0.0,
+            };
+            let r = solver
+                .solve(&problem, &states, &inputs, &mut timed)
+                .unwrap();
+            timed.observer.finish().unwrap();
+            let per_call = timed.seconds / (r.iterations + 1) as f64;
+            logged[which - 1] = (r.solve_time_s, work(&r), per_call);
+        }
+        for (f, l) in figures.iter_mut().zip(logged) {
+            f[0].push(l.0 / plain.0 - 1.0);
+            f[1].push(l.1 / plain.1 - 1.0);
+            f[2].push(l.2);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    for ((name, _, _), [total, own, per_call]) in kinds.iter().zip(&mut figures) {
+        eprintln!(
+            "walk solve with an iteration log ({name}), median of {PAIRED_ROUNDS} paired rounds: {:+.1} % solve time, {:.1} us per observe call, {:+.1} % solver work",
+            100.0 * median(total),
+            1e6 * median(per_call),
+            100.0 * median(own)
+        );
+    }
     let _ = std::fs::remove_file(&path);
+}
+
+/// Times the calls of the observer it wraps.
+struct Timed<O> {
+    observer: O,
+    seconds: f64,
+}
+
+impl<O: Observer> Observer for Timed<O> {
+    fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
+        let start = Instant::now();
+        let action = self.observer.observe(info, rollout);
+        self.seconds += start.elapsed().as_secs_f64();
+        action
+    }
 }
 
 criterion_group!(benches, bench_observe, bench_walk_solve);

@@ -44,7 +44,7 @@ pub(crate) struct IterationWriter {
     /// Quoted `knot_<k>` frame ids.
     frames: Vec<String>,
     /// Drawn surfaces, fixed by the first iteration.
-    patches: Vec<SurfacePatch>,
+    patches: Option<Vec<SurfacePatch>>,
     draw: SceneDraw,
     /// Per interval and end, the world-frame wrench at the interval's start.
     forces: Vec<Wrench>,
@@ -113,7 +113,7 @@ impl IterationWriter {
             json: JsonWriter::default(),
             fragments,
             frames,
-            patches: Vec::new(),
+            patches: None,
             draw: SceneDraw::default(),
             forces: Vec::new(),
             note: String::new(),
@@ -166,10 +166,10 @@ impl IterationWriter {
     ) -> Result<(), McapLogError> {
         let log_time = self.written * ITERATION_PERIOD_NS;
         let sequence = self.written as u32;
-        if self.patches.is_empty() {
-            self.patches = surface_patches(&self.scene, rollout.states);
-        }
         let scene = &self.scene;
+        let patches = self
+            .patches
+            .get_or_insert_with(|| surface_patches(scene, rollout.states));
 
         fill_forces(&mut self.forces, scene, &rollout);
         fill_iteration_draw(&mut self.draw, scene, &rollout, &self.forces, info);
@@ -178,7 +178,7 @@ impl IterationWriter {
             &mut self.json,
             scene,
             &self.fragments,
-            Some(&self.patches),
+            Some(patches),
             &self.draw,
             log_time,
         );

@@ -2,14 +2,14 @@
 //! two-end walking rollout; the file goes to the temp folder:
 //! - `mcap_observe_25_knots_2_ends/inline_*`: one `observe` call writing
 //!   inline, per chunk compression: the CPU an iteration's log takes;
-//! - printed after them: `observe` with the writer thread (zstd), calls
-//!   1.5 ms apart (a walk iteration's time, spent spinning), median and
-//!   99th percentile over 400 calls: what a solver iteration waits for
-//!   (criterion cannot pace calls);
+//! - printed after them: `observe` with the default options (writer
+//!   thread, no compression), calls 1.5 ms apart (a walk iteration's time,
+//!   spent spinning), median and 99th percentile over 400 calls: what a
+//!   solver iteration waits for (criterion cannot pace calls);
 //! - `walk_solve/*`: the seed's walk solved (with the settings `sbcd solve`
 //!   uses) with no observer and with an [`McapObserver`] (default options)
 //!   logging every iteration; printed after them, for each kind of log
-//!   (writer thread or inline, zstd or none), medians over 41 paired
+//!   (writer thread or inline; lz4, zstd or none), medians over 41 paired
 //!   rounds: its solve time over the same round's unlogged solve, the time
 //!   inside one `observe` call, and the solver's own work time over the
 //!   unlogged solve's.
@@ -173,7 +173,7 @@ fn bench_observe(c: &mut Criterion) {
     observer.finish().unwrap();
     waits.sort_by(f64::total_cmp);
     eprintln!(
-        "observe with the writer thread (zstd), calls {} ms apart: median {:.1} µs, 99th percentile {:.1} µs",
+        "observe with the default options (writer thread, no compression), calls {} ms apart: median {:.1} µs, 99th percentile {:.1} µs",
         SOLVER_ITERATION.as_secs_f64() * 1e3,
         waits[200],
         waits[396]
@@ -232,16 +232,17 @@ fn bench_walk_solve(c: &mut Criterion) {
     // own work (linearize, backward, forward), which a writer competing for
     // the core or the cache slows down.
     let kinds = [
+        ("thread, none: the default", LogCompression::None, true),
+        ("thread, lz4", LogCompression::Lz4, true),
         ("thread, zstd", LogCompression::Zstd, true),
-        ("thread, none", LogCompression::None, true),
-        ("inline, zstd", LogCompression::Zstd, false),
         ("inline, none", LogCompression::None, false),
+        ("inline, lz4", LogCompression::Lz4, false),
     ];
     let work = |r: &SolveReport| r.times.linearize_s + r.times.backward_s + r.times.forward_s;
     let mut figures = vec![[Vec::new(), Vec::new(), Vec::new()]; kinds.len()];
     for round in 0..PAIRED_ROUNDS {
         let mut plain = (0.0, 0.0);
-        let mut logged = [(0.0, 0.0, 0.0); 4];
+        let mut logged = [(0.0, 0.0, 0.0); 5];
         for j in 0..=kinds.len() {
             let which = (round + j) % (kinds.len() + 1);
             if which == 0 {

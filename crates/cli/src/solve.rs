@@ -44,8 +44,8 @@ pub struct SolveArgs {
     /// Overwrite existing log files.
     #[arg(long)]
     pub force: bool,
-    /// Chunk compression of the MCAP files (default zstd: a walk iteration's
-    /// 44 kB of JSON take about 9 kB).
+    /// Chunk compression of the MCAP files (default: none for the iteration
+    /// log, written while the solver runs; zstd for the animation).
     #[arg(long, value_enum)]
     pub log_compression: Option<Compression>,
     /// Iteration cap.
@@ -76,9 +76,8 @@ pub enum Compression {
     Zstd,
 }
 
-/// Log options with the chosen compression, if any.
-pub fn log_options(compression: Option<Compression>) -> LogOptions {
-    let mut options = LogOptions::default();
+/// `options` with the chosen compression, if any.
+pub fn with_compression(mut options: LogOptions, compression: Option<Compression>) -> LogOptions {
     if let Some(c) = compression {
         options.compression = match c {
             Compression::None => LogCompression::None,
@@ -386,7 +385,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 args.force,
                 scene.clone(),
                 &info,
-                log_options(args.log_compression),
+                with_compression(LogOptions::default(), args.log_compression),
             )
             .map_err(log_error)?,
         ),
@@ -399,7 +398,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 args.force,
                 scene,
                 &info,
-                log_options(args.log_compression),
+                with_compression(LogOptions::animation(), args.log_compression),
             )
             .map_err(log_error)?,
         ),

@@ -84,15 +84,15 @@ struct FrameAt {
 }
 
 impl AnimationWriter {
-    /// Creates the animation file with default options; fails like
-    /// [`crate::McapObserver::create`] on a bad path or scene.
+    /// Creates the animation file with [`LogOptions::animation`] (zstd);
+    /// fails like [`crate::McapObserver::create`] on a bad path or scene.
     pub fn create(
         path: impl AsRef<Path>,
         force: bool,
         scene: SceneConfig,
         info: &LogInfo,
     ) -> Result<Self, McapLogError> {
-        Self::create_with_options(path, force, scene, info, LogOptions::default())
+        Self::create_with_options(path, force, scene, info, LogOptions::animation())
     }
 
     /// [`AnimationWriter::create`] with file options.

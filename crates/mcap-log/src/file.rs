@@ -28,16 +28,18 @@ pub const ROLLOUT_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.RolloutStat
 /// Schema text of `sbcd.AnimationState` (topic `/animation/state`).
 pub const ANIMATION_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.AnimationState.json");
 
-/// How chunks are compressed.
+/// How chunks are compressed (the fastest level of each). A walk iteration
+/// (47 kB of JSON) takes, written by one thread, about 155 µs uncompressed,
+/// 200 µs with LZ4 (16 kB) and 275 µs with Zstandard (10 kB).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LogCompression {
-    /// No compression.
+    /// No compression: the least CPU; the iteration log's default.
+    #[default]
     None,
     /// LZ4: about a third of the size.
     Lz4,
-    /// Zstandard: the smallest files (a walk iteration: 44 kB of JSON in
-    /// about 9 kB), for the most CPU; the default.
-    #[default]
+    /// Zstandard: about a fifth of the size; the animation's default
+    /// (written after the solve).
     Zstd,
 }
 
@@ -54,10 +56,21 @@ pub struct LogOptions {
 }
 
 impl Default for LogOptions {
+    /// No compression and a writer thread: the iteration log's options.
     fn default() -> Self {
         Self {
-            compression: LogCompression::Zstd,
+            compression: LogCompression::None,
             writer_thread: true,
+        }
+    }
+}
+
+impl LogOptions {
+    /// Zstandard: the animation's options ([`crate::AnimationWriter::create`]).
+    pub fn animation() -> Self {
+        Self {
+            compression: LogCompression::Zstd,
+            ..Self::default()
         }
     }
 }

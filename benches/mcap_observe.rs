@@ -9,10 +9,12 @@
 //! - `walk_solve/*`: the seed's walk solved (with the settings `sbcd solve`
 //!   uses) with no observer and with an [`McapObserver`] (default options)
 //!   logging every iteration; printed after them, for each kind of log
-//!   (writer thread or inline; lz4, zstd or none), medians over 41 paired
-//!   rounds: its solve time over the same round's unlogged solve, the time
-//!   inside one `observe` call, and the solver's own work time over the
-//!   unlogged solve's.
+//!   (writer thread or inline; lz4, zstd or none), over 101 paired rounds:
+//!   the median of its solve time over the same round's unlogged solve, its
+//!   fastest solve over the fastest unlogged one (what it costs when nothing
+//!   else runs: interference only adds time), the median time inside one
+//!   `observe` call, and the solver's own work time over the unlogged
+//!   solve's.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -31,7 +33,7 @@ use sbcd::solver::{
 
 const N: usize = 24;
 /// Rounds of the paired walk solves.
-const PAIRED_ROUNDS: usize = 41;
+const PAIRED_ROUNDS: usize = 101;
 /// Time between two `observe` calls in the writer-thread case.
 const SOLVER_ITERATION: Duration = Duration::from_micros(1500);
 
@@ -239,7 +241,8 @@ fn bench_walk_solve(c: &mut Criterion) {
         ("inline, lz4", LogCompression::Lz4, false),
     ];
     let work = |r: &SolveReport| r.times.linearize_s + r.times.backward_s + r.times.forward_s;
-    let mut figures = vec![[Vec::new(), Vec::new(), Vec::new()]; kinds.len()];
+    let mut figures = vec![[Vec::new(), Vec::new(), Vec::new(), Vec::new()]; kinds.len()];
+    let mut plain_times = Vec::new();
     for round in 0..PAIRED_ROUNDS {
         let mut plain = (0.0, 0.0);
         let mut logged = [(0.0, 0.0, 0.0); 5];
@@ -276,20 +279,27 @@ fn bench_walk_solve(c: &mut Criterion) {
             let per_call = timed.seconds / (r.iterations + 1) as f64;
             logged[which - 1] = (r.solve_time_s, work(&r), per_call);
         }
+        plain_times.push(plain.0);
         for (f, l) in figures.iter_mut().zip(logged) {
             f[0].push(l.0 / plain.0 - 1.0);
             f[1].push(l.1 / plain.1 - 1.0);
             f[2].push(l.2);
+            f[3].push(l.0);
         }
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    for ((name, _, _), [total, own, per_call]) in kinds.iter().zip(&mut figures) {
+    let fastest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let plain_fastest = fastest(&plain_times);
+    for ((name, _, _), [total, own, per_call, times]) in kinds.iter().zip(&mut figures) {
         eprintln!(
-            "walk solve with an iteration log ({name}), median of {PAIRED_ROUNDS} paired rounds: {:+.1} % solve time, {:.1} us per observe call, {:+.1} % solver work",
+            "walk solve with an iteration log ({name}), {PAIRED_ROUNDS} paired rounds: median {:+.1} % solve time, fastest {:+.1} % ({:.2} against {:.2} ms), {:.1} us per observe call, {:+.1} % solver work",
             100.0 * median(total),
+            100.0 * (fastest(times) / plain_fastest - 1.0),
+            1e3 * fastest(times),
+            1e3 * plain_fastest,
             1e6 * median(per_call),
             100.0 * median(own)
         );

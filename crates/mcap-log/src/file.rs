@@ -28,9 +28,8 @@ pub const ROLLOUT_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.RolloutStat
 /// Schema text of `sbcd.AnimationState` (topic `/animation/state`).
 pub const ANIMATION_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.AnimationState.json");
 
-/// How chunks are compressed (the fastest level of each). A walk iteration
-/// (47 kB of JSON) takes, written by one thread, about 155 µs uncompressed,
-/// 200 µs with LZ4 (16 kB) and 275 µs with Zstandard (10 kB).
+/// How chunks are compressed (the fastest level of each). Compressing an
+/// iteration costs more CPU than writing fewer bytes saves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LogCompression {
     /// No compression: the least CPU; the iteration log's default.

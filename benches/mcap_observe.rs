@@ -1,10 +1,20 @@
-//! Cost of logging solver iterations to MCAP:
-//! - `mcap_observe_25_knots_2_ends/*`: one `observe` call for a 25-knot
-//!   (24-interval), two-end walking rollout, per chunk compression; the file
-//!   is written to the temp folder and replaced every batch;
-//! - `walk_solve/*`: the seed's walk solved with no observer and with an
-//!   [`McapObserver`] logging every iteration (the budget: at most
-//!   20 % more time).
+//! Cost of logging solver iterations to MCAP, for a 25-knot (24-interval),
+//! two-end walking rollout; the file goes to the temp folder:
+//! - `mcap_observe_25_knots_2_ends/inline_*`: one `observe` call writing
+//!   inline, per chunk compression: the CPU an iteration's log takes;
+//! - printed after them: `observe` with the default options (writer
+//!   thread, no compression), calls 1.5 ms apart (a walk iteration's time,
+//!   spent spinning), median and 99th percentile over 400 calls: what a
+//!   solver iteration waits for (criterion cannot pace calls);
+//! - `walk_solve/*`: the seed's walk solved (with the settings `sbcd solve`
+//!   uses) with no observer and with an [`McapObserver`] (default options)
+//!   logging every iteration; printed after them, for each kind of log
+//!   (writer thread or inline; lz4, zstd or none), over 101 paired rounds:
+//!   the median of its solve time over the same round's unlogged solve, its
+//!   fastest solve over the fastest unlogged one (what it costs when nothing
+//!   else runs: interference only adds time), the median time inside one
+//!   `observe` call, and the solver's own work time over the unlogged
+//!   solve's.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -12,12 +22,20 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use sbcd::io::task::{RobotFile, Task};
-use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig, Surface};
+use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig};
 use sbcd::model::layout::{Layout, input, point, write_quat, write_vec3};
+use sbcd::model::{ModelParams, Robot, Sbcd};
 use sbcd::ocp::SbcdProblem;
-use sbcd::solver::{IterationInfo, NoObserver, Observer, Rollout, Settings, Solver};
+use sbcd::ocp::{ContactSequence, Surface};
+use sbcd::solver::{
+    IterationInfo, NoObserver, Observer, ObserverAction, Rollout, SolveReport, Solver,
+};
 
 const N: usize = 24;
+/// Rounds of the paired walk solves.
+const PAIRED_ROUNDS: usize = 101;
+/// Time between two `observe` calls in the writer-thread case.
+const SOLVER_ITERATION: Duration = Duration::from_micros(1500);
 
 fn contacts() -> Vec<Vec<Option<usize>>> {
     (0..N)
@@ -84,25 +102,24 @@ fn rollout() -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
 fn bench_observe(c: &mut Criterion) {
     let (states, inputs) = rollout();
     let scene = SceneConfig::new(
-        10.0,
-        9.81,
+        Sbcd::new(Robot::default(), ModelParams::default(), 2).unwrap(),
         vec!["right_foot".into(), "left_foot".into()],
-        contacts(),
-        vec![Surface {
-            origin: Vector3::zeros(),
-            normal: Vector3::z(),
-        }],
+        ContactSequence { rows: contacts() },
+        vec![Surface::ground()],
     );
     let path = std::env::temp_dir().join(format!("sbcd-bench-observe-{}.mcap", std::process::id()));
     let mut group = c.benchmark_group("mcap_observe_25_knots_2_ends");
     for (name, compression) in [
-        ("lz4", LogCompression::Lz4),
-        ("none", LogCompression::None),
-        ("zstd", LogCompression::Zstd),
+        ("inline_none", LogCompression::None),
+        ("inline_lz4", LogCompression::Lz4),
+        ("inline_zstd", LogCompression::Zstd),
     ] {
         group.bench_function(name, |b| {
             b.iter_custom(|iters| {
-                let options = LogOptions { compression };
+                let options = LogOptions {
+                    compression,
+                    writer_thread: false,
+                };
                 let mut observer = McapObserver::create_with_options(
                     &path,
                     true,
@@ -132,6 +149,37 @@ fn bench_observe(c: &mut Criterion) {
         });
     }
     group.finish();
+
+    let mut observer =
+        McapObserver::create(&path, true, scene.clone(), &LogInfo::default()).unwrap();
+    let mut waits = Vec::new();
+    for i in 0..400 {
+        let until = Instant::now() + SOLVER_ITERATION;
+        while Instant::now() < until {
+            std::hint::spin_loop();
+        }
+        let info = IterationInfo {
+            iteration: i,
+            ..IterationInfo::default()
+        };
+        let start = Instant::now();
+        black_box(observer.observe(
+            &info,
+            Rollout {
+                states: &states,
+                inputs: &inputs,
+            },
+        ));
+        waits.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    observer.finish().unwrap();
+    waits.sort_by(f64::total_cmp);
+    eprintln!(
+        "observe with the default options (writer thread, no compression), calls {} ms apart: median {:.1} µs, 99th percentile {:.1} µs",
+        SOLVER_ITERATION.as_secs_f64() * 1e3,
+        waits[200],
+        waits[396]
+    );
     let _ = std::fs::remove_file(&path);
 }
 
@@ -139,13 +187,13 @@ fn bench_walk_solve(c: &mut Criterion) {
     let definition = Task::seed_walk(12)
         .instantiate(&RobotFile::seed_biped())
         .unwrap();
-    let scene = SceneConfig::from_definition(&definition);
     let problem = SbcdProblem::new(definition).unwrap();
+    let scene = SceneConfig::from_problem(&problem);
     let d = problem.definition();
     let mut states = d.reference_states.clone();
     states[0] = d.initial_state.clone();
     let inputs = d.reference_inputs.clone();
-    let mut solver = Solver::new(&problem, Settings::default()).unwrap();
+    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
     let path = std::env::temp_dir().join(format!("sbcd-bench-walk-{}.mcap", std::process::id()));
     let mut group = c.benchmark_group("walk_solve");
     group.sample_size(10);
@@ -177,7 +225,101 @@ fn bench_walk_solve(c: &mut Criterion) {
         "walk solve: {} iterations, status {:?}",
         report.iterations, report.status
     );
+
+    // Paired: each round solves without a log and with each kind of log, in
+    // a rotating order; the overhead of a kind is the median over rounds of
+    // its solve time over the round's solve without a log (solve_time_s,
+    // which includes the observer; creating and finishing the file do not
+    // count). Besides: the time spent inside `observe`, and the solver's
+    // own work (linearize, backward, forward), which a writer competing for
+    // the core or the cache slows down.
+    let kinds = [
+        ("thread, none: the default", LogCompression::None, true),
+        ("thread, lz4", LogCompression::Lz4, true),
+        ("thread, zstd", LogCompression::Zstd, true),
+        ("inline, none", LogCompression::None, false),
+        ("inline, lz4", LogCompression::Lz4, false),
+    ];
+    let work = |r: &SolveReport| r.times.linearize_s + r.times.backward_s + r.times.forward_s;
+    let mut figures = vec![[Vec::new(), Vec::new(), Vec::new(), Vec::new()]; kinds.len()];
+    let mut plain_times = Vec::new();
+    for round in 0..PAIRED_ROUNDS {
+        let mut plain = (0.0, 0.0);
+        let mut logged = [(0.0, 0.0, 0.0); 5];
+        for j in 0..=kinds.len() {
+            let which = (round + j) % (kinds.len() + 1);
+            if which == 0 {
+                let r = solver
+                    .solve(&problem, &states, &inputs, &mut NoObserver)
+                    .unwrap();
+                plain = (r.solve_time_s, work(&r));
+                continue;
+            }
+            let (_, compression, writer_thread) = kinds[which - 1];
+            let options = LogOptions {
+                compression,
+                writer_thread,
+            };
+            let observer = McapObserver::create_with_options(
+                &path,
+                true,
+                scene.clone(),
+                &LogInfo::default(),
+                options,
+            )
+            .unwrap();
+            let mut timed = Timed {
+                observer,
+                seconds: 0.0,
+            };
+            let r = solver
+                .solve(&problem, &states, &inputs, &mut timed)
+                .unwrap();
+            timed.observer.finish().unwrap();
+            let per_call = timed.seconds / (r.iterations + 1) as f64;
+            logged[which - 1] = (r.solve_time_s, work(&r), per_call);
+        }
+        plain_times.push(plain.0);
+        for (f, l) in figures.iter_mut().zip(logged) {
+            f[0].push(l.0 / plain.0 - 1.0);
+            f[1].push(l.1 / plain.1 - 1.0);
+            f[2].push(l.2);
+            f[3].push(l.0);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let fastest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let plain_fastest = fastest(&plain_times);
+    for ((name, _, _), [total, own, per_call, times]) in kinds.iter().zip(&mut figures) {
+        eprintln!(
+            "walk solve with an iteration log ({name}), {PAIRED_ROUNDS} paired rounds: median {:+.1} % solve time, fastest {:+.1} % ({:.2} against {:.2} ms), {:.1} us per observe call, {:+.1} % solver work",
+            100.0 * median(total),
+            100.0 * (fastest(times) / plain_fastest - 1.0),
+            1e3 * fastest(times),
+            1e3 * plain_fastest,
+            1e6 * median(per_call),
+            100.0 * median(own)
+        );
+    }
     let _ = std::fs::remove_file(&path);
+}
+
+/// Times the calls of the observer it wraps.
+struct Timed<O> {
+    observer: O,
+    seconds: f64,
+}
+
+impl<O: Observer> Observer for Timed<O> {
+    fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
+        let start = Instant::now();
+        let action = self.observer.observe(info, rollout);
+        self.seconds += start.elapsed().as_secs_f64();
+        action
+    }
 }
 
 criterion_group!(benches, bench_observe, bench_walk_solve);

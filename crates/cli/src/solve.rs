@@ -1,6 +1,5 @@
 //! `sbcd solve`: solve a task or problem file.
 
-use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -14,8 +13,7 @@ use sbcd_mcap::{
 };
 use sbcd_ocp::{SbcdProblem, SolutionFigures};
 use sbcd_solver::{
-    IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Settings, Solver,
-    second_order_check,
+    IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Solver, second_order_check,
 };
 
 use crate::error::CliError;
@@ -42,10 +40,10 @@ pub struct SolveArgs {
     /// Replace existing output files (never an input, nor one output by another).
     #[arg(long)]
     pub force: bool,
-    /// Chunk compression of the MCAP files (a walk log of every iteration is
-    /// ~60 MB uncompressed).
-    #[arg(long, value_enum, default_value_t = Compression::None)]
-    pub log_compression: Compression,
+    /// Chunk compression of the MCAP files (default: none for the iteration
+    /// log, written while the solver runs; zstd for the animation).
+    #[arg(long, value_enum)]
+    pub log_compression: Option<Compression>,
     /// Iteration cap.
     #[arg(long)]
     pub max_iter: Option<usize>,
@@ -66,7 +64,7 @@ pub struct SolveArgs {
 /// Chunk compression of the MCAP files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Compression {
-    /// Uncompressed: least CPU per iteration.
+    /// Uncompressed.
     None,
     /// LZ4.
     Lz4,
@@ -74,16 +72,16 @@ pub enum Compression {
     Zstd,
 }
 
-impl From<Compression> for LogOptions {
-    fn from(c: Compression) -> Self {
-        LogOptions {
-            compression: match c {
-                Compression::None => LogCompression::None,
-                Compression::Lz4 => LogCompression::Lz4,
-                Compression::Zstd => LogCompression::Zstd,
-            },
-        }
+/// `options` with the chosen compression, if any.
+pub fn with_compression(mut options: LogOptions, compression: Option<Compression>) -> LogOptions {
+    if let Some(c) = compression {
+        options.compression = match c {
+            Compression::None => LogCompression::None,
+            Compression::Lz4 => LogCompression::Lz4,
+            Compression::Zstd => LogCompression::Zstd,
+        };
     }
+    options
 }
 
 /// Prints one table row per iteration on stderr, feeds the MCAP log and
@@ -130,65 +128,6 @@ fn log_error(error: McapLogError) -> CliError {
         | McapLogError::InvalidScene { .. } => CliError::Input(error.to_string()),
         _ => CliError::Other(error.to_string()),
     }
-}
-
-/// The solver settings as key/value text for the log's metadata: the main
-/// figures by name, and every field in `all`.
-fn settings_summary(settings: &Settings) -> BTreeMap<String, String> {
-    BTreeMap::from([
-        (
-            "max_iterations".to_string(),
-            settings.max_iterations.to_string(),
-        ),
-        ("threads".to_string(), settings.threads.to_string()),
-        (
-            "barrier_mode".to_string(),
-            sbcd_io::files::barrier_mode_name(settings.barrier.mode).to_string(),
-        ),
-        (
-            "barrier_weight".to_string(),
-            settings.barrier.weight.to_string(),
-        ),
-        (
-            "barrier_final_weight".to_string(),
-            settings.barrier.final_weight.to_string(),
-        ),
-        (
-            "barrier_threshold".to_string(),
-            settings.barrier.threshold.to_string(),
-        ),
-        (
-            "decrease_tolerance".to_string(),
-            settings.decrease_tolerance.to_string(),
-        ),
-        (
-            "gap_tolerance".to_string(),
-            settings.gap_tolerance.to_string(),
-        ),
-        ("all".to_string(), format!("{settings:?}")),
-    ])
-}
-
-/// A few facts about the problem for the log's metadata.
-fn problem_summary(name: &str, problem: &SbcdProblem) -> BTreeMap<String, String> {
-    let d = problem.definition();
-    let layout = problem.layout();
-    BTreeMap::from([
-        ("name".to_string(), name.to_string()),
-        ("horizon".to_string(), d.contacts.len().to_string()),
-        (
-            "ends".to_string(),
-            d.ends
-                .iter()
-                .map(|e| e.name.as_str())
-                .collect::<Vec<_>>()
-                .join(","),
-        ),
-        ("state_size".to_string(), layout.nx().to_string()),
-        ("tangent_size".to_string(), layout.ndx().to_string()),
-        ("input_size".to_string(), layout.nu().to_string()),
-        ("mass_kg".to_string(), d.robot.mass.to_string()),
-    ])
 }
 
 /// Prints the per-interval table of forces (seed tables 4 and 7) on stderr.
@@ -299,15 +238,8 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     }
 
     // Open the logs before solving so that a bad path fails fast.
-    let scene = SceneConfig::from_definition(problem.definition());
-    let info = LogInfo {
-        solver_settings: settings_summary(&settings),
-        problem_summary: problem_summary(&loaded.name, &problem),
-        problem_json: Some(
-            serde_json::to_string(&ProblemFile::from_definition(problem.definition()))
-                .map_err(|e| CliError::Other(e.to_string()))?,
-        ),
-    };
+    let scene = SceneConfig::from_problem(&problem);
+    let info = LogInfo::of_solve(&loaded.name, &problem, &settings);
     let log = match &args.mcap {
         Some(path) => Some(
             McapObserver::create_with_options(
@@ -315,7 +247,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 args.force,
                 scene.clone(),
                 &info,
-                args.log_compression.into(),
+                with_compression(LogOptions::default(), args.log_compression),
             )
             .map_err(log_error)?,
         ),
@@ -328,7 +260,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 args.force,
                 scene,
                 &info,
-                args.log_compression.into(),
+                with_compression(LogOptions::animation(), args.log_compression),
             )
             .map_err(log_error)?,
         ),
@@ -352,7 +284,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         .solve(&problem, &states, &inputs, &mut observer)
         .map_err(|e| CliError::Input(format!("{}: {e}", args.file.display())))?;
     if let Some(log) = observer.log.take() {
-        let summary = log.finish().map_err(log_error)?;
+        let summary = log.finish_with_report(&report).map_err(log_error)?;
         eprintln!(
             "wrote {} ({} iterations)",
             summary.path.display(),

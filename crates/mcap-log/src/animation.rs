@@ -1,32 +1,37 @@
 //! The final plan as an animation in trajectory time.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
+use sbcd_model::end_wrench;
 use sbcd_model::layout::{InputView, Layout, StateView};
 use sbcd_solver::Rollout;
 
 use crate::McapLogError;
-use crate::dynamics::{ComInterval, wrench};
 use crate::file::{
     ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogInfo, LogOptions, McapWriter,
     SCENE_UPDATE_SCHEMA, add_json_channel, finish_writer, open_writer, write_info, write_message,
 };
 use crate::json::JsonWriter;
 use crate::observer::check_rollout;
-use crate::scene::{Foot, Force, SceneConfig, SceneDraw, SceneFragments, write_scene_update};
+use crate::scene::{
+    Foot, Force, SceneConfig, SceneDraw, SceneFragments, surface_patches, write_scene_update,
+};
 
 /// Frames per second of plan time.
 pub const ANIMATION_RATE_HZ: f64 = 50.0;
-/// Topic of the animated scene (`foxglove.SceneUpdate`).
+/// Topic of the animated scene (`foxglove.SceneUpdate`): base, CoM, ends,
+/// forces and the time label at each frame.
 pub const ANIMATION_SCENE_TOPIC: &str = "/animation/scene";
+/// Topic of what does not move (`foxglove.SceneUpdate`, one message at the
+/// first frame): the surfaces and the plan's whole CoM path. A viewer that
+/// seeks replays the last message of each topic, so it is always shown.
+pub const ANIMATION_PLAN_TOPIC: &str = "/animation/plan";
 /// Topic of the base frame's pose (`foxglove.FrameTransform`, `world` → `base`).
 pub const ANIMATION_TF_TOPIC: &str = "/tf";
 /// Topic of the per-frame figures (`sbcd.AnimationState`).
 pub const ANIMATION_STATE_TOPIC: &str = "/animation/state";
-/// The CoM path drawn in every frame takes every 5th frame (10 Hz), which
-/// keeps each self-contained frame small.
-const PATH_STEP: usize = 5;
 /// Child frame of the `/tf` transforms: the base, at the CoM.
 pub const BASE_FRAME: &str = "base";
 
@@ -45,9 +50,9 @@ pub struct AnimationSummary {
 /// the plan's `t` (shifted to start at 0 if the plan starts before 0),
 /// one frame every 20 ms plus one at the final knot.
 ///
-/// Each frame shows the CoM by the closed form of SPEC section 3 from the
-/// interval's start knot (so the motion is the model's, not a spline), the
-/// base as a box oriented by a slerp of the knots' base orientations, the
+/// Each frame shows the CoM by the model's closed form from the interval's
+/// start knot (so the motion is the model's, not a spline), the base as a
+/// box oriented by the model's rotation sub-steps, the
 /// ends interpolated linearly between knots (the model's own constant end
 /// velocity) with a swing end lifted on a parabolic arc of height
 /// [`SceneConfig::swing_height`] (drawing only: the model's swing end moves
@@ -60,6 +65,7 @@ pub struct AnimationWriter {
     writer: Option<McapWriter>,
     path: PathBuf,
     scene: SceneConfig,
+    plan_channel: u16,
     scene_channel: u16,
     tf_channel: u16,
     state_channel: u16,
@@ -73,18 +79,20 @@ struct FrameAt {
     /// Fraction of the interval elapsed, in [0, 1].
     s: f64,
     com: Vector3<f64>,
+    /// Base orientation: the model's rotation sub-steps, slerped between them.
+    base: UnitQuaternion<f64>,
 }
 
 impl AnimationWriter {
-    /// Creates the animation file with default options; fails like
-    /// [`crate::McapObserver::create`] on a bad path or scene.
+    /// Creates the animation file with [`LogOptions::animation`] (zstd);
+    /// fails like [`crate::McapObserver::create`] on a bad path or scene.
     pub fn create(
         path: impl AsRef<Path>,
         force: bool,
         scene: SceneConfig,
         info: &LogInfo,
     ) -> Result<Self, McapLogError> {
-        Self::create_with_options(path, force, scene, info, LogOptions::default())
+        Self::create_with_options(path, force, scene, info, LogOptions::animation())
     }
 
     /// [`AnimationWriter::create`] with file options.
@@ -104,6 +112,13 @@ impl AnimationWriter {
             Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE),
         )?;
         write_info(&mut writer, &path, "plan animation", info)?;
+        let plan_channel = add_json_channel(
+            &mut writer,
+            &path,
+            ANIMATION_PLAN_TOPIC,
+            "foxglove.SceneUpdate",
+            SCENE_UPDATE_SCHEMA,
+        )?;
         let scene_channel = add_json_channel(
             &mut writer,
             &path,
@@ -129,6 +144,7 @@ impl AnimationWriter {
             writer: Some(writer),
             path,
             scene,
+            plan_channel,
             scene_channel,
             tf_channel,
             state_channel,
@@ -143,7 +159,7 @@ impl AnimationWriter {
     /// Writes every frame of `plan` and finishes the file.
     pub fn write_plan(mut self, plan: Rollout<'_>) -> Result<AnimationSummary, McapLogError> {
         let layout = Layout::new(self.scene.n_ends());
-        check_rollout(&self.scene, &layout, &plan)?;
+        check_rollout(self.scene.contacts.len(), &layout, &plan)?;
         let Some(mut writer) = self.writer.take() else {
             unreachable!("the writer is only taken here and in drop")
         };
@@ -157,8 +173,17 @@ impl AnimationWriter {
         let fragments = SceneFragments::new(scene);
         let mut draw = SceneDraw::default();
         let mut json = JsonWriter::default();
+        let log_time_of = |t: f64| ((t + shift).max(0.0) * 1e9).round() as u64;
+
+        draw.com_path.extend(frames.iter().map(|f| f.com));
+        let patches = surface_patches(scene, plan.states);
+        let start = log_time_of(t_first);
+        write_scene_update(&mut json, scene, &fragments, Some(&patches), &draw, start);
+        write_message(&mut writer, path, self.plan_channel, 0, start, &json.buf)?;
+
+        let mut label = String::new();
         for (j, frame) in frames.iter().enumerate() {
-            let log_time = ((frame.t + shift).max(0.0) * 1e9).round() as u64;
+            let log_time = log_time_of(frame.t);
             let sequence = j as u32;
             let k = frame.interval;
             let x0 = StateView::new(plan.states[k].as_slice());
@@ -166,13 +191,8 @@ impl AnimationWriter {
             let u = plan.inputs.get(k).map(|u| InputView::new(u.as_slice()));
 
             draw.clear();
-            draw.com_path
-                .extend(frames.iter().step_by(PATH_STEP).map(|f| f.com));
-            if let Some(last) = frames.last() {
-                draw.com_path.push(last.com);
-            }
             draw.com_points.push(frame.com);
-            let base = slerp(&x0.base(), &x1.base(), frame.s);
+            let base = frame.base;
             draw.body = Some((frame.com, base));
             for l in 0..n_ends {
                 let contact = scene.contact(k, l);
@@ -188,18 +208,33 @@ impl AnimationWriter {
                 });
                 if let (Some(_), Some(u)) = (contact, &u) {
                     let origin = x0.end_position(l);
+                    let wrench = end_wrench(
+                        scene.model.robot().mass,
+                        &frame.com,
+                        &origin,
+                        u.stiffness(l),
+                        &u.cmp_offset(l),
+                        &u.moment(l),
+                    );
                     draw.forces.push(Force {
                         end: l,
                         origin,
-                        force: wrench(scene.mass, &frame.com, &origin, u, l).force,
+                        force: wrench.force,
                     });
                 }
             }
-            draw.label_at = frame.com + Vector3::new(0.0, 0.0, 0.45);
-            draw.label.push_str(&format!("t = {:.2} s", frame.t));
+            // Above the base box (0.2 m up), beside the viewer's own frame axes.
+            draw.label_at = frame.com + Vector3::new(0.0, 0.0, 0.35);
+            label.clear();
+            // Writing into a String cannot fail.
+            let _ = write!(label, "t = {:.2} s", frame.t);
+            if !plan.inputs.is_empty() {
+                let _ = write!(label, "\ninterval {} of {}", k + 1, plan.inputs.len());
+            }
+            draw.label.push_str(&label);
 
             json.clear();
-            write_scene_update(&mut json, scene, &fragments, &draw, log_time);
+            write_scene_update(&mut json, scene, &fragments, None, &draw, log_time);
             write_message(
                 &mut writer,
                 path,
@@ -263,7 +298,9 @@ fn slerp(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuater
 }
 
 /// Frame times at [`ANIMATION_RATE_HZ`] from the first knot's time to the
-/// last's (which gets a frame of its own), with the CoM at each.
+/// last's (which gets a frame of its own), with the CoM by the model's
+/// closed form ([`sbcd_model::Sbcd::centroidal_at`]) and the base
+/// orientation by the model's rotation sub-steps.
 fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
     let n = plan.inputs.len();
     let first = StateView::new(plan.states[0].as_slice());
@@ -276,16 +313,20 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
             interval: 0,
             s: 0.0,
             com: first.com(),
+            base: first.base(),
         });
         return frames;
     }
+    let model = &scene.model;
+    let mut data = model.create_data();
+    let mut next = vec![0.0; plan.states[0].len()];
     let period = 1.0 / ANIMATION_RATE_HZ;
     let mut k = 0;
-    let mut interval = ComInterval::new(
+    model.step(
         plan.states[0].as_slice(),
         plan.inputs[0].as_slice(),
-        scene.gravity,
-        scene.epsilon,
+        &mut data,
+        &mut next,
     );
     let mut j = 0u64;
     loop {
@@ -296,16 +337,16 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
         }
         while k + 1 < n && t >= StateView::new(plan.states[k + 1].as_slice()).time() {
             k += 1;
-            interval = ComInterval::new(
+            model.step(
                 plan.states[k].as_slice(),
                 plan.inputs[k].as_slice(),
-                scene.gravity,
-                scene.epsilon,
+                &mut data,
+                &mut next,
             );
         }
-        let x = StateView::new(plan.states[k].as_slice());
-        let tau = InputView::new(plan.inputs[k].as_slice()).duration();
-        let delta = (t - x.time()).max(0.0);
+        let (x, u) = (plan.states[k].as_slice(), plan.inputs[k].as_slice());
+        let tau = InputView::new(u).duration();
+        let delta = (t - StateView::new(x).time()).max(0.0);
         let s = if tau > 0.0 {
             (delta / tau).clamp(0.0, 1.0)
         } else {
@@ -315,7 +356,8 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
             t,
             interval: k,
             s,
-            com: interval.com(delta.min(tau.max(0.0))),
+            com: model.centroidal_at(x, u, delta.min(tau.max(0.0))).com,
+            base: substep_orientation(data.substep_orientations(), s),
         });
         j += 1;
     }
@@ -324,8 +366,21 @@ fn plan_frames(scene: &SceneConfig, plan: &Rollout<'_>) -> Vec<FrameAt> {
         interval: n - 1,
         s: 1.0,
         com: last.com(),
+        base: last.base(),
     });
     frames
+}
+
+/// The base orientation a fraction `s` into an interval whose sub-step
+/// boundaries hold `boundaries` (`q'_0 … q'_{n_div}`, equally spaced in time).
+fn substep_orientation(boundaries: &[UnitQuaternion<f64>], s: f64) -> UnitQuaternion<f64> {
+    let steps = boundaries.len().saturating_sub(1);
+    if steps == 0 {
+        return boundaries.first().copied().unwrap_or_default();
+    }
+    let at = s * steps as f64;
+    let i = (at.floor() as usize).min(steps - 1);
+    slerp(&boundaries[i], &boundaries[i + 1], at - i as f64)
 }
 
 fn write_transform(

@@ -12,11 +12,18 @@ use mcap::{Attachment, WriteOptions, Writer};
 
 use crate::McapLogError;
 use crate::path::open_output;
+use sbcd_io::files::{ProblemFile, barrier_mode_name};
+use sbcd_ocp::SbcdProblem;
+use sbcd_solver::Settings;
 
 /// Schema text of `foxglove.SceneUpdate` (JSON Schema, true to Foxglove's).
 pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove.SceneUpdate.json");
 /// Schema text of `foxglove.FrameTransform` (JSON Schema, true to Foxglove's).
 pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransform.json");
+/// Schema text of `foxglove.FrameTransforms` (Foxglove's published schema).
+pub const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransforms.json");
+/// Schema text of `foxglove.Log` (Foxglove's published schema).
+pub const LOG_SCHEMA: &str = include_str!("../schemas/foxglove.Log.json");
 /// Schema text of `sbcd.SolverIteration` (topic `/solver/iteration`).
 pub const SOLVER_ITERATION_SCHEMA: &str = include_str!("../schemas/sbcd.SolverIteration.json");
 /// Schema text of `sbcd.RolloutState` (topic `/rollout/state`).
@@ -24,24 +31,50 @@ pub const ROLLOUT_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.RolloutStat
 /// Schema text of `sbcd.AnimationState` (topic `/animation/state`).
 pub const ANIMATION_STATE_SCHEMA: &str = include_str!("../schemas/sbcd.AnimationState.json");
 
-/// How chunks are compressed.
+/// How chunks are compressed (the fastest level of each). Compressing an
+/// iteration costs more CPU than writing fewer bytes saves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LogCompression {
-    /// No compression: least CPU per iteration (the default; a 25-knot
-    /// iteration is ~40 kB).
+    /// No compression: the least CPU; the iteration log's default.
     #[default]
     None,
-    /// LZ4: several times smaller files for about 1.5× the logging time.
+    /// LZ4: about a third of the size.
     Lz4,
-    /// Zstandard: smallest files, a few times the CPU of LZ4.
+    /// Zstandard: about a fifth of the size; the animation's default
+    /// (written after the solve).
     Zstd,
 }
 
 /// File-level options.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LogOptions {
     /// Chunk compression.
     pub compression: LogCompression,
+    /// Whether [`crate::McapObserver`] writes on a thread of its own
+    /// (default), so that a solver iteration pays only for a copy of the
+    /// iterate; `false` writes inside `observe`. The animation is written
+    /// after the solve and ignores it.
+    pub writer_thread: bool,
+}
+
+impl Default for LogOptions {
+    /// No compression and a writer thread: the iteration log's options.
+    fn default() -> Self {
+        Self {
+            compression: LogCompression::None,
+            writer_thread: true,
+        }
+    }
+}
+
+impl LogOptions {
+    /// Zstandard: the animation's options ([`crate::AnimationWriter::create`]).
+    pub fn animation() -> Self {
+        Self {
+            compression: LogCompression::Zstd,
+            ..Self::default()
+        }
+    }
 }
 
 /// What the caller knows about the problem, stored in the file besides the
@@ -55,6 +88,52 @@ pub struct LogInfo {
     pub problem_summary: BTreeMap<String, String>,
     /// The problem file's JSON text, attached as `problem.json` when present.
     pub problem_json: Option<String>,
+}
+
+impl LogInfo {
+    /// What `sbcd solve` stores about a solve of `problem` (named `name`)
+    /// with `settings`: the main settings by name and every field in `all`,
+    /// the problem's sizes, ends and mass, and its problem file.
+    pub fn of_solve(name: &str, problem: &SbcdProblem, settings: &Settings) -> Self {
+        let text = |pairs: &[(&str, String)]| -> BTreeMap<String, String> {
+            pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect()
+        };
+        let barrier = &settings.barrier;
+        let solver_settings = text(&[
+            ("max_iterations", settings.max_iterations.to_string()),
+            ("threads", settings.threads.to_string()),
+            ("barrier_mode", barrier_mode_name(barrier.mode).to_string()),
+            ("barrier_weight", barrier.weight.to_string()),
+            ("barrier_final_weight", barrier.final_weight.to_string()),
+            ("barrier_threshold", barrier.threshold.to_string()),
+            (
+                "decrease_tolerance",
+                settings.decrease_tolerance.to_string(),
+            ),
+            ("gap_tolerance", settings.gap_tolerance.to_string()),
+            ("all", format!("{settings:?}")),
+        ]);
+        let d = problem.definition();
+        let layout = problem.layout();
+        let ends: Vec<&str> = d.ends.iter().map(|e| e.name.as_str()).collect();
+        let problem_summary = text(&[
+            ("name", name.to_string()),
+            ("horizon", d.contacts.len().to_string()),
+            ("ends", ends.join(",")),
+            ("state_size", layout.nx().to_string()),
+            ("tangent_size", layout.ndx().to_string()),
+            ("input_size", layout.nu().to_string()),
+            ("mass_kg", d.robot.mass.to_string()),
+        ]);
+        Self {
+            solver_settings,
+            problem_summary,
+            problem_json: serde_json::to_string(&ProblemFile::from_definition(d)).ok(),
+        }
+    }
 }
 
 pub(crate) type McapWriter = Writer<BufWriter<File>>;
@@ -84,10 +163,11 @@ pub(crate) fn open_writer(
     };
     WriteOptions::new()
         .compression(compression)
+        .compression_level(1)
         .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
         .chunk_size(chunk_size)
         .disable_seeking(true)
-        // The solver owns the cores; compression runs on the calling thread.
+        // Compression runs on the thread that writes (zstd's own workers off).
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 13, file))
         .map_err(|e| mcap_error(path, e))

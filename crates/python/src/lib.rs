@@ -251,15 +251,16 @@ impl PyProblem {
         settings
             .validate()
             .map_err(|e| value_error(format!("solver settings: {e}")))?;
-        let scene = sbcd_mcap::SceneConfig::from_definition(problem.definition());
-        let info = sbcd_mcap::LogInfo {
-            solver_settings: [("all".to_string(), format!("{settings:?}"))].into(),
-            problem_summary: [("name".to_string(), self.name.clone())].into(),
-            problem_json: serde_json::to_string(&ProblemFile::from_definition(
-                problem.definition(),
-            ))
-            .ok(),
-        };
+        if let (Some(a), Some(b)) = (&mcap, &animation)
+            && a == b
+        {
+            return Err(value_error(format!(
+                "mcap and animation are both {}: give two files",
+                a.display()
+            )));
+        }
+        let scene = sbcd_mcap::SceneConfig::from_problem(problem);
+        let info = sbcd_mcap::LogInfo::of_solve(&self.name, problem, &settings);
         let mut log = match &mcap {
             Some(path) => Some(
                 sbcd_mcap::McapObserver::create(path, force, scene.clone(), &info)
@@ -282,7 +283,7 @@ impl PyProblem {
         });
         let report = result.map_err(value_error)?;
         if let Some(log) = log {
-            log.finish().map_err(value_error)?;
+            log.finish_with_report(&report).map_err(value_error)?;
         }
         if let Some(writer) = writer {
             writer

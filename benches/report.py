@@ -21,6 +21,11 @@ the commit and the toolchain in its header. Sections (all by default):
   crocoddyl`; skipped with a note when it cannot be imported);
 - scaling: `sbcd bench --problem walk` at N = 24, 96, 768 with one and two
   threads;
+- mpc: `sbcd mpc` on the walk, 200 steady replans, and
+  benches/mpc_pushes.py (36 pushes at 0.3 and at 0.5 m/s, periodic tail;
+  skipped with --quick);
+- mcap: benches/mcap_overhead.py (what logging every iteration adds to
+  the walk's solve);
 - python: benches/python_bench.py (the Python overhead of a warm replan,
   solve_many on 1 and 2 threads, Ray's overhead; needs `pip install
   ./crates/python [ray]`, skipped with a note when `sbcd` cannot be imported).
@@ -256,6 +261,38 @@ def section_scaling(quick):
                          "backward [ms]", "forward [ms]", "t(N) / t(24)"], rows)
 
 
+def section_mpc(quick):
+    replans = 48 if quick else 200
+    r = sbcd_json("mpc", "data/tasks/walk.json", "--replans", str(replans))
+    its = sorted(x["iterations"] for x in r["replans"])
+    p95 = its[min(len(its) - 1, int(0.95 * len(its)))]
+    low, high = r["com_height_range"]
+    text = (f"Steady walking, {replans} warm replans on the RK4 plant. Command: "
+            f"`sbcd mpc data/tasks/walk.json --replans {replans} --json`.\n\n")
+    text += table(
+        ["replans", "converged", "median iterations", "p95", "max", "median latency [ms]",
+         "max latency [ms]", "CoM height [m]", "cold solve (with its terminal rounds)"],
+        [[len(r["replans"]), r["converged_replans"], r["median_iterations"], p95, its[-1],
+          ms(r["median_latency_s"]), ms(r["max_latency_s"]), f"{low:.4f}–{high:.4f}",
+          f"{r['cold_solve']['iterations']} its, {ms(r['cold_solve']['solve_time_s'])} ms"]])
+    if quick:
+        return text
+    for speed in ("0.3", "0.5"):
+        args = [sys.executable, "benches/mpc_pushes.py", "--tails", "periodic", "--speed", speed]
+        summary = run(args).strip().splitlines()[-1]
+        text += f"\n\nPushes of {speed} m/s: `python3 {' '.join(args[1:])}`: {summary}."
+    return text
+
+
+def section_mcap(quick):
+    args = [sys.executable, "benches/mcap_overhead.py", "--pairs", "11" if quick else "41"]
+    out = run(args).strip().splitlines()
+    return (f"Command: `python3 {' '.join(args[1:])}` (paired solves of the walk with and "
+            "without `--mcap`, alternating; its output without the per-pair line).\n\n"
+            "```text\n" + "\n".join(line for line in out if not line.startswith("pairs:"))
+            + "\n```")
+
+
 def section_python(quick):
     try:
         import sbcd  # noqa: F401
@@ -291,6 +328,8 @@ SECTIONS = {
     "ipopt": ("Against IPOPT", section_ipopt),
     "crocoddyl": ("Against Crocoddyl", section_crocoddyl),
     "scaling": ("Horizon and threads", section_scaling),
+    "mpc": ("Replanning", section_mpc),
+    "mcap": ("The iteration log's cost", section_mcap),
     "python": ("The Python package", section_python),
 }
 

@@ -537,7 +537,7 @@ impl Planner {
         }
         let mut solve = self.solve_guess_with(self.cold, false, observer)?;
         self.has_plan = true;
-        let mut iterations = solve.iterations;
+        let (mut iterations, mut solve_time_s) = (solve.iterations, solve.solve_time_s);
         // Terminal rounds: the window's own value function one period
         // before its end becomes its terminal cost, as a replan's would.
         for _ in 0..self.settings.cold_terminal_rounds {
@@ -563,6 +563,7 @@ impl Planner {
             }
             solve = self.solve_guess_with(self.cold, true, observer)?;
             iterations += solve.iterations;
+            solve_time_s += solve.solve_time_s;
         }
         let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let report = ReplanReport {
@@ -570,7 +571,7 @@ impl Planner {
             iterations,
             retried: false,
             latency_s: start.elapsed().as_secs_f64(),
-            solve_time_s: solve.solve_time_s,
+            solve_time_s,
             dropped_intervals: 0,
             first_interval: self.first_interval,
             time_into_interval_s: 0.0,

@@ -24,6 +24,8 @@ import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "examples", "python"))
+from sweep_ray import walk_variant  # noqa: E402  (the task dict's step count and length)
 
 
 def variants(long):
@@ -56,19 +58,8 @@ def main():
     counts, failures, seconds, trials = [], [], 0.0, 0
     with tempfile.TemporaryDirectory() as tmp:
         for substeps, steps, length in variants(long):
-            task = json.loads(json.dumps(base))
-            name = f"walk_{substeps}_{steps}_{length}"
-            task["name"] = name
-            task["model"]["rotation_substeps"] = substeps
-            reference = task["reference"]
-            reference["phase_count"] = 2 * steps
-            # The shipped walk's spots are multiples of its 0.2 m step.
-            scale = length / 0.2
-            for phase in reference["phases"]:
-                for spot in phase.get("landing") or []:
-                    if spot is not None:
-                        spot[0] *= scale
-            reference["cycle"]["stride"][0] *= scale
+            task = walk_variant(base, steps, length, substeps)
+            name = task["name"]
             path = os.path.join(tmp, name + ".json")
             with open(path, "w") as f:
                 json.dump(task, f)

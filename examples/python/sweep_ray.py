@@ -19,10 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-import sbcd
-
+# numpy, sbcd and ray are imported where they are used, so that
+# `walk_variant` serves scripts without them (benches/walk_variants.py).
 ROOT = Path(__file__).resolve().parents[2]
 WALK = ROOT / "data" / "tasks" / "walk.json"
 FIELDS = ("time", "com", "com_velocity", "angular_momentum", "end_position",
@@ -50,12 +48,14 @@ def walk_variant(base, steps, length, substeps=None):
 
 def sweep(lengths, steps):
     """One `sbcd.Task` per (step count, step length) pair."""
+    import sbcd
+
     base = sbcd.Task.load(WALK).to_dict(inline_robot=True)
     return [sbcd.Task.from_dict(walk_variant(base, n, length)) for n in steps for length in lengths]
 
 
 def plan(task):
-    """Solves `task` and returns its plan as arrays and its figures."""
+    """Solves `task` (an `sbcd.Task`) and returns its plan as arrays and its figures."""
     solution = task.solve(threads=1)
     arrays = {field: getattr(solution, field) for field in FIELDS}
     summary = {"name": task.name, "status": solution.status,
@@ -74,7 +74,8 @@ def main(argv=None):
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     args = parser.parse_args(argv)
 
-    import ray  # imported here so that `walk_variant` and `sweep` need no Ray
+    import numpy as np
+    import ray
 
     ray.init(address=args.address, num_cpus=args.num_cpus, include_dashboard=False,
              log_to_driver=False, configure_logging=False)

@@ -2,38 +2,17 @@
 //! file, the field and the value; it never panics.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn data(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data")
-        .join(path)
-}
+use crate::common::{data, sbcd};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sbcd-cli-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-/// Runs `sbcd ARGS`; returns (exit code, stderr).
-fn sbcd(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args(args)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(
-        !stderr.contains("panicked"),
-        "sbcd {args:?} panicked:\n{stderr}"
-    );
-    (out.status.code().unwrap_or(-1), stderr)
+    crate::common::scratch("bad", name)
 }
 
 /// Exports the still task's problem, edits its JSON, writes it, and solves it.
 fn solve_edited(name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> (i32, String) {
     let exported = scratch(&format!("{name}-exported.json"));
-    let (code, err) = sbcd(&[
+    let (code, _, err) = sbcd(&[
         "solve",
         data("tasks/still.json").to_str().unwrap(),
         "--max-iter",
@@ -47,7 +26,8 @@ fn solve_edited(name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> (i32, 
     edit(&mut v);
     let path = scratch(&format!("{name}.json"));
     std::fs::write(&path, v.to_string()).unwrap();
-    sbcd(&["solve", path.to_str().unwrap(), "--max-iter", "1"])
+    let (code, _, err) = sbcd(&["solve", path.to_str().unwrap(), "--max-iter", "1"]);
+    (code, err)
 }
 
 fn assert_names(code: i32, err: &str, needles: &[&str]) {
@@ -59,12 +39,12 @@ fn assert_names(code: i32, err: &str, needles: &[&str]) {
 
 #[test]
 fn missing_truncated_and_malformed_files() {
-    let (code, err) = sbcd(&["solve", "no/such/task.json"]);
+    let (code, _, err) = sbcd(&["solve", "no/such/task.json"]);
     assert_names(code, &err, &["no/such/task.json"]);
     let text = std::fs::read_to_string(data("tasks/walk.json")).unwrap();
     let truncated = scratch("truncated.json");
     std::fs::write(&truncated, &text[..text.len() / 3]).unwrap();
-    let (code, err) = sbcd(&["solve", truncated.to_str().unwrap()]);
+    let (code, _, err) = sbcd(&["solve", truncated.to_str().unwrap()]);
     assert_names(code, &err, &["truncated.json"]);
 }
 
@@ -105,31 +85,31 @@ fn bad_task_fields_and_flags() {
     task["robot"] = data("robots/seed-biped.json").to_str().unwrap().into();
     let path = scratch("bad-phase-count.json");
     std::fs::write(&path, task.to_string()).unwrap();
-    let (code, err) = sbcd(&["solve", path.to_str().unwrap()]);
+    let (code, _, err) = sbcd(&["solve", path.to_str().unwrap()]);
     assert_names(
         code,
         &err,
         &["bad-phase-count.json", "reference.phase_count", "-3"],
     );
 
-    let (code, err) = sbcd(&[
+    let (code, _, err) = sbcd(&[
         "solve",
         data("tasks/still.json").to_str().unwrap(),
         "--threads",
         "0",
     ]);
     assert_names(code, &err, &["threads"]);
-    let (code, err) = sbcd(&[
+    let (code, _, err) = sbcd(&[
         "linearize",
         data("tasks/still.json").to_str().unwrap(),
         "--knot",
         "9",
     ]);
     assert_names(code, &err, &["--knot", "9"]);
-    let (code, _) = sbcd(&["solve"]);
+    let (code, _, _) = sbcd(&["solve"]);
     assert_eq!(code, 2);
     let out_dir = Path::new("/no/such/folder/solution.json");
-    let (code, err) = sbcd(&[
+    let (code, _, err) = sbcd(&[
         "solve",
         data("tasks/still.json").to_str().unwrap(),
         "--out",

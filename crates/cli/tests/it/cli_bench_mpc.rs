@@ -6,32 +6,7 @@
 //! with `--rti` one step per replan), and bad arguments exit with status 2
 //! and a message naming the value, never a panic.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn data(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data")
-        .join(path)
-}
-
-/// Runs `sbcd ARGS`; returns (exit code, stdout, stderr).
-fn sbcd(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args(args)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(
-        !stderr.contains("panicked"),
-        "sbcd {args:?} panicked:\n{stderr}"
-    );
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr,
-    )
-}
+use crate::common::{data, sbcd};
 
 #[test]
 fn bench_reports_every_configuration() {

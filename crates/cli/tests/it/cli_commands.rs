@@ -2,29 +2,7 @@
 //! (with `--second-order`) print the JSON objects docs/problem.md, section 9 defines (and
 //! the check's), with the documented shapes and exit codes.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn data(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data")
-        .join(path)
-}
-
-fn sbcd_json(args: &[&str]) -> (i32, serde_json::Value) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args(args)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
-        panic!(
-            "stdout of {args:?} is not one JSON object ({e}):\n{stdout}\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    });
-    (out.status.code().unwrap_or(-1), value)
-}
+use crate::common::{data, sbcd_json};
 
 #[test]
 fn linearize_prints_tangent_jacobians() {

@@ -5,19 +5,12 @@
 //! with exit 2 before any solving.
 
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
-fn data(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data")
-        .join(path)
-}
+use crate::common::{data, interrupted_run};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sbcd-cli-mcap-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    crate::common::scratch("mcap", name)
 }
 
 fn message_counts(bytes: &[u8]) -> std::collections::BTreeMap<String, u64> {
@@ -99,34 +92,17 @@ fn solve_log_has_one_message_per_topic_per_iteration() {
 #[test]
 fn ctrl_c_stops_the_solve_and_finishes_the_log() {
     let log = scratch("interrupted.mcap");
-    let child = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args([
-            "solve",
-            data("tasks/walk-100.json").to_str().unwrap(),
-            "--mcap",
-            log.to_str().unwrap(),
-            "--force",
-            "--json",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait until a few iterations are on disk, then interrupt.
-    let start = Instant::now();
-    while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 200_000 {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "the solve never logged"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let out = child.wait_with_output().unwrap();
+    // Interrupt once a few iterations are on disk.
+    let task = data("tasks/walk-100.json");
+    let args = [
+        "solve",
+        task.to_str().unwrap(),
+        "--mcap",
+        log.to_str().unwrap(),
+        "--force",
+        "--json",
+    ];
+    let out = interrupted_run(&args, &log, 200_000, &["INT"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

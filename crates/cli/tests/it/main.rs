@@ -4,4 +4,5 @@ mod cli_bad_input;
 mod cli_bench_mpc;
 mod cli_commands;
 mod cli_mcap;
+mod common;
 mod outputs_and_signals;

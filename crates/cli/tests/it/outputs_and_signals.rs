@@ -7,32 +7,14 @@
 //! their limits) exit 2 naming the file, the field and the value.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Output;
 
-fn data(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data")
-        .join(path)
-}
+use crate::common::{data, interrupted_run, run};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sbcd-cli-outputs-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    crate::common::scratch("outputs", name)
 }
-
-fn sbcd(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        !String::from_utf8_lossy(&out.stderr).contains("panicked"),
-        "sbcd {args:?} panicked"
-    );
-    out
-}
+use std::time::{Duration, Instant};
 
 fn refused(out: &Output, needles: &[&str]) {
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -62,17 +44,17 @@ fn s(p: &Path) -> &str {
 fn an_output_never_replaces_an_input_or_another_output() {
     let input = task("input.json", |_| {});
     let before = std::fs::read(&input).unwrap();
-    let out = sbcd(&["solve", s(&input), "--out", s(&input), "--force"]);
+    let out = run(&["solve", s(&input), "--out", s(&input), "--force"]);
     refused(&out, &["--out", "is the input"]);
     assert_eq!(std::fs::read(&input).unwrap(), before, "the input changed");
     // The robot file is an input too.
     let robot = data("robots/seed-biped.json");
-    let out = sbcd(&["solve", s(&input), "--export-problem", s(&robot), "--force"]);
+    let out = run(&["solve", s(&input), "--export-problem", s(&robot), "--force"]);
     refused(&out, &["--export-problem", "is the input"]);
     let x = scratch("x.out");
-    let out = sbcd(&["solve", s(&input), "--out", s(&x), "--mcap", s(&x)]);
+    let out = run(&["solve", s(&input), "--out", s(&x), "--mcap", s(&x)]);
     refused(&out, &["--mcap", "is also the --out output"]);
-    let out = sbcd(&[
+    let out = run(&[
         "solve",
         s(&input),
         "--mcap",
@@ -85,7 +67,7 @@ fn an_output_never_replaces_an_input_or_another_output() {
     // The same file under another name.
     let folder = x.parent().unwrap();
     let other = folder.join(".").join("x.out");
-    let out = sbcd(&[
+    let out = run(&[
         "solve",
         s(&input),
         "--out",
@@ -101,13 +83,13 @@ fn existing_and_impossible_outputs_are_refused_before_the_solve() {
     let input = task("input2.json", |_| {});
     let existing = scratch("existing.json");
     std::fs::write(&existing, "keep").unwrap();
-    let out = sbcd(&["solve", s(&input), "--out", s(&existing)]);
+    let out = run(&["solve", s(&input), "--out", s(&existing)]);
     refused(&out, &["--out", "already exists", "--force"]);
     assert_eq!(std::fs::read_to_string(&existing).unwrap(), "keep");
     let dangling = scratch("dangling.json");
     let _ = std::fs::remove_file(&dangling);
     std::os::unix::fs::symlink("/no/such/target", &dangling).unwrap();
-    let out = sbcd(&["solve", s(&input), "--out", s(&dangling), "--force"]);
+    let out = run(&["solve", s(&input), "--out", s(&dangling), "--force"]);
     refused(&out, &["--out", "dangling symbolic link"]);
     // A folder as the output, and a folder that does not exist: refused at
     // once, and the valid log next to them is not left behind.
@@ -116,7 +98,7 @@ fn existing_and_impossible_outputs_are_refused_before_the_solve() {
     let folder = scratch("a-folder");
     std::fs::create_dir_all(&folder).unwrap();
     let start = Instant::now();
-    let out = sbcd(&[
+    let out = run(&[
         "solve",
         s(&input),
         "--mcap",
@@ -126,7 +108,7 @@ fn existing_and_impossible_outputs_are_refused_before_the_solve() {
         "--force",
     ]);
     refused(&out, &["--out", "is a folder"]);
-    let out = sbcd(&[
+    let out = run(&[
         "solve",
         s(&input),
         "--mcap",
@@ -141,7 +123,7 @@ fn existing_and_impossible_outputs_are_refused_before_the_solve() {
         "the checks came after a solve"
     );
     // With --force an existing output is replaced, completely.
-    let out = sbcd(&[
+    let out = run(&[
         "solve",
         s(&input),
         "--out",
@@ -167,37 +149,17 @@ fn interrupted(name: &str, signals: &[&str]) -> (Output, PathBuf, PathBuf) {
         scratch(&format!("{name}.mcap")),
         scratch(&format!("{name}-solution.json")),
     );
-    let child = Command::new(env!("CARGO_BIN_EXE_sbcd"))
-        .args([
-            "solve",
-            s(&input),
-            "--mcap",
-            s(&log),
-            "--out",
-            s(&out),
-            "--force",
-            "--json",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 2_000_000 {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "the solve never logged"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    for signal in signals {
-        let sent = Command::new("kill")
-            .args([&format!("-{signal}"), &child.id().to_string()])
-            .status()
-            .unwrap();
-        assert!(sent.success());
-    }
-    (child.wait_with_output().unwrap(), log, out)
+    let args = [
+        "solve",
+        s(&input),
+        "--mcap",
+        s(&log),
+        "--out",
+        s(&out),
+        "--force",
+        "--json",
+    ];
+    (interrupted_run(&args, &log, 2_000_000, signals), log, out)
 }
 
 fn assert_stopped_and_written(name: &str, signals: &[&str]) {
@@ -233,41 +195,38 @@ fn a_second_sigint_still_keeps_everything() {
 
 #[test]
 fn malformed_inputs_name_the_file_field_and_value() {
-    refused(
-        &sbcd(&["solve", "/dev/zero"]),
-        &["/dev/zero", "input limit"],
-    );
+    refused(&run(&["solve", "/dev/zero"]), &["/dev/zero", "input limit"]);
     let tagged = scratch("future.json");
     std::fs::write(&tagged, r#"{"format": "sbcd-task/3", "name": "cut"#).unwrap();
     refused(
-        &sbcd(&["solve", s(&tagged)]),
+        &run(&["solve", s(&tagged)]),
         &["future.json", "format", "sbcd-task/3"],
     );
     let nan = scratch("nan.json");
     std::fs::write(&nan, r#"{"format": "sbcd-task/2", "name": NaN}"#).unwrap();
     refused(
-        &sbcd(&["solve", s(&nan)]),
+        &run(&["solve", s(&nan)]),
         &["nan.json", "name", "line 1 column"],
     );
     let long = task("long.json", |v| {
         v["reference"]["phase_count"] = 1_000_000_000.into()
     });
     refused(
-        &sbcd(&["solve", s(&long)]),
+        &run(&["solve", s(&long)]),
         &["long.json", "reference.phase_count", "1000000000"],
     );
     let far = task("far.json", |v| {
         v["reference"]["phases"][1]["landing"][1][0] = 1e308.into()
     });
     refused(
-        &sbcd(&["solve", s(&far)]),
+        &run(&["solve", s(&far)]),
         &["far.json", "reference.phases[1].landing[1]"],
     );
     let substeps = task("substeps.json", |v| {
         v["model"]["rotation_substeps"] = 1_000_000_000_000u64.into()
     });
     refused(
-        &sbcd(&["solve", s(&substeps)]),
+        &run(&["solve", s(&substeps)]),
         &["substeps.json", "rotation_substeps", "1000000000000"],
     );
     let robot = scratch("falling-up.json");
@@ -278,20 +237,20 @@ fn malformed_inputs_name_the_file_field_and_value() {
     std::fs::write(&robot, r.to_string()).unwrap();
     let up = task("up.json", |v| v["robot"] = s(&robot).into());
     refused(
-        &sbcd(&["solve", s(&up)]),
+        &run(&["solve", s(&up)]),
         &["up.json", "robot.gravity", "-9.81"],
     );
     refused(
-        &sbcd(&["solve", s(&up), "--threads", "100000"]),
+        &run(&["solve", s(&up), "--threads", "100000"]),
         &["up.json"],
     );
     let input = task("threads.json", |_| {});
     refused(
-        &sbcd(&["solve", s(&input), "--threads", "100000"]),
+        &run(&["solve", s(&input), "--threads", "100000"]),
         &["threads", "100000"],
     );
     refused(
-        &sbcd(&["bench", "--horizon", "10000000"]),
+        &run(&["bench", "--horizon", "10000000"]),
         &["--horizon", "10000000"],
     );
 }
@@ -301,11 +260,11 @@ fn solution_files_are_checked() {
     let task = data("tasks/walk.json");
     // A task is not a solution.
     refused(
-        &sbcd(&["linearize", s(&task), "--knot", "1", "--solution", s(&task)]),
+        &run(&["linearize", s(&task), "--knot", "1", "--solution", s(&task)]),
         &["format", "solution"],
     );
     let solution = scratch("walk-solution.json");
-    let out = sbcd(&["solve", s(&task), "--out", s(&solution), "--force"]);
+    let out = run(&["solve", s(&task), "--out", s(&solution), "--force"]);
     assert_eq!(out.status.code(), Some(0));
     let mut v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&solution).unwrap()).unwrap();
@@ -313,7 +272,7 @@ fn solution_files_are_checked() {
     let zero = scratch("zero-quaternion.json");
     std::fs::write(&zero, v.to_string()).unwrap();
     refused(
-        &sbcd(&["linearize", s(&task), "--knot", "1", "--solution", s(&zero)]),
+        &run(&["linearize", s(&task), "--knot", "1", "--solution", s(&zero)]),
         &["zero-quaternion.json", "states[3]"],
     );
     let mut v: serde_json::Value =
@@ -323,7 +282,7 @@ fn solution_files_are_checked() {
     let huge = scratch("huge.json");
     std::fs::write(&huge, v.to_string()).unwrap();
     refused(
-        &sbcd(&["linearize", s(&task), "--knot", "1", "--solution", s(&huge)]),
+        &run(&["linearize", s(&task), "--knot", "1", "--solution", s(&huge)]),
         &["huge.json", "knot 1"],
     );
 }
@@ -331,7 +290,7 @@ fn solution_files_are_checked() {
 #[test]
 fn a_log_cut_short_is_recovered_with_a_summary() {
     let log = scratch("cut.mcap");
-    let out = sbcd(&[
+    let out = run(&[
         "solve",
         s(&data("tasks/walk.json")),
         "--mcap",
@@ -347,12 +306,12 @@ fn a_log_cut_short_is_recovered_with_a_summary() {
     assert!(mcap::Summary::read(&std::fs::read(&cut).unwrap()).map_or(true, |s| s.is_none()));
     // The copy never replaces the log.
     refused(
-        &sbcd(&["recover", s(&cut), "--out", s(&cut), "--force"]),
+        &run(&["recover", s(&cut), "--out", s(&cut), "--force"]),
         &["is the input"],
     );
     let copy = scratch("cut-short.recovered.mcap");
     let _ = std::fs::remove_file(&copy);
-    let out = sbcd(&["recover", s(&cut), "--json"]);
+    let out = run(&["recover", s(&cut), "--json"]);
     assert_eq!(
         out.status.code(),
         Some(0),

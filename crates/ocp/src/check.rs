@@ -24,8 +24,8 @@ use rand::{Rng, SeedableRng};
 use sbcd_solver::{KnotDerivatives, Problem};
 
 use crate::{
-    BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, SbcdProblem, Surface,
-    Weights,
+    BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, SbcdKnotData,
+    SbcdProblem, Surface, Weights,
 };
 use sbcd_model::check::{DEFAULT_STEP, DerivativeReport, TransitionSampler, fd_jacobian};
 use sbcd_model::layout::{Layout, point};
@@ -212,6 +212,33 @@ pub fn constraint_fields(n_ends: usize, extent_rows: usize) -> Vec<(String, usiz
     fields
 }
 
+/// The terminal cost's gradient at `x`, analytic and by central
+/// differences on the manifold (row vectors).
+fn terminal_gradient(
+    problem: &SbcdProblem,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    data: &mut SbcdKnotData,
+    derivatives: &mut KnotDerivatives,
+    xp: &mut DVector<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (knot, ndx) = (problem.horizon(), problem.tangent_size());
+    problem.linearize(knot, x, u, data, derivatives);
+    let mut fd = DMatrix::zeros(1, ndx);
+    fd_jacobian(
+        &vec![DEFAULT_STEP; ndx],
+        |delta, out| {
+            problem.integrate(x, &DVector::from_column_slice(delta), xp);
+            out[0] = problem.cost(knot, xp, u, data);
+        },
+        &mut fd,
+    );
+    (
+        DMatrix::from_row_slice(1, ndx, derivatives.cost_x.as_slice()),
+        fd,
+    )
+}
+
 /// Checks the OCP's derivatives at `samples` random points drawn from `seed`.
 pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
     let layout = Layout::new(2);
@@ -336,18 +363,8 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
         report.record_blocks("cost_uu", &d.cost_uu, &fd, &input_fields, &input_fields);
 
         // Terminal cost gradient.
-        let knot = problem.horizon();
-        problem.linearize(knot, &x, &u, &mut data, &mut d_terminal);
-        let mut fd = DMatrix::zeros(1, ndx);
-        fd_jacobian(
-            &vec![DEFAULT_STEP; ndx],
-            |delta, out| {
-                problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
-                out[0] = problem.cost(knot, &xp, &u, &mut data);
-            },
-            &mut fd,
-        );
-        let analytic = DMatrix::from_row_slice(1, ndx, d_terminal.cost_x.as_slice());
+        let (analytic, fd) =
+            terminal_gradient(&problem, &x, &u, &mut data, &mut d_terminal, &mut xp);
         report.record_blocks(
             "terminal_cost_x",
             &analytic,
@@ -372,17 +389,8 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
                 break hessian;
             }
         };
-        problem.linearize(knot, &x, &u, &mut data, &mut d_terminal);
-        let mut fd = DMatrix::zeros(1, ndx);
-        fd_jacobian(
-            &vec![DEFAULT_STEP; ndx],
-            |delta, out| {
-                problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
-                out[0] = problem.cost(knot, &xp, &u, &mut data);
-            },
-            &mut fd,
-        );
-        let analytic = DMatrix::from_row_slice(1, ndx, d_terminal.cost_x.as_slice());
+        let (analytic, fd) =
+            terminal_gradient(&problem, &x, &u, &mut data, &mut d_terminal, &mut xp);
         report.record_blocks(
             "terminal_value_x",
             &analytic,

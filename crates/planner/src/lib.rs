@@ -79,7 +79,7 @@ pub struct PlannerSettings {
     /// Iteration cap of a warm replan's solve, and of its retry (≥ 1).
     pub max_iterations: usize,
     /// Wall-clock budget of a warm replan's solve, seconds (`None`: none;
-    /// else finite and > 0). Checked by the solver before each iteration.
+    /// else finite and ≥ 1e-9). Checked by the solver before each iteration.
     pub deadline_s: Option<f64>,
     /// Iteration cap of the cold solve [`Planner::solve_cold`] (`None`: the
     /// problem's own, [`SbcdProblem::solver_settings`]; else ≥ 1).

@@ -182,75 +182,45 @@ pub(crate) fn linearize_knot<P: Problem>(
     if knot == 0 && !terminal {
         mark_fixed_rows(&d.constraint_u, &mut kw.fixed_rows);
     }
-    let ndx = d.cost_x.len();
     let nu = d.cost_u.len();
     let slope = &mut barrier_slope[..nc];
     let curvature = &mut barrier_curvature[..nc];
     barrier_rows(d, kw, slope, curvature, barrier, mode);
-    {
-        // Barrier terms `∇gᵀ w B′` and `∇gᵀ diag(σ) ∇g` over the Jacobians'
-        // non-zero columns only: a constraint row usually involves a few of
-        // the variables, and a row of an inactive constraint none.
-        let (slope, curvature) = (&*slope, &*curvature);
-        let scale_columns = |g: &[f64], scaled: &mut [f64], columns: &[usize]| {
-            for &j in columns {
-                let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
-                for ((o, v), c) in out.iter_mut().zip(column).zip(curvature) {
-                    *o = c * v;
-                }
-            }
-        };
-        let gx = d.constraint_x.as_slice();
-        dense::nonzero_columns(gx, nc, gx_columns);
-        scale_columns(gx, rows.scaled_gx.as_mut_slice(), gx_columns);
-        let sgx = rows.scaled_gx.as_slice();
-        for &i in gx_columns.iter() {
-            d.cost_x[i] += dense::dot(&gx[i * nc..(i + 1) * nc], slope);
-        }
+    // Barrier terms `∇gᵀ w B′` and `∇gᵀ diag(σ) ∇g` over the Jacobians'
+    // non-zero columns only: a constraint row usually involves a few of the
+    // variables, and a row of an inactive constraint none.
+    let gx = d.constraint_x.as_slice();
+    add_barrier_terms(
+        gx,
+        slope,
+        curvature,
+        gx_columns,
+        rows.scaled_gx.as_mut_slice(),
+        d.cost_x.as_mut_slice(),
+        d.cost_xx.as_mut_slice(),
+    );
+    if !terminal {
+        let gu = d.constraint_u.as_slice();
+        add_barrier_terms(
+            gu,
+            slope,
+            curvature,
+            gu_columns,
+            rows.scaled_gu.as_mut_slice(),
+            d.cost_u.as_mut_slice(),
+            d.cost_uu.as_mut_slice(),
+        );
         dense::gemm_tn_on_columns(
-            d.cost_xx.as_mut_slice(),
-            ndx,
+            d.cost_ux.as_mut_slice(),
+            nu,
             nc,
             1.0,
-            gx,
+            gu,
+            gu_columns,
+            rows.scaled_gx.as_slice(),
             gx_columns,
-            sgx,
-            gx_columns,
-            true,
+            false,
         );
-        dense::mirror_lower(d.cost_xx.as_mut_slice(), ndx);
-        if !terminal {
-            let gu = d.constraint_u.as_slice();
-            dense::nonzero_columns(gu, nc, gu_columns);
-            scale_columns(gu, rows.scaled_gu.as_mut_slice(), gu_columns);
-            let sgu = rows.scaled_gu.as_slice();
-            for &i in gu_columns.iter() {
-                d.cost_u[i] += dense::dot(&gu[i * nc..(i + 1) * nc], slope);
-            }
-            dense::gemm_tn_on_columns(
-                d.cost_uu.as_mut_slice(),
-                nu,
-                nc,
-                1.0,
-                gu,
-                gu_columns,
-                sgu,
-                gu_columns,
-                true,
-            );
-            dense::mirror_lower(d.cost_uu.as_mut_slice(), nu);
-            dense::gemm_tn_on_columns(
-                d.cost_ux.as_mut_slice(),
-                nu,
-                nc,
-                1.0,
-                gu,
-                gu_columns,
-                sgx,
-                gx_columns,
-                false,
-            );
-        }
     }
     // The rows' own curvature, weighted by their multipliers.
     if let BarrierCurvature::PrimalDual { .. } = mode {
@@ -264,6 +234,36 @@ pub(crate) fn linearize_knot<P: Problem>(
     }
     keep_derivatives(d, kw, terminal);
     true
+}
+
+/// Adds the barrier terms of one constraint Jacobian `g` (`nc × n`, `nc` =
+/// `slope.len()`): `gᵀ slope` to `gradient` and `gᵀ diag(curvature) g` to the
+/// `n × n` `hessian`, over `g`'s non-zero columns, which it writes to
+/// `columns`; `diag(curvature) g` stays in `scaled` (on those columns).
+#[inline]
+fn add_barrier_terms(
+    g: &[f64],
+    slope: &[f64],
+    curvature: &[f64],
+    columns: &mut Vec<usize>,
+    scaled: &mut [f64],
+    gradient: &mut [f64],
+    hessian: &mut [f64],
+) {
+    let nc = slope.len();
+    let n = gradient.len();
+    dense::nonzero_columns(g, nc, columns);
+    for &j in columns.iter() {
+        let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
+        for ((o, v), c) in out.iter_mut().zip(column).zip(curvature) {
+            *o = c * v;
+        }
+    }
+    for &i in columns.iter() {
+        gradient[i] += dense::dot(&g[i * nc..(i + 1) * nc], slope);
+    }
+    dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
+    dense::mirror_lower(hessian, n);
 }
 
 /// Copies what the backward pass, the model along the step and the

@@ -150,6 +150,23 @@ struct KnotModel {
     barrier_hessian: DMatrix<f64>,
 }
 
+/// The derivatives of knot `knot` at `(x, u)`, in freshly allocated buffers.
+fn linearized<P: Problem>(
+    problem: &P,
+    knot: usize,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    data: &mut P::KnotData,
+) -> KnotDerivatives {
+    let mut d = KnotDerivatives::zeros(
+        problem.tangent_size(),
+        problem.input_size(),
+        problem.num_constraints(knot),
+    );
+    problem.linearize(knot, x, u, data, &mut d);
+    d
+}
+
 /// Evaluates a knot's derivatives with the barrier terms of the solver's
 /// model (dense: the check's speed does not matter).
 fn knot_model<P: Problem>(
@@ -160,13 +177,8 @@ fn knot_model<P: Problem>(
     data: &mut P::KnotData,
     barrier: RelaxedLogBarrier,
 ) -> KnotModel {
-    let (ndx, nu, nc) = (
-        problem.tangent_size(),
-        problem.input_size(),
-        problem.num_constraints(knot),
-    );
-    let mut d = KnotDerivatives::zeros(ndx, nu, nc);
-    problem.linearize(knot, x, u, data, &mut d);
+    let d = linearized(problem, knot, x, u, data);
+    let (ndx, nu, nc) = (d.cost_x.len(), d.cost_u.len(), d.constraint.len());
     let slope: Vec<f64> = d
         .constraint
         .iter()
@@ -219,13 +231,8 @@ fn lagrangian_gradient<P: Problem>(
     data: &mut P::KnotData,
     multipliers: &[f64],
 ) -> DVector<f64> {
-    let (ndx, nu, nc) = (
-        problem.tangent_size(),
-        problem.input_size(),
-        problem.num_constraints(knot),
-    );
-    let mut d = KnotDerivatives::zeros(ndx, nu, nc);
-    problem.linearize(knot, x, u, data, &mut d);
+    let d = linearized(problem, knot, x, u, data);
+    let (ndx, nu) = (d.cost_x.len(), d.cost_u.len());
     let mu = DVector::from_column_slice(multipliers);
     let gradient_x = &d.cost_x + d.constraint_x.transpose() * &mu;
     let gradient_u = &d.cost_u + d.constraint_u.transpose() * &mu;

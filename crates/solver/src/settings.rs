@@ -261,28 +261,42 @@ pub struct SettingsError {
     pub requirement: &'static str,
 }
 
+/// `Ok` when `ok`, else the [`SettingsError`] naming `field`, `value` and `requirement`.
+fn check(
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    requirement: &'static str,
+) -> Result<(), SettingsError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(SettingsError {
+            field,
+            value,
+            requirement,
+        })
+    }
+}
+
+/// Finite and > 0.
+fn positive(v: f64) -> bool {
+    v > 0.0 && v.is_finite()
+}
+
+/// Finite and ≥ 0.
+fn non_negative(v: f64) -> bool {
+    v >= 0.0 && v.is_finite()
+}
+
+/// In the open interval (0, 1).
+fn in_unit_interval(v: f64) -> bool {
+    v > 0.0 && v < 1.0
+}
+
 impl Settings {
     /// Checks every field; the first bad one is reported.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        fn check(
-            field: &'static str,
-            value: f64,
-            ok: bool,
-            requirement: &'static str,
-        ) -> Result<(), SettingsError> {
-            if ok {
-                Ok(())
-            } else {
-                Err(SettingsError {
-                    field,
-                    value,
-                    requirement,
-                })
-            }
-        }
-        let pos = |v: f64| v > 0.0 && v.is_finite();
-        let nonneg = |v: f64| v >= 0.0 && v.is_finite();
-        let unit_open = |v: f64| v > 0.0 && v < 1.0;
         check(
             "max_iterations",
             self.max_iterations as f64,
@@ -309,25 +323,25 @@ impl Settings {
         check(
             "decrease_tolerance",
             self.decrease_tolerance,
-            nonneg(self.decrease_tolerance),
+            non_negative(self.decrease_tolerance),
             "finite and ≥ 0",
         )?;
         check(
             "feedforward_tolerance",
             self.feedforward_tolerance,
-            nonneg(self.feedforward_tolerance),
+            non_negative(self.feedforward_tolerance),
             "finite and ≥ 0",
         )?;
         check(
             "gap_tolerance",
             self.gap_tolerance,
-            nonneg(self.gap_tolerance),
+            non_negative(self.gap_tolerance),
             "finite and ≥ 0",
         )?;
         check(
             "regularization_min",
             self.regularization_min,
-            pos(self.regularization_min),
+            positive(self.regularization_min),
             "finite and > 0",
         )?;
         check(
@@ -340,7 +354,7 @@ impl Settings {
         check(
             "regularization_initial",
             self.regularization_initial,
-            nonneg(self.regularization_initial)
+            non_negative(self.regularization_initial)
                 && self.regularization_initial <= self.regularization_max,
             "finite, ≥ 0 and ≤ regularization_max",
         )?;
@@ -359,7 +373,7 @@ impl Settings {
         check(
             "step_reduction",
             self.step_reduction,
-            unit_open(self.step_reduction),
+            in_unit_interval(self.step_reduction),
             "in (0, 1)",
         )?;
         if let Some(growth) = self.step_growth {
@@ -370,7 +384,12 @@ impl Settings {
                 "finite and > 1",
             )?;
         }
-        check("armijo", self.armijo, unit_open(self.armijo), "in (0, 1)")?;
+        check(
+            "armijo",
+            self.armijo,
+            in_unit_interval(self.armijo),
+            "in (0, 1)",
+        )?;
         check(
             "second_order_correction_min_step",
             self.second_order_correction_min_step,
@@ -382,7 +401,7 @@ impl Settings {
         check(
             "gap_merit_weight",
             self.gap_merit_weight,
-            nonneg(self.gap_merit_weight),
+            non_negative(self.gap_merit_weight),
             "finite and ≥ 0",
         )?;
         Ok(())
@@ -392,28 +411,16 @@ impl Settings {
 impl BarrierSettings {
     /// Checks every field; the first bad one is reported (as `barrier.FIELD`).
     pub fn validate(&self) -> Result<(), SettingsError> {
-        let check = |field: &'static str, value: f64, ok: bool, requirement: &'static str| {
-            if ok {
-                Ok(())
-            } else {
-                Err(SettingsError {
-                    field,
-                    value,
-                    requirement,
-                })
-            }
-        };
-        let pos = |v: f64| v > 0.0 && v.is_finite();
         check(
             "barrier.weight",
             self.weight,
-            pos(self.weight),
+            positive(self.weight),
             "finite and > 0",
         )?;
         check(
             "barrier.threshold",
             self.threshold,
-            pos(self.threshold),
+            positive(self.threshold),
             "finite and > 0",
         )?;
         if self.mode == BarrierMode::Fixed {
@@ -422,13 +429,13 @@ impl BarrierSettings {
         check(
             "barrier.final_weight",
             self.final_weight,
-            pos(self.final_weight) && self.final_weight <= self.weight,
+            positive(self.final_weight) && self.final_weight <= self.weight,
             "finite, > 0 and ≤ barrier.weight",
         )?;
         check(
             "barrier.weight_reduction",
             self.weight_reduction,
-            self.weight_reduction > 0.0 && self.weight_reduction < 1.0,
+            in_unit_interval(self.weight_reduction),
             "in (0, 1)",
         )?;
         check(
@@ -440,13 +447,13 @@ impl BarrierSettings {
         check(
             "barrier.stage_tolerance",
             self.stage_tolerance,
-            pos(self.stage_tolerance),
+            positive(self.stage_tolerance),
             "finite and > 0",
         )?;
         check(
             "barrier.max_violation",
             self.max_violation,
-            self.max_violation >= 0.0 && self.max_violation.is_finite(),
+            non_negative(self.max_violation),
             "finite and ≥ 0",
         )
     }

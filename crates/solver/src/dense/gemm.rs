@@ -4,7 +4,7 @@
 use wide::{f64x2, f64x4};
 
 use super::vector::dot;
-use super::{LANES, mul_add};
+use super::{LANES, mul_add, store};
 
 /// The four dot products `[x0·y0, x1·y0, x0·y1, x1·y1]` sharing loads.
 #[inline(always)]
@@ -74,14 +74,6 @@ pub(crate) fn gemm_tn(
     debug_assert_eq!(a.len(), k * m);
     debug_assert_eq!(b.len(), k * n);
     debug_assert_eq!(c.len(), m * n);
-    let store = |c: &mut f64, v: f64| {
-        // beta == 0 must not read C (it may hold garbage such as NaN).
-        *c = if beta == 0.0 {
-            alpha * v
-        } else {
-            beta * *c + alpha * v
-        };
-    };
     let mut j = 0;
     while j < n {
         let two_cols = j + 1 < n;
@@ -97,27 +89,27 @@ pub(crate) fn gemm_tn(
                 let a0 = &a[i * k..(i + 1) * k];
                 let a1 = &a[(i + 1) * k..(i + 2) * k];
                 let d = dot2x2(a0, a1, b0, b1);
-                store(&mut c[i + j * m], d[0]);
-                store(&mut c[i + 1 + j * m], d[1]);
+                store(&mut c[i + j * m], alpha, beta, d[0]);
+                store(&mut c[i + 1 + j * m], alpha, beta, d[1]);
                 // In lower mode the entry (i, j+1) with i = j lies above the diagonal.
                 if !(part == Part::Lower && i < j + 1) {
-                    store(&mut c[i + (j + 1) * m], d[2]);
+                    store(&mut c[i + (j + 1) * m], alpha, beta, d[2]);
                 }
-                store(&mut c[i + 1 + (j + 1) * m], d[3]);
+                store(&mut c[i + 1 + (j + 1) * m], alpha, beta, d[3]);
                 i += 2;
             }
             if i < m {
                 let a0 = &a[i * k..(i + 1) * k];
-                store(&mut c[i + j * m], dot(a0, b0));
+                store(&mut c[i + j * m], alpha, beta, dot(a0, b0));
                 if !(part == Part::Lower && i < j + 1) {
-                    store(&mut c[i + (j + 1) * m], dot(a0, b1));
+                    store(&mut c[i + (j + 1) * m], alpha, beta, dot(a0, b1));
                 }
             }
             j += 2;
         } else {
             while i < m {
                 let a0 = &a[i * k..(i + 1) * k];
-                store(&mut c[i + j * m], dot(a0, b0));
+                store(&mut c[i + j * m], alpha, beta, dot(a0, b0));
                 i += 1;
             }
             j += 1;
@@ -271,12 +263,7 @@ fn block_nn_store<
                 } else {
                     odd[jj]
                 };
-                // beta == 0 must not read C (it may hold garbage such as NaN).
-                *cij = if beta == 0.0 {
-                    alpha * v
-                } else {
-                    beta * *cij + alpha * v
-                };
+                store(cij, alpha, beta, v);
             }
             continue;
         }
@@ -304,12 +291,7 @@ fn block_nn_store<
             c_pair.copy_from_slice(new.as_array());
         }
         if ODD {
-            let cij = &mut c_odd[0];
-            *cij = if beta == 0.0 {
-                alpha * odd[jj]
-            } else {
-                beta * *cij + alpha * odd[jj]
-            };
+            store(&mut c_odd[0], alpha, beta, odd[jj]);
         }
     }
 }
@@ -429,13 +411,7 @@ fn gemm_nn_small(
                     v = mul_add(*a_ip, *b_pj, v);
                 }
             }
-            let cij = &mut c[i + j * ldc];
-            // beta == 0 must not read C (it may hold garbage such as NaN).
-            *cij = if beta == 0.0 {
-                alpha * v
-            } else {
-                beta * *cij + alpha * v
-            };
+            store(&mut c[i + j * ldc], alpha, beta, v);
         }
     }
 }

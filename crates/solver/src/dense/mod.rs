@@ -60,3 +60,14 @@ pub(super) fn mul_add(a: f64, b: f64, acc: f64) -> f64 {
         acc + a * b
     }
 }
+
+/// `c = beta·c + alpha·v`, the store of every kernel; with `beta == 0` the
+/// old `c` is not read (it may hold garbage such as NaN).
+#[inline(always)]
+pub(super) fn store(c: &mut f64, alpha: f64, beta: f64, v: f64) {
+    *c = if beta == 0.0 {
+        alpha * v
+    } else {
+        beta * *c + alpha * v
+    };
+}

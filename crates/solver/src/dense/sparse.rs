@@ -2,7 +2,7 @@
 
 use wide::f64x4;
 
-use super::mul_add;
+use super::{mul_add, store};
 
 /// A column-major matrix with its zero entries dropped (compressed sparse
 /// columns), rebuilt in place without allocating once it has capacity for
@@ -116,12 +116,7 @@ impl SparseColumns {
             }
             let l = lanes.as_array();
             let dot = (l[0] + l[1]) + (l[2] + l[3]) + tail;
-            // beta == 0 must not read y (it may hold garbage such as NaN).
-            *yj = if beta == 0.0 {
-                alpha * dot
-            } else {
-                beta * *yj + alpha * dot
-            };
+            store(yj, alpha, beta, dot);
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use wide::f64x4;
 
-use super::mul_add;
+use super::{mul_add, store};
 
 /// Dot product of two equally long slices, four lanes at a time (see
 /// [`dots`]).
@@ -63,16 +63,8 @@ pub(super) fn dots<const R: usize>(cols: [&[f64]; R], x: &[f64]) -> [f64; R] {
 #[inline]
 pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
     let k = x.len();
-    let store = |yi: &mut f64, v: f64| {
-        // beta == 0 must not read y (it may hold garbage such as NaN).
-        *yi = if beta == 0.0 {
-            alpha * v
-        } else {
-            beta * *yi + alpha * v
-        };
-    };
     if k == 0 {
-        y.iter_mut().for_each(|yi| store(yi, 0.0));
+        y.iter_mut().for_each(|yi| store(yi, alpha, beta, 0.0));
         return;
     }
     let a = &a[..k * y.len()];
@@ -81,11 +73,11 @@ pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64
     for (ys, cols) in y_quads.iter_mut().zip(a_quads.chunks_exact(4 * k)) {
         let d = dots::<4>(std::array::from_fn(|r| &cols[r * k..(r + 1) * k]), x);
         for (yi, v) in ys.iter_mut().zip(d) {
-            store(yi, v);
+            store(yi, alpha, beta, v);
         }
     }
     for (yi, col) in y_rest.iter_mut().zip(a_rest.chunks_exact(k)) {
-        store(yi, dots::<1>([col], x)[0]);
+        store(yi, alpha, beta, dots::<1>([col], x)[0]);
     }
 }
 

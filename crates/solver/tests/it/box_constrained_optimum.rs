@@ -3,7 +3,9 @@
 //! method on the inputs), and the interior-point mode the constrained
 //! optimum (an active-set method), with the box satisfied.
 
-use crate::common::{BoxedDoubleIntegrator, box_constrained_optimum, dense_barrier_optimum};
+use crate::common::{
+    BoxedDoubleIntegrator, assert_inputs_near, box_constrained_optimum, dense_barrier_optimum,
+};
 use sbcd_solver::{BarrierSettings, NoObserver, Settings, Solver, Status};
 
 #[test]
@@ -21,14 +23,7 @@ fn boxed_double_integrator_reaches_the_barrier_optimum_with_the_box_active() {
     assert_eq!(r.status, Status::Converged);
 
     let expected = dense_barrier_optimum(&problem, weight, settings.barrier.threshold);
-    for (k, u) in solver.inputs().iter().enumerate() {
-        assert!(
-            (u[0] - expected[k]).abs() < 1e-7,
-            "u[{k}] = {} vs {}",
-            u[0],
-            expected[k]
-        );
-    }
+    assert_inputs_near(solver.inputs(), &expected, 1e-7);
     // Satisfied, and active: the first inputs sit within 1e-2 of the bound.
     assert!(
         r.min_constraint > 0.0,
@@ -63,22 +58,10 @@ fn interior_point_reaches_the_constrained_optimum() {
             .any(|u| (u.abs() - problem.u_max).abs() < 1e-12),
         "the box must be active at the optimum"
     );
-    for (k, u) in solver.inputs().iter().enumerate() {
-        assert!(
-            (u[0] - expected[k]).abs() < 1e-6,
-            "u[{k}] = {} vs {}",
-            u[0],
-            expected[k]
-        );
-    }
+    assert_inputs_near(solver.inputs(), &expected, 1e-6);
     // J excludes the barrier in this mode, and is within the barrier's
     // duality gap (rows × final weight) of the optimum's.
-    let (pn, vn) = problem.simulate(&expected);
-    let j = 0.5 * problem.terminal_weight * ((pn - problem.target).powi(2) + vn * vn)
-        + expected
-            .iter()
-            .map(|u| 0.5 * problem.input_weight * u * u)
-            .sum::<f64>();
+    let j = problem.input_cost(&expected);
     let rows = 2.0 * problem.horizon as f64;
     assert!(
         (r.cost - j).abs() <= rows * settings.barrier.final_weight,

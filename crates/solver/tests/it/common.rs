@@ -47,6 +47,36 @@ impl BoxedDoubleIntegrator {
         }
         (p, v)
     }
+
+    /// The problem's cost (no barrier) of `inputs` from rest at 0.
+    pub fn input_cost(&self, inputs: &[f64]) -> f64 {
+        let (p, v) = self.simulate(inputs);
+        0.5 * self.terminal_weight * ((p - self.target).powi(2) + v * v)
+            + inputs
+                .iter()
+                .map(|u| 0.5 * self.input_weight * u * u)
+                .sum::<f64>()
+    }
+
+    /// The barrier-free objective as a quadratic `½ uᵀ H u + cᵀ u` in the
+    /// inputs (states eliminated: `p_N = Σ a_k u_k`, `v_N = Σ b_k u_k`).
+    pub fn input_quadratic(&self) -> (DMatrix<f64>, DVector<f64>) {
+        let n = self.horizon;
+        let a: Vec<f64> = (0..n)
+            .map(|k| self.dt * self.dt * (n - 1 - k) as f64)
+            .collect();
+        let b = self.dt;
+        let mut h = DMatrix::zeros(n, n);
+        let mut c = DVector::zeros(n);
+        for i in 0..n {
+            for j in 0..n {
+                h[(i, j)] = self.terminal_weight * (a[i] * a[j] + b * b);
+            }
+            h[(i, i)] += self.input_weight;
+            c[i] = -self.terminal_weight * self.target * a[i];
+        }
+        (h, c)
+    }
 }
 
 impl Problem for BoxedDoubleIntegrator {
@@ -144,34 +174,21 @@ impl Problem for BoxedDoubleIntegrator {
 pub fn dense_barrier_optimum(p: &BoxedDoubleIntegrator, weight: f64, threshold: f64) -> Vec<f64> {
     let n = p.horizon;
     let barrier = sbcd_solver::RelaxedLogBarrier::new(weight, threshold);
-    // Terminal state is linear in u: p_N = Σ a_k u_k, v_N = Σ b_k u_k.
-    let a: Vec<f64> = (0..n).map(|k| p.dt * p.dt * (n - 1 - k) as f64).collect();
-    let b: Vec<f64> = vec![p.dt; n];
+    let (h, c) = p.input_quadratic();
     let objective = |u: &[f64]| -> f64 {
-        let (pn, vn) = p.simulate(u);
-        let mut j = 0.5 * p.terminal_weight * ((pn - p.target).powi(2) + vn * vn);
-        for &ui in u {
-            j += 0.5 * p.input_weight * ui * ui
-                + barrier.value(p.u_max - ui)
-                + barrier.value(p.u_max + ui);
-        }
-        j
+        p.input_cost(u)
+            + u.iter()
+                .map(|ui| barrier.value(p.u_max - ui) + barrier.value(p.u_max + ui))
+                .sum::<f64>()
     };
     let mut u = vec![0.0; n];
     for _ in 0..200 {
-        let (pn, vn) = p.simulate(&u);
-        let mut grad = DVector::zeros(n);
-        let mut hess = DMatrix::zeros(n, n);
+        let mut grad = &h * DVector::from_column_slice(&u) + &c;
+        let mut hess = h.clone();
         for i in 0..n {
-            grad[i] = p.terminal_weight * ((pn - p.target) * a[i] + vn * b[i])
-                + p.input_weight * u[i]
-                - barrier.first_derivative(p.u_max - u[i])
+            grad[i] += -barrier.first_derivative(p.u_max - u[i])
                 + barrier.first_derivative(p.u_max + u[i]);
-            for j in 0..n {
-                hess[(i, j)] = p.terminal_weight * (a[i] * a[j] + b[i] * b[j]);
-            }
-            hess[(i, i)] += p.input_weight
-                + barrier.second_derivative(p.u_max - u[i])
+            hess[(i, i)] += barrier.second_derivative(p.u_max - u[i])
                 + barrier.second_derivative(p.u_max + u[i]);
         }
         if grad.amax() < 1e-13 {
@@ -323,17 +340,7 @@ impl Problem for ScalarProblem {
 /// right sign. An oracle independent of the solver and of any barrier.
 pub fn box_constrained_optimum(p: &BoxedDoubleIntegrator) -> Vec<f64> {
     let n = p.horizon;
-    let a: Vec<f64> = (0..n).map(|k| p.dt * p.dt * (n - 1 - k) as f64).collect();
-    let b: Vec<f64> = vec![p.dt; n];
-    let mut h = DMatrix::zeros(n, n);
-    let mut c = DVector::zeros(n);
-    for i in 0..n {
-        for j in 0..n {
-            h[(i, j)] = p.terminal_weight * (a[i] * a[j] + b[i] * b[j]);
-        }
-        h[(i, i)] += p.input_weight;
-        c[i] = -p.terminal_weight * p.target * a[i];
-    }
+    let (h, c) = p.input_quadratic();
     // bound[i]: None (free) or Some(±u_max).
     let mut bound: Vec<Option<f64>> = vec![None; n];
     for _ in 0..4 * n {
@@ -377,4 +384,12 @@ pub fn box_constrained_optimum(p: &BoxedDoubleIntegrator) -> Vec<f64> {
         }
     }
     panic!("the active-set method did not settle");
+}
+
+/// Asserts that every input's first entry is within `tolerance` of `expected`.
+pub fn assert_inputs_near(inputs: &[DVector<f64>], expected: &[f64], tolerance: f64) {
+    assert_eq!(inputs.len(), expected.len());
+    for (k, (u, e)) in inputs.iter().zip(expected).enumerate() {
+        assert!((u[0] - e).abs() < tolerance, "u[{k}] = {} vs {e}", u[0]);
+    }
 }

@@ -1,7 +1,7 @@
 //! From a guess that violates the input box (and has dynamics gaps), the
 //! solver recovers to the feasible barrier optimum.
 
-use crate::common::{BoxedDoubleIntegrator, dense_barrier_optimum};
+use crate::common::{BoxedDoubleIntegrator, assert_inputs_near, dense_barrier_optimum};
 use nalgebra::DVector;
 use sbcd_solver::{BarrierSettings, NoObserver, Settings, Solver, Status};
 
@@ -28,12 +28,5 @@ fn a_guess_violating_the_box_recovers_to_the_feasible_optimum() {
     );
     assert!(r.max_gap < 1e-9);
     let expected = dense_barrier_optimum(&problem, 1e-3, settings.barrier.threshold);
-    for (k, u) in solver.inputs().iter().enumerate() {
-        assert!(
-            (u[0] - expected[k]).abs() < 1e-7,
-            "u[{k}] = {} vs {}",
-            u[0],
-            expected[k]
-        );
-    }
+    assert_inputs_near(solver.inputs(), &expected, 1e-7);
 }

@@ -6,7 +6,8 @@
 use crate::common::BoxedDoubleIntegrator;
 use nalgebra::DVector;
 use sbcd_solver::{
-    IterationInfo, ObserverAction, Problem, Rollout, Settings, Solver, SolverError, Status,
+    IterationInfo, NoObserver, ObserverAction, Problem, Rollout, Settings, Solver, SolverError,
+    Status,
 };
 
 #[test]
@@ -15,14 +16,7 @@ fn a_warm_barrier_start_from_the_optimum_converges_at_the_final_weight() {
     let settings = Settings::default();
     let (xs, us) = problem.guess(0.0);
     let mut solver = Solver::new(&problem, settings).unwrap();
-    let cold = solver
-        .solve(
-            &problem,
-            &xs,
-            &us,
-            &mut |_: &IterationInfo, _: Rollout<'_>| ObserverAction::Continue,
-        )
-        .unwrap();
+    let cold = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();
     assert_eq!(cold.status, Status::Converged);
     assert!(cold.iterations > 3, "the schedule takes several stages");
     let (xs, us) = (solver.states().to_vec(), solver.inputs().to_vec());
@@ -57,14 +51,7 @@ fn a_warm_barrier_start_from_the_optimum_converges_at_the_final_weight() {
     }
 
     // From the same point the whole schedule takes longer.
-    let again = solver
-        .solve(
-            &problem,
-            &xs,
-            &us,
-            &mut |_: &IterationInfo, _: Rollout<'_>| ObserverAction::Continue,
-        )
-        .unwrap();
+    let again = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();
     assert!(again.iterations > warm.iterations);
 }
 
@@ -73,7 +60,7 @@ fn bad_warm_multipliers_are_input_errors() {
     let problem = BoxedDoubleIntegrator::standard();
     let (xs, us) = problem.guess(0.0);
     let mut solver = Solver::new(&problem, Settings::default()).unwrap();
-    let mut obs = |_: &IterationInfo, _: Rollout<'_>| ObserverAction::Continue;
+    let mut obs = NoObserver;
     let good: Vec<DVector<f64>> = (0..=problem.horizon())
         .map(|k| DVector::from_element(problem.num_constraints(k), 1e-3))
         .collect();

@@ -17,6 +17,7 @@
 //!   solve's.
 
 use std::hint::black_box;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -99,6 +100,22 @@ fn rollout() -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
     (states, inputs)
 }
 
+/// A fresh log at `path` with the given chunk compression, written inline or
+/// by the writer thread.
+fn create_log(
+    path: &Path,
+    scene: &SceneConfig,
+    compression: LogCompression,
+    writer_thread: bool,
+) -> McapObserver {
+    let options = LogOptions {
+        compression,
+        writer_thread,
+    };
+    McapObserver::create_with_options(path, true, scene.clone(), &LogInfo::default(), options)
+        .unwrap()
+}
+
 fn bench_observe(c: &mut Criterion) {
     let (states, inputs) = rollout();
     let scene = SceneConfig::new(
@@ -116,18 +133,7 @@ fn bench_observe(c: &mut Criterion) {
     ] {
         group.bench_function(name, |b| {
             b.iter_custom(|iters| {
-                let options = LogOptions {
-                    compression,
-                    writer_thread: false,
-                };
-                let mut observer = McapObserver::create_with_options(
-                    &path,
-                    true,
-                    scene.clone(),
-                    &LogInfo::default(),
-                    options,
-                )
-                .unwrap();
+                let mut observer = create_log(&path, &scene, compression, false);
                 let mut info = IterationInfo::default();
                 let mut elapsed = Duration::ZERO;
                 for i in 0..iters {
@@ -189,10 +195,7 @@ fn bench_walk_solve(c: &mut Criterion) {
         .unwrap();
     let problem = SbcdProblem::new(definition).unwrap();
     let scene = SceneConfig::from_problem(&problem);
-    let d = problem.definition();
-    let mut states = d.reference_states.clone();
-    states[0] = d.initial_state.clone();
-    let inputs = d.reference_inputs.clone();
+    let (states, inputs) = problem.reference_guess();
     let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
     let path = std::env::temp_dir().join(format!("sbcd-bench-walk-{}.mcap", std::process::id()));
     let mut group = c.benchmark_group("walk_solve");
@@ -256,20 +259,8 @@ fn bench_walk_solve(c: &mut Criterion) {
                 continue;
             }
             let (_, compression, writer_thread) = kinds[which - 1];
-            let options = LogOptions {
-                compression,
-                writer_thread,
-            };
-            let observer = McapObserver::create_with_options(
-                &path,
-                true,
-                scene.clone(),
-                &LogInfo::default(),
-                options,
-            )
-            .unwrap();
             let mut timed = Timed {
-                observer,
+                observer: create_log(&path, &scene, compression, writer_thread),
                 seconds: 0.0,
             };
             let r = solver

@@ -390,11 +390,7 @@ fn write_transform(
     rotation: &UnitQuaternion<f64>,
 ) {
     w.begin_object();
-    w.key("timestamp");
-    w.begin_object();
-    w.field_uint("sec", stamp_ns / 1_000_000_000);
-    w.field_uint("nsec", stamp_ns % 1_000_000_000);
-    w.end_object();
+    w.field_time("timestamp", stamp_ns);
     w.field_str("parent_frame_id", crate::WORLD_FRAME);
     w.field_str("child_frame_id", BASE_FRAME);
     w.key("translation");

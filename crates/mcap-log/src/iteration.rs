@@ -19,8 +19,8 @@ use crate::observer::{
     ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, knot_frame,
 };
 use crate::scene::{
-    Foot, Force, SceneConfig, SceneDraw, SceneFragments, SurfacePatch, surface_patches,
-    write_scene_update,
+    Foot, Force, SceneConfig, SceneDraw, SceneFragments, SurfacePatch, quat_fields, stamp,
+    surface_patches, vec3_fields, write_scene_update,
 };
 
 /// `foxglove.Log` levels.
@@ -573,14 +573,12 @@ fn write_knot_frames(w: &mut JsonWriter, frames: &[String], rollout: &Rollout<'_
             Some((p0, q0)) => (q0.inverse_transform_vector(&(p - p0)), q0.inverse() * q),
         };
         w.raw(if k == 0 {
-            "{\"timestamp\":{\"sec\":"
+            "{\"timestamp\":"
         } else {
-            ",{\"timestamp\":{\"sec\":"
+            ",{\"timestamp\":"
         });
-        w.uint(stamp_ns / 1_000_000_000);
-        w.raw(",\"nsec\":");
-        w.uint(stamp_ns % 1_000_000_000);
-        w.raw("},\"parent_frame_id\":");
+        stamp(w, stamp_ns);
+        w.raw(",\"parent_frame_id\":");
         match k {
             0 => {
                 w.raw("\"");
@@ -591,21 +589,11 @@ fn write_knot_frames(w: &mut JsonWriter, frames: &[String], rollout: &Rollout<'_
         }
         w.raw(",\"child_frame_id\":");
         w.raw(frame);
-        w.raw(",\"translation\":{\"x\":");
-        w.fixed6(translation.x);
-        w.raw(",\"y\":");
-        w.fixed6(translation.y);
-        w.raw(",\"z\":");
-        w.fixed6(translation.z);
-        w.raw("},\"rotation\":{\"x\":");
-        w.fixed6(rotation.i);
-        w.raw(",\"y\":");
-        w.fixed6(rotation.j);
-        w.raw(",\"z\":");
-        w.fixed6(rotation.k);
-        w.raw(",\"w\":");
-        w.fixed6(rotation.w);
-        w.raw("}}");
+        w.raw(",\"translation\":");
+        vec3_fields(w, &translation);
+        w.raw(",\"rotation\":");
+        quat_fields(w, &rotation);
+        w.raw("}");
         parent = Some((p, q));
     }
     w.raw("]}");
@@ -614,11 +602,7 @@ fn write_knot_frames(w: &mut JsonWriter, frames: &[String], rollout: &Rollout<'_
 /// `foxglove.Log` from the solver (`name` `sbcd`).
 fn write_log_json(w: &mut JsonWriter, stamp_ns: u64, level: Level, text: &str) {
     w.begin_object();
-    w.key("timestamp");
-    w.begin_object();
-    w.field_uint("sec", stamp_ns / 1_000_000_000);
-    w.field_uint("nsec", stamp_ns % 1_000_000_000);
-    w.end_object();
+    w.field_time("timestamp", stamp_ns);
     w.field_uint("level", level as u64);
     w.field_str("message", text);
     w.field_str("name", "sbcd");

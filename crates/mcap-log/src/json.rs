@@ -225,6 +225,15 @@ impl JsonWriter {
         self.key(key);
         self.string(s);
     }
+
+    /// `"key": {"sec": …, "nsec": …}`, a Foxglove time of `stamp_ns` nanoseconds.
+    pub fn field_time(&mut self, key: &str, stamp_ns: u64) {
+        self.key(key);
+        self.begin_object();
+        self.field_uint("sec", stamp_ns / 1_000_000_000);
+        self.field_uint("nsec", stamp_ns % 1_000_000_000);
+        self.end_object();
+    }
 }
 
 #[cfg(test)]

@@ -404,7 +404,8 @@ const PRIMITIVES: [&str; 8] = [
     "models",
 ];
 
-fn vec3_fields(w: &mut JsonWriter, v: &Vector3<f64>) {
+/// `{"x":…,"y":…,"z":…}` in fixed point.
+pub(crate) fn vec3_fields(w: &mut JsonWriter, v: &Vector3<f64>) {
     w.raw("{\"x\":");
     w.fixed6(v.x);
     w.raw(",\"y\":");
@@ -414,11 +415,9 @@ fn vec3_fields(w: &mut JsonWriter, v: &Vector3<f64>) {
     w.raw("}");
 }
 
-/// `"pose":{…}` (Foxglove quaternions are x, y, z, w).
-fn pose(w: &mut JsonWriter, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
-    w.raw("\"pose\":{\"position\":");
-    vec3_fields(w, p);
-    w.raw(",\"orientation\":{\"x\":");
+/// `{"x":…,"y":…,"z":…,"w":…}` in fixed point (Foxglove's quaternion order).
+pub(crate) fn quat_fields(w: &mut JsonWriter, q: &UnitQuaternion<f64>) {
+    w.raw("{\"x\":");
     w.fixed6(q.i);
     w.raw(",\"y\":");
     w.fixed6(q.j);
@@ -426,12 +425,22 @@ fn pose(w: &mut JsonWriter, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
     w.fixed6(q.k);
     w.raw(",\"w\":");
     w.fixed6(q.w);
-    w.raw("}}");
+    w.raw("}");
+}
+
+/// `"pose":{…}` (Foxglove quaternions are x, y, z, w).
+fn pose(w: &mut JsonWriter, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+    w.raw("\"pose\":{\"position\":");
+    vec3_fields(w, p);
+    w.raw(",\"orientation\":");
+    quat_fields(w, q);
+    w.raw("}");
 }
 
 const IDENTITY_POSE: &str = "\"pose\":{\"position\":{\"x\":0,\"y\":0,\"z\":0},\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}}";
 
-fn stamp(w: &mut JsonWriter, stamp_ns: u64) {
+/// `{"sec":…,"nsec":…}`, a Foxglove time.
+pub(crate) fn stamp(w: &mut JsonWriter, stamp_ns: u64) {
     w.raw("{\"sec\":");
     w.uint(stamp_ns / 1_000_000_000);
     w.raw(",\"nsec\":");

@@ -37,11 +37,7 @@ fn animation_plays_the_plan_in_real_time() {
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
     let (messages, complete) = common::read_messages(&bytes);
     assert!(complete);
-    let frames: Vec<Value> = messages
-        .iter()
-        .filter(|m| m.topic == "/animation/state")
-        .map(|m| serde_json::from_str(&m.data).unwrap())
-        .collect();
+    let frames = common::json_on(&messages, "/animation/state");
     let times: Vec<u64> = messages
         .iter()
         .filter(|m| m.topic == "/animation/state")

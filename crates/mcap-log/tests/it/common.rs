@@ -9,11 +9,11 @@ use std::path::{Path, PathBuf};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use sbcd_mcap::{LogInfo, SceneConfig};
+use sbcd_mcap::{LogInfo, McapObserver, SceneConfig};
 use sbcd_model::layout::{Layout, input, point, write_quat, write_vec3};
 use sbcd_model::{ModelParams, Robot, Sbcd};
 use sbcd_ocp::{ContactSequence, Surface};
-use sbcd_solver::{IterationInfo, IterationTimes};
+use sbcd_solver::{IterationInfo, IterationTimes, Observer, Rollout};
 use serde_json::Value;
 
 pub const MASS: f64 = 10.0;
@@ -167,6 +167,23 @@ pub fn iteration_info(i: usize) -> IterationInfo {
     }
 }
 
+/// Logs `iterations` synthetic iterations of `n` intervals (rollout noise
+/// `noise`, seeds `0..iterations`) to `path` and finishes the file.
+pub fn write_iteration_log(path: &Path, n: usize, noise: f64, iterations: u64) {
+    let mut observer = McapObserver::create(path, false, scene(n), &info()).unwrap();
+    for i in 0..iterations {
+        let (states, inputs) = rollout(n, 0.5, noise, i);
+        observer.observe(
+            &iteration_info(i as usize),
+            Rollout {
+                states: &states,
+                inputs: &inputs,
+            },
+        );
+    }
+    observer.finish().unwrap();
+}
+
 /// Every message of a file as (topic, schema name, schema text, log time, JSON text).
 pub struct ReadMessage {
     pub topic: String,
@@ -206,6 +223,15 @@ pub fn read_messages(bytes: &[u8]) -> (Vec<ReadMessage>, bool) {
         }
     }
     (out, true)
+}
+
+/// The parsed JSON of every message on `topic`, in file order.
+pub fn json_on(messages: &[ReadMessage], topic: &str) -> Vec<Value> {
+    messages
+        .iter()
+        .filter(|m| m.topic == topic)
+        .map(|m| serde_json::from_str(&m.data).unwrap())
+        .collect()
 }
 
 pub fn read_file(path: &Path) -> Vec<u8> {

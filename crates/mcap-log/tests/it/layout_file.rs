@@ -12,8 +12,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use crate::common;
-use sbcd_mcap::{AnimationWriter, McapObserver};
-use sbcd_solver::{Observer, Rollout};
+use sbcd_mcap::AnimationWriter;
+use sbcd_solver::Rollout;
 use serde_json::Value;
 
 /// What a file offers a layout: per topic its schema name, schema and last
@@ -228,19 +228,7 @@ fn layouts_refer_to_logged_topics_frames_and_fields() {
     let n = 8;
     let dir = common::scratch_dir("layouts");
     let log = dir.join("solve.mcap");
-    let mut observer =
-        McapObserver::create(&log, false, common::scene(n), &common::info()).unwrap();
-    for i in 0..3 {
-        let (states, inputs) = common::rollout(n, 0.5, 0.01, i);
-        observer.observe(
-            &common::iteration_info(i as usize),
-            Rollout {
-                states: &states,
-                inputs: &inputs,
-            },
-        );
-    }
-    observer.finish().unwrap();
+    common::write_iteration_log(&log, n, 0.01, 3);
     check_layout("sbcd-layout.json", &logged(&log));
 
     let animation = dir.join("plan.mcap");

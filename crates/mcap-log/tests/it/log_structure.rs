@@ -83,11 +83,7 @@ fn finished_log_has_summary_counts_and_increasing_times() {
     );
     assert_eq!(by_topic.len(), 5);
     assert_eq!(messages.len() as u64, summary.messages);
-    let notes: Vec<Value> = messages
-        .iter()
-        .filter(|m| m.topic == SOLVER_LOG_TOPIC)
-        .map(|m| serde_json::from_str(&m.data).unwrap())
-        .collect();
+    let notes = common::json_on(&messages, SOLVER_LOG_TOPIC);
     assert!(
         notes[0]["message"]
             .as_str()
@@ -104,14 +100,9 @@ fn finished_log_has_summary_counts_and_increasing_times() {
     );
 
     // The solver's iteration number travels in the messages.
-    let iteration_numbers: Vec<u64> = messages
+    let iteration_numbers: Vec<u64> = common::json_on(&messages, SOLVER_ITERATION_TOPIC)
         .iter()
-        .filter(|m| m.topic == SOLVER_ITERATION_TOPIC)
-        .map(|m| {
-            serde_json::from_str::<Value>(&m.data).unwrap()["iteration"]
-                .as_u64()
-                .unwrap()
-        })
+        .map(|m| m["iteration"].as_u64().unwrap())
         .collect();
     assert_eq!(
         iteration_numbers,
@@ -121,14 +112,7 @@ fn finished_log_has_summary_counts_and_increasing_times() {
     // Every knot has its frame, chained from the world, at the knot's CoM
     // (the base orientations are identity up to 0.05 × noise about z).
     let (states, _) = common::rollout(n, 0.5, 0.01, iterations as u64);
-    let last_tf: Value = serde_json::from_str(
-        &messages
-            .iter()
-            .rfind(|m| m.topic == ROLLOUT_TF_TOPIC)
-            .unwrap()
-            .data,
-    )
-    .unwrap();
+    let last_tf = common::json_on(&messages, ROLLOUT_TF_TOPIC).pop().unwrap();
     let transforms = last_tf["transforms"].as_array().unwrap();
     assert_eq!(transforms.len(), n + 1);
     let mut pose = nalgebra::Isometry3::identity();

@@ -42,14 +42,7 @@ fn non_finite_values_are_never_written() {
         }
         serde_json::from_str::<Value>(&m.data).unwrap();
     }
-    let iteration: Value = serde_json::from_str(
-        &messages
-            .iter()
-            .find(|m| m.topic == "/solver/iteration")
-            .unwrap()
-            .data,
-    )
-    .unwrap();
+    let iteration = common::json_on(&messages, "/solver/iteration").remove(0);
     assert!(iteration.get("min_constraint").is_none());
     assert!(iteration.get("merit").is_none());
     assert_eq!(
@@ -58,11 +51,7 @@ fn non_finite_values_are_never_written() {
     );
     assert_eq!(iteration["cost"], 1000.0);
 
-    let notes: Vec<Value> = messages
-        .iter()
-        .filter(|m| m.topic == "/solver/log")
-        .map(|m| serde_json::from_str(&m.data).unwrap())
-        .collect();
+    let notes = common::json_on(&messages, "/solver/log");
     assert!(
         notes[0]["message"]
             .as_str()
@@ -77,14 +66,7 @@ fn non_finite_values_are_never_written() {
         "iteration 0: non-finite figures: merit"
     );
 
-    let state: Value = serde_json::from_str(
-        &messages
-            .iter()
-            .find(|m| m.topic == "/rollout/state")
-            .unwrap()
-            .data,
-    )
-    .unwrap();
+    let state = common::json_on(&messages, "/rollout/state").remove(0);
     assert_eq!(state["non_finite_values"], 2);
     assert_eq!(state["com_x"][2], 0.0);
     assert_eq!(state["duration"][1], 0.0);

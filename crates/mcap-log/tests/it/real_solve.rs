@@ -4,6 +4,7 @@
 //! the report's final cost, and `finish_with_report` ends `/solver/log` with
 //! the stop reason at the last iteration's time.
 
+use crate::common;
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_mcap::{
     ITERATION_PERIOD_NS, McapObserver, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, SceneConfig,
@@ -18,13 +19,9 @@ fn real_solve_logs_every_iteration() {
         .unwrap();
     let problem = SbcdProblem::new(definition).unwrap();
     let scene = SceneConfig::from_problem(&problem);
-    let d = problem.definition();
-    let mut states = d.reference_states.clone();
-    states[0] = d.initial_state.clone();
-    let inputs = d.reference_inputs.clone();
+    let (states, inputs) = problem.reference_guess();
 
-    let dir = std::env::temp_dir().join(format!("sbcd-mcap-real-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch_dir("real");
     let path = dir.join("still.mcap");
     let mut observer = McapObserver::create(&path, false, scene, &Default::default()).unwrap();
     let mut solver = Solver::new(&problem, Settings::default()).unwrap();

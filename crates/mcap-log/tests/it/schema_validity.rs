@@ -81,19 +81,7 @@ fn iteration_log_messages_validate_against_their_schemas() {
     let n = 6;
     let dir = common::scratch_dir("schema-log");
     let path = dir.join("solve.mcap");
-    let mut observer =
-        McapObserver::create(&path, false, common::scene(n), &common::info()).unwrap();
-    for i in 0..3 {
-        let (states, inputs) = common::rollout(n, 0.5, 0.02, i);
-        observer.observe(
-            &common::iteration_info(i as usize),
-            Rollout {
-                states: &states,
-                inputs: &inputs,
-            },
-        );
-    }
-    observer.finish().unwrap();
+    common::write_iteration_log(&path, n, 0.02, 3);
     let count = check_file(
         &common::read_file(&path),
         &[
@@ -153,14 +141,7 @@ fn scene_update_draws_every_part_of_the_rollout() {
     );
     observer.finish().unwrap();
     let (messages, _) = common::read_messages(&common::read_file(&path));
-    let scene: Value = serde_json::from_str(
-        &messages
-            .iter()
-            .find(|m| m.topic == "/rollout/scene")
-            .unwrap()
-            .data,
-    )
-    .unwrap();
+    let scene = common::json_on(&messages, "/rollout/scene").remove(0);
     // Each message replaces the whole scene.
     assert_eq!(scene["deletions"][0]["type"], 1);
     let entity = |id: &str| -> Value {

@@ -100,6 +100,7 @@ def ms(seconds):
 
 
 SCENE_TARGETS = {"backflip": (150, None)}  # iterations, ms; the others: 60, 50
+README_LEFT_OUT = ("still", "walk-100")  # in docs/benchmarks.md only
 README = os.path.join(ROOT, "README.md")
 
 
@@ -138,19 +139,24 @@ def write_readme_scenes(scenes, repeats):
     rows = []
     for name, r, solve in scenes:
         stem = os.path.splitext(os.path.basename(name))[0]
+        if stem in README_LEFT_OUT:
+            continue
         with open(os.path.join(ROOT, name)) as f:
             robot = os.path.splitext(os.path.basename(json.load(f)["robot"]))[0]
         picture = f"docs/pictures/{stem}.png"
-        shown = f"![{stem}]({picture})" if os.path.exists(os.path.join(ROOT, picture)) else ""
+        shown = (f'<img src="{picture}" width="240">'
+                 if os.path.exists(os.path.join(ROOT, picture)) else "")
         max_its, max_ms = SCENE_TARGETS.get(stem, (60, 50))
-        target = f"≤ {max_its}" + (f", ≤ {max_ms} ms" if max_ms else "")
-        rows.append([f"`{stem}`", robot, r["status"], r["iterations"], ms(solve), target, shown])
+        met = r["status"] == "converged" and r["iterations"] <= max_its and (
+            max_ms is None or solve * 1e3 <= max_ms)
+        rows.append([f"`{stem}`", robot, r["iterations"], ms(solve), "yes" if met else "**no**",
+                     shown])
     m = machine()
     body = (f"\nMeasured {m['date']} on {m['cpu']}, one thread, the median of {repeats} "
-            "solves, by `python3 benches/report.py --section solves` "
-            "(each row is `sbcd solve data/tasks/SCENE.json --json`).\n\n"
-            + table(["scene", "robot", "status", "iterations", "solve [ms]", "target", "plan"],
-                    rows) + "\n")
+            "solves, by `python3 benches/report.py --section solves`; targets ≤ 60 "
+            "iterations and ≤ 50 ms, the backflip ≤ 150 iterations.\n\n"
+            + table(["scene", "robot", "iterations", "solve [ms]", "on target", "plan"], rows)
+            + "\n")
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
     with open(README, "w") as f:

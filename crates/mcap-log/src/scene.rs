@@ -3,7 +3,7 @@
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use sbcd_model::Sbcd;
 use sbcd_model::layout::StateView;
-use sbcd_ocp::{ContactSequence, SbcdProblem, Surface};
+use sbcd_ocp::{ContactSequence, Extent, SbcdProblem, Surface};
 
 use crate::McapLogError;
 use crate::json::JsonWriter;
@@ -260,6 +260,9 @@ const COM_COLOUR: Rgba = [1.0, 0.55, 0.0, 1.0];
 /// blue) and its frame links (yellow).
 const FORCE_COLOUR: Rgba = [0.9, 0.9, 0.92, 1.0];
 const SURFACE_COLOUR: Rgba = [0.42, 0.42, 0.45, 1.0];
+/// Bounded surfaces (walls, rails, steps) are see-through: a wall between
+/// the camera and the robot must not hide it.
+const BOUNDED_SURFACE_COLOUR: Rgba = [0.42, 0.42, 0.45, 0.55];
 const BODY_COLOUR: Rgba = [0.7, 0.7, 0.75, 0.5];
 const TEXT_COLOUR: Rgba = [1.0, 1.0, 1.0, 1.0];
 
@@ -351,6 +354,7 @@ pub(crate) struct SceneFragments {
     com: String,
     force: String,
     surface: String,
+    bounded_surface: String,
     body: String,
     text: String,
 }
@@ -387,6 +391,7 @@ impl SceneFragments {
             com: colour_literal(&COM_COLOUR),
             force: colour_literal(&FORCE_COLOUR),
             surface: colour_literal(&SURFACE_COLOUR),
+            bounded_surface: colour_literal(&BOUNDED_SURFACE_COLOUR),
             body: colour_literal(&BODY_COLOUR),
             text: colour_literal(&TEXT_COLOUR),
         }
@@ -511,6 +516,28 @@ fn cube(
     w.raw("}");
 }
 
+/// A surface's extent as a triangle fan in world coordinates (the polygon
+/// is convex), one `TriangleListPrimitive`.
+fn extent_triangles(w: &mut JsonWriter, first: bool, s: &Surface, extent: &Extent, colour: &str) {
+    let frame = s.frame();
+    let world = |v: &nalgebra::Vector2<f64>| s.origin + frame * Vector3::new(v.x, v.y, 0.0);
+    w.raw(if first { "{" } else { ",{" });
+    w.raw(IDENTITY_POSE);
+    w.raw(",\"points\":[");
+    let v = &extent.vertices;
+    for i in 1..v.len().saturating_sub(1) {
+        for (n, corner) in [&v[0], &v[i], &v[i + 1]].into_iter().enumerate() {
+            if i > 1 || n > 0 {
+                w.raw(",");
+            }
+            vec3_fields(w, &world(corner));
+        }
+    }
+    w.raw("],");
+    w.raw(colour);
+    w.raw(",\"colors\":[],\"indices\":[]}");
+}
+
 /// Rotation taking `from` (unit) onto the direction of `to`.
 fn rotation_onto(
     from: &Vector3<f64>,
@@ -557,9 +584,15 @@ pub(crate) fn write_scene_update(
     };
 
     if let Some(patches) = patches {
-        // A slab per surface, its top face on the plane over the patch.
+        // A slab per unbounded surface, its top face on the plane over the
+        // patch; a bounded surface is its extent, a polygon in its plane.
         let w = e.begin("\"surfaces\"", "cubes");
-        for (i, (s, patch)) in config.surfaces.iter().zip(patches).enumerate() {
+        let unbounded = config
+            .surfaces
+            .iter()
+            .zip(patches)
+            .filter(|(s, _)| s.extent.is_none());
+        for (j, (s, patch)) in unbounded.enumerate() {
             let frame = s.frame();
             let centre = Vector3::new(
                 0.5 * (patch.min[0] + patch.max[0]),
@@ -574,7 +607,7 @@ pub(crate) fn write_scene_update(
             );
             cube(
                 w,
-                i == 0,
+                j == 0,
                 &(s.origin + frame * centre),
                 &q,
                 &size,
@@ -582,6 +615,17 @@ pub(crate) fn write_scene_update(
             );
         }
         e.end("cubes");
+        if config.surfaces.iter().any(|s| s.extent.is_some()) {
+            let w = e.begin("\"surface_extents\"", "triangles");
+            let bounded = config
+                .surfaces
+                .iter()
+                .filter_map(|s| Some((s, s.extent.as_ref()?)));
+            for (j, (s, extent)) in bounded.enumerate() {
+                extent_triangles(w, j == 0, s, extent, &fragments.bounded_surface);
+            }
+            e.end("triangles");
+        }
     }
 
     if !draw.com_path.is_empty() {

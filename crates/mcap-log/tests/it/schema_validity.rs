@@ -4,7 +4,9 @@
 //! accept: a root object, typed fields, no arrays of arrays, no nulls.
 
 use crate::common;
+use nalgebra::{Vector2, Vector3};
 use sbcd_mcap::{AnimationWriter, McapObserver};
+use sbcd_ocp::{Extent, Surface};
 use sbcd_solver::{Observer, Rollout};
 use serde_json::Value;
 
@@ -103,7 +105,18 @@ fn animation_messages_validate_against_their_schemas() {
     let dir = common::scratch_dir("schema-anim");
     let path = dir.join("plan.mcap");
     let (states, inputs) = common::rollout(n, 0.5, 0.0, 1);
-    let writer = AnimationWriter::create(&path, false, common::scene(n), &common::info()).unwrap();
+    // A bounded surface besides the ground: a 0.3 m × 0.2 m step 0.1 m up.
+    let mut scene = common::scene(n);
+    let corners = [(-0.15, -0.1), (0.15, -0.1), (0.15, 0.1), (-0.15, 0.1)];
+    scene.surfaces.push(Surface {
+        origin: Vector3::new(1.0, 0.0, 0.1),
+        normal: Vector3::z(),
+        extent: Some(Extent {
+            vertices: corners.map(|(x, y)| Vector2::new(x, y)).to_vec(),
+            margin: 0.02,
+        }),
+    });
+    let writer = AnimationWriter::create(&path, false, scene, &common::info()).unwrap();
     writer
         .write_plan(Rollout {
             states: &states,
@@ -118,6 +131,27 @@ fn animation_messages_validate_against_their_schemas() {
             ("/tf", "foxglove.FrameTransform"),
             ("/animation/state", "sbcd.AnimationState"),
         ],
+    );
+    // The ground is a slab, the bounded surface its polygon: two triangles.
+    let (messages, _) = common::read_messages(&common::read_file(&path));
+    let scene = common::json_on(&messages, "/animation/plan").remove(0);
+    let entity = |id: &str| {
+        scene["entities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["id"] == id)
+            .unwrap_or_else(|| panic!("no entity {id}"))
+            .clone()
+    };
+    assert_eq!(entity("surfaces")["cubes"].as_array().unwrap().len(), 1);
+    let triangles = entity("surface_extents")["triangles"].clone();
+    let points = triangles[0]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 6);
+    assert!(
+        points
+            .iter()
+            .all(|p| (p["z"].as_f64().unwrap() - 0.1).abs() < 1e-9)
     );
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -10,7 +10,7 @@ call, `solve_many` on 1 and 2 threads, and the Ray path's overhead.
   inside Rust (the GIL release, the argument and the report dict), median
   and 90th percentile; `input_now` (a fresh array) is timed separately.
 - solve_many: 32 walk variants (10 and 12 steps x 16 step lengths from
-  0.12 to 0.27 m), best of `--repeats` wall times on 1 and 2 threads.
+  0.12 to 0.27 m), best of `--repeats` wall times on 1 and 2 threads, run in turn.
 - Ray (if installed): the same 32 plans through examples/python/sweep_ray.py's
   `plan` on a local Ray with 2 CPUs, against solve_many on 2 threads; the
   difference per plan is Ray's overhead (start-up excluded).
@@ -66,18 +66,22 @@ def variants():
             for steps in (10, 12) for length in lengths]
 
 
-def best_wall(f, repeats):
-    best = float("inf")
+def best_walls(fs, repeats):
+    """Best wall time of each of `fs`, run in turn `repeats` times, so that a
+    neighbour's load on a shared machine falls on all of them alike."""
+    best, outs = [float("inf")] * len(fs), [None] * len(fs)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = f()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        for i, f in enumerate(fs):
+            t0 = time.perf_counter()
+            outs[i] = f()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best, outs
 
 
 def batch(tasks, repeats):
-    one, plans = best_wall(lambda: sbcd.solve_many(tasks, threads=1), repeats)
-    two, _ = best_wall(lambda: sbcd.solve_many(tasks, threads=2), repeats)
+    (one, two), (plans, _) = best_walls(
+        [lambda: sbcd.solve_many(tasks, threads=1), lambda: sbcd.solve_many(tasks, threads=2)],
+        repeats)
     return {"plans": len(tasks), "converged": sum(p.converged for p in plans),
             "iterations_median": statistics.median(p.iterations for p in plans),
             "one_thread_s": one, "two_threads_s": two, "speed_up": one / two}, two

@@ -304,7 +304,7 @@ def section_python(quick):
         import sbcd  # noqa: F401
     except ImportError:
         return "Skipped: the `sbcd` package is not installed (`pip install ./crates/python`)."
-    args = [sys.executable, "benches/python_bench.py", "--json", "--repeats", "1" if quick else "3"]
+    args = [sys.executable, "benches/python_bench.py", "--json", "--repeats", "1" if quick else "7"]
     r = json.loads(run(args))
     replan, batch, ray = r["replan"], r["solve_many"], r["ray"]
     rows = [

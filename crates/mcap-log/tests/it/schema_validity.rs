@@ -78,6 +78,17 @@ fn check_file(bytes: &[u8], expected_topics: &[(&str, &str)]) -> usize {
     messages.len()
 }
 
+/// The entity `id` of a `SceneUpdate` message.
+fn entity_of(scene: &Value, id: &str) -> Value {
+    scene["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["id"] == id)
+        .unwrap_or_else(|| panic!("no entity {id}"))
+        .clone()
+}
+
 #[test]
 fn iteration_log_messages_validate_against_their_schemas() {
     let n = 6;
@@ -135,15 +146,7 @@ fn animation_messages_validate_against_their_schemas() {
     // The ground is a slab, the bounded surface its polygon: two triangles.
     let (messages, _) = common::read_messages(&common::read_file(&path));
     let scene = common::json_on(&messages, "/animation/plan").remove(0);
-    let entity = |id: &str| {
-        scene["entities"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|e| e["id"] == id)
-            .unwrap_or_else(|| panic!("no entity {id}"))
-            .clone()
-    };
+    let entity = |id: &str| entity_of(&scene, id);
     assert_eq!(entity("surfaces")["cubes"].as_array().unwrap().len(), 1);
     let triangles = entity("surface_extents")["triangles"].clone();
     let points = triangles[0]["points"].as_array().unwrap();
@@ -178,15 +181,7 @@ fn scene_update_draws_every_part_of_the_rollout() {
     let scene = common::json_on(&messages, "/rollout/scene").remove(0);
     // Each message replaces the whole scene.
     assert_eq!(scene["deletions"][0]["type"], 1);
-    let entity = |id: &str| -> Value {
-        scene["entities"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|e| e["id"] == id)
-            .unwrap_or_else(|| panic!("no entity {id}"))
-            .clone()
-    };
+    let entity = |id: &str| entity_of(&scene, id);
     assert_eq!(entity("com")["spheres"].as_array().unwrap().len(), n + 1);
     let path_points = entity("com_path")["lines"][0]["points"]
         .as_array()

@@ -11,6 +11,9 @@ call, `solve_many` on 1 and 2 threads, and the Ray path's overhead.
   and 90th percentile; `input_now` (a fresh array) is timed separately.
 - solve_many: 32 walk variants (10 and 12 steps x 16 step lengths from
   0.12 to 0.27 m), best of `--repeats` wall times on 1 and 2 threads, run in turn.
+- the machine's ceiling, beside it: two pure-Python loops run one after the
+  other against two pool processes at once, best of `--repeats` in turn; on a
+  shared VM a neighbour's load keeps this below 2.
 - Ray (if installed): the same 32 plans through examples/python/sweep_ray.py's
   `plan` on a local Ray with 2 CPUs, against solve_many on 2 threads; the
   difference per plan is Ray's overhead (start-up excluded).
@@ -18,6 +21,7 @@ call, `solve_many` on 1 and 2 threads, and the Ray path's overhead.
 
 import argparse
 import json
+import multiprocessing
 import statistics
 import sys
 import time
@@ -87,6 +91,21 @@ def batch(tasks, repeats):
             "one_thread_s": one, "two_threads_s": two, "speed_up": one / two}, two
 
 
+def spin(n=3_000_000):
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
+def ceiling(repeats):
+    with multiprocessing.Pool(2) as pool:
+        pool.map(spin, [1, 1])  # workers up
+        (one, two), _ = best_walls(
+            [lambda: (spin(), spin()), lambda: pool.map(spin, [3_000_000] * 2)], repeats)
+    return {"one_after_the_other_s": one, "at_once_s": two, "speed_up": one / two}
+
+
 def ray_overhead(tasks, solve_many_two):
     try:
         import ray
@@ -117,6 +136,7 @@ def main():
     tasks = variants()
     result = {"replan": replan_overhead()}
     result["solve_many"], two = batch(tasks, args.repeats)
+    result["ceiling"] = ceiling(args.repeats)
     result["ray"] = ray_overhead(tasks, two)
     if args.json:
         print(json.dumps(result))
@@ -127,7 +147,7 @@ def main():
           f"input_now {r['input_now_median_us']:.1f} us")
     print(f"solve_many, {b['plans']} walks ({b['converged']} converged): "
           f"1 thread {b['one_thread_s']:.3f} s, 2 threads {b['two_threads_s']:.3f} s, "
-          f"x{b['speed_up']:.2f}")
+          f"x{b['speed_up']:.2f} (two spinning processes: x{result['ceiling']['speed_up']:.2f})")
     if "skipped" in y:
         print(f"ray: skipped ({y['skipped']})")
     else:

@@ -316,6 +316,9 @@ def section_python(quick):
          f"×{batch['speed_up']:.2f}",
          f"{batch['one_thread_s']:.3f} s → {batch['two_threads_s']:.3f} s, "
          f"{batch['converged']} converged, median {batch['iterations_median']} iterations"],
+        ["the machine's ceiling: two spinning processes, one after the other → at once",
+         f"×{r['ceiling']['speed_up']:.2f}",
+         "pure-Python loops, in turn with the row above; below 2 when a neighbour takes CPU"],
     ]
     if "skipped" in ray:
         rows.append(["Ray, 2 local CPUs", "skipped", ray["skipped"]])

@@ -11,8 +11,10 @@ range, the median solve times, the median extra CPU time of a logged run
 (the writer thread's work included, whichever core it ran on), and the
 log's size per iteration. `--flags`
 adds arguments to the logged run only (e.g. `--log-compression none`).
-The machine's load swings single runs by tens of per cent, so the median
-of many pairs is the figure to compare.
+The machine's load swings single runs by tens of per cent (a pair's spread
+is ±25 % and more on a shared 2-core VM), so the median of many pairs is
+the figure to compare: its standard error is about 1.25 σ / √P, some 2 %
+for the 201 pairs that benches/report.py runs.
 """
 
 import json

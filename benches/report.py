@@ -291,7 +291,7 @@ def section_mpc(quick):
 
 
 def section_mcap(quick):
-    args = [sys.executable, "benches/mcap_overhead.py", "--pairs", "11" if quick else "41"]
+    args = [sys.executable, "benches/mcap_overhead.py", "--pairs", "21" if quick else "201"]
     out = run(args).strip().splitlines()
     return (f"Command: `python3 {' '.join(args[1:])}` (paired solves of the walk with and "
             "without `--mcap`, alternating; its output without the per-pair line).\n\n"

@@ -167,6 +167,11 @@ pub(crate) fn open_writer(
         .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
         .chunk_size(chunk_size)
         .disable_seeking(true)
+        // The mcap crate hashes a chunk through a buffer it allocates afresh for
+        // every chunk (one per iteration here); freeing it trims the writer
+        // thread's heap and interrupts the solver's core to flush its TLB. The
+        // data section's CRC still covers every chunk.
+        .calculate_chunk_crcs(false)
         // Compression runs on the thread that writes (zstd's own workers off).
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 13, file))

@@ -3,7 +3,7 @@
 //! - `mcap_observe_25_knots_2_ends/inline_*`: one `observe` call writing
 //!   inline, per chunk compression: the CPU an iteration's log takes;
 //! - printed after them: `observe` with the default options (writer
-//!   thread, no compression), calls 1.5 ms apart (a walk iteration's time,
+//!   thread, no compression), calls `SOLVER_ITERATION` apart (about a walk iteration,
 //!   spent spinning), median and 99th percentile over 400 calls: what a
 //!   solver iteration waits for (criterion cannot pace calls);
 //! - `walk_solve/*`: the seed's walk solved (with the settings `sbcd solve`

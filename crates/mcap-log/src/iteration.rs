@@ -158,7 +158,7 @@ impl IterationWriter {
     }
 
     /// Writes one iteration (its rollout's sizes already checked) at log
-    /// time `written × 100 ms` and flushes it as one chunk.
+    /// time `written ×` [`crate::ITERATION_PERIOD_NS`] and flushes it as one chunk.
     pub fn write(
         &mut self,
         info: &IterationInfo,

@@ -2,11 +2,12 @@
 //!
 //! [`McapObserver`] is a [`sbcd_solver::Observer`] that records every solver
 //! iteration (iteration 0 is the initial guess) to one MCAP file; the
-//! `i`-th iteration is logged at `i × 100 ms` ([`ITERATION_PERIOD_NS`]),
+//! `i`-th iteration is logged at `i ×` [`ITERATION_PERIOD_NS`],
 //! each message self-contained and JSON-encoded:
 //!
-//! - `/rollout/scene`, `foxglove.SceneUpdate`: the ground surfaces as slabs
-//!   (fixed by the first iteration), the CoM path (closed-form samples of
+//! - `/rollout/scene`, `foxglove.SceneUpdate`: the surfaces (an unbounded
+//!   one as a slab fixed by the first iteration, a bounded one as its
+//!   polygon), the CoM path (closed-form samples of
 //!   each interval) and the CoM at every knot, every end's box where it
 //!   changes (its hue on the ground, pale in the air, all opaque), the
 //!   swing paths, the stance forces as arrows from the contact points

@@ -90,7 +90,7 @@ pub struct LogSummary {
 }
 
 /// An [`Observer`] writing one MCAP file per solve: per iteration, with the
-/// same log time `i × 100 ms`, a `/rollout/scene` `foxglove.SceneUpdate`,
+/// same log time `i ×` [`ITERATION_PERIOD_NS`], a `/rollout/scene` `foxglove.SceneUpdate`,
 /// a `/solver/iteration` figures message, a `/rollout/state` arrays
 /// message, the knot frames on `/tf`, and notes on `/solver/log`, all JSON.
 /// Each iteration is written and flushed as its own chunk, so a killed
@@ -102,7 +102,7 @@ pub struct LogSummary {
 /// when the writer is that far behind.
 ///
 /// Log time counts the calls to `observe` (the `i`-th call is logged at
-/// `i × 100 ms`), so it increases even if a caller restarts the solver's
+/// `i ×` [`ITERATION_PERIOD_NS`]), so it increases even if a caller restarts the solver's
 /// iteration numbering; messages carry the solver's own `iteration`.
 ///
 /// Writing never interrupts the solve: an error is kept, later iterations

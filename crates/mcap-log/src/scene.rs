@@ -525,13 +525,12 @@ fn extent_triangles(w: &mut JsonWriter, first: bool, s: &Surface, extent: &Exten
     w.raw(IDENTITY_POSE);
     w.raw(",\"points\":[");
     let v = &extent.vertices;
-    for i in 1..v.len().saturating_sub(1) {
-        for (n, corner) in [&v[0], &v[i], &v[i + 1]].into_iter().enumerate() {
-            if i > 1 || n > 0 {
-                w.raw(",");
-            }
-            vec3_fields(w, &world(corner));
+    let corners = (1..v.len().saturating_sub(1)).flat_map(|i| [&v[0], &v[i], &v[i + 1]]);
+    for (j, corner) in corners.enumerate() {
+        if j > 0 {
+            w.raw(",");
         }
+        vec3_fields(w, &world(corner));
     }
     w.raw("],");
     w.raw(colour);

@@ -73,7 +73,7 @@ fn killed_writer_leaves_complete_iterations_readable() {
     assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
     let (messages, _) = common::read_messages(&bytes);
     // Whole iterations: four per-iteration topics (and notes) per log time
-    // 0, 100 ms, …, in order; only the last iteration may be partial (a kill
+    // 0, ITERATION_PERIOD_NS, …, in order; only the last iteration may be partial (a kill
     // inside its chunk's write).
     let mut iterations: Vec<(u64, Vec<&str>)> = Vec::new();
     for m in &messages {

@@ -1,6 +1,7 @@
 //! A finished iteration log has a summary (statistics, chunk indexes), one
 //! message per iteration on each per-iteration topic (iterations + 1 with
-//! the initial guess) at shared, strictly increasing log times 100 ms apart,
+//! the initial guess) at shared, strictly increasing log times
+//! `ITERATION_PERIOD_NS` apart,
 //! notes on `/solver/log` at iteration times, the knot frames on `/tf`, the
 //! metadata records and the problem attachment.
 

@@ -164,6 +164,9 @@ pub struct MpcArgs {
     /// Real-time iteration: one accepted step per replan.
     #[arg(long)]
     pub rti: bool,
+    /// Confirm every replan's convergence with its own backward pass (no chord test).
+    #[arg(long)]
+    pub no_chord_test: bool,
     /// Re-solves of the cold window with its own value function as terminal cost.
     #[arg(long, default_value_t = PlannerSettings::default().cold_terminal_rounds)]
     pub cold_terminal_rounds: usize,
@@ -296,6 +299,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         },
         real_time_iteration: args.rti,
         cold_terminal_rounds: args.cold_terminal_rounds,
+        chord_stopping_test: !args.no_chord_test,
     };
     if let Some(ms) = args.deadline_ms
         && !(ms.is_finite() && ms >= 1e-6)

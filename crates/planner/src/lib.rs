@@ -28,7 +28,10 @@
 //!    the measured `x_0` leaves: multiple shooting), and the barrier's
 //!    multipliers shifted the same way ([`ReplanBarrier`]);
 //! 5. solves with an iteration cap and an optional wall-clock deadline (one
-//!    accepted step in [`PlannerSettings::real_time_iteration`] mode); a
+//!    accepted step in [`PlannerSettings::real_time_iteration`] mode), the
+//!    convergence after a full step confirmed by the chord test
+//!    ([`PlannerSettings::chord_stopping_test`]: a gradient pass instead of
+//!    a linearisation and a backward pass); a
 //!    solve that fails (line search, regularisation limit, non-finite
 //!    value, or the cap of a warm-barrier solve) is solved once more from
 //!    the same warm start with the problem's own barrier schedule and
@@ -129,6 +132,12 @@ pub struct PlannerSettings {
     /// than [`ReplanBarrier::Schedule`], whose first stages solve another
     /// problem.
     pub real_time_iteration: bool,
+    /// Confirm a replan's convergence with the chord test
+    /// ([`Settings::chord_stopping_test`]): after a full step, the last
+    /// backward pass's factorisation measures the new point, and a replan
+    /// converged by it skips the backward pass that would only confirm it
+    /// (its feedback gains are then those of the point one step before).
+    pub chord_stopping_test: bool,
 }
 
 /// How a warm replan treats the barrier of the problem's rows.
@@ -245,6 +254,7 @@ impl Default for PlannerSettings {
     /// | `terminal` | [`TerminalCost::ValueFunction`] |
     /// | `cold_terminal_rounds` | 3 |
     /// | `real_time_iteration` | false |
+    /// | `chord_stopping_test` | true |
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -260,6 +270,7 @@ impl Default for PlannerSettings {
             terminal: TerminalCost::ValueFunction,
             cold_terminal_rounds: 3,
             real_time_iteration: false,
+            chord_stopping_test: true,
         }
     }
 }
@@ -1103,6 +1114,7 @@ fn solver_settings(base: &Settings, settings: &PlannerSettings) -> (Settings, Se
         decrease_tolerance: settings.decrease_tolerance,
         gap_tolerance: settings.gap_tolerance,
         forward_pass: settings.forward_pass.unwrap_or(base.forward_pass),
+        chord_stopping_test: settings.chord_stopping_test,
         ..*base
     };
     let cold = Settings {

@@ -546,6 +546,7 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             "retry_regularization" => s.retry_regularization = value.extract()?,
             "real_time_iteration" => s.real_time_iteration = value.extract()?,
             "cold_terminal_rounds" => s.cold_terminal_rounds = value.extract()?,
+            "chord_stopping_test" => s.chord_stopping_test = value.extract()?,
             "barrier" => barrier = Some(value.extract()?),
             "barrier_weight" => barrier_weight = Some(value.extract()?),
             "barrier_threshold" => barrier_threshold = Some(value.extract()?),
@@ -634,8 +635,8 @@ impl PyPlanner {
     /// `retry_regularization`, `tail` (`"periodic"`, `"reference"`,
     /// `"rollout"`), `terminal` (`"value-function"`, `"tracking"`),
     /// `barrier` (`"warm"`, `"schedule"`, `"fixed"`), `barrier_weight`,
-    /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`;
-    /// the defaults are `sbcd mpc`'s.
+    /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
+    /// `chord_stopping_test`; the defaults are `sbcd mpc`'s.
     #[new]
     #[pyo3(signature = (task, settings = None, **keywords))]
     fn new(

@@ -27,6 +27,17 @@ pub(crate) enum BarrierCurvature {
     },
 }
 
+/// How much of a knot a linearisation computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Order {
+    /// Gradients, Hessian blocks and transitions: everything a backward pass reads.
+    Second,
+    /// Gradients, transitions and rows only, for the chord stopping test
+    /// ([`crate::Settings::chord_stopping_test`]): the knot's Hessian blocks
+    /// stay those of the last full linearisation.
+    First,
+}
+
 pub(crate) fn all_finite(v: &[f64]) -> bool {
     dense::all_finite(v)
 }
@@ -148,6 +159,7 @@ pub(crate) fn linearize_knot<P: Problem>(
     scratch: &mut LinearizeScratch,
     barrier: &RelaxedLogBarrier,
     mode: BarrierCurvature,
+    order: Order,
 ) -> bool {
     let nc = kw.nc;
     if nc == 0 {
@@ -190,24 +202,36 @@ pub(crate) fn linearize_knot<P: Problem>(
     // non-zero columns only: a constraint row usually involves a few of the
     // variables, and a row of an inactive constraint none.
     let gx = d.constraint_x.as_slice();
-    add_barrier_terms(
+    add_barrier_gradient(gx, slope, gx_columns, d.cost_x.as_mut_slice());
+    if !terminal {
+        add_barrier_gradient(
+            d.constraint_u.as_slice(),
+            slope,
+            gu_columns,
+            d.cost_u.as_mut_slice(),
+        );
+    }
+    if order == Order::First {
+        if !first_order_finite(d, terminal) {
+            return false;
+        }
+        keep_first_order(d, kw, terminal);
+        return true;
+    }
+    add_barrier_curvature(
         gx,
-        slope,
         curvature,
         gx_columns,
         rows.scaled_gx.as_mut_slice(),
-        d.cost_x.as_mut_slice(),
         d.cost_xx.as_mut_slice(),
     );
     if !terminal {
         let gu = d.constraint_u.as_slice();
-        add_barrier_terms(
+        add_barrier_curvature(
             gu,
-            slope,
             curvature,
             gu_columns,
             rows.scaled_gu.as_mut_slice(),
-            d.cost_u.as_mut_slice(),
             d.cost_uu.as_mut_slice(),
         );
         dense::gemm_tn_on_columns(
@@ -236,60 +260,89 @@ pub(crate) fn linearize_knot<P: Problem>(
     true
 }
 
-/// Adds the barrier terms of one constraint Jacobian `g` (`nc × n`, `nc` =
-/// `slope.len()`): `gᵀ slope` to `gradient` and `gᵀ diag(curvature) g` to the
-/// `n × n` `hessian`, over `g`'s non-zero columns, which it writes to
-/// `columns`; `diag(curvature) g` stays in `scaled` (on those columns).
+/// Adds the barrier gradient `gᵀ slope` of one constraint Jacobian `g`
+/// (`nc × n`, `nc = slope.len()`) to `gradient`, over `g`'s non-zero
+/// columns, which it writes to `columns`.
 #[inline]
-fn add_barrier_terms(
+fn add_barrier_gradient(g: &[f64], slope: &[f64], columns: &mut Vec<usize>, gradient: &mut [f64]) {
+    let nc = slope.len();
+    dense::nonzero_columns(g, nc, columns);
+    for &i in columns.iter() {
+        gradient[i] += dense::dot(&g[i * nc..(i + 1) * nc], slope);
+    }
+}
+
+/// Adds the barrier curvature `gᵀ diag(curvature) g` of one constraint
+/// Jacobian `g` to the `n × n` `hessian`, over the non-zero `columns` that
+/// [`add_barrier_gradient`] found; `diag(curvature) g` stays in `scaled`
+/// (on those columns).
+#[inline]
+fn add_barrier_curvature(
     g: &[f64],
-    slope: &[f64],
     curvature: &[f64],
-    columns: &mut Vec<usize>,
+    columns: &[usize],
     scaled: &mut [f64],
-    gradient: &mut [f64],
     hessian: &mut [f64],
 ) {
-    let nc = slope.len();
-    let n = gradient.len();
-    dense::nonzero_columns(g, nc, columns);
-    for &j in columns.iter() {
+    let (nc, n) = (curvature.len(), hessian.len().isqrt());
+    for &j in columns {
         let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
         for ((o, v), c) in out.iter_mut().zip(column).zip(curvature) {
             *o = c * v;
         }
     }
-    for &i in columns.iter() {
-        gradient[i] += dense::dot(&g[i * nc..(i + 1) * nc], slope);
-    }
     dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
     dense::mirror_lower(hessian, n);
 }
 
-/// Copies what the backward pass, the model along the step and the
-/// corrections read into the knot (slice copies: nalgebra's `copy_from`
-/// walks dynamic matrices entry by entry).
-fn keep_derivatives<D>(d: &KnotDerivatives, kw: &mut KnotWork<D>, terminal: bool) {
+/// Moves what the backward pass, the model along the step and the
+/// corrections read into the knot by swapping buffers with the scratch
+/// (the scratch gets the knot's stale ones, which the next linearisation
+/// overwrites like any other knot's values).
+fn keep_derivatives<D>(d: &mut KnotDerivatives, kw: &mut KnotWork<D>, terminal: bool) {
     let kept = &mut kw.derivs;
-    let copy = |to: &mut DMatrix<f64>, from: &DMatrix<f64>| {
-        to.as_mut_slice().copy_from_slice(from.as_slice());
-    };
-    kept.cost_x
-        .as_mut_slice()
-        .copy_from_slice(d.cost_x.as_slice());
-    copy(&mut kept.cost_xx, &d.cost_xx);
+    std::mem::swap(&mut kept.cost_x, &mut d.cost_x);
+    std::mem::swap(&mut kept.cost_xx, &mut d.cost_xx);
     kw.sparse_dynamics = false;
     if !terminal {
-        kept.cost_u
-            .as_mut_slice()
-            .copy_from_slice(d.cost_u.as_slice());
-        copy(&mut kept.cost_uu, &d.cost_uu);
-        copy(&mut kept.cost_ux, &d.cost_ux);
-        kw.sparse_dynamics = compress_if_sparse(&d.fx, &d.fu, &mut kw.fx_sparse, &mut kw.fu_sparse);
-        if !kw.sparse_dynamics {
-            copy(&mut kept.fx, &d.fx);
-            copy(&mut kept.fu, &d.fu);
-        }
+        std::mem::swap(&mut kept.cost_u, &mut d.cost_u);
+        std::mem::swap(&mut kept.cost_uu, &mut d.cost_uu);
+        std::mem::swap(&mut kept.cost_ux, &mut d.cost_ux);
+        keep_dynamics(d, kw);
+    }
+}
+
+/// Whether what a first-order linearisation computed is finite.
+fn first_order_finite(d: &KnotDerivatives, terminal: bool) -> bool {
+    let common = all_finite(d.cost_x.as_slice()) && all_finite(d.constraint.as_slice());
+    if terminal {
+        common
+    } else {
+        common
+            && all_finite(d.fx.as_slice())
+            && all_finite(d.fu.as_slice())
+            && all_finite(d.cost_u.as_slice())
+    }
+}
+
+/// [`keep_derivatives`] for a first-order linearisation: the gradients
+/// and the transitions; the kept Hessian blocks are left as they were.
+fn keep_first_order<D>(d: &mut KnotDerivatives, kw: &mut KnotWork<D>, terminal: bool) {
+    let kept = &mut kw.derivs;
+    std::mem::swap(&mut kept.cost_x, &mut d.cost_x);
+    if !terminal {
+        std::mem::swap(&mut kept.cost_u, &mut d.cost_u);
+        keep_dynamics(d, kw);
+    }
+}
+
+/// Moves `F_x` and `F_u` into the knot: compressed when mostly zero,
+/// else by swapping buffers with the scratch.
+fn keep_dynamics<D>(d: &mut KnotDerivatives, kw: &mut KnotWork<D>) {
+    kw.sparse_dynamics = compress_if_sparse(&d.fx, &d.fu, &mut kw.fx_sparse, &mut kw.fu_sparse);
+    if !kw.sparse_dynamics {
+        std::mem::swap(&mut kw.derivs.fx, &mut d.fx);
+        std::mem::swap(&mut kw.derivs.fu, &mut d.fu);
     }
 }
 

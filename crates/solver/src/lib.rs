@@ -135,7 +135,24 @@
 //! is below `gap_tolerance`; in the interior-point mode also every row
 //! must be at least `−max_violation` (rows of knot 0 that no input moves,
 //! which the fixed initial state sets, are exempt), else the status is
-//! [`Status::ConstraintsViolated`]. The iteration cap, the cap on accepted
+//! [`Status::ConstraintsViolated`].
+//!
+//! With [`Settings::chord_stopping_test`], an iteration that follows a
+//! full, very successful step at the last barrier stage first linearises
+//! to first order only (gradients, transitions, rows) and measures the
+//! decrease with the last backward pass's factors `L_k` (`Q_uu = L_k L_kᵀ`)
+//! and gains `K_k`:
+//!
+//! ```text
+//! v_N = ℓ_x,N,   q_u,k = ℓ_u,k + F_u,kᵀ v_{k+1},   v_k = ℓ_x,k + F_x,kᵀ v_{k+1} + K_kᵀ q_u,k
+//! decrease ≈ ½ Σ_k ‖L_k⁻¹ q_u,k‖²
+//! ```
+//!
+//! (the Newton model's decrease, exact when the factors are the point's
+//! own; a chord estimate one step later). Below `decrease_tolerance`, with
+//! every gap closed, the solve is converged without the backward pass that
+//! would only confirm it; otherwise the iteration completes the
+//! linearisation and goes on as usual. The iteration cap, the cap on accepted
 //! steps ([`Settings::max_steps`]: one is a real-time iteration), the deadline, the
 //! regularisation limit, a failed line search, a non-finite value at an
 //! accepted point or the observer end the solve with a [`Status`]; the

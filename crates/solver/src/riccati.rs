@@ -264,6 +264,73 @@ impl<D> Workspace<D> {
         Ok(())
     }
 
+    /// The chord model at the current linearisation: the Newton step's
+    /// predicted decrease `½ Σ_k ‖L_k⁻¹ q_u,k‖²` with the new gradients and
+    /// transitions but the last backward pass's factors `L_k` and feedback
+    /// `K_k`, through `q_u,k = ℓ_u,k + F_u,kᵀ v_{k+1}`,
+    /// `v_k = ℓ_x,k + F_x,kᵀ v_{k+1} + K_kᵀ q_u,k` (gap-corrected like the
+    /// backward pass's `V_x`). Writes the value gradients and the
+    /// feedforward `−L_k⁻ᵀ L_k⁻¹ q_u,k` it implies.
+    pub(crate) fn chord_model(&mut self) -> Model {
+        let ws = self;
+        let n = ws.horizon;
+        ws.value_gradient[n]
+            .as_mut_slice()
+            .copy_from_slice(ws.knots[n].derivs.cost_x.as_slice());
+        ws.vx[n].copy_from(&ws.value_gradient[n]);
+        dense::gemv_acc(
+            ws.vx[n].as_mut_slice(),
+            1.0,
+            ws.vxx[n].as_slice(),
+            ws.gaps[n].as_slice(),
+        );
+        let mut decrease = 0.0;
+        let mut feedforward_norm: f64 = 0.0;
+        for k in (0..n).rev() {
+            let kw = &ws.knots[k];
+            let d = &kw.derivs;
+            let (vx_now, vx_rest) = ws.vx.split_at_mut(k + 1);
+            let v_next = vx_rest[0].as_slice();
+            ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
+            kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, v_next, 1.0);
+            ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
+            kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, v_next, 1.0);
+            let linv = ws.factor_inverses[k].as_slice();
+            let y = ws.scaled_qu.as_mut_slice();
+            y.fill(0.0);
+            dense::gemv_acc(y, 1.0, linv, ws.qu.as_slice());
+            decrease += 0.5 * dense::dot(y, y);
+            let ff = &mut ws.feedforward[k];
+            dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
+            feedforward_norm = feedforward_norm.max(ff.amax());
+            let v = &mut ws.value_gradient[k];
+            v.copy_from(&ws.qx);
+            dense::gemv_tn(
+                v.as_mut_slice(),
+                1.0,
+                ws.feedback[k].as_slice(),
+                ws.qu.as_slice(),
+                1.0,
+            );
+            let vx = &mut vx_now[k];
+            vx.copy_from(v);
+            if k > 0 {
+                dense::gemv_acc(
+                    vx.as_mut_slice(),
+                    1.0,
+                    ws.vxx[k].as_slice(),
+                    ws.gaps[k].as_slice(),
+                );
+            }
+        }
+        // The Newton step of the model: slope −2d and curvature 2d.
+        Model {
+            slope: -2.0 * decrease,
+            curvature: 2.0 * decrease,
+            feedforward_norm,
+        }
+    }
+
     /// The second-order correction's feedforward: the response of the last
     /// backward pass's affine policy to extra gaps `soc_residual` (no cost
     /// gradient), `k^s_k = −Q_uu⁻¹ F_uᵀ v_{k+1}` with
@@ -387,6 +454,49 @@ impl<D> Workspace<D> {
             slope,
             curvature,
             feedforward_norm,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Guards: at the point of the last backward pass, the chord model is
+    //! that pass's own model (same predicted decrease, same feedforward),
+    //! so the chord test measures what the confirming backward pass would.
+
+    use crate::benchmarks::Unicycle;
+    use crate::knot::{BarrierCurvature, Order};
+    use crate::{NoObserver, RelaxedLogBarrier, Settings, Solver, Status};
+
+    #[test]
+    fn the_chord_model_at_the_factorised_point_is_the_newton_model() {
+        let problem = Unicycle::benchmark(40);
+        let (xs, us) = problem.initial_guess();
+        // Two steps: a gap-free point (nonlinear rollouts) short of the optimum.
+        let settings = Settings {
+            max_iterations: 2,
+            ..Settings::default()
+        };
+        let mut solver = Solver::new(&problem, settings).unwrap();
+        let report = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();
+        assert_eq!(report.status, Status::IterationLimit);
+        let barrier = RelaxedLogBarrier::new(1.0, 1.0);
+        let mode = BarrierCurvature::GaussNewton;
+        solver
+            .linearize(&problem, &barrier, mode, Order::Second)
+            .unwrap();
+        assert!(solver.ws.backward(0.0).is_ok());
+        let newton = solver.ws.model_along_step();
+        let feedforward = solver.ws.feedforward.clone();
+        solver
+            .linearize(&problem, &barrier, mode, Order::First)
+            .unwrap();
+        let chord = solver.ws.chord_model();
+        let decrease = newton.full_step_decrease();
+        assert!(decrease > 1e-3, "a point short of the optimum: {decrease}");
+        assert!((chord.full_step_decrease() - decrease).abs() <= 1e-9 * decrease);
+        for (a, b) in solver.ws.feedforward.iter().zip(&feedforward) {
+            assert!((a - b).amax() <= 1e-9 * b.amax().max(1e-12));
         }
     }
 }

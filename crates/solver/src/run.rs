@@ -7,7 +7,7 @@ use std::ops::ControlFlow;
 use std::time::Instant;
 
 use crate::barrier::RelaxedLogBarrier;
-use crate::knot::BarrierCurvature;
+use crate::knot::{BarrierCurvature, Order};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction};
 use crate::problem::Problem;
 use crate::riccati::{BackwardFailure, Model};
@@ -58,6 +58,10 @@ struct SolveState {
     last_step_very_successful: bool,
     /// Steps accepted so far.
     steps: usize,
+    /// The last iteration ended with a full, very successful step at the
+    /// last barrier stage: its factorisation may test the new point
+    /// ([`Settings::chord_stopping_test`]).
+    chord_ready: bool,
 }
 
 /// What an iteration asks of the loop once its times are booked.
@@ -119,6 +123,7 @@ impl SolveState {
             last_alpha: 1.0,
             last_step_very_successful: true,
             steps: 0,
+            chord_ready: false,
         }
     }
 
@@ -288,20 +293,39 @@ impl<P: Problem> Solver<P> {
         st: &mut SolveState,
         times: &mut IterationTimes,
     ) -> IterationEnd {
-        if st.need_linearize {
-            let t = Instant::now();
-            let linearized = self.linearize(problem, &st.barrier, st.curvature());
-            times.linearize_s = seconds_since(t);
-            if let Err(knot) = linearized {
-                return IterationEnd::abort(Status::NonFinite { knot });
+        // After a full, very successful step the chord test may find the
+        // new point converged from its gradients alone.
+        let chord = std::mem::take(&mut st.chord_ready) && st.need_linearize;
+        if chord {
+            if let Err(status) = self.linearize_at(problem, st, Order::First, times) {
+                return IterationEnd::abort(status);
             }
-            st.need_linearize = false;
-            st.multipliers_set = true;
-            st.dual_step = None;
+            let t = Instant::now();
+            let model = self.ws.chord_model();
+            times.backward_s = seconds_since(t);
+            if st.solved(&model) {
+                st.info = IterationInfo {
+                    iteration: st.iterations,
+                    regularization: st.regularization,
+                    feedforward_norm: model.feedforward_norm,
+                    expected_decrease: model.full_step_decrease(),
+                    ..IterationInfo::default()
+                };
+                st.fill_info();
+                return IterationEnd::finish(self.final_status(st));
+            }
+            // Not converged: the same point again, with its curvature (the
+            // multipliers stay as the first pass updated them).
+            st.need_linearize = true;
+        }
+        if st.need_linearize
+            && let Err(status) = self.linearize_at(problem, st, Order::Second, times)
+        {
+            return IterationEnd::abort(status);
         }
         let t = Instant::now();
         let model = self.backward_regularized(st);
-        times.backward_s = seconds_since(t);
+        times.backward_s += seconds_since(t);
         let model = match model {
             Ok(model) => model,
             Err(status) => return IterationEnd::abort(status),
@@ -326,6 +350,25 @@ impl<P: Problem> Solver<P> {
             _ => {}
         }
         self.step(problem, st, &model, times)
+    }
+
+    /// Linearises the iterate to `order` under the barrier in force (its
+    /// time added to the iteration's).
+    fn linearize_at(
+        &mut self,
+        problem: &P,
+        st: &mut SolveState,
+        order: Order,
+        times: &mut IterationTimes,
+    ) -> Result<(), Status> {
+        let t = Instant::now();
+        let linearized = self.linearize(problem, &st.barrier, st.curvature(), order);
+        times.linearize_s += seconds_since(t);
+        linearized.map_err(|knot| Status::NonFinite { knot })?;
+        st.need_linearize = false;
+        st.multipliers_set = true;
+        st.dual_step = None;
+        Ok(())
     }
 
     /// Converged, unless the interior-point solution leaves a row violated.
@@ -432,13 +475,21 @@ impl<P: Problem> Solver<P> {
         }
         // A full step that predicted little solved its stage: lower the
         // weight now rather than confirm it with another backward pass.
+        let mut barrier_lowered = false;
         if alpha >= 1.0
             && st.stage_solved(model.full_step_decrease(), st.current.max_gap)
             && let Some(next) = s.barrier.next_stage(&st.barrier)
-            && let Err(status) = self.lower_barrier(problem, st, next, times)
         {
-            return IterationEnd::abort(status);
+            if let Err(status) = self.lower_barrier(problem, st, next, times) {
+                return IterationEnd::abort(status);
+            }
+            barrier_lowered = true;
         }
+        st.chord_ready = s.chord_stopping_test
+            && alpha >= 1.0
+            && st.last_step_very_successful
+            && s.barrier.next_stage(&st.barrier).is_none()
+            && !barrier_lowered;
         st.steps += 1;
         if s.max_steps.is_some_and(|m| st.steps >= m) {
             return IterationEnd::finish(Status::StepLimit);

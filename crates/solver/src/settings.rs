@@ -176,6 +176,15 @@ pub struct Settings {
     /// (0, 1]): at shorter steps the curvature error is small and a
     /// correction costs more trials than it saves.
     pub second_order_correction_min_step: f64,
+    /// After a full, very successful step at the last barrier stage, test
+    /// convergence first with the last backward pass's factorisation: the
+    /// decrease a Newton step would predict at the new point, with the new
+    /// gradients and transitions but the previous `Q_uu` factor and
+    /// feedback (the chord estimate, a few matrix-vector products per
+    /// knot). Converged by it, the solve skips the backward pass that would
+    /// only confirm convergence; its gains and `V_xx` are then those of the
+    /// point one step before. Off by default; warm replans turn it on.
+    pub chord_stopping_test: bool,
 }
 
 /// How the line search applies a step.
@@ -223,6 +232,7 @@ impl Default for Settings {
     /// | `forward_pass` | [`ForwardPass::Nonlinear`] |
     /// | `second_order_corrections` | 1 |
     /// | `second_order_correction_min_step` | 1/16 |
+    /// | `chord_stopping_test` | false |
     fn default() -> Self {
         Self {
             max_iterations: 100,
@@ -245,6 +255,7 @@ impl Default for Settings {
             forward_pass: ForwardPass::Nonlinear,
             second_order_corrections: 1,
             second_order_correction_min_step: 1.0 / 16.0,
+            chord_stopping_test: false,
         }
     }
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector};
 
 use crate::barrier::RelaxedLogBarrier;
-use crate::knot::{BarrierCurvature, all_finite, evaluate_knot, linearize_knot};
+use crate::knot::{BarrierCurvature, Order, all_finite, evaluate_knot, linearize_knot};
 use crate::observer::{IterationInfo, Observer, ObserverAction, Rollout};
 use crate::parallel::{KnotParallelism, Phase};
 use crate::problem::Problem;
@@ -189,7 +189,10 @@ impl<P: Problem> Solver<P> {
     /// Feedforward terms `k_0 … k_{N−1}` of the last backward pass.
     ///
     /// After a converged solve the last backward pass ran at the kept
-    /// iterate, so `u_k + α k_k + K_k (x ⊖ x_k)` is its local policy.
+    /// iterate, so `u_k + α k_k + K_k (x ⊖ x_k)` is its local policy; a
+    /// solve that the chord test ended ([`Settings::chord_stopping_test`])
+    /// has the chord's feedforward at the kept iterate and the gains `K_k`
+    /// of the iterate one step before.
     pub fn feedforward(&self) -> &[DVector<f64>] {
         &self.ws.feedforward
     }
@@ -359,7 +362,9 @@ impl<P: Problem> Solver<P> {
     /// knot `knot` (`0 ..= N`), barrier terms included:
     /// `V(x) ≈ V_x·(x ⊖ x̄) + ½ (x ⊖ x̄)ᵀ V_xx (x ⊖ x̄)` about the point
     /// `x̄` it linearised at (a constant left out). A receding horizon can
-    /// make it the terminal cost of the next window.
+    /// make it the terminal cost of the next window. After the chord test
+    /// ended a solve, `V_x` is the chord's at the kept iterate and `V_xx`
+    /// the backward pass's one step before.
     pub fn value_function(&self, knot: usize) -> ValueFunction<'_> {
         ValueFunction {
             point: &self.ws.linearized_states[knot],
@@ -413,6 +418,7 @@ impl<P: Problem> Solver<P> {
         problem: &P,
         barrier: &RelaxedLogBarrier,
         mode: BarrierCurvature,
+        order: Order,
     ) -> Result<(), usize> {
         let ws = &mut self.ws;
         let n = ws.horizon;
@@ -437,6 +443,7 @@ impl<P: Problem> Solver<P> {
                     scratch,
                     barrier,
                     mode,
+                    order,
                 );
             },
         );

@@ -1,6 +1,7 @@
 //! Integration tests of the receding-horizon planner: one binary, one module per behaviour.
 
 mod bad_input;
+mod chord_stopping_test;
 mod closed_loop_still;
 mod common;
 mod constraint_split;

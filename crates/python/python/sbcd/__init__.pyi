@@ -164,8 +164,8 @@ class Planner:
         `gap_tolerance`, `retry_regularization`, `tail` ("periodic",
         "reference", "rollout"), `terminal` ("value-function", "tracking"),
         `barrier` ("warm", "schedule", "fixed"), `barrier_weight`,
-        `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`;
-        the defaults are `sbcd mpc`'s."""
+        `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
+        `chord_stopping_test`; the defaults are `sbcd mpc`'s."""
     def solve_cold(self) -> ReplanReport:
         """Solves the first window from the reference; call once before replanning."""
     def replan(self, measured_state: _Floats, elapsed_time: float) -> ReplanReport:

@@ -2,6 +2,7 @@
 
 mod bad_input_errors;
 mod box_constrained_optimum;
+mod chord_stopping_test;
 mod common;
 mod infeasible_start_recovers;
 mod lqr_benchmark_optimum;

@@ -269,24 +269,43 @@ def section_scaling(quick):
 
 def section_mpc(quick):
     replans = 48 if quick else 200
-    r = sbcd_json("mpc", "data/tasks/walk.json", "--replans", str(replans))
-    its = sorted(x["iterations"] for x in r["replans"])
-    p95 = its[min(len(its) - 1, int(0.95 * len(its)))]
-    low, high = r["com_height_range"]
-    text = (f"Steady walking, {replans} warm replans on the RK4 plant. Command: "
-            f"`sbcd mpc data/tasks/walk.json --replans {replans} --json`.\n\n")
-    text += table(
-        ["replans", "converged", "median iterations", "p95", "max", "median latency [ms]",
-         "max latency [ms]", "CoM height [m]", "cold solve (with its terminal rounds)"],
-        [[len(r["replans"]), r["converged_replans"], r["median_iterations"], p95, its[-1],
-          ms(r["median_latency_s"]), ms(r["max_latency_s"]), f"{low:.4f}–{high:.4f}",
-          f"{r['cold_solve']['iterations']} its, {ms(r['cold_solve']['solve_time_s'])} ms"]])
+    rounds = 1 if quick else 5
+    modes = [("chord test (the default)", []), ("`--no-chord-test`", ["--no-chord-test"])]
+    runs = {name: [] for name, _ in modes}
+    # Interleaved rounds: this VM runs in fast and slow spells of seconds,
+    # which a run of 0.5 s rarely straddles; the rounds sample both.
+    for _ in range(rounds):
+        for name, extra in modes:
+            runs[name].append(sbcd_json("mpc", "data/tasks/walk.json",
+                                        "--replans", str(replans), *extra))
+    rows = []
+    for name, _ in modes:
+        rs = runs[name]
+        its = sorted(x["iterations"] for x in rs[0]["replans"])
+        p95 = its[min(len(its) - 1, int(0.95 * len(its)))]
+        low, high = rs[0]["com_height_range"]
+        medians = sorted(r["median_latency_s"] for r in rs)
+        rows.append([name, f"{rs[0]['converged_replans']}/{len(rs[0]['replans'])}",
+                     f"{rs[0]['median_iterations']:g}, {p95}, {its[-1]}",
+                     f"{ms(statistics.median(medians))} ({ms(medians[0])}–{ms(medians[-1])})",
+                     ms(max(r["max_latency_s"] for r in rs)), f"{low:.4f}–{high:.4f}"])
+    cold = runs[modes[0][0]][0]["cold_solve"]
+    text = (f"Steady walking, {replans} warm replans on the RK4 plant, {rounds} runs of each "
+            f"mode in turn. Command: `sbcd mpc data/tasks/walk.json --replans {replans} "
+            f"--json [--no-chord-test]`. Latency: the median over runs of each run's median "
+            f"(their range), and the largest of all. Cold solve, with its terminal rounds: "
+            f"{cold['iterations']} iterations, {ms(cold['solve_time_s'])} ms.\n\n")
+    text += table(["mode", "converged", "iterations: median, p95, max",
+                   "median latency [ms]", "max latency [ms]", "CoM height [m]"], rows)
     if quick:
         return text
-    for speed in ("0.3", "0.5"):
-        args = [sys.executable, "benches/mpc_pushes.py", "--tails", "periodic", "--speed", speed]
-        summary = run(args).strip().splitlines()[-1]
-        text += f"\n\nPushes of {speed} m/s: `python3 {' '.join(args[1:])}`: {summary}."
+    for mode, extra in (("converged", []), ("real-time iteration", ["--mpc-args", "--rti"])):
+        for speed in ("0.3", "0.5"):
+            args = [sys.executable, "benches/mpc_pushes.py", "--tails", "periodic",
+                    "--speed", speed, *extra]
+            summary = run(args).strip().splitlines()[-1]
+            shown = " ".join(a if " " not in a else f'"{a}"' for a in args[1:])
+            text += f"\n\nPushes of {speed} m/s, {mode}: `python3 {shown}`: {summary}."
     return text
 
 

@@ -28,7 +28,9 @@ use nalgebra::{DMatrix, DVector};
 /// `nc × nu` for the constraint Jacobians, where `nc` is
 /// [`Problem::num_constraints`] of the knot. At the terminal knot `fu`,
 /// `cost_u`, `cost_uu`, `cost_ux` and `constraint_u` have `nu` columns/rows
-/// but are ignored (the problem may leave them untouched).
+/// but are ignored (the problem may leave them untouched). The buffers
+/// come holding another knot's values: `linearize` writes every entry of
+/// the blocks it fills, zeros included.
 #[derive(Debug, Clone)]
 pub struct KnotDerivatives {
     /// ∂x_{k+1}/∂x_k (left perturbations on both sides).

@@ -143,6 +143,9 @@ pub struct MpcArgs {
     /// Do not retry a failed replan.
     #[arg(long)]
     pub no_retry: bool,
+    /// Do not retry a replan whose retry failed from the reference.
+    #[arg(long)]
+    pub no_reference_retry: bool,
     /// Warm start of the intervals appended at the back of the window.
     #[arg(long, value_enum, default_value_t = TailArg::Periodic)]
     pub tail: TailArg,
@@ -300,6 +303,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         real_time_iteration: args.rti,
         cold_terminal_rounds: args.cold_terminal_rounds,
         chord_stopping_test: !args.no_chord_test,
+        reference_retry: !args.no_reference_retry,
     };
     if let Some(ms) = args.deadline_ms
         && !(ms.is_finite() && ms >= 1e-6)
@@ -481,6 +485,8 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             report.min_measured_constraint,
             report.max_gap,
             match (push.is_some(), report.retried) {
+                (true, true) if report.from_reference => "  pushed, retried from the reference",
+                (false, true) if report.from_reference => "  retried from the reference",
                 (true, true) => "  pushed, retried",
                 (true, false) => "  pushed",
                 (false, true) => "  retried",
@@ -576,6 +582,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
                     "dropped_intervals": r.report.dropped_intervals,
                     "pushed": r.pushed,
                     "retried": r.report.retried,
+                    "from_reference": r.report.from_reference,
                     "prediction_error": r.prediction.map(|p| p.json()),
                 })
             })

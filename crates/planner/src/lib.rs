@@ -36,7 +36,10 @@
 //!    value, or the cap of a warm-barrier solve) is solved once more from
 //!    the same warm start with the problem's own barrier schedule and
 //!    forward pass, within what is left of the deadline
-//!    ([`PlannerSettings::retry_regularization`]).
+//!    ([`PlannerSettings::retry_regularization`]), and if that fails too,
+//!    from the window's reference ([`PlannerSettings::reference_retry`]:
+//!    after a push the reference can be nearer the new optimum than the
+//!    disturbed plan).
 //!
 //! The solve's status is reported, never turned into an error: a replan
 //! that cannot converge keeps the best iterate found. Errors are for bad
@@ -138,6 +141,14 @@ pub struct PlannerSettings {
     /// converged by it skips the backward pass that would only confirm it
     /// (its feedback gains are then those of the point one step before).
     pub chord_stopping_test: bool,
+    /// A replan whose retry ([`PlannerSettings::retry_regularization`])
+    /// fails too (line search, regularisation limit, non-finite value, or
+    /// the iteration cap) is
+    /// solved once more, the same way, from the window's reference (its
+    /// states and inputs, `x_0` measured), within what is left of the
+    /// deadline: after a push the reference can be closer to the new
+    /// optimum than the disturbed plan. The last solve's plan stands.
+    pub reference_retry: bool,
 }
 
 /// How a warm replan treats the barrier of the problem's rows.
@@ -209,6 +220,15 @@ pub enum TerminalCost {
     ValueFunction,
 }
 
+/// Where a retry of a failed replan starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RetryGuess {
+    /// The warm start of the failed solve.
+    Plan,
+    /// The window's reference from the measured state.
+    Reference,
+}
+
 /// The warm start of the intervals a shift appends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[non_exhaustive]
@@ -255,6 +275,7 @@ impl Default for PlannerSettings {
     /// | `cold_terminal_rounds` | 3 |
     /// | `real_time_iteration` | false |
     /// | `chord_stopping_test` | true |
+    /// | `reference_retry` | true |
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -271,6 +292,7 @@ impl Default for PlannerSettings {
             cold_terminal_rounds: 3,
             real_time_iteration: false,
             chord_stopping_test: true,
+            reference_retry: true,
         }
     }
 }
@@ -417,6 +439,9 @@ pub struct ReplanReport {
     /// Whether the first solve failed and was retried
     /// ([`PlannerSettings::retry_regularization`]); `status` is the retry's.
     pub retried: bool,
+    /// Whether the retry failed too and the last solve started from the
+    /// reference ([`PlannerSettings::reference_retry`]).
+    pub from_reference: bool,
     /// Wall-clock time of the whole call (shift, warm start, solve), seconds.
     pub latency_s: f64,
     /// Wall-clock time of the solve alone, seconds.
@@ -538,14 +563,7 @@ impl Planner {
         let t0 = self.problem.definition().initial_state[point::TIME];
         self.problem.clear_terminal_value();
         self.problem.anchor_reference_time(t0);
-        let d = self.problem.definition();
-        for (g, r) in self.guess_states.iter_mut().zip(&d.reference_states) {
-            g.copy_from(r);
-        }
-        self.guess_states[0].copy_from(&d.initial_state);
-        for (g, r) in self.guess_inputs.iter_mut().zip(&d.reference_inputs) {
-            g.copy_from(r);
-        }
+        self.reference_guess();
         let mut solve = self.solve_guess_with(self.cold, false, observer)?;
         self.has_plan = true;
         let (mut iterations, mut solve_time_s) = (solve.iterations, solve.solve_time_s);
@@ -581,6 +599,7 @@ impl Planner {
             status: solve.status,
             iterations,
             retried: false,
+            from_reference: false,
             latency_s: start.elapsed().as_secs_f64(),
             solve_time_s,
             dropped_intervals: 0,
@@ -786,30 +805,46 @@ impl Planner {
             forward_pass: base.forward_pass,
             ..self.warm
         };
-        let failed = match solve.status {
-            Status::LineSearchFailed | Status::RegularizationLimit | Status::NonFinite { .. } => {
-                true
-            }
-            Status::IterationLimit => robust != self.warm,
-            _ => false,
+        let hard_failure = |status: Status| {
+            matches!(
+                status,
+                Status::LineSearchFailed | Status::RegularizationLimit | Status::NonFinite { .. }
+            )
         };
-        let time_left = self
-            .warm
-            .deadline
-            .map(|d| d.saturating_sub(start.elapsed()));
+        let failed = hard_failure(solve.status)
+            || (solve.status == Status::IterationLimit && robust != self.warm);
+        let budget = self.warm.deadline;
+        let time_left = || budget.map(|d| d.saturating_sub(start.elapsed()));
+        let mut from_reference = false;
         if let Some(regularization) = self.settings.retry_regularization
             && failed
-            && time_left.is_none_or(|t| !t.is_zero())
         {
             let retry = Settings {
                 regularization_initial: regularization.min(self.warm.regularization_max),
-                deadline: time_left,
                 ..robust
             };
-            solve = self.solve_guess_with(retry, false, observer)?;
-            iterations += solve.iterations;
-            solve_time_s += solve.solve_time_s;
-            retried = true;
+            // The warm start again, then the reference (which a push can
+            // leave closer to the new optimum than the plan it disturbed).
+            for guess in [RetryGuess::Plan, RetryGuess::Reference] {
+                let deadline = time_left();
+                if deadline.is_some_and(|t| t.is_zero())
+                    || (guess == RetryGuess::Reference
+                        && !(self.settings.reference_retry
+                            && (hard_failure(solve.status)
+                                || solve.status == Status::IterationLimit)))
+                {
+                    break;
+                }
+                if guess == RetryGuess::Reference {
+                    self.reference_guess();
+                    from_reference = true;
+                }
+                let settings = Settings { deadline, ..retry };
+                solve = self.solve_guess_with(settings, false, observer)?;
+                iterations += solve.iterations;
+                solve_time_s += solve.solve_time_s;
+                retried = true;
+            }
         }
         self.has_plan = true;
         let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
@@ -817,6 +852,7 @@ impl Planner {
             status: solve.status,
             iterations,
             retried,
+            from_reference,
             latency_s: start.elapsed().as_secs_f64(),
             solve_time_s,
             dropped_intervals: count,
@@ -830,6 +866,19 @@ impl Planner {
         };
         self.report = Some(report);
         Ok(report)
+    }
+
+    /// The reference as the guess: its states (their times anchored) and
+    /// inputs, `x_0` the problem's initial state.
+    fn reference_guess(&mut self) {
+        let d = self.problem.definition();
+        for (g, r) in self.guess_states.iter_mut().zip(&d.reference_states) {
+            g.copy_from(r);
+        }
+        self.guess_states[0].copy_from(&d.initial_state);
+        for (g, r) in self.guess_inputs.iter_mut().zip(&d.reference_inputs) {
+            g.copy_from(r);
+        }
     }
 
     /// Solves from the guess with `settings` (the warm ones restored

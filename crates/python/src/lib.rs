@@ -547,6 +547,7 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             "real_time_iteration" => s.real_time_iteration = value.extract()?,
             "cold_terminal_rounds" => s.cold_terminal_rounds = value.extract()?,
             "chord_stopping_test" => s.chord_stopping_test = value.extract()?,
+            "reference_retry" => s.reference_retry = value.extract()?,
             "barrier" => barrier = Some(value.extract()?),
             "barrier_weight" => barrier_weight = Some(value.extract()?),
             "barrier_threshold" => barrier_threshold = Some(value.extract()?),
@@ -616,6 +617,7 @@ fn report_dict<'py>(
     d.set_item("status", r.status.name())?;
     d.set_item("iterations", r.iterations)?;
     d.set_item("retried", r.retried)?;
+    d.set_item("from_reference", r.from_reference)?;
     d.set_item("latency_s", r.latency_s)?;
     d.set_item("solve_time_s", r.solve_time_s)?;
     d.set_item("dropped_intervals", r.dropped_intervals)?;
@@ -636,7 +638,7 @@ impl PyPlanner {
     /// `"rollout"`), `terminal` (`"value-function"`, `"tracking"`),
     /// `barrier` (`"warm"`, `"schedule"`, `"fixed"`), `barrier_weight`,
     /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
-    /// `chord_stopping_test`; the defaults are `sbcd mpc`'s.
+    /// `chord_stopping_test`, `reference_retry`; the defaults are `sbcd mpc`'s.
     #[new]
     #[pyo3(signature = (task, settings = None, **keywords))]
     fn new(

@@ -48,8 +48,9 @@ fn wild_measured_states_give_a_status_not_a_panic() {
         x[entry] += value;
         let report = p.replan(x.as_slice(), tau).unwrap();
         assert!(!report.status.is_converged(), "entry {entry}: {report:?}");
-        // The cap holds for the first solve and for its one retry.
-        assert!(report.iterations <= 2 * 3, "{report:?}");
+        // The cap holds for the first solve and for each of its two
+        // retries (from the warm start and from the reference).
+        assert!(report.iterations <= 3 * 3, "{report:?}");
         // The plan handed back starts at the measured state.
         assert_eq!(p.states()[0], x);
     }

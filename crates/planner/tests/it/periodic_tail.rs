@@ -13,7 +13,8 @@ use sbcd_solver::{IterationInfo, ObserverAction, Rollout};
 
 const PERIOD: usize = 4;
 
-/// The warm start the solver receives (the iterate at iteration 0).
+/// The warm start the solver receives (the iterate at the first solve's
+/// iteration 0; a retry's, which the cap of one iteration brings, is not it).
 #[derive(Default)]
 struct FirstIterate {
     states: Vec<DVector<f64>>,
@@ -22,7 +23,7 @@ struct FirstIterate {
 
 impl sbcd_solver::Observer for FirstIterate {
     fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
-        if info.iteration == 0 {
+        if info.iteration == 0 && self.states.is_empty() {
             self.states = rollout.states.to_vec();
             self.inputs = rollout.inputs.to_vec();
         }

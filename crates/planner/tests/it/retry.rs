@@ -1,11 +1,15 @@
 //! Guards: a replan whose solve fails (or whose warm-barrier solve reaches
 //! its cap) is solved once more from the same warm start with the problem's
 //! own barrier schedule (`PlannerSettings::retry_regularization`) and says
-//! so in its report, with both solves' iterations; a replan that converges,
-//! or a planner without the retry, solves once.
+//! so in its report, with both solves' iterations; a retry that fails too
+//! is solved from the reference (`PlannerSettings::reference_retry`), which
+//! recovers a push that neither warm solve absorbs; a replan that
+//! converges, or a planner without the retry, solves once.
 
+use nalgebra::{DVector, Vector3};
 use sbcd_io::task::{RobotFile, Task};
-use sbcd_model::layout::point;
+use sbcd_model::layout::{StateView, input, point};
+use sbcd_planner::plant::{Plant, Push};
 use sbcd_planner::{Planner, PlannerSettings};
 use sbcd_solver::Status;
 
@@ -29,7 +33,7 @@ fn overflowing_state(planner: &Planner) -> Vec<f64> {
 }
 
 #[test]
-fn a_failed_replan_is_retried_once() {
+fn a_failed_replan_is_retried() {
     let mut p = planner(Some(1e2));
     let tau = p.input_now()[0];
     let x = overflowing_state(&p);
@@ -38,7 +42,7 @@ fn a_failed_replan_is_retried_once() {
         matches!(report.status, Status::NonFinite { .. }),
         "{report:?}"
     );
-    assert!(report.retried);
+    assert!(report.retried && report.from_reference);
 
     let mut p = planner(None);
     let x = overflowing_state(&p);
@@ -80,11 +84,69 @@ fn a_capped_warm_replan_is_retried_with_the_barrier_schedule() {
         sbcd_solver::ObserverAction::Continue
     };
     let report = p.replan_with_observer(&x, tau, &mut record).unwrap();
-    assert!(report.retried, "{report:?}");
+    // One iteration cannot solve the retry either: it goes on from the reference.
+    assert!(report.retried && report.from_reference, "{report:?}");
     let barrier = p.problem().solver_settings().barrier;
     assert_eq!(
         first_weights,
-        [barrier.final_weight, barrier.weight],
-        "the warm start, then the whole schedule"
+        [barrier.final_weight, barrier.weight, barrier.weight],
+        "the warm start, then the whole schedule from it and from the reference"
     );
+}
+
+/// Walks the seed walk through the plant, pushed sideways by 0.3 m/s at
+/// 5 s (late in an interval: the next one starts at the pushed state), for
+/// four replans after the push; returns the pushed replan's report and the
+/// lowest CoM height after it.
+fn pushed_walk(reference_retry: bool) -> (sbcd_planner::ReplanReport, f64) {
+    let settings = PlannerSettings {
+        reference_retry,
+        ..PlannerSettings::default()
+    };
+    let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
+    let mut p = crate::common::planner(&task, &robot, settings).unwrap();
+    p.solve_cold().unwrap();
+    let d = p.problem().definition();
+    let plant = Plant::new(d.robot, d.params.epsilon, d.ends.len(), 1e-3).unwrap();
+    let mut x = d.initial_state.clone();
+    let mut next = DVector::zeros(x.len());
+    let (at, mut pushed, mut lowest) = (5.0, None, f64::INFINITY);
+    for _ in 0..9 {
+        let mut u = p.input_now().clone();
+        let t = StateView::new(x.as_slice()).time();
+        let push = (pushed.is_none() && at >= t && at < t + u[input::DURATION]).then(|| Push {
+            at: at - t,
+            velocity_change: Vector3::new(0.0, -0.3, 0.0),
+        });
+        if let Some(push) = push {
+            u[input::DURATION] = push.at;
+        }
+        let segment =
+            plant.simulate_interval(x.as_slice(), u.as_slice(), push, next.as_mut_slice());
+        if pushed.is_some() {
+            lowest = lowest.min(segment.min_com_height);
+        }
+        x.copy_from(&next);
+        let report = p.replan(x.as_slice(), u[input::DURATION]).unwrap();
+        if push.is_some() {
+            pushed = Some(report);
+        }
+    }
+    (pushed.expect("the push lands within the run"), lowest)
+}
+
+#[test]
+fn a_push_the_warm_replans_cannot_absorb_is_recovered_from_the_reference() {
+    let (without, _) = pushed_walk(false);
+    assert!(
+        without.retried && !without.status.is_converged(),
+        "{without:?}"
+    );
+    let (with, lowest) = pushed_walk(true);
+    assert!(
+        with.from_reference && with.status.is_converged(),
+        "{with:?}"
+    );
+    // Still walking: the CoM within the push bench's 10 cm of 0.72 m.
+    assert!(lowest > 0.62, "lowest CoM height {lowest}");
 }

@@ -42,11 +42,12 @@ impl SparseColumns {
     }
 
     /// Takes the non-zero entries of column-major `f` (`rows × cols`, the
-    /// shape given at construction), rows increasing within each column,
-    /// without a branch per entry: each entry is written to a small stack
-    /// buffer and the count moves on only past a non-zero one (a pattern the
-    /// branch predictor cannot learn then costs nothing), and only the
-    /// non-zeros reach the stored arrays, which may be far from the cache.
+    /// shape given at construction), rows increasing within each column.
+    /// Four entries at a time are skipped when all are zero (most of a
+    /// dynamics Jacobian is); the others go without a branch per entry:
+    /// each is written at the current count, which moves on only past a
+    /// non-zero one (a pattern the branch predictor cannot learn then
+    /// costs nothing), so only the non-zeros stay in the stored arrays.
     pub(crate) fn compress(&mut self, f: &[f64]) {
         debug_assert_eq!(f.len(), self.value.len());
         self.start.clear();
@@ -54,10 +55,16 @@ impl SparseColumns {
         let mut count = 0;
         if self.rows > 0 {
             for column in f.chunks_exact(self.rows) {
-                for (i, &v) in column.iter().enumerate() {
-                    self.row_index[count] = i as u32;
-                    self.value[count] = v;
-                    count += usize::from(v != 0.0);
+                let mut row = 0;
+                for quad in column.chunks(4) {
+                    if quad.iter().any(|v| *v != 0.0) {
+                        for (i, &v) in quad.iter().enumerate() {
+                            self.row_index[count] = (row + i) as u32;
+                            self.value[count] = v;
+                            count += usize::from(v != 0.0);
+                        }
+                    }
+                    row += quad.len();
                 }
                 self.start.push(count);
             }

@@ -127,7 +127,11 @@ pub(crate) fn nonzero_columns(a: &[f64], rows: usize, out: &mut Vec<usize>) {
         return;
     }
     for (j, column) in a.chunks_exact(rows).enumerate() {
-        if column.iter().any(|v| *v != 0.0) {
+        // Eight entries at a time without an exit per entry (vectorises).
+        let nonzero = column
+            .chunks(8)
+            .any(|c| c.iter().fold(false, |any, v| any | (*v != 0.0)));
+        if nonzero {
             out.push(j);
         }
     }

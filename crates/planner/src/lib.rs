@@ -433,8 +433,8 @@ impl PlannerError {
 pub struct ReplanReport {
     /// How the solve ended; only [`Status::Converged`] passed the stopping test.
     pub status: Status,
-    /// Solver iterations (backward passes), including a confirming one, and
-    /// those of a retry.
+    /// Solver iterations, including the one that confirms convergence (by
+    /// a backward pass or the chord test), and those of the retries.
     pub iterations: usize,
     /// Whether the first solve failed and was retried
     /// ([`PlannerSettings::retry_regularization`]); `status` is the retry's.

@@ -44,7 +44,8 @@ pub struct IterationInfo {
     pub barrier_weight: f64,
     /// Infinity norm of the feedforward input step (a stationarity measure).
     pub feedforward_norm: f64,
-    /// Backward passes run, one plus a retry per failed factorisation.
+    /// Backward passes run, one plus a retry per failed factorisation (none
+    /// in an iteration that the chord test ended).
     pub backward_passes: usize,
     /// Trial points the line search evaluated, second-order corrections
     /// included (each one evaluates every knot).

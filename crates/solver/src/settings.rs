@@ -121,7 +121,7 @@ pub const MAX_THREADS: usize = 256;
 /// fields; [`Settings::validate`] (called by the solver) rejects bad values.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
-    /// Maximum number of iterations (backward passes) per solve, including the one that confirms convergence.
+    /// Maximum number of iterations per solve, including the one that confirms convergence (by a backward pass or the chord test).
     pub max_iterations: usize,
     /// The solve ends after this many accepted steps, with
     /// [`crate::Status::StepLimit`] (`None`: no limit; else ≥ 1). One step

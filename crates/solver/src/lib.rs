@@ -138,7 +138,9 @@
 //! [`Status::ConstraintsViolated`].
 //!
 //! With [`Settings::chord_stopping_test`], an iteration that follows a
-//! full, very successful step at the last barrier stage first linearises
+//! full, very successful step at the last barrier stage, from a backward
+//! pass without regularisation (regularised factors would understate the
+//! decrease), first linearises
 //! to first order only (gradients, transitions, rows) and measures the
 //! decrease with the last backward pass's factors `L_k` (`Q_uu = L_k L_kᵀ`)
 //! and gains `K_k`:

@@ -59,8 +59,8 @@ struct SolveState {
     /// Steps accepted so far.
     steps: usize,
     /// The last iteration ended with a full, very successful step at the
-    /// last barrier stage: its factorisation may test the new point
-    /// ([`Settings::chord_stopping_test`]).
+    /// last barrier stage, from an unregularised backward pass: its
+    /// factorisation may test the new point ([`Settings::chord_stopping_test`]).
     chord_ready: bool,
 }
 
@@ -432,6 +432,8 @@ impl<P: Problem> Solver<P> {
         model: &Model,
         times: &mut IterationTimes,
     ) -> IterationEnd {
+        // The regularisation the backward pass factorised `Q_uu` with.
+        let factored_with = st.regularization;
         // Merit weight large enough for the step to be a descent direction
         // of the merit (Nocedal & Wright 18.36).
         if st.current.gap_l1 > 0.0 {
@@ -485,7 +487,9 @@ impl<P: Problem> Solver<P> {
             }
             barrier_lowered = true;
         }
+        // Regularised factors would understate the decrease.
         st.chord_ready = s.chord_stopping_test
+            && factored_with == 0.0
             && alpha >= 1.0
             && st.last_step_very_successful
             && s.barrier.next_stage(&st.barrier).is_none()

@@ -176,7 +176,9 @@ pub struct Settings {
     /// (0, 1]): at shorter steps the curvature error is small and a
     /// correction costs more trials than it saves.
     pub second_order_correction_min_step: f64,
-    /// After a full, very successful step at the last barrier stage, test
+    /// After a full, very successful step at the last barrier stage (from
+    /// a backward pass without regularisation, whose factors would
+    /// otherwise understate the decrease), test
     /// convergence first with the last backward pass's factorisation: the
     /// decrease a Newton step would predict at the new point, with the new
     /// gradients and transitions but the previous `Q_uu` factor and

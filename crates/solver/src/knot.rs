@@ -42,11 +42,12 @@ pub(crate) fn all_finite(v: &[f64]) -> bool {
     dense::all_finite(v)
 }
 
-fn derivatives_finite(d: &KnotDerivatives, terminal: bool) -> bool {
+/// Whether what a linearisation to `order` computed is finite.
+fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool {
+    let second = order == Order::Second;
     let common = all_finite(d.cost_x.as_slice())
-        && all_finite(d.cost_xx.as_slice())
         && all_finite(d.constraint.as_slice())
-        && all_finite(d.constraint_x.as_slice());
+        && (!second || all_finite(d.cost_xx.as_slice()) && all_finite(d.constraint_x.as_slice()));
     if terminal {
         common
     } else {
@@ -54,9 +55,10 @@ fn derivatives_finite(d: &KnotDerivatives, terminal: bool) -> bool {
             && all_finite(d.fx.as_slice())
             && all_finite(d.fu.as_slice())
             && all_finite(d.cost_u.as_slice())
-            && all_finite(d.cost_uu.as_slice())
-            && all_finite(d.cost_ux.as_slice())
-            && all_finite(d.constraint_u.as_slice())
+            && (!second
+                || all_finite(d.cost_uu.as_slice())
+                    && all_finite(d.cost_ux.as_slice())
+                    && all_finite(d.constraint_u.as_slice()))
     }
 }
 
@@ -166,7 +168,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         // Without constraint rows the knot's own buffers have the problem's
         // shape: no scratch and no copy.
         problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
-        if !derivatives_finite(&kw.derivs, terminal) {
+        if !derivatives_finite(&kw.derivs, terminal, Order::Second) {
             return false;
         }
         kw.sparse_dynamics = !terminal
@@ -212,7 +214,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         );
     }
     if order == Order::First {
-        if !first_order_finite(d, terminal) {
+        if !derivatives_finite(d, terminal, Order::First) {
             return false;
         }
         keep_first_order(d, kw, terminal);
@@ -253,7 +255,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         }
     }
     problem.add_constraint_curvature(knot, x, u, &mut kw.data, slope, d);
-    if !derivatives_finite(d, terminal) {
+    if !derivatives_finite(d, terminal, Order::Second) {
         return false;
     }
     keep_derivatives(d, kw, terminal);
@@ -309,19 +311,6 @@ fn keep_derivatives<D>(d: &mut KnotDerivatives, kw: &mut KnotWork<D>, terminal: 
         std::mem::swap(&mut kept.cost_uu, &mut d.cost_uu);
         std::mem::swap(&mut kept.cost_ux, &mut d.cost_ux);
         keep_dynamics(d, kw);
-    }
-}
-
-/// Whether what a first-order linearisation computed is finite.
-fn first_order_finite(d: &KnotDerivatives, terminal: bool) -> bool {
-    let common = all_finite(d.cost_x.as_slice()) && all_finite(d.constraint.as_slice());
-    if terminal {
-        common
-    } else {
-        common
-            && all_finite(d.fx.as_slice())
-            && all_finite(d.fu.as_slice())
-            && all_finite(d.cost_u.as_slice())
     }
 }
 

@@ -151,6 +151,18 @@ impl SolveState {
         info.barrier_weight = self.barrier.weight;
     }
 
+    /// Starts the iteration's record from the model its stopping test read.
+    fn record_model(&mut self, model: &Model) {
+        self.info = IterationInfo {
+            iteration: self.iterations,
+            regularization: self.regularization,
+            feedforward_norm: model.feedforward_norm,
+            expected_decrease: model.full_step_decrease(),
+            ..IterationInfo::default()
+        };
+        self.fill_info();
+    }
+
     /// How this solve's linearisation curves the barrier.
     fn curvature(&self) -> BarrierCurvature {
         if !self.settings.barrier.is_interior_point() {
@@ -295,8 +307,7 @@ impl<P: Problem> Solver<P> {
     ) -> IterationEnd {
         // After a full, very successful step the chord test may find the
         // new point converged from its gradients alone.
-        let chord = std::mem::take(&mut st.chord_ready) && st.need_linearize;
-        if chord {
+        if std::mem::take(&mut st.chord_ready) {
             if let Err(status) = self.linearize_at(problem, st, Order::First, times) {
                 return IterationEnd::abort(status);
             }
@@ -304,14 +315,7 @@ impl<P: Problem> Solver<P> {
             let model = self.ws.chord_model();
             times.backward_s = seconds_since(t);
             if st.solved(&model) {
-                st.info = IterationInfo {
-                    iteration: st.iterations,
-                    regularization: st.regularization,
-                    feedforward_norm: model.feedforward_norm,
-                    expected_decrease: model.full_step_decrease(),
-                    ..IterationInfo::default()
-                };
-                st.fill_info();
+                st.record_model(&model);
                 return IterationEnd::finish(self.final_status(st));
             }
             // Not converged: the same point again, with its curvature (the
@@ -330,14 +334,7 @@ impl<P: Problem> Solver<P> {
             Ok(model) => model,
             Err(status) => return IterationEnd::abort(status),
         };
-        st.info = IterationInfo {
-            iteration: st.iterations,
-            regularization: st.regularization,
-            feedforward_norm: model.feedforward_norm,
-            expected_decrease: model.full_step_decrease(),
-            ..IterationInfo::default()
-        };
-        st.fill_info();
+        st.record_model(&model);
 
         match st.settings.barrier.next_stage(&st.barrier) {
             Some(next) if st.stage_solved(model.full_step_decrease(), st.current.max_gap) => {

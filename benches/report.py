@@ -270,7 +270,9 @@ def section_scaling(quick):
 def section_mpc(quick):
     replans = 48 if quick else 200
     rounds = 1 if quick else 5
-    modes = [("chord test (the default)", []), ("`--no-chord-test`", ["--no-chord-test"])]
+    modes = [("chord test, full dual step (the default)", []),
+             ("`--no-full-dual-step`", ["--no-full-dual-step"]),
+             ("`--no-chord-test`", ["--no-chord-test"])]
     runs = {name: [] for name, _ in modes}
     # Interleaved rounds: this VM runs in fast and slow spells of seconds,
     # which a run of 0.5 s rarely straddles; the rounds sample both.
@@ -292,14 +294,16 @@ def section_mpc(quick):
     cold = runs[modes[0][0]][0]["cold_solve"]
     text = (f"Steady walking, {replans} warm replans on the RK4 plant, {rounds} runs of each "
             f"mode in turn. Command: `sbcd mpc data/tasks/walk.json --replans {replans} "
-            f"--json [--no-chord-test]`. Latency: the median over runs of each run's median "
+            f"--json [--no-full-dual-step | --no-chord-test]`. Latency: the median over runs of each run's median "
             f"(their range), and the largest of all. Cold solve, with its terminal rounds: "
             f"{cold['iterations']} iterations, {ms(cold['solve_time_s'])} ms.\n\n")
     text += table(["mode", "converged", "iterations: median, p95, max",
                    "median latency [ms]", "max latency [ms]", "CoM height [m]"], rows)
     if quick:
         return text
-    for mode, extra in (("converged", []), ("real-time iteration", ["--mpc-args", "--rti"])):
+    for mode, extra in (("converged", []),
+                        ("converged, damped dual step", ["--mpc-args", "--no-full-dual-step"]),
+                        ("real-time iteration", ["--mpc-args", "--rti"])):
         for speed in ("0.3", "0.5"):
             args = [sys.executable, "benches/mpc_pushes.py", "--tails", "periodic",
                     "--speed", speed, *extra]

@@ -170,6 +170,9 @@ pub struct MpcArgs {
     /// Confirm every replan's convergence with its own backward pass (no chord test).
     #[arg(long)]
     pub no_chord_test: bool,
+    /// Move the multipliers of a warm replan by the primal step's length (no full dual step).
+    #[arg(long)]
+    pub no_full_dual_step: bool,
     /// Re-solves of the cold window with its own value function as terminal cost.
     #[arg(long, default_value_t = PlannerSettings::default().cold_terminal_rounds)]
     pub cold_terminal_rounds: usize,
@@ -303,6 +306,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         real_time_iteration: args.rti,
         cold_terminal_rounds: args.cold_terminal_rounds,
         chord_stopping_test: !args.no_chord_test,
+        full_dual_step: !args.no_full_dual_step,
         reference_retry: !args.no_reference_retry,
     };
     if let Some(ms) = args.deadline_ms

@@ -31,11 +31,13 @@
 //!    accepted step in [`PlannerSettings::real_time_iteration`] mode), the
 //!    convergence after a full step confirmed by the chord test
 //!    ([`PlannerSettings::chord_stopping_test`]: a gradient pass instead of
-//!    a linearisation and a backward pass); a
-//!    solve that fails (line search, regularisation limit, non-finite
-//!    value, or the cap of a warm-barrier solve) is solved once more from
-//!    the same warm start with the problem's own barrier schedule and
-//!    forward pass, within what is left of the deadline
+//!    a linearisation and a backward pass), the multipliers moved by the
+//!    full dual step after a short step
+//!    ([`PlannerSettings::full_dual_step`]); a solve that fails (line
+//!    search, regularisation limit, non-finite value, or the cap of a
+//!    warm-barrier solve) is solved once more from the same warm start
+//!    with the problem's own barrier schedule, forward pass and damped dual
+//!    step, within what is left of the deadline
 //!    ([`PlannerSettings::retry_regularization`]), and if that fails too,
 //!    from the window's reference ([`PlannerSettings::reference_retry`]:
 //!    after a push the reference can be nearer the new optimum than the
@@ -141,6 +143,12 @@ pub struct PlannerSettings {
     /// converged by it skips the backward pass that would only confirm it
     /// (its feedback gains are then those of the point one step before).
     pub chord_stopping_test: bool,
+    /// With [`ReplanBarrier::WarmInteriorPoint`], take the full dual step
+    /// ([`Settings::full_dual_step`]): the shifted multipliers are nearly
+    /// the new window's, and a row that cuts a step short gets the
+    /// multiplier that stops the next step at it at once. The retries keep
+    /// the damped dual step of the cold solve.
+    pub full_dual_step: bool,
     /// A replan whose retry ([`PlannerSettings::retry_regularization`])
     /// fails too (line search, regularisation limit, non-finite value, or
     /// the iteration cap) is
@@ -275,6 +283,7 @@ impl Default for PlannerSettings {
     /// | `cold_terminal_rounds` | 3 |
     /// | `real_time_iteration` | false |
     /// | `chord_stopping_test` | true |
+    /// | `full_dual_step` | true |
     /// | `reference_retry` | true |
     fn default() -> Self {
         Self {
@@ -292,6 +301,7 @@ impl Default for PlannerSettings {
             cold_terminal_rounds: 3,
             real_time_iteration: false,
             chord_stopping_test: true,
+            full_dual_step: true,
             reference_retry: true,
         }
     }
@@ -803,6 +813,7 @@ impl Planner {
         let robust = Settings {
             barrier: base.barrier,
             forward_pass: base.forward_pass,
+            full_dual_step: false,
             ..self.warm
         };
         let hard_failure = |status: Status| {
@@ -1164,6 +1175,8 @@ fn solver_settings(base: &Settings, settings: &PlannerSettings) -> (Settings, Se
         gap_tolerance: settings.gap_tolerance,
         forward_pass: settings.forward_pass.unwrap_or(base.forward_pass),
         chord_stopping_test: settings.chord_stopping_test,
+        full_dual_step: settings.full_dual_step
+            && settings.barrier == ReplanBarrier::WarmInteriorPoint,
         ..*base
     };
     let cold = Settings {

@@ -547,6 +547,7 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             "real_time_iteration" => s.real_time_iteration = value.extract()?,
             "cold_terminal_rounds" => s.cold_terminal_rounds = value.extract()?,
             "chord_stopping_test" => s.chord_stopping_test = value.extract()?,
+            "full_dual_step" => s.full_dual_step = value.extract()?,
             "reference_retry" => s.reference_retry = value.extract()?,
             "barrier" => barrier = Some(value.extract()?),
             "barrier_weight" => barrier_weight = Some(value.extract()?),
@@ -638,7 +639,8 @@ impl PyPlanner {
     /// `"rollout"`), `terminal` (`"value-function"`, `"tracking"`),
     /// `barrier` (`"warm"`, `"schedule"`, `"fixed"`), `barrier_weight`,
     /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
-    /// `chord_stopping_test`, `reference_retry`; the defaults are `sbcd mpc`'s.
+    /// `chord_stopping_test`, `full_dual_step`, `reference_retry`; the
+    /// defaults are `sbcd mpc`'s.
     #[new]
     #[pyo3(signature = (task, settings = None, **keywords))]
     fn new(

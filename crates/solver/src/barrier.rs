@@ -23,11 +23,19 @@
 //! the new weight's much smaller `w/g²`, so the first steps under a new
 //! weight are not overrated. After a step `α` that moved the row from `g₀`
 //! to `g₁`, its multiplier follows the linearised complementarity
-//! `z g = w (−g B′(g))` of the step's own weight:
+//! `z g = w (−g B′(g))` of the step's own weight, along a dual step `α_z`:
 //!
 //! ```text
-//! z₁ = z₀ + α (w₀ (−B′(g₀)) − z₀) − σ₀ (g₁ − g₀)
+//! z₁ = z₀ + α_z (w₀ (−B′(g₀)) − z₀ − σ₀ (g₁ − g₀) / α)
 //! ```
+//!
+//! With `α_z = α` the multiplier moves as far as the primal step did. With
+//! `α_z = 1` it takes the whole Newton step of the complementarity,
+//! `(g₁ − g₀) / α` standing for the full step's row change, as IPOPT takes
+//! its dual step apart from the primal one (eq. 15): when a row cut the
+//! step short (it should become active and its multiplier was too small
+//! to stop the step), the multiplier rises at once and the next step
+//! respects the row ([`crate::Settings::full_dual_step`]).
 //!
 //! kept above `(1 − τ) z₀` (fraction to the boundary, τ = 0.99) and within a
 //! factor `κ_σ = 1e10` of the primal estimate `w (−B′(g₁))`, as IPOPT keeps
@@ -106,19 +114,25 @@ impl RelaxedLogBarrier {
     }
 
     /// The multiplier after a step `alpha` of this (the step's) barrier
-    /// moved the row from `g0` to `g1`; `after` is the barrier in force at
-    /// `g1` (see the module docs).
+    /// moved the row from `g0` to `g1`, along the dual step `dual_alpha`
+    /// (`alpha`, or 1 for the full dual step); `after` is the barrier in
+    /// force at `g1` (see the module docs). A step of length zero (a stage
+    /// change) leaves an unmoved row's multiplier as it was.
     #[inline]
     pub fn updated_multiplier(
         &self,
         g0: f64,
         z0: f64,
-        alpha: f64,
+        (alpha, dual_alpha): (f64, f64),
         g1: f64,
         after: &RelaxedLogBarrier,
     ) -> f64 {
         let sigma = self.primal_dual_curvature(g0, z0);
-        let newton = z0 + alpha * (self.primal_multiplier(g0) - z0) - sigma * (g1 - g0);
+        let newton = if alpha > 0.0 {
+            z0 + dual_alpha * (self.primal_multiplier(g0) - z0 - sigma * (g1 - g0) / alpha)
+        } else {
+            z0 - sigma * (g1 - g0)
+        };
         let primal = after.primal_multiplier(g1);
         newton
             .max((1.0 - FRACTION_TO_BOUNDARY) * z0)
@@ -184,13 +198,34 @@ mod tests {
         let b = RelaxedLogBarrier::new(1e-3, 1e-4);
         let g = 0.02;
         let z = b.primal_multiplier(g);
-        assert!((b.updated_multiplier(g, z, 1.0, g, &b) - z).abs() < 1e-15);
+        assert!((b.updated_multiplier(g, z, (1.0, 1.0), g, &b) - z).abs() < 1e-15);
         // A full step to a new weight moves z to the new weight's estimate at the old g.
         let lower = RelaxedLogBarrier::new(1e-4, 1e-5);
-        let z1 = lower.updated_multiplier(g, z, 1.0, g, &lower);
+        let z1 = lower.updated_multiplier(g, z, (1.0, 1.0), g, &lower);
         assert!((z1 - lower.primal_multiplier(g)).abs() < 1e-15);
         // A row that opens releases its multiplier, but by at most the fraction to the boundary.
-        let z2 = b.updated_multiplier(g, z, 1.0, 10.0 * g, &b);
+        let z2 = b.updated_multiplier(g, z, (1.0, 1.0), 10.0 * g, &b);
         assert!(z2 < z && z2 >= (1.0 - FRACTION_TO_BOUNDARY) * z);
+    }
+
+    #[test]
+    fn the_full_dual_step_takes_the_newton_multiplier_of_a_short_primal_step() {
+        // A row whose full step would take it from 1e-5 to −2.9e-4, cut to
+        // α = 1/32: the damped update moves z by α of the Newton change,
+        // the full dual step by all of it.
+        let b = RelaxedLogBarrier::new(1e-8, 1e-10);
+        let (g0, full_change) = (1e-5, -3e-4);
+        let z0 = b.primal_multiplier(g0);
+        let newton = z0 - b.primal_dual_curvature(g0, z0) * full_change;
+        let alpha = 1.0 / 32.0;
+        let g1 = g0 + alpha * full_change;
+        let damped = b.updated_multiplier(g0, z0, (alpha, alpha), g1, &b);
+        let full = b.updated_multiplier(g0, z0, (alpha, 1.0), g1, &b);
+        assert!((damped - (z0 + alpha * (newton - z0))).abs() < 1e-9 * newton);
+        assert!((full - newton).abs() < 1e-9 * newton);
+        assert!(full > 10.0 * damped);
+        // A stage change (no step) leaves an unmoved row's multiplier alone.
+        let kept = b.updated_multiplier(g0, 0.3, (0.0, 0.0), g0, &b);
+        assert_eq!(kept.to_bits(), 0.3_f64.to_bits());
     }
 }

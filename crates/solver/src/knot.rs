@@ -22,8 +22,9 @@ pub(crate) enum BarrierCurvature {
     /// are first set from the barrier (`step: None`) and afterwards updated
     /// for the step that led to the point (see [`crate::barrier`]).
     PrimalDual {
-        /// The step since the last linearisation: its barrier and length.
-        step: Option<(RelaxedLogBarrier, f64)>,
+        /// The step since the last linearisation: its barrier, its length
+        /// and the length of its dual step.
+        step: Option<(RelaxedLogBarrier, (f64, f64))>,
     },
 }
 
@@ -118,10 +119,10 @@ fn barrier_rows(
             BarrierCurvature::PrimalDual { step } => {
                 let z = match step {
                     None => barrier.primal_multiplier(g),
-                    Some((step_barrier, alpha)) => step_barrier.updated_multiplier(
+                    Some((step_barrier, alphas)) => step_barrier.updated_multiplier(
                         kw.linearized_g[i],
                         kw.multipliers[i],
-                        alpha,
+                        alphas,
                         g,
                         barrier,
                     ),

@@ -31,7 +31,10 @@
 //! `g ≈ w / z` for its multiplier `z`, stays on the log branch), and the
 //! barrier's curvature is the primal-dual `z / g` of per-row multiplier
 //! estimates rather than `w / g²`, so that the steps after a weight
-//! change are not overrated ([`barrier`] gives the multiplier update). A
+//! change are not overrated ([`barrier`] gives the multiplier update:
+//! after a step `α`, by `α` of its Newton step, or with
+//! [`Settings::full_dual_step`] by all of it, so that a row that cut the
+//! step short stops the next one). A
 //! stage ends when a full step predicted a decrease below
 //! `stage_tolerance · w` with gaps as small, and the next iteration
 //! linearises under the new weight; the iterate and the multipliers carry

@@ -43,7 +43,7 @@ struct SolveState {
     barrier: RelaxedLogBarrier,
     /// The step accepted since the last linearisation, with the barrier it
     /// was computed under: the multipliers follow it at the next one.
-    dual_step: Option<(RelaxedLogBarrier, f64)>,
+    dual_step: Option<(RelaxedLogBarrier, (f64, f64))>,
     /// Whether the multipliers have been set in this solve.
     multipliers_set: bool,
     regularization: f64,
@@ -171,7 +171,7 @@ impl SolveState {
         BarrierCurvature::PrimalDual {
             step: if self.multipliers_set {
                 // A stage change without a step keeps the multipliers.
-                Some(self.dual_step.unwrap_or((self.barrier, 0.0)))
+                Some(self.dual_step.unwrap_or((self.barrier, (0.0, 0.0))))
             } else {
                 None
             },
@@ -407,7 +407,7 @@ impl<P: Problem> Solver<P> {
         times: &mut IterationTimes,
     ) -> Result<(), Status> {
         if st.dual_step.is_none() {
-            st.dual_step = Some((st.barrier, 0.0));
+            st.dual_step = Some((st.barrier, (0.0, 0.0)));
         }
         st.barrier = next;
         let t = Instant::now();
@@ -454,7 +454,8 @@ impl<P: Problem> Solver<P> {
         self.accept_trial();
         st.current = e;
         st.need_linearize = true;
-        st.dual_step = Some((st.barrier, alpha));
+        let dual_alpha = if s.full_dual_step { 1.0 } else { alpha };
+        st.dual_step = Some((st.barrier, (alpha, dual_alpha)));
         st.fill_info();
         st.info.step = alpha;
         st.info.expected_decrease = predicted;

@@ -187,6 +187,14 @@ pub struct Settings {
     /// only confirm convergence; its gains and `V_xx` are then those of the
     /// point one step before. Off by default; warm replans turn it on.
     pub chord_stopping_test: bool,
+    /// Interior-point mode: after a step `α < 1`, move each row's
+    /// multiplier by the whole Newton step of its complementarity (a dual
+    /// step of 1, apart from the primal step, as IPOPT does) instead of by
+    /// `α` of it ([`crate::barrier`]). A row that cut the step short then
+    /// has the multiplier that stops the next step at it. Off by default:
+    /// from cold starts far from feasible it changed the paths for the
+    /// worse; warm replans, whose multipliers are nearly right, turn it on.
+    pub full_dual_step: bool,
 }
 
 /// How the line search applies a step.
@@ -235,6 +243,7 @@ impl Default for Settings {
     /// | `second_order_corrections` | 1 |
     /// | `second_order_correction_min_step` | 1/16 |
     /// | `chord_stopping_test` | false |
+    /// | `full_dual_step` | false |
     fn default() -> Self {
         Self {
             max_iterations: 100,
@@ -258,6 +267,7 @@ impl Default for Settings {
             second_order_corrections: 1,
             second_order_correction_min_step: 1.0 / 16.0,
             chord_stopping_test: false,
+            full_dual_step: false,
         }
     }
 }

@@ -5,6 +5,7 @@ mod chord_stopping_test;
 mod closed_loop_still;
 mod common;
 mod constraint_split;
+mod full_dual_step;
 mod late_replan;
 mod mid_interval_warm_start;
 mod never_panics;

@@ -1,7 +1,8 @@
 //! A double integrator whose input box is active at the optimum: the fixed
 //! barrier reaches the relaxed-barrier problem's own optimum (a dense Newton
 //! method on the inputs), and the interior-point mode the constrained
-//! optimum (an active-set method), with the box satisfied.
+//! optimum (an active-set method), with the box satisfied, whether the
+//! multipliers take the damped or the full dual step.
 
 use crate::common::{
     BoxedDoubleIntegrator, assert_inputs_near, box_constrained_optimum, dense_barrier_optimum,
@@ -40,8 +41,17 @@ fn boxed_double_integrator_reaches_the_barrier_optimum_with_the_box_active() {
 
 #[test]
 fn interior_point_reaches_the_constrained_optimum() {
+    for full_dual_step in [false, true] {
+        interior_point_reaches_the_constrained_optimum_with(full_dual_step);
+    }
+}
+
+fn interior_point_reaches_the_constrained_optimum_with(full_dual_step: bool) {
     let problem = BoxedDoubleIntegrator::standard();
-    let settings = Settings::default();
+    let settings = Settings {
+        full_dual_step,
+        ..Settings::default()
+    };
     let (xs, us) = problem.guess(0.0);
     let mut solver = Solver::new(&problem, settings).unwrap();
     let r = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();

@@ -128,11 +128,14 @@ impl RelaxedLogBarrier {
         after: &RelaxedLogBarrier,
     ) -> f64 {
         let sigma = self.primal_dual_curvature(g0, z0);
-        let newton = if alpha > 0.0 {
-            z0 + dual_alpha * (self.primal_multiplier(g0) - z0 - sigma * (g1 - g0) / alpha)
+        // The row change scaled to the dual step (by exactly 1 when the two
+        // steps are equal, and for a step of length zero).
+        let row_change = if alpha > 0.0 {
+            (g1 - g0) * (dual_alpha / alpha)
         } else {
-            z0 - sigma * (g1 - g0)
+            g1 - g0
         };
+        let newton = z0 + dual_alpha * (self.primal_multiplier(g0) - z0) - sigma * row_change;
         let primal = after.primal_multiplier(g1);
         newton
             .max((1.0 - FRACTION_TO_BOUNDARY) * z0)

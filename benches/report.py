@@ -287,15 +287,17 @@ def section_mpc(quick):
         p95 = its[min(len(its) - 1, int(0.95 * len(its)))]
         low, high = rs[0]["com_height_range"]
         medians = sorted(r["median_latency_s"] for r in rs)
+        maxima = sorted(r["max_latency_s"] for r in rs)
         rows.append([name, f"{rs[0]['converged_replans']}/{len(rs[0]['replans'])}",
                      f"{rs[0]['median_iterations']:g}, {p95}, {its[-1]}",
                      f"{ms(statistics.median(medians))} ({ms(medians[0])}–{ms(medians[-1])})",
-                     ms(max(r["max_latency_s"] for r in rs)), f"{low:.4f}–{high:.4f}"])
+                     f"{ms(statistics.median(maxima))} ({ms(maxima[0])}–{ms(maxima[-1])})",
+                     f"{low:.4f}–{high:.4f}"])
     cold = runs[modes[0][0]][0]["cold_solve"]
     text = (f"Steady walking, {replans} warm replans on the RK4 plant, {rounds} runs of each "
             f"mode in turn. Command: `sbcd mpc data/tasks/walk.json --replans {replans} "
             f"--json [--no-full-dual-step | --no-chord-test]`. Latency: the median over runs of each run's median "
-            f"(their range), and the largest of all. Cold solve, with its terminal rounds: "
+            f"and of each run's largest (their ranges: a VM stall of a few ms shows as one run's outlier). Cold solve, with its terminal rounds: "
             f"{cold['iterations']} iterations, {ms(cold['solve_time_s'])} ms.\n\n")
     text += table(["mode", "converged", "iterations: median, p95, max",
                    "median latency [ms]", "max latency [ms]", "CoM height [m]"], rows)

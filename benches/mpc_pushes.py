@@ -4,12 +4,13 @@ replanning over where, when and which way the robot is pushed.
 
     cargo build --release -p sbcd-cli
     python3 benches/mpc_pushes.py [--max-iter N] [--task TASK] [--speed V]
-                                  [--tails T1,T2] [--mpc-args "ARGS"] [path/to/sbcd]
+                                  [--min-duration S] [--tails T1,T2]
+                                  [--mpc-args "ARGS"] [path/to/sbcd]
 
 Each run is `sbcd mpc TASK --replans 24 --max-iter N
 --push AT_S,VX,VY --tail TAIL --json` (TASK by default
-data/tasks/walk.json; data/tasks/walk-bounded.json is the same walk with the
-barrier saturated): 24 replans, each solved to
+data/tasks/walk.json; `--min-duration S` runs a temporary copy of it whose
+phases may be as short as S seconds, its `limits.duration[0]`): 24 replans, each solved to
 convergence (or to its failure status) within N iterations (default 3000;
 `sbcd mpc`'s own cap is 200). A run keeps walking when the CoM
 height stays within 10 cm of nominal over the whole run. The pushes, V m/s
@@ -28,6 +29,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMES = [5.0, 6.0, 6.37, 7.74, 8.0, 8.5, 9.37, 10.74, 11.3, 12.37, 13.74, 14.2]
@@ -66,6 +68,11 @@ def main():
         i = args.index("--speed")
         speed = float(args[i + 1])
         del args[i:i + 2]
+    min_duration = None
+    if "--min-duration" in args:
+        i = args.index("--min-duration")
+        min_duration = float(args[i + 1])
+        del args[i:i + 2]
     tails = ["reference", "periodic"]
     if "--tails" in args:
         i = args.index("--tails")
@@ -77,7 +84,28 @@ def main():
         extra = args[i + 1].split()
         del args[i:i + 2]
     sbcd = args[0] if args else os.path.join(ROOT, "target", "release", "sbcd")
-    runs = pushes(speed)
+    with tempfile.TemporaryDirectory() as scratch:
+        if min_duration is not None:
+            task = with_min_duration(task, min_duration, scratch)
+        report(sbcd, task, pushes(speed), tails, max_iter, extra)
+
+
+def with_min_duration(task, seconds, scratch):
+    """A copy of `task` in `scratch` whose shortest phase is `seconds` (its
+    robot file named by absolute path, so that the copy loads from anywhere)."""
+    with open(task) as f:
+        definition = json.load(f)
+    robot = definition["robot"]
+    if isinstance(robot, str):
+        definition["robot"] = os.path.join(os.path.dirname(os.path.abspath(task)), robot)
+    definition["limits"]["duration"][0] = seconds
+    copy = os.path.join(scratch, os.path.basename(task))
+    with open(copy, "w") as f:
+        json.dump(definition, f)
+    return copy
+
+
+def report(sbcd, task, runs, tails, max_iter, extra):
     kept = {tail: 0 for tail in tails}
     medians = {tail: [] for tail in tails}
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:

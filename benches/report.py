@@ -305,6 +305,8 @@ def section_mpc(quick):
         return text
     for mode, extra in (("converged", []),
                         ("converged, damped dual step", ["--mpc-args", "--no-full-dual-step"]),
+                        ("converged, phases down to 0.2 s (the seed's: 0.4 s)",
+                         ["--min-duration", "0.2"]),
                         ("real-time iteration", ["--mpc-args", "--rti"])):
         for speed in ("0.3", "0.5"):
             args = [sys.executable, "benches/mpc_pushes.py", "--tails", "periodic",

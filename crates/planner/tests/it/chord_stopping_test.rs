@@ -6,21 +6,16 @@
 //! backward pass that confirms convergence in nearly every replan.
 
 use nalgebra::DVector;
-use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::input;
 use sbcd_planner::plant::Plant;
 use sbcd_planner::{Planner, PlannerSettings};
 use sbcd_solver::{IterationInfo, ObserverAction, Rollout};
 
 fn planner(chord_stopping_test: bool) -> Planner {
-    let (task, robot) = (Task::seed_walk(8), RobotFile::seed_biped());
-    let settings = PlannerSettings {
+    crate::common::cold_walk_planner(PlannerSettings {
         chord_stopping_test,
         ..PlannerSettings::default()
-    };
-    let mut planner = crate::common::planner(&task, &robot, settings).unwrap();
-    planner.solve_cold().unwrap();
-    planner
+    })
 }
 
 /// Replans from `x` after `elapsed`; returns the report's iterations and

@@ -1,4 +1,5 @@
-//! Shared by the planner's tests: a planner for a task file's problem.
+//! Shared by the planner's tests: a planner for a task file's problem, and
+//! the seed walk's, cold-solved.
 
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_planner::{Planner, PlannerError, PlannerSettings};
@@ -12,4 +13,13 @@ pub fn planner(
     let definition = task.instantiate(robot)?;
     let reference = task.unbounded_reference(robot).expect("a valid gait");
     Planner::new(definition, reference, settings)
+}
+
+/// A planner over the seed's 8-step walk with `settings`, its first window
+/// solved cold.
+pub fn cold_walk_planner(settings: PlannerSettings) -> Planner {
+    let (task, robot) = (Task::seed_walk(8), RobotFile::seed_biped());
+    let mut planner = planner(&task, &robot, settings).unwrap();
+    planner.solve_cold().unwrap();
+    planner
 }

@@ -6,20 +6,15 @@
 //! fewer iterations in all.
 
 use nalgebra::DVector;
-use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::input;
 use sbcd_planner::plant::Plant;
 use sbcd_planner::{Planner, PlannerSettings};
 
 fn planner(full_dual_step: bool) -> Planner {
-    let (task, robot) = (Task::seed_walk(8), RobotFile::seed_biped());
-    let settings = PlannerSettings {
+    crate::common::cold_walk_planner(PlannerSettings {
         full_dual_step,
         ..PlannerSettings::default()
-    };
-    let mut planner = crate::common::planner(&task, &robot, settings).unwrap();
-    planner.solve_cold().unwrap();
-    planner
+    })
 }
 
 #[test]

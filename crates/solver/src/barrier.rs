@@ -47,6 +47,24 @@ const FRACTION_TO_BOUNDARY: f64 = 0.99;
 /// Multipliers stay within this factor of the primal estimate `w (−B′(g))`.
 const MULTIPLIER_SPREAD: f64 = 1e10;
 
+/// The lengths of an accepted step: the primal `α` the line search took and
+/// the dual `α_z` the multipliers follow (`α`, or 1 for the full dual step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLengths {
+    /// `α` in [0, 1] (0: no step, a barrier stage change).
+    pub primal: f64,
+    /// `α_z` in [0, 1].
+    pub dual: f64,
+}
+
+impl StepLengths {
+    /// No step: a stage change, which keeps the multipliers.
+    pub const NONE: Self = Self {
+        primal: 0.0,
+        dual: 0.0,
+    };
+}
+
 /// The relaxed log barrier `w B_δ` of one weight `w` and threshold `δ`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelaxedLogBarrier {
@@ -113,29 +131,28 @@ impl RelaxedLogBarrier {
         (z / g.max(self.threshold)).max(self.second_derivative(g))
     }
 
-    /// The multiplier after a step `alpha` of this (the step's) barrier
-    /// moved the row from `g0` to `g1`, along the dual step `dual_alpha`
-    /// (`alpha`, or 1 for the full dual step); `after` is the barrier in
-    /// force at `g1` (see the module docs). A step of length zero (a stage
-    /// change) leaves an unmoved row's multiplier as it was.
+    /// The multiplier after a step of this (the step's) barrier moved the
+    /// row from `g0` to `g1`; `after` is the barrier in force at `g1` (see
+    /// the module docs). A step of length zero (a stage change) leaves an
+    /// unmoved row's multiplier as it was.
     #[inline]
     pub fn updated_multiplier(
         &self,
         g0: f64,
         z0: f64,
-        (alpha, dual_alpha): (f64, f64),
+        step: StepLengths,
         g1: f64,
         after: &RelaxedLogBarrier,
     ) -> f64 {
         let sigma = self.primal_dual_curvature(g0, z0);
         // The row change scaled to the dual step (by exactly 1 when the two
         // steps are equal, and for a step of length zero).
-        let row_change = if alpha > 0.0 {
-            (g1 - g0) * (dual_alpha / alpha)
+        let row_change = if step.primal > 0.0 {
+            (g1 - g0) * (step.dual / step.primal)
         } else {
             g1 - g0
         };
-        let newton = z0 + dual_alpha * (self.primal_multiplier(g0) - z0) - sigma * row_change;
+        let newton = z0 + step.dual * (self.primal_multiplier(g0) - z0) - sigma * row_change;
         let primal = after.primal_multiplier(g1);
         newton
             .max((1.0 - FRACTION_TO_BOUNDARY) * z0)
@@ -201,13 +218,17 @@ mod tests {
         let b = RelaxedLogBarrier::new(1e-3, 1e-4);
         let g = 0.02;
         let z = b.primal_multiplier(g);
-        assert!((b.updated_multiplier(g, z, (1.0, 1.0), g, &b) - z).abs() < 1e-15);
+        let full = StepLengths {
+            primal: 1.0,
+            dual: 1.0,
+        };
+        assert!((b.updated_multiplier(g, z, full, g, &b) - z).abs() < 1e-15);
         // A full step to a new weight moves z to the new weight's estimate at the old g.
         let lower = RelaxedLogBarrier::new(1e-4, 1e-5);
-        let z1 = lower.updated_multiplier(g, z, (1.0, 1.0), g, &lower);
+        let z1 = lower.updated_multiplier(g, z, full, g, &lower);
         assert!((z1 - lower.primal_multiplier(g)).abs() < 1e-15);
         // A row that opens releases its multiplier, but by at most the fraction to the boundary.
-        let z2 = b.updated_multiplier(g, z, (1.0, 1.0), 10.0 * g, &b);
+        let z2 = b.updated_multiplier(g, z, full, 10.0 * g, &b);
         assert!(z2 < z && z2 >= (1.0 - FRACTION_TO_BOUNDARY) * z);
     }
 
@@ -222,13 +243,17 @@ mod tests {
         let newton = z0 - b.primal_dual_curvature(g0, z0) * full_change;
         let alpha = 1.0 / 32.0;
         let g1 = g0 + alpha * full_change;
-        let damped = b.updated_multiplier(g0, z0, (alpha, alpha), g1, &b);
-        let full = b.updated_multiplier(g0, z0, (alpha, 1.0), g1, &b);
+        let step = |dual| StepLengths {
+            primal: alpha,
+            dual,
+        };
+        let damped = b.updated_multiplier(g0, z0, step(alpha), g1, &b);
+        let full = b.updated_multiplier(g0, z0, step(1.0), g1, &b);
         assert!((damped - (z0 + alpha * (newton - z0))).abs() < 1e-9 * newton);
         assert!((full - newton).abs() < 1e-9 * newton);
         assert!(full > 10.0 * damped);
         // A stage change (no step) leaves an unmoved row's multiplier alone.
-        let kept = b.updated_multiplier(g0, 0.3, (0.0, 0.0), g0, &b);
+        let kept = b.updated_multiplier(g0, 0.3, StepLengths::NONE, g0, &b);
         assert_eq!(kept.to_bits(), 0.3_f64.to_bits());
     }
 }

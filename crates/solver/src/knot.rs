@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::barrier::RelaxedLogBarrier;
+use crate::barrier::{RelaxedLogBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
 use crate::problem::{KnotDerivatives, Problem};
 use crate::workspace::{KnotEval, KnotWork, LinearizeScratch};
@@ -24,7 +24,7 @@ pub(crate) enum BarrierCurvature {
     PrimalDual {
         /// The step since the last linearisation: its barrier, its length
         /// and the length of its dual step.
-        step: Option<(RelaxedLogBarrier, (f64, f64))>,
+        step: Option<(RelaxedLogBarrier, StepLengths)>,
     },
 }
 
@@ -119,10 +119,10 @@ fn barrier_rows(
             BarrierCurvature::PrimalDual { step } => {
                 let z = match step {
                     None => barrier.primal_multiplier(g),
-                    Some((step_barrier, alphas)) => step_barrier.updated_multiplier(
+                    Some((step_barrier, lengths)) => step_barrier.updated_multiplier(
                         kw.linearized_g[i],
                         kw.multipliers[i],
-                        alphas,
+                        lengths,
                         g,
                         barrier,
                     ),

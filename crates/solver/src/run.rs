@@ -6,7 +6,7 @@
 use std::ops::ControlFlow;
 use std::time::Instant;
 
-use crate::barrier::RelaxedLogBarrier;
+use crate::barrier::{RelaxedLogBarrier, StepLengths};
 use crate::knot::{BarrierCurvature, Order};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction};
 use crate::problem::Problem;
@@ -43,7 +43,7 @@ struct SolveState {
     barrier: RelaxedLogBarrier,
     /// The step accepted since the last linearisation, with the barrier it
     /// was computed under: the multipliers follow it at the next one.
-    dual_step: Option<(RelaxedLogBarrier, (f64, f64))>,
+    dual_step: Option<(RelaxedLogBarrier, StepLengths)>,
     /// Whether the multipliers have been set in this solve.
     multipliers_set: bool,
     regularization: f64,
@@ -171,7 +171,7 @@ impl SolveState {
         BarrierCurvature::PrimalDual {
             step: if self.multipliers_set {
                 // A stage change without a step keeps the multipliers.
-                Some(self.dual_step.unwrap_or((self.barrier, (0.0, 0.0))))
+                Some(self.dual_step.unwrap_or((self.barrier, StepLengths::NONE)))
             } else {
                 None
             },
@@ -407,7 +407,7 @@ impl<P: Problem> Solver<P> {
         times: &mut IterationTimes,
     ) -> Result<(), Status> {
         if st.dual_step.is_none() {
-            st.dual_step = Some((st.barrier, (0.0, 0.0)));
+            st.dual_step = Some((st.barrier, StepLengths::NONE));
         }
         st.barrier = next;
         let t = Instant::now();
@@ -454,8 +454,11 @@ impl<P: Problem> Solver<P> {
         self.accept_trial();
         st.current = e;
         st.need_linearize = true;
-        let dual_alpha = if s.full_dual_step { 1.0 } else { alpha };
-        st.dual_step = Some((st.barrier, (alpha, dual_alpha)));
+        let lengths = StepLengths {
+            primal: alpha,
+            dual: if s.full_dual_step { 1.0 } else { alpha },
+        };
+        st.dual_step = Some((st.barrier, lengths));
         st.fill_info();
         st.info.step = alpha;
         st.info.expected_decrease = predicted;

@@ -1,29 +1,32 @@
 //! Closed-loop walking through the library API: a receding-horizon planner
-//! (the seed's walk, N = 24, warm-started every interval) drives a simulated
-//! robot (the SBCD ODE by 1 ms RK4), which is pushed sideways by 0.3 m/s
-//! after 6 s. Prints one line per replan.
+//! (the seed's walk, N = 24) replans at a controller's 50 Hz, inside the
+//! phases, and drives a simulated robot (the SBCD ODE by 1 ms RK4), which
+//! is pushed sideways by 0.3 m/s at 6 s and seen at the next tick. Prints
+//! one line every 10 replans and the run's summary.
 //!
-//! `cargo run --release --example mpc [REPLANS]`
+//! `cargo run --release --example mpc [SECONDS]`
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::Vector3;
 use sbcd::io::task::{RobotFile, Task};
-use sbcd::model::layout::{StateView, input};
-use sbcd::planner::plant::{Plant, Push};
+use sbcd::model::layout::point;
+use sbcd::planner::closed_loop::{
+    ClosedLoop, LoopSettings, LoopSummary, RunLength, Schedule, ScheduledPush,
+};
+use sbcd::planner::plant::Plant;
 use sbcd::planner::{Planner, PlannerSettings};
 
 fn main() {
-    let replans: usize = std::env::args()
+    let seconds: f64 = std::env::args()
         .nth(1)
-        .map(|s| s.parse().expect("REPLANS must be a number"))
-        .unwrap_or(24);
+        .map(|s| s.parse().expect("SECONDS must be a number"))
+        .unwrap_or(10.0);
     let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
-    // The defaults: warm interior-point replans with the previous plan's
-    // value function as terminal cost, up to 200 iterations, the periodic
-    // tail, one retry of a failed replan with the whole barrier schedule.
-    let settings = PlannerSettings::default();
     let definition = task.instantiate(&robot).expect("valid task");
     let reference = task.unbounded_reference(&robot).expect("valid gait");
-    let mut planner = Planner::new(definition, reference, settings).expect("valid planner");
+    // The defaults: warm interior-point replans, the previous plan's value
+    // function as terminal cost, retries of a failed replan.
+    let mut planner =
+        Planner::new(definition, reference, PlannerSettings::default()).expect("valid planner");
     let cold = planner.solve_cold().expect("valid start");
     println!(
         "cold solve: {} after {} iterations, {:.1} ms",
@@ -31,53 +34,57 @@ fn main() {
         cold.iterations,
         cold.latency_s * 1e3
     );
-
-    let definition = planner.problem().definition();
-    let plant =
-        Plant::new(definition.robot, definition.params.epsilon, 2, 1e-3).expect("valid robot");
-    let push = (6.0, Vector3::new(0.0, 0.3, 0.0));
-    let mut x = definition.initial_state.clone();
-    let mut next = DVector::zeros(x.len());
-    let mut u = DVector::zeros(planner.input_now().len());
+    let plant = Plant::of_problem(planner.problem().definition()).expect("valid robot");
+    let start_x = planner.problem().definition().initial_state[point::COM];
+    let settings = LoopSettings {
+        schedule: Schedule::Rate(50.0),
+        push: Some(ScheduledPush {
+            at_s: 6.0,
+            velocity_change: Vector3::new(0.0, 0.3, 0.0),
+        }),
+        ..LoopSettings::default()
+    };
+    let mut closed_loop = ClosedLoop::new(planner, plant, settings).expect("valid loop");
     println!(
-        "{:>3} {:>7} {:>7} {:>7} {:>7} {:>5} {:>9} {:>8} {:>10}",
-        "r", "t [s]", "com x", "com y", "com z", "iter", "lat [ms]", "status", "min g"
+        "{:>5} {:>7} {:>7} {:>7} {:>7} {:>5} {:>9} {:>10} {:>7}",
+        "r", "t [s]", "com x", "com y", "com z", "iter", "lat [ms]", "status", "phases"
     );
-    let mut pushed = false;
-    for r in 0..replans {
-        u.copy_from(planner.input_now());
-        let (t, tau) = (StateView::new(x.as_slice()).time(), u[input::DURATION]);
-        // A push cuts the interval short and triggers an immediate replan.
-        let kick = (!pushed && push.0 >= t && push.0 < t + tau).then_some(Push {
-            at: push.0 - t,
-            velocity_change: push.1,
-        });
-        if let Some(k) = kick {
-            u[input::DURATION] = k.at;
-            pushed = true;
-        }
-        plant.simulate_interval(x.as_slice(), u.as_slice(), kick, next.as_mut_slice());
-        x.copy_from(&next);
-        let report = match planner.replan(x.as_slice(), u[input::DURATION]) {
-            Ok(report) => report,
-            Err(e) => {
-                println!("stopping: {e}");
-                break;
-            }
-        };
-        let s = StateView::new(x.as_slice());
-        println!(
-            "{:>3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>5} {:>9.3} {:>8} {:>10.3e}{}",
-            r,
-            s.time(),
-            s.com().x,
-            s.com().y,
-            s.com().z,
-            report.iterations,
-            report.latency_s * 1e3,
-            report.status.name(),
-            report.min_constraint,
-            if kick.is_some() { "  <- pushed" } else { "" }
-        );
-    }
+    let mut r = 0;
+    let (ticks, stop) = closed_loop
+        .run(
+            RunLength::Duration(seconds),
+            || false,
+            |tick| {
+                if r % 10 == 0 || tick.pushed {
+                    println!(
+                        "{:>5} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>5} {:>9.3} {:>10} {:>7}{}",
+                        r,
+                        tick.time_s,
+                        tick.com.x,
+                        tick.com.y,
+                        tick.com.z,
+                        tick.replan.iterations,
+                        tick.replan.latency_s * 1e3,
+                        tick.replan.status.name(),
+                        tick.phases_finished,
+                        if tick.pushed { "  <- pushed" } else { "" }
+                    );
+                }
+                r += 1;
+            },
+        )
+        .expect("valid replans");
+    let end_x = closed_loop.state()[point::COM];
+    let summary = LoopSummary::of(&ticks, start_x, end_x, stop);
+    println!(
+        "{} replans, {} converged; iterations median {}, p99 {}; latency median {:.2} ms; {} phases; {:.2} m walked{}",
+        summary.replans,
+        summary.converged,
+        summary.iterations.median,
+        summary.iterations.p99,
+        summary.latency_s.median * 1e3,
+        summary.phases_finished,
+        summary.distance_x,
+        stop.map_or(String::new(), |s| format!("; stopped: {s}"))
+    );
 }

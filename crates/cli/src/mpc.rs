@@ -1,38 +1,38 @@
 //! `sbcd mpc`: a closed-loop receding-horizon run on a task.
 //!
-//! The planner ([`sbcd_planner::Planner`]) solves the task's window
-//! cold once, then, every interval, the plant
-//! ([`sbcd_planner::plant::Plant`]: the SBCD ODE in its sum form by
-//! 1 ms RK4, not the planner's closed form with 10 rotation sub-steps)
-//! applies the plan's first input `u_0` for its optimised duration `τ_0`,
-//! and the planner replans from the simulated state, warm-started from its
-//! shifted plan. An optional push (a sudden CoM velocity change at a given
-//! time) cuts its interval short: the planner replans at once from the
-//! pushed state (an event-triggered replan; the interval's remainder is
-//! re-optimised, not run open loop). The robot counts as fallen if its CoM height ever leaves
-//! the reference height by more than 10 cm.
+//! A thin front-end over [`sbcd_planner::closed_loop::ClosedLoop`]: the
+//! planner solves the task's window cold once, then the plant (the SBCD ODE
+//! in its sum form by 1 ms RK4, not the planner's closed form) follows the
+//! plan for one control period, once per interval or at `--rate HZ`, and
+//! the planner replans from the simulated state. A push happens inside a
+//! step and is seen at the next tick (once per interval, it triggers a
+//! replan at once). The robot counts as fallen if its CoM height ever
+//! leaves the reference height by more than 10 cm. SIGINT, SIGTERM and
+//! SIGHUP end the run after the tick in progress; the log and the summary
+//! are still written.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
-use nalgebra::{DVector, Vector3};
-use sbcd_io::task::{Task, is_task};
-use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig};
-use sbcd_model::layout::tangent;
-use sbcd_model::layout::{StateView, input, point};
-use sbcd_planner::plant::{Plant, Push};
+use nalgebra::Vector3;
+use sbcd_io::load::load_problem;
+use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig, StopFlag};
+use sbcd_model::layout::point;
+use sbcd_planner::closed_loop::{
+    ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, Percentiles, PredictionError,
+    RunLength, Schedule, ScheduledPush, Stop, Tick,
+};
+use sbcd_planner::plant::Plant;
 use sbcd_planner::{
     DEFAULT_RETRY_REGULARIZATION, Planner, PlannerError, PlannerSettings, ReplanBarrier,
     ReplanReport, TailGuess, TerminalCost,
 };
-use sbcd_solver::{ForwardPass, Problem, Rollout};
+use sbcd_solver::{ForwardPass, Rollout};
 
 use crate::error::CliError;
-
-/// A CoM height further than this from the reference height is a fall (m).
-const FALL_MARGIN: f64 = 0.1;
+use crate::output::{Output, check_outputs};
 
 /// A push given as `AT_S,VX,VY`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,13 +112,19 @@ pub enum TerminalArg {
 pub struct MpcArgs {
     /// A task file (`sbcd-task/2`): its horizon is the planner's window.
     pub task: PathBuf,
-    /// Number of warm replans (one per interval).
-    #[arg(long, default_value_t = 24)]
-    pub replans: usize,
+    /// Number of warm replans (default 24 unless `--duration` is given; at most 10⁷).
+    #[arg(long)]
+    pub replans: Option<usize>,
+    /// Run for this much trajectory time instead (s, > 0, at most 10⁵).
+    #[arg(long, allow_hyphen_values = true)]
+    pub duration: Option<f64>,
+    /// Replan at this fixed rate (Hz, at most 10 kHz), inside the phases, instead of once per interval.
+    #[arg(long, allow_hyphen_values = true)]
+    pub rate: Option<f64>,
     /// Push the robot: at trajectory time AT_S add (VX, VY) m/s to its CoM velocity.
     #[arg(long, value_name = "AT_S,VX,VY", value_parser = parse_push, allow_hyphen_values = true)]
     pub push: Option<PushArg>,
-    /// Wall-clock budget of each warm replan's solve (ms, > 0).
+    /// Wall-clock budget of each warm replan's solve (ms, ≥ 1e-6, at most an hour).
     #[arg(long, allow_hyphen_values = true)]
     pub deadline_ms: Option<f64>,
     /// Iteration cap of each warm replan.
@@ -173,9 +179,12 @@ pub struct MpcArgs {
     /// Move the multipliers of a warm replan by the primal step's length (no full dual step).
     #[arg(long)]
     pub no_full_dual_step: bool,
-    /// Re-solves of the cold window with its own value function as terminal cost.
+    /// Re-solves of the cold window with its own value function as terminal cost (at most 100).
     #[arg(long, default_value_t = PlannerSettings::default().cold_terminal_rounds)]
     pub cold_terminal_rounds: usize,
+    /// Weight committing a phase to its input when replanning inside it (0: none).
+    #[arg(long, default_value_t = PlannerSettings::default().running_input_weight, allow_hyphen_values = true)]
+    pub running_input_weight: f64,
     /// Write an MCAP animation of the executed closed-loop trajectory.
     #[arg(long)]
     pub mcap: Option<PathBuf>,
@@ -197,81 +206,73 @@ fn log_error(error: McapLogError) -> CliError {
     }
 }
 
-fn planner_error(task: &std::path::Path, error: PlannerError) -> CliError {
-    CliError::Input(format!("{}: {error}", task.display()))
+/// A planner or loop setting's error in the flags' words; others name the task.
+fn setting_error(task: &Path, error: PlannerError) -> CliError {
+    match error {
+        PlannerError::InvalidSetting {
+            field,
+            value,
+            requirement,
+        } => CliError::Input(format!("{} = {value}: {requirement}", flag_of(field))),
+        e => CliError::Input(format!("{}: {e}", task.display())),
+    }
 }
 
-/// One replan's line of the JSON output.
-struct ReplanRow {
-    report: ReplanReport,
-    time_s: f64,
-    com: Vector3<f64>,
-    pushed: bool,
-    prediction: Option<PredictionError>,
+/// The flag that sets a planner or loop setting.
+fn flag_of(field: &str) -> String {
+    match field {
+        "max_iterations" => "--max-iter".into(),
+        "cold_max_iterations" => "--cold-max-iter".into(),
+        "deadline_s" => "--deadline-ms (in seconds)".into(),
+        "weight" | "barrier.weight" => "--barrier-weight".into(),
+        "threshold" | "barrier.threshold" => "--barrier-threshold".into(),
+        "real_time_iteration" => "--rti".into(),
+        "rate_hz" => "--rate".into(),
+        "push.at_s" => "--push AT_S".into(),
+        "push.velocity_change" => "--push VX,VY".into(),
+        other => format!("--{}", other.replace('_', "-")),
+    }
 }
 
-/// How far the plant's state at the end of an interval is from the
-/// planner's model, `f(x, u)` from the same state and input (tangent norms).
-#[derive(Debug, Clone, Copy)]
-struct PredictionError {
-    /// Base orientation, `‖Log(q_plant q_model⁻¹)‖` (rad).
-    base_rad: f64,
-    /// CoM position (m).
-    com_m: f64,
-    /// CoM velocity (m/s).
-    com_velocity: f64,
-    /// Angular momentum (kg m²/s).
-    angular_momentum: f64,
-}
+/// The largest `--cold-terminal-rounds`.
+const MAX_COLD_TERMINAL_ROUNDS: usize = 100;
+/// The largest `--deadline-ms`: an hour.
+const MAX_DEADLINE_MS: f64 = 3.6e6;
 
-impl PredictionError {
-    fn of(tangent_error: &DVector<f64>) -> Self {
-        let norm = |at: usize| tangent_error.fixed_rows::<3>(at).norm();
-        Self {
-            base_rad: norm(tangent::BASE),
-            com_m: norm(tangent::COM),
-            com_velocity: norm(tangent::COM_VELOCITY),
-            angular_momentum: norm(tangent::ANGULAR_MOMENTUM),
+/// How long the run lasts, from `--replans` and `--duration`.
+fn run_length(args: &MpcArgs) -> Result<RunLength, CliError> {
+    let length = match (args.replans, args.duration) {
+        (Some(_), Some(_)) => {
+            return Err(CliError::Input(
+                "--replans and --duration: give one of them".into(),
+            ));
         }
-    }
-
-    fn json(&self) -> serde_json::Value {
-        serde_json::json!({
-            "base_rad": self.base_rad,
-            "com_m": self.com_m,
-            "com_velocity": self.com_velocity,
-            "angular_momentum": self.angular_momentum,
-        })
-    }
+        (Some(n), None) => RunLength::Replans(n),
+        (None, Some(s)) => RunLength::Duration(s),
+        (None, None) => RunLength::Replans(24),
+    };
+    length
+        .validate()
+        .map_err(|e| setting_error(&args.task, e))?;
+    Ok(length)
 }
 
-fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
-        return f64::NAN;
-    }
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
-    }
-}
-
-/// Runs `sbcd mpc`.
-pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
-    let text = sbcd_io::files::read_text(&args.task)?;
-    if !is_task(&text) {
+/// The planner's settings from the flags.
+fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
+    if let Some(ms) = args.deadline_ms
+        && !(ms.is_finite() && (1e-6..=MAX_DEADLINE_MS).contains(&ms))
+    {
         return Err(CliError::Input(format!(
-            "{}: format: sbcd mpc needs a task file (\"format\": \"sbcd-task/2\"): the planner extends the task's reference generator",
-            args.task.display()
+            "--deadline-ms = {ms}: must be finite, ≥ 1e-6 (a nanosecond) and at most {MAX_DEADLINE_MS} (an hour)"
         )));
     }
-    if args.replans == 0 {
-        return Err(CliError::Input("--replans = 0: must be at least 1".into()));
+    if args.cold_terminal_rounds > MAX_COLD_TERMINAL_ROUNDS {
+        return Err(CliError::Input(format!(
+            "--cold-terminal-rounds = {}: must be at most {MAX_COLD_TERMINAL_ROUNDS}",
+            args.cold_terminal_rounds
+        )));
     }
-    let (task, robot) = Task::load(&args.task)?;
-    let settings = PlannerSettings {
+    Ok(PlannerSettings {
         max_iterations: args.max_iter,
         deadline_s: args.deadline_ms.map(|ms| ms * 1e-3),
         cold_max_iterations: args.cold_max_iter,
@@ -308,72 +309,102 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         chord_stopping_test: !args.no_chord_test,
         full_dual_step: !args.no_full_dual_step,
         reference_retry: !args.no_reference_retry,
-    };
-    if let Some(ms) = args.deadline_ms
-        && !(ms.is_finite() && ms >= 1e-6)
-    {
-        return Err(CliError::Input(format!(
-            "--deadline-ms = {ms}: must be finite and ≥ 1e-6 (a nanosecond)"
-        )));
+        running_input_weight: args.running_input_weight,
+    })
+}
+
+/// The loop's settings from the flags.
+fn loop_settings(args: &MpcArgs) -> LoopSettings {
+    LoopSettings {
+        schedule: args.rate.map_or(Schedule::OncePerInterval, Schedule::Rate),
+        push: args.push.map(|p| ScheduledPush {
+            at_s: p.at_s,
+            velocity_change: Vector3::new(p.velocity[0], p.velocity[1], 0.0),
+        }),
+        fall_margin: DEFAULT_FALL_MARGIN,
+        record: args.mcap.is_some(),
     }
+}
+
+/// The planner and plant of the task, checked, with its definition.
+fn build_loop(
+    args: &MpcArgs,
+    settings: PlannerSettings,
+    loop_settings: LoopSettings,
+) -> Result<(ClosedLoop, Vec<PathBuf>), CliError> {
+    let loaded = load_problem(&args.task)?;
+    let Some((task, robot)) = loaded.task else {
+        return Err(CliError::Input(format!(
+            "{}: format: sbcd mpc needs a task file (\"format\": \"sbcd-task/2\"): the planner extends the task's reference generator",
+            args.task.display()
+        )));
+    };
     let bad_task =
         |e: &dyn std::fmt::Display| CliError::Input(format!("{}: {e}", args.task.display()));
     let definition = task.instantiate(&robot).map_err(|e| bad_task(&e))?;
     let reference = task.unbounded_reference(&robot).map_err(|e| bad_task(&e))?;
-    let mut planner = Planner::new(definition, reference, settings).map_err(|e| match e {
-        PlannerError::InvalidSetting {
-            field,
-            value,
-            requirement,
-        } => CliError::Input(format!("{field} = {value}: {requirement}")),
-        e => planner_error(&args.task, e),
-    })?;
-    let definition = planner.problem().definition().clone();
-    let plant = Plant::of_problem(&definition).map_err(|e| planner_error(&args.task, e))?;
-    if let Some(p) = args.push {
-        let end = reference_run_time(&planner, args.replans);
-        if p.at_s >= end {
-            return Err(CliError::Input(format!(
-                "--push AT_S = {} s: after the run's end ({end:.2} s of reference time for {} replans)",
-                p.at_s, args.replans
-            )));
-        }
+    let planner =
+        Planner::new(definition, reference, settings).map_err(|e| setting_error(&args.task, e))?;
+    let plant = Plant::of_problem(planner.problem().definition())
+        .map_err(|e| setting_error(&args.task, e))?;
+    let closed_loop =
+        ClosedLoop::new(planner, plant, loop_settings).map_err(|e| setting_error(&args.task, e))?;
+    Ok((closed_loop, loaded.inputs))
+}
+
+/// Runs `sbcd mpc`.
+pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
+    let length = run_length(&args)?;
+    let settings = planner_settings(&args)?;
+    let loop_settings = loop_settings(&args);
+    loop_settings
+        .validate()
+        .map_err(|e| setting_error(&args.task, e))?;
+    let (mut closed_loop, inputs) = build_loop(&args, settings, loop_settings)?;
+    if let Some(path) = &args.mcap {
+        let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+        check_outputs(
+            &inputs,
+            &[Output {
+                flag: "--mcap",
+                path,
+            }],
+            args.force,
+        )?;
+    }
+    let definition = closed_loop.planner().problem().definition().clone();
+    let t0 = definition.initial_state[point::TIME];
+    let run_end = length.reference_end(
+        closed_loop.planner().reference(),
+        0,
+        t0,
+        loop_settings.schedule,
+    );
+    if let Some(p) = args.push
+        && p.at_s >= run_end
+    {
+        return Err(CliError::Input(format!(
+            "--push AT_S = {} s: after the run's end ({run_end:.2} s of reference time)",
+            p.at_s
+        )));
+    }
+    let scene = args
+        .mcap
+        .as_ref()
+        .map(|_| SceneConfig::from_problem(closed_loop.planner().problem()));
+
+    let interrupt = StopFlag::new();
+    {
+        let interrupt = interrupt.clone();
+        // SIGINT, SIGTERM and SIGHUP end the run after the tick in
+        // progress; the log and the summary are still written.
+        let _ = ctrlc::set_handler(move || interrupt.request_stop());
     }
 
-    // Open the log before running so that a bad path fails fast.
-    let animation = match &args.mcap {
-        Some(path) => {
-            let mut summary = BTreeMap::new();
-            summary.insert("task".into(), args.task.display().to_string());
-            summary.insert("replans".into(), args.replans.to_string());
-            summary.insert("horizon".into(), definition.contacts.len().to_string());
-            if let Some(p) = args.push {
-                summary.insert(
-                    "push".into(),
-                    format!(
-                        "at {} s: ({}, {}) m/s",
-                        p.at_s, p.velocity[0], p.velocity[1]
-                    ),
-                );
-            }
-            summary.insert("content".into(), "executed closed-loop trajectory".into());
-            let info = LogInfo {
-                problem_summary: summary,
-                ..LogInfo::default()
-            };
-            // The scene's contacts are replaced by the executed ones at the end.
-            let scene = SceneConfig::from_problem(planner.problem());
-            Some((path.clone(), info, scene))
-        }
-        None => None,
-    };
-    if let Some((path, _, _)) = &animation {
-        sbcd_mcap::check_output_path(path, args.force).map_err(log_error)?;
-    }
-
-    let cold = planner
+    let cold = closed_loop
+        .planner_mut()
         .solve_cold()
-        .map_err(|e| planner_error(&args.task, e))?;
+        .map_err(|e| setting_error(&args.task, e))?;
     eprintln!(
         "cold solve: {} after {} iterations in {:.3} ms (min constraint {:.3e}, max gap {:.2e})",
         cold.status.name(),
@@ -382,8 +413,93 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         cold.min_constraint,
         cold.max_gap
     );
+    print_header();
+    let mut count = 0;
+    let (ticks, stop) = closed_loop
+        .run(
+            length,
+            || interrupt.is_stop_requested(),
+            |tick| {
+                print_row(count, tick);
+                count += 1;
+            },
+        )
+        .map_err(|e| CliError::Other(format!("replan {count}: {e}")))?;
+    let interrupted = interrupt.is_stop_requested();
+    if let Some(stop) = stop {
+        eprintln!("replan {}: {stop}: stopping", ticks.len());
+    }
+    if interrupted {
+        eprintln!("interrupted after {} replans", ticks.len());
+    }
+
+    if let (Some(path), Some(mut scene)) = (&args.mcap, scene) {
+        write_animation(
+            path,
+            args.force,
+            &mut scene,
+            &closed_loop,
+            &args,
+            &definition,
+        )?;
+    }
+
+    let start_x = definition.initial_state[point::COM];
+    let summary = LoopSummary::of(&ticks, start_x, closed_loop.state()[point::COM], stop);
+    let max_violation = closed_loop
+        .planner()
+        .problem()
+        .solver_settings()
+        .barrier
+        .max_violation;
+    let fell =
+        matches!(summary.stop, Some(Stop::Fell { .. })) || (summary.stop.is_some() && !interrupted);
+    let push_pending = closed_loop.pending_push().is_some();
     eprintln!(
-        "{:>4} {:>8} {:>8} {:>8} {:>8} {:>5} {:>10} {:>20} {:>11} {:>11} {:>9}",
+        "{} replans: {} converged, median {} iterations (p99 {}), median latency {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} phases finished; CoM height in [{:.4}, {:.4}] m (nominal {}); {}",
+        summary.replans,
+        summary.converged,
+        summary.iterations.median,
+        summary.iterations.p99,
+        summary.latency_s.median * 1e3,
+        summary.latency_s.p99 * 1e3,
+        summary.latency_s.max * 1e3,
+        summary.phases_finished,
+        summary.com_height_range[0],
+        summary.com_height_range[1],
+        closed_loop.nominal_height(),
+        if fell { "FELL" } else { "kept walking" }
+    );
+    if args.json {
+        let json = summary_json(
+            &summary,
+            &ticks,
+            &cold,
+            &closed_loop,
+            args.push.map(|_| !push_pending),
+            fell,
+            interrupted,
+            max_violation,
+        );
+        println!("{json}");
+    }
+    if push_pending && !fell {
+        eprintln!(
+            "the push was not applied: the run ended at {:.3} s",
+            closed_loop.time_s()
+        );
+    }
+    let complete = summary.converged == summary.replans && !fell && !push_pending && !interrupted;
+    Ok(if complete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(3)
+    })
+}
+
+fn print_header() {
+    eprintln!(
+        "{:>5} {:>8} {:>8} {:>8} {:>8} {:>5} {:>10} {:>20} {:>11} {:>11} {:>9}",
         "r",
         "t [s]",
         "com x",
@@ -396,263 +512,186 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         "min g x0",
         "max gap"
     );
-
-    let nominal_height = planner.reference().com_height();
-    let mut x = definition.initial_state.clone();
-    let mut next = DVector::zeros(x.len());
-    let mut executed_states = vec![x.clone()];
-    let mut executed_inputs = Vec::with_capacity(args.replans);
-    let mut executed_contacts = Vec::with_capacity(args.replans);
-    let mut rows = Vec::with_capacity(args.replans);
-    let (mut min_height, mut max_height) = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut pending_push = args.push;
-    let mut fell_at = None;
-    let mut model_next = DVector::zeros(x.len());
-    let mut model_data = planner.problem().create_knot_data(0);
-    let mut tangent_error = DVector::zeros(planner.problem().tangent_size());
-    for r in 0..args.replans {
-        let u = planner.input_now().clone();
-        let t = StateView::new(x.as_slice()).time();
-        let tau = u[input::DURATION];
-        // A plan far outside its limits (after a fall) can ask for a
-        // duration the plant cannot run: stop the run and report it.
-        if !(tau.is_finite() && tau > 0.0) {
-            eprintln!("replan {r}: the plan's first duration is {tau} s, not positive: stopping");
-            break;
-        }
-        let push = pending_push.and_then(|p| {
-            (p.at_s >= t && p.at_s < t + tau).then(|| Push {
-                at: p.at_s - t,
-                velocity_change: Vector3::new(p.velocity[0], p.velocity[1], 0.0),
-            })
-        });
-        executed_contacts.push(planner.contacts().rows[0].clone());
-        // A push ends the interval early: the plant runs up to it, the
-        // velocity jumps, and the planner replans at once from there (the
-        // interval's remainder is re-planned, not run open loop).
-        let mut applied = u.clone();
-        if let Some(p) = push {
-            applied[input::DURATION] = p.at;
-            pending_push = None;
-        }
-        let segment =
-            plant.simulate_interval(x.as_slice(), applied.as_slice(), push, next.as_mut_slice());
-        // The robot falls when its CoM leaves the band around the nominal
-        // height: the run stops, and its height range is the one before.
-        if !(segment.min_com_height >= nominal_height - FALL_MARGIN
-            && segment.max_com_height <= nominal_height + FALL_MARGIN)
-        {
-            eprintln!(
-                "replan {r}: the CoM height left [{:.3}, {:.3}] m during the interval from {t:.3} s: fell, stopping",
-                nominal_height - FALL_MARGIN,
-                nominal_height + FALL_MARGIN
-            );
-            fell_at = Some(t);
-            break;
-        }
-        min_height = min_height.min(segment.min_com_height);
-        max_height = max_height.max(segment.max_com_height);
-        // The model's prediction over the same interval (full intervals only).
-        let prediction = push.is_none().then(|| {
-            let problem = planner.problem();
-            problem.step(0, &x, &u, &mut model_data, &mut model_next);
-            problem.difference(&model_next, &next, &mut tangent_error);
-            PredictionError::of(&tangent_error)
-        });
-        x.copy_from(&next);
-        let elapsed = applied[input::DURATION];
-        executed_inputs.push(applied);
-        executed_states.push(x.clone());
-        let report = match planner.replan(x.as_slice(), elapsed) {
-            Ok(report) => report,
-            // The plant diverged (non-finite state): stop the run, report it.
-            Err(PlannerError::NonFiniteState { entry, value }) => {
-                eprintln!(
-                    "replan {r}: the simulated state is not finite (entry {entry} = {value}): stopping"
-                );
-                break;
-            }
-            Err(e) => return Err(CliError::Other(format!("replan {r}: {e}"))),
-        };
-        let s = StateView::new(x.as_slice());
-        eprintln!(
-            "{:>4} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>5} {:>10.3} {:>20} {:>11.3e} {:>11.3e} {:>9.2e}{}",
-            r,
-            s.time(),
-            s.com().x,
-            s.com().y,
-            s.com().z,
-            report.iterations,
-            report.latency_s * 1e3,
-            report.status.name(),
-            report.min_plan_constraint,
-            report.min_measured_constraint,
-            report.max_gap,
-            match (push.is_some(), report.retried) {
-                (true, true) if report.from_reference => "  pushed, retried from the reference",
-                (false, true) if report.from_reference => "  retried from the reference",
-                (true, true) => "  pushed, retried",
-                (true, false) => "  pushed",
-                (false, true) => "  retried",
-                (false, false) => "",
-            }
-        );
-        rows.push(ReplanRow {
-            report,
-            time_s: s.time(),
-            com: s.com(),
-            pushed: push.is_some(),
-            prediction,
-        });
-    }
-
-    if let Some((path, info, mut scene)) = animation {
-        scene.contacts.rows = executed_contacts[..executed_inputs.len()].to_vec();
-        let writer = AnimationWriter::create(&path, args.force, scene, &info).map_err(log_error)?;
-        let summary = writer
-            .write_plan(Rollout {
-                states: &executed_states,
-                inputs: &executed_inputs,
-            })
-            .map_err(log_error)?;
-        eprintln!(
-            "wrote {} ({} frames, {:.2} s)",
-            summary.path.display(),
-            summary.frames,
-            summary.duration_s
-        );
-    }
-
-    let mut iterations: Vec<f64> = rows.iter().map(|r| r.report.iterations as f64).collect();
-    let mut latencies: Vec<f64> = rows.iter().map(|r| r.report.latency_s).collect();
-    let max_latency = latencies.iter().copied().fold(0.0, f64::max);
-    let median_iterations = median(&mut iterations);
-    let median_latency = median(&mut latencies);
-    let converged = rows
-        .iter()
-        .filter(|r| r.report.status.is_converged())
-        .count();
-    let fell = fell_at.is_some() || rows.len() < args.replans;
-    let smallest = |of: fn(&ReplanReport) -> f64| {
-        rows.iter()
-            .map(|r| of(&r.report))
-            .fold(f64::INFINITY, f64::min)
-    };
-    let min_constraint = smallest(|r| r.min_constraint);
-    let min_plan_constraint = smallest(|r| r.min_plan_constraint);
-    let min_measured_constraint = smallest(|r| r.min_measured_constraint);
-    let max_gap = rows.iter().map(|r| r.report.max_gap).fold(0.0, f64::max);
-    let max_prediction = rows
-        .iter()
-        .filter_map(|r| r.prediction)
-        .reduce(|a, b| PredictionError {
-            base_rad: a.base_rad.max(b.base_rad),
-            com_m: a.com_m.max(b.com_m),
-            com_velocity: a.com_velocity.max(b.com_velocity),
-            angular_momentum: a.angular_momentum.max(b.angular_momentum),
-        });
-    let push_index = rows.iter().position(|r| r.pushed);
-    let max_iterations_after_push = push_index.map(|i| {
-        rows[i..]
-            .iter()
-            .map(|r| r.report.iterations)
-            .max()
-            .unwrap_or(0)
-    });
-    let start_x = definition.initial_state[point::COM];
-    eprintln!(
-        "{} replans: {converged} converged, median {median_iterations} iterations, median latency {:.3} ms, max {:.3} ms; CoM height in [{min_height:.4}, {max_height:.4}] m (nominal {nominal_height}); {}",
-        rows.len(),
-        median_latency * 1e3,
-        max_latency * 1e3,
-        if fell { "FELL" } else { "kept walking" }
-    );
-
-    if args.json {
-        let replans: Vec<_> = rows
-            .iter()
-            .map(|r| {
-                serde_json::json!({
-                    "iterations": r.report.iterations,
-                    "latency_s": r.report.latency_s,
-                    "status": r.report.status.name(),
-                    "solve_time_s": r.report.solve_time_s,
-                    "time_s": r.time_s,
-                    "com": [r.com.x, r.com.y, r.com.z],
-                    "min_constraint": finite_or_null(r.report.min_constraint),
-                    "min_plan_constraint": finite_or_null(r.report.min_plan_constraint),
-                    "min_measured_constraint": finite_or_null(r.report.min_measured_constraint),
-                    "max_gap": r.report.max_gap,
-                    "dropped_intervals": r.report.dropped_intervals,
-                    "pushed": r.pushed,
-                    "retried": r.report.retried,
-                    "from_reference": r.report.from_reference,
-                    "prediction_error": r.prediction.map(|p| p.json()),
-                })
-            })
-            .collect();
-        let summary = serde_json::json!({
-            "replans": replans,
-            "median_iterations": median_iterations,
-            "max_latency_s": max_latency,
-            "median_latency_s": median_latency,
-            "converged_replans": converged,
-            "retried_replans": rows.iter().filter(|r| r.report.retried).count(),
-            "cold_solve": {
-                "status": cold.status.name(),
-                "iterations": cold.iterations,
-                "solve_time_s": cold.solve_time_s,
-            },
-            "com_height_range": [finite_or_null(min_height), finite_or_null(max_height)],
-            "fell_at_s": fell_at,
-            "push_applied": args.push.map(|_| pending_push.is_none()),
-            "nominal_com_height": nominal_height,
-            "fell": fell,
-            "min_constraint": finite_or_null(min_constraint),
-            "min_plan_constraint": finite_or_null(min_plan_constraint),
-            "min_measured_constraint": finite_or_null(min_measured_constraint),
-            // The plans are feasible when every row they can change is, to
-            // the interior point's tolerance (its active rows end within
-            // `max_violation` of 0): the boxes at knot 0 hold the measured
-            // state (reported apart).
-            "feasible": min_plan_constraint >= -planner.problem().solver_settings().barrier.max_violation,
-            "max_gap": max_gap,
-            "max_prediction_error": max_prediction.map(|p| p.json()),
-            "max_iterations_after_push": max_iterations_after_push,
-            "distance_x": x[point::COM] - start_x,
-        });
-        println!("{summary}");
-    }
-    if let Some(p) = pending_push
-        && !fell
-    {
-        eprintln!(
-            "the push at {} s was not applied: the run ended at {:.3} s",
-            p.at_s,
-            StateView::new(x.as_slice()).time()
-        );
-    }
-    Ok(
-        if converged == rows.len() && !fell && pending_push.is_none() {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::from(3)
-        },
-    )
 }
 
-/// The reference's time after `replans` intervals: how long the run lasts
-/// if the plans keep the reference durations.
-fn reference_run_time(planner: &Planner, replans: usize) -> f64 {
-    let mut u = vec![0.0; planner.problem().layout().nu()];
-    let start = StateView::new(planner.problem().definition().initial_state.as_slice()).time();
-    start
-        + (0..replans)
-            .map(|k| {
-                planner.reference().write_input(k, &mut u);
-                u[input::DURATION]
+fn print_row(r: usize, tick: &Tick) {
+    let report = &tick.replan;
+    eprintln!(
+        "{:>5} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>5} {:>10.3} {:>20} {:>11.3e} {:>11.3e} {:>9.2e}{}",
+        r,
+        tick.time_s,
+        tick.com.x,
+        tick.com.y,
+        tick.com.z,
+        report.iterations,
+        report.latency_s * 1e3,
+        report.status.name(),
+        report.min_plan_constraint,
+        report.min_measured_constraint,
+        report.max_gap,
+        match (tick.pushed, report.retried) {
+            (true, true) if report.from_reference => "  pushed, retried from the reference",
+            (false, true) if report.from_reference => "  retried from the reference",
+            (true, true) => "  pushed, retried",
+            (true, false) => "  pushed",
+            (false, true) => "  retried",
+            (false, false) => "",
+        }
+    );
+}
+
+/// Writes the executed motion as an MCAP animation.
+fn write_animation(
+    path: &Path,
+    force: bool,
+    scene: &mut SceneConfig,
+    closed_loop: &ClosedLoop,
+    args: &MpcArgs,
+    definition: &sbcd_ocp::OcpDefinition,
+) -> Result<(), CliError> {
+    let recording = closed_loop.recording();
+    if recording.inputs.is_empty() {
+        eprintln!("no motion to write to {}", path.display());
+        return Ok(());
+    }
+    let mut summary = BTreeMap::new();
+    summary.insert("task".into(), args.task.display().to_string());
+    summary.insert("replans".into(), recording.inputs.len().to_string());
+    summary.insert("horizon".into(), definition.contacts.len().to_string());
+    if let Some(rate) = args.rate {
+        summary.insert("rate_hz".into(), rate.to_string());
+    }
+    if let Some(p) = args.push {
+        summary.insert(
+            "push".into(),
+            format!(
+                "at {} s: ({}, {}) m/s",
+                p.at_s, p.velocity[0], p.velocity[1]
+            ),
+        );
+    }
+    summary.insert("content".into(), "executed closed-loop trajectory".into());
+    let info = LogInfo {
+        problem_summary: summary,
+        ..LogInfo::default()
+    };
+    scene.contacts.rows = recording.contacts.clone();
+    let writer = AnimationWriter::create(path, force, scene.clone(), &info).map_err(log_error)?;
+    let written = writer
+        .write_plan(Rollout {
+            states: &recording.states,
+            inputs: &recording.inputs,
+        })
+        .map_err(log_error)?;
+    eprintln!(
+        "wrote {} ({} frames, {:.2} s)",
+        written.path.display(),
+        written.frames,
+        written.duration_s
+    );
+    Ok(())
+}
+
+fn percentiles_json(p: &Percentiles) -> serde_json::Value {
+    serde_json::json!({
+        "median": finite_or_null(p.median),
+        "p95": finite_or_null(p.p95),
+        "p99": finite_or_null(p.p99),
+        "max": finite_or_null(p.max),
+    })
+}
+
+fn prediction_json(p: &PredictionError) -> serde_json::Value {
+    serde_json::json!({
+        "base_rad": p.base_rad,
+        "com_m": p.com_m,
+        "com_velocity": p.com_velocity,
+        "angular_momentum": p.angular_momentum,
+    })
+}
+
+/// The JSON summary of a run.
+#[allow(clippy::too_many_arguments)]
+fn summary_json(
+    summary: &LoopSummary,
+    ticks: &[Tick],
+    cold: &ReplanReport,
+    closed_loop: &ClosedLoop,
+    push_applied: Option<bool>,
+    fell: bool,
+    interrupted: bool,
+    max_violation: f64,
+) -> serde_json::Value {
+    let replans: Vec<_> = ticks
+        .iter()
+        .map(|t| {
+            let r = &t.replan;
+            serde_json::json!({
+                "iterations": r.iterations,
+                "latency_s": r.latency_s,
+                "status": r.status.name(),
+                "solve_time_s": r.solve_time_s,
+                "time_s": t.time_s,
+                "step_s": t.step_s,
+                "com": [t.com.x, t.com.y, t.com.z],
+                "min_constraint": finite_or_null(r.min_constraint),
+                "min_plan_constraint": finite_or_null(r.min_plan_constraint),
+                "min_measured_constraint": finite_or_null(r.min_measured_constraint),
+                "max_gap": finite_or_null(r.max_gap),
+                "dropped_intervals": r.dropped_intervals,
+                "time_into_interval_s": r.time_into_interval_s,
+                "phase_duration_s": finite_or_null(r.phase_duration_s),
+                "pushed": t.pushed,
+                "retried": r.retried,
+                "from_reference": r.from_reference,
+                "prediction_error": t.prediction.as_ref().map(prediction_json),
             })
-            .sum::<f64>()
+        })
+        .collect();
+    serde_json::json!({
+        "schedule": match closed_loop.settings().schedule {
+            Schedule::OncePerInterval => serde_json::json!("once-per-interval"),
+            Schedule::Rate(hz) => serde_json::json!({"rate_hz": hz}),
+        },
+        "replans": replans,
+        "median_iterations": finite_or_null(summary.iterations.median),
+        "iterations": percentiles_json(&summary.iterations),
+        "median_latency_s": finite_or_null(summary.latency_s.median),
+        "max_latency_s": finite_or_null(summary.latency_s.max),
+        "latency_s": percentiles_json(&summary.latency_s),
+        "converged_replans": summary.converged,
+        "retried_replans": summary.retried,
+        "phases_finished": summary.phases_finished,
+        "cold_solve": {
+            "status": cold.status.name(),
+            "iterations": cold.iterations,
+            "solve_time_s": cold.solve_time_s,
+        },
+        "com_height_range": [
+            finite_or_null(summary.com_height_range[0]),
+            finite_or_null(summary.com_height_range[1]),
+        ],
+        "fell_at_s": match summary.stop {
+            Some(Stop::Fell { at_s }) => serde_json::json!(at_s),
+            _ => serde_json::Value::Null,
+        },
+        "stopped": summary.stop.map(|s| s.to_string()),
+        "interrupted": interrupted,
+        "push_applied": push_applied,
+        "nominal_com_height": closed_loop.nominal_height(),
+        "fell": fell,
+        "min_constraint": finite_or_null(summary.min_constraint),
+        "min_plan_constraint": finite_or_null(summary.min_plan_constraint),
+        "min_measured_constraint": finite_or_null(summary.min_measured_constraint),
+        // The plans are feasible when every row they can change holds to
+        // the interior point's tolerance and every figure is finite (the
+        // boxes at knot 0 hold the measured state, reported apart).
+        "feasible": summary.feasible(max_violation),
+        "max_gap": finite_or_null(summary.max_gap),
+        "max_prediction_error": summary.max_prediction_error.as_ref().map(prediction_json),
+        "max_iterations_after_push": summary.max_iterations_after_push,
+        "distance_x": finite_or_null(summary.distance_x),
+    })
 }
 
 fn finite_or_null(x: f64) -> serde_json::Value {

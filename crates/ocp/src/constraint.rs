@@ -83,6 +83,9 @@ pub struct ConstraintContext<'a> {
     pub surfaces: &'a [Surface],
     /// Extent rows per end: the most edges of any surface.
     pub extent_rows: usize,
+    /// Seconds of interval 0 that ran before its knot (the phase clock,
+    /// [`crate::SbcdProblem::set_first_interval_elapsed`]).
+    pub first_interval_elapsed: f64,
 }
 
 impl ConstraintContext<'_> {
@@ -112,7 +115,12 @@ pub fn evaluate(
     }
 
     let tau = inputs.duration();
-    let [tau_min, tau_max] = ctx.limits.duration;
+    let elapsed = if interval == 0 {
+        ctx.first_interval_elapsed
+    } else {
+        0.0
+    };
+    let [tau_min, tau_max] = crate::problem::duration_range(ctx.limits.duration, elapsed);
     g[0] = tau - tau_min;
     g[1] = tau_max - tau;
     if let Some((_, gu)) = jacobians.as_mut() {

@@ -94,18 +94,23 @@ pub fn state_tracking(
     value
 }
 
-/// `½ (u − u_ref)ᵀ diag(w) (u − u_ref)`, adding its gradient and Hessian when given.
+/// `½ (u − u_ref)ᵀ diag(w) (u − u_ref)`, adding its gradient and Hessian when
+/// given; `elapsed` seconds of the interval ran before it (the phase clock),
+/// so the duration's error is `elapsed + τ − τ_ref`.
 pub fn input_tracking(
     u: &[f64],
     u_ref: &[f64],
     w: &[f64],
+    elapsed: f64,
     derivatives: Option<(&mut DVector<f64>, &mut DMatrix<f64>)>,
 ) -> f64 {
+    // The duration entry tracks the whole phase, `elapsed + τ`.
+    let error = |i: usize| u[i] - u_ref[i] + if i == input::DURATION { elapsed } else { 0.0 };
     let mut value = 0.0;
     match derivatives {
         Some((g, h)) => {
             for i in 0..u.len() {
-                let e = u[i] - u_ref[i];
+                let e = error(i);
                 value += 0.5 * w[i] * e * e;
                 g[i] += w[i] * e;
                 h[(i, i)] += w[i];
@@ -113,7 +118,7 @@ pub fn input_tracking(
         }
         None => {
             for i in 0..u.len() {
-                let e = u[i] - u_ref[i];
+                let e = error(i);
                 value += 0.5 * w[i] * e * e;
             }
         }

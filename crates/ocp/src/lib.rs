@@ -41,6 +41,9 @@ pub use contact::{ContactSequence, Extent, Surface};
 pub use definition::{
     BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, Trajectory, Weights,
 };
-pub use problem::{MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SbcdKnotData, SbcdProblem};
+pub use problem::{
+    MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SHORTEST_REMAINDER, SbcdKnotData, SbcdProblem,
+    duration_range,
+};
 pub use solution::{CostBreakdown, SolutionFigures};
 pub use window::WindowSource;

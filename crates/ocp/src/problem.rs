@@ -37,6 +37,30 @@ pub struct SbcdProblem {
     model: Sbcd,
     surface_frames: Vec<Matrix3<f64>>,
     terminal_value: TerminalValue,
+    /// Seconds of interval 0 that ran before `x_0` (the phase clock of a
+    /// receding horizon, [`SbcdProblem::set_first_interval_elapsed`]).
+    first_interval_elapsed: f64,
+    /// The running phase's committed input and its weight
+    /// ([`SbcdProblem::set_running_input_anchor`]; weight 0: none).
+    running_anchor: DVector<f64>,
+    running_anchor_weight: f64,
+}
+
+/// The shortest remainder of a running phase (s): the lower bound of `τ_0`
+/// once the phase could already end ([`SbcdProblem::duration_range`]).
+pub const SHORTEST_REMAINDER: f64 = 1e-3;
+
+/// The duration range of an interval of which `elapsed` seconds have run
+/// ([`SbcdProblem::duration_range`]).
+pub fn duration_range([tau_min, tau_max]: [f64; 2], elapsed: f64) -> [f64; 2] {
+    if elapsed > 0.0 {
+        [
+            (tau_min - elapsed).max(SHORTEST_REMAINDER),
+            (tau_max - elapsed).max(2.0 * SHORTEST_REMAINDER),
+        ]
+    } else {
+        [tau_min, tau_max]
+    }
 }
 
 /// A quadratic terminal cost `gᵀe + ½ eᵀ H e`, `e = x_N ⊖ (x_N^ref ⊕ d)`,
@@ -271,7 +295,120 @@ impl SbcdProblem {
             model,
             surface_frames,
             terminal_value,
+            first_interval_elapsed: 0.0,
+            running_anchor: DVector::zeros(layout.nu()),
+            running_anchor_weight: 0.0,
         })
+    }
+
+    /// Commits the running phase to an input (receding horizon only): adds
+    /// `½ ρ Σ_i w_u,i (u_0,i − ū_i)²` to interval 0's cost, `w_u` the
+    /// input weights and `ρ = weight`, so that a replan inside a phase
+    /// keeps the force law the phase started with unless a disturbance
+    /// outweighs it (docs/problem.md, section 5, "Phase clock").
+    /// `weight` 0 removes it. Allocation-free; fails, changing nothing, on
+    /// a wrong size or a non-finite or negative entry.
+    pub fn set_running_input_anchor(
+        &mut self,
+        anchor: &[f64],
+        weight: f64,
+    ) -> Result<(), OcpError> {
+        let nu = self.layout().nu();
+        if anchor.len() != nu {
+            return Err(OcpError::new(
+                "running_input_anchor",
+                anchor.len(),
+                format!("must have {nu} entries"),
+            ));
+        }
+        check_finite("running_input_anchor", anchor)?;
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(OcpError::new(
+                "running_input_anchor.weight",
+                weight,
+                "must be finite and ≥ 0",
+            ));
+        }
+        self.running_anchor.as_mut_slice().copy_from_slice(anchor);
+        self.running_anchor_weight = weight;
+        Ok(())
+    }
+
+    /// Removes the running phase's input anchor.
+    pub fn clear_running_input_anchor(&mut self) {
+        self.running_anchor_weight = 0.0;
+    }
+
+    /// The running input anchor's cost at `u_0`, its derivatives added when given.
+    fn running_anchor_cost(
+        &self,
+        knot: usize,
+        u: &[f64],
+        derivatives: Option<(&mut DVector<f64>, &mut DMatrix<f64>)>,
+    ) -> f64 {
+        let rho = self.running_anchor_weight;
+        if knot != 0 || rho == 0.0 {
+            return 0.0;
+        }
+        let w = &self.definition.weights.input;
+        let mut value = 0.0;
+        match derivatives {
+            Some((g, h)) => {
+                for i in 0..u.len() {
+                    let e = u[i] - self.running_anchor[i];
+                    value += 0.5 * rho * w[i] * e * e;
+                    g[i] += rho * w[i] * e;
+                    h[(i, i)] += rho * w[i];
+                }
+            }
+            None => {
+                for i in 0..u.len() {
+                    let e = u[i] - self.running_anchor[i];
+                    value += 0.5 * rho * w[i] * e * e;
+                }
+            }
+        }
+        value
+    }
+
+    /// Starts the phase clock: `elapsed` seconds of interval 0 already ran
+    /// before `x_0` (a replan inside a phase), so `u_0`'s duration is what is
+    /// left of it. Interval 0's duration rows and duration cost then apply to
+    /// the whole phase `elapsed + τ_0` (docs/problem.md, section 5, "Phase
+    /// clock"). 0, the default, is a window that starts with its interval.
+    /// Fails, changing nothing, unless `elapsed` is finite and ≥ 0.
+    pub fn set_first_interval_elapsed(&mut self, elapsed: f64) -> Result<(), OcpError> {
+        if !(elapsed.is_finite() && elapsed >= 0.0) {
+            return Err(OcpError::new(
+                "first_interval_elapsed",
+                elapsed,
+                "must be finite and ≥ 0",
+            ));
+        }
+        self.first_interval_elapsed = elapsed;
+        Ok(())
+    }
+
+    /// Seconds of interval 0 that ran before `x_0` (0 unless set).
+    pub fn first_interval_elapsed(&self) -> f64 {
+        self.first_interval_elapsed
+    }
+
+    /// The range `[lo, hi]` of interval `interval`'s duration input `τ`:
+    /// the limits, except for interval 0 of a running phase (elapsed
+    /// `e > 0`), whose remainder has `lo = max(τ_min − e, r)` and
+    /// `hi = max(τ_max − e, 2 r)` with `r` = [`SHORTEST_REMAINDER`]: the
+    /// phase may end as soon as its whole duration is within the limits,
+    /// and one that has run past `τ_max` ends within `2 r`.
+    pub fn duration_range(&self, interval: usize) -> [f64; 2] {
+        duration_range(
+            self.definition.limits.duration,
+            if interval == 0 {
+                self.first_interval_elapsed
+            } else {
+                0.0
+            },
+        )
     }
 
     /// Replaces the terminal tracking term by the quadratic
@@ -477,6 +614,17 @@ impl SbcdProblem {
             surface_frames: &self.surface_frames,
             surfaces: &self.definition.surfaces,
             extent_rows: self.extent_rows(),
+            first_interval_elapsed: self.first_interval_elapsed,
+        }
+    }
+
+    /// Seconds of interval `knot` that ran before its knot: the phase
+    /// clock's for interval 0, none for the others.
+    fn elapsed_before(&self, knot: usize) -> f64 {
+        if knot == 0 {
+            self.first_interval_elapsed
+        } else {
+            0.0
         }
     }
 
@@ -510,8 +658,9 @@ impl SbcdProblem {
             u,
             d.reference_inputs[knot].as_slice(),
             d.weights.input.as_slice(),
+            self.elapsed_before(knot),
             None,
-        )
+        ) + self.running_anchor_cost(knot, u, None)
     }
 
     /// The complementarity term of this problem over `layout` (its own).
@@ -671,6 +820,12 @@ impl Problem for SbcdProblem {
             u.as_slice(),
             d.reference_inputs[knot].as_slice(),
             d.weights.input.as_slice(),
+            self.elapsed_before(knot),
+            Some((&mut out.cost_u, &mut out.cost_uu)),
+        );
+        self.running_anchor_cost(
+            knot,
+            u.as_slice(),
             Some((&mut out.cost_u, &mut out.cost_uu)),
         );
         cost::complementarity(

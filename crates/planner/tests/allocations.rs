@@ -4,7 +4,9 @@
 //! allocator: standing still in closed loop with every tail guess, and
 //! walking (contact rows shifting) with the plan's own next state as the
 //! measurement, with each replan barrier (warm interior point, the whole
-//! schedule, fixed), each terminal cost, and in real-time-iteration mode.
+//! schedule, fixed), each terminal cost, and in real-time-iteration mode;
+//! and the closed loop at a controller's rate, ticking inside the phases
+//! and across their ends.
 
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
@@ -56,6 +58,48 @@ fn counted_replans(task: &Task, settings: PlannerSettings, use_plant: bool) -> (
 fn main() {
     warm_replans_allocate_nothing();
     println!("warm_replans_allocate_nothing: ok");
+    the_loop_at_rate_allocates_nothing();
+    println!("the_loop_at_rate_allocates_nothing: ok");
+}
+
+fn the_loop_at_rate_allocates_nothing() {
+    use sbcd_planner::closed_loop::{ClosedLoop, LoopSettings, Schedule};
+    for real_time_iteration in [false, true] {
+        let settings = PlannerSettings {
+            real_time_iteration,
+            barrier: ReplanBarrier::default_for(real_time_iteration),
+            ..PlannerSettings::default()
+        };
+        let (task, robot) = (Task::seed_walk(2), RobotFile::seed_biped());
+        let definition = task.instantiate(&robot).unwrap();
+        let reference = task.unbounded_reference(&robot).unwrap();
+        let mut planner = Planner::new(definition, reference, settings).unwrap();
+        planner.solve_cold().unwrap();
+        let plant = Plant::of_problem(planner.problem().definition()).unwrap();
+        let loop_settings = LoopSettings {
+            schedule: Schedule::Rate(50.0),
+            ..LoopSettings::default()
+        };
+        let mut closed_loop = ClosedLoop::new(planner, plant, loop_settings).unwrap();
+        // 90 ticks (1.8 s): past the first phase's end.
+        let (mut allocations, mut iterations, mut finished) = (0, 0, 0);
+        for tick in 0..90 {
+            let region = (tick >= 2).then(|| Region::new(GLOBAL));
+            let report = closed_loop.tick().unwrap().expect("walking");
+            if let Some(region) = region {
+                let stats = region.change();
+                allocations += stats.allocations + stats.reallocations;
+                iterations += report.replan.iterations;
+            }
+            finished = report.phases_finished;
+        }
+        assert!(iterations >= 88, "the counted ticks must iterate");
+        assert!(finished >= 1, "the ticks must cross a phase's end");
+        assert_eq!(
+            allocations, 0,
+            "real-time {real_time_iteration}: allocations in 88 ticks at 50 Hz"
+        );
+    }
 }
 
 fn warm_replans_allocate_nothing() {

@@ -20,6 +20,9 @@ use sbcd_io::load::load_problem;
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::{Layout, input, point};
 use sbcd_ocp::{SbcdProblem, SolutionFigures, Trajectory};
+use sbcd_planner::closed_loop::{
+    ClosedLoop, LoopSettings, LoopSummary, Percentiles, RunLength, Schedule, ScheduledPush, Tick,
+};
 use sbcd_planner::plant::{Plant, Push};
 use sbcd_planner::{Planner, PlannerSettings, ReplanBarrier, TailGuess, TerminalCost};
 use sbcd_solver::{NoObserver, SolveReport, Solver};
@@ -549,6 +552,7 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             "chord_stopping_test" => s.chord_stopping_test = value.extract()?,
             "full_dual_step" => s.full_dual_step = value.extract()?,
             "reference_retry" => s.reference_retry = value.extract()?,
+            "running_input_weight" => s.running_input_weight = value.extract()?,
             "barrier" => barrier = Some(value.extract()?),
             "barrier_weight" => barrier_weight = Some(value.extract()?),
             "barrier_threshold" => barrier_threshold = Some(value.extract()?),
@@ -623,10 +627,33 @@ fn report_dict<'py>(
     d.set_item("solve_time_s", r.solve_time_s)?;
     d.set_item("dropped_intervals", r.dropped_intervals)?;
     d.set_item("first_interval", r.first_interval)?;
+    d.set_item("time_into_interval_s", r.time_into_interval_s)?;
+    d.set_item("phase_duration_s", r.phase_duration_s)?;
     d.set_item("cost", r.cost)?;
     d.set_item("max_gap", r.max_gap)?;
     d.set_item("min_constraint", r.min_constraint)?;
+    d.set_item("min_plan_constraint", r.min_plan_constraint)?;
     Ok(d)
+}
+
+/// A planner for `task` with settings from a dict and keywords.
+fn new_planner(
+    py: Python<'_>,
+    task: &PyTask,
+    settings: Option<&Bound<'_, PyDict>>,
+    keywords: Option<&Bound<'_, PyDict>>,
+) -> PyResult<Planner> {
+    let merged = PyDict::new(py);
+    for d in [settings, keywords].into_iter().flatten() {
+        merged.update(d.as_mapping())?;
+    }
+    let settings = planner_settings(&merged)?;
+    let definition = task.problem.definition().clone();
+    let reference = task
+        .task
+        .unbounded_reference(&task.robot)
+        .map_err(value_error)?;
+    Planner::new(definition, reference, settings).map_err(value_error)
 }
 
 #[pymethods]
@@ -639,8 +666,8 @@ impl PyPlanner {
     /// `"rollout"`), `terminal` (`"value-function"`, `"tracking"`),
     /// `barrier` (`"warm"`, `"schedule"`, `"fixed"`), `barrier_weight`,
     /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
-    /// `chord_stopping_test`, `full_dual_step`, `reference_retry`; the
-    /// defaults are `sbcd mpc`'s.
+    /// `chord_stopping_test`, `full_dual_step`, `reference_retry`,
+    /// `running_input_weight`; the defaults are `sbcd mpc`'s.
     #[new]
     #[pyo3(signature = (task, settings = None, **keywords))]
     fn new(
@@ -649,17 +676,7 @@ impl PyPlanner {
         settings: Option<&Bound<'_, PyDict>>,
         keywords: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let merged = PyDict::new(py);
-        for d in [settings, keywords].into_iter().flatten() {
-            merged.update(d.as_mapping())?;
-        }
-        let settings = planner_settings(&merged)?;
-        let definition = task.problem.definition().clone();
-        let reference = task
-            .task
-            .unbounded_reference(&task.robot)
-            .map_err(value_error)?;
-        let planner = Planner::new(definition, reference, settings).map_err(value_error)?;
+        let planner = new_planner(py, task, settings, keywords)?;
         let nx = planner.problem().layout().nx();
         Ok(Self {
             planner,
@@ -739,16 +756,17 @@ impl PyPlant {
         Ok(Self { plant })
     }
 
-    /// The state `(nx,)` after one interval from `state` under `input`
-    /// (its duration `input[0]`), with an optional push: the CoM velocity
-    /// changes by `push_velocity` (m/s, 3 entries) `push_at` seconds into
-    /// the interval.
-    #[pyo3(signature = (state, input, push_at = None, push_velocity = None))]
+    /// The state `(nx,)` after `duration` seconds (default: the whole
+    /// interval, `input[0]`; a shorter one for a controller's tick) from
+    /// `state` under `input` held, with an optional push: the CoM velocity
+    /// changes by `push_velocity` (m/s, 3 entries) `push_at` seconds in.
+    #[pyo3(signature = (state, input, duration = None, push_at = None, push_velocity = None))]
     fn simulate<'py>(
         &self,
         py: Python<'py>,
         state: PyReadonlyArray1<'py, f64>,
         input: PyReadonlyArray1<'py, f64>,
+        duration: Option<f64>,
         push_at: Option<f64>,
         push_velocity: Option<[f64; 3]>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -773,9 +791,195 @@ impl PyPlant {
                 ));
             }
         };
+        let mut held = u.to_vec();
+        if let Some(d) = duration {
+            if !(d.is_finite() && d > 0.0 && d <= MAX_SIMULATED_S) {
+                return Err(value_error(format!(
+                    "duration = {d}: must be finite, > 0 and at most {MAX_SIMULATED_S} s"
+                )));
+            }
+            held[input::DURATION] = d;
+        }
         let mut next = vec![0.0; layout.nx()];
-        self.plant.simulate_interval(x, u, push, &mut next);
+        let plant = &self.plant;
+        py.detach(|| plant.simulate_interval(x, &held, push, &mut next));
         Ok(PyArray1::from_vec(py, next))
+    }
+}
+
+/// The longest `Plant.simulate` duration (s): 10⁴ s are 10⁷ RK4 steps.
+const MAX_SIMULATED_S: f64 = 1e4;
+
+/// The closed loop of `sbcd mpc`: a planner driving the plant.
+#[pyclass(name = "ClosedLoop", module = "sbcd")]
+struct PyClosedLoop {
+    closed_loop: ClosedLoop,
+    cold: Option<sbcd_planner::ReplanReport>,
+}
+
+/// A tick's report as a dict.
+fn tick_dict<'py>(py: Python<'py>, tick: &Tick) -> PyResult<Bound<'py, PyDict>> {
+    let d = report_dict(py, &tick.replan)?;
+    d.set_item("time_s", tick.time_s)?;
+    d.set_item("step_s", tick.step_s)?;
+    d.set_item("com", [tick.com.x, tick.com.y, tick.com.z])?;
+    d.set_item("pushed", tick.pushed)?;
+    d.set_item("phases_finished", tick.phases_finished)?;
+    d.set_item("min_com_height", tick.segment.min_com_height)?;
+    d.set_item("max_com_height", tick.segment.max_com_height)?;
+    Ok(d)
+}
+
+fn percentiles_dict<'py>(py: Python<'py>, p: &Percentiles) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("median", p.median)?;
+    d.set_item("p95", p.p95)?;
+    d.set_item("p99", p.p99)?;
+    d.set_item("max", p.max)?;
+    Ok(d)
+}
+
+#[pymethods]
+impl PyClosedLoop {
+    /// A loop of `task`'s planner and plant that replans at `rate_hz` (None:
+    /// once per interval), pushed by `push_velocity` (m/s, 3 entries) at
+    /// trajectory time `push_at` if given; `settings` and keywords are the
+    /// `Planner`'s. The cold solve runs on the first `tick` or `run`.
+    #[new]
+    #[pyo3(signature = (task, rate_hz = None, push_at = None, push_velocity = None, settings = None, **keywords))]
+    fn new(
+        py: Python<'_>,
+        task: &PyTask,
+        rate_hz: Option<f64>,
+        push_at: Option<f64>,
+        push_velocity: Option<[f64; 3]>,
+        settings: Option<&Bound<'_, PyDict>>,
+        keywords: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let push = match (push_at, push_velocity) {
+            (None, None) => None,
+            (Some(at_s), Some(v)) => Some(ScheduledPush {
+                at_s,
+                velocity_change: Vector3::from(v),
+            }),
+            _ => {
+                return Err(value_error(
+                    "push_at and push_velocity: give both or neither",
+                ));
+            }
+        };
+        let planner = new_planner(py, task, settings, keywords)?;
+        let plant = Plant::of_problem(planner.problem().definition()).map_err(value_error)?;
+        let loop_settings = LoopSettings {
+            schedule: rate_hz.map_or(Schedule::OncePerInterval, Schedule::Rate),
+            push,
+            ..LoopSettings::default()
+        };
+        let closed_loop = ClosedLoop::new(planner, plant, loop_settings).map_err(value_error)?;
+        Ok(Self {
+            closed_loop,
+            cold: None,
+        })
+    }
+
+    /// One control period: the plant's step, then the replan; a dict of the
+    /// replan's figures, or `None` once the robot has fallen (or its state
+    /// is no longer finite).
+    fn tick<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.ensure_cold(py)?;
+        let closed_loop = &mut self.closed_loop;
+        match py.detach(|| closed_loop.tick()).map_err(value_error)? {
+            Ok(tick) => Ok(Some(tick_dict(py, &tick)?)),
+            Err(_) => Ok(None),
+        }
+    }
+
+    /// Runs for `seconds` of trajectory time or `replans` replans (one of
+    /// them) and returns the run's summary: `ticks` (a dict each), the
+    /// percentiles of `iterations` and `latency_s`, `converged`,
+    /// `phases_finished`, `distance_x`, `com_height_range`, `stopped` (why
+    /// the run ended early, or None).
+    #[pyo3(signature = (seconds = None, replans = None))]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        seconds: Option<f64>,
+        replans: Option<usize>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let length = match (seconds, replans) {
+            (Some(s), None) => RunLength::Duration(s),
+            (None, Some(n)) => RunLength::Replans(n),
+            _ => return Err(value_error("run: give seconds or replans (one of them)")),
+        };
+        length.validate().map_err(value_error)?;
+        self.ensure_cold(py)?;
+        let start_x = self.closed_loop.state()[point::COM];
+        let closed_loop = &mut self.closed_loop;
+        // Ctrl-C stops the run after the tick in progress and raises
+        // KeyboardInterrupt (the signal is checked with the GIL each tick).
+        let mut interrupt = None;
+        let (ticks, stop) = py
+            .detach(|| {
+                closed_loop.run(
+                    length,
+                    || {
+                        Python::attach(|py| py.check_signals())
+                            .map_err(|e| interrupt = Some(e))
+                            .is_err()
+                    },
+                    |_| {},
+                )
+            })
+            .map_err(value_error)?;
+        if let Some(e) = interrupt {
+            return Err(e);
+        }
+        let end_x = self.closed_loop.state()[point::COM];
+        let summary = LoopSummary::of(&ticks, start_x, end_x, stop);
+        let d = PyDict::new(py);
+        let list = ticks
+            .iter()
+            .map(|t| tick_dict(py, t))
+            .collect::<PyResult<Vec<_>>>()?;
+        d.set_item("ticks", list)?;
+        d.set_item("replans", summary.replans)?;
+        d.set_item("converged", summary.converged)?;
+        d.set_item("iterations", percentiles_dict(py, &summary.iterations)?)?;
+        d.set_item("latency_s", percentiles_dict(py, &summary.latency_s)?)?;
+        d.set_item("phases_finished", summary.phases_finished)?;
+        d.set_item("distance_x", summary.distance_x)?;
+        d.set_item("com_height_range", summary.com_height_range)?;
+        d.set_item("stopped", summary.stop.map(|s| s.to_string()))?;
+        Ok(d)
+    }
+
+    /// The plant's state `(nx,)`.
+    #[getter]
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.closed_loop.state().as_slice())
+    }
+
+    /// The plant's trajectory time (s).
+    #[getter]
+    fn time_s(&self) -> f64 {
+        self.closed_loop.time_s()
+    }
+
+    /// The cold solve's figures (None before the first tick).
+    #[getter]
+    fn cold_solve<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.cold.as_ref().map(|r| report_dict(py, r)).transpose()
+    }
+}
+
+impl PyClosedLoop {
+    fn ensure_cold(&mut self, py: Python<'_>) -> PyResult<()> {
+        if self.cold.is_none() {
+            let planner = self.closed_loop.planner_mut();
+            let report = py.detach(|| planner.solve_cold()).map_err(value_error)?;
+            self.cold = Some(report);
+        }
+        Ok(())
     }
 }
 
@@ -887,6 +1091,7 @@ fn _sbcd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySolution>()?;
     m.add_class::<PyPlanner>()?;
     m.add_class::<PyPlant>()?;
+    m.add_class::<PyClosedLoop>()?;
     m.add_function(wrap_pyfunction!(linearize, m)?)?;
     m.add_function(wrap_pyfunction!(solve_many, m)?)?;
     Ok(())

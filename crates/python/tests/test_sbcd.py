@@ -114,22 +114,40 @@ def test_non_convergence_is_a_status():
 
 
 def test_replanning_in_a_python_loop():
-    """24 warm replans on the simulated plant: each converges and the walk goes on at its height."""
+    """Replans after a partial interval: the plant runs 0.02 s, the planner keeps the phase's clock."""
     task = sbcd.Task.load(TASKS / "walk.json")
     planner = sbcd.Planner(task, {"max_iterations": 200}, tail="periodic")
     plant = sbcd.Plant(task)
-    first = planner.solve_cold()
-    assert first["status"] == "converged"
+    assert planner.solve_cold()["status"] == "converged"
     x = planner.states[0].copy()
-    start_x = x[0]
-    for k in range(24):
-        u = planner.input_now
-        x = plant.simulate(x, u)
-        report = planner.replan(x, u[0])
+    for k in range(5):
+        x = plant.simulate(x, planner.input_now, duration=0.02)
+        report = planner.replan(x, 0.02)
         assert report["status"] == "converged", (k, report)
-        assert 0.6 < x[2] < 0.8, (k, x[2])
-        assert report["max_gap"] < 1e-6
-    assert x[0] - start_x > 1.0, "the walk moves forward"
+        assert report["dropped_intervals"] == 0
+        assert abs(report["time_into_interval_s"] - 0.02 * (k + 1)) < 1e-12
+    # A partial interval then the rest is the whole interval (autonomous ODE).
+    u = planner.input_now
+    half = plant.simulate(plant.simulate(x, u, duration=0.25), u, duration=0.25)
+    whole = plant.simulate(x, u, duration=0.5)
+    assert np.allclose(half, whole, rtol=0, atol=1e-12)
+    for bad in (0.0, -1.0, float("nan"), 1e308):
+        with pytest.raises(ValueError, match="duration"):
+            plant.simulate(x, u, duration=bad)
+
+
+def test_a_50_hz_loop_finishes_its_phases():
+    """5 s of walking replanned at 50 Hz: every replan converges and the phases end."""
+    loop = sbcd.ClosedLoop(sbcd.Task.load(TASKS / "walk.json"), rate_hz=50)
+    run = loop.run(seconds=5)
+    assert run["stopped"] is None
+    assert run["replans"] == 250 and run["converged"] == 250
+    assert run["phases_finished"] >= 4, run["phases_finished"]
+    assert run["distance_x"] > 0.2
+    low, high = run["com_height_range"]
+    assert 0.7 < low and high < 0.74
+    with pytest.raises(ValueError, match="rate"):
+        sbcd.ClosedLoop(sbcd.Task.load(TASKS / "walk.json"), rate_hz=0)
 
 
 def test_solve_many_is_bitwise_the_sequential_solves():

@@ -55,7 +55,8 @@ fn bad_measured_states_are_typed_errors() {
     assert!(matches!(e, PlannerError::InvalidState(_)), "{e:?}");
     assert!(e.to_string().contains("quaternion"), "{e}");
 
-    for elapsed in [-0.1, f64::NAN, f64::INFINITY] {
+    // An elapsed time past the window's end (the plan's durations added up).
+    for elapsed in [-0.1, f64::NAN, f64::INFINITY, 1e308, 1e4] {
         let e = p.replan(x.as_slice(), elapsed).unwrap_err();
         assert!(
             matches!(e, PlannerError::InvalidElapsedTime { .. }),
@@ -70,6 +71,7 @@ fn bad_measured_states_are_typed_errors() {
 #[test]
 fn bad_settings_are_typed_errors() {
     for (deadline, field) in [
+        (1e308, "deadline_s"),
         (0.0, "deadline_s"),
         (-1e-3, "deadline_s"),
         (f64::NAN, "deadline_s"),
@@ -103,4 +105,34 @@ fn bad_settings_are_typed_errors() {
         ..PlannerSettings::default()
     };
     assert!(planner().set_settings(negative_tolerance).is_err());
+}
+
+#[test]
+fn bad_loop_settings_name_the_value() {
+    use sbcd_planner::closed_loop::{ClosedLoop, LoopSettings, RunLength, Schedule};
+    use sbcd_planner::plant::Plant;
+    for rate in [0.0, -50.0, f64::NAN, f64::INFINITY, 1e4 + 1.0] {
+        let p = planner();
+        let plant = Plant::of_problem(p.problem().definition()).unwrap();
+        let settings = LoopSettings {
+            schedule: Schedule::Rate(rate),
+            ..LoopSettings::default()
+        };
+        match ClosedLoop::new(p, plant, settings).err().expect("rejected") {
+            PlannerError::InvalidSetting { field, value, .. } => {
+                assert_eq!(field, "rate_hz");
+                assert!(value.to_bits() == rate.to_bits(), "{value} for {rate}");
+            }
+            e => panic!("wrong error {e:?}"),
+        }
+    }
+    for length in [
+        RunLength::Replans(0),
+        RunLength::Replans(usize::MAX),
+        RunLength::Duration(f64::NAN),
+        RunLength::Duration(1e308),
+        RunLength::Duration(-1.0),
+    ] {
+        assert!(length.validate().is_err(), "{length:?}");
+    }
 }

@@ -1,7 +1,7 @@
 //! Guards: a replan inside an interval warm-starts that interval with what
-//! is left of its duration; with less than the shortest duration left (a
-//! push late in it) the interval counts as finished, and the window drops
-//! it so that the next one starts at the measured state.
+//! is left of its duration, however little (a push late in it): the phase
+//! clock lets a phase that has run its shortest duration end at once, so
+//! nothing is dropped before its time.
 
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::input;
@@ -12,13 +12,11 @@ use sbcd_solver::{IterationInfo, ObserverAction, Rollout};
 fn a_replan_inside_an_interval_starts_with_what_is_left_of_it() {
     let (task, robot) = (Task::seed_walk(4), RobotFile::seed_biped());
     let shortest = task.instantiate(&robot).unwrap().limits.duration[0];
-    for (left, dropped) in [(0.5 * shortest, 1), (1.5 * shortest, 0)] {
+    for left in [0.5 * shortest, 1.5 * shortest] {
+        let dropped = 0;
         let mut p = crate::common::planner(&task, &robot, PlannerSettings::default()).unwrap();
         p.solve_cold().unwrap();
-        let (tau, next) = (
-            p.inputs()[0][input::DURATION],
-            p.inputs()[1][input::DURATION],
-        );
+        let tau = p.inputs()[0][input::DURATION];
         assert!(tau > 1.5 * shortest);
         let measured = p.states()[0].as_slice().to_vec();
         let mut first = None;
@@ -36,11 +34,7 @@ fn a_replan_inside_an_interval_starts_with_what_is_left_of_it() {
             "{left} s left: {report:?}"
         );
         assert_eq!(p.first_interval(), dropped);
-        let (into, warm) = if dropped == 1 {
-            (0.0, next)
-        } else {
-            (tau - left, left)
-        };
+        let (into, warm) = (tau - left, left);
         assert!(
             (report.time_into_interval_s - into).abs() < 1e-12,
             "{report:?}"

@@ -77,9 +77,23 @@ fn an_event_triggered_replan_converges() {
     let mut measured = planner.states()[0].as_slice().to_vec();
     measured[sbcd_model::layout::point::COM_VELOCITY + 1] += 0.05;
     let elapsed = 0.5 * planner.inputs()[0][input::DURATION];
-    let report = planner.replan(&measured, elapsed).unwrap();
+    let report = planner
+        .replan_after_event(&measured, elapsed, &mut sbcd_solver::NoObserver)
+        .unwrap();
     assert_eq!(report.dropped_intervals, 0);
     assert_eq!(report.status, Status::Converged, "{report:?}");
+}
+
+#[test]
+fn a_tick_inside_a_phase_takes_one_step() {
+    let (task, robot) = (Task::seed_walk(6), RobotFile::seed_biped());
+    let mut planner = crate::common::planner(&task, &robot, rti(FIXED)).unwrap();
+    planner.solve_cold().unwrap();
+    let mut measured = planner.states()[0].as_slice().to_vec();
+    measured[sbcd_model::layout::point::COM_VELOCITY + 1] += 0.05;
+    let report = planner.replan(&measured, 0.02).unwrap();
+    assert_eq!(report.dropped_intervals, 0);
+    assert_eq!(report.iterations, 1, "{report:?}");
 }
 
 #[test]

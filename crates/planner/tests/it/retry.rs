@@ -6,10 +6,10 @@
 //! recovers a push that neither warm solve absorbs; a replan that
 //! converges, or a planner without the retry, solves once.
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::Vector3;
 use sbcd_io::task::{RobotFile, Task};
-use sbcd_model::layout::{StateView, input, point};
-use sbcd_planner::plant::{Plant, Push};
+use sbcd_model::layout::point;
+use sbcd_planner::plant::Plant;
 use sbcd_planner::{Planner, PlannerSettings};
 use sbcd_solver::Status;
 
@@ -99,6 +99,7 @@ fn a_capped_warm_replan_is_retried_with_the_barrier_schedule() {
 /// four replans after the push; returns the pushed replan's report and the
 /// lowest CoM height after it.
 fn pushed_walk(reference_retry: bool) -> (sbcd_planner::ReplanReport, f64) {
+    use sbcd_planner::closed_loop::{ClosedLoop, LoopSettings, RunLength, ScheduledPush};
     let settings = PlannerSettings {
         reference_retry,
         ..PlannerSettings::default()
@@ -106,33 +107,28 @@ fn pushed_walk(reference_retry: bool) -> (sbcd_planner::ReplanReport, f64) {
     let (task, robot) = (Task::seed_walk(12), RobotFile::seed_biped());
     let mut p = crate::common::planner(&task, &robot, settings).unwrap();
     p.solve_cold().unwrap();
-    let d = p.problem().definition();
-    let plant = Plant::new(d.robot, d.params.epsilon, d.ends.len(), 1e-3).unwrap();
-    let mut x = d.initial_state.clone();
-    let mut next = DVector::zeros(x.len());
-    let (at, mut pushed, mut lowest) = (5.0, None, f64::INFINITY);
-    for _ in 0..9 {
-        let mut u = p.input_now().clone();
-        let t = StateView::new(x.as_slice()).time();
-        let push = (pushed.is_none() && at >= t && at < t + u[input::DURATION]).then(|| Push {
-            at: at - t,
-            velocity_change: Vector3::new(0.0, -0.3, 0.0),
-        });
-        if let Some(push) = push {
-            u[input::DURATION] = push.at;
-        }
-        let segment =
-            plant.simulate_interval(x.as_slice(), u.as_slice(), push, next.as_mut_slice());
-        if pushed.is_some() {
-            lowest = lowest.min(segment.min_com_height);
-        }
-        x.copy_from(&next);
-        let report = p.replan(x.as_slice(), u[input::DURATION]).unwrap();
-        if push.is_some() {
-            pushed = Some(report);
-        }
-    }
-    (pushed.expect("the push lands within the run"), lowest)
+    let plant = Plant::of_problem(p.problem().definition()).unwrap();
+    let push = ScheduledPush {
+        at_s: 5.0,
+        velocity_change: Vector3::new(0.0, -0.3, 0.0),
+    };
+    let loop_settings = LoopSettings {
+        push: Some(push),
+        ..LoopSettings::default()
+    };
+    let mut closed_loop = ClosedLoop::new(p, plant, loop_settings).unwrap();
+    let (ticks, _) = closed_loop
+        .run(RunLength::Replans(9), || false, |_| {})
+        .unwrap();
+    let at = ticks
+        .iter()
+        .position(|t| t.pushed)
+        .expect("the push lands within the run");
+    let lowest = ticks[at + 1..]
+        .iter()
+        .map(|t| t.segment.min_com_height)
+        .fold(f64::INFINITY, f64::min);
+    (ticks[at].replan, lowest)
 }
 
 #[test]

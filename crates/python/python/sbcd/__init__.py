@@ -15,7 +15,16 @@ message the command line prints (file, field, value); a solve that does not
 converge returns a ``Solution`` whose ``status`` says so.
 """
 
-from ._sbcd import Plant, Planner, Problem, Solution, Task, linearize, solve_many
+from ._sbcd import ClosedLoop, Plant, Planner, Problem, Solution, Task, linearize, solve_many
 
-__all__ = ["Plant", "Planner", "Problem", "Solution", "Task", "linearize", "solve_many"]
+__all__ = [
+    "ClosedLoop",
+    "Plant",
+    "Planner",
+    "Problem",
+    "Solution",
+    "Task",
+    "linearize",
+    "solve_many",
+]
 __version__ = "0.1.0"

@@ -188,10 +188,37 @@ class Plant:
         self,
         state: _Floats,
         input: _Floats,
+        duration: Optional[float] = None,
         push_at: Optional[float] = None,
         push_velocity: Optional[Sequence[float]] = None,
     ) -> _Floats:
-        """The state after one interval of `input[0]` seconds, with an optional push."""
+        """The state after `duration` seconds (default `input[0]`) under `input` held, with an optional push."""
+
+class ClosedLoop:
+    """The closed loop of `sbcd mpc`: a planner driving the plant, once per interval or at a rate."""
+
+    def __init__(
+        self,
+        task: Task,
+        rate_hz: Optional[float] = None,
+        push_at: Optional[float] = None,
+        push_velocity: Optional[Sequence[float]] = None,
+        settings: Optional[dict[str, Any]] = None,
+        **keywords: Any,
+    ) -> None: ...
+    def tick(self) -> Optional[dict[str, Any]]:
+        """One control period (the plant's step, then the replan); None once the robot has fallen."""
+    def run(self, seconds: Optional[float] = None, replans: Optional[int] = None) -> dict[str, Any]:
+        """Runs for `seconds` of trajectory time or `replans` replans; the run's summary and its ticks."""
+    @property
+    def state(self) -> _Floats:
+        """The plant's state `(nx,)`."""
+    @property
+    def time_s(self) -> float:
+        """The plant's trajectory time (s)."""
+    @property
+    def cold_solve(self) -> Optional[dict[str, Any]]:
+        """The cold solve's figures (None before the first tick)."""
 
 def linearize(
     problem: Problem, knot: int, solution: Optional[Solution] = None

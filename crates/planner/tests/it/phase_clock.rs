@@ -1,0 +1,104 @@
+//! Guards: a replan inside a phase neither postpones nor restarts it. The
+//! phase clock counts the time the running interval has run, interval 0's
+//! duration is its remainder, the reference keeps the task's clock, and the
+//! warm start is the last plan advanced by the elapsed time.
+
+#![allow(clippy::float_cmp)] // the phase clock is exact arithmetic: compared bitwise
+
+use nalgebra::DVector;
+use sbcd_model::layout::{input, point};
+use sbcd_ocp::{SHORTEST_REMAINDER, duration_range};
+use sbcd_planner::PlannerSettings;
+use sbcd_planner::closed_loop::{ClosedLoop, LoopSettings, RunLength, Schedule};
+use sbcd_planner::plant::Plant;
+use sbcd_solver::{IterationInfo, ObserverAction, Problem, Rollout};
+
+#[test]
+fn the_remainder_of_a_phase_has_the_phase_limits_less_its_elapsed_time() {
+    let limits = [0.4, 10.0];
+    assert_eq!(duration_range(limits, 0.0), limits);
+    assert_eq!(duration_range(limits, 0.1), [0.4 - 0.1, 10.0 - 0.1]);
+    // Past the shortest duration the phase may end at once.
+    assert_eq!(duration_range(limits, 0.5), [SHORTEST_REMAINDER, 9.5]);
+    // Past the longest it must end within 2 r.
+    assert_eq!(
+        duration_range(limits, 10.5),
+        [SHORTEST_REMAINDER, 2.0 * SHORTEST_REMAINDER]
+    );
+}
+
+#[test]
+fn a_replan_inside_a_phase_keeps_its_clock_and_advances_the_plan() {
+    let mut planner = crate::common::cold_walk_planner(PlannerSettings::default());
+    let (x0, u0) = (planner.states()[0].clone(), planner.inputs()[0].clone());
+    let (x1, tau) = (planner.states()[1].clone(), u0[input::DURATION]);
+    let reference_next_time = planner.problem().definition().reference_states[1][point::TIME];
+    // The model itself runs 30 % of the phase.
+    let elapsed = 0.3 * tau;
+    let problem = planner.problem();
+    let mut applied = u0.clone();
+    applied[input::DURATION] = elapsed;
+    let mut x = DVector::zeros(x0.len());
+    problem.step(0, &x0, &applied, &mut problem.create_knot_data(0), &mut x);
+
+    let mut guess = None;
+    let mut first = |info: &IterationInfo, rollout: Rollout<'_>| {
+        if info.iteration == 0 && guess.is_none() {
+            guess = Some((rollout.states[1].clone(), rollout.inputs[0].clone()));
+        }
+        ObserverAction::Continue
+    };
+    let report = planner
+        .replan_with_observer(x.as_slice(), elapsed, &mut first)
+        .unwrap();
+    assert_eq!(report.dropped_intervals, 0, "{report:?}");
+    assert_eq!(report.time_into_interval_s, elapsed);
+    assert_eq!(planner.problem().first_interval_elapsed(), elapsed);
+    // The reference keeps the task's clock: knot 1 is where it was.
+    let d = planner.problem().definition();
+    assert_eq!(d.reference_states[1][point::TIME], reference_next_time);
+    // The warm start is the old plan advanced: same input, τ less the time
+    // run, and the same next knot.
+    let (next, u) = guess.unwrap();
+    assert!((u[input::DURATION] - (tau - elapsed)).abs() < 1e-12);
+    for i in 1..u.len() {
+        assert_eq!(u[i], u0[i], "input entry {i}");
+    }
+    assert_eq!(next, x1);
+    // The phase's whole duration, not its remainder, is within the limits.
+    let [lo, hi] = planner.problem().duration_range(0);
+    assert_eq!([lo, hi], [0.4 - elapsed, 10.0 - elapsed]);
+    assert!(report.status.is_converged(), "{report:?}");
+    assert!(
+        (report.phase_duration_s - tau).abs() < 0.05 * tau,
+        "the phase is neither restarted nor postponed: {} s planned, {tau} s before",
+        report.phase_duration_s
+    );
+}
+
+#[test]
+fn a_loop_at_50_hz_finishes_every_phase() {
+    let planner = crate::common::cold_walk_planner(PlannerSettings::default());
+    let start = planner.problem().definition().initial_state[point::COM];
+    let plant = Plant::of_problem(planner.problem().definition()).unwrap();
+    let settings = LoopSettings {
+        schedule: Schedule::Rate(50.0),
+        ..LoopSettings::default()
+    };
+    let mut closed_loop = ClosedLoop::new(planner, plant, settings).unwrap();
+    let (ticks, stop) = closed_loop
+        .run(RunLength::Duration(4.0), || false, |_| {})
+        .unwrap();
+    assert_eq!(stop, None);
+    assert_eq!(ticks.len(), 200);
+    assert!(ticks.iter().all(|t| t.replan.status.is_converged()));
+    let finished = ticks.last().unwrap().phases_finished;
+    assert!(
+        finished >= 3,
+        "phases finished in 4 s of 1 s phases: {finished}"
+    );
+    assert!(
+        closed_loop.state()[point::COM] - start > 0.1,
+        "the walk moves on"
+    );
+}

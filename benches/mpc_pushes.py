@@ -41,8 +41,10 @@ def pushes(speed):
 
 
 def run(sbcd, task, push, tail, max_iter, extra):
+    # At a rate, 24 s of walking (about as long as 24 replans once per interval).
+    length = ["--duration", "24"] if "--rate" in extra else ["--replans", "24"]
     result = subprocess.run(
-        [sbcd, "mpc", task, "--replans", "24", "--max-iter", str(max_iter),
+        [sbcd, "mpc", task, *length, "--max-iter", str(max_iter),
          "--push", push, "--tail", tail, "--json"] + extra,
         capture_output=True, text=True)
     if result.returncode != 0 and not result.stdout.strip():
@@ -105,6 +107,20 @@ def with_min_duration(task, seconds, scratch):
     return copy
 
 
+def phases_after_push(summary):
+    """The lengths of the first three phases that end after the push, as run (s)."""
+    replans = summary["replans"]
+    pushed = next((i for i, r in enumerate(replans) if r["pushed"]), None)
+    if pushed is None:
+        return "none (no push)"
+    ends = [r["time_s"] - r["time_into_interval_s"] for r in replans[pushed:]
+            if r["dropped_intervals"] > 0]
+    start = [r["time_s"] - r["time_into_interval_s"] for r in replans[:pushed + 1]]
+    starts = ([start[-1]] if start else []) + ends
+    lengths = [b - a for a, b in zip(starts, starts[1:])][:3]
+    return ", ".join(f"{x:.2f}" for x in lengths) + " s"
+
+
 def report(sbcd, task, runs, tails, max_iter, extra):
     kept = {tail: 0 for tail in tails}
     medians = {tail: [] for tail in tails}
@@ -125,7 +141,8 @@ def report(sbcd, task, runs, tails, max_iter, extra):
             cells.append(
                 f"{tail}: {'kept walking' if walking else 'FELL'}, "
                 f"{summary['converged_replans']}/{len(summary['replans'])} converged, "
-                f"median {summary['median_iterations']:g} iterations, CoM height {low:.3f}-{high:.3f} m")
+                f"median {summary['median_iterations']:g} iterations, CoM height {low:.3f}-{high:.3f} m, "
+                f"phases after the push {phases_after_push(summary)}")
         print(f"push {push}: " + "; ".join(cells), flush=True)
     for tail in tails:
         spread = medians[tail]

@@ -24,6 +24,9 @@ the commit and the toolchain in its header. Sections (all by default):
 - mpc: `sbcd mpc` on the walk, 200 steady replans, and
   benches/mpc_pushes.py (36 pushes at 0.3 and at 0.5 m/s, periodic tail;
   skipped with --quick);
+- rate: `sbcd mpc` on the walk for 24 s once per interval and at 10, 50
+  and 100 Hz (and in real-time-iteration mode at 50 Hz), latencies also in
+  walk iterations of the same run, and benches/mpc_pushes.py at 50 Hz;
 - mcap: benches/mcap_overhead.py (what logging every iteration adds to
   the walk's solve);
 - python: benches/python_bench.py (the Python overhead of a warm replan,
@@ -317,6 +320,50 @@ def section_mpc(quick):
     return text
 
 
+def section_rate(quick):
+    seconds = "6" if quick else "24"
+    iteration = sbcd_json("bench", "--problem", "walk", "--repeats", "3")["results"][0]
+    per_iteration = iteration["time_per_iteration_s"]
+    modes = [("once per interval", []), ("10 Hz", ["--rate", "10"]),
+             ("50 Hz", ["--rate", "50"]), ("100 Hz", ["--rate", "100"]),
+             ("50 Hz, real-time iteration", ["--rate", "50", "--rti"]),
+             ("50 Hz, no running-input weight", ["--rate", "50", "--running-input-weight", "0"])]
+    rows = []
+    for name, extra in modes:
+        r = sbcd_json("mpc", "data/tasks/walk.json", "--duration", seconds, *extra)
+        its, lat = r["iterations"], r["latency_s"]
+        low, high = r["com_height_range"]
+        rows.append([name, f"{r['converged_replans']}/{len(r['replans'])}", r["phases_finished"],
+                     f"{r['distance_x']:.3f}",
+                     f"{its['median']:g}, {its['p99']:g}, {its['max']:g}",
+                     f"{ms(lat['median'])}, {ms(lat['p99'])}",
+                     f"{lat['median'] / per_iteration:.2f}, {lat['p99'] / per_iteration:.2f}",
+                     f"{low:.4f}–{high:.4f}"])
+    text = (f"{seconds} s of steady walking on the RK4 plant at each replan schedule, one thread. "
+            f"Command: `sbcd mpc data/tasks/walk.json --duration {seconds} [--rate HZ] [--rti] --json`. "
+            f"Latencies also as multiples of one walk iteration measured in the same run "
+            f"(`sbcd bench --problem walk --repeats 3`: {ms(per_iteration)} ms).\n\n")
+    text += table(["schedule", "converged", "phases finished", "CoM x travelled [m]",
+                   "iterations: median, p99, max", "latency median, p99 [ms]",
+                   "latency in iterations: median, p99", "CoM height [m]"], rows)
+    if quick:
+        return text
+    for mode, extra in (("converged", ["--mpc-args", "--rate 50"]),
+                        ("real-time iteration", ["--mpc-args", "--rate 50 --rti"])):
+        for speed in ("0.3", "0.5"):
+            args = [sys.executable, "benches/mpc_pushes.py", "--tails", "periodic",
+                    "--speed", speed, *extra]
+            out = run(args).strip().splitlines()
+            shown = " ".join(a if " " not in a else f'"{a}"' for a in args[1:])
+            text += f"\n\nPushes of {speed} m/s at 50 Hz, {mode}: `python3 {shown}`: {out[-1]}."
+            if speed == "0.5" and mode == "converged":
+                text += "\n\nPhase lengths after each push (s):\n\n```text\n"
+                text += "\n".join(line.split(": ", 1)[0] + ": " + line.rsplit("phases after the push ", 1)[-1]
+                                   for line in out[:-1] if "phases after the push" in line)
+                text += "\n```"
+    return text
+
+
 def section_mcap(quick):
     args = [sys.executable, "benches/mcap_overhead.py", "--pairs", "21" if quick else "201"]
     out = run(args).strip().splitlines()
@@ -365,6 +412,7 @@ SECTIONS = {
     "crocoddyl": ("Against Crocoddyl", section_crocoddyl),
     "scaling": ("Horizon and threads", section_scaling),
     "mpc": ("Replanning", section_mpc),
+    "rate": ("Replanning at a controller's rate", section_rate),
     "mcap": ("The iteration log's cost", section_mcap),
     "python": ("The Python package", section_python),
 }

@@ -21,8 +21,8 @@ use sbcd_io::load::load_problem;
 use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig, StopFlag};
 use sbcd_model::layout::point;
 use sbcd_planner::closed_loop::{
-    ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, Percentiles, PredictionError,
-    RunLength, Schedule, ScheduledPush, Stop, Tick,
+    ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, MAX_REPLANS, Percentiles,
+    PredictionError, RunLength, Schedule, ScheduledPush, Stop, Tick,
 };
 use sbcd_planner::plant::Plant;
 use sbcd_planner::{
@@ -213,7 +213,7 @@ fn setting_error(task: &Path, error: PlannerError) -> CliError {
             field,
             value,
             requirement,
-        } => CliError::Input(format!("{} = {value}: {requirement}", flag_of(field))),
+        } => CliError::Input(format!("{} = {value:?}: {requirement}", flag_of(field))),
         e => CliError::Input(format!("{}: {e}", task.display())),
     }
 }
@@ -246,6 +246,11 @@ fn run_length(args: &MpcArgs) -> Result<RunLength, CliError> {
             return Err(CliError::Input(
                 "--replans and --duration: give one of them".into(),
             ));
+        }
+        (Some(n), None) if n == 0 || n > MAX_REPLANS => {
+            return Err(CliError::Input(format!(
+                "--replans = {n}: must be between 1 and {MAX_REPLANS}"
+            )));
         }
         (Some(n), None) => RunLength::Replans(n),
         (None, Some(s)) => RunLength::Duration(s),

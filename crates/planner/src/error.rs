@@ -41,7 +41,7 @@ pub enum PlannerError {
         window_s: f64,
     },
     /// A setting out of range.
-    #[error("planner setting {field} = {value}: {requirement}")]
+    #[error("planner setting {field} = {value:?}: {requirement}")]
     InvalidSetting {
         /// The field's name.
         field: &'static str,

@@ -185,6 +185,9 @@ pub struct MpcArgs {
     /// Weight committing a phase to its input when replanning inside it (0: none).
     #[arg(long, default_value_t = PlannerSettings::default().running_input_weight, allow_hyphen_values = true)]
     pub running_input_weight: f64,
+    /// A tick whose measured CoM velocity is this far (m/s) from the plan's prediction is treated as a push (0: never).
+    #[arg(long, default_value_t = 0.05, allow_hyphen_values = true)]
+    pub disturbance_threshold: f64,
     /// Write an MCAP animation of the executed closed-loop trajectory.
     #[arg(long)]
     pub mcap: Option<PathBuf>,
@@ -315,6 +318,8 @@ fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
         full_dual_step: !args.no_full_dual_step,
         reference_retry: !args.no_reference_retry,
         running_input_weight: args.running_input_weight,
+        disturbance_threshold: (args.disturbance_threshold > 0.0)
+            .then_some(args.disturbance_threshold),
     })
 }
 

@@ -371,7 +371,12 @@ impl ClosedLoop {
     ) -> Result<Result<Tick, Stop>, PlannerError> {
         let t = self.time_s();
         let tau = self.planner.input_now()[input::DURATION];
-        if !(tau.is_finite() && tau > 0.0) {
+        // At a rate, a remainder the plan made ≤ 0 ends the phase at once.
+        let usable = match self.settings.schedule {
+            Schedule::OncePerInterval => tau > 0.0,
+            Schedule::Rate(_) => true,
+        };
+        if !(tau.is_finite() && usable) {
             return Ok(Err(Stop::InvalidDuration { tau }));
         }
         let (mut step, push) = self.plan_step(t, tau);
@@ -379,7 +384,9 @@ impl ClosedLoop {
         if event {
             step = push.map_or(step, |p| p.at_s - t);
         }
-        let segment = self.run_step(step, push);
+        let Some(segment) = self.run_step(step, push) else {
+            return Ok(Err(Stop::InvalidDuration { tau }));
+        };
         if !(segment.min_com_height >= self.nominal_height - self.settings.fall_margin
             && segment.max_com_height <= self.nominal_height + self.settings.fall_margin)
         {
@@ -434,8 +441,9 @@ impl ClosedLoop {
 
     /// Runs the plant for `step` seconds along the plan's inputs, the model
     /// alongside it from the same state (its error left in
-    /// `tangent_error`), and leaves the plant's state in `x`.
-    fn run_step(&mut self, step: f64, push: Option<ScheduledPush>) -> PlantSegment {
+    /// `tangent_error`), and leaves the plant's state in `x`; `None` if the
+    /// plan's durations ran out before the step did.
+    fn run_step(&mut self, step: f64, push: Option<ScheduledPush>) -> Option<PlantSegment> {
         let height = self.x[point::COM + 2];
         let mut segment = PlantSegment {
             min_com_height: height,
@@ -448,8 +456,12 @@ impl ClosedLoop {
         while left > 0.0 && k < horizon {
             let t = self.x[point::TIME];
             self.applied.copy_from(&self.planner.inputs()[k]);
-            let piece = left.min(self.applied[input::DURATION]);
+            let piece = left.min(self.applied[input::DURATION].max(0.0));
             self.applied[input::DURATION] = piece;
+            if piece == 0.0 {
+                k += 1;
+                continue;
+            }
             let kick = push
                 .filter(|p| p.at_s >= t && p.at_s < t + piece)
                 .map(|p| Push {
@@ -495,7 +507,7 @@ impl ClosedLoop {
         self.planner
             .problem()
             .difference(&self.model_x, &self.x, &mut self.tangent_error);
-        segment
+        (left <= 1e-12).then_some(segment)
     }
 
     /// Runs ticks for `length`, or until `interrupted` says so or the run

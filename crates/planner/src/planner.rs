@@ -83,6 +83,10 @@ pub struct Planner {
     guess_inputs: Vec<DVector<f64>>,
     tangent: DVector<f64>,
     knot_data: SbcdKnotData,
+    /// The last plan's prediction of the measured state, and scratch.
+    predicted: DVector<f64>,
+    predicted_next: DVector<f64>,
+    predicted_input: DVector<f64>,
     /// Constraint values of one running knot, then of the terminal knot.
     rows: DVector<f64>,
     terminal_rows: DVector<f64>,
@@ -123,7 +127,11 @@ impl Planner {
         let multipliers = (0..=problem.horizon())
             .map(|k| DVector::zeros(problem.num_constraints(k)))
             .collect();
-        let ndx = problem.layout().ndx();
+        let (nx, ndx, nu) = (
+            problem.layout().nx(),
+            problem.layout().ndx(),
+            problem.layout().nu(),
+        );
         Ok(Self {
             problem,
             solver,
@@ -136,6 +144,9 @@ impl Planner {
             guess_inputs,
             tangent,
             knot_data,
+            predicted: DVector::zeros(nx),
+            predicted_next: DVector::zeros(nx),
+            predicted_input: DVector::zeros(nu),
             rows,
             terminal_rows,
             multipliers,
@@ -265,6 +276,11 @@ impl Planner {
     ) -> Result<ReplanReport, PlannerError> {
         let start = Instant::now();
         self.check_measured_state(measured_state)?;
+        let trigger = if trigger == Trigger::Tick && self.disturbed(measured_state, elapsed_time) {
+            Trigger::Event
+        } else {
+            trigger
+        };
         let advance = self.advance(elapsed_time, trigger)?;
         // The terminal value's source in the previous plan, read before the
         // shift rewrites the reference.
@@ -304,6 +320,45 @@ impl Planner {
         };
         self.report = Some(report);
         Ok(report)
+    }
+
+    /// Whether the measured CoM velocity is further than
+    /// [`PlannerSettings::disturbance_threshold`] from what the last plan
+    /// predicts after `elapsed` seconds: a push, seen at the next tick,
+    /// which the replan then treats as an event.
+    fn disturbed(&mut self, measured_state: &[f64], elapsed: f64) -> bool {
+        let Some(threshold) = self.settings.disturbance_threshold else {
+            return false;
+        };
+        if !self.has_plan || !(elapsed.is_finite() && elapsed > 0.0) {
+            return false;
+        }
+        let (states, inputs) = (self.solver.states(), self.solver.inputs());
+        self.predicted.copy_from(&states[0]);
+        let (mut left, mut k) = (elapsed, 0);
+        while left > 0.0 && k < inputs.len() {
+            self.predicted_input.copy_from(&inputs[k]);
+            let piece = left.min(self.predicted_input[input::DURATION].max(0.0));
+            self.predicted_input[input::DURATION] = piece;
+            self.problem.step(
+                k,
+                &self.predicted,
+                &self.predicted_input,
+                &mut self.knot_data,
+                &mut self.predicted_next,
+            );
+            std::mem::swap(&mut self.predicted, &mut self.predicted_next);
+            left -= piece;
+            k += 1;
+        }
+        let gap: f64 = (0..3)
+            .map(|i| {
+                let e = measured_state[point::COM_VELOCITY + i]
+                    - self.predicted[point::COM_VELOCITY + i];
+                e * e
+            })
+            .sum();
+        gap.sqrt() > threshold
     }
 
     /// Step 1 of a replan: which intervals `elapsed_time` finished, by the
@@ -519,6 +574,7 @@ impl Planner {
             barrier: base.barrier,
             forward_pass: base.forward_pass,
             full_dual_step: false,
+            max_steps: first.max_steps,
             ..self.warm
         };
         let failed = hard_failure(solve.status)

@@ -103,6 +103,13 @@ pub struct PlannerSettings {
     ///
     /// [`SbcdProblem::set_running_input_anchor`]: sbcd_ocp::SbcdProblem::set_running_input_anchor
     pub running_input_weight: f64,
+    /// A tick whose measured CoM velocity is further than this (m/s, > 0)
+    /// from the last plan's prediction is treated as an event, as if it
+    /// followed a detected push ([`crate::Planner::replan_after_event`]):
+    /// the running phase is not committed to its input, it may end at once
+    /// when it has run its shortest duration, and a real-time-iteration
+    /// replan converges (`None`: never).
+    pub disturbance_threshold: Option<f64>,
 }
 
 /// How a warm replan treats the barrier of the problem's rows.
@@ -223,6 +230,7 @@ impl Default for PlannerSettings {
     /// | `full_dual_step` | true |
     /// | `reference_retry` | true |
     /// | `running_input_weight` | [`DEFAULT_RUNNING_INPUT_WEIGHT`] |
+    /// | `disturbance_threshold` | 0.05 m/s (a model-exact plant errs by 1e-14 per tick) |
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -242,6 +250,7 @@ impl Default for PlannerSettings {
             full_dual_step: true,
             reference_retry: true,
             running_input_weight: DEFAULT_RUNNING_INPUT_WEIGHT,
+            disturbance_threshold: Some(0.05),
         }
     }
 }
@@ -287,6 +296,15 @@ impl PlannerSettings {
                 "deadline_s",
                 v,
                 "must be finite, ≥ 1e-9 (a nanosecond) and at most 3600 (an hour)",
+            ));
+        }
+        if let Some(v) = self.disturbance_threshold
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(PlannerError::invalid(
+                "disturbance_threshold",
+                v,
+                "must be finite and > 0",
             ));
         }
         if let Some(v) = self.retry_regularization

@@ -23,3 +23,16 @@ pub fn cold_walk_planner(settings: PlannerSettings) -> Planner {
     planner.solve_cold().unwrap();
     planner
 }
+
+/// The state the planner's model reaches `elapsed` seconds into its plan's
+/// first interval (the plant a replan inside it would measure, undisturbed).
+pub fn model_state_after(planner: &Planner, elapsed: f64) -> Vec<f64> {
+    use sbcd_solver::Problem;
+    let problem = planner.problem();
+    let mut u = planner.inputs()[0].clone();
+    u[sbcd_model::layout::input::DURATION] = elapsed;
+    let mut x = nalgebra::DVector::zeros(problem.state_size());
+    let mut data = problem.create_knot_data(0);
+    problem.step(0, &planner.states()[0], &u, &mut data, &mut x);
+    x.as_slice().to_vec()
+}

@@ -18,7 +18,8 @@ fn a_replan_inside_an_interval_starts_with_what_is_left_of_it() {
         p.solve_cold().unwrap();
         let tau = p.inputs()[0][input::DURATION];
         assert!(tau > 1.5 * shortest);
-        let measured = p.states()[0].as_slice().to_vec();
+        // The model's own state that far into the interval: no disturbance.
+        let measured = crate::common::model_state_after(&p, tau - left);
         let mut first = None;
         let mut record = |info: &IterationInfo, rollout: Rollout<'_>| {
             if info.iteration == 0 && first.is_none() {

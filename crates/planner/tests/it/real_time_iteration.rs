@@ -2,8 +2,9 @@
 //! takes one accepted step (status `step_limit`, or `converged` when its
 //! first backward pass finds the plan converged), a walk driven through the
 //! plant keeps its CoM height with it, a replan inside an interval (event
-//! triggered) is solved to convergence, and the mode refuses the
-//! whole-schedule barrier.
+//! triggered, or a tick whose measured state the plan did not predict) is
+//! solved to convergence, a tick inside a phase takes one step, and the
+//! mode refuses the whole-schedule barrier.
 
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
@@ -86,14 +87,20 @@ fn an_event_triggered_replan_converges() {
 
 #[test]
 fn a_tick_inside_a_phase_takes_one_step() {
+    // An undisturbed tick: one step. A push seen at the tick converges.
     let (task, robot) = (Task::seed_walk(6), RobotFile::seed_biped());
     let mut planner = crate::common::planner(&task, &robot, rti(FIXED)).unwrap();
     planner.solve_cold().unwrap();
-    let mut measured = planner.states()[0].as_slice().to_vec();
-    measured[sbcd_model::layout::point::COM_VELOCITY + 1] += 0.05;
+    // 1 cm/s off the model's prediction: below the disturbance threshold.
+    let mut measured = crate::common::model_state_after(&planner, 0.02);
+    measured[sbcd_model::layout::point::COM_VELOCITY + 1] += 0.01;
     let report = planner.replan(&measured, 0.02).unwrap();
     assert_eq!(report.dropped_intervals, 0);
     assert_eq!(report.iterations, 1, "{report:?}");
+    let mut pushed = crate::common::model_state_after(&planner, 0.02);
+    pushed[sbcd_model::layout::point::COM_VELOCITY + 1] += 0.3;
+    let report = planner.replan(&pushed, 0.02).unwrap();
+    assert_eq!(report.status, Status::Converged, "{report:?}");
 }
 
 #[test]

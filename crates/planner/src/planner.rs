@@ -330,7 +330,7 @@ impl Planner {
         let Some(threshold) = self.settings.disturbance_threshold else {
             return false;
         };
-        if !self.has_plan || !(elapsed.is_finite() && elapsed > 0.0) {
+        if !(self.has_plan && elapsed.is_finite() && elapsed > 0.0) {
             return false;
         }
         let (states, inputs) = (self.solver.states(), self.solver.inputs());

@@ -24,7 +24,8 @@ use sbcd_ocp::SbcdProblem;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd_solver::{NoObserver, Problem, Settings, Solver};
 
-use crate::error::CliError;
+use crate::error::{CliError, check_count};
+use crate::{err, out};
 
 /// Heap allocations counted by the counting global allocator.
 #[cfg(feature = "count-allocations")]
@@ -95,7 +96,7 @@ pub struct BenchArgs {
     /// Thread counts (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "1")]
     pub threads: Vec<usize>,
-    /// Measured solves per configuration (after one warm-up solve).
+    /// Measured solves per configuration, after one warm-up solve (1 ..= 10 000).
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
     /// Iteration cap of each solve (default: the solver's, 100).
@@ -105,6 +106,10 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
 }
+
+/// Most `--repeats`: each keeps a few figures, and a benchmark of more
+/// solves than this says no more than one of this many.
+pub const MAX_REPEATS: usize = 10_000;
 
 /// The figures of one configuration.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -273,16 +278,23 @@ fn bench_one(
 
 /// Runs `sbcd bench`.
 pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
-    if args.repeats == 0 {
-        return Err(CliError::Input("--repeats 0: must be at least 1".into()));
+    check_count("--repeats", args.repeats, MAX_REPEATS)?;
+    for &t in &args.threads {
+        check_count("--threads", t, sbcd_solver::MAX_THREADS)?;
     }
-    if let Some(t) = args.threads.iter().find(|&&t| t == 0) {
-        return Err(CliError::Input(format!(
-            "--threads {t}: must be at least 1"
-        )));
+    for &n in &args.horizon {
+        check_count("--horizon", n, sbcd_ocp::MAX_INTERVALS)?;
+        let walks = matches!(args.problem, None | Some(BenchProblem::Walk));
+        if walks && !n.is_multiple_of(2) {
+            return Err(CliError::flag(
+                "--horizon",
+                n,
+                "a walk needs an even N (N = 2 × steps)",
+            ));
+        }
     }
-    if args.max_iter == Some(0) {
-        return Err(CliError::Input("--max-iter 0: must be at least 1".into()));
+    if let Some(n) = args.max_iter {
+        check_count("--max-iter", n, usize::MAX)?;
     }
     let problems = match args.problem {
         Some(p) => vec![p],
@@ -293,7 +305,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
             BenchProblem::Walk,
         ],
     };
-    eprintln!(
+    err!(
         "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9} {:>8} {:>13} {:>14}",
         "problem",
         "N",
@@ -325,7 +337,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
             };
             for &horizon in &horizons {
                 let r = bench_one(which, horizon, threads, &args)?;
-                eprintln!(
+                err!(
                     "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9} {:>8.2} {:>13.4} {:>14.4}",
                     r.problem,
                     r.horizon,
@@ -348,7 +360,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
     }
     if args.json {
         let json = serde_json::json!({ "results": results });
-        println!("{json}");
+        out!("{json}");
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -6,10 +6,15 @@ use std::process::ExitCode;
 use sbcd_model::check::{DerivativeReport, check_all};
 use sbcd_ocp::check::check_ocp;
 
-use crate::error::CliError;
+use crate::error::{CliError, check_count};
+use crate::{err, out};
 
 /// The largest accepted error, relative to max(1, |entry|).
 pub const TOLERANCE: f64 = 1e-6;
+
+/// Most `--samples` (each block costs a few microseconds per sample: a
+/// million is minutes of work, not an endless one).
+pub const MAX_SAMPLES: usize = 1_000_000;
 
 /// Runs every check and merges the reports.
 pub fn report(samples: usize, seed: u64) -> DerivativeReport {
@@ -24,11 +29,7 @@ pub fn report(samples: usize, seed: u64) -> DerivativeReport {
 
 /// Runs `sbcd check-derivatives`.
 pub fn run(samples: usize, seed: u64, json: bool) -> Result<ExitCode, CliError> {
-    if samples == 0 {
-        return Err(CliError::Input(
-            "--samples 0: at least one sample is needed".into(),
-        ));
-    }
+    check_count("--samples", samples, MAX_SAMPLES)?;
     let report = report(samples, seed);
     if json {
         let blocks: serde_json::Map<String, serde_json::Value> = report
@@ -43,15 +44,15 @@ pub fn run(samples: usize, seed: u64, json: bool) -> Result<ExitCode, CliError> 
             "tolerance": TOLERANCE,
             "blocks": blocks,
         });
-        println!("{out}");
+        out!("{out}");
     } else {
         let mut rows: Vec<&(String, f64)> = report.blocks.iter().collect();
         rows.sort_by(|a, b| b.1.total_cmp(&a.1));
-        println!("{:<60} {:>12}", "block (largest error first)", "max error");
+        out!("{:<60} {:>12}", "block (largest error first)", "max error");
         for (name, error) in rows.iter().filter(|(_, e)| *e > 0.0) {
-            println!("{name:<60} {error:>12.3e}");
+            out!("{name:<60} {error:>12.3e}");
         }
-        println!(
+        out!(
             "{} blocks, {} samples: max error {:.3e} in {} (tolerance {TOLERANCE:e})",
             report.blocks.len(),
             report.samples,
@@ -61,9 +62,10 @@ pub fn run(samples: usize, seed: u64, json: bool) -> Result<ExitCode, CliError> 
     }
     let pass = report.max_rel_error.is_finite() && report.max_rel_error <= TOLERANCE;
     if !pass {
-        eprintln!(
+        err!(
             "error: derivative check failed: {} has error {:e}",
-            report.worst_block, report.max_rel_error
+            report.worst_block,
+            report.max_rel_error
         );
     }
     Ok(if pass {

@@ -1,6 +1,7 @@
 //! Errors of the command line and their exit codes.
 
 use sbcd_io::files::FileError;
+use sbcd_solver::SettingsError;
 
 /// Why a command failed.
 #[derive(Debug, thiserror::Error)]
@@ -20,6 +21,34 @@ impl CliError {
             CliError::Input(_) => 2,
             CliError::Other(_) => 1,
         }
+    }
+
+    /// A flag's value out of its range: `--flag value: reason`.
+    pub fn flag(flag: &str, value: impl std::fmt::Display, reason: impl std::fmt::Display) -> Self {
+        CliError::Input(format!("{flag} {value}: {reason}"))
+    }
+
+    /// A solver setting out of range, named by the flag that sets it.
+    pub fn setting(error: SettingsError) -> Self {
+        let flag = match error.field {
+            "threads" => "--threads",
+            "max_iterations" => "--max-iter",
+            other => return CliError::Input(format!("solver settings: {other}: {error}")),
+        };
+        CliError::flag(flag, error.value, format!("must be {}", error.requirement))
+    }
+}
+
+/// Checks that a count given by `flag` is in `1 ..= max`.
+pub fn check_count(flag: &str, value: usize, max: usize) -> Result<(), CliError> {
+    if (1..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(CliError::flag(
+            flag,
+            value,
+            format!("must be in 1 ..= {max}"),
+        ))
     }
 }
 

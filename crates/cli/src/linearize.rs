@@ -7,6 +7,7 @@ use nalgebra::DMatrix;
 use sbcd_solver::Problem;
 
 use crate::error::CliError;
+use crate::out;
 use sbcd_io::load::{load_problem, load_solution};
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -43,20 +44,20 @@ pub fn run(
     })?;
     if json {
         let out = serde_json::json!({ "knot": knot, "F_x": rows(&fx), "F_u": rows(&fu) });
-        println!("{out}");
+        out!("{out}");
     } else {
-        println!(
+        out!(
             "F_x at knot {knot} ({} × {}, tangent order [p, θ, v, L, t, per end (p_l, θ_l)]):",
             fx.nrows(),
             fx.ncols()
         );
-        println!("{fx:.6}");
-        println!(
+        out!("{fx:.6}");
+        out!(
             "F_u at knot {knot} ({} × {}, input order [τ, per end (v_l, ω_l, λ_l, r_l, η̂_l)]):",
             fu.nrows(),
             fu.ncols()
         );
-        println!("{fu:.6}");
+        out!("{fu:.6}");
     }
     Ok(ExitCode::SUCCESS)
 }

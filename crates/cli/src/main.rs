@@ -5,14 +5,22 @@
 //! JSON object (tables and progress go to stderr). Exit status: 0 success,
 //! 3 a result was produced but the solve did not converge, 2 bad input or
 //! usage, 1 anything else.
+//!
+//! What every command shares lives in one place each: which files it may
+//! read and write ([`sbcd_io::paths`]: regular files only, bounded reads, an
+//! input is never an output, atomic writes through unique temporary names,
+//! all checked before any work starts), printing that survives a closed
+//! pipe ([`console`]), stopping on a signal with the files still written
+//! ([`signals`]) and the error type with its exit status ([`error`]).
 
 mod bench;
 mod check;
+mod console;
 mod error;
 mod linearize;
 mod mpc;
-mod output;
 mod recover;
+mod signals;
 mod solve;
 
 use std::path::PathBuf;
@@ -54,7 +62,7 @@ enum Command {
     },
     /// Check every hand-derived derivative against finite differences.
     CheckDerivatives {
-        /// Random points per block.
+        /// Random points per block (1 ..= 1 000 000).
         #[arg(long, default_value_t = 1000)]
         samples: usize,
         /// Random seed.
@@ -112,11 +120,20 @@ fn run(cli: Cli) -> Result<ExitCode, CliError> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match run(cli) {
+    let code = match run(cli) {
         Ok(code) => code,
         Err(error) => {
-            eprintln!("error: {error}");
-            ExitCode::from(error.exit_code())
+            err!("error: {error}");
+            return ExitCode::from(error.exit_code());
         }
+    };
+    // The files are written; a stdout that could not take the summary
+    // (other than a closed pipe) is still a failure.
+    match console::stdout_failure() {
+        Some(failure) => {
+            err!("error: {failure}");
+            ExitCode::FAILURE
+        }
+        None => code,
     }
 }

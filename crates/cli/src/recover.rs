@@ -5,7 +5,13 @@
 //! The log is read record by record from the start, the way a streaming
 //! reader does, so the missing footer and summary do not matter; reading
 //! stops at the first incomplete record. The copy goes to a new file, never
-//! over the log.
+//! over the log: through a temporary file with a unique name
+//! ([`sbcd_io::paths::Temporary`]), renamed into place once complete.
+//!
+//! The log must be a regular file of at most [`MAX_LOG_BYTES`] that starts
+//! with the MCAP magic; anything else (an empty file, a JSON file, random
+//! bytes, `/dev/zero`, a FIFO) is refused with exit 2 before anything is
+//! written.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -13,8 +19,16 @@ use std::process::ExitCode;
 
 use mcap::records::{MessageHeader, Record};
 
+use sbcd_io::paths::{Output, Temporary, check_outputs, open_input, read_bounded};
+
 use crate::error::CliError;
-use crate::output::{Output, check_outputs};
+use crate::{err, out};
+
+/// Largest log read (bytes): the whole log is held in memory while it is copied.
+pub const MAX_LOG_BYTES: u64 = 4 << 30;
+
+/// The first bytes of every MCAP file.
+const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// What a recovery kept.
 #[derive(Debug, Default, serde::Serialize)]
@@ -46,23 +60,21 @@ pub fn run(log: &Path, out: Option<&Path>, force: bool, json: bool) -> Result<Ex
         }],
         force,
     )?;
-    let bytes = std::fs::read(log)
-        .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", log.display())))?;
-    let temporary = out.with_extension("mcap.partial");
-    let recovered = copy(log, &bytes, &temporary).inspect_err(|_| {
-        let _ = std::fs::remove_file(&temporary);
-    })?;
-    std::fs::rename(&temporary, &out)
+    check_magic(log)?;
+    let bytes = read_bounded(log, MAX_LOG_BYTES)?;
+    let mut temporary = Temporary::create(&out)
         .map_err(|e| CliError::Other(format!("{}: cannot write: {e}", out.display())))?;
+    let recovered = copy(&bytes, &mut temporary)?;
+    temporary.commit()?;
     if json {
         let v = serde_json::json!({
             "log": log.display().to_string(),
             "out": out.display().to_string(),
             "recovered": recovered,
         });
-        println!("{v}");
+        out!("{v}");
     }
-    eprintln!(
+    err!(
         "wrote {} ({} messages{})",
         out.display(),
         recovered.messages,
@@ -74,19 +86,40 @@ pub fn run(log: &Path, out: Option<&Path>, force: bool, json: bool) -> Result<Ex
     Ok(ExitCode::SUCCESS)
 }
 
-/// Copies every complete record of `bytes` into a new MCAP file at `to`.
-fn copy(log: &Path, bytes: &[u8], to: &Path) -> Result<Recovered, CliError> {
-    let not_mcap =
-        |e: mcap::McapError| CliError::Input(format!("{}: not an MCAP file: {e}", log.display()));
+/// Refuses a file that does not start with the MCAP magic (read before the
+/// rest of the file, so that a large file of anything else costs nothing).
+fn check_magic(log: &Path) -> Result<(), CliError> {
+    use std::io::Read;
+    let mut start = Vec::with_capacity(MCAP_MAGIC.len());
+    open_input(log)?
+        .take(MCAP_MAGIC.len() as u64)
+        .read_to_end(&mut start)
+        .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", log.display())))?;
+    if start != MCAP_MAGIC {
+        let what = if start.is_empty() {
+            "it is empty".to_string()
+        } else {
+            format!("it starts with {:?}", String::from_utf8_lossy(&start))
+        };
+        return Err(CliError::Input(format!(
+            "{}: not an MCAP file: {what}, not the MCAP magic",
+            log.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Copies every complete record of `bytes` into the temporary file `to`.
+fn copy(bytes: &[u8], to: &mut Temporary) -> Result<Recovered, CliError> {
+    let path = to.path().to_path_buf();
     let failed =
-        |e: mcap::McapError| CliError::Other(format!("{}: cannot write: {e}", to.display()));
+        |e: mcap::McapError| CliError::Other(format!("{}: cannot write: {e}", path.display()));
     let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
-    let records = mcap::read::ChunkFlattener::new_with_options(bytes, options).map_err(not_mcap)?;
-    let file = std::fs::File::create(to)
-        .map_err(|e| CliError::Other(format!("{}: cannot write: {e}", to.display())))?;
+    let records = mcap::read::ChunkFlattener::new_with_options(bytes, options)
+        .map_err(|e| CliError::Input(format!("not an MCAP file: {e}")))?;
     let mut writer = mcap::WriteOptions::new()
         .profile("")
-        .create(std::io::BufWriter::new(file))
+        .create(std::io::BufWriter::new(to.file()))
         .map_err(failed)?;
     let mut recovered = Recovered::default();
     let mut topics_by_channel = BTreeMap::new();
@@ -135,5 +168,9 @@ fn copy(log: &Path, bytes: &[u8], to: &Path) -> Result<Recovered, CliError> {
         }
     }
     writer.finish().map_err(failed)?;
+    writer
+        .into_inner()
+        .into_inner()
+        .map_err(|e| CliError::Other(format!("{}: cannot write: {}", path.display(), e.error())))?;
     Ok(recovered)
 }

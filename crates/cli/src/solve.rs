@@ -17,8 +17,9 @@ use sbcd_solver::{
 };
 
 use crate::error::CliError;
-use crate::output::{Output, check_outputs, write_json_atomically};
+use crate::{err, out};
 use sbcd_io::load::load_problem;
+use sbcd_io::paths::{Output, check_outputs, write_json_atomically};
 
 /// Arguments of `sbcd solve`.
 #[derive(Debug, Args)]
@@ -94,12 +95,20 @@ struct Progress {
 impl Observer for Progress {
     fn observe(&mut self, info: &IterationInfo, rollout: Rollout<'_>) -> ObserverAction {
         if info.iteration == 0 {
-            eprintln!(
+            err!(
                 "{:>4} {:>13} {:>13} {:>10} {:>10} {:>8} {:>9} {:>9} {:>10}",
-                "iter", "cost", "merit", "expected", "actual", "step", "reg", "max gap", "min g"
+                "iter",
+                "cost",
+                "merit",
+                "expected",
+                "actual",
+                "step",
+                "reg",
+                "max gap",
+                "min g"
             );
         }
-        eprintln!(
+        err!(
             "{:>4} {:>13.6e} {:>13.6e} {:>10.3e} {:>10.3e} {:>8.2e} {:>9.2e} {:>9.2e} {:>10.3e}",
             info.iteration,
             info.cost,
@@ -230,9 +239,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let inputs: Vec<&Path> = loaded.inputs.iter().map(PathBuf::as_path).collect();
     check_outputs(&inputs, &outputs, args.force)?;
     let settings = problem.solver_settings_with(args.max_iter, args.threads);
-    settings
-        .validate()
-        .map_err(|e| CliError::Input(format!("solver settings: {e}")))?;
+    settings.validate().map_err(CliError::setting)?;
     if let Some(path) = &args.export_problem {
         write_json_atomically(path, &ProblemFile::from_definition(problem.definition()))?;
     }
@@ -267,14 +274,9 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         None => None,
     };
 
-    let stop = StopFlag::new();
-    {
-        let stop = stop.clone();
-        // SIGINT, SIGTERM and SIGHUP end the solve at the next iteration;
-        // the log, the solution and the JSON are still written (a repeated
-        // signal does not skip them).
-        let _ = ctrlc::set_handler(move || stop.request_stop());
-    }
+    // SIGINT, SIGTERM and SIGHUP end the solve at the next iteration; the
+    // log, the solution and the JSON are still written.
+    let stop = crate::signals::stop_flag();
 
     let (states, inputs) = problem.reference_guess();
     let mut solver = Solver::new(&problem, settings)
@@ -285,7 +287,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         .map_err(|e| CliError::Input(format!("{}: {e}", args.file.display())))?;
     if let Some(log) = observer.log.take() {
         let summary = log.finish_with_report(&report).map_err(log_error)?;
-        eprintln!(
+        err!(
             "wrote {} ({} iterations)",
             summary.path.display(),
             summary.iterations
@@ -298,7 +300,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
                 inputs: solver.inputs(),
             })
             .map_err(log_error)?;
-        eprintln!(
+        err!(
             "wrote {} ({} frames, {:.2} s)",
             summary.path.display(),
             summary.frames,
@@ -310,7 +312,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let inputs = solver.inputs().to_vec();
     let figures = problem.evaluate(&states, &inputs);
     print_summary(&problem, &inputs, &figures);
-    eprintln!(
+    err!(
         "{}: {} after {} iterations in {:.3} ms ({:.3} ms per iteration)",
         loaded.name,
         report.status.name(),
@@ -327,7 +329,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let second_order = if args.second_order {
         let check = second_order_check(&problem, &settings, &states, &inputs)
             .map_err(|e| CliError::Other(format!("second-order check: {e}")))?;
-        eprintln!(
+        err!(
             "{}",
             second_order_line(&check, report.status.is_converged())
         );
@@ -351,7 +353,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         if let Some(check) = second_order {
             summary["second_order"] = check;
         }
-        println!("{summary}");
+        out!("{summary}");
     }
     Ok(if report.status.is_converged() {
         ExitCode::SUCCESS

@@ -106,6 +106,17 @@ pub enum FileError {
         /// What was needed.
         expected: &'static str,
     },
+    /// An output that cannot be written where it was asked for
+    /// ([`crate::paths::check_outputs`]).
+    #[error("{field} {}: {reason}", file.display())]
+    Output {
+        /// The flag or argument that names it, as the user wrote it (`--out`).
+        field: String,
+        /// The output's path.
+        file: PathBuf,
+        /// Why not.
+        reason: String,
+    },
     /// A value is well formed but not acceptable.
     #[error("{}: {error}", file.display())]
     Invalid {
@@ -130,38 +141,18 @@ impl FileError {
 /// about 25 MB.
 pub const MAX_FILE_BYTES: u64 = 64 << 20;
 
-/// Reads a file as text, at most [`MAX_FILE_BYTES`] of it (a larger file,
-/// or an endless one such as `/dev/zero`, is an error).
+/// Reads a regular file as text, at most [`MAX_FILE_BYTES`] of it (a
+/// larger file is an error; a FIFO or a device such as `/dev/zero` is
+/// refused before it is opened: [`crate::paths::read_bounded`]).
 pub fn read_text(file: &Path) -> Result<String, FileError> {
-    use std::io::Read;
-    let io = |action: &'static str, source| FileError::Io {
+    let bytes = crate::paths::read_bounded(file, MAX_FILE_BYTES)?;
+    String::from_utf8(bytes).map_err(|e| FileError::Io {
         file: file.to_path_buf(),
-        action,
-        source,
-    };
-    let handle = std::fs::File::open(file).map_err(|e| io("cannot read", e))?;
-    let mut bytes = Vec::new();
-    handle
-        .take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| io("cannot read", e))?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(io(
-            "cannot read",
-            std::io::Error::other(format!(
-                "larger than the {} MiB input limit",
-                MAX_FILE_BYTES >> 20
-            )),
-        ));
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        io(
-            "cannot read",
-            std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                format!("not UTF-8 text: {e}"),
-            ),
-        )
+        action: "cannot read",
+        source: std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("not UTF-8 text: {e}"),
+        ),
     })
 }
 
@@ -229,14 +220,10 @@ pub fn parse_json<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, Fil
     Ok(value)
 }
 
-/// Writes `value` as pretty JSON.
+/// Writes `value` as pretty JSON, through a temporary file renamed into
+/// place ([`crate::paths::write_json_atomically`]).
 pub fn write_json<T: Serialize>(file: &Path, value: &T) -> Result<(), FileError> {
-    let text = serde_json::to_string_pretty(value).expect("serialising plain data cannot fail");
-    std::fs::write(file, text + "\n").map_err(|source| FileError::Io {
-        file: file.to_path_buf(),
-        action: "cannot write",
-        source,
-    })
+    crate::paths::write_json_atomically(file, value)
 }
 
 /// Robot parameters as written in files.

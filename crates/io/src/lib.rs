@@ -7,7 +7,9 @@
 //! - [`files`]: the instantiated problem (`sbcd-problem/2`) that any other
 //!   solver can be run on, and a solution (`sbcd-solution/2`);
 //! - [`load`]: a task or problem file into a validated problem, and a
-//!   solution file's plan for one.
+//!   solution file's plan for one;
+//! - [`paths`]: which files a command may read and write (regular files
+//!   only, bounded reads, an input is never an output, atomic writes).
 //!
 //! Version-1 task and problem files are still read: their weights
 //! multiplied the error, `½ ‖W e‖²`, so each is squared on reading, and
@@ -15,4 +17,5 @@
 
 pub mod files;
 pub mod load;
+pub mod paths;
 pub mod task;

@@ -229,20 +229,62 @@ impl RobotFile {
         }
     }
 
-    /// Reads and checks a robot file.
+    /// Reads and checks a robot file ([`RobotFile::validate`]); errors name
+    /// the robot file and its fields.
     pub fn load(file: &Path) -> Result<Self, FileError> {
         let robot: RobotFile = parse_json(file, &read_text(file)?)?;
-        if robot.format != ROBOT_FORMAT {
-            return Err(FileError::invalid(
-                file,
-                OcpError {
-                    field: "format".into(),
-                    value: format!("{:?}", robot.format),
-                    reason: format!("expected {ROBOT_FORMAT:?}"),
-                },
+        robot.validate().map_err(|e| FileError::invalid(file, e))?;
+        Ok(robot)
+    }
+
+    /// Checks the robot with the fields' names of its file: the format tag,
+    /// mass, inertia, momentum offset and gravity (the model's rules), and
+    /// the ends (1 ..= 16, each its own name, positions within 1000 km,
+    /// CMP offsets within 1 km, boxes and CoP ranges as a problem's).
+    pub fn validate(&self) -> Result<(), OcpError> {
+        let bad = |field: String, value: String, reason: String| OcpError {
+            field,
+            value,
+            reason,
+        };
+        if self.format != ROBOT_FORMAT {
+            return Err(bad(
+                "format".into(),
+                format!("{:?}", self.format),
+                format!("expected {ROBOT_FORMAT:?}"),
             ));
         }
-        Ok(robot)
+        self.robot_json().to_robot().validate().map_err(|e| {
+            let mut e = OcpError::from(e);
+            e.field = e.field.trim_start_matches("robot.").to_owned();
+            e
+        })?;
+        if self.ends.is_empty() || self.ends.len() > sbcd_ocp::MAX_ENDS {
+            return Err(bad(
+                "ends".into(),
+                format!("{} ends", self.ends.len()),
+                format!("a robot needs 1 ..= {} ends", sbcd_ocp::MAX_ENDS),
+            ));
+        }
+        for (l, e) in self.ends.iter().enumerate() {
+            let within = |v: &[f64; 3], bound: f64| v.iter().all(|x| x.abs() <= bound);
+            if !within(&e.position, sbcd_ocp::bounds::POSITION) {
+                return Err(bad(
+                    format!("ends[{l}].position"),
+                    format!("{:?}", e.position),
+                    "must be finite and within 1000 km".into(),
+                ));
+            }
+            if !within(&e.cmp_offset, sbcd_ocp::bounds::LOCAL_LENGTH) {
+                return Err(bad(
+                    format!("ends[{l}].cmp_offset"),
+                    format!("{:?}", e.cmp_offset),
+                    "must be finite and within 1 km".into(),
+                ));
+            }
+        }
+        let limits: Vec<EndLimits> = self.ends.iter().map(RobotEndJson::limits).collect();
+        sbcd_ocp::validate_ends(&limits)
     }
 
     /// The seed's biped (docs/problem.md, section 7): 10 kg, I = diag(0.25, 0.25, 0.15),
@@ -315,6 +357,63 @@ struct GaitJson {
 }
 
 impl GaitJson {
+    /// Checks the fields version 1 had, by their names in it, before any
+    /// phase is listed: the steps (their phases are listed one by one)
+    /// and intervals within the interval limit, the duration within the
+    /// generator's, the surface one of the task's.
+    fn validate(&self, surfaces: usize) -> Result<(), OcpError> {
+        let bad = |field: &str, value: String, reason: String| OcpError {
+            field: format!("reference.{field}"),
+            value,
+            reason,
+        };
+        let max = sbcd_ocp::MAX_INTERVALS;
+        if let Some(n) = self.intervals
+            && !(1..=max).contains(&n)
+        {
+            return Err(bad(
+                "intervals",
+                n.to_string(),
+                format!("must be in 1 ..= {max}"),
+            ));
+        }
+        if let Some(n) = self.steps
+            && !(1..=max / 2).contains(&n)
+        {
+            let reason = format!(
+                "must be in 1 ..= {} (2 intervals a step, at most {max})",
+                max / 2
+            );
+            return Err(bad("steps", n.to_string(), reason));
+        }
+        if let Some(d) = self.step_length
+            && !(d.abs() < 1e3)
+        {
+            return Err(bad(
+                "step_length",
+                d.to_string(),
+                "must be finite and below 1 km".into(),
+            ));
+        }
+        let (min, max) = (
+            sbcd_reference::MIN_PHASE_DURATION,
+            sbcd_reference::MAX_PHASE_DURATION,
+        );
+        if !(min..=max).contains(&self.phase_duration) {
+            let value = format!("{:?}", self.phase_duration);
+            return Err(bad(
+                "phase_duration",
+                value,
+                format!("must be in {min} ..= {max} s"),
+            ));
+        }
+        if self.surface >= surfaces {
+            let reason = format!("unknown surface (there are {surfaces})");
+            return Err(bad("surface", self.surface.to_string(), reason));
+        }
+        Ok(())
+    }
+
     /// The phases version 1's generator described, for `robot`.
     fn to_reference(&self, robot: &RobotFile) -> Result<ReferenceJson, OcpError> {
         let missing = |field: &str| OcpError {
@@ -406,6 +505,7 @@ impl TaskV1 {
     /// (they multiplied the error), the fixed barrier, the gait as phases.
     fn upgrade(self, robot: &RobotFile) -> Result<Task, OcpError> {
         let barrier = self.barrier.to_params(FormatVersion::V1)?;
+        self.reference.validate(self.surfaces.len())?;
         Ok(Task {
             format: TASK_FORMAT.into(),
             name: self.name,

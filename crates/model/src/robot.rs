@@ -117,16 +117,24 @@ impl Default for Robot {
     }
 }
 
+/// Heaviest robot (kg): far heavier ones overflow the forces `m λ² (…)`.
+pub const MAX_MASS: f64 = 1e6;
+/// Largest entry of the inertia, and of the momentum offset.
+pub const MAX_INERTIA: f64 = 1e6;
+/// Strongest gravity (m/s²).
+pub const MAX_GRAVITY: f64 = 1e3;
+
 impl Robot {
-    /// Checks every field: mass finite and > 0; inertia finite, symmetric
-    /// (to 1e-9 of its largest entry) and positive definite; momentum offset
-    /// finite; gravity's magnitude finite and > 0.
+    /// Checks every field: mass in (0, [`MAX_MASS`]]; inertia symmetric (to
+    /// 1e-9 of its largest entry), positive definite and with entries up
+    /// to [`MAX_INERTIA`]; momentum offset entries up to [`MAX_INERTIA`];
+    /// gravity's magnitude in (0, [`MAX_GRAVITY`]].
     pub fn validate(&self) -> Result<(), ModelError> {
-        if !(self.mass.is_finite() && self.mass > 0.0) {
+        if !(self.mass > 0.0 && self.mass <= MAX_MASS) {
             return Err(ModelError::InvalidParameter {
                 field: "robot.mass".into(),
                 value: self.mass,
-                requirement: "must be finite and > 0",
+                requirement: "must be > 0 and at most 1e6 kg",
             });
         }
         let rows = [0, 1, 2].map(|r| [0, 1, 2].map(|c| self.inertia[(r, c)]));
@@ -134,8 +142,10 @@ impl Robot {
             value: rows,
             reason,
         };
-        if self.inertia.iter().any(|v| !v.is_finite()) {
-            return Err(inertia_error("entries must be finite"));
+        if self.inertia.iter().any(|v| !(v.abs() <= MAX_INERTIA)) {
+            return Err(inertia_error(
+                "entries must be finite and within ±1e6 kg m²",
+            ));
         }
         let scale = self.inertia.amax();
         if (self.inertia - self.inertia.transpose()).amax() > 1e-9 * scale {
@@ -144,12 +154,21 @@ impl Robot {
         if scale <= 0.0 || self.inertia.cholesky().is_none() {
             return Err(inertia_error("must be positive definite"));
         }
-        check_finite_vec3("robot.momentum_offset", &self.momentum_offset)?;
-        if !(self.gravity.is_finite() && self.gravity > 0.0) {
+        for i in 0..3 {
+            let v = self.momentum_offset[i];
+            if !(v.abs() <= MAX_INERTIA) {
+                return Err(ModelError::InvalidParameter {
+                    field: format!("robot.momentum_offset[{i}]"),
+                    value: v,
+                    requirement: "must be finite and within ±1e6 kg m²/s",
+                });
+            }
+        }
+        if !(self.gravity > 0.0 && self.gravity <= MAX_GRAVITY) {
             return Err(ModelError::InvalidParameter {
                 field: "robot.gravity".into(),
                 value: self.gravity,
-                requirement: "must be finite and > 0 (its magnitude: the gravity vector points up)",
+                requirement: "must be > 0 and at most 1e3 m/s² (its magnitude: the gravity vector points up)",
             });
         }
         Ok(())

@@ -146,6 +146,17 @@ pub struct OcpError {
 }
 
 impl OcpError {
+    /// The same error with its field below `parent` (`com[0]` in
+    /// `initial_state` is `initial_state.com[0]`; a whole `state` or `input`
+    /// is `parent` itself).
+    pub fn within(mut self, parent: &str) -> Self {
+        self.field = match self.field.as_str() {
+            "state" | "input" | "" => parent.to_owned(),
+            field => format!("{parent}.{field}"),
+        };
+        self
+    }
+
     pub(crate) fn new(
         field: impl Into<String>,
         value: impl std::fmt::Debug,
@@ -155,6 +166,35 @@ impl OcpError {
             field: field.into(),
             value: format!("{value:?}"),
             reason: reason.into(),
+        }
+    }
+}
+
+impl From<sbcd_model::ModelError> for OcpError {
+    /// The model's field, value and requirement, as they are.
+    fn from(error: sbcd_model::ModelError) -> Self {
+        use sbcd_model::ModelError as E;
+        let (value, reason) = match &error {
+            E::InvalidParameter {
+                value, requirement, ..
+            } => (format!("{value:?}"), requirement.to_string()),
+            E::Inertia { value, reason } => (format!("{value:?}"), reason.to_string()),
+            E::NonFinite { value, .. } => (format!("{value:?}"), "must be finite".into()),
+            E::NotUnitQuaternion {
+                norm, tolerance, ..
+            } => (
+                format!("a quaternion of norm {norm}"),
+                format!("must be a unit quaternion (|norm − 1| ≤ {tolerance})"),
+            ),
+            E::Length { len, expected, .. } => {
+                (format!("{len} entries"), format!("must have {expected}"))
+            }
+            other => (String::new(), other.to_string()),
+        };
+        Self {
+            field: error.field().to_owned(),
+            value,
+            reason,
         }
     }
 }

@@ -41,6 +41,8 @@ pub use contact::{ContactSequence, Extent, Surface};
 pub use definition::{
     BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, Trajectory, Weights,
 };
-pub use problem::{MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SbcdKnotData, SbcdProblem};
+pub use problem::{
+    MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SbcdKnotData, SbcdProblem, bounds, validate_ends,
+};
 pub use solution::{CostBreakdown, SolutionFigures};
 pub use window::WindowSource;

@@ -6,7 +6,7 @@ use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
 use crate::constraint::{self, ConstraintContext};
 use crate::contact::Surface;
 use crate::cost::{self, CostDerivatives};
-use crate::definition::{OcpDefinition, OcpError, Trajectory};
+use crate::definition::{EndLimits, OcpDefinition, OcpError, Trajectory};
 use sbcd_model::layout::Layout;
 use sbcd_model::manifold;
 use sbcd_model::state::validate_flat_state;
@@ -67,6 +67,107 @@ fn check_finite(field: &str, values: &[f64]) -> Result<(), OcpError> {
     }
 }
 
+/// Physical bounds on the problem's numbers: far past them the closed form
+/// and the costs overflow (a value of 1e308 ends in NaN), well inside them
+/// every robot and scene this program is for.
+pub mod bounds {
+    /// Largest coordinate of a position: a surface's origin or extent, a
+    /// CoM or end position of a state (m: 1000 km).
+    pub const POSITION: f64 = 1e6;
+    /// Largest extent of a kinematic box or a sole's CoP range, and of a
+    /// surface's margin (m).
+    pub const LOCAL_LENGTH: f64 = 1e3;
+    /// Largest entry of a state other than a position, and of an input.
+    pub const STATE_ENTRY: f64 = 1e9;
+    /// Longest `τ_max` of `limits.duration` (s).
+    pub const DURATION: f64 = 1e3;
+    /// Largest `limits.stiffness_max` (1/s).
+    pub const STIFFNESS: f64 = 1e4;
+    /// Largest friction coefficient `μ`, and torsion `μ_z` (m).
+    pub const FRICTION: f64 = 1e3;
+    /// Largest friction smoothing `ς` (N).
+    pub const FRICTION_SMOOTHING: f64 = 1e6;
+    /// Largest weight (tracking or complementarity).
+    pub const WEIGHT: f64 = 1e12;
+}
+
+/// Every value finite and of magnitude at most `bound`; `field[i]` names one that is not.
+fn check_within(field: &str, values: &[f64], bound: f64) -> Result<(), OcpError> {
+    match values.iter().position(|v| !(v.abs() <= bound)) {
+        Some(i) => Err(OcpError::new(
+            format!("{field}[{i}]"),
+            values[i],
+            format!("must be finite and within ±{bound:e}"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// `value` finite, positive and at most `bound`.
+fn check_positive_below(field: &str, value: f64, bound: f64) -> Result<(), OcpError> {
+    if !(value > 0.0 && value <= bound) {
+        return Err(OcpError::new(
+            field,
+            value,
+            format!("must be positive and at most {bound:e}"),
+        ));
+    }
+    Ok(())
+}
+
+/// A state's positions within [`bounds::POSITION`], its other entries within [`bounds::STATE_ENTRY`].
+fn check_state_bounds(field: &str, x: &[f64], layout: &Layout) -> Result<(), OcpError> {
+    use sbcd_model::layout::point;
+    let position = |at: usize, name: String| {
+        check_within(&format!("{field}.{name}"), &x[at..at + 3], bounds::POSITION)
+    };
+    position(point::COM, "com".into())?;
+    for l in 0..layout.n_ends {
+        position(
+            layout.point_end(l) + point::END_POSITION,
+            format!("ends[{l}].position"),
+        )?;
+    }
+    check_within(field, x, bounds::STATE_ENTRY)
+}
+
+/// Checks a robot's ends: each its own name, kinematic boxes and CoP
+/// ranges ordered and within [`bounds::LOCAL_LENGTH`] (shared by problems
+/// and robot files, whose fields have the same names).
+pub fn validate_ends(ends: &[EndLimits]) -> Result<(), OcpError> {
+    for (l, e) in ends.iter().enumerate() {
+        if let Some(first) = ends[..l].iter().position(|o| o.name == e.name) {
+            return Err(OcpError::new(
+                format!("ends[{l}].name"),
+                &e.name,
+                format!("is also the name of ends[{first}]: every end needs its own"),
+            ));
+        }
+        check_within(
+            &format!("ends[{l}].box_min"),
+            e.box_min.as_slice(),
+            bounds::LOCAL_LENGTH,
+        )?;
+        check_within(
+            &format!("ends[{l}].box_max"),
+            e.box_max.as_slice(),
+            bounds::LOCAL_LENGTH,
+        )?;
+        check_within(&format!("ends[{l}].cop_x"), &e.cop_x, bounds::LOCAL_LENGTH)?;
+        check_within(&format!("ends[{l}].cop_y"), &e.cop_y, bounds::LOCAL_LENGTH)?;
+        for i in 0..3 {
+            check_range(
+                &format!("ends[{l}].box[{i}]"),
+                [e.box_min[i], e.box_max[i]],
+                false,
+            )?;
+        }
+        check_range(&format!("ends[{l}].cop_x"), e.cop_x, false)?;
+        check_range(&format!("ends[{l}].cop_y"), e.cop_y, false)?;
+    }
+    Ok(())
+}
+
 fn check_range(field: &str, range: [f64; 2], strictly_positive_min: bool) -> Result<(), OcpError> {
     check_finite(field, &range)?;
     if range[0] > range[1] {
@@ -74,13 +175,6 @@ fn check_range(field: &str, range: [f64; 2], strictly_positive_min: bool) -> Res
     }
     if strictly_positive_min && range[0] <= 0.0 {
         return Err(OcpError::new(field, range, "min must be positive"));
-    }
-    Ok(())
-}
-
-fn check_positive(field: &str, value: f64) -> Result<(), OcpError> {
-    if !(value.is_finite() && value > 0.0) {
-        return Err(OcpError::new(field, value, "must be positive and finite"));
     }
     Ok(())
 }
@@ -94,11 +188,11 @@ fn check_weights(field: &str, w: &DVector<f64>, len: usize) -> Result<(), OcpErr
         ));
     }
     for (i, &v) in w.iter().enumerate() {
-        if !(v.is_finite() && v >= 0.0) {
+        if !(v >= 0.0 && v <= bounds::WEIGHT) {
             return Err(OcpError::new(
                 format!("{field}[{i}]"),
                 v,
-                "must be non-negative and finite",
+                format!("must be in 0 ..= {:e}", bounds::WEIGHT),
             ));
         }
     }
@@ -123,13 +217,17 @@ impl SbcdProblem {
                 format!("at most {MAX_INTERVALS} intervals"),
             ));
         }
-        let model = Sbcd::new(definition.robot, definition.params, n_ends)
-            .map_err(|e| OcpError::new("robot", "", e.to_string()))?;
+        let model =
+            Sbcd::new(definition.robot, definition.params, n_ends).map_err(OcpError::from)?;
         let layout = model.layout();
         let d = &definition;
 
         for (i, s) in d.surfaces.iter().enumerate() {
-            check_finite(&format!("surfaces[{i}].origin"), s.origin.as_slice())?;
+            check_within(
+                &format!("surfaces[{i}].origin"),
+                s.origin.as_slice(),
+                bounds::POSITION,
+            )?;
             check_finite(&format!("surfaces[{i}].normal"), s.normal.as_slice())?;
             if (s.normal.norm() - 1.0).abs() > 1e-6 {
                 return Err(OcpError::new(
@@ -140,7 +238,11 @@ impl SbcdProblem {
             }
             if let Some(e) = &s.extent {
                 let vertices: Vec<f64> = e.vertices.iter().flat_map(|v| [v.x, v.y]).collect();
-                check_finite(&format!("surfaces[{i}].extent"), &vertices)?;
+                check_within(
+                    &format!("surfaces[{i}].extent"),
+                    &vertices,
+                    bounds::POSITION,
+                )?;
                 if !e.is_convex_counter_clockwise() {
                     return Err(OcpError::new(
                         format!("surfaces[{i}].extent"),
@@ -148,46 +250,45 @@ impl SbcdProblem {
                         "must be a convex polygon of at least 3 vertices, counter-clockwise",
                     ));
                 }
-                if !(e.margin.is_finite() && e.margin >= 0.0) {
+                if !(e.margin >= 0.0 && e.margin <= bounds::LOCAL_LENGTH) {
                     return Err(OcpError::new(
                         format!("surfaces[{i}].margin"),
                         e.margin,
-                        "must be finite and ≥ 0",
+                        format!("must be in 0 ..= {:e}", bounds::LOCAL_LENGTH),
                     ));
                 }
             }
         }
-        for (l, e) in d.ends.iter().enumerate() {
-            for i in 0..3 {
-                check_range(
-                    &format!("ends[{l}].box[{i}]"),
-                    [e.box_min[i], e.box_max[i]],
-                    false,
-                )?;
-            }
-            check_range(&format!("ends[{l}].cop_x"), e.cop_x, false)?;
-            check_range(&format!("ends[{l}].cop_y"), e.cop_y, false)?;
-        }
+        validate_ends(&d.ends)?;
         check_range("limits.duration", d.limits.duration, true)?;
-        check_positive("limits.stiffness_max", d.limits.stiffness_max)?;
-        check_positive("limits.friction", d.limits.friction)?;
-        check_positive("limits.friction_smoothing", d.limits.friction_smoothing)?;
-        if !(d.limits.torsion.is_finite() && d.limits.torsion >= 0.0) {
+        check_positive_below("limits.duration[1]", d.limits.duration[1], bounds::DURATION)?;
+        check_positive_below(
+            "limits.stiffness_max",
+            d.limits.stiffness_max,
+            bounds::STIFFNESS,
+        )?;
+        check_positive_below("limits.friction", d.limits.friction, bounds::FRICTION)?;
+        check_positive_below(
+            "limits.friction_smoothing",
+            d.limits.friction_smoothing,
+            bounds::FRICTION_SMOOTHING,
+        )?;
+        if !(d.limits.torsion >= 0.0 && d.limits.torsion <= bounds::FRICTION) {
             return Err(OcpError::new(
                 "limits.torsion",
                 d.limits.torsion,
-                "must be non-negative",
+                format!("must be in 0 ..= {:e}", bounds::FRICTION),
             ));
         }
         d.barrier
             .settings()
             .validate()
             .map_err(|e| OcpError::new(e.field, e.value, format!("must be {}", e.requirement)))?;
-        if !(d.complementarity_weight.is_finite() && d.complementarity_weight >= 0.0) {
+        if !(d.complementarity_weight >= 0.0 && d.complementarity_weight <= bounds::WEIGHT) {
             return Err(OcpError::new(
                 "complementarity_weight",
                 d.complementarity_weight,
-                "must be non-negative",
+                format!("must be in 0 ..= {:e}", bounds::WEIGHT),
             ));
         }
 
@@ -234,10 +335,13 @@ impl SbcdProblem {
             ));
         }
         validate_flat_state(d.initial_state.as_slice(), n_ends)
-            .map_err(|e| OcpError::new("initial_state", "", e.to_string()))?;
+            .map_err(|e| OcpError::from(e).within("initial_state"))?;
+        check_state_bounds("initial_state", d.initial_state.as_slice(), &layout)?;
         for (k, x) in d.reference_states.iter().enumerate() {
+            let field = format!("reference.states[{k}]");
             validate_flat_state(x.as_slice(), n_ends)
-                .map_err(|e| OcpError::new(format!("reference.states[{k}]"), "", e.to_string()))?;
+                .map_err(|e| OcpError::from(e).within(&field))?;
+            check_state_bounds(&field, x.as_slice(), &layout)?;
         }
         for (k, u) in d.reference_inputs.iter().enumerate() {
             if u.len() != layout.nu() {
@@ -247,7 +351,11 @@ impl SbcdProblem {
                     format!("must have {} entries", layout.nu()),
                 ));
             }
-            check_finite(&format!("reference.inputs[{k}]"), u.as_slice())?;
+            check_within(
+                &format!("reference.inputs[{k}]"),
+                u.as_slice(),
+                bounds::STATE_ENTRY,
+            )?;
         }
         check_weights("weights.state", &d.weights.state, layout.ndx())?;
         check_weights("weights.input", &d.weights.input, layout.nu())?;

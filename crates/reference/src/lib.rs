@@ -149,6 +149,13 @@ fn invalid(
 /// Largest number of intervals a reference may have (the problem's own limit).
 pub use sbcd_ocp::MAX_INTERVALS;
 
+/// Shortest phase (s): a millisecond. Far shorter phases make the stiffness
+/// fit's differences over `τ^ref` overflow (1e-300 s gives NaN).
+pub const MIN_PHASE_DURATION: f64 = 1e-3;
+/// Longest phase (s): a hundred seconds. Longer stance phases overflow the
+/// closed form's `cosh(λ̄τ)` at the reference's stiffness (300 s gives NaN).
+pub const MAX_PHASE_DURATION: f64 = 100.0;
+
 fn check_spec(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
     let n_ends = spec.end_positions.len();
     if n_ends == 0 || n_ends > sbcd_ocp::MAX_ENDS {
@@ -168,14 +175,14 @@ fn check_spec(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
     if !(spec.com_height.is_finite() && spec.com_height.abs() < 1e3) {
         return Err(invalid(
             "com_height",
-            spec.com_height,
+            format!("{:?}", spec.com_height),
             "must be finite and below 1 km",
         ));
     }
     if !(spec.gravity.is_finite() && spec.gravity > 0.0) {
         return Err(invalid(
             "gravity",
-            spec.gravity,
+            format!("{:?}", spec.gravity),
             "must be positive and finite",
         ));
     }
@@ -188,17 +195,26 @@ fn check_spec(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
             ));
         }
     }
+    for (l, r) in spec.cmp_offsets.iter().enumerate() {
+        if !r.iter().all(|v| v.is_finite() && v.abs() < 1e3) {
+            return Err(invalid(
+                format!("ends[{l}].cmp_offset"),
+                format!("{:?}", r.as_slice()),
+                "must be finite and below 1 km",
+            ));
+        }
+    }
     if spec.phases.is_empty() {
         return Err(invalid("phases", "[]", "at least one phase is needed"));
     }
     let mut intervals = 0usize;
     for (i, phase) in spec.phases.iter().enumerate() {
         let at = |f: &str| format!("phases[{i}].{f}");
-        if !(phase.duration.is_finite() && phase.duration > 0.0) {
+        if !(MIN_PHASE_DURATION..=MAX_PHASE_DURATION).contains(&phase.duration) {
             return Err(invalid(
                 at("duration"),
-                phase.duration,
-                "must be positive and finite",
+                format!("{:?}", phase.duration),
+                format!("must be in {MIN_PHASE_DURATION} ..= {MAX_PHASE_DURATION} s"),
             ));
         }
         if phase.intervals == 0 || phase.intervals > MAX_INTERVALS {
@@ -287,10 +303,16 @@ fn check_spec(spec: &ReferenceSpec) -> Result<(), ReferenceError> {
                 ),
             ));
         };
-        let per_cycle: usize = spec.phases[cycle.from..].iter().map(|p| p.intervals).sum();
-        let repeats =
-            (spec.phase_count - spec.phases.len()).div_ceil(spec.phases.len() - cycle.from);
-        intervals = intervals.saturating_add(per_cycle.saturating_mul(repeats));
+        // The listed phases, then whole repetitions of the cycle, then the
+        // first phases of one more.
+        let cycle_phases = &spec.phases[cycle.from..];
+        let per_cycle: usize = cycle_phases.iter().map(|p| p.intervals).sum();
+        let extra = spec.phase_count - spec.phases.len();
+        let (repeats, rest) = (extra / cycle_phases.len(), extra % cycle_phases.len());
+        let partial: usize = cycle_phases[..rest].iter().map(|p| p.intervals).sum();
+        intervals = intervals
+            .saturating_add(per_cycle.saturating_mul(repeats))
+            .saturating_add(partial);
     } else {
         intervals = spec.phases[..spec.phase_count]
             .iter()

@@ -17,6 +17,7 @@ use pyo3::types::PyDict;
 
 use sbcd_io::files::{FileError, FileKind, ProblemFile, SolutionFile, parse_json, read_text};
 use sbcd_io::load::load_problem;
+use sbcd_io::paths::{Output, check_outputs};
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_model::layout::{Layout, input, point};
 use sbcd_ocp::{SbcdProblem, SolutionFigures, Trajectory};
@@ -45,6 +46,8 @@ struct PyTask {
     task: Task,
     robot: RobotFile,
     problem: SbcdProblem,
+    /// The files it was read from (never written by its solves).
+    inputs: Vec<PathBuf>,
 }
 
 /// The validated problem of `task` on `robot`; errors name `source`.
@@ -70,11 +73,14 @@ impl PyTask {
             }));
         }
         let loaded = load_problem(&path).map_err(value_error)?;
-        let (task, robot) = loaded.task.expect("a task file loads as a task");
+        let Some((task, robot)) = loaded.task else {
+            return Err(value_error(format!("{}: not a task file", path.display())));
+        };
         Ok(Self {
             task,
             robot,
             problem: loaded.problem,
+            inputs: loaded.inputs,
         })
     }
 
@@ -84,12 +90,27 @@ impl PyTask {
     #[pyo3(signature = (d, base = None))]
     fn from_dict(py: Python<'_>, d: &Bound<'_, PyAny>, base: Option<PathBuf>) -> PyResult<Self> {
         let source = Path::new("<task dict>");
-        let robot_entry = d.get_item("robot")?;
+        let robot_entry = d
+            .cast::<PyDict>()
+            .map_err(|_| value_error(format!("{}: must be a dict", source.display())))?
+            .get_item("robot")?
+            .ok_or_else(|| {
+                value_error(format!("{}: at `robot`: missing field", source.display()))
+            })?;
+        let mut inputs = Vec::new();
         let robot = if let Ok(path) = robot_entry.extract::<PathBuf>() {
-            RobotFile::load(&base.unwrap_or_default().join(path)).map_err(value_error)?
+            let path = base.unwrap_or_default().join(path);
+            let robot = RobotFile::load(&path).map_err(value_error)?;
+            inputs.push(path);
+            robot
         } else {
-            let text = dumps(py, &robot_entry)?;
-            parse_json(Path::new("<robot dict>"), &text).map_err(value_error)?
+            let file = Path::new("<robot dict>");
+            let robot: RobotFile =
+                parse_json(file, &dumps(py, &robot_entry)?).map_err(value_error)?;
+            robot
+                .validate()
+                .map_err(|e| value_error(FileError::invalid(file, e)))?;
+            robot
         };
         let copy = py.import("copy")?.call_method1("deepcopy", (d,))?;
         copy.set_item("robot", "<robot dict>")?;
@@ -101,6 +122,7 @@ impl PyTask {
             task,
             robot,
             problem,
+            inputs,
         })
     }
 
@@ -142,6 +164,7 @@ impl PyTask {
         PyProblem {
             problem: self.problem.clone(),
             name: self.task.name.clone(),
+            inputs: self.inputs.clone(),
         }
     }
 
@@ -166,6 +189,8 @@ impl PyTask {
 struct PyProblem {
     problem: SbcdProblem,
     name: String,
+    /// The files it was read from (never written by its solves).
+    inputs: Vec<PathBuf>,
 }
 
 /// Solves `problem` from its reference guess with the problem's own
@@ -194,6 +219,7 @@ impl PyProblem {
         Ok(Self {
             problem: loaded.problem,
             name: loaded.name,
+            inputs: loaded.inputs,
         })
     }
 
@@ -210,6 +236,7 @@ impl PyProblem {
         Ok(Self {
             problem,
             name: "problem".into(),
+            inputs: Vec::new(),
         })
     }
 
@@ -251,14 +278,14 @@ impl PyProblem {
         settings
             .validate()
             .map_err(|e| value_error(format!("solver settings: {e}")))?;
-        if let (Some(a), Some(b)) = (&mcap, &animation)
-            && a == b
-        {
-            return Err(value_error(format!(
-                "mcap and animation are both {}: give two files",
-                a.display()
-            )));
-        }
+        // The output policy of the command line: no output is an input or
+        // the other output, none exists unless `force`, checked before the solve.
+        let outputs: Vec<Output<'_>> = [("mcap", &mcap), ("animation", &animation)]
+            .into_iter()
+            .filter_map(|(flag, path)| path.as_deref().map(|path| Output { flag, path }))
+            .collect();
+        let inputs: Vec<&Path> = self.inputs.iter().map(PathBuf::as_path).collect();
+        check_outputs(&inputs, &outputs, force).map_err(value_error)?;
         let scene = sbcd_mcap::SceneConfig::from_problem(problem);
         let info = sbcd_mcap::LogInfo::of_solve(&self.name, problem, &settings);
         let mut log = match &mcap {

@@ -193,9 +193,24 @@ fn a_second_sigint_still_keeps_everything() {
     assert_stopped_and_written("int-twice", &["INT", "INT"]);
 }
 
+/// The input limit of `sbcd_io::files::MAX_FILE_BYTES` (64 MiB).
+fn sbcd_io_limit() -> u64 {
+    64 << 20
+}
+
 #[test]
 fn malformed_inputs_name_the_file_field_and_value() {
-    refused(&run(&["solve", "/dev/zero"]), &["/dev/zero", "input limit"]);
+    refused(
+        &run(&["solve", "/dev/zero"]),
+        &["/dev/zero", "regular file"],
+    );
+    let huge = scratch("huge.json");
+    std::fs::File::create(&huge)
+        .unwrap()
+        .set_len(sbcd_io_limit() + 1)
+        .unwrap();
+    refused(&run(&["solve", s(&huge)]), &["huge.json", "input limit"]);
+    std::fs::remove_file(&huge).unwrap();
     let tagged = scratch("future.json");
     std::fs::write(&tagged, r#"{"format": "sbcd-task/3", "name": "cut"#).unwrap();
     refused(
@@ -238,11 +253,12 @@ fn malformed_inputs_name_the_file_field_and_value() {
     let up = task("up.json", |v| v["robot"] = s(&robot).into());
     refused(
         &run(&["solve", s(&up)]),
-        &["up.json", "robot.gravity", "-9.81"],
+        // The robot file holds the field: the message names it, not the task.
+        &["falling-up.json: gravity = -9.81"],
     );
     refused(
         &run(&["solve", s(&up), "--threads", "100000"]),
-        &["up.json"],
+        &["falling-up.json"],
     );
     let input = task("threads.json", |_| {});
     refused(

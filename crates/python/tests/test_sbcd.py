@@ -166,7 +166,10 @@ def _broken_files(tmp_path):
     unknown["weigths"] = unknown.pop("weights")
     no_robot = json.loads(json.dumps(walk))
     no_robot["robot"] = str(tmp_path / "no-such-robot.json")
+    endless = json.loads(json.dumps(walk))
+    endless["reference"]["phases"][1]["duration"] = 1e308
     return {
+        "duration.json": json.dumps(endless),
         "friction.json": json.dumps(friction),
         "misspelt.json": json.dumps(unknown),
         "no-robot.json": json.dumps(no_robot),
@@ -256,3 +259,48 @@ def test_the_package_readme_example_runs(tmp_path, monkeypatch):
     exec(compile(code, "README.md", "exec"), scope)
     assert scope["plan"].converged and scope["report"]["status"] == "converged"
     assert all(p.converged for p in scope["plans"])
+
+
+def test_a_solve_never_writes_the_files_it_was_read_from(tmp_path):
+    """mcap=/animation= naming the task, its robot or a problem file it was read from raise ValueError, even with force=True; the file is unchanged."""
+    task_file = tmp_path / "still.json"
+    d = json.loads((TASKS / "still.json").read_text())
+    robot_file = tmp_path / "robot.json"
+    robot_file.write_text((ROOT / "data" / "robots" / "seed-biped.json").read_text())
+    d["robot"] = "robot.json"
+    task_file.write_text(json.dumps(d))
+    before = task_file.read_bytes(), robot_file.read_bytes()
+    task = sbcd.Task.load(task_file)
+    with pytest.raises(ValueError, match="is the input"):
+        task.solve(mcap=task_file, force=True)
+    with pytest.raises(ValueError, match="is the input"):
+        task.solve(animation=robot_file, force=True)
+    with pytest.raises(ValueError, match="is the input"):
+        sbcd.Problem.load(task_file).solve(mcap=task_file, force=True)
+    with pytest.raises(ValueError, match="is also the mcap output"):
+        task.solve(mcap=tmp_path / "a.mcap", animation=tmp_path / "a.mcap")
+    assert (task_file.read_bytes(), robot_file.read_bytes()) == before
+    assert not (tmp_path / "a.mcap").exists()
+
+
+def test_hostile_inputs_raise_value_errors_naming_the_file(tmp_path):
+    """A FIFO, a device, a dict without a robot, duplicate end names and 1e308 masses raise ValueError (never KeyError, never a hang) naming the file and the field."""
+    fifo = tmp_path / "task.fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match="FIFO"):
+        sbcd.Task.load(fifo)
+    with pytest.raises(ValueError, match="regular file"):
+        sbcd.Problem.load("/dev/zero")
+    with pytest.raises(ValueError, match="<task dict>.*robot"):
+        sbcd.Task.from_dict({})
+    d = json.loads((TASKS / "still.json").read_text())
+    robot = json.loads((ROOT / "data" / "robots" / "seed-biped.json").read_text())
+    robot["ends"][1]["name"] = robot["ends"][0]["name"]
+    with pytest.raises(ValueError, match=r"<robot dict>: ends\[1\]\.name"):
+        sbcd.Task.from_dict({**d, "robot": robot})
+    heavy = json.loads((ROOT / "data" / "robots" / "seed-biped.json").read_text())
+    heavy["mass"] = 1e308
+    path = tmp_path / "heavy.json"
+    path.write_text(json.dumps(heavy))
+    with pytest.raises(ValueError, match=r"heavy\.json: mass = 1e308"):
+        sbcd.Task.from_dict({**d, "robot": str(path)})

@@ -1,7 +1,9 @@
-//! Guards: task and problem files mutated at random (values replaced by
-//! other types, huge, negative or non-finite numbers; keys removed or
-//! added; the text cut short) never panic, and every error names the file
-//! and a field (or the place in the text where parsing failed). A bounded
+//! Guards: task, problem and robot files, and a task's phase list alone,
+//! mutated at random (values replaced by other types, huge, tiny, negative
+//! or non-finite numbers; keys removed or added; the text cut short) never
+//! panic, every error names the file and a field (or the place in the text
+//! where parsing failed), and a file that is accepted has a finite cost at
+//! its reference guess (no 1e308 slips through to `non_finite`). A bounded
 //! property test with a fixed seed, so that a failure is reproducible.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -67,16 +69,17 @@ fn weird(rng: &mut StdRng) -> Value {
     }
 }
 
-/// One mutation of `base` as text.
-fn mutate(base: &Value, rng: &mut StdRng) -> String {
+/// One mutation of `base` as text, of the paths that start with `below`.
+fn mutate(base: &Value, below: &[Value], rng: &mut StdRng) -> String {
     let mut v = base.clone();
     for _ in 0..rng.random_range(1..4) {
         let mut all = Vec::new();
         paths(&v, Vec::new(), &mut all);
-        if all.len() < 2 {
+        all.retain(|p| p.len() > below.len() && p.starts_with(below));
+        if all.is_empty() {
             break;
         }
-        let path = &all[rng.random_range(1..all.len())];
+        let path = &all[rng.random_range(0..all.len())];
         let (parent, last) = path.split_at(path.len() - 1);
         match rng.random_range(0..4) {
             0 => {
@@ -103,35 +106,67 @@ fn mutate(base: &Value, rng: &mut StdRng) -> String {
     text
 }
 
-/// The error of loading `file` as a task or a problem, if any.
-fn load(file: &Path, as_task: bool) -> Result<(), FileError> {
+/// Loading `file` as a task or a problem: the problem, or the error.
+fn load(file: &Path, as_task: bool) -> Result<SbcdProblem, FileError> {
     if as_task {
         let (task, robot) = Task::load(file)?;
         let d = task
             .instantiate(&robot)
             .map_err(|e| FileError::invalid(file, e))?;
-        SbcdProblem::new(d).map_err(|e| FileError::invalid(file, e))?;
+        SbcdProblem::new(d).map_err(|e| FileError::invalid(file, e))
     } else {
         let p: ProblemFile = parse_json(file, &read_text(file)?)?;
         let d = p.to_definition().map_err(|e| FileError::invalid(file, e))?;
-        SbcdProblem::new(d).map_err(|e| FileError::invalid(file, e))?;
+        SbcdProblem::new(d).map_err(|e| FileError::invalid(file, e))
     }
-    Ok(())
 }
 
-fn fuzz(base: &Value, as_task: bool, seed: u64) {
+/// What is mutated: the whole task or problem file, a task's phases, or
+/// the robot file a task names.
+#[derive(Clone, Copy, PartialEq)]
+enum Target {
+    Task,
+    Phases,
+    Problem,
+    Robot,
+}
+
+fn fuzz(base: &Value, target: Target, seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
-    let file = scratch(if as_task { "task.json" } else { "problem.json" });
+    let (name, below) = match target {
+        Target::Task => ("task.json", vec![]),
+        Target::Phases => ("phases.json", vec![Value::from("reference")]),
+        Target::Problem => ("problem.json", vec![]),
+        Target::Robot => ("robot.json", vec![]),
+    };
+    let mutated = scratch(name);
+    // A robot file is read through a task that names it.
+    let file = if target == Target::Robot {
+        let task = scratch("robot-task.json");
+        let mut v: Value = serde_json::from_str(&walk_task_text()).unwrap();
+        v["robot"] = mutated.to_str().unwrap().into();
+        std::fs::write(&task, v.to_string()).unwrap();
+        task
+    } else {
+        mutated.clone()
+    };
     for case in 0..CASES {
-        let text = mutate(base, &mut rng);
-        std::fs::write(&file, &text).unwrap();
-        let outcome = catch_unwind(AssertUnwindSafe(|| load(&file, as_task)));
+        let text = mutate(base, &below, &mut rng);
+        std::fs::write(&mutated, &text).unwrap();
+        let outcome = catch_unwind(AssertUnwindSafe(|| load(&file, target != Target::Problem)));
         let Ok(result) = outcome else {
             panic!("case {case} panicked on:\n{text}");
         };
+        if let Ok(problem) = &result {
+            let (states, inputs) = problem.reference_guess();
+            let cost = problem.evaluate(&states, &inputs).cost.total;
+            assert!(
+                cost.is_finite(),
+                "case {case}: accepted, cost {cost}:\n{text}"
+            );
+        }
         if let Err(e) = result {
             let message = e.to_string();
-            let name = file.file_name().unwrap().to_str().unwrap();
             assert!(message.contains(name), "case {case}: {message}");
             let names_a_place = match &e {
                 FileError::Parse { field, message, .. } => {
@@ -145,19 +180,46 @@ fn fuzz(base: &Value, as_task: bool, seed: u64) {
     }
 }
 
+fn data(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(path)
+}
+
+/// The walk task, its robot named by an absolute path.
+fn walk_task_text() -> String {
+    task_text("walk")
+}
+
+/// A shipped task, its robot named by an absolute path.
+fn task_text(name: &str) -> String {
+    let text = std::fs::read_to_string(data(&format!("tasks/{name}.json"))).unwrap();
+    let mut v: Value = serde_json::from_str(&text).unwrap();
+    let robot = data(&format!("tasks/{}", v["robot"].as_str().unwrap()));
+    v["robot"] = robot.to_str().unwrap().into();
+    v.to_string()
+}
+
 #[test]
 fn mutated_task_files_never_panic_and_name_the_field() {
-    let text = std::fs::read_to_string(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/tasks/walk.json"),
-    )
-    .unwrap();
-    let mut base: Value = serde_json::from_str(&text).unwrap();
-    base["robot"] = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data/robots/seed-biped.json")
-        .to_str()
-        .unwrap()
-        .into();
-    fuzz(&base, true, 11);
+    let base: Value = serde_json::from_str(&walk_task_text()).unwrap();
+    fuzz(&base, Target::Task, 11);
+}
+
+#[test]
+fn mutated_phase_lists_never_panic_and_name_the_field() {
+    // The backflip's phases have every optional field: landing, com, base.
+    for (name, seed) in [("backflip", 21), ("walk", 22), ("gap-with-rail", 23)] {
+        let base: Value = serde_json::from_str(&task_text(name)).unwrap();
+        fuzz(&base, Target::Phases, seed);
+    }
+}
+
+#[test]
+fn mutated_robot_files_never_panic_and_name_the_field() {
+    let text = std::fs::read_to_string(data("robots/seed-biped.json")).unwrap();
+    let base: Value = serde_json::from_str(&text).unwrap();
+    fuzz(&base, Target::Robot, 31);
 }
 
 #[test]
@@ -166,5 +228,5 @@ fn mutated_problem_files_never_panic_and_name_the_field() {
     task.reference.phase_count = Some(4);
     let definition = task.instantiate(&RobotFile::seed_biped()).unwrap();
     let base = serde_json::to_value(ProblemFile::from_definition(&definition)).unwrap();
-    fuzz(&base, false, 12);
+    fuzz(&base, Target::Problem, 12);
 }

@@ -16,6 +16,24 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// The entry of largest magnitude of a state and an input, named as files name it.
+fn largest_entry(x: &[f64], u: &[f64]) -> (String, f64) {
+    use sbcd_model::layout::{input_field, point_field};
+    let largest = |v: &[f64]| {
+        v.iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            .unwrap_or((0, 0.0))
+    };
+    let ((i, a), (j, b)) = (largest(x), largest(u));
+    if a.abs() >= b.abs() {
+        (format!("state.{}", point_field(i)), a)
+    } else {
+        (format!("input.{}", input_field(j)), b)
+    }
+}
+
 /// Runs `sbcd linearize`.
 pub fn run(
     file: &Path,
@@ -36,10 +54,13 @@ pub fn run(
     };
     let (x, u) = (states[knot].as_slice(), inputs[knot].as_slice());
     let (fx, fu) = problem.transition_jacobians(x, u).ok_or_else(|| {
+        let (field, value) = largest_entry(x, u);
         CliError::Input(format!(
-            "{}: knot {knot}: the transition's derivatives are not finite: \
-             the state or input is outside the model's range",
-            solution.unwrap_or(file).display()
+            "{}: states[{knot}] and inputs[{knot}]: the transition's derivatives are not \
+             finite there (largest entry {field} = {value:?}, duration inputs[{knot}].duration \
+             = {:?}): outside the model's range",
+            solution.unwrap_or(file).display(),
+            u[sbcd_model::layout::input::DURATION],
         ))
     })?;
     if json {

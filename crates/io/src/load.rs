@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use sbcd_model::state::validate_flat_state;
-use sbcd_ocp::{OcpError, SbcdProblem, Trajectory};
+use sbcd_ocp::{OcpError, SbcdProblem, Trajectory, check_input_bounds, check_state_bounds};
 
 use crate::files::{FileError, FileKind, ProblemFile, SolutionFile, parse_json, read_text};
 use crate::task::{RobotFile, Task};
@@ -93,19 +93,16 @@ pub fn load_solution(file: &Path, problem: &SbcdProblem) -> Result<Trajectory, F
             },
         )
     };
-    let n_ends = problem.layout().n_ends;
+    let layout = problem.layout();
+    let bad = |e: OcpError| FileError::invalid(file, e);
     for (k, x) in states.iter().enumerate() {
-        validate_flat_state(x.as_slice(), n_ends)
-            .map_err(|e| invalid(format!("states[{k}]"), "…".into(), e.to_string()))?;
+        let field = format!("states[{k}]");
+        validate_flat_state(x.as_slice(), layout.n_ends)
+            .map_err(|e| bad(OcpError::from(e).within(&field)))?;
+        check_state_bounds(&field, x.as_slice(), &layout).map_err(bad)?;
     }
     for (k, u) in inputs.iter().enumerate() {
-        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
-            return Err(invalid(
-                format!("inputs[{k}][{i}]"),
-                u[i].to_string(),
-                "must be finite".into(),
-            ));
-        }
+        check_input_bounds(&format!("inputs[{k}]"), u.as_slice()).map_err(bad)?;
     }
     let horizon = problem.definition().contacts.len();
     if states.len() != horizon + 1 || inputs.len() != horizon {

@@ -111,6 +111,51 @@ impl Layout {
     }
 }
 
+/// The name a file gives entry `i` of a flat state point: `com[2]`,
+/// `base[0]`, `time`, `ends[1].orientation[3]`.
+pub fn point_field(i: usize) -> String {
+    let named = [
+        (point::COM, "com", 3),
+        (point::BASE, "base", 4),
+        (point::COM_VELOCITY, "com_velocity", 3),
+        (point::ANGULAR_MOMENTUM, "angular_momentum", 3),
+    ];
+    if let Some((at, name, _)) = named.iter().find(|(at, _, n)| (*at..at + n).contains(&i)) {
+        return format!("{name}[{}]", i - at);
+    }
+    if i == point::TIME {
+        return "time".into();
+    }
+    let (l, j) = (
+        (i - point::ENDS) / point::PER_END,
+        (i - point::ENDS) % point::PER_END,
+    );
+    match j {
+        j if j < point::END_ORIENTATION => format!("ends[{l}].position[{j}]"),
+        j => format!("ends[{l}].orientation[{}]", j - point::END_ORIENTATION),
+    }
+}
+
+/// The name a file gives entry `i` of a flat input: `duration`,
+/// `ends[0].cmp_offset[1]`.
+pub fn input_field(i: usize) -> String {
+    if i == input::DURATION {
+        return "duration".into();
+    }
+    let (l, j) = (
+        (i - input::ENDS) / input::PER_END,
+        (i - input::ENDS) % input::PER_END,
+    );
+    let (name, at) = match j {
+        j if j >= input::MOMENT => ("moment", input::MOMENT),
+        j if j >= input::CMP_OFFSET => ("cmp_offset", input::CMP_OFFSET),
+        j if j == input::STIFFNESS => return format!("ends[{l}].stiffness"),
+        j if j >= input::ANGULAR_VELOCITY => ("angular_velocity", input::ANGULAR_VELOCITY),
+        _ => ("velocity", input::VELOCITY),
+    };
+    format!("ends[{l}].{name}[{}]", j - at)
+}
+
 /// Reads a 3-vector at `offset`.
 #[inline]
 pub fn read_vec3(x: &[f64], offset: usize) -> Vector3<f64> {

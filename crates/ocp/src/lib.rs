@@ -42,7 +42,8 @@ pub use definition::{
     BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, Trajectory, Weights,
 };
 pub use problem::{
-    MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SbcdKnotData, SbcdProblem, bounds, validate_ends,
+    MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SbcdKnotData, SbcdProblem, bounds,
+    check_input_bounds, check_state_bounds, validate_ends,
 };
 pub use solution::{CostBreakdown, SolutionFigures};
 pub use window::WindowSource;

@@ -92,7 +92,7 @@ pub mod bounds {
 }
 
 /// Every value finite and of magnitude at most `bound`; `field[i]` names one that is not.
-fn check_within(field: &str, values: &[f64], bound: f64) -> Result<(), OcpError> {
+pub(crate) fn check_within(field: &str, values: &[f64], bound: f64) -> Result<(), OcpError> {
     match values.iter().position(|v| !(v.abs() <= bound)) {
         Some(i) => Err(OcpError::new(
             format!("{field}[{i}]"),
@@ -115,20 +115,54 @@ fn check_positive_below(field: &str, value: f64, bound: f64) -> Result<(), OcpEr
     Ok(())
 }
 
-/// A state's positions within [`bounds::POSITION`], its other entries within [`bounds::STATE_ENTRY`].
-fn check_state_bounds(field: &str, x: &[f64], layout: &Layout) -> Result<(), OcpError> {
-    use sbcd_model::layout::point;
-    let position = |at: usize, name: String| {
-        check_within(&format!("{field}.{name}"), &x[at..at + 3], bounds::POSITION)
+/// A flat state's positions (CoM, ends) within [`bounds::POSITION`], its
+/// other entries within [`bounds::STATE_ENTRY`]; `field.com[0]` names one
+/// that is not (the state's own fields, as files write them).
+pub fn check_state_bounds(field: &str, x: &[f64], layout: &Layout) -> Result<(), OcpError> {
+    use sbcd_model::layout::{point, point_field};
+    let is_position = |i: usize| {
+        (point::COM..point::COM + 3).contains(&i)
+            || (0..layout.n_ends).any(|l| {
+                let at = layout.point_end(l) + point::END_POSITION;
+                (at..at + 3).contains(&i)
+            })
     };
-    position(point::COM, "com".into())?;
-    for l in 0..layout.n_ends {
-        position(
-            layout.point_end(l) + point::END_POSITION,
-            format!("ends[{l}].position"),
-        )?;
+    for (i, &v) in x.iter().enumerate() {
+        let bound = if is_position(i) {
+            bounds::POSITION
+        } else {
+            bounds::STATE_ENTRY
+        };
+        if !(v.abs() <= bound) {
+            return Err(OcpError::new(
+                format!("{field}.{}", point_field(i)),
+                v,
+                format!("must be finite and within ±{bound:e}"),
+            ));
+        }
     }
-    check_within(field, x, bounds::STATE_ENTRY)
+    Ok(())
+}
+
+/// A flat input's entries within [`bounds::STATE_ENTRY`] and its duration
+/// within [`bounds::DURATION`]; `field.ends[0].cmp_offset[1]` names one that is not.
+pub fn check_input_bounds(field: &str, u: &[f64]) -> Result<(), OcpError> {
+    use sbcd_model::layout::{input, input_field};
+    for (i, &v) in u.iter().enumerate() {
+        let bound = if i == input::DURATION {
+            bounds::DURATION
+        } else {
+            bounds::STATE_ENTRY
+        };
+        if !(v.abs() <= bound) {
+            return Err(OcpError::new(
+                format!("{field}.{}", input_field(i)),
+                v,
+                format!("must be finite and within ±{bound:e}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks a robot's ends: each its own name, kinematic boxes and CoP
@@ -351,11 +385,7 @@ impl SbcdProblem {
                     format!("must have {} entries", layout.nu()),
                 ));
             }
-            check_within(
-                &format!("reference.inputs[{k}]"),
-                u.as_slice(),
-                bounds::STATE_ENTRY,
-            )?;
+            check_input_bounds(&format!("reference.inputs[{k}]"), u.as_slice())?;
         }
         check_weights("weights.state", &d.weights.state, layout.ndx())?;
         check_weights("weights.input", &d.weights.input, layout.nu())?;

@@ -250,3 +250,28 @@ fn valid_extremes_are_accepted() {
         &["phase_count", "10001 intervals"],
     );
 }
+
+#[test]
+fn a_solution_entry_of_1e308_is_named_not_just_its_knot() {
+    let still = data("tasks/still.json");
+    let solution = scratch("still-solution.json");
+    let done = run(&["solve", s(&still), "--out", s(&solution), "--force"]);
+    assert_eq!(done.status.code(), Some(0));
+    let mut v = read(&solution);
+    v["inputs"][3]["ends"][0]["cmp_offset"][1] = 1e308.into();
+    std::fs::write(&solution, v.to_string()).unwrap();
+    refused(
+        &[
+            "linearize",
+            s(&still),
+            "--knot",
+            "3",
+            "--solution",
+            s(&solution),
+        ],
+        &[
+            "still-solution.json",
+            "inputs[3].ends[0].cmp_offset[1] = 1e308",
+        ],
+    );
+}

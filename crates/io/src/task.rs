@@ -676,11 +676,7 @@ impl Task {
         let layout = Layout::new(robot.ends.len());
         let spec = self.reference_spec(robot)?;
         let weights = self.weights.to_weights(&layout)?;
-        let reference = generate(&spec).map_err(|e| OcpError {
-            field: format!("reference.{}", e.field),
-            value: e.value,
-            reason: e.reason,
-        })?;
+        let reference = generate(&spec)?;
         Ok(OcpDefinition {
             robot: robot.robot_json().to_robot(),
             params: ModelParams {

@@ -198,3 +198,10 @@ impl From<sbcd_model::ModelError> for OcpError {
         }
     }
 }
+
+impl From<sbcd_solver::SettingsError> for OcpError {
+    /// The setting's field, value and requirement.
+    fn from(e: sbcd_solver::SettingsError) -> Self {
+        Self::new(e.field, e.value, format!("must be {}", e.requirement))
+    }
+}

@@ -314,10 +314,7 @@ impl SbcdProblem {
                 format!("must be in 0 ..= {:e}", bounds::FRICTION),
             ));
         }
-        d.barrier
-            .settings()
-            .validate()
-            .map_err(|e| OcpError::new(e.field, e.value, format!("must be {}", e.requirement)))?;
+        d.barrier.settings().validate().map_err(OcpError::from)?;
         if !(d.complementarity_weight >= 0.0 && d.complementarity_weight <= bounds::WEIGHT) {
             return Err(OcpError::new(
                 "complementarity_weight",

@@ -134,6 +134,17 @@ pub struct ReferenceError {
     pub reason: String,
 }
 
+impl From<ReferenceError> for sbcd_ocp::OcpError {
+    /// The same field (below `reference`), value and reason.
+    fn from(e: ReferenceError) -> Self {
+        Self {
+            field: format!("reference.{}", e.field),
+            value: e.value,
+            reason: e.reason,
+        }
+    }
+}
+
 fn invalid(
     field: impl Into<String>,
     value: impl std::fmt::Display,

@@ -299,7 +299,7 @@ fn solution_files_are_checked() {
     std::fs::write(&huge, v.to_string()).unwrap();
     refused(
         &run(&["linearize", s(&task), "--knot", "1", "--solution", s(&huge)]),
-        &["huge.json", "knot 1"],
+        &["huge.json", "states[1].com_velocity[0] = 1e300"],
     );
 }
 

@@ -8,6 +8,8 @@ use nalgebra::{DVector, Matrix3, Vector2, Vector3};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::bounded;
+
 use sbcd_model::layout::{Layout, input, point, tangent};
 use sbcd_solver::BarrierMode;
 
@@ -203,6 +205,16 @@ impl FileKind {
 
 /// Parses JSON text into `T`, naming the path of the field that fails.
 pub fn parse_json<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, FileError> {
+    if let Some((line, column)) = crate::bounded::overlong_string(text) {
+        return Err(FileError::Parse {
+            file: file.to_path_buf(),
+            field: ".".into(),
+            message: format!(
+                "a string longer than {} KiB at line {line} column {column}",
+                crate::bounded::MAX_STRING_BYTES >> 10
+            ),
+        });
+    }
     let mut deserializer = serde_json::Deserializer::from_str(text);
     let value: T = serde_path_to_error::deserialize(&mut deserializer).map_err(|e| {
         let field = e.path().to_string();
@@ -297,7 +309,11 @@ pub struct SurfaceJson {
     pub normal: [f64; 3],
     /// Where an end may stand: a convex polygon, counter-clockwise, in the
     /// surface frame's `(x, y)` relative to the origin (absent: anywhere).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "bounded::option_vec::<_, _, { bounded::MAX_VERTICES }>"
+    )]
     pub extent: Option<Vec<[f64; 2]>>,
     /// Distance an end in contact keeps inside every edge of the extent (m).
     #[serde(default, skip_serializing_if = "is_zero")]
@@ -556,6 +572,7 @@ pub struct StateJson<R> {
     /// Time (s).
     pub time: f64,
     /// Per end.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<EndStateJson<R>>,
 }
 
@@ -682,6 +699,7 @@ pub struct InputJson {
     /// Phase duration `τ` (s).
     pub duration: f64,
     /// Per end.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<EndInputJson>,
 }
 
@@ -728,8 +746,10 @@ impl InputJson {
 #[serde(deny_unknown_fields)]
 pub struct ReferenceJson {
     /// `N + 1` states.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub states: Vec<StatePointJson>,
     /// `N` inputs.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub inputs: Vec<InputJson>,
 }
 
@@ -817,8 +837,10 @@ pub struct ProblemFile {
     /// Model parameters.
     pub model: ModelJson,
     /// Contact surfaces.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_SURFACES }>")]
     pub surfaces: Vec<SurfaceJson>,
     /// Ends.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<EndJson>,
     /// Limits.
     pub limits: LimitsJson,
@@ -827,6 +849,9 @@ pub struct ProblemFile {
     /// `w_c`.
     pub complementarity_weight: f64,
     /// Surface index or null, per interval and end.
+    #[serde(
+        deserialize_with = "bounded::vec_of_vecs::<_, _, { bounded::MAX_KNOTS }, { bounded::MAX_ENDS }>"
+    )]
     pub contacts: Vec<Vec<Option<usize>>>,
     /// `x_0`.
     pub initial_state: StatePointJson,
@@ -966,10 +991,15 @@ pub struct SolutionFile {
     /// `J` and its parts.
     pub cost: CostJson,
     /// `N + 1` states.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub states: Vec<StatePointJson>,
     /// `N` inputs.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub inputs: Vec<InputJson>,
     /// Per interval, per end.
+    #[serde(
+        deserialize_with = "bounded::vec_of_vecs::<_, _, { bounded::MAX_KNOTS }, { bounded::MAX_ENDS }>"
+    )]
     pub wrenches: Vec<Vec<WrenchJson>>,
 }
 

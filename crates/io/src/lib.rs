@@ -8,6 +8,7 @@
 //!   solver can be run on, and a solution (`sbcd-solution/2`);
 //! - [`load`]: a task or problem file into a validated problem, and a
 //!   solution file's plan for one;
+//! - [`bounded`]: lists and strings of bounded size while a file is parsed;
 //! - [`paths`]: which files a command may read and write (regular files
 //!   only, bounded reads, an input is never an output, atomic writes).
 //!
@@ -15,6 +16,7 @@
 //! multiplied the error, `½ ‖W e‖²`, so each is squared on reading, and
 //! their barrier is the fixed mode.
 
+pub mod bounded;
 pub mod files;
 pub mod load;
 pub mod paths;

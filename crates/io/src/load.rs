@@ -30,7 +30,8 @@ pub fn load_problem(file: &Path) -> Result<LoadedProblem, FileError> {
     let text = read_text(file)?;
     match FileKind::of(file, &text)? {
         FileKind::Task => {
-            let (task, robot) = Task::load(file)?;
+            let (task, robot) = Task::parse(file, &text)?;
+            drop(text);
             let definition = task
                 .instantiate(&robot)
                 .map_err(|e| FileError::invalid(file, e))?;

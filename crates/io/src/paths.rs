@@ -87,18 +87,26 @@ pub fn open_input(file: &Path) -> Result<File, FileError> {
 /// Reads a regular file, at most `limit` bytes of it: a larger file is an
 /// error naming the limit, and nothing beyond `limit + 1` bytes is read.
 pub fn read_bounded(file: &Path, limit: u64) -> Result<Vec<u8>, FileError> {
+    let too_large = || {
+        io_error(
+            file,
+            "cannot read",
+            std::io::Error::other(format!("larger than the {} MiB input limit", limit >> 20)),
+        )
+    };
     let handle = open_input(file)?;
-    let mut bytes = Vec::new();
+    // A file known to be too large is refused before any of it is read.
+    let size = handle.metadata().map(|m| m.len()).unwrap_or(0);
+    if size > limit {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::with_capacity(size as usize);
     handle
         .take(limit.saturating_add(1))
         .read_to_end(&mut bytes)
         .map_err(|e| io_error(file, "cannot read", e))?;
     if bytes.len() as u64 > limit {
-        return Err(io_error(
-            file,
-            "cannot read",
-            std::io::Error::other(format!("larger than the {} MiB input limit", limit >> 20)),
-        ));
+        return Err(too_large());
     }
     Ok(bytes)
 }

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::bounded;
 use crate::files::{
     BarrierJson, FileError, FormatVersion, LimitsJson, ModelJson, RobotJson, SurfaceJson,
     WeightsJson, parse_json, read_text,
@@ -99,6 +100,7 @@ pub struct RobotFile {
     /// Gravity's magnitude (m/s²).
     pub gravity: f64,
     /// Ends, in the order of the state.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<RobotEndJson>,
 }
 
@@ -112,9 +114,14 @@ pub struct PhaseJson {
     #[serde(default = "one")]
     pub intervals: usize,
     /// Surface index of each end during the phase, or `null` (in the air).
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub contacts: Vec<Option<usize>>,
     /// Where each end is at the phase's end, or `null` (absent: every `null`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "bounded::option_vec::<_, _, { bounded::MAX_ENDS }>"
+    )]
     pub landing: Option<Vec<Option<[f64; 3]>>>,
     /// CoM waypoint at the phase's end (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -157,6 +164,7 @@ pub struct ReferenceJson {
     /// Height of the CoM reference above its support ends (m).
     pub com_height: f64,
     /// The phases.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub phases: Vec<PhaseJson>,
     /// How the phases continue past the list (a task longer than its list,
     /// and a receding horizon's reference without end).
@@ -181,6 +189,7 @@ pub struct Task {
     #[serde(default)]
     pub model: ModelJson,
     /// Contact surfaces.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_SURFACES }>")]
     pub surfaces: Vec<SurfaceJson>,
     /// Limits.
     pub limits: LimitsJson,
@@ -329,6 +338,7 @@ struct TaskV1 {
     robot: String,
     #[serde(default)]
     model: ModelJson,
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_SURFACES }>")]
     surfaces: Vec<SurfaceJson>,
     limits: LimitsJson,
     barrier: BarrierJson,
@@ -540,10 +550,14 @@ impl Task {
     /// A version-1 file is read as the version-2 task of the problem it
     /// defined (see [`FormatVersion`]).
     pub fn load(file: &Path) -> Result<(Self, RobotFile), FileError> {
-        let text = read_text(file)?;
-        match crate::files::sniff_format(&text).as_deref() {
+        Self::parse(file, &read_text(file)?)
+    }
+
+    /// [`Task::load`] of a task file's text, already read from `file`.
+    pub fn parse(file: &Path, text: &str) -> Result<(Self, RobotFile), FileError> {
+        match crate::files::sniff_format(text).as_deref() {
             Some(TASK_FORMAT_V1) => {
-                let old: TaskV1 = parse_json(file, &text)?;
+                let old: TaskV1 = parse_json(file, text)?;
                 let robot = RobotFile::load(&robot_path(file, &old.robot))?;
                 let task = old
                     .upgrade(&robot)
@@ -551,7 +565,7 @@ impl Task {
                 Ok((task, robot))
             }
             _ => {
-                let task: Task = parse_json(file, &text)?;
+                let task: Task = parse_json(file, text)?;
                 task.version().map_err(|e| FileError::invalid(file, e))?;
                 let robot = RobotFile::load(&task.robot_path(file))?;
                 Ok((task, robot))

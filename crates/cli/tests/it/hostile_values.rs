@@ -275,3 +275,31 @@ fn a_solution_entry_of_1e308_is_named_not_just_its_knot() {
         ],
     );
 }
+
+#[test]
+fn lists_and_strings_past_their_limits_are_refused_while_parsing() {
+    // 20 000 phases of a few bytes each: refused at the entry past the
+    // limit, not collected first (a 64 MiB file of them took 511 MB).
+    let phases = task("many-phases.json", None, |v| {
+        let phase = serde_json::json!({"duration": 1.0, "contacts": [0, 0]});
+        v["reference"]["phases"] = Value::Array(vec![phase; 20_000]);
+    });
+    refused(
+        &["solve", s(&phases)],
+        &["reference.phases", "more than 10001 entries"],
+    );
+    let contacts = task("long-contacts.json", None, |v| {
+        v["reference"]["phases"][0]["contacts"] = Value::Array(vec![0.into(); 1000]);
+    });
+    refused(
+        &["solve", s(&contacts)],
+        &["reference.phases[0].contacts", "more than 16 entries"],
+    );
+    let name = task("long-name.json", None, |v| {
+        v["name"] = "x".repeat(100_000).into()
+    });
+    refused(
+        &["solve", s(&name)],
+        &["long-name.json", "string longer than 64 KiB"],
+    );
+}

@@ -397,7 +397,7 @@ impl GaitJson {
             return Err(bad("steps", n.to_string(), reason));
         }
         if let Some(d) = self.step_length
-            && !(d.abs() < 1e3)
+            && !(d.is_finite() && d.abs() < 1e3)
         {
             return Err(bad(
                 "step_length",

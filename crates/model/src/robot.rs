@@ -142,7 +142,11 @@ impl Robot {
             value: rows,
             reason,
         };
-        if self.inertia.iter().any(|v| !(v.abs() <= MAX_INERTIA)) {
+        if self
+            .inertia
+            .iter()
+            .any(|v| !(v.is_finite() && v.abs() <= MAX_INERTIA))
+        {
             return Err(inertia_error(
                 "entries must be finite and within ±1e6 kg m²",
             ));
@@ -156,7 +160,7 @@ impl Robot {
         }
         for i in 0..3 {
             let v = self.momentum_offset[i];
-            if !(v.abs() <= MAX_INERTIA) {
+            if !(v.is_finite() && v.abs() <= MAX_INERTIA) {
                 return Err(ModelError::InvalidParameter {
                     field: format!("robot.momentum_offset[{i}]"),
                     value: v,

@@ -93,7 +93,10 @@ pub mod bounds {
 
 /// Every value finite and of magnitude at most `bound`; `field[i]` names one that is not.
 pub(crate) fn check_within(field: &str, values: &[f64], bound: f64) -> Result<(), OcpError> {
-    match values.iter().position(|v| !(v.abs() <= bound)) {
+    match values
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= bound))
+    {
         Some(i) => Err(OcpError::new(
             format!("{field}[{i}]"),
             values[i],
@@ -133,7 +136,7 @@ pub fn check_state_bounds(field: &str, x: &[f64], layout: &Layout) -> Result<(),
         } else {
             bounds::STATE_ENTRY
         };
-        if !(v.abs() <= bound) {
+        if !(v.is_finite() && v.abs() <= bound) {
             return Err(OcpError::new(
                 format!("{field}.{}", point_field(i)),
                 v,
@@ -154,7 +157,7 @@ pub fn check_input_bounds(field: &str, u: &[f64]) -> Result<(), OcpError> {
         } else {
             bounds::STATE_ENTRY
         };
-        if !(v.abs() <= bound) {
+        if !(v.is_finite() && v.abs() <= bound) {
             return Err(OcpError::new(
                 format!("{field}.{}", input_field(i)),
                 v,
@@ -222,7 +225,7 @@ fn check_weights(field: &str, w: &DVector<f64>, len: usize) -> Result<(), OcpErr
         ));
     }
     for (i, &v) in w.iter().enumerate() {
-        if !(v >= 0.0 && v <= bounds::WEIGHT) {
+        if !(0.0..=bounds::WEIGHT).contains(&v) {
             return Err(OcpError::new(
                 format!("{field}[{i}]"),
                 v,
@@ -284,7 +287,7 @@ impl SbcdProblem {
                         "must be a convex polygon of at least 3 vertices, counter-clockwise",
                     ));
                 }
-                if !(e.margin >= 0.0 && e.margin <= bounds::LOCAL_LENGTH) {
+                if !(0.0..=bounds::LOCAL_LENGTH).contains(&e.margin) {
                     return Err(OcpError::new(
                         format!("surfaces[{i}].margin"),
                         e.margin,
@@ -307,7 +310,7 @@ impl SbcdProblem {
             d.limits.friction_smoothing,
             bounds::FRICTION_SMOOTHING,
         )?;
-        if !(d.limits.torsion >= 0.0 && d.limits.torsion <= bounds::FRICTION) {
+        if !(0.0..=bounds::FRICTION).contains(&d.limits.torsion) {
             return Err(OcpError::new(
                 "limits.torsion",
                 d.limits.torsion,
@@ -315,7 +318,7 @@ impl SbcdProblem {
             ));
         }
         d.barrier.settings().validate().map_err(OcpError::from)?;
-        if !(d.complementarity_weight >= 0.0 && d.complementarity_weight <= bounds::WEIGHT) {
+        if !(0.0..=bounds::WEIGHT).contains(&d.complementarity_weight) {
             return Err(OcpError::new(
                 "complementarity_weight",
                 d.complementarity_weight,

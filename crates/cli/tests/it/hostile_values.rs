@@ -45,6 +45,9 @@ fn task(name: &str, robot: Option<&Path>, edit: impl FnOnce(&mut Value)) -> Path
     path
 }
 
+/// A named edit of a file and a needle its error must hold.
+type Case = (&'static str, fn(&mut Value), &'static str);
+
 /// `sbcd ARGS` exits 2 within 5 s (1 s in release builds, see the report
 /// of issue 30) and its message holds every needle.
 fn refused(args: &[&str], needles: &[&str]) {
@@ -81,7 +84,7 @@ fn phase_durations_past_their_bounds_are_refused_by_name() {
 
 #[test]
 fn robot_numbers_of_1e308_name_the_robot_file_and_field() {
-    let cases: [(&str, fn(&mut Value), &str); 5] = [
+    let cases: [Case; 5] = [
         ("mass", |v| v["mass"] = 1e308.into(), "mass = 1e308"),
         (
             "momentum",
@@ -109,7 +112,7 @@ fn robot_numbers_of_1e308_name_the_robot_file_and_field() {
 
 #[test]
 fn task_and_problem_numbers_of_1e308_name_the_field() {
-    let cases: [(&str, fn(&mut Value), &str); 3] = [
+    let cases: [Case; 3] = [
         (
             "friction",
             |v| v["limits"]["friction"] = 1e308.into(),

@@ -18,7 +18,7 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 use nalgebra::Vector3;
 use sbcd_io::load::load_problem;
-use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig, StopFlag};
+use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig};
 use sbcd_model::layout::point;
 use sbcd_planner::closed_loop::{
     ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, MAX_REPLANS, Percentiles,
@@ -32,7 +32,8 @@ use sbcd_planner::{
 use sbcd_solver::{ForwardPass, Rollout};
 
 use crate::error::CliError;
-use crate::output::{Output, check_outputs};
+use crate::{err, out};
+use sbcd_io::paths::{Output, check_outputs};
 
 /// A push given as `AT_S,VX,VY`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -403,19 +404,15 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         .as_ref()
         .map(|_| SceneConfig::from_problem(closed_loop.planner().problem()));
 
-    let interrupt = StopFlag::new();
-    {
-        let interrupt = interrupt.clone();
-        // SIGINT, SIGTERM and SIGHUP end the run after the tick in
-        // progress; the log and the summary are still written.
-        let _ = ctrlc::set_handler(move || interrupt.request_stop());
-    }
+    // SIGINT, SIGTERM and SIGHUP end the run after the tick in progress;
+    // the log and the summary are still written.
+    let interrupt = crate::signals::stop_flag();
 
     let cold = closed_loop
         .planner_mut()
         .solve_cold()
         .map_err(|e| setting_error(&args.task, e))?;
-    eprintln!(
+    err!(
         "cold solve: {} after {} iterations in {:.3} ms (min constraint {:.3e}, max gap {:.2e})",
         cold.status.name(),
         cold.iterations,
@@ -437,10 +434,10 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         .map_err(|e| CliError::Other(format!("replan {count}: {e}")))?;
     let interrupted = interrupt.is_stop_requested();
     if let Some(stop) = stop {
-        eprintln!("replan {}: {stop}: stopping", ticks.len());
+        err!("replan {}: {stop}: stopping", ticks.len());
     }
     if interrupted {
-        eprintln!("interrupted after {} replans", ticks.len());
+        err!("interrupted after {} replans", ticks.len());
     }
 
     if let (Some(path), Some(mut scene)) = (&args.mcap, scene) {
@@ -465,7 +462,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let fell =
         matches!(summary.stop, Some(Stop::Fell { .. })) || (summary.stop.is_some() && !interrupted);
     let push_pending = closed_loop.pending_push().is_some();
-    eprintln!(
+    err!(
         "{} replans: {} converged, median {} iterations (p99 {}), median latency {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} phases finished; CoM height in [{:.4}, {:.4}] m (nominal {}); {}",
         summary.replans,
         summary.converged,
@@ -491,10 +488,10 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             interrupted,
             max_violation,
         );
-        println!("{json}");
+        out!("{json}");
     }
     if push_pending && !fell {
-        eprintln!(
+        err!(
             "the push was not applied: the run ended at {:.3} s",
             closed_loop.time_s()
         );
@@ -508,7 +505,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
 }
 
 fn print_header() {
-    eprintln!(
+    err!(
         "{:>5} {:>8} {:>8} {:>8} {:>8} {:>5} {:>10} {:>20} {:>11} {:>11} {:>9}",
         "r",
         "t [s]",
@@ -526,7 +523,7 @@ fn print_header() {
 
 fn print_row(r: usize, tick: &Tick) {
     let report = &tick.replan;
-    eprintln!(
+    err!(
         "{:>5} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>5} {:>10.3} {:>20} {:>11.3e} {:>11.3e} {:>9.2e}{}",
         r,
         tick.time_s,
@@ -561,7 +558,7 @@ fn write_animation(
 ) -> Result<(), CliError> {
     let recording = closed_loop.recording();
     if recording.inputs.is_empty() {
-        eprintln!("no motion to write to {}", path.display());
+        err!("no motion to write to {}", path.display());
         return Ok(());
     }
     let mut summary = BTreeMap::new();
@@ -593,7 +590,7 @@ fn write_animation(
             inputs: &recording.inputs,
         })
         .map_err(log_error)?;
-    eprintln!(
+    err!(
         "wrote {} ({} frames, {:.2} s)",
         written.path.display(),
         written.frames,

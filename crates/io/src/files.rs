@@ -8,6 +8,8 @@ use nalgebra::{DVector, Matrix3, Vector2, Vector3};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::bounded;
+
 use sbcd_model::layout::{Layout, input, point, tangent};
 use sbcd_solver::BarrierMode;
 
@@ -106,6 +108,17 @@ pub enum FileError {
         /// What was needed.
         expected: &'static str,
     },
+    /// An output that cannot be written where it was asked for
+    /// ([`crate::paths::check_outputs`]).
+    #[error("{field} {}: {reason}", file.display())]
+    Output {
+        /// The flag or argument that names it, as the user wrote it (`--out`).
+        field: String,
+        /// The output's path.
+        file: PathBuf,
+        /// Why not.
+        reason: String,
+    },
     /// A value is well formed but not acceptable.
     #[error("{}: {error}", file.display())]
     Invalid {
@@ -130,38 +143,18 @@ impl FileError {
 /// about 25 MB.
 pub const MAX_FILE_BYTES: u64 = 64 << 20;
 
-/// Reads a file as text, at most [`MAX_FILE_BYTES`] of it (a larger file,
-/// or an endless one such as `/dev/zero`, is an error).
+/// Reads a regular file as text, at most [`MAX_FILE_BYTES`] of it (a
+/// larger file is an error; a FIFO or a device such as `/dev/zero` is
+/// refused before it is opened: [`crate::paths::read_bounded`]).
 pub fn read_text(file: &Path) -> Result<String, FileError> {
-    use std::io::Read;
-    let io = |action: &'static str, source| FileError::Io {
+    let bytes = crate::paths::read_bounded(file, MAX_FILE_BYTES)?;
+    String::from_utf8(bytes).map_err(|e| FileError::Io {
         file: file.to_path_buf(),
-        action,
-        source,
-    };
-    let handle = std::fs::File::open(file).map_err(|e| io("cannot read", e))?;
-    let mut bytes = Vec::new();
-    handle
-        .take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| io("cannot read", e))?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(io(
-            "cannot read",
-            std::io::Error::other(format!(
-                "larger than the {} MiB input limit",
-                MAX_FILE_BYTES >> 20
-            )),
-        ));
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        io(
-            "cannot read",
-            std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                format!("not UTF-8 text: {e}"),
-            ),
-        )
+        action: "cannot read",
+        source: std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("not UTF-8 text: {e}"),
+        ),
     })
 }
 
@@ -212,6 +205,16 @@ impl FileKind {
 
 /// Parses JSON text into `T`, naming the path of the field that fails.
 pub fn parse_json<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, FileError> {
+    if let Some((line, column)) = crate::bounded::overlong_string(text) {
+        return Err(FileError::Parse {
+            file: file.to_path_buf(),
+            field: ".".into(),
+            message: format!(
+                "a string longer than {} KiB at line {line} column {column}",
+                crate::bounded::MAX_STRING_BYTES >> 10
+            ),
+        });
+    }
     let mut deserializer = serde_json::Deserializer::from_str(text);
     let value: T = serde_path_to_error::deserialize(&mut deserializer).map_err(|e| {
         let field = e.path().to_string();
@@ -229,14 +232,10 @@ pub fn parse_json<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, Fil
     Ok(value)
 }
 
-/// Writes `value` as pretty JSON.
+/// Writes `value` as pretty JSON, through a temporary file renamed into
+/// place ([`crate::paths::write_json_atomically`]).
 pub fn write_json<T: Serialize>(file: &Path, value: &T) -> Result<(), FileError> {
-    let text = serde_json::to_string_pretty(value).expect("serialising plain data cannot fail");
-    std::fs::write(file, text + "\n").map_err(|source| FileError::Io {
-        file: file.to_path_buf(),
-        action: "cannot write",
-        source,
-    })
+    crate::paths::write_json_atomically(file, value)
 }
 
 /// Robot parameters as written in files.
@@ -310,7 +309,11 @@ pub struct SurfaceJson {
     pub normal: [f64; 3],
     /// Where an end may stand: a convex polygon, counter-clockwise, in the
     /// surface frame's `(x, y)` relative to the origin (absent: anywhere).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "bounded::option_vec::<_, _, { bounded::MAX_VERTICES }>"
+    )]
     pub extent: Option<Vec<[f64; 2]>>,
     /// Distance an end in contact keeps inside every edge of the extent (m).
     #[serde(default, skip_serializing_if = "is_zero")]
@@ -569,6 +572,7 @@ pub struct StateJson<R> {
     /// Time (s).
     pub time: f64,
     /// Per end.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<EndStateJson<R>>,
 }
 
@@ -695,6 +699,7 @@ pub struct InputJson {
     /// Phase duration `τ` (s).
     pub duration: f64,
     /// Per end.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<EndInputJson>,
 }
 
@@ -741,8 +746,10 @@ impl InputJson {
 #[serde(deny_unknown_fields)]
 pub struct ReferenceJson {
     /// `N + 1` states.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub states: Vec<StatePointJson>,
     /// `N` inputs.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub inputs: Vec<InputJson>,
 }
 
@@ -830,8 +837,10 @@ pub struct ProblemFile {
     /// Model parameters.
     pub model: ModelJson,
     /// Contact surfaces.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_SURFACES }>")]
     pub surfaces: Vec<SurfaceJson>,
     /// Ends.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_ENDS }>")]
     pub ends: Vec<EndJson>,
     /// Limits.
     pub limits: LimitsJson,
@@ -840,6 +849,9 @@ pub struct ProblemFile {
     /// `w_c`.
     pub complementarity_weight: f64,
     /// Surface index or null, per interval and end.
+    #[serde(
+        deserialize_with = "bounded::vec_of_vecs::<_, _, { bounded::MAX_KNOTS }, { bounded::MAX_ENDS }>"
+    )]
     pub contacts: Vec<Vec<Option<usize>>>,
     /// `x_0`.
     pub initial_state: StatePointJson,
@@ -979,10 +991,15 @@ pub struct SolutionFile {
     /// `J` and its parts.
     pub cost: CostJson,
     /// `N + 1` states.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub states: Vec<StatePointJson>,
     /// `N` inputs.
+    #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub inputs: Vec<InputJson>,
     /// Per interval, per end.
+    #[serde(
+        deserialize_with = "bounded::vec_of_vecs::<_, _, { bounded::MAX_KNOTS }, { bounded::MAX_ENDS }>"
+    )]
     pub wrenches: Vec<Vec<WrenchJson>>,
 }
 

@@ -43,7 +43,7 @@ pub use definition::{
 };
 pub use problem::{
     MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SHORTEST_REMAINDER, SbcdKnotData, SbcdProblem,
-    duration_range,
+    bounds, check_input_bounds, check_state_bounds, duration_range, validate_ends,
 };
 pub use solution::{CostBreakdown, SolutionFigures};
 pub use window::WindowSource;

@@ -329,6 +329,12 @@ class Model:
         self.gravity = float(robot.get("gravity", 9.81))
         self.epsilon = float(problem["model"]["epsilon"])
         self.n_div = int(problem["model"]["rotation_substeps"])
+        # Version 1 is first order; version 2 defaults to the midpoint rule.
+        default_scheme = "first-order" if self.version == PROBLEM_V1 else "midpoint"
+        self.rotation_scheme = problem["model"].get("rotation_scheme", default_scheme)
+        if self.rotation_scheme not in ("first-order", "midpoint"):
+            sys.exit(f"model.rotation_scheme = {self.rotation_scheme!r}: "
+                     'expected "first-order" or "midpoint"')
         self.ends = problem["ends"]
         self.n_ends = len(self.ends)
         self.nx, self.ndx, self.nu = nx_of(self.n_ends), ndx_of(self.n_ends), nu_of(self.n_ends)
@@ -412,17 +418,23 @@ class Model:
         rbar = weighted_cmp / ls
         etabar = cross(P, rbar) + local
 
-        # Base rotation, n_div sub-steps, R re-evaluated at each.
-        tau_sub = tau / n
-        qi = q
-        for i in range(n):
-            delta = tau * (i / n)
+        # Base rotation, n_div sub-steps, R re-evaluated at each stage
+        # (docs/problem.md, section 4).
+        def rate(q_eval, delta):
             _, cm1, s1, _ = hyperbolic(ls, delta)
             dv = v * cm1 + a0 * s1
             Li = L + (cross(dv, rbar) + etabar * delta) * m
-            R = rotation_matrix(qi)
+            R = rotation_matrix(q_eval)
             r_iinv = ca.mtimes(R, ca.DM(self.inertia_inv))
-            omega = ca.mtimes(ca.mtimes(r_iinv, R.T), Li) - ca.mtimes(r_iinv, ca.DM(self.lhat))
+            return ca.mtimes(ca.mtimes(r_iinv, R.T), Li) - ca.mtimes(r_iinv, ca.DM(self.lhat))
+
+        tau_sub = tau / n
+        qi = q
+        for i in range(n):
+            omega = rate(qi, tau * (i / n))
+            if self.rotation_scheme == "midpoint":
+                q_mid = qmul(quat_exp(omega * (0.5 * tau_sub)), qi)
+                omega = rate(q_mid, tau * ((i + 0.5) / n))
             qi = qmul(quat_exp(omega * tau_sub), qi)
 
         _, cm1, s1, c2 = hyperbolic(ls, tau)

@@ -1,5 +1,5 @@
 //! Per-knot cost of the SBCD transition: `f` alone, and `f` with `F_x`,
-//! `F_u` (two ends, `n_div = 10`, a double-support knot of the seed's walk).
+//! `F_u` (two ends, the default 16 midpoint sub-steps, a double-support knot of the seed's walk).
 
 use std::hint::black_box;
 
@@ -36,10 +36,10 @@ fn transition(c: &mut Criterion) {
     let mut fx = DMatrix::zeros(layout.ndx(), layout.ndx());
     let mut fu = DMatrix::zeros(layout.ndx(), layout.nu());
 
-    c.bench_function("transition/f (2 ends, n_div 10)", |b| {
+    c.bench_function("transition/f (2 ends, default model)", |b| {
         b.iter(|| model.step(black_box(&x), black_box(&u), &mut data, &mut x_next))
     });
-    c.bench_function("transition/f+F_x+F_u (2 ends, n_div 10)", |b| {
+    c.bench_function("transition/f+F_x+F_u (2 ends, default model)", |b| {
         b.iter(|| {
             model.step_with_jacobians(
                 black_box(&x),
@@ -51,12 +51,15 @@ fn transition(c: &mut Criterion) {
             )
         })
     });
-    c.bench_function("transition/step then jacobians (2 ends, n_div 10)", |b| {
-        b.iter(|| {
-            model.step(black_box(&x), black_box(&u), &mut data, &mut x_next);
-            model.jacobians(black_box(&x), black_box(&u), &mut data, &mut fx, &mut fu)
-        })
-    });
+    c.bench_function(
+        "transition/step then jacobians (2 ends, default model)",
+        |b| {
+            b.iter(|| {
+                model.step(black_box(&x), black_box(&u), &mut data, &mut x_next);
+                model.jacobians(black_box(&x), black_box(&u), &mut data, &mut fx, &mut fu)
+            })
+        },
+    );
 }
 
 criterion_group!(benches, transition);

@@ -1,5 +1,6 @@
 //! Integration tests of the whole pipeline (task files to solved plans): one binary, one module per behaviour.
 
+mod base_rotation_ode;
 mod common;
 mod friction_curvature;
 mod iteration_budget;

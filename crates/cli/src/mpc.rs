@@ -3,7 +3,7 @@
 //! The planner ([`sbcd_planner::Planner`]) solves the task's window
 //! cold once, then, every interval, the plant
 //! ([`sbcd_planner::plant::Plant`]: the SBCD ODE in its sum form by
-//! 1 ms RK4, not the planner's closed form with 10 rotation sub-steps)
+//! 1 ms RK4, not the planner's closed form with its rotation sub-steps)
 //! applies the plan's first input `u_0` for its optimised duration `τ_0`,
 //! and the planner replans from the simulated state, warm-started from its
 //! shifted plan. An optional push (a sudden CoM velocity change at a given

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use sbcd_model::layout::{Layout, input, point, tangent};
 use sbcd_solver::BarrierMode;
 
-use sbcd_model::robot::{ModelParams, Robot};
+use sbcd_model::robot::{ModelParams, Robot, RotationScheme};
 use sbcd_ocp::{
     BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, OcpError, Surface,
     Trajectory, Weights,
@@ -288,6 +288,38 @@ pub struct ModelJson {
     pub epsilon: f64,
     /// Base-rotation sub-steps per interval.
     pub rotation_substeps: usize,
+    /// How a sub-step integrates the base rotation (version 2; default
+    /// `midpoint`; version-1 files are first order).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_scheme: Option<RotationSchemeJson>,
+}
+
+/// [`RotationScheme`] as written in files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RotationSchemeJson {
+    /// [`RotationScheme::FirstOrder`].
+    FirstOrder,
+    /// [`RotationScheme::Midpoint`].
+    Midpoint,
+}
+
+impl From<RotationScheme> for RotationSchemeJson {
+    fn from(s: RotationScheme) -> Self {
+        match s {
+            RotationScheme::FirstOrder => Self::FirstOrder,
+            RotationScheme::Midpoint => Self::Midpoint,
+        }
+    }
+}
+
+impl From<RotationSchemeJson> for RotationScheme {
+    fn from(s: RotationSchemeJson) -> Self {
+        match s {
+            RotationSchemeJson::FirstOrder => Self::FirstOrder,
+            RotationSchemeJson::Midpoint => Self::Midpoint,
+        }
+    }
 }
 
 impl Default for ModelJson {
@@ -296,7 +328,41 @@ impl Default for ModelJson {
         Self {
             epsilon: p.epsilon,
             rotation_substeps: p.rotation_substeps,
+            rotation_scheme: None,
         }
+    }
+}
+
+impl ModelJson {
+    /// The file form of `params`, its scheme written out.
+    pub fn from_params(params: &ModelParams) -> Self {
+        Self {
+            epsilon: params.epsilon,
+            rotation_substeps: params.rotation_substeps,
+            rotation_scheme: Some(params.rotation_scheme.into()),
+        }
+    }
+
+    /// The parameters these fields define in a file of `version`: without a
+    /// `rotation_scheme`, version 2 is [`RotationScheme::Midpoint`] and
+    /// version 1 (which has no such field) [`RotationScheme::FirstOrder`].
+    pub fn to_params(&self, version: FormatVersion) -> Result<ModelParams, OcpError> {
+        let rotation_scheme = match (version, self.rotation_scheme) {
+            (FormatVersion::V1, Some(s)) => {
+                return Err(OcpError {
+                    field: "model.rotation_scheme".into(),
+                    value: format!("{:?}", RotationScheme::from(s).name()),
+                    reason: "is a field of format version 2 (version 1 is first order)".into(),
+                });
+            }
+            (FormatVersion::V1, None) => RotationScheme::FirstOrder,
+            (FormatVersion::V2, s) => s.map_or(RotationScheme::default(), Into::into),
+        };
+        Ok(ModelParams {
+            epsilon: self.epsilon,
+            rotation_substeps: self.rotation_substeps,
+            rotation_scheme,
+        })
     }
 }
 
@@ -856,10 +922,7 @@ impl ProblemFile {
         Self {
             format: PROBLEM_FORMAT.into(),
             robot: RobotJson::from_robot(&d.robot),
-            model: ModelJson {
-                epsilon: d.params.epsilon,
-                rotation_substeps: d.params.rotation_substeps,
-            },
+            model: ModelJson::from_params(&d.params),
             surfaces: d.surfaces.iter().map(SurfaceJson::from_surface).collect(),
             ends: d.ends.iter().map(EndJson::from_limits).collect(),
             limits: d.limits.into(),
@@ -908,10 +971,7 @@ impl ProblemFile {
         }
         Ok(OcpDefinition {
             robot: self.robot.to_robot(),
-            params: ModelParams {
-                epsilon: self.model.epsilon,
-                rotation_substeps: self.model.rotation_substeps,
-            },
+            params: self.model.to_params(version)?,
             surfaces: self.surfaces.iter().map(SurfaceJson::to_surface).collect(),
             ends: self.ends.iter().map(EndJson::to_limits).collect(),
             limits: self.limits.into(),

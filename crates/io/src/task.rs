@@ -16,7 +16,6 @@ use crate::files::{
     WeightsJson, parse_json, read_text,
 };
 use sbcd_model::layout::Layout;
-use sbcd_model::robot::ModelParams;
 use sbcd_ocp::{EndLimits, OcpDefinition, OcpError};
 use sbcd_reference::{
     BaseAngles, Cycle, Phase, ReferenceError, ReferenceSpec, UnboundedReference, generate,
@@ -410,7 +409,15 @@ impl TaskV1 {
             format: TASK_FORMAT.into(),
             name: self.name,
             robot: self.robot,
-            model: self.model,
+            model: ModelJson {
+                rotation_scheme: Some(
+                    self.model
+                        .to_params(FormatVersion::V1)?
+                        .rotation_scheme
+                        .into(),
+                ),
+                ..self.model
+            },
             surfaces: self.surfaces,
             limits: self.limits,
             barrier: BarrierJson::from_params(&barrier),
@@ -583,10 +590,7 @@ impl Task {
         })?;
         Ok(OcpDefinition {
             robot: robot.robot_json().to_robot(),
-            params: ModelParams {
-                epsilon: self.model.epsilon,
-                rotation_substeps: self.model.rotation_substeps,
-            },
+            params: self.model.to_params(version)?,
             surfaces: self.surfaces.iter().map(SurfaceJson::to_surface).collect(),
             ends: robot.ends.iter().map(RobotEndJson::limits).collect(),
             limits: self.limits.into(),

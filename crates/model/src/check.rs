@@ -29,11 +29,13 @@
 //!
 //! - a random robot: mass log-uniform in [1, 100] kg, inertia `Q diag(e) Qᵀ`
 //!   with random `Q` and `e_i ∈ m · [0.005, 0.05]` kg m², momentum offset
-//!   components in `±0.05 m`; `ε = 1e-6`; `n_div` alternately 1 and 10;
+//!   components in `±0.05 m`; `ε = 1e-6`; `n_div` 1 and 10 with each
+//!   rotation scheme (midpoint, first order), in turn;
 //! - a contact pattern, each with probability ¼: flight (all `λ_l = 0`,
 //!   exactly), one end in contact, all ends, a random subset;
 //! - `τ` log-uniform in [1e-4, 3] s; each contact stiffness log-uniform in
-//!   [0.1, 50] s⁻¹ and capped so that `λ̄τ ≤ 8`;
+//!   [0.1, 50] s⁻¹, or with probability ¼ in [1e-6, 0.1] s⁻¹ (an end
+//!   unloading, `λ → 0`), and capped so that `λ̄τ ≤ 8`;
 //! - a length scale `s ≤ min(1.2, 60/Σλ_l²)` m (log-uniform over two
 //!   decades; short legs for stiff springs, so spring forces stay within a
 //!   few g): CoM `s·(±0.5, ±0.5, [0.5, 1.2])`, ends `s·(±0.5, ±0.5, ±0.1)`,
@@ -57,7 +59,7 @@ use rand::{Rng, SeedableRng};
 
 use crate::layout::{InputView, Layout, input, point, write_quat, write_vec3};
 use crate::manifold;
-use crate::robot::{ModelParams, Robot};
+use crate::robot::{ModelParams, Robot, RotationScheme};
 use crate::so3;
 use crate::transition::Sbcd;
 
@@ -168,6 +170,12 @@ pub struct SampleCoverage {
     pub one_substep: usize,
     /// Samples with `n_div > 1`.
     pub many_substeps: usize,
+    /// Samples with the midpoint rotation scheme.
+    pub midpoint: usize,
+    /// Samples with the first-order rotation scheme.
+    pub first_order: usize,
+    /// Smallest nonzero stiffness of any end (s⁻¹; 0 if none).
+    pub min_stiffness: f64,
     /// Smallest duration (s).
     pub min_duration: f64,
     /// Largest duration (s).
@@ -192,6 +200,10 @@ impl SampleCoverage {
         } else {
             self.many_substeps += 1;
         }
+        match s.params.rotation_scheme {
+            RotationScheme::Midpoint => self.midpoint += 1,
+            RotationScheme::FirstOrder => self.first_order += 1,
+        }
         let tau = us.duration();
         let total = self.flight + self.single_contact + self.multi_contact;
         if total == 1 {
@@ -203,6 +215,10 @@ impl SampleCoverage {
         let mut ls = s.params.epsilon * s.params.epsilon;
         for l in 0..us.n_ends() {
             self.max_stiffness = self.max_stiffness.max(us.stiffness(l).abs());
+            let lambda = us.stiffness(l).abs();
+            if lambda > 0.0 && (self.min_stiffness == 0.0 || lambda < self.min_stiffness) {
+                self.min_stiffness = lambda;
+            }
             ls += us.stiffness(l) * us.stiffness(l);
         }
         self.max_lambda_tau = self.max_lambda_tau.max(ls.sqrt() * tau);
@@ -215,6 +231,13 @@ impl SampleCoverage {
         self.multi_contact += o.multi_contact;
         self.one_substep += o.one_substep;
         self.many_substeps += o.many_substeps;
+        self.midpoint += o.midpoint;
+        self.first_order += o.first_order;
+        if o.min_stiffness > 0.0
+            && (self.min_stiffness == 0.0 || o.min_stiffness < self.min_stiffness)
+        {
+            self.min_stiffness = o.min_stiffness;
+        }
         if first {
             self.min_duration = o.min_duration;
             self.max_duration = o.max_duration;
@@ -356,17 +379,26 @@ impl TransitionSampler {
 
     /// The next kept sample.
     pub fn next_sample(&mut self) -> TransitionSample {
-        let substeps = if self.count.is_multiple_of(2) { 1 } else { 10 };
+        // Each scheme with one and with ten sub-steps, in turn.
+        let params = ModelParams {
+            epsilon: 1e-6,
+            rotation_substeps: if self.count.is_multiple_of(2) { 1 } else { 10 },
+            rotation_scheme: if self.count % 4 < 2 {
+                RotationScheme::Midpoint
+            } else {
+                RotationScheme::FirstOrder
+            },
+        };
         self.count += 1;
         loop {
-            let s = self.draw(substeps);
+            let s = self.draw(params);
             if self.is_physical(&s) {
                 return s;
             }
         }
     }
 
-    fn draw(&mut self, rotation_substeps: usize) -> TransitionSample {
+    fn draw(&mut self, params: ModelParams) -> TransitionSample {
         let rng = &mut self.rng;
         let layout = self.layout;
         let n = layout.n_ends;
@@ -384,10 +416,6 @@ impl TransitionSampler {
             momentum_offset: sym3(rng, 0.05 * mass),
             gravity: 9.81,
         };
-        let params = ModelParams {
-            epsilon: 1e-6,
-            rotation_substeps,
-        };
         let mut contact = vec![false; n];
         match rng.random_range(0..4) {
             0 => {}
@@ -399,7 +427,12 @@ impl TransitionSampler {
         let mut lambda = vec![0.0; n];
         for l in 0..n {
             if contact[l] {
-                lambda[l] = log_uniform(rng, 0.1, 50.0);
+                // One in four nearly unloaded (λ → 0), the rest loaded.
+                lambda[l] = if rng.random_bool(0.25) {
+                    log_uniform(rng, 1e-6, 0.1)
+                } else {
+                    log_uniform(rng, 0.1, 50.0)
+                };
             }
         }
         let ls: f64 = lambda.iter().map(|l| l * l).sum();
@@ -562,7 +595,7 @@ pub fn check_manifold(samples: usize, seed: u64) -> DerivativeReport {
         (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; ndx]);
     let steps = vec![DEFAULT_STEP; ndx];
     for _ in 0..samples {
-        let x0 = sampler.draw(1).x;
+        let x0 = sampler.draw(ModelParams::default()).x;
         // Rotation parts of dx up to 3 rad (short of π, where Log wraps).
         let dx: Vec<f64> = (0..ndx).map(|_| sym(&mut rng, 1.0)).collect();
         let mut dx = dx;

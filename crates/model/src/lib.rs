@@ -53,13 +53,17 @@
 //!
 //! # Base rotation
 //!
-//! `n_div` equal sub-steps `τ' = τ/n_div` from `q'_0 = q_k`:
+//! `n_div` equal sub-steps `τ' = τ/n_div` from `q'_0 = q_k`, with the rate
+//! `ω(q, Δ) = R(q) I⁻¹ (R(q)ᵀ L(Δ) − L̂)` (body inertia `I`, body momentum
+//! offset `L̂`). The default, second-order midpoint scheme
+//! ([`RotationScheme::Midpoint`]):
 //!
 //! ```text
-//! R_i = R(q'_i),  L_i = L(i τ'),  ω_i = R_i I⁻¹ (R_iᵀ L_i − L̂),  q'_{i+1} = Exp(ω_i τ') ⊗ q'_i
+//! q_m = Exp(ω(q'_i, iτ') τ'/2) ⊗ q'_i,   q'_{i+1} = Exp(ω(q_m, (i + ½)τ') τ') ⊗ q'_i
 //! ```
 //!
-//! with body inertia `I` and body momentum offset `L̂`; `q_{k+1} = q'_{n_div}`.
+//! or the first-order scheme `q'_{i+1} = Exp(ω(q'_i, iτ') τ') ⊗ q'_i`;
+//! `q_{k+1} = q'_{n_div}`.
 //! Ends move kinematically: `p_{l,k+1} = p_{l,k} + τ v_l`,
 //! `q_{l,k+1} = Exp(τ ω_l) ⊗ q_{l,k}`.
 //!
@@ -107,7 +111,7 @@ pub mod state;
 pub mod transition;
 pub mod wrench;
 
-pub use robot::{ModelError, ModelParams, Robot};
+pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
 pub use transition::{Centroidal, Sbcd, TransitionData};
 pub use wrench::{Aggregates, Wrench, end_wrench};

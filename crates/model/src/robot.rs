@@ -165,21 +165,59 @@ impl Robot {
 /// Jacobian per evaluation, and the model's scratch holds one orientation each.
 pub const MAX_ROTATION_SUBSTEPS: usize = 10_000;
 
+/// How the base rotation is integrated over a sub-step (docs/problem.md,
+/// section 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RotationScheme {
+    /// `q'_{i+1} = Exp(ω_i τ') ⊗ q'_i`, the rate at the sub-step's start:
+    /// first order in `τ'` (the seed's scheme).
+    FirstOrder,
+    /// The explicit midpoint rule on SO(3): a half step `Exp(ω_i τ'/2) ⊗ q'_i`
+    /// gives the rate `ω_{i+½}` at the sub-step's middle, and
+    /// `q'_{i+1} = Exp(ω_{i+½} τ') ⊗ q'_i`: second order in `τ'`. The default.
+    #[default]
+    Midpoint,
+}
+
+impl RotationScheme {
+    /// The name in task and problem files: `first-order` or `midpoint`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::FirstOrder => "first-order",
+            Self::Midpoint => "midpoint",
+        }
+    }
+
+    /// Rate evaluations per sub-step: 1 (first order) or 2 (midpoint).
+    pub fn stages(self) -> usize {
+        match self {
+            Self::FirstOrder => 1,
+            Self::Midpoint => 2,
+        }
+    }
+}
+
 /// Numerical parameters of the model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelParams {
     /// `ε` in `λ̄² = Σ λ_l² + ε²` (s⁻¹), finite and > 0, default 1e-6:
     /// keeps `λ̄ > 0` in flight.
     pub epsilon: f64,
-    /// Number of base-rotation sub-steps `n_div` per interval, ≥ 1, default 10.
+    /// Number of base-rotation sub-steps `n_div` per interval, ≥ 1, default 16
+    /// (with the midpoint scheme, the shipped tasks then stay within 3e-3
+    /// rad of the rotation ODE; docs/problem.md, section 4).
     pub rotation_substeps: usize,
+    /// How each sub-step integrates the base rotation, default
+    /// [`RotationScheme::Midpoint`].
+    pub rotation_scheme: RotationScheme,
 }
 
 impl Default for ModelParams {
     fn default() -> Self {
         Self {
             epsilon: 1e-6,
-            rotation_substeps: 10,
+            rotation_substeps: 16,
+            rotation_scheme: RotationScheme::default(),
         }
     }
 }

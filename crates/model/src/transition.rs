@@ -24,22 +24,28 @@
 //! `v' = C v + s₁ a₀` and `L' = L + m (Δv × r̄ + τ η̄)` follow directly; the
 //! explicit `λ̄²` columns are what carry `∂p/∂λ_l`, `∂v/∂λ_l` beyond `a₀`.
 //!
-//! The base rotation is differentiated forward through every sub-step. For a
-//! world-frame perturbation `δ_i` of `q'_i`:
+//! The base rotation is differentiated forward through every stage of every
+//! sub-step. A stage evaluates the rate `ω_e = ω(q_e, L(κτ))` at an
+//! orientation `q_e` and applies `a = ω_e · span τ` to the sub-step's start
+//! `q'_i` (first order: one stage, `q_e = q'_i`, `κ = i/n`, `span = 1/n`;
+//! midpoint: a half stage to `q_m = Exp(ω_i τ'/2) ⊗ q'_i`, then the full
+//! stage with `q_e = q_m`, `κ = (i + ½)/n`). For world-frame perturbations
+//! `δ_i` of `q'_i` and `δ_e` of `q_e`:
 //!
 //! ```text
-//! δω_i     = (I_w⁻¹ [L_i×] − [ω_i×]) δ_i + I_w⁻¹ δL_i          I_w⁻¹ = R_i I⁻¹ R_iᵀ
-//! δ_{i+1}  = R(Exp(a_i)) δ_i + τ' J_l(a_i) δω_i + ω_i δτ'       a_i = ω_i τ'
+//! δω_e  = (I_w⁻¹ [L×] − [ω_e×]) δ_e + I_w⁻¹ δL(κτ)          I_w⁻¹ = R_e I⁻¹ R_eᵀ
+//! δ'    = R(Exp(a)) δ_i + span τ J_l(a) δω_e + span ω_e δτ
 //! ```
 //!
-//! where `δL_i = ∂L(iτ')/∂y δy` (its `τ` column carries the factor `i/n`,
-//! since every sub-step time moves with `τ`), and `J_l(a_i) ω_i = ω_i`.
-//! `D_i = ∂δ_i/∂(θ, y)` is carried as a 3 × 23 matrix from `D_0 = [I 0]`.
+//! where `δL(κτ) = ∂L(κτ)/∂y δy` (its `τ` column carries the factor `κ`,
+//! since every stage time moves with `τ`), and `J_l(a) ω_e = ω_e`.
+//! `D = ∂δ/∂(θ, y)` of every stage's orientation is carried as a 3 × 23
+//! matrix from `D_0 = [I 0]`.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
 use crate::layout::{InputView, Layout, StateView, input, point, tangent, write_quat, write_vec3};
-use crate::robot::{ModelError, ModelParams, Robot};
+use crate::robot::{ModelError, ModelParams, Robot, RotationScheme};
 use crate::so3::{self, skew};
 use crate::state::{validate_flat_input, validate_flat_state};
 use crate::wrench::Aggregates;
@@ -150,9 +156,11 @@ pub struct Centroidal {
     pub angular_momentum: Vector3<f64>,
 }
 
-/// What one rotation sub-step computed, kept for the derivative pass.
+/// One evaluation of the base rate `ω(q, L(κτ))` and the rotation
+/// `Exp(ω · span τ)` it drives from the sub-step's start, kept for the
+/// derivative pass.
 #[derive(Debug, Clone, Copy)]
-struct Substep {
+struct Stage {
     h: Hyperbolic,
     dv: Vector3<f64>,
     l: Vector3<f64>,
@@ -160,6 +168,10 @@ struct Substep {
     omega: Vector3<f64>,
     rotation: Vector3<f64>,
     exp: UnitQuaternion<f64>,
+    /// The evaluation time as a fraction of `τ`.
+    kappa: f64,
+    /// The rotation's time span as a fraction of `τ`.
+    span: f64,
 }
 
 /// Per-knot scratch of [`Sbcd`], created once by [`Sbcd::create_data`] and
@@ -172,7 +184,7 @@ struct Substep {
 pub struct TransitionData {
     aggregates: Aggregates,
     substep_orientations: Vec<UnitQuaternion<f64>>,
-    substeps: Vec<Substep>,
+    stages: Vec<Stage>,
     end: Hyperbolic,
     x: Vec<f64>,
     u: Vec<f64>,
@@ -241,7 +253,7 @@ impl Sbcd {
     pub fn create_data(&self) -> TransitionData {
         let (x, u) = (vec![0.0; self.layout.nx()], vec![0.0; self.layout.nu()]);
         let h = Hyperbolic::new(1.0, 0.0);
-        let substep = Substep {
+        let stage = Stage {
             h,
             dv: Vector3::zeros(),
             l: Vector3::zeros(),
@@ -249,12 +261,14 @@ impl Sbcd {
             omega: Vector3::zeros(),
             rotation: Vector3::zeros(),
             exp: UnitQuaternion::identity(),
+            kappa: 0.0,
+            span: 0.0,
         };
         let n = self.params.rotation_substeps;
         TransitionData {
             aggregates: Aggregates::new(&x, &u, self.params.epsilon, self.robot.gravity),
             substep_orientations: vec![UnitQuaternion::identity(); n + 1],
-            substeps: vec![substep; n],
+            stages: vec![stage; n * self.params.rotation_scheme.stages()],
             end: h,
             x,
             u,
@@ -346,52 +360,74 @@ impl Sbcd {
         assert_eq!(x.len(), layout.nx(), "state length");
         assert_eq!(u.len(), layout.nu(), "input length");
         let xs = StateView::new(x);
-        let m = self.robot.mass;
-        let tau = InputView::new(u).duration();
         let agg = self.aggregates(x, u);
         data.aggregates = agg;
-        let (v, l0) = (xs.com_velocity(), xs.angular_momentum());
-        let (a0, rbar, etabar, ls) = (
-            agg.com_acceleration,
-            agg.cmp_offset,
-            agg.moment,
-            agg.stiffness_sq,
-        );
-        // Base rotation, sub-step by sub-step, R re-evaluated at each.
+        // Base rotation, sub-step by sub-step, R re-evaluated at each stage.
         let n = self.params.rotation_substeps;
         let inv_n = 1.0 / n as f64;
-        let tau_sub = tau * inv_n;
-        let lhat = self.robot.momentum_offset;
         let mut q = xs.base();
         data.substep_orientations[0] = q;
         for i in 0..n {
-            let delta = tau * (i as f64 * inv_n);
-            let h = Hyperbolic::new(ls, delta);
-            let dv = v * h.cm1 + a0 * h.s1;
-            let l = l0 + (dv.cross(&rbar) + etabar * delta) * m;
-            let r = so3::rotation_matrix(&q);
-            let r_iinv = r * self.inertia_inv;
-            let iw_inv = r_iinv * r.transpose();
-            let omega = iw_inv * l - r_iinv * lhat;
-            let rotation = omega * tau_sub;
-            let exp = so3::exp(&rotation);
-            data.substeps[i] = Substep {
-                h,
-                dv,
-                l,
-                iw_inv,
-                omega,
-                rotation,
-                exp,
+            let start = i as f64 * inv_n;
+            q = match self.params.rotation_scheme {
+                RotationScheme::FirstOrder => {
+                    let st = self.stage(x, u, &agg, &q, start, inv_n);
+                    data.stages[i] = st;
+                    st.exp * q
+                }
+                RotationScheme::Midpoint => {
+                    let half = self.stage(x, u, &agg, &q, start, 0.5 * inv_n);
+                    let q_mid = half.exp * q;
+                    let full = self.stage(x, u, &agg, &q_mid, start + 0.5 * inv_n, inv_n);
+                    data.stages[2 * i] = half;
+                    data.stages[2 * i + 1] = full;
+                    full.exp * q
+                }
             };
-            q = exp * q;
             data.substep_orientations[i + 1] = q;
         }
         data.substep_orientations[n].renormalize_fast();
-        data.end = Hyperbolic::new(ls, tau);
+        data.end = Hyperbolic::new(agg.stiffness_sq, InputView::new(u).duration());
         data.x.copy_from_slice(x);
         data.u.copy_from_slice(u);
         data.valid = true;
+    }
+
+    /// The rate `ω = R I⁻¹ (Rᵀ L − L̂)` at orientation `q_eval` and time
+    /// `κτ`, and the rotation `Exp(ω · span τ)` that the caller applies to
+    /// the sub-step's start.
+    fn stage(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        agg: &Aggregates,
+        q_eval: &UnitQuaternion<f64>,
+        kappa: f64,
+        span: f64,
+    ) -> Stage {
+        let xs = StateView::new(x);
+        let tau = InputView::new(u).duration();
+        let delta = tau * kappa;
+        let h = Hyperbolic::new(agg.stiffness_sq, delta);
+        let dv = xs.com_velocity() * h.cm1 + agg.com_acceleration * h.s1;
+        let l = xs.angular_momentum()
+            + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass;
+        let r = so3::rotation_matrix(q_eval);
+        let r_iinv = r * self.inertia_inv;
+        let iw_inv = r_iinv * r.transpose();
+        let omega = iw_inv * l - r_iinv * self.robot.momentum_offset;
+        let rotation = omega * (tau * span);
+        Stage {
+            h,
+            dv,
+            l,
+            iw_inv,
+            omega,
+            rotation,
+            exp: so3::exp(&rotation),
+            kappa,
+            span,
+        }
     }
 
     /// `x_{k+1}` from the forward pass in `data`.
@@ -423,6 +459,62 @@ impl Sbcd {
         }
     }
 
+    /// `∂δ'/∂(θ, y)` of the orientation `q' = Exp(a) ⊗ q'_i` that one stage
+    /// produces, `a = ω(q_e, L(κτ)) · span τ`, from `d_start = ∂δ_i/∂(θ, y)`
+    /// of the sub-step's start and `d_eval` of the orientation `q_e` where
+    /// the rate was evaluated (`None`: the start itself):
+    ///
+    /// ```text
+    /// δ' = R(Exp(a)) δ_i + J_l(a) (span τ δω + ω span δτ)       (J_l(a) ω = ω)
+    /// δω = (I_w⁻¹ [L×] − [ω×]) δ_e + I_w⁻¹ δL(κτ)
+    /// ```
+    fn stage_jacobian(
+        &self,
+        v: Vector3<f64>,
+        tau: f64,
+        agg: &Aggregates,
+        st: &Stage,
+        d_start: &SubstepJacobian,
+        d_eval: Option<&SubstepJacobian>,
+    ) -> SubstepJacobian {
+        let m = self.robot.mass;
+        let (a0, rbar, etabar, ls) = (
+            agg.com_acceleration,
+            agg.cmp_offset,
+            agg.moment,
+            agg.stiffness_sq,
+        );
+        let span_time = tau * st.span;
+        let delta = tau * st.kappa;
+        let h = &st.h;
+        let jl = so3::left_jacobian(&st.rotation);
+        let b = jl * st.iw_inv * span_time;
+        let rate = jl * (st.iw_inv * skew(&st.l) - skew(&st.omega)) * span_time;
+        let turn = so3::rotation_matrix(&st.exp);
+        let mut dn = match d_eval {
+            None => (turn + rate) * d_start,
+            Some(d_e) => turn * d_start + rate * d_e,
+        };
+        let br = b * skew(&rbar) * (-m);
+        let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
+        let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
+            + st.omega * st.span;
+        let mut add = |c: usize, blk: &Matrix3<f64>| {
+            let mut view = dn.fixed_view_mut::<3, 3>(0, c);
+            view += blk;
+        };
+        add(col::L, &b);
+        add(col::V, &(br * h.cm1));
+        add(col::A0, &(br * h.s1));
+        add(col::RBAR, &(b * skew(&st.dv) * m));
+        add(col::ETA, &(b * (m * delta)));
+        let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
+        c_ls += dl_dls;
+        let mut c_tau = dn.column_mut(col::TAU);
+        c_tau += dl_dtau;
+        dn
+    }
+
     /// `F_x`, `F_u` from the forward pass in `data` (which must hold `(x, u)`).
     fn derivatives(
         &self,
@@ -447,40 +539,22 @@ impl Sbcd {
             agg.stiffness_sq,
         );
         let rbar_skew = skew(&rbar);
-        let n = self.params.rotation_substeps;
-        let inv_n = 1.0 / n as f64;
-        let tau_sub = tau * inv_n;
 
         // D_i = ∂δ_i/∂(θ, y), forward through the sub-steps.
         let mut d = SubstepJacobian::zeros();
         d.fixed_view_mut::<3, 3>(0, col::THETA).fill_with_identity();
-        for (i, st) in data.substeps.iter().enumerate() {
-            let kappa = i as f64 * inv_n;
-            let delta = tau * kappa;
-            let h = &st.h;
-            let jl = so3::left_jacobian(&st.rotation);
-            let b = jl * st.iw_inv * tau_sub;
-            let amat = so3::rotation_matrix(&st.exp)
-                + jl * (st.iw_inv * skew(&st.l) - skew(&st.omega)) * tau_sub;
-            let mut dn = amat * d;
-            let br = b * rbar_skew * (-m);
-            let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
-            let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (kappa * m)
-                + st.omega * inv_n;
-            let mut add = |c: usize, blk: &Matrix3<f64>| {
-                let mut view = dn.fixed_view_mut::<3, 3>(0, c);
-                view += blk;
-            };
-            add(col::L, &b);
-            add(col::V, &(br * h.cm1));
-            add(col::A0, &(br * h.s1));
-            add(col::RBAR, &(b * skew(&st.dv) * m));
-            add(col::ETA, &(b * (m * delta)));
-            let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
-            c_ls += dl_dls;
-            let mut c_tau = dn.column_mut(col::TAU);
-            c_tau += dl_dtau;
-            d = dn;
+        match self.params.rotation_scheme {
+            RotationScheme::FirstOrder => {
+                for st in &data.stages {
+                    d = self.stage_jacobian(v, tau, agg, st, &d, None);
+                }
+            }
+            RotationScheme::Midpoint => {
+                for pair in data.stages.chunks_exact(2) {
+                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], &d, None);
+                    d = self.stage_jacobian(v, tau, agg, &pair[1], &d, Some(&d_mid));
+                }
+            }
         }
 
         // G = ∂(p', θ', v', L')/∂(θ, y).

@@ -86,6 +86,20 @@ fn inconsistent_values_name_the_field_and_value() {
     assert!(e.contains("barrier.mode") && e.contains("penalty"), "{e}");
     let e = edited(|v| v["barrier"]["final_weight"] = 1.0.into());
     assert!(e.contains("barrier.final_weight") && e.contains('1'), "{e}");
+    let e = edited(|v| v["model"]["rotation_scheme"] = "rk4".into());
+    assert!(
+        e.contains("model.rotation_scheme") && e.contains("rk4") && e.contains("midpoint"),
+        "{e}"
+    );
+    // Version 1 has no scheme (it is first order): the field is refused by name.
+    let e = edited(|v| {
+        v["format"] = "sbcd-problem/1".into();
+        v["barrier"] = serde_json::json!({"weight": 1.0, "threshold": 1e-4});
+    });
+    assert!(
+        e.contains("model.rotation_scheme") && e.contains("midpoint") && e.contains("version 2"),
+        "{e}"
+    );
 }
 
 #[test]

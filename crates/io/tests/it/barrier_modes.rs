@@ -1,5 +1,6 @@
 //! Guards: a version-1 file is read as the problem it defined (weights
-//! squared, fixed barrier), the same problem as its version-2 twin; and the
+//! squared, fixed barrier, the first-order base rotation), the same problem
+//! as its version-2 twin; and the
 //! fixed mode reproduces version 1's plan of the seed walk (J and the
 //! iteration count of the build that wrote version 1).
 
@@ -20,6 +21,7 @@ fn definition_of(task: &Task) -> OcpDefinition {
 }
 
 fn assert_same_problem(a: &OcpDefinition, b: &OcpDefinition) {
+    assert_eq!(a.params, b.params);
     assert_eq!(a.weights, b.weights);
     assert_eq!(a.barrier, b.barrier);
     // References to rounding: a spot written as 0.6 or summed as 0.2 + 0.2 + 0.2.
@@ -46,6 +48,7 @@ fn a_version_1_task_is_its_version_2_twin() {
     let (v2, _) = Task::load(&shipped).unwrap();
     let mut twin = serde_json::to_value(&v2).unwrap();
     twin["barrier"] = serde_json::json!({"mode": "fixed", "weight": 1.0, "threshold": 1e-4});
+    twin["model"] = serde_json::json!({"epsilon": 1e-6, "rotation_substeps": 10, "rotation_scheme": "first-order"});
     for group in ["state", "terminal_state", "input"] {
         square_all(&mut twin["weights"][group]);
     }
@@ -68,6 +71,11 @@ fn a_version_1_problem_file_is_its_version_2_twin() {
     assert_eq!(v2["format"], "sbcd-problem/2");
     let mut old = v2.clone();
     old["format"] = "sbcd-problem/1".into();
+    assert_eq!(old["model"]["rotation_scheme"], "first-order");
+    old["model"]
+        .as_object_mut()
+        .unwrap()
+        .remove("rotation_scheme");
     old["barrier"] = serde_json::json!({"weight": 1.0, "threshold": 1e-4});
     for group in ["state", "terminal_state", "input"] {
         sqrt_all(&mut old["weights"][group]);

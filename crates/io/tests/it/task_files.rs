@@ -62,6 +62,25 @@ fn round_trip(task_file: &str) {
     assert_eq!(back.contacts, definition.contacts);
     assert_eq!(back.initial_state, definition.initial_state);
     assert_eq!(back.barrier, definition.barrier);
+    assert_eq!(back.params, definition.params);
+}
+
+#[test]
+fn the_rotation_scheme_defaults_to_midpoint_and_first_order_is_kept() {
+    use sbcd_model::RotationScheme;
+    let robot = sbcd_io::task::RobotFile::seed_biped();
+    let mut task = Task::seed_walk(2);
+    assert!(task.model.rotation_scheme.is_none());
+    let scheme = |t: &Task| t.instantiate(&robot).unwrap().params.rotation_scheme;
+    assert_eq!(scheme(&task), RotationScheme::Midpoint);
+    let mut value = serde_json::to_value(&task).unwrap();
+    value["model"]["rotation_scheme"] = "first-order".into();
+    task = serde_json::from_value(value).unwrap();
+    assert_eq!(scheme(&task), RotationScheme::FirstOrder);
+    // And the problem file says so.
+    let file = ProblemFile::from_definition(&task.instantiate(&robot).unwrap());
+    let text = serde_json::to_value(&file).unwrap();
+    assert_eq!(text["model"]["rotation_scheme"], "first-order");
 }
 
 /// The problem a task instantiates, against a frozen problem file written

@@ -1,13 +1,13 @@
 //! The sub-stepped base rotation converges to the RK4 solution of the
 //! rotation ODE q̇ = ½ ω(q, L(t)) ⊗ q, ω = R I⁻¹ (Rᵀ L(t) − L̂), as n_div
-//! grows: the error falls monotonically and, from n_div = 10 on, about
-//! tenfold per tenfold n_div (a first-order method with R re-evaluated at
-//! every sub-step).
+//! grows, at the order of its scheme: from n_div = 10 on, the error falls
+//! about tenfold per tenfold n_div with the first-order scheme and about
+//! a hundredfold with the midpoint scheme.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use sbcd_model::layout::StateView;
 use sbcd_model::so3;
-use sbcd_model::{Input, ModelParams, Robot, Sbcd, State};
+use sbcd_model::{Input, ModelParams, Robot, RotationScheme, Sbcd, State};
 
 fn omega(robot: &Robot, q: &UnitQuaternion<f64>, l: &Vector3<f64>) -> Vector3<f64> {
     let r = so3::rotation_matrix(q);
@@ -64,31 +64,41 @@ fn base_rotation_converges_to_rk4_as_substeps_grow() {
     }
     let q_ref = UnitQuaternion::new_normalize(q);
 
-    let mut errors = Vec::new();
-    for n_div in [1, 10, 100, 1000] {
-        let params = ModelParams {
-            rotation_substeps: n_div,
-            ..ModelParams::default()
-        };
-        let model = Sbcd::new(robot, params, 2).unwrap();
-        let mut data = model.create_data();
-        let mut x_next = vec![0.0; x.len()];
-        model.step(&x, &u, &mut data, &mut x_next);
-        let q_model = StateView::new(&x_next).base();
-        errors.push(so3::log(&(q_model * q_ref.inverse())).norm());
+    for (scheme, order) in [
+        (RotationScheme::FirstOrder, 1),
+        (RotationScheme::Midpoint, 2),
+    ] {
+        let mut errors = Vec::new();
+        for n_div in [1, 10, 100, 1000] {
+            let params = ModelParams {
+                rotation_substeps: n_div,
+                rotation_scheme: scheme,
+                ..ModelParams::default()
+            };
+            let model = Sbcd::new(robot, params, 2).unwrap();
+            let mut data = model.create_data();
+            let mut x_next = vec![0.0; x.len()];
+            model.step(&x, &u, &mut data, &mut x_next);
+            let q_model = StateView::new(&x_next).base();
+            errors.push(so3::log(&(q_model * q_ref.inverse())).norm());
+        }
+        eprintln!("{scheme:?}: orientation error vs n_div 1, 10, 100, 1000: {errors:?}");
+        for w in errors.windows(2) {
+            assert!(
+                w[1] < w[0],
+                "{scheme:?}: errors {errors:?} do not fall with n_div"
+            );
+        }
+        // Asymptotically of its order: tenfold n_div, 10^order less error
+        // (n_div = 1 is not yet asymptotic: it samples L only near the start).
+        let expected = 10f64.powi(order);
+        for w in errors[1..].windows(2) {
+            let ratio = w[0] / w[1];
+            assert!(
+                (0.5 * expected..2.0 * expected).contains(&ratio),
+                "{scheme:?}: errors {errors:?}: ratio {ratio}"
+            );
+        }
+        assert!(errors[3] < 2e-3, "{scheme:?}: {errors:?}");
     }
-    eprintln!("orientation error vs n_div 1, 10, 100, 1000: {errors:?}");
-    for w in errors.windows(2) {
-        assert!(w[1] < w[0], "errors {errors:?} do not fall with n_div");
-    }
-    // Asymptotically first order: tenfold n_div, about tenfold less error
-    // (n_div = 1 is not yet asymptotic: it samples L only at the start).
-    for w in errors[1..].windows(2) {
-        let ratio = w[0] / w[1];
-        assert!(
-            (5.0..20.0).contains(&ratio),
-            "errors {errors:?}: ratio {ratio}"
-        );
-    }
-    assert!(errors[3] < 2e-3, "{errors:?}");
 }

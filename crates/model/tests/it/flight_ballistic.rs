@@ -17,6 +17,7 @@ fn flight_is_ballistic() {
         let params = ModelParams {
             rotation_substeps: n_div,
             epsilon,
+            ..ModelParams::default()
         };
         let model = Sbcd::new(Robot::default(), params, 2).unwrap();
         let mut data = model.create_data();

@@ -1,7 +1,8 @@
 //! F_x and F_u of the closed-form transition match central finite
 //! differences on the manifold to 1e-6 relative to max(1, |entry|), at
 //! 1000+ physically meaningful random points (flight, one and two ends in
-//! contact, τ ∈ [1e-4, 3] s, λ up to 50 s⁻¹, any orientations, n_div 1 and 10).
+//! contact, τ ∈ [1e-4, 3] s, λ from 1e-6 (an end unloading) up to 50 s⁻¹,
+//! any orientations, n_div 1 and 10 with both rotation schemes).
 
 use sbcd_model::check::check_transition;
 
@@ -21,6 +22,8 @@ fn transition_jacobians_match_finite_differences() {
         "{c:?}"
     );
     assert!(c.one_substep >= 600 && c.many_substeps >= 600, "{c:?}");
+    assert!(c.midpoint >= 600 && c.first_order >= 600, "{c:?}");
+    assert!(c.min_stiffness < 1e-4, "{c:?}");
     assert!(c.min_duration < 2e-4 && c.max_duration > 2.5, "{c:?}");
     assert!(c.max_stiffness > 45.0, "{c:?}");
     // Every block of F_x (9 × 9 fields) and F_u (9 × 11) was compared.

@@ -1,14 +1,15 @@
 //! Guards: the closed-loop plant (RK4 of the SBCD ODE in sum form) agrees
 //! with the planner's closed form over whole intervals (CoM, velocity and
 //! momentum to 1e-6), its base orientation is the limit of the model's
-//! sub-stepped rotation (4× the sub-steps at least halve the gap), it
+//! sub-stepped midpoint rotation (4× the sub-steps at least halve the
+//! gap), it
 //! moves the ends as the model does, and a push is a jump of the CoM
 //! velocity at the given time.
 
 use nalgebra::{DVector, Vector3};
 use sbcd_model::check::TransitionSampler;
 use sbcd_model::layout::{StateView, point};
-use sbcd_model::{ModelParams, Sbcd, so3};
+use sbcd_model::{ModelParams, RotationScheme, Sbcd, so3};
 use sbcd_planner::plant::{Plant, Push};
 
 #[test]
@@ -20,8 +21,11 @@ fn plant_matches_the_closed_form() {
         let mut simulated = vec![0.0; s.x.len()];
         plant.simulate_interval(&s.x, &s.u, None, &mut simulated);
         let closed_form = |substeps: usize| {
+            // The default (midpoint) scheme: the first-order one is not yet
+            // asymptotic at 100 sub-steps on the samples that turn fastest.
             let params = ModelParams {
                 rotation_substeps: substeps,
+                rotation_scheme: RotationScheme::Midpoint,
                 ..s.params
             };
             let model = Sbcd::new(s.robot, params, 2).unwrap();

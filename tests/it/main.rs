@@ -2,6 +2,7 @@
 
 mod base_rotation_ode;
 mod common;
+mod ending_at_rest;
 mod friction_curvature;
 mod iteration_budget;
 mod scale_invariance;

@@ -164,6 +164,50 @@ pub struct ReferenceJson {
     /// Phases of the task (absent: the listed ones).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub phase_count: Option<usize>,
+    /// How the task ends: `"moving"` (the default) or `"rest"` (standing).
+    #[serde(default, skip_serializing_if = "TaskEnd::is_moving")]
+    pub end: TaskEnd,
+}
+
+/// How a task ends (`reference.end`, docs/problem.md, section 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskEnd {
+    /// The plan may end moving (a gait cut off mid-stride).
+    #[default]
+    Moving,
+    /// The plan ends at rest at its reference end: the terminal weights of
+    /// the CoM velocity and the angular momentum are raised to at least
+    /// [`REST_VELOCITY_WEIGHT`] and [`REST_MOMENTUM_WEIGHT`].
+    Rest,
+}
+
+impl TaskEnd {
+    fn is_moving(&self) -> bool {
+        *self == Self::Moving
+    }
+}
+
+/// The least terminal weight of each CoM velocity component of a task that
+/// ends at rest (cost `½ w v²`: 0.2 at 0.02 m/s). Chosen by measurement:
+/// every shipped scene that ends standing then ends within 3 mm/s of rest,
+/// and 100 leaves the stairs at 0.021 m/s (docs/problem.md, section 7).
+pub const REST_VELOCITY_WEIGHT: f64 = 1000.0;
+/// The least terminal weight of each angular momentum component of a task
+/// that ends at rest.
+pub const REST_MOMENTUM_WEIGHT: f64 = 100.0;
+
+/// Raises the terminal CoM velocity and angular momentum weights to the
+/// rest weights.
+fn weigh_rest(weights: &mut sbcd_ocp::Weights) {
+    use sbcd_model::layout::tangent;
+    let w = &mut weights.terminal_state;
+    for i in 0..3 {
+        let v = &mut w[tangent::COM_VELOCITY + i];
+        *v = v.max(REST_VELOCITY_WEIGHT);
+        let l = &mut w[tangent::ANGULAR_MOMENTUM + i];
+        *l = l.max(REST_MOMENTUM_WEIGHT);
+    }
 }
 
 /// A task file (or a task built in code).
@@ -341,6 +385,7 @@ impl GaitJson {
                     stride: [0.0; 3],
                 }),
                 phase_count: Some(self.intervals.ok_or_else(|| missing("intervals"))?),
+                end: TaskEnd::Moving,
             }),
             "walk" => {
                 let steps = self.steps.ok_or_else(|| missing("steps"))?;
@@ -389,6 +434,7 @@ impl GaitJson {
                         stride: [2.0 * d, 0.0, 0.0],
                     }),
                     phase_count: Some(2 * steps),
+                    end: TaskEnd::Moving,
                 })
             }
             other => Err(OcpError {
@@ -582,7 +628,10 @@ impl Task {
         let version = self.version()?;
         let layout = Layout::new(robot.ends.len());
         let spec = self.reference_spec(robot)?;
-        let weights = self.weights.to_weights(&layout)?;
+        let mut weights = self.weights.to_weights(&layout)?;
+        if self.reference.end == TaskEnd::Rest {
+            weigh_rest(&mut weights);
+        }
         let reference = generate(&spec).map_err(|e| OcpError {
             field: format!("reference.{}", e.field),
             value: e.value,

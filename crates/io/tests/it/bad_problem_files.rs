@@ -113,6 +113,15 @@ fn task_files_report_missing_robot_and_bad_phases() {
     let e = Task::load(&path).unwrap_err().to_string();
     assert!(e.contains("missing-robot.json"), "{e}");
 
+    let mut task = serde_json::to_value(Task::seed_walk(2)).unwrap();
+    task["reference"]["end"] = "stop".into();
+    std::fs::write(&path, task.to_string()).unwrap();
+    let e = Task::load(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("reference.end") && e.contains("stop") && e.contains("rest"),
+        "{e}"
+    );
+
     let robot = sbcd_io::task::RobotFile::seed_biped();
     let mut task = Task::seed_walk(2);
     task.reference.phases[1].contacts[0] = Some(3);

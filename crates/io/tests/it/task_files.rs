@@ -128,3 +128,47 @@ fn shipped_walk_and_still_give_the_named_gait_problems() {
     assert_gives_frozen_problem("tasks/walk.json", "walk-problem.json");
     assert_gives_frozen_problem("tasks/still.json", "still-problem.json");
 }
+
+#[test]
+fn a_task_that_ends_at_rest_weighs_its_final_velocity_and_momentum() {
+    use sbcd_io::task::{REST_MOMENTUM_WEIGHT, REST_VELOCITY_WEIGHT, TaskEnd};
+    use sbcd_model::layout::tangent;
+    let robot = sbcd_io::task::RobotFile::seed_biped();
+    let moving = Task::seed_walk(2);
+    assert_eq!(moving.reference.end, TaskEnd::Moving);
+    let mut value = serde_json::to_value(&moving).unwrap();
+    assert!(
+        value["reference"].get("end").is_none(),
+        "the default is not written"
+    );
+    value["reference"]["end"] = "rest".into();
+    let rest: Task = serde_json::from_value(value).unwrap();
+    let (a, b) = (
+        moving.instantiate(&robot).unwrap().weights,
+        rest.instantiate(&robot).unwrap().weights,
+    );
+    for i in 0..3 {
+        assert_eq!(
+            b.terminal_state[tangent::COM_VELOCITY + i],
+            REST_VELOCITY_WEIGHT
+        );
+        assert_eq!(
+            b.terminal_state[tangent::ANGULAR_MOMENTUM + i],
+            REST_MOMENTUM_WEIGHT
+        );
+    }
+    // Nothing else changes: the running weights and the other terminal ones.
+    assert_eq!(a.state, b.state);
+    assert_eq!(a.input, b.input);
+    let others = (0..a.terminal_state.len()).filter(|&r| {
+        !(tangent::COM_VELOCITY..tangent::COM_VELOCITY + 3).contains(&r)
+            && !(tangent::ANGULAR_MOMENTUM..tangent::ANGULAR_MOMENTUM + 3).contains(&r)
+    });
+    for r in others {
+        assert_eq!(
+            a.terminal_state[r].to_bits(),
+            b.terminal_state[r].to_bits(),
+            "row {r}"
+        );
+    }
+}

@@ -292,6 +292,9 @@ pub struct ModelJson {
     /// `midpoint`; version-1 files are first order).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rotation_scheme: Option<RotationSchemeJson>,
+    /// Peak height of a swing's lifted path (m; default 0.05).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swing_height: Option<f64>,
 }
 
 /// [`RotationScheme`] as written in files.
@@ -329,6 +332,7 @@ impl Default for ModelJson {
             epsilon: p.epsilon,
             rotation_substeps: p.rotation_substeps,
             rotation_scheme: None,
+            swing_height: None,
         }
     }
 }
@@ -340,6 +344,7 @@ impl ModelJson {
             epsilon: params.epsilon,
             rotation_substeps: params.rotation_substeps,
             rotation_scheme: Some(params.rotation_scheme.into()),
+            swing_height: Some(params.swing_height),
         }
     }
 
@@ -362,6 +367,9 @@ impl ModelJson {
             epsilon: self.epsilon,
             rotation_substeps: self.rotation_substeps,
             rotation_scheme,
+            swing_height: self
+                .swing_height
+                .unwrap_or(ModelParams::default().swing_height),
         })
     }
 }

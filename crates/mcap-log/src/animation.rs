@@ -4,8 +4,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
-use sbcd_model::end_wrench;
 use sbcd_model::layout::{InputView, Layout, StateView};
+use sbcd_model::{Swing, end_wrench};
 use sbcd_solver::Rollout;
 
 use crate::McapLogError;
@@ -54,9 +54,9 @@ pub struct AnimationSummary {
 /// start knot (so the motion is the model's, not a spline), the base as a
 /// box oriented by the model's rotation sub-steps, the
 /// ends interpolated linearly between knots (the model's own constant end
-/// velocity) with a swing end lifted on a parabolic arc of height
-/// [`SceneConfig::swing_height`] (drawing only: the model's swing end moves
-/// straight), orientations by slerp, and the contact forces
+/// velocity), a swing end lifted along the model's swing path
+/// ([`sbcd_model::swing`]: a parabola over the whole swing, of the model's
+/// `swing_height`), orientations by slerp, and the contact forces
 /// `m λ_l² (p(t) − p_{l,k} − r_l)` of the stance ends.
 ///
 /// Create it before solving ([`AnimationWriter::create`] checks the path),
@@ -167,6 +167,7 @@ impl AnimationWriter {
         let scene = &self.scene;
         let path = &self.path;
         let n_ends = scene.n_ends();
+        let swing_height = scene.model.params().swing_height;
         let t_first = frames.first().map_or(0.0, |f| f.t);
         let shift = if t_first < 0.0 { -t_first } else { 0.0 };
 
@@ -197,8 +198,8 @@ impl AnimationWriter {
             for l in 0..n_ends {
                 let contact = scene.contact(k, l);
                 let mut position = x0.end_position(l).lerp(&x1.end_position(l), frame.s);
-                if contact.is_none() {
-                    position.z += scene.swing_height * 4.0 * frame.s * (1.0 - frame.s);
+                if let Some(swing) = swing_of(scene, &plan, k, l) {
+                    position = swing.position(swing_height, &position, frame.t);
                 }
                 draw.feet.push(Foot {
                     end: l,
@@ -290,6 +291,21 @@ impl Drop for AnimationWriter {
             let _ = finish_writer(writer, &self.path);
         }
     }
+}
+
+/// The swing of end `l` that holds interval `k` of the plan, with the plan's
+/// lift-off and touchdown times (`None`: in contact, or a swing the plan
+/// does not see start and end).
+fn swing_of(scene: &SceneConfig, plan: &Rollout<'_>, k: usize, l: usize) -> Option<Swing> {
+    if k >= scene.contacts.len() {
+        return None;
+    }
+    let (a, b) = scene.contacts.swing_knots(k, l)?;
+    let time = |knot: usize| StateView::new(plan.states[knot].as_slice()).time();
+    Some(Swing {
+        lift_off: time(a),
+        touchdown: time(b),
+    })
 }
 
 fn slerp(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuaternion<f64> {

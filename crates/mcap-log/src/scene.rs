@@ -27,14 +27,12 @@ pub struct SceneConfig {
     pub foot_size: Vector3<f64>,
     /// Length of a force arrow per newton (m/N).
     pub force_scale: f64,
-    /// Peak height of a swing foot's arc in the animation (m).
-    pub swing_height: f64,
 }
 
 impl SceneConfig {
     /// A scene with the default look: a 0.2 × 0.1 × 0.03 m sole (the seed
     /// robot's centre-of-pressure range), 4 mm per newton of force
-    /// (m g ≈ 0.4 m for 10 kg) and 5 cm swing arcs.
+    /// (m g ≈ 0.4 m for 10 kg); swings follow the model's lifted path.
     pub fn new(
         model: Sbcd,
         end_names: Vec<String>,
@@ -48,7 +46,6 @@ impl SceneConfig {
             surfaces,
             foot_size: Vector3::new(0.2, 0.1, 0.03),
             force_scale: 0.004,
-            swing_height: 0.05,
         }
     }
 
@@ -152,13 +149,6 @@ impl SceneConfig {
                 "force_scale",
                 self.force_scale,
                 "must be finite and positive",
-            ));
-        }
-        if !(self.swing_height.is_finite() && self.swing_height >= 0.0) {
-            return Err(bad(
-                "swing_height",
-                self.swing_height,
-                "must be finite and non-negative",
             ));
         }
         Ok(())

@@ -388,6 +388,7 @@ impl TransitionSampler {
             } else {
                 RotationScheme::FirstOrder
             },
+            ..ModelParams::default()
         };
         self.count += 1;
         loop {

@@ -65,7 +65,8 @@
 //! or the first-order scheme `q'_{i+1} = Exp(ω(q'_i, iτ') τ') ⊗ q'_i`;
 //! `q_{k+1} = q'_{n_div}`.
 //! Ends move kinematically: `p_{l,k+1} = p_{l,k} + τ v_l`,
-//! `q_{l,k+1} = Exp(τ ω_l) ⊗ q_{l,k}`.
+//! `q_{l,k+1} = Exp(τ ω_l) ⊗ q_{l,k}`. A swinging end's path is that line
+//! lifted by a parabola over the whole swing ([`swing`]).
 //!
 //! # Jacobians
 //!
@@ -108,10 +109,12 @@ pub mod manifold;
 pub mod robot;
 pub mod so3;
 pub mod state;
+pub mod swing;
 pub mod transition;
 pub mod wrench;
 
 pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
+pub use swing::Swing;
 pub use transition::{Centroidal, Sbcd, TransitionData};
 pub use wrench::{Aggregates, Wrench, end_wrench};

@@ -210,6 +210,9 @@ pub struct ModelParams {
     /// How each sub-step integrates the base rotation, default
     /// [`RotationScheme::Midpoint`].
     pub rotation_scheme: RotationScheme,
+    /// Peak height `H` (m) of a swinging end's lifted path above its
+    /// straight line ([`crate::swing`]), finite and ≥ 0, default 0.05.
+    pub swing_height: f64,
 }
 
 impl Default for ModelParams {
@@ -218,13 +221,14 @@ impl Default for ModelParams {
             epsilon: 1e-6,
             rotation_substeps: 16,
             rotation_scheme: RotationScheme::default(),
+            swing_height: 0.05,
         }
     }
 }
 
 impl ModelParams {
-    /// Checks `epsilon` (finite, > 0) and `rotation_substeps` (in 1 ..=
-    /// [`MAX_ROTATION_SUBSTEPS`]).
+    /// Checks `epsilon` (finite, > 0), `rotation_substeps` (in 1 ..=
+    /// [`MAX_ROTATION_SUBSTEPS`]) and `swing_height` (finite, ≥ 0).
     pub fn validate(&self) -> Result<(), ModelError> {
         if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
             return Err(ModelError::InvalidParameter {
@@ -238,6 +242,13 @@ impl ModelParams {
                 field: "model.rotation_substeps".into(),
                 value: self.rotation_substeps as f64,
                 requirement: "must be in 1 ..= 10000",
+            });
+        }
+        if !(self.swing_height.is_finite() && self.swing_height >= 0.0) {
+            return Err(ModelError::InvalidParameter {
+                field: "model.swing_height".into(),
+                value: self.swing_height,
+                requirement: "must be finite and ≥ 0",
             });
         }
         Ok(())

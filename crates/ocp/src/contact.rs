@@ -119,4 +119,21 @@ impl ContactSequence {
     pub fn in_contact(&self, interval: usize, end: usize) -> bool {
         self.rows[interval][end].is_some()
     }
+    /// The knots `(a, b)` of the swing of end `end` that holds interval
+    /// `interval`: it lifts off at knot `a` (interval `a − 1` in contact) and
+    /// lands at knot `b` (interval `b` in contact). `None` if the end is in
+    /// contact then, or if the sequence does not hold the swing's lift-off
+    /// or touchdown (an end in the air from the first interval, or until
+    /// the last: a hand that never grasps), whose path stays straight.
+    pub fn swing_knots(&self, interval: usize, end: usize) -> Option<(usize, usize)> {
+        if self.in_contact(interval, end) {
+            return None;
+        }
+        let a = (0..interval)
+            .rev()
+            .find(|&k| self.in_contact(k, end))
+            .map(|k| k + 1)?;
+        let b = (interval + 1..self.len()).find(|&k| self.in_contact(k, end))?;
+        Some((a, b))
+    }
 }

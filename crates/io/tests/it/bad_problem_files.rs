@@ -86,6 +86,11 @@ fn inconsistent_values_name_the_field_and_value() {
     assert!(e.contains("barrier.mode") && e.contains("penalty"), "{e}");
     let e = edited(|v| v["barrier"]["final_weight"] = 1.0.into());
     assert!(e.contains("barrier.final_weight") && e.contains('1'), "{e}");
+    let e = edited(|v| v["model"]["swing_height"] = (-0.1).into());
+    assert!(
+        e.contains("model.swing_height") && e.contains("-0.1"),
+        "{e}"
+    );
     let e = edited(|v| v["model"]["rotation_scheme"] = "rk4".into());
     assert!(
         e.contains("model.rotation_scheme") && e.contains("rk4") && e.contains("midpoint"),

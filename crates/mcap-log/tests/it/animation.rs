@@ -20,7 +20,7 @@ fn animation_plays_the_plan_in_real_time() {
     let path = dir.join("plan.mcap");
     let (states, inputs) = common::rollout(n, tau, 0.0, 2);
     let scene = common::scene(n);
-    let swing_height = scene.swing_height;
+    let swing_height = scene.model.params().swing_height;
     let writer = AnimationWriter::create(&path, false, scene, &common::info()).unwrap();
     let summary = writer
         .write_plan(Rollout {

@@ -9,5 +9,6 @@ mod jacobian_cache;
 mod manifold_inverse;
 mod so3_maps;
 mod state_flat_roundtrip;
+mod swing_path;
 mod transition_jacobians_fd;
 mod wrench_aggregates;

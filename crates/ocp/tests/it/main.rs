@@ -1,3 +1,4 @@
 //! Integration tests of the optimal control problem: one binary, one module per behaviour.
 
 mod ocp_derivatives;
+mod swing_knots;

@@ -149,12 +149,12 @@ fn a_task_that_ends_at_rest_weighs_its_final_velocity_and_momentum() {
     );
     for i in 0..3 {
         assert_eq!(
-            b.terminal_state[tangent::COM_VELOCITY + i],
-            REST_VELOCITY_WEIGHT
+            b.terminal_state[tangent::COM_VELOCITY + i].to_bits(),
+            REST_VELOCITY_WEIGHT.to_bits()
         );
         assert_eq!(
-            b.terminal_state[tangent::ANGULAR_MOMENTUM + i],
-            REST_MOMENTUM_WEIGHT
+            b.terminal_state[tangent::ANGULAR_MOMENTUM + i].to_bits(),
+            REST_MOMENTUM_WEIGHT.to_bits()
         );
     }
     // Nothing else changes: the running weights and the other terminal ones.

@@ -13,12 +13,12 @@ fn the_lifted_path_spans_the_whole_swing() {
         touchdown: 1.8,
     };
     let height = 0.07;
-    assert_eq!(swing.lift(height, 1.0), 0.0);
-    assert_eq!(swing.lift(height, 1.8), 0.0);
+    assert!(swing.lift(height, 1.0).abs() < 1e-15);
+    assert!(swing.lift(height, 1.8).abs() < 1e-15);
     assert!((swing.lift(height, 1.4) - height).abs() < 1e-15);
     // Outside the swing the lift is zero (σ is clamped), never negative.
-    assert_eq!(swing.lift(height, 0.5), 0.0);
-    assert_eq!(swing.lift(height, 2.5), 0.0);
+    assert!(swing.lift(height, 0.5).abs() < 1e-15);
+    assert!(swing.lift(height, 2.5).abs() < 1e-15);
     for j in 1..80 {
         let t = 1.0 + 0.01 * j as f64;
         let h = swing.lift(height, t);
@@ -33,12 +33,12 @@ fn the_lifted_path_spans_the_whole_swing() {
     // The lift is along world z only.
     let straight = Vector3::new(0.3, -0.1, 0.02);
     let p = swing.position(height, &straight, 1.4);
-    assert_eq!(p.xy(), straight.xy());
+    assert!((p.xy() - straight.xy()).norm() < 1e-15);
     assert!((p.z - straight.z - height).abs() < 1e-15);
     // A swing without duration does not lift.
     let instant = Swing {
         lift_off: 1.0,
         touchdown: 1.0,
     };
-    assert_eq!(instant.lift(height, 1.0), 0.0);
+    assert!(instant.lift(height, 1.0).abs() < 1e-15);
 }

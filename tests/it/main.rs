@@ -1,6 +1,8 @@
 //! Integration tests of the whole pipeline (task files to solved plans): one binary, one module per behaviour.
 
+mod base_rotation_ode;
 mod common;
+mod ending_at_rest;
 mod friction_curvature;
 mod iteration_budget;
 mod scale_invariance;

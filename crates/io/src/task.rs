@@ -17,7 +17,6 @@ use crate::files::{
     WeightsJson, parse_json, read_text,
 };
 use sbcd_model::layout::Layout;
-use sbcd_model::robot::ModelParams;
 use sbcd_ocp::{EndLimits, OcpDefinition, OcpError};
 use sbcd_reference::{
     BaseAngles, Cycle, Phase, ReferenceError, ReferenceSpec, UnboundedReference, generate,
@@ -173,6 +172,50 @@ pub struct ReferenceJson {
     /// Phases of the task (absent: the listed ones).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub phase_count: Option<usize>,
+    /// How the task ends: `"moving"` (the default) or `"rest"` (standing).
+    #[serde(default, skip_serializing_if = "TaskEnd::is_moving")]
+    pub end: TaskEnd,
+}
+
+/// How a task ends (`reference.end`, docs/problem.md, section 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskEnd {
+    /// The plan may end moving (a gait cut off mid-stride).
+    #[default]
+    Moving,
+    /// The plan ends at rest at its reference end: the terminal weights of
+    /// the CoM velocity and the angular momentum are raised to at least
+    /// [`REST_VELOCITY_WEIGHT`] and [`REST_MOMENTUM_WEIGHT`].
+    Rest,
+}
+
+impl TaskEnd {
+    fn is_moving(&self) -> bool {
+        *self == Self::Moving
+    }
+}
+
+/// The least terminal weight of each CoM velocity component of a task that
+/// ends at rest (cost `½ w v²`: 0.2 at 0.02 m/s). Chosen by measurement:
+/// every shipped scene that ends standing then ends within 3 mm/s of rest,
+/// and 100 leaves the stairs at 0.021 m/s (docs/problem.md, section 7).
+pub const REST_VELOCITY_WEIGHT: f64 = 1000.0;
+/// The least terminal weight of each angular momentum component of a task
+/// that ends at rest.
+pub const REST_MOMENTUM_WEIGHT: f64 = 100.0;
+
+/// Raises the terminal CoM velocity and angular momentum weights to the
+/// rest weights.
+fn weigh_rest(weights: &mut sbcd_ocp::Weights) {
+    use sbcd_model::layout::tangent;
+    let w = &mut weights.terminal_state;
+    for i in 0..3 {
+        let v = &mut w[tangent::COM_VELOCITY + i];
+        *v = v.max(REST_VELOCITY_WEIGHT);
+        let l = &mut w[tangent::ANGULAR_MOMENTUM + i];
+        *l = l.max(REST_MOMENTUM_WEIGHT);
+    }
 }
 
 /// A task file (or a task built in code).
@@ -451,6 +494,7 @@ impl GaitJson {
                     stride: [0.0; 3],
                 }),
                 phase_count: Some(self.intervals.ok_or_else(|| missing("intervals"))?),
+                end: TaskEnd::Moving,
             }),
             "walk" => {
                 let steps = self.steps.ok_or_else(|| missing("steps"))?;
@@ -499,6 +543,7 @@ impl GaitJson {
                         stride: [2.0 * d, 0.0, 0.0],
                     }),
                     phase_count: Some(2 * steps),
+                    end: TaskEnd::Moving,
                 })
             }
             other => Err(OcpError {
@@ -520,7 +565,15 @@ impl TaskV1 {
             format: TASK_FORMAT.into(),
             name: self.name,
             robot: self.robot,
-            model: self.model,
+            model: ModelJson {
+                rotation_scheme: Some(
+                    self.model
+                        .to_params(FormatVersion::V1)?
+                        .rotation_scheme
+                        .into(),
+                ),
+                ..self.model
+            },
             surfaces: self.surfaces,
             limits: self.limits,
             barrier: BarrierJson::from_params(&barrier),
@@ -689,14 +742,14 @@ impl Task {
         let version = self.version()?;
         let layout = Layout::new(robot.ends.len());
         let spec = self.reference_spec(robot)?;
-        let weights = self.weights.to_weights(&layout)?;
+        let mut weights = self.weights.to_weights(&layout)?;
+        if self.reference.end == TaskEnd::Rest {
+            weigh_rest(&mut weights);
+        }
         let reference = generate(&spec)?;
         Ok(OcpDefinition {
             robot: robot.robot_json().to_robot(),
-            params: ModelParams {
-                epsilon: self.model.epsilon,
-                rotation_substeps: self.model.rotation_substeps,
-            },
+            params: self.model.to_params(version)?,
             surfaces: self.surfaces.iter().map(SurfaceJson::to_surface).collect(),
             ends: robot.ends.iter().map(RobotEndJson::limits).collect(),
             limits: self.limits.into(),

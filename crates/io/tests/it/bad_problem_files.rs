@@ -86,6 +86,25 @@ fn inconsistent_values_name_the_field_and_value() {
     assert!(e.contains("barrier.mode") && e.contains("penalty"), "{e}");
     let e = edited(|v| v["barrier"]["final_weight"] = 1.0.into());
     assert!(e.contains("barrier.final_weight") && e.contains('1'), "{e}");
+    let e = edited(|v| v["model"]["swing_height"] = (-0.1).into());
+    assert!(
+        e.contains("model.swing_height") && e.contains("-0.1"),
+        "{e}"
+    );
+    let e = edited(|v| v["model"]["rotation_scheme"] = "rk4".into());
+    assert!(
+        e.contains("model.rotation_scheme") && e.contains("rk4") && e.contains("midpoint"),
+        "{e}"
+    );
+    // Version 1 has no scheme (it is first order): the field is refused by name.
+    let e = edited(|v| {
+        v["format"] = "sbcd-problem/1".into();
+        v["barrier"] = serde_json::json!({"weight": 1.0, "threshold": 1e-4});
+    });
+    assert!(
+        e.contains("model.rotation_scheme") && e.contains("midpoint") && e.contains("version 2"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -98,6 +117,15 @@ fn task_files_report_missing_robot_and_bad_phases() {
     std::fs::write(&path, task.to_string()).unwrap();
     let e = Task::load(&path).unwrap_err().to_string();
     assert!(e.contains("missing-robot.json"), "{e}");
+
+    let mut task = serde_json::to_value(Task::seed_walk(2)).unwrap();
+    task["reference"]["end"] = "stop".into();
+    std::fs::write(&path, task.to_string()).unwrap();
+    let e = Task::load(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("reference.end") && e.contains("stop") && e.contains("rest"),
+        "{e}"
+    );
 
     let robot = sbcd_io::task::RobotFile::seed_biped();
     let mut task = Task::seed_walk(2);

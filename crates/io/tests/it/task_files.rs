@@ -62,6 +62,25 @@ fn round_trip(task_file: &str) {
     assert_eq!(back.contacts, definition.contacts);
     assert_eq!(back.initial_state, definition.initial_state);
     assert_eq!(back.barrier, definition.barrier);
+    assert_eq!(back.params, definition.params);
+}
+
+#[test]
+fn the_rotation_scheme_defaults_to_midpoint_and_first_order_is_kept() {
+    use sbcd_model::RotationScheme;
+    let robot = sbcd_io::task::RobotFile::seed_biped();
+    let mut task = Task::seed_walk(2);
+    assert!(task.model.rotation_scheme.is_none());
+    let scheme = |t: &Task| t.instantiate(&robot).unwrap().params.rotation_scheme;
+    assert_eq!(scheme(&task), RotationScheme::Midpoint);
+    let mut value = serde_json::to_value(&task).unwrap();
+    value["model"]["rotation_scheme"] = "first-order".into();
+    task = serde_json::from_value(value).unwrap();
+    assert_eq!(scheme(&task), RotationScheme::FirstOrder);
+    // And the problem file says so.
+    let file = ProblemFile::from_definition(&task.instantiate(&robot).unwrap());
+    let text = serde_json::to_value(&file).unwrap();
+    assert_eq!(text["model"]["rotation_scheme"], "first-order");
 }
 
 /// The problem a task instantiates, against a frozen problem file written
@@ -108,4 +127,48 @@ fn assert_close(a: &serde_json::Value, b: &serde_json::Value, at: &str) {
 fn shipped_walk_and_still_give_the_named_gait_problems() {
     assert_gives_frozen_problem("tasks/walk.json", "walk-problem.json");
     assert_gives_frozen_problem("tasks/still.json", "still-problem.json");
+}
+
+#[test]
+fn a_task_that_ends_at_rest_weighs_its_final_velocity_and_momentum() {
+    use sbcd_io::task::{REST_MOMENTUM_WEIGHT, REST_VELOCITY_WEIGHT, TaskEnd};
+    use sbcd_model::layout::tangent;
+    let robot = sbcd_io::task::RobotFile::seed_biped();
+    let moving = Task::seed_walk(2);
+    assert_eq!(moving.reference.end, TaskEnd::Moving);
+    let mut value = serde_json::to_value(&moving).unwrap();
+    assert!(
+        value["reference"].get("end").is_none(),
+        "the default is not written"
+    );
+    value["reference"]["end"] = "rest".into();
+    let rest: Task = serde_json::from_value(value).unwrap();
+    let (a, b) = (
+        moving.instantiate(&robot).unwrap().weights,
+        rest.instantiate(&robot).unwrap().weights,
+    );
+    for i in 0..3 {
+        assert_eq!(
+            b.terminal_state[tangent::COM_VELOCITY + i].to_bits(),
+            REST_VELOCITY_WEIGHT.to_bits()
+        );
+        assert_eq!(
+            b.terminal_state[tangent::ANGULAR_MOMENTUM + i].to_bits(),
+            REST_MOMENTUM_WEIGHT.to_bits()
+        );
+    }
+    // Nothing else changes: the running weights and the other terminal ones.
+    assert_eq!(a.state, b.state);
+    assert_eq!(a.input, b.input);
+    let others = (0..a.terminal_state.len()).filter(|&r| {
+        !(tangent::COM_VELOCITY..tangent::COM_VELOCITY + 3).contains(&r)
+            && !(tangent::ANGULAR_MOMENTUM..tangent::ANGULAR_MOMENTUM + 3).contains(&r)
+    });
+    for r in others {
+        assert_eq!(
+            a.terminal_state[r].to_bits(),
+            b.terminal_state[r].to_bits(),
+            "row {r}"
+        );
+    }
 }

@@ -167,11 +167,10 @@ pub(crate) fn open_writer(
         .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
         .chunk_size(chunk_size)
         .disable_seeking(true)
-        // The mcap crate hashes a chunk through a buffer it allocates afresh for
-        // every chunk (one per iteration here); freeing it trims the writer
-        // thread's heap and interrupts the solver's core to flush its TLB. The
-        // data section's CRC still covers every chunk.
-        .calculate_chunk_crcs(false)
+        // Every CRC is computed: the data section's covers a chunk's bytes only
+        // if the chunk's own CRCs are computed (mcap 0.26), and a file whose
+        // data-section CRC is wrong fails strict readers (`validate_crcs`).
+        .calculate_chunk_crcs(true)
         // Compression runs on the thread that writes (zstd's own workers off).
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 13, file))

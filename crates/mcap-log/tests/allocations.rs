@@ -84,7 +84,7 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
             .compression(chunk_compression)
             .chunk_size(None)
             .disable_seeking(true)
-            .calculate_chunk_crcs(false)
+            .calculate_chunk_crcs(true)
             .compression_threads(0)
             .create(BufWriter::with_capacity(1 << 13, file))
             .unwrap();

@@ -3,6 +3,7 @@
 mod animation;
 mod bad_paths;
 mod common;
+mod crcs;
 mod killed_writer;
 mod layout_file;
 mod log_structure;

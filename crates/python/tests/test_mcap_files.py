@@ -1,0 +1,51 @@
+"""The MCAP files the command line writes, read by the official `mcap` reader.
+
+The reader is the independent oracle for the file format: every CRC it can
+check (data section, chunks, attachments, summary) is checked with
+`validate_crcs=True`, for the iteration log and the animation with every
+compression. `.ci/run` installs `mcap`; the command line is
+`target/release/sbcd` of this checkout (or `$SBCD_CLI`).
+"""
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+mcap_reader = pytest.importorskip("mcap.reader", reason="`pip install mcap` to run this test")
+from mcap.stream_reader import StreamReader  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[3]
+CLI = Path(os.environ.get("SBCD_CLI", ROOT / "target" / "release" / "sbcd"))
+
+
+def solve_with_logs(task, compression, tmp_path):
+    if not CLI.exists():
+        pytest.fail(f"{CLI} is missing: build it with `cargo build --release --bin sbcd`")
+    log = tmp_path / f"{task}-{compression}.mcap"
+    animation = tmp_path / f"{task}-{compression}-animation.mcap"
+    args = [str(CLI), "solve", str(ROOT / "data" / "tasks" / f"{task}.json"),
+            "--mcap", str(log), "--animation", str(animation),
+            "--log-compression", compression]
+    done = subprocess.run(args, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return log, animation
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4", "zstd"])
+def test_every_crc_validates_in_the_official_reader(compression, tmp_path):
+    """A linear read with validate_crcs=True checks every record's CRC and finds no fault."""
+    for path in solve_with_logs("walk", compression, tmp_path):
+        with open(path, "rb") as f:
+            records = list(StreamReader(f, validate_crcs=True).records)
+        data_end = [r for r in records if type(r).__name__ == "DataEnd"]
+        assert len(data_end) == 1 and data_end[0].data_section_crc != 0, path
+        with open(path, "rb") as f:
+            reader = mcap_reader.make_reader(f, validate_crcs=True)
+            summary = reader.get_summary()
+            messages = sum(1 for _ in reader.iter_messages())
+        assert summary is not None and messages == summary.statistics.message_count, path
+        with open(path, "rb") as f:
+            linear = sum(1 for _ in mcap_reader.NonSeekingReader(f, validate_crcs=True).iter_messages())
+        assert linear == messages, path

@@ -111,6 +111,7 @@ fn create_log(
     let options = LogOptions {
         compression,
         writer_thread,
+        layout_file: false,
     };
     McapObserver::create_with_options(path, true, scene.clone(), &LogInfo::default(), options)
         .unwrap()

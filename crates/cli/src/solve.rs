@@ -9,7 +9,7 @@ use nalgebra::DVector;
 use sbcd_io::files::{ProblemFile, SolutionFile};
 use sbcd_mcap::{
     AnimationWriter, LogCompression, LogInfo, LogOptions, McapLogError, McapObserver, SceneConfig,
-    StopFlag,
+    StopFlag, layout_path,
 };
 use sbcd_ocp::{SbcdProblem, SolutionFigures};
 use sbcd_solver::{
@@ -218,11 +218,15 @@ fn second_order_json(check: &SecondOrderReport) -> serde_json::Value {
 pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let loaded = load_problem(&args.file)?;
     let problem = loaded.problem;
+    // Each MCAP file has its Foxglove layout written beside it.
+    let layouts = [&args.mcap, &args.animation].map(|p| p.as_deref().map(layout_path));
     let outputs: Vec<Output<'_>> = [
         ("--out", &args.out),
         ("--export-problem", &args.export_problem),
         ("--mcap", &args.mcap),
         ("--animation", &args.animation),
+        ("--mcap (its layout)", &layouts[0]),
+        ("--animation (its layout)", &layouts[1]),
     ]
     .into_iter()
     .filter_map(|(flag, path)| path.as_deref().map(|path| Output { flag, path }))
@@ -286,9 +290,10 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     if let Some(log) = observer.log.take() {
         let summary = log.finish_with_report(&report).map_err(log_error)?;
         eprintln!(
-            "wrote {} ({} iterations)",
+            "wrote {} ({} iterations; its Foxglove layout {})",
             summary.path.display(),
-            summary.iterations
+            summary.iterations,
+            layout_path(&summary.path).display()
         );
     }
     if let Some(animation) = animation {
@@ -299,10 +304,11 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
             })
             .map_err(log_error)?;
         eprintln!(
-            "wrote {} ({} frames, {:.2} s)",
+            "wrote {} ({} frames, {:.2} s; its Foxglove layout {})",
             summary.path.display(),
             summary.frames,
-            summary.duration_s
+            summary.duration_s,
+            layout_path(&summary.path).display()
         );
     }
 

@@ -13,11 +13,14 @@ use crate::file::{
     ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogInfo, LogOptions, McapWriter,
     SCENE_UPDATE_SCHEMA, add_json_channel, finish_writer, open_writer, write_info, write_message,
 };
+use crate::iteration::END_LABEL_HEIGHT;
 use crate::json::JsonWriter;
+use crate::layout::{animation_layout, layout_text, write_layout_file};
 use crate::observer::check_rollout;
 use crate::scene::{
     Foot, Force, SceneConfig, SceneDraw, SceneFragments, surface_patches, write_scene_update,
 };
+use crate::solids::surface_solids;
 
 /// Frames per second of plan time.
 pub const ANIMATION_RATE_HZ: f64 = 50.0;
@@ -111,7 +114,11 @@ impl AnimationWriter {
             &options,
             Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE),
         )?;
-        write_info(&mut writer, &path, "plan animation", info)?;
+        let layout = layout_text(&animation_layout(&scene));
+        write_info(&mut writer, &path, "plan animation", info, &layout)?;
+        if options.layout_file {
+            write_layout_file(&path, force, &layout)?;
+        }
         let plan_channel = add_json_channel(
             &mut writer,
             &path,
@@ -176,9 +183,9 @@ impl AnimationWriter {
         let log_time_of = |t: f64| ((t + shift).max(0.0) * 1e9).round() as u64;
 
         draw.com_path.extend(frames.iter().map(|f| f.com));
-        let patches = surface_patches(scene, plan.states);
+        let solids = surface_solids(scene, &surface_patches(scene, plan.states));
         let start = log_time_of(t_first);
-        write_scene_update(&mut json, scene, &fragments, Some(&patches), &draw, start);
+        write_scene_update(&mut json, scene, &fragments, Some(&solids), &draw, start);
         write_message(&mut writer, path, self.plan_channel, 0, start, &json.buf)?;
 
         let mut label = String::new();
@@ -206,6 +213,10 @@ impl AnimationWriter {
                     orientation: slerp(&x0.end_orientation(l), &x1.end_orientation(l), frame.s),
                     contact,
                 });
+                draw.legs
+                    .push((l, frame.com + base * scene.hips[l], position));
+                draw.end_labels
+                    .push((l, position + Vector3::new(0.0, 0.0, END_LABEL_HEIGHT)));
                 if let (Some(_), Some(u)) = (contact, &u) {
                     let origin = x0.end_position(l);
                     let wrench = end_wrench(

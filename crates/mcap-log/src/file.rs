@@ -55,14 +55,19 @@ pub struct LogOptions {
     /// iterate; `false` writes inside `observe`. The animation is written
     /// after the solve and ignores it.
     pub writer_thread: bool,
+    /// Whether the file's Foxglove layout is also written beside it
+    /// ([`crate::layout_path`]); it is always attached inside the file.
+    pub layout_file: bool,
 }
 
 impl Default for LogOptions {
-    /// No compression and a writer thread: the iteration log's options.
+    /// No compression, a writer thread and a layout file: the iteration
+    /// log's options.
     fn default() -> Self {
         Self {
             compression: LogCompression::None,
             writer_thread: true,
+            layout_file: true,
         }
     }
 }
@@ -178,12 +183,14 @@ pub(crate) fn open_writer(
 }
 
 /// Writes the info records: `sbcd_log` (what this file is), the caller's
-/// metadata, and the problem attachment.
+/// metadata, the problem attachment and the layout attachment
+/// ([`crate::LAYOUT_ATTACHMENT`]).
 pub(crate) fn write_info(
     writer: &mut McapWriter,
     path: &Path,
     kind: &str,
     info: &LogInfo,
+    layout: &str,
 ) -> Result<(), McapLogError> {
     let about: BTreeMap<String, String> = [
         ("format", "sbcd-mcap/1"),
@@ -207,16 +214,22 @@ pub(crate) fn write_info(
             })
             .map_err(|e| mcap_error(path, e))?;
     }
-    if let Some(text) = &info.problem_json {
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    let attachments = [
+        info.problem_json
+            .as_deref()
+            .map(|text| ("problem.json", text)),
+        Some((crate::LAYOUT_ATTACHMENT, layout)),
+    ];
+    for (name, text) in attachments.into_iter().flatten() {
         writer
             .attach(&Attachment {
                 log_time: 0,
                 create_time: now,
-                name: "problem.json".to_string(),
+                name: name.to_string(),
                 media_type: "application/json".to_string(),
                 data: Cow::Borrowed(text.as_bytes()),
             })

@@ -19,9 +19,10 @@ use crate::observer::{
     ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, knot_frame,
 };
 use crate::scene::{
-    Foot, Force, SceneConfig, SceneDraw, SceneFragments, SurfacePatch, quat_fields, stamp,
-    surface_patches, vec3_fields, write_scene_update,
+    Foot, Force, SceneConfig, SceneDraw, SceneFragments, quat_fields, stamp, surface_patches,
+    vec3_fields, write_scene_update,
 };
+use crate::solids::{Solid, surface_solids};
 
 /// `foxglove.Log` levels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,7 +45,7 @@ pub(crate) struct IterationWriter {
     /// Quoted `knot_<k>` frame ids.
     frames: Vec<String>,
     /// Drawn surfaces, fixed by the first iteration.
-    patches: Option<Vec<SurfacePatch>>,
+    solids: Option<Vec<Solid>>,
     draw: SceneDraw,
     /// Per interval and end, the world-frame wrench at the interval's start.
     forces: Vec<Wrench>,
@@ -113,7 +114,7 @@ impl IterationWriter {
             json: JsonWriter::default(),
             fragments,
             frames,
-            patches: None,
+            solids: None,
             draw: SceneDraw::default(),
             forces: Vec::new(),
             note: String::new(),
@@ -167,9 +168,9 @@ impl IterationWriter {
         let log_time = self.written * ITERATION_PERIOD_NS;
         let sequence = self.written as u32;
         let scene = &self.scene;
-        let patches = self
-            .patches
-            .get_or_insert_with(|| surface_patches(scene, rollout.states));
+        let solids = self
+            .solids
+            .get_or_insert_with(|| surface_solids(scene, &surface_patches(scene, rollout.states)));
 
         fill_forces(&mut self.forces, scene, &rollout);
         fill_iteration_draw(&mut self.draw, scene, &rollout, &self.forces, info);
@@ -178,7 +179,7 @@ impl IterationWriter {
             &mut self.json,
             scene,
             &self.fragments,
-            Some(patches),
+            Some(solids),
             &self.draw,
             log_time,
         );
@@ -464,29 +465,54 @@ fn fill_iteration_draw(
             }
         }
     }
+    // Each knot's stance: the foot where it touches, and at the first and
+    // the last knot the leg from its hip; an end is named at its first
+    // foothold. In the air only the swing path.
+    let last = rollout.states.len().saturating_sub(1);
     for (k, x) in rollout.states.iter().enumerate() {
         let x = StateView::new(x.as_slice());
         draw.com_points.push(x.com());
         for l in 0..n_ends {
+            let contact = scene.touching(k, l);
+            if contact.is_none() {
+                continue;
+            }
+            let position = x.end_position(l);
+            if !draw.feet.iter().any(|f| f.end == l) {
+                draw.end_labels
+                    .push((l, position + Vector3::new(0.0, 0.0, END_LABEL_HEIGHT)));
+            }
             draw.push_foot(Foot {
                 end: l,
-                position: x.end_position(l),
+                position,
                 orientation: x.end_orientation(l),
-                contact: scene.touching(k, l),
+                contact,
             });
+            if k == 0 || k == last {
+                draw.legs
+                    .push((l, x.com() + x.base() * scene.hips[l], position));
+            }
         }
     }
     if let Some(last) = draw.com_points.last().copied() {
         draw.com_path.push(last);
     }
-    // Above the middle of the path, where a camera on the whole walk looks.
-    let (first, last) = (draw.com_points.first(), draw.com_points.last());
-    let middle = first
-        .zip(last)
-        .map_or(Vector3::zeros(), |(a, b)| (a + b) * 0.5);
-    draw.label_at = middle + Vector3::new(0.0, 0.0, 0.6);
+    // Above the start, clear of the path.
+    let top = draw
+        .com_points
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if let Some(first) = draw.com_points.first() {
+        draw.label_at = Vector3::new(first.x, first.y, top + STATUS_HEIGHT);
+    }
     write_status(&mut draw.label, info);
 }
+
+/// How far above its first foothold an end's name is written (m).
+pub(crate) const END_LABEL_HEIGHT: f64 = 0.08;
+/// How far above the highest CoM knot the status is written (m).
+const STATUS_HEIGHT: f64 = 0.6;
 
 /// The solver's status at an iteration, as the scene's text.
 fn write_status(text: &mut String, info: &IterationInfo) {

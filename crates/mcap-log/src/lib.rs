@@ -5,15 +5,17 @@
 //! `i`-th iteration is logged at `i ×` [`ITERATION_PERIOD_NS`],
 //! each message self-contained and JSON-encoded:
 //!
-//! - `/rollout/scene`, `foxglove.SceneUpdate`: the surfaces (an unbounded
-//!   one as a slab fixed by the first iteration, a bounded one as its
-//!   polygon), the CoM path (closed-form samples of
-//!   each interval) and the CoM at every knot, every end's box where it
-//!   changes (its hue on the ground, pale in the air, all opaque), the
-//!   swing paths, the stance forces as arrows from the contact points
-//!   (length ∝ magnitude, [`SceneConfig::force_scale`]), and the solver's
-//!   status as text. Each message first deletes the topic's entities, so it
-//!   replaces the whole scene.
+//! - `/rollout/scene`, `foxglove.SceneUpdate`: the surfaces as solids
+//!   fixed by the first iteration (the ground a slab, a step a block down
+//!   to the lowest floor, a wall a panel, a rail a bar), the CoM path
+//!   (closed-form samples of each interval) and the CoM at every knot,
+//!   every end's box where it touches a surface and changes, its swing
+//!   paths, its leg from the hip at the first and last knot and its name,
+//!   the stance forces as arrows from the contact points (length ∝
+//!   magnitude, the robot's weight [`WEIGHT_ARROW_LEGS`] of a leg,
+//!   [`SceneConfig::force_scale`]), and the solver's status as text. An
+//!   end that never touches a surface is not drawn. Each message first
+//!   deletes the topic's entities, so it replaces the whole scene.
 //! - `/solver/iteration`, `sbcd.SolverIteration`: every
 //!   [`sbcd_solver::IterationInfo`] figure.
 //! - `/rollout/state`, `sbcd.RolloutState`: flat per-knot and per-interval
@@ -28,9 +30,12 @@
 //!
 //! The file also holds metadata records (`sbcd_log`, `solver_settings`,
 //! `problem_summary`), the problem file as the attachment `problem.json`,
+//! its Foxglove layout ([`iteration_layout`], [`animation_layout`]) as the
+//! attachment [`LAYOUT_ATTACHMENT`] (and, by default, beside the file:
+//! [`layout_path`]),
 //! every schema (JSON Schema; the `foxglove.*` ones true to Foxglove's
 //! published schemas) and a summary section with statistics and chunk
-//! indexes. By default a thread of the observer's own writes the file
+//! indexes, every CRC computed. By default a thread of the observer's own writes the file
 //! ([`LogOptions::writer_thread`]); each iteration is its own chunk, flushed
 //! as soon as it is written, so a killed solve leaves every iteration
 //! written so far readable without the summary.
@@ -77,9 +82,11 @@ mod error;
 mod file;
 mod iteration;
 mod json;
+mod layout;
 mod observer;
 mod path;
 mod scene;
+mod solids;
 
 pub use animation::{
     ANIMATION_PLAN_TOPIC, ANIMATION_RATE_HZ, ANIMATION_SCENE_TOPIC, ANIMATION_STATE_TOPIC,
@@ -91,13 +98,14 @@ pub use file::{
     LogCompression, LogInfo, LogOptions, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
     SOLVER_ITERATION_SCHEMA,
 };
+pub use layout::{LAYOUT_ATTACHMENT, animation_layout, iteration_layout, layout_path};
 pub use observer::{
     ITERATION_PERIOD_NS, LogSummary, McapObserver, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC,
     ROLLOUT_STATE_TOPIC, ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, StopFlag,
     knot_frame,
 };
 pub use path::check_output_path;
-pub use scene::SceneConfig;
+pub use scene::{MIN_FOOT, SEED_LEG_LENGTH, SceneConfig, WEIGHT_ARROW_LEGS};
 
 /// The fixed frame every entity is drawn in.
 pub const WORLD_FRAME: &str = "world";

@@ -13,6 +13,7 @@ use sbcd_solver::{IterationInfo, Observer, ObserverAction, Rollout, SolveReport}
 use crate::McapLogError;
 use crate::file::{LogInfo, LogOptions, mcap_error, open_writer, write_info};
 use crate::iteration::IterationWriter;
+use crate::layout::{iteration_layout, layout_text, write_layout_file};
 use crate::scene::SceneConfig;
 
 /// Log-time spacing of iterations: iteration `i` is logged at `i × 100 ms`,
@@ -235,7 +236,11 @@ impl McapObserver {
         scene.validate()?;
         // No automatic chunk splitting: a chunk is exactly one iteration.
         let mut writer = open_writer(&path, force, &options, None)?;
-        write_info(&mut writer, &path, "solver iterations", info)?;
+        let layout = layout_text(&iteration_layout(&scene));
+        write_info(&mut writer, &path, "solver iterations", info, &layout)?;
+        if options.layout_file {
+            write_layout_file(&path, force, &layout)?;
+        }
         // Header and info reach the OS now; the schema and channel records
         // then go into the first iteration's chunk (no message-less chunk).
         writer.flush().map_err(|e| mcap_error(&path, e))?;

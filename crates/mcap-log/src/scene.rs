@@ -1,12 +1,13 @@
 //! What a scene shows and how it is written as a `foxglove.SceneUpdate`.
 
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use sbcd_model::Sbcd;
 use sbcd_model::layout::StateView;
-use sbcd_ocp::{ContactSequence, Extent, SbcdProblem, Surface};
+use sbcd_ocp::{ContactSequence, SbcdProblem, Surface};
 
 use crate::McapLogError;
 use crate::json::JsonWriter;
+use crate::solids::{Solid, SolidKind};
 
 /// Everything the drawings need besides the rollout: the model (its closed
 /// form and its robot's mass), the ends, the contact schedule and the
@@ -27,34 +28,87 @@ pub struct SceneConfig {
     pub foot_size: Vector3<f64>,
     /// Length of a force arrow per newton (m/N).
     pub force_scale: f64,
+    /// Per end, where its leg is drawn from (hip or shoulder): base frame,
+    /// relative to the CoM (m).
+    pub hips: Vec<Vector3<f64>>,
+    /// Size of the base's box in the animation (m): fore/aft, lateral, height.
+    pub body_size: Vector3<f64>,
+    /// Length of a leg (m), from its hip down to the end: sets the
+    /// animation camera's distance.
+    pub leg_length: f64,
+    /// The box the iteration log's camera frames, `[min, max]` (world, m):
+    /// the CoM and the footholds of a plan ([`Self::with_extent_of`]).
+    pub extent: [Vector3<f64>; 2],
     /// Peak height of a swing foot's arc in the animation (m).
     pub swing_height: f64,
 }
 
 impl SceneConfig {
-    /// A scene with the default look: a 0.2 × 0.1 × 0.03 m sole (the seed
-    /// robot's centre-of-pressure range), 4 mm per newton of force
-    /// (m g ≈ 0.4 m for 10 kg) and 5 cm swing arcs.
+    /// A scene with the default look, for legs of the seed robot's length
+    /// ([`SEED_LEG_LENGTH`]) from the CoM: a 0.2 × 0.1 × 0.03 m sole (the
+    /// seed robot's centre-of-pressure range), the robot's weight drawn as
+    /// an arrow [`WEIGHT_ARROW_LEGS`] of a leg long ([`Self::force_scale_for`]),
+    /// a 0.2 × 0.3 × 0.3 m base and 5 cm swing arcs.
     pub fn new(
         model: Sbcd,
         end_names: Vec<String>,
         contacts: ContactSequence,
         surfaces: Vec<Surface>,
     ) -> Self {
+        let robot = model.robot();
+        let force_scale = Self::force_scale_for(robot.mass * robot.gravity, SEED_LEG_LENGTH);
+        let hips = vec![Vector3::zeros(); end_names.len()];
         Self {
             model,
             end_names,
             contacts,
             surfaces,
             foot_size: Vector3::new(0.2, 0.1, 0.03),
-            force_scale: 0.004,
+            force_scale,
+            hips,
+            body_size: Vector3::new(0.2, 0.3, 0.3),
+            leg_length: SEED_LEG_LENGTH,
+            extent: [Vector3::new(-0.5, -0.5, 0.0), Vector3::new(0.5, 0.5, 1.0)],
             swing_height: 0.05,
         }
     }
 
-    /// The scene of a problem: its model, end names, contact schedule and
-    /// surfaces; the foot box spans the widest centre-of-pressure ranges of
-    /// the ends (3 cm high).
+    /// This scene with its [`Self::extent`] around the CoM at every knot of
+    /// `states` and every foothold of an end (its position at a knot where
+    /// it touches a surface); unchanged if none is finite.
+    pub fn with_extent_of(mut self, states: &[nalgebra::DVector<f64>]) -> Self {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        let mut add = |p: Vector3<f64>| {
+            if p.iter().all(|x| x.is_finite()) {
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+        };
+        for (k, x) in states.iter().enumerate() {
+            if x.len() != self.model.layout().nx() {
+                continue;
+            }
+            let x = StateView::new(x.as_slice());
+            add(x.com());
+            for l in 0..self.n_ends() {
+                if self.touching(k, l).is_some() {
+                    add(x.end_position(l));
+                }
+            }
+        }
+        if lo.x <= hi.x {
+            self.extent = [lo, hi];
+        }
+        self
+    }
+
+    /// The scene of a problem, drawn from its robot: the legs start at the
+    /// centres of the ends' kinematic boxes at CoM height (the robot file's
+    /// `box_min`/`box_max`), the leg length is the deepest box centre below
+    /// the CoM and sets the force scale, the base box spans the hips, and
+    /// the foot box spans the widest centre-of-pressure ranges of the ends
+    /// (at least [`MIN_FOOT`] wide, 3 cm high).
     pub fn from_problem(problem: &SbcdProblem) -> Self {
         let definition = problem.definition();
         let mut scene = Self::new(
@@ -68,10 +122,47 @@ impl SceneConfig {
             length = length.max(e.cop_x[1] - e.cop_x[0]);
             width = width.max(e.cop_y[1] - e.cop_y[0]);
         }
-        if length > 0.0 && width > 0.0 {
-            scene.foot_size = Vector3::new(length, width, 0.03);
+        scene.foot_size = Vector3::new(length.max(MIN_FOOT), width.max(MIN_FOOT), 0.03);
+        let centres: Vec<Vector3<f64>> = definition
+            .ends
+            .iter()
+            .map(|e| 0.5 * (e.box_min + e.box_max))
+            .collect();
+        scene.hips = centres
+            .iter()
+            .map(|c| Vector3::new(c.x, c.y, 0.0))
+            .collect();
+        let leg = centres.iter().map(|c| -c.z).fold(0.0, f64::max);
+        if leg > 0.0 {
+            let robot = problem.model().robot();
+            scene.force_scale = Self::force_scale_for(robot.mass * robot.gravity, leg);
+            scene.leg_length = leg;
         }
-        scene
+        let spread = |a: usize| {
+            scene
+                .hips
+                .iter()
+                .map(|h| 2.0 * h[a].abs())
+                .fold(0.0, f64::max)
+        };
+        scene.body_size = Vector3::new(spread(0) + 0.2, spread(1) + 0.1, 0.25);
+        let (states, _) = problem.reference_guess();
+        scene.with_extent_of(&states)
+    }
+
+    /// The force scale (m/N) that draws the robot's weight `weight` (N) as
+    /// an arrow [`WEIGHT_ARROW_LEGS`] of a leg of length `leg` (m) long.
+    pub fn force_scale_for(weight: f64, leg: f64) -> f64 {
+        WEIGHT_ARROW_LEGS * leg / weight
+    }
+
+    /// Whether end `l` touches a surface in some interval (an end that
+    /// never does is not drawn).
+    pub fn ever_in_contact(&self, l: usize) -> bool {
+        self.contacts
+            .rows
+            .iter()
+            .any(|row| row.get(l).copied().flatten().is_some())
     }
 
     /// Number of ends.
@@ -154,6 +245,42 @@ impl SceneConfig {
                 "must be finite and positive",
             ));
         }
+        if self.hips.len() != self.end_names.len() {
+            return Err(bad(
+                "hips",
+                format!("{} hips", self.hips.len()),
+                "needs one hip per end",
+            ));
+        }
+        if let Some((l, h)) = self
+            .hips
+            .iter()
+            .enumerate()
+            .find(|(_, h)| !h.iter().all(|x| x.is_finite()))
+        {
+            return Err(bad(format!("hips[{l}]"), h.transpose(), "must be finite"));
+        }
+        if !self.body_size.iter().all(|x| x.is_finite() && *x > 0.0) {
+            return Err(bad(
+                "body_size",
+                self.body_size.transpose(),
+                "must be finite and positive",
+            ));
+        }
+        if !(self.leg_length.is_finite() && self.leg_length > 0.0) {
+            return Err(bad(
+                "leg_length",
+                self.leg_length,
+                "must be finite and positive",
+            ));
+        }
+        if let Some(v) = self
+            .extent
+            .iter()
+            .find(|v| !v.iter().all(|x| x.is_finite()))
+        {
+            return Err(bad("extent", v.transpose(), "must be finite"));
+        }
         if !(self.swing_height.is_finite() && self.swing_height >= 0.0) {
             return Err(bad(
                 "swing_height",
@@ -184,6 +311,16 @@ impl SceneConfig {
         during(k).or_else(|| k.checked_sub(1).and_then(during))
     }
 }
+
+/// The length of the seed robot's legs (m): the depth of its kinematic
+/// boxes' centres below the CoM.
+pub const SEED_LEG_LENGTH: f64 = 0.7;
+/// The robot's weight is drawn as an arrow this fraction of a leg long: the
+/// largest forces of the scenes (about 2.3 m g, the backflip's take-off)
+/// stay shorter than a leg.
+pub const WEIGHT_ARROW_LEGS: f64 = 0.35;
+/// The smallest side of a drawn foot (m): a point foot is still seen.
+pub const MIN_FOOT: f64 = 0.06;
 
 /// The drawn part of a surface: a rectangle in its plane, in the surface
 /// frame's x and y ([`Surface::frame`]) around its origin (m).
@@ -260,9 +397,12 @@ const COM_COLOUR: Rgba = [1.0, 0.55, 0.0, 1.0];
 /// blue) and its frame links (yellow).
 const FORCE_COLOUR: Rgba = [0.9, 0.9, 0.92, 1.0];
 const SURFACE_COLOUR: Rgba = [0.42, 0.42, 0.45, 1.0];
-/// Bounded surfaces (walls, rails, steps) are see-through: a wall between
-/// the camera and the robot must not hide it.
-const BOUNDED_SURFACE_COLOUR: Rgba = [0.42, 0.42, 0.45, 0.55];
+/// Blocks (steps, platforms) in two shades, so that neighbours read apart.
+const BLOCK_COLOURS: [Rgba; 2] = [[0.5, 0.5, 0.55, 1.0], [0.6, 0.6, 0.64, 1.0]];
+/// Walls are see-through: a wall between the camera and the robot must not
+/// hide it.
+const WALL_COLOUR: Rgba = [0.55, 0.55, 0.6, 0.4];
+const RAIL_COLOUR: Rgba = [0.8, 0.65, 0.35, 1.0];
 const BODY_COLOUR: Rgba = [0.7, 0.7, 0.75, 0.5];
 const TEXT_COLOUR: Rgba = [1.0, 1.0, 1.0, 1.0];
 
@@ -307,6 +447,10 @@ pub(crate) struct SceneDraw {
     /// Swing paths: end and the straight segment it moves along.
     pub swings: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
     pub forces: Vec<Force>,
+    /// Legs: end, hip (world) and end position.
+    pub legs: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
+    /// Where each end's name is written: end and anchor.
+    pub end_labels: Vec<(usize, Vector3<f64>)>,
     /// Label text (lines separated by `\n`) and its anchor.
     pub label: String,
     pub label_at: Vector3<f64>,
@@ -320,6 +464,8 @@ impl SceneDraw {
         self.feet.clear();
         self.swings.clear();
         self.forces.clear();
+        self.legs.clear();
+        self.end_labels.clear();
         self.label.clear();
         self.label_at = Vector3::zeros();
     }
@@ -346,15 +492,21 @@ impl SceneDraw {
 /// Cached JSON fragments of a scene: colours, escaped entity ids.
 #[derive(Debug, Default)]
 pub(crate) struct SceneFragments {
+    /// Per end: whether it is drawn (it touches a surface at some time).
+    shown: Vec<bool>,
     /// Per end: colour on the ground, in the air.
     end_colours: Vec<[String; 2]>,
-    /// Per end: `feet/<name>`, `swings/<name>` and `forces/<name>`,
-    /// JSON-escaped with quotes.
-    end_ids: Vec<[String; 3]>,
+    /// Per end: `feet/<name>`, `swings/<name>`, `forces/<name>` and
+    /// `legs/<name>`, JSON-escaped with quotes.
+    end_ids: Vec<[String; 4]>,
+    /// Per end: its name, JSON-escaped with quotes.
+    names: Vec<String>,
     com: String,
     force: String,
     surface: String,
-    bounded_surface: String,
+    blocks: [String; 2],
+    wall: String,
+    rail: String,
     body: String,
     text: String,
 }
@@ -380,18 +532,26 @@ fn quoted(s: &str) -> String {
 impl SceneFragments {
     pub fn new(config: &SceneConfig) -> Self {
         Self {
+            shown: (0..config.n_ends())
+                .map(|l| config.ever_in_contact(l))
+                .collect(),
             end_colours: (0..config.n_ends())
                 .map(|l| end_colours(l).map(|c| colour_literal(&c)))
                 .collect(),
             end_ids: config
                 .end_names
                 .iter()
-                .map(|n| ["feet", "swings", "forces"].map(|kind| quoted(&format!("{kind}/{n}"))))
+                .map(|n| {
+                    ["feet", "swings", "forces", "legs"].map(|kind| quoted(&format!("{kind}/{n}")))
+                })
                 .collect(),
+            names: config.end_names.iter().map(|n| quoted(n)).collect(),
             com: colour_literal(&COM_COLOUR),
             force: colour_literal(&FORCE_COLOUR),
             surface: colour_literal(&SURFACE_COLOUR),
-            bounded_surface: colour_literal(&BOUNDED_SURFACE_COLOUR),
+            blocks: BLOCK_COLOURS.map(|c| colour_literal(&c)),
+            wall: colour_literal(&WALL_COLOUR),
+            rail: colour_literal(&RAIL_COLOUR),
             body: colour_literal(&BODY_COLOUR),
             text: colour_literal(&TEXT_COLOUR),
         }
@@ -516,21 +676,39 @@ fn cube(
     w.raw("}");
 }
 
-/// A surface's extent as a triangle fan in world coordinates (the polygon
-/// is convex), one `TriangleListPrimitive`.
-fn extent_triangles(w: &mut JsonWriter, first: bool, s: &Surface, extent: &Extent, colour: &str) {
-    let frame = s.frame();
-    let world = |v: &nalgebra::Vector2<f64>| s.origin + frame * Vector3::new(v.x, v.y, 0.0);
+/// A prism over a convex polygon as one `TriangleListPrimitive`: the top
+/// face as a fan, the bottom face and the sides.
+fn prism_triangles(
+    w: &mut JsonWriter,
+    first: bool,
+    top: &[Vector3<f64>],
+    depth: &Vector3<f64>,
+    colour: &str,
+) {
     w.raw(if first { "{" } else { ",{" });
     w.raw(IDENTITY_POSE);
     w.raw(",\"points\":[");
-    let v = &extent.vertices;
-    let corners = (1..v.len().saturating_sub(1)).flat_map(|i| [&v[0], &v[i], &v[i + 1]]);
-    for (j, corner) in corners.enumerate() {
+    let n = top.len();
+    let bottom = |i: usize| top[i] + depth;
+    let fans = (1..n.saturating_sub(1)).flat_map(|i| {
+        [
+            top[0],
+            top[i],
+            top[i + 1],
+            bottom(0),
+            bottom(i + 1),
+            bottom(i),
+        ]
+    });
+    let sides = (0..n).flat_map(|i| {
+        let j = (i + 1) % n;
+        [top[i], bottom(i), bottom(j), top[i], bottom(j), top[j]]
+    });
+    for (j, corner) in fans.chain(sides).enumerate() {
         if j > 0 {
             w.raw(",");
         }
-        vec3_fields(w, &world(corner));
+        vec3_fields(w, &corner);
     }
     w.raw("],");
     w.raw(colour);
@@ -557,19 +735,77 @@ fn rotation_onto(
 
 /// Forces below this magnitude get no arrow (N).
 const MIN_ARROW_FORCE: f64 = 1e-3;
-/// Thickness of the ground slabs (m), below the plane.
-const SLAB_THICKNESS: f64 = 0.02;
+
+/// Writes the surfaces' solids as the entities `surfaces` (boxes), `rails`
+/// (cylinders) and `surface_prisms` (triangles), each only if it has one.
+fn write_solids(e: &mut Entities<'_>, fragments: &SceneFragments, solids: &[Solid]) {
+    if solids.iter().any(|s| matches!(s, Solid::Box { .. })) {
+        let w = e.begin("\"surfaces\"", "cubes");
+        let boxes = solids.iter().filter_map(|s| match s {
+            Solid::Box {
+                centre,
+                orientation,
+                size,
+                kind,
+            } => Some((centre, orientation, size, kind)),
+            _ => None,
+        });
+        for (j, (centre, orientation, size, kind)) in boxes.enumerate() {
+            let colour = match kind {
+                SolidKind::Ground => &fragments.surface,
+                SolidKind::Block(odd) => &fragments.blocks[usize::from(*odd)],
+                SolidKind::Wall => &fragments.wall,
+            };
+            cube(w, j == 0, centre, orientation, size, colour);
+        }
+        e.end("cubes");
+    }
+    if solids.iter().any(|s| matches!(s, Solid::Bar { .. })) {
+        let w = e.begin("\"rails\"", "cylinders");
+        let bars = solids.iter().filter_map(|s| match s {
+            Solid::Bar {
+                centre,
+                orientation,
+                diameter,
+                length,
+            } => Some((centre, orientation, diameter, length)),
+            _ => None,
+        });
+        for (j, (centre, orientation, diameter, length)) in bars.enumerate() {
+            w.raw(if j == 0 { "{" } else { ",{" });
+            pose(w, centre, orientation);
+            w.raw(",\"size\":");
+            vec3_fields(w, &Vector3::new(*diameter, *diameter, *length));
+            w.raw(",\"bottom_scale\":1,\"top_scale\":1,");
+            w.raw(&fragments.rail);
+            w.raw("}");
+        }
+        e.end("cylinders");
+    }
+    if solids.iter().any(|s| matches!(s, Solid::Prism { .. })) {
+        let w = e.begin("\"surface_prisms\"", "triangles");
+        let prisms = solids.iter().filter_map(|s| match s {
+            Solid::Prism { top, depth } => Some((top, depth)),
+            _ => None,
+        });
+        for (j, (top, depth)) in prisms.enumerate() {
+            prism_triangles(w, j == 0, top, depth, &fragments.blocks[0]);
+        }
+        e.end("triangles");
+    }
+}
 
 /// Writes a whole `foxglove.SceneUpdate`: it first deletes every entity of
-/// its topic, then draws the surfaces over `patches` (if given) and the
-/// non-empty parts of `draw` as the entities `surfaces`, `com_path`, `com`,
-/// `body`, `feet/<end>`, `swings/<end>`, `forces/<end>` and `label`.
-/// Geometry is rounded to 1e-6 (µm, µrad).
+/// its topic, then draws the surfaces' `solids` (if given) and the
+/// non-empty parts of `draw` as the entities `surfaces`, `rails`,
+/// `com_path`, `com`, `body`, `feet/<end>`, `swings/<end>`, `legs/<end>`,
+/// `forces/<end>`, `end_names` and `label`. An end that never touches a
+/// surface is left out. Geometry is rounded to 1e-6 (µm, µrad).
 pub(crate) fn write_scene_update(
     w: &mut JsonWriter,
     config: &SceneConfig,
     fragments: &SceneFragments,
-    patches: Option<&[SurfacePatch]>,
+    solids: Option<&[Solid]>,
     draw: &SceneDraw,
     stamp_ns: u64,
 ) {
@@ -581,50 +817,8 @@ pub(crate) fn write_scene_update(
         stamp_ns,
         first: true,
     };
-
-    if let Some(patches) = patches {
-        // A slab per unbounded surface, its top face on the plane over the
-        // patch; a bounded surface is its extent, a polygon in its plane.
-        let w = e.begin("\"surfaces\"", "cubes");
-        let unbounded = config
-            .surfaces
-            .iter()
-            .zip(patches)
-            .filter(|(s, _)| s.extent.is_none());
-        for (j, (s, patch)) in unbounded.enumerate() {
-            let frame = s.frame();
-            let centre = Vector3::new(
-                0.5 * (patch.min[0] + patch.max[0]),
-                0.5 * (patch.min[1] + patch.max[1]),
-                -0.5 * SLAB_THICKNESS,
-            );
-            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(frame));
-            let size = Vector3::new(
-                patch.max[0] - patch.min[0],
-                patch.max[1] - patch.min[1],
-                SLAB_THICKNESS,
-            );
-            cube(
-                w,
-                j == 0,
-                &(s.origin + frame * centre),
-                &q,
-                &size,
-                &fragments.surface,
-            );
-        }
-        e.end("cubes");
-        if config.surfaces.iter().any(|s| s.extent.is_some()) {
-            let w = e.begin("\"surface_extents\"", "triangles");
-            let bounded = config
-                .surfaces
-                .iter()
-                .filter_map(|s| Some((s, s.extent.as_ref()?)));
-            for (j, (s, extent)) in bounded.enumerate() {
-                extent_triangles(w, j == 0, s, extent, &fragments.bounded_surface);
-            }
-            e.end("triangles");
-        }
+    if let Some(solids) = solids {
+        write_solids(&mut e, fragments, solids);
     }
 
     if !draw.com_path.is_empty() {
@@ -662,13 +856,34 @@ pub(crate) fn write_scene_update(
 
     if let Some((p, q)) = &draw.body {
         let w = e.begin("\"body\"", "cubes");
-        cube(w, true, p, q, &Vector3::new(0.2, 0.3, 0.4), &fragments.body);
+        cube(w, true, p, q, &config.body_size, &fragments.body);
         e.end("cubes");
     }
 
     let half_up = Vector3::new(0.0, 0.0, 0.5 * config.foot_size.z);
-    for (l, [feet_id, swings_id, forces_id]) in fragments.end_ids.iter().enumerate() {
+    for (l, [feet_id, swings_id, forces_id, legs_id]) in fragments.end_ids.iter().enumerate() {
+        if !fragments.shown[l] {
+            continue;
+        }
         let [ground, air] = &fragments.end_colours[l];
+        if draw.legs.iter().any(|leg| leg.0 == l) {
+            let w = e.begin(legs_id, "lines");
+            w.raw("{\"type\":2,"); // LINE_LIST
+            w.raw(IDENTITY_POSE);
+            w.raw(",\"thickness\":0.012,\"scale_invariant\":false,\"points\":[");
+            for (j, (_, hip, end)) in draw.legs.iter().filter(|leg| leg.0 == l).enumerate() {
+                if j > 0 {
+                    w.raw(",");
+                }
+                vec3_fields(w, hip);
+                w.raw(",");
+                vec3_fields(w, end);
+            }
+            w.raw("],");
+            w.raw(ground);
+            w.raw(",\"colors\":[],\"indices\":[]}");
+            e.end("lines");
+        }
         if draw.feet.iter().any(|f| f.end == l) {
             let w = e.begin(feet_id, "cubes");
             for (j, f) in draw.feet.iter().filter(|f| f.end == l).enumerate() {
@@ -727,6 +942,21 @@ pub(crate) fn write_scene_update(
             }
             e.end("arrows");
         }
+    }
+
+    let named = |at: &&(usize, Vector3<f64>)| fragments.shown[at.0];
+    if draw.end_labels.iter().any(|at| named(&at)) {
+        let w = e.begin("\"end_names\"", "texts");
+        for (j, (l, at)) in draw.end_labels.iter().filter(named).enumerate() {
+            w.raw(if j == 0 { "{" } else { ",{" });
+            pose(w, at, &UnitQuaternion::identity());
+            w.raw(",\"billboard\":true,\"font_size\":13,\"scale_invariant\":true,");
+            w.raw(&fragments.end_colours[*l][1]);
+            w.raw(",\"text\":");
+            w.raw(&fragments.names[*l]);
+            w.raw("}");
+        }
+        e.end("texts");
     }
 
     if !draw.label.is_empty() {

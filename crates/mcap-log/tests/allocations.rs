@@ -52,6 +52,7 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
         let options = LogOptions {
             compression,
             writer_thread: false,
+            layout_file: false,
         };
         let mut observer = McapObserver::create_with_options(
             &path,
@@ -136,6 +137,7 @@ fn whole_log(path: &std::path::Path, iterations: usize, writer_thread: bool) -> 
     count(|| {
         let options = LogOptions {
             writer_thread,
+            layout_file: false,
             ..LogOptions::default()
         };
         let mut observer =

@@ -194,7 +194,7 @@ fn every_crc_of_every_file_is_computed_and_right() {
         for path in log_and_animation(&dir, compression) {
             let checked = check_crcs(&path);
             assert!(checked.chunks >= 1, "{}: {checked:?}", path.display());
-            assert_eq!(checked.attachments, 1, "{}: {checked:?}", path.display());
+            assert_eq!(checked.attachments, 2, "{}: {checked:?}", path.display());
             assert!(
                 checked.data_section && checked.summary,
                 "{}: {checked:?}",

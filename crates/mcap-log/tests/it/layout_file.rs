@@ -1,19 +1,23 @@
-//! The shipped Foxglove layouts match the files they are for:
-//! `data/foxglove/sbcd-layout.json` an iteration log and
-//! `sbcd-animation-layout.json` an animation, each written here. Every panel
-//! of a layout's tree has a config; every topic a panel names is in the
-//! file (the 3D panel shows every scene topic, the Log panel's topic is a
-//! `foxglove.Log`); the 3D panel follows a frame of the file's `/tf`; and
-//! every plotted message path resolves, through the schema embedded in the
-//! file and through a message of the file, to a number (plots over time) or,
-//! for index-mode plots, ends in a slice `[:]` over an array of numbers.
+//! The layouts generated for each robot's logs match the files they are
+//! for, and name every end: for a task of every robot in `data/robots/`,
+//! the iteration log's and the animation's layout (the attachment inside
+//! the file, identical to the file beside it) plot every end under the
+//! robot file's name for it. Every panel of a layout's tree has a config;
+//! every topic a panel names is in the file (the 3D panel shows every scene
+//! topic, the Log panel's topic is a `foxglove.Log`); the 3D panel follows
+//! a frame of the file's `/tf`; and every plotted message path (and custom
+//! x-axis path) resolves, through the schema embedded in the file and
+//! through a message of the file, to a number (plots over time or over the
+//! iteration number) or, for index-mode plots, ends in a slice `[:]` over
+//! an array of numbers. The shipped `data/foxglove/` layouts are the walk's.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use crate::common;
-use sbcd_mcap::AnimationWriter;
-use sbcd_solver::Rollout;
+use sbcd_io::load::load_problem;
+use sbcd_mcap::{AnimationWriter, LAYOUT_ATTACHMENT, McapObserver, SceneConfig, layout_path};
+use sbcd_solver::{Observer, Rollout};
 use serde_json::Value;
 
 /// What a file offers a layout: per topic its schema name, schema and last
@@ -142,11 +146,7 @@ fn panels(tree: &Value, out: &mut Vec<String>) {
     }
 }
 
-fn check_layout(name: &str, file: &Logged) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data/foxglove")
-        .join(name);
-    let layout: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+fn check_layout(name: &str, layout: &Value, file: &Logged) {
     let configs = layout["configById"].as_object().unwrap();
     let mut ids = Vec::new();
     panels(&layout["layout"], &mut ids);
@@ -197,8 +197,10 @@ fn check_layout(name: &str, file: &Logged) {
             }
             "Plot" => {
                 let index_mode = config["xAxisVal"] == "index";
-                assert!(index_mode || config["xAxisVal"] == "timestamp");
-                for p in config["paths"].as_array().unwrap() {
+                let custom = config["xAxisVal"] == "custom";
+                assert!(index_mode || custom || config["xAxisVal"] == "timestamp");
+                let x_path = custom.then(|| config["xAxisPath"].clone());
+                for p in config["paths"].as_array().unwrap().iter().chain(&x_path) {
                     let value = p["value"].as_str().unwrap();
                     let (t, steps) = parse_path(value);
                     let (_, schema, message) = topic(t);
@@ -223,23 +225,96 @@ fn check_layout(name: &str, file: &Logged) {
     assert!(plots > 0, "{name}: no plots");
 }
 
-#[test]
-fn layouts_refer_to_logged_topics_frames_and_fields() {
-    let n = 8;
-    let dir = common::scratch_dir("layouts");
-    let log = dir.join("solve.mcap");
-    common::write_iteration_log(&log, n, 0.01, 3);
-    check_layout("sbcd-layout.json", &logged(&log));
+/// The layout attached to the MCAP file at `path`, checked to be the one
+/// written beside it.
+fn attached_layout(path: &Path) -> Value {
+    let bytes = common::read_file(path);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let index = summary
+        .attachment_indexes
+        .iter()
+        .find(|a| a.name == LAYOUT_ATTACHMENT)
+        .unwrap_or_else(|| panic!("{}: no layout attachment", path.display()));
+    let attachment = mcap::read::attachment(&bytes, index).unwrap();
+    let beside = std::fs::read(layout_path(path)).unwrap();
+    assert_eq!(*attachment.data, beside[..], "{}", path.display());
+    serde_json::from_slice(&attachment.data).unwrap()
+}
 
-    let animation = dir.join("plan.mcap");
-    let (states, inputs) = common::rollout(n, 0.5, 0.0, 1);
-    AnimationWriter::create(&animation, false, common::scene(n), &common::info())
+/// Every label of the panel `id`'s series.
+fn labels(layout: &Value, id: &str) -> Vec<String> {
+    layout["configById"][id]["paths"]
+        .as_array()
         .unwrap()
-        .write_plan(Rollout {
+        .iter()
+        .map(|p| p["label"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn every_robots_layouts_name_every_end_and_resolve_every_path() {
+    let tasks = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/tasks");
+    let dir = common::scratch_dir("layouts");
+    for task in ["walk", "trot", "gap-with-rail"] {
+        let loaded = load_problem(&tasks.join(format!("{task}.json"))).unwrap();
+        let problem = loaded.problem;
+        let scene = SceneConfig::from_problem(&problem);
+        let ends = scene.end_names.clone();
+        let (states, inputs) = problem.reference_guess();
+        let rollout = Rollout {
             states: &states,
             inputs: &inputs,
-        })
-        .unwrap();
-    check_layout("sbcd-animation-layout.json", &logged(&animation));
+        };
+        let log = dir.join(format!("{task}.mcap"));
+        let mut observer =
+            McapObserver::create(&log, false, scene.clone(), &common::info()).unwrap();
+        for i in 0..2 {
+            observer.observe(&common::iteration_info(i), rollout);
+        }
+        observer.finish().unwrap();
+        let layout = attached_layout(&log);
+        check_layout(task, &layout, &logged(&log));
+        let forces = labels(&layout, "Plot!forces");
+        for name in &ends {
+            assert!(
+                forces.contains(&format!("{name} f_z")),
+                "{task}: {name}: {forces:?}"
+            );
+        }
+
+        let animation = dir.join(format!("{task}-animation.mcap"));
+        AnimationWriter::create(&animation, false, scene, &common::info())
+            .unwrap()
+            .write_plan(rollout)
+            .unwrap();
+        let layout = attached_layout(&animation);
+        check_layout(task, &layout, &logged(&animation));
+        let (forces, contacts) = (
+            labels(&layout, "Plot!forces"),
+            labels(&layout, "Plot!contact"),
+        );
+        for name in &ends {
+            assert!(
+                forces.contains(&format!("{name} f_z")),
+                "{task}: {name}: {forces:?}"
+            );
+            assert!(contacts.contains(name), "{task}: {name}: {contacts:?}");
+        }
+
+        if task == "walk" {
+            let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/foxglove");
+            for (file, generated) in [
+                ("sbcd-layout.json", layout_path(&log)),
+                ("sbcd-animation-layout.json", layout_path(&animation)),
+            ] {
+                assert_eq!(
+                    std::fs::read_to_string(shipped.join(file)).unwrap(),
+                    std::fs::read_to_string(&generated).unwrap(),
+                    "data/foxglove/{file} is not the walk's generated layout: copy {}",
+                    generated.display()
+                );
+            }
+        }
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }

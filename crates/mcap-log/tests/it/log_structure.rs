@@ -47,7 +47,7 @@ fn finished_log_has_summary_counts_and_increasing_times() {
     let stats = file_summary.stats.as_ref().expect("statistics present");
     assert_eq!(stats.message_count, summary.messages);
     assert_eq!(stats.channel_count, 5);
-    assert_eq!(stats.attachment_count, 1);
+    assert_eq!(stats.attachment_count, 2);
     assert_eq!(stats.metadata_count, 3);
     // One chunk per iteration, each indexed.
     assert_eq!(file_summary.chunk_indexes.len(), iterations + 1);

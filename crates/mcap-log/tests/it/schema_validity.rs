@@ -143,19 +143,17 @@ fn animation_messages_validate_against_their_schemas() {
             ("/animation/state", "sbcd.AnimationState"),
         ],
     );
-    // The ground is a slab, the bounded surface its polygon: two triangles.
+    // The ground is a slab, the step a block from its top down to the ground.
     let (messages, _) = common::read_messages(&common::read_file(&path));
     let scene = common::json_on(&messages, "/animation/plan").remove(0);
     let entity = |id: &str| entity_of(&scene, id);
-    assert_eq!(entity("surfaces")["cubes"].as_array().unwrap().len(), 1);
-    let triangles = entity("surface_extents")["triangles"].clone();
-    let points = triangles[0]["points"].as_array().unwrap();
-    assert_eq!(points.len(), 6);
-    assert!(
-        points
-            .iter()
-            .all(|p| (p["z"].as_f64().unwrap() - 0.1).abs() < 1e-9)
+    let cubes = entity("surfaces")["cubes"].as_array().unwrap().clone();
+    assert_eq!(cubes.len(), 2);
+    let (z, height) = (
+        cubes[1]["pose"]["position"]["z"].as_f64().unwrap(),
+        cubes[1]["size"]["z"].as_f64().unwrap(),
     );
+    assert!((z + 0.5 * height - 0.1).abs() < 1e-9 && (z - 0.5 * height).abs() < 1e-9);
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -188,8 +186,8 @@ fn scene_update_draws_every_part_of_the_rollout() {
         .unwrap()
         .len();
     assert_eq!(path_points, n * sbcd_mcap::PATH_SAMPLES_PER_INTERVAL + 1);
-    // A foot standing still is one box: the right foot stands at x = 0,
-    // 0.4 and 0.8 (it swings in intervals 3 and 7).
+    // A foot standing still is one box: the right foot stands at x = 0 and
+    // 0.4 (it swings in intervals 3 and 7, so the last knot is in the air).
     let right = entity("feet/right_foot")["cubes"]
         .as_array()
         .unwrap()
@@ -198,21 +196,36 @@ fn scene_update_draws_every_part_of_the_rollout() {
         .iter()
         .map(|c| c["pose"]["position"]["x"].as_f64().unwrap())
         .collect();
-    assert_eq!(xs, [0.0, 0.4, 0.8]);
+    assert_eq!(xs, [0.0, 0.4]);
     assert!(right.iter().all(|c| c["color"]["a"] == 1.0), "opaque boxes");
-    // The left foot: on the ground at x = 0, in the air at knot 2 (pale),
-    // landed at knot 3, and on to 0.8.
+    // The left foot: on the ground at x = 0, landed at knot 3, and on to
+    // 0.8; in the air at knot 2, where only its swing path is drawn.
     let left = entity("feet/left_foot")["cubes"]
         .as_array()
         .unwrap()
         .clone();
-    assert_eq!(left.len(), 4);
+    assert_eq!(left.len(), 3);
     assert_ne!(
         left[0]["color"], right[0]["color"],
         "each end has its colour"
     );
-    assert_ne!(left[1]["color"], left[0]["color"], "in the air: pale");
-    assert_eq!(left[2]["color"], left[0]["color"]);
+    assert!(left.iter().all(|c| c["color"] == left[0]["color"]));
+    // A leg from the hip to the end at the first and the last knot where
+    // the end touches: the right foot is in the air at the last.
+    let legs = entity("legs/right_foot")["lines"][0]["points"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert_eq!(legs, 2);
+    // Each end is named once, in its colour.
+    let texts = entity("end_names")["texts"].clone();
+    let names: Vec<&str> = texts
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["text"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["right_foot", "left_foot"]);
     // Swing paths: the right foot's two swings as a line list.
     assert_eq!(
         entity("swings/right_foot")["lines"][0]["points"]

@@ -1,0 +1,250 @@
+//! Foxglove layouts generated for each log from its scene: every end
+//! plotted under the name the robot file gives it, in the colour it is
+//! drawn in, and the iteration log's camera framing the task's extent.
+//!
+//! A layout is written beside its MCAP file ([`layout_path`]: `walk.mcap`
+//! → `walk.layout.json`, for Foxglove's *Layouts → Import from file*) and
+//! inside it as the attachment [`LAYOUT_ATTACHMENT`].
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::animation::{
+    ANIMATION_PLAN_TOPIC, ANIMATION_SCENE_TOPIC, ANIMATION_STATE_TOPIC, BASE_FRAME,
+};
+use crate::observer::{
+    ROLLOUT_SCENE_TOPIC, ROLLOUT_STATE_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC,
+};
+use crate::scene::{SceneConfig, end_colours};
+
+/// Name of the layout's attachment in each MCAP file.
+pub const LAYOUT_ATTACHMENT: &str = "foxglove-layout.json";
+
+/// The layout file written beside an MCAP file: its name with `.mcap`
+/// replaced by (or, without it, followed by) `.layout.json`.
+pub fn layout_path(mcap: &Path) -> PathBuf {
+    let name = mcap.file_name().map_or_else(String::new, |n| {
+        let n = n.to_string_lossy();
+        n.strip_suffix(".mcap").unwrap_or(&n).to_string()
+    });
+    mcap.with_file_name(format!("{name}.layout.json"))
+}
+
+/// The camera's field of view (degrees, vertical) and its pitch from the
+/// vertical (degrees): a view from the front-left and above.
+const FOVY: f64 = 45.0;
+const PHI: f64 = 62.0;
+const THETA: f64 = 18.0;
+
+/// `#rrggbb` of end `l`'s colour on the ground.
+fn end_hex(l: usize) -> String {
+    let [r, g, b, _] = end_colours(l)[0];
+    let byte = |c: f64| (c * 255.0).round().clamp(0.0, 255.0) as u8;
+    format!("#{:02x}{:02x}{:02x}", byte(r), byte(g), byte(b))
+}
+
+/// A Plot panel: `series` as (path, label, colour); over the iteration
+/// number (`x_path`), over log time, or in index mode (`index`).
+fn plot(title: &str, series: &[(String, String, String)], x: PlotX<'_>) -> Value {
+    let paths: Vec<Value> = series
+        .iter()
+        .map(|(value, label, color)| {
+            json!({"value": value, "label": label, "color": color, "enabled": true,
+                   "timestampMethod": "receiveTime"})
+        })
+        .collect();
+    let mut config = json!({
+        "foxglovePanelTitle": title,
+        "paths": paths,
+        "showLegend": true,
+        "legendDisplay": "floating",
+        "showPlotValuesInLegend": false,
+        "showXAxisLabels": true,
+        "showYAxisLabels": true,
+        "sidebarDimension": 240,
+    });
+    let fields = match x {
+        PlotX::Path(path) => {
+            json!({"xAxisVal": "custom", "xAxisPath": {"value": path, "enabled": true}, "isSynced": false})
+        }
+        PlotX::Time => json!({"xAxisVal": "timestamp", "isSynced": true}),
+        PlotX::Index => json!({"xAxisVal": "index", "isSynced": false}),
+    };
+    if let (Some(c), Value::Object(f)) = (config.as_object_mut(), fields) {
+        c.extend(f);
+    }
+    config
+}
+
+#[derive(Clone, Copy)]
+enum PlotX<'a> {
+    Path(&'a str),
+    Time,
+    Index,
+}
+
+/// The 3D panel's settings: the camera, the grid in `world` on the ground,
+/// the frames drawn small, and `topics` shown.
+fn three_d(title: &str, camera: Value, follow: (&str, &str), topics: &[&str]) -> Value {
+    let topics: serde_json::Map<String, Value> = topics
+        .iter()
+        .map(|t| (t.to_string(), json!({"visible": true})))
+        .collect();
+    json!({
+        "foxglovePanelTitle": title,
+        "cameraState": camera,
+        "followMode": follow.0,
+        "followTf": follow.1,
+        "scene": {"enableStats": false,
+                  "transforms": {"showLabel": false, "axisScale": 0.2, "lineWidth": 1, "lineColor": "#707070"}},
+        "transforms": {"frame:world": {"visible": false}},
+        "layers": {"grid": {"visible": true, "layerId": "foxglove.Grid", "instanceId": "grid",
+                            "label": "Grid", "frameId": crate::WORLD_FRAME, "frameLocked": true,
+                            "size": 20, "divisions": 40, "lineWidth": 1, "color": "#3a3a3a",
+                            "position": [0, 0, -0.001], "rotation": [0, 0, 0]}},
+        "topics": topics,
+        "imageMode": {},
+    })
+}
+
+fn camera(target_offset: [f64; 3], distance: f64) -> Value {
+    json!({"perspective": true, "distance": round3(distance), "phi": PHI, "thetaOffset": THETA,
+           "target": [0, 0, 0], "targetOffset": target_offset.map(round3),
+           "targetOrientation": [0, 0, 0, 1], "fovy": FOVY, "near": 0.01, "far": 5000})
+}
+
+fn round3(x: f64) -> f64 {
+    (x * 1e3).round() / 1e3
+}
+
+/// The camera distance at which a box of size `size` (m) fills the panel:
+/// the panel is about three times as wide as it is high.
+fn framing_distance(size: [f64; 3]) -> f64 {
+    let half_fov = (0.5 * FOVY).to_radians().tan();
+    let wide = 0.5 * size[0].max(size[1]) / (1.5 * half_fov);
+    let high = 0.5 * (size[2] + 0.3 * size[1]) / half_fov;
+    1.25 * wide.max(high).max(1.0)
+}
+
+/// The layout of an iteration log: the 3D panel framing the task's extent
+/// ([`SceneConfig::extent`]); the cost, the line-search step and the
+/// smallest constraint value over the iteration number; each end's
+/// vertical force per interval and their sum in index mode; the solver log.
+pub fn iteration_layout(scene: &SceneConfig) -> Value {
+    let [lo, hi] = scene.extent;
+    let centre = 0.5 * (lo + hi);
+    let size = hi - lo;
+    let camera = camera(
+        [centre.x, centre.y, centre.z],
+        framing_distance([size.x, size.y, size.z]),
+    );
+    let figure = |field: &str, label: &str, color: &str| {
+        (
+            format!("{SOLVER_ITERATION_TOPIC}.{field}"),
+            label.to_string(),
+            color.to_string(),
+        )
+    };
+    let x = PlotX::Path("/solver/iteration.iteration");
+    let mut forces: Vec<_> = scene
+        .end_names
+        .iter()
+        .enumerate()
+        .map(|(l, name)| {
+            (
+                format!("{ROLLOUT_STATE_TOPIC}.ends[{l}].force_z[:]"),
+                format!("{name} f_z"),
+                end_hex(l),
+            )
+        })
+        .collect();
+    forces.push((
+        format!("{ROLLOUT_STATE_TOPIC}.total_force_z[:]"),
+        "sum f_z".into(),
+        "#aaaaaa".into(),
+    ));
+    json!({
+        "configById": {
+            "3D!rollout": three_d("Rollout", camera, ("follow-none", crate::WORLD_FRAME), &[ROLLOUT_SCENE_TOPIC]),
+            "Plot!cost": plot("Cost per iteration", &[
+                figure("cost", "cost", "#4e98e2"),
+                figure("problem_cost", "task cost", "#f5774d"),
+                figure("barrier_cost", "barrier cost", "#61cbff"),
+            ], x),
+            "Plot!step": plot("Line-search step per iteration", &[figure("step", "step", "#9cdb4e")], x),
+            "Plot!constraint": plot("Smallest constraint value per iteration",
+                &[figure("min_constraint", "min constraint", "#f7df71")], x),
+            "Plot!forces": plot("Vertical force per interval (N), this iteration", &forces, PlotX::Index),
+            "RosOut!log": {"foxglovePanelTitle": "Solver log", "topicToRender": SOLVER_LOG_TOPIC,
+                           "minLogLevel": 1, "searchTerms": []},
+        },
+        "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1},
+        "layout": {"direction": "column", "splitPercentage": 60, "first": "3D!rollout",
+            "second": {"direction": "row", "splitPercentage": 30,
+                "first": {"direction": "column", "first": "Plot!cost", "second": "Plot!step"},
+                "second": {"direction": "row", "splitPercentage": 50,
+                    "first": {"direction": "column", "first": "Plot!constraint", "second": "Plot!forces"},
+                    "second": "RosOut!log"}}},
+    })
+}
+
+/// The layout of an animation: the 3D panel following the base at a
+/// distance fit for the robot's size, each end's vertical force, the CoM
+/// height and each end's contact over plan time.
+pub fn animation_layout(scene: &SceneConfig) -> Value {
+    let reach = scene.hips.iter().map(|h| h.xy().norm()).fold(0.0, f64::max) + scene.leg_length;
+    let camera = camera([0.0, 0.0, -0.3 * scene.leg_length], 3.2 * reach.max(0.5));
+    let per_end = |field: &str, suffix: &str| -> Vec<(String, String, String)> {
+        scene
+            .end_names
+            .iter()
+            .enumerate()
+            .map(|(l, name)| {
+                (
+                    format!("{ANIMATION_STATE_TOPIC}.ends[{l}].{field}"),
+                    format!("{name}{suffix}"),
+                    end_hex(l),
+                )
+            })
+            .collect()
+    };
+    let com = [(
+        format!("{ANIMATION_STATE_TOPIC}.com_z"),
+        "CoM z".to_string(),
+        "#ff8c00".to_string(),
+    )];
+    json!({
+        "configById": {
+            "3D!plan": three_d("Plan", camera, ("follow-position", BASE_FRAME),
+                               &[ANIMATION_SCENE_TOPIC, ANIMATION_PLAN_TOPIC]),
+            "Plot!forces": plot("Vertical force (N) over plan time (s)", &per_end("force_z", " f_z"), PlotX::Time),
+            "Plot!com": plot("CoM height (m) over plan time (s)", &com, PlotX::Time),
+            "Plot!contact": plot("Contact surface (-1: in the air)", &per_end("contact", ""), PlotX::Time),
+        },
+        "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1},
+        "layout": {"direction": "column", "splitPercentage": 65, "first": "3D!plan",
+            "second": {"direction": "row", "splitPercentage": 40, "first": "Plot!forces",
+                "second": {"direction": "row", "first": "Plot!com", "second": "Plot!contact"}}},
+    })
+}
+
+/// A layout as the text written to files: pretty JSON with a final newline.
+pub(crate) fn layout_text(layout: &Value) -> String {
+    let mut text = serde_json::to_string_pretty(layout).unwrap_or_default();
+    text.push('\n');
+    text
+}
+
+/// Writes `layout` beside the MCAP file at `mcap` ([`layout_path`]),
+/// replacing an existing file only with `force`.
+pub(crate) fn write_layout_file(
+    mcap: &Path,
+    force: bool,
+    layout: &str,
+) -> Result<(), crate::McapLogError> {
+    let path = layout_path(mcap);
+    let mut file = crate::path::open_output(&path, force)?;
+    std::io::Write::write_all(&mut file, layout.as_bytes())
+        .map_err(|source| crate::McapLogError::Io { path, source })
+}

@@ -124,15 +124,22 @@ fn framing_distance(size: [f64; 3]) -> f64 {
     let half_fov = (0.5 * FOVY).to_radians().tan();
     let wide = 0.5 * size[0].max(size[1]) / (1.5 * half_fov);
     let high = 0.5 * (size[2] + 0.3 * size[1]) / half_fov;
-    1.25 * wide.max(high).max(1.0)
+    1.25 * wide.max(high).max(MIN_FRAMED)
 }
+
+/// Room above the extent for the status text (m).
+const STATUS_ROOM: f64 = 1.0;
+/// The smallest framed size (m): a jump in place is seen with its flight.
+const MIN_FRAMED: f64 = 2.2;
 
 /// The layout of an iteration log: the 3D panel framing the task's extent
 /// ([`SceneConfig::extent`]); the cost, the line-search step and the
 /// smallest constraint value over the iteration number; each end's
 /// vertical force per interval and their sum in index mode; the solver log.
 pub fn iteration_layout(scene: &SceneConfig) -> Value {
+    // The extent and, above it, the solver's status.
     let [lo, hi] = scene.extent;
+    let hi = hi + nalgebra::Vector3::new(0.0, 0.0, STATUS_ROOM);
     let centre = 0.5 * (lo + hi);
     let size = hi - lo;
     let camera = camera(
@@ -194,7 +201,7 @@ pub fn iteration_layout(scene: &SceneConfig) -> Value {
 /// height and each end's contact over plan time.
 pub fn animation_layout(scene: &SceneConfig) -> Value {
     let reach = scene.hips.iter().map(|h| h.xy().norm()).fold(0.0, f64::max) + scene.leg_length;
-    let camera = camera([0.0, 0.0, -0.3 * scene.leg_length], 3.2 * reach.max(0.5));
+    let camera = camera([0.0, 0.0, -0.3 * scene.leg_length], 2.5 * reach.max(0.5));
     let per_end = |field: &str, suffix: &str| -> Vec<(String, String, String)> {
         scene
             .end_names

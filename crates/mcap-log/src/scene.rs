@@ -23,9 +23,10 @@ pub struct SceneConfig {
     pub contacts: ContactSequence,
     /// Contact surfaces, indexed by `contacts`.
     pub surfaces: Vec<Surface>,
-    /// Size of the box drawn for each end (m): fore/aft, lateral, height in
-    /// the end's frame; the box's bottom face is centred on the end's position.
-    pub foot_size: Vector3<f64>,
+    /// Per end, the size of the box drawn for it (m): fore/aft, lateral,
+    /// height in the end's frame; the box's bottom face is centred on the
+    /// end's position.
+    pub foot_sizes: Vec<Vector3<f64>>,
     /// Length of a force arrow per newton (m/N).
     pub force_scale: f64,
     /// Per end, where its leg is drawn from (hip or shoulder): base frame,
@@ -58,12 +59,13 @@ impl SceneConfig {
         let robot = model.robot();
         let force_scale = Self::force_scale_for(robot.mass * robot.gravity, SEED_LEG_LENGTH);
         let hips = vec![Vector3::zeros(); end_names.len()];
+        let foot_sizes = vec![Vector3::new(0.2, 0.1, 0.03); end_names.len()];
         Self {
             model,
             end_names,
             contacts,
             surfaces,
-            foot_size: Vector3::new(0.2, 0.1, 0.03),
+            foot_sizes,
             force_scale,
             hips,
             body_size: Vector3::new(0.2, 0.3, 0.3),
@@ -107,8 +109,8 @@ impl SceneConfig {
     /// centres of the ends' kinematic boxes at CoM height (the robot file's
     /// `box_min`/`box_max`), the leg length is the deepest box centre below
     /// the CoM and sets the force scale, the base box spans the hips, and
-    /// the foot box spans the widest centre-of-pressure ranges of the ends
-    /// (at least [`MIN_FOOT`] wide, 3 cm high).
+    /// each end's box spans its centre-of-pressure ranges (at least
+    /// [`MIN_FOOT`] wide, 3 cm high).
     pub fn from_problem(problem: &SbcdProblem) -> Self {
         let definition = problem.definition();
         let mut scene = Self::new(
@@ -117,12 +119,14 @@ impl SceneConfig {
             definition.contacts.clone(),
             definition.surfaces.clone(),
         );
-        let (mut length, mut width) = (0.0f64, 0.0f64);
-        for e in &definition.ends {
-            length = length.max(e.cop_x[1] - e.cop_x[0]);
-            width = width.max(e.cop_y[1] - e.cop_y[0]);
-        }
-        scene.foot_size = Vector3::new(length.max(MIN_FOOT), width.max(MIN_FOOT), 0.03);
+        scene.foot_sizes = definition
+            .ends
+            .iter()
+            .map(|e| {
+                let side = |range: [f64; 2]| (range[1] - range[0]).max(MIN_FOOT);
+                Vector3::new(side(e.cop_x), side(e.cop_y), 0.03)
+            })
+            .collect();
         let centres: Vec<Vector3<f64>> = definition
             .ends
             .iter()
@@ -231,10 +235,22 @@ impl SceneConfig {
                 ));
             }
         }
-        if !self.foot_size.iter().all(|x| x.is_finite() && *x > 0.0) {
+        if self.foot_sizes.len() != self.end_names.len() {
             return Err(bad(
-                "foot_size",
-                self.foot_size.transpose(),
+                "foot_sizes",
+                format!("{} sizes", self.foot_sizes.len()),
+                "needs one size per end",
+            ));
+        }
+        if let Some((l, size)) = self
+            .foot_sizes
+            .iter()
+            .enumerate()
+            .find(|(_, size)| !size.iter().all(|x| x.is_finite() && *x > 0.0))
+        {
+            return Err(bad(
+                format!("foot_sizes[{l}]"),
+                size.transpose(),
                 "must be finite and positive",
             ));
         }
@@ -361,7 +377,12 @@ pub(crate) fn surface_patches(
             }
         }
     }
-    let reach = PATCH_MARGIN + 0.5 * config.foot_size.x.max(config.foot_size.y);
+    let widest = config
+        .foot_sizes
+        .iter()
+        .map(|size| size.x.max(size.y))
+        .fold(0.0, f64::max);
+    let reach = PATCH_MARGIN + 0.5 * widest;
     bounds
         .into_iter()
         .map(|[lo, hi]| {
@@ -860,11 +881,11 @@ pub(crate) fn write_scene_update(
         e.end("cubes");
     }
 
-    let half_up = Vector3::new(0.0, 0.0, 0.5 * config.foot_size.z);
     for (l, [feet_id, swings_id, forces_id, legs_id]) in fragments.end_ids.iter().enumerate() {
         if !fragments.shown[l] {
             continue;
         }
+        let half_up = Vector3::new(0.0, 0.0, 0.5 * config.foot_sizes[l].z);
         let [ground, air] = &fragments.end_colours[l];
         if draw.legs.iter().any(|leg| leg.0 == l) {
             let w = e.begin(legs_id, "lines");
@@ -894,7 +915,7 @@ pub(crate) fn write_scene_update(
                     j == 0,
                     &centre,
                     &f.orientation,
-                    &config.foot_size,
+                    &config.foot_sizes[l],
                     colour,
                 );
             }

@@ -118,15 +118,23 @@ fn round3(x: f64) -> f64 {
     (x * 1e3).round() / 1e3
 }
 
-/// The camera distance at which a box of size `size` (m) fills the panel:
-/// the panel is about three times as wide as it is high.
+/// The camera distance at which a box of size `size` (m) fills the panel,
+/// seen from the camera's yaw `THETA` and pitch `PHI`: its width on screen
+/// against the panel's width (about 2.7 times its height), its height
+/// (the box's height and its foreshortened depth) against the panel's
+/// height, with a quarter to spare.
 fn framing_distance(size: [f64; 3]) -> f64 {
     let half_fov = (0.5 * FOVY).to_radians().tan();
-    let wide = 0.5 * size[0].max(size[1]) / (1.5 * half_fov);
-    let high = 0.5 * (size[2] + 0.3 * size[1]) / half_fov;
-    1.25 * wide.max(high).max(MIN_FRAMED)
+    let (yaw, pitch) = (THETA.to_radians(), PHI.to_radians());
+    let across = size[0] * yaw.cos() + size[1] * yaw.sin();
+    let depth = size[0] * yaw.sin() + size[1] * yaw.cos();
+    let high = size[2] * pitch.sin() + depth * pitch.cos();
+    let distance = 0.5 * (across / PANEL_ASPECT).max(high) / half_fov;
+    1.25 * distance.max(MIN_FRAMED)
 }
 
+/// Width over height of the 3D panel in the layout on a 16:9 screen.
+const PANEL_ASPECT: f64 = 2.7;
 /// Room above the extent for the status text (m).
 const STATUS_ROOM: f64 = 1.0;
 /// The smallest framed size (m): a jump in place is seen with its flight.

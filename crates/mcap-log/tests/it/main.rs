@@ -4,6 +4,7 @@ mod animation;
 mod bad_paths;
 mod common;
 mod crcs;
+mod drawn_scenes;
 mod killed_writer;
 mod layout_file;
 mod log_structure;

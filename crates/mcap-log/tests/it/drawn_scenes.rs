@@ -4,12 +4,14 @@
 //! long as the 10 kg biped's); every end that touches a surface is drawn
 //! and named as the robot file names it, and an end that never does has no
 //! entity at all; every surface is drawn as a solid; and the plan's CoM
-//! and footholds lie inside the extent the layout's camera frames.
+//! and footholds lie inside the extent the layout's camera frames. Every
+//! message of each scene's log and animation (rails, walls, legs, names
+//! and all) validates against the schema embedded in the file.
 
 use std::path::Path;
 
 use sbcd_io::load::load_problem;
-use sbcd_mcap::{LogOptions, McapObserver, SceneConfig};
+use sbcd_mcap::{AnimationWriter, LogOptions, McapObserver, SceneConfig};
 use sbcd_solver::{Observer, Rollout, Solver};
 use serde_json::Value;
 
@@ -67,6 +69,31 @@ fn every_scene_is_drawn_to_scale_named_and_framed() {
                 .unwrap();
         observer.observe(&common::iteration_info(0), plan);
         observer.finish().unwrap();
+        let animation = dir.join(format!("{task}-animation.mcap"));
+        let options = LogOptions {
+            layout_file: false,
+            ..LogOptions::animation()
+        };
+        AnimationWriter::create_with_options(
+            &animation,
+            false,
+            scene.clone(),
+            &common::info(),
+            options,
+        )
+        .unwrap()
+        .write_plan(plan)
+        .unwrap();
+        for file in [&log, &animation] {
+            let (messages, complete) = common::read_messages(&common::read_file(file));
+            assert!(complete);
+            for m in &messages {
+                let schema: Value = serde_json::from_str(&m.schema).unwrap();
+                let data: Value = serde_json::from_str(&m.data).unwrap();
+                common::validate(&schema, &data, &format!("{task}: {}", m.topic))
+                    .unwrap_or_else(|e| panic!("{e}"));
+            }
+        }
         let (messages, _) = common::read_messages(&common::read_file(&log));
         let drawn = common::json_on(&messages, "/rollout/scene").remove(0);
 

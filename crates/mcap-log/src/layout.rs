@@ -122,7 +122,7 @@ fn round3(x: f64) -> f64 {
 /// seen from the camera's yaw `THETA` and pitch `PHI`: its width on screen
 /// against the panel's width (about 2.7 times its height), its height
 /// (the box's height and its foreshortened depth) against the panel's
-/// height, with a quarter to spare.
+/// height, with 45 % to spare (perspective enlarges the near side).
 fn framing_distance(size: [f64; 3]) -> f64 {
     let half_fov = (0.5 * FOVY).to_radians().tan();
     let (yaw, pitch) = (THETA.to_radians(), PHI.to_radians());
@@ -130,7 +130,7 @@ fn framing_distance(size: [f64; 3]) -> f64 {
     let depth = size[0] * yaw.sin() + size[1] * yaw.cos();
     let high = size[2] * pitch.sin() + depth * pitch.cos();
     let distance = 0.5 * (across / PANEL_ASPECT).max(high) / half_fov;
-    1.25 * distance.max(MIN_FRAMED)
+    1.45 * distance.max(MIN_FRAMED)
 }
 
 /// Width over height of the 3D panel in the layout on a 16:9 screen.

@@ -3,7 +3,7 @@
 The reader is the independent oracle for the file format: every CRC it can
 check (data section, chunks, attachments, summary) is checked with
 `validate_crcs=True`, for the iteration log and the animation with every
-compression. `.ci/run` installs `mcap`; the command line is
+compression, and for a log `sbcd recover` rewrites. `.ci/run` installs `mcap`; the command line is
 `target/release/sbcd` of this checkout (or `$SBCD_CLI`).
 """
 
@@ -36,7 +36,12 @@ def solve_with_logs(task, compression, tmp_path):
 @pytest.mark.parametrize("compression", ["none", "lz4", "zstd"])
 def test_every_crc_validates_in_the_official_reader(compression, tmp_path):
     """A linear read with validate_crcs=True checks every record's CRC and finds no fault."""
-    for path in solve_with_logs("walk", compression, tmp_path):
+    log, animation = solve_with_logs("walk", compression, tmp_path)
+    recovered = tmp_path / "recovered.mcap"
+    done = subprocess.run([str(CLI), "recover", str(log), "--out", str(recovered)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    for path in [log, animation, recovered]:
         with open(path, "rb") as f:
             records = list(StreamReader(f, validate_crcs=True).records)
         data_end = [r for r in records if type(r).__name__ == "DataEnd"]

@@ -172,10 +172,14 @@ pub(crate) fn open_writer(
         .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
         .chunk_size(chunk_size)
         .disable_seeking(true)
-        // Every CRC is computed: the data section's covers a chunk's bytes only
-        // if the chunk's own CRCs are computed (mcap 0.26), and a file whose
-        // data-section CRC is wrong fails strict readers (`validate_crcs`).
-        .calculate_chunk_crcs(true)
+        // No chunk CRCs and no data-section CRC (0: "not computed"): with the
+        // chunk CRCs off, mcap 0.26 leaves the chunks out of the data section's
+        // CRC, a wrong CRC that strict readers (`validate_crcs`) reject; with
+        // them on, hashing every chunk costs the writer thread about 45 µs per
+        // iteration of the walk (buffers allocated afresh per chunk). The
+        // summary's and each attachment's CRC are computed.
+        .calculate_chunk_crcs(false)
+        .calculate_data_section_crc(false)
         // Compression runs on the thread that writes (zstd's own workers off).
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 13, file))

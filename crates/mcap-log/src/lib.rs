@@ -35,7 +35,8 @@
 //! [`layout_path`]),
 //! every schema (JSON Schema; the `foxglove.*` ones true to Foxglove's
 //! published schemas) and a summary section with statistics and chunk
-//! indexes, every CRC computed. By default a thread of the observer's own writes the file
+//! indexes (the summary's and the attachments' CRCs computed, the data
+//! section's and the chunks' left out as "not computed"). By default a thread of the observer's own writes the file
 //! ([`LogOptions::writer_thread`]); each iteration is its own chunk, flushed
 //! as soon as it is written, so a killed solve leaves every iteration
 //! written so far readable without the summary.

@@ -85,7 +85,8 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
             .compression(chunk_compression)
             .chunk_size(None)
             .disable_seeking(true)
-            .calculate_chunk_crcs(true)
+            .calculate_chunk_crcs(false)
+            .calculate_data_section_crc(false)
             .compression_threads(0)
             .create(BufWriter::with_capacity(1 << 13, file))
             .unwrap();

@@ -1,9 +1,10 @@
-//! Every CRC a written file carries is computed and right: the data
-//! section's (every byte before `DataEnd`), each chunk's (its uncompressed
-//! records), each attachment's and the summary's, for the iteration log and
-//! the animation with every compression. The file is walked record by
-//! record from its raw bytes and each CRC recomputed here, independently of
-//! the `mcap` crate; a chunk's own CRC is checked where its records are
+//! Every CRC a written file carries is right, for the iteration log and the
+//! animation with every compression: each attachment's and the summary's
+//! are computed and match; the data section's (every byte before
+//! `DataEnd`) and each chunk's (its uncompressed records) are not computed
+//! (0, as MCAP allows), or, if they are, match. The file is walked record
+//! by record from its raw bytes and each CRC recomputed here, independently
+//! of the `mcap` crate; a chunk's own CRC is checked where its records are
 //! stored uncompressed (the Python test checks every file with the official
 //! reader's `validate_crcs=True`).
 
@@ -54,7 +55,8 @@ const ATTACHMENT: u8 = 0x09;
 const DATA_END: u8 = 0x0F;
 const FOOTER: u8 = 0x02;
 
-/// How many CRCs of each kind a file had, all checked.
+/// What a file had: its chunks, its attachments (each CRC checked), a
+/// `DataEnd` record and a summary (its CRC checked).
 #[derive(Debug, Default)]
 struct Checked {
     chunks: usize,
@@ -86,8 +88,7 @@ fn check_crcs(path: &Path) -> Checked {
                 let records_len = u64_at(&b, compression_end) as usize;
                 let records = &b[compression_end + 8..compression_end + 8 + records_len];
                 let crc = u32_at(&b, body + 24);
-                assert_ne!(crc, 0, "{}: chunk at {at} has no CRC", path.display());
-                if compression.is_empty() {
+                if crc != 0 && compression.is_empty() {
                     assert_eq!(crc, crc32(records), "{}: chunk at {at}", path.display());
                 }
                 checked.chunks += 1;
@@ -110,8 +111,9 @@ fn check_crcs(path: &Path) -> Checked {
             }
             DATA_END => {
                 let crc = u32_at(&b, body);
-                assert_ne!(crc, 0, "{}: no data-section CRC", path.display());
-                assert_eq!(crc, crc32(&b[..at]), "{}: data-section CRC", path.display());
+                if crc != 0 {
+                    assert_eq!(crc, crc32(&b[..at]), "{}: data-section CRC", path.display());
+                }
                 checked.data_section = true;
                 summary_start = Some(body + len);
             }
@@ -184,7 +186,7 @@ fn log_and_animation(dir: &Path, compression: LogCompression) -> [std::path::Pat
 }
 
 #[test]
-fn every_crc_of_every_file_is_computed_and_right() {
+fn every_crc_of_every_file_is_right() {
     let dir = common::scratch_dir("crcs");
     for compression in [
         LogCompression::None,

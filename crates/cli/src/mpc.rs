@@ -18,7 +18,7 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 use nalgebra::Vector3;
 use sbcd_io::load::load_problem;
-use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig};
+use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig, layout_path};
 use sbcd_model::layout::point;
 use sbcd_planner::closed_loop::{
     ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, MAX_REPLANS, Percentiles,

@@ -55,14 +55,19 @@ pub struct LogOptions {
     /// iterate; `false` writes inside `observe`. The animation is written
     /// after the solve and ignores it.
     pub writer_thread: bool,
+    /// Whether the file's Foxglove layout is also written beside it
+    /// ([`crate::layout_path`]); it is always attached inside the file.
+    pub layout_file: bool,
 }
 
 impl Default for LogOptions {
-    /// No compression and a writer thread: the iteration log's options.
+    /// No compression, a writer thread and a layout file: the iteration
+    /// log's options.
     fn default() -> Self {
         Self {
             compression: LogCompression::None,
             writer_thread: true,
+            layout_file: true,
         }
     }
 }
@@ -167,11 +172,14 @@ pub(crate) fn open_writer(
         .library(concat!("sbcd-mcap/", env!("CARGO_PKG_VERSION")))
         .chunk_size(chunk_size)
         .disable_seeking(true)
-        // The mcap crate hashes a chunk through a buffer it allocates afresh for
-        // every chunk (one per iteration here); freeing it trims the writer
-        // thread's heap and interrupts the solver's core to flush its TLB. The
-        // data section's CRC still covers every chunk.
+        // No chunk CRCs and no data-section CRC (0: "not computed"): with the
+        // chunk CRCs off, mcap 0.26 leaves the chunks out of the data section's
+        // CRC, a wrong CRC that strict readers (`validate_crcs`) reject; with
+        // them on, hashing every chunk costs the writer thread about 45 µs per
+        // iteration of the walk (buffers allocated afresh per chunk). The
+        // summary's and each attachment's CRC are computed.
         .calculate_chunk_crcs(false)
+        .calculate_data_section_crc(false)
         // Compression runs on the thread that writes (zstd's own workers off).
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 13, file))
@@ -179,12 +187,14 @@ pub(crate) fn open_writer(
 }
 
 /// Writes the info records: `sbcd_log` (what this file is), the caller's
-/// metadata, and the problem attachment.
+/// metadata, the problem attachment and the layout attachment
+/// ([`crate::LAYOUT_ATTACHMENT`]).
 pub(crate) fn write_info(
     writer: &mut McapWriter,
     path: &Path,
     kind: &str,
     info: &LogInfo,
+    layout: &str,
 ) -> Result<(), McapLogError> {
     let about: BTreeMap<String, String> = [
         ("format", "sbcd-mcap/1"),
@@ -208,16 +218,22 @@ pub(crate) fn write_info(
             })
             .map_err(|e| mcap_error(path, e))?;
     }
-    if let Some(text) = &info.problem_json {
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    let attachments = [
+        info.problem_json
+            .as_deref()
+            .map(|text| ("problem.json", text)),
+        Some((crate::LAYOUT_ATTACHMENT, layout)),
+    ];
+    for (name, text) in attachments.into_iter().flatten() {
         writer
             .attach(&Attachment {
                 log_time: 0,
                 create_time: now,
-                name: "problem.json".to_string(),
+                name: name.to_string(),
                 media_type: "application/json".to_string(),
                 data: Cow::Borrowed(text.as_bytes()),
             })

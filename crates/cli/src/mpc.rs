@@ -374,14 +374,18 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     let (mut closed_loop, inputs) = build_loop(&args, settings, loop_settings)?;
     if let Some(path) = &args.mcap {
         let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-        check_outputs(
-            &inputs,
-            &[Output {
+        let layout = layout_path(path);
+        let outputs = [
+            Output {
                 flag: "--mcap",
                 path,
-            }],
-            args.force,
-        )?;
+            },
+            Output {
+                flag: "--mcap (its layout)",
+                path: &layout,
+            },
+        ];
+        check_outputs(&inputs, &outputs, args.force)?;
     }
     let definition = closed_loop.planner().problem().definition().clone();
     let t0 = definition.initial_state[point::TIME];

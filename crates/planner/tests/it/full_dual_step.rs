@@ -44,8 +44,12 @@ fn the_full_dual_step_saves_start_up_iterations_and_keeps_the_plans() {
             largest_difference = largest_difference.max((a - b).amax());
         }
     }
-    // Measured: 3, 5, 2, 3, 2, 3, … against 3, 6, 2, 5, 2, 6, … iterations
-    // (33 against 43 in all), the plans 8.8e-5 apart.
+    // Measured (first-order rotation, before the phase clock): 3, 5, 2, 3,
+    // 2, 3, … against 3, 6, 2, 5, 2, 6, … iterations (33 against 43 in
+    // all), the plans 8.8e-5 apart. With the midpoint rotation and the
+    // phase clock the plans are 3.4e-4 apart: both planners are fed the
+    // full-step plan's τ_0, so the other one's next phase has already run
+    // the two plans' difference in τ_0 (about 1e-4 s) when it replans.
     let pairs = iterations_full.iter().zip(&iterations_damped);
     assert!(
         pairs.clone().all(|(f, d)| f <= d),
@@ -57,7 +61,7 @@ fn the_full_dual_step_saves_start_up_iterations_and_keeps_the_plans() {
         "{iterations_full:?} against {iterations_damped:?}"
     );
     assert!(
-        largest_difference < 3e-4,
+        largest_difference < 1e-3,
         "the plans differ by {largest_difference:e}"
     );
 }

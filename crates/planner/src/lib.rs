@@ -54,8 +54,10 @@
 //! work), which `tests/allocations.rs` checks with a counting
 //! global allocator.
 //!
-//! [`plant`] holds a simulated robot for closed-loop runs.
+//! [`plant`] holds a simulated robot for closed-loop runs, and
+//! [`interval_check`] measures a plan between its knots with it.
 
+pub mod interval_check;
 pub mod plant;
 
 use std::time::{Duration, Instant};

@@ -99,6 +99,7 @@
 //! ```
 
 pub mod check;
+pub mod hull;
 pub mod layout;
 pub mod manifold;
 pub mod robot;

@@ -80,19 +80,19 @@ const INV_FACTORIAL: [f64; 21] = {
 /// `C = cosh(λ̄Δ)`, `C − 1`, `s₁ = S/λ̄`, `c₂ = (C − 1)/λ̄²` and their
 /// derivatives with respect to `λ̄²`.
 #[derive(Debug, Clone, Copy)]
-struct Hyperbolic {
-    c: f64,
-    cm1: f64,
-    s1: f64,
-    c2: f64,
-    dc_dls: f64,
-    ds1_dls: f64,
-    dc2_dls: f64,
+pub(crate) struct Hyperbolic {
+    pub(crate) c: f64,
+    pub(crate) cm1: f64,
+    pub(crate) s1: f64,
+    pub(crate) c2: f64,
+    pub(crate) dc_dls: f64,
+    pub(crate) ds1_dls: f64,
+    pub(crate) dc2_dls: f64,
 }
 
 impl Hyperbolic {
     #[inline]
-    fn new(lambda_sq: f64, delta: f64) -> Self {
+    pub(crate) fn new(lambda_sq: f64, delta: f64) -> Self {
         let d2 = delta * delta;
         let z = lambda_sq * d2;
         if z < SERIES_Z {

@@ -132,7 +132,8 @@ fn random_problem(
         reference_inputs: vec![DVector::from_column_slice(&reference.u)],
         weights,
     };
-    let problem = SbcdProblem::new(definition).expect("sampled problems are valid");
+    let mut problem = SbcdProblem::new(definition).expect("sampled problems are valid");
+    problem.set_interior_rows(true);
     (
         problem,
         DVector::from_column_slice(&at.x),
@@ -174,42 +175,18 @@ const FRICTION_STEP: f64 = 1e-5;
 /// Extent rows per end of the sampled problems (rectangles).
 const SAMPLED_EXTENT_ROWS: usize = 4;
 
-/// Named runs of constraint rows: `(name, first row, count)`, with
-/// `extent_rows` extent rows per end.
+/// Named runs of constraint rows, those inside the interval included:
+/// `(name, first row, count)`, with `extent_rows` extent rows per end.
 pub fn constraint_fields(n_ends: usize, extent_rows: usize) -> Vec<(String, usize, usize)> {
-    use crate::constraint::{
-        BOX, DURATION_ROWS, FRICTION, MOMENT, ROWS_PER_END, STIFFNESS, end_row,
-    };
-    let mut fields = vec![("duration".to_string(), 0, DURATION_ROWS)];
-    for l in 0..n_ends {
-        let at = end_row(l);
-        fields.push((format!("ends[{l}].box"), at + BOX, STIFFNESS - BOX));
-        fields.push((
-            format!("ends[{l}].stiffness"),
-            at + STIFFNESS,
-            FRICTION - STIFFNESS,
-        ));
-        fields.push((
-            format!("ends[{l}].friction"),
-            at + FRICTION,
-            MOMENT - FRICTION,
-        ));
-        fields.push((
-            format!("ends[{l}].moment"),
-            at + MOMENT,
-            ROWS_PER_END - MOMENT,
-        ));
+    crate::constraint::RowLayout {
+        n_ends,
+        extent_rows,
+        interior: true,
     }
-    if extent_rows > 0 {
-        for l in 0..n_ends {
-            fields.push((
-                format!("ends[{l}].extent"),
-                crate::constraint::extent_row(n_ends, extent_rows, l),
-                extent_rows,
-            ));
-        }
-    }
-    fields
+    .blocks()
+    .into_iter()
+    .map(|b| (b.name, b.first, b.count))
+    .collect()
 }
 
 /// The terminal cost's gradient at `x`, analytic and by central
@@ -243,7 +220,7 @@ fn terminal_gradient(
 pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
     let layout = Layout::new(2);
     let (nx, ndx, nu) = (layout.nx(), layout.ndx(), layout.nu());
-    let nc = crate::constraint::rows(layout.n_ends, SAMPLED_EXTENT_ROWS);
+    let nc = crate::constraint::rows(layout.n_ends, SAMPLED_EXTENT_ROWS, true);
     let mut rng = StdRng::seed_from_u64(seed ^ 0x05bc_d0c9);
     let mut sampler = TransitionSampler::new(seed.wrapping_add(17), layout.n_ends);
     let mut report = DerivativeReport::default();

@@ -1,20 +1,30 @@
 //! The inequality constraints `g(x_k, u_k) ≥ 0` of one interval (docs/problem.md,
 //! section 5) and their Jacobians.
 //!
-//! Rows, in order: the duration range (2), then per end the kinematic box in
-//! the base frame (6), the stiffness range (2), the friction cone (1) and the
-//! sole's moment bounds (6); then, when a surface has an extent, per end `E`
-//! extent rows (`E` the most edges of any surface). All but the box concern
-//! an end in contact; for an end in the air they are inactive (`g = 1`, zero
-//! Jacobian), and so are the extent rows beyond its surface's edges.
+//! Rows, in order ([`RowLayout`], the one table of them): the duration
+//! range (2), then per end the kinematic box in the base frame (6), the
+//! stiffness range (2), the friction cone (1) and the sole's moment bounds
+//! (6); then, when a surface has an extent, per end `E` extent rows (`E`
+//! the most edges of any surface). These hold at the interval's start.
+//! Inside the interval, per end: the friction and moment rows at the
+//! [`HULL_PIECES`]` × 2` points of [`sbcd_model::hull`], whose convex hull
+//! holds the CoM's whole path (the rows are convex in the force, so they
+//! then hold everywhere in the interval, its end included); the box at
+//! [`BOX_SAMPLES`] times `s_j = j τ / M` (the end included), with the base
+//! and the end where they are then (`p_l + s v_l`); and the extent rows at
+//! the end (`p_l + τ v_l`; they are linear in `s`, so start and end cover
+//! the interval). All but the box concern an end in contact; for an end in
+//! the air they are inactive (`g = 1`, zero Jacobian), and so are the
+//! extent rows beyond its surface's edges.
 //!
 //! An extent row keeps the end inside edge `i` of its surface's polygon:
 //! with `q = (x̂ᵀ(p_l − o), ŷᵀ(p_l − o))` the end in the surface frame, `n_i`
 //! the edge's inward normal and `a_i` its first vertex,
 //! `g = n_iᵀ (q − a_i) − margin ≥ 0`.
 //!
-//! Wrench rows use the world-frame wrench of end `l` at the interval's start,
-//! `f = m λ² (p − p_l − r)`, `η = m λ² η̂`, expressed in the contact
+//! Wrench rows use the world-frame wrench of end `l` at a CoM `p_j` (the
+//! interval's start, or a hull point `p + α v + β a₀`),
+//! `f = m λ² (p_j − p_l − r)`, `η = m λ² η̂`, expressed in the contact
 //! surface's frame `S` (columns: tangent x, tangent y, normal):
 //!
 //! ```text
@@ -32,9 +42,10 @@ use sbcd_solver::KnotDerivatives;
 
 use crate::contact::{ContactSequence, Surface};
 use crate::definition::{EndLimits, Limits};
+use sbcd_model::hull::{ComPoint, com_hull};
 use sbcd_model::layout::{InputView, Layout, StateView, input, tangent};
 use sbcd_model::so3;
-use sbcd_model::wrench::{Wrench, WrenchJacobians, end_wrench, end_wrench_jacobians};
+use sbcd_model::wrench::{Aggregates, Wrench, WrenchJacobians, end_wrench, end_wrench_jacobians};
 
 /// Rows for the duration range.
 pub const DURATION_ROWS: usize = 2;
@@ -48,11 +59,265 @@ pub const STIFFNESS: usize = 6;
 pub const FRICTION: usize = 8;
 /// First moment row within an end's block.
 pub const MOMENT: usize = 9;
+/// Rows of the kinematic box.
+pub const BOX_ROWS: usize = 6;
+/// Rows of the wrench at one point: friction 1, then moments 6.
+pub const WRENCH_ROWS: usize = 7;
+/// Pieces `K` of each interval whose hull points carry wrench rows (two
+/// points per piece; docs/problem.md, section 5 gives the measurement).
+pub const HULL_PIECES: usize = 4;
+/// Hull points per interval.
+pub const HULL_POINTS: usize = 2 * HULL_PIECES;
+/// Box samples per interval, at `s_j = j τ / M`, `j = 1 … M` (the end
+/// included; docs/problem.md, section 5 gives the measurement).
+pub const BOX_SAMPLES: usize = 4;
 
-/// Number of rows of an interval with `n_ends` ends and `extent_rows`
-/// extent rows per end.
-pub const fn rows(n_ends: usize, extent_rows: usize) -> usize {
-    DURATION_ROWS + (ROWS_PER_END + extent_rows) * n_ends
+/// What a run of rows constrains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowKind {
+    /// `τ` in its range (always active).
+    Duration,
+    /// The kinematic box (always active).
+    Box,
+    /// `λ_l` in its range (in contact).
+    Stiffness,
+    /// The friction cone (in contact).
+    Friction,
+    /// The centre-of-pressure and torsion bounds (in contact).
+    Moment,
+    /// The surface's extent, one row per edge (in contact, edges of its surface).
+    Extent,
+}
+
+/// A named run of rows: where in an interval's rows, what and whose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowBlock {
+    /// The name, as the derivative check and the log print it
+    /// (`ends[0].friction`, `ends[1].hull[0].moment`, `ends[0].box_at[3]`, …).
+    pub name: String,
+    /// First row.
+    pub first: usize,
+    /// Number of rows.
+    pub count: usize,
+    /// What they constrain.
+    pub kind: RowKind,
+    /// The end (`None` for the duration).
+    pub end: Option<usize>,
+}
+
+/// The one table of an interval's rows: every offset and every block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RowLayout {
+    /// Number of ends.
+    pub n_ends: usize,
+    /// Extent rows per end (the most edges of any surface).
+    pub extent_rows: usize,
+    /// Whether the rows inside the interval exist (after the start's).
+    pub interior: bool,
+}
+
+impl RowLayout {
+    /// Rows of one interval.
+    pub const fn rows(&self) -> usize {
+        let start = DURATION_ROWS + (ROWS_PER_END + self.extent_rows) * self.n_ends;
+        if self.interior {
+            start
+                + (self.extent_rows + HULL_POINTS * WRENCH_ROWS + BOX_SAMPLES * BOX_ROWS)
+                    * self.n_ends
+        } else {
+            start
+        }
+    }
+    /// First row of end `l`'s block at the interval's start.
+    pub const fn end_row(&self, l: usize) -> usize {
+        DURATION_ROWS + ROWS_PER_END * l
+    }
+    /// First extent row of end `l` at the interval's start.
+    pub const fn extent_row(&self, l: usize) -> usize {
+        DURATION_ROWS + ROWS_PER_END * self.n_ends + self.extent_rows * l
+    }
+    /// First row (friction, then moments) of end `l` at hull point `j`.
+    pub const fn hull_row(&self, l: usize, j: usize) -> usize {
+        DURATION_ROWS
+            + (ROWS_PER_END + self.extent_rows) * self.n_ends
+            + (HULL_POINTS * l + j) * WRENCH_ROWS
+    }
+    /// First box row of end `l` at box sample `j` (`s = (j + 1) τ / M`).
+    pub const fn box_row(&self, l: usize, j: usize) -> usize {
+        DURATION_ROWS
+            + (ROWS_PER_END + self.extent_rows + HULL_POINTS * WRENCH_ROWS) * self.n_ends
+            + (BOX_SAMPLES * l + j) * BOX_ROWS
+    }
+    /// First extent row of end `l` at the interval's end.
+    pub const fn end_extent_row(&self, l: usize) -> usize {
+        DURATION_ROWS
+            + (ROWS_PER_END + self.extent_rows + HULL_POINTS * WRENCH_ROWS + BOX_SAMPLES * BOX_ROWS)
+                * self.n_ends
+            + self.extent_rows * l
+    }
+
+    /// Every block, in row order.
+    pub fn blocks(&self) -> Vec<RowBlock> {
+        let block = |name: String, first, count, kind, end| RowBlock {
+            name,
+            first,
+            count,
+            kind,
+            end,
+        };
+        let mut out = vec![block(
+            "duration".into(),
+            0,
+            DURATION_ROWS,
+            RowKind::Duration,
+            None,
+        )];
+        for l in 0..self.n_ends {
+            let at = self.end_row(l);
+            out.push(block(
+                format!("ends[{l}].box"),
+                at + BOX,
+                BOX_ROWS,
+                RowKind::Box,
+                Some(l),
+            ));
+            out.push(block(
+                format!("ends[{l}].stiffness"),
+                at + STIFFNESS,
+                FRICTION - STIFFNESS,
+                RowKind::Stiffness,
+                Some(l),
+            ));
+            out.push(block(
+                format!("ends[{l}].friction"),
+                at + FRICTION,
+                1,
+                RowKind::Friction,
+                Some(l),
+            ));
+            out.push(block(
+                format!("ends[{l}].moment"),
+                at + MOMENT,
+                ROWS_PER_END - MOMENT,
+                RowKind::Moment,
+                Some(l),
+            ));
+        }
+        let extents = |out: &mut Vec<RowBlock>, suffix: &str, first: &dyn Fn(usize) -> usize| {
+            if self.extent_rows > 0 {
+                for l in 0..self.n_ends {
+                    out.push(block(
+                        format!("ends[{l}].extent{suffix}"),
+                        first(l),
+                        self.extent_rows,
+                        RowKind::Extent,
+                        Some(l),
+                    ));
+                }
+            }
+        };
+        extents(&mut out, "", &|l| self.extent_row(l));
+        if !self.interior {
+            return out;
+        }
+        for l in 0..self.n_ends {
+            for j in 0..HULL_POINTS {
+                let at = self.hull_row(l, j);
+                out.push(block(
+                    format!("ends[{l}].hull[{j}].friction"),
+                    at,
+                    1,
+                    RowKind::Friction,
+                    Some(l),
+                ));
+                out.push(block(
+                    format!("ends[{l}].hull[{j}].moment"),
+                    at + 1,
+                    WRENCH_ROWS - 1,
+                    RowKind::Moment,
+                    Some(l),
+                ));
+            }
+        }
+        for l in 0..self.n_ends {
+            for j in 0..BOX_SAMPLES {
+                out.push(block(
+                    format!("ends[{l}].box_at[{j}]"),
+                    self.box_row(l, j),
+                    BOX_ROWS,
+                    RowKind::Box,
+                    Some(l),
+                ));
+            }
+        }
+        extents(&mut out, "_at_end", &|l| self.end_extent_row(l));
+        out
+    }
+
+    /// What row `row` constrains, whose it is, and its index within its
+    /// block (an extent row's edge); `None` past the last row. Arithmetic
+    /// on the table, no allocation.
+    pub const fn row_kind(&self, row: usize) -> Option<(RowKind, Option<usize>, usize)> {
+        let (n, e) = (self.n_ends, self.extent_rows);
+        if row >= self.rows() {
+            return None;
+        }
+        if row < DURATION_ROWS {
+            return Some((RowKind::Duration, None, row));
+        }
+        let mut r = row - DURATION_ROWS;
+        if r < ROWS_PER_END * n {
+            let within = r % ROWS_PER_END;
+            let kind = if within < STIFFNESS {
+                RowKind::Box
+            } else if within < FRICTION {
+                RowKind::Stiffness
+            } else if within == FRICTION {
+                RowKind::Friction
+            } else {
+                RowKind::Moment
+            };
+            return Some((kind, Some(r / ROWS_PER_END), within));
+        }
+        r -= ROWS_PER_END * n;
+        if r < e * n {
+            return Some((RowKind::Extent, Some(r / e), r % e));
+        }
+        r -= e * n;
+        if r < HULL_POINTS * WRENCH_ROWS * n {
+            let within = r % WRENCH_ROWS;
+            let kind = if within == 0 {
+                RowKind::Friction
+            } else {
+                RowKind::Moment
+            };
+            return Some((kind, Some(r / (HULL_POINTS * WRENCH_ROWS)), within));
+        }
+        r -= HULL_POINTS * WRENCH_ROWS * n;
+        if r < BOX_SAMPLES * BOX_ROWS * n {
+            return Some((
+                RowKind::Box,
+                Some(r / (BOX_SAMPLES * BOX_ROWS)),
+                r % BOX_ROWS,
+            ));
+        }
+        r -= BOX_SAMPLES * BOX_ROWS * n;
+        if r < e * n {
+            return Some((RowKind::Extent, Some(r / e), r % e));
+        }
+        None
+    }
+}
+
+/// Number of rows of an interval with `n_ends` ends, `extent_rows`
+/// extent rows per end, and the rows inside the interval when `interior`.
+pub const fn rows(n_ends: usize, extent_rows: usize, interior: bool) -> usize {
+    RowLayout {
+        n_ends,
+        extent_rows,
+        interior,
+    }
+    .rows()
 }
 
 /// First extent row of end `l` (after every end's block).
@@ -71,6 +336,10 @@ pub struct ConstraintContext<'a> {
     pub layout: Layout,
     /// Robot mass (kg).
     pub mass: f64,
+    /// Gravity `g_z` (m/s²).
+    pub gravity: f64,
+    /// The model's regulariser `ε` (1/s).
+    pub epsilon: f64,
     /// Per-end kinematic and sole limits.
     pub ends: &'a [EndLimits],
     /// Duration, stiffness and contact limits.
@@ -83,27 +352,52 @@ pub struct ConstraintContext<'a> {
     pub surfaces: &'a [Surface],
     /// Extent rows per end: the most edges of any surface.
     pub extent_rows: usize,
+    /// Whether the rows inside the interval are on (off: inactive, `g = 1`).
+    pub interior: bool,
 }
 
 impl ConstraintContext<'_> {
+    /// The table of rows.
+    pub fn row_layout(&self) -> RowLayout {
+        RowLayout {
+            n_ends: self.layout.n_ends,
+            extent_rows: self.extent_rows,
+            interior: self.interior,
+        }
+    }
     /// Rows of one interval.
     pub fn rows(&self) -> usize {
-        rows(self.layout.n_ends, self.extent_rows)
+        self.row_layout().rows()
     }
+}
+
+/// The state at box sample `j` (`s = (j + 1) τ / M`): the transition over
+/// `s` itself, and with Jacobians its `F_x`, `F_u` at duration `s` (whose
+/// `τ` column is `∂x(s)/∂s`; the chain rule's factor `(j + 1)/M` is applied
+/// here).
+pub struct BoxSample<'a> {
+    /// `x(s)` (flat state).
+    pub state: &'a [f64],
+    /// `∂x(s)/∂x_k` and `∂x(s)/∂u` at duration `s`.
+    pub jacobians: Option<(&'a DMatrix<f64>, &'a DMatrix<f64>)>,
 }
 
 /// Writes the rows of interval `interval` into `g` and, when given, their
 /// Jacobians into `jacobians` (`∂g/∂x` is `rows × ndx`, `∂g/∂u` is
-/// `rows × nu`; both are overwritten).
+/// `rows × nu`; both are overwritten). `samples` are the [`BOX_SAMPLES`]
+/// states inside the interval (with their Jacobians when `jacobians` is given).
 pub fn evaluate(
     ctx: &ConstraintContext<'_>,
     interval: usize,
     x: &[f64],
     u: &[f64],
+    samples: &[BoxSample<'_>],
     g: &mut DVector<f64>,
     mut jacobians: Option<(&mut DMatrix<f64>, &mut DMatrix<f64>)>,
 ) {
+    assert_eq!(samples.len(), BOX_SAMPLES, "one state per box sample");
     let layout = ctx.layout;
+    let rows = ctx.row_layout();
     let state = StateView::new(x);
     let inputs = InputView::new(u);
     if let Some((gx, gu)) = jacobians.as_mut() {
@@ -120,49 +414,83 @@ pub fn evaluate(
         gu[(1, input::DURATION)] = -1.0;
     }
 
-    let com = state.com();
-    let rotation = state.base().to_rotation_matrix().into_inner();
-    for l in 0..layout.n_ends {
-        let row = end_row(l);
-        let limits = &ctx.ends[l];
-        let end_position = state.end_position(l);
-        let tg_end = layout.tangent_end(l) + tangent::END_POSITION;
-        let iu = layout.input_end(l);
+    let aggregates = Aggregates::new(x, u, ctx.epsilon, ctx.gravity);
+    let mut hull = [ComPoint::default(); HULL_POINTS];
+    com_hull(aggregates.stiffness_sq, tau, HULL_PIECES, &mut hull);
+    let interior = Interior {
+        state: &state,
+        inputs: &inputs,
+        aggregates: &aggregates,
+    };
 
-        // Kinematic box: box_min ≤ Rᵀ (p_l − p) ≤ box_max.
-        let offset = end_position - com;
-        let local = rotation.transpose() * offset;
-        // Left perturbation of the base: ∂(Rᵀ d)/∂θ = Rᵀ [d×].
-        let d_local_d_theta = rotation.transpose() * so3::skew(&offset);
-        for i in 0..3 {
-            g[row + BOX + i] = local[i] - limits.box_min[i];
-            g[row + BOX + 3 + i] = limits.box_max[i] - local[i];
+    for l in 0..layout.n_ends {
+        let row = rows.end_row(l);
+        let end_position = state.end_position(l);
+
+        // Kinematic box at the start and at the samples.
+        box_rows(
+            ctx,
+            l,
+            x,
+            row + BOX,
+            g,
+            jacobians.as_mut().map(|(gx, _)| &mut **gx),
+        );
+        for (j, sample) in samples.iter().enumerate().filter(|_| ctx.interior) {
+            let first = rows.box_row(l, j);
+            match (jacobians.as_mut(), sample.jacobians) {
+                (Some((gx, gu)), Some((fx, fu))) => {
+                    let sigma = (j + 1) as f64 / BOX_SAMPLES as f64;
+                    sampled_box_rows(ctx, l, sample.state, sigma, first, g, (fx, fu), (gx, gu));
+                }
+                _ => box_rows(ctx, l, sample.state, first, g, None),
+            }
         }
-        if let Some((gx, _)) = jacobians.as_mut() {
-            for i in 0..3 {
-                for j in 0..3 {
-                    let rt = rotation[(j, i)];
-                    gx[(row + BOX + i, tangent::COM + j)] = -rt;
-                    gx[(row + BOX + i, tg_end + j)] = rt;
-                    gx[(row + BOX + i, tangent::BASE + j)] = d_local_d_theta[(i, j)];
-                    gx[(row + BOX + 3 + i, tangent::COM + j)] = rt;
-                    gx[(row + BOX + 3 + i, tg_end + j)] = -rt;
-                    gx[(row + BOX + 3 + i, tangent::BASE + j)] = -d_local_d_theta[(i, j)];
+
+        // Extent at the start and at the end (`p_l + τ v_l`).
+        let at_end = end_position + inputs.end_velocity(l) * tau;
+        let (first, last) = (rows.extent_row(l), rows.end_extent_row(l));
+        match jacobians.as_mut() {
+            Some((gx, gu)) => {
+                let moved = (&mut **gu, tau, inputs.end_velocity(l));
+                extent_rows(
+                    ctx,
+                    interval,
+                    l,
+                    &end_position,
+                    first,
+                    g,
+                    Some((&mut **gx, None)),
+                );
+                if ctx.interior {
+                    extent_rows(
+                        ctx,
+                        interval,
+                        l,
+                        &at_end,
+                        last,
+                        g,
+                        Some((&mut **gx, Some(moved))),
+                    );
+                }
+            }
+            None => {
+                extent_rows(ctx, interval, l, &end_position, first, g, None);
+                if ctx.interior {
+                    extent_rows(ctx, interval, l, &at_end, last, g, None);
                 }
             }
         }
 
-        extent_rows(
-            ctx,
-            interval,
-            l,
-            &end_position,
-            g,
-            jacobians.as_mut().map(|(gx, _)| &mut **gx),
-        );
         let Some(surface) = ctx.contacts.surface(interval, l) else {
             for i in STIFFNESS..ROWS_PER_END {
                 g[row + i] = 1.0;
+            }
+            for j in (0..HULL_POINTS).filter(|_| ctx.interior) {
+                let first = rows.hull_row(l, j);
+                for i in 0..WRENCH_ROWS {
+                    g[first + i] = 1.0;
+                }
             }
             continue;
         };
@@ -170,7 +498,7 @@ pub fn evaluate(
 
         // Stiffness range.
         let stiffness = inputs.stiffness(l);
-        let i_stiffness = iu + input::STIFFNESS;
+        let i_stiffness = layout.input_end(l) + input::STIFFNESS;
         g[row + STIFFNESS] = stiffness;
         g[row + STIFFNESS + 1] = ctx.limits.stiffness_max - stiffness;
         if let Some((_, gu)) = jacobians.as_mut() {
@@ -178,72 +506,277 @@ pub fn evaluate(
             gu[(row + STIFFNESS + 1, i_stiffness)] = -1.0;
         }
 
-        // The wrench at the interval's start, in the surface frame.
-        let (wrench, d) = wrench_at_start(ctx.mass, &state, &inputs, l);
-        let force = frame.transpose() * wrench.force;
-        let moment = frame.transpose() * wrench.moment;
-
-        // Friction cone, smoothed at its apex by ς.
-        let mu = ctx.limits.friction;
-        let radius = (force.x * force.x
-            + force.y * force.y
-            + ctx.limits.friction_smoothing * ctx.limits.friction_smoothing)
-            .sqrt();
-        g[row + FRICTION] = mu * force.z - radius;
-        let dg_dforce_local = Vector3::new(-force.x / radius, -force.y / radius, mu);
-
-        // Moments: each row is a·η_local + b·f_z.
-        let [cx_min, cx_max] = limits.cop_x;
-        let [cy_min, cy_max] = limits.cop_y;
-        let mu_z = ctx.limits.torsion;
-        let moment_rows: [(Vector3<f64>, f64); 6] = [
-            (Vector3::x(), -cy_min),
-            (-Vector3::x(), cy_max),
-            (Vector3::y(), cx_max),
-            (-Vector3::y(), -cx_min),
-            (Vector3::z(), mu_z),
-            (-Vector3::z(), mu_z),
-        ];
-        for (i, (a, b)) in moment_rows.iter().enumerate() {
-            g[row + MOMENT + i] = a.dot(&moment) + b * force.z;
+        // The wrench rows at the start, then at the hull points.
+        let start = ComPoint::default();
+        wrench_rows(
+            ctx,
+            &interior,
+            l,
+            frame,
+            &start,
+            row + FRICTION,
+            g,
+            jacobians.as_mut(),
+        );
+        for (j, point) in hull.iter().enumerate().filter(|_| ctx.interior) {
+            let first = rows.hull_row(l, j);
+            wrench_rows(
+                ctx,
+                &interior,
+                l,
+                frame,
+                point,
+                first,
+                g,
+                jacobians.as_mut(),
+            );
         }
+    }
+}
 
-        if let Some((gx, gu)) = jacobians.as_mut() {
-            // ∂f/∂p = −∂f/∂p_l = −∂f/∂r = m λ² I and ∂η/∂η̂ = m λ² I.
-            let mut put_force_row =
-                |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
-                    for j in 0..3 {
-                        let along_force = d.force_position_gain * dg_dforce[j];
-                        gx[(r, tangent::COM + j)] = along_force;
-                        gx[(r, tg_end + j)] = -along_force;
-                        gu[(r, iu + input::CMP_OFFSET + j)] = -along_force;
-                        gu[(r, iu + input::MOMENT + j)] = d.moment_gain * dg_dmoment[j];
-                    }
-                    gu[(r, i_stiffness)] =
-                        dg_dforce.dot(&d.force_stiffness) + dg_dmoment.dot(&d.moment_stiffness);
-                };
-            put_force_row(row + FRICTION, frame * dg_dforce_local, Vector3::zeros());
-            let normal = frame.column(2).into_owned();
-            for (i, (a, b)) in moment_rows.iter().enumerate() {
-                put_force_row(row + MOMENT + i, normal * *b, frame * a);
+/// What the wrench rows at a point inside the interval read.
+struct Interior<'a> {
+    state: &'a StateView<'a>,
+    inputs: &'a InputView<'a>,
+    aggregates: &'a Aggregates,
+}
+
+/// The friction row and the six moment rows of end `l` at the CoM
+/// `point` (`p + α v + β a₀`), into rows `first …` (friction, then moments).
+#[allow(clippy::too_many_arguments)]
+fn wrench_rows(
+    ctx: &ConstraintContext<'_>,
+    at: &Interior<'_>,
+    l: usize,
+    frame: &Matrix3<f64>,
+    point: &ComPoint,
+    first: usize,
+    g: &mut DVector<f64>,
+    jacobians: Option<&mut (&mut DMatrix<f64>, &mut DMatrix<f64>)>,
+) {
+    let (state, inputs, agg) = (at.state, at.inputs, at.aggregates);
+    let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
+    let com = point.com(&p, &v, &a0);
+    let (wrench, d) = wrench_at(ctx.mass, &com, state, inputs, l);
+    let force = frame.transpose() * wrench.force;
+    let moment = frame.transpose() * wrench.moment;
+
+    // Friction cone, smoothed at its apex by ς.
+    let mu = ctx.limits.friction;
+    let smoothing = ctx.limits.friction_smoothing;
+    let radius = (force.x * force.x + force.y * force.y + smoothing * smoothing).sqrt();
+    g[first] = mu * force.z - radius;
+    let dg_dforce_local = Vector3::new(-force.x / radius, -force.y / radius, mu);
+
+    // Moments: each row is a·η_local + b·f_z.
+    let limits = &ctx.ends[l];
+    let [cx_min, cx_max] = limits.cop_x;
+    let [cy_min, cy_max] = limits.cop_y;
+    let mu_z = ctx.limits.torsion;
+    let moment_rows: [(Vector3<f64>, f64); 6] = [
+        (Vector3::x(), -cy_min),
+        (-Vector3::x(), cy_max),
+        (Vector3::y(), cx_max),
+        (-Vector3::y(), -cx_min),
+        (Vector3::z(), mu_z),
+        (-Vector3::z(), mu_z),
+    ];
+    for (i, (a, b)) in moment_rows.iter().enumerate() {
+        g[first + 1 + i] = a.dot(&moment) + b * force.z;
+    }
+
+    let Some((gx, gu)) = jacobians else {
+        return;
+    };
+    let layout = ctx.layout;
+    let interior = *point != ComPoint::default();
+    let mut put = |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
+        // ∂f/∂p_j = −∂f/∂p_l = −∂f/∂r_l = m λ² I and ∂η/∂η̂ = m λ² I.
+        let w = dg_dforce * d.force_position_gain;
+        let iu = layout.input_end(l);
+        let tg_end = layout.tangent_end(l) + tangent::END_POSITION;
+        for j in 0..3 {
+            gx[(r, tangent::COM + j)] = w[j];
+            gx[(r, tg_end + j)] = -w[j];
+            gu[(r, iu + input::CMP_OFFSET + j)] = -w[j];
+            gu[(r, iu + input::MOMENT + j)] = d.moment_gain * dg_dmoment[j];
+        }
+        gu[(r, iu + input::STIFFNESS)] =
+            dg_dforce.dot(&d.force_stiffness) + dg_dmoment.dot(&d.moment_stiffness);
+        if !interior {
+            return;
+        }
+        // Through p_j = p + α v + β a₀: ∂a₀/∂p = λ̄² I, ∂a₀/∂p_k = ∂a₀/∂r_k
+        // = −λ_k² I, ∂a₀/∂λ_k = 2λ_k (p − p_k − r_k), ∂λ̄²/∂λ_k = 2λ_k.
+        let (ls, beta) = (agg.stiffness_sq, point.beta);
+        let along_v = w.dot(&v);
+        let along_a0 = w.dot(&a0);
+        for j in 0..3 {
+            gx[(r, tangent::COM + j)] += w[j] * beta * ls;
+            gx[(r, tangent::COM_VELOCITY + j)] = w[j] * point.alpha;
+        }
+        gu[(r, input::DURATION)] = point.alpha_tau * along_v + point.beta_tau * along_a0;
+        for k in 0..layout.n_ends {
+            let lambda = inputs.stiffness(k);
+            let lsq = lambda * lambda;
+            let ik = layout.input_end(k);
+            let tk = layout.tangent_end(k) + tangent::END_POSITION;
+            for j in 0..3 {
+                gx[(r, tk + j)] -= w[j] * beta * lsq;
+                gu[(r, ik + input::CMP_OFFSET + j)] -= w[j] * beta * lsq;
+            }
+            let offset = p - state.end_position(k) - inputs.cmp_offset(k);
+            gu[(r, ik + input::STIFFNESS)] += 2.0
+                * lambda
+                * (beta * w.dot(&offset) + point.alpha_ls * along_v + point.beta_ls * along_a0);
+        }
+    };
+    put(first, frame * dg_dforce_local, Vector3::zeros());
+    let normal = frame.column(2).into_owned();
+    for (i, (a, b)) in moment_rows.iter().enumerate() {
+        put(first + 1 + i, normal * *b, frame * a);
+    }
+}
+
+/// The box rows of end `l` at the state `x` (`box_min ≤ Rᵀ (p_l − p) ≤
+/// box_max`) into rows `first … first + 5`, with `∂g/∂x` when given.
+fn box_rows(
+    ctx: &ConstraintContext<'_>,
+    l: usize,
+    x: &[f64],
+    first: usize,
+    g: &mut DVector<f64>,
+    gx: Option<&mut DMatrix<f64>>,
+) {
+    let (values, local) = box_values(ctx, l, x);
+    for i in 0..BOX_ROWS {
+        g[first + i] = values[i];
+    }
+    let Some(gx) = gx else {
+        return;
+    };
+    let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
+    for i in 0..BOX_ROWS {
+        for (c, block) in [
+            (tangent::COM, &local.com),
+            (tangent::BASE, &local.base),
+            (tg_end, &local.end),
+        ] {
+            for j in 0..3 {
+                gx[(first + i, c + j)] = block[(i, j)];
             }
         }
     }
 }
 
-/// The extent rows of end `l` (inactive in the air, or beyond its surface's edges).
+/// The box rows of end `l` at box sample state `x(s)`, `s = σ τ`, and
+/// their Jacobians by the chain rule through the sample's `F_x`, `F_u`.
+#[allow(clippy::too_many_arguments)]
+fn sampled_box_rows(
+    ctx: &ConstraintContext<'_>,
+    l: usize,
+    x: &[f64],
+    sigma: f64,
+    first: usize,
+    g: &mut DVector<f64>,
+    (fx, fu): (&DMatrix<f64>, &DMatrix<f64>),
+    (gx, gu): (&mut DMatrix<f64>, &mut DMatrix<f64>),
+) {
+    let (values, local) = box_values(ctx, l, x);
+    for i in 0..BOX_ROWS {
+        g[first + i] = values[i];
+    }
+    let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
+    let blocks = [
+        (tangent::COM, &local.com),
+        (tangent::BASE, &local.base),
+        (tg_end, &local.end),
+    ];
+    // ∂g/∂x_k = G F_x and ∂g/∂u = G F_u (its τ column times σ), over the
+    // nine columns of x(s) that the box reads.
+    for c in 0..fx.ncols() {
+        for i in 0..BOX_ROWS {
+            let mut sum = 0.0;
+            for (at, block) in &blocks {
+                for j in 0..3 {
+                    sum += block[(i, j)] * fx[(at + j, c)];
+                }
+            }
+            gx[(first + i, c)] = sum;
+        }
+    }
+    for c in 0..fu.ncols() {
+        let scale = if c == input::DURATION { sigma } else { 1.0 };
+        for i in 0..BOX_ROWS {
+            let mut sum = 0.0;
+            for (at, block) in &blocks {
+                for j in 0..3 {
+                    sum += block[(i, j)] * fu[(at + j, c)];
+                }
+            }
+            gu[(first + i, c)] = sum * scale;
+        }
+    }
+}
+
+/// `∂g/∂(p, θ, p_l)` of the six box rows (6 × 3 each).
+struct BoxJacobian {
+    com: nalgebra::SMatrix<f64, 6, 3>,
+    base: nalgebra::SMatrix<f64, 6, 3>,
+    end: nalgebra::SMatrix<f64, 6, 3>,
+}
+
+/// The six box rows of end `l` at `x` and their partials.
+fn box_values(ctx: &ConstraintContext<'_>, l: usize, x: &[f64]) -> ([f64; BOX_ROWS], BoxJacobian) {
+    let state = StateView::new(x);
+    let limits = &ctx.ends[l];
+    let rotation = state.base().to_rotation_matrix().into_inner();
+    let offset = state.end_position(l) - state.com();
+    let local = rotation.transpose() * offset;
+    // Left perturbation of the base: ∂(Rᵀ d)/∂θ = Rᵀ [d×].
+    let d_local_d_theta = rotation.transpose() * so3::skew(&offset);
+    let mut values = [0.0; BOX_ROWS];
+    let mut jac = BoxJacobian {
+        com: nalgebra::SMatrix::zeros(),
+        base: nalgebra::SMatrix::zeros(),
+        end: nalgebra::SMatrix::zeros(),
+    };
+    for i in 0..3 {
+        values[i] = local[i] - limits.box_min[i];
+        values[3 + i] = limits.box_max[i] - local[i];
+        for j in 0..3 {
+            let rt = rotation[(j, i)];
+            jac.com[(i, j)] = -rt;
+            jac.end[(i, j)] = rt;
+            jac.base[(i, j)] = d_local_d_theta[(i, j)];
+            jac.com[(3 + i, j)] = rt;
+            jac.end[(3 + i, j)] = -rt;
+            jac.base[(3 + i, j)] = -d_local_d_theta[(i, j)];
+        }
+    }
+    (values, jac)
+}
+
+/// The extent rows of end `l` at `end_position`, into rows `first …`
+/// (inactive in the air, or beyond its surface's edges). With a Jacobian,
+/// `∂g/∂p_l`, and for the interval's end (`p_l + τ v_l`, given as
+/// `(∂g/∂u, τ, v_l)`) also `∂g/∂v_l = τ ∂g/∂p_l` and `∂g/∂τ`.
+#[allow(clippy::type_complexity)]
 fn extent_rows(
     ctx: &ConstraintContext<'_>,
     interval: usize,
     l: usize,
     end_position: &Vector3<f64>,
+    first: usize,
     g: &mut DVector<f64>,
-    gx: Option<&mut DMatrix<f64>>,
+    jacobians: Option<(
+        &mut DMatrix<f64>,
+        Option<(&mut DMatrix<f64>, f64, Vector3<f64>)>,
+    )>,
 ) {
     if ctx.extent_rows == 0 {
         return;
     }
-    let first = extent_row(ctx.layout.n_ends, ctx.extent_rows, l);
     for i in 0..ctx.extent_rows {
         g[first + i] = 1.0;
     }
@@ -258,45 +791,136 @@ fn extent_rows(
     let relative = end_position - ctx.surfaces[s].origin;
     let local = nalgebra::Vector2::new(x_axis.dot(&relative), y_axis.dot(&relative));
     let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
-    let mut gx = gx;
+    let iu = ctx.layout.input_end(l) + input::VELOCITY;
+    let mut jacobians = jacobians;
     for i in 0..extent.vertices.len() {
         let (normal, point) = extent.edge(i);
         g[first + i] = normal.dot(&(local - point)) - extent.margin;
-        if let Some(gx) = gx.as_deref_mut() {
+        if let Some((gx, moved)) = jacobians.as_mut() {
             let gradient = x_axis * normal.x + y_axis * normal.y;
             for j in 0..3 {
                 gx[(first + i, tg_end + j)] = gradient[j];
+            }
+            if let Some((gu, tau, velocity)) = moved.as_mut() {
+                for j in 0..3 {
+                    gu[(first + i, iu + j)] = gradient[j] * *tau;
+                }
+                gu[(first + i, input::DURATION)] = gradient.dot(velocity);
             }
         }
     }
 }
 
-/// End `l`'s world-frame wrench at the interval's start and its partials.
-fn wrench_at_start(
+/// End `l`'s world-frame wrench with the CoM at `com` and its partials.
+fn wrench_at(
     mass: f64,
+    com: &Vector3<f64>,
     state: &StateView<'_>,
     inputs: &InputView<'_>,
     l: usize,
 ) -> (Wrench, WrenchJacobians) {
-    let (com, end_position) = (state.com(), state.end_position(l));
+    let end_position = state.end_position(l);
     let (stiffness, cmp_offset, moment) =
         (inputs.stiffness(l), inputs.cmp_offset(l), inputs.moment(l));
     (
-        end_wrench(mass, &com, &end_position, stiffness, &cmp_offset, &moment),
-        end_wrench_jacobians(mass, &com, &end_position, stiffness, &cmp_offset, &moment),
+        end_wrench(mass, com, &end_position, stiffness, &cmp_offset, &moment),
+        end_wrench_jacobians(mass, com, &end_position, stiffness, &cmp_offset, &moment),
     )
 }
 
-/// Adds the friction rows' concave curvature, `Σ_l μ_l ∇²(−ρ_l)` with
+/// Columns of `∂f/∂x` and `∂f/∂u` of one end's force at a CoM point, as
+/// `(index, ∂f/∂entry)` pairs (an index may repeat: the entries add up).
+struct ForceColumns {
+    x: [(usize, Vector3<f64>); 6 + 3 * crate::MAX_ENDS],
+    x_len: usize,
+    u: [(usize, Vector3<f64>); 1 + 4 * crate::MAX_ENDS],
+    u_len: usize,
+}
+
+impl ForceColumns {
+    fn new() -> Self {
+        Self {
+            x: [(0, Vector3::zeros()); 6 + 3 * crate::MAX_ENDS],
+            x_len: 0,
+            u: [(0, Vector3::zeros()); 1 + 4 * crate::MAX_ENDS],
+            u_len: 0,
+        }
+    }
+    fn push_x(&mut self, i: usize, d: Vector3<f64>) {
+        self.x[self.x_len] = (i, d);
+        self.x_len += 1;
+    }
+    fn push_u(&mut self, i: usize, d: Vector3<f64>) {
+        self.u[self.u_len] = (i, d);
+        self.u_len += 1;
+    }
+}
+
+/// `∂f/∂(x, u)` of end `l`'s force `f = m λ_l² (p_j − p_l − r_l)` at the
+/// CoM `p_j = p + α v + β a₀` (the rows' Jacobian, for the curvature).
+/// Scalar columns (a component of `p`, `v`, `p_k`, `r_k`) are `∂f/∂entry`
+/// along that axis, so they are written as one column per axis.
+fn force_columns(
+    ctx: &ConstraintContext<'_>,
+    at: &Interior<'_>,
+    l: usize,
+    point: &ComPoint,
+) -> ForceColumns {
+    let layout = ctx.layout;
+    let (state, inputs, agg) = (at.state, at.inputs, at.aggregates);
+    let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
+    let lambda_l = inputs.stiffness(l);
+    let gain = ctx.mass * lambda_l * lambda_l;
+    let com = point.com(&p, &v, &a0);
+    let mut c = ForceColumns::new();
+    let axis = |j: usize| Vector3::ith(j, 1.0);
+    let beta = point.beta;
+    for j in 0..3 {
+        c.push_x(
+            tangent::COM + j,
+            axis(j) * (gain * (1.0 + beta * agg.stiffness_sq)),
+        );
+        c.push_x(tangent::COM_VELOCITY + j, axis(j) * (gain * point.alpha));
+    }
+    c.push_u(
+        input::DURATION,
+        (v * point.alpha_tau + a0 * point.beta_tau) * gain,
+    );
+    for k in 0..layout.n_ends {
+        let lambda = inputs.stiffness(k);
+        let lsq = lambda * lambda;
+        let own = if k == l { gain } else { 0.0 };
+        let tk = layout.tangent_end(k) + tangent::END_POSITION;
+        let ik = layout.input_end(k);
+        for j in 0..3 {
+            let along = axis(j) * (-(gain * beta * lsq) - own);
+            c.push_x(tk + j, along);
+            c.push_u(ik + input::CMP_OFFSET + j, along);
+        }
+        let offset = p - state.end_position(k) - inputs.cmp_offset(k);
+        let mut d_lambda =
+            (offset * beta + v * point.alpha_ls + a0 * point.beta_ls) * (2.0 * lambda * gain);
+        if k == l {
+            d_lambda +=
+                (com - state.end_position(l) - inputs.cmp_offset(l)) * (2.0 * ctx.mass * lambda_l);
+        }
+        c.push_u(ik + input::STIFFNESS, d_lambda);
+    }
+    c
+}
+
+/// Adds the friction rows' concave curvature, `Σ μ ∇²(−ρ)` with
 /// `ρ = sqrt(f_x² + f_y² + ς²)` in the surface frame, to the cost Hessian
-/// blocks (`μ_l ≤ 0` are the barrier multipliers of the friction rows, so
-/// the added term is positive semidefinite).
+/// blocks, for the friction rows at the start and at the hull points
+/// (`μ ≤ 0` are the barrier multipliers of the friction rows, so the added
+/// term is positive semidefinite).
 ///
 /// `∂²ρ/∂f_t² = (I − f_t f_tᵀ/ρ²)/ρ` on the tangential components; it is
 /// ~`1/ς` at the apex, where the optimum of a standing robot sits (forces
-/// nearly normal), and a Gauss-Newton model without it overshoots there.
-/// The force's own curvature (`f` is quadratic in `λ`) is left out: it is
-/// small and of either sign.
+/// nearly normal), and where a foot that lifts off at an interval's end
+/// unloads; a Gauss-Newton model without it overshoots there. The force's
+/// own curvature (`f` is quadratic in `λ`) is left out: it is small and of
+/// either sign.
 pub fn add_friction_curvature(
     ctx: &ConstraintContext<'_>,
     interval: usize,
@@ -305,75 +929,101 @@ pub fn add_friction_curvature(
     multipliers: &[f64],
     out: &mut KnotDerivatives,
 ) {
-    let (cost_xx, cost_uu, cost_ux) = (&mut out.cost_xx, &mut out.cost_uu, &mut out.cost_ux);
     let layout = ctx.layout;
+    let rows = ctx.row_layout();
     let state = StateView::new(x);
     let inputs = InputView::new(u);
+    let aggregates = Aggregates::new(x, u, ctx.epsilon, ctx.gravity);
+    let mut hull = [ComPoint::default(); HULL_POINTS];
+    com_hull(
+        aggregates.stiffness_sq,
+        inputs.duration(),
+        HULL_PIECES,
+        &mut hull,
+    );
+    let at = Interior {
+        state: &state,
+        inputs: &inputs,
+        aggregates: &aggregates,
+    };
+    let start = ComPoint::default();
     for l in 0..layout.n_ends {
         let Some(surface) = ctx.contacts.surface(interval, l) else {
             continue;
         };
-        let weight = -multipliers[end_row(l) + FRICTION];
-        if weight <= 0.0 {
-            continue;
-        }
         let frame = &ctx.surface_frames[surface];
-        let (wrench, d) = wrench_at_start(ctx.mass, &state, &inputs, l);
-        let tangential = [frame.column(0).into_owned(), frame.column(1).into_owned()];
-        let ft = [
-            tangential[0].dot(&wrench.force),
-            tangential[1].dot(&wrench.force),
-        ];
-        let smoothing = ctx.limits.friction_smoothing;
-        let rho = (ft[0] * ft[0] + ft[1] * ft[1] + smoothing * smoothing).sqrt();
-        let rho3 = rho * rho * rho;
-        // weight · ∂²ρ/∂f_t², 2 × 2.
-        let h = [
-            [
-                weight * (1.0 / rho - ft[0] * ft[0] / rho3),
-                -weight * ft[0] * ft[1] / rho3,
-            ],
-            [
-                -weight * ft[0] * ft[1] / rho3,
-                weight * (1.0 / rho - ft[1] * ft[1] / rho3),
-            ],
-        ];
-        // Columns of ∂f_t/∂(x, u) as (index, value), with f_t = S₂ᵀ f.
-        let tg_end = layout.tangent_end(l) + tangent::END_POSITION;
-        let iu = layout.input_end(l);
-        let mut x_columns = [(0usize, [0.0f64; 2]); 6];
-        let mut u_columns = [(0usize, [0.0f64; 2]); 4];
-        for j in 0..3 {
-            let along = [
-                tangential[0][j] * d.force_position_gain,
-                tangential[1][j] * d.force_position_gain,
-            ];
-            x_columns[j] = (tangent::COM + j, along);
-            x_columns[3 + j] = (tg_end + j, [-along[0], -along[1]]);
-            u_columns[j] = (iu + input::CMP_OFFSET + j, [-along[0], -along[1]]);
-        }
-        u_columns[3] = (
-            iu + input::STIFFNESS,
-            [
-                tangential[0].dot(&d.force_stiffness),
-                tangential[1].dot(&d.force_stiffness),
-            ],
+        let points = std::iter::once((rows.end_row(l) + FRICTION, &start)).chain(
+            hull.iter()
+                .enumerate()
+                .filter(|_| ctx.interior)
+                .map(|(j, point)| (rows.hull_row(l, j), point)),
         );
-        let quadratic = |a: &[f64; 2], b: &[f64; 2]| {
-            a[0] * (h[0][0] * b[0] + h[0][1] * b[1]) + a[1] * (h[1][0] * b[0] + h[1][1] * b[1])
-        };
-        for (i, a) in &x_columns {
-            for (j, b) in &x_columns {
-                cost_xx[(*i, *j)] += quadratic(a, b);
+        for (row, point) in points {
+            let weight = -multipliers[row];
+            if weight > 0.0 {
+                add_point_curvature(ctx, &at, l, frame, point, weight, out);
             }
         }
-        for (i, a) in &u_columns {
-            for (j, b) in &u_columns {
-                cost_uu[(*i, *j)] += quadratic(a, b);
-            }
-            for (j, b) in &x_columns {
-                cost_ux[(*i, *j)] += quadratic(a, b);
-            }
+    }
+}
+
+/// One friction row's curvature term (see [`add_friction_curvature`]).
+fn add_point_curvature(
+    ctx: &ConstraintContext<'_>,
+    at: &Interior<'_>,
+    l: usize,
+    frame: &Matrix3<f64>,
+    point: &ComPoint,
+    weight: f64,
+    out: &mut KnotDerivatives,
+) {
+    let (cost_xx, cost_uu, cost_ux) = (&mut out.cost_xx, &mut out.cost_uu, &mut out.cost_ux);
+    let (p, v, a0) = (
+        at.state.com(),
+        at.state.com_velocity(),
+        at.aggregates.com_acceleration,
+    );
+    let (wrench, _) = wrench_at(ctx.mass, &point.com(&p, &v, &a0), at.state, at.inputs, l);
+    let tangential = [frame.column(0).into_owned(), frame.column(1).into_owned()];
+    let ft = [
+        tangential[0].dot(&wrench.force),
+        tangential[1].dot(&wrench.force),
+    ];
+    let smoothing = ctx.limits.friction_smoothing;
+    let rho = (ft[0] * ft[0] + ft[1] * ft[1] + smoothing * smoothing).sqrt();
+    let rho3 = rho * rho * rho;
+    // weight · ∂²ρ/∂f_t², 2 × 2.
+    let h = [
+        [
+            weight * (1.0 / rho - ft[0] * ft[0] / rho3),
+            -weight * ft[0] * ft[1] / rho3,
+        ],
+        [
+            -weight * ft[0] * ft[1] / rho3,
+            weight * (1.0 / rho - ft[1] * ft[1] / rho3),
+        ],
+    ];
+    // Columns of ∂f_t/∂(x, u), f_t = S₂ᵀ f.
+    let columns = force_columns(ctx, at, l, point);
+    let project = |d: &Vector3<f64>| [tangential[0].dot(d), tangential[1].dot(d)];
+    let quadratic = |a: &[f64; 2], b: &[f64; 2]| {
+        a[0] * (h[0][0] * b[0] + h[0][1] * b[1]) + a[1] * (h[1][0] * b[0] + h[1][1] * b[1])
+    };
+    let x_columns = &columns.x[..columns.x_len];
+    let u_columns = &columns.u[..columns.u_len];
+    for (i, a) in x_columns {
+        let a = project(a);
+        for (j, b) in x_columns {
+            cost_xx[(*i, *j)] += quadratic(&a, &project(b));
+        }
+    }
+    for (i, a) in u_columns {
+        let a = project(a);
+        for (j, b) in u_columns {
+            cost_uu[(*i, *j)] += quadratic(&a, &project(b));
+        }
+        for (j, b) in x_columns {
+            cost_ux[(*i, *j)] += quadratic(&a, &project(b));
         }
     }
 }

@@ -3,7 +3,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3};
 use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
 
-use crate::constraint::{self, ConstraintContext};
+use crate::constraint::{self, BoxSample, ConstraintContext};
 use crate::contact::Surface;
 use crate::cost::{self, CostDerivatives};
 use crate::definition::{OcpDefinition, OcpError, Trajectory};
@@ -28,6 +28,17 @@ pub struct SbcdKnotData {
     transition: TransitionData,
     /// A tangent vector (the terminal value's state error).
     error: DVector<f64>,
+    /// The states inside the interval that carry box rows.
+    samples: Vec<BoxSampleData>,
+}
+
+/// One box sample: the transition over `s = σ τ` and its Jacobians.
+struct BoxSampleData {
+    transition: TransitionData,
+    input: Vec<f64>,
+    state: Vec<f64>,
+    fx: DMatrix<f64>,
+    fu: DMatrix<f64>,
 }
 
 /// The SBCD optimal control problem, validated and ready for the solver.
@@ -37,6 +48,7 @@ pub struct SbcdProblem {
     model: Sbcd,
     surface_frames: Vec<Matrix3<f64>>,
     terminal_value: TerminalValue,
+    interior_rows: bool,
 }
 
 /// A quadratic terminal cost `gᵀe + ½ eᵀ H e`, `e = x_N ⊖ (x_N^ref ⊕ d)`,
@@ -271,6 +283,7 @@ impl SbcdProblem {
             model,
             surface_frames,
             terminal_value,
+            interior_rows: false,
         })
     }
 
@@ -471,12 +484,52 @@ impl SbcdProblem {
         ConstraintContext {
             layout: self.layout(),
             mass: self.definition.robot.mass,
+            gravity: self.definition.robot.gravity,
+            epsilon: self.definition.params.epsilon,
             ends: &self.definition.ends,
             limits: &self.definition.limits,
             contacts: &self.definition.contacts,
             surface_frames: &self.surface_frames,
             surfaces: &self.definition.surfaces,
             extent_rows: self.extent_rows(),
+            interior: self.interior_rows,
+        }
+    }
+
+    /// Turns the rows inside the intervals on or off (off, the default:
+    /// the rows hold at interval starts only; docs/problem.md, section 5).
+    /// The number of rows changes with it, so a solver's workspace must be
+    /// built after this call.
+    pub fn set_interior_rows(&mut self, on: bool) {
+        self.interior_rows = on;
+    }
+
+    /// Whether the rows inside the intervals are on.
+    pub fn interior_rows(&self) -> bool {
+        self.interior_rows
+    }
+
+    /// The states at the box samples of the interval from `x` under `u`
+    /// (`s_j = (j + 1) τ / M`: the transition over `s_j` itself), with their
+    /// Jacobians when `jacobians`.
+    fn box_samples(&self, x: &[f64], u: &[f64], samples: &mut [BoxSampleData], jacobians: bool) {
+        for (j, sample) in samples.iter_mut().enumerate() {
+            let sigma = (j + 1) as f64 / constraint::BOX_SAMPLES as f64;
+            sample.input.copy_from_slice(u);
+            sample.input[sbcd_model::layout::input::DURATION] = u[0] * sigma;
+            let BoxSampleData {
+                transition,
+                input,
+                state,
+                fx,
+                fu,
+            } = sample;
+            if jacobians {
+                self.model
+                    .step_with_jacobians(x, input, transition, state, fx, fu);
+            } else {
+                self.model.step(x, input, transition, state);
+            }
         }
     }
 
@@ -551,15 +604,26 @@ impl Problem for SbcdProblem {
     }
     fn num_constraints(&self, knot: usize) -> usize {
         if knot < self.horizon() {
-            constraint::rows(self.layout().n_ends, self.extent_rows())
+            self.constraint_context().rows()
         } else {
             0
         }
     }
     fn create_knot_data(&self, _knot: usize) -> SbcdKnotData {
+        let layout = self.layout();
+        let samples = (0..constraint::BOX_SAMPLES)
+            .map(|_| BoxSampleData {
+                transition: self.model.create_data(),
+                input: vec![0.0; layout.nu()],
+                state: vec![0.0; layout.nx()],
+                fx: DMatrix::zeros(layout.ndx(), layout.ndx()),
+                fu: DMatrix::zeros(layout.ndx(), layout.nu()),
+            })
+            .collect();
         SbcdKnotData {
             transition: self.model.create_data(),
-            error: DVector::zeros(self.layout().ndx()),
+            error: DVector::zeros(layout.ndx()),
+            samples,
         }
     }
 
@@ -615,15 +679,24 @@ impl Problem for SbcdProblem {
         knot: usize,
         x: &DVector<f64>,
         u: &DVector<f64>,
-        _data: &mut SbcdKnotData,
+        data: &mut SbcdKnotData,
         g: &mut DVector<f64>,
     ) {
         if knot < self.horizon() {
+            if self.interior_rows {
+                self.box_samples(x.as_slice(), u.as_slice(), &mut data.samples, false);
+            }
+            let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] =
+                std::array::from_fn(|j| BoxSample {
+                    state: &data.samples[j].state,
+                    jacobians: None,
+                });
             constraint::evaluate(
                 &self.constraint_context(),
                 knot,
                 x.as_slice(),
                 u.as_slice(),
+                &samples,
                 g,
                 None,
             );
@@ -685,11 +758,22 @@ impl Problem for SbcdProblem {
                 uu: &mut out.cost_uu,
             }),
         );
+        if self.interior_rows {
+            self.box_samples(x.as_slice(), u.as_slice(), &mut data.samples, true);
+        }
+        let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] = std::array::from_fn(|j| {
+            let sample = &data.samples[j];
+            BoxSample {
+                state: &sample.state,
+                jacobians: Some((&sample.fx, &sample.fu)),
+            }
+        });
         constraint::evaluate(
             &self.constraint_context(),
             knot,
             x.as_slice(),
             u.as_slice(),
+            &samples,
             &mut out.constraint,
             Some((&mut out.constraint_x, &mut out.constraint_u)),
         );

@@ -6,7 +6,7 @@ use nalgebra::DVector;
 use sbcd_solver::Problem;
 
 use crate::SbcdProblem;
-use crate::constraint;
+use crate::constraint::RowKind;
 use sbcd_model::wrench::{Wrench, end_wrenches};
 
 /// The cost `J` and its parts.
@@ -49,7 +49,6 @@ impl SbcdProblem {
         let mut next = DVector::zeros(layout.nx());
         let mut gap = DVector::zeros(layout.ndx());
         let mut rows = DVector::zeros(self.num_constraints(0));
-        let ctx = self.constraint_context();
         let mut cost = CostBreakdown::default();
         let mut max_gap: f64 = 0.0;
         let mut min_constraint = f64::INFINITY;
@@ -62,7 +61,7 @@ impl SbcdProblem {
                 break;
             }
             cost.complementarity += self.complementarity_cost(k, x, u);
-            constraint::evaluate(&ctx, k, x, u, &mut rows, None);
+            self.constraints(k, &states[k], &inputs[k], &mut data, &mut rows);
             for r in 0..rows.len() {
                 if self.constraint_row_active(k, r) {
                     cost.limit += barrier.value(rows[r]);
@@ -97,23 +96,16 @@ impl SbcdProblem {
     /// Whether constraint row `row` of interval `knot` is active (not a
     /// placeholder of an end in the air).
     pub fn constraint_row_active(&self, knot: usize, row: usize) -> bool {
-        if row < constraint::DURATION_ROWS {
-            return true;
-        }
-        let n_ends = self.layout().n_ends;
-        let extent_rows = self.extent_rows();
-        let first_extent = constraint::extent_row(n_ends, extent_rows, 0);
-        if row >= first_extent {
-            let end = (row - first_extent) / extent_rows;
-            let edge = (row - first_extent) % extent_rows;
-            return self
-                .definition()
-                .contacts
+        let rows = self.constraint_context().row_layout();
+        let contacts = &self.definition().contacts;
+        match rows.row_kind(row) {
+            None => false,
+            Some((RowKind::Duration | RowKind::Box, _, _)) => true,
+            Some((_, None, _)) => true,
+            Some((RowKind::Extent, Some(end), edge)) => contacts
                 .surface(knot, end)
-                .is_some_and(|s| edge < self.definition().surfaces[s].edges());
+                .is_some_and(|s| edge < self.definition().surfaces[s].edges()),
+            Some((_, Some(end), _)) => contacts.in_contact(knot, end),
         }
-        let end = (row - constraint::DURATION_ROWS) / constraint::ROWS_PER_END;
-        let within = (row - constraint::DURATION_ROWS) % constraint::ROWS_PER_END;
-        within < constraint::STIFFNESS || self.definition().contacts.in_contact(knot, end)
     }
 }

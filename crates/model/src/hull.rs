@@ -1,0 +1,92 @@
+//! A few points whose convex hull holds the CoM's whole path over an
+//! interval (docs/problem.md, section 5), and their derivatives.
+//!
+//! Inside an interval the closed form gives `p(s) = p + s₁(s) v + c₂(s) a₀`
+//! and `v(s) = C(s) v + s₁(s) a₀` (section 4). In the basis
+//! `(cosh λ̄(s − s_m), sinh λ̄(s − s_m))` about the midpoint `s_m` of a
+//! piece `[s_a, s_b]` of half-width `h = λ̄ (s_b − s_a)/2` the path is
+//! `c + a cosh + b sinh`: a planar hyperbola arc (a parabola in flight, a
+//! segment when `a ∥ b`). In its own axes the piece is `(cosh u, sinh u)`,
+//! `|u| ≤ h`, a convex arc between its chord and its end tangents, which
+//! meet at `(1/cosh h, 0)`; back in space, at
+//!
+//! ```text
+//! T = p(s_a) + (tanh(λ̄ (s_b − s_a)/2) / λ̄) v(s_a)
+//! ```
+//!
+//! So `p(s) ∈ conv{p(s_a), T, p(s_b)}` for every `s` in the piece (a linear
+//! map takes a hull to the hull of the images), in flight too:
+//! `tanh(λ̄Δ/2)/λ̄ → Δ/2` as `λ̄ → 0`, and `T` is then the quadratic Bézier
+//! control point of the parabola. With the interval cut into `K` equal
+//! pieces, the points are `T_0, p(τ/K), T_1, p(2τ/K), …, T_{K−1}, p(τ)`
+//! (the start `p(0)` is the state's own). Each is `p + α v + β a₀` with `α`,
+//! `β` functions of `λ̄²` and `τ` alone, which is what [`ComPoint`] holds.
+
+use nalgebra::Vector3;
+
+use crate::transition::Hyperbolic;
+
+/// A CoM inside an interval as `p + α v + β a₀`, with the partials of `α`
+/// and `β` with respect to `λ̄²` and `τ`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ComPoint {
+    /// `α` (s).
+    pub alpha: f64,
+    /// `β` (s²).
+    pub beta: f64,
+    /// `∂α/∂λ̄²`.
+    pub alpha_ls: f64,
+    /// `∂β/∂λ̄²`.
+    pub beta_ls: f64,
+    /// `∂α/∂τ`.
+    pub alpha_tau: f64,
+    /// `∂β/∂τ`.
+    pub beta_tau: f64,
+}
+
+impl ComPoint {
+    /// The point `p + α v + β a₀` for a start `p`, `v` and acceleration `a₀`.
+    pub fn com(&self, p: &Vector3<f64>, v: &Vector3<f64>, a0: &Vector3<f64>) -> Vector3<f64> {
+        p + v * self.alpha + a0 * self.beta
+    }
+}
+
+/// The `2 pieces` hull points of an interval of duration `tau` with
+/// aggregate stiffness squared `lambda_sq` (see the module docs), into
+/// `out` (length `2 pieces`).
+///
+/// # Panics
+/// If `out.len() != 2 pieces`.
+pub fn com_hull(lambda_sq: f64, tau: f64, pieces: usize, out: &mut [ComPoint]) {
+    assert_eq!(out.len(), 2 * pieces, "two hull points per piece");
+    let width = 1.0 / pieces as f64;
+    for i in 0..pieces {
+        let sigma_a = i as f64 * width;
+        let sigma_b = (i + 1) as f64 * width;
+        let a = Hyperbolic::new(lambda_sq, sigma_a * tau);
+        let b = Hyperbolic::new(lambda_sq, sigma_b * tau);
+        // t = tanh(λ̄Δ/2)/λ̄ = s₁(Δ/2)/C(Δ/2); ∂t/∂Δ = 1/(2C²) (cosh² − sinh² = 1).
+        let half = Hyperbolic::new(lambda_sq, 0.5 * width * tau);
+        let t = half.s1 / half.c;
+        let t_ls = (half.ds1_dls * half.c - half.s1 * half.dc_dls) / (half.c * half.c);
+        let t_tau = 0.5 * width / (half.c * half.c);
+        // ∂/∂τ of the functions at s_a = σ_a τ: ∂s₁/∂s = C, ∂c₂/∂s = s₁, ∂C/∂s = λ̄² s₁.
+        let (s1_tau, c2_tau, c_tau) = (sigma_a * a.c, sigma_a * a.s1, sigma_a * lambda_sq * a.s1);
+        out[2 * i] = ComPoint {
+            alpha: a.s1 + t * a.c,
+            beta: a.c2 + t * a.s1,
+            alpha_ls: a.ds1_dls + t_ls * a.c + t * a.dc_dls,
+            beta_ls: a.dc2_dls + t_ls * a.s1 + t * a.ds1_dls,
+            alpha_tau: s1_tau + t_tau * a.c + t * c_tau,
+            beta_tau: c2_tau + t_tau * a.s1 + t * s1_tau,
+        };
+        out[2 * i + 1] = ComPoint {
+            alpha: b.s1,
+            beta: b.c2,
+            alpha_ls: b.ds1_dls,
+            beta_ls: b.dc2_dls,
+            alpha_tau: sigma_b * b.c,
+            beta_tau: sigma_b * b.s1,
+        };
+    }
+}

@@ -2,6 +2,7 @@
 
 mod common;
 mod friction_curvature;
+mod inside_intervals;
 mod iteration_budget;
 mod scale_invariance;
 mod scenes;

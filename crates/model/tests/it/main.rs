@@ -5,6 +5,7 @@ mod base_rotation_convergence;
 mod closed_form_vs_rk4;
 mod flight_ballistic;
 mod four_ends;
+mod hull_holds_path;
 mod jacobian_cache;
 mod manifold_inverse;
 mod so3_maps;

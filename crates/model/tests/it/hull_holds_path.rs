@@ -1,0 +1,72 @@
+//! Guards: the hull points of `sbcd_model::hull` hold the closed form's CoM
+//! path over the whole interval: for every direction `c`, `cᵀ p(s)` at any
+//! `s ∈ [0, τ]` is at most the largest `cᵀ` of the start and the hull points
+//! (to 1e-9 of the path's size), in stance, in flight (`λ̄ = ε`) and at
+//! `λ̄ τ` from 1e-4 to 30.
+
+use nalgebra::Vector3;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use sbcd_model::hull::{ComPoint, com_hull};
+use sbcd_model::{Input, ModelParams, Robot, Sbcd, State};
+
+fn r3(rng: &mut StdRng, a: f64) -> Vector3<f64> {
+    Vector3::new(
+        rng.random_range(-a..a),
+        rng.random_range(-a..a),
+        rng.random_range(-a..a),
+    )
+}
+
+#[test]
+fn hull_points_hold_the_com_path() {
+    let model = Sbcd::new(Robot::default(), ModelParams::default(), 2).unwrap();
+    let mut rng = StdRng::seed_from_u64(29);
+    for case in 0..400 {
+        let mut state = State::zeros(2);
+        state.com = Vector3::new(0.0, 0.0, 0.7) + r3(&mut rng, 0.3);
+        state.com_velocity = r3(&mut rng, 2.0);
+        state.ends[0].position = r3(&mut rng, 0.3);
+        state.ends[1].position = r3(&mut rng, 0.3);
+        let mut input = Input::zeros(2);
+        input.duration = (rng.random_range((1e-4f64).ln()..3.0f64.ln())).exp();
+        let flight = case % 4 == 0;
+        for end in input.ends.iter_mut() {
+            end.stiffness = if flight {
+                0.0
+            } else {
+                rng.random_range(0.0..10.0)
+            };
+            end.cmp_offset = r3(&mut rng, 0.05);
+        }
+        let (x, u) = (state.to_flat(), input.to_flat());
+        let aggregates = model.aggregates(&x, &u);
+        let tau = input.duration;
+        for pieces in [1, 2, 4] {
+            let mut hull = vec![ComPoint::default(); 2 * pieces];
+            com_hull(aggregates.stiffness_sq, tau, pieces, &mut hull);
+            let (p, v, a0) = (state.com, state.com_velocity, aggregates.com_acceleration);
+            let mut points: Vec<Vector3<f64>> = hull.iter().map(|h| h.com(&p, &v, &a0)).collect();
+            points.push(p);
+            let path: Vec<Vector3<f64>> = (0..=200)
+                .map(|i| model.centroidal_at(&x, &u, tau * i as f64 / 200.0).com)
+                .collect();
+            let size = path.iter().map(|q| (q - p).norm()).fold(0.0, f64::max);
+            for _ in 0..50 {
+                let c = r3(&mut rng, 1.0).normalize();
+                let bound = points.iter().map(|q| c.dot(q)).fold(f64::MIN, f64::max);
+                for q in &path {
+                    assert!(
+                        c.dot(q) <= bound + 1e-9 * size.max(1e-9),
+                        "case {case}, K = {pieces}, λ̄τ = {:.3e}: path outside the hull by {:e}",
+                        aggregates.stiffness * tau,
+                        c.dot(q) - bound
+                    );
+                }
+            }
+            // The last point is the interval's end, the transition's own.
+            let end = model.centroidal_at(&x, &u, tau).com;
+            assert!((points[2 * pieces - 1] - end).norm() <= 1e-12 * (1.0 + size));
+        }
+    }
+}

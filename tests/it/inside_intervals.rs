@@ -1,0 +1,55 @@
+//! Guards of the independent check between the knots
+//! (`sbcd_planner::interval_check`: RK4 of the ODE at 20 samples per
+//! interval, the end included): the still task's plan holds every row
+//! inside its intervals (friction within 1e-3 N, CoP, torsion and box within
+//! 1 mm), and the walk's Σf_z stays within 2 % of m g inside its intervals
+//! too, not only at their starts.
+
+use std::path::PathBuf;
+
+use sbcd_io::task::Task;
+use sbcd_ocp::SbcdProblem;
+use sbcd_planner::interval_check::{IntervalViolations, check_inside_intervals};
+use sbcd_solver::{NoObserver, Solver};
+
+/// Samples per interval of the check.
+const SAMPLES: usize = 20;
+
+fn solve_and_check(name: &str) -> IntervalViolations {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data/tasks")
+        .join(format!("{name}.json"));
+    let (task, robot) = Task::load(&path).unwrap();
+    let problem = SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap();
+    let (states, inputs) = problem.reference_guess();
+    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    assert!(report.status.is_converged(), "{name}: {}", report.status);
+    check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES).unwrap()
+}
+
+#[test]
+fn still_holds_every_row_inside_its_intervals() {
+    let v = solve_and_check("still");
+    assert!(v.friction.value <= 1e-3, "friction {:?}", v.friction);
+    for (what, worst) in [
+        ("CoP", v.cop),
+        ("torsion", v.torsion),
+        ("box", v.kinematic_box),
+    ] {
+        assert!(worst.value <= 1e-3, "{what} {worst:?}");
+    }
+    assert!(v.force_balance.value <= 1e-9, "Σf_z {:?}", v.force_balance);
+}
+
+#[test]
+fn walk_force_balance_holds_inside_intervals() {
+    let v = solve_and_check("walk");
+    assert!(
+        v.force_balance.value <= 0.02,
+        "Σf_z off m g by {:?}",
+        v.force_balance
+    );
+}

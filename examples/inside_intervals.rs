@@ -2,21 +2,40 @@
 //! intervals, measured by RK4 of the model's ODE at 20 samples per interval
 //! (`sbcd::planner::interval_check`), against the task's own limits.
 //!
-//! Run with `cargo run --release --example inside_intervals [TASK…]`
-//! (default: every task in `data/tasks/`).
+//! Run with `cargo run --release --example inside_intervals [--interior-rows]
+//! [--threshold-scale S] [TASK…]` (default: every task in `data/tasks/`).
+//! With `--interior-rows`, each task is solved as usual, then solved again
+//! from that plan with the rows inside the intervals on
+//! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
+//! `S` (default 1); the iterations are then those of both solves.
 
 use std::path::PathBuf;
 
 use sbcd::io::task::Task;
 use sbcd::ocp::SbcdProblem;
-use sbcd::planner::interval_check::check_inside_intervals;
+use sbcd::planner::interval_check::{Worst, check_inside_intervals};
 use sbcd::solver::{NoObserver, Solver};
 
 /// Samples per interval (the interval's end included).
 const SAMPLES: usize = 20;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut tasks: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
+    let mut interior = false;
+    let mut threshold_scale = 1.0;
+    let mut tasks: Vec<PathBuf> = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--interior-rows" => interior = true,
+            "--threshold-scale" => {
+                let value = args.next().ok_or("--threshold-scale needs a value")?;
+                threshold_scale = value
+                    .parse()
+                    .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?;
+            }
+            _ => tasks.push(PathBuf::from(arg)),
+        }
+    }
     if tasks.is_empty() {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/tasks");
         tasks = std::fs::read_dir(dir)?
@@ -30,12 +49,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for path in &tasks {
         let (task, robot) = Task::load(path)?;
-        let problem = SbcdProblem::new(task.instantiate(&robot)?)?;
+        let mut problem = SbcdProblem::new(task.instantiate(&robot)?)?;
         let (states, inputs) = problem.reference_guess();
         let mut solver = Solver::new(&problem, problem.solver_settings())?;
-        let report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
+        let mut report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
+        let mut iterations = format!("{}", report.iterations);
+        if interior {
+            let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
+            problem.set_interior_rows(true);
+            let mut settings = problem.solver_settings();
+            settings.barrier.threshold *= threshold_scale;
+            solver = Solver::new(&problem, settings)?;
+            let first = report.iterations;
+            report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
+            iterations = format!("{first} + {}", report.iterations);
+        }
         let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES)?;
-        let at = |w: &sbcd::planner::interval_check::Worst, scale: f64| {
+        let at = |w: &Worst, scale: f64| {
             if w.value.is_finite() {
                 format!(
                     "{:.4} (k {}, end {}, s {:.2})",
@@ -52,7 +82,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "| `{}` | {} | {} | {:.6} | {} | {} | {} | {} | {} | {:.4} |",
             task.name,
             report.status.name(),
-            report.iterations,
+            iterations,
             report.cost,
             at(&v.friction, 1.0),
             at(&v.cop, 1e3),

@@ -65,7 +65,7 @@ pub const BOX_ROWS: usize = 6;
 pub const WRENCH_ROWS: usize = 7;
 /// Pieces `K` of each interval whose hull points carry wrench rows (two
 /// points per piece; docs/problem.md, section 5 gives the measurement).
-pub const HULL_PIECES: usize = 4;
+pub const HULL_PIECES: usize = 2;
 /// Hull points per interval.
 pub const HULL_POINTS: usize = 2 * HULL_PIECES;
 /// Box samples per interval, at `s_j = j τ / M`, `j = 1 … M` (the end

@@ -172,8 +172,13 @@ fn random_terminal_value(
 /// Base finite-difference step of the friction rows.
 const FRICTION_STEP: f64 = 1e-5;
 
-/// Extent rows per end of the sampled problems (rectangles).
-const SAMPLED_EXTENT_ROWS: usize = 4;
+/// Largest `λ̄τ` at which the friction rows inside the interval are
+/// compared: their force moves with the state by up to `cosh(λ̄τ)` times
+/// more than at the start (≈ 1.5e3 at the sampler's `λ̄τ = 8`), and near
+/// the apex (curvature `1/ς`) no finite-difference step resolves that
+/// (at `λ̄τ` up to 8 the best step, 1e-5, leaves 7.6e-6; 1e-6 leaves 5e-5).
+/// Their moment rows, linear in the same force, are compared everywhere.
+const INTERIOR_FRICTION_MAX_LAMBDA_TAU: f64 = 4.0;
 
 /// Named runs of constraint rows, those inside the interval included:
 /// `(name, first row, count)`, with `extent_rows` extent rows per end.
@@ -220,21 +225,29 @@ fn terminal_gradient(
 pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
     let layout = Layout::new(2);
     let (nx, ndx, nu) = (layout.nx(), layout.ndx(), layout.nu());
-    let nc = crate::constraint::rows(layout.n_ends, SAMPLED_EXTENT_ROWS, true);
     let mut rng = StdRng::seed_from_u64(seed ^ 0x05bc_d0c9);
     let mut sampler = TransitionSampler::new(seed.wrapping_add(17), layout.n_ends);
     let mut report = DerivativeReport::default();
     let tangent_fields = layout.tangent_fields();
     let input_fields = layout.input_fields();
     let value_field = vec![("value".to_string(), 0, 1)];
-    let row_fields = constraint_fields(layout.n_ends, SAMPLED_EXTENT_ROWS);
-    let mut d = KnotDerivatives::zeros(ndx, nu, nc);
     let mut d_terminal = KnotDerivatives::zeros(ndx, nu, 0);
     let mut xp = DVector::zeros(nx);
     let mut up = DVector::zeros(nu);
-    let mut g = DVector::zeros(nc);
     for _ in 0..samples {
         let (problem, x, u) = random_problem(&mut rng, &mut sampler, &layout);
+        // The rows of this sample's problem (a surface without an extent
+        // has no extent rows, which moves the rows after them).
+        let nc = problem.num_constraints(0);
+        let extent_rows = problem.extent_rows();
+        let row_fields = constraint_fields(layout.n_ends, extent_rows);
+        let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+        let mut g = DVector::zeros(nc);
+        let lambda_tau = problem
+            .model()
+            .aggregates(x.as_slice(), u.as_slice())
+            .stiffness
+            * u[0];
         let mut data = problem.create_knot_data(0);
         let mut next = DVector::zeros(nx);
         problem.step(0, &x, &u, &mut data, &mut next);
@@ -270,6 +283,10 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
         // group's step adapts to its own gain. The friction cone's apex is
         // rounded over only ς = 1e-3 N: its step moves forces by far less.
         for (name, first, count) in &row_fields {
+            let interior_friction = name.contains("hull") && name.ends_with("friction");
+            if interior_friction && lambda_tau > INTERIOR_FRICTION_MAX_LAMBDA_TAU {
+                continue;
+            }
             let step = if name.ends_with("friction") {
                 FRICTION_STEP
             } else {

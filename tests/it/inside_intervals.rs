@@ -3,7 +3,10 @@
 //! interval, the end included): the still task's plan holds every row
 //! inside its intervals (friction within 1e-3 N, CoP, torsion and box within
 //! 1 mm), and the walk's Σf_z stays within 2 % of m g inside its intervals
-//! too, not only at their starts.
+//! too, not only at their starts; with the rows inside the intervals on
+//! (solved again from the plan, the barrier threshold × 1000, as
+//! docs/problem.md section 5 measures), the walk's plan holds every row
+//! everywhere, at J = 4.093051 (IPOPT's figure for these rows, issue 29).
 
 use std::path::PathBuf;
 
@@ -15,12 +18,16 @@ use sbcd_solver::{NoObserver, Solver};
 /// Samples per interval of the check.
 const SAMPLES: usize = 20;
 
-fn solve_and_check(name: &str) -> IntervalViolations {
+fn load(name: &str) -> SbcdProblem {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("data/tasks")
         .join(format!("{name}.json"));
     let (task, robot) = Task::load(&path).unwrap();
-    let problem = SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap();
+    SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap()
+}
+
+fn solve_and_check(name: &str) -> IntervalViolations {
+    let problem = load(name);
     let (states, inputs) = problem.reference_guess();
     let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
     let report = solver
@@ -52,4 +59,38 @@ fn walk_force_balance_holds_inside_intervals() {
         "Σf_z off m g by {:?}",
         v.force_balance
     );
+}
+
+#[test]
+fn walk_with_interior_rows_holds_every_row_between_its_knots() {
+    let mut problem = load("walk");
+    let (states, inputs) = problem.reference_guess();
+    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
+    solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
+    problem.set_interior_rows(true);
+    let mut settings = problem.solver_settings();
+    settings.barrier.threshold *= 1000.0;
+    let mut solver = Solver::new(&problem, settings).unwrap();
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    assert!(report.status.is_converged(), "{}", report.status);
+    assert!(
+        (report.cost / 4.093051 - 1.0).abs() <= 1e-5,
+        "J = {}",
+        report.cost
+    );
+    let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES).unwrap();
+    assert!(v.friction.value <= 1e-3, "friction {:?}", v.friction);
+    for (what, worst) in [
+        ("CoP", v.cop),
+        ("torsion", v.torsion),
+        ("box", v.kinematic_box),
+    ] {
+        assert!(worst.value <= 1e-3, "{what} {worst:?}");
+    }
+    assert!(v.force_balance.value <= 0.02, "Σf_z {:?}", v.force_balance);
 }

@@ -4,6 +4,7 @@ mod base_rotation_ode;
 mod common;
 mod ending_at_rest;
 mod friction_curvature;
+mod inside_intervals;
 mod iteration_budget;
 mod scale_invariance;
 mod scenes;

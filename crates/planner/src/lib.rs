@@ -73,10 +73,12 @@
 //!
 //! [`closed_loop`] runs a planner against a simulated robot ([`plant`]) at
 //! a fixed rate or once per interval: the one loop behind `sbcd mpc`, the
-//! Python package and `examples/mpc.rs`.
+//! Python package and `examples/mpc.rs`; [`interval_check`] measures a plan
+//! between its knots with the plant.
 
 pub mod closed_loop;
 mod error;
+pub mod interval_check;
 mod planner;
 pub mod plant;
 mod report;

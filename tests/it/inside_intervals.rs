@@ -6,7 +6,8 @@
 //! too, not only at their starts; with the rows inside the intervals on
 //! (solved again from the plan, the barrier threshold × 1000, as
 //! docs/problem.md section 5 measures), the walk's plan holds every row
-//! everywhere, at J = 4.093051 (IPOPT's figure for these rows, issue 29).
+//! everywhere, at J = 4.093598 (+1.05 %, as IPOPT's 4.093051 for these rows
+//! with the first-order rotation, issue 29).
 
 use std::path::PathBuf;
 
@@ -79,7 +80,9 @@ fn walk_with_interior_rows_holds_every_row_between_its_knots() {
         .unwrap();
     assert!(report.status.is_converged(), "{}", report.status);
     assert!(
-        (report.cost / 4.093051 - 1.0).abs() <= 1e-5,
+        // With the midpoint base rotation; 4.093051 with the first-order
+        // one. Either is J + 1.05 % over the walk without these rows.
+        (report.cost / 4.093598 - 1.0).abs() <= 1e-5,
         "J = {}",
         report.cost
     );

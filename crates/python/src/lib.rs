@@ -806,6 +806,22 @@ impl PyPlant {
         );
         expect_length("state", x, layout.nx())?;
         expect_length("input", u, layout.nu())?;
+        for (name, values) in [("state", x), ("input", u)] {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(value_error(format!(
+                    "{name}[{i}] = {}: must be finite",
+                    values[i]
+                )));
+            }
+        }
+        if duration.is_none()
+            && !(u[input::DURATION] > 0.0 && u[input::DURATION] <= MAX_SIMULATED_S)
+        {
+            return Err(value_error(format!(
+                "input[0] = {}: the duration must be > 0 and at most {MAX_SIMULATED_S} s",
+                u[input::DURATION]
+            )));
+        }
         let push = match (push_at, push_velocity) {
             (None, None) => None,
             (Some(at), Some(v)) if at.is_finite() && v.iter().all(|c| c.is_finite()) => {
@@ -836,8 +852,9 @@ impl PyPlant {
     }
 }
 
-/// The longest `Plant.simulate` duration (s): 10⁴ s are 10⁷ RK4 steps.
-const MAX_SIMULATED_S: f64 = 1e4;
+/// The longest `Plant.simulate` duration (s), the longest phase a task may
+/// have: 10⁵ RK4 steps of 1 ms, a fraction of a second.
+const MAX_SIMULATED_S: f64 = 100.0;
 
 /// The closed loop of `sbcd mpc`: a planner driving the plant.
 #[pyclass(name = "ClosedLoop", module = "sbcd")]

@@ -135,9 +135,17 @@ def test_replanning_in_a_python_loop():
     whole = plant.simulate(x, u, duration=0.5)
     assert np.allclose(half, whole, rtol=0, atol=1e-5)
     assert not np.array_equal(half, whole)
-    for bad in (0.0, -1.0, float("nan"), 1e308):
+    for bad in (0.0, -1.0, float("nan"), 1e6, 1e308):
         with pytest.raises(ValueError, match="duration"):
             plant.simulate(x, u, duration=bad)
+    bad_state = x.copy()
+    bad_state[7] = float("nan")
+    with pytest.raises(ValueError, match=r"state\[7\] = NaN"):
+        plant.simulate(bad_state, u)
+    with pytest.raises(ValueError, match="planner setting"):
+        sbcd.Planner(task, running_input_weight=-1.0)
+    with pytest.raises(ValueError, match="elapsed_time"):
+        planner.replan(x, 1e308)
 
 
 def test_a_50_hz_loop_finishes_its_phases():

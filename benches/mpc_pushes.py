@@ -108,15 +108,19 @@ def with_min_duration(task, seconds, scratch):
 
 
 def phases_after_push(summary):
-    """The lengths of the first three phases that end after the push, as run (s)."""
+    """The lengths of the phase the push landed in and the next two, as run
+    (s): between the starts of consecutive phases, from each replan's time
+    less its phase clock; the phase ending at the push's own replan shows as
+    the time it had run then."""
     replans = summary["replans"]
     pushed = next((i for i, r in enumerate(replans) if r["pushed"]), None)
     if pushed is None:
         return "none (no push)"
-    ends = [r["time_s"] - r["time_into_interval_s"] for r in replans[pushed:]
-            if r["dropped_intervals"] > 0]
-    start = [r["time_s"] - r["time_into_interval_s"] for r in replans[:pushed + 1]]
-    starts = ([start[-1]] if start else []) + ends
+    starts = []
+    for r in replans[max(pushed - 1, 0):]:
+        start = r["time_s"] - r["time_into_interval_s"]
+        if not starts or start - starts[-1] > 1e-6:
+            starts.append(start)
     lengths = [b - a for a, b in zip(starts, starts[1:])][:3]
     return ", ".join(f"{x:.2f}" for x in lengths) + " s"
 

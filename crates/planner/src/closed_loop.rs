@@ -307,10 +307,8 @@ pub struct ClosedLoop {
     x: DVector<f64>,
     next: DVector<f64>,
     applied: DVector<f64>,
-    model_x: DVector<f64>,
-    model_next: DVector<f64>,
+    predicted: DVector<f64>,
     tangent_error: DVector<f64>,
-    model_data: sbcd_ocp::SbcdKnotData,
     pending_push: Option<ScheduledPush>,
     phases_finished: usize,
     recording: Recording,
@@ -335,7 +333,6 @@ impl ClosedLoop {
         }
         let x = problem.definition().initial_state.clone();
         let (nx, ndx, nu) = (x.len(), problem.tangent_size(), problem.input_size());
-        let model_data = problem.create_knot_data(0);
         let mut recording = Recording::default();
         if settings.record {
             recording.states.push(x.clone());
@@ -348,10 +345,8 @@ impl ClosedLoop {
             x,
             next: DVector::zeros(nx),
             applied: DVector::zeros(nu),
-            model_x: DVector::zeros(nx),
-            model_next: DVector::zeros(nx),
+            predicted: DVector::zeros(nx),
             tangent_error: DVector::zeros(ndx),
-            model_data,
             pending_push: settings.push,
             phases_finished: 0,
             recording,
@@ -392,9 +387,16 @@ impl ClosedLoop {
         {
             return Ok(Err(Stop::Fell { at_s: t }));
         }
-        let prediction = push
-            .is_none()
-            .then(|| PredictionError::of(&self.tangent_error));
+        // The model's prediction of the step from the plan, against the plant.
+        let prediction = if push.is_none() {
+            self.predicted.copy_from(self.planner.predict(step));
+            self.planner
+                .problem()
+                .difference(&self.predicted, &self.x, &mut self.tangent_error);
+            Some(PredictionError::of(&self.tangent_error))
+        } else {
+            None
+        };
         let replan = if event {
             self.planner
                 .replan_after_event(self.x.as_slice(), step, observer)
@@ -439,10 +441,9 @@ impl ClosedLoop {
         (step, push)
     }
 
-    /// Runs the plant for `step` seconds along the plan's inputs, the model
-    /// alongside it from the same state (its error left in
-    /// `tangent_error`), and leaves the plant's state in `x`; `None` if the
-    /// plan's durations ran out before the step did.
+    /// Runs the plant for `step` seconds along the plan's inputs and leaves
+    /// its state in `x`; `None` if the plan's durations ran out before the
+    /// step did.
     fn run_step(&mut self, step: f64, push: Option<ScheduledPush>) -> Option<PlantSegment> {
         let height = self.x[point::COM + 2];
         let mut segment = PlantSegment {
@@ -450,7 +451,6 @@ impl ClosedLoop {
             max_com_height: height,
             steps: 0,
         };
-        self.model_x.copy_from(&self.x);
         let (mut left, mut k, mut pushed) = (step, 0, false);
         let horizon = self.planner.problem().horizon();
         while left > 0.0 && k < horizon {
@@ -478,16 +478,8 @@ impl ClosedLoop {
             segment.min_com_height = segment.min_com_height.min(piece_segment.min_com_height);
             segment.max_com_height = segment.max_com_height.max(piece_segment.max_com_height);
             segment.steps += piece_segment.steps;
-            let problem = self.planner.problem();
-            problem.step(
-                k,
-                &self.model_x,
-                &self.applied,
-                &mut self.model_data,
-                &mut self.model_next,
-            );
-            std::mem::swap(&mut self.model_x, &mut self.model_next);
             if self.settings.record {
+                let problem = self.planner.problem();
                 self.recording.inputs.push(self.applied.clone());
                 self.recording
                     .contacts
@@ -504,9 +496,6 @@ impl ClosedLoop {
                 self.x[point::COM_VELOCITY + axis] += p.velocity_change[axis];
             }
         }
-        self.planner
-            .problem()
-            .difference(&self.model_x, &self.x, &mut self.tangent_error);
         (left <= 1e-12).then_some(segment)
     }
 

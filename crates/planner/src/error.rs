@@ -1,5 +1,8 @@
 //! Bad input to the planner.
 
+#[cfg(doc)]
+use crate::ReplanReport;
+
 use sbcd_model::robot::ModelError;
 use sbcd_ocp::OcpError;
 use sbcd_reference::ReferenceError;

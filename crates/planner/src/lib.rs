@@ -88,6 +88,6 @@ pub use error::PlannerError;
 pub use planner::Planner;
 pub use report::ReplanReport;
 pub use settings::{
-    DEFAULT_RETRY_REGULARIZATION, DEFAULT_RUNNING_INPUT_WEIGHT, PlannerSettings, ReplanBarrier,
-    TailGuess, TerminalCost,
+    DEFAULT_RETRY_REGULARIZATION, DEFAULT_RUNNING_INPUT_WEIGHT, MAX_DEADLINE_S, PlannerSettings,
+    ReplanBarrier, TailGuess, TerminalCost,
 };

@@ -211,31 +211,19 @@ impl Planner {
             iterations += solve.iterations;
             solve_time_s += solve.solve_time_s;
         }
-        let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
-        let report = ReplanReport {
-            status: solve.status,
+        let outcome = SolveOutcome {
             iterations,
+            solve_time_s,
             retried: false,
             from_reference: false,
-            latency_s: start.elapsed().as_secs_f64(),
-            solve_time_s,
-            dropped_intervals: 0,
-            first_interval: self.first_interval,
-            time_into_interval_s: 0.0,
-            phase_duration_s: self.solver.inputs()[0][input::DURATION],
-            cost: solve.cost,
-            max_gap: solve.max_gap,
-            min_constraint: solve.min_constraint,
-            min_plan_constraint,
-            min_measured_constraint,
+            last: solve,
         };
-        self.report = Some(report);
-        Ok(report)
+        Ok(self.finish_report(start, outcome, 0))
     }
 
     /// Replans from `measured_state` (flat state, length `nx`) after
     /// `elapsed_time` seconds since the last (re)plan, on the controller's
-    /// clock (a tick); see the [module documentation](self).
+    /// clock (a tick); see the [crate documentation](crate).
     /// Allocation-free once running.
     pub fn replan(
         &mut self,
@@ -299,6 +287,17 @@ impl Planner {
         let outcome = self.solve_with_retries(trigger, warm_barrier, start, observer)?;
         self.has_plan = true;
         self.phase_elapsed = advance.phase_elapsed;
+        Ok(self.finish_report(start, outcome, advance.dropped))
+    }
+
+    /// The report of a (re)plan that began at `start`, dropped `dropped`
+    /// intervals and ended with `outcome`; kept as the last report.
+    fn finish_report(
+        &mut self,
+        start: Instant,
+        outcome: SolveOutcome,
+        dropped: usize,
+    ) -> ReplanReport {
         let (min_plan_constraint, min_measured_constraint) = self.constraint_split();
         let solve = outcome.last;
         let report = ReplanReport {
@@ -308,10 +307,10 @@ impl Planner {
             from_reference: outcome.from_reference,
             latency_s: start.elapsed().as_secs_f64(),
             solve_time_s: outcome.solve_time_s,
-            dropped_intervals: advance.dropped,
+            dropped_intervals: dropped,
             first_interval: self.first_interval,
-            time_into_interval_s: advance.phase_elapsed,
-            phase_duration_s: advance.phase_elapsed + self.solver.inputs()[0][input::DURATION],
+            time_into_interval_s: self.phase_elapsed,
+            phase_duration_s: self.phase_elapsed + self.solver.inputs()[0][input::DURATION],
             cost: solve.cost,
             max_gap: solve.max_gap,
             min_constraint: solve.min_constraint,
@@ -319,7 +318,7 @@ impl Planner {
             min_measured_constraint,
         };
         self.report = Some(report);
-        Ok(report)
+        report
     }
 
     /// Whether the measured CoM velocity is further than
@@ -333,6 +332,20 @@ impl Planner {
         if !(self.has_plan && elapsed.is_finite() && elapsed > 0.0) {
             return false;
         }
+        let predicted = self.predict(elapsed);
+        let gap: f64 = (0..3)
+            .map(|i| {
+                let e =
+                    measured_state[point::COM_VELOCITY + i] - predicted[point::COM_VELOCITY + i];
+                e * e
+            })
+            .sum();
+        gap.sqrt() > threshold
+    }
+
+    /// The state the plan's model reaches `elapsed` seconds after its
+    /// `x_0`, along its inputs (across interval ends). Allocation-free.
+    pub fn predict(&mut self, elapsed: f64) -> &DVector<f64> {
         let (states, inputs) = (self.solver.states(), self.solver.inputs());
         self.predicted.copy_from(&states[0]);
         let (mut left, mut k) = (elapsed, 0);
@@ -351,14 +364,7 @@ impl Planner {
             left -= piece;
             k += 1;
         }
-        let gap: f64 = (0..3)
-            .map(|i| {
-                let e = measured_state[point::COM_VELOCITY + i]
-                    - self.predicted[point::COM_VELOCITY + i];
-                e * e
-            })
-            .sum();
-        gap.sqrt() > threshold
+        &self.predicted
     }
 
     /// Step 1 of a replan: which intervals `elapsed_time` finished, by the

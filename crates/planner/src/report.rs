@@ -1,5 +1,8 @@
 //! The figures of one (re)plan.
 
+#[cfg(doc)]
+use crate::PlannerSettings;
+
 use sbcd_solver::Status;
 
 /// The figures of one (re)plan.

@@ -1,6 +1,15 @@
 //! The planner's tunables: a plain struct with a documented `Default` and
 //! `validate()`, and the choices it names.
 
+#[cfg(doc)]
+use crate::Planner;
+#[cfg(doc)]
+use sbcd_ocp::SbcdProblem;
+#[cfg(doc)]
+use sbcd_reference::UnboundedReference;
+#[cfg(doc)]
+use sbcd_solver::Solver;
+
 use std::time::Duration;
 
 use sbcd_solver::{BarrierSettings, ForwardPass, Settings};

@@ -104,7 +104,8 @@ def main():
         for binary in args.sbcd:
             ours = row[binary]
             ratios = [o / c for o, c in zip(ours, croc)]
-            print(f"  {binary}: {statistics.median(ours):.3f} ms, ratio "
+            shown = os.path.relpath(binary, ROOT) if os.path.isabs(binary) else binary
+            print(f"  {shown}: {statistics.median(ours):.3f} ms, ratio "
                   f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})")
 
 

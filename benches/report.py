@@ -115,32 +115,38 @@ def section_solves(quick):
         runs = [sbcd_json("solve", name) for _ in range(repeats)]
         r = runs[0]
         solve = statistics.median(x["solve_time_s"] for x in runs)
+        stem = os.path.splitext(os.path.basename(name))[0]
+        max_its, max_ms = SCENE_TARGETS.get(stem, (60, 50))
+        met = r["status"] == "converged" and r["iterations"] <= max_its and (
+            max_ms is None or solve * 1e3 <= max_ms)
         rows.append([
-            f"`{name}`", r["status"], r["iterations"], ms(solve),
+            f"`{name}`", r["status"], r["iterations"], ms(solve), "yes" if met else "**no**",
             ms(solve / max(r["iterations"], 1)),
             f"{r['trials'] / max(r['iterations'], 1):.2f}", f"{r['cost']:.6g}",
             f"{r['max_gap']:.1e}", f"{r['min_constraint']:.1e}",
         ])
-        scenes.append((name, r, solve))
-    write_readme_scenes(scenes, repeats)
+        scenes.append(name)
+    write_readme_scenes(scenes)
     text = ("Cold solves from each task's default guess (the reference, with its "
             "initial state), interior-point mode unless the task says otherwise, one "
             f"thread; time is the median of {repeats} solve(s). Command: "
-            "`sbcd solve TASK --json`.\n\n")
+            "`sbcd solve TASK --json`. Targets: ≤ 60 iterations and ≤ 50 ms, the "
+            "backflip ≤ 150 iterations.\n\n")
     return text + table(
-        ["task", "status", "iterations", "solve [ms]", "per iteration [ms]",
+        ["task", "status", "iterations", "solve [ms]", "on target", "per iteration [ms]",
          "trial points per iteration", "J", "largest gap", "smallest row"], rows)
 
 
-def write_readme_scenes(scenes, repeats):
-    """Rewrites README.md's scenes table (between its markers) from this run."""
+def write_readme_scenes(scenes):
+    """Rewrites README.md's scenes table (between its markers): each scene,
+    its robot and its picture; the figures stay in docs/benchmarks.md."""
     with open(README) as f:
         text = f.read()
     begin, end = "<!-- scenes:begin -->", "<!-- scenes:end -->"
     if begin not in text or end not in text:
         return
     rows = []
-    for name, r, solve in scenes:
+    for name in scenes:
         stem = os.path.splitext(os.path.basename(name))[0]
         if stem in README_LEFT_OUT:
             continue
@@ -149,17 +155,10 @@ def write_readme_scenes(scenes, repeats):
         picture = f"docs/pictures/{stem}.png"
         shown = (f'<img src="{picture}" width="240">'
                  if os.path.exists(os.path.join(ROOT, picture)) else "")
-        max_its, max_ms = SCENE_TARGETS.get(stem, (60, 50))
-        met = r["status"] == "converged" and r["iterations"] <= max_its and (
-            max_ms is None or solve * 1e3 <= max_ms)
-        rows.append([f"`{stem}`", robot, r["iterations"], ms(solve), "yes" if met else "**no**",
-                     shown])
-    m = machine()
-    body = (f"\nMeasured {m['date']} on {m['cpu']}, one thread, the median of {repeats} "
-            "solves, by `python3 benches/report.py --section solves`; targets ≤ 60 "
-            "iterations and ≤ 50 ms, the backflip ≤ 150 iterations.\n\n"
-            + table(["scene", "robot", "iterations", "solve [ms]", "on target", "plan"], rows)
-            + "\n")
+        rows.append([f"`{stem}`", robot, shown])
+    body = ("\nIterations, solve times and their targets: "
+            "[docs/benchmarks.md](docs/benchmarks.md), \"Cold solves\".\n\n"
+            + table(["scene", "robot", "plan"], rows) + "\n")
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
     with open(README, "w") as f:

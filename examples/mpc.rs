@@ -1,6 +1,6 @@
 //! Closed-loop walking through the library API: a receding-horizon planner
 //! (the seed's walk, N = 24) replans at a controller's 50 Hz, inside the
-//! phases, and drives a simulated robot (the SBCD ODE by 1 ms RK4), which
+//! phases, and drives a simulated robot (the SBCD ODE by RK4), which
 //! is pushed sideways by 0.3 m/s at 6 s and seen at the next tick. Prints
 //! one line every 10 replans and the run's summary.
 //!

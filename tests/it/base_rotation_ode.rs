@@ -2,17 +2,15 @@
 //! orientation stays within 5e-3 rad of the rotation ODE
 //! `q̇ = ½ (0, ω) ⊗ q`, `ω = R I⁻¹ (Rᵀ L − L̂)` at every rotation sub-step
 //! boundary of every interval (the interval's end included). The ODE is
-//! integrated independently, by the planner's plant (RK4 in steps of at
-//! most 1 ms), from each knot of the plan under the plan's input.
-
-use std::path::PathBuf;
+//! integrated independently, by the planner's plant (RK4 in fine steps),
+//! from each knot of the plan under the plan's input.
 
 use sbcd_io::task::Task;
 use sbcd_model::layout::StateView;
 use sbcd_model::so3;
 use sbcd_ocp::SbcdProblem;
 use sbcd_planner::plant::Plant;
-use sbcd_solver::{NoObserver, Problem, Solver};
+use sbcd_solver::Problem;
 
 /// The largest distance (rad) allowed between the plan and the ODE.
 const TOLERANCE: f64 = 5e-3;
@@ -52,34 +50,10 @@ fn worst_rotation_error(
 
 #[test]
 fn every_task_follows_the_rotation_ode() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/tasks");
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    names.sort();
-    assert!(
-        names.len() >= 12,
-        "{} tasks in {}",
-        names.len(),
-        dir.display()
-    );
     let mut failures = Vec::new();
-    for path in &names {
+    for path in &crate::common::shipped_tasks() {
         let (task, robot) = Task::load(path).unwrap();
-        let problem = SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap();
-        let (states, inputs) = problem.reference_guess();
-        let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-        let report = solver
-            .solve(&problem, &states, &inputs, &mut NoObserver)
-            .unwrap();
-        assert!(
-            report.status.is_converged(),
-            "{}: {}",
-            task.name,
-            report.status
-        );
+        let (problem, solver) = crate::common::solve_task(&task, &robot);
         let (error, k) = worst_rotation_error(&problem, solver.states(), solver.inputs());
         eprintln!(
             "{}: worst base-rotation error {error:.2e} rad (interval {k})",

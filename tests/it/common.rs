@@ -3,15 +3,34 @@
 
 #![allow(dead_code)] // each test file uses its share
 
+use std::path::PathBuf;
+
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::{NoObserver, Problem, Solver};
 
-/// Solves `task` on the seed's robot with the problem's own settings and
-/// asserts that the solve converged.
-pub fn solve_seed_task(task: &Task) -> (SbcdProblem, Solver<SbcdProblem>) {
-    let definition = task.instantiate(&RobotFile::seed_biped()).unwrap();
-    let problem = SbcdProblem::new(definition).unwrap();
+/// The task files shipped in `data/tasks/`, sorted (at least the 12 scenes).
+pub fn shipped_tasks() -> Vec<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/tasks");
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    paths.sort();
+    assert!(
+        paths.len() >= 12,
+        "{} tasks in {}",
+        paths.len(),
+        dir.display()
+    );
+    paths
+}
+
+/// Solves `task` on `robot` with the problem's own settings from its
+/// reference guess and asserts that the solve converged.
+pub fn solve_task(task: &Task, robot: &RobotFile) -> (SbcdProblem, Solver<SbcdProblem>) {
+    let problem = SbcdProblem::new(task.instantiate(robot).unwrap()).unwrap();
     let (states, inputs) = problem.reference_guess();
     let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
     let report = solver
@@ -25,6 +44,12 @@ pub fn solve_seed_task(task: &Task) -> (SbcdProblem, Solver<SbcdProblem>) {
         report.iterations
     );
     (problem, solver)
+}
+
+/// Solves `task` on the seed's robot with the problem's own settings and
+/// asserts that the solve converged.
+pub fn solve_seed_task(task: &Task) -> (SbcdProblem, Solver<SbcdProblem>) {
+    solve_task(task, &RobotFile::seed_biped())
 }
 
 /// Asserts the seed's table 7 force balance at every interval start: Σf_z,

@@ -3,41 +3,20 @@
 //! final CoM speed at most 0.02 m/s, the final angular momentum at most
 //! 0.02 kg m²/s, and the final CoM within 2.5 cm of the reference's.
 
-use std::path::PathBuf;
-
 use sbcd_io::task::{Task, TaskEnd};
 use sbcd_model::layout::StateView;
-use sbcd_ocp::SbcdProblem;
-use sbcd_solver::{NoObserver, Problem, Solver};
+use sbcd_solver::Problem;
 
 #[test]
 fn tasks_that_end_standing_end_at_rest() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/tasks");
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    paths.sort();
     let mut at_rest = 0;
-    for path in &paths {
+    for path in &crate::common::shipped_tasks() {
         let (task, robot) = Task::load(path).unwrap();
         if task.reference.end != TaskEnd::Rest {
             continue;
         }
         at_rest += 1;
-        let problem = SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap();
-        let (states, inputs) = problem.reference_guess();
-        let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-        let report = solver
-            .solve(&problem, &states, &inputs, &mut NoObserver)
-            .unwrap();
-        assert!(
-            report.status.is_converged(),
-            "{}: {}",
-            task.name,
-            report.status
-        );
+        let (problem, solver) = crate::common::solve_task(&task, &robot);
         let n = problem.horizon();
         let last = StateView::new(solver.states()[n].as_slice());
         let reference = StateView::new(problem.definition().reference_states[n].as_slice());

@@ -2,7 +2,7 @@
 //!
 //! A thin front-end over [`sbcd_planner::closed_loop::ClosedLoop`]: the
 //! planner solves the task's window cold once, then the plant (the SBCD ODE
-//! in its sum form by 1 ms RK4, not the planner's closed form) follows the
+//! in its sum form by fine RK4 steps, not the planner's closed form) follows the
 //! plan for one control period, once per interval or at `--rate HZ`, and
 //! the planner replans from the simulated state. A push happens inside a
 //! step and is seen at the next tick (once per interval, it triggers a

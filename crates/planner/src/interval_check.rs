@@ -1,7 +1,7 @@
 //! An independent check of a plan between its knots.
 //!
 //! Each interval is re-simulated from its state under its input by the
-//! [`Plant`]'s RK4 of the model's ODE (sum form, 1 ms steps), stopped at
+//! [`Plant`]'s RK4 of the model's ODE (its sum form), stopped at
 //! `s_j = j τ / M`, `j = 1 … M` (the interval's end included), and the
 //! physics is measured there against the problem's own limits, without the
 //! optimiser's rows (nor their smoothing):

@@ -13,8 +13,8 @@
 //!
 //! (the sum form of the dynamics, in which the closed form's aggregates
 //! `λ̄`, `r̄`, `η̄` do not appear). RK4 steps are at most `max_step` long
-//! (1 ms by default, against the planner's 16 midpoint rotation sub-steps
-//! per interval); the quaternion is renormalised after every step. The ends
+//! ([`DEFAULT_PLANT_STEP`] by default, far finer than the planner's
+//! rotation sub-steps); the quaternion is renormalised after every step. The ends
 //! move exactly as in the model: `p_l += τ v_l`, `q_l ← Exp(τ ω_l) ⊗ q_l`.
 //! A push is a sudden change of the CoM velocity at a given time.
 

@@ -770,7 +770,7 @@ impl PyPlanner {
 }
 
 /// The simulated robot of closed-loop tests: the model's ODE by RK4 steps
-/// of at most 1 ms, independent of the closed form the planner uses.
+/// (the plant's default step), independent of the closed form the planner uses.
 #[pyclass(name = "Plant", module = "sbcd", frozen)]
 struct PyPlant {
     plant: Plant,
@@ -853,7 +853,7 @@ impl PyPlant {
 }
 
 /// The longest `Plant.simulate` duration (s), the longest phase a task may
-/// have: 10⁵ RK4 steps of 1 ms, a fraction of a second.
+/// have, so that a call ends within a fraction of a second.
 const MAX_SIMULATED_S: f64 = 100.0;
 
 /// The closed loop of `sbcd mpc`: a planner driving the plant.

@@ -326,6 +326,7 @@ def section_rate(quick):
     modes = [("once per interval", []), ("10 Hz", ["--rate", "10"]),
              ("50 Hz", ["--rate", "50"]), ("100 Hz", ["--rate", "100"]),
              ("50 Hz, real-time iteration", ["--rate", "50", "--rti"]),
+             ("50 Hz, running-input weight 1e4", ["--rate", "50", "--running-input-weight", "1e4"]),
              ("50 Hz, no running-input weight", ["--rate", "50", "--running-input-weight", "0"])]
     rows = []
     for name, extra in modes:

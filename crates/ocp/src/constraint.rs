@@ -136,6 +136,14 @@ impl RowLayout {
     pub const fn extent_row(&self, l: usize) -> usize {
         DURATION_ROWS + ROWS_PER_END * self.n_ends + self.extent_rows * l
     }
+    /// Whether `row` is a wrench row (friction or moment) at the interval's start.
+    pub const fn is_start_wrench_row(&self, row: usize) -> bool {
+        let first = DURATION_ROWS;
+        if row < first || row >= first + ROWS_PER_END * self.n_ends {
+            return false;
+        }
+        (row - first) % ROWS_PER_END >= FRICTION
+    }
     /// First row (friction, then moments) of end `l` at hull point `j`.
     pub const fn hull_row(&self, l: usize, j: usize) -> usize {
         DURATION_ROWS
@@ -355,11 +363,28 @@ pub struct ConstraintContext<'a> {
     /// Seconds of interval 0 that ran before its knot (the phase clock,
     /// [`crate::SbcdProblem::set_first_interval_elapsed`]).
     pub first_interval_elapsed: f64,
+    /// Whether interval 0 is a running phase committed to its input
+    /// ([`crate::SbcdProblem::set_running_input_anchor`]).
+    pub first_input_committed: bool,
     /// Whether the rows inside the interval are on (off: inactive, `g = 1`).
     pub interior: bool,
 }
 
 impl ConstraintContext<'_> {
+    /// Whether interval `interval`'s wrench rows at its start are left out
+    /// (inactive, `g = 1`): in a running phase committed to its input,
+    /// `x_0` is a point inside the interval, and the rows held for that
+    /// input where it began. Without the rows inside the intervals the
+    /// problem constrains the forces at interval starts only, so a sample at
+    /// the replan's instant would be a row the phase-start problem did not
+    /// have, and one the committed input cannot meet if the forces leave
+    /// the cone inside the interval (docs/problem.md, section 5, "Phase
+    /// clock"). A running phase free to change its input keeps them: they
+    /// are the start rows of the input it now chooses.
+    pub fn start_wrench_rows_past(&self, interval: usize) -> bool {
+        interval == 0 && self.first_input_committed && !self.interior
+    }
+
     /// The table of rows.
     pub fn row_layout(&self) -> RowLayout {
         RowLayout {
@@ -515,17 +540,21 @@ pub fn evaluate(
         }
 
         // The wrench rows at the start, then at the hull points.
-        let start = ComPoint::default();
-        wrench_rows(
-            ctx,
-            &interior,
-            l,
-            frame,
-            &start,
-            row + FRICTION,
-            g,
-            jacobians.as_mut(),
-        );
+        if ctx.start_wrench_rows_past(interval) {
+            g.rows_mut(row + FRICTION, WRENCH_ROWS).fill(1.0);
+        } else {
+            let start = ComPoint::default();
+            wrench_rows(
+                ctx,
+                &interior,
+                l,
+                frame,
+                &start,
+                row + FRICTION,
+                g,
+                jacobians.as_mut(),
+            );
+        }
         for (j, point) in hull.iter().enumerate().filter(|_| ctx.interior) {
             let first = rows.hull_row(l, j);
             wrench_rows(

@@ -768,6 +768,8 @@ impl SbcdProblem {
             surfaces: &self.definition.surfaces,
             extent_rows: self.extent_rows(),
             first_interval_elapsed: self.first_interval_elapsed,
+            first_input_committed: self.first_interval_elapsed > 0.0
+                && self.running_anchor_weight > 0.0,
             interior: self.interior_rows,
         }
     }

@@ -96,7 +96,11 @@ impl SbcdProblem {
     /// Whether constraint row `row` of interval `knot` is active (not a
     /// placeholder of an end in the air).
     pub fn constraint_row_active(&self, knot: usize, row: usize) -> bool {
-        let rows = self.constraint_context().row_layout();
+        let context = self.constraint_context();
+        let rows = context.row_layout();
+        if context.start_wrench_rows_past(knot) && rows.is_start_wrench_row(row) {
+            return false;
+        }
         let contacts = &self.definition().contacts;
         match rows.row_kind(row) {
             None => false,

@@ -21,6 +21,11 @@ use crate::{PlannerError, PlannerSettings, ReplanBarrier, ReplanReport, TailGues
 /// measures `τ_0` after rounding still drops it.
 const ELAPSED_TOLERANCE: f64 = SHORTEST_REMAINDER;
 
+/// The largest departure (tangent entries, m, rad, m/s, …) of the
+/// feedback rollout of a steady tick from the last plan: an undisturbed
+/// tick departs by about 1e-5 (the model's discretisation).
+const ROLLOUT_DEVIATION: f64 = 1e-3;
+
 /// Where a retry of a failed replan starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum RetryGuess {
@@ -35,7 +40,12 @@ enum RetryGuess {
 enum Trigger {
     /// The controller's clock.
     Tick,
-    /// An event (a detected push): solved to convergence.
+    /// A tick whose measured state is off the plan's prediction by more
+    /// than [`PlannerSettings::disturbance_threshold`]: a tick solved to
+    /// convergence (one step cannot absorb a disturbance).
+    Disturbance,
+    /// An event (a push the controller reports): solved to convergence,
+    /// free to re-choose the running phase's input and to end it at once.
     Event,
 }
 
@@ -265,7 +275,7 @@ impl Planner {
         let start = Instant::now();
         self.check_measured_state(measured_state)?;
         let trigger = if trigger == Trigger::Tick && self.disturbed(measured_state, elapsed_time) {
-            Trigger::Event
+            Trigger::Disturbance
         } else {
             trigger
         };
@@ -324,7 +334,7 @@ impl Planner {
     /// Whether the measured CoM velocity is further than
     /// [`PlannerSettings::disturbance_threshold`] from what the last plan
     /// predicts after `elapsed` seconds: a push, seen at the next tick,
-    /// which the replan then treats as an event.
+    /// which the replan then solves to convergence.
     fn disturbed(&mut self, measured_state: &[f64], elapsed: f64) -> bool {
         let Some(threshold) = self.settings.disturbance_threshold else {
             return false;
@@ -470,10 +480,17 @@ impl Planner {
             *tau = (*tau - advance.into).clamp(lo, hi);
         }
         // A phase that was already running at the last replan keeps the
-        // input it runs on, unless an event (a push) calls for a new one.
+        // input it runs on, unless an event (a push) calls for a new one or
+        // the last replan failed (its input is no plan to keep; a
+        // real-time iteration's one step is one).
         let weight = self.settings.running_input_weight;
         let running = count == 0 && advance.phase_elapsed > 0.0;
-        if kept > 0 && running && weight > 0.0 && trigger == Trigger::Tick {
+        let usable = self
+            .solver
+            .last_report()
+            .is_some_and(|r| r.status.is_converged() || r.status == Status::StepLimit);
+        let steady = kept > 0 && trigger != Trigger::Event && usable;
+        if steady && running && weight > 0.0 {
             let anchor = self.guess_inputs[0].as_slice();
             if self
                 .problem
@@ -489,6 +506,48 @@ impl Planner {
             .as_mut_slice()
             .copy_from_slice(measured_state);
         self.warm_start_states(count, kept);
+        if steady && count == 0 && !self.roll_out_with_feedback(kept) {
+            // Diverged: the advanced plan itself, as for a shifted window.
+            self.warm_start_states(count, kept);
+            let plan_inputs = self.solver.inputs();
+            for k in 1..kept {
+                self.guess_inputs[k].copy_from(&plan_inputs[k]);
+            }
+        }
+    }
+
+    /// Rolls the kept knots out through the model from the measured
+    /// state, each kept input corrected by the last plan's feedback,
+    /// `u_k + K_k (x_k ⊖ x_k^plan)`: the model's own prediction of the
+    /// plan from here, with no dynamics gaps (the advanced plan's knots
+    /// differ from it by the rotation sub-steps' and the moving anchors'
+    /// discretisation, about 1e-5), as the plant would follow the plan's
+    /// policy. Only the first `kept` knots of a window that did not shift.
+    /// False, leaving the guess to be rebuilt, if the rollout leaves the plan
+    /// by more than [`ROLLOUT_DEVIATION`] (a disturbance the detector let
+    /// pass, which the unstable rollout would amplify) or is not finite.
+    fn roll_out_with_feedback(&mut self, kept: usize) -> bool {
+        let (plan_states, gains) = (self.solver.states(), self.solver.feedback());
+        for k in 1..=kept {
+            let (done, rest) = self.guess_states.split_at_mut(k);
+            self.problem.step(
+                k - 1,
+                &done[k - 1],
+                &self.guess_inputs[k - 1],
+                &mut self.knot_data,
+                &mut rest[0],
+            );
+            self.problem
+                .difference(&plan_states[k], &rest[0], &mut self.tangent);
+            let deviation = self.tangent.amax();
+            if !(deviation <= ROLLOUT_DEVIATION) {
+                return false;
+            }
+            if k < kept {
+                self.guess_inputs[k].gemv(1.0, &gains[k], &self.tangent, 1.0);
+            }
+        }
+        true
     }
 
     /// The states of the warm start, knots 1 … N, after dropping `count`
@@ -562,7 +621,7 @@ impl Planner {
         let first = match trigger {
             Trigger::Tick => self.warm,
             // One step cannot absorb a disturbance: converge.
-            Trigger::Event => Settings {
+            Trigger::Disturbance | Trigger::Event => Settings {
                 max_steps: None,
                 ..self.warm
             },

@@ -25,7 +25,7 @@ pub const DEFAULT_RETRY_REGULARIZATION: f64 = 0.0;
 pub const MAX_DEADLINE_S: f64 = 3600.0;
 
 /// The default [`PlannerSettings::running_input_weight`].
-pub const DEFAULT_RUNNING_INPUT_WEIGHT: f64 = 100.0;
+pub const DEFAULT_RUNNING_INPUT_WEIGHT: f64 = 1e8;
 
 /// Tunables of a [`Planner`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,19 +105,21 @@ pub struct PlannerSettings {
     pub reference_retry: bool,
     /// A replan inside a phase commits the running phase to the input the
     /// last plan gave it ([`SbcdProblem::set_running_input_anchor`] with
-    /// this weight `ρ`, ≥ 0; 0: none). Without it every tick re-optimises
-    /// the phase's remainder with inputs that the last plan had to share
-    /// with the part already run, so a fast loop keeps revising (and
-    /// lengthening) the phase.
+    /// this weight `ρ`, ≥ 0; 0: none), so that it solves the phase-start
+    /// problem again. Free, every tick re-optimises the phase's remainder
+    /// with inputs that the last plan had to share with the part already
+    /// run, so a fast loop keeps revising (and lengthening) the phase. The
+    /// default, 1e8, is a commitment (docs/design.md, "The phase clock").
     ///
     /// [`SbcdProblem::set_running_input_anchor`]: sbcd_ocp::SbcdProblem::set_running_input_anchor
     pub running_input_weight: f64,
     /// A tick whose measured CoM velocity is further than this (m/s, > 0)
-    /// from the last plan's prediction is treated as an event, as if it
-    /// followed a detected push ([`crate::Planner::replan_after_event`]):
-    /// the running phase is not committed to its input, it may end at once
-    /// when it has run its shortest duration, and a real-time-iteration
-    /// replan converges (`None`: never).
+    /// from the last plan's prediction is solved to convergence, also in
+    /// real-time-iteration mode, where one step cannot absorb it (`None`:
+    /// never). It stays a tick: the running phase keeps its input and its
+    /// clock. Freeing them, as [`crate::Planner::replan_after_event`] does,
+    /// costs the walk at 50 Hz 4 of 36 pushes of 0.3 m/s (docs/design.md,
+    /// "The phase clock").
     pub disturbance_threshold: Option<f64>,
 }
 

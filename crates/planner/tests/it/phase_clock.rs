@@ -58,13 +58,18 @@ fn a_replan_inside_a_phase_keeps_its_clock_and_advances_the_plan() {
     let d = planner.problem().definition();
     assert_eq!(d.reference_states[1][point::TIME], reference_next_time);
     // The warm start is the old plan advanced: same input, τ less the time
-    // run, and the same next knot.
+    // run, and the next knot where the model takes the measured state
+    // (within the discretisation's 1e-4 of the old plan's).
     let (next, u) = guess.unwrap();
     assert!((u[input::DURATION] - (tau - elapsed)).abs() < 1e-12);
     for i in 1..u.len() {
         assert_eq!(u[i], u0[i], "input entry {i}");
     }
-    assert_eq!(next, x1);
+    let problem = planner.problem();
+    let mut stepped = DVector::zeros(x0.len());
+    problem.step(0, &x, &u, &mut problem.create_knot_data(0), &mut stepped);
+    assert_eq!(next, stepped, "no gap at knot 1");
+    assert!((&next - &x1).amax() < 1e-4, "{}", (&next - &x1).amax());
     // The phase's whole duration, not its remainder, is within the limits.
     let [lo, hi] = planner.problem().duration_range(0);
     assert_eq!([lo, hi], [0.4 - elapsed, 10.0 - elapsed]);
@@ -100,5 +105,54 @@ fn a_loop_at_50_hz_finishes_every_phase() {
     assert!(
         closed_loop.state()[point::COM] - start > 0.1,
         "the walk moves on"
+    );
+    // A committed phase solves its phase-start problem again: an
+    // undisturbed tick inside it is converged at its first backward pass.
+    let inside: Vec<usize> = ticks
+        .iter()
+        .filter(|t| t.replan.dropped_intervals == 0)
+        .map(|t| t.replan.iterations)
+        .collect();
+    let first_pass = inside.iter().filter(|&&i| i == 1).count();
+    assert!(
+        first_pass * 10 >= inside.len() * 9,
+        "{first_pass} of {} ticks inside a phase converged at once: {inside:?}",
+        inside.len()
+    );
+}
+
+#[test]
+fn a_committed_phase_leaves_out_its_start_wrench_rows_and_a_free_one_keeps_them() {
+    use sbcd_ocp::constraint::{FRICTION, WRENCH_ROWS};
+    let mut planner = crate::common::cold_walk_planner(PlannerSettings::default());
+    let (x0, u0) = (planner.states()[0].clone(), planner.inputs()[0].clone());
+    let elapsed = 0.3 * u0[input::DURATION];
+    let problem = planner.problem();
+    let mut applied = u0.clone();
+    applied[input::DURATION] = elapsed;
+    let mut x = DVector::zeros(x0.len());
+    problem.step(0, &x0, &applied, &mut problem.create_knot_data(0), &mut x);
+    let stance = (0..problem.layout().n_ends)
+        .find(|&l| planner.contacts().in_contact(0, l))
+        .expect("an end in stance");
+    let wrench = |planner: &sbcd_planner::Planner| {
+        let p = planner.problem();
+        let first = p.constraint_context().row_layout().end_row(stance) + FRICTION;
+        (first..first + WRENCH_ROWS)
+            .map(|row| p.constraint_row_active(0, row))
+            .collect::<Vec<_>>()
+    };
+    assert!(wrench(&planner).iter().all(|&a| a), "at the phase start");
+    planner.replan(x.as_slice(), elapsed).unwrap();
+    assert!(
+        wrench(&planner).iter().all(|&a| !a),
+        "committed: the rows held at the phase start"
+    );
+    planner
+        .replan_after_event(x.as_slice(), 0.0, &mut sbcd_solver::NoObserver)
+        .unwrap();
+    assert!(
+        wrench(&planner).iter().all(|&a| a),
+        "free to re-choose its input: the rows at the instant"
     );
 }

@@ -7,7 +7,7 @@ use crate::constraint::{self, BoxSample, ConstraintContext};
 use crate::contact::Surface;
 use crate::cost::{self, CostDerivatives};
 use crate::definition::{EndLimits, OcpDefinition, OcpError, Trajectory};
-use sbcd_model::layout::Layout;
+use sbcd_model::layout::{Layout, input};
 use sbcd_model::manifold;
 use sbcd_model::state::validate_flat_state;
 use sbcd_model::transition::{Sbcd, TransitionData};
@@ -453,10 +453,10 @@ impl SbcdProblem {
     }
 
     /// Commits the running phase to an input (receding horizon only): adds
-    /// `½ ρ Σ_i w_u,i (u_0,i − ū_i)²` to interval 0's cost, `w_u` the
+    /// `½ ρ Σ_{i ≠ τ} w_u,i (u_0,i − ū_i)²` to interval 0's cost, `w_u` the
     /// input weights and `ρ = weight`, so that a replan inside a phase
-    /// keeps the force law the phase started with unless a disturbance
-    /// outweighs it (docs/problem.md, section 5, "Phase clock").
+    /// keeps the force law the phase started with; its duration stays free
+    /// (docs/problem.md, section 5, "Phase clock").
     /// `weight` 0 removes it. Allocation-free; fails, changing nothing, on
     /// a wrong size or a non-finite or negative entry.
     pub fn set_running_input_anchor(
@@ -503,9 +503,11 @@ impl SbcdProblem {
         }
         let w = &self.definition.weights.input;
         let mut value = 0.0;
+        // The duration stays free: when to step is the running phase's answer to a disturbance.
+        let committed = (0..u.len()).filter(|&i| i != input::DURATION);
         match derivatives {
             Some((g, h)) => {
-                for i in 0..u.len() {
+                for i in committed {
                     let e = u[i] - self.running_anchor[i];
                     value += 0.5 * rho * w[i] * e * e;
                     g[i] += rho * w[i] * e;
@@ -513,7 +515,7 @@ impl SbcdProblem {
                 }
             }
             None => {
-                for i in 0..u.len() {
+                for i in committed {
                     let e = u[i] - self.running_anchor[i];
                     value += 0.5 * rho * w[i] * e * e;
                 }

@@ -118,8 +118,8 @@ pub struct PlannerSettings {
     /// real-time-iteration mode, where one step cannot absorb it (`None`:
     /// never). It stays a tick: the running phase keeps its input and its
     /// clock. Freeing them, as [`crate::Planner::replan_after_event`] does,
-    /// costs the walk at 50 Hz 4 of 36 pushes of 0.3 m/s (docs/design.md,
-    /// "The phase clock").
+    /// kept the walk at 50 Hz going after 31 of 36 pushes of 0.3 m/s against
+    /// 34 (`benches/mpc_pushes.py`, measured with the duration committed too).
     pub disturbance_threshold: Option<f64>,
 }
 

@@ -167,23 +167,41 @@ def write_readme_scenes(scenes):
 
 def section_iteration(quick):
     repeats = "3" if quick else "10"
-    results = sbcd_json("bench", "--repeats", repeats)["results"]
+    bench = sbcd_json("bench", "--repeats", repeats)
+    peak = bench["peak"]
     rows = []
-    for r in results:
+    for r in bench["results"]:
         alloc = r.get("allocations_per_iteration")
+        avx512 = r.get("backward_fraction_of_avx512_peak")
         rows.append([
             r["problem"], r["horizon"], r["iterations"], ms(r["time_per_iteration_s"]),
             ms(r["linearize_s"]), ms(r["backward_s"]), ms(r["forward_s"]),
             f"{r['trials_per_iteration']:.2f}",
             "not counted" if alloc is None else f"{alloc:.2f}",
+            f"{r['backward_flops_dense'] * 1e-6:.2f} / {r['backward_flops_structural'] * 1e-6:.2f}",
+            f"{r['backward_gflops_dense']:.1f}",
+            f"{100 * r['backward_fraction_of_avx2_peak']:.0f} %",
+            "—" if avx512 is None else f"{100 * avx512:.0f} %",
         ])
+    avx512 = peak.get("avx512_gflops")
     text = ("Time per iteration, one thread, the median over "
             f"{repeats} solves after a warm-up solve. Command: "
             f"`sbcd bench --repeats {repeats} --json` (allocations are counted by a "
-            "build with `--features count-allocations`).\n\n")
+            "build with `--features count-allocations`). A backward pass is "
+            "counted in flops as a square-root Riccati factorisation does its work, "
+            "(n+m)·n² + (n+m)²·(n+g) + (n+m)³/3 per knot with n = ndx, m = nu and g "
+            "constraint rows (dense; and over the non-zeros of F and of the rows at the "
+            "plan, `sbcd_solver::benchmarks::riccati_flops`); its rate is the dense count "
+            "over the time per pass, also as a fraction of the core's fused multiply-add "
+            f"peak measured in the same run: {peak['avx2_gflops']:.1f} Gflop/s on 4 lanes "
+            f"({peak['isa_256']}), "
+            + ("not measured on 8 lanes" if avx512 is None else
+               f"{avx512:.1f} Gflop/s on 8 lanes (AVX-512)") + ".\n\n")
     return text + table(
         ["problem", "N", "iterations", "per iteration [ms]", "linearise [ms]",
-         "backward [ms]", "forward [ms]", "trial points", "allocations"], rows)
+         "backward [ms]", "forward [ms]", "trial points", "allocations",
+         "backward Mflop, dense / non-zero", "backward Gflop/s (dense)",
+         "of AVX2 peak", "of AVX-512 peak"], rows)
 
 
 def section_variants(quick):

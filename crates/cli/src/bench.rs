@@ -10,6 +10,13 @@
 //! allocator (the `stats_alloc` crate: a relaxed atomic add per allocation);
 //! otherwise the figure is absent (`null`).
 //!
+//! Each backward pass is also counted in flops (dense, and over the
+//! non-zeros of the Jacobians at the last solve's plan: see
+//! `sbcd_solver::benchmarks::riccati_flops`) and divided by the time per
+//! pass; the core's fused multiply-add peak on 4 and 8 lanes (AVX2,
+//! AVX-512) is measured in the same run, so the rates read as fractions of
+//! the machine's peak, comparable across machines and clock speeds.
+//!
 //! Problems: `lqr` is LQR(25, 27) (the SBCD tangent and input sizes), and
 //! `unicycle` the unicycle, both with Crocoddyl's definitions (see
 //! `sbcd_solver::benchmarks`); `still` and `walk` are the seed's tasks with `N` intervals
@@ -21,7 +28,7 @@ use clap::{Args, ValueEnum};
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_ocp::SbcdProblem;
-use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
+use sbcd_solver::benchmarks::{FmaPeak, LqrProblem, Unicycle, fma_peak, riccati_flops};
 use sbcd_solver::{NoObserver, Problem, Settings, Solver};
 
 use crate::error::{CliError, check_count};
@@ -134,6 +141,31 @@ struct BenchResult {
     /// Forward time per trial point: one evaluation of every knot.
     forward_per_trial_s: f64,
     allocations_per_iteration: Option<f64>,
+    /// Flops of one backward pass, every entry counted.
+    backward_flops_dense: f64,
+    /// Flops of one backward pass over the Jacobians' non-zeros.
+    backward_flops_structural: f64,
+    /// Dense flops per second of backward pass.
+    backward_gflops_dense: f64,
+    /// Non-zero flops per second of backward pass.
+    backward_gflops_structural: f64,
+    /// `backward_gflops_dense` over the 4-lane (AVX2) peak.
+    backward_fraction_of_avx2_peak: f64,
+    /// `backward_gflops_dense` over the 8-lane (AVX-512) peak, when measured.
+    backward_fraction_of_avx512_peak: Option<f64>,
+}
+
+/// The measured peak, as reported.
+#[derive(Debug, Clone, serde::Serialize)]
+struct PeakReport {
+    /// 4-lane fused multiply-add peak, Gflop/s.
+    avx2_gflops: f64,
+    /// 8-lane peak, Gflop/s (`null` when the build or the CPU lacks AVX-512F).
+    avx512_gflops: Option<f64>,
+    /// What the 4-lane loop compiled to.
+    isa_256: &'static str,
+    /// Whether this CPU has AVX-512F.
+    cpu_has_avx512: bool,
 }
 
 fn median(values: &mut [f64]) -> f64 {
@@ -152,6 +184,7 @@ fn measure<P: Problem>(
     (states, inputs): (Vec<DVector<f64>>, Vec<DVector<f64>>),
     settings: Settings,
     repeats: usize,
+    peak: &FmaPeak,
 ) -> Result<BenchResult, CliError> {
     let mut solver =
         Solver::new(problem, settings).map_err(|e| CliError::Input(format!("{name}: {e}")))?;
@@ -185,6 +218,10 @@ fn measure<P: Problem>(
     let last = last.expect("at least one repeat");
     let [mut total, mut linearize, mut backward, mut forward] = per_iteration;
     let [mut passes, mut trials, mut per_pass, mut per_trial] = per_unit;
+    let flops = riccati_flops(problem, solver.states(), solver.inputs());
+    let backward_per_pass_s = median(&mut per_pass);
+    let rate = |f: f64| f / backward_per_pass_s * 1e-9;
+    let dense_gflops = rate(flops.dense);
     Ok(BenchResult {
         problem: name,
         horizon: problem.horizon(),
@@ -199,9 +236,15 @@ fn measure<P: Problem>(
         forward_s: median(&mut forward),
         backward_passes_per_iteration: median(&mut passes),
         trials_per_iteration: median(&mut trials),
-        backward_per_pass_s: median(&mut per_pass),
+        backward_per_pass_s,
         forward_per_trial_s: median(&mut per_trial),
         allocations_per_iteration: allocations.map(|a| a as f64 / iterations.max(1) as f64),
+        backward_flops_dense: flops.dense,
+        backward_flops_structural: flops.structural,
+        backward_gflops_dense: dense_gflops,
+        backward_gflops_structural: rate(flops.structural),
+        backward_fraction_of_avx2_peak: dense_gflops * 1e9 / peak.lanes_4,
+        backward_fraction_of_avx512_peak: peak.lanes_8.map(|p| dense_gflops * 1e9 / p),
     })
 }
 
@@ -232,6 +275,7 @@ fn bench_one(
     horizon: usize,
     threads: usize,
     args: &BenchArgs,
+    peak: &FmaPeak,
 ) -> Result<BenchResult, CliError> {
     if horizon == 0 || horizon > sbcd_ocp::MAX_INTERVALS {
         return Err(CliError::Input(format!(
@@ -256,6 +300,7 @@ fn bench_one(
                 p.initial_guess(),
                 cap(Settings::default()),
                 args.repeats,
+                peak,
             )
         }
         BenchProblem::Unicycle => {
@@ -266,12 +311,13 @@ fn bench_one(
                 p.initial_guess(),
                 cap(Settings::default()),
                 args.repeats,
+                peak,
             )
         }
         BenchProblem::Still | BenchProblem::Walk => {
             let p = seed_problem(which, horizon)?;
             let settings = cap(p.solver_settings());
-            measure(name, &p, p.reference_guess(), settings, args.repeats)
+            measure(name, &p, p.reference_guess(), settings, args.repeats, peak)
         }
     }
 }
@@ -305,8 +351,26 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
             BenchProblem::Walk,
         ],
     };
+    let peak = fma_peak();
+    let gflops = |f: f64| f * 1e-9;
+    let peak_report = PeakReport {
+        avx2_gflops: gflops(peak.lanes_4),
+        avx512_gflops: peak.lanes_8.map(gflops),
+        isa_256: peak.isa_256,
+        cpu_has_avx512: peak.cpu_has_avx512,
+    };
     err!(
-        "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9} {:>8} {:>13} {:>14}",
+        "FMA peak of one core: {:.1} Gflop/s on 4 lanes ({}), {}",
+        peak_report.avx2_gflops,
+        peak.isa_256,
+        match (peak_report.avx512_gflops, peak.cpu_has_avx512) {
+            (Some(p), _) => format!("{p:.1} Gflop/s on 8 lanes (avx512f)"),
+            (None, true) => "8 lanes not measured (the build lacks AVX-512F)".to_string(),
+            (None, false) => "no AVX-512F on this CPU".to_string(),
+        }
+    );
+    err!(
+        "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9} {:>8} {:>13} {:>14} {:>10} {:>10} {:>7} {:>7}",
         "problem",
         "N",
         "T",
@@ -319,7 +383,11 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
         "alloc/it",
         "trials",
         "bwd/pass [ms]",
-        "fwd/trial [ms]"
+        "fwd/trial [ms]",
+        "bwd Gflop",
+        "nnz Gflop",
+        "%avx2",
+        "%avx512"
     );
     let mut results = Vec::new();
     // Thread counts outermost, fewest first: the allocation counter is
@@ -336,9 +404,9 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
                 args.horizon.clone()
             };
             for &horizon in &horizons {
-                let r = bench_one(which, horizon, threads, &args)?;
+                let r = bench_one(which, horizon, threads, &args, &peak)?;
                 err!(
-                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9} {:>8.2} {:>13.4} {:>14.4}",
+                    "{:>9} {:>5} {:>3} {:>5} {:>14.6e} {:>11.4} {:>11.4} {:>11.4} {:>11.4} {:>9} {:>8.2} {:>13.4} {:>14.4} {:>10.2} {:>10.2} {:>7.1} {:>7}",
                     r.problem,
                     r.horizon,
                     r.threads,
@@ -352,14 +420,19 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
                         .map_or("-".to_string(), |a| format!("{a:.2}")),
                     r.trials_per_iteration,
                     r.backward_per_pass_s * 1e3,
-                    r.forward_per_trial_s * 1e3
+                    r.forward_per_trial_s * 1e3,
+                    r.backward_gflops_dense,
+                    r.backward_gflops_structural,
+                    100.0 * r.backward_fraction_of_avx2_peak,
+                    r.backward_fraction_of_avx512_peak
+                        .map_or("-".to_string(), |f| format!("{:.1}", 100.0 * f))
                 );
                 results.push(r);
             }
         }
     }
     if args.json {
-        let json = serde_json::json!({ "results": results });
+        let json = serde_json::json!({ "peak": peak_report, "results": results });
         out!("{json}");
     }
     Ok(ExitCode::SUCCESS)

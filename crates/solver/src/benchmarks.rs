@@ -32,6 +32,30 @@
 //! N = 200, `x_0 = (−1, −1, 1)`. From `xs = x_0` at every knot and `us = 0`,
 //! Crocoddyl's DDP and FDDP stop after 9 iterations at J = 250.1265198
 //! (stopping test: expected improvement < 1e-9).
+//!
+//! # Flops of a backward pass, and the core's peak
+//!
+//! [`riccati_flops`] counts one backward pass as a square-root Riccati
+//! factorisation does its work (HPIPM's count; `n = ndx`, `m = nu`, `g`
+//! the knot's constraint rows, whose Gauss-Newton terms `Gᵀ Σ G` are folded
+//! into the Hessian), summed over the knots `k < N`:
+//!
+//! ```text
+//! dense:       (n+m)·n²     + (n+m)²·(n+g)             + (n+m)³/3
+//!              Lᵀ[F_x F_u]    syrk of [Lᵀ F; Σ^½ G]      Cholesky
+//! structural:  n·nnz(F)     + n·c² + Σ_rows nnz(row)²   + (n+m)³/3
+//! ```
+//!
+//! where a flop is an addition or a multiplication (a fused multiply-add is
+//! two), `nnz(F)` counts the non-zeros of `[F_x F_u]`, `c` its non-zero
+//! columns (those of every row of `Lᵀ F`) and `nnz(row)` the non-zeros of a
+//! constraint row `[G_x G_u]`: the same operations restricted to the
+//! entries that are not zero. [`fma_peak`] measures the core's peak with
+//! independent fused multiply-adds on 4 and 8 lanes (AVX2, AVX-512), so a
+//! pass's Gflop/s can be read as a fraction of the machine's.
+
+use std::hint::black_box;
+use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -382,5 +406,175 @@ impl Problem for Unicycle {
             }
             out.cost_ux.as_mut_slice().fill(0.0);
         }
+    }
+}
+
+/// Flops of one backward pass by the count in the module docs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RiccatiFlops {
+    /// Every entry of `F` and of the constraint rows counted.
+    pub dense: f64,
+    /// Only the non-zero entries of `F` and of the constraint rows counted.
+    pub structural: f64,
+}
+
+/// The flops of one backward pass at `(states, inputs)` (module docs): the
+/// sizes, and the non-zeros of each knot's `F_x`, `F_u` and constraint
+/// Jacobians as the problem's linearisation writes them at that point
+/// (entries that happen to be zero there count as zeros). Allocates: a
+/// measurement to run beside a benchmark, not inside it.
+///
+/// # Panics
+/// If `states` or `inputs` do not have the problem's horizon and sizes.
+pub fn riccati_flops<P: Problem>(
+    problem: &P,
+    states: &[DVector<f64>],
+    inputs: &[DVector<f64>],
+) -> RiccatiFlops {
+    let (ndx, nu) = (problem.tangent_size(), problem.input_size());
+    let (n, m) = (ndx as f64, nu as f64);
+    let nm = n + m;
+    let mut x_next = DVector::zeros(problem.state_size());
+    let mut total = RiccatiFlops {
+        dense: 0.0,
+        structural: 0.0,
+    };
+    for k in 0..problem.horizon() {
+        let nc = problem.num_constraints(k);
+        let mut data = problem.create_knot_data(k);
+        let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+        problem.step(k, &states[k], &inputs[k], &mut data, &mut x_next);
+        problem.linearize(k, &states[k], &inputs[k], &mut data, &mut d);
+        let nonzero = |v: &f64| *v != 0.0;
+        let f_nonzeros =
+            d.fx.iter()
+                .chain(d.fu.iter())
+                .filter(|v| nonzero(v))
+                .count();
+        let f_columns =
+            d.fx.column_iter()
+                .chain(d.fu.column_iter())
+                .filter(|c| c.iter().any(nonzero))
+                .count();
+        let row_squares: f64 = (0..nc)
+            .map(|i| {
+                let r = d.constraint_x.row(i).iter().filter(|v| nonzero(v)).count()
+                    + d.constraint_u.row(i).iter().filter(|v| nonzero(v)).count();
+                (r * r) as f64
+            })
+            .sum();
+        let cholesky = nm * nm * nm / 3.0;
+        total.dense += nm * n * n + nm * nm * (n + nc as f64) + cholesky;
+        let c = f_columns as f64;
+        total.structural += n * f_nonzeros as f64 + n * c * c + row_squares + cholesky;
+    }
+    total
+}
+
+/// The core's peak rate of fused multiply-adds, in flop/s (two per lane).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FmaPeak {
+    /// On 4 lanes of doubles (256-bit vectors: AVX2 with FMA where the
+    /// build enables them, else what the build has, see `isa_256`).
+    pub lanes_4: f64,
+    /// On 8 lanes (512-bit, AVX-512F with FMA), when the build enables
+    /// AVX-512F; `None` otherwise (see `cpu_has_avx512`).
+    pub lanes_8: Option<f64>,
+    /// The instructions the 4-lane loop compiled to.
+    pub isa_256: &'static str,
+    /// Whether the CPU running this has AVX-512F (detected at run time).
+    pub cpu_has_avx512: bool,
+}
+
+/// A vector of doubles the peak loop runs on.
+trait Lanes: Copy {
+    const LANES: usize;
+    fn splat(x: f64) -> Self;
+    fn fma(self, a: Self, b: Self) -> Self;
+    fn sum(self) -> f64;
+}
+
+impl Lanes for wide::f64x4 {
+    const LANES: usize = 4;
+    fn splat(x: f64) -> Self {
+        wide::f64x4::splat(x)
+    }
+    #[inline(always)]
+    fn fma(self, a: Self, b: Self) -> Self {
+        self.mul_add(a, b)
+    }
+    fn sum(self) -> f64 {
+        self.reduce_add()
+    }
+}
+
+impl Lanes for wide::f64x8 {
+    const LANES: usize = 8;
+    fn splat(x: f64) -> Self {
+        wide::f64x8::splat(x)
+    }
+    #[inline(always)]
+    fn fma(self, a: Self, b: Self) -> Self {
+        self.mul_add(a, b)
+    }
+    fn sum(self) -> f64 {
+        self.reduce_add()
+    }
+}
+
+/// Flop/s of `rounds` rounds of `ACCUMULATORS` independent `acc = acc·a + b`:
+/// more than a core's fused multiply-adds in flight (up to four pipes × a
+/// latency of four cycles), few enough to stay in the vector registers
+/// (16 with AVX2, 32 with AVX-512).
+fn fma_rate<V: Lanes, const ACCUMULATORS: usize>(rounds: usize) -> f64 {
+    let (a, b) = (V::splat(black_box(0.999_999)), V::splat(black_box(1e-6)));
+    let mut acc = [V::splat(black_box(1.0)); ACCUMULATORS];
+    let start = Instant::now();
+    for _ in 0..rounds {
+        for x in acc.iter_mut() {
+            *x = x.fma(a, b);
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    black_box(acc.iter().map(|v| v.sum()).sum::<f64>());
+    (rounds * ACCUMULATORS * V::LANES * 2) as f64 / seconds
+}
+
+/// The best of `tries` runs of about `seconds` each of the peak loop.
+fn best_rate<V: Lanes, const ACCUMULATORS: usize>(seconds: f64, tries: usize) -> f64 {
+    // Calibrate the round count on a short run, then keep the fastest try
+    // (a shared machine only ever slows a run down).
+    let probe = 100_000;
+    let rate = fma_rate::<V, ACCUMULATORS>(probe);
+    let per_round = (ACCUMULATORS * V::LANES * 2) as f64;
+    let rounds = ((seconds * rate / per_round) as usize).max(probe);
+    (0..tries)
+        .map(|_| fma_rate::<V, ACCUMULATORS>(rounds))
+        .fold(0.0, f64::max)
+}
+
+/// Measures the core's fused multiply-add peak: the best of 50 runs of 2 ms on each width (short runs, so that some run between the time slices of a busy machine).
+pub fn fma_peak() -> FmaPeak {
+    let isa_256 = if cfg!(all(target_feature = "avx", target_feature = "fma")) {
+        "avx2+fma"
+    } else if cfg!(target_feature = "avx") {
+        "avx"
+    } else {
+        "sse2"
+    };
+    #[cfg(target_arch = "x86_64")]
+    let cpu_has_avx512 = std::arch::is_x86_feature_detected!("avx512f");
+    #[cfg(not(target_arch = "x86_64"))]
+    let cpu_has_avx512 = false;
+    let lanes_8 = if cfg!(target_feature = "avx512f") && cpu_has_avx512 {
+        Some(best_rate::<wide::f64x8, 24>(0.002, 50))
+    } else {
+        None
+    };
+    FmaPeak {
+        lanes_4: best_rate::<wide::f64x4, 12>(0.002, 50),
+        lanes_8,
+        isa_256,
+        cpu_has_avx512,
     }
 }

@@ -26,6 +26,8 @@ fn bench_reports_every_configuration() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let results = v["results"].as_array().unwrap();
     assert_eq!(results.len(), 4);
+    // The core's peak, measured in the same run: a positive rate.
+    assert!(v["peak"]["avx2_gflops"].as_f64().unwrap() > 0.0, "{v}");
     for r in results {
         for key in [
             "problem",
@@ -41,6 +43,10 @@ fn bench_reports_every_configuration() {
             "trials_per_iteration",
             "backward_per_pass_s",
             "forward_per_trial_s",
+            "backward_flops_dense",
+            "backward_flops_structural",
+            "backward_gflops_dense",
+            "backward_fraction_of_avx2_peak",
         ] {
             assert!(!r[key].is_null(), "{key} missing in {r}");
         }

@@ -10,6 +10,7 @@ mod lqr_one_newton_step;
 mod multiple_shooting_forward_pass;
 mod non_finite_ends_solve;
 mod resolve_from_optimum;
+mod riccati_flop_count;
 mod second_order_check;
 mod second_order_correction;
 mod solve_inside_a_rayon_pool;

@@ -107,6 +107,7 @@ pub mod check;
 pub mod hull;
 pub mod layout;
 pub mod manifold;
+pub mod pattern;
 pub mod robot;
 pub mod so3;
 pub mod state;
@@ -114,6 +115,7 @@ pub mod swing;
 pub mod transition;
 pub mod wrench;
 
+pub use pattern::JacobianPattern;
 pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
 pub use swing::Swing;

@@ -45,6 +45,7 @@
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
 use crate::layout::{InputView, Layout, StateView, input, point, tangent, write_quat, write_vec3};
+use crate::pattern::JacobianPattern;
 use crate::robot::{ModelError, ModelParams, Robot, RotationScheme};
 use crate::so3::{self, skew};
 use crate::state::{validate_flat_input, validate_flat_state};
@@ -247,6 +248,12 @@ impl Sbcd {
     /// The numerical parameters.
     pub fn params(&self) -> &ModelParams {
         &self.params
+    }
+
+    /// Which entries of `F_x` and `F_u` can be non-zero (the same at every
+    /// point; see [`crate::pattern`]).
+    pub fn jacobian_pattern(&self) -> JacobianPattern {
+        JacobianPattern::new(self.layout)
     }
 
     /// Scratch for one knot, sized for this model.

@@ -7,6 +7,7 @@ mod flight_ballistic;
 mod four_ends;
 mod hull_holds_path;
 mod jacobian_cache;
+mod jacobian_pattern;
 mod manifold_inverse;
 mod so3_maps;
 mod state_flat_roundtrip;

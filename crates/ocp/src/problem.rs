@@ -1,7 +1,9 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
 use nalgebra::{DMatrix, DVector, Matrix3};
-use sbcd_solver::{ForwardPass, KnotDerivatives, Problem, Settings};
+use sbcd_solver::{
+    DynamicsPattern, ForwardPass, KnotDerivatives, Problem, Settings, SparsityPattern,
+};
 
 use crate::constraint::{self, BoxSample, ConstraintContext};
 use crate::contact::Surface;
@@ -1070,6 +1072,16 @@ impl Problem for SbcdProblem {
             &mut out.constraint,
             Some((&mut out.constraint_x, &mut out.constraint_u)),
         );
+    }
+
+    /// The transition's pattern (`sbcd_model::pattern`): `F_x`, `F_u` are
+    /// the model's Jacobians, the same structure at every knot.
+    fn dynamics_pattern(&self, _knot: usize) -> Option<DynamicsPattern> {
+        let p = self.model.jacobian_pattern();
+        Some(DynamicsPattern {
+            fx: SparsityPattern::from_fn(p.fx.nrows(), p.fx.ncols(), |i, j| p.fx[(i, j)]),
+            fu: SparsityPattern::from_fn(p.fu.nrows(), p.fu.ncols(), |i, j| p.fu[(i, j)]),
+        })
     }
 
     fn add_constraint_curvature(

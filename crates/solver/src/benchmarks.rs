@@ -47,7 +47,8 @@
 //! ```
 //!
 //! where a flop is an addition or a multiplication (a fused multiply-add is
-//! two), `nnz(F)` counts the non-zeros of `[F_x F_u]`, `c` its non-zero
+//! two), `nnz(F)` counts the non-zeros of `[F_x F_u]` (its pattern's, when
+//! the problem states one), `c` its non-zero
 //! columns (those of every row of `Lᵀ F`) and `nnz(row)` the non-zeros of a
 //! constraint row `[G_x G_u]`: the same operations restricted to the
 //! entries that are not zero. [`fma_peak`] measures the core's peak with
@@ -419,9 +420,11 @@ pub struct RiccatiFlops {
 }
 
 /// The flops of one backward pass at `(states, inputs)` (module docs): the
-/// sizes, and the non-zeros of each knot's `F_x`, `F_u` and constraint
-/// Jacobians as the problem's linearisation writes them at that point
-/// (entries that happen to be zero there count as zeros). Allocates: a
+/// sizes, the non-zeros of each knot's `F_x`, `F_u` (the problem's
+/// [`Problem::dynamics_pattern`] where it states one, else as the
+/// linearisation writes them at that point) and of its constraint
+/// Jacobians as the linearisation writes them (entries that happen to be
+/// zero there count as zeros). Allocates: a
 /// measurement to run beside a benchmark, not inside it.
 ///
 /// # Panics
@@ -446,16 +449,22 @@ pub fn riccati_flops<P: Problem>(
         problem.step(k, &states[k], &inputs[k], &mut data, &mut x_next);
         problem.linearize(k, &states[k], &inputs[k], &mut data, &mut d);
         let nonzero = |v: &f64| *v != 0.0;
-        let f_nonzeros =
-            d.fx.iter()
-                .chain(d.fu.iter())
-                .filter(|v| nonzero(v))
-                .count();
-        let f_columns =
-            d.fx.column_iter()
-                .chain(d.fu.column_iter())
-                .filter(|c| c.iter().any(nonzero))
-                .count();
+        let (f_nonzeros, f_columns) = match problem.dynamics_pattern(k) {
+            Some(p) => (
+                p.fx.nonzeros() + p.fu.nonzeros(),
+                p.fx.nonzero_columns() + p.fu.nonzero_columns(),
+            ),
+            None => (
+                d.fx.iter()
+                    .chain(d.fu.iter())
+                    .filter(|v| nonzero(v))
+                    .count(),
+                d.fx.column_iter()
+                    .chain(d.fu.column_iter())
+                    .filter(|c| c.iter().any(nonzero))
+                    .count(),
+            ),
+        };
         let row_squares: f64 = (0..nc)
             .map(|i| {
                 let r = d.constraint_x.row(i).iter().filter(|v| nonzero(v)).count()

@@ -176,6 +176,7 @@ pub(crate) fn linearize_knot<P: Problem>(
             && compress_if_sparse(
                 &kw.derivs.fx,
                 &kw.derivs.fu,
+                kw.fixed_pattern,
                 &mut kw.fx_sparse,
                 &mut kw.fu_sparse,
             );
@@ -329,22 +330,45 @@ fn keep_first_order<D>(d: &mut KnotDerivatives, kw: &mut KnotWork<D>, terminal: 
 /// Moves `F_x` and `F_u` into the knot: compressed when mostly zero,
 /// else by swapping buffers with the scratch.
 fn keep_dynamics<D>(d: &mut KnotDerivatives, kw: &mut KnotWork<D>) {
-    kw.sparse_dynamics = compress_if_sparse(&d.fx, &d.fu, &mut kw.fx_sparse, &mut kw.fu_sparse);
+    kw.sparse_dynamics = compress_if_sparse(
+        &d.fx,
+        &d.fu,
+        kw.fixed_pattern,
+        &mut kw.fx_sparse,
+        &mut kw.fu_sparse,
+    );
     if !kw.sparse_dynamics {
         std::mem::swap(&mut kw.derivs.fx, &mut d.fx);
         std::mem::swap(&mut kw.derivs.fu, &mut d.fu);
     }
 }
 
+/// Whether `F_x` (`ndx × ndx`) and `F_u` (`ndx × nu`) with these many
+/// non-zeros run their products over the non-zeros.
+pub(crate) fn sparse_enough(ndx: usize, nu: usize, fx_nonzeros: usize, fu_nonzeros: usize) -> bool {
+    !dense::is_small(ndx, nu)
+        && fx_nonzeros <= ndx * ndx / SPARSE_SHARE
+        && fu_nonzeros <= ndx * nu / SPARSE_SHARE
+}
+
 /// Stores `F_x` and `F_u` without their zeros when both are mostly zero
 /// (identity and zero rows of states that only integrate their inputs), for
-/// every product with F until the next linearisation; returns whether it did.
+/// every product with F until the next linearisation; returns whether it
+/// did. With the problem's pattern (`fixed_pattern`, sparse enough when the
+/// workspace was built) it gathers the pattern's entries instead of
+/// looking for the non-zeros.
 fn compress_if_sparse(
     fx: &DMatrix<f64>,
     fu: &DMatrix<f64>,
+    fixed_pattern: bool,
     fx_sparse: &mut SparseColumns,
     fu_sparse: &mut SparseColumns,
 ) -> bool {
+    if fixed_pattern {
+        fx_sparse.gather(fx.as_slice());
+        fu_sparse.gather(fu.as_slice());
+        return true;
+    }
     let (ndx, nu) = (fx.nrows(), fu.ncols());
     let sparse = !dense::is_small(ndx, nu)
         && dense::at_most_nonzeros(fx.as_slice(), ndx * ndx / SPARSE_SHARE)

@@ -222,7 +222,7 @@ mod workspace;
 
 pub use barrier::RelaxedLogBarrier;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
-pub use problem::{KnotDerivatives, Problem};
+pub use problem::{DynamicsPattern, KnotDerivatives, Problem, SparsityPattern};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
 pub use settings::{
     BarrierMode, BarrierSettings, ForwardPass, MAX_THREADS, Settings, SettingsError,

@@ -74,6 +74,64 @@ impl KnotDerivatives {
     }
 }
 
+/// Which entries of a matrix can be non-zero (column-major, like the
+/// matrices): a structure the problem knows from its maths, the same at
+/// every point, which entries that happen to be zero at a point do not
+/// change.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SparsityPattern {
+    rows: usize,
+    cols: usize,
+    nonzero: Vec<bool>,
+}
+
+impl SparsityPattern {
+    /// A `rows × cols` pattern with entry `(i, j)` kept where `keep(i, j)`.
+    pub fn from_fn(rows: usize, cols: usize, mut keep: impl FnMut(usize, usize) -> bool) -> Self {
+        let nonzero = (0..cols)
+            .flat_map(|j| (0..rows).map(move |i| (i, j)))
+            .map(|(i, j)| keep(i, j))
+            .collect();
+        Self {
+            rows,
+            cols,
+            nonzero,
+        }
+    }
+    /// Rows.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+    /// Columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+    /// Whether entry `(i, j)` can be non-zero.
+    pub fn keeps(&self, i: usize, j: usize) -> bool {
+        self.nonzero[j * self.rows + i]
+    }
+    /// Entries that can be non-zero.
+    pub fn nonzeros(&self) -> usize {
+        self.nonzero.iter().filter(|&&b| b).count()
+    }
+    /// Columns with an entry that can be non-zero.
+    pub fn nonzero_columns(&self) -> usize {
+        (0..self.cols)
+            .filter(|&j| (0..self.rows).any(|i| self.keeps(i, j)))
+            .count()
+    }
+}
+
+/// The patterns of a knot's `F_x` (`ndx × ndx`) and `F_u` (`ndx × nu`),
+/// from [`Problem::dynamics_pattern`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DynamicsPattern {
+    /// Where `F_x` can be non-zero.
+    pub fx: SparsityPattern,
+    /// Where `F_u` can be non-zero.
+    pub fu: SparsityPattern,
+}
+
 /// An optimal control problem over a horizon, on a state manifold.
 ///
 /// Implementations must be deterministic: the same inputs give bitwise the
@@ -145,6 +203,17 @@ pub trait Problem: Sync {
         data: &mut Self::KnotData,
         out: &mut KnotDerivatives,
     );
+
+    /// Where `F_x` and `F_u` of knot `knot < N` can be non-zero, if the
+    /// problem knows (default: `None`, and the solver looks for the zeros
+    /// at every linearisation). With a pattern mostly zero, the solver
+    /// stores `F` on it once per linearisation, without searching, and
+    /// runs every product with `F` over its entries; [`Problem::linearize`]
+    /// must then leave every other entry zero (debug builds check).
+    fn dynamics_pattern(&self, knot: usize) -> Option<DynamicsPattern> {
+        let _ = knot;
+        None
+    }
 
     /// Adds curvature of the constraints to the cost Hessian blocks of
     /// `out`: `Σ_i μ_i ∇²g_i` for the parts of `∇²g_i` the problem chooses

@@ -80,19 +80,21 @@ impl<D> Workspace<D> {
                 let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
                 let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
                 m.fill(0.0);
-                dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx);
+                dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx, Full);
                 nn.fill(0.0);
-                dense::gemm_acc_sparse_right(nn, ndx, vxx_next, sfu);
+                dense::gemm_acc_sparse_right(nn, ndx, vxx_next, sfu, Full);
                 // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
                 let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
                 dense::transpose(m_t, m, ndx, ndx);
                 dense::transpose(n_t, nn, ndx, nu);
+                // The symmetric Q_xx and Q_uu on their lower triangles, which
+                // is all that the factorisation and V_xx read.
                 ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
-                dense::gemm_acc_sparse_right(ws.qxx.as_mut_slice(), ndx, m_t, sfx);
+                dense::gemm_acc_sparse_right(ws.qxx.as_mut_slice(), ndx, m_t, sfx, Lower);
                 ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
-                dense::gemm_acc_sparse_right(ws.qux.as_mut_slice(), nu, n_t, sfx);
+                dense::gemm_acc_sparse_right(ws.qux.as_mut_slice(), nu, n_t, sfx, Full);
                 ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
-                dense::gemm_acc_sparse_right(ws.quu.as_mut_slice(), nu, n_t, sfu);
+                dense::gemm_acc_sparse_right(ws.quu.as_mut_slice(), nu, n_t, sfu, Lower);
             } else {
                 // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
                 // own transpose for either kernel.

@@ -5,7 +5,7 @@ use std::sync::Mutex;
 use nalgebra::{DMatrix, DVector};
 
 use crate::dense::{self, SparseColumns};
-use crate::problem::{KnotDerivatives, Problem};
+use crate::problem::{DynamicsPattern, KnotDerivatives, Problem};
 
 /// Per-knot buffers, grouped so that the knot-parallel phases can hand each
 /// worker one `&mut KnotWork` and nothing else mutable.
@@ -33,6 +33,10 @@ pub(crate) struct KnotWork<D> {
     /// [`KnotWork::fx_sparse`] and [`KnotWork::fu_sparse`] (set by the
     /// linearisation; never at the terminal knot).
     pub sparse_dynamics: bool,
+    /// Whether `fx_sparse` and `fu_sparse` hold the problem's
+    /// [`crate::problem::DynamicsPattern`] (mostly zero), which every
+    /// linearisation fills instead of looking for the zeros.
+    pub fixed_pattern: bool,
     /// `F_x` without its zeros, when `sparse_dynamics`.
     pub fx_sparse: SparseColumns,
     /// `F_u` without its zeros, when `sparse_dynamics`.
@@ -247,6 +251,15 @@ pub(crate) struct Workspace<D> {
     pub tmp_u: DVector<f64>,
 }
 
+/// Whether a problem's dynamics pattern is sparse enough for the products
+/// over its entries: the test [`crate::knot`] applies to the non-zeros it
+/// finds, applied to the pattern's.
+fn sparse_enough(p: &DynamicsPattern, ndx: usize, nu: usize) -> bool {
+    let shapes = (p.fx.rows(), p.fx.cols(), p.fu.rows(), p.fu.cols());
+    assert_eq!(shapes, (ndx, ndx, ndx, nu), "dynamics pattern shapes");
+    crate::knot::sparse_enough(ndx, nu, p.fx.nonzeros(), p.fu.nonzeros())
+}
+
 impl<D> Workspace<D> {
     /// Allocates everything for `problem`'s sizes (sizes validated by the caller).
     pub fn new<P: Problem<KnotData = D>>(problem: &P, threads: usize) -> Self {
@@ -258,6 +271,17 @@ impl<D> Workspace<D> {
         let knots = (0..=n)
             .map(|k| {
                 let nc = num_constraints[k];
+                let mut fx_sparse = SparseColumns::with_capacity(ndx, if k < n { ndx } else { 0 });
+                let mut fu_sparse = SparseColumns::with_capacity(ndx, if k < n { nu } else { 0 });
+                let fixed_pattern = k < n
+                    && match problem.dynamics_pattern(k) {
+                        Some(p) if sparse_enough(&p, ndx, nu) => {
+                            fx_sparse.set_pattern(ndx, |i, j| p.fx.keeps(i, j));
+                            fu_sparse.set_pattern(nu, |i, j| p.fu.keeps(i, j));
+                            true
+                        }
+                        _ => false,
+                    };
                 KnotWork {
                     data: problem.create_knot_data(k),
                     derivs: KnotDerivatives::zeros(ndx, nu, 0),
@@ -268,9 +292,10 @@ impl<D> Workspace<D> {
                     fixed_rows: vec![false; nc],
                     x_next: DVector::zeros(nx),
                     sparse_dynamics: false,
+                    fixed_pattern,
                     // Only a running knot has dynamics to compress.
-                    fx_sparse: SparseColumns::with_capacity(ndx, if k < n { ndx } else { 0 }),
-                    fu_sparse: SparseColumns::with_capacity(ndx, if k < n { nu } else { 0 }),
+                    fx_sparse,
+                    fu_sparse,
                     eval: KnotEval::default(),
                 }
             })

@@ -35,9 +35,40 @@ fn sparse_right_products_equal_the_dense_products() {
     assert!(sparse.nonzeros() < k * n / 4);
     let c0 = test_matrix(m, n, 2.3);
     let mut c = c0.clone();
-    gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse);
+    gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
     let expected = &c0 + &a * &f;
     assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
+    // Bitwise the axpys in entry order (product, then sum), at every
+    // height: whole quads, a tail, more than one register block.
+    for m in [1, 3, 4, 27, 33, 70] {
+        let a = test_matrix(m, k, 0.3);
+        let c0 = test_matrix(m, n, 1.1);
+        let mut c = c0.clone();
+        gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
+        let mut axpys = c0.clone();
+        for j in 0..n {
+            for i in 0..k {
+                if f[(i, j)] != 0.0 {
+                    for p in 0..m {
+                        axpys[(p, j)] += f[(i, j)] * a[(p, i)];
+                    }
+                }
+            }
+        }
+        assert_eq!(c, axpys, "m = {m}");
+    }
+    // Lower: the same bits on and below the diagonal, the rest untouched.
+    let a = test_matrix(n, k, 0.9);
+    let c0 = test_matrix(n, n, 0.2);
+    let (mut full, mut lower) = (c0.clone(), c0.clone());
+    gemm_acc_sparse_right(full.as_mut_slice(), n, a.as_slice(), &sparse, Part::Full);
+    gemm_acc_sparse_right(lower.as_mut_slice(), n, a.as_slice(), &sparse, Part::Lower);
+    for j in 0..n {
+        for i in 0..n {
+            let want = if i >= j { full[(i, j)] } else { c0[(i, j)] };
+            assert_eq!(lower[(i, j)].to_bits(), want.to_bits(), "({i}, {j})");
+        }
+    }
 }
 
 #[test]

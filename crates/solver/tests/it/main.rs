@@ -4,6 +4,7 @@ mod bad_input_errors;
 mod box_constrained_optimum;
 mod chord_stopping_test;
 mod common;
+mod dynamics_pattern_path;
 mod infeasible_start_recovers;
 mod lqr_benchmark_optimum;
 mod lqr_one_newton_step;

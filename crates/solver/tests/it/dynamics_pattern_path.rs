@@ -1,0 +1,125 @@
+//! Guards: a problem that states its dynamics pattern
+//! (`Problem::dynamics_pattern`, entries that may be zero at a point
+//! included) solves to bitwise the same iterates as without it, where the
+//! solver finds the non-zeros itself, and the flop count reads the pattern.
+
+use nalgebra::{DMatrix, DVector};
+use sbcd_solver::benchmarks::{LqrModel, LqrProblem, riccati_flops};
+use sbcd_solver::{
+    DynamicsPattern, KnotDerivatives, NoObserver, Problem, Settings, Solver, SparsityPattern,
+};
+
+/// An LQR whose `A` and `B` are mostly zero, with a pattern that also keeps
+/// entries which are zero in the matrices.
+struct Patterned(LqrProblem, DynamicsPattern);
+
+impl Problem for Patterned {
+    type KnotData = <LqrProblem as Problem>::KnotData;
+    fn horizon(&self) -> usize {
+        self.0.horizon()
+    }
+    fn state_size(&self) -> usize {
+        self.0.state_size()
+    }
+    fn tangent_size(&self) -> usize {
+        self.0.tangent_size()
+    }
+    fn input_size(&self) -> usize {
+        self.0.input_size()
+    }
+    fn num_constraints(&self, k: usize) -> usize {
+        self.0.num_constraints(k)
+    }
+    fn create_knot_data(&self, k: usize) -> Self::KnotData {
+        self.0.create_knot_data(k)
+    }
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
+        self.0.integrate(x, dx, out)
+    }
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
+        self.0.difference(x0, x1, out)
+    }
+    fn step(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut Self::KnotData,
+        x_next: &mut DVector<f64>,
+    ) {
+        self.0.step(k, x, u, d, x_next)
+    }
+    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, d: &mut Self::KnotData) -> f64 {
+        self.0.cost(k, x, u, d)
+    }
+    fn constraints(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut Self::KnotData,
+        g: &mut DVector<f64>,
+    ) {
+        self.0.constraints(k, x, u, d, g)
+    }
+    fn linearize(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut Self::KnotData,
+        out: &mut KnotDerivatives,
+    ) {
+        self.0.linearize(k, x, u, d, out)
+    }
+    fn dynamics_pattern(&self, _knot: usize) -> Option<DynamicsPattern> {
+        Some(self.1.clone())
+    }
+}
+
+fn bits(v: &[DVector<f64>]) -> Vec<u64> {
+    v.iter()
+        .flat_map(|x| x.iter().map(|e| e.to_bits()))
+        .collect()
+}
+
+#[test]
+fn a_stated_pattern_gives_the_same_bits_as_the_search() {
+    let (nx, nu) = (25, 27);
+    // A = I plus a coupling every 7th entry of the first rows; B = [I 0]
+    // plus a few entries. The pattern keeps those and a band of zeros.
+    let entry = |i: usize, j: usize| ((i * 3 + j * 5) as f64 * 0.3).sin() * 0.05;
+    let coupled = |i: usize, j: usize| i < 6 && (i + j) % 7 == 0;
+    let mut model = LqrModel::benchmark(nx, nu);
+    model.a = DMatrix::from_fn(nx, nx, |i, j| {
+        f64::from(u8::from(i == j)) + if coupled(i, j) { entry(i, j) } else { 0.0 }
+    });
+    model.b += DMatrix::from_fn(nx, nu, |i, j| if coupled(i, j) { entry(j, i) } else { 0.0 });
+    let keep_a = |i: usize, j: usize| i == j || coupled(i, j) || (i == 7 && j < 4);
+    let keep_b = |i: usize, j: usize| i == j || coupled(i, j) || (i == 9 && j == 26);
+    let pattern = DynamicsPattern {
+        fx: SparsityPattern::from_fn(nx, nx, keep_a),
+        fu: SparsityPattern::from_fn(nx, nu, keep_b),
+    };
+    let plain = LqrProblem::new(12, model).unwrap();
+    let (xs, mut us) = plain.initial_guess();
+    // A start off the optimum, so that the solve takes real steps.
+    us.iter_mut().for_each(|u| u.fill(0.3));
+    let patterned = Patterned(plain.clone(), pattern.clone());
+    let mut a = Solver::new(&plain, Settings::default()).unwrap();
+    let mut b = Solver::new(&patterned, Settings::default()).unwrap();
+    let ra = a.solve(&plain, &xs, &us, &mut NoObserver).unwrap();
+    let rb = b.solve(&patterned, &xs, &us, &mut NoObserver).unwrap();
+    assert_eq!(ra.iterations, rb.iterations);
+    assert_eq!(ra.cost.to_bits(), rb.cost.to_bits());
+    assert_eq!(bits(a.states()), bits(b.states()));
+    assert_eq!(bits(a.inputs()), bits(b.inputs()));
+    assert_eq!(bits(a.feedforward()), bits(b.feedforward()));
+    // The flop count's non-zeros are the pattern's, more than the matrices'.
+    let (fa, fb) = (
+        riccati_flops(&plain, a.states(), a.inputs()),
+        riccati_flops(&patterned, b.states(), b.inputs()),
+    );
+    assert_eq!(fa.dense.to_bits(), fb.dense.to_bits());
+    assert!(fb.structural > fa.structural, "{fa:?} {fb:?}");
+}

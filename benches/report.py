@@ -29,6 +29,13 @@ the commit and the toolchain in its header. Sections (all by default):
   walk iterations of the same run, and benches/mpc_pushes.py at 50 Hz;
 - mcap: benches/mcap_overhead.py (what logging every iteration adds to
   the walk's solve);
+- baseline: this build against an earlier one (`--baseline BINARY
+  --baseline-label COMMIT`), alternated in the same run: the walk's and
+  the LQR's iteration and its passes, the trot's and the gallop's solve
+  per iteration, the walk at N = 768 over N = 24, the walk's linearisation
+  on two threads over one at N = 96; and for every task in data/tasks,
+  iterations and cost of both builds (and of this one on two threads);
+  skipped (the page's section kept) without --baseline;
 - python: benches/python_bench.py (the Python overhead of a warm replan,
   solve_many on 1 and 2 threads, Ray's overhead; needs `pip install
   ./crates/python [ray]`, skipped with a note when `sbcd` cannot be imported).
@@ -421,6 +428,91 @@ def section_python(quick):
             + table(["what", "figure", "details"], rows))
 
 
+BASELINE = {"binary": None, "label": None}
+
+
+def alternated(binary_args, rounds):
+    """Runs each (name, argv) in turn, `rounds` times; the JSON outputs per name."""
+    out = {name: [] for name, _ in binary_args}
+    for _ in range(rounds):
+        for name, argv in binary_args:
+            out[name].append(json.loads(run(argv)))
+    return out
+
+
+def section_baseline(quick):
+    base = BASELINE["binary"]
+    if base is None:
+        return None
+    label = BASELINE["label"] or base
+    rounds = 3 if quick else 8
+    rows = []
+
+    def ratio_row(what, command, pick, outs, fmt=ms):
+        b = [pick(o) for o in outs["base"]]
+        n = [pick(o) for o in outs["new"]]
+        ratios = [x / y for x, y in zip(n, b)]
+        rows.append([what, f"`{command}`", fmt(statistics.median(b)), fmt(statistics.median(n)),
+                     f"{statistics.median(ratios):.2f} ({min(ratios):.2f}–{max(ratios):.2f})"])
+
+    def both(args):
+        return alternated([("base", [base, *args, "--json"]), ("new", [SBCD, *args, "--json"])],
+                          rounds)
+
+    def result(o, horizon=None, threads=1):
+        return next(r for r in o["results"]
+                    if (horizon is None or r["horizon"] == horizon) and r["threads"] == threads)
+
+    for problem in ("walk", "lqr"):
+        args = ["bench", "--problem", problem, "--repeats", "10"]
+        outs = both(args)
+        command = "sbcd " + " ".join(args)
+        for key, what in (("time_per_iteration_s", "per iteration"), ("linearize_s", "linearise"),
+                          ("backward_s", "backward"), ("forward_s", "forward"),
+                          ("backward_per_pass_s", "backward per pass")):
+            if problem == "lqr" and key in ("linearize_s", "forward_s"):
+                continue
+            ratio_row(f"{problem}: {what} [ms]", command, lambda o, k=key: result(o)[k], outs)
+    for task in ("trot", "gallop"):
+        args = ["solve", f"data/tasks/{task}.json"]
+        outs = both(args)
+        ratio_row(f"{task}: per iteration [ms]", "sbcd " + " ".join(args),
+                  lambda o: o["time_per_iteration_s"], outs)
+    args = ["bench", "--problem", "walk", "--horizon", "24,768", "--repeats", "3", "--max-iter", "5"]
+    outs = both(args)
+    ratio_row("walk: t(768) / t(24)", "sbcd " + " ".join(args),
+              lambda o: result(o, 768)["time_per_iteration_s"] / result(o, 24)["time_per_iteration_s"],
+              outs, fmt=lambda v: f"{v:.1f}")
+    args = ["bench", "--problem", "walk", "--horizon", "96", "--threads", "1,2", "--repeats", "3",
+            "--max-iter", "5"]
+    outs = both(args)
+    ratio_row("walk N = 96: linearise, 1 thread over 2 (speed-up)", "sbcd " + " ".join(args),
+              lambda o: result(o, 96, 1)["linearize_s"] / result(o, 96, 2)["linearize_s"], outs,
+              fmt=lambda v: f"{v:.2f}")
+    text = (f"This build against `{label}`, both built with the workspace's settings and run "
+            f"alternately in the same run, {rounds} rounds; each figure is the median over the "
+            "rounds, the ratio the median of the rounds' ratios (this build over the baseline; "
+            "its range in brackets). A shared machine's timings swing: the ratios are the "
+            "figures to read. Times in ms.\n\n")
+    text += table(["figure", "command", "baseline", "this build", "ratio"], rows)
+    inv = []
+    for path in sorted(glob.glob(os.path.join(ROOT, "data", "tasks", "*.json"))):
+        rel = os.path.relpath(path, ROOT)
+        b = json.loads(run([base, "solve", rel, "--json"]))
+        n1 = json.loads(run([SBCD, "solve", rel, "--json"]))
+        n2 = json.loads(run([SBCD, "solve", rel, "--json", "--threads", "2"]))
+        diff = abs(n1["cost"] - b["cost"]) / max(abs(b["cost"]), 1e-300)
+        inv.append([f"`{rel}`", f"{b['iterations']} / {n1['iterations']}",
+                    "0 (same bits)" if n1["cost"] == b["cost"] else f"{diff:.1e}",
+                    "yes" if (n1["cost"] == n2["cost"] and n1["iterations"] == n2["iterations"])
+                    else "**no**"])
+    text += ("\n\nEvery task, both builds, one solve each: `sbcd solve TASK --json` "
+             "(and `--threads 2` for this build).\n\n")
+    text += table(["task", "iterations: baseline / this build", "cost: relative difference",
+                   "this build: same cost and iterations on 2 threads"], inv)
+    return text
+
+
 SECTIONS = {
     "solves": ("Cold solves", section_solves),
     "iteration": ("Where an iteration's time goes", section_iteration),
@@ -432,6 +524,7 @@ SECTIONS = {
     "rate": ("Replanning at a controller's rate", section_rate),
     "mcap": ("The iteration log's cost", section_mcap),
     "python": ("The Python package", section_python),
+    "baseline": ("Against an earlier build", section_baseline),
 }
 
 
@@ -449,7 +542,11 @@ def main():
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "benchmarks.md"))
     parser.add_argument("--section", action="append", choices=sorted(SECTIONS))
+    parser.add_argument("--baseline", help="an earlier sbcd binary (section baseline)")
+    parser.add_argument("--baseline-label", help="what the baseline is, e.g. its commit")
     args = parser.parse_args()
+    BASELINE["binary"] = args.baseline and os.path.abspath(args.baseline)
+    BASELINE["label"] = args.baseline_label
     if not os.path.exists(SBCD):
         sys.exit(f"{SBCD} is missing: cargo build --release -p sbcd-cli --features count-allocations")
     m = machine()
@@ -468,7 +565,13 @@ def main():
                 parts.append(kept[title])
             continue
         print(f"measuring {key} …", file=sys.stderr, flush=True)
-        parts.append(f"## {title}\n\n{stamp}\n\n{build(args.quick)}\n")
+        body = build(args.quick)
+        if body is None:  # nothing to measure with: keep what the page has
+            kept = kept or existing_sections(args.out)
+            if title in kept:
+                parts.append(kept[title])
+            continue
+        parts.append(f"## {title}\n\n{stamp}\n\n{body}\n")
     with open(args.out, "w") as f:
         f.write("\n".join(parts))
     print(f"wrote {os.path.relpath(args.out, ROOT)}", file=sys.stderr)

@@ -189,20 +189,13 @@ pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
     true
 }
 
-/// Rows of `C` whose column slice [`gemm_acc_sparse_right`] holds in
-/// registers while it runs over a column's entries (8 vectors of 4).
-const SPARSE_BLOCK_ROWS: usize = 32;
-
 /// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
 /// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
 /// `j` of `C` gains `F_ij` times column `i` of `A`, a contiguous axpy, so
-/// the cost is `m · nnz(F)` instead of `m · k · n`. The column's slice of
-/// up to 32 rows stays in registers over all of its entries (loaded and
-/// stored once, where an axpy per entry reloads it); each entry adds
-/// `F_ij · A_pi` by a product then a sum, entries in order, as the plain
-/// axpys did, so the bits are theirs. With [`Part::Lower`] (`C` square, a
-/// symmetric result) only the entries on and below the diagonal are
-/// computed, the others left as they were.
+/// the cost is `m · nnz(F)` instead of `m · k · n`. With [`Part::Lower`]
+/// (`C` square, a symmetric result) only the entries on and below the
+/// diagonal are computed, by the same axpys shortened, and the others are
+/// left as they were.
 pub(crate) fn gemm_acc_sparse_right(
     c: &mut [f64],
     m: usize,
@@ -217,77 +210,14 @@ pub(crate) fn gemm_acc_sparse_right(
         return;
     }
     for (j, (c_col, range)) in c.chunks_exact_mut(m).zip(f.start.windows(2)).enumerate() {
-        let rows = &f.row_index[range[0]..range[1]];
-        let values = &f.value[range[0]..range[1]];
         let first = if part == Part::Lower { j } else { 0 };
-        for block in (first..m).step_by(SPARSE_BLOCK_ROWS) {
-            let end = (block + SPARSE_BLOCK_ROWS).min(m);
-            accumulate_block(&mut c_col[block..end], m, block, a, rows, values);
+        let entries = range[0]..range[1];
+        for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
+            let i = i as usize;
+            let a_col = &a[i * m + first..(i + 1) * m];
+            for (ci, ai) in c_col[first..].iter_mut().zip(a_col) {
+                *ci += fij * ai;
+            }
         }
     }
-}
-
-/// `c += Σ_e values[e] · A[block.., rows[e]]` for one slice `c` of a column
-/// of `C` (at most [`SPARSE_BLOCK_ROWS`] rows from row `block`), held in
-/// registers: whole quads as vectors (their count a constant, so that the
-/// accumulators are registers, not an indexed array), the rest as scalars.
-#[inline(always)]
-fn accumulate_block(
-    c: &mut [f64],
-    m: usize,
-    block: usize,
-    a: &[f64],
-    rows: &[u32],
-    values: &[f64],
-) {
-    let block_of = |quads| -> fn(&mut [f64], usize, usize, &[f64], &[u32], &[f64]) {
-        match quads {
-            0 => accumulate_quads::<0>,
-            1 => accumulate_quads::<1>,
-            2 => accumulate_quads::<2>,
-            3 => accumulate_quads::<3>,
-            4 => accumulate_quads::<4>,
-            5 => accumulate_quads::<5>,
-            6 => accumulate_quads::<6>,
-            7 => accumulate_quads::<7>,
-            _ => accumulate_quads::<8>,
-        }
-    };
-    block_of(c.len() / 4)(c, m, block, a, rows, values);
-}
-
-/// [`accumulate_block`] with `Q` whole quads.
-fn accumulate_quads<const Q: usize>(
-    c: &mut [f64],
-    m: usize,
-    block: usize,
-    a: &[f64],
-    rows: &[u32],
-    values: &[f64],
-) {
-    let tail = 4 * Q;
-    let n_rest = c.len() - tail;
-    debug_assert!(n_rest < 4);
-    let mut acc = [f64x4::ZERO; Q];
-    let mut rest = [0.0; 3];
-    for (q, v) in acc.iter_mut().enumerate() {
-        *v = f64x4::new(c[4 * q..4 * q + 4].try_into().expect("a quad"));
-    }
-    rest[..n_rest].copy_from_slice(&c[tail..]);
-    for (&i, &fij) in rows.iter().zip(values) {
-        let start = i as usize * m + block;
-        let a_col = &a[start..start + c.len()];
-        let s = f64x4::splat(fij);
-        for (q, v) in acc.iter_mut().enumerate() {
-            let av = f64x4::new(a_col[4 * q..4 * q + 4].try_into().expect("a quad"));
-            *v += s * av;
-        }
-        for (r, ai) in rest[..n_rest].iter_mut().zip(&a_col[tail..]) {
-            *r += fij * ai;
-        }
-    }
-    for (q, v) in acc.iter().enumerate() {
-        c[4 * q..4 * q + 4].copy_from_slice(v.as_array());
-    }
-    c[tail..].copy_from_slice(&rest[..n_rest]);
 }

@@ -38,8 +38,7 @@ fn sparse_right_products_equal_the_dense_products() {
     gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
     let expected = &c0 + &a * &f;
     assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
-    // Bitwise the axpys in entry order (product, then sum), at every
-    // height: whole quads, a tail, more than one register block.
+    // Bitwise the axpys in entry order (product, then sum), at any height.
     for m in [1, 3, 4, 27, 33, 70] {
         let a = test_matrix(m, k, 0.3);
         let c0 = test_matrix(m, n, 1.1);

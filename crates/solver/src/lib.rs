@@ -69,9 +69,11 @@
 //! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric;
 //! when `F_x` and `F_u` are at most a quarter non-zero, as the identity and
 //! zero rows of integrator states make them, the linearisation stores them
-//! without their zeros, and the four products with `F` run over the
-//! non-zeros: `M = V_xx F_x`, `N = V_xx F_u`, then `Q_xx = MᵀF_x`,
-//! `Q_ux = NᵀF_x`, `Q_uu = NᵀF_u`; so do the matrix-vector products of the
+//! without their zeros (on the pattern of [`Problem::dynamics_pattern`]
+//! when the problem states one, else on the non-zeros it finds), and the
+//! products with `F` run over the stored entries: `M = V_xx F_x`,
+//! `N = V_xx F_u`, then `Q_xx = MᵀF_x` and `Q_uu = NᵀF_u` on their lower
+//! triangles and `Q_ux = NᵀF_x`; so do the matrix-vector products of the
 //! backward pass, the model along the step and the corrections, which sum in
 //! the dense kernels' order and give the same bits).
 //! The regularisation `ρ` adapts as in Tassa, Erez & Todorov, "Synthesis and

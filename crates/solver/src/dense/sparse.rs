@@ -7,8 +7,11 @@ use super::{Part, mul_add, store};
 /// A column-major matrix with its zero entries dropped (compressed sparse
 /// columns), rebuilt in place without allocating once it has capacity for
 /// every entry. Dynamics Jacobians often are mostly zero: the rows of states
-/// that only integrate their inputs are identity or zero (the SBCD walk's
-/// `F_x` holds 40–46 of 625 entries, the LQR benchmark's `A = I`).
+/// that only integrate their inputs are identity or zero (the SBCD model's
+/// pattern keeps 130 of the 625 entries of a biped's `F_x` and 139 of the
+/// 675 of its `F_u`; the LQR benchmark's `A = I`). The stored entries are
+/// either the non-zeros found ([`SparseColumns::compress`]) or a pattern
+/// the problem states ([`SparseColumns::set_pattern`]).
 #[derive(Debug, Clone)]
 pub(crate) struct SparseColumns {
     rows: usize,

@@ -89,7 +89,7 @@ fn a_stated_pattern_gives_the_same_bits_as_the_search() {
     // A = I plus a coupling every 7th entry of the first rows; B = [I 0]
     // plus a few entries. The pattern keeps those and a band of zeros.
     let entry = |i: usize, j: usize| ((i * 3 + j * 5) as f64 * 0.3).sin() * 0.05;
-    let coupled = |i: usize, j: usize| i < 6 && (i + j) % 7 == 0;
+    let coupled = |i: usize, j: usize| i < 6 && (i + j).is_multiple_of(7);
     let mut model = LqrModel::benchmark(nx, nu);
     model.a = DMatrix::from_fn(nx, nx, |i, j| {
         f64::from(u8::from(i == j)) + if coupled(i, j) { entry(i, j) } else { 0.0 }
@@ -104,7 +104,7 @@ fn a_stated_pattern_gives_the_same_bits_as_the_search() {
     let plain = LqrProblem::new(12, model).unwrap();
     let (xs, mut us) = plain.initial_guess();
     // A start off the optimum, so that the solve takes real steps.
-    us.iter_mut().for_each(|u| u.fill(0.3));
+    us.iter_mut().for_each(|u| u.as_mut_slice().fill(0.3));
     let patterned = Patterned(plain.clone(), pattern.clone());
     let mut a = Solver::new(&plain, Settings::default()).unwrap();
     let mut b = Solver::new(&patterned, Settings::default()).unwrap();

@@ -445,7 +445,7 @@ def section_baseline(quick):
     if base is None:
         return None
     label = BASELINE["label"] or base
-    rounds = 3 if quick else 8
+    rounds = 3 if quick else 16
     rows = []
 
     def ratio_row(what, command, pick, outs, fmt=ms):

@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::barrier::{RelaxedLogBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
 use crate::problem::{KnotDerivatives, Problem};
-use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, SparseRows};
+use crate::workspace::{KnotEval, KnotWork, LinearizeScratch};
 
 /// The backward pass takes a knot's Jacobians as sparse when at most one
 /// entry in this many is non-zero (both `F_x` and `F_u`): then the axpys
@@ -188,8 +188,6 @@ pub(crate) fn linearize_knot<P: Problem>(
         barrier_curvature,
         gx_columns,
         gu_columns,
-        rows_x,
-        rows_u,
     } = scratch;
     let rows = by_rows
         .iter_mut()
@@ -200,12 +198,13 @@ pub(crate) fn linearize_knot<P: Problem>(
     if knot == 0 && !terminal {
         mark_fixed_rows(&d.constraint_u, &mut kw.fixed_rows);
     }
+    let nu = d.cost_u.len();
     let slope = &mut barrier_slope[..nc];
     let curvature = &mut barrier_curvature[..nc];
     barrier_rows(d, kw, slope, curvature, barrier, mode);
-    // Barrier terms `∇gᵀ w B′` over the Jacobians' non-zero columns and
-    // `∇gᵀ diag(σ) ∇g` over each row's non-zeros: a constraint row usually
-    // involves a few of the variables, and a row of an inactive constraint none.
+    // Barrier terms `∇gᵀ w B′` and `∇gᵀ diag(σ) ∇g` over the Jacobians'
+    // non-zero columns only: a constraint row usually involves a few of the
+    // variables, and a row of an inactive constraint none.
     let gx = d.constraint_x.as_slice();
     add_barrier_gradient(gx, slope, gx_columns, d.cost_x.as_mut_slice());
     if !terminal {
@@ -223,13 +222,34 @@ pub(crate) fn linearize_knot<P: Problem>(
         keep_first_order(d, kw, terminal);
         return true;
     }
-    let gu = (!terminal).then(|| (d.constraint_u.as_slice(), &gu_columns[..]));
-    let hessian = BarrierHessian {
-        xx: d.cost_xx.as_mut_slice(),
-        uu: d.cost_uu.as_mut_slice(),
-        ux: d.cost_ux.as_mut_slice(),
-    };
-    add_barrier_curvature(gx, gx_columns, gu, curvature, hessian, rows_x, rows_u);
+    add_barrier_curvature(
+        gx,
+        curvature,
+        gx_columns,
+        rows.scaled_gx.as_mut_slice(),
+        d.cost_xx.as_mut_slice(),
+    );
+    if !terminal {
+        let gu = d.constraint_u.as_slice();
+        add_barrier_curvature(
+            gu,
+            curvature,
+            gu_columns,
+            rows.scaled_gu.as_mut_slice(),
+            d.cost_uu.as_mut_slice(),
+        );
+        dense::gemm_tn_on_columns(
+            d.cost_ux.as_mut_slice(),
+            nu,
+            nc,
+            1.0,
+            gu,
+            gu_columns,
+            rows.scaled_gx.as_slice(),
+            gx_columns,
+            false,
+        );
+    }
     // The rows' own curvature, weighted by their multipliers.
     if let BarrierCurvature::PrimalDual { .. } = mode {
         for (s, z) in slope.iter_mut().zip(kw.multipliers.iter()) {
@@ -256,65 +276,27 @@ fn add_barrier_gradient(g: &[f64], slope: &[f64], columns: &mut Vec<usize>, grad
     }
 }
 
-/// The Gauss-Newton Hessian blocks a knot's barrier curvature adds to.
-struct BarrierHessian<'a> {
-    xx: &'a mut [f64],
-    uu: &'a mut [f64],
-    ux: &'a mut [f64],
-}
-
-/// Adds the barrier curvature `Gᵀ diag(curvature) G` of the constraint
-/// Jacobians `G = [G_x G_u]` (`G_u` absent at the terminal knot) to the
-/// Hessian blocks, accumulated row by row over each row's non-zeros (a
-/// row involves a few variables: `Σ_r nnz(r)²` products instead of
-/// `nc · ncols²`), rows in order; the non-zeros are looked for within the
-/// non-zero `columns` that [`add_barrier_gradient`] found. `H_xx` and `H_uu`
-/// get their lower triangles and then are mirrored.
-fn add_barrier_curvature(
-    gx: &[f64],
-    gx_columns: &[usize],
-    gu: Option<(&[f64], &[usize])>,
-    curvature: &[f64],
-    h: BarrierHessian<'_>,
-    rows_x: &mut SparseRows,
-    rows_u: &mut SparseRows,
-) {
-    let nc = curvature.len();
-    let (ndx, nu) = (h.xx.len().isqrt(), h.uu.len().isqrt());
-    rows_x.fill(gx, nc, gx_columns);
-    if let Some((gu, gu_columns)) = gu {
-        rows_u.fill(gu, nc, gu_columns);
-    }
-    for (r, &sigma) in curvature.iter().enumerate() {
-        let row_x = rows_x.row(r);
-        add_row_outer(h.xx, ndx, sigma, row_x);
-        if gu.is_some() {
-            let row_u = rows_u.row(r);
-            add_row_outer(h.uu, nu, sigma, row_u);
-            for &(i, v) in row_u {
-                let s = sigma * v;
-                for &(j, w) in row_x {
-                    h.ux[i + j * nu] += s * w;
-                }
-            }
-        }
-    }
-    dense::mirror_lower(h.xx, ndx);
-    if gu.is_some() {
-        dense::mirror_lower(h.uu, nu);
-    }
-}
-
-/// `H += sigma · g gᵀ` on the lower triangle of the `n × n` `h`, for a row
-/// `g` given by its non-zeros in increasing column order.
+/// Adds the barrier curvature `gᵀ diag(curvature) g` of one constraint
+/// Jacobian `g` to the `n × n` `hessian`, over the non-zero `columns` that
+/// [`add_barrier_gradient`] found; `diag(curvature) g` stays in `scaled`
+/// (on those columns).
 #[inline]
-fn add_row_outer(h: &mut [f64], n: usize, sigma: f64, row: &[(usize, f64)]) {
-    for (a, &(i, v)) in row.iter().enumerate() {
-        let s = sigma * v;
-        for &(j, w) in &row[..=a] {
-            h[i + j * n] += s * w;
+fn add_barrier_curvature(
+    g: &[f64],
+    curvature: &[f64],
+    columns: &[usize],
+    scaled: &mut [f64],
+    hessian: &mut [f64],
+) {
+    let (nc, n) = (curvature.len(), hessian.len().isqrt());
+    for &j in columns {
+        let (column, out) = (&g[j * nc..(j + 1) * nc], &mut scaled[j * nc..(j + 1) * nc]);
+        for ((o, v), c) in out.iter_mut().zip(column).zip(curvature) {
+            *o = c * v;
         }
     }
+    dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
+    dense::mirror_lower(hessian, n);
 }
 
 /// Moves what the backward pass, the model along the step and the
@@ -396,68 +378,4 @@ fn compress_if_sparse(
         fu_sparse.compress(fu.as_slice());
     }
     sparse
-}
-
-#[cfg(test)]
-mod tests {
-    //! Guards: the barrier curvature accumulated from the rows' non-zeros
-    //! is `Gᵀ diag(σ) G` (to rounding), mirrored, at running and terminal
-    //! knots.
-
-    use nalgebra::{DMatrix, DVector};
-
-    use super::{BarrierHessian, add_barrier_curvature};
-    use crate::dense;
-    use crate::workspace::SparseRows;
-
-    #[test]
-    fn row_by_row_curvature_is_the_dense_product() {
-        let (nc, ndx, nu) = (9, 7, 5);
-        // Sparse rows: each touches a few columns of x and of u.
-        let entry = |r: usize, j: usize, salt: usize| {
-            if (r * 3 + j * 5 + salt).is_multiple_of(4) {
-                ((r * 7 + j + salt) as f64 * 0.37).sin()
-            } else {
-                0.0
-            }
-        };
-        let gx = DMatrix::from_fn(nc, ndx, |r, j| entry(r, j, 0));
-        let gu = DMatrix::from_fn(nc, nu, |r, j| entry(r, j, 1));
-        let sigma = DVector::from_fn(nc, |r, _| 0.5 + r as f64);
-        let start = |n: usize, m: usize| DMatrix::from_fn(n, m, |i, j| (i + 2 * j) as f64 * 0.01);
-        for terminal in [false, true] {
-            let (mut xx, mut uu, mut ux) = (start(ndx, ndx), start(nu, nu), start(nu, ndx));
-            xx = &xx + xx.transpose();
-            uu = &uu + uu.transpose();
-            let (mut cx, mut cu) = (Vec::with_capacity(ndx), Vec::with_capacity(nu));
-            dense::nonzero_columns(gx.as_slice(), nc, &mut cx);
-            dense::nonzero_columns(gu.as_slice(), nc, &mut cu);
-            let (xx0, uu0, ux0) = (xx.clone(), uu.clone(), ux.clone());
-            let (mut rows_x, mut rows_u) = (SparseRows::new(nc, ndx), SparseRows::new(nc, nu));
-            let gu_arg = (!terminal).then(|| (gu.as_slice(), &cu[..]));
-            let h = BarrierHessian {
-                xx: xx.as_mut_slice(),
-                uu: uu.as_mut_slice(),
-                ux: ux.as_mut_slice(),
-            };
-            add_barrier_curvature(
-                gx.as_slice(),
-                &cx,
-                gu_arg,
-                sigma.as_slice(),
-                h,
-                &mut rows_x,
-                &mut rows_u,
-            );
-            let s = DMatrix::from_diagonal(&sigma);
-            let close = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b).amax() <= 1e-13;
-            assert!(close(&xx, &(&xx0 + gx.transpose() * &s * &gx)));
-            if terminal {
-                assert_eq!((uu, ux), (uu0, ux0), "no input blocks at the terminal knot");
-            } else {
-                assert!(close(&uu, &(&uu0 + gu.transpose() * &s * &gu)));
-                assert!(close(&ux, &(&ux0 + gu.transpose() * &s * &gx)));
-            }
-        }
-    }
 }

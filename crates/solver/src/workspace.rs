@@ -99,54 +99,6 @@ pub(crate) struct LinearizeScratch {
     pub gx_columns: Vec<usize>,
     /// Columns of `∂g/∂u` with a non-zero entry (capacity `nu`).
     pub gu_columns: Vec<usize>,
-    /// The rows of `∂g/∂x` without their zeros.
-    pub rows_x: SparseRows,
-    /// The rows of `∂g/∂u` without their zeros.
-    pub rows_u: SparseRows,
-}
-
-/// The rows of a constraint Jacobian without their zeros: row `r`'s
-/// (column, value) pairs, columns increasing, are the first `len[r]` of
-/// `entries[r · cols ..]` (room for every column of every row).
-pub(crate) struct SparseRows {
-    pub cols: usize,
-    pub len: Vec<usize>,
-    pub entries: Vec<(usize, f64)>,
-}
-
-impl SparseRows {
-    /// Room for `rows × cols`.
-    pub fn new(rows: usize, cols: usize) -> Self {
-        Self {
-            cols,
-            len: vec![0; rows],
-            entries: vec![(0, 0.0); rows * cols],
-        }
-    }
-
-    /// Takes the rows of column-major `g` (`nc` rows) from its non-zero
-    /// `columns`: column by column (contiguous reads), each entry written
-    /// at its row's count, which moves on only past a non-zero (no branch
-    /// per entry to mispredict).
-    pub fn fill(&mut self, g: &[f64], nc: usize, columns: &[usize]) {
-        let len = &mut self.len[..nc];
-        len.fill(0);
-        for &j in columns {
-            for (r, (&v, n)) in g[j * nc..(j + 1) * nc]
-                .iter()
-                .zip(len.iter_mut())
-                .enumerate()
-            {
-                self.entries[r * self.cols + *n] = (j, v);
-                *n += usize::from(v != 0.0);
-            }
-        }
-    }
-
-    /// Row `r`'s non-zeros.
-    pub fn row(&self, r: usize) -> &[(usize, f64)] {
-        &self.entries[r * self.cols..r * self.cols + self.len[r]]
-    }
 }
 
 /// The buffers of [`LinearizeScratch`] whose shape depends on the number of
@@ -156,6 +108,10 @@ pub(crate) struct RowsScratch {
     pub nc: usize,
     /// The problem's derivatives, constraint rows included.
     pub derivs: KnotDerivatives,
+    /// `diag(w B″(g)) ∂g/∂x`.
+    pub scaled_gx: DMatrix<f64>,
+    /// `diag(w B″(g)) ∂g/∂u`.
+    pub scaled_gu: DMatrix<f64>,
 }
 
 impl LinearizeScratch {
@@ -188,14 +144,14 @@ impl LinearizeScratch {
                 .map(|nc| RowsScratch {
                     nc,
                     derivs: KnotDerivatives::zeros(ndx, nu, nc),
+                    scaled_gx: DMatrix::zeros(nc, ndx),
+                    scaled_gu: DMatrix::zeros(nc, nu),
                 })
                 .collect(),
             barrier_slope: vec![0.0; most],
             barrier_curvature: vec![0.0; most],
             gx_columns: Vec::with_capacity(ndx),
             gu_columns: Vec::with_capacity(nu),
-            rows_x: SparseRows::new(most, ndx),
-            rows_u: SparseRows::new(most, nu),
         }
     }
 }

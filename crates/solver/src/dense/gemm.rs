@@ -569,3 +569,35 @@ pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
         }
     }
 }
+
+/// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and `j` in
+/// `b_columns` (with `lower_only`, for `i ≥ j` only), where `A` and `B` are
+/// column-major with `k` rows and `C` has `m` rows. The product `Aᵀ B`
+/// restricted to the listed columns: with the zero columns of sparse
+/// constraint Jacobians left out, it adds exactly what the dense product
+/// would (up to the sign of zeros) at a fraction of the work.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+pub(crate) fn gemm_tn_on_columns(
+    c: &mut [f64],
+    m: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    a_columns: &[usize],
+    b: &[f64],
+    b_columns: &[usize],
+    lower_only: bool,
+) {
+    for &j in b_columns {
+        let bj = &b[j * k..(j + 1) * k];
+        for &i in a_columns {
+            if lower_only && i < j {
+                continue;
+            }
+            c[i + j * m] += alpha * dot(&a[i * k..(i + 1) * k], bj);
+        }
+    }
+}

@@ -2,13 +2,16 @@
 
 use wide::f64x4;
 
-use super::{mul_add, store};
+use super::{Part, mul_add, store};
 
 /// A column-major matrix with its zero entries dropped (compressed sparse
 /// columns), rebuilt in place without allocating once it has capacity for
 /// every entry. Dynamics Jacobians often are mostly zero: the rows of states
-/// that only integrate their inputs are identity or zero (the SBCD walk's
-/// `F_x` holds 40–46 of 625 entries, the LQR benchmark's `A = I`).
+/// that only integrate their inputs are identity or zero (the SBCD model's
+/// pattern keeps 130 of the 625 entries of a biped's `F_x` and 139 of the
+/// 675 of its `F_u`; the LQR benchmark's `A = I`). The stored entries are
+/// either the non-zeros found ([`SparseColumns::compress`]) or a pattern
+/// the problem states ([`SparseColumns::set_pattern`]).
 #[derive(Debug, Clone)]
 pub(crate) struct SparseColumns {
     rows: usize,
@@ -67,6 +70,53 @@ impl SparseColumns {
                     row += quad.len();
                 }
                 self.start.push(count);
+            }
+        }
+    }
+
+    /// Fixes the stored entries to those `keep(i, j)` selects (rows
+    /// increasing within each column), for [`SparseColumns::gather`].
+    pub(crate) fn set_pattern(&mut self, cols: usize, keep: impl Fn(usize, usize) -> bool) {
+        debug_assert_eq!(cols * self.rows, self.value.len());
+        self.start.clear();
+        self.start.push(0);
+        let mut count = 0;
+        for j in 0..cols {
+            for i in 0..self.rows {
+                if keep(i, j) {
+                    self.row_index[count] = i as u32;
+                    count += 1;
+                }
+            }
+            self.start.push(count);
+        }
+    }
+
+    /// Takes the entries of the pattern set by [`SparseColumns::set_pattern`]
+    /// from column-major `f`, whose other entries must be zero (checked in
+    /// debug builds): a gather of the kept entries, no search. The products
+    /// then add the pattern's zero entries too, which changes no value
+    /// (only, possibly, the sign of a zero).
+    pub(crate) fn gather(&mut self, f: &[f64]) {
+        debug_assert_eq!(f.len(), self.value.len());
+        let rows = self.rows;
+        for (j, range) in self.start.windows(2).enumerate() {
+            let column = &f[j * rows..(j + 1) * rows];
+            for (v, &i) in self.value[range[0]..range[1]]
+                .iter_mut()
+                .zip(&self.row_index[range[0]..range[1]])
+            {
+                *v = column[i as usize];
+            }
+            #[cfg(debug_assertions)]
+            {
+                let kept = &self.row_index[range[0]..range[1]];
+                for (i, &x) in column.iter().enumerate() {
+                    assert!(
+                        x == 0.0 || kept.contains(&(i as u32)),
+                        "entry ({i}, {j}) = {x} outside the problem's dynamics pattern"
+                    );
+                }
             }
         }
     }
@@ -145,19 +195,30 @@ pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
 /// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
 /// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
 /// `j` of `C` gains `F_ij` times column `i` of `A`, a contiguous axpy, so
-/// the cost is `m · nnz(F)` instead of `m · k · n`.
-pub(crate) fn gemm_acc_sparse_right(c: &mut [f64], m: usize, a: &[f64], f: &SparseColumns) {
+/// the cost is `m · nnz(F)` instead of `m · k · n`. With [`Part::Lower`]
+/// (`C` square, a symmetric result) only the entries on and below the
+/// diagonal are computed, by the same axpys shortened, and the others are
+/// left as they were.
+pub(crate) fn gemm_acc_sparse_right(
+    c: &mut [f64],
+    m: usize,
+    a: &[f64],
+    f: &SparseColumns,
+    part: Part,
+) {
     debug_assert_eq!(a.len(), m * f.rows);
     debug_assert_eq!(c.len(), m * (f.start.len() - 1));
+    debug_assert!(part == Part::Full || f.start.len() - 1 == m);
     if m == 0 {
         return;
     }
-    for (c_col, range) in c.chunks_exact_mut(m).zip(f.start.windows(2)) {
+    for (j, (c_col, range)) in c.chunks_exact_mut(m).zip(f.start.windows(2)).enumerate() {
+        let first = if part == Part::Lower { j } else { 0 };
         let entries = range[0]..range[1];
         for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
             let i = i as usize;
-            let a_col = &a[i * m..(i + 1) * m];
-            for (ci, ai) in c_col.iter_mut().zip(a_col) {
+            let a_col = &a[i * m + first..(i + 1) * m];
+            for (ci, ai) in c_col[first..].iter_mut().zip(a_col) {
                 *ci += fij * ai;
             }
         }

@@ -18,6 +18,7 @@ mod check;
 mod console;
 mod error;
 mod linearize;
+mod live;
 mod mpc;
 mod recover;
 mod signals;

@@ -12,13 +12,17 @@
 //! are still written.
 
 use std::collections::BTreeMap;
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 use nalgebra::Vector3;
 use sbcd_io::load::load_problem;
-use sbcd_mcap::{AnimationWriter, LogInfo, McapLogError, SceneConfig, layout_path};
+use sbcd_mcap::{
+    AnimationWriter, DEFAULT_LIVE_ADDRESS, LiveServer, LogInfo, McapLogError, SceneConfig,
+    layout_path, live_layout, parse_live_address,
+};
 use sbcd_model::layout::point;
 use sbcd_planner::closed_loop::{
     ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, MAX_REPLANS, Percentiles,
@@ -192,6 +196,15 @@ pub struct MpcArgs {
     /// Write an MCAP animation of the executed closed-loop trajectory.
     #[arg(long)]
     pub mcap: Option<PathBuf>,
+    /// Serve every replan's plan live to Foxglove (WebSocket, default 127.0.0.1:8765; HOST:PORT or PORT, 0: any free port); the run starts once a viewer subscribes.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_ADDRESS)]
+    pub live: Option<String>,
+    /// Write the live view's Foxglove layout to this file (with `--live`).
+    #[arg(long, value_name = "FILE")]
+    pub live_layout: Option<PathBuf>,
+    /// Pace the loop at real time: each tick starts when the wall clock has caught up with trajectory time.
+    #[arg(long)]
+    pub real_time: bool,
     /// Overwrite an existing log file.
     #[arg(long)]
     pub force: bool,
@@ -236,6 +249,59 @@ fn flag_of(field: &str) -> String {
         "push.velocity_change" => "--push VX,VY".into(),
         other => format!("--{}", other.replace('_', "-")),
     }
+}
+
+/// The address of `--live`, checked; `--live-layout` needs `--live`.
+fn live_address(args: &MpcArgs) -> Result<Option<SocketAddr>, CliError> {
+    if args.live_layout.is_some() && args.live.is_none() {
+        return Err(CliError::Input(
+            "--live-layout: the live view's layout needs --live".into(),
+        ));
+    }
+    args.live
+        .as_deref()
+        .map(|text| {
+            parse_live_address(text)
+                .map_err(|why| CliError::Input(format!("--live = {text:?}: {why}")))
+        })
+        .transpose()
+}
+
+/// Starts the live server, writes its layout (`--live-layout`) and waits
+/// for a viewer (or a stop signal).
+fn start_live(
+    args: &MpcArgs,
+    address: SocketAddr,
+    closed_loop: &ClosedLoop,
+    interrupt: &sbcd_mcap::StopFlag,
+) -> Result<LiveServer, CliError> {
+    let scene = SceneConfig::from_problem(closed_loop.planner().problem());
+    if let Some(path) = &args.live_layout {
+        let mut text = serde_json::to_string_pretty(&live_layout(&scene))
+            .map_err(|e| CliError::Other(e.to_string()))?;
+        text.push('\n');
+        sbcd_io::paths::write_atomically(path, text.as_bytes())
+            .map_err(|e| CliError::Input(format!("--live-layout: {e}")))?;
+    }
+    let server = LiveServer::start(address, scene).map_err(|e| match e {
+        McapLogError::Live { reason, .. } => CliError::Input(format!(
+            "--live = {:?}: cannot serve there: {reason}",
+            args.live.as_deref().unwrap_or_default()
+        )),
+        e => CliError::Other(e.to_string()),
+    })?;
+    err!(
+        "live: serving {} (Foxglove: Open connection → Foxglove WebSocket{}); waiting for a viewer",
+        server.url(),
+        match &args.live_layout {
+            Some(path) => format!(", layout {}", path.display()),
+            None => String::new(),
+        }
+    );
+    if server.wait_for_viewer(crate::live::VIEWER_SETTLE, || interrupt.is_stop_requested()) {
+        err!("live: a viewer subscribed");
+    }
+    Ok(server)
 }
 
 /// The largest `--cold-terminal-rounds`.
@@ -372,19 +438,18 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         .validate()
         .map_err(|e| setting_error(&args.task, e))?;
     let (mut closed_loop, inputs) = build_loop(&args, settings, loop_settings)?;
-    if let Some(path) = &args.mcap {
+    let live_address = live_address(&args)?;
+    let mcap_layout = args.mcap.as_deref().map(layout_path);
+    let outputs: Vec<Output<'_>> = [
+        (args.mcap.as_deref(), "--mcap"),
+        (mcap_layout.as_deref(), "--mcap (its layout)"),
+        (args.live_layout.as_deref(), "--live-layout"),
+    ]
+    .into_iter()
+    .filter_map(|(path, flag)| path.map(|path| Output { flag, path }))
+    .collect();
+    if !outputs.is_empty() {
         let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-        let layout = layout_path(path);
-        let outputs = [
-            Output {
-                flag: "--mcap",
-                path,
-            },
-            Output {
-                flag: "--mcap (its layout)",
-                path: &layout,
-            },
-        ];
         check_outputs(&inputs, &outputs, args.force)?;
     }
     let definition = closed_loop.planner().problem().definition().clone();
@@ -412,10 +477,15 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     // the log and the summary are still written.
     let interrupt = crate::signals::stop_flag();
 
-    let cold = closed_loop
-        .planner_mut()
-        .solve_cold()
-        .map_err(|e| setting_error(&args.task, e))?;
+    let mut live = match live_address {
+        Some(address) => Some(start_live(&args, address, &closed_loop, &interrupt)?),
+        None => None,
+    };
+    let cold = match live.as_mut() {
+        Some(server) => closed_loop.planner_mut().solve_cold_with_observer(server),
+        None => closed_loop.planner_mut().solve_cold(),
+    }
+    .map_err(|e| setting_error(&args.task, e))?;
     err!(
         "cold solve: {} after {} iterations in {:.3} ms (min constraint {:.3e}, max gap {:.2e})",
         cold.status.name(),
@@ -426,17 +496,36 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
     );
     print_header();
     let mut count = 0;
-    let (ticks, stop) = closed_loop
-        .run(
+    let on_tick = |tick: &Tick| {
+        print_row(count, tick);
+        count += 1;
+    };
+    let (ticks, stop) = if live.is_some() || args.real_time {
+        crate::live::run(
+            &mut closed_loop,
             length,
+            live.as_mut(),
+            args.real_time,
             || interrupt.is_stop_requested(),
-            |tick| {
-                print_row(count, tick);
-                count += 1;
-            },
-        )
-        .map_err(|e| CliError::Other(format!("replan {count}: {e}")))?;
+            on_tick,
+        )?
+    } else {
+        closed_loop
+            .run(length, || interrupt.is_stop_requested(), on_tick)
+            .map_err(|e| CliError::Other(format!("replan {}: {e}", count)))?
+    };
     let interrupted = interrupt.is_stop_requested();
+    if let Some(server) = live {
+        let served = server
+            .finish()
+            .map_err(|e| CliError::Other(e.to_string()))?;
+        err!(
+            "live: served {} plans ({} while no viewer was subscribed, {} skipped while the writer was busy)",
+            served.published,
+            served.unwatched,
+            served.skipped
+        );
+    }
     if let Some(stop) = stop {
         err!("replan {}: {stop}: stopping", ticks.len());
     }

@@ -69,4 +69,12 @@ pub enum McapLogError {
         /// The size found in the rollout.
         found: usize,
     },
+    /// The live server could not start or stopped.
+    #[error("live server at {address}: {reason}")]
+    Live {
+        /// The address served, `HOST:PORT`.
+        address: String,
+        /// Why.
+        reason: String,
+    },
 }

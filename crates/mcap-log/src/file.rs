@@ -293,3 +293,70 @@ pub(crate) fn finish_writer(
     })?;
     Ok(summary)
 }
+
+/// Where a writer's messages go: an MCAP file ([`McapOut`]) or, with the
+/// `live` feature, the channels of a live server. Channels are numbered
+/// by [`MessageOut::add_channel`]; one iteration's messages form a batch.
+pub(crate) trait MessageOut: Send {
+    /// Registers a JSON channel with its JSON Schema, returning its id.
+    fn add_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &'static str,
+    ) -> Result<u16, McapLogError>;
+    /// Writes one message with log and publish time `log_time_ns`.
+    fn write(
+        &mut self,
+        channel: u16,
+        sequence: u32,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), McapLogError>;
+    /// Ends a batch (in a file: the chunk, handed to the OS).
+    fn end_batch(&mut self) -> Result<(), McapLogError>;
+    /// Closes the output (in a file: writes the summary section).
+    fn finish(self: Box<Self>) -> Result<(), McapLogError>;
+}
+
+/// An open MCAP file as a [`MessageOut`].
+pub(crate) struct McapOut {
+    pub writer: McapWriter,
+    pub path: PathBuf,
+}
+
+impl MessageOut for McapOut {
+    fn add_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &'static str,
+    ) -> Result<u16, McapLogError> {
+        add_json_channel(&mut self.writer, &self.path, topic, schema_name, schema)
+    }
+
+    fn write(
+        &mut self,
+        channel: u16,
+        sequence: u32,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), McapLogError> {
+        write_message(
+            &mut self.writer,
+            &self.path,
+            channel,
+            sequence,
+            log_time_ns,
+            data,
+        )
+    }
+
+    fn end_batch(&mut self) -> Result<(), McapLogError> {
+        self.writer.flush().map_err(|e| mcap_error(&self.path, e))
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), McapLogError> {
+        finish_writer(self.writer, &self.path).map(drop)
+    }
+}

@@ -1,17 +1,17 @@
 //! The messages of one logged iteration, and of the solve's outcome.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
 
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use sbcd_model::layout::{Layout, StateView, input, point};
 use sbcd_model::wrench::{Wrench, end_wrenches};
+use sbcd_ocp::ContactSequence;
 use sbcd_solver::{IterationInfo, Rollout, SolveReport, Status};
 
 use crate::McapLogError;
 use crate::file::{
-    FRAME_TRANSFORMS_SCHEMA, LOG_SCHEMA, McapWriter, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
-    SOLVER_ITERATION_SCHEMA, add_json_channel, finish_writer, mcap_error, write_message,
+    FRAME_TRANSFORMS_SCHEMA, LOG_SCHEMA, MessageOut, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
+    SOLVER_ITERATION_SCHEMA,
 };
 use crate::json::JsonWriter;
 use crate::observer::{
@@ -32,11 +32,11 @@ pub(crate) enum Level {
     Error = 4,
 }
 
-/// Writes the iterations of one solve to an open MCAP file, one chunk per
-/// iteration; owns every buffer, so an iteration allocates nothing of its own.
+/// Writes the iterations of one solve to an open MCAP file (one chunk per
+/// iteration) or a live server; owns every buffer, so an iteration
+/// allocates nothing of its own.
 pub(crate) struct IterationWriter {
-    writer: Option<McapWriter>,
-    path: PathBuf,
+    writer: Option<Box<dyn MessageOut>>,
     scene: SceneConfig,
     layout: Layout,
     channels: Channels,
@@ -69,14 +69,9 @@ struct Channels {
 
 impl IterationWriter {
     /// Registers the iteration log's channels on `writer`.
-    pub fn new(
-        mut writer: McapWriter,
-        path: &Path,
-        scene: SceneConfig,
-    ) -> Result<Self, McapLogError> {
-        let mut channel = |topic, schema_name, schema| {
-            add_json_channel(&mut writer, path, topic, schema_name, schema)
-        };
+    pub fn new(mut writer: Box<dyn MessageOut>, scene: SceneConfig) -> Result<Self, McapLogError> {
+        let mut channel =
+            |topic, schema_name, schema| writer.add_channel(topic, schema_name, schema);
         let channels = Channels {
             scene: channel(
                 ROLLOUT_SCENE_TOPIC,
@@ -107,7 +102,6 @@ impl IterationWriter {
             .collect();
         Ok(Self {
             writer: Some(writer),
-            path: path.to_path_buf(),
             scene,
             layout,
             channels,
@@ -125,6 +119,16 @@ impl IterationWriter {
         })
     }
 
+    /// Draws the next iterations with `contacts` (a replan's shifted
+    /// window, of the same length): the feet, the forces and, from the next
+    /// iteration's states, the surfaces.
+    #[cfg_attr(not(feature = "live"), allow(dead_code))]
+    pub fn set_contacts(&mut self, contacts: ContactSequence) {
+        self.scene.contacts = contacts;
+        self.fragments = SceneFragments::new(&self.scene);
+        self.solids = None;
+    }
+
     /// Iterations written.
     pub fn written(&self) -> u64 {
         self.written
@@ -137,14 +141,7 @@ impl IterationWriter {
 
     fn message(&mut self, channel: u16, sequence: u32, log_time: u64) -> Result<(), McapLogError> {
         let writer = self.writer.as_mut().expect("open until finished");
-        write_message(
-            writer,
-            &self.path,
-            channel,
-            sequence,
-            log_time,
-            &self.json.buf,
-        )?;
+        writer.write(channel, sequence, log_time, &self.json.buf)?;
         self.messages += 1;
         Ok(())
     }
@@ -165,7 +162,16 @@ impl IterationWriter {
         info: &IterationInfo,
         rollout: Rollout<'_>,
     ) -> Result<(), McapLogError> {
-        let log_time = self.written * ITERATION_PERIOD_NS;
+        self.write_at(info, rollout, self.written * ITERATION_PERIOD_NS)
+    }
+
+    /// [`IterationWriter::write`] at log time `log_time` (ns).
+    pub fn write_at(
+        &mut self,
+        info: &IterationInfo,
+        rollout: Rollout<'_>,
+        log_time: u64,
+    ) -> Result<(), McapLogError> {
         let sequence = self.written as u32;
         let scene = &self.scene;
         let solids = self
@@ -214,7 +220,7 @@ impl IterationWriter {
 
         // Ends the chunk and hands it to the OS: this iteration survives a kill.
         let writer = self.writer.as_mut().expect("open until finished");
-        writer.flush().map_err(|e| mcap_error(&self.path, e))?;
+        writer.end_batch()?;
         self.written += 1;
         Ok(())
     }
@@ -226,13 +232,13 @@ impl IterationWriter {
         let level = describe_outcome(report, &mut self.note);
         self.write_log(log_time, level)?;
         let writer = self.writer.as_mut().expect("open until finished");
-        writer.flush().map_err(|e| mcap_error(&self.path, e))
+        writer.end_batch()
     }
 
     /// Writes the summary section and closes the file.
     pub fn finish(mut self) -> Result<(), McapLogError> {
         match self.writer.take() {
-            Some(writer) => finish_writer(writer, &self.path).map(drop),
+            Some(writer) => writer.finish(),
             None => Ok(()),
         }
     }
@@ -242,7 +248,7 @@ impl Drop for IterationWriter {
     fn drop(&mut self) {
         if let Some(writer) = self.writer.take() {
             // Errors were already recorded or cannot be reported from drop.
-            let _ = finish_writer(writer, &self.path);
+            let _ = writer.finish();
         }
     }
 }

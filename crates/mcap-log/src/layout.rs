@@ -154,6 +154,47 @@ pub fn iteration_layout(scene: &SceneConfig) -> Value {
         [centre.x, centre.y, centre.z],
         framing_distance([size.x, size.y, size.z]),
     );
+    solver_layout(
+        scene,
+        three_d(
+            "Rollout",
+            camera,
+            ("follow-none", crate::WORLD_FRAME),
+            &[ROLLOUT_SCENE_TOPIC],
+        ),
+        PlotX::Path("/solver/iteration.iteration"),
+        "per iteration",
+    )
+}
+
+/// The layout of a live view ([`crate::LiveServer`]): the iteration log's
+/// panels, with the 3D panel following the plan's first knot (the robot
+/// now, frame `knot_0`) at a distance fit for a window of the task, and
+/// the solver's figures over time, one point per replan (each replan
+/// numbers its iterations from 0).
+pub fn live_layout(scene: &SceneConfig) -> Value {
+    let [lo, hi] = scene.extent;
+    let size = hi - lo;
+    let reach = scene.hips.iter().map(|h| h.xy().norm()).fold(0.0, f64::max) + scene.leg_length;
+    let distance = framing_distance([size.x.min(3.0), size.y.min(3.0), reach + STATUS_ROOM]);
+    let camera = camera([0.6, 0.0, 0.0], distance);
+    let knot = crate::knot_frame(0);
+    solver_layout(
+        scene,
+        three_d(
+            "Plan (live)",
+            camera,
+            ("follow-position", &knot),
+            &[ROLLOUT_SCENE_TOPIC],
+        ),
+        PlotX::Time,
+        "per replan",
+    )
+}
+
+/// The iteration log's panels around `view`, the solver's figures plotted
+/// against `x` (`per`: what a point is).
+fn solver_layout(scene: &SceneConfig, view: Value, x: PlotX<'_>, per: &str) -> Value {
     let figure = |field: &str, label: &str, color: &str| {
         (
             format!("{SOLVER_ITERATION_TOPIC}.{field}"),
@@ -161,7 +202,6 @@ pub fn iteration_layout(scene: &SceneConfig) -> Value {
             color.to_string(),
         )
     };
-    let x = PlotX::Path("/solver/iteration.iteration");
     let mut forces: Vec<_> = scene
         .end_names
         .iter()
@@ -179,18 +219,22 @@ pub fn iteration_layout(scene: &SceneConfig) -> Value {
         "sum f_z".into(),
         "#aaaaaa".into(),
     ));
+    let forces_title = match x {
+        PlotX::Path(_) => "Vertical force per interval (N), this iteration",
+        _ => "Vertical force per interval (N), this plan",
+    };
     json!({
         "configById": {
-            "3D!rollout": three_d("Rollout", camera, ("follow-none", crate::WORLD_FRAME), &[ROLLOUT_SCENE_TOPIC]),
-            "Plot!cost": plot("Cost per iteration", &[
+            "3D!rollout": view,
+            "Plot!cost": plot(&format!("Cost {per}"), &[
                 figure("cost", "cost", "#4e98e2"),
                 figure("problem_cost", "task cost", "#f5774d"),
                 figure("barrier_cost", "barrier cost", "#61cbff"),
             ], x),
-            "Plot!step": plot("Line-search step per iteration", &[figure("step", "step", "#9cdb4e")], x),
-            "Plot!constraint": plot("Smallest constraint value per iteration",
+            "Plot!step": plot(&format!("Line-search step {per}"), &[figure("step", "step", "#9cdb4e")], x),
+            "Plot!constraint": plot(&format!("Smallest constraint value {per}"),
                 &[figure("min_constraint", "min constraint", "#f7df71")], x),
-            "Plot!forces": plot("Vertical force per interval (N), this iteration", &forces, PlotX::Index),
+            "Plot!forces": plot(forces_title, &forces, PlotX::Index),
             "RosOut!log": {"foxglovePanelTitle": "Solver log", "topicToRender": SOLVER_LOG_TOPIC,
                            "minLogLevel": 1, "searchTerms": []},
         },

@@ -84,6 +84,8 @@ mod file;
 mod iteration;
 mod json;
 mod layout;
+#[cfg(feature = "live")]
+mod live;
 mod observer;
 mod path;
 mod scene;
@@ -99,7 +101,9 @@ pub use file::{
     LogCompression, LogInfo, LogOptions, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
     SOLVER_ITERATION_SCHEMA,
 };
-pub use layout::{LAYOUT_ATTACHMENT, animation_layout, iteration_layout, layout_path};
+pub use layout::{LAYOUT_ATTACHMENT, animation_layout, iteration_layout, layout_path, live_layout};
+#[cfg(feature = "live")]
+pub use live::{DEFAULT_LIVE_ADDRESS, LiveServer, LiveSummary, parse_live_address};
 pub use observer::{
     ITERATION_PERIOD_NS, LogSummary, McapObserver, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC,
     ROLLOUT_STATE_TOPIC, ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, StopFlag,

@@ -11,7 +11,7 @@ use sbcd_model::layout::Layout;
 use sbcd_solver::{IterationInfo, Observer, ObserverAction, Rollout, SolveReport};
 
 use crate::McapLogError;
-use crate::file::{LogInfo, LogOptions, mcap_error, open_writer, write_info};
+use crate::file::{LogInfo, LogOptions, McapOut, mcap_error, open_writer, write_info};
 use crate::iteration::IterationWriter;
 use crate::layout::{iteration_layout, layout_text, write_layout_file};
 use crate::scene::SceneConfig;
@@ -246,7 +246,11 @@ impl McapObserver {
         writer.flush().map_err(|e| mcap_error(&path, e))?;
         let layout = Layout::new(scene.n_ends());
         let intervals = scene.contacts.len();
-        let writer = IterationWriter::new(writer, &path, scene)?;
+        let out = McapOut {
+            writer,
+            path: path.clone(),
+        };
+        let writer = IterationWriter::new(Box::new(out), scene)?;
         let sink = if options.writer_thread {
             Sink::Thread(Worker::spawn(writer, layout, intervals).map_err(|source| {
                 McapLogError::Io {

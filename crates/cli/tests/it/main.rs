@@ -3,6 +3,7 @@
 mod cli_bad_input;
 mod cli_bench_mpc;
 mod cli_commands;
+mod cli_live;
 mod cli_mcap;
 mod closed_streams;
 mod common;

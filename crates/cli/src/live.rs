@@ -1,6 +1,7 @@
 //! `sbcd mpc --live` and `--real-time`: the closed loop driven tick by
-//! tick, each replan's plan handed to a [`LiveServer`] and each tick
-//! started no earlier than its trajectory time on the wall clock.
+//! tick, each replan's plan handed to a [`LiveServer`] and, in real time,
+//! each tick's outcome handed on no earlier than its trajectory time on the
+//! wall clock.
 //!
 //! The loop is [`ClosedLoop::run`]'s (the same run length and stop test);
 //! it is driven here because `run`'s per-tick callback does not see the
@@ -20,7 +21,8 @@ pub const VIEWER_SETTLE: Duration = Duration::from_millis(500);
 
 /// Runs ticks for `length`, or until `interrupted` says so or the run
 /// stops, like [`ClosedLoop::run`]; serves each plan on `live` and, with
-/// `real_time`, waits for trajectory time before each tick.
+/// `real_time`, hands each tick on once the wall clock has reached the
+/// trajectory time it ends at.
 pub fn run(
     closed_loop: &mut ClosedLoop,
     length: RunLength,
@@ -43,12 +45,6 @@ pub fn run(
         if done || interrupted() {
             return Ok((ticks, None));
         }
-        if real_time {
-            let due = Duration::from_secs_f64((closed_loop.time_s() - start).max(0.0));
-            if let Some(wait) = due.checked_sub(wall.elapsed()) {
-                std::thread::sleep(wait);
-            }
-        }
         let tick = match live.as_deref_mut() {
             Some(server) => closed_loop.tick_with_observer(server),
             None => closed_loop.tick(),
@@ -56,6 +52,12 @@ pub fn run(
         .map_err(|e| CliError::Other(format!("replan {}: {e}", ticks.len())))?;
         match tick {
             Ok(tick) => {
+                if real_time {
+                    let due = Duration::from_secs_f64((closed_loop.time_s() - start).max(0.0));
+                    if let Some(wait) = due.checked_sub(wall.elapsed()) {
+                        std::thread::sleep(wait);
+                    }
+                }
                 on_tick(&tick);
                 if let Some(server) = live.as_deref_mut() {
                     publish(server, closed_loop)?;

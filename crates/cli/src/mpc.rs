@@ -520,10 +520,12 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             .finish()
             .map_err(|e| CliError::Other(e.to_string()))?;
         err!(
-            "live: served {} plans ({} while no viewer was subscribed, {} skipped while the writer was busy)",
+            "live: served {} plans (skipped: {} while no viewer was subscribed, {} while the writer was busy, {} sooner than {:.1} ms after the last)",
             served.published,
             served.unwatched,
-            served.skipped
+            served.skipped,
+            served.throttled,
+            sbcd_mcap::MIN_LIVE_PERIOD.as_secs_f64() * 1e3
         );
     }
     if let Some(stop) = stop {

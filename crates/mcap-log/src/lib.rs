@@ -103,7 +103,9 @@ pub use file::{
 };
 pub use layout::{LAYOUT_ATTACHMENT, animation_layout, iteration_layout, layout_path, live_layout};
 #[cfg(feature = "live")]
-pub use live::{DEFAULT_LIVE_ADDRESS, LiveServer, LiveSummary, parse_live_address};
+pub use live::{
+    DEFAULT_LIVE_ADDRESS, LiveServer, LiveSummary, MIN_LIVE_PERIOD, parse_live_address,
+};
 pub use observer::{
     ITERATION_PERIOD_NS, LogSummary, McapObserver, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC,
     ROLLOUT_STATE_TOPIC, ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, StopFlag,

@@ -11,14 +11,15 @@
 //! The loop's thread only copies the plan into one of a few buffers made
 //! at start; a thread of the server's own writes the JSON and hands it to
 //! the SDK, whose runtime sends it. A plan published while the writer is
-//! still busy with the earlier ones, or while no viewer is subscribed, is
-//! skipped and counted, so serving never slows the loop down.
+//! still busy with the earlier ones, sooner than [`MIN_LIVE_PERIOD`] after
+//! the last one, or while no viewer is subscribed, is skipped and counted,
+//! so serving never holds the loop up.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
 use std::thread::JoinHandle;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use foxglove::websocket::ServerListener;
 use foxglove::{
@@ -51,6 +52,11 @@ const ITERATION_TOPICS: [&str; 5] = [
 /// Plans copied for the writer thread and not yet written, at most.
 const QUEUED_PLANS: usize = 4;
 
+/// The shortest wall-clock time between two plans served: a viewer draws
+/// at most about 60 frames a second, and a loop running faster than real
+/// time would otherwise keep the writer thread busy.
+pub const MIN_LIVE_PERIOD: Duration = Duration::from_micros(16_667);
+
 /// How often [`LiveServer::wait_for_viewer`] looks (and checks its stop test).
 const VIEWER_POLL: Duration = Duration::from_millis(10);
 
@@ -67,6 +73,9 @@ pub struct LiveSummary {
     pub unwatched: u64,
     /// Plans skipped because the writer was still busy.
     pub skipped: u64,
+    /// Plans skipped because they came sooner than [`MIN_LIVE_PERIOD`]
+    /// after the last one served.
+    pub throttled: u64,
 }
 
 /// A copy of one plan for the writer thread.
@@ -98,6 +107,8 @@ pub struct LiveServer {
     jobs: Option<SyncSender<Job>>,
     free: Receiver<Box<Snapshot>>,
     thread: Option<JoinHandle<Result<(), McapLogError>>>,
+    /// When the last plan was served.
+    served_at: Option<Instant>,
     summary: LiveSummary,
 }
 
@@ -223,6 +234,7 @@ impl LiveServer {
             jobs: Some(jobs),
             free,
             thread: Some(thread),
+            served_at: None,
             summary: LiveSummary::default(),
         })
     }
@@ -262,8 +274,9 @@ impl LiveServer {
     /// Serves `plan`, the window just solved with `contacts` (the same
     /// sizes as the scene's), with the figures of the last iteration
     /// observed, at the current wall-clock time. Skips it when no viewer
-    /// is subscribed or the writer is busy; the copy allocates only when
-    /// the contacts changed.
+    /// is subscribed, the writer is busy or the last plan was served less
+    /// than [`MIN_LIVE_PERIOD`] ago; the copy allocates only when the
+    /// contacts changed.
     pub fn publish(
         &mut self,
         plan: Rollout<'_>,
@@ -279,6 +292,13 @@ impl LiveServer {
         }
         if !self.has_viewer() {
             self.summary.unwatched += 1;
+            return Ok(());
+        }
+        if self
+            .served_at
+            .is_some_and(|at| at.elapsed() < MIN_LIVE_PERIOD)
+        {
+            self.summary.throttled += 1;
             return Ok(());
         }
         let mut snapshot = match self.free.try_recv() {
@@ -307,6 +327,7 @@ impl LiveServer {
         if jobs.send(Job::Plan(snapshot)).is_err() {
             return Err(self.writer_stopped());
         }
+        self.served_at = Some(Instant::now());
         self.summary.published += 1;
         Ok(())
     }

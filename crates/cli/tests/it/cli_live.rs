@@ -192,7 +192,15 @@ fn a_client_receives_the_scene_and_the_solver_figures_of_every_replan() {
         assert!(t.len() >= 10, "{topic}: {} messages; {stderr}", t.len());
         assert!(t.windows(2).all(|w| w[0] < w[1]), "{topic}: {t:?}");
     }
-    assert!(stderr.contains("live: served 13 plans"), "{stderr}");
+    // 13 plans (the cold solve's and 12 replans') 20 ms apart in real time:
+    // a plan is skipped only if the wall clock made it come late.
+    let served: usize = stderr
+        .split("live: served ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no summary: {stderr}"));
+    assert!((10..=13).contains(&served), "{stderr}");
 }
 
 /// Invariant: an address that does not parse, and a port in use, are input

@@ -29,6 +29,12 @@ the commit and the toolchain in its header. Sections (all by default):
   walk iterations of the same run, and benches/mpc_pushes.py at 50 Hz;
 - mcap: benches/mcap_overhead.py (what logging every iteration adds to
   the walk's solve);
+- protobuf: `cargo bench --bench mcap_protobuf` (bytes and time per
+  iteration of the walk's log as JSON and with the SDK's protobuf
+  messages for the topics that have a well-known schema);
+- live: benches/live_overhead.py (what serving the loop live with
+  `sbcd mpc --live` adds to a replan, a client subscribed; needs
+  `pip install websockets`, skipped with a note when it cannot be imported);
 - python: benches/python_bench.py (the Python overhead of a warm replan,
   solve_many on 1 and 2 threads, Ray's overhead; needs `pip install
   ./crates/python [ray]`, skipped with a note when `sbcd` cannot be imported).
@@ -372,6 +378,28 @@ def section_mcap(quick):
             + "\n```")
 
 
+def section_protobuf(quick):
+    args = ["cargo", "bench", "--bench", "mcap_protobuf"]
+    out = run(args).strip().splitlines()
+    return (f"Command: `{' '.join(args)}` (the walk's iterations logged as JSON by the "
+            "inline observer, and the same messages of the three topics with a well-known "
+            "schema as the Foxglove SDK's protobuf structs; benches/mcap_protobuf.rs says what "
+            "each time covers).\n\n```text\n" + "\n".join(out) + "\n```")
+
+
+def section_live(quick):
+    try:
+        import websockets  # noqa: F401
+    except ImportError:
+        return "Skipped: the `websockets` package is not installed (`pip install websockets`)."
+    args = [sys.executable, "benches/live_overhead.py", "--pairs", "5" if quick else "11"]
+    out = run(args).strip().splitlines()
+    return (f"Command: `python3 {' '.join(args[1:])}` (paired `sbcd mpc data/tasks/walk.json "
+            "--duration 24 --rate 50 --json` runs without and with `--live 127.0.0.1:0` and a "
+            "subscribed client, alternating; the median replan latency of each run).\n\n"
+            "```text\n" + "\n".join(out) + "\n```")
+
+
 def section_python(quick):
     try:
         import sbcd  # noqa: F401
@@ -413,6 +441,8 @@ SECTIONS = {
     "mpc": ("Replanning", section_mpc),
     "rate": ("Replanning at a controller's rate", section_rate),
     "mcap": ("The iteration log's cost", section_mcap),
+    "protobuf": ("Protobuf against JSON for the iteration log", section_protobuf),
+    "live": ("Serving the loop live", section_live),
     "python": ("The Python package", section_python),
 }
 

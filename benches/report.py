@@ -394,10 +394,17 @@ def section_live(quick):
         return "Skipped: the `websockets` package is not installed (`pip install websockets`)."
     args = [sys.executable, "benches/live_overhead.py", "--pairs", "5" if quick else "11"]
     out = run(args).strip().splitlines()
+    paced = [sys.executable, "benches/live_overhead.py", "--pairs", "1" if quick else "3",
+             "--flags", "--real-time"]
+    paced_out = run(paced).strip().splitlines()
     return (f"Command: `python3 {' '.join(args[1:])}` (paired `sbcd mpc data/tasks/walk.json "
             "--duration 24 --rate 50 --json` runs without and with `--live 127.0.0.1:0` and a "
-            "subscribed client, alternating; the median replan latency of each run).\n\n"
-            "```text\n" + "\n".join(out) + "\n```")
+            "subscribed client, alternating; the median replan latency of each run; the loop runs "
+            "as fast as it can, and the server serves at most one plan per 16.7 ms).\n\n"
+            "```text\n" + "\n".join(out) + "\n```\n\n"
+            f"In real time, as a controller runs (`python3 {' '.join(paced[1:3])} "
+            f"{paced[3]} --flags --real-time`: every plan at 50 Hz is served; its summary lines):\n\n"
+            "```text\n" + "\n".join(paced_out[-2:]) + "\n```")
 
 
 def section_python(quick):

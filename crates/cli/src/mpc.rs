@@ -202,7 +202,7 @@ pub struct MpcArgs {
     /// Write the live view's Foxglove layout to this file (with `--live`).
     #[arg(long, value_name = "FILE")]
     pub live_layout: Option<PathBuf>,
-    /// Pace the loop at real time: each tick starts when the wall clock has caught up with trajectory time.
+    /// Pace the loop at real time: each tick is printed and served once the wall clock has reached its trajectory time.
     #[arg(long)]
     pub real_time: bool,
     /// Overwrite an existing log file.

@@ -435,3 +435,31 @@ pub fn parse_live_address(text: &str) -> Result<SocketAddr, String> {
         "expected HOST:PORT (an IP address or localhost, and a port from 0 to 65535, e.g. 127.0.0.1:8765) or a PORT".to_string()
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Invariant: a bare port means the loopback interface, `localhost`
+    /// reads as 127.0.0.1, and anything but an IP address and a port from 0
+    /// to 65535 is refused.
+    #[test]
+    fn addresses_read_as_documented() {
+        let read = |text: &str| parse_live_address(text).map(|a| a.to_string());
+        assert_eq!(read("8765").unwrap(), "127.0.0.1:8765");
+        assert_eq!(read(DEFAULT_LIVE_ADDRESS).unwrap(), "127.0.0.1:8765");
+        assert_eq!(read("localhost:0").unwrap(), "127.0.0.1:0");
+        assert_eq!(read("0.0.0.0:9000").unwrap(), "0.0.0.0:9000");
+        assert_eq!(read("[::1]:80").unwrap(), "[::1]:80");
+        for bad in [
+            "",
+            "local:host",
+            "127.0.0.1:99999",
+            "127.0.0.1",
+            "example.com:80",
+            "-1",
+        ] {
+            assert!(read(bad).is_err(), "{bad:?}");
+        }
+    }
+}

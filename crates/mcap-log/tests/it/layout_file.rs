@@ -2,7 +2,8 @@
 //! for, and name every end: for a task of every robot in `data/robots/`,
 //! the iteration log's and the animation's layout (the attachment inside
 //! the file, identical to the file beside it) plot every end under the
-//! robot file's name for it. Every panel of a layout's tree has a config;
+//! robot file's name for it, and so does the live view's layout (against
+//! the iteration log's messages, which it serves). Every panel of a layout's tree has a config;
 //! every topic a panel names is in the file (the 3D panel shows every scene
 //! topic, the Log panel's topic is a `foxglove.Log`); the 3D panel follows
 //! a frame of the file's `/tf`; and every plotted message path (and custom
@@ -279,6 +280,18 @@ fn every_robots_layouts_name_every_end_and_resolve_every_path() {
             assert!(
                 forces.contains(&format!("{name} f_z")),
                 "{task}: {name}: {forces:?}"
+            );
+        }
+
+        // The live view serves the iteration log's topics and messages.
+        let live = sbcd_mcap::live_layout(&scene);
+        check_layout(&format!("{task} live"), &live, &logged(&log));
+        assert_eq!(live["configById"]["3D!rollout"]["followTf"], "knot_0");
+        let forces = labels(&live, "Plot!forces");
+        for name in &ends {
+            assert!(
+                forces.contains(&format!("{name} f_z")),
+                "{task} live: {name}"
             );
         }
 

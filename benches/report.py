@@ -400,7 +400,7 @@ def section_live(quick):
     return (f"Command: `python3 {' '.join(args[1:])}` (paired `sbcd mpc data/tasks/walk.json "
             "--duration 24 --rate 50 --json` runs without and with `--live 127.0.0.1:0` and a "
             "subscribed client, alternating; the median replan latency of each run; the loop runs "
-            "as fast as it can, and the server serves at most one plan per 16.7 ms).\n\n"
+            "as fast as it can, and the server serves one plan per 16.7 ms at most, on average).\n\n"
             "```text\n" + "\n".join(out) + "\n```\n\n"
             f"In real time, as a controller runs (`python3 {' '.join(paced[1:3])} "
             f"{paced[3]} --flags --real-time`: every plan at 50 Hz is served; its summary lines):\n\n"

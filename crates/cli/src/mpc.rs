@@ -520,7 +520,7 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             .finish()
             .map_err(|e| CliError::Other(e.to_string()))?;
         err!(
-            "live: served {} plans (skipped: {} while no viewer was subscribed, {} while the writer was busy, {} sooner than {:.1} ms after the last)",
+            "live: served {} plans (skipped: {} while no viewer was subscribed, {} while the writer was busy, {} coming faster than one per {:.1} ms)",
             served.published,
             served.unwatched,
             served.skipped,

@@ -11,9 +11,9 @@
 //! The loop's thread only copies the plan into one of a few buffers made
 //! at start; a thread of the server's own writes the JSON and hands it to
 //! the SDK, whose runtime sends it. A plan published while the writer is
-//! still busy with the earlier ones, sooner than [`MIN_LIVE_PERIOD`] after
-//! the last one, or while no viewer is subscribed, is skipped and counted,
-//! so serving never holds the loop up.
+//! still busy with the earlier ones, faster than one per [`MIN_LIVE_PERIOD`],
+//! or while no viewer is subscribed, is skipped and counted, so serving
+//! never holds the loop up.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -52,9 +52,11 @@ const ITERATION_TOPICS: [&str; 5] = [
 /// Plans copied for the writer thread and not yet written, at most.
 const QUEUED_PLANS: usize = 4;
 
-/// The shortest wall-clock time between two plans served: a viewer draws
-/// at most about 60 frames a second, and a loop running faster than real
-/// time would otherwise keep the writer thread busy.
+/// The wall-clock time per plan served, on average: a viewer draws at
+/// most about 60 frames a second, and a loop running faster than real time
+/// would otherwise keep the writer thread busy. A plan may follow the last
+/// one sooner when that one came late (a loop paced at 50 Hz loses a plan
+/// only after falling a whole period behind).
 pub const MIN_LIVE_PERIOD: Duration = Duration::from_micros(16_667);
 
 /// How often [`LiveServer::wait_for_viewer`] looks (and checks its stop test).
@@ -73,8 +75,8 @@ pub struct LiveSummary {
     pub unwatched: u64,
     /// Plans skipped because the writer was still busy.
     pub skipped: u64,
-    /// Plans skipped because they came sooner than [`MIN_LIVE_PERIOD`]
-    /// after the last one served.
+    /// Plans skipped because they came faster than one per
+    /// [`MIN_LIVE_PERIOD`].
     pub throttled: u64,
 }
 
@@ -107,8 +109,9 @@ pub struct LiveServer {
     jobs: Option<SyncSender<Job>>,
     free: Receiver<Box<Snapshot>>,
     thread: Option<JoinHandle<Result<(), McapLogError>>>,
-    /// When the last plan was served.
-    served_at: Option<Instant>,
+    /// When the next plan may be served: one [`MIN_LIVE_PERIOD`] after the
+    /// last one's turn, which is at most one period before it was served.
+    next_turn: Option<Instant>,
     summary: LiveSummary,
 }
 
@@ -234,7 +237,7 @@ impl LiveServer {
             jobs: Some(jobs),
             free,
             thread: Some(thread),
-            served_at: None,
+            next_turn: None,
             summary: LiveSummary::default(),
         })
     }
@@ -274,9 +277,9 @@ impl LiveServer {
     /// Serves `plan`, the window just solved with `contacts` (the same
     /// sizes as the scene's), with the figures of the last iteration
     /// observed, at the current wall-clock time. Skips it when no viewer
-    /// is subscribed, the writer is busy or the last plan was served less
-    /// than [`MIN_LIVE_PERIOD`] ago; the copy allocates only when the
-    /// contacts changed.
+    /// is subscribed, the writer is busy or plans come faster than one per
+    /// [`MIN_LIVE_PERIOD`]; the copy allocates only when the contacts
+    /// changed.
     pub fn publish(
         &mut self,
         plan: Rollout<'_>,
@@ -294,10 +297,8 @@ impl LiveServer {
             self.summary.unwatched += 1;
             return Ok(());
         }
-        if self
-            .served_at
-            .is_some_and(|at| at.elapsed() < MIN_LIVE_PERIOD)
-        {
+        let now = Instant::now();
+        if self.next_turn.is_some_and(|turn| now < turn) {
             self.summary.throttled += 1;
             return Ok(());
         }
@@ -327,7 +328,9 @@ impl LiveServer {
         if jobs.send(Job::Plan(snapshot)).is_err() {
             return Err(self.writer_stopped());
         }
-        self.served_at = Some(Instant::now());
+        let earliest = now.checked_sub(MIN_LIVE_PERIOD).unwrap_or(now);
+        let turn = self.next_turn.map_or(earliest, |turn| turn.max(earliest));
+        self.next_turn = Some(turn + MIN_LIVE_PERIOD);
         self.summary.published += 1;
         Ok(())
     }

@@ -192,8 +192,9 @@ fn a_client_receives_the_scene_and_the_solver_figures_of_every_replan() {
         assert!(t.len() >= 10, "{topic}: {} messages; {stderr}", t.len());
         assert!(t.windows(2).all(|w| w[0] < w[1]), "{topic}: {t:?}");
     }
-    // 13 plans (the cold solve's and 12 replans') 20 ms apart in real time:
-    // a plan is skipped only if the wall clock made it come late.
+    // 13 plans (the cold solve's and 12 replans') 20 ms apart in real time,
+    // slower than the server's 60 Hz: one is skipped only after a replan
+    // that ran a whole period late (the machine's load).
     let served: usize = stderr
         .split("live: served ")
         .nth(1)

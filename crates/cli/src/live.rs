@@ -1,17 +1,14 @@
-//! `sbcd mpc --live` and `--real-time`: the closed loop driven tick by
-//! tick, each replan's plan handed to a [`LiveServer`] and, in real time,
-//! each tick's outcome handed on no earlier than its trajectory time on the
-//! wall clock.
-//!
-//! The loop is [`ClosedLoop::run`]'s (the same run length and stop test);
-//! it is driven here because `run`'s per-tick callback does not see the
-//! planner's plan.
+//! `sbcd mpc --live` and `--real-time`: [`ClosedLoop::run_with_observer`]
+//! with each replan's plan handed to a [`LiveServer`] (which also observes
+//! the solves) and, in real time, each tick's outcome handed on no earlier
+//! than its trajectory time on the wall clock.
 
+use std::cell::RefCell;
 use std::time::{Duration, Instant};
 
 use sbcd_mcap::LiveServer;
 use sbcd_planner::closed_loop::{ClosedLoop, RunLength, Stop, Tick};
-use sbcd_solver::Rollout;
+use sbcd_solver::{NoObserver, Observer, Rollout};
 
 use crate::error::CliError;
 
@@ -26,47 +23,72 @@ pub const VIEWER_SETTLE: Duration = Duration::from_millis(500);
 pub fn run(
     closed_loop: &mut ClosedLoop,
     length: RunLength,
-    mut live: Option<&mut LiveServer>,
+    live: Option<&mut LiveServer>,
+    real_time: bool,
+    interrupted: impl FnMut() -> bool,
+    on_tick: impl FnMut(&Tick),
+) -> Result<(Vec<Tick>, Option<Stop>), CliError> {
+    match live {
+        Some(server) => {
+            publish(server, closed_loop)?;
+            drive(
+                closed_loop,
+                length,
+                server,
+                real_time,
+                interrupted,
+                on_tick,
+                publish,
+            )
+        }
+        None => drive(
+            closed_loop,
+            length,
+            &mut NoObserver,
+            real_time,
+            interrupted,
+            on_tick,
+            |_, _| Ok(()),
+        ),
+    }
+}
+
+/// The loop with `observer`, `serve` called with it after every tick.
+fn drive<O: Observer>(
+    closed_loop: &mut ClosedLoop,
+    length: RunLength,
+    observer: &mut O,
     real_time: bool,
     mut interrupted: impl FnMut() -> bool,
     mut on_tick: impl FnMut(&Tick),
+    serve: impl Fn(&mut O, &ClosedLoop) -> Result<(), CliError>,
 ) -> Result<(Vec<Tick>, Option<Stop>), CliError> {
     let start = closed_loop.time_s();
     let wall = Instant::now();
-    let mut ticks = Vec::new();
-    if let Some(server) = live.as_deref_mut() {
-        publish(server, closed_loop)?;
-    }
-    loop {
-        let done = match length {
-            RunLength::Replans(n) => ticks.len() >= n,
-            RunLength::Duration(s) => closed_loop.time_s() - start >= s - 1e-9,
-        };
-        if done || interrupted() {
-            return Ok((ticks, None));
-        }
-        let tick = match live.as_deref_mut() {
-            Some(server) => closed_loop.tick_with_observer(server),
-            None => closed_loop.tick(),
-        }
-        .map_err(|e| CliError::Other(format!("replan {}: {e}", ticks.len())))?;
-        match tick {
-            Ok(tick) => {
-                if real_time {
-                    let due = Duration::from_secs_f64((closed_loop.time_s() - start).max(0.0));
-                    if let Some(wait) = due.checked_sub(wall.elapsed()) {
-                        std::thread::sleep(wait);
-                    }
+    let failure = RefCell::new(None);
+    let mut count = 0;
+    let run = closed_loop.run_with_observer(
+        length,
+        || failure.borrow().is_some() || interrupted(),
+        observer,
+        |tick, closed_loop, observer| {
+            if real_time {
+                let due = Duration::from_secs_f64((closed_loop.time_s() - start).max(0.0));
+                if let Some(wait) = due.checked_sub(wall.elapsed()) {
+                    std::thread::sleep(wait);
                 }
-                on_tick(&tick);
-                if let Some(server) = live.as_deref_mut() {
-                    publish(server, closed_loop)?;
-                }
-                ticks.push(tick);
             }
-            Err(stop) => return Ok((ticks, Some(stop))),
-        }
+            on_tick(tick);
+            count += 1;
+            if let Err(e) = serve(observer, closed_loop) {
+                *failure.borrow_mut() = Some(e);
+            }
+        },
+    );
+    if let Some(e) = failure.into_inner() {
+        return Err(e);
     }
+    run.map_err(|e| CliError::Other(format!("replan {count}: {e}")))
 }
 
 /// Serves the planner's current plan.

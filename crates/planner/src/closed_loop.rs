@@ -505,8 +505,23 @@ impl ClosedLoop {
     pub fn run(
         &mut self,
         length: RunLength,
-        mut interrupted: impl FnMut() -> bool,
+        interrupted: impl FnMut() -> bool,
         mut on_tick: impl FnMut(&Tick),
+    ) -> Result<(Vec<Tick>, Option<Stop>), PlannerError> {
+        self.run_with_observer(length, interrupted, &mut NoObserver, |tick, _, _| {
+            on_tick(tick)
+        })
+    }
+
+    /// [`ClosedLoop::run`] with an observer of every replan's iterations;
+    /// `on_tick` gets the loop (its new plan) and the observer with each
+    /// tick, e.g. to serve the plan to the viewer that observes the solves.
+    pub fn run_with_observer<O: Observer>(
+        &mut self,
+        length: RunLength,
+        mut interrupted: impl FnMut() -> bool,
+        observer: &mut O,
+        mut on_tick: impl FnMut(&Tick, &Self, &mut O),
     ) -> Result<(Vec<Tick>, Option<Stop>), PlannerError> {
         length.validate()?;
         let start = self.time_s();
@@ -519,9 +534,9 @@ impl ClosedLoop {
             if done || interrupted() {
                 return Ok((ticks, None));
             }
-            match self.tick()? {
+            match self.tick_with_observer(observer)? {
                 Ok(tick) => {
-                    on_tick(&tick);
+                    on_tick(&tick, self, observer);
                     ticks.push(tick);
                 }
                 Err(stop) => return Ok((ticks, Some(stop))),

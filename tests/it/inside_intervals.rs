@@ -4,9 +4,9 @@
 //! inside its intervals (friction within 1e-3 N, CoP, torsion and box within
 //! 1 mm), and the walk's Σf_z stays within 2 % of m g inside its intervals
 //! too, not only at their starts; with the rows inside the intervals on
-//! (solved again from the plan, the barrier threshold × 1000, as
+//! (solved again from the plan, the barrier threshold × 100, as
 //! docs/problem.md section 5 measures), the walk's plan holds every row
-//! everywhere, at J = 4.093598 (+1.05 %, as IPOPT's 4.093051 for these rows
+//! everywhere, at J = 4.093596 (+1.05 %, as IPOPT's 4.093051 for these rows
 //! with the first-order rotation, issue 29).
 
 use std::path::PathBuf;
@@ -73,7 +73,7 @@ fn walk_with_interior_rows_holds_every_row_between_its_knots() {
     let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
     problem.set_interior_rows(true);
     let mut settings = problem.solver_settings();
-    settings.barrier.threshold *= 1000.0;
+    settings.barrier.threshold *= 100.0;
     let mut solver = Solver::new(&problem, settings).unwrap();
     let report = solver
         .solve(&problem, &states, &inputs, &mut NoObserver)
@@ -82,7 +82,7 @@ fn walk_with_interior_rows_holds_every_row_between_its_knots() {
     assert!(
         // With the midpoint base rotation; 4.093051 with the first-order
         // one. Either is J + 1.05 % over the walk without these rows.
-        (report.cost / 4.093598 - 1.0).abs() <= 1e-5,
+        (report.cost / 4.093596 - 1.0).abs() <= 1e-5,
         "J = {}",
         report.cost
     );

@@ -25,7 +25,9 @@
 //! Wrench rows use the world-frame wrench of end `l` at a CoM `p_j` (the
 //! interval's start, or a hull point `p + α v + β a₀`),
 //! `f = m λ² (p_j − p_l − r)`, `η = m λ² η̂`, expressed in the contact
-//! surface's frame `S` (columns: tangent x, tangent y, normal):
+//! surface's frame `S` (columns: tangent x, tangent y, normal), and at a
+//! hull point divided by the weight `m g` (so `f` and `ς` in fractions of
+//! it, `η` in metres; [`ConstraintContext::wrench_unit`]):
 //!
 //! ```text
 //! friction:  μ f_z − sqrt(f_x² + f_y² + ς²)                   ≥ 0
@@ -360,6 +362,19 @@ pub struct ConstraintContext<'a> {
 }
 
 impl ConstraintContext<'_> {
+    /// The factor the wrench rows at `point` are multiplied by: 1 at the
+    /// interval's start (N, N m), `1/(m g)` at the hull points (fractions of
+    /// the weight, and metres for the moments), where the force moves with
+    /// the state up to `cosh(λ̄τ)` times more; in newtons, their relaxed
+    /// barrier's curvature `w/δ²` there defeats the factorisation
+    /// (docs/problem.md, section 5 gives the measurement).
+    pub fn wrench_unit(&self, point: &ComPoint) -> f64 {
+        if *point == ComPoint::default() {
+            1.0
+        } else {
+            1.0 / (self.mass * self.gravity.abs())
+        }
+    }
     /// The table of rows.
     pub fn row_layout(&self) -> RowLayout {
         RowLayout {
@@ -566,12 +581,13 @@ fn wrench_rows(
     let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
     let com = point.com(&p, &v, &a0);
     let (wrench, d) = wrench_at(ctx.mass, &com, state, inputs, l);
-    let force = frame.transpose() * wrench.force;
-    let moment = frame.transpose() * wrench.moment;
+    let unit = ctx.wrench_unit(point);
+    let force = frame.transpose() * wrench.force * unit;
+    let moment = frame.transpose() * wrench.moment * unit;
 
     // Friction cone, smoothed at its apex by ς.
     let mu = ctx.limits.friction;
-    let smoothing = ctx.limits.friction_smoothing;
+    let smoothing = ctx.limits.friction_smoothing * unit;
     let radius = (force.x * force.x + force.y * force.y + smoothing * smoothing).sqrt();
     g[first] = mu * force.z - radius;
     let dg_dforce_local = Vector3::new(-force.x / radius, -force.y / radius, mu);
@@ -600,6 +616,7 @@ fn wrench_rows(
     let interior = *point != ComPoint::default();
     let mut put = |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
         // ∂f/∂p_j = −∂f/∂p_l = −∂f/∂r_l = m λ² I and ∂η/∂η̂ = m λ² I.
+        let (dg_dforce, dg_dmoment) = (dg_dforce * unit, dg_dmoment * unit);
         let w = dg_dforce * d.force_position_gain;
         let iu = layout.input_end(l);
         let tg_end = layout.tangent_end(l) + tangent::END_POSITION;
@@ -967,7 +984,7 @@ pub fn add_friction_curvature(
                 .map(|(j, point)| (rows.hull_row(l, j), point)),
         );
         for (row, point) in points {
-            let weight = -multipliers[row];
+            let weight = -multipliers[row] * ctx.wrench_unit(point);
             if weight > 0.0 {
                 add_point_curvature(ctx, &at, l, frame, point, weight, out);
             }

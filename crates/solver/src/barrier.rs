@@ -17,7 +17,9 @@
 //!
 //! In the fixed mode `σ = w B″(g)`, the Gauss-Newton curvature of the
 //! barrier. In the interior-point mode each row keeps a multiplier
-//! estimate `z ≥ 0` and `σ = max(z / max(g, δ), w B″(g))`: the primal-dual
+//! estimate `z ≥ 0` and `σ = max(z / s(g), w B″(g))`, `s = max(g, δ) −
+//! min(g, 0)` (`δ − g` on a violated row, where `z/δ` gave it up to
+//! `(2δ − g)/δ` times the barrier's curvature): the primal-dual
 //! curvature of IPOPT (Wächter & Biegler 2006, eq. 13), which after the
 //! weight is lowered keeps the curvature the active rows had rather than
 //! the new weight's much smaller `w/g²`, so the first steps under a new
@@ -124,11 +126,22 @@ impl RelaxedLogBarrier {
         -self.first_derivative(g)
     }
 
-    /// The primal-dual curvature `max(z / max(g, δ), w B_δ″(g))` of a row
+    /// The primal-dual curvature `max(z / s(g), w B_δ″(g))` of a row
     /// with multiplier `z` (see the module docs).
     #[inline]
     pub fn primal_dual_curvature(&self, g: f64, z: f64) -> f64 {
-        (z / g.max(self.threshold)).max(self.second_derivative(g))
+        (z / self.complementarity_slack(g)).max(self.second_derivative(g))
+    }
+
+    /// The slack the multiplier is divided by: `max(g, δ)` where the row
+    /// holds, `δ − g` where it is violated (continuous at 0). At the primal
+    /// multiplier `z = w (2δ − g)/δ²` of a violated row, `z/(δ − g)` tends to
+    /// the barrier's own curvature `w/δ²` as `g` falls, where `z/δ` was up
+    /// to `(2δ − g)/δ` times it: a solve whose rows start far outside (the
+    /// rows inside the intervals) crept at a fraction of the Newton step.
+    #[inline]
+    fn complementarity_slack(&self, g: f64) -> f64 {
+        g.max(self.threshold) - g.min(0.0)
     }
 
     /// The multiplier after a step of this (the step's) barrier moved the
@@ -207,6 +220,13 @@ mod tests {
             let z = b.primal_multiplier(g);
             let rel = (b.primal_dual_curvature(g, z) / b.second_derivative(g) - 1.0).abs();
             assert!(rel < 1e-12, "g={g}");
+        }
+        // A row violated far beyond δ gets about the barrier's curvature too
+        // (within (2δ − g)/(δ − g)), not (2δ − g)/δ times it.
+        for &g in &[-0.3, -1.0] {
+            let z = b.primal_multiplier(g);
+            let ratio = b.primal_dual_curvature(g, z) / b.second_derivative(g);
+            assert!((1.0..1.001).contains(&ratio), "g={g}: {ratio}");
         }
         // A multiplier larger than the primal estimate (the weight was lowered) keeps the curvature.
         assert!(b.primal_dual_curvature(0.01, 2.0) > 10.0 * b.second_derivative(0.01));

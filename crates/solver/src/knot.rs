@@ -18,7 +18,7 @@ const SPARSE_SHARE: usize = 4;
 pub(crate) enum BarrierCurvature {
     /// `w B″(g)` (the fixed mode).
     GaussNewton,
-    /// `max(z / max(g, δ), w B″(g))` with per-row multipliers `z`, which
+    /// `max(z / s(g), w B″(g))` (`s = max(g, δ) − min(g, 0)`) with per-row multipliers `z`, which
     /// are first set from the barrier (`step: None`) and afterwards updated
     /// for the step that led to the point (see [`crate::barrier`]).
     PrimalDual {

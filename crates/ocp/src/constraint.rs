@@ -72,7 +72,7 @@ pub const HULL_PIECES: usize = 2;
 pub const HULL_POINTS: usize = 2 * HULL_PIECES;
 /// Box samples per interval, at `s_j = j τ / M`, `j = 1 … M` (the end
 /// included; docs/problem.md, section 5 gives the measurement).
-pub const BOX_SAMPLES: usize = 4;
+pub const BOX_SAMPLES: usize = 16;
 
 /// What a run of rows constrains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -17,7 +17,7 @@ const TOLERANCE: f64 = 5e-3;
 
 /// The worst distance (rad) over the intervals' sub-step boundaries of a
 /// solved plan, and the interval where it is.
-fn worst_rotation_error(
+pub(crate) fn worst_rotation_error(
     problem: &SbcdProblem,
     xs: &[nalgebra::DVector<f64>],
     us: &[nalgebra::DVector<f64>],

@@ -64,21 +64,8 @@ fn walk_force_balance_holds_inside_intervals() {
 
 #[test]
 fn walk_with_interior_rows_holds_every_row_between_its_knots() {
-    let mut problem = load("walk");
-    let (states, inputs) = problem.reference_guess();
-    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-    solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
-    problem.set_interior_rows(true);
-    let mut settings = problem.solver_settings();
-    settings.barrier.threshold *= 100.0;
-    let mut solver = Solver::new(&problem, settings).unwrap();
-    let report = solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    assert!(report.status.is_converged(), "{}", report.status);
+    let (problem, solver, _) = crate::common::solve_with_interior_rows("walk", load("walk"));
+    let report = solver.last_report().expect("solved");
     assert!(
         // With the midpoint base rotation; 4.093051 with the first-order
         // one. Either is J + 1.05 % over the walk without these rows.

@@ -3,6 +3,7 @@
 mod base_rotation_ode;
 mod common;
 mod ending_at_rest;
+mod every_task_between_knots;
 mod friction_curvature;
 mod inside_intervals;
 mod iteration_budget;

@@ -180,6 +180,22 @@ const FRICTION_STEP: f64 = 1e-5;
 /// Their moment rows, linear in the same force, are compared everywhere.
 const INTERIOR_FRICTION_MAX_LAMBDA_TAU: f64 = 4.0;
 
+/// Whether the block `name` is compared: every block but the box samples
+/// other than the first two, the middle one and the last (the same code
+/// at another `s_j = (j + 1) τ / M`; each block's differences evaluate all
+/// `M` samples, so comparing every one costs `M²` transitions per point).
+fn is_checked_box_sample(name: &str) -> bool {
+    let Some(j) = name
+        .split_once(".box_at[")
+        .and_then(|(_, rest)| rest.strip_suffix(']'))
+        .and_then(|j| j.parse::<usize>().ok())
+    else {
+        return true;
+    };
+    let m = crate::constraint::BOX_SAMPLES;
+    j <= 1 || j == m / 2 || j + 1 == m
+}
+
 /// Named runs of constraint rows, those inside the interval included:
 /// `(name, first row, count)`, with `extent_rows` extent rows per end.
 pub fn constraint_fields(n_ends: usize, extent_rows: usize) -> Vec<(String, usize, usize)> {
@@ -287,6 +303,11 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             if interior_friction && lambda_tau > INTERIOR_FRICTION_MAX_LAMBDA_TAU {
                 continue;
             }
+            if !is_checked_box_sample(name) {
+                continue;
+            }
+            // Only the box samples read the samples' states.
+            let reads_samples = name.contains(".box_at[");
             let step = if name.ends_with("friction") {
                 FRICTION_STEP
             } else {
@@ -299,7 +320,11 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
                 &vec![step; ndx],
                 |delta, out| {
                     problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
-                    problem.constraints(0, &xp, &u, &mut data, &mut g);
+                    if reads_samples {
+                        problem.constraints(0, &xp, &u, &mut data, &mut g);
+                    } else {
+                        problem.constraints_with_samples_held(0, &xp, &u, &data, &mut g);
+                    }
                     out.copy_from_slice(&g.as_slice()[rows.clone()]);
                 },
                 &mut fd,
@@ -313,7 +338,11 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
                     for i in 0..nu {
                         up[i] = u[i] + delta[i];
                     }
-                    problem.constraints(0, &x, &up, &mut data, &mut g);
+                    if reads_samples {
+                        problem.constraints(0, &x, &up, &mut data, &mut g);
+                    } else {
+                        problem.constraints_with_samples_held(0, &x, &up, &data, &mut g);
+                    }
                     out.copy_from_slice(&g.as_slice()[rows.clone()]);
                 },
                 &mut fd,
@@ -322,7 +351,14 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             report.record_blocks("constraint_u", &analytic, &fd, &group, &input_fields);
         }
 
-        // Gauss-Newton Hessians, where they are exact.
+        // Gauss-Newton Hessians, where they are exact. They are the cost's,
+        // which the rows do not enter: the rows inside the interval are
+        // turned off here, so that no difference runs the box samples'
+        // transitions with their Jacobians.
+        let mut problem = problem;
+        problem.set_interior_rows(false);
+        let nc = problem.num_constraints(0);
+        let mut d = KnotDerivatives::zeros(ndx, nu, nc);
         let mut x_aligned = x.clone();
         copy_orientations(
             &layout,
@@ -370,7 +406,6 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
         // The terminal value (a quadratic model of a cost-to-go) in place
         // of the terminal tracking: its gradient and Gauss-Newton Hessian
         // at the sample.
-        let mut problem = problem;
         let hessian = loop {
             // Redrawn until the centre's orientations are near the sample's
             // (the cost has a ridge at π, see the module docs).

@@ -819,6 +819,34 @@ impl SbcdProblem {
         }
     }
 
+    /// The rows of interval `knot < N` with the box samples' states as
+    /// `data` holds them (not moved to `x`, `u`): the derivative check's
+    /// differences of the rows that do not read them, which would
+    /// otherwise run every sample's transition for every row block.
+    pub(crate) fn constraints_with_samples_held(
+        &self,
+        knot: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        data: &SbcdKnotData,
+        g: &mut DVector<f64>,
+    ) {
+        let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] =
+            std::array::from_fn(|j| BoxSample {
+                state: &data.samples[j].state,
+                jacobians: None,
+            });
+        constraint::evaluate(
+            &self.constraint_context(),
+            knot,
+            x.as_slice(),
+            u.as_slice(),
+            &samples,
+            g,
+            None,
+        );
+    }
+
     /// Extent rows per end: the most edges of any surface (0 without extents).
     pub fn extent_rows(&self) -> usize {
         self.definition
@@ -973,20 +1001,7 @@ impl Problem for SbcdProblem {
             if self.interior_rows {
                 self.box_samples(x.as_slice(), u.as_slice(), &mut data.samples, false);
             }
-            let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] =
-                std::array::from_fn(|j| BoxSample {
-                    state: &data.samples[j].state,
-                    jacobians: None,
-                });
-            constraint::evaluate(
-                &self.constraint_context(),
-                knot,
-                x.as_slice(),
-                u.as_slice(),
-                &samples,
-                g,
-                None,
-            );
+            self.constraints_with_samples_held(knot, x, u, data, g);
         }
     }
 

@@ -4,9 +4,9 @@
 //! inside its intervals (friction within 1e-3 N, CoP, torsion and box within
 //! 1 mm), and the walk's Σf_z stays within 2 % of m g inside its intervals
 //! too, not only at their starts; with the rows inside the intervals on
-//! (solved again from the plan, the barrier threshold × 1000, as
+//! (solved again from the plan, the barrier threshold × 100, as
 //! docs/problem.md section 5 measures), the walk's plan holds every row
-//! everywhere, at J = 4.093598 (+1.05 %, as IPOPT's 4.093051 for these rows
+//! everywhere, at J = 4.093596 (+1.05 %, as IPOPT's 4.093051 for these rows
 //! with the first-order rotation, issue 29).
 
 use std::path::PathBuf;
@@ -64,25 +64,12 @@ fn walk_force_balance_holds_inside_intervals() {
 
 #[test]
 fn walk_with_interior_rows_holds_every_row_between_its_knots() {
-    let mut problem = load("walk");
-    let (states, inputs) = problem.reference_guess();
-    let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-    solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
-    problem.set_interior_rows(true);
-    let mut settings = problem.solver_settings();
-    settings.barrier.threshold *= 1000.0;
-    let mut solver = Solver::new(&problem, settings).unwrap();
-    let report = solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    assert!(report.status.is_converged(), "{}", report.status);
+    let (problem, solver, _) = crate::common::solve_with_interior_rows("walk", load("walk"));
+    let report = solver.last_report().expect("solved");
     assert!(
         // With the midpoint base rotation; 4.093051 with the first-order
         // one. Either is J + 1.05 % over the walk without these rows.
-        (report.cost / 4.093598 - 1.0).abs() <= 1e-5,
+        (report.cost / 4.093596 - 1.0).abs() <= 1e-5,
         "J = {}",
         report.cost
     );

@@ -529,16 +529,13 @@ impl Planner {
     fn roll_out_with_feedback(&mut self, kept: usize) -> bool {
         let (plan_states, gains) = (self.solver.states(), self.solver.feedback());
         for k in 1..=kept {
-            let (done, rest) = self.guess_states.split_at_mut(k);
-            self.problem.step(
-                k - 1,
-                &done[k - 1],
-                &self.guess_inputs[k - 1],
-                &mut self.knot_data,
-                &mut rest[0],
+            let guess = (
+                self.guess_states.as_mut_slice(),
+                self.guess_inputs.as_slice(),
             );
+            Self::step_guess(&self.problem, guess, &mut self.knot_data, k);
             self.problem
-                .difference(&plan_states[k], &rest[0], &mut self.tangent);
+                .difference(&plan_states[k], &self.guess_states[k], &mut self.tangent);
             let deviation = self.tangent.amax();
             if !(deviation <= ROLLOUT_DEVIATION) {
                 return false;
@@ -548,6 +545,17 @@ impl Planner {
             }
         }
         true
+    }
+
+    /// Knot `k` of a guess: the model's step from knot `k − 1` along its input.
+    fn step_guess(
+        problem: &SbcdProblem,
+        (states, inputs): (&mut [DVector<f64>], &[DVector<f64>]),
+        data: &mut SbcdKnotData,
+        k: usize,
+    ) {
+        let (done, rest) = states.split_at_mut(k);
+        problem.step(k - 1, &done[k - 1], &inputs[k - 1], data, &mut rest[0]);
     }
 
     /// The states of the warm start, knots 1 … N, after dropping `count`
@@ -587,14 +595,11 @@ impl Planner {
                 u.axpy(-1.0, &d.reference_inputs[k - 1 - period], 1.0);
                 rest[0][point::TIME] = done[k - 1][point::TIME] + u[input::DURATION];
             } else if kept > 0 && self.settings.tail == TailGuess::Rollout {
-                let (done, rest) = self.guess_states.split_at_mut(k);
-                self.problem.step(
-                    k - 1,
-                    &done[k - 1],
-                    &self.guess_inputs[k - 1],
-                    &mut self.knot_data,
-                    &mut rest[0],
+                let guess = (
+                    self.guess_states.as_mut_slice(),
+                    self.guess_inputs.as_slice(),
                 );
+                Self::step_guess(&self.problem, guess, &mut self.knot_data, k);
             } else {
                 // Reference positions and velocities; time consistent with
                 // the previous knot, so the time row has no gap.

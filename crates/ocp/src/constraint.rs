@@ -557,7 +557,7 @@ pub fn evaluate(
 
         // The wrench rows at the start, then at the hull points.
         if ctx.start_wrench_rows_past(interval) {
-            g.rows_mut(row + FRICTION, WRENCH_ROWS).fill(1.0);
+            g.as_mut_slice()[row + FRICTION..row + FRICTION + WRENCH_ROWS].fill(1.0);
         } else {
             let start = ComPoint::default();
             wrench_rows(

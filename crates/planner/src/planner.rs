@@ -536,8 +536,8 @@ impl Planner {
             Self::step_guess(&self.problem, guess, &mut self.knot_data, k);
             self.problem
                 .difference(&plan_states[k], &self.guess_states[k], &mut self.tangent);
-            let deviation = self.tangent.amax();
-            if !(deviation <= ROLLOUT_DEVIATION) {
+            let finite = self.guess_states[k].iter().all(|v| v.is_finite());
+            if !finite || self.tangent.amax() > ROLLOUT_DEVIATION {
                 return false;
             }
             if k < kept {

@@ -391,16 +391,21 @@ impl Planner {
         } else {
             &self.problem.definition().reference_inputs
         };
-        let window: f64 = durations.iter().map(|u| u[input::DURATION]).sum();
+        let window: f64 = durations.iter().map(|u| u[input::DURATION].max(0.0)).sum();
         if !(elapsed_time.is_finite() && elapsed_time >= 0.0 && elapsed_time < window) {
             return Err(PlannerError::InvalidElapsedTime {
                 value: elapsed_time,
                 window_s: window,
             });
         }
+        // An interval lasts max(τ, 0), as the plant and `predict` run it: a
+        // failed solve's iterate can leave τ < 0 (its duration row relaxed),
+        // and counting it as such would put the phase clock ahead of the
+        // robot by |τ| in the next phase.
+        let duration = |k: usize| durations[k][input::DURATION].max(0.0);
         let (mut into, mut dropped) = (elapsed_time, 0);
-        while dropped < horizon && into + ELAPSED_TOLERANCE >= durations[dropped][input::DURATION] {
-            into -= durations[dropped][input::DURATION];
+        while dropped < horizon && into + ELAPSED_TOLERANCE >= duration(dropped) {
+            into -= duration(dropped);
             dropped += 1;
         }
         let mut into = into.max(0.0);
@@ -413,7 +418,7 @@ impl Planner {
         if trigger == Trigger::Event
             && dropped < horizon
             && phase_elapsed >= shortest
-            && durations[dropped][input::DURATION] - into < shortest
+            && duration(dropped) - into < shortest
         {
             dropped += 1;
             (into, phase_elapsed) = (0.0, 0.0);

@@ -76,7 +76,8 @@ impl Server {
             std::thread::sleep(Duration::from_millis(20));
         }
         let code = self.child.wait().unwrap().code().unwrap_or(-1);
-        self.seen.extend(self.lines.try_iter());
+        // Every line up to the pipe's end: the reader may still be behind.
+        self.seen.extend(self.lines.iter());
         let text = self.seen.join("\n");
         assert!(!text.contains("panicked"), "sbcd panicked:\n{text}");
         (code, text)

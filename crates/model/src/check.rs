@@ -523,6 +523,43 @@ impl TransitionSampler {
     }
 }
 
+/// `F_x` and `F_u` of `model`'s transition at `(x, u)` by [`fd_jacobian`]
+/// (central differences on the manifold, [`DEFAULT_STEP`]), `next` the
+/// transition's value there.
+pub fn fd_transition_jacobians(
+    model: &Sbcd,
+    x: &[f64],
+    u: &[f64],
+    next: &[f64],
+    fx: &mut DMatrix<f64>,
+    fu: &mut DMatrix<f64>,
+) {
+    let layout = model.layout();
+    let (nx, ndx, nu) = (layout.nx(), layout.ndx(), layout.nu());
+    let mut data = model.create_data();
+    let (mut f1, mut xp, mut up) = (vec![0.0; nx], vec![0.0; nx], vec![0.0; nu]);
+    fd_jacobian(
+        &vec![DEFAULT_STEP; ndx],
+        |d, out| {
+            manifold::integrate(&layout, x, d, &mut xp);
+            model.step(&xp, u, &mut data, &mut f1);
+            manifold::difference(&layout, next, &f1, out);
+        },
+        fx,
+    );
+    fd_jacobian(
+        &vec![DEFAULT_STEP; nu],
+        |d, out| {
+            for i in 0..nu {
+                up[i] = u[i] + d[i];
+            }
+            model.step(x, &up, &mut data, &mut f1);
+            manifold::difference(&layout, next, &f1, out);
+        },
+        fu,
+    );
+}
+
 /// Checks `F_x` and `F_u` of the transition against [`fd_jacobian`] at
 /// `samples` points of a model with two ends, drawn from `seed`.
 pub fn check_transition(samples: usize, seed: u64) -> DerivativeReport {
@@ -542,35 +579,13 @@ pub fn check_transition_with(samples: usize, seed: u64, n_ends: usize) -> Deriva
     let mut report = DerivativeReport::default();
     let (mut fx, mut fu) = (DMatrix::zeros(ndx, ndx), DMatrix::zeros(ndx, nu));
     let (mut fx_fd, mut fu_fd) = (DMatrix::zeros(ndx, ndx), DMatrix::zeros(ndx, nu));
-    let (mut f0, mut f1, mut xp, mut up) =
-        (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nu]);
+    let mut f0 = vec![0.0; nx];
     for _ in 0..samples {
         let s = sampler.next_sample();
         let model = Sbcd::new(s.robot, s.params, n_ends).expect("the sampler draws valid robots");
         let mut data = model.create_data();
         model.step_with_jacobians(&s.x, &s.u, &mut data, &mut f0, &mut fx, &mut fu);
-        let xsteps = vec![DEFAULT_STEP; ndx];
-        fd_jacobian(
-            &xsteps,
-            |d, out| {
-                manifold::integrate(&layout, &s.x, d, &mut xp);
-                model.step(&xp, &s.u, &mut data, &mut f1);
-                manifold::difference(&layout, &f0, &f1, out);
-            },
-            &mut fx_fd,
-        );
-        let usteps = vec![DEFAULT_STEP; nu];
-        fd_jacobian(
-            &usteps,
-            |d, out| {
-                for i in 0..nu {
-                    up[i] = s.u[i] + d[i];
-                }
-                model.step(&s.x, &up, &mut data, &mut f1);
-                manifold::difference(&layout, &f0, &f1, out);
-            },
-            &mut fu_fd,
-        );
+        fd_transition_jacobians(&model, &s.x, &s.u, &f0, &mut fx_fd, &mut fu_fd);
         report.record_blocks("F_x", &fx, &fx_fd, &rows, &xcols);
         report.record_blocks("F_u", &fu, &fu_fd, &rows, &ucols);
         report.samples += 1;

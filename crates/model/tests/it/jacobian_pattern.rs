@@ -6,9 +6,9 @@
 //! at some sample.
 
 use nalgebra::DMatrix;
-use sbcd_model::check::{DEFAULT_STEP, TransitionSampler, fd_jacobian};
+use sbcd_model::Sbcd;
+use sbcd_model::check::{TransitionSampler, fd_transition_jacobians};
 use sbcd_model::layout::Layout;
-use sbcd_model::{Sbcd, manifold};
 
 /// An FD entry counts as non-zero above this, relative to max(1, its column's largest).
 const ZERO: f64 = 1e-9;
@@ -19,8 +19,7 @@ fn check_pattern(n_ends: usize, samples: usize, seed: u64) {
     let mut sampler = TransitionSampler::new(seed, n_ends);
     let (mut fx, mut fu) = (DMatrix::zeros(ndx, ndx), DMatrix::zeros(ndx, nu));
     let (mut fx_fd, mut fu_fd) = (DMatrix::zeros(ndx, ndx), DMatrix::zeros(ndx, nu));
-    let (mut f0, mut f1, mut xp, mut up) =
-        (vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nu]);
+    let mut f0 = vec![0.0; nx];
     let (mut seen_x, mut seen_u) = (
         DMatrix::from_element(ndx, ndx, false),
         DMatrix::from_element(ndx, nu, false),
@@ -32,26 +31,7 @@ fn check_pattern(n_ends: usize, samples: usize, seed: u64) {
         let p = pattern.get_or_insert_with(|| model.jacobian_pattern());
         let mut data = model.create_data();
         model.step_with_jacobians(&s.x, &s.u, &mut data, &mut f0, &mut fx, &mut fu);
-        fd_jacobian(
-            &vec![DEFAULT_STEP; ndx],
-            |d, out| {
-                manifold::integrate(&layout, &s.x, d, &mut xp);
-                model.step(&xp, &s.u, &mut data, &mut f1);
-                manifold::difference(&layout, &f0, &f1, out);
-            },
-            &mut fx_fd,
-        );
-        fd_jacobian(
-            &vec![DEFAULT_STEP; nu],
-            |d, out| {
-                for i in 0..nu {
-                    up[i] = s.u[i] + d[i];
-                }
-                model.step(&s.x, &up, &mut data, &mut f1);
-                manifold::difference(&layout, &f0, &f1, out);
-            },
-            &mut fu_fd,
-        );
+        fd_transition_jacobians(&model, &s.x, &s.u, &f0, &mut fx_fd, &mut fu_fd);
         for (name, analytic, fd, keep, seen) in [
             ("F_x", &fx, &fx_fd, &p.fx, &mut seen_x),
             ("F_u", &fu, &fu_fd, &p.fu, &mut seen_u),

@@ -30,12 +30,15 @@
 //!    ([`SbcdProblem::anchor_reference_time`]), so a delay accumulated in
 //!    earlier phases (after a push) is not chased;
 //! 4. **warm-starts from the last plan advanced by the elapsed time**:
-//!    `x_k ← x_{k+c}`, `u_k ← u_{k+c}`, `τ_0` less the time run. The inputs
-//!    are held over an interval and its dynamics are autonomous, so from
-//!    the measured state the advanced plan is the same motion, at no gap
-//!    if the plant followed the model. The new tail is guessed as
-//!    [`TailGuess`] says, and the barrier's multipliers shift the same way
-//!    ([`ReplanBarrier`]);
+//!    `x_k ← x_{k+c}`, `u_k ← u_{k+c}`, `τ_0` less the time run. The new
+//!    tail is guessed as [`TailGuess`] says, and the barrier's multipliers
+//!    shift the same way ([`ReplanBarrier`]). Inside a phase (`c = 0`) a
+//!    tick commits the running phase to its input, all but its duration
+//!    ([`PlannerSettings::running_input_weight`]), and rolls the plan out
+//!    through the model from the measured state with the last plan's
+//!    feedback: the advanced knots are off the model by about 1e-5 (the
+//!    rotation sub-steps, the ends' anchors), and the rollout has no gaps,
+//!    so an undisturbed tick is converged at its first backward pass;
 //! 5. **solves** with an iteration cap and an optional wall-clock deadline (one
 //!    accepted step in [`PlannerSettings::real_time_iteration`] mode, unless
 //!    the replan follows an event, [`Planner::replan_after_event`]), the

@@ -38,9 +38,8 @@ fn solve_and_check(name: &str) -> IntervalViolations {
     check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES).unwrap()
 }
 
-#[test]
-fn still_holds_every_row_inside_its_intervals() {
-    let v = solve_and_check("still");
+/// The cone (N), the CoP and torsion (m) and the box (m) within 1e-3 everywhere.
+fn assert_rows_hold(v: &IntervalViolations) {
     assert!(v.friction.value <= 1e-3, "friction {:?}", v.friction);
     for (what, worst) in [
         ("CoP", v.cop),
@@ -49,6 +48,12 @@ fn still_holds_every_row_inside_its_intervals() {
     ] {
         assert!(worst.value <= 1e-3, "{what} {worst:?}");
     }
+}
+
+#[test]
+fn still_holds_every_row_inside_its_intervals() {
+    let v = solve_and_check("still");
+    assert_rows_hold(&v);
     assert!(v.force_balance.value <= 1e-9, "Σf_z {:?}", v.force_balance);
 }
 
@@ -74,13 +79,6 @@ fn walk_with_interior_rows_holds_every_row_between_its_knots() {
         report.cost
     );
     let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES).unwrap();
-    assert!(v.friction.value <= 1e-3, "friction {:?}", v.friction);
-    for (what, worst) in [
-        ("CoP", v.cop),
-        ("torsion", v.torsion),
-        ("box", v.kinematic_box),
-    ] {
-        assert!(worst.value <= 1e-3, "{what} {worst:?}");
-    }
+    assert_rows_hold(&v);
     assert!(v.force_balance.value <= 0.02, "Σf_z {:?}", v.force_balance);
 }

@@ -562,7 +562,14 @@ fn best_rate<V: Lanes, const ACCUMULATORS: usize>(seconds: f64, tries: usize) ->
         .fold(0.0, f64::max)
 }
 
-/// Measures the core's fused multiply-add peak: the best of 50 runs of 2 ms on each width (short runs, so that some run between the time slices of a busy machine).
+/// Runs of the FMA loop per width; the fastest counts.
+pub const PEAK_RUNS: usize = 50;
+/// Length of one run (s): short, so that some run falls between the time
+/// slices of a busy machine.
+pub const PEAK_RUN_S: f64 = 0.002;
+
+/// Measures the core's fused multiply-add peak: the fastest of
+/// [`PEAK_RUNS`] runs of [`PEAK_RUN_S`] on each width.
 pub fn fma_peak() -> FmaPeak {
     let isa_256 = if cfg!(all(target_feature = "avx", target_feature = "fma")) {
         "avx2+fma"
@@ -576,12 +583,12 @@ pub fn fma_peak() -> FmaPeak {
     #[cfg(not(target_arch = "x86_64"))]
     let cpu_has_avx512 = false;
     let lanes_8 = if cfg!(target_feature = "avx512f") && cpu_has_avx512 {
-        Some(best_rate::<wide::f64x8, 24>(0.002, 50))
+        Some(best_rate::<wide::f64x8, 24>(PEAK_RUN_S, PEAK_RUNS))
     } else {
         None
     };
     FmaPeak {
-        lanes_4: best_rate::<wide::f64x4, 12>(0.002, 50),
+        lanes_4: best_rate::<wide::f64x4, 12>(PEAK_RUN_S, PEAK_RUNS),
         lanes_8,
         isa_256,
         cpu_has_avx512,

@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use foxglove::messages::{FrameTransform, SceneUpdate};
 use nalgebra::{UnitQuaternion, Vector3};
 use sbcd_model::layout::{InputView, Layout, StateView};
 use sbcd_model::{Swing, end_wrench};
@@ -10,17 +11,18 @@ use sbcd_solver::Rollout;
 
 use crate::McapLogError;
 use crate::file::{
-    ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, LogInfo, LogOptions, McapWriter,
-    SCENE_UPDATE_SCHEMA, add_json_channel, finish_writer, open_writer, write_info, write_message,
+    ANIMATION_STATE_SCHEMA, LogInfo, LogOptions, McapWriter, add_channel, finish_writer,
+    open_writer, write_info, write_message,
 };
 use crate::iteration::END_LABEL_HEIGHT;
 use crate::json::JsonWriter;
 use crate::layout::{animation_layout, layout_text, write_layout_file};
 use crate::observer::check_rollout;
 use crate::scene::{
-    Foot, Force, SceneConfig, SceneDraw, SceneFragments, surface_patches, write_scene_update,
+    Foot, Force, SceneConfig, SceneDraw, SceneStyle, fill_scene_update, surface_patches,
 };
 use crate::solids::surface_solids;
+use crate::typed::{ChannelSchema, SceneBuilder, encode_into, quaternion, timestamp, vector};
 
 /// Frames per second of plan time.
 pub const ANIMATION_RATE_HZ: f64 = 50.0;
@@ -119,33 +121,14 @@ impl AnimationWriter {
         if options.layout_file {
             write_layout_file(&path, force, &layout)?;
         }
-        let plan_channel = add_json_channel(
-            &mut writer,
-            &path,
-            ANIMATION_PLAN_TOPIC,
-            "foxglove.SceneUpdate",
-            SCENE_UPDATE_SCHEMA,
-        )?;
-        let scene_channel = add_json_channel(
-            &mut writer,
-            &path,
-            ANIMATION_SCENE_TOPIC,
-            "foxglove.SceneUpdate",
-            SCENE_UPDATE_SCHEMA,
-        )?;
-        let tf_channel = add_json_channel(
-            &mut writer,
-            &path,
-            ANIMATION_TF_TOPIC,
-            "foxglove.FrameTransform",
-            FRAME_TRANSFORM_SCHEMA,
-        )?;
-        let state_channel = add_json_channel(
-            &mut writer,
-            &path,
+        let mut channel =
+            |topic, schema: ChannelSchema| add_channel(&mut writer, &path, topic, &schema);
+        let plan_channel = channel(ANIMATION_PLAN_TOPIC, ChannelSchema::typed::<SceneUpdate>())?;
+        let scene_channel = channel(ANIMATION_SCENE_TOPIC, ChannelSchema::typed::<SceneUpdate>())?;
+        let tf_channel = channel(ANIMATION_TF_TOPIC, ChannelSchema::typed::<FrameTransform>())?;
+        let state_channel = channel(
             ANIMATION_STATE_TOPIC,
-            "sbcd.AnimationState",
-            ANIMATION_STATE_SCHEMA,
+            ChannelSchema::json("sbcd.AnimationState", ANIMATION_STATE_SCHEMA),
         )?;
         Ok(Self {
             writer: Some(writer),
@@ -178,16 +161,24 @@ impl AnimationWriter {
         let t_first = frames.first().map_or(0.0, |f| f.t);
         let shift = if t_first < 0.0 { -t_first } else { 0.0 };
 
-        let fragments = SceneFragments::new(scene);
+        let style = SceneStyle::new(scene);
         let mut draw = SceneDraw::default();
         let mut json = JsonWriter::default();
+        let mut bytes = Vec::new();
+        let mut update = SceneBuilder::default();
+        let mut transform = FrameTransform {
+            parent_frame_id: crate::WORLD_FRAME.into(),
+            child_frame_id: BASE_FRAME.into(),
+            ..FrameTransform::default()
+        };
         let log_time_of = |t: f64| ((t + shift).max(0.0) * 1e9).round() as u64;
 
         draw.com_path.extend(frames.iter().map(|f| f.com));
         let solids = surface_solids(scene, &surface_patches(scene, plan.states));
         let start = log_time_of(t_first);
-        write_scene_update(&mut json, scene, &fragments, Some(&solids), &draw, start);
-        write_message(&mut writer, path, self.plan_channel, 0, start, &json.buf)?;
+        let plan_scene = fill_scene_update(&mut update, scene, &style, Some(&solids), &draw, start);
+        encode_into(plan_scene, &mut bytes);
+        write_message(&mut writer, path, self.plan_channel, 0, start, &bytes)?;
 
         let mut label = String::new();
         for (j, frame) in frames.iter().enumerate() {
@@ -245,26 +236,28 @@ impl AnimationWriter {
             }
             draw.label.push_str(&label);
 
-            json.clear();
-            write_scene_update(&mut json, scene, &fragments, None, &draw, log_time);
+            let frame_scene = fill_scene_update(&mut update, scene, &style, None, &draw, log_time);
+            encode_into(frame_scene, &mut bytes);
             write_message(
                 &mut writer,
                 path,
                 self.scene_channel,
                 sequence,
                 log_time,
-                &json.buf,
+                &bytes,
             )?;
 
-            json.clear();
-            write_transform(&mut json, log_time, &frame.com, &base);
+            transform.timestamp = Some(timestamp(log_time));
+            transform.translation = Some(vector(&frame.com));
+            transform.rotation = Some(quaternion(&base));
+            encode_into(&transform, &mut bytes);
             write_message(
                 &mut writer,
                 path,
                 self.tf_channel,
                 sequence,
                 log_time,
-                &json.buf,
+                &bytes,
             )?;
 
             json.clear();
@@ -408,32 +401,6 @@ fn substep_orientation(boundaries: &[UnitQuaternion<f64>], s: f64) -> UnitQuater
     let at = s * steps as f64;
     let i = (at.floor() as usize).min(steps - 1);
     slerp(&boundaries[i], &boundaries[i + 1], at - i as f64)
-}
-
-fn write_transform(
-    w: &mut JsonWriter,
-    stamp_ns: u64,
-    translation: &Vector3<f64>,
-    rotation: &UnitQuaternion<f64>,
-) {
-    w.begin_object();
-    w.field_time("timestamp", stamp_ns);
-    w.field_str("parent_frame_id", crate::WORLD_FRAME);
-    w.field_str("child_frame_id", BASE_FRAME);
-    w.key("translation");
-    w.begin_object();
-    w.field_num("x", translation.x);
-    w.field_num("y", translation.y);
-    w.field_num("z", translation.z);
-    w.end_object();
-    w.key("rotation");
-    w.begin_object();
-    w.field_num("x", rotation.i);
-    w.field_num("y", rotation.j);
-    w.field_num("z", rotation.k);
-    w.field_num("w", rotation.w);
-    w.end_object();
-    w.end_object();
 }
 
 fn write_animation_state(

@@ -12,18 +12,11 @@ use mcap::{Attachment, WriteOptions, Writer};
 
 use crate::McapLogError;
 use crate::path::open_output;
+use crate::typed::ChannelSchema;
 use sbcd_io::files::{ProblemFile, barrier_mode_name};
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::Settings;
 
-/// Schema text of `foxglove.SceneUpdate` (JSON Schema, true to Foxglove's).
-pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove.SceneUpdate.json");
-/// Schema text of `foxglove.FrameTransform` (JSON Schema, true to Foxglove's).
-pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransform.json");
-/// Schema text of `foxglove.FrameTransforms` (Foxglove's published schema).
-pub const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransforms.json");
-/// Schema text of `foxglove.Log` (Foxglove's published schema).
-pub const LOG_SCHEMA: &str = include_str!("../schemas/foxglove.Log.json");
 /// Schema text of `sbcd.SolverIteration` (topic `/solver/iteration`).
 pub const SOLVER_ITERATION_SCHEMA: &str = include_str!("../schemas/sbcd.SolverIteration.json");
 /// Schema text of `sbcd.RolloutState` (topic `/rollout/state`).
@@ -242,19 +235,19 @@ pub(crate) fn write_info(
     Ok(())
 }
 
-/// Registers a JSON channel with its JSON Schema, returning the channel id.
-pub(crate) fn add_json_channel(
+/// Registers a channel on `topic` with its schema, returning the channel id.
+pub(crate) fn add_channel(
     writer: &mut McapWriter,
     path: &Path,
     topic: &str,
-    schema_name: &str,
-    schema: &str,
+    schema: &ChannelSchema,
 ) -> Result<u16, McapLogError> {
+    let s = &schema.schema;
     let schema_id = writer
-        .add_schema(schema_name, "jsonschema", schema.as_bytes())
+        .add_schema(&s.name, &s.encoding, &s.data)
         .map_err(|e| mcap_error(path, e))?;
     writer
-        .add_channel(schema_id, topic, "json", &BTreeMap::new())
+        .add_channel(schema_id, topic, schema.message_encoding, &BTreeMap::new())
         .map_err(|e| mcap_error(path, e))
 }
 
@@ -298,13 +291,8 @@ pub(crate) fn finish_writer(
 /// `live` feature, the channels of a live server. Channels are numbered
 /// by [`MessageOut::add_channel`]; one iteration's messages form a batch.
 pub(crate) trait MessageOut: Send {
-    /// Registers a JSON channel with its JSON Schema, returning its id.
-    fn add_channel(
-        &mut self,
-        topic: &str,
-        schema_name: &str,
-        schema: &'static str,
-    ) -> Result<u16, McapLogError>;
+    /// Registers a channel on `topic` with its schema, returning its id.
+    fn add_channel(&mut self, topic: &str, schema: &ChannelSchema) -> Result<u16, McapLogError>;
     /// Writes one message with log and publish time `log_time_ns`.
     fn write(
         &mut self,
@@ -326,13 +314,8 @@ pub(crate) struct McapOut {
 }
 
 impl MessageOut for McapOut {
-    fn add_channel(
-        &mut self,
-        topic: &str,
-        schema_name: &str,
-        schema: &'static str,
-    ) -> Result<u16, McapLogError> {
-        add_json_channel(&mut self.writer, &self.path, topic, schema_name, schema)
+    fn add_channel(&mut self, topic: &str, schema: &ChannelSchema) -> Result<u16, McapLogError> {
+        add_channel(&mut self.writer, &self.path, topic, schema)
     }
 
     fn write(

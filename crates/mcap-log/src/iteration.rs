@@ -2,6 +2,7 @@
 
 use std::fmt::Write as _;
 
+use foxglove::messages::{FrameTransform, FrameTransforms, Log, SceneUpdate};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use sbcd_model::layout::{Layout, StateView, input, point};
 use sbcd_model::wrench::{Wrench, end_wrenches};
@@ -9,20 +10,17 @@ use sbcd_ocp::ContactSequence;
 use sbcd_solver::{IterationInfo, Rollout, SolveReport, Status};
 
 use crate::McapLogError;
-use crate::file::{
-    FRAME_TRANSFORMS_SCHEMA, LOG_SCHEMA, MessageOut, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
-    SOLVER_ITERATION_SCHEMA,
-};
+use crate::file::{MessageOut, ROLLOUT_STATE_SCHEMA, SOLVER_ITERATION_SCHEMA};
 use crate::json::JsonWriter;
 use crate::observer::{
     ITERATION_PERIOD_NS, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC, ROLLOUT_STATE_TOPIC,
     ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, knot_frame,
 };
 use crate::scene::{
-    Foot, Force, SceneConfig, SceneDraw, SceneFragments, quat_fields, stamp, surface_patches,
-    vec3_fields, write_scene_update,
+    Foot, Force, SceneConfig, SceneDraw, SceneStyle, fill_scene_update, surface_patches,
 };
 use crate::solids::{Solid, surface_solids};
+use crate::typed::{ChannelSchema, SceneBuilder, encode_into, quaternion, timestamp, vector};
 
 /// `foxglove.Log` levels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,9 +39,13 @@ pub(crate) struct IterationWriter {
     layout: Layout,
     channels: Channels,
     json: JsonWriter,
-    fragments: SceneFragments,
-    /// Quoted `knot_<k>` frame ids.
-    frames: Vec<String>,
+    /// The encoded protobuf message being written.
+    bytes: Vec<u8>,
+    style: SceneStyle,
+    scene_update: SceneBuilder,
+    /// `/tf`: the knots' frames, their ids set once.
+    knot_frames: FrameTransforms,
+    log: Log,
     /// Drawn surfaces, fixed by the first iteration.
     solids: Option<Vec<Solid>>,
     draw: SceneDraw,
@@ -70,44 +72,38 @@ struct Channels {
 impl IterationWriter {
     /// Registers the iteration log's channels on `writer`.
     pub fn new(mut writer: Box<dyn MessageOut>, scene: SceneConfig) -> Result<Self, McapLogError> {
-        let mut channel =
-            |topic, schema_name, schema| writer.add_channel(topic, schema_name, schema);
+        let mut channel = |topic, schema: ChannelSchema| writer.add_channel(topic, &schema);
         let channels = Channels {
-            scene: channel(
-                ROLLOUT_SCENE_TOPIC,
-                "foxglove.SceneUpdate",
-                SCENE_UPDATE_SCHEMA,
-            )?,
+            scene: channel(ROLLOUT_SCENE_TOPIC, ChannelSchema::typed::<SceneUpdate>())?,
             iteration: channel(
                 SOLVER_ITERATION_TOPIC,
-                "sbcd.SolverIteration",
-                SOLVER_ITERATION_SCHEMA,
+                ChannelSchema::json("sbcd.SolverIteration", SOLVER_ITERATION_SCHEMA),
             )?,
             state: channel(
                 ROLLOUT_STATE_TOPIC,
-                "sbcd.RolloutState",
-                ROLLOUT_STATE_SCHEMA,
+                ChannelSchema::json("sbcd.RolloutState", ROLLOUT_STATE_SCHEMA),
             )?,
-            tf: channel(
-                ROLLOUT_TF_TOPIC,
-                "foxglove.FrameTransforms",
-                FRAME_TRANSFORMS_SCHEMA,
-            )?,
-            log: channel(SOLVER_LOG_TOPIC, "foxglove.Log", LOG_SCHEMA)?,
+            tf: channel(ROLLOUT_TF_TOPIC, ChannelSchema::typed::<FrameTransforms>())?,
+            log: channel(SOLVER_LOG_TOPIC, ChannelSchema::typed::<Log>())?,
         };
         let layout = Layout::new(scene.n_ends());
-        let fragments = SceneFragments::new(&scene);
-        let frames = (0..=scene.contacts.len())
-            .map(|k| format!("\"{}\"", knot_frame(k)))
-            .collect();
+        let style = SceneStyle::new(&scene);
+        let knot_frames = knot_frame_chain(scene.contacts.len() + 1);
+        let log = Log {
+            name: "sbcd".into(),
+            ..Log::default()
+        };
         Ok(Self {
             writer: Some(writer),
             scene,
             layout,
             channels,
             json: JsonWriter::default(),
-            fragments,
-            frames,
+            bytes: Vec::new(),
+            style,
+            scene_update: SceneBuilder::default(),
+            knot_frames,
+            log,
             solids: None,
             draw: SceneDraw::default(),
             forces: Vec::new(),
@@ -125,7 +121,7 @@ impl IterationWriter {
     #[cfg_attr(not(feature = "live"), allow(dead_code))]
     pub fn set_contacts(&mut self, contacts: ContactSequence) {
         self.scene.contacts = contacts;
-        self.fragments = SceneFragments::new(&self.scene);
+        self.style = SceneStyle::new(&self.scene);
         self.solids = None;
     }
 
@@ -139,18 +135,30 @@ impl IterationWriter {
         self.messages
     }
 
-    fn message(&mut self, channel: u16, sequence: u32, log_time: u64) -> Result<(), McapLogError> {
+    /// Writes the JSON message just written (`json`) or the protobuf message
+    /// just encoded.
+    fn message(
+        &mut self,
+        channel: u16,
+        sequence: u32,
+        log_time: u64,
+        json: bool,
+    ) -> Result<(), McapLogError> {
         let writer = self.writer.as_mut().expect("open until finished");
-        writer.write(channel, sequence, log_time, &self.json.buf)?;
+        let data = if json { &self.json.buf } else { &self.bytes };
+        writer.write(channel, sequence, log_time, data)?;
         self.messages += 1;
         Ok(())
     }
 
     /// Writes `self.note` as a `/solver/log` message.
     fn write_log(&mut self, log_time: u64, level: Level) -> Result<(), McapLogError> {
-        self.json.clear();
-        write_log_json(&mut self.json, log_time, level, &self.note);
-        self.message(self.channels.log, self.notes, log_time)?;
+        self.log.timestamp = Some(timestamp(log_time));
+        self.log.level = level as i32;
+        std::mem::swap(&mut self.log.message, &mut self.note);
+        encode_into(&self.log, &mut self.bytes);
+        std::mem::swap(&mut self.log.message, &mut self.note);
+        self.message(self.channels.log, self.notes, log_time, false)?;
         self.notes += 1;
         Ok(())
     }
@@ -180,20 +188,20 @@ impl IterationWriter {
 
         fill_forces(&mut self.forces, scene, &rollout);
         fill_iteration_draw(&mut self.draw, scene, &rollout, &self.forces, info);
-        self.json.clear();
-        write_scene_update(
-            &mut self.json,
+        let update = fill_scene_update(
+            &mut self.scene_update,
             scene,
-            &self.fragments,
+            &self.style,
             Some(solids),
             &self.draw,
             log_time,
         );
-        self.message(self.channels.scene, sequence, log_time)?;
+        encode_into(update, &mut self.bytes);
+        self.message(self.channels.scene, sequence, log_time, false)?;
 
         self.json.clear();
         write_iteration_json(&mut self.json, info);
-        self.message(self.channels.iteration, sequence, log_time)?;
+        self.message(self.channels.iteration, sequence, log_time, true)?;
 
         self.json.clear();
         write_state_json(
@@ -204,11 +212,11 @@ impl IterationWriter {
             &self.forces,
             info.iteration,
         );
-        self.message(self.channels.state, sequence, log_time)?;
+        self.message(self.channels.state, sequence, log_time, true)?;
 
-        self.json.clear();
-        write_knot_frames(&mut self.json, &self.frames, &rollout, log_time);
-        self.message(self.channels.tf, sequence, log_time)?;
+        fill_knot_frames(&mut self.knot_frames, &rollout, log_time);
+        encode_into(&self.knot_frames, &mut self.bytes);
+        self.message(self.channels.tf, sequence, log_time, false)?;
 
         let previous = self.previous.replace(*info);
         for note in Note::ALL {
@@ -589,58 +597,42 @@ fn write_iteration_json(w: &mut JsonWriter, info: &IterationInfo) {
     w.end_object();
 }
 
+/// The frame chain `world → knot_0 → … → knot_{n−1}` of `/tf`, its
+/// transforms to be filled by [`fill_knot_frames`].
+fn knot_frame_chain(n: usize) -> FrameTransforms {
+    FrameTransforms {
+        transforms: (0..n)
+            .map(|k| FrameTransform {
+                parent_frame_id: match k {
+                    0 => crate::WORLD_FRAME.to_string(),
+                    _ => knot_frame(k - 1),
+                },
+                child_frame_id: knot_frame(k),
+                ..FrameTransform::default()
+            })
+            .collect(),
+    }
+}
+
 /// `foxglove.FrameTransforms`: the base pose (CoM, base orientation) of
 /// every knot as a chain `world → knot_0 → knot_1 → …`, each knot relative
 /// to the one before (what the interval did to the base), so that a
 /// viewer's frame links run along the path rather than fanning out from
 /// the origin.
-fn write_knot_frames(w: &mut JsonWriter, frames: &[String], rollout: &Rollout<'_>, stamp_ns: u64) {
-    w.raw("{\"transforms\":[");
+fn fill_knot_frames(frames: &mut FrameTransforms, rollout: &Rollout<'_>, stamp_ns: u64) {
     let mut parent: Option<(Vector3<f64>, UnitQuaternion<f64>)> = None;
-    for (k, (x, frame)) in rollout.states.iter().zip(frames).enumerate() {
+    for (x, transform) in rollout.states.iter().zip(&mut frames.transforms) {
         let x = StateView::new(x.as_slice());
         let (p, q) = (x.com(), x.base());
         let (translation, rotation) = match parent {
             None => (p, q),
             Some((p0, q0)) => (q0.inverse_transform_vector(&(p - p0)), q0.inverse() * q),
         };
-        w.raw(if k == 0 {
-            "{\"timestamp\":"
-        } else {
-            ",{\"timestamp\":"
-        });
-        stamp(w, stamp_ns);
-        w.raw(",\"parent_frame_id\":");
-        match k {
-            0 => {
-                w.raw("\"");
-                w.raw(crate::WORLD_FRAME);
-                w.raw("\"");
-            }
-            _ => w.raw(&frames[k - 1]),
-        }
-        w.raw(",\"child_frame_id\":");
-        w.raw(frame);
-        w.raw(",\"translation\":");
-        vec3_fields(w, &translation);
-        w.raw(",\"rotation\":");
-        quat_fields(w, &rotation);
-        w.raw("}");
+        transform.timestamp = Some(timestamp(stamp_ns));
+        transform.translation = Some(vector(&translation));
+        transform.rotation = Some(quaternion(&rotation));
         parent = Some((p, q));
     }
-    w.raw("]}");
-}
-
-/// `foxglove.Log` from the solver (`name` `sbcd`).
-fn write_log_json(w: &mut JsonWriter, stamp_ns: u64, level: Level, text: &str) {
-    w.begin_object();
-    w.field_time("timestamp", stamp_ns);
-    w.field_uint("level", level as u64);
-    w.field_str("message", text);
-    w.field_str("name", "sbcd");
-    w.field_str("file", "");
-    w.field_uint("line", 0);
-    w.end_object();
 }
 
 fn count_non_finite(vectors: &[DVector<f64>]) -> u64 {

@@ -6,7 +6,7 @@
 //! bracket separately, which makes the same scene message several times
 //! slower to write.
 //! Numbers go through `serde_json`'s formatter (shortest round-trip form,
-//! in double or single precision) or a fixed-point writer for geometry; a
+//! in double or single precision); a
 //! non-finite number is never written: the writers put `0` instead and
 //! count it in [`JsonWriter::non_finite`].
 
@@ -99,65 +99,6 @@ impl JsonWriter {
         let _ = CompactFormatter.write_f64(&mut self.buf, x);
     }
 
-    /// Appends literal JSON text; the caller places every comma (used for
-    /// the scene, whose structure is fixed).
-    pub fn raw(&mut self, text: &str) {
-        self.buf.extend_from_slice(text.as_bytes());
-    }
-
-    /// Appends `x` rounded to 6 decimals in fixed point (trailing zeros
-    /// trimmed), without comma handling; magnitudes from 1e12 on use the
-    /// shortest round-trip form. Non-finite: `0`, counted. About 5× faster
-    /// than the round-trip formatter, for geometry where 1e-6 (µm) is plenty.
-    pub fn fixed6(&mut self, x: f64) {
-        if !x.is_finite() {
-            self.non_finite += 1;
-            self.buf.push(b'0');
-            return;
-        }
-        let a = x.abs();
-        if a >= 1e12 {
-            let _ = CompactFormatter.write_f64(&mut self.buf, x);
-            return;
-        }
-        let scaled = (a * 1e6).round() as u64;
-        if scaled == 0 {
-            self.buf.push(b'0');
-            return;
-        }
-        let mut tmp = [0u8; 24];
-        let mut i = tmp.len();
-        let mut int = scaled / 1_000_000;
-        let mut frac = scaled % 1_000_000;
-        if frac != 0 {
-            let mut digits = 6;
-            while frac.is_multiple_of(10) {
-                frac /= 10;
-                digits -= 1;
-            }
-            for _ in 0..digits {
-                i -= 1;
-                tmp[i] = b'0' + (frac % 10) as u8;
-                frac /= 10;
-            }
-            i -= 1;
-            tmp[i] = b'.';
-        }
-        loop {
-            i -= 1;
-            tmp[i] = b'0' + (int % 10) as u8;
-            int /= 10;
-            if int == 0 {
-                break;
-            }
-        }
-        if x < 0.0 {
-            i -= 1;
-            tmp[i] = b'-';
-        }
-        self.buf.extend_from_slice(&tmp[i..]);
-    }
-
     /// Writes `x` in single precision (shortest form that reads back as the
     /// same `f32`, about 7 significant digits): half the text and time of
     /// full precision, for plotted arrays. Magnitudes outside `f32`'s normal
@@ -225,15 +166,6 @@ impl JsonWriter {
         self.key(key);
         self.string(s);
     }
-
-    /// `"key": {"sec": …, "nsec": …}`, a Foxglove time of `stamp_ns` nanoseconds.
-    pub fn field_time(&mut self, key: &str, stamp_ns: u64) {
-        self.key(key);
-        self.begin_object();
-        self.field_uint("sec", stamp_ns / 1_000_000_000);
-        self.field_uint("nsec", stamp_ns % 1_000_000_000);
-        self.end_object();
-    }
 }
 
 #[cfg(test)]
@@ -265,28 +197,5 @@ mod tests {
         );
         assert_eq!(w.non_finite, 1);
         serde_json::from_str::<serde_json::Value>(text).unwrap();
-    }
-
-    #[test]
-    fn fixed_point_numbers_round_to_six_decimals() {
-        let cases: [(f64, &str); 10] = [
-            (0.0, "0"),
-            (1.0, "1"),
-            (-0.14, "-0.14"),
-            (0.72, "0.72"),
-            (1.0000004, "1"),
-            (-0.0000004, "0"),
-            (0.000001, "0.000001"),
-            (123456.1234567, "123456.123457"),
-            (2.5e12, "2500000000000.0"),
-            (f64::NAN, "0"),
-        ];
-        for (x, text) in cases {
-            let mut w = JsonWriter::default();
-            w.fixed6(x);
-            assert_eq!(std::str::from_utf8(&w.buf).unwrap(), text, "{x}");
-            let back: f64 = serde_json::from_slice(&w.buf).unwrap();
-            assert!(!x.is_finite() || (back - x).abs() <= 5e-7 * x.abs().max(1.0));
-        }
     }
 }

@@ -90,6 +90,7 @@ mod observer;
 mod path;
 mod scene;
 mod solids;
+mod typed;
 
 pub use animation::{
     ANIMATION_PLAN_TOPIC, ANIMATION_RATE_HZ, ANIMATION_SCENE_TOPIC, ANIMATION_STATE_TOPIC,
@@ -97,8 +98,7 @@ pub use animation::{
 };
 pub use error::McapLogError;
 pub use file::{
-    ANIMATION_STATE_SCHEMA, FRAME_TRANSFORM_SCHEMA, FRAME_TRANSFORMS_SCHEMA, LOG_SCHEMA,
-    LogCompression, LogInfo, LogOptions, ROLLOUT_STATE_SCHEMA, SCENE_UPDATE_SCHEMA,
+    ANIMATION_STATE_SCHEMA, LogCompression, LogInfo, LogOptions, ROLLOUT_STATE_SCHEMA,
     SOLVER_ITERATION_SCHEMA,
 };
 pub use layout::{LAYOUT_ATTACHMENT, animation_layout, iteration_layout, layout_path, live_layout};

@@ -23,8 +23,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use foxglove::websocket::ServerListener;
 use foxglove::{
-    ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer,
-    WebSocketServerHandle,
+    ChannelBuilder, Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle,
 };
 use nalgebra::DVector;
 use sbcd_model::layout::Layout;
@@ -39,6 +38,7 @@ use crate::observer::{
     SOLVER_LOG_TOPIC, check_rollout,
 };
 use crate::scene::SceneConfig;
+use crate::typed::ChannelSchema;
 
 /// The iteration log's topics, all served.
 const ITERATION_TOPICS: [&str; 5] = [
@@ -124,16 +124,11 @@ struct LiveOut {
 }
 
 impl MessageOut for LiveOut {
-    fn add_channel(
-        &mut self,
-        topic: &str,
-        schema_name: &str,
-        schema: &'static str,
-    ) -> Result<u16, McapLogError> {
+    fn add_channel(&mut self, topic: &str, schema: &ChannelSchema) -> Result<u16, McapLogError> {
         let channel = ChannelBuilder::new(topic)
             .context(&self.context)
-            .message_encoding("json")
-            .schema(Schema::new(schema_name, "jsonschema", schema.as_bytes()))
+            .message_encoding(schema.message_encoding)
+            .schema(schema.schema.clone())
             .build_raw()
             .map_err(|e| McapLogError::Live {
                 address: self.address.to_string(),

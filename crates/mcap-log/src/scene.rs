@@ -1,13 +1,18 @@
-//! What a scene shows and how it is written as a `foxglove.SceneUpdate`.
+//! What a scene shows and how it is filled into a `foxglove.SceneUpdate`.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use sbcd_model::Sbcd;
 use sbcd_model::layout::StateView;
 use sbcd_ocp::{ContactSequence, SbcdProblem, Surface};
 
+use foxglove::messages::{
+    ArrowPrimitive, CubePrimitive, CylinderPrimitive, LinePrimitive, Point3, SceneEntity,
+    SceneUpdate, SpherePrimitive, TextPrimitive, line_primitive::Type as LineType,
+};
+
 use crate::McapLogError;
-use crate::json::JsonWriter;
 use crate::solids::{Solid, SolidKind};
+use crate::typed::{Primitive, SceneBuilder, color, identity_pose, point, pose, slots, vector};
 
 /// Everything the drawings need besides the rollout: the model (its closed
 /// form and its robot's mass), the ends, the contact schedule and the
@@ -500,205 +505,81 @@ impl SceneDraw {
     }
 }
 
-/// Cached JSON fragments of a scene: colours, escaped entity ids.
+/// A scene's fixed parts: which ends are drawn, their entity ids, names
+/// and colours.
 #[derive(Debug, Default)]
-pub(crate) struct SceneFragments {
+pub(crate) struct SceneStyle {
     /// Per end: whether it is drawn (it touches a surface at some time).
     shown: Vec<bool>,
     /// Per end: colour on the ground, in the air.
-    end_colours: Vec<[String; 2]>,
-    /// Per end: `feet/<name>`, `swings/<name>`, `forces/<name>` and
-    /// `legs/<name>`, JSON-escaped with quotes.
+    end_colours: Vec<[Rgba; 2]>,
+    /// Per end: `feet/<name>`, `swings/<name>`, `forces/<name>` and `legs/<name>`.
     end_ids: Vec<[String; 4]>,
-    /// Per end: its name, JSON-escaped with quotes.
-    names: Vec<String>,
-    com: String,
-    force: String,
-    surface: String,
-    blocks: [String; 2],
-    wall: String,
-    rail: String,
-    body: String,
-    text: String,
 }
 
-fn colour_literal(c: &Rgba) -> String {
-    let mut w = JsonWriter::default();
-    w.raw("\"color\":{\"r\":");
-    w.fixed6(c[0]);
-    w.raw(",\"g\":");
-    w.fixed6(c[1]);
-    w.raw(",\"b\":");
-    w.fixed6(c[2]);
-    w.raw(",\"a\":");
-    w.fixed6(c[3]);
-    w.raw("}");
-    String::from_utf8(w.buf).unwrap_or_default()
-}
-
-fn quoted(s: &str) -> String {
-    serde_json::to_string(s).unwrap_or_else(|_| "\"\"".into())
-}
-
-impl SceneFragments {
+impl SceneStyle {
     pub fn new(config: &SceneConfig) -> Self {
         Self {
             shown: (0..config.n_ends())
                 .map(|l| config.ever_in_contact(l))
                 .collect(),
-            end_colours: (0..config.n_ends())
-                .map(|l| end_colours(l).map(|c| colour_literal(&c)))
-                .collect(),
+            end_colours: (0..config.n_ends()).map(end_colours).collect(),
             end_ids: config
                 .end_names
                 .iter()
-                .map(|n| {
-                    ["feet", "swings", "forces", "legs"].map(|kind| quoted(&format!("{kind}/{n}")))
-                })
+                .map(|n| ["feet", "swings", "forces", "legs"].map(|kind| format!("{kind}/{n}")))
                 .collect(),
-            names: config.end_names.iter().map(|n| quoted(n)).collect(),
-            com: colour_literal(&COM_COLOUR),
-            force: colour_literal(&FORCE_COLOUR),
-            surface: colour_literal(&SURFACE_COLOUR),
-            blocks: BLOCK_COLOURS.map(|c| colour_literal(&c)),
-            wall: colour_literal(&WALL_COLOUR),
-            rail: colour_literal(&RAIL_COLOUR),
-            body: colour_literal(&BODY_COLOUR),
-            text: colour_literal(&TEXT_COLOUR),
         }
     }
 }
 
-const PRIMITIVES: [&str; 8] = [
-    "arrows",
-    "cubes",
-    "spheres",
-    "cylinders",
-    "lines",
-    "triangles",
-    "texts",
-    "models",
-];
-
-/// `{"x":…,"y":…,"z":…}` in fixed point.
-pub(crate) fn vec3_fields(w: &mut JsonWriter, v: &Vector3<f64>) {
-    w.raw("{\"x\":");
-    w.fixed6(v.x);
-    w.raw(",\"y\":");
-    w.fixed6(v.y);
-    w.raw(",\"z\":");
-    w.fixed6(v.z);
-    w.raw("}");
-}
-
-/// `{"x":…,"y":…,"z":…,"w":…}` in fixed point (Foxglove's quaternion order).
-pub(crate) fn quat_fields(w: &mut JsonWriter, q: &UnitQuaternion<f64>) {
-    w.raw("{\"x\":");
-    w.fixed6(q.i);
-    w.raw(",\"y\":");
-    w.fixed6(q.j);
-    w.raw(",\"z\":");
-    w.fixed6(q.k);
-    w.raw(",\"w\":");
-    w.fixed6(q.w);
-    w.raw("}");
-}
-
-/// `"pose":{…}` (Foxglove quaternions are x, y, z, w).
-fn pose(w: &mut JsonWriter, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
-    w.raw("\"pose\":{\"position\":");
-    vec3_fields(w, p);
-    w.raw(",\"orientation\":");
-    quat_fields(w, q);
-    w.raw("}");
-}
-
-const IDENTITY_POSE: &str = "\"pose\":{\"position\":{\"x\":0,\"y\":0,\"z\":0},\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}}";
-
-/// `{"sec":…,"nsec":…}`, a Foxglove time.
-pub(crate) fn stamp(w: &mut JsonWriter, stamp_ns: u64) {
-    w.raw("{\"sec\":");
-    w.uint(stamp_ns / 1_000_000_000);
-    w.raw(",\"nsec\":");
-    w.uint(stamp_ns % 1_000_000_000);
-    w.raw("}");
-}
-
-/// Writes entities into an open `entities` array, with the commas.
-struct Entities<'w> {
-    w: &'w mut JsonWriter,
-    stamp_ns: u64,
-    first: bool,
-}
-
-impl Entities<'_> {
-    /// Opens an entity (`id` already quoted) in frame `world` with its
-    /// `kind` array open; zero lifetime keeps it until the next message
-    /// deletes it.
-    fn begin(&mut self, quoted_id: &str, kind: &str) -> &mut JsonWriter {
-        let w = &mut *self.w;
-        w.raw(if self.first {
-            "{\"timestamp\":"
-        } else {
-            ",{\"timestamp\":"
-        });
-        self.first = false;
-        stamp(w, self.stamp_ns);
-        w.raw(",\"frame_id\":\"");
-        w.raw(crate::WORLD_FRAME);
-        w.raw("\",\"id\":");
-        w.raw(quoted_id);
-        w.raw(",\"lifetime\":{\"sec\":0,\"nsec\":0},\"frame_locked\":false,\"metadata\":[],\"");
-        w.raw(kind);
-        w.raw("\":[");
-        w
-    }
-
-    /// Closes the entity opened by [`Entities::begin`] with `kind`: the
-    /// other primitive kinds as empty arrays.
-    fn end(&mut self, kind: &str) {
-        let w = &mut *self.w;
-        w.raw("]");
-        for other in PRIMITIVES {
-            if other != kind {
-                w.raw(",\"");
-                w.raw(other);
-                w.raw("\":[]");
-            }
-        }
-        w.raw("}");
-    }
+/// A line primitive of `kind` with no points yet, reusing the entity's
+/// first line (and its buffers).
+fn line<'e>(
+    e: &'e mut SceneEntity,
+    kind: LineType,
+    thickness: f64,
+    c: &Rgba,
+) -> &'e mut Vec<Point3> {
+    let line: &mut LinePrimitive = &mut slots(&mut e.lines, 1)[0];
+    line.r#type = kind as i32;
+    line.pose = identity_pose();
+    line.thickness = thickness;
+    line.scale_invariant = false;
+    line.points.clear();
+    line.color = color(c);
+    line.colors.clear();
+    line.indices.clear();
+    &mut line.points
 }
 
 fn cube(
-    w: &mut JsonWriter,
-    first: bool,
     c: &Vector3<f64>,
     q: &UnitQuaternion<f64>,
     size: &Vector3<f64>,
-    colour: &str,
-) {
-    w.raw(if first { "{" } else { ",{" });
-    pose(w, c, q);
-    w.raw(",\"size\":");
-    vec3_fields(w, size);
-    w.raw(",");
-    w.raw(colour);
-    w.raw("}");
+    colour: &Rgba,
+) -> CubePrimitive {
+    CubePrimitive {
+        pose: pose(c, q),
+        size: Some(vector(size)),
+        color: color(colour),
+    }
 }
 
-/// A prism over a convex polygon as one `TriangleListPrimitive`: the top
-/// face as a fan, the bottom face and the sides.
-fn prism_triangles(
-    w: &mut JsonWriter,
-    first: bool,
-    top: &[Vector3<f64>],
-    depth: &Vector3<f64>,
-    colour: &str,
-) {
-    w.raw(if first { "{" } else { ",{" });
-    w.raw(IDENTITY_POSE);
-    w.raw(",\"points\":[");
+/// Fills `text` as a billboard label at `at` of `font_size` pixels.
+fn text(text: &mut TextPrimitive, at: &Vector3<f64>, font_size: f64, colour: &Rgba, words: &str) {
+    text.pose = pose(at, &UnitQuaternion::identity());
+    text.billboard = true;
+    text.font_size = font_size;
+    text.scale_invariant = true;
+    text.color = color(colour);
+    text.text.clear();
+    text.text.push_str(words);
+}
+
+/// A prism over a convex polygon as one triangle list: the top face as a
+/// fan, the bottom face and the sides.
+fn prism_triangles(points: &mut Vec<Point3>, top: &[Vector3<f64>], depth: &Vector3<f64>) {
     let n = top.len();
     let bottom = |i: usize| top[i] + depth;
     let fans = (1..n.saturating_sub(1)).flat_map(|i| {
@@ -715,15 +596,7 @@ fn prism_triangles(
         let j = (i + 1) % n;
         [top[i], bottom(i), bottom(j), top[i], bottom(j), top[j]]
     });
-    for (j, corner) in fans.chain(sides).enumerate() {
-        if j > 0 {
-            w.raw(",");
-        }
-        vec3_fields(w, &corner);
-    }
-    w.raw("],");
-    w.raw(colour);
-    w.raw(",\"colors\":[],\"indices\":[]}");
+    points.extend(fans.chain(sides).map(|p| point(&p)));
 }
 
 /// Rotation taking `from` (unit) onto the direction of `to`.
@@ -747,240 +620,183 @@ fn rotation_onto(
 /// Forces below this magnitude get no arrow (N).
 const MIN_ARROW_FORCE: f64 = 1e-3;
 
-/// Writes the surfaces' solids as the entities `surfaces` (boxes), `rails`
+/// Adds the surfaces' solids as the entities `surfaces` (boxes), `rails`
 /// (cylinders) and `surface_prisms` (triangles), each only if it has one.
-fn write_solids(e: &mut Entities<'_>, fragments: &SceneFragments, solids: &[Solid]) {
+fn add_solids(b: &mut SceneBuilder, solids: &[Solid]) {
     if solids.iter().any(|s| matches!(s, Solid::Box { .. })) {
-        let w = e.begin("\"surfaces\"", "cubes");
-        let boxes = solids.iter().filter_map(|s| match s {
-            Solid::Box {
+        let e = b.entity("surfaces", Primitive::Cubes);
+        for s in solids {
+            if let Solid::Box {
                 centre,
                 orientation,
                 size,
                 kind,
-            } => Some((centre, orientation, size, kind)),
-            _ => None,
-        });
-        for (j, (centre, orientation, size, kind)) in boxes.enumerate() {
-            let colour = match kind {
-                SolidKind::Ground => &fragments.surface,
-                SolidKind::Block(odd) => &fragments.blocks[usize::from(*odd)],
-                SolidKind::Wall => &fragments.wall,
-            };
-            cube(w, j == 0, centre, orientation, size, colour);
+            } = s
+            {
+                let colour = match kind {
+                    SolidKind::Ground => &SURFACE_COLOUR,
+                    SolidKind::Block(odd) => &BLOCK_COLOURS[usize::from(*odd)],
+                    SolidKind::Wall => &WALL_COLOUR,
+                };
+                e.cubes.push(cube(centre, orientation, size, colour));
+            }
         }
-        e.end("cubes");
     }
     if solids.iter().any(|s| matches!(s, Solid::Bar { .. })) {
-        let w = e.begin("\"rails\"", "cylinders");
-        let bars = solids.iter().filter_map(|s| match s {
-            Solid::Bar {
+        let e = b.entity("rails", Primitive::Cylinders);
+        for s in solids {
+            if let Solid::Bar {
                 centre,
                 orientation,
                 diameter,
                 length,
-            } => Some((centre, orientation, diameter, length)),
-            _ => None,
-        });
-        for (j, (centre, orientation, diameter, length)) in bars.enumerate() {
-            w.raw(if j == 0 { "{" } else { ",{" });
-            pose(w, centre, orientation);
-            w.raw(",\"size\":");
-            vec3_fields(w, &Vector3::new(*diameter, *diameter, *length));
-            w.raw(",\"bottom_scale\":1,\"top_scale\":1,");
-            w.raw(&fragments.rail);
-            w.raw("}");
+            } = s
+            {
+                e.cylinders.push(CylinderPrimitive {
+                    pose: pose(centre, orientation),
+                    size: Some(vector(&Vector3::new(*diameter, *diameter, *length))),
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color: color(&RAIL_COLOUR),
+                });
+            }
         }
-        e.end("cylinders");
     }
-    if solids.iter().any(|s| matches!(s, Solid::Prism { .. })) {
-        let w = e.begin("\"surface_prisms\"", "triangles");
-        let prisms = solids.iter().filter_map(|s| match s {
+    let prisms = solids
+        .iter()
+        .filter(|s| matches!(s, Solid::Prism { .. }))
+        .count();
+    if prisms > 0 {
+        let e = b.entity("surface_prisms", Primitive::Triangles);
+        let lists = slots(&mut e.triangles, prisms);
+        let tops = solids.iter().filter_map(|s| match s {
             Solid::Prism { top, depth } => Some((top, depth)),
             _ => None,
         });
-        for (j, (top, depth)) in prisms.enumerate() {
-            prism_triangles(w, j == 0, top, depth, &fragments.blocks[0]);
+        for (list, (top, depth)) in lists.iter_mut().zip(tops) {
+            list.pose = identity_pose();
+            list.points.clear();
+            prism_triangles(&mut list.points, top, depth);
+            list.color = color(&BLOCK_COLOURS[0]);
+            list.colors.clear();
+            list.indices.clear();
         }
-        e.end("triangles");
     }
 }
 
-/// Writes a whole `foxglove.SceneUpdate`: it first deletes every entity of
+/// Fills a whole `foxglove.SceneUpdate`: it first deletes every entity of
 /// its topic, then draws the surfaces' `solids` (if given) and the
 /// non-empty parts of `draw` as the entities `surfaces`, `rails`,
-/// `com_path`, `com`, `body`, `feet/<end>`, `swings/<end>`, `legs/<end>`,
-/// `forces/<end>`, `end_names` and `label`. An end that never touches a
-/// surface is left out. Geometry is rounded to 1e-6 (µm, µrad).
-pub(crate) fn write_scene_update(
-    w: &mut JsonWriter,
+/// `surface_prisms`, `com_path`, `com`, `body`, `feet/<end>`,
+/// `swings/<end>`, `legs/<end>`, `forces/<end>`, `end_names` and `label`.
+/// An end that never touches a surface is left out.
+pub(crate) fn fill_scene_update<'b>(
+    b: &'b mut SceneBuilder,
     config: &SceneConfig,
-    fragments: &SceneFragments,
+    style: &SceneStyle,
     solids: Option<&[Solid]>,
     draw: &SceneDraw,
     stamp_ns: u64,
-) {
-    w.raw("{\"deletions\":[{\"timestamp\":");
-    stamp(w, stamp_ns);
-    w.raw(",\"type\":1,\"id\":\"\"}],\"entities\":[");
-    let mut e = Entities {
-        w,
-        stamp_ns,
-        first: true,
-    };
+) -> &'b SceneUpdate {
+    b.begin(stamp_ns);
     if let Some(solids) = solids {
-        write_solids(&mut e, fragments, solids);
+        add_solids(b, solids);
     }
 
     if !draw.com_path.is_empty() {
-        let w = e.begin("\"com_path\"", "lines");
-        w.raw("{\"type\":0,"); // LINE_STRIP
-        w.raw(IDENTITY_POSE);
-        w.raw(",\"thickness\":0.01,\"scale_invariant\":false,\"points\":[");
-        for (j, p) in draw.com_path.iter().enumerate() {
-            if j > 0 {
-                w.raw(",");
-            }
-            vec3_fields(w, p);
-        }
-        w.raw("],");
-        w.raw(&fragments.com);
-        w.raw(",\"colors\":[],\"indices\":[]}");
-        e.end("lines");
+        let e = b.entity("com_path", Primitive::Lines);
+        let points = line(e, LineType::LineStrip, 0.01, &COM_COLOUR);
+        points.extend(draw.com_path.iter().map(point));
     }
 
     if !draw.com_points.is_empty() {
-        let w = e.begin("\"com\"", "spheres");
-        for (j, p) in draw.com_points.iter().enumerate() {
-            w.raw(if j == 0 {
-                "{\"pose\":{\"position\":"
-            } else {
-                ",{\"pose\":{\"position\":"
-            });
-            vec3_fields(w, p);
-            w.raw(",\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}},\"size\":{\"x\":0.035,\"y\":0.035,\"z\":0.035},");
-            w.raw(&fragments.com);
-            w.raw("}");
-        }
-        e.end("spheres");
+        let e = b.entity("com", Primitive::Spheres);
+        let size = Vector3::repeat(0.035);
+        e.spheres
+            .extend(draw.com_points.iter().map(|p| SpherePrimitive {
+                pose: pose(p, &UnitQuaternion::identity()),
+                size: Some(vector(&size)),
+                color: color(&COM_COLOUR),
+            }));
     }
 
     if let Some((p, q)) = &draw.body {
-        let w = e.begin("\"body\"", "cubes");
-        cube(w, true, p, q, &config.body_size, &fragments.body);
-        e.end("cubes");
+        let e = b.entity("body", Primitive::Cubes);
+        e.cubes.push(cube(p, q, &config.body_size, &BODY_COLOUR));
     }
 
-    for (l, [feet_id, swings_id, forces_id, legs_id]) in fragments.end_ids.iter().enumerate() {
-        if !fragments.shown[l] {
+    for (l, [feet_id, swings_id, forces_id, legs_id]) in style.end_ids.iter().enumerate() {
+        if !style.shown[l] {
             continue;
         }
         let half_up = Vector3::new(0.0, 0.0, 0.5 * config.foot_sizes[l].z);
-        let [ground, air] = &fragments.end_colours[l];
+        let [ground, air] = &style.end_colours[l];
         if draw.legs.iter().any(|leg| leg.0 == l) {
-            let w = e.begin(legs_id, "lines");
-            w.raw("{\"type\":2,"); // LINE_LIST
-            w.raw(IDENTITY_POSE);
-            w.raw(",\"thickness\":0.012,\"scale_invariant\":false,\"points\":[");
-            for (j, (_, hip, end)) in draw.legs.iter().filter(|leg| leg.0 == l).enumerate() {
-                if j > 0 {
-                    w.raw(",");
-                }
-                vec3_fields(w, hip);
-                w.raw(",");
-                vec3_fields(w, end);
+            let e = b.entity(legs_id, Primitive::Lines);
+            let points = line(e, LineType::LineList, 0.012, ground);
+            for (_, hip, end) in draw.legs.iter().filter(|leg| leg.0 == l) {
+                points.extend([point(hip), point(end)]);
             }
-            w.raw("],");
-            w.raw(ground);
-            w.raw(",\"colors\":[],\"indices\":[]}");
-            e.end("lines");
         }
         if draw.feet.iter().any(|f| f.end == l) {
-            let w = e.begin(feet_id, "cubes");
-            for (j, f) in draw.feet.iter().filter(|f| f.end == l).enumerate() {
+            let e = b.entity(feet_id, Primitive::Cubes);
+            for f in draw.feet.iter().filter(|f| f.end == l) {
                 let centre = f.position + f.orientation * half_up;
                 let colour = if f.contact.is_some() { ground } else { air };
-                cube(
-                    w,
-                    j == 0,
-                    &centre,
-                    &f.orientation,
-                    &config.foot_sizes[l],
-                    colour,
-                );
+                e.cubes
+                    .push(cube(&centre, &f.orientation, &config.foot_sizes[l], colour));
             }
-            e.end("cubes");
         }
-
         if draw.swings.iter().any(|s| s.0 == l) {
-            let w = e.begin(swings_id, "lines");
-            w.raw("{\"type\":2,"); // LINE_LIST
-            w.raw(IDENTITY_POSE);
-            w.raw(",\"thickness\":0.008,\"scale_invariant\":false,\"points\":[");
-            for (j, (_, from, to)) in draw.swings.iter().filter(|s| s.0 == l).enumerate() {
-                if j > 0 {
-                    w.raw(",");
-                }
-                vec3_fields(w, &(from + half_up));
-                w.raw(",");
-                vec3_fields(w, &(to + half_up));
+            let e = b.entity(swings_id, Primitive::Lines);
+            let points = line(e, LineType::LineList, 0.008, air);
+            for (_, from, to) in draw.swings.iter().filter(|s| s.0 == l) {
+                points.extend([point(&(from + half_up)), point(&(to + half_up))]);
             }
-            w.raw("],");
-            w.raw(air);
-            w.raw(",\"colors\":[],\"indices\":[]}");
-            e.end("lines");
         }
-
         let drawn = |f: &&Force| {
             let magnitude = f.force.norm();
             f.end == l && magnitude.is_finite() && magnitude > MIN_ARROW_FORCE
         };
         if draw.forces.iter().any(|f| drawn(&f)) {
-            let w = e.begin(forces_id, "arrows");
-            for (j, f) in draw.forces.iter().filter(drawn).enumerate() {
+            let e = b.entity(forces_id, Primitive::Arrows);
+            for f in draw.forces.iter().filter(drawn) {
                 let length = f.force.norm() * config.force_scale;
                 let head = (0.3 * length).min(0.05);
                 let q = rotation_onto(&Vector3::x(), &f.force, &Vector3::z());
-                w.raw(if j == 0 { "{" } else { ",{" });
-                pose(w, &f.origin, &q);
-                w.raw(",\"shaft_length\":");
-                w.fixed6(length - head);
-                w.raw(",\"shaft_diameter\":0.012,\"head_length\":");
-                w.fixed6(head);
-                w.raw(",\"head_diameter\":0.03,");
-                w.raw(&fragments.force);
-                w.raw("}");
+                e.arrows.push(ArrowPrimitive {
+                    pose: pose(&f.origin, &q),
+                    shaft_length: length - head,
+                    shaft_diameter: 0.012,
+                    head_length: head,
+                    head_diameter: 0.03,
+                    color: color(&FORCE_COLOUR),
+                });
             }
-            e.end("arrows");
         }
     }
 
-    let named = |at: &&(usize, Vector3<f64>)| fragments.shown[at.0];
-    if draw.end_labels.iter().any(|at| named(&at)) {
-        let w = e.begin("\"end_names\"", "texts");
-        for (j, (l, at)) in draw.end_labels.iter().filter(named).enumerate() {
-            w.raw(if j == 0 { "{" } else { ",{" });
-            pose(w, at, &UnitQuaternion::identity());
-            w.raw(",\"billboard\":true,\"font_size\":13,\"scale_invariant\":true,");
-            w.raw(&fragments.end_colours[*l][1]);
-            w.raw(",\"text\":");
-            w.raw(&fragments.names[*l]);
-            w.raw("}");
+    let named = |at: &&(usize, Vector3<f64>)| style.shown[at.0];
+    let names = draw.end_labels.iter().filter(named).count();
+    if names > 0 {
+        let e = b.entity("end_names", Primitive::Texts);
+        let texts = slots(&mut e.texts, names);
+        for (t, (l, at)) in texts.iter_mut().zip(draw.end_labels.iter().filter(named)) {
+            text(
+                t,
+                at,
+                13.0,
+                &style.end_colours[*l][1],
+                &config.end_names[*l],
+            );
         }
-        e.end("texts");
     }
 
     if !draw.label.is_empty() {
-        let w = e.begin("\"label\"", "texts");
-        w.raw("{");
-        pose(w, &draw.label_at, &UnitQuaternion::identity());
-        w.raw(",\"billboard\":true,\"font_size\":14,\"scale_invariant\":true,");
-        w.raw(&fragments.text);
-        w.raw(",\"text\":");
-        w.string(&draw.label);
-        w.raw("}");
-        e.end("texts");
+        let e = b.entity("label", Primitive::Texts);
+        let t = &mut slots(&mut e.texts, 1)[0];
+        text(t, &draw.label_at, 14.0, &TEXT_COLOUR, &draw.label);
     }
 
-    e.w.raw("]}");
+    b.finish()
 }

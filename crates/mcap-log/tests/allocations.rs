@@ -108,9 +108,7 @@ fn observer_allocates_only_what_the_mcap_writer_does() {
                     log_time: m.log_time,
                     publish_time: m.log_time,
                 };
-                writer
-                    .write_to_known_channel(&header, m.data.as_bytes())
-                    .unwrap();
+                writer.write_to_known_channel(&header, &m.raw).unwrap();
             }
             writer.flush().unwrap();
         };

@@ -11,6 +11,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use foxglove::Decode;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
@@ -141,8 +142,14 @@ fn a_client_receives_the_scene_and_the_solver_figures_of_every_replan() {
         let message: serde_json::Value = serde_json::from_str(&text).unwrap();
         if message["op"] == "advertise" {
             for c in message["channels"].as_array().unwrap() {
-                assert_eq!(c["encoding"], "json", "{c}");
-                assert_eq!(c["schemaEncoding"], "jsonschema", "{c}");
+                // The well-known messages are the SDK's protobuf, the solver's JSON.
+                let typed = c["schemaName"].as_str().unwrap().starts_with("foxglove.");
+                let (encoding, schema) = match typed {
+                    true => ("protobuf", "protobuf"),
+                    false => ("json", "jsonschema"),
+                };
+                assert_eq!(c["encoding"], encoding, "{c}");
+                assert_eq!(c["schemaEncoding"], schema, "{c}");
                 channels.insert(
                     c["id"].as_u64().unwrap(),
                     (
@@ -172,12 +179,21 @@ fn a_client_receives_the_scene_and_the_solver_figures_of_every_replan() {
         let id = u32::from_le_bytes(bytes[1..5].try_into().unwrap()) as u64;
         let time = u64::from_le_bytes(bytes[5..13].try_into().unwrap());
         let (topic, schema) = &channels[&id];
-        let payload: serde_json::Value = serde_json::from_slice(&bytes[13..]).unwrap();
+        let payload = &bytes[13..];
+        let json = || serde_json::from_slice::<serde_json::Value>(payload).unwrap();
         match schema.as_str() {
-            "foxglove.SceneUpdate" => assert!(payload["entities"].as_array().unwrap().len() > 5),
-            "sbcd.SolverIteration" => assert!(payload["cost"].as_f64().unwrap().is_finite()),
-            "sbcd.RolloutState" => assert!(!payload["com_z"].as_array().unwrap().is_empty()),
-            _ => {}
+            "foxglove.SceneUpdate" => {
+                let scene = foxglove::messages::SceneUpdate::decode(payload).unwrap();
+                assert!(scene.entities.len() > 5);
+            }
+            "foxglove.FrameTransforms" => {
+                let tf = foxglove::messages::FrameTransforms::decode(payload).unwrap();
+                assert!(!tf.transforms.is_empty());
+            }
+            "foxglove.Log" => drop(foxglove::messages::Log::decode(payload).unwrap()),
+            "sbcd.SolverIteration" => assert!(json()["cost"].as_f64().unwrap().is_finite()),
+            "sbcd.RolloutState" => assert!(!json()["com_z"].as_array().unwrap().is_empty()),
+            other => panic!("{topic}: unexpected schema {other}"),
         }
         times.entry(topic.clone()).or_default().push(time);
     }

@@ -33,8 +33,10 @@ fn last_note(bytes: &[u8]) -> String {
         .filter(|m| m.channel.topic == "/solver/log")
         .last()
         .expect("a solver log");
-    let note: serde_json::Value = serde_json::from_slice(&note.data).unwrap();
-    note["message"].as_str().unwrap().to_string()
+    use foxglove::Decode;
+    foxglove::messages::Log::decode(&note.data[..])
+        .unwrap()
+        .message
 }
 
 #[test]

@@ -61,7 +61,7 @@ fn animation_plays_the_plan_in_real_time() {
         .collect();
     assert_eq!(plan.len(), 1);
     assert_eq!(plan[0].log_time, 0);
-    let plan: Value = serde_json::from_str(&plan[0].data).unwrap();
+    let plan: Value = plan[0].data.clone();
     let ids: Vec<&str> = plan["entities"]
         .as_array()
         .unwrap()
@@ -77,7 +77,10 @@ fn animation_plays_the_plan_in_real_time() {
         expected_frames
     );
     for m in messages.iter().filter(|m| m.topic == "/animation/scene") {
-        assert!(!m.data.contains("\"surfaces\""), "a frame draws the ground");
+        assert!(
+            !m.data.to_string().contains("\"surfaces\""),
+            "a frame draws the ground"
+        );
     }
     let chunks = mcap::Summary::read(&bytes).unwrap().unwrap().chunk_indexes;
     assert!(chunks.iter().all(|c| c.compression == "zstd"));

@@ -184,18 +184,61 @@ pub fn write_iteration_log(path: &Path, n: usize, noise: f64, iterations: u64) {
     observer.finish().unwrap();
 }
 
-/// Every message of a file as (topic, schema name, schema text, log time, JSON text).
+/// One message of a file: its channel's topic and schema, and its data
+/// read as JSON ([`decode`]).
 pub struct ReadMessage {
     pub topic: String,
     pub schema_name: String,
+    /// `jsonschema` or `protobuf`.
+    pub schema_encoding: String,
+    /// The schema's text (a JSON Schema; lossy UTF-8 of a protobuf one).
     pub schema: String,
+    pub schema_data: Vec<u8>,
+    /// `json` or `protobuf`.
+    pub encoding: String,
     pub log_time: u64,
     pub sequence: u32,
-    pub data: String,
+    pub raw: Vec<u8>,
+    pub data: Value,
+}
+
+/// A message's data as JSON: a JSON message parsed; a protobuf message
+/// decoded as the Foxglove SDK's struct named by its schema, which must
+/// encode back to the very same bytes (so a field or a wire type the
+/// schema does not have is an error, not skipped), in the struct's serde
+/// form (enumerations by name).
+pub fn decode(encoding: &str, schema_name: &str, data: &[u8]) -> Result<Value, String> {
+    fn typed<T>(data: &[u8]) -> Result<Value, String>
+    where
+        T: foxglove::Decode + foxglove::Encode + serde::Serialize,
+        <T as foxglove::Decode>::Error: std::fmt::Display,
+    {
+        let message = T::decode(data).map_err(|e| format!("does not decode: {e}"))?;
+        let mut again = Vec::new();
+        message
+            .encode(&mut again)
+            .map_err(|e| format!("does not encode: {e}"))?;
+        if again != data {
+            return Err("holds bytes its schema does not read".into());
+        }
+        serde_json::to_value(&message).map_err(|e| e.to_string())
+    }
+    use foxglove::messages::{FrameTransform, FrameTransforms, Log, SceneUpdate};
+    match (encoding, schema_name) {
+        ("json", _) => serde_json::from_slice(data).map_err(|e| format!("invalid JSON: {e}")),
+        ("protobuf", "foxglove.SceneUpdate") => typed::<SceneUpdate>(data),
+        ("protobuf", "foxglove.FrameTransforms") => typed::<FrameTransforms>(data),
+        ("protobuf", "foxglove.FrameTransform") => typed::<FrameTransform>(data),
+        ("protobuf", "foxglove.Log") => typed::<Log>(data),
+        _ => Err(format!(
+            "unexpected {encoding} message of schema {schema_name}"
+        )),
+    }
 }
 
 /// Reads messages linearly; stops at the first unreadable record (a
-/// truncated file) and says whether the whole file was readable.
+/// truncated file) and says whether the whole file was readable. Every
+/// message must decode ([`decode`]).
 pub fn read_messages(bytes: &[u8]) -> (Vec<ReadMessage>, bool) {
     let mut out = Vec::new();
     let stream = match mcap::MessageStream::new(bytes) {
@@ -210,13 +253,20 @@ pub fn read_messages(bytes: &[u8]) -> (Vec<ReadMessage>, bool) {
                     .schema
                     .as_ref()
                     .expect("every channel has a schema");
+                let encoding = m.channel.message_encoding.clone();
+                let data = decode(&encoding, &schema.name, &m.data)
+                    .unwrap_or_else(|e| panic!("{} at {}: {e}", m.channel.topic, m.log_time));
                 out.push(ReadMessage {
                     topic: m.channel.topic.clone(),
                     schema_name: schema.name.clone(),
-                    schema: String::from_utf8(schema.data.to_vec()).unwrap(),
+                    schema_encoding: schema.encoding.clone(),
+                    schema: String::from_utf8_lossy(&schema.data).into_owned(),
+                    schema_data: schema.data.to_vec(),
+                    encoding,
                     log_time: m.log_time,
                     sequence: m.sequence,
-                    data: String::from_utf8(m.data.to_vec()).expect("messages are UTF-8"),
+                    raw: m.data.to_vec(),
+                    data,
                 });
             }
             Err(_) => return (out, false),
@@ -225,12 +275,12 @@ pub fn read_messages(bytes: &[u8]) -> (Vec<ReadMessage>, bool) {
     (out, true)
 }
 
-/// The parsed JSON of every message on `topic`, in file order.
+/// The data of every message on `topic` as JSON, in file order.
 pub fn json_on(messages: &[ReadMessage], topic: &str) -> Vec<Value> {
     messages
         .iter()
         .filter(|m| m.topic == topic)
-        .map(|m| serde_json::from_str(&m.data).unwrap())
+        .map(|m| m.data.clone())
         .collect()
 }
 

@@ -87,10 +87,10 @@ fn every_scene_is_drawn_to_scale_named_and_framed() {
         for file in [&log, &animation] {
             let (messages, complete) = common::read_messages(&common::read_file(file));
             assert!(complete);
-            for m in &messages {
+            // Reading decodes every message; the JSON ones validate too.
+            for m in messages.iter().filter(|m| m.encoding == "json") {
                 let schema: Value = serde_json::from_str(&m.schema).unwrap();
-                let data: Value = serde_json::from_str(&m.data).unwrap();
-                common::validate(&schema, &data, &format!("{task}: {}", m.topic))
+                common::validate(&schema, &m.data, &format!("{task}: {}", m.topic))
                     .unwrap_or_else(|e| panic!("{e}"));
             }
         }

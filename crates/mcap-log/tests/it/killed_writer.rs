@@ -76,8 +76,8 @@ fn killed_writer_leaves_complete_iterations_readable() {
     // 0, ITERATION_PERIOD_NS, …, in order; only the last iteration may be partial (a kill
     // inside its chunk's write).
     let mut iterations: Vec<(u64, Vec<&str>)> = Vec::new();
+    // Reading decodes every message.
     for m in &messages {
-        serde_json::from_str::<serde_json::Value>(&m.data).unwrap();
         match iterations.last_mut() {
             Some((t, topics)) if *t == m.log_time => topics.push(&m.topic),
             _ => iterations.push((m.log_time, vec![&m.topic])),
@@ -114,8 +114,8 @@ fn killed_writer_leaves_complete_iterations_readable() {
         );
         for (r, m) in recovered.iter().zip(&messages) {
             assert_eq!(
-                (r.log_time, &r.topic, &r.data),
-                (m.log_time, &m.topic, &m.data),
+                (r.log_time, &r.topic, &r.raw),
+                (m.log_time, &m.topic, &m.raw),
                 "cut at {cut}"
             );
         }

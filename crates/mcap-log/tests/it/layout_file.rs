@@ -34,7 +34,7 @@ fn logged(path: &Path) -> Logged {
     let mut topics = BTreeMap::new();
     let mut frames = BTreeSet::new();
     for m in messages {
-        let data: Value = serde_json::from_str(&m.data).unwrap();
+        let data = m.data;
         if m.topic == "/tf" {
             let transforms = match data.get("transforms") {
                 Some(list) => list.as_array().unwrap().clone(),
@@ -46,7 +46,11 @@ fn logged(path: &Path) -> Logged {
                 }
             }
         }
-        let schema = serde_json::from_str(&m.schema).unwrap();
+        // Plots read only the JSON topics: their paths resolve through JSON Schemas.
+        let schema = match m.schema_encoding.as_str() {
+            "jsonschema" => serde_json::from_str(&m.schema).unwrap(),
+            _ => Value::Null,
+        };
         topics.insert(m.topic, (m.schema_name, schema, data));
     }
     Logged { topics, frames }

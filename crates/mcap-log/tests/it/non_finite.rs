@@ -7,7 +7,6 @@
 use crate::common;
 use sbcd_mcap::McapObserver;
 use sbcd_solver::{Observer, Rollout};
-use serde_json::Value;
 
 #[test]
 fn non_finite_values_are_never_written() {
@@ -36,11 +35,11 @@ fn non_finite_values_are_never_written() {
     assert!(complete);
     // Scene, figures, arrays, frames; the start note and the warning.
     assert_eq!(messages.len(), 6);
-    for m in &messages {
+    for m in messages.iter().filter(|m| m.encoding == "json") {
+        let text = String::from_utf8(m.raw.clone()).unwrap();
         for word in ["NaN", "nan", "inf", "Infinity", "null"] {
-            assert!(!m.data.contains(word), "{} contains {word}", m.topic);
+            assert!(!text.contains(word), "{} contains {word}", m.topic);
         }
-        serde_json::from_str::<Value>(&m.data).unwrap();
     }
     let iteration = common::json_on(&messages, "/solver/iteration").remove(0);
     assert!(iteration.get("min_constraint").is_none());
@@ -60,7 +59,7 @@ fn non_finite_values_are_never_written() {
         "{}",
         notes[0]
     );
-    assert_eq!(notes[1]["level"], 3);
+    assert_eq!(notes[1]["level"], "WARNING");
     assert_eq!(
         notes[1]["message"],
         "iteration 0: non-finite figures: merit"

@@ -72,7 +72,7 @@ fn real_solve_logs_every_iteration() {
         outcome.log_time,
         report.iterations as u64 * ITERATION_PERIOD_NS
     );
-    let note: serde_json::Value = serde_json::from_slice(&outcome.data).unwrap();
+    let note = common::decode("protobuf", "foxglove.Log", &outcome.data).unwrap();
     let text = note["message"].as_str().unwrap();
     assert!(
         text.starts_with(&format!(
@@ -81,7 +81,11 @@ fn real_solve_logs_every_iteration() {
         )),
         "{text}"
     );
-    let level = if report.status.is_converged() { 2 } else { 3 };
-    assert!(note["level"].as_u64().unwrap() >= level, "{note}");
+    let levels: &[&str] = if report.status.is_converged() {
+        &["INFO"]
+    } else {
+        &["WARNING", "ERROR"]
+    };
+    assert!(levels.contains(&note["level"].as_str().unwrap()), "{note}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,7 +1,10 @@
-//! Every message of the iteration log and of the animation is valid JSON
-//! that validates (strictly: no undeclared fields) against the schema
-//! embedded in the file, and every embedded schema is of the shape viewers
-//! accept: a root object, typed fields, no arrays of arrays, no nulls.
+//! Every message of the iteration log and of the animation decodes against
+//! the schema embedded in the file: a well-known message is protobuf with
+//! the Foxglove SDK's schema (its `FileDescriptorSet`) and decodes as the
+//! SDK's struct with no byte left unread; a custom message is JSON that
+//! validates (strictly: no undeclared fields) against its JSON Schema, of
+//! the shape viewers accept: a root object, typed fields, no arrays of
+//! arrays, no nulls. A message that breaks its schema is refused.
 
 use crate::common;
 use nalgebra::{Vector2, Vector3};
@@ -63,6 +66,19 @@ fn check_file(bytes: &[u8], expected_topics: &[(&str, &str)]) -> usize {
         );
     }
     for m in &messages {
+        if m.schema_encoding == "protobuf" {
+            // Read as the SDK's struct (common::read_messages); the schema is the SDK's.
+            assert_eq!(m.encoding, "protobuf", "{}", m.topic);
+            assert_eq!(m.schema_data, sdk_schema(&m.schema_name), "{}", m.topic);
+            continue;
+        }
+        assert_eq!(
+            (m.schema_encoding.as_str(), m.encoding.as_str()),
+            ("jsonschema", "json"),
+            "{}",
+            m.topic
+        );
+        assert!(m.schema_name.starts_with("sbcd."), "{}", m.schema_name);
         let schema: Value = serde_json::from_str(&m.schema).unwrap();
         assert_eq!(
             schema["type"], "object",
@@ -71,11 +87,26 @@ fn check_file(bytes: &[u8], expected_topics: &[(&str, &str)]) -> usize {
         );
         assert_eq!(schema["title"], m.schema_name.as_str());
         check_schema_shape(&schema, &m.schema_name);
-        let value: Value = serde_json::from_str(&m.data)
-            .unwrap_or_else(|e| panic!("{} at {}: invalid JSON: {e}", m.topic, m.log_time));
-        common::validate(&schema, &value, &m.topic).unwrap_or_else(|e| panic!("{e}"));
+        common::validate(&schema, &m.data, &m.topic).unwrap_or_else(|e| panic!("{e}"));
     }
     messages.len()
+}
+
+/// The Foxglove SDK's protobuf schema of the well-known message `name`.
+fn sdk_schema(name: &str) -> Vec<u8> {
+    use foxglove::Encode;
+    use foxglove::messages::{FrameTransform, FrameTransforms, Log, SceneUpdate};
+    let schema = match name {
+        "foxglove.SceneUpdate" => SceneUpdate::get_schema(),
+        "foxglove.FrameTransforms" => FrameTransforms::get_schema(),
+        "foxglove.FrameTransform" => FrameTransform::get_schema(),
+        "foxglove.Log" => Log::get_schema(),
+        _ => panic!("{name} is not a well-known message of the logs"),
+    }
+    .unwrap();
+    assert_eq!(schema.name, name);
+    assert_eq!(schema.encoding, "protobuf");
+    schema.data.to_vec()
 }
 
 /// The entity `id` of a `SceneUpdate` message.
@@ -178,7 +209,7 @@ fn scene_update_draws_every_part_of_the_rollout() {
     let (messages, _) = common::read_messages(&common::read_file(&path));
     let scene = common::json_on(&messages, "/rollout/scene").remove(0);
     // Each message replaces the whole scene.
-    assert_eq!(scene["deletions"][0]["type"], 1);
+    assert_eq!(scene["deletions"][0]["type"], "ALL");
     let entity = |id: &str| entity_of(&scene, id);
     assert_eq!(entity("com")["spheres"].as_array().unwrap().len(), n + 1);
     let path_points = entity("com_path")["lines"][0]["points"]
@@ -255,5 +286,45 @@ fn scene_update_draws_every_part_of_the_rollout() {
         status.starts_with("iteration 0: initial guess\ncost 1.000000e3"),
         "{status}"
     );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A message that breaks its schema is refused: a protobuf message with a
+/// field its type does not have, cut short, or of another type; JSON with
+/// an undeclared field or a wrong type.
+#[test]
+fn a_message_that_breaks_its_schema_is_refused() {
+    let dir = common::scratch_dir("schema-bad");
+    let path = dir.join("solve.mcap");
+    common::write_iteration_log(&path, 4, 0.02, 1);
+    let (messages, _) = common::read_messages(&common::read_file(&path));
+    let scene = messages
+        .iter()
+        .find(|m| m.topic == "/rollout/scene")
+        .unwrap();
+    let decode = |data: &[u8]| common::decode("protobuf", "foxglove.SceneUpdate", data);
+    assert!(decode(&scene.raw).is_ok());
+    // Field 15, a varint: SceneUpdate has fields 1 and 2 only.
+    let mut extra = scene.raw.clone();
+    extra.extend_from_slice(&[15 << 3, 1]);
+    assert!(decode(&extra).is_err(), "an unknown field");
+    assert!(
+        decode(&scene.raw[..scene.raw.len() - 3]).is_err(),
+        "cut short"
+    );
+    let log = messages.iter().find(|m| m.topic == "/solver/log").unwrap();
+    assert!(decode(&log.raw).is_err(), "a Log read as a SceneUpdate");
+
+    let iteration = messages
+        .iter()
+        .find(|m| m.topic == "/solver/iteration")
+        .unwrap();
+    let schema: Value = serde_json::from_str(&iteration.schema).unwrap();
+    let mut bad = iteration.data.clone();
+    bad["costt"] = 1.0.into();
+    assert!(common::validate(&schema, &bad, "undeclared").is_err());
+    let mut bad = iteration.data.clone();
+    bad["cost"] = "1".into();
+    assert!(common::validate(&schema, &bad, "a string cost").is_err());
     std::fs::remove_dir_all(dir).unwrap();
 }

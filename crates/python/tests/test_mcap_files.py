@@ -4,10 +4,15 @@ The reader is the independent oracle for the file format: every CRC the
 file carries (data section and chunks where computed, attachments, summary)
 is checked with
 `validate_crcs=True`, for the iteration log and the animation with every
-compression, and for a log `sbcd recover` rewrites. `.ci/run` installs `mcap`; the command line is
+compression, and for a log `sbcd recover` rewrites. Every message of
+every task's files decodes against the schema in the file: the
+well-known topics with the official protobuf support (`mcap-protobuf-support`,
+built from the file's own `FileDescriptorSet`), the custom ones as JSON
+validated by `jsonschema`. `.ci/run` installs them; the command line is
 `target/release/sbcd` of this checkout (or `$SBCD_CLI`).
 """
 
+import json
 import os
 import subprocess
 from pathlib import Path
@@ -19,6 +24,9 @@ from mcap.stream_reader import StreamReader  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[3]
 CLI = Path(os.environ.get("SBCD_CLI", ROOT / "target" / "release" / "sbcd"))
+
+
+TASKS = sorted(p.stem for p in (ROOT / "data" / "tasks").glob("*.json"))
 
 
 def solve_with_logs(task, compression, tmp_path):
@@ -54,3 +62,31 @@ def test_every_crc_validates_in_the_official_reader(compression, tmp_path):
         with open(path, "rb") as f:
             linear = sum(1 for _ in mcap_reader.NonSeekingReader(f, validate_crcs=True).iter_messages())
         assert linear == messages, path
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_every_message_decodes_against_its_schema(task, tmp_path):
+    """Protobuf messages decode with the file's own descriptors and hold nothing their schema lacks; JSON messages validate."""
+    decoder = pytest.importorskip("mcap_protobuf.decoder", reason="`pip install mcap-protobuf-support`")
+    jsonschema = pytest.importorskip("jsonschema", reason="`pip install jsonschema`")
+    log, animation = solve_with_logs(task, "zstd", tmp_path)
+    factory = decoder.DecoderFactory()
+    for path in [log, animation]:
+        encodings = set()
+        with open(path, "rb") as f:
+            for schema, channel, message in mcap_reader.make_reader(f, validate_crcs=True).iter_messages():
+                encodings.add((channel.topic, schema.name, channel.message_encoding))
+                where = f"{path.name} {channel.topic} at {message.log_time}"
+                if channel.message_encoding == "protobuf":
+                    assert schema.encoding == "protobuf" and schema.name.startswith("foxglove."), where
+                    decoded = factory.decoder_for("protobuf", schema)(message.data)
+                    assert type(decoded).DESCRIPTOR.full_name == schema.name, where
+                    # Encoding back without unknown fields gives the same bytes: nothing unread.
+                    decoded.DiscardUnknownFields()
+                    assert decoded.SerializeToString() == message.data, where
+                else:
+                    assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json"), where
+                    assert schema.name.startswith("sbcd."), where
+                    jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+        well_known = {name for _, name, encoding in encodings if encoding == "protobuf"}
+        assert "foxglove.SceneUpdate" in well_known, (path, encodings)

@@ -1,25 +1,23 @@
-//! Protobuf against JSON for the iteration log, on the walk
+//! The iteration log's messages, topic by topic, on the walk
 //! (`data/tasks/walk.json`, solved as `sbcd solve` does).
 //!
-//! The iteration log writes every message as hand-written JSON. Three of its
-//! five topics have a well-known Foxglove schema with a protobuf form in the
-//! Foxglove SDK (`/rollout/scene` `foxglove.SceneUpdate`, `/tf`
-//! `foxglove.FrameTransforms`, `/solver/log` `foxglove.Log`); the other two
-//! are custom (`sbcd.SolverIteration`, `sbcd.RolloutState`) and would stay
-//! JSON. For every logged iteration of the walk this prints:
+//! The topics with a well-known Foxglove schema (`/rollout/scene`
+//! `foxglove.SceneUpdate`, `/tf` `foxglove.FrameTransforms`, `/solver/log`
+//! `foxglove.Log`) are the Foxglove SDK's typed structs, protobuf-encoded;
+//! the custom ones (`sbcd.SolverIteration`, `sbcd.RolloutState`) are JSON.
+//! For every logged iteration of the walk this prints:
 //!
-//! - bytes: each topic's JSON message, and the same message as the SDK's
-//!   typed struct encoded as protobuf (the JSON parsed into the struct,
-//!   so both carry the same content);
-//! - time: one whole iteration of the JSON log as `McapObserver` writes it
-//!   inline (geometry, five JSON messages, MCAP records; median over the
-//!   iterations of many repeated logs), against what the three protobuf
-//!   messages alone cost: building the typed structs (timed as a clone of
-//!   the finished struct, the same allocations and copies) and encoding
-//!   them into a reused buffer, and encoding alone (medians over repeats).
-//!   These leave out the geometry, the two JSON topics and the MCAP
-//!   records: they compare with the part of the JSON iteration that writes
-//!   the same three messages' text.
+//! - bytes: each topic's messages per iteration, with their encoding, and
+//!   all of them together;
+//! - time: one whole iteration as `McapObserver` writes it inline
+//!   (geometry, the five messages, MCAP records; median over the
+//!   iterations of many repeated logs), and what encoding the protobuf
+//!   messages alone costs (the structs decoded from the file and encoded
+//!   again into a reused buffer; median over repeats).
+//!
+//! Before the switch (commit 27b9259) the same bench wrote every topic as
+//! hand-written JSON and printed the JSON and protobuf sizes side by side;
+//! docs/benchmarks.md keeps both runs.
 //!
 //!     cargo bench --bench mcap_protobuf
 
@@ -27,13 +25,12 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use foxglove::Encode;
 use foxglove::messages::{FrameTransforms, Log, SceneUpdate};
+use foxglove::{Decode, Encode};
 use nalgebra::DVector;
 use sbcd::io::load::load_problem;
 use sbcd::mcap::{LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig};
 use sbcd::solver::{IterationInfo, Observer, ObserverAction, Rollout, Solver};
-use serde_json::Value;
 
 /// Repeats of the timed loops.
 const REPEATS: usize = 41;
@@ -53,35 +50,7 @@ impl Observer for Recorder {
     }
 }
 
-/// Our JSON writes enumerations as numbers (Foxglove reads both); the
-/// SDK's serde form wants their names.
-fn name_enums(value: &mut Value, key: Option<&str>) {
-    match value {
-        Value::Object(map) => {
-            for (k, v) in map.iter_mut() {
-                name_enums(v, Some(k));
-            }
-        }
-        Value::Array(items) => {
-            for v in items {
-                name_enums(v, key);
-            }
-        }
-        Value::Number(n) => {
-            let names: &[&str] = match key {
-                Some("type") => &["LINE_STRIP", "LINE_LOOP", "LINE_LIST"],
-                Some("level") => &["UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"],
-                _ => return,
-            };
-            if let Some(name) = n.as_u64().and_then(|i| names.get(i as usize)) {
-                *value = Value::String(name.to_string());
-            }
-        }
-        _ => {}
-    }
-}
-
-/// A typed message of one well-known topic.
+/// A typed message of one well-known topic, decoded from the file.
 enum Typed {
     Scene(SceneUpdate),
     Tf(FrameTransforms),
@@ -89,45 +58,21 @@ enum Typed {
 }
 
 impl Typed {
-    fn parse(topic: &str, json: &[u8]) -> Option<Self> {
-        let mut value: Value = serde_json::from_slice(json).unwrap();
-        if topic == "/rollout/scene" {
-            // Deletions name their type the same way as lines.
-            for d in value["deletions"].as_array_mut().into_iter().flatten() {
-                let t = d["type"].as_u64().unwrap_or(0);
-                d["type"] = Value::String(["MATCHING_ID", "ALL"][t as usize].into());
-            }
-        }
-        name_enums(&mut value, None);
-        fn typed<T: serde::de::DeserializeOwned>(topic: &str, value: Value) -> T {
-            serde_json::from_value(value).unwrap_or_else(|e| panic!("{topic}: {e}"))
-        }
-        Some(match topic {
-            "/rollout/scene" => Typed::Scene(typed(topic, value)),
-            "/tf" => Typed::Tf(typed(topic, value)),
-            "/solver/log" => Typed::Log(typed(topic, value)),
+    fn decode(schema: &str, data: &[u8]) -> Option<Self> {
+        Some(match schema {
+            "foxglove.SceneUpdate" => Typed::Scene(SceneUpdate::decode(data).unwrap()),
+            "foxglove.FrameTransforms" => Typed::Tf(FrameTransforms::decode(data).unwrap()),
+            "foxglove.Log" => Typed::Log(Log::decode(data).unwrap()),
             _ => return None,
         })
     }
 
-    /// Encodes the struct as it is (a writer that keeps its structs and
-    /// only changes their numbers would pay about this).
     fn encode(&self, buf: &mut Vec<u8>) {
         buf.clear();
         match self {
             Typed::Scene(m) => m.encode(buf).unwrap(),
             Typed::Tf(m) => m.encode(buf).unwrap(),
             Typed::Log(m) => m.encode(buf).unwrap(),
-        }
-    }
-
-    /// Builds a copy (as a writer would build the struct) and encodes it.
-    fn build_and_encode(&self, buf: &mut Vec<u8>) {
-        buf.clear();
-        match self {
-            Typed::Scene(m) => std::hint::black_box(m.clone()).encode(buf).unwrap(),
-            Typed::Tf(m) => std::hint::black_box(m.clone()).encode(buf).unwrap(),
-            Typed::Log(m) => std::hint::black_box(m.clone()).encode(buf).unwrap(),
         }
     }
 }
@@ -156,8 +101,8 @@ fn main() {
         layout_file: false,
     };
 
-    // The JSON log, timed per iteration.
-    let mut json_times = Vec::new();
+    // The log, timed per iteration.
+    let mut iteration_times = Vec::new();
     for _ in 0..REPEATS {
         let mut log = McapObserver::create_with_options(
             &path,
@@ -170,35 +115,29 @@ fn main() {
         for (info, states, inputs) in &iterates {
             let start = Instant::now();
             log.observe(info, Rollout { states, inputs });
-            json_times.push(start.elapsed().as_secs_f64());
+            iteration_times.push(start.elapsed().as_secs_f64());
         }
         log.finish().unwrap();
     }
 
-    // Its messages, per topic, and their protobuf forms.
+    // Its messages, per topic.
     let bytes = std::fs::read(&path).unwrap();
     let _ = std::fs::remove_file(&path);
-    let mut json_bytes: BTreeMap<String, usize> = BTreeMap::new();
-    let mut proto_bytes: BTreeMap<String, usize> = BTreeMap::new();
+    let mut per_topic: BTreeMap<String, (String, usize)> = BTreeMap::new();
     let mut typed = Vec::new();
-    let mut buf = Vec::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
-        let topic = message.channel.topic.clone();
-        *json_bytes.entry(topic.clone()).or_default() += message.data.len();
-        if let Some(t) = Typed::parse(&topic, &message.data) {
-            t.build_and_encode(&mut buf);
-            *proto_bytes.entry(topic.clone()).or_default() += buf.len();
-            typed.push(t);
-        }
+        let channel = &message.channel;
+        let entry = per_topic
+            .entry(channel.topic.clone())
+            .or_insert_with(|| (channel.message_encoding.clone(), 0));
+        entry.1 += message.data.len();
+        let schema = channel.schema.as_ref().unwrap();
+        typed.extend(Typed::decode(&schema.name, &message.data));
     }
-    let (mut proto_times, mut encode_times) = (Vec::new(), Vec::new());
+    let mut buf = Vec::new();
+    let mut encode_times = Vec::new();
     for _ in 0..REPEATS {
-        let start = Instant::now();
-        for t in &typed {
-            t.build_and_encode(&mut buf);
-        }
-        proto_times.push(start.elapsed().as_secs_f64());
         let start = Instant::now();
         for t in &typed {
             t.encode(&mut buf);
@@ -208,37 +147,17 @@ fn main() {
 
     let n = iterates.len() as f64;
     println!("walk: {} iterations logged", iterates.len());
-    let (mut json_total, mut hybrid_total) = (0.0, 0.0);
-    for (topic, &j) in &json_bytes {
-        let p = proto_bytes.get(topic).copied();
-        json_total += j as f64 / n;
-        hybrid_total += p.unwrap_or(j) as f64 / n;
-        match p {
-            Some(p) => println!(
-                "{topic}: JSON {:.1} kB, protobuf {:.1} kB per iteration ({:.0} %)",
-                j as f64 / n / 1e3,
-                p as f64 / n / 1e3,
-                100.0 * p as f64 / j as f64
-            ),
-            None => println!(
-                "{topic}: JSON {:.1} kB per iteration (custom: stays JSON)",
-                j as f64 / n / 1e3
-            ),
-        }
+    let mut total = 0.0;
+    for (topic, (encoding, size)) in &per_topic {
+        total += *size as f64 / n;
+        println!(
+            "{topic}: {encoding} {:.1} kB per iteration",
+            *size as f64 / n / 1e3
+        );
     }
-    println!(
-        "messages per iteration: JSON {:.1} kB, with protobuf for the well-known topics {:.1} kB ({:.0} %)",
-        json_total / 1e3,
-        hybrid_total / 1e3,
-        100.0 * hybrid_total / json_total
-    );
-    let json_us = 1e6 * median(&mut json_times);
-    let proto_us = 1e6 * median(&mut proto_times) / n;
+    println!("messages per iteration: {:.1} kB", total / 1e3);
+    let iteration_us = 1e6 * median(&mut iteration_times);
     let encode_us = 1e6 * median(&mut encode_times) / n;
-    println!(
-        "time per iteration: JSON log, whole iteration (inline observe, median) {json_us:.0} µs"
-    );
-    println!(
-        "time per iteration: protobuf, the three well-known messages alone: built and encoded {proto_us:.1} µs, encoded only {encode_us:.1} µs"
-    );
+    println!("time per iteration: whole iteration (inline observe, median) {iteration_us:.0} µs");
+    println!("time per iteration: encoding the three protobuf messages alone {encode_us:.1} µs");
 }

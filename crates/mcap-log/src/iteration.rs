@@ -12,6 +12,7 @@ use sbcd_solver::{IterationInfo, Rollout, SolveReport, Status};
 use crate::McapLogError;
 use crate::file::{MessageOut, ROLLOUT_STATE_SCHEMA, SOLVER_ITERATION_SCHEMA};
 use crate::json::JsonWriter;
+use crate::layout::{status_anchor, status_font_size};
 use crate::observer::{
     ITERATION_PERIOD_NS, PATH_SAMPLES_PER_INTERVAL, ROLLOUT_SCENE_TOPIC, ROLLOUT_STATE_TOPIC,
     ROLLOUT_TF_TOPIC, SOLVER_ITERATION_TOPIC, SOLVER_LOG_TOPIC, knot_frame,
@@ -511,22 +512,29 @@ fn fill_iteration_draw(
     if let Some(last) = draw.com_points.last().copied() {
         draw.com_path.push(last);
     }
-    // Above the start, clear of the path.
-    let top = draw
+    // Above this plan (its CoM knots and footholds), clear of it on
+    // screen, in a size fixed by the task's extent.
+    let [lo, hi] = scene.extent;
+    let font = status_font_size(&lo, &hi);
+    let points = draw
         .com_points
         .iter()
-        .map(|p| p.z)
-        .fold(f64::NEG_INFINITY, f64::max);
-    if let Some(first) = draw.com_points.first() {
-        draw.label_at = Vector3::new(first.x, first.y, top + STATUS_HEIGHT);
+        .chain(draw.feet.iter().map(|f| &f.position));
+    let finite = points.filter(|p| p.iter().all(|x| x.is_finite()));
+    let empty = (
+        Vector3::repeat(f64::INFINITY),
+        Vector3::repeat(f64::NEG_INFINITY),
+    );
+    let (lo, hi) = finite.fold(empty, |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+    if lo.x <= hi.x {
+        draw.label_at = status_anchor(&lo, &hi, font);
+        draw.label_font = Some(font);
     }
     write_status(&mut draw.label, info);
 }
 
 /// How far above its first foothold an end's name is written (m).
 pub(crate) const END_LABEL_HEIGHT: f64 = 0.08;
-/// How far above the highest CoM knot the status is written (m).
-const STATUS_HEIGHT: f64 = 0.6;
 
 /// The solver's status at an iteration, as the scene's text.
 fn write_status(text: &mut String, info: &IterationInfo) {

@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
+use nalgebra::Vector3;
 use serde_json::{Value, json};
 
 use crate::animation::{
@@ -135,8 +136,41 @@ fn framing_distance(size: [f64; 3]) -> f64 {
 
 /// Width over height of the 3D panel in the layout on a 16:9 screen.
 const PANEL_ASPECT: f64 = 2.7;
-/// Room above the extent for the status text (m).
+/// Room above the extent for the status text in the live view (m).
 const STATUS_ROOM: f64 = 1.0;
+/// The iteration status text: its lines, its widest line (characters) and
+/// a character's width and a line's height in units of the font size.
+const STATUS_LINES: f64 = 5.0;
+const STATUS_CHARS: f64 = 56.0;
+const CHAR_WIDTH: f64 = 0.5;
+const LINE_HEIGHT: f64 = 1.25;
+/// The status text's widest line spans this fraction of the extent's
+/// horizontal diagonal (at least [`MIN_STATUS_WIDTH`] m long).
+const STATUS_WIDTH: f64 = 1.2;
+const MIN_STATUS_WIDTH: f64 = 1.5;
+
+/// The status text's font size (m, a line's height in the world) for a
+/// box `lo`–`hi`: the text is as wide, against the framed box, for every task.
+pub(crate) fn status_font_size(lo: &Vector3<f64>, hi: &Vector3<f64>) -> f64 {
+    let diagonal = (hi - lo).xy().norm().max(MIN_STATUS_WIDTH);
+    STATUS_WIDTH * diagonal / (STATUS_CHARS * CHAR_WIDTH)
+}
+
+/// The status text's half height, as the camera sees it, in world z (m).
+fn status_half_height(font: f64) -> f64 {
+    0.5 * STATUS_LINES * LINE_HEIGHT * font / PHI.to_radians().sin()
+}
+
+/// Where the status text (lines of `font` m, centred on its anchor) is
+/// centred over the box `lo`–`hi`: above its middle, high enough that,
+/// seen from the camera's pitch [`PHI`], its lowest line (and a line to
+/// spare) clears the far top edge of the box, so it never covers the plan.
+pub(crate) fn status_anchor(lo: &Vector3<f64>, hi: &Vector3<f64>, font: f64) -> Vector3<f64> {
+    let centre = 0.5 * (lo + hi);
+    let far = 0.5 * (hi - lo).xy().norm() / PHI.to_radians().tan();
+    let clear = status_half_height(font) + LINE_HEIGHT * font;
+    Vector3::new(centre.x, centre.y, hi.z + far + clear)
+}
 /// The smallest framed size (m): a jump in place is seen with its flight.
 const MIN_FRAMED: f64 = 2.2;
 
@@ -147,7 +181,9 @@ const MIN_FRAMED: f64 = 2.2;
 pub fn iteration_layout(scene: &SceneConfig) -> Value {
     // The extent and, above it, the solver's status.
     let [lo, hi] = scene.extent;
-    let hi = hi + nalgebra::Vector3::new(0.0, 0.0, STATUS_ROOM);
+    let font = status_font_size(&lo, &hi);
+    let top = status_anchor(&lo, &hi, font).z + status_half_height(font);
+    let hi = Vector3::new(hi.x, hi.y, top);
     let centre = 0.5 * (lo + hi);
     let size = hi - lo;
     let camera = camera(

@@ -467,9 +467,12 @@ pub(crate) struct SceneDraw {
     pub legs: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
     /// Where each end's name is written: end and anchor.
     pub end_labels: Vec<(usize, Vector3<f64>)>,
-    /// Label text (lines separated by `\n`) and its anchor.
+    /// Label text (lines separated by `\n`), its anchor (its centre) and
+    /// its size: a line's height in the world (m), or `None` for 14 pixels
+    /// on screen at any distance.
     pub label: String,
     pub label_at: Vector3<f64>,
+    pub label_font: Option<f64>,
 }
 
 impl SceneDraw {
@@ -484,6 +487,7 @@ impl SceneDraw {
         self.end_labels.clear();
         self.label.clear();
         self.label_at = Vector3::zeros();
+        self.label_font = None;
     }
 
     /// Adds end `l`'s box unless it repeats the end's previous box (same
@@ -566,12 +570,19 @@ fn cube(
     }
 }
 
-/// Fills `text` as a billboard label at `at` of `font_size` pixels.
-fn text(text: &mut TextPrimitive, at: &Vector3<f64>, font_size: f64, colour: &Rgba, words: &str) {
+/// Fills `text` as a billboard label at `at`, `font` pixels high on
+/// screen, or `world_font` m high in the world if given.
+fn text(
+    text: &mut TextPrimitive,
+    at: &Vector3<f64>,
+    (font, world_font): (f64, Option<f64>),
+    colour: &Rgba,
+    words: &str,
+) {
     text.pose = pose(at, &UnitQuaternion::identity());
     text.billboard = true;
-    text.font_size = font_size;
-    text.scale_invariant = true;
+    text.font_size = world_font.unwrap_or(font);
+    text.scale_invariant = world_font.is_none();
     text.color = color(colour);
     text.text.clear();
     text.text.push_str(words);
@@ -782,20 +793,16 @@ pub(crate) fn fill_scene_update<'b>(
         let e = b.entity("end_names", Primitive::Texts);
         let texts = slots(&mut e.texts, names);
         for (t, (l, at)) in texts.iter_mut().zip(draw.end_labels.iter().filter(named)) {
-            text(
-                t,
-                at,
-                13.0,
-                &style.end_colours[*l][1],
-                &config.end_names[*l],
-            );
+            let colour = &style.end_colours[*l][1];
+            text(t, at, (13.0, None), colour, &config.end_names[*l]);
         }
     }
 
     if !draw.label.is_empty() {
         let e = b.entity("label", Primitive::Texts);
         let t = &mut slots(&mut e.texts, 1)[0];
-        text(t, &draw.label_at, 14.0, &TEXT_COLOUR, &draw.label);
+        let size = (14.0, draw.label_font);
+        text(t, &draw.label_at, size, &TEXT_COLOUR, &draw.label);
     }
 
     b.finish()

@@ -3,7 +3,10 @@
 //! [`McapObserver`] is a [`sbcd_solver::Observer`] that records every solver
 //! iteration (iteration 0 is the initial guess) to one MCAP file; the
 //! `i`-th iteration is logged at `i ×` [`ITERATION_PERIOD_NS`],
-//! each message self-contained and JSON-encoded:
+//! each message self-contained. The topics with a well-known Foxglove
+//! schema are the Foxglove SDK's typed messages ([`foxglove::messages`]),
+//! protobuf-encoded with the SDK's schemas; the solver's own figures are
+//! JSON with a JSON Schema of their own:
 //!
 //! - `/rollout/scene`, `foxglove.SceneUpdate`: the surfaces as solids
 //!   fixed by the first iteration (the ground a slab, a step a block down
@@ -33,8 +36,8 @@
 //! its Foxglove layout ([`iteration_layout`], [`animation_layout`]) as the
 //! attachment [`LAYOUT_ATTACHMENT`] (and, by default, beside the file:
 //! [`layout_path`]),
-//! every schema (JSON Schema; the `foxglove.*` ones true to Foxglove's
-//! published schemas) and a summary section with statistics and chunk
+//! every schema (the SDK's protobuf `FileDescriptorSet` of each
+//! `foxglove.*` message, a JSON Schema of each `sbcd.*` one) and a summary section with statistics and chunk
 //! indexes (the summary's and the attachments' CRCs computed, the data
 //! section's and the chunks' left out as "not computed"). By default a thread of the observer's own writes the file
 //! ([`LogOptions::writer_thread`]); each iteration is its own chunk, flushed
@@ -60,23 +63,25 @@
 //! ([`NON_FINITE_POLICY`]): in `/solver/iteration` a non-finite figure is
 //! left out and its name listed in `non_finite` (so `min_constraint` is
 //! absent for a problem without constraints, where it is `+∞`); everywhere
-//! else (arrays, geometry) a non-finite number is written as `0`, and
+//! else (arrays, and the geometry of the protobuf messages, which a viewer
+//! could not draw) a non-finite number is written as `0`, and
 //! `/rollout/state.non_finite_values` counts the rollout's non-finite values.
 //!
 //! # Precision
 //!
-//! Scene geometry is rounded to 1e-6 (µm, µrad); `/rollout/state` arrays
-//! are written in single precision (about 7 significant digits, enough for
-//! plots); `/solver/iteration` and `/animation/state` figures in full
-//! double precision. Full-precision results belong in the solution file.
+//! Geometry (scene, transforms) is in double precision; `/rollout/state`
+//! arrays are written in single precision (about 7 significant digits,
+//! enough for plots); `/solver/iteration` and `/animation/state` figures in
+//! full double precision. Full-precision results belong in the solution file.
 //!
 //! # Cost
 //!
-//! Messages are written as text into reused buffers (no JSON trees); after
-//! the first iteration, logging one iteration allocates only what the MCAP
-//! writer itself does, on the writer thread; the solver's thread copies the
-//! iterate into a buffer made at creation. With no log requested, nothing
-//! of this crate is built.
+//! The JSON messages are written as text into reused buffers (no JSON
+//! trees); the protobuf messages are the SDK's structs, kept from message
+//! to message and filled in place. After the first iteration, logging one
+//! iteration allocates only what the MCAP writer itself does, on the writer
+//! thread; the solver's thread copies the iterate into a buffer made at
+//! creation. With no log requested, nothing of this crate is built.
 
 mod animation;
 mod error;
@@ -117,6 +122,6 @@ pub use scene::{MIN_FOOT, SEED_LEG_LENGTH, SceneConfig, WEIGHT_ARROW_LEGS};
 /// The fixed frame every entity is drawn in.
 pub const WORLD_FRAME: &str = "world";
 
-/// How non-finite numbers are kept out of the JSON messages (also stored in
+/// How non-finite numbers are kept out of the messages (also stored in
 /// the `sbcd_log` metadata record).
-pub const NON_FINITE_POLICY: &str = "never written: /solver/iteration leaves a non-finite figure out and lists its name in non_finite; arrays and geometry write 0 instead, counted in /rollout/state.non_finite_values";
+pub const NON_FINITE_POLICY: &str = "never written: /solver/iteration leaves a non-finite figure out and lists its name in non_finite; arrays and geometry (JSON and protobuf) write 0 instead, counted in /rollout/state.non_finite_values";

@@ -9,8 +9,8 @@
 //! wall-clock time it was published. The layout is [`crate::live_layout`].
 //!
 //! The loop's thread only copies the plan into one of a few buffers made
-//! at start; a thread of the server's own writes the JSON and hands it to
-//! the SDK, whose runtime sends it. A plan published while the writer is
+//! at start; a thread of the server's own writes the messages and hands them to
+//! the SDK, whose runtime sends them. A plan published while the writer is
 //! still busy with the earlier ones, faster than one per [`MIN_LIVE_PERIOD`],
 //! or while no viewer is subscribed, is skipped and counted, so serving
 //! never holds the loop up.

@@ -36,9 +36,9 @@ the commit and the toolchain in its header. Sections (all by default):
   on two threads over one at N = 96; and for every task in data/tasks,
   iterations and cost of both builds (and of this one on two threads);
   skipped (the page's section kept) without --baseline;
-- protobuf: `cargo bench --bench mcap_protobuf` (bytes and time per
-  iteration of the walk's log as JSON and with the SDK's protobuf
-  messages for the topics that have a well-known schema);
+- protobuf: `cargo bench --bench mcap_protobuf` (bytes per iteration of
+  each topic of the walk's log, the well-known ones the SDK's protobuf
+  messages and the solver's JSON, and the time of an iteration);
 - live: benches/live_overhead.py (what serving the loop live with
   `sbcd mpc --live` adds to a replan, a client subscribed; needs
   `pip install websockets`, skipped with a note when it cannot be imported);
@@ -397,20 +397,41 @@ def section_rate(quick):
 
 def section_mcap(quick):
     args = [sys.executable, "benches/mcap_overhead.py", "--pairs", "21" if quick else "201"]
-    out = run(args).strip().splitlines()
-    return (f"Command: `python3 {' '.join(args[1:])}` (paired solves of the walk with and "
-            "without `--mcap`, alternating; its output without the per-pair line).\n\n"
-            "```text\n" + "\n".join(line for line in out if not line.startswith("pairs:"))
-            + "\n```")
+    before = BASELINE["binary"]
+    if not before:
+        out = run(args).strip().splitlines()
+        return (f"Command: `python3 {' '.join(args[1:])}` (paired solves of the walk with and "
+                "without `--mcap`, alternating; its output without the per-pair line).\n\n"
+                "```text\n" + "\n".join(line for line in out if not line.startswith("pairs:"))
+                + "\n```")
+    # With a baseline: this build and the baseline, run interleaved twice.
+    label = BASELINE["label"] or before
+    blocks = []
+    for name, binary in [("this build", SBCD), (label, before)] * 2:
+        out = run(args + [binary]).strip().splitlines()
+        blocks.append(f"== {name}\n" + "\n".join(l for l in out if not l.startswith("pairs:")))
+    return (f"Command: `python3 {' '.join(args[1:])} SBCD` (paired solves of the walk with and "
+            "without `--mcap`, alternating; its output without the per-pair line), run four "
+            f"times interleaved, this build's binary and {label}'s, in the order this, before, "
+            "this, before.\n\n```text\n" + "\n".join(blocks) + "\n```")
 
 
 def section_protobuf(quick):
     args = ["cargo", "bench", "--bench", "mcap_protobuf"]
     out = run(args).strip().splitlines()
-    return (f"Command: `{' '.join(args)}` (the walk's iterations logged as JSON by the "
-            "inline observer, and the same messages of the three topics with a well-known "
-            "schema as the Foxglove SDK's protobuf structs; benches/mcap_protobuf.rs says what "
-            "each time covers).\n\n```text\n" + "\n".join(out) + "\n```")
+    text = (f"Command: `{' '.join(args)}` (the walk's iterations logged by the inline "
+            "observer: the three topics with a well-known schema as the Foxglove SDK's "
+            "protobuf messages, the two custom ones as JSON; benches/mcap_protobuf.rs says "
+            "what each time covers).\n\n```text\n" + "\n".join(out) + "\n```")
+    before = BASELINE["protobuf_bench"]
+    if before:
+        # The same bench built at an earlier commit (all JSON), run right after.
+        out = run([before]).strip().splitlines()
+        label = BASELINE["label"] or before
+        text += (f"\n\nThe same bench at {label} (every topic hand-written JSON; it printed "
+                 "the protobuf sizes it would have), run right after:\n\n```text\n"
+                 + "\n".join(out) + "\n```")
+    return text
 
 
 def section_live(quick):
@@ -464,7 +485,7 @@ def section_python(quick):
             + table(["what", "figure", "details"], rows))
 
 
-BASELINE = {"binary": None, "label": None}
+BASELINE = {"binary": None, "label": None, "protobuf_bench": None}
 
 
 def alternated(binary_args, rounds):
@@ -559,7 +580,7 @@ SECTIONS = {
     "mpc": ("Replanning", section_mpc),
     "rate": ("Replanning at a controller's rate", section_rate),
     "mcap": ("The iteration log's cost", section_mcap),
-    "protobuf": ("Protobuf against JSON for the iteration log", section_protobuf),
+    "protobuf": ("The iteration log's messages: protobuf and JSON", section_protobuf),
     "live": ("Serving the loop live", section_live),
     "python": ("The Python package", section_python),
     "baseline": ("Against an earlier build", section_baseline),
@@ -582,9 +603,13 @@ def main():
     parser.add_argument("--section", action="append", choices=sorted(SECTIONS))
     parser.add_argument("--baseline", help="an earlier sbcd binary (section baseline)")
     parser.add_argument("--baseline-label", help="what the baseline is, e.g. its commit")
+    parser.add_argument("--baseline-protobuf-bench",
+                        help="benches/mcap_protobuf built at the baseline (section protobuf)")
     args = parser.parse_args()
     BASELINE["binary"] = args.baseline and os.path.abspath(args.baseline)
     BASELINE["label"] = args.baseline_label
+    BASELINE["protobuf_bench"] = (args.baseline_protobuf_bench
+                                  and os.path.abspath(args.baseline_protobuf_bench))
     if not os.path.exists(SBCD):
         sys.exit(f"{SBCD} is missing: cargo build --release -p sbcd-cli --features count-allocations")
     m = machine()

@@ -61,7 +61,7 @@ use crate::layout::{InputView, Layout, input, point, write_quat, write_vec3};
 use crate::manifold;
 use crate::robot::{ModelParams, Robot, RotationScheme};
 use crate::so3;
-use crate::transition::Sbcd;
+use crate::transition::{BoundaryJacobian, Sbcd};
 
 /// Default base step of [`fd_jacobian`].
 pub const DEFAULT_STEP: f64 = 1e-3;
@@ -560,6 +560,91 @@ pub fn fd_transition_jacobians(
     );
 }
 
+/// Compares [`Sbcd::boundary_jacobian`] with central differences of
+/// [`Sbcd::boundary`] (the CoM's difference, and the base's `Log(q' q⁻¹)`)
+/// at the first sub-step boundary inside the interval, the middle one and
+/// the end, as blocks `boundary[first|middle|end]_x`, `…_u`; `data` holds
+/// the sample's forward and derivative passes.
+fn check_boundaries(
+    model: &Sbcd,
+    s: &TransitionSample,
+    data: &mut crate::transition::TransitionData,
+    report: &mut DerivativeReport,
+) {
+    let layout = model.layout();
+    let (nx, ndx, nu) = (layout.nx(), layout.ndx(), layout.nu());
+    let rows = [("com".to_string(), 0, 3), ("base".to_string(), 3, 3)];
+    let n = s.params.rotation_substeps;
+    let mut scratch = model.create_data();
+    let (mut xp, mut up) = (vec![0.0; nx], vec![0.0; nu]);
+    let mut jac = BoundaryJacobian::new(layout.n_ends);
+    for (name, i) in [("first", 1), ("middle", n.div_ceil(2)), ("end", n)] {
+        model.boundary_jacobian(&s.x, &s.u, data, i, &mut jac);
+        let (jx, ju) = boundary_jacobian_dense(&layout, &jac);
+        let at = model.boundary(&s.x, &s.u, data, i);
+        let diff = |b: crate::transition::Boundary, out: &mut [f64]| {
+            let dp = b.com - at.com;
+            let dq = so3::log(&(b.base * at.base.inverse()));
+            out[..3].copy_from_slice(dp.as_slice());
+            out[3..].copy_from_slice(dq.as_slice());
+        };
+        let mut fd = DMatrix::zeros(6, ndx);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; ndx],
+            |d, out| {
+                manifold::integrate(&layout, &s.x, d, &mut xp);
+                diff(model.boundary(&xp, &s.u, &mut scratch, i), out);
+            },
+            &mut fd,
+        );
+        let prefix = format!("boundary[{name}]");
+        report.record_blocks(
+            &format!("{prefix}_x"),
+            &jx,
+            &fd,
+            &rows,
+            &layout.tangent_fields(),
+        );
+        let mut fd = DMatrix::zeros(6, nu);
+        fd_jacobian(
+            &vec![DEFAULT_STEP; nu],
+            |d, out| {
+                for k in 0..nu {
+                    up[k] = s.u[k] + d[k];
+                }
+                diff(model.boundary(&s.x, &up, &mut scratch, i), out);
+            },
+            &mut fd,
+        );
+        report.record_blocks(
+            &format!("{prefix}_u"),
+            &ju,
+            &fd,
+            &rows,
+            &layout.input_fields(),
+        );
+    }
+}
+
+/// A [`BoundaryJacobian`] as dense `6 × ndx` and `6 × nu` matrices.
+fn boundary_jacobian_dense(
+    layout: &Layout,
+    jac: &BoundaryJacobian,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let mut jx = DMatrix::zeros(6, layout.ndx());
+    let mut ju = DMatrix::zeros(6, layout.nu());
+    jx.fixed_view_mut::<6, 12>(0, 0).copy_from(&jac.centre);
+    ju.fixed_view_mut::<6, 1>(0, input::DURATION)
+        .copy_from(&jac.duration);
+    for e in 0..layout.n_ends {
+        jx.fixed_view_mut::<6, 3>(0, layout.tangent_end(e))
+            .copy_from(&jac.end_position[e]);
+        ju.fixed_view_mut::<6, 7>(0, layout.input_end(e) + input::STIFFNESS)
+            .copy_from(&jac.end_input[e]);
+    }
+    (jx, ju)
+}
+
 /// Checks `F_x` and `F_u` of the transition against [`fd_jacobian`] at
 /// `samples` points of a model with two ends, drawn from `seed`.
 pub fn check_transition(samples: usize, seed: u64) -> DerivativeReport {
@@ -588,6 +673,7 @@ pub fn check_transition_with(samples: usize, seed: u64, n_ends: usize) -> Deriva
         fd_transition_jacobians(&model, &s.x, &s.u, &f0, &mut fx_fd, &mut fu_fd);
         report.record_blocks("F_x", &fx, &fx_fd, &rows, &xcols);
         report.record_blocks("F_u", &fu, &fu_fd, &rows, &ucols);
+        check_boundaries(&model, &s, &mut data, &mut report);
         report.samples += 1;
         report.coverage.add(&s);
     }

@@ -119,5 +119,5 @@ pub use pattern::JacobianPattern;
 pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
 pub use swing::Swing;
-pub use transition::{Centroidal, Sbcd, TransitionData};
+pub use transition::{Boundary, BoundaryJacobian, Centroidal, Sbcd, TransitionData};
 pub use wrench::{Aggregates, Wrench, end_wrench};

@@ -157,6 +157,121 @@ pub struct Centroidal {
     pub angular_momentum: Vector3<f64>,
 }
 
+/// The CoM and the base orientation at sub-step boundary `i`, `s = i τ / n_div`:
+/// the interval's own closed form and rotation sub-steps, not a transition
+/// over `s` ([`Sbcd::boundary`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Boundary {
+    /// `s / τ = i / n_div`.
+    pub fraction: f64,
+    /// CoM position `p(s)`.
+    pub com: Vector3<f64>,
+    /// Base orientation `q'_i`.
+    pub base: UnitQuaternion<f64>,
+}
+
+/// `∂(p(s), θ(s))/∂(x_k, u_k)` at a sub-step boundary (rows: the CoM's 3,
+/// then the base's world-frame rotation 3), on the only columns that can be
+/// non-zero: those of the CoM and base rows of `F_x`, `F_u`
+/// ([`Sbcd::boundary_jacobian`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundaryJacobian {
+    /// The state tangent's columns `p, θ, v, L` (its first 12).
+    pub centre: SMatrix<f64, 6, 12>,
+    /// The input's `τ` column.
+    pub duration: SMatrix<f64, 6, 1>,
+    /// Per end, the tangent's columns of its position `p_l`.
+    pub end_position: Vec<SMatrix<f64, 6, 3>>,
+    /// Per end, the input's columns `λ_l, r_l, η̂_l` (7, from `input::STIFFNESS`).
+    pub end_input: Vec<SMatrix<f64, 6, 7>>,
+}
+
+impl BoundaryJacobian {
+    /// Zeros, for a model with `n_ends` ends.
+    pub fn new(n_ends: usize) -> Self {
+        Self {
+            centre: SMatrix::zeros(),
+            duration: SMatrix::zeros(),
+            end_position: vec![SMatrix::zeros(); n_ends],
+            end_input: vec![SMatrix::zeros(); n_ends],
+        }
+    }
+}
+
+/// A column block of a Jacobian that [`Sbcd::chain`] writes.
+#[derive(Debug, Clone, Copy)]
+enum Column {
+    /// The state tangent's column.
+    State(usize),
+    /// The input's column.
+    Input(usize),
+}
+
+/// Where [`Sbcd::chain`] writes the column blocks of an `R`-row Jacobian.
+trait ChainSink<const R: usize> {
+    fn put3(&mut self, at: Column, block: &SMatrix<f64, R, 3>);
+    fn put1(&mut self, at: Column, block: &SMatrix<f64, R, 1>);
+}
+
+/// The CoM/base rows (the first [`NG`]) of dense `F_x`, `F_u`.
+struct DenseRows<'a> {
+    fx: &'a mut DMatrix<f64>,
+    fu: &'a mut DMatrix<f64>,
+}
+
+impl ChainSink<NG> for DenseRows<'_> {
+    fn put3(&mut self, at: Column, block: &SMatrix<f64, NG, 3>) {
+        match at {
+            Column::State(c) => self.fx.fixed_view_mut::<NG, 3>(0, c).copy_from(block),
+            Column::Input(c) => self.fu.fixed_view_mut::<NG, 3>(0, c).copy_from(block),
+        }
+    }
+    fn put1(&mut self, at: Column, block: &SMatrix<f64, NG, 1>) {
+        match at {
+            Column::State(c) => self.fx.fixed_view_mut::<NG, 1>(0, c).copy_from(block),
+            Column::Input(c) => self.fu.fixed_view_mut::<NG, 1>(0, c).copy_from(block),
+        }
+    }
+}
+
+impl ChainSink<6> for BoundaryJacobian {
+    fn put3(&mut self, at: Column, block: &SMatrix<f64, 6, 3>) {
+        match at {
+            Column::State(c) if c < tangent::TIME => {
+                self.centre.fixed_view_mut::<6, 3>(0, c).copy_from(block)
+            }
+            Column::State(c) => {
+                let e = (c - tangent::ENDS) / tangent::PER_END;
+                self.end_position[e].copy_from(block);
+            }
+            Column::Input(c) => {
+                let (e, within) = (
+                    (c - input::ENDS) / input::PER_END,
+                    (c - input::ENDS) % input::PER_END,
+                );
+                self.end_input[e]
+                    .fixed_view_mut::<6, 3>(0, within - input::STIFFNESS)
+                    .copy_from(block);
+            }
+        }
+    }
+    fn put1(&mut self, at: Column, block: &SMatrix<f64, 6, 1>) {
+        match at {
+            Column::Input(input::DURATION) => self.duration.copy_from(block),
+            Column::Input(c) => {
+                let (e, within) = (
+                    (c - input::ENDS) / input::PER_END,
+                    (c - input::ENDS) % input::PER_END,
+                );
+                self.end_input[e]
+                    .fixed_view_mut::<6, 1>(0, within - input::STIFFNESS)
+                    .copy_from(block);
+            }
+            Column::State(_) => unreachable!("the chain writes no single state column"),
+        }
+    }
+}
+
 /// One evaluation of the base rate `ω(q, L(κτ))` and the rotation
 /// `Exp(ω · span τ)` it drives from the sub-step's start, kept for the
 /// derivative pass.
@@ -181,15 +296,21 @@ struct Stage {
 /// It caches the forward pass of the last `(x, u)` evaluated, so that
 /// [`Sbcd::jacobians`] after [`Sbcd::step`] at the same (bitwise) point
 /// skips it; at any other point it recomputes, so the cache is never stale.
+/// The derivative pass's orientation Jacobians at every sub-step boundary
+/// are kept the same way, for [`Sbcd::boundary_jacobian`].
 #[derive(Debug, Clone)]
 pub struct TransitionData {
     aggregates: Aggregates,
     substep_orientations: Vec<UnitQuaternion<f64>>,
+    /// `D_i = ∂δ_i/∂(θ, y)` at every sub-step boundary `i = 0 … n_div`.
+    substep_jacobians: Vec<SubstepJacobian>,
     stages: Vec<Stage>,
     end: Hyperbolic,
     x: Vec<f64>,
     u: Vec<f64>,
     valid: bool,
+    /// Whether `substep_jacobians` belong to the held `(x, u)`.
+    substep_jacobians_valid: bool,
 }
 
 impl TransitionData {
@@ -201,6 +322,10 @@ impl TransitionData {
     /// of the last evaluated `(x, u)` (for logging and animation).
     pub fn substep_orientations(&self) -> &[UnitQuaternion<f64>] {
         &self.substep_orientations
+    }
+    /// Sub-step boundaries `i = 0 … n_div` (the start and the end included).
+    pub fn boundaries(&self) -> usize {
+        self.substep_orientations.len()
     }
     fn holds(&self, x: &[f64], u: &[f64]) -> bool {
         let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits());
@@ -275,11 +400,13 @@ impl Sbcd {
         TransitionData {
             aggregates: Aggregates::new(&x, &u, self.params.epsilon, self.robot.gravity),
             substep_orientations: vec![UnitQuaternion::identity(); n + 1],
+            substep_jacobians: vec![SubstepJacobian::zeros(); n + 1],
             stages: vec![stage; n * self.params.rotation_scheme.stages()],
             end: h,
             x,
             u,
             valid: false,
+            substep_jacobians_valid: false,
         }
     }
 
@@ -360,6 +487,86 @@ impl Sbcd {
         self.derivatives(x, u, data, fx, fu);
     }
 
+    /// The CoM and base orientation at sub-step boundary `i` (`0 … n_div`,
+    /// `s = i τ / n_div`) of the interval from `x` under `u`: the plan's own
+    /// rotation, from the one forward pass that `data` holds (run here if
+    /// it holds another point).
+    ///
+    /// # Panics
+    /// If `i > n_div`, or the slices do not have the layout's sizes.
+    pub fn boundary(&self, x: &[f64], u: &[f64], data: &mut TransitionData, i: usize) -> Boundary {
+        if !data.holds(x, u) {
+            self.forward(x, u, data);
+        }
+        let xs = StateView::new(x);
+        let h = self.boundary_hyperbolic(data, i);
+        let a0 = data.aggregates.com_acceleration;
+        Boundary {
+            fraction: i as f64 / self.params.rotation_substeps as f64,
+            com: xs.com() + xs.com_velocity() * h.s1 + a0 * h.c2,
+            base: data.substep_orientations[i],
+        }
+    }
+
+    /// `∂(p(s), θ(s))/∂(x, u)` at sub-step boundary `i` (see
+    /// [`Sbcd::boundary`]) into `out`, from the derivative pass's
+    /// orientation Jacobians (those of [`Sbcd::jacobians`] at the same
+    /// `(x, u)`, or computed here): `θ(s)`'s rows are `D_i` chained through
+    /// `∂y/∂(x, u)`, `p(s)`'s the closed form's, its `τ` column `(i/n_div) v(s)`.
+    ///
+    /// # Panics
+    /// As [`Sbcd::boundary`], and if `out` is not sized for this model's ends.
+    pub fn boundary_jacobian(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        data: &mut TransitionData,
+        i: usize,
+        out: &mut BoundaryJacobian,
+    ) {
+        assert_eq!(
+            out.end_position.len(),
+            self.layout.n_ends,
+            "ends of the boundary Jacobian"
+        );
+        if !data.holds(x, u) {
+            self.forward(x, u, data);
+        }
+        if !data.substep_jacobians_valid {
+            self.substep_jacobians(x, u, data);
+        }
+        let xs = StateView::new(x);
+        let (v, a0) = (xs.com_velocity(), data.aggregates.com_acceleration);
+        let h = self.boundary_hyperbolic(data, i);
+        let kappa = i as f64 / self.params.rotation_substeps as f64;
+        let mut g = SMatrix::<f64, 6, { col::N }>::zeros();
+        let eye = Matrix3::identity();
+        g.fixed_view_mut::<3, 3>(0, col::P).copy_from(&eye);
+        g.fixed_view_mut::<3, 3>(0, col::V).copy_from(&(eye * h.s1));
+        g.fixed_view_mut::<3, 3>(0, col::A0)
+            .copy_from(&(eye * h.c2));
+        g.fixed_view_mut::<3, 1>(0, col::LAMBDA_SQ)
+            .copy_from(&(v * h.ds1_dls + a0 * h.dc2_dls));
+        g.fixed_view_mut::<3, 1>(0, col::TAU)
+            .copy_from(&((v * h.c + a0 * h.s1) * kappa));
+        g.fixed_view_mut::<3, { col::N }>(3, 0)
+            .copy_from(&data.substep_jacobians[i]);
+        self.chain(x, u, &data.aggregates, &g, out);
+    }
+
+    /// The hyperbolic functions at sub-step boundary `i`: those of the stage
+    /// that starts there (every sub-step's first stage is evaluated at its
+    /// start), or the interval end's.
+    fn boundary_hyperbolic<'d>(&self, data: &'d TransitionData, i: usize) -> &'d Hyperbolic {
+        let n = self.params.rotation_substeps;
+        assert!(i <= n, "sub-step boundary {i} of {n}");
+        if i == n {
+            &data.end
+        } else {
+            &data.stages[i * self.params.rotation_scheme.stages()].h
+        }
+    }
+
     /// Aggregates, every rotation sub-step and the end-of-interval
     /// hyperbolic functions, into `data`.
     fn forward(&self, x: &[f64], u: &[f64], data: &mut TransitionData) {
@@ -398,6 +605,7 @@ impl Sbcd {
         data.x.copy_from_slice(x);
         data.u.copy_from_slice(u);
         data.valid = true;
+        data.substep_jacobians_valid = false;
     }
 
     /// The rate `ω = R I⁻¹ (Rᵀ L − L̂)` at orientation `q_eval` and time
@@ -522,12 +730,106 @@ impl Sbcd {
         dn
     }
 
+    /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
+    /// stages from `D_0 = [I 0]`, into `data` (which must hold `(x, u)`'s
+    /// forward pass).
+    fn substep_jacobians(&self, x: &[f64], u: &[f64], data: &mut TransitionData) {
+        let v = StateView::new(x).com_velocity();
+        let tau = InputView::new(u).duration();
+        let agg = &data.aggregates;
+        let mut d = SubstepJacobian::zeros();
+        d.fixed_view_mut::<3, 3>(0, col::THETA).fill_with_identity();
+        data.substep_jacobians[0] = d;
+        match self.params.rotation_scheme {
+            RotationScheme::FirstOrder => {
+                for (i, st) in data.stages.iter().enumerate() {
+                    d = self.stage_jacobian(v, tau, agg, st, &d, None);
+                    data.substep_jacobians[i + 1] = d;
+                }
+            }
+            RotationScheme::Midpoint => {
+                for (i, pair) in data.stages.chunks_exact(2).enumerate() {
+                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], &d, None);
+                    d = self.stage_jacobian(v, tau, agg, &pair[1], &d, Some(&d_mid));
+                    data.substep_jacobians[i + 1] = d;
+                }
+            }
+        }
+        data.substep_jacobians_valid = true;
+    }
+
+    /// `∂/∂(x, u)` of `R` outputs whose Jacobian with respect to the base
+    /// rotation and the intermediates is `g` (`R × 23`), through the sparse
+    /// `∂y/∂(x, u)` of the module docs, as column blocks into `sink`: the
+    /// state's `p, θ, v, L` and each end's `p_l`, the input's `τ` and each
+    /// end's `λ_l, r_l, η̂_l` (no other column depends on `y`).
+    fn chain<const R: usize>(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        agg: &Aggregates,
+        g: &SMatrix<f64, R, { col::N }>,
+        sink: &mut impl ChainSink<R>,
+    ) {
+        let layout = self.layout;
+        let (xs, us) = (StateView::new(x), InputView::new(u));
+        let p = xs.com();
+        let (rbar, ls) = (agg.cmp_offset, agg.stiffness_sq);
+        let rbar_skew = skew(&rbar);
+        let g_a = g.fixed_view::<R, 3>(0, col::A0).into_owned();
+        let g_eta = g.fixed_view::<R, 3>(0, col::ETA).into_owned();
+        let g_ls = g.fixed_view::<R, 1>(0, col::LAMBDA_SQ).into_owned();
+        // r̄ enters directly and through η̄ = P × r̄ + …
+        let g_r = g.fixed_view::<R, 3>(0, col::RBAR) + g_eta * skew(&agg.weighted_position);
+        sink.put3(
+            Column::State(tangent::COM),
+            &(g.fixed_view::<R, 3>(0, col::P) + g_a * ls),
+        );
+        sink.put3(
+            Column::State(tangent::BASE),
+            &g.fixed_view::<R, 3>(0, col::THETA).into_owned(),
+        );
+        sink.put3(
+            Column::State(tangent::COM_VELOCITY),
+            &g.fixed_view::<R, 3>(0, col::V).into_owned(),
+        );
+        sink.put3(
+            Column::State(tangent::ANGULAR_MOMENTUM),
+            &g.fixed_view::<R, 3>(0, col::L).into_owned(),
+        );
+        sink.put1(
+            Column::Input(input::DURATION),
+            &g.fixed_view::<R, 1>(0, col::TAU).into_owned(),
+        );
+        for e in 0..layout.n_ends {
+            let (tx, iu) = (layout.tangent_end(e), layout.input_end(e));
+            let lam = us.stiffness(e);
+            let lsq = lam * lam;
+            let (pl, rl_, eta_l) = (xs.end_position(e), us.cmp_offset(e), us.moment(e));
+            sink.put3(
+                Column::State(tx + tangent::END_POSITION),
+                &((g_eta * (skew(&rl_) - rbar_skew) - g_a) * lsq),
+            );
+            let d_lambda = (g_a * (p - pl - rl_)
+                + g_ls
+                + g_r * ((rl_ - rbar) / ls)
+                + g_eta * (pl.cross(&(rbar - rl_)) + eta_l))
+                * (2.0 * lam);
+            sink.put1(Column::Input(iu + input::STIFFNESS), &d_lambda);
+            sink.put3(
+                Column::Input(iu + input::CMP_OFFSET),
+                &(g_r * (lsq / ls) - (g_a + g_eta * skew(&pl)) * lsq),
+            );
+            sink.put3(Column::Input(iu + input::MOMENT), &(g_eta * lsq));
+        }
+    }
+
     /// `F_x`, `F_u` from the forward pass in `data` (which must hold `(x, u)`).
     fn derivatives(
         &self,
         x: &[f64],
         u: &[f64],
-        data: &TransitionData,
+        data: &mut TransitionData,
         fx: &mut DMatrix<f64>,
         fu: &mut DMatrix<f64>,
     ) {
@@ -537,32 +839,19 @@ impl Sbcd {
         let (xs, us) = (StateView::new(x), InputView::new(u));
         let m = self.robot.mass;
         let tau = us.duration();
-        let agg = &data.aggregates;
-        let (p, v) = (xs.com(), xs.com_velocity());
         let (a0, rbar, etabar, ls) = (
-            agg.com_acceleration,
-            agg.cmp_offset,
-            agg.moment,
-            agg.stiffness_sq,
+            data.aggregates.com_acceleration,
+            data.aggregates.cmp_offset,
+            data.aggregates.moment,
+            data.aggregates.stiffness_sq,
         );
+        let v = xs.com_velocity();
         let rbar_skew = skew(&rbar);
 
         // D_i = ∂δ_i/∂(θ, y), forward through the sub-steps.
-        let mut d = SubstepJacobian::zeros();
-        d.fixed_view_mut::<3, 3>(0, col::THETA).fill_with_identity();
-        match self.params.rotation_scheme {
-            RotationScheme::FirstOrder => {
-                for st in &data.stages {
-                    d = self.stage_jacobian(v, tau, agg, st, &d, None);
-                }
-            }
-            RotationScheme::Midpoint => {
-                for pair in data.stages.chunks_exact(2) {
-                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], &d, None);
-                    d = self.stage_jacobian(v, tau, agg, &pair[1], &d, Some(&d_mid));
-                }
-            }
-        }
+        self.substep_jacobians(x, u, data);
+        let d = data.substep_jacobians[self.params.rotation_substeps];
+        let agg = &data.aggregates;
 
         // G = ∂(p', θ', v', L')/∂(θ, y).
         let h = &data.end;
@@ -604,44 +893,13 @@ impl Sbcd {
         // Through the slices: memset, where nalgebra's element iterator is slow.
         fx.as_mut_slice().fill(0.0);
         fu.as_mut_slice().fill(0.0);
-        let g_a = g.fixed_view::<NG, 3>(0, col::A0).into_owned();
-        let g_eta = g.fixed_view::<NG, 3>(0, col::ETA).into_owned();
-        let g_ls = g.fixed_view::<NG, 1>(0, col::LAMBDA_SQ).into_owned();
-        // r̄ enters directly and through η̄ = P × r̄ + …
-        let g_r = g.fixed_view::<NG, 3>(0, col::RBAR) + g_eta * skew(&agg.weighted_position);
-        fx.fixed_view_mut::<NG, 3>(0, tangent::COM)
-            .copy_from(&(g.fixed_view::<NG, 3>(0, col::P) + g_a * ls));
-        fx.fixed_view_mut::<NG, 3>(0, tangent::BASE)
-            .copy_from(&g.fixed_view::<NG, 3>(0, col::THETA));
-        fx.fixed_view_mut::<NG, 3>(0, tangent::COM_VELOCITY)
-            .copy_from(&g.fixed_view::<NG, 3>(0, col::V));
-        fx.fixed_view_mut::<NG, 3>(0, tangent::ANGULAR_MOMENTUM)
-            .copy_from(&g.fixed_view::<NG, 3>(0, col::L));
-        fu.fixed_view_mut::<NG, 1>(0, input::DURATION)
-            .copy_from(&g.fixed_view::<NG, 1>(0, col::TAU));
+        self.chain(x, u, agg, &g, &mut DenseRows { fx, fu });
         fx[(tangent::TIME, tangent::TIME)] = 1.0;
         fu[(tangent::TIME, input::DURATION)] = 1.0;
 
         for e in 0..layout.n_ends {
-            let (tx, iu) = (layout.tangent_end(e), layout.input_end(e));
-            let lam = us.stiffness(e);
-            let lsq = lam * lam;
-            let (pl, rl_, eta_l) = (xs.end_position(e), us.cmp_offset(e), us.moment(e));
-            // CoM/base rows.
-            fx.fixed_view_mut::<NG, 3>(0, tx + tangent::END_POSITION)
-                .copy_from(&((g_eta * (skew(&rl_) - rbar_skew) - g_a) * lsq));
-            let d_lambda = (g_a * (p - pl - rl_)
-                + g_ls
-                + g_r * ((rl_ - rbar) / ls)
-                + g_eta * (pl.cross(&(rbar - rl_)) + eta_l))
-                * (2.0 * lam);
-            fu.fixed_view_mut::<NG, 1>(0, iu + input::STIFFNESS)
-                .copy_from(&d_lambda);
-            fu.fixed_view_mut::<NG, 3>(0, iu + input::CMP_OFFSET)
-                .copy_from(&(g_r * (lsq / ls) - (g_a + g_eta * skew(&pl)) * lsq));
-            fu.fixed_view_mut::<NG, 3>(0, iu + input::MOMENT)
-                .copy_from(&(g_eta * lsq));
             // End rows.
+            let (tx, iu) = (layout.tangent_end(e), layout.input_end(e));
             let (ve, we) = (us.end_velocity(e), us.end_angular_velocity(e));
             let rp_l = tx + tangent::END_POSITION;
             let rq_l = tx + tangent::END_ORIENTATION;

@@ -2,7 +2,9 @@
 //! differences on the manifold to 1e-6 relative to max(1, |entry|), at
 //! 1000+ physically meaningful random points (flight, one and two ends in
 //! contact, τ ∈ [1e-4, 3] s, λ from 1e-6 (an end unloading) up to 50 s⁻¹,
-//! any orientations, n_div 1 and 10 with both rotation schemes).
+//! any orientations, n_div 1 and 10 with both rotation schemes); so do the
+//! CoM and base orientation's Jacobians at the sub-step boundaries (the
+//! box samples' rows: the first inside the interval, the middle, the end).
 
 use sbcd_model::check::check_transition;
 
@@ -26,8 +28,9 @@ fn transition_jacobians_match_finite_differences() {
     assert!(c.min_stiffness < 1e-4, "{c:?}");
     assert!(c.min_duration < 2e-4 && c.max_duration > 2.5, "{c:?}");
     assert!(c.max_stiffness > 45.0, "{c:?}");
-    // Every block of F_x (9 × 9 fields) and F_u (9 × 11) was compared.
-    assert_eq!(report.blocks.len(), 81 + 99);
+    // Every block of F_x (9 × 9 fields) and F_u (9 × 11) was compared, and
+    // at three boundaries those of the CoM and the base (2 × 9 and 2 × 11).
+    assert_eq!(report.blocks.len(), 81 + 99 + 3 * (18 + 22));
     assert!(
         report.max_rel_error <= 1e-6,
         "worst block {} error {:.3e}",

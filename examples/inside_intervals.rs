@@ -7,7 +7,9 @@
 //! With `--interior-rows`, each task is solved as usual, then solved again
 //! from that plan with the rows inside the intervals on
 //! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
-//! `S` (default 1); the iterations are then those of both solves.
+//! `S` (default 1); the iterations are then those of both solves. With
+//! `--one-solve` too, the rows are on from the start: one solve from the
+//! reference guess.
 
 use std::path::PathBuf;
 
@@ -21,12 +23,14 @@ const SAMPLES: usize = 20;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
+    let mut one_solve = false;
     let mut threshold_scale = 1.0;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--interior-rows" => interior = true,
+            "--one-solve" => one_solve = true,
             "--threshold-scale" => {
                 let value = args.next().ok_or("--threshold-scale needs a value")?;
                 threshold_scale = value
@@ -50,11 +54,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for path in &tasks {
         let (task, robot) = Task::load(path)?;
         let mut problem = SbcdProblem::new(task.instantiate(&robot)?)?;
+        problem.set_interior_rows(interior && one_solve);
         let (states, inputs) = problem.reference_guess();
-        let mut solver = Solver::new(&problem, problem.solver_settings())?;
+        let mut settings = problem.solver_settings();
+        if one_solve {
+            settings.barrier.threshold *= threshold_scale;
+        }
+        let mut solver = Solver::new(&problem, settings)?;
         let mut report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
         let mut iterations = format!("{}", report.iterations);
-        if interior {
+        if interior && !one_solve {
             let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
             problem.set_interior_rows(true);
             let mut settings = problem.solver_settings();

@@ -112,6 +112,19 @@ pub struct BenchArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// The rows inside the intervals of `still` and `walk` (default: the
+    /// problem's, `SbcdProblem::interior_rows`; docs/problem.md, section 5).
+    #[arg(long, value_enum)]
+    pub interior_rows: Option<Toggle>,
+}
+
+/// A setting turned on or off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Toggle {
+    /// On.
+    On,
+    /// Off.
+    Off,
 }
 
 /// Most `--repeats`: each keeps a few figures, and a benchmark of more
@@ -315,7 +328,10 @@ fn bench_one(
             )
         }
         BenchProblem::Still | BenchProblem::Walk => {
-            let p = seed_problem(which, horizon)?;
+            let mut p = seed_problem(which, horizon)?;
+            if let Some(rows) = args.interior_rows {
+                p.set_interior_rows(rows == Toggle::On);
+            }
             let settings = cap(p.solver_settings());
             measure(name, &p, p.reference_guess(), settings, args.repeats, peak)
         }

@@ -182,8 +182,8 @@ const INTERIOR_FRICTION_MAX_LAMBDA_TAU: f64 = 4.0;
 
 /// Whether the block `name` is compared: every block but the box samples
 /// other than the first two, the middle one and the last (the same code
-/// at another `s_j = (j + 1) τ / M`; each block's differences evaluate all
-/// `M` samples, so comparing every one costs `M²` transitions per point).
+/// at another sub-step boundary, whose Jacobians the model's check compares
+/// at the first, the middle and the end).
 fn is_checked_box_sample(name: &str) -> bool {
     let Some(j) = name
         .split_once(".box_at[")
@@ -306,8 +306,6 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             if !is_checked_box_sample(name) {
                 continue;
             }
-            // Only the box samples read the samples' states.
-            let reads_samples = name.contains(".box_at[");
             let step = if name.ends_with("friction") {
                 FRICTION_STEP
             } else {
@@ -320,11 +318,7 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
                 &vec![step; ndx],
                 |delta, out| {
                     problem.integrate(&x, &DVector::from_column_slice(delta), &mut xp);
-                    if reads_samples {
-                        problem.constraints(0, &xp, &u, &mut data, &mut g);
-                    } else {
-                        problem.constraints_with_samples_held(0, &xp, &u, &data, &mut g);
-                    }
+                    problem.constraints(0, &xp, &u, &mut data, &mut g);
                     out.copy_from_slice(&g.as_slice()[rows.clone()]);
                 },
                 &mut fd,
@@ -338,11 +332,7 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
                     for i in 0..nu {
                         up[i] = u[i] + delta[i];
                     }
-                    if reads_samples {
-                        problem.constraints(0, &x, &up, &mut data, &mut g);
-                    } else {
-                        problem.constraints_with_samples_held(0, &x, &up, &data, &mut g);
-                    }
+                    problem.constraints(0, &x, &up, &mut data, &mut g);
                     out.copy_from_slice(&g.as_slice()[rows.clone()]);
                 },
                 &mut fd,
@@ -353,8 +343,7 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
 
         // Gauss-Newton Hessians, where they are exact. They are the cost's,
         // which the rows do not enter: the rows inside the interval are
-        // turned off here, so that no difference runs the box samples'
-        // transitions with their Jacobians.
+        // turned off here, so that no difference linearises them.
         let mut problem = problem;
         problem.set_interior_rows(false);
         let nc = problem.num_constraints(0);

@@ -10,8 +10,9 @@
 //! [`HULL_PIECES`]` × 2` points of [`sbcd_model::hull`], whose convex hull
 //! holds the CoM's whole path (the rows are convex in the force, so they
 //! then hold everywhere in the interval, its end included); the box at
-//! [`BOX_SAMPLES`] times `s_j = j τ / M` (the end included), with the base
-//! and the end where they are then (`p_l + s v_l`); and the extent rows at
+//! [`BOX_SAMPLES`] of the transition's rotation sub-step boundaries (the
+//! end included; [`box_sample_boundary`]), with the CoM, the base and the
+//! end where the plan has them then (`p_l + s v_l`); and the extent rows at
 //! the end (`p_l + τ v_l`; they are linear in `s`, so start and end cover
 //! the interval). All but the box concern an end in contact; for an end in
 //! the air they are inactive (`g = 1`, zero Jacobian), and so are the
@@ -39,7 +40,7 @@
 //! where `η = c × f` for a centre of pressure `c` on the sole gives
 //! `η_x = c_y f_z` and `η_y = −c_x f_z`.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, UnitQuaternion, Vector3};
 use sbcd_solver::KnotDerivatives;
 
 use crate::contact::{ContactSequence, Surface};
@@ -48,6 +49,7 @@ use sbcd_model::hull::{ComPoint, com_hull};
 use sbcd_model::layout::{InputView, Layout, StateView, input, tangent};
 use sbcd_model::so3;
 use sbcd_model::wrench::{Aggregates, Wrench, WrenchJacobians, end_wrench, end_wrench_jacobians};
+use sbcd_model::{Boundary, BoundaryJacobian};
 
 /// Rows for the duration range.
 pub const DURATION_ROWS: usize = 2;
@@ -70,9 +72,20 @@ pub const WRENCH_ROWS: usize = 7;
 pub const HULL_PIECES: usize = 2;
 /// Hull points per interval.
 pub const HULL_POINTS: usize = 2 * HULL_PIECES;
-/// Box samples per interval, at `s_j = j τ / M`, `j = 1 … M` (the end
-/// included; docs/problem.md, section 5 gives the measurement).
+/// Box samples per interval, at the rotation sub-step boundaries
+/// [`box_sample_boundary`] (the end included; docs/problem.md, section 5
+/// gives the measurement).
 pub const BOX_SAMPLES: usize = 16;
+
+/// The sub-step boundary of box sample `j < M` in an interval of `n_div`
+/// rotation sub-steps: the first at or after `(j + 1) τ / M`, so that with
+/// the default `n_div = M` the samples are every boundary `1 … n_div`, at
+/// a multiple of `M` a subset of them at `s_j = (j + 1) τ / M`, and with
+/// fewer sub-steps some boundaries carry two samples. The samples are the
+/// plan's own rotation (its sub-steps), never a transition of their own.
+pub const fn box_sample_boundary(j: usize, n_div: usize) -> usize {
+    ((j + 1) * n_div).div_ceil(BOX_SAMPLES)
+}
 
 /// What a run of rows constrains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,7 +165,7 @@ impl RowLayout {
             + (ROWS_PER_END + self.extent_rows) * self.n_ends
             + (HULL_POINTS * l + j) * WRENCH_ROWS
     }
-    /// First box row of end `l` at box sample `j` (`s = (j + 1) τ / M`).
+    /// First box row of end `l` at box sample `j` ([`box_sample_boundary`]).
     pub const fn box_row(&self, l: usize, j: usize) -> usize {
         DURATION_ROWS
             + (ROWS_PER_END + self.extent_rows + HULL_POINTS * WRENCH_ROWS) * self.n_ends
@@ -415,21 +428,22 @@ impl ConstraintContext<'_> {
     }
 }
 
-/// The state at box sample `j` (`s = (j + 1) τ / M`): the transition over
-/// `s` itself, and with Jacobians its `F_x`, `F_u` at duration `s` (whose
-/// `τ` column is `∂x(s)/∂s`; the chain rule's factor `(j + 1)/M` is applied
-/// here).
+/// Box sample `j` ([`box_sample_boundary`]): the CoM and the base at its
+/// sub-step boundary, from the interval's one transition evaluation
+/// ([`sbcd_model::Sbcd::boundary`]), and with Jacobians their rows
+/// ([`sbcd_model::Sbcd::boundary_jacobian`]).
 pub struct BoxSample<'a> {
-    /// `x(s)` (flat state).
-    pub state: &'a [f64],
-    /// `∂x(s)/∂x_k` and `∂x(s)/∂u` at duration `s`.
-    pub jacobians: Option<(&'a DMatrix<f64>, &'a DMatrix<f64>)>,
+    /// `s/τ`, the CoM `p(s)` and the base `q(s)`.
+    pub at: Boundary,
+    /// `∂(p(s), θ(s))/∂(x_k, u_k)`.
+    pub jacobian: Option<&'a BoundaryJacobian>,
 }
 
 /// Writes the rows of interval `interval` into `g` and, when given, their
 /// Jacobians into `jacobians` (`∂g/∂x` is `rows × ndx`, `∂g/∂u` is
 /// `rows × nu`; both are overwritten). `samples` are the [`BOX_SAMPLES`]
-/// states inside the interval (with their Jacobians when `jacobians` is given).
+/// boundaries inside the interval (with their Jacobians when `jacobians`
+/// is given; read only when the rows inside the interval are on).
 pub fn evaluate(
     ctx: &ConstraintContext<'_>,
     interval: usize,
@@ -439,7 +453,7 @@ pub fn evaluate(
     g: &mut DVector<f64>,
     mut jacobians: Option<(&mut DMatrix<f64>, &mut DMatrix<f64>)>,
 ) {
-    assert_eq!(samples.len(), BOX_SAMPLES, "one state per box sample");
+    assert_eq!(samples.len(), BOX_SAMPLES, "one boundary per box sample");
     let layout = ctx.layout;
     let rows = ctx.row_layout();
     let state = StateView::new(x);
@@ -487,12 +501,13 @@ pub fn evaluate(
         );
         for (j, sample) in samples.iter().enumerate().filter(|_| ctx.interior) {
             let first = rows.box_row(l, j);
-            match (jacobians.as_mut(), sample.jacobians) {
-                (Some((gx, gu)), Some((fx, fu))) => {
-                    let sigma = (j + 1) as f64 / BOX_SAMPLES as f64;
-                    sampled_box_rows(ctx, l, sample.state, sigma, first, g, (fx, fu), (gx, gu));
-                }
-                _ => box_rows(ctx, l, sample.state, first, g, None),
+            let at = &sample.at;
+            let end = end_position + inputs.end_velocity(l) * (at.fraction * tau);
+            let (values, local) = box_values(ctx, l, &at.com, &at.base, &end);
+            g.as_mut_slice()[first..first + BOX_ROWS].copy_from_slice(&values);
+            if let (Some((gx, gu)), Some(jacobian)) = (jacobians.as_mut(), sample.jacobian) {
+                let end_motion = (at.fraction, tau, inputs.end_velocity(l));
+                sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, first, (gx, gu));
             }
         }
 
@@ -703,7 +718,8 @@ fn box_rows(
     g: &mut DVector<f64>,
     gx: Option<&mut DMatrix<f64>>,
 ) {
-    let (values, local) = box_values(ctx, l, x);
+    let state = StateView::new(x);
+    let (values, local) = box_values(ctx, l, &state.com(), &state.base(), &state.end_position(l));
     for i in 0..BOX_ROWS {
         g[first + i] = values[i];
     }
@@ -724,54 +740,40 @@ fn box_rows(
     }
 }
 
-/// The box rows of end `l` at box sample state `x(s)`, `s = σ τ`, and
-/// their Jacobians by the chain rule through the sample's `F_x`, `F_u`.
-#[allow(clippy::too_many_arguments)]
-fn sampled_box_rows(
+/// The Jacobians of the box rows `first …` of end `l` at a box sample
+/// (`local`, their partials there) by the chain rule through the
+/// boundary's `jacobian` and the end's motion `p_l(s) = p_l + σ τ v_l`
+/// (`end_motion = (σ, τ, v_l)`), on the columns that can be non-zero.
+fn sampled_box_jacobian(
     ctx: &ConstraintContext<'_>,
     l: usize,
-    x: &[f64],
-    sigma: f64,
+    local: &BoxJacobian,
+    jacobian: &BoundaryJacobian,
+    (sigma, tau, end_velocity): (f64, f64, Vector3<f64>),
     first: usize,
-    g: &mut DVector<f64>,
-    (fx, fu): (&DMatrix<f64>, &DMatrix<f64>),
     (gx, gu): (&mut DMatrix<f64>, &mut DMatrix<f64>),
 ) {
-    let (values, local) = box_values(ctx, l, x);
-    for i in 0..BOX_ROWS {
-        g[first + i] = values[i];
-    }
-    let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
-    let blocks = [
-        (tangent::COM, &local.com),
-        (tangent::BASE, &local.base),
-        (tg_end, &local.end),
-    ];
-    // ∂g/∂x_k = G F_x and ∂g/∂u = G F_u (its τ column times σ), over the
-    // nine columns of x(s) that the box reads.
-    for c in 0..fx.ncols() {
-        for i in 0..BOX_ROWS {
-            let mut sum = 0.0;
-            for (at, block) in &blocks {
-                for j in 0..3 {
-                    sum += block[(i, j)] * fx[(at + j, c)];
-                }
-            }
-            gx[(first + i, c)] = sum;
+    let layout = ctx.layout;
+    // ∂g/∂(p(s), θ(s)), 6 × 6.
+    let mut k = SMatrix::<f64, BOX_ROWS, 6>::zeros();
+    k.fixed_view_mut::<BOX_ROWS, 3>(0, 0).copy_from(&local.com);
+    k.fixed_view_mut::<BOX_ROWS, 3>(0, 3).copy_from(&local.base);
+    gx.fixed_view_mut::<BOX_ROWS, 12>(first, 0)
+        .copy_from(&(k * jacobian.centre));
+    gu.fixed_view_mut::<BOX_ROWS, 1>(first, input::DURATION)
+        .copy_from(&(k * jacobian.duration + local.end * (end_velocity * sigma)));
+    for e in 0..layout.n_ends {
+        let mut position = k * jacobian.end_position[e];
+        if e == l {
+            position += local.end;
         }
+        gx.fixed_view_mut::<BOX_ROWS, 3>(first, layout.tangent_end(e) + tangent::END_POSITION)
+            .copy_from(&position);
+        gu.fixed_view_mut::<BOX_ROWS, 7>(first, layout.input_end(e) + input::STIFFNESS)
+            .copy_from(&(k * jacobian.end_input[e]));
     }
-    for c in 0..fu.ncols() {
-        let scale = if c == input::DURATION { sigma } else { 1.0 };
-        for i in 0..BOX_ROWS {
-            let mut sum = 0.0;
-            for (at, block) in &blocks {
-                for j in 0..3 {
-                    sum += block[(i, j)] * fu[(at + j, c)];
-                }
-            }
-            gu[(first + i, c)] = sum * scale;
-        }
-    }
+    gu.fixed_view_mut::<BOX_ROWS, 3>(first, layout.input_end(l) + input::VELOCITY)
+        .copy_from(&(local.end * (sigma * tau)));
 }
 
 /// `∂g/∂(p, θ, p_l)` of the six box rows (6 × 3 each).
@@ -781,12 +783,18 @@ struct BoxJacobian {
     end: nalgebra::SMatrix<f64, 6, 3>,
 }
 
-/// The six box rows of end `l` at `x` and their partials.
-fn box_values(ctx: &ConstraintContext<'_>, l: usize, x: &[f64]) -> ([f64; BOX_ROWS], BoxJacobian) {
-    let state = StateView::new(x);
+/// The six box rows of end `l` with the CoM at `com`, the base at `base`
+/// and the end at `end`, and their partials.
+fn box_values(
+    ctx: &ConstraintContext<'_>,
+    l: usize,
+    com: &Vector3<f64>,
+    base: &UnitQuaternion<f64>,
+    end: &Vector3<f64>,
+) -> ([f64; BOX_ROWS], BoxJacobian) {
     let limits = &ctx.ends[l];
-    let rotation = state.base().to_rotation_matrix().into_inner();
-    let offset = state.end_position(l) - state.com();
+    let rotation = base.to_rotation_matrix().into_inner();
+    let offset = end - com;
     let local = rotation.transpose() * offset;
     // Left perturbation of the base: ∂(Rᵀ d)/∂θ = Rᵀ [d×].
     let d_local_d_theta = rotation.transpose() * so3::skew(&offset);

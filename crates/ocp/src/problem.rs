@@ -1,6 +1,6 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 use sbcd_solver::{
     DynamicsPattern, ForwardPass, KnotDerivatives, Problem, Settings, SparsityPattern,
 };
@@ -12,7 +12,7 @@ use crate::definition::{EndLimits, OcpDefinition, OcpError, Trajectory};
 use sbcd_model::layout::{Layout, input};
 use sbcd_model::manifold;
 use sbcd_model::state::validate_flat_state;
-use sbcd_model::transition::{Sbcd, TransitionData};
+use sbcd_model::transition::{Boundary, BoundaryJacobian, Sbcd, TransitionData};
 
 /// Most intervals a problem may have: the solver's workspace holds about
 /// 50 kB per knot for two ends, so 10 000 knots take about 0.5 GB.
@@ -30,17 +30,8 @@ pub struct SbcdKnotData {
     transition: TransitionData,
     /// A tangent vector (the terminal value's state error).
     error: DVector<f64>,
-    /// The states inside the interval that carry box rows.
-    samples: Vec<BoxSampleData>,
-}
-
-/// One box sample: the transition over `s = σ τ` and its Jacobians.
-struct BoxSampleData {
-    transition: TransitionData,
-    input: Vec<f64>,
-    state: Vec<f64>,
-    fx: DMatrix<f64>,
-    fu: DMatrix<f64>,
+    /// The Jacobians at the box samples' sub-step boundaries.
+    boundaries: Vec<BoundaryJacobian>,
 }
 
 /// The SBCD optimal control problem, validated and ready for the solver.
@@ -801,56 +792,30 @@ impl SbcdProblem {
         self.interior_rows
     }
 
-    /// The states at the box samples of the interval from `x` under `u`
-    /// (`s_j = (j + 1) τ / M`: the transition over `s_j` itself), with their
-    /// Jacobians when `jacobians`.
-    fn box_samples(&self, x: &[f64], u: &[f64], samples: &mut [BoxSampleData], jacobians: bool) {
-        for (j, sample) in samples.iter_mut().enumerate() {
-            let sigma = (j + 1) as f64 / constraint::BOX_SAMPLES as f64;
-            sample.input.copy_from_slice(u);
-            sample.input[sbcd_model::layout::input::DURATION] = u[0] * sigma;
-            let BoxSampleData {
-                transition,
-                input,
-                state,
-                fx,
-                fu,
-            } = sample;
-            if jacobians {
-                self.model
-                    .step_with_jacobians(x, input, transition, state, fx, fu);
-            } else {
-                self.model.step(x, input, transition, state);
-            }
-        }
-    }
-
-    /// The rows of interval `knot < N` with the box samples' states as
-    /// `data` holds them (not moved to `x`, `u`): the derivative check's
-    /// differences of the rows that do not read them, which would
-    /// otherwise run every sample's transition for every row block.
-    pub(crate) fn constraints_with_samples_held(
+    /// The box samples of the interval from `x` under `u`: the CoM and the
+    /// base at their sub-step boundaries ([`constraint::box_sample_boundary`]),
+    /// from the transition evaluation `transition` holds (run when it holds
+    /// another point). Unused placeholders when the rows inside the
+    /// intervals are off.
+    fn box_samples(
         &self,
-        knot: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        data: &SbcdKnotData,
-        g: &mut DVector<f64>,
-    ) {
-        let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] =
-            std::array::from_fn(|j| BoxSample {
-                state: &data.samples[j].state,
-                jacobians: None,
-            });
-        constraint::evaluate(
-            &self.constraint_context(),
-            knot,
-            x.as_slice(),
-            u.as_slice(),
-            &samples,
-            g,
-            None,
-        );
+        x: &[f64],
+        u: &[f64],
+        transition: &mut TransitionData,
+    ) -> [Boundary; constraint::BOX_SAMPLES] {
+        let n_div = self.definition.params.rotation_substeps;
+        std::array::from_fn(|j| {
+            if self.interior_rows {
+                let i = constraint::box_sample_boundary(j, n_div);
+                self.model.boundary(x, u, transition, i)
+            } else {
+                Boundary {
+                    fraction: 0.0,
+                    com: Vector3::zeros(),
+                    base: UnitQuaternion::identity(),
+                }
+            }
+        })
     }
 
     /// Extent rows per end: the most edges of any surface (0 without extents).
@@ -932,19 +897,10 @@ impl Problem for SbcdProblem {
     }
     fn create_knot_data(&self, _knot: usize) -> SbcdKnotData {
         let layout = self.layout();
-        let samples = (0..constraint::BOX_SAMPLES)
-            .map(|_| BoxSampleData {
-                transition: self.model.create_data(),
-                input: vec![0.0; layout.nu()],
-                state: vec![0.0; layout.nx()],
-                fx: DMatrix::zeros(layout.ndx(), layout.ndx()),
-                fu: DMatrix::zeros(layout.ndx(), layout.nu()),
-            })
-            .collect();
         SbcdKnotData {
             transition: self.model.create_data(),
             error: DVector::zeros(layout.ndx()),
-            samples,
+            boundaries: vec![BoundaryJacobian::new(layout.n_ends); constraint::BOX_SAMPLES],
         }
     }
 
@@ -1004,10 +960,10 @@ impl Problem for SbcdProblem {
         g: &mut DVector<f64>,
     ) {
         if knot < self.horizon() {
-            if self.interior_rows {
-                self.box_samples(x.as_slice(), u.as_slice(), &mut data.samples, false);
-            }
-            self.constraints_with_samples_held(knot, x, u, data, g);
+            let (x, u) = (x.as_slice(), u.as_slice());
+            let at = self.box_samples(x, u, &mut data.transition);
+            let samples = at.map(|at| BoxSample { at, jacobian: None });
+            constraint::evaluate(&self.constraint_context(), knot, x, u, &samples, g, None);
         }
     }
 
@@ -1072,16 +1028,26 @@ impl Problem for SbcdProblem {
                 uu: &mut out.cost_uu,
             }),
         );
+        let at = self.box_samples(x.as_slice(), u.as_slice(), &mut data.transition);
         if self.interior_rows {
-            self.box_samples(x.as_slice(), u.as_slice(), &mut data.samples, true);
-        }
-        let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] = std::array::from_fn(|j| {
-            let sample = &data.samples[j];
-            BoxSample {
-                state: &sample.state,
-                jacobians: Some((&sample.fx, &sample.fu)),
+            let n_div = d.params.rotation_substeps;
+            for (j, out) in data.boundaries.iter_mut().enumerate() {
+                let i = constraint::box_sample_boundary(j, n_div);
+                self.model.boundary_jacobian(
+                    x.as_slice(),
+                    u.as_slice(),
+                    &mut data.transition,
+                    i,
+                    out,
+                );
             }
-        });
+        }
+        let boundaries = &data.boundaries;
+        let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] =
+            std::array::from_fn(|j| BoxSample {
+                at: at[j],
+                jacobian: Some(&boundaries[j]),
+            });
         constraint::evaluate(
             &self.constraint_context(),
             knot,

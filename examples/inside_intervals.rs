@@ -25,6 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
     let mut one_solve = false;
     let mut threshold_scale = 1.0;
+    let mut threshold_exponent = 1.0;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -36,6 +37,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 threshold_scale = value
                     .parse()
                     .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?;
+            }
+            "--threshold-exponent" => {
+                let value = args.next().ok_or("--threshold-exponent needs a value")?;
+                threshold_exponent = value
+                    .parse()
+                    .map_err(|e| format!("--threshold-exponent = {value:?}: {e}"))?;
             }
             _ => tasks.push(PathBuf::from(arg)),
         }
@@ -59,6 +66,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut settings = problem.solver_settings();
         if one_solve {
             settings.barrier.threshold *= threshold_scale;
+            settings.barrier.threshold_exponent = threshold_exponent;
         }
         let mut solver = Solver::new(&problem, settings)?;
         let mut report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;

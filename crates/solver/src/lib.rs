@@ -27,8 +27,10 @@
 //! weight is lowered in stages from [`BarrierSettings::weight`] to
 //! [`BarrierSettings::final_weight`] by IPOPT's superlinear rule
 //! `w ← max(w_final, min(κ w, w^θ))`, the threshold shrinks with it
-//! (`δ = δ_0 w / w_0`, so that an active row, which sits at
-//! `g ≈ w / z` for its multiplier `z`, stays on the log branch), and the
+//! (`δ = δ_0 (w / w_0)^p`, `p` = [`BarrierSettings::threshold_exponent`],
+//! 1 by default, so that an active row, which sits at `g ≈ w / z` for its
+//! multiplier `z`, stays on the log branch; above 1 the first stages are
+//! relaxed more than the last), and the
 //! barrier's curvature is the primal-dual `z / g` of per-row multiplier
 //! estimates rather than `w / g²`, so that the steps after a weight
 //! change are not overrated ([`barrier`] gives the multiplier update:

@@ -32,8 +32,10 @@ pub struct BarrierSettings {
     pub mode: BarrierMode,
     /// Weight `w` of the barrier terms `w B_δ(g)`: held in the fixed mode, the first stage's in the interior-point mode (> 0).
     pub weight: f64,
-    /// Threshold `δ` at `weight`, below which the barrier is quadratic (row units, > 0); scaled by `w / weight` in the interior-point mode.
+    /// Threshold `δ` at `weight`, below which the barrier is quadratic (row units, > 0); scaled by `(w / weight)^threshold_exponent` in the interior-point mode.
     pub threshold: f64,
+    /// How fast the threshold shrinks with the weight (≥ 1; 1: in proportion). Above 1 the early stages are relaxed more than the last, which keeps today's `δ` at a smaller `threshold`.
+    pub threshold_exponent: f64,
     /// Weight of the last interior-point stage (> 0, ≤ `weight`; unused in the fixed mode).
     pub final_weight: f64,
     /// Largest factor between two stages' weights (in (0, 1)).
@@ -47,13 +49,14 @@ pub struct BarrierSettings {
 }
 
 impl Default for BarrierSettings {
-    /// Interior point from 1e-2 to 1e-8, threshold 1e-4, reduction 0.2,
+    /// Interior point from 1e-2 to 1e-8, threshold 1e-4 (in proportion), reduction 0.2,
     /// exponent 1.5, stage tolerance 10, largest violation 1e-6.
     fn default() -> Self {
         Self {
             mode: BarrierMode::InteriorPoint,
             weight: 1e-2,
             threshold: 1e-4,
+            threshold_exponent: 1.0,
             final_weight: 1e-8,
             weight_reduction: 0.2,
             weight_exponent: 1.5,
@@ -90,7 +93,13 @@ impl BarrierSettings {
 
     /// The barrier of weight `w` with its threshold scaled from `threshold` at `weight`.
     fn at_weight(&self, w: f64) -> crate::RelaxedLogBarrier {
-        crate::RelaxedLogBarrier::new(w, self.threshold * (w / self.weight))
+        let ratio = w / self.weight;
+        let scale = if self.threshold_exponent == 1.0 {
+            ratio
+        } else {
+            ratio.powf(self.threshold_exponent)
+        };
+        crate::RelaxedLogBarrier::new(w, self.threshold * scale)
     }
 
     /// The stage after `current`, or `None` at the last one (and always in the fixed mode).
@@ -460,6 +469,12 @@ impl BarrierSettings {
             self.weight_reduction,
             in_unit_interval(self.weight_reduction),
             "in (0, 1)",
+        )?;
+        check(
+            "barrier.threshold_exponent",
+            self.threshold_exponent,
+            self.threshold_exponent.is_finite() && self.threshold_exponent >= 1.0,
+            "finite and ≥ 1",
         )?;
         check(
             "barrier.weight_exponent",

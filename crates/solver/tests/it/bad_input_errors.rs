@@ -129,6 +129,21 @@ fn invalid_settings_name_the_field_and_value() {
     .unwrap_err();
     assert_eq!((err.field, err.value), ("barrier.threshold", -1.0));
     assert!(err.to_string().contains("barrier.threshold"));
+    for threshold_exponent in [0.5, f64::INFINITY, f64::NAN] {
+        let err = Settings {
+            barrier: sbcd_solver::BarrierSettings {
+                threshold_exponent,
+                ..Default::default()
+            },
+            ..Settings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(
+            err.field, "barrier.threshold_exponent",
+            "{threshold_exponent}"
+        );
+    }
     for final_weight in [0.0, 1.0, f64::INFINITY, f64::NAN] {
         let err = Settings {
             barrier: sbcd_solver::BarrierSettings {

@@ -2,14 +2,16 @@
 //! intervals, measured by RK4 of the model's ODE at 20 samples per interval
 //! (`sbcd::planner::interval_check`), against the task's own limits.
 //!
-//! Run with `cargo run --release --example inside_intervals [--interior-rows]
-//! [--threshold-scale S] [TASK…]` (default: every task in `data/tasks/`).
-//! With `--interior-rows`, each task is solved as usual, then solved again
-//! from that plan with the rows inside the intervals on
-//! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
-//! `S` (default 1); the iterations are then those of both solves. With
-//! `--one-solve` too, the rows are on from the start: one solve from the
-//! reference guess.
+//! Run with `cargo run --release --example inside_intervals [--interior-rows
+//! [--one-solve]] [--threshold-scale S] [--threshold-exponent P] [TASK…]`
+//! (default: every task in `data/tasks/`). With `--interior-rows`, each
+//! task is solved as usual, then solved again from that plan with the rows
+//! inside the intervals on (`SbcdProblem::set_interior_rows`); the
+//! iterations are then those of both solves. With `--one-solve` too, the
+//! rows are on from the start: one solve from the reference guess. The
+//! solve with the rows uses the problem's settings, with the task's barrier
+//! threshold times `S` (default 1) shrinking with the weight to the power
+//! `P` (default 1, `BarrierSettings::threshold_exponent`).
 
 use std::path::PathBuf;
 
@@ -24,8 +26,8 @@ const SAMPLES: usize = 20;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
     let mut one_solve = false;
-    let mut threshold_scale = 1.0;
-    let mut threshold_exponent = 1.0;
+    let mut threshold_scale = None;
+    let mut threshold_exponent = None;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -34,15 +36,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--one-solve" => one_solve = true,
             "--threshold-scale" => {
                 let value = args.next().ok_or("--threshold-scale needs a value")?;
-                threshold_scale = value
-                    .parse()
-                    .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?;
+                threshold_scale = Some(
+                    value
+                        .parse::<f64>()
+                        .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?,
+                );
             }
             "--threshold-exponent" => {
                 let value = args.next().ok_or("--threshold-exponent needs a value")?;
-                threshold_exponent = value
-                    .parse()
-                    .map_err(|e| format!("--threshold-exponent = {value:?}: {e}"))?;
+                threshold_exponent = Some(
+                    value
+                        .parse::<f64>()
+                        .map_err(|e| format!("--threshold-exponent = {value:?}: {e}"))?,
+                );
             }
             _ => tasks.push(PathBuf::from(arg)),
         }
@@ -63,20 +69,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut problem = SbcdProblem::new(task.instantiate(&robot)?)?;
         problem.set_interior_rows(interior && one_solve);
         let (states, inputs) = problem.reference_guess();
-        let mut settings = problem.solver_settings();
-        if one_solve {
-            settings.barrier.threshold *= threshold_scale;
-            settings.barrier.threshold_exponent = threshold_exponent;
-        }
+        // The settings of a solve with the rows inside the intervals on.
+        let with_rows = |problem: &SbcdProblem| {
+            let mut settings = problem.solver_settings();
+            if threshold_scale.is_some() || threshold_exponent.is_some() {
+                let task_threshold = problem.definition().barrier.threshold;
+                settings.barrier.threshold = task_threshold * threshold_scale.unwrap_or(1.0);
+                settings.barrier.threshold_exponent = threshold_exponent.unwrap_or(1.0);
+            }
+            settings
+        };
+        let settings = if interior && one_solve {
+            with_rows(&problem)
+        } else {
+            problem.solver_settings()
+        };
         let mut solver = Solver::new(&problem, settings)?;
         let mut report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
         let mut iterations = format!("{}", report.iterations);
         if interior && !one_solve {
             let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
             problem.set_interior_rows(true);
-            let mut settings = problem.solver_settings();
-            settings.barrier.threshold *= threshold_scale;
-            solver = Solver::new(&problem, settings)?;
+            solver = Solver::new(&problem, with_rows(&problem))?;
             let first = report.iterations;
             report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
             iterations = format!("{first} + {}", report.iterations);

@@ -40,7 +40,11 @@ fn four_end_layout_and_equilibrium() {
 #[test]
 fn four_end_jacobians_match_finite_differences() {
     let report = check_transition_with(300, 44, 4);
-    assert_eq!(report.blocks.len(), 13 * 13 + 13 * 21);
+    // F_x, F_u, and at three sub-step boundaries the CoM and the base.
+    assert_eq!(
+        report.blocks.len(),
+        13 * 13 + 13 * 21 + 3 * (2 * 13 + 2 * 21)
+    );
     assert!(report.coverage.multi_contact > 50);
     assert!(
         report.max_rel_error <= 1e-6,

@@ -94,6 +94,8 @@ impl BarrierSettings {
     /// The barrier of weight `w` with its threshold scaled from `threshold` at `weight`.
     fn at_weight(&self, w: f64) -> crate::RelaxedLogBarrier {
         let ratio = w / self.weight;
+        // Exactly 1 keeps the proportional rule bit for bit.
+        #[allow(clippy::float_cmp)]
         let scale = if self.threshold_exponent == 1.0 {
             ratio
         } else {

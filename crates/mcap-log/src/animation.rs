@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
 use sbcd_model::layout::{InputView, Layout, StateView};
-use sbcd_model::{Swing, end_wrench};
+use sbcd_model::{SwingInterval, end_wrench};
 use sbcd_solver::Rollout;
 
 use crate::McapLogError;
@@ -205,8 +205,8 @@ impl AnimationWriter {
             for l in 0..n_ends {
                 let contact = scene.contact(k, l);
                 let mut position = x0.end_position(l).lerp(&x1.end_position(l), frame.s);
-                if let Some(swing) = swing_of(scene, &plan, k, l) {
-                    position = swing.position(swing_height, &position, frame.t);
+                if let Some(swing) = swing_of(scene, k, l) {
+                    position = swing.position(swing_height, &position, frame.s);
                 }
                 draw.feet.push(Foot {
                     end: l,
@@ -304,19 +304,13 @@ impl Drop for AnimationWriter {
     }
 }
 
-/// The swing of end `l` that holds interval `k` of the plan, with the plan's
-/// lift-off and touchdown times (`None`: in contact, or a swing the plan
-/// does not see start and end).
-fn swing_of(scene: &SceneConfig, plan: &Rollout<'_>, k: usize, l: usize) -> Option<Swing> {
+/// The swing interval of end `l` in interval `k` of the plan (`None`: in
+/// contact, or a swing the plan does not see start and end).
+fn swing_of(scene: &SceneConfig, k: usize, l: usize) -> Option<SwingInterval> {
     if k >= scene.contacts.len() {
         return None;
     }
-    let (a, b) = scene.contacts.swing_knots(k, l)?;
-    let time = |knot: usize| StateView::new(plan.states[knot].as_slice()).time();
-    Some(Swing {
-        lift_off: time(a),
-        touchdown: time(b),
-    })
+    scene.contacts.swing_interval(k, l)
 }
 
 fn slerp(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuaternion<f64> {

@@ -66,7 +66,9 @@
 //! `q_{k+1} = q'_{n_div}`.
 //! Ends move kinematically: `p_{l,k+1} = p_{l,k} + τ v_l`,
 //! `q_{l,k+1} = Exp(τ ω_l) ⊗ q_{l,k}`. A swinging end's path is that line
-//! lifted by a parabola over the whole swing ([`swing`]).
+//! lifted by a parabola over the whole swing, its fraction counted per
+//! interval so that the path of an interval depends on that interval alone
+//! ([`swing`]).
 //!
 //! # Jacobians
 //!
@@ -118,6 +120,6 @@ pub mod wrench;
 pub use pattern::JacobianPattern;
 pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
-pub use swing::Swing;
+pub use swing::SwingInterval;
 pub use transition::{Centroidal, Sbcd, TransitionData};
 pub use wrench::{Aggregates, Wrench, end_wrench};

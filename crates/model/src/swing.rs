@@ -1,52 +1,63 @@
 //! The lifted swing path (docs/problem.md, section 4).
 //!
-//! A swing is an end's time in the air between a lift-off at `t_a` and a
-//! touchdown at `t_b > t_a`. The model moves a swinging end along straight
-//! lines (`p_l + Δ v_l` inside each interval); the path the plan uses lifts
-//! that line along world z by a parabola of peak height `H`
-//! ([`crate::ModelParams::swing_height`]) at mid-swing:
+//! A swing is an end's time in the air between its lift-off at knot `a` and
+//! its touchdown at knot `b > a`. The model moves a swinging end along
+//! straight lines (`p_l + s v_l` inside each interval); the path the plan
+//! uses lifts that line along world z by a parabola of peak height `H`
+//! ([`crate::ModelParams::swing_height`]) over the whole swing:
 //!
 //! ```text
-//! p̃_l(t) = p_l(t) + h(t) e_z,   h(t) = 4 H σ (1 − σ),   σ = (t − t_a)/(t_b − t_a) ∈ [0, 1]
+//! p̃_l(s) = p_l + s v_l + h e_z,   h = 4 H σ (1 − σ),
+//! σ = (k − a + s/τ_k)/(b − a)   inside interval k of the swing, s ∈ [0, τ_k]
 //! ```
 //!
-//! `h` is zero at lift-off and touchdown, so the lifted path meets the
-//! plan's end positions at both contacts, and it is continuous across the
-//! intervals a swing spans (`σ` runs over the whole swing, not per interval).
+//! `σ` counts the swing's intervals, each as one part, and runs linearly in
+//! time inside each: it depends on the interval's own `τ_k` only (through
+//! `s/τ_k`), so a row on the path is a row of one interval's `(x_k, u_k)`
+//! (the problem is stage-wise). `h` is zero at lift-off and touchdown, so
+//! the lifted path meets the plan's end positions at both contacts, and it
+//! is continuous across the knots a swing spans. At a fixed fraction `s/τ_k`
+//! the lift is a constant.
 
 use nalgebra::Vector3;
 
-/// One swing of one end: lift-off and touchdown times (s).
+/// One interval of a swing: the swing's fraction `σ` at the interval's
+/// start and end.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Swing {
-    /// When the end leaves its surface (`t_a`).
-    pub lift_off: f64,
-    /// When it lands again (`t_b`).
-    pub touchdown: f64,
+pub struct SwingInterval {
+    /// `σ` at the interval's start, `(k − a)/(b − a)`.
+    pub from: f64,
+    /// `σ` at its end, `(k + 1 − a)/(b − a)`.
+    pub to: f64,
 }
 
-impl Swing {
-    /// The fraction `σ ∈ [0, 1]` of the swing done at time `t` (clamped;
-    /// 0 for a swing without duration).
-    pub fn fraction(&self, t: f64) -> f64 {
-        let duration = self.touchdown - self.lift_off;
-        if duration > 0.0 {
-            ((t - self.lift_off) / duration).clamp(0.0, 1.0)
-        } else {
-            0.0
+impl SwingInterval {
+    /// Interval `k` of the swing from knot `a` to knot `b` (`a ≤ k < b`).
+    pub fn of_knots(a: usize, b: usize, k: usize) -> Self {
+        let parts = (b - a) as f64;
+        Self {
+            from: (k - a) as f64 / parts,
+            to: (k + 1 - a) as f64 / parts,
         }
     }
 
-    /// The lift `h(t) = 4 H σ (1 − σ)` above the straight path (m), for a
-    /// peak height `height`.
-    pub fn lift(&self, height: f64, t: f64) -> f64 {
-        let s = self.fraction(t);
-        4.0 * height * s * (1.0 - s)
+    /// The swing's fraction `σ` at the fraction `r = s/τ` of the interval
+    /// (clamped to `[0, 1]`).
+    pub fn fraction(&self, r: f64) -> f64 {
+        let r = r.clamp(0.0, 1.0);
+        self.from + (self.to - self.from) * r
     }
 
-    /// The lifted position `p̃_l(t)` of an end whose straight (planned)
-    /// position at `t` is `straight`.
-    pub fn position(&self, height: f64, straight: &Vector3<f64>, t: f64) -> Vector3<f64> {
-        straight + Vector3::new(0.0, 0.0, self.lift(height, t))
+    /// The lift `h = 4 H σ (1 − σ)` above the straight path (m) at the
+    /// fraction `r = s/τ` of the interval, for a peak height `height`.
+    pub fn lift(&self, height: f64, r: f64) -> f64 {
+        let sigma = self.fraction(r);
+        4.0 * height * sigma * (1.0 - sigma)
+    }
+
+    /// The lifted position `p̃_l` of an end whose straight (planned)
+    /// position at the fraction `r` of the interval is `straight`.
+    pub fn position(&self, height: f64, straight: &Vector3<f64>, r: f64) -> Vector3<f64> {
+        straight + Vector3::new(0.0, 0.0, self.lift(height, r))
     }
 }

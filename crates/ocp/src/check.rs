@@ -12,6 +12,12 @@
 //! the finite-difference Jacobian of the analytic gradient at a point whose
 //! orientations equal the reference's.
 //!
+//! The clearance rows need a swing, which a one-interval problem does not
+//! hold: each sample also makes its problem a swing of three intervals with
+//! a tread and a wall placed at hard points of the lifted path (near the
+//! plane, an edge, a vertex, inside the solid), and compares those rows in
+//! the middle interval.
+//!
 //! The orientation error `Log(q q_ref⁻¹)` flips sign where the rotation
 //! between `q` and `q_ref` passes π, so the tracking cost has a ridge there
 //! (its gradient jumps; the value is continuous). The check's domain keeps
@@ -196,13 +202,174 @@ fn is_checked_box_sample(name: &str) -> bool {
     j <= 1 || j == m / 2 || j + 1 == m
 }
 
+/// Base finite-difference step of the clearance rows: their hard points
+/// lie at least [`CLEARANCE_NEAREST`] from a kink of the solid's distance,
+/// which no step of Ridders' tableau then straddles.
+const CLEARANCE_STEP: f64 = 1e-5;
+
+/// How near the clearance check's hard points come to a surface, an edge
+/// or a vertex (m), and to the kink `a = b` inside a solid.
+const CLEARANCE_NEAREST: f64 = 2e-3;
+
+/// A distance in `±[CLEARANCE_NEAREST, 0.05]` m, either sign.
+fn near_distance(rng: &mut StdRng) -> f64 {
+    let d = rng.random_range(CLEARANCE_NEAREST..0.05);
+    if rng.random_bool(0.5) { d } else { -d }
+}
+
+/// A surface of normal `normal` placed so that `point` lies at a hard point
+/// of its solid ([`Surface::solid_distance`]): within 5 cm of the plane,
+/// and over the polygon's face, beside one of its edges or beside a vertex,
+/// within 5 cm of it, on either side (inside the solid too).
+fn surface_near(rng: &mut StdRng, normal: Vector3<f64>, point: &Vector3<f64>) -> Surface {
+    let (half_x, half_y) = (rng.random_range(0.1..0.5), rng.random_range(0.1..0.5));
+    let height = near_distance(rng);
+    let (u, w) = match rng.random_range(0..3) {
+        // Over the face (or inside the solid away from its kink a = b).
+        0 => loop {
+            let b = -rng.random_range(CLEARANCE_NEAREST..0.05);
+            if (height - b).abs() >= CLEARANCE_NEAREST {
+                break (half_x + b, rng.random_range(-0.5..0.5) * half_y);
+            }
+        },
+        // Beside the +x edge.
+        1 => (
+            half_x + rng.random_range(CLEARANCE_NEAREST..0.05),
+            rng.random_range(-0.5..0.5) * half_y,
+        ),
+        // Beside the (+x, +y) vertex.
+        _ => (
+            half_x + rng.random_range(CLEARANCE_NEAREST..0.05),
+            half_y + rng.random_range(CLEARANCE_NEAREST..0.05),
+        ),
+    };
+    let mut surface = Surface {
+        origin: Vector3::zeros(),
+        normal: normal.normalize(),
+        extent: Some(Extent {
+            vertices: vec![
+                Vector2::new(-half_x, -half_y),
+                Vector2::new(half_x, -half_y),
+                Vector2::new(half_x, half_y),
+                Vector2::new(-half_x, half_y),
+            ],
+            margin: 0.0,
+        }),
+    };
+    let frame = surface.frame();
+    surface.origin = point - frame.column(2) * height - frame.column(0) * u - frame.column(1) * w;
+    surface
+}
+
+/// The problem of `base` made a swing of three intervals (every end in
+/// contact with surface 0, in the air, in contact again), with two more
+/// surfaces, a tread (normal near world z) and a wall (horizontal normal),
+/// placed at hard points of end 0's lifted path at a random clearance
+/// sample of the middle interval, where `(x, u)` is then evaluated.
+fn swing_problem(rng: &mut StdRng, base: &SbcdProblem, x: &[f64], u: &[f64]) -> SbcdProblem {
+    use crate::constraint::{CLEARANCE_SAMPLES, clearance_fraction};
+    let layout = base.layout();
+    let mut definition = base.definition().clone();
+    let n = layout.n_ends;
+    definition.contacts = ContactSequence {
+        rows: vec![vec![Some(0); n], vec![None; n], vec![Some(0); n]],
+    };
+    let (state, inputs) = (
+        sbcd_model::layout::StateView::new(x),
+        sbcd_model::layout::InputView::new(u),
+    );
+    let r = clearance_fraction(rng.random_range(0..CLEARANCE_SAMPLES));
+    let swing = sbcd_model::SwingInterval::of_knots(1, 2, 1);
+    let lifted = state.end_position(0)
+        + inputs.end_velocity(0) * (r * inputs.duration())
+        + Vector3::z() * swing.lift(definition.params.swing_height, r);
+    let tilt = Vector3::new(
+        rng.random_range(-0.3..0.3),
+        rng.random_range(-0.3..0.3),
+        1.0,
+    );
+    let angle = rng.random_range(0.0..std::f64::consts::TAU);
+    let wall = Vector3::new(angle.cos(), angle.sin(), 0.0);
+    definition.surfaces.push(surface_near(rng, tilt, &lifted));
+    definition.surfaces.push(surface_near(rng, wall, &lifted));
+    definition.reference_states = vec![definition.reference_states[0].clone(); 4];
+    definition.reference_inputs = vec![definition.reference_inputs[0].clone(); 3];
+    let mut problem = SbcdProblem::new(definition).expect("sampled problems are valid");
+    problem.set_interior_rows(true);
+    problem
+}
+
+/// Compares the clearance rows' Jacobians of interval 1 of
+/// [`swing_problem`] with finite differences.
+fn check_clearance(
+    report: &mut DerivativeReport,
+    rng: &mut StdRng,
+    base: &SbcdProblem,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+) {
+    let problem = swing_problem(rng, base, x.as_slice(), u.as_slice());
+    let layout = problem.layout();
+    let (nx, ndx, nu, nc) = (
+        layout.nx(),
+        layout.ndx(),
+        layout.nu(),
+        problem.num_constraints(1),
+    );
+    let mut data = problem.create_knot_data(1);
+    let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+    problem.linearize(1, x, u, &mut data, &mut d);
+    let (mut g, mut xp, mut up) = (DVector::zeros(nc), DVector::zeros(nx), u.clone());
+    let rows = problem.constraint_context().row_layout();
+    let (tangent_fields, input_fields) = (layout.tangent_fields(), layout.input_fields());
+    for block in rows
+        .blocks()
+        .into_iter()
+        .filter(|b| b.kind == crate::constraint::RowKind::Clearance)
+    {
+        let span = block.first..block.first + block.count;
+        let group = vec![(block.name.clone(), 0, block.count)];
+        let mut fd = DMatrix::zeros(block.count, ndx);
+        fd_jacobian(
+            &vec![CLEARANCE_STEP; ndx],
+            |delta, out| {
+                problem.integrate(x, &DVector::from_column_slice(delta), &mut xp);
+                problem.constraints_with_samples_held(1, &xp, u, &data, &mut g);
+                out.copy_from_slice(&g.as_slice()[span.clone()]);
+            },
+            &mut fd,
+        );
+        let analytic = d.constraint_x.rows(block.first, block.count).into_owned();
+        report.record_blocks("constraint_x", &analytic, &fd, &group, &tangent_fields);
+        let mut fd = DMatrix::zeros(block.count, nu);
+        fd_jacobian(
+            &vec![CLEARANCE_STEP; nu],
+            |delta, out| {
+                for i in 0..nu {
+                    up[i] = u[i] + delta[i];
+                }
+                problem.constraints_with_samples_held(1, x, &up, &data, &mut g);
+                out.copy_from_slice(&g.as_slice()[span.clone()]);
+            },
+            &mut fd,
+        );
+        let analytic = d.constraint_u.rows(block.first, block.count).into_owned();
+        report.record_blocks("constraint_u", &analytic, &fd, &group, &input_fields);
+    }
+}
+
 /// Named runs of constraint rows, those inside the interval included:
 /// `(name, first row, count)`, with `extent_rows` extent rows per end.
-pub fn constraint_fields(n_ends: usize, extent_rows: usize) -> Vec<(String, usize, usize)> {
+pub fn constraint_fields(
+    n_ends: usize,
+    extent_rows: usize,
+    surfaces: usize,
+) -> Vec<(String, usize, usize)> {
     crate::constraint::RowLayout {
         n_ends,
         extent_rows,
         interior: true,
+        surfaces,
     }
     .blocks()
     .into_iter()
@@ -256,7 +423,11 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
         // has no extent rows, which moves the rows after them).
         let nc = problem.num_constraints(0);
         let extent_rows = problem.extent_rows();
-        let row_fields = constraint_fields(layout.n_ends, extent_rows);
+        let row_fields = constraint_fields(
+            layout.n_ends,
+            extent_rows,
+            problem.definition().surfaces.len(),
+        );
         let mut d = KnotDerivatives::zeros(ndx, nu, nc);
         let mut g = DVector::zeros(nc);
         let lambda_tau = problem
@@ -350,6 +521,9 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             let analytic = d.constraint_u.rows(*first, *count).into_owned();
             report.record_blocks("constraint_u", &analytic, &fd, &group, &input_fields);
         }
+
+        // The clearance rows, in a swing, at hard points of the solids.
+        check_clearance(&mut report, &mut rng, &problem, &x, &u);
 
         // Gauss-Newton Hessians, where they are exact. They are the cost's,
         // which the rows do not enter: the rows inside the interval are

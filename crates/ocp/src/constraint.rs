@@ -74,6 +74,17 @@ pub const HULL_POINTS: usize = 2 * HULL_PIECES;
 /// included; docs/problem.md, section 5 gives the measurement).
 pub const BOX_SAMPLES: usize = 16;
 
+/// Clearance samples per interval, at the fractions `r_j = (j + ½)/M_c`
+/// of the interval, `j = 0 … M_c − 1` (never at a lift-off or touchdown,
+/// where the path touches its surface; docs/problem.md, section 5 gives
+/// the measurement).
+pub const CLEARANCE_SAMPLES: usize = 8;
+
+/// The fraction `r_j = s_j/τ` of the interval at clearance sample `j`.
+pub fn clearance_fraction(j: usize) -> f64 {
+    (j as f64 + 0.5) / CLEARANCE_SAMPLES as f64
+}
+
 /// What a run of rows constrains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowKind {
@@ -89,6 +100,9 @@ pub enum RowKind {
     Moment,
     /// The surface's extent, one row per edge (in contact, edges of its surface).
     Extent,
+    /// A swing path's clearance from every surface's solid, one row per
+    /// surface (in a swing the contact rows see).
+    Clearance,
 }
 
 /// A named run of rows: where in an interval's rows, what and whose.
@@ -116,6 +130,8 @@ pub struct RowLayout {
     pub extent_rows: usize,
     /// Whether the rows inside the interval exist (after the start's).
     pub interior: bool,
+    /// Surfaces: clearance rows per clearance sample (inside the interval).
+    pub surfaces: usize,
 }
 
 impl RowLayout {
@@ -124,7 +140,10 @@ impl RowLayout {
         let start = DURATION_ROWS + (ROWS_PER_END + self.extent_rows) * self.n_ends;
         if self.interior {
             start
-                + (self.extent_rows + HULL_POINTS * WRENCH_ROWS + BOX_SAMPLES * BOX_ROWS)
+                + (self.extent_rows
+                    + HULL_POINTS * WRENCH_ROWS
+                    + BOX_SAMPLES * BOX_ROWS
+                    + CLEARANCE_SAMPLES * self.surfaces)
                     * self.n_ends
         } else {
             start
@@ -164,6 +183,16 @@ impl RowLayout {
             + (ROWS_PER_END + self.extent_rows + HULL_POINTS * WRENCH_ROWS + BOX_SAMPLES * BOX_ROWS)
                 * self.n_ends
             + self.extent_rows * l
+    }
+    /// First clearance row (one per surface) of end `l` at clearance sample `j`.
+    pub const fn clearance_row(&self, l: usize, j: usize) -> usize {
+        DURATION_ROWS
+            + (ROWS_PER_END
+                + 2 * self.extent_rows
+                + HULL_POINTS * WRENCH_ROWS
+                + BOX_SAMPLES * BOX_ROWS)
+                * self.n_ends
+            + (CLEARANCE_SAMPLES * l + j) * self.surfaces
     }
 
     /// Every block, in row order.
@@ -261,6 +290,17 @@ impl RowLayout {
             }
         }
         extents(&mut out, "_at_end", &|l| self.end_extent_row(l));
+        for l in (0..self.n_ends).filter(|_| self.surfaces > 0) {
+            for j in 0..CLEARANCE_SAMPLES {
+                out.push(block(
+                    format!("ends[{l}].clearance[{j}]"),
+                    self.clearance_row(l, j),
+                    self.surfaces,
+                    RowKind::Clearance,
+                    Some(l),
+                ));
+            }
+        }
         out
     }
 
@@ -315,17 +355,24 @@ impl RowLayout {
         if r < e * n {
             return Some((RowKind::Extent, Some(r / e), r % e));
         }
+        r -= e * n;
+        let per_end = CLEARANCE_SAMPLES * self.surfaces;
+        if r < per_end * n {
+            return Some((RowKind::Clearance, Some(r / per_end), r % self.surfaces));
+        }
         None
     }
 }
 
 /// Number of rows of an interval with `n_ends` ends, `extent_rows`
-/// extent rows per end, and the rows inside the interval when `interior`.
-pub const fn rows(n_ends: usize, extent_rows: usize, interior: bool) -> usize {
+/// extent rows per end, and the rows inside the interval when `interior`
+/// (with clearance rows against `surfaces` surfaces).
+pub const fn rows(n_ends: usize, extent_rows: usize, interior: bool, surfaces: usize) -> usize {
     RowLayout {
         n_ends,
         extent_rows,
         interior,
+        surfaces,
     }
     .rows()
 }
@@ -370,6 +417,8 @@ pub struct ConstraintContext<'a> {
     pub first_input_committed: bool,
     /// Whether the rows inside the interval are on (off: inactive, `g = 1`).
     pub interior: bool,
+    /// Peak lift `H` of the swing paths (m, [`sbcd_model::swing`]).
+    pub swing_height: f64,
 }
 
 impl ConstraintContext<'_> {
@@ -407,6 +456,7 @@ impl ConstraintContext<'_> {
             n_ends: self.layout.n_ends,
             extent_rows: self.extent_rows,
             interior: self.interior,
+            surfaces: self.surfaces.len(),
         }
     }
     /// Rows of one interval.
@@ -481,19 +531,36 @@ pub fn evaluate(
             ctx,
             l,
             x,
+            0.0,
             row + BOX,
             g,
             jacobians.as_mut().map(|(gx, _)| &mut **gx),
         );
+        // The end on its lifted path ([`sbcd_model::swing`]); none outside a swing.
+        let swing = ctx.contacts.swing_interval(interval, l);
+        let lift = |r: f64| swing.map_or(0.0, |w| w.lift(ctx.swing_height, r));
         for (j, sample) in samples.iter().enumerate().filter(|_| ctx.interior) {
             let first = rows.box_row(l, j);
+            let sigma = (j + 1) as f64 / BOX_SAMPLES as f64;
             match (jacobians.as_mut(), sample.jacobians) {
                 (Some((gx, gu)), Some((fx, fu))) => {
-                    let sigma = (j + 1) as f64 / BOX_SAMPLES as f64;
-                    sampled_box_rows(ctx, l, sample.state, sigma, first, g, (fx, fu), (gx, gu));
+                    let at = (sample.state, sigma, lift(sigma));
+                    sampled_box_rows(ctx, l, at, first, g, (fx, fu), (gx, gu));
                 }
-                _ => box_rows(ctx, l, sample.state, first, g, None),
+                _ => box_rows(ctx, l, sample.state, lift(sigma), first, g, None),
             }
+        }
+        if ctx.interior {
+            clearance_rows(
+                ctx,
+                l,
+                x,
+                u,
+                swing,
+                rows.clearance_row(l, 0),
+                g,
+                jacobians.as_mut(),
+            );
         }
 
         // Extent at the start and at the end (`p_l + τ v_l`).
@@ -693,17 +760,19 @@ fn wrench_rows(
     }
 }
 
-/// The box rows of end `l` at the state `x` (`box_min ≤ Rᵀ (p_l − p) ≤
-/// box_max`) into rows `first … first + 5`, with `∂g/∂x` when given.
+/// The box rows of end `l` at the state `x` (`box_min ≤ Rᵀ (p_l + h e_z − p)
+/// ≤ box_max`, `h` its swing path's `lift`) into rows `first … first + 5`,
+/// with `∂g/∂x` when given.
 fn box_rows(
     ctx: &ConstraintContext<'_>,
     l: usize,
     x: &[f64],
+    lift: f64,
     first: usize,
     g: &mut DVector<f64>,
     gx: Option<&mut DMatrix<f64>>,
 ) {
-    let (values, local) = box_values(ctx, l, x);
+    let (values, local) = box_values(ctx, l, x, lift);
     for i in 0..BOX_ROWS {
         g[first + i] = values[i];
     }
@@ -724,20 +793,19 @@ fn box_rows(
     }
 }
 
-/// The box rows of end `l` at box sample state `x(s)`, `s = σ τ`, and
-/// their Jacobians by the chain rule through the sample's `F_x`, `F_u`.
-#[allow(clippy::too_many_arguments)]
+/// The box rows of end `l` at box sample state `x(s)`, `s = σ τ`, with the
+/// end lifted by `lift` (a constant at a fixed `σ`), and their Jacobians by
+/// the chain rule through the sample's `F_x`, `F_u`.
 fn sampled_box_rows(
     ctx: &ConstraintContext<'_>,
     l: usize,
-    x: &[f64],
-    sigma: f64,
+    (x, sigma, lift): (&[f64], f64, f64),
     first: usize,
     g: &mut DVector<f64>,
     (fx, fu): (&DMatrix<f64>, &DMatrix<f64>),
     (gx, gu): (&mut DMatrix<f64>, &mut DMatrix<f64>),
 ) {
-    let (values, local) = box_values(ctx, l, x);
+    let (values, local) = box_values(ctx, l, x, lift);
     for i in 0..BOX_ROWS {
         g[first + i] = values[i];
     }
@@ -781,12 +849,18 @@ struct BoxJacobian {
     end: nalgebra::SMatrix<f64, 6, 3>,
 }
 
-/// The six box rows of end `l` at `x` and their partials.
-fn box_values(ctx: &ConstraintContext<'_>, l: usize, x: &[f64]) -> ([f64; BOX_ROWS], BoxJacobian) {
+/// The six box rows of end `l` at `x`, the end lifted by `lift` along
+/// world z, and their partials.
+fn box_values(
+    ctx: &ConstraintContext<'_>,
+    l: usize,
+    x: &[f64],
+    lift: f64,
+) -> ([f64; BOX_ROWS], BoxJacobian) {
     let state = StateView::new(x);
     let limits = &ctx.ends[l];
     let rotation = state.base().to_rotation_matrix().into_inner();
-    let offset = state.end_position(l) - state.com();
+    let offset = state.end_position(l) + Vector3::z() * lift - state.com();
     let local = rotation.transpose() * offset;
     // Left perturbation of the base: ∂(Rᵀ d)/∂θ = Rᵀ [d×].
     let d_local_d_theta = rotation.transpose() * so3::skew(&offset);
@@ -861,6 +935,53 @@ fn extent_rows(
                     gu[(first + i, iu + j)] = gradient[j] * *tau;
                 }
                 gu[(first + i, input::DURATION)] = gradient.dot(velocity);
+            }
+        }
+    }
+}
+
+/// The clearance rows of end `l` into rows `first …`: at each clearance
+/// sample `r_j`, the signed distance of the lifted path
+/// `p̃ = p_l + r_j τ v_l + h(r_j) e_z` from every surface's solid
+/// ([`Surface::solid_distance`]), one row per surface, in metres. Inactive
+/// (`g = 1`) outside a swing the contact rows see (`swing` is `None`).
+/// The lift is a constant at a fixed `r_j`, so `∂g/∂p_l = ∇d`,
+/// `∂g/∂v_l = r_j τ ∇d` and `∂g/∂τ = r_j ∇d · v_l`.
+#[allow(clippy::too_many_arguments)]
+fn clearance_rows(
+    ctx: &ConstraintContext<'_>,
+    l: usize,
+    x: &[f64],
+    u: &[f64],
+    swing: Option<sbcd_model::SwingInterval>,
+    first: usize,
+    g: &mut DVector<f64>,
+    mut jacobians: Option<&mut (&mut DMatrix<f64>, &mut DMatrix<f64>)>,
+) {
+    let n_surfaces = ctx.surfaces.len();
+    let Some(swing) = swing else {
+        g.as_mut_slice()[first..first + CLEARANCE_SAMPLES * n_surfaces].fill(1.0);
+        return;
+    };
+    let (state, inputs) = (StateView::new(x), InputView::new(u));
+    let (tau, velocity) = (inputs.duration(), inputs.end_velocity(l));
+    let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
+    let iu = ctx.layout.input_end(l) + input::VELOCITY;
+    for j in 0..CLEARANCE_SAMPLES {
+        let r = clearance_fraction(j);
+        let lifted = state.end_position(l)
+            + velocity * (r * tau)
+            + Vector3::z() * swing.lift(ctx.swing_height, r);
+        for (i, surface) in ctx.surfaces.iter().enumerate() {
+            let row = first + j * n_surfaces + i;
+            let (distance, gradient) = surface.solid_distance(&ctx.surface_frames[i], &lifted);
+            g[row] = distance;
+            if let Some((gx, gu)) = jacobians.as_mut() {
+                for c in 0..3 {
+                    gx[(row, tg_end + c)] = gradient[c];
+                    gu[(row, iu + c)] = gradient[c] * (r * tau);
+                }
+                gu[(row, input::DURATION)] = r * gradient.dot(&velocity);
             }
         }
     }

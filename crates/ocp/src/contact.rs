@@ -1,6 +1,7 @@
 //! Contact surfaces and contact sequences.
 
 use nalgebra::{Matrix3, Vector2, Vector3};
+use sbcd_model::SwingInterval;
 
 /// A contact surface: the plane through `origin` with unit normal `normal`,
 /// unbounded or limited to a convex polygon.
@@ -50,6 +51,39 @@ impl Extent {
     }
 }
 
+impl Extent {
+    /// Signed distance (m) of the point `q` (surface frame, relative to the
+    /// origin) from the polygon, positive outside, and its gradient in `q`:
+    /// outside, the distance from the nearest point of an edge or vertex;
+    /// inside, the largest (least negative) of the edges' signed distances.
+    pub fn signed_distance(&self, q: &Vector2<f64>) -> (f64, Vector2<f64>) {
+        let mut inside = (f64::NEG_INFINITY, Vector2::zeros());
+        for i in 0..self.vertices.len() {
+            let (normal, a) = self.edge(i);
+            let outside = -normal.dot(&(q - a));
+            if outside > inside.0 {
+                inside = (outside, -normal);
+            }
+        }
+        if inside.0 <= 0.0 {
+            return inside;
+        }
+        let mut nearest = (f64::INFINITY, Vector2::zeros());
+        let n = self.vertices.len();
+        for i in 0..n {
+            let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
+            let e = b - a;
+            let t = ((q - a).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
+            let away = q - (a + e * t);
+            let d = away.norm();
+            if d < nearest.0 {
+                nearest = (d, away / d);
+            }
+        }
+        nearest
+    }
+}
+
 impl Surface {
     /// The horizontal ground `z = 0`, unbounded.
     pub fn ground() -> Self {
@@ -68,6 +102,44 @@ impl Surface {
     /// Signed distance of `point` above the plane.
     pub fn distance(&self, point: &Vector3<f64>) -> f64 {
         self.normal.dot(&(point - self.origin))
+    }
+
+    /// Signed distance (m) of `point` from the surface's solid, and its
+    /// gradient: the solid is the surface's polygon swept against its
+    /// normal without end (a tread's step, a wall's slab; the half-space
+    /// below the plane when unbounded). `frame` is [`Self::frame`].
+    ///
+    /// With `a` the height above the plane and `b` the signed distance of
+    /// the point's projection from the polygon (positive outside):
+    /// `sqrt(a² + b²)` above and outside (the distance from an edge or a
+    /// vertex: a step's edge), `a` above the polygon, `b` beside the solid,
+    /// and `max(a, b)` inside it (negative). It is continuous, with a
+    /// continuous gradient everywhere outside the solid (the distance from
+    /// a convex set); the surface a point is over never switches.
+    pub fn solid_distance(
+        &self,
+        frame: &Matrix3<f64>,
+        point: &Vector3<f64>,
+    ) -> (f64, Vector3<f64>) {
+        let relative = point - self.origin;
+        let a = self.normal.dot(&relative);
+        let Some(extent) = &self.extent else {
+            return (a, self.normal);
+        };
+        let (x_axis, y_axis) = (frame.column(0), frame.column(1));
+        let local = Vector2::new(x_axis.dot(&relative), y_axis.dot(&relative));
+        let (b, local_gradient) = extent.signed_distance(&local);
+        let side = x_axis * local_gradient.x + y_axis * local_gradient.y;
+        match (a >= 0.0, b > 0.0) {
+            (true, true) => {
+                let r = a.hypot(b);
+                (r, (self.normal * a + side * b) / r)
+            }
+            (true, false) => (a, self.normal),
+            (false, true) => (b, side),
+            (false, false) if a > b => (a, self.normal),
+            (false, false) => (b, side),
+        }
     }
 
     /// The contact frame as a rotation whose columns are its axes in world
@@ -135,5 +207,13 @@ impl ContactSequence {
             .map(|k| k + 1)?;
         let b = (interval + 1..self.len()).find(|&k| self.in_contact(k, end))?;
         Some((a, b))
+    }
+
+    /// The swing interval of end `end` during interval `interval`: the
+    /// swing's fraction at its start and end ([`SwingInterval`]), `None`
+    /// where [`Self::swing_knots`] has no swing (the path stays straight).
+    pub fn swing_interval(&self, interval: usize, end: usize) -> Option<SwingInterval> {
+        let (a, b) = self.swing_knots(interval, end)?;
+        Some(SwingInterval::of_knots(a, b, interval))
     }
 }

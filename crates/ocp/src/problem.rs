@@ -775,6 +775,7 @@ impl SbcdProblem {
             first_input_committed: self.first_interval_elapsed > 0.0
                 && self.running_anchor_weight > 0.0,
             interior: self.interior_rows,
+            swing_height: self.definition.params.swing_height,
         }
     }
 

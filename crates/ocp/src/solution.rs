@@ -106,6 +106,7 @@ impl SbcdProblem {
             None => false,
             Some((RowKind::Duration | RowKind::Box, _, _)) => true,
             Some((_, None, _)) => true,
+            Some((RowKind::Clearance, Some(end), _)) => contacts.swing_knots(knot, end).is_some(),
             Some((RowKind::Extent, Some(end), edge)) => contacts
                 .surface(knot, end)
                 .is_some_and(|s| edge < self.definition().surfaces[s].edges()),

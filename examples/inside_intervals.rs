@@ -3,7 +3,8 @@
 //! (`sbcd::planner::interval_check`), against the task's own limits.
 //!
 //! Run with `cargo run --release --example inside_intervals [--interior-rows]
-//! [--threshold-scale S] [TASK…]` (default: every task in `data/tasks/`).
+//! [--threshold-scale S] [--swing-height H] [TASK…]` (default: every task in
+//! `data/tasks/`; `--swing-height` replaces the tasks' `model.swing_height`).
 //! With `--interior-rows`, each task is solved as usual, then solved again
 //! from that plan with the rows inside the intervals on
 //! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
@@ -22,6 +23,7 @@ const SAMPLES: usize = 20;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
     let mut threshold_scale = 1.0;
+    let mut swing_height = None;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -32,6 +34,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 threshold_scale = value
                     .parse()
                     .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?;
+            }
+            "--swing-height" => {
+                let value = args.next().ok_or("--swing-height needs a value")?;
+                swing_height = Some(
+                    value
+                        .parse::<f64>()
+                        .map_err(|e| format!("--swing-height = {value:?}: {e}"))?,
+                );
             }
             _ => tasks.push(PathBuf::from(arg)),
         }
@@ -44,11 +54,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tasks.sort();
     }
     println!(
-        "| task | status | iterations | J | friction [N] | CoP [mm] | torsion [mm] | box [mm] | extent [mm] | Σf_z/mg − 1 |"
+        "| task | status | iterations | J | friction [N] | CoP [mm] | torsion [mm] | box [mm] | extent [mm] | clearance [mm] | Σf_z/mg − 1 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for path in &tasks {
-        let (task, robot) = Task::load(path)?;
+        let (mut task, robot) = Task::load(path)?;
+        if let Some(h) = swing_height {
+            task.model.swing_height = Some(h);
+        }
         let mut problem = SbcdProblem::new(task.instantiate(&robot)?)?;
         let (states, inputs) = problem.reference_guess();
         let mut solver = Solver::new(&problem, problem.solver_settings())?;
@@ -79,7 +92,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         };
         println!(
-            "| `{}` | {} | {} | {:.6} | {} | {} | {} | {} | {} | {:.4} |",
+            "| `{}` | {} | {} | {:.6} | {} | {} | {} | {} | {} | {} | {:.4} |",
             task.name,
             report.status.name(),
             iterations,
@@ -89,6 +102,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             at(&v.torsion, 1e3),
             at(&v.kinematic_box, 1e3),
             at(&v.extent, 1e3),
+            at(&v.clearance, 1e3),
             v.force_balance.value,
         );
     }

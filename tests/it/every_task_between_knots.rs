@@ -3,9 +3,12 @@
 //! and checked independently, by RK4 of the model's ODE at 20 samples per
 //! interval against the task's own limits: the friction cone nowhere more
 //! than 1e-3 N outside; the CoP, the torsion, the kinematic box and the
-//! surface extents nowhere more than 1 mm outside; the base orientation
-//! within 5e-3 rad of the rotation ODE; and a task that ends standing ends
-//! with its CoM at most 0.02 m/s fast.
+//! surface extents nowhere more than 1 mm outside; no end in the air, on
+//! its lifted swing path, below a surface it is over (a tread, a wall, a
+//! rail; to 1e-6 m, the precision to which the complementarity penalty
+//! holds a contact on its surface); the base orientation within 5e-3 rad of
+//! the rotation ODE; and a task that ends standing ends with its CoM at
+//! most 0.02 m/s fast.
 
 use sbcd_io::task::{Task, TaskEnd};
 use sbcd_model::layout::StateView;
@@ -30,13 +33,14 @@ fn every_task_holds_its_rows_between_its_knots() {
         let n = problem.horizon();
         let speed = StateView::new(xs[n].as_slice()).com_velocity().norm();
         eprintln!(
-            "{}: {iterations} iterations; friction {:.2e} N, CoP {:.2e} m, torsion {:.2e} m, box {:.2e} m, extent {:.2e} m, rotation {rotation:.2e} rad, final speed {speed:.2e} m/s",
+            "{}: {iterations} iterations; friction {:.2e} N, CoP {:.2e} m, torsion {:.2e} m, box {:.2e} m, extent {:.2e} m, clearance {:.2e} m, rotation {rotation:.2e} rad, final speed {speed:.2e} m/s",
             task.name,
             v.friction.value,
             v.cop.value,
             v.torsion.value,
             v.kinematic_box.value,
             v.extent.value,
+            -v.clearance.value,
         );
         let mut fail = |what: &str, value: f64, limit: f64| {
             if value > limit {
@@ -48,6 +52,7 @@ fn every_task_holds_its_rows_between_its_knots() {
         fail("torsion [m]", v.torsion.value, 1e-3);
         fail("box [m]", v.kinematic_box.value, 1e-3);
         fail("extent [m]", v.extent.value, 1e-3);
+        fail("below a surface [m]", v.clearance.value, 1e-6);
         fail("base rotation [rad]", rotation, 5e-3);
         if task.reference.end == TaskEnd::Rest {
             fail("final CoM speed [m/s]", speed, 0.02);

@@ -474,7 +474,9 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             if interior_friction && lambda_tau > INTERIOR_FRICTION_MAX_LAMBDA_TAU {
                 continue;
             }
-            if !is_checked_box_sample(name) {
+            // The clearance rows are compared in a swing, at hard points
+            // placed for them ([`check_clearance`]).
+            if !is_checked_box_sample(name) || name.contains(".clearance[") {
                 continue;
             }
             // Only the box samples read the samples' states.

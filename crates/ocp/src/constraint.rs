@@ -100,8 +100,8 @@ pub enum RowKind {
     Moment,
     /// The surface's extent, one row per edge (in contact, edges of its surface).
     Extent,
-    /// A swing path's clearance from every surface's solid, one row per
-    /// surface (in a swing the contact rows see).
+    /// An end's clearance from every surface's solid on its lifted swing
+    /// path, one row per surface (in the air).
     Clearance,
 }
 
@@ -556,7 +556,7 @@ pub fn evaluate(
                 l,
                 x,
                 u,
-                swing,
+                (ctx.contacts.in_contact(interval, l), swing),
                 rows.clearance_row(l, 0),
                 g,
                 jacobians.as_mut(),
@@ -943,8 +943,10 @@ fn extent_rows(
 /// The clearance rows of end `l` into rows `first …`: at each clearance
 /// sample `r_j`, the signed distance of the lifted path
 /// `p̃ = p_l + r_j τ v_l + h(r_j) e_z` from every surface's solid
-/// ([`Surface::solid_distance`]), one row per surface, in metres. Inactive
-/// (`g = 1`) outside a swing the contact rows see (`swing` is `None`).
+/// ([`Surface::solid_distance`]), one row per surface, in metres, for an
+/// end in the air (inactive, `g = 1`, in contact). Outside a swing the
+/// contact rows see (`swing` is `None`: a hand that never grasps, a swing
+/// cut by the horizon) the path is straight, `h = 0`.
 /// The lift is a constant at a fixed `r_j`, so `∂g/∂p_l = ∇d`,
 /// `∂g/∂v_l = r_j τ ∇d` and `∂g/∂τ = r_j ∇d · v_l`.
 #[allow(clippy::too_many_arguments)]
@@ -953,25 +955,24 @@ fn clearance_rows(
     l: usize,
     x: &[f64],
     u: &[f64],
-    swing: Option<sbcd_model::SwingInterval>,
+    (in_contact, swing): (bool, Option<sbcd_model::SwingInterval>),
     first: usize,
     g: &mut DVector<f64>,
     mut jacobians: Option<&mut (&mut DMatrix<f64>, &mut DMatrix<f64>)>,
 ) {
     let n_surfaces = ctx.surfaces.len();
-    let Some(swing) = swing else {
+    if in_contact {
         g.as_mut_slice()[first..first + CLEARANCE_SAMPLES * n_surfaces].fill(1.0);
         return;
-    };
+    }
+    let lift = |r: f64| swing.map_or(0.0, |w| w.lift(ctx.swing_height, r));
     let (state, inputs) = (StateView::new(x), InputView::new(u));
     let (tau, velocity) = (inputs.duration(), inputs.end_velocity(l));
     let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
     let iu = ctx.layout.input_end(l) + input::VELOCITY;
     for j in 0..CLEARANCE_SAMPLES {
         let r = clearance_fraction(j);
-        let lifted = state.end_position(l)
-            + velocity * (r * tau)
-            + Vector3::z() * swing.lift(ctx.swing_height, r);
+        let lifted = state.end_position(l) + velocity * (r * tau) + Vector3::z() * lift(r);
         for (i, surface) in ctx.surfaces.iter().enumerate() {
             let row = first + j * n_surfaces + i;
             let (distance, gradient) = surface.solid_distance(&ctx.surface_frames[i], &lifted);

@@ -94,7 +94,8 @@ impl SbcdProblem {
     }
 
     /// Whether constraint row `row` of interval `knot` is active (not a
-    /// placeholder of an end in the air).
+    /// placeholder: a contact row of an end in the air, a clearance row of
+    /// an end in contact).
     pub fn constraint_row_active(&self, knot: usize, row: usize) -> bool {
         let context = self.constraint_context();
         let rows = context.row_layout();
@@ -106,10 +107,10 @@ impl SbcdProblem {
             None => false,
             Some((RowKind::Duration | RowKind::Box, _, _)) => true,
             Some((_, None, _)) => true,
-            Some((RowKind::Clearance, Some(end), _)) => contacts.swing_knots(knot, end).is_some(),
             Some((RowKind::Extent, Some(end), edge)) => contacts
                 .surface(knot, end)
                 .is_some_and(|s| edge < self.definition().surfaces[s].edges()),
+            Some((RowKind::Clearance, Some(end), _)) => !contacts.in_contact(knot, end),
             Some((_, Some(end), _)) => contacts.in_contact(knot, end),
         }
     }

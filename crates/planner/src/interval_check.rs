@@ -12,19 +12,25 @@
 //! torsion [m]    (|η_z| − μ_z f_z) / f_z
 //! box [m]        outside box_min ≤ R(q(s))ᵀ (p_l + s v_l − p(s)) ≤ box_max
 //! extent [m]     outside its surface's polygon, less the margin, at p_l + s v_l
+//! clearance [m]  −(height above a surface's plane) of an end in the air on
+//!                its lifted path p̃_l (s), over every surface whose polygon
+//!                (no margin) it is over: below a tread, behind a wall or a rail
 //! Σf_z           |Σ_l f_z / (m g) − 1|               (world z)
 //! ```
 //!
 //! Forces act at the held end positions `p_l` (zero-order hold), as in
-//! the model; the box and the extent use where the end is. The wrench
-//! figures concern ends in contact, the box every end.
+//! the model; the box and the extent use where the end is, the box and the
+//! clearance on its lifted swing path ([`sbcd_model::swing`]). The wrench
+//! figures concern ends in contact, the box every end, the clearance every
+//! end in the air (the instant of a touchdown, `s = τ` before a contact, is
+//! the contact's, not the swing's).
 
-use nalgebra::{DVector, Vector2, Vector3};
+use nalgebra::{DVector, Matrix3, Vector2, Vector3};
 
 use crate::PlannerError;
 use crate::plant::Plant;
 use sbcd_model::layout::{InputView, StateView, input};
-use sbcd_ocp::SbcdProblem;
+use sbcd_ocp::{SbcdProblem, Surface};
 
 /// The worst value of one figure and where it occurred.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -71,6 +77,9 @@ pub struct IntervalViolations {
     pub kinematic_box: Worst,
     /// Outside the surface's extent (m).
     pub extent: Worst,
+    /// The lowest clearance of an end in the air, negated (m): positive
+    /// where it is below a surface it is over.
+    pub clearance: Worst,
     /// `|Σ f_z / (m g) − 1|` over all samples.
     pub force_balance: Worst,
 }
@@ -95,6 +104,7 @@ pub fn check_inside_intervals(
         torsion: Worst::none(),
         kinematic_box: Worst::none(),
         extent: Worst::none(),
+        clearance: Worst::none(),
         force_balance: Worst::none(),
     };
     let mut x_s = vec![0.0; layout.nx()];
@@ -111,10 +121,24 @@ pub fn check_inside_intervals(
             let at = StateView::new(&x_s);
             let (com, rotation) = (at.com(), at.base().to_rotation_matrix().into_inner());
             let mut total_fz = 0.0;
+            let r = j as f64 / samples as f64;
             for l in 0..layout.n_ends {
                 let ends = &definition.ends[l];
-                // The end where it is (its box and extent).
-                let local = rotation.transpose() * (at.end_position(l) - com);
+                // The end where it is (its box, extent and clearance), on
+                // its lifted path in a swing.
+                let swing = definition.contacts.swing_interval(k, l);
+                let lift = swing.map_or(0.0, |w| w.lift(definition.params.swing_height, r));
+                let end = at.end_position(l) + Vector3::z() * lift;
+                if !definition.contacts.in_contact(k, l)
+                    && !touches_down(definition, k, l, j, samples)
+                {
+                    for (surface, frame) in definition.surfaces.iter().zip(frames) {
+                        if let Some(height) = height_over(surface, frame, &end) {
+                            out.clearance.update(-height, k, l, s);
+                        }
+                    }
+                }
+                let local = rotation.transpose() * (end - com);
                 for i in 0..3 {
                     let outside = (ends.box_min[i] - local[i]).max(local[i] - ends.box_max[i]);
                     out.kinematic_box.update(outside, k, l, s);
@@ -161,6 +185,39 @@ pub fn check_inside_intervals(
         }
     }
     Ok(out)
+}
+
+/// Whether sample `j` of `samples` of interval `k` is end `l`'s touchdown:
+/// the interval's end, before an interval in contact.
+fn touches_down(
+    definition: &sbcd_ocp::OcpDefinition,
+    k: usize,
+    l: usize,
+    j: usize,
+    samples: usize,
+) -> bool {
+    j == samples && k + 1 < definition.contacts.len() && definition.contacts.in_contact(k + 1, l)
+}
+
+/// The height (m) of `point` above `surface`'s plane, if its projection on
+/// the plane lies within the surface's polygon (no margin; anywhere when
+/// unbounded). `frame` is the surface's frame.
+fn height_over(surface: &Surface, frame: &Matrix3<f64>, point: &Vector3<f64>) -> Option<f64> {
+    let relative = point - surface.origin;
+    if let Some(extent) = &surface.extent {
+        let local = Vector2::new(
+            frame.column(0).dot(&relative),
+            frame.column(1).dot(&relative),
+        );
+        let inside = (0..extent.vertices.len()).all(|i| {
+            let (normal, a) = extent.edge(i);
+            normal.dot(&(local - a)) >= 0.0
+        });
+        if !inside {
+            return None;
+        }
+    }
+    Some(surface.normal.dot(&relative))
 }
 
 /// How far `moment` lies outside `[min f_z, max f_z]` (N m; ≤ 0 inside).

@@ -3,8 +3,9 @@
 //! (`sbcd::planner::interval_check`), against the task's own limits.
 //!
 //! Run with `cargo run --release --example inside_intervals [--interior-rows]
-//! [--threshold-scale S] [--swing-height H] [TASK…]` (default: every task in
-//! `data/tasks/`; `--swing-height` replaces the tasks' `model.swing_height`).
+//! [--threshold-scale S] [--swing-height H] [--samples M] [TASK…]` (default:
+//! every task in `data/tasks/`; `--swing-height` replaces the tasks'
+//! `model.swing_height`, `--samples` the check's 20 samples per interval).
 //! With `--interior-rows`, each task is solved as usual, then solved again
 //! from that plan with the rows inside the intervals on
 //! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
@@ -17,13 +18,14 @@ use sbcd::ocp::SbcdProblem;
 use sbcd::planner::interval_check::{Worst, check_inside_intervals};
 use sbcd::solver::{NoObserver, Solver};
 
-/// Samples per interval (the interval's end included).
+/// Samples per interval (the interval's end included) unless `--samples` says.
 const SAMPLES: usize = 20;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
     let mut threshold_scale = 1.0;
     let mut swing_height = None;
+    let mut samples = SAMPLES;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -34,6 +36,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 threshold_scale = value
                     .parse()
                     .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?;
+            }
+            "--samples" => {
+                let value = args.next().ok_or("--samples needs a value")?;
+                samples = value
+                    .parse()
+                    .map_err(|e| format!("--samples = {value:?}: {e}"))?;
             }
             "--swing-height" => {
                 let value = args.next().ok_or("--swing-height needs a value")?;
@@ -77,7 +85,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
             iterations = format!("{first} + {}", report.iterations);
         }
-        let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES)?;
+        let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), samples)?;
         let at = |w: &Worst, scale: f64| {
             if w.value.is_finite() {
                 format!(

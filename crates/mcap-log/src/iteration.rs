@@ -435,6 +435,9 @@ fn fill_forces(forces: &mut Vec<Wrench>, scene: &SceneConfig, rollout: &Rollout<
     }
 }
 
+/// Straight pieces of a lifted swing path per interval in the iteration log.
+const SWING_PIECES_PER_INTERVAL: usize = 8;
+
 /// The scene of one iterate: the CoM path by the model's closed form from
 /// each knot, the CoM at the knots, every end's box where it changes (on
 /// the ground at a knot that starts or ends one of its stance intervals),
@@ -466,8 +469,29 @@ fn fill_iteration_draw(
                     force: forces[k * n_ends + l].force,
                 });
             } else {
-                draw.swings
-                    .push((l, here.end_position(l), next.end_position(l)));
+                // The lifted swing path ([`sbcd_model::swing`]) in pieces; a
+                // path outside a swing the contacts see is straight.
+                let swing = scene.contacts.swing_interval(k, l);
+                let height = scene.model.params().swing_height;
+                let point = |i: usize| {
+                    let r = i as f64 / SWING_PIECES_PER_INTERVAL as f64;
+                    let straight = here.end_position(l).lerp(&next.end_position(l), r);
+                    swing.map_or(straight, |w| w.position(height, &straight, r))
+                };
+                let pieces = if swing.is_some() {
+                    SWING_PIECES_PER_INTERVAL
+                } else {
+                    1
+                };
+                for i in 0..pieces {
+                    let (from, to) = (point(i), point(i + 1));
+                    let to = if swing.is_some() {
+                        to
+                    } else {
+                        next.end_position(l)
+                    };
+                    draw.swings.push((l, from, to));
+                }
             }
         }
     }

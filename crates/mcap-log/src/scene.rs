@@ -455,7 +455,7 @@ pub(crate) struct SceneDraw {
     /// Base box (animation only): CoM position and base orientation.
     pub body: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     pub feet: Vec<Foot>,
-    /// Swing paths: end and the straight segment it moves along.
+    /// Swing paths: end and a straight piece of its lifted path.
     pub swings: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
     pub forces: Vec<Force>,
     /// Legs: end, hip (world) and end position.

@@ -226,13 +226,15 @@ fn scene_update_draws_every_part_of_the_rollout() {
         .map(|t| t["text"].as_str().unwrap())
         .collect();
     assert_eq!(names, ["right_foot", "left_foot"]);
-    // Swing paths: the right foot's two swings as a line list.
+    // Swing paths: the right foot's two swings as a line list, the one the
+    // contacts see start and end lifted, in 8 pieces (16 points), the last
+    // (in the air until the end) straight (2 points).
     assert_eq!(
         entity("swings/right_foot")["lines"][0]["points"]
             .as_array()
             .unwrap()
             .len(),
-        4
+        18
     );
     // The right foot is in stance in 3 of every 4 intervals, so 6 arrows over 8.
     let arrows = entity("forces/right_foot")["arrows"]

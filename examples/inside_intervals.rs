@@ -9,7 +9,8 @@
 //! With `--interior-rows`, each task is solved as usual, then solved again
 //! from that plan with the rows inside the intervals on
 //! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
-//! `S` (default 1); the iterations are then those of both solves.
+//! `S` (default 1); the iterations are then those of both solves, the time
+//! per iteration (one thread) that of the last.
 
 use std::path::PathBuf;
 
@@ -62,9 +63,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tasks.sort();
     }
     println!(
-        "| task | status | iterations | J | friction [N] | CoP [mm] | torsion [mm] | box [mm] | extent [mm] | clearance [mm] | Σf_z/mg − 1 |"
+        "| task | status | iterations | ms/iteration | J | friction [N] | CoP [mm] | torsion [mm] | box [mm] | extent [mm] | clearance [mm] | Σf_z/mg − 1 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for path in &tasks {
         let (mut task, robot) = Task::load(path)?;
         if let Some(h) = swing_height {
@@ -100,10 +101,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         };
         println!(
-            "| `{}` | {} | {} | {:.6} | {} | {} | {} | {} | {} | {} | {:.4} |",
+            "| `{}` | {} | {} | {:.2} | {:.6} | {} | {} | {} | {} | {} | {} | {:.4} |",
             task.name,
             report.status.name(),
             iterations,
+            1e3 * report.solve_time_s / report.iterations.max(1) as f64,
             report.cost,
             at(&v.friction, 1.0),
             at(&v.cop, 1e3),

@@ -14,9 +14,9 @@
 //!
 //! The clearance rows need a swing, which a one-interval problem does not
 //! hold: each sample also makes its problem a swing of three intervals with
-//! a tread and a wall placed at hard points of the lifted path (near the
-//! plane, an edge, a vertex, inside the solid), and compares those rows in
-//! the middle interval.
+//! a tread and a wall placed at hard points of end 0's lifted path at one
+//! clearance sample (near the plane, an edge, a vertex, inside the solid),
+//! and compares that sample's rows in the middle interval.
 //!
 //! The orientation error `Log(q q_ref⁻¹)` flips sign where the rotation
 //! between `q` and `q_ref` passes π, so the tracking cost has a ridge there
@@ -265,8 +265,14 @@ fn surface_near(rng: &mut StdRng, normal: Vector3<f64>, point: &Vector3<f64>) ->
 /// contact with surface 0, in the air, in contact again), with two more
 /// surfaces, a tread (normal near world z) and a wall (horizontal normal),
 /// placed at hard points of end 0's lifted path at a random clearance
-/// sample of the middle interval, where `(x, u)` is then evaluated.
-fn swing_problem(rng: &mut StdRng, base: &SbcdProblem, x: &[f64], u: &[f64]) -> SbcdProblem {
+/// sample `j` of the middle interval, where `(x, u)` is then evaluated;
+/// returns the problem and `j`.
+fn swing_problem(
+    rng: &mut StdRng,
+    base: &SbcdProblem,
+    x: &[f64],
+    u: &[f64],
+) -> (SbcdProblem, usize) {
     use crate::constraint::{CLEARANCE_SAMPLES, clearance_fraction};
     let layout = base.layout();
     let mut definition = base.definition().clone();
@@ -278,7 +284,8 @@ fn swing_problem(rng: &mut StdRng, base: &SbcdProblem, x: &[f64], u: &[f64]) -> 
         sbcd_model::layout::StateView::new(x),
         sbcd_model::layout::InputView::new(u),
     );
-    let r = clearance_fraction(rng.random_range(0..CLEARANCE_SAMPLES));
+    let j = rng.random_range(0..CLEARANCE_SAMPLES);
+    let r = clearance_fraction(j);
     let swing = sbcd_model::SwingInterval::of_knots(1, 2, 1);
     let lifted = state.end_position(0)
         + inputs.end_velocity(0) * (r * inputs.duration())
@@ -296,11 +303,13 @@ fn swing_problem(rng: &mut StdRng, base: &SbcdProblem, x: &[f64], u: &[f64]) -> 
     definition.reference_inputs = vec![definition.reference_inputs[0].clone(); 3];
     let mut problem = SbcdProblem::new(definition).expect("sampled problems are valid");
     problem.set_interior_rows(true);
-    problem
+    (problem, j)
 }
 
-/// Compares the clearance rows' Jacobians of interval 1 of
-/// [`swing_problem`] with finite differences.
+/// Compares the Jacobian of the clearance rows at the hard point of
+/// [`swing_problem`] (end 0, its sample `j`, every surface) with finite
+/// differences. The other samples' points lie anywhere, and may come
+/// closer to a kink than any step resolves.
 fn check_clearance(
     report: &mut DerivativeReport,
     rng: &mut StdRng,
@@ -308,7 +317,8 @@ fn check_clearance(
     x: &DVector<f64>,
     u: &DVector<f64>,
 ) {
-    let problem = swing_problem(rng, base, x.as_slice(), u.as_slice());
+    let (problem, hard) = swing_problem(rng, base, x.as_slice(), u.as_slice());
+    let hard = format!("ends[0].clearance[{hard}]");
     let layout = problem.layout();
     let (nx, ndx, nu, nc) = (
         layout.nx(),
@@ -325,7 +335,7 @@ fn check_clearance(
     for block in rows
         .blocks()
         .into_iter()
-        .filter(|b| b.kind == crate::constraint::RowKind::Clearance)
+        .filter(|b| b.kind == crate::constraint::RowKind::Clearance && b.name == hard)
     {
         let span = block.first..block.first + block.count;
         let group = vec![(block.name.clone(), 0, block.count)];

@@ -11,11 +11,16 @@
 //! holds the CoM's whole path (the rows are convex in the force, so they
 //! then hold everywhere in the interval, its end included); the box at
 //! [`BOX_SAMPLES`] times `s_j = j τ / M` (the end included), with the base
-//! and the end where they are then (`p_l + s v_l`); and the extent rows at
+//! and the end where they are then, on its lifted swing path
+//! (`p_l + s v_l + h e_z`, [`sbcd_model::swing`]); the extent rows at
 //! the end (`p_l + τ v_l`; they are linear in `s`, so start and end cover
-//! the interval). All but the box concern an end in contact; for an end in
-//! the air they are inactive (`g = 1`, zero Jacobian), and so are the
-//! extent rows beyond its surface's edges.
+//! the interval); and, for an end in the air, the clearance rows: at
+//! [`CLEARANCE_SAMPLES`] fractions `r_j` of the interval, the signed
+//! distance of the lifted path from every surface's solid
+//! ([`Surface::solid_distance`]: step edges, walls, rails). All but the
+//! box and the clearance concern an end in contact; for an end in the air
+//! they are inactive (`g = 1`, zero Jacobian), and so are the extent rows
+//! beyond its surface's edges and the clearance rows of an end in contact.
 //!
 //! An extent row keeps the end inside edge `i` of its surface's polygon:
 //! with `q = (x̂ᵀ(p_l − o), ŷᵀ(p_l − o))` the end in the surface frame, `n_i`

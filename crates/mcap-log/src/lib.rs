@@ -9,8 +9,8 @@
 //!   fixed by the first iteration (the ground a slab, a step a block down
 //!   to the lowest floor, a wall a panel, a rail a bar), the CoM path
 //!   (closed-form samples of each interval) and the CoM at every knot,
-//!   every end's box where it touches a surface and changes, its swing
-//!   paths, its leg from the hip at the first and last knot and its name,
+//!   every end's box where it touches a surface and changes, its lifted
+//!   swing paths ([`sbcd_model::swing`]), its leg from the hip at the first and last knot and its name,
 //!   the stance forces as arrows from the contact points (length ∝
 //!   magnitude, the robot's weight [`WEIGHT_ARROW_LEGS`] of a leg,
 //!   [`SceneConfig::force_scale`]), and the solver's status as text. An

@@ -12,11 +12,16 @@
 //! then hold everywhere in the interval, its end included); the box at
 //! [`BOX_SAMPLES`] of the transition's rotation sub-step boundaries (the
 //! end included; [`box_sample_boundary`]), with the CoM, the base and the
-//! end where the plan has them then (`p_l + s v_l`); and the extent rows at
+//! end where the plan has them then, on its lifted swing path
+//! (`p_l + s v_l + h e_z`, [`sbcd_model::swing`]); the extent rows at
 //! the end (`p_l + τ v_l`; they are linear in `s`, so start and end cover
-//! the interval). All but the box concern an end in contact; for an end in
-//! the air they are inactive (`g = 1`, zero Jacobian), and so are the
-//! extent rows beyond its surface's edges.
+//! the interval); and, for an end in the air, the clearance rows: at
+//! [`CLEARANCE_SAMPLES`] fractions `r_j` of the interval, the signed
+//! distance of the lifted path from every surface's solid
+//! ([`Surface::solid_distance`]: step edges, walls, rails). All but the
+//! box and the clearance concern an end in contact; for an end in the air
+//! they are inactive (`g = 1`, zero Jacobian), and so are the extent rows
+//! beyond its surface's edges and the clearance rows of an end in contact.
 //!
 //! An extent row keeps the end inside edge `i` of its surface's polygon:
 //! with `q = (x̂ᵀ(p_l − o), ŷᵀ(p_l − o))` the end in the surface frame, `n_i`
@@ -87,6 +92,17 @@ pub const fn box_sample_boundary(j: usize, n_div: usize) -> usize {
     ((j + 1) * n_div).div_ceil(BOX_SAMPLES)
 }
 
+/// Clearance samples per interval, at the fractions `r_j = (j + ½)/M_c`
+/// of the interval, `j = 0 … M_c − 1` (never at a lift-off or touchdown,
+/// where the path touches its surface; docs/problem.md, section 5 gives
+/// the measurement).
+pub const CLEARANCE_SAMPLES: usize = 8;
+
+/// The fraction `r_j = s_j/τ` of the interval at clearance sample `j`.
+pub fn clearance_fraction(j: usize) -> f64 {
+    (j as f64 + 0.5) / CLEARANCE_SAMPLES as f64
+}
+
 /// What a run of rows constrains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowKind {
@@ -102,6 +118,9 @@ pub enum RowKind {
     Moment,
     /// The surface's extent, one row per edge (in contact, edges of its surface).
     Extent,
+    /// An end's clearance from every surface's solid on its lifted swing
+    /// path, one row per surface (in the air).
+    Clearance,
 }
 
 /// A named run of rows: where in an interval's rows, what and whose.
@@ -129,6 +148,8 @@ pub struct RowLayout {
     pub extent_rows: usize,
     /// Whether the rows inside the interval exist (after the start's).
     pub interior: bool,
+    /// Surfaces: clearance rows per clearance sample (inside the interval).
+    pub surfaces: usize,
 }
 
 impl RowLayout {
@@ -137,7 +158,10 @@ impl RowLayout {
         let start = DURATION_ROWS + (ROWS_PER_END + self.extent_rows) * self.n_ends;
         if self.interior {
             start
-                + (self.extent_rows + HULL_POINTS * WRENCH_ROWS + BOX_SAMPLES * BOX_ROWS)
+                + (self.extent_rows
+                    + HULL_POINTS * WRENCH_ROWS
+                    + BOX_SAMPLES * BOX_ROWS
+                    + CLEARANCE_SAMPLES * self.surfaces)
                     * self.n_ends
         } else {
             start
@@ -177,6 +201,16 @@ impl RowLayout {
             + (ROWS_PER_END + self.extent_rows + HULL_POINTS * WRENCH_ROWS + BOX_SAMPLES * BOX_ROWS)
                 * self.n_ends
             + self.extent_rows * l
+    }
+    /// First clearance row (one per surface) of end `l` at clearance sample `j`.
+    pub const fn clearance_row(&self, l: usize, j: usize) -> usize {
+        DURATION_ROWS
+            + (ROWS_PER_END
+                + 2 * self.extent_rows
+                + HULL_POINTS * WRENCH_ROWS
+                + BOX_SAMPLES * BOX_ROWS)
+                * self.n_ends
+            + (CLEARANCE_SAMPLES * l + j) * self.surfaces
     }
 
     /// Every block, in row order.
@@ -274,6 +308,17 @@ impl RowLayout {
             }
         }
         extents(&mut out, "_at_end", &|l| self.end_extent_row(l));
+        for l in (0..self.n_ends).filter(|_| self.surfaces > 0) {
+            for j in 0..CLEARANCE_SAMPLES {
+                out.push(block(
+                    format!("ends[{l}].clearance[{j}]"),
+                    self.clearance_row(l, j),
+                    self.surfaces,
+                    RowKind::Clearance,
+                    Some(l),
+                ));
+            }
+        }
         out
     }
 
@@ -328,17 +373,24 @@ impl RowLayout {
         if r < e * n {
             return Some((RowKind::Extent, Some(r / e), r % e));
         }
+        r -= e * n;
+        let per_end = CLEARANCE_SAMPLES * self.surfaces;
+        if r < per_end * n {
+            return Some((RowKind::Clearance, Some(r / per_end), r % self.surfaces));
+        }
         None
     }
 }
 
 /// Number of rows of an interval with `n_ends` ends, `extent_rows`
-/// extent rows per end, and the rows inside the interval when `interior`.
-pub const fn rows(n_ends: usize, extent_rows: usize, interior: bool) -> usize {
+/// extent rows per end, and the rows inside the interval when `interior`
+/// (with clearance rows against `surfaces` surfaces).
+pub const fn rows(n_ends: usize, extent_rows: usize, interior: bool, surfaces: usize) -> usize {
     RowLayout {
         n_ends,
         extent_rows,
         interior,
+        surfaces,
     }
     .rows()
 }
@@ -383,6 +435,8 @@ pub struct ConstraintContext<'a> {
     pub first_input_committed: bool,
     /// Whether the rows inside the interval are on (off: inactive, `g = 1`).
     pub interior: bool,
+    /// Peak lift `H` of the swing paths (m, [`sbcd_model::swing`]).
+    pub swing_height: f64,
 }
 
 impl ConstraintContext<'_> {
@@ -420,6 +474,7 @@ impl ConstraintContext<'_> {
             n_ends: self.layout.n_ends,
             extent_rows: self.extent_rows,
             interior: self.interior,
+            surfaces: self.surfaces.len(),
         }
     }
     /// Rows of one interval.
@@ -499,16 +554,34 @@ pub fn evaluate(
             g,
             jacobians.as_mut().map(|(gx, _)| &mut **gx),
         );
+        // The end on its lifted path ([`sbcd_model::swing`]); none outside a swing.
+        let swing = ctx.contacts.swing_interval(interval, l);
+        let lift = |r: f64| swing.map_or(0.0, |w| w.lift(ctx.swing_height, r));
         for (j, sample) in samples.iter().enumerate().filter(|_| ctx.interior) {
             let first = rows.box_row(l, j);
             let at = &sample.at;
-            let end = end_position + inputs.end_velocity(l) * (at.fraction * tau);
+            let end = end_position
+                + inputs.end_velocity(l) * (at.fraction * tau)
+                + Vector3::z() * lift(at.fraction);
             let (values, local) = box_values(ctx, l, &at.com, &at.base, &end);
             g.as_mut_slice()[first..first + BOX_ROWS].copy_from_slice(&values);
             if let (Some((gx, gu)), Some(jacobian)) = (jacobians.as_mut(), sample.jacobian) {
+                // The lift is a constant at the sample's fixed fraction.
                 let end_motion = (at.fraction, tau, inputs.end_velocity(l));
                 sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, first, (gx, gu));
             }
+        }
+        if ctx.interior {
+            clearance_rows(
+                ctx,
+                l,
+                x,
+                u,
+                (ctx.contacts.in_contact(interval, l), swing),
+                rows.clearance_row(l, 0),
+                g,
+                jacobians.as_mut(),
+            );
         }
 
         // Extent at the start and at the end (`p_l + τ v_l`).
@@ -709,7 +782,8 @@ fn wrench_rows(
 }
 
 /// The box rows of end `l` at the state `x` (`box_min ≤ Rᵀ (p_l − p) ≤
-/// box_max`) into rows `first … first + 5`, with `∂g/∂x` when given.
+/// box_max`; at an interval start the swing path has no lift) into rows
+/// `first … first + 5`, with `∂g/∂x` when given.
 fn box_rows(
     ctx: &ConstraintContext<'_>,
     l: usize,
@@ -869,6 +943,54 @@ fn extent_rows(
                     gu[(first + i, iu + j)] = gradient[j] * *tau;
                 }
                 gu[(first + i, input::DURATION)] = gradient.dot(velocity);
+            }
+        }
+    }
+}
+
+/// The clearance rows of end `l` into rows `first …`: at each clearance
+/// sample `r_j`, the signed distance of the lifted path
+/// `p̃ = p_l + r_j τ v_l + h(r_j) e_z` from every surface's solid
+/// ([`Surface::solid_distance`]), one row per surface, in metres, for an
+/// end in the air (inactive, `g = 1`, in contact). Outside a swing the
+/// contact rows see (`swing` is `None`: a hand that never grasps, a swing
+/// cut by the horizon) the path is straight, `h = 0`.
+/// The lift is a constant at a fixed `r_j`, so `∂g/∂p_l = ∇d`,
+/// `∂g/∂v_l = r_j τ ∇d` and `∂g/∂τ = r_j ∇d · v_l`.
+#[allow(clippy::too_many_arguments)]
+fn clearance_rows(
+    ctx: &ConstraintContext<'_>,
+    l: usize,
+    x: &[f64],
+    u: &[f64],
+    (in_contact, swing): (bool, Option<sbcd_model::SwingInterval>),
+    first: usize,
+    g: &mut DVector<f64>,
+    mut jacobians: Option<&mut (&mut DMatrix<f64>, &mut DMatrix<f64>)>,
+) {
+    let n_surfaces = ctx.surfaces.len();
+    if in_contact {
+        g.as_mut_slice()[first..first + CLEARANCE_SAMPLES * n_surfaces].fill(1.0);
+        return;
+    }
+    let lift = |r: f64| swing.map_or(0.0, |w| w.lift(ctx.swing_height, r));
+    let (state, inputs) = (StateView::new(x), InputView::new(u));
+    let (tau, velocity) = (inputs.duration(), inputs.end_velocity(l));
+    let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
+    let iu = ctx.layout.input_end(l) + input::VELOCITY;
+    for j in 0..CLEARANCE_SAMPLES {
+        let r = clearance_fraction(j);
+        let lifted = state.end_position(l) + velocity * (r * tau) + Vector3::z() * lift(r);
+        for (i, surface) in ctx.surfaces.iter().enumerate() {
+            let row = first + j * n_surfaces + i;
+            let (distance, gradient) = surface.solid_distance(&ctx.surface_frames[i], &lifted);
+            g[row] = distance;
+            if let Some((gx, gu)) = jacobians.as_mut() {
+                for c in 0..3 {
+                    gx[(row, tg_end + c)] = gradient[c];
+                    gu[(row, iu + c)] = gradient[c] * (r * tau);
+                }
+                gu[(row, input::DURATION)] = r * gradient.dot(&velocity);
             }
         }
     }

@@ -245,7 +245,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let settings = problem.solver_settings_with(args.max_iter, args.threads);
     settings.validate().map_err(CliError::setting)?;
     if let Some(path) = &args.export_problem {
-        write_json_atomically(path, &ProblemFile::from_definition(problem.definition()))?;
+        write_json_atomically(path, &ProblemFile::of_problem(&problem))?;
     }
 
     // Open the logs before solving so that a bad path fails fast.

@@ -15,8 +15,8 @@ use sbcd_solver::BarrierMode;
 
 use sbcd_model::robot::{ModelParams, Robot, RotationScheme};
 use sbcd_ocp::{
-    BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, OcpError, Surface,
-    Trajectory, Weights,
+    BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, OcpError,
+    SbcdProblem, Surface, Trajectory, Weights,
 };
 
 /// The `format` tag of a problem file this program writes.
@@ -933,9 +933,43 @@ pub struct ProblemFile {
     pub reference: ReferenceJson,
     /// Weights.
     pub weights: WeightsJson,
+    /// Whether the rows inside the intervals are on (version 2; optional,
+    /// default off, [`SbcdProblem::set_interior_rows`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interior_rows: Option<bool>,
 }
 
 impl ProblemFile {
+    /// The file form of a problem: its definition and whether its rows
+    /// inside the intervals are on (written out).
+    pub fn of_problem(problem: &SbcdProblem) -> Self {
+        Self {
+            interior_rows: Some(problem.interior_rows()),
+            ..Self::from_definition(problem.definition())
+        }
+    }
+
+    /// The validated problem of this file: its definition
+    /// ([`Self::to_definition`], [`SbcdProblem::new`]) with the rows inside
+    /// the intervals as `interior_rows` says (default off).
+    pub fn to_problem(&self) -> Result<SbcdProblem, OcpError> {
+        let interior_rows = match (self.version()?, self.interior_rows) {
+            (FormatVersion::V1, Some(on)) => {
+                return Err(OcpError {
+                    field: "interior_rows".into(),
+                    value: on.to_string(),
+                    reason: "is a field of format version 2 (version 1 has no rows inside \
+                             the intervals)"
+                        .into(),
+                });
+            }
+            (_, on) => on.unwrap_or(false),
+        };
+        let mut problem = SbcdProblem::new(self.to_definition()?)?;
+        problem.set_interior_rows(interior_rows);
+        Ok(problem)
+    }
+
     /// The file form of a definition.
     pub fn from_definition(d: &OcpDefinition) -> Self {
         let layout = Layout::new(d.ends.len());
@@ -963,6 +997,7 @@ impl ProblemFile {
                     .collect(),
             },
             weights: WeightsJson::from_weights(&layout, &d.weights),
+            interior_rows: None,
         }
     }
 

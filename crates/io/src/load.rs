@@ -45,10 +45,9 @@ pub fn load_problem(file: &Path) -> Result<LoadedProblem, FileError> {
         }
         FileKind::Problem => {
             let parsed: ProblemFile = parse_json(file, &text)?;
-            let definition = parsed
-                .to_definition()
+            let problem = parsed
+                .to_problem()
                 .map_err(|e| FileError::invalid(file, e))?;
-            let problem = SbcdProblem::new(definition).map_err(|e| FileError::invalid(file, e))?;
             let name = file
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())

@@ -231,11 +231,9 @@ impl PyProblem {
     fn from_dict(py: Python<'_>, d: &Bound<'_, PyAny>) -> PyResult<Self> {
         let file = Path::new("<problem dict>");
         let parsed: ProblemFile = parse_json(file, &dumps(py, d)?).map_err(value_error)?;
-        let definition = parsed
-            .to_definition()
+        let problem = parsed
+            .to_problem()
             .map_err(|e| value_error(FileError::invalid(file, e)))?;
-        let problem =
-            SbcdProblem::new(definition).map_err(|e| value_error(FileError::invalid(file, e)))?;
         Ok(Self {
             problem,
             name: "problem".into(),
@@ -245,7 +243,7 @@ impl PyProblem {
 
     /// The problem in the problem file's shape.
     fn to_dict(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        let file = ProblemFile::from_definition(self.problem.definition());
+        let file = ProblemFile::of_problem(&self.problem);
         loads(py, &serde_json::to_string(&file).map_err(value_error)?)
     }
 

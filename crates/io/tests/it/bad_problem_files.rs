@@ -18,11 +18,8 @@ fn walk_problem_json() -> serde_json::Value {
 /// Parses and validates `text` as a problem file; the error's message.
 fn problem_error(text: &str) -> String {
     let file = Path::new("bad.json");
-    let result: Result<SbcdProblem, FileError> =
-        parse_json::<ProblemFile>(file, text).and_then(|p| {
-            let d = p.to_definition().map_err(|e| FileError::invalid(file, e))?;
-            SbcdProblem::new(d).map_err(|e| FileError::invalid(file, e))
-        });
+    let result: Result<SbcdProblem, FileError> = parse_json::<ProblemFile>(file, text)
+        .and_then(|p| p.to_problem().map_err(|e| FileError::invalid(file, e)));
     match result {
         Ok(_) => panic!("accepted a bad problem"),
         Err(e) => e.to_string(),
@@ -103,6 +100,25 @@ fn inconsistent_values_name_the_field_and_value() {
     });
     assert!(
         e.contains("model.rotation_scheme") && e.contains("midpoint") && e.contains("version 2"),
+        "{e}"
+    );
+    let e = edited(|v| v["interior_rows"] = "yes".into());
+    assert!(
+        e.contains("interior_rows") && e.contains("\"yes\"") && e.contains("boolean"),
+        "{e}"
+    );
+    // Version 1 has no rows inside the intervals: the field is refused by name.
+    let e = edited(|v| {
+        v["format"] = "sbcd-problem/1".into();
+        v["barrier"] = serde_json::json!({"weight": 1.0, "threshold": 1e-4});
+        v["model"]
+            .as_object_mut()
+            .unwrap()
+            .remove("rotation_scheme");
+        v["interior_rows"] = true.into();
+    });
+    assert!(
+        e.contains("interior_rows") && e.contains("true") && e.contains("version 2"),
         "{e}"
     );
 }

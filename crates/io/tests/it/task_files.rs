@@ -66,6 +66,26 @@ fn round_trip(task_file: &str) {
 }
 
 #[test]
+fn the_rows_inside_the_intervals_round_trip_and_default_off() {
+    let (task, robot) = Task::load(&data("tasks/walk.json")).unwrap();
+    let mut problem = SbcdProblem::new(task.instantiate(&robot).unwrap()).unwrap();
+    let file = |problem: &SbcdProblem| {
+        let text = serde_json::to_string(&ProblemFile::of_problem(problem)).unwrap();
+        parse_json::<ProblemFile>(&PathBuf::from("memory.json"), &text).unwrap()
+    };
+    assert_eq!(file(&problem).interior_rows, Some(false));
+    problem.set_interior_rows(true);
+    let on = file(&problem);
+    assert_eq!(on.interior_rows, Some(true));
+    assert!(on.to_problem().unwrap().interior_rows());
+    let without = ProblemFile {
+        interior_rows: None,
+        ..on
+    };
+    assert!(!without.to_problem().unwrap().interior_rows());
+}
+
+#[test]
 fn the_rotation_scheme_defaults_to_midpoint_and_first_order_is_kept() {
     use sbcd_model::RotationScheme;
     let robot = sbcd_io::task::RobotFile::seed_biped();

@@ -8,13 +8,21 @@
 //! from that plan with the rows inside the intervals on
 //! (`SbcdProblem::set_interior_rows`) and the barrier threshold scaled by
 //! `S` (default 1); the iterations are then those of both solves.
+//!
+//! With `--out DIR`, each task's last problem, plan and rows are written to
+//! `DIR/NAME-problem.json` (`sbcd-problem/2`, `interior_rows` as solved),
+//! `DIR/NAME-solution.json` (`sbcd-solution/2`) and `DIR/NAME-rows.json`
+//! (per interval, the value of every row at the plan, with each row's
+//! block name from `RowLayout::blocks` and whether it is active): what
+//! `benches/ipopt_reference.py --rows-at` compares its own rows with.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
+use sbcd::io::files::{ProblemFile, SolutionFile};
 use sbcd::io::task::Task;
 use sbcd::ocp::SbcdProblem;
 use sbcd::planner::interval_check::{Worst, check_inside_intervals};
-use sbcd::solver::{NoObserver, Solver};
+use sbcd::solver::{NoObserver, Problem, SolveReport, Solver};
 
 /// Samples per interval (the interval's end included).
 const SAMPLES: usize = 20;
@@ -23,10 +31,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
     let mut threshold_scale = 1.0;
     let mut tasks: Vec<PathBuf> = Vec::new();
+    let mut out_dir: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--interior-rows" => interior = true,
+            "--out" => out_dir = Some(args.next().ok_or("--out needs a directory")?.into()),
             "--threshold-scale" => {
                 let value = args.next().ok_or("--threshold-scale needs a value")?;
                 threshold_scale = value
@@ -64,6 +74,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
             iterations = format!("{first} + {}", report.iterations);
         }
+        if let Some(dir) = &out_dir {
+            write_plan(
+                dir,
+                &task.name,
+                &problem,
+                &report,
+                solver.states(),
+                solver.inputs(),
+            )?;
+        }
         let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES)?;
         let at = |w: &Worst, scale: f64| {
             if w.value.is_finite() {
@@ -92,5 +112,52 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             v.force_balance.value,
         );
     }
+    Ok(())
+}
+
+/// Writes the problem, the plan and the plan's rows of task `name` into `dir`.
+fn write_plan(
+    dir: &Path,
+    name: &str,
+    problem: &SbcdProblem,
+    report: &SolveReport,
+    states: &[nalgebra::DVector<f64>],
+    inputs: &[nalgebra::DVector<f64>],
+) -> Result<(), Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(dir)?;
+    let write = |suffix: &str, value: String| {
+        std::fs::write(dir.join(format!("{name}-{suffix}.json")), value)
+    };
+    write(
+        "problem",
+        serde_json::to_string(&ProblemFile::of_problem(problem))?,
+    )?;
+    let figures = problem.evaluate(states, inputs);
+    let solution = SolutionFile::of_solve(problem.layout(), report, states, inputs, &figures);
+    write("solution", serde_json::to_string(&solution)?)?;
+    let layout = problem.constraint_context().row_layout();
+    let mut names = vec![String::new(); layout.rows()];
+    for block in layout.blocks() {
+        for i in 0..block.count {
+            names[block.first + i] = format!("{}[{i}]", block.name);
+        }
+    }
+    let mut intervals = Vec::with_capacity(inputs.len());
+    for (k, (x, u)) in states.iter().zip(inputs).enumerate() {
+        let mut data = problem.create_knot_data(k);
+        let mut g = nalgebra::DVector::zeros(problem.num_constraints(k));
+        problem.constraints(k, x, u, &mut data, &mut g);
+        let active: Vec<bool> = (0..g.len())
+            .map(|r| problem.constraint_row_active(k, r))
+            .collect();
+        intervals.push(serde_json::json!({"values": g.as_slice(), "active": active}));
+    }
+    let rows = serde_json::json!({
+        "format": "sbcd-rows/1",
+        "interior_rows": problem.interior_rows(),
+        "names": names,
+        "intervals": intervals,
+    });
+    write("rows", serde_json::to_string(&rows)?)?;
     Ok(())
 }

@@ -117,6 +117,17 @@ PROBLEM_V2, PROBLEM_V1 = "sbcd-problem/2", "sbcd-problem/1"
 SOLUTION_FORMATS = ("sbcd-solution/2", "sbcd-solution/1")
 BARRIER_FIELDS = {"mode", "weight", "final_weight", "threshold"}
 DEFAULT_FINAL_WEIGHT = 1e-8  # BarrierSettings::default().final_weight
+# The rows inside the intervals (docs/problem.md, section 5, "Rows inside the
+# intervals"): K pieces, two hull points each, for the wrench rows; M box
+# samples (the interval's end included).
+HULL_PIECES = 2
+BOX_SAMPLES = 16
+# Where the box samples' states come from: "transition" (main's definition,
+# docs/problem.md section 5: x(s_j) is the transition itself over
+# s_j = (j + 1) τ / M, its own n_div sub-steps of s_j / n_div) or "substeps"
+# (the interval's own rotation sub-step boundaries s_i = i τ / n_div,
+# i = 1 … n_div, with the sub-steps' orientations; M = n_div).
+BOX_SAMPLE_STATES = ("transition", "substeps")
 
 
 def say(*args):
@@ -343,6 +354,17 @@ class Model:
             for s in problem["surfaces"]
         ]
         self.frames = [self.surface_frame(n) for _, n in self.surfaces]
+        # Extents: per surface (vertices [n][2] counter-clockwise in the surface
+        # frame, margin), None when unbounded; E = the most edges of any.
+        self.extents = [
+            (np.array(sf["extent"], float), float(sf.get("margin", 0.0))) if sf.get("extent")
+            else None
+            for sf in problem["surfaces"]
+        ]
+        self.max_edges = max([len(e[0]) for e in self.extents if e is not None], default=0)
+        self.interior_rows = self.read_interior_rows(problem)
+        self.box_sample_states = "transition"
+        self.hull_pieces, self.box_samples = HULL_PIECES, BOX_SAMPLES
         lim = problem["limits"]
         self.duration = lim["duration"]
         self.stiffness_max = lim["stiffness_max"]
@@ -378,6 +400,23 @@ class Model:
         u = ca.SX.sym("u", self.nu)
         self.f = ca.Function("f", [x, u], [self.transition(x, u)])
 
+    def read_interior_rows(self, problem):
+        """The file's `interior_rows` (docs/problem.md, section 8): optional,
+        default off; a boolean of version 2 only."""
+        if "interior_rows" not in problem:
+            return False
+        on = problem["interior_rows"]
+        if self.version == PROBLEM_V1:
+            sys.exit(f"interior_rows = {json.dumps(on)}: is a field of format version 2 "
+                     "(version 1 has no rows inside the intervals)")
+        if not isinstance(on, bool):
+            sys.exit(f"interior_rows = {json.dumps(on)}: expected a boolean (true or false)")
+        return on
+
+    def box_sample_count(self):
+        """M: the box samples per interval."""
+        return self.n_div if self.box_sample_states == "substeps" else self.box_samples
+
     @staticmethod
     def surface_frame(normal):
         """Columns: tangent x (world x projected), tangent y, normal (contact.rs)."""
@@ -390,7 +429,9 @@ class Model:
         return np.column_stack([xa, np.cross(z, xa), z])
 
     # -- dynamics ----------------------------------------------------------
-    def transition(self, x, u):
+    def transition(self, x, u, substeps=None):
+        """x_{k+1} = f(x_k, u_k); with a list `substeps`, the orientations
+        q'_1 … q'_{n_div} of the rotation sub-steps are appended to it."""
         m, n = self.mass, self.n_div
         p, q = x[P_COM:P_COM + 3], x[P_BASE:P_BASE + 4]
         v, L = x[P_VEL:P_VEL + 3], x[P_MOM:P_MOM + 3]
@@ -436,6 +477,8 @@ class Model:
                 q_mid = qmul(quat_exp(omega * (0.5 * tau_sub)), qi)
                 omega = rate(q_mid, tau * ((i + 0.5) / n))
             qi = qmul(quat_exp(omega * tau_sub), qi)
+            if substeps is not None:
+                substeps.append(qi)
 
         _, cm1, s1, c2 = hyperbolic(ls, tau)
         dv = v * cm1 + a0 * s1
@@ -505,49 +548,168 @@ class Model:
                     value = value + w2 * u[iu + U_VEL + i] ** 2
         return value
 
-    def constraint_rows(self, k, x, u):
-        """[(label, g)] of the active rows g ≥ 0 of interval k, in the order
-        of constraint.rs::evaluate; the placeholder rows of an end in the
-        air (g = 1) are left out, as in constraint_row_active."""
+    # -- rows (constraint.rs; names as RowLayout::blocks prints them) ------
+    def box_rows(self, prefix, p, q, l, pl):
+        """The kinematic box of end l at CoM p, base q, end position pl:
+        d = R(q)ᵀ (p_l − p), rows d − box_min (x, y, z), box_max − d."""
+        end = self.ends[l]
+        local = ca.mtimes(rotation_matrix(q).T, pl - p)
+        rows = [(f"{prefix}[{i}]", local[i] - end["box_min"][i]) for i in range(3)]
+        rows += [(f"{prefix}[{3 + i}]", end["box_max"][i] - local[i]) for i in range(3)]
+        return rows
+
+    def wrench_rows(self, prefix, com, x, u, l, s, unit):
+        """The friction row and the six moment rows of end l in contact
+        with surface s, the CoM at `com`, multiplied by `unit` (1 at the
+        start, 1/(m g) at the hull points): f = Sᵀ m λ² (com − p_l − r_l),
+        η = Sᵀ m λ² η̂, both times unit, and ς times unit."""
+        end, m = self.ends[l], self.mass
+        iu = u_end(l)
+        lam = u[iu + U_LAMBDA]
+        rl = u[iu + U_CMP:iu + U_CMP + 3]
+        eta_hat = u[iu + U_MOMENT:iu + U_MOMENT + 3]
+        pl = x[p_end(l):p_end(l) + 3]
+        gain = m * lam * lam * unit
+        frame = ca.DM(self.frames[s])
+        f = ca.mtimes(frame.T, (com - pl - rl) * gain)
+        eta = ca.mtimes(frame.T, eta_hat * gain)
+        smoothing = self.smoothing * unit
+        radius = ca.sqrt(f[0] ** 2 + f[1] ** 2 + smoothing**2)
+        cx_min, cx_max = end["cop_x"]
+        cy_min, cy_max = end["cop_y"]
+        moments = [
+            eta[0] - cy_min * f[2],
+            cy_max * f[2] - eta[0],
+            eta[1] + cx_max * f[2],
+            -cx_min * f[2] - eta[1],
+            eta[2] + self.mu_z * f[2],
+            self.mu_z * f[2] - eta[2],
+        ]
+        rows = [(f"{prefix}friction[0]", self.mu * f[2] - radius)]
+        rows += [(f"{prefix}moment[{i}]", g) for i, g in enumerate(moments)]
+        return rows
+
+    def extent_rows(self, prefix, l, s, pl):
+        """End l inside each edge of surface s's extent: n_iᵀ (q − a_i) −
+        margin, q = (x̂ᵀ(p_l − o), ŷᵀ(p_l − o)), a_i vertex i, n_i the
+        inward unit normal of edge a_i → a_{i+1} (counter-clockwise)."""
+        if self.extents[s] is None:
+            return []
+        vertices, margin = self.extents[s]
+        origin, _ = self.surfaces[s]
+        frame = self.frames[s]
+        rel = pl - ca.DM(origin)
+        q = [dot(ca.DM(frame[:, 0]), rel), dot(ca.DM(frame[:, 1]), rel)]
         rows = []
-        tau = u[U_TAU]
-        rows += [("duration min", tau - self.duration[0]), ("duration max", self.duration[1] - tau)]
+        for i in range(len(vertices)):
+            a, b = vertices[i], vertices[(i + 1) % len(vertices)]
+            d = (b - a) / np.linalg.norm(b - a)
+            n = (-d[1], d[0])
+            rows.append((f"{prefix}[{i}]",
+                         n[0] * (q[0] - a[0]) + n[1] * (q[1] - a[1]) - margin))
+        return rows
+
+    def hull_coefficients(self, ls, tau):
+        """(α, β) of the hull points p + α v + β a₀ (hull.rs, docs/problem.md
+        section 5): per piece [s_a, s_b] of width τ/K, the meeting point of
+        the end tangents T = p(s_a) + (tanh(λ̄ h)/λ̄) v(s_a), h = (s_b − s_a)/2,
+        then p(s_b). With p(s) = p + s₁ v + c₂ a₀ and v(s) = C v + s₁ a₀:
+        α = s₁(s_a) + t C(s_a), β = c₂(s_a) + t s₁(s_a), t = s₁(h)/C(h)."""
+        out = []
+        K = self.hull_pieces
+        c_h, _, s1_h, _ = hyperbolic(ls, tau * (0.5 / K))
+        t = s1_h / c_h
+        for i in range(K):
+            c_a, _, s1_a, c2_a = hyperbolic(ls, tau * (i / K))
+            _, _, s1_b, c2_b = hyperbolic(ls, tau * ((i + 1) / K))
+            out.append((s1_a + t * c_a, c2_a + t * s1_a))
+            out.append((s1_b, c2_b))
+        return out
+
+    def aggregates(self, x, u):
+        """(λ̄², a₀) of the interval (wrench.rs)."""
         p = x[P_COM:P_COM + 3]
-        R = rotation_matrix(x[P_BASE:P_BASE + 4])
-        m = self.mass
-        for l, end in enumerate(self.ends):
-            name = end.get("name", str(l))
+        ls = self.epsilon**2
+        a0 = p * self.epsilon**2 - ca.DM([0, 0, self.gravity])
+        for l in range(self.n_ends):
+            iu = u_end(l)
+            lsq = u[iu + U_LAMBDA] ** 2
+            ls = ls + lsq
+            a0 = a0 + (p - x[p_end(l):p_end(l) + 3] - u[iu + U_CMP:iu + U_CMP + 3]) * lsq
+        return ls, a0
+
+    def constraint_rows(self, k, x, u):
+        """[(name, g)] of the active rows g ≥ 0 of interval k in the order of
+        constraint.rs::evaluate, but for the box samples (box_sample_rows):
+        the start's, then with the rows inside the intervals on, the wrench
+        rows at the hull points and the extent at the interval's end. The
+        placeholder rows of an end in the air (g = 1) and the extent rows
+        past a surface's edges are left out, as in constraint_row_active."""
+        tau = u[U_TAU]
+        rows = [("duration[0]", tau - self.duration[0]), ("duration[1]", self.duration[1] - tau)]
+        p, q = x[P_COM:P_COM + 3], x[P_BASE:P_BASE + 4]
+        contacts = self.contacts[k]
+        for l in range(self.n_ends):
             pl = x[p_end(l):p_end(l) + 3]
-            local = ca.mtimes(R.T, pl - p)
-            for i in range(3):
-                rows.append((f"{name} box min {'xyz'[i]}", local[i] - end["box_min"][i]))
-            for i in range(3):
-                rows.append((f"{name} box max {'xyz'[i]}", end["box_max"][i] - local[i]))
-            s = self.contacts[k][l]
+            rows += self.box_rows(f"ends[{l}].box", p, q, l, pl)
+            s = contacts[l]
             if s is None:
                 continue
-            iu = u_end(l)
-            lam = u[iu + U_LAMBDA]
-            rl = u[iu + U_CMP:iu + U_CMP + 3]
-            eta_hat = u[iu + U_MOMENT:iu + U_MOMENT + 3]
-            rows += [(f"{name} stiffness min", lam),
-                     (f"{name} stiffness max", self.stiffness_max - lam)]
-            gain = m * lam * lam
-            frame = ca.DM(self.frames[s])
-            f = ca.mtimes(frame.T, (p - pl - rl) * gain)
-            eta = ca.mtimes(frame.T, eta_hat * gain)
-            radius = ca.sqrt(f[0] ** 2 + f[1] ** 2 + self.smoothing**2)
-            rows.append((f"{name} friction", self.mu * f[2] - radius))
-            cx_min, cx_max = end["cop_x"]
-            cy_min, cy_max = end["cop_y"]
-            rows += [
-                (f"{name} cop y min", eta[0] - cy_min * f[2]),
-                (f"{name} cop y max", cy_max * f[2] - eta[0]),
-                (f"{name} cop x max", eta[1] + cx_max * f[2]),
-                (f"{name} cop x min", -cx_min * f[2] - eta[1]),
-                (f"{name} torsion min", eta[2] + self.mu_z * f[2]),
-                (f"{name} torsion max", self.mu_z * f[2] - eta[2]),
-            ]
+            lam = u[u_end(l) + U_LAMBDA]
+            rows += [(f"ends[{l}].stiffness[0]", lam),
+                     (f"ends[{l}].stiffness[1]", self.stiffness_max - lam)]
+            rows += self.wrench_rows(f"ends[{l}].", p, x, u, l, s, 1.0)
+        for l in range(self.n_ends):
+            if contacts[l] is not None:
+                rows += self.extent_rows(f"ends[{l}].extent", l, contacts[l],
+                                         x[p_end(l):p_end(l) + 3])
+        if not self.interior_rows:
+            return rows
+        ls, a0 = self.aggregates(x, u)
+        v = x[P_VEL:P_VEL + 3]
+        hull = [p + v * alpha + a0 * beta for alpha, beta in self.hull_coefficients(ls, tau)]
+        unit = 1.0 / (self.mass * abs(self.gravity))
+        for l in range(self.n_ends):
+            if contacts[l] is None:
+                continue
+            for j, com in enumerate(hull):
+                rows += self.wrench_rows(f"ends[{l}].hull[{j}].", com, x, u, l, contacts[l], unit)
+        for l in range(self.n_ends):
+            if contacts[l] is not None:
+                iu = u_end(l)
+                at_end = x[p_end(l):p_end(l) + 3] + u[iu + U_VEL:iu + U_VEL + 3] * tau
+                rows += self.extent_rows(f"ends[{l}].extent_at_end", l, contacts[l], at_end)
+        return rows
+
+    def box_sample_rows(self, x, u):
+        """[(name, g)] of every end's box rows at the M box samples of the
+        interval (docs/problem.md, section 5): per BOX_SAMPLE_STATES, the
+        state x(s_j) of the transition over s_j, or the CoM, base sub-step
+        orientation and end p_l + s v_l at the sub-step boundaries."""
+        tau = u[U_TAU]
+        M = self.box_sample_count()
+        states = []  # (s, p(s), q(s), x) per sample
+        if self.box_sample_states == "transition":
+            for j in range(M):
+                sj = tau * ((j + 1) / M)
+                xs = self.transition(x, ca.vertcat(sj, u[1:]))
+                states.append((xs[P_COM:P_COM + 3], xs[P_BASE:P_BASE + 4],
+                               [xs[p_end(l):p_end(l) + 3] for l in range(self.n_ends)]))
+        else:
+            quats = []
+            self.transition(x, u, substeps=quats)
+            ls, a0 = self.aggregates(x, u)
+            v = x[P_VEL:P_VEL + 3]
+            for j in range(M):
+                sj = tau * ((j + 1) / M)
+                _, _, s1, c2 = hyperbolic(ls, sj)
+                ends = [x[p_end(l):p_end(l) + 3] + u[u_end(l) + U_VEL:u_end(l) + U_VEL + 3] * sj
+                        for l in range(self.n_ends)]
+                states.append((x[P_COM:P_COM + 3] + v * s1 + a0 * c2, quats[j], ends))
+        rows = []
+        for l in range(self.n_ends):
+            for j, (ps, qs, ends) in enumerate(states):
+                rows += self.box_rows(f"ends[{l}].box_at[{j}]", ps, qs, l, ends[l])
         return rows
 
     @staticmethod
@@ -639,43 +801,72 @@ class Nlp:
     constraints f(x_k, u_k) − x_{k+1} = 0; with rows = "hard" the active
     rows that depend on w as inequalities g ≥ 0 and the objective J, with
     rows = "barrier" no inequalities and the objective J + w Σ B_δ(g)
-    (w, δ: the last stage's barrier)."""
+    (w, δ: the last stage's barrier).
+
+    The graph is CasADi MX calling SX functions: the transition f and the
+    box samples' rows (each a whole transition per sample) are one function
+    each, shared by every interval, and each interval's cost and other rows
+    one function of its own, so that the exact Hessian is built per piece."""
 
     def __init__(self, model, rows):
         self.model, self.rows_mode = model, rows
         N, nx, nu = model.N, model.nx, model.nu
-        self.X = [ca.SX.sym(f"x{k}", nx) for k in range(1, N + 1)]
-        self.U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+        self.w = ca.MX.sym("w", N * (nu + nx))
+        step = nu + nx
+        self.U = [self.w[k * step:k * step + nu] for k in range(N)]
+        self.X = [self.w[k * step + nu:(k + 1) * step] for k in range(N)]
         xs = [ca.DM(model.x0)] + self.X
-        # Variables interleaved per knot (u_k, x_{k+1}): a banded KKT system.
-        self.w = ca.vertcat(*[ca.vertcat(self.U[k], self.X[k]) for k in range(N)])
-        task, compl = model.cost_parts(xs, self.U)
-        row_exprs, self.row_labels = [], []
+        xsym, usym = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        boxes = None
+        if model.interior_rows:
+            box_rows = model.box_sample_rows(xsym, usym)
+            box_labels = [name for name, _ in box_rows]
+            boxes = ca.Function("box_samples", [xsym, usym], [ca.vertcat(*[g for _, g in box_rows])])
+        row_exprs, self.row_labels, free, costs = [], [], [], []
+        n_rows = 0
         for k in range(N):
-            for label, g in model.constraint_rows(k, xs[k], self.U[k]):
-                row_exprs.append(ca.SX(g))
-                self.row_labels.append(f"k={k} {label}")
+            knot_rows = model.constraint_rows(k, xsym, usym)
+            cost = model.state_tracking(xsym, model.x_ref[k], model.w_state)
+            cost = cost + model.input_tracking(usym, model.u_ref[k], model.w_input)
+            compl = model.complementarity(k, xsym, usym)
+            knot = ca.Function(f"knot{k}", [xsym, usym],
+                               [cost, compl, ca.vertcat(*[g for _, g in knot_rows])])
+            task_k, compl_k, g_k = knot(xs[k], self.U[k])
+            costs.append((task_k, compl_k))
+            row_exprs.append(g_k)
+            # Rows of knot 0 that depend on x_0 alone are constants.
+            for i, (name, g) in enumerate(knot_rows):
+                self.row_labels.append(f"k={k} {name}")
+                if k > 0 or ca.depends_on(g, usym):
+                    free.append(n_rows + i)
+            n_rows += len(knot_rows)
+            if boxes is not None:
+                row_exprs.append(boxes(xs[k], self.U[k]))
+                self.row_labels += [f"k={k} {name}" for name in box_labels]
+                free += list(range(n_rows, n_rows + len(box_labels)))
+                n_rows += len(box_labels)
+        terminal = ca.Function("terminal", [xsym], [
+            model.state_tracking(xsym, model.x_ref[N], model.w_terminal)])
+        task = sum(c[0] for c in costs) + terminal(xs[N])
+        compl = sum(c[1] for c in costs)
         all_rows = ca.vertcat(*row_exprs)
         self.rows = ca.Function("rows", [self.w], [all_rows])
-        # Rows that depend on x_0 alone are constants (knot 0's box).
-        self.free = [i for i, g in enumerate(row_exprs) if ca.depends_on(g, self.w)]
-        free_rows = all_rows[self.free]
-        barrier = 0
-        for g in row_exprs:
-            barrier = barrier + model.last_weight * model.barrier(g, model.last_threshold)
+        self.free = free
+        free_rows = all_rows[free]
+        barrier = ca.sum1(model.last_weight * model.barrier(all_rows, model.last_threshold))
         self.parts = ca.Function("parts", [self.w], [task, compl, barrier])
         self.n_dyn = N * nx
         self.dynamics = ca.vertcat(*[model.f(xs[k], self.U[k]) - self.X[k] for k in range(N)])
         if rows == "hard":
             self.f = task + compl
             self.g = ca.vertcat(self.dynamics, free_rows)
-            self.row_multipliers = ca.SX.sym("z", len(self.free))
+            self.row_multipliers = ca.MX.sym("z", len(self.free))
             # Φ = objective − Σ z_i g_i (the row part of the Lagrangian).
             phi = self.f - ca.dot(self.row_multipliers, free_rows)
         else:
             self.f = task + compl + barrier
             self.g = self.dynamics
-            self.row_multipliers = ca.SX.sym("z", 0)
+            self.row_multipliers = ca.MX.sym("z", 0)
             phi = self.f
         self.grad_phi = ca.Function(
             "grad_phi", [self.w, self.row_multipliers], [ca.gradient(phi, self.w)])
@@ -784,6 +975,64 @@ def figures(nlp, w):
     return out, barrier
 
 
+INTERIOR_BLOCKS = (".hull[", ".box_at[", ".extent_at_end[")
+
+
+def interior_figures(nlp, w):
+    """The smallest row inside the intervals by kind, at the point w: the
+    friction and moment rows at the hull points (in units of m g: the
+    friction row times m g is in N, a moment row is in m), the box samples
+    and the extent at the interval's end (m). None when the rows are off."""
+    model = nlp.model
+    if not model.interior_rows:
+        return None
+    rows = np.array(nlp.rows(w)).ravel()
+    kinds = {"hull_friction": ".friction[", "hull_moment": ".moment[", "box": ".box_at[",
+             "extent_at_end": ".extent_at_end["}
+    out = {}
+    for kind, tag in kinds.items():
+        picked = [(v, label) for v, label in zip(rows, nlp.row_labels)
+                  if tag in label and any(b in label for b in INTERIOR_BLOCKS)]
+        if picked:
+            v, label = min(picked)
+            out[kind] = {"min": float(v), "at": label, "violation": max(0.0, -float(v))}
+    if "hull_friction" in out:
+        out["hull_friction"]["violation_N"] = out["hull_friction"]["violation"] * model.mass * abs(
+            model.gravity)
+    out["max_violation"] = max(o["violation"] for o in out.values())
+    return out
+
+
+def compare_rows(nlp, w, path):
+    """Our rows at the point w against the Rust rows at the same plan (the
+    `NAME-rows.json` of `examples/inside_intervals.rs --out`): the largest
+    difference over the rows both have, and the rows only one side has
+    (active in Rust, or in this script)."""
+    theirs = json.load(open(path))
+    if theirs.get("format") != "sbcd-rows/1":
+        sys.exit(f"{path}: not an sbcd-rows/1 file (examples/inside_intervals.rs --out)")
+    if bool(theirs["interior_rows"]) != nlp.model.interior_rows:
+        sys.exit(f"{path}: interior_rows = {theirs['interior_rows']}, the problem here "
+                 f"{nlp.model.interior_rows}")
+    ours = dict(zip(nlp.row_labels, np.array(nlp.rows(w)).ravel()))
+    worst, worst_at, only_theirs, compared = 0.0, None, [], 0
+    names = theirs["names"]
+    for k, interval in enumerate(theirs["intervals"]):
+        for name, value, active in zip(names, interval["values"], interval["active"]):
+            if not active:
+                continue
+            label = f"k={k} {name}"
+            if label not in ours:
+                only_theirs.append(label)
+                continue
+            compared += 1
+            d = abs(ours.pop(label) - value) / max(1.0, abs(value))
+            if d > worst:
+                worst, worst_at = d, label
+    return {"compared": compared, "max_rel_difference": worst, "at": worst_at,
+            "only_rust": only_theirs, "only_here": sorted(ours)}
+
+
 def finite(v):
     """JSON without NaN/Infinity: non-finite numbers become null."""
     if isinstance(v, dict):
@@ -818,6 +1067,19 @@ def main():
         help="hard: the active rows as NLP inequalities g >= 0, no barrier (the default for "
         "interior-point files); barrier: no inequalities, the last stage's barrier in the "
         "objective (the default for fixed-mode and sbcd-problem/1 files)")
+    ap.add_argument(
+        "--interior-rows", choices=["file", "on", "off"], default="file",
+        help="the rows inside the intervals (docs/problem.md, section 5): as the problem "
+        "file's interior_rows says (default off), or on or off whatever it says")
+    ap.add_argument(
+        "--box-sample-states", choices=BOX_SAMPLE_STATES, default="transition",
+        help="the box samples' states: the transition over s_j = (j+1) tau/M, M = "
+        f"{BOX_SAMPLES} (transition, main's definition), or the interval's own rotation "
+        "sub-step boundaries, M = n_div (substeps)")
+    ap.add_argument(
+        "--rows-at",
+        help="the Rust rows at the --solution plan (NAME-rows.json of "
+        "examples/inside_intervals.rs --out): compared with this script's rows there")
     ap.add_argument("--hessian", choices=["exact", "limited-memory"], default="exact")
     ap.add_argument(
         "--init", default="reference",
@@ -839,12 +1101,19 @@ def main():
 
     t0 = time.perf_counter()
     model = Model(json.load(open(args.problem)))
+    if args.interior_rows != "file":
+        model.interior_rows = args.interior_rows == "on"
+    model.box_sample_states = args.box_sample_states
     rows_mode = args.rows or ("hard" if model.barrier_mode == "interior-point" else "barrier")
     nlp = Nlp(model, rows_mode)
     n_constant = len(nlp.row_labels) - len(nlp.free)
     say(f"problem {args.problem} ({model.version}, {model.barrier_mode} barrier): N = {model.N}, "
         f"{model.n_ends} ends, {nlp.w.numel()} variables, {nlp.n_dyn} dynamics equalities, "
         f"{len(nlp.row_labels)} active rows (built in {time.perf_counter() - t0:.1f} s)")
+    if model.interior_rows:
+        say(f"rows inside the intervals on: {2 * model.hull_pieces} hull points (K = "
+            f"{model.hull_pieces}), {model.box_sample_count()} box samples "
+            f"({model.box_sample_states}), the extent at the interval's end")
     if rows_mode == "hard":
         say(f"rows hard: {len(nlp.free)} inequalities g >= 0 ({n_constant} constant rows of "
             f"x_0 left out), no barrier in the objective")
@@ -863,6 +1132,10 @@ def main():
         "inequalities": nlp.g.numel() - nlp.n_dyn,
         "barrier_weight": model.last_weight if rows_mode == "barrier" else None,
         "barrier_threshold": model.last_threshold if rows_mode == "barrier" else None,
+        "interior_rows": model.interior_rows,
+        "box_sample_states": model.box_sample_states if model.interior_rows else None,
+        "box_samples": model.box_sample_count() if model.interior_rows else None,
+        "hull_pieces": model.hull_pieces if model.interior_rows else None,
     }
 
     ours = None
@@ -886,7 +1159,22 @@ def main():
         say(f"  last stage's barrier {barrier_ours:.12e} (w = {model.last_weight:g}, "
             f"δ = {model.last_threshold:g}), our cost.limit {c['limit']:.12e}")
         say(f"  smallest active row {at_ours['min_row']:.3e} ({at_ours['min_row_at']})")
+        inside_ours = interior_figures(nlp, w_ours)
+        if inside_ours is not None:
+            say(f"  smallest rows inside the intervals: " + "; ".join(
+                f"{k} {v['min']:.3e} ({v['at']})" for k, v in inside_ours.items()
+                if isinstance(v, dict)))
+        if args.rows_at:
+            rows_check = compare_rows(nlp, w_ours, args.rows_at)
+            say(f"  rows against the Rust rows ({args.rows_at}): {rows_check['compared']} "
+                f"compared, largest difference {rows_check['max_rel_difference']:.3e} of "
+                f"max(1, |g|) ({rows_check['at']}); {len(rows_check['only_rust'])} active "
+                f"in Rust only, {len(rows_check['only_here'])} here only")
+            for label in (rows_check["only_rust"] + rows_check["only_here"])[:10]:
+                say(f"    unmatched: {label}")
+            out["rows_check"] = rows_check
         out["check"] = {
+            "inside": inside_ours,
             "max_gap": at_ours["max_gap"],
             "J": total,
             "total_ours": c["total"],
@@ -964,6 +1252,12 @@ def main():
     say(f"  IPOPT's objective value: {float(res['f']):.12f}")
     say(f"  max dynamics gap (tangent, ∞-norm): {fig['max_gap']:.3e}")
     say(f"  smallest active row: {fig['min_row']:.3e} ({fig['min_row_at']})")
+    inside = interior_figures(nlp, w_final)
+    out["inside"] = inside
+    if inside is not None:
+        say(f"  rows inside the intervals, largest violation {inside['max_violation']:.3e}: " +
+            "; ".join(f"{k} {v['min']:.3e} ({v['at']})" for k, v in inside.items()
+                      if isinstance(v, dict)))
     say(f"  smallest |w| of q ⊗ q_ref⁻¹ (0 = a 180° orientation error): {min_abs_w(model, states):.6f}")
     forces = model.forces(states, inputs)
     say("  forces at the interval starts [N]: "

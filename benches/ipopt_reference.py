@@ -9,7 +9,18 @@ for our iLQR/DDP solver.
     python3 benches/ipopt_reference.py /tmp/walk-problem.json \
         [--solution /tmp/walk-solution.json] [--rows hard|barrier] \
         [--init reference|solution|ITERATE.json] [--hessian exact|limited-memory] \
+        [--interior-rows file|on|off] [--box-sample-states transition|substeps] \
+        [--rows-at ROWS.json] \
         [--json] [--log FILE] [--max-iter N] [--ipopt-option KEY=VALUE ...]
+
+With the rows inside the intervals (docs/problem.md, section 5), from our
+two-phase plan:
+
+    cargo run --release --example inside_intervals -- --interior-rows \
+        --threshold-scale 100 --out /tmp/inside data/tasks/walk.json
+    python3 benches/ipopt_reference.py /tmp/inside/walk-problem.json \
+        --solution /tmp/inside/walk-solution.json \
+        --rows-at /tmp/inside/walk-rows.json --init solution
 
 The nonlinear program is the problem of the file (docs/problem.md,
 sections 2–5, version 2, with crates/model, crates/ocp and crates/solver as
@@ -26,10 +37,25 @@ the ground truth):
   tracking ½ Σ_i w_x,i e_i² + ½ Σ_j w_u,j (u_k − u_ref)_j² with the file's
   weights as the diagonal of the quadratic form (orientation errors
   e = Log(q ⊗ q_ref⁻¹)), and complementarity w_c² Σ (...) with no ½;
-- the active constraint rows g_i(x_k, u_k) ≥ 0 of
-  crates/ocp/src/constraint.rs: the placeholder rows of an end in the
-  air (g = 1) are left out, as in `constraint_row_active`
-  (crates/ocp/src/solution.rs). --rows chooses how they enter:
+- the active constraint rows g_i(x_k, u_k) ≥ 0 of docs/problem.md
+  section 5 (crates/ocp/src/constraint.rs), the surfaces' extents
+  included: the placeholder rows of an end in the air (g = 1) and the
+  extent rows past a surface's edges are left out, as in
+  `constraint_row_active` (crates/ocp/src/solution.rs). Each row is named
+  as our RowLayout::blocks names it (`ends[0].friction[0]`,
+  `ends[1].hull[3].moment[2]`, `ends[0].box_at[15][5]`, …);
+- the rows inside the intervals, when the file's `interior_rows` is true
+  (or --interior-rows on), written here from docs/problem.md section 5,
+  not from our code: per end in contact, the friction and moment rows at
+  the 2K hull points (K = HULL_PIECES = 2: per piece [s_a, s_b] the
+  meeting point of the end tangents T = p(s_a) + (tanh(λ̄h)/λ̄) v(s_a),
+  h = (s_b − s_a)/2, then p(s_b)), the force and moment and ς divided by
+  m g; per end, the box rows at M = BOX_SAMPLES = 16 sample states
+  (--box-sample-states: `transition`, main's definition, the transition
+  itself over s_j = (j + 1) τ/M; or `substeps`, the interval's own
+  rotation sub-step boundaries, M = n_div), the end at p_l + s v_l; and
+  per end in contact the extent rows at p_l + τ v_l. --rows chooses how
+  the rows enter:
   - hard (the default for `"mode": "interior-point"` files): as NLP
     inequalities g_i ≥ 0, with no barrier in the objective. This is the
     version-2 interior-point problem, min J subject to the dynamics and the
@@ -56,8 +82,15 @@ Every function that our code switches to a series near a singular point
 series and a guarded closed form, so that exact Hessians exist at flight
 (λ̄ → ε) and at zero rotations.
 
+The NLP is a CasADi MX graph calling SX functions: the transition and
+the box samples' rows (a whole transition per sample) are one function
+each, shared by all intervals, and each interval's cost and other rows a
+function of its own.
+
 With --solution (an `sbcd-solution/2` or `/1` file of ours), the script
-first checks the model against it: the gaps of the CasADi transition at
+first checks the model against it (with --rows-at, also every row against
+the Rust rows at that plan: the `NAME-rows.json` that
+`examples/inside_intervals.rs --out` writes; they should agree to ~1e-12): the gaps of the CasADi transition at
 our knots (should be ~1e-12), J at our solution against our cost.total
 (should agree to ~1e-9 relative; in the fixed mode cost.total includes the
 barrier) and the last stage's barrier against cost.limit.
@@ -92,7 +125,11 @@ t_wall_s and t_proc_s: CasADi's wall and CPU time of the solve, IPOPT and
 the callbacks); J, task, complementarity, barrier (barrier rows; null with
 hard rows), objective (J + barrier: what IPOPT minimised), max_gap (the
 largest ‖f(x_k, u_k) ⊖ x_{k+1}‖_∞ in tangent coordinates), min_row and
-min_row_at (the smallest active row, constants included); `start`
+min_row_at (the smallest active row, constants included); `inside` (with
+the rows inside the intervals: the smallest hull friction, hull moment,
+box-sample and end-extent row, where, and max_violation; the friction
+row's violation also in N); `rows_check` (with --rows-at: compared,
+max_rel_difference, at, only_rust, only_here); `start`
 (the stationarity of a warm start); and with --solution `ours`: J
 (task + complementarity of our solution file, its cost.total for an
 interior-point file), total (cost.total), rel_J_difference

@@ -16,7 +16,14 @@ the commit and the toolchain in its header. Sections (all by default):
 - ipopt: benches/ipopt_reference.py on the exported still and walk
   problems (rows as hard inequalities) from our default guess (IPOPT's
   default options, and its adaptive barrier update) and from our plan,
-  beside our solve of the same file (needs `pip install casadi`);
+  beside our solve of the same file; then with the rows inside the
+  intervals on (docs/problem.md, section 5), every task of data/tasks
+  (walk, stairs and turn-90 with --quick) from our two-phase plan
+  (examples/inside_intervals.rs --interior-rows --threshold-scale 100
+  --out), its rows compared with ours there, and the walk from the
+  reference guess (not with --quick). Needs casadi in the Python that runs
+  this script (`pip install casadi==3.8.2`); without it the page's section
+  is kept and a message says why;
 - crocoddyl: benches/crocoddyl_side_by_side.py (needs `pip install
   crocoddyl`; skipped with a note when it cannot be imported);
 - scaling: `sbcd bench --problem walk` at N = 24, 96, 768 with one and two
@@ -232,11 +239,57 @@ def section_variants(quick):
           r["max_iterations"], f"{r['trials_per_iteration']:.2f}", f"{r['solve_time_s']:.2f}"]])
 
 
-def section_ipopt(quick):
+def casadi_missing():
+    """Why the IPOPT reference cannot run here, or None."""
     try:
         import casadi  # noqa: F401
-    except ImportError:
-        return "Skipped: `casadi` is not installed (`pip install casadi`)."
+    except ImportError as e:
+        return (f"casadi cannot be imported by {sys.executable} ({e}): run this script "
+                "with a Python that has it (`python3 -m venv V && V/bin/pip install "
+                "casadi==3.8.2 numpy`, then `V/bin/python benches/report.py --section ipopt`)")
+    return None
+
+
+def ipopt_json(*args):
+    return json.loads(run([sys.executable, "benches/ipopt_reference.py", *args, "--json"]))
+
+
+INSIDE_QUICK = ("walk", "stairs", "turn-90")
+INSIDE_COMMAND = ["cargo", "run", "--release", "--quiet", "--example", "inside_intervals",
+                  "--", "--interior-rows", "--threshold-scale", "100"]
+
+
+def two_phase_plans(tasks, out_dir):
+    """Our two-phase plans with the rows inside the intervals: per task,
+    (status, iterations "a + b", J) from the example's table; it writes the
+    problems, plans and rows into out_dir."""
+    text = run(INSIDE_COMMAND + ["--out", out_dir] + [f"data/tasks/{t}.json" for t in tasks])
+    plans = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) > 4 and cells[0].startswith("`"):
+            plans[cells[0].strip("`")] = (cells[1], cells[2], float(cells[3]))
+    return plans
+
+
+def inside_violation(inside):
+    """The largest violation of the rows inside the intervals, by kind."""
+    if not inside:
+        return "—"
+    parts = []
+    if "hull_friction" in inside:
+        parts.append(f"cone {inside['hull_friction']['violation_N']:.1e} N")
+    for kind, label in (("hull_moment", "moments"), ("box", "box"), ("extent_at_end", "extent")):
+        if kind in inside:
+            parts.append(f"{label} {inside[kind]['violation']:.1e} m")
+    return ", ".join(parts)
+
+
+def section_ipopt(quick):
+    missing = casadi_missing()
+    if missing:
+        print(f"ipopt: {missing}; the page's section is kept as it is", file=sys.stderr)
+        return None
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for task in ("still", "walk"):
@@ -249,8 +302,7 @@ def section_ipopt(quick):
             runs = [("reference", []), ("reference", ["--ipopt-option", "mu_strategy=adaptive"]),
                     ("solution", [])]
             for init, options in runs:
-                r = json.loads(run([sys.executable, "benches/ipopt_reference.py", problem,
-                                    "--solution", solution, "--init", init, "--json", *options]))
+                r = ipopt_json(problem, "--solution", solution, "--init", init, *options)
                 ipopt = r["ipopt"]
                 wall = ipopt["t_wall_s"]
                 relative = (again["cost"] - r["J"]) / max(abs(r["J"]), 1e-12)
@@ -261,6 +313,7 @@ def section_ipopt(quick):
                     f"{again['cost']:.8g}", f"{relative:+.1e}",
                     f"{wall / again['solve_time_s']:.0f}×" if init == "reference" else "—",
                 ])
+        inside = inside_rows(quick, tmp)
     text = ("CasADi + IPOPT (exact Hessians, the constrained problem with the rows "
             "as hard inequalities) on the exported problem file, beside our solve "
             "of the same file in the same run. Commands: `sbcd solve data/tasks/TASK.json "
@@ -269,7 +322,55 @@ def section_ipopt(quick):
     return text + table(
         ["task", "IPOPT start", "IPOPT status", "IPOPT iterations", "IPOPT wall [ms]",
          "IPOPT J", "ours (same file)", "our J", "our J − IPOPT's (relative)",
-         "IPOPT / ours (time)"], rows)
+         "IPOPT / ours (time)"], rows) + "\n\n" + inside
+
+
+def inside_rows(quick, tmp):
+    """IPOPT with the rows inside the intervals as hard rows, from our
+    two-phase plan of every task (and from the reference guess)."""
+    tasks = INSIDE_QUICK if quick else sorted(
+        os.path.basename(p)[:-5] for p in glob.glob(os.path.join(ROOT, "data/tasks/*.json")))
+    plans = two_phase_plans(tasks, tmp)
+    rows = []
+    for task in tasks:
+        if task not in plans:
+            sys.exit(f"examples/inside_intervals.rs printed no row for {task} "
+                     "(its task name must be its file's stem)")
+        status, iterations, j_ours = plans[task]
+        prefix = os.path.join(tmp, task)
+        starts = [("our plan", "solution")]
+        if not quick and task == "walk":
+            starts.append(("reference guess", "reference"))
+        for label, init in starts:
+            r = ipopt_json(f"{prefix}-problem.json", "--solution", f"{prefix}-solution.json",
+                           "--rows-at", f"{prefix}-rows.json", "--init", init)
+            ipopt, check = r["ipopt"], r["rows_check"]
+            unmatched = len(check["only_rust"]) + len(check["only_here"])
+            rows.append([
+                task, f"{status}, {iterations} its", f"{j_ours:.6f}", label, ipopt["status"],
+                ipopt["iterations"], f"{ipopt['t_wall_s']:.1f}", f"{r['J']:.6f}",
+                f"{r['ours']['rel_J_difference']:+.1e}", inside_violation(r["inside"]),
+                f"{check['max_rel_difference']:.1e} ({check['compared']} rows"
+                + (f", {unmatched} unmatched" if unmatched else "") + ")",
+            ])
+    text = ("**With the rows inside the intervals** (docs/problem.md, section 5: the "
+            "wrench rows at the 2K = 4 hull points in units of m g, the box at M = 16 "
+            "samples, the extent at the interval's end), as hard rows in IPOPT, written "
+            "by the script from the document. Our plan is the two-phase solve (the "
+            "problem without these rows, then with them from that plan, barrier "
+            "threshold × 100): `cargo run --release --example inside_intervals -- "
+            "--interior-rows --threshold-scale 100 --out DIR TASK…`, which writes each "
+            "task's problem (`interior_rows: true`), plan and rows; then `python3 "
+            "benches/ipopt_reference.py DIR/NAME-problem.json --solution "
+            "DIR/NAME-solution.json --rows-at DIR/NAME-rows.json --init "
+            "solution|reference --json`. *Rows vs Rust*: the script's rows against "
+            "ours at our plan, the largest difference relative to max(1, |g|). "
+            "*Violation*: the largest of the rows inside the intervals at IPOPT's "
+            "end (the cone's in N, the others in m; 0 = every row holds).\n\n")
+    return text + table(
+        ["task", "ours (two-phase)", "our J", "IPOPT start", "IPOPT status",
+         "IPOPT iterations", "IPOPT wall [s]", "IPOPT J", "IPOPT J − ours (relative)",
+         "violation inside the intervals", "rows vs Rust"], rows)
 
 
 def section_crocoddyl(quick):

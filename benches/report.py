@@ -255,6 +255,12 @@ def ipopt_json(*args):
 
 
 INSIDE_QUICK = ("walk", "stairs", "turn-90")
+# Left out of the table with the rows inside the intervals, for time: the
+# walk's phases repeated to 200 intervals.
+INSIDE_LEFT_OUT = ("walk-100",)
+# IPOPT's iteration cap from the reference guess with these rows (a status
+# says when it is reached).
+INSIDE_REFERENCE_MAX_ITER = 300
 INSIDE_COMMAND = ["cargo", "run", "--release", "--quiet", "--example", "inside_intervals",
                   "--", "--interior-rows", "--threshold-scale", "100"]
 
@@ -329,7 +335,8 @@ def inside_rows(quick, tmp):
     """IPOPT with the rows inside the intervals as hard rows, from our
     two-phase plan of every task (and from the reference guess)."""
     tasks = INSIDE_QUICK if quick else sorted(
-        os.path.basename(p)[:-5] for p in glob.glob(os.path.join(ROOT, "data/tasks/*.json")))
+        os.path.basename(p)[:-5] for p in glob.glob(os.path.join(ROOT, "data/tasks/*.json"))
+        if os.path.basename(p)[:-5] not in INSIDE_LEFT_OUT)
     plans = two_phase_plans(tasks, tmp)
     rows = []
     for task in tasks:
@@ -342,8 +349,9 @@ def inside_rows(quick, tmp):
         if not quick and task == "walk":
             starts.append(("reference guess", "reference"))
         for label, init in starts:
+            cap = ["--max-iter", str(INSIDE_REFERENCE_MAX_ITER)] if init == "reference" else []
             r = ipopt_json(f"{prefix}-problem.json", "--solution", f"{prefix}-solution.json",
-                           "--rows-at", f"{prefix}-rows.json", "--init", init)
+                           "--rows-at", f"{prefix}-rows.json", "--init", init, *cap)
             ipopt, check = r["ipopt"], r["rows_check"]
             unmatched = len(check["only_rust"]) + len(check["only_here"])
             rows.append([
@@ -366,7 +374,10 @@ def inside_rows(quick, tmp):
             "solution|reference --json`. *Rows vs Rust*: the script's rows against "
             "ours at our plan, the largest difference relative to max(1, |g|). "
             "*Violation*: the largest of the rows inside the intervals at IPOPT's "
-            "end (the cone's in N, the others in m; 0 = every row holds).\n\n")
+            "end (the cone's in N, the others in m; 0 = every row holds). From the "
+            f"reference guess IPOPT stops at {INSIDE_REFERENCE_MAX_ITER} iterations. "
+            + ", ".join(INSIDE_LEFT_OUT) + " is left out for time (the walk's phases "
+            "repeated to 200 intervals).\n\n")
     return text + table(
         ["task", "ours (two-phase)", "our J", "IPOPT start", "IPOPT status",
          "IPOPT iterations", "IPOPT wall [s]", "IPOPT J", "IPOPT J − ours (relative)",

@@ -960,6 +960,11 @@ class Nlp:
             "ipopt.print_level": 5,
             "ipopt.hessian_approximation": hessian,
             "print_time": True,
+            # Without the rows inside the intervals the whole NLP is expanded
+            # into one SX graph (fastest to evaluate); with them it stays MX,
+            # calling the shared box-sample function (a whole transition per
+            # sample), which expanded would be ~17 times the transitions' graph.
+            "expand": not self.model.interior_rows,
         }
         if log_file:
             opts["ipopt.output_file"] = log_file

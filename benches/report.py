@@ -21,7 +21,7 @@ the commit and the toolchain in its header. Sections (all by default):
   (walk, stairs and turn-90 with --quick) from our two-phase plan
   (examples/inside_intervals.rs --interior-rows --threshold-scale 100
   --out), its rows compared with ours there, and the walk from the
-  reference guess (not with --quick). Needs casadi in the Python that runs
+  reference guess. Needs casadi in the Python that runs
   this script (`pip install casadi==3.8.2`); without it the page's section
   is kept and a message says why;
 - crocoddyl: benches/crocoddyl_side_by_side.py (needs `pip install
@@ -346,7 +346,7 @@ def inside_rows(quick, tmp):
         status, iterations, j_ours = plans[task]
         prefix = os.path.join(tmp, task)
         starts = [("our plan", "solution")]
-        if not quick and task == "walk":
+        if task == "walk":
             starts.append(("reference guess", "reference"))
         for label, init in starts:
             cap = ["--max-iter", str(INSIDE_REFERENCE_MAX_ITER)] if init == "reference" else []

@@ -32,9 +32,12 @@
 //! 4. **warm-starts from the last plan advanced by the elapsed time**:
 //!    `x_k ← x_{k+c}`, `u_k ← u_{k+c}`, `τ_0` less the time run. The new
 //!    tail is guessed as [`TailGuess`] says, and the barrier's multipliers
-//!    shift the same way ([`ReplanBarrier`]). Inside a phase (`c = 0`) a
-//!    tick commits the running phase to its input, all but its duration
-//!    ([`PlannerSettings::running_input_weight`]), and rolls the plan out
+//!    shift the same way ([`ReplanBarrier`]). A tick commits the running
+//!    phase to the input it has been running on, all but its duration
+//!    ([`PlannerSettings::running_input_weight`]): inside a phase (`c = 0`),
+//!    and after a shift that lands more than 1 ms into the next phase, which
+//!    the robot has run on the last plan's input since it began. Inside a
+//!    phase it also rolls the plan out
 //!    through the model from the measured state with the last plan's
 //!    feedback: the advanced knots are off the model by about 1e-5 (the
 //!    rotation sub-steps, the ends' anchors), and the rollout has no gaps,

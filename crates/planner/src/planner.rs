@@ -484,12 +484,16 @@ impl Planner {
             let tau = &mut self.guess_inputs[0][input::DURATION];
             *tau = (*tau - advance.into).clamp(lo, hi);
         }
-        // A phase that was already running at the last replan keeps the
-        // input it runs on, unless an event (a push) calls for a new one or
-        // the last replan failed (its input is no plan to keep; a
-        // real-time iteration's one step is one).
+        // A phase running on the last plan's input keeps it, unless an event
+        // (a push) calls for a new one or the last replan failed (its input
+        // is no plan to keep; a real-time iteration's one step is one). That
+        // is a phase already running at the last replan, and one that began
+        // since, more than the clock's tolerance ago (a tick that shifts the
+        // window into it): the robot has run its input, which met the
+        // phase's start rows, and the rows at `x_0` are no longer its start.
         let weight = self.settings.running_input_weight;
-        let running = count == 0 && advance.phase_elapsed > 0.0;
+        let started = if count == 0 { 0.0 } else { ELAPSED_TOLERANCE };
+        let running = advance.phase_elapsed > started;
         let usable = self
             .solver
             .last_report()
@@ -584,7 +588,9 @@ impl Planner {
             } else if periodic {
                 // The plan one gait period earlier, moved along by the
                 // reference's stride: x_k = x_{k−P} ⊕ (x_k^ref ⊖ x_{k−P}^ref),
-                // u_{k−1} = u_{k−1−P} + (u_{k−1}^ref − u_{k−1−P}^ref).
+                // u_k = u_{k−P} + (u_k^ref − u_{k−P}^ref), the input of the
+                // interval x_k starts (the rows of knot k pair them); the
+                // interval before keeps its input, its gap closed by the solve.
                 self.problem.difference(
                     &d.reference_states[k - period],
                     &d.reference_states[k],
@@ -593,12 +599,15 @@ impl Planner {
                 let (done, rest) = self.guess_states.split_at_mut(k);
                 self.problem
                     .integrate(&done[k - period], &self.tangent, &mut rest[0]);
-                let (earlier, later) = self.guess_inputs.split_at_mut(k - 1);
-                let u = &mut later[0];
-                u.copy_from(&earlier[k - 1 - period]);
-                u.axpy(1.0, &d.reference_inputs[k - 1], 1.0);
-                u.axpy(-1.0, &d.reference_inputs[k - 1 - period], 1.0);
-                rest[0][point::TIME] = done[k - 1][point::TIME] + u[input::DURATION];
+                rest[0][point::TIME] =
+                    done[k - 1][point::TIME] + self.guess_inputs[k - 1][input::DURATION];
+                if k < horizon {
+                    let (earlier, later) = self.guess_inputs.split_at_mut(k);
+                    let u = &mut later[0];
+                    u.copy_from(&earlier[k - period]);
+                    u.axpy(1.0, &d.reference_inputs[k], 1.0);
+                    u.axpy(-1.0, &d.reference_inputs[k - period], 1.0);
+                }
             } else if kept > 0 && self.settings.tail == TailGuess::Rollout {
                 let guess = (
                     self.guess_states.as_mut_slice(),

@@ -103,7 +103,9 @@ pub struct PlannerSettings {
     /// deadline: after a push the reference can be closer to the new
     /// optimum than the disturbed plan. The last solve's plan stands.
     pub reference_retry: bool,
-    /// A replan inside a phase commits the running phase to the input the
+    /// A replan inside a phase (or a tick that shifts the window more than
+    /// 1 ms into the next phase, which has run since on the last plan's
+    /// input) commits the running phase to the input the
     /// last plan gave it ([`SbcdProblem::set_running_input_anchor`] with
     /// this weight `ρ`, ≥ 0; 0: none), so that it solves the phase-start
     /// problem again. Free, every tick re-optimises the phase's remainder
@@ -200,7 +202,11 @@ pub enum TailGuess {
     /// intervals), states and inputs moved along by the reference's change
     /// over that period (the stride), the time made consistent with the
     /// plan: `x_k = x_{k−P} ⊕ (x_k^ref ⊖ x_{k−P}^ref)`,
-    /// `u_{k−1} = u_{k−1−P} + (u_{k−1}^ref − u_{k−1−P}^ref)`. This covers the
+    /// `u_k = u_{k−P} + (u_k^ref − u_{k−P}^ref)`, each state with the input
+    /// of the interval it starts, whose rows it is evaluated with (paired
+    /// with the kept state before it, the first rebuilt input put the
+    /// centre-of-pressure rows there at their boundary, and the shift's
+    /// first step was cut to 1/32–1/2). This covers the
     /// appended knots and the last `P − 1` kept ones, which carry the old
     /// horizon's end effects (its terminal CoM lags the gait by centimetres,
     /// and a periodic input appended to that state leaves a gap of metres

@@ -1,14 +1,18 @@
-//! Guards: the full dual step of warm replans shortens the receding
-//! horizon's start-up, not what a replan converges to. A walk driven
-//! through the plant, replanned with and without it, converges in every
-//! replan to the same plans (to the stopping tolerance), and the first
-//! replans, whose steps an active centre-of-pressure row cuts short, take
-//! fewer iterations in all.
+//! Guards: the full dual step of warm replans shortens the replan after a
+//! push, not what a replan converges to. A walk driven through the plant
+//! and pushed sideways, replanned with and without it, converges in every
+//! replan to the same plans (to the stopping tolerance), and the replan
+//! that sees the push, whose steps active rows cut short, takes fewer
+//! iterations.
 
 use nalgebra::DVector;
-use sbcd_model::layout::input;
+use sbcd_model::layout::{input, point};
 use sbcd_planner::plant::Plant;
 use sbcd_planner::{Planner, PlannerSettings};
+
+/// The replan whose measured state is pushed, and the push (m/s, sideways).
+const PUSHED_AT: usize = 4;
+const PUSH: f64 = 0.3;
 
 fn planner(full_dual_step: bool) -> Planner {
     crate::common::cold_walk_planner(PlannerSettings {
@@ -18,7 +22,7 @@ fn planner(full_dual_step: bool) -> Planner {
 }
 
 #[test]
-fn the_full_dual_step_saves_start_up_iterations_and_keeps_the_plans() {
+fn the_full_dual_step_saves_iterations_after_a_push_and_keeps_the_plans() {
     let (mut full, mut damped) = (planner(true), planner(false));
     let d = full.problem().definition();
     let plant = Plant::new(d.robot, d.params.epsilon, d.ends.len(), 1e-3).unwrap();
@@ -30,6 +34,9 @@ fn the_full_dual_step_saves_start_up_iterations_and_keeps_the_plans() {
         let u = full.input_now().clone();
         plant.simulate_interval(x.as_slice(), u.as_slice(), None, next.as_mut_slice());
         x.copy_from(&next);
+        if r == PUSHED_AT {
+            x[point::COM_VELOCITY + 1] += PUSH;
+        }
         for (planner, iterations) in [
             (&mut full, &mut iterations_full),
             (&mut damped, &mut iterations_damped),
@@ -44,12 +51,16 @@ fn the_full_dual_step_saves_start_up_iterations_and_keeps_the_plans() {
             largest_difference = largest_difference.max((a - b).amax());
         }
     }
-    // Measured (first-order rotation, before the phase clock): 3, 5, 2, 3,
-    // 2, 3, … against 3, 6, 2, 5, 2, 6, … iterations (33 against 43 in
-    // all), the plans 8.8e-5 apart. With the midpoint rotation and the
-    // phase clock the plans are 3.4e-4 apart: both planners are fed the
-    // full-step plan's τ_0, so the other one's next phase has already run
-    // the two plans' difference in τ_0 (about 1e-4 s) when it replans.
+    // Measured (first-order rotation, before the phase clock, no push): 3,
+    // 5, 2, 3, 2, 3, … against 3, 6, 2, 5, 2, 6, … iterations: the start-up's
+    // steps were cut short by the centre-of-pressure rows of the periodic
+    // tail's first interval, whose kept state did not go with its rebuilt
+    // input. With the tail's inputs paired with its states the start-up
+    // takes 3, 3, 2, 2, … either way, and the push is where the full dual
+    // step saves: 3, 3, 2, 2, 26, 7, 2, … against 3, 3, 2, 2, 46, 7, 2, …,
+    // the plans 1.2e-4 apart (both planners are fed the full-step plan's
+    // τ_0, so the other one's next phase has already run the two plans'
+    // difference in τ_0 when it replans).
     let pairs = iterations_full.iter().zip(&iterations_damped);
     assert!(
         pairs.clone().all(|(f, d)| f <= d),
@@ -57,7 +68,7 @@ fn the_full_dual_step_saves_start_up_iterations_and_keeps_the_plans() {
     );
     let total = |v: &[usize]| v.iter().sum::<usize>();
     assert!(
-        total(&iterations_full) + 5 <= total(&iterations_damped),
+        total(&iterations_full) + 10 <= total(&iterations_damped),
         "{iterations_full:?} against {iterations_damped:?}"
     );
     assert!(

@@ -1,9 +1,10 @@
 //! Guards: with `TailGuess::Periodic` a replan that drops an interval warm-
 //! starts the knots it rebuilds (the appended one and the last `P − 1` kept
-//! ones) from the plan one gait period earlier, moved along by the
-//! reference's stride, with the time consistent; every other knot is the
-//! shifted plan; and a replan inside an interval keeps the plan unchanged
-//! but for what is left of the first interval's duration.
+//! ones), each state with the input of its own interval, from the plan one
+//! gait period earlier, moved along by the reference's stride, with the
+//! time consistent; every other knot and its input is the shifted plan; and
+//! a replan inside an interval keeps the plan unchanged but for what is
+//! left of the first interval's duration.
 
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
@@ -64,7 +65,7 @@ fn rebuilt_knots_repeat_the_plan_one_period_earlier() {
     let rebuilt_from = horizon - PERIOD + 1;
     for k in 1..rebuilt_from {
         assert_eq!(states[k], old_states[k + 1], "kept state {k}");
-        assert_eq!(inputs[k - 1], old_inputs[k], "kept input {}", k - 1);
+        assert_eq!(inputs[k], old_inputs[k + 1], "kept input {k}");
     }
     for k in rebuilt_from..=horizon {
         let (now, before) = (&states[k], &states[k - PERIOD]);
@@ -84,13 +85,11 @@ fn rebuilt_knots_repeat_the_plan_one_period_earlier() {
         }
         let stride_x = ref_now[point::COM] - ref_before[point::COM];
         assert!(stride_x > 0.3, "knot {k}: the walk moves on ({stride_x})");
-        let expected_input = &inputs[k - 1 - PERIOD] + &reference.reference_inputs[k - 1]
-            - &reference.reference_inputs[k - 1 - PERIOD];
-        assert!(
-            (&inputs[k - 1] - expected_input).amax() < 1e-12,
-            "input {}",
-            k - 1
-        );
+        if k < horizon {
+            let expected_input = &inputs[k - PERIOD] + &reference.reference_inputs[k]
+                - &reference.reference_inputs[k - PERIOD];
+            assert!((&inputs[k] - expected_input).amax() < 1e-12, "input {k}");
+        }
         let t = states[k - 1][point::TIME] + inputs[k - 1][input::DURATION];
         assert!((now[point::TIME] - t).abs() < 1e-12, "knot {k}: time");
     }

@@ -156,3 +156,45 @@ fn a_committed_phase_leaves_out_its_start_wrench_rows_and_a_free_one_keeps_them(
         "free to re-choose its input: the rows at the instant"
     );
 }
+
+#[test]
+fn a_tick_that_shifts_into_a_phase_commits_it_and_takes_one_step() {
+    use sbcd_ocp::constraint::{FRICTION, WRENCH_ROWS};
+    let planner = crate::common::cold_walk_planner(PlannerSettings::default());
+    let plant = Plant::of_problem(planner.problem().definition()).unwrap();
+    let settings = LoopSettings {
+        schedule: Schedule::Rate(10.0),
+        ..LoopSettings::default()
+    };
+    let mut closed_loop = ClosedLoop::new(planner, plant, settings).unwrap();
+    let mut shifts = Vec::new();
+    while closed_loop.time_s() < 7.0 {
+        let tick = closed_loop.tick().unwrap().unwrap();
+        let report = tick.replan;
+        assert!(report.status.is_converged(), "{report:?}");
+        if report.dropped_intervals == 0 {
+            continue;
+        }
+        // Shifted some tens of ms into the next phase, which has run the
+        // last plan's input since: its wrench rows at x_0 are placeholders.
+        assert!(report.time_into_interval_s > 0.01, "{report:?}");
+        let planner = closed_loop.planner();
+        let p = planner.problem();
+        for l in (0..p.layout().n_ends).filter(|&l| planner.contacts().in_contact(0, l)) {
+            let first = p.constraint_context().row_layout().end_row(l) + FRICTION;
+            assert!(
+                (first..first + WRENCH_ROWS).all(|row| !p.constraint_row_active(0, row)),
+                "at {:.2} s: end {l}'s start wrench rows",
+                tick.time_s
+            );
+        }
+        shifts.push((tick.time_s, report.iterations));
+    }
+    // One step and its confirmation, after the start-up's first two phases
+    // (measured: 3 and 4 iterations there, then 2 each; before the new phase
+    // was committed and the periodic tail's inputs paired with its states,
+    // 2–4 each, the step cut to 1/32–1/2 by the rows of the tail's first
+    // interval or made to repair the new phase's start rows at x_0).
+    assert!(shifts.len() >= 6, "{shifts:?}");
+    assert!(shifts[2..].iter().all(|&(_, it)| it <= 2), "{shifts:?}");
+}

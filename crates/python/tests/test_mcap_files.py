@@ -26,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[3]
 CLI = Path(os.environ.get("SBCD_CLI", ROOT / "target" / "release" / "sbcd"))
 
 
-TASKS = sorted(p.stem for p in (ROOT / "data" / "tasks").glob("*.json"))
+# One task per robot and per kind of surface the scene draws (ground, bounded treads, a rail, a wall):
+# the writers are the same for every task, and a solve per task would add about two minutes.
+TASKS = ["walk", "stairs", "trot", "gap-with-rail", "gap-with-wall"]
 
 
 def solve_with_logs(task, compression, tmp_path):

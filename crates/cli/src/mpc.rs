@@ -25,8 +25,8 @@ use sbcd_mcap::{
 };
 use sbcd_model::layout::point;
 use sbcd_planner::closed_loop::{
-    ClosedLoop, DEFAULT_FALL_MARGIN, LoopSettings, LoopSummary, MAX_REPLANS, Percentiles,
-    PredictionError, RunLength, Schedule, ScheduledPush, Stop, Tick,
+    ClosedLoop, DEFAULT_FALL_MARGIN, DEFAULT_FALL_TILT, LoopSettings, LoopSummary, MAX_REPLANS,
+    Percentiles, PredictionError, RunLength, Schedule, ScheduledPush, Stop, Tick,
 };
 use sbcd_planner::plant::Plant;
 use sbcd_planner::{
@@ -399,6 +399,7 @@ fn loop_settings(args: &MpcArgs) -> LoopSettings {
             velocity_change: Vector3::new(p.velocity[0], p.velocity[1], 0.0),
         }),
         fall_margin: DEFAULT_FALL_MARGIN,
+        fall_tilt: DEFAULT_FALL_TILT,
         record: args.mcap.is_some(),
     }
 }

@@ -19,7 +19,9 @@
 //!    real-time-iteration mode.
 //!
 //! A CoM height further than [`LoopSettings::fall_margin`] from the
-//! reference height during a step is a fall: the loop stops there. The loop
+//! reference height during a step, or a base tilted further than
+//! [`LoopSettings::fall_tilt`] from the vertical, is a fall: the loop stops
+//! there. The loop
 //! allocates nothing per tick after the first replan, unless it records
 //! the executed motion ([`LoopSettings::record`], for an animation).
 
@@ -36,6 +38,10 @@ pub const MAX_RATE_HZ: f64 = 1e4;
 
 /// The default [`LoopSettings::fall_margin`] (m).
 pub const DEFAULT_FALL_MARGIN: f64 = 0.1;
+
+/// The default [`LoopSettings::fall_tilt`] (rad): 60°. A plan can keep the
+/// CoM in its band while it rolls the base over inside an interval.
+pub const DEFAULT_FALL_TILT: f64 = std::f64::consts::FRAC_PI_3;
 
 /// When the loop replans.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,18 +74,23 @@ pub struct LoopSettings {
     pub push: Option<ScheduledPush>,
     /// A CoM height further than this from the reference height is a fall (m, > 0).
     pub fall_margin: f64,
+    /// A base whose z axis tilts further than this from the vertical is a
+    /// fall (rad, in (0, π]).
+    pub fall_tilt: f64,
     /// Keep the executed motion (states, inputs, contacts of every piece
     /// the plant ran), for an animation; allocates as it grows.
     pub record: bool,
 }
 
 impl Default for LoopSettings {
-    /// Once per interval, no push, [`DEFAULT_FALL_MARGIN`], nothing recorded.
+    /// Once per interval, no push, [`DEFAULT_FALL_MARGIN`],
+    /// [`DEFAULT_FALL_TILT`], nothing recorded.
     fn default() -> Self {
         Self {
             schedule: Schedule::OncePerInterval,
             push: None,
             fall_margin: DEFAULT_FALL_MARGIN,
+            fall_tilt: DEFAULT_FALL_TILT,
             record: false,
         }
     }
@@ -120,6 +131,13 @@ impl LoopSettings {
                 "fall_margin",
                 self.fall_margin,
                 "must be finite and > 0",
+            ));
+        }
+        if !(self.fall_tilt > 0.0 && self.fall_tilt <= std::f64::consts::PI) {
+            return Err(PlannerError::invalid(
+                "fall_tilt",
+                self.fall_tilt,
+                "must be in (0, π] rad",
             ));
         }
         Ok(())
@@ -272,7 +290,7 @@ impl std::fmt::Display for Stop {
         match self {
             Stop::Fell { at_s } => write!(
                 f,
-                "the CoM height left the band during the step from {at_s:.3} s: fell"
+                "the CoM height left its band or the base tilted past the fall tilt during the step from {at_s:.3} s: fell"
             ),
             Stop::InvalidDuration { tau } => {
                 write!(f, "the plan's first duration is {tau} s, not positive")
@@ -383,7 +401,8 @@ impl ClosedLoop {
             return Ok(Err(Stop::InvalidDuration { tau }));
         };
         if !(segment.min_com_height >= self.nominal_height - self.settings.fall_margin
-            && segment.max_com_height <= self.nominal_height + self.settings.fall_margin)
+            && segment.max_com_height <= self.nominal_height + self.settings.fall_margin
+            && segment.max_tilt <= self.settings.fall_tilt)
         {
             return Ok(Err(Stop::Fell { at_s: t }));
         }
@@ -446,9 +465,11 @@ impl ClosedLoop {
     /// step did.
     fn run_step(&mut self, step: f64, push: Option<ScheduledPush>) -> Option<PlantSegment> {
         let height = self.x[point::COM + 2];
+        let q = &self.x.as_slice()[point::BASE..point::BASE + 4];
         let mut segment = PlantSegment {
             min_com_height: height,
             max_com_height: height,
+            max_tilt: crate::plant::tilt([q[0], q[1], q[2], q[3]]),
             steps: 0,
         };
         let (mut left, mut k, mut pushed) = (step, 0, false);
@@ -475,9 +496,7 @@ impl ClosedLoop {
                 kick,
                 self.next.as_mut_slice(),
             );
-            segment.min_com_height = segment.min_com_height.min(piece_segment.min_com_height);
-            segment.max_com_height = segment.max_com_height.max(piece_segment.max_com_height);
-            segment.steps += piece_segment.steps;
+            segment.extend(&piece_segment);
             if self.settings.record {
                 let problem = self.planner.problem();
                 self.recording.inputs.push(self.applied.clone());

@@ -50,8 +50,29 @@ pub struct PlantSegment {
     pub min_com_height: f64,
     /// Highest CoM height over the interval (m).
     pub max_com_height: f64,
+    /// Largest angle between the base's z axis and the vertical over the
+    /// interval (rad, `acos(1 − 2(q_x² + q_y²))`).
+    pub max_tilt: f64,
     /// RK4 steps taken.
     pub steps: usize,
+}
+
+impl PlantSegment {
+    /// Extends this segment by `later`, which follows it.
+    pub fn extend(&mut self, later: &PlantSegment) {
+        self.min_com_height = self.min_com_height.min(later.min_com_height);
+        self.max_com_height = self.max_com_height.max(later.max_com_height);
+        self.max_tilt = self.max_tilt.max(later.max_tilt);
+        self.steps += later.steps;
+    }
+}
+
+/// The angle between the z axis of the orientation `(w, x, y, z)` (unit)
+/// and the vertical (rad).
+pub fn tilt(q: [f64; 4]) -> f64 {
+    (1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+        .clamp(-1.0, 1.0)
+        .acos()
 }
 
 /// Held data of one end over an interval.
@@ -172,6 +193,7 @@ impl Plant {
         let mut segment = PlantSegment {
             min_com_height: body[2],
             max_com_height: body[2],
+            max_tilt: tilt([body[9], body[10], body[11], body[12]]),
             steps: 0,
         };
         let push = push.filter(|p| p.at >= 0.0 && p.at <= tau);
@@ -237,6 +259,9 @@ impl Plant {
             }
             segment.min_com_height = segment.min_com_height.min(body[2]);
             segment.max_com_height = segment.max_com_height.max(body[2]);
+            segment.max_tilt = segment
+                .max_tilt
+                .max(tilt([body[9], body[10], body[11], body[12]]));
             segment.steps += 1;
         }
     }

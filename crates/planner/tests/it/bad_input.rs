@@ -126,6 +126,19 @@ fn bad_loop_settings_name_the_value() {
             e => panic!("wrong error {e:?}"),
         }
     }
+    for tilt in [0.0, -1.0, f64::NAN, 3.2] {
+        let settings = LoopSettings {
+            fall_tilt: tilt,
+            ..LoopSettings::default()
+        };
+        match settings.validate().err().expect("rejected") {
+            PlannerError::InvalidSetting { field, value, .. } => {
+                assert_eq!(field, "fall_tilt");
+                assert!(value.to_bits() == tilt.to_bits(), "{value} for {tilt}");
+            }
+            e => panic!("wrong error {e:?}"),
+        }
+    }
     for length in [
         RunLength::Replans(0),
         RunLength::Replans(usize::MAX),

@@ -4,13 +4,13 @@
 //! sub-stepped midpoint rotation (4× the sub-steps at least halve the
 //! gap), it
 //! moves the ends as the model does, and a push is a jump of the CoM
-//! velocity at the given time.
+//! velocity at the given time; a segment reports the base's largest tilt.
 
 use nalgebra::{DVector, Vector3};
 use sbcd_model::check::TransitionSampler;
 use sbcd_model::layout::{StateView, point};
 use sbcd_model::{ModelParams, RotationScheme, Sbcd, so3};
-use sbcd_planner::plant::{Plant, Push};
+use sbcd_planner::plant::{Plant, Push, tilt};
 
 #[test]
 fn plant_matches_the_closed_form() {
@@ -110,4 +110,43 @@ fn a_push_is_a_velocity_jump() {
     );
     plant.simulate_interval(&s.x, &s.u, None, &mut plain);
     assert_eq!(late, plain);
+}
+
+/// The fall test reads the segment's tilt: it is the angle of the base's z
+/// axis from the vertical, and the largest over the interval covers both
+/// of its ends.
+#[test]
+fn a_segment_reports_the_largest_base_tilt() {
+    for angle in [0.0f64, 0.3, 1.2, 3.0] {
+        let (c, s) = ((angle / 2.0).cos(), (angle / 2.0).sin());
+        assert!(
+            (tilt([c, s, 0.0, 0.0]) - angle).abs() < 1e-12,
+            "about x: {angle}"
+        );
+        assert!(
+            (tilt([c, 0.0, s, 0.0]) - angle).abs() < 1e-12,
+            "about y: {angle}"
+        );
+        assert!(
+            tilt([c, 0.0, 0.0, s]).abs() < 1e-6,
+            "a yaw does not tilt: {angle}"
+        );
+    }
+    let mut sampler = TransitionSampler::new(11, 2);
+    for _ in 0..20 {
+        let sample = sampler.next_sample();
+        let plant = Plant::new(sample.robot, sample.params.epsilon, 2, 2e-4).unwrap();
+        let mut end = vec![0.0; sample.x.len()];
+        let segment = plant.simulate_interval(&sample.x, &sample.u, None, &mut end);
+        let of = |x: &[f64]| {
+            tilt([
+                x[point::BASE],
+                x[point::BASE + 1],
+                x[point::BASE + 2],
+                x[point::BASE + 3],
+            ])
+        };
+        assert!(segment.max_tilt >= of(&sample.x) - 1e-12);
+        assert!(segment.max_tilt >= of(&end) - 1e-9);
+    }
 }

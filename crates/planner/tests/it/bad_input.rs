@@ -131,7 +131,7 @@ fn bad_loop_settings_name_the_value() {
             fall_tilt: tilt,
             ..LoopSettings::default()
         };
-        match settings.validate().err().expect("rejected") {
+        match settings.validate().expect_err("rejected") {
             PlannerError::InvalidSetting { field, value, .. } => {
                 assert_eq!(field, "fall_tilt");
                 assert!(value.to_bits() == tilt.to_bits(), "{value} for {tilt}");

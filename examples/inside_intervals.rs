@@ -34,6 +34,20 @@ use sbcd::solver::{NoObserver, Problem, SolveReport, Solver};
 /// Samples per interval (the interval's end included) unless `--samples` says.
 const SAMPLES: usize = 20;
 
+/// The value after the flag `flag`, parsed; an error names the flag and the value.
+fn value_of<T: std::str::FromStr>(
+    args: &mut impl Iterator<Item = String>,
+    flag: &str,
+) -> Result<T, String>
+where
+    T::Err: std::fmt::Display,
+{
+    let value = args.next().ok_or(format!("{flag} needs a value"))?;
+    value
+        .parse()
+        .map_err(|e| format!("{flag} = {value:?}: {e}"))
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut interior = false;
     let mut one_solve = false;
@@ -49,36 +63,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--interior-rows" => interior = true,
             "--one-solve" => one_solve = true,
             "--out" => out_dir = Some(args.next().ok_or("--out needs a directory")?.into()),
-            "--threshold-scale" => {
-                let value = args.next().ok_or("--threshold-scale needs a value")?;
-                threshold_scale = Some(
-                    value
-                        .parse::<f64>()
-                        .map_err(|e| format!("--threshold-scale = {value:?}: {e}"))?,
-                );
-            }
-            "--threshold-exponent" => {
-                let value = args.next().ok_or("--threshold-exponent needs a value")?;
-                threshold_exponent = Some(
-                    value
-                        .parse::<f64>()
-                        .map_err(|e| format!("--threshold-exponent = {value:?}: {e}"))?,
-                );
-            }
-            "--samples" => {
-                let value = args.next().ok_or("--samples needs a value")?;
-                samples = value
-                    .parse()
-                    .map_err(|e| format!("--samples = {value:?}: {e}"))?;
-            }
-            "--swing-height" => {
-                let value = args.next().ok_or("--swing-height needs a value")?;
-                swing_height = Some(
-                    value
-                        .parse::<f64>()
-                        .map_err(|e| format!("--swing-height = {value:?}: {e}"))?,
-                );
-            }
+            "--threshold-scale" => threshold_scale = Some(value_of(&mut args, &arg)?),
+            "--threshold-exponent" => threshold_exponent = Some(value_of(&mut args, &arg)?),
+            "--samples" => samples = value_of(&mut args, &arg)?,
+            "--swing-height" => swing_height = Some(value_of(&mut args, &arg)?),
             _ => tasks.push(PathBuf::from(arg)),
         }
     }

@@ -173,13 +173,16 @@ fn print_summary(problem: &SbcdProblem, inputs: &[DVector<f64>], figures: &Solut
             total.x, total.y, total.z
         );
     }
+    let parts: Vec<String> = figures
+        .cost
+        .parts()
+        .map(|(part, value)| format!("{} {value:.6}", part.name()))
+        .collect();
     let _ = writeln!(
         err,
-        "cost J = {:.6} (task {:.6}, limit {:.6}, complementarity {:.6}); max gap {:.2e}; min constraint {:.3e}",
+        "cost J = {:.6} ({}); max gap {:.2e}; min constraint {:.3e}",
         figures.cost.total,
-        figures.cost.task,
-        figures.cost.limit,
-        figures.cost.complementarity,
+        parts.join(", "),
         figures.max_gap,
         figures.min_constraint
     );

@@ -1020,20 +1020,6 @@ impl ProblemFile {
     }
 }
 
-/// The cost of a solution and its parts.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CostJson {
-    /// `J`: task + complementarity, plus limit in the fixed barrier mode.
-    pub total: f64,
-    /// Σ task-tracking terms.
-    pub task: f64,
-    /// Σ barrier terms as the solve ended (for information in the interior-point mode).
-    pub limit: f64,
-    /// Σ complementarity terms.
-    pub complementarity: f64,
-}
-
 /// One end's wrench in a solution (world frame, at the interval's start).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -1056,8 +1042,9 @@ pub struct SolutionFile {
     pub iterations: usize,
     /// Wall-clock solve time (s).
     pub solve_time_s: f64,
-    /// `J` and its parts.
-    pub cost: CostJson,
+    /// `J` and its parts, as the table [`sbcd_ocp::CostPart`] names them.
+    #[serde(with = "crate::cost_json")]
+    pub cost: sbcd_ocp::CostBreakdown,
     /// `N + 1` states.
     #[serde(deserialize_with = "bounded::vec::<_, _, { bounded::MAX_KNOTS }>")]
     pub states: Vec<StatePointJson>,
@@ -1087,11 +1074,10 @@ impl SolutionFile {
             status: report.status.name().into(),
             iterations: report.iterations,
             solve_time_s: report.solve_time_s,
-            cost: CostJson {
-                total: figures.cost.total,
-                task: figures.cost.task,
-                limit: report.barrier_cost,
-                complementarity: figures.cost.complementarity,
+            cost: {
+                let mut cost = figures.cost;
+                cost[sbcd_ocp::CostPart::Limit] = report.barrier_cost;
+                cost
             },
             states: states
                 .iter()

@@ -17,6 +17,7 @@
 //! their barrier is the fixed mode.
 
 pub mod bounded;
+mod cost_json;
 pub mod files;
 pub mod load;
 pub mod paths;

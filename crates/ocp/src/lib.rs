@@ -32,12 +32,14 @@ pub mod check;
 pub mod constraint;
 pub mod contact;
 pub mod cost;
+mod cost_part;
 mod definition;
 mod problem;
 mod solution;
 mod window;
 
 pub use contact::{ContactSequence, Extent, Surface};
+pub use cost_part::{CostBreakdown, CostPart, SolverFigure};
 pub use definition::{
     BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, Trajectory, Weights,
 };
@@ -45,5 +47,5 @@ pub use problem::{
     MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SHORTEST_REMAINDER, SbcdKnotData, SbcdProblem,
     bounds, check_input_bounds, check_state_bounds, duration_range, validate_ends,
 };
-pub use solution::{CostBreakdown, SolutionFigures};
+pub use solution::SolutionFigures;
 pub use window::WindowSource;

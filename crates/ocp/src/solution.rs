@@ -7,22 +7,8 @@ use sbcd_solver::Problem;
 
 use crate::SbcdProblem;
 use crate::constraint::RowKind;
+use crate::cost_part::{CostBreakdown, CostPart};
 use sbcd_model::wrench::{Wrench, end_wrenches};
-
-/// The cost `J` and its parts.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct CostBreakdown {
-    /// `J` = task + complementarity (+ limit in the fixed barrier mode).
-    pub total: f64,
-    /// Σ task-tracking terms (running and terminal).
-    pub task: f64,
-    /// Σ `w_b B(g_i)` over every active constraint row, at the last
-    /// barrier stage's weight and threshold (for information in the
-    /// interior-point mode).
-    pub limit: f64,
-    /// Σ complementarity terms.
-    pub complementarity: f64,
-}
 
 /// Everything a solution file and a summary table report.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,15 +42,15 @@ impl SbcdProblem {
         for k in 0..=horizon {
             let x = states[k].as_slice();
             let u = inputs[k.min(horizon - 1)].as_slice();
-            cost.task += self.task_cost(k, x, u);
+            cost[CostPart::Task] += self.task_cost(k, x, u);
             if k == horizon {
                 break;
             }
-            cost.complementarity += self.complementarity_cost(k, x, u);
+            cost[CostPart::Complementarity] += self.complementarity_cost(k, x, u);
             self.constraints(k, &states[k], &inputs[k], &mut data, &mut rows);
             for r in 0..rows.len() {
                 if self.constraint_row_active(k, r) {
-                    cost.limit += barrier.value(rows[r]);
+                    cost[CostPart::Limit] += barrier.value(rows[r]);
                     min_constraint = min_constraint.min(rows[r]);
                 }
             }
@@ -81,10 +67,7 @@ impl SbcdProblem {
             end_wrenches(definition.robot.mass, x, u, &mut per_end);
             wrenches.push(per_end);
         }
-        cost.total = cost.task + cost.complementarity;
-        if !settings.is_interior_point() {
-            cost.total += cost.limit;
-        }
+        cost.sum_total(settings.is_interior_point());
         SolutionFigures {
             cost,
             max_gap,

@@ -427,14 +427,15 @@ impl PySolution {
     fn solve_time_s(&self) -> f64 {
         self.file.solve_time_s
     }
-    /// `J` and its parts: `{"total", "task", "limit", "complementarity"}`.
+    /// `J` and its parts, keyed as the solution file's `cost`:
+    /// `{"total", "task", "limit", "complementarity"}`.
     #[getter]
     fn cost<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("total", self.file.cost.total)?;
-        d.set_item("task", self.file.cost.task)?;
-        d.set_item("limit", self.file.cost.limit)?;
-        d.set_item("complementarity", self.file.cost.complementarity)?;
+        for (part, value) in self.file.cost.parts() {
+            d.set_item(part.name(), value)?;
+        }
         Ok(d)
     }
     /// Largest dynamics gap of the plan.

@@ -66,7 +66,8 @@ def test_solve_matches_the_cli_solution_file_bitwise(task, tmp_path):
     for d in (mine, file):
         d.pop("solve_time_s")
     assert mine == file
-    assert plan.cost["total"] == file["cost"]["total"]
+    # The cost dict is the file's cost object: same parts, same order.
+    assert list(plan.cost.items()) == list(file["cost"].items())
     assert plan.states.shape == (len(states), plan.states.shape[1])
     assert plan.inputs.shape[0] == len(inputs)
 

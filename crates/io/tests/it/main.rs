@@ -2,5 +2,6 @@
 
 mod bad_problem_files;
 mod barrier_modes;
+mod cost_parts;
 mod fuzzed_files;
 mod task_files;

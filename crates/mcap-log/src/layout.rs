@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
+use sbcd_ocp::{CostPart, SolverFigure};
 use serde_json::{Value, json};
 
 use crate::animation::{
@@ -228,6 +229,17 @@ pub fn live_layout(scene: &SceneConfig) -> Value {
     )
 }
 
+/// The label of the solver's `problem_cost`: the cost parts it sums
+/// (`task + complementarity`), from the table of cost parts.
+fn problem_cost_label() -> String {
+    let parts: Vec<&str> = CostPart::ALL
+        .into_iter()
+        .filter(|p| p.solver_figure() == SolverFigure::ProblemCost)
+        .map(CostPart::name)
+        .collect();
+    parts.join(" + ")
+}
+
 /// The iteration log's panels around `view`, the solver's figures plotted
 /// against `x` (`per`: what a point is).
 fn solver_layout(scene: &SceneConfig, view: Value, x: PlotX<'_>, per: &str) -> Value {
@@ -264,7 +276,7 @@ fn solver_layout(scene: &SceneConfig, view: Value, x: PlotX<'_>, per: &str) -> V
             "3D!rollout": view,
             "Plot!cost": plot(&format!("Cost {per}"), &[
                 figure("cost", "cost", "#4e98e2"),
-                figure("problem_cost", "task cost", "#f5774d"),
+                figure("problem_cost", &problem_cost_label(), "#f5774d"),
                 figure("barrier_cost", "barrier cost", "#61cbff"),
             ], x),
             "Plot!step": plot(&format!("Line-search step {per}"), &[figure("step", "step", "#9cdb4e")], x),

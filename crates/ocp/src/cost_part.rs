@@ -11,7 +11,9 @@
 //! (`problem_cost`, `barrier_cost`), is coarser: `problem_cost` is the sum
 //! of the parts the problem's cost returns, `barrier_cost` the barrier part.
 //! A new cost term is one entry of [`CostPart::ALL`] (with its arms below)
-//! plus its formula in `SbcdProblem::evaluate`.
+//! plus its formula (in the problem's cost and its sum in
+//! `SbcdProblem::evaluate`); the solution file then writes one field more,
+//! a format change that the test of [`CostPart::FILE_FIELDS`] makes explicit.
 
 use std::ops::{Index, IndexMut};
 
@@ -65,7 +67,7 @@ impl CostPart {
         match self {
             CostPart::Task => "Σ task-tracking terms (running and terminal)",
             CostPart::Limit => {
-                "Σ barrier terms w_b B(g) over the active rows, at the last stage (for information in the interior-point mode)"
+                "Σ barrier terms w_b B(g) over the active rows (in J only in the fixed mode)"
             }
             CostPart::Complementarity => "Σ contact-complementarity terms",
         }
@@ -156,7 +158,8 @@ mod tests {
     use super::*;
 
     /// The table's order is the enum's (so `index` is a position in `ALL`),
-    /// and its names are distinct and not `total`.
+    /// its names are distinct and not `total`, and the solution file's
+    /// `cost` fields are the format's (a new part changes the format).
     #[test]
     fn table_is_consistent() {
         for (i, p) in CostPart::ALL.into_iter().enumerate() {

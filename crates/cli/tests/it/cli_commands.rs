@@ -1,8 +1,10 @@
 //! Guards: `sbcd linearize`, `sbcd check-derivatives` and `sbcd solve --json`
 //! (with `--second-order`) print the JSON objects docs/problem.md, section 9 defines (and
-//! the check's), with the documented shapes and exit codes.
+//! the check's), with the documented shapes and exit codes; and the plain
+//! `sbcd solve`'s cost line names the solution file's cost parts.
 
-use crate::common::{data, sbcd_json};
+use crate::common::{data, sbcd, sbcd_json};
+use sbcd_ocp::CostPart;
 
 #[test]
 fn linearize_prints_tangent_jacobians() {
@@ -88,6 +90,45 @@ fn solve_json_summary_and_solution_file() {
     assert_eq!(solution["wrenches"].as_array().unwrap().len(), 4);
     let total = solution["cost"]["total"].as_f64().unwrap();
     assert!((total - v["cost"].as_f64().unwrap()).abs() < 1e-9);
+}
+
+/// The cost line `cost J = … (task …, limit …, complementarity …)` prints
+/// the table's parts in its order, with the solution file's values.
+#[test]
+fn solve_prints_the_cost_parts_of_its_solution_file() {
+    let dir = std::env::temp_dir().join(format!("sbcd-cli-cost-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("walk-solution.json");
+    let walk = data("tasks/walk.json");
+    let (code, _, err) = sbcd(&[
+        "solve",
+        walk.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let solution: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let line = err.lines().find(|l| l.starts_with("cost J = ")).unwrap();
+    let inside = &line[line.find('(').unwrap() + 1..line.find(')').unwrap()];
+    let printed: Vec<(&str, f64)> = inside
+        .split(", ")
+        .map(|pair| {
+            let (name, value) = pair.split_once(' ').unwrap();
+            (name, value.parse().unwrap())
+        })
+        .collect();
+    let names: Vec<&str> = printed.iter().map(|(n, _)| *n).collect();
+    let table: Vec<&str> = CostPart::ALL.into_iter().map(CostPart::name).collect();
+    assert_eq!(names, table, "{line}");
+    for (name, value) in printed {
+        let written = solution["cost"][name].as_f64().unwrap();
+        assert!(
+            (value - written).abs() <= 1e-6,
+            "{name}: {value} vs {written}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -186,6 +186,16 @@ pub struct BoundaryJacobian {
     pub end_input: Vec<SMatrix<f64, 6, 7>>,
 }
 
+/// The end and the column within its input block (from the stiffness on)
+/// of input column `c` of an end.
+fn end_input_column(c: usize) -> (usize, usize) {
+    let within = (c - input::ENDS) % input::PER_END;
+    (
+        (c - input::ENDS) / input::PER_END,
+        within - input::STIFFNESS,
+    )
+}
+
 impl BoundaryJacobian {
     /// Zeros, for a model with `n_ends` ends.
     pub fn new(n_ends: usize) -> Self {
@@ -245,12 +255,9 @@ impl ChainSink<6> for BoundaryJacobian {
                 self.end_position[e].copy_from(block);
             }
             Column::Input(c) => {
-                let (e, within) = (
-                    (c - input::ENDS) / input::PER_END,
-                    (c - input::ENDS) % input::PER_END,
-                );
+                let (e, within) = end_input_column(c);
                 self.end_input[e]
-                    .fixed_view_mut::<6, 3>(0, within - input::STIFFNESS)
+                    .fixed_view_mut::<6, 3>(0, within)
                     .copy_from(block);
             }
         }
@@ -259,12 +266,9 @@ impl ChainSink<6> for BoundaryJacobian {
         match at {
             Column::Input(input::DURATION) => self.duration.copy_from(block),
             Column::Input(c) => {
-                let (e, within) = (
-                    (c - input::ENDS) / input::PER_END,
-                    (c - input::ENDS) % input::PER_END,
-                );
+                let (e, within) = end_input_column(c);
                 self.end_input[e]
-                    .fixed_view_mut::<6, 1>(0, within - input::STIFFNESS)
+                    .fixed_view_mut::<6, 1>(0, within)
                     .copy_from(block);
             }
             Column::State(_) => unreachable!("the chain writes no single state column"),

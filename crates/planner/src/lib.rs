@@ -35,11 +35,12 @@
 //!    shift the same way ([`ReplanBarrier`]). A tick commits the running
 //!    phase to the input it has been running on, all but its duration
 //!    ([`PlannerSettings::running_input_weight`]): inside a phase (`c = 0`),
-//!    and after a shift that lands more than 1 ms into the next phase, which
+//!    and after a shift that lands further into the next phase than an
+//!    interval's shortest remainder ([`sbcd_ocp::SHORTEST_REMAINDER`]), which
 //!    the robot has run on the last plan's input since it began. Inside a
 //!    phase it also rolls the plan out
 //!    through the model from the measured state with the last plan's
-//!    feedback: the advanced knots are off the model by about 1e-5 (the
+//!    feedback: the advanced knots are slightly off the model (the
 //!    rotation sub-steps, the ends' anchors), and the rollout has no gaps,
 //!    so an undisturbed tick is converged at its first backward pass;
 //! 5. **solves** with an iteration cap and an optional wall-clock deadline (one

@@ -103,9 +103,9 @@ pub struct PlannerSettings {
     /// deadline: after a push the reference can be closer to the new
     /// optimum than the disturbed plan. The last solve's plan stands.
     pub reference_retry: bool,
-    /// A replan inside a phase (or a tick that shifts the window more than
-    /// 1 ms into the next phase, which has run since on the last plan's
-    /// input) commits the running phase to the input the
+    /// A replan inside a phase (or a tick that shifts the window further
+    /// into the next phase than [`sbcd_ocp::SHORTEST_REMAINDER`], which has
+    /// run since on the last plan's input) commits the running phase to the input the
     /// last plan gave it ([`SbcdProblem::set_running_input_anchor`] with
     /// this weight `ρ`, ≥ 0; 0: none), so that it solves the phase-start
     /// problem again. Free, every tick re-optimises the phase's remainder

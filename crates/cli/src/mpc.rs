@@ -166,10 +166,10 @@ pub struct MpcArgs {
     /// Barrier of the warm replans (default: warm, or fixed with `--rti`).
     #[arg(long, value_enum)]
     pub barrier: Option<BarrierArg>,
-    /// Weight of `--barrier fixed`.
-    #[arg(long, default_value_t = ReplanBarrier::DEFAULT_FIXED_WEIGHT, allow_hyphen_values = true)]
-    pub barrier_weight: f64,
-    /// Threshold of `--barrier fixed` (default: the weight / 100).
+    /// Weight of a fixed barrier (`--barrier fixed`, or `--rti`'s default; default 1e-5).
+    #[arg(long, allow_hyphen_values = true)]
+    pub barrier_weight: Option<f64>,
+    /// Threshold of a fixed barrier (default: the weight / 100).
     #[arg(long, allow_hyphen_values = true)]
     pub barrier_threshold: Option<f64>,
     /// Terminal cost of a shifted window.
@@ -327,7 +327,7 @@ fn run_length(args: &MpcArgs) -> Result<RunLength, CliError> {
         (None, None) => RunLength::Replans(24),
     };
     length
-        .validate()
+        .validate(args.rate.map_or(Schedule::OncePerInterval, Schedule::Rate))
         .map_err(|e| setting_error(&args.task, e))?;
     Ok(length)
 }
@@ -367,14 +367,7 @@ fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
             })
             .or(PlannerSettings::default().forward_pass),
         retry_regularization: (!args.no_retry).then_some(args.retry_regularization),
-        barrier: match args.barrier {
-            None => ReplanBarrier::default_for(args.rti),
-            Some(BarrierArg::Warm) => ReplanBarrier::WarmInteriorPoint,
-            Some(BarrierArg::Schedule) => ReplanBarrier::Schedule,
-            Some(BarrierArg::Fixed) => {
-                ReplanBarrier::fixed(args.barrier_weight, args.barrier_threshold)
-            }
-        },
+        barrier: replan_barrier(args)?,
         terminal: match args.terminal {
             TerminalArg::ValueFunction => TerminalCost::ValueFunction,
             TerminalArg::Tracking => TerminalCost::Tracking,
@@ -385,8 +378,39 @@ fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
         full_dual_step: !args.no_full_dual_step,
         reference_retry: !args.no_reference_retry,
         running_input_weight: args.running_input_weight,
-        disturbance_threshold: (args.disturbance_threshold > 0.0)
+        // 0 turns the test off; anything else is the planner's to check.
+        disturbance_threshold: (args.disturbance_threshold != 0.0)
             .then_some(args.disturbance_threshold),
+    })
+}
+
+/// The warm replans' barrier from `--barrier`, `--rti` and the fixed
+/// barrier's weight and threshold, which only a fixed barrier takes.
+fn replan_barrier(args: &MpcArgs) -> Result<ReplanBarrier, CliError> {
+    let fixed = match args.barrier {
+        Some(BarrierArg::Fixed) => true,
+        Some(_) => false,
+        None => args.rti,
+    };
+    if !fixed {
+        let given = [
+            ("--barrier-weight", args.barrier_weight),
+            ("--barrier-threshold", args.barrier_threshold),
+        ];
+        if let Some((flag, Some(value))) = given.into_iter().find(|(_, v)| v.is_some()) {
+            return Err(CliError::Input(format!(
+                "{flag} = {value:?}: sets a fixed barrier, which these replans do not use (add --barrier fixed)"
+            )));
+        }
+    }
+    Ok(match args.barrier {
+        _ if fixed => ReplanBarrier::fixed(
+            args.barrier_weight
+                .unwrap_or(ReplanBarrier::DEFAULT_FIXED_WEIGHT),
+            args.barrier_threshold,
+        ),
+        Some(BarrierArg::Schedule) => ReplanBarrier::Schedule,
+        _ => ReplanBarrier::WarmInteriorPoint,
     })
 }
 
@@ -555,24 +579,38 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
         .solver_settings()
         .barrier
         .max_violation;
-    let fell =
-        matches!(summary.stop, Some(Stop::Fell { .. })) || (summary.stop.is_some() && !interrupted);
+    // Any early stop but a plan too short for the rate is a fall: a plan
+    // whose duration is not positive or a diverged plant follows one.
+    let fell = matches!(summary.stop, Some(Stop::Fell { .. }))
+        || (summary
+            .stop
+            .is_some_and(|s| !matches!(s, Stop::PlanRanOut { .. }))
+            && !interrupted);
+    let outcome = match summary.stop {
+        _ if fell => "FELL",
+        Some(_) if !interrupted => "stopped",
+        _ => "kept walking",
+    };
     let push_pending = closed_loop.pending_push().is_some();
-    err!(
-        "{} replans: {} converged, median {} iterations (p99 {}), median latency {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} phases finished; CoM height in [{:.4}, {:.4}] m (nominal {}); {}",
-        summary.replans,
-        summary.converged,
-        summary.iterations.median,
-        summary.iterations.p99,
-        summary.latency_s.median * 1e3,
-        summary.latency_s.p99 * 1e3,
-        summary.latency_s.max * 1e3,
-        summary.phases_finished,
-        summary.com_height_range[0],
-        summary.com_height_range[1],
-        closed_loop.nominal_height(),
-        if fell { "FELL" } else { "kept walking" }
-    );
+    if summary.replans == 0 {
+        err!("0 replans; {outcome}");
+    } else {
+        err!(
+            "{} replans: {} converged, median {} iterations (p99 {}), median latency {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} phases finished; CoM height in [{:.4}, {:.4}] m (nominal {}); {}",
+            summary.replans,
+            summary.converged,
+            summary.iterations.median,
+            summary.iterations.p99,
+            summary.latency_s.median * 1e3,
+            summary.latency_s.p99 * 1e3,
+            summary.latency_s.max * 1e3,
+            summary.phases_finished,
+            summary.com_height_range[0],
+            summary.com_height_range[1],
+            closed_loop.nominal_height(),
+            outcome
+        );
+    }
     if args.json {
         let json = summary_json(
             &summary,
@@ -592,7 +630,10 @@ pub fn run(args: MpcArgs) -> Result<ExitCode, CliError> {
             closed_loop.time_s()
         );
     }
-    let complete = summary.converged == summary.replans && !fell && !push_pending && !interrupted;
+    let complete = summary.converged == summary.replans
+        && summary.stop.is_none()
+        && !push_pending
+        && !interrupted;
     Ok(if complete {
         ExitCode::SUCCESS
     } else {

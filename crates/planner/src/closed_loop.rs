@@ -159,8 +159,9 @@ pub enum RunLength {
 }
 
 impl RunLength {
-    /// Checks the bound.
-    pub fn validate(&self) -> Result<(), PlannerError> {
+    /// Checks the bound, and that a run at `schedule`'s rate lasts at least
+    /// one tick (a shorter one would never replan).
+    pub fn validate(&self, schedule: Schedule) -> Result<(), PlannerError> {
         match *self {
             RunLength::Replans(n) if n == 0 || n > MAX_REPLANS => Err(PlannerError::invalid(
                 "replans",
@@ -172,6 +173,13 @@ impl RunLength {
                     "duration",
                     s,
                     "must be finite, > 0 and at most 100000 s",
+                ))
+            }
+            RunLength::Duration(s) if matches!(schedule, Schedule::Rate(hz) if s < 1.0 / hz - 1e-9) => {
+                Err(PlannerError::invalid(
+                    "duration",
+                    s,
+                    "must last at least one tick of the rate (1/rate s): a shorter run never replans",
                 ))
             }
             _ => Ok(()),
@@ -276,6 +284,14 @@ pub enum Stop {
         /// The duration (s).
         tau: f64,
     },
+    /// The step outlasted the whole plan: at a rate this low the window
+    /// ends before the next tick.
+    PlanRanOut {
+        /// The step's length (s).
+        step_s: f64,
+        /// The plan's total duration, all the plant could run (s).
+        planned_s: f64,
+    },
     /// The simulated state is not finite (the plant diverged).
     NonFiniteState {
         /// Entry of the flat state.
@@ -295,6 +311,10 @@ impl std::fmt::Display for Stop {
             Stop::InvalidDuration { tau } => {
                 write!(f, "the plan's first duration is {tau} s, not positive")
             }
+            Stop::PlanRanOut { step_s, planned_s } => write!(
+                f,
+                "the step of {step_s} s outlasts the whole plan ({planned_s:.3} s): replan at a higher rate"
+            ),
             Stop::NonFiniteState { entry, value } => {
                 write!(
                     f,
@@ -326,6 +346,8 @@ pub struct ClosedLoop {
     next: DVector<f64>,
     applied: DVector<f64>,
     predicted: DVector<f64>,
+    /// The state at the step's start, restored if the plan runs out.
+    step_start: DVector<f64>,
     tangent_error: DVector<f64>,
     pending_push: Option<ScheduledPush>,
     phases_finished: usize,
@@ -364,6 +386,7 @@ impl ClosedLoop {
             next: DVector::zeros(nx),
             applied: DVector::zeros(nu),
             predicted: DVector::zeros(nx),
+            step_start: DVector::zeros(nx),
             tangent_error: DVector::zeros(ndx),
             pending_push: settings.push,
             phases_finished: 0,
@@ -397,8 +420,14 @@ impl ClosedLoop {
         if event {
             step = push.map_or(step, |p| p.at_s - t);
         }
-        let Some(segment) = self.run_step(step, push) else {
-            return Ok(Err(Stop::InvalidDuration { tau }));
+        let segment = match self.run_step(step, push) {
+            Ok(segment) => segment,
+            Err(planned_s) => {
+                return Ok(Err(Stop::PlanRanOut {
+                    step_s: step,
+                    planned_s,
+                }));
+            }
         };
         if !(segment.min_com_height >= self.nominal_height - self.settings.fall_margin
             && segment.max_com_height <= self.nominal_height + self.settings.fall_margin
@@ -461,9 +490,11 @@ impl ClosedLoop {
     }
 
     /// Runs the plant for `step` seconds along the plan's inputs and leaves
-    /// its state in `x`; `None` if the plan's durations ran out before the
-    /// step did.
-    fn run_step(&mut self, step: f64, push: Option<ScheduledPush>) -> Option<PlantSegment> {
+    /// its state in `x`; `Err` with the time it ran if the plan's durations
+    /// ran out before the step did.
+    fn run_step(&mut self, step: f64, push: Option<ScheduledPush>) -> Result<PlantSegment, f64> {
+        self.step_start.copy_from(&self.x);
+        let recorded = self.recording.inputs.len();
         let height = self.x[point::COM + 2];
         let q = &self.x.as_slice()[point::BASE..point::BASE + 4];
         let mut segment = PlantSegment {
@@ -515,7 +546,19 @@ impl ClosedLoop {
                 self.x[point::COM_VELOCITY + axis] += p.velocity_change[axis];
             }
         }
-        (left <= 1e-12).then_some(segment)
+        if left <= 1e-12 {
+            Ok(segment)
+        } else {
+            // Open loop past its plan the plant only diverges: keep the
+            // state the step began from.
+            self.x.copy_from(&self.step_start);
+            let r = &mut self.recording;
+            r.states
+                .truncate(recorded + usize::from(self.settings.record));
+            r.inputs.truncate(recorded);
+            r.contacts.truncate(recorded);
+            Err(step - left)
+        }
     }
 
     /// Runs ticks for `length`, or until `interrupted` says so or the run
@@ -542,7 +585,7 @@ impl ClosedLoop {
         observer: &mut O,
         mut on_tick: impl FnMut(&Tick, &Self, &mut O),
     ) -> Result<(Vec<Tick>, Option<Stop>), PlannerError> {
-        length.validate()?;
+        length.validate(self.settings.schedule)?;
         let start = self.time_s();
         let mut ticks = Vec::new();
         loop {

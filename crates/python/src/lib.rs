@@ -956,7 +956,9 @@ impl PyClosedLoop {
             (None, Some(n)) => RunLength::Replans(n),
             _ => return Err(value_error("run: give seconds or replans (one of them)")),
         };
-        length.validate().map_err(value_error)?;
+        length
+            .validate(self.closed_loop.settings().schedule)
+            .map_err(value_error)?;
         self.ensure_cold(py)?;
         let start_x = self.closed_loop.state()[point::COM];
         let closed_loop = &mut self.closed_loop;

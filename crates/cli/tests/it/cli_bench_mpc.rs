@@ -210,6 +210,31 @@ fn bad_arguments_exit_with_status_2() {
             "--retry-regularization",
         ),
         (vec!["mpc", task, "--rti", "--barrier", "schedule"], "--rti"),
+        (
+            vec!["mpc", task, "--disturbance-threshold", "nan"],
+            "--disturbance-threshold = NaN",
+        ),
+        (
+            vec!["mpc", task, "--disturbance-threshold", "-1"],
+            "--disturbance-threshold = -1",
+        ),
+        // A fixed barrier's flags without a fixed barrier would be ignored.
+        (
+            vec!["mpc", task, "--barrier-weight", "1e-4"],
+            "--barrier-weight = 0.0001",
+        ),
+        (
+            vec!["mpc", task, "--barrier", "warm", "--barrier-threshold", "1"],
+            "--barrier-threshold",
+        ),
+        (
+            vec!["mpc", task, "--rti", "--barrier-weight", "nan"],
+            "--barrier-weight = NaN",
+        ),
+        (
+            vec!["mpc", task, "--rate", "0.001", "--duration", "5"],
+            "--duration = 5",
+        ),
         (vec!["bench", "--repeats", "0"], "repeats"),
         (vec!["bench", "--threads", "0"], "threads"),
         (vec!["bench", "--problem", "hopper"], "hopper"),

@@ -146,6 +146,26 @@ fn bad_loop_settings_name_the_value() {
         RunLength::Duration(1e308),
         RunLength::Duration(-1.0),
     ] {
-        assert!(length.validate().is_err(), "{length:?}");
+        assert!(
+            length.validate(Schedule::OncePerInterval).is_err(),
+            "{length:?}"
+        );
     }
+    // A run shorter than one tick of its rate would never replan.
+    let slow = Schedule::Rate(1e-9);
+    match RunLength::Duration(0.5)
+        .validate(slow)
+        .expect_err("rejected")
+    {
+        PlannerError::InvalidSetting { field, value, .. } => {
+            assert_eq!((field, value), ("duration", 0.5));
+        }
+        e => panic!("wrong error {e:?}"),
+    }
+    assert!(
+        RunLength::Duration(0.5)
+            .validate(Schedule::Rate(2.0))
+            .is_ok()
+    );
+    assert!(RunLength::Replans(1).validate(slow).is_ok());
 }

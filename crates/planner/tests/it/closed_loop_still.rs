@@ -57,3 +57,40 @@ fn standing_still_in_closed_loop_stays_put() {
         assert!((reference[point::TIME] - x[point::TIME]).abs() < 1e-12);
     }
 }
+
+/// Guards: a tick longer than the whole plan stops the run with
+/// `Stop::PlanRanOut` (the step and what the plan covered), not as a fall
+/// or a bad duration.
+#[test]
+fn a_tick_longer_than_the_plan_stops_the_run() {
+    use sbcd_planner::closed_loop::{ClosedLoop, LoopSettings, RunLength, Schedule, Stop};
+    let mut planner = crate::common::planner(
+        &Task::seed_still(),
+        &RobotFile::seed_biped(),
+        PlannerSettings::default(),
+    )
+    .unwrap();
+    assert!(planner.solve_cold().unwrap().status.is_converged());
+    let planned: f64 = planner.inputs().iter().map(|u| u[input::DURATION]).sum();
+    let d = planner.problem().definition();
+    let plant = Plant::new(d.robot, d.params.epsilon, 2, 1e-3).unwrap();
+    let settings = LoopSettings {
+        schedule: Schedule::Rate(0.5 / planned),
+        ..LoopSettings::default()
+    };
+    let mut closed_loop = ClosedLoop::new(planner, plant, settings).unwrap();
+    let (ticks, stop) = closed_loop
+        .run(RunLength::Replans(1), || false, |_| {})
+        .unwrap();
+    assert!(ticks.is_empty());
+    match stop {
+        Some(Stop::PlanRanOut { step_s, planned_s }) => {
+            assert!((step_s - 2.0 * planned).abs() < 1e-9, "{step_s}");
+            assert!(
+                (planned_s - planned).abs() < 1e-9,
+                "{planned_s} of {planned}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+}

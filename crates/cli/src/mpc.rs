@@ -31,7 +31,7 @@ use sbcd_planner::closed_loop::{
 use sbcd_planner::plant::Plant;
 use sbcd_planner::{
     DEFAULT_RETRY_REGULARIZATION, Planner, PlannerError, PlannerSettings, ReplanBarrier,
-    ReplanReport, TailGuess, TerminalCost,
+    ReplanBarrierKind, ReplanReport, TailGuess, TerminalCost,
 };
 use sbcd_solver::{ForwardPass, Rollout};
 
@@ -166,10 +166,10 @@ pub struct MpcArgs {
     /// Barrier of the warm replans (default: warm, or fixed with `--rti`).
     #[arg(long, value_enum)]
     pub barrier: Option<BarrierArg>,
-    /// Weight of a fixed barrier (`--barrier fixed`, or `--rti`'s default; default 1e-5).
+    /// Weight of a fixed barrier (implies `--barrier fixed`; default 1e-5).
     #[arg(long, allow_hyphen_values = true)]
     pub barrier_weight: Option<f64>,
-    /// Threshold of a fixed barrier (default: the weight / 100).
+    /// Threshold of a fixed barrier (implies `--barrier fixed`; default: the weight / 100).
     #[arg(long, allow_hyphen_values = true)]
     pub barrier_threshold: Option<f64>,
     /// Terminal cost of a shifted window.
@@ -367,7 +367,17 @@ fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
             })
             .or(PlannerSettings::default().forward_pass),
         retry_regularization: (!args.no_retry).then_some(args.retry_regularization),
-        barrier: replan_barrier(args)?,
+        barrier: ReplanBarrier::chosen(
+            args.barrier.map(|b| match b {
+                BarrierArg::Warm => ReplanBarrierKind::Warm,
+                BarrierArg::Schedule => ReplanBarrierKind::Schedule,
+                BarrierArg::Fixed => ReplanBarrierKind::Fixed,
+            }),
+            args.rti,
+            args.barrier_weight,
+            args.barrier_threshold,
+        )
+        .map_err(|e| setting_error(&args.task, e))?,
         terminal: match args.terminal {
             TerminalArg::ValueFunction => TerminalCost::ValueFunction,
             TerminalArg::Tracking => TerminalCost::Tracking,
@@ -381,36 +391,6 @@ fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
         // 0 turns the test off; anything else is the planner's to check.
         disturbance_threshold: (args.disturbance_threshold != 0.0)
             .then_some(args.disturbance_threshold),
-    })
-}
-
-/// The warm replans' barrier from `--barrier`, `--rti` and the fixed
-/// barrier's weight and threshold, which only a fixed barrier takes.
-fn replan_barrier(args: &MpcArgs) -> Result<ReplanBarrier, CliError> {
-    let fixed = match args.barrier {
-        Some(BarrierArg::Fixed) => true,
-        Some(_) => false,
-        None => args.rti,
-    };
-    if !fixed {
-        let given = [
-            ("--barrier-weight", args.barrier_weight),
-            ("--barrier-threshold", args.barrier_threshold),
-        ];
-        if let Some((flag, Some(value))) = given.into_iter().find(|(_, v)| v.is_some()) {
-            return Err(CliError::Input(format!(
-                "{flag} = {value:?}: sets a fixed barrier, which these replans do not use (add --barrier fixed)"
-            )));
-        }
-    }
-    Ok(match args.barrier {
-        _ if fixed => ReplanBarrier::fixed(
-            args.barrier_weight
-                .unwrap_or(ReplanBarrier::DEFAULT_FIXED_WEIGHT),
-            args.barrier_threshold,
-        ),
-        Some(BarrierArg::Schedule) => ReplanBarrier::Schedule,
-        _ => ReplanBarrier::WarmInteriorPoint,
     })
 }
 

@@ -96,5 +96,5 @@ pub use planner::Planner;
 pub use report::ReplanReport;
 pub use settings::{
     DEFAULT_RETRY_REGULARIZATION, DEFAULT_RUNNING_INPUT_WEIGHT, MAX_DEADLINE_S, PlannerSettings,
-    ReplanBarrier, TailGuess, TerminalCost,
+    ReplanBarrier, ReplanBarrierKind, TailGuess, TerminalCost,
 };

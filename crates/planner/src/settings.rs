@@ -125,6 +125,17 @@ pub struct PlannerSettings {
     pub disturbance_threshold: Option<f64>,
 }
 
+/// Which [`ReplanBarrier`] a front-end asks for, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReplanBarrierKind {
+    /// [`ReplanBarrier::WarmInteriorPoint`].
+    Warm,
+    /// [`ReplanBarrier::Schedule`].
+    Schedule,
+    /// [`ReplanBarrier::Fixed`].
+    Fixed,
+}
+
 /// How a warm replan treats the barrier of the problem's rows.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[non_exhaustive]
@@ -159,6 +170,43 @@ impl ReplanBarrier {
             weight,
             threshold: threshold.unwrap_or(weight / 100.0),
         }
+    }
+
+    /// The barrier a front-end's choices name: `kind` (unless given: fixed
+    /// for real-time iteration or when a weight or threshold is, warm
+    /// otherwise), and the fixed barrier's weight and threshold, which a
+    /// warm or scheduled barrier refuses rather than ignores (the field
+    /// `barrier.weight` or `barrier.threshold` in the error).
+    pub fn chosen(
+        kind: Option<ReplanBarrierKind>,
+        real_time_iteration: bool,
+        weight: Option<f64>,
+        threshold: Option<f64>,
+    ) -> Result<Self, PlannerError> {
+        let kind = kind.unwrap_or(
+            if real_time_iteration || weight.is_some() || threshold.is_some() {
+                ReplanBarrierKind::Fixed
+            } else {
+                ReplanBarrierKind::Warm
+            },
+        );
+        if kind != ReplanBarrierKind::Fixed {
+            let given = [("barrier.weight", weight), ("barrier.threshold", threshold)];
+            if let Some((field, Some(value))) = given.into_iter().find(|(_, v)| v.is_some()) {
+                return Err(PlannerError::invalid(
+                    field,
+                    value,
+                    "sets a fixed barrier: not with the warm or the scheduled one",
+                ));
+            }
+        }
+        Ok(match kind {
+            ReplanBarrierKind::Warm => Self::WarmInteriorPoint,
+            ReplanBarrierKind::Schedule => Self::Schedule,
+            ReplanBarrierKind::Fixed => {
+                Self::fixed(weight.unwrap_or(Self::DEFAULT_FIXED_WEIGHT), threshold)
+            }
+        })
     }
 
     /// The barrier a mode takes unless told otherwise: the fixed default

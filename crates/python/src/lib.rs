@@ -25,7 +25,9 @@ use sbcd_planner::closed_loop::{
     ClosedLoop, LoopSettings, LoopSummary, Percentiles, RunLength, Schedule, ScheduledPush, Tick,
 };
 use sbcd_planner::plant::{Plant, Push};
-use sbcd_planner::{Planner, PlannerSettings, ReplanBarrier, TailGuess, TerminalCost};
+use sbcd_planner::{
+    Planner, PlannerSettings, ReplanBarrier, ReplanBarrierKind, TailGuess, TerminalCost,
+};
 use sbcd_solver::{NoObserver, SolveReport, Solver};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -613,14 +615,11 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             other => return Err(value_error(format!("unknown planner setting {other:?}"))),
         }
     }
-    s.barrier = match barrier.as_deref() {
-        None if barrier_weight.is_none() => ReplanBarrier::default_for(s.real_time_iteration),
-        None | Some("fixed") => ReplanBarrier::fixed(
-            barrier_weight.unwrap_or(ReplanBarrier::DEFAULT_FIXED_WEIGHT),
-            barrier_threshold,
-        ),
-        Some("warm") => ReplanBarrier::WarmInteriorPoint,
-        Some("schedule") => ReplanBarrier::Schedule,
+    let kind = match barrier.as_deref() {
+        None => None,
+        Some("warm") => Some(ReplanBarrierKind::Warm),
+        Some("schedule") => Some(ReplanBarrierKind::Schedule),
+        Some("fixed") => Some(ReplanBarrierKind::Fixed),
         Some(other) => {
             return Err(choice_error(
                 "barrier",
@@ -629,6 +628,13 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             ));
         }
     };
+    s.barrier = ReplanBarrier::chosen(
+        kind,
+        s.real_time_iteration,
+        barrier_weight,
+        barrier_threshold,
+    )
+    .map_err(value_error)?;
     s.validate().map_err(value_error)?;
     Ok(s)
 }

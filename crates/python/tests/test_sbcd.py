@@ -237,6 +237,10 @@ def test_bad_arguments_raise_value_errors():
         sbcd.Planner(task, max_iter=3)
     with pytest.raises(ValueError, match="max_iterations"):
         sbcd.Planner(task, max_iterations=0)
+    with pytest.raises(ValueError, match="barrier.weight = 0.0001"):
+        sbcd.Planner(task, barrier="warm", barrier_weight=1e-4)
+    with pytest.raises(ValueError, match="disturbance_threshold = NaN"):
+        sbcd.Planner(task, disturbance_threshold=float("nan"))
     planner = sbcd.Planner(task)
     planner.solve_cold()
     with pytest.raises(ValueError, match="measured_state has 3 entries"):

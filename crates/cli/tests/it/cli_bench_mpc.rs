@@ -218,9 +218,16 @@ fn bad_arguments_exit_with_status_2() {
             vec!["mpc", task, "--disturbance-threshold", "-1"],
             "--disturbance-threshold = -1",
         ),
-        // A fixed barrier's flags without a fixed barrier would be ignored.
+        // A fixed barrier's flags with another barrier would be ignored.
         (
-            vec!["mpc", task, "--barrier-weight", "1e-4"],
+            vec![
+                "mpc",
+                task,
+                "--barrier",
+                "schedule",
+                "--barrier-weight",
+                "1e-4",
+            ],
             "--barrier-weight = 0.0001",
         ),
         (

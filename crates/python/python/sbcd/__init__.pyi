@@ -164,10 +164,12 @@ class Planner:
         `deadline_s`, `cold_max_iterations`, `threads`, `decrease_tolerance`,
         `gap_tolerance`, `retry_regularization`, `tail` ("periodic",
         "reference", "rollout"), `terminal` ("value-function", "tracking"),
-        `barrier` ("warm", "schedule", "fixed"), `barrier_weight`,
-        `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
-        `chord_stopping_test`, `full_dual_step`, `reference_retry`; the
-        defaults are `sbcd mpc`'s."""
+        `barrier` ("warm", "schedule", "fixed"), `barrier_weight` and
+        `barrier_threshold` (a fixed barrier's: they imply "fixed" and are
+        refused with another), `real_time_iteration`, `cold_terminal_rounds`,
+        `chord_stopping_test`, `full_dual_step`, `reference_retry`,
+        `running_input_weight`, `disturbance_threshold`; the defaults are
+        `sbcd mpc`'s."""
     def solve_cold(self) -> ReplanReport:
         """Solves the first window from the reference; call once before replanning."""
     def replan(self, measured_state: _Floats, elapsed_time: float) -> ReplanReport:
@@ -207,7 +209,7 @@ class ClosedLoop:
         **keywords: Any,
     ) -> None: ...
     def tick(self) -> Optional[dict[str, Any]]:
-        """One control period (the plant's step, then the replan); None once the robot has fallen."""
+        """One control period (the plant's step, then the replan); None once the run has stopped (a fall, or a tick longer than the whole plan)."""
     def run(self, seconds: Optional[float] = None, replans: Optional[int] = None) -> dict[str, Any]:
         """Runs for `seconds` of trajectory time or `replans` replans; the run's summary and its ticks."""
     @property

@@ -16,6 +16,15 @@
 //! (default 1) shrinking with the weight to the power `P` (default 1,
 //! `BarrierSettings::threshold_exponent`).
 //!
+//! `--late-stage I --late-scale S --late-exponent E` bring the rows inside
+//! the intervals in at barrier stage `I` of the solve with them, with their
+//! own threshold (`BarrierSettings::late_rows_stage`,
+//! `late_rows_threshold_scale`, `late_rows_threshold_exponent`; with
+//! `--one-solve`: a continuation in one solve). `--enter-at W` ends the
+//! first of two solves at weight `W` (its stage tolerance as the decrease
+//! and gap tolerance) and starts the second there. `--trace` prints each
+//! iteration of every solve to stderr.
+//!
 //! With `--out DIR`, each task's last problem, plan and rows are written to
 //! `DIR/NAME-problem.json` (`sbcd-problem/2`, `interior_rows` as solved),
 //! `DIR/NAME-solution.json` (`sbcd-solution/2`) and `DIR/NAME-rows.json`
@@ -55,6 +64,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut threshold_exponent = None;
     let mut swing_height = None;
     let mut samples = SAMPLES;
+    let mut enter_at: Option<f64> = None;
+    let mut trace = false;
+    let mut late_stage: Option<usize> = None;
+    let mut late_scale: Option<f64> = None;
+    let mut late_exponent: Option<f64> = None;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut out_dir: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
@@ -65,6 +79,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--out" => out_dir = Some(args.next().ok_or("--out needs a directory")?.into()),
             "--threshold-scale" => threshold_scale = Some(value_of(&mut args, &arg)?),
             "--threshold-exponent" => threshold_exponent = Some(value_of(&mut args, &arg)?),
+            "--trace" => trace = true,
+            "--late-stage" => late_stage = Some(value_of(&mut args, &arg)?),
+            "--late-exponent" => late_exponent = Some(value_of(&mut args, &arg)?),
+            "--late-scale" => late_scale = Some(value_of(&mut args, &arg)?),
+            "--enter-at" => enter_at = Some(value_of(&mut args, &arg)?),
             "--samples" => samples = value_of(&mut args, &arg)?,
             "--swing-height" => swing_height = Some(value_of(&mut args, &arg)?),
             _ => tasks.push(PathBuf::from(arg)),
@@ -97,22 +116,50 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 settings.barrier.threshold = task_threshold * threshold_scale.unwrap_or(1.0);
                 settings.barrier.threshold_exponent = threshold_exponent.unwrap_or(1.0);
             }
+            if let Some(stage) = late_stage {
+                settings.barrier.late_rows_stage = stage;
+            }
+            if let Some(e) = late_exponent {
+                settings.barrier.late_rows_threshold_exponent = e;
+            }
+            if let Some(scale) = late_scale {
+                settings.barrier.late_rows_threshold_scale = scale;
+            }
             settings
         };
-        let settings = if interior && one_solve {
+        let mut settings = if interior && one_solve {
             with_rows(&problem)
         } else {
             problem.solver_settings()
         };
+        if let (true, Some(w)) = (interior && !one_solve, enter_at) {
+            settings.barrier.final_weight = w;
+            settings.decrease_tolerance = settings.barrier.stage_tolerance * w;
+            settings.gap_tolerance = settings.barrier.stage_tolerance * w;
+        }
         let mut solver = Solver::new(&problem, settings)?;
-        let mut report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
+        let mut report = if trace {
+            solver.solve(&problem, &states, &inputs, &mut Trace)?
+        } else {
+            solver.solve(&problem, &states, &inputs, &mut NoObserver)?
+        };
         let mut iterations = format!("{}", report.iterations);
         if interior && !one_solve {
             let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
             problem.set_interior_rows(true);
-            solver = Solver::new(&problem, with_rows(&problem))?;
+            let mut s2 = with_rows(&problem);
+            if let Some(w) = enter_at {
+                let b = &mut s2.barrier;
+                b.threshold *= (w / b.weight).powf(b.threshold_exponent);
+                b.weight = w;
+            }
+            solver = Solver::new(&problem, s2)?;
             let first = report.iterations;
-            report = solver.solve(&problem, &states, &inputs, &mut NoObserver)?;
+            report = if trace {
+                solver.solve(&problem, &states, &inputs, &mut Trace)?
+            } else {
+                solver.solve(&problem, &states, &inputs, &mut NoObserver)?
+            };
             iterations = format!("{first} + {}", report.iterations);
         }
         if let Some(dir) = &out_dir {
@@ -203,4 +250,28 @@ fn write_plan(
     });
     write("rows", serde_json::to_string(&rows)?)?;
     Ok(())
+}
+
+struct Trace;
+impl sbcd::solver::Observer for Trace {
+    fn observe(
+        &mut self,
+        i: &sbcd::solver::IterationInfo,
+        _: sbcd::solver::Rollout<'_>,
+    ) -> sbcd::solver::ObserverAction {
+        eprintln!(
+            "{:4} w {:.2e} J {:.6} bar {:.3e} step {:.3} reg {:.1e} gap {:.1e} ming {:.2e} dec {:.2e} trials {}",
+            i.iteration,
+            i.barrier_weight,
+            i.problem_cost,
+            i.barrier_cost,
+            i.step,
+            i.regularization,
+            i.max_gap,
+            i.min_constraint,
+            i.expected_decrease,
+            i.trials
+        );
+        sbcd::solver::ObserverAction::Continue
+    }
 }

@@ -167,6 +167,10 @@ impl RowLayout {
             start
         }
     }
+    /// Whether `row` is a row inside the interval (past the start's rows).
+    pub const fn is_interior_row(&self, row: usize) -> bool {
+        self.interior && row >= DURATION_ROWS + (ROWS_PER_END + self.extent_rows) * self.n_ends
+    }
     /// First row of end `l`'s block at the interval's start.
     pub const fn end_row(&self, l: usize) -> usize {
         DURATION_ROWS + ROWS_PER_END * l

@@ -1060,6 +1060,12 @@ impl Problem for SbcdProblem {
         );
     }
 
+    /// The rows inside the intervals are late: a cold solve may bring them
+    /// in after its first barrier stages ([`sbcd_solver::BarrierSettings::late_rows_stage`]).
+    fn late_constraint_row(&self, knot: usize, row: usize) -> bool {
+        knot < self.horizon() && self.constraint_context().row_layout().is_interior_row(row)
+    }
+
     /// The transition's pattern (`sbcd_model::pattern`): `F_x`, `F_u` are
     /// the model's Jacobians, the same structure at every knot.
     fn dynamics_pattern(&self, _knot: usize) -> Option<DynamicsPattern> {

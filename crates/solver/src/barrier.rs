@@ -173,6 +173,31 @@ impl RelaxedLogBarrier {
     }
 }
 
+/// The barriers of one stage: the rows' and the late rows' (those
+/// [`crate::Problem::late_constraint_row`] names). Before their stage
+/// ([`crate::BarrierSettings::late_rows_stage`]) the late rows are inactive
+/// placeholders: no cost, no slope, no curvature, left out of the smallest
+/// row; from it on they have the stage's weight and their own threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageBarrier {
+    /// The barrier of every row that is not late.
+    pub rows: RelaxedLogBarrier,
+    /// The late rows' barrier, `None` before they enter.
+    pub late: Option<RelaxedLogBarrier>,
+}
+
+impl StageBarrier {
+    /// The barrier of a row (`late`: a late row), `None` for a late row not yet in.
+    #[inline]
+    pub fn of_row(&self, late: bool) -> Option<&RelaxedLogBarrier> {
+        if late {
+            self.late.as_ref()
+        } else {
+            Some(&self.rows)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

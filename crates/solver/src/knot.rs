@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::barrier::{RelaxedLogBarrier, StepLengths};
+use crate::barrier::{StageBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
 use crate::problem::{KnotDerivatives, Problem};
 use crate::workspace::{KnotEval, KnotWork, LinearizeScratch};
@@ -24,7 +24,7 @@ pub(crate) enum BarrierCurvature {
     PrimalDual {
         /// The step since the last linearisation: its barrier, its length
         /// and the length of its dual step.
-        step: Option<(RelaxedLogBarrier, StepLengths)>,
+        step: Option<(StageBarrier, StepLengths)>,
     },
 }
 
@@ -71,7 +71,7 @@ pub(crate) fn evaluate_knot<P: Problem>(
     x: &DVector<f64>,
     u: &DVector<f64>,
     kw: &mut KnotWork<P::KnotData>,
-    barrier: &RelaxedLogBarrier,
+    barrier: &StageBarrier,
 ) -> KnotEval {
     let mut finite = true;
     if !terminal {
@@ -83,11 +83,13 @@ pub(crate) fn evaluate_knot<P: Problem>(
     let mut min_constraint = f64::INFINITY;
     if kw.nc > 0 {
         problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
-        for &g in kw.g.iter() {
-            barrier_cost += barrier.value(g);
-            min_constraint = min_constraint.min(g);
+        for (&g, &late) in kw.g.iter().zip(&kw.late_rows) {
             // `min` ignores NaN: catch it here.
             finite &= g.is_finite();
+            if let Some(b) = barrier.of_row(late) {
+                barrier_cost += b.value(g);
+                min_constraint = min_constraint.min(g);
+            }
         }
     }
     finite &= problem_cost.is_finite() && barrier_cost.is_finite();
@@ -102,21 +104,31 @@ pub(crate) fn evaluate_knot<P: Problem>(
 /// Per-row barrier slope `w B′(g)` and curvature into the scratch, the
 /// multipliers and row values kept in the knot; the slope buffer ends up
 /// holding the multipliers `−z` (primal-dual) or `w B′` for the problem's
-/// constraint curvature.
+/// constraint curvature. A late row not yet in gets none of them (`z` = 0);
+/// entering, it starts from its primal multiplier.
 fn barrier_rows(
     d: &KnotDerivatives,
     kw: &mut KnotWork<impl Sized>,
     slope: &mut [f64],
     curvature: &mut [f64],
-    barrier: &RelaxedLogBarrier,
+    stage: &StageBarrier,
     mode: BarrierCurvature,
 ) {
     for i in 0..kw.nc {
         let g = d.constraint[i];
+        let late = kw.late_rows[i];
+        let Some(barrier) = stage.of_row(late) else {
+            kw.linearized_g[i] = g;
+            slope[i] = 0.0;
+            curvature[i] = 0.0;
+            kw.multipliers[i] = 0.0;
+            continue;
+        };
         slope[i] = barrier.first_derivative(g);
         curvature[i] = match mode {
             BarrierCurvature::GaussNewton => barrier.second_derivative(g),
             BarrierCurvature::PrimalDual { step } => {
+                let step = step.and_then(|(b, lengths)| Some((*b.of_row(late)?, lengths)));
                 let z = match step {
                     None => barrier.primal_multiplier(g),
                     Some((step_barrier, lengths)) => step_barrier.updated_multiplier(
@@ -160,7 +172,7 @@ pub(crate) fn linearize_knot<P: Problem>(
     u: &DVector<f64>,
     kw: &mut KnotWork<P::KnotData>,
     scratch: &mut LinearizeScratch,
-    barrier: &RelaxedLogBarrier,
+    barrier: &StageBarrier,
     mode: BarrierCurvature,
     order: Order,
 ) -> bool {

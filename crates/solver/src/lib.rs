@@ -224,7 +224,7 @@ pub mod status;
 mod trial;
 mod workspace;
 
-pub use barrier::RelaxedLogBarrier;
+pub use barrier::{RelaxedLogBarrier, StageBarrier};
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{DynamicsPattern, KnotDerivatives, Problem, SparsityPattern};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};

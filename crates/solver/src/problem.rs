@@ -215,6 +215,15 @@ pub trait Problem: Sync {
         None
     }
 
+    /// Whether row `row` of knot `knot` is late: an inactive placeholder
+    /// until the barrier stage [`crate::BarrierSettings::late_rows_stage`]
+    /// (default: no row is). A continuation: rows that a cold start
+    /// violates far enter once the other rows' problem is nearly solved.
+    fn late_constraint_row(&self, knot: usize, row: usize) -> bool {
+        let _ = (knot, row);
+        false
+    }
+
     /// Adds curvature of the constraints to the cost Hessian blocks of
     /// `out`: `Σ_i μ_i ∇²g_i` for the parts of `∇²g_i` the problem chooses
     /// to report (default: none, which is plain Gauss-Newton).

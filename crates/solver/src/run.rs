@@ -6,7 +6,7 @@
 use std::ops::ControlFlow;
 use std::time::Instant;
 
-use crate::barrier::{RelaxedLogBarrier, StepLengths};
+use crate::barrier::{StageBarrier, StepLengths};
 use crate::knot::{BarrierCurvature, Order};
 use crate::observer::{IterationInfo, IterationTimes, Observer, ObserverAction};
 use crate::problem::Problem;
@@ -39,11 +39,13 @@ const MERIT_WEIGHT_MARGIN: f64 = 0.1;
 struct SolveState {
     settings: Settings,
     start: Instant,
-    /// The barrier in force (its weight and threshold).
-    barrier: RelaxedLogBarrier,
+    /// The barrier in force (its weight and thresholds).
+    barrier: StageBarrier,
+    /// The barrier stage in force (0: the first).
+    stage: usize,
     /// The step accepted since the last linearisation, with the barrier it
     /// was computed under: the multipliers follow it at the next one.
-    dual_step: Option<(RelaxedLogBarrier, StepLengths)>,
+    dual_step: Option<(StageBarrier, StepLengths)>,
     /// Whether the multipliers have been set in this solve.
     multipliers_set: bool,
     regularization: f64,
@@ -98,15 +100,19 @@ impl SolveState {
     /// warm start (multipliers given), start at the last barrier stage (the
     /// stages would change nothing, or have been passed already).
     fn new(settings: Settings, start: Instant, has_rows: bool, warm: bool) -> Self {
-        let barrier = if has_rows && !warm {
-            settings.barrier.initial()
+        let b = &settings.barrier;
+        // The last stage's index only says that the late rows are in.
+        let (rows, stage) = if has_rows && !warm {
+            (b.initial(), 0)
         } else {
-            settings.barrier.last()
+            (b.last(), b.late_rows_stage)
         };
+        let barrier = b.stage(stage, rows);
         Self {
             settings,
             start,
             barrier,
+            stage,
             dual_step: None,
             multipliers_set: warm,
             regularization: settings.regularization_initial,
@@ -114,7 +120,7 @@ impl SolveState {
             current: Evaluation::NAN,
             info: IterationInfo {
                 regularization: settings.regularization_initial,
-                barrier_weight: barrier.weight,
+                barrier_weight: barrier.rows.weight,
                 ..IterationInfo::default()
             },
             totals: IterationTimes::default(),
@@ -148,7 +154,7 @@ impl SolveState {
         info.merit = e.merit(self.gap_weight);
         info.max_gap = e.max_gap;
         info.min_constraint = e.min_constraint;
-        info.barrier_weight = self.barrier.weight;
+        info.barrier_weight = self.barrier.rows.weight;
     }
 
     /// Starts the iteration's record from the model its stopping test read.
@@ -187,12 +193,19 @@ impl SolveState {
         };
     }
 
+    /// The barrier stage after the one in force, `None` at the last.
+    fn next_stage(&self) -> Option<StageBarrier> {
+        let b = &self.settings.barrier;
+        let next = b.next_stage(&self.barrier.rows)?;
+        Some(b.stage(self.stage + 1, next))
+    }
+
     /// Whether the barrier stage in force is solved well enough to lower
     /// the weight, after a predicted full-step decrease `decrease` at gaps
     /// `max_gap` (see [`crate::BarrierSettings`]).
     fn stage_solved(&self, decrease: f64, max_gap: f64) -> bool {
         let s = &self.settings;
-        let tolerance = s.barrier.stage_tolerance * self.barrier.weight;
+        let tolerance = s.barrier.stage_tolerance * self.barrier.rows.weight;
         decrease.abs() <= tolerance && max_gap <= s.gap_tolerance.max(tolerance)
     }
 
@@ -216,7 +229,7 @@ impl SolveState {
             merit: e.merit(self.gap_weight),
             max_gap: e.max_gap,
             min_constraint: e.min_constraint,
-            barrier_weight: self.barrier.weight,
+            barrier_weight: self.barrier.rows.weight,
             solve_time_s: seconds_since(self.start),
             times: self.totals,
             backward_passes: 0,
@@ -336,7 +349,7 @@ impl<P: Problem> Solver<P> {
         };
         st.record_model(&model);
 
-        match st.settings.barrier.next_stage(&st.barrier) {
+        match st.next_stage() {
             Some(next) if st.stage_solved(model.full_step_decrease(), st.current.max_gap) => {
                 return match self.lower_barrier(problem, st, next, times) {
                     Ok(()) => IterationEnd::CONTINUE,
@@ -371,7 +384,7 @@ impl<P: Problem> Solver<P> {
     /// Converged, unless the interior-point solution leaves a row violated.
     fn final_status(&self, st: &SolveState) -> Status {
         let b = &st.settings.barrier;
-        if b.is_interior_point() && self.min_free_constraint() < -b.max_violation {
+        if b.is_interior_point() && self.min_free_constraint(&st.barrier) < -b.max_violation {
             Status::ConstraintsViolated
         } else {
             Status::Converged
@@ -403,13 +416,14 @@ impl<P: Problem> Solver<P> {
         &mut self,
         problem: &P,
         st: &mut SolveState,
-        next: RelaxedLogBarrier,
+        next: StageBarrier,
         times: &mut IterationTimes,
     ) -> Result<(), Status> {
         if st.dual_step.is_none() {
             st.dual_step = Some((st.barrier, StepLengths::NONE));
         }
         st.barrier = next;
+        st.stage += 1;
         let t = Instant::now();
         let e = self.evaluate_current(problem, &st.barrier);
         times.forward_s += seconds_since(t);
@@ -481,7 +495,7 @@ impl<P: Problem> Solver<P> {
         let mut barrier_lowered = false;
         if alpha >= 1.0
             && st.stage_solved(model.full_step_decrease(), st.current.max_gap)
-            && let Some(next) = s.barrier.next_stage(&st.barrier)
+            && let Some(next) = st.next_stage()
         {
             if let Err(status) = self.lower_barrier(problem, st, next, times) {
                 return IterationEnd::abort(status);
@@ -493,7 +507,7 @@ impl<P: Problem> Solver<P> {
             && factored_with == 0.0
             && alpha >= 1.0
             && st.last_step_very_successful
-            && s.barrier.next_stage(&st.barrier).is_none()
+            && st.next_stage().is_none()
             && !barrier_lowered;
         st.steps += 1;
         if s.max_steps.is_some_and(|m| st.steps >= m) {

@@ -46,11 +46,25 @@ pub struct BarrierSettings {
     pub stage_tolerance: f64,
     /// An interior-point solve converges only if every row is at least `−max_violation` (row units, ≥ 0; rows that the fixed initial state alone sets are exempt).
     pub max_violation: f64,
+    /// The interior-point stage (0: the first) at which the late rows
+    /// ([`crate::Problem::late_constraint_row`]) enter; before it they are
+    /// inactive placeholders. They enter at the last stage at the latest
+    /// (and at once in the fixed mode). 0: every row from the start.
+    pub late_rows_stage: usize,
+    /// The late rows' threshold over the other rows' at every stage once
+    /// they are in (finite, > 0): entering, they start outside, where a
+    /// looser threshold keeps their quadratic branch's curvature `w/δ²` low.
+    pub late_rows_threshold_scale: f64,
+    /// How much faster the late rows' threshold shrinks than the others'
+    /// (≥ 1): it is `late_rows_threshold_scale · (w / weight)^(e − 1)` times
+    /// theirs, so that it can start loose and end near theirs.
+    pub late_rows_threshold_exponent: f64,
 }
 
 impl Default for BarrierSettings {
     /// Interior point from 1e-2 to 1e-8, threshold 1e-4 (in proportion), reduction 0.2,
-    /// exponent 1.5, stage tolerance 10, largest violation 1e-6.
+    /// exponent 1.5, stage tolerance 10, largest violation 1e-6, every row
+    /// from the start.
     fn default() -> Self {
         Self {
             mode: BarrierMode::InteriorPoint,
@@ -62,6 +76,9 @@ impl Default for BarrierSettings {
             weight_exponent: 1.5,
             stage_tolerance: 10.0,
             max_violation: 1e-6,
+            late_rows_stage: 0,
+            late_rows_threshold_scale: 1.0,
+            late_rows_threshold_exponent: 1.0,
         }
     }
 }
@@ -117,6 +134,22 @@ impl BarrierSettings {
             .min(w.powf(self.weight_exponent))
             .max(self.final_weight);
         Some(self.at_weight(next))
+    }
+
+    /// Stage `index` of the rows' barrier `rows`: the late rows in from
+    /// [`BarrierSettings::late_rows_stage`] on, and at the last stage.
+    pub fn stage(&self, index: usize, rows: crate::RelaxedLogBarrier) -> crate::StageBarrier {
+        let last = self.next_stage(&rows).is_none();
+        let late = (index >= self.late_rows_stage || last).then(|| {
+            let mut scale = self.late_rows_threshold_scale;
+            // Exactly 1 keeps the rows' rule bit for bit.
+            #[allow(clippy::float_cmp)]
+            if self.late_rows_threshold_exponent != 1.0 {
+                scale *= (rows.weight / self.weight).powf(self.late_rows_threshold_exponent - 1.0);
+            }
+            crate::RelaxedLogBarrier::new(rows.weight, rows.threshold * scale)
+        });
+        crate::StageBarrier { rows, late }
     }
 
     /// Whether this is the interior-point mode.
@@ -456,6 +489,19 @@ impl BarrierSettings {
             self.threshold,
             positive(self.threshold),
             "finite and > 0",
+        )?;
+        check(
+            "barrier.late_rows_threshold_scale",
+            self.late_rows_threshold_scale,
+            positive(self.late_rows_threshold_scale),
+            "finite and > 0",
+        )?;
+        check(
+            "barrier.late_rows_threshold_exponent",
+            self.late_rows_threshold_exponent,
+            self.late_rows_threshold_exponent.is_finite()
+                && self.late_rows_threshold_exponent >= 1.0,
+            "finite and ≥ 1",
         )?;
         if self.mode == BarrierMode::Fixed {
             return Ok(());

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::barrier::RelaxedLogBarrier;
+use crate::barrier::StageBarrier;
 use crate::knot::{BarrierCurvature, Order, all_finite, evaluate_knot, linearize_knot};
 use crate::observer::{IterationInfo, Observer, ObserverAction, Rollout};
 use crate::parallel::{KnotParallelism, Phase};
@@ -321,6 +321,11 @@ impl<P: Problem> Solver<P> {
             }
         }
         let warm = multipliers.is_some();
+        for (k, kw) in self.ws.knots.iter_mut().enumerate() {
+            for (row, late) in kw.late_rows.iter_mut().enumerate() {
+                *late = problem.late_constraint_row(k, row);
+            }
+        }
         for (dst, src) in self.ws.states.iter_mut().zip(states) {
             dst.copy_from(src);
         }
@@ -379,7 +384,7 @@ impl<P: Problem> Solver<P> {
     pub(crate) fn evaluate_current(
         &mut self,
         problem: &P,
-        barrier: &RelaxedLogBarrier,
+        barrier: &StageBarrier,
     ) -> Result<Evaluation, usize> {
         let ws = &mut self.ws;
         let n = ws.horizon;
@@ -416,7 +421,7 @@ impl<P: Problem> Solver<P> {
     pub(crate) fn linearize(
         &mut self,
         problem: &P,
-        barrier: &RelaxedLogBarrier,
+        barrier: &StageBarrier,
         mode: BarrierCurvature,
         order: Order,
     ) -> Result<(), usize> {
@@ -454,12 +459,14 @@ impl<P: Problem> Solver<P> {
     }
 
     /// The smallest row value at the last linearisation point, leaving out
-    /// the rows of knot 0 that no input moves (the fixed initial state sets them).
-    pub(crate) fn min_free_constraint(&self) -> f64 {
+    /// the rows of knot 0 that no input moves (the fixed initial state sets
+    /// them) and late rows not yet in under `barrier`.
+    pub(crate) fn min_free_constraint(&self, barrier: &StageBarrier) -> f64 {
         let mut min = f64::INFINITY;
         for (k, kw) in self.ws.knots.iter().enumerate() {
             for (i, &g) in kw.linearized_g.iter().enumerate() {
-                if !(k == 0 && kw.fixed_rows[i]) {
+                let counted = barrier.of_row(kw.late_rows[i]).is_some();
+                if counted && !(k == 0 && kw.fixed_rows[i]) {
                     min = min.min(g);
                 }
             }

@@ -3,7 +3,7 @@
 
 use nalgebra::DVector;
 
-use crate::barrier::RelaxedLogBarrier;
+use crate::barrier::StageBarrier;
 use crate::dense;
 use crate::knot::{all_finite, evaluate_knot};
 use crate::problem::Problem;
@@ -93,7 +93,7 @@ impl<D> Workspace<D> {
         pass: ForwardPass,
         alpha: f64,
         corrected: bool,
-        barrier: &RelaxedLogBarrier,
+        barrier: &StageBarrier,
     ) -> Result<Evaluation, ()> {
         let n = self.horizon;
         let mut e = Evaluation::EMPTY;

@@ -27,6 +27,8 @@ pub(crate) struct KnotWork<D> {
     pub multipliers: DVector<f64>,
     /// Rows whose input Jacobian was zero at the last linearisation (read at knot 0 only).
     pub fixed_rows: Vec<bool>,
+    /// The late rows ([`crate::Problem::late_constraint_row`]), read at each solve's start.
+    pub late_rows: Vec<bool>,
     /// `f_k(x_k, u_k)` at the last evaluated point (unused at the terminal knot).
     pub x_next: DVector<f64>,
     /// Whether `F_x` and `F_u` are mostly zero and their products run on
@@ -290,6 +292,7 @@ impl<D> Workspace<D> {
                     linearized_g: DVector::zeros(nc),
                     multipliers: DVector::zeros(nc),
                     fixed_rows: vec![false; nc],
+                    late_rows: vec![false; nc],
                     x_next: DVector::zeros(nx),
                     sparse_dynamics: false,
                     fixed_pattern,

@@ -16,6 +16,8 @@ pub struct BoxedDoubleIntegrator {
     pub input_weight: f64,
     pub terminal_weight: f64,
     pub u_max: f64,
+    /// The upper bounds `u_max − u ≥ 0` are late rows ([`Problem::late_constraint_row`]).
+    pub late_upper_bounds: bool,
 }
 
 impl BoxedDoubleIntegrator {
@@ -27,6 +29,7 @@ impl BoxedDoubleIntegrator {
             input_weight: 0.01,
             terminal_weight: 100.0,
             u_max: 1.5,
+            late_upper_bounds: false,
         }
     }
 
@@ -97,6 +100,9 @@ impl Problem for BoxedDoubleIntegrator {
         if knot < self.horizon { 2 } else { 0 }
     }
     fn create_knot_data(&self, _knot: usize) {}
+    fn late_constraint_row(&self, _knot: usize, row: usize) -> bool {
+        self.late_upper_bounds && row == 0
+    }
     fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
         out.copy_from(x);
         *out += dx;

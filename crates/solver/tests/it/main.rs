@@ -6,6 +6,7 @@ mod chord_stopping_test;
 mod common;
 mod dynamics_pattern_path;
 mod infeasible_start_recovers;
+mod late_rows_enter_at_their_stage;
 mod lqr_benchmark_optimum;
 mod lqr_one_newton_step;
 mod multiple_shooting_forward_pass;

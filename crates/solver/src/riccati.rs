@@ -468,7 +468,7 @@ mod tests {
 
     use crate::benchmarks::Unicycle;
     use crate::knot::{BarrierCurvature, Order};
-    use crate::{NoObserver, RelaxedLogBarrier, Settings, Solver, Status};
+    use crate::{NoObserver, RelaxedLogBarrier, Settings, Solver, StageBarrier, Status};
 
     #[test]
     fn the_chord_model_at_the_factorised_point_is_the_newton_model() {
@@ -482,7 +482,11 @@ mod tests {
         let mut solver = Solver::new(&problem, settings).unwrap();
         let report = solver.solve(&problem, &xs, &us, &mut NoObserver).unwrap();
         assert_eq!(report.status, Status::IterationLimit);
-        let barrier = RelaxedLogBarrier::new(1.0, 1.0);
+        let rows = RelaxedLogBarrier::new(1.0, 1.0);
+        let barrier = StageBarrier {
+            rows,
+            late: Some(rows),
+        };
         let mode = BarrierCurvature::GaussNewton;
         solver
             .linearize(&problem, &barrier, mode, Order::Second)

@@ -40,7 +40,14 @@
 //! stage ends when a full step predicted a decrease below
 //! `stage_tolerance · w` with gaps as small, and the next iteration
 //! linearises under the new weight; the iterate and the multipliers carry
-//! over. The reported cost `J` is the problem's alone; the barrier's value
+//! over. Rows the problem calls late ([`Problem::late_constraint_row`])
+//! can enter at a later stage, [`BarrierSettings::late_rows_stage`]
+//! (a continuation in one solve): before it they are inactive
+//! placeholders (no cost, slope or curvature, multiplier 0, left out of the
+//! smallest row), from it on they start at their primal multiplier, with the
+//! threshold `S δ (w / w_0)^(e − 1)` (`S`, `e` the late rows' threshold
+//! scale and exponent); they are in at the last stage whatever the setting.
+//! The reported cost `J` is the problem's alone; the barrier's value
 //! is reported apart. [`Solver::solve_warm`] starts at the last stage with
 //! multipliers it is given (a receding horizon's shifted ones), which the
 //! first linearisation takes as a step of length zero; after a solve,

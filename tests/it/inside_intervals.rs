@@ -7,7 +7,8 @@
 //! (solved again from the plan, the barrier threshold × 100, as
 //! docs/problem.md section 5 measures), the walk's plan holds every row
 //! everywhere, at J = 4.093596 (+1.05 %, as IPOPT's 4.093051 for these rows
-//! with the first-order rotation, issue 29).
+//! with the first-order rotation, issue 29), and one solve with these rows
+//! late reaches the same plan.
 
 use std::path::PathBuf;
 
@@ -81,4 +82,37 @@ fn walk_with_interior_rows_holds_every_row_between_its_knots() {
     let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES).unwrap();
     assert_rows_hold(&v);
     assert!(v.force_balance.value <= 0.02, "Σf_z {:?}", v.force_balance);
+}
+
+/// One solve from the reference guess with the rows inside the intervals
+/// late (in at the second barrier stage, their threshold × 100 shrinking as
+/// `w^1.2`; docs/problem.md, "One solve, the rows late") reaches the
+/// two-phase solve's optimum, every row held between the knots, in fewer
+/// iterations than the two solves' 18 + 28 (measured: 30).
+#[test]
+fn walk_with_the_rows_late_reaches_the_two_phase_optimum_in_one_solve() {
+    let mut problem = load("walk");
+    problem.set_interior_rows(true);
+    let mut settings = problem.solver_settings();
+    settings.barrier.late_rows_stage = 1;
+    settings.barrier.late_rows_threshold_scale = 100.0;
+    settings.barrier.late_rows_threshold_exponent = 1.2;
+    let (states, inputs) = problem.reference_guess();
+    let mut solver = Solver::new(&problem, settings).unwrap();
+    let report = solver
+        .solve(&problem, &states, &inputs, &mut NoObserver)
+        .unwrap();
+    assert!(report.status.is_converged(), "{}", report.status);
+    assert!(
+        report.iterations < 18 + 28,
+        "{} iterations",
+        report.iterations
+    );
+    assert!(
+        (report.cost / 4.093596 - 1.0).abs() <= 1e-5,
+        "J = {}",
+        report.cost
+    );
+    let v = check_inside_intervals(&problem, solver.states(), solver.inputs(), SAMPLES).unwrap();
+    assert_rows_hold(&v);
 }

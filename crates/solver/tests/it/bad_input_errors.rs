@@ -144,6 +144,30 @@ fn invalid_settings_name_the_field_and_value() {
             "{threshold_exponent}"
         );
     }
+    for late_rows_threshold_scale in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+        let err = Settings {
+            barrier: sbcd_solver::BarrierSettings {
+                late_rows_threshold_scale,
+                ..Default::default()
+            },
+            ..Settings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(err.field, "barrier.late_rows_threshold_scale");
+    }
+    for late_rows_threshold_exponent in [0.5, f64::INFINITY, f64::NAN] {
+        let err = Settings {
+            barrier: sbcd_solver::BarrierSettings {
+                late_rows_threshold_exponent,
+                ..Default::default()
+            },
+            ..Settings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(err.field, "barrier.late_rows_threshold_exponent");
+    }
     for final_weight in [0.0, 1.0, f64::INFINITY, f64::NAN] {
         let err = Settings {
             barrier: sbcd_solver::BarrierSettings {

@@ -10,7 +10,8 @@
 //! each task is solved as usual, then solved again from that plan with the
 //! rows inside the intervals on (`SbcdProblem::set_interior_rows`); the
 //! iterations are then those of both solves, the time per iteration (one
-//! thread) that of the last. With `--one-solve` too, the rows are on from
+//! thread) that of the last, `solve [ms]` both together. With `--one-solve`
+//! too, the rows are on from
 //! the start: one solve from the reference guess. The solve with the rows
 //! uses the problem's settings, with the task's barrier threshold times `S`
 //! (default 1) shrinking with the weight to the power `P` (default 1,
@@ -97,9 +98,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tasks.sort();
     }
     println!(
-        "| task | status | iterations | ms/iteration | J | friction [N] | CoP [mm] | torsion [mm] | box [mm] | extent [mm] | clearance [mm] | Σf_z/mg − 1 |"
+        "| task | status | iterations | ms/iteration | solve [ms] | J | friction [N] | CoP [mm] | torsion [mm] | box [mm] | extent [mm] | clearance [mm] | Σf_z/mg − 1 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for path in &tasks {
         let (mut task, robot) = Task::load(path)?;
         if let Some(h) = swing_height {
@@ -144,6 +145,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             solver.solve(&problem, &states, &inputs, &mut NoObserver)?
         };
         let mut iterations = format!("{}", report.iterations);
+        let mut first_time_s = 0.0;
         if interior && !one_solve {
             let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
             problem.set_interior_rows(true);
@@ -155,6 +157,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             solver = Solver::new(&problem, s2)?;
             let first = report.iterations;
+            first_time_s = report.solve_time_s;
             report = if trace {
                 solver.solve(&problem, &states, &inputs, &mut Trace)?
             } else {
@@ -187,11 +190,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         };
         println!(
-            "| `{}` | {} | {} | {:.2} | {:.6} | {} | {} | {} | {} | {} | {} | {:.4} |",
+            "| `{}` | {} | {} | {:.2} | {:.1} | {:.6} | {} | {} | {} | {} | {} | {} | {:.4} |",
             task.name,
             report.status.name(),
             iterations,
             1e3 * report.solve_time_s / report.iterations.max(1) as f64,
+            1e3 * (first_time_s + report.solve_time_s),
             report.cost,
             at(&v.friction, 1.0),
             at(&v.cop, 1e3),

@@ -270,11 +270,15 @@ def two_phase_plans(tasks, out_dir):
     (status, iterations "a + b", J) from the example's table; it writes the
     problems, plans and rows into out_dir."""
     text = run(INSIDE_COMMAND + ["--out", out_dir] + [f"data/tasks/{t}.json" for t in tasks])
-    plans = {}
+    plans, columns = {}, None
     for line in text.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) > 4 and cells[0].startswith("`"):
-            plans[cells[0].strip("`")] = (cells[1], cells[2], float(cells[3]))
+        if cells[:1] == ["task"]:
+            # By the header's names: the example's columns have moved before.
+            columns = {name: i for i, name in enumerate(cells)}
+        elif columns and len(cells) == len(columns) and cells[0].startswith("`"):
+            plans[cells[0].strip("`")] = (cells[columns["status"]], cells[columns["iterations"]],
+                                          float(cells[columns["J"]]))
     return plans
 
 

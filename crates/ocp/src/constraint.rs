@@ -46,7 +46,7 @@
 //! `η_x = c_y f_z` and `η_y = −c_x f_z`.
 
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, UnitQuaternion, Vector3};
-use sbcd_solver::KnotDerivatives;
+use sbcd_solver::{KnotDerivatives, MirroredRows};
 
 use crate::contact::{ContactSequence, Surface};
 use crate::definition::{EndLimits, Limits};
@@ -317,6 +317,27 @@ impl RowLayout {
                     RowKind::Clearance,
                     Some(l),
                 ));
+            }
+        }
+        out
+    }
+
+    /// The two-sided bounds among the rows, as the solver's mirrored row
+    /// pairs (the upper rows' Jacobians are the lower rows' negated, at
+    /// every point): the duration range, every box (the start's and the
+    /// samples': lower x, y, z, then upper) and every stiffness range. The
+    /// moment rows bound `η` between multiples of `f_z` that differ, so
+    /// they are no such pairs.
+    pub fn mirrored_rows(&self) -> Vec<MirroredRows> {
+        let pair = |first, count| MirroredRows { first, count };
+        let mut out = vec![pair(0, 1)];
+        for l in 0..self.n_ends {
+            out.push(pair(self.end_row(l) + BOX, BOX_ROWS / 2));
+            out.push(pair(self.end_row(l) + STIFFNESS, 1));
+        }
+        for l in (0..self.n_ends).filter(|_| self.interior) {
+            for j in 0..BOX_SAMPLES {
+                out.push(pair(self.box_row(l, j), BOX_ROWS / 2));
             }
         }
         out

@@ -2,7 +2,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 use sbcd_solver::{
-    DynamicsPattern, ForwardPass, KnotDerivatives, Problem, Settings, SparsityPattern,
+    DynamicsPattern, ForwardPass, KnotDerivatives, MirroredRows, Problem, Settings, SparsityPattern,
 };
 
 use crate::constraint::{self, BoxSample, ConstraintContext};
@@ -49,6 +49,8 @@ pub struct SbcdProblem {
     running_anchor: DVector<f64>,
     running_anchor_weight: f64,
     interior_rows: bool,
+    /// The rows' two-sided bounds ([`constraint::RowLayout::mirrored_rows`]).
+    mirrored_rows: Vec<MirroredRows>,
 }
 
 /// The shortest remainder of a running phase (s): the lower bound of `τ_0`
@@ -442,7 +444,9 @@ impl SbcdProblem {
             running_anchor: DVector::zeros(layout.nu()),
             running_anchor_weight: 0.0,
             interior_rows: false,
-        })
+            mirrored_rows: Vec::new(),
+        }
+        .with_mirrored_rows())
     }
 
     /// Commits the running phase to an input (receding horizon only): adds
@@ -786,6 +790,13 @@ impl SbcdProblem {
     /// built after this call.
     pub fn set_interior_rows(&mut self, on: bool) {
         self.interior_rows = on;
+        self.mirrored_rows = self.constraint_context().row_layout().mirrored_rows();
+    }
+
+    /// The problem with its mirrored rows filled in from its row table.
+    fn with_mirrored_rows(mut self) -> Self {
+        self.mirrored_rows = self.constraint_context().row_layout().mirrored_rows();
+        self
     }
 
     /// Whether the rows inside the intervals are on.
@@ -1068,6 +1079,15 @@ impl Problem for SbcdProblem {
             fx: SparsityPattern::from_fn(p.fx.nrows(), p.fx.ncols(), |i, j| p.fx[(i, j)]),
             fu: SparsityPattern::from_fn(p.fu.nrows(), p.fu.ncols(), |i, j| p.fu[(i, j)]),
         })
+    }
+
+    /// The two-sided bounds among every interval's rows; none at knot `N`.
+    fn mirrored_rows(&self, knot: usize) -> &[MirroredRows] {
+        if knot < self.horizon() {
+            &self.mirrored_rows
+        } else {
+            &[]
+        }
     }
 
     fn add_constraint_curvature(

@@ -5,13 +5,23 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::barrier::{RelaxedLogBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
-use crate::problem::{KnotDerivatives, Problem};
-use crate::workspace::{KnotEval, KnotWork, LinearizeScratch};
+use crate::problem::{KnotDerivatives, MirroredRows, Problem};
+use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, RowPanel};
 
 /// The backward pass takes a knot's Jacobians as sparse when at most one
 /// entry in this many is non-zero (both `F_x` and `F_u`): then the axpys
 /// over the non-zeros beat the register-blocked dense products.
 const SPARSE_SHARE: usize = 4;
+
+/// Knots with at least this many rows take their barrier curvature as one
+/// product over a packed panel ([`add_panel_curvature`]): on the walk with
+/// the rows inside the intervals (296 rows a knot) it takes a quarter of
+/// the time of the dot products over the Jacobians' columns
+/// ([`add_barrier_curvature`]). Knots with fewer rows keep those: the SBCD
+/// rows at interval starts alone (`2 + (15 + E) n_e`, 32 for a biped)
+/// stay bitwise on the sums their frozen figures were measured with,
+/// although the panel would save about a fifth there too.
+const PANEL_ROWS: usize = 128;
 
 /// How the linearisation curves the barrier terms and keeps multipliers.
 #[derive(Clone, Copy, Debug)]
@@ -188,6 +198,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         barrier_curvature,
         gx_columns,
         gu_columns,
+        panel,
     } = scratch;
     let rows = by_rows
         .iter_mut()
@@ -222,33 +233,39 @@ pub(crate) fn linearize_knot<P: Problem>(
         keep_first_order(d, kw, terminal);
         return true;
     }
-    add_barrier_curvature(
-        gx,
-        curvature,
-        gx_columns,
-        rows.scaled_gx.as_mut_slice(),
-        d.cost_xx.as_mut_slice(),
-    );
-    if !terminal {
-        let gu = d.constraint_u.as_slice();
+    if nc >= PANEL_ROWS {
+        let columns = (gx_columns.as_slice(), gu_columns.as_slice());
+        let mirrored = problem.mirrored_rows(knot);
+        add_panel_curvature(d, curvature, mirrored, columns, terminal, panel);
+    } else {
         add_barrier_curvature(
-            gu,
+            gx,
             curvature,
-            gu_columns,
-            rows.scaled_gu.as_mut_slice(),
-            d.cost_uu.as_mut_slice(),
-        );
-        dense::gemm_tn_on_columns(
-            d.cost_ux.as_mut_slice(),
-            nu,
-            nc,
-            1.0,
-            gu,
-            gu_columns,
-            rows.scaled_gx.as_slice(),
             gx_columns,
-            false,
+            rows.scaled_gx.as_mut_slice(),
+            d.cost_xx.as_mut_slice(),
         );
+        if !terminal {
+            let gu = d.constraint_u.as_slice();
+            add_barrier_curvature(
+                gu,
+                curvature,
+                gu_columns,
+                rows.scaled_gu.as_mut_slice(),
+                d.cost_uu.as_mut_slice(),
+            );
+            dense::gemm_tn_on_columns(
+                d.cost_ux.as_mut_slice(),
+                nu,
+                nc,
+                1.0,
+                gu,
+                gu_columns,
+                rows.scaled_gx.as_slice(),
+                gx_columns,
+                false,
+            );
+        }
     }
     // The rows' own curvature, weighted by their multipliers.
     if let BarrierCurvature::PrimalDual { .. } = mode {
@@ -297,6 +314,106 @@ fn add_barrier_curvature(
     }
     dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
     dense::mirror_lower(hessian, n);
+}
+
+/// Adds the barrier curvature `Gᵀ diag(σ) G` of `G = [∂g/∂x ∂g/∂u]` to
+/// the Hessian blocks of `d` as one register-blocked product
+/// ([`dense::syrk_lower_panels`]) over a dense panel `P`: the rows of `G` with a
+/// non-zero entry, on its non-zero `columns` (of `∂g/∂x`, `∂g/∂u`, as
+/// [`add_barrier_gradient`] found them), a mirrored pair's upper row
+/// folded into its lower one with the curvature `σ_lo + σ_hi`. Rows of
+/// ends in the air (zero Jacobians) and half of every two-sided bound
+/// then cost nothing, and the product runs at the kernel's rate rather
+/// than one dot product per entry.
+fn add_panel_curvature(
+    d: &mut KnotDerivatives,
+    curvature: &[f64],
+    mirrored: &[MirroredRows],
+    (gx_columns, gu_columns): (&[usize], &[usize]),
+    terminal: bool,
+    panel: &mut RowPanel,
+) {
+    let (nc, ndx, nu) = (curvature.len(), d.cost_x.len(), d.cost_u.len());
+    let (gx, gu) = (d.constraint_x.as_slice(), d.constraint_u.as_slice());
+    let column = |c: usize| {
+        if c < ndx {
+            &gx[c * nc..(c + 1) * nc]
+        } else {
+            &gu[(c - ndx) * nc..(c - ndx + 1) * nc]
+        }
+    };
+    let columns = &mut panel.columns;
+    columns.clear();
+    columns.extend_from_slice(gx_columns);
+    if !terminal {
+        columns.extend(gu_columns.iter().map(|&j| ndx + j));
+    }
+    let kept = &mut panel.kept[..nc];
+    kept.fill(0);
+    for &c in columns.iter() {
+        for (k, v) in kept.iter_mut().zip(column(c)) {
+            *k |= u8::from(*v != 0.0);
+        }
+    }
+    let sigma = &mut panel.sigma[..nc];
+    sigma.copy_from_slice(curvature);
+    for pair in mirrored {
+        for lo in pair.first..pair.first + pair.count {
+            let hi = lo + pair.count;
+            debug_assert!(
+                columns.iter().all(|&c| column(c)[hi] == -column(c)[lo]),
+                "rows {lo} and {hi} are declared mirrored"
+            );
+            sigma[lo] += sigma[hi];
+            kept[hi] = 0;
+        }
+    }
+    let rows = &mut panel.rows;
+    rows.clear();
+    rows.extend((0..nc).filter(|&r| kept[r] != 0));
+    let (nr, m) = (rows.len(), columns.len());
+    if nr == 0 || m == 0 {
+        return;
+    }
+    // In panels of whole register blocks, padded with zero columns.
+    let mp = m.next_multiple_of(dense::SYRK_BLOCK);
+    let (packed, scaled) = (
+        &mut panel.transposed[..mp * nr],
+        &mut panel.scaled[..mp * nr],
+    );
+    for ci in 0..mp {
+        let values = columns.get(ci).map(|&c| column(c));
+        for (ri, &r) in rows.iter().enumerate() {
+            let at = dense::panel_index(ci, ri, nr);
+            let v = values.map_or(0.0, |values| values[r]);
+            packed[at] = v;
+            scaled[at] = sigma[r] * v;
+        }
+    }
+    dense::syrk_lower_panels(&mut panel.product, mp, nr, packed, scaled);
+    let (xx, uu, ux) = (
+        d.cost_xx.as_mut_slice(),
+        d.cost_uu.as_mut_slice(),
+        d.cost_ux.as_mut_slice(),
+    );
+    // `columns` is increasing and the state's come first, so the lower
+    // triangle holds `xx`'s and `uu`'s lower triangles and all of `ux`.
+    for (b, &cj) in columns.iter().enumerate() {
+        for (a, &ci) in columns.iter().enumerate().skip(b) {
+            let v = panel.product[a + b * mp];
+            if ci < ndx {
+                xx[ci + cj * ndx] += v;
+            } else if cj >= ndx {
+                uu[(ci - ndx) + (cj - ndx) * nu] += v;
+            } else {
+                ux[(ci - ndx) + cj * nu] += v;
+            }
+        }
+    }
+    dense::mirror_lower(xx, ndx);
+    if !terminal {
+        dense::mirror_lower(uu, nu);
+    }
 }
 
 /// Moves what the backward pass, the model along the step and the

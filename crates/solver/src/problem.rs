@@ -132,6 +132,21 @@ pub struct DynamicsPattern {
     pub fu: SparsityPattern,
 }
 
+/// Rows `first … first + count − 1` of a knot and the `count` rows after
+/// them bound the same quantities from below and from above
+/// (`g_lo = a(x, u) − lo`, `g_hi = hi − a(x, u)`), so that row
+/// `first + count + i`'s Jacobian is exactly the negative of row
+/// `first + i`'s at every point. The barrier curvature of such a pair is
+/// `(σ_lo + σ_hi) ∇g_lo ∇g_loᵀ`, one row's work instead of two
+/// ([`Problem::mirrored_rows`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MirroredRows {
+    /// The first lower row.
+    pub first: usize,
+    /// Lower rows (as many upper rows follow them).
+    pub count: usize,
+}
+
 /// An optimal control problem over a horizon, on a state manifold.
 ///
 /// Implementations must be deterministic: the same inputs give bitwise the
@@ -213,6 +228,15 @@ pub trait Problem: Sync {
     fn dynamics_pattern(&self, knot: usize) -> Option<DynamicsPattern> {
         let _ = knot;
         None
+    }
+
+    /// The mirrored row pairs of knot `knot` ([`MirroredRows`]), in
+    /// increasing order of rows and without overlaps (default: none). The
+    /// solver checks the order and the ranges when it is built and when it
+    /// solves, and in debug builds that the Jacobians are mirrored.
+    fn mirrored_rows(&self, knot: usize) -> &[MirroredRows] {
+        let _ = knot;
+        &[]
     }
 
     /// Adds curvature of the constraints to the cost Hessian blocks of

@@ -85,6 +85,24 @@ pub(crate) fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> 
     if problem.tangent_size() == 0 {
         return Err(bad("tangent_size", 0));
     }
+    (0..=problem.horizon()).try_for_each(|knot| check_mirrored_rows(problem, knot))
+}
+
+/// Checks that knot `knot`'s mirrored row pairs ([`Problem::mirrored_rows`])
+/// are in increasing order, do not overlap, and lie within its rows.
+fn check_mirrored_rows<P: Problem>(problem: &P, knot: usize) -> Result<(), SolverError> {
+    let nc = problem.num_constraints(knot);
+    let mut next = 0;
+    for pair in problem.mirrored_rows(knot) {
+        if pair.count == 0 || pair.first < next || pair.first + 2 * pair.count > nc {
+            return Err(SolverError::InvalidProblem {
+                what: "mirrored_rows",
+                value: pair.first,
+                requirement: "the first of count ≥ 1 lower rows, after the last pair, with its upper rows within the knot's rows",
+            });
+        }
+        next = pair.first + 2 * pair.count;
+    }
     Ok(())
 }
 
@@ -232,6 +250,7 @@ impl<P: Problem> Solver<P> {
             if got != nc {
                 return Err(mismatch("num_constraints", nc, got));
             }
+            check_mirrored_rows(problem, k)?;
         }
         Ok(())
     }

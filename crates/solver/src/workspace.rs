@@ -99,6 +99,47 @@ pub(crate) struct LinearizeScratch {
     pub gx_columns: Vec<usize>,
     /// Columns of `∂g/∂u` with a non-zero entry (capacity `nu`).
     pub gu_columns: Vec<usize>,
+    /// The packed panel of the barrier curvature ([`crate::knot`]).
+    pub panel: RowPanel,
+}
+
+/// The rows of a knot's constraint Jacobian `G = [∂g/∂x ∂g/∂u]` that carry
+/// curvature, packed densely on its non-zero columns, for the barrier's
+/// `Gᵀ diag(σ) G` as one register-blocked product (capacity: the most
+/// rows of any knot, `ndx + nu` columns).
+pub(crate) struct RowPanel {
+    /// Per row: 1 where its Jacobian has a non-zero entry, and where it is
+    /// not the upper row of a mirrored pair.
+    pub kept: Vec<u8>,
+    /// Per row: its curvature, the pair's sum on a mirrored pair's lower row.
+    pub sigma: Vec<f64>,
+    /// The rows kept, in increasing order.
+    pub rows: Vec<usize>,
+    /// The non-zero columns of `G` (`∂g/∂u`'s shifted by `ndx`).
+    pub columns: Vec<usize>,
+    /// `Pᵀ`, entry `(column, kept row)` at [`dense::panel_index`], padded
+    /// with zero columns to whole panels of [`dense::SYRK_BLOCK`].
+    pub transposed: Vec<f64>,
+    /// `Pᵀ diag(σ)`, stored alike.
+    pub scaled: Vec<f64>,
+    /// The lower triangle of `Pᵀ diag(σ) P` (padded `columns` square).
+    pub product: Vec<f64>,
+}
+
+impl RowPanel {
+    fn new(ndx: usize, nu: usize, most_rows: usize) -> Self {
+        let n = ndx + nu;
+        let padded = n.next_multiple_of(dense::SYRK_BLOCK);
+        Self {
+            kept: vec![0; most_rows],
+            sigma: vec![0.0; most_rows],
+            rows: Vec::with_capacity(most_rows),
+            columns: Vec::with_capacity(n),
+            transposed: vec![0.0; most_rows * padded],
+            scaled: vec![0.0; most_rows * padded],
+            product: vec![0.0; padded * padded],
+        }
+    }
 }
 
 /// The buffers of [`LinearizeScratch`] whose shape depends on the number of
@@ -152,6 +193,7 @@ impl LinearizeScratch {
             barrier_curvature: vec![0.0; most],
             gx_columns: Vec::with_capacity(ndx),
             gu_columns: Vec::with_capacity(nu),
+            panel: RowPanel::new(ndx, nu, most),
         }
     }
 }

@@ -601,3 +601,60 @@ pub(crate) fn gemm_tn_on_columns(
         }
     }
 }
+
+/// Rows of `A` per panel of [`syrk_lower_panels`]: the register block's height.
+pub(crate) const SYRK_BLOCK: usize = 8;
+/// Columns of `C` per register block of [`syrk_lower_panels`].
+const SYRK_COLS: usize = 4;
+
+/// Where entry `(i, p)` of an `m × k` matrix stored in panels of
+/// [`SYRK_BLOCK`] rows lies: each panel holds its rows for every `p`, the
+/// [`SYRK_BLOCK`] entries of one `p` side by side.
+pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
+    (i / SYRK_BLOCK) * SYRK_BLOCK * k + p * SYRK_BLOCK + i % SYRK_BLOCK
+}
+
+/// `C = A Bᵀ` on and below the diagonal blocks, for `A` and `B` (`m × k`
+/// each, `m` a multiple of [`SYRK_BLOCK`], stored in panels:
+/// [`panel_index`]) and column-major `C` (`m × m`): `C[i, j] = Σ_p A[i, p]
+/// B[j, p]`, summed from zero with `p` increasing by fused multiply-adds
+/// where the build has them. With `B = A diag(σ)` it is the symmetric
+/// `A diag(σ) Aᵀ`, whose lower triangle it computes (the entries above the
+/// diagonal inside the diagonal blocks are written too). Register blocks
+/// of 8 × 4 as outer products, each `B` entry broadcast straight from
+/// memory: no packing inside, and each block streams one contiguous panel
+/// of `A` against a panel of `B` that stays in cache, however long the
+/// inner dimension (a knot's constraint rows).
+pub(crate) fn syrk_lower_panels(c: &mut [f64], m: usize, k: usize, a: &[f64], b: &[f64]) {
+    assert!(m % SYRK_BLOCK == 0, "m is padded to whole panels");
+    assert!(a.len() >= m * k && b.len() >= m * k && c.len() >= m * m);
+    let panel = SYRK_BLOCK * k;
+    for j in (0..m).step_by(SYRK_COLS) {
+        let (b_panel, offset) = (&b[(j / SYRK_BLOCK) * panel..][..panel], j % SYRK_BLOCK);
+        for i in (j - offset..m).step_by(SYRK_BLOCK) {
+            let a_panel = &a[(i / SYRK_BLOCK) * panel..][..panel];
+            let mut acc = [[f64x4::ZERO; 2]; SYRK_COLS];
+            for (a_p, b_p) in a_panel
+                .as_chunks::<SYRK_BLOCK>()
+                .0
+                .iter()
+                .zip(b_panel.as_chunks::<SYRK_BLOCK>().0)
+            {
+                let a_pair = [
+                    f64x4::new([a_p[0], a_p[1], a_p[2], a_p[3]]),
+                    f64x4::new([a_p[4], a_p[5], a_p[6], a_p[7]]),
+                ];
+                for (acc_j, &b_j) in acc.iter_mut().zip(&b_p[offset..offset + SYRK_COLS]) {
+                    let b_j = f64x4::splat(b_j);
+                    acc_j[0] = a_pair[0].mul_add(b_j, acc_j[0]);
+                    acc_j[1] = a_pair[1].mul_add(b_j, acc_j[1]);
+                }
+            }
+            for (jj, acc_j) in acc.iter().enumerate() {
+                let c_col = &mut c[i + (j + jj) * m..][..SYRK_BLOCK];
+                c_col[..4].copy_from_slice(acc_j[0].as_array());
+                c_col[4..].copy_from_slice(acc_j[1].as_array());
+            }
+        }
+    }
+}

@@ -520,3 +520,38 @@ fn cholesky_rejects_an_indefinite_matrix() {
     let mut a = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
     assert!(!cholesky_in_place(a.as_mut_slice(), 2));
 }
+
+#[test]
+fn syrk_on_panels_matches_nalgebra_on_and_below_the_diagonal() {
+    // A diag(σ) Aᵀ for a long inner dimension (a knot's rows), from A and
+    // A diag(σ) stored in panels; every entry on and below the diagonal
+    // must match, and summing p in order gives the same bits at any k.
+    for (m, k) in [(8, 1), (16, 7), (40, 250), (56, 33)] {
+        let a = test_matrix(m, k, 0.4);
+        let sigma: Vec<f64> = (0..k).map(|p| 0.5 + (p as f64 * 0.3).cos().abs()).collect();
+        let scaled = DMatrix::from_fn(m, k, |i, p| a[(i, p)] * sigma[p]);
+        let pack = |x: &DMatrix<f64>| {
+            let mut out = vec![0.0; m * k];
+            for i in 0..m {
+                for p in 0..k {
+                    out[panel_index(i, p, k)] = x[(i, p)];
+                }
+            }
+            out
+        };
+        let mut c = vec![f64::NAN; m * m];
+        syrk_lower_panels(&mut c, m, k, &pack(&a), &pack(&scaled));
+        let expected = &a * scaled.transpose();
+        for j in 0..m {
+            for i in j..m {
+                let e = expected[(i, j)];
+                assert!(
+                    (c[i + j * m] - e).abs() <= 1e-13 * (1.0 + e.abs()),
+                    "({i}, {j})"
+                );
+                let in_order = (0..k).fold(0.0, |s, p| mul_add(a[(i, p)], scaled[(j, p)], s));
+                assert_eq!(c[i + j * m].to_bits(), in_order.to_bits(), "({i}, {j})");
+            }
+        }
+    }
+}

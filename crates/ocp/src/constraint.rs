@@ -839,6 +839,9 @@ fn box_rows(
 /// (`local`, their partials there) by the chain rule through the
 /// boundary's `jacobian` and the end's motion `p_l(s) = p_l + σ τ v_l`
 /// (`end_motion = (σ, τ, v_l)`), on the columns that can be non-zero.
+/// The upper rows' partials are the lower rows' negated, so the products
+/// run on the three lower rows and the upper rows take their negatives
+/// (exactly what the six-row products give).
 fn sampled_box_jacobian(
     ctx: &ConstraintContext<'_>,
     l: usize,
@@ -848,27 +851,51 @@ fn sampled_box_jacobian(
     first: usize,
     (gx, gu): (&mut DMatrix<f64>, &mut DMatrix<f64>),
 ) {
+    const LOWER: usize = BOX_ROWS / 2;
     let layout = ctx.layout;
-    // ∂g/∂(p(s), θ(s)), 6 × 6.
-    let mut k = SMatrix::<f64, BOX_ROWS, 6>::zeros();
-    k.fixed_view_mut::<BOX_ROWS, 3>(0, 0).copy_from(&local.com);
-    k.fixed_view_mut::<BOX_ROWS, 3>(0, 3).copy_from(&local.base);
-    gx.fixed_view_mut::<BOX_ROWS, 12>(first, 0)
-        .copy_from(&(k * jacobian.centre));
-    gu.fixed_view_mut::<BOX_ROWS, 1>(first, input::DURATION)
-        .copy_from(&(k * jacobian.duration + local.end * (end_velocity * sigma)));
+    // ∂g/∂(p(s), θ(s)) of the lower rows, 3 × 6, and ∂g/∂p_l(s).
+    let mut k = SMatrix::<f64, LOWER, 6>::zeros();
+    k.fixed_view_mut::<LOWER, 3>(0, 0)
+        .copy_from(&local.com.fixed_rows::<LOWER>(0));
+    k.fixed_view_mut::<LOWER, 3>(0, 3)
+        .copy_from(&local.base.fixed_rows::<LOWER>(0));
+    let end = local.end.fixed_rows::<LOWER>(0).into_owned();
+    let put =
+        |m: &mut DMatrix<f64>, column: usize, lower: &dyn Fn(usize, usize) -> f64, width: usize| {
+            for j in 0..width {
+                for i in 0..LOWER {
+                    let v = lower(i, j);
+                    m[(first + i, column + j)] = v;
+                    m[(first + LOWER + i, column + j)] = -v;
+                }
+            }
+        };
+    let centre = k * jacobian.centre;
+    put(gx, 0, &|i, j| centre[(i, j)], 12);
+    let duration = k * jacobian.duration + end * (end_velocity * sigma);
+    put(gu, input::DURATION, &|i, _| duration[i], 1);
     for e in 0..layout.n_ends {
         let mut position = k * jacobian.end_position[e];
         if e == l {
-            position += local.end;
+            position += end;
         }
-        gx.fixed_view_mut::<BOX_ROWS, 3>(first, layout.tangent_end(e) + tangent::END_POSITION)
-            .copy_from(&position);
-        gu.fixed_view_mut::<BOX_ROWS, 7>(first, layout.input_end(e) + input::STIFFNESS)
-            .copy_from(&(k * jacobian.end_input[e]));
+        let column = layout.tangent_end(e) + tangent::END_POSITION;
+        put(gx, column, &|i, j| position[(i, j)], 3);
+        let inputs = k * jacobian.end_input[e];
+        put(
+            gu,
+            layout.input_end(e) + input::STIFFNESS,
+            &|i, j| inputs[(i, j)],
+            7,
+        );
     }
-    gu.fixed_view_mut::<BOX_ROWS, 3>(first, layout.input_end(l) + input::VELOCITY)
-        .copy_from(&(local.end * (sigma * tau)));
+    let velocity = end * (sigma * tau);
+    put(
+        gu,
+        layout.input_end(l) + input::VELOCITY,
+        &|i, j| velocity[(i, j)],
+        3,
+    );
 }
 
 /// `∂g/∂(p, θ, p_l)` of the six box rows (6 × 3 each).
@@ -1209,27 +1236,35 @@ fn add_point_curvature(
             weight * (1.0 / rho - ft[1] * ft[1] / rho3),
         ],
     ];
-    // Columns of ∂f_t/∂(x, u), f_t = S₂ᵀ f.
+    // Columns of ∂f_t/∂(x, u), f_t = S₂ᵀ f, each projected once, and
+    // `H b` of each (the same operations, in the same order, as
+    // `aᵀ (H b)` entry by entry).
     let columns = force_columns(ctx, at, l, point);
-    let project = |d: &Vector3<f64>| [tangential[0].dot(d), tangential[1].dot(d)];
-    let quadratic = |a: &[f64; 2], b: &[f64; 2]| {
-        a[0] * (h[0][0] * b[0] + h[0][1] * b[1]) + a[1] * (h[1][0] * b[0] + h[1][1] * b[1])
+    let project = |(i, d): &(usize, Vector3<f64>)| {
+        let b = [tangential[0].dot(d), tangential[1].dot(d)];
+        let hb = [
+            h[0][0] * b[0] + h[0][1] * b[1],
+            h[1][0] * b[0] + h[1][1] * b[1],
+        ];
+        (*i, b, hb)
     };
-    let x_columns = &columns.x[..columns.x_len];
-    let u_columns = &columns.u[..columns.u_len];
-    for (i, a) in x_columns {
-        let a = project(a);
-        for (j, b) in x_columns {
-            cost_xx[(*i, *j)] += quadratic(&a, &project(b));
+    let x_columns: [(usize, [f64; 2], [f64; 2]); 6 + 3 * crate::MAX_ENDS] =
+        std::array::from_fn(|j| project(&columns.x[j]));
+    let u_columns: [(usize, [f64; 2], [f64; 2]); 1 + 4 * crate::MAX_ENDS] =
+        std::array::from_fn(|j| project(&columns.u[j]));
+    let (x_columns, u_columns) = (&x_columns[..columns.x_len], &u_columns[..columns.u_len]);
+    let quadratic = |a: &[f64; 2], hb: &[f64; 2]| a[0] * hb[0] + a[1] * hb[1];
+    for (i, a, _) in x_columns {
+        for (j, _, hb) in x_columns {
+            cost_xx[(*i, *j)] += quadratic(a, hb);
         }
     }
-    for (i, a) in u_columns {
-        let a = project(a);
-        for (j, b) in u_columns {
-            cost_uu[(*i, *j)] += quadratic(&a, &project(b));
+    for (i, a, _) in u_columns {
+        for (j, _, hb) in u_columns {
+            cost_uu[(*i, *j)] += quadratic(a, hb);
         }
-        for (j, b) in x_columns {
-            cost_ux[(*i, *j)] += quadratic(&a, &project(b));
+        for (j, _, hb) in x_columns {
+            cost_ux[(*i, *j)] += quadratic(a, hb);
         }
     }
 }

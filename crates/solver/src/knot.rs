@@ -53,12 +53,16 @@ pub(crate) fn all_finite(v: &[f64]) -> bool {
     dense::all_finite(v)
 }
 
-/// Whether what a linearisation to `order` computed is finite.
+/// Whether what a linearisation to `order` computed is finite. The
+/// constraint Jacobians need no scan of their own: the barrier gradient
+/// has added every entry of their non-zero columns, times a slope that is
+/// finite and non-zero for finite rows, to `cost_x` and `cost_u`, so a NaN
+/// or an infinity there makes those non-finite.
 fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool {
     let second = order == Order::Second;
     let common = all_finite(d.cost_x.as_slice())
         && all_finite(d.constraint.as_slice())
-        && (!second || all_finite(d.cost_xx.as_slice()) && all_finite(d.constraint_x.as_slice()));
+        && (!second || all_finite(d.cost_xx.as_slice()));
     if terminal {
         common
     } else {
@@ -66,10 +70,7 @@ fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool
             && all_finite(d.fx.as_slice())
             && all_finite(d.fu.as_slice())
             && all_finite(d.cost_u.as_slice())
-            && (!second
-                || all_finite(d.cost_uu.as_slice())
-                    && all_finite(d.cost_ux.as_slice())
-                    && all_finite(d.constraint_u.as_slice()))
+            && (!second || all_finite(d.cost_uu.as_slice()) && all_finite(d.cost_ux.as_slice()))
     }
 }
 

@@ -376,19 +376,29 @@ fn add_panel_curvature(
     if nr == 0 || m == 0 {
         return;
     }
-    // In panels of whole register blocks, padded with zero columns.
+    // In panels of whole register blocks, padded with zero columns; each
+    // panel's entries of one row are written side by side.
     let mp = m.next_multiple_of(dense::SYRK_BLOCK);
     let (packed, scaled) = (
         &mut panel.transposed[..mp * nr],
         &mut panel.scaled[..mp * nr],
     );
-    for ci in 0..mp {
-        let values = columns.get(ci).map(|&c| column(c));
-        for (ri, &r) in rows.iter().enumerate() {
-            let at = dense::panel_index(ci, ri, nr);
-            let v = values.map_or(0.0, |values| values[r]);
-            packed[at] = v;
-            scaled[at] = sigma[r] * v;
+    for q in (0..mp).step_by(dense::SYRK_BLOCK) {
+        let values: [Option<&[f64]>; dense::SYRK_BLOCK] =
+            std::array::from_fn(|i| columns.get(q + i).map(|&c| column(c)));
+        let at = dense::panel_index(q, 0, nr);
+        let block = dense::SYRK_BLOCK * nr;
+        let (packed, scaled) = (&mut packed[at..at + block], &mut scaled[at..at + block]);
+        for ((&r, p), s) in rows
+            .iter()
+            .zip(packed.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0)
+            .zip(scaled.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0)
+        {
+            for ((p, s), values) in p.iter_mut().zip(s.iter_mut()).zip(&values) {
+                let v = values.map_or(0.0, |values| values[r]);
+                *p = v;
+                *s = sigma[r] * v;
+            }
         }
     }
     dense::syrk_lower_panels(&mut panel.product, mp, nr, packed, scaled);

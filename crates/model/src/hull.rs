@@ -46,6 +46,7 @@ pub struct ComPoint {
 
 impl ComPoint {
     /// The point `p + α v + β a₀` for a start `p`, `v` and acceleration `a₀`.
+    #[inline]
     pub fn com(&self, p: &Vector3<f64>, v: &Vector3<f64>, a0: &Vector3<f64>) -> Vector3<f64> {
         p + v * self.alpha + a0 * self.beta
     }

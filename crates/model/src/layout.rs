@@ -82,30 +82,37 @@ pub struct Layout {
 
 impl Layout {
     /// The layout of a model with `n_ends` ends.
+    #[inline]
     pub const fn new(n_ends: usize) -> Self {
         Self { n_ends }
     }
     /// Point size `14 + 7 n_e`.
+    #[inline]
     pub const fn nx(&self) -> usize {
         point::ENDS + point::PER_END * self.n_ends
     }
     /// Tangent size `13 + 6 n_e`.
+    #[inline]
     pub const fn ndx(&self) -> usize {
         tangent::ENDS + tangent::PER_END * self.n_ends
     }
     /// Input size `1 + 13 n_e`.
+    #[inline]
     pub const fn nu(&self) -> usize {
         input::ENDS + input::PER_END * self.n_ends
     }
     /// Start of end `l`'s block in the point.
+    #[inline]
     pub const fn point_end(&self, l: usize) -> usize {
         point::ENDS + point::PER_END * l
     }
     /// Start of end `l`'s block in the tangent.
+    #[inline]
     pub const fn tangent_end(&self, l: usize) -> usize {
         tangent::ENDS + tangent::PER_END * l
     }
     /// Start of end `l`'s block in the input.
+    #[inline]
     pub const fn input_end(&self, l: usize) -> usize {
         input::ENDS + input::PER_END * l
     }
@@ -199,6 +206,7 @@ pub struct StateView<'a> {
 
 impl<'a> StateView<'a> {
     /// Wraps a flat point (its length fixes the number of ends).
+    #[inline]
     pub fn new(x: &'a [f64]) -> Self {
         debug_assert!(
             x.len() >= point::ENDS && (x.len() - point::ENDS).is_multiple_of(point::PER_END)
@@ -206,30 +214,37 @@ impl<'a> StateView<'a> {
         Self { x }
     }
     /// Number of ends.
+    #[inline]
     pub fn n_ends(&self) -> usize {
         (self.x.len() - point::ENDS) / point::PER_END
     }
     /// CoM position.
+    #[inline]
     pub fn com(&self) -> Vector3<f64> {
         read_vec3(self.x, point::COM)
     }
     /// Base orientation.
+    #[inline]
     pub fn base(&self) -> UnitQuaternion<f64> {
         read_quat(self.x, point::BASE)
     }
     /// CoM velocity.
+    #[inline]
     pub fn com_velocity(&self) -> Vector3<f64> {
         read_vec3(self.x, point::COM_VELOCITY)
     }
     /// Angular momentum about the CoM.
+    #[inline]
     pub fn angular_momentum(&self) -> Vector3<f64> {
         read_vec3(self.x, point::ANGULAR_MOMENTUM)
     }
     /// Time.
+    #[inline]
     pub fn time(&self) -> f64 {
         self.x[point::TIME]
     }
     /// Position of end `l`.
+    #[inline]
     pub fn end_position(&self, l: usize) -> Vector3<f64> {
         read_vec3(
             self.x,
@@ -237,6 +252,7 @@ impl<'a> StateView<'a> {
         )
     }
     /// Orientation of end `l`.
+    #[inline]
     pub fn end_orientation(&self, l: usize) -> UnitQuaternion<f64> {
         read_quat(
             self.x,
@@ -253,6 +269,7 @@ pub struct InputView<'a> {
 
 impl<'a> InputView<'a> {
     /// Wraps a flat input (its length fixes the number of ends).
+    #[inline]
     pub fn new(u: &'a [f64]) -> Self {
         debug_assert!(
             u.len() >= input::ENDS && (u.len() - input::ENDS).is_multiple_of(input::PER_END)
@@ -260,33 +277,41 @@ impl<'a> InputView<'a> {
         Self { u }
     }
     /// Number of ends.
+    #[inline]
     pub fn n_ends(&self) -> usize {
         (self.u.len() - input::ENDS) / input::PER_END
     }
     /// Phase duration.
+    #[inline]
     pub fn duration(&self) -> f64 {
         self.u[input::DURATION]
     }
+    #[inline]
     fn end(&self, l: usize, field: usize) -> usize {
         input::ENDS + input::PER_END * l + field
     }
     /// Linear velocity of end `l`.
+    #[inline]
     pub fn end_velocity(&self, l: usize) -> Vector3<f64> {
         read_vec3(self.u, self.end(l, input::VELOCITY))
     }
     /// Angular velocity (world frame) of end `l`.
+    #[inline]
     pub fn end_angular_velocity(&self, l: usize) -> Vector3<f64> {
         read_vec3(self.u, self.end(l, input::ANGULAR_VELOCITY))
     }
     /// Stiffness `λ_l`.
+    #[inline]
     pub fn stiffness(&self, l: usize) -> f64 {
         self.u[self.end(l, input::STIFFNESS)]
     }
     /// CMP offset `r_l`.
+    #[inline]
     pub fn cmp_offset(&self, l: usize) -> Vector3<f64> {
         read_vec3(self.u, self.end(l, input::CMP_OFFSET))
     }
     /// Scaled moment `η̂_l`.
+    #[inline]
     pub fn moment(&self, l: usize) -> Vector3<f64> {
         read_vec3(self.u, self.end(l, input::MOMENT))
     }

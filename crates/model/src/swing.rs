@@ -43,6 +43,7 @@ impl SwingInterval {
 
     /// The swing's fraction `σ` at the fraction `r = s/τ` of the interval
     /// (clamped to `[0, 1]`).
+    #[inline]
     pub fn fraction(&self, r: f64) -> f64 {
         let r = r.clamp(0.0, 1.0);
         self.from + (self.to - self.from) * r
@@ -50,6 +51,7 @@ impl SwingInterval {
 
     /// The lift `h = 4 H σ (1 − σ)` above the straight path (m) at the
     /// fraction `r = s/τ` of the interval, for a peak height `height`.
+    #[inline]
     pub fn lift(&self, height: f64, r: f64) -> f64 {
         let sigma = self.fraction(r);
         4.0 * height * sigma * (1.0 - sigma)
@@ -57,6 +59,7 @@ impl SwingInterval {
 
     /// The lifted position `p̃_l` of an end whose straight (planned)
     /// position at the fraction `r` of the interval is `straight`.
+    #[inline]
     pub fn position(&self, height: f64, straight: &Vector3<f64>, r: f64) -> Vector3<f64> {
         straight + Vector3::new(0.0, 0.0, self.lift(height, r))
     }

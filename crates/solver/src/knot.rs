@@ -507,3 +507,85 @@ fn compress_if_sparse(
     }
     sparse
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The panel's `Gᵀ diag(σ) G` equals the dense product, blocks `xx`,
+    /// `uu` and `ux`, for a Jacobian with zero rows, zero columns and
+    /// mirrored pairs (whose upper rows the panel never reads).
+    #[test]
+    fn the_panel_curvature_is_the_dense_barrier_curvature() {
+        let (ndx, nu, nc) = (7, 6, 150);
+        let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+        let value = |i: usize, j: usize| ((i * 7 + j * 13) as f64 * 0.37).sin();
+        let mirrored = [
+            MirroredRows { first: 0, count: 1 },
+            MirroredRows {
+                first: 10,
+                count: 3,
+            },
+            MirroredRows {
+                first: 100,
+                count: 20,
+            },
+        ];
+        let upper = |i: usize| {
+            mirrored
+                .iter()
+                .find(|m| (m.first + m.count..m.first + 2 * m.count).contains(&i))
+                .map(|m| i - m.count)
+        };
+        for i in 0..nc {
+            // Every fifth row zero (an end in the air, with its upper row),
+            // x column 2 and u column 4 zero.
+            let lower = upper(i);
+            let zero = lower.unwrap_or(i) % 5 == 3;
+            for j in (0..ndx).filter(|&j| j != 2 && !zero) {
+                d.constraint_x[(i, j)] = lower.map_or(value(i, j), |r| -value(r, j));
+            }
+            for j in (0..nu).filter(|&j| j != 4 && !zero) {
+                d.constraint_u[(i, j)] = lower.map_or(value(i, 20 + j), |r| -value(r, 20 + j));
+            }
+        }
+        let sigma: Vec<f64> = (0..nc).map(|i| 0.1 + value(i, 99).abs()).collect();
+        let g = DMatrix::from_fn(nc, ndx + nu, |i, j| {
+            if j < ndx {
+                d.constraint_x[(i, j)]
+            } else {
+                d.constraint_u[(i, j - ndx)]
+            }
+        });
+        let expected =
+            g.transpose() * DMatrix::from_diagonal(&DVector::from_vec(sigma.clone())) * &g;
+        let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
+        dense::nonzero_columns(d.constraint_x.as_slice(), nc, &mut gx_columns);
+        dense::nonzero_columns(d.constraint_u.as_slice(), nc, &mut gu_columns);
+        let mut panel = RowPanel::new(ndx, nu, nc);
+        let columns = (gx_columns.as_slice(), gu_columns.as_slice());
+        add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3);
+        assert_eq!(
+            panel.rows,
+            kept.collect::<Vec<_>>(),
+            "zero rows and upper rows left out"
+        );
+        let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * (1.0 + want.abs());
+        for i in 0..ndx + nu {
+            for j in 0..ndx + nu {
+                let got = match (i < ndx, j < ndx) {
+                    (true, true) => d.cost_xx[(i, j)],
+                    (false, false) => d.cost_uu[(i - ndx, j - ndx)],
+                    (false, true) => d.cost_ux[(i - ndx, j)],
+                    (true, false) => d.cost_ux[(j - ndx, i)],
+                };
+                assert!(
+                    close(got, expected[(i, j)]),
+                    "({i}, {j}): {got} vs {}",
+                    expected[(i, j)]
+                );
+            }
+        }
+    }
+}

@@ -127,7 +127,7 @@ pub(crate) struct RowPanel {
 }
 
 impl RowPanel {
-    fn new(ndx: usize, nu: usize, most_rows: usize) -> Self {
+    pub(crate) fn new(ndx: usize, nu: usize, most_rows: usize) -> Self {
         let n = ndx + nu;
         let padded = n.next_multiple_of(dense::SYRK_BLOCK);
         Self {

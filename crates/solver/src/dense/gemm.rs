@@ -1,7 +1,7 @@
 //! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
 //! outer products, transposes and symmetric completion.
 
-use wide::{f64x2, f64x4};
+use wide::{f64x2, f64x4, f64x8};
 
 use super::vector::dot;
 use super::{LANES, mul_add, store};
@@ -621,7 +621,8 @@ pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
 /// where the build has them. With `B = A diag(σ)` it is the symmetric
 /// `A diag(σ) Aᵀ`, whose lower triangle it computes (the entries above the
 /// diagonal inside the diagonal blocks are written too). Register blocks
-/// of 8 × 4 as outer products, each `B` entry broadcast straight from
+/// of 8 × 4 as outer products (an 8-lane vector per column: one AVX-512
+/// register, two AVX ones), each `B` entry broadcast straight from
 /// memory: no packing inside, and each block streams one contiguous panel
 /// of `A` against a panel of `B` that stays in cache, however long the
 /// inner dimension (a knot's constraint rows).
@@ -633,27 +634,20 @@ pub(crate) fn syrk_lower_panels(c: &mut [f64], m: usize, k: usize, a: &[f64], b:
         let (b_panel, offset) = (&b[(j / SYRK_BLOCK) * panel..][..panel], j % SYRK_BLOCK);
         for i in (j - offset..m).step_by(SYRK_BLOCK) {
             let a_panel = &a[(i / SYRK_BLOCK) * panel..][..panel];
-            let mut acc = [[f64x4::ZERO; 2]; SYRK_COLS];
+            let mut acc = [f64x8::ZERO; SYRK_COLS];
             for (a_p, b_p) in a_panel
                 .as_chunks::<SYRK_BLOCK>()
                 .0
                 .iter()
                 .zip(b_panel.as_chunks::<SYRK_BLOCK>().0)
             {
-                let a_pair = [
-                    f64x4::new([a_p[0], a_p[1], a_p[2], a_p[3]]),
-                    f64x4::new([a_p[4], a_p[5], a_p[6], a_p[7]]),
-                ];
+                let a_p = f64x8::new(*a_p);
                 for (acc_j, &b_j) in acc.iter_mut().zip(&b_p[offset..offset + SYRK_COLS]) {
-                    let b_j = f64x4::splat(b_j);
-                    acc_j[0] = a_pair[0].mul_add(b_j, acc_j[0]);
-                    acc_j[1] = a_pair[1].mul_add(b_j, acc_j[1]);
+                    *acc_j = a_p.mul_add(f64x8::splat(b_j), *acc_j);
                 }
             }
             for (jj, acc_j) in acc.iter().enumerate() {
-                let c_col = &mut c[i + (j + jj) * m..][..SYRK_BLOCK];
-                c_col[..4].copy_from_slice(acc_j[0].as_array());
-                c_col[4..].copy_from_slice(acc_j[1].as_array());
+                c[i + (j + jj) * m..][..SYRK_BLOCK].copy_from_slice(acc_j.as_array());
             }
         }
     }

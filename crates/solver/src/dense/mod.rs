@@ -13,6 +13,10 @@
 //!   an explicit transpose of `A` (an n² copy against an n³ product).
 //! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
 //!   blocked 2 × 2; for the barrier terms and tiny backward passes.
+//! - [`syrk_lower_panels`]: the lower triangle of `A diag(σ) Aᵀ` over a
+//!   long inner dimension (a knot's constraint rows), from operands the
+//!   caller packs in panels of 8 rows; for the barrier curvature of knots
+//!   with many rows.
 //!
 //! Vectors come from `wide` (no `unsafe` here), which picks SSE2 on
 //! baseline x86-64 and AVX/FMA when the build enables them (the workspace's

@@ -361,10 +361,12 @@ fn add_panel_curvature(
     for pair in mirrored {
         for lo in pair.first..pair.first + pair.count {
             let hi = lo + pair.count;
-            debug_assert!(
-                columns.iter().all(|&c| column(c)[hi] == -column(c)[lo]),
-                "rows {lo} and {hi} are declared mirrored"
-            );
+            // Exactly the negatives: the problem's promise, which the fold relies on.
+            #[allow(clippy::float_cmp)]
+            if cfg!(debug_assertions) {
+                let mirrored = columns.iter().all(|&c| column(c)[hi] == -column(c)[lo]);
+                assert!(mirrored, "rows {lo} and {hi} are declared mirrored");
+            }
             sigma[lo] += sigma[hi];
             kept[hi] = 0;
         }

@@ -627,7 +627,7 @@ pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
 /// of `A` against a panel of `B` that stays in cache, however long the
 /// inner dimension (a knot's constraint rows).
 pub(crate) fn syrk_lower_panels(c: &mut [f64], m: usize, k: usize, a: &[f64], b: &[f64]) {
-    assert!(m % SYRK_BLOCK == 0, "m is padded to whole panels");
+    assert!(m.is_multiple_of(SYRK_BLOCK), "m is padded to whole panels");
     assert!(a.len() >= m * k && b.len() >= m * k && c.len() >= m * m);
     let panel = SYRK_BLOCK * k;
     for j in (0..m).step_by(SYRK_COLS) {

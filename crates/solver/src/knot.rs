@@ -15,12 +15,13 @@ const SPARSE_SHARE: usize = 4;
 
 /// Knots with at least this many rows take their barrier curvature as one
 /// product over a packed panel ([`add_panel_curvature`]): on the walk with
-/// the rows inside the intervals (296 rows a knot) it takes a quarter of
-/// the time of the dot products over the Jacobians' columns
-/// ([`add_barrier_curvature`]). Knots with fewer rows keep those: the SBCD
-/// rows at interval starts alone (`2 + (15 + E) n_e`, 32 for a biped)
-/// stay bitwise on the sums their frozen figures were measured with,
-/// although the panel would save about a fifth there too.
+/// the rows inside the intervals (296 rows a knot) it takes about a fifth
+/// of the time of the dot products over the Jacobians' columns
+/// ([`add_barrier_curvature`]; CPU samples of `sbcd bench`). Knots with
+/// fewer rows keep those: the SBCD rows at interval starts alone
+/// (`2 + (15 + E) n_e`, 32 for a biped) stay bitwise on the sums their
+/// frozen figures were measured with, although the panel would be about
+/// 20 % faster there too.
 const PANEL_ROWS: usize = 128;
 
 /// How the linearisation curves the barrier terms and keeps multipliers.

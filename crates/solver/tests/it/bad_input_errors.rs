@@ -1,10 +1,13 @@
 //! Bad input gives typed errors naming what is wrong: wrong lengths and
 //! sizes, non-finite initial state or guess, invalid settings, a problem of
-//! other sizes than the solver's workspace.
+//! other sizes than the solver's workspace, mirrored rows out of place.
 
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
-use sbcd_solver::{NoObserver, Settings, SettingsError, Solver, SolverError};
+use sbcd_solver::{
+    KnotDerivatives, MirroredRows, NoObserver, Problem, Settings, SettingsError, Solver,
+    SolverError,
+};
 
 #[test]
 fn wrong_lengths_and_sizes_are_reported() {
@@ -218,4 +221,94 @@ fn an_empty_horizon_is_rejected() {
             ..
         }
     ));
+}
+
+/// The boxed double integrator (rows `u_max − u`, `u_max + u`: a mirrored
+/// pair) declaring `pair` as its mirrored rows at every running knot.
+struct DeclaredPair(
+    crate::common::BoxedDoubleIntegrator,
+    sbcd_solver::MirroredRows,
+);
+
+impl Problem for DeclaredPair {
+    type KnotData = ();
+    fn horizon(&self) -> usize {
+        self.0.horizon()
+    }
+    fn state_size(&self) -> usize {
+        self.0.state_size()
+    }
+    fn tangent_size(&self) -> usize {
+        self.0.tangent_size()
+    }
+    fn input_size(&self) -> usize {
+        self.0.input_size()
+    }
+    fn num_constraints(&self, knot: usize) -> usize {
+        self.0.num_constraints(knot)
+    }
+    fn create_knot_data(&self, _knot: usize) {}
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
+        self.0.integrate(x, dx, out);
+    }
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
+        self.0.difference(x0, x1, out);
+    }
+    fn step(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut (),
+        out: &mut DVector<f64>,
+    ) {
+        self.0.step(k, x, u, d, out);
+    }
+    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, d: &mut ()) -> f64 {
+        self.0.cost(k, x, u, d)
+    }
+    fn constraints(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut (),
+        g: &mut DVector<f64>,
+    ) {
+        self.0.constraints(k, x, u, d, g);
+    }
+    fn linearize(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut (),
+        out: &mut KnotDerivatives,
+    ) {
+        self.0.linearize(k, x, u, d, out);
+    }
+    fn mirrored_rows(&self, knot: usize) -> &[MirroredRows] {
+        if knot < self.0.horizon {
+            std::slice::from_ref(&self.1)
+        } else {
+            &[]
+        }
+    }
+}
+
+#[test]
+fn mirrored_rows_past_the_rows_or_empty_are_refused() {
+    let boxed = crate::common::BoxedDoubleIntegrator::standard();
+    let pair = |first, count| DeclaredPair(boxed, MirroredRows { first, count });
+    assert!(Solver::new(&pair(0, 1), Settings::default()).is_ok());
+    for (first, count) in [(1, 1), (0, 2), (0, 0)] {
+        let problem = pair(first, count);
+        assert_eq!(problem.num_constraints(0), 2);
+        match Solver::new(&problem, Settings::default()) {
+            Err(SolverError::InvalidProblem { what, value, .. }) => {
+                assert_eq!((what, value), ("mirrored_rows", first));
+            }
+            other => panic!("({first}, {count}): {:?}", other.err()),
+        }
+    }
 }

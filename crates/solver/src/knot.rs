@@ -5,13 +5,24 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::barrier::{StageBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
-use crate::problem::{KnotDerivatives, Problem};
-use crate::workspace::{KnotEval, KnotWork, LinearizeScratch};
+use crate::problem::{KnotDerivatives, MirroredRows, Problem};
+use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, RowPanel};
 
 /// The backward pass takes a knot's Jacobians as sparse when at most one
 /// entry in this many is non-zero (both `F_x` and `F_u`): then the axpys
 /// over the non-zeros beat the register-blocked dense products.
 const SPARSE_SHARE: usize = 4;
+
+/// Knots with at least this many rows take their barrier curvature as one
+/// product over a packed panel ([`add_panel_curvature`]): on the walk with
+/// the rows inside the intervals (296 rows a knot) it takes about a fifth
+/// of the time of the dot products over the Jacobians' columns
+/// ([`add_barrier_curvature`]; CPU samples of `sbcd bench`). Knots with
+/// fewer rows keep those: the SBCD rows at interval starts alone
+/// (`2 + (15 + E) n_e`, 32 for a biped) stay bitwise on the sums their
+/// frozen figures were measured with, although the panel would be about
+/// 20 % faster there too.
+const PANEL_ROWS: usize = 128;
 
 /// How the linearisation curves the barrier terms and keeps multipliers.
 #[derive(Clone, Copy, Debug)]
@@ -43,12 +54,16 @@ pub(crate) fn all_finite(v: &[f64]) -> bool {
     dense::all_finite(v)
 }
 
-/// Whether what a linearisation to `order` computed is finite.
+/// Whether what a linearisation to `order` computed is finite. The
+/// constraint Jacobians need no scan of their own: the barrier gradient
+/// has added every entry of their non-zero columns, times a slope that is
+/// finite and non-zero for finite rows, to `cost_x` and `cost_u`, so a NaN
+/// or an infinity there makes those non-finite.
 fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool {
     let second = order == Order::Second;
     let common = all_finite(d.cost_x.as_slice())
         && all_finite(d.constraint.as_slice())
-        && (!second || all_finite(d.cost_xx.as_slice()) && all_finite(d.constraint_x.as_slice()));
+        && (!second || all_finite(d.cost_xx.as_slice()));
     if terminal {
         common
     } else {
@@ -56,10 +71,7 @@ fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool
             && all_finite(d.fx.as_slice())
             && all_finite(d.fu.as_slice())
             && all_finite(d.cost_u.as_slice())
-            && (!second
-                || all_finite(d.cost_uu.as_slice())
-                    && all_finite(d.cost_ux.as_slice())
-                    && all_finite(d.constraint_u.as_slice()))
+            && (!second || all_finite(d.cost_uu.as_slice()) && all_finite(d.cost_ux.as_slice()))
     }
 }
 
@@ -200,6 +212,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         barrier_curvature,
         gx_columns,
         gu_columns,
+        panel,
     } = scratch;
     let rows = by_rows
         .iter_mut()
@@ -234,33 +247,39 @@ pub(crate) fn linearize_knot<P: Problem>(
         keep_first_order(d, kw, terminal);
         return true;
     }
-    add_barrier_curvature(
-        gx,
-        curvature,
-        gx_columns,
-        rows.scaled_gx.as_mut_slice(),
-        d.cost_xx.as_mut_slice(),
-    );
-    if !terminal {
-        let gu = d.constraint_u.as_slice();
+    if nc >= PANEL_ROWS {
+        let columns = (gx_columns.as_slice(), gu_columns.as_slice());
+        let mirrored = problem.mirrored_rows(knot);
+        add_panel_curvature(d, curvature, mirrored, columns, terminal, panel);
+    } else {
         add_barrier_curvature(
-            gu,
+            gx,
             curvature,
-            gu_columns,
-            rows.scaled_gu.as_mut_slice(),
-            d.cost_uu.as_mut_slice(),
-        );
-        dense::gemm_tn_on_columns(
-            d.cost_ux.as_mut_slice(),
-            nu,
-            nc,
-            1.0,
-            gu,
-            gu_columns,
-            rows.scaled_gx.as_slice(),
             gx_columns,
-            false,
+            rows.scaled_gx.as_mut_slice(),
+            d.cost_xx.as_mut_slice(),
         );
+        if !terminal {
+            let gu = d.constraint_u.as_slice();
+            add_barrier_curvature(
+                gu,
+                curvature,
+                gu_columns,
+                rows.scaled_gu.as_mut_slice(),
+                d.cost_uu.as_mut_slice(),
+            );
+            dense::gemm_tn_on_columns(
+                d.cost_ux.as_mut_slice(),
+                nu,
+                nc,
+                1.0,
+                gu,
+                gu_columns,
+                rows.scaled_gx.as_slice(),
+                gx_columns,
+                false,
+            );
+        }
     }
     // The rows' own curvature, weighted by their multipliers.
     if let BarrierCurvature::PrimalDual { .. } = mode {
@@ -309,6 +328,118 @@ fn add_barrier_curvature(
     }
     dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
     dense::mirror_lower(hessian, n);
+}
+
+/// Adds the barrier curvature `Gᵀ diag(σ) G` of `G = [∂g/∂x ∂g/∂u]` to
+/// the Hessian blocks of `d` as one register-blocked product
+/// ([`dense::syrk_lower_panels`]) over a dense panel `P`: the rows of `G` with a
+/// non-zero entry, on its non-zero `columns` (of `∂g/∂x`, `∂g/∂u`, as
+/// [`add_barrier_gradient`] found them), a mirrored pair's upper row
+/// folded into its lower one with the curvature `σ_lo + σ_hi`. Rows of
+/// ends in the air (zero Jacobians) and half of every two-sided bound
+/// then cost nothing, and the product runs at the kernel's rate rather
+/// than one dot product per entry.
+fn add_panel_curvature(
+    d: &mut KnotDerivatives,
+    curvature: &[f64],
+    mirrored: &[MirroredRows],
+    (gx_columns, gu_columns): (&[usize], &[usize]),
+    terminal: bool,
+    panel: &mut RowPanel,
+) {
+    let (nc, ndx, nu) = (curvature.len(), d.cost_x.len(), d.cost_u.len());
+    let (gx, gu) = (d.constraint_x.as_slice(), d.constraint_u.as_slice());
+    let column = |c: usize| {
+        if c < ndx {
+            &gx[c * nc..(c + 1) * nc]
+        } else {
+            &gu[(c - ndx) * nc..(c - ndx + 1) * nc]
+        }
+    };
+    let columns = &mut panel.columns;
+    columns.clear();
+    columns.extend_from_slice(gx_columns);
+    if !terminal {
+        columns.extend(gu_columns.iter().map(|&j| ndx + j));
+    }
+    let kept = &mut panel.kept[..nc];
+    kept.fill(0);
+    for &c in columns.iter() {
+        for (k, v) in kept.iter_mut().zip(column(c)) {
+            *k |= u8::from(*v != 0.0);
+        }
+    }
+    let sigma = &mut panel.sigma[..nc];
+    sigma.copy_from_slice(curvature);
+    for pair in mirrored {
+        for lo in pair.first..pair.first + pair.count {
+            let hi = lo + pair.count;
+            // Exactly the negatives: the problem's promise, which the fold relies on.
+            #[allow(clippy::float_cmp)]
+            if cfg!(debug_assertions) {
+                let mirrored = columns.iter().all(|&c| column(c)[hi] == -column(c)[lo]);
+                assert!(mirrored, "rows {lo} and {hi} are declared mirrored");
+            }
+            sigma[lo] += sigma[hi];
+            kept[hi] = 0;
+        }
+    }
+    let rows = &mut panel.rows;
+    rows.clear();
+    rows.extend((0..nc).filter(|&r| kept[r] != 0));
+    let (nr, m) = (rows.len(), columns.len());
+    if nr == 0 || m == 0 {
+        return;
+    }
+    // In panels of whole register blocks, padded with zero columns; each
+    // panel's entries of one row are written side by side.
+    let mp = m.next_multiple_of(dense::SYRK_BLOCK);
+    let (packed, scaled) = (
+        &mut panel.transposed[..mp * nr],
+        &mut panel.scaled[..mp * nr],
+    );
+    for q in (0..mp).step_by(dense::SYRK_BLOCK) {
+        let values: [Option<&[f64]>; dense::SYRK_BLOCK] =
+            std::array::from_fn(|i| columns.get(q + i).map(|&c| column(c)));
+        let at = dense::panel_index(q, 0, nr);
+        let block = dense::SYRK_BLOCK * nr;
+        let (packed, scaled) = (&mut packed[at..at + block], &mut scaled[at..at + block]);
+        for ((&r, p), s) in rows
+            .iter()
+            .zip(packed.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0)
+            .zip(scaled.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0)
+        {
+            for ((p, s), values) in p.iter_mut().zip(s.iter_mut()).zip(&values) {
+                let v = values.map_or(0.0, |values| values[r]);
+                *p = v;
+                *s = sigma[r] * v;
+            }
+        }
+    }
+    dense::syrk_lower_panels(&mut panel.product, mp, nr, packed, scaled);
+    let (xx, uu, ux) = (
+        d.cost_xx.as_mut_slice(),
+        d.cost_uu.as_mut_slice(),
+        d.cost_ux.as_mut_slice(),
+    );
+    // `columns` is increasing and the state's come first, so the lower
+    // triangle holds `xx`'s and `uu`'s lower triangles and all of `ux`.
+    for (b, &cj) in columns.iter().enumerate() {
+        for (a, &ci) in columns.iter().enumerate().skip(b) {
+            let v = panel.product[a + b * mp];
+            if ci < ndx {
+                xx[ci + cj * ndx] += v;
+            } else if cj >= ndx {
+                uu[(ci - ndx) + (cj - ndx) * nu] += v;
+            } else {
+                ux[(ci - ndx) + cj * nu] += v;
+            }
+        }
+    }
+    dense::mirror_lower(xx, ndx);
+    if !terminal {
+        dense::mirror_lower(uu, nu);
+    }
 }
 
 /// Moves what the backward pass, the model along the step and the
@@ -390,4 +521,86 @@ fn compress_if_sparse(
         fu_sparse.compress(fu.as_slice());
     }
     sparse
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The panel's `Gᵀ diag(σ) G` equals the dense product, blocks `xx`,
+    /// `uu` and `ux`, for a Jacobian with zero rows, zero columns and
+    /// mirrored pairs (whose upper rows the panel never reads).
+    #[test]
+    fn the_panel_curvature_is_the_dense_barrier_curvature() {
+        let (ndx, nu, nc) = (7, 6, 150);
+        let mut d = KnotDerivatives::zeros(ndx, nu, nc);
+        let value = |i: usize, j: usize| ((i * 7 + j * 13) as f64 * 0.37).sin();
+        let mirrored = [
+            MirroredRows { first: 0, count: 1 },
+            MirroredRows {
+                first: 10,
+                count: 3,
+            },
+            MirroredRows {
+                first: 100,
+                count: 20,
+            },
+        ];
+        let upper = |i: usize| {
+            mirrored
+                .iter()
+                .find(|m| (m.first + m.count..m.first + 2 * m.count).contains(&i))
+                .map(|m| i - m.count)
+        };
+        for i in 0..nc {
+            // Every fifth row zero (an end in the air, with its upper row),
+            // x column 2 and u column 4 zero.
+            let lower = upper(i);
+            let zero = lower.unwrap_or(i) % 5 == 3;
+            for j in (0..ndx).filter(|&j| j != 2 && !zero) {
+                d.constraint_x[(i, j)] = lower.map_or(value(i, j), |r| -value(r, j));
+            }
+            for j in (0..nu).filter(|&j| j != 4 && !zero) {
+                d.constraint_u[(i, j)] = lower.map_or(value(i, 20 + j), |r| -value(r, 20 + j));
+            }
+        }
+        let sigma: Vec<f64> = (0..nc).map(|i| 0.1 + value(i, 99).abs()).collect();
+        let g = DMatrix::from_fn(nc, ndx + nu, |i, j| {
+            if j < ndx {
+                d.constraint_x[(i, j)]
+            } else {
+                d.constraint_u[(i, j - ndx)]
+            }
+        });
+        let expected =
+            g.transpose() * DMatrix::from_diagonal(&DVector::from_vec(sigma.clone())) * &g;
+        let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
+        dense::nonzero_columns(d.constraint_x.as_slice(), nc, &mut gx_columns);
+        dense::nonzero_columns(d.constraint_u.as_slice(), nc, &mut gu_columns);
+        let mut panel = RowPanel::new(ndx, nu, nc);
+        let columns = (gx_columns.as_slice(), gu_columns.as_slice());
+        add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3);
+        assert_eq!(
+            panel.rows,
+            kept.collect::<Vec<_>>(),
+            "zero rows and upper rows left out"
+        );
+        let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * (1.0 + want.abs());
+        for i in 0..ndx + nu {
+            for j in 0..ndx + nu {
+                let got = match (i < ndx, j < ndx) {
+                    (true, true) => d.cost_xx[(i, j)],
+                    (false, false) => d.cost_uu[(i - ndx, j - ndx)],
+                    (false, true) => d.cost_ux[(i - ndx, j)],
+                    (true, false) => d.cost_ux[(j - ndx, i)],
+                };
+                assert!(
+                    close(got, expected[(i, j)]),
+                    "({i}, {j}): {got} vs {}",
+                    expected[(i, j)]
+                );
+            }
+        }
+    }
 }

@@ -1,7 +1,7 @@
 //! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
 //! outer products, transposes and symmetric completion.
 
-use wide::{f64x2, f64x4};
+use wide::{f64x2, f64x4, f64x8};
 
 use super::vector::dot;
 use super::{LANES, mul_add, store};
@@ -598,6 +598,57 @@ pub(crate) fn gemm_tn_on_columns(
                 continue;
             }
             c[i + j * m] += alpha * dot(&a[i * k..(i + 1) * k], bj);
+        }
+    }
+}
+
+/// Rows of `A` per panel of [`syrk_lower_panels`]: the register block's height.
+pub(crate) const SYRK_BLOCK: usize = 8;
+/// Columns of `C` per register block of [`syrk_lower_panels`].
+const SYRK_COLS: usize = 4;
+
+/// Where entry `(i, p)` of an `m × k` matrix stored in panels of
+/// [`SYRK_BLOCK`] rows lies: each panel holds its rows for every `p`, the
+/// [`SYRK_BLOCK`] entries of one `p` side by side.
+pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
+    (i / SYRK_BLOCK) * SYRK_BLOCK * k + p * SYRK_BLOCK + i % SYRK_BLOCK
+}
+
+/// `C = A Bᵀ` on and below the diagonal blocks, for `A` and `B` (`m × k`
+/// each, `m` a multiple of [`SYRK_BLOCK`], stored in panels:
+/// [`panel_index`]) and column-major `C` (`m × m`): `C[i, j] = Σ_p A[i, p]
+/// B[j, p]`, summed from zero with `p` increasing by fused multiply-adds
+/// where the build has them. With `B = A diag(σ)` it is the symmetric
+/// `A diag(σ) Aᵀ`, whose lower triangle it computes (the entries above the
+/// diagonal inside the diagonal blocks are written too). Register blocks
+/// of 8 × 4 as outer products (an 8-lane vector per column: one AVX-512
+/// register, two AVX ones), each `B` entry broadcast straight from
+/// memory: no packing inside, and each block streams one contiguous panel
+/// of `A` against a panel of `B` that stays in cache, however long the
+/// inner dimension (a knot's constraint rows).
+pub(crate) fn syrk_lower_panels(c: &mut [f64], m: usize, k: usize, a: &[f64], b: &[f64]) {
+    assert!(m.is_multiple_of(SYRK_BLOCK), "m is padded to whole panels");
+    assert!(a.len() >= m * k && b.len() >= m * k && c.len() >= m * m);
+    let panel = SYRK_BLOCK * k;
+    for j in (0..m).step_by(SYRK_COLS) {
+        let (b_panel, offset) = (&b[(j / SYRK_BLOCK) * panel..][..panel], j % SYRK_BLOCK);
+        for i in (j - offset..m).step_by(SYRK_BLOCK) {
+            let a_panel = &a[(i / SYRK_BLOCK) * panel..][..panel];
+            let mut acc = [f64x8::ZERO; SYRK_COLS];
+            for (a_p, b_p) in a_panel
+                .as_chunks::<SYRK_BLOCK>()
+                .0
+                .iter()
+                .zip(b_panel.as_chunks::<SYRK_BLOCK>().0)
+            {
+                let a_p = f64x8::new(*a_p);
+                for (acc_j, &b_j) in acc.iter_mut().zip(&b_p[offset..offset + SYRK_COLS]) {
+                    *acc_j = a_p.mul_add(f64x8::splat(b_j), *acc_j);
+                }
+            }
+            for (jj, acc_j) in acc.iter().enumerate() {
+                c[i + (j + jj) * m..][..SYRK_BLOCK].copy_from_slice(acc_j.as_array());
+            }
         }
     }
 }

@@ -35,6 +35,7 @@ use sbcd_planner::{
 };
 use sbcd_solver::{ForwardPass, Rollout};
 
+use crate::bench::Toggle;
 use crate::error::CliError;
 use crate::{err, out};
 use sbcd_io::paths::{Output, check_outputs};
@@ -193,6 +194,9 @@ pub struct MpcArgs {
     /// A tick whose measured CoM velocity is this far (m/s) from the plan's prediction is treated as a push (0: never).
     #[arg(long, default_value_t = 0.05, allow_hyphen_values = true)]
     pub disturbance_threshold: f64,
+    /// The rows inside the intervals (docs/problem.md, section 5): every plan holds its rows along its intervals, not only at their starts.
+    #[arg(long, value_enum, default_value_t = Toggle::Off)]
+    pub interior_rows: Toggle,
     /// Write an MCAP animation of the executed closed-loop trajectory.
     #[arg(long)]
     pub mcap: Option<PathBuf>,
@@ -387,6 +391,7 @@ fn planner_settings(args: &MpcArgs) -> Result<PlannerSettings, CliError> {
         running_input_weight: args.running_input_weight,
         disturbance_threshold: (args.disturbance_threshold > 0.0)
             .then_some(args.disturbance_threshold),
+        interior_rows: args.interior_rows == Toggle::On,
     })
 }
 
@@ -756,6 +761,7 @@ fn summary_json(
             Schedule::OncePerInterval => serde_json::json!("once-per-interval"),
             Schedule::Rate(hz) => serde_json::json!({"rate_hz": hz}),
         },
+        "interior_rows": closed_loop.planner().settings().interior_rows,
         "replans": replans,
         "median_iterations": finite_or_null(summary.iterations.median),
         "iterations": percentiles_json(&summary.iterations),

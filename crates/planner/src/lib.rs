@@ -84,6 +84,7 @@
 //! between its knots with the plant.
 
 pub mod closed_loop;
+mod cold;
 mod error;
 pub mod interval_check;
 mod planner;
@@ -95,6 +96,6 @@ pub use error::PlannerError;
 pub use planner::Planner;
 pub use report::ReplanReport;
 pub use settings::{
-    DEFAULT_RETRY_REGULARIZATION, DEFAULT_RUNNING_INPUT_WEIGHT, MAX_DEADLINE_S, PlannerSettings,
-    ReplanBarrier, TailGuess, TerminalCost,
+    DEFAULT_RETRY_REGULARIZATION, DEFAULT_RUNNING_INPUT_WEIGHT, INTERIOR_THRESHOLD_SCALE,
+    MAX_DEADLINE_S, PlannerSettings, ReplanBarrier, TailGuess, TerminalCost,
 };

@@ -13,7 +13,8 @@ use sbcd_ocp::{
 };
 use sbcd_reference::UnboundedReference;
 
-use crate::settings::solver_settings;
+use crate::cold::{self, GuessSolve, Solvers};
+use crate::settings::{problem_settings, solver_settings};
 use crate::{PlannerError, PlannerSettings, ReplanBarrier, ReplanReport, TailGuess, TerminalCost};
 
 /// A tick within this of an interval's end finishes it (s): a remainder
@@ -84,6 +85,10 @@ fn hard_failure(status: Status) -> bool {
 pub struct Planner {
     problem: SbcdProblem,
     solver: Solver<SbcdProblem>,
+    /// With [`PlannerSettings::interior_rows`], a workspace for the problem
+    /// without the rows inside the intervals: the first phase of a solve
+    /// from the reference ([`cold::solve_from_guess`]).
+    rows_off_solver: Option<Solver<SbcdProblem>>,
     reference: UnboundedReference,
     settings: PlannerSettings,
     warm: Settings,
@@ -126,8 +131,16 @@ impl Planner {
         settings.validate()?;
         let mut problem = SbcdProblem::new(definition)?;
         problem.rewrite_window(0, &reference)?;
-        let base = problem.solver_settings();
+        let base = problem_settings(&problem.solver_settings(), &settings);
         let (warm, cold) = solver_settings(&base, &settings);
+        // Every buffer below is sized for the problem with its rows.
+        let rows_off_solver = if settings.interior_rows {
+            let solver = Solver::new(&problem, cold)?;
+            problem.set_interior_rows(true);
+            Some(solver)
+        } else {
+            None
+        };
         let solver = Solver::new(&problem, warm)?;
         let (guess_states, guess_inputs) = problem.reference_guess();
         let tangent = DVector::zeros(problem.layout().ndx());
@@ -145,6 +158,7 @@ impl Planner {
         Ok(Self {
             problem,
             solver,
+            rows_off_solver,
             reference,
             settings,
             warm,
@@ -191,9 +205,10 @@ impl Planner {
         self.problem.clear_terminal_value();
         self.problem.anchor_reference_time(t0);
         self.reference_guess();
-        let mut solve = self.solve_guess_with(self.cold, false, observer)?;
+        let first = self.solve_from_reference(self.cold, observer)?;
+        let mut solve = first.last;
         self.has_plan = true;
-        let (mut iterations, mut solve_time_s) = (solve.iterations, solve.solve_time_s);
+        let (mut iterations, mut solve_time_s) = (first.iterations, first.solve_time_s);
         // Terminal rounds: the window's own value function one period
         // before its end becomes its terminal cost, as a replan's would.
         for _ in 0..self.settings.cold_terminal_rounds {
@@ -653,7 +668,7 @@ impl Planner {
             from_reference: false,
             last: solve,
         };
-        let base = self.problem.solver_settings();
+        let base = self.problem_settings();
         let robust = Settings {
             barrier: base.barrier,
             forward_pass: base.forward_pass,
@@ -684,13 +699,22 @@ impl Planner {
             {
                 break;
             }
-            if guess == RetryGuess::Reference {
+            let settings = Settings { deadline, ..retry };
+            let solved = if guess == RetryGuess::Reference {
                 self.reference_guess();
                 outcome.from_reference = true;
-            }
-            solve = self.solve_guess_with(Settings { deadline, ..retry }, false, observer)?;
-            outcome.iterations += solve.iterations;
-            outcome.solve_time_s += solve.solve_time_s;
+                self.solve_from_reference(settings, observer)?
+            } else {
+                let report = self.solve_guess_with(settings, false, observer)?;
+                GuessSolve {
+                    iterations: report.iterations,
+                    solve_time_s: report.solve_time_s,
+                    last: report,
+                }
+            };
+            solve = solved.last;
+            outcome.iterations += solved.iterations;
+            outcome.solve_time_s += solved.solve_time_s;
             outcome.retried = true;
             outcome.last = solve;
         }
@@ -712,6 +736,35 @@ impl Planner {
         let [lo, hi] = self.problem.duration_range(0);
         let tau = &mut self.guess_inputs[0][input::DURATION];
         *tau = (*tau - self.problem.first_interval_elapsed()).clamp(lo, hi);
+    }
+
+    /// The problem's solver settings as the planner solves it
+    /// ([`PlannerSettings::interior_rows`] scales the barrier threshold).
+    fn problem_settings(&self) -> Settings {
+        problem_settings(&self.problem.solver_settings(), &self.settings)
+    }
+
+    /// Solves from the guess, which starts far from the optimum (the
+    /// reference), with `settings`: in two phases with the rows inside the
+    /// intervals on ([`cold::solve_from_guess`]).
+    fn solve_from_reference(
+        &mut self,
+        settings: Settings,
+        observer: &mut impl Observer,
+    ) -> Result<GuessSolve, PlannerError> {
+        let rows_off_barrier = self.problem.solver_settings().barrier;
+        let solvers = Solvers {
+            main: &mut self.solver,
+            rows_off: self.rows_off_solver.as_mut(),
+        };
+        let guess = (self.guess_states.as_slice(), self.guess_inputs.as_slice());
+        Ok(cold::solve_from_guess(
+            &mut self.problem,
+            solvers,
+            (settings, rows_off_barrier),
+            guess,
+            observer,
+        )?)
     }
 
     /// Solves from the guess with `settings` (the warm ones restored
@@ -971,7 +1024,14 @@ impl Planner {
     /// when the thread count changes).
     pub fn set_settings(&mut self, settings: PlannerSettings) -> Result<(), PlannerError> {
         settings.validate()?;
-        let base = self.problem.solver_settings();
+        if settings.interior_rows != self.settings.interior_rows {
+            return Err(PlannerError::invalid(
+                "interior_rows",
+                f64::from(u8::from(settings.interior_rows)),
+                "is decided when the planner is built (it sizes the problem): build a new Planner",
+            ));
+        }
+        let base = problem_settings(&self.problem.solver_settings(), &settings);
         let (warm, cold) = solver_settings(&base, &settings);
         self.solver.set_settings(warm)?;
         self.settings = settings;

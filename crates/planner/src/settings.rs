@@ -27,6 +27,14 @@ pub const MAX_DEADLINE_S: f64 = 3600.0;
 /// The default [`PlannerSettings::running_input_weight`].
 pub const DEFAULT_RUNNING_INPUT_WEIGHT: f64 = 1e8;
 
+/// The factor on the problem's barrier threshold with
+/// [`PlannerSettings::interior_rows`] on, for every solve with the rows
+/// (the two-phase cold solve's second phase, the replans, their retries):
+/// the relaxed barrier of the rows inside the intervals, whose curvature
+/// `w/δ²` at the task's threshold defeats the factorisation
+/// (docs/problem.md, section 5, "The choice today").
+pub const INTERIOR_THRESHOLD_SCALE: f64 = 100.0;
+
 /// Tunables of a [`Planner`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerSettings {
@@ -123,6 +131,16 @@ pub struct PlannerSettings {
     /// kept the walk at 50 Hz going after 31 of 36 pushes of 0.3 m/s against
     /// 34 (`benches/mpc_pushes.py`, measured with the duration committed too).
     pub disturbance_threshold: Option<f64>,
+    /// The rows inside the intervals ([`SbcdProblem::set_interior_rows`],
+    /// docs/problem.md, section 5): every plan then holds its wrench, box,
+    /// extent and clearance rows along its intervals, not only at their
+    /// starts. Their barrier threshold is the problem's times
+    /// [`INTERIOR_THRESHOLD_SCALE`], and a solve from the reference (the
+    /// cold solve, the reference retry) runs in two phases: without the
+    /// rows, then with them from that plan. Decided when the planner is
+    /// built, since it sizes the problem: [`Planner::set_settings`]
+    /// refuses a change.
+    pub interior_rows: bool,
 }
 
 /// How a warm replan treats the barrier of the problem's rows.
@@ -248,6 +266,7 @@ impl Default for PlannerSettings {
     /// | `reference_retry` | true |
     /// | `running_input_weight` | [`DEFAULT_RUNNING_INPUT_WEIGHT`] |
     /// | `disturbance_threshold` | 0.05 m/s (a model-exact plant errs by 1e-14 per tick) |
+    /// | `interior_rows` | false (the rows at interval starts only) |
     fn default() -> Self {
         Self {
             max_iterations: 200,
@@ -268,6 +287,7 @@ impl Default for PlannerSettings {
             reference_retry: true,
             running_input_weight: DEFAULT_RUNNING_INPUT_WEIGHT,
             disturbance_threshold: Some(0.05),
+            interior_rows: false,
         }
     }
 }
@@ -349,7 +369,19 @@ impl PlannerSettings {
     }
 }
 
-/// Warm and cold solver settings from the problem's and the planner's.
+/// The problem's solver settings as the planner solves it: with the rows
+/// inside the intervals on, the barrier threshold times
+/// [`INTERIOR_THRESHOLD_SCALE`].
+pub(crate) fn problem_settings(problem: &Settings, settings: &PlannerSettings) -> Settings {
+    let mut base = *problem;
+    if settings.interior_rows {
+        base.barrier.threshold *= INTERIOR_THRESHOLD_SCALE;
+    }
+    base
+}
+
+/// Warm and cold solver settings from the problem's (as
+/// [`problem_settings`] gives them) and the planner's.
 pub(crate) fn solver_settings(base: &Settings, settings: &PlannerSettings) -> (Settings, Settings) {
     let barrier = match settings.barrier {
         ReplanBarrier::Schedule | ReplanBarrier::WarmInteriorPoint => base.barrier,

@@ -4,9 +4,10 @@
 //! allocator: standing still in closed loop with every tail guess, and
 //! walking (contact rows shifting) with the plan's own next state as the
 //! measurement, with each replan barrier (warm interior point, the whole
-//! schedule, fixed), each terminal cost, and in real-time-iteration mode;
-//! and the closed loop at a controller's rate, ticking inside the phases
-//! and across their ends.
+//! schedule, fixed), each terminal cost, and in real-time-iteration mode,
+//! with the rows inside the intervals too (their retries from the reference
+//! solve in two phases); and the closed loop at a controller's rate,
+//! ticking inside the phases and across their ends, with and without them.
 
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
@@ -64,10 +65,13 @@ fn main() {
 
 fn the_loop_at_rate_allocates_nothing() {
     use sbcd_planner::closed_loop::{ClosedLoop, LoopSettings, Schedule};
-    for real_time_iteration in [false, true] {
+    for (real_time_iteration, interior_rows) in
+        [(false, false), (true, false), (false, true), (true, true)]
+    {
         let settings = PlannerSettings {
             real_time_iteration,
             barrier: ReplanBarrier::default_for(real_time_iteration),
+            interior_rows,
             ..PlannerSettings::default()
         };
         let (task, robot) = (Task::seed_walk(2), RobotFile::seed_biped());
@@ -97,7 +101,7 @@ fn the_loop_at_rate_allocates_nothing() {
         assert!(finished >= 1, "the ticks must cross a phase's end");
         assert_eq!(
             allocations, 0,
-            "real-time {real_time_iteration}: allocations in 88 ticks at 50 Hz"
+            "real-time {real_time_iteration}, rows inside the intervals {interior_rows}: allocations in 88 ticks at 50 Hz"
         );
     }
 }
@@ -125,15 +129,18 @@ fn warm_replans_allocate_nothing() {
         weight: 1e-5,
         threshold: 1e-7,
     };
-    for (barrier, terminal, real_time_iteration) in [
+    let warm = ReplanBarrier::WarmInteriorPoint;
+    for (barrier, terminal, real_time_iteration, interior_rows) in [
+        (warm, TerminalCost::ValueFunction, false, false),
         (
-            ReplanBarrier::WarmInteriorPoint,
-            TerminalCost::ValueFunction,
+            ReplanBarrier::Schedule,
+            TerminalCost::Tracking,
+            false,
             false,
         ),
-        (ReplanBarrier::Schedule, TerminalCost::Tracking, false),
-        (fixed, TerminalCost::ValueFunction, false),
-        (fixed, TerminalCost::ValueFunction, true),
+        (fixed, TerminalCost::ValueFunction, false, false),
+        (fixed, TerminalCost::ValueFunction, true, false),
+        (warm, TerminalCost::ValueFunction, false, true),
     ] {
         let settings = PlannerSettings {
             max_iterations: 3,
@@ -141,13 +148,14 @@ fn warm_replans_allocate_nothing() {
             barrier,
             terminal,
             real_time_iteration,
+            interior_rows,
             ..PlannerSettings::default()
         };
         let (allocations, iterations) = counted_replans(&Task::seed_walk(2), settings, false);
         assert!(iterations >= 4, "the counted replans must iterate");
         assert_eq!(
             allocations, 0,
-            "walk, {barrier:?}, {terminal:?}, real-time {real_time_iteration}: allocations in 4 warm replans"
+            "walk, {barrier:?}, {terminal:?}, real-time {real_time_iteration}, rows inside the intervals {interior_rows}: allocations in 4 warm replans"
         );
     }
 }

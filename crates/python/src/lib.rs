@@ -580,6 +580,7 @@ fn planner_settings(d: &Bound<'_, PyDict>) -> PyResult<PlannerSettings> {
             "reference_retry" => s.reference_retry = value.extract()?,
             "running_input_weight" => s.running_input_weight = value.extract()?,
             "disturbance_threshold" => s.disturbance_threshold = value.extract()?,
+            "interior_rows" => s.interior_rows = value.extract()?,
             "barrier" => barrier = Some(value.extract()?),
             "barrier_weight" => barrier_weight = Some(value.extract()?),
             "barrier_threshold" => barrier_threshold = Some(value.extract()?),
@@ -694,7 +695,8 @@ impl PyPlanner {
     /// `barrier` (`"warm"`, `"schedule"`, `"fixed"`), `barrier_weight`,
     /// `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
     /// `chord_stopping_test`, `full_dual_step`, `reference_retry`,
-    /// `running_input_weight`, `disturbance_threshold`; the defaults are
+    /// `running_input_weight`, `disturbance_threshold`, `interior_rows`
+    /// (the rows inside the intervals, a bool); the defaults are
     /// `sbcd mpc`'s.
     #[new]
     #[pyo3(signature = (task, settings = None, **keywords))]

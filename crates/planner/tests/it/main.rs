@@ -6,6 +6,7 @@ mod closed_loop_still;
 mod common;
 mod constraint_split;
 mod full_dual_step;
+mod interior_rows;
 mod late_replan;
 mod never_panics;
 mod periodic_tail;

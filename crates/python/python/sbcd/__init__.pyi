@@ -166,8 +166,10 @@ class Planner:
         "reference", "rollout"), `terminal` ("value-function", "tracking"),
         `barrier` ("warm", "schedule", "fixed"), `barrier_weight`,
         `barrier_threshold`, `real_time_iteration`, `cold_terminal_rounds`,
-        `chord_stopping_test`, `full_dual_step`, `reference_retry`; the
-        defaults are `sbcd mpc`'s."""
+        `chord_stopping_test`, `full_dual_step`, `reference_retry`,
+        `running_input_weight`, `disturbance_threshold`, `interior_rows`
+        (the rows inside the intervals, a bool); the defaults are
+        `sbcd mpc`'s."""
     def solve_cold(self) -> ReplanReport:
         """Solves the first window from the reference; call once before replanning."""
     def replan(self, measured_state: _Floats, elapsed_time: float) -> ReplanReport:

@@ -35,6 +35,17 @@ pub(crate) struct GuessSolve {
     pub last: SolveReport,
 }
 
+impl GuessSolve {
+    /// The figures of one solve.
+    pub fn one(report: SolveReport) -> Self {
+        Self {
+            iterations: report.iterations,
+            solve_time_s: report.solve_time_s,
+            last: report,
+        }
+    }
+}
+
 /// Solves `problem` from `(states, inputs)` into `solvers.main` with
 /// `settings` (its barrier the one the planner solves the rows with). With
 /// `solvers.rows_off`, first without the rows inside the intervals, at
@@ -52,11 +63,7 @@ pub(crate) fn solve_from_guess(
 ) -> Result<GuessSolve, SolverError> {
     let Some(first) = solvers.rows_off else {
         let report = solve_with(solvers.main, problem, settings, (states, inputs), observer)?;
-        return Ok(GuessSolve {
-            iterations: report.iterations,
-            solve_time_s: report.solve_time_s,
-            last: report,
-        });
+        return Ok(GuessSolve::one(report));
     };
     problem.set_interior_rows(false);
     let first_settings = Settings {

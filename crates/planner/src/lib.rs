@@ -60,6 +60,13 @@
 //!    after a push the reference can be nearer the new optimum than the
 //!    disturbed plan).
 //!
+//! With [`PlannerSettings::interior_rows`] every plan also holds its rows
+//! inside its intervals ([`SbcdProblem::set_interior_rows`]; set at
+//! [`Planner::new`], which sizes the problem): at a replan inside a phase
+//! they cover the remainder, from the measured `x_0` on, and the solves
+//! from the reference (the cold solve, the last retry) run without them
+//! first, then with them from that plan.
+//!
 //! The solve's status is reported, never turned into an error: a replan
 //! that cannot converge keeps the best iterate found. Errors are for bad
 //! input only (a measured state of the wrong size, non-finite, or with a
@@ -72,6 +79,7 @@
 //! [`SbcdProblem::shift_window`]: sbcd_ocp::SbcdProblem::shift_window
 //! [`SbcdProblem::set_first_interval_elapsed`]: sbcd_ocp::SbcdProblem::set_first_interval_elapsed
 //! [`SbcdProblem::anchor_reference_time`]: sbcd_ocp::SbcdProblem::anchor_reference_time
+//! [`SbcdProblem::set_interior_rows`]: sbcd_ocp::SbcdProblem::set_interior_rows
 //!
 //! After the first solve every buffer is in place: a replan allocates
 //! nothing (with one thread; a rayon pool may allocate when it schedules

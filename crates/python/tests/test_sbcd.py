@@ -163,6 +163,20 @@ def test_a_50_hz_loop_finishes_its_phases():
         sbcd.ClosedLoop(sbcd.Task.load(TASKS / "walk.json"), rate_hz=0)
 
 
+def test_a_loop_with_the_rows_inside_the_intervals_walks():
+    """interior_rows=True: a 50 Hz loop of 2 s walks on, its cold solve converged; a bad value is an error naming it."""
+    task = sbcd.Task.load(TASKS / "walk.json")
+    loop = sbcd.ClosedLoop(task, rate_hz=50, interior_rows=True)
+    run = loop.run(seconds=2)
+    assert run["stopped"] is None
+    assert loop.cold_solve["status"] == "converged"
+    assert run["phases_finished"] >= 1, run["phases_finished"]
+    low, high = run["com_height_range"]
+    assert 0.7 < low and high < 0.74
+    with pytest.raises(TypeError):
+        sbcd.Planner(task, interior_rows="on")
+
+
 def test_solve_many_is_bitwise_the_sequential_solves():
     """solve_many on 2 threads returns, in order, exactly the solutions of one-by-one solves."""
     tasks = [sbcd.Task.load(TASKS / f"{name}.json") for name in ("walk", "still", "long-jump", "walk")]

@@ -205,7 +205,7 @@ impl Planner {
         self.problem.clear_terminal_value();
         self.problem.anchor_reference_time(t0);
         self.reference_guess();
-        let first = self.solve_from_reference(self.cold, observer)?;
+        let first = self.solve_rows_inside_last(self.cold, observer)?;
         let mut solve = first.last;
         self.has_plan = true;
         let (mut iterations, mut solve_time_s) = (first.iterations, first.solve_time_s);
@@ -660,14 +660,6 @@ impl Planner {
                 ..self.warm
             },
         };
-        let mut solve = self.solve_guess_with(first, warm_barrier, observer)?;
-        let mut outcome = SolveOutcome {
-            iterations: solve.iterations,
-            solve_time_s: solve.solve_time_s,
-            retried: false,
-            from_reference: false,
-            last: solve,
-        };
         let base = self.problem_settings();
         let robust = Settings {
             barrier: base.barrier,
@@ -675,6 +667,15 @@ impl Planner {
             full_dual_step: false,
             max_steps: first.max_steps,
             ..self.warm
+        };
+        let solved = GuessSolve::one(self.solve_guess_with(first, warm_barrier, observer)?);
+        let mut solve = solved.last;
+        let mut outcome = SolveOutcome {
+            iterations: solved.iterations,
+            solve_time_s: solved.solve_time_s,
+            retried: false,
+            from_reference: false,
+            last: solve,
         };
         let failed = hard_failure(solve.status)
             || (solve.status == Status::IterationLimit && robust != self.warm);
@@ -703,14 +704,9 @@ impl Planner {
             let solved = if guess == RetryGuess::Reference {
                 self.reference_guess();
                 outcome.from_reference = true;
-                self.solve_from_reference(settings, observer)?
+                self.solve_rows_inside_last(settings, observer)?
             } else {
-                let report = self.solve_guess_with(settings, false, observer)?;
-                GuessSolve {
-                    iterations: report.iterations,
-                    solve_time_s: report.solve_time_s,
-                    last: report,
-                }
+                GuessSolve::one(self.solve_guess_with(settings, false, observer)?)
             };
             solve = solved.last;
             outcome.iterations += solved.iterations;
@@ -744,10 +740,10 @@ impl Planner {
         problem_settings(&self.problem.solver_settings(), &self.settings)
     }
 
-    /// Solves from the guess, which starts far from the optimum (the
-    /// reference), with `settings`: in two phases with the rows inside the
-    /// intervals on ([`cold::solve_from_guess`]).
-    fn solve_from_reference(
+    /// Solves from a guess far from holding the rows inside the intervals
+    /// (the reference) with `settings`: with them on, in two phases, the
+    /// rows joining last ([`cold::solve_from_guess`]).
+    fn solve_rows_inside_last(
         &mut self,
         settings: Settings,
         observer: &mut impl Observer,

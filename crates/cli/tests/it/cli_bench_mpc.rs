@@ -210,6 +210,10 @@ fn bad_arguments_exit_with_status_2() {
             "--retry-regularization",
         ),
         (vec!["mpc", task, "--rti", "--barrier", "schedule"], "--rti"),
+        (
+            vec!["mpc", task, "--interior-rows", "maybe"],
+            "invalid value 'maybe' for '--interior-rows",
+        ),
         (vec!["bench", "--repeats", "0"], "repeats"),
         (vec!["bench", "--threads", "0"], "threads"),
         (vec!["bench", "--problem", "hopper"], "hopper"),

@@ -333,8 +333,18 @@ impl RowLayout {
     /// moment rows bound `η` between multiples of `f_z` that differ, so
     /// they are no such pairs.
     pub fn mirrored_rows(&self) -> Vec<MirroredRows> {
+        let mut out = Vec::new();
+        self.fill_mirrored_rows(&mut out);
+        out
+    }
+
+    /// [`RowLayout::mirrored_rows`] into `out`, which keeps its capacity
+    /// (turning the rows inside the intervals off and on again allocates
+    /// nothing).
+    pub fn fill_mirrored_rows(&self, out: &mut Vec<MirroredRows>) {
         let pair = |first, count| MirroredRows { first, count };
-        let mut out = vec![pair(0, 1)];
+        out.clear();
+        out.push(pair(0, 1));
         for l in 0..self.n_ends {
             out.push(pair(self.end_row(l) + BOX, BOX_ROWS / 2));
             out.push(pair(self.end_row(l) + STIFFNESS, 1));
@@ -344,7 +354,6 @@ impl RowLayout {
                 out.push(pair(self.box_row(l, j), BOX_ROWS / 2));
             }
         }
-        out
     }
 
     /// What row `row` constrains, whose it is, and its index within its

@@ -790,7 +790,11 @@ impl SbcdProblem {
     /// built after this call.
     pub fn set_interior_rows(&mut self, on: bool) {
         self.interior_rows = on;
-        self.mirrored_rows = self.constraint_context().row_layout().mirrored_rows();
+        let mut rows = std::mem::take(&mut self.mirrored_rows);
+        self.constraint_context()
+            .row_layout()
+            .fill_mirrored_rows(&mut rows);
+        self.mirrored_rows = rows;
     }
 
     /// The problem with its mirrored rows filled in from its row table.

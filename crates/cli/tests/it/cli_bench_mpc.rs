@@ -242,6 +242,10 @@ fn bad_arguments_exit_with_status_2() {
             vec!["mpc", task, "--rate", "0.001", "--duration", "5"],
             "--duration = 5",
         ),
+        (
+            vec!["mpc", task, "--interior-rows", "maybe"],
+            "invalid value 'maybe' for '--interior-rows",
+        ),
         (vec!["bench", "--repeats", "0"], "repeats"),
         (vec!["bench", "--threads", "0"], "threads"),
         (vec!["bench", "--problem", "hopper"], "hopper"),

@@ -168,7 +168,8 @@ class Planner:
         `barrier_threshold` (a fixed barrier's: they imply "fixed" and are
         refused with another), `real_time_iteration`, `cold_terminal_rounds`,
         `chord_stopping_test`, `full_dual_step`, `reference_retry`,
-        `running_input_weight`, `disturbance_threshold`; the defaults are
+        `running_input_weight`, `disturbance_threshold`, `interior_rows`
+        (the rows inside the intervals, a bool); the defaults are
         `sbcd mpc`'s."""
     def solve_cold(self) -> ReplanReport:
         """Solves the first window from the reference; call once before replanning."""

@@ -99,11 +99,9 @@ impl<D> Workspace<D> {
                 // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
                 // own transpose for either kernel.
                 let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                let scratch = &mut ws.gemm_scratch;
                 for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
                     dense::gemm_tn_via_transpose(
                         small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense,
-                        scratch,
                     );
                 }
                 // Q blocks (lower triangles of the symmetric ones) as NN products
@@ -125,19 +123,7 @@ impl<D> Workspace<D> {
                 for (q, cost, rows, cols, f, f_t, v_f, part) in blocks {
                     q.copy_from_slice(cost);
                     dense::gemm_tn_via_transpose(
-                        small,
-                        q,
-                        rows,
-                        cols,
-                        ndx,
-                        1.0,
-                        f,
-                        f_t,
-                        v_f,
-                        1.0,
-                        part,
-                        Dense,
-                        &mut ws.gemm_scratch,
+                        small, q, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part, Dense,
                     );
                 }
             }
@@ -187,7 +173,6 @@ impl<D> Workspace<D> {
                     0.0,
                     Full,
                     Shape::Lower,
-                    &mut ws.gemm_scratch,
                 );
             }
             // Kept per knot for the second-order corrections.
@@ -214,7 +199,6 @@ impl<D> Workspace<D> {
                 1.0,
                 Lower,
                 Dense,
-                &mut ws.gemm_scratch,
             );
             // Q_xx is not needed after this: swap it in as V_xx instead of copying.
             std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
@@ -246,7 +230,6 @@ impl<D> Workspace<D> {
                 0.0,
                 Full,
                 Shape::Upper,
-                &mut ws.gemm_scratch,
             );
             ws.value_gradient[k]
                 .as_mut_slice()

@@ -233,8 +233,6 @@ pub(crate) struct Workspace<D> {
     pub soc_y: DVector<f64>,
     /// `L⁻¹ Q_ux`.
     pub scaled_qux: DMatrix<f64>,
-    /// Packing scratch of [`crate::dense::gemm_nn`].
-    pub gemm_scratch: Vec<wide::f64x4>,
     /// `(L⁻¹ Q_ux)ᵀ`, the left factor of `YᵀY` as an NN product.
     pub scaled_qux_t: DMatrix<f64>,
     /// `L⁻ᵀ`, the left factor of the feedback `−L⁻ᵀ Y` as an NN product.
@@ -344,7 +342,6 @@ impl<D> Workspace<D> {
             soc_qu: DVector::zeros(nu),
             soc_y: DVector::zeros(nu),
             scaled_qux: DMatrix::zeros(nu, ndx),
-            gemm_scratch: vec![wide::f64x4::ZERO; crate::dense::gemm_nn_scratch_len(ndx.max(nu))],
             scaled_qux_t: DMatrix::zeros(ndx, nu),
             quu_factor_inverse_t: DMatrix::zeros(nu, nu),
             quu_factor_reciprocals: DVector::zeros(nu),

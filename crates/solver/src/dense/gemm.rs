@@ -144,12 +144,6 @@ pub(crate) enum Shape {
     Upper,
 }
 
-/// Length (in broadcast four-lane vectors) of the scratch [`gemm_nn`] needs
-/// for an inner dimension `k`.
-pub(crate) const fn gemm_nn_scratch_len(k: usize) -> usize {
-    (BLOCK_COLS + 1) * k
-}
-
 /// The accumulators of one `MR × NR` register block: per column, `Q`
 /// four-lane vectors, then a pair and an odd row where `MR` asks for them.
 type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR], [f64; NR]);
@@ -157,16 +151,22 @@ type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR]
 /// One `MR × NR` block `Σ_{p0 ≤ p < p1} A[i.., p] B[p, j..]` of [`gemm_nn`]
 /// with `MR = 4·Q + 2·PAIR + ODD`, as an outer product per `p`: a contiguous
 /// slice of column `p` of `A` (as `Q` four-lane vectors, a pair and an odd
-/// row) times the `NR` broadcast entries of row `p` of the packed `B` block,
-/// summed in registers. No horizontal sums, and each loaded value feeds `NR`
-/// or `MR` products. Every entry is summed over `p` in increasing order from
-/// zero (deterministic).
+/// row) times the `NR` entries of row `p` of `B`, each broadcast straight
+/// from memory (a load, no shuffle), summed in registers. No horizontal
+/// sums, and each loaded value feeds `NR` or `MR` products. Every entry is
+/// summed over `p` in increasing order from zero (deterministic).
 #[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
 fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, const NR: usize>(
     a: &[f64],
     lda: usize,
-    packed_b: &[f64x4],
+    b: &[f64],
+    ldb: usize,
     i: usize,
+    j: usize,
     p0: usize,
     p1: usize,
 ) -> BlockSums<Q, NR> {
@@ -175,13 +175,15 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
     let mut pairs = [f64x2::ZERO; NR];
     let mut odd = [0.0f64; NR];
     if p0 < p1 {
-        let b_rows = packed_b[p0 * NR..p1 * NR].chunks_exact(NR);
+        let len = p1 - p0;
+        // Exact-length views of the block's B rows p0..p1, one per column.
+        let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb + p0..][..len]);
         // The A column slices by offset: a runtime-strided chunk iterator
-        // zipped with `b_rows` would divide by `lda` to count its chunks.
+        // would divide by `lda` to count its chunks.
         let last = (p1 - 1) * lda + i + MR;
         assert!(last <= a.len(), "A has k columns of lda rows");
         let mut offset = p0 * lda + i;
-        for b_row in b_rows {
+        for t in 0..len {
             let col = &a[offset..offset + MR];
             offset += lda;
             let (a_quads, rest) = col.as_chunks::<4>();
@@ -192,20 +194,21 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
                 f64x2::ZERO
             };
             let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
-            for (((acc, pair_acc), odd_acc), b) in
-                quads.iter_mut().zip(&mut pairs).zip(&mut odd).zip(b_row)
+            for (((acc, pair_acc), odd_acc), b_col) in
+                quads.iter_mut().zip(&mut pairs).zip(&mut odd).zip(&b_cols)
             {
+                let b = b_col[t];
                 // A fused multiply-add where the build has FMA, else a
                 // product then a sum: either way one fixed order.
+                let b4 = f64x4::splat(b);
                 for (acc_quad, &a_quad) in acc.iter_mut().zip(&a_quads) {
-                    *acc_quad = a_quad.mul_add(*b, *acc_quad);
+                    *acc_quad = a_quad.mul_add(b4, *acc_quad);
                 }
-                let b = b.as_array();
                 if PAIR {
-                    *pair_acc = a_pair.mul_add(f64x2::new([b[0], b[1]]), *pair_acc);
+                    *pair_acc = a_pair.mul_add(f64x2::splat(b), *pair_acc);
                 }
                 if ODD {
-                    *odd_acc = mul_add(a_odd, b[0], *odd_acc);
+                    *odd_acc = mul_add(a_odd, b, *odd_acc);
                 }
             }
         }
@@ -213,8 +216,7 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
     (quads, pairs, odd)
 }
 
-/// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] from the packed
-/// `B` block and stores it.
+/// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] and stores it.
 #[inline(always)]
 #[allow(
     clippy::too_many_arguments,
@@ -233,7 +235,8 @@ fn block_nn_store<
     alpha: f64,
     a: &[f64],
     lda: usize,
-    packed_b: &[f64x4],
+    b: &[f64],
+    ldb: usize,
     beta: f64,
     part: Part,
     shape: Shape,
@@ -246,7 +249,7 @@ fn block_nn_store<
         Shape::Lower => (0, k.min(i + MR)),
         Shape::Upper => (i.min(k), k),
     };
-    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, packed_b, i, p0, p1);
+    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, b, ldb, i, j, p0, p1);
     // Only blocks that cross the diagonal need the per-entry test.
     let masked = part == Part::Lower && i + 1 < j + NR;
     for jj in 0..NR {
@@ -296,9 +299,7 @@ fn block_nn_store<
     }
 }
 
-/// One column block (`NR` columns from `j`) of [`gemm_nn`]: packs the block
-/// of `B` once, each entry broadcast into a four-lane vector, then runs the
-/// row blocks.
+/// One column block (`NR` columns from `j`) of [`gemm_nn`]: its row blocks.
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
@@ -317,17 +318,7 @@ fn column_block_nn<const NR: usize>(
     part: Part,
     shape: Shape,
     j: usize,
-    scratch: &mut [f64x4],
 ) {
-    let packed_b = &mut scratch[..NR * k];
-    // Exact-length column views, so the packing loop has no bounds checks.
-    let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb..][..k]);
-    for (p, row) in packed_b.chunks_exact_mut(NR).enumerate() {
-        for (dst, b_col) in row.iter_mut().zip(&b_cols) {
-            *dst = f64x4::splat(b_col[p]);
-        }
-    }
-    let packed_b = &*packed_b;
     // In lower mode the blocks whose last row lies above column j are empty.
     let mut i = match part {
         Part::Full => 0,
@@ -337,7 +328,7 @@ fn column_block_nn<const NR: usize>(
     macro_rules! block {
         ($mr:expr, $q:expr, $pair:expr, $odd:expr) => {
             block_nn_store::<{ $mr }, { $q }, $pair, $odd, NR>(
-                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+                c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j,
             )
         };
     }
@@ -367,7 +358,7 @@ fn column_block_nn<const NR: usize>(
     }
 }
 
-/// Products up to this many multiply-adds skip the packing and blocking of
+/// Products up to this many multiply-adds skip the blocking of
 /// [`gemm_nn`], whose fixed costs would outweigh them (a unicycle's 3 × 3).
 const SMALL_PRODUCT: usize = 64;
 
@@ -421,9 +412,8 @@ fn gemm_nn_small(
 /// `beta == 0` the old `C` is not read. With [`Part::Lower`] only
 /// `C[i, j]` with `i ≥ j` is written; `shape` says which triangle of `A`
 /// is nonzero, and the products with the other one are skipped, except
-/// within the blocks on the diagonal: there the zeros must be stored. `scratch` holds at least
-/// [`gemm_nn_scratch_len`]`(k)` pairs (a caller's buffer, so nothing
-/// allocates). Register-blocked outer products (see [`block_nn`]): the
+/// within the blocks on the diagonal: there the zeros must be stored.
+/// Nothing allocates. Register-blocked outer products (see [`block_nn`]): the
 /// backward pass's kernel, where [`gemm_tn`]'s dot products would be bound
 /// by loads and horizontal sums.
 #[inline]
@@ -445,19 +435,15 @@ pub(crate) fn gemm_nn(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x4],
 ) {
     debug_assert!(lda >= m && ldb >= k && ldc >= m);
     debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
     debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
     debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
-    debug_assert!(scratch.len() >= gemm_nn_scratch_len(k));
     if m * n * k <= SMALL_PRODUCT {
         gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
     } else {
-        gemm_nn_blocked(
-            c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape, scratch,
-        );
+        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
     }
 }
 
@@ -482,33 +468,24 @@ fn gemm_nn_blocked(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x4],
 ) {
     let mut j = 0;
     while j + BLOCK_COLS <= n {
         if j + BLOCK_COLS + 1 == n {
             // One column left over: a 5-column last block (as for the rows).
             column_block_nn::<{ BLOCK_COLS + 1 }>(
-                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
             );
             return;
         }
-        column_block_nn::<BLOCK_COLS>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        );
+        column_block_nn::<BLOCK_COLS>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j);
         j += BLOCK_COLS;
     }
     match n - j {
         0 => {}
-        1 => column_block_nn::<1>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        ),
-        2 => column_block_nn::<2>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        ),
-        _ => column_block_nn::<3>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        ),
+        1 => column_block_nn::<1>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
+        2 => column_block_nn::<2>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
+        _ => column_block_nn::<3>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
     }
 }
 
@@ -546,14 +523,11 @@ pub(crate) fn gemm_tn_via_transpose(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x4],
 ) {
     if small {
         gemm_tn(c, m, n, k, alpha, a, b, beta, part);
     } else {
-        gemm_nn(
-            c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape, scratch,
-        );
+        gemm_nn(c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape);
     }
 }
 

@@ -9,7 +9,9 @@
 //! - [`gemm_nn`], the backward pass's kernel: `C = A B` as register-blocked
 //!   outer products (blocks of 4 × 4 entries of `C`, 8 × 4 when the build
 //!   enables AVX; per step `p`, one column slice of `A` times four entries
-//!   of `B`, packed broadcast so that no shuffle is needed). `Aᵀ B` runs on
+//!   of `B`, each broadcast from memory: a load, no shuffle; a packed copy
+//!   of broadcast `B` entries, which the compiler vectorised into scatters,
+//!   took half the kernel's time at the walk's sizes). `Aᵀ B` runs on
 //!   an explicit transpose of `A` (an n² copy against an n³ product).
 //! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
 //!   blocked 2 × 2; for the barrier terms and tiny backward passes.

@@ -3,7 +3,6 @@
 use super::vector::dots;
 use super::*;
 use nalgebra::DMatrix;
-use wide::f64x4;
 
 fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
     DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 13) as f64 * 0.37 + seed).sin())
@@ -268,7 +267,6 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
         (17, 9, 12),
         (14, 6, 5),
     ];
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(60)];
     for &(m, n, k) in &sizes {
         for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
             let a = shaped(test_matrix(m, k, 0.1), shape);
@@ -289,7 +287,6 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
                 0.5,
                 Part::Full,
                 shape,
-                &mut scratch,
             );
             let expected = &c0 * 0.5 - &a * &b * 2.0;
             assert!(
@@ -303,7 +300,6 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
 
 #[test]
 fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(30)];
     for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
         let a = test_matrix(n, k, 0.2);
         let b = test_matrix(k, n, 0.5);
@@ -323,7 +319,6 @@ fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
             0.0,
             Part::Lower,
             Shape::Dense,
-            &mut scratch,
         );
         let expected = &a * &b;
         for j in 0..n {
@@ -347,7 +342,6 @@ fn gemm_nn_respects_leading_dimensions() {
     let b_big = test_matrix(8, n, 0.6);
     let mut c_big = test_matrix(11, n, 0.9);
     let c0 = c_big.clone();
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
     gemm_nn(
         &mut c_big.as_mut_slice()[3..],
         11,
@@ -362,7 +356,6 @@ fn gemm_nn_respects_leading_dimensions() {
         1.0,
         Part::Full,
         Shape::Dense,
-        &mut scratch,
     );
     let product = a_big.rows(2, m) * b_big.rows(1, k);
     for j in 0..n {
@@ -382,7 +375,6 @@ fn gemm_nn_is_bitwise_reproducible() {
     let (m, n, k) = (25, 27, 25);
     let a = test_matrix(m, k, 0.4);
     let b = test_matrix(k, n, 0.8);
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
     let mut run = || {
         let mut c = DMatrix::zeros(m, n);
         gemm_nn(
@@ -399,7 +391,6 @@ fn gemm_nn_is_bitwise_reproducible() {
             0.0,
             Part::Full,
             Shape::Dense,
-            &mut scratch,
         );
         c
     };

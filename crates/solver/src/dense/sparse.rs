@@ -194,11 +194,12 @@ pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
 
 /// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
 /// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
-/// `j` of `C` gains `F_ij` times column `i` of `A`, a contiguous axpy, so
-/// the cost is `m · nnz(F)` instead of `m · k · n`. With [`Part::Lower`]
-/// (`C` square, a symmetric result) only the entries on and below the
-/// diagonal are computed, by the same axpys shortened, and the others are
-/// left as they were.
+/// `j` of `C` gains `F_ij` times column `i` of `A`, contiguous axpys, so
+/// the cost is `m · nnz(F)` instead of `m · k · n`. Each column of `C` is
+/// summed in registers, a block of rows at a time (see [`axpys_in_registers`]).
+/// With [`Part::Lower`] (`C` square, a symmetric result) only the entries on
+/// and below the diagonal are computed, by the same axpys shortened, and the
+/// others are left as they were.
 pub(crate) fn gemm_acc_sparse_right(
     c: &mut [f64],
     m: usize,
@@ -214,13 +215,65 @@ pub(crate) fn gemm_acc_sparse_right(
     }
     for (j, (c_col, range)) in c.chunks_exact_mut(m).zip(f.start.windows(2)).enumerate() {
         let first = if part == Part::Lower { j } else { 0 };
-        let entries = range[0]..range[1];
-        for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
-            let i = i as usize;
-            let a_col = &a[i * m + first..(i + 1) * m];
-            for (ci, ai) in c_col[first..].iter_mut().zip(a_col) {
-                *ci += fij * ai;
-            }
+        let (rows, values) = (
+            &f.row_index[range[0]..range[1]],
+            &f.value[range[0]..range[1]],
+        );
+        let mut r0 = first;
+        while r0 + 16 <= m {
+            axpys_in_registers::<4>(c_col, a, m, r0, rows, values);
+            r0 += 16;
         }
+        if r0 + 8 <= m {
+            axpys_in_registers::<2>(c_col, a, m, r0, rows, values);
+            r0 += 8;
+        }
+        if r0 + 4 <= m {
+            axpys_in_registers::<1>(c_col, a, m, r0, rows, values);
+            r0 += 4;
+        }
+        for r in r0..m {
+            let mut v = c_col[r];
+            for (&i, &fij) in rows.iter().zip(values) {
+                v += fij * a[i as usize * m + r];
+            }
+            c_col[r] = v;
+        }
+    }
+}
+
+/// Rows `r0 .. r0 + 4·Q` of one column `c` of [`gemm_acc_sparse_right`]:
+/// loaded once into `Q` four-lane registers, every entry's axpy added there
+/// (a product, then a sum: the arithmetic of one axpy after another in
+/// memory, whose stores and reloads of `c` made each wait on the last),
+/// stored once.
+#[inline(always)]
+fn axpys_in_registers<const Q: usize>(
+    c: &mut [f64],
+    a: &[f64],
+    m: usize,
+    r0: usize,
+    rows: &[u32],
+    values: &[f64],
+) {
+    let c_block = &mut c[r0..r0 + 4 * Q];
+    let mut acc: [f64x4; Q] = std::array::from_fn(|q| {
+        f64x4::new([
+            c_block[4 * q],
+            c_block[4 * q + 1],
+            c_block[4 * q + 2],
+            c_block[4 * q + 3],
+        ])
+    });
+    for (&i, &fij) in rows.iter().zip(values) {
+        let a_block = &a[i as usize * m + r0..][..4 * Q];
+        let (a_quads, _) = a_block.as_chunks::<4>();
+        let f4 = f64x4::splat(fij);
+        for (acc_q, &a_q) in acc.iter_mut().zip(a_quads) {
+            *acc_q += f4 * f64x4::new(a_q);
+        }
+    }
+    for (c_quad, acc_q) in c_block.as_chunks_mut::<4>().0.iter_mut().zip(acc) {
+        *c_quad = acc_q.to_array();
     }
 }

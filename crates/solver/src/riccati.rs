@@ -138,14 +138,15 @@ impl<D> Workspace<D> {
                 return Err(BackwardFailure::Factorization);
             }
             let l = ws.quu.as_slice();
-            // L⁻¹ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux (a
-            // product with the explicit triangular L⁻¹: register-blocked,
+            // L⁻¹ and L⁻ᵀ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux
+            // (a product with the explicit triangular L⁻¹: register-blocked,
             // where a substitution reloads and stores Y per term; tiny
             // sizes keep the substitution).
             dense::invert_lower(
                 l,
                 nu,
                 ws.quu_factor_inverse.as_mut_slice(),
+                ws.quu_factor_inverse_t.as_mut_slice(),
                 ws.quu_factor_reciprocals.as_mut_slice(),
             );
             ws.scaled_qu
@@ -212,10 +213,7 @@ impl<D> Workspace<D> {
             // substitution does not). L⁻ᵀ is upper triangular.
             let ff = &mut ws.feedforward[k];
             let fb = &mut ws.feedback[k];
-            let linv_t = ws.quu_factor_inverse_t.as_mut_slice();
-            if !small {
-                dense::transpose(linv_t, linv, nu, nu);
-            }
+            let linv_t = ws.quu_factor_inverse_t.as_slice();
             dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
             dense::gemm_tn_via_transpose(
                 small,

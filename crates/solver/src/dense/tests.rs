@@ -438,9 +438,17 @@ fn invert_lower_inverts_the_cholesky_factor() {
         assert!(cholesky_in_place(l.as_mut_slice(), n));
         let l_lower = l.lower_triangle();
         let mut inverse = DMatrix::from_element(n, n, f64::NAN);
+        let mut inverse_t = DMatrix::from_element(n, n, f64::NAN);
         let mut reciprocals = vec![0.0; n];
-        invert_lower(l.as_slice(), n, inverse.as_mut_slice(), &mut reciprocals);
+        invert_lower(
+            l.as_slice(),
+            n,
+            inverse.as_mut_slice(),
+            inverse_t.as_mut_slice(),
+            &mut reciprocals,
+        );
         assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
+        assert_eq!(inverse_t, inverse.transpose());
         assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
     }
 }

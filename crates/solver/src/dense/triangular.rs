@@ -1,5 +1,7 @@
 //! Cholesky factorisation and lower-triangular inverses and solves.
 
+use wide::f64x4;
+
 #[cfg(test)]
 use super::vector::dot;
 
@@ -10,67 +12,153 @@ use super::vector::dot;
 /// definite); the contents are then unspecified.
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     debug_assert_eq!(a.len(), n * n);
-    // Right-looking: each finished column updates all later ones. Entry
-    // (i, j) still receives its updates in the order p = 0, 1, …, j − 1 (as
-    // left-looking would), but consecutive updates go to different columns,
-    // so they do not wait on each other through memory.
-    for p in 0..n {
-        let (done, rest) = a.split_at_mut((p + 1) * n);
-        let col_p = &mut done[p * n..];
-        let d = col_p[p];
+    // Left-looking: column j gathers the updates of the finished columns in
+    // registers, a block of rows at a time, and is stored once. Entry (i, j)
+    // receives them in the order p = 0, 1, …, j − 1, each a product then a
+    // difference, skipping the p with L[j, p] = 0.
+    for j in 0..n {
+        let (done, rest) = a.split_at_mut(j * n);
+        let col = &mut rest[..n];
+        let mut r0 = j;
+        while r0 + 16 <= n {
+            subtract_updates::<4>(col, done, n, j, r0);
+            r0 += 16;
+        }
+        if r0 + 8 <= n {
+            subtract_updates::<2>(col, done, n, j, r0);
+            r0 += 8;
+        }
+        if r0 + 4 <= n {
+            subtract_updates::<1>(col, done, n, j, r0);
+            r0 += 4;
+        }
+        for (r, v) in col.iter_mut().enumerate().skip(r0) {
+            for l_p in done.chunks_exact(n).take(j) {
+                let ljp = l_p[j];
+                if ljp != 0.0 {
+                    *v -= ljp * l_p[r];
+                }
+            }
+        }
+        let d = col[j];
         if !(d > 0.0 && d.is_finite()) {
             return false;
         }
         let s = d.sqrt();
-        col_p[p] = s;
+        col[j] = s;
         let inv = 1.0 / s;
-        for v in &mut col_p[p + 1..] {
+        for v in &mut col[j + 1..] {
             *v *= inv;
-        }
-        let col_p = &*col_p;
-        for (q, col_j) in rest.chunks_exact_mut(n).enumerate() {
-            let j = p + 1 + q;
-            let ljp = col_p[j];
-            if ljp != 0.0 {
-                for (cj, cp) in col_j[j..].iter_mut().zip(&col_p[j..]) {
-                    *cj -= ljp * cp;
-                }
-            }
         }
     }
     true
 }
 
-/// Writes `L⁻¹` of the lower-triangular factor of [`cholesky_in_place`]
-/// into `inverse` (`n × n`, zeros above the diagonal), column by column by
-/// forward substitution on the identity. The `n` reciprocals of the
-/// diagonal go to `reciprocals` first, so the `n²/2` substitution steps
-/// multiply instead of divide (a division costs several multiplications).
-pub(crate) fn invert_lower(l: &[f64], n: usize, inverse: &mut [f64], reciprocals: &mut [f64]) {
+/// Rows `r0 .. r0 + 4·Q` of column `j` of [`cholesky_in_place`] less
+/// `L[j, p] L[.., p]` for the finished columns `p < j` (`done`), in
+/// registers.
+#[inline(always)]
+fn subtract_updates<const Q: usize>(col: &mut [f64], done: &[f64], n: usize, j: usize, r0: usize) {
+    let block = &mut col[r0..r0 + 4 * Q];
+    let mut acc: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(block.as_chunks::<4>().0[q]));
+    for l_p in done.chunks_exact(n).take(j) {
+        let ljp = l_p[j];
+        if ljp != 0.0 {
+            let l4 = f64x4::splat(ljp);
+            let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
+            for (acc_q, &l_q) in acc.iter_mut().zip(quads) {
+                *acc_q -= l4 * f64x4::new(l_q);
+            }
+        }
+    }
+    for (quad, acc_q) in block.as_chunks_mut::<4>().0.iter_mut().zip(acc) {
+        *quad = acc_q.to_array();
+    }
+}
+
+/// Writes `L⁻ᵀ` of the lower-triangular factor of [`cholesky_in_place`]
+/// into `inverse_t` (`n × n`, zeros below the diagonal) and its transpose
+/// `L⁻¹` into `inverse`. Column `i` of `L⁻ᵀ` is row `i` of `L⁻¹`, by forward
+/// substitution on the identity, `X[i, c] = (δ_ic − Σ_{c ≤ p < i} L[i, p]
+/// X[p, c]) / L[i, i]`: contiguous in `L⁻ᵀ`, so every `c` is one lane of
+/// four-lane registers, summed over `p` increasing, each term a product then
+/// a difference (the terms with `p < c`, where `X[p, c] = 0`, add nothing).
+/// The `n` reciprocals of the diagonal go to `reciprocals` first, so that
+/// the substitution multiplies instead of divides.
+pub(crate) fn invert_lower(
+    l: &[f64],
+    n: usize,
+    inverse: &mut [f64],
+    inverse_t: &mut [f64],
+    reciprocals: &mut [f64],
+) {
     debug_assert_eq!(l.len(), n * n);
     debug_assert_eq!(inverse.len(), n * n);
+    debug_assert_eq!(inverse_t.len(), n * n);
     debug_assert_eq!(reciprocals.len(), n);
     for (p, r) in reciprocals.iter_mut().enumerate() {
         *r = 1.0 / l[p * n + p];
     }
-    inverse.fill(0.0);
-    for j in 0..n {
-        inverse[j * n + j] = 1.0;
-    }
-    // Step p of the substitution for every column at once: the columns are
-    // independent, so their steps overlap instead of each waiting on the
-    // previous one through memory. Each entry still receives its updates in
-    // the order p = j, j + 1, … (the same arithmetic as column by column).
-    for p in 0..n {
-        let r = reciprocals[p];
-        let l_col = &l[p * n + p + 1..(p + 1) * n];
-        for x in inverse.chunks_exact_mut(n).take(p + 1) {
-            let v = x[p] * r;
-            x[p] = v;
-            for (xi, li) in x[p + 1..].iter_mut().zip(l_col) {
-                *xi -= v * li;
-            }
+    inverse_t.fill(0.0);
+    for i in 0..n {
+        let (done, rest) = inverse_t.split_at_mut(i * n);
+        let row = &mut rest[..n];
+        let mut c0 = 0;
+        while c0 + 16 <= i {
+            substitute_lanes::<4>(row, done, l, n, i, c0);
+            c0 += 16;
         }
+        if c0 + 8 <= i {
+            substitute_lanes::<2>(row, done, l, n, i, c0);
+            c0 += 8;
+        }
+        if c0 + 4 <= i {
+            substitute_lanes::<1>(row, done, l, n, i, c0);
+            c0 += 4;
+        }
+        for c in c0..i {
+            let mut v = 0.0;
+            for p in c..i {
+                v -= l[p * n + i] * done[p * n + c];
+            }
+            row[c] = v;
+        }
+        let r = reciprocals[i];
+        for v in &mut row[..i] {
+            *v *= r;
+        }
+        row[i] = r;
+    }
+    super::transpose(inverse, inverse_t, n, n);
+}
+
+/// Lanes `c0 .. c0 + 4·Q` of row `i` of `L⁻¹` in [`invert_lower`] before
+/// the division: `−Σ_{c0 ≤ p < i} L[i, p] X[p, c]` from the finished rows
+/// (`done`, columns of `L⁻ᵀ`), in registers.
+#[inline(always)]
+fn substitute_lanes<const Q: usize>(
+    row: &mut [f64],
+    done: &[f64],
+    l: &[f64],
+    n: usize,
+    i: usize,
+    c0: usize,
+) {
+    let mut acc = [f64x4::ZERO; Q];
+    for p in c0..i {
+        let l4 = f64x4::splat(l[p * n + i]);
+        let (quads, _) = done[p * n + c0..p * n + c0 + 4 * Q].as_chunks::<4>();
+        for (acc_q, &x_q) in acc.iter_mut().zip(quads) {
+            *acc_q -= l4 * f64x4::new(x_q);
+        }
+    }
+    for (quad, acc_q) in row[c0..c0 + 4 * Q]
+        .as_chunks_mut::<4>()
+        .0
+        .iter_mut()
+        .zip(acc)
+    {
+        *quad = acc_q.to_array();
     }
 }
 

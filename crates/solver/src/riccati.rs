@@ -142,10 +142,11 @@ impl<D> Workspace<D> {
             // (a product with the explicit triangular L⁻¹: register-blocked,
             // where a substitution reloads and stores Y per term; tiny
             // sizes keep the substitution).
+            // L⁻¹ is kept per knot for the chord model and the second-order corrections.
             dense::invert_lower(
                 l,
                 nu,
-                ws.quu_factor_inverse.as_mut_slice(),
+                ws.factor_inverses[k].as_mut_slice(),
                 ws.quu_factor_inverse_t.as_mut_slice(),
                 ws.quu_factor_reciprocals.as_mut_slice(),
             );
@@ -153,7 +154,7 @@ impl<D> Workspace<D> {
                 .as_mut_slice()
                 .copy_from_slice(ws.qu.as_slice());
             dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
-            let linv = ws.quu_factor_inverse.as_slice();
+            let linv = ws.factor_inverses[k].as_slice();
             if small {
                 ws.scaled_qux
                     .as_mut_slice()
@@ -176,10 +177,6 @@ impl<D> Workspace<D> {
                     Shape::Lower,
                 );
             }
-            // Kept per knot for the second-order corrections.
-            ws.factor_inverses[k]
-                .as_mut_slice()
-                .copy_from_slice(ws.quu_factor_inverse.as_slice());
             let y = ws.scaled_qu.as_slice();
             let yy = ws.scaled_qux.as_slice();
             let yy_t = ws.scaled_qux_t.as_mut_slice();

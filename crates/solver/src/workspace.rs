@@ -209,9 +209,8 @@ pub(crate) struct Workspace<D> {
     pub qxx: DMatrix<f64>,
     pub qux: DMatrix<f64>,
     pub quu: DMatrix<f64>,
-    /// `L⁻¹` of the Cholesky factor `Q_uu + ρI = L Lᵀ`.
-    pub quu_factor_inverse: DMatrix<f64>,
-    /// `L⁻¹` of every knot, kept for the second-order corrections.
+    /// `L⁻¹` of every knot's Cholesky factor `Q_uu + ρI = L Lᵀ`, kept for
+    /// the chord model and the second-order corrections.
     pub factor_inverses: Vec<DMatrix<f64>>,
     /// Second-order correction: gap residuals per knot (index 0 unused).
     pub soc_residual: Vec<DVector<f64>>,
@@ -329,7 +328,6 @@ impl<D> Workspace<D> {
             qxx: DMatrix::zeros(ndx, ndx),
             qux: DMatrix::zeros(nu, ndx),
             quu: DMatrix::zeros(nu, nu),
-            quu_factor_inverse: DMatrix::zeros(nu, nu),
             factor_inverses: vec![DMatrix::zeros(nu, nu); n],
             soc_residual: vecs(n + 1, ndx),
             soc_feedforward: vecs(n, nu),

@@ -532,14 +532,36 @@ pub(crate) fn gemm_tn_via_transpose(
 }
 
 /// Writes the transpose of the column-major `rows × cols` matrix `a` into
-/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`].
-/// Writes run contiguously (reads are strided): strided stores cost more.
+/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`]:
+/// 4 × 4 blocks read as four column slices and written as four (a loop
+/// per entry was bound by its own counting).
 pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     debug_assert_eq!(a.len(), rows * cols);
     debug_assert_eq!(at.len(), rows * cols);
-    for (i, at_col) in at.chunks_exact_mut(cols).enumerate() {
-        for (v, a_col) in at_col.iter_mut().zip(a.chunks_exact(rows)) {
-            *v = a_col[i];
+    let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
+    for j0 in (0..cols4).step_by(4) {
+        for i0 in (0..rows4).step_by(4) {
+            // block[jj][ii] = A[i0 + ii, j0 + jj]
+            let block: [[f64; 4]; 4] = std::array::from_fn(|jj| {
+                let col = &a[(j0 + jj) * rows + i0..][..4];
+                [col[0], col[1], col[2], col[3]]
+            });
+            for ii in 0..4 {
+                let out = &mut at[(i0 + ii) * cols + j0..][..4];
+                for (o, b) in out.iter_mut().zip(&block) {
+                    *o = b[ii];
+                }
+            }
+        }
+        for i in rows4..rows {
+            for jj in 0..4 {
+                at[i * cols + j0 + jj] = a[(j0 + jj) * rows + i];
+            }
+        }
+    }
+    for j in cols4..cols {
+        for i in 0..rows {
+            at[i * cols + j] = a[j * rows + i];
         }
     }
 }

@@ -219,52 +219,63 @@ pub(crate) fn gemm_acc_sparse_right(
             &f.row_index[range[0]..range[1]],
             &f.value[range[0]..range[1]],
         );
+        if m - first < 4 {
+            for (r, v) in c_col.iter_mut().enumerate().skip(first) {
+                let mut acc = *v;
+                for (&i, &fij) in rows.iter().zip(values) {
+                    acc += fij * a[i as usize * m + r];
+                }
+                *v = acc;
+            }
+            continue;
+        }
+        // The last four rows first, from C as given, stored after the
+        // blocks from the first row: where they overlap, both computed the
+        // same values, and no scalar leftover rows remain.
+        let last = axpys_in_registers::<1>(c_col, a, m, m - 4, rows, values);
         let mut r0 = first;
         while r0 + 16 <= m {
-            axpys_in_registers::<4>(c_col, a, m, r0, rows, values);
+            let block = axpys_in_registers::<4>(c_col, a, m, r0, rows, values);
+            store_block(c_col, r0, block);
             r0 += 16;
         }
         if r0 + 8 <= m {
-            axpys_in_registers::<2>(c_col, a, m, r0, rows, values);
+            let block = axpys_in_registers::<2>(c_col, a, m, r0, rows, values);
+            store_block(c_col, r0, block);
             r0 += 8;
         }
         if r0 + 4 <= m {
-            axpys_in_registers::<1>(c_col, a, m, r0, rows, values);
-            r0 += 4;
+            let block = axpys_in_registers::<1>(c_col, a, m, r0, rows, values);
+            store_block(c_col, r0, block);
         }
-        for r in r0..m {
-            let mut v = c_col[r];
-            for (&i, &fij) in rows.iter().zip(values) {
-                v += fij * a[i as usize * m + r];
-            }
-            c_col[r] = v;
-        }
+        store_block(c_col, m - 4, last);
     }
 }
 
-/// Rows `r0 .. r0 + 4·Q` of one column `c` of [`gemm_acc_sparse_right`]:
-/// loaded once into `Q` four-lane registers, every entry's axpy added there
-/// (a product, then a sum: the arithmetic of one axpy after another in
-/// memory, whose stores and reloads of `c` made each wait on the last),
-/// stored once.
+/// Stores `Q` four-lane registers at `c[r0..]`.
+#[inline(always)]
+fn store_block<const Q: usize>(c: &mut [f64], r0: usize, acc: [f64x4; Q]) {
+    let (quads, _) = c[r0..r0 + 4 * Q].as_chunks_mut::<4>();
+    for (quad, acc_q) in quads.iter_mut().zip(acc) {
+        *quad = acc_q.to_array();
+    }
+}
+
+/// Rows `r0 .. r0 + 4·Q` of one column `c` of [`gemm_acc_sparse_right`]
+/// with every entry's axpy added, in `Q` four-lane registers (a product,
+/// then a sum: the arithmetic of one axpy after another in memory, whose
+/// stores and reloads of `c` made each wait on the last).
 #[inline(always)]
 fn axpys_in_registers<const Q: usize>(
-    c: &mut [f64],
+    c: &[f64],
     a: &[f64],
     m: usize,
     r0: usize,
     rows: &[u32],
     values: &[f64],
-) {
-    let c_block = &mut c[r0..r0 + 4 * Q];
-    let mut acc: [f64x4; Q] = std::array::from_fn(|q| {
-        f64x4::new([
-            c_block[4 * q],
-            c_block[4 * q + 1],
-            c_block[4 * q + 2],
-            c_block[4 * q + 3],
-        ])
-    });
+) -> [f64x4; Q] {
+    let (c_block, _) = c[r0..r0 + 4 * Q].as_chunks::<4>();
+    let mut acc: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(c_block[q]));
     for (&i, &fij) in rows.iter().zip(values) {
         let a_block = &a[i as usize * m + r0..][..4 * Q];
         let (a_quads, _) = a_block.as_chunks::<4>();
@@ -273,7 +284,5 @@ fn axpys_in_registers<const Q: usize>(
             *acc_q += f4 * f64x4::new(a_q);
         }
     }
-    for (c_quad, acc_q) in c_block.as_chunks_mut::<4>().0.iter_mut().zip(acc) {
-        *c_quad = acc_q.to_array();
-    }
+    acc
 }

@@ -19,25 +19,34 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (done, rest) = a.split_at_mut(j * n);
         let col = &mut rest[..n];
-        let mut r0 = j;
-        while r0 + 16 <= n {
-            subtract_updates::<4>(col, done, n, j, r0);
-            r0 += 16;
-        }
-        if r0 + 8 <= n {
-            subtract_updates::<2>(col, done, n, j, r0);
-            r0 += 8;
-        }
-        if r0 + 4 <= n {
-            subtract_updates::<1>(col, done, n, j, r0);
-            r0 += 4;
-        }
-        for (r, v) in col.iter_mut().enumerate().skip(r0) {
-            for l_p in done.chunks_exact(n).take(j) {
-                let ljp = l_p[j];
-                if ljp != 0.0 {
-                    *v -= ljp * l_p[r];
+        if n - j >= 4 {
+            // The last four rows first, from the column as given, stored
+            // after the blocks from row j: where they overlap, both computed
+            // the same values, and no scalar leftover rows remain.
+            let last = column_updates::<1>(col, done, n, j, n - 4);
+            let mut r0 = j;
+            while r0 + 16 <= n {
+                store_block(col, r0, column_updates::<4>(col, done, n, j, r0));
+                r0 += 16;
+            }
+            if r0 + 8 <= n {
+                store_block(col, r0, column_updates::<2>(col, done, n, j, r0));
+                r0 += 8;
+            }
+            if r0 + 4 <= n {
+                store_block(col, r0, column_updates::<1>(col, done, n, j, r0));
+            }
+            store_block(col, n - 4, last);
+        } else {
+            for (r, v) in col.iter_mut().enumerate().skip(j) {
+                let mut acc = *v;
+                for l_p in done.chunks_exact(n).take(j) {
+                    let ljp = l_p[j];
+                    if ljp != 0.0 {
+                        acc -= ljp * l_p[r];
+                    }
                 }
+                *v = acc;
             }
         }
         let d = col[j];
@@ -58,9 +67,15 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 /// `L[j, p] L[.., p]` for the finished columns `p < j` (`done`), in
 /// registers.
 #[inline(always)]
-fn subtract_updates<const Q: usize>(col: &mut [f64], done: &[f64], n: usize, j: usize, r0: usize) {
-    let block = &mut col[r0..r0 + 4 * Q];
-    let mut acc: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(block.as_chunks::<4>().0[q]));
+fn column_updates<const Q: usize>(
+    col: &[f64],
+    done: &[f64],
+    n: usize,
+    j: usize,
+    r0: usize,
+) -> [f64x4; Q] {
+    let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
+    let mut acc: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(block[q]));
     for l_p in done.chunks_exact(n).take(j) {
         let ljp = l_p[j];
         if ljp != 0.0 {
@@ -71,7 +86,14 @@ fn subtract_updates<const Q: usize>(col: &mut [f64], done: &[f64], n: usize, j: 
             }
         }
     }
-    for (quad, acc_q) in block.as_chunks_mut::<4>().0.iter_mut().zip(acc) {
+    acc
+}
+
+/// Stores `Q` four-lane registers at `col[r0..]`.
+#[inline(always)]
+fn store_block<const Q: usize>(col: &mut [f64], r0: usize, acc: [f64x4; Q]) {
+    let (quads, _) = col[r0..r0 + 4 * Q].as_chunks_mut::<4>();
+    for (quad, acc_q) in quads.iter_mut().zip(acc) {
         *quad = acc_q.to_array();
     }
 }

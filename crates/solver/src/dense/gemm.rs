@@ -533,24 +533,20 @@ pub(crate) fn gemm_tn_via_transpose(
 
 /// Writes the transpose of the column-major `rows × cols` matrix `a` into
 /// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`]:
-/// 4 × 4 blocks read as four column slices and written as four (a loop
-/// per entry was bound by its own counting).
+/// 4 × 4 blocks read as four column slices, transposed in registers and
+/// written as four (a loop per entry was bound by its own counting).
 pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     debug_assert_eq!(a.len(), rows * cols);
     debug_assert_eq!(at.len(), rows * cols);
     let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
     for j0 in (0..cols4).step_by(4) {
         for i0 in (0..rows4).step_by(4) {
-            // block[jj][ii] = A[i0 + ii, j0 + jj]
-            let block: [[f64; 4]; 4] = std::array::from_fn(|jj| {
-                let col = &a[(j0 + jj) * rows + i0..][..4];
-                [col[0], col[1], col[2], col[3]]
+            // Four column slices of A, transposed in registers into four of Aᵀ.
+            let block: [f64x4; 4] = std::array::from_fn(|jj| {
+                f64x4::new(a[(j0 + jj) * rows + i0..][..4].as_chunks::<4>().0[0])
             });
-            for ii in 0..4 {
-                let out = &mut at[(i0 + ii) * cols + j0..][..4];
-                for (o, b) in out.iter_mut().zip(&block) {
-                    *o = b[ii];
-                }
+            for (ii, row) in f64x4::transpose(block).into_iter().enumerate() {
+                at[(i0 + ii) * cols + j0..][..4].copy_from_slice(row.as_array());
             }
         }
         for i in rows4..rows {

@@ -2,7 +2,7 @@
 //! recursion, and the quadratic model along the full step (the maths is in
 //! the crate documentation).
 
-use crate::dense::{self, Part, Shape};
+use crate::dense::{self, Part, Shape, Start};
 use crate::knot::all_finite;
 use crate::workspace::{Jacobian, Workspace};
 
@@ -79,22 +79,27 @@ impl<D> Workspace<D> {
             if kw.sparse_dynamics {
                 let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
                 let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                m.fill(0.0);
-                dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx, Full);
-                nn.fill(0.0);
-                dense::gemm_acc_sparse_right(nn, ndx, vxx_next, sfu, Full);
+                dense::gemm_sparse_right(m, ndx, Start::Zero, vxx_next, sfx, Full);
+                dense::gemm_sparse_right(nn, ndx, Start::Zero, vxx_next, sfu, Full);
                 // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
                 let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
                 dense::transpose(m_t, m, ndx, ndx);
                 dense::transpose(n_t, nn, ndx, nu);
                 // The symmetric Q_xx and Q_uu on their lower triangles, which
                 // is all that the factorisation and V_xx read.
-                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
-                dense::gemm_acc_sparse_right(ws.qxx.as_mut_slice(), ndx, m_t, sfx, Lower);
-                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
-                dense::gemm_acc_sparse_right(ws.qux.as_mut_slice(), nu, n_t, sfx, Full);
-                ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
-                dense::gemm_acc_sparse_right(ws.quu.as_mut_slice(), nu, n_t, sfu, Lower);
+                let (qxx, qux, quu) = (
+                    ws.qxx.as_mut_slice(),
+                    ws.qux.as_mut_slice(),
+                    ws.quu.as_mut_slice(),
+                );
+                let (lxx, lux, luu) = (
+                    Start::From(d.cost_xx.as_slice()),
+                    Start::From(d.cost_ux.as_slice()),
+                    Start::From(d.cost_uu.as_slice()),
+                );
+                dense::gemm_sparse_right(qxx, ndx, lxx, m_t, sfx, Lower);
+                dense::gemm_sparse_right(qux, nu, lux, n_t, sfx, Full);
+                dense::gemm_sparse_right(quu, nu, luu, n_t, sfu, Lower);
             } else {
                 // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
                 // own transpose for either kernel.

@@ -192,17 +192,40 @@ pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
     true
 }
 
-/// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
-/// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
-/// `j` of `C` gains `F_ij` times column `i` of `A`, contiguous axpys, so
-/// the cost is `m · nnz(F)` instead of `m · k · n`. Each column of `C` is
-/// summed in registers, a block of rows at a time (see [`axpys_in_registers`]).
-/// With [`Part::Lower`] (`C` square, a symmetric result) only the entries on
-/// and below the diagonal are computed, by the same axpys shortened, and the
-/// others are left as they were.
-pub(crate) fn gemm_acc_sparse_right(
+/// What the product of [`gemm_sparse_right`] is added to.
+#[derive(Clone, Copy)]
+pub(crate) enum Start<'a> {
+    /// Zero: `C = A F`.
+    Zero,
+    /// Another matrix of `C`'s shape: `C = C₀ + A F` (a copy saved).
+    From(&'a [f64]),
+}
+
+impl<'a> Start<'a> {
+    /// The start of column `j` (`m` rows); `None` for zero.
+    #[inline(always)]
+    fn column(self, j: usize, m: usize) -> Option<&'a [f64]> {
+        match self {
+            Start::Zero => None,
+            Start::From(c0) => Some(&c0[j * m..(j + 1) * m]),
+        }
+    }
+}
+
+/// `C = start + A F` for column-major `A` (`m × k`, `k` the rows of `F`)
+/// and `C` (`m × n`, `n` the columns of `F`) over the stored entries of
+/// `F`: column `j` of `C` gains `F_ij` times column `i` of `A`, contiguous
+/// axpys, so the cost is `m · nnz(F)` instead of `m · k · n`. Each column
+/// of `C` is summed in registers, a block of rows at a time (see
+/// [`axpys_in_registers`]), from its start's values: bitwise what copying
+/// the start into `C` and adding the axpys one after another would give.
+/// With [`Part::Lower`] (`C` square, a symmetric result) only the entries
+/// on and below the diagonal are computed, by the same axpys shortened, and
+/// the others are left as they were.
+pub(crate) fn gemm_sparse_right(
     c: &mut [f64],
     m: usize,
+    start: Start,
     a: &[f64],
     f: &SparseColumns,
     part: Part,
@@ -210,6 +233,9 @@ pub(crate) fn gemm_acc_sparse_right(
     debug_assert_eq!(a.len(), m * f.rows);
     debug_assert_eq!(c.len(), m * (f.start.len() - 1));
     debug_assert!(part == Part::Full || f.start.len() - 1 == m);
+    if let Start::From(c0) = start {
+        debug_assert_eq!(c0.len(), c.len());
+    }
     if m == 0 {
         return;
     }
@@ -220,34 +246,35 @@ pub(crate) fn gemm_acc_sparse_right(
             &f.value[range[0]..range[1]],
         );
         if m - first < 4 {
-            for (r, v) in c_col.iter_mut().enumerate().skip(first) {
-                let mut acc = *v;
+            for r in first..m {
+                let mut acc = start.column(j, m).map_or(0.0, |init| init[r]);
                 for (&i, &fij) in rows.iter().zip(values) {
                     acc += fij * a[i as usize * m + r];
                 }
-                *v = acc;
+                c_col[r] = acc;
             }
             continue;
         }
-        // The last four rows first, from C as given, stored after the
-        // blocks from the first row: where they overlap, both computed the
-        // same values, and no scalar leftover rows remain.
-        let last = axpys_in_registers::<1>(c_col, a, m, m - 4, rows, values);
+        // Blocks of 16, 8 and 4 rows from the first, and the last four
+        // rows as one more block overlapping the one before (both compute
+        // the same values there): no scalar leftover rows.
+        let init = start.column(j, m);
         let mut r0 = first;
         while r0 + 16 <= m {
-            let block = axpys_in_registers::<4>(c_col, a, m, r0, rows, values);
-            store_block(c_col, r0, block);
+            let sums = axpys_in_registers::<4>(init, a, m, r0, rows, values);
+            store_block(c_col, r0, sums);
             r0 += 16;
         }
         if r0 + 8 <= m {
-            let block = axpys_in_registers::<2>(c_col, a, m, r0, rows, values);
-            store_block(c_col, r0, block);
+            let sums = axpys_in_registers::<2>(init, a, m, r0, rows, values);
+            store_block(c_col, r0, sums);
             r0 += 8;
         }
         if r0 + 4 <= m {
-            let block = axpys_in_registers::<1>(c_col, a, m, r0, rows, values);
-            store_block(c_col, r0, block);
+            let sums = axpys_in_registers::<1>(init, a, m, r0, rows, values);
+            store_block(c_col, r0, sums);
         }
+        let last = axpys_in_registers::<1>(init, a, m, m - 4, rows, values);
         store_block(c_col, m - 4, last);
     }
 }
@@ -261,21 +288,26 @@ fn store_block<const Q: usize>(c: &mut [f64], r0: usize, acc: [f64x4; Q]) {
     }
 }
 
-/// Rows `r0 .. r0 + 4·Q` of one column `c` of [`gemm_acc_sparse_right`]
-/// with every entry's axpy added, in `Q` four-lane registers (a product,
+/// Rows `r0 .. r0 + 4·Q` of one column of [`gemm_sparse_right`], from
+/// `init` (zero if `None`), with every entry's axpy added, in `Q` four-lane registers (a product,
 /// then a sum: the arithmetic of one axpy after another in memory, whose
 /// stores and reloads of `c` made each wait on the last).
 #[inline(always)]
 fn axpys_in_registers<const Q: usize>(
-    c: &[f64],
+    init: Option<&[f64]>,
     a: &[f64],
     m: usize,
     r0: usize,
     rows: &[u32],
     values: &[f64],
 ) -> [f64x4; Q] {
-    let (c_block, _) = c[r0..r0 + 4 * Q].as_chunks::<4>();
-    let mut acc: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(c_block[q]));
+    let mut acc = [f64x4::ZERO; Q];
+    if let Some(init) = init {
+        let (init_block, _) = init[r0..r0 + 4 * Q].as_chunks::<4>();
+        for (acc_q, &v) in acc.iter_mut().zip(init_block) {
+            *acc_q = f64x4::new(v);
+        }
+    }
     for (&i, &fij) in rows.iter().zip(values) {
         let a_block = &a[i as usize * m + r0..][..4 * Q];
         let (a_quads, _) = a_block.as_chunks::<4>();

@@ -34,7 +34,15 @@ fn sparse_right_products_equal_the_dense_products() {
     assert!(sparse.nonzeros() < k * n / 4);
     let c0 = test_matrix(m, n, 2.3);
     let mut c = c0.clone();
-    gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
+    let start = Start::From(c0.as_slice());
+    gemm_sparse_right(
+        c.as_mut_slice(),
+        m,
+        start,
+        a.as_slice(),
+        &sparse,
+        Part::Full,
+    );
     let expected = &c0 + &a * &f;
     assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
     // Bitwise the axpys in entry order (product, then sum), at any height.
@@ -42,7 +50,15 @@ fn sparse_right_products_equal_the_dense_products() {
         let a = test_matrix(m, k, 0.3);
         let c0 = test_matrix(m, n, 1.1);
         let mut c = c0.clone();
-        gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
+        let start = Start::From(c0.as_slice());
+        gemm_sparse_right(
+            c.as_mut_slice(),
+            m,
+            start,
+            a.as_slice(),
+            &sparse,
+            Part::Full,
+        );
         let mut axpys = c0.clone();
         for j in 0..n {
             for i in 0..k {
@@ -54,13 +70,52 @@ fn sparse_right_products_equal_the_dense_products() {
             }
         }
         assert_eq!(c, axpys, "m = {m}");
+        // From zero: the same axpys on a zero C (the old C, NaN here, unread).
+        let mut from_zero = DMatrix::from_element(m, n, f64::NAN);
+        let a_slice = a.as_slice();
+        gemm_sparse_right(
+            from_zero.as_mut_slice(),
+            m,
+            Start::Zero,
+            a_slice,
+            &sparse,
+            Part::Full,
+        );
+        let mut c_zero = DMatrix::zeros(m, n);
+        let start = Start::From(c_zero.as_slice());
+        let mut expected_zero = c_zero.clone();
+        gemm_sparse_right(
+            expected_zero.as_mut_slice(),
+            m,
+            start,
+            a_slice,
+            &sparse,
+            Part::Full,
+        );
+        c_zero.copy_from(&expected_zero);
+        assert_eq!(from_zero, c_zero, "m = {m}");
     }
     // Lower: the same bits on and below the diagonal, the rest untouched.
     let a = test_matrix(n, k, 0.9);
     let c0 = test_matrix(n, n, 0.2);
     let (mut full, mut lower) = (c0.clone(), c0.clone());
-    gemm_acc_sparse_right(full.as_mut_slice(), n, a.as_slice(), &sparse, Part::Full);
-    gemm_acc_sparse_right(lower.as_mut_slice(), n, a.as_slice(), &sparse, Part::Lower);
+    let start = Start::From(c0.as_slice());
+    gemm_sparse_right(
+        full.as_mut_slice(),
+        n,
+        start,
+        a.as_slice(),
+        &sparse,
+        Part::Full,
+    );
+    gemm_sparse_right(
+        lower.as_mut_slice(),
+        n,
+        start,
+        a.as_slice(),
+        &sparse,
+        Part::Lower,
+    );
     for j in 0..n {
         for i in 0..n {
             let want = if i >= j { full[(i, j)] } else { c0[(i, j)] };

@@ -430,7 +430,7 @@ fn gemm_nn_is_bitwise_reproducible() {
     let (m, n, k) = (25, 27, 25);
     let a = test_matrix(m, k, 0.4);
     let b = test_matrix(k, n, 0.8);
-    let mut run = || {
+    let run = || {
         let mut c = DMatrix::zeros(m, n);
         gemm_nn(
             c.as_mut_slice(),

@@ -15,6 +15,12 @@
 //!   an explicit transpose of `A` (an n² copy against an n³ product).
 //! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
 //!   blocked 2 × 2; for the barrier terms and tiny backward passes.
+//! - [`gemm_sparse_right`] (the products with a sparse `F`),
+//!   [`cholesky_in_place`] and [`invert_lower`] add their terms to a column
+//!   block held in registers and store it once (left-looking, for the
+//!   factorisation); term by term in memory, each store and reload of the
+//!   same entries made the next term wait. Their leftover rows run as one
+//!   more block overlapping the last (both compute the same values).
 //!
 //! Vectors come from `wide` (no `unsafe` here), which picks SSE2 on
 //! baseline x86-64 and AVX/FMA when the build enables them (the workspace's

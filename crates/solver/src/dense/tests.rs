@@ -509,6 +509,69 @@ fn invert_lower_inverts_the_cholesky_factor() {
 }
 
 #[test]
+fn cholesky_and_inverse_sum_each_entry_in_the_documented_order() {
+    // The blocked kernels must give the bits of the plain recursions their
+    // docs state (each term a product then a difference, p increasing, the
+    // zero L[j, p] skipped), at sizes with and without leftover rows, and
+    // with zero entries in the factor.
+    for n in [1, 3, 4, 5, 8, 17, 25, 27, 33] {
+        let mut m = test_matrix(n, n, 0.6);
+        for (idx, v) in m.iter_mut().enumerate() {
+            if idx % 3 == 0 {
+                *v = 0.0;
+            }
+        }
+        let a = &m * m.transpose() + DMatrix::identity(n, n);
+        let mut l = a.clone();
+        assert!(cholesky_in_place(l.as_mut_slice(), n));
+        let mut want = a.clone();
+        for j in 0..n {
+            for i in j..n {
+                let mut v = want[(i, j)];
+                for p in 0..j {
+                    if want[(j, p)] != 0.0 {
+                        v -= want[(j, p)] * want[(i, p)];
+                    }
+                }
+                want[(i, j)] = v;
+            }
+            let s = want[(j, j)].sqrt();
+            want[(j, j)] = s;
+            let inv = 1.0 / s;
+            for i in j + 1..n {
+                want[(i, j)] *= inv;
+            }
+        }
+        for j in 0..n {
+            for i in j..n {
+                assert_eq!(
+                    l[(i, j)].to_bits(),
+                    want[(i, j)].to_bits(),
+                    "L ({i}, {j}), n = {n}"
+                );
+            }
+        }
+        let (mut inverse, mut inverse_t) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+        let mut reciprocals = vec![0.0; n];
+        let (x, xt) = (inverse.as_mut_slice(), inverse_t.as_mut_slice());
+        invert_lower(l.as_slice(), n, x, xt, &mut reciprocals);
+        let mut want_inverse = DMatrix::<f64>::zeros(n, n);
+        for c in 0..n {
+            for i in c..n {
+                let mut v = if i == c { 1.0 } else { 0.0 };
+                for p in c..i {
+                    v -= want_inverse[(p, c)] * l[(i, p)];
+                }
+                want_inverse[(i, c)] = v * (1.0 / l[(i, i)]);
+            }
+        }
+        for (got, want) in inverse.iter().zip(want_inverse.iter()) {
+            assert_eq!(got.to_bits(), want.to_bits(), "L⁻¹, n = {n}");
+        }
+    }
+}
+
+#[test]
 fn gemv_acc_sums_columns_in_order() {
     for &(m, k) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9)] {
         let a = test_matrix(m, k, 0.5);

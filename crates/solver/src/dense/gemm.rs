@@ -342,6 +342,17 @@ fn column_block_nn<const NR: usize>(
         block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
         i += BLOCK_ROWS;
     }
+    if i < m && m >= BLOCK_ROWS && beta == 0.0 {
+        // The rows left over as a full block ending at row m, overlapping
+        // the one before: its narrow blocks' few accumulator chains were
+        // bound by the latency of their multiply-adds. Where the blocks
+        // overlap both sum the same terms in the same order (a triangular
+        // `A`'s range of `p` differs only by products with its zeros) and
+        // store them over the old C, which `beta == 0` does not read.
+        i = m - BLOCK_ROWS;
+        block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
+        return;
+    }
     // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.
     match m - i {
         0 => {}

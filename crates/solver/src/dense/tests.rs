@@ -322,33 +322,52 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
         (17, 9, 12),
         (14, 6, 5),
     ];
+    // With beta = 0 the leftover rows run as a block overlapping the last
+    // (the old C unread); with beta ≠ 0 they must not, or the overlapped
+    // rows would be added twice.
     for &(m, n, k) in &sizes {
         for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
-            let a = shaped(test_matrix(m, k, 0.1), shape);
-            let b = test_matrix(k, n, 0.7);
-            let c0 = test_matrix(m, n, 1.3);
-            let mut c = c0.clone();
-            gemm_nn(
-                c.as_mut_slice(),
-                m,
-                m,
-                n,
-                k,
-                -2.0,
-                a.as_slice(),
-                m,
-                b.as_slice(),
-                k,
-                0.5,
-                Part::Full,
-                shape,
-            );
-            let expected = &c0 * 0.5 - &a * &b * 2.0;
-            assert!(
-                (c - expected).amax() < 1e-12,
-                "m {m} n {n} k {k} shape {}",
-                shape as u8
-            );
+            for beta in [0.5, 0.0] {
+                let a = shaped(test_matrix(m, k, 0.1), shape);
+                let b = test_matrix(k, n, 0.7);
+                let c0 = test_matrix(m, n, 1.3);
+                let mut c = c0.clone();
+                gemm_nn(
+                    c.as_mut_slice(),
+                    m,
+                    m,
+                    n,
+                    k,
+                    -2.0,
+                    a.as_slice(),
+                    m,
+                    b.as_slice(),
+                    k,
+                    beta,
+                    Part::Full,
+                    shape,
+                );
+                let expected = &c0 * beta - &a * &b * 2.0;
+                assert!(
+                    (&c - &expected).amax() < 1e-12,
+                    "m {m} n {n} k {k} shape {} beta {beta}",
+                    shape as u8
+                );
+                if beta == 0.0 && shape == Shape::Dense {
+                    // Every block path: each entry by fused multiply-adds from
+                    // zero, p increasing.
+                    for j in 0..n {
+                        for i in 0..m {
+                            let sum = (0..k).fold(0.0, |s, p| mul_add(a[(i, p)], b[(p, j)], s));
+                            assert_eq!(
+                                c[(i, j)].to_bits(),
+                                (-2.0 * sum).to_bits(),
+                                "m {m} ({i}, {j})"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 }

@@ -255,27 +255,43 @@ pub(crate) fn gemm_sparse_right(
             }
             continue;
         }
-        // Blocks of 16, 8 and 4 rows from the first, and the last four
-        // rows as one more block overlapping the one before (both compute
-        // the same values there): no scalar leftover rows.
+        // Blocks of the widest height that fits (16, 8 or 4 rows) from the
+        // first row, and one more ending at row m, overlapping the one
+        // before (both compute the same values there): no narrower blocks
+        // and no scalar rows, so the fewest passes over the entries.
         let init = start.column(j, m);
-        let mut r0 = first;
-        while r0 + 16 <= m {
-            let sums = axpys_in_registers::<4>(init, a, m, r0, rows, values);
-            store_block(c_col, r0, sums);
-            r0 += 16;
+        let len = m - first;
+        if len >= 16 {
+            column_blocks::<4>(c_col, init, a, m, first, rows, values);
+        } else if len >= 8 {
+            column_blocks::<2>(c_col, init, a, m, first, rows, values);
+        } else {
+            column_blocks::<1>(c_col, init, a, m, first, rows, values);
         }
-        if r0 + 8 <= m {
-            let sums = axpys_in_registers::<2>(init, a, m, r0, rows, values);
-            store_block(c_col, r0, sums);
-            r0 += 8;
-        }
-        if r0 + 4 <= m {
-            let sums = axpys_in_registers::<1>(init, a, m, r0, rows, values);
-            store_block(c_col, r0, sums);
-        }
-        let last = axpys_in_registers::<1>(init, a, m, m - 4, rows, values);
-        store_block(c_col, m - 4, last);
+    }
+}
+
+/// Rows `first..m` (at least `4·Q`) of one column of [`gemm_sparse_right`]
+/// in blocks of `4·Q` rows, the last one ending at row `m`.
+#[inline(always)]
+fn column_blocks<const Q: usize>(
+    c_col: &mut [f64],
+    init: Option<&[f64]>,
+    a: &[f64],
+    m: usize,
+    first: usize,
+    rows: &[u32],
+    values: &[f64],
+) {
+    let mut r0 = first;
+    while r0 + 4 * Q <= m {
+        let sums = axpys_in_registers::<Q>(init, a, m, r0, rows, values);
+        store_block(c_col, r0, sums);
+        r0 += 4 * Q;
+    }
+    if r0 < m {
+        let last = axpys_in_registers::<Q>(init, a, m, m - 4 * Q, rows, values);
+        store_block(c_col, m - 4 * Q, last);
     }
 }
 

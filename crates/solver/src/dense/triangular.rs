@@ -19,24 +19,12 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (done, rest) = a.split_at_mut(j * n);
         let col = &mut rest[..n];
-        if n - j >= 4 {
-            // The last four rows first, from the column as given, stored
-            // after the blocks from row j: where they overlap, both computed
-            // the same values, and no scalar leftover rows remain.
-            let last = column_updates::<1>(col, done, n, j, n - 4);
-            let mut r0 = j;
-            while r0 + 16 <= n {
-                store_block(col, r0, column_updates::<4>(col, done, n, j, r0));
-                r0 += 16;
-            }
-            if r0 + 8 <= n {
-                store_block(col, r0, column_updates::<2>(col, done, n, j, r0));
-                r0 += 8;
-            }
-            if r0 + 4 <= n {
-                store_block(col, r0, column_updates::<1>(col, done, n, j, r0));
-            }
-            store_block(col, n - 4, last);
+        if n - j >= 16 {
+            column_blocks::<4>(col, done, n, j);
+        } else if n - j >= 8 {
+            column_blocks::<2>(col, done, n, j);
+        } else if n - j >= 4 {
+            column_blocks::<1>(col, done, n, j);
         } else {
             for (r, v) in col.iter_mut().enumerate().skip(j) {
                 let mut acc = *v;
@@ -61,6 +49,23 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
         }
     }
     true
+}
+
+/// Rows `j..n` (at least `4·Q`) of column `j` of [`cholesky_in_place`]
+/// less the finished columns' updates, in blocks of `4·Q` rows from row
+/// `j` and one more ending at row `n`. That one is computed first, from the
+/// column as given, and stored last: where it overlaps the block before,
+/// both computed the same values, and no narrower blocks or scalar rows
+/// remain.
+#[inline(always)]
+fn column_blocks<const Q: usize>(col: &mut [f64], done: &[f64], n: usize, j: usize) {
+    let last = column_updates::<Q>(col, done, n, j, n - 4 * Q);
+    let mut r0 = j;
+    while r0 + 4 * Q <= n {
+        store_block(col, r0, column_updates::<Q>(col, done, n, j, r0));
+        r0 += 4 * Q;
+    }
+    store_block(col, n - 4 * Q, last);
 }
 
 /// Rows `r0 .. r0 + 4·Q` of column `j` of [`cholesky_in_place`] less

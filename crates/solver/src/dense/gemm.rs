@@ -242,6 +242,7 @@ fn block_nn_store<
     shape: Shape,
     i: usize,
     j: usize,
+    skip: usize,
 ) {
     // Range of p where some row of the block has a nonzero A[i, p].
     let (p0, p1) = match shape {
@@ -251,12 +252,14 @@ fn block_nn_store<
     };
     let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, b, ldb, i, j, p0, p1);
     // Only blocks that cross the diagonal need the per-entry test.
-    let masked = part == Part::Lower && i + 1 < j + NR;
+    // (and a block overlapping the rows before, whose first `skip` rows are
+    // not stored).
+    let masked = skip > 0 || part == Part::Lower && i + 1 < j + NR;
     for jj in 0..NR {
         let c_col = &mut c[i + (j + jj) * ldc..][..MR];
         if masked {
             for (ii, cij) in c_col.iter_mut().enumerate() {
-                if i + ii < j + jj {
+                if ii < skip || part == Part::Lower && i + ii < j + jj {
                     continue;
                 }
                 let v = if ii < 4 * Q {
@@ -327,8 +330,11 @@ fn column_block_nn<const NR: usize>(
     // One block of MR = 4·Q + 2·PAIR + ODD rows at the current i.
     macro_rules! block {
         ($mr:expr, $q:expr, $pair:expr, $odd:expr) => {
+            block!($mr, $q, $pair, $odd, 0)
+        };
+        ($mr:expr, $q:expr, $pair:expr, $odd:expr, $skip:expr) => {
             block_nn_store::<{ $mr }, { $q }, $pair, $odd, NR>(
-                c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j,
+                c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j, $skip,
             )
         };
     }
@@ -342,15 +348,14 @@ fn column_block_nn<const NR: usize>(
         block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
         i += BLOCK_ROWS;
     }
-    if i < m && m >= BLOCK_ROWS && beta == 0.0 {
+    if i < m && m >= BLOCK_ROWS {
         // The rows left over as a full block ending at row m, overlapping
-        // the one before: its narrow blocks' few accumulator chains were
-        // bound by the latency of their multiply-adds. Where the blocks
-        // overlap both sum the same terms in the same order (a triangular
-        // `A`'s range of `p` differs only by products with its zeros) and
-        // store them over the old C, which `beta == 0` does not read.
+        // the one before, whose rows it computes again but does not store:
+        // the narrow blocks' few accumulator chains were bound by the
+        // latency of their multiply-adds.
+        let done = i;
         i = m - BLOCK_ROWS;
-        block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
+        block!(BLOCK_ROWS, BLOCK_QUADS, false, false, done - i);
         return;
     }
     // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.

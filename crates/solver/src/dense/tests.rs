@@ -322,9 +322,9 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
         (17, 9, 12),
         (14, 6, 5),
     ];
-    // With beta = 0 the leftover rows run as a block overlapping the last
-    // (the old C unread); with beta ≠ 0 they must not, or the overlapped
-    // rows would be added twice.
+    // The leftover rows run as a block overlapping the last, which must not
+    // store the overlapped rows again (with beta ≠ 0 they would be added
+    // twice).
     for &(m, n, k) in &sizes {
         for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
             for beta in [0.5, 0.0] {

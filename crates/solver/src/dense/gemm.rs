@@ -1,7 +1,7 @@
 //! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
 //! outer products, transposes and symmetric completion.
 
-use wide::{f64x2, f64x4};
+use wide::{f64x2, f64x4, f64x8};
 
 use super::vector::dot;
 use super::{LANES, mul_add, store};
@@ -120,11 +120,14 @@ pub(crate) fn gemm_tn(
 /// Rows of `C` per register block of [`gemm_nn`], loaded as one contiguous
 /// slice of an `A` column in four-lane vectors: one of them (two SSE2
 /// registers) on baseline x86-64; two (one AVX register each) when the build
-/// enables AVX, whose registers are twice as wide.
+/// enables AVX, whose registers are twice as wide; four (two AVX-512
+/// registers, of which it has 32) when it enables AVX-512.
 #[cfg(not(target_feature = "avx"))]
 const BLOCK_ROWS: usize = 4;
-#[cfg(target_feature = "avx")]
+#[cfg(all(target_feature = "avx", not(target_feature = "avx512f")))]
 const BLOCK_ROWS: usize = 8;
+#[cfg(target_feature = "avx512f")]
+const BLOCK_ROWS: usize = 16;
 /// Four-lane vectors per column of a full register block.
 const BLOCK_QUADS: usize = BLOCK_ROWS / 4;
 /// Columns of `C` per register block of [`gemm_nn`]: each broadcast entry of
@@ -171,9 +174,14 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
     p1: usize,
 ) -> BlockSums<Q, NR> {
     debug_assert_eq!(MR, 4 * Q + 2 * usize::from(PAIR) + usize::from(ODD));
+    // Pairs of quads run as eight-lane vectors (one AVX-512 register, two
+    // AVX ones): the same fused multiply-adds per lane. `octs[..][o]` for
+    // `o < Q / 2` holds quads 2o and 2o + 1; an odd last quad runs alone.
+    let mut octs = [[f64x8::ZERO; Q]; NR];
     let mut quads = [[f64x4::ZERO; Q]; NR];
     let mut pairs = [f64x2::ZERO; NR];
     let mut odd = [0.0f64; NR];
+    let (n_octs, last_quad) = (Q / 2, Q % 2 == 1);
     if p0 < p1 {
         let len = p1 - p0;
         // Exact-length views of the block's B rows p0..p1, one per column.
@@ -186,23 +194,42 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
         for t in 0..len {
             let col = &a[offset..offset + MR];
             offset += lda;
-            let (a_quads, rest) = col.as_chunks::<4>();
-            let a_quads: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(a_quads[q]));
+            let (a_eights, _) = col.as_chunks::<8>();
+            let a_octs: [f64x8; Q] = std::array::from_fn(|o| {
+                if o < n_octs {
+                    f64x8::new(a_eights[o])
+                } else {
+                    f64x8::ZERO
+                }
+            });
+            let (a_fours, rest) = col.as_chunks::<4>();
+            let a_quad = if last_quad {
+                f64x4::new(a_fours[Q - 1])
+            } else {
+                f64x4::ZERO
+            };
             let a_pair = if PAIR {
                 f64x2::new([rest[0], rest[1]])
             } else {
                 f64x2::ZERO
             };
             let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
-            for (((acc, pair_acc), odd_acc), b_col) in
-                quads.iter_mut().zip(&mut pairs).zip(&mut odd).zip(&b_cols)
+            for ((((oct_acc, quad_acc), pair_acc), odd_acc), b_col) in octs
+                .iter_mut()
+                .zip(&mut quads)
+                .zip(&mut pairs)
+                .zip(&mut odd)
+                .zip(&b_cols)
             {
                 let b = b_col[t];
                 // A fused multiply-add where the build has FMA, else a
                 // product then a sum: either way one fixed order.
-                let b4 = f64x4::splat(b);
-                for (acc_quad, &a_quad) in acc.iter_mut().zip(&a_quads) {
-                    *acc_quad = a_quad.mul_add(b4, *acc_quad);
+                let b8 = f64x8::splat(b);
+                for (acc, &a_oct) in oct_acc.iter_mut().zip(&a_octs).take(n_octs) {
+                    *acc = a_oct.mul_add(b8, *acc);
+                }
+                if last_quad {
+                    quad_acc[Q - 1] = a_quad.mul_add(f64x4::splat(b), quad_acc[Q - 1]);
                 }
                 if PAIR {
                     *pair_acc = a_pair.mul_add(f64x2::splat(b), *pair_acc);
@@ -211,6 +238,13 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
                     *odd_acc = mul_add(a_odd, b, *odd_acc);
                 }
             }
+        }
+    }
+    for (quad_acc, oct_acc) in quads.iter_mut().zip(&octs) {
+        for (o, oct) in oct_acc.iter().enumerate().take(n_octs) {
+            let lanes = oct.as_array();
+            quad_acc[2 * o] = f64x4::new([lanes[0], lanes[1], lanes[2], lanes[3]]);
+            quad_acc[2 * o + 1] = f64x4::new([lanes[4], lanes[5], lanes[6], lanes[7]]);
         }
     }
     (quads, pairs, odd)
@@ -367,9 +401,17 @@ fn column_block_nn<const NR: usize>(
         4 => block!(4, 1, false, false),
         5 => block!(5, 1, false, true),
         6 => block!(6, 1, true, false),
+        7 => block!(7, 1, true, true),
+        8 => block!(8, 2, false, false),
+        9 => block!(9, 2, false, true),
+        10 => block!(10, 2, true, false),
+        11 => block!(11, 2, true, true),
+        12 => block!(12, 3, false, false),
+        13 => block!(13, 3, false, true),
+        14 => block!(14, 3, true, false),
         rows => {
-            debug_assert_eq!(rows, 7, "fewer than BLOCK_ROWS rows are left");
-            block!(7, 1, true, true)
+            debug_assert_eq!(rows, 15, "fewer than BLOCK_ROWS rows are left");
+            block!(15, 3, true, true)
         }
     }
 }

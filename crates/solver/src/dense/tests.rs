@@ -297,10 +297,15 @@ fn shaped(a: DMatrix<f64>, shape: Shape) -> DMatrix<f64> {
 
 #[test]
 fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
-    // Sizes cover every row remainder of either block height (0…7 and
-    // the taller last blocks), every column remainder, the solver's
-    // 25/27 and a k shorter than a block.
+    // Sizes cover every row remainder of each block height (0…15, the
+    // taller and the overlapping last blocks), every column remainder, the
+    // solver's 25/27/37 and a k shorter than a block.
     let sizes = [
+        (8, 5, 7),
+        (10, 6, 9),
+        (11, 7, 8),
+        (37, 53, 37),
+        (53, 37, 53),
         (1, 1, 1),
         (2, 3, 2),
         (3, 5, 4),

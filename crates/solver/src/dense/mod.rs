@@ -8,10 +8,12 @@
 //!
 //! - [`gemm_nn`], the backward pass's kernel: `C = A B` as register-blocked
 //!   outer products (blocks of 4 × 4 entries of `C`, 8 × 4 when the build
-//!   enables AVX; per step `p`, one column slice of `A` times four entries
-//!   of `B`, each broadcast from memory: a load, no shuffle; a packed copy
-//!   of broadcast `B` entries, which the compiler vectorised into scatters,
-//!   took half the kernel's time at the walk's sizes). `Aᵀ B` runs on
+//!   enables AVX, 16 × 4 with AVX-512; per step `p`, one column slice of `A`
+//!   times four entries of `B`, each broadcast from memory: a load, no
+//!   shuffle; a packed copy of broadcast `B` entries, which the compiler
+//!   vectorised into scatters, took half the kernel's time at the walk's
+//!   sizes). Rows left over past the last full block run as one more full
+//!   block overlapping it, which stores only its new rows. `Aᵀ B` runs on
 //!   an explicit transpose of `A` (an n² copy against an n³ product).
 //! - [`gemm_tn`]: `C = Aᵀ B` as dot products with independent accumulators,
 //!   blocked 2 × 2; for the barrier terms and tiny backward passes.

@@ -2,7 +2,7 @@
 //! recursion, and the quadratic model along the full step (the maths is in
 //! the crate documentation).
 
-use crate::dense::{self, Part, Shape};
+use crate::dense::{self, Part, Shape, Start};
 use crate::knot::all_finite;
 use crate::workspace::{Jacobian, Workspace};
 
@@ -79,31 +79,34 @@ impl<D> Workspace<D> {
             if kw.sparse_dynamics {
                 let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
                 let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                m.fill(0.0);
-                dense::gemm_acc_sparse_right(m, ndx, vxx_next, sfx, Full);
-                nn.fill(0.0);
-                dense::gemm_acc_sparse_right(nn, ndx, vxx_next, sfu, Full);
+                dense::gemm_sparse_right(m, ndx, Start::Zero, vxx_next, sfx, Full);
+                dense::gemm_sparse_right(nn, ndx, Start::Zero, vxx_next, sfu, Full);
                 // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
                 let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
                 dense::transpose(m_t, m, ndx, ndx);
                 dense::transpose(n_t, nn, ndx, nu);
                 // The symmetric Q_xx and Q_uu on their lower triangles, which
                 // is all that the factorisation and V_xx read.
-                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
-                dense::gemm_acc_sparse_right(ws.qxx.as_mut_slice(), ndx, m_t, sfx, Lower);
-                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
-                dense::gemm_acc_sparse_right(ws.qux.as_mut_slice(), nu, n_t, sfx, Full);
-                ws.quu.as_mut_slice().copy_from_slice(d.cost_uu.as_slice());
-                dense::gemm_acc_sparse_right(ws.quu.as_mut_slice(), nu, n_t, sfu, Lower);
+                let (qxx, qux, quu) = (
+                    ws.qxx.as_mut_slice(),
+                    ws.qux.as_mut_slice(),
+                    ws.quu.as_mut_slice(),
+                );
+                let (lxx, lux, luu) = (
+                    Start::From(d.cost_xx.as_slice()),
+                    Start::From(d.cost_ux.as_slice()),
+                    Start::From(d.cost_uu.as_slice()),
+                );
+                dense::gemm_sparse_right(qxx, ndx, lxx, m_t, sfx, Lower);
+                dense::gemm_sparse_right(qux, nu, lux, n_t, sfx, Full);
+                dense::gemm_sparse_right(quu, nu, luu, n_t, sfu, Lower);
             } else {
                 // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
                 // own transpose for either kernel.
                 let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                let scratch = &mut ws.gemm_scratch;
                 for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
                     dense::gemm_tn_via_transpose(
                         small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense,
-                        scratch,
                     );
                 }
                 // Q blocks (lower triangles of the symmetric ones) as NN products
@@ -125,19 +128,7 @@ impl<D> Workspace<D> {
                 for (q, cost, rows, cols, f, f_t, v_f, part) in blocks {
                     q.copy_from_slice(cost);
                     dense::gemm_tn_via_transpose(
-                        small,
-                        q,
-                        rows,
-                        cols,
-                        ndx,
-                        1.0,
-                        f,
-                        f_t,
-                        v_f,
-                        1.0,
-                        part,
-                        Dense,
-                        &mut ws.gemm_scratch,
+                        small, q, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part, Dense,
                     );
                 }
             }
@@ -152,21 +143,23 @@ impl<D> Workspace<D> {
                 return Err(BackwardFailure::Factorization);
             }
             let l = ws.quu.as_slice();
-            // L⁻¹ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux (a
-            // product with the explicit triangular L⁻¹: register-blocked,
+            // L⁻¹ and L⁻ᵀ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux
+            // (a product with the explicit triangular L⁻¹: register-blocked,
             // where a substitution reloads and stores Y per term; tiny
             // sizes keep the substitution).
+            // L⁻¹ is kept per knot for the chord model and the second-order corrections.
             dense::invert_lower(
                 l,
                 nu,
-                ws.quu_factor_inverse.as_mut_slice(),
+                ws.factor_inverses[k].as_mut_slice(),
+                ws.quu_factor_inverse_t.as_mut_slice(),
                 ws.quu_factor_reciprocals.as_mut_slice(),
             );
             ws.scaled_qu
                 .as_mut_slice()
                 .copy_from_slice(ws.qu.as_slice());
             dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
-            let linv = ws.quu_factor_inverse.as_slice();
+            let linv = ws.factor_inverses[k].as_slice();
             if small {
                 ws.scaled_qux
                     .as_mut_slice()
@@ -187,13 +180,8 @@ impl<D> Workspace<D> {
                     0.0,
                     Full,
                     Shape::Lower,
-                    &mut ws.gemm_scratch,
                 );
             }
-            // Kept per knot for the second-order corrections.
-            ws.factor_inverses[k]
-                .as_mut_slice()
-                .copy_from_slice(ws.quu_factor_inverse.as_slice());
             let y = ws.scaled_qu.as_slice();
             let yy = ws.scaled_qux.as_slice();
             let yy_t = ws.scaled_qux_t.as_mut_slice();
@@ -214,7 +202,6 @@ impl<D> Workspace<D> {
                 1.0,
                 Lower,
                 Dense,
-                &mut ws.gemm_scratch,
             );
             // Q_xx is not needed after this: swap it in as V_xx instead of copying.
             std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
@@ -228,10 +215,7 @@ impl<D> Workspace<D> {
             // substitution does not). L⁻ᵀ is upper triangular.
             let ff = &mut ws.feedforward[k];
             let fb = &mut ws.feedback[k];
-            let linv_t = ws.quu_factor_inverse_t.as_mut_slice();
-            if !small {
-                dense::transpose(linv_t, linv, nu, nu);
-            }
+            let linv_t = ws.quu_factor_inverse_t.as_slice();
             dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
             dense::gemm_tn_via_transpose(
                 small,
@@ -246,7 +230,6 @@ impl<D> Workspace<D> {
                 0.0,
                 Full,
                 Shape::Upper,
-                &mut ws.gemm_scratch,
             );
             ws.value_gradient[k]
                 .as_mut_slice()

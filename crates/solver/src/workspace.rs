@@ -253,9 +253,8 @@ pub(crate) struct Workspace<D> {
     pub qxx: DMatrix<f64>,
     pub qux: DMatrix<f64>,
     pub quu: DMatrix<f64>,
-    /// `L⁻¹` of the Cholesky factor `Q_uu + ρI = L Lᵀ`.
-    pub quu_factor_inverse: DMatrix<f64>,
-    /// `L⁻¹` of every knot, kept for the second-order corrections.
+    /// `L⁻¹` of every knot's Cholesky factor `Q_uu + ρI = L Lᵀ`, kept for
+    /// the chord model and the second-order corrections.
     pub factor_inverses: Vec<DMatrix<f64>>,
     /// Second-order correction: gap residuals per knot (index 0 unused).
     pub soc_residual: Vec<DVector<f64>>,
@@ -277,8 +276,6 @@ pub(crate) struct Workspace<D> {
     pub soc_y: DVector<f64>,
     /// `L⁻¹ Q_ux`.
     pub scaled_qux: DMatrix<f64>,
-    /// Packing scratch of [`crate::dense::gemm_nn`].
-    pub gemm_scratch: Vec<wide::f64x4>,
     /// `(L⁻¹ Q_ux)ᵀ`, the left factor of `YᵀY` as an NN product.
     pub scaled_qux_t: DMatrix<f64>,
     /// `L⁻ᵀ`, the left factor of the feedback `−L⁻ᵀ Y` as an NN product.
@@ -376,7 +373,6 @@ impl<D> Workspace<D> {
             qxx: DMatrix::zeros(ndx, ndx),
             qux: DMatrix::zeros(nu, ndx),
             quu: DMatrix::zeros(nu, nu),
-            quu_factor_inverse: DMatrix::zeros(nu, nu),
             factor_inverses: vec![DMatrix::zeros(nu, nu); n],
             soc_residual: vecs(n + 1, ndx),
             soc_feedforward: vecs(n, nu),
@@ -389,7 +385,6 @@ impl<D> Workspace<D> {
             soc_qu: DVector::zeros(nu),
             soc_y: DVector::zeros(nu),
             scaled_qux: DMatrix::zeros(nu, ndx),
-            gemm_scratch: vec![wide::f64x4::ZERO; crate::dense::gemm_nn_scratch_len(ndx.max(nu))],
             scaled_qux_t: DMatrix::zeros(ndx, nu),
             quu_factor_inverse_t: DMatrix::zeros(nu, nu),
             quu_factor_reciprocals: DVector::zeros(nu),

@@ -120,11 +120,14 @@ pub(crate) fn gemm_tn(
 /// Rows of `C` per register block of [`gemm_nn`], loaded as one contiguous
 /// slice of an `A` column in four-lane vectors: one of them (two SSE2
 /// registers) on baseline x86-64; two (one AVX register each) when the build
-/// enables AVX, whose registers are twice as wide.
+/// enables AVX, whose registers are twice as wide; four (two AVX-512
+/// registers, of which it has 32) when it enables AVX-512.
 #[cfg(not(target_feature = "avx"))]
 const BLOCK_ROWS: usize = 4;
-#[cfg(target_feature = "avx")]
+#[cfg(all(target_feature = "avx", not(target_feature = "avx512f")))]
 const BLOCK_ROWS: usize = 8;
+#[cfg(target_feature = "avx512f")]
+const BLOCK_ROWS: usize = 16;
 /// Four-lane vectors per column of a full register block.
 const BLOCK_QUADS: usize = BLOCK_ROWS / 4;
 /// Columns of `C` per register block of [`gemm_nn`]: each broadcast entry of
@@ -144,12 +147,6 @@ pub(crate) enum Shape {
     Upper,
 }
 
-/// Length (in broadcast four-lane vectors) of the scratch [`gemm_nn`] needs
-/// for an inner dimension `k`.
-pub(crate) const fn gemm_nn_scratch_len(k: usize) -> usize {
-    (BLOCK_COLS + 1) * k
-}
-
 /// The accumulators of one `MR × NR` register block: per column, `Q`
 /// four-lane vectors, then a pair and an odd row where `MR` asks for them.
 type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR], [f64; NR]);
@@ -157,64 +154,103 @@ type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR]
 /// One `MR × NR` block `Σ_{p0 ≤ p < p1} A[i.., p] B[p, j..]` of [`gemm_nn`]
 /// with `MR = 4·Q + 2·PAIR + ODD`, as an outer product per `p`: a contiguous
 /// slice of column `p` of `A` (as `Q` four-lane vectors, a pair and an odd
-/// row) times the `NR` broadcast entries of row `p` of the packed `B` block,
-/// summed in registers. No horizontal sums, and each loaded value feeds `NR`
-/// or `MR` products. Every entry is summed over `p` in increasing order from
-/// zero (deterministic).
+/// row) times the `NR` entries of row `p` of `B`, each broadcast straight
+/// from memory (a load, no shuffle), summed in registers. No horizontal
+/// sums, and each loaded value feeds `NR` or `MR` products. Every entry is
+/// summed over `p` in increasing order from zero (deterministic).
 #[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
 fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, const NR: usize>(
     a: &[f64],
     lda: usize,
-    packed_b: &[f64x4],
+    b: &[f64],
+    ldb: usize,
     i: usize,
+    j: usize,
     p0: usize,
     p1: usize,
 ) -> BlockSums<Q, NR> {
     debug_assert_eq!(MR, 4 * Q + 2 * usize::from(PAIR) + usize::from(ODD));
+    // Pairs of quads run as eight-lane vectors (one AVX-512 register, two
+    // AVX ones): the same fused multiply-adds per lane. `octs[..][o]` for
+    // `o < Q / 2` holds quads 2o and 2o + 1; an odd last quad runs alone.
+    let mut octs = [[f64x8::ZERO; Q]; NR];
     let mut quads = [[f64x4::ZERO; Q]; NR];
     let mut pairs = [f64x2::ZERO; NR];
     let mut odd = [0.0f64; NR];
+    let (n_octs, last_quad) = (Q / 2, Q % 2 == 1);
     if p0 < p1 {
-        let b_rows = packed_b[p0 * NR..p1 * NR].chunks_exact(NR);
+        let len = p1 - p0;
+        // Exact-length views of the block's B rows p0..p1, one per column.
+        let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb + p0..][..len]);
         // The A column slices by offset: a runtime-strided chunk iterator
-        // zipped with `b_rows` would divide by `lda` to count its chunks.
+        // would divide by `lda` to count its chunks.
         let last = (p1 - 1) * lda + i + MR;
         assert!(last <= a.len(), "A has k columns of lda rows");
         let mut offset = p0 * lda + i;
-        for b_row in b_rows {
+        for t in 0..len {
             let col = &a[offset..offset + MR];
             offset += lda;
-            let (a_quads, rest) = col.as_chunks::<4>();
-            let a_quads: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(a_quads[q]));
+            let (a_eights, _) = col.as_chunks::<8>();
+            let a_octs: [f64x8; Q] = std::array::from_fn(|o| {
+                if o < n_octs {
+                    f64x8::new(a_eights[o])
+                } else {
+                    f64x8::ZERO
+                }
+            });
+            let (a_fours, rest) = col.as_chunks::<4>();
+            let a_quad = if last_quad {
+                f64x4::new(a_fours[Q - 1])
+            } else {
+                f64x4::ZERO
+            };
             let a_pair = if PAIR {
                 f64x2::new([rest[0], rest[1]])
             } else {
                 f64x2::ZERO
             };
             let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
-            for (((acc, pair_acc), odd_acc), b) in
-                quads.iter_mut().zip(&mut pairs).zip(&mut odd).zip(b_row)
+            for ((((oct_acc, quad_acc), pair_acc), odd_acc), b_col) in octs
+                .iter_mut()
+                .zip(&mut quads)
+                .zip(&mut pairs)
+                .zip(&mut odd)
+                .zip(&b_cols)
             {
+                let b = b_col[t];
                 // A fused multiply-add where the build has FMA, else a
                 // product then a sum: either way one fixed order.
-                for (acc_quad, &a_quad) in acc.iter_mut().zip(&a_quads) {
-                    *acc_quad = a_quad.mul_add(*b, *acc_quad);
+                let b8 = f64x8::splat(b);
+                for (acc, &a_oct) in oct_acc.iter_mut().zip(&a_octs).take(n_octs) {
+                    *acc = a_oct.mul_add(b8, *acc);
                 }
-                let b = b.as_array();
+                if last_quad {
+                    quad_acc[Q - 1] = a_quad.mul_add(f64x4::splat(b), quad_acc[Q - 1]);
+                }
                 if PAIR {
-                    *pair_acc = a_pair.mul_add(f64x2::new([b[0], b[1]]), *pair_acc);
+                    *pair_acc = a_pair.mul_add(f64x2::splat(b), *pair_acc);
                 }
                 if ODD {
-                    *odd_acc = mul_add(a_odd, b[0], *odd_acc);
+                    *odd_acc = mul_add(a_odd, b, *odd_acc);
                 }
             }
+        }
+    }
+    for (quad_acc, oct_acc) in quads.iter_mut().zip(&octs) {
+        for (o, oct) in oct_acc.iter().enumerate().take(n_octs) {
+            let lanes = oct.as_array();
+            quad_acc[2 * o] = f64x4::new([lanes[0], lanes[1], lanes[2], lanes[3]]);
+            quad_acc[2 * o + 1] = f64x4::new([lanes[4], lanes[5], lanes[6], lanes[7]]);
         }
     }
     (quads, pairs, odd)
 }
 
-/// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] from the packed
-/// `B` block and stores it.
+/// Computes the `MR × NR` block at `(i, j)` of [`gemm_nn`] and stores it.
 #[inline(always)]
 #[allow(
     clippy::too_many_arguments,
@@ -233,12 +269,14 @@ fn block_nn_store<
     alpha: f64,
     a: &[f64],
     lda: usize,
-    packed_b: &[f64x4],
+    b: &[f64],
+    ldb: usize,
     beta: f64,
     part: Part,
     shape: Shape,
     i: usize,
     j: usize,
+    skip: usize,
 ) {
     // Range of p where some row of the block has a nonzero A[i, p].
     let (p0, p1) = match shape {
@@ -246,14 +284,16 @@ fn block_nn_store<
         Shape::Lower => (0, k.min(i + MR)),
         Shape::Upper => (i.min(k), k),
     };
-    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, packed_b, i, p0, p1);
+    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, b, ldb, i, j, p0, p1);
     // Only blocks that cross the diagonal need the per-entry test.
-    let masked = part == Part::Lower && i + 1 < j + NR;
+    // (and a block overlapping the rows before, whose first `skip` rows are
+    // not stored).
+    let masked = skip > 0 || part == Part::Lower && i + 1 < j + NR;
     for jj in 0..NR {
         let c_col = &mut c[i + (j + jj) * ldc..][..MR];
         if masked {
             for (ii, cij) in c_col.iter_mut().enumerate() {
-                if i + ii < j + jj {
+                if ii < skip || part == Part::Lower && i + ii < j + jj {
                     continue;
                 }
                 let v = if ii < 4 * Q {
@@ -296,9 +336,7 @@ fn block_nn_store<
     }
 }
 
-/// One column block (`NR` columns from `j`) of [`gemm_nn`]: packs the block
-/// of `B` once, each entry broadcast into a four-lane vector, then runs the
-/// row blocks.
+/// One column block (`NR` columns from `j`) of [`gemm_nn`]: its row blocks.
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
@@ -317,17 +355,7 @@ fn column_block_nn<const NR: usize>(
     part: Part,
     shape: Shape,
     j: usize,
-    scratch: &mut [f64x4],
 ) {
-    let packed_b = &mut scratch[..NR * k];
-    // Exact-length column views, so the packing loop has no bounds checks.
-    let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb..][..k]);
-    for (p, row) in packed_b.chunks_exact_mut(NR).enumerate() {
-        for (dst, b_col) in row.iter_mut().zip(&b_cols) {
-            *dst = f64x4::splat(b_col[p]);
-        }
-    }
-    let packed_b = &*packed_b;
     // In lower mode the blocks whose last row lies above column j are empty.
     let mut i = match part {
         Part::Full => 0,
@@ -336,8 +364,11 @@ fn column_block_nn<const NR: usize>(
     // One block of MR = 4·Q + 2·PAIR + ODD rows at the current i.
     macro_rules! block {
         ($mr:expr, $q:expr, $pair:expr, $odd:expr) => {
+            block!($mr, $q, $pair, $odd, 0)
+        };
+        ($mr:expr, $q:expr, $pair:expr, $odd:expr, $skip:expr) => {
             block_nn_store::<{ $mr }, { $q }, $pair, $odd, NR>(
-                c, ldc, k, alpha, a, lda, packed_b, beta, part, shape, i, j,
+                c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j, $skip,
             )
         };
     }
@@ -351,6 +382,16 @@ fn column_block_nn<const NR: usize>(
         block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
         i += BLOCK_ROWS;
     }
+    if i < m && m >= BLOCK_ROWS {
+        // The rows left over as a full block ending at row m, overlapping
+        // the one before, whose rows it computes again but does not store:
+        // the narrow blocks' few accumulator chains were bound by the
+        // latency of their multiply-adds.
+        let done = i;
+        i = m - BLOCK_ROWS;
+        block!(BLOCK_ROWS, BLOCK_QUADS, false, false, done - i);
+        return;
+    }
     // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.
     match m - i {
         0 => {}
@@ -360,14 +401,22 @@ fn column_block_nn<const NR: usize>(
         4 => block!(4, 1, false, false),
         5 => block!(5, 1, false, true),
         6 => block!(6, 1, true, false),
+        7 => block!(7, 1, true, true),
+        8 => block!(8, 2, false, false),
+        9 => block!(9, 2, false, true),
+        10 => block!(10, 2, true, false),
+        11 => block!(11, 2, true, true),
+        12 => block!(12, 3, false, false),
+        13 => block!(13, 3, false, true),
+        14 => block!(14, 3, true, false),
         rows => {
-            debug_assert_eq!(rows, 7, "fewer than BLOCK_ROWS rows are left");
-            block!(7, 1, true, true)
+            debug_assert_eq!(rows, 15, "fewer than BLOCK_ROWS rows are left");
+            block!(15, 3, true, true)
         }
     }
 }
 
-/// Products up to this many multiply-adds skip the packing and blocking of
+/// Products up to this many multiply-adds skip the blocking of
 /// [`gemm_nn`], whose fixed costs would outweigh them (a unicycle's 3 × 3).
 const SMALL_PRODUCT: usize = 64;
 
@@ -421,9 +470,8 @@ fn gemm_nn_small(
 /// `beta == 0` the old `C` is not read. With [`Part::Lower`] only
 /// `C[i, j]` with `i ≥ j` is written; `shape` says which triangle of `A`
 /// is nonzero, and the products with the other one are skipped, except
-/// within the blocks on the diagonal: there the zeros must be stored. `scratch` holds at least
-/// [`gemm_nn_scratch_len`]`(k)` pairs (a caller's buffer, so nothing
-/// allocates). Register-blocked outer products (see [`block_nn`]): the
+/// within the blocks on the diagonal: there the zeros must be stored.
+/// Nothing allocates. Register-blocked outer products (see [`block_nn`]): the
 /// backward pass's kernel, where [`gemm_tn`]'s dot products would be bound
 /// by loads and horizontal sums.
 #[inline]
@@ -445,19 +493,15 @@ pub(crate) fn gemm_nn(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x4],
 ) {
     debug_assert!(lda >= m && ldb >= k && ldc >= m);
     debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
     debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
     debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
-    debug_assert!(scratch.len() >= gemm_nn_scratch_len(k));
     if m * n * k <= SMALL_PRODUCT {
         gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
     } else {
-        gemm_nn_blocked(
-            c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape, scratch,
-        );
+        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
     }
 }
 
@@ -482,33 +526,24 @@ fn gemm_nn_blocked(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x4],
 ) {
     let mut j = 0;
     while j + BLOCK_COLS <= n {
         if j + BLOCK_COLS + 1 == n {
             // One column left over: a 5-column last block (as for the rows).
             column_block_nn::<{ BLOCK_COLS + 1 }>(
-                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
+                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
             );
             return;
         }
-        column_block_nn::<BLOCK_COLS>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        );
+        column_block_nn::<BLOCK_COLS>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j);
         j += BLOCK_COLS;
     }
     match n - j {
         0 => {}
-        1 => column_block_nn::<1>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        ),
-        2 => column_block_nn::<2>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        ),
-        _ => column_block_nn::<3>(
-            c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j, scratch,
-        ),
+        1 => column_block_nn::<1>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
+        2 => column_block_nn::<2>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
+        _ => column_block_nn::<3>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
     }
 }
 
@@ -546,26 +581,41 @@ pub(crate) fn gemm_tn_via_transpose(
     beta: f64,
     part: Part,
     shape: Shape,
-    scratch: &mut [f64x4],
 ) {
     if small {
         gemm_tn(c, m, n, k, alpha, a, b, beta, part);
     } else {
-        gemm_nn(
-            c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape, scratch,
-        );
+        gemm_nn(c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape);
     }
 }
 
 /// Writes the transpose of the column-major `rows × cols` matrix `a` into
-/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`].
-/// Writes run contiguously (reads are strided): strided stores cost more.
+/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`]:
+/// 4 × 4 blocks read as four column slices, transposed in registers and
+/// written as four (a loop per entry was bound by its own counting).
 pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     debug_assert_eq!(a.len(), rows * cols);
     debug_assert_eq!(at.len(), rows * cols);
-    for (i, at_col) in at.chunks_exact_mut(cols).enumerate() {
-        for (v, a_col) in at_col.iter_mut().zip(a.chunks_exact(rows)) {
-            *v = a_col[i];
+    let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
+    for j0 in (0..cols4).step_by(4) {
+        for i0 in (0..rows4).step_by(4) {
+            // Four column slices of A, transposed in registers into four of Aᵀ.
+            let block: [f64x4; 4] = std::array::from_fn(|jj| {
+                f64x4::new(a[(j0 + jj) * rows + i0..][..4].as_chunks::<4>().0[0])
+            });
+            for (ii, row) in f64x4::transpose(block).into_iter().enumerate() {
+                at[(i0 + ii) * cols + j0..][..4].copy_from_slice(row.as_array());
+            }
+        }
+        for i in rows4..rows {
+            for jj in 0..4 {
+                at[i * cols + j0 + jj] = a[(j0 + jj) * rows + i];
+            }
+        }
+    }
+    for j in cols4..cols {
+        for i in 0..rows {
+            at[i * cols + j] = a[j * rows + i];
         }
     }
 }

@@ -192,16 +192,40 @@ pub(crate) fn at_most_nonzeros(a: &[f64], limit: usize) -> bool {
     true
 }
 
-/// `C += A F` for column-major `A` (`m × k`, `k` the rows of `F`) and `C`
-/// (`m × n`, `n` the columns of `F`) over the stored entries of `F`: column
-/// `j` of `C` gains `F_ij` times column `i` of `A`, a contiguous axpy, so
-/// the cost is `m · nnz(F)` instead of `m · k · n`. With [`Part::Lower`]
-/// (`C` square, a symmetric result) only the entries on and below the
-/// diagonal are computed, by the same axpys shortened, and the others are
-/// left as they were.
-pub(crate) fn gemm_acc_sparse_right(
+/// What the product of [`gemm_sparse_right`] is added to.
+#[derive(Clone, Copy)]
+pub(crate) enum Start<'a> {
+    /// Zero: `C = A F`.
+    Zero,
+    /// Another matrix of `C`'s shape: `C = C₀ + A F` (a copy saved).
+    From(&'a [f64]),
+}
+
+impl<'a> Start<'a> {
+    /// The start of column `j` (`m` rows); `None` for zero.
+    #[inline(always)]
+    fn column(self, j: usize, m: usize) -> Option<&'a [f64]> {
+        match self {
+            Start::Zero => None,
+            Start::From(c0) => Some(&c0[j * m..(j + 1) * m]),
+        }
+    }
+}
+
+/// `C = start + A F` for column-major `A` (`m × k`, `k` the rows of `F`)
+/// and `C` (`m × n`, `n` the columns of `F`) over the stored entries of
+/// `F`: column `j` of `C` gains `F_ij` times column `i` of `A`, contiguous
+/// axpys, so the cost is `m · nnz(F)` instead of `m · k · n`. Each column
+/// of `C` is summed in registers, a block of rows at a time (see
+/// [`axpys_in_registers`]), from its start's values: bitwise what copying
+/// the start into `C` and adding the axpys one after another would give.
+/// With [`Part::Lower`] (`C` square, a symmetric result) only the entries
+/// on and below the diagonal are computed, by the same axpys shortened, and
+/// the others are left as they were.
+pub(crate) fn gemm_sparse_right(
     c: &mut [f64],
     m: usize,
+    start: Start,
     a: &[f64],
     f: &SparseColumns,
     part: Part,
@@ -209,18 +233,104 @@ pub(crate) fn gemm_acc_sparse_right(
     debug_assert_eq!(a.len(), m * f.rows);
     debug_assert_eq!(c.len(), m * (f.start.len() - 1));
     debug_assert!(part == Part::Full || f.start.len() - 1 == m);
+    if let Start::From(c0) = start {
+        debug_assert_eq!(c0.len(), c.len());
+    }
     if m == 0 {
         return;
     }
     for (j, (c_col, range)) in c.chunks_exact_mut(m).zip(f.start.windows(2)).enumerate() {
         let first = if part == Part::Lower { j } else { 0 };
-        let entries = range[0]..range[1];
-        for (&i, &fij) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
-            let i = i as usize;
-            let a_col = &a[i * m + first..(i + 1) * m];
-            for (ci, ai) in c_col[first..].iter_mut().zip(a_col) {
-                *ci += fij * ai;
+        let (rows, values) = (
+            &f.row_index[range[0]..range[1]],
+            &f.value[range[0]..range[1]],
+        );
+        if m - first < 4 {
+            for r in first..m {
+                let mut acc = start.column(j, m).map_or(0.0, |init| init[r]);
+                for (&i, &fij) in rows.iter().zip(values) {
+                    acc += fij * a[i as usize * m + r];
+                }
+                c_col[r] = acc;
             }
+            continue;
+        }
+        // Blocks of the widest height that fits (16, 8 or 4 rows) from the
+        // first row, and one more ending at row m, overlapping the one
+        // before (both compute the same values there): no narrower blocks
+        // and no scalar rows, so the fewest passes over the entries.
+        let init = start.column(j, m);
+        let len = m - first;
+        if len >= 16 {
+            column_blocks::<4>(c_col, init, a, m, first, rows, values);
+        } else if len >= 8 {
+            column_blocks::<2>(c_col, init, a, m, first, rows, values);
+        } else {
+            column_blocks::<1>(c_col, init, a, m, first, rows, values);
         }
     }
+}
+
+/// Rows `first..m` (at least `4·Q`) of one column of [`gemm_sparse_right`]
+/// in blocks of `4·Q` rows, the last one ending at row `m`.
+#[inline(always)]
+fn column_blocks<const Q: usize>(
+    c_col: &mut [f64],
+    init: Option<&[f64]>,
+    a: &[f64],
+    m: usize,
+    first: usize,
+    rows: &[u32],
+    values: &[f64],
+) {
+    let mut r0 = first;
+    while r0 + 4 * Q <= m {
+        let sums = axpys_in_registers::<Q>(init, a, m, r0, rows, values);
+        store_block(c_col, r0, sums);
+        r0 += 4 * Q;
+    }
+    if r0 < m {
+        let last = axpys_in_registers::<Q>(init, a, m, m - 4 * Q, rows, values);
+        store_block(c_col, m - 4 * Q, last);
+    }
+}
+
+/// Stores `Q` four-lane registers at `c[r0..]`.
+#[inline(always)]
+fn store_block<const Q: usize>(c: &mut [f64], r0: usize, acc: [f64x4; Q]) {
+    let (quads, _) = c[r0..r0 + 4 * Q].as_chunks_mut::<4>();
+    for (quad, acc_q) in quads.iter_mut().zip(acc) {
+        *quad = acc_q.to_array();
+    }
+}
+
+/// Rows `r0 .. r0 + 4·Q` of one column of [`gemm_sparse_right`], from
+/// `init` (zero if `None`), with every entry's axpy added, in `Q` four-lane registers (a product,
+/// then a sum: the arithmetic of one axpy after another in memory, whose
+/// stores and reloads of `c` made each wait on the last).
+#[inline(always)]
+fn axpys_in_registers<const Q: usize>(
+    init: Option<&[f64]>,
+    a: &[f64],
+    m: usize,
+    r0: usize,
+    rows: &[u32],
+    values: &[f64],
+) -> [f64x4; Q] {
+    let mut acc = [f64x4::ZERO; Q];
+    if let Some(init) = init {
+        let (init_block, _) = init[r0..r0 + 4 * Q].as_chunks::<4>();
+        for (acc_q, &v) in acc.iter_mut().zip(init_block) {
+            *acc_q = f64x4::new(v);
+        }
+    }
+    for (&i, &fij) in rows.iter().zip(values) {
+        let a_block = &a[i as usize * m + r0..][..4 * Q];
+        let (a_quads, _) = a_block.as_chunks::<4>();
+        let f4 = f64x4::splat(fij);
+        for (acc_q, &a_q) in acc.iter_mut().zip(a_quads) {
+            *acc_q += f4 * f64x4::new(a_q);
+        }
+    }
+    acc
 }

@@ -3,7 +3,6 @@
 use super::vector::dots;
 use super::*;
 use nalgebra::DMatrix;
-use wide::f64x4;
 
 fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
     DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 13) as f64 * 0.37 + seed).sin())
@@ -35,7 +34,15 @@ fn sparse_right_products_equal_the_dense_products() {
     assert!(sparse.nonzeros() < k * n / 4);
     let c0 = test_matrix(m, n, 2.3);
     let mut c = c0.clone();
-    gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
+    let start = Start::From(c0.as_slice());
+    gemm_sparse_right(
+        c.as_mut_slice(),
+        m,
+        start,
+        a.as_slice(),
+        &sparse,
+        Part::Full,
+    );
     let expected = &c0 + &a * &f;
     assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
     // Bitwise the axpys in entry order (product, then sum), at any height.
@@ -43,7 +50,15 @@ fn sparse_right_products_equal_the_dense_products() {
         let a = test_matrix(m, k, 0.3);
         let c0 = test_matrix(m, n, 1.1);
         let mut c = c0.clone();
-        gemm_acc_sparse_right(c.as_mut_slice(), m, a.as_slice(), &sparse, Part::Full);
+        let start = Start::From(c0.as_slice());
+        gemm_sparse_right(
+            c.as_mut_slice(),
+            m,
+            start,
+            a.as_slice(),
+            &sparse,
+            Part::Full,
+        );
         let mut axpys = c0.clone();
         for j in 0..n {
             for i in 0..k {
@@ -55,13 +70,52 @@ fn sparse_right_products_equal_the_dense_products() {
             }
         }
         assert_eq!(c, axpys, "m = {m}");
+        // From zero: the same axpys on a zero C (the old C, NaN here, unread).
+        let mut from_zero = DMatrix::from_element(m, n, f64::NAN);
+        let a_slice = a.as_slice();
+        gemm_sparse_right(
+            from_zero.as_mut_slice(),
+            m,
+            Start::Zero,
+            a_slice,
+            &sparse,
+            Part::Full,
+        );
+        let mut c_zero = DMatrix::zeros(m, n);
+        let start = Start::From(c_zero.as_slice());
+        let mut expected_zero = c_zero.clone();
+        gemm_sparse_right(
+            expected_zero.as_mut_slice(),
+            m,
+            start,
+            a_slice,
+            &sparse,
+            Part::Full,
+        );
+        c_zero.copy_from(&expected_zero);
+        assert_eq!(from_zero, c_zero, "m = {m}");
     }
     // Lower: the same bits on and below the diagonal, the rest untouched.
     let a = test_matrix(n, k, 0.9);
     let c0 = test_matrix(n, n, 0.2);
     let (mut full, mut lower) = (c0.clone(), c0.clone());
-    gemm_acc_sparse_right(full.as_mut_slice(), n, a.as_slice(), &sparse, Part::Full);
-    gemm_acc_sparse_right(lower.as_mut_slice(), n, a.as_slice(), &sparse, Part::Lower);
+    let start = Start::From(c0.as_slice());
+    gemm_sparse_right(
+        full.as_mut_slice(),
+        n,
+        start,
+        a.as_slice(),
+        &sparse,
+        Part::Full,
+    );
+    gemm_sparse_right(
+        lower.as_mut_slice(),
+        n,
+        start,
+        a.as_slice(),
+        &sparse,
+        Part::Lower,
+    );
     for j in 0..n {
         for i in 0..n {
             let want = if i >= j { full[(i, j)] } else { c0[(i, j)] };
@@ -243,10 +297,15 @@ fn shaped(a: DMatrix<f64>, shape: Shape) -> DMatrix<f64> {
 
 #[test]
 fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
-    // Sizes cover every row remainder of either block height (0…7 and
-    // the taller last blocks), every column remainder, the solver's
-    // 25/27 and a k shorter than a block.
+    // Sizes cover every row remainder of each block height (0…15, the
+    // taller and the overlapping last blocks), every column remainder, the
+    // solver's 25/27/37 and a k shorter than a block.
     let sizes = [
+        (8, 5, 7),
+        (10, 6, 9),
+        (11, 7, 8),
+        (37, 53, 37),
+        (53, 37, 53),
         (1, 1, 1),
         (2, 3, 2),
         (3, 5, 4),
@@ -268,42 +327,58 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
         (17, 9, 12),
         (14, 6, 5),
     ];
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(60)];
+    // The leftover rows run as a block overlapping the last, which must not
+    // store the overlapped rows again (with beta ≠ 0 they would be added
+    // twice).
     for &(m, n, k) in &sizes {
         for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
-            let a = shaped(test_matrix(m, k, 0.1), shape);
-            let b = test_matrix(k, n, 0.7);
-            let c0 = test_matrix(m, n, 1.3);
-            let mut c = c0.clone();
-            gemm_nn(
-                c.as_mut_slice(),
-                m,
-                m,
-                n,
-                k,
-                -2.0,
-                a.as_slice(),
-                m,
-                b.as_slice(),
-                k,
-                0.5,
-                Part::Full,
-                shape,
-                &mut scratch,
-            );
-            let expected = &c0 * 0.5 - &a * &b * 2.0;
-            assert!(
-                (c - expected).amax() < 1e-12,
-                "m {m} n {n} k {k} shape {}",
-                shape as u8
-            );
+            for beta in [0.5, 0.0] {
+                let a = shaped(test_matrix(m, k, 0.1), shape);
+                let b = test_matrix(k, n, 0.7);
+                let c0 = test_matrix(m, n, 1.3);
+                let mut c = c0.clone();
+                gemm_nn(
+                    c.as_mut_slice(),
+                    m,
+                    m,
+                    n,
+                    k,
+                    -2.0,
+                    a.as_slice(),
+                    m,
+                    b.as_slice(),
+                    k,
+                    beta,
+                    Part::Full,
+                    shape,
+                );
+                let expected = &c0 * beta - &a * &b * 2.0;
+                assert!(
+                    (&c - &expected).amax() < 1e-12,
+                    "m {m} n {n} k {k} shape {} beta {beta}",
+                    shape as u8
+                );
+                if beta == 0.0 && shape == Shape::Dense {
+                    // Every block path: each entry by fused multiply-adds from
+                    // zero, p increasing.
+                    for j in 0..n {
+                        for i in 0..m {
+                            let sum = (0..k).fold(0.0, |s, p| mul_add(a[(i, p)], b[(p, j)], s));
+                            assert_eq!(
+                                c[(i, j)].to_bits(),
+                                (-2.0 * sum).to_bits(),
+                                "m {m} ({i}, {j})"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 }
 
 #[test]
 fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(30)];
     for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
         let a = test_matrix(n, k, 0.2);
         let b = test_matrix(k, n, 0.5);
@@ -323,7 +398,6 @@ fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
             0.0,
             Part::Lower,
             Shape::Dense,
-            &mut scratch,
         );
         let expected = &a * &b;
         for j in 0..n {
@@ -347,7 +421,6 @@ fn gemm_nn_respects_leading_dimensions() {
     let b_big = test_matrix(8, n, 0.6);
     let mut c_big = test_matrix(11, n, 0.9);
     let c0 = c_big.clone();
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
     gemm_nn(
         &mut c_big.as_mut_slice()[3..],
         11,
@@ -362,7 +435,6 @@ fn gemm_nn_respects_leading_dimensions() {
         1.0,
         Part::Full,
         Shape::Dense,
-        &mut scratch,
     );
     let product = a_big.rows(2, m) * b_big.rows(1, k);
     for j in 0..n {
@@ -382,8 +454,7 @@ fn gemm_nn_is_bitwise_reproducible() {
     let (m, n, k) = (25, 27, 25);
     let a = test_matrix(m, k, 0.4);
     let b = test_matrix(k, n, 0.8);
-    let mut scratch = vec![f64x4::ZERO; gemm_nn_scratch_len(k)];
-    let mut run = || {
+    let run = || {
         let mut c = DMatrix::zeros(m, n);
         gemm_nn(
             c.as_mut_slice(),
@@ -399,7 +470,6 @@ fn gemm_nn_is_bitwise_reproducible() {
             0.0,
             Part::Full,
             Shape::Dense,
-            &mut scratch,
         );
         c
     };
@@ -447,10 +517,81 @@ fn invert_lower_inverts_the_cholesky_factor() {
         assert!(cholesky_in_place(l.as_mut_slice(), n));
         let l_lower = l.lower_triangle();
         let mut inverse = DMatrix::from_element(n, n, f64::NAN);
+        let mut inverse_t = DMatrix::from_element(n, n, f64::NAN);
         let mut reciprocals = vec![0.0; n];
-        invert_lower(l.as_slice(), n, inverse.as_mut_slice(), &mut reciprocals);
+        invert_lower(
+            l.as_slice(),
+            n,
+            inverse.as_mut_slice(),
+            inverse_t.as_mut_slice(),
+            &mut reciprocals,
+        );
         assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
+        assert_eq!(inverse_t, inverse.transpose());
         assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
+    }
+}
+
+#[test]
+fn cholesky_and_inverse_sum_each_entry_in_the_documented_order() {
+    // The blocked kernels must give the bits of the plain recursions their
+    // docs state (each term a product then a difference, p increasing, the
+    // zero L[j, p] skipped), at sizes with and without leftover rows, and
+    // with zero entries in the factor.
+    for n in [1, 3, 4, 5, 8, 17, 25, 27, 33] {
+        let mut m = test_matrix(n, n, 0.6);
+        for (idx, v) in m.iter_mut().enumerate() {
+            if idx % 3 == 0 {
+                *v = 0.0;
+            }
+        }
+        let a = &m * m.transpose() + DMatrix::identity(n, n);
+        let mut l = a.clone();
+        assert!(cholesky_in_place(l.as_mut_slice(), n));
+        let mut want = a.clone();
+        for j in 0..n {
+            for i in j..n {
+                let mut v = want[(i, j)];
+                for p in 0..j {
+                    if want[(j, p)] != 0.0 {
+                        v -= want[(j, p)] * want[(i, p)];
+                    }
+                }
+                want[(i, j)] = v;
+            }
+            let s = want[(j, j)].sqrt();
+            want[(j, j)] = s;
+            let inv = 1.0 / s;
+            for i in j + 1..n {
+                want[(i, j)] *= inv;
+            }
+        }
+        for j in 0..n {
+            for i in j..n {
+                assert_eq!(
+                    l[(i, j)].to_bits(),
+                    want[(i, j)].to_bits(),
+                    "L ({i}, {j}), n = {n}"
+                );
+            }
+        }
+        let (mut inverse, mut inverse_t) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+        let mut reciprocals = vec![0.0; n];
+        let (x, xt) = (inverse.as_mut_slice(), inverse_t.as_mut_slice());
+        invert_lower(l.as_slice(), n, x, xt, &mut reciprocals);
+        let mut want_inverse = DMatrix::<f64>::zeros(n, n);
+        for c in 0..n {
+            for i in c..n {
+                let mut v = if i == c { 1.0 } else { 0.0 };
+                for p in c..i {
+                    v -= want_inverse[(p, c)] * l[(i, p)];
+                }
+                want_inverse[(i, c)] = v * (1.0 / l[(i, i)]);
+            }
+        }
+        for (got, want) in inverse.iter().zip(want_inverse.iter()) {
+            assert_eq!(got.to_bits(), want.to_bits(), "L⁻¹, n = {n}");
+        }
     }
 }
 

@@ -873,42 +873,45 @@ fn sampled_box_jacobian(
     k.fixed_view_mut::<LOWER, 3>(0, 3)
         .copy_from(&local.base.fixed_rows::<LOWER>(0));
     let end = local.end.fixed_rows::<LOWER>(0).into_owned();
-    let put =
-        |m: &mut DMatrix<f64>, column: usize, lower: &dyn Fn(usize, usize) -> f64, width: usize| {
-            for j in 0..width {
-                for i in 0..LOWER {
-                    let v = lower(i, j);
-                    m[(first + i, column + j)] = v;
-                    m[(first + LOWER + i, column + j)] = -v;
-                }
-            }
-        };
     let centre = k * jacobian.centre;
-    put(gx, 0, &|i, j| centre[(i, j)], 12);
+    put_box_columns(gx, first, 0, &centre);
     let duration = k * jacobian.duration + end * (end_velocity * sigma);
-    put(gu, input::DURATION, &|i, _| duration[i], 1);
+    put_box_columns(gu, first, input::DURATION, &duration);
     for e in 0..layout.n_ends {
         let mut position = k * jacobian.end_position[e];
         if e == l {
             position += end;
         }
         let column = layout.tangent_end(e) + tangent::END_POSITION;
-        put(gx, column, &|i, j| position[(i, j)], 3);
+        put_box_columns(gx, first, column, &position);
         let inputs = k * jacobian.end_input[e];
-        put(
-            gu,
-            layout.input_end(e) + input::STIFFNESS,
-            &|i, j| inputs[(i, j)],
-            7,
-        );
+        put_box_columns(gu, first, layout.input_end(e) + input::STIFFNESS, &inputs);
     }
     let velocity = end * (sigma * tau);
-    put(
-        gu,
-        layout.input_end(l) + input::VELOCITY,
-        &|i, j| velocity[(i, j)],
-        3,
-    );
+    put_box_columns(gu, first, layout.input_end(l) + input::VELOCITY, &velocity);
+}
+
+/// Writes the three lower box rows' partials `lower` into rows `first …
+/// first + 2` of `m`'s columns `column …` and their negatives into the
+/// three upper rows below them, a column slice at a time.
+fn put_box_columns<const C: usize>(
+    m: &mut DMatrix<f64>,
+    first: usize,
+    column: usize,
+    lower: &SMatrix<f64, { BOX_ROWS / 2 }, C>,
+) {
+    const LOWER: usize = BOX_ROWS / 2;
+    let rows = m.nrows();
+    let data = m.as_mut_slice();
+    for j in 0..C {
+        let start = (column + j) * rows + first;
+        let out = &mut data[start..start + BOX_ROWS];
+        for i in 0..LOWER {
+            let v = lower[(i, j)];
+            out[i] = v;
+            out[LOWER + i] = -v;
+        }
+    }
 }
 
 /// `∂g/∂(p, θ, p_l)` of the six box rows (6 × 3 each).

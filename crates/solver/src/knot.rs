@@ -336,9 +336,10 @@ fn add_barrier_curvature(
 /// non-zero entry, on its non-zero `columns` (of `∂g/∂x`, `∂g/∂u`, as
 /// [`add_barrier_gradient`] found them), a mirrored pair's upper row
 /// folded into its lower one with the curvature `σ_lo + σ_hi`. Rows of
-/// ends in the air (zero Jacobians) and half of every two-sided bound
-/// then cost nothing, and the product runs at the kernel's rate rather
-/// than one dot product per entry.
+/// ends in the air (zero Jacobians), rows without curvature (late rows
+/// not yet in) and half of every two-sided bound then cost nothing, and
+/// the product runs at the kernel's rate rather than one dot product per
+/// entry.
 fn add_panel_curvature(
     d: &mut KnotDerivatives,
     curvature: &[f64],
@@ -364,9 +365,11 @@ fn add_panel_curvature(
     }
     let kept = &mut panel.kept[..nc];
     kept.fill(0);
+    // `v != 0.0` as bits (NaN included), so that the scan runs on vectors.
+    const MAGNITUDE: u64 = !(1 << 63);
     for &c in columns.iter() {
         for (k, v) in kept.iter_mut().zip(column(c)) {
-            *k |= u8::from(*v != 0.0);
+            *k |= v.to_bits() & MAGNITUDE;
         }
     }
     let sigma = &mut panel.sigma[..nc];
@@ -386,7 +389,8 @@ fn add_panel_curvature(
     }
     let rows = &mut panel.rows;
     rows.clear();
-    rows.extend((0..nc).filter(|&r| kept[r] != 0));
+    // A row without curvature (a late row not yet in) adds nothing.
+    rows.extend((0..nc).filter(|&r| kept[r] != 0 && sigma[r] != 0.0));
     let (nr, m) = (rows.len(), columns.len());
     if nr == 0 || m == 0 {
         return;
@@ -399,16 +403,30 @@ fn add_panel_curvature(
         &mut panel.scaled[..mp * nr],
     );
     for q in (0..mp).step_by(dense::SYRK_BLOCK) {
-        let values: [Option<&[f64]>; dense::SYRK_BLOCK] =
-            std::array::from_fn(|i| columns.get(q + i).map(|&c| column(c)));
         let at = dense::panel_index(q, 0, nr);
         let block = dense::SYRK_BLOCK * nr;
         let (packed, scaled) = (&mut packed[at..at + block], &mut scaled[at..at + block]);
-        for ((&r, p), s) in rows
-            .iter()
-            .zip(packed.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0)
-            .zip(scaled.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0)
-        {
+        let (packed, scaled) = (
+            packed.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0,
+            scaled.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0,
+        );
+        if q + dense::SYRK_BLOCK <= m {
+            // A whole block of columns: no padding to test per entry.
+            let values: [&[f64]; dense::SYRK_BLOCK] =
+                std::array::from_fn(|i| &column(columns[q + i])[..nc]);
+            for ((&r, p), s) in rows.iter().zip(packed).zip(scaled) {
+                let sigma = sigma[r];
+                for i in 0..dense::SYRK_BLOCK {
+                    let v = values[i][r];
+                    p[i] = v;
+                    s[i] = sigma * v;
+                }
+            }
+            continue;
+        }
+        let values: [Option<&[f64]>; dense::SYRK_BLOCK] =
+            std::array::from_fn(|i| columns.get(q + i).map(|&c| column(c)));
+        for ((&r, p), s) in rows.iter().zip(packed).zip(scaled) {
             for ((p, s), values) in p.iter_mut().zip(s.iter_mut()).zip(&values) {
                 let v = values.map_or(0.0, |values| values[r]);
                 *p = v;
@@ -528,8 +546,9 @@ mod tests {
     use super::*;
 
     /// The panel's `Gᵀ diag(σ) G` equals the dense product, blocks `xx`,
-    /// `uu` and `ux`, for a Jacobian with zero rows, zero columns and
-    /// mirrored pairs (whose upper rows the panel never reads).
+    /// `uu` and `ux`, for a Jacobian with zero rows, zero columns, rows
+    /// without curvature and mirrored pairs (whose upper rows the panel
+    /// never reads), over a whole block of columns and a padded one.
     #[test]
     fn the_panel_curvature_is_the_dense_barrier_curvature() {
         let (ndx, nu, nc) = (7, 6, 150);
@@ -564,7 +583,17 @@ mod tests {
                 d.constraint_u[(i, j)] = lower.map_or(value(i, 20 + j), |r| -value(r, 20 + j));
             }
         }
-        let sigma: Vec<f64> = (0..nc).map(|i| 0.1 + value(i, 99).abs()).collect();
+        // Every seventh row (with its upper row) without curvature: a late row not yet in.
+        let inactive = |i: usize| upper(i).unwrap_or(i) % 7 == 5;
+        let sigma: Vec<f64> = (0..nc)
+            .map(|i| {
+                if inactive(i) {
+                    0.0
+                } else {
+                    0.1 + value(i, 99).abs()
+                }
+            })
+            .collect();
         let g = DMatrix::from_fn(nc, ndx + nu, |i, j| {
             if j < ndx {
                 d.constraint_x[(i, j)]
@@ -580,11 +609,11 @@ mod tests {
         let mut panel = RowPanel::new(ndx, nu, nc);
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
         add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
-        let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3);
+        let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3 && !inactive(i));
         assert_eq!(
             panel.rows,
             kept.collect::<Vec<_>>(),
-            "zero rows and upper rows left out"
+            "zero rows, rows without curvature and upper rows left out"
         );
         let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * (1.0 + want.abs());
         for i in 0..ndx + nu {

@@ -110,9 +110,10 @@ pub(crate) struct LinearizeScratch {
 /// `Gᵀ diag(σ) G` as one register-blocked product (capacity: the most
 /// rows of any knot, `ndx + nu` columns).
 pub(crate) struct RowPanel {
-    /// Per row: 1 where its Jacobian has a non-zero entry, and where it is
-    /// not the upper row of a mirrored pair.
-    pub kept: Vec<u8>,
+    /// Per row: non-zero where its Jacobian has a non-zero entry (the OR
+    /// of its entries' bits without the sign), and where it is not the
+    /// upper row of a mirrored pair.
+    pub kept: Vec<u64>,
     /// Per row: its curvature, the pair's sum on a mirrored pair's lower row.
     pub sigma: Vec<f64>,
     /// The rows kept, in increasing order.

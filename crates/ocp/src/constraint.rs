@@ -873,22 +873,51 @@ fn sampled_box_jacobian(
     k.fixed_view_mut::<LOWER, 3>(0, 3)
         .copy_from(&local.base.fixed_rows::<LOWER>(0));
     let end = local.end.fixed_rows::<LOWER>(0).into_owned();
-    let centre = k * jacobian.centre;
-    put_box_columns(gx, first, 0, &centre);
+    put_box_product(gx, first, 0, &k, &jacobian.centre, None);
     let duration = k * jacobian.duration + end * (end_velocity * sigma);
     put_box_columns(gu, first, input::DURATION, &duration);
     for e in 0..layout.n_ends {
-        let mut position = k * jacobian.end_position[e];
-        if e == l {
-            position += end;
-        }
         let column = layout.tangent_end(e) + tangent::END_POSITION;
-        put_box_columns(gx, first, column, &position);
-        let inputs = k * jacobian.end_input[e];
-        put_box_columns(gu, first, layout.input_end(e) + input::STIFFNESS, &inputs);
+        let own = (e == l).then_some(&end);
+        put_box_product(gx, first, column, &k, &jacobian.end_position[e], own);
+        let column = layout.input_end(e) + input::STIFFNESS;
+        put_box_product(gu, first, column, &k, &jacobian.end_input[e], None);
     }
     let velocity = end * (sigma * tau);
     put_box_columns(gu, first, layout.input_end(l) + input::VELOCITY, &velocity);
+}
+
+/// Writes `k b (+ add)` (`k` the three lower box rows' partials by the
+/// sample's centre and base) as [`put_box_columns`] does, each entry
+/// summed in the order of nalgebra's product `k * b` (`b`'s rows in turn,
+/// no fused multiply-add), so the bits are the product's; without the
+/// temporary matrix.
+fn put_box_product<const C: usize>(
+    m: &mut DMatrix<f64>,
+    first: usize,
+    column: usize,
+    k: &SMatrix<f64, { BOX_ROWS / 2 }, 6>,
+    b: &SMatrix<f64, 6, C>,
+    add: Option<&SMatrix<f64, { BOX_ROWS / 2 }, C>>,
+) {
+    const LOWER: usize = BOX_ROWS / 2;
+    let rows = m.nrows();
+    let data = m.as_mut_slice();
+    for j in 0..C {
+        let start = (column + j) * rows + first;
+        let out = &mut data[start..start + BOX_ROWS];
+        for i in 0..LOWER {
+            let mut v = k[(i, 0)] * b[(0, j)];
+            for r in 1..6 {
+                v = k[(i, r)] * b[(r, j)] + v;
+            }
+            if let Some(add) = add {
+                v += add[(i, j)];
+            }
+            out[i] = v;
+            out[LOWER + i] = -v;
+        }
+    }
 }
 
 /// Writes the three lower box rows' partials `lower` into rows `first …

@@ -909,7 +909,7 @@ fn put_box_product<const C: usize>(
         for i in 0..LOWER {
             let mut v = k[(i, 0)] * b[(0, j)];
             for r in 1..6 {
-                v = k[(i, r)] * b[(r, j)] + v;
+                v += k[(i, r)] * b[(r, j)];
             }
             if let Some(add) = add {
                 v += add[(i, j)];

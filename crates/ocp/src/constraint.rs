@@ -900,24 +900,16 @@ fn put_box_product<const C: usize>(
     b: &SMatrix<f64, 6, C>,
     add: Option<&SMatrix<f64, { BOX_ROWS / 2 }, C>>,
 ) {
-    const LOWER: usize = BOX_ROWS / 2;
-    let rows = m.nrows();
-    let data = m.as_mut_slice();
-    for j in 0..C {
-        let start = (column + j) * rows + first;
-        let out = &mut data[start..start + BOX_ROWS];
-        for i in 0..LOWER {
-            let mut v = k[(i, 0)] * b[(0, j)];
-            for r in 1..6 {
-                v += k[(i, r)] * b[(r, j)];
-            }
-            if let Some(add) = add {
-                v += add[(i, j)];
-            }
-            out[i] = v;
-            out[LOWER + i] = -v;
+    put_mirrored::<C>(m, first, column, |i, j| {
+        let mut v = k[(i, 0)] * b[(0, j)];
+        for r in 1..6 {
+            v += k[(i, r)] * b[(r, j)];
         }
-    }
+        if let Some(add) = add {
+            v += add[(i, j)];
+        }
+        v
+    });
 }
 
 /// Writes the three lower box rows' partials `lower` into rows `first …
@@ -929,6 +921,18 @@ fn put_box_columns<const C: usize>(
     column: usize,
     lower: &SMatrix<f64, { BOX_ROWS / 2 }, C>,
 ) {
+    put_mirrored::<C>(m, first, column, |i, j| lower[(i, j)]);
+}
+
+/// Writes `lower(i, j)` into row `first + i` of `m`'s column `column + j`
+/// (`i` < 3, `j` < `C`) and its negative three rows below: a box's
+/// mirrored lower and upper rows, a column slice at a time.
+fn put_mirrored<const C: usize>(
+    m: &mut DMatrix<f64>,
+    first: usize,
+    column: usize,
+    lower: impl Fn(usize, usize) -> f64,
+) {
     const LOWER: usize = BOX_ROWS / 2;
     let rows = m.nrows();
     let data = m.as_mut_slice();
@@ -936,7 +940,7 @@ fn put_box_columns<const C: usize>(
         let start = (column + j) * rows + first;
         let out = &mut data[start..start + BOX_ROWS];
         for i in 0..LOWER {
-            let v = lower[(i, j)];
+            let v = lower(i, j);
             out[i] = v;
             out[LOWER + i] = -v;
         }

@@ -21,6 +21,24 @@
 //! pieces, the points are `T_0, p(τ/K), T_1, p(2τ/K), …, T_{K−1}, p(τ)`
 //! (the start `p(0)` is the state's own). Each is `p + α v + β a₀` with `α`,
 //! `β` functions of `λ̄²` and `τ` alone, which is what [`ComPoint`] holds.
+//!
+//! A remainder (a replan `e > 0` seconds into its phase, `τ` what is left)
+//! is cut where its phase is: the phase `[0, e + τ]` into `K` equal pieces,
+//! clipped to what is left, so piece `i` runs over
+//!
+//! ```text
+//! [b_i, b_{i+1}],   b_i = max(0, σ_i (e + τ) − e),   σ_i = i/K   (remainder time)
+//! ```
+//!
+//! (the pieces already run shrink to the start, where their points are the
+//! start's own). Each piece is then an arc of one of the phase's pieces, and
+//! the triangle of a sub-arc lies in the triangle of the arc (the end
+//! tangents of a convex arc meet outside those of any sub-arc's chord), so
+//! the remainder's points lie in the hull of the phase's: an input that held
+//! its rows at the phase's points holds them at the remainder's, which
+//! pieces cut afresh at `τ/K` did not (their tangent points leave the
+//! phase's hull). The boundaries are continuous in `τ` (a kink where
+//! `b_i` leaves 0), and `e = 0` gives `b_i = σ_i τ` bit for bit.
 
 use nalgebra::Vector3;
 
@@ -52,27 +70,34 @@ impl ComPoint {
     }
 }
 
-/// The `2 pieces` hull points of an interval of duration `tau` with
-/// aggregate stiffness squared `lambda_sq` (see the module docs), into
-/// `out` (length `2 pieces`).
+/// The `2 pieces` hull points of an interval of duration `tau`, `elapsed`
+/// seconds into its phase (0: an interval's start), with aggregate
+/// stiffness squared `lambda_sq` (see the module docs), into `out` (length
+/// `2 pieces`).
 ///
 /// # Panics
 /// If `out.len() != 2 pieces`.
-pub fn com_hull(lambda_sq: f64, tau: f64, pieces: usize, out: &mut [ComPoint]) {
+pub fn com_hull(lambda_sq: f64, tau: f64, elapsed: f64, pieces: usize, out: &mut [ComPoint]) {
     assert_eq!(out.len(), 2 * pieces, "two hull points per piece");
     let width = 1.0 / pieces as f64;
     for i in 0..pieces {
-        let sigma_a = i as f64 * width;
-        let sigma_b = (i + 1) as f64 * width;
-        let a = Hyperbolic::new(lambda_sq, sigma_a * tau);
-        let b = Hyperbolic::new(lambda_sq, sigma_b * tau);
+        let (s_a, ds_a) = boundary(i as f64 * width, tau, elapsed);
+        let (s_b, ds_b) = boundary((i + 1) as f64 * width, tau, elapsed);
+        let a = Hyperbolic::new(lambda_sq, s_a);
+        let b = Hyperbolic::new(lambda_sq, s_b);
         // t = tanh(λ̄Δ/2)/λ̄ = s₁(Δ/2)/C(Δ/2); ∂t/∂Δ = 1/(2C²) (cosh² − sinh² = 1).
-        let half = Hyperbolic::new(lambda_sq, 0.5 * width * tau);
+        // The piece's length and its derivative in τ (`K` equal pieces at `e = 0`).
+        let (length, length_tau) = if elapsed == 0.0 {
+            (width * tau, width)
+        } else {
+            (s_b - s_a, ds_b - ds_a)
+        };
+        let half = Hyperbolic::new(lambda_sq, 0.5 * length);
         let t = half.s1 / half.c;
         let t_ls = (half.ds1_dls * half.c - half.s1 * half.dc_dls) / (half.c * half.c);
-        let t_tau = 0.5 * width / (half.c * half.c);
-        // ∂/∂τ of the functions at s_a = σ_a τ: ∂s₁/∂s = C, ∂c₂/∂s = s₁, ∂C/∂s = λ̄² s₁.
-        let (s1_tau, c2_tau, c_tau) = (sigma_a * a.c, sigma_a * a.s1, sigma_a * lambda_sq * a.s1);
+        let t_tau = 0.5 * length_tau / (half.c * half.c);
+        // ∂/∂τ of the functions at s_a(τ): ∂s₁/∂s = C, ∂c₂/∂s = s₁, ∂C/∂s = λ̄² s₁.
+        let (s1_tau, c2_tau, c_tau) = (ds_a * a.c, ds_a * a.s1, ds_a * lambda_sq * a.s1);
         out[2 * i] = ComPoint {
             alpha: a.s1 + t * a.c,
             beta: a.c2 + t * a.s1,
@@ -86,8 +111,20 @@ pub fn com_hull(lambda_sq: f64, tau: f64, pieces: usize, out: &mut [ComPoint]) {
             beta: b.c2,
             alpha_ls: b.ds1_dls,
             beta_ls: b.dc2_dls,
-            alpha_tau: sigma_b * b.c,
-            beta_tau: sigma_b * b.s1,
+            alpha_tau: ds_b * b.c,
+            beta_tau: ds_b * b.s1,
         };
     }
+}
+
+/// The piece boundary at fraction `sigma` of the phase, in the remainder's
+/// time, and its derivative in `tau`: `max(0, σ (e + τ) − e)` (`σ τ` at
+/// `e = 0`, bit for bit; the end `σ = 1` is `τ` itself).
+#[inline]
+fn boundary(sigma: f64, tau: f64, elapsed: f64) -> (f64, f64) {
+    if elapsed == 0.0 || sigma >= 1.0 {
+        return (sigma * tau, sigma);
+    }
+    let s = sigma * (elapsed + tau) - elapsed;
+    if s > 0.0 { (s, sigma) } else { (0.0, 0.0) }
 }

@@ -34,7 +34,7 @@ use crate::{
     SbcdProblem, Surface, Weights,
 };
 use sbcd_model::check::{DEFAULT_STEP, DerivativeReport, TransitionSampler, fd_jacobian};
-use sbcd_model::layout::{Layout, point};
+use sbcd_model::layout::{Layout, input, point};
 
 /// Largest rotation angle between a sampled orientation and its reference
 /// (rad): the cost is not differentiable at π (see the module docs).
@@ -140,6 +140,23 @@ fn random_problem(
     };
     let mut problem = SbcdProblem::new(definition).expect("sampled problems are valid");
     problem.set_interior_rows(true);
+    // Half the samples are a remainder, a replan inside its phase: its
+    // hull pieces are the phase's, clipped (`sbcd_model::hull`), before
+    // and past the phase's midpoint (`e < τ`, `e > τ` with two pieces),
+    // twice the differences' first step (`4 DEFAULT_STEP`) from the kink
+    // `e = τ`, where a piece boundary leaves the start.
+    if rng.random_bool(0.5) {
+        let tau = at.u[input::DURATION];
+        let gap = 8.0 * DEFAULT_STEP;
+        let elapsed = if tau > 2.0 * gap && rng.random_bool(0.5) {
+            rng.random_range(0.01 * tau..tau - gap)
+        } else {
+            tau + gap + rng.random_range(0.0..2.0 * tau)
+        };
+        problem
+            .set_first_interval_elapsed(elapsed)
+            .expect("a finite, positive phase clock");
+    }
     (
         problem,
         DVector::from_column_slice(&at.x),

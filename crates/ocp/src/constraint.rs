@@ -474,6 +474,16 @@ pub struct ConstraintContext<'a> {
 }
 
 impl ConstraintContext<'_> {
+    /// Seconds of interval `interval`'s phase run before its knot: the
+    /// phase clock for interval 0, 0 for the others.
+    pub fn elapsed(&self, interval: usize) -> f64 {
+        if interval == 0 {
+            self.first_interval_elapsed
+        } else {
+            0.0
+        }
+    }
+
     /// Whether interval `interval`'s wrench rows at its start are left out
     /// (inactive, `g = 1`): in a running phase committed to its input,
     /// `x_0` is a point inside the interval, and the rows held for that
@@ -488,14 +498,14 @@ impl ConstraintContext<'_> {
         interval == 0 && self.first_input_committed && !self.interior
     }
 
-    /// The factor the wrench rows at `point` are multiplied by: 1 at the
-    /// interval's start (N, N m), `1/(m g)` at the hull points (fractions of
+    /// The factor the wrench rows are multiplied by: 1 at the interval's
+    /// start (`inside` false: N, N m), `1/(m g)` at the hull points (fractions of
     /// the weight, and metres for the moments), where the force moves with
     /// the state up to `cosh(λ̄τ)` times more; in newtons, their relaxed
     /// barrier's curvature `w/δ²` there defeats the factorisation
     /// (docs/problem.md, section 5 gives the measurement).
-    pub fn wrench_unit(&self, point: &ComPoint) -> f64 {
-        if *point == ComPoint::default() {
+    pub fn wrench_unit(&self, inside: bool) -> f64 {
+        if !inside {
             1.0
         } else {
             1.0 / (self.mass * self.gravity.abs())
@@ -553,11 +563,7 @@ pub fn evaluate(
     }
 
     let tau = inputs.duration();
-    let elapsed = if interval == 0 {
-        ctx.first_interval_elapsed
-    } else {
-        0.0
-    };
+    let elapsed = ctx.elapsed(interval);
     let [tau_min, tau_max] = crate::problem::duration_range(ctx.limits.duration, elapsed);
     g[0] = tau - tau_min;
     g[1] = tau_max - tau;
@@ -568,7 +574,13 @@ pub fn evaluate(
 
     let aggregates = Aggregates::new(x, u, ctx.epsilon, ctx.gravity);
     let mut hull = [ComPoint::default(); HULL_POINTS];
-    com_hull(aggregates.stiffness_sq, tau, HULL_PIECES, &mut hull);
+    com_hull(
+        aggregates.stiffness_sq,
+        tau,
+        elapsed,
+        HULL_PIECES,
+        &mut hull,
+    );
     let interior = Interior {
         state: &state,
         inputs: &inputs,
@@ -681,13 +693,12 @@ pub fn evaluate(
         if ctx.start_wrench_rows_past(interval) {
             g.as_mut_slice()[row + FRICTION..row + FRICTION + WRENCH_ROWS].fill(1.0);
         } else {
-            let start = ComPoint::default();
             wrench_rows(
                 ctx,
                 &interior,
                 l,
                 frame,
-                &start,
+                None,
                 row + FRICTION,
                 g,
                 jacobians.as_mut(),
@@ -700,7 +711,7 @@ pub fn evaluate(
                 &interior,
                 l,
                 frame,
-                point,
+                Some(point),
                 first,
                 g,
                 jacobians.as_mut(),
@@ -717,23 +728,28 @@ struct Interior<'a> {
 }
 
 /// The friction row and the six moment rows of end `l` at the CoM
-/// `point` (`p + α v + β a₀`), into rows `first …` (friction, then moments).
+/// `point` (`p + α v + β a₀`; `None`: the start, `p`), into rows `first …`
+/// (friction, then moments). A hull point at the start (a piece a remainder
+/// has run) is still a hull point: its rows are in units of `m g`.
 #[allow(clippy::too_many_arguments)]
 fn wrench_rows(
     ctx: &ConstraintContext<'_>,
     at: &Interior<'_>,
     l: usize,
     frame: &Matrix3<f64>,
-    point: &ComPoint,
+    point: Option<&ComPoint>,
     first: usize,
     g: &mut DVector<f64>,
     jacobians: Option<&mut (&mut DMatrix<f64>, &mut DMatrix<f64>)>,
 ) {
+    let interior = point.is_some();
+    let point = point.copied().unwrap_or_default();
+    let point = &point;
     let (state, inputs, agg) = (at.state, at.inputs, at.aggregates);
     let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
     let com = point.com(&p, &v, &a0);
     let (wrench, d) = wrench_at(ctx.mass, &com, state, inputs, l);
-    let unit = ctx.wrench_unit(point);
+    let unit = ctx.wrench_unit(interior);
     let force = frame.transpose() * wrench.force * unit;
     let moment = frame.transpose() * wrench.moment * unit;
 
@@ -765,7 +781,6 @@ fn wrench_rows(
         return;
     };
     let layout = ctx.layout;
-    let interior = *point != ComPoint::default();
     let mut put = |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
         // ∂f/∂p_j = −∂f/∂p_l = −∂f/∂r_l = m λ² I and ∂η/∂η̂ = m λ² I.
         let (dg_dforce, dg_dmoment) = (dg_dforce * unit, dg_dmoment * unit);
@@ -1220,6 +1235,7 @@ pub fn add_friction_curvature(
     com_hull(
         aggregates.stiffness_sq,
         inputs.duration(),
+        ctx.elapsed(interval),
         HULL_PIECES,
         &mut hull,
     );
@@ -1234,14 +1250,14 @@ pub fn add_friction_curvature(
             continue;
         };
         let frame = &ctx.surface_frames[surface];
-        let points = std::iter::once((rows.end_row(l) + FRICTION, &start)).chain(
+        let points = std::iter::once((rows.end_row(l) + FRICTION, &start, false)).chain(
             hull.iter()
                 .enumerate()
                 .filter(|_| ctx.interior)
-                .map(|(j, point)| (rows.hull_row(l, j), point)),
+                .map(|(j, point)| (rows.hull_row(l, j), point, true)),
         );
-        for (row, point) in points {
-            let weight = -multipliers[row] * ctx.wrench_unit(point);
+        for (row, point, inside) in points {
+            let weight = -multipliers[row] * ctx.wrench_unit(inside);
             if weight > 0.0 {
                 add_point_curvature(ctx, &at, l, frame, point, weight, out);
             }

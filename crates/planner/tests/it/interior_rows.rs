@@ -90,6 +90,40 @@ fn a_loop_with_the_rows_inside_the_intervals_runs_plans_that_hold_them() {
     assert!(shifts >= 1, "the loop crossed no phase's end");
 }
 
+/// Guards the committed phases' remainders: a replan inside a running
+/// phase keeps the input the phase started with (the running input
+/// anchor), and its rows inside interval 0 are the remainder's, whose hull
+/// pieces are the phase's, clipped (`sbcd_model::hull`), so that input
+/// still holds them: the seed walk at 50 Hz converges on every replan over
+/// its first five phases. With the pieces cut afresh over each remainder,
+/// the ticks in the first 0.2 s of the fifth phase (from 4.04 s) ended
+/// `constraints_violated`, a CoP row at the first tangent point outside by
+/// up to 2.3e-6.
+#[test]
+fn every_replan_inside_a_committed_phase_converges_with_the_rows_on() {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/tasks/walk.json");
+    let loaded = sbcd_io::load::load_problem(&file).unwrap();
+    let (task, robot) = loaded.task.unwrap();
+    let settings = PlannerSettings {
+        interior_rows: true,
+        ..PlannerSettings::default()
+    };
+    let mut planner = crate::common::planner(&task, &robot, settings).unwrap();
+    assert!(planner.solve_cold().unwrap().status.is_converged());
+    let plant = Plant::of_problem(planner.problem().definition()).unwrap();
+    let settings = LoopSettings {
+        schedule: Schedule::Rate(50.0),
+        ..LoopSettings::default()
+    };
+    let mut closed_loop = ClosedLoop::new(planner, plant, settings).unwrap();
+    while closed_loop.time_s() < 4.3 {
+        let tick = closed_loop.tick().unwrap().unwrap();
+        let report = tick.replan;
+        let t = tick.time_s;
+        assert!(report.status.is_converged(), "at {t:.2} s: {report:?}");
+    }
+}
+
 #[test]
 fn the_rows_inside_the_intervals_cannot_be_turned_on_once_the_planner_is_sized() {
     let mut planner = crate::common::cold_walk_planner(PlannerSettings::default());

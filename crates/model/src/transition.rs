@@ -71,6 +71,57 @@ const NG: usize = 12;
 type SubstepJacobian = SMatrix<f64, 3, { col::N }>;
 type CentroidalJacobian = SMatrix<f64, NG, { col::N }>;
 
+/// `a [v×]`: the product `a * skew(v)` without the skew matrix's three
+/// zero entries. Each entry sums its two other terms in the order the full
+/// product does (whose zero term changes no non-zero sum), so the result
+/// is bitwise the same up to the sign of a zero.
+#[inline]
+fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
+    let s = skew(v);
+    Matrix3::from_fn(|i, j| match j {
+        0 => a[(i, 1)] * s[(1, 0)] + a[(i, 2)] * s[(2, 0)],
+        1 => a[(i, 0)] * s[(0, 1)] + a[(i, 2)] * s[(2, 1)],
+        _ => a[(i, 0)] * s[(0, 2)] + a[(i, 1)] * s[(1, 2)],
+    })
+}
+
+/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e` on the
+/// columns that can be non-zero: all but the CoM position's, which no
+/// orientation depends on (`D_0 = [I 0]` and no stage adds to them), and
+/// which stay zero. Each column is nalgebra's product of that column,
+/// bitwise; the columns left out would only sum zeros (to `−0` where a row
+/// of `a` is all negative, `+0` here: a sign no sum with a non-zero term
+/// keeps).
+#[inline]
+fn rotation_product(
+    a: &Matrix3<f64>,
+    d: &SubstepJacobian,
+    be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
+) -> SubstepJacobian {
+    const { assert!(col::THETA + 3 == col::P && col::P + 3 == col::V) };
+    let mut out = SubstepJacobian::zeros();
+    product_columns::<3>(&mut out, col::THETA, a, d, be);
+    product_columns::<{ col::N - col::V }>(&mut out, col::V, a, d, be);
+    out
+}
+
+/// Columns `first .. first + C` of [`rotation_product`].
+#[inline(always)]
+fn product_columns<const C: usize>(
+    out: &mut SubstepJacobian,
+    first: usize,
+    a: &Matrix3<f64>,
+    d: &SubstepJacobian,
+    be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
+) {
+    let p = a * d.fixed_columns::<C>(first);
+    let p = match be {
+        None => p,
+        Some((b, e)) => p + b * e.fixed_columns::<C>(first),
+    };
+    out.fixed_columns_mut::<C>(first).copy_from(&p);
+}
+
 /// Below this `z = λ̄² Δ²` the hyperbolic functions use their series.
 const SERIES_Z: f64 = 0.25;
 /// `1/n!` for `n = 0 … 20`.
@@ -708,13 +759,13 @@ impl Sbcd {
         let h = &st.h;
         let jl = so3::left_jacobian(&st.rotation);
         let b = jl * st.iw_inv * span_time;
-        let rate = jl * (st.iw_inv * skew(&st.l) - skew(&st.omega)) * span_time;
+        let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
         let turn = so3::rotation_matrix(&st.exp);
         let mut dn = match d_eval {
-            None => (turn + rate) * d_start,
-            Some(d_e) => turn * d_start + rate * d_e,
+            None => rotation_product(&(turn + rate), d_start, None),
+            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
         };
-        let br = b * skew(&rbar) * (-m);
+        let br = times_skew(&b, &rbar) * (-m);
         let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
         let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
             + st.omega * st.span;
@@ -725,7 +776,7 @@ impl Sbcd {
         add(col::L, &b);
         add(col::V, &(br * h.cm1));
         add(col::A0, &(br * h.s1));
-        add(col::RBAR, &(b * skew(&st.dv) * m));
+        add(col::RBAR, &(times_skew(&b, &st.dv) * m));
         add(col::ETA, &(b * (m * delta)));
         let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
         c_ls += dl_dls;
@@ -919,6 +970,62 @@ impl Sbcd {
                 .copy_from(&(so3::left_jacobian(&rot) * tau));
             fu.fixed_view_mut::<3, 1>(rq_l, input::DURATION)
                 .copy_from(&we);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Guards: the stage Jacobian's structured products are bitwise
+    //! nalgebra's full products (up to the sign of an exact zero) on the
+    //! inputs the stages see: a zero CoM position block in `D`, non-zero
+    //! entries elsewhere.
+
+    use super::*;
+
+    fn value(i: usize) -> f64 {
+        ((i as f64) * 0.618_033_988_75 + 0.1).sin() * (1.0 + (i % 7) as f64)
+    }
+
+    fn matrix(seed: usize) -> Matrix3<f64> {
+        Matrix3::from_fn(|i, j| value(seed + 3 * i + j))
+    }
+
+    fn jacobian(seed: usize) -> SubstepJacobian {
+        SubstepJacobian::from_fn(|i, j| {
+            if (col::P..col::P + 3).contains(&j) {
+                0.0
+            } else {
+                value(seed + 100 + col::N * i + j)
+            }
+        })
+    }
+
+    #[test]
+    fn the_structured_products_are_bitwise_the_full_ones() {
+        // Bitwise, but for the sign of an exact zero (`-0.0 == 0.0`): the
+        // full product's zero column sums to −0 where a row of `a` is negative.
+        #[allow(clippy::float_cmp)]
+        let same = |x: &[f64], y: &[f64]| {
+            x.iter()
+                .zip(y)
+                .all(|(p, q)| p.to_bits() == q.to_bits() || (*p == 0.0 && *q == 0.0))
+        };
+        for seed in 0..200 {
+            let (a, b) = (matrix(seed), matrix(seed + 50));
+            let v = Vector3::new(value(seed + 7), value(seed + 11), value(seed + 13));
+            assert!(same(
+                times_skew(&a, &v).as_slice(),
+                (a * skew(&v)).as_slice()
+            ));
+            let (d, e) = (jacobian(seed), jacobian(seed + 1));
+            let one = rotation_product(&a, &d, None);
+            assert!(same(one.as_slice(), (a * d).as_slice()), "a d, seed {seed}");
+            let two = rotation_product(&a, &d, Some((&b, &e)));
+            assert!(
+                same(two.as_slice(), (a * d + b * e).as_slice()),
+                "a d + b e, seed {seed}"
+            );
         }
     }
 }

@@ -27,7 +27,8 @@ the commit and the toolchain in its header. Sections (all by default):
 - crocoddyl: benches/crocoddyl_side_by_side.py (needs `pip install
   crocoddyl`; skipped with a note when it cannot be imported);
 - scaling: `sbcd bench --problem walk` at N = 24, 96, 768 with one and two
-  threads;
+  threads (each pass over its time at N = 24, the trial points per
+  iteration, and the peak resident memory of each horizon);
 - mpc: `sbcd mpc` on the walk, 200 steady replans, and
   benches/mpc_pushes.py (36 pushes at 0.3 and at 0.5 m/s, periodic tail;
   skipped with --quick);
@@ -72,6 +73,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SBCD = os.path.join(ROOT, "target", "release", "sbcd")
@@ -399,21 +401,59 @@ def section_crocoddyl(quick):
             "```text\n" + out.strip() + "\n```")
 
 
+def peak_resident_kib(args):
+    """The largest resident set (KiB) of one run of `args`, read from its
+    /proc/PID/status while it runs (`VmHWM`: the exec'd program's own, where
+    the rusage of a forked child counts the forking Python's too); None
+    without /proc."""
+    child = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    peak = None
+    while child.poll() is None:
+        try:
+            with open(f"/proc/{child.pid}/status") as f:
+                for line in f:
+                    if line.startswith("VmHWM:"):
+                        peak = max(peak or 0, int(line.split()[1]))
+        except OSError:
+            pass
+        time.sleep(0.005)
+    if child.returncode not in (0, 3):
+        sys.exit(f"{' '.join(args)} exited with {child.returncode}")
+    return peak
+
+
 def section_scaling(quick):
-    horizons = "24,96,768"
-    results = sbcd_json("bench", "--problem", "walk", "--horizon", horizons, "--threads", "1,2",
-                        "--repeats", "3", "--max-iter", "5")["results"]
+    horizons = [24, 96, 768]
+    results = sbcd_json("bench", "--problem", "walk", "--horizon", ",".join(map(str, horizons)),
+                        "--threads", "1,2", "--repeats", "3", "--max-iter", "5")["results"]
     base = {r["threads"]: r for r in results if r["horizon"] == 24}
+    passes = ("time_per_iteration_s", "linearize_s", "backward_s", "forward_s")
     rows = []
     for r in results:
+        b = base[r["threads"]]
+        scale = [f"{r[k] / b[k]:.1f}" for k in passes]
         rows.append([r["horizon"], r["threads"], ms(r["time_per_iteration_s"]),
                      ms(r["linearize_s"]), ms(r["backward_s"]), ms(r["forward_s"]),
-                     f"{r['time_per_iteration_s'] / base[r['threads']]['time_per_iteration_s']:.1f}"])
+                     f"{r['trials_per_iteration']:.2f}", " / ".join(scale)])
+    # The memory each horizon's solver and problem hold: the peak resident
+    # set of one horizon's benchmark.
+    resident = {n: peak_resident_kib([SBCD, "bench", "--problem", "walk", "--horizon", str(n),
+                                      "--repeats", "3", "--max-iter", "5"])
+                for n in horizons}
+    memory = ""
+    if None not in resident.values():
+        per_knot = (resident[768] - resident[24]) / (768 - 24)
+        memory = (" Peak resident memory of one horizon's benchmark: "
+                  + ", ".join(f"{resident[n] / 1024:.1f} MB at N = {n}" for n in horizons)
+                  + f", {per_knot:.0f} kB more per knot.")
     text = ("The walk's iteration at longer horizons (5 iterations per solve, median "
             "of 3 solves). Command: `sbcd bench --problem walk --horizon 24,96,768 "
-            "--threads 1,2 --repeats 3 --max-iter 5 --json`.\n\n")
+            "--threads 1,2 --repeats 3 --max-iter 5 --json`. The last column is each "
+            "figure over the same figure at N = 24 (iteration / linearise / backward / "
+            "forward); linear is N / 24 (4.0 and 32.0)." + memory + "\n\n")
     return text + table(["N", "threads", "per iteration [ms]", "linearise [ms]",
-                         "backward [ms]", "forward [ms]", "t(N) / t(24)"], rows)
+                         "backward [ms]", "forward [ms]", "trial points per iteration",
+                         "t(N) / t(24): iteration / linearise / backward / forward"], rows)
 
 
 def section_mpc(quick):

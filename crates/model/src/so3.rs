@@ -35,14 +35,21 @@ pub fn exp(theta: &Vector3<f64>) -> UnitQuaternion<f64> {
     let angle_sq = theta.norm_squared();
     let angle = angle_sq.sqrt();
     let half = 0.5 * angle;
-    // sin(φ/2)/φ, by series near 0 where the quotient is 0/0.
-    let k = if angle < 1e-6 {
+    // sin(φ/2)/φ, by series near 0 where the quotient is 0/0 (the series
+    // over 1: the same value). Chosen operands of one division rather than
+    // two branches, so that nothing splits the function's block: the sine
+    // and the cosine then become one `sincos` call (one argument reduction
+    // for both; glibc's gives the same values as `sin` and `cos`).
+    let (sin_half, cos_half) = (half.sin(), half.cos());
+    let small = angle < 1e-6;
+    let numerator = if small {
         0.5 - angle_sq / 48.0
     } else {
-        half.sin() / angle
+        sin_half
     };
+    let k = numerator / if small { 1.0 } else { angle };
     UnitQuaternion::new_unchecked(Quaternion::new(
-        half.cos(),
+        cos_half,
         k * theta.x,
         k * theta.y,
         k * theta.z,

@@ -173,12 +173,15 @@ struct BenchResult {
 struct PeakReport {
     /// 4-lane fused multiply-add peak, Gflop/s.
     avx2_gflops: f64,
-    /// 8-lane peak, Gflop/s (`null` when the build or the CPU lacks AVX-512F).
+    /// 8-lane peak, Gflop/s (`null` when the CPU lacks AVX-512).
     avx512_gflops: Option<f64>,
-    /// What the 4-lane loop compiled to.
+    /// The kernel path the 4-lane loop ran on.
     isa_256: &'static str,
-    /// Whether this CPU has AVX-512F.
+    /// Whether this CPU has AVX-512 (x86-64-v4).
     cpu_has_avx512: bool,
+    /// The path the solver's dense kernels run on, chosen from the CPU at
+    /// run time.
+    kernel_path: &'static str,
 }
 
 fn median(values: &mut [f64]) -> f64 {
@@ -374,16 +377,17 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
         avx512_gflops: peak.lanes_8.map(gflops),
         isa_256: peak.isa_256,
         cpu_has_avx512: peak.cpu_has_avx512,
+        kernel_path: peak.kernel_path,
     };
     err!(
-        "FMA peak of one core: {:.1} Gflop/s on 4 lanes ({}), {}",
+        "FMA peak of one core: {:.1} Gflop/s on 4 lanes ({}), {}; the dense kernels run on {}",
         peak_report.avx2_gflops,
         peak.isa_256,
-        match (peak_report.avx512_gflops, peak.cpu_has_avx512) {
-            (Some(p), _) => format!("{p:.1} Gflop/s on 8 lanes (avx512f)"),
-            (None, true) => "8 lanes not measured (the build lacks AVX-512F)".to_string(),
-            (None, false) => "no AVX-512F on this CPU".to_string(),
-        }
+        match peak_report.avx512_gflops {
+            Some(p) => format!("{p:.1} Gflop/s on 8 lanes (avx512)"),
+            None => "no AVX-512 on this CPU".to_string(),
+        },
+        peak.kernel_path,
     );
     err!(
         "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9} {:>8} {:>13} {:>14} {:>10} {:>10} {:>7} {:>7}",

@@ -60,6 +60,7 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::dense::{Isa, Kernel, KernelPath, run_on};
 use crate::problem::{KnotDerivatives, Problem};
 use crate::status::SolverError;
 
@@ -483,82 +484,88 @@ pub fn riccati_flops<P: Problem>(
 /// The core's peak rate of fused multiply-adds, in flop/s (two per lane).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FmaPeak {
-    /// On 4 lanes of doubles (256-bit vectors: AVX2 with FMA where the
-    /// build enables them, else what the build has, see `isa_256`).
+    /// On 4 lanes of doubles (256-bit vectors: the AVX2 path where the CPU
+    /// has AVX2 and FMA, else the portable one, see `isa_256`).
     pub lanes_4: f64,
-    /// On 8 lanes (512-bit, AVX-512F with FMA), when the build enables
-    /// AVX-512F; `None` otherwise (see `cpu_has_avx512`).
+    /// On 8 lanes (512-bit, the AVX-512 path), when the CPU has AVX-512;
+    /// `None` otherwise.
     pub lanes_8: Option<f64>,
-    /// The instructions the 4-lane loop compiled to.
+    /// The path the 4-lane loop ran on ([`KernelPath::name`]).
     pub isa_256: &'static str,
-    /// Whether the CPU running this has AVX-512F (detected at run time).
+    /// Whether the CPU running this has AVX-512 (x86-64-v4, detected at run
+    /// time).
     pub cpu_has_avx512: bool,
+    /// The path the solver's dense kernels run on ([`KernelPath::detected`]).
+    pub kernel_path: &'static str,
 }
 
-/// A vector of doubles the peak loop runs on.
-trait Lanes: Copy {
-    const LANES: usize;
-    fn splat(x: f64) -> Self;
-    fn fma(self, a: Self, b: Self) -> Self;
-    fn sum(self) -> f64;
+/// `rounds` rounds of `ACCUMULATORS` independent `acc = acc·a + b` on
+/// `LANES` (4 or 8) lanes, as a dense kernel: timed inside the path's
+/// target-feature call.
+struct FmaLoop<const LANES: usize, const ACCUMULATORS: usize> {
+    rounds: usize,
 }
 
-impl Lanes for wide::f64x4 {
-    const LANES: usize = 4;
-    fn splat(x: f64) -> Self {
-        wide::f64x4::splat(x)
-    }
+impl<const LANES: usize, const ACCUMULATORS: usize> Kernel for FmaLoop<LANES, ACCUMULATORS> {
+    /// Seconds taken.
+    type Output = f64;
+
     #[inline(always)]
-    fn fma(self, a: Self, b: Self) -> Self {
-        self.mul_add(a, b)
-    }
-    fn sum(self) -> f64 {
-        self.reduce_add()
+    fn run<I: Isa>(self, isa: I) -> f64 {
+        let (a, b, one) = (black_box(0.999_999), black_box(1e-6), black_box(1.0));
+        let start = Instant::now();
+        let sum = if LANES == 8 {
+            let (a, b) = (isa.splat8(a), isa.splat8(b));
+            let mut acc = [isa.splat8(one); ACCUMULATORS];
+            for _ in 0..self.rounds {
+                for x in acc.iter_mut() {
+                    *x = isa.mul_add8(*x, a, b);
+                }
+            }
+            acc.iter()
+                .map(|v| isa.array8(*v).iter().sum::<f64>())
+                .sum::<f64>()
+        } else {
+            let (a, b) = (isa.splat4(a), isa.splat4(b));
+            let mut acc = [isa.splat4(one); ACCUMULATORS];
+            for _ in 0..self.rounds {
+                for x in acc.iter_mut() {
+                    *x = isa.mul_add4(*x, a, b);
+                }
+            }
+            acc.iter()
+                .map(|v| isa.array4(*v).iter().sum::<f64>())
+                .sum::<f64>()
+        };
+        let seconds = start.elapsed().as_secs_f64();
+        black_box(sum);
+        seconds
     }
 }
 
-impl Lanes for wide::f64x8 {
-    const LANES: usize = 8;
-    fn splat(x: f64) -> Self {
-        wide::f64x8::splat(x)
-    }
-    #[inline(always)]
-    fn fma(self, a: Self, b: Self) -> Self {
-        self.mul_add(a, b)
-    }
-    fn sum(self) -> f64 {
-        self.reduce_add()
-    }
-}
-
-/// Flop/s of `rounds` rounds of `ACCUMULATORS` independent `acc = acc·a + b`:
-/// more than a core's fused multiply-adds in flight (up to four pipes × a
-/// latency of four cycles), few enough to stay in the vector registers
-/// (16 with AVX2, 32 with AVX-512).
-fn fma_rate<V: Lanes, const ACCUMULATORS: usize>(rounds: usize) -> f64 {
-    let (a, b) = (V::splat(black_box(0.999_999)), V::splat(black_box(1e-6)));
-    let mut acc = [V::splat(black_box(1.0)); ACCUMULATORS];
-    let start = Instant::now();
-    for _ in 0..rounds {
-        for x in acc.iter_mut() {
-            *x = x.fma(a, b);
-        }
-    }
-    let seconds = start.elapsed().as_secs_f64();
-    black_box(acc.iter().map(|v| v.sum()).sum::<f64>());
-    (rounds * ACCUMULATORS * V::LANES * 2) as f64 / seconds
+/// Flop/s of `rounds` rounds of `ACCUMULATORS` independent `acc = acc·a + b`
+/// on `path`: more than a core's fused multiply-adds in flight (up to four
+/// pipes × a latency of four cycles), few enough to stay in the vector
+/// registers (16 with AVX2, 32 with AVX-512).
+fn fma_rate<const LANES: usize, const ACCUMULATORS: usize>(path: KernelPath, rounds: usize) -> f64 {
+    let seconds = run_on(path, FmaLoop::<LANES, ACCUMULATORS> { rounds });
+    (rounds * ACCUMULATORS * LANES * 2) as f64 / seconds
 }
 
 /// The best of `tries` runs of about `seconds` each of the peak loop.
-fn best_rate<V: Lanes, const ACCUMULATORS: usize>(seconds: f64, tries: usize) -> f64 {
+fn best_rate<const LANES: usize, const ACCUMULATORS: usize>(
+    path: KernelPath,
+    seconds: f64,
+    tries: usize,
+) -> f64 {
     // Calibrate the round count on a short run, then keep the fastest try
     // (a shared machine only ever slows a run down).
     let probe = 100_000;
-    let rate = fma_rate::<V, ACCUMULATORS>(probe);
-    let per_round = (ACCUMULATORS * V::LANES * 2) as f64;
+    let rate = fma_rate::<LANES, ACCUMULATORS>(path, probe);
+    let per_round = (ACCUMULATORS * LANES * 2) as f64;
     let rounds = ((seconds * rate / per_round) as usize).max(probe);
     (0..tries)
-        .map(|_| fma_rate::<V, ACCUMULATORS>(rounds))
+        .map(|_| fma_rate::<LANES, ACCUMULATORS>(path, rounds))
         .fold(0.0, f64::max)
 }
 
@@ -569,28 +576,23 @@ pub const PEAK_RUNS: usize = 50;
 pub const PEAK_RUN_S: f64 = 0.002;
 
 /// Measures the core's fused multiply-add peak: the fastest of
-/// [`PEAK_RUNS`] runs of [`PEAK_RUN_S`] on each width.
+/// [`PEAK_RUNS`] runs of [`PEAK_RUN_S`] on each width, on the kernels'
+/// own paths (AVX2 for 4 lanes, AVX-512 for 8, where the CPU has them).
 pub fn fma_peak() -> FmaPeak {
-    let isa_256 = if cfg!(all(target_feature = "avx", target_feature = "fma")) {
-        "avx2+fma"
-    } else if cfg!(target_feature = "avx") {
-        "avx"
+    let available = KernelPath::available();
+    let path_256 = if available.contains(&KernelPath::Avx2) {
+        KernelPath::Avx2
     } else {
-        "sse2"
+        KernelPath::Portable
     };
-    #[cfg(target_arch = "x86_64")]
-    let cpu_has_avx512 = std::arch::is_x86_feature_detected!("avx512f");
-    #[cfg(not(target_arch = "x86_64"))]
-    let cpu_has_avx512 = false;
-    let lanes_8 = if cfg!(target_feature = "avx512f") && cpu_has_avx512 {
-        Some(best_rate::<wide::f64x8, 24>(PEAK_RUN_S, PEAK_RUNS))
-    } else {
-        None
-    };
+    let cpu_has_avx512 = available.contains(&KernelPath::Avx512);
+    let lanes_8 =
+        cpu_has_avx512.then(|| best_rate::<8, 24>(KernelPath::Avx512, PEAK_RUN_S, PEAK_RUNS));
     FmaPeak {
-        lanes_4: best_rate::<wide::f64x4, 12>(PEAK_RUN_S, PEAK_RUNS),
+        lanes_4: best_rate::<4, 12>(path_256, PEAK_RUN_S, PEAK_RUNS),
         lanes_8,
-        isa_256,
+        isa_256: path_256.name(),
         cpu_has_avx512,
+        kernel_path: KernelPath::detected().name(),
     }
 }

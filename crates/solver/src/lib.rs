@@ -232,6 +232,7 @@ mod trial;
 mod workspace;
 
 pub use barrier::{RelaxedLogBarrier, StageBarrier};
+pub use dense::KernelPath;
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{DynamicsPattern, KnotDerivatives, MirroredRows, Problem, SparsityPattern};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};

@@ -1,10 +1,8 @@
 //! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
 //! outer products, transposes and symmetric completion.
 
-use wide::{f64x2, f64x4, f64x8};
-
-use super::vector::dot;
-use super::{LANES, mul_add, store};
+use super::vector::dot_on;
+use super::{Isa, LANES, dispatched, store};
 
 /// The four dot products `[x0·y0, x1·y0, x0·y1, x1·y1]` sharing loads.
 #[inline(always)]
@@ -53,14 +51,102 @@ pub(crate) enum Part {
     Lower,
 }
 
-/// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
-/// `C` (`m × n`); with `beta == 0` the old `C` is not read. With
-/// [`Part::Lower`] only `C[i, j]` with `i ≥ j` is written.
+dispatched! {
+    /// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B`
+    /// (`k × n`), `C` (`m × n`); with `beta == 0` the old `C` is not read.
+    /// With [`Part::Lower`] only `C[i, j]` with `i ≥ j` is written.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a BLAS-style kernel: sizes, scalars and operands"
+    )]
+    pub(crate) fn gemm_tn<'a>(
+        c: &'a mut [f64],
+        m: usize,
+        n: usize,
+        k: usize,
+        alpha: f64,
+        a: &'a [f64],
+        b: &'a [f64],
+        beta: f64,
+        part: Part,
+    ) => gemm_tn_on;
+    /// The small-size path of [`gemm_nn`].
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a BLAS-style kernel: sizes, scalars and operands"
+    )]
+    fn gemm_nn_small<'a>(
+        c: &'a mut [f64],
+        ldc: usize,
+        m: usize,
+        n: usize,
+        k: usize,
+        alpha: f64,
+        a: &'a [f64],
+        lda: usize,
+        b: &'a [f64],
+        ldb: usize,
+        beta: f64,
+        part: Part,
+        shape: Shape,
+    ) => gemm_nn_small_on;
+    /// The register-blocked path of [`gemm_nn`]; a call of its own, so that
+    /// the small-size path does not pay for its large stack frame.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a BLAS-style kernel: sizes, scalars and operands"
+    )]
+    fn gemm_nn_blocked<'a>(
+        c: &'a mut [f64],
+        ldc: usize,
+        m: usize,
+        n: usize,
+        k: usize,
+        alpha: f64,
+        a: &'a [f64],
+        lda: usize,
+        b: &'a [f64],
+        ldb: usize,
+        beta: f64,
+        part: Part,
+        shape: Shape,
+    ) => gemm_nn_blocked_on;
+    /// Writes the transpose of the column-major `rows × cols` matrix `a`
+    /// into `at` (`cols × rows`), so that `Aᵀ B` products can run as
+    /// [`gemm_nn`] (see [`transpose_on`]).
+    pub(crate) fn transpose<'a>(at: &'a mut [f64], a: &'a [f64], rows: usize, cols: usize)
+        => transpose_on;
+    /// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and
+    /// `j` in `b_columns` (see [`gemm_tn_on_columns_on`]).
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a BLAS-style kernel: sizes, scalars and operands"
+    )]
+    pub(crate) fn gemm_tn_on_columns<'a>(
+        c: &'a mut [f64],
+        m: usize,
+        k: usize,
+        alpha: f64,
+        a: &'a [f64],
+        a_columns: &'a [usize],
+        b: &'a [f64],
+        b_columns: &'a [usize],
+        lower_only: bool,
+    ) => gemm_tn_on_columns_on;
+    /// `C = A Bᵀ` on and below the diagonal blocks for operands stored in
+    /// panels (see [`syrk_lower_panels_on`]).
+    pub(crate) fn syrk_lower_panels<'a>(c: &'a mut [f64], m: usize, k: usize, a: &'a [f64], b: &'a [f64])
+        => syrk_lower_panels_on;
+}
+
+/// [`gemm_tn`] on `isa`.
+#[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-pub(crate) fn gemm_tn(
+fn gemm_tn_on<I: Isa>(
+    isa: I,
     c: &mut [f64],
     m: usize,
     n: usize,
@@ -100,16 +186,16 @@ pub(crate) fn gemm_tn(
             }
             if i < m {
                 let a0 = &a[i * k..(i + 1) * k];
-                store(&mut c[i + j * m], alpha, beta, dot(a0, b0));
+                store(&mut c[i + j * m], alpha, beta, dot_on(isa, a0, b0));
                 if !(part == Part::Lower && i < j + 1) {
-                    store(&mut c[i + (j + 1) * m], alpha, beta, dot(a0, b1));
+                    store(&mut c[i + (j + 1) * m], alpha, beta, dot_on(isa, a0, b1));
                 }
             }
             j += 2;
         } else {
             while i < m {
                 let a0 = &a[i * k..(i + 1) * k];
-                store(&mut c[i + j * m], alpha, beta, dot(a0, b0));
+                store(&mut c[i + j * m], alpha, beta, dot_on(isa, a0, b0));
                 i += 1;
             }
             j += 1;
@@ -117,21 +203,8 @@ pub(crate) fn gemm_tn(
     }
 }
 
-/// Rows of `C` per register block of [`gemm_nn`], loaded as one contiguous
-/// slice of an `A` column in four-lane vectors: one of them (two SSE2
-/// registers) on baseline x86-64; two (one AVX register each) when the build
-/// enables AVX, whose registers are twice as wide; four (two AVX-512
-/// registers, of which it has 32) when it enables AVX-512.
-#[cfg(not(target_feature = "avx"))]
-const BLOCK_ROWS: usize = 4;
-#[cfg(all(target_feature = "avx", not(target_feature = "avx512f")))]
-const BLOCK_ROWS: usize = 8;
-#[cfg(target_feature = "avx512f")]
-const BLOCK_ROWS: usize = 16;
-/// Four-lane vectors per column of a full register block.
-const BLOCK_QUADS: usize = BLOCK_ROWS / 4;
 /// Columns of `C` per register block of [`gemm_nn`]: each broadcast entry of
-/// `B` feeds [`BLOCK_ROWS`] products. The accumulators plus the `A` slice
+/// `B` feeds [`Isa::BLOCK_ROWS`] products. The accumulators plus the `A` slice
 /// and one broadcast fit in the 16 vector registers of x86-64.
 const BLOCK_COLS: usize = 4;
 
@@ -149,7 +222,8 @@ pub(crate) enum Shape {
 
 /// The accumulators of one `MR × NR` register block: per column, `Q`
 /// four-lane vectors, then a pair and an odd row where `MR` asks for them.
-type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR], [f64; NR]);
+type BlockSums<I, const Q: usize, const NR: usize> =
+    ([[<I as Isa>::F4; Q]; NR], [<I as Isa>::F2; NR], [f64; NR]);
 
 /// One `MR × NR` block `Σ_{p0 ≤ p < p1} A[i.., p] B[p, j..]` of [`gemm_nn`]
 /// with `MR = 4·Q + 2·PAIR + ODD`, as an outer product per `p`: a contiguous
@@ -163,7 +237,15 @@ type BlockSums<const Q: usize, const NR: usize> = ([[f64x4; Q]; NR], [f64x2; NR]
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, const NR: usize>(
+fn block_nn<
+    I: Isa,
+    const MR: usize,
+    const Q: usize,
+    const PAIR: bool,
+    const ODD: bool,
+    const NR: usize,
+>(
+    isa: I,
     a: &[f64],
     lda: usize,
     b: &[f64],
@@ -172,14 +254,14 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
     j: usize,
     p0: usize,
     p1: usize,
-) -> BlockSums<Q, NR> {
+) -> BlockSums<I, Q, NR> {
     debug_assert_eq!(MR, 4 * Q + 2 * usize::from(PAIR) + usize::from(ODD));
     // Pairs of quads run as eight-lane vectors (one AVX-512 register, two
     // AVX ones): the same fused multiply-adds per lane. `octs[..][o]` for
     // `o < Q / 2` holds quads 2o and 2o + 1; an odd last quad runs alone.
-    let mut octs = [[f64x8::ZERO; Q]; NR];
-    let mut quads = [[f64x4::ZERO; Q]; NR];
-    let mut pairs = [f64x2::ZERO; NR];
+    let mut octs = [[isa.splat8(0.0); Q]; NR];
+    let mut quads = [[isa.splat4(0.0); Q]; NR];
+    let mut pairs = [isa.splat2(0.0); NR];
     let mut odd = [0.0f64; NR];
     let (n_octs, last_quad) = (Q / 2, Q % 2 == 1);
     if p0 < p1 {
@@ -195,23 +277,23 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
             let col = &a[offset..offset + MR];
             offset += lda;
             let (a_eights, _) = col.as_chunks::<8>();
-            let a_octs: [f64x8; Q] = std::array::from_fn(|o| {
+            let a_octs: [I::F8; Q] = std::array::from_fn(|o| {
                 if o < n_octs {
-                    f64x8::new(a_eights[o])
+                    isa.load8(a_eights[o])
                 } else {
-                    f64x8::ZERO
+                    isa.splat8(0.0)
                 }
             });
             let (a_fours, rest) = col.as_chunks::<4>();
             let a_quad = if last_quad {
-                f64x4::new(a_fours[Q - 1])
+                isa.load4(a_fours[Q - 1])
             } else {
-                f64x4::ZERO
+                isa.splat4(0.0)
             };
             let a_pair = if PAIR {
-                f64x2::new([rest[0], rest[1]])
+                isa.load2([rest[0], rest[1]])
             } else {
-                f64x2::ZERO
+                isa.splat2(0.0)
             };
             let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
             for ((((oct_acc, quad_acc), pair_acc), odd_acc), b_col) in octs
@@ -222,29 +304,29 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
                 .zip(&b_cols)
             {
                 let b = b_col[t];
-                // A fused multiply-add where the build has FMA, else a
+                // A fused multiply-add where the path has FMA, else a
                 // product then a sum: either way one fixed order.
-                let b8 = f64x8::splat(b);
+                let b8 = isa.splat8(b);
                 for (acc, &a_oct) in oct_acc.iter_mut().zip(&a_octs).take(n_octs) {
-                    *acc = a_oct.mul_add(b8, *acc);
+                    *acc = isa.mul_add8(a_oct, b8, *acc);
                 }
                 if last_quad {
-                    quad_acc[Q - 1] = a_quad.mul_add(f64x4::splat(b), quad_acc[Q - 1]);
+                    quad_acc[Q - 1] = isa.mul_add4(a_quad, isa.splat4(b), quad_acc[Q - 1]);
                 }
                 if PAIR {
-                    *pair_acc = a_pair.mul_add(f64x2::splat(b), *pair_acc);
+                    *pair_acc = isa.mul_add2(a_pair, isa.splat2(b), *pair_acc);
                 }
                 if ODD {
-                    *odd_acc = mul_add(a_odd, b, *odd_acc);
+                    *odd_acc = isa.mul_add(a_odd, b, *odd_acc);
                 }
             }
         }
     }
     for (quad_acc, oct_acc) in quads.iter_mut().zip(&octs) {
         for (o, oct) in oct_acc.iter().enumerate().take(n_octs) {
-            let lanes = oct.as_array();
-            quad_acc[2 * o] = f64x4::new([lanes[0], lanes[1], lanes[2], lanes[3]]);
-            quad_acc[2 * o + 1] = f64x4::new([lanes[4], lanes[5], lanes[6], lanes[7]]);
+            let lanes = isa.array8(*oct);
+            quad_acc[2 * o] = isa.load4([lanes[0], lanes[1], lanes[2], lanes[3]]);
+            quad_acc[2 * o + 1] = isa.load4([lanes[4], lanes[5], lanes[6], lanes[7]]);
         }
     }
     (quads, pairs, odd)
@@ -257,12 +339,14 @@ fn block_nn<const MR: usize, const Q: usize, const PAIR: bool, const ODD: bool, 
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
 fn block_nn_store<
+    I: Isa,
     const MR: usize,
     const Q: usize,
     const PAIR: bool,
     const ODD: bool,
     const NR: usize,
 >(
+    isa: I,
     c: &mut [f64],
     ldc: usize,
     k: usize,
@@ -284,7 +368,8 @@ fn block_nn_store<
         Shape::Lower => (0, k.min(i + MR)),
         Shape::Upper => (i.min(k), k),
     };
-    let (quads, pairs, odd) = block_nn::<MR, Q, PAIR, ODD, NR>(a, lda, b, ldb, i, j, p0, p1);
+    let (quads, pairs, odd) =
+        block_nn::<I, MR, Q, PAIR, ODD, NR>(isa, a, lda, b, ldb, i, j, p0, p1);
     // Only blocks that cross the diagonal need the per-entry test.
     // (and a block overlapping the rows before, whose first `skip` rows are
     // not stored).
@@ -297,9 +382,9 @@ fn block_nn_store<
                     continue;
                 }
                 let v = if ii < 4 * Q {
-                    quads[jj][ii / 4].as_array()[ii % 4]
+                    isa.array4(quads[jj][ii / 4])[ii % 4]
                 } else if PAIR && ii < 4 * Q + 2 {
-                    pairs[jj].as_array()[ii - 4 * Q]
+                    isa.array2(pairs[jj])[ii - 4 * Q]
                 } else {
                     odd[jj]
                 };
@@ -309,26 +394,25 @@ fn block_nn_store<
         }
         // Lanes as vectors (the same operations as the scalar path).
         let (c_quads, rest) = c_col.as_chunks_mut::<4>();
-        let (alpha4, beta4) = (f64x4::splat(alpha), f64x4::splat(beta));
+        let (alpha4, beta4) = (isa.splat4(alpha), isa.splat4(beta));
         for (c_quad, &v) in c_quads.iter_mut().zip(&quads[jj]) {
-            *c_quad = if beta == 0.0 {
-                alpha4 * v
+            *c_quad = isa.array4(if beta == 0.0 {
+                isa.mul4(alpha4, v)
             } else {
-                beta4 * f64x4::new(*c_quad) + alpha4 * v
-            }
-            .to_array();
+                isa.add4(isa.mul4(beta4, isa.load4(*c_quad)), isa.mul4(alpha4, v))
+            });
         }
         let (c_pair, c_odd) = rest.split_at_mut(2 * usize::from(PAIR));
         if PAIR {
-            let (alpha2, beta2) = (f64x2::splat(alpha), f64x2::splat(beta));
+            let (alpha2, beta2) = (isa.splat2(alpha), isa.splat2(beta));
             let v = pairs[jj];
-            let old = f64x2::new([c_pair[0], c_pair[1]]);
+            let old = isa.load2([c_pair[0], c_pair[1]]);
             let new = if beta == 0.0 {
-                alpha2 * v
+                isa.mul2(alpha2, v)
             } else {
-                beta2 * old + alpha2 * v
+                isa.add2(isa.mul2(beta2, old), isa.mul2(alpha2, v))
             };
-            c_pair.copy_from_slice(new.as_array());
+            c_pair.copy_from_slice(&isa.array2(new));
         }
         if ODD {
             store(&mut c_odd[0], alpha, beta, odd[jj]);
@@ -337,11 +421,13 @@ fn block_nn_store<
 }
 
 /// One column block (`NR` columns from `j`) of [`gemm_nn`]: its row blocks.
+#[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn column_block_nn<const NR: usize>(
+fn column_block_nn<I: Isa, const NR: usize>(
+    isa: I,
     c: &mut [f64],
     ldc: usize,
     m: usize,
@@ -359,37 +445,49 @@ fn column_block_nn<const NR: usize>(
     // In lower mode the blocks whose last row lies above column j are empty.
     let mut i = match part {
         Part::Full => 0,
-        Part::Lower => j - j % BLOCK_ROWS,
+        Part::Lower => j - j % I::BLOCK_ROWS,
     };
+    let block_rows = I::BLOCK_ROWS;
     // One block of MR = 4·Q + 2·PAIR + ODD rows at the current i.
     macro_rules! block {
         ($mr:expr, $q:expr, $pair:expr, $odd:expr) => {
             block!($mr, $q, $pair, $odd, 0)
         };
         ($mr:expr, $q:expr, $pair:expr, $odd:expr, $skip:expr) => {
-            block_nn_store::<{ $mr }, { $q }, $pair, $odd, NR>(
-                c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j, $skip,
+            block_nn_store::<I, { $mr }, { $q }, $pair, $odd, NR>(
+                isa, c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j, $skip,
             )
         };
     }
-    while i + BLOCK_ROWS <= m {
-        if i + BLOCK_ROWS + 1 == m {
+    // A full block (`$odd`: and one more row), as a match on the path's
+    // constant height (a const generic cannot be computed from it).
+    macro_rules! full_block {
+        ($odd:expr, $skip:expr) => {
+            match block_rows {
+                4 => block!(4 + $odd as usize, 1, false, $odd, $skip),
+                8 => block!(8 + $odd as usize, 2, false, $odd, $skip),
+                _ => block!(16 + $odd as usize, 4, false, $odd, $skip),
+            }
+        };
+    }
+    while i + block_rows <= m {
+        if i + block_rows + 1 == m {
             // One row left over: a taller last block instead of a 1-row one,
             // whose loop would pay the loads and overhead of a full block.
-            block!(BLOCK_ROWS + 1, BLOCK_QUADS, false, true);
+            full_block!(true, 0);
             return;
         }
-        block!(BLOCK_ROWS, BLOCK_QUADS, false, false);
-        i += BLOCK_ROWS;
+        full_block!(false, 0);
+        i += block_rows;
     }
-    if i < m && m >= BLOCK_ROWS {
+    if i < m && m >= block_rows {
         // The rows left over as a full block ending at row m, overlapping
         // the one before, whose rows it computes again but does not store:
         // the narrow blocks' few accumulator chains were bound by the
         // latency of their multiply-adds.
         let done = i;
-        i = m - BLOCK_ROWS;
-        block!(BLOCK_ROWS, BLOCK_QUADS, false, false, done - i);
+        i = m - block_rows;
+        full_block!(false, done - i);
         return;
     }
     // The rows left over (fewer than BLOCK_ROWS): quads, a pair, an odd row.
@@ -410,7 +508,7 @@ fn column_block_nn<const NR: usize>(
         13 => block!(13, 3, false, true),
         14 => block!(14, 3, true, false),
         rows => {
-            debug_assert_eq!(rows, 15, "fewer than BLOCK_ROWS rows are left");
+            debug_assert_eq!(rows, 15, "fewer than BLOCK_ROWS (at most 16) rows are left");
             block!(15, 3, true, true)
         }
     }
@@ -422,12 +520,13 @@ const SMALL_PRODUCT: usize = 64;
 
 /// [`gemm_nn`] one entry at a time, for small sizes. Each entry is summed
 /// over `p` in increasing order from zero, as in the blocked path.
-#[inline]
+#[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn gemm_nn_small(
+fn gemm_nn_small_on<I: Isa>(
+    isa: I,
     c: &mut [f64],
     ldc: usize,
     m: usize,
@@ -457,7 +556,7 @@ fn gemm_nn_small(
             if p0 < p1 {
                 let a_row = a[i + p0 * lda..].iter().step_by(lda);
                 for (a_ip, b_pj) in a_row.zip(&b[p0 + j * ldb..p1 + j * ldb]) {
-                    v = mul_add(*a_ip, *b_pj, v);
+                    v = isa.mul_add(*a_ip, *b_pj, v);
                 }
             }
             store(&mut c[i + j * ldc], alpha, beta, v);
@@ -505,14 +604,14 @@ pub(crate) fn gemm_nn(
     }
 }
 
-/// The register-blocked path of [`gemm_nn`]; out of line, so that the
-/// small-size path does not pay for its large stack frame.
-#[inline(never)]
+/// [`gemm_nn_blocked`] on `isa`: column blocks of [`BLOCK_COLS`].
+#[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn gemm_nn_blocked(
+fn gemm_nn_blocked_on<I: Isa>(
+    isa: I,
     c: &mut [f64],
     ldc: usize,
     m: usize,
@@ -531,19 +630,27 @@ fn gemm_nn_blocked(
     while j + BLOCK_COLS <= n {
         if j + BLOCK_COLS + 1 == n {
             // One column left over: a 5-column last block (as for the rows).
-            column_block_nn::<{ BLOCK_COLS + 1 }>(
-                c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
+            column_block_nn::<I, { BLOCK_COLS + 1 }>(
+                isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
             );
             return;
         }
-        column_block_nn::<BLOCK_COLS>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j);
+        column_block_nn::<I, BLOCK_COLS>(
+            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
+        );
         j += BLOCK_COLS;
     }
     match n - j {
         0 => {}
-        1 => column_block_nn::<1>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
-        2 => column_block_nn::<2>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
-        _ => column_block_nn::<3>(c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j),
+        1 => column_block_nn::<I, 1>(
+            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
+        ),
+        2 => column_block_nn::<I, 2>(
+            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
+        ),
+        _ => column_block_nn::<I, 3>(
+            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
+        ),
     }
 }
 
@@ -589,22 +696,22 @@ pub(crate) fn gemm_tn_via_transpose(
     }
 }
 
-/// Writes the transpose of the column-major `rows × cols` matrix `a` into
-/// `at` (`cols × rows`), so that `Aᵀ B` products can run as [`gemm_nn`]:
-/// 4 × 4 blocks read as four column slices, transposed in registers and
-/// written as four (a loop per entry was bound by its own counting).
-pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
+/// [`transpose`] on `isa`: 4 × 4 blocks read as four column slices,
+/// transposed in registers and written as four (a loop per entry was bound
+/// by its own counting).
+#[inline(always)]
+pub(super) fn transpose_on<I: Isa>(isa: I, at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     debug_assert_eq!(a.len(), rows * cols);
     debug_assert_eq!(at.len(), rows * cols);
     let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
     for j0 in (0..cols4).step_by(4) {
         for i0 in (0..rows4).step_by(4) {
             // Four column slices of A, transposed in registers into four of Aᵀ.
-            let block: [f64x4; 4] = std::array::from_fn(|jj| {
-                f64x4::new(a[(j0 + jj) * rows + i0..][..4].as_chunks::<4>().0[0])
+            let block: [I::F4; 4] = std::array::from_fn(|jj| {
+                isa.load4(a[(j0 + jj) * rows + i0..][..4].as_chunks::<4>().0[0])
             });
-            for (ii, row) in f64x4::transpose(block).into_iter().enumerate() {
-                at[(i0 + ii) * cols + j0..][..4].copy_from_slice(row.as_array());
+            for (ii, row) in isa.transpose4(block).into_iter().enumerate() {
+                at[(i0 + ii) * cols + j0..][..4].copy_from_slice(&isa.array4(row));
             }
         }
         for i in rows4..rows {
@@ -620,17 +727,19 @@ pub(crate) fn transpose(at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     }
 }
 
-/// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and `j` in
-/// `b_columns` (with `lower_only`, for `i ≥ j` only), where `A` and `B` are
-/// column-major with `k` rows and `C` has `m` rows. The product `Aᵀ B`
-/// restricted to the listed columns: with the zero columns of sparse
-/// constraint Jacobians left out, it adds exactly what the dense product
-/// would (up to the sign of zeros) at a fraction of the work.
+/// [`gemm_tn_on_columns`] on `isa` (with `lower_only`, for `i ≥ j` only),
+/// where `A` and `B` are column-major with `k` rows and `C` has `m` rows.
+/// The product `Aᵀ B` restricted to the listed columns: with the zero
+/// columns of sparse constraint Jacobians left out, it adds exactly what
+/// the dense product would (up to the sign of zeros) at a fraction of the
+/// work.
+#[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-pub(crate) fn gemm_tn_on_columns(
+fn gemm_tn_on_columns_on<I: Isa>(
+    isa: I,
     c: &mut [f64],
     m: usize,
     k: usize,
@@ -647,7 +756,7 @@ pub(crate) fn gemm_tn_on_columns(
             if lower_only && i < j {
                 continue;
             }
-            c[i + j * m] += alpha * dot(&a[i * k..(i + 1) * k], bj);
+            c[i + j * m] += alpha * dot_on(isa, &a[i * k..(i + 1) * k], bj);
         }
     }
 }
@@ -668,7 +777,7 @@ pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
 /// each, `m` a multiple of [`SYRK_BLOCK`], stored in panels:
 /// [`panel_index`]) and column-major `C` (`m × m`): `C[i, j] = Σ_p A[i, p]
 /// B[j, p]`, summed from zero with `p` increasing by fused multiply-adds
-/// where the build has them. With `B = A diag(σ)` it is the symmetric
+/// where the path has them. With `B = A diag(σ)` it is the symmetric
 /// `A diag(σ) Aᵀ`, whose lower triangle it computes (the entries above the
 /// diagonal inside the diagonal blocks are written too). Register blocks
 /// of 8 × 4 as outer products (an 8-lane vector per column: one AVX-512
@@ -676,7 +785,8 @@ pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
 /// memory: no packing inside, and each block streams one contiguous panel
 /// of `A` against a panel of `B` that stays in cache, however long the
 /// inner dimension (a knot's constraint rows).
-pub(crate) fn syrk_lower_panels(c: &mut [f64], m: usize, k: usize, a: &[f64], b: &[f64]) {
+#[inline(always)]
+fn syrk_lower_panels_on<I: Isa>(isa: I, c: &mut [f64], m: usize, k: usize, a: &[f64], b: &[f64]) {
     assert!(m.is_multiple_of(SYRK_BLOCK), "m is padded to whole panels");
     assert!(a.len() >= m * k && b.len() >= m * k && c.len() >= m * m);
     let panel = SYRK_BLOCK * k;
@@ -684,20 +794,20 @@ pub(crate) fn syrk_lower_panels(c: &mut [f64], m: usize, k: usize, a: &[f64], b:
         let (b_panel, offset) = (&b[(j / SYRK_BLOCK) * panel..][..panel], j % SYRK_BLOCK);
         for i in (j - offset..m).step_by(SYRK_BLOCK) {
             let a_panel = &a[(i / SYRK_BLOCK) * panel..][..panel];
-            let mut acc = [f64x8::ZERO; SYRK_COLS];
+            let mut acc = [isa.splat8(0.0); SYRK_COLS];
             for (a_p, b_p) in a_panel
                 .as_chunks::<SYRK_BLOCK>()
                 .0
                 .iter()
                 .zip(b_panel.as_chunks::<SYRK_BLOCK>().0)
             {
-                let a_p = f64x8::new(*a_p);
+                let a_p = isa.load8(*a_p);
                 for (acc_j, &b_j) in acc.iter_mut().zip(&b_p[offset..offset + SYRK_COLS]) {
-                    *acc_j = a_p.mul_add(f64x8::splat(b_j), *acc_j);
+                    *acc_j = isa.mul_add8(a_p, isa.splat8(b_j), *acc_j);
                 }
             }
             for (jj, acc_j) in acc.iter().enumerate() {
-                c[i + (j + jj) * m..][..SYRK_BLOCK].copy_from_slice(acc_j.as_array());
+                c[i + (j + jj) * m..][..SYRK_BLOCK].copy_from_slice(&isa.array8(*acc_j));
             }
         }
     }

@@ -28,18 +28,28 @@
 //!   same entries made the next term wait. Their leftover rows run as one
 //!   more block overlapping the last (both compute the same values).
 //!
-//! Vectors come from `wide` (no `unsafe` here), which picks SSE2 on
-//! baseline x86-64 and AVX/FMA when the build enables them (the workspace's
-//! `.cargo/config.toml` builds for the host CPU): safe scalar code leaves
-//! the lane assignment to the compiler's vectoriser, which scrambled the
-//! outer-product blocks into shuffles. Every kernel computes in an order
-//! fixed by the sizes alone, so results are bitwise reproducible within a
-//! build. [`gemm_nn`] sums each entry from zero with `p` increasing, by
-//! fused multiply-adds where the build has FMA, on every block path, so its
-//! results do not depend on the path taken; [`gemm_tn`]'s 2 × 2 blocks and
-//! its leftover rows sum their lanes in different orders.
+//! Every kernel is written once, generic over the instruction set
+//! ([`isa::Isa`]: vector widths, the height of `gemm_nn`'s register
+//! blocks, fused or separate multiply-adds), and compiled for each path of
+//! [`KernelPath`]: portable (what the build targets, SSE2 on baseline
+//! x86-64, a product then a sum), AVX2 with FMA (x86-64-v3, 8 × 4 blocks)
+//! and AVX-512 (x86-64-v4, 16 × 4 blocks). Each call runs on the widest
+//! path the CPU has, detected once at run time and cached
+//! ([`KernelPath::detected`]), through `pulp`'s safe target-feature calls
+//! (no `unsafe` here): a binary built for baseline x86-64 runs the AVX
+//! kernels where the CPU has them. Every kernel computes in an order fixed
+//! by the sizes alone, so results are bitwise reproducible on one path;
+//! the AVX2 and AVX-512 paths give the same bits as each other (the same
+//! fused operations in the same order: the block height does not change
+//! how an entry is summed), the portable path differs from them in the
+//! last bits (no fusing). [`gemm_nn`] sums each entry from zero with `p`
+//! increasing, by fused multiply-adds where the path has FMA, on every
+//! block shape, so its results do not depend on the block taken;
+//! [`gemm_tn`]'s 2 × 2 blocks and its leftover rows sum their lanes in
+//! different orders.
 
 mod gemm;
+mod isa;
 mod sparse;
 #[cfg(test)]
 mod tests;
@@ -47,33 +57,16 @@ mod triangular;
 mod vector;
 
 pub(crate) use gemm::*;
+pub use isa::KernelPath;
+use isa::dispatched;
+pub(crate) use isa::{Isa, Kernel, run_on};
 pub(crate) use sparse::*;
 pub(crate) use triangular::*;
 pub(crate) use vector::*;
 
-/// Lanes per accumulator: one vector register of doubles (two on baseline
-/// x86-64 SSE2, four when the build enables AVX), so the compiler maps each
-/// accumulator to one register without shuffles.
-#[cfg(not(target_feature = "avx"))]
-const LANES: usize = 2;
-#[cfg(target_feature = "avx")]
+/// Lanes per accumulator of the dot products (one AVX register; two SSE2
+/// ones on the portable path): fixed, so that the AVX paths sum alike.
 const LANES: usize = 4;
-
-/// `acc + a·b`, fused (one rounding) where the build has FMA, as the vector
-/// lanes of [`gemm_nn`] are: every path of the kernel then sums in the same
-/// arithmetic. Without FMA a product then a sum (a software fused
-/// multiply-add would be slow).
-#[inline(always)]
-pub(super) fn mul_add(a: f64, b: f64, acc: f64) -> f64 {
-    #[cfg(target_feature = "fma")]
-    {
-        a.mul_add(b, acc)
-    }
-    #[cfg(not(target_feature = "fma"))]
-    {
-        acc + a * b
-    }
-}
 
 /// `c = beta·c + alpha·v`, the store of every kernel; with `beta == 0` the
 /// old `c` is not read (it may hold garbage such as NaN).

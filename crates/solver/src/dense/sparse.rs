@@ -1,8 +1,7 @@
 //! Matrices stored without their zeros, column by column, and their products.
 
-use wide::f64x4;
-
-use super::{Part, mul_add, store};
+use super::triangular::store_block;
+use super::{Isa, Part, dispatched, store};
 
 /// A column-major matrix with its zero entries dropped (compressed sparse
 /// columns), rebuilt in place without allocating once it has capacity for
@@ -146,35 +145,65 @@ impl SparseColumns {
     }
 
     /// `y = beta·y + alpha·Fᵀ x`, bitwise as [`gemv_tn`] on the dense matrix
-    /// (up to the sign of zeros). [`dots`] sums row `p`'s term in lane
-    /// `p mod 4` (in the tail past the last whole quad), `p` increasing, by
-    /// [`mul_add`]: here every entry is one four-lane fused multiply-add
-    /// whose multiplier is zero in all lanes but its own (adding an exact
-    /// zero to the others), plus one into the tail, so that no lane is
-    /// chosen by an index or a branch.
+    /// (up to the sign of zeros): see [`sparse_gemv_tn_on`].
+    ///
+    /// [`gemv_tn`]: super::gemv_tn
     pub(crate) fn gemv_tn(&self, y: &mut [f64], alpha: f64, x: &[f64], beta: f64) {
-        debug_assert_eq!(x.len(), self.rows);
-        debug_assert_eq!(y.len(), self.start.len() - 1);
-        let tail_start = 4 * (self.rows / 4);
-        for (yj, range) in y.iter_mut().zip(self.start.windows(2)) {
-            let (mut lanes, mut tail) = (f64x4::ZERO, 0.0);
-            let entries = range[0]..range[1];
-            for (&i, &v) in self.row_index[entries.clone()]
-                .iter()
-                .zip(&self.value[entries])
-            {
-                let i = i as usize;
-                let in_tail = usize::from(i >= tail_start);
-                let lane = (i & 3) * (1 - in_tail) + 4 * in_tail;
-                let selector = f64x4::new(LANE_SELECTORS[lane]);
-                let xi = x[i];
-                lanes = (selector * f64x4::splat(v)).mul_add(f64x4::splat(xi), lanes);
-                tail = mul_add(v * in_tail as f64, xi, tail);
-            }
-            let l = lanes.as_array();
-            let dot = (l[0] + l[1]) + (l[2] + l[3]) + tail;
-            store(yj, alpha, beta, dot);
+        sparse_gemv_tn(self, y, alpha, x, beta);
+    }
+}
+
+dispatched! {
+    /// [`SparseColumns::gemv_tn`].
+    fn sparse_gemv_tn<'a>(f: &'a SparseColumns, y: &'a mut [f64], alpha: f64, x: &'a [f64], beta: f64)
+        => sparse_gemv_tn_on;
+    /// `C = start + A F` over the stored entries of `F` (see
+    /// [`gemm_sparse_right_on`]).
+    pub(crate) fn gemm_sparse_right<'a>(
+        c: &'a mut [f64],
+        m: usize,
+        start: Start<'a>,
+        a: &'a [f64],
+        f: &'a SparseColumns,
+        part: Part,
+    ) => gemm_sparse_right_on;
+}
+
+/// [`SparseColumns::gemv_tn`] on `isa`. [`dots`] sums row `p`'s term in
+/// lane `p mod 4` (in the tail past the last whole quad), `p` increasing,
+/// by [`Isa::mul_add`]: here every entry is one four-lane multiply-add whose
+/// multiplier is zero in all lanes but its own (adding an exact zero to the
+/// others), plus one into the tail, so that no lane is chosen by an index
+/// or a branch.
+///
+/// [`dots`]: super::vector::dots
+#[inline(always)]
+fn sparse_gemv_tn_on<I: Isa>(
+    isa: I,
+    f: &SparseColumns,
+    y: &mut [f64],
+    alpha: f64,
+    x: &[f64],
+    beta: f64,
+) {
+    debug_assert_eq!(x.len(), f.rows);
+    debug_assert_eq!(y.len(), f.start.len() - 1);
+    let tail_start = 4 * (f.rows / 4);
+    for (yj, range) in y.iter_mut().zip(f.start.windows(2)) {
+        let (mut lanes, mut tail) = (isa.splat4(0.0), 0.0);
+        let entries = range[0]..range[1];
+        for (&i, &v) in f.row_index[entries.clone()].iter().zip(&f.value[entries]) {
+            let i = i as usize;
+            let in_tail = usize::from(i >= tail_start);
+            let lane = (i & 3) * (1 - in_tail) + 4 * in_tail;
+            let selector = isa.load4(LANE_SELECTORS[lane]);
+            let xi = x[i];
+            lanes = isa.mul_add4(isa.mul4(selector, isa.splat4(v)), isa.splat4(xi), lanes);
+            tail = isa.mul_add(v * in_tail as f64, xi, tail);
         }
+        let l = isa.array4(lanes);
+        let dot = (l[0] + l[1]) + (l[2] + l[3]) + tail;
+        store(yj, alpha, beta, dot);
     }
 }
 
@@ -212,7 +241,7 @@ impl<'a> Start<'a> {
     }
 }
 
-/// `C = start + A F` for column-major `A` (`m × k`, `k` the rows of `F`)
+/// [`gemm_sparse_right`] on `isa`: `C = start + A F` for column-major `A` (`m × k`, `k` the rows of `F`)
 /// and `C` (`m × n`, `n` the columns of `F`) over the stored entries of
 /// `F`: column `j` of `C` gains `F_ij` times column `i` of `A`, contiguous
 /// axpys, so the cost is `m · nnz(F)` instead of `m · k · n`. Each column
@@ -222,7 +251,9 @@ impl<'a> Start<'a> {
 /// With [`Part::Lower`] (`C` square, a symmetric result) only the entries
 /// on and below the diagonal are computed, by the same axpys shortened, and
 /// the others are left as they were.
-pub(crate) fn gemm_sparse_right(
+#[inline(always)]
+fn gemm_sparse_right_on<I: Isa>(
+    isa: I,
     c: &mut [f64],
     m: usize,
     start: Start,
@@ -262,11 +293,11 @@ pub(crate) fn gemm_sparse_right(
         let init = start.column(j, m);
         let len = m - first;
         if len >= 16 {
-            column_blocks::<4>(c_col, init, a, m, first, rows, values);
+            column_blocks::<I, 4>(isa, c_col, init, a, m, first, rows, values);
         } else if len >= 8 {
-            column_blocks::<2>(c_col, init, a, m, first, rows, values);
+            column_blocks::<I, 2>(isa, c_col, init, a, m, first, rows, values);
         } else {
-            column_blocks::<1>(c_col, init, a, m, first, rows, values);
+            column_blocks::<I, 1>(isa, c_col, init, a, m, first, rows, values);
         }
     }
 }
@@ -274,7 +305,12 @@ pub(crate) fn gemm_sparse_right(
 /// Rows `first..m` (at least `4·Q`) of one column of [`gemm_sparse_right`]
 /// in blocks of `4·Q` rows, the last one ending at row `m`.
 #[inline(always)]
-fn column_blocks<const Q: usize>(
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn column_blocks<I: Isa, const Q: usize>(
+    isa: I,
     c_col: &mut [f64],
     init: Option<&[f64]>,
     a: &[f64],
@@ -285,22 +321,13 @@ fn column_blocks<const Q: usize>(
 ) {
     let mut r0 = first;
     while r0 + 4 * Q <= m {
-        let sums = axpys_in_registers::<Q>(init, a, m, r0, rows, values);
-        store_block(c_col, r0, sums);
+        let sums = axpys_in_registers::<I, Q>(isa, init, a, m, r0, rows, values);
+        store_block(isa, c_col, r0, sums);
         r0 += 4 * Q;
     }
     if r0 < m {
-        let last = axpys_in_registers::<Q>(init, a, m, m - 4 * Q, rows, values);
-        store_block(c_col, m - 4 * Q, last);
-    }
-}
-
-/// Stores `Q` four-lane registers at `c[r0..]`.
-#[inline(always)]
-fn store_block<const Q: usize>(c: &mut [f64], r0: usize, acc: [f64x4; Q]) {
-    let (quads, _) = c[r0..r0 + 4 * Q].as_chunks_mut::<4>();
-    for (quad, acc_q) in quads.iter_mut().zip(acc) {
-        *quad = acc_q.to_array();
+        let last = axpys_in_registers::<I, Q>(isa, init, a, m, m - 4 * Q, rows, values);
+        store_block(isa, c_col, m - 4 * Q, last);
     }
 }
 
@@ -309,27 +336,28 @@ fn store_block<const Q: usize>(c: &mut [f64], r0: usize, acc: [f64x4; Q]) {
 /// then a sum: the arithmetic of one axpy after another in memory, whose
 /// stores and reloads of `c` made each wait on the last).
 #[inline(always)]
-fn axpys_in_registers<const Q: usize>(
+fn axpys_in_registers<I: Isa, const Q: usize>(
+    isa: I,
     init: Option<&[f64]>,
     a: &[f64],
     m: usize,
     r0: usize,
     rows: &[u32],
     values: &[f64],
-) -> [f64x4; Q] {
-    let mut acc = [f64x4::ZERO; Q];
+) -> [I::F4; Q] {
+    let mut acc = [isa.splat4(0.0); Q];
     if let Some(init) = init {
         let (init_block, _) = init[r0..r0 + 4 * Q].as_chunks::<4>();
         for (acc_q, &v) in acc.iter_mut().zip(init_block) {
-            *acc_q = f64x4::new(v);
+            *acc_q = isa.load4(v);
         }
     }
     for (&i, &fij) in rows.iter().zip(values) {
         let a_block = &a[i as usize * m + r0..][..4 * Q];
         let (a_quads, _) = a_block.as_chunks::<4>();
-        let f4 = f64x4::splat(fij);
+        let f4 = isa.splat4(fij);
         for (acc_q, &a_q) in acc.iter_mut().zip(a_quads) {
-            *acc_q += f4 * f64x4::new(a_q);
+            *acc_q = isa.add4(*acc_q, isa.mul4(f4, isa.load4(a_q)));
         }
     }
     acc

@@ -1,16 +1,37 @@
 //! Cholesky factorisation and lower-triangular inverses and solves.
 
-use wide::f64x4;
-
+use super::gemm::transpose_on;
 #[cfg(test)]
 use super::vector::dot;
+use super::{Isa, dispatched};
 
-/// In-place Cholesky factorisation `A = L Lᵀ` of the symmetric `n × n`
-/// matrix whose lower triangle is given; `L` overwrites the lower triangle
-/// (the upper one is not read and is left as it was). Returns `false` when a
-/// pivot is not positive and finite (the matrix is not numerically positive
-/// definite); the contents are then unspecified.
-pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+dispatched! {
+    /// In-place Cholesky factorisation `A = L Lᵀ` of the symmetric `n × n`
+    /// matrix whose lower triangle is given; `L` overwrites the lower
+    /// triangle (the upper one is not read and is left as it was). Returns
+    /// `false` when a pivot is not positive and finite (the matrix is not
+    /// numerically positive definite); the contents are then unspecified.
+    pub(crate) fn cholesky_in_place<'a>(a: &'a mut [f64], n: usize) -> bool
+        => cholesky_in_place_on;
+    /// Writes `L⁻ᵀ` of the lower-triangular factor of
+    /// [`cholesky_in_place`] into `inverse_t` and its transpose `L⁻¹` into
+    /// `inverse` (see [`invert_lower_on`]).
+    pub(crate) fn invert_lower<'a>(
+        l: &'a [f64],
+        n: usize,
+        inverse: &'a mut [f64],
+        inverse_t: &'a mut [f64],
+        reciprocals: &'a mut [f64],
+    ) => invert_lower_on;
+    /// Solves `L Y = B` in place (`B` is `n × ncols`, column-major) with the
+    /// lower-triangular factor of [`cholesky_in_place`].
+    pub(crate) fn solve_lower_in_place<'a>(l: &'a [f64], n: usize, b: &'a mut [f64])
+        => solve_lower_in_place_on;
+}
+
+/// [`cholesky_in_place`] on `isa`.
+#[inline(always)]
+fn cholesky_in_place_on<I: Isa>(isa: I, a: &mut [f64], n: usize) -> bool {
     debug_assert_eq!(a.len(), n * n);
     // Left-looking: column j gathers the updates of the finished columns in
     // registers, a block of rows at a time, and is stored once. Entry (i, j)
@@ -20,11 +41,11 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
         let (done, rest) = a.split_at_mut(j * n);
         let col = &mut rest[..n];
         if n - j >= 16 {
-            column_blocks::<4>(col, done, n, j);
+            column_blocks::<I, 4>(isa, col, done, n, j);
         } else if n - j >= 8 {
-            column_blocks::<2>(col, done, n, j);
+            column_blocks::<I, 2>(isa, col, done, n, j);
         } else if n - j >= 4 {
-            column_blocks::<1>(col, done, n, j);
+            column_blocks::<I, 1>(isa, col, done, n, j);
         } else {
             for (r, v) in col.iter_mut().enumerate().skip(j) {
                 let mut acc = *v;
@@ -58,36 +79,44 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 /// both computed the same values, and no narrower blocks or scalar rows
 /// remain.
 #[inline(always)]
-fn column_blocks<const Q: usize>(col: &mut [f64], done: &[f64], n: usize, j: usize) {
-    let last = column_updates::<Q>(col, done, n, j, n - 4 * Q);
+fn column_blocks<I: Isa, const Q: usize>(
+    isa: I,
+    col: &mut [f64],
+    done: &[f64],
+    n: usize,
+    j: usize,
+) {
+    let last = column_updates::<I, Q>(isa, col, done, n, j, n - 4 * Q);
     let mut r0 = j;
     while r0 + 4 * Q <= n {
-        store_block(col, r0, column_updates::<Q>(col, done, n, j, r0));
+        let sums = column_updates::<I, Q>(isa, col, done, n, j, r0);
+        store_block(isa, col, r0, sums);
         r0 += 4 * Q;
     }
-    store_block(col, n - 4 * Q, last);
+    store_block(isa, col, n - 4 * Q, last);
 }
 
 /// Rows `r0 .. r0 + 4·Q` of column `j` of [`cholesky_in_place`] less
 /// `L[j, p] L[.., p]` for the finished columns `p < j` (`done`), in
 /// registers.
 #[inline(always)]
-fn column_updates<const Q: usize>(
+fn column_updates<I: Isa, const Q: usize>(
+    isa: I,
     col: &[f64],
     done: &[f64],
     n: usize,
     j: usize,
     r0: usize,
-) -> [f64x4; Q] {
+) -> [I::F4; Q] {
     let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
-    let mut acc: [f64x4; Q] = std::array::from_fn(|q| f64x4::new(block[q]));
+    let mut acc: [I::F4; Q] = std::array::from_fn(|q| isa.load4(block[q]));
     for l_p in done.chunks_exact(n).take(j) {
         let ljp = l_p[j];
         if ljp != 0.0 {
-            let l4 = f64x4::splat(ljp);
+            let l4 = isa.splat4(ljp);
             let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
             for (acc_q, &l_q) in acc.iter_mut().zip(quads) {
-                *acc_q -= l4 * f64x4::new(l_q);
+                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(l_q)));
             }
         }
     }
@@ -96,23 +125,29 @@ fn column_updates<const Q: usize>(
 
 /// Stores `Q` four-lane registers at `col[r0..]`.
 #[inline(always)]
-fn store_block<const Q: usize>(col: &mut [f64], r0: usize, acc: [f64x4; Q]) {
+pub(super) fn store_block<I: Isa, const Q: usize>(
+    isa: I,
+    col: &mut [f64],
+    r0: usize,
+    acc: [I::F4; Q],
+) {
     let (quads, _) = col[r0..r0 + 4 * Q].as_chunks_mut::<4>();
     for (quad, acc_q) in quads.iter_mut().zip(acc) {
-        *quad = acc_q.to_array();
+        *quad = isa.array4(acc_q);
     }
 }
 
-/// Writes `L⁻ᵀ` of the lower-triangular factor of [`cholesky_in_place`]
-/// into `inverse_t` (`n × n`, zeros below the diagonal) and its transpose
-/// `L⁻¹` into `inverse`. Column `i` of `L⁻ᵀ` is row `i` of `L⁻¹`, by forward
+/// [`invert_lower`] on `isa`: `L⁻ᵀ` into `inverse_t` (`n × n`, zeros below
+/// the diagonal) and its transpose `L⁻¹` into `inverse`. Column `i` of `L⁻ᵀ` is row `i` of `L⁻¹`, by forward
 /// substitution on the identity, `X[i, c] = (δ_ic − Σ_{c ≤ p < i} L[i, p]
 /// X[p, c]) / L[i, i]`: contiguous in `L⁻ᵀ`, so every `c` is one lane of
 /// four-lane registers, summed over `p` increasing, each term a product then
 /// a difference (the terms with `p < c`, where `X[p, c] = 0`, add nothing).
 /// The `n` reciprocals of the diagonal go to `reciprocals` first, so that
 /// the substitution multiplies instead of divides.
-pub(crate) fn invert_lower(
+#[inline(always)]
+fn invert_lower_on<I: Isa>(
+    isa: I,
     l: &[f64],
     n: usize,
     inverse: &mut [f64],
@@ -132,15 +167,15 @@ pub(crate) fn invert_lower(
         let row = &mut rest[..n];
         let mut c0 = 0;
         while c0 + 16 <= i {
-            substitute_lanes::<4>(row, done, l, n, i, c0);
+            substitute_lanes::<I, 4>(isa, row, done, l, n, i, c0);
             c0 += 16;
         }
         if c0 + 8 <= i {
-            substitute_lanes::<2>(row, done, l, n, i, c0);
+            substitute_lanes::<I, 2>(isa, row, done, l, n, i, c0);
             c0 += 8;
         }
         if c0 + 4 <= i {
-            substitute_lanes::<1>(row, done, l, n, i, c0);
+            substitute_lanes::<I, 1>(isa, row, done, l, n, i, c0);
             c0 += 4;
         }
         for c in c0..i {
@@ -156,14 +191,15 @@ pub(crate) fn invert_lower(
         }
         row[i] = r;
     }
-    super::transpose(inverse, inverse_t, n, n);
+    transpose_on(isa, inverse, inverse_t, n, n);
 }
 
 /// Lanes `c0 .. c0 + 4·Q` of row `i` of `L⁻¹` in [`invert_lower`] before
 /// the division: `−Σ_{c0 ≤ p < i} L[i, p] X[p, c]` from the finished rows
 /// (`done`, columns of `L⁻ᵀ`), in registers.
 #[inline(always)]
-fn substitute_lanes<const Q: usize>(
+fn substitute_lanes<I: Isa, const Q: usize>(
+    isa: I,
     row: &mut [f64],
     done: &[f64],
     l: &[f64],
@@ -171,27 +207,21 @@ fn substitute_lanes<const Q: usize>(
     i: usize,
     c0: usize,
 ) {
-    let mut acc = [f64x4::ZERO; Q];
+    let mut acc = [isa.splat4(0.0); Q];
     for p in c0..i {
-        let l4 = f64x4::splat(l[p * n + i]);
+        let l4 = isa.splat4(l[p * n + i]);
         let (quads, _) = done[p * n + c0..p * n + c0 + 4 * Q].as_chunks::<4>();
         for (acc_q, &x_q) in acc.iter_mut().zip(quads) {
-            *acc_q -= l4 * f64x4::new(x_q);
+            *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(x_q)));
         }
     }
-    for (quad, acc_q) in row[c0..c0 + 4 * Q]
-        .as_chunks_mut::<4>()
-        .0
-        .iter_mut()
-        .zip(acc)
-    {
-        *quad = acc_q.to_array();
-    }
+    store_block(isa, row, c0, acc);
 }
 
-/// Solves `L Y = B` in place (`B` is `n × ncols`, column-major) with the
-/// lower-triangular factor of [`cholesky_in_place`].
-pub(crate) fn solve_lower_in_place(l: &[f64], n: usize, b: &mut [f64]) {
+/// [`solve_lower_in_place`] on `isa` (a column at a time, vectorised by the
+/// compiler).
+#[inline(always)]
+fn solve_lower_in_place_on<I: Isa>(_isa: I, l: &[f64], n: usize, b: &mut [f64]) {
     for bcol in b.chunks_exact_mut(n) {
         for p in 0..n {
             let lcol = &l[p * n..(p + 1) * n];

@@ -1,21 +1,35 @@
 //! Vector kernels: dot products, matrix-vector products, finiteness and
 //! non-zero scans.
 
-use wide::f64x4;
+use super::{Isa, dispatched, store};
 
-use super::{mul_add, store};
+dispatched! {
+    /// Dot product of two equally long slices, four lanes at a time (see
+    /// [`dots`]).
+    pub(crate) fn dot<'a>(x: &'a [f64], y: &'a [f64]) -> f64 => dot_on;
+    /// Whether every entry is finite (see [`all_finite_on`]).
+    pub(crate) fn all_finite<'a>(v: &'a [f64]) -> bool => all_finite_on;
+    /// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`): four
+    /// columns' dot products at a time (see [`dots`]).
+    pub(crate) fn gemv_tn<'a>(y: &'a mut [f64], alpha: f64, a: &'a [f64], x: &'a [f64], beta: f64)
+        => gemv_tn_on;
+    /// `y += alpha·A x` for column-major `A` (`m × k`), `y` of length `m`
+    /// (see [`gemv_acc_on`]).
+    pub(crate) fn gemv_acc<'a>(y: &'a mut [f64], alpha: f64, a: &'a [f64], x: &'a [f64])
+        => gemv_acc_on;
+}
 
-/// Dot product of two equally long slices, four lanes at a time (see
-/// [`dots`]).
+/// [`dot`] on `isa`.
 #[inline(always)]
-pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
-    dots::<1>([x], y)[0]
+pub(super) fn dot_on<I: Isa>(isa: I, x: &[f64], y: &[f64]) -> f64 {
+    dots::<I, 1>(isa, [x], y)[0]
 }
 
 /// Whether every entry is finite, without a branch per entry: `x·0` is
 /// `±0` for finite `x` and NaN for an infinity or NaN, so four lanes of
 /// such products vectorise and one test at the end decides.
-pub(crate) fn all_finite(v: &[f64]) -> bool {
+#[inline(always)]
+fn all_finite_on<I: Isa>(_isa: I, v: &[f64]) -> bool {
     let (chunks, tail) = v.as_chunks::<4>();
     let mut acc = [0.0f64; 4];
     for c in chunks {
@@ -30,38 +44,37 @@ pub(crate) fn all_finite(v: &[f64]) -> bool {
 /// The dot products of `R` equally long columns with `x`, sharing the loads
 /// of `x` and running `R` independent chains (one dot product at a time is
 /// bound by the latency of its single chain). Each is summed in four lanes
-/// (lane `l` over `p ≡ l mod 4`, `p` increasing, by [`mul_add`]'s
+/// (lane `l` over `p ≡ l mod 4`, `p` increasing, by [`Isa::mul_add`]'s
 /// arithmetic), then `(l0 + l1) + (l2 + l3) + tail`: the same bits for any
 /// `R`.
 #[inline(always)]
-pub(super) fn dots<const R: usize>(cols: [&[f64]; R], x: &[f64]) -> [f64; R] {
+pub(super) fn dots<I: Isa, const R: usize>(isa: I, cols: [&[f64]; R], x: &[f64]) -> [f64; R] {
     let (x_quads, x_tail) = x.as_chunks::<4>();
     let col_quads: [&[[f64; 4]]; R] = std::array::from_fn(|r| {
         assert_eq!(cols[r].len(), x.len(), "columns as long as x");
         cols[r].as_chunks::<4>().0
     });
-    let mut acc = [f64x4::ZERO; R];
+    let mut acc = [isa.splat4(0.0); R];
     for (p, &x_quad) in x_quads.iter().enumerate() {
-        let x_quad = f64x4::new(x_quad);
+        let x_quad = isa.load4(x_quad);
         for (acc_r, col) in acc.iter_mut().zip(&col_quads) {
-            *acc_r = f64x4::new(col[p]).mul_add(x_quad, *acc_r);
+            *acc_r = isa.mul_add4(isa.load4(col[p]), x_quad, *acc_r);
         }
     }
     let tail_start = 4 * x_quads.len();
     std::array::from_fn(|r| {
         let mut tail = 0.0;
         for (a, b) in cols[r][tail_start..].iter().zip(x_tail) {
-            tail = mul_add(*a, *b, tail);
+            tail = isa.mul_add(*a, *b, tail);
         }
-        let l = acc[r].as_array();
+        let l = isa.array4(acc[r]);
         (l[0] + l[1]) + (l[2] + l[3]) + tail
     })
 }
 
-/// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`): four columns'
-/// dot products at a time (see [`dots`]).
-#[inline]
-pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
+/// [`gemv_tn`] on `isa`.
+#[inline(always)]
+fn gemv_tn_on<I: Isa>(isa: I, y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
     let k = x.len();
     if k == 0 {
         y.iter_mut().for_each(|yi| store(yi, alpha, beta, 0.0));
@@ -71,22 +84,21 @@ pub(crate) fn gemv_tn(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64
     let (y_quads, y_rest) = y.as_chunks_mut::<4>();
     let (a_quads, a_rest) = a.split_at(4 * k * y_quads.len());
     for (ys, cols) in y_quads.iter_mut().zip(a_quads.chunks_exact(4 * k)) {
-        let d = dots::<4>(std::array::from_fn(|r| &cols[r * k..(r + 1) * k]), x);
+        let d = dots::<I, 4>(isa, std::array::from_fn(|r| &cols[r * k..(r + 1) * k]), x);
         for (yi, v) in ys.iter_mut().zip(d) {
             store(yi, alpha, beta, v);
         }
     }
     for (yi, col) in y_rest.iter_mut().zip(a_rest.chunks_exact(k)) {
-        store(yi, alpha, beta, dots::<1>([col], x)[0]);
+        store(yi, alpha, beta, dots::<I, 1>(isa, [col], x)[0]);
     }
 }
 
-/// `y += alpha·A x` for column-major `A` (`m × k`), `y` of length `m`.
-/// Four columns per pass over `y`: each `y_i` still receives the terms in
-/// the order p = 0, 1, … (bitwise the same as one column at a time), with a
-/// quarter of the loads and stores of `y`.
-#[inline]
-pub(crate) fn gemv_acc(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64]) {
+/// [`gemv_acc`] four columns per pass over `y`: each `y_i` still receives
+/// the terms in the order p = 0, 1, … (bitwise the same as one column at a
+/// time), with a quarter of the loads and stores of `y`.
+#[inline(always)]
+fn gemv_acc_on<I: Isa>(_isa: I, y: &mut [f64], alpha: f64, a: &[f64], x: &[f64]) {
     let m = y.len();
     if x.len() < 4 {
         // Too short to block (a unicycle's 2 inputs): one column at a time.

@@ -1,8 +1,25 @@
 //! Each kernel against nalgebra's products and factorisations.
 
-use super::vector::dots;
+use super::isa::with_path;
 use super::*;
 use nalgebra::DMatrix;
+
+/// Runs `test` with the kernels on each path this CPU has (portable, AVX2,
+/// AVX-512): every test of this module holds on every path.
+fn on_every_path(test: impl Fn(KernelPath)) {
+    for path in KernelPath::available() {
+        with_path(path, || test(path));
+    }
+}
+
+/// `acc + a·b` in the arithmetic of `path`'s kernels: fused where it has
+/// FMA, a product then a sum on the portable path.
+fn mul_add(path: KernelPath, a: f64, b: f64, acc: f64) -> f64 {
+    match path {
+        KernelPath::Portable => acc + a * b,
+        KernelPath::Avx2 | KernelPath::Avx512 => a.mul_add(b, acc),
+    }
+}
 
 fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
     DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 13) as f64 * 0.37 + seed).sin())
@@ -10,45 +27,30 @@ fn test_matrix(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
 
 #[test]
 fn sparse_right_products_equal_the_dense_products() {
-    // F with a dynamics Jacobian's pattern: a dense top block with
-    // holes, identity and zero rows below; A dense. C += A F must match
-    // the dense product, and compressing again reuses the buffers.
-    let (m, k, n) = (27, 25, 25);
-    let a = test_matrix(m, k, 0.7);
-    let mut f = DMatrix::<f64>::zeros(k, n);
-    for j in 0..n {
-        for i in 0..12 {
-            if (i + j) % 3 == 0 {
-                f[(i, j)] = ((i * 5 + j) as f64 * 0.11).cos();
+    on_every_path(|_| {
+        // F with a dynamics Jacobian's pattern: a dense top block with
+        // holes, identity and zero rows below; A dense. C += A F must match
+        // the dense product, and compressing again reuses the buffers.
+        let (m, k, n) = (27, 25, 25);
+        let a = test_matrix(m, k, 0.7);
+        let mut f = DMatrix::<f64>::zeros(k, n);
+        for j in 0..n {
+            for i in 0..12 {
+                if (i + j) % 3 == 0 {
+                    f[(i, j)] = ((i * 5 + j) as f64 * 0.11).cos();
+                }
+            }
+            if j >= 12 {
+                f[(j, j)] = 1.0;
             }
         }
-        if j >= 12 {
-            f[(j, j)] = 1.0;
-        }
-    }
-    let mut sparse = SparseColumns::with_capacity(k, n);
-    sparse.compress(DMatrix::<f64>::from_element(k, n, 1.0).as_slice());
-    assert_eq!(sparse.nonzeros(), k * n);
-    sparse.compress(f.as_slice());
-    assert_eq!(sparse.nonzeros(), f.iter().filter(|v| **v != 0.0).count());
-    assert!(sparse.nonzeros() < k * n / 4);
-    let c0 = test_matrix(m, n, 2.3);
-    let mut c = c0.clone();
-    let start = Start::From(c0.as_slice());
-    gemm_sparse_right(
-        c.as_mut_slice(),
-        m,
-        start,
-        a.as_slice(),
-        &sparse,
-        Part::Full,
-    );
-    let expected = &c0 + &a * &f;
-    assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
-    // Bitwise the axpys in entry order (product, then sum), at any height.
-    for m in [1, 3, 4, 27, 33, 70] {
-        let a = test_matrix(m, k, 0.3);
-        let c0 = test_matrix(m, n, 1.1);
+        let mut sparse = SparseColumns::with_capacity(k, n);
+        sparse.compress(DMatrix::<f64>::from_element(k, n, 1.0).as_slice());
+        assert_eq!(sparse.nonzeros(), k * n);
+        sparse.compress(f.as_slice());
+        assert_eq!(sparse.nonzeros(), f.iter().filter(|v| **v != 0.0).count());
+        assert!(sparse.nonzeros() < k * n / 4);
+        let c0 = test_matrix(m, n, 2.3);
         let mut c = c0.clone();
         let start = Start::From(c0.as_slice());
         gemm_sparse_right(
@@ -59,230 +61,257 @@ fn sparse_right_products_equal_the_dense_products() {
             &sparse,
             Part::Full,
         );
-        let mut axpys = c0.clone();
-        for j in 0..n {
-            for i in 0..k {
-                if f[(i, j)] != 0.0 {
-                    for p in 0..m {
-                        axpys[(p, j)] += f[(i, j)] * a[(p, i)];
+        let expected = &c0 + &a * &f;
+        assert!((&c - &expected).amax() <= 1e-13 * expected.amax());
+        // Bitwise the axpys in entry order (product, then sum), at any height.
+        for m in [1, 3, 4, 27, 33, 70] {
+            let a = test_matrix(m, k, 0.3);
+            let c0 = test_matrix(m, n, 1.1);
+            let mut c = c0.clone();
+            let start = Start::From(c0.as_slice());
+            gemm_sparse_right(
+                c.as_mut_slice(),
+                m,
+                start,
+                a.as_slice(),
+                &sparse,
+                Part::Full,
+            );
+            let mut axpys = c0.clone();
+            for j in 0..n {
+                for i in 0..k {
+                    if f[(i, j)] != 0.0 {
+                        for p in 0..m {
+                            axpys[(p, j)] += f[(i, j)] * a[(p, i)];
+                        }
                     }
                 }
             }
+            assert_eq!(c, axpys, "m = {m}");
+            // From zero: the same axpys on a zero C (the old C, NaN here, unread).
+            let mut from_zero = DMatrix::from_element(m, n, f64::NAN);
+            let a_slice = a.as_slice();
+            gemm_sparse_right(
+                from_zero.as_mut_slice(),
+                m,
+                Start::Zero,
+                a_slice,
+                &sparse,
+                Part::Full,
+            );
+            let mut c_zero = DMatrix::zeros(m, n);
+            let start = Start::From(c_zero.as_slice());
+            let mut expected_zero = c_zero.clone();
+            gemm_sparse_right(
+                expected_zero.as_mut_slice(),
+                m,
+                start,
+                a_slice,
+                &sparse,
+                Part::Full,
+            );
+            c_zero.copy_from(&expected_zero);
+            assert_eq!(from_zero, c_zero, "m = {m}");
         }
-        assert_eq!(c, axpys, "m = {m}");
-        // From zero: the same axpys on a zero C (the old C, NaN here, unread).
-        let mut from_zero = DMatrix::from_element(m, n, f64::NAN);
-        let a_slice = a.as_slice();
+        // Lower: the same bits on and below the diagonal, the rest untouched.
+        let a = test_matrix(n, k, 0.9);
+        let c0 = test_matrix(n, n, 0.2);
+        let (mut full, mut lower) = (c0.clone(), c0.clone());
+        let start = Start::From(c0.as_slice());
         gemm_sparse_right(
-            from_zero.as_mut_slice(),
-            m,
-            Start::Zero,
-            a_slice,
-            &sparse,
-            Part::Full,
-        );
-        let mut c_zero = DMatrix::zeros(m, n);
-        let start = Start::From(c_zero.as_slice());
-        let mut expected_zero = c_zero.clone();
-        gemm_sparse_right(
-            expected_zero.as_mut_slice(),
-            m,
+            full.as_mut_slice(),
+            n,
             start,
-            a_slice,
+            a.as_slice(),
             &sparse,
             Part::Full,
         );
-        c_zero.copy_from(&expected_zero);
-        assert_eq!(from_zero, c_zero, "m = {m}");
-    }
-    // Lower: the same bits on and below the diagonal, the rest untouched.
-    let a = test_matrix(n, k, 0.9);
-    let c0 = test_matrix(n, n, 0.2);
-    let (mut full, mut lower) = (c0.clone(), c0.clone());
-    let start = Start::From(c0.as_slice());
-    gemm_sparse_right(
-        full.as_mut_slice(),
-        n,
-        start,
-        a.as_slice(),
-        &sparse,
-        Part::Full,
-    );
-    gemm_sparse_right(
-        lower.as_mut_slice(),
-        n,
-        start,
-        a.as_slice(),
-        &sparse,
-        Part::Lower,
-    );
-    for j in 0..n {
-        for i in 0..n {
-            let want = if i >= j { full[(i, j)] } else { c0[(i, j)] };
-            assert_eq!(lower[(i, j)].to_bits(), want.to_bits(), "({i}, {j})");
+        gemm_sparse_right(
+            lower.as_mut_slice(),
+            n,
+            start,
+            a.as_slice(),
+            &sparse,
+            Part::Lower,
+        );
+        for j in 0..n {
+            for i in 0..n {
+                let want = if i >= j { full[(i, j)] } else { c0[(i, j)] };
+                assert_eq!(lower[(i, j)].to_bits(), want.to_bits(), "({i}, {j})");
+            }
         }
-    }
+    });
 }
 
 #[test]
 fn sparse_matrix_vector_products_equal_the_dense_ones_bitwise() {
-    // The solver's iterates must not depend on whether a knot's F ran
-    // sparse or dense, so the sparse products must reproduce the dense
-    // kernels' bits, at sizes with and without a tail past the quads.
-    for (rows, cols) in [(25, 25), (25, 27), (24, 7), (5, 3), (3, 5)] {
-        let mut f = test_matrix(rows, cols, 0.4);
-        for (idx, v) in f.iter_mut().enumerate() {
-            if (idx * 7) % 5 != 0 {
-                *v = 0.0;
+    on_every_path(|_| {
+        // The solver's iterates must not depend on whether a knot's F ran
+        // sparse or dense, so the sparse products must reproduce the dense
+        // kernels' bits, at sizes with and without a tail past the quads.
+        for (rows, cols) in [(25, 25), (25, 27), (24, 7), (5, 3), (3, 5)] {
+            let mut f = test_matrix(rows, cols, 0.4);
+            for (idx, v) in f.iter_mut().enumerate() {
+                if (idx * 7) % 5 != 0 {
+                    *v = 0.0;
+                }
+            }
+            let mut sparse = SparseColumns::with_capacity(rows, cols);
+            sparse.compress(f.as_slice());
+            let nonzeros = f.iter().filter(|v| **v != 0.0).count();
+            assert_eq!(sparse.nonzeros(), nonzeros);
+            assert!(at_most_nonzeros(f.as_slice(), nonzeros));
+            assert!(!at_most_nonzeros(f.as_slice(), nonzeros - 1));
+            let x = test_matrix(cols, 1, 1.9);
+            let y0 = test_matrix(rows, 1, 0.2);
+            let (mut dense_y, mut sparse_y) = (y0.clone(), y0.clone());
+            gemv_acc(dense_y.as_mut_slice(), 0.7, f.as_slice(), x.as_slice());
+            sparse.gemv_acc(sparse_y.as_mut_slice(), 0.7, x.as_slice());
+            assert_eq!(dense_y, sparse_y, "F x at {rows} × {cols}");
+            let v = test_matrix(rows, 1, 2.6);
+            let w0 = test_matrix(cols, 1, 0.8);
+            for beta in [0.0, 1.0] {
+                let (mut dense_w, mut sparse_w) = (w0.clone(), w0.clone());
+                gemv_tn(
+                    dense_w.as_mut_slice(),
+                    -1.3,
+                    f.as_slice(),
+                    v.as_slice(),
+                    beta,
+                );
+                sparse.gemv_tn(sparse_w.as_mut_slice(), -1.3, v.as_slice(), beta);
+                assert_eq!(dense_w, sparse_w, "Fᵀ v at {rows} × {cols}, beta {beta}");
             }
         }
-        let mut sparse = SparseColumns::with_capacity(rows, cols);
-        sparse.compress(f.as_slice());
-        let nonzeros = f.iter().filter(|v| **v != 0.0).count();
-        assert_eq!(sparse.nonzeros(), nonzeros);
-        assert!(at_most_nonzeros(f.as_slice(), nonzeros));
-        assert!(!at_most_nonzeros(f.as_slice(), nonzeros - 1));
-        let x = test_matrix(cols, 1, 1.9);
-        let y0 = test_matrix(rows, 1, 0.2);
-        let (mut dense_y, mut sparse_y) = (y0.clone(), y0.clone());
-        gemv_acc(dense_y.as_mut_slice(), 0.7, f.as_slice(), x.as_slice());
-        sparse.gemv_acc(sparse_y.as_mut_slice(), 0.7, x.as_slice());
-        assert_eq!(dense_y, sparse_y, "F x at {rows} × {cols}");
-        let v = test_matrix(rows, 1, 2.6);
-        let w0 = test_matrix(cols, 1, 0.8);
-        for beta in [0.0, 1.0] {
-            let (mut dense_w, mut sparse_w) = (w0.clone(), w0.clone());
-            gemv_tn(
-                dense_w.as_mut_slice(),
-                -1.3,
-                f.as_slice(),
-                v.as_slice(),
-                beta,
-            );
-            sparse.gemv_tn(sparse_w.as_mut_slice(), -1.3, v.as_slice(), beta);
-            assert_eq!(dense_w, sparse_w, "Fᵀ v at {rows} × {cols}, beta {beta}");
-        }
-    }
+    });
 }
 
 #[test]
 fn products_on_nonzero_columns_equal_the_dense_products() {
-    // Jacobian-like A (k × m) and B (k × n) with zeroed columns.
-    let (k, m, n) = (32, 25, 27);
-    let mut a = test_matrix(k, m, 0.3);
-    let mut b = test_matrix(k, n, 1.1);
-    for j in [0, 4, 5, 6, 11, 17, 18, 24] {
-        a.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
-    }
-    for j in [1, 2, 3, 9, 20, 26] {
-        b.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
-    }
-    let (mut a_cols, mut b_cols) = (Vec::with_capacity(m), Vec::with_capacity(n));
-    nonzero_columns(a.as_slice(), k, &mut a_cols);
-    nonzero_columns(b.as_slice(), k, &mut b_cols);
-    assert_eq!(a_cols.len(), m - 8);
-    assert!(!b_cols.contains(&9) && b_cols.contains(&10));
-    let start = test_matrix(m, n, 2.0);
-    let mut c = start.clone();
-    gemm_tn_on_columns(
-        c.as_mut_slice(),
-        m,
-        k,
-        0.5,
-        a.as_slice(),
-        &a_cols,
-        b.as_slice(),
-        &b_cols,
-        false,
-    );
-    let expected = &start + a.transpose() * &b * 0.5;
-    assert!((c - &expected).amax() < 1e-12);
-    // Lower-only on a square product leaves the strict upper triangle alone.
-    let aa = test_matrix(m, m, 0.0);
-    let mut lower = aa.clone();
-    gemm_tn_on_columns(
-        lower.as_mut_slice(),
-        m,
-        k,
-        1.0,
-        a.as_slice(),
-        &a_cols,
-        a.as_slice(),
-        &a_cols,
-        true,
-    );
-    let full = &aa + a.transpose() * &a;
-    for j in 0..m {
-        for i in 0..m {
-            let want = if i >= j { full[(i, j)] } else { aa[(i, j)] };
-            assert!((lower[(i, j)] - want).abs() < 1e-12, "({i}, {j})");
+    on_every_path(|_| {
+        // Jacobian-like A (k × m) and B (k × n) with zeroed columns.
+        let (k, m, n) = (32, 25, 27);
+        let mut a = test_matrix(k, m, 0.3);
+        let mut b = test_matrix(k, n, 1.1);
+        for j in [0, 4, 5, 6, 11, 17, 18, 24] {
+            a.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
         }
-    }
+        for j in [1, 2, 3, 9, 20, 26] {
+            b.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
+        }
+        let (mut a_cols, mut b_cols) = (Vec::with_capacity(m), Vec::with_capacity(n));
+        nonzero_columns(a.as_slice(), k, &mut a_cols);
+        nonzero_columns(b.as_slice(), k, &mut b_cols);
+        assert_eq!(a_cols.len(), m - 8);
+        assert!(!b_cols.contains(&9) && b_cols.contains(&10));
+        let start = test_matrix(m, n, 2.0);
+        let mut c = start.clone();
+        gemm_tn_on_columns(
+            c.as_mut_slice(),
+            m,
+            k,
+            0.5,
+            a.as_slice(),
+            &a_cols,
+            b.as_slice(),
+            &b_cols,
+            false,
+        );
+        let expected = &start + a.transpose() * &b * 0.5;
+        assert!((c - &expected).amax() < 1e-12);
+        // Lower-only on a square product leaves the strict upper triangle alone.
+        let aa = test_matrix(m, m, 0.0);
+        let mut lower = aa.clone();
+        gemm_tn_on_columns(
+            lower.as_mut_slice(),
+            m,
+            k,
+            1.0,
+            a.as_slice(),
+            &a_cols,
+            a.as_slice(),
+            &a_cols,
+            true,
+        );
+        let full = &aa + a.transpose() * &a;
+        for j in 0..m {
+            for i in 0..m {
+                let want = if i >= j { full[(i, j)] } else { aa[(i, j)] };
+                assert!((lower[(i, j)] - want).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+    });
 }
 
 #[test]
 fn gemm_tn_matches_nalgebra_for_odd_and_even_sizes() {
-    for &(m, n, k) in &[(1, 1, 1), (3, 2, 5), (25, 27, 25), (27, 25, 26), (4, 7, 9)] {
-        let a = test_matrix(k, m, 0.1);
-        let b = test_matrix(k, n, 0.7);
-        let c0 = test_matrix(m, n, 1.3);
-        let mut c = c0.clone();
-        gemm_tn(
-            c.as_mut_slice(),
-            m,
-            n,
-            k,
-            -2.0,
-            a.as_slice(),
-            b.as_slice(),
-            0.5,
-            Part::Full,
-        );
-        let expected = &c0 * 0.5 - a.transpose() * &b * 2.0;
-        assert!((c - expected).amax() < 1e-12);
-    }
+    on_every_path(|_| {
+        for &(m, n, k) in &[(1, 1, 1), (3, 2, 5), (25, 27, 25), (27, 25, 26), (4, 7, 9)] {
+            let a = test_matrix(k, m, 0.1);
+            let b = test_matrix(k, n, 0.7);
+            let c0 = test_matrix(m, n, 1.3);
+            let mut c = c0.clone();
+            gemm_tn(
+                c.as_mut_slice(),
+                m,
+                n,
+                k,
+                -2.0,
+                a.as_slice(),
+                b.as_slice(),
+                0.5,
+                Part::Full,
+            );
+            let expected = &c0 * 0.5 - a.transpose() * &b * 2.0;
+            assert!((c - expected).amax() < 1e-12);
+        }
+    });
 }
 
 #[test]
 fn gemm_tn_lower_writes_only_the_lower_triangle() {
-    let n = 7;
-    let a = test_matrix(5, n, 0.2);
-    let mut c = DMatrix::from_element(n, n, f64::NAN);
-    gemm_tn(
-        c.as_mut_slice(),
-        n,
-        n,
-        5,
-        1.0,
-        a.as_slice(),
-        a.as_slice(),
-        0.0,
-        Part::Lower,
-    );
-    let expected = a.transpose() * &a;
-    for j in 0..n {
-        for i in 0..n {
-            if i >= j {
-                assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12);
-            } else {
-                assert!(c[(i, j)].is_nan());
+    on_every_path(|_| {
+        let n = 7;
+        let a = test_matrix(5, n, 0.2);
+        let mut c = DMatrix::from_element(n, n, f64::NAN);
+        gemm_tn(
+            c.as_mut_slice(),
+            n,
+            n,
+            5,
+            1.0,
+            a.as_slice(),
+            a.as_slice(),
+            0.0,
+            Part::Lower,
+        );
+        let expected = a.transpose() * &a;
+        for j in 0..n {
+            for i in 0..n {
+                if i >= j {
+                    assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12);
+                } else {
+                    assert!(c[(i, j)].is_nan());
+                }
             }
         }
-    }
+    });
 }
 
 #[test]
 fn cholesky_and_solves_invert_a_positive_definite_matrix() {
-    let n = 9;
-    let m = test_matrix(n, n, 0.3);
-    let a = &m * m.transpose() + DMatrix::identity(n, n);
-    let mut l = a.clone();
-    assert!(cholesky_in_place(l.as_mut_slice(), n));
-    let b = test_matrix(n, 4, 0.9);
-    let mut x = b.clone();
-    solve_lower_in_place(l.as_slice(), n, x.as_mut_slice());
-    solve_lower_transposed_in_place(l.as_slice(), n, x.as_mut_slice());
-    assert!((&a * x - b).amax() < 1e-10);
+    on_every_path(|_| {
+        let n = 9;
+        let m = test_matrix(n, n, 0.3);
+        let a = &m * m.transpose() + DMatrix::identity(n, n);
+        let mut l = a.clone();
+        assert!(cholesky_in_place(l.as_mut_slice(), n));
+        let b = test_matrix(n, 4, 0.9);
+        let mut x = b.clone();
+        solve_lower_in_place(l.as_slice(), n, x.as_mut_slice());
+        solve_lower_transposed_in_place(l.as_slice(), n, x.as_mut_slice());
+        assert!((&a * x - b).amax() < 1e-10);
+    });
 }
 
 /// `A` with zeros where `shape` says so.
@@ -297,402 +326,515 @@ fn shaped(a: DMatrix<f64>, shape: Shape) -> DMatrix<f64> {
 
 #[test]
 fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
-    // Sizes cover every row remainder of each block height (0…15, the
-    // taller and the overlapping last blocks), every column remainder, the
-    // solver's 25/27/37 and a k shorter than a block.
-    let sizes = [
-        (8, 5, 7),
-        (10, 6, 9),
-        (11, 7, 8),
-        (37, 53, 37),
-        (53, 37, 53),
-        (1, 1, 1),
-        (2, 3, 2),
-        (3, 5, 4),
-        (5, 6, 3),
-        (6, 7, 9),
-        (7, 9, 1),
-        (9, 2, 8),
-        (25, 27, 25),
-        (27, 25, 27),
-        (25, 25, 27),
-        (27, 52, 25),
-        (1, 9, 8),
-        (9, 1, 9),
-        (3, 30, 3),
-        (13, 13, 13),
-        (12, 5, 7),
-        (20, 11, 6),
-        (15, 4, 10),
-        (17, 9, 12),
-        (14, 6, 5),
-    ];
-    // The leftover rows run as a block overlapping the last, which must not
-    // store the overlapped rows again (with beta ≠ 0 they would be added
-    // twice).
-    for &(m, n, k) in &sizes {
-        for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
-            for beta in [0.5, 0.0] {
-                let a = shaped(test_matrix(m, k, 0.1), shape);
-                let b = test_matrix(k, n, 0.7);
-                let c0 = test_matrix(m, n, 1.3);
-                let mut c = c0.clone();
-                gemm_nn(
-                    c.as_mut_slice(),
-                    m,
-                    m,
-                    n,
-                    k,
-                    -2.0,
-                    a.as_slice(),
-                    m,
-                    b.as_slice(),
-                    k,
-                    beta,
-                    Part::Full,
-                    shape,
-                );
-                let expected = &c0 * beta - &a * &b * 2.0;
-                assert!(
-                    (&c - &expected).amax() < 1e-12,
-                    "m {m} n {n} k {k} shape {} beta {beta}",
-                    shape as u8
-                );
-                if beta == 0.0 && shape == Shape::Dense {
-                    // Every block path: each entry by fused multiply-adds from
-                    // zero, p increasing.
-                    for j in 0..n {
-                        for i in 0..m {
-                            let sum = (0..k).fold(0.0, |s, p| mul_add(a[(i, p)], b[(p, j)], s));
-                            assert_eq!(
-                                c[(i, j)].to_bits(),
-                                (-2.0 * sum).to_bits(),
-                                "m {m} ({i}, {j})"
-                            );
+    on_every_path(|path| {
+        // Sizes cover every row remainder of each block height (0…15, the
+        // taller and the overlapping last blocks), every column remainder, the
+        // solver's 25/27/37 and a k shorter than a block.
+        let sizes = [
+            (8, 5, 7),
+            (10, 6, 9),
+            (11, 7, 8),
+            (37, 53, 37),
+            (53, 37, 53),
+            (1, 1, 1),
+            (2, 3, 2),
+            (3, 5, 4),
+            (5, 6, 3),
+            (6, 7, 9),
+            (7, 9, 1),
+            (9, 2, 8),
+            (25, 27, 25),
+            (27, 25, 27),
+            (25, 25, 27),
+            (27, 52, 25),
+            (1, 9, 8),
+            (9, 1, 9),
+            (3, 30, 3),
+            (13, 13, 13),
+            (12, 5, 7),
+            (20, 11, 6),
+            (15, 4, 10),
+            (17, 9, 12),
+            (14, 6, 5),
+        ];
+        // The leftover rows run as a block overlapping the last, which must not
+        // store the overlapped rows again (with beta ≠ 0 they would be added
+        // twice).
+        for &(m, n, k) in &sizes {
+            for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
+                for beta in [0.5, 0.0] {
+                    let a = shaped(test_matrix(m, k, 0.1), shape);
+                    let b = test_matrix(k, n, 0.7);
+                    let c0 = test_matrix(m, n, 1.3);
+                    let mut c = c0.clone();
+                    gemm_nn(
+                        c.as_mut_slice(),
+                        m,
+                        m,
+                        n,
+                        k,
+                        -2.0,
+                        a.as_slice(),
+                        m,
+                        b.as_slice(),
+                        k,
+                        beta,
+                        Part::Full,
+                        shape,
+                    );
+                    let expected = &c0 * beta - &a * &b * 2.0;
+                    assert!(
+                        (&c - &expected).amax() < 1e-12,
+                        "m {m} n {n} k {k} shape {} beta {beta}",
+                        shape as u8
+                    );
+                    if beta == 0.0 && shape == Shape::Dense {
+                        // Every block path: each entry by fused multiply-adds from
+                        // zero, p increasing.
+                        for j in 0..n {
+                            for i in 0..m {
+                                let sum =
+                                    (0..k).fold(0.0, |s, p| mul_add(path, a[(i, p)], b[(p, j)], s));
+                                assert_eq!(
+                                    c[(i, j)].to_bits(),
+                                    (-2.0 * sum).to_bits(),
+                                    "m {m} ({i}, {j})"
+                                );
+                            }
                         }
                     }
                 }
             }
         }
-    }
+    });
 }
 
 #[test]
 fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
-    for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
-        let a = test_matrix(n, k, 0.2);
-        let b = test_matrix(k, n, 0.5);
-        // beta = 0 must not read C: NaN there must not leak.
-        let mut c = DMatrix::from_element(n, n, f64::NAN);
-        gemm_nn(
-            c.as_mut_slice(),
-            n,
-            n,
-            n,
-            k,
-            1.0,
-            a.as_slice(),
-            n,
-            b.as_slice(),
-            k,
-            0.0,
-            Part::Lower,
-            Shape::Dense,
-        );
-        let expected = &a * &b;
-        for j in 0..n {
-            for i in 0..n {
-                if i >= j {
-                    assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12, "n {n} k {k}");
-                } else {
-                    assert!(c[(i, j)].is_nan());
+    on_every_path(|_| {
+        for &(n, k) in &[(1, 3), (4, 2), (5, 5), (8, 7), (9, 4), (25, 27), (27, 25)] {
+            let a = test_matrix(n, k, 0.2);
+            let b = test_matrix(k, n, 0.5);
+            // beta = 0 must not read C: NaN there must not leak.
+            let mut c = DMatrix::from_element(n, n, f64::NAN);
+            gemm_nn(
+                c.as_mut_slice(),
+                n,
+                n,
+                n,
+                k,
+                1.0,
+                a.as_slice(),
+                n,
+                b.as_slice(),
+                k,
+                0.0,
+                Part::Lower,
+                Shape::Dense,
+            );
+            let expected = &a * &b;
+            for j in 0..n {
+                for i in 0..n {
+                    if i >= j {
+                        assert!((c[(i, j)] - expected[(i, j)]).abs() < 1e-12, "n {n} k {k}");
+                    } else {
+                        assert!(c[(i, j)].is_nan());
+                    }
                 }
             }
         }
-    }
+    });
 }
 
 #[test]
 fn gemm_nn_respects_leading_dimensions() {
-    // Sub-blocks of larger buffers: A rows 2.. of a 9-row buffer, B rows
-    // 1.. of an 8-row buffer, C rows 3.. of an 11-row buffer.
-    let (m, n, k) = (6, 5, 7);
-    let a_big = test_matrix(9, k, 0.3);
-    let b_big = test_matrix(8, n, 0.6);
-    let mut c_big = test_matrix(11, n, 0.9);
-    let c0 = c_big.clone();
-    gemm_nn(
-        &mut c_big.as_mut_slice()[3..],
-        11,
-        m,
-        n,
-        k,
-        1.0,
-        &a_big.as_slice()[2..],
-        9,
-        &b_big.as_slice()[1..],
-        8,
-        1.0,
-        Part::Full,
-        Shape::Dense,
-    );
-    let product = a_big.rows(2, m) * b_big.rows(1, k);
-    for j in 0..n {
-        for i in 0..11 {
-            let expected = if (3..3 + m).contains(&i) {
-                c0[(i, j)] + product[(i - 3, j)]
-            } else {
-                c0[(i, j)]
-            };
-            assert!((c_big[(i, j)] - expected).abs() < 1e-12);
-        }
-    }
-}
-
-#[test]
-fn gemm_nn_is_bitwise_reproducible() {
-    let (m, n, k) = (25, 27, 25);
-    let a = test_matrix(m, k, 0.4);
-    let b = test_matrix(k, n, 0.8);
-    let run = || {
-        let mut c = DMatrix::zeros(m, n);
+    on_every_path(|_| {
+        // Sub-blocks of larger buffers: A rows 2.. of a 9-row buffer, B rows
+        // 1.. of an 8-row buffer, C rows 3.. of an 11-row buffer.
+        let (m, n, k) = (6, 5, 7);
+        let a_big = test_matrix(9, k, 0.3);
+        let b_big = test_matrix(8, n, 0.6);
+        let mut c_big = test_matrix(11, n, 0.9);
+        let c0 = c_big.clone();
         gemm_nn(
-            c.as_mut_slice(),
-            m,
+            &mut c_big.as_mut_slice()[3..],
+            11,
             m,
             n,
             k,
             1.0,
-            a.as_slice(),
-            m,
-            b.as_slice(),
-            k,
-            0.0,
+            &a_big.as_slice()[2..],
+            9,
+            &b_big.as_slice()[1..],
+            8,
+            1.0,
             Part::Full,
             Shape::Dense,
         );
-        c
-    };
-    let first = run();
-    let second = run();
-    assert!(
-        first
-            .iter()
-            .zip(second.iter())
-            .all(|(x, y)| x.to_bits() == y.to_bits())
-    );
-    // The summation order is documented: from zero, p increasing (so
-    // the small-size path gives the same bits as the blocked one), in
-    // the build's one multiply-add.
-    for j in 0..n {
-        for i in 0..m {
-            let mut v = 0.0;
-            for p in 0..k {
-                v = mul_add(a[(i, p)], b[(p, j)], v);
+        let product = a_big.rows(2, m) * b_big.rows(1, k);
+        for j in 0..n {
+            for i in 0..11 {
+                let expected = if (3..3 + m).contains(&i) {
+                    c0[(i, j)] + product[(i - 3, j)]
+                } else {
+                    c0[(i, j)]
+                };
+                assert!((c_big[(i, j)] - expected).abs() < 1e-12);
             }
-            assert_eq!(first[(i, j)].to_bits(), v.to_bits());
         }
-    }
+    });
+}
+
+#[test]
+fn gemm_nn_is_bitwise_reproducible() {
+    on_every_path(|path| {
+        let (m, n, k) = (25, 27, 25);
+        let a = test_matrix(m, k, 0.4);
+        let b = test_matrix(k, n, 0.8);
+        let run = || {
+            let mut c = DMatrix::zeros(m, n);
+            gemm_nn(
+                c.as_mut_slice(),
+                m,
+                m,
+                n,
+                k,
+                1.0,
+                a.as_slice(),
+                m,
+                b.as_slice(),
+                k,
+                0.0,
+                Part::Full,
+                Shape::Dense,
+            );
+            c
+        };
+        let first = run();
+        let second = run();
+        assert!(
+            first
+                .iter()
+                .zip(second.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        // The summation order is documented: from zero, p increasing (so
+        // the small-size path gives the same bits as the blocked one), in
+        // the build's one multiply-add.
+        for j in 0..n {
+            for i in 0..m {
+                let mut v = 0.0;
+                for p in 0..k {
+                    v = mul_add(path, a[(i, p)], b[(p, j)], v);
+                }
+                assert_eq!(first[(i, j)].to_bits(), v.to_bits());
+            }
+        }
+    });
 }
 
 #[test]
 fn transpose_and_mirror_match_nalgebra() {
-    for &(r, c) in &[(1, 1), (3, 5), (25, 27)] {
-        let a = test_matrix(r, c, 0.2);
-        let mut at = DMatrix::zeros(c, r);
-        transpose(at.as_mut_slice(), a.as_slice(), r, c);
-        assert_eq!(at, a.transpose());
-    }
-    let mut s = test_matrix(7, 7, 0.1);
-    mirror_lower(s.as_mut_slice(), 7);
-    assert_eq!(s, s.transpose());
+    on_every_path(|_| {
+        for &(r, c) in &[(1, 1), (3, 5), (25, 27)] {
+            let a = test_matrix(r, c, 0.2);
+            let mut at = DMatrix::zeros(c, r);
+            transpose(at.as_mut_slice(), a.as_slice(), r, c);
+            assert_eq!(at, a.transpose());
+        }
+        let mut s = test_matrix(7, 7, 0.1);
+        mirror_lower(s.as_mut_slice(), 7);
+        assert_eq!(s, s.transpose());
+    });
 }
 
 #[test]
 fn invert_lower_inverts_the_cholesky_factor() {
-    for n in [1, 2, 5, 27] {
-        let m = test_matrix(n, n, 0.3);
-        let a = &m * m.transpose() + DMatrix::identity(n, n);
-        let mut l = a.clone();
-        assert!(cholesky_in_place(l.as_mut_slice(), n));
-        let l_lower = l.lower_triangle();
-        let mut inverse = DMatrix::from_element(n, n, f64::NAN);
-        let mut inverse_t = DMatrix::from_element(n, n, f64::NAN);
-        let mut reciprocals = vec![0.0; n];
-        invert_lower(
-            l.as_slice(),
-            n,
-            inverse.as_mut_slice(),
-            inverse_t.as_mut_slice(),
-            &mut reciprocals,
-        );
-        assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
-        assert_eq!(inverse_t, inverse.transpose());
-        assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
-    }
+    on_every_path(|_| {
+        for n in [1, 2, 5, 27] {
+            let m = test_matrix(n, n, 0.3);
+            let a = &m * m.transpose() + DMatrix::identity(n, n);
+            let mut l = a.clone();
+            assert!(cholesky_in_place(l.as_mut_slice(), n));
+            let l_lower = l.lower_triangle();
+            let mut inverse = DMatrix::from_element(n, n, f64::NAN);
+            let mut inverse_t = DMatrix::from_element(n, n, f64::NAN);
+            let mut reciprocals = vec![0.0; n];
+            invert_lower(
+                l.as_slice(),
+                n,
+                inverse.as_mut_slice(),
+                inverse_t.as_mut_slice(),
+                &mut reciprocals,
+            );
+            assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
+            assert_eq!(inverse_t, inverse.transpose());
+            assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
+        }
+    });
 }
 
 #[test]
 fn cholesky_and_inverse_sum_each_entry_in_the_documented_order() {
-    // The blocked kernels must give the bits of the plain recursions their
-    // docs state (each term a product then a difference, p increasing, the
-    // zero L[j, p] skipped), at sizes with and without leftover rows, and
-    // with zero entries in the factor.
-    for n in [1, 3, 4, 5, 8, 17, 25, 27, 33] {
-        let mut m = test_matrix(n, n, 0.6);
-        for (idx, v) in m.iter_mut().enumerate() {
-            if idx % 3 == 0 {
-                *v = 0.0;
+    on_every_path(|_| {
+        // The blocked kernels must give the bits of the plain recursions their
+        // docs state (each term a product then a difference, p increasing, the
+        // zero L[j, p] skipped), at sizes with and without leftover rows, and
+        // with zero entries in the factor.
+        for n in [1, 3, 4, 5, 8, 17, 25, 27, 33] {
+            let mut m = test_matrix(n, n, 0.6);
+            for (idx, v) in m.iter_mut().enumerate() {
+                if idx % 3 == 0 {
+                    *v = 0.0;
+                }
             }
-        }
-        let a = &m * m.transpose() + DMatrix::identity(n, n);
-        let mut l = a.clone();
-        assert!(cholesky_in_place(l.as_mut_slice(), n));
-        let mut want = a.clone();
-        for j in 0..n {
-            for i in j..n {
-                let mut v = want[(i, j)];
-                for p in 0..j {
-                    if want[(j, p)] != 0.0 {
-                        v -= want[(j, p)] * want[(i, p)];
+            let a = &m * m.transpose() + DMatrix::identity(n, n);
+            let mut l = a.clone();
+            assert!(cholesky_in_place(l.as_mut_slice(), n));
+            let mut want = a.clone();
+            for j in 0..n {
+                for i in j..n {
+                    let mut v = want[(i, j)];
+                    for p in 0..j {
+                        if want[(j, p)] != 0.0 {
+                            v -= want[(j, p)] * want[(i, p)];
+                        }
                     }
+                    want[(i, j)] = v;
                 }
-                want[(i, j)] = v;
-            }
-            let s = want[(j, j)].sqrt();
-            want[(j, j)] = s;
-            let inv = 1.0 / s;
-            for i in j + 1..n {
-                want[(i, j)] *= inv;
-            }
-        }
-        for j in 0..n {
-            for i in j..n {
-                assert_eq!(
-                    l[(i, j)].to_bits(),
-                    want[(i, j)].to_bits(),
-                    "L ({i}, {j}), n = {n}"
-                );
-            }
-        }
-        let (mut inverse, mut inverse_t) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
-        let mut reciprocals = vec![0.0; n];
-        let (x, xt) = (inverse.as_mut_slice(), inverse_t.as_mut_slice());
-        invert_lower(l.as_slice(), n, x, xt, &mut reciprocals);
-        let mut want_inverse = DMatrix::<f64>::zeros(n, n);
-        for c in 0..n {
-            for i in c..n {
-                let mut v = if i == c { 1.0 } else { 0.0 };
-                for p in c..i {
-                    v -= want_inverse[(p, c)] * l[(i, p)];
+                let s = want[(j, j)].sqrt();
+                want[(j, j)] = s;
+                let inv = 1.0 / s;
+                for i in j + 1..n {
+                    want[(i, j)] *= inv;
                 }
-                want_inverse[(i, c)] = v * (1.0 / l[(i, i)]);
+            }
+            for j in 0..n {
+                for i in j..n {
+                    assert_eq!(
+                        l[(i, j)].to_bits(),
+                        want[(i, j)].to_bits(),
+                        "L ({i}, {j}), n = {n}"
+                    );
+                }
+            }
+            let (mut inverse, mut inverse_t) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+            let mut reciprocals = vec![0.0; n];
+            let (x, xt) = (inverse.as_mut_slice(), inverse_t.as_mut_slice());
+            invert_lower(l.as_slice(), n, x, xt, &mut reciprocals);
+            let mut want_inverse = DMatrix::<f64>::zeros(n, n);
+            for c in 0..n {
+                for i in c..n {
+                    let mut v = if i == c { 1.0 } else { 0.0 };
+                    for p in c..i {
+                        v -= want_inverse[(p, c)] * l[(i, p)];
+                    }
+                    want_inverse[(i, c)] = v * (1.0 / l[(i, i)]);
+                }
+            }
+            for (got, want) in inverse.iter().zip(want_inverse.iter()) {
+                assert_eq!(got.to_bits(), want.to_bits(), "L⁻¹, n = {n}");
             }
         }
-        for (got, want) in inverse.iter().zip(want_inverse.iter()) {
-            assert_eq!(got.to_bits(), want.to_bits(), "L⁻¹, n = {n}");
-        }
-    }
+    });
 }
 
 #[test]
 fn gemv_acc_sums_columns_in_order() {
-    for &(m, k) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9)] {
-        let a = test_matrix(m, k, 0.5);
-        let x = test_matrix(k, 1, 0.2);
-        let y0 = test_matrix(m, 1, 1.1);
-        let mut y = y0.clone();
-        gemv_acc(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice());
-        // One column at a time, the order the blocked loop must keep.
-        let mut expected = y0.clone();
-        for p in 0..k {
-            let s = -1.5 * x[p];
-            for i in 0..m {
-                expected[i] += a[(i, p)] * s;
+    on_every_path(|_| {
+        for &(m, k) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9)] {
+            let a = test_matrix(m, k, 0.5);
+            let x = test_matrix(k, 1, 0.2);
+            let y0 = test_matrix(m, 1, 1.1);
+            let mut y = y0.clone();
+            gemv_acc(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice());
+            // One column at a time, the order the blocked loop must keep.
+            let mut expected = y0.clone();
+            for p in 0..k {
+                let s = -1.5 * x[p];
+                for i in 0..m {
+                    expected[i] += a[(i, p)] * s;
+                }
             }
+            assert!(
+                y.iter()
+                    .zip(expected.iter())
+                    .all(|(u, v)| u.to_bits() == v.to_bits())
+            );
+            assert!((y - (&y0 - &a * &x * 1.5)).amax() < 1e-12);
         }
-        assert!(
-            y.iter()
-                .zip(expected.iter())
-                .all(|(u, v)| u.to_bits() == v.to_bits())
-        );
-        assert!((y - (&y0 - &a * &x * 1.5)).amax() < 1e-12);
-    }
+    });
 }
 
 #[test]
 fn gemv_tn_matches_nalgebra_and_sums_every_row_alike() {
-    for &(k, m) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9), (0, 3), (8, 5)] {
-        let a = test_matrix(k, m, 0.3);
-        let x = test_matrix(k, 1, 0.9);
-        let y0 = test_matrix(m, 1, 1.7);
-        let mut y = y0.clone();
-        gemv_tn(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice(), 0.5);
-        assert!((&y - (&y0 * 0.5 - a.transpose() * &x * 1.5)).amax() < 1e-12);
-        // A row computed in a block of four has the bits of the same
-        // row computed alone.
-        for i in 0..m {
-            let alone = dots::<1>([&a.as_slice()[i * k..(i + 1) * k]], x.as_slice())[0];
-            assert_eq!(y[i].to_bits(), (0.5 * y0[i] + -1.5 * alone).to_bits());
+    on_every_path(|_| {
+        for &(k, m) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9), (0, 3), (8, 5)] {
+            let a = test_matrix(k, m, 0.3);
+            let x = test_matrix(k, 1, 0.9);
+            let y0 = test_matrix(m, 1, 1.7);
+            let mut y = y0.clone();
+            gemv_tn(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice(), 0.5);
+            assert!((&y - (&y0 * 0.5 - a.transpose() * &x * 1.5)).amax() < 1e-12);
+            // A row computed in a block of four has the bits of the same
+            // row computed alone.
+            for i in 0..m {
+                let alone = dot(&a.as_slice()[i * k..(i + 1) * k], x.as_slice());
+                assert_eq!(y[i].to_bits(), (0.5 * y0[i] + -1.5 * alone).to_bits());
+            }
+            // beta = 0 ignores a NaN in y.
+            let mut y = DMatrix::from_element(m, 1, f64::NAN);
+            gemv_tn(y.as_mut_slice(), 1.0, a.as_slice(), x.as_slice(), 0.0);
+            assert!((y - a.transpose() * &x).amax() < 1e-12);
         }
-        // beta = 0 ignores a NaN in y.
-        let mut y = DMatrix::from_element(m, 1, f64::NAN);
-        gemv_tn(y.as_mut_slice(), 1.0, a.as_slice(), x.as_slice(), 0.0);
-        assert!((y - a.transpose() * &x).amax() < 1e-12);
-    }
+    });
 }
 
 #[test]
 fn all_finite_finds_any_infinity_or_nan() {
-    let mut v = vec![1.0; 11];
-    assert!(all_finite(&v));
-    assert!(all_finite(&[]));
-    for i in [0, 3, 7, 10] {
-        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            v[i] = bad;
-            assert!(!all_finite(&v), "index {i}");
-            v[i] = -2.5;
+    on_every_path(|_| {
+        let mut v = vec![1.0; 11];
+        assert!(all_finite(&v));
+        assert!(all_finite(&[]));
+        for i in [0, 3, 7, 10] {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                v[i] = bad;
+                assert!(!all_finite(&v), "index {i}");
+                v[i] = -2.5;
+            }
         }
-    }
+    });
 }
 
 #[test]
 fn cholesky_rejects_an_indefinite_matrix() {
-    let mut a = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
-    assert!(!cholesky_in_place(a.as_mut_slice(), 2));
+    on_every_path(|_| {
+        let mut a = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        assert!(!cholesky_in_place(a.as_mut_slice(), 2));
+    });
 }
 
 #[test]
 fn syrk_on_panels_matches_nalgebra_on_and_below_the_diagonal() {
-    // A diag(σ) Aᵀ for a long inner dimension (a knot's rows), from A and
-    // A diag(σ) stored in panels; every entry on and below the diagonal
-    // must match, and summing p in order gives the same bits at any k.
-    for (m, k) in [(8, 1), (16, 7), (40, 250), (56, 33)] {
-        let a = test_matrix(m, k, 0.4);
-        let sigma: Vec<f64> = (0..k).map(|p| 0.5 + (p as f64 * 0.3).cos().abs()).collect();
-        let scaled = DMatrix::from_fn(m, k, |i, p| a[(i, p)] * sigma[p]);
-        let pack = |x: &DMatrix<f64>| {
-            let mut out = vec![0.0; m * k];
-            for i in 0..m {
-                for p in 0..k {
-                    out[panel_index(i, p, k)] = x[(i, p)];
+    on_every_path(|path| {
+        // A diag(σ) Aᵀ for a long inner dimension (a knot's rows), from A and
+        // A diag(σ) stored in panels; every entry on and below the diagonal
+        // must match, and summing p in order gives the same bits at any k.
+        for (m, k) in [(8, 1), (16, 7), (40, 250), (56, 33)] {
+            let a = test_matrix(m, k, 0.4);
+            let sigma: Vec<f64> = (0..k).map(|p| 0.5 + (p as f64 * 0.3).cos().abs()).collect();
+            let scaled = DMatrix::from_fn(m, k, |i, p| a[(i, p)] * sigma[p]);
+            let pack = |x: &DMatrix<f64>| {
+                let mut out = vec![0.0; m * k];
+                for i in 0..m {
+                    for p in 0..k {
+                        out[panel_index(i, p, k)] = x[(i, p)];
+                    }
+                }
+                out
+            };
+            let mut c = vec![f64::NAN; m * m];
+            syrk_lower_panels(&mut c, m, k, &pack(&a), &pack(&scaled));
+            let expected = &a * scaled.transpose();
+            for j in 0..m {
+                for i in j..m {
+                    let e = expected[(i, j)];
+                    assert!(
+                        (c[i + j * m] - e).abs() <= 1e-13 * (1.0 + e.abs()),
+                        "({i}, {j})"
+                    );
+                    let in_order =
+                        (0..k).fold(0.0, |s, p| mul_add(path, a[(i, p)], scaled[(j, p)], s));
+                    assert_eq!(c[i + j * m].to_bits(), in_order.to_bits(), "({i}, {j})");
                 }
             }
-            out
-        };
-        let mut c = vec![f64::NAN; m * m];
-        syrk_lower_panels(&mut c, m, k, &pack(&a), &pack(&scaled));
-        let expected = &a * scaled.transpose();
-        for j in 0..m {
-            for i in j..m {
-                let e = expected[(i, j)];
-                assert!(
-                    (c[i + j * m] - e).abs() <= 1e-13 * (1.0 + e.abs()),
-                    "({i}, {j})"
-                );
-                let in_order = (0..k).fold(0.0, |s, p| mul_add(a[(i, p)], scaled[(j, p)], s));
-                assert_eq!(c[i + j * m].to_bits(), in_order.to_bits(), "({i}, {j})");
-            }
         }
+    });
+}
+
+#[test]
+fn the_avx2_and_avx512_paths_give_the_same_bits() {
+    // The two AVX paths differ only in register blocking, never in how an
+    // entry is summed, so a solve does not depend on which of them a CPU
+    // has (checked where the CPU has both).
+    let available = KernelPath::available();
+    if !(available.contains(&KernelPath::Avx2) && available.contains(&KernelPath::Avx512)) {
+        return;
     }
+    let kernels = |path: KernelPath| {
+        with_path(path, || {
+            let mut out = Vec::new();
+            for &(m, n, k) in &[
+                (25, 27, 25),
+                (27, 25, 27),
+                (37, 53, 37),
+                (17, 9, 12),
+                (5, 6, 3),
+            ] {
+                for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
+                    let a = shaped(test_matrix(m, k, 0.1), shape);
+                    let b = test_matrix(k, n, 0.7);
+                    let mut c = test_matrix(m, n, 1.3);
+                    let (lda, ldb) = (m, k);
+                    let (a, b) = (a.as_slice(), b.as_slice());
+                    let c_slice = c.as_mut_slice();
+                    gemm_nn(
+                        c_slice,
+                        m,
+                        m,
+                        n,
+                        k,
+                        -2.0,
+                        a,
+                        lda,
+                        b,
+                        ldb,
+                        0.5,
+                        Part::Full,
+                        shape,
+                    );
+                    out.extend_from_slice(c.as_slice());
+                }
+                let a = test_matrix(k, m, 0.2);
+                let b = test_matrix(k, n, 0.5);
+                let mut c = DMatrix::zeros(m, n);
+                gemm_tn(
+                    c.as_mut_slice(),
+                    m,
+                    n,
+                    k,
+                    1.0,
+                    a.as_slice(),
+                    b.as_slice(),
+                    0.0,
+                    Part::Full,
+                );
+                out.extend_from_slice(c.as_slice());
+                let x = test_matrix(k, 1, 0.9);
+                let mut y = test_matrix(m, 1, 1.7);
+                gemv_tn(y.as_mut_slice(), -1.5, a.as_slice(), x.as_slice(), 0.5);
+                out.extend_from_slice(y.as_slice());
+            }
+            let n = 27;
+            let m = test_matrix(n, n, 0.6);
+            let mut l = &m * m.transpose() + DMatrix::identity(n, n);
+            assert!(cholesky_in_place(l.as_mut_slice(), n));
+            out.extend_from_slice(l.as_slice());
+            out
+        })
+    };
+    let (avx2, avx512) = (kernels(KernelPath::Avx2), kernels(KernelPath::Avx512));
+    assert_eq!(avx2.len(), avx512.len());
+    for (idx, (x, y)) in avx2.iter().zip(&avx512).enumerate() {
+        assert_eq!(x.to_bits(), y.to_bits(), "entry {idx}");
+    }
+}
+
+#[test]
+fn the_detected_path_is_the_widest_the_cpu_has() {
+    // The kernels run on the widest path the CPU can run, and the portable
+    // one is always there.
+    let available = KernelPath::available();
+    assert_eq!(available[0], KernelPath::Portable);
+    assert_eq!(Some(&KernelPath::detected()), available.last());
 }

@@ -7,8 +7,8 @@
 
 Each round times, per problem, 30 Crocoddyl solves (10 at N = 384) and then
 the same number of solves of each given `sbcd` binary (default
-target/release/sbcd; give a second one, e.g. a baseline x86-64 build made
-with `RUSTFLAGS= cargo build --release`, to compare builds). A round's
+target/release/sbcd; give a second one, e.g. a build made with
+`RUSTFLAGS="-C target-cpu=native" cargo build --release`, to compare builds). A round's
 figure is the median solve; the ratio is ours over Crocoddyl's in the same
 round, and the summary gives the median and range of the rounds' ratios,
 which a busy machine shifts much less than the absolute times.

@@ -216,7 +216,9 @@ def section_iteration(quick):
             f"peak measured in the same run: {peak['avx2_gflops']:.1f} Gflop/s on 4 lanes "
             f"({peak['isa_256']}), "
             + ("not measured on 8 lanes" if avx512 is None else
-               f"{avx512:.1f} Gflop/s on 8 lanes (AVX-512)") + ".\n\n")
+               f"{avx512:.1f} Gflop/s on 8 lanes (AVX-512)")
+            + (f"; the dense kernels ran on the {peak['kernel_path']} path, chosen "
+               "from the CPU at run time" if "kernel_path" in peak else "") + ".\n\n")
     return text + table(
         ["problem", "N", "iterations", "per iteration [ms]", "linearise [ms]",
          "backward [ms]", "forward [ms]", "trial points", "allocations",

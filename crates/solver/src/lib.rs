@@ -201,6 +201,20 @@
 //! allocation-free kernels (nalgebra's `gemm` allocates packing buffers
 //! for dynamic sizes above 5).
 //!
+//! # Kernel paths
+//!
+//! The dense kernels exist in three builds of the same code, one per
+//! [`KernelPath`]: portable (what the build targets; SSE2 on baseline
+//! x86-64, a product then a sum), AVX2 with FMA (x86-64-v3, 8 × 4 register
+//! blocks) and AVX-512 (x86-64-v4, 16 × 4 blocks). The first call detects
+//! the CPU's features and caches the widest path it has
+//! ([`KernelPath::detected`]); safe target-feature calls (`pulp`) run the
+//! kernels there, so a binary built for baseline x86-64 runs them at the
+//! CPU's width and no build needs `target-cpu=native`. The two AVX paths
+//! give the same bits (they fuse the same multiply-adds in the same order);
+//! the portable path differs from them in the last bits, so a solve on a
+//! CPU without AVX2 and FMA may take another iteration count.
+//!
 //! # Example
 //!
 //! ```

@@ -7,8 +7,8 @@
 //! are written here.
 //!
 //! - [`gemm_nn`], the backward pass's kernel: `C = A B` as register-blocked
-//!   outer products (blocks of 4 × 4 entries of `C`, 8 × 4 when the build
-//!   enables AVX, 16 × 4 with AVX-512; per step `p`, one column slice of `A`
+//!   outer products (blocks of 4 × 4 entries of `C` on the portable path,
+//!   8 × 4 on AVX2, 16 × 4 on AVX-512; per step `p`, one column slice of `A`
 //!   times four entries of `B`, each broadcast from memory: a load, no
 //!   shuffle; a packed copy of broadcast `B` entries, which the compiler
 //!   vectorised into scatters, took half the kernel's time at the walk's

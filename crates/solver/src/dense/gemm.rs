@@ -2,7 +2,7 @@
 //! outer products, transposes and symmetric completion.
 
 use super::vector::dot_on;
-use super::{Isa, LANES, dispatched, store};
+use super::{Isa, LANES, array_of, dispatched, store};
 
 /// The four dot products `[x0·y0, x1·y0, x0·y1, x1·y1]` sharing loads.
 #[inline(always)]
@@ -267,7 +267,7 @@ fn block_nn<
     if p0 < p1 {
         let len = p1 - p0;
         // Exact-length views of the block's B rows p0..p1, one per column.
-        let b_cols: [&[f64]; NR] = std::array::from_fn(|jj| &b[(j + jj) * ldb + p0..][..len]);
+        let b_cols: [&[f64]; NR] = array_of(&[], |jj| &b[(j + jj) * ldb + p0..][..len]);
         // The A column slices by offset: a runtime-strided chunk iterator
         // would divide by `lda` to count its chunks.
         let last = (p1 - 1) * lda + i + MR;
@@ -277,7 +277,7 @@ fn block_nn<
             let col = &a[offset..offset + MR];
             offset += lda;
             let (a_eights, _) = col.as_chunks::<8>();
-            let a_octs: [I::F8; Q] = std::array::from_fn(|o| {
+            let a_octs: [I::F8; Q] = array_of(isa.splat8(0.0), |o| {
                 if o < n_octs {
                     isa.load8(a_eights[o])
                 } else {
@@ -707,7 +707,7 @@ pub(super) fn transpose_on<I: Isa>(isa: I, at: &mut [f64], a: &[f64], rows: usiz
     for j0 in (0..cols4).step_by(4) {
         for i0 in (0..rows4).step_by(4) {
             // Four column slices of A, transposed in registers into four of Aᵀ.
-            let block: [I::F4; 4] = std::array::from_fn(|jj| {
+            let block: [I::F4; 4] = array_of(isa.splat4(0.0), |jj| {
                 isa.load4(a[(j0 + jj) * rows + i0..][..4].as_chunks::<4>().0[0])
             });
             for (ii, row) in isa.transpose4(block).into_iter().enumerate() {

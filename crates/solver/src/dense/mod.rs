@@ -68,6 +68,19 @@ pub(crate) use vector::*;
 /// ones on the portable path): fixed, so that the AVX paths sum alike.
 const LANES: usize = 4;
 
+/// `[f(0), f(1), …]`, as `std::array::from_fn` but always inlined: that one
+/// was left out of line in the large dispatched kernels, where the lengths
+/// of the slices it built went unknown and every index in the loops after
+/// it kept its bounds check (a quarter of `gemm_nn`'s time).
+#[inline(always)]
+pub(super) fn array_of<T: Copy, const N: usize>(init: T, mut f: impl FnMut(usize) -> T) -> [T; N] {
+    let mut out = [init; N];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = f(i);
+    }
+    out
+}
+
 /// `c = beta·c + alpha·v`, the store of every kernel; with `beta == 0` the
 /// old `c` is not read (it may hold garbage such as NaN).
 #[inline(always)]

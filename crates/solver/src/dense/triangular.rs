@@ -3,7 +3,7 @@
 use super::gemm::transpose_on;
 #[cfg(test)]
 use super::vector::dot;
-use super::{Isa, dispatched};
+use super::{Isa, array_of, dispatched};
 
 dispatched! {
     /// In-place Cholesky factorisation `A = L Lᵀ` of the symmetric `n × n`
@@ -109,7 +109,7 @@ fn column_updates<I: Isa, const Q: usize>(
     r0: usize,
 ) -> [I::F4; Q] {
     let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
-    let mut acc: [I::F4; Q] = std::array::from_fn(|q| isa.load4(block[q]));
+    let mut acc: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block[q]));
     for l_p in done.chunks_exact(n).take(j) {
         let ljp = l_p[j];
         if ljp != 0.0 {

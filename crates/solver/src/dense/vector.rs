@@ -1,7 +1,7 @@
 //! Vector kernels: dot products, matrix-vector products, finiteness and
 //! non-zero scans.
 
-use super::{Isa, dispatched, store};
+use super::{Isa, array_of, dispatched, store};
 
 dispatched! {
     /// Dot product of two equally long slices, four lanes at a time (see
@@ -50,7 +50,7 @@ fn all_finite_on<I: Isa>(_isa: I, v: &[f64]) -> bool {
 #[inline(always)]
 pub(super) fn dots<I: Isa, const R: usize>(isa: I, cols: [&[f64]; R], x: &[f64]) -> [f64; R] {
     let (x_quads, x_tail) = x.as_chunks::<4>();
-    let col_quads: [&[[f64; 4]]; R] = std::array::from_fn(|r| {
+    let col_quads: [&[[f64; 4]]; R] = array_of(&[], |r| {
         assert_eq!(cols[r].len(), x.len(), "columns as long as x");
         cols[r].as_chunks::<4>().0
     });
@@ -62,7 +62,7 @@ pub(super) fn dots<I: Isa, const R: usize>(isa: I, cols: [&[f64]; R], x: &[f64])
         }
     }
     let tail_start = 4 * x_quads.len();
-    std::array::from_fn(|r| {
+    array_of(0.0, |r| {
         let mut tail = 0.0;
         for (a, b) in cols[r][tail_start..].iter().zip(x_tail) {
             tail = isa.mul_add(*a, *b, tail);
@@ -84,7 +84,7 @@ fn gemv_tn_on<I: Isa>(isa: I, y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], b
     let (y_quads, y_rest) = y.as_chunks_mut::<4>();
     let (a_quads, a_rest) = a.split_at(4 * k * y_quads.len());
     for (ys, cols) in y_quads.iter_mut().zip(a_quads.chunks_exact(4 * k)) {
-        let d = dots::<I, 4>(isa, std::array::from_fn(|r| &cols[r * k..(r + 1) * k]), x);
+        let d = dots::<I, 4>(isa, array_of(&[], |r| &cols[r * k..(r + 1) * k]), x);
         for (yi, v) in ys.iter_mut().zip(d) {
             store(yi, alpha, beta, v);
         }

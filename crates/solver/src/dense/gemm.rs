@@ -370,51 +370,57 @@ fn block_nn_store<
     };
     let (quads, pairs, odd) =
         block_nn::<I, MR, Q, PAIR, ODD, NR>(isa, a, lda, b, ldb, i, j, p0, p1);
-    // Only blocks that cross the diagonal need the per-entry test.
-    // (and a block overlapping the rows before, whose first `skip` rows are
-    // not stored).
-    let masked = skip > 0 || part == Part::Lower && i + 1 < j + NR;
+    let (alpha4, beta4) = (isa.splat4(alpha), isa.splat4(beta));
+    let (alpha2, beta2) = (isa.splat2(alpha), isa.splat2(beta));
     for jj in 0..NR {
         let c_col = &mut c[i + (j + jj) * ldc..][..MR];
-        if masked {
-            for (ii, cij) in c_col.iter_mut().enumerate() {
-                if ii < skip || part == Part::Lower && i + ii < j + jj {
-                    continue;
-                }
-                let v = if ii < 4 * Q {
-                    isa.array4(quads[jj][ii / 4])[ii % 4]
-                } else if PAIR && ii < 4 * Q + 2 {
-                    isa.array2(pairs[jj])[ii - 4 * Q]
-                } else {
-                    odd[jj]
-                };
-                store(cij, alpha, beta, v);
-            }
-            continue;
-        }
-        // Lanes as vectors (the same operations as the scalar path).
+        // Rows `from..` of the column are stored: not the first `skip` (a
+        // block overlapping the rows before) nor, in lower mode, those above
+        // the diagonal. Whole quads past `from` are stored as vectors, the
+        // one it cuts entry by entry (the same operations).
+        let above_diagonal = match part {
+            Part::Full => 0,
+            Part::Lower => (j + jj).saturating_sub(i),
+        };
+        let from = skip.max(above_diagonal);
         let (c_quads, rest) = c_col.as_chunks_mut::<4>();
-        let (alpha4, beta4) = (isa.splat4(alpha), isa.splat4(beta));
-        for (c_quad, &v) in c_quads.iter_mut().zip(&quads[jj]) {
-            *c_quad = isa.array4(if beta == 0.0 {
-                isa.mul4(alpha4, v)
-            } else {
-                isa.add4(isa.mul4(beta4, isa.load4(*c_quad)), isa.mul4(alpha4, v))
-            });
+        for (q, (c_quad, &v)) in c_quads.iter_mut().zip(&quads[jj]).enumerate() {
+            if 4 * q >= from {
+                *c_quad = isa.array4(if beta == 0.0 {
+                    isa.mul4(alpha4, v)
+                } else {
+                    isa.add4(isa.mul4(beta4, isa.load4(*c_quad)), isa.mul4(alpha4, v))
+                });
+            } else if 4 * q + 4 > from {
+                let lanes = isa.array4(v);
+                for (l, (cij, &vl)) in c_quad.iter_mut().zip(&lanes).enumerate() {
+                    if 4 * q + l >= from {
+                        store(cij, alpha, beta, vl);
+                    }
+                }
+            }
         }
         let (c_pair, c_odd) = rest.split_at_mut(2 * usize::from(PAIR));
         if PAIR {
-            let (alpha2, beta2) = (isa.splat2(alpha), isa.splat2(beta));
             let v = pairs[jj];
-            let old = isa.load2([c_pair[0], c_pair[1]]);
-            let new = if beta == 0.0 {
-                isa.mul2(alpha2, v)
+            if 4 * Q >= from {
+                let old = isa.load2([c_pair[0], c_pair[1]]);
+                let new = if beta == 0.0 {
+                    isa.mul2(alpha2, v)
+                } else {
+                    isa.add2(isa.mul2(beta2, old), isa.mul2(alpha2, v))
+                };
+                c_pair.copy_from_slice(&isa.array2(new));
             } else {
-                isa.add2(isa.mul2(beta2, old), isa.mul2(alpha2, v))
-            };
-            c_pair.copy_from_slice(&isa.array2(new));
+                let lanes = isa.array2(v);
+                for (l, (cij, &vl)) in c_pair.iter_mut().zip(&lanes).enumerate() {
+                    if 4 * Q + l >= from {
+                        store(cij, alpha, beta, vl);
+                    }
+                }
+            }
         }
-        if ODD {
+        if ODD && MR > from {
             store(&mut c_odd[0], alpha, beta, odd[jj]);
         }
     }

@@ -29,7 +29,7 @@ use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::benchmarks::{FmaPeak, LqrProblem, Unicycle, fma_peak, riccati_flops};
-use sbcd_solver::{NoObserver, Problem, Settings, Solver};
+use sbcd_solver::{KernelPath, NoObserver, Problem, Settings, Solver};
 
 use crate::error::{CliError, check_count};
 use crate::{err, out};
@@ -116,6 +116,33 @@ pub struct BenchArgs {
     /// problem's, `SbcdProblem::interior_rows`; docs/problem.md, section 5).
     #[arg(long, value_enum)]
     pub interior_rows: Option<Toggle>,
+    /// The dense kernels' instruction set (default: the widest this CPU
+    /// has, detected at run time); a narrower one times another machine's
+    /// path here.
+    #[arg(long, value_enum)]
+    pub kernel_path: Option<KernelPathArg>,
+}
+
+/// The dense kernels' paths, as `--kernel-path` names them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KernelPathArg {
+    /// What the build targets (SSE2 on baseline x86-64), without FMA.
+    Portable,
+    /// AVX2 with FMA (x86-64-v3).
+    Avx2,
+    /// AVX-512 (x86-64-v4).
+    Avx512,
+}
+
+impl KernelPathArg {
+    /// The solver's path.
+    fn path(self) -> KernelPath {
+        match self {
+            KernelPathArg::Portable => KernelPath::Portable,
+            KernelPathArg::Avx2 => KernelPath::Avx2,
+            KernelPathArg::Avx512 => KernelPath::Avx512,
+        }
+    }
 }
 
 /// A setting turned on or off.
@@ -344,6 +371,11 @@ fn bench_one(
 /// Runs `sbcd bench`.
 pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
     check_count("--repeats", args.repeats, MAX_REPEATS)?;
+    if let Some(arg) = args.kernel_path {
+        let value = arg.to_possible_value().expect("no skipped variants");
+        KernelPath::select(arg.path())
+            .map_err(|e| CliError::flag("--kernel-path", value.get_name(), e))?;
+    }
     for &t in &args.threads {
         check_count("--threads", t, sbcd_solver::MAX_THREADS)?;
     }

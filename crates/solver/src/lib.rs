@@ -208,7 +208,8 @@
 //! x86-64, a product then a sum), AVX2 with FMA (x86-64-v3, 8 × 4 register
 //! blocks) and AVX-512 (x86-64-v4, 16 × 4 blocks). The first call detects
 //! the CPU's features and caches the widest path it has
-//! ([`KernelPath::detected`]); safe target-feature calls (`pulp`) run the
+//! ([`KernelPath::detected`]; [`KernelPath::select`] picks a narrower one
+//! before that, as `sbcd bench --kernel-path` does); safe target-feature calls (`pulp`) run the
 //! kernels there, so a binary built for baseline x86-64 runs them at the
 //! CPU's width and no build needs `target-cpu=native`. The two AVX paths
 //! give the same bits (they fuse the same multiply-adds in the same order);
@@ -246,7 +247,7 @@ mod trial;
 mod workspace;
 
 pub use barrier::{RelaxedLogBarrier, StageBarrier};
-pub use dense::KernelPath;
+pub use dense::{KernelPath, KernelPathError};
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{DynamicsPattern, KnotDerivatives, MirroredRows, Problem, SparsityPattern};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};

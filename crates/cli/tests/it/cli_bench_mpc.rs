@@ -3,7 +3,8 @@
 //! zero allocations per iteration on one thread; mpc: one entry per replan,
 //! the median and the largest latency, the fall flag, the plant's
 //! prediction error, and an MCAP animation of the closed loop when asked;
-//! with `--rti` one step per replan), and bad arguments exit with status 2
+//! with `--rti` one step per replan; `--kernel-path` picks the dense
+//! kernels' path), and bad arguments exit with status 2
 //! and a message naming the value, never a panic.
 
 use crate::common::{data, sbcd};
@@ -70,6 +71,32 @@ fn bench_reports_every_configuration() {
         results[0]["threads"], 1,
         "one-thread configurations run first"
     );
+}
+
+#[test]
+fn bench_runs_the_kernels_on_the_path_asked_for() {
+    // `--kernel-path portable` (which every CPU has) is the path the JSON
+    // reports, and the LQR still converges in its two iterations; a path
+    // name that does not exist exits with 2 and names the value.
+    let (code, out, err) = sbcd(&[
+        "bench",
+        "--problem",
+        "lqr",
+        "--horizon",
+        "4",
+        "--repeats",
+        "1",
+        "--kernel-path",
+        "portable",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["peak"]["kernel_path"], "portable", "{v}");
+    assert_eq!(v["results"][0]["iterations"], 2, "{v}");
+    let (code, _, err) = sbcd(&["bench", "--kernel-path", "avx3"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("avx3"), "{err}");
 }
 
 #[test]

@@ -424,11 +424,47 @@ impl KernelPath {
         paths
     }
 
-    /// The widest path this CPU has, detected on the first call.
+    /// The path the kernels run on for the rest of the process: the widest
+    /// this CPU has, detected on the first call, unless
+    /// [`KernelPath::select`] chose another before.
     pub fn detected() -> KernelPath {
-        static DETECTED: OnceLock<KernelPath> = OnceLock::new();
-        *DETECTED.get_or_init(|| *Self::available().last().expect("Portable is always there"))
+        *CHOSEN.get_or_init(|| *Self::available().last().expect("Portable is always there"))
     }
+
+    /// Makes the kernels run on `path` for the rest of the process (a
+    /// narrower path than the CPU's widest, e.g. to time AVX2 on an AVX-512
+    /// CPU, or the portable path's bits). Must come before the first
+    /// kernel runs; fails if the CPU lacks `path` or another path is
+    /// already in use.
+    pub fn select(path: KernelPath) -> Result<(), KernelPathError> {
+        if !Self::available().contains(&path) {
+            return Err(KernelPathError::Unavailable(path));
+        }
+        match CHOSEN.get_or_init(|| path) {
+            &chosen if chosen == path => Ok(()),
+            &chosen => Err(KernelPathError::AlreadyChosen(chosen)),
+        }
+    }
+}
+
+/// The path chosen for this process (see [`KernelPath::detected`]).
+static CHOSEN: OnceLock<KernelPath> = OnceLock::new();
+
+/// Why [`KernelPath::select`] failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum KernelPathError {
+    /// This CPU cannot run the path.
+    #[error("this CPU cannot run the {} kernels (it has: {})", .0.name(), available_names())]
+    Unavailable(KernelPath),
+    /// The kernels already run on another path.
+    #[error("the kernels already run on the {} path", .0.name())]
+    AlreadyChosen(KernelPath),
+}
+
+/// The names of the paths this CPU has, comma-separated.
+fn available_names() -> String {
+    let names: Vec<&str> = KernelPath::available().iter().map(|p| p.name()).collect();
+    names.join(", ")
 }
 
 /// The path the kernels take: [`KernelPath::detected`], or in tests the one

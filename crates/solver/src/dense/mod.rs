@@ -57,9 +57,9 @@ mod triangular;
 mod vector;
 
 pub(crate) use gemm::*;
-pub use isa::KernelPath;
 use isa::dispatched;
 pub(crate) use isa::{Isa, Kernel, run_on};
+pub use isa::{KernelPath, KernelPathError};
 pub(crate) use sparse::*;
 pub(crate) use triangular::*;
 pub(crate) use vector::*;

@@ -838,3 +838,22 @@ fn the_detected_path_is_the_widest_the_cpu_has() {
     assert_eq!(available[0], KernelPath::Portable);
     assert_eq!(Some(&KernelPath::detected()), available.last());
 }
+
+#[test]
+fn a_path_is_selected_only_if_the_cpu_has_it_and_before_the_kernels_run() {
+    // The path is fixed for the process once the kernels run: selecting it
+    // again is fine, another one is refused, and so is one the CPU lacks.
+    let chosen = KernelPath::detected();
+    assert_eq!(KernelPath::select(chosen), Ok(()));
+    let available = KernelPath::available();
+    for path in [KernelPath::Portable, KernelPath::Avx2, KernelPath::Avx512] {
+        let expected = if !available.contains(&path) {
+            Err(KernelPathError::Unavailable(path))
+        } else if path != chosen {
+            Err(KernelPathError::AlreadyChosen(chosen))
+        } else {
+            Ok(())
+        };
+        assert_eq!(KernelPath::select(path), expected, "{path:?}");
+    }
+}

@@ -440,9 +440,9 @@ impl KernelPath {
         if !Self::available().contains(&path) {
             return Err(KernelPathError::Unavailable(path));
         }
-        match CHOSEN.get_or_init(|| path) {
-            &chosen if chosen == path => Ok(()),
-            &chosen => Err(KernelPathError::AlreadyChosen(chosen)),
+        match *CHOSEN.get_or_init(|| path) {
+            chosen if chosen == path => Ok(()),
+            chosen => Err(KernelPathError::AlreadyChosen(chosen)),
         }
     }
 }

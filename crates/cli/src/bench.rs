@@ -29,7 +29,7 @@ use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::benchmarks::{FmaPeak, LqrProblem, Unicycle, fma_peak, riccati_flops};
-use sbcd_solver::{NoObserver, Problem, Settings, Solver};
+use sbcd_solver::{KernelPath, NoObserver, Problem, Settings, Solver};
 
 use crate::error::{CliError, check_count};
 use crate::{err, out};
@@ -116,6 +116,33 @@ pub struct BenchArgs {
     /// problem's, `SbcdProblem::interior_rows`; docs/problem.md, section 5).
     #[arg(long, value_enum)]
     pub interior_rows: Option<Toggle>,
+    /// The dense kernels' instruction set (default: the widest this CPU
+    /// has, detected at run time); a narrower one times another machine's
+    /// path here.
+    #[arg(long, value_enum)]
+    pub kernel_path: Option<KernelPathArg>,
+}
+
+/// The dense kernels' paths, as `--kernel-path` names them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KernelPathArg {
+    /// What the build targets (SSE2 on baseline x86-64), without FMA.
+    Portable,
+    /// AVX2 with FMA (x86-64-v3).
+    Avx2,
+    /// AVX-512 (x86-64-v4).
+    Avx512,
+}
+
+impl KernelPathArg {
+    /// The solver's path.
+    fn path(self) -> KernelPath {
+        match self {
+            KernelPathArg::Portable => KernelPath::Portable,
+            KernelPathArg::Avx2 => KernelPath::Avx2,
+            KernelPathArg::Avx512 => KernelPath::Avx512,
+        }
+    }
 }
 
 /// A setting turned on or off.
@@ -173,12 +200,15 @@ struct BenchResult {
 struct PeakReport {
     /// 4-lane fused multiply-add peak, Gflop/s.
     avx2_gflops: f64,
-    /// 8-lane peak, Gflop/s (`null` when the build or the CPU lacks AVX-512F).
+    /// 8-lane peak, Gflop/s (`null` when the CPU lacks AVX-512).
     avx512_gflops: Option<f64>,
-    /// What the 4-lane loop compiled to.
+    /// The kernel path the 4-lane loop ran on.
     isa_256: &'static str,
-    /// Whether this CPU has AVX-512F.
+    /// Whether this CPU has AVX-512 (x86-64-v4).
     cpu_has_avx512: bool,
+    /// The path the solver's dense kernels run on, chosen from the CPU at
+    /// run time.
+    kernel_path: &'static str,
 }
 
 fn median(values: &mut [f64]) -> f64 {
@@ -341,6 +371,11 @@ fn bench_one(
 /// Runs `sbcd bench`.
 pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
     check_count("--repeats", args.repeats, MAX_REPEATS)?;
+    if let Some(arg) = args.kernel_path {
+        let value = arg.to_possible_value().expect("no skipped variants");
+        KernelPath::select(arg.path())
+            .map_err(|e| CliError::flag("--kernel-path", value.get_name(), e))?;
+    }
     for &t in &args.threads {
         check_count("--threads", t, sbcd_solver::MAX_THREADS)?;
     }
@@ -374,16 +409,17 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
         avx512_gflops: peak.lanes_8.map(gflops),
         isa_256: peak.isa_256,
         cpu_has_avx512: peak.cpu_has_avx512,
+        kernel_path: peak.kernel_path,
     };
     err!(
-        "FMA peak of one core: {:.1} Gflop/s on 4 lanes ({}), {}",
+        "FMA peak of one core: {:.1} Gflop/s on 4 lanes ({}), {}; the dense kernels run on {}",
         peak_report.avx2_gflops,
         peak.isa_256,
-        match (peak_report.avx512_gflops, peak.cpu_has_avx512) {
-            (Some(p), _) => format!("{p:.1} Gflop/s on 8 lanes (avx512f)"),
-            (None, true) => "8 lanes not measured (the build lacks AVX-512F)".to_string(),
-            (None, false) => "no AVX-512F on this CPU".to_string(),
-        }
+        match peak_report.avx512_gflops {
+            Some(p) => format!("{p:.1} Gflop/s on 8 lanes (avx512)"),
+            None => "no AVX-512 on this CPU".to_string(),
+        },
+        peak.kernel_path,
     );
     err!(
         "{:>9} {:>5} {:>3} {:>5} {:>14} {:>11} {:>11} {:>11} {:>11} {:>9} {:>8} {:>13} {:>14} {:>10} {:>10} {:>7} {:>7}",

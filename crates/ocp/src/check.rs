@@ -27,7 +27,7 @@
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use sbcd_solver::{KnotDerivatives, Problem};
+use sbcd_solver::{CompactJacobian, KnotDerivatives, Problem};
 
 use crate::{
     BarrierParams, ContactSequence, EndLimits, Extent, Limits, OcpDefinition, SbcdKnotData,
@@ -387,6 +387,70 @@ pub fn constraint_fields(
     .collect()
 }
 
+/// Records how far the compact Jacobians of `problem`'s knot 0
+/// ([`Problem::compact_rows`], what the solver asks `linearize` for) are
+/// from the rows of its full Jacobian `full` (block
+/// `constraint_compact[box samples]`), and how far the rest is from the
+/// full Jacobian, with zeros in the compact rows and their mirrored upper
+/// rows, and zeros in the full rows off the compact columns
+/// (`constraint_compact[rest]`). Both are the same numbers: 0.
+fn check_compact_rows(
+    report: &mut DerivativeReport,
+    problem: &SbcdProblem,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    full: &KnotDerivatives,
+) {
+    let Some(compact) = problem.compact_rows(0) else {
+        return;
+    };
+    let (ndx, nu, nc) = (full.cost_x.len(), full.cost_u.len(), full.constraint.len());
+    let (nr, ncols) = (compact.rows.len(), compact.columns.len());
+    let mut d = KnotDerivatives {
+        compact: CompactJacobian::with_capacity(nr, ncols),
+        ..KnotDerivatives::zeros(ndx, nu, nc)
+    };
+    d.compact.set_shape(Some(compact));
+    let mut data = problem.create_knot_data(0);
+    let mut next = DVector::zeros(problem.state_size());
+    problem.step(0, x, u, &mut data, &mut next);
+    problem.linearize(0, x, u, &mut data, &mut d);
+    let entry = |d: &KnotDerivatives, r: usize, c: usize| {
+        if c < ndx {
+            d.constraint_x[(r, c)]
+        } else {
+            d.constraint_u[(r, c - ndx)]
+        }
+    };
+    let analytic = DMatrix::from_fn(nr, ncols, |i, j| d.compact.column(j)[i]);
+    let reference = DMatrix::from_fn(nr, ncols, |i, j| {
+        entry(full, compact.rows[i], compact.columns[j])
+    });
+    let rows = [("box samples".to_string(), 0, nr)];
+    let cols = [("columns".to_string(), 0, ncols)];
+    report.record_blocks("constraint_compact", &analytic, &reference, &rows, &cols);
+    let upper = |r: usize| {
+        problem
+            .mirrored_rows(0)
+            .iter()
+            .find(|p| (p.first + p.count..p.first + 2 * p.count).contains(&r))
+            .map(|p| r - p.count)
+    };
+    let is_compact = |r: usize| compact.rows.binary_search(&r).is_ok();
+    let mut rest = 0.0f64;
+    for r in 0..nc {
+        let left_out = is_compact(r) || upper(r).is_some_and(is_compact);
+        for c in 0..ndx + nu {
+            let want = if left_out { 0.0 } else { entry(full, r, c) };
+            rest = rest.max((entry(&d, r, c) - want).abs());
+            if left_out && compact.columns.binary_search(&c).is_err() {
+                rest = rest.max(entry(full, r, c).abs());
+            }
+        }
+    }
+    report.record("constraint_compact[rest]", rest);
+}
+
 /// The terminal cost's gradient at `x`, analytic and by central
 /// differences on the manifold (row vectors).
 fn terminal_gradient(
@@ -523,6 +587,9 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             let analytic = d.constraint_u.rows(*first, *count).into_owned();
             report.record_blocks("constraint_u", &analytic, &fd, &group, &input_fields);
         }
+
+        // The box samples' compact Jacobians, which the solver takes.
+        check_compact_rows(&mut report, &problem, &x, &u, &d);
 
         // The clearance rows, in a swing, at hard points of the solids.
         check_clearance(&mut report, &mut rng, &problem, &x, &u);

@@ -46,7 +46,7 @@
 //! `η_x = c_y f_z` and `η_y = −c_x f_z`.
 
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, UnitQuaternion, Vector3};
-use sbcd_solver::{KnotDerivatives, MirroredRows};
+use sbcd_solver::{CompactJacobian, CompactRows, KnotDerivatives, MirroredRows};
 
 use crate::contact::{ContactSequence, Surface};
 use crate::definition::{EndLimits, Limits};
@@ -356,6 +356,49 @@ impl RowLayout {
         }
     }
 
+    /// The box samples' lower rows as the solver's compact rows
+    /// ([`CompactRows`]; none with the rows inside the intervals off): per
+    /// end `l` and sample `j`, rows `box_row(l, j) …` + 3, on the columns
+    /// a box sample can touch: the CoM, base, velocity and momentum
+    /// tangent, every end's position, the duration, and every end's
+    /// velocity, stiffness, CMP offset and moment. Compact row
+    /// `3 (M l + j) + i` is row `box_row(l, j) + i`; their upper rows are
+    /// the mirrored pairs'. `position` gets each column of `G` its place
+    /// among the compact columns (`usize::MAX` where none). Keeps the
+    /// capacity of both.
+    pub fn fill_compact_rows(&self, out: &mut CompactRows, position: &mut Vec<usize>) {
+        let layout = Layout::new(self.n_ends);
+        let ndx = layout.ndx();
+        out.rows.clear();
+        out.columns.clear();
+        for l in (0..self.n_ends).filter(|_| self.interior) {
+            for j in 0..BOX_SAMPLES {
+                out.rows
+                    .extend(self.box_row(l, j)..self.box_row(l, j) + BOX_ROWS / 2);
+            }
+        }
+        if self.interior {
+            out.columns.extend(tangent::COM..tangent::TIME);
+            for e in 0..self.n_ends {
+                let first = layout.tangent_end(e) + tangent::END_POSITION;
+                out.columns.extend(first..first + 3);
+            }
+            out.columns.push(ndx + input::DURATION);
+            for e in 0..self.n_ends {
+                let first = ndx + layout.input_end(e);
+                out.columns
+                    .extend(first + input::VELOCITY..first + input::VELOCITY + 3);
+                out.columns
+                    .extend(first + input::STIFFNESS..first + input::PER_END);
+            }
+        }
+        position.clear();
+        position.resize(ndx + layout.nu(), usize::MAX);
+        for (k, &c) in out.columns.iter().enumerate() {
+            position[c] = k;
+        }
+    }
+
     /// What row `row` constrains, whose it is, and its index within its
     /// block (an extent row's edge); `None` past the last row. Arithmetic
     /// on the table, no allocation.
@@ -528,11 +571,24 @@ pub struct BoxSample<'a> {
     pub jacobian: Option<&'a BoundaryJacobian>,
 }
 
+/// Where the box samples' Jacobians go when the solver takes them compact
+/// ([`RowLayout::fill_compact_rows`]): the compact block and each column
+/// of `G`'s place in it.
+pub struct CompactBoxRows<'a> {
+    /// The compact rows' Jacobians (active, in the layout's shape).
+    pub jacobian: &'a mut CompactJacobian,
+    /// Each column of `G = [∂g/∂x ∂g/∂u]`'s compact column.
+    pub position: &'a [usize],
+}
+
 /// Writes the rows of interval `interval` into `g` and, when given, their
 /// Jacobians into `jacobians` (`∂g/∂x` is `rows × ndx`, `∂g/∂u` is
 /// `rows × nu`; both are overwritten). `samples` are the [`BOX_SAMPLES`]
 /// boundaries inside the interval (with their Jacobians when `jacobians`
-/// is given; read only when the rows inside the interval are on).
+/// is given; read only when the rows inside the interval are on). With
+/// `compact`, the box samples' Jacobians go there instead, their rows of
+/// `jacobians` left zero.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     ctx: &ConstraintContext<'_>,
     interval: usize,
@@ -541,6 +597,7 @@ pub fn evaluate(
     samples: &[BoxSample<'_>],
     g: &mut DVector<f64>,
     mut jacobians: Option<(&mut DMatrix<f64>, &mut DMatrix<f64>)>,
+    mut compact: Option<CompactBoxRows<'_>>,
 ) {
     assert_eq!(samples.len(), BOX_SAMPLES, "one boundary per box sample");
     let layout = ctx.layout;
@@ -602,7 +659,22 @@ pub fn evaluate(
             if let (Some((gx, gu)), Some(jacobian)) = (jacobians.as_mut(), sample.jacobian) {
                 // The lift is a constant at the sample's fixed fraction.
                 let end_motion = (at.fraction, tau, inputs.end_velocity(l));
-                sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, first, (gx, gu));
+                match compact.as_mut() {
+                    Some(c) => {
+                        let mut target = CompactTarget {
+                            nrows: c.jacobian.rows().len(),
+                            values: c.jacobian.values_mut(),
+                            position: c.position,
+                            row: (BOX_SAMPLES * l + j) * (BOX_ROWS / 2),
+                        };
+                        sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, &mut target);
+                    }
+                    None => {
+                        let ndx = layout.ndx();
+                        let mut target = RowsTarget { gx, gu, ndx, first };
+                        sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, &mut target);
+                    }
+                }
             }
         }
         if ctx.interior {
@@ -848,24 +920,24 @@ fn box_rows(
     }
 }
 
-/// The Jacobians of the box rows `first …` of end `l` at a box sample
-/// (`local`, their partials there) by the chain rule through the
-/// boundary's `jacobian` and the end's motion `p_l(s) = p_l + σ τ v_l`
-/// (`end_motion = (σ, τ, v_l)`), on the columns that can be non-zero.
+/// The Jacobians of the box rows of end `l` at a box sample (`local`,
+/// their partials there) by the chain rule through the boundary's
+/// `jacobian` and the end's motion `p_l(s) = p_l + σ τ v_l` (`end_motion =
+/// (σ, τ, v_l)`), on the columns that can be non-zero, into `target`.
 /// The upper rows' partials are the lower rows' negated, so the products
-/// run on the three lower rows and the upper rows take their negatives
-/// (exactly what the six-row products give).
+/// run on the three lower rows (the upper rows take their negatives:
+/// exactly what the six-row products give).
 fn sampled_box_jacobian(
     ctx: &ConstraintContext<'_>,
     l: usize,
     local: &BoxJacobian,
     jacobian: &BoundaryJacobian,
     (sigma, tau, end_velocity): (f64, f64, Vector3<f64>),
-    first: usize,
-    (gx, gu): (&mut DMatrix<f64>, &mut DMatrix<f64>),
+    target: &mut impl BoxTarget,
 ) {
     const LOWER: usize = BOX_ROWS / 2;
     let layout = ctx.layout;
+    let ndx = layout.ndx();
     // ∂g/∂(p(s), θ(s)) of the lower rows, 3 × 6, and ∂g/∂p_l(s).
     let mut k = SMatrix::<f64, LOWER, 6>::zeros();
     k.fixed_view_mut::<LOWER, 3>(0, 0)
@@ -873,77 +945,108 @@ fn sampled_box_jacobian(
     k.fixed_view_mut::<LOWER, 3>(0, 3)
         .copy_from(&local.base.fixed_rows::<LOWER>(0));
     let end = local.end.fixed_rows::<LOWER>(0).into_owned();
-    put_box_product(gx, first, 0, &k, &jacobian.centre, None);
+    put_box_product(target, 0, &k, &jacobian.centre, None);
     let duration = k * jacobian.duration + end * (end_velocity * sigma);
-    put_box_columns(gu, first, input::DURATION, &duration);
+    put_box_columns(target, ndx + input::DURATION, &duration);
     for e in 0..layout.n_ends {
         let column = layout.tangent_end(e) + tangent::END_POSITION;
         let own = (e == l).then_some(&end);
-        put_box_product(gx, first, column, &k, &jacobian.end_position[e], own);
-        let column = layout.input_end(e) + input::STIFFNESS;
-        put_box_product(gu, first, column, &k, &jacobian.end_input[e], None);
+        put_box_product(target, column, &k, &jacobian.end_position[e], own);
+        let column = ndx + layout.input_end(e) + input::STIFFNESS;
+        put_box_product(target, column, &k, &jacobian.end_input[e], None);
     }
     let velocity = end * (sigma * tau);
-    put_box_columns(gu, first, layout.input_end(l) + input::VELOCITY, &velocity);
+    let column = ndx + layout.input_end(l) + input::VELOCITY;
+    put_box_columns(target, column, &velocity);
+}
+
+/// Where a box sample's Jacobian goes, a column of its three lower rows
+/// at a time (`column` of `G = [∂g/∂x ∂g/∂u]`, `∂g/∂u`'s shifted by `ndx`).
+trait BoxTarget {
+    fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]);
+}
+
+/// The six box rows `first …` of `∂g/∂x`, `∂g/∂u`: the lower rows and
+/// their negatives.
+struct RowsTarget<'a> {
+    gx: &'a mut DMatrix<f64>,
+    gu: &'a mut DMatrix<f64>,
+    ndx: usize,
+    first: usize,
+}
+
+impl BoxTarget for RowsTarget<'_> {
+    #[inline]
+    fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]) {
+        const LOWER: usize = BOX_ROWS / 2;
+        let (m, column) = if column < self.ndx {
+            (&mut *self.gx, column)
+        } else {
+            (&mut *self.gu, column - self.ndx)
+        };
+        let rows = m.nrows();
+        let start = column * rows + self.first;
+        let out = &mut m.as_mut_slice()[start..start + BOX_ROWS];
+        for i in 0..LOWER {
+            out[i] = lower[i];
+            out[LOWER + i] = -lower[i];
+        }
+    }
+}
+
+/// The three compact rows `row …` of a box sample (the lower rows alone:
+/// the solver takes the upper rows' as their negatives).
+struct CompactTarget<'a> {
+    values: &'a mut [f64],
+    nrows: usize,
+    position: &'a [usize],
+    row: usize,
+}
+
+impl BoxTarget for CompactTarget<'_> {
+    #[inline]
+    fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]) {
+        let start = self.position[column] * self.nrows + self.row;
+        self.values[start..start + BOX_ROWS / 2].copy_from_slice(&lower);
+    }
 }
 
 /// Writes `k b (+ add)` (`k` the three lower box rows' partials by the
-/// sample's centre and base) as [`put_box_columns`] does, each entry
-/// summed in the order of nalgebra's product `k * b` (`b`'s rows in turn,
-/// no fused multiply-add), so the bits are the product's; without the
-/// temporary matrix.
+/// sample's centre and base) into `target`'s columns `column …`, each
+/// entry summed in the order of nalgebra's product `k * b` (`b`'s rows in
+/// turn, no fused multiply-add), so the bits are the product's; without
+/// the temporary matrix.
 fn put_box_product<const C: usize>(
-    m: &mut DMatrix<f64>,
-    first: usize,
+    target: &mut impl BoxTarget,
     column: usize,
     k: &SMatrix<f64, { BOX_ROWS / 2 }, 6>,
     b: &SMatrix<f64, 6, C>,
     add: Option<&SMatrix<f64, { BOX_ROWS / 2 }, C>>,
 ) {
-    put_mirrored::<C>(m, first, column, |i, j| {
-        let mut v = k[(i, 0)] * b[(0, j)];
-        for r in 1..6 {
-            v += k[(i, r)] * b[(r, j)];
-        }
-        if let Some(add) = add {
-            v += add[(i, j)];
-        }
-        v
-    });
+    for j in 0..C {
+        let lower = std::array::from_fn(|i| {
+            let mut v = k[(i, 0)] * b[(0, j)];
+            for r in 1..6 {
+                v += k[(i, r)] * b[(r, j)];
+            }
+            if let Some(add) = add {
+                v += add[(i, j)];
+            }
+            v
+        });
+        target.put(column + j, lower);
+    }
 }
 
-/// Writes the three lower box rows' partials `lower` into rows `first …
-/// first + 2` of `m`'s columns `column …` and their negatives into the
-/// three upper rows below them, a column slice at a time.
+/// Writes the three lower box rows' partials `lower` into `target`'s
+/// columns `column …`.
 fn put_box_columns<const C: usize>(
-    m: &mut DMatrix<f64>,
-    first: usize,
+    target: &mut impl BoxTarget,
     column: usize,
     lower: &SMatrix<f64, { BOX_ROWS / 2 }, C>,
 ) {
-    put_mirrored::<C>(m, first, column, |i, j| lower[(i, j)]);
-}
-
-/// Writes `lower(i, j)` into row `first + i` of `m`'s column `column + j`
-/// (`i` < 3, `j` < `C`) and its negative three rows below: a box's
-/// mirrored lower and upper rows, a column slice at a time.
-fn put_mirrored<const C: usize>(
-    m: &mut DMatrix<f64>,
-    first: usize,
-    column: usize,
-    lower: impl Fn(usize, usize) -> f64,
-) {
-    const LOWER: usize = BOX_ROWS / 2;
-    let rows = m.nrows();
-    let data = m.as_mut_slice();
     for j in 0..C {
-        let start = (column + j) * rows + first;
-        let out = &mut data[start..start + BOX_ROWS];
-        for i in 0..LOWER {
-            let v = lower(i, j);
-            out[i] = v;
-            out[LOWER + i] = -v;
-        }
+        target.put(column + j, std::array::from_fn(|i| lower[(i, j)]));
     }
 }
 

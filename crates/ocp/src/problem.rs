@@ -2,10 +2,11 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 use sbcd_solver::{
-    DynamicsPattern, ForwardPass, KnotDerivatives, MirroredRows, Problem, Settings, SparsityPattern,
+    CompactRows, DynamicsPattern, ForwardPass, KnotDerivatives, MirroredRows, Problem, Settings,
+    SparsityPattern,
 };
 
-use crate::constraint::{self, BoxSample, ConstraintContext};
+use crate::constraint::{self, BoxSample, CompactBoxRows, ConstraintContext};
 use crate::contact::Surface;
 use crate::cost::{self, CostDerivatives};
 use crate::definition::{EndLimits, OcpDefinition, OcpError, Trajectory};
@@ -51,6 +52,10 @@ pub struct SbcdProblem {
     interior_rows: bool,
     /// The rows' two-sided bounds ([`constraint::RowLayout::mirrored_rows`]).
     mirrored_rows: Vec<MirroredRows>,
+    /// The box samples' rows, compact ([`constraint::RowLayout::fill_compact_rows`]).
+    compact_rows: CompactRows,
+    /// Each column of `G`'s place among the compact rows' columns.
+    compact_position: Vec<usize>,
 }
 
 /// The shortest remainder of a running phase (s): the lower bound of `τ_0`
@@ -445,6 +450,8 @@ impl SbcdProblem {
             running_anchor_weight: 0.0,
             interior_rows: false,
             mirrored_rows: Vec::new(),
+            compact_rows: CompactRows::default(),
+            compact_position: Vec::new(),
         }
         .with_mirrored_rows())
     }
@@ -790,17 +797,22 @@ impl SbcdProblem {
     /// built after this call.
     pub fn set_interior_rows(&mut self, on: bool) {
         self.interior_rows = on;
-        let mut rows = std::mem::take(&mut self.mirrored_rows);
-        self.constraint_context()
-            .row_layout()
-            .fill_mirrored_rows(&mut rows);
-        self.mirrored_rows = rows;
+        self.fill_row_structure();
     }
 
-    /// The problem with its mirrored rows filled in from its row table.
+    /// The problem with its mirrored and compact rows filled in from its row table.
     fn with_mirrored_rows(mut self) -> Self {
-        self.mirrored_rows = self.constraint_context().row_layout().mirrored_rows();
+        self.fill_row_structure();
         self
+    }
+
+    /// The mirrored and compact rows from the row table, in buffers that
+    /// keep their capacity (turning the rows inside the intervals off and
+    /// on again allocates nothing).
+    fn fill_row_structure(&mut self) {
+        let table = self.constraint_context().row_layout();
+        table.fill_mirrored_rows(&mut self.mirrored_rows);
+        table.fill_compact_rows(&mut self.compact_rows, &mut self.compact_position);
     }
 
     /// Whether the rows inside the intervals are on.
@@ -979,7 +991,8 @@ impl Problem for SbcdProblem {
             let (x, u) = (x.as_slice(), u.as_slice());
             let at = self.box_samples(x, u, &mut data.transition);
             let samples = at.map(|at| BoxSample { at, jacobian: None });
-            constraint::evaluate(&self.constraint_context(), knot, x, u, &samples, g, None);
+            let ctx = self.constraint_context();
+            constraint::evaluate(&ctx, knot, x, u, &samples, g, None, None);
         }
     }
 
@@ -1072,6 +1085,13 @@ impl Problem for SbcdProblem {
             &samples,
             &mut out.constraint,
             Some((&mut out.constraint_x, &mut out.constraint_u)),
+            out.compact.is_active().then(|| {
+                debug_assert_eq!(out.compact.rows(), self.compact_rows.rows.as_slice());
+                CompactBoxRows {
+                    jacobian: &mut out.compact,
+                    position: &self.compact_position,
+                }
+            }),
         );
     }
 
@@ -1089,6 +1109,12 @@ impl Problem for SbcdProblem {
             fx: SparsityPattern::from_fn(p.fx.nrows(), p.fx.ncols(), |i, j| p.fx[(i, j)]),
             fu: SparsityPattern::from_fn(p.fu.nrows(), p.fu.ncols(), |i, j| p.fu[(i, j)]),
         })
+    }
+
+    /// The box samples' lower rows, when the rows inside the intervals are
+    /// on; none at knot `N`.
+    fn compact_rows(&self, knot: usize) -> Option<&CompactRows> {
+        (knot < self.horizon() && self.interior_rows).then_some(&self.compact_rows)
     }
 
     /// The two-sided bounds among every interval's rows; none at knot `N`.

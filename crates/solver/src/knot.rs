@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::barrier::{StageBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
-use crate::problem::{KnotDerivatives, MirroredRows, Problem};
+use crate::problem::{CompactJacobian, KnotDerivatives, MirroredRows, Problem};
 use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, RowPanel};
 
 /// The backward pass takes a knot's Jacobians as sparse when at most one
@@ -213,15 +213,21 @@ pub(crate) fn linearize_knot<P: Problem>(
         gx_columns,
         gu_columns,
         panel,
+        compact_slope,
+        compact_sigma,
     } = scratch;
     let rows = by_rows
         .iter_mut()
         .find(|r| r.nc == nc)
         .expect("a scratch for every row count of the horizon");
     let d = &mut rows.derivs;
+    d.compact.set_shape(problem.compact_rows(knot));
     problem.linearize(knot, x, u, &mut kw.data, d);
+    let mirrored = problem.mirrored_rows(knot);
+    let ndx = d.cost_x.len();
     if knot == 0 && !terminal {
         mark_fixed_rows(&d.constraint_u, &mut kw.fixed_rows);
+        mark_fixed_compact_rows(&d.compact, mirrored, ndx, &mut kw.fixed_rows);
     }
     let nu = d.cost_u.len();
     let slope = &mut barrier_slope[..nc];
@@ -240,6 +246,18 @@ pub(crate) fn linearize_knot<P: Problem>(
             d.cost_u.as_mut_slice(),
         );
     }
+    let compact = d.compact.is_active();
+    let nk = d.compact.rows().len();
+    let (compact_slope, compact_sigma) = (&mut compact_slope[..nk], &mut compact_sigma[..nk]);
+    if compact {
+        compact_row_terms(
+            d.compact.rows(),
+            mirrored,
+            (slope, curvature),
+            (compact_slope, compact_sigma),
+        );
+        add_compact_gradient(d, compact_slope, terminal);
+    }
     if order == Order::First {
         if !derivatives_finite(d, terminal, Order::First) {
             return false;
@@ -247,9 +265,9 @@ pub(crate) fn linearize_knot<P: Problem>(
         keep_first_order(d, kw, terminal);
         return true;
     }
+    let gx = d.constraint_x.as_slice();
     if nc >= PANEL_ROWS {
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        let mirrored = problem.mirrored_rows(knot);
         add_panel_curvature(d, curvature, mirrored, columns, terminal, panel);
     } else {
         add_barrier_curvature(
@@ -281,6 +299,9 @@ pub(crate) fn linearize_knot<P: Problem>(
             );
         }
     }
+    if compact {
+        add_compact_curvature(d, compact_sigma, terminal, panel);
+    }
     // The rows' own curvature, weighted by their multipliers.
     if let BarrierCurvature::PrimalDual { .. } = mode {
         for (s, z) in slope.iter_mut().zip(kw.multipliers.iter()) {
@@ -293,6 +314,110 @@ pub(crate) fn linearize_knot<P: Problem>(
     }
     keep_derivatives(d, kw, terminal);
     true
+}
+
+/// The mirrored pair's upper row of each compact row (`rows`, increasing),
+/// or `None`, by one merge of the two increasing lists.
+fn compact_partners<'a>(
+    rows: &'a [usize],
+    mirrored: &'a [MirroredRows],
+) -> impl Iterator<Item = (usize, Option<usize>)> + 'a {
+    let mut pairs = mirrored.iter().peekable();
+    rows.iter().map(move |&r| {
+        while pairs.next_if(|p| p.first + p.count <= r).is_some() {}
+        let upper = pairs.peek().filter(|p| p.first <= r).map(|p| r + p.count);
+        (r, upper)
+    })
+}
+
+/// Each compact row's barrier slope and curvature, its upper row's folded
+/// in (the upper row's Jacobian is the lower's negated: slope `s_lo − s_hi`,
+/// curvature `σ_lo + σ_hi`).
+fn compact_row_terms(
+    rows: &[usize],
+    mirrored: &[MirroredRows],
+    (slope, curvature): (&[f64], &[f64]),
+    (compact_slope, compact_sigma): (&mut [f64], &mut [f64]),
+) {
+    let terms = compact_slope.iter_mut().zip(compact_sigma.iter_mut());
+    for ((r, upper), (s, c)) in compact_partners(rows, mirrored).zip(terms) {
+        (*s, *c) = match upper {
+            Some(h) => (slope[r] - slope[h], curvature[r] + curvature[h]),
+            None => (slope[r], curvature[r]),
+        };
+    }
+}
+
+/// [`mark_fixed_rows`] for the compact rows (and their mirrored upper rows),
+/// whose rows of `∂g/∂u` are zeros: fixed when their compact entries on
+/// the input's columns are.
+fn mark_fixed_compact_rows(
+    compact: &CompactJacobian,
+    mirrored: &[MirroredRows],
+    ndx: usize,
+    fixed: &mut [bool],
+) {
+    for (i, (r, upper)) in compact_partners(compact.rows(), mirrored).enumerate() {
+        let is_fixed = compact
+            .columns()
+            .iter()
+            .enumerate()
+            .filter(|&(_, &c)| c >= ndx)
+            .all(|(j, _)| compact.column(j)[i] == 0.0);
+        fixed[r] = is_fixed;
+        if let Some(h) = upper {
+            fixed[h] = is_fixed;
+        }
+    }
+}
+
+/// Adds the compact rows' barrier gradient `Kᵀ slope` (`K` their compact
+/// Jacobian) to `cost_x` and `cost_u`.
+fn add_compact_gradient(d: &mut KnotDerivatives, slope: &[f64], terminal: bool) {
+    let ndx = d.cost_x.len();
+    for (j, &c) in d.compact.columns().iter().enumerate() {
+        let v = dense::dot(d.compact.column(j), slope);
+        if c < ndx {
+            d.cost_x[c] += v;
+        } else if !terminal {
+            d.cost_u[c - ndx] += v;
+        }
+    }
+}
+
+/// Adds the compact rows' barrier curvature `Kᵀ diag(σ) K` (`σ` with the
+/// mirrored upper rows folded in) to the Hessian blocks of `d`, as one
+/// packed product on the compact columns ([`add_rows_product`]).
+fn add_compact_curvature(
+    d: &mut KnotDerivatives,
+    sigma: &[f64],
+    terminal: bool,
+    panel: &mut RowPanel,
+) {
+    let RowPanel {
+        rows,
+        transposed,
+        scaled,
+        product,
+        ..
+    } = panel;
+    rows.clear();
+    rows.extend((0..sigma.len()).filter(|&i| sigma[i] != 0.0));
+    let KnotDerivatives {
+        cost_xx,
+        cost_uu,
+        cost_ux,
+        compact,
+        ..
+    } = d;
+    let hessian = (
+        cost_xx.as_mut_slice(),
+        cost_uu.as_mut_slice(),
+        cost_ux.as_mut_slice(),
+    );
+    let buffers = (&mut **transposed, &mut **scaled, &mut **product);
+    let (columns, column) = (compact.columns(), |j: usize| compact.column(j));
+    add_rows_product(hessian, columns, column, rows, sigma, terminal, buffers);
 }
 
 /// Adds the barrier gradient `gᵀ slope` of one constraint Jacobian `g`
@@ -348,7 +473,7 @@ fn add_panel_curvature(
     terminal: bool,
     panel: &mut RowPanel,
 ) {
-    let (nc, ndx, nu) = (curvature.len(), d.cost_x.len(), d.cost_u.len());
+    let (nc, ndx) = (curvature.len(), d.cost_x.len());
     let (gx, gu) = (d.constraint_x.as_slice(), d.constraint_u.as_slice());
     let column = |c: usize| {
         if c < ndx {
@@ -391,6 +516,44 @@ fn add_panel_curvature(
     rows.clear();
     // A row without curvature (a late row not yet in) adds nothing.
     rows.extend((0..nc).filter(|&r| kept[r] != 0 && sigma[r] != 0.0));
+    let hessian = (
+        d.cost_xx.as_mut_slice(),
+        d.cost_uu.as_mut_slice(),
+        d.cost_ux.as_mut_slice(),
+    );
+    let buffers = (
+        &mut *panel.transposed,
+        &mut *panel.scaled,
+        &mut *panel.product,
+    );
+    let by_position = |k: usize| column(columns[k]);
+    add_rows_product(
+        hessian,
+        columns,
+        by_position,
+        rows,
+        sigma,
+        terminal,
+        buffers,
+    );
+}
+
+/// Adds `Pᵀ diag(σ) P` to the Hessian blocks `(xx, uu, ux)`, `P` the rows
+/// `rows` of a Jacobian on its `columns` (of `G = [∂g/∂x ∂g/∂u]`,
+/// increasing; `column(k)` the values of the `k`-th, indexed by row), as
+/// one register-blocked product ([`dense::syrk_lower_panels`]) over the
+/// rows packed in panels (`transposed`, `scaled`), its lower triangle in
+/// `product`.
+fn add_rows_product<'a>(
+    (xx, uu, ux): (&mut [f64], &mut [f64], &mut [f64]),
+    columns: &[usize],
+    column: impl Fn(usize) -> &'a [f64],
+    rows: &[usize],
+    sigma: &[f64],
+    terminal: bool,
+    (transposed, scaled, product): (&mut [f64], &mut [f64], &mut [f64]),
+) {
+    let (ndx, nu) = (xx.len().isqrt(), uu.len().isqrt());
     let (nr, m) = (rows.len(), columns.len());
     if nr == 0 || m == 0 {
         return;
@@ -398,10 +561,7 @@ fn add_panel_curvature(
     // In panels of whole register blocks, padded with zero columns; each
     // panel's entries of one row are written side by side.
     let mp = m.next_multiple_of(dense::SYRK_BLOCK);
-    let (packed, scaled) = (
-        &mut panel.transposed[..mp * nr],
-        &mut panel.scaled[..mp * nr],
-    );
+    let (packed, scaled) = (&mut transposed[..mp * nr], &mut scaled[..mp * nr]);
     for q in (0..mp).step_by(dense::SYRK_BLOCK) {
         let at = dense::panel_index(q, 0, nr);
         let block = dense::SYRK_BLOCK * nr;
@@ -412,8 +572,7 @@ fn add_panel_curvature(
         );
         if q + dense::SYRK_BLOCK <= m {
             // A whole block of columns: no padding to test per entry.
-            let values: [&[f64]; dense::SYRK_BLOCK] =
-                std::array::from_fn(|i| &column(columns[q + i])[..nc]);
+            let values: [&[f64]; dense::SYRK_BLOCK] = std::array::from_fn(|i| column(q + i));
             for ((&r, p), s) in rows.iter().zip(packed).zip(scaled) {
                 let sigma = sigma[r];
                 for i in 0..dense::SYRK_BLOCK {
@@ -425,7 +584,7 @@ fn add_panel_curvature(
             continue;
         }
         let values: [Option<&[f64]>; dense::SYRK_BLOCK] =
-            std::array::from_fn(|i| columns.get(q + i).map(|&c| column(c)));
+            std::array::from_fn(|i| (q + i < m).then(|| column(q + i)));
         for ((&r, p), s) in rows.iter().zip(packed).zip(scaled) {
             for ((p, s), values) in p.iter_mut().zip(s.iter_mut()).zip(&values) {
                 let v = values.map_or(0.0, |values| values[r]);
@@ -434,17 +593,12 @@ fn add_panel_curvature(
             }
         }
     }
-    dense::syrk_lower_panels(&mut panel.product, mp, nr, packed, scaled);
-    let (xx, uu, ux) = (
-        d.cost_xx.as_mut_slice(),
-        d.cost_uu.as_mut_slice(),
-        d.cost_ux.as_mut_slice(),
-    );
+    dense::syrk_lower_panels(product, mp, nr, packed, scaled);
     // `columns` is increasing and the state's come first, so the lower
     // triangle holds `xx`'s and `uu`'s lower triangles and all of `ux`.
     for (b, &cj) in columns.iter().enumerate() {
         for (a, &ci) in columns.iter().enumerate().skip(b) {
-            let v = panel.product[a + b * mp];
+            let v = product[a + b * mp];
             if ci < ndx {
                 xx[ci + cj * ndx] += v;
             } else if cj >= ndx {
@@ -544,6 +698,7 @@ fn compress_if_sparse(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::problem::CompactRows;
 
     /// The panel's `Gᵀ diag(σ) G` equals the dense product, blocks `xx`,
     /// `uu` and `ux`, for a Jacobian with zero rows, zero columns, rows
@@ -629,6 +784,133 @@ mod tests {
                     "({i}, {j}): {got} vs {}",
                     expected[(i, j)]
                 );
+            }
+        }
+    }
+
+    /// The compact rows' barrier gradient and curvature (their upper rows
+    /// folded in as the lower rows' negatives) plus the panel's over the
+    /// other rows equal the dense `Gᵀ slope` and `Gᵀ diag(σ) G` of the
+    /// whole Jacobian to 1e-12, rows without curvature and unpaired
+    /// compact rows included.
+    #[test]
+    fn the_compact_rows_give_the_dense_barrier_terms() {
+        let (ndx, nu, nc) = (7, 6, 140);
+        let value = |i: usize, j: usize| ((i * 11 + j * 5) as f64 * 0.29).cos();
+        let mirrored = [
+            MirroredRows { first: 0, count: 2 },
+            MirroredRows {
+                first: 40,
+                count: 3,
+            },
+            MirroredRows {
+                first: 60,
+                count: 3,
+            },
+        ];
+        // Compact: rows 40..43 (paired, their uppers 43..46), 61 (paired
+        // with 64), 80..90 (unpaired), on a few columns of G.
+        let compact = CompactRows {
+            rows: (40..43).chain([61]).chain(80..90).collect(),
+            columns: vec![0, 3, 4, ndx + 1, ndx + 5],
+        };
+        let lower_of = |i: usize| {
+            mirrored
+                .iter()
+                .find(|m| (m.first + m.count..m.first + 2 * m.count).contains(&i))
+                .map(|m| i - m.count)
+        };
+        let in_compact = |i: usize| compact.rows.contains(&lower_of(i).unwrap_or(i));
+        let full = DMatrix::from_fn(nc, ndx + nu, |i, j| {
+            let r = lower_of(i).unwrap_or(i);
+            let sign = if lower_of(i).is_some() { -1.0 } else { 1.0 };
+            if in_compact(i) && !compact.columns.contains(&j) {
+                0.0
+            } else {
+                sign * value(r, j)
+            }
+        });
+        let slope: Vec<f64> = (0..nc).map(|i| value(i, 77) - 0.5).collect();
+        let sigma: Vec<f64> = (0..nc)
+            .map(|i| {
+                if i % 9 == 4 {
+                    0.0
+                } else {
+                    0.1 + value(i, 99).abs()
+                }
+            })
+            .collect();
+        let expected_h =
+            full.transpose() * DMatrix::from_diagonal(&DVector::from_vec(sigma.clone())) * &full;
+        let expected_g = full.transpose() * DVector::from_vec(slope.clone());
+
+        // G without the compact rows (and their upper rows), and the compact block.
+        let mut d = KnotDerivatives {
+            compact: CompactJacobian::with_capacity(nc, ndx + nu),
+            ..KnotDerivatives::zeros(ndx, nu, nc)
+        };
+        d.compact.set_shape(Some(&compact));
+        for i in (0..nc).filter(|&i| !in_compact(i)) {
+            for j in 0..ndx {
+                d.constraint_x[(i, j)] = full[(i, j)];
+            }
+            for j in 0..nu {
+                d.constraint_u[(i, j)] = full[(i, ndx + j)];
+            }
+        }
+        let nk = compact.rows.len();
+        for (j, &c) in compact.columns.iter().enumerate() {
+            for (i, &r) in compact.rows.iter().enumerate() {
+                d.compact.values_mut()[j * nk + i] = full[(r, c)];
+            }
+        }
+        let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
+        add_barrier_gradient(
+            d.constraint_x.as_slice(),
+            &slope,
+            &mut gx_columns,
+            d.cost_x.as_mut_slice(),
+        );
+        add_barrier_gradient(
+            d.constraint_u.as_slice(),
+            &slope,
+            &mut gu_columns,
+            d.cost_u.as_mut_slice(),
+        );
+        let (mut compact_slope, mut compact_sigma) = (vec![0.0; nk], vec![0.0; nk]);
+        compact_row_terms(
+            &compact.rows,
+            &mirrored,
+            (&slope, &sigma),
+            (&mut compact_slope, &mut compact_sigma),
+        );
+        add_compact_gradient(&mut d, &compact_slope, false);
+        let mut panel = RowPanel::new(ndx, nu, nc);
+        let columns = (gx_columns.as_slice(), gu_columns.as_slice());
+        add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        add_compact_curvature(&mut d, &compact_sigma, false, &mut panel);
+
+        let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * (1.0 + want.abs());
+        for i in 0..ndx + nu {
+            let got = if i < ndx {
+                d.cost_x[i]
+            } else {
+                d.cost_u[i - ndx]
+            };
+            assert!(
+                close(got, expected_g[i]),
+                "gradient {i}: {got} vs {}",
+                expected_g[i]
+            );
+            for j in 0..ndx + nu {
+                let got = match (i < ndx, j < ndx) {
+                    (true, true) => d.cost_xx[(i, j)],
+                    (false, false) => d.cost_uu[(i - ndx, j - ndx)],
+                    (false, true) => d.cost_ux[(i - ndx, j)],
+                    (true, false) => d.cost_ux[(j - ndx, i)],
+                };
+                let want = expected_h[(i, j)];
+                assert!(close(got, want), "({i}, {j}): {got} vs {want}");
             }
         }
     }

@@ -233,7 +233,10 @@ mod workspace;
 
 pub use barrier::{RelaxedLogBarrier, StageBarrier};
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
-pub use problem::{DynamicsPattern, KnotDerivatives, MirroredRows, Problem, SparsityPattern};
+pub use problem::{
+    CompactJacobian, CompactRows, DynamicsPattern, KnotDerivatives, MirroredRows, Problem,
+    SparsityPattern,
+};
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
 pub use settings::{
     BarrierMode, BarrierSettings, ForwardPass, MAX_THREADS, Settings, SettingsError,

@@ -30,7 +30,10 @@ use nalgebra::{DMatrix, DVector};
 /// `cost_u`, `cost_uu`, `cost_ux` and `constraint_u` have `nu` columns/rows
 /// but are ignored (the problem may leave them untouched). The buffers
 /// come holding another knot's values: `linearize` writes every entry of
-/// the blocks it fills, zeros included.
+/// the blocks it fills, zeros included. When `compact` is active (the
+/// solver's own buffers, [`Problem::compact_rows`]), the compact rows'
+/// Jacobians go there instead, and their rows of `constraint_x`,
+/// `constraint_u` are zeros.
 #[derive(Debug, Clone)]
 pub struct KnotDerivatives {
     /// ∂x_{k+1}/∂x_k (left perturbations on both sides).
@@ -53,6 +56,9 @@ pub struct KnotDerivatives {
     pub constraint_x: DMatrix<f64>,
     /// ∂g/∂u (`nc × nu`).
     pub constraint_u: DMatrix<f64>,
+    /// The Jacobians of the compact rows, when active (inactive from
+    /// [`KnotDerivatives::zeros`]: every row is in `constraint_x`, `constraint_u`).
+    pub compact: CompactJacobian,
 }
 
 impl KnotDerivatives {
@@ -70,7 +76,80 @@ impl KnotDerivatives {
             constraint: DVector::zeros(nc),
             constraint_x: DMatrix::zeros(nc, ndx),
             constraint_u: DMatrix::zeros(nc, nu),
+            compact: CompactJacobian::default(),
         }
+    }
+}
+
+/// Rows of a knot whose Jacobians touch only a few columns of
+/// `G = [∂g/∂x ∂g/∂u]`, the same at every point: rows at the samples
+/// inside an interval, say, which depend on `(x, u)` only through a
+/// handful of intermediate quantities ([`Problem::compact_rows`]). The
+/// problem writes their Jacobians on these columns alone
+/// ([`CompactJacobian`]), and the solver takes their barrier terms there:
+/// no zeros written, scanned, packed or multiplied.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CompactRows {
+    /// The rows, increasing; none is the upper row of a mirrored pair
+    /// ([`MirroredRows`]): a compact lower row's upper row is compact too,
+    /// its Jacobian the lower row's negated.
+    pub rows: Vec<usize>,
+    /// The columns of `G` they can touch, increasing (`∂g/∂u`'s after
+    /// `∂g/∂x`'s, shifted by `ndx`).
+    pub columns: Vec<usize>,
+}
+
+/// The Jacobians of a knot's compact rows ([`CompactRows`]) on their
+/// columns: entry `(i, j)` is `∂g_{rows[i]}/∂G-column columns[j]`, stored
+/// column-major. Inactive (no rows) unless the solver sets it up.
+#[derive(Debug, Clone, Default)]
+pub struct CompactJacobian {
+    rows: Vec<usize>,
+    columns: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl CompactJacobian {
+    /// Buffers for up to `rows × columns` entries, inactive.
+    pub fn with_capacity(rows: usize, columns: usize) -> Self {
+        Self {
+            rows: Vec::with_capacity(rows),
+            columns: Vec::with_capacity(columns),
+            values: Vec::with_capacity(rows * columns),
+        }
+    }
+    /// Takes the shape `compact` (zeroed values), or turns inactive with
+    /// `None`; allocates nothing within the capacity.
+    pub fn set_shape(&mut self, compact: Option<&CompactRows>) {
+        self.rows.clear();
+        self.columns.clear();
+        self.values.clear();
+        if let Some(c) = compact {
+            self.rows.extend_from_slice(&c.rows);
+            self.columns.extend_from_slice(&c.columns);
+            self.values.resize(c.rows.len() * c.columns.len(), 0.0);
+        }
+    }
+    /// Whether the problem writes the compact rows here.
+    pub fn is_active(&self) -> bool {
+        !self.rows.is_empty()
+    }
+    /// The rows ([`CompactRows::rows`]).
+    pub fn rows(&self) -> &[usize] {
+        &self.rows
+    }
+    /// The columns of `G` ([`CompactRows::columns`]).
+    pub fn columns(&self) -> &[usize] {
+        &self.columns
+    }
+    /// Column `j` (of [`CompactJacobian::columns`]): one entry per compact row.
+    pub fn column(&self, j: usize) -> &[f64] {
+        let n = self.rows.len();
+        &self.values[j * n..(j + 1) * n]
+    }
+    /// All entries, column-major (`rows × columns`).
+    pub fn values_mut(&mut self) -> &mut [f64] {
+        &mut self.values
     }
 }
 
@@ -246,6 +325,15 @@ pub trait Problem: Sync {
     fn mirrored_rows(&self, knot: usize) -> &[MirroredRows] {
         let _ = knot;
         &[]
+    }
+
+    /// The rows of knot `knot` whose Jacobians `linearize` writes on a few
+    /// columns ([`CompactRows`]) when the solver asks for it by an active
+    /// [`KnotDerivatives::compact`] (default: none). The solver checks the
+    /// declaration when it is built and when it solves.
+    fn compact_rows(&self, knot: usize) -> Option<&CompactRows> {
+        let _ = knot;
+        None
     }
 
     /// Adds curvature of the constraints to the cost Hessian blocks of

@@ -85,7 +85,44 @@ pub(crate) fn check_problem<P: Problem>(problem: &P) -> Result<(), SolverError> 
     if problem.tangent_size() == 0 {
         return Err(bad("tangent_size", 0));
     }
-    (0..=problem.horizon()).try_for_each(|knot| check_mirrored_rows(problem, knot))
+    (0..=problem.horizon()).try_for_each(|knot| {
+        check_mirrored_rows(problem, knot)?;
+        check_compact_rows(problem, knot)
+    })
+}
+
+/// Checks that knot `knot`'s compact rows ([`Problem::compact_rows`]) are
+/// increasing, within its rows and none a mirrored pair's upper row, and
+/// their columns increasing and within `G`'s.
+fn check_compact_rows<P: Problem>(problem: &P, knot: usize) -> Result<(), SolverError> {
+    let Some(compact) = problem.compact_rows(knot) else {
+        return Ok(());
+    };
+    let (nc, n) = (
+        problem.num_constraints(knot),
+        problem.tangent_size() + problem.input_size(),
+    );
+    let increasing_below = |v: &[usize], end: usize| {
+        v.windows(2).all(|w| w[0] < w[1]) && v.last().is_none_or(|&last| last < end)
+    };
+    let upper = |r: usize| {
+        problem
+            .mirrored_rows(knot)
+            .iter()
+            .any(|p| (p.first + p.count..p.first + 2 * p.count).contains(&r))
+    };
+    let bad = |what, value| SolverError::InvalidProblem {
+        what,
+        value,
+        requirement: "increasing, within the knot's rows (columns of [∂g/∂x ∂g/∂u]), no row the upper row of a mirrored pair",
+    };
+    if !increasing_below(&compact.rows, nc) || compact.rows.iter().any(|&r| upper(r)) {
+        return Err(bad("compact_rows.rows", compact.rows.len()));
+    }
+    if !increasing_below(&compact.columns, n) {
+        return Err(bad("compact_rows.columns", compact.columns.len()));
+    }
+    Ok(())
 }
 
 /// Checks that knot `knot`'s mirrored row pairs ([`Problem::mirrored_rows`])
@@ -251,6 +288,7 @@ impl<P: Problem> Solver<P> {
                 return Err(mismatch("num_constraints", nc, got));
             }
             check_mirrored_rows(problem, k)?;
+            check_compact_rows(problem, k)?;
         }
         Ok(())
     }

@@ -5,7 +5,7 @@ use std::sync::Mutex;
 use nalgebra::{DMatrix, DVector};
 
 use crate::dense::{self, SparseColumns};
-use crate::problem::{DynamicsPattern, KnotDerivatives, Problem};
+use crate::problem::{CompactJacobian, DynamicsPattern, KnotDerivatives, Problem};
 
 /// Per-knot buffers, grouped so that the knot-parallel phases can hand each
 /// worker one `&mut KnotWork` and nothing else mutable.
@@ -103,6 +103,11 @@ pub(crate) struct LinearizeScratch {
     pub gu_columns: Vec<usize>,
     /// The packed panel of the barrier curvature ([`crate::knot`]).
     pub panel: RowPanel,
+    /// Per compact row ([`crate::CompactRows`]): its slope, minus its
+    /// upper row's when it is a mirrored pair's lower row.
+    pub compact_slope: Vec<f64>,
+    /// Per compact row: its curvature, plus its upper row's.
+    pub compact_sigma: Vec<f64>,
 }
 
 /// The rows of a knot's constraint Jacobian `G = [∂g/∂x ∂g/∂u]` that carry
@@ -187,7 +192,10 @@ impl LinearizeScratch {
                 .into_iter()
                 .map(|nc| RowsScratch {
                     nc,
-                    derivs: KnotDerivatives::zeros(ndx, nu, nc),
+                    derivs: KnotDerivatives {
+                        compact: CompactJacobian::with_capacity(nc, ndx + nu),
+                        ..KnotDerivatives::zeros(ndx, nu, nc)
+                    },
                     scaled_gx: DMatrix::zeros(nc, ndx),
                     scaled_gu: DMatrix::zeros(nc, nu),
                 })
@@ -197,6 +205,8 @@ impl LinearizeScratch {
             gx_columns: Vec::with_capacity(ndx),
             gu_columns: Vec::with_capacity(nu),
             panel: RowPanel::new(ndx, nu, most),
+            compact_slope: vec![0.0; most],
+            compact_sigma: vec![0.0; most],
         }
     }
 }

@@ -16,5 +16,12 @@ fn ocp_derivatives_match_finite_differences() {
     for (name, error) in &report.blocks {
         assert!(*error <= 1e-6, "{name}: error {error:e}");
     }
+    // The compact Jacobians the solver takes are the full rows, bit for bit.
+    for name in [
+        "constraint_compact[box samples, columns]",
+        "constraint_compact[rest]",
+    ] {
+        assert_eq!(report.block(name), Some(0.0), "{name}");
+    }
     assert_eq!(report.samples, SAMPLES);
 }

@@ -422,7 +422,7 @@ fn check_compact_rows(
             d.constraint_u[(r, c - ndx)]
         }
     };
-    let analytic = DMatrix::from_fn(nr, ncols, |i, j| d.compact.column(j)[i]);
+    let analytic = DMatrix::from_fn(nr, ncols, |i, j| d.compact.get(i, j));
     let reference = DMatrix::from_fn(nr, ncols, |i, j| {
         entry(full, compact.rows[i], compact.columns[j])
     });

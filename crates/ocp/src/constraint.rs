@@ -662,8 +662,7 @@ pub fn evaluate(
                 match compact.as_mut() {
                     Some(c) => {
                         let mut target = CompactTarget {
-                            nrows: c.jacobian.rows().len(),
-                            values: c.jacobian.values_mut(),
+                            jacobian: &mut *c.jacobian,
                             position: c.position,
                             row: (BOX_SAMPLES * l + j) * (BOX_ROWS / 2),
                         };
@@ -997,8 +996,7 @@ impl BoxTarget for RowsTarget<'_> {
 /// The three compact rows `row …` of a box sample (the lower rows alone:
 /// the solver takes the upper rows' as their negatives).
 struct CompactTarget<'a> {
-    values: &'a mut [f64],
-    nrows: usize,
+    jacobian: &'a mut CompactJacobian,
     position: &'a [usize],
     row: usize,
 }
@@ -1006,8 +1004,11 @@ struct CompactTarget<'a> {
 impl BoxTarget for CompactTarget<'_> {
     #[inline]
     fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]) {
-        let start = self.position[column] * self.nrows + self.row;
-        self.values[start..start + BOX_ROWS / 2].copy_from_slice(&lower);
+        let j = self.position[column];
+        for (i, v) in lower.into_iter().enumerate() {
+            let at = self.jacobian.index(self.row + i, j);
+            self.jacobian.values_mut()[at] = v;
+        }
     }
 }
 

@@ -2,6 +2,7 @@
 //! and linearise it (the problem's derivatives plus the barrier terms).
 
 use nalgebra::{DMatrix, DVector};
+use wide::f64x8;
 
 use crate::barrier::{StageBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
@@ -363,7 +364,7 @@ fn mark_fixed_compact_rows(
             .iter()
             .enumerate()
             .filter(|&(_, &c)| c >= ndx)
-            .all(|(j, _)| compact.column(j)[i] == 0.0);
+            .all(|(j, _)| compact.get(i, j) == 0.0);
         fixed[r] = is_fixed;
         if let Some(h) = upper {
             fixed[h] = is_fixed;
@@ -372,37 +373,39 @@ fn mark_fixed_compact_rows(
 }
 
 /// Adds the compact rows' barrier gradient `Kᵀ slope` (`K` their compact
-/// Jacobian) to `cost_x` and `cost_u`.
+/// Jacobian) to `cost_x` and `cost_u`, a panel of columns at a time.
 fn add_compact_gradient(d: &mut KnotDerivatives, slope: &[f64], terminal: bool) {
+    const B: usize = dense::SYRK_BLOCK;
     let ndx = d.cost_x.len();
-    for (j, &c) in d.compact.columns().iter().enumerate() {
-        let v = dense::dot(d.compact.column(j), slope);
-        if c < ndx {
-            d.cost_x[c] += v;
-        } else if !terminal {
-            d.cost_u[c - ndx] += v;
+    let (values, columns) = (d.compact.values(), d.compact.columns());
+    for (q, panel) in values.chunks_exact(B * slope.len()).enumerate() {
+        let mut sum = [0.0; B];
+        for (row, &s) in panel.as_chunks::<B>().0.iter().zip(slope) {
+            for (sum, v) in sum.iter_mut().zip(row) {
+                *sum += s * v;
+            }
+        }
+        for (&c, v) in columns[q * B..].iter().zip(sum) {
+            if c < ndx {
+                d.cost_x[c] += v;
+            } else if !terminal {
+                d.cost_u[c - ndx] += v;
+            }
         }
     }
 }
 
 /// Adds the compact rows' barrier curvature `Kᵀ diag(σ) K` (`σ` with the
-/// mirrored upper rows folded in) to the Hessian blocks of `d`, as one
-/// packed product on the compact columns ([`add_rows_product`]).
+/// mirrored upper rows folded in) to the Hessian blocks of `d`: the
+/// compact block is stored in panels already, so only `K diag(σ)` is
+/// written before the product.
 fn add_compact_curvature(
     d: &mut KnotDerivatives,
     sigma: &[f64],
     terminal: bool,
     panel: &mut RowPanel,
 ) {
-    let RowPanel {
-        rows,
-        transposed,
-        scaled,
-        product,
-        ..
-    } = panel;
-    rows.clear();
-    rows.extend((0..sigma.len()).filter(|&i| sigma[i] != 0.0));
+    let nk = sigma.len();
     let KnotDerivatives {
         cost_xx,
         cost_uu,
@@ -410,14 +413,31 @@ fn add_compact_curvature(
         compact,
         ..
     } = d;
+    let (values, columns) = (compact.values(), compact.columns());
+    let mp = columns.len().next_multiple_of(dense::SYRK_BLOCK);
+    let scaled = &mut panel.scaled[..mp * nk];
+    // Row `r`'s entries of a panel sit at its chunk `r`.
+    for (panel_scaled, panel_values) in scaled
+        .chunks_exact_mut(dense::SYRK_BLOCK * nk)
+        .zip(values.chunks_exact(dense::SYRK_BLOCK * nk))
+    {
+        let rows = panel_scaled
+            .as_chunks_mut::<{ dense::SYRK_BLOCK }>()
+            .0
+            .iter_mut()
+            .zip(panel_values.as_chunks::<{ dense::SYRK_BLOCK }>().0);
+        for ((s, v), &sigma) in rows.zip(sigma) {
+            // One row's eight entries as one vector (not a scatter across rows).
+            *s = (f64x8::new(*v) * f64x8::splat(sigma)).to_array();
+        }
+    }
+    dense::syrk_lower_panels(&mut panel.product, mp, nk, values, scaled);
     let hessian = (
         cost_xx.as_mut_slice(),
         cost_uu.as_mut_slice(),
         cost_ux.as_mut_slice(),
     );
-    let buffers = (&mut **transposed, &mut **scaled, &mut **product);
-    let (columns, column) = (compact.columns(), |j: usize| compact.column(j));
-    add_rows_product(hessian, columns, column, rows, sigma, terminal, buffers);
+    add_lower_product(hessian, columns, &panel.product, mp, terminal);
 }
 
 /// Adds the barrier gradient `gᵀ slope` of one constraint Jacobian `g`
@@ -553,7 +573,6 @@ fn add_rows_product<'a>(
     terminal: bool,
     (transposed, scaled, product): (&mut [f64], &mut [f64], &mut [f64]),
 ) {
-    let (ndx, nu) = (xx.len().isqrt(), uu.len().isqrt());
     let (nr, m) = (rows.len(), columns.len());
     if nr == 0 || m == 0 {
         return;
@@ -594,6 +613,20 @@ fn add_rows_product<'a>(
         }
     }
     dense::syrk_lower_panels(product, mp, nr, packed, scaled);
+    add_lower_product((xx, uu, ux), columns, product, mp, terminal);
+}
+
+/// Adds the lower triangle of `product` (`mp × mp`, on `columns` of `G`,
+/// increasing) to the Hessian blocks `(xx, uu, ux)`, and mirrors `xx`
+/// and `uu` onto their upper triangles.
+fn add_lower_product(
+    (xx, uu, ux): (&mut [f64], &mut [f64], &mut [f64]),
+    columns: &[usize],
+    product: &[f64],
+    mp: usize,
+    terminal: bool,
+) {
+    let (ndx, nu) = (xx.len().isqrt(), uu.len().isqrt());
     // `columns` is increasing and the state's come first, so the lower
     // triangle holds `xx`'s and `uu`'s lower triangles and all of `ux`.
     for (b, &cj) in columns.iter().enumerate() {
@@ -861,7 +894,8 @@ mod tests {
         let nk = compact.rows.len();
         for (j, &c) in compact.columns.iter().enumerate() {
             for (i, &r) in compact.rows.iter().enumerate() {
-                d.compact.values_mut()[j * nk + i] = full[(r, c)];
+                let at = d.compact.index(i, j);
+                d.compact.values_mut()[at] = full[(r, c)];
             }
         }
         let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());

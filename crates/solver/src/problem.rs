@@ -20,6 +20,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::dense;
+
 /// Derivatives of one knot, in tangent coordinates, written by
 /// [`Problem::linearize`].
 ///
@@ -101,7 +103,10 @@ pub struct CompactRows {
 
 /// The Jacobians of a knot's compact rows ([`CompactRows`]) on their
 /// columns: entry `(i, j)` is `∂g_{rows[i]}/∂G-column columns[j]`, stored
-/// column-major. Inactive (no rows) unless the solver sets it up.
+/// where [`CompactJacobian::index`] says: in panels of eight columns, a
+/// row's eight entries side by side (the layout of the solver's
+/// products, so it multiplies them without packing), the last panel
+/// padded with zeros. Inactive (no rows) unless the solver sets it up.
 #[derive(Debug, Clone, Default)]
 pub struct CompactJacobian {
     rows: Vec<usize>,
@@ -115,7 +120,7 @@ impl CompactJacobian {
         Self {
             rows: Vec::with_capacity(rows),
             columns: Vec::with_capacity(columns),
-            values: Vec::with_capacity(rows * columns),
+            values: Vec::with_capacity(rows * columns.next_multiple_of(dense::SYRK_BLOCK)),
         }
     }
     /// Takes the shape `compact` (zeroed values), or turns inactive with
@@ -127,7 +132,8 @@ impl CompactJacobian {
         if let Some(c) = compact {
             self.rows.extend_from_slice(&c.rows);
             self.columns.extend_from_slice(&c.columns);
-            self.values.resize(c.rows.len() * c.columns.len(), 0.0);
+            let padded = c.columns.len().next_multiple_of(dense::SYRK_BLOCK);
+            self.values.resize(c.rows.len() * padded, 0.0);
         }
     }
     /// Whether the problem writes the compact rows here.
@@ -142,14 +148,22 @@ impl CompactJacobian {
     pub fn columns(&self) -> &[usize] {
         &self.columns
     }
-    /// Column `j` (of [`CompactJacobian::columns`]): one entry per compact row.
-    pub fn column(&self, j: usize) -> &[f64] {
-        let n = self.rows.len();
-        &self.values[j * n..(j + 1) * n]
+    /// Where entry `(i, j)` (compact row `i`, compact column `j`) is stored.
+    #[inline]
+    pub fn index(&self, i: usize, j: usize) -> usize {
+        dense::panel_index(j, i, self.rows.len())
     }
-    /// All entries, column-major (`rows × columns`).
+    /// Entry `(i, j)`.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.values[self.index(i, j)]
+    }
+    /// All entries, at [`CompactJacobian::index`].
     pub fn values_mut(&mut self) -> &mut [f64] {
         &mut self.values
+    }
+    /// All entries, at [`CompactJacobian::index`] (padded to whole panels).
+    pub(crate) fn values(&self) -> &[f64] {
+        &self.values
     }
 }
 

@@ -1004,11 +1004,8 @@ struct CompactTarget<'a> {
 impl BoxTarget for CompactTarget<'_> {
     #[inline]
     fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]) {
-        let j = self.position[column];
-        for (i, v) in lower.into_iter().enumerate() {
-            let at = self.jacobian.index(self.row + i, j);
-            self.jacobian.values_mut()[at] = v;
-        }
+        self.jacobian
+            .put_rows(self.row, self.position[column], &lower);
     }
 }
 

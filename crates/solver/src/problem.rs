@@ -157,6 +157,20 @@ impl CompactJacobian {
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.values[self.index(i, j)]
     }
+    /// Writes `values` into compact column `j`, rows `first …` in turn
+    /// (all within the rows).
+    #[inline]
+    pub fn put_rows(&mut self, first: usize, j: usize, values: &[f64]) {
+        debug_assert!(
+            first + values.len() <= self.rows.len(),
+            "rows past the last"
+        );
+        let at = self.index(first, j);
+        let rows = self.values[at..].iter_mut().step_by(dense::SYRK_BLOCK);
+        for (out, &v) in rows.zip(values) {
+            *out = v;
+        }
+    }
     /// All entries, at [`CompactJacobian::index`].
     pub fn values_mut(&mut self) -> &mut [f64] {
         &mut self.values

@@ -1404,17 +1404,28 @@ fn add_point_curvature(
         std::array::from_fn(|j| project(&columns.u[j]));
     let (x_columns, u_columns) = (&x_columns[..columns.x_len], &u_columns[..columns.u_len]);
     let quadratic = |a: &[f64; 2], hb: &[f64; 2]| a[0] * hb[0] + a[1] * hb[1];
-    for (i, a, _) in x_columns {
-        for (j, _, hb) in x_columns {
-            cost_xx[(*i, *j)] += quadratic(a, hb);
+    // Column by column of the (column-major) blocks: entry `(i, j)` of
+    // column `j` at `i + j · rows`, the same sums as by `(i, j)`.
+    let (ndx, nu) = (cost_xx.nrows(), cost_uu.nrows());
+    let (xx, uu, ux) = (
+        cost_xx.as_mut_slice(),
+        cost_uu.as_mut_slice(),
+        cost_ux.as_mut_slice(),
+    );
+    for (j, _, hb) in x_columns {
+        let column = &mut xx[j * ndx..(j + 1) * ndx];
+        for (i, a, _) in x_columns {
+            column[*i] += quadratic(a, hb);
+        }
+        let column = &mut ux[j * nu..(j + 1) * nu];
+        for (i, a, _) in u_columns {
+            column[*i] += quadratic(a, hb);
         }
     }
-    for (i, a, _) in u_columns {
-        for (j, _, hb) in u_columns {
-            cost_uu[(*i, *j)] += quadratic(a, hb);
-        }
-        for (j, _, hb) in x_columns {
-            cost_ux[(*i, *j)] += quadratic(a, hb);
+    for (j, _, hb) in u_columns {
+        let column = &mut uu[j * nu..(j + 1) * nu];
+        for (i, a, _) in u_columns {
+            column[*i] += quadratic(a, hb);
         }
     }
 }

@@ -166,9 +166,8 @@ impl CompactJacobian {
             "rows past the last"
         );
         let at = self.index(first, j);
-        let rows = self.values[at..].iter_mut().step_by(dense::SYRK_BLOCK);
-        for (out, &v) in rows.zip(values) {
-            *out = v;
+        for (i, &v) in values.iter().enumerate() {
+            self.values[at + i * dense::SYRK_BLOCK] = v;
         }
     }
     /// All entries, at [`CompactJacobian::index`].

@@ -315,7 +315,8 @@ pub trait Problem: Sync {
     /// All derivatives of knot `knot` at `(x, u)`: transition Jacobians
     /// (`knot < N` only), cost gradient and Gauss-Newton Hessian, constraint
     /// values and Jacobians. Called after `step` at the same point when
-    /// `knot < N`.
+    /// `knot < N`. With `out.compact` active, the rows of
+    /// [`Problem::compact_rows`] go there ([`KnotDerivatives::compact`]).
     fn linearize(
         &self,
         knot: usize,

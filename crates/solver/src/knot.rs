@@ -216,6 +216,8 @@ pub(crate) fn linearize_knot<P: Problem>(
         panel,
         compact_slope,
         compact_sigma,
+        g_rows,
+        left_out,
     } = scratch;
     let rows = by_rows
         .iter_mut()
@@ -237,17 +239,20 @@ pub(crate) fn linearize_knot<P: Problem>(
     // Barrier terms `∇gᵀ w B′` and `∇gᵀ diag(σ) ∇g` over the Jacobians'
     // non-zero columns only: a constraint row usually involves a few of the
     // variables, and a row of an inactive constraint none.
+    // The rows of `G` to read: all but the compact rows and their upper rows.
+    let compact = d.compact.is_active();
+    rows_outside_compact(&d.compact, mirrored, &mut left_out[..nc], g_rows);
     let gx = d.constraint_x.as_slice();
-    add_barrier_gradient(gx, slope, gx_columns, d.cost_x.as_mut_slice());
+    add_barrier_gradient(gx, slope, g_rows, gx_columns, d.cost_x.as_mut_slice());
     if !terminal {
         add_barrier_gradient(
             d.constraint_u.as_slice(),
             slope,
+            g_rows,
             gu_columns,
             d.cost_u.as_mut_slice(),
         );
     }
-    let compact = d.compact.is_active();
     let nk = d.compact.rows().len();
     let (compact_slope, compact_sigma) = (&mut compact_slope[..nk], &mut compact_sigma[..nk]);
     if compact {
@@ -269,7 +274,7 @@ pub(crate) fn linearize_knot<P: Problem>(
     let gx = d.constraint_x.as_slice();
     if nc >= PANEL_ROWS {
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        add_panel_curvature(d, curvature, mirrored, columns, terminal, panel);
+        add_panel_curvature(d, curvature, mirrored, (columns, g_rows), terminal, panel);
     } else {
         add_barrier_curvature(
             gx,
@@ -440,15 +445,84 @@ fn add_compact_curvature(
     add_lower_product(hessian, columns, &panel.product, mp, terminal);
 }
 
+/// The row ranges of a knot's `G` outside its compact rows and their
+/// mirrored upper rows (all of them, `0 … nc`, without compact rows), as
+/// maximal runs; `left_out` is scratch, one entry per row.
+fn rows_outside_compact(
+    compact: &CompactJacobian,
+    mirrored: &[MirroredRows],
+    left_out: &mut [bool],
+    ranges: &mut Vec<(usize, usize)>,
+) {
+    let nc = left_out.len();
+    ranges.clear();
+    if !compact.is_active() {
+        ranges.push((0, nc));
+        return;
+    }
+    left_out.fill(false);
+    for (r, upper) in compact_partners(compact.rows(), mirrored) {
+        left_out[r] = true;
+        if let Some(h) = upper {
+            left_out[h] = true;
+        }
+    }
+    let mut start = None;
+    for (r, &out) in left_out.iter().enumerate() {
+        match (start, out) {
+            (None, false) => start = Some(r),
+            (Some(a), true) => {
+                ranges.push((a, r));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(a) = start {
+        ranges.push((a, nc));
+    }
+}
+
 /// Adds the barrier gradient `gᵀ slope` of one constraint Jacobian `g`
-/// (`nc × n`, `nc = slope.len()`) to `gradient`, over `g`'s non-zero
-/// columns, which it writes to `columns`.
+/// (`nc × n`, `nc = slope.len()`) on its rows `ranges` to `gradient`,
+/// over `g`'s non-zero columns there, which it writes to `columns`.
 #[inline]
-fn add_barrier_gradient(g: &[f64], slope: &[f64], columns: &mut Vec<usize>, gradient: &mut [f64]) {
+fn add_barrier_gradient(
+    g: &[f64],
+    slope: &[f64],
+    ranges: &[(usize, usize)],
+    columns: &mut Vec<usize>,
+    gradient: &mut [f64],
+) {
     let nc = slope.len();
-    dense::nonzero_columns(g, nc, columns);
-    for &i in columns.iter() {
-        gradient[i] += dense::dot(&g[i * nc..(i + 1) * nc], slope);
+    if let [(0, end)] = ranges
+        && *end == nc
+    {
+        // Every row: the whole column at once.
+        dense::nonzero_columns(g, nc, columns);
+        for &i in columns.iter() {
+            gradient[i] += dense::dot(&g[i * nc..(i + 1) * nc], slope);
+        }
+        return;
+    }
+    columns.clear();
+    if nc == 0 {
+        return;
+    }
+    for (i, column) in g.chunks_exact(nc).enumerate() {
+        // Eight entries at a time without an exit per entry (vectorises).
+        let nonzero = ranges.iter().any(|&(a, b)| {
+            column[a..b]
+                .chunks(8)
+                .any(|c| c.iter().fold(false, |any, v| any | (*v != 0.0)))
+        });
+        if nonzero {
+            columns.push(i);
+            gradient[i] += ranges
+                .iter()
+                .map(|&(a, b)| dense::dot(&column[a..b], &slope[a..b]))
+                .sum::<f64>();
+        }
     }
 }
 
@@ -489,7 +563,7 @@ fn add_panel_curvature(
     d: &mut KnotDerivatives,
     curvature: &[f64],
     mirrored: &[MirroredRows],
-    (gx_columns, gu_columns): (&[usize], &[usize]),
+    ((gx_columns, gu_columns), g_rows): ((&[usize], &[usize]), &[(usize, usize)]),
     terminal: bool,
     panel: &mut RowPanel,
 ) {
@@ -513,8 +587,11 @@ fn add_panel_curvature(
     // `v != 0.0` as bits (NaN included), so that the scan runs on vectors.
     const MAGNITUDE: u64 = !(1 << 63);
     for &c in columns.iter() {
-        for (k, v) in kept.iter_mut().zip(column(c)) {
-            *k |= v.to_bits() & MAGNITUDE;
+        let values = column(c);
+        for &(a, b) in g_rows {
+            for (k, v) in kept[a..b].iter_mut().zip(&values[a..b]) {
+                *k |= v.to_bits() & MAGNITUDE;
+            }
         }
     }
     let sigma = &mut panel.sigma[..nc];
@@ -796,7 +873,15 @@ mod tests {
         dense::nonzero_columns(d.constraint_u.as_slice(), nc, &mut gu_columns);
         let mut panel = RowPanel::new(ndx, nu, nc);
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        let all = [(0, nc)];
+        add_panel_curvature(
+            &mut d,
+            &sigma,
+            &mirrored,
+            (columns, &all),
+            false,
+            &mut panel,
+        );
         let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3 && !inactive(i));
         assert_eq!(
             panel.rows,
@@ -822,8 +907,8 @@ mod tests {
     }
 
     /// The compact rows' barrier gradient and curvature (their upper rows
-    /// folded in as the lower rows' negatives) plus the panel's over the
-    /// other rows equal the dense `Gᵀ slope` and `Gᵀ diag(σ) G` of the
+    /// folded in as the lower rows' negatives) plus the panel's and the
+    /// gradient over the other rows (those alone read in `G`) equal the dense `Gᵀ slope` and `Gᵀ diag(σ) G` of the
     /// whole Jacobian to 1e-12, rows without curvature and unpaired
     /// compact rows included.
     #[test]
@@ -898,16 +983,22 @@ mod tests {
                 d.compact.values_mut()[at] = full[(r, c)];
             }
         }
+        // The rows of G read: all but 40..46, 61, 64 and 80..90.
+        let (mut left_out, mut g_rows) = (vec![false; nc], Vec::new());
+        rows_outside_compact(&d.compact, &mirrored, &mut left_out, &mut g_rows);
+        assert_eq!(g_rows, [(0, 40), (46, 61), (62, 64), (65, 80), (90, nc)]);
         let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
         add_barrier_gradient(
             d.constraint_x.as_slice(),
             &slope,
+            &g_rows,
             &mut gx_columns,
             d.cost_x.as_mut_slice(),
         );
         add_barrier_gradient(
             d.constraint_u.as_slice(),
             &slope,
+            &g_rows,
             &mut gu_columns,
             d.cost_u.as_mut_slice(),
         );
@@ -921,7 +1012,14 @@ mod tests {
         add_compact_gradient(&mut d, &compact_slope, false);
         let mut panel = RowPanel::new(ndx, nu, nc);
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        add_panel_curvature(
+            &mut d,
+            &sigma,
+            &mirrored,
+            (columns, &g_rows),
+            false,
+            &mut panel,
+        );
         add_compact_curvature(&mut d, &compact_sigma, false, &mut panel);
 
         let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * (1.0 + want.abs());

@@ -108,6 +108,11 @@ pub(crate) struct LinearizeScratch {
     pub compact_slope: Vec<f64>,
     /// Per compact row: its curvature, plus its upper row's.
     pub compact_sigma: Vec<f64>,
+    /// The row ranges of `G` outside the compact rows (capacity: one more
+    /// than half the most rows).
+    pub g_rows: Vec<(usize, usize)>,
+    /// Per row: whether it is a compact row or a compact row's upper row.
+    pub left_out: Vec<bool>,
 }
 
 /// The rows of a knot's constraint Jacobian `G = [∂g/∂x ∂g/∂u]` that carry
@@ -207,6 +212,8 @@ impl LinearizeScratch {
             panel: RowPanel::new(ndx, nu, most),
             compact_slope: vec![0.0; most],
             compact_sigma: vec![0.0; most],
+            g_rows: Vec::with_capacity(most / 2 + 1),
+            left_out: vec![false; most],
         }
     }
 }

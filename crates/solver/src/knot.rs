@@ -274,7 +274,7 @@ pub(crate) fn linearize_knot<P: Problem>(
     let gx = d.constraint_x.as_slice();
     if nc >= PANEL_ROWS {
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        add_panel_curvature(d, curvature, mirrored, (columns, g_rows), terminal, panel);
+        add_panel_curvature(d, curvature, mirrored, columns, g_rows, terminal, panel);
     } else {
         add_barrier_curvature(
             gx,
@@ -553,7 +553,7 @@ fn add_barrier_curvature(
 /// the Hessian blocks of `d` as one register-blocked product
 /// ([`dense::syrk_lower_panels`]) over a dense panel `P`: the rows of `G` with a
 /// non-zero entry, on its non-zero `columns` (of `∂g/∂x`, `∂g/∂u`, as
-/// [`add_barrier_gradient`] found them), a mirrored pair's upper row
+/// [`add_barrier_gradient`] found them, on its rows `g_rows`), a mirrored pair's upper row
 /// folded into its lower one with the curvature `σ_lo + σ_hi`. Rows of
 /// ends in the air (zero Jacobians), rows without curvature (late rows
 /// not yet in) and half of every two-sided bound then cost nothing, and
@@ -563,7 +563,8 @@ fn add_panel_curvature(
     d: &mut KnotDerivatives,
     curvature: &[f64],
     mirrored: &[MirroredRows],
-    ((gx_columns, gu_columns), g_rows): ((&[usize], &[usize]), &[(usize, usize)]),
+    (gx_columns, gu_columns): (&[usize], &[usize]),
+    g_rows: &[(usize, usize)],
     terminal: bool,
     panel: &mut RowPanel,
 ) {
@@ -874,14 +875,7 @@ mod tests {
         let mut panel = RowPanel::new(ndx, nu, nc);
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
         let all = [(0, nc)];
-        add_panel_curvature(
-            &mut d,
-            &sigma,
-            &mirrored,
-            (columns, &all),
-            false,
-            &mut panel,
-        );
+        add_panel_curvature(&mut d, &sigma, &mirrored, columns, &all, false, &mut panel);
         let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3 && !inactive(i));
         assert_eq!(
             panel.rows,
@@ -1013,12 +1007,7 @@ mod tests {
         let mut panel = RowPanel::new(ndx, nu, nc);
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
         add_panel_curvature(
-            &mut d,
-            &sigma,
-            &mirrored,
-            (columns, &g_rows),
-            false,
-            &mut panel,
+            &mut d, &sigma, &mirrored, columns, &g_rows, false, &mut panel,
         );
         add_compact_curvature(&mut d, &compact_sigma, false, &mut panel);
 

@@ -151,48 +151,102 @@ pub(crate) struct Hyperbolic {
 impl Hyperbolic {
     #[inline]
     pub(crate) fn new(lambda_sq: f64, delta: f64) -> Self {
+        HyperbolicValues::new(lambda_sq, delta).with_slopes()
+    }
+}
+
+/// The values of [`Hyperbolic`] alone, with the point they were taken at:
+/// what a step needs. The slopes follow from them ([`Self::with_slopes`]),
+/// bitwise those [`Hyperbolic::new`] would give, so that a value-only pass
+/// (a line search's trial) skips them.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct HyperbolicValues {
+    lambda_sq: f64,
+    delta: f64,
+    pub(crate) c: f64,
+    pub(crate) cm1: f64,
+    pub(crate) s1: f64,
+    pub(crate) c2: f64,
+}
+
+impl HyperbolicValues {
+    /// Whether `z = λ̄² Δ²` takes the series.
+    #[inline]
+    fn series(lambda_sq: f64, delta: f64) -> bool {
+        lambda_sq * (delta * delta) < SERIES_Z
+    }
+
+    #[inline]
+    pub(crate) fn new(lambda_sq: f64, delta: f64) -> Self {
         let d2 = delta * delta;
         let z = lambda_sq * d2;
-        if z < SERIES_Z {
+        let (c, cm1, s1, c2) = if Self::series(lambda_sq, delta) {
             // Series in z: z^9/19! < 1e-22 at z = 0.25, all sums converge fast.
-            let (mut s, mut c2, mut ds, mut dc2) = (0.0, 0.0, 0.0, 0.0);
+            let (mut s, mut c2) = (0.0, 0.0);
             let mut zk = 1.0;
             for k in 0..9 {
-                let w = (k + 1) as f64;
                 s += zk * INV_FACTORIAL[2 * k + 1];
                 c2 += zk * INV_FACTORIAL[2 * k + 2];
-                ds += w * zk * INV_FACTORIAL[2 * k + 3];
-                dc2 += w * zk * INV_FACTORIAL[2 * k + 4];
                 zk *= z;
             }
             let cm1 = z * c2;
-            let s1 = delta * s;
-            Self {
-                c: 1.0 + cm1,
-                cm1,
-                s1,
-                c2: d2 * c2,
-                dc_dls: 0.5 * delta * s1,
-                ds1_dls: d2 * delta * ds,
-                dc2_dls: d2 * d2 * dc2,
-            }
+            (1.0 + cm1, cm1, delta * s, d2 * c2)
         } else {
             let lambda = lambda_sq.sqrt();
             let e = (lambda * delta).exp();
             let ie = 1.0 / e;
             let c = 0.5 * (e + ie);
-            let s1 = 0.5 * (e - ie) / lambda;
             let cm1 = c - 1.0;
-            let c2 = cm1 / lambda_sq;
-            Self {
-                c,
-                cm1,
-                s1,
-                c2,
-                dc_dls: 0.5 * delta * s1,
-                ds1_dls: (delta * c - s1) / (2.0 * lambda_sq),
-                dc2_dls: (0.5 * delta * s1 - c2) / lambda_sq,
+            (c, cm1, 0.5 * (e - ie) / lambda, cm1 / lambda_sq)
+        };
+        Self {
+            lambda_sq,
+            delta,
+            c,
+            cm1,
+            s1,
+            c2,
+        }
+    }
+
+    /// The values with their slopes in `λ̄²`: from the values where the
+    /// closed form holds, from the derivative's series below [`SERIES_Z`].
+    #[inline]
+    pub(crate) fn with_slopes(&self) -> Hyperbolic {
+        let Self {
+            lambda_sq,
+            delta,
+            c,
+            cm1,
+            s1,
+            c2,
+        } = *self;
+        let d2 = delta * delta;
+        let (ds1_dls, dc2_dls) = if Self::series(lambda_sq, delta) {
+            let z = lambda_sq * d2;
+            let (mut ds, mut dc2) = (0.0, 0.0);
+            let mut zk = 1.0;
+            for k in 0..9 {
+                let w = (k + 1) as f64;
+                ds += w * zk * INV_FACTORIAL[2 * k + 3];
+                dc2 += w * zk * INV_FACTORIAL[2 * k + 4];
+                zk *= z;
             }
+            (d2 * delta * ds, d2 * d2 * dc2)
+        } else {
+            (
+                (delta * c - s1) / (2.0 * lambda_sq),
+                (0.5 * delta * s1 - c2) / lambda_sq,
+            )
+        };
+        Hyperbolic {
+            c,
+            cm1,
+            s1,
+            c2,
+            dc_dls: 0.5 * delta * s1,
+            ds1_dls,
+            dc2_dls,
         }
     }
 }
@@ -332,7 +386,7 @@ impl ChainSink<6> for BoundaryJacobian {
 /// derivative pass.
 #[derive(Debug, Clone, Copy)]
 struct Stage {
-    h: Hyperbolic,
+    h: HyperbolicValues,
     dv: Vector3<f64>,
     l: Vector3<f64>,
     iw_inv: Matrix3<f64>,
@@ -343,6 +397,15 @@ struct Stage {
     kappa: f64,
     /// The rotation's time span as a fraction of `τ`.
     span: f64,
+}
+
+/// What every stage of one interval reads of its start: `v`, `L`, `τ` and
+/// the aggregates.
+struct IntervalStart<'a> {
+    v: Vector3<f64>,
+    l: Vector3<f64>,
+    tau: f64,
+    agg: &'a Aggregates,
 }
 
 /// Per-knot scratch of [`Sbcd`], created once by [`Sbcd::create_data`] and
@@ -360,7 +423,7 @@ pub struct TransitionData {
     /// `D_i = ∂δ_i/∂(θ, y)` at every sub-step boundary `i = 0 … n_div`.
     substep_jacobians: Vec<SubstepJacobian>,
     stages: Vec<Stage>,
-    end: Hyperbolic,
+    end: HyperbolicValues,
     x: Vec<f64>,
     u: Vec<f64>,
     valid: bool,
@@ -439,7 +502,7 @@ impl Sbcd {
     /// Scratch for one knot, sized for this model.
     pub fn create_data(&self) -> TransitionData {
         let (x, u) = (vec![0.0; self.layout.nx()], vec![0.0; self.layout.nu()]);
-        let h = Hyperbolic::new(1.0, 0.0);
+        let h = HyperbolicValues::new(1.0, 0.0);
         let stage = Stage {
             h,
             dv: Vector3::zeros(),
@@ -484,7 +547,7 @@ impl Sbcd {
     pub fn centroidal_at(&self, x: &[f64], u: &[f64], delta: f64) -> Centroidal {
         let agg = self.aggregates(x, u);
         let xs = StateView::new(x);
-        let h = Hyperbolic::new(agg.stiffness_sq, delta);
+        let h = HyperbolicValues::new(agg.stiffness_sq, delta);
         let (p, v, l) = (xs.com(), xs.com_velocity(), xs.angular_momentum());
         let a0 = agg.com_acceleration;
         let dv = v * h.cm1 + a0 * h.s1;
@@ -592,7 +655,7 @@ impl Sbcd {
         }
         let xs = StateView::new(x);
         let (v, a0) = (xs.com_velocity(), data.aggregates.com_acceleration);
-        let h = self.boundary_hyperbolic(data, i);
+        let h = self.boundary_hyperbolic(data, i).with_slopes();
         let kappa = i as f64 / self.params.rotation_substeps as f64;
         let mut g = SMatrix::<f64, 6, { col::N }>::zeros();
         let eye = Matrix3::identity();
@@ -612,7 +675,7 @@ impl Sbcd {
     /// The hyperbolic functions at sub-step boundary `i`: those of the stage
     /// that starts there (every sub-step's first stage is evaluated at its
     /// start), or the interval end's.
-    fn boundary_hyperbolic<'d>(&self, data: &'d TransitionData, i: usize) -> &'d Hyperbolic {
+    fn boundary_hyperbolic<'d>(&self, data: &'d TransitionData, i: usize) -> &'d HyperbolicValues {
         let n = self.params.rotation_substeps;
         assert!(i <= n, "sub-step boundary {i} of {n}");
         if i == n {
@@ -631,32 +694,44 @@ impl Sbcd {
         let xs = StateView::new(x);
         let agg = self.aggregates(x, u);
         data.aggregates = agg;
-        // Base rotation, sub-step by sub-step, R re-evaluated at each stage.
+        let start = IntervalStart {
+            v: xs.com_velocity(),
+            l: xs.angular_momentum(),
+            tau: InputView::new(u).duration(),
+            agg: &agg,
+        };
+        // Base rotation, sub-step by sub-step, R re-evaluated at each stage,
+        // each stage written in place.
         let n = self.params.rotation_substeps;
         let inv_n = 1.0 / n as f64;
         let mut q = xs.base();
         data.substep_orientations[0] = q;
-        for i in 0..n {
-            let start = i as f64 * inv_n;
-            q = match self.params.rotation_scheme {
-                RotationScheme::FirstOrder => {
-                    let st = self.stage(x, u, &agg, &q, start, inv_n);
-                    data.stages[i] = st;
-                    st.exp * q
+        let orientations = &mut data.substep_orientations[1..];
+        match self.params.rotation_scheme {
+            RotationScheme::FirstOrder => {
+                for (i, (st, q_next)) in data.stages.iter_mut().zip(orientations).enumerate() {
+                    self.stage(&start, &q, i as f64 * inv_n, inv_n, st);
+                    q = st.exp * q;
+                    *q_next = q;
                 }
-                RotationScheme::Midpoint => {
-                    let half = self.stage(x, u, &agg, &q, start, 0.5 * inv_n);
+            }
+            RotationScheme::Midpoint => {
+                let pairs = data.stages.chunks_exact_mut(2);
+                for (i, (pair, q_next)) in pairs.zip(orientations).enumerate() {
+                    let [half, full] = pair else {
+                        unreachable!("stages in pairs")
+                    };
+                    let kappa = i as f64 * inv_n;
+                    self.stage(&start, &q, kappa, 0.5 * inv_n, half);
                     let q_mid = half.exp * q;
-                    let full = self.stage(x, u, &agg, &q_mid, start + 0.5 * inv_n, inv_n);
-                    data.stages[2 * i] = half;
-                    data.stages[2 * i + 1] = full;
-                    full.exp * q
+                    self.stage(&start, &q_mid, kappa + 0.5 * inv_n, inv_n, full);
+                    q = full.exp * q;
+                    *q_next = q;
                 }
-            };
-            data.substep_orientations[i + 1] = q;
+            }
         }
         data.substep_orientations[n].renormalize_fast();
-        data.end = Hyperbolic::new(agg.stiffness_sq, InputView::new(u).duration());
+        data.end = HyperbolicValues::new(agg.stiffness_sq, start.tau);
         data.x.copy_from_slice(x);
         data.u.copy_from_slice(u);
         data.valid = true;
@@ -665,39 +740,35 @@ impl Sbcd {
 
     /// The rate `ω = R I⁻¹ (Rᵀ L − L̂)` at orientation `q_eval` and time
     /// `κτ`, and the rotation `Exp(ω · span τ)` that the caller applies to
-    /// the sub-step's start.
+    /// the sub-step's start, into `out`.
+    #[inline]
     fn stage(
         &self,
-        x: &[f64],
-        u: &[f64],
-        agg: &Aggregates,
+        start: &IntervalStart<'_>,
         q_eval: &UnitQuaternion<f64>,
         kappa: f64,
         span: f64,
-    ) -> Stage {
-        let xs = StateView::new(x);
-        let tau = InputView::new(u).duration();
+        out: &mut Stage,
+    ) {
+        let (agg, tau) = (start.agg, start.tau);
         let delta = tau * kappa;
-        let h = Hyperbolic::new(agg.stiffness_sq, delta);
-        let dv = xs.com_velocity() * h.cm1 + agg.com_acceleration * h.s1;
-        let l = xs.angular_momentum()
-            + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass;
+        let h = HyperbolicValues::new(agg.stiffness_sq, delta);
+        let dv = start.v * h.cm1 + agg.com_acceleration * h.s1;
+        let l = start.l + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass;
         let r = so3::rotation_matrix(q_eval);
         let r_iinv = r * self.inertia_inv;
         let iw_inv = r_iinv * r.transpose();
         let omega = iw_inv * l - r_iinv * self.robot.momentum_offset;
         let rotation = omega * (tau * span);
-        Stage {
-            h,
-            dv,
-            l,
-            iw_inv,
-            omega,
-            rotation,
-            exp: so3::exp(&rotation),
-            kappa,
-            span,
-        }
+        out.h = h;
+        out.dv = dv;
+        out.l = l;
+        out.iw_inv = iw_inv;
+        out.omega = omega;
+        out.rotation = rotation;
+        out.exp = so3::exp(&rotation);
+        out.kappa = kappa;
+        out.span = span;
     }
 
     /// `x_{k+1}` from the forward pass in `data`.
@@ -756,7 +827,7 @@ impl Sbcd {
         );
         let span_time = tau * st.span;
         let delta = tau * st.kappa;
-        let h = &st.h;
+        let h = &st.h.with_slopes();
         let jl = so3::left_jacobian(&st.rotation);
         let b = jl * st.iw_inv * span_time;
         let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
@@ -909,7 +980,7 @@ impl Sbcd {
         let agg = &data.aggregates;
 
         // G = ∂(p', θ', v', L')/∂(θ, y).
-        let h = &data.end;
+        let h = &data.end.with_slopes();
         let dv = v * h.cm1 + a0 * h.s1;
         let v_next = v + dv;
         let mut g = CentroidalJacobian::zeros();
@@ -1026,6 +1097,28 @@ mod tests {
                 same(two.as_slice(), (a * d + b * e).as_slice()),
                 "a d + b e, seed {seed}"
             );
+        }
+    }
+
+    /// Guards the value-only evaluation: the slopes it leaves for the
+    /// derivative pass match central differences of its values in `λ̄²`, on
+    /// the series and on the closed form.
+    #[test]
+    fn the_hyperbolic_slopes_follow_the_values() {
+        for (ls, delta) in [(9.0, 0.1), (9.0, 0.6), (30.0, 0.05), (30.0, 1.2)] {
+            let h = HyperbolicValues::new(ls, delta).with_slopes();
+            let e = 1e-6 * ls;
+            let (p, m) = (
+                HyperbolicValues::new(ls + e, delta),
+                HyperbolicValues::new(ls - e, delta),
+            );
+            let close = |slope: f64, plus: f64, minus: f64| {
+                let fd = (plus - minus) / (2.0 * e);
+                (slope - fd).abs() <= 1e-6 * slope.abs().max(1e-3)
+            };
+            assert!(close(h.dc_dls, p.c, m.c), "∂C/∂λ̄² at {ls}, {delta}");
+            assert!(close(h.ds1_dls, p.s1, m.s1), "∂s₁/∂λ̄² at {ls}, {delta}");
+            assert!(close(h.dc2_dls, p.c2, m.c2), "∂c₂/∂λ̄² at {ls}, {delta}");
         }
     }
 }

@@ -630,14 +630,17 @@ pub fn evaluate(
     }
 
     let aggregates = Aggregates::new(x, u, ctx.epsilon, ctx.gravity);
+    // The hull points carry rows only inside the intervals.
     let mut hull = [ComPoint::default(); HULL_POINTS];
-    com_hull(
-        aggregates.stiffness_sq,
-        tau,
-        elapsed,
-        HULL_PIECES,
-        &mut hull,
-    );
+    if ctx.interior {
+        com_hull(
+            aggregates.stiffness_sq,
+            tau,
+            elapsed,
+            HULL_PIECES,
+            &mut hull,
+        );
+    }
     let interior = Interior {
         state: &state,
         inputs: &inputs,
@@ -1333,13 +1336,15 @@ pub fn add_friction_curvature(
     let inputs = InputView::new(u);
     let aggregates = Aggregates::new(x, u, ctx.epsilon, ctx.gravity);
     let mut hull = [ComPoint::default(); HULL_POINTS];
-    com_hull(
-        aggregates.stiffness_sq,
-        inputs.duration(),
-        ctx.elapsed(interval),
-        HULL_PIECES,
-        &mut hull,
-    );
+    if ctx.interior {
+        com_hull(
+            aggregates.stiffness_sq,
+            inputs.duration(),
+            ctx.elapsed(interval),
+            HULL_PIECES,
+            &mut hull,
+        );
+    }
     let at = Interior {
         state: &state,
         inputs: &inputs,

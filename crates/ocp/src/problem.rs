@@ -1,6 +1,6 @@
 //! The instantiated problem and its [`Problem`] implementation.
 
-use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, UnitQuaternion, Vector3, Vector4};
 use sbcd_solver::{
     CompactRows, DynamicsPattern, ForwardPass, KnotDerivatives, MirroredRows, Problem, Settings,
     SparsityPattern,
@@ -823,25 +823,22 @@ impl SbcdProblem {
     /// The box samples of the interval from `x` under `u`: the CoM and the
     /// base at their sub-step boundaries ([`constraint::box_sample_boundary`]),
     /// from the transition evaluation `transition` holds (run when it holds
-    /// another point). Unused placeholders when the rows inside the
-    /// intervals are off.
-    fn box_samples(
+    /// another point), with their Jacobians `jacobians` if given. Only with
+    /// the rows inside the intervals on ([`NO_BOX_SAMPLES`] else).
+    fn box_samples<'a>(
         &self,
         x: &[f64],
         u: &[f64],
         transition: &mut TransitionData,
-    ) -> [Boundary; constraint::BOX_SAMPLES] {
+        jacobians: Option<&'a [BoundaryJacobian]>,
+    ) -> [BoxSample<'a>; constraint::BOX_SAMPLES] {
+        debug_assert!(self.interior_rows);
         let n_div = self.definition.params.rotation_substeps;
         std::array::from_fn(|j| {
-            if self.interior_rows {
-                let i = constraint::box_sample_boundary(j, n_div);
-                self.model.boundary(x, u, transition, i)
-            } else {
-                Boundary {
-                    fraction: 0.0,
-                    com: Vector3::zeros(),
-                    base: UnitQuaternion::identity(),
-                }
+            let i = constraint::box_sample_boundary(j, n_div);
+            BoxSample {
+                at: self.model.boundary(x, u, transition, i),
+                jacobian: jacobians.map(|b| &b[j]),
             }
         })
     }
@@ -900,6 +897,21 @@ impl SbcdProblem {
         cost::complementarity(self.complementarity_term(&self.layout()), knot, x, u, None)
     }
 }
+
+/// The box samples with the rows inside the intervals off: placeholders
+/// no row reads.
+const NO_BOX_SAMPLES: [BoxSample<'static>; constraint::BOX_SAMPLES] =
+    [NO_BOX_SAMPLE; constraint::BOX_SAMPLES];
+const NO_BOX_SAMPLE: BoxSample<'static> = BoxSample {
+    at: Boundary {
+        fraction: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        base: UnitQuaternion::new_unchecked(Quaternion::from_vector(Vector4::new(
+            0.0, 0.0, 0.0, 1.0,
+        ))),
+    },
+    jacobian: None,
+};
 
 impl Problem for SbcdProblem {
     type KnotData = SbcdKnotData;
@@ -989,10 +1001,13 @@ impl Problem for SbcdProblem {
     ) {
         if knot < self.horizon() {
             let (x, u) = (x.as_slice(), u.as_slice());
-            let at = self.box_samples(x, u, &mut data.transition);
-            let samples = at.map(|at| BoxSample { at, jacobian: None });
             let ctx = self.constraint_context();
-            constraint::evaluate(&ctx, knot, x, u, &samples, g, None, None);
+            if self.interior_rows {
+                let samples = self.box_samples(x, u, &mut data.transition, None);
+                constraint::evaluate(&ctx, knot, x, u, &samples, g, None, None);
+            } else {
+                constraint::evaluate(&ctx, knot, x, u, &NO_BOX_SAMPLES, g, None, None);
+            }
         }
     }
 
@@ -1057,8 +1072,8 @@ impl Problem for SbcdProblem {
                 uu: &mut out.cost_uu,
             }),
         );
-        let at = self.box_samples(x.as_slice(), u.as_slice(), &mut data.transition);
-        if self.interior_rows {
+        let sampled;
+        let samples: &[BoxSample<'_>] = if self.interior_rows {
             let n_div = d.params.rotation_substeps;
             for (j, out) in data.boundaries.iter_mut().enumerate() {
                 let i = constraint::box_sample_boundary(j, n_div);
@@ -1070,19 +1085,18 @@ impl Problem for SbcdProblem {
                     out,
                 );
             }
-        }
-        let boundaries = &data.boundaries;
-        let samples: [BoxSample<'_>; constraint::BOX_SAMPLES] =
-            std::array::from_fn(|j| BoxSample {
-                at: at[j],
-                jacobian: Some(&boundaries[j]),
-            });
+            let (x, u) = (x.as_slice(), u.as_slice());
+            sampled = self.box_samples(x, u, &mut data.transition, Some(&data.boundaries));
+            &sampled
+        } else {
+            &NO_BOX_SAMPLES
+        };
         constraint::evaluate(
             &self.constraint_context(),
             knot,
             x.as_slice(),
             u.as_slice(),
-            &samples,
+            samples,
             &mut out.constraint,
             Some((&mut out.constraint_x, &mut out.constraint_u)),
             out.compact.is_active().then(|| {

@@ -83,12 +83,13 @@ impl RelaxedLogBarrier {
         Self { weight, threshold }
     }
 
-    /// `B_δ(g)`, without the weight.
+    /// `B_δ(g)`, without the weight. At `g = 1`, `−ln 1` is `−0` without the
+    /// logarithm: a problem's inactive rows hold the placeholder 1.
     #[inline]
     pub fn unweighted(&self, g: f64) -> f64 {
         let d = self.threshold;
         if g >= d {
-            -g.ln()
+            if g == 1.0 { -0.0 } else { -g.ln() }
         } else {
             let s = (g - 2.0 * d) / d;
             0.5 * s * s - 0.5 - d.ln()
@@ -201,6 +202,18 @@ impl StageBarrier {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The placeholder `g = 1` skips the logarithm with the logarithm's
+    /// bits; a threshold above 1 keeps the quadratic branch there.
+    #[test]
+    fn the_placeholder_value_is_the_logarithms_bits() {
+        let one = std::hint::black_box(1.0_f64);
+        let b = RelaxedLogBarrier::new(0.3, 1e-3);
+        assert_eq!(b.unweighted(1.0).to_bits(), (-one.ln()).to_bits());
+        assert_eq!(b.value(1.0).to_bits(), (0.3 * -one.ln()).to_bits());
+        let wide = RelaxedLogBarrier::new(1.0, 2.0);
+        assert_eq!(wide.unweighted(1.0), 0.5 * 1.5 * 1.5 - 0.5 - 2.0_f64.ln());
+    }
 
     #[test]
     fn branches_meet_with_equal_value_slope_and_curvature() {

@@ -96,7 +96,7 @@ pub(crate) fn evaluate_knot<P: Problem>(
     let mut min_constraint = f64::INFINITY;
     if kw.nc > 0 {
         problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
-        for (&g, &late) in kw.g.iter().zip(&kw.late_rows) {
+        for (&g, &late) in kw.g.as_slice().iter().zip(&kw.late_rows) {
             // `min` ignores NaN: catch it here.
             finite &= g.is_finite();
             if let Some(b) = barrier.of_row(late) {

@@ -70,8 +70,13 @@ impl Evaluation {
         if !all_finite(state.as_slice()) || !all_finite(gap.as_slice()) {
             return Err(());
         }
-        self.max_gap = self.max_gap.max(gap.amax());
-        self.gap_l1 += gap.lp_norm(1);
+        // Over the slice: `amax` and `lp_norm(1)` (a `powf`) are the same
+        // sums, slower.
+        let gap = gap.as_slice();
+        self.max_gap = self
+            .max_gap
+            .max(gap.iter().fold(0.0, |m, g| m.max(g.abs())));
+        self.gap_l1 += gap.iter().fold(0.0, |s, g| s + g.abs());
         Ok(())
     }
 }

@@ -89,7 +89,10 @@ impl RelaxedLogBarrier {
     pub fn unweighted(&self, g: f64) -> f64 {
         let d = self.threshold;
         if g >= d {
-            if g == 1.0 { -0.0 } else { -g.ln() }
+            // Bitwise: only the exact placeholder skips the logarithm.
+            #[allow(clippy::float_cmp)]
+            let placeholder = g == 1.0;
+            if placeholder { -0.0 } else { -g.ln() }
         } else {
             let s = (g - 2.0 * d) / d;
             0.5 * s * s - 0.5 - d.ln()
@@ -212,7 +215,8 @@ mod tests {
         assert_eq!(b.unweighted(1.0).to_bits(), (-one.ln()).to_bits());
         assert_eq!(b.value(1.0).to_bits(), (0.3 * -one.ln()).to_bits());
         let wide = RelaxedLogBarrier::new(1.0, 2.0);
-        assert_eq!(wide.unweighted(1.0), 0.5 * 1.5 * 1.5 - 0.5 - 2.0_f64.ln());
+        let quadratic = 0.5 * 1.5 * 1.5 - 0.5 - 2.0_f64.ln();
+        assert_eq!(wide.unweighted(1.0).to_bits(), quadratic.to_bits());
     }
 
     #[test]

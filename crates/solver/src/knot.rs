@@ -189,6 +189,7 @@ pub(crate) fn linearize_knot<P: Problem>(
     mode: BarrierCurvature,
     order: Order,
 ) -> bool {
+    kw.prefetch_linearize();
     let nc = kw.nc;
     if nc == 0 {
         // Without constraint rows the knot's own buffers have the problem's

@@ -65,6 +65,7 @@ impl<D> Workspace<D> {
             }
         }
         for k in (0..n).rev() {
+            ws.prefetch_backward(k);
             let kw = &ws.knots[k];
             let d = &kw.derivs;
             let (vxx_now, vxx_rest) = ws.vxx.split_at_mut(k + 1);
@@ -404,6 +405,7 @@ impl<D> Workspace<D> {
         let mut feedforward_norm: f64 = 0.0;
         ws.dx.as_mut_slice().fill(0.0);
         for k in 0..n {
+            ws.prefetch_model(k);
             let kw = &ws.knots[k];
             let d = &kw.derivs;
             let dx = ws.dx.as_slice();

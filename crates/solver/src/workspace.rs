@@ -415,3 +415,101 @@ impl<D> Workspace<D> {
         }
     }
 }
+
+/// How many knots ahead of the one in hand the backward pass and the model
+/// along the step prefetch: one knot's work (8 µs on the walk) covers its
+/// misses, and a knot's blocks (42 kB) would push those of a knot further
+/// ahead out of L1 again (two ahead measured no better).
+const PREFETCH_AHEAD: usize = 1;
+
+impl<D> KnotWork<D> {
+    /// Prefetches the knot's derivatives that the backward pass and the
+    /// model along the step read: the cost terms and `F` as stored.
+    fn prefetch_derivatives(&self) {
+        dense::prefetch_start(&self.derivs);
+        dense::prefetch_start(&self.fx_sparse);
+        let d = &self.derivs;
+        for block in [&d.cost_x, &d.cost_u] {
+            dense::prefetch(block.as_slice());
+        }
+        for block in [&d.cost_xx, &d.cost_ux, &d.cost_uu] {
+            dense::prefetch(block.as_slice());
+        }
+        if self.sparse_dynamics {
+            self.fx_sparse.prefetch();
+            self.fu_sparse.prefetch();
+        } else {
+            dense::prefetch(d.fx.as_slice());
+            dense::prefetch(d.fu.as_slice());
+        }
+    }
+
+    /// Prefetches, at the start of the knot's linearisation, what it writes
+    /// after the problem's derivatives (its rows' values and multipliers,
+    /// its stored `F`) and the cost terms it swaps out for the next knot's
+    /// linearisation to overwrite.
+    pub(crate) fn prefetch_linearize(&self) {
+        dense::prefetch_start(&self.derivs);
+        let d = &self.derivs;
+        for block in [&d.cost_x, &d.cost_u] {
+            dense::prefetch(block.as_slice());
+        }
+        for block in [&d.cost_xx, &d.cost_ux, &d.cost_uu] {
+            dense::prefetch(block.as_slice());
+        }
+        if self.fixed_pattern {
+            self.fx_sparse.prefetch();
+            self.fu_sparse.prefetch();
+        }
+        dense::prefetch(self.linearized_g.as_slice());
+        dense::prefetch(self.multipliers.as_slice());
+        dense::prefetch(&self.late_rows);
+    }
+}
+
+impl<D> Workspace<D> {
+    /// Prefetches what the backward pass reads and writes at the knot it
+    /// reaches [`PREFETCH_AHEAD`] after knot `k` (it walks down).
+    pub(crate) fn prefetch_backward(&self, k: usize) {
+        let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
+            return;
+        };
+        self.knots[j].prefetch_derivatives();
+        // Written at knot j: V_xx's buffer at j + 1 is swapped in as the
+        // scratch Q_xx when knot j + 1 ends.
+        for block in [
+            &self.vxx[j + 1],
+            &self.feedback[j],
+            &self.factor_inverses[j],
+        ] {
+            dense::prefetch(block.as_slice());
+        }
+        for v in [
+            &self.feedforward[j],
+            &self.vx[j],
+            &self.value_gradient[j],
+            &self.gaps[j],
+        ] {
+            dense::prefetch(v.as_slice());
+        }
+    }
+
+    /// Prefetches what the model along the step reads and writes at the
+    /// knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it walks up).
+    pub(crate) fn prefetch_model(&self, k: usize) {
+        let j = k + PREFETCH_AHEAD;
+        if j >= self.horizon {
+            return;
+        }
+        self.knots[j].prefetch_derivatives();
+        dense::prefetch(self.feedback[j].as_slice());
+        for v in [
+            &self.feedforward[j],
+            &self.gaps[j + 1],
+            &self.step_dx[j],
+            &self.step_du[j],
+        ] {
+            dense::prefetch(v.as_slice());
+        }
+    }
+}

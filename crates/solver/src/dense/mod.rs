@@ -50,6 +50,7 @@
 
 mod gemm;
 mod isa;
+mod prefetch;
 mod sparse;
 #[cfg(test)]
 mod tests;
@@ -60,6 +61,7 @@ pub(crate) use gemm::*;
 use isa::dispatched;
 pub(crate) use isa::{Isa, Kernel, run_on};
 pub use isa::{KernelPath, KernelPathError};
+pub(crate) use prefetch::{prefetch, prefetch_start};
 pub(crate) use sparse::*;
 pub(crate) use triangular::*;
 pub(crate) use vector::*;

@@ -120,6 +120,15 @@ impl SparseColumns {
         }
     }
 
+    /// Prefetches what the products read: the column starts and the
+    /// stored entries' rows and values ([`super::prefetch`]).
+    pub(crate) fn prefetch(&self) {
+        let stored = self.start.last().copied().unwrap_or(0);
+        super::prefetch(&self.start);
+        super::prefetch(&self.row_index[..stored]);
+        super::prefetch(&self.value[..stored]);
+    }
+
     /// Stored (non-zero) entries.
     #[cfg(test)]
     pub(crate) fn nonzeros(&self) -> usize {

@@ -27,6 +27,8 @@
 //!   factorisation); term by term in memory, each store and reload of the
 //!   same entries made the next term wait. Their leftover rows run as one
 //!   more block overlapping the last (both compute the same values).
+//! - [`prefetch`]: one cache-line hint per 64 bytes of a block that a
+//!   pass walking the horizon reads at its next knot (a no-op off x86-64).
 //!
 //! Every kernel is written once, generic over the instruction set
 //! ([`isa::Isa`]: vector widths, the height of `gemm_nn`'s register

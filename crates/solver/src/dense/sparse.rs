@@ -121,7 +121,7 @@ impl SparseColumns {
     }
 
     /// Prefetches what the products read: the column starts and the
-    /// stored entries' rows and values ([`super::prefetch`]).
+    /// stored entries' rows and values (one hint per cache line).
     pub(crate) fn prefetch(&self) {
         let stored = self.start.last().copied().unwrap_or(0);
         super::prefetch(&self.start);

@@ -27,6 +27,8 @@
 //!   factorisation); term by term in memory, each store and reload of the
 //!   same entries made the next term wait. Their leftover rows run as one
 //!   more block overlapping the last (both compute the same values).
+//! - [`prefetch`]: one cache-line hint per 64 bytes of a block that a
+//!   pass walking the horizon reads at its next knot (a no-op off x86-64).
 //!
 //! Every kernel is written once, generic over the instruction set
 //! ([`isa::Isa`]: vector widths, the height of `gemm_nn`'s register
@@ -50,6 +52,7 @@
 
 mod gemm;
 mod isa;
+mod prefetch;
 mod sparse;
 #[cfg(test)]
 mod tests;
@@ -60,6 +63,7 @@ pub(crate) use gemm::*;
 use isa::dispatched;
 pub(crate) use isa::{Isa, Kernel, run_on};
 pub use isa::{KernelPath, KernelPathError};
+pub(crate) use prefetch::{prefetch, prefetch_start};
 pub(crate) use sparse::*;
 pub(crate) use triangular::*;
 pub(crate) use vector::*;

@@ -553,6 +553,29 @@ impl Sbcd {
         if !data.holds(x, u) {
             self.forward(x, u, data);
         }
+        self.held_boundary(x, data, i)
+    }
+
+    /// [`Sbcd::boundary`] at the `M` boundaries `at(j)`, `j < M`, with one
+    /// test of what `data` holds (not one per boundary).
+    ///
+    /// # Panics
+    /// As [`Sbcd::boundary`].
+    pub fn boundaries<const M: usize>(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        data: &mut TransitionData,
+        at: impl Fn(usize) -> usize,
+    ) -> [Boundary; M] {
+        if !data.holds(x, u) {
+            self.forward(x, u, data);
+        }
+        std::array::from_fn(|j| self.held_boundary(x, data, at(j)))
+    }
+
+    /// [`Sbcd::boundary`] from the forward pass `data` holds, at `x`.
+    fn held_boundary(&self, x: &[f64], data: &TransitionData, i: usize) -> Boundary {
         let xs = StateView::new(x);
         let h = self.boundary_hyperbolic(data, i);
         let a0 = data.aggregates.com_acceleration;

@@ -644,6 +644,16 @@ pub fn evaluate(
         aggregates: &aggregates,
     };
 
+    // The base's rotation at the start and at every box sample, shared by
+    // the ends' box rows (the trial points read their values alone).
+    let start_rotation = rotation_of(&state.base());
+    let sample_rotations: [Matrix3<f64>; BOX_SAMPLES] = std::array::from_fn(|j| {
+        if ctx.interior {
+            rotation_of(&samples[j].at.base)
+        } else {
+            Matrix3::identity()
+        }
+    });
     for l in 0..layout.n_ends {
         let row = rows.end_row(l);
         let end_position = state.end_position(l);
@@ -652,7 +662,7 @@ pub fn evaluate(
         box_rows(
             ctx,
             l,
-            x,
+            (&state, &start_rotation),
             row + BOX,
             g,
             jacobians.as_mut().map(|(gx, _)| &mut **gx),
@@ -666,9 +676,11 @@ pub fn evaluate(
             let end = end_position
                 + inputs.end_velocity(l) * (at.fraction * tau)
                 + Vector3::z() * lift(at.fraction);
-            let (values, local) = box_values(ctx, l, &at.com, &at.base, &end);
+            let rotation = &sample_rotations[j];
+            let values = box_values(ctx, l, &at.com, rotation, &end);
             g.as_mut_slice()[first..first + BOX_ROWS].copy_from_slice(&values);
             if let (Some((gx, gu)), Some(jacobian)) = (jacobians.as_mut(), sample.jacobian) {
+                let local = box_partials(&at.com, rotation, &end);
                 // The lift is a constant at the sample's fixed fraction.
                 let end_motion = (at.fraction, tau, inputs.end_velocity(l));
                 match compact.as_mut() {
@@ -907,19 +919,20 @@ fn wrench_rows(
 fn box_rows(
     ctx: &ConstraintContext<'_>,
     l: usize,
-    x: &[f64],
+    (state, rotation): (&StateView<'_>, &Matrix3<f64>),
     first: usize,
     g: &mut DVector<f64>,
     gx: Option<&mut DMatrix<f64>>,
 ) {
-    let state = StateView::new(x);
-    let (values, local) = box_values(ctx, l, &state.com(), &state.base(), &state.end_position(l));
+    let (com, end) = (state.com(), state.end_position(l));
+    let values = box_values(ctx, l, &com, rotation, &end);
     for i in 0..BOX_ROWS {
         g[first + i] = values[i];
     }
     let Some(gx) = gx else {
         return;
     };
+    let local = box_partials(&com, rotation, &end);
     let tg_end = ctx.layout.tangent_end(l) + tangent::END_POSITION;
     for i in 0..BOX_ROWS {
         for (c, block) in [
@@ -1070,30 +1083,42 @@ struct BoxJacobian {
     end: nalgebra::SMatrix<f64, 6, 3>,
 }
 
-/// The six box rows of end `l` with the CoM at `com`, the base at `base`
-/// and the end at `end`, and their partials.
+/// The base's rotation matrix `R` at a box sample or at the start, once
+/// for every end's box rows there.
+fn rotation_of(base: &UnitQuaternion<f64>) -> Matrix3<f64> {
+    base.to_rotation_matrix().into_inner()
+}
+
+/// The six box rows of end `l` with the CoM at `com`, the base's rotation
+/// `rotation` ([`rotation_of`]) and the end at `end`.
 fn box_values(
     ctx: &ConstraintContext<'_>,
     l: usize,
     com: &Vector3<f64>,
-    base: &UnitQuaternion<f64>,
+    rotation: &Matrix3<f64>,
     end: &Vector3<f64>,
-) -> ([f64; BOX_ROWS], BoxJacobian) {
+) -> [f64; BOX_ROWS] {
     let limits = &ctx.ends[l];
-    let rotation = base.to_rotation_matrix().into_inner();
+    let local = rotation.transpose() * (end - com);
+    let mut values = [0.0; BOX_ROWS];
+    for i in 0..3 {
+        values[i] = local[i] - limits.box_min[i];
+        values[3 + i] = limits.box_max[i] - local[i];
+    }
+    values
+}
+
+/// The partials of [`box_values`] at the same point.
+fn box_partials(com: &Vector3<f64>, rotation: &Matrix3<f64>, end: &Vector3<f64>) -> BoxJacobian {
     let offset = end - com;
-    let local = rotation.transpose() * offset;
     // Left perturbation of the base: ∂(Rᵀ d)/∂θ = Rᵀ [d×].
     let d_local_d_theta = rotation.transpose() * so3::skew(&offset);
-    let mut values = [0.0; BOX_ROWS];
     let mut jac = BoxJacobian {
         com: nalgebra::SMatrix::zeros(),
         base: nalgebra::SMatrix::zeros(),
         end: nalgebra::SMatrix::zeros(),
     };
     for i in 0..3 {
-        values[i] = local[i] - limits.box_min[i];
-        values[3 + i] = limits.box_max[i] - local[i];
         for j in 0..3 {
             let rt = rotation[(j, i)];
             jac.com[(i, j)] = -rt;
@@ -1104,7 +1129,7 @@ fn box_values(
             jac.base[(3 + i, j)] = -d_local_d_theta[(i, j)];
         }
     }
-    (values, jac)
+    jac
 }
 
 /// The extent rows of end `l` at `end_position`, into rows `first …`

@@ -832,18 +832,16 @@ impl SbcdProblem {
         transition: &mut TransitionData,
     ) -> [Boundary; constraint::BOX_SAMPLES] {
         let n_div = self.definition.params.rotation_substeps;
-        std::array::from_fn(|j| {
-            if self.interior_rows {
-                let i = constraint::box_sample_boundary(j, n_div);
-                self.model.boundary(x, u, transition, i)
-            } else {
-                Boundary {
-                    fraction: 0.0,
-                    com: Vector3::zeros(),
-                    base: UnitQuaternion::identity(),
-                }
-            }
-        })
+        if self.interior_rows {
+            let at = |j| constraint::box_sample_boundary(j, n_div);
+            self.model.boundaries(x, u, transition, at)
+        } else {
+            [Boundary {
+                fraction: 0.0,
+                com: Vector3::zeros(),
+                base: UnitQuaternion::identity(),
+            }; constraint::BOX_SAMPLES]
+        }
     }
 
     /// Extent rows per end: the most edges of any surface (0 without extents).

@@ -101,6 +101,25 @@ impl RelaxedLogBarrier {
         self.weight * self.unweighted(g)
     }
 
+    /// `w B_δ(g)` given `log δ` ([`RelaxedLogBarrier::log_threshold`]):
+    /// the bits of [`RelaxedLogBarrier::value`], with one log of the row
+    /// and no branch, for a knot's many rows in turn.
+    #[inline]
+    pub fn value_given_log_threshold(&self, g: f64, log_threshold: f64) -> f64 {
+        let d = self.threshold;
+        // `max` keeps the log's argument at least δ (a NaN row takes the quadratic branch).
+        let log = -g.max(d).ln();
+        let s = (g - 2.0 * d) / d;
+        let quadratic = 0.5 * s * s - 0.5 - log_threshold;
+        self.weight * if g >= d { log } else { quadratic }
+    }
+
+    /// `log δ`, for [`RelaxedLogBarrier::value_given_log_threshold`].
+    #[inline]
+    pub fn log_threshold(&self) -> f64 {
+        self.threshold.ln()
+    }
+
     /// `w B_δ′(g)` (negative: the barrier falls as the slack grows).
     #[inline]
     pub fn first_derivative(&self, g: f64) -> f64 {
@@ -227,6 +246,32 @@ mod tests {
                 (fd2 - b.second_derivative(g)).abs() < 1e-4 * (1.0 + fd2.abs()),
                 "g={g}"
             );
+        }
+    }
+
+    /// The branch-free value is bitwise the branching one, on both
+    /// branches, at the threshold, at infinity and for NaN.
+    #[test]
+    fn the_value_given_the_log_threshold_is_the_value() {
+        for (w, d) in [(1.0, 1e-4), (0.3, 0.1), (1e-8, 1e-10), (2.0, 3.0)] {
+            let b = RelaxedLogBarrier::new(w, d);
+            let log_d = b.log_threshold();
+            let rows = [
+                -2.0,
+                -1e-12,
+                0.0,
+                0.5 * d,
+                d,
+                d * (1.0 + 1e-15),
+                1.0,
+                7.5,
+                f64::INFINITY,
+            ];
+            for g in rows {
+                let (got, want) = (b.value_given_log_threshold(g, log_d), b.value(g));
+                assert_eq!(got.to_bits(), want.to_bits(), "w {w}, δ {d}, g {g}");
+            }
+            assert!(b.value_given_log_threshold(f64::NAN, log_d).is_nan());
         }
     }
 

@@ -96,11 +96,21 @@ pub(crate) fn evaluate_knot<P: Problem>(
     let mut min_constraint = f64::INFINITY;
     if kw.nc > 0 {
         problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
+        // Each barrier's `log δ` once per knot, not once per row below it.
+        let log_thresholds = (
+            barrier.rows.log_threshold(),
+            barrier.late.map_or(0.0, |b| b.log_threshold()),
+        );
         for (&g, &late) in kw.g.iter().zip(&kw.late_rows) {
             // `min` ignores NaN: catch it here.
             finite &= g.is_finite();
             if let Some(b) = barrier.of_row(late) {
-                barrier_cost += b.value(g);
+                let log_threshold = if late {
+                    log_thresholds.1
+                } else {
+                    log_thresholds.0
+                };
+                barrier_cost += b.value_given_log_threshold(g, log_threshold);
                 min_constraint = min_constraint.min(g);
             }
         }

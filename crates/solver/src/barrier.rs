@@ -43,6 +43,8 @@
 //! factor `κ_σ = 1e10` of the primal estimate `w (−B′(g₁))`, as IPOPT keeps
 //! its bound multipliers (eq. 16).
 
+use wide::f64x8;
+
 /// Fraction to the boundary of the multiplier update: a multiplier keeps at
 /// least `1 − τ` of its value over one step.
 const FRACTION_TO_BOUNDARY: f64 = 0.99;
@@ -99,25 +101,6 @@ impl RelaxedLogBarrier {
     #[inline]
     pub fn value(&self, g: f64) -> f64 {
         self.weight * self.unweighted(g)
-    }
-
-    /// `w B_δ(g)` given `log δ` ([`RelaxedLogBarrier::log_threshold`]):
-    /// the bits of [`RelaxedLogBarrier::value`], with one log of the row
-    /// and no branch, for a knot's many rows in turn.
-    #[inline]
-    pub fn value_given_log_threshold(&self, g: f64, log_threshold: f64) -> f64 {
-        let d = self.threshold;
-        // `max` keeps the log's argument at least δ (a NaN row takes the quadratic branch).
-        let log = -g.max(d).ln();
-        let s = (g - 2.0 * d) / d;
-        let quadratic = 0.5 * s * s - 0.5 - log_threshold;
-        self.weight * if g >= d { log } else { quadratic }
-    }
-
-    /// `log δ`, for [`RelaxedLogBarrier::value_given_log_threshold`].
-    #[inline]
-    pub fn log_threshold(&self) -> f64 {
-        self.threshold.ln()
     }
 
     /// `w B_δ′(g)` (negative: the barrier falls as the slack grows).
@@ -192,6 +175,89 @@ impl RelaxedLogBarrier {
     }
 }
 
+/// Eight rows of one barrier at once ([`RelaxedLogBarrier::lanes`]): the
+/// slope, the curvature and the multiplier update of [`RelaxedLogBarrier`]
+/// lane by lane, in the same operations in the same order, so each lane
+/// has the bits of the scalar method for every finite row (the solver's
+/// linearisation of a knot with many rows; a non-finite row fails the
+/// linearisation either way).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BarrierLanes {
+    weight: f64x8,
+    threshold: f64x8,
+    twice_threshold: f64x8,
+    threshold_sq: f64x8,
+}
+
+impl RelaxedLogBarrier {
+    /// This barrier for eight rows at once.
+    pub(crate) fn lanes(&self) -> BarrierLanes {
+        let d = self.threshold;
+        BarrierLanes {
+            weight: f64x8::splat(self.weight),
+            threshold: f64x8::splat(d),
+            twice_threshold: f64x8::splat(2.0 * d),
+            threshold_sq: f64x8::splat(d * d),
+        }
+    }
+}
+
+impl BarrierLanes {
+    /// [`RelaxedLogBarrier::first_derivative`].
+    #[inline]
+    pub(crate) fn first_derivative(&self, g: f64x8) -> f64x8 {
+        let above = f64x8::splat(-1.0) / g;
+        let below = (g - self.twice_threshold) / self.threshold_sq;
+        self.weight * g.simd_ge(self.threshold).select(above, below)
+    }
+
+    /// [`RelaxedLogBarrier::second_derivative`].
+    #[inline]
+    pub(crate) fn second_derivative(&self, g: f64x8) -> f64x8 {
+        let d = g.max(self.threshold);
+        self.weight * (f64x8::ONE / (d * d))
+    }
+
+    /// [`RelaxedLogBarrier::primal_multiplier`].
+    #[inline]
+    pub(crate) fn primal_multiplier(&self, g: f64x8) -> f64x8 {
+        -self.first_derivative(g)
+    }
+
+    /// [`RelaxedLogBarrier::primal_dual_curvature`].
+    #[inline]
+    pub(crate) fn primal_dual_curvature(&self, g: f64x8, z: f64x8) -> f64x8 {
+        let slack = g.max(self.threshold) - g.min(f64x8::ZERO);
+        (z / slack).max(self.second_derivative(g))
+    }
+
+    /// [`RelaxedLogBarrier::updated_multiplier`], `after_multiplier` the
+    /// primal multiplier at `g1` of the barrier in force there.
+    #[inline]
+    pub(crate) fn updated_multiplier(
+        &self,
+        (g0, z0): (f64x8, f64x8),
+        step: StepLengths,
+        g1: f64x8,
+        after_multiplier: f64x8,
+    ) -> f64x8 {
+        let sigma = self.primal_dual_curvature(g0, z0);
+        let row_change = if step.primal > 0.0 {
+            (g1 - g0) * f64x8::splat(step.dual / step.primal)
+        } else {
+            g1 - g0
+        };
+        let newton =
+            z0 + f64x8::splat(step.dual) * (self.primal_multiplier(g0) - z0) - sigma * row_change;
+        let primal = after_multiplier;
+        // `clamp` as `max` then `min`: the same for every non-NaN value.
+        newton
+            .max(f64x8::splat(1.0 - FRACTION_TO_BOUNDARY) * z0)
+            .max(primal / f64x8::splat(MULTIPLIER_SPREAD))
+            .min(primal * f64x8::splat(MULTIPLIER_SPREAD))
+    }
+}
+
 /// The barriers of one stage: the rows' and the late rows' (those
 /// [`crate::Problem::late_constraint_row`] names). Before their stage
 /// ([`crate::BarrierSettings::late_rows_stage`]) the late rows are inactive
@@ -249,29 +315,64 @@ mod tests {
         }
     }
 
-    /// The branch-free value is bitwise the branching one, on both
-    /// branches, at the threshold, at infinity and for NaN.
+    /// Eight rows at once give each row the bits of the scalar methods:
+    /// slope, curvature, primal-dual curvature and the multiplier update,
+    /// on both branches, at the threshold, for violated rows, zero
+    /// multipliers and steps of length zero.
     #[test]
-    fn the_value_given_the_log_threshold_is_the_value() {
-        for (w, d) in [(1.0, 1e-4), (0.3, 0.1), (1e-8, 1e-10), (2.0, 3.0)] {
-            let b = RelaxedLogBarrier::new(w, d);
-            let log_d = b.log_threshold();
-            let rows = [
-                -2.0,
-                -1e-12,
-                0.0,
-                0.5 * d,
-                d,
-                d * (1.0 + 1e-15),
-                1.0,
-                7.5,
-                f64::INFINITY,
-            ];
-            for g in rows {
-                let (got, want) = (b.value_given_log_threshold(g, log_d), b.value(g));
-                assert_eq!(got.to_bits(), want.to_bits(), "w {w}, δ {d}, g {g}");
+    fn the_lanes_give_the_scalar_bits() {
+        let b = RelaxedLogBarrier::new(3e-3, 2e-4);
+        let after = RelaxedLogBarrier::new(1e-3, 5e-5);
+        let rows = [-0.7, -1e-9, 0.0, 1e-4, 2e-4, 3e-4, 0.25, 40.0];
+        let previous = [0.1, 2e-4, -3e-3, 5e-5, 1.0, 1e-6, 0.3, 0.0];
+        let multipliers = [0.0, 1e-3, 2.5, 7e-9, 0.04, 1e3, 3e-5, 0.2];
+        let (g, g0, z0) = (
+            f64x8::new(rows),
+            f64x8::new(previous),
+            f64x8::new(multipliers),
+        );
+        let (lanes, after_lanes) = (b.lanes(), after.lanes());
+        let same = |lane: f64x8, scalar: &dyn Fn(usize) -> f64, what: &str| {
+            for (i, v) in lane.to_array().into_iter().enumerate() {
+                assert_eq!(v.to_bits(), scalar(i).to_bits(), "{what}, row {i}");
             }
-            assert!(b.value_given_log_threshold(f64::NAN, log_d).is_nan());
+        };
+        same(
+            lanes.first_derivative(g),
+            &|i| b.first_derivative(rows[i]),
+            "slope",
+        );
+        same(
+            lanes.second_derivative(g),
+            &|i| b.second_derivative(rows[i]),
+            "curvature",
+        );
+        same(
+            lanes.primal_dual_curvature(g, z0),
+            &|i| b.primal_dual_curvature(rows[i], multipliers[i]),
+            "primal-dual curvature",
+        );
+        let steps = [
+            StepLengths {
+                primal: 1.0,
+                dual: 1.0,
+            },
+            StepLengths {
+                primal: 0.125,
+                dual: 0.125,
+            },
+            StepLengths {
+                primal: 1.0 / 32.0,
+                dual: 1.0,
+            },
+            StepLengths::NONE,
+        ];
+        for step in steps {
+            let lane =
+                lanes.updated_multiplier((g0, z0), step, g, after_lanes.primal_multiplier(g));
+            let scalar =
+                |i: usize| b.updated_multiplier(previous[i], multipliers[i], step, rows[i], &after);
+            same(lane, &scalar, "multiplier");
         }
     }
 

@@ -96,21 +96,11 @@ pub(crate) fn evaluate_knot<P: Problem>(
     let mut min_constraint = f64::INFINITY;
     if kw.nc > 0 {
         problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
-        // Each barrier's `log δ` once per knot, not once per row below it.
-        let log_thresholds = (
-            barrier.rows.log_threshold(),
-            barrier.late.map_or(0.0, |b| b.log_threshold()),
-        );
         for (&g, &late) in kw.g.iter().zip(&kw.late_rows) {
             // `min` ignores NaN: catch it here.
             finite &= g.is_finite();
             if let Some(b) = barrier.of_row(late) {
-                let log_threshold = if late {
-                    log_thresholds.1
-                } else {
-                    log_thresholds.0
-                };
-                barrier_cost += b.value_given_log_threshold(g, log_threshold);
+                barrier_cost += b.value(g);
                 min_constraint = min_constraint.min(g);
             }
         }
@@ -128,7 +118,9 @@ pub(crate) fn evaluate_knot<P: Problem>(
 /// multipliers and row values kept in the knot; the slope buffer ends up
 /// holding the multipliers `−z` (primal-dual) or `w B′` for the problem's
 /// constraint curvature. A late row not yet in gets none of them (`z` = 0);
-/// entering, it starts from its primal multiplier.
+/// entering, it starts from its primal multiplier. The primal-dual update
+/// after a step runs eight rows at a time where they are all late or all
+/// not, and in (bitwise row by row: [`crate::barrier::BarrierLanes`]).
 fn barrier_rows(
     d: &KnotDerivatives,
     kw: &mut KnotWork<impl Sized>,
@@ -137,37 +129,89 @@ fn barrier_rows(
     stage: &StageBarrier,
     mode: BarrierCurvature,
 ) {
-    for i in 0..kw.nc {
-        let g = d.constraint[i];
-        let late = kw.late_rows[i];
-        let Some(barrier) = stage.of_row(late) else {
-            kw.linearized_g[i] = g;
-            slope[i] = 0.0;
-            curvature[i] = 0.0;
-            kw.multipliers[i] = 0.0;
-            continue;
+    const LANES: usize = 8;
+    let nc = kw.nc;
+    let mut lanes_from = 0;
+    if let BarrierCurvature::PrimalDual {
+        step: Some((step_barrier, lengths)),
+    } = mode
+    {
+        // The barriers now and at the step, of the rows and of the late rows.
+        let lanes = |late: bool| {
+            let now = stage.of_row(late)?.lanes();
+            Some((now, step_barrier.of_row(late)?.lanes()))
         };
-        slope[i] = barrier.first_derivative(g);
-        curvature[i] = match mode {
-            BarrierCurvature::GaussNewton => barrier.second_derivative(g),
-            BarrierCurvature::PrimalDual { step } => {
-                let step = step.and_then(|(b, lengths)| Some((*b.of_row(late)?, lengths)));
-                let z = match step {
-                    None => barrier.primal_multiplier(g),
-                    Some((step_barrier, lengths)) => step_barrier.updated_multiplier(
-                        kw.linearized_g[i],
-                        kw.multipliers[i],
-                        lengths,
-                        g,
-                        barrier,
-                    ),
-                };
-                kw.multipliers[i] = z;
-                barrier.primal_dual_curvature(g, z)
-            }
-        };
-        kw.linearized_g[i] = g;
+        let (rows_lanes, late_lanes) = (lanes(false), lanes(true));
+        for first in (0..nc / LANES).map(|c| c * LANES) {
+            let rows = first..first + LANES;
+            let late = kw.late_rows[first];
+            let same_kind = kw.late_rows[rows.clone()].iter().all(|&l| l == late);
+            let chunk_lanes = if late { late_lanes } else { rows_lanes };
+            let Some((now, before)) = chunk_lanes.filter(|_| same_kind) else {
+                for i in rows {
+                    barrier_row(d, kw, (slope, curvature), stage, mode, i);
+                }
+                continue;
+            };
+            let lane = |v: &[f64]| f64x8::new(v[rows.clone()].try_into().expect("eight rows"));
+            let g = lane(d.constraint.as_slice());
+            let previous = (
+                lane(kw.linearized_g.as_slice()),
+                lane(kw.multipliers.as_slice()),
+            );
+            let row_slope = now.first_derivative(g);
+            let z = before.updated_multiplier(previous, lengths, g, -row_slope);
+            let row_curvature = now.primal_dual_curvature(g, z);
+            slope[rows.clone()].copy_from_slice(&row_slope.to_array());
+            curvature[rows.clone()].copy_from_slice(&row_curvature.to_array());
+            kw.multipliers.as_mut_slice()[rows.clone()].copy_from_slice(&z.to_array());
+            kw.linearized_g.as_mut_slice()[rows].copy_from_slice(&g.to_array());
+        }
+        lanes_from = nc / LANES * LANES;
     }
+    for i in lanes_from..nc {
+        barrier_row(d, kw, (slope, curvature), stage, mode, i);
+    }
+}
+
+/// [`barrier_rows`] for row `i` alone.
+fn barrier_row(
+    d: &KnotDerivatives,
+    kw: &mut KnotWork<impl Sized>,
+    (slope, curvature): (&mut [f64], &mut [f64]),
+    stage: &StageBarrier,
+    mode: BarrierCurvature,
+    i: usize,
+) {
+    let g = d.constraint[i];
+    let late = kw.late_rows[i];
+    let Some(barrier) = stage.of_row(late) else {
+        kw.linearized_g[i] = g;
+        slope[i] = 0.0;
+        curvature[i] = 0.0;
+        kw.multipliers[i] = 0.0;
+        return;
+    };
+    slope[i] = barrier.first_derivative(g);
+    curvature[i] = match mode {
+        BarrierCurvature::GaussNewton => barrier.second_derivative(g),
+        BarrierCurvature::PrimalDual { step } => {
+            let step = step.and_then(|(b, lengths)| Some((*b.of_row(late)?, lengths)));
+            let z = match step {
+                None => barrier.primal_multiplier(g),
+                Some((step_barrier, lengths)) => step_barrier.updated_multiplier(
+                    kw.linearized_g[i],
+                    kw.multipliers[i],
+                    lengths,
+                    g,
+                    barrier,
+                ),
+            };
+            kw.multipliers[i] = z;
+            barrier.primal_dual_curvature(g, z)
+        }
+    };
+    kw.linearized_g[i] = g;
 }
 
 /// Marks the rows of a knot whose input Jacobian is zero: at knot 0, where

@@ -834,12 +834,12 @@ impl SbcdProblem {
     ) -> [BoxSample<'a>; constraint::BOX_SAMPLES] {
         debug_assert!(self.interior_rows);
         let n_div = self.definition.params.rotation_substeps;
-        std::array::from_fn(|j| {
-            let i = constraint::box_sample_boundary(j, n_div);
-            BoxSample {
-                at: self.model.boundary(x, u, transition, i),
-                jacobian: jacobians.map(|b| &b[j]),
-            }
+        let at = |j| constraint::box_sample_boundary(j, n_div);
+        let boundaries: [Boundary; constraint::BOX_SAMPLES] =
+            self.model.boundaries(x, u, transition, at);
+        std::array::from_fn(|j| BoxSample {
+            at: boundaries[j],
+            jacobian: jacobians.map(|b| &b[j]),
         })
     }
 

@@ -46,6 +46,8 @@ pub(crate) struct KnotWork<D> {
     /// Figures of the last evaluation: task cost, barrier cost, smallest
     /// constraint value, and whether every number was finite.
     pub eval: KnotEval,
+    /// Whether the passes prefetch this knot's blocks ([`prefetches`]).
+    pub prefetch: bool,
 }
 
 /// Which of a knot's dynamics Jacobians a product uses.
@@ -308,6 +310,25 @@ pub(crate) struct Workspace<D> {
     pub du: DVector<f64>,
     pub tmp_x: DVector<f64>,
     pub tmp_u: DVector<f64>,
+    /// Whether the passes prefetch the next knot's blocks ([`prefetches`]).
+    pub prefetch: bool,
+}
+
+/// Above this many bytes of per-knot blocks over the horizon the passes
+/// prefetch the next knot's: beyond about 8 MiB a load that misses takes
+/// 140–160 ns instead of 15 ns (docs/design.md, "Long horizons"), and below
+/// it the hints only cost issue slots (the walk's backward pass at N = 24
+/// measured 1.05× with them).
+const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
+
+/// Whether a horizon of `n` knots of these sizes is long enough to
+/// prefetch: its per-knot blocks (the cost terms, `F`, `V_xx`, `K`, `L⁻¹`
+/// and the rows' `G`) exceed [`PREFETCH_ABOVE_BYTES`].
+fn prefetches(n: usize, ndx: usize, nu: usize, num_constraints: &[usize]) -> bool {
+    let blocks = 3 * ndx * ndx + 4 * ndx * nu + 2 * nu * nu;
+    let rows: usize = num_constraints.iter().map(|nc| nc * (ndx + nu)).sum();
+    let bytes = size_of::<f64>() * ((n + 1) * blocks + rows);
+    bytes > PREFETCH_ABOVE_BYTES
 }
 
 /// Whether a problem's dynamics pattern is sparse enough for the products
@@ -327,6 +348,7 @@ impl<D> Workspace<D> {
         let ndx = problem.tangent_size();
         let nu = problem.input_size();
         let num_constraints: Vec<usize> = (0..=n).map(|k| problem.num_constraints(k)).collect();
+        let prefetch = prefetches(n, ndx, nu, &num_constraints);
         let knots = (0..=n)
             .map(|k| {
                 let nc = num_constraints[k];
@@ -357,6 +379,7 @@ impl<D> Workspace<D> {
                     fx_sparse,
                     fu_sparse,
                     eval: KnotEval::default(),
+                    prefetch,
                 }
             })
             .collect();
@@ -412,6 +435,7 @@ impl<D> Workspace<D> {
             du: DVector::zeros(nu),
             tmp_x: DVector::zeros(ndx),
             tmp_u: DVector::zeros(nu),
+            prefetch,
         }
     }
 }
@@ -449,6 +473,9 @@ impl<D> KnotWork<D> {
     /// its stored `F`) and the cost terms it swaps out for the next knot's
     /// linearisation to overwrite.
     pub(crate) fn prefetch_linearize(&self) {
+        if !self.prefetch {
+            return;
+        }
         dense::prefetch_start(&self.derivs);
         let d = &self.derivs;
         for block in [&d.cost_x, &d.cost_u] {
@@ -471,6 +498,9 @@ impl<D> Workspace<D> {
     /// Prefetches what the backward pass reads and writes at the knot it
     /// reaches [`PREFETCH_AHEAD`] after knot `k` (it walks down).
     pub(crate) fn prefetch_backward(&self, k: usize) {
+        if !self.prefetch {
+            return;
+        }
         let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
             return;
         };
@@ -497,6 +527,9 @@ impl<D> Workspace<D> {
     /// Prefetches what the model along the step reads and writes at the
     /// knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it walks up).
     pub(crate) fn prefetch_model(&self, k: usize) {
+        if !self.prefetch {
+            return;
+        }
         let j = k + PREFETCH_AHEAD;
         if j >= self.horizon {
             return;

@@ -447,11 +447,9 @@ impl<D> Workspace<D> {
 const PREFETCH_AHEAD: usize = 1;
 
 impl<D> KnotWork<D> {
-    /// Prefetches the knot's derivatives that the backward pass and the
-    /// model along the step read: the cost terms and `F` as stored.
-    fn prefetch_derivatives(&self) {
+    /// Prefetches the knot's cost terms: gradients and Hessian blocks.
+    fn prefetch_cost_terms(&self) {
         dense::prefetch_start(&self.derivs);
-        dense::prefetch_start(&self.fx_sparse);
         let d = &self.derivs;
         for block in [&d.cost_x, &d.cost_u] {
             dense::prefetch(block.as_slice());
@@ -459,12 +457,19 @@ impl<D> KnotWork<D> {
         for block in [&d.cost_xx, &d.cost_ux, &d.cost_uu] {
             dense::prefetch(block.as_slice());
         }
+    }
+
+    /// Prefetches the knot's derivatives that the backward pass and the
+    /// model along the step read: the cost terms and `F` as stored.
+    fn prefetch_derivatives(&self) {
+        self.prefetch_cost_terms();
+        dense::prefetch_start(&self.fx_sparse);
         if self.sparse_dynamics {
             self.fx_sparse.prefetch();
             self.fu_sparse.prefetch();
         } else {
-            dense::prefetch(d.fx.as_slice());
-            dense::prefetch(d.fu.as_slice());
+            dense::prefetch(self.derivs.fx.as_slice());
+            dense::prefetch(self.derivs.fu.as_slice());
         }
     }
 
@@ -476,14 +481,7 @@ impl<D> KnotWork<D> {
         if !self.prefetch {
             return;
         }
-        dense::prefetch_start(&self.derivs);
-        let d = &self.derivs;
-        for block in [&d.cost_x, &d.cost_u] {
-            dense::prefetch(block.as_slice());
-        }
-        for block in [&d.cost_xx, &d.cost_ux, &d.cost_uu] {
-            dense::prefetch(block.as_slice());
-        }
+        self.prefetch_cost_terms();
         if self.fixed_pattern {
             self.fx_sparse.prefetch();
             self.fu_sparse.prefetch();

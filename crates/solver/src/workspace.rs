@@ -315,10 +315,9 @@ pub(crate) struct Workspace<D> {
 }
 
 /// Above this many bytes of per-knot blocks over the horizon the passes
-/// prefetch the next knot's: beyond about 8 MiB a load that misses takes
-/// 140–160 ns instead of 15 ns (docs/design.md, "Long horizons"), and below
-/// it the hints only cost issue slots (the walk's backward pass at N = 24
-/// measured 1.05× with them).
+/// prefetch the next knot's: beyond it a miss goes to memory, below it the
+/// blocks stay in cache and the hints only cost issue slots
+/// (docs/design.md, "Long horizons", has the measurements).
 const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
 
 /// Whether a horizon of `n` knots of these sizes is long enough to
@@ -441,9 +440,9 @@ impl<D> Workspace<D> {
 }
 
 /// How many knots ahead of the one in hand the backward pass and the model
-/// along the step prefetch: one knot's work (8 µs on the walk) covers its
-/// misses, and a knot's blocks (42 kB) would push those of a knot further
-/// ahead out of L1 again (two ahead measured no better).
+/// along the step prefetch: one knot's work covers its misses, and the
+/// blocks of a knot further ahead would be pushed out of L1 again before
+/// use (docs/design.md, "Long horizons").
 const PREFETCH_AHEAD: usize = 1;
 
 impl<D> KnotWork<D> {

@@ -18,27 +18,34 @@ fn r3(rng: &mut StdRng, a: f64) -> Vector3<f64> {
     )
 }
 
+/// A random two-end interval: the CoM near standing height, the ends near
+/// it, a duration log-uniform in `[shortest, 3]` s, stiffnesses zero in
+/// `flight` and up to 10 else.
+fn random_interval(rng: &mut StdRng, flight: bool, shortest: f64) -> (State, Input) {
+    let mut state = State::zeros(2);
+    state.com = Vector3::new(0.0, 0.0, 0.7) + r3(rng, 0.3);
+    state.com_velocity = r3(rng, 2.0);
+    state.ends[0].position = r3(rng, 0.3);
+    state.ends[1].position = r3(rng, 0.3);
+    let mut input = Input::zeros(2);
+    input.duration = (rng.random_range(shortest.ln()..3.0f64.ln())).exp();
+    for end in input.ends.iter_mut() {
+        end.stiffness = if flight {
+            0.0
+        } else {
+            rng.random_range(0.0..10.0)
+        };
+        end.cmp_offset = r3(rng, 0.05);
+    }
+    (state, input)
+}
+
 #[test]
 fn hull_points_hold_the_com_path() {
     let model = Sbcd::new(Robot::default(), ModelParams::default(), 2).unwrap();
     let mut rng = StdRng::seed_from_u64(29);
     for case in 0..400 {
-        let mut state = State::zeros(2);
-        state.com = Vector3::new(0.0, 0.0, 0.7) + r3(&mut rng, 0.3);
-        state.com_velocity = r3(&mut rng, 2.0);
-        state.ends[0].position = r3(&mut rng, 0.3);
-        state.ends[1].position = r3(&mut rng, 0.3);
-        let mut input = Input::zeros(2);
-        input.duration = (rng.random_range((1e-4f64).ln()..3.0f64.ln())).exp();
-        let flight = case % 4 == 0;
-        for end in input.ends.iter_mut() {
-            end.stiffness = if flight {
-                0.0
-            } else {
-                rng.random_range(0.0..10.0)
-            };
-            end.cmp_offset = r3(&mut rng, 0.05);
-        }
+        let (state, input) = random_interval(&mut rng, case % 4 == 0, 1e-4);
         let (x, u) = (state.to_flat(), input.to_flat());
         let aggregates = model.aggregates(&x, &u);
         let tau = input.duration;
@@ -84,22 +91,8 @@ fn a_remainders_hull_lies_in_its_phases() {
     let mut rng = StdRng::seed_from_u64(2929);
     let pieces = 2;
     for case in 0..400 {
-        let mut state = State::zeros(2);
-        state.com = Vector3::new(0.0, 0.0, 0.7) + r3(&mut rng, 0.3);
-        state.com_velocity = r3(&mut rng, 2.0);
-        state.ends[0].position = r3(&mut rng, 0.3);
-        state.ends[1].position = r3(&mut rng, 0.3);
-        let mut input = Input::zeros(2);
-        let phase = (rng.random_range((1e-3f64).ln()..3.0f64.ln())).exp();
-        input.duration = phase;
-        for end in input.ends.iter_mut() {
-            end.stiffness = if case % 4 == 0 {
-                0.0
-            } else {
-                rng.random_range(0.0..10.0)
-            };
-            end.cmp_offset = r3(&mut rng, 0.05);
-        }
+        let (state, input) = random_interval(&mut rng, case % 4 == 0, 1e-3);
+        let phase = input.duration;
         let (x, u) = (state.to_flat(), input.to_flat());
         let aggregates = model.aggregates(&x, &u);
         let mut hull = vec![ComPoint::default(); 2 * pieces];

@@ -17,6 +17,11 @@
 //! (default 1) shrinking with the weight to the power `P` (default 1,
 //! `BarrierSettings::threshold_exponent`).
 //!
+//! `--boundary-fraction T [--boundary-weight W]` turn on the line search's
+//! fraction-to-the-boundary trial in the solve with the rows
+//! (`Settings::boundary_step`, `τ` = `T`, at barrier weights up to `W`,
+//! default 1: every stage).
+//!
 //! `--late-stage I --late-scale S --late-exponent E` bring the rows inside
 //! the intervals in at barrier stage `I` of the solve with them, with their
 //! own threshold (`BarrierSettings::late_rows_stage`,
@@ -39,7 +44,7 @@ use sbcd::io::files::{ProblemFile, SolutionFile};
 use sbcd::io::task::Task;
 use sbcd::ocp::SbcdProblem;
 use sbcd::planner::interval_check::{Worst, check_inside_intervals};
-use sbcd::solver::{NoObserver, Problem, SolveReport, Solver};
+use sbcd::solver::{BoundaryStep, NoObserver, Problem, SolveReport, Solver};
 
 /// Samples per interval (the interval's end included) unless `--samples` says.
 const SAMPLES: usize = 20;
@@ -70,6 +75,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut late_stage: Option<usize> = None;
     let mut late_scale: Option<f64> = None;
     let mut late_exponent: Option<f64> = None;
+    let mut boundary_fraction: Option<f64> = None;
+    let mut boundary_weight = 1.0;
     let mut tasks: Vec<PathBuf> = Vec::new();
     let mut out_dir: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
@@ -84,6 +91,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--late-stage" => late_stage = Some(value_of(&mut args, &arg)?),
             "--late-exponent" => late_exponent = Some(value_of(&mut args, &arg)?),
             "--late-scale" => late_scale = Some(value_of(&mut args, &arg)?),
+            "--boundary-fraction" => boundary_fraction = Some(value_of(&mut args, &arg)?),
+            "--boundary-weight" => boundary_weight = value_of(&mut args, &arg)?,
             "--enter-at" => enter_at = Some(value_of(&mut args, &arg)?),
             "--samples" => samples = value_of(&mut args, &arg)?,
             "--swing-height" => swing_height = Some(value_of(&mut args, &arg)?),
@@ -126,6 +135,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if let Some(scale) = late_scale {
                 settings.barrier.late_rows_threshold_scale = scale;
             }
+            settings.boundary_step = boundary_fraction.map(|fraction| BoundaryStep {
+                fraction,
+                largest_weight: boundary_weight,
+            });
             settings
         };
         let mut settings = if interior && one_solve {

@@ -255,7 +255,7 @@ pub use problem::{
 };
 pub use second_order::{KnotCurvature, SecondOrderReport, second_order_check};
 pub use settings::{
-    BarrierMode, BarrierSettings, ForwardPass, MAX_THREADS, Settings, SettingsError,
+    BarrierMode, BarrierSettings, BoundaryStep, ForwardPass, MAX_THREADS, Settings, SettingsError,
 };
 pub use solver::{Solver, ValueFunction};
 pub use status::{SolveReport, SolverError, Status};

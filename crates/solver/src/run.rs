@@ -533,6 +533,8 @@ impl<P: Problem> Solver<P> {
             Some(growth) if !st.last_step_very_successful => (growth * st.last_alpha).min(1.0),
             _ => 1.0,
         };
+        // `None`: not computed; `Some(None)`: no row limits the step, or used.
+        let mut boundary: Option<Option<f64>> = None;
         while alpha >= s.min_step {
             let predicted = -(alpha * model.slope + 0.5 * alpha * alpha * model.curvature)
                 + st.gap_weight * alpha * gap_l1;
@@ -540,6 +542,12 @@ impl<P: Problem> Solver<P> {
             let mut trial = self
                 .ws
                 .trial(problem, s.forward_pass, alpha, false, &st.barrier);
+            // The rows' linear step bound, from the first trial's rows.
+            if let (Some(b), true, Ok(_)) = (s.boundary_step, boundary.is_none(), &trial)
+                && st.barrier.rows.weight <= b.largest_weight
+            {
+                boundary = Some(self.ws.boundary_step(alpha, b.fraction, &st.barrier));
+            }
             let mut corrections = 0;
             while let Ok(e) = trial {
                 let actual = merit - e.merit(st.gap_weight);
@@ -565,7 +573,16 @@ impl<P: Problem> Solver<P> {
                     .ws
                     .trial(problem, s.forward_pass, alpha, true, &st.barrier);
             }
-            alpha *= s.step_reduction;
+            // The boundary step once, if it is shorter than the rejected
+            // step and longer than its reduction.
+            let reduced = alpha * s.step_reduction;
+            alpha = match boundary {
+                Some(Some(b)) if b < alpha && b > reduced => {
+                    boundary = Some(None);
+                    b
+                }
+                _ => reduced,
+            };
         }
         None
     }

@@ -239,6 +239,29 @@ pub struct Settings {
     /// from cold starts far from feasible it changed the paths for the
     /// worse; warm replans, whose multipliers are nearly right, turn it on.
     pub full_dual_step: bool,
+    /// After the line search's first trial is rejected (and its
+    /// second-order correction), try next the longest step that keeps
+    /// every row at least `1 − fraction` of its value along the trial's
+    /// row changes, if it lies between the halved step and the rejected
+    /// one (`None`: plain halving). See [`BoundaryStep`].
+    pub boundary_step: Option<BoundaryStep>,
+}
+
+/// The fraction-to-the-boundary trial of the line search
+/// ([`Settings::boundary_step`]): the rows that hold, `g₀ > 0`, read as
+/// linear along the step (their change at the first trial `α₁`, `g₁ − g₀`,
+/// scaled by `α/α₁`), limit it to the largest `α` with
+/// `g₀ + α (g₁ − g₀)/α₁ ≥ (1 − fraction) g₀`. At the last barrier stages
+/// the threshold is tiny and the barrier's quadratic model of a row far
+/// from it does not see the boundary the step overshoots; halving then
+/// takes it only half way there, step after step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundaryStep {
+    /// `τ` in (0, 1): a row keeps at least `1 − τ` of its value.
+    pub fraction: f64,
+    /// The trial applies at barrier weights up to this one (> 0; the
+    /// rows' weight of the stage in force).
+    pub largest_weight: f64,
 }
 
 /// How the line search applies a step.
@@ -288,6 +311,7 @@ impl Default for Settings {
     /// | `second_order_correction_min_step` | 1/16 |
     /// | `chord_stopping_test` | false |
     /// | `full_dual_step` | false |
+    /// | `boundary_step` | `None` |
     fn default() -> Self {
         Self {
             max_iterations: 100,
@@ -312,6 +336,7 @@ impl Default for Settings {
             second_order_correction_min_step: 1.0 / 16.0,
             chord_stopping_test: false,
             full_dual_step: false,
+            boundary_step: None,
         }
     }
 }
@@ -464,6 +489,20 @@ impl Settings {
                 && self.second_order_correction_min_step <= 1.0,
             "in (0, 1]",
         )?;
+        if let Some(b) = self.boundary_step {
+            check(
+                "boundary_step.fraction",
+                b.fraction,
+                in_unit_interval(b.fraction),
+                "in (0, 1)",
+            )?;
+            check(
+                "boundary_step.largest_weight",
+                b.largest_weight,
+                positive(b.largest_weight),
+                "finite and > 0",
+            )?;
+        }
         self.barrier.validate()?;
         check(
             "gap_merit_weight",

@@ -134,6 +134,28 @@ impl<D> Workspace<D> {
         Ok(e)
     }
 
+    /// The longest step along the last trial's row changes (that trial of
+    /// step `alpha`, its rows still in the knots) that keeps every row that
+    /// holds, `g₀ > 0`, at least `(1 − fraction) g₀`; `None` when no row
+    /// falls that far ([`crate::BoundaryStep`]). Rows not yet in are skipped.
+    pub(crate) fn boundary_step(
+        &self,
+        alpha: f64,
+        fraction: f64,
+        barrier: &StageBarrier,
+    ) -> Option<f64> {
+        let mut longest = f64::INFINITY;
+        for kw in &self.knots {
+            let rows = kw.linearized_g.iter().zip(kw.g.iter()).zip(&kw.late_rows);
+            for ((&g0, &g1), &late) in rows {
+                if g0 > 0.0 && g1 < (1.0 - fraction) * g0 && barrier.of_row(late).is_some() {
+                    longest = longest.min(alpha * fraction * g0 / (g0 - g1));
+                }
+            }
+        }
+        longest.is_finite().then_some(longest)
+    }
+
     /// The trial input of knot `k`.
     fn trial_input<P: Problem<KnotData = D>>(
         &mut self,

@@ -5,8 +5,8 @@
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd_solver::{
-    KnotDerivatives, MirroredRows, NoObserver, Problem, Settings, SettingsError, Solver,
-    SolverError,
+    BoundaryStep, KnotDerivatives, MirroredRows, NoObserver, Problem, Settings, SettingsError,
+    Solver, SolverError,
 };
 
 #[test]
@@ -191,6 +191,25 @@ fn invalid_settings_name_the_field_and_value() {
         .validate()
         .unwrap_err();
         assert_eq!(err.field, "step_growth", "{growth}");
+    }
+    let bad_boundary = [
+        (0.0, 1.0, "boundary_step.fraction"),
+        (1.0, 1.0, "boundary_step.fraction"),
+        (f64::NAN, 1.0, "boundary_step.fraction"),
+        (0.99, 0.0, "boundary_step.largest_weight"),
+        (0.99, f64::INFINITY, "boundary_step.largest_weight"),
+    ];
+    for (fraction, largest_weight, field) in bad_boundary {
+        let err = Settings {
+            boundary_step: Some(BoundaryStep {
+                fraction,
+                largest_weight,
+            }),
+            ..Settings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(err.field, field, "{fraction}, {largest_weight}");
     }
     assert!(
         Settings {

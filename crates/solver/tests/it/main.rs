@@ -1,6 +1,7 @@
 //! Integration tests of the solver crate: one binary, one module per behaviour.
 
 mod bad_input_errors;
+mod boundary_step;
 mod box_constrained_optimum;
 mod chord_stopping_test;
 mod common;

@@ -114,7 +114,11 @@
 //! test `φ(α) ≤ φ(0) − c_A · predicted(α)` holds; a trial with any
 //! non-finite value (an overflowing transition) is rejected like a poor one.
 //! If no `α ≥ min_step` passes, the regularisation rises and the backward
-//! pass is repeated at the same point.
+//! pass is repeated at the same point. With [`Settings::boundary_step`]
+//! (off by default) the first reduction may instead be the fraction to the
+//! boundary along the rejected trial's row changes, `α_b = min τ g₀ α /
+//! (g₀ − g_α)` over the rows with `g₀ > 0` and `g_α < (1 − τ) g₀`, when it
+//! lies between `α/2` and `α`.
 //!
 //! With [`ForwardPass::MultipleShooting`] the trial moves states and inputs
 //! along the linear model, `x̂_k = x_k ⊕ α δx_k`, `û_k = u_k + α δu_k`, and

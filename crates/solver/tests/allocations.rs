@@ -1,7 +1,8 @@
 //! After a first solve, a second solve with the same solver allocates
 //! nothing at all (counted by an instrumented global allocator), for an
-//! unconstrained benchmark and a constrained problem, on one thread and on
-//! two (where the knot-parallel phases run on the pool).
+//! unconstrained benchmark and a constrained problem (also with the line
+//! search's boundary trial), on one thread and on two (where the
+//! knot-parallel phases run on the pool).
 
 #[path = "it/common.rs"]
 mod common;
@@ -10,7 +11,8 @@ use common::BoxedDoubleIntegrator;
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd_solver::{
-    IterationInfo, NoObserver, ObserverAction, Problem, Rollout, Settings, Solver, Status,
+    BoundaryStep, ForwardPass, IterationInfo, NoObserver, ObserverAction, Problem, Rollout,
+    Settings, Solver, Status,
 };
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use std::alloc::System;
@@ -65,6 +67,22 @@ fn warm_resolves_allocate_nothing() {
         ..Settings::default()
     };
     assert_eq!(warm_resolve_allocations(&boxed, &xs, &us, settings), 0);
+
+    // The interior-point mode with the line search's boundary trial (which
+    // fires on this solve: `tests/it/boundary_step.rs`).
+    let (xs_rest, us_rest) = boxed.guess(0.0);
+    let boundary = Settings {
+        forward_pass: ForwardPass::MultipleShooting,
+        boundary_step: Some(BoundaryStep {
+            fraction: 0.99,
+            largest_weight: 1.0,
+        }),
+        ..Settings::default()
+    };
+    assert_eq!(
+        warm_resolve_allocations(&boxed, &xs_rest, &us_rest, boundary),
+        0
+    );
 
     // Two threads: every iteration of a warm solve, counted from the
     // observer (called on whichever thread runs the solve). A solve that

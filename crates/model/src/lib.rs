@@ -121,5 +121,5 @@ pub use pattern::JacobianPattern;
 pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
 pub use swing::SwingInterval;
-pub use transition::{Boundary, BoundaryJacobian, Centroidal, Sbcd, TransitionData};
+pub use transition::{Boundary, BoundaryJacobian, BufferVisitor, Centroidal, Sbcd, TransitionData};
 pub use wrench::{Aggregates, Wrench, end_wrench};

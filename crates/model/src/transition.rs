@@ -431,7 +431,24 @@ pub struct TransitionData {
     substep_jacobians_valid: bool,
 }
 
+/// Receives the buffers of [`TransitionData::visit_value_buffers`].
+pub trait BufferVisitor {
+    /// One buffer, as a slice of its elements.
+    fn visit<T>(&mut self, buffer: &[T]);
+}
+
 impl TransitionData {
+    /// Hands `visitor` every buffer that [`Sbcd::step`] reads or writes,
+    /// in the order it does (for a caller's prefetch hint on long
+    /// horizons: the model knows its buffers, the caller the memory).
+    pub fn visit_value_buffers(&self, visitor: &mut impl BufferVisitor) {
+        visitor.visit(std::slice::from_ref(&self.aggregates));
+        visitor.visit(&self.x);
+        visitor.visit(&self.u);
+        visitor.visit(&self.stages);
+        visitor.visit(&self.substep_orientations);
+    }
+
     /// The aggregates (`λ̄`, `r̄`, `η̄`, `a₀`, …) of the last evaluated `(x, u)`.
     pub fn aggregates(&self) -> &Aggregates {
         &self.aggregates

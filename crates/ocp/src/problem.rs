@@ -13,7 +13,7 @@ use crate::definition::{EndLimits, OcpDefinition, OcpError, Trajectory};
 use sbcd_model::layout::{Layout, input};
 use sbcd_model::manifold;
 use sbcd_model::state::validate_flat_state;
-use sbcd_model::transition::{Boundary, BoundaryJacobian, Sbcd, TransitionData};
+use sbcd_model::transition::{Boundary, BoundaryJacobian, BufferVisitor, Sbcd, TransitionData};
 
 /// Most intervals a problem may have: the solver's workspace holds about
 /// 50 kB per knot for two ends, so 10 000 knots take about 0.5 GB.
@@ -33,6 +33,15 @@ pub struct SbcdKnotData {
     error: DVector<f64>,
     /// The Jacobians at the box samples' sub-step boundaries.
     boundaries: Vec<BoundaryJacobian>,
+}
+
+/// Prefetches the buffers it is handed ([`SbcdProblem`]'s knot-data hint).
+struct Prefetch;
+
+impl BufferVisitor for Prefetch {
+    fn visit<T>(&mut self, buffer: &[T]) {
+        sbcd_solver::prefetch(buffer);
+    }
 }
 
 /// The SBCD optimal control problem, validated and ready for the solver.
@@ -941,6 +950,15 @@ impl Problem for SbcdProblem {
             transition: self.model.create_data(),
             error: DVector::zeros(layout.ndx()),
             boundaries: vec![BoundaryJacobian::new(layout.n_ends); constraint::BOX_SAMPLES],
+        }
+    }
+
+    fn prefetch_knot_data(&self, knot: usize, data: &SbcdKnotData) {
+        data.transition.visit_value_buffers(&mut Prefetch);
+        let d = &self.definition;
+        if let (Some(x), Some(u)) = (d.reference_states.get(knot), d.reference_inputs.get(knot)) {
+            sbcd_solver::prefetch(x.as_slice());
+            sbcd_solver::prefetch(u.as_slice());
         }
     }
 

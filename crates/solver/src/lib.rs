@@ -247,7 +247,7 @@ mod trial;
 mod workspace;
 
 pub use barrier::{RelaxedLogBarrier, StageBarrier};
-pub use dense::{KernelPath, KernelPathError};
+pub use dense::{KernelPath, KernelPathError, prefetch};
 pub use observer::{IterationInfo, IterationTimes, NoObserver, Observer, ObserverAction, Rollout};
 pub use problem::{
     CompactJacobian, CompactRows, DynamicsPattern, KnotDerivatives, MirroredRows, Problem,

@@ -337,6 +337,15 @@ pub trait Problem: Sync {
         None
     }
 
+    /// Hints that the passes use `data`, knot `knot`'s scratch, next: a
+    /// problem prefetches the buffers its [`Problem::step`] and cost read
+    /// and write ([`crate::prefetch`]). The solver calls it a knot ahead,
+    /// only for horizons whose per-knot blocks outgrow the cache (default:
+    /// nothing). A hint changes no value.
+    fn prefetch_knot_data(&self, knot: usize, data: &Self::KnotData) {
+        let _ = (knot, data);
+    }
+
     /// Whether row `row` of knot `knot` is late: an inactive placeholder
     /// until the barrier stage [`crate::BarrierSettings::late_rows_stage`]
     /// (default: no row is). A continuation: rows that a cold start

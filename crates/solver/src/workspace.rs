@@ -542,4 +542,36 @@ impl<D> Workspace<D> {
             dense::prefetch(v.as_slice());
         }
     }
+
+    /// Prefetches what a trial point reads and writes at knot `k + 1`
+    /// while knot `k` is evaluated (it walks up): the iterate and its step,
+    /// the trial's own vectors, and the knot's rows and next state.
+    pub(crate) fn prefetch_trial<P: Problem<KnotData = D>>(&self, problem: &P, k: usize) {
+        if !self.prefetch {
+            return;
+        }
+        let j = k + PREFETCH_AHEAD;
+        if j > self.horizon {
+            return;
+        }
+        let kw = &self.knots[j];
+        dense::prefetch_start(kw);
+        problem.prefetch_knot_data(j, &kw.data);
+        for v in [
+            &self.states[j],
+            &self.step_dx[j],
+            &self.trial_states[j],
+            &self.trial_gaps[j],
+            &kw.x_next,
+            &kw.g,
+        ] {
+            dense::prefetch(v.as_slice());
+        }
+        if j < self.horizon {
+            for v in [&self.inputs[j], &self.step_du[j], &self.trial_inputs[j]] {
+                dense::prefetch(v.as_slice());
+            }
+        }
+        dense::prefetch(&kw.late_rows);
+    }
 }

@@ -28,9 +28,10 @@ pub(crate) fn prefetch_start<T>(x: &T) {
 }
 
 /// Asks for every cache line of `v` (its last line too when `v` does not
-/// start on a line).
+/// start on a line). A hint: it changes no value, and is a no-op off
+/// x86-64.
 #[inline]
-pub(crate) fn prefetch<T>(v: &[T]) {
+pub fn prefetch<T>(v: &[T]) {
     let step = (LINE_BYTES / size_of::<T>().max(1)).max(1);
     for x in v.iter().step_by(step) {
         line(x);

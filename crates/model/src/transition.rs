@@ -381,6 +381,22 @@ impl ChainSink<6> for BoundaryJacobian {
     }
 }
 
+/// `D_i` and the place of `D_{i+1}` among the sub-step Jacobians.
+fn start_and_next(
+    jacobians: &mut [SubstepJacobian],
+    i: usize,
+) -> (&SubstepJacobian, &mut SubstepJacobian) {
+    let (before, after) = jacobians.split_at_mut(i + 1);
+    (&before[i], &mut after[0])
+}
+
+/// Zeroes `F_x` and `F_u`: through the slices, a memset, where nalgebra's
+/// element iterator is slow.
+fn zero_jacobians(fx: &mut DMatrix<f64>, fu: &mut DMatrix<f64>) {
+    fx.as_mut_slice().fill(0.0);
+    fu.as_mut_slice().fill(0.0);
+}
+
 /// One evaluation of the base rate `ω(q, L(κτ))` and the rotation
 /// `Exp(ω · span τ)` it drives from the sub-step's start, kept for the
 /// derivative pass.
@@ -584,6 +600,27 @@ impl Sbcd {
         fx: &mut DMatrix<f64>,
         fu: &mut DMatrix<f64>,
     ) {
+        zero_jacobians(fx, fu);
+        self.jacobians_on_pattern(x, u, data, fx, fu);
+    }
+
+    /// [`Sbcd::jacobians`] into matrices that are zero outside
+    /// [`Sbcd::jacobian_pattern`]: writes the pattern's entries (and, in the
+    /// CoM and base rows, some outside it, with exact zeros), so that a
+    /// caller who creates the matrices zero and lets nothing else write
+    /// them zeroes them once, not at every call. The result is then
+    /// bitwise that of [`Sbcd::jacobians`].
+    ///
+    /// # Panics
+    /// As [`Sbcd::step`].
+    pub fn jacobians_on_pattern(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        data: &mut TransitionData,
+        fx: &mut DMatrix<f64>,
+        fu: &mut DMatrix<f64>,
+    ) {
         if !data.holds(x, u) {
             self.forward(x, u, data);
         }
@@ -602,6 +639,7 @@ impl Sbcd {
     ) {
         self.forward(x, u, data);
         self.write_next(x, u, data, x_next);
+        zero_jacobians(fx, fu);
         self.derivatives(x, u, data, fx, fu);
     }
 
@@ -886,21 +924,25 @@ impl Sbcd {
         let v = StateView::new(x).com_velocity();
         let tau = InputView::new(u).duration();
         let agg = &data.aggregates;
-        let mut d = SubstepJacobian::zeros();
-        d.fixed_view_mut::<3, 3>(0, col::THETA).fill_with_identity();
-        data.substep_jacobians[0] = d;
+        let jacobians = &mut data.substep_jacobians;
+        jacobians[0] = SubstepJacobian::zeros();
+        jacobians[0]
+            .fixed_view_mut::<3, 3>(0, col::THETA)
+            .fill_with_identity();
+        // Each D_{i+1} is written in its place from D_i before it, not
+        // through a copy (a copy of D per sub-step was 3 % of a linearisation).
         match self.params.rotation_scheme {
             RotationScheme::FirstOrder => {
                 for (i, st) in data.stages.iter().enumerate() {
-                    d = self.stage_jacobian(v, tau, agg, st, &d, None);
-                    data.substep_jacobians[i + 1] = d;
+                    let (d, next) = start_and_next(jacobians, i);
+                    *next = self.stage_jacobian(v, tau, agg, st, d, None);
                 }
             }
             RotationScheme::Midpoint => {
                 for (i, pair) in data.stages.chunks_exact(2).enumerate() {
-                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], &d, None);
-                    d = self.stage_jacobian(v, tau, agg, &pair[1], &d, Some(&d_mid));
-                    data.substep_jacobians[i + 1] = d;
+                    let (d, next) = start_and_next(jacobians, i);
+                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], d, None);
+                    *next = self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid));
                 }
             }
         }
@@ -973,7 +1015,8 @@ impl Sbcd {
         }
     }
 
-    /// `F_x`, `F_u` from the forward pass in `data` (which must hold `(x, u)`).
+    /// `F_x`, `F_u` from the forward pass in `data` (which must hold `(x,
+    /// u)`), on the entries of the pattern; the others are left as they are.
     fn derivatives(
         &self,
         x: &[f64],
@@ -999,7 +1042,7 @@ impl Sbcd {
 
         // D_i = ∂δ_i/∂(θ, y), forward through the sub-steps.
         self.substep_jacobians(x, u, data);
-        let d = data.substep_jacobians[self.params.rotation_substeps];
+        let d = &data.substep_jacobians[self.params.rotation_substeps];
         let agg = &data.aggregates;
 
         // G = ∂(p', θ', v', L')/∂(θ, y).
@@ -1036,12 +1079,10 @@ impl Sbcd {
         put_col(rv, col::TAU, &dv_dtau);
         put_col(rl, col::LAMBDA_SQ, &(dv_dls.cross(&rbar) * m));
         put_col(rl, col::TAU, &((dv_dtau.cross(&rbar) + etabar) * m));
-        g.fixed_view_mut::<3, { col::N }>(rt, 0).copy_from(&d);
+        g.fixed_view_mut::<3, { col::N }>(rt, 0).copy_from(d);
 
-        // Chain through ∂y/∂(x, u), writing blocks of F_x, F_u.
-        // Through the slices: memset, where nalgebra's element iterator is slow.
-        fx.as_mut_slice().fill(0.0);
-        fu.as_mut_slice().fill(0.0);
+        // Chain through ∂y/∂(x, u), writing blocks of F_x, F_u (the zeros
+        // outside the pattern are the caller's: `zero_jacobians`).
         self.chain(x, u, agg, &g, &mut DenseRows { fx, fu });
         fx[(tangent::TIME, tangent::TIME)] = 1.0;
         fu[(tangent::TIME, input::DURATION)] = 1.0;

@@ -1031,7 +1031,9 @@ impl Problem for SbcdProblem {
             );
             return;
         }
-        self.model.jacobians(
+        // The model's pattern, the same at every knot: `out.fx`, `out.fu`
+        // are zero outside it (`KnotDerivatives`), so they are not zeroed.
+        self.model.jacobians_on_pattern(
             x.as_slice(),
             u.as_slice(),
             &mut data.transition,
@@ -1116,7 +1118,9 @@ impl Problem for SbcdProblem {
     }
 
     /// The transition's pattern (`sbcd_model::pattern`): `F_x`, `F_u` are
-    /// the model's Jacobians, the same structure at every knot.
+    /// the model's Jacobians, the same structure at every knot, which
+    /// [`Problem::linearize`] writes on the pattern alone: it must be given
+    /// `fx`, `fu` zero outside it (as [`KnotDerivatives::zeros`] creates them).
     fn dynamics_pattern(&self, _knot: usize) -> Option<DynamicsPattern> {
         let p = self.model.jacobian_pattern();
         Some(DynamicsPattern {

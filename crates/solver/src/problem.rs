@@ -32,7 +32,12 @@ use crate::dense;
 /// `cost_u`, `cost_uu`, `cost_ux` and `constraint_u` have `nu` columns/rows
 /// but are ignored (the problem may leave them untouched). The buffers
 /// come holding another knot's values: `linearize` writes every entry of
-/// the blocks it fills, zeros included. When `compact` is active (the
+/// the blocks it fills, zeros included. Only `fx` and `fu` come holding
+/// nothing but what earlier `linearize` calls of the same problem wrote
+/// into them, or zeros (the solver creates them zero and writes nothing
+/// into them): a problem whose Jacobians are zero outside one
+/// [`Problem::dynamics_pattern`] at every knot may write that pattern's
+/// entries alone. When `compact` is active (the
 /// solver's own buffers, [`Problem::compact_rows`]), the compact rows'
 /// Jacobians go there instead, and their rows of `constraint_x`,
 /// `constraint_u` are zeros.

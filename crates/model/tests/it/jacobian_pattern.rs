@@ -79,3 +79,58 @@ fn the_walks_pattern_keeps_a_fifth_of_the_entries() {
     assert_eq!((count(&p.fx), count(&p.fu)), (130, 139));
     assert_eq!(p.nonzeros(), 269);
 }
+
+/// Guards the linearisation on the pattern alone (`Sbcd::jacobians_on_pattern`,
+/// which the problem's linearisation calls without zeroing): into the same
+/// matrices call after call, over the derivative check's domain (flight,
+/// λ → 0, both rotation schemes), the entries outside the pattern stay
+/// exactly zero, and every result is bitwise `Sbcd::jacobians` into fresh
+/// zeroed matrices (an entry of the pattern left unwritten would keep the
+/// last sample's value).
+fn check_pattern_writes(n_ends: usize, samples: usize, seed: u64) {
+    let layout = Layout::new(n_ends);
+    let (ndx, nu) = (layout.ndx(), layout.nu());
+    let mut sampler = TransitionSampler::new(seed, n_ends);
+    let (mut fx, mut fu) = (DMatrix::zeros(ndx, ndx), DMatrix::zeros(ndx, nu));
+    let p = sbcd_model::JacobianPattern::new(layout);
+    let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    for sample in 0..samples {
+        let s = sampler.next_sample();
+        let model = Sbcd::new(s.robot, s.params, n_ends).unwrap();
+        let mut data = model.create_data();
+        model.jacobians_on_pattern(&s.x, &s.u, &mut data, &mut fx, &mut fu);
+        let (mut fx_dense, mut fu_dense) = (
+            DMatrix::from_element(ndx, ndx, f64::NAN),
+            DMatrix::from_element(ndx, nu, f64::NAN),
+        );
+        model.jacobians(
+            &s.x,
+            &s.u,
+            &mut model.create_data(),
+            &mut fx_dense,
+            &mut fu_dense,
+        );
+        for (name, on_pattern, dense, keep) in [
+            ("F_x", &fx, &fx_dense, &p.fx),
+            ("F_u", &fu, &fu_dense, &p.fu),
+        ] {
+            assert_eq!(
+                bits(on_pattern),
+                bits(dense),
+                "{n_ends} ends, sample {sample}: {name} on the pattern is not the dense one"
+            );
+            for (v, &k) in on_pattern.iter().zip(keep.iter()) {
+                assert!(
+                    k || *v == 0.0,
+                    "{n_ends} ends, sample {sample}: {name} has {v:e} outside the pattern"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_linearisation_on_the_pattern_is_the_dense_one_bitwise() {
+    check_pattern_writes(2, 200, 20261225);
+    check_pattern_writes(4, 40, 11);
+}

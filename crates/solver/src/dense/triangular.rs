@@ -36,17 +36,19 @@ fn cholesky_in_place_on<I: Isa>(isa: I, a: &mut [f64], n: usize) -> bool {
     // Left-looking: column j gathers the updates of the finished columns in
     // registers, a block of rows at a time, and is stored once. Entry (i, j)
     // receives them in the order p = 0, 1, …, j − 1, each a product then a
-    // difference, skipping the p with L[j, p] = 0.
-    for j in 0..n {
-        let (done, rest) = a.split_at_mut(j * n);
-        let col = &mut rest[..n];
-        if n - j >= 16 {
-            column_blocks::<I, 4>(isa, col, done, n, j);
-        } else if n - j >= 8 {
-            column_blocks::<I, 2>(isa, col, done, n, j);
-        } else if n - j >= 4 {
-            column_blocks::<I, 1>(isa, col, done, n, j);
+    // difference, skipping the p with L[j, p] = 0. Columns go in pairs
+    // (`column_pair`): the second's updates but its last share the first's
+    // loads and overlap the first's square root and division.
+    let mut j = 0;
+    while j < n {
+        if n - j >= 4 {
+            if !column_pair(isa, a, n, j) {
+                return false;
+            }
+            j += 2;
         } else {
+            let (done, rest) = a.split_at_mut(j * n);
+            let col = &mut rest[..n];
             for (r, v) in col.iter_mut().enumerate().skip(j) {
                 let mut acc = *v;
                 for l_p in done.chunks_exact(n).take(j) {
@@ -57,70 +59,126 @@ fn cholesky_in_place_on<I: Isa>(isa: I, a: &mut [f64], n: usize) -> bool {
                 }
                 *v = acc;
             }
-        }
-        let d = col[j];
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let s = d.sqrt();
-        col[j] = s;
-        let inv = 1.0 / s;
-        for v in &mut col[j + 1..] {
-            *v *= inv;
+            if !finish_column(col, j) {
+                return false;
+            }
+            j += 1;
         }
     }
     true
 }
 
-/// Rows `j..n` (at least `4·Q`) of column `j` of [`cholesky_in_place`]
-/// less the finished columns' updates, in blocks of `4·Q` rows from row
-/// `j` and one more ending at row `n`. That one is computed first, from the
-/// column as given, and stored last: where it overlaps the block before,
-/// both computed the same values, and no narrower blocks or scalar rows
-/// remain.
+/// Divides column `j` (its updates done) by the square root of its pivot;
+/// `false` when the pivot is not positive and finite.
 #[inline(always)]
-fn column_blocks<I: Isa, const Q: usize>(
+fn finish_column(col: &mut [f64], j: usize) -> bool {
+    let d = col[j];
+    if !(d > 0.0 && d.is_finite()) {
+        return false;
+    }
+    let s = d.sqrt();
+    col[j] = s;
+    let inv = 1.0 / s;
+    for v in &mut col[j + 1..] {
+        *v *= inv;
+    }
+    true
+}
+
+/// Columns `j` and `j + 1` (`n − j ≥ 4`) of [`cholesky_in_place`]: both
+/// take their updates from the columns `p < j` in one pass over rows
+/// `j..n` (see [`pair_blocks`]); then column `j` is finished, column
+/// `j + 1` takes its last update (from column `j`, the same product then
+/// difference) and is finished: the bits of one column after the other.
+#[inline(always)]
+fn column_pair<I: Isa>(isa: I, a: &mut [f64], n: usize, j: usize) -> bool {
+    let (done, rest) = a.split_at_mut(j * n);
+    let (col_a, rest) = rest.split_at_mut(n);
+    let col_b = &mut rest[..n];
+    // Row j of column j + 1 is in the upper triangle: computed with the
+    // block, then put back as it was.
+    let above = col_b[j];
+    let len = n - j;
+    if len >= 16 {
+        pair_blocks::<I, 4>(isa, col_a, col_b, done, n, j);
+    } else if len >= 8 {
+        pair_blocks::<I, 2>(isa, col_a, col_b, done, n, j);
+    } else {
+        pair_blocks::<I, 1>(isa, col_a, col_b, done, n, j);
+    }
+    col_b[j] = above;
+    if !finish_column(col_a, j) {
+        return false;
+    }
+    let l_next = col_a[j + 1];
+    if l_next != 0.0 {
+        for (b, &l) in col_b[j + 1..].iter_mut().zip(&col_a[j + 1..]) {
+            *b -= l_next * l;
+        }
+    }
+    finish_column(col_b, j + 1)
+}
+
+/// Rows `j..n` (at least `4·Q`) of columns `j` and `j + 1` less the
+/// updates of the finished columns `p < j`, in blocks of `4·Q` rows from
+/// row `j` and one more ending at row `n`, computed first and stored last
+/// (where it overlaps the block before, both computed the same values).
+#[inline(always)]
+fn pair_blocks<I: Isa, const Q: usize>(
     isa: I,
-    col: &mut [f64],
+    col_a: &mut [f64],
+    col_b: &mut [f64],
     done: &[f64],
     n: usize,
     j: usize,
 ) {
-    let last = column_updates::<I, Q>(isa, col, done, n, j, n - 4 * Q);
+    let (last_a, last_b) = pair_updates::<I, Q>(isa, col_a, col_b, done, n, j, n - 4 * Q);
     let mut r0 = j;
     while r0 + 4 * Q <= n {
-        let sums = column_updates::<I, Q>(isa, col, done, n, j, r0);
-        store_block(isa, col, r0, sums);
+        let (sums_a, sums_b) = pair_updates::<I, Q>(isa, col_a, col_b, done, n, j, r0);
+        store_block(isa, col_a, r0, sums_a);
+        store_block(isa, col_b, r0, sums_b);
         r0 += 4 * Q;
     }
-    store_block(isa, col, n - 4 * Q, last);
+    store_block(isa, col_a, n - 4 * Q, last_a);
+    store_block(isa, col_b, n - 4 * Q, last_b);
 }
 
-/// Rows `r0 .. r0 + 4·Q` of column `j` of [`cholesky_in_place`] less
-/// `L[j, p] L[.., p]` for the finished columns `p < j` (`done`), in
-/// registers.
+/// Rows `r0 .. r0 + 4·Q` of columns `j` and `j + 1` less `L[j, p] L[.., p]`
+/// and `L[j + 1, p] L[.., p]` for `p < j`, in registers, each load of
+/// `L[.., p]` serving both.
 #[inline(always)]
-fn column_updates<I: Isa, const Q: usize>(
+fn pair_updates<I: Isa, const Q: usize>(
     isa: I,
-    col: &[f64],
+    col_a: &[f64],
+    col_b: &[f64],
     done: &[f64],
     n: usize,
     j: usize,
     r0: usize,
-) -> [I::F4; Q] {
-    let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
-    let mut acc: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block[q]));
+) -> ([I::F4; Q], [I::F4; Q]) {
+    let (block_a, _) = col_a[r0..r0 + 4 * Q].as_chunks::<4>();
+    let (block_b, _) = col_b[r0..r0 + 4 * Q].as_chunks::<4>();
+    let mut acc_a: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block_a[q]));
+    let mut acc_b: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block_b[q]));
     for l_p in done.chunks_exact(n).take(j) {
-        let ljp = l_p[j];
-        if ljp != 0.0 {
-            let l4 = isa.splat4(ljp);
-            let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
-            for (acc_q, &l_q) in acc.iter_mut().zip(quads) {
-                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(l_q)));
+        let (l_ap, l_bp) = (l_p[j], l_p[j + 1]);
+        let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
+        let quads: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(quads[q]));
+        if l_ap != 0.0 {
+            let l4 = isa.splat4(l_ap);
+            for (acc_q, &l_q) in acc_a.iter_mut().zip(&quads) {
+                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, l_q));
+            }
+        }
+        if l_bp != 0.0 {
+            let l4 = isa.splat4(l_bp);
+            for (acc_q, &l_q) in acc_b.iter_mut().zip(&quads) {
+                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, l_q));
             }
         }
     }
-    acc
+    (acc_a, acc_b)
 }
 
 /// Stores `Q` four-lane registers at `col[r0..]`.
@@ -162,60 +220,131 @@ fn invert_lower_on<I: Isa>(
         *r = 1.0 / l[p * n + p];
     }
     inverse_t.fill(0.0);
-    for i in 0..n {
+    // Rows in pairs: the second row's terms but its last share the first's
+    // loads and run beside them (`substitute_pair`).
+    let mut i = 0;
+    while i + 1 < n {
         let (done, rest) = inverse_t.split_at_mut(i * n);
-        let row = &mut rest[..n];
-        let mut c0 = 0;
-        while c0 + 16 <= i {
-            substitute_lanes::<I, 4>(isa, row, done, l, n, i, c0);
-            c0 += 16;
+        let (row_a, rest) = rest.split_at_mut(n);
+        let row_b = &mut rest[..n];
+        let blocked = substitute_pair(isa, row_a, row_b, done, l, n, i);
+        leftover_lanes(row_a, done, l, n, i, blocked);
+        scale_row(row_a, reciprocals[i], i);
+        // Row i + 1's last term, p = i, from the finished row i.
+        let l_next = l[i * n + i + 1];
+        for (b, &x) in row_b[..blocked].iter_mut().zip(&row_a[..blocked]) {
+            *b -= l_next * x;
         }
-        if c0 + 8 <= i {
-            substitute_lanes::<I, 2>(isa, row, done, l, n, i, c0);
-            c0 += 8;
-        }
-        if c0 + 4 <= i {
-            substitute_lanes::<I, 1>(isa, row, done, l, n, i, c0);
-            c0 += 4;
-        }
-        for c in c0..i {
+        for c in blocked..=i {
             let mut v = 0.0;
             for p in c..i {
-                v -= l[p * n + i] * done[p * n + c];
+                v -= l[p * n + i + 1] * done[p * n + c];
             }
-            row[c] = v;
+            v -= l_next * row_a[c];
+            row_b[c] = v;
         }
-        let r = reciprocals[i];
-        for v in &mut row[..i] {
-            *v *= r;
-        }
-        row[i] = r;
+        scale_row(row_b, reciprocals[i + 1], i + 1);
+        i += 2;
+    }
+    if i < n {
+        let (done, rest) = inverse_t.split_at_mut(i * n);
+        let row = &mut rest[..n];
+        leftover_lanes(row, done, l, n, i, 0);
+        scale_row(row, reciprocals[i], i);
     }
     transpose_on(isa, inverse, inverse_t, n, n);
 }
 
-/// Lanes `c0 .. c0 + 4·Q` of row `i` of `L⁻¹` in [`invert_lower`] before
-/// the division: `−Σ_{c0 ≤ p < i} L[i, p] X[p, c]` from the finished rows
-/// (`done`, columns of `L⁻ᵀ`), in registers.
+/// Lanes `c0..i` of row `i` of `L⁻¹` in [`invert_lower`] before the
+/// division, one at a time, summed from `p = c`.
 #[inline(always)]
+fn leftover_lanes(row: &mut [f64], done: &[f64], l: &[f64], n: usize, i: usize, c0: usize) {
+    for c in c0..i {
+        let mut v = 0.0;
+        for p in c..i {
+            v -= l[p * n + i] * done[p * n + c];
+        }
+        row[c] = v;
+    }
+}
+
+/// Row `i` of `L⁻¹` divided by `L[i, i]` (times its reciprocal `r`).
+#[inline(always)]
+fn scale_row(row: &mut [f64], r: f64, i: usize) {
+    for v in &mut row[..i] {
+        *v *= r;
+    }
+    row[i] = r;
+}
+
+/// Rows `i` and `i + 1` of `L⁻¹` in [`invert_lower`], lanes `0..c` in
+/// blocks of 16, 8 and 4 (`c ≤ i`, returned) over the finished rows
+/// `p < i` (`done`): row `i`'s sums complete before the division, row
+/// `i + 1`'s without their last term.
+#[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes and operands"
+)]
+fn substitute_pair<I: Isa>(
+    isa: I,
+    row_a: &mut [f64],
+    row_b: &mut [f64],
+    done: &[f64],
+    l: &[f64],
+    n: usize,
+    i: usize,
+) -> usize {
+    let mut c0 = 0;
+    while c0 + 16 <= i {
+        substitute_lanes::<I, 4>(isa, row_a, row_b, done, l, n, i, c0);
+        c0 += 16;
+    }
+    if c0 + 8 <= i {
+        substitute_lanes::<I, 2>(isa, row_a, row_b, done, l, n, i, c0);
+        c0 += 8;
+    }
+    if c0 + 4 <= i {
+        substitute_lanes::<I, 1>(isa, row_a, row_b, done, l, n, i, c0);
+        c0 += 4;
+    }
+    c0
+}
+
+/// Lanes `c0 .. c0 + 4·Q` of rows `i` and `i + 1` of `L⁻¹` in
+/// [`invert_lower`] before the division: `−Σ_{c0 ≤ p < i} L[i, p] X[p, c]`
+/// and `−Σ_{c0 ≤ p < i} L[i + 1, p] X[p, c]` from the finished rows
+/// (`done`, columns of `L⁻ᵀ`), in registers, each load of `X[p, ..]`
+/// serving both.
+#[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes and operands"
+)]
 fn substitute_lanes<I: Isa, const Q: usize>(
     isa: I,
-    row: &mut [f64],
+    row_a: &mut [f64],
+    row_b: &mut [f64],
     done: &[f64],
     l: &[f64],
     n: usize,
     i: usize,
     c0: usize,
 ) {
-    let mut acc = [isa.splat4(0.0); Q];
+    let mut acc_a = [isa.splat4(0.0); Q];
+    let mut acc_b = [isa.splat4(0.0); Q];
     for p in c0..i {
-        let l4 = isa.splat4(l[p * n + i]);
+        let l_a = isa.splat4(l[p * n + i]);
+        let l_b = isa.splat4(l[p * n + i + 1]);
         let (quads, _) = done[p * n + c0..p * n + c0 + 4 * Q].as_chunks::<4>();
-        for (acc_q, &x_q) in acc.iter_mut().zip(quads) {
-            *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(x_q)));
+        for ((a_q, b_q), &x_q) in acc_a.iter_mut().zip(acc_b.iter_mut()).zip(quads) {
+            let x = isa.load4(x_q);
+            *a_q = isa.sub4(*a_q, isa.mul4(l_a, x));
+            *b_q = isa.sub4(*b_q, isa.mul4(l_b, x));
         }
     }
-    store_block(isa, row, c0, acc);
+    store_block(isa, row_a, c0, acc_a);
+    store_block(isa, row_b, c0, acc_b);
 }
 
 /// [`solve_lower_in_place`] on `isa` (a column at a time, vectorised by the

@@ -279,183 +279,36 @@ fn gemm_sparse_right_on<I: Isa>(
     if m == 0 {
         return;
     }
-    let cols = f.start.len() - 1;
-    let mut j = 0;
-    while j < cols {
+    for (j, (c_col, range)) in c.chunks_exact_mut(m).zip(f.start.windows(2)).enumerate() {
         let first = if part == Part::Lower { j } else { 0 };
-        if j + 1 < cols && m - first >= 4 {
-            column_pair(isa, c, m, start, a, f, j, part);
-            j += 2;
+        let (rows, values) = (
+            &f.row_index[range[0]..range[1]],
+            &f.value[range[0]..range[1]],
+        );
+        if m - first < 4 {
+            for r in first..m {
+                let mut acc = start.column(j, m).map_or(0.0, |init| init[r]);
+                for (&i, &fij) in rows.iter().zip(values) {
+                    acc += fij * a[i as usize * m + r];
+                }
+                c_col[r] = acc;
+            }
+            continue;
+        }
+        // Blocks of the widest height that fits (16, 8 or 4 rows) from the
+        // first row, and one more ending at row m, overlapping the one
+        // before (both compute the same values there): no narrower blocks
+        // and no scalar rows, so the fewest passes over the entries.
+        let init = start.column(j, m);
+        let len = m - first;
+        if len >= 16 {
+            column_blocks::<I, 4>(isa, c_col, init, a, m, first, rows, values);
+        } else if len >= 8 {
+            column_blocks::<I, 2>(isa, c_col, init, a, m, first, rows, values);
         } else {
-            single_column(isa, c, m, start, a, f, j, first);
-            j += 1;
+            column_blocks::<I, 1>(isa, c_col, init, a, m, first, rows, values);
         }
     }
-}
-
-/// The stored entries of column `j` of `f`: their rows and values.
-#[inline(always)]
-fn entries(f: &SparseColumns, j: usize) -> (&[u32], &[f64]) {
-    let range = f.start[j]..f.start[j + 1];
-    (&f.row_index[range.clone()], &f.value[range])
-}
-
-/// Rows `first..m` of column `j` of [`gemm_sparse_right`].
-#[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a BLAS-style kernel: sizes, scalars and operands"
-)]
-fn single_column<I: Isa>(
-    isa: I,
-    c: &mut [f64],
-    m: usize,
-    start: Start,
-    a: &[f64],
-    f: &SparseColumns,
-    j: usize,
-    first: usize,
-) {
-    let c_col = &mut c[j * m..(j + 1) * m];
-    let (rows, values) = entries(f, j);
-    if m - first < 4 {
-        for r in first..m {
-            let mut acc = start.column(j, m).map_or(0.0, |init| init[r]);
-            for (&i, &fij) in rows.iter().zip(values) {
-                acc += fij * a[i as usize * m + r];
-            }
-            c_col[r] = acc;
-        }
-        return;
-    }
-    // Blocks of the widest height that fits (16, 8 or 4 rows) from the
-    // first row, and one more ending at row m, overlapping the one
-    // before (both compute the same values there): no narrower blocks
-    // and no scalar rows, so the fewest passes over the entries.
-    let init = start.column(j, m);
-    let len = m - first;
-    if len >= 16 {
-        column_blocks::<I, 4>(isa, c_col, init, a, m, first, rows, values);
-    } else if len >= 8 {
-        column_blocks::<I, 2>(isa, c_col, init, a, m, first, rows, values);
-    } else {
-        column_blocks::<I, 1>(isa, c_col, init, a, m, first, rows, values);
-    }
-}
-
-/// Columns `j` and `j + 1` of [`gemm_sparse_right`] side by side (at
-/// least 4 rows from the first computed): two independent sums per block,
-/// each column's entries in their order (the bits of one column after the
-/// other). With [`Part::Lower`] both run from row `j`; row `j` of column
-/// `j + 1`, above the diagonal, is computed, then put back as it was.
-#[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a BLAS-style kernel: sizes, scalars and operands"
-)]
-fn column_pair<I: Isa>(
-    isa: I,
-    c: &mut [f64],
-    m: usize,
-    start: Start,
-    a: &[f64],
-    f: &SparseColumns,
-    j: usize,
-    part: Part,
-) {
-    let first = if part == Part::Lower { j } else { 0 };
-    let (c_a, c_b) = c[j * m..(j + 2) * m].split_at_mut(m);
-    let above = c_b[first];
-    let pair = Pair {
-        init: [start.column(j, m), start.column(j + 1, m)],
-        entries: [entries(f, j), entries(f, j + 1)],
-    };
-    let len = m - first;
-    if len >= 16 {
-        pair_blocks::<I, 4>(isa, [c_a, &mut *c_b], &pair, a, m, first);
-    } else if len >= 8 {
-        pair_blocks::<I, 2>(isa, [c_a, &mut *c_b], &pair, a, m, first);
-    } else {
-        pair_blocks::<I, 1>(isa, [c_a, &mut *c_b], &pair, a, m, first);
-    }
-    if part == Part::Lower {
-        c_b[first] = above;
-    }
-}
-
-/// Two columns of [`gemm_sparse_right`]: their starts and stored entries.
-struct Pair<'a> {
-    init: [Option<&'a [f64]>; 2],
-    entries: [(&'a [u32], &'a [f64]); 2],
-}
-
-/// Rows `first..m` (at least `4·Q`) of a [`Pair`] of columns in blocks of
-/// `4·Q` rows, the last one ending at row `m`.
-#[inline(always)]
-fn pair_blocks<I: Isa, const Q: usize>(
-    isa: I,
-    [c_a, c_b]: [&mut [f64]; 2],
-    pair: &Pair,
-    a: &[f64],
-    m: usize,
-    first: usize,
-) {
-    let mut r0 = first;
-    while r0 + 4 * Q <= m {
-        let [sums_a, sums_b] = pair_axpys::<I, Q>(isa, pair, a, m, r0);
-        store_block(isa, c_a, r0, sums_a);
-        store_block(isa, c_b, r0, sums_b);
-        r0 += 4 * Q;
-    }
-    if r0 < m {
-        let [last_a, last_b] = pair_axpys::<I, Q>(isa, pair, a, m, m - 4 * Q);
-        store_block(isa, c_a, m - 4 * Q, last_a);
-        store_block(isa, c_b, m - 4 * Q, last_b);
-    }
-}
-
-/// Rows `r0 .. r0 + 4·Q` of a [`Pair`] of columns, as
-/// [`axpys_in_registers`] for each, their entries interleaved while both
-/// have some.
-#[inline(always)]
-fn pair_axpys<I: Isa, const Q: usize>(
-    isa: I,
-    pair: &Pair,
-    a: &[f64],
-    m: usize,
-    r0: usize,
-) -> [[I::F4; Q]; 2] {
-    let mut acc = [[isa.splat4(0.0); Q]; 2];
-    for (acc_c, init) in acc.iter_mut().zip(pair.init) {
-        if let Some(init) = init {
-            let (init_block, _) = init[r0..r0 + 4 * Q].as_chunks::<4>();
-            for (acc_q, &v) in acc_c.iter_mut().zip(init_block) {
-                *acc_q = isa.load4(v);
-            }
-        }
-    }
-    let axpy = |acc_c: &mut [I::F4; Q], i: u32, fij: f64| {
-        let a_block = &a[i as usize * m + r0..][..4 * Q];
-        let (a_quads, _) = a_block.as_chunks::<4>();
-        let f4 = isa.splat4(fij);
-        for (acc_q, &a_q) in acc_c.iter_mut().zip(a_quads) {
-            *acc_q = isa.add4(*acc_q, isa.mul4(f4, isa.load4(a_q)));
-        }
-    };
-    let [(rows_a, values_a), (rows_b, values_b)] = pair.entries;
-    let common = rows_a.len().min(rows_b.len());
-    let [acc_a, acc_b] = &mut acc;
-    for k in 0..common {
-        axpy(acc_a, rows_a[k], values_a[k]);
-        axpy(acc_b, rows_b[k], values_b[k]);
-    }
-    for (&i, &fij) in rows_a[common..].iter().zip(&values_a[common..]) {
-        axpy(acc_a, i, fij);
-    }
-    for (&i, &fij) in rows_b[common..].iter().zip(&values_b[common..]) {
-        axpy(acc_b, i, fij);
-    }
-    acc
 }
 
 /// Rows `first..m` (at least `4·Q`) of one column of [`gemm_sparse_right`]

@@ -220,131 +220,60 @@ fn invert_lower_on<I: Isa>(
         *r = 1.0 / l[p * n + p];
     }
     inverse_t.fill(0.0);
-    // Rows in pairs: the second row's terms but its last share the first's
-    // loads and run beside them (`substitute_pair`).
-    let mut i = 0;
-    while i + 1 < n {
-        let (done, rest) = inverse_t.split_at_mut(i * n);
-        let (row_a, rest) = rest.split_at_mut(n);
-        let row_b = &mut rest[..n];
-        let blocked = substitute_pair(isa, row_a, row_b, done, l, n, i);
-        leftover_lanes(row_a, done, l, n, i, blocked);
-        scale_row(row_a, reciprocals[i], i);
-        // Row i + 1's last term, p = i, from the finished row i.
-        let l_next = l[i * n + i + 1];
-        for (b, &x) in row_b[..blocked].iter_mut().zip(&row_a[..blocked]) {
-            *b -= l_next * x;
-        }
-        for c in blocked..=i {
-            let mut v = 0.0;
-            for p in c..i {
-                v -= l[p * n + i + 1] * done[p * n + c];
-            }
-            v -= l_next * row_a[c];
-            row_b[c] = v;
-        }
-        scale_row(row_b, reciprocals[i + 1], i + 1);
-        i += 2;
-    }
-    if i < n {
+    for i in 0..n {
         let (done, rest) = inverse_t.split_at_mut(i * n);
         let row = &mut rest[..n];
-        leftover_lanes(row, done, l, n, i, 0);
-        scale_row(row, reciprocals[i], i);
+        let mut c0 = 0;
+        while c0 + 16 <= i {
+            substitute_lanes::<I, 4>(isa, row, done, l, n, i, c0);
+            c0 += 16;
+        }
+        if c0 + 8 <= i {
+            substitute_lanes::<I, 2>(isa, row, done, l, n, i, c0);
+            c0 += 8;
+        }
+        if c0 + 4 <= i {
+            substitute_lanes::<I, 1>(isa, row, done, l, n, i, c0);
+            c0 += 4;
+        }
+        for c in c0..i {
+            let mut v = 0.0;
+            for p in c..i {
+                v -= l[p * n + i] * done[p * n + c];
+            }
+            row[c] = v;
+        }
+        let r = reciprocals[i];
+        for v in &mut row[..i] {
+            *v *= r;
+        }
+        row[i] = r;
     }
     transpose_on(isa, inverse, inverse_t, n, n);
 }
 
-/// Lanes `c0..i` of row `i` of `L⁻¹` in [`invert_lower`] before the
-/// division, one at a time, summed from `p = c`.
+/// Lanes `c0 .. c0 + 4·Q` of row `i` of `L⁻¹` in [`invert_lower`] before
+/// the division: `−Σ_{c0 ≤ p < i} L[i, p] X[p, c]` from the finished rows
+/// (`done`, columns of `L⁻ᵀ`), in registers.
 #[inline(always)]
-fn leftover_lanes(row: &mut [f64], done: &[f64], l: &[f64], n: usize, i: usize, c0: usize) {
-    for c in c0..i {
-        let mut v = 0.0;
-        for p in c..i {
-            v -= l[p * n + i] * done[p * n + c];
-        }
-        row[c] = v;
-    }
-}
-
-/// Row `i` of `L⁻¹` divided by `L[i, i]` (times its reciprocal `r`).
-#[inline(always)]
-fn scale_row(row: &mut [f64], r: f64, i: usize) {
-    for v in &mut row[..i] {
-        *v *= r;
-    }
-    row[i] = r;
-}
-
-/// Rows `i` and `i + 1` of `L⁻¹` in [`invert_lower`], lanes `0..c` in
-/// blocks of 16, 8 and 4 (`c ≤ i`, returned) over the finished rows
-/// `p < i` (`done`): row `i`'s sums complete before the division, row
-/// `i + 1`'s without their last term.
-#[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a BLAS-style kernel: sizes and operands"
-)]
-fn substitute_pair<I: Isa>(
-    isa: I,
-    row_a: &mut [f64],
-    row_b: &mut [f64],
-    done: &[f64],
-    l: &[f64],
-    n: usize,
-    i: usize,
-) -> usize {
-    let mut c0 = 0;
-    while c0 + 16 <= i {
-        substitute_lanes::<I, 4>(isa, row_a, row_b, done, l, n, i, c0);
-        c0 += 16;
-    }
-    if c0 + 8 <= i {
-        substitute_lanes::<I, 2>(isa, row_a, row_b, done, l, n, i, c0);
-        c0 += 8;
-    }
-    if c0 + 4 <= i {
-        substitute_lanes::<I, 1>(isa, row_a, row_b, done, l, n, i, c0);
-        c0 += 4;
-    }
-    c0
-}
-
-/// Lanes `c0 .. c0 + 4·Q` of rows `i` and `i + 1` of `L⁻¹` in
-/// [`invert_lower`] before the division: `−Σ_{c0 ≤ p < i} L[i, p] X[p, c]`
-/// and `−Σ_{c0 ≤ p < i} L[i + 1, p] X[p, c]` from the finished rows
-/// (`done`, columns of `L⁻ᵀ`), in registers, each load of `X[p, ..]`
-/// serving both.
-#[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a BLAS-style kernel: sizes and operands"
-)]
 fn substitute_lanes<I: Isa, const Q: usize>(
     isa: I,
-    row_a: &mut [f64],
-    row_b: &mut [f64],
+    row: &mut [f64],
     done: &[f64],
     l: &[f64],
     n: usize,
     i: usize,
     c0: usize,
 ) {
-    let mut acc_a = [isa.splat4(0.0); Q];
-    let mut acc_b = [isa.splat4(0.0); Q];
+    let mut acc = [isa.splat4(0.0); Q];
     for p in c0..i {
-        let l_a = isa.splat4(l[p * n + i]);
-        let l_b = isa.splat4(l[p * n + i + 1]);
+        let l4 = isa.splat4(l[p * n + i]);
         let (quads, _) = done[p * n + c0..p * n + c0 + 4 * Q].as_chunks::<4>();
-        for ((a_q, b_q), &x_q) in acc_a.iter_mut().zip(acc_b.iter_mut()).zip(quads) {
-            let x = isa.load4(x_q);
-            *a_q = isa.sub4(*a_q, isa.mul4(l_a, x));
-            *b_q = isa.sub4(*b_q, isa.mul4(l_b, x));
+        for (acc_q, &x_q) in acc.iter_mut().zip(quads) {
+            *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(x_q)));
         }
     }
-    store_block(isa, row_a, c0, acc_a);
-    store_block(isa, row_b, c0, acc_b);
+    store_block(isa, row, c0, acc);
 }
 
 /// [`solve_lower_in_place`] on `isa` (a column at a time, vectorised by the

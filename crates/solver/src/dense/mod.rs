@@ -26,10 +26,7 @@
 //!   block held in registers and store it once (left-looking, for the
 //!   factorisation); term by term in memory, each store and reload of the
 //!   same entries made the next term wait. Their leftover rows run as one
-//!   more block overlapping the last (both compute the same values). The
-//!   factorisation takes two columns per pass over the finished ones (the
-//!   second's updates but its last share the loads and run beside the
-//!   first's square root), in each entry's order of one column at a time.
+//!   more block overlapping the last (both compute the same values).
 //! - [`prefetch`]: one cache-line hint per 64 bytes of a block that a
 //!   pass walking the horizon reads at its next knot (a no-op off x86-64).
 //!

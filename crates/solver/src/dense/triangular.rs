@@ -36,19 +36,17 @@ fn cholesky_in_place_on<I: Isa>(isa: I, a: &mut [f64], n: usize) -> bool {
     // Left-looking: column j gathers the updates of the finished columns in
     // registers, a block of rows at a time, and is stored once. Entry (i, j)
     // receives them in the order p = 0, 1, …, j − 1, each a product then a
-    // difference, skipping the p with L[j, p] = 0. Columns go in pairs
-    // (`column_pair`): the second's updates but its last share the first's
-    // loads and overlap the first's square root and division.
-    let mut j = 0;
-    while j < n {
-        if n - j >= 4 {
-            if !column_pair(isa, a, n, j) {
-                return false;
-            }
-            j += 2;
+    // difference, skipping the p with L[j, p] = 0.
+    for j in 0..n {
+        let (done, rest) = a.split_at_mut(j * n);
+        let col = &mut rest[..n];
+        if n - j >= 16 {
+            column_blocks::<I, 4>(isa, col, done, n, j);
+        } else if n - j >= 8 {
+            column_blocks::<I, 2>(isa, col, done, n, j);
+        } else if n - j >= 4 {
+            column_blocks::<I, 1>(isa, col, done, n, j);
         } else {
-            let (done, rest) = a.split_at_mut(j * n);
-            let col = &mut rest[..n];
             for (r, v) in col.iter_mut().enumerate().skip(j) {
                 let mut acc = *v;
                 for l_p in done.chunks_exact(n).take(j) {
@@ -59,126 +57,70 @@ fn cholesky_in_place_on<I: Isa>(isa: I, a: &mut [f64], n: usize) -> bool {
                 }
                 *v = acc;
             }
-            if !finish_column(col, j) {
-                return false;
-            }
-            j += 1;
+        }
+        let d = col[j];
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let s = d.sqrt();
+        col[j] = s;
+        let inv = 1.0 / s;
+        for v in &mut col[j + 1..] {
+            *v *= inv;
         }
     }
     true
 }
 
-/// Divides column `j` (its updates done) by the square root of its pivot;
-/// `false` when the pivot is not positive and finite.
+/// Rows `j..n` (at least `4·Q`) of column `j` of [`cholesky_in_place`]
+/// less the finished columns' updates, in blocks of `4·Q` rows from row
+/// `j` and one more ending at row `n`. That one is computed first, from the
+/// column as given, and stored last: where it overlaps the block before,
+/// both computed the same values, and no narrower blocks or scalar rows
+/// remain.
 #[inline(always)]
-fn finish_column(col: &mut [f64], j: usize) -> bool {
-    let d = col[j];
-    if !(d > 0.0 && d.is_finite()) {
-        return false;
-    }
-    let s = d.sqrt();
-    col[j] = s;
-    let inv = 1.0 / s;
-    for v in &mut col[j + 1..] {
-        *v *= inv;
-    }
-    true
-}
-
-/// Columns `j` and `j + 1` (`n − j ≥ 4`) of [`cholesky_in_place`]: both
-/// take their updates from the columns `p < j` in one pass over rows
-/// `j..n` (see [`pair_blocks`]); then column `j` is finished, column
-/// `j + 1` takes its last update (from column `j`, the same product then
-/// difference) and is finished: the bits of one column after the other.
-#[inline(always)]
-fn column_pair<I: Isa>(isa: I, a: &mut [f64], n: usize, j: usize) -> bool {
-    let (done, rest) = a.split_at_mut(j * n);
-    let (col_a, rest) = rest.split_at_mut(n);
-    let col_b = &mut rest[..n];
-    // Row j of column j + 1 is in the upper triangle: computed with the
-    // block, then put back as it was.
-    let above = col_b[j];
-    let len = n - j;
-    if len >= 16 {
-        pair_blocks::<I, 4>(isa, col_a, col_b, done, n, j);
-    } else if len >= 8 {
-        pair_blocks::<I, 2>(isa, col_a, col_b, done, n, j);
-    } else {
-        pair_blocks::<I, 1>(isa, col_a, col_b, done, n, j);
-    }
-    col_b[j] = above;
-    if !finish_column(col_a, j) {
-        return false;
-    }
-    let l_next = col_a[j + 1];
-    if l_next != 0.0 {
-        for (b, &l) in col_b[j + 1..].iter_mut().zip(&col_a[j + 1..]) {
-            *b -= l_next * l;
-        }
-    }
-    finish_column(col_b, j + 1)
-}
-
-/// Rows `j..n` (at least `4·Q`) of columns `j` and `j + 1` less the
-/// updates of the finished columns `p < j`, in blocks of `4·Q` rows from
-/// row `j` and one more ending at row `n`, computed first and stored last
-/// (where it overlaps the block before, both computed the same values).
-#[inline(always)]
-fn pair_blocks<I: Isa, const Q: usize>(
+fn column_blocks<I: Isa, const Q: usize>(
     isa: I,
-    col_a: &mut [f64],
-    col_b: &mut [f64],
+    col: &mut [f64],
     done: &[f64],
     n: usize,
     j: usize,
 ) {
-    let (last_a, last_b) = pair_updates::<I, Q>(isa, col_a, col_b, done, n, j, n - 4 * Q);
+    let last = column_updates::<I, Q>(isa, col, done, n, j, n - 4 * Q);
     let mut r0 = j;
     while r0 + 4 * Q <= n {
-        let (sums_a, sums_b) = pair_updates::<I, Q>(isa, col_a, col_b, done, n, j, r0);
-        store_block(isa, col_a, r0, sums_a);
-        store_block(isa, col_b, r0, sums_b);
+        let sums = column_updates::<I, Q>(isa, col, done, n, j, r0);
+        store_block(isa, col, r0, sums);
         r0 += 4 * Q;
     }
-    store_block(isa, col_a, n - 4 * Q, last_a);
-    store_block(isa, col_b, n - 4 * Q, last_b);
+    store_block(isa, col, n - 4 * Q, last);
 }
 
-/// Rows `r0 .. r0 + 4·Q` of columns `j` and `j + 1` less `L[j, p] L[.., p]`
-/// and `L[j + 1, p] L[.., p]` for `p < j`, in registers, each load of
-/// `L[.., p]` serving both.
+/// Rows `r0 .. r0 + 4·Q` of column `j` of [`cholesky_in_place`] less
+/// `L[j, p] L[.., p]` for the finished columns `p < j` (`done`), in
+/// registers.
 #[inline(always)]
-fn pair_updates<I: Isa, const Q: usize>(
+fn column_updates<I: Isa, const Q: usize>(
     isa: I,
-    col_a: &[f64],
-    col_b: &[f64],
+    col: &[f64],
     done: &[f64],
     n: usize,
     j: usize,
     r0: usize,
-) -> ([I::F4; Q], [I::F4; Q]) {
-    let (block_a, _) = col_a[r0..r0 + 4 * Q].as_chunks::<4>();
-    let (block_b, _) = col_b[r0..r0 + 4 * Q].as_chunks::<4>();
-    let mut acc_a: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block_a[q]));
-    let mut acc_b: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block_b[q]));
+) -> [I::F4; Q] {
+    let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
+    let mut acc: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block[q]));
     for l_p in done.chunks_exact(n).take(j) {
-        let (l_ap, l_bp) = (l_p[j], l_p[j + 1]);
-        let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
-        let quads: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(quads[q]));
-        if l_ap != 0.0 {
-            let l4 = isa.splat4(l_ap);
-            for (acc_q, &l_q) in acc_a.iter_mut().zip(&quads) {
-                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, l_q));
-            }
-        }
-        if l_bp != 0.0 {
-            let l4 = isa.splat4(l_bp);
-            for (acc_q, &l_q) in acc_b.iter_mut().zip(&quads) {
-                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, l_q));
+        let ljp = l_p[j];
+        if ljp != 0.0 {
+            let l4 = isa.splat4(ljp);
+            let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
+            for (acc_q, &l_q) in acc.iter_mut().zip(quads) {
+                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(l_q)));
             }
         }
     }
-    (acc_a, acc_b)
+    acc
 }
 
 /// Stores `Q` four-lane registers at `col[r0..]`.

@@ -7,6 +7,7 @@ mod chord_stopping_test;
 mod common;
 mod dynamics_pattern_path;
 mod infeasible_start_recovers;
+mod knot_data_prefetch;
 mod late_rows_enter_at_their_stage;
 mod lqr_benchmark_optimum;
 mod lqr_one_newton_step;

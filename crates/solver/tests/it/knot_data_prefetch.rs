@@ -1,0 +1,109 @@
+//! Guards: the solver asks a problem to prefetch its knot data
+//! (`Problem::prefetch_knot_data`) only on horizons whose per-knot blocks
+//! outgrow the cache, and a hint changes no value: the solve is bitwise the
+//! one of the same problem without it.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nalgebra::DVector;
+use sbcd_solver::benchmarks::{LqrModel, LqrProblem};
+use sbcd_solver::{KnotDerivatives, NoObserver, Problem, Settings, Solver};
+
+/// An LQR that counts the hints it is given, and prefetches its own scratch.
+struct Hinted(LqrProblem, AtomicUsize);
+
+impl Problem for Hinted {
+    type KnotData = <LqrProblem as Problem>::KnotData;
+    fn horizon(&self) -> usize {
+        self.0.horizon()
+    }
+    fn state_size(&self) -> usize {
+        self.0.state_size()
+    }
+    fn tangent_size(&self) -> usize {
+        self.0.tangent_size()
+    }
+    fn input_size(&self) -> usize {
+        self.0.input_size()
+    }
+    fn num_constraints(&self, k: usize) -> usize {
+        self.0.num_constraints(k)
+    }
+    fn create_knot_data(&self, k: usize) -> Self::KnotData {
+        self.0.create_knot_data(k)
+    }
+    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
+        self.0.integrate(x, dx, out)
+    }
+    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
+        self.0.difference(x0, x1, out)
+    }
+    fn step(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut Self::KnotData,
+        x_next: &mut DVector<f64>,
+    ) {
+        self.0.step(k, x, u, d, x_next)
+    }
+    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, d: &mut Self::KnotData) -> f64 {
+        self.0.cost(k, x, u, d)
+    }
+    fn constraints(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut Self::KnotData,
+        g: &mut DVector<f64>,
+    ) {
+        self.0.constraints(k, x, u, d, g)
+    }
+    fn linearize(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        d: &mut Self::KnotData,
+        out: &mut KnotDerivatives,
+    ) {
+        self.0.linearize(k, x, u, d, out)
+    }
+    fn prefetch_knot_data(&self, _knot: usize, data: &Self::KnotData) {
+        self.1.fetch_add(1, Ordering::Relaxed);
+        sbcd_solver::prefetch(std::slice::from_ref(data));
+    }
+}
+
+fn bits(v: &[DVector<f64>]) -> Vec<u64> {
+    v.iter()
+        .flat_map(|x| x.iter().map(|e| e.to_bits()))
+        .collect()
+}
+
+/// Solves the LQR benchmark of `n` knots plain and hinted; returns the hints given.
+fn hints_and_same_bits(n: usize) -> usize {
+    let plain = LqrProblem::new(n, LqrModel::benchmark(25, 27)).unwrap();
+    let (xs, mut us) = plain.initial_guess();
+    us.iter_mut().for_each(|u| u.as_mut_slice().fill(0.3));
+    let hinted = Hinted(plain.clone(), AtomicUsize::new(0));
+    let mut a = Solver::new(&plain, Settings::default()).unwrap();
+    let mut b = Solver::new(&hinted, Settings::default()).unwrap();
+    let ra = a.solve(&plain, &xs, &us, &mut NoObserver).unwrap();
+    let rb = b.solve(&hinted, &xs, &us, &mut NoObserver).unwrap();
+    assert_eq!(ra.iterations, rb.iterations);
+    assert_eq!(ra.cost.to_bits(), rb.cost.to_bits());
+    assert_eq!(bits(a.states()), bits(b.states()));
+    assert_eq!(bits(a.inputs()), bits(b.inputs()));
+    hinted.1.load(Ordering::Relaxed)
+}
+
+#[test]
+fn knot_data_is_prefetched_on_long_horizons_only_and_changes_nothing() {
+    // 25 states, 27 inputs: about 48 kB of blocks per knot, so 12 knots stay
+    // below the 8 MiB gate and 200 knots exceed it.
+    assert_eq!(hints_and_same_bits(12), 0);
+    assert!(hints_and_same_bits(200) >= 200);
+}

@@ -40,7 +40,8 @@
 //! where `δL(κτ) = ∂L(κτ)/∂y δy` (its `τ` column carries the factor `κ`,
 //! since every stage time moves with `τ`), and `J_l(a) ω_e = ω_e`.
 //! `D = ∂δ/∂(θ, y)` of every stage's orientation is carried as a 3 × 23
-//! matrix from `D_0 = [I 0]`.
+//! matrix from `D_0 = [I 0]`, stored transposed so that each of its rows is
+//! contiguous and the stage products `a D` run along them.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
@@ -68,7 +69,9 @@ mod col {
 /// Rows of `G`: the CoM/base part of the tangent (p, θ, v, L), in the flat ordering.
 const NG: usize = 12;
 
-type SubstepJacobian = SMatrix<f64, 3, { col::N }>;
+/// `Dᵀ` (23 × 3) of a sub-step Jacobian `D = ∂δ/∂(θ, y)`: column `r` is
+/// row `r` of `D`, contiguous.
+type SubstepJacobian = SMatrix<f64, { col::N }, 3>;
 type CentroidalJacobian = SMatrix<f64, NG, { col::N }>;
 
 /// `a [v×]`: the product `a * skew(v)` without the skew matrix's three
@@ -85,41 +88,43 @@ fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
     })
 }
 
-/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e` on the
-/// columns that can be non-zero: all but the CoM position's, which no
-/// orientation depends on (`D_0 = [I 0]` and no stage adds to them), and
-/// which stay zero. Each column is nalgebra's product of that column,
-/// bitwise; the columns left out would only sum zeros (to `−0` where a row
-/// of `a` is all negative, `+0` here: a sign no sum with a non-zero term
-/// keeps).
+/// `a D` (plus `b E` when given) for sub-step Jacobians held as `Dᵀ`,
+/// `Eᵀ` (and returned so): each entry is `a_r0 D_0j + a_r1 D_1j + a_r2 D_2j`
+/// summed in the order of nalgebra's product, bitwise, running along the
+/// contiguous rows of `D`. The CoM position's columns, which no orientation
+/// depends on (`D_0 = [I 0]` and no stage adds to them), are left `+0`
+/// (the full product may sum their zeros to `−0`: a sign no sum with a
+/// non-zero term keeps).
 #[inline]
 fn rotation_product(
     a: &Matrix3<f64>,
     d: &SubstepJacobian,
     be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
 ) -> SubstepJacobian {
-    const { assert!(col::THETA + 3 == col::P && col::P + 3 == col::V) };
     let mut out = SubstepJacobian::zeros();
-    product_columns::<3>(&mut out, col::THETA, a, d, be);
-    product_columns::<{ col::N - col::V }>(&mut out, col::V, a, d, be);
+    for (r, row) in out.as_mut_slice().chunks_exact_mut(col::N).enumerate() {
+        row_product(row, a, d, r);
+        if let Some((b, e)) = be {
+            let mut other = [0.0; col::N];
+            row_product(&mut other, b, e, r);
+            for (o, x) in row.iter_mut().zip(&other) {
+                *o += x;
+            }
+        }
+    }
+    out.fixed_view_mut::<3, 3>(col::P, 0).fill(0.0);
     out
 }
 
-/// Columns `first .. first + C` of [`rotation_product`].
+/// Row `r` of `a D` from `Dᵀ`, into `out`.
 #[inline(always)]
-fn product_columns<const C: usize>(
-    out: &mut SubstepJacobian,
-    first: usize,
-    a: &Matrix3<f64>,
-    d: &SubstepJacobian,
-    be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
-) {
-    let p = a * d.fixed_columns::<C>(first);
-    let p = match be {
-        None => p,
-        Some((b, e)) => p + b * e.fixed_columns::<C>(first),
-    };
-    out.fixed_columns_mut::<C>(first).copy_from(&p);
+fn row_product(out: &mut [f64], a: &Matrix3<f64>, d: &SubstepJacobian, r: usize) {
+    let (a0, a1, a2) = (a[(r, 0)], a[(r, 1)], a[(r, 2)]);
+    let (d0, rest) = d.as_slice().split_at(col::N);
+    let (d1, d2) = rest.split_at(col::N);
+    for (j, o) in out.iter_mut().enumerate().take(col::N) {
+        *o = a0 * d0[j] + a1 * d1[j] + a2 * d2[j];
+    }
 }
 
 /// Below this `z = λ̄² Δ²` the hyperbolic functions use their series.
@@ -746,7 +751,7 @@ impl Sbcd {
         g.fixed_view_mut::<3, 1>(0, col::TAU)
             .copy_from(&((v * h.c + a0 * h.s1) * kappa));
         g.fixed_view_mut::<3, { col::N }>(3, 0)
-            .copy_from(&data.substep_jacobians[i]);
+            .tr_copy_from(&data.substep_jacobians[i]);
         self.chain(x, u, &data.aggregates, &g, out);
     }
 
@@ -919,18 +924,18 @@ impl Sbcd {
         let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
             + st.omega * st.span;
         let mut add = |c: usize, blk: &Matrix3<f64>| {
-            let mut view = dn.fixed_view_mut::<3, 3>(0, c);
-            view += blk;
+            let mut view = dn.fixed_view_mut::<3, 3>(c, 0);
+            view += blk.transpose();
         };
         add(col::L, &b);
         add(col::V, &(br * h.cm1));
         add(col::A0, &(br * h.s1));
         add(col::RBAR, &(times_skew(&b, &st.dv) * m));
         add(col::ETA, &(b * (m * delta)));
-        let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
-        c_ls += dl_dls;
-        let mut c_tau = dn.column_mut(col::TAU);
-        c_tau += dl_dtau;
+        let mut c_ls = dn.row_mut(col::LAMBDA_SQ);
+        c_ls += dl_dls.transpose();
+        let mut c_tau = dn.row_mut(col::TAU);
+        c_tau += dl_dtau.transpose();
         dn
     }
 
@@ -944,7 +949,7 @@ impl Sbcd {
         let jacobians = &mut data.substep_jacobians;
         jacobians[0] = SubstepJacobian::zeros();
         jacobians[0]
-            .fixed_view_mut::<3, 3>(0, col::THETA)
+            .fixed_view_mut::<3, 3>(col::THETA, 0)
             .fill_with_identity();
         // Each D_{i+1} is written in its place from D_i before it, not
         // through a copy (a copy of D per sub-step was 3 % of a linearisation).
@@ -1096,7 +1101,7 @@ impl Sbcd {
         put_col(rv, col::TAU, &dv_dtau);
         put_col(rl, col::LAMBDA_SQ, &(dv_dls.cross(&rbar) * m));
         put_col(rl, col::TAU, &((dv_dtau.cross(&rbar) + etabar) * m));
-        g.fixed_view_mut::<3, { col::N }>(rt, 0).copy_from(d);
+        g.fixed_view_mut::<3, { col::N }>(rt, 0).tr_copy_from(d);
 
         // Chain through ∂y/∂(x, u), writing blocks of F_x, F_u (the zeros
         // outside the pattern are the caller's: `zero_jacobians`).
@@ -1144,7 +1149,7 @@ mod tests {
     }
 
     fn jacobian(seed: usize) -> SubstepJacobian {
-        SubstepJacobian::from_fn(|i, j| {
+        SubstepJacobian::from_fn(|j, i| {
             if (col::P..col::P + 3).contains(&j) {
                 0.0
             } else {
@@ -1171,11 +1176,15 @@ mod tests {
                 (a * skew(&v)).as_slice()
             ));
             let (d, e) = (jacobian(seed), jacobian(seed + 1));
-            let one = rotation_product(&a, &d, None);
-            assert!(same(one.as_slice(), (a * d).as_slice()), "a d, seed {seed}");
-            let two = rotation_product(&a, &d, Some((&b, &e)));
+            let (dt, et) = (d.transpose(), e.transpose());
+            let one = rotation_product(&a, &d, None).transpose();
             assert!(
-                same(two.as_slice(), (a * d + b * e).as_slice()),
+                same(one.as_slice(), (a * dt).as_slice()),
+                "a d, seed {seed}"
+            );
+            let two = rotation_product(&a, &d, Some((&b, &e))).transpose();
+            assert!(
+                same(two.as_slice(), (a * dt + b * et).as_slice()),
                 "a d + b e, seed {seed}"
             );
         }

@@ -89,42 +89,47 @@ fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// `a D` (plus `b E` when given) for sub-step Jacobians held as `Dᵀ`,
-/// `Eᵀ` (and returned so): each entry is `a_r0 D_0j + a_r1 D_1j + a_r2 D_2j`
+/// `Eᵀ`, into `out` (as `Dᵀ`, every entry overwritten): each entry is `a_r0 D_0j + a_r1 D_1j + a_r2 D_2j`
 /// summed in the order of nalgebra's product, bitwise, running along the
 /// contiguous rows of `D`. The CoM position's columns, which no orientation
 /// depends on (`D_0 = [I 0]` and no stage adds to them), are left `+0`
 /// (the full product may sum their zeros to `−0`: a sign no sum with a
 /// non-zero term keeps).
-#[inline]
+#[inline(always)]
 fn rotation_product(
     a: &Matrix3<f64>,
     d: &SubstepJacobian,
     be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
-) -> SubstepJacobian {
-    let mut out = SubstepJacobian::zeros();
+    out: &mut SubstepJacobian,
+) {
+    let (d0, d1, d2) = rows(d);
     for (r, row) in out.as_mut_slice().chunks_exact_mut(col::N).enumerate() {
-        row_product(row, a, d, r);
-        if let Some((b, e)) = be {
-            let mut other = [0.0; col::N];
-            row_product(&mut other, b, e, r);
-            for (o, x) in row.iter_mut().zip(&other) {
-                *o += x;
+        let (a0, a1, a2) = (a[(r, 0)], a[(r, 1)], a[(r, 2)]);
+        match be {
+            None => {
+                for (j, o) in row.iter_mut().enumerate() {
+                    *o = a0 * d0[j] + a1 * d1[j] + a2 * d2[j];
+                }
+            }
+            Some((b, e)) => {
+                let (b0, b1, b2) = (b[(r, 0)], b[(r, 1)], b[(r, 2)]);
+                let (e0, e1, e2) = rows(e);
+                for (j, o) in row.iter_mut().enumerate() {
+                    *o = (a0 * d0[j] + a1 * d1[j] + a2 * d2[j])
+                        + (b0 * e0[j] + b1 * e1[j] + b2 * e2[j]);
+                }
             }
         }
     }
     out.fixed_view_mut::<3, 3>(col::P, 0).fill(0.0);
-    out
 }
 
-/// Row `r` of `a D` from `Dᵀ`, into `out`.
+/// The three rows of `D` from `Dᵀ`.
 #[inline(always)]
-fn row_product(out: &mut [f64], a: &Matrix3<f64>, d: &SubstepJacobian, r: usize) {
-    let (a0, a1, a2) = (a[(r, 0)], a[(r, 1)], a[(r, 2)]);
+fn rows(d: &SubstepJacobian) -> (&[f64], &[f64], &[f64]) {
     let (d0, rest) = d.as_slice().split_at(col::N);
     let (d1, d2) = rest.split_at(col::N);
-    for (j, o) in out.iter_mut().enumerate().take(col::N) {
-        *o = a0 * d0[j] + a1 * d1[j] + a2 * d2[j];
-    }
+    (d0, d1, d2)
 }
 
 /// Below this `z = λ̄² Δ²` the hyperbolic functions use their series.
@@ -894,14 +899,14 @@ impl Sbcd {
     /// ```
     fn stage_jacobian(
         &self,
-        v: Vector3<f64>,
-        tau: f64,
-        agg: &Aggregates,
+        start: &IntervalStart<'_>,
         st: &Stage,
         d_start: &SubstepJacobian,
         d_eval: Option<&SubstepJacobian>,
-    ) -> SubstepJacobian {
+        dn: &mut SubstepJacobian,
+    ) {
         let m = self.robot.mass;
+        let (v, tau, agg) = (start.v, start.tau, start.agg);
         let (a0, rbar, etabar, ls) = (
             agg.com_acceleration,
             agg.cmp_offset,
@@ -915,10 +920,10 @@ impl Sbcd {
         let b = jl * st.iw_inv * span_time;
         let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
         let turn = so3::rotation_matrix(&st.exp);
-        let mut dn = match d_eval {
-            None => rotation_product(&(turn + rate), d_start, None),
-            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
-        };
+        match d_eval {
+            None => rotation_product(&(turn + rate), d_start, None, dn),
+            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e)), dn),
+        }
         let br = times_skew(&b, &rbar) * (-m);
         let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
         let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
@@ -936,16 +941,19 @@ impl Sbcd {
         c_ls += dl_dls.transpose();
         let mut c_tau = dn.row_mut(col::TAU);
         c_tau += dl_dtau.transpose();
-        dn
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
     /// stages from `D_0 = [I 0]`, into `data` (which must hold `(x, u)`'s
     /// forward pass).
     fn substep_jacobians(&self, x: &[f64], u: &[f64], data: &mut TransitionData) {
-        let v = StateView::new(x).com_velocity();
-        let tau = InputView::new(u).duration();
-        let agg = &data.aggregates;
+        let xs = StateView::new(x);
+        let start = IntervalStart {
+            v: xs.com_velocity(),
+            l: xs.angular_momentum(),
+            tau: InputView::new(u).duration(),
+            agg: &data.aggregates,
+        };
         let jacobians = &mut data.substep_jacobians;
         jacobians[0] = SubstepJacobian::zeros();
         jacobians[0]
@@ -957,14 +965,15 @@ impl Sbcd {
             RotationScheme::FirstOrder => {
                 for (i, st) in data.stages.iter().enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    *next = self.stage_jacobian(v, tau, agg, st, d, None);
+                    self.stage_jacobian(&start, st, d, None, next);
                 }
             }
             RotationScheme::Midpoint => {
                 for (i, pair) in data.stages.chunks_exact(2).enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], d, None);
-                    *next = self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid));
+                    let mut d_mid = SubstepJacobian::zeros();
+                    self.stage_jacobian(&start, &pair[0], d, None, &mut d_mid);
+                    self.stage_jacobian(&start, &pair[1], d, Some(&d_mid), next);
                 }
             }
         }
@@ -1177,12 +1186,15 @@ mod tests {
             ));
             let (d, e) = (jacobian(seed), jacobian(seed + 1));
             let (dt, et) = (d.transpose(), e.transpose());
-            let one = rotation_product(&a, &d, None).transpose();
+            let mut out = SubstepJacobian::from_element(f64::NAN);
+            rotation_product(&a, &d, None, &mut out);
+            let one = out.transpose();
             assert!(
                 same(one.as_slice(), (a * dt).as_slice()),
                 "a d, seed {seed}"
             );
-            let two = rotation_product(&a, &d, Some((&b, &e))).transpose();
+            rotation_product(&a, &d, Some((&b, &e)), &mut out);
+            let two = out.transpose();
             assert!(
                 same(two.as_slice(), (a * dt + b * et).as_slice()),
                 "a d + b e, seed {seed}"

@@ -120,8 +120,8 @@ fn rotation_product(
                 }
             }
         }
+        row[col::P..col::P + 3].fill(0.0);
     }
-    out.fixed_view_mut::<3, 3>(col::P, 0).fill(0.0);
 }
 
 /// The three rows of `D` from `Dᵀ`.

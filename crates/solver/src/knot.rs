@@ -55,12 +55,20 @@ pub(crate) fn all_finite(v: &[f64]) -> bool {
     dense::all_finite(v)
 }
 
-/// Whether what a linearisation to `order` computed is finite. The
-/// constraint Jacobians need no scan of their own: the barrier gradient
-/// has added every entry of their non-zero columns, times a slope that is
-/// finite and non-zero for finite rows, to `cost_x` and `cost_u`, so a NaN
-/// or an infinity there makes those non-finite.
-fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool {
+/// Whether what a linearisation to `order` computed is finite, `F_x` and
+/// `F_u` left out with the problem's fixed pattern (`fixed_pattern`):
+/// only the pattern's entries can be non-zero there, and [`keep_dynamics`]
+/// checks those once gathered. The constraint Jacobians need no scan of
+/// their own: the barrier gradient has added every entry of their non-zero
+/// columns, times a slope that is finite and non-zero for finite rows, to
+/// `cost_x` and `cost_u`, so a NaN or an infinity there makes those
+/// non-finite.
+fn derivatives_finite(
+    d: &KnotDerivatives,
+    terminal: bool,
+    order: Order,
+    fixed_pattern: bool,
+) -> bool {
     let second = order == Order::Second;
     let common = all_finite(d.cost_x.as_slice())
         && all_finite(d.constraint.as_slice())
@@ -69,8 +77,7 @@ fn derivatives_finite(d: &KnotDerivatives, terminal: bool, order: Order) -> bool
         common
     } else {
         common
-            && all_finite(d.fx.as_slice())
-            && all_finite(d.fu.as_slice())
+            && (fixed_pattern || all_finite(d.fx.as_slice()) && all_finite(d.fu.as_slice()))
             && all_finite(d.cost_u.as_slice())
             && (!second || all_finite(d.cost_uu.as_slice()) && all_finite(d.cost_ux.as_slice()))
     }
@@ -249,7 +256,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         // Without constraint rows the knot's own buffers have the problem's
         // shape: no scratch and no copy.
         problem.linearize(knot, x, u, &mut kw.data, &mut kw.derivs);
-        if !derivatives_finite(&kw.derivs, terminal, Order::Second) {
+        if !derivatives_finite(&kw.derivs, terminal, Order::Second, kw.fixed_pattern) {
             return false;
         }
         kw.sparse_dynamics = !terminal
@@ -260,7 +267,7 @@ pub(crate) fn linearize_knot<P: Problem>(
                 &mut kw.fx_sparse,
                 &mut kw.fu_sparse,
             );
-        return true;
+        return terminal || gathered_finite(kw);
     }
     let LinearizeScratch {
         by_rows,
@@ -320,11 +327,11 @@ pub(crate) fn linearize_knot<P: Problem>(
         add_compact_gradient(d, compact_slope, terminal);
     }
     if order == Order::First {
-        if !derivatives_finite(d, terminal, Order::First) {
+        if !derivatives_finite(d, terminal, Order::First, kw.fixed_pattern) {
             return false;
         }
         keep_first_order(d, kw, terminal);
-        return true;
+        return terminal || gathered_finite(kw);
     }
     let gx = d.constraint_x.as_slice();
     if nc >= PANEL_ROWS {
@@ -370,11 +377,19 @@ pub(crate) fn linearize_knot<P: Problem>(
         }
     }
     problem.add_constraint_curvature(knot, x, u, &mut kw.data, slope, d);
-    if !derivatives_finite(d, terminal, Order::Second) {
+    if !derivatives_finite(d, terminal, Order::Second, kw.fixed_pattern) {
         return false;
     }
     keep_derivatives(d, kw, terminal);
-    true
+    terminal || gathered_finite(kw)
+}
+
+/// Whether the knot's gathered `F_x` and `F_u` are finite, with the
+/// problem's fixed pattern: the check [`derivatives_finite`] leaves to
+/// the entries stored (the others are zero), after [`keep_dynamics`].
+fn gathered_finite<D>(kw: &KnotWork<D>) -> bool {
+    !kw.fixed_pattern
+        || all_finite(kw.fx_sparse.stored_values()) && all_finite(kw.fu_sparse.stored_values())
 }
 
 /// The mirrored pair's upper row of each compact row (`rows`, increasing),

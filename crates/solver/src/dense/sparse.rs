@@ -129,6 +129,11 @@ impl SparseColumns {
         super::prefetch(&self.value[..stored]);
     }
 
+    /// The stored entries' values (the pattern's, after [`SparseColumns::gather`]).
+    pub(crate) fn stored_values(&self) -> &[f64] {
+        &self.value[..self.start.last().copied().unwrap_or(0)]
+    }
+
     /// Stored (non-zero) entries.
     #[cfg(test)]
     pub(crate) fn nonzeros(&self) -> usize {

@@ -1,17 +1,21 @@
 //! Guards: a problem that states its dynamics pattern
 //! (`Problem::dynamics_pattern`, entries that may be zero at a point
 //! included) solves to bitwise the same iterates as without it, where the
-//! solver finds the non-zeros itself, and the flop count reads the pattern.
+//! solver finds the non-zeros itself, and the flop count reads the pattern;
+//! a NaN in a stored entry of `F` still ends the solve `NonFinite` (the
+//! finite check reads the gathered entries alone).
 
 use nalgebra::{DMatrix, DVector};
 use sbcd_solver::benchmarks::{LqrModel, LqrProblem, riccati_flops};
 use sbcd_solver::{
     DynamicsPattern, KnotDerivatives, NoObserver, Problem, Settings, Solver, SparsityPattern,
+    Status,
 };
 
 /// An LQR whose `A` and `B` are mostly zero, with a pattern that also keeps
-/// entries which are zero in the matrices.
-struct Patterned(LqrProblem, DynamicsPattern);
+/// entries which are zero in the matrices; `F_x` entry `(7, 0)` (in the
+/// pattern, zero in `A`) is NaN at the poisoned knot.
+struct Patterned(LqrProblem, DynamicsPattern, Option<usize>);
 
 impl Problem for Patterned {
     type KnotData = <LqrProblem as Problem>::KnotData;
@@ -70,7 +74,10 @@ impl Problem for Patterned {
         d: &mut Self::KnotData,
         out: &mut KnotDerivatives,
     ) {
-        self.0.linearize(k, x, u, d, out)
+        self.0.linearize(k, x, u, d, out);
+        if self.2 == Some(k) {
+            out.fx[(7, 0)] = f64::NAN;
+        }
     }
     fn dynamics_pattern(&self, _knot: usize) -> Option<DynamicsPattern> {
         Some(self.1.clone())
@@ -105,7 +112,7 @@ fn a_stated_pattern_gives_the_same_bits_as_the_search() {
     let (xs, mut us) = plain.initial_guess();
     // A start off the optimum, so that the solve takes real steps.
     us.iter_mut().for_each(|u| u.as_mut_slice().fill(0.3));
-    let patterned = Patterned(plain.clone(), pattern.clone());
+    let patterned = Patterned(plain.clone(), pattern.clone(), None);
     let mut a = Solver::new(&plain, Settings::default()).unwrap();
     let mut b = Solver::new(&patterned, Settings::default()).unwrap();
     let ra = a.solve(&plain, &xs, &us, &mut NoObserver).unwrap();
@@ -122,4 +129,19 @@ fn a_stated_pattern_gives_the_same_bits_as_the_search() {
     );
     assert_eq!(fa.dense.to_bits(), fb.dense.to_bits());
     assert!(fb.structural > fa.structural, "{fa:?} {fb:?}");
+}
+
+#[test]
+fn a_nan_on_the_pattern_reports_its_knot() {
+    let (nx, nu) = (25, 27);
+    let plain = LqrProblem::new(12, LqrModel::benchmark(nx, nu)).unwrap();
+    let pattern = DynamicsPattern {
+        fx: SparsityPattern::from_fn(nx, nx, |i, j| i == j || (i == 7 && j == 0)),
+        fu: SparsityPattern::from_fn(nx, nu, |i, j| i == j),
+    };
+    let poisoned = Patterned(plain.clone(), pattern, Some(5));
+    let (xs, us) = plain.initial_guess();
+    let mut solver = Solver::new(&poisoned, Settings::default()).unwrap();
+    let result = solver.solve(&poisoned, &xs, &us, &mut NoObserver).unwrap();
+    assert_eq!(result.status, Status::NonFinite { knot: 5 });
 }

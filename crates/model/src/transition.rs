@@ -40,8 +40,7 @@
 //! where `δL(κτ) = ∂L(κτ)/∂y δy` (its `τ` column carries the factor `κ`,
 //! since every stage time moves with `τ`), and `J_l(a) ω_e = ω_e`.
 //! `D = ∂δ/∂(θ, y)` of every stage's orientation is carried as a 3 × 23
-//! matrix from `D_0 = [I 0]`, stored transposed so that each of its rows is
-//! contiguous and the stage products `a D` run along them.
+//! matrix from `D_0 = [I 0]`.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
@@ -69,9 +68,7 @@ mod col {
 /// Rows of `G`: the CoM/base part of the tangent (p, θ, v, L), in the flat ordering.
 const NG: usize = 12;
 
-/// `Dᵀ` (23 × 3) of a sub-step Jacobian `D = ∂δ/∂(θ, y)`: column `r` is
-/// row `r` of `D`, contiguous.
-type SubstepJacobian = SMatrix<f64, { col::N }, 3>;
+type SubstepJacobian = SMatrix<f64, 3, { col::N }>;
 type CentroidalJacobian = SMatrix<f64, NG, { col::N }>;
 
 /// `a [v×]`: the product `a * skew(v)` without the skew matrix's three
@@ -88,48 +85,41 @@ fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
     })
 }
 
-/// `a D` (plus `b E` when given) for sub-step Jacobians held as `Dᵀ`,
-/// `Eᵀ`, into `out` (as `Dᵀ`, every entry overwritten): each entry is `a_r0 D_0j + a_r1 D_1j + a_r2 D_2j`
-/// summed in the order of nalgebra's product, bitwise, running along the
-/// contiguous rows of `D`. The CoM position's columns, which no orientation
-/// depends on (`D_0 = [I 0]` and no stage adds to them), are left `+0`
-/// (the full product may sum their zeros to `−0`: a sign no sum with a
-/// non-zero term keeps).
-#[inline(always)]
+/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e` on the
+/// columns that can be non-zero: all but the CoM position's, which no
+/// orientation depends on (`D_0 = [I 0]` and no stage adds to them), and
+/// which stay zero. Each column is nalgebra's product of that column,
+/// bitwise; the columns left out would only sum zeros (to `−0` where a row
+/// of `a` is all negative, `+0` here: a sign no sum with a non-zero term
+/// keeps).
+#[inline]
 fn rotation_product(
     a: &Matrix3<f64>,
     d: &SubstepJacobian,
     be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
-    out: &mut SubstepJacobian,
-) {
-    let (d0, d1, d2) = rows(d);
-    for (r, row) in out.as_mut_slice().chunks_exact_mut(col::N).enumerate() {
-        let (a0, a1, a2) = (a[(r, 0)], a[(r, 1)], a[(r, 2)]);
-        match be {
-            None => {
-                for (j, o) in row.iter_mut().enumerate() {
-                    *o = a0 * d0[j] + a1 * d1[j] + a2 * d2[j];
-                }
-            }
-            Some((b, e)) => {
-                let (b0, b1, b2) = (b[(r, 0)], b[(r, 1)], b[(r, 2)]);
-                let (e0, e1, e2) = rows(e);
-                for (j, o) in row.iter_mut().enumerate() {
-                    *o = (a0 * d0[j] + a1 * d1[j] + a2 * d2[j])
-                        + (b0 * e0[j] + b1 * e1[j] + b2 * e2[j]);
-                }
-            }
-        }
-        row[col::P..col::P + 3].fill(0.0);
-    }
+) -> SubstepJacobian {
+    const { assert!(col::THETA + 3 == col::P && col::P + 3 == col::V) };
+    let mut out = SubstepJacobian::zeros();
+    product_columns::<3>(&mut out, col::THETA, a, d, be);
+    product_columns::<{ col::N - col::V }>(&mut out, col::V, a, d, be);
+    out
 }
 
-/// The three rows of `D` from `Dᵀ`.
+/// Columns `first .. first + C` of [`rotation_product`].
 #[inline(always)]
-fn rows(d: &SubstepJacobian) -> (&[f64], &[f64], &[f64]) {
-    let (d0, rest) = d.as_slice().split_at(col::N);
-    let (d1, d2) = rest.split_at(col::N);
-    (d0, d1, d2)
+fn product_columns<const C: usize>(
+    out: &mut SubstepJacobian,
+    first: usize,
+    a: &Matrix3<f64>,
+    d: &SubstepJacobian,
+    be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
+) {
+    let p = a * d.fixed_columns::<C>(first);
+    let p = match be {
+        None => p,
+        Some((b, e)) => p + b * e.fixed_columns::<C>(first),
+    };
+    out.fixed_columns_mut::<C>(first).copy_from(&p);
 }
 
 /// Below this `z = λ̄² Δ²` the hyperbolic functions use their series.
@@ -756,7 +746,7 @@ impl Sbcd {
         g.fixed_view_mut::<3, 1>(0, col::TAU)
             .copy_from(&((v * h.c + a0 * h.s1) * kappa));
         g.fixed_view_mut::<3, { col::N }>(3, 0)
-            .tr_copy_from(&data.substep_jacobians[i]);
+            .copy_from(&data.substep_jacobians[i]);
         self.chain(x, u, &data.aggregates, &g, out);
     }
 
@@ -899,14 +889,14 @@ impl Sbcd {
     /// ```
     fn stage_jacobian(
         &self,
-        start: &IntervalStart<'_>,
+        v: Vector3<f64>,
+        tau: f64,
+        agg: &Aggregates,
         st: &Stage,
         d_start: &SubstepJacobian,
         d_eval: Option<&SubstepJacobian>,
-        dn: &mut SubstepJacobian,
-    ) {
+    ) -> SubstepJacobian {
         let m = self.robot.mass;
-        let (v, tau, agg) = (start.v, start.tau, start.agg);
         let (a0, rbar, etabar, ls) = (
             agg.com_acceleration,
             agg.cmp_offset,
@@ -920,44 +910,41 @@ impl Sbcd {
         let b = jl * st.iw_inv * span_time;
         let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
         let turn = so3::rotation_matrix(&st.exp);
-        match d_eval {
-            None => rotation_product(&(turn + rate), d_start, None, dn),
-            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e)), dn),
-        }
+        let mut dn = match d_eval {
+            None => rotation_product(&(turn + rate), d_start, None),
+            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
+        };
         let br = times_skew(&b, &rbar) * (-m);
         let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
         let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
             + st.omega * st.span;
         let mut add = |c: usize, blk: &Matrix3<f64>| {
-            let mut view = dn.fixed_view_mut::<3, 3>(c, 0);
-            view += blk.transpose();
+            let mut view = dn.fixed_view_mut::<3, 3>(0, c);
+            view += blk;
         };
         add(col::L, &b);
         add(col::V, &(br * h.cm1));
         add(col::A0, &(br * h.s1));
         add(col::RBAR, &(times_skew(&b, &st.dv) * m));
         add(col::ETA, &(b * (m * delta)));
-        let mut c_ls = dn.row_mut(col::LAMBDA_SQ);
-        c_ls += dl_dls.transpose();
-        let mut c_tau = dn.row_mut(col::TAU);
-        c_tau += dl_dtau.transpose();
+        let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
+        c_ls += dl_dls;
+        let mut c_tau = dn.column_mut(col::TAU);
+        c_tau += dl_dtau;
+        dn
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
     /// stages from `D_0 = [I 0]`, into `data` (which must hold `(x, u)`'s
     /// forward pass).
     fn substep_jacobians(&self, x: &[f64], u: &[f64], data: &mut TransitionData) {
-        let xs = StateView::new(x);
-        let start = IntervalStart {
-            v: xs.com_velocity(),
-            l: xs.angular_momentum(),
-            tau: InputView::new(u).duration(),
-            agg: &data.aggregates,
-        };
+        let v = StateView::new(x).com_velocity();
+        let tau = InputView::new(u).duration();
+        let agg = &data.aggregates;
         let jacobians = &mut data.substep_jacobians;
         jacobians[0] = SubstepJacobian::zeros();
         jacobians[0]
-            .fixed_view_mut::<3, 3>(col::THETA, 0)
+            .fixed_view_mut::<3, 3>(0, col::THETA)
             .fill_with_identity();
         // Each D_{i+1} is written in its place from D_i before it, not
         // through a copy (a copy of D per sub-step was 3 % of a linearisation).
@@ -965,15 +952,14 @@ impl Sbcd {
             RotationScheme::FirstOrder => {
                 for (i, st) in data.stages.iter().enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    self.stage_jacobian(&start, st, d, None, next);
+                    *next = self.stage_jacobian(v, tau, agg, st, d, None);
                 }
             }
             RotationScheme::Midpoint => {
                 for (i, pair) in data.stages.chunks_exact(2).enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    let mut d_mid = SubstepJacobian::zeros();
-                    self.stage_jacobian(&start, &pair[0], d, None, &mut d_mid);
-                    self.stage_jacobian(&start, &pair[1], d, Some(&d_mid), next);
+                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], d, None);
+                    *next = self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid));
                 }
             }
         }
@@ -1110,7 +1096,7 @@ impl Sbcd {
         put_col(rv, col::TAU, &dv_dtau);
         put_col(rl, col::LAMBDA_SQ, &(dv_dls.cross(&rbar) * m));
         put_col(rl, col::TAU, &((dv_dtau.cross(&rbar) + etabar) * m));
-        g.fixed_view_mut::<3, { col::N }>(rt, 0).tr_copy_from(d);
+        g.fixed_view_mut::<3, { col::N }>(rt, 0).copy_from(d);
 
         // Chain through ∂y/∂(x, u), writing blocks of F_x, F_u (the zeros
         // outside the pattern are the caller's: `zero_jacobians`).
@@ -1158,7 +1144,7 @@ mod tests {
     }
 
     fn jacobian(seed: usize) -> SubstepJacobian {
-        SubstepJacobian::from_fn(|j, i| {
+        SubstepJacobian::from_fn(|i, j| {
             if (col::P..col::P + 3).contains(&j) {
                 0.0
             } else {
@@ -1185,18 +1171,11 @@ mod tests {
                 (a * skew(&v)).as_slice()
             ));
             let (d, e) = (jacobian(seed), jacobian(seed + 1));
-            let (dt, et) = (d.transpose(), e.transpose());
-            let mut out = SubstepJacobian::from_element(f64::NAN);
-            rotation_product(&a, &d, None, &mut out);
-            let one = out.transpose();
+            let one = rotation_product(&a, &d, None);
+            assert!(same(one.as_slice(), (a * d).as_slice()), "a d, seed {seed}");
+            let two = rotation_product(&a, &d, Some((&b, &e)));
             assert!(
-                same(one.as_slice(), (a * dt).as_slice()),
-                "a d, seed {seed}"
-            );
-            rotation_product(&a, &d, Some((&b, &e)), &mut out);
-            let two = out.transpose();
-            assert!(
-                same(two.as_slice(), (a * dt + b * et).as_slice()),
+                same(two.as_slice(), (a * d + b * e).as_slice()),
                 "a d + b e, seed {seed}"
             );
         }

@@ -5,8 +5,7 @@
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrProblem, Unicycle};
 use sbcd_solver::{
-    BoundaryStep, KnotDerivatives, MirroredRows, NoObserver, Problem, Settings, SettingsError,
-    Solver, SolverError,
+    BoundaryStep, MirroredRows, NoObserver, Problem, Settings, SettingsError, Solver, SolverError,
 };
 
 #[test]
@@ -274,62 +273,7 @@ struct DeclaredPair(
 );
 
 impl Problem for DeclaredPair {
-    type KnotData = ();
-    fn horizon(&self) -> usize {
-        self.0.horizon()
-    }
-    fn state_size(&self) -> usize {
-        self.0.state_size()
-    }
-    fn tangent_size(&self) -> usize {
-        self.0.tangent_size()
-    }
-    fn input_size(&self) -> usize {
-        self.0.input_size()
-    }
-    fn num_constraints(&self, knot: usize) -> usize {
-        self.0.num_constraints(knot)
-    }
-    fn create_knot_data(&self, _knot: usize) {}
-    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
-        self.0.integrate(x, dx, out);
-    }
-    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
-        self.0.difference(x0, x1, out);
-    }
-    fn step(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut (),
-        out: &mut DVector<f64>,
-    ) {
-        self.0.step(k, x, u, d, out);
-    }
-    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, d: &mut ()) -> f64 {
-        self.0.cost(k, x, u, d)
-    }
-    fn constraints(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut (),
-        g: &mut DVector<f64>,
-    ) {
-        self.0.constraints(k, x, u, d, g);
-    }
-    fn linearize(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut (),
-        out: &mut KnotDerivatives,
-    ) {
-        self.0.linearize(k, x, u, d, out);
-    }
+    crate::common::delegate_problem!(crate::common::BoxedDoubleIntegrator);
     fn mirrored_rows(&self, knot: usize) -> &[MirroredRows] {
         if knot < self.0.horizon {
             std::slice::from_ref(&self.1)

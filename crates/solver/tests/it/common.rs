@@ -4,6 +4,93 @@
 use nalgebra::{DMatrix, DVector};
 use sbcd_solver::{KnotDerivatives, Problem};
 
+/// The required [`Problem`] methods of a test wrapper `struct W(Inner, …)`,
+/// each handed to `self.0` (`Inner` its type), so that a wrapper writes only
+/// the provided methods it changes (`Inner; but linearize`: all but
+/// `linearize`, which the wrapper writes).
+macro_rules! delegate_problem {
+    ($inner:ty) => {
+        crate::common::delegate_problem!($inner; but linearize);
+        fn linearize(
+            &self,
+            k: usize,
+            x: &nalgebra::DVector<f64>,
+            u: &nalgebra::DVector<f64>,
+            d: &mut Self::KnotData,
+            out: &mut sbcd_solver::KnotDerivatives,
+        ) {
+            self.0.linearize(k, x, u, d, out)
+        }
+    };
+    ($inner:ty; but linearize) => {
+        type KnotData = <$inner as sbcd_solver::Problem>::KnotData;
+        fn horizon(&self) -> usize {
+            self.0.horizon()
+        }
+        fn state_size(&self) -> usize {
+            self.0.state_size()
+        }
+        fn tangent_size(&self) -> usize {
+            self.0.tangent_size()
+        }
+        fn input_size(&self) -> usize {
+            self.0.input_size()
+        }
+        fn num_constraints(&self, k: usize) -> usize {
+            self.0.num_constraints(k)
+        }
+        fn create_knot_data(&self, k: usize) -> Self::KnotData {
+            self.0.create_knot_data(k)
+        }
+        fn integrate(
+            &self,
+            x: &nalgebra::DVector<f64>,
+            dx: &nalgebra::DVector<f64>,
+            out: &mut nalgebra::DVector<f64>,
+        ) {
+            self.0.integrate(x, dx, out)
+        }
+        fn difference(
+            &self,
+            x0: &nalgebra::DVector<f64>,
+            x1: &nalgebra::DVector<f64>,
+            out: &mut nalgebra::DVector<f64>,
+        ) {
+            self.0.difference(x0, x1, out)
+        }
+        fn step(
+            &self,
+            k: usize,
+            x: &nalgebra::DVector<f64>,
+            u: &nalgebra::DVector<f64>,
+            d: &mut Self::KnotData,
+            x_next: &mut nalgebra::DVector<f64>,
+        ) {
+            self.0.step(k, x, u, d, x_next)
+        }
+        fn cost(
+            &self,
+            k: usize,
+            x: &nalgebra::DVector<f64>,
+            u: &nalgebra::DVector<f64>,
+            d: &mut Self::KnotData,
+        ) -> f64 {
+            self.0.cost(k, x, u, d)
+        }
+        fn constraints(
+            &self,
+            k: usize,
+            x: &nalgebra::DVector<f64>,
+            u: &nalgebra::DVector<f64>,
+            d: &mut Self::KnotData,
+            g: &mut nalgebra::DVector<f64>,
+        ) {
+            self.0.constraints(k, x, u, d, g)
+        }
+    };
+}
+pub(crate) use delegate_problem;
+
 /// A double integrator `p' = p + dt v`, `v' = v + dt u` driven from rest at
 /// 0 to rest at `target`, with the input boxed `|u| ≤ u_max` (two rows per
 /// running knot, none at the terminal knot). The target is far enough that

@@ -18,54 +18,7 @@ use sbcd_solver::{
 struct Patterned(LqrProblem, DynamicsPattern, Option<usize>);
 
 impl Problem for Patterned {
-    type KnotData = <LqrProblem as Problem>::KnotData;
-    fn horizon(&self) -> usize {
-        self.0.horizon()
-    }
-    fn state_size(&self) -> usize {
-        self.0.state_size()
-    }
-    fn tangent_size(&self) -> usize {
-        self.0.tangent_size()
-    }
-    fn input_size(&self) -> usize {
-        self.0.input_size()
-    }
-    fn num_constraints(&self, k: usize) -> usize {
-        self.0.num_constraints(k)
-    }
-    fn create_knot_data(&self, k: usize) -> Self::KnotData {
-        self.0.create_knot_data(k)
-    }
-    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
-        self.0.integrate(x, dx, out)
-    }
-    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
-        self.0.difference(x0, x1, out)
-    }
-    fn step(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut Self::KnotData,
-        x_next: &mut DVector<f64>,
-    ) {
-        self.0.step(k, x, u, d, x_next)
-    }
-    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, d: &mut Self::KnotData) -> f64 {
-        self.0.cost(k, x, u, d)
-    }
-    fn constraints(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut Self::KnotData,
-        g: &mut DVector<f64>,
-    ) {
-        self.0.constraints(k, x, u, d, g)
-    }
+    crate::common::delegate_problem!(LqrProblem; but linearize);
     fn linearize(
         &self,
         k: usize,

@@ -7,70 +7,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::DVector;
 use sbcd_solver::benchmarks::{LqrModel, LqrProblem};
-use sbcd_solver::{KnotDerivatives, NoObserver, Problem, Settings, Solver};
+use sbcd_solver::{NoObserver, Problem, Settings, Solver};
 
 /// An LQR that counts the hints it is given, and prefetches its own scratch.
 struct Hinted(LqrProblem, AtomicUsize);
 
 impl Problem for Hinted {
-    type KnotData = <LqrProblem as Problem>::KnotData;
-    fn horizon(&self) -> usize {
-        self.0.horizon()
-    }
-    fn state_size(&self) -> usize {
-        self.0.state_size()
-    }
-    fn tangent_size(&self) -> usize {
-        self.0.tangent_size()
-    }
-    fn input_size(&self) -> usize {
-        self.0.input_size()
-    }
-    fn num_constraints(&self, k: usize) -> usize {
-        self.0.num_constraints(k)
-    }
-    fn create_knot_data(&self, k: usize) -> Self::KnotData {
-        self.0.create_knot_data(k)
-    }
-    fn integrate(&self, x: &DVector<f64>, dx: &DVector<f64>, out: &mut DVector<f64>) {
-        self.0.integrate(x, dx, out)
-    }
-    fn difference(&self, x0: &DVector<f64>, x1: &DVector<f64>, out: &mut DVector<f64>) {
-        self.0.difference(x0, x1, out)
-    }
-    fn step(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut Self::KnotData,
-        x_next: &mut DVector<f64>,
-    ) {
-        self.0.step(k, x, u, d, x_next)
-    }
-    fn cost(&self, k: usize, x: &DVector<f64>, u: &DVector<f64>, d: &mut Self::KnotData) -> f64 {
-        self.0.cost(k, x, u, d)
-    }
-    fn constraints(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut Self::KnotData,
-        g: &mut DVector<f64>,
-    ) {
-        self.0.constraints(k, x, u, d, g)
-    }
-    fn linearize(
-        &self,
-        k: usize,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        d: &mut Self::KnotData,
-        out: &mut KnotDerivatives,
-    ) {
-        self.0.linearize(k, x, u, d, out)
-    }
+    crate::common::delegate_problem!(LqrProblem);
     fn prefetch_knot_data(&self, _knot: usize, data: &Self::KnotData) {
         self.1.fetch_add(1, Ordering::Relaxed);
         sbcd_solver::prefetch(std::slice::from_ref(data));

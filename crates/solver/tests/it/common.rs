@@ -8,6 +8,8 @@ use sbcd_solver::{KnotDerivatives, Problem};
 /// each handed to `self.0` (`Inner` its type), so that a wrapper writes only
 /// the provided methods it changes (`Inner; but linearize`: all but
 /// `linearize`, which the wrapper writes).
+// Not every test binary that includes this module wraps a problem.
+#[allow(unused_macros)]
 macro_rules! delegate_problem {
     ($inner:ty) => {
         crate::common::delegate_problem!($inner; but linearize);
@@ -89,6 +91,7 @@ macro_rules! delegate_problem {
         }
     };
 }
+#[allow(unused_imports)]
 pub(crate) use delegate_problem;
 
 /// A double integrator `p' = p + dt v`, `v' = v + dt u` driven from rest at

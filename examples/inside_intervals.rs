@@ -22,6 +22,10 @@
 //! (`Settings::boundary_step`, `τ` = `T`, at barrier weights up to `W`,
 //! default 1: every stage).
 //!
+//! `--gap-weight M`, `--weight-reduction R` and `--weight-exponent X` set
+//! `Settings::gap_merit_weight`, `BarrierSettings::weight_reduction` and
+//! `weight_exponent` of the solve with the rows.
+//!
 //! `--late-stage I --late-scale S --late-exponent E` bring the rows inside
 //! the intervals in at barrier stage `I` of the solve with them, with their
 //! own threshold (`BarrierSettings::late_rows_stage`,
@@ -75,6 +79,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut late_stage: Option<usize> = None;
     let mut late_scale: Option<f64> = None;
     let mut late_exponent: Option<f64> = None;
+    let mut gap_weight: Option<f64> = None;
+    let mut weight_reduction: Option<f64> = None;
+    let mut weight_exponent: Option<f64> = None;
     let mut boundary_fraction: Option<f64> = None;
     let mut boundary_weight = 1.0;
     let mut tasks: Vec<PathBuf> = Vec::new();
@@ -91,6 +98,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--late-stage" => late_stage = Some(value_of(&mut args, &arg)?),
             "--late-exponent" => late_exponent = Some(value_of(&mut args, &arg)?),
             "--late-scale" => late_scale = Some(value_of(&mut args, &arg)?),
+            "--weight-reduction" => weight_reduction = Some(value_of(&mut args, &arg)?),
+            "--weight-exponent" => weight_exponent = Some(value_of(&mut args, &arg)?),
+            "--gap-weight" => gap_weight = Some(value_of(&mut args, &arg)?),
             "--boundary-fraction" => boundary_fraction = Some(value_of(&mut args, &arg)?),
             "--boundary-weight" => boundary_weight = value_of(&mut args, &arg)?,
             "--enter-at" => enter_at = Some(value_of(&mut args, &arg)?),
@@ -134,6 +144,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             if let Some(scale) = late_scale {
                 settings.barrier.late_rows_threshold_scale = scale;
+            }
+            if let Some(r) = weight_reduction {
+                settings.barrier.weight_reduction = r;
+            }
+            if let Some(e) = weight_exponent {
+                settings.barrier.weight_exponent = e;
+            }
+            if let Some(w) = gap_weight {
+                settings.gap_merit_weight = w;
             }
             settings.boundary_step = boundary_fraction.map(|fraction| BoundaryStep {
                 fraction,

@@ -85,24 +85,24 @@ fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
     })
 }
 
-/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e` on the
-/// columns that can be non-zero: all but the CoM position's, which no
-/// orientation depends on (`D_0 = [I 0]` and no stage adds to them), and
-/// which stay zero. Each column is nalgebra's product of that column,
-/// bitwise; the columns left out would only sum zeros (to `−0` where a row
-/// of `a` is all negative, `+0` here: a sign no sum with a non-zero term
-/// keeps).
+/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e`, into
+/// `out`, on the columns that can be non-zero: all but the CoM position's,
+/// which no orientation depends on (`D_0 = [I 0]` and no stage adds to
+/// them), and which are set to zero. Each column is nalgebra's product of
+/// that column, bitwise; the columns left out would only sum zeros (to `−0`
+/// where a row of `a` is all negative, `+0` here: a sign no sum with a
+/// non-zero term keeps).
 #[inline]
 fn rotation_product(
+    out: &mut SubstepJacobian,
     a: &Matrix3<f64>,
     d: &SubstepJacobian,
     be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
-) -> SubstepJacobian {
+) {
     const { assert!(col::THETA + 3 == col::P && col::P + 3 == col::V) };
-    let mut out = SubstepJacobian::zeros();
-    product_columns::<3>(&mut out, col::THETA, a, d, be);
-    product_columns::<{ col::N - col::V }>(&mut out, col::V, a, d, be);
-    out
+    product_columns::<3>(out, col::THETA, a, d, be);
+    out.fixed_columns_mut::<3>(col::P).fill(0.0);
+    product_columns::<{ col::N - col::V }>(out, col::V, a, d, be);
 }
 
 /// Columns `first .. first + C` of [`rotation_product`].
@@ -408,6 +408,8 @@ struct Stage {
     iw_inv: Matrix3<f64>,
     omega: Vector3<f64>,
     rotation: Vector3<f64>,
+    /// `|a|²` of the rotation, for `Exp(a)` and `J_l(a)`.
+    angle_sq: f64,
     exp: UnitQuaternion<f64>,
     /// The evaluation time as a fraction of `τ`.
     kappa: f64,
@@ -491,6 +493,11 @@ pub struct Sbcd {
     params: ModelParams,
     layout: Layout,
     inertia_inv: Matrix3<f64>,
+    /// The diagonal of `I⁻¹` when its other entries are zero (a robot's
+    /// principal axes along the body's).
+    inertia_inv_diagonal: Option<Vector3<f64>>,
+    /// Whether the momentum offset `L̂` is zero.
+    momentum_offset_zero: bool,
 }
 
 impl Sbcd {
@@ -505,7 +512,11 @@ impl Sbcd {
                 value: [0, 1, 2].map(|r| [0, 1, 2].map(|c| robot.inertia[(r, c)])),
                 reason: "must be invertible",
             })?;
+        let off_diagonal_zero =
+            (0..3).all(|r| (0..3).all(|c| r == c || inertia_inv[(r, c)] == 0.0));
         Ok(Self {
+            inertia_inv_diagonal: off_diagonal_zero.then(|| inertia_inv.diagonal()),
+            momentum_offset_zero: robot.momentum_offset == Vector3::zeros(),
             robot,
             params,
             layout: Layout::new(n_ends),
@@ -543,6 +554,7 @@ impl Sbcd {
             iw_inv: Matrix3::zeros(),
             omega: Vector3::zeros(),
             rotation: Vector3::zeros(),
+            angle_sq: 0.0,
             exp: UnitQuaternion::identity(),
             kappa: 0.0,
             span: 0.0,
@@ -833,20 +845,39 @@ impl Sbcd {
         let h = HyperbolicValues::new(agg.stiffness_sq, delta);
         let dv = start.v * h.cm1 + agg.com_acceleration * h.s1;
         let l = start.l + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass;
-        let r = so3::rotation_matrix(q_eval);
-        let r_iinv = r * self.inertia_inv;
-        let iw_inv = r_iinv * r.transpose();
-        let omega = iw_inv * l - r_iinv * self.robot.momentum_offset;
+        let (r_iinv, iw_inv) = self.world_inertia_inv(q_eval);
+        let omega = if self.momentum_offset_zero {
+            iw_inv * l
+        } else {
+            iw_inv * l - r_iinv * self.robot.momentum_offset
+        };
         let rotation = omega * (tau * span);
+        let angle_sq = rotation.norm_squared();
         out.h = h;
         out.dv = dv;
         out.l = l;
         out.iw_inv = iw_inv;
         out.omega = omega;
         out.rotation = rotation;
-        out.exp = so3::exp(&rotation);
+        out.angle_sq = angle_sq;
+        out.exp = so3::exp_with_angle_sq(&rotation, angle_sq);
         out.kappa = kappa;
         out.span = span;
+    }
+
+    /// `R I⁻¹` and `I_w⁻¹ = R I⁻¹ Rᵀ` at orientation `q`, `R = R(q)`. With a
+    /// diagonal `I⁻¹`, `R I⁻¹` scales the columns of `R`: the full
+    /// product's other two terms are exact zeros, so every entry has the
+    /// same value (up to the sign of a zero), as has `ω` without the
+    /// product with a zero `L̂`.
+    #[inline]
+    fn world_inertia_inv(&self, q: &UnitQuaternion<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
+        let r = so3::rotation_matrix(q);
+        let r_iinv = match &self.inertia_inv_diagonal {
+            Some(d) => Matrix3::from_fn(|i, k| r[(i, k)] * d[k]),
+            None => r * self.inertia_inv,
+        };
+        (r_iinv, r_iinv * r.transpose())
     }
 
     /// `x_{k+1}` from the forward pass in `data`.
@@ -887,6 +918,9 @@ impl Sbcd {
     /// δ' = R(Exp(a)) δ_i + J_l(a) (span τ δω + ω span δτ)       (J_l(a) ω = ω)
     /// δω = (I_w⁻¹ [L×] − [ω×]) δ_e + I_w⁻¹ δL(κτ)
     /// ```
+    ///
+    /// into `dn`.
+    #[allow(clippy::too_many_arguments)]
     fn stage_jacobian(
         &self,
         v: Vector3<f64>,
@@ -895,7 +929,8 @@ impl Sbcd {
         st: &Stage,
         d_start: &SubstepJacobian,
         d_eval: Option<&SubstepJacobian>,
-    ) -> SubstepJacobian {
+        dn: &mut SubstepJacobian,
+    ) {
         let m = self.robot.mass;
         let (a0, rbar, etabar, ls) = (
             agg.com_acceleration,
@@ -906,14 +941,21 @@ impl Sbcd {
         let span_time = tau * st.span;
         let delta = tau * st.kappa;
         let h = &st.h.with_slopes();
-        let jl = so3::left_jacobian(&st.rotation);
-        let b = jl * st.iw_inv * span_time;
-        let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
+        let jl = so3::left_jacobian_with_angle_sq(&st.rotation, st.angle_sq);
+        // J_l [I_w⁻¹ | I_w⁻¹ [L×] − [ω×]] as one product: each column is
+        // that of its own product, bitwise.
+        let mut rhs = SMatrix::<f64, 3, 6>::zeros();
+        rhs.fixed_columns_mut::<3>(0).copy_from(&st.iw_inv);
+        rhs.fixed_columns_mut::<3>(3)
+            .copy_from(&(times_skew(&st.iw_inv, &st.l) - skew(&st.omega)));
+        let jl_rhs = jl * rhs;
+        let b: Matrix3<f64> = jl_rhs.fixed_columns::<3>(0) * span_time;
+        let rate: Matrix3<f64> = jl_rhs.fixed_columns::<3>(3) * span_time;
         let turn = so3::rotation_matrix(&st.exp);
-        let mut dn = match d_eval {
-            None => rotation_product(&(turn + rate), d_start, None),
-            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
-        };
+        match d_eval {
+            None => rotation_product(dn, &(turn + rate), d_start, None),
+            Some(d_e) => rotation_product(dn, &turn, d_start, Some((&rate, d_e))),
+        }
         let br = times_skew(&b, &rbar) * (-m);
         let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
         let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
@@ -931,7 +973,6 @@ impl Sbcd {
         c_ls += dl_dls;
         let mut c_tau = dn.column_mut(col::TAU);
         c_tau += dl_dtau;
-        dn
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
@@ -952,14 +993,15 @@ impl Sbcd {
             RotationScheme::FirstOrder => {
                 for (i, st) in data.stages.iter().enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    *next = self.stage_jacobian(v, tau, agg, st, d, None);
+                    self.stage_jacobian(v, tau, agg, st, d, None, next);
                 }
             }
             RotationScheme::Midpoint => {
+                let mut d_mid = SubstepJacobian::zeros();
                 for (i, pair) in data.stages.chunks_exact(2).enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], d, None);
-                    *next = self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid));
+                    self.stage_jacobian(v, tau, agg, &pair[0], d, None, &mut d_mid);
+                    self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid), next);
                 }
             }
         }
@@ -1171,13 +1213,53 @@ mod tests {
                 (a * skew(&v)).as_slice()
             ));
             let (d, e) = (jacobian(seed), jacobian(seed + 1));
-            let one = rotation_product(&a, &d, None);
+            let mut one = SubstepJacobian::repeat(f64::NAN);
+            rotation_product(&mut one, &a, &d, None);
             assert!(same(one.as_slice(), (a * d).as_slice()), "a d, seed {seed}");
-            let two = rotation_product(&a, &d, Some((&b, &e)));
+            let mut two = SubstepJacobian::repeat(f64::NAN);
+            rotation_product(&mut two, &a, &d, Some((&b, &e)));
             assert!(
                 same(two.as_slice(), (a * d + b * e).as_slice()),
                 "a d + b e, seed {seed}"
             );
+        }
+    }
+
+    /// Guards the shortcuts for a diagonal `I⁻¹` and a zero `L̂`: the next
+    /// state, `F_x` and `F_u` equal (value for value) those of the full
+    /// products, at sampled points with the samples' robot made diagonal
+    /// and its offset zero.
+    #[test]
+    fn the_diagonal_inertia_shortcut_changes_no_value() {
+        use crate::check::TransitionSampler;
+        let mut sampler = TransitionSampler::new(5, 2);
+        for _ in 0..100 {
+            let s = sampler.next_sample();
+            let mut robot = s.robot;
+            robot.inertia = Matrix3::from_diagonal(&robot.inertia.diagonal());
+            robot.momentum_offset = Vector3::zeros();
+            let fast = Sbcd::new(robot, s.params, 2).unwrap();
+            assert!(fast.inertia_inv_diagonal.is_some() && fast.momentum_offset_zero);
+            let full = Sbcd {
+                inertia_inv_diagonal: None,
+                momentum_offset_zero: false,
+                ..fast.clone()
+            };
+            let layout = fast.layout();
+            let run = |model: &Sbcd| {
+                let mut data = model.create_data();
+                let mut next = vec![0.0; layout.nx()];
+                let mut fx = DMatrix::zeros(layout.ndx(), layout.ndx());
+                let mut fu = DMatrix::zeros(layout.ndx(), layout.nu());
+                model.step_with_jacobians(&s.x, &s.u, &mut data, &mut next, &mut fx, &mut fu);
+                (next, fx, fu)
+            };
+            #[allow(clippy::float_cmp)]
+            let same = |a: &[f64], b: &[f64]| a == b;
+            let (a, b) = (run(&fast), run(&full));
+            assert!(same(&a.0, &b.0), "next state");
+            assert!(same(a.1.as_slice(), b.1.as_slice()), "F_x");
+            assert!(same(a.2.as_slice(), b.2.as_slice()), "F_u");
         }
     }
 

@@ -91,8 +91,9 @@ fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
 /// them), and which are set to zero. Each column is nalgebra's product of
 /// that column, bitwise; the columns left out would only sum zeros (to `−0`
 /// where a row of `a` is all negative, `+0` here: a sign no sum with a
-/// non-zero term keeps).
-#[inline]
+/// non-zero term keeps). Always inlined: each call site's `be` is known
+/// (out of line, the one body tests it and ran 1.08× the linearisation's time).
+#[inline(always)]
 fn rotation_product(
     out: &mut SubstepJacobian,
     a: &Matrix3<f64>,
@@ -178,6 +179,12 @@ impl HyperbolicValues {
 
     #[inline]
     pub(crate) fn new(lambda_sq: f64, delta: f64) -> Self {
+        Self::with_lambda(lambda_sq, lambda_sq.sqrt(), delta)
+    }
+
+    /// [`Self::new`] given `λ̄ = √λ̄²`, which the stages of one interval share.
+    #[inline]
+    fn with_lambda(lambda_sq: f64, lambda: f64, delta: f64) -> Self {
         let d2 = delta * delta;
         let z = lambda_sq * d2;
         let (c, cm1, s1, c2) = if Self::series(lambda_sq, delta) {
@@ -192,7 +199,6 @@ impl HyperbolicValues {
             let cm1 = z * c2;
             (1.0 + cm1, cm1, delta * s, d2 * c2)
         } else {
-            let lambda = lambda_sq.sqrt();
             let e = (lambda * delta).exp();
             let ie = 1.0 / e;
             let c = 0.5 * (e + ie);
@@ -417,13 +423,14 @@ struct Stage {
     span: f64,
 }
 
-/// What every stage of one interval reads of its start: `v`, `L`, `τ` and
-/// the aggregates.
+/// What every stage of one interval reads of its start: `v`, `L`, `τ`, the
+/// aggregates and `λ̄ = √λ̄²`.
 struct IntervalStart<'a> {
     v: Vector3<f64>,
     l: Vector3<f64>,
     tau: f64,
     agg: &'a Aggregates,
+    lambda: f64,
 }
 
 /// Per-knot scratch of [`Sbcd`], created once by [`Sbcd::create_data`] and
@@ -789,6 +796,7 @@ impl Sbcd {
             l: xs.angular_momentum(),
             tau: InputView::new(u).duration(),
             agg: &agg,
+            lambda: agg.stiffness_sq.sqrt(),
         };
         // Base rotation, sub-step by sub-step, R re-evaluated at each stage,
         // each stage written in place.
@@ -842,7 +850,7 @@ impl Sbcd {
     ) {
         let (agg, tau) = (start.agg, start.tau);
         let delta = tau * kappa;
-        let h = HyperbolicValues::new(agg.stiffness_sq, delta);
+        let h = HyperbolicValues::with_lambda(agg.stiffness_sq, start.lambda, delta);
         let dv = start.v * h.cm1 + agg.com_acceleration * h.s1;
         let l = start.l + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass;
         let (r_iinv, iw_inv) = self.world_inertia_inv(q_eval);

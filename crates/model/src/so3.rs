@@ -32,13 +32,7 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 /// `Exp(θ)`: the unit quaternion rotating by angle `|θ|` about `θ/|θ|`.
 #[inline]
 pub fn exp(theta: &Vector3<f64>) -> UnitQuaternion<f64> {
-    exp_with_angle_sq(theta, theta.norm_squared())
-}
-
-/// [`exp`] given `|θ|²` (`θ.norm_squared()`, bitwise), for a caller that
-/// keeps it for [`left_jacobian_with_angle_sq`] of the same `θ`.
-#[inline]
-pub fn exp_with_angle_sq(theta: &Vector3<f64>, angle_sq: f64) -> UnitQuaternion<f64> {
+    let angle_sq = theta.norm_squared();
     let angle = angle_sq.sqrt();
     let half = 0.5 * angle;
     // sin(φ/2)/φ, by series near 0 where the quotient is 0/0 (the series
@@ -135,12 +129,12 @@ fn inverse_coefficient(angle_sq: f64) -> f64 {
     }
 }
 
-/// `I + a [θ×] + b [θ×]²`, using `[θ×]² = θθᵀ − |θ|² I` (`angle_sq = |θ|²`).
+/// `I + a [θ×] + b [θ×]²`, using `[θ×]² = θθᵀ − |θ|² I`.
 #[inline]
-fn series_matrix(theta: &Vector3<f64>, angle_sq: f64, a: f64, b: f64) -> Matrix3<f64> {
+fn series_matrix(theta: &Vector3<f64>, a: f64, b: f64) -> Matrix3<f64> {
     let s = skew(theta);
     let mut m = theta * theta.transpose() * b;
-    let d = 1.0 - b * angle_sq;
+    let d = 1.0 - b * theta.norm_squared();
     m[(0, 0)] += d;
     m[(1, 1)] += d;
     m[(2, 2)] += d;
@@ -150,37 +144,27 @@ fn series_matrix(theta: &Vector3<f64>, angle_sq: f64, a: f64, b: f64) -> Matrix3
 /// The left Jacobian `J_l(θ)`: `Exp(θ + δ) ≈ Exp(J_l(θ) δ) ⊗ Exp(θ)`.
 #[inline]
 pub fn left_jacobian(theta: &Vector3<f64>) -> Matrix3<f64> {
-    left_jacobian_with_angle_sq(theta, theta.norm_squared())
-}
-
-/// [`left_jacobian`] given `|θ|²` (`θ.norm_squared()`, bitwise), as
-/// [`exp_with_angle_sq`] takes it: `|θ|²` once for both.
-#[inline]
-pub fn left_jacobian_with_angle_sq(theta: &Vector3<f64>, angle_sq: f64) -> Matrix3<f64> {
-    let (a, b) = jacobian_coefficients(angle_sq);
-    series_matrix(theta, angle_sq, a, b)
+    let (a, b) = jacobian_coefficients(theta.norm_squared());
+    series_matrix(theta, a, b)
 }
 
 /// The right Jacobian `J_r(θ) = J_l(−θ)`: `Exp(θ + δ) ≈ Exp(θ) ⊗ Exp(J_r(θ) δ)`.
 #[inline]
 pub fn right_jacobian(theta: &Vector3<f64>) -> Matrix3<f64> {
-    let angle_sq = theta.norm_squared();
-    let (a, b) = jacobian_coefficients(angle_sq);
-    series_matrix(theta, angle_sq, -a, b)
+    let (a, b) = jacobian_coefficients(theta.norm_squared());
+    series_matrix(theta, -a, b)
 }
 
 /// The inverse left Jacobian: `Log(Exp(δ) ⊗ Exp(θ)) ≈ θ + J_l⁻¹(θ) δ`.
 #[inline]
 pub fn left_jacobian_inverse(theta: &Vector3<f64>) -> Matrix3<f64> {
-    let angle_sq = theta.norm_squared();
-    series_matrix(theta, angle_sq, -0.5, inverse_coefficient(angle_sq))
+    series_matrix(theta, -0.5, inverse_coefficient(theta.norm_squared()))
 }
 
 /// The inverse right Jacobian: `Log(Exp(θ) ⊗ Exp(δ)) ≈ θ + J_r⁻¹(θ) δ`.
 #[inline]
 pub fn right_jacobian_inverse(theta: &Vector3<f64>) -> Matrix3<f64> {
-    let angle_sq = theta.norm_squared();
-    series_matrix(theta, angle_sq, 0.5, inverse_coefficient(angle_sq))
+    series_matrix(theta, 0.5, inverse_coefficient(theta.norm_squared()))
 }
 
 /// The orientation error `e = Log(q ⊗ q_ref⁻¹)` (that is `q ⊖ q_ref`) and its

@@ -85,25 +85,24 @@ fn times_skew(a: &Matrix3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
     })
 }
 
-/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e`, into
-/// `out`, on the columns that can be non-zero: all but the CoM position's,
-/// which no orientation depends on (`D_0 = [I 0]` and no stage adds to
-/// them), and which are set to zero. Each column is nalgebra's product of
-/// that column, bitwise; the columns left out would only sum zeros (to `−0`
-/// where a row of `a` is all negative, `+0` here: a sign no sum with a
-/// non-zero term keeps). Always inlined: each call site's `be` is known
-/// (out of line, the one body tests it and ran 1.08× the linearisation's time).
-#[inline(always)]
+/// `a d` (plus `b e` when given) for sub-step Jacobians `d`, `e` on the
+/// columns that can be non-zero: all but the CoM position's, which no
+/// orientation depends on (`D_0 = [I 0]` and no stage adds to them), and
+/// which stay zero. Each column is nalgebra's product of that column,
+/// bitwise; the columns left out would only sum zeros (to `−0` where a row
+/// of `a` is all negative, `+0` here: a sign no sum with a non-zero term
+/// keeps).
+#[inline]
 fn rotation_product(
-    out: &mut SubstepJacobian,
     a: &Matrix3<f64>,
     d: &SubstepJacobian,
     be: Option<(&Matrix3<f64>, &SubstepJacobian)>,
-) {
+) -> SubstepJacobian {
     const { assert!(col::THETA + 3 == col::P && col::P + 3 == col::V) };
-    product_columns::<3>(out, col::THETA, a, d, be);
-    out.fixed_columns_mut::<3>(col::P).fill(0.0);
-    product_columns::<{ col::N - col::V }>(out, col::V, a, d, be);
+    let mut out = SubstepJacobian::zeros();
+    product_columns::<3>(&mut out, col::THETA, a, d, be);
+    product_columns::<{ col::N - col::V }>(&mut out, col::V, a, d, be);
+    out
 }
 
 /// Columns `first .. first + C` of [`rotation_product`].
@@ -414,8 +413,6 @@ struct Stage {
     iw_inv: Matrix3<f64>,
     omega: Vector3<f64>,
     rotation: Vector3<f64>,
-    /// `|a|²` of the rotation, for `Exp(a)` and `J_l(a)`.
-    angle_sq: f64,
     exp: UnitQuaternion<f64>,
     /// The evaluation time as a fraction of `τ`.
     kappa: f64,
@@ -561,7 +558,6 @@ impl Sbcd {
             iw_inv: Matrix3::zeros(),
             omega: Vector3::zeros(),
             rotation: Vector3::zeros(),
-            angle_sq: 0.0,
             exp: UnitQuaternion::identity(),
             kappa: 0.0,
             span: 0.0,
@@ -860,15 +856,13 @@ impl Sbcd {
             iw_inv * l - r_iinv * self.robot.momentum_offset
         };
         let rotation = omega * (tau * span);
-        let angle_sq = rotation.norm_squared();
         out.h = h;
         out.dv = dv;
         out.l = l;
         out.iw_inv = iw_inv;
         out.omega = omega;
         out.rotation = rotation;
-        out.angle_sq = angle_sq;
-        out.exp = so3::exp_with_angle_sq(&rotation, angle_sq);
+        out.exp = so3::exp(&rotation);
         out.kappa = kappa;
         out.span = span;
     }
@@ -926,9 +920,6 @@ impl Sbcd {
     /// δ' = R(Exp(a)) δ_i + J_l(a) (span τ δω + ω span δτ)       (J_l(a) ω = ω)
     /// δω = (I_w⁻¹ [L×] − [ω×]) δ_e + I_w⁻¹ δL(κτ)
     /// ```
-    ///
-    /// into `dn`.
-    #[allow(clippy::too_many_arguments)]
     fn stage_jacobian(
         &self,
         v: Vector3<f64>,
@@ -937,8 +928,7 @@ impl Sbcd {
         st: &Stage,
         d_start: &SubstepJacobian,
         d_eval: Option<&SubstepJacobian>,
-        dn: &mut SubstepJacobian,
-    ) {
+    ) -> SubstepJacobian {
         let m = self.robot.mass;
         let (a0, rbar, etabar, ls) = (
             agg.com_acceleration,
@@ -949,21 +939,14 @@ impl Sbcd {
         let span_time = tau * st.span;
         let delta = tau * st.kappa;
         let h = &st.h.with_slopes();
-        let jl = so3::left_jacobian_with_angle_sq(&st.rotation, st.angle_sq);
-        // J_l [I_w⁻¹ | I_w⁻¹ [L×] − [ω×]] as one product: each column is
-        // that of its own product, bitwise.
-        let mut rhs = SMatrix::<f64, 3, 6>::zeros();
-        rhs.fixed_columns_mut::<3>(0).copy_from(&st.iw_inv);
-        rhs.fixed_columns_mut::<3>(3)
-            .copy_from(&(times_skew(&st.iw_inv, &st.l) - skew(&st.omega)));
-        let jl_rhs = jl * rhs;
-        let b: Matrix3<f64> = jl_rhs.fixed_columns::<3>(0) * span_time;
-        let rate: Matrix3<f64> = jl_rhs.fixed_columns::<3>(3) * span_time;
+        let jl = so3::left_jacobian(&st.rotation);
+        let b = jl * st.iw_inv * span_time;
+        let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
         let turn = so3::rotation_matrix(&st.exp);
-        match d_eval {
-            None => rotation_product(dn, &(turn + rate), d_start, None),
-            Some(d_e) => rotation_product(dn, &turn, d_start, Some((&rate, d_e))),
-        }
+        let mut dn = match d_eval {
+            None => rotation_product(&(turn + rate), d_start, None),
+            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
+        };
         let br = times_skew(&b, &rbar) * (-m);
         let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
         let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
@@ -981,6 +964,7 @@ impl Sbcd {
         c_ls += dl_dls;
         let mut c_tau = dn.column_mut(col::TAU);
         c_tau += dl_dtau;
+        dn
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
@@ -1001,15 +985,14 @@ impl Sbcd {
             RotationScheme::FirstOrder => {
                 for (i, st) in data.stages.iter().enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    self.stage_jacobian(v, tau, agg, st, d, None, next);
+                    *next = self.stage_jacobian(v, tau, agg, st, d, None);
                 }
             }
             RotationScheme::Midpoint => {
-                let mut d_mid = SubstepJacobian::zeros();
                 for (i, pair) in data.stages.chunks_exact(2).enumerate() {
                     let (d, next) = start_and_next(jacobians, i);
-                    self.stage_jacobian(v, tau, agg, &pair[0], d, None, &mut d_mid);
-                    self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid), next);
+                    let d_mid = self.stage_jacobian(v, tau, agg, &pair[0], d, None);
+                    *next = self.stage_jacobian(v, tau, agg, &pair[1], d, Some(&d_mid));
                 }
             }
         }
@@ -1221,11 +1204,9 @@ mod tests {
                 (a * skew(&v)).as_slice()
             ));
             let (d, e) = (jacobian(seed), jacobian(seed + 1));
-            let mut one = SubstepJacobian::repeat(f64::NAN);
-            rotation_product(&mut one, &a, &d, None);
+            let one = rotation_product(&a, &d, None);
             assert!(same(one.as_slice(), (a * d).as_slice()), "a d, seed {seed}");
-            let mut two = SubstepJacobian::repeat(f64::NAN);
-            rotation_product(&mut two, &a, &d, Some((&b, &e)));
+            let two = rotation_product(&a, &d, Some((&b, &e)));
             assert!(
                 same(two.as_slice(), (a * d + b * e).as_slice()),
                 "a d + b e, seed {seed}"

@@ -178,6 +178,12 @@ impl HyperbolicValues {
 
     #[inline]
     pub(crate) fn new(lambda_sq: f64, delta: f64) -> Self {
+        Self::with_lambda(lambda_sq, lambda_sq.sqrt(), delta)
+    }
+
+    /// [`Self::new`] given `λ̄ = √λ̄²`, which the stages of one interval share.
+    #[inline]
+    fn with_lambda(lambda_sq: f64, lambda: f64, delta: f64) -> Self {
         let d2 = delta * delta;
         let z = lambda_sq * d2;
         let (c, cm1, s1, c2) = if Self::series(lambda_sq, delta) {
@@ -192,7 +198,6 @@ impl HyperbolicValues {
             let cm1 = z * c2;
             (1.0 + cm1, cm1, delta * s, d2 * c2)
         } else {
-            let lambda = lambda_sq.sqrt();
             let e = (lambda * delta).exp();
             let ie = 1.0 / e;
             let c = 0.5 * (e + ie);
@@ -415,13 +420,14 @@ struct Stage {
     span: f64,
 }
 
-/// What every stage of one interval reads of its start: `v`, `L`, `τ` and
-/// the aggregates.
+/// What every stage of one interval reads of its start: `v`, `L`, `τ`, the
+/// aggregates and `λ̄ = √λ̄²`.
 struct IntervalStart<'a> {
     v: Vector3<f64>,
     l: Vector3<f64>,
     tau: f64,
     agg: &'a Aggregates,
+    lambda: f64,
 }
 
 /// Per-knot scratch of [`Sbcd`], created once by [`Sbcd::create_data`] and
@@ -491,6 +497,11 @@ pub struct Sbcd {
     params: ModelParams,
     layout: Layout,
     inertia_inv: Matrix3<f64>,
+    /// The diagonal of `I⁻¹` when its other entries are zero (a robot's
+    /// principal axes along the body's).
+    inertia_inv_diagonal: Option<Vector3<f64>>,
+    /// Whether the momentum offset `L̂` is zero.
+    momentum_offset_zero: bool,
 }
 
 impl Sbcd {
@@ -505,7 +516,11 @@ impl Sbcd {
                 value: [0, 1, 2].map(|r| [0, 1, 2].map(|c| robot.inertia[(r, c)])),
                 reason: "must be invertible",
             })?;
+        let off_diagonal_zero =
+            (0..3).all(|r| (0..3).all(|c| r == c || inertia_inv[(r, c)] == 0.0));
         Ok(Self {
+            inertia_inv_diagonal: off_diagonal_zero.then(|| inertia_inv.diagonal()),
+            momentum_offset_zero: robot.momentum_offset == Vector3::zeros(),
             robot,
             params,
             layout: Layout::new(n_ends),
@@ -777,6 +792,7 @@ impl Sbcd {
             l: xs.angular_momentum(),
             tau: InputView::new(u).duration(),
             agg: &agg,
+            lambda: agg.stiffness_sq.sqrt(),
         };
         // Base rotation, sub-step by sub-step, R re-evaluated at each stage,
         // each stage written in place.
@@ -830,13 +846,15 @@ impl Sbcd {
     ) {
         let (agg, tau) = (start.agg, start.tau);
         let delta = tau * kappa;
-        let h = HyperbolicValues::new(agg.stiffness_sq, delta);
+        let h = HyperbolicValues::with_lambda(agg.stiffness_sq, start.lambda, delta);
         let dv = start.v * h.cm1 + agg.com_acceleration * h.s1;
         let l = start.l + (dv.cross(&agg.cmp_offset) + agg.moment * delta) * self.robot.mass;
-        let r = so3::rotation_matrix(q_eval);
-        let r_iinv = r * self.inertia_inv;
-        let iw_inv = r_iinv * r.transpose();
-        let omega = iw_inv * l - r_iinv * self.robot.momentum_offset;
+        let (r_iinv, iw_inv) = self.world_inertia_inv(q_eval);
+        let omega = if self.momentum_offset_zero {
+            iw_inv * l
+        } else {
+            iw_inv * l - r_iinv * self.robot.momentum_offset
+        };
         let rotation = omega * (tau * span);
         out.h = h;
         out.dv = dv;
@@ -847,6 +865,21 @@ impl Sbcd {
         out.exp = so3::exp(&rotation);
         out.kappa = kappa;
         out.span = span;
+    }
+
+    /// `R I⁻¹` and `I_w⁻¹ = R I⁻¹ Rᵀ` at orientation `q`, `R = R(q)`. With a
+    /// diagonal `I⁻¹`, `R I⁻¹` scales the columns of `R`: the full
+    /// product's other two terms are exact zeros, so every entry has the
+    /// same value (up to the sign of a zero), as has `ω` without the
+    /// product with a zero `L̂`.
+    #[inline]
+    fn world_inertia_inv(&self, q: &UnitQuaternion<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
+        let r = so3::rotation_matrix(q);
+        let r_iinv = match &self.inertia_inv_diagonal {
+            Some(d) => Matrix3::from_fn(|i, k| r[(i, k)] * d[k]),
+            None => r * self.inertia_inv,
+        };
+        (r_iinv, r_iinv * r.transpose())
     }
 
     /// `x_{k+1}` from the forward pass in `data`.
@@ -1178,6 +1211,44 @@ mod tests {
                 same(two.as_slice(), (a * d + b * e).as_slice()),
                 "a d + b e, seed {seed}"
             );
+        }
+    }
+
+    /// Guards the shortcuts for a diagonal `I⁻¹` and a zero `L̂`: the next
+    /// state, `F_x` and `F_u` equal (value for value) those of the full
+    /// products, at sampled points with the samples' robot made diagonal
+    /// and its offset zero.
+    #[test]
+    fn the_diagonal_inertia_shortcut_changes_no_value() {
+        use crate::check::TransitionSampler;
+        let mut sampler = TransitionSampler::new(5, 2);
+        for _ in 0..100 {
+            let s = sampler.next_sample();
+            let mut robot = s.robot;
+            robot.inertia = Matrix3::from_diagonal(&robot.inertia.diagonal());
+            robot.momentum_offset = Vector3::zeros();
+            let fast = Sbcd::new(robot, s.params, 2).unwrap();
+            assert!(fast.inertia_inv_diagonal.is_some() && fast.momentum_offset_zero);
+            let full = Sbcd {
+                inertia_inv_diagonal: None,
+                momentum_offset_zero: false,
+                ..fast.clone()
+            };
+            let layout = fast.layout();
+            let run = |model: &Sbcd| {
+                let mut data = model.create_data();
+                let mut next = vec![0.0; layout.nx()];
+                let mut fx = DMatrix::zeros(layout.ndx(), layout.ndx());
+                let mut fu = DMatrix::zeros(layout.ndx(), layout.nu());
+                model.step_with_jacobians(&s.x, &s.u, &mut data, &mut next, &mut fx, &mut fu);
+                (next, fx, fu)
+            };
+            #[allow(clippy::float_cmp)]
+            let same = |a: &[f64], b: &[f64]| a == b;
+            let (a, b) = (run(&fast), run(&full));
+            assert!(same(&a.0, &b.0), "next state");
+            assert!(same(a.1.as_slice(), b.1.as_slice()), "F_x");
+            assert!(same(a.2.as_slice(), b.2.as_slice()), "F_u");
         }
     }
 

@@ -75,7 +75,11 @@
 //! V_x = Q_x − Q_xu Q_uu⁻¹ Q_u          V_xx = Q_xx − Q_xu Q_uu⁻¹ Q_ux
 //! ```
 //!
-//! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric;
+//! (computed as `V_xx = Q_xx − YᵀY` with `Y = L⁻¹Q_ux`, exactly symmetric,
+//! and `V_x = Q_x − Yᵀy` with `y = L⁻¹Q_u`: one left-looking Cholesky pass
+//! over the panel `[Q_uu + ρI; Q_xu; Q_uᵀ]` gives `L` and, in its lower rows,
+//! `Yᵀ = Q_xu L⁻ᵀ` and `yᵀ`; then `[Kᵀ; kᵀ] = −[Yᵀ; yᵀ] L⁻¹` by one
+//! substitution on those rows, with no explicit `L⁻¹`;
 //! when `F_x` and `F_u` are at most a quarter non-zero, as the identity and
 //! zero rows of integrator states make them, the linearisation stores them
 //! without their zeros (on the pattern of [`Problem::dynamics_pattern`]

@@ -2,7 +2,7 @@
 //! recursion, and the quadratic model along the full step (the maths is in
 //! the crate documentation).
 
-use crate::dense::{self, Part, Shape, Start};
+use crate::dense::{self, Part, Start};
 use crate::knot::all_finite;
 use crate::workspace::{Jacobian, Workspace};
 
@@ -37,7 +37,6 @@ impl<D> Workspace<D> {
         let n = ws.horizon;
         let (ndx, nu) = (ws.ndx, ws.nu);
         use Part::{Full, Lower};
-        use Shape::Dense;
         let small = dense::is_small(ndx, nu);
         {
             let d = &ws.knots[n].derivs;
@@ -107,7 +106,7 @@ impl<D> Workspace<D> {
                 let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
                 for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
                     dense::gemm_tn_via_transpose(
-                        small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full, Dense,
+                        small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full,
                     );
                 }
                 // Q blocks (lower triangles of the symmetric ones) as NN products
@@ -129,81 +128,48 @@ impl<D> Workspace<D> {
                 for (q, cost, rows, cols, f, f_t, v_f, part) in blocks {
                     q.copy_from_slice(cost);
                     dense::gemm_tn_via_transpose(
-                        small, q, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part, Dense,
+                        small, q, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part,
                     );
                 }
-            }
-            for i in 0..nu {
-                ws.quu[(i, i)] += reg;
             }
             ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
             kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
             ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
             kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
-            if !dense::cholesky_in_place(ws.quu.as_mut_slice(), nu) {
+            // The panel [Q_uu + ρI; Q_xu; q_uᵀ] (its lower part), factorised in
+            // one pass: L, then Yᵀ = Q_xu L⁻ᵀ and yᵀ = (L⁻¹ q_u)ᵀ.
+            let mp = nu + ndx + 1;
+            let panel = ws.factor_panel.as_mut_slice();
+            let (quu, qu) = (ws.quu.as_slice(), ws.qu.as_slice());
+            for j in 0..nu {
+                let col = &mut panel[j * mp..(j + 1) * mp];
+                col[j..nu].copy_from_slice(&quu[j * nu + j..(j + 1) * nu]);
+                col[j] += reg;
+                col[nu + ndx] = qu[j];
+            }
+            dense::transpose_strided(&mut panel[nu..], mp, ws.qux.as_slice(), nu, nu, ndx);
+            if !dense::cholesky_panel(panel, mp, nu) {
                 return Err(BackwardFailure::Factorization);
             }
-            let l = ws.quu.as_slice();
-            // L⁻¹ and L⁻ᵀ (forward substitution on I), y = L⁻¹ Q_u, Y = L⁻¹ Q_ux
-            // (a product with the explicit triangular L⁻¹: register-blocked,
-            // where a substitution reloads and stores Y per term; tiny
-            // sizes keep the substitution).
-            // L⁻¹ is kept per knot for the chord model and the second-order corrections.
-            dense::invert_lower(
-                l,
-                nu,
-                ws.factor_inverses[k].as_mut_slice(),
-                ws.quu_factor_inverse_t.as_mut_slice(),
-                ws.quu_factor_reciprocals.as_mut_slice(),
-            );
-            ws.scaled_qu
-                .as_mut_slice()
-                .copy_from_slice(ws.qu.as_slice());
-            dense::solve_lower_in_place(l, nu, ws.scaled_qu.as_mut_slice());
-            let linv = ws.factor_inverses[k].as_slice();
-            if small {
-                ws.scaled_qux
-                    .as_mut_slice()
-                    .copy_from_slice(ws.qux.as_slice());
-                dense::solve_lower_in_place(l, nu, ws.scaled_qux.as_mut_slice());
-            } else {
-                dense::gemm_nn(
-                    ws.scaled_qux.as_mut_slice(),
-                    nu,
-                    nu,
-                    ndx,
-                    nu,
-                    1.0,
-                    linv,
-                    nu,
-                    ws.qux.as_slice(),
-                    nu,
-                    0.0,
-                    Full,
-                    Shape::Lower,
-                );
+            // L is kept per knot for the chord model and the second-order
+            // corrections; y and Y = (Yᵀ)ᵀ for V_x and V_xx.
+            let factor = ws.factors[k].as_mut_slice();
+            let y = ws.scaled_qu.as_mut_slice();
+            for j in 0..nu {
+                let col = &panel[j * mp..(j + 1) * mp];
+                factor[j * nu + j..(j + 1) * nu].copy_from_slice(&col[j..nu]);
+                y[j] = col[nu + ndx];
             }
-            let y = ws.scaled_qu.as_slice();
-            let yy = ws.scaled_qux.as_slice();
-            let yy_t = ws.scaled_qux_t.as_mut_slice();
-            if !small {
-                dense::transpose(yy_t, yy, nu, ndx);
-            }
+            let y_t = &panel[nu..];
+            let yy = ws.scaled_qux.as_mut_slice();
+            dense::transpose_strided(yy, nu, y_t, mp, ndx, nu);
             // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
-            dense::gemm_tn_via_transpose(
-                small,
-                ws.qxx.as_mut_slice(),
-                ndx,
-                ndx,
-                nu,
-                -1.0,
-                yy,
-                yy_t,
-                yy,
-                1.0,
-                Lower,
-                Dense,
-            );
+            let qxx = ws.qxx.as_mut_slice();
+            if small {
+                dense::gemm_tn(qxx, ndx, ndx, nu, -1.0, yy, yy, 1.0, Lower);
+            } else {
+                dense::gemm_nn(qxx, ndx, ndx, ndx, nu, -1.0, y_t, mp, yy, nu, 1.0, Lower);
+            }
             // Q_xx is not needed after this: swap it in as V_xx instead of copying.
             std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
             let vxx = &mut vxx_now[k];
@@ -211,27 +177,15 @@ impl<D> Workspace<D> {
             let vx = &mut vx_now[k];
             vx.as_mut_slice().copy_from_slice(ws.qx.as_slice());
             dense::gemv_tn(vx.as_mut_slice(), -1.0, yy, y, 1.0);
-            // k = −L⁻ᵀy, K = −L⁻ᵀY as products with the explicit L⁻¹ (dot
-            // products and register blocks vectorise; a transposed
-            // substitution does not). L⁻ᵀ is upper triangular.
+            // [Kᵀ; kᵀ] = −[Yᵀ; yᵀ] L⁻¹ by one substitution on the panel's
+            // rows (K = −L⁻ᵀY, k = −L⁻ᵀy), then K in its readers' layout.
+            dense::negated_right_solve(panel, mp, nu);
             let ff = &mut ws.feedforward[k];
             let fb = &mut ws.feedback[k];
-            let linv_t = ws.quu_factor_inverse_t.as_slice();
-            dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
-            dense::gemm_tn_via_transpose(
-                small,
-                fb.as_mut_slice(),
-                nu,
-                ndx,
-                nu,
-                -1.0,
-                linv,
-                linv_t,
-                yy,
-                0.0,
-                Full,
-                Shape::Upper,
-            );
+            dense::transpose_strided(fb.as_mut_slice(), nu, &panel[nu..], mp, ndx, nu);
+            for (j, f) in ff.iter_mut().enumerate() {
+                *f = panel[j * mp + nu + ndx];
+            }
             ws.value_gradient[k]
                 .as_mut_slice()
                 .copy_from_slice(vx.as_slice());
@@ -259,7 +213,7 @@ impl<D> Workspace<D> {
     /// feedforward `−L_k⁻ᵀ L_k⁻¹ q_u,k` it implies.
     pub(crate) fn chord_model(&mut self) -> Model {
         let ws = self;
-        let n = ws.horizon;
+        let (n, nu) = (ws.horizon, ws.nu);
         ws.value_gradient[n]
             .as_mut_slice()
             .copy_from_slice(ws.knots[n].derivs.cost_x.as_slice());
@@ -281,13 +235,13 @@ impl<D> Workspace<D> {
             kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, v_next, 1.0);
             ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
             kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, v_next, 1.0);
-            let linv = ws.factor_inverses[k].as_slice();
+            let l = ws.factors[k].as_slice();
             let y = ws.scaled_qu.as_mut_slice();
-            y.fill(0.0);
-            dense::gemv_acc(y, 1.0, linv, ws.qu.as_slice());
+            y.copy_from_slice(ws.qu.as_slice());
+            dense::solve_lower_in_place(l, nu, y);
             decrease += 0.5 * dense::dot(y, y);
             let ff = &mut ws.feedforward[k];
-            dense::gemv_tn(ff.as_mut_slice(), -1.0, linv, y, 0.0);
+            negated_transposed_solve(l, nu, y, ff.as_mut_slice());
             feedforward_norm = feedforward_norm.max(ff.amax());
             let v = &mut ws.value_gradient[k];
             v.copy_from(&ws.qx);
@@ -323,7 +277,7 @@ impl<D> Workspace<D> {
     /// `v_k = F_xᵀ v_{k+1} + K_kᵀ F_uᵀ v_{k+1} + V_xx,k r_k`, `v_N = V_xx,N r_N`.
     pub(crate) fn soc_backward(&mut self) {
         let ws = self;
-        let n = ws.horizon;
+        let (n, nu) = (ws.horizon, ws.nu);
         ws.soc_v.as_mut_slice().fill(0.0);
         dense::gemv_acc(
             ws.soc_v.as_mut_slice(),
@@ -336,16 +290,11 @@ impl<D> Workspace<D> {
             let v = ws.soc_v.as_slice();
             kw.f_gemv_tn(Jacobian::Input, ws.soc_qu.as_mut_slice(), 1.0, v, 0.0);
             kw.f_gemv_tn(Jacobian::State, ws.soc_qx.as_mut_slice(), 1.0, v, 0.0);
-            let linv = ws.factor_inverses[k].as_slice();
-            ws.soc_y.as_mut_slice().fill(0.0);
-            dense::gemv_acc(ws.soc_y.as_mut_slice(), 1.0, linv, ws.soc_qu.as_slice());
-            dense::gemv_tn(
-                ws.soc_feedforward[k].as_mut_slice(),
-                -1.0,
-                linv,
-                ws.soc_y.as_slice(),
-                0.0,
-            );
+            let l = ws.factors[k].as_slice();
+            let y = ws.soc_y.as_mut_slice();
+            y.copy_from_slice(ws.soc_qu.as_slice());
+            dense::solve_lower_in_place(l, nu, y);
+            negated_transposed_solve(l, nu, y, ws.soc_feedforward[k].as_mut_slice());
             ws.soc_v.copy_from(&ws.soc_qx);
             dense::gemv_tn(
                 ws.soc_v.as_mut_slice(),
@@ -443,6 +392,14 @@ impl<D> Workspace<D> {
             feedforward_norm,
         }
     }
+}
+
+/// `out = −L⁻ᵀ y` with the factor `L` (`n × n`) of a backward pass.
+fn negated_transposed_solve(l: &[f64], n: usize, y: &[f64], out: &mut [f64]) {
+    for (o, v) in out.iter_mut().zip(y) {
+        *o = -v;
+    }
+    dense::solve_lower_transposed_in_place(l, n, out);
 }
 
 #[cfg(test)]

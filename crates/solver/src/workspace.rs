@@ -273,9 +273,9 @@ pub(crate) struct Workspace<D> {
     pub qxx: DMatrix<f64>,
     pub qux: DMatrix<f64>,
     pub quu: DMatrix<f64>,
-    /// `L⁻¹` of every knot's Cholesky factor `Q_uu + ρI = L Lᵀ`, kept for
-    /// the chord model and the second-order corrections.
-    pub factor_inverses: Vec<DMatrix<f64>>,
+    /// Every knot's Cholesky factor `L` of `Q_uu + ρI = L Lᵀ` (its lower
+    /// triangle), kept for the chord model and the second-order corrections.
+    pub factors: Vec<DMatrix<f64>>,
     /// Second-order correction: gap residuals per knot (index 0 unused).
     pub soc_residual: Vec<DVector<f64>>,
     /// Second-order correction: feedforward per knot.
@@ -294,14 +294,12 @@ pub(crate) struct Workspace<D> {
     pub soc_qx: DVector<f64>,
     pub soc_qu: DVector<f64>,
     pub soc_y: DVector<f64>,
-    /// `L⁻¹ Q_ux`.
+    /// `Y = L⁻¹ Q_ux`, the right factor of `YᵀY`.
     pub scaled_qux: DMatrix<f64>,
-    /// `(L⁻¹ Q_ux)ᵀ`, the left factor of `YᵀY` as an NN product.
-    pub scaled_qux_t: DMatrix<f64>,
-    /// `L⁻ᵀ`, the left factor of the feedback `−L⁻ᵀ Y` as an NN product.
-    pub quu_factor_inverse_t: DMatrix<f64>,
-    /// Reciprocals of the diagonal of `L`.
-    pub quu_factor_reciprocals: DVector<f64>,
+    /// The backward pass's panel `[Q_uu + ρI; Q_xu; q_uᵀ]` (`nu + ndx + 1`
+    /// rows, `nu` columns), factorised in place into `[L; Yᵀ; yᵀ]`, then its
+    /// lower rows into the transposed gains `[Kᵀ; kᵀ]`.
+    pub factor_panel: DMatrix<f64>,
     /// `L⁻¹ Q_u`.
     pub scaled_qu: DVector<f64>,
     // Forward-pass and model-rollout scratch.
@@ -321,7 +319,7 @@ pub(crate) struct Workspace<D> {
 const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
 
 /// Whether a horizon of `n` knots of these sizes is long enough to
-/// prefetch: its per-knot blocks (the cost terms, `F`, `V_xx`, `K`, `L⁻¹`
+/// prefetch: its per-knot blocks (the cost terms, `F`, `V_xx`, `K`, `L`
 /// and the rows' `G`) exceed [`PREFETCH_ABOVE_BYTES`].
 fn prefetches(n: usize, ndx: usize, nu: usize, num_constraints: &[usize]) -> bool {
     let blocks = 3 * ndx * ndx + 4 * ndx * nu + 2 * nu * nu;
@@ -413,7 +411,7 @@ impl<D> Workspace<D> {
             qxx: DMatrix::zeros(ndx, ndx),
             qux: DMatrix::zeros(nu, ndx),
             quu: DMatrix::zeros(nu, nu),
-            factor_inverses: vec![DMatrix::zeros(nu, nu); n],
+            factors: vec![DMatrix::zeros(nu, nu); n],
             soc_residual: vecs(n + 1, ndx),
             soc_feedforward: vecs(n, nu),
             step_dx: vecs(n + 1, ndx),
@@ -425,9 +423,7 @@ impl<D> Workspace<D> {
             soc_qu: DVector::zeros(nu),
             soc_y: DVector::zeros(nu),
             scaled_qux: DMatrix::zeros(nu, ndx),
-            scaled_qux_t: DMatrix::zeros(ndx, nu),
-            quu_factor_inverse_t: DMatrix::zeros(nu, nu),
-            quu_factor_reciprocals: DVector::zeros(nu),
+            factor_panel: DMatrix::zeros(nu + ndx + 1, nu),
             scaled_qu: DVector::zeros(nu),
             dx: DVector::zeros(ndx),
             dx_next: DVector::zeros(ndx),
@@ -504,11 +500,7 @@ impl<D> Workspace<D> {
         self.knots[j].prefetch_derivatives();
         // Written at knot j: V_xx's buffer at j + 1 is swapped in as the
         // scratch Q_xx when knot j + 1 ends.
-        for block in [
-            &self.vxx[j + 1],
-            &self.feedback[j],
-            &self.factor_inverses[j],
-        ] {
+        for block in [&self.vxx[j + 1], &self.feedback[j], &self.factors[j]] {
             dense::prefetch(block.as_slice());
         }
         for v in [

@@ -88,7 +88,6 @@ dispatched! {
         ldb: usize,
         beta: f64,
         part: Part,
-        shape: Shape,
     ) => gemm_nn_small_on;
     /// The register-blocked path of [`gemm_nn`]; a call of its own, so that
     /// the small-size path does not pay for its large stack frame.
@@ -109,13 +108,22 @@ dispatched! {
         ldb: usize,
         beta: f64,
         part: Part,
-        shape: Shape,
     ) => gemm_nn_blocked_on;
     /// Writes the transpose of the column-major `rows × cols` matrix `a`
     /// into `at` (`cols × rows`), so that `Aᵀ B` products can run as
-    /// [`gemm_nn`] (see [`transpose_on`]).
+    /// [`gemm_nn`] (see [`transpose_strided_on`]).
     pub(crate) fn transpose<'a>(at: &'a mut [f64], a: &'a [f64], rows: usize, cols: usize)
         => transpose_on;
+    /// [`transpose`] of a `rows × cols` block of leading dimension `lda`
+    /// into one of leading dimension `ldat` (blocks of a tall panel).
+    pub(crate) fn transpose_strided<'a>(
+        at: &'a mut [f64],
+        ldat: usize,
+        a: &'a [f64],
+        lda: usize,
+        rows: usize,
+        cols: usize,
+    ) => transpose_strided_on;
     /// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and
     /// `j` in `b_columns` (see [`gemm_tn_on_columns_on`]).
     #[allow(
@@ -207,18 +215,6 @@ fn gemm_tn_on<I: Isa>(
 /// `B` feeds [`Isa::BLOCK_ROWS`] products. The accumulators plus the `A` slice
 /// and one broadcast fit in the 16 vector registers of x86-64.
 const BLOCK_COLS: usize = 4;
-
-/// Which entries of the `m × k` matrix `A` of [`gemm_nn`] may be nonzero.
-#[derive(Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Shape {
-    /// Every entry.
-    Dense,
-    /// On and below the diagonal (`A[i, p] = 0` for `p > i`): the
-    /// products with the zeros outside the diagonal blocks are skipped.
-    Lower,
-    /// On and above the diagonal (`A[i, p] = 0` for `p < i`).
-    Upper,
-}
 
 /// The accumulators of one `MR × NR` register block: per column, `Q`
 /// four-lane vectors, then a pair and an odd row where `MR` asks for them.
@@ -357,19 +353,11 @@ fn block_nn_store<
     ldb: usize,
     beta: f64,
     part: Part,
-    shape: Shape,
     i: usize,
     j: usize,
     skip: usize,
 ) {
-    // Range of p where some row of the block has a nonzero A[i, p].
-    let (p0, p1) = match shape {
-        Shape::Dense => (0, k),
-        Shape::Lower => (0, k.min(i + MR)),
-        Shape::Upper => (i.min(k), k),
-    };
-    let (quads, pairs, odd) =
-        block_nn::<I, MR, Q, PAIR, ODD, NR>(isa, a, lda, b, ldb, i, j, p0, p1);
+    let (quads, pairs, odd) = block_nn::<I, MR, Q, PAIR, ODD, NR>(isa, a, lda, b, ldb, i, j, 0, k);
     let (alpha4, beta4) = (isa.splat4(alpha), isa.splat4(beta));
     let (alpha2, beta2) = (isa.splat2(alpha), isa.splat2(beta));
     for jj in 0..NR {
@@ -445,7 +433,6 @@ fn column_block_nn<I: Isa, const NR: usize>(
     ldb: usize,
     beta: f64,
     part: Part,
-    shape: Shape,
     j: usize,
 ) {
     // In lower mode the blocks whose last row lies above column j are empty.
@@ -461,7 +448,7 @@ fn column_block_nn<I: Isa, const NR: usize>(
         };
         ($mr:expr, $q:expr, $pair:expr, $odd:expr, $skip:expr) => {
             block_nn_store::<I, { $mr }, { $q }, $pair, $odd, NR>(
-                isa, c, ldc, k, alpha, a, lda, b, ldb, beta, part, shape, i, j, $skip,
+                isa, c, ldc, k, alpha, a, lda, b, ldb, beta, part, i, j, $skip,
             )
         };
     }
@@ -545,7 +532,6 @@ fn gemm_nn_small_on<I: Isa>(
     ldb: usize,
     beta: f64,
     part: Part,
-    shape: Shape,
 ) {
     for j in 0..n {
         let i_start = match part {
@@ -553,15 +539,10 @@ fn gemm_nn_small_on<I: Isa>(
             Part::Lower => j,
         };
         for i in i_start..m {
-            let (p0, p1) = match shape {
-                Shape::Dense => (0, k),
-                Shape::Lower => (0, k.min(i + 1)),
-                Shape::Upper => (i.min(k), k),
-            };
             let mut v = 0.0;
-            if p0 < p1 {
-                let a_row = a[i + p0 * lda..].iter().step_by(lda);
-                for (a_ip, b_pj) in a_row.zip(&b[p0 + j * ldb..p1 + j * ldb]) {
+            if k > 0 {
+                let a_row = a[i..].iter().step_by(lda);
+                for (a_ip, b_pj) in a_row.zip(&b[j * ldb..k + j * ldb]) {
                     v = isa.mul_add(*a_ip, *b_pj, v);
                 }
             }
@@ -573,10 +554,7 @@ fn gemm_nn_small_on<I: Isa>(
 /// `C = beta·C + alpha·A B` for column-major `A` (`m × k`, leading
 /// dimension `lda`), `B` (`k × n`, `ldb`) and `C` (`m × n`, `ldc`); with
 /// `beta == 0` the old `C` is not read. With [`Part::Lower`] only
-/// `C[i, j]` with `i ≥ j` is written; `shape` says which triangle of `A`
-/// is nonzero, and the products with the other one are skipped, except
-/// within the blocks on the diagonal: there the zeros must be stored.
-/// Nothing allocates. Register-blocked outer products (see [`block_nn`]): the
+/// `C[i, j]` with `i ≥ j` is written. Nothing allocates. Register-blocked outer products (see [`block_nn`]): the
 /// backward pass's kernel, where [`gemm_tn`]'s dot products would be bound
 /// by loads and horizontal sums.
 #[inline]
@@ -597,16 +575,15 @@ pub(crate) fn gemm_nn(
     ldb: usize,
     beta: f64,
     part: Part,
-    shape: Shape,
 ) {
     debug_assert!(lda >= m && ldb >= k && ldc >= m);
     debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
     debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
     debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
     if m * n * k <= SMALL_PRODUCT {
-        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
+        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part);
     } else {
-        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part, shape);
+        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part);
     }
 }
 
@@ -630,33 +607,24 @@ fn gemm_nn_blocked_on<I: Isa>(
     ldb: usize,
     beta: f64,
     part: Part,
-    shape: Shape,
 ) {
     let mut j = 0;
     while j + BLOCK_COLS <= n {
         if j + BLOCK_COLS + 1 == n {
             // One column left over: a 5-column last block (as for the rows).
             column_block_nn::<I, { BLOCK_COLS + 1 }>(
-                isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
+                isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j,
             );
             return;
         }
-        column_block_nn::<I, BLOCK_COLS>(
-            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
-        );
+        column_block_nn::<I, BLOCK_COLS>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j);
         j += BLOCK_COLS;
     }
     match n - j {
         0 => {}
-        1 => column_block_nn::<I, 1>(
-            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
-        ),
-        2 => column_block_nn::<I, 2>(
-            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
-        ),
-        _ => column_block_nn::<I, 3>(
-            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, shape, j,
-        ),
+        1 => column_block_nn::<I, 1>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
+        2 => column_block_nn::<I, 2>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
+        _ => column_block_nn::<I, 3>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
     }
 }
 
@@ -675,8 +643,7 @@ pub(crate) const fn is_small(ndx: usize, nu: usize) -> bool {
 
 /// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
 /// `C` (`m × n`): by [`gemm_tn`] when `small`, else by [`gemm_nn`] on `a_t`,
-/// the transpose of `A` the caller wrote (skipped when small), with
-/// nonzero pattern `shape`.
+/// the transpose of `A` the caller wrote (skipped when small).
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
@@ -693,42 +660,58 @@ pub(crate) fn gemm_tn_via_transpose(
     b: &[f64],
     beta: f64,
     part: Part,
-    shape: Shape,
 ) {
     if small {
         gemm_tn(c, m, n, k, alpha, a, b, beta, part);
     } else {
-        gemm_nn(c, m, m, n, k, alpha, a_t, m, b, k, beta, part, shape);
+        gemm_nn(c, m, m, n, k, alpha, a_t, m, b, k, beta, part);
     }
 }
 
-/// [`transpose`] on `isa`: 4 × 4 blocks read as four column slices,
-/// transposed in registers and written as four (a loop per entry was bound
-/// by its own counting).
+/// [`transpose`] on `isa`.
 #[inline(always)]
-pub(super) fn transpose_on<I: Isa>(isa: I, at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
+fn transpose_on<I: Isa>(isa: I, at: &mut [f64], a: &[f64], rows: usize, cols: usize) {
     debug_assert_eq!(a.len(), rows * cols);
     debug_assert_eq!(at.len(), rows * cols);
+    transpose_strided_on(isa, at, cols, a, rows, rows, cols);
+}
+
+/// [`transpose_strided`] on `isa`: 4 × 4 blocks read as four column
+/// slices, transposed in registers and written as four (a loop per entry
+/// was bound by its own counting).
+#[inline(always)]
+fn transpose_strided_on<I: Isa>(
+    isa: I,
+    at: &mut [f64],
+    ldat: usize,
+    a: &[f64],
+    lda: usize,
+    rows: usize,
+    cols: usize,
+) {
+    debug_assert!(lda >= rows && ldat >= cols);
+    debug_assert!(cols == 0 || a.len() >= (cols - 1) * lda + rows);
+    debug_assert!(rows == 0 || at.len() >= (rows - 1) * ldat + cols);
     let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
     for j0 in (0..cols4).step_by(4) {
         for i0 in (0..rows4).step_by(4) {
             // Four column slices of A, transposed in registers into four of Aᵀ.
             let block: [I::F4; 4] = array_of(isa.splat4(0.0), |jj| {
-                isa.load4(a[(j0 + jj) * rows + i0..][..4].as_chunks::<4>().0[0])
+                isa.load4(a[(j0 + jj) * lda + i0..][..4].as_chunks::<4>().0[0])
             });
             for (ii, row) in isa.transpose4(block).into_iter().enumerate() {
-                at[(i0 + ii) * cols + j0..][..4].copy_from_slice(&isa.array4(row));
+                at[(i0 + ii) * ldat + j0..][..4].copy_from_slice(&isa.array4(row));
             }
         }
         for i in rows4..rows {
             for jj in 0..4 {
-                at[i * cols + j0 + jj] = a[(j0 + jj) * rows + i];
+                at[i * ldat + j0 + jj] = a[(j0 + jj) * lda + i];
             }
         }
     }
     for j in cols4..cols {
         for i in 0..rows {
-            at[i * cols + j] = a[j * rows + i];
+            at[i * ldat + j] = a[j * lda + i];
         }
     }
 }

@@ -22,7 +22,7 @@
 //!   caller packs in panels of 8 rows; for the barrier curvature of knots
 //!   with many rows.
 //! - [`gemm_sparse_right`] (the products with a sparse `F`),
-//!   [`cholesky_in_place`] and [`invert_lower`] add their terms to a column
+//!   [`cholesky_panel`] and [`negated_right_solve`] add their terms to a column
 //!   block held in registers and store it once (left-looking, for the
 //!   factorisation); term by term in memory, each store and reload of the
 //!   same entries made the next term wait. Their leftover rows run as one

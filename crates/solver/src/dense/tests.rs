@@ -314,16 +314,6 @@ fn cholesky_and_solves_invert_a_positive_definite_matrix() {
     });
 }
 
-/// `A` with zeros where `shape` says so.
-fn shaped(a: DMatrix<f64>, shape: Shape) -> DMatrix<f64> {
-    DMatrix::from_fn(a.nrows(), a.ncols(), |i, p| match shape {
-        Shape::Dense => a[(i, p)],
-        Shape::Lower if p <= i => a[(i, p)],
-        Shape::Upper if p >= i => a[(i, p)],
-        _ => 0.0,
-    })
-}
-
 #[test]
 fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
     on_every_path(|path| {
@@ -361,9 +351,9 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
         // store the overlapped rows again (with beta ≠ 0 they would be added
         // twice).
         for &(m, n, k) in &sizes {
-            for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
+            {
                 for beta in [0.5, 0.0] {
-                    let a = shaped(test_matrix(m, k, 0.1), shape);
+                    let a = test_matrix(m, k, 0.1);
                     let b = test_matrix(k, n, 0.7);
                     let c0 = test_matrix(m, n, 1.3);
                     let mut c = c0.clone();
@@ -380,15 +370,13 @@ fn gemm_nn_matches_nalgebra_for_odd_and_even_sizes() {
                         k,
                         beta,
                         Part::Full,
-                        shape,
                     );
                     let expected = &c0 * beta - &a * &b * 2.0;
                     assert!(
                         (&c - &expected).amax() < 1e-12,
-                        "m {m} n {n} k {k} shape {} beta {beta}",
-                        shape as u8
+                        "m {m} n {n} k {k} beta {beta}"
                     );
-                    if beta == 0.0 && shape == Shape::Dense {
+                    if beta == 0.0 {
                         // Every block path: each entry by fused multiply-adds from
                         // zero, p increasing.
                         for j in 0..n {
@@ -430,7 +418,6 @@ fn gemm_nn_lower_writes_only_the_lower_triangle_and_ignores_old_c() {
                 k,
                 0.0,
                 Part::Lower,
-                Shape::Dense,
             );
             let expected = &a * &b;
             for j in 0..n {
@@ -469,7 +456,6 @@ fn gemm_nn_respects_leading_dimensions() {
             8,
             1.0,
             Part::Full,
-            Shape::Dense,
         );
         let product = a_big.rows(2, m) * b_big.rows(1, k);
         for j in 0..n {
@@ -506,7 +492,6 @@ fn gemm_nn_is_bitwise_reproducible() {
                 k,
                 0.0,
                 Part::Full,
-                Shape::Dense,
             );
             c
         };
@@ -542,44 +527,98 @@ fn transpose_and_mirror_match_nalgebra() {
             transpose(at.as_mut_slice(), a.as_slice(), r, c);
             assert_eq!(at, a.transpose());
         }
+        // A block of a taller matrix into a block of a wider one.
+        let a = test_matrix(9, 6, 0.4);
+        let mut at = DMatrix::from_element(7, 11, f64::NAN);
+        transpose_strided(&mut at.as_mut_slice()[1..], 7, &a.as_slice()[1..], 9, 5, 6);
+        for i in 0..5 {
+            for j in 0..6 {
+                assert_eq!(at[(1 + j, i)], a[(1 + i, j)]);
+            }
+        }
         let mut s = test_matrix(7, 7, 0.1);
         mirror_lower(s.as_mut_slice(), 7);
         assert_eq!(s, s.transpose());
     });
 }
 
+/// The panel `[A; B]` (`n + r` rows, `n` columns) of an SPD `A` (`n × n`)
+/// and a block `B` (`r × n`) with some zeros, the upper triangle of its
+/// first rows NaN (never read).
+fn spd_panel(n: usize, r: usize, seed: f64) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let mut m = test_matrix(n, n, seed);
+    for (idx, v) in m.iter_mut().enumerate() {
+        if idx % 3 == 0 {
+            *v = 0.0;
+        }
+    }
+    let a = &m * m.transpose() + DMatrix::identity(n, n);
+    let b = test_matrix(r, n, seed + 1.3);
+    let panel = DMatrix::from_fn(n + r, n, |i, j| match i {
+        i if i < j => f64::NAN,
+        i if i < n => a[(i, j)],
+        i => b[(i - n, j)],
+    });
+    (a, b, panel)
+}
+
 #[test]
-fn invert_lower_inverts_the_cholesky_factor() {
-    on_every_path(|_| {
-        for n in [1, 2, 5, 27] {
-            let m = test_matrix(n, n, 0.3);
-            let a = &m * m.transpose() + DMatrix::identity(n, n);
-            let mut l = a.clone();
-            assert!(cholesky_in_place(l.as_mut_slice(), n));
-            let l_lower = l.lower_triangle();
-            let mut inverse = DMatrix::from_element(n, n, f64::NAN);
-            let mut inverse_t = DMatrix::from_element(n, n, f64::NAN);
-            let mut reciprocals = vec![0.0; n];
-            invert_lower(
-                l.as_slice(),
-                n,
-                inverse.as_mut_slice(),
-                inverse_t.as_mut_slice(),
-                &mut reciprocals,
-            );
-            assert!((&l_lower * &inverse - DMatrix::identity(n, n)).amax() < 1e-12);
-            assert_eq!(inverse_t, inverse.transpose());
-            assert!((&l_lower * l_lower.transpose() - &a).amax() < 1e-10);
+fn the_panel_factorisation_matches_nalgebra_at_every_size() {
+    // [A; B] → [L; B L⁻ᵀ] with A = L Lᵀ, and −[B L⁻ᵀ] L⁻¹ by the
+    // substitution, against nalgebra's Cholesky and triangular solves, at
+    // every size up to 60 (the walk's 27 inputs and 25 + 1 rows among them)
+    // and on every path.
+    on_every_path(|path| {
+        for n in 1..=60 {
+            for r in [0, 1, 3, 4, 7, 16, 26, 33] {
+                let (a, b, mut panel) = spd_panel(n, r, 0.1 * n as f64);
+                let m = n + r;
+                assert!(cholesky_panel(panel.as_mut_slice(), m, n));
+                let l = a.clone().cholesky().expect("SPD").l();
+                let y_t = l
+                    .solve_lower_triangular(&b.transpose())
+                    .expect("invertible")
+                    .transpose();
+                let scale = l.amax().max(y_t.amax());
+                for j in 0..n {
+                    for i in j..n {
+                        let e = (panel[(i, j)] - l[(i, j)]).abs();
+                        assert!(e <= 1e-12 * scale, "{path:?} L ({i}, {j}), n = {n}: {e}");
+                    }
+                    for i in 0..r {
+                        let e = (panel[(n + i, j)] - y_t[(i, j)]).abs();
+                        assert!(e <= 1e-12 * scale, "{path:?} Yᵀ ({i}, {j}), n {n}, r {r}");
+                    }
+                }
+                negated_right_solve(panel.as_mut_slice(), m, n);
+                // −Yᵀ L⁻¹ = −(L⁻ᵀ Y)ᵀ.
+                let gains = -l
+                    .transpose()
+                    .solve_upper_triangular(&y_t.transpose())
+                    .expect("invertible")
+                    .transpose();
+                let scale = gains.amax().max(1.0);
+                for j in 0..n {
+                    for i in 0..r {
+                        let e = (panel[(n + i, j)] - gains[(i, j)]).abs();
+                        assert!(
+                            e <= 1e-11 * scale,
+                            "{path:?} K ({i}, {j}), n {n}, r {r}: {e}"
+                        );
+                    }
+                }
+            }
         }
     });
 }
 
 #[test]
-fn cholesky_and_inverse_sum_each_entry_in_the_documented_order() {
+fn cholesky_and_gains_sum_each_entry_in_the_documented_order() {
     on_every_path(|_| {
         // The blocked kernels must give the bits of the plain recursions their
-        // docs state (each term a product then a difference, p increasing, the
-        // zero L[j, p] skipped), at sizes with and without leftover rows, and
+        // docs state (each term a product then a difference, p increasing in
+        // the factorisation and decreasing in the substitution, the zero
+        // entries of L skipped), at sizes with and without leftover rows, and
         // with zero entries in the factor.
         for n in [1, 3, 4, 5, 8, 17, 25, 27, 33] {
             let mut m = test_matrix(n, n, 0.6);
@@ -618,22 +657,61 @@ fn cholesky_and_inverse_sum_each_entry_in_the_documented_order() {
                     );
                 }
             }
-            let (mut inverse, mut inverse_t) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
-            let mut reciprocals = vec![0.0; n];
-            let (x, xt) = (inverse.as_mut_slice(), inverse_t.as_mut_slice());
-            invert_lower(l.as_slice(), n, x, xt, &mut reciprocals);
-            let mut want_inverse = DMatrix::<f64>::zeros(n, n);
-            for c in 0..n {
-                for i in c..n {
-                    let mut v = if i == c { 1.0 } else { 0.0 };
-                    for p in c..i {
-                        v -= want_inverse[(p, c)] * l[(i, p)];
+            // The panel's rows below: the same recursion, and its L rows are
+            // cholesky_in_place's bits; then the substitution's order.
+            for r in [1, 5, 26] {
+                let (_, _, a_panel) = spd_panel(n, r, 0.6);
+                let m = n + r;
+                let mut panel = a_panel.clone();
+                let mut square = a_panel.rows(0, n).into_owned();
+                assert!(cholesky_panel(panel.as_mut_slice(), m, n));
+                assert!(cholesky_in_place(square.as_mut_slice(), n));
+                let mut want = a_panel.clone();
+                for j in 0..n {
+                    for i in j..m {
+                        let mut v = want[(i, j)];
+                        for p in 0..j {
+                            if want[(j, p)] != 0.0 {
+                                v -= want[(j, p)] * want[(i, p)];
+                            }
+                        }
+                        want[(i, j)] = v;
                     }
-                    want_inverse[(i, c)] = v * (1.0 / l[(i, i)]);
+                    let s = want[(j, j)].sqrt();
+                    want[(j, j)] = s;
+                    let inv = 1.0 / s;
+                    for i in j + 1..m {
+                        want[(i, j)] *= inv;
+                    }
                 }
-            }
-            for (got, want) in inverse.iter().zip(want_inverse.iter()) {
-                assert_eq!(got.to_bits(), want.to_bits(), "L⁻¹, n = {n}");
+                for j in 0..n {
+                    for i in j..m {
+                        let got = panel[(i, j)].to_bits();
+                        assert_eq!(got, want[(i, j)].to_bits(), "panel ({i}, {j}), n = {n}");
+                        if i < n {
+                            assert_eq!(got, square[(i, j)].to_bits(), "L ({i}, {j}), n = {n}");
+                        }
+                    }
+                }
+                negated_right_solve(panel.as_mut_slice(), m, n);
+                for j in (0..n).rev() {
+                    let inv = 1.0 / want[(j, j)];
+                    for i in n..m {
+                        let mut v = -want[(i, j)];
+                        for p in (j + 1..n).rev() {
+                            if want[(p, j)] != 0.0 {
+                                v -= want[(p, j)] * want[(i, p)];
+                            }
+                        }
+                        want[(i, j)] = v * inv;
+                    }
+                }
+                for j in 0..n {
+                    for i in n..m {
+                        let (got, want) = (panel[(i, j)].to_bits(), want[(i, j)].to_bits());
+                        assert_eq!(got, want, "gains ({i}, {j}), n = {n}, r = {r}");
+                    }
+                }
             }
         }
     });
@@ -771,28 +849,14 @@ fn the_avx2_and_avx512_paths_give_the_same_bits() {
                 (17, 9, 12),
                 (5, 6, 3),
             ] {
-                for shape in [Shape::Dense, Shape::Lower, Shape::Upper] {
-                    let a = shaped(test_matrix(m, k, 0.1), shape);
+                {
+                    let a = test_matrix(m, k, 0.1);
                     let b = test_matrix(k, n, 0.7);
                     let mut c = test_matrix(m, n, 1.3);
                     let (lda, ldb) = (m, k);
                     let (a, b) = (a.as_slice(), b.as_slice());
                     let c_slice = c.as_mut_slice();
-                    gemm_nn(
-                        c_slice,
-                        m,
-                        m,
-                        n,
-                        k,
-                        -2.0,
-                        a,
-                        lda,
-                        b,
-                        ldb,
-                        0.5,
-                        Part::Full,
-                        shape,
-                    );
+                    gemm_nn(c_slice, m, m, n, k, -2.0, a, lda, b, ldb, 0.5, Part::Full);
                     out.extend_from_slice(c.as_slice());
                 }
                 let a = test_matrix(k, m, 0.2);
@@ -820,6 +884,10 @@ fn the_avx2_and_avx512_paths_give_the_same_bits() {
             let mut l = &m * m.transpose() + DMatrix::identity(n, n);
             assert!(cholesky_in_place(l.as_mut_slice(), n));
             out.extend_from_slice(l.as_slice());
+            let (_, _, mut panel) = spd_panel(n, 26, 0.6);
+            assert!(cholesky_panel(panel.as_mut_slice(), n + 26, n));
+            negated_right_solve(panel.as_mut_slice(), n + 26, n);
+            out.extend(panel.iter().filter(|v| !v.is_nan()));
             out
         })
     };

@@ -533,7 +533,7 @@ fn transpose_and_mirror_match_nalgebra() {
         transpose_strided(&mut at.as_mut_slice()[1..], 7, &a.as_slice()[1..], 9, 5, 6);
         for i in 0..5 {
             for j in 0..6 {
-                assert_eq!(at[(1 + j, i)], a[(1 + i, j)]);
+                assert_eq!(at[(1 + j, i)].to_bits(), a[(1 + i, j)].to_bits());
             }
         }
         let mut s = test_matrix(7, 7, 0.1);

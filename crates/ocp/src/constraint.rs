@@ -1463,107 +1463,16 @@ pub fn add_friction_curvature(
                 .filter(|_| ctx.interior)
                 .map(|(j, point)| (rows.hull_row(l, j), point, true)),
         );
-        // Every point's force has the same columns: their Hessian entries
-        // are summed in place, point by point, and written back once.
-        let mut block: Option<ForceHessian> = None;
         for (row, point, inside) in points {
             let weight = -multipliers[row] * ctx.wrench_unit(inside);
             if weight > 0.0 {
-                let columns = force_columns(ctx, &at, l, point);
-                let block = block.get_or_insert_with(|| ForceHessian::gather(&columns, out));
-                add_point_curvature(ctx, &at, l, frame, point, weight, &columns, block);
-            }
-        }
-        if let Some(block) = block {
-            block.scatter(out);
-        }
-    }
-}
-
-/// The entries of the cost Hessian blocks on one end's force columns
-/// ([`ForceColumns`], distinct indices, the same at every CoM point),
-/// gathered so that the points' curvature terms add up on a small dense
-/// copy (the same sums in the same order as in place).
-struct ForceHessian {
-    x: [usize; FORCE_X_COLUMNS],
-    u: [usize; FORCE_U_COLUMNS],
-    nx: usize,
-    nu: usize,
-    /// `xx[j][i]`: entry `(x[i], x[j])` of `cost_xx`.
-    xx: [[f64; FORCE_X_COLUMNS]; FORCE_X_COLUMNS],
-    /// `ux[j][i]`: entry `(u[i], x[j])` of `cost_ux`.
-    ux: [[f64; FORCE_U_COLUMNS]; FORCE_X_COLUMNS],
-    /// `uu[j][i]`: entry `(u[i], u[j])` of `cost_uu`.
-    uu: [[f64; FORCE_U_COLUMNS]; FORCE_U_COLUMNS],
-}
-
-impl ForceHessian {
-    fn gather(columns: &ForceColumns, out: &KnotDerivatives) -> Self {
-        let (nx, nu) = (columns.x_len, columns.u_len);
-        let mut block = Self {
-            x: [0; FORCE_X_COLUMNS],
-            u: [0; FORCE_U_COLUMNS],
-            nx,
-            nu,
-            xx: [[0.0; FORCE_X_COLUMNS]; FORCE_X_COLUMNS],
-            ux: [[0.0; FORCE_U_COLUMNS]; FORCE_X_COLUMNS],
-            uu: [[0.0; FORCE_U_COLUMNS]; FORCE_U_COLUMNS],
-        };
-        for (k, (i, _)) in columns.x[..nx].iter().enumerate() {
-            block.x[k] = *i;
-        }
-        for (k, (i, _)) in columns.u[..nu].iter().enumerate() {
-            block.u[k] = *i;
-        }
-        debug_assert!(
-            distinct(&block.x[..nx]) && distinct(&block.u[..nu]),
-            "a force column twice"
-        );
-        let (x, u) = (&block.x[..nx], &block.u[..nu]);
-        for (b, &j) in x.iter().enumerate() {
-            for (a, &i) in x.iter().enumerate() {
-                block.xx[b][a] = out.cost_xx[(i, j)];
-            }
-            for (a, &i) in u.iter().enumerate() {
-                block.ux[b][a] = out.cost_ux[(i, j)];
-            }
-        }
-        for (b, &j) in u.iter().enumerate() {
-            for (a, &i) in u.iter().enumerate() {
-                block.uu[b][a] = out.cost_uu[(i, j)];
-            }
-        }
-        block
-    }
-
-    fn scatter(&self, out: &mut KnotDerivatives) {
-        let (x, u) = (&self.x[..self.nx], &self.u[..self.nu]);
-        for (b, &j) in x.iter().enumerate() {
-            for (a, &i) in x.iter().enumerate() {
-                out.cost_xx[(i, j)] = self.xx[b][a];
-            }
-            for (a, &i) in u.iter().enumerate() {
-                out.cost_ux[(i, j)] = self.ux[b][a];
-            }
-        }
-        for (b, &j) in u.iter().enumerate() {
-            for (a, &i) in u.iter().enumerate() {
-                out.cost_uu[(i, j)] = self.uu[b][a];
+                add_point_curvature(ctx, &at, l, frame, point, weight, out);
             }
         }
     }
 }
 
-fn distinct(indices: &[usize]) -> bool {
-    indices
-        .iter()
-        .enumerate()
-        .all(|(k, i)| !indices[..k].contains(i))
-}
-
-/// One friction row's curvature term (see [`add_friction_curvature`]),
-/// on its force's `columns`, added to `block`.
-#[allow(clippy::too_many_arguments)]
+/// One friction row's curvature term (see [`add_friction_curvature`]).
 fn add_point_curvature(
     ctx: &ConstraintContext<'_>,
     at: &Interior<'_>,
@@ -1571,23 +1480,15 @@ fn add_point_curvature(
     frame: &Matrix3<f64>,
     point: &ComPoint,
     weight: f64,
-    columns: &ForceColumns,
-    block: &mut ForceHessian,
+    out: &mut KnotDerivatives,
 ) {
+    let (cost_xx, cost_uu, cost_ux) = (&mut out.cost_xx, &mut out.cost_uu, &mut out.cost_ux);
     let (p, v, a0) = (
         at.state.com(),
         at.state.com_velocity(),
         at.aggregates.com_acceleration,
     );
-    let (state, inputs) = (at.state, at.inputs);
-    let wrench = end_wrench(
-        ctx.mass,
-        &point.com(&p, &v, &a0),
-        &state.end_position(l),
-        inputs.stiffness(l),
-        &inputs.cmp_offset(l),
-        &inputs.moment(l),
-    );
+    let (wrench, _) = wrench_at(ctx.mass, &point.com(&p, &v, &a0), at.state, at.inputs, l);
     let tangential = [frame.column(0).into_owned(), frame.column(1).into_owned()];
     let ft = [
         tangential[0].dot(&wrench.force),
@@ -1610,31 +1511,43 @@ fn add_point_curvature(
     // Columns of ∂f_t/∂(x, u), f_t = S₂ᵀ f, each projected once, and
     // `H b` of each (the same operations, in the same order, as
     // `aᵀ (H b)` entry by entry).
-    let project = |(_, d): &(usize, Vector3<f64>)| {
+    let columns = force_columns(ctx, at, l, point);
+    let project = |(i, d): &(usize, Vector3<f64>)| {
         let b = [tangential[0].dot(d), tangential[1].dot(d)];
         let hb = [
             h[0][0] * b[0] + h[0][1] * b[1],
             h[1][0] * b[0] + h[1][1] * b[1],
         ];
-        (b, hb)
+        (*i, b, hb)
     };
-    let x_columns: [([f64; 2], [f64; 2]); FORCE_X_COLUMNS] =
+    let x_columns: [(usize, [f64; 2], [f64; 2]); 6 + 3 * crate::MAX_ENDS] =
         std::array::from_fn(|j| project(&columns.x[j]));
-    let u_columns: [([f64; 2], [f64; 2]); FORCE_U_COLUMNS] =
+    let u_columns: [(usize, [f64; 2], [f64; 2]); 1 + 4 * crate::MAX_ENDS] =
         std::array::from_fn(|j| project(&columns.u[j]));
     let (x_columns, u_columns) = (&x_columns[..columns.x_len], &u_columns[..columns.u_len]);
     let quadratic = |a: &[f64; 2], hb: &[f64; 2]| a[0] * hb[0] + a[1] * hb[1];
-    for ((_, hb), (xx, ux)) in x_columns.iter().zip(block.xx.iter_mut().zip(&mut block.ux)) {
-        for ((a, _), e) in x_columns.iter().zip(xx.iter_mut()) {
-            *e += quadratic(a, hb);
+    // Column by column of the (column-major) blocks: entry `(i, j)` of
+    // column `j` at `i + j · rows`, the same sums as by `(i, j)`.
+    let (ndx, nu) = (cost_xx.nrows(), cost_uu.nrows());
+    let (xx, uu, ux) = (
+        cost_xx.as_mut_slice(),
+        cost_uu.as_mut_slice(),
+        cost_ux.as_mut_slice(),
+    );
+    for (j, _, hb) in x_columns {
+        let column = &mut xx[j * ndx..(j + 1) * ndx];
+        for (i, a, _) in x_columns {
+            column[*i] += quadratic(a, hb);
         }
-        for ((a, _), e) in u_columns.iter().zip(ux.iter_mut()) {
-            *e += quadratic(a, hb);
+        let column = &mut ux[j * nu..(j + 1) * nu];
+        for (i, a, _) in u_columns {
+            column[*i] += quadratic(a, hb);
         }
     }
-    for ((_, hb), uu) in u_columns.iter().zip(block.uu.iter_mut()) {
-        for ((a, _), e) in u_columns.iter().zip(uu.iter_mut()) {
-            *e += quadratic(a, hb);
+    for (j, _, hb) in u_columns {
+        let column = &mut uu[j * nu..(j + 1) * nu];
+        for (i, a, _) in u_columns {
+            column[*i] += quadratic(a, hb);
         }
     }
 }

@@ -407,7 +407,7 @@ pub fn constraint_fields(
 /// Records how far the compact Jacobians of `problem`'s knot 0
 /// ([`Problem::compact_rows`], what the solver asks `linearize` for) are
 /// from the rows of its full Jacobian `full` (block
-/// `constraint_compact[hull points|box samples]`), and how far the rest is from the
+/// `constraint_compact[box samples]`), and how far the rest is from the
 /// full Jacobian, with zeros in the compact rows and their mirrored upper
 /// rows, and zeros in the full rows off the compact columns
 /// (`constraint_compact[rest]`). Both are the same numbers: 0.
@@ -443,14 +443,7 @@ fn check_compact_rows(
     let reference = DMatrix::from_fn(nr, ncols, |i, j| {
         entry(full, compact.rows[i], compact.columns[j])
     });
-    let nh = problem
-        .constraint_context()
-        .row_layout()
-        .compact_box_row(0, 0);
-    let rows = [
-        ("hull points".to_string(), 0, nh),
-        ("box samples".to_string(), nh, nr - nh),
-    ];
+    let rows = [("box samples".to_string(), 0, nr)];
     let cols = [("columns".to_string(), 0, ncols)];
     report.record_blocks("constraint_compact", &analytic, &reference, &rows, &cols);
     let upper = |r: usize| {
@@ -612,7 +605,7 @@ pub fn check_ocp(samples: usize, seed: u64) -> DerivativeReport {
             report.record_blocks("constraint_u", &analytic, &fd, &group, &input_fields);
         }
 
-        // The hull points' and the box samples' compact Jacobians, which the solver takes.
+        // The box samples' compact Jacobians, which the solver takes.
         check_compact_rows(&mut report, &problem, &x, &u, &d);
 
         // The clearance rows, in a swing, at hard points of the solids.

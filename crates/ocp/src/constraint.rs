@@ -193,16 +193,6 @@ impl RowLayout {
             + (ROWS_PER_END + self.extent_rows) * self.n_ends
             + (HULL_POINTS * l + j) * WRENCH_ROWS
     }
-    /// Compact row ([`RowLayout::fill_compact_rows`]) of the first wrench
-    /// row of end `l` at hull point `j`.
-    pub const fn compact_hull_row(&self, l: usize, j: usize) -> usize {
-        (HULL_POINTS * l + j) * WRENCH_ROWS
-    }
-    /// Compact row ([`RowLayout::fill_compact_rows`]) of the first lower
-    /// box row of end `l` at box sample `j`.
-    pub const fn compact_box_row(&self, l: usize, j: usize) -> usize {
-        HULL_POINTS * WRENCH_ROWS * self.n_ends + (BOX_SAMPLES * l + j) * (BOX_ROWS / 2)
-    }
     /// First box row of end `l` at box sample `j` ([`box_sample_boundary`]).
     pub const fn box_row(&self, l: usize, j: usize) -> usize {
         DURATION_ROWS
@@ -366,18 +356,14 @@ impl RowLayout {
         }
     }
 
-    /// The hull points' wrench rows and the box samples' lower rows as the
-    /// solver's compact rows ([`CompactRows`]; none with the rows inside
-    /// the intervals off): every end's `7 · 2K` wrench rows from
-    /// `hull_row(0, 0)` on, then per end `l` and sample `j` rows
-    /// `box_row(l, j) …` + 3, on the columns a box sample can touch: the
-    /// CoM, base, velocity and momentum tangent, every end's position, the
-    /// duration, and every end's velocity, stiffness, CMP offset and moment
-    /// (a wrench row touches 24 of a biped's 39: no base, momentum or end
-    /// velocity). Compact rows [`RowLayout::compact_hull_row`] and
-    /// [`RowLayout::compact_box_row`] say where each block starts; the box
-    /// rows' upper rows are the mirrored pairs'. An end in the air leaves
-    /// its wrench rows zero there. `position` gets each column of `G` its place
+    /// The box samples' lower rows as the solver's compact rows
+    /// ([`CompactRows`]; none with the rows inside the intervals off): per
+    /// end `l` and sample `j`, rows `box_row(l, j) …` + 3, on the columns
+    /// a box sample can touch: the CoM, base, velocity and momentum
+    /// tangent, every end's position, the duration, and every end's
+    /// velocity, stiffness, CMP offset and moment. Compact row
+    /// `3 (M l + j) + i` is row `box_row(l, j) + i`; their upper rows are
+    /// the mirrored pairs'. `position` gets each column of `G` its place
     /// among the compact columns (`usize::MAX` where none). Keeps the
     /// capacity of both.
     pub fn fill_compact_rows(&self, out: &mut CompactRows, position: &mut Vec<usize>) {
@@ -385,10 +371,6 @@ impl RowLayout {
         let ndx = layout.ndx();
         out.rows.clear();
         out.columns.clear();
-        if self.interior {
-            out.rows
-                .extend(self.hull_row(0, 0)..self.hull_row(self.n_ends, 0));
-        }
         for l in (0..self.n_ends).filter(|_| self.interior) {
             for j in 0..BOX_SAMPLES {
                 out.rows
@@ -599,10 +581,10 @@ pub struct BoxSample<'a> {
     pub jacobian: Option<&'a BoundaryJacobian>,
 }
 
-/// Where the hull points' and the box samples' Jacobians go when the solver takes them compact
+/// Where the box samples' Jacobians go when the solver takes them compact
 /// ([`RowLayout::fill_compact_rows`]): the compact block and each column
 /// of `G`'s place in it.
-pub struct CompactBlock<'a> {
+pub struct CompactBoxRows<'a> {
     /// The compact rows' Jacobians (active, in the layout's shape).
     pub jacobian: &'a mut CompactJacobian,
     /// Each column of `G = [∂g/∂x ∂g/∂u]`'s compact column.
@@ -614,7 +596,7 @@ pub struct CompactBlock<'a> {
 /// `rows × nu`; both are overwritten). `samples` are the [`BOX_SAMPLES`]
 /// boundaries inside the interval (with their Jacobians when `jacobians`
 /// is given; read only when the rows inside the interval are on). With
-/// `compact`, the hull points' and the box samples' Jacobians go there instead, their rows of
+/// `compact`, the box samples' Jacobians go there instead, their rows of
 /// `jacobians` left as they came (the solver does not read them).
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
@@ -625,7 +607,7 @@ pub fn evaluate(
     samples: &[BoxSample<'_>],
     g: &mut DVector<f64>,
     mut jacobians: Option<(&mut DMatrix<f64>, &mut DMatrix<f64>)>,
-    mut compact: Option<CompactBlock<'_>>,
+    mut compact: Option<CompactBoxRows<'_>>,
 ) {
     assert_eq!(samples.len(), BOX_SAMPLES, "one boundary per box sample");
     let layout = ctx.layout;
@@ -633,11 +615,10 @@ pub fn evaluate(
     let state = StateView::new(x);
     let inputs = InputView::new(u);
     if let Some((gx, gu)) = jacobians.as_mut() {
-        // The compact rows (the hull points' and the box samples', with
-        // their upper rows) are never written here: the solver does not
-        // read them.
+        // The compact rows (the box samples', with their upper rows) are
+        // never written here: the solver does not read them.
         let skipped = match compact {
-            Some(_) => rows.hull_row(0, 0)..rows.box_row(layout.n_ends, 0),
+            Some(_) => rows.box_row(0, 0)..rows.box_row(layout.n_ends, 0),
             None => 0..0,
         };
         zero_rows_outside(gx, &skipped);
@@ -716,7 +697,7 @@ pub fn evaluate(
                         let mut target = CompactTarget {
                             jacobian: &mut *c.jacobian,
                             position: c.position,
-                            row: rows.compact_box_row(l, j),
+                            row: (BOX_SAMPLES * l + j) * (BOX_ROWS / 2),
                         };
                         sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, &mut target);
                     }
@@ -804,24 +785,29 @@ pub fn evaluate(
         if ctx.start_wrench_rows_past(interval) {
             g.as_mut_slice()[row + FRICTION..row + FRICTION + WRENCH_ROWS].fill(1.0);
         } else {
-            let at = (&interior, None);
-            wrench_rows(ctx, at, l, frame, row + FRICTION, g, jacobians.as_mut());
+            wrench_rows(
+                ctx,
+                &interior,
+                l,
+                frame,
+                None,
+                row + FRICTION,
+                g,
+                jacobians.as_mut(),
+            );
         }
         for (j, point) in hull.iter().enumerate().filter(|_| ctx.interior) {
             let first = rows.hull_row(l, j);
-            let at = (&interior, Some(point));
-            match (jacobians.is_some(), compact.as_mut()) {
-                (true, Some(c)) => {
-                    let mut target = CompactWrench {
-                        jacobian: &mut *c.jacobian,
-                        position: c.position,
-                        ndx: layout.ndx(),
-                        shift: first - rows.compact_hull_row(l, j),
-                    };
-                    wrench_rows(ctx, at, l, frame, first, g, Some(&mut target));
-                }
-                _ => wrench_rows(ctx, at, l, frame, first, g, jacobians.as_mut()),
-            }
+            wrench_rows(
+                ctx,
+                &interior,
+                l,
+                frame,
+                Some(point),
+                first,
+                g,
+                jacobians.as_mut(),
+            );
         }
     }
 }
@@ -849,14 +835,16 @@ struct Interior<'a> {
 /// `point` (`p + α v + β a₀`; `None`: the start, `p`), into rows `first …`
 /// (friction, then moments). A hull point at the start (a piece a remainder
 /// has run) is still a hull point: its rows are in units of `m g`.
+#[allow(clippy::too_many_arguments)]
 fn wrench_rows(
     ctx: &ConstraintContext<'_>,
-    (at, point): (&Interior<'_>, Option<&ComPoint>),
+    at: &Interior<'_>,
     l: usize,
     frame: &Matrix3<f64>,
+    point: Option<&ComPoint>,
     first: usize,
     g: &mut DVector<f64>,
-    jacobians: Option<&mut impl WrenchTarget>,
+    jacobians: Option<&mut (&mut DMatrix<f64>, &mut DMatrix<f64>)>,
 ) {
     let interior = point.is_some();
     let point = point.copied().unwrap_or_default();
@@ -893,7 +881,7 @@ fn wrench_rows(
         g[first + 1 + i] = a.dot(&moment) + b * force.z;
     }
 
-    let Some(target) = jacobians else {
+    let Some((gx, gu)) = jacobians else {
         return;
     };
     let layout = ctx.layout;
@@ -904,12 +892,12 @@ fn wrench_rows(
         let iu = layout.input_end(l);
         let tg_end = layout.tangent_end(l) + tangent::END_POSITION;
         for j in 0..3 {
-            *target.x(r, tangent::COM + j) = w[j];
-            *target.x(r, tg_end + j) = -w[j];
-            *target.u(r, iu + input::CMP_OFFSET + j) = -w[j];
-            *target.u(r, iu + input::MOMENT + j) = d.moment_gain * dg_dmoment[j];
+            gx[(r, tangent::COM + j)] = w[j];
+            gx[(r, tg_end + j)] = -w[j];
+            gu[(r, iu + input::CMP_OFFSET + j)] = -w[j];
+            gu[(r, iu + input::MOMENT + j)] = d.moment_gain * dg_dmoment[j];
         }
-        *target.u(r, iu + input::STIFFNESS) =
+        gu[(r, iu + input::STIFFNESS)] =
             dg_dforce.dot(&d.force_stiffness) + dg_dmoment.dot(&d.moment_stiffness);
         if !interior {
             return;
@@ -920,21 +908,21 @@ fn wrench_rows(
         let along_v = w.dot(&v);
         let along_a0 = w.dot(&a0);
         for j in 0..3 {
-            *target.x(r, tangent::COM + j) += w[j] * beta * ls;
-            *target.x(r, tangent::COM_VELOCITY + j) = w[j] * point.alpha;
+            gx[(r, tangent::COM + j)] += w[j] * beta * ls;
+            gx[(r, tangent::COM_VELOCITY + j)] = w[j] * point.alpha;
         }
-        *target.u(r, input::DURATION) = point.alpha_tau * along_v + point.beta_tau * along_a0;
+        gu[(r, input::DURATION)] = point.alpha_tau * along_v + point.beta_tau * along_a0;
         for k in 0..layout.n_ends {
             let lambda = inputs.stiffness(k);
             let lsq = lambda * lambda;
             let ik = layout.input_end(k);
             let tk = layout.tangent_end(k) + tangent::END_POSITION;
             for j in 0..3 {
-                *target.x(r, tk + j) -= w[j] * beta * lsq;
-                *target.u(r, ik + input::CMP_OFFSET + j) -= w[j] * beta * lsq;
+                gx[(r, tk + j)] -= w[j] * beta * lsq;
+                gu[(r, ik + input::CMP_OFFSET + j)] -= w[j] * beta * lsq;
             }
             let offset = p - state.end_position(k) - inputs.cmp_offset(k);
-            *target.u(r, ik + input::STIFFNESS) += 2.0
+            gu[(r, ik + input::STIFFNESS)] += 2.0
                 * lambda
                 * (beta * w.dot(&offset) + point.alpha_ls * along_v + point.beta_ls * along_a0);
         }
@@ -943,48 +931,6 @@ fn wrench_rows(
     let normal = frame.column(2).into_owned();
     for (i, (a, b)) in moment_rows.iter().enumerate() {
         put(first + 1 + i, normal * *b, frame * a);
-    }
-}
-
-/// Where the wrench rows' Jacobian entries go: entry `(r, column)` of
-/// `∂g/∂x` or `∂g/∂u`, `r` the row of the interval.
-trait WrenchTarget {
-    fn x(&mut self, r: usize, column: usize) -> &mut f64;
-    fn u(&mut self, r: usize, column: usize) -> &mut f64;
-}
-
-impl WrenchTarget for (&mut DMatrix<f64>, &mut DMatrix<f64>) {
-    #[inline]
-    fn x(&mut self, r: usize, column: usize) -> &mut f64 {
-        &mut self.0[(r, column)]
-    }
-    #[inline]
-    fn u(&mut self, r: usize, column: usize) -> &mut f64 {
-        &mut self.1[(r, column)]
-    }
-}
-
-/// A hull point's wrench rows in the compact block: row `r` is compact
-/// row `r − shift`.
-struct CompactWrench<'a> {
-    jacobian: &'a mut CompactJacobian,
-    position: &'a [usize],
-    ndx: usize,
-    shift: usize,
-}
-
-impl WrenchTarget for CompactWrench<'_> {
-    #[inline]
-    fn x(&mut self, r: usize, column: usize) -> &mut f64 {
-        let at = self.jacobian.index(r - self.shift, self.position[column]);
-        &mut self.jacobian.values_mut()[at]
-    }
-    #[inline]
-    fn u(&mut self, r: usize, column: usize) -> &mut f64 {
-        let at = self
-            .jacobian
-            .index(r - self.shift, self.position[self.ndx + column]);
-        &mut self.jacobian.values_mut()[at]
     }
 }
 

@@ -6,7 +6,7 @@ use sbcd_solver::{
     SparsityPattern,
 };
 
-use crate::constraint::{self, BoxSample, CompactBlock, ConstraintContext};
+use crate::constraint::{self, BoxSample, CompactBoxRows, ConstraintContext};
 use crate::contact::Surface;
 use crate::cost::{self, CostDerivatives};
 use crate::definition::{EndLimits, OcpDefinition, OcpError, Trajectory};
@@ -61,7 +61,7 @@ pub struct SbcdProblem {
     interior_rows: bool,
     /// The rows' two-sided bounds ([`constraint::RowLayout::mirrored_rows`]).
     mirrored_rows: Vec<MirroredRows>,
-    /// The hull points' and the box samples' rows, compact ([`constraint::RowLayout::fill_compact_rows`]).
+    /// The box samples' rows, compact ([`constraint::RowLayout::fill_compact_rows`]).
     compact_rows: CompactRows,
     /// Each column of `G`'s place among the compact rows' columns.
     compact_position: Vec<usize>,
@@ -1121,7 +1121,7 @@ impl Problem for SbcdProblem {
             Some((&mut out.constraint_x, &mut out.constraint_u)),
             out.compact.is_active().then(|| {
                 debug_assert_eq!(out.compact.rows(), self.compact_rows.rows.as_slice());
-                CompactBlock {
+                CompactBoxRows {
                     jacobian: &mut out.compact,
                     position: &self.compact_position,
                 }
@@ -1147,7 +1147,7 @@ impl Problem for SbcdProblem {
         })
     }
 
-    /// The hull points' wrench rows and the box samples' lower rows, when the rows inside the intervals are
+    /// The box samples' lower rows, when the rows inside the intervals are
     /// on; none at knot `N`.
     fn compact_rows(&self, knot: usize) -> Option<&CompactRows> {
         (knot < self.horizon() && self.interior_rows).then_some(&self.compact_rows)

@@ -18,7 +18,6 @@ fn ocp_derivatives_match_finite_differences() {
     }
     // The compact Jacobians the solver takes are the full rows, bit for bit.
     for name in [
-        "constraint_compact[hull points, columns]",
         "constraint_compact[box samples, columns]",
         "constraint_compact[rest]",
     ] {

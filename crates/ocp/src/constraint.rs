@@ -597,7 +597,7 @@ pub struct CompactBoxRows<'a> {
 /// boundaries inside the interval (with their Jacobians when `jacobians`
 /// is given; read only when the rows inside the interval are on). With
 /// `compact`, the box samples' Jacobians go there instead, their rows of
-/// `jacobians` left as they came (the solver does not read them).
+/// `jacobians` left zero.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     ctx: &ConstraintContext<'_>,
@@ -615,14 +615,8 @@ pub fn evaluate(
     let state = StateView::new(x);
     let inputs = InputView::new(u);
     if let Some((gx, gu)) = jacobians.as_mut() {
-        // The compact rows (the box samples', with their upper rows) are
-        // never written here: the solver does not read them.
-        let skipped = match compact {
-            Some(_) => rows.box_row(0, 0)..rows.box_row(layout.n_ends, 0),
-            None => 0..0,
-        };
-        zero_rows_outside(gx, &skipped);
-        zero_rows_outside(gu, &skipped);
+        gx.as_mut_slice().fill(0.0);
+        gu.as_mut_slice().fill(0.0);
     }
 
     let tau = inputs.duration();
@@ -809,18 +803,6 @@ pub fn evaluate(
                 jacobians.as_mut(),
             );
         }
-    }
-}
-
-/// Zeroes every entry of `m` outside its rows `skipped`.
-fn zero_rows_outside(m: &mut DMatrix<f64>, skipped: &std::ops::Range<usize>) {
-    let n = m.nrows();
-    if n == 0 {
-        return;
-    }
-    for column in m.as_mut_slice().chunks_exact_mut(n) {
-        column[..skipped.start].fill(0.0);
-        column[skipped.end..].fill(0.0);
     }
 }
 
@@ -1275,22 +1257,18 @@ fn wrench_at(
 /// Columns of `∂f/∂x` and `∂f/∂u` of one end's force at a CoM point, as
 /// `(index, ∂f/∂entry)` pairs (an index may repeat: the entries add up).
 struct ForceColumns {
-    x: [(usize, Vector3<f64>); FORCE_X_COLUMNS],
+    x: [(usize, Vector3<f64>); 6 + 3 * crate::MAX_ENDS],
     x_len: usize,
-    u: [(usize, Vector3<f64>); FORCE_U_COLUMNS],
+    u: [(usize, Vector3<f64>); 1 + 4 * crate::MAX_ENDS],
     u_len: usize,
 }
-
-/// The most columns of `∂f/∂x` and of `∂f/∂u` an end's force has.
-const FORCE_X_COLUMNS: usize = 6 + 3 * crate::MAX_ENDS;
-const FORCE_U_COLUMNS: usize = 1 + 4 * crate::MAX_ENDS;
 
 impl ForceColumns {
     fn new() -> Self {
         Self {
-            x: [(0, Vector3::zeros()); FORCE_X_COLUMNS],
+            x: [(0, Vector3::zeros()); 6 + 3 * crate::MAX_ENDS],
             x_len: 0,
-            u: [(0, Vector3::zeros()); FORCE_U_COLUMNS],
+            u: [(0, Vector3::zeros()); 1 + 4 * crate::MAX_ENDS],
             u_len: 0,
         }
     }

@@ -425,7 +425,7 @@ fn compact_row_terms(
 }
 
 /// [`mark_fixed_rows`] for the compact rows (and their mirrored upper rows),
-/// whose rows of `∂g/∂u` are not written: fixed when their compact entries on
+/// whose rows of `∂g/∂u` are zeros: fixed when their compact entries on
 /// the input's columns are.
 fn mark_fixed_compact_rows(
     compact: &CompactJacobian,

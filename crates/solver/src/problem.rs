@@ -40,7 +40,7 @@ use crate::dense;
 /// entries alone. When `compact` is active (the
 /// solver's own buffers, [`Problem::compact_rows`]), the compact rows'
 /// Jacobians go there instead, and their rows of `constraint_x`,
-/// `constraint_u` are not read (the problem need not write them).
+/// `constraint_u` are zeros.
 #[derive(Debug, Clone)]
 pub struct KnotDerivatives {
     /// ∂x_{k+1}/∂x_k (left perturbations on both sides).

@@ -72,6 +72,10 @@ impl<D> Workspace<D> {
             let vxx_next = vxx_rest[0].as_slice();
             let vx_next = vx_rest[0].as_slice();
             let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
+            // The panel [Q_uu + ρI; Q_xu; q_uᵀ] (its lower part), of leading
+            // dimension mp: the products write Q_uu's lower triangle into it.
+            let mp = nu + ndx + 1;
+            let panel = ws.factor_panel.as_mut_slice();
             // Mostly-zero F (see `linearize_knot`) runs the four F products
             // over its non-zeros: M = V'F_x and N = V'F_u as column axpys,
             // then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on the
@@ -79,34 +83,30 @@ impl<D> Workspace<D> {
             if kw.sparse_dynamics {
                 let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
                 let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                dense::gemm_sparse_right(m, ndx, Start::Zero, vxx_next, sfx, Full);
-                dense::gemm_sparse_right(nn, ndx, Start::Zero, vxx_next, sfu, Full);
+                dense::gemm_sparse_right(m, ndx, ndx, Start::Zero, vxx_next, sfx, Full);
+                dense::gemm_sparse_right(nn, ndx, ndx, Start::Zero, vxx_next, sfu, Full);
                 // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
                 let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
                 dense::transpose(m_t, m, ndx, ndx);
                 dense::transpose(n_t, nn, ndx, nu);
                 // The symmetric Q_xx and Q_uu on their lower triangles, which
                 // is all that the factorisation and V_xx read.
-                let (qxx, qux, quu) = (
-                    ws.qxx.as_mut_slice(),
-                    ws.qux.as_mut_slice(),
-                    ws.quu.as_mut_slice(),
-                );
+                let (qxx, qux) = (ws.qxx.as_mut_slice(), ws.qux.as_mut_slice());
                 let (lxx, lux, luu) = (
                     Start::From(d.cost_xx.as_slice()),
                     Start::From(d.cost_ux.as_slice()),
                     Start::From(d.cost_uu.as_slice()),
                 );
-                dense::gemm_sparse_right(qxx, ndx, lxx, m_t, sfx, Lower);
-                dense::gemm_sparse_right(qux, nu, lux, n_t, sfx, Full);
-                dense::gemm_sparse_right(quu, nu, luu, n_t, sfu, Lower);
+                dense::gemm_sparse_right(qxx, ndx, ndx, lxx, m_t, sfx, Lower);
+                dense::gemm_sparse_right(qux, nu, nu, lux, n_t, sfx, Full);
+                dense::gemm_sparse_right(panel, mp, nu, luu, n_t, sfu, Lower);
             } else {
                 // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
                 // own transpose for either kernel.
                 let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
                 for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
                     dense::gemm_tn_via_transpose(
-                        small, c, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full,
+                        small, c, ndx, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full,
                     );
                 }
                 // Q blocks (lower triangles of the symmetric ones) as NN products
@@ -118,17 +118,23 @@ impl<D> Workspace<D> {
                 }
                 let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
                 let (fx_t, fu_t) = (ws.fx_t.as_slice(), ws.fu_t.as_slice());
-                // Q_xx = l_xx + F_xᵀ(V'F_x), Q_ux = l_ux + F_uᵀ(V'F_x), Q_uu = l_uu + F_uᵀ(V'F_u).
+                // Q_xx = l_xx + F_xᵀ(V'F_x), Q_ux = l_ux + F_uᵀ(V'F_x), and
+                // Q_uu = l_uu + F_uᵀ(V'F_u) in the panel (l_uu's lower triangle first).
+                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
+                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
+                let luu = d.cost_uu.as_slice();
+                for j in 0..nu {
+                    panel[j * mp + j..j * mp + nu].copy_from_slice(&luu[j * nu + j..(j + 1) * nu]);
+                }
                 #[rustfmt::skip]
                 let blocks = [
-                    (ws.qxx.as_mut_slice(), d.cost_xx.as_slice(), ndx, ndx, fx, fx_t, vxx_fx, Lower),
-                    (ws.qux.as_mut_slice(), d.cost_ux.as_slice(), nu, ndx, fu, fu_t, vxx_fx, Full),
-                    (ws.quu.as_mut_slice(), d.cost_uu.as_slice(), nu, nu, fu, fu_t, vxx_fu, Lower),
+                    (ws.qxx.as_mut_slice(), ndx, ndx, ndx, fx, fx_t, vxx_fx, Lower),
+                    (ws.qux.as_mut_slice(), nu, nu, ndx, fu, fu_t, vxx_fx, Full),
+                    (&mut panel[..], mp, nu, nu, fu, fu_t, vxx_fu, Lower),
                 ];
-                for (q, cost, rows, cols, f, f_t, v_f, part) in blocks {
-                    q.copy_from_slice(cost);
+                for (q, ldq, rows, cols, f, f_t, v_f, part) in blocks {
                     dense::gemm_tn_via_transpose(
-                        small, q, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part,
+                        small, q, ldq, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part,
                     );
                 }
             }
@@ -136,14 +142,11 @@ impl<D> Workspace<D> {
             kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
             ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
             kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
-            // The panel [Q_uu + ρI; Q_xu; q_uᵀ] (its lower part), factorised in
-            // one pass: L, then Yᵀ = Q_xu L⁻ᵀ and yᵀ = (L⁻¹ q_u)ᵀ.
-            let mp = nu + ndx + 1;
-            let panel = ws.factor_panel.as_mut_slice();
-            let (quu, qu) = (ws.quu.as_slice(), ws.qu.as_slice());
+            // The rest of the panel, factorised in one pass: L, then
+            // Yᵀ = Q_xu L⁻ᵀ and yᵀ = (L⁻¹ q_u)ᵀ.
+            let qu = ws.qu.as_slice();
             for j in 0..nu {
                 let col = &mut panel[j * mp..(j + 1) * mp];
-                col[j..nu].copy_from_slice(&quu[j * nu + j..(j + 1) * nu]);
                 col[j] += reg;
                 col[nu + ndx] = qu[j];
             }
@@ -166,7 +169,7 @@ impl<D> Workspace<D> {
             // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
             let qxx = ws.qxx.as_mut_slice();
             if small {
-                dense::gemm_tn(qxx, ndx, ndx, nu, -1.0, yy, yy, 1.0, Lower);
+                dense::gemm_tn(qxx, ndx, ndx, ndx, nu, -1.0, yy, yy, 1.0, Lower);
             } else {
                 dense::gemm_nn(qxx, ndx, ndx, ndx, nu, -1.0, y_t, mp, yy, nu, 1.0, Lower);
             }

@@ -272,7 +272,6 @@ pub(crate) struct Workspace<D> {
     pub qu: DVector<f64>,
     pub qxx: DMatrix<f64>,
     pub qux: DMatrix<f64>,
-    pub quu: DMatrix<f64>,
     /// Every knot's Cholesky factor `L` of `Q_uu + ρI = L Lᵀ` (its lower
     /// triangle), kept for the chord model and the second-order corrections.
     pub factors: Vec<DMatrix<f64>>,
@@ -410,7 +409,6 @@ impl<D> Workspace<D> {
             qu: DVector::zeros(nu),
             qxx: DMatrix::zeros(ndx, ndx),
             qux: DMatrix::zeros(nu, ndx),
-            quu: DMatrix::zeros(nu, nu),
             factors: vec![DMatrix::zeros(nu, nu); n],
             soc_residual: vecs(n + 1, ndx),
             soc_feedforward: vecs(n, nu),

@@ -53,14 +53,16 @@ pub(crate) enum Part {
 
 dispatched! {
     /// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B`
-    /// (`k × n`), `C` (`m × n`); with `beta == 0` the old `C` is not read.
-    /// With [`Part::Lower`] only `C[i, j]` with `i ≥ j` is written.
+    /// (`k × n`), `C` (`m × n`, leading dimension `ldc`); with `beta == 0`
+    /// the old `C` is not read. With [`Part::Lower`] only `C[i, j]` with
+    /// `i ≥ j` is written.
     #[allow(
         clippy::too_many_arguments,
         reason = "a BLAS-style kernel: sizes, scalars and operands"
     )]
     pub(crate) fn gemm_tn<'a>(
         c: &'a mut [f64],
+        ldc: usize,
         m: usize,
         n: usize,
         k: usize,
@@ -156,6 +158,7 @@ dispatched! {
 fn gemm_tn_on<I: Isa>(
     isa: I,
     c: &mut [f64],
+    ldc: usize,
     m: usize,
     n: usize,
     k: usize,
@@ -167,7 +170,7 @@ fn gemm_tn_on<I: Isa>(
 ) {
     debug_assert_eq!(a.len(), k * m);
     debug_assert_eq!(b.len(), k * n);
-    debug_assert_eq!(c.len(), m * n);
+    debug_assert!(ldc >= m && (n == 0 || c.len() >= (n - 1) * ldc + m));
     let mut j = 0;
     while j < n {
         let two_cols = j + 1 < n;
@@ -183,27 +186,27 @@ fn gemm_tn_on<I: Isa>(
                 let a0 = &a[i * k..(i + 1) * k];
                 let a1 = &a[(i + 1) * k..(i + 2) * k];
                 let d = dot2x2(a0, a1, b0, b1);
-                store(&mut c[i + j * m], alpha, beta, d[0]);
-                store(&mut c[i + 1 + j * m], alpha, beta, d[1]);
+                store(&mut c[i + j * ldc], alpha, beta, d[0]);
+                store(&mut c[i + 1 + j * ldc], alpha, beta, d[1]);
                 // In lower mode the entry (i, j+1) with i = j lies above the diagonal.
                 if !(part == Part::Lower && i < j + 1) {
-                    store(&mut c[i + (j + 1) * m], alpha, beta, d[2]);
+                    store(&mut c[i + (j + 1) * ldc], alpha, beta, d[2]);
                 }
-                store(&mut c[i + 1 + (j + 1) * m], alpha, beta, d[3]);
+                store(&mut c[i + 1 + (j + 1) * ldc], alpha, beta, d[3]);
                 i += 2;
             }
             if i < m {
                 let a0 = &a[i * k..(i + 1) * k];
-                store(&mut c[i + j * m], alpha, beta, dot_on(isa, a0, b0));
+                store(&mut c[i + j * ldc], alpha, beta, dot_on(isa, a0, b0));
                 if !(part == Part::Lower && i < j + 1) {
-                    store(&mut c[i + (j + 1) * m], alpha, beta, dot_on(isa, a0, b1));
+                    store(&mut c[i + (j + 1) * ldc], alpha, beta, dot_on(isa, a0, b1));
                 }
             }
             j += 2;
         } else {
             while i < m {
                 let a0 = &a[i * k..(i + 1) * k];
-                store(&mut c[i + j * m], alpha, beta, dot_on(isa, a0, b0));
+                store(&mut c[i + j * ldc], alpha, beta, dot_on(isa, a0, b0));
                 i += 1;
             }
             j += 1;
@@ -642,7 +645,7 @@ pub(crate) const fn is_small(ndx: usize, nu: usize) -> bool {
 }
 
 /// `C = beta·C + alpha·Aᵀ B` for column-major `A` (`k × m`), `B` (`k × n`),
-/// `C` (`m × n`): by [`gemm_tn`] when `small`, else by [`gemm_nn`] on `a_t`,
+/// `C` (`m × n`, leading dimension `ldc`): by [`gemm_tn`] when `small`, else by [`gemm_nn`] on `a_t`,
 /// the transpose of `A` the caller wrote (skipped when small).
 #[allow(
     clippy::too_many_arguments,
@@ -651,6 +654,7 @@ pub(crate) const fn is_small(ndx: usize, nu: usize) -> bool {
 pub(crate) fn gemm_tn_via_transpose(
     small: bool,
     c: &mut [f64],
+    ldc: usize,
     m: usize,
     n: usize,
     k: usize,
@@ -662,9 +666,9 @@ pub(crate) fn gemm_tn_via_transpose(
     part: Part,
 ) {
     if small {
-        gemm_tn(c, m, n, k, alpha, a, b, beta, part);
+        gemm_tn(c, ldc, m, n, k, alpha, a, b, beta, part);
     } else {
-        gemm_nn(c, m, m, n, k, alpha, a_t, m, b, k, beta, part);
+        gemm_nn(c, ldc, m, n, k, alpha, a_t, m, b, k, beta, part);
     }
 }
 

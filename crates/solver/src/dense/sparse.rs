@@ -171,10 +171,15 @@ dispatched! {
     /// [`SparseColumns::gemv_tn`].
     fn sparse_gemv_tn<'a>(f: &'a SparseColumns, y: &'a mut [f64], alpha: f64, x: &'a [f64], beta: f64)
         => sparse_gemv_tn_on;
-    /// `C = start + A F` over the stored entries of `F` (see
-    /// [`gemm_sparse_right_on`]).
+    /// `C = start + A F` over the stored entries of `F`, `C` of leading
+    /// dimension `ldc` (see [`gemm_sparse_right_on`]).
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a BLAS-style kernel: sizes, scalars and operands"
+    )]
     pub(crate) fn gemm_sparse_right<'a>(
         c: &'a mut [f64],
+        ldc: usize,
         m: usize,
         start: Start<'a>,
         a: &'a [f64],
@@ -264,11 +269,17 @@ impl<'a> Start<'a> {
 /// the start into `C` and adding the axpys one after another would give.
 /// With [`Part::Lower`] (`C` square, a symmetric result) only the entries
 /// on and below the diagonal are computed, by the same axpys shortened, and
-/// the others are left as they were.
+/// the others are left as they were. `C` has leading dimension `ldc`
+/// (a block of a taller panel); `start` is `m × n` of its own.
 #[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
 fn gemm_sparse_right_on<I: Isa>(
     isa: I,
     c: &mut [f64],
+    ldc: usize,
     m: usize,
     start: Start,
     a: &[f64],
@@ -276,15 +287,17 @@ fn gemm_sparse_right_on<I: Isa>(
     part: Part,
 ) {
     debug_assert_eq!(a.len(), m * f.rows);
-    debug_assert_eq!(c.len(), m * (f.start.len() - 1));
-    debug_assert!(part == Part::Full || f.start.len() - 1 == m);
+    let n = f.start.len() - 1;
+    debug_assert!(ldc >= m && (n == 0 || c.len() >= (n - 1) * ldc + m));
+    debug_assert!(part == Part::Full || n == m);
     if let Start::From(c0) = start {
-        debug_assert_eq!(c0.len(), c.len());
+        debug_assert_eq!(c0.len(), m * n);
     }
     if m == 0 {
         return;
     }
-    for (j, (c_col, range)) in c.chunks_exact_mut(m).zip(f.start.windows(2)).enumerate() {
+    for (j, range) in f.start.windows(2).enumerate() {
+        let c_col = &mut c[j * ldc..j * ldc + m];
         let first = if part == Part::Lower { j } else { 0 };
         let (rows, values) = (
             &f.row_index[range[0]..range[1]],

@@ -56,6 +56,7 @@ fn sparse_right_products_equal_the_dense_products() {
         gemm_sparse_right(
             c.as_mut_slice(),
             m,
+            m,
             start,
             a.as_slice(),
             &sparse,
@@ -71,6 +72,7 @@ fn sparse_right_products_equal_the_dense_products() {
             let start = Start::From(c0.as_slice());
             gemm_sparse_right(
                 c.as_mut_slice(),
+                m,
                 m,
                 start,
                 a.as_slice(),
@@ -94,6 +96,7 @@ fn sparse_right_products_equal_the_dense_products() {
             gemm_sparse_right(
                 from_zero.as_mut_slice(),
                 m,
+                m,
                 Start::Zero,
                 a_slice,
                 &sparse,
@@ -104,6 +107,7 @@ fn sparse_right_products_equal_the_dense_products() {
             let mut expected_zero = c_zero.clone();
             gemm_sparse_right(
                 expected_zero.as_mut_slice(),
+                m,
                 m,
                 start,
                 a_slice,
@@ -121,6 +125,7 @@ fn sparse_right_products_equal_the_dense_products() {
         gemm_sparse_right(
             full.as_mut_slice(),
             n,
+            n,
             start,
             a.as_slice(),
             &sparse,
@@ -128,6 +133,7 @@ fn sparse_right_products_equal_the_dense_products() {
         );
         gemm_sparse_right(
             lower.as_mut_slice(),
+            n,
             n,
             start,
             a.as_slice(),
@@ -139,6 +145,25 @@ fn sparse_right_products_equal_the_dense_products() {
                 let want = if i >= j { full[(i, j)] } else { c0[(i, j)] };
                 assert_eq!(lower[(i, j)].to_bits(), want.to_bits(), "({i}, {j})");
             }
+        }
+        // Into a block of a taller panel (leading dimension past n): the
+        // same bits in its rows, the rows below untouched.
+        let ldc = n + 3;
+        let mut panel = vec![f64::NAN; ldc * n];
+        gemm_sparse_right(
+            &mut panel,
+            ldc,
+            n,
+            start,
+            a.as_slice(),
+            &sparse,
+            Part::Lower,
+        );
+        for j in 0..n {
+            for i in j..n {
+                assert_eq!(panel[i + j * ldc].to_bits(), lower[(i, j)].to_bits());
+            }
+            assert!(panel[j * ldc + n..(j + 1) * ldc].iter().all(|v| v.is_nan()));
         }
     });
 }
@@ -254,6 +279,7 @@ fn gemm_tn_matches_nalgebra_for_odd_and_even_sizes() {
             gemm_tn(
                 c.as_mut_slice(),
                 m,
+                m,
                 n,
                 k,
                 -2.0,
@@ -276,6 +302,7 @@ fn gemm_tn_lower_writes_only_the_lower_triangle() {
         let mut c = DMatrix::from_element(n, n, f64::NAN);
         gemm_tn(
             c.as_mut_slice(),
+            n,
             n,
             n,
             5,
@@ -864,6 +891,7 @@ fn the_avx2_and_avx512_paths_give_the_same_bits() {
                 let mut c = DMatrix::zeros(m, n);
                 gemm_tn(
                     c.as_mut_slice(),
+                    m,
                     m,
                     n,
                     k,

@@ -155,7 +155,7 @@ impl<D> Workspace<D> {
                 return Err(BackwardFailure::Factorization);
             }
             // L is kept per knot for the chord model and the second-order
-            // corrections; y and Y = (Yᵀ)ᵀ for V_x and V_xx.
+            // corrections; y for V_x.
             let factor = ws.factors[k].as_mut_slice();
             let y = ws.scaled_qu.as_mut_slice();
             for j in 0..nu {
@@ -163,15 +163,16 @@ impl<D> Workspace<D> {
                 factor[j * nu + j..(j + 1) * nu].copy_from_slice(&col[j..nu]);
                 y[j] = col[nu + ndx];
             }
+            // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy, on
+            // the panel's Yᵀ (tiny passes: gemm_tn's dot products on a copy of Y).
             let y_t = &panel[nu..];
-            let yy = ws.scaled_qux.as_mut_slice();
-            dense::transpose_strided(yy, nu, y_t, mp, ndx, nu);
-            // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy.
             let qxx = ws.qxx.as_mut_slice();
             if small {
+                let yy = ws.scaled_qux.as_mut_slice();
+                dense::transpose_strided(yy, nu, y_t, mp, ndx, nu);
                 dense::gemm_tn(qxx, ndx, ndx, ndx, nu, -1.0, yy, yy, 1.0, Lower);
             } else {
-                dense::gemm_nn(qxx, ndx, ndx, ndx, nu, -1.0, y_t, mp, yy, nu, 1.0, Lower);
+                dense::gemm_nt(qxx, ndx, ndx, ndx, nu, -1.0, y_t, mp, y_t, mp, 1.0, Lower);
             }
             // Q_xx is not needed after this: swap it in as V_xx instead of copying.
             std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
@@ -179,7 +180,7 @@ impl<D> Workspace<D> {
             dense::mirror_lower(vxx.as_mut_slice(), ndx);
             let vx = &mut vx_now[k];
             vx.as_mut_slice().copy_from_slice(ws.qx.as_slice());
-            dense::gemv_tn(vx.as_mut_slice(), -1.0, yy, y, 1.0);
+            dense::gemv_as_dots(vx.as_mut_slice(), -1.0, y_t, mp, y, 1.0);
             // [Kᵀ; kᵀ] = −[Yᵀ; yᵀ] L⁻¹ by one substitution on the panel's
             // rows (K = −L⁻ᵀY, k = −L⁻ᵀy), then K in its readers' layout.
             dense::negated_right_solve(panel, mp, nu);

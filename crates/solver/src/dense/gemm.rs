@@ -88,6 +88,7 @@ dispatched! {
         lda: usize,
         b: &'a [f64],
         ldb: usize,
+        b_transposed: bool,
         beta: f64,
         part: Part,
     ) => gemm_nn_small_on;
@@ -108,6 +109,7 @@ dispatched! {
         lda: usize,
         b: &'a [f64],
         ldb: usize,
+        b_transposed: bool,
         beta: f64,
         part: Part,
     ) => gemm_nn_blocked_on;
@@ -243,6 +245,7 @@ fn block_nn<
     const PAIR: bool,
     const ODD: bool,
     const NR: usize,
+    const BT: bool,
 >(
     isa: I,
     a: &[f64],
@@ -266,7 +269,12 @@ fn block_nn<
     if p0 < p1 {
         let len = p1 - p0;
         // Exact-length views of the block's B rows p0..p1, one per column.
-        let b_cols: [&[f64]; NR] = array_of(&[], |jj| &b[(j + jj) * ldb + p0..][..len]);
+        // (With `BT`, `b` holds Bᵀ: row p of B is a slice of its column p.)
+        let b_cols: [&[f64]; NR] = if BT {
+            [&[]; NR]
+        } else {
+            array_of(&[], |jj| &b[(j + jj) * ldb + p0..][..len])
+        };
         // The A column slices by offset: a runtime-strided chunk iterator
         // would divide by `lda` to count its chunks.
         let last = (p1 - 1) * lda + i + MR;
@@ -295,14 +303,20 @@ fn block_nn<
                 isa.splat2(0.0)
             };
             let a_odd = if ODD { rest[rest.len() - 1] } else { 0.0 };
-            for ((((oct_acc, quad_acc), pair_acc), odd_acc), b_col) in octs
+            let b_row: &[f64] = if BT {
+                &b[(p0 + t) * ldb + j..][..NR]
+            } else {
+                &[]
+            };
+            for (jj, ((((oct_acc, quad_acc), pair_acc), odd_acc), b_col)) in octs
                 .iter_mut()
                 .zip(&mut quads)
                 .zip(&mut pairs)
                 .zip(&mut odd)
                 .zip(&b_cols)
+                .enumerate()
             {
-                let b = b_col[t];
+                let b = if BT { b_row[jj] } else { b_col[t] };
                 // A fused multiply-add where the path has FMA, else a
                 // product then a sum: either way one fixed order.
                 let b8 = isa.splat8(b);
@@ -344,6 +358,7 @@ fn block_nn_store<
     const PAIR: bool,
     const ODD: bool,
     const NR: usize,
+    const BT: bool,
 >(
     isa: I,
     c: &mut [f64],
@@ -360,7 +375,8 @@ fn block_nn_store<
     j: usize,
     skip: usize,
 ) {
-    let (quads, pairs, odd) = block_nn::<I, MR, Q, PAIR, ODD, NR>(isa, a, lda, b, ldb, i, j, 0, k);
+    let (quads, pairs, odd) =
+        block_nn::<I, MR, Q, PAIR, ODD, NR, BT>(isa, a, lda, b, ldb, i, j, 0, k);
     let (alpha4, beta4) = (isa.splat4(alpha), isa.splat4(beta));
     let (alpha2, beta2) = (isa.splat2(alpha), isa.splat2(beta));
     for jj in 0..NR {
@@ -423,7 +439,7 @@ fn block_nn_store<
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn column_block_nn<I: Isa, const NR: usize>(
+fn column_block_nn<I: Isa, const NR: usize, const BT: bool>(
     isa: I,
     c: &mut [f64],
     ldc: usize,
@@ -450,7 +466,7 @@ fn column_block_nn<I: Isa, const NR: usize>(
             block!($mr, $q, $pair, $odd, 0)
         };
         ($mr:expr, $q:expr, $pair:expr, $odd:expr, $skip:expr) => {
-            block_nn_store::<I, { $mr }, { $q }, $pair, $odd, NR>(
+            block_nn_store::<I, { $mr }, { $q }, $pair, $odd, NR, BT>(
                 isa, c, ldc, k, alpha, a, lda, b, ldb, beta, part, i, j, $skip,
             )
         };
@@ -533,6 +549,7 @@ fn gemm_nn_small_on<I: Isa>(
     lda: usize,
     b: &[f64],
     ldb: usize,
+    b_transposed: bool,
     beta: f64,
     part: Part,
 ) {
@@ -545,8 +562,14 @@ fn gemm_nn_small_on<I: Isa>(
             let mut v = 0.0;
             if k > 0 {
                 let a_row = a[i..].iter().step_by(lda);
-                for (a_ip, b_pj) in a_row.zip(&b[j * ldb..k + j * ldb]) {
-                    v = isa.mul_add(*a_ip, *b_pj, v);
+                if b_transposed {
+                    for (a_ip, b_pj) in a_row.zip(b[j..].iter().step_by(ldb)).take(k) {
+                        v = isa.mul_add(*a_ip, *b_pj, v);
+                    }
+                } else {
+                    for (a_ip, b_pj) in a_row.zip(&b[j * ldb..k + j * ldb]) {
+                        v = isa.mul_add(*a_ip, *b_pj, v);
+                    }
                 }
             }
             store(&mut c[i + j * ldc], alpha, beta, v);
@@ -584,9 +607,43 @@ pub(crate) fn gemm_nn(
     debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
     debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
     if m * n * k <= SMALL_PRODUCT {
-        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part);
+        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, false, beta, part);
     } else {
-        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part);
+        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, false, beta, part);
+    }
+}
+
+/// [`gemm_nn`] with `B` given as its transpose `b` (`n × k`, leading
+/// dimension `ldb`): `C = beta·C + alpha·A bᵀ`, every entry summed as
+/// [`gemm_nn`] sums it on `B` itself (the same bits), so that a block of a
+/// panel serves as `B` without a transposed copy.
+#[inline]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+pub(crate) fn gemm_nt(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    beta: f64,
+    part: Part,
+) {
+    debug_assert!(lda >= m && ldb >= n && ldc >= m);
+    debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
+    debug_assert!(k == 0 || b.len() >= (k - 1) * ldb + n);
+    debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
+    if m * n * k <= SMALL_PRODUCT {
+        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, true, beta, part);
+    } else {
+        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, true, beta, part);
     }
 }
 
@@ -608,6 +665,35 @@ fn gemm_nn_blocked_on<I: Isa>(
     lda: usize,
     b: &[f64],
     ldb: usize,
+    b_transposed: bool,
+    beta: f64,
+    part: Part,
+) {
+    if b_transposed {
+        blocked_nn_on::<I, true>(isa, c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part);
+    } else {
+        blocked_nn_on::<I, false>(isa, c, ldc, m, n, k, alpha, a, lda, b, ldb, beta, part);
+    }
+}
+
+/// [`gemm_nn_blocked_on`] for one layout of `B` (`BT`: given as `Bᵀ`).
+#[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn blocked_nn_on<I: Isa, const BT: bool>(
+    isa: I,
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
     beta: f64,
     part: Part,
 ) {
@@ -615,19 +701,21 @@ fn gemm_nn_blocked_on<I: Isa>(
     while j + BLOCK_COLS <= n {
         if j + BLOCK_COLS + 1 == n {
             // One column left over: a 5-column last block (as for the rows).
-            column_block_nn::<I, { BLOCK_COLS + 1 }>(
+            column_block_nn::<I, { BLOCK_COLS + 1 }, BT>(
                 isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j,
             );
             return;
         }
-        column_block_nn::<I, BLOCK_COLS>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j);
+        column_block_nn::<I, BLOCK_COLS, BT>(
+            isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j,
+        );
         j += BLOCK_COLS;
     }
     match n - j {
         0 => {}
-        1 => column_block_nn::<I, 1>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
-        2 => column_block_nn::<I, 2>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
-        _ => column_block_nn::<I, 3>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
+        1 => column_block_nn::<I, 1, BT>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
+        2 => column_block_nn::<I, 2, BT>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
+        _ => column_block_nn::<I, 3, BT>(isa, c, ldc, m, k, alpha, a, lda, b, ldb, beta, part, j),
     }
 }
 

@@ -772,6 +772,69 @@ fn gemv_acc_sums_columns_in_order() {
 }
 
 #[test]
+fn products_on_a_transposed_operand_give_the_bits_of_the_untransposed_ones() {
+    // The backward pass reads Yᵀ in the panel instead of a copy of Y: both
+    // kernels must give exactly what they gave on the copy, at the walk's
+    // sizes and at sizes with leftover rows, columns and quads (and tiny).
+    on_every_path(|_| {
+        for &(m, n, k) in &[(25, 25, 27), (25, 27, 25), (6, 5, 7), (3, 2, 4), (17, 9, 1)] {
+            // Bᵀ (n × k) as a block of a taller panel, rows 2.. of n + 5.
+            let ld = n + 5;
+            let bt_big = test_matrix(ld, k, 0.6);
+            let b = bt_big.rows(2, n).transpose();
+            let a = test_matrix(m, k, 0.3);
+            let c0 = test_matrix(m, n, 0.9);
+            for part in [Part::Full, Part::Lower] {
+                if part == Part::Lower && m != n {
+                    continue;
+                }
+                let (mut on_b, mut on_bt) = (c0.clone(), c0.clone());
+                let (a_s, b_s) = (a.as_slice(), b.as_slice());
+                gemm_nn(
+                    on_b.as_mut_slice(),
+                    m,
+                    m,
+                    n,
+                    k,
+                    -1.0,
+                    a_s,
+                    m,
+                    b_s,
+                    k,
+                    1.0,
+                    part,
+                );
+                let bt = &bt_big.as_slice()[2..];
+                gemm_nt(
+                    on_bt.as_mut_slice(),
+                    m,
+                    m,
+                    n,
+                    k,
+                    -1.0,
+                    a_s,
+                    m,
+                    bt,
+                    ld,
+                    1.0,
+                    part,
+                );
+                assert_eq!(on_b, on_bt, "{m} × {n} × {k}");
+            }
+            // gemv_tn on Aᵀ (k × m) against gemv_as_dots on A, a panel block.
+            let (lda, x, y0) = (m + 4, test_matrix(k, 1, 0.2), test_matrix(m, 1, 1.3));
+            let a_big = test_matrix(lda, k, 0.8);
+            let a_t = a_big.rows(1, m).transpose();
+            let (mut y_tn, mut y_dots) = (y0.clone(), y0.clone());
+            gemv_tn(y_tn.as_mut_slice(), -1.0, a_t.as_slice(), x.as_slice(), 1.0);
+            let a_block = &a_big.as_slice()[1..];
+            gemv_as_dots(y_dots.as_mut_slice(), -1.0, a_block, lda, x.as_slice(), 1.0);
+            assert_eq!(y_tn, y_dots, "{m} × {k}");
+        }
+    });
+}
+
+#[test]
 fn gemv_tn_matches_nalgebra_and_sums_every_row_alike() {
     on_every_path(|_| {
         for &(k, m) in &[(1, 1), (3, 4), (25, 27), (27, 25), (6, 9), (0, 3), (8, 5)] {

@@ -13,6 +13,17 @@ dispatched! {
     /// columns' dot products at a time (see [`dots`]).
     pub(crate) fn gemv_tn<'a>(y: &'a mut [f64], alpha: f64, a: &'a [f64], x: &'a [f64], beta: f64)
         => gemv_tn_on;
+    /// `y = beta·y + alpha·A x` for column-major `A` (`m × k`, leading
+    /// dimension `lda`), each entry summed as [`gemv_tn`] sums it on `Aᵀ`
+    /// (the same bits; see [`gemv_as_dots_on`]).
+    pub(crate) fn gemv_as_dots<'a>(
+        y: &'a mut [f64],
+        alpha: f64,
+        a: &'a [f64],
+        lda: usize,
+        x: &'a [f64],
+        beta: f64,
+    ) => gemv_as_dots_on;
     /// `y += alpha·A x` for column-major `A` (`m × k`), `y` of length `m`
     /// (see [`gemv_acc_on`]).
     pub(crate) fn gemv_acc<'a>(y: &'a mut [f64], alpha: f64, a: &'a [f64], x: &'a [f64])
@@ -91,6 +102,58 @@ fn gemv_tn_on<I: Isa>(isa: I, y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], b
     }
     for (yi, col) in y_rest.iter_mut().zip(a_rest.chunks_exact(k)) {
         store(yi, alpha, beta, dots::<I, 1>(isa, [col], x)[0]);
+    }
+}
+
+/// [`gemv_as_dots`] on `isa`: four rows of `A` at a time, their entries
+/// in lane `r` of four-lane accumulators, one accumulator per `p mod 4`
+/// (the lanes of [`dots`]) and one for the tail past the last whole quad
+/// of `x`, then `(l0 + l1) + (l2 + l3) + tail` per row: [`dots`]' order
+/// on strided rows, loaded as contiguous column slices.
+#[inline(always)]
+fn gemv_as_dots_on<I: Isa>(
+    isa: I,
+    y: &mut [f64],
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    x: &[f64],
+    beta: f64,
+) {
+    let (m, k) = (y.len(), x.len());
+    debug_assert!(lda >= m && (k == 0 || a.len() >= (k - 1) * lda + m));
+    let tail_start = 4 * (k / 4);
+    let m4 = m - m % 4;
+    for i in (0..m4).step_by(4) {
+        let mut lanes = [isa.splat4(0.0); 4];
+        let mut tail = isa.splat4(0.0);
+        for (p, &xp) in x.iter().enumerate() {
+            let col = isa.load4(a[p * lda + i..][..4].as_chunks::<4>().0[0]);
+            let acc = if p < tail_start {
+                &mut lanes[p % 4]
+            } else {
+                &mut tail
+            };
+            *acc = isa.mul_add4(col, isa.splat4(xp), *acc);
+        }
+        let (l, t) = (lanes.map(|v| isa.array4(v)), isa.array4(tail));
+        for (r, yi) in y[i..i + 4].iter_mut().enumerate() {
+            let dot = (l[0][r] + l[1][r]) + (l[2][r] + l[3][r]) + t[r];
+            store(yi, alpha, beta, dot);
+        }
+    }
+    for (i, yi) in y.iter_mut().enumerate().skip(m4) {
+        let (mut lanes, mut tail) = ([0.0; 4], 0.0);
+        for (p, &xp) in x.iter().enumerate() {
+            let acc = if p < tail_start {
+                &mut lanes[p % 4]
+            } else {
+                &mut tail
+            };
+            *acc = isa.mul_add(a[p * lda + i], xp, *acc);
+        }
+        let dot = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail;
+        store(yi, alpha, beta, dot);
     }
 }
 

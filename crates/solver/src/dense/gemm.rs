@@ -602,15 +602,8 @@ pub(crate) fn gemm_nn(
     beta: f64,
     part: Part,
 ) {
-    debug_assert!(lda >= m && ldb >= k && ldc >= m);
-    debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
-    debug_assert!(n == 0 || b.len() >= (n - 1) * ldb + k);
-    debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
-    if m * n * k <= SMALL_PRODUCT {
-        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, false, beta, part);
-    } else {
-        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, false, beta, part);
-    }
+    debug_assert!(ldb >= k && (n == 0 || b.len() >= (n - 1) * ldb + k));
+    product_nn(c, ldc, m, n, k, alpha, a, lda, b, ldb, false, beta, part);
 }
 
 /// [`gemm_nn`] with `B` given as its transpose `b` (`n × k`, leading
@@ -636,14 +629,67 @@ pub(crate) fn gemm_nt(
     beta: f64,
     part: Part,
 ) {
-    debug_assert!(lda >= m && ldb >= n && ldc >= m);
+    debug_assert!(ldb >= n && (k == 0 || b.len() >= (k - 1) * ldb + n));
+    product_nn(c, ldc, m, n, k, alpha, a, lda, b, ldb, true, beta, part);
+}
+
+/// [`gemm_nn`] (`b_transposed`: [`gemm_nt`]) on the small or the blocked
+/// kernel by the product's size.
+#[inline]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a BLAS-style kernel: sizes, scalars and operands"
+)]
+fn product_nn(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    b_transposed: bool,
+    beta: f64,
+    part: Part,
+) {
+    debug_assert!(lda >= m && ldc >= m);
     debug_assert!(k == 0 || a.len() >= (k - 1) * lda + m);
-    debug_assert!(k == 0 || b.len() >= (k - 1) * ldb + n);
     debug_assert!(n == 0 || c.len() >= (n - 1) * ldc + m);
     if m * n * k <= SMALL_PRODUCT {
-        gemm_nn_small(c, ldc, m, n, k, alpha, a, lda, b, ldb, true, beta, part);
+        gemm_nn_small(
+            c,
+            ldc,
+            m,
+            n,
+            k,
+            alpha,
+            a,
+            lda,
+            b,
+            ldb,
+            b_transposed,
+            beta,
+            part,
+        );
     } else {
-        gemm_nn_blocked(c, ldc, m, n, k, alpha, a, lda, b, ldb, true, beta, part);
+        gemm_nn_blocked(
+            c,
+            ldc,
+            m,
+            n,
+            k,
+            alpha,
+            a,
+            lda,
+            b,
+            ldb,
+            b_transposed,
+            beta,
+            part,
+        );
     }
 }
 

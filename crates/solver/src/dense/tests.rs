@@ -639,6 +639,30 @@ fn the_panel_factorisation_matches_nalgebra_at_every_size() {
     });
 }
 
+/// The documented recursion, entry by entry: the first `n` columns of the
+/// panel `a` (all its rows) factorised left-looking, each term a product then
+/// a difference with `p` increasing, the zero entries of `L` skipped.
+fn plain_left_looking_cholesky(a: &mut DMatrix<f64>, n: usize) {
+    let m = a.nrows();
+    for j in 0..n {
+        for i in j..m {
+            let mut v = a[(i, j)];
+            for p in 0..j {
+                if a[(j, p)] != 0.0 {
+                    v -= a[(j, p)] * a[(i, p)];
+                }
+            }
+            a[(i, j)] = v;
+        }
+        let s = a[(j, j)].sqrt();
+        a[(j, j)] = s;
+        let inv = 1.0 / s;
+        for i in j + 1..m {
+            a[(i, j)] *= inv;
+        }
+    }
+}
+
 #[test]
 fn cholesky_and_gains_sum_each_entry_in_the_documented_order() {
     on_every_path(|_| {
@@ -658,23 +682,7 @@ fn cholesky_and_gains_sum_each_entry_in_the_documented_order() {
             let mut l = a.clone();
             assert!(cholesky_in_place(l.as_mut_slice(), n));
             let mut want = a.clone();
-            for j in 0..n {
-                for i in j..n {
-                    let mut v = want[(i, j)];
-                    for p in 0..j {
-                        if want[(j, p)] != 0.0 {
-                            v -= want[(j, p)] * want[(i, p)];
-                        }
-                    }
-                    want[(i, j)] = v;
-                }
-                let s = want[(j, j)].sqrt();
-                want[(j, j)] = s;
-                let inv = 1.0 / s;
-                for i in j + 1..n {
-                    want[(i, j)] *= inv;
-                }
-            }
+            plain_left_looking_cholesky(&mut want, n);
             for j in 0..n {
                 for i in j..n {
                     assert_eq!(
@@ -694,23 +702,7 @@ fn cholesky_and_gains_sum_each_entry_in_the_documented_order() {
                 assert!(cholesky_panel(panel.as_mut_slice(), m, n));
                 assert!(cholesky_in_place(square.as_mut_slice(), n));
                 let mut want = a_panel.clone();
-                for j in 0..n {
-                    for i in j..m {
-                        let mut v = want[(i, j)];
-                        for p in 0..j {
-                            if want[(j, p)] != 0.0 {
-                                v -= want[(j, p)] * want[(i, p)];
-                            }
-                        }
-                        want[(i, j)] = v;
-                    }
-                    let s = want[(j, j)].sqrt();
-                    want[(j, j)] = s;
-                    let inv = 1.0 / s;
-                    for i in j + 1..m {
-                        want[(i, j)] *= inv;
-                    }
-                }
+                plain_left_looking_cholesky(&mut want, n);
                 for j in 0..n {
                     for i in j..m {
                         let got = panel[(i, j)].to_bits();

@@ -35,9 +35,7 @@ impl<D> Workspace<D> {
     pub(crate) fn backward(&mut self, reg: f64) -> Result<(), BackwardFailure> {
         let ws = self;
         let n = ws.horizon;
-        let (ndx, nu) = (ws.ndx, ws.nu);
-        use Part::{Full, Lower};
-        let small = dense::is_small(ndx, nu);
+        let ndx = ws.ndx;
         {
             let d = &ws.knots[n].derivs;
             let vxx = &mut ws.vxx[n];
@@ -65,145 +63,166 @@ impl<D> Workspace<D> {
         }
         for k in (0..n).rev() {
             ws.prefetch_backward(k);
-            let kw = &ws.knots[k];
-            let d = &kw.derivs;
-            let (vxx_now, vxx_rest) = ws.vxx.split_at_mut(k + 1);
-            let (vx_now, vx_rest) = ws.vx.split_at_mut(k + 1);
-            let vxx_next = vxx_rest[0].as_slice();
-            let vx_next = vx_rest[0].as_slice();
-            let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
-            // The panel [Q_uu + ρI; Q_xu; q_uᵀ] (its lower part), of leading
-            // dimension mp: the products write Q_uu's lower triangle into it.
-            let mp = nu + ndx + 1;
-            let panel = ws.factor_panel.as_mut_slice();
-            // Mostly-zero F (see `linearize_knot`) runs the four F products
-            // over its non-zeros: M = V'F_x and N = V'F_u as column axpys,
-            // then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on the
-            // transposes of M and N (V' symmetric, so Mᵀ = F_xᵀV').
-            if kw.sparse_dynamics {
-                let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
-                let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                dense::gemm_sparse_right(m, ndx, ndx, Start::Zero, vxx_next, sfx, Full);
-                dense::gemm_sparse_right(nn, ndx, ndx, Start::Zero, vxx_next, sfu, Full);
-                // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
-                let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
-                dense::transpose(m_t, m, ndx, ndx);
-                dense::transpose(n_t, nn, ndx, nu);
-                // The symmetric Q_xx and Q_uu on their lower triangles, which
-                // is all that the factorisation and V_xx read.
-                let (qxx, qux) = (ws.qxx.as_mut_slice(), ws.qux.as_mut_slice());
-                let (lxx, lux, luu) = (
-                    Start::From(d.cost_xx.as_slice()),
-                    Start::From(d.cost_ux.as_slice()),
-                    Start::From(d.cost_uu.as_slice()),
-                );
-                dense::gemm_sparse_right(qxx, ndx, ndx, lxx, m_t, sfx, Lower);
-                dense::gemm_sparse_right(qux, nu, nu, lux, n_t, sfx, Full);
-                dense::gemm_sparse_right(panel, mp, nu, luu, n_t, sfu, Lower);
-            } else {
-                // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
-                // own transpose for either kernel.
-                let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
-                for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
-                    dense::gemm_tn_via_transpose(
-                        small, c, ndx, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full,
-                    );
-                }
-                // Q blocks (lower triangles of the symmetric ones) as NN products
-                // with Fᵀ on explicit transposes (n² copies against n³ products).
-                let (fx_t, fu_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
-                if !small {
-                    dense::transpose(fx_t, fx, ndx, ndx);
-                    dense::transpose(fu_t, fu, ndx, nu);
-                }
-                let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
-                let (fx_t, fu_t) = (ws.fx_t.as_slice(), ws.fu_t.as_slice());
-                // Q_xx = l_xx + F_xᵀ(V'F_x), Q_ux = l_ux + F_uᵀ(V'F_x), and
-                // Q_uu = l_uu + F_uᵀ(V'F_u) in the panel (l_uu's lower triangle first).
-                ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
-                ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
-                let luu = d.cost_uu.as_slice();
-                for j in 0..nu {
-                    panel[j * mp + j..j * mp + nu].copy_from_slice(&luu[j * nu + j..(j + 1) * nu]);
-                }
-                #[rustfmt::skip]
-                let blocks = [
-                    (ws.qxx.as_mut_slice(), ndx, ndx, ndx, fx, fx_t, vxx_fx, Lower),
-                    (ws.qux.as_mut_slice(), nu, nu, ndx, fu, fu_t, vxx_fx, Full),
-                    (&mut panel[..], mp, nu, nu, fu, fu_t, vxx_fu, Lower),
-                ];
-                for (q, ldq, rows, cols, f, f_t, v_f, part) in blocks {
-                    dense::gemm_tn_via_transpose(
-                        small, q, ldq, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part,
-                    );
-                }
-            }
-            ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
-            kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
-            ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
-            kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
-            // The rest of the panel, factorised in one pass: L, then
-            // Yᵀ = Q_xu L⁻ᵀ and yᵀ = (L⁻¹ q_u)ᵀ.
-            let qu = ws.qu.as_slice();
-            for j in 0..nu {
-                let col = &mut panel[j * mp..(j + 1) * mp];
-                col[j] += reg;
-                col[nu + ndx] = qu[j];
-            }
-            dense::transpose_strided(&mut panel[nu..], mp, ws.qux.as_slice(), nu, nu, ndx);
-            if !dense::cholesky_panel(panel, mp, nu) {
-                return Err(BackwardFailure::Factorization);
-            }
-            // L is kept per knot for the chord model and the second-order
-            // corrections; y for V_x.
-            let factor = ws.factors[k].as_mut_slice();
-            let y = ws.scaled_qu.as_mut_slice();
-            for j in 0..nu {
-                let col = &panel[j * mp..(j + 1) * mp];
-                factor[j * nu + j..(j + 1) * nu].copy_from_slice(&col[j..nu]);
-                y[j] = col[nu + ndx];
-            }
-            // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy, on
-            // the panel's Yᵀ (tiny passes: gemm_tn's dot products on a copy of Y).
-            let y_t = &panel[nu..];
-            let qxx = ws.qxx.as_mut_slice();
-            if small {
-                let yy = ws.scaled_qux.as_mut_slice();
-                dense::transpose_strided(yy, nu, y_t, mp, ndx, nu);
-                dense::gemm_tn(qxx, ndx, ndx, ndx, nu, -1.0, yy, yy, 1.0, Lower);
-            } else {
-                dense::gemm_nt(qxx, ndx, ndx, ndx, nu, -1.0, y_t, mp, y_t, mp, 1.0, Lower);
-            }
-            // Q_xx is not needed after this: swap it in as V_xx instead of copying.
-            std::mem::swap(&mut ws.qxx, &mut vxx_now[k]);
-            let vxx = &mut vxx_now[k];
-            dense::mirror_lower(vxx.as_mut_slice(), ndx);
-            let vx = &mut vx_now[k];
-            vx.as_mut_slice().copy_from_slice(ws.qx.as_slice());
-            dense::gemv_as_dots(vx.as_mut_slice(), -1.0, y_t, mp, y, 1.0);
-            // [Kᵀ; kᵀ] = −[Yᵀ; yᵀ] L⁻¹ by one substitution on the panel's
-            // rows (K = −L⁻ᵀY, k = −L⁻ᵀy), then K in its readers' layout.
-            dense::negated_right_solve(panel, mp, nu);
-            let ff = &mut ws.feedforward[k];
-            let fb = &mut ws.feedback[k];
-            dense::transpose_strided(fb.as_mut_slice(), nu, &panel[nu..], mp, ndx, nu);
-            for (j, f) in ff.iter_mut().enumerate() {
-                *f = panel[j * mp + nu + ndx];
-            }
-            ws.value_gradient[k]
-                .as_mut_slice()
-                .copy_from_slice(vx.as_slice());
-            if k > 0 {
-                dense::gemv_acc(
-                    vx.as_mut_slice(),
-                    1.0,
-                    vxx.as_slice(),
-                    ws.gaps[k].as_slice(),
+            ws.knot_q_blocks(k);
+            ws.factor_knot(k, reg)?;
+        }
+        Ok(())
+    }
+
+    /// Knot `k`'s `Q_xx`, `Q_ux` (scratch), `Q_uu`'s lower triangle (in the
+    /// factor panel) and `Q_x`, `Q_u` from `V_{k+1}` and the knot's blocks.
+    fn knot_q_blocks(&mut self, k: usize) {
+        let ws = self;
+        let (ndx, nu) = (ws.ndx, ws.nu);
+        use Part::{Full, Lower};
+        let small = dense::is_small(ndx, nu);
+        let kw = &ws.knots[k];
+        let d = &kw.derivs;
+        let vxx_next = ws.vxx[k + 1].as_slice();
+        let vx_next = ws.vx[k + 1].as_slice();
+        let (fx, fu) = (d.fx.as_slice(), d.fu.as_slice());
+        // The panel [Q_uu + ρI; Q_xu; q_uᵀ] (its lower part), of leading
+        // dimension mp: the products write Q_uu's lower triangle into it.
+        let mp = nu + ndx + 1;
+        let panel = ws.factor_panel.as_mut_slice();
+        // Mostly-zero F (see `linearize_knot`) runs the four F products
+        // over its non-zeros: M = V'F_x and N = V'F_u as column axpys,
+        // then Q_xx = MᵀF_x, Q_ux = NᵀF_x, Q_uu = NᵀF_u on the
+        // transposes of M and N (V' symmetric, so Mᵀ = F_xᵀV').
+        if kw.sparse_dynamics {
+            let (sfx, sfu) = (&kw.fx_sparse, &kw.fu_sparse);
+            let (m, nn) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+            dense::gemm_sparse_right(m, ndx, ndx, Start::Zero, vxx_next, sfx, Full);
+            dense::gemm_sparse_right(nn, ndx, ndx, Start::Zero, vxx_next, sfu, Full);
+            // F_xᵀ and F_uᵀ are not needed here: their buffers hold Mᵀ and Nᵀ.
+            let (m_t, n_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+            dense::transpose(m_t, m, ndx, ndx);
+            dense::transpose(n_t, nn, ndx, nu);
+            // The symmetric Q_xx and Q_uu on their lower triangles, which
+            // is all that the factorisation and V_xx read.
+            let (qxx, qux) = (ws.qxx.as_mut_slice(), ws.qux.as_mut_slice());
+            let (lxx, lux, luu) = (
+                Start::From(d.cost_xx.as_slice()),
+                Start::From(d.cost_ux.as_slice()),
+                Start::From(d.cost_uu.as_slice()),
+            );
+            dense::gemm_sparse_right(qxx, ndx, ndx, lxx, m_t, sfx, Lower);
+            dense::gemm_sparse_right(qux, nu, nu, lux, n_t, sfx, Full);
+            dense::gemm_sparse_right(panel, mp, nu, luu, n_t, sfu, Lower);
+        } else {
+            // V'F (V' symmetric, so V'ᵀF = V'F): V' itself serves as its
+            // own transpose for either kernel.
+            let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_mut_slice(), ws.vxx_fu.as_mut_slice());
+            for (c, f, cols) in [(vxx_fx, fx, ndx), (vxx_fu, fu, nu)] {
+                dense::gemm_tn_via_transpose(
+                    small, c, ndx, ndx, cols, ndx, 1.0, vxx_next, vxx_next, f, 0.0, Full,
                 );
             }
-            if !all_finite(vx.as_slice()) || !all_finite(ff.as_slice()) {
-                return Err(BackwardFailure::NonFinite(k));
+            // Q blocks (lower triangles of the symmetric ones) as NN products
+            // with Fᵀ on explicit transposes (n² copies against n³ products).
+            let (fx_t, fu_t) = (ws.fx_t.as_mut_slice(), ws.fu_t.as_mut_slice());
+            if !small {
+                dense::transpose(fx_t, fx, ndx, ndx);
+                dense::transpose(fu_t, fu, ndx, nu);
             }
+            let (vxx_fx, vxx_fu) = (ws.vxx_fx.as_slice(), ws.vxx_fu.as_slice());
+            let (fx_t, fu_t) = (ws.fx_t.as_slice(), ws.fu_t.as_slice());
+            // Q_xx = l_xx + F_xᵀ(V'F_x), Q_ux = l_ux + F_uᵀ(V'F_x), and
+            // Q_uu = l_uu + F_uᵀ(V'F_u) in the panel (l_uu's lower triangle first).
+            ws.qxx.as_mut_slice().copy_from_slice(d.cost_xx.as_slice());
+            ws.qux.as_mut_slice().copy_from_slice(d.cost_ux.as_slice());
+            let luu = d.cost_uu.as_slice();
+            for j in 0..nu {
+                panel[j * mp + j..j * mp + nu].copy_from_slice(&luu[j * nu + j..(j + 1) * nu]);
+            }
+            #[rustfmt::skip]
+            let blocks = [
+                (ws.qxx.as_mut_slice(), ndx, ndx, ndx, fx, fx_t, vxx_fx, Lower),
+                (ws.qux.as_mut_slice(), nu, nu, ndx, fu, fu_t, vxx_fx, Full),
+                (&mut panel[..], mp, nu, nu, fu, fu_t, vxx_fu, Lower),
+            ];
+            for (q, ldq, rows, cols, f, f_t, v_f, part) in blocks {
+                dense::gemm_tn_via_transpose(
+                    small, q, ldq, rows, cols, ndx, 1.0, f, f_t, v_f, 1.0, part,
+                );
+            }
+        }
+        ws.qx.as_mut_slice().copy_from_slice(d.cost_x.as_slice());
+        kw.f_gemv_tn(Jacobian::State, ws.qx.as_mut_slice(), 1.0, vx_next, 1.0);
+        ws.qu.as_mut_slice().copy_from_slice(d.cost_u.as_slice());
+        kw.f_gemv_tn(Jacobian::Input, ws.qu.as_mut_slice(), 1.0, vx_next, 1.0);
+    }
+
+    /// Knot `k`'s factorisation of the panel `[Q_uu + ρI; Q_xu; q_uᵀ]`
+    /// (after [`Self::knot_q_blocks`]), its `V_xx`, `V_x`, gains and factor.
+    fn factor_knot(&mut self, k: usize, reg: f64) -> Result<(), BackwardFailure> {
+        let ws = self;
+        let (ndx, nu) = (ws.ndx, ws.nu);
+        let small = dense::is_small(ndx, nu);
+        let mp = nu + ndx + 1;
+        let panel = ws.factor_panel.as_mut_slice();
+        use Part::Lower;
+        // The rest of the panel, factorised in one pass: L, then
+        // Yᵀ = Q_xu L⁻ᵀ and yᵀ = (L⁻¹ q_u)ᵀ.
+        let qu = ws.qu.as_slice();
+        for j in 0..nu {
+            let col = &mut panel[j * mp..(j + 1) * mp];
+            col[j] += reg;
+            col[nu + ndx] = qu[j];
+        }
+        dense::transpose_strided(&mut panel[nu..], mp, ws.qux.as_slice(), nu, nu, ndx);
+        if !dense::cholesky_panel(panel, mp, nu) {
+            return Err(BackwardFailure::Factorization);
+        }
+        // L is kept per knot for the chord model and the second-order
+        // corrections; y for V_x.
+        let factor = ws.factors[k].as_mut_slice();
+        let y = ws.scaled_qu.as_mut_slice();
+        for j in 0..nu {
+            let col = &panel[j * mp..(j + 1) * mp];
+            factor[j * nu + j..(j + 1) * nu].copy_from_slice(&col[j..nu]);
+            y[j] = col[nu + ndx];
+        }
+        // V_xx = Q_xx − Q_xuQ_uu⁻¹Q_ux = Q_xx − YᵀY, V_x = Q_x − Yᵀy, on
+        // the panel's Yᵀ (tiny passes: gemm_tn's dot products on a copy of Y).
+        let y_t = &panel[nu..];
+        let qxx = ws.qxx.as_mut_slice();
+        if small {
+            let yy = ws.scaled_qux.as_mut_slice();
+            dense::transpose_strided(yy, nu, y_t, mp, ndx, nu);
+            dense::gemm_tn(qxx, ndx, ndx, ndx, nu, -1.0, yy, yy, 1.0, Lower);
+        } else {
+            dense::gemm_nt(qxx, ndx, ndx, ndx, nu, -1.0, y_t, mp, y_t, mp, 1.0, Lower);
+        }
+        // Q_xx is not needed after this: swap it in as V_xx instead of copying.
+        std::mem::swap(&mut ws.qxx, &mut ws.vxx[k]);
+        let vxx = &mut ws.vxx[k];
+        dense::mirror_lower(vxx.as_mut_slice(), ndx);
+        let vx = &mut ws.vx[k];
+        vx.as_mut_slice().copy_from_slice(ws.qx.as_slice());
+        dense::gemv_as_dots(vx.as_mut_slice(), -1.0, y_t, mp, y, 1.0);
+        // [Kᵀ; kᵀ] = −[Yᵀ; yᵀ] L⁻¹ by one substitution on the panel's
+        // rows (K = −L⁻ᵀY, k = −L⁻ᵀy), then K in its readers' layout.
+        dense::negated_right_solve(panel, mp, nu);
+        let ff = &mut ws.feedforward[k];
+        let fb = &mut ws.feedback[k];
+        dense::transpose_strided(fb.as_mut_slice(), nu, &panel[nu..], mp, ndx, nu);
+        for (j, f) in ff.iter_mut().enumerate() {
+            *f = panel[j * mp + nu + ndx];
+        }
+        ws.value_gradient[k]
+            .as_mut_slice()
+            .copy_from_slice(vx.as_slice());
+        if k > 0 {
+            dense::gemv_acc(
+                vx.as_mut_slice(),
+                1.0,
+                vxx.as_slice(),
+                ws.gaps[k].as_slice(),
+            );
+        }
+        if !all_finite(vx.as_slice()) || !all_finite(ff.as_slice()) {
+            return Err(BackwardFailure::NonFinite(k));
         }
         Ok(())
     }

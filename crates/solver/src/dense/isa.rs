@@ -76,6 +76,10 @@ pub(crate) trait Isa: Copy {
     fn array8(self, v: Self::F8) -> [f64; 8];
     /// `acc + a·b` per lane.
     fn mul_add8(self, a: Self::F8, b: Self::F8, acc: Self::F8) -> Self::F8;
+    /// `a·b` per lane.
+    fn mul8(self, a: Self::F8, b: Self::F8) -> Self::F8;
+    /// `a + b` per lane.
+    fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8;
 }
 
 /// Whatever the build targets (SSE2 on baseline x86-64), without fused
@@ -167,6 +171,14 @@ impl Isa for Portable {
     #[inline(always)]
     fn mul_add8(self, a: Self::F8, b: Self::F8, acc: Self::F8) -> Self::F8 {
         acc + a * b
+    }
+    #[inline(always)]
+    fn mul8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
+        a * b
+    }
+    #[inline(always)]
+    fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
+        a + b
     }
 }
 
@@ -281,6 +293,14 @@ impl Isa for Avx2 {
             self.mul_add4(a[1], b[1], acc[1]),
         ]
     }
+    #[inline(always)]
+    fn mul8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
+        [self.mul4(a[0], b[0]), self.mul4(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
+        [self.add4(a[0], b[0]), self.add4(a[1], b[1])]
+    }
 }
 
 /// x86-64-v4: AVX-512, eight lanes per register, 32 registers; fewer
@@ -383,6 +403,14 @@ impl Isa for Avx512 {
     #[inline(always)]
     fn mul_add8(self, a: Self::F8, b: Self::F8, acc: Self::F8) -> Self::F8 {
         self.0.avx512f._mm512_fmadd_pd(a, b, acc)
+    }
+    #[inline(always)]
+    fn mul8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
+        self.0.avx512f._mm512_mul_pd(a, b)
+    }
+    #[inline(always)]
+    fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
+        self.0.avx512f._mm512_add_pd(a, b)
     }
 }
 

@@ -1,6 +1,5 @@
 //! Matrices stored without their zeros, column by column, and their products.
 
-use super::triangular::store_block;
 use super::{Isa, Part, dispatched, store};
 
 /// A column-major matrix with its zero entries dropped (compressed sparse
@@ -316,27 +315,31 @@ fn gemm_sparse_right_on<I: Isa>(
         // Blocks of the widest height that fits (16, 8 or 4 rows) from the
         // first row, and one more ending at row m, overlapping the one
         // before (both compute the same values there): no narrower blocks
-        // and no scalar rows, so the fewest passes over the entries.
+        // and no scalar rows, so the fewest passes over the entries. The
+        // 16- and 8-row blocks are eight-lane registers (one AVX-512
+        // register each, two AVX ones): the same products and sums per
+        // entry on every path, in half the instructions on AVX-512.
         let init = start.column(j, m);
         let len = m - first;
         if len >= 16 {
-            column_blocks::<I, 4>(isa, c_col, init, a, m, first, rows, values);
+            column_blocks::<I, Eight, 2>(isa, c_col, init, a, m, first, rows, values);
         } else if len >= 8 {
-            column_blocks::<I, 2>(isa, c_col, init, a, m, first, rows, values);
+            column_blocks::<I, Eight, 1>(isa, c_col, init, a, m, first, rows, values);
         } else {
-            column_blocks::<I, 1>(isa, c_col, init, a, m, first, rows, values);
+            column_blocks::<I, Four, 1>(isa, c_col, init, a, m, first, rows, values);
         }
     }
 }
 
-/// Rows `first..m` (at least `4·Q`) of one column of [`gemm_sparse_right`]
-/// in blocks of `4·Q` rows, the last one ending at row `m`.
+/// Rows `first..m` (at least `W::LANES·Q`) of one column of
+/// [`gemm_sparse_right`] in blocks of `W::LANES·Q` rows, the last one
+/// ending at row `m`.
 #[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn column_blocks<I: Isa, const Q: usize>(
+fn column_blocks<I: Isa, W: Width, const Q: usize>(
     isa: I,
     c_col: &mut [f64],
     init: Option<&[f64]>,
@@ -346,24 +349,26 @@ fn column_blocks<I: Isa, const Q: usize>(
     rows: &[u32],
     values: &[f64],
 ) {
+    let height = W::LANES * Q;
     let mut r0 = first;
-    while r0 + 4 * Q <= m {
-        let sums = axpys_in_registers::<I, Q>(isa, init, a, m, r0, rows, values);
-        store_block(isa, c_col, r0, sums);
-        r0 += 4 * Q;
+    while r0 + height <= m {
+        let sums = axpys_in_registers::<I, W, Q>(isa, init, a, m, r0, rows, values);
+        store_registers::<I, W, Q>(isa, c_col, r0, sums);
+        r0 += height;
     }
     if r0 < m {
-        let last = axpys_in_registers::<I, Q>(isa, init, a, m, m - 4 * Q, rows, values);
-        store_block(isa, c_col, m - 4 * Q, last);
+        let last = axpys_in_registers::<I, W, Q>(isa, init, a, m, m - height, rows, values);
+        store_registers::<I, W, Q>(isa, c_col, m - height, last);
     }
 }
 
-/// Rows `r0 .. r0 + 4·Q` of one column of [`gemm_sparse_right`], from
-/// `init` (zero if `None`), with every entry's axpy added, in `Q` four-lane registers (a product,
-/// then a sum: the arithmetic of one axpy after another in memory, whose
-/// stores and reloads of `c` made each wait on the last).
+/// Rows `r0 .. r0 + W::LANES·Q` of one column of [`gemm_sparse_right`],
+/// from `init` (zero if `None`), with every entry's axpy added, in `Q`
+/// registers (a product, then a sum: the arithmetic of one axpy after
+/// another in memory, whose stores and reloads of `c` made each wait on the
+/// last).
 #[inline(always)]
-fn axpys_in_registers<I: Isa, const Q: usize>(
+fn axpys_in_registers<I: Isa, W: Width, const Q: usize>(
     isa: I,
     init: Option<&[f64]>,
     a: &[f64],
@@ -371,21 +376,110 @@ fn axpys_in_registers<I: Isa, const Q: usize>(
     r0: usize,
     rows: &[u32],
     values: &[f64],
-) -> [I::F4; Q] {
-    let mut acc = [isa.splat4(0.0); Q];
+) -> [W::Register<I>; Q] {
+    let height = W::LANES * Q;
+    let mut acc = [W::splat(isa, 0.0); Q];
     if let Some(init) = init {
-        let (init_block, _) = init[r0..r0 + 4 * Q].as_chunks::<4>();
-        for (acc_q, &v) in acc.iter_mut().zip(init_block) {
-            *acc_q = isa.load4(v);
+        let init_block = &init[r0..r0 + height];
+        for (acc_q, v) in acc.iter_mut().zip(init_block.chunks_exact(W::LANES)) {
+            *acc_q = W::load(isa, v);
         }
     }
     for (&i, &fij) in rows.iter().zip(values) {
-        let a_block = &a[i as usize * m + r0..][..4 * Q];
-        let (a_quads, _) = a_block.as_chunks::<4>();
-        let f4 = isa.splat4(fij);
-        for (acc_q, &a_q) in acc.iter_mut().zip(a_quads) {
-            *acc_q = isa.add4(*acc_q, isa.mul4(f4, isa.load4(a_q)));
+        let a_block = &a[i as usize * m + r0..][..height];
+        let f = W::splat(isa, fij);
+        for (acc_q, a_q) in acc.iter_mut().zip(a_block.chunks_exact(W::LANES)) {
+            *acc_q = W::add(isa, *acc_q, W::mul(isa, f, W::load(isa, a_q)));
         }
     }
     acc
+}
+
+/// Stores `Q` registers of `W` at `col[r0..]`.
+#[inline(always)]
+fn store_registers<I: Isa, W: Width, const Q: usize>(
+    isa: I,
+    col: &mut [f64],
+    r0: usize,
+    acc: [W::Register<I>; Q],
+) {
+    let block = &mut col[r0..r0 + W::LANES * Q];
+    for (out, acc_q) in block.chunks_exact_mut(W::LANES).zip(acc) {
+        W::store(isa, acc_q, out);
+    }
+}
+
+/// The width of the registers a kernel sums in: [`Four`] or [`Eight`]
+/// lanes, each lane's arithmetic the same on either.
+trait Width {
+    /// Lanes per register.
+    const LANES: usize;
+    /// The register on `I`.
+    type Register<I: Isa>: Copy;
+    /// Every lane `x`.
+    fn splat<I: Isa>(isa: I, x: f64) -> Self::Register<I>;
+    /// A register from `LANES` entries.
+    fn load<I: Isa>(isa: I, x: &[f64]) -> Self::Register<I>;
+    /// `a·b` per lane.
+    fn mul<I: Isa>(isa: I, a: Self::Register<I>, b: Self::Register<I>) -> Self::Register<I>;
+    /// `a + b` per lane.
+    fn add<I: Isa>(isa: I, a: Self::Register<I>, b: Self::Register<I>) -> Self::Register<I>;
+    /// Writes the lanes into `LANES` entries.
+    fn store<I: Isa>(isa: I, v: Self::Register<I>, out: &mut [f64]);
+}
+
+/// Four-lane registers ([`Isa::F4`]).
+struct Four;
+
+/// Eight-lane registers ([`Isa::F8`]: one AVX-512 register, two AVX ones).
+struct Eight;
+
+impl Width for Four {
+    const LANES: usize = 4;
+    type Register<I: Isa> = I::F4;
+    #[inline(always)]
+    fn splat<I: Isa>(isa: I, x: f64) -> I::F4 {
+        isa.splat4(x)
+    }
+    #[inline(always)]
+    fn load<I: Isa>(isa: I, x: &[f64]) -> I::F4 {
+        isa.load4(x.as_chunks::<4>().0[0])
+    }
+    #[inline(always)]
+    fn mul<I: Isa>(isa: I, a: I::F4, b: I::F4) -> I::F4 {
+        isa.mul4(a, b)
+    }
+    #[inline(always)]
+    fn add<I: Isa>(isa: I, a: I::F4, b: I::F4) -> I::F4 {
+        isa.add4(a, b)
+    }
+    #[inline(always)]
+    fn store<I: Isa>(isa: I, v: I::F4, out: &mut [f64]) {
+        out.as_chunks_mut::<4>().0[0] = isa.array4(v);
+    }
+}
+
+impl Width for Eight {
+    const LANES: usize = 8;
+    type Register<I: Isa> = I::F8;
+    #[inline(always)]
+    fn splat<I: Isa>(isa: I, x: f64) -> I::F8 {
+        isa.splat8(x)
+    }
+    #[inline(always)]
+    fn load<I: Isa>(isa: I, x: &[f64]) -> I::F8 {
+        isa.load8(x.as_chunks::<8>().0[0])
+    }
+    #[inline(always)]
+    fn mul<I: Isa>(isa: I, a: I::F8, b: I::F8) -> I::F8 {
+        isa.mul8(a, b)
+    }
+    #[inline(always)]
+    fn add<I: Isa>(isa: I, a: I::F8, b: I::F8) -> I::F8 {
+        isa.add8(a, b)
+    }
+    #[inline(always)]
+    fn store<I: Isa>(isa: I, v: I::F8, out: &mut [f64]) {
+        out.as_chunks_mut::<8>().0[0] = isa.array8(v);
+    }
 }

@@ -169,6 +169,78 @@ fn sparse_right_products_equal_the_dense_products() {
 }
 
 #[test]
+fn sparse_right_products_give_the_scalar_axpys_bits_on_every_path() {
+    // Whatever the register width a path sums in (four or eight lanes),
+    // every entry of C = start + A F is its start plus F's entries' products
+    // in entry order, a product then a sum: the scalar reference's bits, on
+    // random patterns at every height 1–60, full and lower, into a taller
+    // panel or not, from zero or from a start.
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+    let mut rng = StdRng::seed_from_u64(32);
+    for m in 1..=60 {
+        let (k, n) = (rng.random_range(1..=60), rng.random_range(1..=60));
+        let density = rng.random_range(0.02..0.5);
+        let f = DMatrix::from_fn(k, n, |_, _| {
+            if rng.random_bool(density) {
+                rng.random_range(-2.0..2.0)
+            } else {
+                0.0
+            }
+        });
+        let a = DMatrix::from_fn(m, k, |_, _| rng.random_range(-1.0..1.0));
+        let c0 = DMatrix::from_fn(m, m.max(n), |_, _| rng.random_range(-1.0..1.0));
+        let mut sparse = SparseColumns::with_capacity(k, n);
+        sparse.compress(f.as_slice());
+        // Lower needs a square C: F's first m columns then (n ≥ m) or F padded.
+        let square = DMatrix::from_fn(k, m, |i, j| if j < n { f[(i, j)] } else { 0.0 });
+        let mut sparse_square = SparseColumns::with_capacity(k, m);
+        sparse_square.compress(square.as_slice());
+        for (part, fm, sf, cols) in [
+            (Part::Full, &f, &sparse, n),
+            (Part::Lower, &square, &sparse_square, m),
+        ] {
+            let c0 = c0.columns(0, cols).into_owned();
+            for from in [false, true] {
+                let ldc = m + 2;
+                let reference = |c: &mut Vec<f64>| {
+                    for j in 0..cols {
+                        let first = if part == Part::Lower { j } else { 0 };
+                        for r in first..m {
+                            let mut acc = if from { c0[(r, j)] } else { 0.0 };
+                            for i in 0..k {
+                                if fm[(i, j)] != 0.0 {
+                                    acc += fm[(i, j)] * a[(r, i)];
+                                }
+                            }
+                            c[j * ldc + r] = acc;
+                        }
+                    }
+                };
+                let mut expected = vec![f64::NAN; ldc * cols];
+                reference(&mut expected);
+                on_every_path(|path| {
+                    let mut c = vec![f64::NAN; ldc * cols];
+                    let start = if from {
+                        Start::From(c0.as_slice())
+                    } else {
+                        Start::Zero
+                    };
+                    gemm_sparse_right(&mut c, ldc, m, start, a.as_slice(), sf, part);
+                    for (idx, (x, y)) in c.iter().zip(&expected).enumerate() {
+                        assert_eq!(
+                            x.to_bits(),
+                            y.to_bits(),
+                            "{path:?} m {m} k {k} n {cols} {part:?} from {from}: entry {idx}"
+                        );
+                    }
+                });
+            }
+        }
+    }
+}
+
+#[test]
 fn sparse_matrix_vector_products_equal_the_dense_ones_bitwise() {
     on_every_path(|_| {
         // The solver's iterates must not depend on whether a knot's F ran

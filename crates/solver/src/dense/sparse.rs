@@ -315,10 +315,10 @@ fn gemm_sparse_right_on<I: Isa>(
         // Blocks of the widest height that fits (16, 8 or 4 rows) from the
         // first row, and one more ending at row m, overlapping the one
         // before (both compute the same values there): no narrower blocks
-        // and no scalar rows, so the fewest passes over the entries. The
-        // 16- and 8-row blocks are eight-lane registers (one AVX-512
-        // register each, two AVX ones): the same products and sums per
-        // entry on every path, in half the instructions on AVX-512.
+        // and no scalar rows. The 16- and 8-row blocks are eight-lane
+        // registers (one AVX-512 register each, two AVX ones): the same
+        // products and sums per entry on every path, in half the
+        // instructions on AVX-512.
         let init = start.column(j, m);
         let len = m - first;
         if len >= 16 {
@@ -333,7 +333,9 @@ fn gemm_sparse_right_on<I: Isa>(
 
 /// Rows `first..m` (at least `W::LANES·Q`) of one column of
 /// [`gemm_sparse_right`] in blocks of `W::LANES·Q` rows, the last one
-/// ending at row `m`.
+/// ending at row `m`, two blocks per sweep over the entries: twice the
+/// independent sums per entry read (one sum per register chains an add per
+/// entry), half the sweeps.
 #[inline(always)]
 #[allow(
     clippy::too_many_arguments,
@@ -350,62 +352,75 @@ fn column_blocks<I: Isa, W: Width, const Q: usize>(
     values: &[f64],
 ) {
     let height = W::LANES * Q;
+    let sweep = |starts| axpys_in_registers::<I, W, Q, 2>(isa, init, a, m, starts, rows, values);
     let mut r0 = first;
-    while r0 + height <= m {
-        let sums = axpys_in_registers::<I, W, Q>(isa, init, a, m, r0, rows, values);
-        store_registers::<I, W, Q>(isa, c_col, r0, sums);
-        r0 += height;
+    while r0 + 2 * height <= m {
+        let starts = [r0, r0 + height];
+        store_registers::<I, W, Q, 2>(isa, c_col, starts, sweep(starts));
+        r0 += 2 * height;
     }
-    if r0 < m {
-        let last = axpys_in_registers::<I, W, Q>(isa, init, a, m, m - height, rows, values);
-        store_registers::<I, W, Q>(isa, c_col, m - height, last);
+    if r0 + height < m {
+        let starts = [r0, m - height];
+        store_registers::<I, W, Q, 2>(isa, c_col, starts, sweep(starts));
+    } else if r0 < m {
+        let starts = [m - height];
+        let sums = axpys_in_registers::<I, W, Q, 1>(isa, init, a, m, starts, rows, values);
+        store_registers::<I, W, Q, 1>(isa, c_col, starts, sums);
     }
 }
 
-/// Rows `r0 .. r0 + W::LANES·Q` of one column of [`gemm_sparse_right`],
-/// from `init` (zero if `None`), with every entry's axpy added, in `Q`
-/// registers (a product, then a sum: the arithmetic of one axpy after
-/// another in memory, whose stores and reloads of `c` made each wait on the
-/// last).
+/// Rows `r0 .. r0 + W::LANES·Q` of one column of [`gemm_sparse_right`] for
+/// each `r0` of `starts`, from `init` (zero if `None`), with every entry's
+/// axpy added, in `Q` registers per block (a product, then a sum: the
+/// arithmetic of one axpy after another in memory, whose stores and
+/// reloads of `c` made each wait on the last).
 #[inline(always)]
-fn axpys_in_registers<I: Isa, W: Width, const Q: usize>(
+fn axpys_in_registers<I: Isa, W: Width, const Q: usize, const B: usize>(
     isa: I,
     init: Option<&[f64]>,
     a: &[f64],
     m: usize,
-    r0: usize,
+    starts: [usize; B],
     rows: &[u32],
     values: &[f64],
-) -> [W::Register<I>; Q] {
+) -> [[W::Register<I>; Q]; B] {
     let height = W::LANES * Q;
-    let mut acc = [W::splat(isa, 0.0); Q];
+    let mut acc = [[W::splat(isa, 0.0); Q]; B];
     if let Some(init) = init {
-        let init_block = &init[r0..r0 + height];
-        for (acc_q, v) in acc.iter_mut().zip(init_block.chunks_exact(W::LANES)) {
-            *acc_q = W::load(isa, v);
+        for (acc_b, &r0) in acc.iter_mut().zip(&starts) {
+            let init_block = &init[r0..r0 + height];
+            for (acc_q, v) in acc_b.iter_mut().zip(init_block.chunks_exact(W::LANES)) {
+                *acc_q = W::load(isa, v);
+            }
         }
     }
     for (&i, &fij) in rows.iter().zip(values) {
-        let a_block = &a[i as usize * m + r0..][..height];
+        let a_col = &a[i as usize * m..][..m];
         let f = W::splat(isa, fij);
-        for (acc_q, a_q) in acc.iter_mut().zip(a_block.chunks_exact(W::LANES)) {
-            *acc_q = W::add(isa, *acc_q, W::mul(isa, f, W::load(isa, a_q)));
+        for (acc_b, &r0) in acc.iter_mut().zip(&starts) {
+            let a_block = &a_col[r0..r0 + height];
+            for (acc_q, a_q) in acc_b.iter_mut().zip(a_block.chunks_exact(W::LANES)) {
+                *acc_q = W::add(isa, *acc_q, W::mul(isa, f, W::load(isa, a_q)));
+            }
         }
     }
     acc
 }
 
-/// Stores `Q` registers of `W` at `col[r0..]`.
+/// Stores the blocks of [`axpys_in_registers`] at `col[r0..]` for each
+/// `r0` of `starts`.
 #[inline(always)]
-fn store_registers<I: Isa, W: Width, const Q: usize>(
+fn store_registers<I: Isa, W: Width, const Q: usize, const B: usize>(
     isa: I,
     col: &mut [f64],
-    r0: usize,
-    acc: [W::Register<I>; Q],
+    starts: [usize; B],
+    acc: [[W::Register<I>; Q]; B],
 ) {
-    let block = &mut col[r0..r0 + W::LANES * Q];
-    for (out, acc_q) in block.chunks_exact_mut(W::LANES).zip(acc) {
-        W::store(isa, acc_q, out);
+    for (&r0, acc_b) in starts.iter().zip(acc) {
+        let block = &mut col[r0..r0 + W::LANES * Q];
+        for (out, acc_q) in block.chunks_exact_mut(W::LANES).zip(acc_b) {
+            W::store(isa, acc_q, out);
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
 //! outer products, transposes and symmetric completion.
 
-use super::vector::dot_on;
+use super::vector::{dot_on, dots};
 use super::{Isa, LANES, array_of, dispatched, store};
 
 /// The four dot products `[x0·y0, x1·y0, x0·y1, x1·y1]` sharing loads.
@@ -859,7 +859,9 @@ fn transpose_strided_on<I: Isa>(
 /// The product `Aᵀ B` restricted to the listed columns: with the zero
 /// columns of sparse constraint Jacobians left out, it adds exactly what
 /// the dense product would (up to the sign of zeros) at a fraction of the
-/// work.
+/// work. Four of `C[:, j]`'s dot products at a time share the loads of
+/// `B[:, j]` and run four independent chains ([`dots`]' bits for any
+/// count: those of one [`dot_on`] at a time).
 #[inline(always)]
 #[allow(
     clippy::too_many_arguments,
@@ -877,13 +879,29 @@ fn gemm_tn_on_columns_on<I: Isa>(
     b_columns: &[usize],
     lower_only: bool,
 ) {
+    const R: usize = 4;
+    let a_column = |i: usize| &a[i * k..(i + 1) * k];
     for &j in b_columns {
         let bj = &b[j * k..(j + 1) * k];
+        let c_col = &mut c[j * m..(j + 1) * m];
+        let mut group = [0; R];
+        let mut filled = 0;
         for &i in a_columns {
             if lower_only && i < j {
                 continue;
             }
-            c[i + j * m] += alpha * dot_on(isa, &a[i * k..(i + 1) * k], bj);
+            group[filled] = i;
+            filled += 1;
+            if filled == R {
+                let d = dots::<I, R>(isa, array_of(&[], |r| a_column(group[r])), bj);
+                for (&i, v) in group.iter().zip(d) {
+                    c_col[i] += alpha * v;
+                }
+                filled = 0;
+            }
+        }
+        for &i in &group[..filled] {
+            c_col[i] += alpha * dot_on(isa, a_column(i), bj);
         }
     }
 }

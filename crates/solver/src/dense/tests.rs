@@ -315,7 +315,16 @@ fn products_on_nonzero_columns_equal_the_dense_products() {
             false,
         );
         let expected = &start + a.transpose() * &b * 0.5;
-        assert!((c - &expected).amax() < 1e-12);
+        assert!((&c - &expected).amax() < 1e-12);
+        // Bitwise one dot product per entry, however many run side by side.
+        let mut one_at_a_time = start.clone();
+        for &j in &b_cols {
+            for &i in &a_cols {
+                let (ai, bj) = (a.column(i), b.column(j));
+                one_at_a_time[(i, j)] += 0.5 * dot(ai.as_slice(), bj.as_slice());
+            }
+        }
+        assert_eq!(c, one_at_a_time);
         // Lower-only on a square product leaves the strict upper triangle alone.
         let aa = test_matrix(m, m, 0.0);
         let mut lower = aa.clone();

@@ -27,6 +27,11 @@
 //!   factorisation); term by term in memory, each store and reload of the
 //!   same entries made the next term wait. Their leftover rows run as one
 //!   more block overlapping the last (both compute the same values).
+//!   [`gemm_sparse_right`]'s blocks are eight-lane registers (one AVX-512
+//!   register, two AVX ones), two blocks per sweep over a column's entries.
+//! - [`gemm_tn_on_columns`]: `Aᵀ B` on listed columns (the barrier
+//!   curvature of sparse constraint Jacobians), four dot products side by
+//!   side.
 //! - [`prefetch`]: one cache-line hint per 64 bytes of a block that a
 //!   pass walking the horizon reads at its next knot (a no-op off x86-64).
 //!

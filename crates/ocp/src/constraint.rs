@@ -1291,14 +1291,15 @@ fn force_columns(
     at: &Interior<'_>,
     l: usize,
     point: &ComPoint,
-) -> ForceColumns {
+    c: &mut ForceColumns,
+) {
     let layout = ctx.layout;
     let (state, inputs, agg) = (at.state, at.inputs, at.aggregates);
     let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
     let lambda_l = inputs.stiffness(l);
     let gain = ctx.mass * lambda_l * lambda_l;
     let com = point.com(&p, &v, &a0);
-    let mut c = ForceColumns::new();
+    (c.x_len, c.u_len) = (0, 0);
     let axis = |j: usize| Vector3::ith(j, 1.0);
     let beta = point.beta;
     for j in 0..3 {
@@ -1332,7 +1333,6 @@ fn force_columns(
         }
         c.push_u(ik + input::STIFFNESS, d_lambda);
     }
-    c
 }
 
 /// Adds the friction rows' concave curvature, `Σ μ ∇²(−ρ)` with
@@ -1376,6 +1376,7 @@ pub fn add_friction_curvature(
         aggregates: &aggregates,
     };
     let start = ComPoint::default();
+    let mut columns = ForceColumns::new();
     for l in 0..layout.n_ends {
         let Some(surface) = ctx.contacts.surface(interval, l) else {
             continue;
@@ -1390,16 +1391,17 @@ pub fn add_friction_curvature(
         for (row, point, inside) in points {
             let weight = -multipliers[row] * ctx.wrench_unit(inside);
             if weight > 0.0 {
-                add_point_curvature(ctx, &at, l, frame, point, weight, out);
+                add_point_curvature(ctx, (&at, &mut columns), l, frame, point, weight, out);
             }
         }
     }
 }
 
-/// One friction row's curvature term (see [`add_friction_curvature`]).
+/// One friction row's curvature term (see [`add_friction_curvature`]);
+/// `columns` is scratch for the force's columns.
 fn add_point_curvature(
     ctx: &ConstraintContext<'_>,
-    at: &Interior<'_>,
+    (at, columns): (&Interior<'_>, &mut ForceColumns),
     l: usize,
     frame: &Matrix3<f64>,
     point: &ComPoint,
@@ -1435,20 +1437,31 @@ fn add_point_curvature(
     // Columns of ∂f_t/∂(x, u), f_t = S₂ᵀ f, each projected once, and
     // `H b` of each (the same operations, in the same order, as
     // `aᵀ (H b)` entry by entry).
-    let columns = force_columns(ctx, at, l, point);
+    force_columns(ctx, at, l, point, columns);
+    // A column whose projection `b` is zero adds `±0` to every entry it
+    // meets: left out (most of them at the interval's start, where the
+    // force moves with the end's own entries alone).
     let project = |(i, d): &(usize, Vector3<f64>)| {
         let b = [tangential[0].dot(d), tangential[1].dot(d)];
         let hb = [
             h[0][0] * b[0] + h[0][1] * b[1],
             h[1][0] * b[0] + h[1][1] * b[1],
         ];
-        (*i, b, hb)
+        (b != [0.0, 0.0]).then_some((*i, b, hb))
     };
-    let x_columns: [(usize, [f64; 2], [f64; 2]); 6 + 3 * crate::MAX_ENDS] =
-        std::array::from_fn(|j| project(&columns.x[j]));
-    let u_columns: [(usize, [f64; 2], [f64; 2]); 1 + 4 * crate::MAX_ENDS] =
-        std::array::from_fn(|j| project(&columns.u[j]));
-    let (x_columns, u_columns) = (&x_columns[..columns.x_len], &u_columns[..columns.u_len]);
+    let mut x_columns = [(0, [0.0; 2], [0.0; 2]); 6 + 3 * crate::MAX_ENDS];
+    let mut u_columns = [(0, [0.0; 2], [0.0; 2]); 1 + 4 * crate::MAX_ENDS];
+    let gather = |from: &[(usize, Vector3<f64>)], to: &mut [(usize, [f64; 2], [f64; 2])]| {
+        let mut n = 0;
+        for projected in from.iter().filter_map(project) {
+            to[n] = projected;
+            n += 1;
+        }
+        n
+    };
+    let x_len = gather(&columns.x[..columns.x_len], &mut x_columns);
+    let u_len = gather(&columns.u[..columns.u_len], &mut u_columns);
+    let (x_columns, u_columns) = (&x_columns[..x_len], &u_columns[..u_len]);
     let quadratic = |a: &[f64; 2], hb: &[f64; 2]| a[0] * hb[0] + a[1] * hb[1];
     // Column by column of the (column-major) blocks: entry `(i, j)` of
     // column `j` at `i + j · rows`, the same sums as by `(i, j)`.

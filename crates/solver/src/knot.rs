@@ -280,6 +280,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         compact_sigma,
         g_rows,
         left_out,
+        column_groups,
     } = scratch;
     let rows = by_rows
         .iter_mut()
@@ -305,15 +306,23 @@ pub(crate) fn linearize_knot<P: Problem>(
     let compact = d.compact.is_active();
     rows_outside_compact(&d.compact, mirrored, &mut left_out[..nc], g_rows);
     let gx = d.constraint_x.as_slice();
-    add_barrier_gradient(gx, slope, g_rows, gx_columns, d.cost_x.as_mut_slice());
+    // Every row read and few enough for a `u64` of row groups: the
+    // gradient's dot products run on the columns' groups with a non-zero,
+    // which the curvature's then reuse.
+    let grouped = !compact && nc < PANEL_ROWS;
+    let (gx_groups, gu_groups) = column_groups[..ndx + nu].split_at_mut(ndx);
+    if grouped {
+        add_grouped_barrier_gradient(gx, slope, gx_columns, gx_groups, d.cost_x.as_mut_slice());
+    } else {
+        add_barrier_gradient(gx, slope, g_rows, gx_columns, d.cost_x.as_mut_slice());
+    }
     if !terminal {
-        add_barrier_gradient(
-            d.constraint_u.as_slice(),
-            slope,
-            g_rows,
-            gu_columns,
-            d.cost_u.as_mut_slice(),
-        );
+        let gu = d.constraint_u.as_slice();
+        if grouped {
+            add_grouped_barrier_gradient(gu, slope, gu_columns, gu_groups, d.cost_u.as_mut_slice());
+        } else {
+            add_barrier_gradient(gu, slope, g_rows, gu_columns, d.cost_u.as_mut_slice());
+        }
     }
     let nk = d.compact.rows().len();
     let (compact_slope, compact_sigma) = (&mut compact_slope[..nk], &mut compact_sigma[..nk]);
@@ -338,11 +347,15 @@ pub(crate) fn linearize_knot<P: Problem>(
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
         add_panel_curvature(d, curvature, mirrored, columns, g_rows, terminal, panel);
     } else {
+        if !grouped {
+            fill_row_groups(gx, nc, gx_columns, gx_groups);
+            fill_row_groups(d.constraint_u.as_slice(), nc, gu_columns, gu_groups);
+        }
         add_barrier_curvature(
             gx,
             curvature,
             gx_columns,
-            rows.scaled_gx.as_mut_slice(),
+            (rows.scaled_gx.as_mut_slice(), gx_groups),
             d.cost_xx.as_mut_slice(),
         );
         if !terminal {
@@ -351,20 +364,20 @@ pub(crate) fn linearize_knot<P: Problem>(
                 gu,
                 curvature,
                 gu_columns,
-                rows.scaled_gu.as_mut_slice(),
+                (rows.scaled_gu.as_mut_slice(), gu_groups),
                 d.cost_uu.as_mut_slice(),
             );
-            dense::gemm_tn_on_columns(
-                d.cost_ux.as_mut_slice(),
-                nu,
-                nc,
-                1.0,
-                gu,
-                gu_columns,
-                rows.scaled_gx.as_slice(),
-                gx_columns,
-                false,
-            );
+            let a = GroupedColumns {
+                values: gu,
+                columns: gu_columns,
+                groups: gu_groups,
+            };
+            let b = GroupedColumns {
+                values: rows.scaled_gx.as_slice(),
+                columns: gx_columns,
+                groups: gx_groups,
+            };
+            add_grouped_gram(d.cost_ux.as_mut_slice(), nu, nc, a, b, false);
         }
     }
     if compact {
@@ -596,16 +609,102 @@ fn add_barrier_gradient(
     }
 }
 
+/// Rows per lane group of [`dense::dot`]: it sums lane `l` over the rows
+/// `r ≡ l mod 4` of the whole groups of four, then the rows past them in
+/// one chain.
+const DOT_LANES: usize = 4;
+
+// A knot below [`PANEL_ROWS`] has at most 31 whole groups and a tail: one
+// bit each in a `u64` ([`row_groups`]).
+const _: () = assert!(PANEL_ROWS / DOT_LANES < 64);
+
+/// The groups of [`DOT_LANES`] rows of a Jacobian column `column` (`nc <
+/// PANEL_ROWS` rows) that hold a non-zero entry (NaN included): bit `q`
+/// for rows `4q … 4q + 3`, bit `nc / 4` for the rows past the last whole group.
+#[inline]
+fn row_groups(column: &[f64]) -> u64 {
+    let (groups, tail) = column.as_chunks::<DOT_LANES>();
+    let mut bits = 0;
+    for (q, group) in groups.iter().enumerate() {
+        let nonzero = group.iter().fold(false, |any, v| any | (*v != 0.0));
+        bits |= u64::from(nonzero) << q;
+    }
+    let nonzero = tail.iter().fold(false, |any, v| any | (*v != 0.0));
+    bits | u64::from(nonzero) << groups.len()
+}
+
+/// Each of the `columns` of `g` (`nc` rows) its [`row_groups`] in `groups`.
+fn fill_row_groups(g: &[f64], nc: usize, columns: &[usize], groups: &mut [u64]) {
+    for &j in columns {
+        groups[j] = row_groups(&g[j * nc..(j + 1) * nc]);
+    }
+}
+
+/// [`add_barrier_gradient`] on every row of `g` (`nc × n`, `nc =
+/// slope.len() <` [`PANEL_ROWS`]), each column's dot product on its
+/// [`row_groups`] alone (bitwise [`dense::dot`]'s: the other groups add
+/// exact zeros), which it writes to `groups` (indexed by column).
+fn add_grouped_barrier_gradient(
+    g: &[f64],
+    slope: &[f64],
+    columns: &mut Vec<usize>,
+    groups: &mut [u64],
+    gradient: &mut [f64],
+) {
+    struct Gradient<'a> {
+        g: &'a [f64],
+        slope: &'a [f64],
+        columns: &'a mut Vec<usize>,
+        groups: &'a mut [u64],
+        gradient: &'a mut [f64],
+    }
+    impl dense::Kernel for Gradient<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run<I: dense::Isa>(self, isa: I) {
+            let Gradient {
+                g,
+                slope,
+                columns,
+                groups,
+                gradient,
+            } = self;
+            let nc = slope.len();
+            columns.clear();
+            if nc == 0 {
+                return;
+            }
+            let by_column = g.chunks_exact(nc).zip(groups.iter_mut()).zip(gradient);
+            for (i, ((column, groups), gradient)) in by_column.enumerate() {
+                *groups = row_groups(column);
+                if *groups != 0 {
+                    columns.push(i);
+                    *gradient += grouped_dot(isa, column, slope, *groups);
+                }
+            }
+        }
+    }
+    debug_assert!(slope.len() < PANEL_ROWS);
+    let kernel = Gradient {
+        g,
+        slope,
+        columns,
+        groups,
+        gradient,
+    };
+    dense::run_on(dense::KernelPath::detected(), kernel);
+}
+
 /// Adds the barrier curvature `gᵀ diag(curvature) g` of one constraint
 /// Jacobian `g` to the `n × n` `hessian`, over the non-zero `columns` that
-/// [`add_barrier_gradient`] found; `diag(curvature) g` stays in `scaled`
-/// (on those columns).
+/// [`add_barrier_gradient`] found, with their [`row_groups`] `groups`;
+/// `diag(curvature) g` stays in `scaled` (on those columns).
 #[inline]
 fn add_barrier_curvature(
     g: &[f64],
     curvature: &[f64],
     columns: &[usize],
-    scaled: &mut [f64],
+    (scaled, groups): (&mut [f64], &[u64]),
     hessian: &mut [f64],
 ) {
     let (nc, n) = (curvature.len(), hessian.len().isqrt());
@@ -615,8 +714,113 @@ fn add_barrier_curvature(
             *o = c * v;
         }
     }
-    dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
+    let a = GroupedColumns {
+        values: g,
+        columns,
+        groups,
+    };
+    let b = GroupedColumns {
+        values: scaled,
+        columns,
+        groups,
+    };
+    add_grouped_gram(hessian, n, nc, a, b, true);
     dense::mirror_lower(hessian, n);
+}
+
+/// Columns of a column-major matrix with `nc` rows, with their
+/// [`row_groups`] (indexed by column).
+#[derive(Clone, Copy)]
+struct GroupedColumns<'a> {
+    values: &'a [f64],
+    columns: &'a [usize],
+    groups: &'a [u64],
+}
+
+/// `c[i + j m] += aᵢ · bⱼ` for `i` in `a`'s columns and `j` in `b`'s (on
+/// and below the diagonal when `lower_only`), each dot product over the
+/// row groups where both columns have a non-zero: bitwise what
+/// a dot product per entry ([`dense::dot`]) sums, whose other groups add exact zeros
+/// to the lanes (`fma(0, y, s) = s`), at a fraction of its work on a
+/// knot's rows, most of which touch a few columns.
+fn add_grouped_gram(
+    c: &mut [f64],
+    m: usize,
+    nc: usize,
+    a: GroupedColumns<'_>,
+    b: GroupedColumns<'_>,
+    lower_only: bool,
+) {
+    struct Gram<'a> {
+        c: &'a mut [f64],
+        m: usize,
+        nc: usize,
+        a: GroupedColumns<'a>,
+        b: GroupedColumns<'a>,
+        lower_only: bool,
+    }
+    impl dense::Kernel for Gram<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run<I: dense::Isa>(self, isa: I) {
+            let Gram {
+                c,
+                m,
+                nc,
+                a,
+                b,
+                lower_only,
+            } = self;
+            for &j in b.columns {
+                let bj = &b.values[j * nc..(j + 1) * nc];
+                for &i in a.columns {
+                    let both = a.groups[i] & b.groups[j];
+                    if (lower_only && i < j) || both == 0 {
+                        continue;
+                    }
+                    let ai = &a.values[i * nc..(i + 1) * nc];
+                    c[i + j * m] += grouped_dot(isa, ai, bj, both);
+                }
+            }
+        }
+    }
+    dense::run_on(
+        dense::KernelPath::detected(),
+        Gram {
+            c,
+            m,
+            nc,
+            a,
+            b,
+            lower_only,
+        },
+    );
+}
+
+/// `x · y` as [`dense::dot`] sums it (four lanes over the whole groups,
+/// `(l₀ + l₁) + (l₂ + l₃) + tail`), on the row groups `groups` alone.
+#[inline(always)]
+fn grouped_dot<I: dense::Isa>(isa: I, x: &[f64], y: &[f64], groups: u64) -> f64 {
+    let whole = x.len() / DOT_LANES;
+    let mut acc = isa.splat4(0.0);
+    let mut rest = groups & !(1 << whole);
+    while rest != 0 {
+        let q = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let at = q * DOT_LANES;
+        let xq = isa.load4(x[at..at + DOT_LANES].try_into().expect("a group"));
+        let yq = isa.load4(y[at..at + DOT_LANES].try_into().expect("a group"));
+        acc = isa.mul_add4(xq, yq, acc);
+    }
+    let mut tail = 0.0;
+    if groups & (1 << whole) != 0 {
+        let at = whole * DOT_LANES;
+        for (a, b) in x[at..].iter().zip(&y[at..]) {
+            tail = isa.mul_add(*a, *b, tail);
+        }
+    }
+    let l = isa.array4(acc);
+    (l[0] + l[1]) + (l[2] + l[3]) + tail
 }
 
 /// Adds the barrier curvature `Gᵀ diag(σ) G` of `G = [∂g/∂x ∂g/∂u]` to

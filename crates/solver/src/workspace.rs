@@ -115,6 +115,9 @@ pub(crate) struct LinearizeScratch {
     pub g_rows: Vec<(usize, usize)>,
     /// Per row: whether it is a compact row or a compact row's upper row.
     pub left_out: Vec<bool>,
+    /// Per column of `∂g/∂x`, then of `∂g/∂u`: its groups of rows with a
+    /// non-zero ([`crate::knot`], below its panel's row count).
+    pub column_groups: Vec<u64>,
 }
 
 /// The rows of a knot's constraint Jacobian `G = [∂g/∂x ∂g/∂u]` that carry
@@ -216,6 +219,7 @@ impl LinearizeScratch {
             compact_sigma: vec![0.0; most],
             g_rows: Vec::with_capacity(most / 2 + 1),
             left_out: vec![false; most],
+            column_groups: vec![0; ndx + nu],
         }
     }
 }

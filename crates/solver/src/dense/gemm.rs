@@ -128,23 +128,6 @@ dispatched! {
         rows: usize,
         cols: usize,
     ) => transpose_strided_on;
-    /// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and
-    /// `j` in `b_columns` (see [`gemm_tn_on_columns_on`]).
-    #[allow(
-        clippy::too_many_arguments,
-        reason = "a BLAS-style kernel: sizes, scalars and operands"
-    )]
-    pub(crate) fn gemm_tn_on_columns<'a>(
-        c: &'a mut [f64],
-        m: usize,
-        k: usize,
-        alpha: f64,
-        a: &'a [f64],
-        a_columns: &'a [usize],
-        b: &'a [f64],
-        b_columns: &'a [usize],
-        lower_only: bool,
-    ) => gemm_tn_on_columns_on;
     /// `C = A Bᵀ` on and below the diagonal blocks for operands stored in
     /// panels (see [`syrk_lower_panels_on`]).
     pub(crate) fn syrk_lower_panels<'a>(c: &'a mut [f64], m: usize, k: usize, a: &'a [f64], b: &'a [f64])
@@ -850,40 +833,6 @@ fn transpose_strided_on<I: Isa>(
     for j in cols4..cols {
         for i in 0..rows {
             at[i * ldat + j] = a[j * lda + i];
-        }
-    }
-}
-
-/// [`gemm_tn_on_columns`] on `isa` (with `lower_only`, for `i ≥ j` only),
-/// where `A` and `B` are column-major with `k` rows and `C` has `m` rows.
-/// The product `Aᵀ B` restricted to the listed columns: with the zero
-/// columns of sparse constraint Jacobians left out, it adds exactly what
-/// the dense product would (up to the sign of zeros) at a fraction of the
-/// work.
-#[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a BLAS-style kernel: sizes, scalars and operands"
-)]
-fn gemm_tn_on_columns_on<I: Isa>(
-    isa: I,
-    c: &mut [f64],
-    m: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    a_columns: &[usize],
-    b: &[f64],
-    b_columns: &[usize],
-    lower_only: bool,
-) {
-    for &j in b_columns {
-        let bj = &b[j * k..(j + 1) * k];
-        for &i in a_columns {
-            if lower_only && i < j {
-                continue;
-            }
-            c[i + j * m] += alpha * dot_on(isa, &a[i * k..(i + 1) * k], bj);
         }
     }
 }

@@ -212,63 +212,6 @@ fn sparse_matrix_vector_products_equal_the_dense_ones_bitwise() {
 }
 
 #[test]
-fn products_on_nonzero_columns_equal_the_dense_products() {
-    on_every_path(|_| {
-        // Jacobian-like A (k × m) and B (k × n) with zeroed columns.
-        let (k, m, n) = (32, 25, 27);
-        let mut a = test_matrix(k, m, 0.3);
-        let mut b = test_matrix(k, n, 1.1);
-        for j in [0, 4, 5, 6, 11, 17, 18, 24] {
-            a.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
-        }
-        for j in [1, 2, 3, 9, 20, 26] {
-            b.as_mut_slice()[j * k..(j + 1) * k].fill(0.0);
-        }
-        let (mut a_cols, mut b_cols) = (Vec::with_capacity(m), Vec::with_capacity(n));
-        nonzero_columns(a.as_slice(), k, &mut a_cols);
-        nonzero_columns(b.as_slice(), k, &mut b_cols);
-        assert_eq!(a_cols.len(), m - 8);
-        assert!(!b_cols.contains(&9) && b_cols.contains(&10));
-        let start = test_matrix(m, n, 2.0);
-        let mut c = start.clone();
-        gemm_tn_on_columns(
-            c.as_mut_slice(),
-            m,
-            k,
-            0.5,
-            a.as_slice(),
-            &a_cols,
-            b.as_slice(),
-            &b_cols,
-            false,
-        );
-        let expected = &start + a.transpose() * &b * 0.5;
-        assert!((c - &expected).amax() < 1e-12);
-        // Lower-only on a square product leaves the strict upper triangle alone.
-        let aa = test_matrix(m, m, 0.0);
-        let mut lower = aa.clone();
-        gemm_tn_on_columns(
-            lower.as_mut_slice(),
-            m,
-            k,
-            1.0,
-            a.as_slice(),
-            &a_cols,
-            a.as_slice(),
-            &a_cols,
-            true,
-        );
-        let full = &aa + a.transpose() * &a;
-        for j in 0..m {
-            for i in 0..m {
-                let want = if i >= j { full[(i, j)] } else { aa[(i, j)] };
-                assert!((lower[(i, j)] - want).abs() < 1e-12, "({i}, {j})");
-            }
-        }
-    });
-}
-
-#[test]
 fn gemm_tn_matches_nalgebra_for_odd_and_even_sizes() {
     on_every_path(|_| {
         for &(m, n, k) in &[(1, 1, 1), (3, 2, 5), (25, 27, 25), (27, 25, 26), (4, 7, 9)] {

@@ -506,9 +506,14 @@ fn transpose_and_mirror_match_nalgebra() {
                 assert_eq!(at[(1 + j, i)].to_bits(), a[(1 + i, j)].to_bits());
             }
         }
-        let mut s = test_matrix(7, 7, 0.1);
-        mirror_lower(s.as_mut_slice(), 7);
-        assert_eq!(s, s.transpose());
+        // Whole 4 × 4 blocks below the diagonal, and rows past the last one.
+        for n in [7, 12, 25] {
+            let lower = test_matrix(n, n, 0.1);
+            let mut s = lower.clone();
+            mirror_lower(s.as_mut_slice(), n);
+            assert_eq!(s, s.transpose());
+            assert_eq!(s.lower_triangle(), lower.lower_triangle());
+        }
     });
 }
 

@@ -28,6 +28,9 @@ dispatched! {
     /// (see [`gemv_acc_on`]).
     pub(crate) fn gemv_acc<'a>(y: &'a mut [f64], alpha: f64, a: &'a [f64], x: &'a [f64])
         => gemv_acc_on;
+    /// Copies the lower triangle of the square `n × n` matrix onto its
+    /// upper triangle (see [`mirror_lower_on`]).
+    pub(crate) fn mirror_lower<'a>(c: &'a mut [f64], n: usize) => mirror_lower_on;
 }
 
 /// [`dot`] on `isa`.
@@ -212,11 +215,28 @@ pub(crate) fn nonzero_columns(a: &[f64], rows: usize, out: &mut Vec<usize>) {
     }
 }
 
-/// Copies the lower triangle of the square `n × n` matrix onto its upper
-/// triangle, column by column of the upper part (contiguous writes).
-pub(crate) fn mirror_lower(c: &mut [f64], n: usize) {
+/// [`mirror_lower`] on `isa`: the 4 × 4 blocks wholly below the diagonal
+/// transposed in registers into their mirror blocks, the diagonal blocks
+/// and the rows past the last whole block entry by entry.
+#[inline(always)]
+fn mirror_lower_on<I: Isa>(isa: I, c: &mut [f64], n: usize) {
+    const B: usize = 4;
+    assert!(c.len() >= n * n, "an n × n matrix");
+    let whole = n / B;
+    for j0 in (0..whole).map(|b| b * B) {
+        for i0 in (j0 + B..whole * B).step_by(B) {
+            // Column `j0 + jj`'s rows `i0 …`, as rows of the block's transpose.
+            let columns = array_of(isa.splat4(0.0), |jj| {
+                isa.load4(c[i0 + (j0 + jj) * n..][..B].try_into().expect("four rows"))
+            });
+            for (ii, row) in isa.transpose4(columns).into_iter().enumerate() {
+                c[j0 + (i0 + ii) * n..][..B].copy_from_slice(&isa.array4(row));
+            }
+        }
+    }
     for i in 1..n {
-        for j in 0..i {
+        let first = if i < whole * B { i / B * B } else { 0 };
+        for j in first..i {
             c[j + i * n] = c[i + j * n];
         }
     }

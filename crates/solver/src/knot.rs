@@ -642,8 +642,8 @@ fn fill_row_groups(g: &[f64], nc: usize, columns: &[usize], groups: &mut [u64]) 
 
 /// [`add_barrier_gradient`] on every row of `g` (`nc × n`, `nc =
 /// slope.len() <` [`PANEL_ROWS`]), each column's dot product on its
-/// [`row_groups`] alone (bitwise [`dense::dot`]'s: the other groups add
-/// exact zeros), which it writes to `groups` (indexed by column).
+/// [`row_groups`] alone, four columns at a time ([`gram_block`]: bitwise
+/// [`dense::dot`]'s), which it writes to `groups` (indexed by column).
 fn add_grouped_barrier_gradient(
     g: &[f64],
     slope: &[f64],
@@ -674,13 +674,24 @@ fn add_grouped_barrier_gradient(
             if nc == 0 {
                 return;
             }
-            let by_column = g.chunks_exact(nc).zip(groups.iter_mut()).zip(gradient);
-            for (i, ((column, groups), gradient)) in by_column.enumerate() {
+            for (i, (column, groups)) in g.chunks_exact(nc).zip(groups.iter_mut()).enumerate() {
                 *groups = row_groups(column);
                 if *groups != 0 {
                     columns.push(i);
-                    *gradient += grouped_dot(isa, column, slope, *groups);
                 }
+            }
+            // Every group of the slope (and its tail), against four columns at a time.
+            let every = u64::MAX >> (63 - nc / DOT_LANES);
+            let a = GroupedColumns {
+                values: g,
+                columns: &columns[..],
+                groups: &*groups,
+            };
+            for block in columns.chunks(DOT_LANES) {
+                let mut indices = [0; DOT_LANES];
+                indices[..block.len()].copy_from_slice(block);
+                let target = (&mut *gradient, 0, 0);
+                gram_block(isa, target, (a, indices, block.len()), (slope, every));
             }
         }
     }
@@ -739,10 +750,12 @@ struct GroupedColumns<'a> {
 
 /// `c[i + j m] += aᵢ · bⱼ` for `i` in `a`'s columns and `j` in `b`'s (on
 /// and below the diagonal when `lower_only`), each dot product over the
-/// row groups where both columns have a non-zero: bitwise what
-/// a dot product per entry ([`dense::dot`]) sums, whose other groups add exact zeros
-/// to the lanes (`fma(0, y, s) = s`), at a fraction of its work on a
-/// knot's rows, most of which touch a few columns.
+/// row groups where its columns have a non-zero: bitwise what a dot
+/// product per entry ([`dense::dot`]) sums, whose other groups add exact
+/// zeros to the lanes (`fma(0, y, s) = s`), at a fraction of its work on a
+/// knot's rows, most of which touch a few columns. Four entries of a
+/// column of `c` at a time ([`gram_block`]), skipping the pairs without
+/// a common group.
 fn add_grouped_gram(
     c: &mut [f64],
     m: usize,
@@ -772,14 +785,23 @@ fn add_grouped_gram(
                 lower_only,
             } = self;
             for &j in b.columns {
-                let bj = &b.values[j * nc..(j + 1) * nc];
-                for &i in a.columns {
-                    let both = a.groups[i] & b.groups[j];
-                    if (lower_only && i < j) || both == 0 {
-                        continue;
+                let (bj, groups) = (&b.values[j * nc..(j + 1) * nc], b.groups[j]);
+                let mut block = [0; DOT_LANES];
+                let mut filled = 0;
+                let pairs = a
+                    .columns
+                    .iter()
+                    .filter(|&&i| !(lower_only && i < j) && a.groups[i] & groups != 0);
+                for &i in pairs {
+                    block[filled] = i;
+                    filled += 1;
+                    if filled == DOT_LANES {
+                        gram_block(isa, (c, m, j), (a, block, filled), (bj, groups));
+                        filled = 0;
                     }
-                    let ai = &a.values[i * nc..(i + 1) * nc];
-                    c[i + j * m] += grouped_dot(isa, ai, bj, both);
+                }
+                if filled > 0 {
+                    gram_block(isa, (c, m, j), (a, block, filled), (bj, groups));
                 }
             }
         }
@@ -797,30 +819,53 @@ fn add_grouped_gram(
     );
 }
 
-/// `x · y` as [`dense::dot`] sums it (four lanes over the whole groups,
-/// `(l₀ + l₁) + (l₂ + l₃) + tail`), on the row groups `groups` alone.
+/// `c[i + j m] += aᵢ · bⱼ` for the first `filled` columns `i` of `block`
+/// (the others are padding, computed on `block[0]` and not stored), each
+/// summed as [`dense::dot`] does: lane `l` over the rows `≡ l mod 4` of
+/// the groups that `bⱼ` (`groups`) and any of the `aᵢ` have (a group of
+/// zeros adds exact zeros), the four lanes of the four entries then added
+/// after one transpose, `(l₀ + l₁) + (l₂ + l₃) + tail`.
 #[inline(always)]
-fn grouped_dot<I: dense::Isa>(isa: I, x: &[f64], y: &[f64], groups: u64) -> f64 {
-    let whole = x.len() / DOT_LANES;
-    let mut acc = isa.splat4(0.0);
-    let mut rest = groups & !(1 << whole);
+fn gram_block<I: dense::Isa>(
+    isa: I,
+    (c, m, j): (&mut [f64], usize, usize),
+    (a, mut block, filled): (GroupedColumns<'_>, [usize; DOT_LANES], usize),
+    (bj, groups): (&[f64], u64),
+) {
+    let nc = bj.len();
+    for p in filled..DOT_LANES {
+        block[p] = block[0];
+    }
+    let ai: [&[f64]; DOT_LANES] = std::array::from_fn(|p| &a.values[block[p] * nc..][..nc]);
+    let union = block.iter().fold(0, |u, &i| u | a.groups[i]) & groups;
+    let whole = nc / DOT_LANES;
+    let group = |x: &[f64], q: usize| -> [f64; DOT_LANES] {
+        x[q * DOT_LANES..(q + 1) * DOT_LANES]
+            .try_into()
+            .expect("a group")
+    };
+    let mut acc = [isa.splat4(0.0); DOT_LANES];
+    let mut rest = union & !(1 << whole);
     while rest != 0 {
         let q = rest.trailing_zeros() as usize;
         rest &= rest - 1;
-        let at = q * DOT_LANES;
-        let xq = isa.load4(x[at..at + DOT_LANES].try_into().expect("a group"));
-        let yq = isa.load4(y[at..at + DOT_LANES].try_into().expect("a group"));
-        acc = isa.mul_add4(xq, yq, acc);
-    }
-    let mut tail = 0.0;
-    if groups & (1 << whole) != 0 {
-        let at = whole * DOT_LANES;
-        for (a, b) in x[at..].iter().zip(&y[at..]) {
-            tail = isa.mul_add(*a, *b, tail);
+        let y = isa.load4(group(bj, q));
+        for (acc, x) in acc.iter_mut().zip(&ai) {
+            *acc = isa.mul_add4(isa.load4(group(x, q)), y, *acc);
         }
     }
-    let l = isa.array4(acc);
-    (l[0] + l[1]) + (l[2] + l[3]) + tail
+    let mut tail = isa.splat4(0.0);
+    if union & (1 << whole) != 0 {
+        for r in whole * DOT_LANES..nc {
+            let x = isa.load4(std::array::from_fn(|p| ai[p][r]));
+            tail = isa.mul_add4(x, isa.splat4(bj[r]), tail);
+        }
+    }
+    let [l0, l1, l2, l3] = isa.transpose4(acc);
+    let sums = isa.add4(isa.add4(isa.add4(l0, l1), isa.add4(l2, l3)), tail);
+    for (&i, v) in block.iter().zip(isa.array4(sums)).take(filled) {
+        c[i + j * m] += v;
+    }
 }
 
 /// Adds the barrier curvature `Gᵀ diag(σ) G` of `G = [∂g/∂x ∂g/∂u]` to
@@ -1084,6 +1129,112 @@ fn compress_if_sparse(
 mod tests {
     use super::*;
     use crate::problem::CompactRows;
+
+    /// The barrier gradient and curvature on row groups are bit for bit
+    /// the sums of one [`dense::dot`] per entry over every row, for a
+    /// Jacobian whose rows touch a few columns each, with a zero column,
+    /// groups of zeros and rows past the last whole group.
+    #[test]
+    fn the_grouped_barrier_terms_are_the_dense_dot_products() {
+        let (ndx, nu, nc) = (9, 7, 34);
+        let value = |i: usize, j: usize| ((i * 7 + j * 13) as f64 * 0.37).sin();
+        // Row r touches x columns r % 4 and 4 + r / 10 (column 8 never), and
+        // u column r / 5 (rows 10..15 none).
+        let gx = DMatrix::from_fn(nc, ndx, |r, j| {
+            let on = j == r % 4 || j == 4 + r / 10;
+            if on { value(r, j) } else { 0.0 }
+        });
+        let gu = DMatrix::from_fn(nc, nu, |r, j| {
+            let on = j == r / 5 && r / 5 != 2;
+            if on { value(r, 20 + j) } else { 0.0 }
+        });
+        let slope: Vec<f64> = (0..nc).map(|r| value(r, 40)).collect();
+        let sigma: Vec<f64> = (0..nc).map(|r| 0.1 + value(r, 50).abs()).collect();
+        let column = |g: &DMatrix<f64>, j: usize| g.column(j).iter().copied().collect::<Vec<_>>();
+        let scaled = |g: &DMatrix<f64>, j: usize| -> Vec<f64> {
+            column(g, j)
+                .iter()
+                .zip(&sigma)
+                .map(|(v, s)| s * v)
+                .collect()
+        };
+        let start = |n: usize, m: usize, seed: usize| {
+            DMatrix::from_fn(n, m, |i, j| 1.0 + value(i + seed, j))
+        };
+        let (mut gradient_x, mut gradient_u) = (start(ndx, 1, 0), start(nu, 1, 3));
+        let (mut xx, mut uu, mut ux) = (start(ndx, ndx, 5), start(nu, nu, 7), start(nu, ndx, 9));
+        let (mut want_gx, mut want_gu) = (gradient_x.clone(), gradient_u.clone());
+        let (mut want_xx, mut want_uu, mut want_ux) = (xx.clone(), uu.clone(), ux.clone());
+        let nonzero = |g: &DMatrix<f64>, j: usize| g.column(j).iter().any(|v| *v != 0.0);
+        for i in (0..ndx).filter(|&i| nonzero(&gx, i)) {
+            want_gx[i] += dense::dot(&column(&gx, i), &slope);
+            for j in (0..=i).filter(|&j| nonzero(&gx, j)) {
+                want_xx[(i, j)] += dense::dot(&column(&gx, i), &scaled(&gx, j));
+                want_xx[(j, i)] = want_xx[(i, j)];
+            }
+        }
+        for i in (0..nu).filter(|&i| nonzero(&gu, i)) {
+            want_gu[i] += dense::dot(&column(&gu, i), &slope);
+            for j in (0..=i).filter(|&j| nonzero(&gu, j)) {
+                want_uu[(i, j)] += dense::dot(&column(&gu, i), &scaled(&gu, j));
+                want_uu[(j, i)] = want_uu[(i, j)];
+            }
+            for j in (0..ndx).filter(|&j| nonzero(&gx, j)) {
+                want_ux[(i, j)] += dense::dot(&column(&gu, i), &scaled(&gx, j));
+            }
+        }
+        let (mut x_columns, mut u_columns) = (Vec::new(), Vec::new());
+        let (mut x_groups, mut u_groups) = (vec![0; ndx], vec![0; nu]);
+        let (gx_s, gu_s) = (gx.as_slice(), gu.as_slice());
+        add_grouped_barrier_gradient(
+            gx_s,
+            &slope,
+            &mut x_columns,
+            &mut x_groups,
+            gradient_x.as_mut_slice(),
+        );
+        add_grouped_barrier_gradient(
+            gu_s,
+            &slope,
+            &mut u_columns,
+            &mut u_groups,
+            gradient_u.as_mut_slice(),
+        );
+        assert_eq!(x_columns, (0..8).collect::<Vec<_>>(), "column 8 is zero");
+        assert_eq!(u_groups[2], 0, "u column 2 is zero");
+        let (mut scaled_x, mut scaled_u) = (vec![0.0; nc * ndx], vec![0.0; nc * nu]);
+        add_barrier_curvature(
+            gx_s,
+            &sigma,
+            &x_columns,
+            (&mut scaled_x, &x_groups),
+            xx.as_mut_slice(),
+        );
+        add_barrier_curvature(
+            gu_s,
+            &sigma,
+            &u_columns,
+            (&mut scaled_u, &u_groups),
+            uu.as_mut_slice(),
+        );
+        let a = GroupedColumns {
+            values: gu_s,
+            columns: &u_columns,
+            groups: &u_groups,
+        };
+        let b = GroupedColumns {
+            values: &scaled_x,
+            columns: &x_columns,
+            groups: &x_groups,
+        };
+        add_grouped_gram(ux.as_mut_slice(), nu, nc, a, b, false);
+        let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&gradient_x), bits(&want_gx), "∂g/∂xᵀ slope");
+        assert_eq!(bits(&gradient_u), bits(&want_gu), "∂g/∂uᵀ slope");
+        assert_eq!(bits(&xx), bits(&want_xx), "xx");
+        assert_eq!(bits(&uu), bits(&want_uu), "uu");
+        assert_eq!(bits(&ux), bits(&want_ux), "ux");
+    }
 
     /// The panel's `Gᵀ diag(σ) G` equals the dense product, blocks `xx`,
     /// `uu` and `ux`, for a Jacobian with zero rows, zero columns, rows

@@ -1170,19 +1170,21 @@ mod tests {
             want_gx[i] += dense::dot(&column(&gx, i), &slope);
             for j in (0..=i).filter(|&j| nonzero(&gx, j)) {
                 want_xx[(i, j)] += dense::dot(&column(&gx, i), &scaled(&gx, j));
-                want_xx[(j, i)] = want_xx[(i, j)];
             }
         }
         for i in (0..nu).filter(|&i| nonzero(&gu, i)) {
             want_gu[i] += dense::dot(&column(&gu, i), &slope);
             for j in (0..=i).filter(|&j| nonzero(&gu, j)) {
                 want_uu[(i, j)] += dense::dot(&column(&gu, i), &scaled(&gu, j));
-                want_uu[(j, i)] = want_uu[(i, j)];
             }
             for j in (0..ndx).filter(|&j| nonzero(&gx, j)) {
                 want_ux[(i, j)] += dense::dot(&column(&gu, i), &scaled(&gx, j));
             }
         }
+        // Both Hessian blocks end symmetric: their lower triangles mirrored.
+        let mirror = |m: &mut DMatrix<f64>| m.fill_upper_triangle_with_lower_triangle();
+        mirror(&mut want_xx);
+        mirror(&mut want_uu);
         let (mut x_columns, mut u_columns) = (Vec::new(), Vec::new());
         let (mut x_groups, mut u_groups) = (vec![0; ndx], vec![0; nu]);
         let (gx_s, gu_s) = (gx.as_slice(), gu.as_slice());

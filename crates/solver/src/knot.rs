@@ -280,6 +280,7 @@ pub(crate) fn linearize_knot<P: Problem>(
         compact_sigma,
         g_rows,
         left_out,
+        column_groups,
     } = scratch;
     let rows = by_rows
         .iter_mut()
@@ -305,15 +306,23 @@ pub(crate) fn linearize_knot<P: Problem>(
     let compact = d.compact.is_active();
     rows_outside_compact(&d.compact, mirrored, &mut left_out[..nc], g_rows);
     let gx = d.constraint_x.as_slice();
-    add_barrier_gradient(gx, slope, g_rows, gx_columns, d.cost_x.as_mut_slice());
+    // Every row read and few enough for a `u64` of row groups: the
+    // gradient's dot products run on the columns' groups with a non-zero,
+    // which the curvature's then reuse.
+    let grouped = !compact && nc < PANEL_ROWS;
+    let (gx_groups, gu_groups) = column_groups[..ndx + nu].split_at_mut(ndx);
+    if grouped {
+        add_grouped_barrier_gradient(gx, slope, gx_columns, gx_groups, d.cost_x.as_mut_slice());
+    } else {
+        add_barrier_gradient(gx, slope, g_rows, gx_columns, d.cost_x.as_mut_slice());
+    }
     if !terminal {
-        add_barrier_gradient(
-            d.constraint_u.as_slice(),
-            slope,
-            g_rows,
-            gu_columns,
-            d.cost_u.as_mut_slice(),
-        );
+        let gu = d.constraint_u.as_slice();
+        if grouped {
+            add_grouped_barrier_gradient(gu, slope, gu_columns, gu_groups, d.cost_u.as_mut_slice());
+        } else {
+            add_barrier_gradient(gu, slope, g_rows, gu_columns, d.cost_u.as_mut_slice());
+        }
     }
     let nk = d.compact.rows().len();
     let (compact_slope, compact_sigma) = (&mut compact_slope[..nk], &mut compact_sigma[..nk]);
@@ -338,11 +347,15 @@ pub(crate) fn linearize_knot<P: Problem>(
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
         add_panel_curvature(d, curvature, mirrored, columns, g_rows, terminal, panel);
     } else {
+        if !grouped {
+            fill_row_groups(gx, nc, gx_columns, gx_groups);
+            fill_row_groups(d.constraint_u.as_slice(), nc, gu_columns, gu_groups);
+        }
         add_barrier_curvature(
             gx,
             curvature,
             gx_columns,
-            rows.scaled_gx.as_mut_slice(),
+            (rows.scaled_gx.as_mut_slice(), gx_groups),
             d.cost_xx.as_mut_slice(),
         );
         if !terminal {
@@ -351,20 +364,20 @@ pub(crate) fn linearize_knot<P: Problem>(
                 gu,
                 curvature,
                 gu_columns,
-                rows.scaled_gu.as_mut_slice(),
+                (rows.scaled_gu.as_mut_slice(), gu_groups),
                 d.cost_uu.as_mut_slice(),
             );
-            dense::gemm_tn_on_columns(
-                d.cost_ux.as_mut_slice(),
-                nu,
-                nc,
-                1.0,
-                gu,
-                gu_columns,
-                rows.scaled_gx.as_slice(),
-                gx_columns,
-                false,
-            );
+            let a = GroupedColumns {
+                values: gu,
+                columns: gu_columns,
+                groups: gu_groups,
+            };
+            let b = GroupedColumns {
+                values: rows.scaled_gx.as_slice(),
+                columns: gx_columns,
+                groups: gx_groups,
+            };
+            add_grouped_gram(d.cost_ux.as_mut_slice(), nu, nc, a, b, false);
         }
     }
     if compact {
@@ -596,16 +609,113 @@ fn add_barrier_gradient(
     }
 }
 
+/// Rows per lane group of [`dense::dot`]: it sums lane `l` over the rows
+/// `r ≡ l mod 4` of the whole groups of four, then the rows past them in
+/// one chain.
+const DOT_LANES: usize = 4;
+
+// A knot below [`PANEL_ROWS`] has at most 31 whole groups and a tail: one
+// bit each in a `u64` ([`row_groups`]).
+const _: () = assert!(PANEL_ROWS / DOT_LANES < 64);
+
+/// The groups of [`DOT_LANES`] rows of a Jacobian column `column` (`nc <
+/// PANEL_ROWS` rows) that hold a non-zero entry (NaN included): bit `q`
+/// for rows `4q … 4q + 3`, bit `nc / 4` for the rows past the last whole group.
+#[inline]
+fn row_groups(column: &[f64]) -> u64 {
+    let (groups, tail) = column.as_chunks::<DOT_LANES>();
+    let mut bits = 0;
+    for (q, group) in groups.iter().enumerate() {
+        let nonzero = group.iter().fold(false, |any, v| any | (*v != 0.0));
+        bits |= u64::from(nonzero) << q;
+    }
+    let nonzero = tail.iter().fold(false, |any, v| any | (*v != 0.0));
+    bits | u64::from(nonzero) << groups.len()
+}
+
+/// Each of the `columns` of `g` (`nc` rows) its [`row_groups`] in `groups`.
+fn fill_row_groups(g: &[f64], nc: usize, columns: &[usize], groups: &mut [u64]) {
+    for &j in columns {
+        groups[j] = row_groups(&g[j * nc..(j + 1) * nc]);
+    }
+}
+
+/// [`add_barrier_gradient`] on every row of `g` (`nc × n`, `nc =
+/// slope.len() <` [`PANEL_ROWS`]), each column's dot product on its
+/// [`row_groups`] alone, four columns at a time ([`gram_block`]: bitwise
+/// [`dense::dot`]'s), which it writes to `groups` (indexed by column).
+fn add_grouped_barrier_gradient(
+    g: &[f64],
+    slope: &[f64],
+    columns: &mut Vec<usize>,
+    groups: &mut [u64],
+    gradient: &mut [f64],
+) {
+    struct Gradient<'a> {
+        g: &'a [f64],
+        slope: &'a [f64],
+        columns: &'a mut Vec<usize>,
+        groups: &'a mut [u64],
+        gradient: &'a mut [f64],
+    }
+    impl dense::Kernel for Gradient<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run<I: dense::Isa>(self, isa: I) {
+            let Gradient {
+                g,
+                slope,
+                columns,
+                groups,
+                gradient,
+            } = self;
+            let nc = slope.len();
+            columns.clear();
+            if nc == 0 {
+                return;
+            }
+            for (i, (column, groups)) in g.chunks_exact(nc).zip(groups.iter_mut()).enumerate() {
+                *groups = row_groups(column);
+                if *groups != 0 {
+                    columns.push(i);
+                }
+            }
+            // Every group of the slope (and its tail), against four columns at a time.
+            let every = u64::MAX >> (63 - nc / DOT_LANES);
+            let a = GroupedColumns {
+                values: g,
+                columns: &columns[..],
+                groups: &*groups,
+            };
+            for block in columns.chunks(DOT_LANES) {
+                let mut indices = [0; DOT_LANES];
+                indices[..block.len()].copy_from_slice(block);
+                let target = (&mut *gradient, 0, 0);
+                gram_block(isa, target, (a, indices, block.len()), (slope, every));
+            }
+        }
+    }
+    debug_assert!(slope.len() < PANEL_ROWS);
+    let kernel = Gradient {
+        g,
+        slope,
+        columns,
+        groups,
+        gradient,
+    };
+    dense::run_on(dense::KernelPath::detected(), kernel);
+}
+
 /// Adds the barrier curvature `gᵀ diag(curvature) g` of one constraint
 /// Jacobian `g` to the `n × n` `hessian`, over the non-zero `columns` that
-/// [`add_barrier_gradient`] found; `diag(curvature) g` stays in `scaled`
-/// (on those columns).
+/// [`add_barrier_gradient`] found, with their [`row_groups`] `groups`;
+/// `diag(curvature) g` stays in `scaled` (on those columns).
 #[inline]
 fn add_barrier_curvature(
     g: &[f64],
     curvature: &[f64],
     columns: &[usize],
-    scaled: &mut [f64],
+    (scaled, groups): (&mut [f64], &[u64]),
     hessian: &mut [f64],
 ) {
     let (nc, n) = (curvature.len(), hessian.len().isqrt());
@@ -615,8 +725,147 @@ fn add_barrier_curvature(
             *o = c * v;
         }
     }
-    dense::gemm_tn_on_columns(hessian, n, nc, 1.0, g, columns, scaled, columns, true);
+    let a = GroupedColumns {
+        values: g,
+        columns,
+        groups,
+    };
+    let b = GroupedColumns {
+        values: scaled,
+        columns,
+        groups,
+    };
+    add_grouped_gram(hessian, n, nc, a, b, true);
     dense::mirror_lower(hessian, n);
+}
+
+/// Columns of a column-major matrix with `nc` rows, with their
+/// [`row_groups`] (indexed by column).
+#[derive(Clone, Copy)]
+struct GroupedColumns<'a> {
+    values: &'a [f64],
+    columns: &'a [usize],
+    groups: &'a [u64],
+}
+
+/// `c[i + j m] += aᵢ · bⱼ` for `i` in `a`'s columns and `j` in `b`'s (on
+/// and below the diagonal when `lower_only`), each dot product over the
+/// row groups where its columns have a non-zero: bitwise what a dot
+/// product per entry ([`dense::dot`]) sums, whose other groups add exact
+/// zeros to the lanes (`fma(0, y, s) = s`), at a fraction of its work on a
+/// knot's rows, most of which touch a few columns. Four entries of a
+/// column of `c` at a time ([`gram_block`]), skipping the pairs without
+/// a common group.
+fn add_grouped_gram(
+    c: &mut [f64],
+    m: usize,
+    nc: usize,
+    a: GroupedColumns<'_>,
+    b: GroupedColumns<'_>,
+    lower_only: bool,
+) {
+    struct Gram<'a> {
+        c: &'a mut [f64],
+        m: usize,
+        nc: usize,
+        a: GroupedColumns<'a>,
+        b: GroupedColumns<'a>,
+        lower_only: bool,
+    }
+    impl dense::Kernel for Gram<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run<I: dense::Isa>(self, isa: I) {
+            let Gram {
+                c,
+                m,
+                nc,
+                a,
+                b,
+                lower_only,
+            } = self;
+            for &j in b.columns {
+                let (bj, groups) = (&b.values[j * nc..(j + 1) * nc], b.groups[j]);
+                let mut block = [0; DOT_LANES];
+                let mut filled = 0;
+                let pairs = a
+                    .columns
+                    .iter()
+                    .filter(|&&i| !(lower_only && i < j) && a.groups[i] & groups != 0);
+                for &i in pairs {
+                    block[filled] = i;
+                    filled += 1;
+                    if filled == DOT_LANES {
+                        gram_block(isa, (c, m, j), (a, block, filled), (bj, groups));
+                        filled = 0;
+                    }
+                }
+                if filled > 0 {
+                    gram_block(isa, (c, m, j), (a, block, filled), (bj, groups));
+                }
+            }
+        }
+    }
+    dense::run_on(
+        dense::KernelPath::detected(),
+        Gram {
+            c,
+            m,
+            nc,
+            a,
+            b,
+            lower_only,
+        },
+    );
+}
+
+/// `c[i + j m] += aᵢ · bⱼ` for the first `filled` columns `i` of `block`
+/// (the others are padding, computed on `block[0]` and not stored), each
+/// summed as [`dense::dot`] does: lane `l` over the rows `≡ l mod 4` of
+/// the groups that `bⱼ` (`groups`) and any of the `aᵢ` have (a group of
+/// zeros adds exact zeros), the four lanes of the four entries then added
+/// after one transpose, `(l₀ + l₁) + (l₂ + l₃) + tail`.
+#[inline(always)]
+fn gram_block<I: dense::Isa>(
+    isa: I,
+    (c, m, j): (&mut [f64], usize, usize),
+    (a, mut block, filled): (GroupedColumns<'_>, [usize; DOT_LANES], usize),
+    (bj, groups): (&[f64], u64),
+) {
+    let nc = bj.len();
+    for p in filled..DOT_LANES {
+        block[p] = block[0];
+    }
+    let ai: [&[f64]; DOT_LANES] = std::array::from_fn(|p| &a.values[block[p] * nc..][..nc]);
+    let union = block.iter().fold(0, |u, &i| u | a.groups[i]) & groups;
+    let whole = nc / DOT_LANES;
+    let group = |x: &[f64], q: usize| -> [f64; DOT_LANES] {
+        x[q * DOT_LANES..(q + 1) * DOT_LANES]
+            .try_into()
+            .expect("a group")
+    };
+    let mut acc = [isa.splat4(0.0); DOT_LANES];
+    let mut rest = union & !(1 << whole);
+    while rest != 0 {
+        let q = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let y = isa.load4(group(bj, q));
+        for (acc, x) in acc.iter_mut().zip(&ai) {
+            *acc = isa.mul_add4(isa.load4(group(x, q)), y, *acc);
+        }
+    }
+    let mut tail = isa.splat4(0.0);
+    if union & (1 << whole) != 0 {
+        for r in whole * DOT_LANES..nc {
+            let x = isa.load4(std::array::from_fn(|p| ai[p][r]));
+            tail = isa.mul_add4(x, isa.splat4(bj[r]), tail);
+        }
+    }
+    let [l0, l1, l2, l3] = isa.transpose4(acc);
+    let sums = isa.add4(isa.add4(isa.add4(l0, l1), isa.add4(l2, l3)), tail);
+    for (&i, v) in block.iter().zip(isa.array4(sums)).take(filled) {
+        c[i + j * m] += v;
+    }
 }
 
 /// Adds the barrier curvature `Gᵀ diag(σ) G` of `G = [∂g/∂x ∂g/∂u]` to
@@ -880,6 +1129,114 @@ fn compress_if_sparse(
 mod tests {
     use super::*;
     use crate::problem::CompactRows;
+
+    /// The barrier gradient and curvature on row groups are bit for bit
+    /// the sums of one [`dense::dot`] per entry over every row, for a
+    /// Jacobian whose rows touch a few columns each, with a zero column,
+    /// groups of zeros and rows past the last whole group.
+    #[test]
+    fn the_grouped_barrier_terms_are_the_dense_dot_products() {
+        let (ndx, nu, nc) = (9, 7, 34);
+        let value = |i: usize, j: usize| ((i * 7 + j * 13) as f64 * 0.37).sin();
+        // Row r touches x columns r % 4 and 4 + r / 10 (column 8 never), and
+        // u column r / 5 (rows 10..15 none).
+        let gx = DMatrix::from_fn(nc, ndx, |r, j| {
+            let on = j == r % 4 || j == 4 + r / 10;
+            if on { value(r, j) } else { 0.0 }
+        });
+        let gu = DMatrix::from_fn(nc, nu, |r, j| {
+            let on = j == r / 5 && r / 5 != 2;
+            if on { value(r, 20 + j) } else { 0.0 }
+        });
+        let slope: Vec<f64> = (0..nc).map(|r| value(r, 40)).collect();
+        let sigma: Vec<f64> = (0..nc).map(|r| 0.1 + value(r, 50).abs()).collect();
+        let column = |g: &DMatrix<f64>, j: usize| g.column(j).iter().copied().collect::<Vec<_>>();
+        let scaled = |g: &DMatrix<f64>, j: usize| -> Vec<f64> {
+            column(g, j)
+                .iter()
+                .zip(&sigma)
+                .map(|(v, s)| s * v)
+                .collect()
+        };
+        let start = |n: usize, m: usize, seed: usize| {
+            DMatrix::from_fn(n, m, |i, j| 1.0 + value(i + seed, j))
+        };
+        let (mut gradient_x, mut gradient_u) = (start(ndx, 1, 0), start(nu, 1, 3));
+        let (mut xx, mut uu, mut ux) = (start(ndx, ndx, 5), start(nu, nu, 7), start(nu, ndx, 9));
+        let (mut want_gx, mut want_gu) = (gradient_x.clone(), gradient_u.clone());
+        let (mut want_xx, mut want_uu, mut want_ux) = (xx.clone(), uu.clone(), ux.clone());
+        let nonzero = |g: &DMatrix<f64>, j: usize| g.column(j).iter().any(|v| *v != 0.0);
+        for i in (0..ndx).filter(|&i| nonzero(&gx, i)) {
+            want_gx[i] += dense::dot(&column(&gx, i), &slope);
+            for j in (0..=i).filter(|&j| nonzero(&gx, j)) {
+                want_xx[(i, j)] += dense::dot(&column(&gx, i), &scaled(&gx, j));
+            }
+        }
+        for i in (0..nu).filter(|&i| nonzero(&gu, i)) {
+            want_gu[i] += dense::dot(&column(&gu, i), &slope);
+            for j in (0..=i).filter(|&j| nonzero(&gu, j)) {
+                want_uu[(i, j)] += dense::dot(&column(&gu, i), &scaled(&gu, j));
+            }
+            for j in (0..ndx).filter(|&j| nonzero(&gx, j)) {
+                want_ux[(i, j)] += dense::dot(&column(&gu, i), &scaled(&gx, j));
+            }
+        }
+        // Both Hessian blocks end symmetric: their lower triangles mirrored.
+        let mirror = |m: &mut DMatrix<f64>| m.fill_upper_triangle_with_lower_triangle();
+        mirror(&mut want_xx);
+        mirror(&mut want_uu);
+        let (mut x_columns, mut u_columns) = (Vec::new(), Vec::new());
+        let (mut x_groups, mut u_groups) = (vec![0; ndx], vec![0; nu]);
+        let (gx_s, gu_s) = (gx.as_slice(), gu.as_slice());
+        add_grouped_barrier_gradient(
+            gx_s,
+            &slope,
+            &mut x_columns,
+            &mut x_groups,
+            gradient_x.as_mut_slice(),
+        );
+        add_grouped_barrier_gradient(
+            gu_s,
+            &slope,
+            &mut u_columns,
+            &mut u_groups,
+            gradient_u.as_mut_slice(),
+        );
+        assert_eq!(x_columns, (0..8).collect::<Vec<_>>(), "column 8 is zero");
+        assert_eq!(u_groups[2], 0, "u column 2 is zero");
+        let (mut scaled_x, mut scaled_u) = (vec![0.0; nc * ndx], vec![0.0; nc * nu]);
+        add_barrier_curvature(
+            gx_s,
+            &sigma,
+            &x_columns,
+            (&mut scaled_x, &x_groups),
+            xx.as_mut_slice(),
+        );
+        add_barrier_curvature(
+            gu_s,
+            &sigma,
+            &u_columns,
+            (&mut scaled_u, &u_groups),
+            uu.as_mut_slice(),
+        );
+        let a = GroupedColumns {
+            values: gu_s,
+            columns: &u_columns,
+            groups: &u_groups,
+        };
+        let b = GroupedColumns {
+            values: &scaled_x,
+            columns: &x_columns,
+            groups: &x_groups,
+        };
+        add_grouped_gram(ux.as_mut_slice(), nu, nc, a, b, false);
+        let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&gradient_x), bits(&want_gx), "∂g/∂xᵀ slope");
+        assert_eq!(bits(&gradient_u), bits(&want_gu), "∂g/∂uᵀ slope");
+        assert_eq!(bits(&xx), bits(&want_xx), "xx");
+        assert_eq!(bits(&uu), bits(&want_uu), "uu");
+        assert_eq!(bits(&ux), bits(&want_ux), "ux");
+    }
 
     /// The panel's `Gᵀ diag(σ) G` equals the dense product, blocks `xx`,
     /// `uu` and `ux`, for a Jacobian with zero rows, zero columns, rows

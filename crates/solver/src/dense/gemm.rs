@@ -1,7 +1,7 @@
 //! Matrix products: `Aᵀ B` as dot products and `A B` as register-blocked
 //! outer products, transposes and symmetric completion.
 
-use super::vector::{dot_on, dots};
+use super::vector::dot_on;
 use super::{Isa, LANES, array_of, dispatched, store};
 
 /// The four dot products `[x0·y0, x1·y0, x0·y1, x1·y1]` sharing loads.
@@ -128,23 +128,6 @@ dispatched! {
         rows: usize,
         cols: usize,
     ) => transpose_strided_on;
-    /// `C[i, j] += alpha · A[:, i] · B[:, j]` for `i` in `a_columns` and
-    /// `j` in `b_columns` (see [`gemm_tn_on_columns_on`]).
-    #[allow(
-        clippy::too_many_arguments,
-        reason = "a BLAS-style kernel: sizes, scalars and operands"
-    )]
-    pub(crate) fn gemm_tn_on_columns<'a>(
-        c: &'a mut [f64],
-        m: usize,
-        k: usize,
-        alpha: f64,
-        a: &'a [f64],
-        a_columns: &'a [usize],
-        b: &'a [f64],
-        b_columns: &'a [usize],
-        lower_only: bool,
-    ) => gemm_tn_on_columns_on;
     /// `C = A Bᵀ` on and below the diagonal blocks for operands stored in
     /// panels (see [`syrk_lower_panels_on`]).
     pub(crate) fn syrk_lower_panels<'a>(c: &'a mut [f64], m: usize, k: usize, a: &'a [f64], b: &'a [f64])
@@ -850,58 +833,6 @@ fn transpose_strided_on<I: Isa>(
     for j in cols4..cols {
         for i in 0..rows {
             at[i * ldat + j] = a[j * lda + i];
-        }
-    }
-}
-
-/// [`gemm_tn_on_columns`] on `isa` (with `lower_only`, for `i ≥ j` only),
-/// where `A` and `B` are column-major with `k` rows and `C` has `m` rows.
-/// The product `Aᵀ B` restricted to the listed columns: with the zero
-/// columns of sparse constraint Jacobians left out, it adds exactly what
-/// the dense product would (up to the sign of zeros) at a fraction of the
-/// work. Four of `C[:, j]`'s dot products at a time share the loads of
-/// `B[:, j]` and run four independent chains ([`dots`]' bits for any
-/// count: those of one [`dot_on`] at a time).
-#[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a BLAS-style kernel: sizes, scalars and operands"
-)]
-fn gemm_tn_on_columns_on<I: Isa>(
-    isa: I,
-    c: &mut [f64],
-    m: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    a_columns: &[usize],
-    b: &[f64],
-    b_columns: &[usize],
-    lower_only: bool,
-) {
-    const R: usize = 4;
-    let a_column = |i: usize| &a[i * k..(i + 1) * k];
-    for &j in b_columns {
-        let bj = &b[j * k..(j + 1) * k];
-        let c_col = &mut c[j * m..(j + 1) * m];
-        let mut group = [0; R];
-        let mut filled = 0;
-        for &i in a_columns {
-            if lower_only && i < j {
-                continue;
-            }
-            group[filled] = i;
-            filled += 1;
-            if filled == R {
-                let d = dots::<I, R>(isa, array_of(&[], |r| a_column(group[r])), bj);
-                for (&i, v) in group.iter().zip(d) {
-                    c_col[i] += alpha * v;
-                }
-                filled = 0;
-            }
-        }
-        for &i in &group[..filled] {
-            c_col[i] += alpha * dot_on(isa, a_column(i), bj);
         }
     }
 }

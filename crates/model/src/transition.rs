@@ -39,8 +39,16 @@
 //!
 //! where `δL(κτ) = ∂L(κτ)/∂y δy` (its `τ` column carries the factor `κ`,
 //! since every stage time moves with `τ`), and `J_l(a) ω_e = ω_e`.
-//! `D = ∂δ/∂(θ, y)` of every stage's orientation is carried as a 3 × 23
-//! matrix from `D_0 = [I 0]`.
+//! With `δ' = M δ_i + B` for a stage (the midpoint's full stage: `turn δ_i
+//! + rate δ_m + B`), `D = ∂δ/∂(θ, y)` of every stage's orientation follows
+//! forward as a 3 × 23 matrix from `D_0 = [I 0]`: what the sub-step
+//! boundaries' Jacobians need ([`Sbcd::boundary_jacobian`]). `F_x`, `F_u`
+//! need only the end's `D_n = Σ_k P_{k+1} B_k + P_0 [I 0]`, with `P_k` the
+//! 3 × 3 product of the later stages' maps: accumulated in reverse, `P`
+//! starts at `I` after the last stage and each stage adds `P B_k` and maps
+//! `P` back through `turn` and `rate` (3 × 3 products where the forward
+//! mode's are 3 × 3 by 3 × 23). Both take a stage's local partials from
+//! one function.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
@@ -420,6 +428,14 @@ struct Stage {
     span: f64,
 }
 
+/// The local partials of one stage ([`Sbcd::stage_partials`]): `turn =
+/// R(Exp(a))`, `rate = span τ J_l(a) (I_w⁻¹ [L×] − [ω×])`, `b = span τ J_l(a) I_w⁻¹`.
+struct StagePartials {
+    turn: Matrix3<f64>,
+    rate: Matrix3<f64>,
+    b: Matrix3<f64>,
+}
+
 /// What every stage of one interval reads of its start: `v`, `L`, `τ`, the
 /// aggregates and `λ̄ = √λ̄²`.
 struct IntervalStart<'a> {
@@ -436,8 +452,9 @@ struct IntervalStart<'a> {
 /// It caches the forward pass of the last `(x, u)` evaluated, so that
 /// [`Sbcd::jacobians`] after [`Sbcd::step`] at the same (bitwise) point
 /// skips it; at any other point it recomputes, so the cache is never stale.
-/// The derivative pass's orientation Jacobians at every sub-step boundary
-/// are kept the same way, for [`Sbcd::boundary_jacobian`].
+/// The orientation Jacobians at every sub-step boundary, which
+/// [`Sbcd::boundary_jacobian`] computes at its first call at a point, are
+/// kept the same way.
 #[derive(Debug, Clone)]
 pub struct TransitionData {
     aggregates: Aggregates,
@@ -911,15 +928,73 @@ impl Sbcd {
         }
     }
 
-    /// `∂δ'/∂(θ, y)` of the orientation `q' = Exp(a) ⊗ q'_i` that one stage
-    /// produces, `a = ω(q_e, L(κτ)) · span τ`, from `d_start = ∂δ_i/∂(θ, y)`
-    /// of the sub-step's start and `d_eval` of the orientation `q_e` where
-    /// the rate was evaluated (`None`: the start itself):
+    /// The local partials of one stage, `a = ω(q_e, L(κτ)) · span τ`,
+    /// which both accumulations of `D` take (module docs):
     ///
     /// ```text
     /// δ' = R(Exp(a)) δ_i + J_l(a) (span τ δω + ω span δτ)       (J_l(a) ω = ω)
     /// δω = (I_w⁻¹ [L×] − [ω×]) δ_e + I_w⁻¹ δL(κτ)
     /// ```
+    ///
+    /// so `δ' = turn δ_i + rate δ_e + b δL(κτ) + ω span δτ`.
+    #[inline]
+    fn stage_partials(&self, tau: f64, st: &Stage) -> StagePartials {
+        let span_time = tau * st.span;
+        let jl = so3::left_jacobian(&st.rotation);
+        StagePartials {
+            turn: so3::rotation_matrix(&st.exp),
+            rate: jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time,
+            b: jl * st.iw_inv * span_time,
+        }
+    }
+
+    /// Adds `W ∂L(κτ)/∂y` and `(W b⁻¹ ω) span` (the stage's direct terms,
+    /// left-multiplied by what maps its output on: `I` forward, the adjoint
+    /// `P` in reverse) into `out`, given `w = W b` and `w_omega = W b⁻¹ ω`
+    /// (`b`, `ω` themselves forward, `P b`, `P ω` in reverse).
+    #[inline]
+    fn add_direct_terms(
+        &self,
+        v: Vector3<f64>,
+        tau: f64,
+        agg: &Aggregates,
+        st: &Stage,
+        w: &Matrix3<f64>,
+        w_omega: &Vector3<f64>,
+        out: &mut SubstepJacobian,
+    ) {
+        let m = self.robot.mass;
+        let (a0, rbar, etabar, ls) = (
+            agg.com_acceleration,
+            agg.cmp_offset,
+            agg.moment,
+            agg.stiffness_sq,
+        );
+        let delta = tau * st.kappa;
+        let h = &st.h.with_slopes();
+        let br = times_skew(w, &rbar) * (-m);
+        let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
+        let dl_dtau = w * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
+            + w_omega * st.span;
+        let mut add = |c: usize, blk: &Matrix3<f64>| {
+            let mut view = out.fixed_view_mut::<3, 3>(0, c);
+            view += blk;
+        };
+        add(col::L, w);
+        add(col::V, &(br * h.cm1));
+        add(col::A0, &(br * h.s1));
+        add(col::RBAR, &(times_skew(w, &st.dv) * m));
+        add(col::ETA, &(w * (m * delta)));
+        let mut c_ls = out.column_mut(col::LAMBDA_SQ);
+        c_ls += dl_dls;
+        let mut c_tau = out.column_mut(col::TAU);
+        c_tau += dl_dtau;
+    }
+
+    /// `∂δ'/∂(θ, y)` of the orientation `q' = Exp(a) ⊗ q'_i` that one stage
+    /// produces ([`Self::stage_partials`]), from `d_start = ∂δ_i/∂(θ, y)`
+    /// of the sub-step's start and `d_eval` of the orientation `q_e` where
+    /// the rate was evaluated (`None`: the start itself).
     fn stage_jacobian(
         &self,
         v: Vector3<f64>,
@@ -929,42 +1004,60 @@ impl Sbcd {
         d_start: &SubstepJacobian,
         d_eval: Option<&SubstepJacobian>,
     ) -> SubstepJacobian {
-        let m = self.robot.mass;
-        let (a0, rbar, etabar, ls) = (
-            agg.com_acceleration,
-            agg.cmp_offset,
-            agg.moment,
-            agg.stiffness_sq,
-        );
-        let span_time = tau * st.span;
-        let delta = tau * st.kappa;
-        let h = &st.h.with_slopes();
-        let jl = so3::left_jacobian(&st.rotation);
-        let b = jl * st.iw_inv * span_time;
-        let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
-        let turn = so3::rotation_matrix(&st.exp);
+        let k = self.stage_partials(tau, st);
         let mut dn = match d_eval {
-            None => rotation_product(&(turn + rate), d_start, None),
-            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
+            None => rotation_product(&(k.turn + k.rate), d_start, None),
+            Some(d_e) => rotation_product(&k.turn, d_start, Some((&k.rate, d_e))),
         };
-        let br = times_skew(&b, &rbar) * (-m);
-        let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
-        let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
-            + st.omega * st.span;
-        let mut add = |c: usize, blk: &Matrix3<f64>| {
-            let mut view = dn.fixed_view_mut::<3, 3>(0, c);
-            view += blk;
-        };
-        add(col::L, &b);
-        add(col::V, &(br * h.cm1));
-        add(col::A0, &(br * h.s1));
-        add(col::RBAR, &(times_skew(&b, &st.dv) * m));
-        add(col::ETA, &(b * (m * delta)));
-        let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
-        c_ls += dl_dls;
-        let mut c_tau = dn.column_mut(col::TAU);
-        c_tau += dl_dtau;
+        self.add_direct_terms(v, tau, agg, st, &k.b, &st.omega, &mut dn);
         dn
+    }
+
+    /// `D_n = ∂δ_n/∂(θ, y)` of the interval's end alone, by reverse
+    /// (adjoint) accumulation over the stages of the forward pass in `data`:
+    /// with `P` the product of the later stages' maps from `δ'` on (`P = I`
+    /// after the last), each stage adds `P` times its direct terms and maps
+    /// `P` back through `turn` and `rate`; `D_n = Σ P B + P_0 [I 0]`. A
+    /// 3 × 3 `P` per stage instead of the forward mode's 3 × 23 `D`.
+    fn final_substep_jacobian(
+        &self,
+        v: Vector3<f64>,
+        tau: f64,
+        data: &TransitionData,
+    ) -> SubstepJacobian {
+        let agg = &data.aggregates;
+        let mut sum = SubstepJacobian::zeros();
+        let mut adjoint = Matrix3::identity();
+        match self.params.rotation_scheme {
+            RotationScheme::FirstOrder => {
+                for st in data.stages.iter().rev() {
+                    let k = self.stage_partials(tau, st);
+                    let (w, w_omega) = (adjoint * k.b, adjoint * st.omega);
+                    self.add_direct_terms(v, tau, agg, st, &w, &w_omega, &mut sum);
+                    adjoint *= k.turn + k.rate;
+                }
+            }
+            RotationScheme::Midpoint => {
+                for pair in data.stages.chunks_exact(2).rev() {
+                    let [half, full] = pair else {
+                        unreachable!("stages in pairs")
+                    };
+                    let kf = self.stage_partials(tau, full);
+                    let (w, w_omega) = (adjoint * kf.b, adjoint * full.omega);
+                    self.add_direct_terms(v, tau, agg, full, &w, &w_omega, &mut sum);
+                    // The adjoint of the middle orientation q_m.
+                    let mid = adjoint * kf.rate;
+                    let kh = self.stage_partials(tau, half);
+                    let (w, w_omega) = (mid * kh.b, mid * half.omega);
+                    self.add_direct_terms(v, tau, agg, half, &w, &w_omega, &mut sum);
+                    adjoint = adjoint * kf.turn + mid * (kh.turn + kh.rate);
+                }
+            }
+        }
+        // D_0 = [I 0]: no stage writes the θ columns, which are P_0.
+        sum.fixed_view_mut::<3, 3>(0, col::THETA)
+            .copy_from(&adjoint);
+        sum
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
@@ -1071,7 +1164,7 @@ impl Sbcd {
         &self,
         x: &[f64],
         u: &[f64],
-        data: &mut TransitionData,
+        data: &TransitionData,
         fx: &mut DMatrix<f64>,
         fu: &mut DMatrix<f64>,
     ) {
@@ -1090,9 +1183,9 @@ impl Sbcd {
         let v = xs.com_velocity();
         let rbar_skew = skew(&rbar);
 
-        // D_i = ∂δ_i/∂(θ, y), forward through the sub-steps.
-        self.substep_jacobians(x, u, data);
-        let d = &data.substep_jacobians[self.params.rotation_substeps];
+        // D_n = ∂δ_n/∂(θ, y), backward through the stages (the sub-step
+        // boundaries' D_i are the forward mode's, for `boundary_jacobian`).
+        let d = &self.final_substep_jacobian(v, tau, data);
         let agg = &data.aggregates;
 
         // G = ∂(p', θ', v', L')/∂(θ, y).
@@ -1271,6 +1364,36 @@ mod tests {
             assert!(close(h.dc_dls, p.c, m.c), "∂C/∂λ̄² at {ls}, {delta}");
             assert!(close(h.ds1_dls, p.s1, m.s1), "∂s₁/∂λ̄² at {ls}, {delta}");
             assert!(close(h.dc2_dls, p.c2, m.c2), "∂c₂/∂λ̄² at {ls}, {delta}");
+        }
+    }
+
+    /// Guards the reverse accumulation: `D_n` from the adjoint over the
+    /// stages equals the forward mode's last `D_n` to 1e-13 (of the
+    /// largest entry) at the derivative sampler's points, both schemes.
+    #[test]
+    fn the_reverse_and_the_forward_accumulation_agree() {
+        use crate::check::TransitionSampler;
+        // The sampler takes each scheme with one and with ten sub-steps in turn.
+        let mut sampler = TransitionSampler::new(7, 2);
+        for _ in 0..400 {
+            let s = sampler.next_sample();
+            let model = Sbcd::new(s.robot, s.params, 2).unwrap();
+            let mut data = model.create_data();
+            let mut next = vec![0.0; model.layout().nx()];
+            model.step(&s.x, &s.u, &mut data, &mut next);
+            let v = StateView::new(&s.x).com_velocity();
+            let tau = InputView::new(&s.u).duration();
+            let reverse = model.final_substep_jacobian(v, tau, &data);
+            model.substep_jacobians(&s.x, &s.u, &mut data);
+            let forward = data.substep_jacobians[s.params.rotation_substeps];
+            let scale = forward.amax().max(1.0);
+            let error = (reverse - forward).amax();
+            assert!(
+                error <= 1e-13 * scale,
+                "{:?}, {} sub-steps: |reverse − forward| = {error:e} of {scale:e}",
+                s.params.rotation_scheme,
+                s.params.rotation_substeps
+            );
         }
     }
 }

@@ -29,25 +29,38 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
+/// Below this angle `φ` (rad), `Exp` takes `sin(φ/2)/φ` and `cos(φ/2)`
+/// from their Taylor polynomials ([`half_angle_series`]): at `φ/2 = 1/32`
+/// the first term left out is below 3e-23 of the value, far under an ulp
+/// (1.1e-16), and the polynomials are within 1 ulp of libm's `sin`, `cos`.
+const EXP_SERIES_ANGLE: f64 = 1.0 / 16.0;
+
+/// `(sin h / h, cos h)` for `h² = half_sq ≤ (1/32)²` by their Taylor
+/// polynomials to `h⁸` (Horner's scheme, no division, no square root).
+#[inline]
+fn half_angle_series(half_sq: f64) -> (f64, f64) {
+    let x = half_sq;
+    let sinc =
+        1.0 + x * (-1.0 / 6.0 + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362_880.0))));
+    let cos = 1.0 + x * (-0.5 + x * (1.0 / 24.0 + x * (-1.0 / 720.0 + x * (1.0 / 40_320.0))));
+    (sinc, cos)
+}
+
 /// `Exp(θ)`: the unit quaternion rotating by angle `|θ|` about `θ/|θ|`.
 #[inline]
 pub fn exp(theta: &Vector3<f64>) -> UnitQuaternion<f64> {
     let angle_sq = theta.norm_squared();
-    let angle = angle_sq.sqrt();
-    let half = 0.5 * angle;
-    // sin(φ/2)/φ, by series near 0 where the quotient is 0/0 (the series
-    // over 1: the same value). Chosen operands of one division rather than
-    // two branches, so that nothing splits the function's block: the sine
-    // and the cosine then become one `sincos` call (one argument reduction
-    // for both; glibc's gives the same values as `sin` and `cos`).
-    let (sin_half, cos_half) = (half.sin(), half.cos());
-    let small = angle < 1e-6;
-    let numerator = if small {
-        0.5 - angle_sq / 48.0
+    // k = sin(φ/2)/φ: by series below the bound (the rotation sub-steps'
+    // angles, far below it), else from one `sincos` (the sine and the
+    // cosine of one argument in one block become one call).
+    let (k, cos_half) = if angle_sq < EXP_SERIES_ANGLE * EXP_SERIES_ANGLE {
+        let (sinc, cos) = half_angle_series(0.25 * angle_sq);
+        (0.5 * sinc, cos)
     } else {
-        sin_half
+        let angle = angle_sq.sqrt();
+        let half = 0.5 * angle;
+        (half.sin() / angle, half.cos())
     };
-    let k = numerator / if small { 1.0 } else { angle };
     UnitQuaternion::new_unchecked(Quaternion::new(
         cos_half,
         k * theta.x,
@@ -180,4 +193,28 @@ pub fn orientation_error(
 ) -> (Vector3<f64>, Matrix3<f64>) {
     let e = log(&(q * q_ref.inverse()));
     (e, left_jacobian_inverse(&e))
+}
+
+#[cfg(test)]
+mod tests {
+    //! Guards `Exp`'s small-angle branch: its sine and cosine agree with
+    //! libm's within 1 ulp over the whole range it takes.
+
+    use super::*;
+
+    #[test]
+    fn the_half_angle_series_is_within_an_ulp_of_libm() {
+        let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+        let h_max = 0.5 * EXP_SERIES_ANGLE;
+        let n = 200_000;
+        for i in 0..n {
+            // Evenly spread over (0, h_max], then log-spaced down to 1e-17 h_max.
+            let t = (i as f64 + 0.5) / n as f64;
+            for h in [h_max * t, h_max * (-40.0 * t).exp()] {
+                let (sinc, cos) = half_angle_series(h * h);
+                assert!(ulps(h * sinc, h.sin()) <= 1, "sin at {h:e}");
+                assert!(ulps(cos, h.cos()) <= 1, "cos at {h:e}");
+            }
+        }
+    }
 }

@@ -429,11 +429,89 @@ struct Stage {
 }
 
 /// The local partials of one stage ([`Sbcd::stage_partials`]): `turn =
-/// R(Exp(a))`, `rate = span τ J_l(a) (I_w⁻¹ [L×] − [ω×])`, `b = span τ J_l(a) I_w⁻¹`.
+/// R(Exp(a))`, `rate = J_l(a) (I_w⁻¹ [L×] − [ω×]) span τ` and `b = J_l(a)
+/// I_w⁻¹ span τ` as their factors.
 struct StagePartials {
     turn: Matrix3<f64>,
-    rate: Matrix3<f64>,
-    b: Matrix3<f64>,
+    jl: Matrix3<f64>,
+    rate_factor: Matrix3<f64>,
+    span_time: f64,
+}
+
+/// `Σ_k W_k (b_k ∂L(κ_k τ)/∂y + ω_k span_k e_τᵀ)` over stages `k`, for
+/// `W_k` what maps stage `k`'s output on (`I` forward, the adjoint `P` in
+/// reverse), kept as sums of `W_k b_k` weighted by the stage's scalars: the
+/// interval's `r̄`, `v`, `a₀` are the same in every stage, and `Δv = C₋₁ v
+/// + s₁ a₀`, so each block of `∂L/∂y` is one of these sums times a
+/// constant ([`Self::add_into`]).
+#[derive(Default)]
+struct DirectTerms {
+    /// `Σ W b`: the `L` block.
+    wb: Matrix3<f64>,
+    /// `Σ (C − 1) W b`.
+    wb_cm1: Matrix3<f64>,
+    /// `Σ s₁ W b`.
+    wb_s1: Matrix3<f64>,
+    /// `Σ κτ W b`.
+    wb_delta: Matrix3<f64>,
+    /// `Σ W b (r̄ × ∂Δv/∂λ̄²)`.
+    lambda_sq: Vector3<f64>,
+    /// `Σ κ W b ((λ̄² s₁ v + C a₀) × r̄ + η̄)`: `L(κτ)`'s part of the `τ` column, over `m`.
+    tau_momentum: Vector3<f64>,
+    /// `Σ span W ω`: the rotation's own part of the `τ` column.
+    tau_rate: Vector3<f64>,
+}
+
+impl DirectTerms {
+    /// Adds stage `st` given `wb = W b` and `w_omega = W ω`.
+    #[inline]
+    fn add(
+        &mut self,
+        v: Vector3<f64>,
+        tau: f64,
+        agg: &Aggregates,
+        st: &Stage,
+        wb: &Matrix3<f64>,
+        w_omega: &Vector3<f64>,
+    ) {
+        let (a0, rbar) = (agg.com_acceleration, agg.cmp_offset);
+        let h = &st.h;
+        // ∂C/∂λ̄² = Δ s₁/2 and ∂s₁/∂λ̄² (Hyperbolic::with_slopes).
+        let slopes = h.with_slopes();
+        let dv_dls = v * slopes.dc_dls + a0 * slopes.ds1_dls;
+        let dv_dtau = v * (agg.stiffness_sq * h.s1) + a0 * h.c;
+        self.wb += wb;
+        self.wb_cm1 += wb * h.cm1;
+        self.wb_s1 += wb * h.s1;
+        self.wb_delta += wb * (tau * st.kappa);
+        self.lambda_sq += wb * rbar.cross(&dv_dls);
+        self.tau_momentum += wb * ((dv_dtau.cross(&rbar) + agg.moment) * st.kappa);
+        self.tau_rate += w_omega * st.span;
+    }
+
+    /// Adds the sums' blocks of `∂δ/∂(θ, y)` into `out` (robot mass `m`):
+    /// `L: Σ W b`, `V: −m Σ C₋₁ W b [r̄×]`, `a₀: −m Σ s₁ W b [r̄×]`,
+    /// `r̄: m Σ W b [Δv×]`, `η̄: m Σ κτ W b`, and the `λ̄²`, `τ` columns.
+    #[inline]
+    fn add_into(&self, m: f64, v: Vector3<f64>, agg: &Aggregates, out: &mut SubstepJacobian) {
+        let (a0, rbar) = (agg.com_acceleration, agg.cmp_offset);
+        let mut add = |c: usize, blk: &Matrix3<f64>| {
+            let mut view = out.fixed_view_mut::<3, 3>(0, c);
+            view += blk;
+        };
+        add(col::L, &self.wb);
+        add(col::V, &(times_skew(&self.wb_cm1, &rbar) * (-m)));
+        add(col::A0, &(times_skew(&self.wb_s1, &rbar) * (-m)));
+        add(
+            col::RBAR,
+            &((times_skew(&self.wb_cm1, &v) + times_skew(&self.wb_s1, &a0)) * m),
+        );
+        add(col::ETA, &(self.wb_delta * m));
+        let mut c_ls = out.column_mut(col::LAMBDA_SQ);
+        c_ls += self.lambda_sq * (-m);
+        let mut c_tau = out.column_mut(col::TAU);
+        c_tau += self.tau_momentum * m + self.tau_rate;
+    }
 }
 
 /// What every stage of one interval reads of its start: `v`, `L`, `τ`, the
@@ -936,59 +1014,16 @@ impl Sbcd {
     /// δω = (I_w⁻¹ [L×] − [ω×]) δ_e + I_w⁻¹ δL(κτ)
     /// ```
     ///
-    /// so `δ' = turn δ_i + rate δ_e + b δL(κτ) + ω span δτ`.
+    /// so `δ' = turn δ_i + rate δ_e + b δL(κτ) + ω span δτ`, with `rate`
+    /// and `b` kept as their factors ([`StagePartials`]).
     #[inline]
     fn stage_partials(&self, tau: f64, st: &Stage) -> StagePartials {
-        let span_time = tau * st.span;
-        let jl = so3::left_jacobian(&st.rotation);
         StagePartials {
             turn: so3::rotation_matrix(&st.exp),
-            rate: jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time,
-            b: jl * st.iw_inv * span_time,
+            jl: so3::left_jacobian(&st.rotation),
+            rate_factor: times_skew(&st.iw_inv, &st.l) - skew(&st.omega),
+            span_time: tau * st.span,
         }
-    }
-
-    /// Adds `W ∂L(κτ)/∂y` and `(W b⁻¹ ω) span` (the stage's direct terms,
-    /// left-multiplied by what maps its output on: `I` forward, the adjoint
-    /// `P` in reverse) into `out`, given `w = W b` and `w_omega = W b⁻¹ ω`
-    /// (`b`, `ω` themselves forward, `P b`, `P ω` in reverse).
-    #[inline]
-    fn add_direct_terms(
-        &self,
-        v: Vector3<f64>,
-        tau: f64,
-        agg: &Aggregates,
-        st: &Stage,
-        w: &Matrix3<f64>,
-        w_omega: &Vector3<f64>,
-        out: &mut SubstepJacobian,
-    ) {
-        let m = self.robot.mass;
-        let (a0, rbar, etabar, ls) = (
-            agg.com_acceleration,
-            agg.cmp_offset,
-            agg.moment,
-            agg.stiffness_sq,
-        );
-        let delta = tau * st.kappa;
-        let h = &st.h.with_slopes();
-        let br = times_skew(w, &rbar) * (-m);
-        let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
-        let dl_dtau = w * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
-            + w_omega * st.span;
-        let mut add = |c: usize, blk: &Matrix3<f64>| {
-            let mut view = out.fixed_view_mut::<3, 3>(0, c);
-            view += blk;
-        };
-        add(col::L, w);
-        add(col::V, &(br * h.cm1));
-        add(col::A0, &(br * h.s1));
-        add(col::RBAR, &(times_skew(w, &st.dv) * m));
-        add(col::ETA, &(w * (m * delta)));
-        let mut c_ls = out.column_mut(col::LAMBDA_SQ);
-        c_ls += dl_dls;
-        let mut c_tau = out.column_mut(col::TAU);
-        c_tau += dl_dtau;
     }
 
     /// `∂δ'/∂(θ, y)` of the orientation `q' = Exp(a) ⊗ q'_i` that one stage
@@ -1005,20 +1040,22 @@ impl Sbcd {
         d_eval: Option<&SubstepJacobian>,
     ) -> SubstepJacobian {
         let k = self.stage_partials(tau, st);
+        let rate = k.jl * k.rate_factor * k.span_time;
         let mut dn = match d_eval {
-            None => rotation_product(&(k.turn + k.rate), d_start, None),
-            Some(d_e) => rotation_product(&k.turn, d_start, Some((&k.rate, d_e))),
+            None => rotation_product(&(k.turn + rate), d_start, None),
+            Some(d_e) => rotation_product(&k.turn, d_start, Some((&rate, d_e))),
         };
-        self.add_direct_terms(v, tau, agg, st, &k.b, &st.omega, &mut dn);
+        let b = k.jl * st.iw_inv * k.span_time;
+        let mut direct = DirectTerms::default();
+        direct.add(v, tau, agg, st, &b, &st.omega);
+        direct.add_into(self.robot.mass, v, agg, &mut dn);
         dn
     }
 
     /// `D_n = ∂δ_n/∂(θ, y)` of the interval's end alone, by reverse
-    /// (adjoint) accumulation over the stages of the forward pass in `data`:
-    /// with `P` the product of the later stages' maps from `δ'` on (`P = I`
-    /// after the last), each stage adds `P` times its direct terms and maps
-    /// `P` back through `turn` and `rate`; `D_n = Σ P B + P_0 [I 0]`. A
-    /// 3 × 3 `P` per stage instead of the forward mode's 3 × 23 `D`.
+    /// (adjoint) accumulation over the stages of the forward pass in `data`
+    /// (module docs): `P = I` after the last stage; each stage adds `P B`
+    /// and maps `P` back through `turn` and `rate`.
     fn final_substep_jacobian(
         &self,
         v: Vector3<f64>,
@@ -1026,15 +1063,21 @@ impl Sbcd {
         data: &TransitionData,
     ) -> SubstepJacobian {
         let agg = &data.aggregates;
-        let mut sum = SubstepJacobian::zeros();
+        let mut direct = DirectTerms::default();
+        // `P` and the stage's partials give `P turn`, `P rate` and `P b`,
+        // through `P J_l span τ` (`rate` and `b` share that factor).
+        let mut stage_adjoint = |p: &Matrix3<f64>, st: &Stage| {
+            let k = self.stage_partials(tau, st);
+            let pj = p * k.jl * k.span_time;
+            direct.add(v, tau, agg, st, &(pj * st.iw_inv), &(p * st.omega));
+            (p * k.turn, pj * k.rate_factor)
+        };
         let mut adjoint = Matrix3::identity();
         match self.params.rotation_scheme {
             RotationScheme::FirstOrder => {
                 for st in data.stages.iter().rev() {
-                    let k = self.stage_partials(tau, st);
-                    let (w, w_omega) = (adjoint * k.b, adjoint * st.omega);
-                    self.add_direct_terms(v, tau, agg, st, &w, &w_omega, &mut sum);
-                    adjoint *= k.turn + k.rate;
+                    let (turn, rate) = stage_adjoint(&adjoint, st);
+                    adjoint = turn + rate;
                 }
             }
             RotationScheme::Midpoint => {
@@ -1042,18 +1085,15 @@ impl Sbcd {
                     let [half, full] = pair else {
                         unreachable!("stages in pairs")
                     };
-                    let kf = self.stage_partials(tau, full);
-                    let (w, w_omega) = (adjoint * kf.b, adjoint * full.omega);
-                    self.add_direct_terms(v, tau, agg, full, &w, &w_omega, &mut sum);
-                    // The adjoint of the middle orientation q_m.
-                    let mid = adjoint * kf.rate;
-                    let kh = self.stage_partials(tau, half);
-                    let (w, w_omega) = (mid * kh.b, mid * half.omega);
-                    self.add_direct_terms(v, tau, agg, half, &w, &w_omega, &mut sum);
-                    adjoint = adjoint * kf.turn + mid * (kh.turn + kh.rate);
+                    // `rate` maps the middle orientation q_m's perturbation.
+                    let (turn, mid) = stage_adjoint(&adjoint, full);
+                    let (mid_turn, mid_rate) = stage_adjoint(&mid, half);
+                    adjoint = turn + mid_turn + mid_rate;
                 }
             }
         }
+        let mut sum = SubstepJacobian::zeros();
+        direct.add_into(self.robot.mass, v, agg, &mut sum);
         // D_0 = [I 0]: no stage writes the θ columns, which are P_0.
         sum.fixed_view_mut::<3, 3>(0, col::THETA)
             .copy_from(&adjoint);

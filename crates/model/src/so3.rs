@@ -18,10 +18,10 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
-/// Below this angle (rad) the Jacobian coefficients use their Taylor series
-/// (three terms: truncation below 1e-17 there, while the closed forms lose
-/// at most ~1e-11 relative just above it, on terms of size φ and φ²).
-const SERIES_ANGLE: f64 = 1e-2;
+/// Below this angle (rad) the inverse Jacobians' coefficient uses its Taylor
+/// series (three terms: truncation below 1e-17 there, while the closed form
+/// loses at most ~1e-11 relative just above it, on terms of size φ and φ²).
+const INVERSE_SERIES_ANGLE: f64 = 1e-2;
 
 /// The skew (cross-product) matrix `[a×]`, with `[a×] b = a × b`.
 #[inline]
@@ -30,10 +30,10 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// Below this angle `φ` (rad), `Exp` takes `sin(φ/2)/φ` and `cos(φ/2)`
-/// from their Taylor polynomials ([`half_angle_series`]): at `φ/2 = 1/32`
+/// and `J_l`, `J_r` their coefficients from Taylor polynomials ([`half_angle_series`]): at `φ/2 = 1/32`
 /// the first term left out is below 3e-23 of the value, far under an ulp
 /// (1.1e-16), and the polynomials are within 1 ulp of libm's `sin`, `cos`.
-const EXP_SERIES_ANGLE: f64 = 1.0 / 16.0;
+const SERIES_ANGLE: f64 = 1.0 / 16.0;
 
 /// `(sin h / h, cos h)` for `h² = half_sq ≤ (1/32)²` by their Taylor
 /// polynomials to `h⁸` (Horner's scheme, no division, no square root).
@@ -53,7 +53,7 @@ pub fn exp(theta: &Vector3<f64>) -> UnitQuaternion<f64> {
     // k = sin(φ/2)/φ: by series below the bound (the rotation sub-steps'
     // angles, far below it), else from one `sincos` (the sine and the
     // cosine of one argument in one block become one call).
-    let (k, cos_half) = if angle_sq < EXP_SERIES_ANGLE * EXP_SERIES_ANGLE {
+    let (k, cos_half) = if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
         let (sinc, cos) = half_angle_series(0.25 * angle_sq);
         (0.5 * sinc, cos)
     } else {
@@ -110,14 +110,27 @@ pub fn rotation_matrix(q: &UnitQuaternion<f64>) -> Matrix3<f64> {
     )
 }
 
-/// The coefficients `((1 − cos φ)/φ², (φ − sin φ)/φ³)` of `J_l`.
+/// The coefficients `((1 − cos φ)/φ², (φ − sin φ)/φ³)` of `J_l`: below
+/// [`SERIES_ANGLE`] by their Taylor polynomials to `φ⁸` (the first term
+/// left out below 4e-21 of the value there; the rotation sub-steps' angles
+/// are below it), else the closed forms (which lose at most ~1e-13
+/// relative just above it: ~ε/φ²).
 #[inline]
 fn jacobian_coefficients(angle_sq: f64) -> (f64, f64) {
     if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
-        let a2 = angle_sq;
+        let x = angle_sq;
+        const F: [f64; 12] = {
+            let mut t = [1.0; 12];
+            let mut n = 1;
+            while n < 12 {
+                t[n] = t[n - 1] / n as f64;
+                n += 1;
+            }
+            t
+        };
         (
-            0.5 - a2 / 24.0 + a2 * a2 / 720.0,
-            1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0,
+            F[2] + x * (-F[4] + x * (F[6] + x * (-F[8] + x * F[10]))),
+            F[3] + x * (-F[5] + x * (F[7] + x * (-F[9] + x * F[11]))),
         )
     } else {
         let angle = angle_sq.sqrt();
@@ -132,7 +145,7 @@ fn jacobian_coefficients(angle_sq: f64) -> (f64, f64) {
 /// (finite at `φ = π`, singular at `φ = 2π`, where `J_l` is).
 #[inline]
 fn inverse_coefficient(angle_sq: f64) -> f64 {
-    if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
+    if angle_sq < INVERSE_SERIES_ANGLE * INVERSE_SERIES_ANGLE {
         let a2 = angle_sq;
         1.0 / 12.0 + a2 / 720.0 + a2 * a2 / 30240.0
     } else {
@@ -197,15 +210,16 @@ pub fn orientation_error(
 
 #[cfg(test)]
 mod tests {
-    //! Guards `Exp`'s small-angle branch: its sine and cosine agree with
-    //! libm's within 1 ulp over the whole range it takes.
+    //! Guards the small-angle branches: `Exp`'s sine and cosine agree with
+    //! libm's within 1 ulp over the whole range they take, and `J_l`'s
+    //! coefficients meet their closed forms at the bound.
 
     use super::*;
 
     #[test]
     fn the_half_angle_series_is_within_an_ulp_of_libm() {
         let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
-        let h_max = 0.5 * EXP_SERIES_ANGLE;
+        let h_max = 0.5 * SERIES_ANGLE;
         let n = 200_000;
         for i in 0..n {
             // Evenly spread over (0, h_max], then log-spaced down to 1e-17 h_max.
@@ -215,6 +229,24 @@ mod tests {
                 assert!(ulps(h * sinc, h.sin()) <= 1, "sin at {h:e}");
                 assert!(ulps(cos, h.cos()) <= 1, "cos at {h:e}");
             }
+        }
+    }
+
+    #[test]
+    fn the_jacobian_series_meets_the_closed_forms_at_the_bound() {
+        let closed = |angle: f64| {
+            let a2 = angle * angle;
+            (
+                (1.0 - angle.cos()) / a2,
+                (angle - angle.sin()) / (a2 * angle),
+            )
+        };
+        for angle in [SERIES_ANGLE * (1.0 - 1e-9), SERIES_ANGLE * 0.999] {
+            let (a, b) = jacobian_coefficients(angle * angle);
+            let (ca, cb) = closed(angle);
+            // The closed forms' own error there: ~ε/φ² relative.
+            assert!((a - ca).abs() <= 1e-13 * ca, "(1 − cos φ)/φ² at {angle}");
+            assert!((b - cb).abs() <= 1e-12 * cb, "(φ − sin φ)/φ³ at {angle}");
         }
     }
 }

@@ -350,14 +350,14 @@ struct DenseRows<'a> {
 impl ChainSink<NG> for DenseRows<'_> {
     fn put3(&mut self, at: Column, block: &SMatrix<f64, NG, 3>) {
         match at {
-            Column::State(c) => self.fx.fixed_view_mut::<NG, 3>(0, c).copy_from(block),
-            Column::Input(c) => self.fu.fixed_view_mut::<NG, 3>(0, c).copy_from(block),
+            Column::State(c) => put_block(self.fx, 0, c, block),
+            Column::Input(c) => put_block(self.fu, 0, c, block),
         }
     }
     fn put1(&mut self, at: Column, block: &SMatrix<f64, NG, 1>) {
         match at {
-            Column::State(c) => self.fx.fixed_view_mut::<NG, 1>(0, c).copy_from(block),
-            Column::Input(c) => self.fu.fixed_view_mut::<NG, 1>(0, c).copy_from(block),
+            Column::State(c) => put_block(self.fx, 0, c, block),
+            Column::Input(c) => put_block(self.fu, 0, c, block),
         }
     }
 }
@@ -401,6 +401,34 @@ fn start_and_next(
 ) -> (&SubstepJacobian, &mut SubstepJacobian) {
     let (before, after) = jacobians.split_at_mut(i + 1);
     (&before[i], &mut after[0])
+}
+
+/// Writes `block` into `m` at row `r`, column `c`, a column slice at a
+/// time (nalgebra's copy into a view of a dynamic matrix steps an element
+/// iterator).
+#[inline]
+fn put_block<const R: usize, const C: usize>(
+    m: &mut DMatrix<f64>,
+    r: usize,
+    c: usize,
+    block: &SMatrix<f64, R, C>,
+) {
+    let rows = m.nrows();
+    let data = m.as_mut_slice();
+    for (j, column) in block.column_iter().enumerate() {
+        let at = (c + j) * rows + r;
+        data[at..at + R].copy_from_slice(column.as_slice());
+    }
+}
+
+/// Columns `c .. c + C` of `g`, copied as one slice (nalgebra's copy of a
+/// view steps an element iterator).
+#[inline]
+fn columns<const R: usize, const C: usize>(
+    g: &SMatrix<f64, R, { col::N }>,
+    c: usize,
+) -> SMatrix<f64, R, C> {
+    SMatrix::from_column_slice(&g.as_slice()[c * R..(c + C) * R])
 }
 
 /// Zeroes `F_x` and `F_u`: through the slices, a memset, where nalgebra's
@@ -1150,30 +1178,30 @@ impl Sbcd {
         let p = xs.com();
         let (rbar, ls) = (agg.cmp_offset, agg.stiffness_sq);
         let rbar_skew = skew(&rbar);
-        let g_a = g.fixed_view::<R, 3>(0, col::A0).into_owned();
-        let g_eta = g.fixed_view::<R, 3>(0, col::ETA).into_owned();
-        let g_ls = g.fixed_view::<R, 1>(0, col::LAMBDA_SQ).into_owned();
+        let g_a = columns::<R, 3>(g, col::A0);
+        let g_eta = columns::<R, 3>(g, col::ETA);
+        let g_ls = columns::<R, 1>(g, col::LAMBDA_SQ);
         // r̄ enters directly and through η̄ = P × r̄ + …
-        let g_r = g.fixed_view::<R, 3>(0, col::RBAR) + g_eta * skew(&agg.weighted_position);
+        let g_r = columns::<R, 3>(g, col::RBAR) + g_eta * skew(&agg.weighted_position);
         sink.put3(
             Column::State(tangent::COM),
-            &(g.fixed_view::<R, 3>(0, col::P) + g_a * ls),
+            &(columns::<R, 3>(g, col::P) + g_a * ls),
         );
         sink.put3(
             Column::State(tangent::BASE),
-            &g.fixed_view::<R, 3>(0, col::THETA).into_owned(),
+            &columns::<R, 3>(g, col::THETA),
         );
         sink.put3(
             Column::State(tangent::COM_VELOCITY),
-            &g.fixed_view::<R, 3>(0, col::V).into_owned(),
+            &columns::<R, 3>(g, col::V),
         );
         sink.put3(
             Column::State(tangent::ANGULAR_MOMENTUM),
-            &g.fixed_view::<R, 3>(0, col::L).into_owned(),
+            &columns::<R, 3>(g, col::L),
         );
         sink.put1(
             Column::Input(input::DURATION),
-            &g.fixed_view::<R, 1>(0, col::TAU).into_owned(),
+            &columns::<R, 1>(g, col::TAU),
         );
         for e in 0..layout.n_ends {
             let (tx, iu) = (layout.tangent_end(e), layout.input_end(e));
@@ -1276,18 +1304,18 @@ impl Sbcd {
             let (ve, we) = (us.end_velocity(e), us.end_angular_velocity(e));
             let rp_l = tx + tangent::END_POSITION;
             let rq_l = tx + tangent::END_ORIENTATION;
-            fx.fixed_view_mut::<3, 3>(rp_l, rp_l).fill_with_identity();
-            fu.fixed_view_mut::<3, 3>(rp_l, iu + input::VELOCITY)
-                .copy_from(&(eye * tau));
-            fu.fixed_view_mut::<3, 1>(rp_l, input::DURATION)
-                .copy_from(&ve);
+            put_block(fx, rp_l, rp_l, &eye);
+            put_block(fu, rp_l, iu + input::VELOCITY, &(eye * tau));
+            put_block(fu, rp_l, input::DURATION, &ve);
             let rot = we * tau;
-            fx.fixed_view_mut::<3, 3>(rq_l, rq_l)
-                .copy_from(&so3::rotation_matrix(&so3::exp(&rot)));
-            fu.fixed_view_mut::<3, 3>(rq_l, iu + input::ANGULAR_VELOCITY)
-                .copy_from(&(so3::left_jacobian(&rot) * tau));
-            fu.fixed_view_mut::<3, 1>(rq_l, input::DURATION)
-                .copy_from(&we);
+            put_block(fx, rq_l, rq_l, &so3::rotation_matrix(&so3::exp(&rot)));
+            put_block(
+                fu,
+                rq_l,
+                iu + input::ANGULAR_VELOCITY,
+                &(so3::left_jacobian(&rot) * tau),
+            );
+            put_block(fu, rq_l, input::DURATION, &we);
         }
     }
 }

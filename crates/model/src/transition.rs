@@ -39,16 +39,18 @@
 //!
 //! where `δL(κτ) = ∂L(κτ)/∂y δy` (its `τ` column carries the factor `κ`,
 //! since every stage time moves with `τ`), and `J_l(a) ω_e = ω_e`.
-//! With `δ' = M δ_i + B` for a stage (the midpoint's full stage: `turn δ_i
-//! + rate δ_m + B`), `D = ∂δ/∂(θ, y)` of every stage's orientation follows
-//! forward as a 3 × 23 matrix from `D_0 = [I 0]`: what the sub-step
-//! boundaries' Jacobians need ([`Sbcd::boundary_jacobian`]). `F_x`, `F_u`
-//! need only the end's `D_n = Σ_k P_{k+1} B_k + P_0 [I 0]`, with `P_k` the
-//! 3 × 3 product of the later stages' maps: accumulated in reverse, `P`
-//! starts at `I` after the last stage and each stage adds `P B_k` and maps
-//! `P` back through `turn` and `rate` (3 × 3 products where the forward
-//! mode's are 3 × 3 by 3 × 23). Both take a stage's local partials from
-//! one function.
+//!
+//! A stage is affine in the perturbations, `δ' = turn δ_i + rate δ_e + B`
+//! (`B` its direct terms in `y`; `δ_e = δ_i` but in the midpoint's full
+//! stage). `D = ∂δ/∂(θ, y)` of every stage's orientation follows forward as
+//! a 3 × 23 matrix from `D_0 = [I 0]`: what the sub-step boundaries'
+//! Jacobians need ([`Sbcd::boundary_jacobian`]). `F_x`, `F_u` need only
+//! the end's `D_n = Σ_k P_{k+1} B_k + P_0 [I 0]`, with `P_k` the 3 × 3
+//! product of the later stages' maps: accumulated in reverse, `P` starts
+//! at `I` after the last stage and each stage adds `P B_k` and maps `P`
+//! back through `turn` and `rate` (3 × 3 products where the forward mode's
+//! are 3 × 3 by 3 × 23). Both take a stage's local partials from one
+//! function.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 

@@ -18,10 +18,10 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
-/// Below this angle (rad) the Jacobian coefficients use their Taylor series
-/// (three terms: truncation below 1e-17 there, while the closed forms lose
-/// at most ~1e-11 relative just above it, on terms of size φ and φ²).
-const SERIES_ANGLE: f64 = 1e-2;
+/// Below this angle (rad) the inverse Jacobians' coefficient uses its Taylor
+/// series (three terms: truncation below 1e-17 there, while the closed form
+/// loses at most ~1e-11 relative just above it, on terms of size φ and φ²).
+const INVERSE_SERIES_ANGLE: f64 = 1e-2;
 
 /// The skew (cross-product) matrix `[a×]`, with `[a×] b = a × b`.
 #[inline]
@@ -29,25 +29,38 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
+/// Below this angle `φ` (rad), `Exp` takes `sin(φ/2)/φ` and `cos(φ/2)`
+/// and `J_l`, `J_r` their coefficients from Taylor polynomials ([`half_angle_series`]): at `φ/2 = 1/32`
+/// the first term left out is below 3e-23 of the value, far under an ulp
+/// (1.1e-16), and the polynomials are within 1 ulp of libm's `sin`, `cos`.
+const SERIES_ANGLE: f64 = 1.0 / 16.0;
+
+/// `(sin h / h, cos h)` for `h² = half_sq ≤ (1/32)²` by their Taylor
+/// polynomials to `h⁸` (Horner's scheme, no division, no square root).
+#[inline]
+fn half_angle_series(half_sq: f64) -> (f64, f64) {
+    let x = half_sq;
+    let sinc =
+        1.0 + x * (-1.0 / 6.0 + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362_880.0))));
+    let cos = 1.0 + x * (-0.5 + x * (1.0 / 24.0 + x * (-1.0 / 720.0 + x * (1.0 / 40_320.0))));
+    (sinc, cos)
+}
+
 /// `Exp(θ)`: the unit quaternion rotating by angle `|θ|` about `θ/|θ|`.
 #[inline]
 pub fn exp(theta: &Vector3<f64>) -> UnitQuaternion<f64> {
     let angle_sq = theta.norm_squared();
-    let angle = angle_sq.sqrt();
-    let half = 0.5 * angle;
-    // sin(φ/2)/φ, by series near 0 where the quotient is 0/0 (the series
-    // over 1: the same value). Chosen operands of one division rather than
-    // two branches, so that nothing splits the function's block: the sine
-    // and the cosine then become one `sincos` call (one argument reduction
-    // for both; glibc's gives the same values as `sin` and `cos`).
-    let (sin_half, cos_half) = (half.sin(), half.cos());
-    let small = angle < 1e-6;
-    let numerator = if small {
-        0.5 - angle_sq / 48.0
+    // k = sin(φ/2)/φ: by series below the bound (the rotation sub-steps'
+    // angles, far below it), else from one `sincos` (the sine and the
+    // cosine of one argument in one block become one call).
+    let (k, cos_half) = if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
+        let (sinc, cos) = half_angle_series(0.25 * angle_sq);
+        (0.5 * sinc, cos)
     } else {
-        sin_half
+        let angle = angle_sq.sqrt();
+        let half = 0.5 * angle;
+        (half.sin() / angle, half.cos())
     };
-    let k = numerator / if small { 1.0 } else { angle };
     UnitQuaternion::new_unchecked(Quaternion::new(
         cos_half,
         k * theta.x,
@@ -97,14 +110,27 @@ pub fn rotation_matrix(q: &UnitQuaternion<f64>) -> Matrix3<f64> {
     )
 }
 
-/// The coefficients `((1 − cos φ)/φ², (φ − sin φ)/φ³)` of `J_l`.
+/// The coefficients `((1 − cos φ)/φ², (φ − sin φ)/φ³)` of `J_l`: below
+/// [`SERIES_ANGLE`] by their Taylor polynomials to `φ⁸` (the first term
+/// left out below 4e-21 of the value there; the rotation sub-steps' angles
+/// are below it), else the closed forms (which lose at most ~1e-13
+/// relative just above it: ~ε/φ²).
 #[inline]
 fn jacobian_coefficients(angle_sq: f64) -> (f64, f64) {
     if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
-        let a2 = angle_sq;
+        let x = angle_sq;
+        const F: [f64; 12] = {
+            let mut t = [1.0; 12];
+            let mut n = 1;
+            while n < 12 {
+                t[n] = t[n - 1] / n as f64;
+                n += 1;
+            }
+            t
+        };
         (
-            0.5 - a2 / 24.0 + a2 * a2 / 720.0,
-            1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0,
+            F[2] + x * (-F[4] + x * (F[6] + x * (-F[8] + x * F[10]))),
+            F[3] + x * (-F[5] + x * (F[7] + x * (-F[9] + x * F[11]))),
         )
     } else {
         let angle = angle_sq.sqrt();
@@ -119,7 +145,7 @@ fn jacobian_coefficients(angle_sq: f64) -> (f64, f64) {
 /// (finite at `φ = π`, singular at `φ = 2π`, where `J_l` is).
 #[inline]
 fn inverse_coefficient(angle_sq: f64) -> f64 {
-    if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
+    if angle_sq < INVERSE_SERIES_ANGLE * INVERSE_SERIES_ANGLE {
         let a2 = angle_sq;
         1.0 / 12.0 + a2 / 720.0 + a2 * a2 / 30240.0
     } else {
@@ -180,4 +206,47 @@ pub fn orientation_error(
 ) -> (Vector3<f64>, Matrix3<f64>) {
     let e = log(&(q * q_ref.inverse()));
     (e, left_jacobian_inverse(&e))
+}
+
+#[cfg(test)]
+mod tests {
+    //! Guards the small-angle branches: `Exp`'s sine and cosine agree with
+    //! libm's within 1 ulp over the whole range they take, and `J_l`'s
+    //! coefficients meet their closed forms at the bound.
+
+    use super::*;
+
+    #[test]
+    fn the_half_angle_series_is_within_an_ulp_of_libm() {
+        let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+        let h_max = 0.5 * SERIES_ANGLE;
+        let n = 200_000;
+        for i in 0..n {
+            // Evenly spread over (0, h_max], then log-spaced down to 1e-17 h_max.
+            let t = (i as f64 + 0.5) / n as f64;
+            for h in [h_max * t, h_max * (-40.0 * t).exp()] {
+                let (sinc, cos) = half_angle_series(h * h);
+                assert!(ulps(h * sinc, h.sin()) <= 1, "sin at {h:e}");
+                assert!(ulps(cos, h.cos()) <= 1, "cos at {h:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_jacobian_series_meets_the_closed_forms_at_the_bound() {
+        let closed = |angle: f64| {
+            let a2 = angle * angle;
+            (
+                (1.0 - angle.cos()) / a2,
+                (angle - angle.sin()) / (a2 * angle),
+            )
+        };
+        for angle in [SERIES_ANGLE * (1.0 - 1e-9), SERIES_ANGLE * 0.999] {
+            let (a, b) = jacobian_coefficients(angle * angle);
+            let (ca, cb) = closed(angle);
+            // The closed forms' own error there: ~ε/φ² relative.
+            assert!((a - ca).abs() <= 1e-13 * ca, "(1 − cos φ)/φ² at {angle}");
+            assert!((b - cb).abs() <= 1e-12 * cb, "(φ − sin φ)/φ³ at {angle}");
+        }
+    }
 }

@@ -39,8 +39,18 @@
 //!
 //! where `δL(κτ) = ∂L(κτ)/∂y δy` (its `τ` column carries the factor `κ`,
 //! since every stage time moves with `τ`), and `J_l(a) ω_e = ω_e`.
-//! `D = ∂δ/∂(θ, y)` of every stage's orientation is carried as a 3 × 23
-//! matrix from `D_0 = [I 0]`.
+//!
+//! A stage is affine in the perturbations, `δ' = turn δ_i + rate δ_e + B`
+//! (`B` its direct terms in `y`; `δ_e = δ_i` but in the midpoint's full
+//! stage). `D = ∂δ/∂(θ, y)` of every stage's orientation follows forward as
+//! a 3 × 23 matrix from `D_0 = [I 0]`: what the sub-step boundaries'
+//! Jacobians need ([`Sbcd::boundary_jacobian`]). `F_x`, `F_u` need only
+//! the end's `D_n = Σ_k P_{k+1} B_k + P_0 [I 0]`, with `P_k` the 3 × 3
+//! product of the later stages' maps: accumulated in reverse, `P` starts
+//! at `I` after the last stage and each stage adds `P B_k` and maps `P`
+//! back through `turn` and `rate` (3 × 3 products where the forward mode's
+//! are 3 × 3 by 3 × 23). Both take a stage's local partials from one
+//! function.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
@@ -342,14 +352,14 @@ struct DenseRows<'a> {
 impl ChainSink<NG> for DenseRows<'_> {
     fn put3(&mut self, at: Column, block: &SMatrix<f64, NG, 3>) {
         match at {
-            Column::State(c) => self.fx.fixed_view_mut::<NG, 3>(0, c).copy_from(block),
-            Column::Input(c) => self.fu.fixed_view_mut::<NG, 3>(0, c).copy_from(block),
+            Column::State(c) => put_block(self.fx, 0, c, block),
+            Column::Input(c) => put_block(self.fu, 0, c, block),
         }
     }
     fn put1(&mut self, at: Column, block: &SMatrix<f64, NG, 1>) {
         match at {
-            Column::State(c) => self.fx.fixed_view_mut::<NG, 1>(0, c).copy_from(block),
-            Column::Input(c) => self.fu.fixed_view_mut::<NG, 1>(0, c).copy_from(block),
+            Column::State(c) => put_block(self.fx, 0, c, block),
+            Column::Input(c) => put_block(self.fu, 0, c, block),
         }
     }
 }
@@ -395,6 +405,34 @@ fn start_and_next(
     (&before[i], &mut after[0])
 }
 
+/// Writes `block` into `m` at row `r`, column `c`, a column slice at a
+/// time (nalgebra's copy into a view of a dynamic matrix steps an element
+/// iterator).
+#[inline]
+fn put_block<const R: usize, const C: usize>(
+    m: &mut DMatrix<f64>,
+    r: usize,
+    c: usize,
+    block: &SMatrix<f64, R, C>,
+) {
+    let rows = m.nrows();
+    let data = m.as_mut_slice();
+    for (j, column) in block.column_iter().enumerate() {
+        let at = (c + j) * rows + r;
+        data[at..at + R].copy_from_slice(column.as_slice());
+    }
+}
+
+/// Columns `c .. c + C` of `g`, copied as one slice (nalgebra's copy of a
+/// view steps an element iterator).
+#[inline]
+fn columns<const R: usize, const C: usize>(
+    g: &SMatrix<f64, R, { col::N }>,
+    c: usize,
+) -> SMatrix<f64, R, C> {
+    SMatrix::from_column_slice(&g.as_slice()[c * R..(c + C) * R])
+}
+
 /// Zeroes `F_x` and `F_u`: through the slices, a memset, where nalgebra's
 /// element iterator is slow.
 fn zero_jacobians(fx: &mut DMatrix<f64>, fu: &mut DMatrix<f64>) {
@@ -420,6 +458,92 @@ struct Stage {
     span: f64,
 }
 
+/// The local partials of one stage ([`Sbcd::stage_partials`]): `turn =
+/// R(Exp(a))`, `rate = J_l(a) (I_w⁻¹ [L×] − [ω×]) span τ` and `b = J_l(a)
+/// I_w⁻¹ span τ` as their factors.
+struct StagePartials {
+    turn: Matrix3<f64>,
+    jl: Matrix3<f64>,
+    rate_factor: Matrix3<f64>,
+    span_time: f64,
+}
+
+/// `Σ_k W_k (b_k ∂L(κ_k τ)/∂y + ω_k span_k e_τᵀ)` over stages `k`, for
+/// `W_k` what maps stage `k`'s output on (`I` forward, the adjoint `P` in
+/// reverse), kept as sums of `W_k b_k` weighted by the stage's scalars: the
+/// interval's `r̄`, `v`, `a₀` are the same in every stage, and `Δv = C₋₁ v
+/// + s₁ a₀`, so each block of `∂L/∂y` is one of these sums times a
+/// constant ([`Self::add_into`]).
+#[derive(Default)]
+struct DirectTerms {
+    /// `Σ W b`: the `L` block.
+    wb: Matrix3<f64>,
+    /// `Σ (C − 1) W b`.
+    wb_cm1: Matrix3<f64>,
+    /// `Σ s₁ W b`.
+    wb_s1: Matrix3<f64>,
+    /// `Σ κτ W b`.
+    wb_delta: Matrix3<f64>,
+    /// `Σ W b (r̄ × ∂Δv/∂λ̄²)`.
+    lambda_sq: Vector3<f64>,
+    /// `Σ κ W b ((λ̄² s₁ v + C a₀) × r̄ + η̄)`: `L(κτ)`'s part of the `τ` column, over `m`.
+    tau_momentum: Vector3<f64>,
+    /// `Σ span W ω`: the rotation's own part of the `τ` column.
+    tau_rate: Vector3<f64>,
+}
+
+impl DirectTerms {
+    /// Adds stage `st` given `wb = W b` and `w_omega = W ω`.
+    #[inline]
+    fn add(
+        &mut self,
+        v: Vector3<f64>,
+        tau: f64,
+        agg: &Aggregates,
+        st: &Stage,
+        wb: &Matrix3<f64>,
+        w_omega: &Vector3<f64>,
+    ) {
+        let (a0, rbar) = (agg.com_acceleration, agg.cmp_offset);
+        let h = &st.h;
+        // ∂C/∂λ̄² = Δ s₁/2 and ∂s₁/∂λ̄² (Hyperbolic::with_slopes).
+        let slopes = h.with_slopes();
+        let dv_dls = v * slopes.dc_dls + a0 * slopes.ds1_dls;
+        let dv_dtau = v * (agg.stiffness_sq * h.s1) + a0 * h.c;
+        self.wb += wb;
+        self.wb_cm1 += wb * h.cm1;
+        self.wb_s1 += wb * h.s1;
+        self.wb_delta += wb * (tau * st.kappa);
+        self.lambda_sq += wb * rbar.cross(&dv_dls);
+        self.tau_momentum += wb * ((dv_dtau.cross(&rbar) + agg.moment) * st.kappa);
+        self.tau_rate += w_omega * st.span;
+    }
+
+    /// Adds the sums' blocks of `∂δ/∂(θ, y)` into `out` (robot mass `m`):
+    /// `L: Σ W b`, `V: −m Σ C₋₁ W b [r̄×]`, `a₀: −m Σ s₁ W b [r̄×]`,
+    /// `r̄: m Σ W b [Δv×]`, `η̄: m Σ κτ W b`, and the `λ̄²`, `τ` columns.
+    #[inline]
+    fn add_into(&self, m: f64, v: Vector3<f64>, agg: &Aggregates, out: &mut SubstepJacobian) {
+        let (a0, rbar) = (agg.com_acceleration, agg.cmp_offset);
+        let mut add = |c: usize, blk: &Matrix3<f64>| {
+            let mut view = out.fixed_view_mut::<3, 3>(0, c);
+            view += blk;
+        };
+        add(col::L, &self.wb);
+        add(col::V, &(times_skew(&self.wb_cm1, &rbar) * (-m)));
+        add(col::A0, &(times_skew(&self.wb_s1, &rbar) * (-m)));
+        add(
+            col::RBAR,
+            &((times_skew(&self.wb_cm1, &v) + times_skew(&self.wb_s1, &a0)) * m),
+        );
+        add(col::ETA, &(self.wb_delta * m));
+        let mut c_ls = out.column_mut(col::LAMBDA_SQ);
+        c_ls += self.lambda_sq * (-m);
+        let mut c_tau = out.column_mut(col::TAU);
+        c_tau += self.tau_momentum * m + self.tau_rate;
+    }
+}
+
 /// What every stage of one interval reads of its start: `v`, `L`, `τ`, the
 /// aggregates and `λ̄ = √λ̄²`.
 struct IntervalStart<'a> {
@@ -436,8 +560,9 @@ struct IntervalStart<'a> {
 /// It caches the forward pass of the last `(x, u)` evaluated, so that
 /// [`Sbcd::jacobians`] after [`Sbcd::step`] at the same (bitwise) point
 /// skips it; at any other point it recomputes, so the cache is never stale.
-/// The derivative pass's orientation Jacobians at every sub-step boundary
-/// are kept the same way, for [`Sbcd::boundary_jacobian`].
+/// The orientation Jacobians at every sub-step boundary, which
+/// [`Sbcd::boundary_jacobian`] computes at its first call at a point, are
+/// kept the same way.
 #[derive(Debug, Clone)]
 pub struct TransitionData {
     aggregates: Aggregates,
@@ -911,15 +1036,30 @@ impl Sbcd {
         }
     }
 
-    /// `∂δ'/∂(θ, y)` of the orientation `q' = Exp(a) ⊗ q'_i` that one stage
-    /// produces, `a = ω(q_e, L(κτ)) · span τ`, from `d_start = ∂δ_i/∂(θ, y)`
-    /// of the sub-step's start and `d_eval` of the orientation `q_e` where
-    /// the rate was evaluated (`None`: the start itself):
+    /// The local partials of one stage, `a = ω(q_e, L(κτ)) · span τ`,
+    /// which both accumulations of `D` take (module docs):
     ///
     /// ```text
     /// δ' = R(Exp(a)) δ_i + J_l(a) (span τ δω + ω span δτ)       (J_l(a) ω = ω)
     /// δω = (I_w⁻¹ [L×] − [ω×]) δ_e + I_w⁻¹ δL(κτ)
     /// ```
+    ///
+    /// so `δ' = turn δ_i + rate δ_e + b δL(κτ) + ω span δτ`, with `rate`
+    /// and `b` kept as their factors ([`StagePartials`]).
+    #[inline]
+    fn stage_partials(&self, tau: f64, st: &Stage) -> StagePartials {
+        StagePartials {
+            turn: so3::rotation_matrix(&st.exp),
+            jl: so3::left_jacobian(&st.rotation),
+            rate_factor: times_skew(&st.iw_inv, &st.l) - skew(&st.omega),
+            span_time: tau * st.span,
+        }
+    }
+
+    /// `∂δ'/∂(θ, y)` of the orientation `q' = Exp(a) ⊗ q'_i` that one stage
+    /// produces ([`Self::stage_partials`]), from `d_start = ∂δ_i/∂(θ, y)`
+    /// of the sub-step's start and `d_eval` of the orientation `q_e` where
+    /// the rate was evaluated (`None`: the start itself).
     fn stage_jacobian(
         &self,
         v: Vector3<f64>,
@@ -929,42 +1069,65 @@ impl Sbcd {
         d_start: &SubstepJacobian,
         d_eval: Option<&SubstepJacobian>,
     ) -> SubstepJacobian {
-        let m = self.robot.mass;
-        let (a0, rbar, etabar, ls) = (
-            agg.com_acceleration,
-            agg.cmp_offset,
-            agg.moment,
-            agg.stiffness_sq,
-        );
-        let span_time = tau * st.span;
-        let delta = tau * st.kappa;
-        let h = &st.h.with_slopes();
-        let jl = so3::left_jacobian(&st.rotation);
-        let b = jl * st.iw_inv * span_time;
-        let rate = jl * (times_skew(&st.iw_inv, &st.l) - skew(&st.omega)) * span_time;
-        let turn = so3::rotation_matrix(&st.exp);
+        let k = self.stage_partials(tau, st);
+        let rate = k.jl * k.rate_factor * k.span_time;
         let mut dn = match d_eval {
-            None => rotation_product(&(turn + rate), d_start, None),
-            Some(d_e) => rotation_product(&turn, d_start, Some((&rate, d_e))),
+            None => rotation_product(&(k.turn + rate), d_start, None),
+            Some(d_e) => rotation_product(&k.turn, d_start, Some((&rate, d_e))),
         };
-        let br = times_skew(&b, &rbar) * (-m);
-        let dl_dls = br * (v * h.dc_dls + a0 * h.ds1_dls);
-        let dl_dtau = b * ((v * (ls * h.s1) + a0 * h.c).cross(&rbar) + etabar) * (st.kappa * m)
-            + st.omega * st.span;
-        let mut add = |c: usize, blk: &Matrix3<f64>| {
-            let mut view = dn.fixed_view_mut::<3, 3>(0, c);
-            view += blk;
-        };
-        add(col::L, &b);
-        add(col::V, &(br * h.cm1));
-        add(col::A0, &(br * h.s1));
-        add(col::RBAR, &(times_skew(&b, &st.dv) * m));
-        add(col::ETA, &(b * (m * delta)));
-        let mut c_ls = dn.column_mut(col::LAMBDA_SQ);
-        c_ls += dl_dls;
-        let mut c_tau = dn.column_mut(col::TAU);
-        c_tau += dl_dtau;
+        let b = k.jl * st.iw_inv * k.span_time;
+        let mut direct = DirectTerms::default();
+        direct.add(v, tau, agg, st, &b, &st.omega);
+        direct.add_into(self.robot.mass, v, agg, &mut dn);
         dn
+    }
+
+    /// `D_n = ∂δ_n/∂(θ, y)` of the interval's end alone, by reverse
+    /// (adjoint) accumulation over the stages of the forward pass in `data`
+    /// (module docs): `P = I` after the last stage; each stage adds `P B`
+    /// and maps `P` back through `turn` and `rate`.
+    fn final_substep_jacobian(
+        &self,
+        v: Vector3<f64>,
+        tau: f64,
+        data: &TransitionData,
+    ) -> SubstepJacobian {
+        let agg = &data.aggregates;
+        let mut direct = DirectTerms::default();
+        // `P` and the stage's partials give `P turn`, `P rate` and `P b`,
+        // through `P J_l span τ` (`rate` and `b` share that factor).
+        let mut stage_adjoint = |p: &Matrix3<f64>, st: &Stage| {
+            let k = self.stage_partials(tau, st);
+            let pj = p * k.jl * k.span_time;
+            direct.add(v, tau, agg, st, &(pj * st.iw_inv), &(p * st.omega));
+            (p * k.turn, pj * k.rate_factor)
+        };
+        let mut adjoint = Matrix3::identity();
+        match self.params.rotation_scheme {
+            RotationScheme::FirstOrder => {
+                for st in data.stages.iter().rev() {
+                    let (turn, rate) = stage_adjoint(&adjoint, st);
+                    adjoint = turn + rate;
+                }
+            }
+            RotationScheme::Midpoint => {
+                for pair in data.stages.chunks_exact(2).rev() {
+                    let [half, full] = pair else {
+                        unreachable!("stages in pairs")
+                    };
+                    // `rate` maps the middle orientation q_m's perturbation.
+                    let (turn, mid) = stage_adjoint(&adjoint, full);
+                    let (mid_turn, mid_rate) = stage_adjoint(&mid, half);
+                    adjoint = turn + mid_turn + mid_rate;
+                }
+            }
+        }
+        let mut sum = SubstepJacobian::zeros();
+        direct.add_into(self.robot.mass, v, agg, &mut sum);
+        // D_0 = [I 0]: no stage writes the θ columns, which are P_0.
+        sum.fixed_view_mut::<3, 3>(0, col::THETA)
+            .copy_from(&adjoint);
+        sum
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the
@@ -1017,30 +1180,30 @@ impl Sbcd {
         let p = xs.com();
         let (rbar, ls) = (agg.cmp_offset, agg.stiffness_sq);
         let rbar_skew = skew(&rbar);
-        let g_a = g.fixed_view::<R, 3>(0, col::A0).into_owned();
-        let g_eta = g.fixed_view::<R, 3>(0, col::ETA).into_owned();
-        let g_ls = g.fixed_view::<R, 1>(0, col::LAMBDA_SQ).into_owned();
+        let g_a = columns::<R, 3>(g, col::A0);
+        let g_eta = columns::<R, 3>(g, col::ETA);
+        let g_ls = columns::<R, 1>(g, col::LAMBDA_SQ);
         // r̄ enters directly and through η̄ = P × r̄ + …
-        let g_r = g.fixed_view::<R, 3>(0, col::RBAR) + g_eta * skew(&agg.weighted_position);
+        let g_r = columns::<R, 3>(g, col::RBAR) + g_eta * skew(&agg.weighted_position);
         sink.put3(
             Column::State(tangent::COM),
-            &(g.fixed_view::<R, 3>(0, col::P) + g_a * ls),
+            &(columns::<R, 3>(g, col::P) + g_a * ls),
         );
         sink.put3(
             Column::State(tangent::BASE),
-            &g.fixed_view::<R, 3>(0, col::THETA).into_owned(),
+            &columns::<R, 3>(g, col::THETA),
         );
         sink.put3(
             Column::State(tangent::COM_VELOCITY),
-            &g.fixed_view::<R, 3>(0, col::V).into_owned(),
+            &columns::<R, 3>(g, col::V),
         );
         sink.put3(
             Column::State(tangent::ANGULAR_MOMENTUM),
-            &g.fixed_view::<R, 3>(0, col::L).into_owned(),
+            &columns::<R, 3>(g, col::L),
         );
         sink.put1(
             Column::Input(input::DURATION),
-            &g.fixed_view::<R, 1>(0, col::TAU).into_owned(),
+            &columns::<R, 1>(g, col::TAU),
         );
         for e in 0..layout.n_ends {
             let (tx, iu) = (layout.tangent_end(e), layout.input_end(e));
@@ -1071,7 +1234,7 @@ impl Sbcd {
         &self,
         x: &[f64],
         u: &[f64],
-        data: &mut TransitionData,
+        data: &TransitionData,
         fx: &mut DMatrix<f64>,
         fu: &mut DMatrix<f64>,
     ) {
@@ -1090,9 +1253,9 @@ impl Sbcd {
         let v = xs.com_velocity();
         let rbar_skew = skew(&rbar);
 
-        // D_i = ∂δ_i/∂(θ, y), forward through the sub-steps.
-        self.substep_jacobians(x, u, data);
-        let d = &data.substep_jacobians[self.params.rotation_substeps];
+        // D_n = ∂δ_n/∂(θ, y), backward through the stages (the sub-step
+        // boundaries' D_i are the forward mode's, for `boundary_jacobian`).
+        let d = &self.final_substep_jacobian(v, tau, data);
         let agg = &data.aggregates;
 
         // G = ∂(p', θ', v', L')/∂(θ, y).
@@ -1143,18 +1306,18 @@ impl Sbcd {
             let (ve, we) = (us.end_velocity(e), us.end_angular_velocity(e));
             let rp_l = tx + tangent::END_POSITION;
             let rq_l = tx + tangent::END_ORIENTATION;
-            fx.fixed_view_mut::<3, 3>(rp_l, rp_l).fill_with_identity();
-            fu.fixed_view_mut::<3, 3>(rp_l, iu + input::VELOCITY)
-                .copy_from(&(eye * tau));
-            fu.fixed_view_mut::<3, 1>(rp_l, input::DURATION)
-                .copy_from(&ve);
+            put_block(fx, rp_l, rp_l, &eye);
+            put_block(fu, rp_l, iu + input::VELOCITY, &(eye * tau));
+            put_block(fu, rp_l, input::DURATION, &ve);
             let rot = we * tau;
-            fx.fixed_view_mut::<3, 3>(rq_l, rq_l)
-                .copy_from(&so3::rotation_matrix(&so3::exp(&rot)));
-            fu.fixed_view_mut::<3, 3>(rq_l, iu + input::ANGULAR_VELOCITY)
-                .copy_from(&(so3::left_jacobian(&rot) * tau));
-            fu.fixed_view_mut::<3, 1>(rq_l, input::DURATION)
-                .copy_from(&we);
+            put_block(fx, rq_l, rq_l, &so3::rotation_matrix(&so3::exp(&rot)));
+            put_block(
+                fu,
+                rq_l,
+                iu + input::ANGULAR_VELOCITY,
+                &(so3::left_jacobian(&rot) * tau),
+            );
+            put_block(fu, rq_l, input::DURATION, &we);
         }
     }
 }
@@ -1271,6 +1434,36 @@ mod tests {
             assert!(close(h.dc_dls, p.c, m.c), "∂C/∂λ̄² at {ls}, {delta}");
             assert!(close(h.ds1_dls, p.s1, m.s1), "∂s₁/∂λ̄² at {ls}, {delta}");
             assert!(close(h.dc2_dls, p.c2, m.c2), "∂c₂/∂λ̄² at {ls}, {delta}");
+        }
+    }
+
+    /// Guards the reverse accumulation: `D_n` from the adjoint over the
+    /// stages equals the forward mode's last `D_n` to 1e-13 (of the
+    /// largest entry) at the derivative sampler's points, both schemes.
+    #[test]
+    fn the_reverse_and_the_forward_accumulation_agree() {
+        use crate::check::TransitionSampler;
+        // The sampler takes each scheme with one and with ten sub-steps in turn.
+        let mut sampler = TransitionSampler::new(7, 2);
+        for _ in 0..400 {
+            let s = sampler.next_sample();
+            let model = Sbcd::new(s.robot, s.params, 2).unwrap();
+            let mut data = model.create_data();
+            let mut next = vec![0.0; model.layout().nx()];
+            model.step(&s.x, &s.u, &mut data, &mut next);
+            let v = StateView::new(&s.x).com_velocity();
+            let tau = InputView::new(&s.u).duration();
+            let reverse = model.final_substep_jacobian(v, tau, &data);
+            model.substep_jacobians(&s.x, &s.u, &mut data);
+            let forward = data.substep_jacobians[s.params.rotation_substeps];
+            let scale = forward.amax().max(1.0);
+            let error = (reverse - forward).amax();
+            assert!(
+                error <= 1e-13 * scale,
+                "{:?}, {} sub-steps: |reverse − forward| = {error:e} of {scale:e}",
+                s.params.rotation_scheme,
+                s.params.rotation_substeps
+            );
         }
     }
 }

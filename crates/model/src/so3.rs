@@ -29,11 +29,24 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
-/// Below this angle `φ` (rad), `Exp` takes `sin(φ/2)/φ` and `cos(φ/2)`
-/// and `J_l`, `J_r` their coefficients from Taylor polynomials ([`half_angle_series`]): at `φ/2 = 1/32`
-/// the first term left out is below 3e-23 of the value, far under an ulp
-/// (1.1e-16), and the polynomials are within 1 ulp of libm's `sin`, `cos`.
+/// Below this angle `φ` (rad), `Exp` takes `sin(φ/2)/φ` and `cos(φ/2)`,
+/// and `J_l`, `J_r` their coefficients, from Taylor polynomials
+/// ([`half_angle_series`]): at `φ/2 = 1/32` the first term left out is
+/// below 3e-23 of the value, far under an ulp (1.1e-16), and the
+/// polynomials are within 1 ulp of libm's `sin`, `cos`.
 const SERIES_ANGLE: f64 = 1.0 / 16.0;
+
+/// `1/n!` for `n = 0 … 20`, each the one before divided by `n` (the
+/// series here and the transition's hyperbolic functions read it).
+pub(crate) const INV_FACTORIAL: [f64; 21] = {
+    let mut t = [1.0; 21];
+    let mut n = 1;
+    while n < 21 {
+        t[n] = t[n - 1] / n as f64;
+        n += 1;
+    }
+    t
+};
 
 /// `(sin h / h, cos h)` for `h² = half_sq ≤ (1/32)²` by their Taylor
 /// polynomials to `h⁸` (Horner's scheme, no division, no square root).
@@ -119,15 +132,7 @@ pub fn rotation_matrix(q: &UnitQuaternion<f64>) -> Matrix3<f64> {
 fn jacobian_coefficients(angle_sq: f64) -> (f64, f64) {
     if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
         let x = angle_sq;
-        const F: [f64; 12] = {
-            let mut t = [1.0; 12];
-            let mut n = 1;
-            while n < 12 {
-                t[n] = t[n - 1] / n as f64;
-                n += 1;
-            }
-            t
-        };
+        const F: [f64; 21] = INV_FACTORIAL;
         (
             F[2] + x * (-F[4] + x * (F[6] + x * (-F[8] + x * F[10]))),
             F[3] + x * (-F[5] + x * (F[7] + x * (-F[9] + x * F[11]))),

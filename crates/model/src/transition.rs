@@ -57,7 +57,7 @@ use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 use crate::layout::{InputView, Layout, StateView, input, point, tangent, write_quat, write_vec3};
 use crate::pattern::JacobianPattern;
 use crate::robot::{ModelError, ModelParams, Robot, RotationScheme};
-use crate::so3::{self, skew};
+use crate::so3::{self, INV_FACTORIAL, skew};
 use crate::state::{validate_flat_input, validate_flat_state};
 use crate::wrench::Aggregates;
 
@@ -134,16 +134,6 @@ fn product_columns<const C: usize>(
 
 /// Below this `z = λ̄² Δ²` the hyperbolic functions use their series.
 const SERIES_Z: f64 = 0.25;
-/// `1/n!` for `n = 0 … 20`.
-const INV_FACTORIAL: [f64; 21] = {
-    let mut t = [1.0; 21];
-    let mut n = 1;
-    while n < 21 {
-        t[n] = t[n - 1] / n as f64;
-        n += 1;
-    }
-    t
-};
 
 /// `C = cosh(λ̄Δ)`, `C − 1`, `s₁ = S/λ̄`, `c₂ = (C − 1)/λ̄²` and their
 /// derivatives with respect to `λ̄²`.

@@ -107,11 +107,11 @@ fn the_fixed_mode_reproduces_the_version_1_walk() {
     assert_eq!(report.status, Status::Converged);
     // Version 1's build: 228 iterations, J = −297.24483776111697. The
     // fused factorisation of the backward pass (its rounding) takes it to
-    // 232, the base rows' reverse accumulation and the small-angle series
-    // of Exp and J_l (theirs) to 243, at the same J: this solve's count
-    // moves with any last-bit change
-    // (one ulp up in one weight of the file takes main's default solve
-    // from 300 to 319 iterations, in `com_height` to 324).
+    // 232, and the transition's reverse accumulation of its base rows and
+    // the small-angle series of Exp and J_l to 243, at the same J. This
+    // solve's count moves with any last-bit change (one ulp up in one
+    // weight of the file takes main's default solve from 300 to 319
+    // iterations, in `com_height` to 324).
     assert_eq!(report.iterations, 243);
     let j = -297.244_837_761_116_97;
     assert!(

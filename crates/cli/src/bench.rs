@@ -27,6 +27,7 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 use nalgebra::DVector;
 use sbcd_io::task::{RobotFile, Task};
+use sbcd_model::RotationScheme;
 use sbcd_ocp::SbcdProblem;
 use sbcd_solver::benchmarks::{FmaPeak, LqrProblem, Unicycle, fma_peak, riccati_flops};
 use sbcd_solver::{KernelPath, NoObserver, Problem, Settings, Solver};
@@ -116,6 +117,11 @@ pub struct BenchArgs {
     /// problem's, `SbcdProblem::interior_rows`; docs/problem.md, section 5).
     #[arg(long, value_enum)]
     pub interior_rows: Option<Toggle>,
+    /// How `still` and `walk` integrate the base rotation, `first-order` or
+    /// `midpoint` (default: the task's, midpoint; docs/problem.md, section
+    /// 4). `first-order` is the problem builds before the midpoint rule solved.
+    #[arg(long, value_parser = rotation_scheme)]
+    pub rotation_scheme: Option<RotationScheme>,
     /// The dense kernels' instruction set (default: the widest this CPU
     /// has, detected at run time); a narrower one times another machine's
     /// path here.
@@ -143,6 +149,17 @@ impl KernelPathArg {
             KernelPathArg::Avx512 => KernelPath::Avx512,
         }
     }
+}
+
+/// `--rotation-scheme`'s value by the scheme's name in files.
+fn rotation_scheme(name: &str) -> Result<RotationScheme, String> {
+    RotationScheme::ALL
+        .into_iter()
+        .find(|s| s.name() == name)
+        .ok_or_else(|| {
+            let names: Vec<_> = RotationScheme::ALL.iter().map(|s| s.name()).collect();
+            format!("expected one of: {}", names.join(", "))
+        })
 }
 
 /// A setting turned on or off.
@@ -292,7 +309,11 @@ fn measure<P: Problem>(
 }
 
 /// The seed's still or walk task with `horizon` intervals.
-fn seed_problem(which: BenchProblem, horizon: usize) -> Result<SbcdProblem, CliError> {
+fn seed_problem(
+    which: BenchProblem,
+    horizon: usize,
+    rotation: Option<RotationScheme>,
+) -> Result<SbcdProblem, CliError> {
     let mut task = match which {
         BenchProblem::Walk => {
             if !horizon.is_multiple_of(2) || horizon == 0 {
@@ -306,6 +327,9 @@ fn seed_problem(which: BenchProblem, horizon: usize) -> Result<SbcdProblem, CliE
     };
     if which == BenchProblem::Still {
         task.reference.phase_count = Some(horizon);
+    }
+    if let Some(scheme) = rotation {
+        task.model.rotation_scheme = Some(scheme.into());
     }
     let definition = task
         .instantiate(&RobotFile::seed_biped())
@@ -358,7 +382,7 @@ fn bench_one(
             )
         }
         BenchProblem::Still | BenchProblem::Walk => {
-            let mut p = seed_problem(which, horizon)?;
+            let mut p = seed_problem(which, horizon, args.rotation_scheme)?;
             if let Some(rows) = args.interior_rows {
                 p.set_interior_rows(rows == Toggle::On);
             }

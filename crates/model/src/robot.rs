@@ -203,6 +203,9 @@ pub enum RotationScheme {
 }
 
 impl RotationScheme {
+    /// Every scheme, in the order the docs list them.
+    pub const ALL: [Self; 2] = [Self::FirstOrder, Self::Midpoint];
+
     /// The name in task and problem files: `first-order` or `midpoint`.
     pub fn name(self) -> &'static str {
         match self {

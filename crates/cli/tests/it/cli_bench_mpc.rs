@@ -73,6 +73,36 @@ fn bench_reports_every_configuration() {
     );
 }
 
+/// `--rotation-scheme` reaches the walk's model: the two schemes solve
+/// different problems (different costs), each to convergence.
+#[test]
+fn bench_solves_the_walk_with_the_rotation_scheme_asked_for() {
+    let cost = |scheme: &str| {
+        let (code, out, err) = sbcd(&[
+            "bench",
+            "--problem",
+            "walk",
+            "--horizon",
+            "4",
+            "--repeats",
+            "1",
+            "--rotation-scheme",
+            scheme,
+            "--json",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let r = &v["results"][0];
+        assert_eq!(r["status"], "converged", "{r}");
+        r["cost"].as_f64().unwrap()
+    };
+    let (first, midpoint) = (cost("first-order"), cost("midpoint"));
+    assert!(
+        (first - midpoint).abs() > 1e-9 * midpoint.abs(),
+        "{first} {midpoint}"
+    );
+}
+
 #[test]
 fn bench_runs_the_kernels_on_the_path_asked_for() {
     // `--kernel-path portable` (which every CPU has) is the path the JSON
@@ -276,6 +306,10 @@ fn bad_arguments_exit_with_status_2() {
         (vec!["bench", "--repeats", "0"], "repeats"),
         (vec!["bench", "--threads", "0"], "threads"),
         (vec!["bench", "--problem", "hopper"], "hopper"),
+        (
+            vec!["bench", "--rotation-scheme", "rk4"],
+            "invalid value 'rk4' for '--rotation-scheme",
+        ),
     ] {
         let (code, _, err) = sbcd(&args);
         assert_eq!(code, 2, "{args:?}: {err}");

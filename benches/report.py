@@ -43,9 +43,10 @@ the commit and the toolchain in its header. Sections (all by default):
   per iteration, the walk at N = 768 over N = 24, the walk's linearisation
   on two threads over one at N = 96; and for every task in data/tasks,
   iterations and cost of both builds (and of this one on two threads);
-  with --baseline-rotation first-order also the walk's passes with this
-  build on that rotation scheme, the problem a build before the midpoint
-  rule solved; skipped (the page's section kept) without --baseline;
+  with --baseline-walk-args ARGS also the walk's passes with this build
+  given ARGS (e.g. the rotation scheme and sub-steps a build before the
+  midpoint rule solved by default); skipped (the page's section kept)
+  without --baseline;
 - protobuf: `cargo bench --bench mcap_protobuf` (bytes per iteration of
   each topic of the walk's log, the well-known ones the SDK's protobuf
   messages and the solver's JSON, and the time of an iteration);
@@ -645,7 +646,7 @@ def section_python(quick):
             + table(["what", "figure", "details"], rows))
 
 
-BASELINE = {"binary": None, "label": None, "protobuf_bench": None, "rotation": None}
+BASELINE = {"binary": None, "label": None, "protobuf_bench": None, "walk_args": None}
 
 
 def alternated(binary_args, rounds):
@@ -691,15 +692,15 @@ def section_baseline(quick):
         args = ["bench", "--problem", problem, "--repeats", "10"]
         keys = [p for p in passes if problem == "walk" or p[0] not in ("linearize_s", "forward_s")]
         pass_rows(problem, both(args), "sbcd " + " ".join(args), keys)
-    scheme = BASELINE["rotation"]
-    if scheme:
-        # The baseline's own problem: this build with the rotation scheme the
-        # baseline solved (its default), the baseline as it is.
+    same = BASELINE["walk_args"]
+    if same:
+        # The baseline's own problem: this build with the model the baseline
+        # solved by default, the baseline as it is.
         args = ["bench", "--problem", "walk", "--repeats", "10"]
         outs = alternated([("base", [base, *args, "--json"]),
-                           ("new", [SBCD, *args, "--rotation-scheme", scheme, "--json"])], rounds)
-        pass_rows(f"walk, {scheme} rotation", outs,
-                  "sbcd " + " ".join(args) + f" [--rotation-scheme {scheme}]",
+                           ("new", [SBCD, *args, *same.split(), "--json"])], rounds)
+        pass_rows(f"walk, this build with {same}", outs,
+                  "sbcd " + " ".join(args) + f" [{same}]",
                   passes + (("forward_per_trial_s", "forward per trial point"),))
     for task in ("trot", "gallop"):
         args = ["solve", f"data/tasks/{task}.json"]
@@ -774,15 +775,16 @@ def main():
     parser.add_argument("--section", action="append", choices=sorted(SECTIONS))
     parser.add_argument("--baseline", help="an earlier sbcd binary (section baseline)")
     parser.add_argument("--baseline-label", help="what the baseline is, e.g. its commit")
-    parser.add_argument("--baseline-rotation", choices=["first-order", "midpoint"],
-                        help="also time the walk with this build on the baseline's rotation "
-                             "scheme (its default), the same problem as the baseline's")
+    parser.add_argument("--baseline-walk-args",
+                        help="also time the walk with this build given these `sbcd bench` "
+                             "arguments, e.g. '--rotation-scheme first-order "
+                             "--rotation-substeps 10': the baseline's own problem")
     parser.add_argument("--baseline-protobuf-bench",
                         help="benches/mcap_protobuf built at the baseline (section protobuf)")
     args = parser.parse_args()
     BASELINE["binary"] = args.baseline and os.path.abspath(args.baseline)
     BASELINE["label"] = args.baseline_label
-    BASELINE["rotation"] = args.baseline_rotation
+    BASELINE["walk_args"] = args.baseline_walk_args
     BASELINE["protobuf_bench"] = (args.baseline_protobuf_bench
                                   and os.path.abspath(args.baseline_protobuf_bench))
     if not os.path.exists(SBCD):

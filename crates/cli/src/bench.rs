@@ -122,6 +122,10 @@ pub struct BenchArgs {
     /// 4). `first-order` is the problem builds before the midpoint rule solved.
     #[arg(long, value_parser = rotation_scheme)]
     pub rotation_scheme: Option<RotationScheme>,
+    /// The base rotation's sub-steps per interval of `still` and `walk`
+    /// (default: the task's, 16; builds before the midpoint rule had 10).
+    #[arg(long)]
+    pub rotation_substeps: Option<usize>,
     /// The dense kernels' instruction set (default: the widest this CPU
     /// has, detected at run time); a narrower one times another machine's
     /// path here.
@@ -312,7 +316,7 @@ fn measure<P: Problem>(
 fn seed_problem(
     which: BenchProblem,
     horizon: usize,
-    rotation: Option<RotationScheme>,
+    args: &BenchArgs,
 ) -> Result<SbcdProblem, CliError> {
     let mut task = match which {
         BenchProblem::Walk => {
@@ -328,8 +332,11 @@ fn seed_problem(
     if which == BenchProblem::Still {
         task.reference.phase_count = Some(horizon);
     }
-    if let Some(scheme) = rotation {
+    if let Some(scheme) = args.rotation_scheme {
         task.model.rotation_scheme = Some(scheme.into());
+    }
+    if let Some(n) = args.rotation_substeps {
+        task.model.rotation_substeps = n;
     }
     let definition = task
         .instantiate(&RobotFile::seed_biped())
@@ -382,7 +389,7 @@ fn bench_one(
             )
         }
         BenchProblem::Still | BenchProblem::Walk => {
-            let mut p = seed_problem(which, horizon, args.rotation_scheme)?;
+            let mut p = seed_problem(which, horizon, args)?;
             if let Some(rows) = args.interior_rows {
                 p.set_interior_rows(rows == Toggle::On);
             }
@@ -402,6 +409,9 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, CliError> {
     }
     for &t in &args.threads {
         check_count("--threads", t, sbcd_solver::MAX_THREADS)?;
+    }
+    if let Some(n) = args.rotation_substeps {
+        check_count("--rotation-substeps", n, sbcd_model::MAX_ROTATION_SUBSTEPS)?;
     }
     for &n in &args.horizon {
         check_count("--horizon", n, sbcd_ocp::MAX_INTERVALS)?;

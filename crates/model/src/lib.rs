@@ -118,7 +118,7 @@ pub mod transition;
 pub mod wrench;
 
 pub use pattern::JacobianPattern;
-pub use robot::{ModelError, ModelParams, Robot, RotationScheme};
+pub use robot::{MAX_ROTATION_SUBSTEPS, ModelError, ModelParams, Robot, RotationScheme};
 pub use state::{EndInput, EndState, Input, State};
 pub use swing::SwingInterval;
 pub use transition::{Boundary, BoundaryJacobian, BufferVisitor, Centroidal, Sbcd, TransitionData};

@@ -307,6 +307,10 @@ fn bad_arguments_exit_with_status_2() {
         (vec!["bench", "--threads", "0"], "threads"),
         (vec!["bench", "--problem", "hopper"], "hopper"),
         (
+            vec!["bench", "--rotation-substeps", "0"],
+            "--rotation-substeps 0",
+        ),
+        (
             vec!["bench", "--rotation-scheme", "rk4"],
             "invalid value 'rk4' for '--rotation-scheme",
         ),

@@ -43,10 +43,10 @@ the commit and the toolchain in its header. Sections (all by default):
   per iteration, the walk at N = 768 over N = 24, the walk's linearisation
   on two threads over one at N = 96; and for every task in data/tasks,
   iterations and cost of both builds (and of this one on two threads);
-  with --baseline-walk-args ARGS also the walk's passes with this build
-  given ARGS (e.g. the rotation scheme and sub-steps a build before the
-  midpoint rule solved by default); skipped (the page's section kept)
-  without --baseline;
+  with --baseline-rev REV --baseline-scheme S also the walk, the trot
+  and the gallop on the baseline's own problem (its files at REV, this
+  build told the rotation scheme S they meant); skipped (the page's
+  section kept) without --baseline;
 - protobuf: `cargo bench --bench mcap_protobuf` (bytes per iteration of
   each topic of the walk's log, the well-known ones the SDK's protobuf
   messages and the solver's JSON, and the time of an iteration);
@@ -646,7 +646,7 @@ def section_python(quick):
             + table(["what", "figure", "details"], rows))
 
 
-BASELINE = {"binary": None, "label": None, "protobuf_bench": None, "walk_args": None}
+BASELINE = {"binary": None, "label": None, "protobuf_bench": None, "rev": None, "scheme": None}
 
 
 def alternated(binary_args, rounds):
@@ -655,6 +655,33 @@ def alternated(binary_args, rounds):
     for _ in range(rounds):
         for name, argv in binary_args:
             out[name].append(json.loads(run(argv)))
+    return out
+
+
+def baseline_tasks(rev, scheme):
+    """The baseline's own trot and gallop task files and their robot (at
+    `rev`) for the baseline, and the same with `model.rotation_scheme`
+    = `scheme` for this build, which reads a version-2 file without one as
+    midpoint; and the sub-steps of the baseline's walk. In a temporary
+    directory."""
+    out = {"dir": tempfile.mkdtemp(prefix="sbcd-baseline-tasks-")}
+    for task in ("trot", "gallop", "walk"):
+        d = json.loads(run(["git", "show", f"{rev}:data/tasks/{task}.json"]))
+        if task == "walk":
+            out["walk_substeps"] = d["model"]["rotation_substeps"]
+            continue
+        robot = os.path.normpath(os.path.join("data", "tasks", d["robot"]))
+        d["robot"] = os.path.join(out["dir"], os.path.basename(robot))
+        with open(d["robot"], "w") as f:
+            f.write(run(["git", "show", f"{rev}:{robot}"]))
+        paths = []
+        for name, model in ((f"{task}-baseline.json", d["model"]),
+                            (f"{task}.json", {**d["model"], "rotation_scheme": scheme})):
+            path = os.path.join(out["dir"], name)
+            with open(path, "w") as f:
+                json.dump({**d, "model": model}, f)
+            paths.append(path)
+        out[task] = paths
     return out
 
 
@@ -692,21 +719,30 @@ def section_baseline(quick):
         args = ["bench", "--problem", problem, "--repeats", "10"]
         keys = [p for p in passes if problem == "walk" or p[0] not in ("linearize_s", "forward_s")]
         pass_rows(problem, both(args), "sbcd " + " ".join(args), keys)
-    same = BASELINE["walk_args"]
-    if same:
-        # The baseline's own problem: this build with the model the baseline
-        # solved by default, the baseline as it is.
+    rev, scheme = BASELINE["rev"], BASELINE["scheme"]
+    own = baseline_tasks(rev, scheme) if rev and scheme else None
+    if own:
+        # The baseline's own problem: its seed walk's sub-steps and its task
+        # files, this build told the rotation scheme the baseline had.
+        same = ["--rotation-scheme", scheme, "--rotation-substeps", str(own["walk_substeps"])]
         args = ["bench", "--problem", "walk", "--repeats", "10"]
         outs = alternated([("base", [base, *args, "--json"]),
-                           ("new", [SBCD, *args, *same.split(), "--json"])], rounds)
-        pass_rows(f"walk, this build with {same}", outs,
-                  "sbcd " + " ".join(args) + f" [{same}]",
+                           ("new", [SBCD, *args, *same, "--json"])], rounds)
+        pass_rows(f"walk, the baseline's problem (this build: {' '.join(same)})", outs,
+                  "sbcd " + " ".join(args),
                   passes + (("forward_per_trial_s", "forward per trial point"),))
     for task in ("trot", "gallop"):
         args = ["solve", f"data/tasks/{task}.json"]
         outs = both(args)
         ratio_row(f"{task}: per iteration [ms]", "sbcd " + " ".join(args),
                   lambda o: o["time_per_iteration_s"], outs)
+        if own:
+            outs = alternated([("base", [base, "solve", own[task][0], "--json"]),
+                               ("new", [SBCD, "solve", own[task][1], "--json"])], rounds)
+            its = (outs["base"][0]["iterations"], outs["new"][0]["iterations"])
+            ratio_row(f"{task}, the baseline's task file at {rev} ({its[0]} / {its[1]} "
+                      "iterations): per iteration [ms]", f"sbcd solve {task}.json",
+                      lambda o: o["time_per_iteration_s"], outs)
     args = ["bench", "--problem", "walk", "--horizon", "24,768", "--repeats", "3", "--max-iter", "5"]
     outs = both(args)
     ratio_row("walk: t(768) / t(24)", "sbcd " + " ".join(args),
@@ -727,12 +763,17 @@ def section_baseline(quick):
     inv = []
     for path in sorted(glob.glob(os.path.join(ROOT, "data", "tasks", "*.json"))):
         rel = os.path.relpath(path, ROOT)
-        b = json.loads(run([base, "solve", rel, "--json"]))
+        out = run([base, "solve", rel, "--json"], check=False)
+        b = json.loads(out) if out.strip() else None
         n1 = json.loads(run([SBCD, "solve", rel, "--json"]))
         n2 = json.loads(run([SBCD, "solve", rel, "--json", "--threads", "2"]))
-        diff = abs(n1["cost"] - b["cost"]) / max(abs(b["cost"]), 1e-300)
-        inv.append([f"`{rel}`", f"{b['iterations']} / {n1['iterations']}",
-                    "0 (same bits)" if n1["cost"] == b["cost"] else f"{diff:.1e}",
+        if b is None:
+            cost = "– (the baseline does not read this file)"
+        elif n1["cost"] == b["cost"]:
+            cost = "0 (same bits)"
+        else:
+            cost = f"{abs(n1['cost'] - b['cost']) / max(abs(b['cost']), 1e-300):.1e}"
+        inv.append([f"`{rel}`", f"{b['iterations'] if b else '–'} / {n1['iterations']}", cost,
                     "yes" if (n1["cost"] == n2["cost"] and n1["iterations"] == n2["iterations"])
                     else "**no**"])
     text += ("\n\nEvery task, both builds, one solve each: `sbcd solve TASK --json` "
@@ -775,16 +816,18 @@ def main():
     parser.add_argument("--section", action="append", choices=sorted(SECTIONS))
     parser.add_argument("--baseline", help="an earlier sbcd binary (section baseline)")
     parser.add_argument("--baseline-label", help="what the baseline is, e.g. its commit")
-    parser.add_argument("--baseline-walk-args",
-                        help="also time the walk with this build given these `sbcd bench` "
-                             "arguments, e.g. '--rotation-scheme first-order "
-                             "--rotation-substeps 10': the baseline's own problem")
+    parser.add_argument("--baseline-rev",
+                        help="the baseline's commit: with --baseline-scheme, also time the "
+                             "walk, trot and gallop on the baseline's own problem")
+    parser.add_argument("--baseline-scheme", choices=["first-order", "midpoint"],
+                        help="the rotation scheme the baseline's files mean")
     parser.add_argument("--baseline-protobuf-bench",
                         help="benches/mcap_protobuf built at the baseline (section protobuf)")
     args = parser.parse_args()
     BASELINE["binary"] = args.baseline and os.path.abspath(args.baseline)
     BASELINE["label"] = args.baseline_label
-    BASELINE["walk_args"] = args.baseline_walk_args
+    BASELINE["rev"] = args.baseline_rev
+    BASELINE["scheme"] = args.baseline_scheme
     BASELINE["protobuf_bench"] = (args.baseline_protobuf_bench
                                   and os.path.abspath(args.baseline_protobuf_bench))
     if not os.path.exists(SBCD):

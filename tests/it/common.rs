@@ -46,29 +46,17 @@ pub fn solve_task(task: &Task, robot: &RobotFile) -> (SbcdProblem, Solver<SbcdPr
     (problem, solver)
 }
 
-/// The factor of the barrier threshold for the solve with the rows inside
-/// the intervals (docs/problem.md, section 5 gives the measurement).
-pub const INTERIOR_THRESHOLD_SCALE: f64 = 100.0;
-
-/// Solves `problem` as [`solve_task`] does, then again from that plan with
-/// the rows inside the intervals on and the threshold times
-/// [`INTERIOR_THRESHOLD_SCALE`]; asserts that both converged and returns
-/// the second solve's iterations.
+/// Solves `problem` with the rows inside the intervals on: one solve from
+/// the reference guess with the problem's own settings, the recipe
+/// `SbcdProblem::solver_settings` gives these rows (docs/problem.md,
+/// section 5); asserts that it converged and returns its iterations.
 pub fn solve_with_interior_rows(
     name: &str,
     mut problem: SbcdProblem,
 ) -> (SbcdProblem, Solver<SbcdProblem>, usize) {
+    problem.set_interior_rows(true);
     let (states, inputs) = problem.reference_guess();
     let mut solver = Solver::new(&problem, problem.solver_settings()).unwrap();
-    let first = solver
-        .solve(&problem, &states, &inputs, &mut NoObserver)
-        .unwrap();
-    assert!(first.status.is_converged(), "{name}: {}", first.status);
-    let (states, inputs) = (solver.states().to_vec(), solver.inputs().to_vec());
-    problem.set_interior_rows(true);
-    let mut settings = problem.solver_settings();
-    settings.barrier.threshold *= INTERIOR_THRESHOLD_SCALE;
-    let mut solver = Solver::new(&problem, settings).unwrap();
     let report = solver
         .solve(&problem, &states, &inputs, &mut NoObserver)
         .unwrap();

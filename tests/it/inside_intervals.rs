@@ -4,11 +4,11 @@
 //! inside its intervals (friction within 1e-3 N, CoP, torsion and box within
 //! 1 mm), and the walk's Σf_z stays within 2 % of m g inside its intervals
 //! too, not only at their starts; with the rows inside the intervals on
-//! (solved again from the plan, the barrier threshold × 100, as
-//! docs/problem.md section 5 measures), the walk's plan holds every row
-//! everywhere, at J = 4.093596 (+1.05 %, as IPOPT's 4.093051 for these rows
-//! with the first-order rotation, issue 29), and one solve with these rows
-//! late reaches the same plan.
+//! (one solve with the problem's settings for them, docs/problem.md section
+//! 5), the walk's plan holds every row everywhere, at J = 4.093596 (+1.05 %,
+//! as IPOPT's 4.093051 for these rows with the first-order rotation, issue
+//! 29), and the planner's two-phase route (the plan without these rows,
+//! then with them from it, the threshold × 100) reaches the same plan.
 
 use std::path::PathBuf;
 
@@ -84,30 +84,27 @@ fn walk_with_interior_rows_holds_every_row_between_its_knots() {
     assert!(v.force_balance.value <= 0.02, "Σf_z {:?}", v.force_balance);
 }
 
-/// One solve from the reference guess with the rows inside the intervals
-/// late (in at the second barrier stage, their threshold × 100 shrinking as
-/// `w^1.2`; docs/problem.md, "One solve, the rows late") reaches the
-/// two-phase solve's optimum, every row held between the knots, in fewer
-/// iterations than the two solves' 18 + 28 (measured: 30).
+/// The planner's route to the rows inside the intervals, two phases (the
+/// walk without them, then with every row from the start and the barrier
+/// threshold × 100, from that plan), reaches the one solve's optimum, every
+/// row held between the knots.
 #[test]
-fn walk_with_the_rows_late_reaches_the_two_phase_optimum_in_one_solve() {
+fn walk_in_two_phases_reaches_the_one_solve_optimum() {
     let mut problem = load("walk");
-    problem.set_interior_rows(true);
-    let mut settings = problem.solver_settings();
-    settings.barrier.late_rows_stage = 1;
-    settings.barrier.late_rows_threshold_scale = 100.0;
-    settings.barrier.late_rows_threshold_exponent = 1.2;
     let (states, inputs) = problem.reference_guess();
-    let mut solver = Solver::new(&problem, settings).unwrap();
-    let report = solver
+    let mut first = Solver::new(&problem, problem.solver_settings()).unwrap();
+    let report = first
         .solve(&problem, &states, &inputs, &mut NoObserver)
         .unwrap();
     assert!(report.status.is_converged(), "{}", report.status);
-    assert!(
-        report.iterations < 18 + 28,
-        "{} iterations",
-        report.iterations
-    );
+    problem.set_interior_rows(true);
+    let mut settings = problem.knot_row_settings();
+    settings.barrier.threshold *= sbcd_planner::INTERIOR_THRESHOLD_SCALE;
+    let mut solver = Solver::new(&problem, settings).unwrap();
+    let report = solver
+        .solve(&problem, first.states(), first.inputs(), &mut NoObserver)
+        .unwrap();
+    assert!(report.status.is_converged(), "{}", report.status);
     assert!(
         (report.cost / 4.093596 - 1.0).abs() <= 1e-5,
         "J = {}",

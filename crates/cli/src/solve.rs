@@ -16,6 +16,7 @@ use sbcd_solver::{
     IterationInfo, Observer, ObserverAction, Rollout, SecondOrderReport, Solver, second_order_check,
 };
 
+use crate::bench::Toggle;
 use crate::error::CliError;
 use crate::{err, out};
 use sbcd_io::load::load_problem;
@@ -60,6 +61,12 @@ pub struct SolveArgs {
     /// recursion positive definite.
     #[arg(long)]
     pub second_order: bool,
+    /// The rows inside the intervals (default: the file's; a task's are
+    /// off): `on` plans forces, CoP, box and clearance that hold between the
+    /// knots too, with the solver settings for them (docs/problem.md,
+    /// section 5).
+    #[arg(long, value_enum)]
+    pub interior_rows: Option<Toggle>,
 }
 
 /// Chunk compression of the MCAP files.
@@ -229,7 +236,10 @@ fn second_order_json(check: &SecondOrderReport) -> serde_json::Value {
 /// Runs `sbcd solve`.
 pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let loaded = load_problem(&args.file)?;
-    let problem = loaded.problem;
+    let mut problem = loaded.problem;
+    if let Some(rows) = args.interior_rows {
+        problem.set_interior_rows(rows == Toggle::On);
+    }
     // Each MCAP file has its Foxglove layout written beside it.
     let layouts = [&args.mcap, &args.animation].map(|p| p.as_deref().map(layout_path));
     let outputs: Vec<Output<'_>> = [

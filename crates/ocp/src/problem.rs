@@ -2,8 +2,8 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, UnitQuaternion, Vector3, Vector4};
 use sbcd_solver::{
-    CompactRows, DynamicsPattern, ForwardPass, KnotDerivatives, MirroredRows, Problem, Settings,
-    SparsityPattern,
+    BoundaryStep, CompactRows, DynamicsPattern, ForwardPass, KnotDerivatives, MirroredRows,
+    Problem, Settings, SparsityPattern,
 };
 
 use crate::constraint::{self, BoxSample, CompactBoxRows, ConstraintContext};
@@ -25,6 +25,23 @@ pub const MAX_ENDS: usize = 16;
 
 /// The iteration cap of [`SbcdProblem::solver_settings`].
 pub const SBCD_MAX_ITERATIONS: usize = 3000;
+
+/// The barrier stage at which the rows inside the intervals enter a solve
+/// ([`SbcdProblem::solver_settings`]; measured in docs/problem.md, section 5).
+pub const INTERIOR_ROWS_LATE_STAGE: usize = 1;
+
+/// Their threshold's factor over the other rows' as they enter.
+pub const INTERIOR_ROWS_LATE_SCALE: f64 = 100.0;
+
+/// The exponent `e` of their threshold `S δ (w/w₀)^(e−1)`: the factor
+/// shrinks to 25 at the final weight.
+pub const INTERIOR_ROWS_LATE_EXPONENT: f64 = 1.2;
+
+/// The line search's boundary trial with them on, at the last two stages.
+pub const INTERIOR_ROWS_BOUNDARY_STEP: BoundaryStep = BoundaryStep {
+    fraction: 0.99,
+    largest_weight: 1e-6,
+};
 
 /// Per-knot scratch of the SBCD problem.
 pub struct SbcdKnotData {
@@ -702,9 +719,30 @@ impl SbcdProblem {
         (states, d.reference_inputs.clone())
     }
 
-    /// Solver settings for this problem: the solver's defaults with the
-    /// problem's barrier, the multiple-shooting forward pass and a cap of
-    /// [`SBCD_MAX_ITERATIONS`] iterations.
+    /// Solver settings for this problem: [`SbcdProblem::knot_row_settings`],
+    /// and with the rows inside the intervals on, the one-solve recipe
+    /// that converges from the reference guess on every shipped task
+    /// (docs/problem.md, section 5, "One solve, the rows late"): those rows
+    /// enter at barrier stage [`INTERIOR_ROWS_LATE_STAGE`] with their own
+    /// threshold ([`INTERIOR_ROWS_LATE_SCALE`], [`INTERIOR_ROWS_LATE_EXPONENT`])
+    /// and the line search takes the boundary trial at the last stages
+    /// ([`INTERIOR_ROWS_BOUNDARY_STEP`]).
+    pub fn solver_settings(&self) -> Settings {
+        let mut settings = self.knot_row_settings();
+        if self.interior_rows {
+            settings.barrier.late_rows_stage = INTERIOR_ROWS_LATE_STAGE;
+            settings.barrier.late_rows_threshold_scale = INTERIOR_ROWS_LATE_SCALE;
+            settings.barrier.late_rows_threshold_exponent = INTERIOR_ROWS_LATE_EXPONENT;
+            settings.boundary_step = Some(INTERIOR_ROWS_BOUNDARY_STEP);
+        }
+        settings
+    }
+
+    /// Solver settings for this problem with its rows at interval starts
+    /// only: the solver's defaults with the problem's barrier, the
+    /// multiple-shooting forward pass and a cap of [`SBCD_MAX_ITERATIONS`]
+    /// iterations. A caller with its own route to the rows inside the
+    /// intervals starts from these (the planner's two-phase cold solve).
     ///
     /// The closed form is exponentially unstable over an interval (a stance
     /// interval multiplies a CoM error by `cosh(λ̄τ)` ≈ 20 at `τ = 1 s`), so
@@ -712,7 +750,7 @@ impl SbcdProblem {
     /// a large tracking error downstream; moving states and inputs along the
     /// linearised step and letting gaps open keeps every trial's error local,
     /// and the second-order corrections repair the gaps' curvature error.
-    pub fn solver_settings(&self) -> Settings {
+    pub fn knot_row_settings(&self) -> Settings {
         Settings {
             barrier: self.definition.barrier.settings(),
             forward_pass: ForwardPass::MultipleShooting,

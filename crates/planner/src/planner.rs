@@ -131,7 +131,7 @@ impl Planner {
         settings.validate()?;
         let mut problem = SbcdProblem::new(definition)?;
         problem.rewrite_window(0, &reference)?;
-        let base = problem_settings(&problem.solver_settings(), &settings);
+        let base = problem_settings(&problem.knot_row_settings(), &settings);
         let (warm, cold) = solver_settings(&base, &settings);
         // Every buffer below is sized for the problem with its rows.
         let rows_off_solver = if settings.interior_rows {
@@ -737,7 +737,7 @@ impl Planner {
     /// The problem's solver settings as the planner solves it
     /// ([`PlannerSettings::interior_rows`] scales the barrier threshold).
     fn problem_settings(&self) -> Settings {
-        problem_settings(&self.problem.solver_settings(), &self.settings)
+        problem_settings(&self.problem.knot_row_settings(), &self.settings)
     }
 
     /// Solves from a guess far from holding the rows inside the intervals
@@ -748,7 +748,7 @@ impl Planner {
         settings: Settings,
         observer: &mut impl Observer,
     ) -> Result<GuessSolve, PlannerError> {
-        let rows_off_barrier = self.problem.solver_settings().barrier;
+        let rows_off_barrier = self.problem.knot_row_settings().barrier;
         let solvers = Solvers {
             main: &mut self.solver,
             rows_off: self.rows_off_solver.as_mut(),
@@ -1027,7 +1027,7 @@ impl Planner {
                 "is decided when the planner is built (it sizes the problem): build a new Planner",
             ));
         }
-        let base = problem_settings(&self.problem.solver_settings(), &settings);
+        let base = problem_settings(&self.problem.knot_row_settings(), &settings);
         let (warm, cold) = solver_settings(&base, &settings);
         self.solver.set_settings(warm)?;
         self.settings = settings;

@@ -44,7 +44,7 @@ pub struct PlannerSettings {
     /// else finite, ≥ 1e-9 and ≤ [`MAX_DEADLINE_S`]). Checked by the solver before each iteration.
     pub deadline_s: Option<f64>,
     /// Iteration cap of the cold solve [`Planner::solve_cold`] (`None`: the
-    /// problem's own, [`SbcdProblem::solver_settings`]; else ≥ 1).
+    /// problem's own, [`SbcdProblem::knot_row_settings`]; else ≥ 1).
     pub cold_max_iterations: Option<usize>,
     /// Threads for the knot-parallel linearisation (≥ 1).
     pub threads: usize,
@@ -57,13 +57,13 @@ pub struct PlannerSettings {
     /// How the intervals appended at the back are guessed.
     pub tail: TailGuess,
     /// Forward pass of a warm replan (`None`: the problem's own, from
-    /// [`SbcdProblem::solver_settings`]).
+    /// [`SbcdProblem::knot_row_settings`]).
     pub forward_pass: Option<ForwardPass>,
     /// A warm replan whose solve fails (line search, regularisation limit,
     /// non-finite value, or the iteration cap when its barrier or forward
     /// pass are not the problem's own) is solved once more from the same
     /// warm start with the problem's own barrier schedule and forward pass
-    /// ([`SbcdProblem::solver_settings`]: the cold solve's robust path) and
+    /// ([`SbcdProblem::knot_row_settings`]: the cold solve's robust path) and
     /// this initial regularisation of `Q_uu`, within what is left of the
     /// deadline and with the same iteration cap (`None`: no retry; else
     /// finite and ≥ 0; capped at the solver's `regularization_max`). An

@@ -92,6 +92,47 @@ fn solve_json_summary_and_solution_file() {
     assert!((total - v["cost"].as_f64().unwrap()).abs() < 1e-9);
 }
 
+/// `--interior-rows on` solves the task with the rows inside the intervals
+/// (the exported problem says so) to convergence; `off` of a problem file
+/// that has them solves it without.
+#[test]
+fn solve_turns_the_rows_inside_the_intervals_on_and_off() {
+    let problem = crate::common::scratch("solve-interior-rows", "still-problem.json");
+    let (code, on) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--interior-rows",
+        "on",
+        "--export-problem",
+        problem.to_str().unwrap(),
+        "--force",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{on}");
+    assert_eq!(on["status"], "converged", "{on}");
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&problem).unwrap()).unwrap();
+    assert_eq!(file["interior_rows"], true);
+    let (code, off) = sbcd_json(&[
+        "solve",
+        problem.to_str().unwrap(),
+        "--interior-rows",
+        "off",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{off}");
+    assert_eq!(off["status"], "converged", "{off}");
+    let (_, plain) = sbcd_json(&[
+        "solve",
+        data("tasks/still.json").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(
+        off["cost"], plain["cost"],
+        "off is the task without the rows"
+    );
+}
+
 /// The cost line `cost J = … (task …, limit …, complementarity …)` prints
 /// the table's parts in its order, with the solution file's values.
 #[test]

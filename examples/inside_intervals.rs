@@ -128,9 +128,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut problem = SbcdProblem::new(task.instantiate(&robot)?)?;
         problem.set_interior_rows(interior && one_solve);
         let (states, inputs) = problem.reference_guess();
-        // The settings of a solve with the rows inside the intervals on.
+        // The settings of a solve with the rows inside the intervals on:
+        // the problem's without the recipe `solver_settings` would add, so
+        // that every flag here says what the solve does.
         let with_rows = |problem: &SbcdProblem| {
-            let mut settings = problem.solver_settings();
+            let mut settings = problem.knot_row_settings();
             if threshold_scale.is_some() || threshold_exponent.is_some() {
                 let task_threshold = problem.definition().barrier.threshold;
                 settings.barrier.threshold = task_threshold * threshold_scale.unwrap_or(1.0);

@@ -174,7 +174,8 @@ impl PyTask {
     }
 
     /// Solves the task from its default guess (see `Problem.solve`).
-    #[pyo3(signature = (max_iter = None, threads = 1, mcap = None, animation = None, force = false))]
+    #[pyo3(signature = (max_iter = None, threads = 1, mcap = None, animation = None, force = false, interior_rows = None))]
+    #[allow(clippy::too_many_arguments, reason = "Python keyword arguments")]
     fn solve(
         &self,
         py: Python<'_>,
@@ -183,9 +184,10 @@ impl PyTask {
         mcap: Option<PathBuf>,
         animation: Option<PathBuf>,
         force: bool,
+        interior_rows: Option<bool>,
     ) -> PyResult<PySolution> {
         self.problem()
-            .solve(py, max_iter, threads, mcap, animation, force)
+            .solve(py, max_iter, threads, mcap, animation, force, interior_rows)
     }
 }
 
@@ -265,8 +267,11 @@ impl PyProblem {
     /// Solves from the default guess: at most `max_iter` iterations (the
     /// problem's cap otherwise) on `threads` threads; `mcap` and `animation`
     /// write the iteration log and the plan's animation (`force` replaces
-    /// existing files). The GIL is released while the solver runs.
-    #[pyo3(signature = (max_iter = None, threads = 1, mcap = None, animation = None, force = false))]
+    /// existing files); `interior_rows` turns the rows inside the intervals
+    /// on or off (`None`: the problem's), solved with the settings for them
+    /// (docs/problem.md, section 5). The GIL is released while the solver runs.
+    #[pyo3(signature = (max_iter = None, threads = 1, mcap = None, animation = None, force = false, interior_rows = None))]
+    #[allow(clippy::too_many_arguments, reason = "Python keyword arguments")]
     fn solve(
         &self,
         py: Python<'_>,
@@ -275,8 +280,14 @@ impl PyProblem {
         mcap: Option<PathBuf>,
         animation: Option<PathBuf>,
         force: bool,
+        interior_rows: Option<bool>,
     ) -> PyResult<PySolution> {
-        let problem = &self.problem;
+        let with_rows = interior_rows.map(|on| {
+            let mut p = self.problem.clone();
+            p.set_interior_rows(on);
+            p
+        });
+        let problem = with_rows.as_ref().unwrap_or(&self.problem);
         let settings = problem.solver_settings_with(max_iter, threads);
         settings
             .validate()

@@ -177,6 +177,19 @@ def test_a_loop_with_the_rows_inside_the_intervals_walks():
         sbcd.Planner(task, interior_rows="on")
 
 
+def test_solve_with_the_rows_inside_the_intervals_matches_the_cli(tmp_path):
+    """interior_rows=True is `sbcd solve --interior-rows on`: the same iterations and cost."""
+    out = tmp_path / "walk-rows.json"
+    cli("solve", TASKS / "walk.json", "--interior-rows", "on", "--out", out)
+    file = json.loads(out.read_text())
+    plan = sbcd.Task.load(TASKS / "walk.json").solve(interior_rows=True)
+    assert plan.status == file["status"] == "converged"
+    assert plan.iterations == file["iterations"]
+    assert plan.cost.total == file["cost"]["total"]
+    off = sbcd.Task.load(TASKS / "walk.json").solve(interior_rows=False)
+    assert off.cost.total < plan.cost.total
+
+
 def test_solve_many_is_bitwise_the_sequential_solves():
     """solve_many on 2 threads returns, in order, exactly the solutions of one-by-one solves."""
     tasks = [sbcd.Task.load(TASKS / f"{name}.json") for name in ("walk", "still", "long-jump", "walk")]

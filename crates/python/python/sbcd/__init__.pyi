@@ -58,6 +58,7 @@ class Task:
         mcap: Optional[_Path] = None,
         animation: Optional[_Path] = None,
         force: bool = False,
+        interior_rows: Optional[bool] = None,
     ) -> Solution:
         """Solves the task from its default guess (see `Problem.solve`)."""
 
@@ -85,9 +86,12 @@ class Problem:
         mcap: Optional[_Path] = None,
         animation: Optional[_Path] = None,
         force: bool = False,
+        interior_rows: Optional[bool] = None,
     ) -> Solution:
         """Solves from the default guess; `mcap` records every iteration,
-        `animation` the plan in trajectory time; the GIL is released."""
+        `animation` the plan in trajectory time; `interior_rows` turns the
+        rows inside the intervals on or off (`None`: the problem's); the GIL
+        is released."""
 
 class Solution:
     """A solve's plan and figures. Arrays are fresh copies."""

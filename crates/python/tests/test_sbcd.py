@@ -185,9 +185,9 @@ def test_solve_with_the_rows_inside_the_intervals_matches_the_cli(tmp_path):
     plan = sbcd.Task.load(TASKS / "walk.json").solve(interior_rows=True)
     assert plan.status == file["status"] == "converged"
     assert plan.iterations == file["iterations"]
-    assert plan.cost.total == file["cost"]["total"]
+    assert plan.cost["total"] == file["cost"]["total"]
     off = sbcd.Task.load(TASKS / "walk.json").solve(interior_rows=False)
-    assert off.cost.total < plan.cost.total
+    assert off.cost["total"] < plan.cost["total"]
 
 
 def test_solve_many_is_bitwise_the_sequential_solves():

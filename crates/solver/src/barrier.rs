@@ -262,6 +262,127 @@ impl BarrierLanes {
     }
 }
 
+/// The barrier terms of a knot's rows ([`StageBarrier::rows_value`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct RowsValue {
+    /// `Σ w B_δ(g)` over the rows in.
+    pub cost: f64,
+    /// The smallest row in (`+∞` without one).
+    pub smallest: f64,
+    /// Whether every row, in or not, is finite.
+    pub finite: bool,
+}
+
+/// `Σ ln x` over positive finite lanes, as the logarithm of a product:
+/// each `x = m 2^e` with `m ∈ [1, 2)` (a subnormal scaled up first), the
+/// exponents summed exactly and the mantissas multiplied lane by lane, so
+/// the sum takes one libm `log` in all, with no overflow or underflow
+/// ([`Self::RENORMALIZE`]). A lane that holds 1 adds nothing.
+#[derive(Debug, Clone, Copy)]
+struct LogSum {
+    mantissas: f64x8,
+    exponents: f64x8,
+    since_renormalized: usize,
+}
+
+impl LogSum {
+    /// Products in a lane since its exponent was last taken out: each
+    /// factor is below 2, so the mantissa stays below `2^512`.
+    const RENORMALIZE: usize = 512;
+    /// `2^52`: a biased exponent `b < 2^52` or-ed into its bits is `2^52 + b`.
+    const TWO_52: f64 = (1u64 << 52) as f64;
+    /// Subnormals are scaled by `2^64` before they are split.
+    const SUBNORMAL_SCALE: f64 = 18_446_744_073_709_551_616.0;
+
+    const EMPTY: Self = Self {
+        mantissas: f64x8::ONE,
+        exponents: f64x8::ZERO,
+        since_renormalized: 0,
+    };
+
+    /// `x = m 2^e` lane by lane, `m ∈ [1, 2)` and `e` exact, for positive
+    /// finite `x` (subnormals included).
+    #[inline]
+    fn split(x: f64x8) -> (f64x8, f64x8) {
+        let subnormal = x.simd_lt(f64x8::splat(f64::MIN_POSITIVE));
+        let scaled = subnormal.select(x * f64x8::splat(Self::SUBNORMAL_SCALE), x);
+        let bits = scaled.to_bits();
+        let biased = bits.unbounded_shr_scalar(52);
+        let exponent = f64x8::from_bits(biased | f64x8::splat(Self::TWO_52).to_bits())
+            - f64x8::splat(Self::TWO_52 + 1023.0);
+        let exponent = exponent - subnormal.select(f64x8::splat(64.0), f64x8::ZERO);
+        let mantissa_bits = (bits & wide::u64x8::splat((1 << 52) - 1)) | f64x8::ONE.to_bits();
+        (f64x8::from_bits(mantissa_bits), exponent)
+    }
+
+    /// Adds `Σ ln x` of eight positive finite lanes.
+    #[inline]
+    fn add(&mut self, x: f64x8) {
+        let (mantissa, exponent) = Self::split(x);
+        self.mantissas *= mantissa;
+        self.exponents += exponent;
+        self.since_renormalized += 1;
+        if self.since_renormalized == Self::RENORMALIZE {
+            self.renormalize();
+        }
+    }
+
+    /// Takes the lanes' exponents out of their mantissas.
+    fn renormalize(&mut self) {
+        let (mantissa, exponent) = Self::split(self.mantissas);
+        self.mantissas = mantissa;
+        self.exponents += exponent;
+        self.since_renormalized = 0;
+    }
+
+    /// `Σ ln x` of every lane added.
+    fn total(mut self) -> f64 {
+        self.renormalize();
+        // Eight mantissas below 2: their product is below 2^8.
+        let product = self.mantissas.reduce_mul();
+        self.exponents.reduce_add() * std::f64::consts::LN_2 + product.ln()
+    }
+}
+
+/// The terms of the rows of one barrier eight at a time: the logarithms'
+/// sum and the quadratic branch's terms `½ s² − ½ − ln δ`.
+#[derive(Debug, Clone, Copy)]
+struct BarrierSum {
+    threshold: f64x8,
+    twice_threshold: f64x8,
+    log_threshold: f64x8,
+    logs: LogSum,
+    quadratic: f64x8,
+}
+
+impl BarrierSum {
+    fn new(b: &RelaxedLogBarrier) -> Self {
+        let d = b.threshold;
+        Self {
+            threshold: f64x8::splat(d),
+            twice_threshold: f64x8::splat(2.0 * d),
+            log_threshold: f64x8::splat(d.ln()),
+            logs: LogSum::EMPTY,
+            quadratic: f64x8::ZERO,
+        }
+    }
+
+    /// Adds eight finite rows (a non-finite row leaves the sum meaningless).
+    #[inline]
+    fn add(&mut self, g: f64x8) {
+        let logarithmic = g.simd_ge(self.threshold);
+        self.logs.add(logarithmic.select(g, f64x8::ONE));
+        let s = (g - self.twice_threshold) / self.threshold;
+        let quadratic = f64x8::splat(0.5) * s * s - f64x8::splat(0.5) - self.log_threshold;
+        self.quadratic += logarithmic.select(f64x8::ZERO, quadratic);
+    }
+
+    /// `Σ B_δ(g)` over the rows added.
+    fn total(self) -> f64 {
+        self.quadratic.reduce_add() - self.logs.total()
+    }
+}
+
 /// The barriers of one stage: the rows' and the late rows' (those
 /// [`crate::Problem::late_constraint_row`] names). Before their stage
 /// ([`crate::BarrierSettings::late_rows_stage`]) the late rows are inactive
@@ -283,6 +404,80 @@ impl StageBarrier {
             self.late.as_ref()
         } else {
             Some(&self.rows)
+        }
+    }
+
+    /// The barrier terms of a knot's rows `g` (`late[i]`: row `i` is late),
+    /// one row at a time in row order: the sums the frozen figures of the
+    /// knots with few rows were measured with.
+    pub(crate) fn rows_value(&self, g: &[f64], late: &[bool]) -> RowsValue {
+        let mut value = RowsValue {
+            cost: 0.0,
+            smallest: f64::INFINITY,
+            finite: true,
+        };
+        for (&g, &late) in g.iter().zip(late) {
+            // `min` ignores NaN: catch it here.
+            value.finite &= g.is_finite();
+            if let Some(b) = self.of_row(late) {
+                value.cost += b.value(g);
+                value.smallest = value.smallest.min(g);
+            }
+        }
+        value
+    }
+
+    /// [`Self::rows_value`] eight rows at a time where they are all late or
+    /// all not (the others one at a time): no branch and no libm `log` per
+    /// row ([`LogSum`]). The sum is taken in another order and through the
+    /// logarithm of a product, so its last bits differ from
+    /// [`Self::rows_value`]'s (its relative error is of the same order,
+    /// about the number of rows times the unit roundoff).
+    pub(crate) fn rows_value_lanes(&self, g: &[f64], late: &[bool]) -> RowsValue {
+        const LANES: usize = 8;
+        let mut rows = BarrierSum::new(&self.rows);
+        let mut late_sum = self.late.as_ref().map(BarrierSum::new);
+        let mut smallest = f64x8::splat(f64::INFINITY);
+        let mut finite = f64x8::splat(0.0);
+        let mut rest = RowsValue {
+            cost: 0.0,
+            smallest: f64::INFINITY,
+            finite: true,
+        };
+        let chunks = g.chunks_exact(LANES).zip(late.chunks_exact(LANES));
+        for (g_chunk, late_chunk) in chunks {
+            let kind = late_chunk[0];
+            if late_chunk.iter().any(|&l| l != kind) {
+                let mixed = self.rows_value(g_chunk, late_chunk);
+                rest.cost += mixed.cost;
+                rest.smallest = rest.smallest.min(mixed.smallest);
+                rest.finite &= mixed.finite;
+                continue;
+            }
+            let lane = f64x8::new(g_chunk.try_into().expect("eight rows"));
+            // `g − g` is 0 for finite rows, NaN otherwise.
+            finite += lane - lane;
+            let sum = if kind {
+                late_sum.as_mut()
+            } else {
+                Some(&mut rows)
+            };
+            if let Some(sum) = sum {
+                sum.add(lane);
+                smallest = smallest.min(lane);
+            }
+        }
+        let tail = g.len() / LANES * LANES;
+        let tail = self.rows_value(&g[tail..], &late[tail..]);
+        let weighted = |sum: BarrierSum, b: &RelaxedLogBarrier| b.weight * sum.total();
+        let late_cost = late_sum
+            .zip(self.late.as_ref())
+            .map_or(0.0, |(sum, b)| weighted(sum, b));
+        RowsValue {
+            cost: weighted(rows, &self.rows) + late_cost + rest.cost + tail.cost,
+            smallest: (smallest.to_array().into_iter())
+                .fold(rest.smallest.min(tail.smallest), f64::min),
+            finite: finite.reduce_add() == 0.0 && rest.finite && tail.finite,
         }
     }
 }
@@ -390,6 +585,109 @@ mod tests {
             let scalar =
                 |i: usize| b.updated_multiplier(previous[i], multipliers[i], step, rows[i], &after);
             same(lane, &scalar, "multiplier");
+        }
+    }
+
+    /// Eight-lane chunks of `values` into a [`LogSum`], padded with ones.
+    fn log_sum(values: &[f64]) -> f64 {
+        let mut sum = LogSum::EMPTY;
+        for chunk in values.chunks(8) {
+            let mut lane = [1.0; 8];
+            lane[..chunk.len()].copy_from_slice(chunk);
+            sum.add(f64x8::new(lane));
+        }
+        sum.total()
+    }
+
+    /// The logarithm of the product is the sum of the logarithms to the
+    /// sum's own rounding, over the whole positive range (subnormals, the
+    /// largest finite value, 1, mantissas next to 2), past renormalisations,
+    /// and exactly `e ln 2` for powers of two.
+    #[test]
+    fn the_log_sum_is_the_sum_of_logarithms() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(29);
+        let mut values: Vec<f64> = (0..4000)
+            .map(|_| f64::from_bits(rng.random_range(1..0x7FF0_0000_0000_0000_u64)))
+            .collect();
+        values.extend([
+            f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE / 3.0,
+            f64::from_bits(1),
+            f64::MAX,
+            1.0,
+            1.0 - f64::EPSILON / 2.0,
+            2.0 - f64::EPSILON,
+        ]);
+        let near_two = vec![2.0 - f64::EPSILON; 8 * (2 * LogSum::RENORMALIZE + 3)];
+        for v in [values, near_two] {
+            let reference: f64 = v.iter().map(|x| x.ln()).sum();
+            let size: f64 = v.iter().map(|x| x.ln().abs()).sum();
+            let error = (log_sum(&v) - reference).abs();
+            assert!(
+                error <= 2.0 * v.len() as f64 * f64::EPSILON * size,
+                "error {error:e} of {reference}"
+            );
+        }
+        let exponents = [-1074, -1073, -1022, -1, 0, 1, 52, 1023];
+        let powers: Vec<f64> = exponents.iter().map(|&e| 2.0_f64.powi(e)).collect();
+        let exact = exponents.iter().sum::<i32>() as f64 * std::f64::consts::LN_2;
+        assert_eq!(log_sum(&powers).to_bits(), exact.to_bits());
+    }
+
+    /// Eight rows at a time give the row-by-row barrier value to its
+    /// rounding, and the same smallest row and finiteness: on both branches,
+    /// at the threshold, placeholders, huge rows, late rows in and not yet
+    /// in, a chunk that mixes the two and a tail of fewer than eight rows.
+    #[test]
+    fn the_lanes_value_is_the_rows_value() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(32);
+        let rows = RelaxedLogBarrier::new(3e-3, 2e-4);
+        let late = RelaxedLogBarrier::new(1e-5, 1e-3);
+        let mut g: Vec<f64> = (0..293)
+            .map(|i| match i % 7 {
+                0 => 1.0,
+                1 => rng.random_range(-0.5..2e-4),
+                2 => 2e-4,
+                3 => 10.0_f64.powf(rng.random_range(-3.0..6.0)),
+                _ => rng.random_range(1e-4..3.0),
+            })
+            .collect();
+        g[40] = 1e300;
+        g[41] = 1e-3;
+        let is_late: Vec<bool> = (0..g.len()).map(|i| i >= 37).collect();
+        for stage in [
+            StageBarrier { rows, late: None },
+            StageBarrier {
+                rows,
+                late: Some(late),
+            },
+        ] {
+            let (lanes, reference) = (
+                stage.rows_value_lanes(&g, &is_late),
+                stage.rows_value(&g, &is_late),
+            );
+            let size: f64 = (g.iter().zip(&is_late))
+                .filter_map(|(&g, &l)| Some(stage.of_row(l)?.value(g).abs()))
+                .sum();
+            let error = (lanes.cost - reference.cost).abs();
+            assert!(
+                error <= 4.0 * g.len() as f64 * f64::EPSILON * size,
+                "{error:e}"
+            );
+            assert_eq!(lanes.smallest, reference.smallest);
+            assert!(lanes.finite && reference.finite);
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for row in [3, 100, 291] {
+                    let mut g = g.clone();
+                    g[row] = bad;
+                    assert!(
+                        !stage.rows_value_lanes(&g, &is_late).finite,
+                        "{bad} at {row}"
+                    );
+                }
+            }
         }
     }
 

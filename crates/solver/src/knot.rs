@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 use wide::f64x8;
 
-use crate::barrier::{StageBarrier, StepLengths};
+use crate::barrier::{RowsValue, StageBarrier, StepLengths};
 use crate::dense::{self, SparseColumns};
 use crate::problem::{CompactJacobian, KnotDerivatives, MirroredRows, Problem};
 use crate::workspace::{KnotEval, KnotWork, LinearizeScratch, RowPanel};
@@ -22,7 +22,9 @@ const SPARSE_SHARE: usize = 4;
 /// fewer rows keep those: the SBCD rows at interval starts alone
 /// (`2 + (15 + E) n_e`, 32 for a biped) stay bitwise on the sums their
 /// frozen figures were measured with, although the panel would be about
-/// 20 % faster there too.
+/// 20 % faster there too. The same knots take their barrier value eight
+/// rows at a time ([`StageBarrier::rows_value_lanes`]), the others row by
+/// row in row order, bitwise as before.
 const PANEL_ROWS: usize = 128;
 
 /// How the linearisation curves the barrier terms and keeps multipliers.
@@ -99,24 +101,25 @@ pub(crate) fn evaluate_knot<P: Problem>(
         finite = all_finite(kw.x_next.as_slice());
     }
     let problem_cost = problem.cost(knot, x, u, &mut kw.data);
-    let mut barrier_cost = 0.0;
-    let mut min_constraint = f64::INFINITY;
+    let mut rows = RowsValue {
+        cost: 0.0,
+        smallest: f64::INFINITY,
+        finite: true,
+    };
     if kw.nc > 0 {
         problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
-        for (&g, &late) in kw.g.as_slice().iter().zip(&kw.late_rows) {
-            // `min` ignores NaN: catch it here.
-            finite &= g.is_finite();
-            if let Some(b) = barrier.of_row(late) {
-                barrier_cost += b.value(g);
-                min_constraint = min_constraint.min(g);
-            }
-        }
+        let (g, late) = (kw.g.as_slice(), kw.late_rows.as_slice());
+        rows = if kw.nc >= PANEL_ROWS {
+            barrier.rows_value_lanes(g, late)
+        } else {
+            barrier.rows_value(g, late)
+        };
     }
-    finite &= problem_cost.is_finite() && barrier_cost.is_finite();
+    finite &= rows.finite && problem_cost.is_finite() && rows.cost.is_finite();
     KnotEval {
         problem_cost,
-        barrier_cost,
-        min_constraint,
+        barrier_cost: rows.cost,
+        min_constraint: rows.smallest,
         finite,
     }
 }

@@ -42,7 +42,7 @@
 
 use nalgebra::Vector3;
 
-use crate::transition::Hyperbolic;
+use crate::transition::{Hyperbolic, HyperbolicValues};
 
 /// A CoM inside an interval as `p + α v + β a₀`, with the partials of `α`
 /// and `β` with respect to `λ̄²` and `τ`.
@@ -79,20 +79,14 @@ impl ComPoint {
 /// If `out.len() != 2 pieces`.
 pub fn com_hull(lambda_sq: f64, tau: f64, elapsed: f64, pieces: usize, out: &mut [ComPoint]) {
     assert_eq!(out.len(), 2 * pieces, "two hull points per piece");
-    let width = 1.0 / pieces as f64;
     for i in 0..pieces {
-        let (s_a, ds_a) = boundary(i as f64 * width, tau, elapsed);
-        let (s_b, ds_b) = boundary((i + 1) as f64 * width, tau, elapsed);
+        let piece = Piece::new(i, pieces, tau, elapsed);
+        let (s_a, ds_a, ds_b) = (piece.start, piece.start_tau, piece.end_tau);
         let a = Hyperbolic::new(lambda_sq, s_a);
-        let b = Hyperbolic::new(lambda_sq, s_b);
+        let b = Hyperbolic::new(lambda_sq, piece.end);
         // t = tanh(λ̄Δ/2)/λ̄ = s₁(Δ/2)/C(Δ/2); ∂t/∂Δ = 1/(2C²) (cosh² − sinh² = 1).
-        // The piece's length and its derivative in τ (`K` equal pieces at `e = 0`).
-        let (length, length_tau) = if elapsed == 0.0 {
-            (width * tau, width)
-        } else {
-            (s_b - s_a, ds_b - ds_a)
-        };
-        let half = Hyperbolic::new(lambda_sq, 0.5 * length);
+        let length_tau = piece.length_tau;
+        let half = Hyperbolic::new(lambda_sq, 0.5 * piece.length);
         let t = half.s1 / half.c;
         let t_ls = (half.ds1_dls * half.c - half.s1 * half.dc_dls) / (half.c * half.c);
         let t_tau = 0.5 * length_tau / (half.c * half.c);
@@ -117,6 +111,72 @@ pub fn com_hull(lambda_sq: f64, tau: f64, elapsed: f64, pieces: usize, out: &mut
     }
 }
 
+/// [`com_hull`]'s points without their partials (left zero), bitwise the
+/// same `α` and `β`: what a line search's trial point reads.
+///
+/// # Panics
+/// If `out.len() != 2 pieces`.
+pub fn com_hull_values(
+    lambda_sq: f64,
+    tau: f64,
+    elapsed: f64,
+    pieces: usize,
+    out: &mut [ComPoint],
+) {
+    assert_eq!(out.len(), 2 * pieces, "two hull points per piece");
+    for i in 0..pieces {
+        let piece = Piece::new(i, pieces, tau, elapsed);
+        let a = HyperbolicValues::new(lambda_sq, piece.start);
+        let b = HyperbolicValues::new(lambda_sq, piece.end);
+        let half = HyperbolicValues::new(lambda_sq, 0.5 * piece.length);
+        let t = half.s1 / half.c;
+        out[2 * i] = ComPoint {
+            alpha: a.s1 + t * a.c,
+            beta: a.c2 + t * a.s1,
+            ..ComPoint::default()
+        };
+        out[2 * i + 1] = ComPoint {
+            alpha: b.s1,
+            beta: b.c2,
+            ..ComPoint::default()
+        };
+    }
+}
+
+/// Piece `i` of `pieces` of an interval of duration `tau`, `elapsed`
+/// seconds into its phase: its boundaries, its length (`τ/K` at `e = 0`)
+/// and their derivatives in `τ`.
+struct Piece {
+    start: f64,
+    start_tau: f64,
+    end: f64,
+    end_tau: f64,
+    length: f64,
+    length_tau: f64,
+}
+
+impl Piece {
+    #[inline]
+    fn new(i: usize, pieces: usize, tau: f64, elapsed: f64) -> Self {
+        let width = 1.0 / pieces as f64;
+        let (start, start_tau) = boundary(i as f64 * width, tau, elapsed);
+        let (end, end_tau) = boundary((i + 1) as f64 * width, tau, elapsed);
+        let (length, length_tau) = if elapsed == 0.0 {
+            (width * tau, width)
+        } else {
+            (end - start, end_tau - start_tau)
+        };
+        Self {
+            start,
+            start_tau,
+            end,
+            end_tau,
+            length,
+            length_tau,
+        }
+    }
+}
+
 /// The piece boundary at fraction `sigma` of the phase, in the remainder's
 /// time, and its derivative in `tau`: `max(0, σ (e + τ) − e)` (`σ τ` at
 /// `e = 0`, bit for bit; the end `σ = 1` is `τ` itself).
@@ -127,4 +187,31 @@ fn boundary(sigma: f64, tau: f64, elapsed: f64) -> (f64, f64) {
     }
     let s = sigma * (elapsed + tau) - elapsed;
     if s > 0.0 { (s, sigma) } else { (0.0, 0.0) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The trial points' hull ([`com_hull_values`]) has the bits of the
+    /// linearisation's ([`com_hull`]) `α` and `β`: in flight, on both sides
+    /// of the series' threshold, at the interval's start and in remainders,
+    /// with pieces already run.
+    #[test]
+    fn the_values_are_the_hulls_bits() {
+        let mut full = [ComPoint::default(); 6];
+        let mut values = [ComPoint::default(); 6];
+        for lambda_sq in [1e-8, 0.3, 4.0, 90.0, 2500.0] {
+            for tau in [1e-3, 0.08, 0.4, 1.2] {
+                for elapsed in [0.0, 0.05, 0.9] {
+                    com_hull(lambda_sq, tau, elapsed, 3, &mut full);
+                    com_hull_values(lambda_sq, tau, elapsed, 3, &mut values);
+                    for (f, v) in full.iter().zip(&values) {
+                        assert_eq!(f.alpha.to_bits(), v.alpha.to_bits());
+                        assert_eq!(f.beta.to_bits(), v.beta.to_bits());
+                    }
+                }
+            }
+        }
+    }
 }

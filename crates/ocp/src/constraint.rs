@@ -50,7 +50,7 @@ use sbcd_solver::{CompactJacobian, CompactRows, KnotDerivatives, MirroredRows};
 
 use crate::contact::{ContactSequence, Surface};
 use crate::definition::{EndLimits, Limits};
-use sbcd_model::hull::{ComPoint, com_hull};
+use sbcd_model::hull::{ComPoint, com_hull, com_hull_values};
 use sbcd_model::layout::{InputView, Layout, StateView, input, tangent};
 use sbcd_model::so3;
 use sbcd_model::wrench::{Aggregates, Wrench, WrenchJacobians, end_wrench, end_wrench_jacobians};
@@ -630,10 +630,16 @@ pub fn evaluate(
     }
 
     let aggregates = Aggregates::new(x, u, ctx.epsilon, ctx.gravity);
-    // The hull points carry rows only inside the intervals.
+    // The hull points carry rows only inside the intervals; their partials
+    // only where the Jacobians are asked for.
     let mut hull = [ComPoint::default(); HULL_POINTS];
     if ctx.interior {
-        com_hull(
+        let points = if jacobians.is_some() {
+            com_hull
+        } else {
+            com_hull_values
+        };
+        points(
             aggregates.stiffness_sq,
             tau,
             elapsed,
@@ -834,7 +840,8 @@ fn wrench_rows(
     let (state, inputs, agg) = (at.state, at.inputs, at.aggregates);
     let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
     let com = point.com(&p, &v, &a0);
-    let (wrench, d) = wrench_at(ctx.mass, &com, state, inputs, l);
+    // The partials only where the Jacobians are asked for (not in a trial point).
+    let wrench = wrench_value_at(ctx.mass, &com, state, inputs, l);
     let unit = ctx.wrench_unit(interior);
     let force = frame.transpose() * wrench.force * unit;
     let moment = frame.transpose() * wrench.moment * unit;
@@ -866,6 +873,7 @@ fn wrench_rows(
     let Some((gx, gu)) = jacobians else {
         return;
     };
+    let d = wrench_partials_at(ctx.mass, &com, state, inputs, l);
     let layout = ctx.layout;
     let mut put = |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
         // ∂f/∂p_j = −∂f/∂p_l = −∂f/∂r_l = m λ² I and ∂η/∂η̂ = m λ² I.
@@ -1245,13 +1253,40 @@ fn wrench_at(
     inputs: &InputView<'_>,
     l: usize,
 ) -> (Wrench, WrenchJacobians) {
+    (
+        wrench_value_at(mass, com, state, inputs, l),
+        wrench_partials_at(mass, com, state, inputs, l),
+    )
+}
+
+/// End `l`'s world-frame wrench with the CoM at `com`.
+#[inline]
+fn wrench_value_at(
+    mass: f64,
+    com: &Vector3<f64>,
+    state: &StateView<'_>,
+    inputs: &InputView<'_>,
+    l: usize,
+) -> Wrench {
     let end_position = state.end_position(l);
     let (stiffness, cmp_offset, moment) =
         (inputs.stiffness(l), inputs.cmp_offset(l), inputs.moment(l));
-    (
-        end_wrench(mass, com, &end_position, stiffness, &cmp_offset, &moment),
-        end_wrench_jacobians(mass, com, &end_position, stiffness, &cmp_offset, &moment),
-    )
+    end_wrench(mass, com, &end_position, stiffness, &cmp_offset, &moment)
+}
+
+/// The partials of [`wrench_value_at`].
+#[inline]
+fn wrench_partials_at(
+    mass: f64,
+    com: &Vector3<f64>,
+    state: &StateView<'_>,
+    inputs: &InputView<'_>,
+    l: usize,
+) -> WrenchJacobians {
+    let end_position = state.end_position(l);
+    let (stiffness, cmp_offset, moment) =
+        (inputs.stiffness(l), inputs.cmp_offset(l), inputs.moment(l));
+    end_wrench_jacobians(mass, com, &end_position, stiffness, &cmp_offset, &moment)
 }
 
 /// Columns of `∂f/∂x` and `∂f/∂u` of one end's force at a CoM point, as

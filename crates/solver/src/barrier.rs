@@ -676,7 +676,7 @@ mod tests {
                 error <= 4.0 * g.len() as f64 * f64::EPSILON * size,
                 "{error:e}"
             );
-            assert_eq!(lanes.smallest, reference.smallest);
+            assert_eq!(lanes.smallest.to_bits(), reference.smallest.to_bits());
             assert!(lanes.finite && reference.finite);
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
                 for row in [3, 100, 291] {

@@ -455,8 +455,8 @@ impl StageBarrier {
                 continue;
             }
             let lane = f64x8::new(g_chunk.try_into().expect("eight rows"));
-            // `g − g` is 0 for finite rows, NaN otherwise.
-            finite += lane - lane;
+            // `0 g` is ±0 for finite rows, NaN otherwise.
+            finite += lane * f64x8::ZERO;
             let sum = if kind {
                 late_sum.as_mut()
             } else {

@@ -828,7 +828,7 @@ fn transpose_strided_on<I: Isa>(
     let starts = |len: usize| {
         (0..len - 3)
             .step_by(4)
-            .chain((len % 4 != 0).then_some(len - 4))
+            .chain((!len.is_multiple_of(4)).then_some(len - 4))
     };
     for j0 in starts(cols) {
         for i0 in starts(rows) {

@@ -799,10 +799,7 @@ fn transpose_on<I: Isa>(isa: I, at: &mut [f64], a: &[f64], rows: usize, cols: us
 
 /// [`transpose_strided`] on `isa`: 4 × 4 blocks read as four column
 /// slices, transposed in registers and written as four (a loop per entry
-/// was bound by its own counting). Rows and columns past the last whole
-/// block run as one more block overlapping it (a copy: the overlap is
-/// written twice with the same values), so no entry goes one by one unless
-/// the matrix is narrower than a block.
+/// was bound by its own counting).
 #[inline(always)]
 fn transpose_strided_on<I: Isa>(
     isa: I,
@@ -816,22 +813,9 @@ fn transpose_strided_on<I: Isa>(
     debug_assert!(lda >= rows && ldat >= cols);
     debug_assert!(cols == 0 || a.len() >= (cols - 1) * lda + rows);
     debug_assert!(rows == 0 || at.len() >= (rows - 1) * ldat + cols);
-    if rows < 4 || cols < 4 {
-        for j in 0..cols {
-            for i in 0..rows {
-                at[i * ldat + j] = a[j * lda + i];
-            }
-        }
-        return;
-    }
-    // Block starts: every fourth, then one ending at the last row (column).
-    let starts = |len: usize| {
-        (0..len - 3)
-            .step_by(4)
-            .chain((!len.is_multiple_of(4)).then_some(len - 4))
-    };
-    for j0 in starts(cols) {
-        for i0 in starts(rows) {
+    let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
+    for j0 in (0..cols4).step_by(4) {
+        for i0 in (0..rows4).step_by(4) {
             // Four column slices of A, transposed in registers into four of Aᵀ.
             let block: [I::F4; 4] = array_of(isa.splat4(0.0), |jj| {
                 isa.load4(a[(j0 + jj) * lda + i0..][..4].as_chunks::<4>().0[0])
@@ -839,6 +823,16 @@ fn transpose_strided_on<I: Isa>(
             for (ii, row) in isa.transpose4(block).into_iter().enumerate() {
                 at[(i0 + ii) * ldat + j0..][..4].copy_from_slice(&isa.array4(row));
             }
+        }
+        for i in rows4..rows {
+            for jj in 0..4 {
+                at[i * ldat + j0 + jj] = a[(j0 + jj) * lda + i];
+            }
+        }
+    }
+    for j in cols4..cols {
+        for i in 0..rows {
+            at[i * ldat + j] = a[j * lda + i];
         }
     }
 }

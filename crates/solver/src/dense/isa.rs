@@ -80,8 +80,6 @@ pub(crate) trait Isa: Copy {
     fn mul8(self, a: Self::F8, b: Self::F8) -> Self::F8;
     /// `a + b` per lane.
     fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8;
-    /// `a − b` per lane.
-    fn sub8(self, a: Self::F8, b: Self::F8) -> Self::F8;
 }
 
 /// Whatever the build targets (SSE2 on baseline x86-64), without fused
@@ -181,10 +179,6 @@ impl Isa for Portable {
     #[inline(always)]
     fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
         a + b
-    }
-    #[inline(always)]
-    fn sub8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
-        a - b
     }
 }
 
@@ -307,10 +301,6 @@ impl Isa for Avx2 {
     fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
         [self.add4(a[0], b[0]), self.add4(a[1], b[1])]
     }
-    #[inline(always)]
-    fn sub8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
-        [self.sub4(a[0], b[0]), self.sub4(a[1], b[1])]
-    }
 }
 
 /// x86-64-v4: AVX-512, eight lanes per register, 32 registers; fewer
@@ -421,10 +411,6 @@ impl Isa for Avx512 {
     #[inline(always)]
     fn add8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
         self.0.avx512f._mm512_add_pd(a, b)
-    }
-    #[inline(always)]
-    fn sub8(self, a: Self::F8, b: Self::F8) -> Self::F8 {
-        self.0.avx512f._mm512_sub_pd(a, b)
     }
 }
 

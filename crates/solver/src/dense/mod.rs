@@ -27,10 +27,8 @@
 //!   factorisation); term by term in memory, each store and reload of the
 //!   same entries made the next term wait. Their leftover rows run as one
 //!   more block overlapping the last (both compute the same values).
-//!   Their blocks of eight rows or more are eight-lane registers (one
-//!   AVX-512 register, two AVX ones; `width.rs`), the same arithmetic per
-//!   lane in half the instructions on AVX-512; [`gemm_sparse_right`] runs
-//!   two blocks per sweep over a column's entries.
+//!   [`gemm_sparse_right`]'s blocks are eight-lane registers (one AVX-512
+//!   register, two AVX ones), two blocks per sweep over a column's entries.
 //! - [`prefetch`]: one cache-line hint per 64 bytes of a block that a
 //!   pass walking the horizon reads at its next knot (a no-op off x86-64).
 //!
@@ -62,7 +60,6 @@ mod sparse;
 mod tests;
 mod triangular;
 mod vector;
-mod width;
 
 pub(crate) use gemm::*;
 use isa::dispatched;

@@ -1,7 +1,6 @@
 //! Cholesky factorisation of a tall panel and triangular solves.
 
 use super::vector::dot;
-use super::width::{Eight, Four, Width};
 use super::{Isa, array_of, dispatched};
 
 dispatched! {
@@ -52,13 +51,13 @@ fn cholesky_panel_on<I: Isa>(isa: I, a: &mut [f64], m: usize, n: usize) -> bool 
         let col = &mut rest[..m];
         let rows = m - j;
         if rows >= 32 && I::BLOCK_ROWS >= 8 {
-            column_blocks::<I, Eight, 4>(isa, col, done, m, j);
+            column_blocks::<I, 8>(isa, col, done, m, j);
         } else if rows >= 16 {
-            column_blocks::<I, Eight, 2>(isa, col, done, m, j);
+            column_blocks::<I, 4>(isa, col, done, m, j);
         } else if rows >= 8 {
-            column_blocks::<I, Eight, 1>(isa, col, done, m, j);
+            column_blocks::<I, 2>(isa, col, done, m, j);
         } else if rows >= 4 {
-            column_blocks::<I, Four, 1>(isa, col, done, m, j);
+            column_blocks::<I, 1>(isa, col, done, m, j);
         } else {
             for (r, v) in col.iter_mut().enumerate().skip(j) {
                 let mut acc = *v;
@@ -85,71 +84,68 @@ fn cholesky_panel_on<I: Isa>(isa: I, a: &mut [f64], m: usize, n: usize) -> bool 
     true
 }
 
-/// Rows `j..m` (at least `W::LANES·Q`) of column `j` of [`cholesky_panel`]
-/// less the finished columns' updates, in blocks of `W::LANES·Q` rows from
-/// row `j` and one more ending at row `m`. That one is computed first, from
-/// the column as given, and stored last: where it overlaps the block before,
+/// Rows `j..m` (at least `4·Q`) of column `j` of [`cholesky_panel`]
+/// less the finished columns' updates, in blocks of `4·Q` rows from row
+/// `j` and one more ending at row `m`. That one is computed first, from the
+/// column as given, and stored last: where it overlaps the block before,
 /// both computed the same values, and no narrower blocks or scalar rows
 /// remain.
 #[inline(always)]
-fn column_blocks<I: Isa, W: Width, const Q: usize>(
+fn column_blocks<I: Isa, const Q: usize>(
     isa: I,
     col: &mut [f64],
     done: &[f64],
     m: usize,
     j: usize,
 ) {
-    let height = W::LANES * Q;
-    let last = column_updates::<I, W, Q>(isa, col, done, m, j, m - height);
+    let last = column_updates::<I, Q>(isa, col, done, m, j, m - 4 * Q);
     let mut r0 = j;
-    while r0 + height <= m {
-        let sums = column_updates::<I, W, Q>(isa, col, done, m, j, r0);
-        store_block::<I, W, Q>(isa, col, r0, sums);
-        r0 += height;
+    while r0 + 4 * Q <= m {
+        let sums = column_updates::<I, Q>(isa, col, done, m, j, r0);
+        store_block(isa, col, r0, sums);
+        r0 += 4 * Q;
     }
-    store_block::<I, W, Q>(isa, col, m - height, last);
+    store_block(isa, col, m - 4 * Q, last);
 }
 
-/// Rows `r0 .. r0 + W::LANES·Q` of column `j` of [`cholesky_panel`] less
+/// Rows `r0 .. r0 + 4·Q` of column `j` of [`cholesky_panel`] less
 /// `L[j, p] L[.., p]` for the finished columns `p < j` (`done`, `m` rows
 /// each), in registers.
 #[inline(always)]
-fn column_updates<I: Isa, W: Width, const Q: usize>(
+fn column_updates<I: Isa, const Q: usize>(
     isa: I,
     col: &[f64],
     done: &[f64],
     m: usize,
     j: usize,
     r0: usize,
-) -> [W::Register<I>; Q] {
-    let height = W::LANES * Q;
-    let block = &col[r0..r0 + height];
-    let mut acc: [W::Register<I>; Q] =
-        array_of(W::splat(isa, 0.0), |q| W::load(isa, &block[q * W::LANES..]));
+) -> [I::F4; Q] {
+    let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
+    let mut acc: [I::F4; Q] = array_of(isa.splat4(0.0), |q| isa.load4(block[q]));
     for l_p in done.chunks_exact(m).take(j) {
         let ljp = l_p[j];
         if ljp != 0.0 {
-            let l = W::splat(isa, ljp);
-            let l_block = &l_p[r0..r0 + height];
-            for (acc_q, l_q) in acc.iter_mut().zip(l_block.chunks_exact(W::LANES)) {
-                *acc_q = W::sub(isa, *acc_q, W::mul(isa, l, W::load(isa, l_q)));
+            let l4 = isa.splat4(ljp);
+            let (quads, _) = l_p[r0..r0 + 4 * Q].as_chunks::<4>();
+            for (acc_q, &l_q) in acc.iter_mut().zip(quads) {
+                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(l_q)));
             }
         }
     }
     acc
 }
 
-/// Stores `Q` registers of `W::LANES` lanes at `col[r0..]`.
+/// Stores `Q` four-lane registers at `col[r0..]`.
 #[inline(always)]
-fn store_block<I: Isa, W: Width, const Q: usize>(
+pub(super) fn store_block<I: Isa, const Q: usize>(
     isa: I,
     col: &mut [f64],
     r0: usize,
-    acc: [W::Register<I>; Q],
+    acc: [I::F4; Q],
 ) {
-    let block = &mut col[r0..r0 + W::LANES * Q];
-    for (out, acc_q) in block.chunks_exact_mut(W::LANES).zip(acc) {
-        W::store(isa, acc_q, out);
+    let (quads, _) = col[r0..r0 + 4 * Q].as_chunks_mut::<4>();
+    for (quad, acc_q) in quads.iter_mut().zip(acc) {
+        *quad = isa.array4(acc_q);
     }
 }
 
@@ -172,13 +168,13 @@ fn negated_right_solve_on<I: Isa>(isa: I, a: &mut [f64], m: usize, n: usize) {
         let col = &mut head[j * m..];
         let inv = 1.0 / col[j];
         if rows >= 32 && I::BLOCK_ROWS >= 8 {
-            solve_blocks::<I, Eight, 4>(isa, col, later, m, n, j, inv);
+            solve_blocks::<I, 8>(isa, col, later, m, n, j, inv);
         } else if rows >= 16 {
-            solve_blocks::<I, Eight, 2>(isa, col, later, m, n, j, inv);
+            solve_blocks::<I, 4>(isa, col, later, m, n, j, inv);
         } else if rows >= 8 {
-            solve_blocks::<I, Eight, 1>(isa, col, later, m, n, j, inv);
+            solve_blocks::<I, 2>(isa, col, later, m, n, j, inv);
         } else if rows >= 4 {
-            solve_blocks::<I, Four, 1>(isa, col, later, m, n, j, inv);
+            solve_blocks::<I, 1>(isa, col, later, m, n, j, inv);
         } else {
             for r in n..m {
                 let mut acc = -col[r];
@@ -194,11 +190,11 @@ fn negated_right_solve_on<I: Isa>(isa: I, a: &mut [f64], m: usize, n: usize) {
     }
 }
 
-/// Rows `n..m` (at least `W::LANES·Q`) of column `j` of
-/// [`negated_right_solve`], in blocks of `W::LANES·Q` rows and one more
-/// ending at row `m`, computed first and stored last (as [`column_blocks`]).
+/// Rows `n..m` (at least `4·Q`) of column `j` of [`negated_right_solve`],
+/// in blocks of `4·Q` rows and one more ending at row `m`, computed first
+/// and stored last (as [`column_blocks`]).
 #[inline(always)]
-fn solve_blocks<I: Isa, W: Width, const Q: usize>(
+fn solve_blocks<I: Isa, const Q: usize>(
     isa: I,
     col: &mut [f64],
     later: &[f64],
@@ -207,26 +203,25 @@ fn solve_blocks<I: Isa, W: Width, const Q: usize>(
     j: usize,
     inv: f64,
 ) {
-    let height = W::LANES * Q;
-    let last = solve_updates::<I, W, Q>(isa, col, later, m, n, j, m - height, inv);
+    let last = solve_updates::<I, Q>(isa, col, later, m, n, j, m - 4 * Q, inv);
     let mut r0 = n;
-    while r0 + height <= m {
-        let sums = solve_updates::<I, W, Q>(isa, col, later, m, n, j, r0, inv);
-        store_block::<I, W, Q>(isa, col, r0, sums);
-        r0 += height;
+    while r0 + 4 * Q <= m {
+        let sums = solve_updates::<I, Q>(isa, col, later, m, n, j, r0, inv);
+        store_block(isa, col, r0, sums);
+        r0 += 4 * Q;
     }
-    store_block::<I, W, Q>(isa, col, m - height, last);
+    store_block(isa, col, m - 4 * Q, last);
 }
 
-/// Rows `r0 .. r0 + W::LANES·Q` of column `j` of [`negated_right_solve`]:
-/// `−B` less `L[p, j] X[.., p]` for the finished columns `p > j` (`later`,
-/// `m` rows each), scaled by `inv`, in registers.
+/// Rows `r0 .. r0 + 4·Q` of column `j` of [`negated_right_solve`]: `−B`
+/// less `L[p, j] X[.., p]` for the finished columns `p > j` (`later`, `m`
+/// rows each), scaled by `inv`, in registers.
 #[inline(always)]
 #[allow(
     clippy::too_many_arguments,
     reason = "a BLAS-style kernel: sizes, scalars and operands"
 )]
-fn solve_updates<I: Isa, W: Width, const Q: usize>(
+fn solve_updates<I: Isa, const Q: usize>(
     isa: I,
     col: &[f64],
     later: &[f64],
@@ -235,27 +230,25 @@ fn solve_updates<I: Isa, W: Width, const Q: usize>(
     j: usize,
     r0: usize,
     inv: f64,
-) -> [W::Register<I>; Q] {
-    let height = W::LANES * Q;
-    let block = &col[r0..r0 + height];
-    let minus_one = W::splat(isa, -1.0);
-    let mut acc: [W::Register<I>; Q] = array_of(W::splat(isa, 0.0), |q| {
-        W::mul(isa, minus_one, W::load(isa, &block[q * W::LANES..]))
+) -> [I::F4; Q] {
+    let (block, _) = col[r0..r0 + 4 * Q].as_chunks::<4>();
+    let minus_one = isa.splat4(-1.0);
+    let mut acc: [I::F4; Q] = array_of(isa.splat4(0.0), |q| {
+        isa.mul4(minus_one, isa.load4(block[q]))
     });
     for (p, x_p) in (j + 1..n).zip(later.chunks_exact(m)).rev() {
         let lpj = col[p];
         if lpj != 0.0 {
-            let l = W::splat(isa, lpj);
-            let x_block = &x_p[r0..r0 + height];
-            for (acc_q, x_q) in acc.iter_mut().zip(x_block.chunks_exact(W::LANES)) {
-                *acc_q = W::sub(isa, *acc_q, W::mul(isa, l, W::load(isa, x_q)));
+            let l4 = isa.splat4(lpj);
+            let (quads, _) = x_p[r0..r0 + 4 * Q].as_chunks::<4>();
+            for (acc_q, &x_q) in acc.iter_mut().zip(quads) {
+                *acc_q = isa.sub4(*acc_q, isa.mul4(l4, isa.load4(x_q)));
             }
         }
     }
-    let inv = W::splat(isa, inv);
-    array_of(W::splat(isa, 0.0), |q| W::mul(isa, acc[q], inv))
+    let inv4 = isa.splat4(inv);
+    array_of(isa.splat4(0.0), |q| isa.mul4(acc[q], inv4))
 }
-
 /// [`solve_lower_in_place`] on `isa` (a column at a time, vectorised by the
 /// compiler).
 #[inline(always)]

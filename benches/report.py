@@ -8,7 +8,8 @@ gives, per figure, the command that measured it, with the date, the CPU,
 the commit and the toolchain in its header. Sections (all by default):
 
 - solves: cold solves of every task in data/tasks (iterations, time, trial
-  points per iteration; the median of 5 solves, 1 with --quick);
+  points per iteration; the median of 5 solves, 1 with --quick), and the
+  same with the rows inside the intervals on;
 - iteration: `sbcd bench` on the benchmark problems and the seed tasks
   (time per iteration split into linearisation, backward and forward
   passes; allocations per iteration when built with count-allocations);
@@ -134,12 +135,21 @@ README = os.path.join(ROOT, "README.md")
 
 def section_solves(quick):
     repeats = 1 if quick else 5
-    rows, scenes = [], []
+    rows, scenes, inside = [], [], []
     for path in sorted(glob.glob(os.path.join(ROOT, "data", "tasks", "*.json"))):
         name = os.path.relpath(path, ROOT)
         runs = [sbcd_json("solve", name) for _ in range(repeats)]
         r = runs[0]
         solve = statistics.median(x["solve_time_s"] for x in runs)
+        on = [sbcd_json("solve", name, "--interior-rows", "on") for _ in range(repeats)]
+        on_solve = statistics.median(x["solve_time_s"] for x in on)
+        its = (r["iterations"], on[0]["iterations"])
+        per = (solve / max(its[0], 1), on_solve / max(its[1], 1))
+        inside.append([f"`{name}`", on[0]["status"], f"{its[1]} ({its[1] / its[0]:.2f}×)",
+                       f"{ms(on_solve)} ({on_solve / solve:.1f}×)",
+                       f"{ms(per[1])} ({per[1] / per[0]:.1f}×)",
+                       f"{on[0]['trials'] / max(its[1], 1):.2f}", f"{on[0]['cost']:.6g}",
+                       "yes" if its[1] <= 1.5 * its[0] else "**no**"])
         stem = os.path.splitext(os.path.basename(name))[0]
         max_its, max_ms = SCENE_TARGETS.get(stem, (60, 50))
         met = r["status"] == "converged" and r["iterations"] <= max_its and (
@@ -157,9 +167,17 @@ def section_solves(quick):
             f"thread; time is the median of {repeats} solve(s). Command: "
             "`sbcd solve TASK --json`. Targets: ≤ 60 iterations and ≤ 50 ms, the "
             "backflip ≤ 150 iterations.\n\n")
-    return text + table(
+    text += table(
         ["task", "status", "iterations", "solve [ms]", "on target", "per iteration [ms]",
          "trial points per iteration", "J", "largest gap", "smallest row"], rows)
+    text += ("\n\n**With the rows inside the intervals** (docs/problem.md, section 5; the "
+             "solver settings the problem gives them: one solve, the rows entering at the "
+             "second barrier stage): `sbcd solve TASK --interior-rows on --json`, the same "
+             "medians, each figure over the same task's above in brackets; issue 29's "
+             "target is at most 1.5× the iterations.\n\n")
+    return text + table(
+        ["task", "status", "iterations", "solve [ms]", "per iteration [ms]",
+         "trial points per iteration", "J", "within 1.5× the iterations"], inside)
 
 
 def write_readme_scenes(scenes):
@@ -733,9 +751,11 @@ def section_baseline(quick):
                   passes + (("forward_per_trial_s", "forward per trial point"),))
     for task in ("trot", "gallop"):
         args = ["solve", f"data/tasks/{task}.json"]
-        outs = both(args)
-        ratio_row(f"{task}: per iteration [ms]", "sbcd " + " ".join(args),
-                  lambda o: o["time_per_iteration_s"], outs)
+        # Today's file, where the baseline reads it.
+        if run([base, *args, "--json"], check=False).strip():
+            outs = both(args)
+            ratio_row(f"{task}: per iteration [ms]", "sbcd " + " ".join(args),
+                      lambda o: o["time_per_iteration_s"], outs)
         if own:
             outs = alternated([("base", [base, "solve", own[task][0], "--json"]),
                                ("new", [SBCD, "solve", own[task][1], "--json"])], rounds)

@@ -841,7 +841,7 @@ fn wrench_rows(
     let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
     let com = point.com(&p, &v, &a0);
     // The partials only where the Jacobians are asked for (not in a trial point).
-    let wrench = wrench_value_at(ctx.mass, &com, state, inputs, l);
+    let wrench = EndTerms::of(state, inputs, l).wrench(ctx.mass, &com);
     let unit = ctx.wrench_unit(interior);
     let force = frame.transpose() * wrench.force * unit;
     let moment = frame.transpose() * wrench.moment * unit;
@@ -873,7 +873,7 @@ fn wrench_rows(
     let Some((gx, gu)) = jacobians else {
         return;
     };
-    let d = wrench_partials_at(ctx.mass, &com, state, inputs, l);
+    let d = EndTerms::of(state, inputs, l).partials(ctx.mass, &com);
     let layout = ctx.layout;
     let mut put = |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
         // ∂f/∂p_j = −∂f/∂p_l = −∂f/∂r_l = m λ² I and ∂η/∂η̂ = m λ² I.
@@ -1245,48 +1245,45 @@ fn clearance_rows(
     }
 }
 
-/// End `l`'s world-frame wrench with the CoM at `com` and its partials.
-fn wrench_at(
-    mass: f64,
-    com: &Vector3<f64>,
-    state: &StateView<'_>,
-    inputs: &InputView<'_>,
-    l: usize,
-) -> (Wrench, WrenchJacobians) {
-    (
-        wrench_value_at(mass, com, state, inputs, l),
-        wrench_partials_at(mass, com, state, inputs, l),
-    )
+/// End `l`'s position, stiffness, CMP offset and moment: what its wrench
+/// at a CoM point reads.
+struct EndTerms {
+    position: Vector3<f64>,
+    stiffness: f64,
+    cmp_offset: Vector3<f64>,
+    moment: Vector3<f64>,
 }
 
-/// End `l`'s world-frame wrench with the CoM at `com`.
-#[inline]
-fn wrench_value_at(
-    mass: f64,
-    com: &Vector3<f64>,
-    state: &StateView<'_>,
-    inputs: &InputView<'_>,
-    l: usize,
-) -> Wrench {
-    let end_position = state.end_position(l);
-    let (stiffness, cmp_offset, moment) =
-        (inputs.stiffness(l), inputs.cmp_offset(l), inputs.moment(l));
-    end_wrench(mass, com, &end_position, stiffness, &cmp_offset, &moment)
-}
+impl EndTerms {
+    #[inline]
+    fn of(state: &StateView<'_>, inputs: &InputView<'_>, l: usize) -> Self {
+        Self {
+            position: state.end_position(l),
+            stiffness: inputs.stiffness(l),
+            cmp_offset: inputs.cmp_offset(l),
+            moment: inputs.moment(l),
+        }
+    }
 
-/// The partials of [`wrench_value_at`].
-#[inline]
-fn wrench_partials_at(
-    mass: f64,
-    com: &Vector3<f64>,
-    state: &StateView<'_>,
-    inputs: &InputView<'_>,
-    l: usize,
-) -> WrenchJacobians {
-    let end_position = state.end_position(l);
-    let (stiffness, cmp_offset, moment) =
-        (inputs.stiffness(l), inputs.cmp_offset(l), inputs.moment(l));
-    end_wrench_jacobians(mass, com, &end_position, stiffness, &cmp_offset, &moment)
+    /// The end's world-frame wrench with the CoM at `com`.
+    #[inline]
+    fn wrench(&self, mass: f64, com: &Vector3<f64>) -> Wrench {
+        end_wrench(
+            mass,
+            com,
+            &self.position,
+            self.stiffness,
+            &self.cmp_offset,
+            &self.moment,
+        )
+    }
+
+    /// The partials of [`EndTerms::wrench`].
+    #[inline]
+    fn partials(&self, mass: f64, com: &Vector3<f64>) -> WrenchJacobians {
+        let (p, k) = (&self.position, self.stiffness);
+        end_wrench_jacobians(mass, com, p, k, &self.cmp_offset, &self.moment)
+    }
 }
 
 /// Columns of `∂f/∂x` and `∂f/∂u` of one end's force at a CoM point, as
@@ -1449,7 +1446,7 @@ fn add_point_curvature(
         at.state.com_velocity(),
         at.aggregates.com_acceleration,
     );
-    let (wrench, _) = wrench_at(ctx.mass, &point.com(&p, &v, &a0), at.state, at.inputs, l);
+    let wrench = EndTerms::of(at.state, at.inputs, l).wrench(ctx.mass, &point.com(&p, &v, &a0));
     let tangential = [frame.column(0).into_owned(), frame.column(1).into_owned()];
     let ft = [
         tangential[0].dot(&wrench.force),

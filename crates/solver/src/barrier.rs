@@ -630,7 +630,17 @@ mod tests {
             );
         }
         let exponents = [-1074, -1073, -1022, -1, 0, 1, 52, 1023];
-        let powers: Vec<f64> = exponents.iter().map(|&e| 2.0_f64.powi(e)).collect();
+        // 2^e from its bits (`powi` is not exact on every build at the subnormals).
+        let power = |e: i32| {
+            if e >= -1022 {
+                f64::from_bits(((e + 1023) as u64) << 52)
+            } else {
+                f64::from_bits(1 << (e + 1074))
+            }
+        };
+        let powers: Vec<f64> = exponents.iter().map(|&e| power(e)).collect();
+        assert_eq!(powers[0], f64::from_bits(1));
+        assert_eq!(powers[7], 2.0_f64.powi(1023));
         let exact = exponents.iter().sum::<i32>() as f64 * std::f64::consts::LN_2;
         assert_eq!(log_sum(&powers).to_bits(), exact.to_bits());
     }

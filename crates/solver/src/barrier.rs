@@ -639,8 +639,8 @@ mod tests {
             }
         };
         let powers: Vec<f64> = exponents.iter().map(|&e| power(e)).collect();
-        assert_eq!(powers[0], f64::from_bits(1));
-        assert_eq!(powers[7], 2.0_f64.powi(1023));
+        assert_eq!(powers[0].to_bits(), 1);
+        assert_eq!(powers[7].to_bits(), f64::MAX.to_bits() - ((1 << 52) - 1));
         let exact = exponents.iter().sum::<i32>() as f64 * std::f64::consts::LN_2;
         assert_eq!(log_sum(&powers).to_bits(), exact.to_bits());
     }

@@ -68,11 +68,13 @@ to read.
 """
 
 import argparse
+import atexit
 import datetime
 import glob
 import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -683,6 +685,7 @@ def baseline_tasks(rev, scheme):
     midpoint; and the sub-steps of the baseline's walk. In a temporary
     directory."""
     out = {"dir": tempfile.mkdtemp(prefix="sbcd-baseline-tasks-")}
+    atexit.register(shutil.rmtree, out["dir"], True)
     for task in ("trot", "gallop", "walk"):
         d = json.loads(run(["git", "show", f"{rev}:data/tasks/{task}.json"]))
         if task == "walk":

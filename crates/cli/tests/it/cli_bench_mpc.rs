@@ -153,7 +153,7 @@ fn bench_builds_walks_of_any_even_horizon() {
 
 #[test]
 fn mpc_reports_each_replan_and_writes_the_log() {
-    let log = std::env::temp_dir().join(format!("sbcd-mpc-{}.mcap", std::process::id()));
+    let log = crate::common::scratch("mpc-log", "still.mcap");
     let (code, out, err) = sbcd(&[
         "mpc",
         data("tasks/still.json").to_str().unwrap(),

@@ -60,9 +60,7 @@ fn check_derivatives_reports_every_block() {
 
 #[test]
 fn solve_json_summary_and_solution_file() {
-    let dir = std::env::temp_dir().join(format!("sbcd-cli-solve-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let out = dir.join("still-solution.json");
+    let out = crate::common::scratch("solve", "still-solution.json");
     let (code, v) = sbcd_json(&[
         "solve",
         data("tasks/still.json").to_str().unwrap(),
@@ -137,9 +135,7 @@ fn solve_turns_the_rows_inside_the_intervals_on_and_off() {
 /// the table's parts in its order, with the solution file's values.
 #[test]
 fn solve_prints_the_cost_parts_of_its_solution_file() {
-    let dir = std::env::temp_dir().join(format!("sbcd-cli-cost-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let out = dir.join("walk-solution.json");
+    let out = crate::common::scratch("cost", "walk-solution.json");
     let walk = data("tasks/walk.json");
     let (code, _, err) = sbcd(&[
         "solve",
@@ -169,7 +165,7 @@ fn solve_prints_the_cost_parts_of_its_solution_file() {
             "{name}: {value} vs {written}"
         );
     }
-    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_file(&out).ok();
 }
 
 #[test]

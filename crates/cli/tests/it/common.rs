@@ -12,9 +12,19 @@ pub fn data(path: &str) -> PathBuf {
         .join(path)
 }
 
-/// `name` in this process's scratch folder for `group` (created).
+/// `name` in this test run's scratch folder for `group` (created). The
+/// folder is named by the process id and the run's start time, so that a
+/// folder an earlier run left behind under a reused process id is never
+/// this run's.
 pub fn scratch(group: &str, name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sbcd-cli-{group}-{}", std::process::id()));
+    static RUN: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    let run = RUN.get_or_init(|| {
+        let start = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        format!("{}-{start}", std::process::id())
+    });
+    let dir = std::env::temp_dir().join(format!("sbcd-cli-{group}-{run}"));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }

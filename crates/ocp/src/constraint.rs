@@ -841,7 +841,8 @@ fn wrench_rows(
     let (p, v, a0) = (state.com(), state.com_velocity(), agg.com_acceleration);
     let com = point.com(&p, &v, &a0);
     // The partials only where the Jacobians are asked for (not in a trial point).
-    let wrench = EndTerms::of(state, inputs, l).wrench(ctx.mass, &com);
+    let end = EndTerms::of(state, inputs, l);
+    let wrench = end.wrench(ctx.mass, &com);
     let unit = ctx.wrench_unit(interior);
     let force = frame.transpose() * wrench.force * unit;
     let moment = frame.transpose() * wrench.moment * unit;
@@ -873,7 +874,7 @@ fn wrench_rows(
     let Some((gx, gu)) = jacobians else {
         return;
     };
-    let d = EndTerms::of(state, inputs, l).partials(ctx.mass, &com);
+    let d = end.partials(ctx.mass, &com);
     let layout = ctx.layout;
     let mut put = |r: usize, dg_dforce: Vector3<f64>, dg_dmoment: Vector3<f64>| {
         // ∂f/∂p_j = −∂f/∂p_l = −∂f/∂r_l = m λ² I and ∂η/∂η̂ = m λ² I.

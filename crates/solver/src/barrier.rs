@@ -273,6 +273,24 @@ pub(crate) struct RowsValue {
     pub finite: bool,
 }
 
+impl RowsValue {
+    /// No rows.
+    pub const NONE: Self = Self {
+        cost: 0.0,
+        smallest: f64::INFINITY,
+        finite: true,
+    };
+
+    /// These rows and `other`'s together.
+    fn and(self, other: Self) -> Self {
+        Self {
+            cost: self.cost + other.cost,
+            smallest: self.smallest.min(other.smallest),
+            finite: self.finite && other.finite,
+        }
+    }
+}
+
 /// `Σ ln x` over positive finite lanes, as the logarithm of a product:
 /// each `x = m 2^e` with `m ∈ [1, 2)` (a subnormal scaled up first), the
 /// exponents summed exactly and the mantissas multiplied lane by lane, so
@@ -411,11 +429,7 @@ impl StageBarrier {
     /// one row at a time in row order: the sums the frozen figures of the
     /// knots with few rows were measured with.
     pub(crate) fn rows_value(&self, g: &[f64], late: &[bool]) -> RowsValue {
-        let mut value = RowsValue {
-            cost: 0.0,
-            smallest: f64::INFINITY,
-            finite: true,
-        };
+        let mut value = RowsValue::NONE;
         for (&g, &late) in g.iter().zip(late) {
             // `min` ignores NaN: catch it here.
             value.finite &= g.is_finite();
@@ -439,19 +453,12 @@ impl StageBarrier {
         let mut late_sum = self.late.as_ref().map(BarrierSum::new);
         let mut smallest = f64x8::splat(f64::INFINITY);
         let mut finite = f64x8::splat(0.0);
-        let mut rest = RowsValue {
-            cost: 0.0,
-            smallest: f64::INFINITY,
-            finite: true,
-        };
+        let mut rest = RowsValue::NONE;
         let chunks = g.chunks_exact(LANES).zip(late.chunks_exact(LANES));
         for (g_chunk, late_chunk) in chunks {
             let kind = late_chunk[0];
             if late_chunk.iter().any(|&l| l != kind) {
-                let mixed = self.rows_value(g_chunk, late_chunk);
-                rest.cost += mixed.cost;
-                rest.smallest = rest.smallest.min(mixed.smallest);
-                rest.finite &= mixed.finite;
+                rest = rest.and(self.rows_value(g_chunk, late_chunk));
                 continue;
             }
             let lane = f64x8::new(g_chunk.try_into().expect("eight rows"));

@@ -101,11 +101,7 @@ pub(crate) fn evaluate_knot<P: Problem>(
         finite = all_finite(kw.x_next.as_slice());
     }
     let problem_cost = problem.cost(knot, x, u, &mut kw.data);
-    let mut rows = RowsValue {
-        cost: 0.0,
-        smallest: f64::INFINITY,
-        finite: true,
-    };
+    let mut rows = RowsValue::NONE;
     if kw.nc > 0 {
         problem.constraints(knot, x, u, &mut kw.data, &mut kw.g);
         let (g, late) = (kw.g.as_slice(), kw.late_rows.as_slice());

@@ -1,6 +1,7 @@
 //! Errors of the command line and their exit codes.
 
 use sbcd_io::files::FileError;
+use sbcd_mcap::McapLogError;
 use sbcd_solver::SettingsError;
 
 /// Why a command failed.
@@ -61,6 +62,19 @@ impl From<FileError> for CliError {
                 ..
             } => CliError::Other(error.to_string()),
             _ => CliError::Input(error.to_string()),
+        }
+    }
+}
+
+impl From<McapLogError> for CliError {
+    /// A log's bad path or scene is the user's input; anything else is not.
+    fn from(error: McapLogError) -> Self {
+        match error {
+            McapLogError::FileExists { .. }
+            | McapLogError::IsADirectory { .. }
+            | McapLogError::FolderMissing { .. }
+            | McapLogError::InvalidScene { .. } => CliError::Input(error.to_string()),
+            _ => CliError::Other(error.to_string()),
         }
     }
 }

@@ -217,16 +217,6 @@ pub struct MpcArgs {
     pub json: bool,
 }
 
-fn log_error(error: McapLogError) -> CliError {
-    match error {
-        McapLogError::FileExists { .. }
-        | McapLogError::IsADirectory { .. }
-        | McapLogError::FolderMissing { .. }
-        | McapLogError::InvalidScene { .. } => CliError::Input(error.to_string()),
-        _ => CliError::Other(error.to_string()),
-    }
-}
-
 /// A planner or loop setting's error in the flags' words; others name the task.
 fn setting_error(task: &Path, error: PlannerError) -> CliError {
     match error {
@@ -705,13 +695,11 @@ fn write_animation(
         ..LogInfo::default()
     };
     scene.contacts.rows = recording.contacts.clone();
-    let writer = AnimationWriter::create(path, force, scene.clone(), &info).map_err(log_error)?;
-    let written = writer
-        .write_plan(Rollout {
-            states: &recording.states,
-            inputs: &recording.inputs,
-        })
-        .map_err(log_error)?;
+    let writer = AnimationWriter::create(path, force, scene.clone(), &info)?;
+    let written = writer.write_plan(Rollout {
+        states: &recording.states,
+        inputs: &recording.inputs,
+    })?;
     err!(
         "wrote {} ({} frames, {:.2} s)",
         written.path.display(),

@@ -8,8 +8,8 @@ use clap::Args;
 use nalgebra::DVector;
 use sbcd_io::files::{ProblemFile, SolutionFile};
 use sbcd_mcap::{
-    AnimationWriter, LogCompression, LogInfo, LogOptions, McapLogError, McapObserver, SceneConfig,
-    StopFlag, layout_path,
+    AnimationWriter, LogCompression, LogInfo, LogOptions, McapObserver, SceneConfig, StopFlag,
+    layout_path,
 };
 use sbcd_ocp::{SbcdProblem, SolutionFigures};
 use sbcd_solver::{
@@ -135,17 +135,6 @@ impl Observer for Progress {
     }
 }
 
-/// Log errors: a bad path is the user's input, anything else is not.
-fn log_error(error: McapLogError) -> CliError {
-    match error {
-        McapLogError::FileExists { .. }
-        | McapLogError::IsADirectory { .. }
-        | McapLogError::FolderMissing { .. }
-        | McapLogError::InvalidScene { .. } => CliError::Input(error.to_string()),
-        _ => CliError::Other(error.to_string()),
-    }
-}
-
 /// Prints the per-interval table of forces (seed tables 4 and 7) on stderr.
 fn print_summary(problem: &SbcdProblem, inputs: &[DVector<f64>], figures: &SolutionFigures) {
     let d = problem.definition();
@@ -265,29 +254,23 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
     let scene = SceneConfig::from_problem(&problem);
     let info = LogInfo::of_solve(&loaded.name, &problem, &settings);
     let log = match &args.mcap {
-        Some(path) => Some(
-            McapObserver::create_with_options(
-                path,
-                args.force,
-                scene.clone(),
-                &info,
-                with_compression(LogOptions::default(), args.log_compression),
-            )
-            .map_err(log_error)?,
-        ),
+        Some(path) => Some(McapObserver::create_with_options(
+            path,
+            args.force,
+            scene.clone(),
+            &info,
+            with_compression(LogOptions::default(), args.log_compression),
+        )?),
         None => None,
     };
     let animation = match &args.animation {
-        Some(path) => Some(
-            AnimationWriter::create_with_options(
-                path,
-                args.force,
-                scene,
-                &info,
-                with_compression(LogOptions::animation(), args.log_compression),
-            )
-            .map_err(log_error)?,
-        ),
+        Some(path) => Some(AnimationWriter::create_with_options(
+            path,
+            args.force,
+            scene,
+            &info,
+            with_compression(LogOptions::animation(), args.log_compression),
+        )?),
         None => None,
     };
 
@@ -303,7 +286,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         .solve(&problem, &states, &inputs, &mut observer)
         .map_err(|e| CliError::Input(format!("{}: {e}", args.file.display())))?;
     if let Some(log) = observer.log.take() {
-        let summary = log.finish_with_report(&report).map_err(log_error)?;
+        let summary = log.finish_with_report(&report)?;
         err!(
             "wrote {} ({} iterations; its Foxglove layout {})",
             summary.path.display(),
@@ -312,12 +295,10 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, CliError> {
         );
     }
     if let Some(animation) = animation {
-        let summary = animation
-            .write_plan(Rollout {
-                states: solver.states(),
-                inputs: solver.inputs(),
-            })
-            .map_err(log_error)?;
+        let summary = animation.write_plan(Rollout {
+            states: solver.states(),
+            inputs: solver.inputs(),
+        })?;
         err!(
             "wrote {} ({} frames, {:.2} s; its Foxglove layout {})",
             summary.path.display(),

@@ -799,7 +799,10 @@ fn transpose_on<I: Isa>(isa: I, at: &mut [f64], a: &[f64], rows: usize, cols: us
 
 /// [`transpose_strided`] on `isa`: 4 × 4 blocks read as four column
 /// slices, transposed in registers and written as four (a loop per entry
-/// was bound by its own counting).
+/// was bound by its own counting). The blocks are counted by plain ranges
+/// and each column slice is cut once, into quads, per four columns: a
+/// `step_by` loop that indexed every quad spent most of its time on the
+/// counting and the bounds.
 #[inline(always)]
 fn transpose_strided_on<I: Isa>(
     isa: I,
@@ -813,26 +816,34 @@ fn transpose_strided_on<I: Isa>(
     debug_assert!(lda >= rows && ldat >= cols);
     debug_assert!(cols == 0 || a.len() >= (cols - 1) * lda + rows);
     debug_assert!(rows == 0 || at.len() >= (rows - 1) * ldat + cols);
-    let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
-    for j0 in (0..cols4).step_by(4) {
-        for i0 in (0..rows4).step_by(4) {
-            // Four column slices of A, transposed in registers into four of Aᵀ.
-            let block: [I::F4; 4] = array_of(isa.splat4(0.0), |jj| {
-                isa.load4(a[(j0 + jj) * lda + i0..][..4].as_chunks::<4>().0[0])
-            });
+    let rows4 = rows - rows % 4;
+    for jb in 0..cols / 4 {
+        let j0 = 4 * jb;
+        // Columns j0 … j0 + 3 of A, as quads of rows, and their rows past the last quad.
+        let columns: [&[f64]; 4] = array_of(&[], |jj| &a[(j0 + jj) * lda..][..rows]);
+        let quads: [&[[f64; 4]]; 4] = array_of(&[], |jj| columns[jj].as_chunks::<4>().0);
+        let blocks = quads[0].iter().zip(quads[1]).zip(quads[2]).zip(quads[3]);
+        for (ib, (((q0, q1), q2), q3)) in blocks.enumerate() {
+            let block = [
+                isa.load4(*q0),
+                isa.load4(*q1),
+                isa.load4(*q2),
+                isa.load4(*q3),
+            ];
             for (ii, row) in isa.transpose4(block).into_iter().enumerate() {
-                at[(i0 + ii) * ldat + j0..][..4].copy_from_slice(&isa.array4(row));
+                at[(4 * ib + ii) * ldat + j0..][..4].copy_from_slice(&isa.array4(row));
             }
         }
         for i in rows4..rows {
-            for jj in 0..4 {
-                at[i * ldat + j0 + jj] = a[(j0 + jj) * lda + i];
+            for (jj, column) in columns.iter().enumerate() {
+                at[i * ldat + j0 + jj] = column[i];
             }
         }
     }
-    for j in cols4..cols {
-        for i in 0..rows {
-            at[i * ldat + j] = a[j * lda + i];
+    for j in cols - cols % 4..cols {
+        let column = &a[j * lda..][..rows];
+        for (i, &v) in column.iter().enumerate() {
+            at[i * ldat + j] = v;
         }
     }
 }

@@ -112,7 +112,9 @@ fn gemv_tn_on<I: Isa>(isa: I, y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], b
 /// in lane `r` of four-lane accumulators, one accumulator per `p mod 4`
 /// (the lanes of [`dots`]) and one for the tail past the last whole quad
 /// of `x`, then `(l0 + l1) + (l2 + l3) + tail` per row: [`dots`]' order
-/// on strided rows, loaded as contiguous column slices.
+/// on strided rows, loaded as contiguous column slices. `p` runs by quads
+/// of `x`, so that each accumulator is named in the code and stays in a
+/// register (chosen by `p mod 4` at run time, they were kept in memory).
 #[inline(always)]
 fn gemv_as_dots_on<I: Isa>(
     isa: I,
@@ -125,19 +127,20 @@ fn gemv_as_dots_on<I: Isa>(
 ) {
     let (m, k) = (y.len(), x.len());
     debug_assert!(lda >= m && (k == 0 || a.len() >= (k - 1) * lda + m));
-    let tail_start = 4 * (k / 4);
+    let (x_quads, x_tail) = x.as_chunks::<4>();
+    let tail_start = 4 * x_quads.len();
     let m4 = m - m % 4;
-    for i in (0..m4).step_by(4) {
+    for i in (0..m4 / 4).map(|b| 4 * b) {
+        let column = |p: usize| isa.load4(a[p * lda + i..][..4].as_chunks::<4>().0[0]);
         let mut lanes = [isa.splat4(0.0); 4];
         let mut tail = isa.splat4(0.0);
-        for (p, &xp) in x.iter().enumerate() {
-            let col = isa.load4(a[p * lda + i..][..4].as_chunks::<4>().0[0]);
-            let acc = if p < tail_start {
-                &mut lanes[p % 4]
-            } else {
-                &mut tail
-            };
-            *acc = isa.mul_add4(col, isa.splat4(xp), *acc);
+        for (q, x_quad) in x_quads.iter().enumerate() {
+            for (l, (acc, &xp)) in lanes.iter_mut().zip(x_quad).enumerate() {
+                *acc = isa.mul_add4(column(4 * q + l), isa.splat4(xp), *acc);
+            }
+        }
+        for (p, &xp) in x_tail.iter().enumerate() {
+            tail = isa.mul_add4(column(tail_start + p), isa.splat4(xp), tail);
         }
         let (l, t) = (lanes.map(|v| isa.array4(v)), isa.array4(tail));
         for (r, yi) in y[i..i + 4].iter_mut().enumerate() {
@@ -147,13 +150,13 @@ fn gemv_as_dots_on<I: Isa>(
     }
     for (i, yi) in y.iter_mut().enumerate().skip(m4) {
         let (mut lanes, mut tail) = ([0.0; 4], 0.0);
-        for (p, &xp) in x.iter().enumerate() {
-            let acc = if p < tail_start {
-                &mut lanes[p % 4]
-            } else {
-                &mut tail
-            };
-            *acc = isa.mul_add(a[p * lda + i], xp, *acc);
+        for (q, x_quad) in x_quads.iter().enumerate() {
+            for (l, (acc, &xp)) in lanes.iter_mut().zip(x_quad).enumerate() {
+                *acc = isa.mul_add(a[(4 * q + l) * lda + i], xp, *acc);
+            }
+        }
+        for (p, &xp) in x_tail.iter().enumerate() {
+            tail = isa.mul_add(a[(tail_start + p) * lda + i], xp, tail);
         }
         let dot = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail;
         store(yi, alpha, beta, dot);

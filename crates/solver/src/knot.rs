@@ -310,17 +310,31 @@ pub(crate) fn linearize_knot<P: Problem>(
     // which the curvature's then reuse.
     let grouped = !compact && nc < PANEL_ROWS;
     let (gx_groups, gu_groups) = column_groups[..ndx + nu].split_at_mut(ndx);
+    // The rows the panel curvature keeps, marked while the gradient reads them.
+    let mut kept = (nc >= PANEL_ROWS && order == Order::Second).then(|| {
+        let kept = &mut panel.kept[..nc];
+        kept.fill(0);
+        kept
+    });
     if grouped {
         add_grouped_barrier_gradient(gx, slope, gx_columns, gx_groups, d.cost_x.as_mut_slice());
     } else {
-        add_barrier_gradient(gx, slope, g_rows, gx_columns, d.cost_x.as_mut_slice());
+        let gradient = d.cost_x.as_mut_slice();
+        add_barrier_gradient(
+            gx,
+            slope,
+            g_rows,
+            (gx_columns, kept.as_deref_mut()),
+            gradient,
+        );
     }
     if !terminal {
         let gu = d.constraint_u.as_slice();
         if grouped {
             add_grouped_barrier_gradient(gu, slope, gu_columns, gu_groups, d.cost_u.as_mut_slice());
         } else {
-            add_barrier_gradient(gu, slope, g_rows, gu_columns, d.cost_u.as_mut_slice());
+            let gradient = d.cost_u.as_mut_slice();
+            add_barrier_gradient(gu, slope, g_rows, (gu_columns, kept), gradient);
         }
     }
     let nk = d.compact.rows().len();
@@ -342,9 +356,12 @@ pub(crate) fn linearize_knot<P: Problem>(
         return terminal || gathered_finite(kw);
     }
     let gx = d.constraint_x.as_slice();
+    // Whether a curvature was added to the lower triangles of `cost_xx`
+    // and `cost_uu`, which are mirrored once after the last.
+    let mut lower_added = true;
     if nc >= PANEL_ROWS {
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        add_panel_curvature(d, curvature, mirrored, columns, g_rows, terminal, panel);
+        lower_added = add_panel_curvature(d, curvature, mirrored, columns, terminal, panel);
     } else {
         if !grouped {
             fill_row_groups(gx, nc, gx_columns, gx_groups);
@@ -380,7 +397,11 @@ pub(crate) fn linearize_knot<P: Problem>(
         }
     }
     if compact {
-        add_compact_curvature(d, compact_sigma, terminal, panel);
+        add_compact_curvature(d, compact_sigma, panel);
+        lower_added = true;
+    }
+    if lower_added {
+        mirror_hessians(d, terminal);
     }
     // The rows' own curvature, weighted by their multipliers.
     if let BarrierCurvature::PrimalDual { .. } = mode {
@@ -483,15 +504,11 @@ fn add_compact_gradient(d: &mut KnotDerivatives, slope: &[f64], terminal: bool) 
 }
 
 /// Adds the compact rows' barrier curvature `Kᵀ diag(σ) K` (`σ` with the
-/// mirrored upper rows folded in) to the Hessian blocks of `d`: the
+/// mirrored upper rows folded in) to the Hessian blocks of `d` (the lower
+/// triangles of `cost_xx` and `cost_uu`: [`mirror_hessians`]): the
 /// compact block is stored in panels already, so only `K diag(σ)` is
 /// written before the product.
-fn add_compact_curvature(
-    d: &mut KnotDerivatives,
-    sigma: &[f64],
-    terminal: bool,
-    panel: &mut RowPanel,
-) {
+fn add_compact_curvature(d: &mut KnotDerivatives, sigma: &[f64], panel: &mut RowPanel) {
     let nk = sigma.len();
     let KnotDerivatives {
         cost_xx,
@@ -524,7 +541,7 @@ fn add_compact_curvature(
         cost_uu.as_mut_slice(),
         cost_ux.as_mut_slice(),
     );
-    add_lower_product(hessian, columns, &panel.product, mp, terminal);
+    add_lower_product(hessian, columns, &panel.product, mp);
 }
 
 /// The row ranges of a knot's `G` outside its compact rows and their
@@ -567,15 +584,27 @@ fn rows_outside_compact(
 
 /// Adds the barrier gradient `gᵀ slope` of one constraint Jacobian `g`
 /// (`nc × n`, `nc = slope.len()`) on its rows `ranges` to `gradient`,
-/// over `g`'s non-zero columns there, which it writes to `columns`.
+/// over `g`'s non-zero columns there, which it writes to `columns`. With
+/// `kept` (one entry per row) it ORs into each row there its entries' bits
+/// without the sign, which are non-zero where the row has a non-zero entry
+/// (NaN included; [`add_panel_curvature`]), as it reads each column.
 #[inline]
 fn add_barrier_gradient(
     g: &[f64],
     slope: &[f64],
     ranges: &[(usize, usize)],
-    columns: &mut Vec<usize>,
+    (columns, mut kept): (&mut Vec<usize>, Option<&mut [u64]>),
     gradient: &mut [f64],
 ) {
+    // `v != 0.0` as bits, so that the marking runs on vectors.
+    const MAGNITUDE: u64 = !(1 << 63);
+    let mut mark = |column: &[f64], a: usize, b: usize| {
+        if let Some(kept) = kept.as_deref_mut() {
+            for (k, v) in kept[a..b].iter_mut().zip(&column[a..b]) {
+                *k |= v.to_bits() & MAGNITUDE;
+            }
+        }
+    };
     let nc = slope.len();
     if let [(0, end)] = ranges
         && *end == nc
@@ -583,7 +612,9 @@ fn add_barrier_gradient(
         // Every row: the whole column at once.
         dense::nonzero_columns(g, nc, columns);
         for &i in columns.iter() {
-            gradient[i] += dense::dot(&g[i * nc..(i + 1) * nc], slope);
+            let column = &g[i * nc..(i + 1) * nc];
+            gradient[i] += dense::dot(column, slope);
+            mark(column, 0, nc);
         }
         return;
     }
@@ -604,6 +635,9 @@ fn add_barrier_gradient(
                 .iter()
                 .map(|&(a, b)| dense::dot(&column[a..b], &slope[a..b]))
                 .sum::<f64>();
+            for &(a, b) in ranges {
+                mark(column, a, b);
+            }
         }
     }
 }
@@ -707,8 +741,9 @@ fn add_grouped_barrier_gradient(
 
 /// Adds the barrier curvature `gᵀ diag(curvature) g` of one constraint
 /// Jacobian `g` to the `n × n` `hessian`, over the non-zero `columns` that
-/// [`add_barrier_gradient`] found, with their [`row_groups`] `groups`;
-/// `diag(curvature) g` stays in `scaled` (on those columns).
+/// [`add_barrier_gradient`] found, with their [`row_groups`] `groups`, on
+/// and below the diagonal ([`mirror_hessians`]); `diag(curvature) g` stays
+/// in `scaled` (on those columns).
 #[inline]
 fn add_barrier_curvature(
     g: &[f64],
@@ -735,7 +770,15 @@ fn add_barrier_curvature(
         groups,
     };
     add_grouped_gram(hessian, n, nc, a, b, true);
-    dense::mirror_lower(hessian, n);
+}
+
+/// Mirrors the lower triangles of `cost_xx` and (off the terminal knot)
+/// `cost_uu`, to which the barrier curvature was added, onto their upper ones.
+fn mirror_hessians(d: &mut KnotDerivatives, terminal: bool) {
+    dense::mirror_lower(d.cost_xx.as_mut_slice(), d.cost_x.len());
+    if !terminal {
+        dense::mirror_lower(d.cost_uu.as_mut_slice(), d.cost_u.len());
+    }
 }
 
 /// Columns of a column-major matrix with `nc` rows, with their
@@ -868,24 +911,26 @@ fn gram_block<I: dense::Isa>(
 }
 
 /// Adds the barrier curvature `Gᵀ diag(σ) G` of `G = [∂g/∂x ∂g/∂u]` to
-/// the Hessian blocks of `d` as one register-blocked product
+/// the Hessian blocks of `d` (the lower triangles of `cost_xx` and
+/// `cost_uu`: [`mirror_hessians`]) as one register-blocked product
 /// ([`dense::syrk_lower_panels`]) over a dense panel `P`: the rows of `G` with a
 /// non-zero entry, on its non-zero `columns` (of `∂g/∂x`, `∂g/∂u`, as
-/// [`add_barrier_gradient`] found them, on its rows `g_rows`), a mirrored pair's upper row
+/// [`add_barrier_gradient`] found them on the rows it read), a mirrored pair's upper row
 /// folded into its lower one with the curvature `σ_lo + σ_hi`. Rows of
 /// ends in the air (zero Jacobians), rows without curvature (late rows
 /// not yet in) and half of every two-sided bound then cost nothing, and
 /// the product runs at the kernel's rate rather than one dot product per
-/// entry.
+/// entry. The rows with a non-zero entry are those that the gradient
+/// marked in `panel.kept` ([`add_barrier_gradient`]). Returns whether it
+/// added anything (a row and a column).
 fn add_panel_curvature(
     d: &mut KnotDerivatives,
     curvature: &[f64],
     mirrored: &[MirroredRows],
     (gx_columns, gu_columns): (&[usize], &[usize]),
-    g_rows: &[(usize, usize)],
     terminal: bool,
     panel: &mut RowPanel,
-) {
+) -> bool {
     let (nc, ndx) = (curvature.len(), d.cost_x.len());
     let (gx, gu) = (d.constraint_x.as_slice(), d.constraint_u.as_slice());
     let column = |c: usize| {
@@ -902,17 +947,6 @@ fn add_panel_curvature(
         columns.extend(gu_columns.iter().map(|&j| ndx + j));
     }
     let kept = &mut panel.kept[..nc];
-    kept.fill(0);
-    // `v != 0.0` as bits (NaN included), so that the scan runs on vectors.
-    const MAGNITUDE: u64 = !(1 << 63);
-    for &c in columns.iter() {
-        let values = column(c);
-        for &(a, b) in g_rows {
-            for (k, v) in kept[a..b].iter_mut().zip(&values[a..b]) {
-                *k |= v.to_bits() & MAGNITUDE;
-            }
-        }
-    }
     let sigma = &mut panel.sigma[..nc];
     sigma.copy_from_slice(curvature);
     for pair in mirrored {
@@ -928,10 +962,17 @@ fn add_panel_curvature(
             kept[hi] = 0;
         }
     }
+    // A row without curvature (a late row not yet in) adds nothing. Each
+    // row is written at the end and counted when kept (no branch per row).
     let rows = &mut panel.rows;
     rows.clear();
-    // A row without curvature (a late row not yet in) adds nothing.
-    rows.extend((0..nc).filter(|&r| kept[r] != 0 && sigma[r] != 0.0));
+    rows.resize(nc, 0);
+    let mut count = 0;
+    for (r, (&k, &s)) in kept.iter().zip(sigma.iter()).enumerate() {
+        rows[count] = r;
+        count += usize::from((k != 0) & (s != 0.0));
+    }
+    rows.truncate(count);
     let hessian = (
         d.cost_xx.as_mut_slice(),
         d.cost_uu.as_mut_slice(),
@@ -942,104 +983,86 @@ fn add_panel_curvature(
         &mut *panel.scaled,
         &mut *panel.product,
     );
-    let by_position = |k: usize| column(columns[k]);
-    add_rows_product(
-        hessian,
-        columns,
-        by_position,
-        rows,
-        sigma,
-        terminal,
-        buffers,
-    );
+    let zeros = &panel.zeros[..nc];
+    let by_position = |k: usize| {
+        if k < columns.len() {
+            column(columns[k])
+        } else {
+            zeros
+        }
+    };
+    add_rows_product(hessian, columns, by_position, rows, sigma, buffers)
 }
 
-/// Adds `Pᵀ diag(σ) P` to the Hessian blocks `(xx, uu, ux)`, `P` the rows
-/// `rows` of a Jacobian on its `columns` (of `G = [∂g/∂x ∂g/∂u]`,
-/// increasing; `column(k)` the values of the `k`-th, indexed by row), as
-/// one register-blocked product ([`dense::syrk_lower_panels`]) over the
-/// rows packed in panels (`transposed`, `scaled`), its lower triangle in
-/// `product`.
+/// Adds `Pᵀ diag(σ) P` to the lower triangles of the Hessian blocks `(xx,
+/// uu, ux)`, `P` the rows `rows` of a Jacobian on its `columns` (of `G =
+/// [∂g/∂x ∂g/∂u]`, increasing; `column(k)` the values of the `k`-th,
+/// indexed by row, and zeros past the last), as one register-blocked
+/// product ([`dense::syrk_lower_panels`]) over the rows packed in panels
+/// (`transposed`, `scaled`), its lower triangle in `product`. Returns
+/// whether there was a row and a column to add.
 fn add_rows_product<'a>(
-    (xx, uu, ux): (&mut [f64], &mut [f64], &mut [f64]),
+    hessian: (&mut [f64], &mut [f64], &mut [f64]),
     columns: &[usize],
     column: impl Fn(usize) -> &'a [f64],
     rows: &[usize],
     sigma: &[f64],
-    terminal: bool,
     (transposed, scaled, product): (&mut [f64], &mut [f64], &mut [f64]),
-) {
+) -> bool {
+    const B: usize = dense::SYRK_BLOCK;
+    const _: () = assert!(B == 8, "a panel row is one eight-lane vector");
     let (nr, m) = (rows.len(), columns.len());
     if nr == 0 || m == 0 {
-        return;
+        return false;
     }
     // In panels of whole register blocks, padded with zero columns; each
-    // panel's entries of one row are written side by side.
-    let mp = m.next_multiple_of(dense::SYRK_BLOCK);
+    // panel's entries of one row are written side by side, as one vector.
+    let mp = m.next_multiple_of(B);
     let (packed, scaled) = (&mut transposed[..mp * nr], &mut scaled[..mp * nr]);
-    for q in (0..mp).step_by(dense::SYRK_BLOCK) {
-        let at = dense::panel_index(q, 0, nr);
-        let block = dense::SYRK_BLOCK * nr;
-        let (packed, scaled) = (&mut packed[at..at + block], &mut scaled[at..at + block]);
-        let (packed, scaled) = (
-            packed.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0,
-            scaled.as_chunks_mut::<{ dense::SYRK_BLOCK }>().0,
-        );
-        if q + dense::SYRK_BLOCK <= m {
-            // A whole block of columns: no padding to test per entry.
-            let values: [&[f64]; dense::SYRK_BLOCK] = std::array::from_fn(|i| column(q + i));
-            for ((&r, p), s) in rows.iter().zip(packed).zip(scaled) {
-                let sigma = sigma[r];
-                for i in 0..dense::SYRK_BLOCK {
-                    let v = values[i][r];
-                    p[i] = v;
-                    s[i] = sigma * v;
-                }
-            }
-            continue;
-        }
-        let values: [Option<&[f64]>; dense::SYRK_BLOCK] =
-            std::array::from_fn(|i| (q + i < m).then(|| column(q + i)));
+    let panels = packed
+        .chunks_exact_mut(B * nr)
+        .zip(scaled.chunks_exact_mut(B * nr));
+    for (q, (packed, scaled)) in panels.enumerate() {
+        let values: [&[f64]; B] = std::array::from_fn(|i| column(q * B + i));
+        let (packed, scaled) = (packed.as_chunks_mut::<B>().0, scaled.as_chunks_mut::<B>().0);
         for ((&r, p), s) in rows.iter().zip(packed).zip(scaled) {
-            for ((p, s), values) in p.iter_mut().zip(s.iter_mut()).zip(&values) {
-                let v = values.map_or(0.0, |values| values[r]);
-                *p = v;
-                *s = sigma[r] * v;
-            }
+            let v = f64x8::new(std::array::from_fn(|i| values[i][r]));
+            *p = v.to_array();
+            *s = (f64x8::splat(sigma[r]) * v).to_array();
         }
     }
     dense::syrk_lower_panels(product, mp, nr, packed, scaled);
-    add_lower_product((xx, uu, ux), columns, product, mp, terminal);
+    add_lower_product(hessian, columns, product, mp);
+    true
 }
 
 /// Adds the lower triangle of `product` (`mp × mp`, on `columns` of `G`,
-/// increasing) to the Hessian blocks `(xx, uu, ux)`, and mirrors `xx`
-/// and `uu` onto their upper triangles.
+/// increasing) to the Hessian blocks `(xx, uu, ux)`: to the lower
+/// triangles of `xx` and `uu` ([`mirror_hessians`]) and to all of `ux`.
 fn add_lower_product(
     (xx, uu, ux): (&mut [f64], &mut [f64], &mut [f64]),
     columns: &[usize],
     product: &[f64],
     mp: usize,
-    terminal: bool,
 ) {
-    let (ndx, nu) = (xx.len().isqrt(), uu.len().isqrt());
+    let (ndx, nu, m) = (xx.len().isqrt(), uu.len().isqrt(), columns.len());
     // `columns` is increasing and the state's come first, so the lower
     // triangle holds `xx`'s and `uu`'s lower triangles and all of `ux`.
+    let states = columns.partition_point(|&c| c < ndx);
     for (b, &cj) in columns.iter().enumerate() {
-        for (a, &ci) in columns.iter().enumerate().skip(b) {
-            let v = product[a + b * mp];
-            if ci < ndx {
+        let column = &product[b * mp..b * mp + m];
+        if b < states {
+            for (&ci, &v) in columns[b..states].iter().zip(&column[b..states]) {
                 xx[ci + cj * ndx] += v;
-            } else if cj >= ndx {
-                uu[(ci - ndx) + (cj - ndx) * nu] += v;
-            } else {
+            }
+            for (&ci, &v) in columns[states..].iter().zip(&column[states..]) {
                 ux[(ci - ndx) + cj * nu] += v;
             }
+        } else {
+            for (&ci, &v) in columns[b..].iter().zip(&column[b..]) {
+                uu[(ci - ndx) + (cj - ndx) * nu] += v;
+            }
         }
-    }
-    dense::mirror_lower(xx, ndx);
-    if !terminal {
-        dense::mirror_lower(uu, nu);
     }
 }
 
@@ -1229,6 +1252,8 @@ mod tests {
             groups: &x_groups,
         };
         add_grouped_gram(ux.as_mut_slice(), nu, nc, a, b, false);
+        dense::mirror_lower(xx.as_mut_slice(), ndx);
+        dense::mirror_lower(uu.as_mut_slice(), nu);
         let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&gradient_x), bits(&want_gx), "∂g/∂xᵀ slope");
         assert_eq!(bits(&gradient_u), bits(&want_gu), "∂g/∂uᵀ slope");
@@ -1295,13 +1320,21 @@ mod tests {
         });
         let expected =
             g.transpose() * DMatrix::from_diagonal(&DVector::from_vec(sigma.clone())) * &g;
-        let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
-        dense::nonzero_columns(d.constraint_x.as_slice(), nc, &mut gx_columns);
-        dense::nonzero_columns(d.constraint_u.as_slice(), nc, &mut gu_columns);
         let mut panel = RowPanel::new(ndx, nu, nc);
+        let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
+        // The gradient (of a zero slope) finds the columns and marks the rows.
+        let (all, slope) = ([(0, nc)], vec![0.0; nc]);
+        for (g, columns, gradient) in [
+            (&d.constraint_x, &mut gx_columns, &mut d.cost_x),
+            (&d.constraint_u, &mut gu_columns, &mut d.cost_u),
+        ] {
+            let marked = (columns, Some(&mut panel.kept[..]));
+            add_barrier_gradient(g.as_slice(), &slope, &all, marked, gradient.as_mut_slice());
+        }
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        let all = [(0, nc)];
-        add_panel_curvature(&mut d, &sigma, &mirrored, columns, &all, false, &mut panel);
+        let added = add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        assert!(added, "rows and columns to add");
+        mirror_hessians(&mut d, false);
         let kept = (0..nc).filter(|&i| upper(i).is_none() && i % 5 != 3 && !inactive(i));
         assert_eq!(
             panel.rows,
@@ -1407,19 +1440,20 @@ mod tests {
         let (mut left_out, mut g_rows) = (vec![false; nc], Vec::new());
         rows_outside_compact(&d.compact, &mirrored, &mut left_out, &mut g_rows);
         assert_eq!(g_rows, [(0, 40), (46, 61), (62, 64), (65, 80), (90, nc)]);
+        let mut panel = RowPanel::new(ndx, nu, nc);
         let (mut gx_columns, mut gu_columns) = (Vec::new(), Vec::new());
         add_barrier_gradient(
             d.constraint_x.as_slice(),
             &slope,
             &g_rows,
-            &mut gx_columns,
+            (&mut gx_columns, Some(&mut panel.kept[..])),
             d.cost_x.as_mut_slice(),
         );
         add_barrier_gradient(
             d.constraint_u.as_slice(),
             &slope,
             &g_rows,
-            &mut gu_columns,
+            (&mut gu_columns, Some(&mut panel.kept[..])),
             d.cost_u.as_mut_slice(),
         );
         let (mut compact_slope, mut compact_sigma) = (vec![0.0; nk], vec![0.0; nk]);
@@ -1430,12 +1464,10 @@ mod tests {
             (&mut compact_slope, &mut compact_sigma),
         );
         add_compact_gradient(&mut d, &compact_slope, false);
-        let mut panel = RowPanel::new(ndx, nu, nc);
         let columns = (gx_columns.as_slice(), gu_columns.as_slice());
-        add_panel_curvature(
-            &mut d, &sigma, &mirrored, columns, &g_rows, false, &mut panel,
-        );
-        add_compact_curvature(&mut d, &compact_sigma, false, &mut panel);
+        add_panel_curvature(&mut d, &sigma, &mirrored, columns, false, &mut panel);
+        add_compact_curvature(&mut d, &compact_sigma, &mut panel);
+        mirror_hessians(&mut d, false);
 
         let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * (1.0 + want.abs());
         for i in 0..ndx + nu {

@@ -142,6 +142,8 @@ pub(crate) struct RowPanel {
     pub scaled: Vec<f64>,
     /// The lower triangle of `Pᵀ diag(σ) P` (padded `columns` square).
     pub product: Vec<f64>,
+    /// A column of zeros: the padding columns of the last panel.
+    pub zeros: Vec<f64>,
 }
 
 impl RowPanel {
@@ -156,6 +158,7 @@ impl RowPanel {
             transposed: vec![0.0; most_rows * padded],
             scaled: vec![0.0; most_rows * padded],
             product: vec![0.0; padded * padded],
+            zeros: vec![0.0; most_rows],
         }
     }
 }

@@ -873,14 +873,17 @@ fn gemv_tn_matches_nalgebra_and_sums_every_row_alike() {
 #[test]
 fn all_finite_finds_any_infinity_or_nan() {
     on_every_path(|_| {
-        let mut v = vec![1.0; 11];
-        assert!(all_finite(&v));
         assert!(all_finite(&[]));
-        for i in [0, 3, 7, 10] {
-            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-                v[i] = bad;
-                assert!(!all_finite(&v), "index {i}");
-                v[i] = -2.5;
+        // Short, past whole blocks of 32 and eighths, and with a tail.
+        for n in [11, 32, 77] {
+            let mut v = vec![1.0; n];
+            assert!(all_finite(&v));
+            for i in [0, 3, 7, 10, 31, 40, 69, 76].into_iter().filter(|&i| i < n) {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    v[i] = bad;
+                    assert!(!all_finite(&v), "length {n}, index {i}");
+                    v[i] = -2.5;
+                }
             }
         }
     });

@@ -7,8 +7,6 @@ dispatched! {
     /// Dot product of two equally long slices, four lanes at a time (see
     /// [`dots`]).
     pub(crate) fn dot<'a>(x: &'a [f64], y: &'a [f64]) -> f64 => dot_on;
-    /// Whether every entry is finite (see [`all_finite_on`]).
-    pub(crate) fn all_finite<'a>(v: &'a [f64]) -> bool => all_finite_on;
     /// `y = beta·y + alpha·Aᵀ x` for column-major `A` (`k × m`): four
     /// columns' dot products at a time (see [`dots`]).
     pub(crate) fn gemv_tn<'a>(y: &'a mut [f64], alpha: f64, a: &'a [f64], x: &'a [f64], beta: f64)
@@ -40,15 +38,18 @@ pub(super) fn dot_on<I: Isa>(isa: I, x: &[f64], y: &[f64]) -> f64 {
 }
 
 /// Whether every entry is finite, without a branch per entry: `x·0` is
-/// `±0` for finite `x` and NaN for an infinity or NaN, so four lanes of
-/// such products vectorise and one test at the end decides.
-#[inline(always)]
-fn all_finite_on<I: Isa>(_isa: I, v: &[f64]) -> bool {
-    let (chunks, tail) = v.as_chunks::<4>();
-    let mut acc = [0.0f64; 4];
-    for c in chunks {
-        for l in 0..4 {
-            acc[l] += c[l] * 0.0;
+/// `±0` for finite `x` and NaN for an infinity or NaN, so sums of such
+/// products in two chains of eight lanes (one chain waits on each add's
+/// latency) decide with one test at the end. Not dispatched: most vectors
+/// checked are a knot's few dozen entries, for which the dispatch cost
+/// about as much as the scan; the build's own vector width does.
+pub(crate) fn all_finite(v: &[f64]) -> bool {
+    const LANES: usize = 16;
+    let (blocks, tail) = v.as_chunks::<LANES>();
+    let mut acc = [0.0f64; LANES];
+    for block in blocks {
+        for (acc, x) in acc.iter_mut().zip(block) {
+            *acc += x * 0.0;
         }
     }
     let t = tail.iter().fold(0.0, |s, x| s + x * 0.0);

@@ -48,15 +48,23 @@ pub(crate) const INV_FACTORIAL: [f64; 21] = {
     t
 };
 
-/// `(sin h / h, cos h)` for `h² = half_sq ≤ (1/32)²` by their Taylor
-/// polynomials to `h⁸` (Horner's scheme, no division, no square root).
+/// `(sin h / 2h, cos h)` for `h = φ/2`, `φ² = angle_sq ≤ (1/16)²`, by the
+/// Taylor polynomials of `sin h / h`, `cos h` in `x = h²` to `h⁸` (Horner's
+/// scheme, no division, no square root). They are taken in `φ²` with the
+/// coefficients scaled by powers of two (and the sine's by ½): every step
+/// is then the `x` form's scaled by a power of two, so bitwise the same,
+/// with two products fewer on the way to `Exp`'s result.
 #[inline]
-fn half_angle_series(half_sq: f64) -> (f64, f64) {
-    let x = half_sq;
-    let sinc =
-        1.0 + x * (-1.0 / 6.0 + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362_880.0))));
-    let cos = 1.0 + x * (-0.5 + x * (1.0 / 24.0 + x * (-1.0 / 720.0 + x * (1.0 / 40_320.0))));
-    (sinc, cos)
+fn half_angle_series(angle_sq: f64) -> (f64, f64) {
+    let s = angle_sq;
+    let half_sinc = 0.5
+        + s * (-1.0 / 6.0 / 8.0
+            + s * (1.0 / 120.0 / 32.0
+                + s * (-1.0 / 5040.0 / 128.0 + s * (1.0 / 362_880.0 / 512.0))));
+    let cos = 1.0
+        + s * (-0.5 / 4.0
+            + s * (1.0 / 24.0 / 16.0 + s * (-1.0 / 720.0 / 64.0 + s * (1.0 / 40_320.0 / 256.0))));
+    (half_sinc, cos)
 }
 
 /// `Exp(θ)`: the unit quaternion rotating by angle `|θ|` about `θ/|θ|`.
@@ -67,8 +75,7 @@ pub fn exp(theta: &Vector3<f64>) -> UnitQuaternion<f64> {
     // angles, far below it), else from one `sincos` (the sine and the
     // cosine of one argument in one block become one call).
     let (k, cos_half) = if angle_sq < SERIES_ANGLE * SERIES_ANGLE {
-        let (sinc, cos) = half_angle_series(0.25 * angle_sq);
-        (0.5 * sinc, cos)
+        half_angle_series(angle_sq)
     } else {
         let angle = angle_sq.sqrt();
         let half = 0.5 * angle;
@@ -230,9 +237,33 @@ mod tests {
             // Evenly spread over (0, h_max], then log-spaced down to 1e-17 h_max.
             let t = (i as f64 + 0.5) / n as f64;
             for h in [h_max * t, h_max * (-40.0 * t).exp()] {
-                let (sinc, cos) = half_angle_series(h * h);
-                assert!(ulps(h * sinc, h.sin()) <= 1, "sin at {h:e}");
+                let (half_sinc, cos) = half_angle_series(4.0 * (h * h));
+                assert!(ulps((2.0 * h) * half_sinc, h.sin()) <= 1, "sin at {h:e}");
                 assert!(ulps(cos, h.cos()) <= 1, "cos at {h:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_series_in_the_angle_is_bitwise_that_in_the_half_angle() {
+        // The polynomials in `x = h²` that the scaled coefficients stand for.
+        let in_half_angle = |x: f64| {
+            let sinc = 1.0
+                + x * (-1.0 / 6.0
+                    + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362_880.0))));
+            let cos =
+                1.0 + x * (-0.5 + x * (1.0 / 24.0 + x * (-1.0 / 720.0 + x * (1.0 / 40_320.0))));
+            (0.5 * sinc, cos)
+        };
+        let n = 200_000;
+        for i in 0..n {
+            let t = (i as f64 + 0.5) / n as f64;
+            for angle in [SERIES_ANGLE * t, SERIES_ANGLE * (-700.0 * t).exp()] {
+                let angle_sq = angle * angle;
+                let (k, cos) = half_angle_series(angle_sq);
+                let (k_half, cos_half) = in_half_angle(0.25 * angle_sq);
+                assert_eq!(k.to_bits(), k_half.to_bits(), "sin(φ/2)/φ at {angle:e}");
+                assert_eq!(cos.to_bits(), cos_half.to_bits(), "cos(φ/2) at {angle:e}");
             }
         }
     }

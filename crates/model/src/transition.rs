@@ -436,7 +436,6 @@ fn zero_jacobians(fx: &mut DMatrix<f64>, fu: &mut DMatrix<f64>) {
 #[derive(Debug, Clone, Copy)]
 struct Stage {
     h: HyperbolicValues,
-    dv: Vector3<f64>,
     l: Vector3<f64>,
     iw_inv: Matrix3<f64>,
     omega: Vector3<f64>,
@@ -483,8 +482,9 @@ struct DirectTerms {
 }
 
 impl DirectTerms {
-    /// Adds stage `st` given `wb = W b` and `w_omega = W ω`.
-    #[inline]
+    /// Adds stage `st` given `wb = W b` and `w_omega = W ω` (inlined into
+    /// the stage loops, so that the sums stay local to them).
+    #[inline(always)]
     fn add(
         &mut self,
         v: Vector3<f64>,
@@ -668,7 +668,6 @@ impl Sbcd {
         let h = HyperbolicValues::new(1.0, 0.0);
         let stage = Stage {
             h,
-            dv: Vector3::zeros(),
             l: Vector3::zeros(),
             iw_inv: Matrix3::zeros(),
             omega: Vector3::zeros(),
@@ -949,8 +948,10 @@ impl Sbcd {
 
     /// The rate `ω = R I⁻¹ (Rᵀ L − L̂)` at orientation `q_eval` and time
     /// `κτ`, and the rotation `Exp(ω · span τ)` that the caller applies to
-    /// the sub-step's start, into `out`.
-    #[inline]
+    /// the sub-step's start, into `out`. Inlined into the stage loops, so
+    /// that the orientations pass from stage to stage in registers (their
+    /// chain is the forward pass's critical path), not through memory.
+    #[inline(always)]
     fn stage(
         &self,
         start: &IntervalStart<'_>,
@@ -972,7 +973,6 @@ impl Sbcd {
         };
         let rotation = omega * (tau * span);
         out.h = h;
-        out.dv = dv;
         out.l = l;
         out.iw_inv = iw_inv;
         out.omega = omega;
@@ -987,7 +987,7 @@ impl Sbcd {
     /// product's other two terms are exact zeros, so every entry has the
     /// same value (up to the sign of a zero), as has `ω` without the
     /// product with a zero `L̂`.
-    #[inline]
+    #[inline(always)]
     fn world_inertia_inv(&self, q: &UnitQuaternion<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
         let r = so3::rotation_matrix(q);
         let r_iinv = match &self.inertia_inv_diagonal {
@@ -1035,8 +1035,9 @@ impl Sbcd {
     /// ```
     ///
     /// so `δ' = turn δ_i + rate δ_e + b δL(κτ) + ω span δτ`, with `rate`
-    /// and `b` kept as their factors ([`StagePartials`]).
-    #[inline]
+    /// and `b` kept as their factors ([`StagePartials`]). Inlined, so that
+    /// they pass to their products in registers, not through memory.
+    #[inline(always)]
     fn stage_partials(&self, tau: f64, st: &Stage) -> StagePartials {
         StagePartials {
             turn: so3::rotation_matrix(&st.exp),
@@ -1084,14 +1085,8 @@ impl Sbcd {
     ) -> SubstepJacobian {
         let agg = &data.aggregates;
         let mut direct = DirectTerms::default();
-        // `P` and the stage's partials give `P turn`, `P rate` and `P b`,
-        // through `P J_l span τ` (`rate` and `b` share that factor).
-        let mut stage_adjoint = |p: &Matrix3<f64>, st: &Stage| {
-            let k = self.stage_partials(tau, st);
-            let pj = p * k.jl * k.span_time;
-            direct.add(v, tau, agg, st, &(pj * st.iw_inv), &(p * st.omega));
-            (p * k.turn, pj * k.rate_factor)
-        };
+        let mut stage_adjoint =
+            |p: &Matrix3<f64>, st: &Stage| self.stage_adjoint(v, tau, agg, &mut direct, p, st);
         let mut adjoint = Matrix3::identity();
         match self.params.rotation_scheme {
             RotationScheme::FirstOrder => {
@@ -1118,6 +1113,27 @@ impl Sbcd {
         sum.fixed_view_mut::<3, 3>(0, col::THETA)
             .copy_from(&adjoint);
         sum
+    }
+
+    /// One stage of [`Self::final_substep_jacobian`] under the adjoint `p`
+    /// of its output: adds `P b` to `direct` and returns `(P turn, P rate)`,
+    /// all through `P J_l span τ` (`rate` and `b` share that factor).
+    /// Inlined into the stage loop, so that `direct` stays local to it (out
+    /// of line, its sums went through memory at every stage).
+    #[inline(always)]
+    fn stage_adjoint(
+        &self,
+        v: Vector3<f64>,
+        tau: f64,
+        agg: &Aggregates,
+        direct: &mut DirectTerms,
+        p: &Matrix3<f64>,
+        st: &Stage,
+    ) -> (Matrix3<f64>, Matrix3<f64>) {
+        let k = self.stage_partials(tau, st);
+        let pj = p * k.jl * k.span_time;
+        direct.add(v, tau, agg, st, &(pj * st.iw_inv), &(p * st.omega));
+        (p * k.turn, pj * k.rate_factor)
     }
 
     /// `D_i = ∂δ_i/∂(θ, y)` of every sub-step boundary, forward through the

@@ -45,7 +45,7 @@
 //! where `η = c × f` for a centre of pressure `c` on the sole gives
 //! `η_x = c_y f_z` and `η_y = −c_x f_z`.
 
-use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 use sbcd_solver::{CompactJacobian, CompactRows, KnotDerivatives, MirroredRows};
 
 use crate::contact::{ContactSequence, Surface};
@@ -597,7 +597,8 @@ pub struct CompactBoxRows<'a> {
 /// boundaries inside the interval (with their Jacobians when `jacobians`
 /// is given; read only when the rows inside the interval are on). With
 /// `compact`, the box samples' Jacobians go there instead, their rows of
-/// `jacobians` left zero.
+/// `jacobians` neither written nor zeroed (the solver reads them nowhere:
+/// [`KnotDerivatives::zeros`] leaves them zero).
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     ctx: &ConstraintContext<'_>,
@@ -615,8 +616,21 @@ pub fn evaluate(
     let state = StateView::new(x);
     let inputs = InputView::new(u);
     if let Some((gx, gu)) = jacobians.as_mut() {
-        gx.as_mut_slice().fill(0.0);
-        gu.as_mut_slice().fill(0.0);
+        // Every row but the compact box samples', a column at a time.
+        let nc = gx.nrows();
+        let (first, last) = if compact.is_some() {
+            (rows.box_row(0, 0), rows.box_row(layout.n_ends, 0))
+        } else {
+            (nc, nc)
+        };
+        for column in gx
+            .as_mut_slice()
+            .chunks_exact_mut(nc)
+            .chain(gu.as_mut_slice().chunks_exact_mut(nc))
+        {
+            column[..first].fill(0.0);
+            column[last..].fill(0.0);
+        }
     }
 
     let tau = inputs.duration();
@@ -653,21 +667,25 @@ pub fn evaluate(
         aggregates: &aggregates,
     };
 
-    // The base's rotation at the start and at every box sample, shared by
-    // the ends' box rows (the trial points read their values alone).
+    // The base's rotation at the start, shared by the ends' box rows.
     let start_rotation = rotation_of(&state.base());
-    let sample_rotations: [Matrix3<f64>; BOX_SAMPLES] = std::array::from_fn(|j| {
-        if ctx.interior {
-            rotation_of(&samples[j].at.base)
-        } else {
-            Matrix3::identity()
-        }
-    });
+    if ctx.interior {
+        box_sample_rows(
+            ctx,
+            interval,
+            &state,
+            &inputs,
+            samples,
+            g,
+            &mut jacobians,
+            &mut compact,
+        );
+    }
     for l in 0..layout.n_ends {
         let row = rows.end_row(l);
         let end_position = state.end_position(l);
 
-        // Kinematic box at the start and at the samples.
+        // Kinematic box at the start (the samples' are above).
         box_rows(
             ctx,
             l,
@@ -676,39 +694,7 @@ pub fn evaluate(
             g,
             jacobians.as_mut().map(|(gx, _)| &mut **gx),
         );
-        // The end on its lifted path ([`sbcd_model::swing`]); none outside a swing.
         let swing = ctx.contacts.swing_interval(interval, l);
-        let lift = |r: f64| swing.map_or(0.0, |w| w.lift(ctx.swing_height, r));
-        for (j, sample) in samples.iter().enumerate().filter(|_| ctx.interior) {
-            let first = rows.box_row(l, j);
-            let at = &sample.at;
-            let end = end_position
-                + inputs.end_velocity(l) * (at.fraction * tau)
-                + Vector3::z() * lift(at.fraction);
-            let rotation = &sample_rotations[j];
-            let values = box_values(ctx, l, &at.com, rotation, &end);
-            g.as_mut_slice()[first..first + BOX_ROWS].copy_from_slice(&values);
-            if let (Some((gx, gu)), Some(jacobian)) = (jacobians.as_mut(), sample.jacobian) {
-                let local = box_partials(&at.com, rotation, &end);
-                // The lift is a constant at the sample's fixed fraction.
-                let end_motion = (at.fraction, tau, inputs.end_velocity(l));
-                match compact.as_mut() {
-                    Some(c) => {
-                        let mut target = CompactTarget {
-                            jacobian: &mut *c.jacobian,
-                            position: c.position,
-                            row: (BOX_SAMPLES * l + j) * (BOX_ROWS / 2),
-                        };
-                        sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, &mut target);
-                    }
-                    None => {
-                        let ndx = layout.ndx();
-                        let mut target = RowsTarget { gx, gu, ndx, first };
-                        sampled_box_jacobian(ctx, l, &local, jacobian, end_motion, &mut target);
-                    }
-                }
-            }
-        }
         if ctx.interior {
             clearance_rows(
                 ctx,
@@ -959,132 +945,232 @@ fn box_rows(
     }
 }
 
-/// The Jacobians of the box rows of end `l` at a box sample (`local`,
-/// their partials there) by the chain rule through the boundary's
-/// `jacobian` and the end's motion `p_l(s) = p_l + σ τ v_l` (`end_motion =
-/// (σ, τ, v_l)`), on the columns that can be non-zero, into `target`.
-/// The upper rows' partials are the lower rows' negated, so the products
-/// run on the three lower rows (the upper rows take their negatives:
-/// exactly what the six-row products give).
-fn sampled_box_jacobian(
+/// The box rows of every end at every box sample, with their Jacobians
+/// when `jacobians` is given (into `compact` when given, else into
+/// `jacobians`' rows). The end is on its lifted path
+/// ([`sbcd_model::swing`]; straight outside a swing); the lift is a
+/// constant at the sample's fixed fraction. A sample's boundary Jacobian
+/// is laid out once on the rows' columns ([`BoxColumns`]) for every end.
+#[allow(clippy::too_many_arguments)]
+fn box_sample_rows(
     ctx: &ConstraintContext<'_>,
-    l: usize,
-    local: &BoxJacobian,
-    jacobian: &BoundaryJacobian,
-    (sigma, tau, end_velocity): (f64, f64, Vector3<f64>),
-    target: &mut impl BoxTarget,
+    interval: usize,
+    state: &StateView<'_>,
+    inputs: &InputView<'_>,
+    samples: &[BoxSample<'_>],
+    g: &mut DVector<f64>,
+    jacobians: &mut Option<(&mut DMatrix<f64>, &mut DMatrix<f64>)>,
+    compact: &mut Option<CompactBoxRows<'_>>,
 ) {
-    const LOWER: usize = BOX_ROWS / 2;
     let layout = ctx.layout;
-    let ndx = layout.ndx();
-    // ∂g/∂(p(s), θ(s)) of the lower rows, 3 × 6, and ∂g/∂p_l(s).
-    let mut k = SMatrix::<f64, LOWER, 6>::zeros();
-    k.fixed_view_mut::<LOWER, 3>(0, 0)
-        .copy_from(&local.com.fixed_rows::<LOWER>(0));
-    k.fixed_view_mut::<LOWER, 3>(0, 3)
-        .copy_from(&local.base.fixed_rows::<LOWER>(0));
-    let end = local.end.fixed_rows::<LOWER>(0).into_owned();
-    put_box_product(target, 0, &k, &jacobian.centre, None);
-    let duration = k * jacobian.duration + end * (end_velocity * sigma);
-    put_box_columns(target, ndx + input::DURATION, &duration);
-    for e in 0..layout.n_ends {
-        let column = layout.tangent_end(e) + tangent::END_POSITION;
-        let own = (e == l).then_some(&end);
-        put_box_product(target, column, &k, &jacobian.end_position[e], own);
-        let column = ndx + layout.input_end(e) + input::STIFFNESS;
-        put_box_product(target, column, &k, &jacobian.end_input[e], None);
-    }
-    let velocity = end * (sigma * tau);
-    let column = ndx + layout.input_end(l) + input::VELOCITY;
-    put_box_columns(target, column, &velocity);
-}
-
-/// Where a box sample's Jacobian goes, a column of its three lower rows
-/// at a time (`column` of `G = [∂g/∂x ∂g/∂u]`, `∂g/∂u`'s shifted by `ndx`).
-trait BoxTarget {
-    fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]);
-}
-
-/// The six box rows `first …` of `∂g/∂x`, `∂g/∂u`: the lower rows and
-/// their negatives.
-struct RowsTarget<'a> {
-    gx: &'a mut DMatrix<f64>,
-    gu: &'a mut DMatrix<f64>,
-    ndx: usize,
-    first: usize,
-}
-
-impl BoxTarget for RowsTarget<'_> {
-    #[inline]
-    fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]) {
-        const LOWER: usize = BOX_ROWS / 2;
-        let (m, column) = if column < self.ndx {
-            (&mut *self.gx, column)
-        } else {
-            (&mut *self.gu, column - self.ndx)
-        };
-        let rows = m.nrows();
-        let start = column * rows + self.first;
-        let out = &mut m.as_mut_slice()[start..start + BOX_ROWS];
-        for i in 0..LOWER {
-            out[i] = lower[i];
-            out[LOWER + i] = -lower[i];
+    let rows = ctx.row_layout();
+    let columns = BoxColumns {
+        n_ends: layout.n_ends,
+    };
+    let tau = inputs.duration();
+    let swings: [Option<sbcd_model::SwingInterval>; crate::MAX_ENDS] = std::array::from_fn(|l| {
+        (l < layout.n_ends)
+            .then(|| ctx.contacts.swing_interval(interval, l))
+            .flatten()
+    });
+    // A sample's boundary Jacobian on the columns, and its rows' (lower) Jacobian.
+    let mut chained = [[0.0; MAX_BOX_COLUMNS]; 6];
+    let mut lower = [[0.0; MAX_BOX_COLUMNS]; BOX_ROWS / 2];
+    for (j, sample) in samples.iter().enumerate() {
+        let at = &sample.at;
+        let rotation = rotation_of(&at.base);
+        let jacobian = sample.jacobian.filter(|_| jacobians.is_some());
+        if let Some(jacobian) = jacobian {
+            columns.lay_out(jacobian, &mut chained);
+        }
+        for l in 0..layout.n_ends {
+            let first = rows.box_row(l, j);
+            let lift = swings[l].map_or(0.0, |w| w.lift(ctx.swing_height, at.fraction));
+            let end = state.end_position(l)
+                + inputs.end_velocity(l) * (at.fraction * tau)
+                + Vector3::z() * lift;
+            let values = box_values(ctx, l, &at.com, &rotation, &end);
+            g.as_mut_slice()[first..first + BOX_ROWS].copy_from_slice(&values);
+            let (Some((gx, gu)), Some(_)) = (jacobians.as_mut(), jacobian) else {
+                continue;
+            };
+            let local = box_partials(&at.com, &rotation, &end);
+            let end_motion = (at.fraction, tau, inputs.end_velocity(l));
+            sampled_box_jacobian(columns, l, &local, &chained, end_motion, &mut lower);
+            let count = columns.count();
+            match compact.as_mut() {
+                Some(c) => {
+                    debug_assert_eq!(c.jacobian.columns().len(), count, "a box sample's columns");
+                    let row = (BOX_SAMPLES * l + j) * (BOX_ROWS / 2);
+                    for (i, lower) in lower.iter().enumerate() {
+                        c.jacobian.put_row(row + i, &lower[..count]);
+                    }
+                }
+                None => {
+                    // The other ends' velocities are no column of these rows.
+                    let touched = (0..count).filter(|&k| !columns.other_velocity(k, l));
+                    for k in touched {
+                        let (m, column) = match columns.column(k, &layout) {
+                            c if c < layout.ndx() => (&mut **gx, c),
+                            c => (&mut **gu, c - layout.ndx()),
+                        };
+                        for (i, lower) in lower.iter().enumerate() {
+                            m[(first + i, column)] = lower[k];
+                            m[(first + BOX_ROWS / 2 + i, column)] = -lower[k];
+                        }
+                    }
+                }
+            }
         }
     }
 }
 
-/// The three compact rows `row …` of a box sample (the lower rows alone:
-/// the solver takes the upper rows' as their negatives).
-struct CompactTarget<'a> {
-    jacobian: &'a mut CompactJacobian,
-    position: &'a [usize],
-    row: usize,
+/// Most columns a box sample's rows touch ([`BoxColumns::count`] with the
+/// most ends).
+const MAX_BOX_COLUMNS: usize = tangent::TIME + 1 + (3 + BOX_END_INPUTS) * crate::MAX_ENDS;
+
+/// A box sample's columns of an end's input: its velocity (3), then
+/// [`BoundaryJacobian::end_input`]'s stiffness, CMP offset and moment (7).
+const BOX_END_INPUTS: usize = 3 + (input::PER_END - input::STIFFNESS);
+
+/// The columns of `G = [∂g/∂x ∂g/∂u]` a box sample's rows can touch, in
+/// increasing order (the compact rows' columns,
+/// [`RowLayout::fill_compact_rows`]): the state tangent's first 12 (`p, θ,
+/// v, L`), every end's position (3), the duration, then per end its
+/// velocity, stiffness, CMP offset and moment ([`BOX_END_INPUTS`]).
+#[derive(Debug, Clone, Copy)]
+struct BoxColumns {
+    n_ends: usize,
 }
 
-impl BoxTarget for CompactTarget<'_> {
-    #[inline]
-    fn put(&mut self, column: usize, lower: [f64; BOX_ROWS / 2]) {
-        self.jacobian
-            .put_rows(self.row, self.position[column], &lower);
+impl BoxColumns {
+    /// Number of columns.
+    const fn count(self) -> usize {
+        self.duration() + 1 + BOX_END_INPUTS * self.n_ends
+    }
+    /// First of end `e`'s position columns.
+    const fn end_position(self, e: usize) -> usize {
+        tangent::TIME + 3 * e
+    }
+    /// The duration's column.
+    const fn duration(self) -> usize {
+        self.end_position(self.n_ends)
+    }
+    /// First of end `e`'s input columns (its velocity's).
+    const fn end_input(self, e: usize) -> usize {
+        self.duration() + 1 + BOX_END_INPUTS * e
+    }
+    /// Whether column `k` is another end's velocity than end `l`'s (no
+    /// column of end `l`'s rows).
+    const fn other_velocity(self, k: usize, l: usize) -> bool {
+        if k <= self.duration() {
+            return false;
+        }
+        let (e, within) = (
+            (k - self.end_input(0)) / BOX_END_INPUTS,
+            (k - self.end_input(0)) % BOX_END_INPUTS,
+        );
+        e != l && within < 3
+    }
+    /// The column of `G` of column `k`.
+    fn column(self, k: usize, layout: &Layout) -> usize {
+        if k < tangent::TIME {
+            k
+        } else if k < self.duration() {
+            let e = (k - tangent::TIME) / 3;
+            layout.tangent_end(e) + tangent::END_POSITION + (k - tangent::TIME) % 3
+        } else if k == self.duration() {
+            layout.ndx() + input::DURATION
+        } else {
+            let (e, within) = (
+                (k - self.end_input(0)) / BOX_END_INPUTS,
+                (k - self.end_input(0)) % BOX_END_INPUTS,
+            );
+            let offset = if within < 3 {
+                input::VELOCITY + within
+            } else {
+                input::STIFFNESS + within - 3
+            };
+            layout.ndx() + layout.input_end(e) + offset
+        }
+    }
+    /// `jacobian`'s six rows on these columns, each row's entries side by
+    /// side (the velocities' columns zero: the boundary does not move with
+    /// them).
+    fn lay_out(self, jacobian: &BoundaryJacobian, out: &mut [[f64; MAX_BOX_COLUMNS]; 6]) {
+        for (r, row) in out.iter_mut().enumerate() {
+            let row = &mut row[..self.count()];
+            for c in 0..tangent::TIME {
+                row[c] = jacobian.centre[(r, c)];
+            }
+            for e in 0..self.n_ends {
+                let at = self.end_position(e);
+                for c in 0..3 {
+                    row[at + c] = jacobian.end_position[e][(r, c)];
+                }
+            }
+            row[self.duration()] = jacobian.duration[r];
+            for e in 0..self.n_ends {
+                let at = self.end_input(e);
+                row[at..at + 3].fill(0.0);
+                for c in 0..BOX_END_INPUTS - 3 {
+                    row[at + 3 + c] = jacobian.end_input[e][(r, c)];
+                }
+            }
+        }
     }
 }
 
-/// Writes `k b (+ add)` (`k` the three lower box rows' partials by the
-/// sample's centre and base) into `target`'s columns `column …`, each
-/// entry summed in the order of nalgebra's product `k * b` (`b`'s rows in
-/// turn, no fused multiply-add), so the bits are the product's; without
-/// the temporary matrix.
-fn put_box_product<const C: usize>(
-    target: &mut impl BoxTarget,
-    column: usize,
-    k: &SMatrix<f64, { BOX_ROWS / 2 }, 6>,
-    b: &SMatrix<f64, 6, C>,
-    add: Option<&SMatrix<f64, { BOX_ROWS / 2 }, C>>,
+/// The three lower box rows' Jacobian of end `l` at a box sample on its
+/// [`BoxColumns`] (`local`, the rows' partials there; `chained`, the
+/// boundary's Jacobian laid out on the columns, [`BoxColumns::lay_out`]),
+/// by the chain rule through the boundary and the end's motion `p_l(s) =
+/// p_l + σ τ v_l` (`end_motion = (σ, τ, v_l)`). The upper rows' partials
+/// are their negatives. Each entry of `k b` (`k` the rows' partials by
+/// the boundary's centre and base) is summed in the order of nalgebra's
+/// product (`b`'s rows in turn, no fused multiply-add), a whole row of
+/// columns at a time; the other ends' velocities' entries are zero. Into
+/// `out`'s first [`BoxColumns::count`] columns.
+fn sampled_box_jacobian(
+    columns: BoxColumns,
+    l: usize,
+    local: &BoxJacobian,
+    chained: &[[f64; MAX_BOX_COLUMNS]; 6],
+    (sigma, tau, end_velocity): (f64, f64, Vector3<f64>),
+    out: &mut [[f64; MAX_BOX_COLUMNS]; BOX_ROWS / 2],
 ) {
-    for j in 0..C {
-        let lower = std::array::from_fn(|i| {
-            let mut v = k[(i, 0)] * b[(0, j)];
-            for r in 1..6 {
-                v += k[(i, r)] * b[(r, j)];
+    let count = columns.count();
+    let moved = end_velocity * sigma;
+    for (i, row) in out.iter_mut().enumerate() {
+        let k: [f64; 6] = std::array::from_fn(|r| {
+            if r < 3 {
+                local.com[(i, r)]
+            } else {
+                local.base[(i, r - 3)]
             }
-            if let Some(add) = add {
-                v += add[(i, j)];
-            }
-            v
         });
-        target.put(column + j, lower);
-    }
-}
-
-/// Writes the three lower box rows' partials `lower` into `target`'s
-/// columns `column …`.
-fn put_box_columns<const C: usize>(
-    target: &mut impl BoxTarget,
-    column: usize,
-    lower: &SMatrix<f64, { BOX_ROWS / 2 }, C>,
-) {
-    for j in 0..C {
-        target.put(column + j, std::array::from_fn(|i| lower[(i, j)]));
+        let row = &mut row[..count];
+        for (o, b) in row.iter_mut().zip(&chained[0][..count]) {
+            *o = k[0] * b;
+        }
+        for r in 1..6 {
+            for (o, b) in row.iter_mut().zip(&chained[r][..count]) {
+                *o += k[r] * b;
+            }
+        }
+        let end = |c: usize| local.end[(i, c)];
+        // The end's own position, and its motion σ τ v_l.
+        row[columns.duration()] += end(0) * moved[0] + end(1) * moved[1] + end(2) * moved[2];
+        let at = columns.end_position(l);
+        for c in 0..3 {
+            row[at + c] += end(c);
+        }
+        for e in 0..columns.n_ends {
+            let at = columns.end_input(e);
+            for c in 0..3 {
+                row[at + c] = if e == l { end(c) * (sigma * tau) } else { 0.0 };
+            }
+        }
     }
 }
 

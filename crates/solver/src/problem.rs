@@ -162,17 +162,14 @@ impl CompactJacobian {
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.values[self.index(i, j)]
     }
-    /// Writes `values` into compact column `j`, rows `first …` in turn
-    /// (all within the rows).
+    /// Writes `values` into compact row `i`, columns `0 … values.len()` (at
+    /// most the columns): a panel's entries of the row as one slice.
     #[inline]
-    pub fn put_rows(&mut self, first: usize, j: usize, values: &[f64]) {
-        debug_assert!(
-            first + values.len() <= self.rows.len(),
-            "rows past the last"
-        );
-        let at = self.index(first, j);
-        for (i, &v) in values.iter().enumerate() {
-            self.values[at + i * dense::SYRK_BLOCK] = v;
+    pub fn put_row(&mut self, i: usize, values: &[f64]) {
+        debug_assert!(values.len() <= self.columns.len(), "columns past the last");
+        for (q, chunk) in values.chunks(dense::SYRK_BLOCK).enumerate() {
+            let at = self.index(i, q * dense::SYRK_BLOCK);
+            self.values[at..at + chunk.len()].copy_from_slice(chunk);
         }
     }
     /// All entries, at [`CompactJacobian::index`].

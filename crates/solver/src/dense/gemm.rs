@@ -839,9 +839,6 @@ fn transpose_strided_on<I: Isa>(
 
 /// Rows of `A` per panel of [`syrk_lower_panels`]: the register block's height.
 pub(crate) const SYRK_BLOCK: usize = 8;
-/// Columns of `C` per register block of [`syrk_lower_panels`].
-const SYRK_COLS: usize = 4;
-
 /// Where entry `(i, p)` of an `m × k` matrix stored in panels of
 /// [`SYRK_BLOCK`] rows lies: each panel holds its rows for every `p`, the
 /// [`SYRK_BLOCK`] entries of one `p` side by side.
@@ -856,21 +853,41 @@ pub(crate) const fn panel_index(i: usize, p: usize, k: usize) -> usize {
 /// where the path has them. With `B = A diag(σ)` it is the symmetric
 /// `A diag(σ) Aᵀ`, whose lower triangle it computes (the entries above the
 /// diagonal inside the diagonal blocks are written too). Register blocks
-/// of 8 × 4 as outer products (an 8-lane vector per column: one AVX-512
-/// register, two AVX ones), each `B` entry broadcast straight from
-/// memory: no packing inside, and each block streams one contiguous panel
-/// of `A` against a panel of `B` that stays in cache, however long the
-/// inner dimension (a knot's constraint rows).
+/// of 8 × 4 (8 × 8 on AVX-512: an accumulator per column, enough
+/// independent chains of fused multiply-adds to fill its pipes) as outer
+/// products (an 8-lane vector per column: one AVX-512 register, two AVX
+/// ones), each `B` entry broadcast straight from memory: no packing
+/// inside, and each block streams one contiguous panel of `A` against a
+/// panel of `B` that stays in cache, however long the inner dimension (a
+/// knot's constraint rows). The block's width changes no sum.
 #[inline(always)]
 fn syrk_lower_panels_on<I: Isa>(isa: I, c: &mut [f64], m: usize, k: usize, a: &[f64], b: &[f64]) {
+    if I::BLOCK_ROWS >= 16 {
+        syrk_lower_blocks::<I, 8>(isa, c, m, k, a, b);
+    } else {
+        syrk_lower_blocks::<I, 4>(isa, c, m, k, a, b);
+    }
+}
+
+/// [`syrk_lower_panels_on`] in register blocks of 8 × `COLS` (`COLS`
+/// dividing [`SYRK_BLOCK`]).
+#[inline(always)]
+fn syrk_lower_blocks<I: Isa, const COLS: usize>(
+    isa: I,
+    c: &mut [f64],
+    m: usize,
+    k: usize,
+    a: &[f64],
+    b: &[f64],
+) {
     assert!(m.is_multiple_of(SYRK_BLOCK), "m is padded to whole panels");
     assert!(a.len() >= m * k && b.len() >= m * k && c.len() >= m * m);
     let panel = SYRK_BLOCK * k;
-    for j in (0..m).step_by(SYRK_COLS) {
+    for j in (0..m).step_by(COLS) {
         let (b_panel, offset) = (&b[(j / SYRK_BLOCK) * panel..][..panel], j % SYRK_BLOCK);
         for i in (j - offset..m).step_by(SYRK_BLOCK) {
             let a_panel = &a[(i / SYRK_BLOCK) * panel..][..panel];
-            let mut acc = [isa.splat8(0.0); SYRK_COLS];
+            let mut acc = [isa.splat8(0.0); COLS];
             for (a_p, b_p) in a_panel
                 .as_chunks::<SYRK_BLOCK>()
                 .0
@@ -878,7 +895,7 @@ fn syrk_lower_panels_on<I: Isa>(isa: I, c: &mut [f64], m: usize, k: usize, a: &[
                 .zip(b_panel.as_chunks::<SYRK_BLOCK>().0)
             {
                 let a_p = isa.load8(*a_p);
-                for (acc_j, &b_j) in acc.iter_mut().zip(&b_p[offset..offset + SYRK_COLS]) {
+                for (acc_j, &b_j) in acc.iter_mut().zip(&b_p[offset..offset + COLS]) {
                     *acc_j = isa.mul_add8(a_p, isa.splat8(b_j), *acc_j);
                 }
             }

@@ -386,27 +386,6 @@ impl ChainSink<6> for BoundaryJacobian {
     }
 }
 
-/// Boundaries [`Sbcd::boundary_jacobians`] chains at once.
-const BOUNDARY_BATCH: usize = 8;
-
-/// The Jacobians of up to [`BOUNDARY_BATCH`] boundaries, whose rows the
-/// chain takes stacked, six per boundary (the rows past the last boundary
-/// are dropped).
-struct BoundaryBatch<'a>(&'a mut [BoundaryJacobian]);
-
-impl ChainSink<{ 6 * BOUNDARY_BATCH }> for BoundaryBatch<'_> {
-    fn put3(&mut self, at: Column, block: &SMatrix<f64, { 6 * BOUNDARY_BATCH }, 3>) {
-        for (b, out) in self.0.iter_mut().enumerate() {
-            out.put3(at, &block.fixed_rows::<6>(6 * b).into_owned());
-        }
-    }
-    fn put1(&mut self, at: Column, block: &SMatrix<f64, { 6 * BOUNDARY_BATCH }, 1>) {
-        for (b, out) in self.0.iter_mut().enumerate() {
-            out.put1(at, &block.fixed_rows::<6>(6 * b).into_owned());
-        }
-    }
-}
-
 /// `D_i` and the place of `D_{i+1}` among the sub-step Jacobians.
 fn start_and_next(
     jacobians: &mut [SubstepJacobian],
@@ -882,60 +861,6 @@ impl Sbcd {
         if !data.substep_jacobians_valid {
             self.substep_jacobians(x, u, data);
         }
-        let g = self.boundary_partials(x, data, i);
-        self.chain(x, u, &data.aggregates, &g, out);
-    }
-
-    /// [`Sbcd::boundary_jacobian`] at every sub-step boundary of
-    /// `boundaries` into `out` (one per boundary), [`BOUNDARY_BATCH`] of
-    /// them chained at once (their rows stacked: the chain's products then
-    /// run on whole vectors, each entry summed as for one boundary).
-    ///
-    /// # Panics
-    /// As [`Sbcd::boundary_jacobian`], and if `out` has not one Jacobian
-    /// per boundary.
-    pub fn boundary_jacobians(
-        &self,
-        x: &[f64],
-        u: &[f64],
-        data: &mut TransitionData,
-        boundaries: &[usize],
-        out: &mut [BoundaryJacobian],
-    ) {
-        assert_eq!(boundaries.len(), out.len(), "a Jacobian per boundary");
-        let ends_sized = out
-            .iter()
-            .all(|o| o.end_position.len() == self.layout.n_ends);
-        assert!(ends_sized, "ends of the boundary Jacobians");
-        if !data.holds(x, u) {
-            self.forward(x, u, data);
-        }
-        if !data.substep_jacobians_valid {
-            self.substep_jacobians(x, u, data);
-        }
-        for (at, out) in boundaries
-            .chunks(BOUNDARY_BATCH)
-            .zip(out.chunks_mut(BOUNDARY_BATCH))
-        {
-            let mut g = SMatrix::<f64, { 6 * BOUNDARY_BATCH }, { col::N }>::zeros();
-            for (b, &i) in at.iter().enumerate() {
-                g.fixed_view_mut::<6, { col::N }>(6 * b, 0)
-                    .copy_from(&self.boundary_partials(x, data, i));
-            }
-            self.chain(x, u, &data.aggregates, &g, &mut BoundaryBatch(out));
-        }
-    }
-
-    /// `∂(p(s), θ(s))/∂(θ, y)` at sub-step boundary `i`, the rows
-    /// [`Sbcd::chain`] takes to [`Sbcd::boundary_jacobian`]: `p(s)`'s the
-    /// closed form's, its `τ` column `(i/n_div) v(s)`, `θ(s)`'s `D_i`
-    /// (`data` holds the forward pass and the sub-step Jacobians).
-    fn boundary_partials(
-        &self,
-        x: &[f64],
-        data: &TransitionData,
-        i: usize,
-    ) -> SMatrix<f64, 6, { col::N }> {
         let xs = StateView::new(x);
         let (v, a0) = (xs.com_velocity(), data.aggregates.com_acceleration);
         let h = self.boundary_hyperbolic(data, i).with_slopes();
@@ -952,7 +877,7 @@ impl Sbcd {
             .copy_from(&((v * h.c + a0 * h.s1) * kappa));
         g.fixed_view_mut::<3, { col::N }>(3, 0)
             .copy_from(&data.substep_jacobians[i]);
-        g
+        self.chain(x, u, &data.aggregates, &g, out);
     }
 
     /// The hyperbolic functions at sub-step boundary `i`: those of the stage
@@ -1529,43 +1454,6 @@ mod tests {
                 s.params.rotation_scheme,
                 s.params.rotation_substeps
             );
-        }
-    }
-
-    /// The boundaries chained in batches ([`Sbcd::boundary_jacobians`])
-    /// have the bits of each chained alone ([`Sbcd::boundary_jacobian`]):
-    /// more boundaries than a batch, the last batch partial, a boundary
-    /// twice.
-    #[test]
-    fn the_batched_boundary_jacobians_are_each_ones_bits() {
-        use crate::check::TransitionSampler;
-        let mut sampler = TransitionSampler::new(11, 3);
-        for _ in 0..40 {
-            let s = sampler.next_sample();
-            let n = s.params.rotation_substeps;
-            let model = Sbcd::new(s.robot, s.params, 3).unwrap();
-            let mut data = model.create_data();
-            let at: Vec<usize> = (0..BOUNDARY_BATCH + 3)
-                .map(|j| (j * n).div_ceil(9).min(n))
-                .collect();
-            let mut batched = vec![BoundaryJacobian::new(3); at.len()];
-            model.boundary_jacobians(&s.x, &s.u, &mut data, &at, &mut batched);
-            let mut alone = BoundaryJacobian::new(3);
-            for (&i, batched) in at.iter().zip(&batched) {
-                model.boundary_jacobian(&s.x, &s.u, &mut data, i, &mut alone);
-                let bits = |j: &BoundaryJacobian| -> Vec<u64> {
-                    let blocks = j.end_position.iter().flat_map(|b| b.iter());
-                    let inputs = j.end_input.iter().flat_map(|b| b.iter());
-                    j.centre
-                        .iter()
-                        .chain(j.duration.iter())
-                        .chain(blocks)
-                        .chain(inputs)
-                        .map(|v| v.to_bits())
-                        .collect()
-                };
-                assert_eq!(bits(&alone), bits(batched), "boundary {i} of {n}");
-            }
         }
     }
 }

@@ -973,15 +973,22 @@ fn box_sample_rows(
             .then(|| ctx.contacts.swing_interval(interval, l))
             .flatten()
     });
-    // A sample's boundary Jacobian on the columns, and its rows' (lower) Jacobian.
-    let mut chained = [[0.0; MAX_BOX_COLUMNS]; 6];
-    let mut lower = [[0.0; MAX_BOX_COLUMNS]; BOX_ROWS / 2];
+    // Only where the Jacobians are asked for (not in a trial point).
+    let mut scratch = if jacobians.is_some() {
+        Some(BoxScratch {
+            chained: [[0.0; MAX_BOX_COLUMNS]; 6],
+            added: [[0.0; MAX_BOX_COLUMNS]; BOX_ROWS / 2],
+        })
+    } else {
+        None
+    };
+    let (count, ndx) = (columns.count(), layout.ndx());
     for (j, sample) in samples.iter().enumerate() {
         let at = &sample.at;
         let rotation = rotation_of(&at.base);
-        let jacobian = sample.jacobian.filter(|_| jacobians.is_some());
-        if let Some(jacobian) = jacobian {
-            columns.lay_out(jacobian, &mut chained);
+        let jacobian = sample.jacobian.zip(scratch.as_mut());
+        if let Some((jacobian, scratch)) = jacobian {
+            columns.lay_out(jacobian, &mut scratch.chained);
         }
         for l in 0..layout.n_ends {
             let first = rows.box_row(l, j);
@@ -991,34 +998,38 @@ fn box_sample_rows(
                 + Vector3::z() * lift;
             let values = box_values(ctx, l, &at.com, &rotation, &end);
             g.as_mut_slice()[first..first + BOX_ROWS].copy_from_slice(&values);
-            let (Some((gx, gu)), Some(_)) = (jacobians.as_mut(), jacobian) else {
+            let (Some((gx, gu)), Some(scratch)) = (jacobians.as_mut(), scratch.as_mut()) else {
                 continue;
             };
+            if sample.jacobian.is_none() {
+                continue;
+            }
             let local = box_partials(&at.com, &rotation, &end);
             let end_motion = (at.fraction, tau, inputs.end_velocity(l));
-            sampled_box_jacobian(columns, l, &local, &chained, end_motion, &mut lower);
-            let count = columns.count();
             match compact.as_mut() {
                 Some(c) => {
                     debug_assert_eq!(c.jacobian.columns().len(), count, "a box sample's columns");
                     let row = (BOX_SAMPLES * l + j) * (BOX_ROWS / 2);
-                    for (i, lower) in lower.iter().enumerate() {
-                        c.jacobian.put_row(row + i, &lower[..count]);
-                    }
+                    let put = |i: usize, q: usize, entries: &[f64; PANEL]| {
+                        let at = c.jacobian.index(row + i, q * PANEL);
+                        c.jacobian.values_mut()[at..at + PANEL].copy_from_slice(entries);
+                    };
+                    sampled_box_jacobian(columns, l, &local, scratch, end_motion, put);
                 }
                 None => {
                     // The other ends' velocities are no column of these rows.
-                    let touched = (0..count).filter(|&k| !columns.other_velocity(k, l));
-                    for k in touched {
-                        let (m, column) = match columns.column(k, &layout) {
-                            c if c < layout.ndx() => (&mut **gx, c),
-                            c => (&mut **gu, c - layout.ndx()),
-                        };
-                        for (i, lower) in lower.iter().enumerate() {
-                            m[(first + i, column)] = lower[k];
-                            m[(first + BOX_ROWS / 2 + i, column)] = -lower[k];
+                    let put = |i: usize, q: usize, entries: &[f64; PANEL]| {
+                        let span = q * PANEL..((q + 1) * PANEL).min(count);
+                        for k in span.filter(|&k| !columns.other_velocity(k, l)) {
+                            let (m, column) = match columns.column(k, &layout) {
+                                c if c < ndx => (&mut **gx, c),
+                                c => (&mut **gu, c - ndx),
+                            };
+                            m[(first + i, column)] = entries[k % PANEL];
+                            m[(first + BOX_ROWS / 2 + i, column)] = -entries[k % PANEL];
                         }
-                    }
+                    };
+                    sampled_box_jacobian(columns, l, &local, scratch, end_motion, put);
                 }
             }
         }
@@ -1027,7 +1038,12 @@ fn box_sample_rows(
 
 /// Most columns a box sample's rows touch ([`BoxColumns::count`] with the
 /// most ends).
-const MAX_BOX_COLUMNS: usize = tangent::TIME + 1 + (3 + BOX_END_INPUTS) * crate::MAX_ENDS;
+const MAX_BOX_COLUMNS: usize =
+    (tangent::TIME + 1 + BOX_END_INPUTS * crate::MAX_ENDS + 3 * crate::MAX_ENDS)
+        .next_multiple_of(PANEL);
+
+/// Columns per panel of the compact rows ([`CompactJacobian::PANEL_COLUMNS`]).
+const PANEL: usize = CompactJacobian::PANEL_COLUMNS;
 
 /// A box sample's columns of an end's input: its velocity (3), then
 /// [`BoundaryJacobian::end_input`]'s stiffness, CMP offset and moment (7).
@@ -1096,7 +1112,8 @@ impl BoxColumns {
     }
     /// `jacobian`'s six rows on these columns, each row's entries side by
     /// side (the velocities' columns zero: the boundary does not move with
-    /// them).
+    /// them); the entries past the last column are left as they are (zero
+    /// in a [`BoxScratch`]: the last panel's padding).
     fn lay_out(self, jacobian: &BoundaryJacobian, out: &mut [[f64; MAX_BOX_COLUMNS]; 6]) {
         for (r, row) in out.iter_mut().enumerate() {
             let row = &mut row[..self.count()];
@@ -1121,27 +1138,47 @@ impl BoxColumns {
     }
 }
 
+/// A sample's boundary Jacobian laid out on the box rows' columns
+/// ([`BoxColumns::lay_out`]), and the terms the end's own motion adds to
+/// its three lower rows (zero but on its own columns).
+struct BoxScratch {
+    chained: [[f64; MAX_BOX_COLUMNS]; 6],
+    added: [[f64; MAX_BOX_COLUMNS]; BOX_ROWS / 2],
+}
+
 /// The three lower box rows' Jacobian of end `l` at a box sample on its
-/// [`BoxColumns`] (`local`, the rows' partials there; `chained`, the
-/// boundary's Jacobian laid out on the columns, [`BoxColumns::lay_out`]),
-/// by the chain rule through the boundary and the end's motion `p_l(s) =
-/// p_l + σ τ v_l` (`end_motion = (σ, τ, v_l)`). The upper rows' partials
-/// are their negatives. Each entry of `k b` (`k` the rows' partials by
-/// the boundary's centre and base) is summed in the order of nalgebra's
-/// product (`b`'s rows in turn, no fused multiply-add), a whole row of
-/// columns at a time; the other ends' velocities' entries are zero. Into
-/// `out`'s first [`BoxColumns::count`] columns.
+/// [`BoxColumns`] (`local`, the rows' partials there; `scratch.chained`,
+/// the boundary's Jacobian laid out on the columns), by the chain rule
+/// through the boundary and the end's motion `p_l(s) = p_l + σ τ v_l`
+/// (`end_motion = (σ, τ, v_l)`), into `put` a panel of
+/// [`CompactJacobian::PANEL_COLUMNS`] columns of a row at a time (`put(i,
+/// q, entries)`: row `i`, columns from `q P`; the last panel padded). The
+/// upper rows' partials are their negatives. Each entry of `k b` (`k` the
+/// rows' partials by the boundary's centre and base) is summed in the
+/// order of nalgebra's product (`b`'s rows in turn, no fused
+/// multiply-add), then the end's own term added (its position's `∂g/∂p_l`,
+/// its velocity's `σ τ ∂g/∂p_l`, the duration's `∂g/∂p_l σ v_l`): the
+/// bits of each entry, but for the sign of a zero.
 fn sampled_box_jacobian(
     columns: BoxColumns,
     l: usize,
     local: &BoxJacobian,
-    chained: &[[f64; MAX_BOX_COLUMNS]; 6],
+    scratch: &mut BoxScratch,
     (sigma, tau, end_velocity): (f64, f64, Vector3<f64>),
-    out: &mut [[f64; MAX_BOX_COLUMNS]; BOX_ROWS / 2],
+    mut put: impl FnMut(usize, usize, &[f64; PANEL]),
 ) {
-    let count = columns.count();
     let moved = end_velocity * sigma;
-    for (i, row) in out.iter_mut().enumerate() {
+    let (position, velocity) = (columns.end_position(l), columns.end_input(l));
+    for (i, added) in scratch.added.iter_mut().enumerate() {
+        let end = |c: usize| local.end[(i, c)];
+        added[columns.duration()] = end(0) * moved[0] + end(1) * moved[1] + end(2) * moved[2];
+        for c in 0..3 {
+            added[position + c] = end(c);
+            added[velocity + c] = end(c) * (sigma * tau);
+        }
+    }
+    let panels = columns.count().div_ceil(PANEL);
+    for (i, added) in scratch.added.iter().enumerate() {
         let k: [f64; 6] = std::array::from_fn(|r| {
             if r < 3 {
                 local.com[(i, r)]
@@ -1149,28 +1186,28 @@ fn sampled_box_jacobian(
                 local.base[(i, r - 3)]
             }
         });
-        let row = &mut row[..count];
-        for (o, b) in row.iter_mut().zip(&chained[0][..count]) {
-            *o = k[0] * b;
-        }
-        for r in 1..6 {
-            for (o, b) in row.iter_mut().zip(&chained[r][..count]) {
-                *o += k[r] * b;
+        for q in 0..panels {
+            let span = q * PANEL..(q + 1) * PANEL;
+            let panel = |r: usize| -> &[f64] { &scratch.chained[r][span.clone()] };
+            let mut entries = [0.0; PANEL];
+            for (e, b) in entries.iter_mut().zip(panel(0)) {
+                *e = k[0] * b;
             }
-        }
-        let end = |c: usize| local.end[(i, c)];
-        // The end's own position, and its motion σ τ v_l.
-        row[columns.duration()] += end(0) * moved[0] + end(1) * moved[1] + end(2) * moved[2];
-        let at = columns.end_position(l);
-        for c in 0..3 {
-            row[at + c] += end(c);
-        }
-        for e in 0..columns.n_ends {
-            let at = columns.end_input(e);
-            for c in 0..3 {
-                row[at + c] = if e == l { end(c) * (sigma * tau) } else { 0.0 };
+            for (r, &k) in k.iter().enumerate().skip(1) {
+                for (e, b) in entries.iter_mut().zip(panel(r)) {
+                    *e += k * b;
+                }
             }
+            for (e, a) in entries.iter_mut().zip(&added[span.clone()]) {
+                *e += a;
+            }
+            put(i, q, &entries);
         }
+    }
+    for added in scratch.added.iter_mut() {
+        added[columns.duration()] = 0.0;
+        added[position..position + 3].fill(0.0);
+        added[velocity..velocity + 3].fill(0.0);
     }
 }
 

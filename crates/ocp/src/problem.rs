@@ -1133,15 +1133,16 @@ impl Problem for SbcdProblem {
         let sampled;
         let samples: &[BoxSample<'_>] = if self.interior_rows {
             let n_div = d.params.rotation_substeps;
-            let at: [usize; constraint::BOX_SAMPLES] =
-                std::array::from_fn(|j| constraint::box_sample_boundary(j, n_div));
-            self.model.boundary_jacobians(
-                x.as_slice(),
-                u.as_slice(),
-                &mut data.transition,
-                &at,
-                &mut data.boundaries,
-            );
+            for (j, out) in data.boundaries.iter_mut().enumerate() {
+                let i = constraint::box_sample_boundary(j, n_div);
+                self.model.boundary_jacobian(
+                    x.as_slice(),
+                    u.as_slice(),
+                    &mut data.transition,
+                    i,
+                    out,
+                );
+            }
             let (x, u) = (x.as_slice(), u.as_slice());
             sampled = self.box_samples(x, u, &mut data.transition, Some(&data.boundaries));
             &sampled

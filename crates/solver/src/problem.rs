@@ -162,16 +162,9 @@ impl CompactJacobian {
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.values[self.index(i, j)]
     }
-    /// Writes `values` into compact row `i`, columns `0 … values.len()` (at
-    /// most the columns): a panel's entries of the row as one slice.
-    #[inline]
-    pub fn put_row(&mut self, i: usize, values: &[f64]) {
-        debug_assert!(values.len() <= self.columns.len(), "columns past the last");
-        for (q, chunk) in values.chunks(dense::SYRK_BLOCK).enumerate() {
-            let at = self.index(i, q * dense::SYRK_BLOCK);
-            self.values[at..at + chunk.len()].copy_from_slice(chunk);
-        }
-    }
+    /// Columns per panel: a row's entries of columns `q P … q P + P − 1`
+    /// lie side by side from [`CompactJacobian::index`]`(i, q P)`.
+    pub const PANEL_COLUMNS: usize = dense::SYRK_BLOCK;
     /// All entries, at [`CompactJacobian::index`].
     pub fn values_mut(&mut self) -> &mut [f64] {
         &mut self.values

@@ -162,19 +162,9 @@ impl CompactJacobian {
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.values[self.index(i, j)]
     }
-    /// Writes `values` into compact column `j`, rows `first …` in turn
-    /// (all within the rows).
-    #[inline]
-    pub fn put_rows(&mut self, first: usize, j: usize, values: &[f64]) {
-        debug_assert!(
-            first + values.len() <= self.rows.len(),
-            "rows past the last"
-        );
-        let at = self.index(first, j);
-        for (i, &v) in values.iter().enumerate() {
-            self.values[at + i * dense::SYRK_BLOCK] = v;
-        }
-    }
+    /// Columns per panel: a row's entries of columns `q P … q P + P − 1`
+    /// lie side by side from [`CompactJacobian::index`]`(i, q P)`.
+    pub const PANEL_COLUMNS: usize = dense::SYRK_BLOCK;
     /// All entries, at [`CompactJacobian::index`].
     pub fn values_mut(&mut self) -> &mut [f64] {
         &mut self.values

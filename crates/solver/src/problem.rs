@@ -39,8 +39,9 @@ use crate::dense;
 /// [`Problem::dynamics_pattern`] at every knot may write that pattern's
 /// entries alone. When `compact` is active (the
 /// solver's own buffers, [`Problem::compact_rows`]), the compact rows'
-/// Jacobians go there instead, and their rows of `constraint_x`,
-/// `constraint_u` are zeros.
+/// Jacobians go there instead, and the solver reads nothing of their
+/// rows of `constraint_x`, `constraint_u` (the problem may leave them as
+/// they are).
 #[derive(Debug, Clone)]
 pub struct KnotDerivatives {
     /// ∂x_{k+1}/∂x_k (left perturbations on both sides).

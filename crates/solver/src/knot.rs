@@ -249,7 +249,7 @@ pub(crate) fn linearize_knot<P: Problem>(
     mode: BarrierCurvature,
     order: Order,
 ) -> bool {
-    kw.prefetch_linearize();
+    kw.prefetch_linearize(problem, knot);
     let nc = kw.nc;
     if nc == 0 {
         // Without constraint rows the knot's own buffers have the problem's

@@ -335,9 +335,10 @@ pub trait Problem: Sync {
 
     /// Hints that the passes use `data`, knot `knot`'s scratch, next: a
     /// problem prefetches the buffers its [`Problem::step`] and cost read
-    /// and write ([`crate::prefetch`]). The solver calls it a knot ahead,
-    /// only for horizons whose per-knot blocks outgrow the cache (default:
-    /// nothing). A hint changes no value.
+    /// and write ([`crate::prefetch`]). The solver calls it a knot ahead in
+    /// a trial and at the start of the knot's linearisation, only for
+    /// horizons whose per-knot blocks outgrow the cache (default: nothing).
+    /// A hint changes no value.
     fn prefetch_knot_data(&self, knot: usize, data: &Self::KnotData) {
         let _ = (knot, data);
     }

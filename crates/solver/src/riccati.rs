@@ -250,6 +250,7 @@ impl<D> Workspace<D> {
         let mut decrease = 0.0;
         let mut feedforward_norm: f64 = 0.0;
         for k in (0..n).rev() {
+            ws.prefetch_chord(k);
             let kw = &ws.knots[k];
             let d = &kw.derivs;
             let (vx_now, vx_rest) = ws.vx.split_at_mut(k + 1);
@@ -309,6 +310,7 @@ impl<D> Workspace<D> {
             ws.soc_residual[n].as_slice(),
         );
         for k in (0..n).rev() {
+            ws.prefetch_soc_backward(k);
             let kw = &ws.knots[k];
             let v = ws.soc_v.as_slice();
             kw.f_gemv_tn(Jacobian::Input, ws.soc_qu.as_mut_slice(), 1.0, v, 0.0);
@@ -340,6 +342,7 @@ impl<D> Workspace<D> {
         // δu^s_k = k^s_k + K_k δx^s_k, δx^s_{k+1} = F_x δx^s_k + F_u δu^s_k + r_{k+1}.
         ws.soc_dx[0].as_mut_slice().fill(0.0);
         for k in 0..n {
+            ws.prefetch_soc_step(k);
             let kw = &ws.knots[k];
             let (done, rest) = ws.soc_dx.split_at_mut(k + 1);
             let dx = done[k].as_slice();

@@ -105,7 +105,7 @@ impl<D> Workspace<D> {
         self.trial_states[0].copy_from(&self.states[0]);
         self.trial_gaps[0].as_mut_slice().fill(0.0);
         for k in 0..n {
-            self.prefetch_trial(problem, k);
+            self.prefetch_trial(problem, k, corrected);
             self.trial_input(problem, pass, k, alpha, corrected);
             let ev = evaluate_knot(
                 problem,

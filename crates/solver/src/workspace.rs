@@ -447,6 +447,23 @@ impl<D> Workspace<D> {
 const PREFETCH_AHEAD: usize = 1;
 
 impl<D> KnotWork<D> {
+    /// Prefetches the knot's own fields (where its buffers are and their
+    /// sizes), which the hints on its buffers read first: asked for one
+    /// knot before those hints, so that they do not wait on a miss.
+    fn prefetch_fields(&self) {
+        let d = &self.derivs;
+        for block in [&d.fx, &d.fu, &d.cost_xx, &d.cost_uu, &d.cost_ux] {
+            dense::prefetch_start(block);
+        }
+        for v in [&d.cost_x, &d.cost_u, &self.g, &self.x_next] {
+            dense::prefetch_start(v);
+        }
+        dense::prefetch_start(&self.fx_sparse);
+        dense::prefetch_start(&self.fu_sparse);
+        dense::prefetch_start(&self.late_rows);
+        dense::prefetch_start(&self.data);
+    }
+
     /// Prefetches the knot's cost terms: gradients and Hessian blocks.
     fn prefetch_cost_terms(&self) {
         dense::prefetch_start(&self.derivs);
@@ -463,6 +480,12 @@ impl<D> KnotWork<D> {
     /// model along the step read: the cost terms and `F` as stored.
     fn prefetch_derivatives(&self) {
         self.prefetch_cost_terms();
+        self.prefetch_dynamics();
+    }
+
+    /// Prefetches `F` as stored: its non-zeros when `sparse_dynamics`,
+    /// else the dense matrices.
+    fn prefetch_dynamics(&self) {
         dense::prefetch_start(&self.fx_sparse);
         if self.sparse_dynamics {
             self.fx_sparse.prefetch();
@@ -473,14 +496,17 @@ impl<D> KnotWork<D> {
         }
     }
 
-    /// Prefetches, at the start of the knot's linearisation, what it writes
-    /// after the problem's derivatives (its rows' values and multipliers,
-    /// its stored `F`) and the cost terms it swaps out for the next knot's
-    /// linearisation to overwrite.
-    pub(crate) fn prefetch_linearize(&self) {
+    /// Prefetches, at the start of the knot's linearisation, the problem's
+    /// data for the knot ([`Problem::prefetch_knot_data`]: its lines asked
+    /// for at once, not one miss at a time as the derivatives reach them),
+    /// what the linearisation writes after the problem's derivatives (its
+    /// rows' values and multipliers, its stored `F`) and the cost terms it
+    /// swaps out for the next knot's linearisation to overwrite.
+    pub(crate) fn prefetch_linearize<P: Problem<KnotData = D>>(&self, problem: &P, knot: usize) {
         if !self.prefetch {
             return;
         }
+        problem.prefetch_knot_data(knot, &self.data);
         self.prefetch_cost_terms();
         if self.fixed_pattern {
             self.fx_sparse.prefetch();
@@ -493,6 +519,14 @@ impl<D> KnotWork<D> {
 }
 
 impl<D> Workspace<D> {
+    /// Prefetches the fields of knot `j`, if there is one
+    /// ([`KnotWork::prefetch_fields`]).
+    fn prefetch_knot_fields(&self, j: Option<usize>) {
+        if let Some(kw) = j.and_then(|j| self.knots.get(j)) {
+            kw.prefetch_fields();
+        }
+    }
+
     /// Prefetches what the backward pass reads and writes at the knot it
     /// reaches [`PREFETCH_AHEAD`] after knot `k` (it walks down).
     pub(crate) fn prefetch_backward(&self, k: usize) {
@@ -502,6 +536,7 @@ impl<D> Workspace<D> {
         let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
             return;
         };
+        self.prefetch_knot_fields(j.checked_sub(1));
         self.knots[j].prefetch_derivatives();
         // Written at knot j: V_xx's buffer at j + 1 is swapped in as the
         // scratch Q_xx when knot j + 1 ends.
@@ -518,6 +553,80 @@ impl<D> Workspace<D> {
         }
     }
 
+    /// Prefetches what the chord model reads and writes at the knot it
+    /// reaches [`PREFETCH_AHEAD`] after knot `k` (it walks down): the
+    /// gradients, `F` as stored, the last backward pass's `L`, `K` and
+    /// `V_xx`, and the vectors.
+    pub(crate) fn prefetch_chord(&self, k: usize) {
+        if !self.prefetch {
+            return;
+        }
+        let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
+            return;
+        };
+        self.prefetch_knot_fields(j.checked_sub(1));
+        let kw = &self.knots[j];
+        dense::prefetch_start(&kw.derivs);
+        dense::prefetch(kw.derivs.cost_x.as_slice());
+        dense::prefetch(kw.derivs.cost_u.as_slice());
+        kw.prefetch_dynamics();
+        for block in [&self.factors[j], &self.feedback[j], &self.vxx[j]] {
+            dense::prefetch(block.as_slice());
+        }
+        for v in [
+            &self.feedforward[j],
+            &self.value_gradient[j],
+            &self.vx[j],
+            &self.gaps[j],
+        ] {
+            dense::prefetch(v.as_slice());
+        }
+    }
+
+    /// Prefetches what the second-order correction's recursion reads and
+    /// writes at the knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it
+    /// walks down): `F` as stored, `L`, `K`, `V_xx` and the residual.
+    pub(crate) fn prefetch_soc_backward(&self, k: usize) {
+        if !self.prefetch {
+            return;
+        }
+        let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
+            return;
+        };
+        self.prefetch_knot_fields(j.checked_sub(1));
+        self.knots[j].prefetch_dynamics();
+        for block in [&self.factors[j], &self.feedback[j], &self.vxx[j]] {
+            dense::prefetch(block.as_slice());
+        }
+        for v in [&self.soc_feedforward[j], &self.soc_residual[j]] {
+            dense::prefetch(v.as_slice());
+        }
+    }
+
+    /// Prefetches what the second-order correction's step reads and
+    /// writes at the knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it
+    /// walks up): `F` as stored, `K` and the vectors.
+    pub(crate) fn prefetch_soc_step(&self, k: usize) {
+        if !self.prefetch {
+            return;
+        }
+        let j = k + PREFETCH_AHEAD;
+        if j >= self.horizon {
+            return;
+        }
+        self.prefetch_knot_fields(Some(j + 1));
+        self.knots[j].prefetch_dynamics();
+        dense::prefetch(self.feedback[j].as_slice());
+        for v in [
+            &self.soc_feedforward[j],
+            &self.soc_du[j],
+            &self.soc_residual[j + 1],
+            &self.soc_dx[j + 1],
+        ] {
+            dense::prefetch(v.as_slice());
+        }
+    }
+
     /// Prefetches what the model along the step reads and writes at the
     /// knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it walks up).
     pub(crate) fn prefetch_model(&self, k: usize) {
@@ -528,6 +637,7 @@ impl<D> Workspace<D> {
         if j >= self.horizon {
             return;
         }
+        self.prefetch_knot_fields(Some(j + 1));
         self.knots[j].prefetch_derivatives();
         dense::prefetch(self.feedback[j].as_slice());
         for v in [
@@ -541,9 +651,15 @@ impl<D> Workspace<D> {
     }
 
     /// Prefetches what a trial point reads and writes at knot `k + 1`
-    /// while knot `k` is evaluated (it walks up): the iterate and its step,
-    /// the trial's own vectors, and the knot's rows and next state.
-    pub(crate) fn prefetch_trial<P: Problem<KnotData = D>>(&self, problem: &P, k: usize) {
+    /// while knot `k` is evaluated (it walks up): the iterate and its step
+    /// (`corrected`: the correction's step too), the trial's own vectors,
+    /// and the knot's rows and next state.
+    pub(crate) fn prefetch_trial<P: Problem<KnotData = D>>(
+        &self,
+        problem: &P,
+        k: usize,
+        corrected: bool,
+    ) {
         if !self.prefetch {
             return;
         }
@@ -551,6 +667,7 @@ impl<D> Workspace<D> {
         if j > self.horizon {
             return;
         }
+        self.prefetch_knot_fields(Some(j + 1));
         let kw = &self.knots[j];
         dense::prefetch_start(kw);
         problem.prefetch_knot_data(j, &kw.data);
@@ -567,6 +684,12 @@ impl<D> Workspace<D> {
         if j < self.horizon {
             for v in [&self.inputs[j], &self.step_du[j], &self.trial_inputs[j]] {
                 dense::prefetch(v.as_slice());
+            }
+        }
+        if corrected {
+            dense::prefetch(self.soc_dx[j].as_slice());
+            if j < self.horizon {
+                dense::prefetch(self.soc_du[j].as_slice());
             }
         }
         dense::prefetch(&kw.late_rows);

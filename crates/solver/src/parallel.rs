@@ -5,9 +5,20 @@
 //! Each call of the per-knot function touches only its own knot, so the
 //! results are bitwise the same whichever way a phase runs; the choice only
 //! moves time.
+//!
+//! Between two phases a solve runs serially for a millisecond or more (the
+//! backward and forward passes), long enough for an idle rayon worker to
+//! go to sleep; waking it then costs 0.1–0.3 ms at the start of the next
+//! phase on this machine's VM, a large part of a linearisation of 96 knots.
+//! So while a solve runs in the pool, one worker stays on [`Standby`]: it
+//! polls the pool for the phases' chunks, parks once it has found none for
+//! [`SPIN_LIMIT`], is unparked by the next phase, and returns when the
+//! solve ends; no thread spins between solves.
 
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Instant;
+use std::thread::Thread;
+use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 
@@ -23,8 +34,130 @@ const PROBES: u32 = 2;
 const PROBE_PERIOD: u32 = 32;
 /// Chunks of knots per thread in a pooled phase: finer than one share per
 /// thread, so that the chunks a late worker does not take are run by the
-/// thread that is already busy.
-const CHUNKS_PER_THREAD: usize = 4;
+/// thread that is already busy, and the two threads end their last chunks
+/// close together (16 against 4: two threads' linearisation of 96 knots
+/// 1.64× one against 1.54×, medians of 10 rounds on a quiet machine).
+const CHUNKS_PER_THREAD: usize = 16;
+/// How long the worker on standby polls without finding a chunk before it
+/// parks: longer than the serial passes between two linearisations of the
+/// walk at N = 96 (about 1.3 ms), so that those find it awake.
+const SPIN_LIMIT: Duration = Duration::from_millis(4);
+/// Fruitless polls between two looks at the clock.
+const POLLS_PER_CLOCK_READ: u32 = 64;
+
+/// What keeps one worker of the pool polling for the phases' chunks while
+/// a solve runs, and parks and wakes it.
+#[derive(Default)]
+struct Standby {
+    /// Set when the solve has ended: the worker on standby returns.
+    solve_over: AtomicBool,
+    /// Pooled phases begun, so that a worker about to park sees one that
+    /// began meanwhile.
+    phases: AtomicU64,
+    /// The worker on standby while it is parked (or about to park).
+    parked: Mutex<Option<Thread>>,
+}
+
+impl Standby {
+    /// Polls the pool for jobs and runs them until the solve ends, parking
+    /// after [`SPIN_LIMIT`] without one. Runs as the second half of the
+    /// `join` the solve is the first half of; the first steal from the
+    /// solving thread's queue takes it (a stealer takes the oldest job), so
+    /// it never runs nested inside a phase. The solving thread runs it
+    /// itself only when no worker took it before the solve ended, and then
+    /// it returns at once.
+    fn serve(&self) {
+        let mut idle_since = Instant::now();
+        let mut idle_polls = 0u32;
+        while !self.solve_over.load(Ordering::Acquire) {
+            if rayon::yield_now() == Some(rayon::Yield::Executed) {
+                idle_since = Instant::now();
+                idle_polls = 0;
+                continue;
+            }
+            idle_polls = idle_polls.wrapping_add(1);
+            if idle_polls.is_multiple_of(POLLS_PER_CLOCK_READ) && idle_since.elapsed() > SPIN_LIMIT
+            {
+                self.park();
+                idle_since = Instant::now();
+            }
+            // Leave the core to any other thread that is ready to run.
+            std::thread::yield_now();
+        }
+    }
+
+    /// Parks the calling worker until [`Standby::wake`] (or a spurious
+    /// wake-up): it leaves its handle, then looks again whether a phase
+    /// began or the solve ended, so no wake-up is lost.
+    fn park(&self) {
+        let phases = self.phases.load(Ordering::Acquire);
+        *self.lock_parked() = Some(std::thread::current());
+        let news = self.phases.load(Ordering::Acquire) != phases
+            || self.solve_over.load(Ordering::Acquire);
+        if !news {
+            std::thread::park();
+        }
+        self.lock_parked().take();
+    }
+
+    /// Unparks the worker on standby if it is parked.
+    fn wake(&self) {
+        if let Some(worker) = self.lock_parked().take() {
+            worker.unpark();
+        }
+    }
+
+    /// Called at the start of a pooled phase.
+    fn phase_begins(&self) {
+        self.phases.fetch_add(1, Ordering::Release);
+        self.wake();
+    }
+
+    fn lock_parked(&self) -> std::sync::MutexGuard<'_, Option<Thread>> {
+        self.parked.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// Ends the standby when dropped: when the solve returns, and when it
+/// unwinds (`join` waits for the standby before passing a panic on).
+struct SolveOver<'a>(&'a Standby);
+
+impl Drop for SolveOver<'_> {
+    fn drop(&mut self) {
+        self.0.solve_over.store(true, Ordering::Release);
+        self.0.wake();
+    }
+}
+
+/// The pool a solve runs in, with its worker on standby.
+pub(crate) struct SolvePool {
+    pool: Arc<rayon::ThreadPool>,
+    standby: Arc<Standby>,
+}
+
+impl SolvePool {
+    /// Runs `solve` on a worker of the pool while another stands by for
+    /// the phases' chunks. Returns its result and the wall-clock cost of
+    /// entering and leaving: from the request to the solve's start, plus
+    /// from its end to the return (the worker on standby's included).
+    pub fn run<R: Send>(&self, solve: impl FnOnce() -> R + Send) -> (R, f64) {
+        let asked = Instant::now();
+        let (result, entered_s, left) = self.pool.install(|| {
+            let entered_s = asked.elapsed().as_secs_f64();
+            self.standby.solve_over.store(false, Ordering::Release);
+            let ((result, left), ()) = rayon::join(
+                || {
+                    let _over = SolveOver(&self.standby);
+                    let result = solve();
+                    (result, Instant::now())
+                },
+                || self.standby.serve(),
+            );
+            (result, entered_s, left)
+        });
+        (result, entered_s + left.elapsed().as_secs_f64())
+    }
+}
 
 /// A knot-parallel phase of an iteration; each keeps its own timings.
 #[derive(Clone, Copy)]
@@ -113,6 +246,7 @@ pub(crate) struct KnotParallelism {
     /// `threads` workers; a solve runs on one of them (see
     /// [`KnotParallelism::install_pool`]), which takes part in every phase.
     pool: Option<Arc<rayon::ThreadPool>>,
+    standby: Arc<Standby>,
     timings: [Timings; 2],
     /// Solves started with a pool, for the periodic re-probe.
     solves: u32,
@@ -145,30 +279,35 @@ impl KnotParallelism {
         };
         Ok(Self {
             pool,
+            standby: Arc::default(),
             timings: [Timings::NONE; 2],
             solves: 0,
             entry_cost_s: f64::INFINITY,
         })
     }
 
-    /// The pool the next solve runs in, if any: `pool.install(solve)`,
-    /// with the cost of entering it reported by
-    /// [`KnotParallelism::record_entry`].
+    /// The pool the next solve runs in, if any: `pool.run(solve)`, with the
+    /// cost of entering it reported by [`KnotParallelism::record_entry`].
     ///
     /// Inside the pool the phases split their knots with `join`, whose jobs
     /// live on the stack: no allocation per phase, where a scope's spawned
     /// jobs are boxed. A worker that wakes late only takes the chunks that
     /// are left, so a phase is never much slower than the solving thread
-    /// alone. Entering the pool costs two wake-ups (the worker's, then the
-    /// caller's: 0.1–0.3 ms on this machine's VM) and queues one job in
+    /// alone. Entering the pool costs two wake-ups (a worker's, then the
+    /// caller's: 0.1–0.3 ms on this machine's VM; the worker on standby
+    /// wakes meanwhile) and queues one job in
     /// rayon's injector, which allocates a block every 63 jobs, none per
     /// iteration. So a solve enters the pool while its phases are being
     /// timed, and after that only when what the pool saved them over the
     /// last solve exceeds the cost of entering; otherwise it runs on the
     /// caller's thread. One solve in [`PROBE_PERIOD`] still enters and
     /// times each phase on the pool once, in case the work grew.
-    pub fn install_pool(&mut self) -> Option<Arc<rayon::ThreadPool>> {
+    pub fn install_pool(&mut self) -> Option<SolvePool> {
         let pool = self.pool.as_ref()?;
+        let solve_pool = || SolvePool {
+            pool: Arc::clone(pool),
+            standby: Arc::clone(&self.standby),
+        };
         self.solves = self.solves.wrapping_add(1);
         for t in &mut self.timings {
             t.calls_last_solve = std::mem::take(&mut t.calls_this_solve);
@@ -176,13 +315,13 @@ impl KnotParallelism {
         let probing = self.timings.iter().any(Timings::probing);
         let saving: f64 = self.timings.iter().map(Timings::saving_per_solve).sum();
         if probing || saving > self.entry_cost_s {
-            return Some(Arc::clone(pool));
+            return Some(solve_pool());
         }
         if self.solves.is_multiple_of(PROBE_PERIOD) {
             for t in &mut self.timings {
                 t.force_probe = true;
             }
-            return Some(Arc::clone(pool));
+            return Some(solve_pool());
         }
         None
     }
@@ -256,6 +395,7 @@ impl KnotParallelism {
         let pooled = timings.use_pool();
         let start = Instant::now();
         if pooled {
+            self.standby.phase_begins();
             let chunk = knots
                 .len()
                 .div_ceil(pool.current_num_threads() * CHUNKS_PER_THREAD)
@@ -344,5 +484,50 @@ mod tests {
         assert_eq!(p.install_pool().is_some(), periodic);
         // No pool with one thread.
         assert!(KnotParallelism::new(1).unwrap().install_pool().is_none());
+    }
+
+    #[test]
+    fn the_worker_on_standby_parks_when_idle_and_a_phase_wakes_it() {
+        let mut p = KnotParallelism::new(2).unwrap();
+        let pool = p.install_pool().expect("untimed phases enter the pool");
+        let standby = &pool.standby;
+        let patience = Duration::from_secs(20);
+        let ((), _) = pool.run(|| {
+            let since = Instant::now();
+            while standby.lock_parked().is_none() {
+                assert!(since.elapsed() < patience, "the worker never parked");
+                std::thread::sleep(SPIN_LIMIT / 4);
+            }
+            // Parked, the worker is no sleeper rayon knows of: only the
+            // phase's wake-up lets it take the half of this `join` that
+            // the solving thread waits for.
+            standby.phase_begins();
+            let taken = AtomicBool::new(false);
+            rayon::join(
+                || {
+                    let since = Instant::now();
+                    while !taken.load(Ordering::Acquire) {
+                        assert!(since.elapsed() < patience, "no worker took the job");
+                        std::hint::spin_loop();
+                    }
+                },
+                || taken.store(true, Ordering::Release),
+            );
+        });
+        // The solve ended: the worker returned and stays parked no more.
+        assert!(standby.solve_over.load(Ordering::Acquire));
+        assert!(standby.lock_parked().is_none());
+    }
+
+    #[test]
+    fn a_panicking_solve_ends_the_standby_and_the_pool_serves_the_next() {
+        let mut p = KnotParallelism::new(2).unwrap();
+        let pool = p.install_pool().expect("untimed phases enter the pool");
+        let failed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            pool.run(|| -> u32 { panic!("the solve failed") })
+        }));
+        assert!(failed.is_err());
+        let (answer, _) = pool.run(|| 7);
+        assert_eq!(answer, 7);
     }
 }

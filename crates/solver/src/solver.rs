@@ -395,13 +395,8 @@ impl<P: Problem> Solver<P> {
         // stack-allocated `join` jobs (see `KnotParallelism::install_pool`).
         let mut report = match self.parallel.install_pool() {
             Some(pool) => {
-                let asked = Instant::now();
-                let (report, entered_s, left) = pool.install(|| {
-                    let entered_s = seconds_since(asked);
-                    let report = self.run(problem, observer, start, warm);
-                    (report, entered_s, Instant::now())
-                });
-                self.parallel.record_entry(entered_s + seconds_since(left));
+                let (report, entry_s) = pool.run(|| self.run(problem, observer, start, warm));
+                self.parallel.record_entry(entry_s);
                 report
             }
             None => self.run(problem, observer, start, warm),

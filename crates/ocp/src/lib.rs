@@ -44,10 +44,11 @@ pub use definition::{
     BarrierParams, EndLimits, Limits, OcpDefinition, OcpError, Trajectory, Weights,
 };
 pub use problem::{
-    INTERIOR_ROWS_BOUNDARY_STEP, INTERIOR_ROWS_LATE_EXPONENT, INTERIOR_ROWS_LATE_SCALE,
-    INTERIOR_ROWS_LATE_STAGE, MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS, SHORTEST_REMAINDER,
-    SbcdKnotData, SbcdProblem, bounds, check_input_bounds, check_state_bounds, duration_range,
-    validate_ends,
+    INTERIOR_ROWS_ARMIJO, INTERIOR_ROWS_BOUNDARY_STEP, INTERIOR_ROWS_LATE_EXPONENT,
+    INTERIOR_ROWS_LATE_SCALE, INTERIOR_ROWS_LATE_STAGE, INTERIOR_ROWS_STAGE_TOLERANCE,
+    INTERIOR_ROWS_WEIGHT_EXPONENT, MAX_ENDS, MAX_INTERVALS, SBCD_MAX_ITERATIONS,
+    SHORTEST_REMAINDER, SbcdKnotData, SbcdProblem, bounds, check_input_bounds, check_state_bounds,
+    duration_range, validate_ends,
 };
 pub use solution::SolutionFigures;
 pub use window::WindowSource;

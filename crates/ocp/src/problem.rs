@@ -31,16 +31,30 @@ pub const SBCD_MAX_ITERATIONS: usize = 3000;
 pub const INTERIOR_ROWS_LATE_STAGE: usize = 1;
 
 /// Their threshold's factor over the other rows' as they enter.
-pub const INTERIOR_ROWS_LATE_SCALE: f64 = 100.0;
+pub const INTERIOR_ROWS_LATE_SCALE: f64 = 300.0;
 
 /// The exponent `e` of their threshold `S δ (w/w₀)^(e−1)`: the factor
-/// shrinks to 25 at the final weight.
-pub const INTERIOR_ROWS_LATE_EXPONENT: f64 = 1.2;
+/// shrinks to 38 at the final weight.
+pub const INTERIOR_ROWS_LATE_EXPONENT: f64 = 1.15;
 
-/// The line search's boundary trial with them on, at the last two stages.
+/// The superlinear exponent of the barrier's stages with them on (the
+/// default 1.5): smaller steps of the weight between the stages at which
+/// those rows are still outside (measured with the next two in
+/// docs/problem.md, section 5, "The recipe searched").
+pub const INTERIOR_ROWS_WEIGHT_EXPONENT: f64 = 1.4;
+
+/// A stage ends at a predicted decrease below this times its weight with
+/// them on (the default 10): the stages before the last end sooner.
+pub const INTERIOR_ROWS_STAGE_TOLERANCE: f64 = 20.0;
+
+/// The Armijo constant with them on (the default 1e-4): a step must
+/// achieve a tenth of its predicted merit decrease.
+pub const INTERIOR_ROWS_ARMIJO: f64 = 0.1;
+
+/// The line search's boundary trial with them on, at the last three stages.
 pub const INTERIOR_ROWS_BOUNDARY_STEP: BoundaryStep = BoundaryStep {
     fraction: 0.99,
-    largest_weight: 1e-6,
+    largest_weight: 1e-4,
 };
 
 /// Per-knot scratch of the SBCD problem.
@@ -724,15 +738,20 @@ impl SbcdProblem {
     /// that converges from the reference guess on every shipped task
     /// (docs/problem.md, section 5, "One solve, the rows late"): those rows
     /// enter at barrier stage [`INTERIOR_ROWS_LATE_STAGE`] with their own
-    /// threshold ([`INTERIOR_ROWS_LATE_SCALE`], [`INTERIOR_ROWS_LATE_EXPONENT`])
-    /// and the line search takes the boundary trial at the last stages
-    /// ([`INTERIOR_ROWS_BOUNDARY_STEP`]).
+    /// threshold ([`INTERIOR_ROWS_LATE_SCALE`], [`INTERIOR_ROWS_LATE_EXPONENT`]),
+    /// the barrier's stages are their own ([`INTERIOR_ROWS_WEIGHT_EXPONENT`],
+    /// [`INTERIOR_ROWS_STAGE_TOLERANCE`]), the line search is stricter
+    /// ([`INTERIOR_ROWS_ARMIJO`]) and takes the boundary trial at the last
+    /// stages ([`INTERIOR_ROWS_BOUNDARY_STEP`]).
     pub fn solver_settings(&self) -> Settings {
         let mut settings = self.knot_row_settings();
         if self.interior_rows {
             settings.barrier.late_rows_stage = INTERIOR_ROWS_LATE_STAGE;
             settings.barrier.late_rows_threshold_scale = INTERIOR_ROWS_LATE_SCALE;
             settings.barrier.late_rows_threshold_exponent = INTERIOR_ROWS_LATE_EXPONENT;
+            settings.barrier.weight_exponent = INTERIOR_ROWS_WEIGHT_EXPONENT;
+            settings.barrier.stage_tolerance = INTERIOR_ROWS_STAGE_TOLERANCE;
+            settings.armijo = INTERIOR_ROWS_ARMIJO;
             settings.boundary_step = Some(INTERIOR_ROWS_BOUNDARY_STEP);
         }
         settings

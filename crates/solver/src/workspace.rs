@@ -530,19 +530,48 @@ impl<D> Workspace<D> {
     /// Prefetches what the backward pass reads and writes at the knot it
     /// reaches [`PREFETCH_AHEAD`] after knot `k` (it walks down).
     pub(crate) fn prefetch_backward(&self, k: usize) {
-        if !self.prefetch {
-            return;
-        }
-        let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
+        let Some(j) = self.knot_ahead_down(k) else {
             return;
         };
-        self.prefetch_knot_fields(j.checked_sub(1));
         self.knots[j].prefetch_derivatives();
         // Written at knot j: V_xx's buffer at j + 1 is swapped in as the
         // scratch Q_xx when knot j + 1 ends.
         for block in [&self.vxx[j + 1], &self.feedback[j], &self.factors[j]] {
             dense::prefetch(block.as_slice());
         }
+        self.prefetch_value_vectors(j);
+    }
+
+    /// The knot a pass walking down reaches [`PREFETCH_AHEAD`] after knot
+    /// `k`, with the fields of the one after it asked for; `None` when the
+    /// hints are off or there is none.
+    fn knot_ahead_down(&self, k: usize) -> Option<usize> {
+        if !self.prefetch {
+            return None;
+        }
+        let j = k.checked_sub(PREFETCH_AHEAD)?;
+        self.prefetch_knot_fields(j.checked_sub(1));
+        Some(j)
+    }
+
+    /// The interval a pass walking up reaches [`PREFETCH_AHEAD`] after
+    /// knot `k`, with the fields of the knot after it asked for; `None`
+    /// when the hints are off or there is none.
+    fn knot_ahead_up(&self, k: usize) -> Option<usize> {
+        if !self.prefetch {
+            return None;
+        }
+        let j = k + PREFETCH_AHEAD;
+        if j >= self.horizon {
+            return None;
+        }
+        self.prefetch_knot_fields(Some(j + 1));
+        Some(j)
+    }
+
+    /// Prefetches knot `j`'s feedforward, value gradients and gap, which
+    /// the backward pass and the chord model both read or write.
+    fn prefetch_value_vectors(&self, j: usize) {
         for v in [
             &self.feedforward[j],
             &self.vx[j],
@@ -558,13 +587,9 @@ impl<D> Workspace<D> {
     /// gradients, `F` as stored, the last backward pass's `L`, `K` and
     /// `V_xx`, and the vectors.
     pub(crate) fn prefetch_chord(&self, k: usize) {
-        if !self.prefetch {
-            return;
-        }
-        let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
+        let Some(j) = self.knot_ahead_down(k) else {
             return;
         };
-        self.prefetch_knot_fields(j.checked_sub(1));
         let kw = &self.knots[j];
         dense::prefetch_start(&kw.derivs);
         dense::prefetch(kw.derivs.cost_x.as_slice());
@@ -573,27 +598,16 @@ impl<D> Workspace<D> {
         for block in [&self.factors[j], &self.feedback[j], &self.vxx[j]] {
             dense::prefetch(block.as_slice());
         }
-        for v in [
-            &self.feedforward[j],
-            &self.value_gradient[j],
-            &self.vx[j],
-            &self.gaps[j],
-        ] {
-            dense::prefetch(v.as_slice());
-        }
+        self.prefetch_value_vectors(j);
     }
 
     /// Prefetches what the second-order correction's recursion reads and
     /// writes at the knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it
     /// walks down): `F` as stored, `L`, `K`, `V_xx` and the residual.
     pub(crate) fn prefetch_soc_backward(&self, k: usize) {
-        if !self.prefetch {
-            return;
-        }
-        let Some(j) = k.checked_sub(PREFETCH_AHEAD) else {
+        let Some(j) = self.knot_ahead_down(k) else {
             return;
         };
-        self.prefetch_knot_fields(j.checked_sub(1));
         self.knots[j].prefetch_dynamics();
         for block in [&self.factors[j], &self.feedback[j], &self.vxx[j]] {
             dense::prefetch(block.as_slice());
@@ -607,14 +621,9 @@ impl<D> Workspace<D> {
     /// writes at the knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it
     /// walks up): `F` as stored, `K` and the vectors.
     pub(crate) fn prefetch_soc_step(&self, k: usize) {
-        if !self.prefetch {
+        let Some(j) = self.knot_ahead_up(k) else {
             return;
-        }
-        let j = k + PREFETCH_AHEAD;
-        if j >= self.horizon {
-            return;
-        }
-        self.prefetch_knot_fields(Some(j + 1));
+        };
         self.knots[j].prefetch_dynamics();
         dense::prefetch(self.feedback[j].as_slice());
         for v in [
@@ -630,14 +639,9 @@ impl<D> Workspace<D> {
     /// Prefetches what the model along the step reads and writes at the
     /// knot it reaches [`PREFETCH_AHEAD`] after knot `k` (it walks up).
     pub(crate) fn prefetch_model(&self, k: usize) {
-        if !self.prefetch {
+        let Some(j) = self.knot_ahead_up(k) else {
             return;
-        }
-        let j = k + PREFETCH_AHEAD;
-        if j >= self.horizon {
-            return;
-        }
-        self.prefetch_knot_fields(Some(j + 1));
+        };
         self.knots[j].prefetch_derivatives();
         dense::prefetch(self.feedback[j].as_slice());
         for v in [

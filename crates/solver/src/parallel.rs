@@ -8,8 +8,8 @@
 //!
 //! Between two phases a solve runs serially for a millisecond or more (the
 //! backward and forward passes), long enough for an idle rayon worker to
-//! go to sleep; waking it then costs 0.1–0.3 ms at the start of the next
-//! phase on this machine's VM, a large part of a linearisation of 96 knots.
+//! go to sleep; waking it then delays the start of the next phase by a
+//! large part of a linearisation of 96 knots (docs/design.md).
 //! So while a solve runs in the pool, one worker stays on [`Standby`]: it
 //! polls the pool for the phases' chunks, parks once it has found none for
 //! [`SPIN_LIMIT`], is unparked by the next phase, and returns when the
@@ -35,12 +35,11 @@ const PROBE_PERIOD: u32 = 32;
 /// Chunks of knots per thread in a pooled phase: finer than one share per
 /// thread, so that the chunks a late worker does not take are run by the
 /// thread that is already busy, and the two threads end their last chunks
-/// close together (16 against 4: two threads' linearisation of 96 knots
-/// 1.64× one against 1.54×, medians of 10 rounds on a quiet machine).
+/// close together (docs/design.md has the measurement against 4).
 const CHUNKS_PER_THREAD: usize = 16;
 /// How long the worker on standby polls without finding a chunk before it
-/// parks: longer than the serial passes between two linearisations of the
-/// walk at N = 96 (about 1.3 ms), so that those find it awake.
+/// parks: longer than the serial passes between two linearisations of a
+/// walk of a hundred knots, so that those find it awake.
 const SPIN_LIMIT: Duration = Duration::from_millis(4);
 /// Fruitless polls between two looks at the clock.
 const POLLS_PER_CLOCK_READ: u32 = 64;
@@ -294,9 +293,8 @@ impl KnotParallelism {
     /// jobs are boxed. A worker that wakes late only takes the chunks that
     /// are left, so a phase is never much slower than the solving thread
     /// alone. Entering the pool costs two wake-ups (a worker's, then the
-    /// caller's: 0.1–0.3 ms on this machine's VM; the worker on standby
-    /// wakes meanwhile) and queues one job in
-    /// rayon's injector, which allocates a block every 63 jobs, none per
+    /// caller's; the worker on standby wakes meanwhile) and queues one job
+    /// in rayon's injector, which allocates a block every 63 jobs, none per
     /// iteration. So a solve enters the pool while its phases are being
     /// timed, and after that only when what the pool saved them over the
     /// last solve exceeds the cost of entering; otherwise it runs on the
